@@ -1,0 +1,1 @@
+"""The stelaevis desktop app (PySide6 + pyvistaqt). The only package that imports Qt."""

@@ -1,0 +1,5 @@
+import sys
+
+from stelaevis.cli import main
+
+sys.exit(main())

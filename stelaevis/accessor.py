@@ -1,0 +1,58 @@
+"""The ``mesh.stelaevis`` accessor, registered through the ``pyvista.accessors`` entry point.
+
+Each method calls the PyVista-facing function of the same name with this mesh first; see that
+function's docstring for the parameters. Nothing is monkey-patched onto ``pv.PolyData``.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import pyvista as pv
+
+# accessor method -> (module, function)
+_METHODS = {
+    "validate": ("stelaevis.io", "validate"),
+    "clean": ("stelaevis.io", "clean"),
+    "write": ("stelaevis.io", "write"),
+    "ambient_occlusion": ("stelaevis.occlusion", "ambient_occlusion"),
+    "curvature": ("stelaevis.curvature", "curvature"),
+    "curvature_coloring": ("stelaevis.curvature", "curvature_coloring"),
+    "relief_edges": ("stelaevis.edges", "relief_edges"),
+    "enhance": ("stelaevis.enhance", "enhance"),
+    "extract_relief": ("stelaevis.relief", "extract_relief"),
+    "sherd_axis": ("stelaevis.axis", "sherd_axis"),
+    "cross_section": ("stelaevis.section", "cross_section"),
+    "project": ("stelaevis.projection", "project"),
+    "volume": ("stelaevis.measure", "volume"),
+    "geodesic_distance": ("stelaevis.measure", "geodesic_distance"),
+    "euclidean_distance": ("stelaevis.measure", "euclidean_distance"),
+    "carving_depth": ("stelaevis.measure", "carving_depth"),
+    "carving_volume": ("stelaevis.measure", "carving_volume"),
+}
+
+
+@pv.register_dataset_accessor("stelaevis", pv.PolyData)
+class StelaevisAccessor:
+    """Namespace of stelaevis methods on a PyVista PolyData: ``mesh.stelaevis.<method>(...)``."""
+
+    def __init__(self, mesh: pv.PolyData):
+        self._mesh = mesh
+
+    def __dir__(self):
+        return sorted(set(_METHODS) | set(super().__dir__()))
+
+    def __getattr__(self, name: str):
+        spec = _METHODS.get(name)
+        if spec is None:
+            raise AttributeError(f"mesh.stelaevis has no method {name!r}; "
+                                 f"available: {', '.join(sorted(_METHODS))}")
+        func = getattr(importlib.import_module(spec[0]), spec[1])
+        mesh = self._mesh
+
+        def method(*args, **kwargs):
+            return func(mesh, *args, **kwargs)
+
+        method.__name__ = name
+        method.__doc__ = func.__doc__
+        return method

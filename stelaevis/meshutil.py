@@ -1,0 +1,144 @@
+"""Triangle-mesh basics as numpy kernels: arrays out of PyVista, normals, areas, edges, borders.
+
+Every kernel of stelaevis works on ``V`` (N, 3) float64 in mm and ``F`` (M, 3) int64.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import sparse
+from scipy.spatial import cKDTree
+
+from stelaevis.errors import InvalidMeshError
+
+
+def triangles(mesh) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(V, F)`` of a triangulated PyVista PolyData.
+
+    Raises
+    ------
+    InvalidMeshError
+        If the mesh has no faces, or non-triangle faces (the message names the fix).
+    """
+    import pyvista as pv
+
+    if not isinstance(mesh, pv.PolyData):
+        if hasattr(mesh, "extract_surface"):
+            mesh = mesh.extract_surface()
+        else:
+            raise InvalidMeshError(f"expected a pyvista.PolyData surface, got {type(mesh).__name__}")
+    if mesh.n_points == 0 or mesh.n_cells == 0 or mesh.n_faces_strict == 0:
+        raise InvalidMeshError(
+            "mesh has no faces: stelaevis needs a triangle surface (points alone are not enough; "
+            "reconstruct a surface first, e.g. Poisson reconstruction in Open3D or MeshLab)"
+        )
+    if not mesh.is_all_triangles:
+        raise InvalidMeshError(
+            "mesh has non-triangle faces: call mesh.triangulate() first (stelaevis.read does it)"
+        )
+    V = np.asarray(mesh.points, dtype=np.float64)
+    F = np.asarray(mesh.regular_faces, dtype=np.int64)
+    if not np.isfinite(V).all():
+        raise InvalidMeshError("mesh has NaN or infinite coordinates: clean the file first")
+    return V, F
+
+
+def face_normals(V: np.ndarray, F: np.ndarray, *, unit: bool = True) -> np.ndarray:
+    """Face normals by the right-hand rule; with ``unit=False`` their length is twice the area."""
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    if unit:
+        ln = np.linalg.norm(n, axis=1, keepdims=True)
+        n = np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
+    return n
+
+
+def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    return 0.5 * np.linalg.norm(face_normals(V, F, unit=False), axis=1)
+
+
+def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals (unit; zero for unreferenced vertices)."""
+    fn = face_normals(V, F, unit=False)
+    vn = np.zeros_like(V)
+    for k in range(3):
+        np.add.at(vn, F[:, k], fn)
+    ln = np.linalg.norm(vn, axis=1, keepdims=True)
+    return np.divide(vn, ln, out=np.zeros_like(vn), where=ln > 0)
+
+
+def vertex_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Barycentric vertex areas (one third of each incident face), mm²."""
+    a = face_areas(V, F) / 3.0
+    return np.bincount(F.ravel(), weights=np.repeat(a, 3), minlength=len(V))
+
+
+def edges(F: np.ndarray) -> np.ndarray:
+    """All half-edges (3M, 2), in face order (edge k of face f is row 3f + k)."""
+    return np.stack([F, np.roll(F, -1, axis=1)], axis=2).reshape(-1, 2)
+
+
+def unique_edges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unique undirected edges (E, 2) sorted per row, and how many faces use each one."""
+    e = np.sort(edges(F), axis=1)
+    uniq, counts = np.unique(e, axis=0, return_counts=True)
+    return uniq, counts
+
+
+def mean_edge_length(V: np.ndarray, F: np.ndarray) -> float:
+    e, _ = unique_edges(F)
+    if len(e) == 0:
+        return 0.0
+    return float(np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1).mean())
+
+
+def boundary_edges(F: np.ndarray) -> np.ndarray:
+    """Edges used by exactly one face (E_b, 2)."""
+    e, c = unique_edges(F)
+    return e[c == 1]
+
+
+def boundary_vertices(F: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Boolean mask of vertices on an open edge."""
+    mask = np.zeros(n_vertices, dtype=bool)
+    be = boundary_edges(F)
+    mask[be.ravel()] = True
+    return mask
+
+
+def distance_to_boundary(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Euclidean distance from each vertex to the nearest point on an open edge (inf if closed).
+
+    Open edges are sampled densely (every quarter of the mean edge length), so the result is
+    within ~ℓ/8 of the exact point-to-segment distance.
+    """
+    be = boundary_edges(F)
+    if len(be) == 0:
+        return np.full(len(V), np.inf)
+    a, b = V[be[:, 0]], V[be[:, 1]]
+    L = np.linalg.norm(b - a, axis=1)
+    step = max(mean_edge_length(V, F) / 4.0, 1e-12)
+    k = np.maximum(np.ceil(L / step).astype(int), 1)
+    idx = np.repeat(np.arange(len(be)), k)
+    t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(k, k)
+    pts = a[idx] + t[:, None] * (b - a)[idx]
+    pts = np.vstack([pts, b])
+    d, _ = cKDTree(pts).query(V, workers=-1)
+    return d
+
+
+def vertex_adjacency(F: np.ndarray, n_vertices: int) -> sparse.csr_matrix:
+    """Symmetric 0/1 vertex adjacency matrix (CSR) of the mesh edges."""
+    e, _ = unique_edges(F)
+    data = np.ones(2 * len(e), dtype=np.float64)
+    rows = np.concatenate([e[:, 0], e[:, 1]])
+    cols = np.concatenate([e[:, 1], e[:, 0]])
+    A = sparse.coo_matrix((data, (rows, cols)), shape=(n_vertices, n_vertices)).tocsr()
+    A.data[:] = 1.0
+    return A
+
+
+def signed_volume(V: np.ndarray, F: np.ndarray) -> float:
+    """Signed enclosed volume by the divergence theorem (after centring, for round-off)."""
+    c = V.mean(axis=0)
+    a, b, cc = V[F[:, 0]] - c, V[F[:, 1]] - c, V[F[:, 2]] - c
+    return float(np.einsum("ij,ij->i", a, np.cross(b, cc)).sum() / 6.0)

@@ -1,0 +1,222 @@
+"""Metric-radius neighbourhoods and best-fit regression planes (BFRP) for millions of vertices.
+
+ALGORITHMS.md §0.3. The plane at P is the total-least-squares plane of the surface within
+Euclidean distance r of P. For speed and bounded memory the surface is first aggregated into
+small cells (voxel size ``cell``, default r/6): each cell keeps its point count (or area), first
+and second moments and mean normal, so one ball query touches ~100 cells instead of thousands of
+vertices; the moments are exact sums, so the only approximation is the ball's edge, blurred by
+one cell. Cells are split by normal direction, and cells whose mean normal faces away from P's
+normal are left out: that keeps the opposite face of a thin object out of the plane (pitfall i).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+from scipy.spatial import cKDTree
+
+from stelaevis.progress import Progress, chunked
+
+
+@dataclass
+class Planes:
+    """Per-vertex best-fit planes: unit normals (oriented like the vertex normals), tangent
+    frame ``t1``, ``t2`` (right-handed with ``normal``), centroids ``center``, ``planarity``
+    λ0 / (λ0 + λ1 + λ2) and the support weight (number of vertices or area in the ball)."""
+
+    normal: np.ndarray
+    t1: np.ndarray
+    t2: np.ndarray
+    center: np.ndarray
+    planarity: np.ndarray
+    support: np.ndarray
+    degenerate: np.ndarray
+
+
+def _aggregate(V, N, w, cell):
+    """Sum moments per (voxel, dominant-normal-direction) cell."""
+    key_v = np.floor((V - V.min(axis=0)) / cell).astype(np.int64)
+    ax = np.argmax(np.abs(N), axis=1)
+    sgn = (N[np.arange(len(N)), ax] > 0).astype(np.int64)
+    bucket = ax * 2 + sgn  # 6 normal buckets
+    dims = key_v.max(axis=0) + 1
+    key = ((key_v[:, 0] * dims[1] + key_v[:, 1]) * dims[2] + key_v[:, 2]) * 6 + bucket
+    uniq, inv = np.unique(key, return_inverse=True)
+    nc = len(uniq)
+    W = np.bincount(inv, weights=w, minlength=nc)
+    S1 = np.stack([np.bincount(inv, weights=w * V[:, k], minlength=nc) for k in range(3)], 1)
+    pairs = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
+    S2 = np.stack([np.bincount(inv, weights=w * V[:, a] * V[:, b], minlength=nc)
+                   for a, b in pairs], 1)
+    SN = np.stack([np.bincount(inv, weights=w * N[:, k], minlength=nc) for k in range(3)], 1)
+    C = S1 / np.maximum(W, 1e-300)[:, None]
+    return inv, W, S1, S2, SN, C
+
+
+def _planes_at(Qc, QN, tree, SNu, W, S1, S2, cnt, radius, chunk, prog):
+    nq = len(Qc)
+    normal = np.empty((nq, 3))
+    center = np.empty((nq, 3))
+    planarity = np.empty(nq)
+    support = np.empty(nq)
+    for s in chunked(nq, chunk, prog):
+        M = cKDTree(Qc[s]).sparse_distance_matrix(tree, radius, output_type="coo_matrix")
+        rows, cols = M.row, M.col
+        # sparse_distance_matrix drops exact zeros: add each point's own nearest cell
+        d0, i0 = tree.query(Qc[s], k=1)
+        zero = d0 == 0
+        if zero.any():
+            rows = np.concatenate([rows, np.flatnonzero(zero)])
+            cols = np.concatenate([cols, i0[zero]])
+        facing = np.einsum("ij,ij->i", QN[s][rows], SNu[cols]) > 0
+        rows, cols = rows[facing], cols[facing]
+        A = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(s.stop - s.start, len(W)))
+        A.data[:] = 1.0
+        Wd = np.maximum(A @ W, 1e-300)
+        m = (A @ S1) / Wd[:, None]
+        S2q = A @ S2
+        cov = np.empty((len(Wd), 3, 3))
+        k = 0
+        for a in range(3):
+            for b in range(a, 3):
+                cov[:, a, b] = S2q[:, k] / Wd - m[:, a] * m[:, b]
+                cov[:, b, a] = cov[:, a, b]
+                k += 1
+        evals, evecs = np.linalg.eigh(cov)
+        n = evecs[:, :, 0]
+        n[np.einsum("ij,ij->i", n, QN[s]) < 0] *= -1
+        normal[s] = n
+        center[s] = m
+        planarity[s] = np.clip(evals[:, 0] / np.maximum(evals.sum(axis=1), 1e-300), 0, 1)
+        support[s] = A @ cnt
+    return normal, center, planarity, support
+
+
+def best_fit_planes(
+    V: np.ndarray,
+    radius: float,
+    normals: np.ndarray,
+    *,
+    weights: np.ndarray | None = None,
+    cell: float | None = None,
+    exact: bool = False,
+    query_points: np.ndarray | None = None,
+    query_normals: np.ndarray | None = None,
+    chunk: int = 100_000,
+    min_support: int = 5,
+    progress_bar: bool = False,
+    progress=None,
+) -> Planes:
+    """Best-fit regression plane within ``radius`` (mm) of each vertex (or of ``query_points``).
+
+    Parameters
+    ----------
+    V : (N, 3) vertices, mm.
+    radius : float
+        Ball radius r in mm.
+    normals : (N, 3) unit vertex normals, used to orient the result and to drop back-facing cells.
+    weights : (N,), optional
+        Per-vertex weights (e.g. vertex areas, to remove density bias). Default 1.
+    cell : float, optional
+        Aggregation cell size, default ``radius / 6``.
+    exact : bool
+        False (default): planes are fitted at the cell centroids and blended to each point from
+        its 4 nearest same-facing cells (inverse distance) -- ~10x faster, normals within a
+        fraction of a degree of the exact ones on smooth surfaces. True: one ball per point.
+    query_points, query_normals : optional
+        Evaluate the planes at other points than V (default: at V with ``normals``).
+
+    Returns
+    -------
+    Planes
+        Points with fewer than ``min_support`` vertices in their ball are ``degenerate`` and keep
+        their own normal.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    N = np.asarray(normals, dtype=np.float64)
+    w = np.ones(len(V)) if weights is None else np.asarray(weights, dtype=np.float64)
+    Q = V if query_points is None else np.asarray(query_points, dtype=np.float64)
+    QN = N if query_normals is None else np.asarray(query_normals, dtype=np.float64)
+    cell = float(radius) / 6.0 if cell is None else float(cell)
+    origin = V.mean(axis=0)
+    Vc, Qc = V - origin, Q - origin  # centred moments: no cancellation in the covariance
+    inv, W, S1, S2, SN, C = _aggregate(Vc, N, w, cell)
+    cnt = np.bincount(inv, minlength=len(W)).astype(np.float64)
+    tree = cKDTree(C)
+    ln = np.linalg.norm(SN, axis=1, keepdims=True)
+    SNu = np.divide(SN, ln, out=np.zeros_like(SN), where=ln > 0)
+    with Progress(len(Q) if exact else len(Q) + len(Q), "best-fit planes",
+                  progress_bar=progress_bar, progress=progress) as prog:
+        if exact:
+            normal, center, planarity, support = _planes_at(Qc, QN, tree, SNu, W, S1, S2, cnt,
+                                                            radius, chunk, prog)
+        else:
+            # fit at sites on a coarser grid (radius/3), then blend to every point
+            _, Ws, S1s, _, SNs, Cs = _aggregate(Vc, N, w, float(radius) / 3.0)
+            lns = np.linalg.norm(SNs, axis=1, keepdims=True)
+            SNs = np.divide(SNs, lns, out=np.zeros_like(SNs), where=lns > 0)
+            cn, cc, cp, cs = _planes_at(Cs, SNs, tree, SNu, W, S1, S2, cnt, radius, chunk, prog)
+            site_tree = cKDTree(Cs)
+            k = min(4, len(Cs))
+            normal = np.empty((len(Q), 3))
+            center = np.empty((len(Q), 3))
+            planarity = np.empty(len(Q))
+            support = np.empty(len(Q))
+            for s in chunked(len(Q), chunk * 4, prog):
+                d, idx = site_tree.query(Qc[s], k=k)
+                d, idx = d.reshape(len(d), -1), idx.reshape(len(idx), -1)
+                nb = cn[idx]                                           # (q, k, 3)
+                dots = np.einsum("qkj,qj->qk", nb, QN[s])
+                wgt = np.where(dots > 0, 1.0 / (d + 1e-3 * cell), 0.0)
+                none = wgt.sum(axis=1) == 0
+                wgt[none, 0] = 1.0
+                wgt /= wgt.sum(axis=1, keepdims=True)
+                nb = nb * np.sign(dots + (dots == 0))[..., None]
+                normal[s] = np.einsum("qk,qkj->qj", wgt, nb)
+                center[s] = np.einsum("qk,qkj->qj", wgt, cc[idx])
+                planarity[s] = np.einsum("qk,qk->q", wgt, cp[idx])
+                support[s] = np.einsum("qk,qk->q", wgt, cs[idx])
+    center = center + origin
+    degenerate = support < min_support
+    normal[degenerate] = QN[degenerate]
+    ln = np.linalg.norm(normal, axis=1, keepdims=True)
+    normal = np.divide(normal, ln, out=np.zeros_like(normal), where=ln > 0)
+    t1, t2 = tangent_frame(normal)
+    return Planes(normal, t1, t2, center, planarity, support, degenerate)
+
+
+def tangent_frame(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A right-handed orthonormal tangent frame (t1, t2) for each unit normal (t1 × t2 = n)."""
+    n = np.asarray(n, dtype=np.float64)
+    helper = np.where(np.abs(n[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    t1 = np.cross(helper, n)
+    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
+    t2 = np.cross(n, t1)
+    return t1, t2
+
+
+def radius_neighbours(V: np.ndarray, radius: float, *, query_points: np.ndarray | None = None,
+                      chunk: int = 100_000) -> sparse.csr_matrix:
+    """Sparse (n_query × N) matrix of distances to the vertices within ``radius`` (mm).
+
+    Self pairs (distance 0) are stored as explicit zeros in the structure, so ``A.indices`` lists
+    every neighbour including the point itself. Use it for exact per-vertex neighbourhoods
+    (curvature fits, bilateral filters, spatial variability) when the ball holds few vertices.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    Q = V if query_points is None else np.asarray(query_points, dtype=np.float64)
+    tree = cKDTree(V)
+    blocks = []
+    for i in range(0, len(Q), chunk):
+        q = Q[i:i + chunk]
+        M = cKDTree(q).sparse_distance_matrix(tree, radius, output_type="coo_matrix")
+        d0, i0 = tree.query(q, k=1)
+        z = d0 == 0
+        rows = np.concatenate([M.row, np.flatnonzero(z)])
+        cols = np.concatenate([M.col, i0[z]])
+        data = np.concatenate([M.data, np.zeros(int(z.sum()))])
+        B = sparse.csr_matrix((data, (rows, cols)), shape=(len(q), len(V)))
+        blocks.append(B)
+    return sparse.vstack(blocks, format="csr") if blocks else sparse.csr_matrix((0, len(V)))
