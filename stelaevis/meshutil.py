@@ -26,8 +26,9 @@ def triangles(mesh) -> tuple[np.ndarray, np.ndarray]:
         if hasattr(mesh, "extract_surface"):
             mesh = mesh.extract_surface()
         else:
-            raise InvalidMeshError(f"expected a pyvista.PolyData surface, got {type(mesh).__name__}")
-    if mesh.n_points == 0 or mesh.n_cells == 0 or mesh.n_faces_strict == 0:
+            raise InvalidMeshError(
+                f"expected a pyvista.PolyData surface, got {type(mesh).__name__}")
+    if mesh.n_points == 0 or mesh.n_cells == 0 or mesh.faces.size == 0:
         raise InvalidMeshError(
             "mesh has no faces: stelaevis needs a triangle surface (points alone are not enough; "
             "reconstruct a surface first, e.g. Poisson reconstruction in Open3D or MeshLab)"

@@ -81,7 +81,7 @@ class Progress:
         self._notify()
 
     def sub(self, fraction_of_parent: float, desc: str | None = None, total: int = 1) -> Progress:
-        """A child progress covering the next ``fraction_of_parent`` of this one's callback range."""
+        """A child progress over the next ``fraction_of_parent`` of this one's callback range."""
         child_start = self.start + self.span * self.fraction
         return Progress(
             total,

@@ -146,7 +146,7 @@ class RayScene:
                       tmax: float | None = None) -> Hits:
         """All hits along each forward ray, sorted by t; optionally only those with t <= tmax."""
         n = len(origins)
-        splits_parts, ids_parts, t_parts, f_parts = [], [], [], []
+        ids_parts, t_parts, f_parts = [], [], []
         for s in self._chunks(n):
             ans = self.scene.list_intersections(self._rays(origins[s], dirs[s]),
                                                 nthreads=self.threads)

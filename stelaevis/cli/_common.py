@@ -7,7 +7,8 @@ import os
 
 
 def add_input(p: argparse.ArgumentParser, nargs=None) -> None:
-    p.add_argument("input", nargs=nargs, help="mesh file (PLY, OBJ, STL, OFF, VTP/VTK/VTU, glTF/GLB)")
+    p.add_argument("input", nargs=nargs,
+                   help="mesh file (PLY, OBJ, STL, OFF, VTP/VTK/VTU, glTF/GLB)")
     p.add_argument("--units", default="auto", choices=["auto", "mm", "cm", "m"],
                    help="unit of the file's coordinates (default: guess from the size, and say so)")
 
