@@ -1,0 +1,573 @@
+"""The action boundary: every user action becomes one method here.
+
+The controller owns the models and the task runner, calls the library through
+:mod:`stelaevis.gui.services` (long work on the worker thread), and turns every failure into an
+error dialog. Methods take plain values (paths, points, parameters), so tests drive the app
+exactly as the menus and the mouse do, without clicking.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtCore import QObject, QStandardPaths, QTimer, Signal
+
+from stelaevis import operations
+from stelaevis.gui import project as projectfile
+from stelaevis.gui import services
+from stelaevis.gui.dialogs import ErrorReporter
+from stelaevis.gui.models import ORIGINAL, Document, Layer, Measurements, SectionLine, Sections
+from stelaevis.gui.worker import TaskRunner
+
+AUTOSAVE_MS = 120_000
+
+
+def recovery_dir() -> Path:
+    env = os.environ.get("STELAEVIS_GUI_HOME")
+    base = Path(env) if env else Path(
+        QStandardPaths.writableLocation(QStandardPaths.AppDataLocation) or Path.home()
+        / ".stelaevis-gui")
+    return base / "recovery"
+
+
+class Controller(QObject):
+    """Owns document, measurements, sections and the runner; see the module docstring.
+
+    Signals: ``status(message)``, ``opened(path)``, ``operation_done(layer_id)``,
+    ``units_needed(path, guess)`` (the window answers by calling :meth:`open_path` again with
+    units).
+    """
+
+    status = Signal(str)
+    opened = Signal(str)
+    operation_done = Signal(str)
+    task_ended = Signal(str, str)         # label, status
+    exported = Signal(list)
+
+    def __init__(self, reporter: ErrorReporter, parent=None):
+        super().__init__(parent)
+        self.reporter = reporter
+        self.doc = Document()
+        self.meas = Measurements()
+        self.sections = Sections()
+        self.runner = TaskRunner(self)
+        self.viewer = None                 # set by the window (view direction, light state)
+        self.ask_units: Callable[[str, str], str | None] | None = None
+        self.light = {"azimuth": 45.0, "elevation": 20.0, "raking": True}
+        self.project_path: str | None = None
+        self._queue: list[tuple] = []
+        self.runner.ended.connect(self._next_in_queue)
+        self.recovery_path = recovery_dir() / "recovery.stelaevis.json"
+        self.autosave_timer = QTimer(self)
+        self.autosave_timer.setInterval(AUTOSAVE_MS)
+        self.autosave_timer.timeout.connect(self.autosave)
+        self.autosave_timer.start()
+        self.meas.subscribe(self._on_measurements)
+        self.last_autosave: float | None = None
+
+    # --- running tasks ---------------------------------------------------------------------
+    def _start(self, fn: Callable, label: str, on_success: Callable,
+               on_cancel: Callable | None = None) -> None:
+        """Run ``fn(progress)`` on the worker; failures become dialogs titled ``label``."""
+        def failed(exc, tb):
+            self.reporter.report(f"{label} failed", exc, tb)
+            self.status.emit(f"{label} failed: {exc}")
+
+        def succeeded(result):
+            try:
+                on_success(result)
+            except Exception as exc:  # noqa: BLE001 - the action boundary
+                import traceback
+
+                self.reporter.report(f"{label} failed", exc, traceback.format_exc())
+
+        def cancelled():
+            self.status.emit(f"{label} cancelled")
+            if on_cancel is not None:
+                on_cancel()
+
+        if self.runner.busy:
+            self._queue.append((fn, label, on_success, on_cancel))
+            self.status.emit(f"{label} queued after '{self.runner.current.label}'")
+            return
+        task = self.runner.start(fn, label, on_success=succeeded, on_failure=failed,
+                                 on_cancel=cancelled)
+        task.ended.connect(lambda st, lab=label: self.task_ended.emit(lab, st))
+        self.status.emit(f"{label}…")
+
+    def _next_in_queue(self, status: str) -> None:
+        if status == "cancelled":
+            self._queue.clear()
+        if self._queue and not self.runner.busy:
+            self._start(*self._queue.pop(0))
+
+    def cancel(self) -> None:
+        """Stop the running computation (at its next chunk) and drop queued ones."""
+        self._queue.clear()
+        self.runner.cancel()
+
+    def guard(self, title: str, fn: Callable, *args, **kwargs):
+        """Call ``fn`` and show a dialog instead of raising (for quick actions)."""
+        try:
+            return fn(*args, **kwargs)
+        except Exception as exc:  # noqa: BLE001 - the action boundary
+            import traceback
+
+            self.reporter.report(title, exc, traceback.format_exc())
+            return None
+
+    # --- opening ---------------------------------------------------------------------------
+    def open_path(self, path: str, units: str | None = None) -> None:
+        """Read ``path`` on the worker. With ``units=None`` the reader decides (the file's
+        stated unit, else a guess from the size); a guess is confirmed with the user through
+        ``ask_units``, and the file is re-read if the user names another unit."""
+        path = os.fspath(path)
+
+        def job(progress):
+            mesh = services.read(path, units=units or "auto")
+            progress(0.6, "validating")
+            return mesh, services.validate(mesh)
+
+        def done(result):
+            mesh, report = result
+            unit, guessed = services.units_were_guessed(mesh)
+            if units is None and guessed and self.ask_units is not None:
+                answer = self.ask_units(path, unit)
+                if answer is None:
+                    self.status.emit(f"{os.path.basename(path)} not opened")
+                    return
+                if answer != unit:
+                    self.open_path(path, answer)
+                    return
+            self._opened_mesh(mesh, report, path, unit)
+
+        self._start(job, f"Opening {os.path.basename(path)}", done)
+
+    def _opened_mesh(self, mesh, report, path, unit) -> None:
+        self.doc.set_mesh(mesh, path=path, units=unit, report=report)
+        self.meas.clear()
+        self.sections.clear()
+        self.project_path = None
+        self.opened.emit(path)
+        self.status.emit(f"opened {os.path.basename(path)}: {mesh.n_points:,} vertices, "
+                         f"{mesh.n_cells:,} triangles, unit {unit} (converted to mm)")
+
+    def open_mesh(self, mesh, *, path: str | None = None, units: str = "mm") -> None:
+        """Show an in-memory mesh (a sample or a generated one), validated on the worker."""
+        def done(report):
+            self.doc.set_mesh(mesh, path=path, units=units, report=report)
+            self.meas.clear()
+            self.sections.clear()
+            self.opened.emit(path or "")
+
+        self._start(lambda progress: services.validate(mesh), "Validating the mesh", done)
+
+    def open_sample(self, name: str) -> None:
+        def job(progress):
+            mesh = services.sample(name)
+            return mesh, services.validate(mesh)
+
+        def done(result):
+            mesh, report = result
+            src = services.source_info(mesh)
+            self.doc.set_mesh(mesh, path=src.get("path"), units="mm", report=report)
+            self.meas.clear()
+            self.sections.clear()
+            self.opened.emit(src.get("path") or name)
+
+        self._start(job, f"Loading sample {name}", done)
+
+    def clean_mesh(self) -> None:
+        if not self.doc.is_open:
+            return
+        mesh = self.doc.mesh
+
+        def job(progress):
+            cleaned = services.clean(mesh)
+            return cleaned, services.validate(cleaned)
+
+        def done(result):
+            cleaned, report = result
+            self.doc.replace_mesh(cleaned, cleaned=True, report=report)
+            self.meas.clear()
+            self.autosave()
+
+        self._start(job, "Cleaning the mesh", done)
+
+    # --- processing ------------------------------------------------------------------------
+    def run_operation(self, op_id: str, values: dict | None = None,
+                      surface: str | None = None, *, layer_id: str | None = None,
+                      activate: bool = True) -> None:
+        """Run operation ``op_id`` with ``values`` on a surface (default: the shown one); the
+        result becomes a layer."""
+        if not self.doc.is_open:
+            self.reporter.report("Nothing to process",
+                                 ValueError("no mesh is open: use File ▸ Open first"))
+            return
+        op = operations.get(op_id)
+        try:
+            args = op.arguments(values)       # validates before starting a thread
+        except ValueError as exc:
+            self.reporter.report(f"{op.label}: invalid parameter", exc)
+            return
+        user_values = {p.name: args[p.name] for p in op.params}
+        sid = surface or self.doc.active_surface
+        mesh = self.doc.surface_mesh(sid)
+
+        def job(progress):
+            return services.run_operation(op, user_values, mesh, progress)
+
+        def done(result):
+            lay = self._make_layer(op, user_values, sid, result, layer_id)
+            self.doc.add_layer(lay, activate=activate)
+            self.operation_done.emit(lay.id)
+            self.status.emit(f"{op.label} done")
+            self.autosave()
+
+        self._start(job, op.label, done)
+
+    def _make_layer(self, op, values, surface, result, layer_id=None) -> Layer:
+        summary = ", ".join(
+            f"{op.param(k).label.lower()} {'auto' if v is None else v}"
+            f"{(' ' + op.param(k).unit) if op.param(k).unit and v is not None else ''}"
+            for k, v in values.items() if k != "seed")
+        name = f"{op.label}" + (f" ({summary})" if summary else "")
+        lay = Layer(id=layer_id or self.doc.new_id(), name=name, kind=op.kind,
+                    operation=op.id, params=dict(values), surface=surface, data=result)
+        lay.style.cmap = op.colormap
+        lay.style.invert = op.invert
+        if op.kind == "scalar":
+            present = [a for a in op.outputs if a in result.point_data]
+            if not present:
+                raise RuntimeError(f"{op.label} returned none of the arrays {list(op.outputs)}; "
+                                   f"it returned {list(result.point_data.keys())}")
+            lay.array = op.display_array if op.display_array in present else present[0]
+            from stelaevis import names
+
+            if names.OPEN_BORDER in result.point_data:
+                lay.info["mask_array"] = names.OPEN_BORDER
+        elif op.kind == "lines":
+            lay.array = op.outputs[0] if op.outputs and op.outputs[0] in result.point_data \
+                else None
+        return lay
+
+    # --- picking and measurements ----------------------------------------------------------
+    def pick(self, mode: str, point) -> None:
+        """A point picked on the surface in ``mode`` (the mouse, or tests, call this)."""
+        if not self.doc.is_open:
+            return
+        if mode == "distance":
+            self.meas.add_pick(point)
+            if len(self.meas.picks) == 2:
+                self.measure_distance(*self.meas.picks)
+        elif mode == "brush":
+            self.brush(point)
+        elif mode == "section":
+            self.meas.add_pick(point)
+            if len(self.meas.picks) == 2:
+                p0, p1 = self.meas.picks
+                self.meas.clear_picks()
+                view = self.viewer.view_direction() if self.viewer else (0.0, 0.0, -1.0)
+                self.add_section_line(p0, p1, view)
+
+    def measure_distance(self, p, q) -> None:
+        mesh = self.doc.surface_mesh()
+
+        def job(progress):
+            e = services.euclidean_distance(mesh, p, q)
+            progress(0.3, "geodesic distance")
+            g = services.geodesic_distance(mesh, p, q)
+            return e, g
+
+        def done(result):
+            e, g = result
+            self.meas.add(e, {"segment": [list(p), list(q)]})
+            path = services.record_path(g)
+            self.meas.add(g, {"path": path.tolist() if path is not None else None})
+            self.meas.clear_picks()
+            self.status.emit(f"distance: {services.record_dict(e).get('value', 0):.3f} mm "
+                             f"(geodesic {services.record_dict(g).get('value', 0):.3f} mm)")
+
+        self._start(job, "Measuring the distance", done)
+
+    def brush(self, center, radius: float | None = None) -> None:
+        """Add the vertices within ``radius`` mm of ``center`` to the region (sphere brush)."""
+        mesh = self.doc.surface_mesh()
+        r = float(radius if radius is not None else self.brush_radius)
+        V = np.asarray(mesh.points)
+        hit = np.einsum("ij,ij->i", V - center, V - center) <= r * r
+        mask = hit if self.meas.region is None or len(self.meas.region) != len(V) \
+            else (np.asarray(self.meas.region, bool) | hit)
+        self.meas.set_region(mask, {"vertices": int(mask.sum())})
+
+    brush_radius = 5.0
+
+    def clear_region(self) -> None:
+        self.meas.set_region(None, {})
+
+    def measure_region(self) -> None:
+        if self.meas.region is None or not np.any(self.meas.region):
+            self.reporter.report("No region", ValueError(
+                "paint a region first: Measure ▸ Region brush, then click on the surface"))
+            return
+        mesh = self.doc.surface_mesh()
+        mask = np.asarray(self.meas.region, dtype=bool).copy()
+
+        def job(progress):
+            recs = [services.region_area(mesh, mask)]
+            progress(0.3, "carving volume")
+            recs.append(services.carving_volume(mesh, mask))
+            progress(0.6, "carving depth")
+            recs.append(services.carving_depth(mesh, mask))
+            return recs
+
+        def done(recs):
+            for r in recs:
+                self.meas.add(r, {})
+
+        self._start(job, "Measuring the region", done)
+
+    def measure_volume(self) -> None:
+        if not self.doc.is_open:
+            return
+        mesh = self.doc.surface_mesh()
+        self._start(lambda progress: services.volume(mesh), "Measuring the volume",
+                    lambda rec: self.meas.add(rec, {}))
+
+    def export_measurements(self, path: str) -> None:
+        self.guard("Cannot export the measurements", services.save_measurements,
+                   self.meas.records, path)
+
+    def _on_measurements(self, event, payload) -> None:
+        if event == "added":
+            self.autosave()
+
+    # --- sections --------------------------------------------------------------------------
+    def add_section_line(self, p0, p1, view_direction) -> None:
+        mesh = self.doc.surface_mesh()
+
+        def job(progress):
+            return services.section_from_line(mesh, p0, p1, view_direction)
+
+        def done(profile):
+            self.sections.add(SectionLine(p0=tuple(p0), p1=tuple(p1),
+                                          view_direction=tuple(view_direction),
+                                          profile=profile))
+            self.autosave()
+
+        self._start(job, "Computing the section", done)
+
+    def add_section_plane(self, origin, normal) -> None:
+        mesh = self.doc.surface_mesh()
+
+        def done(profile):
+            self.sections.add(SectionLine(origin=tuple(origin), normal=tuple(normal),
+                                          profile=profile))
+            self.autosave()
+
+        self._start(lambda progress: services.cross_section(mesh, origin, normal),
+                    "Computing the section", done)
+
+    def export_section(self, path: str) -> None:
+        sec = self.sections.current
+        if sec is None or sec.profile is None:
+            self.reporter.report("No section", ValueError("draw a section first"))
+            return
+        self.guard("Cannot export the section", services.save_profile, sec.profile, path)
+
+    # --- documents -------------------------------------------------------------------------
+    def export_projection(self, folder: str, *, sides, pixel: float,
+                          layer: str | None) -> None:
+        """Orthographic rasters of ``sides`` at ``pixel`` mm/pixel, the chosen layer projected;
+        DEM, mask and layer TIFFs, PNG with scale bar and JSON sidecar per side in ``folder``."""
+        try:
+            mesh = self._mesh_with_layer(layer)
+        except ValueError as exc:
+            self.reporter.report("Cannot project", exc)
+            return
+        stem = Path(self.doc.path).stem if self.doc.path else "mesh"
+
+        def job(progress):
+            rasters = services.project(mesh, sides=list(sides), pixel=pixel, layer=layer,
+                                       progress=progress)
+            os.makedirs(folder, exist_ok=True)
+            written: list[str] = []
+            for r in rasters:
+                written += services.save_raster(r, folder, stem, layer)
+            return written
+
+        def done(written):
+            self.last_export = written
+            self.exported.emit(written)
+            self.status.emit(f"wrote {len(written)} files to {folder}")
+
+        self._start(job, "Projecting", done)
+
+    def _mesh_with_layer(self, array: str | None):
+        """The shown surface carrying the named layer array (arrays live on layer meshes)."""
+        mesh = self.doc.surface_mesh()
+        if array is None or array in mesh.point_data:
+            return mesh
+        import pyvista as pv
+
+        out = pv.PolyData()
+        out.shallow_copy(mesh)
+        for lay in self.doc.layers:
+            if lay.kind == "scalar" and lay.surface == self.doc.active_surface and \
+                    array in lay.data.point_data:
+                out.point_data[array] = lay.data.point_data[array]
+                return out
+        raise ValueError(f"no layer has the array {array!r}")
+
+    def layer_arrays(self) -> list[tuple[str, str]]:
+        return [(lay.name, lay.array) for lay in self.doc.layers
+                if lay.kind == "scalar" and lay.surface == self.doc.active_surface]
+
+    def save_mesh(self, path: str) -> None:
+        """Write the shown surface with every layer's arrays on it (PLY, VTP, GLB, OBJ)."""
+        def job(progress):
+            import pyvista as pv
+
+            out = pv.PolyData()
+            out.shallow_copy(self.doc.surface_mesh())
+            out.field_data.update(self.doc.surface_mesh().field_data)
+            for lay in self.doc.layers:
+                if lay.kind == "scalar" and lay.surface == self.doc.active_surface:
+                    for name in lay.data.point_data.keys():
+                        out.point_data[name] = lay.data.point_data[name]
+            if self.doc.active is not None and self.viewer is not None and \
+                    self.viewer.last_display is not None:
+                from stelaevis import names
+
+                grey = np.asarray(self.viewer.last_display, dtype=np.uint8)
+                out.point_data[names.GREY] = grey
+                out.point_data[names.RGB] = np.repeat(grey[:, None], 3, axis=1)
+            services.write(out, path, overwrite=True)
+            return path
+
+        self._start(job, "Saving the mesh", lambda p: self.status.emit(f"wrote {p}"))
+
+    def save_line_drawing(self, path: str) -> None:
+        lines = [lay for lay in self.doc.lines_on() if lay.data is not None]
+        if not lines:
+            self.reporter.report("No line drawing", ValueError(
+                "compute Relief edges first (Processing ▸ Relief edges)"))
+            return
+        view = self.viewer.view_direction() if self.viewer else None
+        up = self.viewer.view_up() if self.viewer else None
+        self.guard("Cannot save the line drawing", services.lines_to_svg, lines[-1].data,
+                   path, view_direction=view, view_up=up)
+
+    # --- projects and recovery -------------------------------------------------------------
+    def save_project(self, path: str) -> None:
+        if not self.doc.is_open:
+            self.reporter.report("Nothing to save", ValueError("open a mesh first"))
+            return
+        if not self.doc.path:
+            self.reporter.report("Cannot save the project", ValueError(
+                "this mesh has no file: save it first (File ▸ Save mesh), then open that file"))
+            return
+        res = self.guard("Cannot save the project", projectfile.save, path, self.doc,
+                         self.meas, self.sections, self.light)
+        if res is not None:
+            self.project_path = str(res)
+            self.status.emit(f"saved project {res}")
+
+    def open_project(self, path: str) -> None:
+        data = self.guard("Cannot open the project", projectfile.load, path)
+        if data is None:
+            return
+        mesh_path = data["mesh"].get("resolved_path")
+        if mesh_path is None:
+            from stelaevis.errors import MeshFileError
+
+            self.reporter.report("Cannot open the project", MeshFileError(
+                data["mesh"].get("path") or "?", "the project's mesh file is missing",
+                "put the mesh back where it was, or beside the project file"))
+            return
+        units = data["mesh"].get("units", "auto")
+        cleaned = bool(data["mesh"].get("cleaned"))
+
+        def job(progress):
+            mesh = services.read(mesh_path, units=units)
+            if cleaned:
+                mesh = services.clean(mesh)
+            report = services.validate(mesh)
+            layers = projectfile.restore_layers(data, self.doc)
+            return mesh, report, layers
+
+        def done(result):
+            mesh, report, layers = result
+            self.doc.set_mesh(mesh, path=mesh_path, units=units, report=report,
+                              cleaned=cleaned)
+            self.meas.clear()
+            self.sections.clear()
+            missing = []
+            for lay in layers:
+                if lay.data is not None:
+                    self.doc.add_layer(lay, activate=False)
+                else:
+                    missing.append(lay)
+            for rec, g in zip(data.get("measurements", []),
+                              data.get("measurement_graphics", [{}] * 10**6)):
+                self.meas.add(services.record_from_dict(rec), g)
+            active = data.get("active")
+            surf = data.get("active_surface", ORIGINAL)
+            ids = {lay.id for lay in self.doc.layers}
+            if surf in ids:
+                self.doc.set_active_surface(surf)
+            if active in ids:
+                self.doc.set_active(active)
+            for lay in missing:         # recompute what had no cache, in order
+                self.run_operation(lay.operation, lay.params, lay.surface, layer_id=lay.id,
+                                   activate=lay.id == active)
+            for s in projectfile.restore_sections(data):
+                if s.p0 is not None and s.p1 is not None:
+                    self.add_section_line(s.p0, s.p1, s.view_direction or (0, 0, -1))
+                elif s.origin is not None:
+                    self.add_section_plane(s.origin, s.normal)
+            light = data.get("light") or {}
+            if light and self.viewer is not None:
+                self.light.update(light)
+                self.viewer.set_light(light.get("azimuth", 45.0), light.get("elevation", 20.0),
+                                      raking=light.get("raking", True))
+            self.project_path = str(path)
+            self.opened.emit(mesh_path)
+
+        self._start(job, f"Opening project {os.path.basename(path)}", done)
+
+    def autosave(self) -> None:
+        """Write the recovery project (the user's measurements and layers survive a crash)."""
+        if not self.doc.is_open or not self.doc.path:
+            return
+        try:
+            projectfile.save(self.recovery_path, self.doc, self.meas, self.sections,
+                             self.light)
+            self.last_autosave = time.time()
+        except Exception as exc:  # noqa: BLE001 - autosave must never interrupt work
+            self.status.emit(f"autosave failed: {exc}")
+
+    def pending_recovery(self) -> str | None:
+        return str(self.recovery_path) if self.recovery_path.exists() else None
+
+    def discard_recovery(self) -> None:
+        import shutil
+
+        if self.recovery_path.exists():
+            self.recovery_path.unlink()
+        cdir = projectfile.cache_dir(self.recovery_path)
+        if cdir.exists():
+            shutil.rmtree(cdir, ignore_errors=True)
+
+    def shutdown(self, clean_exit: bool = True) -> None:
+        """Stop the worker; on a clean exit the recovery file is no longer needed."""
+        self.autosave_timer.stop()
+        self._queue.clear()
+        self.runner.cancel()
+        self.runner.wait(30000)
+        if clean_exit:
+            self.discard_recovery()

@@ -1,0 +1,322 @@
+"""The app state as plain Python objects (no Qt): document, layers, measurements, sections.
+
+Widgets observe these models through :class:`Observable` callbacks and change them only through
+their methods, so everything a user can do with the mouse can also be done (and tested) from code.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+
+class Observable:
+    """Minimal observer: ``subscribe(callback)``; ``_emit(event, payload)`` calls them in order."""
+
+    def __init__(self):
+        self._observers: list[Callable[[str, Any], None]] = []
+
+    def subscribe(self, callback: Callable[[str, Any], None]) -> None:
+        self._observers.append(callback)
+
+    def unsubscribe(self, callback) -> None:
+        if callback in self._observers:
+            self._observers.remove(callback)
+
+    def _emit(self, event: str, payload: Any = None) -> None:
+        for cb in list(self._observers):
+            cb(event, payload)
+
+
+@dataclass
+class Style:
+    """How a scalar layer is drawn: decile clipping, colour map, inversion."""
+
+    cmap: str = "gray"
+    clip: tuple[float, float] = (0.1, 0.9)
+    invert: bool = False
+    opacity: float = 1.0
+    color: str = "red"          # line layers
+    line_width: float = 2.0     # line layers
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["clip"] = list(self.clip)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Style:
+        d = dict(d)
+        if "clip" in d:
+            d["clip"] = tuple(d["clip"])
+        return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
+
+
+ORIGINAL = "original"
+
+
+@dataclass
+class Layer:
+    """One result: a scalar field on a surface, a new surface, or polylines drawn on top.
+
+    ``surface`` is the id of the surface layer it was computed on (``"original"`` for the mesh as
+    read). ``data`` is the PyVista object (never serialised in the project file; the project
+    saves the parameters and a cache of the arrays).
+    """
+
+    id: str
+    name: str
+    kind: str
+    operation: str
+    params: dict
+    array: str | None = None
+    surface: str = ORIGINAL
+    style: Style = field(default_factory=Style)
+    visible: bool = True
+    data: Any = None
+    info: dict = field(default_factory=dict)
+    cached: set = field(default_factory=set, repr=False)   # cache files holding ``data``
+
+    def to_dict(self) -> dict:
+        return {
+            "id": self.id, "name": self.name, "kind": self.kind, "operation": self.operation,
+            "params": dict(self.params), "array": self.array, "surface": self.surface,
+            "style": self.style.to_dict(), "visible": self.visible, "info": self.info,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Layer:
+        return cls(
+            id=d["id"], name=d["name"], kind=d["kind"], operation=d["operation"],
+            params=dict(d.get("params", {})), array=d.get("array"),
+            surface=d.get("surface", ORIGINAL), style=Style.from_dict(d.get("style", {})),
+            visible=bool(d.get("visible", True)), info=dict(d.get("info", {})),
+        )
+
+
+class Document(Observable):
+    """The opened mesh, its validation report and the layers computed from it.
+
+    Events: ``"opened"``, ``"closed"``, ``"layer_added"``, ``"layer_removed"``,
+    ``"layer_changed"``, ``"active_changed"``, ``"surface_changed"``.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self.path: str | None = None
+        self.units: str = "auto"
+        self.cleaned: bool = False
+        self.mesh = None
+        self.report = None
+        self.layers: list[Layer] = []
+        self.active: str | None = None         # id of the scalar layer shown (None = plain)
+        self.active_surface: str = ORIGINAL    # surface that operations run on and that is shown
+        self._ids = itertools.count(1)
+
+    # --- mesh ------------------------------------------------------------------------------
+    def set_mesh(self, mesh, *, path: str | None, units: str, report=None,
+                 cleaned: bool = False) -> None:
+        self.layers.clear()
+        self.active = None
+        self.active_surface = ORIGINAL
+        self._ids = itertools.count(1)
+        self.mesh, self.path, self.units, self.report = mesh, path, units, report
+        self.cleaned = cleaned
+        self._emit("opened", self)
+
+    def replace_mesh(self, mesh, *, cleaned: bool = True, report=None) -> None:
+        """Swap the original mesh (after cleaning); the layers computed on it are dropped."""
+        self.set_mesh(mesh, path=self.path, units=self.units, report=report, cleaned=cleaned)
+
+    def close(self) -> None:
+        self.mesh = None
+        self.path = None
+        self.report = None
+        self.layers.clear()
+        self.active = None
+        self.active_surface = ORIGINAL
+        self._emit("closed", None)
+
+    @property
+    def is_open(self) -> bool:
+        return self.mesh is not None
+
+    # --- layers ----------------------------------------------------------------------------
+    def new_id(self) -> str:
+        while True:
+            candidate = f"L{next(self._ids)}"
+            if all(lay.id != candidate for lay in self.layers):
+                return candidate
+
+    def layer(self, layer_id: str) -> Layer:
+        for lay in self.layers:
+            if lay.id == layer_id:
+                return lay
+        raise KeyError(f"no layer {layer_id!r}")
+
+    def surface_mesh(self, surface_id: str | None = None):
+        """The PyVista mesh of a surface id (``"original"`` or a surface layer)."""
+        sid = surface_id or self.active_surface
+        if sid == ORIGINAL:
+            return self.mesh
+        return self.layer(sid).data
+
+    def add_layer(self, layer: Layer, *, activate: bool = True) -> Layer:
+        if any(lay.id == layer.id for lay in self.layers):
+            layer.id = self.new_id()
+        self.layers.append(layer)
+        self._emit("layer_added", layer)
+        if activate:
+            if layer.kind == "surface":
+                self.set_active_surface(layer.id)
+            elif layer.kind == "scalar":
+                self.set_active(layer.id)
+        return layer
+
+    def remove_layer(self, layer_id: str) -> None:
+        lay = self.layer(layer_id)
+        dependants = [x.id for x in self.layers if x.surface == layer_id]
+        for dep in dependants:
+            self.remove_layer(dep)
+        self.layers.remove(lay)
+        if self.active == layer_id:
+            self.active = None
+        if self.active_surface == layer_id:
+            self.active_surface = ORIGINAL
+        self._emit("layer_removed", lay)
+        self._emit("active_changed", self.active)
+
+    def set_active(self, layer_id: str | None) -> None:
+        """Show a scalar layer (None = plain surface); its surface becomes the shown surface."""
+        if layer_id is not None:
+            lay = self.layer(layer_id)
+            if lay.kind != "scalar":
+                raise ValueError(f"layer {lay.name!r} is not a scalar layer")
+            self.active_surface = lay.surface
+        self.active = layer_id
+        self._emit("active_changed", layer_id)
+
+    def set_active_surface(self, surface_id: str) -> None:
+        if surface_id != ORIGINAL and self.layer(surface_id).kind != "surface":
+            raise ValueError("only a surface layer (or the original mesh) can be the surface")
+        self.active_surface = surface_id
+        if self.active is not None and self.layer(self.active).surface != surface_id:
+            self.active = None
+        self._emit("surface_changed", surface_id)
+        self._emit("active_changed", self.active)
+
+    def set_style(self, layer_id: str, **changes) -> None:
+        lay = self.layer(layer_id)
+        for k, v in changes.items():
+            if not hasattr(lay.style, k):
+                raise AttributeError(f"style has no field {k!r}")
+            setattr(lay.style, k, tuple(v) if k == "clip" else v)
+        self._emit("layer_changed", lay)
+
+    def set_visible(self, layer_id: str, visible: bool) -> None:
+        lay = self.layer(layer_id)
+        lay.visible = bool(visible)
+        self._emit("layer_changed", lay)
+
+    def lines_on(self, surface_id: str | None = None) -> list[Layer]:
+        """Visible line layers drawn over a surface."""
+        sid = surface_id or self.active_surface
+        return [x for x in self.layers if x.kind == "lines" and x.visible and x.surface == sid]
+
+
+class Measurements(Observable):
+    """Picked points and the measurement records computed from them.
+
+    Picks are given as 3-D points (from the mouse or from code). Records are whatever the library
+    returns (objects with ``value``, ``unit``, ``method``, ``inputs``) plus the GUI's drawing
+    hints (path polyline, region mask) kept separately in ``graphics``.
+
+    Events: ``"picks_changed"``, ``"added"``, ``"removed"``, ``"cleared"``, ``"region_changed"``.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self.picks: list[tuple[float, float, float]] = []
+        self.records: list[Any] = []
+        self.graphics: list[dict] = []
+        self.region: Any = None          # boolean vertex mask of the selected region
+        self.region_info: dict = {}
+
+    def add_pick(self, point) -> None:
+        """Add a picked point; only the last two are kept (a distance needs two)."""
+        p = tuple(float(x) for x in point)
+        self.picks = (self.picks + [p])[-2:]
+        self._emit("picks_changed", self.picks)
+
+    def clear_picks(self) -> None:
+        self.picks = []
+        self._emit("picks_changed", self.picks)
+
+    def add(self, record, graphics: dict | None = None) -> None:
+        self.records.append(record)
+        self.graphics.append(graphics or {})
+        self._emit("added", record)
+
+    def remove(self, index: int) -> None:
+        rec = self.records.pop(index)
+        self.graphics.pop(index)
+        self._emit("removed", rec)
+
+    def clear(self) -> None:
+        self.records.clear()
+        self.graphics.clear()
+        self.picks = []
+        self.region = None
+        self._emit("cleared", None)
+
+    def set_region(self, mask, info: dict | None = None) -> None:
+        self.region = mask
+        self.region_info = dict(info or {})
+        self._emit("region_changed", mask)
+
+
+@dataclass
+class SectionLine:
+    """A cross-section: a line drawn on the view (two points + view direction) or a plane."""
+
+    p0: tuple | None = None
+    p1: tuple | None = None
+    view_direction: tuple | None = None
+    origin: tuple | None = None
+    normal: tuple | None = None
+    profile: Any = None
+
+    def to_dict(self) -> dict:
+        return {k: (list(v) if v is not None else None) for k, v in (
+            ("p0", self.p0), ("p1", self.p1), ("view_direction", self.view_direction),
+            ("origin", self.origin), ("normal", self.normal))}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> SectionLine:
+        return cls(**{k: (tuple(v) if v is not None else None) for k, v in d.items()
+                      if k in ("p0", "p1", "view_direction", "origin", "normal")})
+
+
+class Sections(Observable):
+    """The cross sections drawn so far; the last one is shown in the profile dock.
+
+    Events: ``"added"``, ``"cleared"``.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self.items: list[SectionLine] = []
+
+    def add(self, section: SectionLine) -> None:
+        self.items.append(section)
+        self._emit("added", section)
+
+    def clear(self) -> None:
+        self.items.clear()
+        self._emit("cleared", None)
+
+    @property
+    def current(self) -> SectionLine | None:
+        return self.items[-1] if self.items else None

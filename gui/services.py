@@ -1,0 +1,312 @@
+"""The one place where the GUI calls the library (no Qt here, no maths either).
+
+Every call the app makes into ``stelaevis`` and ``stelaevis.filters`` goes through this module, so
+a library signature that changes is fixed here only. :func:`feature` tells whether a library
+piece exists; actions whose piece is missing are disabled with the reason as their tooltip.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from stelaevis import operations
+
+ProgressFn = Callable[[float, str], bool]
+
+#: feature -> (module, attribute) that must exist for it
+FEATURES = {
+    "read": ("stelaevis.io", "read"),
+    "write": ("stelaevis.io", "write"),
+    "validate": ("stelaevis.io", "validate"),
+    "clean": ("stelaevis.io", "clean"),
+    "grey_map": ("stelaevis.occlusion", "grey_map"),
+    "euclidean_distance": ("stelaevis.measure", "euclidean_distance"),
+    "geodesic_distance": ("stelaevis.measure", "geodesic_distance"),
+    "region_area": ("stelaevis.measure", "region_area"),
+    "carving_volume": ("stelaevis.measure", "carving_volume"),
+    "carving_depth": ("stelaevis.measure", "carving_depth"),
+    "volume": ("stelaevis.measure", "volume"),
+    "save_measurements": ("stelaevis.measure", "save_measurements"),
+    "section_from_line": ("stelaevis.section", "section_from_line"),
+    "cross_section": ("stelaevis.section", "cross_section"),
+    "plot_profile": ("stelaevis.section", "plot_profile"),
+    "project": ("stelaevis.projection", "project"),
+    "lines_to_svg": ("stelaevis.edges", "lines_to_svg"),
+    "samples": ("stelaevis.samples", "load"),
+}
+
+
+def _lookup(module: str, attr: str):
+    return getattr(importlib.import_module(module), attr)
+
+
+def feature(name: str) -> tuple[bool, str]:
+    """``(available, reason)`` for a library feature named in :data:`FEATURES`."""
+    module, attr = FEATURES[name]
+    try:
+        _lookup(module, attr)
+    except ImportError as exc:
+        return False, f"unavailable: {module} is not installed in this build ({exc})"
+    except AttributeError:
+        return False, f"unavailable: {module}.{attr} does not exist in this build"
+    return True, ""
+
+
+def operation_available(op: operations.Operation) -> tuple[bool, str]:
+    """Whether the filter class of ``op`` can be imported (and the reason if not)."""
+    try:
+        operations.resolve(op.filter)
+    except (ImportError, AttributeError) as exc:
+        return False, f"unavailable in this build: {op.filter} ({exc})"
+    return True, ""
+
+
+# --- files -------------------------------------------------------------------------------------
+def units_were_guessed(mesh) -> tuple[str, bool]:
+    """``(file_unit, guessed)`` from the reader's source record."""
+    src = source_info(mesh)
+    return str(src.get("file_unit", "mm")), bool(src.get("units_guessed", False))
+
+
+def read(path: str, units: str = "auto"):
+    return _lookup("stelaevis.io", "read")(path, units=units)
+
+
+def source_info(mesh) -> dict:
+    from stelaevis.provenance import SOURCE_KEY, _get_json
+
+    return _get_json(mesh, SOURCE_KEY) or {}
+
+
+def validate(mesh):
+    """The library's validation report, or None where this build has no validator."""
+    if not feature("validate")[0]:
+        return None
+    return _lookup("stelaevis.io", "validate")(mesh)
+
+
+def report_text(report) -> str:
+    if report is None:
+        ok, why = feature("validate")
+        return "No validation report." if ok else f"Validation report {why}."
+    return str(report)
+
+
+def report_dict(report) -> dict:
+    if report is None:
+        return {}
+    to_dict = getattr(report, "to_dict", None)
+    return to_dict() if callable(to_dict) else {"report": str(report)}
+
+
+def report_needs_cleaning(report) -> bool:
+    """Whether the report lists problems that :func:`clean` fixes."""
+    if report is None:
+        return False
+    for attr in ("needs_cleaning", "needs_clean"):
+        val = getattr(report, attr, None)
+        if val is not None:
+            return bool(val() if callable(val) else val)
+    d = report_dict(report)
+    for key in ("needs_cleaning", "problems", "issues", "warnings"):
+        if key in d:
+            return bool(d[key])
+    return False
+
+
+def clean(mesh):
+    return _lookup("stelaevis.io", "clean")(mesh)
+
+
+def write(mesh, path: str, overwrite: bool = True) -> None:
+    _lookup("stelaevis.io", "write")(mesh, path, overwrite=overwrite)
+
+
+def sample(name: str):
+    return _lookup("stelaevis.samples", "load")(name)
+
+
+# --- processing --------------------------------------------------------------------------------
+def filter_arguments(op: operations.Operation, values: dict | None = None) -> dict:
+    """The operation's keyword arguments, keeping only those its filter knows."""
+    return op.arguments(values)
+
+
+def build_filter(op: operations.Operation, values: dict | None = None):
+    """A ``stelaevis.filters`` instance of ``op`` with its parameters set (VTK setters)."""
+    cls = operations.resolve(op.filter)
+    alg = cls()
+    by_kw = {kw: vtk for vtk, (kw, _) in getattr(cls, "_parameters", {}).items()}
+    for kw, value in filter_arguments(op, values).items():
+        vtk_name = by_kw.get(kw)
+        if vtk_name is None:
+            raise ValueError(f"{op.label}: the filter {cls.__name__} has no parameter {kw!r}")
+        getattr(alg, f"Set{vtk_name}")(value)
+    return alg
+
+
+def run_filter(alg, mesh, progress: ProgressFn | None = None):
+    """Run a stelaevis filter on ``mesh`` (the same pipeline as a script), with cancel.
+
+    ``progress(fraction, message)`` receives the filter's ProgressEvents; when it returns
+    False the filter's AbortExecute is set, which the library turns into ``Cancelled`` at its
+    next chunk.
+    """
+    import pyvista as pv
+
+    from stelaevis.filters import run
+
+    src = pv.PolyData()
+    src.shallow_copy(mesh)   # own data object: the viewer keeps rendering the original
+    alg.SetInputData(src)
+    if progress is not None:
+        def on_progress(caller, _event):
+            if progress(float(caller.GetProgress()), type(caller).__name__) is False:
+                caller.SetAbortExecute(1)
+
+        alg.AddObserver("ProgressEvent", on_progress)
+    out = run(alg)
+    result = out.copy(deep=False)
+    result = pv.wrap(result)
+    alg.SetInputData(None)
+    return result
+
+
+def run_operation(op: operations.Operation, values: dict | None, mesh,
+                  progress: ProgressFn | None = None):
+    """Build the filter of ``op`` and run it on ``mesh``: the GUI's processing entry point."""
+    return run_filter(build_filter(op, values), mesh, progress)
+
+
+def grey_map(values, *, clip=(0.1, 0.9), invert: bool = False, mask=None):
+    """Display values in [0, 255] with decile clipping (the library's mapping)."""
+    fn = _lookup("stelaevis.occlusion", "grey_map")
+    lo, hi = clip
+    return np.asarray(fn(values, lower=float(lo), upper=float(hi), invert=bool(invert),
+                         mask=mask))
+
+
+# --- measurements ------------------------------------------------------------------------------
+def _measure(name: str):
+    return _lookup("stelaevis.measure", name)
+
+
+def euclidean_distance(mesh, p, q):
+    return _measure("euclidean_distance")(mesh, p, q)
+
+
+def geodesic_distance(mesh, p, q):
+    return _measure("geodesic_distance")(mesh, p, q)
+
+
+def region_area(mesh, mask):
+    return _measure("region_area")(mesh, mask)
+
+
+def carving_volume(mesh, mask):
+    return _measure("carving_volume")(mesh, mask)
+
+
+def carving_depth(mesh, mask):
+    return _measure("carving_depth")(mesh, mask)
+
+
+def volume(mesh):
+    return _measure("volume")(mesh)
+
+
+def save_measurements(records, path: str) -> None:
+    _measure("save_measurements")(list(records), path)
+
+
+def record_dict(record) -> dict:
+    """A measurement record as a plain dict (for the table and the project file)."""
+    for attr in ("to_dict", "as_dict"):
+        fn = getattr(record, attr, None)
+        if callable(fn):
+            return dict(fn())
+    if isinstance(record, dict):
+        return dict(record)
+    from dataclasses import asdict, is_dataclass
+
+    if is_dataclass(record):
+        return asdict(record)
+    return {"value": getattr(record, "value", None), "unit": getattr(record, "unit", ""),
+            "method": getattr(record, "method", ""), "inputs": getattr(record, "inputs", {})}
+
+
+def record_from_dict(d: dict):
+    """Rebuild a library record from :func:`record_dict` output (for reopened projects)."""
+    cls = _measure("Measurement")
+    fields = ("kind", "value", "unit", "method", "inputs", "extra")
+    return cls(**{k: d[k] for k in fields if k in d})
+
+
+def record_path(record):
+    """The polyline of a geodesic record (K, 3) in mm, or None."""
+    extra = getattr(record, "extra", None)
+    if extra is None and isinstance(record, dict):
+        extra = record.get("extra")
+    val = (extra or {}).get("path")
+    return None if val is None else np.asarray(val, dtype=float)
+
+
+# --- sections ----------------------------------------------------------------------------------
+def section_from_line(mesh, p0, p1, view_direction):
+    return _lookup("stelaevis.section", "section_from_line")(
+        mesh, p0, p1, view_direction=view_direction)
+
+
+def cross_section(mesh, origin, normal):
+    return _lookup("stelaevis.section", "cross_section")(mesh, origin=origin, normal=normal)
+
+
+def plot_profile(profile, ax):
+    return _lookup("stelaevis.section", "plot_profile")(profile, ax=ax)
+
+
+def save_profile(profile, path: str) -> None:
+    """Export a profile: CSV/SVG/DXF by extension (the library's writer)."""
+    for attr in ("save", "to_file", "export"):
+        fn = getattr(profile, attr, None)
+        if callable(fn):
+            fn(path)
+            return
+    fn = getattr(importlib.import_module("stelaevis.section"), "save_profile", None)
+    if fn is None:
+        raise RuntimeError("this build of stelaevis.section cannot export profiles")
+    fn(profile, path)
+
+
+# --- projection, drawings ----------------------------------------------------------------------
+def project(mesh, *, sides, pixel: float, layer: str | None, progress: ProgressFn | None = None):
+    """Orthographic rasters (list of ``stelaevis.projection.Raster``)."""
+    fn = _lookup("stelaevis.projection", "project")
+    return fn(mesh, sides=list(sides), pixel=float(pixel), layer=layer, progress=progress)
+
+
+def save_raster(raster, folder: str, stem: str, layer: str | None = None) -> list[str]:
+    """Write a raster's DEM/mask/layer TIFFs, PNG with scale bar and JSON sidecar."""
+    return [os.fspath(p) for p in raster.save(folder, stem, layer=layer)]
+
+
+def lines_to_svg(lines, path: str, *, view_direction=None, view_up=None) -> None:
+    fn = _lookup("stelaevis.edges", "lines_to_svg")
+    kwargs: dict[str, Any] = {}
+    if view_direction is not None:
+        kwargs["view_direction"] = view_direction
+    if view_up is not None:
+        kwargs["view_up"] = view_up
+    fn(lines, path, **kwargs)
+
+
+def to_json(obj) -> str:
+    from stelaevis.provenance import _json_default
+
+    return json.dumps(obj, default=_json_default, indent=2)

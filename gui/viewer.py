@@ -1,0 +1,227 @@
+"""The 3-D view: draws the document's surface and layers, overlays, the raking light, picking.
+
+It observes the models (document, measurements, sections) and never changes them except through
+the pick callback, which the controller routes to the right model.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pyvista as pv
+
+from stelaevis.gui import services
+from stelaevis.gui.models import Document, Measurements, Sections
+
+SURFACE = "surface"
+
+
+class Viewer:
+    """Wraps a ``pyvistaqt.QtInteractor`` and keeps it in sync with the models."""
+
+    def __init__(self, plotter, document: Document, measurements: Measurements,
+                 sections: Sections):
+        self.plotter = plotter
+        self.doc = document
+        self.meas = measurements
+        self.sections = sections
+        self.azimuth = 45.0
+        self.elevation = 20.0
+        self.raking = True
+        self.intensity = 1.0
+        self.on_pick: Callable | None = None
+        self.pick_mode: str = "navigate"
+        self._picking_on = False
+        self._overlay_names: set[str] = set()
+        self.last_display = None        # the display values of the shown layer (for tests)
+        document.subscribe(self._on_document)
+        measurements.subscribe(self._on_measurements)
+        sections.subscribe(self._on_sections)
+        plotter.set_background("white", top="lightsteelblue")
+        self.set_light(self.azimuth, self.elevation)
+
+    # --- drawing ---------------------------------------------------------------------------
+    def _on_document(self, event, payload) -> None:
+        if event == "closed":
+            self.plotter.clear_actors()
+            self._overlay_names.clear()
+            self.render()
+            return
+        reset = event == "opened"
+        self.redraw(reset_camera=reset)
+
+    def redraw(self, reset_camera: bool = False) -> None:
+        doc = self.doc
+        p = self.plotter
+        if not doc.is_open:
+            return
+        surface = doc.surface_mesh()
+        disp = pv.PolyData()
+        disp.shallow_copy(surface)
+        kwargs = dict(name=SURFACE, smooth_shading=True, show_scalar_bar=False,
+                      reset_camera=False, pickable=True)
+        self.last_display = None
+        if doc.active is not None:
+            lay = doc.layer(doc.active)
+            values = np.asarray(lay.data.point_data[lay.array])
+            mask = None
+            if lay.info.get("mask_array") in lay.data.point_data:
+                mask = np.asarray(lay.data.point_data[lay.info["mask_array"]]) == 0
+            grey = services.grey_map(values, clip=lay.style.clip, invert=lay.style.invert,
+                                     mask=mask)
+            disp.point_data["_display"] = grey.astype(np.float32)
+            self.last_display = grey
+            p.add_mesh(disp, scalars="_display", cmap=lay.style.cmap, clim=(0, 255),
+                       opacity=lay.style.opacity, **kwargs)
+        else:
+            p.add_mesh(disp, color="#d8cfc0", **kwargs)
+        for name in list(self._overlay_names):
+            if name.startswith("lines:"):
+                p.remove_actor(name, render=False)
+                self._overlay_names.discard(name)
+        for lay in doc.lines_on():
+            if lay.data is not None and lay.data.n_points:
+                name = f"lines:{lay.id}"
+                p.add_mesh(lay.data, color=lay.style.color, line_width=lay.style.line_width,
+                           name=name, pickable=False, reset_camera=False,
+                           render_lines_as_tubes=False, show_scalar_bar=False)
+                self._overlay_names.add(name)
+        if reset_camera:
+            p.view_xy()
+            p.reset_camera()
+        self.render()
+
+    def render(self) -> None:
+        self.plotter.render()
+
+    def _remove(self, prefix: str) -> None:
+        for name in [n for n in self._overlay_names if n.startswith(prefix)]:
+            self.plotter.remove_actor(name, render=False)
+            self._overlay_names.discard(name)
+
+    def _add_overlay(self, name: str, mesh, **kwargs) -> None:
+        kwargs.setdefault("pickable", False)
+        kwargs.setdefault("reset_camera", False)
+        self.plotter.add_mesh(mesh, name=name, **kwargs)
+        self._overlay_names.add(name)
+
+    def _marker_radius(self) -> float:
+        if not self.doc.is_open:
+            return 1.0
+        return max(self.doc.mesh.length * 0.004, 1e-3)
+
+    def _on_measurements(self, event, payload) -> None:
+        self._remove("pick:")
+        for i, pt in enumerate(self.meas.picks):
+            self._add_overlay(f"pick:{i}", pv.Sphere(radius=self._marker_radius(), center=pt),
+                              color="gold")
+        self._remove("path:")
+        for i, g in enumerate(self.meas.graphics):
+            path = g.get("path")
+            if path is not None and len(path) >= 2:
+                self._add_overlay(f"path:{i}", pv.lines_from_points(np.asarray(path)),
+                                  color="magenta", line_width=3)
+            seg = g.get("segment")
+            if seg is not None:
+                self._add_overlay(f"path:{i}s", pv.Line(seg[0], seg[1]), color="orange",
+                                  line_width=2)
+        self._remove("region")
+        if self.meas.region is not None and self.doc.is_open:
+            mask = np.asarray(self.meas.region, dtype=bool)
+            surf = self.doc.surface_mesh()
+            if mask.shape[0] == surf.n_points and mask.any():
+                sel = surf.extract_points(mask, adjacent_cells=False)
+                if sel.n_points:
+                    self._add_overlay("region", sel, color="deepskyblue", opacity=0.55)
+        self.render()
+
+    def _on_sections(self, event, payload) -> None:
+        self._remove("section")
+        sec = self.sections.current
+        if sec is not None and sec.profile is not None:
+            lines = getattr(sec.profile, "lines3d", None) or getattr(sec.profile, "polylines",
+                                                                      None)
+            if isinstance(lines, pv.PolyData) and lines.n_points:
+                self._add_overlay("section", lines, color="red", line_width=3)
+            elif sec.p0 is not None and sec.p1 is not None:
+                self._add_overlay("section", pv.Line(sec.p0, sec.p1), color="red",
+                                  line_width=3)
+        self.render()
+
+    # --- light -----------------------------------------------------------------------------
+    def set_light(self, azimuth: float, elevation: float, *, raking: bool | None = None,
+                  intensity: float | None = None) -> None:
+        """Directional light from ``azimuth`` (deg, around the view axis, 0 = from the right,
+        90 = from the top of the screen) and ``elevation`` (deg above the viewed surface; 90 =
+        head-on, 5-20 = raking). ``raking=False`` uses a plain headlight."""
+        self.azimuth, self.elevation = float(azimuth), float(elevation)
+        if raking is not None:
+            self.raking = bool(raking)
+        if intensity is not None:
+            self.intensity = float(intensity)
+        p = self.plotter
+        p.remove_all_lights()
+        if self.raking:
+            az, el = math.radians(self.azimuth), math.radians(self.elevation)
+            pos = (math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el))
+            light = pv.Light(position=pos, focal_point=(0, 0, 0), light_type="camera light",
+                             intensity=self.intensity)
+            light.positional = False
+            p.add_light(light)
+            # a weak fill so the shadowed side is not black
+            fill = pv.Light(position=(0, 0, 1), light_type="camera light",
+                            intensity=0.15 * self.intensity)
+            p.add_light(fill)
+        else:
+            p.add_light(pv.Light(light_type="headlight", intensity=self.intensity))
+        self.render()
+
+    def light_direction(self) -> np.ndarray:
+        """Unit vector from the scene toward the raking light, in world coordinates."""
+        cam = self.plotter.camera
+        view = np.asarray(cam.position) - np.asarray(cam.focal_point)
+        view /= np.linalg.norm(view)
+        up = np.asarray(cam.up, dtype=float)
+        up -= view * up.dot(view)
+        up /= np.linalg.norm(up)
+        right = np.cross(up, view)
+        az, el = math.radians(self.azimuth), math.radians(self.elevation)
+        d = math.cos(el) * (math.cos(az) * right + math.sin(az) * up) + math.sin(el) * view
+        return d / np.linalg.norm(d)
+
+    # --- camera ----------------------------------------------------------------------------
+    def view_direction(self) -> tuple[float, float, float]:
+        """Unit direction the camera looks along (from the eye to the focal point)."""
+        cam = self.plotter.camera
+        d = np.asarray(cam.focal_point) - np.asarray(cam.position)
+        d /= np.linalg.norm(d)
+        return tuple(float(x) for x in d)
+
+    def view_up(self) -> tuple[float, float, float]:
+        return tuple(float(x) for x in self.plotter.camera.up)
+
+    # --- picking ---------------------------------------------------------------------------
+    def set_pick_mode(self, mode: str) -> None:
+        """``"navigate"`` (no picking), ``"distance"``, ``"brush"`` or ``"section"``."""
+        self.pick_mode = mode
+        p = self.plotter
+        if mode == "navigate":
+            if self._picking_on:
+                p.disable_picking()
+                self._picking_on = False
+            return
+        if not self._picking_on:
+            p.enable_surface_point_picking(
+                callback=self._picked, show_message=False, show_point=False,
+                left_clicking=True, tolerance=0.01)
+            self._picking_on = True
+
+    def _picked(self, point, *args) -> None:
+        if point is None or self.on_pick is None:
+            return
+        self.on_pick(self.pick_mode, tuple(float(x) for x in np.asarray(point).ravel()[:3]))
+
+    def screenshot(self, path: str, scale: int = 1) -> None:
+        self.plotter.screenshot(path, scale=scale)
