@@ -8,6 +8,7 @@ CARVED_MASK = "carved_mask"          # uint8 1 = carved (sample stela)
 TRUE_DEPTH = "true_depth"            # float mm, depth of the carving below the uncarved surface
 RELIEF_MASK_TRUE = "true_relief_mask"  # uint8 1 = relief (sample relief object)
 TRUE_HEIGHT = "true_height"          # float mm, relief height over the base (sample relief)
+CARVING_ID = "carving_id"            # uint8 sample stela: 0 none 1 ring 2 V-groove 3 faint 4 pecked
 
 # --- occlusion family (issue 3 / 8) ----------------------------------------------------------
 AO_SPHERE = "ao_sphere"              # Crytek AO, spherical sampling, [0, 1], plane = 0.5
