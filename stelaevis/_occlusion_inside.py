@@ -1,0 +1,315 @@
+"""Inside/outside along segments and at points, robust to open meshes (ALGORITHMS.md §0.6).
+
+Photogrammetric stelae lack a base and have holes, so global ray parity is meaningless. Every
+decision here is *local*: the state of a stretch of line comes from the orientation of the
+nearest surface crossing on either side of it (outward face normals: ``d·n > 0`` = leaving the
+solid, ``< 0`` = entering), looking beyond the segment ends when the segment itself crosses
+nothing. Where the two neighbours disagree (the line passes through a hole or the open base),
+or a crossing is ambiguous (grazing, a vertex hit on faces that disagree), the generalised
+winding number of the nearby faces decides.
+
+Fast path (the common case, one or two surface crossings per segment) uses Embree first-hit
+casts and any-hit occlusion tests, which are 2-5x cheaper than listing every intersection; the
+rare segments with more crossings or with inconsistent orientations go through the general path
+(all crossings listed, alternation checked, winding number on the ambiguous intervals).
+
+All coordinates here are *centred* (mesh centroid at the origin, see :class:`Tracer`), so rays
+go to Embree in float32 without losing precision.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from stelaevis.rays import RayScene, crossings
+
+GRAZING = 1e-4          # |cos| between ray and face below this: orientation unknown
+BEYOND = 2.0            # look this many segment lengths beyond each end
+FOUR_PI = 4.0 * np.pi
+
+
+class Tracer:
+    """A ray scene plus what the inside/outside logic needs (face normals, winding data).
+
+    Parameters
+    ----------
+    V, F : mesh arrays in mm (V float64 (N, 3), F int64 (M, 3)).
+    threads : Embree threads (None = automatic).
+    winding_radius : float
+        Faces whose centroid lies within this distance (mm) of a query point enter its winding
+        number; farther faces subtend small solid angles and are ignored (see
+        :func:`Tracer.winding`).
+    """
+
+    def __init__(self, V: np.ndarray, F: np.ndarray, *, threads: int | None = None,
+                 winding_radius: float = 20.0):
+        import open3d as o3d
+
+        self._o3d = o3d
+        self.rs = RayScene(V, F, threads=threads)
+        self.scene = self.rs.scene
+        self.threads = self.rs.threads
+        self.center = self.rs.center
+        self.Vc = np.asarray(V, dtype=np.float64) - self.center
+        self.F = np.asarray(F, dtype=np.int64)
+        self.fn = self.rs.face_normals.astype(np.float32)
+        self.winding_radius = float(winding_radius)
+        self._tree = None
+        self._max_circum = 0.0
+        self.n_general = 0      # rays sent to the general path (diagnostics)
+        self.n_winding = 0      # winding-number evaluations (diagnostics)
+
+    # ---------------------------------------------------------------- raw Embree calls
+    def _tensor(self, o: np.ndarray, d: np.ndarray):
+        r = np.empty((len(o), 6), dtype=np.float32)
+        r[:, :3] = o
+        r[:, 3:] = d
+        return self._o3d.core.Tensor.from_numpy(r)
+
+    def cast(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """First hit ``(t float32, face int64)`` of centred rays (``inf``, -1 on a miss)."""
+        if len(o) == 0:
+            return np.empty(0, np.float32), np.empty(0, np.int64)
+        ans = self.scene.cast_rays(self._tensor(o, d), nthreads=self.threads)
+        t = ans["t_hit"].numpy()
+        f = ans["primitive_ids"].numpy().astype(np.int64)
+        f[~np.isfinite(t)] = -1
+        return t, f
+
+    def occluded(self, o: np.ndarray, d: np.ndarray, tfar: float = 1.0) -> np.ndarray:
+        """Any hit with t in [0, tfar] (bool) for centred rays."""
+        if len(o) == 0:
+            return np.empty(0, bool)
+        ans = self.scene.test_occlusions(self._tensor(o, d), tnear=0.0, tfar=float(tfar),
+                                         nthreads=self.threads)
+        return ans.numpy().astype(bool)
+
+    def sign(self, d: np.ndarray, f: np.ndarray) -> np.ndarray:
+        """+1 leaving, -1 entering, 0 grazing, for hits on faces ``f`` (-1 = no hit -> 0)."""
+        ok = f >= 0
+        n = self.fn[np.where(ok, f, 0)]
+        dn = np.einsum("ij,ij->i", d.astype(np.float32, copy=False), n)
+        ln = np.linalg.norm(d, axis=1).astype(np.float32)
+        s = np.sign(dn).astype(np.int8)
+        s[(np.abs(dn) <= GRAZING * ln) | ~ok] = 0
+        return s
+
+    # ---------------------------------------------------------------- winding number
+    def winding(self, q: np.ndarray, *, max_pairs: int = 4_000_000) -> np.ndarray:
+        """Generalised winding number of the faces near each centred point ``q``.
+
+        w(q) = (1/4π) Σ_f Ω_f(q), Ω by Van Oosterom & Strackee:
+        tan(Ω/2) = a·(b×c) / (|a||b||c| + (a·b)|c| + (a·c)|b| + (b·c)|a|), a, b, c the
+        triangle's corners relative to q. Only faces within ``winding_radius`` count: each
+        sheet of surface near q then contributes about ±½ (seen from its inner or outer side),
+        so the truncated number is ≈ +½ inside and ≈ -½ outside, whether or not the mesh is
+        closed far away; the decision is ``w > 0``.
+        """
+        q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+        self.n_winding += len(q)
+        if self._tree is None:
+            tri = self.Vc[self.F]
+            cen = tri.mean(axis=1)
+            self._tree = cKDTree(cen)
+            self._max_circum = float(np.linalg.norm(tri - cen[:, None], axis=2).max(initial=0))
+        out = np.zeros(len(q))
+        if len(q) == 0:
+            return out
+        lists = self._tree.query_ball_point(q, self.winding_radius + self._max_circum,
+                                            return_sorted=False)
+        counts = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
+        start = 0
+        while start < len(q):
+            # group query points so that at most max_pairs (point, face) pairs are in memory
+            cum = np.cumsum(counts[start:])
+            stop = start + max(int(np.searchsorted(cum, max_pairs, side="right")), 1)
+            stop = min(stop, len(q))
+            idx = np.concatenate([np.asarray(lists[i], dtype=np.int64)
+                                  for i in range(start, stop)] or [np.empty(0, np.int64)])
+            qi = np.repeat(np.arange(start, stop), counts[start:stop])
+            if len(idx):
+                tri = self.Vc[self.F[idx]] - q[qi][:, None, :]
+                a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+                la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
+                num = np.einsum("ij,ij->i", a, np.cross(b, c))
+                den = (la * lb * lc + np.einsum("ij,ij->i", a, b) * lc
+                       + np.einsum("ij,ij->i", a, c) * lb + np.einsum("ij,ij->i", b, c) * la)
+                omega = 2.0 * np.arctan2(num, den)
+                out += np.bincount(qi, weights=omega, minlength=len(q))
+            start = stop
+        return out / FOUR_PI
+
+    # ---------------------------------------------------------------- general path
+    def _intervals(self, a: np.ndarray, d: np.ndarray):
+        """All crossings of the line a + t d, t in [-BEYOND, ∞), turned into intervals.
+
+        Returns per interval: ray id, bounds (lo, hi) in t, and state: 1 inside, 0 outside,
+        -1 ambiguous (neighbouring crossings disagree, or are unknown).
+        """
+        n = len(a)
+        self.n_general += n
+        o = a - BEYOND * d
+        cr = crossings(self.rs, o + self.center, d.astype(np.float64), merge_eps=1e-6)
+        t = cr.t - BEYOND
+        counts = np.diff(cr.splits)
+        ni = n + len(t)
+        ray = np.repeat(np.arange(n), counts + 1)
+        lo = np.full(ni, -np.inf)
+        hi = np.full(ni, np.inf)
+        left = np.full(ni, 2, dtype=np.int8)    # sign of the crossing at lo (2 = none)
+        right = np.full(ni, 2, dtype=np.int8)   # sign of the crossing at hi
+        pos = np.arange(len(t)) + cr.ray_ids     # interval ending at crossing p
+        hi[pos] = t
+        right[pos] = cr.sign
+        lo[pos + 1] = t
+        left[pos + 1] = cr.sign
+        # state from the left crossing: entered (-1) -> inside; left (+1) -> outside
+        from_left = np.select([left == -1, left == 1], [1, 0], -1)
+        from_right = np.select([right == 1, right == -1], [1, 0], -1)
+        has_l, has_r = left != 2, right != 2
+        state = np.full(ni, -1, dtype=np.int8)
+        both = has_l & has_r
+        agree = both & (from_left == from_right) & (from_left >= 0)
+        state[agree] = from_left[agree]
+        only_l = has_l & ~has_r
+        state[only_l] = from_left[only_l]
+        only_r = has_r & ~has_l
+        state[only_r] = from_right[only_r]
+        # one side unknown (sign 0), the other known: use the known one
+        lk = both & (from_left >= 0) & (from_right < 0)
+        state[lk] = from_left[lk]
+        rk = both & (from_right >= 0) & (from_left < 0)
+        state[rk] = from_right[rk]
+        state[~has_l & ~has_r] = 0               # the line meets nothing: outside
+        return ray, lo, hi, state
+
+    def _resolve(self, ray, lo, hi, state, a, d, t0, t1):
+        """Decide ambiguous intervals overlapping [t0, t1] by the winding number at their middle."""
+        amb = (state < 0) & (np.minimum(hi, t1) > np.maximum(lo, t0))
+        if amb.any():
+            m = 0.5 * (np.maximum(lo[amb], t0) + np.minimum(hi[amb], t1))
+            q = a[ray[amb]] + m[:, None] * d[ray[amb]]
+            state = state.copy()
+            state[amb] = (self.winding(q) > 0).astype(np.int8)
+        return state
+
+    def general_segments(self, a: np.ndarray, d: np.ndarray,
+                         cuts: tuple[float, ...] = (0.0, 0.5, 1.0)) -> np.ndarray:
+        """Inside length (in units of |d|) on each piece [cuts[k], cuts[k+1]] of each segment."""
+        ray, lo, hi, state = self._intervals(a, d)
+        state = self._resolve(ray, lo, hi, state, a, d, cuts[0], cuts[-1])
+        out = np.zeros((len(a), len(cuts) - 1))
+        inside = state == 1
+        for k in range(len(cuts) - 1):
+            ov = np.clip(np.minimum(hi, cuts[k + 1]) - np.maximum(lo, cuts[k]), 0, None)
+            out[:, k] = np.bincount(ray[inside], weights=ov[inside], minlength=len(a))
+        return out
+
+    def general_points(self, a: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """Whether the point a + d (t = 1) is inside, from all crossings of the line."""
+        ray, lo, hi, state = self._intervals(a, d)
+        state = self._resolve(ray, lo, hi, state, a, d, 1.0, 1.0)
+        sel = (lo < 1.0) & (hi >= 1.0)
+        amb = sel & (state < 0)
+        if amb.any():   # zero-length overlap at t = 1 skipped by _resolve: decide at the point
+            state = state.copy()
+            state[amb] = (self.winding(a[ray[amb]] + d[ray[amb]]) > 0).astype(np.int8)
+        out = np.zeros(len(a), dtype=bool)
+        out[ray[sel]] = state[sel] == 1
+        return out
+
+    # ---------------------------------------------------------------- fast paths
+    def segments(self, a: np.ndarray, d: np.ndarray, *, delta: np.ndarray) -> np.ndarray:
+        """Inside length (units of |d|) on the lower [0, ½] and upper [½, 1] halves of a + t d.
+
+        ``delta`` (per ray, in t units) is the step past a crossing before looking for the next
+        one; a few float32 ulps of the coordinates.
+        """
+        n = len(a)
+        out = np.zeros((n, 2), dtype=np.float64)
+        if n == 0:
+            return out
+        tF, fF = self.cast(a, d)
+        sF = self.sign(d, fF)
+        hit = tF <= 1.0
+        general = hit & (sF == 0)
+        # hit once on the segment? test the rest of it for a second crossing
+        cand = np.flatnonzero(hit & (sF != 0))
+        tc = tF[cand].astype(np.float64) + delta[cand]
+        rest = np.clip(1.0 - tc, 0.0, None)
+        more = self.occluded(a[cand] + tc[:, None] * d[cand], rest[:, None] * d[cand])
+        more &= rest > 0
+        single = cand[~more]
+        general[cand[more]] = True
+        ts = tF[single].astype(np.float64)
+        leaving = sF[single] > 0
+        # inside = [0, t*] when leaving, [t*, 1] when entering
+        lo = np.where(leaving, 0.0, ts)
+        hi = np.where(leaving, ts, 1.0)
+        out[single, 0] = np.clip(np.minimum(hi, 0.5) - lo, 0, None)
+        out[single, 1] = np.clip(hi - np.maximum(lo, 0.5), 0, None)
+        # no crossing on the segment: the crossings beyond both ends decide
+        none = np.flatnonzero(~hit)
+        if len(none):
+            st = self._beyond(a[none], d[none], tF[none], sF[none])
+            amb = st < 0
+            if amb.any():
+                mid = a[none[amb]] + 0.5 * d[none[amb]]
+                st[amb] = (self.winding(mid) > 0).astype(np.int8)
+            ins = none[st == 1]
+            out[ins] = 0.5
+        g = np.flatnonzero(general)
+        if len(g):
+            out[g] = self.general_segments(a[g], d[g])
+        return out
+
+    def _beyond(self, a, d, tF, sF):
+        """State of segments that cross nothing, from the nearest crossings past both ends.
+
+        1 inside, 0 outside, -1 ambiguous (the two ends disagree: the line passes a hole).
+        """
+        fwd_known = (tF <= 1.0 + BEYOND) & (sF != 0)
+        fwd = np.where(sF > 0, 1, 0)           # leaving later -> inside now
+        uB, fB = self.cast(a, -d)
+        sB = self.sign(d, fB)                   # orientation along +d
+        bwd_known = (uB <= BEYOND) & (sB != 0)
+        bwd = np.where(sB < 0, 1, 0)           # entered earlier -> inside now
+        st = np.zeros(len(a), dtype=np.int8)
+        st[fwd_known] = fwd[fwd_known]
+        ob = bwd_known & ~fwd_known
+        st[ob] = bwd[ob]
+        both = fwd_known & bwd_known
+        st[both & (fwd != bwd)] = -1
+        # a crossing is there but its orientation is unknown, and nothing else decides
+        unk = ~fwd_known & ~bwd_known & (((tF <= 1.0 + BEYOND) & (sF == 0))
+                                         | ((uB <= BEYOND) & (sB == 0)))
+        st[unk] = -1
+        return st
+
+    def points_outside(self, anchor: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Whether each sample point ``s`` is outside the solid, seen from a known-outside anchor.
+
+        The first crossing from the anchor must enter the solid and the last one before s gives
+        its state; a single crossing that leaves (inconsistent with an outside anchor), a
+        grazing hit, or first/last orientations that contradict each other go to the general
+        path.
+        """
+        d = s - anchor
+        tF, fF = self.cast(anchor, d)
+        out = np.ones(len(s), dtype=bool)
+        hit = np.flatnonzero(tF <= 1.0)
+        if len(hit) == 0:
+            return out
+        sF = self.sign(d[hit], fF[hit])
+        uB, fB = self.cast(s[hit], -d[hit])
+        sB = self.sign(d[hit], fB)
+        tB = 1.0 - uB
+        single = np.abs(tB - tF[hit]) <= 1e-5 + 1e-6 / np.maximum(
+            np.linalg.norm(d[hit], axis=1), 1e-12)
+        ok = (sF == -1) & (sB != 0) & (uB <= 1.0) & (~single | (sB == -1))
+        out[hit[ok]] = sB[ok] > 0
+        bad = hit[~ok]
+        if len(bad):
+            out[bad] = ~self.general_points(anchor[bad], d[bad])
+        return out

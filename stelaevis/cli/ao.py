@@ -1,0 +1,125 @@
+"""``stelaevis ao``: ambient occlusion / volumetric obscurance of a scan, mesh + optional PNG."""
+
+from __future__ import annotations
+
+import sys
+
+from stelaevis.cli._common import add_input, add_output, add_progress
+
+METHODS = ("ao_sphere", "ao_hemisphere", "ao_hemisphere_bfrp", "svf", "po", "no", "vo",
+           "vo_positive", "vo_negative", "gi")
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "ao",
+        help="ambient occlusion / volumetric obscurance per vertex (reveals carvings)",
+        description="Compute an ambient-occlusion-family method at every vertex and write the "
+                    "mesh with the values and a decile-clipped grey colour (carvings dark). "
+                    "Example: stelaevis ao stela.ply -o stela_vo.ply --method vo --radius 10 "
+                    "--samples 16 --png stela_vo.png",
+    )
+    add_input(p)
+    add_output(p)
+    p.add_argument("--method", default="vo", choices=METHODS,
+                   help="method (default vo = volumetric obscurance)")
+    p.add_argument("--radius", type=float, default=10.0, help="analysis radius r in mm (10)")
+    p.add_argument("--samples", default="16",
+                   help="samples per vertex for ao_*/vo* (16 fast, 200 = paper's comparison); "
+                        "'exact' with --method vo for the noise-free exact VO")
+    p.add_argument("--seed", type=int, default=0, help="random seed (results reproducible)")
+    p.add_argument("--normal", choices=["bfrp", "vertex"], default=None,
+                   help="frame normal (default: best-fit plane; vertex normal for ao_hemisphere)")
+    p.add_argument("--azimuths", type=int, default=8, help="azimuths for svf/po/no (8)")
+    p.add_argument("--elevations", type=int, default=18,
+                   help="samples per meridian for svf/po/no (18)")
+    p.add_argument("--lights", type=int, default=1024, help="lights for gi (1024)")
+    p.add_argument("--light-domain", choices=["sphere", "hemisphere"], default="sphere",
+                   help="gi lights on a sphere (paper) or the upper hemisphere")
+    p.add_argument("--png", default=None, help="also render the grey mesh to this PNG file")
+    p.add_argument("--png-size", type=int, nargs=2, default=(1600, 1200), metavar=("W", "H"))
+    add_progress(p)
+    p.set_defaults(func=run)
+
+
+def _samples(text: str):
+    from stelaevis.errors import InvalidParameterError
+
+    if str(text).lower() in ("exact", "none"):
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        raise InvalidParameterError(
+            f"--samples must be an integer or 'exact', got {text!r}") from None
+
+
+def render_png(mesh, path: str, *, size=(1600, 1200)) -> str:
+    """Off-screen render of the grey-mapped mesh (flat light, grey = the method's value)."""
+    import numpy as np
+    import pyvista as pv
+
+    from stelaevis import names as N
+    from stelaevis.errors import StelaevisError
+
+    try:
+        pl = pv.Plotter(off_screen=True, window_size=list(size))
+    except Exception as exc:  # noqa: BLE001 - no OpenGL context on this machine
+        raise StelaevisError(
+            f"cannot render {path}: no off-screen OpenGL ({type(exc).__name__}: {exc}); the "
+            "mesh was written, open it in a viewer, or install OSMesa/EGL VTK or run under "
+            "xvfb-run") from exc
+    try:
+        m = mesh.copy(deep=False)
+        g = np.asarray(m.point_data[N.GREY]) if N.GREY in m.point_data else None
+        if g is not None:
+            m.point_data["_grey_f"] = g.astype(np.float32)
+            pl.add_mesh(m, scalars="_grey_f", cmap="gray", clim=(0, 255), lighting=False,
+                        show_scalar_bar=False)
+        else:
+            pl.add_mesh(m, color="lightgrey")
+        pl.set_background("white")
+        # look along the thinnest axis of the bounding box: the stela's broad face
+        b = np.asarray(m.bounds).reshape(3, 2)
+        ext = b[:, 1] - b[:, 0]
+        view = int(np.argmin(ext))
+        up = int(np.argmax(ext))
+        vec = np.zeros(3)
+        vec[view] = 1.0
+        upv = np.zeros(3)
+        upv[up] = 1.0
+        pl.view_vector(vec, viewup=upv)
+        pl.enable_parallel_projection()
+        pl.reset_camera()
+        pl.screenshot(path)
+    finally:
+        pl.close()
+    return path
+
+
+def run(args) -> int:
+    import os
+
+    from stelaevis.cli._common import load, save
+    from stelaevis.occlusion import ambient_occlusion
+
+    if args.png and os.path.exists(args.png) and not args.overwrite:
+        from stelaevis.errors import StelaevisError
+
+        raise StelaevisError(f"{args.png} exists: pass --overwrite to replace it")
+    mesh = load(args)
+    out = ambient_occlusion(
+        mesh, method=args.method, radius=args.radius, samples=_samples(args.samples),
+        seed=args.seed, normal=args.normal, azimuths=args.azimuths,
+        elevations=args.elevations, lights=args.lights, light_domain=args.light_domain,
+        progress_bar=not args.no_progress,
+    )
+    save(out, args)
+    if args.png:
+        render_png(out, args.png, size=tuple(args.png_size))
+        print(f"wrote {os.path.abspath(args.png)}")
+    border = out.point_data["open_border"]
+    if border.any():
+        print(f"{int(border.sum())} of {len(border)} vertices are within r of an open edge "
+              "(open_border = 1; left out of the grey-scale limits)", file=sys.stderr)
+    return 0

@@ -1,0 +1,764 @@
+"""Ambient-occlusion family on whole meshes (Part II; ALGORITHMS.md §A1–A7).
+
+Ten per-vertex scalars, all computed by ray casting on the mesh itself (no projection):
+
+=====================  ================================  ========  =================  =========
+method (array name)    what                              plane     carving            grey
+=====================  ================================  ========  =================  =========
+``ao_sphere``          free fraction of the ball (A1)    0.5       < 0.5              dark
+``ao_hemisphere``      free fraction, half ball on n_P   1         < 1                dark
+``ao_hemisphere_bfrp`` same, half ball on the BFRP n     1         < 1                dark
+``svf``                3D sky-view factor (A3)           1         < 1                dark
+``po``                 3D positive openness, rad (A4)    π/2       < π/2              dark
+``no``                 3D negative openness, rad         π/2       > π/2              inverted
+``vo``                 V_free / V_solid in the ball (A5) 1         < 1                dark
+``vo_positive``        free fraction, upper half ball    1         < 1                dark
+``vo_negative``        solid fraction, lower half ball   1         1 (convex < 1)     inverted
+``gi``                 visible fraction of lights (A6)   0.5       < 0.5              dark
+=====================  ================================  ========  =================  =========
+
+``vo`` also stores ``vo_fraction`` = V_free / V_ball = VO / (1 + VO) in [0, 1]. Every method
+writes ``open_border`` (1 = within r of an open edge: the ball or hemisphere reaches past the
+scanned surface, so the value is unreliable; those vertices are left out of the grey-scale
+limits and of :mod:`stelaevis.evaluate`).
+
+Kernels are numpy functions on ``(V, F)``; :func:`ambient_occlusion` is the thin PyVista face.
+Inside/outside decisions use oriented crossings on short segments, robust to holes and to a
+missing base (:mod:`stelaevis._occlusion_inside`).
+
+Presets: ``samples=200`` reproduces the paper's comparison; 10–16 samples ("fast") are enough
+for VO (line samples integrate one dimension exactly). A fixed ``seed`` gives identical results
+on every run; the random numbers of a vertex are a counter-based hash of its coordinates, the
+seed and the method, so they do not depend on chunking, vertex order or the rest of the mesh.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from stelaevis import meshutil
+from stelaevis import names as N
+from stelaevis.errors import InvalidMeshError, InvalidParameterError
+from stelaevis.progress import Progress
+
+METHODS = (
+    "ao_sphere", "ao_hemisphere", "ao_hemisphere_bfrp", "svf", "po", "no",
+    "vo", "vo_positive", "vo_negative", "gi",
+)
+ARRAY_NAMES = {
+    "ao_sphere": N.AO_SPHERE, "ao_hemisphere": N.AO_HEMISPHERE,
+    "ao_hemisphere_bfrp": N.AO_HEMISPHERE_BFRP, "svf": N.SVF, "po": N.PO, "no": N.NO,
+    "vo": N.VO, "vo_positive": N.VO_POSITIVE, "vo_negative": N.VO_NEGATIVE, "gi": N.GI,
+}
+#: methods whose high values mean "closed/convex" for carvings: inverted in the grey map
+INVERTED = frozenset({"no", "vo_negative"})
+PRESETS = {"comparison": 200, "fast": 16}
+
+RAY_BUDGET = 1 << 20          # rays per chunk: ~100 MB of working arrays
+DEFAULT_EPSILON = 1e-3        # ray-origin offset, in mean edge lengths (§0.1)
+_METHOD_TAG = {m: i + 1 for i, m in enumerate(METHODS)}
+
+
+# ------------------------------------------------------------------------------ helpers
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+
+
+def _mix(z: np.ndarray) -> np.ndarray:
+    """SplitMix64 finaliser (a bijective 64-bit hash), vectorised; wraps modulo 2^64."""
+    z = (z ^ (z >> np.uint64(30))) * _M1
+    z = (z ^ (z >> np.uint64(27))) * _M2
+    return z ^ (z >> np.uint64(31))
+
+
+def _uniforms(seed: int, method: str, P: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """Uniform numbers in [0, 1) for each vertex at coordinates ``P`` (nv, 3): (nv, *shape).
+
+    Counter-based: the stream of a vertex is a hash of (its coordinates, seed, method), so a
+    vertex gets the same samples whatever the chunking, the vertex order or the rest of the
+    mesh (an open scan and its closed version, a crop) -- results are reproducible and
+    directly comparable vertex by vertex.
+    """
+    with np.errstate(over="ignore"):
+        bits = np.ascontiguousarray(P, dtype=np.float64).view(np.uint64).reshape(-1, 3)
+        k = _mix(np.uint64(int(seed) & 0xFFFFFFFFFFFF) * _GOLDEN
+                 + np.uint64(_METHOD_TAG[method]))
+        for c in range(3):
+            k = _mix(bits[:, c] ^ k)
+        m = int(np.prod(shape))
+        ctr = (np.arange(1, m + 1, dtype=np.uint64) * _GOLDEN)
+        z = _mix(k[:, None] + ctr[None, :])
+    return ((z >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)).reshape(
+        len(P), *shape)
+
+
+def _vertex_chunks(n: int, per_vertex_rays: int):
+    """Chunks of vertex positions of about RAY_BUDGET rays each."""
+    step = max(RAY_BUDGET // max(int(per_vertex_rays), 1), 1)
+    for i in range(0, n, step):
+        yield i, min(i + step, n)
+
+
+def _normals_of(rng_std: np.ndarray) -> np.ndarray:
+    ln = np.linalg.norm(rng_std, axis=-1, keepdims=True)
+    return rng_std / np.maximum(ln, 1e-300)
+
+
+def _sel(vertices, n):
+    return np.arange(n) if vertices is None else np.asarray(vertices, dtype=np.int64)
+
+
+def _tracer(V, F, tracer, radius):
+    from stelaevis._occlusion_inside import Tracer
+
+    if tracer is not None:
+        return tracer
+    return Tracer(V, F, winding_radius=2.0 * float(radius))
+
+
+def _eps(V, F, epsilon) -> float:
+    rel = DEFAULT_EPSILON if epsilon is None else float(epsilon)
+    return rel * meshutil.mean_edge_length(V, F)
+
+
+def _delta(tr, eps):
+    """Step past a crossing (mm): a few float32 ulps of the centred coordinates, at least ε."""
+    ext = float(np.abs(tr.Vc).max(initial=1.0))
+    return max(eps, 8.0 * np.finfo(np.float32).eps * ext, 1e-9)
+
+
+def _sub(progress, start: float, span: float):
+    if progress is None:
+        return None
+
+    def cb(fraction, message=""):
+        return progress(start + span * fraction, message)
+
+    return cb
+
+
+# ------------------------------------------------------------------------------ frames
+_PLANES_CACHE: dict = {}
+
+
+def best_fit_frames(V: np.ndarray, F: np.ndarray, radius: float, *, progress_bar: bool = False,
+                    progress=None):
+    """Best-fit-plane frames (normal, t1, t2) at every vertex (§0.3), cached for reuse.
+
+    The last result is kept (keyed by the geometry's SHA-256 and r), so switching method on the
+    same mesh, as the GUI does, does not pay the ~5 s per million vertices again.
+    """
+    from stelaevis.neighbours import best_fit_planes
+
+    h = hashlib.sha256(np.ascontiguousarray(V).tobytes())
+    h.update(np.ascontiguousarray(F).tobytes())
+    key = (h.hexdigest(), float(radius))
+    if key in _PLANES_CACHE:
+        return _PLANES_CACHE[key]
+    vn = meshutil.vertex_normals(V, F)
+    pl = best_fit_planes(V, radius, vn, weights=meshutil.vertex_areas(V, F),
+                         progress_bar=progress_bar, progress=progress)
+    frames = (pl.normal, pl.t1, pl.t2)
+    _PLANES_CACHE.clear()
+    _PLANES_CACHE[key] = frames
+    return frames
+
+
+def _frames(V, F, radius, normals, progress_bar, progress):
+    from stelaevis.neighbours import tangent_frame
+
+    if normals is None:
+        return best_fit_frames(V, F, radius, progress_bar=progress_bar, progress=progress)
+    n = np.asarray(normals, dtype=np.float64)
+    n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    t1, t2 = tangent_frame(n)
+    return n, t1, t2
+
+
+# ------------------------------------------------------------------------------ kernels
+def volumetric_obscurance(
+    V: np.ndarray, F: np.ndarray, radius: float = 10.0, samples: int = 16, *, seed: int = 0,
+    normals: np.ndarray | None = None, epsilon: float | None = None,
+    vertices: np.ndarray | None = None, tracer=None, progress_bar: bool = False,
+    progress=None,
+) -> dict[str, np.ndarray]:
+    """Volumetric obscurance by line sampling (Loos & Sloan 2010; Part II; §A5).
+
+    n points q_i uniform on the disc of radius r through P, perpendicular to the frame normal
+    m (the BFRP normal by default); through each, the chord a_i = q_i − h_i m, b_i = q_i + h_i m,
+    h_i = √(r² − ρ_i²). Each chord is split exactly into its parts inside and outside the solid
+    (oriented crossings, §0.6), and
+
+        VO = Σ L_out,i / Σ L_in,i ,
+
+    which, with area-uniform disc samples, estimates V_free / V_solid of the ball B(P, r)
+    (the disc orientation only changes the noise). Plane: 1; concave < 1; convex > 1; a dimple
+    bottom (cavity radius R ≥ r): (8R − 3r)/(8R + 3r).
+
+    Parameters
+    ----------
+    V, F : (N, 3) float, (M, 3) int -- mesh in mm, outward-oriented faces.
+    radius : float -- r in mm.
+    samples : int -- chords per vertex (16 fast, 200 comparison).
+    seed : int -- fixed seed, results reproducible.
+    normals : (N, 3), optional -- disc normals; default the best-fit-plane normals within r.
+    epsilon : float, optional -- step past a crossing, in mean edge lengths (default 1e-3).
+    vertices : int array, optional -- evaluate only these vertices (the scene is still whole).
+    tracer : Tracer, optional -- reuse a ray scene built on the same (V, F).
+
+    Returns
+    -------
+    dict
+        ``vo`` (V_free/V_solid, inf where no solid was sampled), ``vo_fraction`` (free
+        fraction in [0, 1]), ``vo_positive`` (free fraction of the half ball on the +m side:
+        plane 1, concave < 1), ``vo_negative`` (solid fraction of the half ball on the −m side:
+        plane 1, convex < 1).
+    """
+    V = np.asarray(V, np.float64)
+    F = np.asarray(F, np.int64)
+    r = float(radius)
+    ns = int(samples)
+    sel = _sel(vertices, len(V))
+    nsel = len(sel)
+    with Progress(nsel + (nsel if normals is None else 0), "volumetric obscurance",
+                  progress_bar=progress_bar, progress=progress) as prog:
+        if normals is None:
+            n_all, t1_all, t2_all = _frames(V, F, r, None, False, _sub(progress, 0.0, 0.5))
+            prog.advance(nsel)
+        else:
+            n_all, t1_all, t2_all = _frames(V, F, r, normals, False, None)
+        tr = _tracer(V, F, tracer, r)
+        eps = _eps(V, F, epsilon)
+        delta_mm = _delta(tr, eps)
+        out = {k: np.empty(nsel) for k in ("vo", "vo_fraction", "vo_positive", "vo_negative")}
+        for i0, i1 in _vertex_chunks(nsel, ns):
+            idx = sel[i0:i1]
+            nv = len(idx)
+            U = _uniforms(seed, "vo", V[idx], (ns, 2))
+            rho = r * np.sqrt(np.minimum(U[..., 0], 1.0 - 1e-6))
+            phi = 2.0 * np.pi * U[..., 1]
+            h = np.sqrt(r * r - rho * rho)                                   # (nv, ns)
+            n, t1, t2 = n_all[idx], t1_all[idx], t2_all[idx]
+            q = (tr.Vc[idx][:, None, :]
+                 + (rho * np.cos(phi))[..., None] * t1[:, None, :]
+                 + (rho * np.sin(phi))[..., None] * t2[:, None, :])
+            a = (q - h[..., None] * n[:, None, :]).reshape(-1, 3)
+            d = (2.0 * h[..., None] * n[:, None, :]).reshape(-1, 3)
+            frac = tr.segments(a, d, delta=delta_mm / (2.0 * h.ravel()))
+            L = 2.0 * h
+            lin_lo = (frac[:, 0].reshape(nv, ns) * L).sum(axis=1)
+            lin_up = (frac[:, 1].reshape(nv, ns) * L).sum(axis=1)
+            half = h.sum(axis=1)
+            lin = lin_lo + lin_up
+            lout = 2.0 * half - lin
+            with np.errstate(divide="ignore", invalid="ignore"):
+                out["vo"][i0:i1] = np.where(lin > 0, lout / np.where(lin > 0, lin, 1), np.inf)
+            out["vo_fraction"][i0:i1] = lout / (2.0 * half)
+            out["vo_positive"][i0:i1] = np.clip(1.0 - lin_up / half, 0, 1)
+            out["vo_negative"][i0:i1] = np.clip(lin_lo / half, 0, 1)
+            prog.advance(nv)
+    return out
+
+
+def sphere_ao(
+    V: np.ndarray, F: np.ndarray, radius: float = 10.0, samples: int = 200, *, seed: int = 0,
+    hemisphere: bool = False, normals: np.ndarray | None = None,
+    epsilon: float | None = None, vertices: np.ndarray | None = None, tracer=None,
+    progress_bar: bool = False, progress=None, _tag: str = "ao_sphere",
+) -> np.ndarray:
+    """Crytek-style ambient occlusion in object space (Mittring 2007; Part II; §A1–A2).
+
+    A(P) = (1/n) Σ 𝟙[s_i outside the solid], s_i uniform in the ball B(P, r) (or, with
+    ``hemisphere=True``, in the half ball on the side of the normal m). Each sample is
+    classified from the known-outside anchor P + ε m by the oriented crossings on the segment
+    anchor → s_i (§0.6 b, winding-number fallback). Monte Carlo error √(A(1 − A)/n).
+    Plane 0.5 (ball) / 1 (half ball); dimple bottom ½ − 3r/(16R) / 1 − 3r/(8R); convex box
+    edge 0.75, corner 0.875 (ball).
+
+    Parameters
+    ----------
+    V, F : mesh in mm. radius : r (mm). samples : n per vertex. seed : fixed seed.
+    hemisphere : sample the half ball on the side of ``normals``.
+    normals : (N, 3), optional -- anchor / hemisphere normals (default: vertex normals).
+    epsilon : anchor offset in mean edge lengths (default 1e-3).
+    vertices, tracer : as in :func:`volumetric_obscurance`.
+
+    Returns
+    -------
+    (n_vertices,) float array in [0, 1].
+    """
+    V = np.asarray(V, np.float64)
+    F = np.asarray(F, np.int64)
+    r, ns = float(radius), int(samples)
+    sel = _sel(vertices, len(V))
+    m_all = meshutil.vertex_normals(V, F) if normals is None else np.asarray(normals, float)
+    tr = _tracer(V, F, tracer, r)
+    eps = _eps(V, F, epsilon)
+    res = np.empty(len(sel))
+    with Progress(len(sel), "ambient occlusion", progress_bar=progress_bar,
+                  progress=progress) as prog:
+        for i0, i1 in _vertex_chunks(len(sel), ns):
+            idx = sel[i0:i1]
+            nv = len(idx)
+            U = _uniforms(seed, _tag, V[idx], (ns, 5))
+            # direction from 3 normal deviates via Box-Muller on the uniforms
+            g = np.sqrt(-2.0 * np.log(np.maximum(U[..., :2], 1e-300)))
+            th = 2.0 * np.pi * U[..., 2:4]
+            u = np.stack([g[..., 0] * np.cos(th[..., 0]), g[..., 0] * np.sin(th[..., 0]),
+                          g[..., 1] * np.cos(th[..., 1])], axis=-1)
+            u = _normals_of(u)
+            rho = r * np.cbrt(U[..., 4])
+            m = m_all[idx]
+            if hemisphere:
+                un = np.einsum("vsk,vk->vs", u, m)
+                u = u - 2.0 * np.minimum(un, 0.0)[..., None] * m[:, None, :]
+            P = tr.Vc[idx]
+            s = (P[:, None, :] + rho[..., None] * u).reshape(-1, 3)
+            anchor = np.repeat(P + eps * m, ns, axis=0)
+            free = tr.points_outside(anchor, s).reshape(nv, ns)
+            res[i0:i1] = free.mean(axis=1)
+            prog.advance(nv)
+    return res
+
+
+def _horizon_scan(tr, P, n, t1, t2, r, eps, azimuths, elevations, refine, *, zenith_down):
+    """Per (vertex, azimuth): the horizon angle by a top-down scan with early exit + bisection.
+
+    ``zenith_down=False`` (SVF): elevations θ from π/2 (zenith) down to 0; returns the highest
+    blocked elevation (0 if none). ``zenith_down=True`` (openness): zenith angles φ from 0 to
+    π; returns the first blocked zenith angle (π if none). Rays of length r from P + ε n; a
+    blocked sample is refined by ``refine`` bisection steps against its free neighbour and the
+    midpoint returned (error ≤ step / 2^(refine+1)).
+    """
+    nv, K = len(P), int(azimuths)
+    az = 2.0 * np.pi * np.arange(K) / K
+    dk = (np.cos(az)[None, :, None] * t1[:, None, :] + np.sin(az)[None, :, None] * t2[:, None, :])
+    dk = dk.reshape(-1, 3)                                     # (nv*K, 3)
+    nk = np.repeat(n, K, axis=0)
+    o = np.repeat(P + eps * n, K, axis=0)
+    step = 0.5 * np.pi / (int(elevations) - 1)
+
+    def direction(ids, ang):
+        if zenith_down:   # zenith angle φ: sin φ d + cos φ n
+            return r * (np.sin(ang)[:, None] * dk[ids] + np.cos(ang)[:, None] * nk[ids])
+        return r * (np.cos(ang)[:, None] * dk[ids] + np.sin(ang)[:, None] * nk[ids])
+
+    def blocked(ids, ang):
+        return tr.occluded(o[ids], direction(ids, ang))
+
+    npair = nv * K
+    found = np.full(npair, -1, dtype=np.int64)
+    active = np.arange(npair)
+    steps = range(0, 2 * (int(elevations) - 1) + 1) if zenith_down else \
+        range(int(elevations) - 1, -1, -1)
+    for m in steps:
+        if len(active) == 0:
+            break
+        hit = blocked(active, np.full(len(active), m * step))
+        found[active[hit]] = m
+        active = active[~hit]
+    ang = np.full(npair, np.pi if zenith_down else 0.0)
+    if zenith_down:
+        ids = np.flatnonzero(found > 0)
+        lo, hi = (found[ids] - 1) * step, found[ids] * step        # lo free, hi blocked
+        ang[found == 0] = 0.0
+    else:
+        ids = np.flatnonzero((found >= 0) & (found < int(elevations) - 1))
+        lo, hi = found[ids] * step, (found[ids] + 1) * step        # lo blocked, hi free
+        ang[found == int(elevations) - 1] = 0.5 * np.pi
+    for _ in range(int(refine)):
+        if len(ids) == 0:
+            break
+        mid = 0.5 * (lo + hi)
+        b = blocked(ids, mid)
+        if zenith_down:
+            hi = np.where(b, mid, hi)
+            lo = np.where(b, lo, mid)
+        else:
+            lo = np.where(b, mid, lo)
+            hi = np.where(b, hi, mid)
+    ang[ids] = 0.5 * (lo + hi)
+    return ang.reshape(nv, K)
+
+
+def _horizon_kernel(V, F, radius, azimuths, elevations, refine, normals, epsilon, vertices,
+                    tracer, progress_bar, progress, *, desc, zenith_down, flip=False):
+    V = np.asarray(V, np.float64)
+    F = np.asarray(F, np.int64)
+    r = float(radius)
+    sel = _sel(vertices, len(V))
+    with Progress(2 * len(sel) if normals is None else len(sel), desc,
+                  progress_bar=progress_bar, progress=progress) as prog:
+        if normals is None:
+            n_all, t1_all, t2_all = _frames(V, F, r, None, False, _sub(progress, 0.0, 0.5))
+            prog.advance(len(sel))
+        else:
+            n_all, t1_all, t2_all = _frames(V, F, r, normals, False, None)
+        if flip:   # negative openness: the inverted solid (zenith −n, rays start inside)
+            n_all, t2_all = -n_all, -t2_all
+        tr = _tracer(V, F, tracer, r)
+        eps = _eps(V, F, epsilon)
+        per = int(azimuths) * (2 * int(elevations) if zenith_down else int(elevations))
+        res = np.empty((len(sel), int(azimuths)))
+        for i0, i1 in _vertex_chunks(len(sel), max(per // 3, 1)):
+            idx = sel[i0:i1]
+            res[i0:i1] = _horizon_scan(tr, tr.Vc[idx], n_all[idx], t1_all[idx], t2_all[idx], r,
+                                       eps, azimuths, elevations, refine,
+                                       zenith_down=zenith_down)
+            prog.advance(len(idx))
+    return res
+
+
+def sky_view_factor(
+    V: np.ndarray, F: np.ndarray, radius: float = 10.0, *, azimuths: int = 8,
+    elevations: int = 18, refine: int = 4, normals: np.ndarray | None = None,
+    epsilon: float | None = None, vertices: np.ndarray | None = None, tracer=None,
+    progress_bar: bool = False, progress=None,
+) -> np.ndarray:
+    """3D sky-view factor (Zakšek et al. 2011, in 3D as in Part II; §A3).
+
+    SVF = 1 − (1/k) Σ_k sin θ_k, θ_k the highest blocked elevation above the best-fit plane in
+    azimuth k (k = ``azimuths`` directions in the BFRP, j = ``elevations`` samples on each
+    meridian from the horizon to the zenith, scanned top-down with early exit, then
+    ``refine`` bisection steps); rays of length r from P + ε n. Plane 1; dimple bottom
+    1 − r/(2R) (r ≤ √2 R); slot w = 2, d = 1 floor centre ≈ 0.5345.
+
+    Returns
+    -------
+    (n_vertices,) float array in [0, 1].
+    """
+    th = _horizon_kernel(V, F, radius, azimuths, elevations, refine, normals, epsilon, vertices,
+                         tracer, progress_bar, progress, desc="sky-view factor",
+                         zenith_down=False)
+    return 1.0 - np.sin(np.clip(th, 0, None)).mean(axis=1)
+
+
+def openness(
+    V: np.ndarray, F: np.ndarray, radius: float = 10.0, *, negative: bool = False,
+    azimuths: int = 8, elevations: int = 18, refine: int = 4,
+    normals: np.ndarray | None = None, epsilon: float | None = None,
+    vertices: np.ndarray | None = None, tracer=None, progress_bar: bool = False,
+    progress=None,
+) -> np.ndarray:
+    """3D positive (or negative) openness in radians (Yokoyama et al. 2002, in 3D; §A4).
+
+    PO = (1/k) Σ_k φ_k, φ_k the first blocked zenith angle (from the BFRP normal) in azimuth k,
+    scanned from the zenith towards the nadir in steps of (π/2)/(j − 1), refined by bisection;
+    π when nothing within r blocks the half meridian. Negative openness is the positive
+    openness of the inverted solid (zenith −n, rays from P − ε n through the solid).
+    Plane π/2; dimple bottom (r ≥ √2 R) π/4; slot w = 2, d = 1: 61.12°; convex 90° box edge
+    118.88°.
+
+    Returns
+    -------
+    (n_vertices,) float array in [0, π].
+    """
+    ph = _horizon_kernel(V, F, radius, azimuths, elevations, refine, normals, epsilon, vertices,
+                         tracer, progress_bar, progress,
+                         desc="negative openness" if negative else "positive openness",
+                         zenith_down=True, flip=negative)
+    return ph.mean(axis=1)
+
+
+def light_directions(n: int, domain: str = "sphere") -> np.ndarray:
+    """Near-uniform unit directions: Fibonacci sphere z_k = 1 − (2k+1)/n, φ_k = kπ(3 − √5);
+    ``domain="hemisphere"``: the same spiral on z ≥ 0, z_k = 1 − (k + ½)/n."""
+    k = np.arange(int(n)) + 0.5
+    z = 1.0 - 2.0 * k / n if domain == "sphere" else 1.0 - k / n
+    phi = (k - 0.5) * np.pi * (3.0 - np.sqrt(5.0))
+    s = np.sqrt(np.clip(1.0 - z * z, 0, None))
+    return np.stack([s * np.cos(phi), s * np.sin(phi), z], axis=1)
+
+
+def global_illumination(
+    V: np.ndarray, F: np.ndarray, *, lights: int = 1024, distance: float = 1e5,
+    domain: str = "sphere", normals: np.ndarray | None = None, epsilon: float | None = None,
+    vertices: np.ndarray | None = None, tracer=None, progress_bar: bool = False,
+    progress=None,
+) -> np.ndarray:
+    """Fraction of distant point lights visible from each vertex (Part II; §A6).
+
+    GI(P) = (1/n) Σ_k 𝟙[segment P + ε n_P → L_k unoccluded], L_k = centroid + D u_k, u_k on a
+    Fibonacci sphere (``domain="sphere"``, the paper's set-up: plane 0.5, dimple bottom
+    (1 − cos 45°)/2 = 0.146) or on the upper hemisphere z ≥ 0 (plane facing +z: 1).
+    D = 1e5 mm (100 m) makes the lights effectively directional.
+
+    Returns
+    -------
+    (n_vertices,) float array in [0, 1].
+    """
+    V = np.asarray(V, np.float64)
+    F = np.asarray(F, np.int64)
+    sel = _sel(vertices, len(V))
+    nrm = meshutil.vertex_normals(V, F) if normals is None else np.asarray(normals, float)
+    tr = _tracer(V, F, tracer, 10.0)
+    eps = _eps(V, F, epsilon)
+    L = float(distance) * light_directions(lights, domain)    # centroid = origin (centred)
+    nl = len(L)
+    res = np.empty(len(sel))
+    with Progress(len(sel), "global illumination", progress_bar=progress_bar,
+                  progress=progress) as prog:
+        for i0, i1 in _vertex_chunks(len(sel), nl):
+            idx = sel[i0:i1]
+            o = tr.Vc[idx] + eps * nrm[idx]
+            d = (L[None, :, :] - o[:, None, :]).reshape(-1, 3)
+            occ = tr.occluded(np.repeat(o, nl, axis=0), d).reshape(len(idx), nl)
+            res[i0:i1] = 1.0 - occ.mean(axis=1)
+            prog.advance(len(idx))
+    return res
+
+
+# ------------------------------------------------------------------------------ display
+def grey_map(values: np.ndarray, *, lower: float = 0.1, upper: float = 0.9,
+             mask: np.ndarray | None = None, invert: bool = False) -> np.ndarray:
+    """Grey levels 0–255 clipped at the ``lower`` and ``upper`` quantiles (Part II; §A7.3).
+
+    q_lo, q_hi = quantiles of the finite values on the ``mask`` (reliable vertices; default
+    all); grey = round(255 (clip(a, q_lo, q_hi) − q_lo) / (q_hi − q_lo)); 128 where q_hi = q_lo
+    and for NaN. ``invert`` flips dark and light (used for methods where carvings are high).
+    With the defaults (1st and 9th deciles) carvings are dark for every method of
+    :func:`ambient_occlusion` once its documented inversion is applied.
+
+    Returns
+    -------
+    (n,) uint8 array.
+    """
+    a = np.asarray(values, dtype=np.float64).ravel()
+    if not 0.0 <= lower < upper <= 1.0:
+        raise InvalidParameterError(
+            f"grey_map needs 0 <= lower < upper <= 1 (quantiles), got lower={lower}, "
+            f"upper={upper}")
+    use = np.isfinite(a) | np.isinf(a)
+    if mask is not None:
+        m = np.asarray(mask, dtype=bool).ravel()
+        if len(m) != len(a):
+            raise InvalidParameterError(
+                f"mask has {len(m)} entries for {len(a)} values: pass one flag per vertex")
+        use &= m
+    ref = a[use & np.isfinite(a)]
+    out = np.full(len(a), 128, dtype=np.uint8)
+    if len(ref) == 0:
+        return out
+    qlo, qhi = np.quantile(ref, [lower, upper])
+    ok = ~np.isnan(a)
+    if qhi > qlo:
+        y = (np.clip(a[ok], qlo, qhi) - qlo) / (qhi - qlo)
+        g = np.rint(255.0 * (1.0 - y if invert else y)).astype(np.uint8)
+        out[ok] = g
+    return out
+
+
+# ------------------------------------------------------------------------------ PyVista face
+def _methods_list(method) -> list[str]:
+    ms = [method] if isinstance(method, str) else list(method)
+    if not ms:
+        raise InvalidParameterError("method list is empty: pass e.g. method='vo'")
+    bad = [m for m in ms if m not in METHODS]
+    if bad:
+        raise InvalidParameterError(
+            f"unknown occlusion method {bad[0]!r}: choose from {', '.join(METHODS)}")
+    seen: list[str] = []
+    for m in ms:
+        if m not in seen:
+            seen.append(m)
+    return seen
+
+
+def _check_positive(name, value, *, integer=False, minimum=0.0, strict=True):
+    try:
+        v = int(value) if integer else float(value)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"{name} must be a number, got {value!r}") from None
+    if integer and v != value:
+        raise InvalidParameterError(f"{name} must be an integer, got {value!r}")
+    if not np.isfinite(v) or (v <= minimum if strict else v < minimum):
+        op = ">" if strict else ">="
+        raise InvalidParameterError(f"{name} must be {op} {minimum:g}, got {value!r}")
+    return v
+
+
+def ambient_occlusion(
+    mesh, *, method: str | Sequence[str] = "vo", radius: float = 10.0,
+    samples: int | None = 16, seed: int = 0, normal: str | None = None, azimuths: int = 8,
+    elevations: int = 18, lights: int = 1024, light_distance: float = 1e5,
+    light_domain: str = "sphere", epsilon: float | None = None, mask_border: bool = True,
+    grey: bool = True, progress_bar: bool = False,
+    progress: Callable[[float, str], bool | None] | None = None,
+):
+    """Ambient occlusion, sky visibility or volumetric obscurance at every vertex (Part II).
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        Triangle surface in mm with outward-oriented faces; open meshes (holes, no base) are
+        fine.
+    method : str or list of str
+        One of ``ao_sphere``, ``ao_hemisphere`` (half ball on the vertex normal),
+        ``ao_hemisphere_bfrp`` (on the best-fit-plane normal), ``svf``, ``po``, ``no``,
+        ``vo`` (default; also stores ``vo_fraction``), ``vo_positive``, ``vo_negative``,
+        ``gi``; a list computes several in one call, sharing the ray scene and the planes.
+    radius : float
+        Analysis radius r in mm (paper: 10 mm; choose 1–3 times the groove width).
+    samples : int or None
+        Samples per vertex for the Monte Carlo methods (``ao_*``, ``vo*``): 200 = the paper's
+        comparison preset, 10–16 = fast preset for VO. ``None`` with ``method="vo"``: exact VO
+        (noise-free limit, by voxel occupancy; :mod:`stelaevis.exact_vo`).
+    seed : int
+        Fixed seed: identical results on every run.
+    normal : {"bfrp", "vertex"}, optional
+        Frame for ``ao_hemisphere``, ``svf``, ``po``, ``no`` and ``vo*``. Default: the vertex
+        normal for ``ao_hemisphere``, the best-fit plane within r for the others.
+    azimuths, elevations : int
+        k azimuths and j samples per meridian for ``svf``/``po``/``no`` (defaults 8 and 18).
+    lights, light_distance, light_domain :
+        GI set-up: n lights (1024) at D mm (1e5 = 100 m) on a ``"sphere"`` (paper) or the
+        upper ``"hemisphere"`` (z ≥ 0).
+    epsilon : float, optional
+        Ray-origin offset in mean edge lengths (default 1e-3).
+    mask_border : bool
+        Flag vertices within r of an open edge in ``open_border`` and leave them out of the
+        grey-scale limits.
+    grey : bool
+        Add ``grey`` (uint8, decile-clipped, carvings dark) and ``RGB`` for the first method.
+    progress_bar, progress :
+        tqdm bar; callback ``(fraction, message) -> bool | None`` (False cancels).
+
+    Returns
+    -------
+    pyvista.PolyData
+        A copy of the mesh with one point array per method (names in :mod:`stelaevis.names`),
+        ``open_border``, and ``grey``/``RGB``; provenance recorded in field data.
+
+    Raises
+    ------
+    InvalidMeshError, InvalidParameterError
+        With the fix in the message.
+
+    Examples
+    --------
+    >>> out = stelaevis.ambient_occlusion(mesh, method="vo", radius=10.0, samples=16)
+    >>> out = mesh.stelaevis.ambient_occlusion(method=["vo", "po"])
+    """
+    from stelaevis import provenance
+
+    methods = _methods_list(method)
+    r = _check_positive("radius (mm)", radius)
+    exact = samples is None
+    if exact:
+        if methods != ["vo"]:
+            raise InvalidParameterError(
+                "samples=None (exact VO) only applies to method='vo'; give an integer sample "
+                "count for the other methods")
+    else:
+        samples = int(_check_positive("samples", samples, integer=True))
+    _check_positive("azimuths", azimuths, integer=True)
+    if int(_check_positive("elevations", elevations, integer=True)) < 2:
+        raise InvalidParameterError(f"elevations must be >= 2, got {elevations}")
+    _check_positive("lights", lights, integer=True)
+    _check_positive("light_distance (mm)", light_distance)
+    if light_domain not in ("sphere", "hemisphere"):
+        raise InvalidParameterError(
+            f"light_domain must be 'sphere' or 'hemisphere', got {light_domain!r}")
+    if normal not in (None, "bfrp", "vertex"):
+        raise InvalidParameterError(f"normal must be 'bfrp' or 'vertex', got {normal!r}")
+    if epsilon is not None:
+        _check_positive("epsilon (mean edge lengths)", epsilon, strict=False)
+    V, F = meshutil.triangles(mesh)
+    ell = meshutil.mean_edge_length(V, F)
+    if r <= ell:
+        raise InvalidParameterError(
+            f"radius {r:g} mm is not larger than the mean edge length {ell:.3g} mm: the ball "
+            "would see only the vertex's own triangles. Is the mesh in mm (stelaevis.read("
+            "..., units=...))? Choose r of 1-3 groove widths, e.g. 10 mm for deer stones")
+    if meshutil.signed_volume(V, F) < 0 and len(meshutil.boundary_edges(F)) == 0:
+        raise InvalidMeshError(
+            "the closed mesh is oriented inwards (negative volume): flip it first, "
+            "e.g. mesh.flip_faces() (pyvista >= 0.45: mesh.flip_faces(inplace=True))")
+
+    vn = meshutil.vertex_normals(V, F)
+    framed = ("svf", "po", "no", "vo", "vo_positive", "vo_negative")
+    needs_planes = not exact and any(
+        m == "ao_hemisphere_bfrp" or (m in framed and normal != "vertex")
+        or (m == "ao_hemisphere" and normal == "bfrp") for m in methods)
+    steps = len(methods) + (1 if needs_planes else 0) + 1
+    span = 1.0 / steps
+    pos = 0.0
+    prog = Progress(steps, "ambient occlusion", progress=progress)
+    planes_n = None
+    if needs_planes:
+        planes_n = best_fit_frames(V, F, r, progress_bar=progress_bar,
+                                   progress=_sub(progress, pos, span))[0]
+        pos += span
+        prog.advance(1)
+    tracer = None if exact else _tracer(V, F, None, r)
+    arrays: dict[str, np.ndarray] = {}
+    vo_res = None
+    eps = epsilon
+
+    def frame(m):
+        if m == "ao_hemisphere_bfrp":
+            return planes_n
+        if m == "ao_hemisphere":
+            return planes_n if normal == "bfrp" else vn
+        return vn if normal == "vertex" else planes_n
+
+    for m in methods:
+        cb = _sub(progress, pos, span)
+        kw = dict(epsilon=eps, tracer=tracer, progress_bar=progress_bar, progress=cb)
+        if m == "ao_sphere":
+            arrays[N.AO_SPHERE] = sphere_ao(V, F, r, samples, seed=seed, normals=vn, **kw)
+        elif m in ("ao_hemisphere", "ao_hemisphere_bfrp"):
+            arrays[ARRAY_NAMES[m]] = sphere_ao(V, F, r, samples, seed=seed, hemisphere=True,
+                                               normals=frame(m), _tag=m, **kw)
+        elif m == "svf":
+            arrays[N.SVF] = sky_view_factor(V, F, r, azimuths=azimuths, elevations=elevations,
+                                            normals=frame(m), **kw)
+        elif m in ("po", "no"):
+            arrays[ARRAY_NAMES[m]] = openness(V, F, r, negative=(m == "no"), azimuths=azimuths,
+                                              elevations=elevations, normals=frame(m), **kw)
+        elif m.startswith("vo") and exact:
+            from stelaevis.exact_vo import exact_volumetric_obscurance
+
+            res = exact_volumetric_obscurance(V, F, r, voxel=None, normals=vn,
+                                              progress_bar=progress_bar, progress=cb)
+            arrays[N.VO] = np.asarray(res["vo"], dtype=np.float64)
+            arrays[N.VO_FRACTION] = 1.0 - np.asarray(res["solid_fraction"], np.float64)
+        elif m.startswith("vo"):
+            if vo_res is None:   # one set of chords serves vo, vo_positive and vo_negative
+                vo_res = volumetric_obscurance(V, F, r, samples, seed=seed, normals=frame(m),
+                                               **kw)
+            arrays[ARRAY_NAMES[m]] = vo_res[m]
+            if m == "vo":
+                arrays[N.VO_FRACTION] = vo_res["vo_fraction"]
+        elif m == "gi":
+            arrays[N.GI] = global_illumination(V, F, lights=lights, distance=light_distance,
+                                               domain=light_domain, normals=vn, **kw)
+        pos += span
+        prog.advance(1)
+
+    out = mesh.copy(deep=True)
+    for name, val in arrays.items():
+        out.point_data[name] = val
+    border = np.zeros(len(V), dtype=np.uint8)
+    if mask_border:
+        border = (meshutil.distance_to_boundary(V, F) < r).astype(np.uint8)
+    out.point_data[N.OPEN_BORDER] = border
+    if grey:
+        first = methods[0]
+        g = grey_map(arrays[ARRAY_NAMES[first]], mask=border == 0, invert=first in INVERTED)
+        out.point_data[N.GREY] = g
+        out.point_data[N.RGB] = np.repeat(g[:, None], 3, axis=1)
+    prog.advance(1)
+    prog.close()
+    params = dict(method=methods if len(methods) > 1 else methods[0], radius=r,
+                  samples=samples, seed=int(seed), normal=normal, azimuths=int(azimuths),
+                  elevations=int(elevations), lights=int(lights),
+                  light_distance=float(light_distance), light_domain=light_domain,
+                  epsilon=DEFAULT_EPSILON if epsilon is None else float(epsilon),
+                  mask_border=bool(mask_border))
+    provenance.stamp(out, "ambient_occlusion", params, source_mesh=mesh)
+    return out
