@@ -1,0 +1,493 @@
+"""Mesh validation (:func:`validate`) and explicit cleaning (:func:`clean`), vectorised.
+
+Edges are handled as int64 keys ``min(i, j) · N + max(i, j)`` with one sort (``np.unique``), so a
+10 M-face mesh costs a few seconds; components and orientation propagation use
+``scipy.sparse.csgraph``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse import csgraph
+
+from stelaevis import provenance
+from stelaevis._io_common import unique_rows
+from stelaevis.errors import InvalidMeshError
+
+#: a face is degenerate when twice its area is below this fraction of its longest edge squared
+#: (height < 1e-10 × longest edge: collinear within float precision), or repeats a vertex
+DEGENERATE_REL = 1e-10
+
+
+@dataclass
+class ValidationReport:
+    """What :func:`validate` found. Lengths in mm, volume in mm³.
+
+    ``is_clean`` is True when there are no degenerate faces, no duplicate or unreferenced
+    vertices, no non-manifold edges and the orientation is consistent. Holes (boundary edges)
+    do not make a mesh unclean: open scans are normal.
+    """
+
+    path: str | None
+    n_vertices: int
+    n_faces: int
+    n_non_triangles: int
+    extent_mm: tuple[float, float, float]
+    diagonal_mm: float
+    mean_edge_length_mm: float
+    n_edges: int
+    n_boundary_edges: int
+    n_holes: int
+    n_non_manifold_edges: int
+    n_components: int
+    n_vertex_components: int
+    n_degenerate_faces: int
+    n_duplicate_vertices: int
+    n_unreferenced_vertices: int
+    watertight: bool
+    orientation_consistent: bool
+    n_inconsistent_edges: int
+    signed_volume_mm3: float | None
+    file_unit: str | None = None
+    scale_to_mm: float | None = None
+    units_guessed: bool = False
+    point_arrays: list[str] = field(default_factory=list)
+    cell_arrays: list[str] = field(default_factory=list)
+
+    @property
+    def is_clean(self) -> bool:
+        return (self.n_degenerate_faces == 0 and self.n_duplicate_vertices == 0
+                and self.n_unreferenced_vertices == 0 and self.n_non_manifold_edges == 0
+                and self.orientation_consistent and self.n_non_triangles == 0)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["extent_mm"] = list(self.extent_mm)
+        d["is_clean"] = self.is_clean
+        return d
+
+    def __str__(self) -> str:
+        def yes(b):
+            return "yes" if b else "no"
+
+        ex = " × ".join(f"{x:.4g}" for x in self.extent_mm)
+        unit = "unknown (not read from a file)" if self.file_unit is None else \
+            f"{self.file_unit}{' (guessed from the size)' if self.units_guessed else ''}, " \
+            f"×{self.scale_to_mm:g} to mm"
+        vol = "n/a (not watertight)" if self.signed_volume_mm3 is None else \
+            f"{self.signed_volume_mm3:.6g} mm³"
+        rows = [
+            ("file", self.path or "(in memory)"),
+            ("file unit", unit),
+            ("vertices", f"{self.n_vertices:,}"),
+            ("faces", f"{self.n_faces:,}" + (f" ({self.n_non_triangles:,} not triangles)"
+                                             if self.n_non_triangles else "")),
+            ("size", f"{ex} mm (diagonal {self.diagonal_mm:.4g} mm)"),
+            ("mean edge length", f"{self.mean_edge_length_mm:.4g} mm"),
+            ("edges", f"{self.n_edges:,}"),
+            ("boundary edges", f"{self.n_boundary_edges:,} in {self.n_holes:,} holes "
+                               "(boundary loops)"),
+            ("non-manifold edges", f"{self.n_non_manifold_edges:,}"),
+            ("components", f"{self.n_components:,} (faces joined by manifold edges; "
+                           f"{self.n_vertex_components:,} joined by any shared vertex)"),
+            ("degenerate faces", f"{self.n_degenerate_faces:,}"),
+            ("duplicate vertices", f"{self.n_duplicate_vertices:,}"),
+            ("unreferenced vertices", f"{self.n_unreferenced_vertices:,}"),
+            ("watertight", yes(self.watertight)),
+            ("orientation consistent", yes(self.orientation_consistent)
+             + (f" ({self.n_inconsistent_edges:,} edges disagree)"
+                if self.n_inconsistent_edges else "")),
+            ("signed volume", vol),
+            ("point arrays", ", ".join(self.point_arrays) or "none"),
+            ("cell arrays", ", ".join(self.cell_arrays) or "none"),
+            ("clean", yes(self.is_clean) + ("" if self.is_clean else
+                                            "  (stelaevis clean / stelaevis.clean fixes it)")),
+        ]
+        w = max(len(k) for k, _ in rows)
+        return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)
+
+
+# ------------------------------------------------------------------------------ edge tables
+class _Edges:
+    """Half-edge table of the faces without a repeated index."""
+
+    def __init__(self, F: np.ndarray, n_vertices: int):
+        M = len(F)
+        a = F.reshape(-1)
+        b = np.roll(F, -1, axis=1).reshape(-1)
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        self.face = np.repeat(np.arange(M, dtype=np.int64), 3)
+        self.sign = np.where(a < b, 1, -1).astype(np.int8)
+        key = lo.astype(np.int64) * np.int64(max(n_vertices, 1)) + hi
+        self.uniq, self.inv, self.counts = np.unique(key, return_inverse=True,
+                                                     return_counts=True)
+        self.inv = self.inv.ravel()
+        n = np.int64(max(n_vertices, 1))
+        self.lo, self.hi = self.uniq // n, self.uniq % n
+        self.sign_sum = np.bincount(self.inv, weights=self.sign, minlength=len(self.uniq))
+
+    def links(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Face pairs joined by a manifold edge, and 1 where both traverse it the same way."""
+        he_count = self.counts[self.inv]
+        sel = np.flatnonzero(he_count == 2)
+        order = sel[np.argsort(self.inv[sel], kind="stable")]
+        h1, h2 = order[0::2], order[1::2]
+        f1, f2 = self.face[h1], self.face[h2]
+        same = (self.sign[h1] == self.sign[h2]).astype(np.int8)
+        ok = f1 != f2
+        return f1[ok], f2[ok], same[ok]
+
+    def patches(self, n_faces: int) -> tuple[int, np.ndarray]:
+        """Components of faces connected across manifold edges: (count, label per face)."""
+        f1, f2, _ = self.links()
+        G = sparse.coo_matrix((np.ones(len(f1)), (f1, f2)), shape=(n_faces, n_faces))
+        return csgraph.connected_components(G, directed=False)
+
+    @property
+    def boundary(self) -> np.ndarray:
+        return self.counts == 1
+
+    @property
+    def non_manifold(self) -> np.ndarray:
+        return self.counts > 2
+
+    @property
+    def inconsistent(self) -> np.ndarray:
+        return (self.counts == 2) & (np.abs(self.sign_sum) == 2)
+
+
+def _degenerate(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    rep = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
+    e0 = V[F[:, 1]] - V[F[:, 0]]
+    e1 = V[F[:, 2]] - V[F[:, 0]]
+    e2 = V[F[:, 2]] - V[F[:, 1]]
+    cross2 = np.einsum("ij,ij->i", *(2 * [np.cross(e0, e1)]))
+    longest2 = np.maximum.reduce([np.einsum("ij,ij->i", e, e) for e in (e0, e1, e2)])
+    return rep | (cross2 <= (DEGENERATE_REL ** 2) * longest2 ** 2)
+
+
+def _arrays(mesh):
+    V = np.asarray(mesh.points, dtype=np.float64)
+    if mesh.n_cells == 0 or mesh.n_faces == 0:
+        return V, np.empty((0, 3), dtype=np.int64), 0
+    from stelaevis._io_common import fan_triangulate
+    from stelaevis._io_ply import polygons
+
+    sizes, conn = polygons(mesh)
+    F, _ = fan_triangulate(sizes, conn)
+    return V, F, int((sizes != 3).sum())
+
+
+def validate(mesh) -> ValidationReport:
+    """Check a surface mesh and report its defects (nothing is changed).
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        In mm (as :func:`stelaevis.read` returns it). Polygons are fan-triangulated for the
+        checks.
+
+    Returns
+    -------
+    ValidationReport
+        ``to_dict()`` for JSON, ``str()`` for a readable report, ``is_clean``.
+
+    Notes
+    -----
+    * boundary edge: used by exactly 1 face; non-manifold edge: by 3 or more.
+    * holes: connected components of the graph of boundary edges (two loops that touch at a
+      vertex count once).
+    * components: connected sets of faces joined across manifold edges (edges of exactly two
+      faces), i.e. surface patches that can be oriented and walked across;
+      ``n_vertex_components`` counts faces joined by any shared vertex instead.
+    * degenerate face: a repeated vertex index, or twice the area ≤ 1e-10 · (longest edge)².
+    * duplicate vertices: N − number of distinct positions (exact equality).
+    * orientation consistent: every edge shared by two faces is traversed in opposite
+      directions by them; the count of edges where both go the same way is reported.
+    * watertight: faces exist, no boundary and no non-manifold edges; then the signed volume
+      V = Σ_f (a·(b×c))/6 (> 0 when the normals point outward).
+    """
+    import pyvista as pv
+
+    if not isinstance(mesh, pv.PolyData):
+        if hasattr(mesh, "extract_surface"):
+            mesh = mesh.extract_surface()
+        else:
+            raise InvalidMeshError(f"validate needs a pyvista.PolyData, got "
+                                   f"{type(mesh).__name__}")
+    V, F, n_poly = _arrays(mesh)
+    n = len(V)
+    src = provenance.source(mesh) or {}
+    if n:
+        ext = V.max(axis=0) - V.min(axis=0)
+    else:
+        ext = np.zeros(3)
+    deg = _degenerate(V, F) if len(F) else np.zeros(0, dtype=bool)
+    rep_idx = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2]) \
+        if len(F) else np.zeros(0, dtype=bool)
+    Ft = F[~rep_idx]
+    E = _Edges(Ft, n)
+    referenced = np.zeros(n, dtype=bool)
+    referenced[F.ravel()] = True
+    n_boundary = int(E.boundary.sum())
+    n_nm = int(E.non_manifold.sum())
+    n_holes = 0
+    if n_boundary:
+        lo, hi = E.lo[E.boundary], E.hi[E.boundary]
+        G = sparse.coo_matrix((np.ones(len(lo)), (lo, hi)), shape=(n, n))
+        _, lab = csgraph.connected_components(G, directed=False)
+        n_holes = len(np.unique(lab[np.concatenate([lo, hi])]))
+    n_comp = n_vcomp = 0
+    if len(F):
+        rows = F.ravel()
+        cols = np.roll(F, -1, axis=1).ravel()
+        G = sparse.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+        _, lab = csgraph.connected_components(G, directed=False)
+        n_vcomp = len(np.unique(lab[referenced]))
+        n_comp = E.patches(len(Ft))[0] if len(Ft) else 0
+    dup = n - len(unique_rows(V)[0]) if n else 0
+    mel = float(np.linalg.norm(V[E.lo] - V[E.hi], axis=1).mean()) if len(E.uniq) else 0.0
+    n_incons = int(E.inconsistent.sum())
+    watertight = len(Ft) > 0 and n_boundary == 0 and n_nm == 0
+    vol = None
+    if watertight:
+        from stelaevis.meshutil import signed_volume
+
+        vol = signed_volume(V, Ft)
+    return ValidationReport(
+        path=src.get("path"), n_vertices=n, n_faces=mesh.n_faces,
+        n_non_triangles=n_poly, extent_mm=tuple(float(x) for x in ext),
+        diagonal_mm=float(np.linalg.norm(ext)), mean_edge_length_mm=mel,
+        n_edges=len(E.uniq), n_boundary_edges=n_boundary, n_holes=n_holes,
+        n_non_manifold_edges=n_nm, n_components=n_comp, n_vertex_components=n_vcomp,
+        n_degenerate_faces=int(deg.sum()),
+        n_duplicate_vertices=int(dup), n_unreferenced_vertices=int((~referenced).sum()),
+        watertight=bool(watertight), orientation_consistent=n_incons == 0,
+        n_inconsistent_edges=n_incons, signed_volume_mm3=vol,
+        file_unit=src.get("file_unit"), scale_to_mm=src.get("scale_to_mm"),
+        units_guessed=bool(src.get("units_guessed", False)),
+        point_arrays=list(mesh.point_data.keys()), cell_arrays=list(mesh.cell_data.keys()),
+    )
+
+
+# ------------------------------------------------------------------------------ orientation
+def orient_faces(V: np.ndarray, F: np.ndarray, *, rays_per_side: int = 8,
+                 sample_faces: int = 20000, seed: int = 0) -> np.ndarray:
+    """Which faces to flip so that orientation is consistent and outward.
+
+    1. Consistency: faces are nodes of a graph whose links are manifold edges (used by exactly
+       two faces), labelled 1 when both faces traverse the edge in the same direction. One
+       breadth-first spanning tree (a virtual root joins every component) gives each face the
+       parity of the labels on its path to the root, by pointer jumping (log depth steps):
+       flip(f) = ⊕ labels on the path.
+    2. Outward, per component: a closed component (no boundary or non-manifold edge) is flipped
+       when its signed volume Σ a·(b×c)/6 < 0. An open one is decided by rays: from sampled face
+       centroids, ``rays_per_side`` cosine-distributed rays on the front and on the back side;
+       the outside sees more sky, so the component is flipped when its back rays escape more
+       often than its front rays (ties, e.g. a flat open sheet, keep the input orientation).
+
+    Returns
+    -------
+    (M,) bool
+        True for faces to reverse.
+    """
+    M = len(F)
+    flip = np.zeros(M, dtype=bool)
+    if M == 0:
+        return flip
+    E = _Edges(F, len(V))
+    he_count = E.counts[E.inv]
+    f1, f2, same = E.links()
+    n_comp, label = E.patches(M)
+    _, roots = np.unique(label, return_index=True)
+    rows = np.concatenate([f1, f2, np.full(len(roots), M)])
+    cols = np.concatenate([f2, f1, roots])
+    w = np.concatenate([same + 1, same + 1, np.ones(len(roots), np.int8)]).astype(np.float64)
+    T = sparse.coo_matrix((w, (rows, cols)), shape=(M + 1, M + 1)).tocsr()
+    _, pred = csgraph.breadth_first_order(T, M, directed=True, return_predecessors=True)
+    parent = pred.astype(np.int64)
+    parent[M] = M
+    parent[parent < 0] = M
+    # label of the link face -> parent: look the pair up among the (sorted) links
+    kl = np.concatenate([f1 * (M + 1) + f2, f2 * (M + 1) + f1])
+    vl = np.concatenate([same, same])
+    o = np.argsort(kl)
+    kl, vl = kl[o], vl[o]
+    child = np.flatnonzero(parent[:M] != M)
+    q = child * (M + 1) + parent[child]
+    pos = np.clip(np.searchsorted(kl, q), 0, max(len(kl) - 1, 0))
+    acc = np.zeros(M + 1, dtype=np.int8)
+    if len(kl):
+        acc[child] = vl[pos]
+    anc = parent.copy()
+    while np.any(anc != M):
+        acc = acc ^ acc[anc]
+        anc = anc[anc]
+    flip = acc[:M].astype(bool)
+    Fo = F.copy()
+    Fo[flip] = Fo[flip][:, [0, 2, 1]]
+    # ---- outward, per component
+    open_he = (he_count != 2).astype(np.float64)
+    comp_open = np.bincount(label[E.face], weights=open_he, minlength=n_comp) > 0
+    c = V.mean(axis=0)
+    a, b, cc = V[Fo[:, 0]] - c, V[Fo[:, 1]] - c, V[Fo[:, 2]] - c
+    vol = np.bincount(label, weights=np.einsum("ij,ij->i", a, np.cross(b, cc)) / 6.0,
+                      minlength=n_comp)
+    flip_comp = np.zeros(n_comp, dtype=bool)
+    flip_comp[~comp_open] = vol[~comp_open] < 0
+    if comp_open.any():
+        score = _ray_scores(V, Fo, label, comp_open, rays_per_side, sample_faces, seed)
+        flip_comp[comp_open] = score[comp_open] < 0
+    return flip ^ flip_comp[label]
+
+
+def _ray_scores(V, F, label, comp_open, k, sample_faces, seed) -> np.ndarray:
+    """Per component: Σ over sampled faces of (front escapes − back escapes)."""
+    from stelaevis.rays import RayScene
+
+    rng = np.random.default_rng(seed)
+    n_comp = len(comp_open)
+    cand = np.flatnonzero(comp_open[label])
+    size = np.bincount(label[cand], minlength=n_comp)
+    quota = np.minimum(size, np.maximum(16, np.ceil(sample_faces * size / max(len(cand), 1))))
+    lab = label[cand]
+    o = np.lexsort((rng.random(len(cand)), lab))
+    cand, lab = cand[o], lab[o]
+    start = np.cumsum(size) - size
+    rank = np.arange(len(cand)) - start[lab]
+    pick = cand[rank < quota[lab]]
+    fn = np.cross(V[F[pick, 1]] - V[F[pick, 0]], V[F[pick, 2]] - V[F[pick, 0]])
+    ln = np.linalg.norm(fn, axis=1)
+    good = ln > 0
+    pick, fn = pick[good], fn[good] / ln[good, None]
+    if len(pick) == 0:
+        return np.zeros(n_comp)
+    cen = V[F[pick]].mean(axis=1)
+    edge = np.linalg.norm(V[F[:, 1]] - V[F[:, 0]], axis=1).mean()
+    diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+    eps = max(1e-3 * edge, 1e-6 * diag)
+    # cosine-weighted directions about +n in a local frame: (sqrt(u) cos φ, sqrt(u) sin φ, √(1-u))
+    t1 = np.cross(fn, np.where(np.abs(fn[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(fn, t1)
+    u = rng.random((len(pick), k))
+    phi = 2 * math.pi * rng.random((len(pick), k))
+    r = np.sqrt(u)
+    local = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(1 - u)], axis=-1)
+    d = (local[..., 0:1] * t1[:, None] + local[..., 1:2] * t2[:, None]
+         + local[..., 2:3] * fn[:, None]).reshape(-1, 3)
+    nrm = np.repeat(fn, k, axis=0)
+    o_front = np.repeat(cen, k, axis=0) + eps * nrm
+    o_back = np.repeat(cen, k, axis=0) - eps * nrm
+    scene = RayScene(V, F)
+    t_front, _ = scene.cast(o_front, d)
+    d_back = d - 2 * np.einsum("ij,ij->i", d, nrm)[:, None] * nrm   # mirrored to the back
+    t_back, _ = scene.cast(o_back, d_back)
+    esc = np.isinf(t_front).astype(np.float64) - np.isinf(t_back).astype(np.float64)
+    per_face = esc.reshape(-1, k).sum(axis=1)
+    return np.bincount(label[pick], weights=per_face, minlength=n_comp)
+
+
+# ------------------------------------------------------------------------------------ clean
+def clean(mesh, *, merge_duplicates: bool = True, drop_degenerate: bool = True,
+          drop_unreferenced: bool = True, orient: bool = True, seed: int = 0,
+          progress_bar: bool = False, progress=None):
+    """Repair a triangle mesh: merge duplicates, drop degenerate faces and unreferenced vertices,
+    orient faces consistently and outward. An explicit step: :func:`stelaevis.read` never does it.
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        Triangle mesh in mm.
+    merge_duplicates : bool
+        Merge vertices at exactly the same position (point arrays keep the values of the
+        lowest-index vertex of each group).
+    drop_degenerate : bool
+        Remove faces with a repeated vertex or zero area (see :func:`validate`).
+    drop_unreferenced : bool
+        Remove vertices no face uses.
+    orient : bool
+        Make orientation consistent across manifold edges and outward (signed volume > 0 for
+        closed components, a ray visibility vote for open ones; see :func:`orient_faces`).
+    seed : int
+        Seed of the ray directions of the orientation vote.
+    progress_bar, progress
+        tqdm bar / ``progress(fraction, message)`` callback (returning False cancels).
+
+    Returns
+    -------
+    pyvista.PolyData
+        A new mesh; point and cell arrays follow their vertices and faces; ``Normals`` is
+        recomputed when present; provenance stamped ``clean``.
+    """
+    import pyvista as pv
+
+    from stelaevis.meshutil import triangles, vertex_normals
+    from stelaevis.progress import Progress
+
+    V, F = triangles(mesh)
+    pd = {k: np.asarray(mesh.point_data[k]) for k in mesh.point_data.keys()}
+    cd = {k: np.asarray(mesh.cell_data[k]) for k in mesh.cell_data.keys()}
+    tc = mesh.active_texture_coordinates
+    tc_name = None
+    if tc is not None:
+        for k, a in pd.items():
+            if a.shape == np.asarray(tc).shape and np.array_equal(a, np.asarray(tc)):
+                tc_name = k
+                break
+        if tc_name is None:
+            tc_name = "TextureCoordinates"
+            pd[tc_name] = np.asarray(tc)
+    stats = {}
+    with Progress(4, "clean", progress_bar=progress_bar, progress=progress) as prog:
+        if merge_duplicates:
+            rep, inv = unique_rows(V)
+            stats["merged_vertices"] = len(V) - len(rep)
+            if len(rep) < len(V):
+                V, F = V[rep], inv[F]
+                pd = {k: a[rep] for k, a in pd.items()}
+        prog.advance()
+        if drop_degenerate:
+            deg = _degenerate(V, F)
+            stats["dropped_faces"] = int(deg.sum())
+            if deg.any():
+                F = F[~deg]
+                cd = {k: a[~deg] for k, a in cd.items()}
+        prog.advance()
+        if drop_unreferenced:
+            used = np.zeros(len(V), dtype=bool)
+            used[F.ravel()] = True
+            stats["dropped_vertices"] = int((~used).sum())
+            if not used.all():
+                new = np.cumsum(used) - 1
+                V, F = V[used], new[F]
+                pd = {k: a[used] for k, a in pd.items()}
+        prog.advance()
+        if orient and len(F):
+            flip = orient_faces(V, F, seed=seed)
+            stats["flipped_faces"] = int(flip.sum())
+            F = F.copy()
+            F[flip] = F[flip][:, [0, 2, 1]]
+        prog.advance()
+    out = pv.PolyData.from_regular_faces(V.astype(mesh.points.dtype, copy=False), F)
+    for k, a in pd.items():
+        out.point_data[k] = a
+    if "Normals" in pd and len(F):
+        out.point_data["Normals"] = vertex_normals(V, F).astype(np.float32)
+    if tc_name is not None:
+        out.active_texture_coordinates = pd[tc_name]
+    for k, a in cd.items():
+        if len(a) == len(F):
+            out.cell_data[k] = a
+    for k in mesh.field_data.keys():
+        try:
+            out.field_data[k] = mesh.field_data[k]
+        except (TypeError, ValueError):
+            continue
+    params = {"merge_duplicates": merge_duplicates, "drop_degenerate": drop_degenerate,
+              "drop_unreferenced": drop_unreferenced, "orient": orient, "seed": seed, **stats}
+    return provenance.stamp(out, "clean", params, source_mesh=mesh)

@@ -1,0 +1,346 @@
+"""Mesh files in and out: read (with units), validate, clean, write.
+
+Everything inside stelaevis is in millimetres. :func:`read` loads PLY (ASCII and binary, extra
+vertex properties, colours, texture coordinates, triangle strips), OBJ (colours on ``v`` lines,
+groups, polygons), STL (ASCII and binary), OFF, VTK/VTP/VTU and glTF/GLB, triangulates, scales to
+mm and records the source. :func:`validate` reports what is wrong with a mesh; :func:`clean`
+repairs it as an explicit step (never done behind your back by ``read``). :func:`write` saves
+PLY (MeshLab/CloudCompare-readable scalars and colours), VTP, glTF/GLB and OBJ atomically.
+
+Every problem with a file raises :class:`stelaevis.errors.MeshFileError` naming the file, the
+problem and the fix.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import warnings
+
+import numpy as np
+
+from stelaevis import names, provenance
+from stelaevis._io_check import ValidationReport, clean, validate
+from stelaevis._io_common import RawMesh, atomic_output, fail, fan_triangulate
+from stelaevis.errors import MeshFileError
+
+__all__ = ["read", "write", "validate", "clean", "ValidationReport", "READ_FORMATS",
+           "WRITE_FORMATS", "UNITS", "guess_units"]
+
+log = logging.getLogger("stelaevis.io")
+
+#: unit name -> factor to millimetres
+UNITS = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
+#: auto units: a bounding-box diagonal below this (in file units) is taken as metres
+AUTO_METRES_BELOW = 10.0
+#: a diagonal above this (100 m in mm) gets a warning: georeferenced, or micrometres?
+AUTO_SUSPICIOUS_ABOVE = 1e5
+
+READ_FORMATS = {
+    ".ply": "PLY", ".obj": "OBJ", ".stl": "STL", ".off": "OFF", ".vtk": "VTK legacy",
+    ".vtp": "VTK XML PolyData", ".vtu": "VTK XML UnstructuredGrid", ".gltf": "glTF",
+    ".glb": "glTF binary",
+}
+WRITE_FORMATS = {".ply": "PLY", ".vtp": "VTK XML PolyData", ".glb": "glTF binary",
+                 ".gltf": "glTF (embedded buffer)", ".obj": "OBJ", ".stl": "STL", ".off": "OFF"}
+
+
+def _supported(table) -> str:
+    return ", ".join(sorted({f"{v} ({k})" for k, v in table.items()}))
+
+
+# -------------------------------------------------------------------------------------- read
+def read(path: str | os.PathLike, units: str = "auto", *, verbose: bool = False,
+         triangulate: bool = True):
+    """Read a mesh file into a ``pv.PolyData`` in millimetres.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        PLY, OBJ, STL, OFF, VTK, VTP, VTU, glTF or GLB file.
+    units : {"auto", "mm", "cm", "m"}
+        Unit of the file's coordinates. ``"auto"`` uses the unit the file states (glTF is metres
+        by specification; files written by stelaevis say mm) and otherwise guesses from the
+        bounding-box diagonal d in file units: d < 10 → metres, else millimetres (centimetres
+        are never guessed). The guess is announced with a ``UserWarning`` (and printed when
+        ``verbose``) and recorded (``units_guessed`` in the source record).
+    verbose : bool
+        Print what was read and the unit decision.
+    triangulate : bool
+        Fan-triangulate polygons (default). Cell arrays follow their polygon.
+
+    Returns
+    -------
+    pyvista.PolyData
+        Points scaled to mm; point arrays for every extra vertex property (``RGB`` uint8 (N, 3)
+        for colours, ``Normals``, texture coordinates, ``confidence``...); field data
+        ``stelaevis_source`` with path, SHA-256, file unit and scale.
+
+    Raises
+    ------
+    MeshFileError
+        Missing, unreadable, empty, truncated or corrupted file, unknown format, NaN/inf
+        coordinates, face indices out of range, points without faces.
+
+    Notes
+    -----
+    Scale to mm: ``x_mm = s · x_file`` with s = 1 (mm), 10 (cm), 1000 (m).
+    """
+    path = os.fspath(path)
+    units = _check_units(units)
+    ext = _check_path_readable(path)
+    raw = _read_raw(path, ext)
+    mesh, stats = _finish(path, raw, triangulate=triangulate)
+    file_unit, scale, guessed, diag = _decide_units(path, raw, mesh, units)
+    if scale != 1.0:
+        mesh.points = np.asarray(mesh.points) * np.asarray(scale, dtype=mesh.points.dtype)
+    provenance.set_source(mesh, path=path, sha256=provenance.sha256_file(path),
+                          file_unit=file_unit, scale_to_mm=scale)
+    src = provenance.source(mesh)
+    src["units_guessed"] = bool(guessed)
+    src["format"] = READ_FORMATS[ext]
+    mesh.field_data[provenance.SOURCE_KEY] = np.array([json.dumps(src)])
+    msg = (f"read {path}: {mesh.n_points:,} vertices, {mesh.n_cells:,} faces"
+           f"{stats}; unit {file_unit}{' (guessed)' if guessed else ''}, ×{scale:g} to mm")
+    log.info(msg)
+    if verbose:
+        print(msg)
+    return mesh
+
+
+def _check_units(units) -> str:
+    u = str(units).lower()
+    if u not in ("auto", *UNITS):
+        raise ValueError(f"units={units!r}: use one of 'auto', 'mm', 'cm', 'm'")
+    return u
+
+
+def _check_path_readable(path: str) -> str:
+    if not os.path.lexists(path):
+        raise fail(path, "file not found", "check the path and the spelling")
+    if os.path.isdir(path):
+        raise fail(path, "is a directory, not a mesh file", "give the path of a mesh file inside")
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in READ_FORMATS:
+        raise fail(path, f"unknown file extension {ext or '(none)'!r}",
+                   f"supported formats: {_supported(READ_FORMATS)}")
+    try:
+        with open(path, "rb") as fh:
+            first = fh.read(1)
+    except PermissionError:
+        raise fail(path, "permission denied: the file cannot be read",
+                   "ask the file's owner for read access, or copy it somewhere readable") from None
+    except OSError as exc:
+        raise fail(path, f"cannot be opened ({exc.strerror or exc})") from None
+    if not first:
+        raise fail(path, "file is empty (0 bytes)", "export the mesh again")
+    return ext
+
+
+def _read_raw(path: str, ext: str) -> RawMesh:
+    from stelaevis import _io_formats, _io_obj, _io_ply
+
+    readers = {".ply": _io_ply.read_ply, ".obj": _io_obj.read_obj,
+               ".stl": _io_formats.read_stl, ".off": _io_formats.read_off,
+               ".vtk": _io_formats.read_vtk, ".vtp": _io_formats.read_vtk,
+               ".vtu": _io_formats.read_vtk, ".gltf": _io_formats.read_gltf,
+               ".glb": _io_formats.read_gltf}
+    try:
+        return readers[ext](path)
+    except MeshFileError:
+        raise
+    except MemoryError:
+        raise fail(path, "not enough memory to read this file",
+                   "close other programs or decimate the mesh") from None
+    except PermissionError:
+        raise fail(path, "permission denied: the file cannot be read",
+                   "ask the file's owner for read access") from None
+    except (ValueError, IndexError, KeyError, TypeError, OverflowError, UnicodeDecodeError,
+            OSError, EOFError) as exc:
+        raise fail(path, f"is corrupted or not a valid {READ_FORMATS[ext]} file "
+                   f"({type(exc).__name__}: {exc})",
+                   "export the mesh again from the scanning software") from None
+
+
+def _finish(path: str, raw: RawMesh, *, triangulate: bool):
+    """Check a RawMesh and make the PolyData (file units)."""
+    import pyvista as pv
+
+    P = np.asarray(raw.points)
+    if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0:
+        raise fail(path, "contains no vertices", "the file is empty or not a mesh")
+    if P.dtype not in (np.float32, np.float64):
+        P = P.astype(np.float64)
+    finite = np.isfinite(P).all(axis=1)
+    if not finite.all():
+        bad = np.flatnonzero(~finite)
+        raise fail(path, f"{len(bad):,} vertices have NaN or infinite coordinates "
+                   f"(first: vertex {bad[0]})",
+                   "repair or re-export the mesh (e.g. remove those vertices in MeshLab)")
+    if raw.n_faces == 0:
+        raise fail(path, f"has {len(P):,} points but no faces: it is a point cloud, and "
+                   "stelaevis needs a triangle surface",
+                   "reconstruct a surface first (e.g. screened Poisson in MeshLab, CloudCompare "
+                   "or Open3D) and save it as PLY")
+    sizes = np.asarray(raw.face_sizes, dtype=np.int64)
+    conn = np.asarray(raw.face_conn, dtype=np.int64)
+    if len(conn) and (conn.min() < 0 or conn.max() >= len(P)):
+        bad = np.flatnonzero((conn < 0) | (conn >= len(P)))
+        raise fail(path, f"{len(bad):,} face corners refer to vertices that do not exist "
+                   f"(index {conn[bad[0]]}, but the file has {len(P):,} vertices)",
+                   "the file is corrupted: export it again")
+    stats = ""
+    small = sizes < 3
+    if small.any():
+        warnings.warn(f"{path}: dropped {int(small.sum()):,} faces with fewer than 3 vertices",
+                      UserWarning, stacklevel=3)
+    if triangulate:
+        tris, src = fan_triangulate(sizes, conn)
+        n_poly = int((sizes > 3).sum())
+        if n_poly:
+            stats = f" ({n_poly:,} polygons triangulated)"
+        if len(tris) == 0:
+            raise fail(path, "has no faces with 3 or more vertices",
+                       "stelaevis needs a triangle surface: reconstruct or re-export it")
+        mesh = pv.PolyData.from_regular_faces(P, tris)
+    else:
+        keep = ~small
+        src = np.flatnonzero(keep)
+        starts = (np.cumsum(sizes) - sizes)[keep]
+        from stelaevis._io_common import ranges
+
+        flat = np.insert(conn[ranges(starts, sizes[keep])],
+                         np.cumsum(sizes[keep]) - sizes[keep], sizes[keep])
+        mesh = pv.PolyData(P, faces=flat)
+    for key, arr in raw.point_data.items():
+        mesh.point_data[key] = arr
+    if raw.texture and raw.texture in mesh.point_data.keys():
+        mesh.active_texture_coordinates = np.asarray(raw.point_data[raw.texture])
+    for key, arr in raw.cell_data.items():
+        arr = np.asarray(arr)
+        if len(arr) == len(sizes):
+            mesh.cell_data[key] = arr[src]
+    for key, val in raw.field_data.items():
+        mesh.field_data[key] = np.atleast_1d(np.asarray(val))
+    return mesh, stats
+
+
+def _decide_units(path, raw: RawMesh, mesh, units: str):
+    pts = np.asarray(mesh.points)
+    diag = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))) if len(pts) else 0.0
+    if units != "auto":
+        return units, UNITS[units], False, diag
+    if raw.file_unit in UNITS:
+        return raw.file_unit, UNITS[raw.file_unit], False, diag
+    unit, why = guess_units(diag)
+    msg = (f"{path}: units not given, guessed '{unit}' ({why}); everything is converted to mm "
+           f"(×{UNITS[unit]:g}). Pass units='mm'|'cm'|'m' (--units on the command line) if wrong")
+    warnings.warn(msg, UserWarning, stacklevel=3)
+    if diag > AUTO_SUSPICIOUS_ABOVE:
+        warnings.warn(f"{path}: the mesh is {diag:.3g} units across: georeferenced "
+                      "coordinates or micrometres? stelaevis centres before ray casting, but "
+                      "check the unit", UserWarning, stacklevel=3)
+    return unit, UNITS[unit], True, diag
+
+
+def guess_units(diagonal: float) -> tuple[str, str]:
+    """The ``units="auto"`` rule: the unit guessed from a bounding-box diagonal (file units).
+
+    Carved stones and sherds are between ~1 cm and ~10 m across. A diagonal below 10 is
+    implausible in mm (under 1 cm) and plausible in metres (under 10 m), so it is taken as
+    metres; anything else as millimetres. Centimetres cannot be told apart from millimetres by
+    size and are never guessed.
+    """
+    if diagonal < AUTO_METRES_BELOW:
+        return "m", f"bounding-box diagonal {diagonal:.3g} < {AUTO_METRES_BELOW:g}"
+    return "mm", f"bounding-box diagonal {diagonal:.3g} >= {AUTO_METRES_BELOW:g}"
+
+
+# ------------------------------------------------------------------------------------- write
+def write(mesh, path: str | os.PathLike, *, overwrite: bool = False, binary: bool = True) -> str:
+    """Write a mesh atomically (temporary file in the same folder, then rename).
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        Coordinates in mm (written as they are; glTF is written in metres as its specification
+        requires).
+    path : str or os.PathLike
+        ``.ply`` (scalars as float/uchar/int properties, ``RGB`` as ``red green blue`` uchar,
+        provenance as comments), ``.vtp`` (keeps everything, field data included), ``.glb`` /
+        ``.gltf`` (``RGB`` as ``COLOR_0``, scalars as ``_NAME`` attributes), ``.obj`` (colours
+        on ``v`` lines), ``.stl``, ``.off``.
+    overwrite : bool
+        Replace an existing file. Without it an existing file, and in particular the file the
+        mesh was read from, is never touched.
+    binary : bool
+        Binary PLY/STL (default) or ASCII.
+
+    Returns
+    -------
+    str
+        The path written.
+
+    Raises
+    ------
+    MeshFileError
+        Existing file without ``overwrite``, unknown extension, a folder that does not exist,
+        or an array that cannot be written; no partial file is left.
+    """
+    from stelaevis import _io_formats, _io_obj, _io_ply
+
+    path = os.fspath(path)
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in WRITE_FORMATS:
+        raise fail(path, f"cannot write extension {ext or '(none)'!r}",
+                   f"use one of: {_supported(WRITE_FORMATS)}")
+    mesh = _as_polydata(path, mesh)
+    src = provenance.source(mesh) or {}
+    if os.path.exists(path) and not overwrite:
+        if src.get("path") and os.path.exists(src["path"]) and \
+                os.path.samefile(src["path"], path):
+            raise fail(path, "is the file this mesh was read from; refusing to overwrite it",
+                       "write to another file, or pass overwrite=True (--overwrite)")
+        raise fail(path, "already exists; refusing to overwrite it",
+                   "choose another name, or pass overwrite=True (--overwrite)")
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise fail(path, f"folder {folder} does not exist", "create it first")
+    writers = {".ply": lambda m, t: _io_ply.write_ply(m, t, binary=binary),
+               ".vtp": _io_formats.write_vtp,
+               ".glb": lambda m, t: _io_formats.write_gltf(m, t, glb=True),
+               ".gltf": lambda m, t: _io_formats.write_gltf(m, t, glb=False),
+               ".obj": _io_obj.write_obj,
+               ".stl": lambda m, t: _io_formats.write_stl(m, t, binary=binary),
+               ".off": _io_formats.write_off}
+    try:
+        with atomic_output(path, suffix=ext) as tmp:
+            writers[ext](mesh, tmp)
+    except MeshFileError:
+        raise
+    except PermissionError:
+        raise fail(path, "permission denied: cannot write here",
+                   "choose a folder you can write to") from None
+    except OSError as exc:
+        raise fail(path, f"could not be written ({exc.strerror or exc})",
+                   "check free disk space and permissions") from None
+    except (ValueError, TypeError, OverflowError) as exc:
+        raise fail(path, f"could not be written: an array cannot be stored in "
+                   f"{WRITE_FORMATS[ext]} ({type(exc).__name__}: {exc})",
+                   "remove or convert that array (numbers only), or write VTP") from None
+    return path
+
+
+def _as_polydata(path, mesh):
+    import pyvista as pv
+
+    if isinstance(mesh, pv.PolyData):
+        return mesh
+    if hasattr(mesh, "extract_surface"):
+        return mesh.extract_surface()
+    raise fail(path, f"cannot write a {type(mesh).__name__}", "pass a pyvista.PolyData")
+
+
+# keep the documented array names importable from here
+RGB = names.RGB
