@@ -1,0 +1,406 @@
+"""Exact volumetric obscurance: the noise-free limit of line-sampled VO (ALGORITHMS.md §A5).
+
+Line-sampled VO (Loos & Sloan 2010; Part II) estimates, with n random segments, the ratio of the
+free to the solid volume of the ball B(P, r) centred on each vertex. This module computes that
+ratio directly, with no samples and no noise:
+
+1. **Occupancy.** A voxel grid of size h (default r/10) is swept by one all-hits ray per column
+   (Embree, :func:`stelaevis.rays.crossings`). Along a column the solid is a union of intervals
+   between crossings, so each voxel gets the *exact* solid length of its column segment divided
+   by h (fractional occupancy, computed as a cumulative sum of ±1 events split at the crossing).
+   Closed meshes use column parity; open meshes (no base, holes) use oriented crossings (§0.6 a):
+   the state next to each crossing follows from its orientation, and where two consecutive
+   crossings disagree (a hole or an overlap) each half of the gap takes the state of its nearer
+   crossing. No global inside/outside test is needed, so a missing base is harmless.
+2. **Ball convolution.** The occupancy is convolved with the discretised ball (voxel fractions
+   inside the ball) by FFT, brick by brick: only bricks that contain vertices are built, each
+   padded by the kernel radius, so memory is bounded by one brick whatever the object size.
+3. **Sampling.** The convolved solid volume is sampled trilinearly at the vertices.
+
+    V_in(P) = ∫_{B(P,r)} O(x) dx,   VO(P) = (V_ball − V_in) / V_in,   f_solid = V_in / V_ball
+
+with V_ball the discretised ball's own volume (the sum of the kernel), so a plane gives 1 up to
+the discretisation of the surface only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stelaevis.errors import InvalidMeshError, InvalidParameterError
+from stelaevis.progress import Progress
+
+# sub-voxel offsets of the grid origin (fractions of h): keeps column rays off the vertices and
+# edges of meshes generated on regular grids, where Embree may report a hit twice or not at all
+_JITTER = np.array([0.3183098861837907, 0.2718281828459045, 0.1414213562373095])
+
+DEFAULT_TILE = 96  # FFT length per brick axis (padded brick); 96 = 2^5 * 3 is a fast length
+
+
+@dataclass
+class _Grid:
+    """Voxel grid: voxel (i, j, k) has its centre at g0 + (i, j, k) h."""
+
+    g0: np.ndarray     # (3,) centre of voxel (0, 0, 0)
+    h: float
+    rk: int            # kernel half-width in voxels
+    B: int             # brick core size (output voxels per brick axis, minus one)
+    S: int             # padded brick size = B + 3 + 2 rk (FFT length)
+    start: np.ndarray  # (3,) column ray origins along each axis (before everything)
+    length: np.ndarray  # (3,) column ray lengths along each axis
+
+
+def ball_kernel(R: float, rk: int | None = None, *, subsamples: int = 8) -> np.ndarray:
+    """Fraction of each voxel inside a ball of radius ``R`` voxels centred on the middle voxel.
+
+    The fraction is integrated exactly along one axis and by ``subsamples``² midpoints across the
+    other two, then averaged over the three axis choices (so the kernel has the cube's symmetry).
+    Returns a (2 rk + 1)³ float64 array, rk = ceil(R + 1/2) by default.
+
+    Examples
+    --------
+    >>> K = ball_kernel(10.0)
+    >>> abs(K.sum() - 4 / 3 * np.pi * 1000) < 0.5
+    True
+    """
+    if rk is None:
+        rk = int(np.ceil(R + 0.5))
+    n = 2 * rk + 1
+    c = np.arange(n) - rk
+    s = (np.arange(subsamples) + 0.5) / subsamples - 0.5
+    x = (c[:, None] + s[None, :]).ravel()          # (n * subsamples,)
+    rho2 = x[:, None] ** 2 + x[None, :] ** 2       # (n s, n s)
+    half = np.sqrt(np.maximum(R * R - rho2, 0.0))  # half chord along z
+    lo = c - 0.5
+    hi = c + 0.5
+    ov = np.clip(np.minimum(hi, half[..., None]) - np.maximum(lo, -half[..., None]), 0.0, 1.0)
+    ov = ov.reshape(n, subsamples, n, subsamples, n).mean(axis=(1, 3))
+    # z was integrated exactly, x and y by midpoints: symmetrise over the axes
+    return (ov + ov.transpose(1, 2, 0) + ov.transpose(2, 0, 1)) / 3.0
+
+
+def _column_events(scene, o: np.ndarray, axis: int, grid: _Grid, *, closed: bool, flip: float):
+    """Occupancy events along columns parallel to ``axis`` starting at ``o`` (n, 3).
+
+    Returns ``(col, u, e, w, s0, known)``: for each event its column, its position ``u`` in voxel
+    units along the axis (voxel k centred at u = k), ``e`` = +1 where the solid starts and -1
+    where it ends (going along +axis), ``w`` = n_axis² of the crossed face (0 for the virtual
+    events); per column the state ``s0`` before every crossing (1 = solid) and whether the
+    column's states are known at all (an open mesh says nothing along a column it never crosses).
+    """
+    from stelaevis.rays import crossings
+
+    n = len(o)
+    d = np.zeros((n, 3))
+    d[:, axis] = grid.length[axis]
+    cr = crossings(scene, o, d, tmax=1.0)
+    sig = cr.sign.astype(np.int64) * int(flip)
+    keep = sig != 0
+    ray = cr.ray_ids[keep]
+    u = (o[ray, axis] + cr.t[keep] * grid.length[axis] - grid.g0[axis]) / grid.h
+    w = scene.face_normals[cr.faces[keep], axis] ** 2
+    sig = sig[keep]
+    cnt = np.bincount(ray, minlength=n)
+    start = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(cnt, out=start[1:])
+    rank = np.arange(len(ray)) - start[ray]
+    s0 = np.zeros(n)
+
+    # oriented crossings (§0.6 a): e = -sign at each crossing, plus a midpoint event where two
+    # consecutive crossings of the same column have the same orientation (each half of the gap
+    # takes the state of its nearer crossing)
+    e = -sig.astype(np.float64)
+    use_orient = np.ones(n, dtype=bool)
+    if closed:
+        use_orient = cnt % 2 == 1           # parity holds on even columns: they start outside
+        par = np.where(rank % 2 == 0, 1.0, -1.0)
+        e = np.where(use_orient[ray], e, par)
+    has = cnt > 0
+    first = start[:-1][has]
+    s0[has] = (sig[first] == 1) & use_orient[has]
+    same = (ray[1:] == ray[:-1]) & (sig[1:] == sig[:-1]) & use_orient[ray[1:]]
+    j = np.flatnonzero(same)
+    col = np.concatenate([ray, ray[j]])
+    uu = np.concatenate([u, 0.5 * (u[j] + u[j + 1])])
+    ee = np.concatenate([e, sig[j].astype(np.float64)])
+    ww = np.concatenate([w, np.zeros(len(j))])
+    known = np.ones(n, dtype=bool) if closed else has
+    return col, uu, ee, ww, s0, known
+
+
+def _brick_occupancy(col, u, e, w, s0, z0: int, S: int, ncol: int):
+    """Fractional occupancy and crossing weight (ncol, S) of voxels z0 .. z0+S-1 along columns.
+
+    An event at u (voxel k = round(u)) contributes e·f to voxel k, with f = k + ½ − u the part of
+    the voxel after the event, and e·(1 − f) to voxel k + 1; a cumulative sum along the column
+    then gives the exact solid fraction of the column's segment in every voxel. Events before
+    the window are moved to its first voxel (same cumulative sum); those after are dropped.
+    The weight of a voxel is the sum of n_axis² over the crossings inside it.
+    """
+    k = np.floor(u + 0.5)
+    f = k + 0.5 - u
+    loc = k.astype(np.int64) - z0
+    idx = np.concatenate([loc, loc + 1])
+    c2 = np.concatenate([col, col])
+    np.clip(idx, 0, S, out=idx)
+    D = np.bincount(c2 * (S + 1) + idx, weights=np.concatenate([e * f, e * (1.0 - f)]),
+                    minlength=ncol * (S + 1))
+    D = D.astype(np.float64, copy=False).reshape(ncol, S + 1)[:, :S]
+    occ = np.cumsum(D, axis=1)
+    occ += s0[:, None]
+    np.clip(occ, 0.0, 1.0, out=occ)  # round-off of the ±f pairs
+    inside = (loc >= 0) & (loc < S)
+    W = np.bincount(col[inside] * S + loc[inside], weights=w[inside], minlength=ncol * S)
+    return occ, W.reshape(ncol, S)
+
+
+def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
+                    flip: float = 1.0) -> np.ndarray:
+    """Fractional occupancy of the S³ voxels from integer voxel index ``corner`` (3,).
+
+    Three sweeps, one per axis, each exact along its own columns; in voxels that a surface
+    crosses, the sweeps are blended with the weights n_axis² of the crossed faces, so each
+    surface piece is measured by the columns most nearly normal to it (a wall parallel to one
+    axis is resolved by the other two). Elsewhere the sweeps agree (they all see the voxel
+    centre's state) and the mean of those that know the state is used; a voxel that no sweep
+    knows (open mesh: a column through a hole, or beside the mesh) is taken as free.
+    """
+    S = grid.S
+    ii = np.arange(S)
+    num = np.zeros((S, S, S))
+    den = np.zeros((S, S, S))
+    plain = np.zeros((S, S, S))
+    nknown = np.zeros((S, S, S))
+    for a in range(3):
+        o1, o2 = (a + 1) % 3, (a + 2) % 3
+        A, Bm = np.meshgrid(grid.g0[o1] + (corner[o1] + ii) * grid.h,
+                            grid.g0[o2] + (corner[o2] + ii) * grid.h, indexing="ij")
+        o = np.empty((S * S, 3))
+        o[:, o1] = A.ravel()
+        o[:, o2] = Bm.ravel()
+        o[:, a] = grid.start[a]
+        col, u, e, w, s0, known = _column_events(scene, o, a, grid, closed=closed, flip=flip)
+        occ, W = _brick_occupancy(col, u, e, w, s0, int(corner[a]), S, S * S)
+        occ *= known[:, None]
+        tr = np.argsort([o1, o2, a])
+        occ = np.transpose(occ.reshape(S, S, S), tr)
+        W = np.transpose(W.reshape(S, S, S), tr)
+        num += W * occ
+        den += W
+        plain += occ
+        nknown += np.transpose(np.broadcast_to(known.reshape(S, S, 1), (S, S, S)), tr)
+    mean = plain / np.maximum(nknown, 1.0)
+    return np.where(den > 0, num / np.where(den > 0, den, 1.0), mean)
+
+
+def _tricubic(A: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Local tricubic Lagrange interpolation of ``A`` at ``u`` (n, 3), in voxel units.
+
+    Each point needs floor(u) - 1 .. floor(u) + 2 on every axis inside ``A``. Exact for cubic
+    polynomials, O(h⁴): trilinear interpolation would miss the curvature of V_in(P) across the
+    surface (≈ 0.8 % of VO at the bottom of a dimple at h = r/10).
+    """
+    i0 = np.floor(u).astype(np.int64)
+    t = u - i0
+    tm, t1, t2 = t + 1.0, t - 1.0, t - 2.0
+    w = np.stack([-t * t1 * t2 / 6.0, tm * t1 * t2 / 2.0, -tm * t * t2 / 2.0, tm * t * t1 / 6.0])
+    n1, n2 = A.shape[1], A.shape[2]
+    flat = A.ravel()
+    base = (i0[:, 0] - 1) * (n1 * n2) + (i0[:, 1] - 1) * n2 + (i0[:, 2] - 1)
+    out = np.zeros(len(u))
+    for a in range(4):
+        for b in range(4):
+            wab = w[a, :, 0] * w[b, :, 1]
+            row = base + a * n1 * n2 + b * n2
+            acc = np.zeros(len(u))
+            for c in range(4):
+                acc += w[c, :, 2] * flat[row + c]
+            out += wab * acc
+    return out
+
+
+def exact_volumetric_obscurance(
+    V: np.ndarray,
+    F: np.ndarray,
+    radius: float,
+    *,
+    voxel: float | None = None,
+    normals: np.ndarray | None = None,
+    open_mesh: bool | None = None,
+    tile: int = DEFAULT_TILE,
+    progress_bar: bool = False,
+    progress=None,
+) -> dict[str, np.ndarray | float]:
+    """Exact volumetric obscurance per vertex: free over solid volume of the ball B(P, r).
+
+    Parameters
+    ----------
+    V : (N, 3) float array
+        Vertices, mm.
+    F : (M, 3) int array
+        Triangles, consistently oriented with outward normals (needed for open meshes; for closed
+        meshes a globally inverted orientation is detected from the signed volume).
+    radius : float
+        Ball radius r, mm.
+    voxel : float, optional
+        Voxel size h in mm; default r/10 (plane and dimple within 0.5 % / 1 % of the analytic
+        values). The cost grows as (r/h)³ per unit of surface area.
+    normals : (N, 3) float array, optional
+        Outward vertex normals. For an open mesh they fix the global orientation: if the faces
+        disagree with them on the majority of vertices, the face orientation is taken as inverted.
+    open_mesh : bool, optional
+        Force the open-mesh (oriented crossings) or closed-mesh (parity) occupancy. Default:
+        open iff the mesh has boundary edges.
+    tile : int
+        FFT length of one padded brick per axis (memory ≈ 40·tile³ bytes per brick); must leave a
+        core of at least 8 voxels: ``tile >= 2 ceil(r/h + 1/2) + 11``.
+    progress_bar : bool
+        Show a tqdm bar.
+    progress : callable, optional
+        ``progress(fraction, message) -> bool | None``; returning False cancels.
+
+    Returns
+    -------
+    dict
+        ``vo`` (N,) float64: (V_ball − V_in)/V_in (plane 1, concave < 1, convex > 1; inf where the
+        ball holds no solid); ``solid_fraction`` (N,) V_in/V_ball in [0, 1];
+        ``voxel``: h used (mm); ``open_border`` (N,) bool: within r of an open edge (always
+        False for a closed mesh); ``open_mesh`` (bool), ``bricks`` (int) and ``tile`` (int).
+
+    Raises
+    ------
+    InvalidParameterError
+        If r or h is not positive, or the tile is too small for r/h.
+    InvalidMeshError
+        If the arrays are not a triangle mesh.
+
+    Notes
+    -----
+    With O the occupancy (1 in the solid), K the ball of radius r and ⊛ the convolution,
+    V_in = (O ⊛ K)(P). O is exact along each column (crossing positions) and sampled at column
+    centres across; K holds the fraction of each voxel inside the ball; V_ball = ΣK·h³. The ratio
+    is what line-sampled VO estimates (Σ L_out / Σ L_in with area-uniform segments), taken to
+    infinitely many segments.
+
+    Memory: per brick ≈ 40·tile³ bytes (occupancy, its FFT, the kernel's FFT), about 40 MB at
+    tile 96, plus ~100 bytes per vertex and the ray-tracing structure; it does not grow with the
+    object's volume.
+
+    References
+    ----------
+    Loos, B. J., Sloan, P.-P. (2010). Volumetric obscurance. I3D '10.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> g = np.linspace(-20, 20, 41)
+    >>> X, Y = np.meshgrid(g, g)
+    >>> V = np.c_[X.ravel(), Y.ravel(), np.zeros(X.size)]
+    >>> i = np.arange(40)[:, None] * 41 + np.arange(40)[None, :]
+    >>> F = np.r_[np.c_[i.ravel(), i.ravel() + 1, i.ravel() + 42],
+    ...           np.c_[i.ravel(), i.ravel() + 42, i.ravel() + 41]]
+    >>> out = exact_volumetric_obscurance(V, F, 5.0)
+    >>> round(float(out["vo"][20 * 41 + 20]), 2)
+    1.0
+    """
+    from scipy import fft
+
+    from stelaevis.meshutil import distance_to_boundary, signed_volume, unique_edges
+    from stelaevis.rays import RayScene
+
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
+        raise InvalidMeshError("exact VO needs vertices (N, 3) and triangles (M, 3): "
+                               "call mesh.triangulate() first")
+    if not np.isfinite(V).all():
+        raise InvalidMeshError("mesh has NaN or infinite coordinates: clean the file first")
+    r = float(radius)
+    if not np.isfinite(r) or r <= 0:
+        raise InvalidParameterError(f"radius must be a positive length in mm, got {radius!r}")
+    h = r / 10.0 if voxel is None else float(voxel)
+    if not np.isfinite(h) or h <= 0:
+        raise InvalidParameterError(f"voxel must be a positive length in mm, got {voxel!r}")
+    R = r / h
+    if R < 2:
+        raise InvalidParameterError(
+            f"voxel {h:g} mm is too coarse for radius {r:g} mm: use voxel <= radius / 2 "
+            "(radius / 10 is the default)")
+    rk = int(np.ceil(R + 0.5))
+    S = int(tile)
+    B = S - 3 - 2 * rk
+    if B < 8:
+        raise InvalidParameterError(
+            f"tile {tile} is too small for radius/voxel = {R:g}: use tile >= {2 * rk + 11}")
+
+    _, ecount = unique_edges(F)
+    has_border = bool((ecount == 1).any())
+    is_open = has_border if open_mesh is None else bool(open_mesh)
+
+    flip = 1.0
+    if not is_open:
+        if signed_volume(V, F) < 0:
+            flip = -1.0
+    elif normals is not None:
+        from stelaevis.meshutil import vertex_normals
+
+        nv = np.asarray(normals, dtype=np.float64)
+        if nv.shape != V.shape:
+            raise InvalidParameterError(f"normals must have shape {V.shape}, got {nv.shape}")
+        agree = np.einsum("ij,ij->i", vertex_normals(V, F), nv)
+        if np.sum(agree < 0) > np.sum(agree > 0):
+            flip = -1.0
+
+    lo = V.min(axis=0)
+    hi = V.max(axis=0)
+    g0 = lo - (rk + 2) * h + _JITTER * h
+    margin = (rk + 4) * h
+    grid = _Grid(g0=g0, h=h, rk=rk, B=B, S=S, start=lo - margin, length=hi - lo + 2 * margin)
+
+    # bricks that hold vertices: brick b holds the vertices whose floor voxel index is in
+    # b·B .. b·B + B - 1 and outputs voxels b·B - 1 .. b·B + B + 1 (the tricubic stencil)
+    uvw = (V - g0) / h
+    bidx = np.floor(uvw).astype(np.int64) // B
+    bricks, inv = np.unique(bidx, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    order = np.argsort(inv, kind="stable")
+    bstart = np.searchsorted(inv[order], np.arange(len(bricks) + 1))
+
+    K = ball_kernel(R, rk)
+    ksum = float(K.sum())
+    Kp = np.zeros((S, S, S), dtype=np.float32)
+    Kp[: 2 * rk + 1, : 2 * rk + 1, : 2 * rk + 1] = K
+    Kf = fft.rfftn(Kp, workers=-1)
+    del Kp
+
+    scene = RayScene(V, F)
+    C = np.empty(len(V))
+    with Progress(len(bricks), "exact VO", progress_bar=progress_bar, progress=progress) as prog:
+        for b in range(len(bricks)):
+            corner = bricks[b] * B - 1 - rk
+            occ = brick_occupancy(scene, grid, corner, closed=not is_open, flip=flip)
+            conv = fft.irfftn(fft.rfftn(occ.astype(np.float32), workers=-1) * Kf,
+                              s=(S, S, S), workers=-1)
+            conv = conv[2 * rk: S, 2 * rk: S, 2 * rk: S]
+            vid = order[bstart[b]:bstart[b + 1]]
+            C[vid] = _tricubic(conv, uvw[vid] - (bricks[b] * B - 1))
+            prog.advance(1)
+
+    C = np.clip(C, 0.0, ksum)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vo = np.where(C > 0, (ksum - C) / C, np.inf)
+    if is_open and has_border:
+        border = distance_to_boundary(V, F) < r
+    else:
+        border = np.zeros(len(V), dtype=bool)
+    return {
+        "vo": vo,
+        "solid_fraction": C / ksum,
+        "voxel": h,
+        "open_border": border,
+        "open_mesh": is_open,
+        "bricks": int(len(bricks)),
+        "tile": S,
+    }
