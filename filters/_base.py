@@ -106,7 +106,8 @@ def run(algorithm, port: int = 0):
     import pyvista as pv
     from vtkmodules.vtkCommonCore import vtkLogger
 
-    verbosity = vtkLogger.GetStderrVerbosity()
+    # VTK 9.7 has no GetStderrVerbosity; the cutoff equals it when no log callbacks are added
+    verbosity = getattr(vtkLogger, "GetStderrVerbosity", vtkLogger.GetCurrentVerbosityCutoff)()
     vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_OFF)
     try:
         algorithm.Update()
