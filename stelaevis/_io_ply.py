@@ -159,8 +159,8 @@ def _first_lengths(el: _Element, endian: str, buf: memoryview, pos: int, path) -
 
 
 def _truncated(path, el: _Element):
-    return fail(path, f"PLY file is truncated: the data of element '{el.name}' "
-                f"({el.count} records) ends before the end of the file", FIX_CORRUPT)
+    return fail(path, f"PLY file is truncated: it ends inside the data of element "
+                f"'{el.name}' ({el.count:,} records declared)", FIX_CORRUPT)
 
 
 def _read_binary_element(path, el: _Element, endian: str, buf: memoryview, pos: int):

@@ -42,6 +42,10 @@ READ_FORMATS = {
     ".vtp": "VTK XML PolyData", ".vtu": "VTK XML UnstructuredGrid", ".gltf": "glTF",
     ".glb": "glTF binary",
 }
+#: point-cloud formats: refused with the advice to reconstruct a surface
+POINT_CLOUDS = {".xyz", ".pts", ".pcd", ".las", ".laz", ".e57", ".asc", ".csv", ".txt"}
+FIX_RECONSTRUCT = ("reconstruct a surface first, e.g. screened Poisson reconstruction in "
+                   "MeshLab, CloudCompare or Open3D, and save it as PLY")
 WRITE_FORMATS = {".ply": "PLY", ".vtp": "VTK XML PolyData", ".glb": "glTF binary",
                  ".gltf": "glTF (embedded buffer)", ".obj": "OBJ", ".stl": "STL", ".off": "OFF"}
 
@@ -122,6 +126,9 @@ def _check_path_readable(path: str) -> str:
     if os.path.isdir(path):
         raise fail(path, "is a directory, not a mesh file", "give the path of a mesh file inside")
     ext = os.path.splitext(path)[1].lower()
+    if ext in POINT_CLOUDS:
+        raise fail(path, f"'{ext}' is a point-cloud format: points without faces, and "
+                   "stelaevis needs a triangle surface", FIX_RECONSTRUCT)
     if ext not in READ_FORMATS:
         raise fail(path, f"unknown file extension {ext or '(none)'!r}",
                    f"supported formats: {_supported(READ_FORMATS)}")
@@ -175,19 +182,18 @@ def _finish(path: str, raw: RawMesh, *, triangulate: bool):
     finite = np.isfinite(P).all(axis=1)
     if not finite.all():
         bad = np.flatnonzero(~finite)
-        raise fail(path, f"{len(bad):,} vertices have NaN or infinite coordinates "
-                   f"(first: vertex {bad[0]})",
-                   "repair or re-export the mesh (e.g. remove those vertices in MeshLab)")
+        raise fail(path, f"{_count(len(bad), 'vertex', 'vertices')} with NaN or infinite "
+                   f"coordinates (first: vertex {bad[0]})",
+                   "repair or re-export the mesh, e.g. remove those vertices in MeshLab")
     if raw.n_faces == 0:
         raise fail(path, f"has {len(P):,} points but no faces: it is a point cloud, and "
-                   "stelaevis needs a triangle surface",
-                   "reconstruct a surface first (e.g. screened Poisson in MeshLab, CloudCompare "
-                   "or Open3D) and save it as PLY")
+                   "stelaevis needs a triangle surface", FIX_RECONSTRUCT)
     sizes = np.asarray(raw.face_sizes, dtype=np.int64)
     conn = np.asarray(raw.face_conn, dtype=np.int64)
     if len(conn) and (conn.min() < 0 or conn.max() >= len(P)):
         bad = np.flatnonzero((conn < 0) | (conn >= len(P)))
-        raise fail(path, f"{len(bad):,} face corners refer to vertices that do not exist "
+        raise fail(path, f"{_count(len(bad), 'face corner', 'face corners')} referring to "
+                   "vertices that do not exist "
                    f"(index {conn[bad[0]]}, but the file has {len(P):,} vertices)",
                    "the file is corrupted: export it again")
     stats = ""
@@ -224,6 +230,10 @@ def _finish(path: str, raw: RawMesh, *, triangulate: bool):
     for key, val in raw.field_data.items():
         mesh.field_data[key] = np.atleast_1d(np.asarray(val))
     return mesh, stats
+
+
+def _count(n: int, one: str, many: str) -> str:
+    return f"{n:,} {one if n == 1 else many}"
 
 
 def _decide_units(path, raw: RawMesh, mesh, units: str):
