@@ -20,6 +20,7 @@ _LAZY = {
     "ReliefExtractionFilter": "stelaevis.filters.relief",
     "SherdAxisFilter": "stelaevis.filters.relief",
     "CrossSectionFilter": "stelaevis.filters.measure",
+    "ProjectionFilter": "stelaevis.filters.measure",
 }
 
 __all__ = sorted(_LAZY)

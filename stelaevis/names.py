@@ -48,3 +48,5 @@ RELIEF_REGION = "relief_region"      # int32 region id, -1 = base
 # --- measurement / projection (issue 6) ------------------------------------------------------
 GEODESIC_DISTANCE = "geodesic_distance"  # mm
 DEPTH = "depth"                      # mm below a fitted reference
+SECTION_U = "section_u"              # mm, in-plane coordinate of a cross-section point (e_u)
+SECTION_V = "section_v"              # mm, in-plane coordinate along e_v (up in the profile)
