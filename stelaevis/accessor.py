@@ -29,6 +29,10 @@ _METHODS = {
     "euclidean_distance": ("stelaevis.measure", "euclidean_distance"),
     "carving_depth": ("stelaevis.measure", "carving_depth"),
     "carving_volume": ("stelaevis.measure", "carving_volume"),
+    "region_area": ("stelaevis.measure", "region_area"),
+    "geodesic_field": ("stelaevis.measure", "geodesic_field"),
+    "depth_map": ("stelaevis.measure", "depth_map"),
+    "section_from_line": ("stelaevis.section", "section_from_line"),
 }
 
 
