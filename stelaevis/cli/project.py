@@ -1,0 +1,80 @@
+"""``stelaevis project``: orthographic rasters (DEM, mask, layers) of the principal sides."""
+
+from __future__ import annotations
+
+from stelaevis.cli._common import add_input, add_progress
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "project",
+        help="orthographic DEM/layer rasters of the sides at a known mm/pixel (TIFF, PNG, JSON)",
+        description="Project the mesh orthographically on its principal sides (PCA: e1 up, e2 "
+                    "width, e3 thickness) or given directions, by parallel ray casting at the "
+                    "stated pixel size. Writes per view <stem>_<side>_dem.tif (float32 mm), "
+                    "_mask.tif, one TIFF per layer (resolution tags in pixels/cm), a PNG figure "
+                    "with a scale bar and a JSON sidecar. Example: stelaevis project s_vo.ply "
+                    "--pixel 0.5 --sides all --layer vo -o views/",
+    )
+    add_input(p)
+    p.add_argument("-o", "--output", required=True, help="output folder")
+    p.add_argument("--pixel", type=float, default=0.5, help="pixel size in mm (default 0.5)")
+    p.add_argument("--sides", default="four",
+                   help="'all' (6), 'four' (front,back,left,right; default), 'none' or a "
+                        "comma list of front,back,left,right,top,bottom")
+    p.add_argument("--direction", action="append", default=[], metavar="DX,DY,DZ",
+                   help="extra viewing direction (repeat for several)")
+    p.add_argument("--layer", action="append", default=[],
+                   help="point array to project (vo, curvature_color, relief_mask, RGB...); "
+                        "repeat or comma-separate")
+    p.add_argument("--up", default=None, help="up hint X,Y,Z (sign of e1; image up of --direction)")
+    p.add_argument("--front", default=None, help="outward normal of the front face, X,Y,Z")
+    p.add_argument("--margin", type=int, default=2, help="empty pixels around the object (2)")
+    p.add_argument("--stem", default=None, help="file name stem (default: the input's name)")
+    p.add_argument("--overwrite", action="store_true", help="replace existing files")
+    add_progress(p)
+    p.set_defaults(func=run)
+
+
+def _vec(text, name):
+    from stelaevis.errors import InvalidParameterError
+
+    try:
+        vals = [float(v) for v in str(text).split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) != 3:
+        raise InvalidParameterError(f"{name} must be three numbers X,Y,Z, got {text!r}")
+    return vals
+
+
+def run(args) -> int:
+    import os
+
+    from stelaevis.cli._common import load
+    from stelaevis.errors import StelaevisError
+    from stelaevis.projection import project
+
+    layers = [s.strip() for item in args.layer for s in item.split(",") if s.strip()]
+    sides = [] if args.sides.strip().lower() == "none" else args.sides
+    dirs = [_vec(d, "--direction") for d in args.direction] or None
+    stem = args.stem or os.path.splitext(os.path.basename(args.input))[0]
+    mesh = load(args)
+    rasters = project(mesh, pixel=args.pixel, sides=sides, directions=dirs,
+                      layer=layers or None, margin_px=args.margin,
+                      up=None if args.up is None else _vec(args.up, "--up"),
+                      front=None if args.front is None else _vec(args.front, "--front"),
+                      progress_bar=not args.no_progress)
+    if not args.overwrite:
+        for r in rasters:
+            side_json = os.path.join(args.output, f"{stem}_{r.side}.json")
+            if os.path.exists(side_json):
+                raise StelaevisError(f"{side_json} exists: pass --overwrite to replace the views")
+    os.makedirs(args.output, exist_ok=True)
+    for r in rasters:
+        paths = r.save(args.output, stem)
+        H, W = r.shape
+        print(f"{r.side}: {W} x {H} px at {r.pixel:g} mm/px, {int(r.mask.sum())} px on the "
+              f"object -> {len(paths)} files")
+    print(f"wrote {os.path.abspath(args.output)}")
+    return 0

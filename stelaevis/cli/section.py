@@ -1,0 +1,89 @@
+"""``stelaevis section``: a plane cut of a scan as a true-scale profile (SVG, CSV, DXF, PNG)."""
+
+from __future__ import annotations
+
+from stelaevis.cli._common import add_input, add_progress
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "section",
+        help="cross-section profile at true scale (SVG/CSV/DXF, plot PNG)",
+        description="Cut the mesh with a plane (--origin and --normal) or along a line drawn "
+                    "in a view (--line P0 P1 --view D) and export the ordered polylines in the "
+                    "plane's 2-D coordinates, mm. The relief profile (deviation from a robust "
+                    "base line) is added to CSV and plots for open profiles. Example: "
+                    "stelaevis section s.ply --origin 0,0,0 --normal 1,0,0 -o profile.svg "
+                    "--plot profile.png. Write negative numbers as --origin=-10,0,5.",
+    )
+    add_input(p)
+    p.add_argument("--origin", default=None, help="a point of the plane X,Y,Z (mm)")
+    p.add_argument("--normal", default=None, help="plane normal NX,NY,NZ")
+    p.add_argument("--up", default=None, help="direction shown upward in the profile (default z)")
+    p.add_argument("--p0", default=None,
+                   help="start of a line drawn in a view, X,Y,Z (mm); with --p1 and --view")
+    p.add_argument("--p1", default=None, help="end of the line, X,Y,Z (mm)")
+    p.add_argument("--view", default=None, help="with --p0/--p1: viewing direction DX,DY,DZ")
+    p.add_argument("-o", "--output", action="append", default=[],
+                   help="profile file: .svg (true scale), .csv, .dxf; repeat for several")
+    p.add_argument("--plot", default=None, help="plot the profile (and relief) to this PNG/PDF")
+    p.add_argument("--overwrite", action="store_true", help="replace existing output files")
+    add_progress(p)
+    p.set_defaults(func=run)
+
+
+def _vec(text, name):
+    from stelaevis.errors import InvalidParameterError
+
+    try:
+        vals = [float(v) for v in str(text).split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) != 3:
+        raise InvalidParameterError(f"{name} must be three numbers X,Y,Z, got {text!r}")
+    return vals
+
+
+def run(args) -> int:
+    import os
+
+    from stelaevis.cli._common import load
+    from stelaevis.errors import InvalidParameterError, StelaevisError
+    from stelaevis.section import cross_section, section_from_line
+
+    outs = list(args.output) + ([args.plot] if args.plot else [])
+    if not outs:
+        raise InvalidParameterError("nothing to write: give -o profile.svg|.csv|.dxf and/or --plot")
+    for path in outs:
+        if os.path.exists(path) and not args.overwrite:
+            raise StelaevisError(f"{path} exists: pass --overwrite to replace it")
+    mesh = load(args)
+    if args.p0 is not None or args.p1 is not None:
+        if args.p0 is None or args.p1 is None or args.view is None:
+            raise InvalidParameterError(
+                "a section along a line needs --p0, --p1 and --view DX,DY,DZ")
+        sec = section_from_line(mesh, _vec(args.p0, "--p0"), _vec(args.p1, "--p1"),
+                                _vec(args.view, "--view"), progress_bar=not args.no_progress)
+    else:
+        if args.origin is None or args.normal is None:
+            raise InvalidParameterError(
+                "give --origin X,Y,Z and --normal NX,NY,NZ (or --p0, --p1, --view)")
+        sec = cross_section(mesh, origin=_vec(args.origin, "--origin"),
+                            normal=_vec(args.normal, "--normal"),
+                            up=None if args.up is None else _vec(args.up, "--up"),
+                            progress_bar=not args.no_progress)
+    if not sec.polylines:
+        raise StelaevisError("the plane does not cut the mesh: check --origin and --normal")
+    print(f"{len(sec.polylines)} polyline(s), {sec.n_points} points, length {sec.length:.2f} mm")
+    if sec.relief is not None:
+        print(f"relief profile: depth {sec.relief.depth:.3f} mm, height {sec.relief.height:.3f} "
+              f"mm below/above the robust base line")
+    for path in args.output:
+        sec.save(path)
+        print(f"wrote {os.path.abspath(path)}")
+    if args.plot:
+        from stelaevis.section import plot_profile
+
+        plot_profile(sec, args.plot)
+        print(f"wrote {os.path.abspath(args.plot)}")
+    return 0

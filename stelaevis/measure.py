@@ -1,0 +1,929 @@
+"""Measurements on the 3D model: distances, geodesics, volumes, carving area, volume and depth.
+
+ALGORITHMS.md §C1–C3. Every function returns a :class:`Measurement` record (value, unit, method,
+inputs, extra) that :func:`save_measurements` writes to JSON or CSV. All lengths are in mm.
+
+Points may be given as vertex ids (int) or as coordinates (x, y, z); coordinates are snapped to
+the closest point of the surface and the record says how far they were moved. Geodesic solvers
+(potpourri3d) and ray scenes are cached per mesh, keyed by a hash of its geometry, so repeated
+queries on the same mesh skip the factorisation.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import os
+import tempfile
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from stelaevis import meshutil, names, provenance
+from stelaevis.errors import IllPosedError, InvalidMeshError, InvalidParameterError
+from stelaevis.progress import Progress
+
+__all__ = [
+    "Measurement",
+    "Reference",
+    "save_measurements",
+    "euclidean_distance",
+    "geodesic_distance",
+    "geodesic_field",
+    "volume",
+    "region_area",
+    "carving_volume",
+    "carving_depth",
+    "depth_map",
+    "fit_reference",
+    "clear_cache",
+]
+
+
+# =========================================================================== records
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
+@dataclass
+class Measurement:
+    """One measurement: ``value`` in ``unit`` obtained by ``method`` from ``inputs``.
+
+    ``extra`` holds secondary results (snap distances, the geodesic path, the fitted reference,
+    depth statistics...). ``to_dict()`` is JSON-safe.
+    """
+
+    kind: str
+    value: float
+    unit: str
+    method: str
+    inputs: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return _jsonable({"kind": self.kind, "value": float(self.value), "unit": self.unit,
+                          "method": self.method, "inputs": self.inputs, "extra": self.extra})
+
+    def __str__(self) -> str:
+        return f"{self.kind}: {self.value:.6g} {self.unit} ({self.method})"
+
+
+def _atomic_write_text(path: str | os.PathLike, text: str) -> str:
+    path = os.fspath(path)
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.basename(path), dir=d)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def save_measurements(records, path: str | os.PathLike) -> str:
+    """Write measurement records to ``path`` (``.json`` or ``.csv``), atomically.
+
+    JSON: ``{"software", "version", "unit", "measurements": [record, ...]}``. CSV: one row per
+    record with columns ``kind, value, unit, method, inputs, extra`` (the last two JSON-encoded).
+    """
+    from stelaevis._version import __version__
+
+    if isinstance(records, Measurement):
+        records = [records]
+    dicts = [r.to_dict() if isinstance(r, Measurement) else _jsonable(dict(r)) for r in records]
+    ext = os.path.splitext(os.fspath(path))[1].lower()
+    if ext == ".json":
+        text = json.dumps({"software": "stelaevis", "version": __version__, "unit": "mm",
+                           "measurements": dicts}, indent=2)
+    elif ext == ".csv":
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        w.writerow(["kind", "value", "unit", "method", "inputs", "extra"])
+        for d in dicts:
+            w.writerow([d["kind"], repr(d["value"]), d["unit"], d["method"],
+                        json.dumps(d.get("inputs", {})), json.dumps(d.get("extra", {}))])
+        text = buf.getvalue()
+    else:
+        raise InvalidParameterError(
+            f"cannot save measurements to {os.fspath(path)!r}: use a .json or .csv file name")
+    return _atomic_write_text(path, text)
+
+
+# =========================================================================== caching
+_CACHE: OrderedDict = OrderedDict()
+_CACHE_SIZE = 6  # solvers for ~2 meshes (heat, edge-flip, scene each)
+
+
+def clear_cache() -> None:
+    """Drop every cached geodesic solver and ray scene."""
+    _CACHE.clear()
+
+
+def _geometry_key(V: np.ndarray, F: np.ndarray) -> str:
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(V).view(np.uint8))
+    h.update(np.ascontiguousarray(F).view(np.uint8))
+    return h.hexdigest()
+
+
+def _cached(kind: str, key: str, build):
+    k = (kind, key)
+    if k in _CACHE:
+        _CACHE.move_to_end(k)
+        return _CACHE[k]
+    value = build()
+    _CACHE[k] = value
+    while len(_CACHE) > _CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return value
+
+
+class _MeshCtx:
+    """V, F and the geometry key of a mesh, with lazily built cached helpers."""
+
+    def __init__(self, mesh):
+        self.mesh = mesh
+        self.V, self.F = meshutil.triangles(mesh)
+        self.key = _geometry_key(self.V, self.F)
+
+    def scene(self):
+        from stelaevis.rays import RayScene
+
+        return _cached("scene", self.key, lambda: RayScene(self.V, self.F))
+
+    def components(self) -> np.ndarray:
+        def build():
+            A = meshutil.vertex_adjacency(self.F, len(self.V))
+            return connected_components(A, directed=False)[1]
+
+        return _cached("components", self.key, build)
+
+    def heat(self, t_coef: float = 1.0):
+        import potpourri3d as pp3d
+
+        return _cached(f"heat{t_coef:g}", self.key,
+                       lambda: pp3d.MeshHeatMethodDistanceSolver(self.V, self.F, t_coef=t_coef,
+                                                                 use_robust=True))
+
+    def edgeflip(self):
+        import potpourri3d as pp3d
+
+        def build():
+            try:
+                return pp3d.EdgeFlipGeodesicSolver(self.V, self.F)
+            except (RuntimeError, ValueError) as exc:
+                raise InvalidMeshError(
+                    f"the exact geodesic solver rejected the mesh ({exc}): it needs a manifold, "
+                    "consistently oriented surface; run stelaevis.clean(mesh) first, or use "
+                    "method='heat'") from exc
+
+        return _cached("edgeflip", self.key, build)
+
+
+# =========================================================================== inputs
+def _is_vertex_id(a) -> bool:
+    return isinstance(a, (int, np.integer)) and not isinstance(a, bool)
+
+
+def _locate(ctx: _MeshCtx, a, name: str) -> dict:
+    """Resolve a vertex id or a point: surface point, face, nearest vertex, snap distance."""
+    V = ctx.V
+    if _is_vertex_id(a):
+        i = int(a)
+        if not 0 <= i < len(V):
+            raise InvalidParameterError(f"{name}: vertex id {i} out of range [0, {len(V) - 1}]")
+        return {"given": i, "point": V[i].copy(), "vertex": i, "snap_distance": 0.0,
+                "snapped": False}
+    p = np.asarray(a, dtype=np.float64).reshape(-1)
+    if p.shape != (3,) or not np.isfinite(p).all():
+        raise InvalidParameterError(
+            f"{name}: expected a vertex id or a point (x, y, z) in mm, got {a!r}")
+    cl = ctx.scene().closest(p[None, :])
+    q = cl["points"][0]
+    f = int(cl["face"][0])
+    tri = ctx.F[f]
+    vi = int(tri[np.argmin(np.linalg.norm(V[tri] - q, axis=1))])
+    return {"given": p.tolist(), "point": q, "face": f, "vertex": vi,
+            "snap_distance": float(np.linalg.norm(q - p)), "snapped": True}
+
+
+def _mask_of(mesh, mask, n: int, what: str = "mask") -> np.ndarray:
+    if isinstance(mask, str):
+        if mask not in mesh.point_data.keys():
+            raise InvalidParameterError(
+                f"{what}: the mesh has no point array {mask!r} (available: "
+                f"{', '.join(mesh.point_data.keys()) or 'none'}); compute or load it first")
+        arr = np.asarray(mesh.point_data[mask])
+    else:
+        arr = np.asarray(mask)
+    if arr.ndim != 1 or len(arr) != n:
+        raise InvalidParameterError(
+            f"{what}: expected one value per vertex ({n}), got shape {arr.shape}")
+    m = arr.astype(bool) if arr.dtype != bool else arr
+    if not m.any():
+        raise InvalidParameterError(f"{what}: selects no vertex; select the carved region first")
+    return m
+
+
+def _check_positive(name: str, value, allow_none=True):
+    if value is None and allow_none:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"{name} must be a positive number (mm), got {value!r}") \
+            from None
+    if not np.isfinite(v) or v <= 0:
+        raise InvalidParameterError(f"{name} must be a positive number (mm), got {value!r}")
+    return v
+
+
+# =========================================================================== distances
+def euclidean_distance(mesh, a, b, *, snap: bool = True) -> Measurement:
+    """Straight-line distance between two surface points, mm.
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        Triangle surface in mm.
+    a, b : int or (3,) array_like
+        Vertex ids, or points in mm. With ``snap=True`` points are first moved to the closest
+        point on the surface (``extra`` gives how far); with ``snap=False`` they are used as given.
+
+    Returns
+    -------
+    Measurement
+        ``kind="euclidean_distance"``, ``value = |b - a|`` in mm.
+    """
+    ctx = _MeshCtx(mesh)
+    if snap:
+        la, lb = _locate(ctx, a, "a"), _locate(ctx, b, "b")
+    else:
+        la = {"point": ctx.V[int(a)] if _is_vertex_id(a) else np.asarray(a, float),
+              "snap_distance": 0.0, "snapped": False, "given": a}
+        lb = {"point": ctx.V[int(b)] if _is_vertex_id(b) else np.asarray(b, float),
+              "snap_distance": 0.0, "snapped": False, "given": b}
+    d = float(np.linalg.norm(lb["point"] - la["point"]))
+    snapped = la["snapped"] or lb["snapped"]
+    method = "straight line" + (" between points snapped to the closest surface point"
+                                if snapped else "")
+    return Measurement(
+        "euclidean_distance", d, "mm", method,
+        inputs={"a": la["given"], "b": lb["given"], "snap": snap,
+                "input_sha256": provenance.input_hash(mesh)},
+        extra={"a_surface": la["point"], "b_surface": lb["point"],
+               "a_snap_distance": la["snap_distance"], "b_snap_distance": lb["snap_distance"]},
+    )
+
+
+def _polyline_length(P: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if len(P) > 1 else 0.0
+
+
+def geodesic_distance(mesh, a, b, *, method: str = "heat", path: bool = True,
+                      t_coef: float = 1.0) -> Measurement:
+    """Geodesic distance between two surface points, with its path on the surface.
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        Connected triangle surface in mm.
+    a, b : int or (3,) array_like
+        Vertex ids or points (mm); a point is snapped to the closest surface point and then to the
+        nearest vertex of that face (the geodesic runs between vertices; ``extra`` gives the snap
+        distances, at most about one edge length).
+    method : {"heat", "exact"}
+        ``"heat"``: heat method (Crane et al. 2013) with the robust intrinsic-Delaunay Laplacian
+        (potpourri3d ``MeshHeatMethodDistanceSolver``), time step ``t = t_coef·h²``; about 1 %
+        error, smooth. ``"exact"``: length of the edge-flip geodesic (Sharp & Crane 2020,
+        potpourri3d ``EdgeFlipGeodesicSolver``): an exact polyhedral geodesic, locally shortest,
+        obtained by straightening the Dijkstra path (globally shortest unless a shorter path
+        of another homotopy class exists, e.g. around a hole).
+    path : bool
+        Also return the path (``extra["path"]``, (K, 3) mm) from the edge-flip solver.
+    t_coef : float
+        Heat-method time coefficient (m in t = m·h²).
+
+    Returns
+    -------
+    Measurement
+        ``kind="geodesic_distance"``, value in mm; ``extra`` has ``path``, ``path_length``,
+        the snap distances and the vertex ids used.
+
+    Notes
+    -----
+    The solvers are built once per mesh (a sparse factorisation, seconds on 1 M vertices) and
+    cached by geometry hash; later queries on the same mesh cost two back-substitutions (heat) or
+    a Dijkstra search plus edge flips (exact).
+    """
+    if method not in ("heat", "exact"):
+        raise InvalidParameterError(f"method must be 'heat' or 'exact', got {method!r}")
+    ctx = _MeshCtx(mesh)
+    la, lb = _locate(ctx, a, "a"), _locate(ctx, b, "b")
+    ia, ib = la["vertex"], lb["vertex"]
+    comp = ctx.components()
+    if comp[ia] != comp[ib]:
+        raise IllPosedError(
+            "the two points lie on different connected pieces of the mesh: no path joins them on "
+            "the surface (remove floating pieces with stelaevis.clean, or measure the Euclidean "
+            "distance)")
+    extra: dict[str, Any] = {"a_vertex": ia, "b_vertex": ib,
+                             "a_snap_distance": la["snap_distance"],
+                             "b_snap_distance": lb["snap_distance"]}
+    P = None
+    if path or method == "exact":
+        P = np.asarray(ctx.edgeflip().find_geodesic_path(ia, ib), dtype=np.float64) \
+            if ia != ib else ctx.V[[ia]]
+        extra["path"] = P
+        extra["path_length"] = _polyline_length(P)
+    if method == "heat":
+        d = np.asarray(ctx.heat(t_coef).compute_distance(ia))
+        value = float(max(d[ib], 0.0))
+        desc = "heat method (potpourri3d, robust Laplacian, t = %g h^2)" % t_coef
+    else:
+        value = float(extra["path_length"])
+        desc = "edge-flip exact polyhedral geodesic (potpourri3d)"
+    if la["snapped"] or lb["snapped"]:
+        desc += "; points snapped to the nearest vertex of the closest face"
+    return Measurement(
+        "geodesic_distance", value, "mm", desc,
+        inputs={"a": la["given"], "b": lb["given"], "method": method, "t_coef": t_coef,
+                "input_sha256": provenance.input_hash(mesh)},
+        extra=extra,
+    )
+
+
+def geodesic_field(mesh, source, *, t_coef: float = 1.0, progress_bar: bool = False,
+                   progress=None):
+    """Heat-method geodesic distance (mm) from ``source`` to every vertex.
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+    source : int, (3,) point, or a sequence of them
+        Source vertex ids or points (snapped to the nearest vertex of the closest face).
+    t_coef : float
+        Heat-method time coefficient.
+
+    Returns
+    -------
+    pyvista.PolyData
+        A copy with point array ``geodesic_distance`` (mm; ``inf`` on pieces not connected to a
+        source).
+    """
+    ctx = _MeshCtx(mesh)
+    with Progress(2, "geodesic field", progress_bar=progress_bar, progress=progress) as prog:
+        if _is_vertex_id(source) or (np.ndim(source) == 1 and len(source) == 3
+                                     and not all(_is_vertex_id(s) for s in source)):
+            srcs = [source]
+        else:
+            srcs = list(source)
+        ids = sorted({_locate(ctx, s, "source")["vertex"] for s in srcs})
+        solver = ctx.heat(t_coef)
+        prog.advance(1)
+        d = np.asarray(solver.compute_distance(ids[0]) if len(ids) == 1
+                       else solver.compute_distance_multisource(ids), dtype=np.float64)
+        d = np.maximum(d, 0.0)
+        comp = ctx.components()
+        d[~np.isin(comp, comp[ids])] = np.inf
+        prog.advance(1)
+    out = mesh.copy()
+    out.point_data[names.GEODESIC_DISTANCE] = d
+    return provenance.stamp(out, "geodesic_field", {"source_vertices": ids, "t_coef": t_coef,
+                                                    "method": "heat"}, source_mesh=mesh)
+
+
+# =========================================================================== volume
+def _edge_table(F: np.ndarray):
+    he = meshutil.edges(F)
+    und = np.sort(he, axis=1)
+    _, inv, counts = np.unique(und, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    _, dcounts = np.unique(he, axis=0, return_counts=True)
+    return he, inv, counts, dcounts
+
+
+def _boundary_loops(he, inv, counts, n_vertices):
+    """Boundary half-edges (as they run in their face) and a loop label per boundary vertex."""
+    bhe = he[counts[inv] == 1]
+    if len(bhe) == 0:
+        return bhe, np.empty(0, np.int64), 0
+    A = sparse.coo_matrix((np.ones(len(bhe)), (bhe[:, 0], bhe[:, 1])),
+                          shape=(n_vertices, n_vertices))
+    ncomp, lab = connected_components(A, directed=False)
+    used = np.unique(bhe)
+    # relabel to the loops actually present
+    _, loop_of = np.unique(lab[used], return_inverse=True)
+    label = np.full(n_vertices, -1, np.int64)
+    label[used] = loop_of
+    return bhe, label, int(loop_of.max() + 1)
+
+
+def volume(mesh, *, allow_open: bool = False, plane=None) -> Measurement:
+    """Enclosed volume of a closed mesh (mm³), with a watertightness check.
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+    allow_open : bool
+        If the mesh has holes: False (default) refuses with an error naming the fix; True caps
+        every boundary loop with a fan to the loop's centroid and reports the capped volume (the
+        cap area is in ``extra``; exact for planar holes).
+    plane : (origin, normal), optional
+        Instead, the signed volume between the surface and this plane (ALGORITHMS.md §C2 "open
+        patch vs a plane"): V = Σ_f A'_f (z_a + z_b + z_c)/3 with z = ν·(x − p0) and A'_f the
+        signed area of f projected on the plane. Works on open patches.
+
+    Returns
+    -------
+    Measurement
+        ``kind="volume"``, mm³.
+
+    Notes
+    -----
+    Closed mesh: divergence theorem V = (1/6) Σ_f x_a·(x_b × x_c), after centring. A negative
+    result means the faces point inwards: the absolute value is returned and the record says so.
+
+    Raises
+    ------
+    InvalidMeshError
+        Open (without ``allow_open``), non-manifold or inconsistently oriented meshes.
+    """
+    V, F = meshutil.triangles(mesh)
+    inputs = {"allow_open": allow_open, "plane": None if plane is None else
+              [np.asarray(p, float).tolist() for p in plane],
+              "input_sha256": provenance.input_hash(mesh)}
+    if plane is not None:
+        p0, nu = _plane_arg(plane)
+        z = (V - p0) @ nu
+        cr = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+        Ap = 0.5 * cr @ nu
+        vol = float(np.sum(Ap * z[F].mean(axis=1)))
+        return Measurement("volume", vol, "mm^3",
+                           "prism volume between the surface and a plane (signed: positive where "
+                           "the surface lies on the normal's side with outward faces)",
+                           inputs=inputs, extra={"projected_area": float(Ap.sum())})
+    he, inv, counts, dcounts = _edge_table(F)
+    n_nonmanifold = int((counts > 2).sum())
+    if n_nonmanifold:
+        raise InvalidMeshError(
+            f"mesh has {n_nonmanifold} non-manifold edges (shared by more than two faces): the "
+            "enclosed volume is undefined; repair them first (stelaevis.clean(mesh))")
+    if (dcounts > 1).any():
+        raise InvalidMeshError(
+            f"faces are not consistently oriented ({int((dcounts > 1).sum())} edges run the same "
+            "way in both faces): reorient them first, e.g. "
+            "mesh.compute_normals(consistent_normals=True, auto_orient_normals=True)")
+    bhe, label, n_loops = _boundary_loops(he, inv, counts, len(V))
+    extra: dict[str, Any] = {"boundary_edges": len(bhe), "holes": n_loops}
+    method = "divergence theorem on the closed surface"
+    if len(bhe):
+        if not allow_open:
+            raise InvalidMeshError(
+                f"mesh is open ({len(bhe)} boundary edges in {n_loops} holes): a volume needs a "
+                "closed surface. Close the holes first (stelaevis.clean, or pyvista "
+                "mesh.fill_holes(size)), or call volume(mesh, allow_open=True) to cap each hole "
+                "with a fan to its centroid, or volume(mesh, plane=(origin, normal)) for the "
+                "volume against a plane")
+        w = np.ones(len(V))
+        lab = label[bhe[:, 0]]
+        cnt = np.bincount(lab, minlength=n_loops)
+        # loop centroid from boundary vertices (each appears once as an edge start)
+        cent = np.stack([np.bincount(lab, weights=V[bhe[:, 0], k] * w[bhe[:, 0]],
+                                     minlength=n_loops) for k in range(3)], 1) / cnt[:, None]
+        Vc = np.vstack([V, cent])
+        caps = np.stack([bhe[:, 1], bhe[:, 0], len(V) + lab], 1)
+        Fc = np.vstack([F, caps])
+        cap_area = float(meshutil.face_areas(Vc, caps).sum())
+        vol = meshutil.signed_volume(Vc, Fc)
+        method = (f"divergence theorem after capping {n_loops} hole(s) with a fan to each "
+                  "boundary loop's centroid")
+        extra["cap_area"] = cap_area
+    else:
+        vol = meshutil.signed_volume(V, F)
+    if vol < 0:
+        vol = -vol
+        method += "; faces point inwards (sign flipped)"
+        extra["inward_orientation"] = True
+    return Measurement("volume", float(vol), "mm^3", method, inputs=inputs, extra=extra)
+
+
+def _plane_arg(plane):
+    try:
+        p0, nu = plane
+        p0 = np.asarray(p0, dtype=np.float64).reshape(3)
+        nu = np.asarray(nu, dtype=np.float64).reshape(3)
+    except (TypeError, ValueError):
+        raise InvalidParameterError("plane must be (origin (x, y, z), normal (nx, ny, nz))") \
+            from None
+    ln = np.linalg.norm(nu)
+    if not ln > 0:
+        raise InvalidParameterError("plane normal must be a non-zero vector")
+    return p0, nu / ln
+
+
+# =========================================================================== references
+@dataclass
+class Reference:
+    """A robustly fitted reference surface: a plane, or a quadric height field over it.
+
+    Height of a point above the reference, along the plane normal ``normal`` (which points out
+    of the material): ``h = (x − c)·n − q(u, v)`` with ``(u, v) = ((x − c)·t1, (x − c)·t2)`` and
+    ``q(u, v) = a0 + a1 u + a2 v + a3 u² + a4 uv + a5 v²`` (all zero for a plane). Depth = −h.
+    """
+
+    kind: str
+    center: np.ndarray
+    normal: np.ndarray
+    t1: np.ndarray
+    t2: np.ndarray
+    coeffs: np.ndarray
+    sigma: float
+    n_support: int
+    iterations: int
+
+    def height(self, X: np.ndarray) -> np.ndarray:
+        D = np.asarray(X, dtype=np.float64) - self.center
+        u, v, z = D @ self.t1, D @ self.t2, D @ self.normal
+        return z - _quad_design(u, v) @ self.coeffs
+
+    def depth(self, X: np.ndarray) -> np.ndarray:
+        return -self.height(X)
+
+    def to_dict(self) -> dict:
+        return _jsonable({"kind": self.kind, "center": self.center, "normal": self.normal,
+                          "t1": self.t1, "t2": self.t2, "coeffs": self.coeffs,
+                          "sigma": self.sigma, "n_support": self.n_support,
+                          "iterations": self.iterations})
+
+
+def _quad_design(u, v):
+    return np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=-1)
+
+
+def _weighted_plane(X, w):
+    sw = w.sum()
+    c = (w[:, None] * X).sum(0) / sw
+    D = X - c
+    C = (w[:, None] * D).T @ D / sw
+    evals, evecs = np.linalg.eigh(C)
+    return c, evecs[:, 0], evals
+
+
+def _robust_weights(r, sigma, loss):
+    z = np.abs(r) / sigma
+    if loss == "huber":
+        k = 1.345
+        return np.where(z <= k, 1.0, k / np.maximum(z, 1e-300))
+    c = 4.685
+    return np.where(z < c, (1 - (z / c) ** 2) ** 2, 0.0)
+
+
+def fit_reference(X: np.ndarray, *, kind: str = "plane", normal_hint=None, weights=None,
+                  loss: str = "huber", iterations: int = 30, tol: float = 1e-7) -> Reference:
+    """Robust reference plane or quadric through points ``X`` (ALGORITHMS.md §C3).
+
+    Total-least-squares plane (weighted PCA), refined by iteratively reweighted least squares
+    with the Huber (k = 1.345) or Tukey bisquare (c = 4.685) weights on residuals scaled by
+    σ = 1.4826·MAD; for ``kind="quadric"`` the height field q(u, v) (6 coefficients) is then
+    fitted by IRLS in the robust plane's frame. The normal is oriented along ``normal_hint``.
+    """
+    from stelaevis.neighbours import tangent_frame
+
+    X = np.asarray(X, dtype=np.float64)
+    if kind not in ("plane", "quadric"):
+        raise InvalidParameterError(f"reference must be 'plane' or 'quadric', got {kind!r}")
+    if loss not in ("huber", "tukey"):
+        raise InvalidParameterError(f"loss must be 'huber' or 'tukey', got {loss!r}")
+    need = 3 if kind == "plane" else 6
+    if len(X) < need + 2:
+        raise IllPosedError(
+            f"only {len(X)} support vertices for a {kind} reference (need at least {need + 2}): "
+            "widen the ring/radius")
+    w0 = np.ones(len(X)) if weights is None else np.asarray(weights, dtype=np.float64)
+    scale = float(np.linalg.norm(X.max(0) - X.min(0))) or 1.0
+    c, n, evals = _weighted_plane(X, w0)
+    if evals[1] <= 1e-12 * max(evals[2], 1e-300):
+        raise IllPosedError("support vertices are collinear: no reference plane; widen the ring")
+    w = w0.copy()
+    it = 0
+    sigma = 0.0
+    for it in range(1, iterations + 1):  # noqa: B007 - `it` reported below
+        r = (X - c) @ n
+        # move the plane to the median offset first: the mean is dragged by the carving
+        r0 = float(np.median(r[w > 0])) if (w > 0).any() else float(np.median(r))
+        c = c + r0 * n
+        r = r - r0
+        sigma = max(1.4826 * float(np.median(np.abs(r))), 1e-9 * scale)
+        w = w0 * _robust_weights(r, sigma, loss)
+        if (w > 0).sum() < need + 2:
+            w = w0 * _robust_weights(r, sigma, "huber")
+        c2, n2, _ = _weighted_plane(X, w)
+        if n2 @ n < 0:
+            n2 = -n2
+        done = np.linalg.norm(n2 - n) < tol and np.linalg.norm(c2 - c) < tol * scale
+        c, n = c2, n2
+        if done:
+            break
+    if normal_hint is not None and n @ np.asarray(normal_hint, float) < 0:
+        n = -n
+    t1, t2 = tangent_frame(n[None, :])
+    t1, t2 = t1[0], t2[0]
+    coeffs = np.zeros(6)
+    if kind == "quadric":
+        D = X - c
+        u, v, z = D @ t1, D @ t2, D @ n
+        A = _quad_design(u, v)
+        ww = w.copy()  # start from the robust plane's weights (carving already out)
+        for it2 in range(1, iterations + 1):  # noqa: B007 - counted below
+            sq = np.sqrt(ww)
+            coeffs2, *_ = np.linalg.lstsq(A * sq[:, None], z * sq, rcond=None)
+            r = z - A @ coeffs2
+            r0 = float(np.median(r))
+            coeffs2[0] += r0
+            r = r - r0
+            sigma = max(1.4826 * float(np.median(np.abs(r))), 1e-9 * scale)
+            ww = w0 * _robust_weights(r, sigma, loss)
+            if (ww > 0).sum() < need + 2:
+                ww = w0 * _robust_weights(r, sigma, "huber")
+            done = np.linalg.norm(coeffs2 - coeffs) < tol * (1 + np.linalg.norm(coeffs))
+            coeffs = coeffs2
+            if done:
+                break
+        it += it2
+    return Reference(kind, c, n, t1, t2, coeffs, float(sigma), int(len(X)), int(it))
+
+
+# =========================================================================== regions
+def region_area(mesh, mask) -> Measurement:
+    """Surface area of a selected region, mm².
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+    mask : str or (N,) array
+        Point-array name or per-vertex mask (non-zero = selected).
+
+    Notes
+    -----
+    Area = Σ_i m_i A_i with A_i the barycentric vertex area (a third of each incident face), so a
+    face counts for the fraction of its selected vertices; ``extra`` also has the area of the faces
+    with all three vertices selected (a lower bound).
+    """
+    V, F = meshutil.triangles(mesh)
+    m = _mask_of(mesh, mask, len(V))
+    fa = meshutil.face_areas(V, F)
+    frac = m[F].sum(1) / 3.0
+    return Measurement(
+        "region_area", float(fa @ frac), "mm^2",
+        "barycentric vertex areas of the selected vertices",
+        inputs={"mask": mask if isinstance(mask, str) else "array",
+                "selected_vertices": int(m.sum()), "input_sha256": provenance.input_hash(mesh)},
+        extra={"full_faces_area": float(fa[m[F].all(1)].sum())},
+    )
+
+
+def _positive_part_integral(d: np.ndarray) -> np.ndarray:
+    """∫ max(0, d) dA / A over triangles with linear d given at the corners (rows of d)."""
+    d = np.asarray(d, dtype=np.float64)
+    npos = (d > 0).sum(1)
+    out = np.zeros(len(d))
+    allp = npos == 3
+    out[allp] = d[allp].mean(1)
+    s = np.sort(d, axis=1)  # s0 <= s1 <= s2
+    one = npos == 1  # s2 > 0 >= s1 >= s0
+    if one.any():
+        p, n1, n2 = s[one, 2], s[one, 1], s[one, 0]
+        out[one] = p ** 3 / (3.0 * (p - n1) * (p - n2))
+    two = npos == 2  # s2 >= s1 > 0 >= s0
+    if two.any():
+        q, p1, p2 = -s[two, 0], s[two, 1], s[two, 2]
+        neg = np.where(q > 0, q ** 3 / (3.0 * (q + p1) * (q + p2)), 0.0)
+        out[two] = (p1 + p2 - q) / 3.0 + neg
+    return out
+
+
+def _mean_normal(V, F, m):
+    fn = meshutil.face_normals(V, F, unit=False)
+    sel = m[F].any(1)
+    n = fn[sel].sum(0)
+    ln = np.linalg.norm(n)
+    return n / ln if ln > 0 else np.array([0.0, 0.0, 1.0])
+
+
+def _annulus(V, F, m, ring, normal):
+    """Uncarved vertices within ``ring`` of the region, on the region's side of the object."""
+    tree = cKDTree(V[m])
+    out_idx = np.flatnonzero(~m)
+    d, _ = tree.query(V[out_idx], k=1, distance_upper_bound=ring, workers=-1)
+    keep = np.isfinite(d) & (d > 0)
+    sup = out_idx[keep]
+    vn = meshutil.vertex_normals(V, F)
+    sup = sup[vn[sup] @ normal > 0.2]
+    return sup
+
+
+def _region_width(V, m, ell):
+    """Twice the largest distance from a selected vertex to the unselected set (≈ the width)."""
+    if m.all():
+        return float(np.linalg.norm(V.max(0) - V.min(0)))
+    d, _ = cKDTree(V[~m]).query(V[m], k=1, workers=-1)
+    return float(max(2.0 * d.max(), ell))
+
+
+def _default_ring(V, F, m, ring):
+    ell = meshutil.mean_edge_length(V, F)
+    if ring is not None:
+        return _check_positive("ring", ring), ell
+    return max(1.5 * _region_width(V, m, ell), 4.0 * ell), ell
+
+
+def _region_reference(mesh, V, F, m, reference, ring, loss="huber"):
+    ring, ell = _default_ring(V, F, m, ring)
+    nrm = _mean_normal(V, F, m)
+    sup = _annulus(V, F, m, ring, nrm)
+    w = meshutil.vertex_areas(V, F)[sup]
+    ref = fit_reference(V[sup], kind=reference, normal_hint=nrm, weights=w, loss=loss)
+    return ref, ring, sup
+
+
+def carving_volume(mesh, region_mask, *, reference: str = "plane", ring: float | None = None,
+                   loss: str = "huber") -> Measurement:
+    """Volume of material removed by a carving (mm³), relative to a fitted reference surface.
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+    region_mask : str or (N,) array
+        The carved region Ω (point-array name, e.g. ``"carved_mask"``, or a per-vertex mask).
+    reference : {"plane", "quadric"}
+        Reference surface fitted to the annulus of uncarved vertices around Ω (§C3): a plane, or a
+        quadric height field for curved stones.
+    ring : float, optional
+        Annulus width w_ring, mm. Default 1.5× the region's width (twice its largest inscribed
+        distance), at least 4 mean edge lengths.
+    loss : {"huber", "tukey"}
+        IRLS weights of the robust fit.
+
+    Returns
+    -------
+    Measurement
+        ``kind="carving_volume"``, mm³. ``extra``: surface and projected areas, depth statistics,
+        the reference (normal, σ of the residuals, support size) and the ring used.
+
+    Notes
+    -----
+    V = ∫_Ω max(0, z_ref − z) dA' (ALGORITHMS.md §C2): per face touching Ω, the depths d_k at
+    its corners are interpolated linearly, the positive part is integrated exactly, and the result
+    is multiplied by the face's area projected on the reference plane.
+    """
+    V, F = meshutil.triangles(mesh)
+    m = _mask_of(mesh, region_mask, len(V), "region_mask")
+    ref, ring, sup = _region_reference(mesh, V, F, m, reference, ring, loss)
+    fsel = m[F].any(1)
+    Fs = F[fsel]
+    depth = ref.depth(V)
+    cr = np.cross(V[Fs[:, 1]] - V[Fs[:, 0]], V[Fs[:, 2]] - V[Fs[:, 0]])
+    Ap = 0.5 * np.abs(cr @ ref.normal)
+    vol = float(np.sum(Ap * _positive_part_integral(depth[Fs])))
+    dm = depth[m]
+    area = region_area(mesh, m).value
+    return Measurement(
+        "carving_volume", vol, "mm^3",
+        f"material removed below a robust {reference} reference fitted on the annulus of uncarved "
+        "vertices around the region (IRLS, %s)" % loss,
+        inputs={"region_mask": region_mask if isinstance(region_mask, str) else "array",
+                "reference": reference, "ring": ring, "loss": loss,
+                "input_sha256": provenance.input_hash(mesh)},
+        extra={"surface_area": area, "projected_area": float(Ap[(m[Fs]).all(1)].sum()),
+               "max_depth_p99": float(np.percentile(dm, 99)), "max_depth": float(dm.max()),
+               "mean_depth": float(dm.mean()), "reference": ref.to_dict(),
+               "support_vertices": int(len(sup))},
+    )
+
+
+def carving_depth(mesh, point_or_mask, *, reference: str = "plane", radius: float | None = None,
+                  ring: float | None = None, loss: str | None = None) -> Measurement:
+    """Carving depth at a point, or over a region, relative to a robust local reference (mm).
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+    point_or_mask : int, (3,) point, str or (N,) array
+        A vertex id or a point: depth at that surface point (for a point, the surface point on
+        the line through it along the local mean normal, i.e. "at (x, y)" in plan view; the
+        closest surface point if that line misses), the reference being fitted to the surface
+        within ``radius`` (Tukey weights reject the carving itself). A mask
+        (point-array name or per-vertex array): depth statistics over the region, the reference
+        fitted on the annulus of uncarved vertices of width ``ring`` around it (§C3).
+    reference : {"plane", "quadric"}
+    radius : float, optional
+        Point mode: support radius R_ref ≫ groove width, mm (default 10 mm, at least 8 edges).
+    ring : float, optional
+        Region mode: annulus width (default as :func:`carving_volume`).
+    loss : {"huber", "tukey"}, optional
+        Default "tukey" in point mode (the carving is inside the support), "huber" for regions.
+
+    Returns
+    -------
+    Measurement
+        ``kind="carving_depth"``. Point mode: the depth at the point. Region mode: the maximum
+        depth as the 99th percentile (robust to spikes); ``extra`` has the true max, mean and
+        median depth over the region and the reference.
+
+    Notes
+    -----
+    depth_i = −[(x_i − c)·ν − q(u_i, v_i)], ν the reference normal pointing out of the material.
+    """
+    V, F = meshutil.triangles(mesh)
+    n = len(V)
+    is_point = _is_vertex_id(point_or_mask) or (
+        not isinstance(point_or_mask, str) and np.size(point_or_mask) == 3 and n != 3)
+    if is_point:
+        ctx = _MeshCtx(mesh)
+        loc = _locate(ctx, point_or_mask, "point")
+        ell = meshutil.mean_edge_length(V, F)
+        radius = _check_positive("radius", radius) or 10.0
+        radius = max(radius, 8.0 * ell)
+        p = loc["point"]
+        vn = meshutil.vertex_normals(V, F)
+        va = meshutil.vertex_areas(V, F)
+        idx = np.flatnonzero(np.linalg.norm(V - p, axis=1) <= radius)
+        fn = (va[idx, None] * vn[idx]).sum(0)
+        fn = fn / np.linalg.norm(fn) if np.linalg.norm(fn) > 0 else vn[loc["vertex"]]
+        how = "closest surface point"
+        if loc["snapped"]:
+            # the depth "at (x, y)" is read on the line through the given point along the local
+            # normal (plan view), not at the closest point, which may sit on a groove's wall
+            q = np.asarray(loc["given"], dtype=np.float64)
+            L = radius + loc["snap_distance"]
+            hits = ctx.scene().intersections((q + L * fn)[None, :], -fn[None, :],
+                                             tmax=2 * L)
+            if len(hits.t):
+                k = int(np.argmin(np.abs(hits.t - L)))
+                p = q + (L - hits.t[k]) * fn
+                how = "surface point on the local normal through the given point"
+                idx = np.flatnonzero(np.linalg.norm(V - p, axis=1) <= radius)
+        idx = idx[vn[idx] @ fn > 0.2]
+        loss = loss or "tukey"
+        ref = fit_reference(V[idx], kind=reference, normal_hint=fn, weights=va[idx], loss=loss)
+        dval = float(ref.depth(p[None, :])[0])
+        return Measurement(
+            "carving_depth", dval, "mm",
+            f"depth below a robust local {reference} reference fitted within {radius:g} mm "
+            f"(IRLS, {loss})",
+            inputs={"point": loc["given"], "reference": reference, "radius": radius,
+                    "loss": loss, "input_sha256": provenance.input_hash(mesh)},
+            extra={"surface_point": p, "surface_point_is": how,
+                   "snap_distance": loc["snap_distance"], "reference": ref.to_dict()},
+        )
+    m = _mask_of(mesh, point_or_mask, n, "mask")
+    loss = loss or "huber"
+    ref, ring, sup = _region_reference(mesh, V, F, m, reference, ring, loss)
+    dm = ref.depth(V[m])
+    return Measurement(
+        "carving_depth", float(np.percentile(dm, 99)), "mm",
+        f"99th percentile of the depth below a robust {reference} reference fitted on the annulus "
+        f"of uncarved vertices (IRLS, {loss})",
+        inputs={"mask": point_or_mask if isinstance(point_or_mask, str) else "array",
+                "reference": reference, "ring": ring, "loss": loss,
+                "input_sha256": provenance.input_hash(mesh)},
+        extra={"max_depth": float(dm.max()), "mean_depth": float(dm.mean()),
+               "median_depth": float(np.median(dm)), "selected_vertices": int(m.sum()),
+               "support_vertices": int(len(sup)), "reference": ref.to_dict()},
+    )
+
+
+def depth_map(mesh, mask, *, reference: str = "plane", ring: float | None = None,
+              loss: str = "huber"):
+    """A copy of ``mesh`` with point array ``depth`` (mm below the reference fitted around the
+    region ``mask``; positive = below, i.e. carved). See :func:`carving_depth`."""
+    V, F = meshutil.triangles(mesh)
+    m = _mask_of(mesh, mask, len(V), "mask")
+    ref, ring, _ = _region_reference(mesh, V, F, m, reference, ring, loss)
+    out = mesh.copy()
+    out.point_data[names.DEPTH] = ref.depth(V)
+    return provenance.stamp(out, "depth_map", {"reference": reference, "ring": ring,
+                                               "loss": loss, "fit": ref.to_dict()},
+                            source_mesh=mesh)

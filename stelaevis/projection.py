@@ -1,0 +1,551 @@
+"""Orthographic rasters of a mesh at a known pixel size: DEMs, masks and projected layers.
+
+ALGORITHMS.md §C5, option A (orthographic ray casting). The principal sides of a stela come from an
+area-weighted PCA of the surface (e1 = height/up, e2 = width, e3 = thickness, right-handed); each
+view casts one parallel ray per pixel centre with Embree (:class:`stelaevis.rays.RayScene`), so the
+DEM is exact at the pixel centres (float32 mm) and per-vertex layers (VO, curvature colour, relief
+mask, RGB) are interpolated with the hit's barycentric coordinates.
+
+Files written by :meth:`Raster.save` (every write atomic: temporary file + ``os.replace``):
+
+* ``<stem>_<side>_dem.tif`` float32 mm (NaN off the object), ``<stem>_<side>_mask.tif`` uint8,
+  ``<stem>_<side>_<layer>.tif``; TIFF resolution tags in **pixels per centimetre**
+  (``ResolutionUnit = CENTIMETER``, X/YResolution = 10 / pixel_mm), the JSON sidecar also in the
+  ``ImageDescription`` tag;
+* ``<stem>_<side>.png`` figure with a scale bar (DPI tag = 25.4 / pixel_mm, so it prints at 1:1):
+  the first layer in grey between its 1st and 9th deciles (:func:`stelaevis.occlusion.grey_map`),
+  or its colours for RGB, else a hillshade of the DEM;
+* ``<stem>_<side>.json`` sidecar: pixel size, axes, origin, input hash, parameters, provenance.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from stelaevis import meshutil, names, provenance
+from stelaevis.errors import InvalidMeshError, InvalidParameterError
+from stelaevis.progress import Progress, chunked
+
+__all__ = ["Raster", "project", "principal_frame", "view_axes", "SIDES"]
+
+SIDES = ("front", "back", "left", "right", "top", "bottom")
+FOUR_SIDES = ("front", "back", "left", "right")
+MAX_PIXELS = 400_000_000  # all views together: ~5 GB of float32 rasters and ray buffers
+RAY_CHUNK = 1 << 20
+
+
+# =========================================================================== frame
+def principal_frame(V: np.ndarray, F: np.ndarray, *, up=None, front=None):
+    """Area-weighted principal axes of a surface (ALGORITHMS.md §C5).
+
+    Returns ``(center, E)`` with ``E`` rows ``e1, e2, e3`` (largest to smallest extent),
+    right-handed. Signs: ``e1`` along ``up`` if given, else toward +z when the mesh is roughly
+    upright (|e1·z| > 0.5), else toward the positive third moment; ``e3`` along ``front`` if given,
+    else toward the positive third moment; ``e2 = e3 × e1``.
+
+    Notes
+    -----
+    Second moments are exact for the piecewise-linear surface: a triangle of area A and centroid
+    g contributes A·(g−c)(g−c)ᵀ + (A/12) Σ_k (x_k − g)(x_k − g)ᵀ.
+    """
+    A = meshutil.face_areas(V, F)
+    tot = A.sum()
+    if not tot > 0:
+        raise InvalidMeshError("mesh has zero area: nothing to project")
+    T = V[F]  # (M, 3, 3)
+    g = T.mean(axis=1)
+    c = (A[:, None] * g).sum(0) / tot
+    D = g - c
+    C = (A[:, None] * D).T @ D
+    L = T - g[:, None, :]
+    C += np.einsum("f,fki,fkj->ij", A / 12.0, L, L)
+    C /= tot
+    evals, evecs = np.linalg.eigh(C)
+    e1, e2, e3 = evecs[:, 2], evecs[:, 1], evecs[:, 0]
+
+    def third(e):
+        return float((A * ((g - c) @ e) ** 3).sum())
+
+    if up is not None:
+        if e1 @ _unit(up, "up") < 0:
+            e1 = -e1
+    elif abs(e1[2]) > 0.5:
+        e1 = e1 if e1[2] > 0 else -e1
+    elif third(e1) < 0:
+        e1 = -e1
+    if front is not None:
+        f = _unit(front, "front")
+        f = f - (f @ e1) * e1
+        if np.linalg.norm(f) < 1e-6:
+            raise InvalidParameterError("front must not be parallel to the up axis")
+        # choose the principal axis closest to the hint as the thickness axis
+        if abs(f @ e2) > abs(f @ e3):
+            e2, e3 = e3, e2
+        if e3 @ f < 0:
+            e3 = -e3
+    elif third(e3) < 0:
+        e3 = -e3
+    e2 = np.cross(e3, e1)
+    return c, np.stack([e1, e2, e3])
+
+
+def _unit(v, name):
+    v = np.asarray(v, dtype=np.float64).reshape(-1)
+    if v.shape != (3,) or not np.isfinite(v).all() or np.linalg.norm(v) == 0:
+        raise InvalidParameterError(f"{name} must be a non-zero 3-vector, got {v!r}")
+    return v / np.linalg.norm(v)
+
+
+def view_axes(side: str, E: np.ndarray):
+    """Image right ``a_u``, image up ``a_v`` and viewing direction ``d`` for a named side.
+
+    front: looking along −e3, up e1; back: +e3; left: −e2 (the +e2 face, on the viewer's left in
+    the front view); right: +e2; top: −e1 with up −e3 (front face at the bottom of the image);
+    bottom: +e1 with up −e3. Always ``a_u = a_v × (−d)``, so every face is seen from outside.
+    """
+    e1, e2, e3 = E
+    table = {"front": (-e3, e1), "back": (e3, e1), "left": (-e2, e1), "right": (e2, e1),
+             "top": (-e1, -e3), "bottom": (e1, -e3)}
+    if side not in table:
+        raise InvalidParameterError(f"unknown side {side!r}: use one of {', '.join(SIDES)}")
+    d, a_v = table[side]
+    return np.cross(a_v, -d), a_v, d
+
+
+def _axes_for_direction(d, E, up=None):
+    d = _unit(d, "direction")
+    if up is not None and abs(d @ _unit(up, "up")) < 0.999:
+        up = _unit(up, "up")
+    else:
+        up = E[0] if abs(d @ E[0]) < 0.95 else -E[2]
+    a_v = up - (up @ d) * d
+    a_v /= np.linalg.norm(a_v)
+    return np.cross(a_v, -d), a_v, d
+
+
+# =========================================================================== raster
+def _atomic(path: str, write) -> str:
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1], dir=d)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def _hillshade(dem: np.ndarray, pixel: float, mask: np.ndarray) -> np.ndarray:
+    z = np.where(mask, dem, np.nanmin(dem) if mask.any() else 0.0).astype(np.float64)
+    gy, gx = np.gradient(z, pixel)
+    # light from the upper left (azimuth 315°, elevation 45°), image y axis points down
+    n = np.stack([-gx, gy, np.ones_like(z)])
+    n /= np.linalg.norm(n, axis=0)
+    light = np.array([-1.0, 1.0, math.sqrt(2.0)]) / 2.0
+    s = np.clip(np.tensordot(light, n, axes=1), 0, 1)
+    return (s * 255).astype(np.uint8)
+
+
+def _nice_length(max_mm: float) -> float:
+    if max_mm <= 0:
+        return 1.0
+    k = math.floor(math.log10(max_mm))
+    for m in (5, 2, 1):
+        if m * 10 ** k <= max_mm:
+            return float(m * 10 ** k)
+    return float(10 ** k)
+
+
+@dataclass
+class Raster:
+    """One orthographic view of a mesh.
+
+    Pixel (row j, column i) has its centre at image coordinates
+    ``u = u0 + (i + ½)·pixel``, ``v = v0 − (j + ½)·pixel`` with ``(u, v) = ((x − center)·a_u,
+    (x − center)·a_v)``; ``dem`` is the height toward the viewer, mm, above the plane through
+    ``center`` perpendicular to ``d`` (``(x − center)·(−d)``), NaN where the ray missed.
+    ``origin`` is the 3-D point of the image's top-left corner on that plane.
+    """
+
+    side: str
+    dem: np.ndarray
+    mask: np.ndarray
+    layers: dict
+    pixel: float
+    axes: np.ndarray          # rows: a_u (image right), a_v (image up), d (viewing direction)
+    center: np.ndarray
+    u0: float
+    v0: float
+    face: np.ndarray = field(repr=False, default=None)
+    incidence: np.ndarray = field(repr=False, default=None)
+    parameters: dict = field(default_factory=dict)
+    provenance: dict = field(default_factory=dict)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.dem.shape
+
+    @property
+    def origin(self) -> np.ndarray:
+        return self.center + self.u0 * self.axes[0] + self.v0 * self.axes[1]
+
+    @property
+    def extent_mm(self) -> tuple[float, float]:
+        """(width, height) of the image in mm."""
+        return self.shape[1] * self.pixel, self.shape[0] * self.pixel
+
+    def pixel_of(self, point) -> tuple[int, int]:
+        """(row, column) of the pixel containing the orthographic projection of ``point``."""
+        p = np.asarray(point, dtype=np.float64) - self.center
+        u, v = p @ self.axes[0], p @ self.axes[1]
+        return int(math.floor((self.v0 - v) / self.pixel)), \
+            int(math.floor((u - self.u0) / self.pixel))
+
+    def point_of(self, row: int, col: int) -> np.ndarray:
+        """3-D surface point seen at the centre of pixel (row, col) (NaN where nothing is hit)."""
+        u = self.u0 + (col + 0.5) * self.pixel
+        v = self.v0 - (row + 0.5) * self.pixel
+        h = float(self.dem[row, col])
+        return self.center + u * self.axes[0] + v * self.axes[1] - h * self.axes[2]
+
+    def sidecar(self) -> dict:
+        """The JSON sidecar content (pixel size, axes, origin, input hash, parameters...)."""
+        a_u, a_v, d = self.axes
+        return json.loads(json.dumps({
+            "software": "stelaevis",
+            "side": self.side,
+            "unit": "mm",
+            "pixel_size_mm": self.pixel,
+            "resolution_px_per_cm": 10.0 / self.pixel,
+            "shape_rows_cols": list(self.shape),
+            "image_right": a_u.tolist(), "image_up": a_v.tolist(), "view_direction": d.tolist(),
+            "center": self.center.tolist(), "origin_top_left": self.origin.tolist(),
+            "u0_mm": self.u0, "v0_mm": self.v0,
+            "pixel_centre": "u = u0 + (col + 0.5)*pixel, v = v0 - (row + 0.5)*pixel; "
+                            "x = center + u*image_right + v*image_up - dem*view_direction",
+            "dem": "height toward the viewer (mm) above the plane through center "
+                   "perpendicular to view_direction; NaN off the object",
+            "layers": sorted(self.layers),
+            "parameters": self.parameters,
+            "provenance": self.provenance,
+        }, default=provenance._json_default))
+
+    def figure_image(self, layer: str | None = None) -> np.ndarray:
+        """The 8-bit figure: the layer (grey by deciles, or colours), else a DEM hillshade."""
+        if layer is None:
+            layer = next(iter(self.layers), None)
+        if layer is not None:
+            arr = self.layers[layer]
+            if arr.ndim == 3 and arr.dtype == np.uint8:
+                img = arr[..., :3].copy()
+            else:
+                a = arr if arr.ndim == 2 else np.linalg.norm(arr.astype(float), axis=2)
+                g = _grey(a.astype(np.float64), self.mask)
+                img = np.repeat(g[..., None], 3, axis=2)
+        else:
+            g = _hillshade(self.dem, self.pixel, self.mask)
+            img = np.repeat(g[..., None], 3, axis=2)
+        img[~self.mask] = 255
+        return img
+
+    def save(self, target, stem: str | None = None, *, layer: str | None = None,
+             scale_bar: bool = True) -> list[str]:
+        """Write the raster's files; return their paths.
+
+        ``target`` is a folder (then ``<stem>_<side>_*.tif``, ``.png`` and ``.json`` are written
+        into it, ``stem`` default "projection"), or one file name ending in ``.tif``/``.tiff``
+        (the DEM), ``.png`` (the figure) or ``.json`` (the sidecar); a sidecar is always written
+        next to a TIFF or PNG.
+        """
+        target = os.fspath(target)
+        ext = os.path.splitext(target)[1].lower()
+        meta = self.sidecar()
+        desc = json.dumps(meta)
+        written: list[str] = []
+        if ext in (".tif", ".tiff", ".png", ".json"):
+            base = os.path.splitext(target)[0]
+            if ext in (".tif", ".tiff"):
+                written.append(_write_tiff(target, self.dem, self.pixel, desc))
+            elif ext == ".png":
+                written.append(self._write_png(target, layer, scale_bar))
+            json_path = target if ext == ".json" else base + ".json"
+            written.append(_atomic(json_path, lambda p: _write_text(p, json.dumps(meta,
+                                                                                   indent=2))))
+            return written
+        stem = stem or "projection"
+        base = os.path.join(target, f"{stem}_{self.side}")
+        written.append(_write_tiff(base + "_dem.tif", self.dem, self.pixel, desc))
+        written.append(_write_tiff(base + "_mask.tif", self.mask.astype(np.uint8) * 255,
+                                   self.pixel, desc))
+        for name, arr in self.layers.items():
+            safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in name)
+            written.append(_write_tiff(f"{base}_{safe}.tif", arr, self.pixel, desc))
+        written.append(self._write_png(base + ".png", layer, scale_bar))
+        written.append(_atomic(base + ".json",
+                               lambda p: _write_text(p, json.dumps(meta, indent=2))))
+        return written
+
+    def _write_png(self, path: str, layer, scale_bar: bool) -> str:
+        from PIL import Image, ImageDraw, ImageFont
+
+        img = self.figure_image(layer)
+        H, W = img.shape[:2]
+        if scale_bar:
+            band = max(16, H // 20)
+            canvas = np.full((H + band, W, 3), 255, np.uint8)
+            canvas[:H] = img
+            im = Image.fromarray(canvas)
+            draw = ImageDraw.Draw(im)
+            L = _nice_length(0.25 * W * self.pixel)
+            npx = max(int(round(L / self.pixel)), 1)
+            x0 = max(W // 40, 2)
+            y0 = H + band // 3
+            bh = max(band // 5, 2)
+            draw.rectangle([x0, y0, x0 + npx - 1, y0 + bh - 1], fill=(0, 0, 0))
+            try:
+                font = ImageFont.load_default(size=max(band // 2, 8))
+            except TypeError:  # Pillow < 10.1
+                font = ImageFont.load_default()
+            draw.text((x0 + npx + 4, H + 1), f"{L:g} mm", fill=(0, 0, 0), font=font)
+        else:
+            im = Image.fromarray(img)
+        dpi = 25.4 / self.pixel
+        return _atomic(path, lambda p: im.save(p, format="PNG", dpi=(dpi, dpi)))
+
+
+def _write_text(path, text):
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(text)
+
+
+def _write_tiff(path: str, data: np.ndarray, pixel: float, description: str) -> str:
+    import tifffile
+
+    res = 10.0 / pixel  # pixels per centimetre
+    photometric = "rgb" if data.ndim == 3 and data.shape[2] in (3, 4) else "minisblack"
+
+    def write(p):
+        tifffile.imwrite(p, data, photometric=photometric, resolution=(res, res),
+                         resolutionunit="CENTIMETER", description=description, metadata=None,
+                         software="stelaevis")
+
+    return _atomic(path, write)
+
+
+def _grey(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Grey display of a scalar image: linear between the 1st and 9th deciles of the object's
+    pixels (:func:`stelaevis.occlusion.grey_map`, Part II's mapping), min-max when the deciles
+    coincide, white off the object."""
+    from stelaevis.occlusion import grey_map
+
+    out = np.full(values.shape, 255, np.uint8)
+    ok = mask & np.isfinite(values)
+    if ok.any():
+        g = grey_map(values[ok])
+        if g.min() == g.max():  # the deciles coincide (e.g. a mostly-zero layer): min-max
+            lo, hi = float(values[ok].min()), float(values[ok].max())
+            g = np.round(255 * (values[ok] - lo) / (hi - lo)).astype(np.uint8) if hi > lo else g
+        out[ok] = g
+    return out
+
+
+# =========================================================================== projection
+def _parse_sides(sides):
+    if sides is None:
+        return []
+    if isinstance(sides, str):
+        key = sides.strip().lower()
+        if key == "all":
+            return list(SIDES)
+        if key in ("four", "sides4", "4"):
+            return list(FOUR_SIDES)
+        sides = [s.strip() for s in key.split(",") if s.strip()]
+    out = []
+    for s in sides:
+        if s not in SIDES:
+            raise InvalidParameterError(
+                f"unknown side {s!r}: use 'all', 'four' or a list of {', '.join(SIDES)}")
+        out.append(s)
+    return out
+
+
+def _layer_arrays(mesh, layer, n):
+    if layer is None:
+        return {}
+    layers = [layer] if isinstance(layer, str) else list(layer)
+    out = {}
+    for name in layers:
+        if name not in mesh.point_data.keys():
+            raise InvalidParameterError(
+                f"layer {name!r} is not a point array of the mesh (available: "
+                f"{', '.join(mesh.point_data.keys()) or 'none'}); compute it first (e.g. "
+                "stelaevis ao INPUT --method vo -o out.ply) or choose another layer")
+        arr = np.asarray(mesh.point_data[name])
+        if len(arr) != n:
+            raise InvalidParameterError(f"layer {name!r} has {len(arr)} values for {n} vertices")
+        out[name] = arr
+    return out
+
+
+def _interp(arr, F, face, uv, hit):
+    """Layer values at the hit points: barycentric for floats and colours, nearest corner for
+    integer labels/masks. Returns the full-size flat array for the chunk."""
+    n = len(face)
+    b = np.zeros((n, 3))
+    b[:, 0] = 1.0 - uv[:, 0] - uv[:, 1]
+    b[:, 1], b[:, 2] = uv[:, 0], uv[:, 1]
+    tri = F[np.where(hit, face, 0)]
+    is_colour = arr.ndim == 2 and arr.dtype == np.uint8 and arr.shape[1] in (3, 4)
+    if np.issubdtype(arr.dtype, np.floating) or is_colour:
+        vals = np.einsum("nk,nk...->n...", b, arr[tri].astype(np.float64))
+        if is_colour:
+            out = np.clip(np.round(vals), 0, 255).astype(np.uint8)
+            out[~hit] = 0
+        else:
+            out = vals.astype(np.float32)
+            out[~hit] = np.nan
+        return out
+    corner = np.argmax(b, axis=1)
+    out = arr[tri[np.arange(n), corner]].copy()
+    out[~hit] = 0
+    return out
+
+
+def project(mesh, *, pixel: float = 0.5, sides="four", directions=None, layer=None,
+            margin_px: int = 2, up=None, front=None, progress_bar: bool = False,
+            progress=None) -> list[Raster]:
+    """Orthographic rasters (DEM, mask, projected layers) of a mesh at a stated pixel size.
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        Triangle surface in mm (faces oriented outward for a meaningful ``incidence``).
+    pixel : float
+        Pixel size s, mm/pixel (0.5 mm = 20 px/cm).
+    sides : "all", "four", a comma-separated string or a list
+        Named principal sides (front, back, left, right, top, bottom; "four" = the first four,
+        "all" = six), defined from the PCA frame (see :func:`principal_frame`, :func:`view_axes`).
+    directions : sequence of 3-vectors, optional
+        Extra viewing directions d (from the viewer toward the object); image up = e1 projected.
+    layer : str or list of str, optional
+        Point arrays to project (e.g. ``"vo"``, ``"curvature_color"``, ``"relief_mask"``,
+        ``"RGB"``): floats and RGB by barycentric interpolation, integer labels by nearest corner.
+    margin_px : int
+        Empty pixels around the object's bounding box.
+    up, front : 3-vectors, optional
+        Hints fixing the signs of e1 (up) and e3 (outward normal of the front face). ``up`` is
+        also the image up of the ``directions`` views (projected; default e1).
+
+    Returns
+    -------
+    list of Raster
+        One per side, then one per direction.
+
+    Notes
+    -----
+    For a view (a_u, a_v, d): W = ⌈(u_max − u_min)/s⌉ + 2·margin, likewise H; one ray per pixel
+    centre from the plane D in front of the object along d; DEM = D − t_hit (float32). Cost:
+    W·H rays, ~ cast_rays time (see bench/projection.py). Steep flanks are under-sampled:
+    ``Raster.incidence`` = −n_f·d at each hit is a validity cue.
+    """
+    from stelaevis.rays import RayScene
+
+    V, F = meshutil.triangles(mesh)
+    try:
+        pixel = float(pixel)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"pixel must be a size in mm, got {pixel!r}") from None
+    if not (np.isfinite(pixel) and pixel > 0):
+        raise InvalidParameterError(f"pixel must be a positive size in mm, got {pixel!r}")
+    margin_px = int(margin_px)
+    if margin_px < 0:
+        raise InvalidParameterError("margin_px must be >= 0")
+    side_list = _parse_sides(sides)
+    dir_list = [] if directions is None else [np.asarray(d, float) for d in
+                                              np.atleast_2d(np.asarray(directions, float))]
+    if not side_list and not dir_list:
+        raise InvalidParameterError("nothing to project: give sides and/or directions")
+    layers_in = _layer_arrays(mesh, layer, len(V))
+    center, E = principal_frame(V, F, up=up, front=front)
+
+    views = [(s, *view_axes(s, E)) for s in side_list]
+    views += [(f"dir{k}", *_axes_for_direction(d, E, up)) for k, d in enumerate(dir_list)]
+    plans = []
+    total = 0
+    Vc = V - center
+    for name, a_u, a_v, d in views:
+        u, v, w = Vc @ a_u, Vc @ a_v, Vc @ (-d)
+        W = int(math.ceil((u.max() - u.min()) / pixel)) + 2 * margin_px
+        H = int(math.ceil((v.max() - v.min()) / pixel)) + 2 * margin_px
+        W, H = max(W, 1), max(H, 1)
+        u0 = float(u.min()) - margin_px * pixel
+        v0 = float(v.max()) + margin_px * pixel
+        D = float(w.max()) + max(1.0, 0.01 * float(w.max() - w.min()))
+        plans.append((name, a_u, a_v, d, W, H, u0, v0, D))
+        total += W * H
+    if total > MAX_PIXELS:
+        raise InvalidParameterError(
+            f"the requested views need {total:,} pixels (limit {MAX_PIXELS:,}): use a larger "
+            f"pixel size than {pixel:g} mm or fewer sides")
+
+    params = {"pixel": pixel, "sides": side_list, "directions": [d.tolist() for d in dir_list],
+              "layer": sorted(layers_in), "margin_px": margin_px,
+              "up": None if up is None else list(map(float, up)),
+              "front": None if front is None else list(map(float, front)),
+              "frame_e1_e2_e3": E.tolist(), "frame_center": center.tolist()}
+    prov = provenance.record(mesh)
+    prov["operation"] = "project"
+    scene = RayScene(V, F)
+    fn = scene.face_normals
+    out: list[Raster] = []
+    with Progress(total, "orthographic projection", progress_bar=progress_bar,
+                  progress=progress) as prog:
+        for name, a_u, a_v, d, W, H, u0, v0, D in plans:
+            n = W * H
+            dem = np.full(n, np.nan, np.float32)
+            face = np.full(n, -1, np.int32)
+            inc = np.full(n, np.nan, np.float32)
+            lay = {}
+            for k, arr in layers_in.items():
+                shape = (n,) + arr.shape[1:]
+                if np.issubdtype(arr.dtype, np.floating):
+                    lay[k] = np.full(shape, np.nan, np.float32)
+                else:
+                    lay[k] = np.zeros(shape, arr.dtype)
+            for s in chunked(n, RAY_CHUNK, prog):
+                idx = np.arange(s.start, s.stop)
+                row, col = np.divmod(idx, W)
+                uu = u0 + (col + 0.5) * pixel
+                vv = v0 - (row + 0.5) * pixel
+                orig = center + uu[:, None] * a_u + vv[:, None] * a_v - D * d
+                dirs = np.broadcast_to(d, orig.shape)
+                hit = scene.cast_full(orig, dirs)
+                ok = np.isfinite(hit["t"]) & (hit["face"] >= 0)
+                dem[s][ok] = (D - hit["t"][ok]).astype(np.float32)
+                face[s][ok] = hit["face"][ok]
+                inc[s][ok] = (-(fn[hit["face"][ok]] @ d)).astype(np.float32)
+                for k, arr in layers_in.items():
+                    lay[k][s] = _interp(arr, F, hit["face"], hit["uv"], ok)
+            r = Raster(
+                side=name, dem=dem.reshape(H, W), mask=(face >= 0).reshape(H, W),
+                layers={k: a.reshape((H, W) + a.shape[1:]) for k, a in lay.items()},
+                pixel=pixel, axes=np.stack([a_u, a_v, d]), center=center.copy(), u0=u0, v0=v0,
+                face=face.reshape(H, W), incidence=inc.reshape(H, W),
+                parameters=dict(params, side=name), provenance=prov,
+            )
+            out.append(r)
+    return out
+
+
+# names used by the CLI/GUI for the figure layer
+DEFAULT_FIGURE_LAYERS = (names.VO, names.GREY, names.CURVATURE_COLOR, names.RGB)
