@@ -109,6 +109,8 @@ def report_needs_cleaning(report) -> bool:
     """Whether the report lists problems that :func:`clean` fixes."""
     if report is None:
         return False
+    if hasattr(report, "is_clean"):
+        return not bool(report.is_clean)
     for attr in ("needs_cleaning", "needs_clean"):
         val = getattr(report, attr, None)
         if val is not None:
@@ -164,7 +166,7 @@ def run_filter(alg, mesh, progress: ProgressFn | None = None):
 
     src = pv.PolyData()
     src.shallow_copy(mesh)   # own data object: the viewer keeps rendering the original
-    alg.SetInputData(src)
+    alg.SetInputDataObject(0, src)
     if progress is not None:
         def on_progress(caller, _event):
             if progress(float(caller.GetProgress()), type(caller).__name__) is False:
@@ -174,7 +176,7 @@ def run_filter(alg, mesh, progress: ProgressFn | None = None):
     out = run(alg)
     result = out.copy(deep=False)
     result = pv.wrap(result)
-    alg.SetInputData(None)
+    alg.SetInputDataObject(0, None)
     return result
 
 
@@ -202,7 +204,8 @@ def euclidean_distance(mesh, p, q):
 
 
 def geodesic_distance(mesh, p, q):
-    return _measure("geodesic_distance")(mesh, p, q)
+    # the exact edge-flip geodesic: the value is the length of the path that is drawn
+    return _measure("geodesic_distance")(mesh, p, q, method="exact", path=True)
 
 
 def region_area(mesh, mask):
@@ -268,7 +271,13 @@ def cross_section(mesh, origin, normal):
 
 
 def plot_profile(profile, ax):
+    """Draw the profile at true scale into ``ax`` (one axes, or two: profile and relief)."""
     return _lookup("stelaevis.section", "plot_profile")(profile, ax=ax)
+
+
+def profile_lines(profile):
+    """The section polylines as a PyVista PolyData (to draw on the 3-D view)."""
+    return profile.to_polydata()
 
 
 def save_profile(profile, path: str) -> None:

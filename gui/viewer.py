@@ -141,9 +141,8 @@ class Viewer:
         self._remove("section")
         sec = self.sections.current
         if sec is not None and sec.profile is not None:
-            lines = getattr(sec.profile, "lines3d", None) or getattr(sec.profile, "polylines",
-                                                                      None)
-            if isinstance(lines, pv.PolyData) and lines.n_points:
+            lines = services.profile_lines(sec.profile)
+            if lines.n_points:
                 self._add_overlay("section", lines, color="red", line_width=3)
             elif sec.p0 is not None and sec.p1 is not None:
                 self._add_overlay("section", pv.Line(sec.p0, sec.p1), color="red",

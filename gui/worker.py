@@ -42,6 +42,7 @@ class Task(QThread):
         self.elapsed: float = 0.0
         self._cancel = threading.Event()
         self._last_emit = 0.0
+        self.progress_seen = 0.0      # the largest fraction reported so far
 
     def cancel(self) -> None:
         """Ask the computation to stop at its next chunk."""
@@ -53,6 +54,9 @@ class Task(QThread):
 
     def progress(self, fraction: float, message: str = "") -> bool:
         """The library-side callback: forward (at most ~20 Hz) and say whether to go on."""
+        if self._cancel.is_set():
+            return False
+        self.progress_seen = max(self.progress_seen, float(fraction))
         now = time.monotonic()
         if now - self._last_emit > 0.05 or fraction >= 1.0:
             self._last_emit = now

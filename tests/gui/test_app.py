@@ -1,0 +1,337 @@
+"""The desktop app driven through its real widgets under Xvfb (pytest-qt, no mocks).
+
+Each test opens a real window (``auto_update=False`` plotter), does what a user does — open a
+file, run a method from the panel, pick points, draw a section, export — through the same
+controller calls the mouse and menus make, and reads the result back.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from PySide6.QtCore import Qt, QTimer
+
+from stelaevis import synthetic
+
+pytestmark = pytest.mark.gui
+
+
+def _write(mesh, path) -> str:
+    import stelaevis
+
+    stelaevis.write(mesh, str(path), overwrite=True)
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def dimple_mesh():
+    # hemispherical dimple R = 5 mm in a 30 mm plane, 0.5 mm spacing (small: fast tests)
+    return synthetic.dimple(R=5.0, size=30.0, spacing=0.5)
+
+
+def _open(win, qtbot, idle, path, units="mm"):
+    win.open_file(str(path), units)
+    idle(win)
+    assert win.ctrl.doc.is_open
+
+
+# ------------------------------------------------------------------------------ opening
+def test_open_file_shows_report_and_remembers_it(window, qtbot, idle, no_errors, tmp_path,
+                                                 dimple_mesh):
+    path = _write(dimple_mesh, tmp_path / "dimple.ply")
+    _open(window, qtbot, idle, path)
+    no_errors(window)
+    doc = window.ctrl.doc
+    assert doc.mesh.n_points == dimple_mesh.n_points
+    np.testing.assert_allclose(doc.mesh.points, dimple_mesh.points, atol=1e-4)
+    assert window.report.text.toPlainText().strip() != ""
+    assert window.recent_files()[0].endswith("dimple.ply")
+    assert window.recent_menu.actions()[0].text() == "dimple.ply"
+    assert window.processing.run_button.isEnabled() == window.processing._available["vo"][0]
+
+
+@pytest.mark.filterwarnings("ignore:.*units not given:UserWarning")
+def test_units_are_asked_when_guessed(window, qtbot, idle, tmp_path, dimple_mesh):
+    # a 30 mm object written in metres (0.03 units across): the reader guesses metres; the
+    # user says millimetres instead, and the file is read again in that unit
+    small = dimple_mesh.copy()
+    small.points = np.asarray(small.points) / 1000.0
+    faces = small.faces.reshape(-1, 4)[:, 1:] + 1
+    path = tmp_path / "tiny.obj"        # a bare OBJ that states no unit
+    path.write_text("".join(f"v {x:.9g} {y:.9g} {z:.9g}\n" for x, y, z in small.points)
+                    + "".join(f"f {a} {b} {c}\n" for a, b, c in faces))
+    asked = []
+
+    def ask(p, guess):
+        asked.append(guess)
+        return "mm"
+
+    window.ctrl.ask_units = ask
+    window.open_file(str(path))
+    qtbot.waitUntil(lambda: window.ctrl.doc.is_open, timeout=20000)
+    assert asked == ["m"]
+    diag = window.ctrl.doc.mesh.length
+    assert diag == pytest.approx(small.length, rel=1e-3)   # read as mm: not scaled
+
+
+def test_bad_file_becomes_a_dialog_not_a_crash(window, qtbot, idle, tmp_path):
+    bad = tmp_path / "broken.ply"
+    bad.write_text("ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n")
+    window.open_file(str(bad), "mm")
+    idle(window)
+    assert not window.ctrl.doc.is_open
+    title, exc = window.reporter.history[-1]
+    assert "failed" in title and "broken.ply" in str(exc)
+    # the app still works afterwards
+    window.ctrl.reporter.history.clear()
+    window.open_file(str(_write(synthetic.plane(size=10, spacing=1.0), tmp_path / "p.ply")),
+                     "mm")
+    idle(window)
+    assert window.ctrl.doc.is_open and not window.reporter.history
+
+
+# ------------------------------------------------------------------------------ processing
+def _run_from_panel(win, qtbot, op_id, values):
+    panel = win.processing
+    panel.select(op_id)
+    panel.set_values(values)
+    assert panel.run_button.isEnabled(), panel.run_button.toolTip()
+    n = len(win.ctrl.doc.layers)
+    qtbot.mouseClick(panel.run_button, Qt.LeftButton)
+    return n
+
+
+def test_vo_from_the_panel_becomes_a_layer(window, qtbot, idle, no_errors, tmp_path,
+                                          dimple_mesh):
+    if not window.processing._available["vo"][0]:
+        pytest.skip(window.processing._available["vo"][1])
+    _open(window, qtbot, idle, _write(dimple_mesh, tmp_path / "d.ply"))
+    n = _run_from_panel(window, qtbot, "vo", {"radius": 2.5, "samples": 16})
+    qtbot.waitUntil(lambda: len(window.ctrl.doc.layers) == n + 1, timeout=60000)
+    no_errors(window)
+    doc = window.ctrl.doc
+    lay = doc.layers[-1]
+    assert lay.kind == "scalar" and lay.array == "vo" and doc.active == lay.id
+    assert lay.params == {"radius": 2.5, "samples": 16, "seed": 0}
+    vo = np.asarray(lay.data.point_data["vo"])
+    V = np.asarray(lay.data.points)
+    # ALGORITHMS §D: VO at the dimple bottom (r = R/2) = 0.6842; flat part = 1
+    bottom = np.argmin(V[:, 2])
+    flat = (np.hypot(V[:, 0], V[:, 1]) > 9) & (np.abs(V[:, :2]).max(axis=1) < 11)
+    assert vo[bottom] == pytest.approx(0.684, abs=0.12)
+    assert np.median(vo[flat]) == pytest.approx(1.0, abs=0.1)
+    # the view shows it, decile-clipped: carvings dark
+    shown = window.viewer.last_display
+    assert shown is not None and len(shown) == doc.mesh.n_points
+    assert shown[bottom] < 30 and np.median(shown[flat]) > 60
+    assert window.processing.progress.value() == 1000
+    # restyle: invert flips the grey levels
+    window.layers.invert.setChecked(True)
+    assert lay.style.invert and window.viewer.last_display[bottom] > 225
+
+
+def test_cancel_stops_a_long_run(window, qtbot, idle, tmp_path):
+    if not window.processing._available["ao_sphere"][0]:
+        pytest.skip(window.processing._available["ao_sphere"][1])
+    mesh = synthetic.plane(size=120, spacing=0.4)        # ~90 k vertices
+    window.ctrl.open_mesh(mesh, path=None)
+    idle(window)
+    _run_from_panel(window, qtbot, "ao_sphere", {"radius": 5.0, "samples": 2000})
+    task = window.ctrl.runner.current
+    assert task is not None
+    qtbot.waitUntil(lambda: window.processing.progress.value() > 0, timeout=60000)
+    assert window.processing.cancel_button.isEnabled()
+    qtbot.mouseClick(window.processing.cancel_button, Qt.LeftButton)
+    with qtbot.waitSignal(task.ended, timeout=60000) as blocker:
+        pass
+    from stelaevis.errors import Cancelled
+
+    assert blocker.args == ["cancelled"] or task.status == "cancelled"
+    assert isinstance(task.error, Cancelled)
+    assert task.progress_seen < 0.5                 # stopped early, not at the end
+    idle(window)
+    assert window.ctrl.doc.layers == []
+    assert window.processing.progress.format() == "cancelled"
+    assert not window.reporter.history              # a cancel is not an error
+
+
+def test_event_loop_turns_during_a_computation_on_1m_triangles(window, qtbot, idle):
+    if not window.processing._available["vo"][0]:
+        pytest.skip(window.processing._available["vo"][1])
+    mesh = synthetic.plane(size=(353.0, 353.0), spacing=0.5)    # 707² · 2 ≈ 1.0 M triangles
+    assert mesh.n_cells >= 990_000
+    window.ctrl.open_mesh(mesh, path=None)
+    idle(window, 120000)
+    ticks = []
+    timer = QTimer()
+    timer.setInterval(20)
+    timer.timeout.connect(lambda: ticks.append(1))
+    _run_from_panel(window, qtbot, "vo", {"radius": 3.0, "samples": 16})
+    task = window.ctrl.runner.current
+    timer.start()
+    qtbot.wait(2000)                          # 2 s of computing: a free loop ticks ~100 times
+    still_running = window.ctrl.runner.busy
+    timer.stop()
+    window.ctrl.cancel()
+    idle(window, 120000)
+    assert still_running, "the computation ended before the measurement window"
+    assert len(ticks) >= 40, f"only {len(ticks)} timer ticks in 2 s: the UI froze"
+    assert task.status in ("cancelled", "ok")
+
+
+# ------------------------------------------------------------------------------ measurements
+def test_distance_from_programmatic_picks(window, qtbot, idle, no_errors):
+    window.ctrl.open_mesh(synthetic.plane(size=60, spacing=1.0), path=None)
+    idle(window)
+    window.set_mode("distance")
+    window.ctrl.pick("distance", (-15.0, 0.0, 0.0))
+    window.ctrl.pick("distance", (15.0, 0.0, 0.0))
+    idle(window)
+    no_errors(window)
+    recs = window.ctrl.meas.records
+    assert [r.kind for r in recs] == ["euclidean_distance", "geodesic_distance"]
+    assert recs[0].value == pytest.approx(30.0, abs=1e-9)
+    assert recs[1].value == pytest.approx(30.0, rel=0.01)       # flat: geodesic = straight
+    assert window.measure.table.rowCount() == 2
+    assert window.measure.table.item(0, 1).text().startswith("30")
+    # the geodesic path is drawn
+    assert "path:1" in window.viewer.plotter.actors
+
+
+def test_region_brush_measures_the_dimple(window, qtbot, idle, no_errors, tmp_path,
+                                          dimple_mesh):
+    window.ctrl.open_mesh(dimple_mesh, path=None)
+    idle(window)
+    window.set_mode("brush")
+    window.ctrl.brush_radius = 5.2
+    window.ctrl.pick("brush", (0.0, 0.0, 0.0))
+    assert window.ctrl.meas.region_info["vertices"] > 100
+    qtbot.mouseClick(window.measure.region_button, Qt.LeftButton)
+    idle(window)
+    no_errors(window)
+    kinds = {r.kind: r for r in window.ctrl.meas.records}
+    R = 5.0
+    # ALGORITHMS §C2: hemispherical dimple volume (2/3)πR³; depth R
+    assert kinds["carving_volume"].value == pytest.approx(2 / 3 * math.pi * R**3, rel=0.05)
+    assert kinds["carving_depth"].value == pytest.approx(R, rel=0.05)
+    assert kinds["region_area"].value > math.pi * R**2
+    # export the table
+    out_csv, out_json = tmp_path / "m.csv", tmp_path / "m.json"
+    window.ctrl.export_measurements(str(out_csv))
+    window.ctrl.export_measurements(str(out_json))
+    assert out_csv.read_text().count("\n") == 1 + len(window.ctrl.meas.records)
+    data = json.loads(out_json.read_text())
+    assert len(data["measurements"]) == len(window.ctrl.meas.records)
+
+
+def test_volume_of_a_closed_mesh(window, qtbot, idle, no_errors):
+    box = synthetic.box(size=(40.0, 30.0, 20.0), spacing=2.0)
+    window.ctrl.open_mesh(box, path=None)
+    idle(window)
+    qtbot.mouseClick(window.measure.volume_button, Qt.LeftButton)
+    idle(window)
+    no_errors(window)
+    assert window.ctrl.meas.records[-1].value == pytest.approx(40 * 30 * 20, rel=1e-6)
+
+
+# ------------------------------------------------------------------------------ sections
+def test_section_line_plots_a_true_scale_profile(window, qtbot, idle, no_errors, tmp_path,
+                                                 dimple_mesh):
+    if not window.measure.mode_buttons["section"].isEnabled():
+        pytest.skip(window.measure.mode_buttons["section"].toolTip())
+    window.ctrl.open_mesh(dimple_mesh, path=None)
+    idle(window)
+    window.viewer.plotter.view_xy()
+    window.set_mode("section")
+    window.ctrl.pick("section", (-12.0, 0.0, 0.0))
+    window.ctrl.pick("section", (12.0, 0.0, 0.0))
+    idle(window)
+    no_errors(window)
+    assert window.ctrl.sections.current is not None
+    axes = window.section.data_axes()
+    assert axes
+    xs = np.concatenate([ln.get_xdata() for ln in axes[0].get_lines()])
+    ys = np.concatenate([ln.get_ydata() for ln in axes[0].get_lines()])
+    assert len(xs) > 20
+    assert np.ptp(xs) == pytest.approx(24.0, rel=0.1)        # true scale, mm
+    assert np.nanmin(ys) == pytest.approx(np.nanmax(ys) - 5.0, abs=0.5)   # dimple depth
+    for kind in ("svg", "csv"):
+        out = tmp_path / f"s.{kind}"
+        window.ctrl.export_section(str(out))
+        assert out.exists() and out.stat().st_size > 100
+    no_errors(window)
+
+
+# ------------------------------------------------------------------------------ documents
+def test_projection_raster_reads_back(window, qtbot, idle, no_errors, tmp_path):
+    import tifffile
+
+    window.ctrl.open_mesh(synthetic.plane(size=20, spacing=0.5), path=None)
+    idle(window)
+    folder = tmp_path / "rasters"
+    window.ctrl.export_projection(str(folder), sides=["front"], pixel=0.5, layer=None)
+    idle(window)
+    no_errors(window)
+    tifs = sorted(folder.glob("*_dem.tif"))
+    assert len(tifs) == 1
+    dem = tifffile.imread(tifs[0])
+    # a 20 mm square at 0.5 mm/pixel covers 40 x 40 pixels (plus the margin)
+    assert np.isfinite(dem).sum() == pytest.approx(40 * 40, rel=0.1)
+    assert np.nanmax(dem) - np.nanmin(dem) < 0.05                # flat
+    assert sorted(p.suffix for p in folder.iterdir()) == [".json", ".png", ".tif", ".tif"]
+
+
+def test_project_save_and_reopen(make_window, qtbot, idle, no_errors, tmp_path, dimple_mesh):
+    win = make_window()
+    mesh_path = _write(dimple_mesh, tmp_path / "d.ply")
+    _open(win, qtbot, idle, mesh_path)
+    has_vo = win.processing._available["vo"][0]
+    if has_vo:
+        _run_from_panel(win, qtbot, "vo", {"radius": 2.5, "samples": 10})
+        idle(win)
+        win.ctrl.doc.set_style(win.ctrl.doc.active, cmap="bone", clip=(0.05, 0.95))
+    win.ctrl.pick("distance", (-10.0, 0.0, 0.0))
+    win.ctrl.pick("distance", (10.0, 0.0, 0.0))
+    idle(win)
+    no_errors(win)
+    proj = tmp_path / "work.stelaevis.json"
+    win.ctrl.save_project(str(proj))
+    assert proj.exists()
+    # autosave wrote the recovery file too
+    assert win.ctrl.pending_recovery() is not None
+
+    win2 = make_window("other.ini")
+    win2.ctrl.open_project(str(proj))
+    idle(win2)
+    qtbot.waitUntil(lambda: win2.ctrl.doc.is_open, timeout=30000)
+    no_errors(win2)
+    a, b = win.ctrl, win2.ctrl
+    assert b.doc.path == a.doc.path
+    assert [lay.to_dict() for lay in b.doc.layers] == [lay.to_dict() for lay in a.doc.layers]
+    assert b.doc.active == a.doc.active
+    if has_vo:
+        np.testing.assert_array_equal(b.doc.layers[0].data.point_data["vo"],
+                                      a.doc.layers[0].data.point_data["vo"])
+        assert b.doc.layers[0].style.cmap == "bone"
+    assert [r.to_dict() for r in b.meas.records] == [r.to_dict() for r in a.meas.records]
+    assert win2.measure.table.rowCount() == 2
+
+
+def test_save_enhanced_mesh_and_screenshot(window, qtbot, idle, no_errors, tmp_path,
+                                           dimple_mesh):
+    import pyvista as pv
+
+    window.ctrl.open_mesh(dimple_mesh, path=None)
+    idle(window)
+    out = tmp_path / "out.ply"
+    window.ctrl.save_mesh(str(out))
+    idle(window)
+    no_errors(window)
+    back = pv.read(out)
+    assert back.n_points == dimple_mesh.n_points
+    png = tmp_path / "shot.png"
+    window.viewer.screenshot(str(png))
+    assert png.stat().st_size > 1000
