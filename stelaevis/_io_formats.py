@@ -37,6 +37,7 @@ from stelaevis._io_common import (
 )
 
 FIX = "the file is truncated or corrupted: export it again"
+UNIT_FIELD = "stelaevis_unit"   # field data written to VTP: the unit of the coordinates
 STL_DTYPE = np.dtype([("n", "<f4", (3,)), ("v", "<f4", (3, 3)), ("attr", "<u2")])
 
 
@@ -334,6 +335,9 @@ def _polydata_to_raw(path, mesh) -> RawMesh:
             if arr.dtype.kind in "biuf" and len(arr) == mesh.n_cells:
                 raw.cell_data[key] = arr[n_other:n_other + n_polys]
     for key in mesh.field_data.keys():
+        if key == UNIT_FIELD:
+            raw.file_unit = str(mesh.field_data[key][0])
+            continue
         if key == provenance.SOURCE_KEY:
             src = provenance.source(mesh)
             if src and src.get("unit") == "mm" and src.get("scale_to_mm") is not None:
@@ -351,11 +355,13 @@ def _polydata_to_raw(path, mesh) -> RawMesh:
 def write_vtp(mesh, tmp: str) -> None:
     from vtkmodules.vtkIOXML import vtkXMLPolyDataWriter
 
+    out = mesh.copy(deep=False)
+    out.field_data[UNIT_FIELD] = np.array(["mm"])
     with quiet_vtk() as messages:
         w = vtkXMLPolyDataWriter()
         observe(w, messages)
         w.SetFileName(tmp)
-        w.SetInputData(mesh)
+        w.SetInputData(out)
         w.SetDataModeToBinary()
         w.SetCompressorTypeToZLib()
         ok = w.Write()

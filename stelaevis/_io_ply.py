@@ -171,7 +171,7 @@ def _read_binary_element(path, el: _Element, endian: str, buf: memoryview, pos: 
         if pos + need > len(buf):
             raise _truncated(path, el)
         rec = np.frombuffer(buf, dt, el.count, pos)
-        return {i: rec[f"__s{i}"] for i in range(len(el.props))}, pos + need
+        return {i: _native(rec[f"__s{i}"]) for i in range(len(el.props))}, pos + need
     # runs of records whose lists have the same lengths, read as one structured block each
     cols: dict[int, list] = {i: [] for i in range(len(el.props))}
     done, window = 0, 1 << 14
@@ -202,10 +202,15 @@ def _read_binary_element(path, el: _Element, endian: str, buf: memoryview, pos: 
     for i, p in enumerate(el.props):
         if p.is_list:
             out[i] = (np.concatenate([c[0] for c in cols[i]]),
-                      np.concatenate([c[1] for c in cols[i]]))
+                      _native(np.concatenate([c[1] for c in cols[i]])))
         else:
-            out[i] = np.concatenate(cols[i])
+            out[i] = _native(np.concatenate(cols[i]))
     return out, pos
+
+
+def _native(a: np.ndarray) -> np.ndarray:
+    """Copy into native byte order (VTK and most numpy code assume it)."""
+    return np.ascontiguousarray(a, dtype=a.dtype.newbyteorder("="))
 
 
 # ------------------------------------------------------------------------------------ ascii
@@ -239,7 +244,7 @@ class _AsciiBody:
                            f"element '{el.name}' expects {k}", FIX_CORRUPT)
             s0 = int(start[0]) if n else 0
             block = self.values[s0: s0 + n * k].reshape(n, k)
-            return {i: block[:, i] for i in range(k)}
+            return {i: block[:, i].astype(p.dtype) for i, p in enumerate(el.props)}
         p = start.copy()
         end = start + counts
         out = {}
@@ -257,7 +262,7 @@ class _AsciiBody:
                 out[i] = (lengths, self.values[ranges(p + 1, lengths)])
                 p = p + 1 + lengths
             else:
-                out[i] = self.values[p]
+                out[i] = self.values[p].astype(prop.dtype)
                 p = p + 1
         bad = np.flatnonzero(p != end)
         if len(bad) or len(out) != len(el.props):
@@ -309,7 +314,7 @@ def _to_raw(path, elements, parsed, comments) -> RawMesh:
             raise fail(path, f"PLY vertex element has no '{key}' property",
                        "export the mesh again as PLY with vertex positions")
     xyz = [vcols.pop(k) for k in ("x", "y", "z")]
-    dtype = np.float64 if any(c.dtype == np.float64 for c in xyz) else np.float32
+    dtype = np.float64 if any(c.dtype.itemsize > 4 for c in xyz) else np.float32
     raw = RawMesh(points=np.column_stack(xyz).astype(dtype))
     raw.point_data.update(_vertex_arrays(vcols))
     if TCOORDS in raw.point_data:
