@@ -80,12 +80,17 @@ def load(name: str) -> pv.PolyData:
     """Read a committed sample (``sample_data/<name>.vtp``) in mm, with its ground truth.
 
     Reads through :func:`stelaevis.read` (``units="mm"``) when the I/O module is available,
-    else with PyVista.
+    else with PyVista. Where the file is absent (an installed wheel has no ``sample_data/``)
+    the sample is generated in memory instead, with a warning: the same mesh, bit for bit.
     """
     p = path(name)
-    if not p.is_file():
-        raise InvalidParameterError(
-            f"sample file {p} is missing: run `stelaevis sample --regenerate` to write it")
+    if not p.is_file():  # e.g. installed from a wheel, without the source tree's sample_data/
+        import warnings
+
+        warnings.warn(f"sample file {p} not found: generating {name!r} in memory (identical "
+                      "mesh; `stelaevis sample NAME -o FILE` writes it)", UserWarning,
+                      stacklevel=2)
+        return build(name)
     try:
         from stelaevis.io import read
 

@@ -43,6 +43,7 @@ __all__ = [
     "plane",
     "punch_holes",
     "raised_square",
+    "remove_base",
     "slab",
     "slot",
     "smoothed_step",
@@ -600,8 +601,41 @@ def punch_holes(mesh: pv.PolyData, centers, radius) -> pv.PolyData:
     remove = np.zeros(len(F), dtype=bool)
     for c, rr in zip(C, r, strict=True):  # one pass per hole, vectorised over faces
         remove |= ((cen - c) ** 2).sum(axis=1) <= rr * rr
-    keep_f = np.flatnonzero(~remove)
+    out = _keep_faces(mesh, V, F, ~remove)
+    out.field_data["hole_centers"] = C
+    out.field_data["hole_radius"] = np.asarray(r, dtype=float)
+    return out
+
+
+def remove_base(mesh: pv.PolyData, *, direction=(0.0, 0.0, -1.0), angle: float = 45.0,
+                below: float | None = None) -> pv.PolyData:
+    """Remove the "base" of a mesh: the faces whose normal is within ``angle`` degrees of
+    ``direction`` (default: facing down), and, with ``below``, every face whose centroid has
+    z < ``below`` (mm).
+
+    ``remove_base(box())`` is a box without its bottom; ``remove_base(slab(patch, t),
+    angle=95)`` gives the patch back (the vertical sides and the back removed), as a scan
+    without its base would be. Arrays are carried over as in :func:`punch_holes`
+    (``source_index`` = index in ``mesh``).
+    """
+    V, F = triangles(mesh)
+    d = np.asarray(direction, dtype=float)
+    if d.shape != (3,) or not np.linalg.norm(d) > 0:
+        raise InvalidParameterError(f"direction must be a non-zero 3-vector, got {direction!r}")
+    if not 0 <= angle <= 180:
+        raise InvalidParameterError(f"angle must be in [0, 180] degrees, got {angle}")
+    n = face_normals(V, F)
+    remove = n @ (d / np.linalg.norm(d)) >= np.cos(np.radians(angle))
+    if below is not None:
+        remove |= V[F][:, :, 2].mean(axis=1) < below
+    return _keep_faces(mesh, V, F, ~remove)
+
+
+def _keep_faces(mesh, V, F, keep):
+    keep_f = np.flatnonzero(keep)
     Fk = F[keep_f]
+    if len(Fk) == 0:
+        raise InvalidParameterError("this would remove every face of the mesh")
     used = np.zeros(len(V), dtype=bool)
     used[Fk.ravel()] = True
     new = np.cumsum(used) - 1
@@ -609,8 +643,6 @@ def punch_holes(mesh: pv.PolyData, centers, radius) -> pv.PolyData:
     out = _polydata(V[kept], new[Fk], "")
     _copy_arrays(mesh, out, kept, keep_f)
     out.point_data[SOURCE_INDEX] = kept.astype(np.int64)
-    out.field_data["hole_centers"] = C
-    out.field_data["hole_radius"] = np.asarray(r, dtype=float)
     return out
 
 

@@ -94,6 +94,13 @@ def test_generator_is_seeded():
     assert not np.array_equal(a.points, c.points)
 
 
+def test_load_generates_when_the_file_is_absent(monkeypatch, tmp_path, built):
+    monkeypatch.setattr(samples, "SAMPLE_DIR", tmp_path)
+    with pytest.warns(UserWarning, match="generating 'sherd' in memory"):
+        m = samples.load("sherd")
+    assert samples.compare(m, built["sherd"]) == []
+
+
 def test_names_and_bad_names():
     assert samples.names() == ["stela_closed", "stela_open", "relief", "sherd"]
     with pytest.raises(InvalidParameterError, match="stela_open"):

@@ -256,3 +256,22 @@ def test_bad_parameters_are_refused():
         syn.dimple(R=5, size=8)
     with pytest.raises(InvalidParameterError):
         syn.v_groove(w=4, length=2)
+
+
+def test_remove_base_opens_a_box_and_recovers_a_slab_top():
+    b = syn.box(size=(20, 20, 10), spacing=1.0)
+    m = syn.remove_base(b)
+    V, F, nb, nn = _topology(m)
+    assert nn == 0 and nb == 4 * 20  # the bottom square's outline is now open
+    assert mu.face_normals(V, F)[:, 2].min() > -0.5
+    np.testing.assert_array_equal(V, np.asarray(b.points)[m.point_data[syn.SOURCE_INDEX]])
+    top = syn.gaussian_groove(size=20, spacing=0.5)
+    s = syn.slab(top, 5.0, back_spacing=2.0)
+    back = syn.remove_base(s, angle=95)  # the sides (90 deg from -z) and the back go
+    np.testing.assert_array_equal(back.points, top.points)
+    np.testing.assert_array_equal(back.regular_faces, top.regular_faces)
+    with pytest.raises(InvalidParameterError, match="every face"):
+        syn.remove_base(syn.plane(size=4), direction=(0, 0, 1))
+    cut = syn.remove_base(b, angle=0.0, below=0.0)  # the lower half of the box
+    assert np.asarray(cut.points)[:, 2].max() == 5.0
+    assert np.asarray(cut.points)[:, 2].min() >= -1.0
