@@ -84,6 +84,19 @@ class Measurement:
     def __str__(self) -> str:
         return f"{self.kind}: {self.value:.6g} {self.unit} ({self.method})"
 
+    @property
+    def path(self) -> np.ndarray | None:
+        """The geodesic path (K, 3) in mm, when the record has one."""
+        p = self.extra.get("path")
+        return None if p is None else np.asarray(p, dtype=np.float64)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Measurement:
+        """Rebuild a record from :meth:`to_dict` output (e.g. a reopened JSON file)."""
+        return cls(kind=str(d["kind"]), value=float(d["value"]), unit=str(d.get("unit", "mm")),
+                   method=str(d.get("method", "")), inputs=dict(d.get("inputs") or {}),
+                   extra=dict(d.get("extra") or {}))
+
 
 def _atomic_write_text(path: str | os.PathLike, text: str) -> str:
     path = os.fspath(path)
@@ -873,9 +886,14 @@ def carving_depth(mesh, point_or_mask, *, reference: str = "plane", radius: floa
         fn = (va[idx, None] * vn[idx]).sum(0)
         fn = fn / np.linalg.norm(fn) if np.linalg.norm(fn) > 0 else vn[loc["vertex"]]
         how = "closest surface point"
+        loss = loss or "tukey"
         if loc["snapped"]:
             # the depth "at (x, y)" is read on the line through the given point along the local
-            # normal (plan view), not at the closest point, which may sit on a groove's wall
+            # reference normal (plan view), not at the closest point, which may sit on a
+            # groove's wall
+            sel = idx[vn[idx] @ fn > 0.2]
+            fn = fit_reference(V[sel], kind="plane", normal_hint=fn, weights=va[sel],
+                               loss=loss).normal
             q = np.asarray(loc["given"], dtype=np.float64)
             L = radius + loc["snap_distance"]
             hits = ctx.scene().intersections((q + L * fn)[None, :], -fn[None, :],
@@ -886,7 +904,6 @@ def carving_depth(mesh, point_or_mask, *, reference: str = "plane", radius: floa
                 how = "surface point on the local normal through the given point"
                 idx = np.flatnonzero(np.linalg.norm(V - p, axis=1) <= radius)
         idx = idx[vn[idx] @ fn > 0.2]
-        loss = loss or "tukey"
         ref = fit_reference(V[idx], kind=reference, normal_hint=fn, weights=va[idx], loss=loss)
         dval = float(ref.depth(p[None, :])[0])
         return Measurement(
