@@ -276,7 +276,7 @@ def validate(mesh) -> ValidationReport:
 
 # ------------------------------------------------------------------------------ orientation
 def orient_faces(V: np.ndarray, F: np.ndarray, *, rays_per_side: int = 8,
-                 sample_faces: int = 20000, seed: int = 0) -> np.ndarray:
+                 sample_faces: int = 8000, seed: int = 0) -> np.ndarray:
     """Which faces to flip so that orientation is consistent and outward.
 
     1. Consistency: faces are nodes of a graph whose links are manifold edges (used by exactly
