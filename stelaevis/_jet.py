@@ -1,0 +1,324 @@
+"""Private kernels of the curvature module: padded ball neighbourhoods, weighted quadric/cubic
+("jet") fits in a metric radius, and the small algebra of 2-tensors and 3-tensors in tangent frames.
+
+ALGORITHMS.md §B0.5 and §B1. Everything works on numpy arrays in mm, in chunks sized so the
+per-chunk work arrays stay in the allocator's cache (a few MB), which matters more for speed here
+than the arithmetic.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from stelaevis.neighbours import tangent_frame
+from stelaevis.progress import chunked
+
+# monomials of the fit, in the scaled coordinates U = u/r, V = v/r
+QUADRIC_TERMS = 6    # U²/2, UV, V²/2, U, V, 1
+CUBIC_TERMS = 10     # U²/2, UV, V²/2, U³/6, U²V/2, UV²/2, V³/6, U, V, 1
+
+
+@dataclass
+class Ball:
+    """Padded neighbourhoods: ``idx`` (N, K) vertex ids (``N`` = no neighbour), ``dist`` (N, K)
+    distances (inf where missing), the ball ``radius`` and whether the K cap truncated some balls
+    (then those balls hold the K nearest vertices, a slightly smaller radius)."""
+
+    idx: np.ndarray
+    dist: np.ndarray
+    radius: float
+    truncated: float
+
+
+def expected_count(area_per_point: float, radius: float) -> float:
+    """Points of a surface sampled at ``area_per_point`` mm² inside a ball of ``radius`` mm."""
+    return np.pi * radius * radius / max(area_per_point, 1e-300)
+
+
+def ball(points: np.ndarray, radius: float, *, area_per_point: float, k_max: int = 64,
+         query: np.ndarray | None = None, normals: np.ndarray | None = None,
+         query_normals: np.ndarray | None = None, facing: float = 0.0,
+         chunk: int = 65536, prog=None) -> Ball:
+    """Neighbours of each query point within ``radius`` (self included), padded to K columns.
+
+    K = min(k_max, 1.15 × the expected count of a flat disc + 4): the cap only bites on unusually
+    dense patches, where the K nearest vertices are used instead (their Gaussian weights at the
+    rim are already below 0.14). With ``normals``, neighbours whose normal has a dot product
+    ≤ ``facing`` with the query's are dropped (keeps the far side of thin parts out, §0.3 i).
+    """
+    P = np.asarray(points, dtype=np.float64)
+    Q = P if query is None else np.asarray(query, dtype=np.float64)
+    k = int(np.clip(np.ceil(1.15 * expected_count(area_per_point, radius)) + 4, 8, k_max))
+    k = min(k, len(P))
+    tree = cKDTree(P)
+    idx = np.empty((len(Q), k), dtype=np.int64)
+    dist = np.empty((len(Q), k), dtype=np.float32)
+    if normals is not None:
+        Np = np.vstack([np.asarray(normals, dtype=np.float32), np.zeros((1, 3), np.float32)])
+        QN = Np[:-1] if query_normals is None else np.asarray(query_normals, dtype=np.float32)
+    for s in chunked(len(Q), chunk, prog):
+        d, i = tree.query(Q[s], k=k, distance_upper_bound=radius, workers=-1)
+        i = np.asarray(i).reshape(len(d), k)
+        d = np.asarray(d, dtype=np.float32).reshape(len(d), k)
+        if normals is not None:
+            dots = (Np[i] @ QN[s][:, :, None])[..., 0]
+            d[dots <= facing] = np.inf
+        idx[s] = i
+        dist[s] = d
+    truncated = float(np.mean(np.isfinite(dist[:, -1]))) if k else 0.0
+    return Ball(idx, dist, float(radius), truncated)
+
+
+def ball_weights(nb: Ball, sigma: float | None = None, *, normalise: bool = True):
+    """CSR matrix of Gaussian weights exp(−ρ²/2σ²) over the ball (σ = r/2 by default), rows
+    summing to 1 when ``normalise``; missing neighbours become explicit zeros on the diagonal."""
+    from scipy import sparse
+
+    n, k = nb.idx.shape
+    sigma = 0.5 * nb.radius if sigma is None else float(sigma)
+    d = nb.dist
+    w = np.exp(-np.square(np.minimum(d, 3.0 * nb.radius)) / (2.0 * sigma * sigma))
+    miss = ~np.isfinite(d)
+    w[miss] = 0.0
+    idx = np.where(miss, np.arange(n)[:, None], nb.idx)
+    if normalise:
+        w /= np.maximum(w.sum(axis=1, keepdims=True), 1e-300)
+    n_cols = int(idx.max()) + 1 if idx.size else n
+    return sparse.csr_matrix((w.ravel().astype(np.float64), idx.ravel(),
+                              np.arange(0, n * k + 1, k)), shape=(n, max(n_cols, n)))
+
+
+@dataclass
+class Jet:
+    """Per-point local fit: frame (t1, t2, n), second fundamental form ``II`` (n, 3) as
+    (e, f, g) of [[e, f], [f, g]] in (t1, t2), derivative tensor ``C`` (n, 4) = (a, b, c, d)
+    (zeros for the quadric), fitted slope ``g`` (n, 2), RMS residual (mm), support (points with
+    weight), degenerate flag. Sign: outward normals, convex > 0."""
+
+    t1: np.ndarray
+    t2: np.ndarray
+    n: np.ndarray
+    II: np.ndarray
+    C: np.ndarray
+    slope: np.ndarray
+    residual: np.ndarray
+    support: np.ndarray
+    degenerate: np.ndarray
+
+
+def _fit_rows(Pc, Ppad, nb: Ball, rows, n0, cubic, weights, chunk, prog, robust=0):
+    """Fit at ``rows`` (indices into the query set) with frames built on normals ``n0``."""
+    m = CUBIC_TERMS if cubic else QUADRIC_TERMS
+    r = nb.radius
+    inv2s2 = 1.0 / (2.0 * (0.5 * r) ** 2)       # Gaussian weights, σ = r/2
+    nr = len(rows)
+    out_x = np.zeros((nr, m))
+    out_res = np.zeros(nr)
+    out_sup = np.zeros(nr)
+    t1a, t2a = tangent_frame(n0)
+    for s in chunked(nr, chunk, prog):
+        rw = rows[s]
+        I = nb.idx[rw]
+        c, K = I.shape
+        D = Ppad[I] - Pc[rw][:, None, :]                          # (c, K, 3)
+        Fr = np.stack([t1a[s], t2a[s], n0[s]], axis=2)            # (c, 3, 3) columns t1 t2 n
+        L = (D @ Fr).astype(np.float32) * np.float32(1.0 / r)    # scaled (U, V, Z)
+        d = nb.dist[rw]
+        w = np.exp(-np.minimum(d, 3.0 * r) ** 2 * np.float32(inv2s2)).astype(np.float32)
+        w[~np.isfinite(d)] = 0.0
+        if weights is not None:
+            w *= weights[I]
+        U, V, Z = L[..., 0], L[..., 1], L[..., 2]
+        A = np.empty((c, m, K), dtype=np.float32)
+        np.multiply(U, U, out=A[:, 0])
+        np.multiply(U, V, out=A[:, 1])
+        np.multiply(V, V, out=A[:, 2])
+        if cubic:
+            np.multiply(A[:, 0], U, out=A[:, 3])
+            np.multiply(A[:, 0], V, out=A[:, 4])
+            np.multiply(A[:, 2], U, out=A[:, 5])
+            np.multiply(A[:, 2], V, out=A[:, 6])
+            A[:, 3] *= np.float32(1.0 / 6.0)
+            A[:, 4:6] *= np.float32(0.5)
+            A[:, 6] *= np.float32(1.0 / 6.0)
+        A[:, 0] *= np.float32(0.5)
+        A[:, 2] *= np.float32(0.5)
+        A[:, m - 3] = U
+        A[:, m - 2] = V
+        A[:, m - 1] = 1.0
+        w0 = w
+        x = None
+        for it in range(robust + 1):
+            if it:
+                # Cauchy reweighting of the residuals (scale: 1.4826 × MAD of the row, floored)
+                res = Z - np.einsum("cm,cmk->ck", x[..., 0].astype(np.float32), A)
+                ares = np.where(w0 > 0, np.abs(res), np.nan)
+                mad = 1.4826 * np.nanmedian(ares, axis=1)
+                mad = np.maximum(np.nan_to_num(mad, nan=0.0), 1e-6)
+                w = w0 / (1.0 + (res / (2.385 * mad[:, None])) ** 2)
+            Aw = A * w[:, None, :]
+            M = np.einsum("cpk,cqk->cpq", Aw, A, optimize=True).astype(np.float64)
+            b = (Aw @ Z[:, :, None]).astype(np.float64)               # (c, m, 1)
+            sw = M[:, m - 1, m - 1]
+            ridge = 1e-7 * np.maximum(sw, 1e-30)
+            M[:, np.arange(m), np.arange(m)] += ridge[:, None]
+            x = np.linalg.solve(M, b)
+        zz = np.einsum("ck,ck->c", w, Z * Z).astype(np.float64)
+        sse = zz - 2.0 * (x[..., 0] * b[..., 0]).sum(1) + (x[..., 0] * (M @ x)[..., 0]).sum(1)
+        out_x[s] = x[..., 0]
+        out_res[s] = r * np.sqrt(np.maximum(sse, 0.0) / np.maximum(sw, 1e-30))
+        out_sup[s] = (w > 1e-3).sum(axis=1)
+    return out_x, out_res, out_sup, t1a, t2a
+
+
+def jet_fit(points: np.ndarray, normals: np.ndarray, nb: Ball, *, cubic: bool,
+            query: np.ndarray | None = None, query_normals: np.ndarray | None = None,
+            weights: np.ndarray | None = None, recentre_slope: float = 0.05,
+            robust: int = 0, chunk: int = 4096, prog=None) -> Jet:
+    """Weighted least-squares fit of z = ½(a u² + 2b uv + c v²) [+ ⅙(p u³ + 3q u²v + 3s uv² + t v³)]
+    + d u + e v + f in the tangent frame of each query point (Gaussian weights, σ = r/2).
+
+    Points whose fitted slope |(d, e)| exceeds ``recentre_slope`` are refitted once in the frame of
+    the fitted normal (the re-centring of §B0.5); below it, neglecting the slope changes κ by less
+    than |g|² (0.25 % at the default). Back-facing neighbours are removed by :func:`ball`.
+    ``robust`` > 0: that many Cauchy reweighting passes (residual scale from the row's MAD), so
+    a minority of points off the dominant surface (carvings, for a base fit) is ignored.
+    """
+    P = np.asarray(points, dtype=np.float64)
+    N = np.asarray(normals, dtype=np.float64)
+    Q = P if query is None else np.asarray(query, dtype=np.float64)
+    QN = N if query_normals is None else np.asarray(query_normals, dtype=np.float64)
+    origin = P.mean(axis=0)
+    Pc = P - origin
+    Qc = Q - origin
+    Ppad = np.vstack([Pc, np.zeros((1, 3))])
+    wpad = None
+    if weights is not None:
+        wpad = np.append(np.asarray(weights, dtype=np.float32), np.float32(0.0))
+    r = nb.radius
+    nq = len(Q)
+    rows = np.arange(nq)
+    x, res, sup, t1, t2 = _fit_rows(Qc, Ppad, nb, rows, QN, cubic, wpad, chunk, prog,
+                                    robust)
+    n = QN.copy()
+    m = x.shape[1]
+    g = x[:, m - 3:m - 1]
+    redo = np.flatnonzero(np.hypot(g[:, 0], g[:, 1]) > recentre_slope)
+    if len(redo):
+        nn = n[redo] - g[redo, 0:1] * t1[redo] - g[redo, 1:2] * t2[redo]
+        nn /= np.linalg.norm(nn, axis=1, keepdims=True)
+        x2, res2, sup2, t1b, t2b = _fit_rows(Qc, Ppad, nb, redo, nn, cubic, wpad, chunk, None,
+                                             robust)
+        x[redo], res[redo], sup[redo] = x2, res2, sup2
+        t1[redo], t2[redo], n[redo] = t1b, t2b, nn
+    g = x[:, m - 3:m - 1]
+    scale = 1.0 / np.sqrt(1.0 + (g * g).sum(axis=1))
+    # II = -Hessian / sqrt(1 + |g|²): the minus makes convex (surface bending away from the
+    # outward normal) positive
+    II = -np.stack([x[:, 0], x[:, 1], x[:, 2]], axis=1) * (scale / r)[:, None]
+    if cubic:
+        C = -x[:, 3:7] / (r * r)
+    else:
+        C = np.zeros((nq, 4))
+    degenerate = sup < (m + 3)
+    II[degenerate] = 0.0
+    C[degenerate] = 0.0
+    return Jet(t1, t2, n, II, C, g, res, sup, degenerate)
+
+
+# --- tensor algebra in tangent frames ------------------------------------------------------
+
+def eig2(II: np.ndarray):
+    """Principal curvatures k1 ≥ k2 and the angle φ of k1's direction from t1, for (e, f, g)."""
+    e, f, g = II[:, 0], II[:, 1], II[:, 2]
+    mean = 0.5 * (e + g)
+    rad = np.hypot(0.5 * (e - g), f)
+    phi = 0.5 * np.arctan2(2.0 * f, e - g)
+    return mean + rad, mean - rad, phi
+
+
+def normal_curvature(II: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """κ(w_θ) = wᵀ II w for w = (cos θ, sin θ)."""
+    c, s = np.cos(theta), np.sin(theta)
+    return II[:, 0] * c * c + 2.0 * II[:, 1] * c * s + II[:, 2] * s * s
+
+
+def cubic_form(C: np.ndarray, theta) -> np.ndarray:
+    """C(w, w, w) = a cos³θ + 3b cos²θ sinθ + 3c cosθ sin²θ + d sin³θ (θ broadcast over rows)."""
+    c, s = np.cos(theta), np.sin(theta)
+    a, b, cc, d = (C[:, k].reshape(-1, *([1] * (np.ndim(theta) - 1))) for k in range(4))
+    return a * c ** 3 + 3.0 * b * c * c * s + 3.0 * cc * c * s * s + d * s ** 3
+
+
+def rotate_cubic(C: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """(a, b, c, d) in the frame rotated by φ: e1' = (cos φ, sin φ), e2' = (−sin φ, cos φ)."""
+    c, s = np.cos(phi), np.sin(phi)
+    a, b, cc, d = C.T
+    # multilinear C(x, y, z) evaluated on the new basis vectors
+    x1, x2 = c, s            # e1'
+    y1, y2 = -s, c           # e2'
+
+    def form(p, q, r_):
+        return (a * p[0] * q[0] * r_[0]
+                + b * (p[0] * q[0] * r_[1] + p[0] * q[1] * r_[0] + p[1] * q[0] * r_[0])
+                + cc * (p[0] * q[1] * r_[1] + p[1] * q[0] * r_[1] + p[1] * q[1] * r_[0])
+                + d * p[1] * q[1] * r_[1])
+
+    e1, e2 = (x1, x2), (y1, y2)
+    return np.stack([form(e1, e1, e1), form(e1, e1, e2), form(e1, e2, e2), form(e2, e2, e2)], 1)
+
+
+def embed(II: np.ndarray, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
+    """The 3×3 symmetric tensor e t1t1ᵀ + f (t1t2ᵀ + t2t1ᵀ) + g t2t2ᵀ, as (n, 3, 3)."""
+    a, b = t1[:, :, None], t2[:, :, None]
+    T = (II[:, 0, None, None] * a * t1[:, None, :]
+         + II[:, 1, None, None] * (a * t2[:, None, :] + b * t1[:, None, :])
+         + II[:, 2, None, None] * b * t2[:, None, :])
+    return T
+
+
+def project(T: np.ndarray, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
+    """(e, f, g) of a 3×3 tensor restricted to the frame (t1, t2)."""
+    Tt1 = np.einsum("nij,nj->ni", T, t1)
+    Tt2 = np.einsum("nij,nj->ni", T, t2)
+    return np.stack([(t1 * Tt1).sum(1), (t2 * Tt1).sum(1), (t2 * Tt2).sum(1)], axis=1)
+
+
+def principal_axis(T2: np.ndarray) -> np.ndarray:
+    """Angle of the eigenvector of the largest eigenvalue of a symmetric 2×2 (e, f, g)."""
+    return 0.5 * np.arctan2(2.0 * T2[:, 1], T2[:, 0] - T2[:, 2])
+
+
+def _cubic_basis(theta: np.ndarray) -> np.ndarray:
+    c, s = np.cos(theta), np.sin(theta)
+    return np.stack([c ** 3, 3.0 * c * c * s, 3.0 * c * s * s, s ** 3])    # (4, n_theta)
+
+
+def max_cubic_direction(C: np.ndarray, samples: int = 48, chunk: int = 262144):
+    """θ maximising C(w_θ, w_θ, w_θ) over [0, 2π) (C is odd, so this also maximises |C| over
+    line directions), and the maximum.
+
+    Dense sampling (one small matrix product) plus one parabolic refinement; equivalent to taking
+    the best root of the cubic in sin²θ of §B2 without its spurious roots.
+    """
+    th = np.linspace(0.0, 2.0 * np.pi, samples, endpoint=False)
+    B = _cubic_basis(th)
+    n = len(C)
+    theta = np.empty(n)
+    step = 2.0 * np.pi / samples
+    for i in range(0, n, chunk):
+        vals = C[i:i + chunk] @ B                                  # (c, samples)
+        k = np.argmax(vals, axis=1)
+        rows = np.arange(len(k))
+        f0 = vals[rows, k]
+        fm = vals[rows, (k - 1) % samples]
+        fp = vals[rows, (k + 1) % samples]
+        den = fm - 2.0 * f0 + fp
+        ok = np.abs(den) > 0
+        shift = np.zeros(len(k))
+        shift[ok] = 0.5 * (fm[ok] - fp[ok]) / den[ok]
+        theta[i:i + chunk] = th[k] + np.clip(shift, -0.5, 0.5) * step
+    return theta, cubic_form(C, theta)

@@ -1,0 +1,502 @@
+"""Curvature as data and prominent-direction colouring (D.o.R., ALGORITHMS.md §B0, §B1, §B4).
+
+Per vertex, a weighted least-squares quadric (or cubic) is fitted to the vertices within a metric
+radius r in the vertex's tangent frame (§B0.5): Gaussian weights exp(−ρ²/2σ²) with σ = r/2,
+neighbours whose normal faces away are left out (thin parts), and vertices whose fitted slope is
+more than 3° re-centred once (refitted in the frame of the fitted normal). The fit gives the
+second fundamental form II (principal curvatures k1 ≥ k2, their directions, H, K, shape index,
+curvedness) and, for the cubic, the curvature-derivative tensor C = (a, b, c, d) of §B1.
+
+The colouring (§B4) removes the curvature of a smooth base (the same quadric fitted at a larger
+scale ``base_radius`` on a voxel-aggregated copy of the surface and interpolated back), giving the
+relief tensor II_R = II − II_B; the prominent direction v_p is the unit tangent of strongest
+inflection, argmax_θ |C(w_θ, w_θ, w_θ)| (the edge normal of the rank-one step-edge model of §B3),
+smoothed as a strength-weighted line field; the colour is atan(λ κ_p) with κ_p = v_pᵀ II_R v_p.
+
+Sign convention: outward normals, convex > 0 (a sphere of radius R has k1 = k2 = +1/R).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stelaevis import _jet
+from stelaevis import names as N
+from stelaevis.errors import InvalidMeshError, InvalidParameterError
+from stelaevis.meshutil import (
+    face_areas,
+    mean_edge_length,
+    triangles,
+)
+from stelaevis.progress import Progress
+
+#: default fit radius in mean edge lengths
+RADIUS_EDGES = 3.0
+#: default base-smoothing radius in fit radii
+BASE_FACTOR = 10.0
+#: automatic contrast: λ = LAMBDA_C / P99 |κ_p|
+LAMBDA_C = 1.5
+
+CURVATURE_DERIVATIVE = getattr(N, "CURVATURE_DERIVATIVE", "curvature_derivative")
+
+
+# --------------------------------------------------------------------------------------------
+# validation and shared helpers
+# --------------------------------------------------------------------------------------------
+
+def _positive(name: str, value, allow_none: bool = True) -> float | None:
+    if value is None and allow_none:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"{name} must be a number in mm, got {value!r}") from None
+    if not np.isfinite(v) or v <= 0:
+        raise InvalidParameterError(f"{name} must be > 0 mm, got {value!r}")
+    return v
+
+
+def ring_matrix(F: np.ndarray, n: int):
+    """Sparse (n × n) 1-ring averaging operator including the vertex itself (rows sum to 1)."""
+    from scipy import sparse
+
+    rows = np.concatenate([F[:, 0], F[:, 1], F[:, 2], F[:, 1], F[:, 2], F[:, 0], np.arange(n)])
+    cols = np.concatenate([F[:, 1], F[:, 2], F[:, 0], F[:, 0], F[:, 1], F[:, 2], np.arange(n)])
+    A = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    return sparse.diags(1.0 / np.maximum(deg, 1e-300)) @ A
+
+
+def area_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals (bincount version of meshutil.vertex_normals)."""
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    idx = F.ravel()
+    n = np.stack([np.bincount(idx, weights=np.repeat(fn[:, k], 3), minlength=len(V))
+                  for k in range(3)], 1)
+    ln = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
+
+
+def smoothed_normals(V: np.ndarray, F: np.ndarray, rings: int = 2) -> np.ndarray:
+    """Area-weighted vertex normals averaged ``rings`` times over the 1-ring (frames for the
+    fits; a noisy vertex normal would tilt the local frame)."""
+    n = area_normals(V, F)
+    if rings <= 0:
+        return n
+    A = ring_matrix(F, len(V))
+    for _ in range(rings):
+        n = A @ n
+        ln = np.linalg.norm(n, axis=1, keepdims=True)
+        n = np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
+    return n
+
+
+def default_radius(V: np.ndarray, F: np.ndarray) -> float:
+    """RADIUS_EDGES (3) mean edge lengths."""
+    return RADIUS_EDGES * mean_edge_length(V, F)
+
+
+@dataclass
+class Field:
+    """Everything the D.o.R. methods need at each vertex (numpy, frames (t1, t2, n))."""
+
+    V: np.ndarray
+    F: np.ndarray
+    radius: float
+    jet: _jet.Jet
+    ball: _jet.Ball
+    II_R: np.ndarray | None = None
+    theta: np.ndarray | None = None         # prominent direction angle from t1
+    strength: np.ndarray | None = None      # |C(v_p, v_p, v_p)|
+    kappa_p: np.ndarray | None = None
+    _W: object = None
+
+    def weights(self):
+        """Row-normalised Gaussian weights over the fit balls (CSR), built once."""
+        if self._W is None:
+            self._W = _jet.ball_weights(self.ball)
+        return self._W
+
+    @property
+    def prominent_dir(self) -> np.ndarray:
+        c, s = np.cos(self.theta), np.sin(self.theta)
+        return c[:, None] * self.jet.t1 + s[:, None] * self.jet.t2
+
+
+def curvature_field(V: np.ndarray, F: np.ndarray, *, radius: float, cubic: bool,
+                    normals: np.ndarray | None = None, prog: Progress | None = None,
+                    span: float = 1.0) -> Field:
+    """Fit the local jets of every vertex (numpy kernel behind :func:`curvature`).
+
+    ``prog`` is a parent :class:`Progress` of total 100; this step covers ``span`` of it.
+    """
+    if normals is None:
+        normals = smoothed_normals(V, F)
+    a = float(face_areas(V, F).sum()) / max(len(V), 1)
+    nb = _jet.ball(V, radius, area_per_point=a, normals=normals,
+                   prog=_sub(prog, 0.35 * span, "neighbourhoods", len(V)))
+    _advance(prog, 35 * span)
+    jet = _jet.jet_fit(V, normals, nb, cubic=cubic,
+                       prog=_sub(prog, 0.65 * span, "curvature fit", len(V)))
+    _advance(prog, 65 * span)
+    return Field(V, F, radius, jet, nb)
+
+
+def _sub(prog, fraction, desc, total):
+    return None if prog is None else prog.sub(fraction, desc, total=total)
+
+
+def _advance(prog, units):
+    if prog is not None:
+        prog.advance(int(round(units)))
+
+
+def base_tensor(field: Field, base_radius: float, *, passes: int = 3) -> np.ndarray:
+    """II of the base surface at each vertex, (e, f, g) in the vertex frame (§B3 step 1).
+
+    The base curvature is a robust average of the curvature tensor field at the scale
+    ``base_radius``: the vertex tensors II (embedded in 3-D as e t1t1ᵀ + f(t1t2ᵀ + t2t1ᵀ) +
+    g t2t2ᵀ) are summed into voxel cells of base_radius/4 (split by dominant normal direction);
+    each cell averages the cells within ``base_radius`` (Gaussian weights, σ = base_radius/2,
+    times vertex counts), then ``passes`` Cauchy reweightings of the tensor deviations from that
+    average (scale 1.4826 × their median) leave out the carvings, whose curvature stands out
+    from the surrounding surface. The result is blended to the vertices from the 4 nearest
+    same-facing cells and restricted to each vertex's tangent plane.
+
+    Why an average and not a quadric fitted at the large scale: relief curvature integrates to
+    ~0 across a carving (the slope is the same on both sides), a quadric over a ball comparable
+    to the object's radius of curvature is biased by the quartic terms (≈ 20 % on a cylinder of
+    R = 2 × ball radius), and the robust weights keep a step or a band from bending the base.
+    """
+    from scipy.spatial import cKDTree
+
+    V, jet = field.V, field.jet
+    h = base_radius / 4.0
+    origin = V.min(axis=0)
+    key = np.floor((V - origin) / h).astype(np.int64)
+    ax = np.argmax(np.abs(jet.n), axis=1)
+    sgn = (jet.n[np.arange(len(V)), ax] > 0).astype(np.int64)
+    dims = key.max(axis=0) + 1
+    lin = ((key[:, 0] * dims[1] + key[:, 1]) * dims[2] + key[:, 2]) * 6 + ax * 2 + sgn
+    _, inv = np.unique(lin, return_inverse=True)
+    nc = int(inv.max()) + 1
+    cnt = np.bincount(inv, minlength=nc).astype(np.float64)
+
+    def csum(x):
+        return np.stack([np.bincount(inv, weights=x[:, k], minlength=nc)
+                         for k in range(x.shape[1])], 1)
+
+    C = csum(V) / cnt[:, None]
+    Nc = csum(jet.n)
+    Nc /= np.maximum(np.linalg.norm(Nc, axis=1, keepdims=True), 1e-300)
+    T6 = _jet.embed(jet.II, jet.t1, jet.t2).reshape(len(V), 9)[:, [0, 1, 2, 4, 5, 8]]
+    Tc = csum(T6) / cnt[:, None]
+    off = np.array([1.0, 2.0, 2.0, 1.0, 2.0, 1.0])   # Frobenius norm of the 6-vector
+    nb = _jet.ball(C, base_radius, area_per_point=h * h, k_max=128, normals=Nc, facing=0.3)
+    sig2 = 2.0 * (0.5 * base_radius) ** 2
+    Tb = np.empty_like(Tc)
+    for i in range(0, nc, 8192):
+        idx = nb.idx[i:i + 8192]
+        d = nb.dist[i:i + 8192].astype(np.float64)
+        valid = np.isfinite(d)
+        idc = np.where(valid, idx, 0)
+        w0 = np.where(valid, np.exp(-np.minimum(d, 3 * base_radius) ** 2 / sig2), 0.0)
+        w0 = w0 * cnt[idc]
+        Tj = Tc[idc]                                          # (c, K, 6)
+        w = w0
+        avg = np.einsum("ck,ckj->cj", w, Tj) / np.maximum(w.sum(1), 1e-300)[:, None]
+        for _ in range(passes):
+            dev = np.sqrt(np.einsum("ckj,j->ck", (Tj - avg[:, None, :]) ** 2, off))
+            med = np.nanmedian(np.where(valid, dev, np.nan), axis=1)
+            scale = np.maximum(1.4826 * np.nan_to_num(med), 1e-12)
+            w = w0 / (1.0 + (dev / (2.385 * scale[:, None])) ** 2)
+            avg = np.einsum("ck,ckj->cj", w, Tj) / np.maximum(w.sum(1), 1e-300)[:, None]
+        Tb[i:i + 8192] = avg
+    k = min(4, nc)
+    dd, ii = cKDTree(C).query(V, k=k, workers=-1)
+    dd, ii = dd.reshape(len(V), k), ii.reshape(len(V), k)
+    facing = np.einsum("vkj,vj->vk", Nc[ii], jet.n) > 0.3
+    w = np.where(facing, 1.0 / (dd + 1e-3 * h), 0.0)
+    none = w.sum(axis=1) == 0
+    w[none, 0] = 1.0
+    w /= w.sum(axis=1, keepdims=True)
+    t = np.einsum("vk,vkj->vj", w, Tb[ii])
+    M = np.stack([t[:, 0], t[:, 1], t[:, 2], t[:, 1], t[:, 3], t[:, 4], t[:, 2], t[:, 4],
+                  t[:, 5]], 1).reshape(len(V), 3, 3)
+    return _jet.project(M, jet.t1, jet.t2)
+
+
+def _smooth_lines(field: Field, theta: np.ndarray, strength: np.ndarray,
+                  passes: int = 2) -> np.ndarray:
+    """Smooth a line field: average the strength-weighted tensors s v vᵀ over the fit balls
+    (Gaussian σ = r/2), ``passes`` times, and take each vertex's principal tangent axis."""
+    jet = field.jet
+    n = len(theta)
+    v = np.cos(theta)[:, None] * jet.t1 + np.sin(theta)[:, None] * jet.t2
+    T = strength[:, None] * np.stack([v[:, 0] ** 2, v[:, 0] * v[:, 1], v[:, 0] * v[:, 2],
+                                      v[:, 1] ** 2, v[:, 1] * v[:, 2], v[:, 2] ** 2], 1)
+    W = field.weights()
+    for _ in range(passes):
+        T = W @ T
+    t1, t2 = jet.t1, jet.t2
+    M = np.empty((n, 3, 3))
+    M[:, 0, 0], M[:, 0, 1], M[:, 0, 2] = T[:, 0], T[:, 1], T[:, 2]
+    M[:, 1, 1], M[:, 1, 2], M[:, 2, 2] = T[:, 3], T[:, 4], T[:, 5]
+    M[:, 1, 0], M[:, 2, 0], M[:, 2, 1] = T[:, 1], T[:, 2], T[:, 4]
+    return _jet.principal_axis(_jet.project(M, t1, t2))
+
+
+def prominent(field: Field, base_radius: float | None, *, smooth: int = 2,
+              prog: Progress | None = None) -> Field:
+    """Add the relief tensor, the prominent field and κ_p to a cubic ``field`` (in place)."""
+    jet = field.jet
+    if base_radius is None:
+        II_B = np.zeros_like(jet.II)
+    else:
+        II_B = base_tensor(field, base_radius)
+    field.II_R = jet.II - II_B
+    theta, _ = _jet.max_cubic_direction(jet.C)
+    s0 = np.abs(_jet.cubic_form(jet.C, theta))
+    if smooth > 0:
+        theta = _smooth_lines(field, theta, s0, passes=smooth)
+    # orient each direction so that the curvature increases along it: C(v, v, v) >= 0
+    cv = _jet.cubic_form(jet.C, theta)
+    theta = np.where(cv < 0, theta + np.pi, theta)
+    field.theta = theta
+    field.strength = np.abs(cv)
+    field.kappa_p = _jet.normal_curvature(field.II_R, theta)
+    if prog is not None:
+        prog.check()
+    return field
+
+
+def principal(jet: _jet.Jet):
+    """k1, k2, dir1, dir2 (3-D) and φ (angle of dir1 from t1)."""
+    k1, k2, phi = _jet.eig2(jet.II)
+    c, s = np.cos(phi)[:, None], np.sin(phi)[:, None]
+    d1 = c * jet.t1 + s * jet.t2
+    d2 = -s * jet.t1 + c * jet.t2
+    return k1, k2, d1, d2, phi
+
+
+def shape_index(k1: np.ndarray, k2: np.ndarray) -> np.ndarray:
+    """Koenderink's shape index (2/π) atan((k1 + k2)/(k1 − k2)) in [−1, 1]: +1 cap, −1 cup."""
+    return (2.0 / np.pi) * np.arctan2(k1 + k2, k1 - k2)
+
+
+def curvedness(k1: np.ndarray, k2: np.ndarray) -> np.ndarray:
+    """√((k1² + k2²)/2), 1/mm."""
+    return np.sqrt(0.5 * (k1 * k1 + k2 * k2))
+
+
+def _prepare(mesh, radius, name="radius", *, cubic=True):
+    V, F = triangles(mesh)
+    if len(V) < 10:
+        raise InvalidMeshError(f"mesh has {len(V)} vertices: curvature needs at least 10")
+    radius = _positive(name, radius)
+    ell = mean_edge_length(V, F)
+    need = 2.5 if cubic else 2.0
+    if radius is None:
+        radius = RADIUS_EDGES * ell
+    elif radius < need * ell:
+        raise InvalidParameterError(
+            f"radius {radius:g} mm is below {need:g} mean edge lengths ({need * ell:.3g} mm): the "
+            f"ball holds too few vertices for a {'cubic' if cubic else 'quadric'} fit; use at "
+            f"least {need * ell:.3g} mm (default {RADIUS_EDGES:g} edges = "
+            f"{RADIUS_EDGES * ell:.3g} mm)")
+    return V, F, float(radius), ell
+
+
+def _check_support(jet: _jet.Jet, radius: float) -> None:
+    bad = float(np.mean(jet.degenerate)) if len(jet.degenerate) else 0.0
+    if bad > 0.5:
+        raise InvalidParameterError(
+            f"{100 * bad:.0f} % of the vertices have too few neighbours within radius "
+            f"{radius:g} mm for the fit: increase the radius (the mesh may be sparser than its "
+            "mean edge length suggests)")
+
+
+# --------------------------------------------------------------------------------------------
+# public functions
+# --------------------------------------------------------------------------------------------
+
+def curvature(mesh, *, radius: float | None = None, method: str = "quadric",
+              progress_bar: bool = False, progress=None):
+    """Per-vertex curvature tensor at a metric scale, as exportable point arrays.
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        Triangle mesh in mm with outward-oriented faces.
+    radius : float, optional
+        Fit radius r in mm (Gaussian weights, σ = r/2). Default 3 mean edge lengths. Larger r
+        averages out scan noise and small features.
+    method : {"quadric", "cubic"}
+        "quadric": z = ½(a u² + 2b uv + c v²) + d u + e v + f. "cubic" adds the third-order
+        terms ⅙(p u³ + 3q u²v + 3s uv² + t v³), which also gives the derivative tensor C.
+    progress_bar, progress
+        tqdm bar / callback ``(fraction, message) -> bool | None`` (False cancels).
+
+    Returns
+    -------
+    pyvista.PolyData
+        A copy of ``mesh`` with point arrays ``k1`` ≥ ``k2`` (1/mm, convex > 0), ``dir1``,
+        ``dir2`` (unit (N, 3) principal directions), ``mean_curvature`` H, ``gauss_curvature`` K,
+        ``shape_index``, ``curvedness``; with "cubic" also ``curvature_derivative`` (N, 4) =
+        (a, b, c, d) of C in the frame (dir1, dir2): C(w, w, w) = a cos³θ + 3b cos²θ sinθ +
+        3c cosθ sin²θ + d sin³θ for w = cosθ dir1 + sinθ dir2.
+
+    Notes
+    -----
+    II = −Hess(z)/√(1 + |∇z|²) in the fitted frame (the sign makes convex positive);
+    k1,2 = H ± √(((e − g)/2)² + f²), H = (e + g)/2, K = k1 k2;
+    shape index = (2/π) atan((k1 + k2)/(k1 − k2)); curvedness = √((k1² + k2²)/2).
+    Vertices near open borders get one-sided fits (biased); vertices with fewer than 9 (13 for
+    the cubic) weighted neighbours get 0.
+
+    References
+    ----------
+    Cazals & Pouget 2003 (jet fitting); Goldfeather & Interrante 2004; ALGORITHMS.md §B0.5, §B1.
+    """
+    import pyvista as pv
+
+    from stelaevis.provenance import stamp
+
+    if method not in ("quadric", "cubic"):
+        raise InvalidParameterError(f"method must be 'quadric' or 'cubic', got {method!r}")
+    V, F, radius, _ = _prepare(mesh, radius, cubic=method == "cubic")
+    with Progress(100, "curvature", progress_bar=progress_bar, progress=progress) as prog:
+        field = curvature_field(V, F, radius=radius, cubic=method == "cubic", prog=prog)
+    jet = field.jet
+    _check_support(jet, radius)
+    k1, k2, d1, d2, phi = principal(jet)
+    out = pv.PolyData(mesh, deep=True) if isinstance(mesh, pv.PolyData) else pv.wrap(mesh).copy()
+    out.point_data[N.K1] = k1
+    out.point_data[N.K2] = k2
+    out.point_data[N.DIR1] = d1
+    out.point_data[N.DIR2] = d2
+    out.point_data[N.MEAN_CURVATURE] = 0.5 * (k1 + k2)
+    out.point_data[N.GAUSS_CURVATURE] = k1 * k2
+    out.point_data[N.SHAPE_INDEX] = shape_index(k1, k2)
+    out.point_data[N.CURVEDNESS] = curvedness(k1, k2)
+    if method == "cubic":
+        out.point_data[CURVATURE_DERIVATIVE] = _jet.rotate_cubic(jet.C, phi)
+    return stamp(out, "curvature", {"radius": radius, "method": method,
+                                    "sigma": 0.5 * radius}, source_mesh=mesh)
+
+
+def auto_lambda(kappa_p: np.ndarray) -> float:
+    """λ = 1.5 / P99(|κ_p|) (mm).
+
+    The 99th percentile of the relief curvature maps to atan(1.5) ≈ 63 % of the half-range, so
+    the colour stays graded over 99 % of the surface and only the strongest carvings saturate.
+    ALGORITHMS.md §B4 suggests c / median |κ_p|; on a mostly smooth stone the median is the noise
+    floor and that choice saturates every carving alike (measured on the sample stela: W1
+    carved/uncarved 0.93 with 2/median against 2.25 with 1.5/P99; mean curvature gives 2.05).
+    """
+    a = np.abs(kappa_p[np.isfinite(kappa_p)])
+    if len(a) == 0:
+        return 1.0
+    ref = float(np.percentile(a, 99))
+    return LAMBDA_C / ref if ref > 0 else 1.0
+
+
+_DIVERGING = np.array([[59, 76, 192], [141, 176, 254], [221, 221, 221], [244, 154, 123],
+                       [180, 4, 38]], dtype=np.float64)  # cool-warm anchors, concave = blue
+
+
+def colour_values(value: np.ndarray, colormap: str) -> np.ndarray:
+    """uint8 RGB of colour values in (−π/2, π/2): grey (concave dark) or cool-warm diverging
+    (concave blue)."""
+    t = np.clip(0.5 + value / np.pi, 0.0, 1.0)
+    if colormap == "grey":
+        g = np.round(255.0 * t).astype(np.uint8)
+        return np.repeat(g[:, None], 3, axis=1)
+    x = t * (len(_DIVERGING) - 1)
+    i = np.minimum(x.astype(int), len(_DIVERGING) - 2)
+    f = (x - i)[:, None]
+    rgb = (1 - f) * _DIVERGING[i] + f * _DIVERGING[i + 1]
+    return np.round(rgb).astype(np.uint8)
+
+
+def curvature_coloring(mesh, *, radius: float | None = None, base_radius: float | None = None,
+                       lam: float | None = None, colormap: str = "grey", reuse: bool = False,
+                       progress_bar: bool = False, progress=None):
+    """Prominent-direction curvature colouring of the D.o.R. system: colour = atan(λ κ_p).
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        Triangle mesh in mm, outward faces.
+    radius : float, optional
+        Scale of the cubic fit in mm (default 3 mean edge lengths).
+    base_radius : float, optional
+        Scale of the base surface whose curvature is removed (mm, default 10 × radius); choose it
+        above the half-width of the widest carving. ``0`` keeps the base (κ_p from II itself).
+    lam : float, optional
+        Contrast λ in mm. Default 1.5 / P99(|κ_p|) (see :func:`auto_lambda`).
+    colormap : {"grey", "diverging"}
+        Grey: concave dark, convex light. Diverging: concave blue, flat grey, convex red.
+    reuse : bool
+        If the mesh already carries ``prominent_curvature`` (a previous colouring), only
+        recompute the colour with the new ``lam``/``colormap`` (milliseconds); the geometry
+        parameters are then ignored.
+    progress_bar, progress
+        tqdm bar / cancel-able callback.
+
+    Returns
+    -------
+    pyvista.PolyData
+        Copy of ``mesh`` with ``prominent_dir`` (unit (N, 3) tangent, oriented so that the
+        curvature increases along it), ``prominent_curvature`` κ_p (1/mm), ``curvature_color``
+        (radians in (−π/2, π/2)) and ``RGB`` (uint8 (N, 3)). Field data ``curvature_lambda``.
+
+    Notes
+    -----
+    II_R = II − II_B (relief = surface − base, §B3 step 1); v_p = argmax_θ |C(w_θ, w_θ, w_θ)|
+    smoothed as a line field (two Gaussian passes of Σ |C| v vᵀ over the fit ball);
+    κ_p = v_pᵀ II_R v_p; colour = atan(λ κ_p) (Kolomenkin, Shimshoni & Tal 2011; Gilboa et al.
+    2013, §3.2.3).
+    """
+    import pyvista as pv
+
+    from stelaevis.provenance import stamp
+
+    if colormap not in ("grey", "diverging"):
+        raise InvalidParameterError(f"colormap must be 'grey' or 'diverging', got {colormap!r}")
+    if lam is not None:
+        lam = _positive("lam", lam)
+    out = pv.PolyData(mesh, deep=True) if isinstance(mesh, pv.PolyData) else pv.wrap(mesh).copy()
+    if reuse and N.PROMINENT_CURVATURE in mesh.point_data.keys():
+        kp = np.asarray(mesh.point_data[N.PROMINENT_CURVATURE], dtype=np.float64)
+        params = {"reuse": True}
+    else:
+        V, F, radius, _ = _prepare(mesh, radius)
+        if base_radius is not None and float(base_radius) == 0.0:
+            base = None
+        else:
+            base = _positive("base_radius", base_radius)
+            base = BASE_FACTOR * radius if base is None else base
+            if base <= radius:
+                raise InvalidParameterError(
+                    f"base_radius ({base:g} mm) must exceed radius ({radius:g} mm): the base is "
+                    "the surface smoothed at a larger scale (use 0 to keep the base curvature)")
+        with Progress(100, "curvature colouring", progress_bar=progress_bar,
+                      progress=progress) as prog:
+            field = curvature_field(V, F, radius=radius, cubic=True, prog=prog, span=0.85)
+            _check_support(field.jet, radius)
+            prominent(field, base, prog=prog)
+            _advance(prog, 100 - prog.done)
+        kp = field.kappa_p
+        out.point_data[N.PROMINENT_DIR] = field.prominent_dir
+        out.point_data[N.PROMINENT_CURVATURE] = kp
+        params = {"radius": radius, "base_radius": base}
+    lam_used = auto_lambda(kp) if lam is None else lam
+    value = np.arctan(lam_used * kp)
+    out.point_data[N.CURVATURE_COLOR] = value
+    out.point_data[N.RGB] = colour_values(value, colormap)
+    out.field_data["curvature_lambda"] = [lam_used]
+    params.update({"lam": lam_used, "lam_auto": lam is None, "colormap": colormap})
+    return stamp(out, "curvature_coloring", params, source_mesh=mesh)

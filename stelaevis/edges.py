@@ -1,0 +1,502 @@
+"""Line drawings on surfaces: relief edges, demarcating curves, ridges and valleys (§B2, §B3).
+
+Each kind is the zero set of a per-vertex scalar along a per-vertex tangent direction, extracted
+face by face (the three vertex directions must agree within 45°), placed on the mesh edges by
+linear interpolation, chained into polylines (``vtkStripper``), filtered by a strength threshold
+with hysteresis and by length:
+
+=============== =========================================== ================================
+kind            zero set of                                  strength
+=============== =========================================== ================================
+``relief``      κ_R(v_p) = v_pᵀ (II − II_B) v_p              |C(v_p, v_p, v_p)|
+``demarcating`` κ(v_p) = v_pᵀ II v_p (base kept)             |C(v_p, v_p, v_p)|
+``ridges``      ∂k1/∂dir1 = C(d1, d1, d1), k1 > |k2|, max    k1
+``valleys``     ∂k2/∂dir2 = C(d2, d2, d2), k2 < −|k1|, min   −k2
+=============== =========================================== ================================
+
+v_p is the prominent direction (:mod:`stelaevis.curvature`), oriented so that C(v_p,v_p,v_p) ≥ 0:
+along it the normal curvature increases, so a true relief-edge crossing also has the interpolated
+κ_R increasing along v_p (faces where it decreases are noise and are dropped).
+
+The drawings are exported as 3-D polylines (:func:`write_lines`: VTP, OBJ ``l`` records) and as a
+true-scale orthographic SVG (:func:`lines_to_svg`).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from stelaevis import _jet
+from stelaevis import names as N
+from stelaevis.curvature import (
+    BASE_FACTOR,
+    _advance,
+    _check_support,
+    _positive,
+    _prepare,
+    curvature_field,
+    principal,
+    prominent,
+)
+from stelaevis.errors import InvalidParameterError, MeshFileError
+from stelaevis.progress import Progress
+
+KINDS = ("relief", "ridges", "valleys", "demarcating")
+#: automatic threshold: T = max(THRESH_MEDIAN · median strength, THRESH_ABS / r²)
+THRESH_MEDIAN = 4.0
+THRESH_ABS = 6e-3
+#: default minimum chain length in fit radii
+MIN_LENGTH_RADII = 4.0
+COS45 = np.cos(np.pi / 4)
+SURFACE_NORMAL = "surface_normal"
+
+
+# --------------------------------------------------------------------------------------------
+# numpy kernels
+# --------------------------------------------------------------------------------------------
+
+def zero_crossings(V: np.ndarray, F: np.ndarray, value: np.ndarray, direction: np.ndarray,
+                   strength: np.ndarray, *, odd: bool, slope_sign: int,
+                   normals: np.ndarray | None = None):
+    """Segments of the zero set of ``value`` on the faces where the vertex line directions agree.
+
+    Parameters
+    ----------
+    V, F : mesh arrays.
+    value : (N,) scalar whose zero set is wanted.
+    direction : (N, 3) unit tangent directions the scalar is measured along.
+    strength : (N,) per-vertex strength (interpolated to the crossing points).
+    odd : bool
+        True if ``value`` changes sign with ``direction`` (a derivative along it): directions are
+        sign-aligned to the face's first vertex and the values flipped with them. False: the
+        directions carry a meaningful orientation and must agree as vectors.
+    slope_sign : {+1, −1, 0}
+        Keep a face's segment only if the face gradient of ``value`` along the mean direction has
+        this sign (0 keeps all).
+    normals : (N, 3), optional
+        Vertex normals, interpolated to the crossing points.
+
+    Returns
+    -------
+    points (P, 3), point strength (P,), point normals (P, 3) or None, segments (S, 2) indices
+    into points. A crossing point is shared by the two faces of its mesh edge.
+    """
+    i0, i1, i2 = F[:, 0], F[:, 1], F[:, 2]
+    g0, g1, g2 = direction[i0], direction[i1], direction[i2]
+    d01 = (g0 * g1).sum(1)
+    d02 = (g0 * g2).sum(1)
+    d12 = (g1 * g2).sum(1)
+    f = np.stack([value[i0], value[i1], value[i2]], 1)
+    if odd:
+        ok = (np.abs(d01) > COS45) & (np.abs(d02) > COS45) & (np.abs(d12) > COS45)
+        s1 = np.where(d01 < 0, -1.0, 1.0)
+        s2 = np.where(d02 < 0, -1.0, 1.0)
+        f[:, 1] *= s1
+        f[:, 2] *= s2
+        gm = g0 + s1[:, None] * g1 + s2[:, None] * g2
+    else:
+        ok = (d01 > COS45) & (d02 > COS45) & (d12 > COS45)
+        gm = g0 + g1 + g2
+    pos = f >= 0
+    cross = np.stack([pos[:, 0] != pos[:, 1], pos[:, 1] != pos[:, 2], pos[:, 2] != pos[:, 0]], 1)
+    ok &= cross.sum(1) == 2
+    if slope_sign != 0:
+        # gradient of the linear interpolant on the face: grad = Σ f_k ∇λ_k
+        P0, P1, P2 = V[i0], V[i1], V[i2]
+        e1, e2 = P1 - P0, P2 - P0
+        nrm = np.cross(e1, e2)
+        a2 = (nrm * nrm).sum(1)
+        a2 = np.where(a2 > 0, a2, 1.0)
+        gl1 = np.cross(e2, nrm) / a2[:, None]
+        gl2 = np.cross(nrm, e1) / a2[:, None]
+        grad = (f[:, 1] - f[:, 0])[:, None] * gl1 + (f[:, 2] - f[:, 0])[:, None] * gl2
+        ok &= slope_sign * (grad * gm).sum(1) > 0
+    faces = np.flatnonzero(ok)
+    if len(faces) == 0:
+        return np.zeros((0, 3)), np.zeros(0), None, np.zeros((0, 2), dtype=np.int64)
+    fc = F[faces]
+    ff = f[faces]
+    cr = cross[faces]
+    # the two crossing edges of each face, as (local a, local b)
+    loc = np.array([[0, 1], [1, 2], [2, 0]])
+    which = np.argsort(~cr, axis=1, kind="stable")[:, :2]            # indices of True edges
+    ea = loc[which][..., 0]
+    eb = loc[which][..., 1]
+    rows = np.arange(len(faces))[:, None]
+    va, vb = fc[rows, ea], fc[rows, eb]                                # (S, 2) vertex ids
+    fa, fb = ff[rows, ea], ff[rows, eb]
+    t = fa / np.where(fa - fb == 0, 1.0, fa - fb)
+    # one point per undirected mesh edge; store t from the smaller vertex id (value sign-aligned
+    # per face, but the zero's position on the edge is the same from both faces)
+    lo = np.minimum(va, vb)
+    hi = np.maximum(va, vb)
+    t_lo = np.where(va == lo, t, 1.0 - t)
+    key = lo.astype(np.int64) * (len(V) + 1) + hi
+    uniq, first, inv = np.unique(key.ravel(), return_index=True, return_inverse=True)
+    lo_u, hi_u, t_u = lo.ravel()[first], hi.ravel()[first], np.clip(t_lo.ravel()[first], 0, 1)
+    pts = (1 - t_u)[:, None] * V[lo_u] + t_u[:, None] * V[hi_u]
+    ps = (1 - t_u) * strength[lo_u] + t_u * strength[hi_u]
+    pn = None
+    if normals is not None:
+        pn = (1 - t_u)[:, None] * normals[lo_u] + t_u[:, None] * normals[hi_u]
+        pn /= np.maximum(np.linalg.norm(pn, axis=1, keepdims=True), 1e-300)
+    segs = inv.reshape(-1, 2).astype(np.int64)
+    return pts, ps, pn, segs
+
+
+def filter_segments(points: np.ndarray, strength: np.ndarray, segs: np.ndarray, *,
+                    low: float, high: float, min_length: float) -> np.ndarray:
+    """Hysteresis and length filter: keep segments of strength ≥ ``low`` in connected chains that
+    reach ``high`` somewhere and are at least ``min_length`` mm long. Returns the kept rows."""
+    from scipy import sparse
+    from scipy.sparse.csgraph import connected_components
+
+    if len(segs) == 0:
+        return np.zeros(0, dtype=np.int64)
+    ss = 0.5 * (strength[segs[:, 0]] + strength[segs[:, 1]])
+    keep = np.flatnonzero(ss >= low)
+    if len(keep) == 0:
+        return keep
+    s = segs[keep]
+    n = len(points)
+    G = sparse.coo_matrix((np.ones(len(s)), (s[:, 0], s[:, 1])), shape=(n, n))
+    _, lab = connected_components(G, directed=False)
+    comp = lab[s[:, 0]]
+    L = np.linalg.norm(points[s[:, 0]] - points[s[:, 1]], axis=1)
+    nc = int(lab.max()) + 1
+    length = np.bincount(comp, weights=L, minlength=nc)
+    peak = np.zeros(nc)
+    np.maximum.at(peak, comp, ss[keep])
+    good = (length >= min_length) & (peak >= high)
+    return keep[good[comp]]
+
+
+def _polylines(points, strength, normals, segs):
+    """Chain 2-point segments into polylines (vtkStripper through PyVista)."""
+    import pyvista as pv
+
+    if len(segs) == 0:
+        out = pv.PolyData()
+        out.points = np.zeros((0, 3))
+        out.point_data[N.EDGE_STRENGTH] = np.zeros(0)
+        return out
+    used = np.zeros(len(points), dtype=bool)
+    used[segs.ravel()] = True
+    new = np.cumsum(used) - 1
+    s = new[segs]
+    cells = np.hstack([np.full((len(s), 1), 2), s]).ravel()
+    pd = pv.PolyData(points[used], lines=cells)
+    pd.point_data[N.EDGE_STRENGTH] = strength[used]
+    if normals is not None:
+        pd.point_data[SURFACE_NORMAL] = normals[used]
+    out = pd.strip(join=True, max_length=1 << 30)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# public functions
+# --------------------------------------------------------------------------------------------
+
+def relief_edges(mesh, *, radius: float | None = None, base_radius: float | None = None,
+                 threshold: float | None = None, hysteresis: tuple[float, float] = (0.5, 1.0),
+                 min_length: float | None = None, kind: str = "relief",
+                 progress_bar: bool = False, progress=None):
+    """Relief edges (or demarcating curves, ridges, valleys) as polylines on the surface.
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        Triangle mesh in mm, outward faces.
+    radius : float, optional
+        Scale of the cubic fit (mm), default 3 mean edge lengths.
+    base_radius : float, optional
+        Scale of the base surface removed for ``kind="relief"`` (mm), default 10 × radius; set it
+        above the half-width of the widest carving.
+    threshold : float, optional
+        Strength threshold T (1/mm² for relief/demarcating, 1/mm for ridges/valleys). Default
+        ``max(4 × median vertex strength, 6e-3 / r²)``: four times the scan's typical strength
+        (its noise floor on a mostly smooth stone), and never below a cubic term that bends the
+        cross-section by 0.1 % of the fit radius (so a noise-free smooth surface has no lines).
+        For ridges/valleys the absolute floor is 0.1 / r.
+    hysteresis : (low, high)
+        Fractions of T: segments of strength ≥ low·T are kept when their chain reaches high·T.
+    min_length : float, optional
+        Chains shorter than this (mm) are dropped; default 4 × radius.
+    kind : {"relief", "ridges", "valleys", "demarcating"}
+    progress_bar, progress
+        tqdm bar / cancel-able callback.
+
+    Returns
+    -------
+    pyvista.PolyData
+        Polylines (LINES cells) with point arrays ``strength`` and ``surface_normal`` (unit,
+        interpolated vertex normal, used to cull the back side in :func:`lines_to_svg`); field
+        data ``threshold`` (T used) and ``kind``.
+
+    Notes
+    -----
+    A relief-edge point satisfies κ_R(v_p) = 0 with |C(v_p, v_p, v_p)| > T (Kolomenkin, Shimshoni
+    & Tal, CVPR 2009; ALGORITHMS.md §B3); demarcating curves use II instead of II_R (§B2).
+    """
+    import pyvista as pv
+
+    from stelaevis.provenance import stamp
+
+    if kind not in KINDS:
+        raise InvalidParameterError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
+    try:
+        low, high = (float(h) for h in hysteresis)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(
+            f"hysteresis must be two fractions (low, high), got {hysteresis!r}") from None
+    if not (0 < low <= high):
+        raise InvalidParameterError(f"hysteresis needs 0 < low <= high, got {hysteresis!r}")
+    threshold = _positive("threshold", threshold)
+    min_length = None if min_length is None else float(min_length)
+    if min_length is not None and min_length < 0:
+        raise InvalidParameterError(f"min_length must be >= 0 mm, got {min_length}")
+    V, F, radius, _ = _prepare(mesh, radius)
+    base = None
+    if kind == "relief":
+        base = _positive("base_radius", base_radius)
+        base = BASE_FACTOR * radius if base is None else base
+        if base <= radius:
+            raise InvalidParameterError(
+                f"base_radius ({base:g} mm) must exceed radius ({radius:g} mm)")
+    with Progress(100, f"{kind} lines", progress_bar=progress_bar, progress=progress) as prog:
+        field = curvature_field(V, F, radius=radius, cubic=True, prog=prog, span=0.8)
+        _check_support(field.jet, radius)
+        jet = field.jet
+        if kind in ("relief", "demarcating"):
+            prominent(field, base, prog=prog)
+            direction = field.prominent_dir
+            value = field.kappa_p
+            strength = field.strength
+            odd, slope = False, +1
+            floor = THRESH_ABS / radius ** 2
+        else:
+            k1, k2, d1, d2, phi = principal(jet)
+            if kind == "ridges":
+                direction = d1
+                value = _jet.cubic_form(jet.C, phi)
+                strength = np.where((k1 > 0) & (k1 > np.abs(k2)), k1, 0.0)
+                slope = -1
+            else:
+                direction = d2
+                value = _jet.cubic_form(jet.C, phi + 0.5 * np.pi)
+                strength = np.where((k2 < 0) & (-k2 > np.abs(k1)), -k2, 0.0)
+                slope = +1
+            odd = True
+            floor = 0.1 / radius
+        _advance(prog, 10)
+        T = threshold
+        if T is None:
+            T = max(THRESH_MEDIAN * float(np.median(strength)), floor)
+        pts, ps, pn, segs = zero_crossings(V, F, value, direction, strength, odd=odd,
+                                           slope_sign=slope, normals=jet.n)
+        ml = MIN_LENGTH_RADII * radius if min_length is None else min_length
+        keep = filter_segments(pts, ps, segs, low=low * T, high=high * T, min_length=ml)
+        out = _polylines(pts, ps, pn, segs[keep])
+        _advance(prog, 100 - prog.done)
+    out.field_data["threshold"] = [float(T)]
+    out.field_data["kind"] = np.array([kind])
+    assert isinstance(out, pv.PolyData)
+    return stamp(out, "relief_edges", {"kind": kind, "radius": radius, "base_radius": base,
+                                       "threshold": T, "threshold_auto": threshold is None,
+                                       "hysteresis": [low, high], "min_length": ml},
+                 source_mesh=mesh)
+
+
+# --------------------------------------------------------------------------------------------
+# export
+# --------------------------------------------------------------------------------------------
+
+def _line_cells(lines) -> list[np.ndarray]:
+    """Point-index arrays of every polyline/line cell of a PolyData."""
+    arr = np.asarray(lines.lines)
+    out = []
+    i = 0
+    while i < len(arr):  # one step per polyline, not per point
+        n = int(arr[i])
+        out.append(arr[i + 1:i + 1 + n])
+        i += n + 1
+    return out
+
+
+def write_lines(lines, path, *, overwrite: bool = True) -> str:
+    """Write polylines to ``.vtp`` (all arrays) or ``.obj`` (``v`` and ``l`` records, mm).
+
+    Raises
+    ------
+    MeshFileError
+        Unknown extension, or the file exists and ``overwrite`` is False.
+    """
+    path = os.fspath(path)
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in (".vtp", ".obj"):
+        raise MeshFileError(path, f"cannot write lines as {ext or 'no extension'!r}",
+                            "use .vtp (keeps the strength array) or .obj")
+    if os.path.exists(path) and not overwrite:
+        raise MeshFileError(path, "file exists", "pass overwrite=True or choose another name")
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    tmp = os.path.join(d, f".{os.path.basename(path)}.tmp{os.getpid()}{ext}")
+    try:
+        if ext == ".vtp":
+            lines.save(tmp)
+        else:
+            P = np.asarray(lines.points)
+            with open(tmp, "w", encoding="ascii") as fh:
+                fh.write("# stelaevis line drawing, units mm\n")
+                np.savetxt(fh, P, fmt="v %.6f %.6f %.6f")
+                for c in _line_cells(lines):
+                    fh.write("l " + " ".join(str(int(i) + 1) for i in c) + "\n")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return path
+
+
+def _frame_from_lines(P, normals):
+    """Principal frame (e1 up, e2, e3 toward the mean surface normal) of the line points."""
+    c = P.mean(axis=0)
+    evals, evecs = np.linalg.eigh(np.cov((P - c).T) if len(P) > 2 else np.eye(3))
+    e1, e3 = evecs[:, 2], evecs[:, 0]
+    if abs(e1[2]) > 0.5 and e1[2] < 0:
+        e1 = -e1
+    if normals is not None and len(normals) and normals.mean(axis=0) @ e3 < 0:
+        e3 = -e3
+    return np.stack([e1, np.cross(e3, e1), e3])
+
+
+def view_basis(view, *, up=None, frame=None, lines=None, mesh=None):
+    """Image right, image up and viewing direction for a named side or a viewing direction.
+
+    Named sides follow :func:`stelaevis.projection.view_axes` in the principal frame of ``mesh``
+    (if given, so drawings overlay the rasters of :func:`stelaevis.project`), else of the line
+    points (e3 toward the mean surface normal, so "front" looks at the carved face).
+    A 3-vector is the viewing direction (the camera looks along it).
+    """
+    from stelaevis import projection
+
+    if frame is None:
+        if mesh is not None:
+            from stelaevis.meshutil import triangles
+
+            V, F = triangles(mesh)
+            _, frame = projection.principal_frame(V, F, up=up)
+        else:
+            P = np.asarray(lines.points, dtype=np.float64)
+            nrm = (np.asarray(lines.point_data[SURFACE_NORMAL])
+                   if SURFACE_NORMAL in lines.point_data.keys() else None)
+            frame = _frame_from_lines(P, nrm)
+    if isinstance(view, str):
+        return projection.view_axes(view, frame)
+    return projection._axes_for_direction(view, frame, up)
+
+
+def lines_to_svg(lines, path, *, view="front", up=None, scale: float = 1.0, mesh=None,
+                 cull_back: bool = True, stroke=(0.1, 0.5), margin: float = 5.0,
+                 scale_bar: bool = True, overwrite: bool = True) -> str:
+    """Orthographic, true-scale SVG line drawing of 3-D polylines.
+
+    Parameters
+    ----------
+    lines : pyvista.PolyData
+        Output of :func:`relief_edges` (or any polylines, mm).
+    path : str
+        The ``.svg`` file.
+    view : str or 3-vector
+        "front", "back", "left", "right", "top", "bottom" (principal sides, see
+        :func:`view_basis`) or a viewing direction.
+    up : 3-vector, optional
+        Image up hint.
+    scale : float
+        Paper mm per object mm (1.0 = 1:1, 0.2 = 1:5). The SVG's width/height are in mm and its
+        user unit is 1 mm on paper, so a 50 mm line at scale 1 measures 50 mm in the file.
+    mesh : pyvista.PolyData, optional
+        The surface the lines lie on: its principal frame fixes the named views.
+    cull_back : bool
+        Drop segments whose surface normal faces away from the viewer (the far side of the
+        object); needs the ``surface_normal`` array.
+    stroke : (min, max)
+        Stroke widths in paper mm, scaled linearly with each polyline's mean strength.
+    margin : float
+        Paper margin, mm.
+    scale_bar : bool
+        Draw a labelled scale bar (object mm) at the bottom left.
+
+    Returns
+    -------
+    str : the path written.
+    """
+    path = os.fspath(path)
+    if not path.lower().endswith(".svg"):
+        raise MeshFileError(path, "not an .svg file name", "end the name with .svg")
+    if os.path.exists(path) and not overwrite:
+        raise MeshFileError(path, "file exists", "pass overwrite=True or choose another name")
+    scale = _positive("scale", scale)
+    P = np.asarray(lines.points, dtype=np.float64)
+    a_u, a_v, d = view_basis(view, up=up, lines=lines, mesh=mesh) if len(P) else (
+        np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, -1.0]))
+    X = P @ a_u * scale
+    Y = P @ a_v * scale
+    has_s = N.EDGE_STRENGTH in lines.point_data.keys()
+    S = np.asarray(lines.point_data[N.EDGE_STRENGTH]) if has_s else np.ones(len(P))
+    facing = np.ones(len(P), dtype=bool)
+    if cull_back and SURFACE_NORMAL in lines.point_data.keys():
+        facing = np.asarray(lines.point_data[SURFACE_NORMAL]) @ d < 0
+    cells = _line_cells(lines) if len(P) else []
+    x0 = X.min() if len(P) else 0.0
+    y1 = Y.max() if len(P) else 0.0
+    W = (X.max() - x0 if len(P) else 0.0) + 2 * margin
+    H = (y1 - Y.min() if len(P) else 0.0) + 2 * margin + (8.0 if scale_bar else 0.0)
+    smax = float(np.percentile(S, 95)) if len(S) else 1.0
+    smax = smax if smax > 0 else 1.0
+    body = []
+    for c in cells:
+        # split the polyline where it turns away from the viewer
+        runs = np.split(c, np.flatnonzero(~facing[c]) + 0) if cull_back else [c]
+        for run in runs:
+            run = run[facing[run]]
+            if len(run) < 2:
+                continue
+            frac = min(float(S[run].mean()) / smax, 1.0)
+            w = stroke[0] + (stroke[1] - stroke[0]) * frac
+            pts = " ".join(f"{X[i] - x0 + margin:.3f},{y1 - Y[i] + margin:.3f}" for i in run)
+            body.append(f'<polyline points="{pts}" stroke-width="{w:.3f}"/>')
+    if scale_bar:
+        obj_len = _nice(max((W - 2 * margin) / scale * 0.25, 1.0 / scale))
+        L = obj_len * scale
+        yb = H - 4.0
+        body.append(f'<line x1="{margin:.3f}" y1="{yb:.3f}" x2="{margin + L:.3f}" y2="{yb:.3f}" '
+                    f'stroke-width="0.5"/>')
+        body.append(f'<text x="{margin:.3f}" y="{yb - 1.0:.3f}" font-size="3" '
+                    f'font-family="sans-serif" stroke="none" fill="black">{obj_len:g} mm</text>')
+    svg = (f'<?xml version="1.0" encoding="UTF-8"?>\n'
+           f'<svg xmlns="http://www.w3.org/2000/svg" width="{W:.3f}mm" height="{H:.3f}mm" '
+           f'viewBox="0 0 {W:.3f} {H:.3f}">\n'
+           f'<desc>stelaevis line drawing; 1 user unit = 1 mm on paper; scale {scale:g} paper mm '
+           f'per object mm; view {view if isinstance(view, str) else list(map(float, view))}'
+           f'</desc>\n'
+           f'<g fill="none" stroke="black" stroke-linecap="round" stroke-linejoin="round">\n'
+           + "\n".join(body) + "\n</g>\n</svg>\n")
+    d_ = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d_, exist_ok=True)
+    tmp = os.path.join(d_, f".{os.path.basename(path)}.tmp{os.getpid()}")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(svg)
+    os.replace(tmp, path)
+    return path
+
+
+def _nice(x: float) -> float:
+    """1, 2 or 5 × 10^k not above x."""
+    k = np.floor(np.log10(x))
+    for m in (5.0, 2.0, 1.0):
+        if m * 10 ** k <= x:
+            return float(m * 10 ** k)
+    return float(10 ** k)

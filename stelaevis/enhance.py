@@ -1,0 +1,203 @@
+"""Enhancement of eroded carvings: prominent-field bilateral filter + inverse curvature flow.
+
+ALGORITHMS.md §B4 and §B6 (Kolomenkin, Shimshoni & Tal 2011; Fleishman, Drori & Cohen-Or 2003;
+Gilboa et al. 2013 §3.2.4). One outer iteration =
+
+1. **bilateral step** along the prominent field: for vertex p with (mollified) normal n and
+   prominent direction v, neighbours q_j within 2σ_c,
+   t_j = |p − q_j|, h_j = ⟨n, p − q_j⟩, r_j = ⟨v, q_j − p⟩,
+   w_j = exp(−t_j²/2σ_c²) exp(−h_j²/2σ_s²) exp(−r_j²/2σ_p²), p′ = p − n Σ w_j h_j / Σ w_j,
+   σ_s = 0.5 σ_c, σ_p = 0.4 σ_c; the r_j term keeps points across a carving's edge out of the
+   average, so noise is removed along edges while the cross-section is kept;
+2. **inverse curvature flow** in the prominent direction: p ← p + δt g κ_p n (κ_p relief
+   curvature along v_p), which deepens concave and raises convex parts of real features only:
+   the gate g = clip(S/T − 1, 0, 1) is 0 where the edge strength S = |C(v_p, v_p, v_p)| is below
+   the noise threshold T of :func:`stelaevis.relief_edges` and 1 above 2T.
+
+Stopping (the paper's criterion is "a point should not exceed the extremum of the height
+function in its neighbourhood"): each vertex's cumulative displacement along its original normal
+is clamped to [min_j H_j, max_j H_j], the heights of its original neighbours within 2σ_c above
+its tangent plane, and to ±``max_displacement``; the iteration stops when the relative increase
+of the feature energy E = Σ_i A_i κ_p,i² falls below ``tol`` or after ``iterations``. Every step is
+limited to 0.5 ℓ̄ (no flipped triangles); open-border vertices do not move.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stelaevis import _jet
+from stelaevis.curvature import (
+    BASE_FACTOR,
+    Field,
+    _positive,
+    _prepare,
+    curvature_field,
+    prominent,
+    smoothed_normals,
+)
+from stelaevis.edges import THRESH_ABS, THRESH_MEDIAN
+from stelaevis.errors import InvalidParameterError
+from stelaevis.meshutil import boundary_vertices, face_areas, vertex_areas
+from stelaevis.progress import Progress
+
+
+def _bilateral(V, n, v, nb: _jet.Ball, sigma_c, step_cap, fixed, chunk=16384):
+    """One prominent-field bilateral step (numpy kernel). Returns the new positions."""
+    ss2 = 2.0 * (0.5 * sigma_c) ** 2
+    sp2 = 2.0 * (0.4 * sigma_c) ** 2
+    sc2 = 2.0 * sigma_c ** 2
+    Vp = np.vstack([V, np.zeros((1, 3))])
+    out = V.copy()
+    for i in range(0, len(V), chunk):
+        s = slice(i, i + chunk)
+        idx = nb.idx[s]
+        valid = np.isfinite(nb.dist[s])
+        D = V[s][:, None, :] - Vp[idx]                            # p − q_j
+        t2 = (D * D).sum(-1)
+        h = np.einsum("ckj,cj->ck", D, n[s])
+        r = -np.einsum("ckj,cj->ck", D, v[s])
+        w = np.exp(-t2 / sc2 - h * h / ss2 - r * r / sp2) * valid
+        delta = (w * h).sum(1) / np.maximum(w.sum(1), 1e-300)
+        delta = np.clip(delta, -step_cap, step_cap)
+        out[s] = V[s] - n[s] * delta[:, None]
+    out[fixed] = V[fixed]
+    return out
+
+
+def _height_range(V, n, nb: _jet.Ball, chunk=16384):
+    """min/max over each vertex's ball of the neighbour heights ⟨n, q_j − p⟩ (original mesh)."""
+    Vp = np.vstack([V, np.zeros((1, 3))])
+    lo = np.zeros(len(V))
+    hi = np.zeros(len(V))
+    for i in range(0, len(V), chunk):
+        s = slice(i, i + chunk)
+        valid = np.isfinite(nb.dist[s])
+        H = np.einsum("ckj,cj->ck", Vp[nb.idx[s]] - V[s][:, None, :], n[s])
+        lo[s] = np.where(valid, H, np.inf).min(1)
+        hi[s] = np.where(valid, H, -np.inf).max(1)
+    return np.minimum(lo, 0.0), np.maximum(hi, 0.0)
+
+
+def _field_at(V, F, radius, base, nb: _jet.Ball | None = None) -> Field:
+    if nb is None:
+        field = curvature_field(V, F, radius=radius, cubic=True)
+    else:
+        jet = _jet.jet_fit(V, smoothed_normals(V, F), nb, cubic=True)
+        field = Field(V, F, radius, jet, nb)
+    return prominent(field, base)
+
+
+def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
+            flow_step: float | None = None, max_displacement: float | None = None,
+            tol: float = 0.01, bilateral_only: bool = False, radius: float | None = None,
+            progress_bar: bool = False, progress=None):
+    """Denoise along the prominent field and sharpen eroded carvings (a new, moved mesh).
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        Triangle mesh in mm, outward faces.
+    sigma : float, optional
+        σ_c in mm, the spatial scale of the bilateral filter (the neighbourhood is 2σ_c);
+        σ_s = 0.5 σ_c, σ_p = 0.4 σ_c as in the paper. Default 2 mean edge lengths.
+    iterations : int
+        Maximum number of outer iterations (bilateral step + flow step).
+    flow_step : float, optional
+        δt of the inverse flow in mm² (displacement δt·g·κ_p per iteration). Default
+        0.5 ℓ̄ / P95(|g κ_p|) over the gated vertices: the 95th-percentile feature vertex moves
+        half an edge per iteration (before the clamps).
+    max_displacement : float, optional
+        Bound (mm) on any vertex's cumulative displacement, default 0.5 σ_c.
+    tol : float
+        Stop when E = Σ A κ_p² grows by less than this fraction in an iteration.
+    bilateral_only : bool
+        Only the bilateral steps (denoising, no sharpening).
+    radius : float, optional
+        Fit radius for the curvature and the prominent field (default 3 ℓ̄).
+    progress_bar, progress
+        tqdm bar / cancel-able callback.
+
+    Returns
+    -------
+    pyvista.PolyData
+        Copy of ``mesh`` with moved points (same connectivity and arrays), point array
+        ``enhance_displacement`` (mm along the original normal, + outward) and field data
+        ``enhance_iterations`` (iterations done) and ``enhance_stop`` (reason).
+    """
+    import pyvista as pv
+
+    from stelaevis.provenance import stamp
+
+    V0, F, radius, ell = _prepare(mesh, radius)
+    sigma = _positive("sigma", sigma)
+    sigma = 2.0 * ell if sigma is None else sigma
+    try:
+        iterations = int(iterations)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"iterations must be an integer, got {iterations!r}") from None
+    if iterations < 1:
+        raise InvalidParameterError(f"iterations must be >= 1, got {iterations}")
+    flow_step = _positive("flow_step", flow_step)
+    max_disp = _positive("max_displacement", max_displacement)
+    max_disp = 0.5 * sigma if max_disp is None else max_disp
+    if not (0 <= tol < 1):
+        raise InvalidParameterError(f"tol must be in [0, 1), got {tol}")
+    base = BASE_FACTOR * radius
+    fixed = boundary_vertices(F, len(V0))
+    area_pt = float(face_areas(V0, F).sum()) / len(V0)
+    n0 = smoothed_normals(V0, F)
+    bball = _jet.ball(V0, 2.0 * sigma, area_per_point=area_pt, normals=n0, k_max=96)
+    lo, hi = _height_range(V0, n0, bball)
+    lo = np.maximum(lo, -max_disp)
+    hi = np.minimum(hi, max_disp)
+    cap = 0.5 * ell
+    V = V0.copy()
+    stop = "iterations"
+    done = 0
+    energy = None
+    with Progress(iterations, "enhance", progress_bar=progress_bar, progress=progress) as prog:
+        field = _field_at(V, F, radius, base)
+        fit_ball = field.ball
+        for it in range(iterations):
+            n = smoothed_normals(V, F)
+            V = _bilateral(V, n, field.prominent_dir, bball, sigma, cap, fixed)
+            if not bilateral_only:
+                field = _field_at(V, F, radius, base, fit_ball)
+                A = vertex_areas(V, F)
+                e = float((A * field.kappa_p ** 2).sum())
+                if energy is not None and e < energy * (1.0 + tol):
+                    stop = "energy"
+                    done = it + 1
+                    prog.advance(1)
+                    break
+                energy = e
+                # only real features flow: gate by the edge strength over the noise floor
+                S = field.strength
+                T = max(THRESH_MEDIAN * float(np.median(S)), THRESH_ABS / radius ** 2)
+                gate = np.clip(S / T - 1.0, 0.0, 1.0)
+                kp = gate * field.kappa_p
+                if flow_step is None:
+                    p95 = float(np.percentile(np.abs(kp[gate > 0]), 95)) if (gate > 0).any() \
+                        else 0.0
+                    flow_step = 0.5 * ell / p95 if p95 > 0 else 0.0
+                step = np.clip(flow_step * kp, -cap, cap)
+                V = V + field.jet.n * step[:, None]
+                V[fixed] = V0[fixed]
+            # the paper's stopping rule: stay within the neighbourhood's height range
+            h = np.einsum("ij,ij->i", V - V0, n0)
+            hc = np.clip(h, lo, hi)
+            V = V + n0 * (hc - h)[:, None]
+            done = it + 1
+            prog.advance(1)
+    out = pv.PolyData(mesh, deep=True)
+    out.points = V
+    out.point_data["enhance_displacement"] = np.einsum("ij,ij->i", V - V0, n0)
+    out.field_data["enhance_iterations"] = [done]
+    out.field_data["enhance_stop"] = np.array([stop])
+    return stamp(out, "enhance", {"sigma_c": sigma, "sigma_s": 0.5 * sigma,
+                                  "sigma_p": 0.4 * sigma, "iterations": iterations,
+                                  "iterations_done": done, "stop": stop,
+                                  "flow_step": flow_step, "max_displacement": max_disp,
+                                  "tol": tol, "bilateral_only": bilateral_only,
+                                  "radius": radius}, source_mesh=mesh)
