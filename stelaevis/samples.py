@@ -60,6 +60,9 @@ FRONT_FACE = "front_face"
 #: stela open variant: int64 index of each vertex in the closed variant
 CLOSED_INDEX = "closed_index"
 
+#: field data naming the unit of the coordinates (as stelaevis.io writes it): "mm"
+UNIT_FIELD = "stelaevis_unit"
+
 # carving kinds in ``carving_id``
 RING, VGROOVE, FAINT, PECKED = 1, 2, 3, 4
 
@@ -292,6 +295,7 @@ def stela(variant: str = "closed", seed: int = 0) -> pv.PolyData:
         mesh.field_data.pop("fixture", None)
     mesh.field_data.pop("fixture", None)
     mesh.field_data["sample"] = np.array([f"stela_{variant}"])
+    mesh.field_data[UNIT_FIELD] = np.array(["mm"])
     mesh.field_data["ring_depth"] = np.array([r[3] for r in design["rings"]])
     mesh.field_data["vgroove_depth"] = np.array([2.0])
     mesh.field_data["faint_depth"] = np.array([1.0])
@@ -386,6 +390,7 @@ def relief_object(seed: int = 0) -> pv.PolyData:
     mesh.point_data[_names.RELIEF_MASK_TRUE] = (B >= 0.5).ravel().astype(np.uint8)
     area = float(((rects[:, 1] - rects[:, 0]) * (rects[:, 3] - rects[:, 2])).sum())
     mesh.field_data["sample"] = np.array(["relief"])
+    mesh.field_data[UNIT_FIELD] = np.array(["mm"])
     mesh.field_data["relief_height"] = np.array([hgt])
     mesh.field_data["base_radius"] = np.array([Rc])
     mesh.field_data["design_area"] = np.array([area])
@@ -474,6 +479,7 @@ def sherd(seed: int = 0) -> pv.PolyData:
     mesh.point_data["outer"] = outer
     pz = np.linspace(0.0, 60.0, 121)
     mesh.field_data["sample"] = np.array(["sherd"])
+    mesh.field_data[UNIT_FIELD] = np.array(["mm"])
     mesh.field_data["axis_point"] = tr.copy()
     mesh.field_data["axis_direction"] = Rm[:, 2].copy()
     mesh.field_data["profile_z"] = pz
@@ -494,15 +500,12 @@ def sherd(seed: int = 0) -> pv.PolyData:
 
 def build(name: str, seed: int = 0) -> pv.PolyData:
     """Generate the sample ``name`` (see :data:`FILES`)."""
-    if name == "stela_closed":
-        return stela("closed", seed)
-    if name == "stela_open":
-        return stela("open", seed)
-    if name == "relief":
-        return relief_object(seed)
-    if name == "sherd":
-        return sherd(seed)
-    raise InvalidParameterError(f"unknown sample {name!r}: use one of {', '.join(FILES)}")
+    makers = {"stela_closed": lambda: stela("closed", seed),
+              "stela_open": lambda: stela("open", seed),
+              "relief": lambda: relief_object(seed), "sherd": lambda: sherd(seed)}
+    if name not in makers:
+        raise InvalidParameterError(f"unknown sample {name!r}: use one of {', '.join(FILES)}")
+    return makers[name]()
 
 
 def write_sample(mesh: pv.PolyData, filename: str | os.PathLike, *,
