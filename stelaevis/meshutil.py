@@ -111,11 +111,15 @@ def boundary_vertices(F: np.ndarray, n_vertices: int) -> np.ndarray:
     return mask
 
 
-def distance_to_boundary(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+def distance_to_boundary(V: np.ndarray, F: np.ndarray, *,
+                         max_distance: float | None = None) -> np.ndarray:
     """Euclidean distance from each vertex to the nearest point on an open edge (inf if closed).
 
     Open edges are sampled densely (every quarter of the mean edge length), so the result is
-    within ~ℓ/8 of the exact point-to-segment distance.
+    within ~ℓ/8 of the exact point-to-segment distance. With ``max_distance`` (mm), distances
+    beyond it are returned as inf: the search is bounded, which is far faster on big meshes
+    when only "within r of an open edge" is needed (``distance_to_boundary(V, F,
+    max_distance=r) < r``).
     """
     be = boundary_edges(F)
     if len(be) == 0:
@@ -128,7 +132,8 @@ def distance_to_boundary(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(k, k)
     pts = a[idx] + t[:, None] * (b - a)[idx]
     pts = np.vstack([pts, b])
-    d, _ = cKDTree(pts).query(V, workers=-1)
+    ub = np.inf if max_distance is None else float(max_distance)
+    d, _ = cKDTree(pts).query(V, workers=-1, distance_upper_bound=ub)
     return d
 
 
