@@ -39,7 +39,7 @@ BASE_FACTOR = 10.0
 #: automatic contrast: λ = LAMBDA_C / P99 |κ_p|
 LAMBDA_C = 1.5
 
-CURVATURE_DERIVATIVE = getattr(N, "CURVATURE_DERIVATIVE", "curvature_derivative")
+CURVATURE_DERIVATIVE = N.CURVATURE_DERIVATIVE
 
 
 # --------------------------------------------------------------------------------------------
