@@ -25,7 +25,6 @@ from scipy.spatial import cKDTree
 from stelaevis.rays import RayScene, crossings
 
 GRAZING = 1e-4          # |cos| between ray and face below this: orientation unknown
-BEYOND = 2.0            # look this many segment lengths beyond each end
 FOUR_PI = 4.0 * np.pi
 
 
@@ -39,7 +38,8 @@ class Tracer:
     winding_radius : float
         Faces whose centroid lies within this distance (mm) of a query point enter its winding
         number; farther faces subtend small solid angles and are ignored (see
-        :func:`Tracer.winding`).
+        :func:`Tracer.winding`). Also how far (mm) past a segment's ends crossings are looked
+        for when the segment itself crosses nothing.
     """
 
     def __init__(self, V: np.ndarray, F: np.ndarray, *, threads: int | None = None,
@@ -55,6 +55,7 @@ class Tracer:
         self.F = np.asarray(F, dtype=np.int64)
         self.fn = self.rs.face_normals.astype(np.float32)
         self.winding_radius = float(winding_radius)
+        self.beyond = float(winding_radius)   # look this far (mm) past each segment end
         self._tree = None
         self._max_circum = 0.0
         self.n_general = 0      # rays sent to the general path (diagnostics)
@@ -142,16 +143,17 @@ class Tracer:
 
     # ---------------------------------------------------------------- general path
     def _intervals(self, a: np.ndarray, d: np.ndarray):
-        """All crossings of the line a + t d, t in [-BEYOND, ∞), turned into intervals.
+        """All crossings of the line a + t d, t in [-beyond/|d|, ∞), turned into intervals.
 
         Returns per interval: ray id, bounds (lo, hi) in t, and state: 1 inside, 0 outside,
         -1 ambiguous (neighbouring crossings disagree, or are unknown).
         """
         n = len(a)
         self.n_general += n
-        o = a - BEYOND * d
+        back = self.beyond / np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+        o = a - back[:, None] * d
         cr = crossings(self.rs, o + self.center, d.astype(np.float64), merge_eps=1e-6)
-        t = cr.t - BEYOND
+        t = cr.t - back[cr.ray_ids]
         counts = np.diff(cr.splits)
         ni = n + len(t)
         ray = np.repeat(np.arange(n), counts + 1)
@@ -269,11 +271,12 @@ class Tracer:
 
         1 inside, 0 outside, -1 ambiguous (the two ends disagree: the line passes a hole).
         """
-        fwd_known = (tF <= 1.0 + BEYOND) & (sF != 0)
+        D = self.beyond / np.maximum(np.linalg.norm(d, axis=1), 1e-12)   # in t units
+        fwd_known = (tF <= 1.0 + D) & (sF != 0)
         fwd = np.where(sF > 0, 1, 0)           # leaving later -> inside now
         uB, fB = self.cast(a, -d)
         sB = self.sign(d, fB)                   # orientation along +d
-        bwd_known = (uB <= BEYOND) & (sB != 0)
+        bwd_known = (uB <= D) & (sB != 0)
         bwd = np.where(sB < 0, 1, 0)           # entered earlier -> inside now
         st = np.zeros(len(a), dtype=np.int8)
         st[fwd_known] = fwd[fwd_known]
@@ -282,8 +285,8 @@ class Tracer:
         both = fwd_known & bwd_known
         st[both & (fwd != bwd)] = -1
         # a crossing is there but its orientation is unknown, and nothing else decides
-        unk = ~fwd_known & ~bwd_known & (((tF <= 1.0 + BEYOND) & (sF == 0))
-                                         | ((uB <= BEYOND) & (sB == 0)))
+        unk = ~fwd_known & ~bwd_known & (((tF <= 1.0 + D) & (sF == 0))
+                                         | ((uB <= D) & (sB == 0)))
         st[unk] = -1
         return st
 

@@ -37,7 +37,11 @@ class Planes:
 
 def _aggregate(V, N, w, cell):
     """Sum moments per (voxel, dominant-normal-direction) cell."""
-    key_v = np.floor((V - V.min(axis=0)) / cell).astype(np.int64)
+    # grid lines at multiples of ``cell`` from the (rounded) origin, not from V.min: the cells,
+    # hence the planes, of a vertex then do not depend on how far the rest of the mesh extends
+    # (an open scan and its closed version give the same planes away from the borders)
+    key_v = np.floor(V / cell).astype(np.int64)
+    key_v -= key_v.min(axis=0)
     ax = np.argmax(np.abs(N), axis=1)
     sgn = (N[np.arange(len(N)), ax] > 0).astype(np.int64)
     bucket = ax * 2 + sgn  # 6 normal buckets
@@ -140,7 +144,9 @@ def best_fit_planes(
     Q = V if query_points is None else np.asarray(query_points, dtype=np.float64)
     QN = N if query_normals is None else np.asarray(query_normals, dtype=np.float64)
     cell = float(radius) / 6.0 if cell is None else float(cell)
-    origin = V.mean(axis=0)
+    # centred moments (no cancellation in the covariance); the origin is rounded to a multiple
+    # of the radius so that the aggregation grids (r/6, r/3) sit at fixed absolute positions
+    origin = np.round(V.mean(axis=0) / float(radius)) * float(radius)
     Vc, Qc = V - origin, Q - origin  # centred moments: no cancellation in the covariance
     inv, W, S1, S2, SN, C = _aggregate(Vc, N, w, cell)
     cnt = np.bincount(inv, minlength=len(W)).astype(np.float64)

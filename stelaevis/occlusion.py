@@ -547,7 +547,8 @@ def grey_map(values: np.ndarray, *, lower: float = 0.1, upper: float = 0.9,
     ok = ~np.isnan(a)
     if qhi > qlo:
         y = (np.clip(a[ok], qlo, qhi) - qlo) / (qhi - qlo)
-        g = np.rint(255.0 * (1.0 - y if invert else y)).astype(np.uint8)
+        g = np.rint(255.0 * y).astype(np.uint8)
+        g = 255 - g if invert else g
         out[ok] = g
     return out
 

@@ -1,0 +1,123 @@
+"""Inside/outside on segments and points (ALGORITHMS.md §0.6): fast path, general path with
+alternation check, beyond-the-ends look-up and the winding-number fallback."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import pyvista as pv
+
+from stelaevis import meshutil
+from stelaevis import synthetic as S
+from stelaevis._occlusion_inside import Tracer
+
+
+def _tri(mesh):
+    return meshutil.triangles(mesh.triangulate())
+
+
+def _disc_sheet(R, z, res=40):
+    """Flat disc facing +z at height z (an open sheet)."""
+    d = pv.Disc(center=(0, 0, z), inner=0.0, outer=R, normal=(0, 0, 1), r_res=res // 4,
+                c_res=res).triangulate()
+    V, F = meshutil.triangles(d)
+    if meshutil.face_normals(V, F)[:, 2].mean() < 0:
+        F = F[:, ::-1]
+    return V, F
+
+
+def _merge(*parts):
+    Vs, Fs, off = [], [], 0
+    for V, F in parts:
+        Vs.append(V)
+        Fs.append(F + off)
+        off += len(V)
+    return np.concatenate(Vs), np.concatenate(Fs)
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    V, F = _tri(S.sphere(R=10.0, spacing=1.0))
+    return Tracer(V, F, winding_radius=50.0)
+
+
+def _chords(tr, n, seed=0, reach=14.0):
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(-reach, reach, (n, 3))
+    d = rng.normal(size=(n, 3)) * 6.0
+    return a - tr.center, d
+
+
+def test_fast_path_agrees_with_general_and_analytic(sphere):
+    tr = sphere
+    a, d = _chords(tr, 3000)
+    fast = tr.segments(a, d, delta=np.full(len(a), 1e-6))
+    gen = tr.general_segments(a, d)
+    np.testing.assert_allclose(fast, gen, atol=1e-5)
+    # analytic inside length of a chord of the sphere |x| <= 10 (faceted: within ~spacing²/8R)
+    p = a + tr.center
+    A = (d * d).sum(1)
+    B = 2 * (p * d).sum(1)
+    C = (p * p).sum(1) - 100.0
+    disc = B * B - 4 * A * C
+    t0 = np.where(disc > 0, (-B - np.sqrt(np.clip(disc, 0, None))) / (2 * A), 0)
+    t1 = np.where(disc > 0, (-B + np.sqrt(np.clip(disc, 0, None))) / (2 * A), 0)
+    ins = np.clip(np.minimum(t1, 1) - np.maximum(t0, 0), 0, None)
+    L = np.sqrt(A)
+    err = np.abs(fast.sum(1) - ins) * L           # mm; facets sag 1/80 mm, more when oblique
+    assert np.median(err[ins > 0]) < 0.02 and np.quantile(err, 0.99) < 0.15
+    assert (ins > 0).sum() > 500 and (ins == 0).sum() > 500
+
+
+def test_points_outside_from_anchor(sphere):
+    tr = sphere
+    rng = np.random.default_rng(3)
+    s = rng.uniform(-13, 13, (4000, 3))
+    anchor = np.tile([0.0, 0.0, 10.01], (len(s), 1)) - tr.center
+    out = tr.points_outside(anchor, s - tr.center)
+    r = np.linalg.norm(s, axis=1)
+    clear = np.abs(r - 10) > 0.05
+    np.testing.assert_array_equal(out[clear], r[clear] > 10)
+
+
+def test_winding_number_closed_and_truncated(sphere):
+    tr = sphere
+    q = np.array([[0, 0, 0], [3, 2, 1], [0, 0, 12], [15, 0, 0]], float) - tr.center
+    w = tr.winding(q)
+    np.testing.assert_allclose(w, [1, 1, 0, 0], atol=0.01)
+    # truncated to nearby faces: about +1/2 just inside, -1/2 just outside; decide w > 0
+    near = Tracer(tr.Vc + tr.center, tr.F, winding_radius=3.0)
+    q = np.array([[0, 0, 9.5], [0, 0, 10.5]]) - near.center
+    w = near.winding(q)
+    assert 0.2 < w[0] < 0.8 and -0.8 < w[1] < -0.2
+
+
+def test_ends_disagree_go_to_the_winding_number():
+    """Two sheets, both facing +z (the upper one a small stray patch, as near a hole): a
+    segment between them sees 'leaving' above and 'leaving' below -- contradictory -- and the
+    winding number decides: above a big outward sheet is air."""
+    V, F = _merge(_disc_sheet(30.0, 0.0), _disc_sheet(3.0, 10.0))
+    tr = Tracer(V, F, winding_radius=40.0)
+    a = np.array([[0.0, 0.0, 4.0]]) - tr.center
+    d = np.array([[0.0, 0.0, 2.0]])
+    res = tr.segments(a, d, delta=np.array([1e-6]))
+    assert tr.n_winding >= 1
+    np.testing.assert_allclose(res, 0.0)
+    # the same line through both sheets: the alternation check flags the middle interval
+    a = np.array([[0.0, 0.0, -1.0]]) - tr.center
+    d = np.array([[0.0, 0.0, 12.0]])
+    before = tr.n_general
+    res = tr.segments(a, d, delta=np.array([1e-7]))
+    assert tr.n_general > before
+    np.testing.assert_allclose(res.sum(), 1.0 / 12.0, atol=1e-5)   # only z in [-1, 0] solid
+
+
+def test_missing_base_beyond_the_ends():
+    """An open sheet (no base): a segment wholly below it is solid (the crossing above says
+    'leaving'); wholly above, air; far outside the sheet's extent, air."""
+    V, F = _disc_sheet(30.0, 0.0)
+    tr = Tracer(V, F, winding_radius=20.0)
+    a = np.array([[1.0, 2.0, -6.0], [1.0, 2.0, 2.0], [80.0, 0.0, -3.0]]) - tr.center
+    d = np.array([[0, 0, 4.0], [0, 0, 4.0], [0, 0, 2.0]])
+    res = tr.segments(a, d, delta=np.full(3, 1e-6))
+    np.testing.assert_allclose(res.sum(1), [1.0, 0.0, 0.0])
