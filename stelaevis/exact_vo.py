@@ -131,13 +131,13 @@ def _column_events(scene, o: np.ndarray, axis: int, grid: _Grid, *, closed: bool
 
 
 def _brick_occupancy(col, u, e, w, s0, z0: int, S: int, ncol: int):
-    """Fractional occupancy and crossing weight (ncol, S) of voxels z0 .. z0+S-1 along columns.
+    """Fractional occupancy (ncol, S) of voxels z0 .. z0+S-1 along columns, and the voxels
+    crossed by the surface (flat indices ``col·S + k``) with their weights n_axis².
 
     An event at u (voxel k = round(u)) contributes e·f to voxel k, with f = k + ½ − u the part of
     the voxel after the event, and e·(1 − f) to voxel k + 1; a cumulative sum along the column
     then gives the exact solid fraction of the column's segment in every voxel. Events before
     the window are moved to its first voxel (same cumulative sum); those after are dropped.
-    The weight of a voxel is the sum of n_axis² over the crossings inside it.
     """
     k = np.floor(u + 0.5)
     f = k + 0.5 - u
@@ -151,48 +151,96 @@ def _brick_occupancy(col, u, e, w, s0, z0: int, S: int, ncol: int):
     occ = np.cumsum(D, axis=1)
     occ += s0[:, None]
     np.clip(occ, 0.0, 1.0, out=occ)  # round-off of the ±f pairs
-    inside = (loc >= 0) & (loc < S)
-    W = np.bincount(col[inside] * S + loc[inside], weights=w[inside], minlength=ncol * S)
-    return occ, W.reshape(ncol, S)
+    inside = (loc >= 0) & (loc < S) & (w > 0)
+    return occ, col[inside] * S + loc[inside], w[inside]
+
+
+_CACHE_SIZE = 256  # column sets kept for reuse by neighbouring bricks (~0.1-0.2 MB each)
 
 
 def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
-                    flip: float = 1.0) -> np.ndarray:
+                    flip: float = 1.0, cache: dict | None = None) -> np.ndarray:
     """Fractional occupancy of the S³ voxels from integer voxel index ``corner`` (3,).
 
-    Three sweeps, one per axis, each exact along its own columns; in voxels that a surface
+    Three sweeps, one per axis, each exact along its own columns. In voxels that the surface
     crosses, the sweeps are blended with the weights n_axis² of the crossed faces, so each
     surface piece is measured by the columns most nearly normal to it (a wall parallel to one
-    axis is resolved by the other two). Elsewhere the sweeps agree (they all see the voxel
-    centre's state) and the mean of those that know the state is used; a voxel that no sweep
-    knows (open mesh: a column through a hole, or beside the mesh) is taken as free.
+    axis is resolved by the other two). Elsewhere the sweeps agree (each sees the state of the
+    voxel centre) and the z sweep is used, or for an open mesh the first sweep whose column
+    crosses the mesh at all; a voxel that no sweep knows (a column through a hole, or beside
+    the mesh, in all three directions) is taken as free.
+
+    ``cache`` (a dict) keeps the column events of the last bricks: bricks that share a row of
+    columns along an axis reuse them.
     """
     S = grid.S
     ii = np.arange(S)
-    num = np.zeros((S, S, S))
-    den = np.zeros((S, S, S))
-    plain = np.zeros((S, S, S))
-    nknown = np.zeros((S, S, S))
+    occs, knowns, flat_xyz, flat_own, weights = [], [], [], [], []
     for a in range(3):
         o1, o2 = (a + 1) % 3, (a + 2) % 3
-        A, Bm = np.meshgrid(grid.g0[o1] + (corner[o1] + ii) * grid.h,
-                            grid.g0[o2] + (corner[o2] + ii) * grid.h, indexing="ij")
-        o = np.empty((S * S, 3))
-        o[:, o1] = A.ravel()
-        o[:, o2] = Bm.ravel()
-        o[:, a] = grid.start[a]
-        col, u, e, w, s0, known = _column_events(scene, o, a, grid, closed=closed, flip=flip)
-        occ, W = _brick_occupancy(col, u, e, w, s0, int(corner[a]), S, S * S)
+        key = (a, int(corner[o1]), int(corner[o2]))
+        ev = None if cache is None else cache.get(key)
+        if ev is None:
+            A, Bm = np.meshgrid(grid.g0[o1] + (corner[o1] + ii) * grid.h,
+                                grid.g0[o2] + (corner[o2] + ii) * grid.h, indexing="ij")
+            o = np.empty((S * S, 3))
+            o[:, o1] = A.ravel()
+            o[:, o2] = Bm.ravel()
+            o[:, a] = grid.start[a]
+            ev = _column_events(scene, o, a, grid, closed=closed, flip=flip)
+            if cache is not None:
+                if len(cache) >= _CACHE_SIZE:
+                    cache.pop(next(iter(cache)))
+                cache[key] = ev
+        col, u, e, w, s0, known = ev
+        occ, p, pw = _brick_occupancy(col, u, e, w, s0, int(corner[a]), S, S * S)
         occ *= known[:, None]
-        tr = np.argsort([o1, o2, a])
-        occ = np.transpose(occ.reshape(S, S, S), tr)
-        W = np.transpose(W.reshape(S, S, S), tr)
-        num += W * occ
-        den += W
-        plain += occ
-        nknown += np.transpose(np.broadcast_to(known.reshape(S, S, 1), (S, S, S)), tr)
-    mean = plain / np.maximum(nknown, 1.0)
-    return np.where(den > 0, num / np.where(den > 0, den, 1.0), mean)
+        v = np.empty((3, len(p)), dtype=np.int64)
+        v[o1], v[o2], v[a] = p // (S * S), (p // S) % S, p % S
+        occs.append(occ.reshape(S, S, S))          # axes (o1, o2, a)
+        knowns.append(known.reshape(S, S))
+        flat_xyz.append((v[0] * S + v[1]) * S + v[2])
+        flat_own.append(p)
+        weights.append(pw)
+
+    out = occs[2].copy()                            # the z sweep's axes are (x, y, z)
+    if not closed and not knowns[2].all():
+        kx = np.broadcast_to(knowns[0][None, :, :], (S, S, S))      # known per (y, z)
+        ky = np.broadcast_to(knowns[1].T[:, None, :], (S, S, S))    # known per (z, x) -> (x, z)
+        fill = np.where(kx, np.transpose(occs[0], (2, 0, 1)),
+                        np.where(ky, np.transpose(occs[1], (1, 2, 0)), 0.0))
+        out = np.where(knowns[2][:, :, None], out, fill)
+
+    P = np.concatenate(flat_xyz)
+    if len(P):
+        cells, inv = np.unique(P, return_inverse=True)
+        W = np.concatenate(weights)
+        val = np.concatenate([occs[a].ravel()[flat_own[a]] for a in range(3)])
+        den = np.bincount(inv, weights=W, minlength=len(cells))
+        num = np.bincount(inv, weights=W * val, minlength=len(cells))
+        flat = out.reshape(-1)
+        flat[cells] = num / den
+    return out
+
+
+def _near_open_edge(V: np.ndarray, edges: np.ndarray, counts: np.ndarray,
+                    r: float) -> np.ndarray:
+    """Vertices within ``r`` of an open edge (edges used by one face), as
+    :func:`stelaevis.meshutil.distance_to_boundary` ``< r`` but with a bounded search."""
+    from scipy.spatial import cKDTree
+
+    be = edges[counts == 1]
+    a, b = V[be[:, 0]], V[be[:, 1]]
+    L = np.linalg.norm(b - a, axis=1)
+    # sample the open edges every quarter edge length, or r/40 if coarser (flag accurate to r/80)
+    ell = float(np.linalg.norm(V[be[:, 0]] - V[be[:, 1]], axis=1).mean())
+    step = max(ell / 4.0, r / 40.0, 1e-12)
+    k = np.maximum(np.ceil(L / step).astype(np.int64), 1)
+    idx = np.repeat(np.arange(len(be)), k)
+    t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(k, k)
+    pts = np.vstack([a[idx] + t[:, None] * (b - a)[idx], b])
+    d, _ = cKDTree(pts).query(V, workers=-1, distance_upper_bound=r)
+    return d < r
 
 
 def _tricubic(A: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -307,7 +355,7 @@ def exact_volumetric_obscurance(
     """
     from scipy import fft
 
-    from stelaevis.meshutil import distance_to_boundary, signed_volume, unique_edges
+    from stelaevis.meshutil import signed_volume, unique_edges
     from stelaevis.rays import RayScene
 
     V = np.asarray(V, dtype=np.float64)
@@ -335,7 +383,7 @@ def exact_volumetric_obscurance(
         raise InvalidParameterError(
             f"tile {tile} is too small for radius/voxel = {R:g}: use tile >= {2 * rk + 11}")
 
-    _, ecount = unique_edges(F)
+    edges, ecount = unique_edges(F)
     has_border = bool((ecount == 1).any())
     is_open = has_border if open_mesh is None else bool(open_mesh)
 
@@ -363,10 +411,14 @@ def exact_volumetric_obscurance(
     # b·B .. b·B + B - 1 and outputs voxels b·B - 1 .. b·B + B + 1 (the tricubic stencil)
     uvw = (V - g0) / h
     bidx = np.floor(uvw).astype(np.int64) // B
-    bricks, inv = np.unique(bidx, axis=0, return_inverse=True)
-    inv = inv.ravel()
-    order = np.argsort(inv, kind="stable")
-    bstart = np.searchsorted(inv[order], np.arange(len(bricks) + 1))
+    bmin = bidx.min(axis=0)
+    nb = bidx.max(axis=0) - bmin + 1
+    key = ((bidx[:, 0] - bmin[0]) * nb[1] + (bidx[:, 1] - bmin[1])) * nb[2] + (bidx[:, 2] - bmin[2])
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    bstart = np.r_[0, np.flatnonzero(ks[1:] != ks[:-1]) + 1, len(ks)]
+    bricks = bidx[order[bstart[:-1]]]
+    del bidx, key, ks
 
     K = ball_kernel(R, rk)
     ksum = float(K.sum())
@@ -376,11 +428,13 @@ def exact_volumetric_obscurance(
     del Kp
 
     scene = RayScene(V, F)
+    cache: dict = {}
     C = np.empty(len(V))
     with Progress(len(bricks), "exact VO", progress_bar=progress_bar, progress=progress) as prog:
         for b in range(len(bricks)):
             corner = bricks[b] * B - 1 - rk
-            occ = brick_occupancy(scene, grid, corner, closed=not is_open, flip=flip)
+            occ = brick_occupancy(scene, grid, corner, closed=not is_open, flip=flip,
+                                  cache=cache)
             conv = fft.irfftn(fft.rfftn(occ.astype(np.float32), workers=-1) * Kf,
                               s=(S, S, S), workers=-1)
             conv = conv[2 * rk: S, 2 * rk: S, 2 * rk: S]
@@ -392,7 +446,7 @@ def exact_volumetric_obscurance(
     with np.errstate(divide="ignore", invalid="ignore"):
         vo = np.where(C > 0, (ksum - C) / C, np.inf)
     if is_open and has_border:
-        border = distance_to_boundary(V, F) < r
+        border = _near_open_edge(V, edges, ecount, r)
     else:
         border = np.zeros(len(V), dtype=bool)
     return {

@@ -65,8 +65,10 @@ def test_plane_gives_one():
     assert np.abs(out["vo"][inner] - 1).max() < 5e-3
     assert np.abs(out["solid_fraction"][inner] - 0.5).max() < 2e-3
     assert out["voxel"] == pytest.approx(0.5)
-    # the flag marks exactly the vertices within r of the open edge
-    assert np.array_equal(out["open_border"], distance_to_boundary(V, F) < 5.0)
+    # the flag marks the vertices within r of the open edge (up to the edge sampling, r/80)
+    d = distance_to_boundary(V, F)
+    clear = np.abs(d - 5.0) > 5.0 / 80
+    assert np.array_equal(out["open_border"][clear], d[clear] < 5.0)
 
 
 def test_tilted_plane_gives_one():
