@@ -215,7 +215,8 @@ class StelaevisWindow(MainWindow):
         self.status_progress.setValue(int(1000 * min(max(fraction, 0.0), 1.0)))
 
     def _task_ended(self, status: str) -> None:
-        self.processing.show_ended(status)
+        last = self.ctrl.runner.last
+        self.processing.show_ended(status, last.label if last is not None else "")
         self.status_progress.setVisible(self.ctrl.runner.busy)
         if self.ctrl.runner.busy:
             self.processing.set_busy(True, self.ctrl.runner.current.label)

@@ -57,7 +57,7 @@ class Controller(QObject):
         self.runner = TaskRunner(self)
         self.viewer = None                 # set by the window (view direction, light state)
         self.ask_units: Callable[[str, str], str | None] | None = None
-        self.light = {"azimuth": 45.0, "elevation": 20.0, "raking": True}
+        self.light = {"azimuth": 135.0, "elevation": 30.0, "raking": True}
         self.project_path: str | None = None
         self._queue: list[tuple] = []
         self.runner.ended.connect(self._next_in_queue)
@@ -78,6 +78,7 @@ class Controller(QObject):
             self.status.emit(f"{label} failed: {exc}")
 
         def succeeded(result):
+            self.status.emit(f"{label}: done")
             try:
                 on_success(result)
             except Exception as exc:  # noqa: BLE001 - the action boundary
@@ -460,7 +461,7 @@ class Controller(QObject):
         view = self.viewer.view_direction() if self.viewer else None
         up = self.viewer.view_up() if self.viewer else None
         self.guard("Cannot save the line drawing", services.lines_to_svg, lines[-1].data,
-                   path, view_direction=view, view_up=up)
+                   path, view_direction=view, view_up=up, mesh=self.doc.surface_mesh())
 
     # --- projects and recovery -------------------------------------------------------------
     def save_project(self, path: str) -> None:

@@ -242,10 +242,10 @@ class ProcessingPanel(QWidget):
     def show_progress(self, fraction: float, message: str) -> None:
         self.progress.setValue(int(round(1000 * min(max(fraction, 0.0), 1.0))))
 
-    def show_ended(self, status: str) -> None:
+    def show_ended(self, status: str, label: str = "") -> None:
         self.set_busy(False)
-        self.progress.setFormat({"ok": "done", "cancelled": "cancelled",
-                                 "failed": "failed"}.get(status, status))
+        word = {"ok": "done", "cancelled": "cancelled", "failed": "failed"}.get(status, status)
+        self.progress.setFormat(f"{label}: {word}" if label else word)
         if status == "ok":
             self.progress.setValue(1000)
 
@@ -520,7 +520,8 @@ class MeasurePanel(QWidget):
             self.table.insertRow(row)
             value = d.get("value")
             text = f"{value:.4g}" if isinstance(value, (int, float)) else str(value)
-            cells = (str(d.get("quantity", d.get("name", d.get("kind", "")))), text,
+            kind = str(d.get("kind", d.get("name", ""))).replace("_", " ")
+            cells = (kind, text,
                      str(d.get("unit", "")), str(d.get("method", "")))
             for col, c in enumerate(cells):
                 item = QTableWidgetItem(c)

@@ -48,7 +48,7 @@ class SectionPanel(QWidget):
         self.svg_button.setEnabled(has)
         self.csv_button.setEnabled(has)
         if has:
-            axes = self.figure.subplots(2, 1, sharex=True) if self._has_relief(sec.profile) \
+            axes = self.figure.subplots(2, 1) if self._has_relief(sec.profile) \
                 else self.figure.subplots(1, 1)
             services.plot_profile(sec.profile, axes)
             self.info.setText(self._describe(sec.profile))

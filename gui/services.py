@@ -305,14 +305,17 @@ def save_raster(raster, folder: str, stem: str, layer: str | None = None) -> lis
     return [os.fspath(p) for p in raster.save(folder, stem, layer=layer)]
 
 
-def lines_to_svg(lines, path: str, *, view_direction=None, view_up=None) -> None:
+def lines_to_svg(lines, path: str, *, view_direction=None, view_up=None, mesh=None) -> str:
+    """The 2-D line drawing of ``lines`` seen along ``view_direction`` (true scale SVG)."""
     fn = _lookup("stelaevis.edges", "lines_to_svg")
-    kwargs: dict[str, Any] = {}
+    kwargs: dict[str, Any] = {"overwrite": True}
     if view_direction is not None:
-        kwargs["view_direction"] = view_direction
+        kwargs["view"] = np.asarray(view_direction, dtype=float)
     if view_up is not None:
-        kwargs["view_up"] = view_up
-    fn(lines, path, **kwargs)
+        kwargs["up"] = np.asarray(view_up, dtype=float)
+    if mesh is not None:
+        kwargs["mesh"] = mesh
+    return fn(lines, path, **kwargs)
 
 
 def to_json(obj) -> str:

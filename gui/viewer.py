@@ -27,8 +27,8 @@ class Viewer:
         self.doc = document
         self.meas = measurements
         self.sections = sections
-        self.azimuth = 45.0
-        self.elevation = 20.0
+        self.azimuth = 135.0
+        self.elevation = 30.0
         self.raking = True
         self.intensity = 1.0
         self.on_pick: Callable | None = None
@@ -73,10 +73,13 @@ class Viewer:
                                      mask=mask)
             disp.point_data["_display"] = grey.astype(np.float32)
             self.last_display = grey
+            # mostly ambient: the grey levels stay readable, the light still rakes a little
             p.add_mesh(disp, scalars="_display", cmap=lay.style.cmap, clim=(0, 255),
-                       opacity=lay.style.opacity, **kwargs)
+                       opacity=lay.style.opacity, ambient=0.6, diffuse=0.45, specular=0.0,
+                       **kwargs)
         else:
-            p.add_mesh(disp, color="#d8cfc0", **kwargs)
+            p.add_mesh(disp, color="#d8cfc0", ambient=0.12, diffuse=0.9, specular=0.05,
+                       **kwargs)
         for name in list(self._overlay_names):
             if name.startswith("lines:"):
                 p.remove_actor(name, render=False)

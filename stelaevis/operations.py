@@ -225,65 +225,87 @@ OPERATIONS: tuple[Operation, ...] = (
         group="D.o.R.", filter="stelaevis.filters.curvature:CurvatureColoringFilter",
         function="stelaevis.curvature:curvature_coloring", kind="scalar",
         params=(
-            Param("scale", "Scale", default=2.0, unit="mm", minimum=0.05, maximum=200.0,
-                  step=0.25, tooltip="Radius of the curvature fit in mm: about the width of "
-                                     "the carved strokes."),
+            Param("radius", "Fit radius", default=None, optional=True,
+                  none_label="auto", unit="mm", minimum=0.05, maximum=200.0, step=0.25,
+                  tooltip="Scale of the cubic curvature fit in mm: about the width of the "
+                          "carved strokes. Auto: 3 mean edge lengths."),
+            Param("base_radius", "Base radius", default=None, optional=True,
+                  none_label="auto", unit="mm", minimum=0.0, maximum=2000.0, step=1.0,
+                  tooltip="Scale of the base surface whose curvature is removed, above the "
+                          "half-width of the widest carving. Auto: 10 x the fit radius; "
+                          "0 keeps the base."),
             Param("lam", "Contrast (lambda)", default=None, optional=True,
-                  none_label="automatic", unit="mm", minimum=0.0, maximum=1e6, step=1.0,
-                  tooltip="colour = atan(lambda * kappa_p). Automatic: 2 / median |kappa_p|."),
+                  none_label="auto", unit="mm", minimum=1e-6, maximum=1e6, step=1.0,
+                  tooltip="colour = atan(lambda * kappa_p). Auto: 1.5 / P99(|kappa_p|)."),
         ),
         outputs=(names.CURVATURE_COLOR, names.PROMINENT_CURVATURE),
         colormap="gray",
         description="Relief curvature along the prominent direction, atan-compressed: "
-                    "concave dark, convex light (D.o.R.).",
+                    "concave dark, convex light (D.o.R., Kolomenkin et al. 2011). Run it on "
+                    "an enhanced surface to colour the enhanced mesh.",
     ),
     Operation(
         id="relief_edges", label="Relief edges (line drawing)", group="D.o.R.",
         filter="stelaevis.filters.curvature:ReliefEdgesFilter",
         function="stelaevis.edges:relief_edges", kind="lines",
         params=(
-            Param("scale", "Scale", default=2.0, unit="mm", minimum=0.05, maximum=200.0,
-                  step=0.25, tooltip="Radius of the curvature fit in mm."),
+            Param("radius", "Fit radius", default=None, optional=True, none_label="auto",
+                  unit="mm", minimum=0.05, maximum=200.0, step=0.25,
+                  tooltip="Scale of the cubic curvature fit in mm. Auto: 3 mean edge lengths."),
+            Param("base_radius", "Base radius", default=None, optional=True,
+                  none_label="auto", unit="mm", minimum=0.0, maximum=2000.0, step=1.0,
+                  tooltip="Scale of the base surface removed (relief edges), above the "
+                          "half-width of the widest carving. Auto: 10 x the fit radius."),
             Param("threshold", "Strength threshold", default=None, optional=True,
-                  none_label="automatic", minimum=0.0, maximum=1e9,
+                  none_label="auto", unit="1/mm²", minimum=0.0, maximum=1e9, decimals=5,
                   tooltip="Minimum edge strength |C(w,w,w)|; hysteresis keeps weaker points "
-                          "connected to strong ones. Automatic: from the strength distribution."),
-            Param("min_length", "Minimum length", default=2.0, unit="mm", minimum=0.0,
-                  maximum=1000.0, tooltip="Chains shorter than this are dropped."),
+                          "connected to strong ones. Auto: 4 x the median strength."),
+            Param("min_length", "Minimum length", default=None, optional=True,
+                  none_label="auto", unit="mm", minimum=0.0, maximum=1000.0,
+                  tooltip="Chains shorter than this are dropped. Auto: 4 x the fit radius."),
+            Param("kind", "Lines", type="choice", default="relief",
+                  choices=("relief", "ridges", "valleys", "demarcating"),
+                  tooltip="Relief edges (CVPR 2009), ridges, valleys or demarcating curves "
+                          "(SIGGRAPH Asia 2008)."),
         ),
         outputs=(names.EDGE_STRENGTH,),
         description="Zero crossings of the relief normal curvature across the prominent "
-                    "direction, as polylines on the surface (the published line drawing).",
+                    "direction, as polylines drawn over the shown layer; File ▸ Save line "
+                    "drawing writes the SVG archaeologists publish.",
     ),
     Operation(
-        id="enhance", label="Enhancement (prominent bilateral)", group="D.o.R.",
+        id="enhance", label="Enhancement (prominent bilateral + inverse flow)", group="D.o.R.",
         filter="stelaevis.filters.curvature:EnhancementFilter",
         function="stelaevis.enhance:enhance", kind="surface",
         params=(
-            Param("sigma_c", "Spatial sigma", default=1.0, unit="mm", minimum=0.01,
-                  maximum=100.0, step=0.1,
-                  tooltip="sigma_c in mm; sigma_s = 0.5 sigma_c and sigma_p = 0.4 sigma_c "
-                          "(D.o.R. / IJCV 2011)."),
-            Param("iterations", "Iterations", type="int", default=3, minimum=1, maximum=100,
-                  tooltip="Bilateral passes along the prominent field."),
+            Param("sigma", "Spatial sigma", default=None, optional=True, none_label="auto",
+                  unit="mm", minimum=0.01, maximum=100.0, step=0.1,
+                  tooltip="sigma_c in mm (neighbourhood 2 sigma_c); sigma_s = 0.5 sigma_c and "
+                          "sigma_p = 0.4 sigma_c (IJCV 2011). Auto: 2 mean edge lengths."),
+            Param("iterations", "Iterations", type="int", default=5, minimum=1, maximum=100,
+                  tooltip="Maximum outer iterations (bilateral step + sharpening flow)."),
+            Param("bilateral_only", "Denoise only (no sharpening)", type="bool",
+                  default=False, tooltip="Only the bilateral steps, no inverse curvature flow."),
         ),
-        outputs=(),
+        outputs=("enhance_displacement",),
         description="Removes scanning noise along the carvings and sharpens eroded features; "
-                    "gives a new mesh that the other methods can colour.",
+                    "gives a new surface that the other methods can colour.",
     ),
     Operation(
         id="extract_relief", label="Relief extraction (two-Gaussian mixture)", group="Relief",
         filter="stelaevis.filters.relief:ReliefExtractionFilter",
         function="stelaevis.relief:extract_relief", kind="scalar",
         params=(
-            Param("scale", "Base scale", default=8.0, unit="mm", minimum=0.1, maximum=1000.0,
-                  step=0.5, tooltip="Gaussian smoothing scale of the base normals in mm: at "
-                                    "least the half-width of the widest relief element."),
-            Param("kind", "Relief", type="choice", default="auto",
+            Param("base_scale", "Base scale", default=None, optional=True, none_label="auto",
+                  unit="mm", minimum=0.1, maximum=1000.0, step=0.5,
+                  tooltip="Gaussian scale of the base normals in mm: at least the half-width "
+                          "of the widest relief element. Auto: 8 mm (or diagonal / 20)."),
+            Param("mode", "Relief", type="choice", default="auto",
                   choices=("auto", "raised", "sunken"),
                   tooltip="Raised or sunken (carved) relief; auto detects it."),
-            Param("min_area", "Minimum region area", default=4.0, unit="mm²", minimum=0.0,
-                  maximum=1e6, tooltip="Regions smaller than this are removed."),
+            Param("min_area", "Minimum region area", default=None, optional=True,
+                  none_label="auto", unit="mm²", minimum=0.0, maximum=1e6,
+                  tooltip="Regions smaller than this are removed. Auto: 40 vertex areas."),
         ),
         outputs=(names.RELIEF_HEIGHT, names.RELIEF_MASK, names.RELIEF_REGION),
         colormap="coolwarm",
@@ -294,7 +316,10 @@ OPERATIONS: tuple[Operation, ...] = (
         id="sherd_axis", label="Sherd axis and drawing position", group="Relief",
         filter="stelaevis.filters.relief:SherdAxisFilter",
         function="stelaevis.axis:sherd_axis", kind="surface",
-        params=(),
+        params=(
+            Param("refine", "Refine by circular sections", type="bool", default=True,
+                  tooltip="Refine the normal-line estimate by fitting circles to sections."),
+        ),
         outputs=(),
         description="Rotation axis of an axially symmetric sherd from its normal lines, refined "
                     "by circular sections; the sherd placed axis vertical, rim up.",

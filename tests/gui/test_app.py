@@ -104,33 +104,41 @@ def _run_from_panel(win, qtbot, op_id, values):
     return n
 
 
-def test_vo_from_the_panel_becomes_a_layer(window, qtbot, idle, no_errors, tmp_path,
-                                          dimple_mesh):
+def test_vo_on_the_sample_stela_from_the_panel(window, qtbot, idle, no_errors):
     if not window.processing._available["vo"][0]:
         pytest.skip(window.processing._available["vo"][1])
-    _open(window, qtbot, idle, _write(dimple_mesh, tmp_path / "d.ply"))
-    n = _run_from_panel(window, qtbot, "vo", {"radius": 2.5, "samples": 16})
-    qtbot.waitUntil(lambda: len(window.ctrl.doc.layers) == n + 1, timeout=60000)
+    sample_action = window.samples_menu.actions()[0]
+    assert sample_action.text() == "stela_closed"
+    sample_action.trigger()                       # File ▸ Open sample ▸ stela_closed
+    idle(window)
+    qtbot.waitUntil(lambda: window.ctrl.doc.is_open, timeout=30000)
+    assert "watertight" in window.report.text.toPlainText()
+    n = _run_from_panel(window, qtbot, "vo", {"radius": 10.0, "samples": 16})
+    assert window.processing.cancel_button.isEnabled()
+    qtbot.waitUntil(lambda: len(window.ctrl.doc.layers) == n + 1, timeout=90000)
     no_errors(window)
     doc = window.ctrl.doc
     lay = doc.layers[-1]
     assert lay.kind == "scalar" and lay.array == "vo" and doc.active == lay.id
-    assert lay.params == {"radius": 2.5, "samples": 16, "seed": 0}
+    assert lay.params == {"radius": 10.0, "samples": 16, "seed": 0}
     vo = np.asarray(lay.data.point_data["vo"])
-    V = np.asarray(lay.data.points)
-    # ALGORITHMS §D: VO at the dimple bottom (r = R/2) = 0.6842; flat part = 1
-    bottom = np.argmin(V[:, 2])
-    flat = (np.hypot(V[:, 0], V[:, 1]) > 9) & (np.abs(V[:, :2]).max(axis=1) < 11)
-    assert vo[bottom] == pytest.approx(0.684, abs=0.12)
-    assert np.median(vo[flat]) == pytest.approx(1.0, abs=0.1)
-    # the view shows it, decile-clipped: carvings dark
+    carved = np.asarray(doc.mesh.point_data["carved_mask"]).astype(bool)
+    # VO < 1 in the carvings, about 1 (plane value) on the flat face
+    assert np.median(vo[carved]) < 0.9 < np.median(vo[~carved & (vo > 0.95)])
+    # the view shows it decile-clipped, carvings dark
     shown = window.viewer.last_display
     assert shown is not None and len(shown) == doc.mesh.n_points
-    assert shown[bottom] < 30 and np.median(shown[flat]) > 60
+    assert np.median(shown[carved]) < 0.5 * np.median(shown[~carved])
     assert window.processing.progress.value() == 1000
-    # restyle: invert flips the grey levels
+    assert window.layers.list.count() == 2        # "plain surface" + the VO layer
+    # restyle: invert flips the grey levels of the shown layer
+    before = window.viewer.last_display.copy()
     window.layers.invert.setChecked(True)
-    assert lay.style.invert and window.viewer.last_display[bottom] > 225
+    assert lay.style.invert
+    np.testing.assert_array_equal(window.viewer.last_display.astype(int), 255 - before)
+    # switch back to the plain surface
+    window.layers._clicked(window.layers.list.item(0))
+    assert doc.active is None and window.viewer.last_display is None
 
 
 def test_cancel_stops_a_long_run(window, qtbot, idle, tmp_path):
@@ -154,7 +162,7 @@ def test_cancel_stops_a_long_run(window, qtbot, idle, tmp_path):
     assert task.progress_seen < 0.5                 # stopped early, not at the end
     idle(window)
     assert window.ctrl.doc.layers == []
-    assert window.processing.progress.format() == "cancelled"
+    assert window.processing.progress.format().endswith("cancelled")
     assert not window.reporter.history              # a cancel is not an error
 
 
@@ -335,3 +343,91 @@ def test_save_enhanced_mesh_and_screenshot(window, qtbot, idle, no_errors, tmp_p
     png = tmp_path / "shot.png"
     window.viewer.screenshot(str(png))
     assert png.stat().st_size > 1000
+
+
+def test_autosave_lets_a_new_session_recover_the_work(make_window, qtbot, idle, no_errors,
+                                                      tmp_path, dimple_mesh):
+    win = make_window()
+    _open(win, qtbot, idle, _write(dimple_mesh, tmp_path / "d.ply"))
+    win.ctrl.pick("distance", (-10.0, 0.0, 0.0))
+    win.ctrl.pick("distance", (10.0, 0.0, 0.0))
+    idle(win)
+    no_errors(win)
+    # the measurement triggered an autosave; "crash" here: a second session starts
+    win2 = make_window("second.ini")
+    rec = win2.ctrl.pending_recovery()
+    assert rec is not None
+    win2.ctrl.open_project(rec)
+    idle(win2)
+    qtbot.waitUntil(lambda: win2.ctrl.doc.is_open, timeout=30000)
+    assert [r.value for r in win2.ctrl.meas.records] == [r.value for r in win.ctrl.meas.records]
+    # a clean exit removes the recovery file
+    win2.ctrl.shutdown(clean_exit=True)
+    assert win2.ctrl.pending_recovery() is None
+
+
+def test_unexpected_errors_become_dialogs(window, monkeypatch):
+    import sys
+
+    from stelaevis.gui.app import install_excepthook
+
+    monkeypatch.setattr(sys, "excepthook", sys.excepthook)
+    install_excepthook(window.reporter)
+    try:
+        raise RuntimeError("boom in a slot")
+    except RuntimeError:
+        sys.excepthook(*sys.exc_info())
+    title, exc = window.reporter.history[-1]
+    assert title == "Unexpected error" and "boom" in str(exc)
+    window.reporter.quiet = False                 # a real (non-blocking) message box opens
+    window.reporter.report("Failed", ValueError("bad radius"))
+    boxes = window.reporter._boxes
+    assert boxes and "bad radius" in boxes[-1].text()
+    assert "bug" in boxes[-1].informativeText()       # not a library error: says so
+    window.reporter.close_all()
+
+
+def test_layers_combine_edges_over_occlusion_and_colour_the_enhanced_mesh(
+        window, qtbot, idle, no_errors, tmp_path):
+    for op in ("vo", "relief_edges", "enhance", "curvature_coloring"):
+        if not window.processing._available[op][0]:
+            pytest.skip(window.processing._available[op][1])
+    groove = synthetic.v_groove(w=4.0, d=1.0, length=30.0, size=40.0, spacing=0.5)
+    window.ctrl.open_mesh(groove, path=None)
+    idle(window)
+    doc = window.ctrl.doc
+    _run_from_panel(window, qtbot, "vo", {"radius": 3.0, "samples": 10})
+    idle(window)
+    vo_id = doc.active
+    _run_from_panel(window, qtbot, "relief_edges", {})
+    idle(window)
+    no_errors(window)
+    edges = doc.layers[-1]
+    assert edges.kind == "lines" and edges.data.n_lines >= 2      # both borders of the groove
+    assert doc.active == vo_id                                    # VO still shown ...
+    assert f"lines:{edges.id}" in window.plotter.actors           # ... with the lines on top
+    svg = tmp_path / "lines.svg"
+    window.ctrl.save_line_drawing(str(svg))
+    no_errors(window)
+    text = svg.read_text()
+    assert "<svg" in text and ("<polyline" in text or "<path" in text)
+    # tick the lines off in the layers panel
+    item = next(window.layers.list.item(i) for i in range(window.layers.list.count())
+                if window.layers.list.item(i).data(Qt.UserRole) == edges.id)
+    item.setCheckState(Qt.Unchecked)
+    assert not edges.visible and f"lines:{edges.id}" not in window.plotter.actors
+    # enhance, then colour the enhanced surface
+    _run_from_panel(window, qtbot, "enhance", {"iterations": 2})
+    idle(window)
+    enhanced = doc.layers[-1]
+    assert enhanced.kind == "surface" and doc.active_surface == enhanced.id
+    assert window.processing.target.text().endswith(enhanced.name)
+    _run_from_panel(window, qtbot, "curvature_coloring", {})
+    idle(window)
+    no_errors(window)
+    col = doc.layers[-1]
+    assert col.surface == enhanced.id and doc.active == col.id
+    np.testing.assert_array_equal(window.viewer.plotter.actors["surface"].mapper.dataset.points,
+                                  enhanced.data.points)
+    # the layers panel offers both surfaces
+    assert window.layers.surface.count() == 2
