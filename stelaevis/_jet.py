@@ -44,16 +44,29 @@ def ball(points: np.ndarray, radius: float, *, area_per_point: float, k_max: int
          chunk: int = 65536, prog=None) -> Ball:
     """Neighbours of each query point within ``radius`` (self included), padded to K columns.
 
-    K = min(k_max, 1.15 × the expected count of a flat disc + 4): the cap only bites on unusually
-    dense patches, where the K nearest vertices are used instead (their Gaussian weights at the
-    rim are already below 0.14). With ``normals``, neighbours whose normal has a dot product
+    K = min(k_max, 1.15 × the expected count of a flat disc + 4). When the expected count exceeds
+    the cap (a large radius on a dense mesh) the neighbours are drawn from a fixed random subset
+    of the points (seed 0) of density k_max / count, so the ball keeps its radius; on patches
+    denser than average the cap keeps the K nearest (their Gaussian weights at the rim are
+    already below 0.14). With ``normals``, neighbours whose normal has a dot product
     ≤ ``facing`` with the query's are dropped (keeps the far side of thin parts out, §0.3 i).
     """
     P = np.asarray(points, dtype=np.float64)
     Q = P if query is None else np.asarray(query, dtype=np.float64)
-    k = int(np.clip(np.ceil(1.15 * expected_count(area_per_point, radius)) + 4, 8, k_max))
+    expect = 1.15 * expected_count(area_per_point, radius)
+    k = int(np.clip(np.ceil(expect) + 4, 8, k_max))
     k = min(k, len(P))
-    tree = cKDTree(P)
+    ids = None
+    if expect + 4 > k_max and len(P) > k_max:
+        # a large ball on a dense mesh: draw a fixed random subset of the points so that the
+        # K neighbours still cover the whole radius (a stratified sample of the ball, not its
+        # K nearest points)
+        keep = (k_max - 4) / expect
+        ids = np.flatnonzero(np.random.default_rng(0).random(len(P)) < keep)
+        tree = cKDTree(P[ids])
+        lookup = np.append(ids, len(P))
+    else:
+        tree = cKDTree(P)
     idx = np.empty((len(Q), k), dtype=np.int64)
     dist = np.empty((len(Q), k), dtype=np.float32)
     if normals is not None:
@@ -62,6 +75,8 @@ def ball(points: np.ndarray, radius: float, *, area_per_point: float, k_max: int
     for s in chunked(len(Q), chunk, prog):
         d, i = tree.query(Q[s], k=k, distance_upper_bound=radius, workers=-1)
         i = np.asarray(i).reshape(len(d), k)
+        if ids is not None:
+            i = lookup[i]
         d = np.asarray(d, dtype=np.float32).reshape(len(d), k)
         if normals is not None:
             dots = (Np[i] @ QN[s][:, :, None])[..., 0]

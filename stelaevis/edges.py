@@ -219,7 +219,7 @@ def relief_edges(mesh, *, radius: float | None = None, base_radius: float | None
         ``max(4 × median vertex strength, 6e-3 / r²)``: four times the scan's typical strength
         (its noise floor on a mostly smooth stone), and never below a cubic term that bends the
         cross-section by 0.1 % of the fit radius (so a noise-free smooth surface has no lines).
-        For ridges/valleys the absolute floor is 0.1 / r.
+        For ridges/valleys the absolute floor is 0.02 / r (curvature radius below 50 r).
     hysteresis : (low, high)
         Fractions of T: segments of strength ≥ low·T are kept when their chain reaches high·T.
     min_length : float, optional
@@ -289,7 +289,7 @@ def relief_edges(mesh, *, radius: float | None = None, base_radius: float | None
                 strength = np.where((k2 < 0) & (-k2 > np.abs(k1)), -k2, 0.0)
                 slope = +1
             odd = True
-            floor = 0.1 / radius
+            floor = 0.02 / radius
         _advance(prog, 10)
         T = threshold
         if T is None:

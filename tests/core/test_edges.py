@@ -1,0 +1,148 @@
+"""Relief edges and line-drawing export (§B2, §B3) on analytic surfaces."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from stelaevis import names as N
+from stelaevis import synthetic as syn
+from stelaevis.edges import _line_cells, lines_to_svg, relief_edges, write_lines
+from stelaevis.errors import InvalidParameterError, MeshFileError
+
+
+def _length(lines):
+    P = np.asarray(lines.points)
+    return sum(np.linalg.norm(np.diff(P[c], axis=0), axis=1).sum() for c in _line_cells(lines))
+
+
+def _band_cylinder(with_band: bool, noise: float = 0.0, R=20.0, depth=0.5):
+    """Open tube R with an engraved band between z = 15 and 25 (sigmoid walls, s = 0.6 mm)."""
+    c = syn.cylinder(R, 40.0, spacing=0.4, capped=False, noise=noise, seed=5)
+    P = np.asarray(c.points).copy()
+    z = P[:, 2]
+
+    def sg(x):
+        return 1.0 / (1.0 + np.exp(-x))
+
+    prof = sg((z - 15) / 0.6) - sg((z - 25) / 0.6) if with_band else 0 * z
+    P[:, :2] *= ((R - depth * prof) / R)[:, None]
+    c.points = P
+    return c
+
+
+@pytest.fixture(scope="module")
+def step():
+    return syn.smoothed_step(h=1.0, s=1.0, size=20.0, spacing=0.25)
+
+
+def test_smoothed_step_one_line_at_inflection(step):
+    lines = relief_edges(step, base_radius=60.0)
+    P = np.asarray(lines.points)
+    assert lines.n_lines == 1
+    assert np.abs(P[:, 0]).max() < 0.25                     # within one edge length of x = 0
+    assert _length(lines) > 19.0                             # spans the 20 mm patch
+    assert N.EDGE_STRENGTH in lines.point_data.keys()
+    # C = −z''' = h/(8 s³) at the inflection
+    assert np.median(lines[N.EDGE_STRENGTH]) == pytest.approx(0.125, rel=0.25)
+
+
+def test_demarcating_on_step_and_noisy_step(step):
+    d = relief_edges(step, kind="demarcating")
+    assert d.n_lines == 1 and np.abs(np.asarray(d.points)[:, 0]).max() < 0.25
+    noisy = syn.smoothed_step(h=1.0, s=1.0, size=20.0, spacing=0.25, noise=0.005, seed=1)
+    lines = relief_edges(noisy, radius=1.5, base_radius=60.0)
+    P = np.asarray(lines.points)
+    assert _length(lines) > 15.0
+    assert np.median(np.abs(P[:, 0])) < 0.25
+
+
+def test_band_on_cylinder_gives_both_borders_and_plain_cylinder_none():
+    for noise in (0.0, 0.01):
+        lines = relief_edges(_band_cylinder(True, noise))
+        z = np.asarray(lines.points)[:, 2]
+        for border in (15.0, 25.0):
+            near = np.abs(z - border) < 1.0
+            assert near.sum() > 0.8 * 2 * np.pi * 20 / 0.4, (noise, border)
+        plain = relief_edges(_band_cylinder(False, noise))
+        assert plain.n_points == 0, noise
+
+
+def test_valleys_at_groove_bottom_ridges_on_shoulders():
+    g = syn.gaussian_groove(depth=1.0, sigma=2.0, size=30.0, spacing=0.25)
+    v = relief_edges(g, kind="valleys")
+    assert v.n_points > 0 and np.abs(np.asarray(v.points)[:, 0]).max() < 0.25
+    r = relief_edges(g, kind="ridges")
+    x = np.abs(np.asarray(r.points)[:, 0])
+    # maxima of κ = −z'' at |x| = √3 σ
+    assert r.n_points > 0 and np.abs(np.median(x) - np.sqrt(3) * 2.0) < 0.3
+
+
+def test_line_on_step_with_hole(step):
+    holed = syn.punch_holes(step, [[5.0, 5.0]], 1.5)
+    lines = relief_edges(holed, base_radius=60.0)
+    assert np.abs(np.asarray(lines.points)[:, 0]).max() < 0.25
+    assert _length(lines) > 19.0
+
+
+def test_write_lines_vtp_obj(tmp_path, step):
+    import pyvista as pv
+
+    lines = relief_edges(step, base_radius=60.0)
+    vtp = write_lines(lines, tmp_path / "l.vtp")
+    back = pv.read(vtp)
+    assert back.n_points == lines.n_points and N.EDGE_STRENGTH in back.point_data.keys()
+    obj = write_lines(lines, tmp_path / "l.obj")
+    text = open(obj).read()
+    assert text.count("\nv ") + text.startswith("v ") == lines.n_points
+    assert text.count("\nl ") == lines.n_lines
+    with pytest.raises(MeshFileError, match="vtp"):
+        write_lines(lines, tmp_path / "l.stl")
+    with pytest.raises(MeshFileError, match="exists"):
+        write_lines(lines, tmp_path / "l.obj", overwrite=False)
+
+
+def _svg_polylines(text):
+    out = []
+    for m in re.finditer(r'<polyline points="([^"]+)"', text):
+        out.append(np.array([[float(v) for v in p.split(",")] for p in m.group(1).split()]))
+    return out
+
+
+def test_svg_true_scale(tmp_path):
+    import pyvista as pv
+
+    pts = np.c_[np.linspace(0, 50, 11), np.zeros(11), np.zeros(11)]
+    line = pv.PolyData(pts, lines=np.r_[11, np.arange(11)])
+    line.point_data[N.EDGE_STRENGTH] = np.ones(11)
+    for scale in (1.0, 0.5):
+        path = lines_to_svg(line, tmp_path / f"a{scale}.svg", view=[0, 0, -1], up=[0, 1, 0],
+                            scale=scale, scale_bar=False)
+        text = open(path).read()
+        (poly,) = _svg_polylines(text)
+        assert np.linalg.norm(poly[-1] - poly[0]) == pytest.approx(50.0 * scale, abs=1e-3)
+        w = float(re.search(r'width="([0-9.]+)mm"', text).group(1))
+        vb = [float(v) for v in re.search(r'viewBox="([^"]+)"', text).group(1).split()]
+        assert w == pytest.approx(vb[2])                    # one user unit = 1 mm on paper
+        assert w == pytest.approx(50.0 * scale + 2 * 5.0, abs=1e-3)
+
+
+def test_svg_of_step_front_view_and_back_culling(tmp_path, step):
+    lines = relief_edges(step, base_radius=60.0)
+    text = open(lines_to_svg(lines, tmp_path / "s.svg", mesh=step)).read()
+    polys = _svg_polylines(text)
+    assert polys and "mm</text>" in text
+    # from behind, the surface normals face away: everything is culled
+    back = open(lines_to_svg(lines, tmp_path / "b.svg", view="back", mesh=step)).read()
+    assert not _svg_polylines(back)
+
+
+def test_parameter_errors(step):
+    with pytest.raises(InvalidParameterError, match="kind"):
+        relief_edges(step, kind="contours")
+    with pytest.raises(InvalidParameterError, match="hysteresis"):
+        relief_edges(step, hysteresis=(1.0, 0.5))
+    with pytest.raises(InvalidParameterError, match="threshold"):
+        relief_edges(step, threshold=-1)
