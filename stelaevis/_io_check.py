@@ -122,20 +122,27 @@ class _Edges:
         lo, hi = np.minimum(a, b), np.maximum(a, b)
         self.face = np.repeat(np.arange(M, dtype=np.int64), 3)
         self.sign = np.where(a < b, 1, -1).astype(np.int8)
-        key = lo.astype(np.int64) * np.int64(max(n_vertices, 1)) + hi
-        self.uniq, self.inv, self.counts = np.unique(key, return_inverse=True,
-                                                     return_counts=True)
-        self.inv = self.inv.ravel()
         n = np.int64(max(n_vertices, 1))
+        key = lo.astype(np.int64) * n + hi
+        # one sort serves the unique edges, their counts and the face pairs of links()
+        order = np.argsort(key)
+        ks = key[order]
+        new = np.ones(len(ks), dtype=bool)
+        new[1:] = ks[1:] != ks[:-1]
+        gid = np.cumsum(new) - 1
+        self.inv = np.empty(len(ks), dtype=np.int64)
+        self.inv[order] = gid
+        self.uniq = ks[new]
+        self.starts = np.flatnonzero(new)
+        self.counts = np.diff(np.append(self.starts, len(ks)))
+        self.order = order
         self.lo, self.hi = self.uniq // n, self.uniq % n
         self.sign_sum = np.bincount(self.inv, weights=self.sign, minlength=len(self.uniq))
 
     def links(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Face pairs joined by a manifold edge, and 1 where both traverse it the same way."""
-        he_count = self.counts[self.inv]
-        sel = np.flatnonzero(he_count == 2)
-        order = sel[np.argsort(self.inv[sel], kind="stable")]
-        h1, h2 = order[0::2], order[1::2]
+        first = self.starts[self.counts == 2]
+        h1, h2 = self.order[first], self.order[first + 1]
         f1, f2 = self.face[h1], self.face[h2]
         same = (self.sign[h1] == self.sign[h2]).astype(np.int8)
         ok = f1 != f2
@@ -243,9 +250,10 @@ def validate(mesh) -> ValidationReport:
         n_holes = len(np.unique(lab[np.concatenate([lo, hi])]))
     n_comp = n_vcomp = 0
     if len(F):
-        rows = F.ravel()
-        cols = np.roll(F, -1, axis=1).ravel()
-        G = sparse.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+        Fr = F[rep_idx]   # faces with a repeated index still join their vertices
+        rows = np.concatenate([E.lo, Fr.ravel()])
+        cols = np.concatenate([E.hi, np.roll(Fr, -1, axis=1).ravel()])
+        G = sparse.coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n, n))
         _, lab = csgraph.connected_components(G, directed=False)
         n_vcomp = len(np.unique(lab[referenced]))
         n_comp = E.patches(len(Ft))[0] if len(Ft) else 0

@@ -64,17 +64,18 @@ def check_text(path, data: bytes, what: str) -> None:
 def line_token_counts(buf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Tokens per line of a text block, and the byte offset where each line starts.
 
-    ``buf`` is the block as uint8. A final line without a newline counts as a line.
+    ``buf`` is the block as uint8. A final line without a newline counts as a line. Token starts
+    are located once (``flatnonzero``) and counted per line with ``searchsorted`` at the newline
+    positions, so the cost is a few passes over the bytes and no per-byte integer array.
     """
     ws = WS[buf]
     start = ~ws
     start[1:] &= ws[:-1]
-    nl = np.flatnonzero(buf == 10)
-    ends = nl
+    tok = np.flatnonzero(start)
+    ends = np.flatnonzero(buf == 10)
     if len(buf) and buf[-1] != 10:
-        ends = np.append(nl, len(buf) - 1)
-    cs = np.cumsum(start, dtype=np.int64)
-    at_end = cs[ends] if len(ends) else np.empty(0, np.int64)
+        ends = np.append(ends, len(buf) - 1)
+    at_end = np.searchsorted(tok, ends, side="right")
     counts = np.diff(np.concatenate([[0], at_end]))
     line_starts = np.concatenate([[0], ends[:-1] + 1]) if len(ends) else np.empty(0, np.int64)
     return counts, line_starts
@@ -118,9 +119,13 @@ def text_lines(buf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     starts = np.concatenate([[0], nl + 1])
     ends = np.concatenate([nl, [len(buf)]])
     s = starts.copy()
-    pad = np.concatenate([buf, np.zeros(1, np.uint8)])
+    last = max(len(buf) - 1, 0)
     for _ in range(64):  # each pass skips one leading blank of every line
-        blank = (s < ends) & ((pad[s] == 32) | (pad[s] == 9))
+        inside = s < ends
+        if not inside.any() or len(buf) == 0:
+            break
+        ch = buf[np.minimum(s, last)]
+        blank = inside & ((ch == 32) | (ch == 9) | (ch == 13))
         if not blank.any():
             break
         s = s + blank
@@ -131,25 +136,43 @@ def text_lines(buf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def line_prefix(buf: np.ndarray, s: np.ndarray, ends: np.ndarray, word: bytes) -> np.ndarray:
     """Lines whose first token is ``word``."""
     k = len(word)
-    pad = np.concatenate([buf, np.full(k + 1, 10, np.uint8)])
-    ok = np.ones(len(s), dtype=bool)
+    last = max(len(buf) - 1, 0)
+    ok = s + k <= ends
     for j, ch in enumerate(word):
-        ok &= pad[s + j] == ch
-    nxt = np.where(s + k < ends, pad[s + k], 10)
+        ok &= buf[np.minimum(s + j, last)] == ch
+    nxt = np.where(s + k < ends, buf[np.minimum(s + k, last)], 10)
     return ok & WS[nxt]
 
 
 def select_lines(buf: np.ndarray, s: np.ndarray, ends: np.ndarray, skip: int = 0) -> bytes:
-    """Bytes of the chosen lines without their first ``skip`` bytes, one line each."""
-    lengths = np.maximum(ends - s - skip, 0)
-    idx = ranges(s + skip, lengths)
-    out = np.empty(len(idx) + len(s), dtype=np.uint8)
-    pos = np.cumsum(lengths + 1) - 1   # where each line's newline goes
-    mask = np.ones(len(out), dtype=bool)
-    mask[pos] = False
-    out[mask] = buf[idx]
-    out[pos] = 10
+    """Bytes of the chosen lines without their first ``skip`` bytes, one line each.
+
+    The byte mask is built from run lengths (:func:`interval_mask`), so the cost is a few
+    byte-sized passes whatever the number of lines.
+    """
+    a = np.minimum(s + skip, ends)
+    n = len(buf)
+    mask = interval_mask(n, a, np.minimum(ends + 1, n))   # keep the newline itself
+    out = buf[mask]
+    if len(ends) and ends[-1] >= n:  # last line without a newline
+        out = np.concatenate([out, np.array([10], np.uint8)])
     return out.tobytes()
+
+
+def interval_mask(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Boolean mask of length n, True on the sorted disjoint intervals [a_i, b_i)."""
+    a = np.asarray(a, dtype=np.int64)
+    b = np.maximum(np.asarray(b, dtype=np.int64), a)
+    if len(a) == 0:
+        return np.zeros(n, dtype=bool)
+    gaps = a - np.concatenate([[0], b[:-1]])
+    counts = np.empty(2 * len(a) + 1, dtype=np.int64)
+    counts[0:-1:2] = gaps
+    counts[1::2] = b - a
+    counts[-1] = n - b[-1]
+    vals = np.zeros(len(counts), dtype=bool)
+    vals[1::2] = True
+    return np.repeat(vals, counts)
 
 
 def unique_rows(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

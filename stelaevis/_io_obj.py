@@ -23,6 +23,7 @@ from stelaevis._io_common import (
     RawMesh,
     check_text,
     fail,
+    interval_mask,
     line_prefix,
     line_token_counts,
     parse_numbers,
@@ -84,12 +85,7 @@ def read_obj(path) -> RawMesh:
     if is_f.any():
         fdata = np.frombuffer(select_lines(buf, s[is_f], ends[is_f], 1), dtype=np.uint8)
         tcorner = _corner_texcoords(path, fdata) if is_vt.any() else None
-        ws = WS[fdata]
-        idx = np.arange(len(fdata))
-        last_slash = np.maximum.accumulate(np.where(fdata == ord("/"), idx, -1))
-        last_ws = np.maximum.accumulate(np.where(ws, idx, -1))
-        keep = ~(last_slash > last_ws)
-        fclean = fdata[keep].tobytes()
+        fclean = fdata[~_after_slash(fdata, 0)].tobytes()
         fvals, fcounts = _table(path, fclean, "face", lineno[is_f])
         if np.any(fvals != np.round(fvals)):
             raise fail(path, "OBJ face indices are not integers", FIX)
@@ -124,6 +120,33 @@ def read_obj(path) -> RawMesh:
     return raw
 
 
+def _after_slash(fdata: np.ndarray, which: int) -> np.ndarray:
+    """Byte mask over face text: which=0 marks every byte from a token's first '/' to its end;
+    which=1 marks the bytes strictly between its first and second '/' (the texture index).
+
+    Works on the positions of the special bytes (blanks and slashes) only.
+    """
+    ws = WS[fdata]
+    slash = fdata == ord("/")
+    sp = np.flatnonzero(ws | slash)
+    n = len(fdata)
+    if len(sp) == 0:
+        return np.zeros(n, dtype=bool)
+    is_sl = slash[sp]
+    prev_ws = np.concatenate([[True], ~is_sl[:-1]])   # previous special is a blank (or none)
+    first = np.flatnonzero(is_sl & prev_ws)           # index into sp of each token's first '/'
+    nxt = np.append(sp, n)
+    if which == 0:
+        ws_pos = np.flatnonzero(ws)
+        stop = ws_pos[np.minimum(np.searchsorted(ws_pos, sp[first]), len(ws_pos) - 1)] \
+            if len(ws_pos) else np.full(len(first), n)
+        stop = np.where(stop > sp[first], stop, n)
+        return interval_mask(n, sp[first], stop)
+    a = sp[first] + 1
+    b = nxt[first + 1]
+    return interval_mask(n, a, b)
+
+
 def _corner_texcoords(path, fdata: np.ndarray) -> np.ndarray | None:
     """The texture-coordinate index of each face corner (``i/t`` or ``i/t/n``), or None.
 
@@ -133,13 +156,8 @@ def _corner_texcoords(path, fdata: np.ndarray) -> np.ndarray | None:
     if not np.any(fdata == ord("/")):
         return None
     ws = WS[fdata]
-    slash = fdata == ord("/")
-    idx = np.arange(len(fdata))
-    cum = np.cumsum(slash)
-    last_ws = np.maximum.accumulate(np.where(ws, idx, -1))
-    base = np.where(last_ws >= 0, cum[np.maximum(last_ws, 0)], 0)
-    in_tc = (cum - base == 1) & ~slash & ~ws
-    text = np.where(in_tc | ws, fdata, 32).astype(np.uint8).tobytes()
+    keep = _after_slash(fdata, 1) | ws
+    text = np.where(keep, fdata, 32).astype(np.uint8).tobytes()
     n_corners = int((~ws & np.concatenate([[True], ws[:-1]])).sum())
     try:
         t = parse_numbers(path, text, n_corners, "OBJ texture index")
