@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import stat
 import warnings
 
 import numpy as np
@@ -125,6 +126,16 @@ def _check_path_readable(path: str) -> str:
         raise fail(path, "file not found", "check the path and the spelling")
     if os.path.isdir(path):
         raise fail(path, "is a directory, not a mesh file", "give the path of a mesh file inside")
+    try:
+        regular = stat.S_ISREG(os.stat(path).st_mode)
+    except PermissionError:
+        raise fail(path, "permission denied: the file cannot be read",
+                   "ask the file's owner for read access, or copy it somewhere readable") from None
+    except OSError as exc:
+        raise fail(path, f"cannot be opened ({exc.strerror or exc})") from None
+    if not regular:  # a FIFO or device would block or never end
+        raise fail(path, "is not a regular file (a pipe, socket or device)",
+                   "save the mesh to a file first")
     ext = os.path.splitext(path)[1].lower()
     if ext in POINT_CLOUDS:
         raise fail(path, f"'{ext}' is a point-cloud format: points without faces, and "
@@ -164,7 +175,7 @@ def _read_raw(path: str, ext: str) -> RawMesh:
         raise fail(path, "permission denied: the file cannot be read",
                    "ask the file's owner for read access") from None
     except (ValueError, IndexError, KeyError, TypeError, OverflowError, UnicodeDecodeError,
-            OSError, EOFError) as exc:
+            OSError, EOFError, RecursionError, AttributeError, ZeroDivisionError) as exc:
         raise fail(path, f"is corrupted or not a valid {READ_FORMATS[ext]} file "
                    f"({type(exc).__name__}: {exc})",
                    "export the mesh again from the scanning software") from None

@@ -107,6 +107,11 @@ def build_corpus(d) -> dict[str, tuple[str, str]]:
     os.makedirs(os.path.join(d, "folder.ply"))
     cases["folder.ply"] = (os.path.join(d, "folder.ply"), "directory")
     cases["missing.ply"] = (os.path.join(d, "missing.ply"), "not found")
+    os.mkfifo(os.path.join(d, "pipe.ply"))   # opening it would block: must be refused first
+    cases["pipe.ply"] = (os.path.join(d, "pipe.ply"), "not a regular file")
+    os.symlink("loop.ply", os.path.join(d, "loop.ply"))
+    cases["loop.ply"] = (os.path.join(d, "loop.ply"), "cannot be opened")
+    add("deep.gltf", b"[" * 100000 + b"]" * 100000, "")
     for ext in (".ply", ".stl", ".obj", ".off", ".vtp", ".vtk", ".vtu", ".glb", ".gltf"):
         add("garbage" + ext, garbage, "")
     add("faceless.ply", b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n"
