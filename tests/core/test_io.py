@@ -589,3 +589,37 @@ def test_clean_steps_can_be_switched_off():
     bad = pv.PolyData.from_regular_faces(m.points, F)
     assert not validate(clean(bad, orient=False)).orientation_consistent
     assert validate(clean(bad)).orientation_consistent
+
+
+def test_gltf_node_transform_is_applied(tmp_path):
+    m = sphere()
+    p = tmp_path / "m.gltf"
+    write(m, p)
+    doc = json.loads(p.read_text())
+    doc["nodes"] = [{"children": [1], "translation": [0.01, 0, 0]},   # +10 mm in metres
+                    {"mesh": 0, "scale": [2, 2, 2]}]
+    doc["scenes"] = [{"nodes": [0]}]
+    p.write_text(json.dumps(doc))
+    r = read(p)
+    np.testing.assert_allclose(r.points, 2 * m.points + [10.0, 0, 0], atol=1e-4)
+
+
+def test_obj_texture_coordinates_round_trip(tmp_path):
+    m = sphere()
+    uv = np.column_stack([np.linspace(0, 1, m.n_points), np.linspace(1, 0, m.n_points)])
+    m.active_texture_coordinates = uv.astype(np.float32)
+    for ext in (".obj", ".ply", ".vtp", ".glb"):
+        p = tmp_path / f"t{ext}"
+        write(m, p)
+        r = read(p)
+        assert r.active_texture_coordinates is not None, ext
+        np.testing.assert_allclose(r.active_texture_coordinates, uv, atol=1e-6, err_msg=ext)
+
+
+def test_accessor_methods(tmp_path):
+    m = sphere()
+    assert m.stelaevis.validate().watertight
+    assert m.stelaevis.clean().n_points == m.n_points
+    p = tmp_path / "a.ply"
+    m.stelaevis.write(p)
+    assert read(p).n_points == m.n_points
