@@ -97,7 +97,10 @@ class StelaevisWindow(MainWindow):
         self.section_dock = self._dock(self.section, "Cross-section profile",
                                        Qt.BottomDockWidgetArea, "section")
         self.resizeDocks([self.left_dock, self.measure_dock], [380, 380], Qt.Horizontal)
-        self.resizeDocks([self.section_dock], [260], Qt.Vertical)
+        self.resizeDocks([self.section_dock], [300], Qt.Vertical)
+        self.section_dock.hide()          # shown with the first section
+        self.ctrl.sections.subscribe(
+            lambda e, p: self.section_dock.show() if e == "added" else None)
 
     def _action(self, menu, text, slot, shortcut=None, tip="", feature=None) -> QAction:
         act = QAction(text, self)
@@ -136,6 +139,7 @@ class StelaevisWindow(MainWindow):
                      feature="lines_to_svg")
         self._action(f, "Export ortho&graphic rasters…", self.projection_dialog,
                      feature="project")
+        self._action(f, "Export relief &table (CSV/JSON)…", self.relief_table_dialog)
         f.addSeparator()
         self._action(f, "&Quit", self.close, QKeySequence.Quit)
         m = mb.addMenu("&Mesh")
@@ -348,6 +352,13 @@ class StelaevisWindow(MainWindow):
         if path:
             self.ctrl.save_line_drawing(path)
 
+    def relief_table_dialog(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(
+            self, "Export the relief regions",
+            os.path.join(self._dir(), self._stem() + "_relief.csv"), "CSV (*.csv);;JSON (*.json)")
+        if path:
+            self.ctrl.export_relief_table(path)
+
     def export_measurements_dialog(self) -> None:
         path, _ = QFileDialog.getSaveFileName(
             self, "Export the measurements",
@@ -372,8 +383,9 @@ class StelaevisWindow(MainWindow):
         def cut(normal, origin):
             self.ctrl.add_section_plane(tuple(origin), tuple(normal))
 
-        self.plotter.clear_plane_widgets()
-        self.plotter.add_plane_widget(cut, normal="x", interaction_event="end",
+        widgets = getattr(self.plotter, "widgets", self.plotter)   # pyvista >= 0.47
+        widgets.clear_plane_widgets()
+        widgets.add_plane_widget(cut, normal="x", interaction_event="end",
                                       implicit=True, outline_translation=False)
         self.status_label.setText("Move the plane; the section updates when you release it.")
 

@@ -232,15 +232,23 @@ class Controller(QObject):
         self._start(job, op.label, done)
 
     def _make_layer(self, op, values, surface, result, layer_id=None) -> Layer:
-        summary = ", ".join(
-            f"{op.param(k).label.lower()} {'auto' if v is None else v}"
-            f"{(' ' + op.param(k).unit) if op.param(k).unit and v is not None else ''}"
-            for k, v in values.items() if k != "seed")
-        name = f"{op.label}" + (f" ({summary})" if summary else "")
+        def fmt(p, v):
+            if v is None:
+                return f"{p.label.lower()} auto"
+            text = f"{v:g}" if isinstance(v, float) else str(v)
+            return f"{p.label.lower()} {text}{(' ' + p.unit) if p.unit else ''}"
+
+        summary = ", ".join(fmt(op.param(k), v) for k, v in values.items()
+                            if k not in ("seed", "light_distance"))
+        name = op.short_label + (f" ({summary})" if summary else "")
         lay = Layer(id=layer_id or self.doc.new_id(), name=name, kind=op.kind,
                     operation=op.id, params=dict(values), surface=surface, data=result)
         lay.style.cmap = op.colormap
         lay.style.invert = op.invert
+        try:
+            lay.info["summary"] = services.result_summary(op.id, result)
+        except Exception as exc:  # noqa: BLE001 - the summary is informative only
+            lay.info["summary"] = {"note": f"no summary ({exc})"}
         if op.kind == "scalar":
             present = [a for a in op.outputs if a in result.point_data]
             if not present:
@@ -451,6 +459,15 @@ class Controller(QObject):
             return path
 
         self._start(job, "Saving the mesh", lambda p: self.status.emit(f"wrote {p}"))
+
+    def export_relief_table(self, path: str) -> None:
+        lays = [x for x in self.doc.layers if x.operation == "extract_relief"]
+        if not lays:
+            self.reporter.report("No relief table", ValueError(
+                "run Relief extraction first (Processing ▸ Relief extraction)"))
+            return
+        self.guard("Cannot export the relief table", services.write_relief_table,
+                   lays[-1].data, path)
 
     def save_line_drawing(self, path: str) -> None:
         lines = [lay for lay in self.doc.lines_on() if lay.data is not None]

@@ -287,6 +287,11 @@ class LayersPanel(QWidget):
         form.addRow(self.invert)
         v.addWidget(box)
         self.style_box = box
+        self.details = QPlainTextEdit()
+        self.details.setReadOnly(True)
+        self.details.setMaximumHeight(130)
+        self.details.setPlaceholderText("Parameters and figures of the selected layer")
+        v.addWidget(self.details)
         self.remove_button = QPushButton("Remove layer")
         v.addWidget(self.remove_button)
         self._updating = False
@@ -334,8 +339,27 @@ class LayersPanel(QWidget):
         finally:
             self._updating = False
 
+    def show_details(self, lay) -> None:
+        if lay is None:
+            self.details.setPlainText("")
+            return
+        lines = [lay.name, f"operation: {lay.operation}"]
+        lines += [f"  {k} = {'auto' if v is None else v}" for k, v in lay.params.items()]
+        for k, v in lay.info.get("summary", {}).items():
+            if isinstance(v, float):
+                v = f"{v:.4g}"
+            elif isinstance(v, list):
+                v = "(" + ", ".join(f"{x:.4g}" if isinstance(x, float) else str(x)
+                                    for x in v) + ")"
+            lines.append(f"{k}: {v}")
+        self.details.setPlainText("\n".join(lines))
+
     def _load_style(self) -> None:
         lay = self.doc.layer(self.doc.active) if self.doc.active else None
+        if lay is None and self.doc.active_surface != ORIGINAL:
+            self.show_details(self.doc.layer(self.doc.active_surface))
+        else:
+            self.show_details(lay)
         self.style_box.setEnabled(lay is not None)
         self.remove_button.setEnabled(bool(self.doc.layers))
         if lay is None:
@@ -353,6 +377,8 @@ class LayersPanel(QWidget):
         lay = self.doc.layer(layer_id)
         if lay.kind == "scalar":
             self.doc.set_active(layer_id)
+        else:
+            self.show_details(lay)
 
     def _item_changed(self, item: QListWidgetItem) -> None:
         if self._updating:

@@ -48,9 +48,15 @@ class SectionPanel(QWidget):
         self.svg_button.setEnabled(has)
         self.csv_button.setEnabled(has)
         if has:
-            axes = self.figure.subplots(2, 1) if self._has_relief(sec.profile) \
-                else self.figure.subplots(1, 1)
+            # side by side: the dock is wide and short; the profile keeps its true scale by
+            # shrinking its box (not by widening the limits)
+            axes = self.figure.subplots(1, 2, width_ratios=(3, 2)) \
+                if self._has_relief(sec.profile) else self.figure.subplots(1, 1)
             services.plot_profile(sec.profile, axes)
+            for ax in self.figure.axes[:1]:
+                ax.set_adjustable("box")
+            for ax in self.figure.axes:
+                ax.title.set_fontsize(9)
             self.info.setText(self._describe(sec.profile))
         self.canvas.draw_idle()
 

@@ -194,6 +194,58 @@ def grey_map(values, *, clip=(0.1, 0.9), invert: bool = False, mask=None):
                          mask=mask))
 
 
+def _field(mesh, key):
+    fd = mesh.field_data
+    if key not in fd.keys():
+        return None
+    v = np.asarray(fd[key])
+    if v.dtype.kind in "US":
+        text = str(v.ravel()[0]) if v.size else ""
+        try:
+            return json.loads(text)
+        except ValueError:
+            return text
+    return v.item() if v.size == 1 else v.tolist()
+
+
+def result_summary(op_id: str, mesh) -> dict:
+    """The figures an operation leaves on its result (field data), for the layer details."""
+    from stelaevis import names
+
+    out: dict[str, Any] = {}
+    if op_id == "sherd_axis":
+        res = _lookup("stelaevis.axis", "axis_result")(mesh)
+        d = res.to_dict()
+        for k in ("point", "direction", "angle_error_estimate", "offset_error_estimate",
+                  "residual_rms", "refined"):
+            if k in d:
+                out[k] = d[k]
+        return out
+    if op_id == "extract_relief":
+        info = _lookup("stelaevis.relief", "relief_info")(mesh)
+        out.update({k: v for k, v in info.items() if isinstance(v, (int, float, str, bool))})
+        out["regions"] = len(_lookup("stelaevis.relief", "relief_table")(mesh))
+        return out
+    keys = {"curvature_coloring": ("curvature_lambda",),
+            "relief_edges": ("threshold", "kind"),
+            "enhance": ("enhance_iterations", "enhance_stop")}.get(op_id, ())
+    for k in keys:
+        v = _field(mesh, k)
+        if v is not None:
+            out[k] = v
+    if op_id == "relief_edges":
+        out["polylines"] = int(mesh.n_lines)
+    if names.OPEN_BORDER in mesh.point_data:
+        out["vertices near open edges (left out of the grey limits)"] = int(
+            np.count_nonzero(mesh.point_data[names.OPEN_BORDER]))
+    return out
+
+
+def write_relief_table(mesh, path: str) -> str:
+    """The relief regions (area, heights, volume, box) to CSV or JSON."""
+    return _lookup("stelaevis.relief", "write_relief_table")(mesh, path)
+
+
 # --- measurements ------------------------------------------------------------------------------
 def _measure(name: str):
     return _lookup("stelaevis.measure", name)

@@ -92,6 +92,12 @@ class Operation:
     colormap: str = "gray"
     invert: bool = False
     description: str = ""
+    short: str = ""
+
+    @property
+    def short_label(self) -> str:
+        """A short name for layer lists ("VO", "SVF", ...)."""
+        return self.short or self.label
 
     def defaults(self) -> dict:
         """The papers' defaults of the user parameters."""
@@ -144,12 +150,18 @@ _OCC_FILTER = "stelaevis.filters.occlusion:AmbientOcclusionFilter"
 _OCC_FUNCTION = "stelaevis.occlusion:ambient_occlusion"
 
 
+_SHORT = {"vo": "VO", "vo_exact": "VO exact", "ao_sphere": "AO sphere",
+          "ao_hemisphere": "AO hemisphere", "ao_hemisphere_bfrp": "AO hemisphere BFRP",
+          "vo_positive": "VO upper", "vo_negative": "VO lower", "svf": "SVF",
+          "po": "Openness +", "no": "Openness -", "gi": "GI"}
+
+
 def _occ(id_, label, method, params, outputs, description, fixed=None,
          invert=False) -> Operation:
     return Operation(
         id=id_, label=label, group="Occlusion", filter=_OCC_FILTER, function=_OCC_FUNCTION,
         kind="scalar", fixed={"method": method, **(fixed or {})}, params=params, outputs=outputs,
-        invert=invert, description=description,
+        invert=invert, description=description, short=_SHORT[id_],
     )
 
 
@@ -221,7 +233,8 @@ OPERATIONS: tuple[Operation, ...] = (
          "Fraction of 1024 distant lights (sphere of 100 m) visible from each vertex "
          "(plane = 0.5)."),
     Operation(
-        id="curvature_coloring", label="Curvature colouring (prominent direction)",
+        id="curvature_coloring", short="Curvature colour",
+        label="Curvature colouring (prominent direction)",
         group="D.o.R.", filter="stelaevis.filters.curvature:CurvatureColoringFilter",
         function="stelaevis.curvature:curvature_coloring", kind="scalar",
         params=(
@@ -245,7 +258,8 @@ OPERATIONS: tuple[Operation, ...] = (
                     "an enhanced surface to colour the enhanced mesh.",
     ),
     Operation(
-        id="relief_edges", label="Relief edges (line drawing)", group="D.o.R.",
+        id="relief_edges", short="Relief edges",
+        label="Relief edges (line drawing)", group="D.o.R.",
         filter="stelaevis.filters.curvature:ReliefEdgesFilter",
         function="stelaevis.edges:relief_edges", kind="lines",
         params=(
@@ -274,7 +288,8 @@ OPERATIONS: tuple[Operation, ...] = (
                     "drawing writes the SVG archaeologists publish.",
     ),
     Operation(
-        id="enhance", label="Enhancement (prominent bilateral + inverse flow)", group="D.o.R.",
+        id="enhance", short="Enhanced",
+        label="Enhancement (prominent bilateral + inverse flow)", group="D.o.R.",
         filter="stelaevis.filters.curvature:EnhancementFilter",
         function="stelaevis.enhance:enhance", kind="surface",
         params=(
@@ -292,7 +307,8 @@ OPERATIONS: tuple[Operation, ...] = (
                     "gives a new surface that the other methods can colour.",
     ),
     Operation(
-        id="extract_relief", label="Relief extraction (two-Gaussian mixture)", group="Relief",
+        id="extract_relief", short="Relief",
+        label="Relief extraction (two-Gaussian mixture)", group="Relief",
         filter="stelaevis.filters.relief:ReliefExtractionFilter",
         function="stelaevis.relief:extract_relief", kind="scalar",
         params=(
@@ -313,7 +329,8 @@ OPERATIONS: tuple[Operation, ...] = (
                     "a two-component Gaussian mixture (Zatzarinni et al. 2009).",
     ),
     Operation(
-        id="sherd_axis", label="Sherd axis and drawing position", group="Relief",
+        id="sherd_axis", short="Sherd in drawing position",
+        label="Sherd axis and drawing position", group="Relief",
         filter="stelaevis.filters.relief:SherdAxisFilter",
         function="stelaevis.axis:sherd_axis", kind="surface",
         params=(

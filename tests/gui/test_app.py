@@ -431,3 +431,39 @@ def test_layers_combine_edges_over_occlusion_and_colour_the_enhanced_mesh(
                                   enhanced.data.points)
     # the layers panel offers both surfaces
     assert window.layers.surface.count() == 2
+
+
+def test_raking_light_follows_the_sliders(window, qtbot, idle, dimple_mesh):
+    window.ctrl.open_mesh(dimple_mesh, path=None)
+    idle(window)
+    window.left_tabs.setCurrentWidget(window.light)
+    window.light.azimuth.setValue(90)           # from the top of the screen ...
+    window.light.elevation.setValue(10)         # ... grazing at 10°
+    lights = window.plotter.renderer.lights
+    key = max(lights, key=lambda lt: lt.intensity)
+    assert key.light_type == key.CAMERA_LIGHT
+    np.testing.assert_allclose(key.position, (0.0, math.cos(math.radians(10)),
+                                              math.sin(math.radians(10))), atol=1e-9)
+    assert window.ctrl.light == {"azimuth": 90.0, "elevation": 10.0, "raking": True}
+    # in world coordinates (front view, +y up on screen): the light comes from +y, low
+    window.plotter.view_xy()
+    d = window.viewer.light_direction()
+    assert d[1] == pytest.approx(math.cos(math.radians(10)), abs=1e-6)
+    assert abs(d[2]) == pytest.approx(math.sin(math.radians(10)), abs=1e-6)
+    window.light.raking.setChecked(False)
+    assert window.plotter.renderer.lights[0].light_type == key.HEADLIGHT
+
+
+def test_section_through_a_plane(window, qtbot, idle, no_errors, dimple_mesh):
+    if not window.measure.mode_buttons["section"].isEnabled():
+        pytest.skip(window.measure.mode_buttons["section"].toolTip())
+    window.ctrl.open_mesh(dimple_mesh, path=None)
+    idle(window)
+    window.section_plane_dialog()                  # places the plane widget
+    assert window.plotter.widgets.plane_widgets
+    window.ctrl.add_section_plane((0.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+    idle(window)
+    no_errors(window)
+    sec = window.ctrl.sections.current
+    assert sec.normal == (0.0, 1.0, 0.0) and sec.profile.length > 29.0
+    assert "section" in window.plotter.actors
