@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import os
 import re
+from array import array
 
 import numpy as np
 
@@ -198,6 +199,12 @@ def _read_binary_element(path, el: _Element, endian: str, buf: memoryview, pos: 
         done += run
         pos += run * dt.itemsize
         window = min(window * 2, 1 << 22) if run == avail else 64
+        if run < 64 and done < el.count:
+            # lengths change often (mixed polygons): walk the record offsets instead
+            rest, pos = _walk(path, el, endian, buf, pos, el.count - done)
+            for i, part in rest.items():
+                cols[i].append(part)
+            done = el.count
     out = {}
     for i, p in enumerate(el.props):
         if p.is_list:
@@ -206,6 +213,57 @@ def _read_binary_element(path, el: _Element, endian: str, buf: memoryview, pos: 
         else:
             out[i] = _native(np.concatenate(cols[i]))
     return out, pos
+
+
+def _walk(path, el: _Element, endian: str, buf: memoryview, pos: int, n: int):
+    """Read ``n`` records with varying list lengths: one light Python step per record finds the
+    record offsets (only the list counts are decoded), then every property is gathered from the
+    bytes with vectorised fancy indexing."""
+    layout = []
+    for p in el.props:
+        if p.is_list:
+            cdt = np.dtype(endian + p.count_dtype)
+            layout.append((True, cdt.itemsize, np.dtype(p.dtype).itemsize,
+                           "little" if endian == "<" else "big", cdt.kind == "i"))
+        else:
+            layout.append((False, np.dtype(p.dtype).itemsize, 0, "", False))
+    raw = bytes(buf[pos:])
+    size = len(raw)
+    starts = array("q")
+    counts = [array("q") for _ in layout]
+    o = 0
+    frombytes = int.from_bytes
+    for _ in range(n):
+        starts.append(o)
+        for j, (is_list, a, b, order, signed) in enumerate(layout):
+            if is_list:
+                if o + a > size:
+                    raise _truncated(path, el)
+                k = frombytes(raw[o:o + a], order, signed=signed)
+                if k < 0:
+                    raise fail(path, f"PLY element '{el.name}' has a negative list length",
+                               FIX_CORRUPT)
+                counts[j].append(k)
+                o += a + k * b
+            else:
+                o += a
+        if o > size:
+            raise _truncated(path, el)
+    data = np.frombuffer(raw, dtype=np.uint8)
+    off = np.frombuffer(starts, dtype=np.int64).copy()
+    out = {}
+    for j, (p, (is_list, a, b, _, _)) in enumerate(zip(el.props, layout, strict=True)):
+        if is_list:
+            k = np.frombuffer(counts[j], dtype=np.int64)
+            idx = ranges(off + a, k * b)
+            items = data[idx].view(endian + p.dtype) if b else np.empty(0, endian + p.dtype)
+            out[j] = (k.copy(), items)
+            off = off + a + k * b
+        else:
+            idx = (off[:, None] + np.arange(a)).ravel()
+            out[j] = data[idx].view(endian + p.dtype)
+            off = off + a
+    return out, pos + o
 
 
 def _native(a: np.ndarray) -> np.ndarray:

@@ -623,3 +623,34 @@ def test_accessor_methods(tmp_path):
     p = tmp_path / "a.ply"
     m.stelaevis.write(p)
     assert read(p).n_points == m.n_points
+
+
+def test_ply_binary_randomly_mixed_polygons(tmp_path):
+    """Lengths that change every few records take the offset-walking path."""
+    rng = np.random.default_rng(5)
+    n, m = 500, 3000
+    V = (rng.random((n, 3)) * 100).astype("<f4")
+    k = rng.integers(3, 7, m)
+    conn = rng.integers(0, n, int(k.sum()))
+    starts = np.cumsum(k) - k
+    body = b"".join(struct.pack("<H", k[i]) + conn[starts[i]:starts[i] + k[i]].astype(
+        "<i4").tobytes() + struct.pack("<f", i * 0.5) for i in range(m))
+    head = (f"ply\nformat binary_little_endian 1.0\nelement vertex {n}\nproperty float x\n"
+            "property float y\nproperty float z\n"
+            f"element face {m}\nproperty list ushort int vertex_indices\nproperty float w\n"
+            "end_header\n").encode()
+    p = tmp_path / "mixed.ply"
+    p.write_bytes(head + V.tobytes() + body)
+    r = read(p, units="mm", triangulate=False)
+    from stelaevis._io_ply import polygons
+
+    sizes, flat = polygons(r)
+    np.testing.assert_array_equal(sizes, k)
+    np.testing.assert_array_equal(flat, conn)
+    np.testing.assert_array_equal(r.cell_data["w"], np.arange(m) * 0.5)
+    t = read(p, units="mm")
+    assert t.n_cells == int((k - 2).sum())
+    np.testing.assert_array_equal(t.cell_data["w"], np.repeat(np.arange(m) * 0.5, k - 2))
+    p.write_bytes((head + V.tobytes() + body)[:-7])
+    with pytest.raises(MeshFileError, match="truncated"):
+        read(p, units="mm")
