@@ -60,38 +60,55 @@ class Tracer:
         self._max_circum = 0.0
         self.n_general = 0      # rays sent to the general path (diagnostics)
         self.n_winding = 0      # winding-number evaluations (diagnostics)
+        self.n_cast = 0         # first-hit rays traced (for benchmarks)
+        self.n_occluded = 0     # any-hit rays traced
 
     # ---------------------------------------------------------------- raw Embree calls
-    def _tensor(self, o: np.ndarray, d: np.ndarray):
+    @staticmethod
+    def rays(o: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """(n, 6) float32 ray buffer from centred origins and (un-normalised) directions."""
         r = np.empty((len(o), 6), dtype=np.float32)
         r[:, :3] = o
         r[:, 3:] = d
-        return self._o3d.core.Tensor.from_numpy(r)
+        return r
 
-    def cast(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """First hit ``(t float32, face int64)`` of centred rays (``inf``, -1 on a miss)."""
-        if len(o) == 0:
+    def cast_rays(self, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """First hit of a float32 ray buffer: ``(t float32, face int64)``; inf / -1 on a miss."""
+        if len(R) == 0:
             return np.empty(0, np.float32), np.empty(0, np.int64)
-        ans = self.scene.cast_rays(self._tensor(o, d), nthreads=self.threads)
+        self.n_cast += len(R)
+        R = np.ascontiguousarray(R, dtype=np.float32)
+        ans = self.scene.cast_rays(self._o3d.core.Tensor.from_numpy(R), nthreads=self.threads)
         t = ans["t_hit"].numpy()
         f = ans["primitive_ids"].numpy().astype(np.int64)
         f[~np.isfinite(t)] = -1
         return t, f
 
+    def occluded_rays(self, R: np.ndarray, tfar: float = 1.0) -> np.ndarray:
+        """Any hit with t in [0, tfar] (bool) for a float32 ray buffer."""
+        if len(R) == 0:
+            return np.empty(0, bool)
+        self.n_occluded += len(R)
+        R = np.ascontiguousarray(R, dtype=np.float32)
+        ans = self.scene.test_occlusions(self._o3d.core.Tensor.from_numpy(R), tnear=0.0,
+                                         tfar=float(tfar), nthreads=self.threads)
+        return ans.numpy().astype(bool, copy=False)
+
+    def cast(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """First hit ``(t float32, face int64)`` of centred rays (``inf``, -1 on a miss)."""
+        return self.cast_rays(self.rays(o, d))
+
     def occluded(self, o: np.ndarray, d: np.ndarray, tfar: float = 1.0) -> np.ndarray:
         """Any hit with t in [0, tfar] (bool) for centred rays."""
-        if len(o) == 0:
-            return np.empty(0, bool)
-        ans = self.scene.test_occlusions(self._tensor(o, d), tnear=0.0, tfar=float(tfar),
-                                         nthreads=self.threads)
-        return ans.numpy().astype(bool)
+        return self.occluded_rays(self.rays(o, d), tfar)
 
     def sign(self, d: np.ndarray, f: np.ndarray) -> np.ndarray:
         """+1 leaving, -1 entering, 0 grazing, for hits on faces ``f`` (-1 = no hit -> 0)."""
         ok = f >= 0
         n = self.fn[np.where(ok, f, 0)]
-        dn = np.einsum("ij,ij->i", d.astype(np.float32, copy=False), n)
-        ln = np.linalg.norm(d, axis=1).astype(np.float32)
+        d = np.asarray(d, dtype=np.float32)
+        dn = np.einsum("ij,ij->i", d, n)
+        ln = np.sqrt(np.einsum("ij,ij->i", d, d))
         s = np.sign(dn).astype(np.int8)
         s[(np.abs(dn) <= GRAZING * ln) | ~ok] = 0
         return s
@@ -223,62 +240,72 @@ class Tracer:
 
     # ---------------------------------------------------------------- fast paths
     def segments(self, a: np.ndarray, d: np.ndarray, *, delta: np.ndarray) -> np.ndarray:
-        """Inside length (units of |d|) on the lower [0, ½] and upper [½, 1] halves of a + t d.
+        """Inside length (units of |d|) on the lower [0, ½] and upper [½, 1] halves of a + t d."""
+        return self.segment_rays(self.rays(a, d), delta=np.asarray(delta, np.float32))
 
-        ``delta`` (per ray, in t units) is the step past a crossing before looking for the next
-        one; a few float32 ulps of the coordinates.
+    def segment_rays(self, R: np.ndarray, *, delta: np.ndarray) -> np.ndarray:
+        """Inside length on the lower/upper halves of each segment ray of the buffer ``R``.
+
+        ``R`` (m, 6) float32: origin a and direction d (t in [0, 1] = the segment). ``delta``
+        (per ray, t units) is the step past a crossing before looking for the next one (a
+        few float32 ulps of the coordinates). Returns (m, 2) float32 fractions of |d|.
         """
-        n = len(a)
-        out = np.zeros((n, 2), dtype=np.float64)
-        if n == 0:
+        m = len(R)
+        out = np.zeros((m, 2), dtype=np.float32)
+        if m == 0:
             return out
-        tF, fF = self.cast(a, d)
-        sF = self.sign(d, fF)
-        hit = tF <= 1.0
-        general = hit & (sF == 0)
+        tF, fF = self.cast_rays(R)
+        hit = np.flatnonzero(tF <= 1.0)
+        sF = self.sign(R[hit, 3:], fF[hit])
         # hit once on the segment? test the rest of it for a second crossing
-        cand = np.flatnonzero(hit & (sF != 0))
-        tc = tF[cand].astype(np.float64) + delta[cand]
-        rest = np.clip(1.0 - tc, 0.0, None)
-        more = self.occluded(a[cand] + tc[:, None] * d[cand], rest[:, None] * d[cand])
-        more &= rest > 0
+        ok = sF != 0
+        cand = hit[ok]
+        tc = tF[cand] + delta[cand]
+        B = R[cand]
+        rest = 1.0 - tc
+        B[:, :3] += tc[:, None] * B[:, 3:]
+        B[:, 3:] *= rest[:, None]
+        more = self.occluded_rays(B) & (rest > 0)
         single = cand[~more]
-        general[cand[more]] = True
-        ts = tF[single].astype(np.float64)
-        leaving = sF[single] > 0
+        ts = tF[single]
+        leaving = sF[ok][~more] > 0
         # inside = [0, t*] when leaving, [t*, 1] when entering
-        lo = np.where(leaving, 0.0, ts)
-        hi = np.where(leaving, ts, 1.0)
+        lo = np.where(leaving, np.float32(0), ts)
+        hi = np.where(leaving, ts, np.float32(1))
         out[single, 0] = np.clip(np.minimum(hi, 0.5) - lo, 0, None)
         out[single, 1] = np.clip(hi - np.maximum(lo, 0.5), 0, None)
         # no crossing on the segment: the crossings beyond both ends decide
-        none = np.flatnonzero(~hit)
+        none = np.flatnonzero(tF > 1.0)
         if len(none):
-            st = self._beyond(a[none], d[none], tF[none], sF[none])
+            Rn = R[none]
+            st = self._beyond(Rn, tF[none], self.sign(Rn[:, 3:], fF[none]))
             amb = st < 0
             if amb.any():
-                mid = a[none[amb]] + 0.5 * d[none[amb]]
+                mid = Rn[amb, :3].astype(np.float64) + 0.5 * Rn[amb, 3:].astype(np.float64)
                 st[amb] = (self.winding(mid) > 0).astype(np.int8)
-            ins = none[st == 1]
-            out[ins] = 0.5
-        g = np.flatnonzero(general)
+            out[none[st == 1]] = 0.5
+        g = np.concatenate([hit[~ok], cand[more]])
         if len(g):
-            out[g] = self.general_segments(a[g], d[g])
+            Rg = R[g].astype(np.float64)
+            out[g] = self.general_segments(Rg[:, :3], Rg[:, 3:])
         return out
 
-    def _beyond(self, a, d, tF, sF):
+    def _beyond(self, R, tF, sF):
         """State of segments that cross nothing, from the nearest crossings past both ends.
 
         1 inside, 0 outside, -1 ambiguous (the two ends disagree: the line passes a hole).
         """
-        D = self.beyond / np.maximum(np.linalg.norm(d, axis=1), 1e-12)   # in t units
+        d = R[:, 3:]
+        D = self.beyond / np.maximum(np.sqrt(np.einsum("ij,ij->i", d, d)), 1e-12)  # t units
         fwd_known = (tF <= 1.0 + D) & (sF != 0)
         fwd = np.where(sF > 0, 1, 0)           # leaving later -> inside now
-        uB, fB = self.cast(a, -d)
+        Bk = R.copy()
+        Bk[:, 3:] *= -1.0
+        uB, fB = self.cast_rays(Bk)
         sB = self.sign(d, fB)                   # orientation along +d
         bwd_known = (uB <= D) & (sB != 0)
         bwd = np.where(sB < 0, 1, 0)           # entered earlier -> inside now
-        st = np.zeros(len(a), dtype=np.int8)
+        st = np.zeros(len(R), dtype=np.int8)
         st[fwd_known] = fwd[fwd_known]
         ob = bwd_known & ~fwd_known
         st[ob] = bwd[ob]
@@ -291,28 +318,37 @@ class Tracer:
         return st
 
     def points_outside(self, anchor: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """Whether each sample point ``s`` is outside the solid, seen from a known-outside anchor.
+        """Whether each sample point ``s`` is outside the solid, seen from an outside anchor."""
+        return self.point_rays_outside(self.rays(anchor, s - anchor))
 
-        The first crossing from the anchor must enter the solid and the last one before s gives
-        its state; a single crossing that leaves (inconsistent with an outside anchor), a
-        grazing hit, or first/last orientations that contradict each other go to the general
-        path.
+    def point_rays_outside(self, R: np.ndarray) -> np.ndarray:
+        """Whether the end (t = 1) of each ray anchor → sample of ``R`` is outside the solid.
+
+        The anchor is known to be outside. The first crossing from it must enter the solid and
+        the last one before the sample gives the sample's state; a single crossing that leaves
+        (inconsistent with an outside anchor), a grazing hit, or first/last orientations that
+        contradict each other go to the general path.
         """
-        d = s - anchor
-        tF, fF = self.cast(anchor, d)
-        out = np.ones(len(s), dtype=bool)
+        m = len(R)
+        out = np.ones(m, dtype=bool)
+        tF, fF = self.cast_rays(R)
         hit = np.flatnonzero(tF <= 1.0)
         if len(hit) == 0:
             return out
-        sF = self.sign(d[hit], fF[hit])
-        uB, fB = self.cast(s[hit], -d[hit])
-        sB = self.sign(d[hit], fB)
+        Rh = R[hit]
+        sF = self.sign(Rh[:, 3:], fF[hit])
+        B = Rh.copy()
+        B[:, :3] += B[:, 3:]
+        B[:, 3:] *= -1.0
+        uB, fB = self.cast_rays(B)
+        sB = self.sign(Rh[:, 3:], fB)
         tB = 1.0 - uB
-        single = np.abs(tB - tF[hit]) <= 1e-5 + 1e-6 / np.maximum(
-            np.linalg.norm(d[hit], axis=1), 1e-12)
+        L = np.sqrt(np.einsum("ij,ij->i", Rh[:, 3:], Rh[:, 3:]))
+        single = np.abs(tB - tF[hit]) <= 1e-5 + 1e-6 / np.maximum(L, 1e-12)
         ok = (sF == -1) & (sB != 0) & (uB <= 1.0) & (~single | (sB == -1))
         out[hit[ok]] = sB[ok] > 0
         bad = hit[~ok]
         if len(bad):
-            out[bad] = ~self.general_points(anchor[bad], d[bad])
+            Rb = R[bad].astype(np.float64)
+            out[bad] = ~self.general_points(Rb[:, :3], Rb[:, 3:])
         return out

@@ -76,24 +76,29 @@ def _mix(z: np.ndarray) -> np.ndarray:
 
 
 def _uniforms(seed: int, method: str, P: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    """Uniform numbers in [0, 1) for each vertex at coordinates ``P`` (nv, 3): (nv, *shape).
+    """Uniform numbers in [0, 1) (float32, 2^-32 resolution) per vertex at ``P``: (nv, *shape).
 
     Counter-based: the stream of a vertex is a hash of (its coordinates, seed, method), so a
     vertex gets the same samples whatever the chunking, the vertex order or the rest of the
     mesh (an open scan and its closed version, a crop) -- results are reproducible and
-    directly comparable vertex by vertex.
+    directly comparable vertex by vertex. Each 64-bit hash gives two 32-bit numbers.
     """
+    m = int(np.prod(shape))
+    nh = (m + 1) // 2
     with np.errstate(over="ignore"):
         bits = np.ascontiguousarray(P, dtype=np.float64).view(np.uint64).reshape(-1, 3)
         k = _mix(np.uint64(int(seed) & 0xFFFFFFFFFFFF) * _GOLDEN
                  + np.uint64(_METHOD_TAG[method]))
         for c in range(3):
             k = _mix(bits[:, c] ^ k)
-        m = int(np.prod(shape))
-        ctr = (np.arange(1, m + 1, dtype=np.uint64) * _GOLDEN)
+        ctr = np.arange(1, nh + 1, dtype=np.uint64) * _GOLDEN
         z = _mix(k[:, None] + ctr[None, :])
-    return ((z >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)).reshape(
-        len(P), *shape)
+    u = np.empty((len(P), 2 * nh), dtype=np.float32)
+    # top 24 bits of each half: exactly representable in float32, strictly below 1
+    u[:, :nh] = (z >> np.uint64(40)).astype(np.float32) * np.float32(2.0 ** -24)
+    u[:, nh:] = ((z >> np.uint64(8)) & np.uint64(0xFFFFFF)).astype(np.float32) * \
+        np.float32(2.0 ** -24)
+    return u[:, :m].reshape(len(P), *shape)
 
 
 def _vertex_chunks(n: int, per_vertex_rays: int):
@@ -235,26 +240,33 @@ def volumetric_obscurance(
         eps = _eps(V, F, epsilon)
         delta_mm = _delta(tr, eps)
         out = {k: np.empty(nsel) for k in ("vo", "vo_fraction", "vo_positive", "vo_negative")}
+        Vc32 = tr.Vc.astype(np.float32)
         for i0, i1 in _vertex_chunks(nsel, ns):
             idx = sel[i0:i1]
             nv = len(idx)
-            U = _uniforms(seed, "vo", V[idx], (ns, 2))
-            rho = r * np.sqrt(np.minimum(U[..., 0], 1.0 - 1e-6))
-            phi = 2.0 * np.pi * U[..., 1]
-            h = np.sqrt(r * r - rho * rho)                                   # (nv, ns)
-            n, t1, t2 = n_all[idx], t1_all[idx], t2_all[idx]
-            q = (tr.Vc[idx][:, None, :]
-                 + (rho * np.cos(phi))[..., None] * t1[:, None, :]
-                 + (rho * np.sin(phi))[..., None] * t2[:, None, :])
-            a = (q - h[..., None] * n[:, None, :]).reshape(-1, 3)
-            d = (2.0 * h[..., None] * n[:, None, :]).reshape(-1, 3)
-            frac = tr.segments(a, d, delta=delta_mm / (2.0 * h.ravel()))
-            L = 2.0 * h
-            lin_lo = (frac[:, 0].reshape(nv, ns) * L).sum(axis=1)
-            lin_up = (frac[:, 1].reshape(nv, ns) * L).sum(axis=1)
-            half = h.sum(axis=1)
+            U = _uniforms(seed, "vo", V[idx], (2, ns))
+            rho = np.float32(r) * np.sqrt(np.minimum(U[:, 0], np.float32(1 - 1e-6)))
+            phi = np.float32(2 * np.pi) * U[:, 1]
+            h = np.sqrt(np.float32(r * r) - rho * rho)                       # (nv, ns)
+            c, s = rho * np.cos(phi), rho * np.sin(phi)
+            n = n_all[idx].astype(np.float32)
+            t1 = t1_all[idx].astype(np.float32)
+            t2 = t2_all[idx].astype(np.float32)
+            P = Vc32[idx]
+            R = np.empty((nv, ns, 6), dtype=np.float32)
+            for k in range(3):   # chord a = q - h n, direction 2 h n, q = P + c t1 + s t2
+                R[:, :, k] = (P[:, k, None] + c * t1[:, k, None] + s * t2[:, k, None]
+                              - h * n[:, k, None])
+                R[:, :, 3 + k] = (2 * h) * n[:, k, None]
+            frac = tr.segment_rays(R.reshape(-1, 6),
+                                   delta=(np.float32(delta_mm / 2) / h).ravel())
+            frac = frac.reshape(nv, ns, 2)
+            L = 2 * h
+            lin_lo = (frac[:, :, 0] * L).sum(axis=1, dtype=np.float64)
+            lin_up = (frac[:, :, 1] * L).sum(axis=1, dtype=np.float64)
+            half = h.sum(axis=1, dtype=np.float64)
             lin = lin_lo + lin_up
-            lout = 2.0 * half - lin
+            lout = np.clip(2.0 * half - lin, 0, None)
             with np.errstate(divide="ignore", invalid="ignore"):
                 out["vo"][i0:i1] = np.where(lin > 0, lout / np.where(lin > 0, lin, 1), np.inf)
             out["vo_fraction"][i0:i1] = lout / (2.0 * half)
@@ -304,22 +316,23 @@ def sphere_ao(
         for i0, i1 in _vertex_chunks(len(sel), ns):
             idx = sel[i0:i1]
             nv = len(idx)
-            U = _uniforms(seed, _tag, V[idx], (ns, 5))
-            # direction from 3 normal deviates via Box-Muller on the uniforms
-            g = np.sqrt(-2.0 * np.log(np.maximum(U[..., :2], 1e-300)))
-            th = 2.0 * np.pi * U[..., 2:4]
-            u = np.stack([g[..., 0] * np.cos(th[..., 0]), g[..., 0] * np.sin(th[..., 0]),
-                          g[..., 1] * np.cos(th[..., 1])], axis=-1)
-            u = _normals_of(u)
-            rho = r * np.cbrt(U[..., 4])
-            m = m_all[idx]
+            U = _uniforms(seed, _tag, V[idx], (3, ns))
+            # uniform direction (z uniform in [-1, 1], azimuth uniform), radius r U^(1/3)
+            z = 2 * U[:, 0] - 1
+            ph = np.float32(2 * np.pi) * U[:, 1]
+            sz = np.sqrt(np.clip(1 - z * z, 0, None))
+            u = np.stack([sz * np.cos(ph), sz * np.sin(ph), z], axis=-1)      # (nv, ns, 3)
+            rho = np.float32(r) * np.cbrt(U[:, 2])
+            m = m_all[idx].astype(np.float32)
             if hemisphere:
                 un = np.einsum("vsk,vk->vs", u, m)
-                u = u - 2.0 * np.minimum(un, 0.0)[..., None] * m[:, None, :]
-            P = tr.Vc[idx]
-            s = (P[:, None, :] + rho[..., None] * u).reshape(-1, 3)
-            anchor = np.repeat(P + eps * m, ns, axis=0)
-            free = tr.points_outside(anchor, s).reshape(nv, ns)
+                u -= 2 * np.minimum(un, 0)[..., None] * m[:, None, :]
+            A = (tr.Vc[idx] + eps * m_all[idx]).astype(np.float32)            # anchors
+            P = tr.Vc[idx].astype(np.float32)
+            R = np.empty((nv, ns, 6), dtype=np.float32)
+            R[:, :, :3] = A[:, None, :]
+            R[:, :, 3:] = P[:, None, :] + rho[..., None] * u - A[:, None, :]
+            free = tr.point_rays_outside(R.reshape(-1, 6)).reshape(nv, ns)
             res[i0:i1] = free.mean(axis=1)
             prog.advance(nv)
     return res
@@ -337,15 +350,17 @@ def _horizon_scan(tr, P, n, t1, t2, r, eps, azimuths, elevations, refine, *, zen
     nv, K = len(P), int(azimuths)
     az = 2.0 * np.pi * np.arange(K) / K
     dk = (np.cos(az)[None, :, None] * t1[:, None, :] + np.sin(az)[None, :, None] * t2[:, None, :])
-    dk = dk.reshape(-1, 3)                                     # (nv*K, 3)
-    nk = np.repeat(n, K, axis=0)
-    o = np.repeat(P + eps * n, K, axis=0)
+    dk = dk.reshape(-1, 3).astype(np.float32)                  # (nv*K, 3)
+    nk = np.repeat(n, K, axis=0).astype(np.float32)
+    o = np.repeat(P + eps * n, K, axis=0).astype(np.float32)
     step = 0.5 * np.pi / (int(elevations) - 1)
 
     def direction(ids, ang):
+        ang = np.asarray(ang, dtype=np.float32)
         if zenith_down:   # zenith angle φ: sin φ d + cos φ n
-            return r * (np.sin(ang)[:, None] * dk[ids] + np.cos(ang)[:, None] * nk[ids])
-        return r * (np.cos(ang)[:, None] * dk[ids] + np.sin(ang)[:, None] * nk[ids])
+            return np.float32(r) * (np.sin(ang)[:, None] * dk[ids]
+                                    + np.cos(ang)[:, None] * nk[ids])
+        return np.float32(r) * (np.cos(ang)[:, None] * dk[ids] + np.sin(ang)[:, None] * nk[ids])
 
     def blocked(ids, ang):
         return tr.occluded(o[ids], direction(ids, ang))
@@ -499,14 +514,17 @@ def global_illumination(
     eps = _eps(V, F, epsilon)
     L = float(distance) * light_directions(lights, domain)    # centroid = origin (centred)
     nl = len(L)
+    L32 = L.astype(np.float32)
     res = np.empty(len(sel))
     with Progress(len(sel), "global illumination", progress_bar=progress_bar,
                   progress=progress) as prog:
         for i0, i1 in _vertex_chunks(len(sel), nl):
             idx = sel[i0:i1]
-            o = tr.Vc[idx] + eps * nrm[idx]
-            d = (L[None, :, :] - o[:, None, :]).reshape(-1, 3)
-            occ = tr.occluded(np.repeat(o, nl, axis=0), d).reshape(len(idx), nl)
+            o = (tr.Vc[idx] + eps * nrm[idx]).astype(np.float32)
+            R = np.empty((len(idx), nl, 6), dtype=np.float32)
+            R[:, :, :3] = o[:, None, :]
+            R[:, :, 3:] = L32[None, :, :] - o[:, None, :]
+            occ = tr.occluded_rays(R.reshape(-1, 6)).reshape(len(idx), nl)
             res[i0:i1] = 1.0 - occ.mean(axis=1)
             prog.advance(len(idx))
     return res

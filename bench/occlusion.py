@@ -1,0 +1,168 @@
+"""Benchmark of the occlusion family against the Embree floor measured in the same run.
+
+Usage::
+
+    .venv/bin/python bench/occlusion.py [--n 1000] [--spacing 0.5] [--gi-vertices 50000]
+
+A synthetic carved surface (an n x n height field at ``spacing`` mm, with grooves and a
+roughness) is built; VO (16 samples, r = 10 mm) runs on every vertex. The floor of each method
+is the time Open3D's ``cast_rays`` / ``test_occlusions`` take for the same number of rays of
+the same kind (rays counted by the tracer, rates measured here on pre-built tensors), so the
+ratio says how much our vectorised generation + reduction + robust inside/outside costs on top
+of pure ray tracing. Crytek AO, SVF and openness run on a subset of vertices, GI (1024 lights)
+on ``--gi-vertices`` vertices; their ratios use the rays they actually traced.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import resource
+import time
+
+import numpy as np
+
+
+def machine() -> str:
+    la = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    return (f"{platform.platform()} | {platform.processor() or platform.machine()} | "
+            f"{os.cpu_count()} CPUs | load avg {la[0]:.1f} {la[1]:.1f} {la[2]:.1f}")
+
+
+def surface(n: int, spacing: float):
+    from stelaevis import meshutil, synthetic
+
+    size = (n - 1) * spacing
+    rng = np.random.default_rng(0)
+    k = rng.normal(size=(6, 4))
+
+    def fn(x, y):
+        z = 0.002 * size * np.sin(2 * np.pi * x / size) * np.cos(2 * np.pi * y / size)
+        for i in range(6):    # six grooves 3 mm wide, 1.5 mm deep, random directions
+            c, s = np.cos(k[i, 0]), np.sin(k[i, 0])
+            u = c * x + s * y - k[i, 1] * size / 6
+            z = z - 1.5 * np.exp(-u * u / (2 * 1.0 ** 2))
+        z = z + 0.05 * np.sin(x * 1.7 + k[0, 2]) * np.sin(y * 2.3 + k[0, 3])
+        return z
+
+    m = synthetic.height_field(fn, size=size, spacing=spacing)
+    return meshutil.triangles(m)
+
+
+def rates(scene, o3d, n_rays: int, L: float, V: np.ndarray, reps: int = 1):
+    """Rays/s of raw cast_rays and test_occlusions on near-surface rays of length L."""
+    rng = np.random.default_rng(1)
+    idx = rng.integers(0, len(V), n_rays)
+    o = V[idx] - np.array([0, 0, L / 2]) - scene.center
+    d = rng.normal(size=(n_rays, 3)) * 0.3
+    d[:, 2] = 1.0
+    d *= L / np.linalg.norm(d, axis=1, keepdims=True)
+    r = np.hstack([o, d]).astype(np.float32)
+    chunk = 1 << 20
+    tens = [o3d.core.Tensor.from_numpy(np.ascontiguousarray(r[i:i + chunk]))
+            for i in range(0, n_rays, chunk)]
+    t = time.perf_counter()
+    for _ in range(reps):
+        for T in tens:
+            scene.scene.cast_rays(T)
+    cast = reps * n_rays / (time.perf_counter() - t)
+    t = time.perf_counter()
+    for _ in range(reps):
+        for T in tens:
+            scene.scene.test_occlusions(T, tnear=0.0, tfar=1.0)
+    occl = reps * n_rays / (time.perf_counter() - t)
+    return cast, occl
+
+
+def main() -> None:
+    import open3d as o3d
+
+    from stelaevis import occlusion as O
+    from stelaevis._occlusion_inside import Tracer
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=1000, help="grid side (n x n vertices)")
+    ap.add_argument("--spacing", type=float, default=0.5, help="grid step, mm")
+    ap.add_argument("--samples", type=int, default=16)
+    ap.add_argument("--radius", type=float, default=10.0)
+    ap.add_argument("--subset", type=int, default=200_000,
+                    help="vertices for Crytek AO, SVF and openness")
+    ap.add_argument("--gi-vertices", type=int, default=50_000)
+    args = ap.parse_args()
+    r, ns = args.radius, args.samples
+    print("machine:", machine())
+    print("date:", time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()))
+    t = time.perf_counter()
+    V, F = surface(args.n, args.spacing)
+    print(f"surface: {len(V):,} vertices, {len(F):,} faces, spacing {args.spacing} mm "
+          f"(built in {time.perf_counter() - t:.1f} s)")
+    t = time.perf_counter()
+    tr = Tracer(V, F, winding_radius=2 * r)
+    t_scene = time.perf_counter() - t
+    cast_rate, occl_rate = rates(tr.rs, o3d, min(len(V) * ns, 8 << 20), 2 * r, V)
+    print(f"Embree floor: cast_rays {cast_rate / 1e6:.2f} M rays/s, test_occlusions "
+          f"{occl_rate / 1e6:.2f} M rays/s (scene build {t_scene:.2f} s)")
+
+    def floor(tr0):
+        return tr0.n_cast / cast_rate + tr0.n_occluded / occl_rate
+
+    rows = []
+
+    def report(name, nv, seconds, tr0, extra=""):
+        fl = floor(tr0)
+        rows.append((name, nv, tr0.n_cast + tr0.n_occluded, seconds, fl))
+        print(f"{name:28s} {nv:>9,} vert  {tr0.n_cast + tr0.n_occluded:>12,} rays  "
+              f"{seconds:7.2f} s   floor {fl:6.2f} s   ratio {seconds / fl:5.2f}  "
+              f"general-path rays {tr0.n_general:,} winding {tr0.n_winding:,} {extra}")
+
+    t = time.perf_counter()
+    frames = O.best_fit_frames(V, F, r)
+    t_bfrp = time.perf_counter() - t
+    print(f"best-fit planes (r = {r} mm): {t_bfrp:.2f} s ({t_bfrp / len(V) * 1e6:.2f} s per "
+          "million vertices); reused by every method below")
+    normals = frames[0]
+
+    tr = Tracer(V, F, winding_radius=2 * r)
+    t = time.perf_counter()
+    vo = O.volumetric_obscurance(V, F, r, ns, normals=normals, tracer=tr)
+    report(f"VO ({ns} chords)", len(V), time.perf_counter() - t, tr,
+           f"median VO {np.median(vo['vo']):.3f}")
+
+    rng = np.random.default_rng(2)
+    sub = np.sort(rng.choice(len(V), min(args.subset, len(V)), replace=False))
+    tr = Tracer(V, F, winding_radius=2 * r)
+    t = time.perf_counter()
+    O.sphere_ao(V, F, r, ns, vertices=sub, tracer=tr)
+    report(f"Crytek AO sphere ({ns})", len(sub), time.perf_counter() - t, tr)
+    tr = Tracer(V, F, winding_radius=2 * r)
+    t = time.perf_counter()
+    O.sphere_ao(V, F, r, ns, vertices=sub, tracer=tr, hemisphere=True,
+                normals=normals, _tag="ao_hemisphere_bfrp")
+    report(f"Crytek AO hemisphere ({ns})", len(sub), time.perf_counter() - t, tr)
+    tr = Tracer(V, F, winding_radius=2 * r)
+    t = time.perf_counter()
+    O.sky_view_factor(V, F, r, vertices=sub, normals=normals, tracer=tr)
+    report("SVF (8 x 18, bisect 4)", len(sub), time.perf_counter() - t, tr)
+    tr = Tracer(V, F, winding_radius=2 * r)
+    t = time.perf_counter()
+    O.openness(V, F, r, vertices=sub, normals=normals, tracer=tr)
+    report("positive openness", len(sub), time.perf_counter() - t, tr)
+    gsub = sub[: min(args.gi_vertices, len(sub))]
+    tr = Tracer(V, F, winding_radius=2 * r)
+    t = time.perf_counter()
+    O.global_illumination(V, F, vertices=gsub, tracer=tr)
+    dt = time.perf_counter() - t
+    report("GI (1024 lights)", len(gsub), dt, tr,
+           f"{tr.n_occluded / dt / 1e6:.2f} M rays/s")
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"peak RSS {rss:,.0f} MB for {len(V):,} vertices "
+          f"({rss * 1024 * 1024 / len(V):,.0f} bytes per vertex, including the scene)")
+    print("\n| method | vertices | rays | time (s) | floor (s) | ratio |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for name, nv, nr, s, fl in rows:
+        print(f"| {name} | {nv:,} | {nr:,} | {s:.2f} | {fl:.2f} | {s / fl:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
