@@ -440,16 +440,7 @@ def clean(mesh, *, merge_duplicates: bool = True, drop_degenerate: bool = True,
     V, F = triangles(mesh)
     pd = {k: np.asarray(mesh.point_data[k]) for k in mesh.point_data.keys()}
     cd = {k: np.asarray(mesh.cell_data[k]) for k in mesh.cell_data.keys()}
-    tc = mesh.active_texture_coordinates
-    tc_name = None
-    if tc is not None:
-        for k, a in pd.items():
-            if a.shape == np.asarray(tc).shape and np.array_equal(a, np.asarray(tc)):
-                tc_name = k
-                break
-        if tc_name is None:
-            tc_name = "TextureCoordinates"
-            pd[tc_name] = np.asarray(tc)
+    tc_name = mesh.point_data.active_texture_coordinates_name
     stats = {}
     with Progress(4, "clean", progress_bar=progress_bar, progress=progress) as prog:
         if merge_duplicates:
@@ -486,8 +477,8 @@ def clean(mesh, *, merge_duplicates: bool = True, drop_degenerate: bool = True,
         out.point_data[k] = a
     if "Normals" in pd and len(F):
         out.point_data["Normals"] = vertex_normals(V, F).astype(np.float32)
-    if tc_name is not None:
-        out.active_texture_coordinates = pd[tc_name]
+    if tc_name is not None and tc_name in pd:
+        out.point_data.active_texture_coordinates_name = tc_name
     for k, a in cd.items():
         if len(a) == len(F):
             out.cell_data[k] = a

@@ -323,10 +323,9 @@ def _polydata_to_raw(path, mesh) -> RawMesh:
         arr = np.asarray(mesh.point_data[key])
         if arr.dtype.kind in "biuf":
             raw.point_data[key] = arr
-    tc = mesh.active_texture_coordinates
-    if tc is not None:
-        raw.point_data.setdefault("TextureCoordinates", np.asarray(tc))
-        raw.texture = "TextureCoordinates"
+    tc_name = mesh.point_data.active_texture_coordinates_name
+    if tc_name is not None and tc_name in raw.point_data:
+        raw.texture = tc_name
     n_other = mesh.n_verts + mesh.n_lines
     n_polys = mesh.GetPolys().GetNumberOfCells() if mesh.GetPolys() else 0
     if mesh.n_cells and (mesh.n_strips == 0):
@@ -591,7 +590,7 @@ def write_gltf(mesh, tmp: str, *, glb: bool = True) -> None:
     n = mesh.n_points
     for key in pd.keys():
         arr = np.asarray(pd[key])
-        if len(arr) != n:
+        if len(arr) != n or key == pd.active_texture_coordinates_name:
             continue
         if key == names.RGB and arr.ndim == 2 and arr.shape[1] >= 3:
             from stelaevis._io_ply import _to_uint8

@@ -546,10 +546,9 @@ def write_ply(mesh, tmp: str, *, binary: bool = True, chunk: int = 1 << 20) -> N
     V = np.asarray(mesh.points)
     n = len(V)
     pcode = "f8" if V.dtype == np.float64 else "f4"
-    point_data = {k: mesh.point_data[k] for k in mesh.point_data.keys()}
-    tc = mesh.active_texture_coordinates if hasattr(mesh, "active_texture_coordinates") else None
-    if tc is not None and TCOORDS not in point_data:
-        point_data[TCOORDS] = np.asarray(tc)
+    tc_name = mesh.point_data.active_texture_coordinates_name
+    point_data = {(TCOORDS if k == tc_name else k): mesh.point_data[k]
+                  for k in mesh.point_data.keys()}
     vcols = [("x", pcode, V[:, 0]), ("y", pcode, V[:, 1]), ("z", pcode, V[:, 2])]
     vcols += _columns(point_data, n, skip=("x", "y", "z"))
     sizes, conn = polygons(mesh)

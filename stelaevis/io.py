@@ -233,7 +233,7 @@ def _finish(path: str, raw: RawMesh, *, triangulate: bool):
     for key, arr in raw.point_data.items():
         mesh.point_data[key] = arr
     if raw.texture and raw.texture in mesh.point_data.keys():
-        mesh.active_texture_coordinates = np.asarray(raw.point_data[raw.texture])
+        mesh.point_data.active_texture_coordinates_name = raw.texture
     for key, arr in raw.cell_data.items():
         arr = np.asarray(arr)
         if len(arr) == len(sizes):
@@ -335,6 +335,7 @@ def write(mesh, path: str | os.PathLike, *, overwrite: bool = False, binary: boo
                ".obj": _io_obj.write_obj,
                ".stl": lambda m, t: _io_formats.write_stl(m, t, binary=binary),
                ".off": _io_formats.write_off}
+    _warn_dropped(path, mesh, ext)
     try:
         with atomic_output(path, suffix=ext) as tmp:
             writers[ext](mesh, tmp)
@@ -351,6 +352,23 @@ def write(mesh, path: str | os.PathLike, *, overwrite: bool = False, binary: boo
                    f"{WRITE_FORMATS[ext]} ({type(exc).__name__}: {exc})",
                    "remove or convert that array (numbers only), or write VTP") from None
     return path
+
+
+#: point arrays each lossy format keeps (everything else is dropped with a warning)
+_KEEPS = {".obj": {names.RGB}, ".off": {names.RGB}, ".stl": set()}
+
+
+def _warn_dropped(path, mesh, ext: str) -> None:
+    if ext not in _KEEPS:
+        return
+    tc = mesh.point_data.active_texture_coordinates_name if ext == ".obj" else None
+    lost = [k for k in mesh.point_data.keys()
+            if k not in _KEEPS[ext] and k != "Normals" and k != tc]
+    lost += [f"{k} (cells)" for k in mesh.cell_data.keys() if not (ext == ".obj" and
+                                                                   k == "group")]
+    if lost:
+        warnings.warn(f"{path}: {WRITE_FORMATS[ext]} cannot store the arrays {lost}; they are "
+                      "not written (write PLY or VTP to keep them)", UserWarning, stacklevel=3)
 
 
 def _as_polydata(path, mesh):

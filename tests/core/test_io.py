@@ -163,7 +163,8 @@ def test_obj_round_trip_colours_groups(tmp_path):
     m.cell_data["group"] = (np.arange(m.n_cells) * 3 // m.n_cells).astype(np.int32)
     m.field_data["group_names"] = np.array([json.dumps(["top", "middle", "bottom"])])
     p = tmp_path / "m.obj"
-    write(m, p)
+    with pytest.warns(UserWarning, match=r"cannot store the arrays \['confidence', 'mask'"):
+        write(m, p)
     text = p.read_text()
     assert text.count("\ng ") == 3 and "g middle" in text
     r = read(p)
@@ -197,7 +198,8 @@ def test_stl_written_by_vtk_is_read(tmp_path):
 def test_off_round_trip_with_colours(tmp_path):
     m = decorated(sphere())
     p = tmp_path / "m.off"
-    write(m, p)
+    with pytest.warns(UserWarning, match="OFF cannot store"):
+        write(m, p)
     assert p.read_text().startswith("COFF")
     r = quiet_read(p, units="mm")
     same_geometry(m, r, atol=1e-5)
@@ -611,8 +613,12 @@ def test_obj_texture_coordinates_round_trip(tmp_path):
     for ext in (".obj", ".ply", ".vtp", ".glb"):
         p = tmp_path / f"t{ext}"
         write(m, p)
-        r = read(p)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")   # nothing is dropped: no warning on write or read
+            write(m, tmp_path / f"again{ext}")
+            r = read(p)
         assert r.active_texture_coordinates is not None, ext
+        assert sum(a.ndim == 2 and a.shape[1] == 2 for a in r.point_data.values()) == 1, ext
         np.testing.assert_allclose(r.active_texture_coordinates, uv, atol=1e-6, err_msg=ext)
 
 

@@ -15,7 +15,6 @@ from stelaevis.io import write
 @pytest.fixture
 def sphere_file(tmp_path):
     s = pv.Sphere(radius=2.0)
-    s.point_data["q"] = np.arange(s.n_points, dtype=np.float32)
     p = tmp_path / "s.obj"
     write(s, p)
     p.write_text(p.read_text().replace("# stelaevis unit mm\n", ""))  # a foreign file
