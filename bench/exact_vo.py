@@ -43,6 +43,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--big", action="store_true", help="add the 4 m sheet memory check")
     ap.add_argument("--skip-w1", action="store_true", help="skip the W1 table")
+    ap.add_argument("--big-only", action="store_true",
+                    help="only the 4 m sheet memory check (fresh process: clean peak RSS)")
     ap.add_argument("--radius", type=float, default=10.0)
     ap.add_argument("--voxel", type=float, default=1.0)
     args = ap.parse_args()
@@ -58,6 +60,9 @@ def main() -> None:
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
     print(f"parameters  r = {r:g} mm, h = {h:g} mm")
 
+    if args.big_only:
+        _big(r, h)
+        return
     base = samples.stela("open")
     mesh = base.subdivide(1, "linear").subdivide_adaptive(max_edge_len=0.7)
     mesh = mesh.clean()
@@ -84,33 +89,47 @@ def main() -> None:
         from stelaevis.evaluate import wasserstein
 
         print("\nW1 (standardised VO, carved vs uncarved, open-border vertices excluded)")
-        print(f"{'variant':8s} {'exact':>8s} {'16':>8s} {'200':>8s}   times (s)")
+        print(f"{'variant':13s} {'exact':>8s} {'16':>8s} {'200':>8s}   times (s)")
+        print("(closed/front: the closed stela evaluated on its front face only)")
         for variant in ("open", "closed"):
             m = samples.stela(variant)
             mask = np.asarray(m.point_data["carved_mask"])
-            row, times = [], []
+            rows = {variant: [], f"{variant}/front": []}
+            times = []
             for smp in (None, 16, 200):
                 o, t = _timed(ao, m, method="vo", radius=r, samples=smp)
                 rel = np.asarray(o.point_data["open_border"]) == 0
-                row.append(wasserstein(o.point_data["vo"], mask, reliable=rel))
+                rows[variant].append(wasserstein(o.point_data["vo"], mask, reliable=rel))
+                if variant == "closed":
+                    front = rel & (np.asarray(m.point_data["front_face"]) == 1)
+                    rows["closed/front"].append(
+                        wasserstein(o.point_data["vo"], mask, reliable=front))
                 times.append(t)
-            print(f"{variant:8s} {row[0]:8.4f} {row[1]:8.4f} {row[2]:8.4f}   "
-                  + " / ".join(f"{t:.1f}" for t in times))
+            for name, row in rows.items():
+                if row:
+                    print(f"{name:13s} {row[0]:8.4f} {row[1]:8.4f} {row[2]:8.4f}   "
+                          + " / ".join(f"{t:.1f}" for t in times))
 
     if args.big:
-        from stelaevis import synthetic
+        _big(r, h)
 
-        sheet = synthetic.height_field(
-            lambda x, y: 2.0 * np.sin(x / 40.0) * np.cos(y / 55.0), size=(4000.0, 1000.0),
-            spacing=1.0)
-        Vb, Fb = triangles(sheet)
-        del sheet
-        rss0 = _rss_mb()
-        big, t_big = _timed(exact_volumetric_obscurance, Vb, Fb, r, voxel=h)
-        inner = ~big["open_border"]
-        print(f"\n4 m sheet   {len(Vb)} vertices: exact VO {t_big:.1f} s, {big['bricks']} "
-              f"bricks, peak RSS {_rss_mb():.0f} MB (before: {rss0:.0f} MB); VO median "
-              f"{np.median(big['vo'][inner]):.4f}")
+
+def _big(r: float, h: float) -> None:
+    from stelaevis import synthetic
+    from stelaevis.exact_vo import exact_volumetric_obscurance
+    from stelaevis.meshutil import triangles
+
+    sheet = synthetic.height_field(
+        lambda x, y: 2.0 * np.sin(x / 40.0) * np.cos(y / 55.0), size=(4000.0, 1000.0),
+        spacing=1.0)
+    Vb, Fb = triangles(sheet)
+    del sheet
+    rss0 = _rss_mb()
+    big, t_big = _timed(exact_volumetric_obscurance, Vb, Fb, r, voxel=h)
+    inner = ~big["open_border"]
+    print(f"\n4 m sheet   {len(Vb)} vertices: exact VO {t_big:.1f} s, {big['bricks']} "
+          f"bricks, peak RSS {_rss_mb():.0f} MB (before the call: {rss0:.0f} MB); VO median "
+          f"{np.median(big['vo'][inner]):.4f}")
 
 
 if __name__ == "__main__":
