@@ -145,12 +145,13 @@ def save_measurements(records, path: str | os.PathLike) -> str:
 
 # =========================================================================== caching
 _CACHE: OrderedDict = OrderedDict()
-_CACHE_SIZE = 6  # solvers for ~2 meshes (heat, edge-flip, scene each)
+_CACHE_SIZE = 10  # solvers for ~2 meshes (heat, edge-flip, scene, components, hash each)
 
 
 def clear_cache() -> None:
-    """Drop every cached geodesic solver and ray scene."""
+    """Drop every cached geodesic solver, distance field and ray scene."""
     _CACHE.clear()
+    _FIELDS.clear()
 
 
 def _geometry_key(V: np.ndarray, F: np.ndarray) -> str:
@@ -179,6 +180,10 @@ class _MeshCtx:
         self.mesh = mesh
         self.V, self.F = meshutil.triangles(mesh)
         self.key = _geometry_key(self.V, self.F)
+
+    def input_hash(self) -> str:
+        """provenance.input_hash of the mesh (a second full hash: cached by geometry)."""
+        return _cached("input_hash", self.key, lambda: provenance.input_hash(self.mesh))
 
     def scene(self):
         from stelaevis.rays import RayScene
@@ -346,9 +351,12 @@ def geodesic_distance(mesh, a, b, *, method: str = "heat", path: bool = True,
 
     Notes
     -----
-    The solvers are built once per mesh (a sparse factorisation, seconds on 1 M vertices) and
-    cached by geometry hash; later queries on the same mesh cost two back-substitutions (heat) or
-    a Dijkstra search plus edge flips (exact).
+    The solvers are built once per mesh (a sparse factorisation: the slow first query, see
+    docs/measurement.md) and cached by geometry hash; later queries on the same mesh cost two
+    back-substitutions (heat) or a Dijkstra search plus edge flips (exact). The last few heat
+    distance fields are kept too, so a query from (or to) a recent end point is immediate
+    (d(a, b) is read from b's field when only that one is cached; the heat method is symmetric
+    to its ~1 % accuracy).
     """
     if method not in ("heat", "exact"):
         raise InvalidParameterError(f"method must be 'heat' or 'exact', got {method!r}")
@@ -371,8 +379,7 @@ def geodesic_distance(mesh, a, b, *, method: str = "heat", path: bool = True,
         extra["path"] = P
         extra["path_length"] = _polyline_length(P)
     if method == "heat":
-        d = np.asarray(ctx.heat(t_coef).compute_distance(ia))
-        value = float(max(d[ib], 0.0))
+        value = max(_heat_distance(ctx, ia, ib, t_coef), 0.0)
         desc = "heat method (potpourri3d, robust Laplacian, t = %g h^2)" % t_coef
     else:
         value = float(extra["path_length"])
@@ -382,9 +389,28 @@ def geodesic_distance(mesh, a, b, *, method: str = "heat", path: bool = True,
     return Measurement(
         "geodesic_distance", value, "mm", desc,
         inputs={"a": la["given"], "b": lb["given"], "method": method, "t_coef": t_coef,
-                "input_sha256": provenance.input_hash(mesh)},
+                "input_sha256": ctx.input_hash()},
         extra=extra,
     )
+
+
+_FIELDS: OrderedDict = OrderedDict()
+_FIELDS_SIZE = 8  # recent single-source distance fields (8 MB each per million vertices)
+
+
+def _heat_distance(ctx: _MeshCtx, ia: int, ib: int, t_coef: float) -> float:
+    """Heat distance a→b from a cached field of a, else of b (d(a, b) = d(b, a)), else a new
+    field from a (two back-substitutions of the cached factorisation)."""
+    for src, dst in ((ia, ib), (ib, ia)):
+        k = (ctx.key, t_coef, src)
+        if k in _FIELDS:
+            _FIELDS.move_to_end(k)
+            return float(_FIELDS[k][dst])
+    f = np.asarray(ctx.heat(t_coef).compute_distance(ia), dtype=np.float64)
+    _FIELDS[(ctx.key, t_coef, ia)] = f
+    while len(_FIELDS) > _FIELDS_SIZE:
+        _FIELDS.popitem(last=False)
+    return float(f[ib])
 
 
 def geodesic_field(mesh, source, *, t_coef: float = 1.0, progress_bar: bool = False,

@@ -58,19 +58,21 @@ def principal_frame(V: np.ndarray, F: np.ndarray, *, up=None, front=None):
     tot = A.sum()
     if not tot > 0:
         raise InvalidMeshError("mesh has zero area: nothing to project")
-    T = V[F]  # (M, 3, 3)
-    g = T.mean(axis=1)
+    g = (V[F[:, 0]] + V[F[:, 1]] + V[F[:, 2]]) / 3.0
     c = (A[:, None] * g).sum(0) / tot
     D = g - c
-    C = (A[:, None] * D).T @ D
-    L = T - g[:, None, :]
-    C += np.einsum("f,fki,fkj->ij", A / 12.0, L, L)
+    # Σ_k (x_k − g)(x_k − g)ᵀ = Σ_k (x_k − c)(x_k − c)ᵀ − 3 (g − c)(g − c)ᵀ: BLAS products only
+    w = A / 12.0
+    C = 0.75 * (A[:, None] * D).T @ D
+    for k in range(3):
+        X = V[F[:, k]] - c
+        C += (w[:, None] * X).T @ X
     C /= tot
     evals, evecs = np.linalg.eigh(C)
     e1, e2, e3 = evecs[:, 2], evecs[:, 1], evecs[:, 0]
 
     def third(e):
-        return float((A * ((g - c) @ e) ** 3).sum())
+        return float(A @ (D @ e) ** 3)
 
     if up is not None:
         if e1 @ _unit(up, "up") < 0:

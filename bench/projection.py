@@ -1,0 +1,125 @@
+"""Benchmark: orthographic rasters and geodesic queries on a ~1 M-vertex stela.
+
+* ``project`` of the four principal sides at 0.5 mm/pixel (DEM + one float layer), against the
+  floor measured in the same run: Open3D ``cast_rays`` on exactly the same rays (one call per
+  view, rays prepared beforehand) plus the ray-scene build;
+* geodesic distance (heat method, and exact edge-flip path): the first query (solver build and
+  factorisation) and the following ones (cached solver).
+
+Run: ``.venv/bin/python bench/projection.py [--spacing 0.35] [--pixel 0.5]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import numpy as np
+
+
+def build_stela(spacing: float):
+    """A closed carved stela, 300 x 400 x 150 mm, front on a grid of ``spacing`` mm."""
+    from stelaevis import synthetic
+
+    def front(x, y):
+        base = -(x**2) / 3000.0 - (y**2) / 8000.0 + 1.5 * np.sin(2 * np.pi * (x + 0.3 * y) / 280)
+        ring = np.abs(np.hypot(x + 60, y - 120) - 30) / 4.5
+        groove = np.abs(y + 40 - 3 * np.sin(x / 40)) / 2.5
+        depth = np.maximum(np.where(ring < 1, 4 * (1 - ring**4), 0),
+                           np.where(groove < 1, 2 * (1 - groove), 0))
+        return base - depth
+
+    patch = synthetic.height_field(front, size=(300.0, 400.0), spacing=spacing)
+    mesh = synthetic.slab(patch, 150.0)
+    mesh.point_data["layer"] = np.asarray(mesh.points)[:, 2].astype(np.float32)
+    return mesh
+
+
+def timed(fn, *a, **kw):
+    t = time.perf_counter()
+    out = fn(*a, **kw)
+    return out, time.perf_counter() - t
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--spacing", type=float, default=0.35, help="front grid step, mm")
+    ap.add_argument("--pixel", type=float, default=0.5, help="pixel size, mm")
+    ap.add_argument("--queries", type=int, default=5, help="geodesic queries after the first")
+    args = ap.parse_args()
+
+    import open3d as o3d
+
+    from stelaevis import measure as M
+    from stelaevis import meshutil
+    from stelaevis.projection import principal_frame, project, view_axes
+    from stelaevis.rays import RayScene
+
+    print(f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
+          f"{os.cpu_count()} CPUs; numpy {np.__version__}, open3d {o3d.__version__}")
+    mesh, t_build = timed(build_stela, args.spacing)
+    V, F = meshutil.triangles(mesh)
+    print(f"stela: {len(V):,} vertices, {len(F):,} faces (built in {t_build:.1f} s)")
+
+    # ---------------------------------------------------------------- projection
+    rasters, t_proj = timed(project, mesh, pixel=args.pixel, sides="four", layer="layer")
+    n_rays = sum(r.dem.size for r in rasters)
+    print(f"project: 4 sides at {args.pixel} mm/px, {n_rays:,} rays: {t_proj:.2f} s "
+          f"({n_rays / t_proj / 1e6:.2f} M rays/s), views "
+          + ", ".join(f"{r.side} {r.shape[1]}x{r.shape[0]}" for r in rasters))
+
+    # floor: the same rays through Open3D cast_rays directly
+    scene, t_scene = timed(RayScene, V, F)
+    center, E = principal_frame(V, F)
+    rays = []
+    for r in rasters:
+        a_u, a_v, d = view_axes(r.side, E)
+        H, W = r.shape
+        col, row = np.meshgrid(np.arange(W), np.arange(H))
+        uu = r.u0 + (col.ravel() + 0.5) * r.pixel
+        vv = r.v0 - (row.ravel() + 0.5) * r.pixel
+        D = float(((V - center) @ (-d)).max()) + 1.0
+        orig = center + uu[:, None] * a_u + vv[:, None] * a_v - D * d - scene.center
+        ray = np.empty((len(uu), 6), np.float32)
+        ray[:, :3] = orig
+        ray[:, 3:] = d
+        rays.append(o3d.core.Tensor(ray))
+    t0 = time.perf_counter()
+    hits = 0
+    for ray in rays:
+        ans = scene.scene.cast_rays(ray, nthreads=scene.threads)
+        hits += int(np.isfinite(ans["t_hit"].numpy()).sum())
+    t_cast = time.perf_counter() - t0
+    floor = t_scene + t_cast
+    hits_proj = sum(int(r.mask.sum()) for r in rasters)
+    print(f"floor: scene build {t_scene:.2f} s + cast_rays {t_cast:.2f} s "
+          f"({n_rays / t_cast / 1e6:.2f} M rays/s) = {floor:.2f} s; hits {hits:,} "
+          f"(project: {hits_proj:,})")
+    print(f"ratio project / floor: {t_proj / floor:.2f}")
+
+    # ---------------------------------------------------------------- geodesics
+    M.clear_cache()
+    rng = np.random.default_rng(0)
+    front = np.flatnonzero(np.asarray(mesh.point_data.get("slab_top", np.ones(len(V)))) > 0)
+    pairs = rng.choice(front, (args.queries + 1, 2))
+    for method in ("heat", "exact"):
+        first, t_first = timed(M.geodesic_distance, mesh, int(pairs[0, 0]), int(pairs[0, 1]),
+                               method=method, path=(method == "exact"))
+        times = []
+        for a, b in pairs[1:]:
+            _, t = timed(M.geodesic_distance, mesh, int(a), int(b), method=method,
+                         path=(method == "exact"))
+            times.append(t)
+        eu = np.linalg.norm(V[pairs[0, 0]] - V[pairs[0, 1]])
+        print(f"geodesic {method}: first query {t_first:.2f} s (solver build), next "
+              f"{len(times)}: median {np.median(times):.3f} s, max {max(times):.3f} s "
+              f"(first distance {first.value:.1f} mm, Euclidean {eu:.1f} mm)")
+    _, t_path = timed(M.geodesic_distance, mesh, int(pairs[1, 0]), int(pairs[1, 1]),
+                      method="heat", path=True)
+    print(f"geodesic heat + path (both solvers cached): {t_path:.3f} s")
+
+
+if __name__ == "__main__":
+    main()
