@@ -273,6 +273,7 @@ def _section_residuals(params, P, d0, a0, u1, u2, sides, knots):
 
 
 def _refine(P, sides, d0, a0, dz):
+    """One round of refinement of (a0, d0) by circular sections (Huber loss)."""
     from scipy.optimize import least_squares
 
     u1, u2 = _perp_frame(d0)
@@ -286,16 +287,21 @@ def _refine(P, sides, d0, a0, dz):
     def fun(x):
         return _section_residuals(x, P, d0, a0, u1, u2, sides, knots)
 
-    sol = least_squares(fun, np.zeros(4), method="lm", x_scale=[1e-2, 1e-2, 1.0, 1.0],
-                        diff_step=1e-7, xtol=1e-12, ftol=1e-12, max_nfev=200)
+    r0 = fun(np.zeros(4))
+    f_scale = max(2.5 * 1.4826 * float(np.median(np.abs(r0))), 1e-6)
+    sol = least_squares(fun, np.zeros(4), method="trf", loss="huber", f_scale=f_scale,
+                        x_scale=[1e-2, 1e-2, 1.0, 1.0], diff_step=1e-7, xtol=1e-12,
+                        ftol=1e-12, max_nfev=200)
     al, be, ga, de = sol.x
     d = _unit(d0 + al * u1 + be * u2)
     a = a0 + ga * u1 + de * u2
     r = sol.fun
+    r = r[np.abs(r) < 3.0 * f_scale]          # the Huber loss ignores the rest; so do the figures
     dof = max(len(r) - 4 - 2 * (len(knots) - 4), 1)
     s2 = float(r @ r) / dof
     try:
-        cov = np.linalg.inv(sol.jac.T @ sol.jac) * s2
+        J = sol.jac[np.abs(sol.fun) < 3.0 * f_scale]
+        cov = np.linalg.inv(J.T @ J) * s2
         ang = float(np.degrees(np.sqrt(max(cov[0, 0] + cov[1, 1], 0.0))))
         off = float(np.sqrt(max(cov[2, 2] + cov[3, 3], 0.0)))
     except np.linalg.LinAlgError:
@@ -445,17 +451,26 @@ def fit_axis(
             used, nr = _radial_selection(V, Nrm, ok, p_start, d_start)
             fit = (p_start, d_start, float(np.degrees(np.sqrt(lam[0] / max(lam[1], 1e-300)))),
                    float("nan"), float("inf"), used, False)
-            if refine and used.sum() >= 50:
+            # rounds: the point selection, sides and height range follow the refined axis
+            pc, dc = p_start, d_start
+            for _ in range(5) if refine else ():
+                used, nr = _radial_selection(V, Nrm, ok, pc, dc)
+                if used.sum() < 50:
+                    break
                 sel = np.flatnonzero(used)
                 if len(sel) > 60_000:
                     sel = np.random.default_rng(0).choice(sel, 60_000, replace=False)
-                z = (V[sel] - p_start) @ d_start
+                z = (V[sel] - pc) @ dc
                 dz = float(section_step) if section_step else max(2.0 * ell, np.ptp(z) / 60.0)
                 sides = (nr[sel] > 0).astype(np.int64)
-                a_r, d_r, ang_e, off_e, rms_r = _refine(V[sel] - c0, sides, d_start,
-                                                        p_start - c0, dz)
-                if np.degrees(np.arccos(min(abs(d_r @ d_start), 1.0))) < 20.0:
-                    fit = (a_r + c0, d_r, ang_e, off_e, rms_r, used, True)
+                a_r, d_r, ang_e, off_e, rms_r = _refine(V[sel] - c0, sides, dc, pc - c0, dz)
+                if np.degrees(np.arccos(min(abs(d_r @ d_start), 1.0))) >= 20.0:
+                    break               # ran away from a well-posed start: keep the last one
+                moved = np.degrees(np.arccos(min(abs(d_r @ dc), 1.0)))
+                pc, dc = a_r + c0, d_r
+                fit = (pc, dc, ang_e, off_e, rms_r, used, True)
+                if moved < 0.01:
+                    break
             fits.append(fit)
             if best is None or fit[4] < best[4]:
                 best = fit
@@ -487,7 +502,7 @@ def fit_axis(
                     f"the axis direction is not determined (uncertainty {ang_err:.2g} degrees > "
                     f"{max_angle_error:g}): the piece is near-spherical or too small; place it "
                     "by hand, or use a larger fragment")
-            if rms > max(6.0 * rough, 0.05 * ell):
+            if r > 0 and rms > max(6.0 * rough, 0.05 * ell):
                 raise IllPosedError(
                     f"no surface of revolution fits this piece (radial residual {rms:.3g} mm, "
                     f"surface roughness {rough:.3g} mm): it is not axially symmetric, or too "
