@@ -144,9 +144,9 @@ def test_geodesic_solver_is_cached(sphere):
     solver = M._CACHE[("heat1", key)]
     M.geodesic_distance(sphere, 5, 60)
     assert M._CACHE[("heat1", key)] is solver
-    # the reverse query reads the field already computed from 50's partner... (0 → 50)
+    # the reverse query 50 → 0 reads the field computed from 0: no new field
     d1 = M.geodesic_distance(sphere, 50, 0, path=False).value
-    assert [k[2] for k in M._FIELDS if k[0] == key] == [0, 5]
+    assert sorted(k[2] for k in M._FIELDS if k[0] == key) == [0, 5]
     assert d1 == pytest.approx(M.geodesic_distance(sphere, 0, 50, path=False).value)
     # a modified mesh is a different key: never a stale solver
     moved = sphere.copy()
