@@ -284,7 +284,8 @@ def validate(mesh) -> ValidationReport:
 
 # ------------------------------------------------------------------------------ orientation
 def orient_faces(V: np.ndarray, F: np.ndarray, *, rays_per_side: int = 8,
-                 sample_faces: int = 8000, seed: int = 0) -> np.ndarray:
+                 sample_faces: int = 8000, min_margin: float = 0.05,
+                 seed: int = 0) -> np.ndarray:
     """Which faces to flip so that orientation is consistent and outward.
 
     1. Consistency: faces are nodes of a graph whose links are manifold edges (used by exactly
@@ -296,7 +297,9 @@ def orient_faces(V: np.ndarray, F: np.ndarray, *, rays_per_side: int = 8,
        when its signed volume Σ a·(b×c)/6 < 0. An open one is decided by rays: from sampled face
        centroids, ``rays_per_side`` cosine-distributed rays on the front and on the back side;
        the outside sees more sky, so the component is flipped when its back rays escape more
-       often than its front rays (ties, e.g. a flat open sheet, keep the input orientation).
+       often than its front rays. When the vote is inconclusive (|front − back escapes| below
+       ``min_margin`` of the rays cast per side, e.g. a nearly flat open sheet with carvings),
+       the orientation most input faces of the component had is kept.
 
     Returns
     -------
@@ -348,8 +351,15 @@ def orient_faces(V: np.ndarray, F: np.ndarray, *, rays_per_side: int = 8,
     flip_comp = np.zeros(n_comp, dtype=bool)
     flip_comp[~comp_open] = vol[~comp_open] < 0
     if comp_open.any():
-        score = _ray_scores(V, Fo, label, comp_open, rays_per_side, sample_faces, seed)
-        flip_comp[comp_open] = score[comp_open] < 0
+        score, n_rays = _ray_scores(V, Fo, label, comp_open, rays_per_side, sample_faces, seed)
+        decided = np.abs(score) >= min_margin * np.maximum(n_rays, 1)
+        # inconclusive vote (e.g. a flat open sheet): change as few input faces as possible
+        flipped_share = np.bincount(label, weights=flip, minlength=n_comp) / np.maximum(
+            np.bincount(label, minlength=n_comp), 1)
+        by_vote = decided & comp_open
+        by_input = ~decided & comp_open
+        flip_comp[by_vote] = score[by_vote] < 0
+        flip_comp[by_input] = flipped_share[by_input] > 0.5
     return flip ^ flip_comp[label]
 
 
@@ -373,7 +383,7 @@ def _ray_scores(V, F, label, comp_open, k, sample_faces, seed) -> np.ndarray:
     good = ln > 0
     pick, fn = pick[good], fn[good] / ln[good, None]
     if len(pick) == 0:
-        return np.zeros(n_comp)
+        return np.zeros(n_comp), np.zeros(n_comp)
     cen = V[F[pick]].mean(axis=1)
     edge = np.linalg.norm(V[F[:, 1]] - V[F[:, 0]], axis=1).mean()
     diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
@@ -397,7 +407,8 @@ def _ray_scores(V, F, label, comp_open, k, sample_faces, seed) -> np.ndarray:
     t_back, _ = scene.cast(o_back, d_back)
     esc = np.isinf(t_front).astype(np.float64) - np.isinf(t_back).astype(np.float64)
     per_face = esc.reshape(-1, k).sum(axis=1)
-    return np.bincount(label[pick], weights=per_face, minlength=n_comp)
+    return (np.bincount(label[pick], weights=per_face, minlength=n_comp),
+            np.bincount(label[pick], minlength=n_comp) * k)
 
 
 # ------------------------------------------------------------------------------------ clean

@@ -660,3 +660,22 @@ def test_ply_binary_randomly_mixed_polygons(tmp_path):
     p.write_bytes((head + V.tobytes() + body)[:-7])
     with pytest.raises(MeshFileError, match="truncated"):
         read(p, units="mm")
+
+
+def test_clean_keeps_a_carved_open_sheet_facing_the_majority_way():
+    """A flat open scan has no outside to vote on: the input majority decides, not the rays."""
+    k = 41
+    x, y = np.meshgrid(np.linspace(0, 40, k), np.linspace(0, 40, k))
+    z = -np.clip(2.0 - np.abs(x - 20.0), 0, None)     # a 2 mm deep V-groove along y
+    V = np.column_stack([x.ravel(), y.ravel(), z.ravel()])
+    i = np.arange(k - 1)
+    a = (i[:, None] * k + i[None, :]).ravel()
+    F = np.vstack([np.column_stack([a, a + 1, a + k]), np.column_stack([a + 1, a + k + 1, a + k])])
+    up = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])[:, 2] > 0
+    F[up] = F[up][:, [0, 2, 1]]                        # all facing -z (a scan seen from below)
+    mask = np.random.default_rng(2).random(len(F)) < 0.1
+    out = clean(pv.PolyData.from_regular_faces(V, _flip(F, mask)))
+    Vo, Fo = np.asarray(out.points), out.regular_faces
+    n = np.cross(Vo[Fo[:, 1]] - Vo[Fo[:, 0]], Vo[Fo[:, 2]] - Vo[Fo[:, 0]])
+    # the ray vote is a near tie here (|front - back| ~ 0.1 % of the rays) and would pick +z
+    assert validate(out).orientation_consistent and np.all(n[:, 2] < 0)
