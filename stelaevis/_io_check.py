@@ -116,11 +116,9 @@ class _Edges:
     """Half-edge table of the faces without a repeated index."""
 
     def __init__(self, F: np.ndarray, n_vertices: int):
-        M = len(F)
         a = F.reshape(-1)
         b = np.roll(F, -1, axis=1).reshape(-1)
         lo, hi = np.minimum(a, b), np.maximum(a, b)
-        self.face = np.repeat(np.arange(M, dtype=np.int64), 3)
         self.sign = np.where(a < b, 1, -1).astype(np.int8)
         n = np.int64(max(n_vertices, 1))
         key = lo.astype(np.int64) * n + hi
@@ -143,7 +141,7 @@ class _Edges:
         """Face pairs joined by a manifold edge, and 1 where both traverse it the same way."""
         first = self.starts[self.counts == 2]
         h1, h2 = self.order[first], self.order[first + 1]
-        f1, f2 = self.face[h1], self.face[h2]
+        f1, f2 = h1 // 3, h2 // 3   # half-edge h belongs to face h // 3
         same = (self.sign[h1] == self.sign[h2]).astype(np.int8)
         ok = f1 != f2
         return f1[ok], f2[ok], same[ok]
@@ -343,7 +341,7 @@ def orient_faces(V: np.ndarray, F: np.ndarray, *, rays_per_side: int = 8,
     Fo[flip] = Fo[flip][:, [0, 2, 1]]
     # ---- outward, per component
     open_he = (he_count != 2).astype(np.float64)
-    comp_open = np.bincount(label[E.face], weights=open_he, minlength=n_comp) > 0
+    comp_open = np.bincount(np.repeat(label, 3), weights=open_he, minlength=n_comp) > 0
     c = V.mean(axis=0)
     a, b, cc = V[Fo[:, 0]] - c, V[Fo[:, 1]] - c, V[Fo[:, 2]] - c
     vol = np.bincount(label, weights=np.einsum("ij,ij->i", a, np.cross(b, cc)) / 6.0,
