@@ -436,6 +436,11 @@ def _load_gltf(path) -> _Gltf:
         bin_chunk = None
     if not isinstance(doc, dict) or "asset" not in doc:
         raise fail(path, "glTF JSON has no 'asset' (not a glTF file)", FIX)
+    packed = [e for e in doc.get("extensionsRequired", [])
+              if "draco" in e.lower() or "meshopt" in e.lower() or "quantiz" in e.lower()]
+    if packed:
+        raise fail(path, f"glTF geometry is compressed ({', '.join(packed)}), which stelaevis "
+                   "does not decode", "export the glTF without mesh compression, or as PLY")
     for j, b in enumerate(doc.get("buffers", [])):
         uri = b.get("uri")
         if uri is None:
