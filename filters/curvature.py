@@ -26,7 +26,7 @@ class CurvatureFilter(StelaevisFilter):
     """vtkPolyData → vtkPolyData with ``k1``, ``k2``, ``dir1``, ``dir2``, ``mean_curvature``,
     ``gauss_curvature``, ``shape_index``, ``curvedness`` (and ``curvature_derivative`` for the
     cubic fit). Setters: ``SetRadius`` (mm, None = 3 mean edge lengths), ``SetMethod``
-    ("quadric"/"cubic")."""
+    ("quadric"/"cubic"/"rusinkiewicz")."""
 
     _function = staticmethod(curvature)
     _parameters = {
@@ -39,7 +39,8 @@ class CurvatureColoringFilter(StelaevisFilter):
     """vtkPolyData → vtkPolyData with ``prominent_dir``, ``prominent_curvature``,
     ``curvature_color`` = atan(λ κ_p) and ``RGB``. Setters: ``SetRadius`` (mm, None = 3 ℓ̄),
     ``SetBaseRadius`` (mm, None = 10 × radius, 0 = keep the base), ``SetLam`` (mm, None = auto),
-    ``SetColormap`` ("grey"/"diverging"), ``SetReuse`` (recolour a coloured input only)."""
+    ``SetColormap`` ("grey"/"diverging"), ``SetReuse`` (recolour a coloured input only),
+    ``SetMethod`` ("cubic"/"rusinkiewicz")."""
 
     _function = staticmethod(curvature_coloring)
     _parameters = {
@@ -48,6 +49,7 @@ class CurvatureColoringFilter(StelaevisFilter):
         "Lam": ("lam", None),
         "Colormap": ("colormap", "grey"),
         "Reuse": ("reuse", False),
+        "Method": ("method", "cubic"),
     }
 
 
@@ -55,7 +57,7 @@ class ReliefEdgesFilter(StelaevisFilter):
     """vtkPolyData surface → vtkPolyData polylines with point array ``strength``. Setters:
     ``SetRadius``, ``SetBaseRadius`` (mm), ``SetThreshold`` (None = automatic),
     ``SetHysteresis`` ((low, high) fractions of the threshold), ``SetMinLength`` (mm),
-    ``SetKind`` ("relief", "ridges", "valleys", "demarcating")."""
+    ``SetKind`` ("relief", "ridges", "valleys", "demarcating"), ``SetMethod``."""
 
     _function = staticmethod(relief_edges)
     _parameters = {
@@ -65,6 +67,7 @@ class ReliefEdgesFilter(StelaevisFilter):
         "Hysteresis": ("hysteresis", (0.5, 1.0)),
         "MinLength": ("min_length", None),
         "Kind": ("kind", "relief"),
+        "Method": ("method", "cubic"),
     }
 
 

@@ -87,25 +87,6 @@ def ball(points: np.ndarray, radius: float, *, area_per_point: float, k_max: int
     return Ball(idx, dist, float(radius), truncated)
 
 
-def ball_weights(nb: Ball, sigma: float | None = None, *, normalise: bool = True):
-    """CSR matrix of Gaussian weights exp(−ρ²/2σ²) over the ball (σ = r/2 by default), rows
-    summing to 1 when ``normalise``; missing neighbours become explicit zeros on the diagonal."""
-    from scipy import sparse
-
-    n, k = nb.idx.shape
-    sigma = 0.5 * nb.radius if sigma is None else float(sigma)
-    d = nb.dist
-    w = np.exp(-np.square(np.minimum(d, 3.0 * nb.radius)) / (2.0 * sigma * sigma))
-    miss = ~np.isfinite(d)
-    w[miss] = 0.0
-    idx = np.where(miss, np.arange(n)[:, None], nb.idx)
-    if normalise:
-        w /= np.maximum(w.sum(axis=1, keepdims=True), 1e-300)
-    n_cols = int(idx.max()) + 1 if idx.size else n
-    return sparse.csr_matrix((w.ravel().astype(np.float64), idx.ravel(),
-                              np.arange(0, n * k + 1, k)), shape=(n, max(n_cols, n)))
-
-
 @dataclass
 class Jet:
     """Per-point local fit: frame (t1, t2, n), second fundamental form ``II`` (n, 3) as

@@ -32,6 +32,8 @@ from stelaevis.meshutil import (
 )
 from stelaevis.progress import Progress
 
+#: curvature estimators: jets in a metric ball, or O(F) per-face differences
+METHODS = ("quadric", "cubic", "rusinkiewicz")
 #: default fit radius in mean edge lengths
 RADIUS_EDGES = 3.0
 #: default base-smoothing radius in fit radii
@@ -106,18 +108,24 @@ class Field:
     F: np.ndarray
     radius: float
     jet: _jet.Jet
-    ball: _jet.Ball
+    ball: _jet.Ball | None
     II_R: np.ndarray | None = None
     theta: np.ndarray | None = None         # prominent direction angle from t1
     strength: np.ndarray | None = None      # |C(v_p, v_p, v_p)|
     kappa_p: np.ndarray | None = None
-    _W: object = None
+    _ring: tuple | None = None
 
-    def weights(self):
-        """Row-normalised Gaussian weights over the fit balls (CSR), built once."""
-        if self._W is None:
-            self._W = _jet.ball_weights(self.ball)
-        return self._W
+    def smooth(self, X: np.ndarray) -> np.ndarray:
+        """One Gaussian smoothing pass (σ ≈ r/2) of per-vertex values by repeated 1-ring
+        averaging (:func:`ring_passes`; O(F) per pass, far cheaper than averaging over the
+        fit balls)."""
+        if self._ring is None:
+            self._ring = (ring_matrix(self.F, len(self.V)),
+                          ring_passes(self.radius, mean_edge_length(self.V, self.F)))
+        A, k = self._ring
+        for _ in range(k):
+            X = A @ X
+        return X
 
     @property
     def prominent_dir(self) -> np.ndarray:
@@ -125,13 +133,47 @@ class Field:
         return c[:, None] * self.jet.t1 + s[:, None] * self.jet.t2
 
 
+def ring_passes(radius: float, ell: float) -> int:
+    """1-ring averaging passes whose diffusion matches a Gaussian of σ = r/2 (each pass adds a
+    variance of ≈ 0.43 ℓ̄² per axis on a regular triangulation)."""
+    return max(1, int(round((0.5 * radius / max(ell, 1e-300)) ** 2 / 0.43)))
+
+
+def _rusinkiewicz_jet(V, F, radius, normals=None):
+    from stelaevis import _rusinkiewicz as R
+
+    ell = mean_edge_length(V, F)
+    k = ring_passes(radius, ell)
+    A = ring_matrix(F, len(V))
+    n = area_normals(V, F) if normals is None else normals
+    for _ in range(k):
+        n = A @ n
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    t1, t2 = R.frames(n)
+    II = R.second_form(V, F, n, t1, t2)
+    T6 = R.embed6(II, t1, t2)
+    for _ in range(k):
+        T6 = A @ T6
+    II = R._project6(T6, t1, t2)
+    C = R.derivative(V, F, II, t1, t2)
+    z = np.zeros(len(V))
+    return _jet.Jet(t1, t2, n, II, C, np.zeros((len(V), 2)), z, z + k,
+                    np.zeros(len(V), dtype=bool)), A, k
+
+
 def curvature_field(V: np.ndarray, F: np.ndarray, *, radius: float, cubic: bool,
                     normals: np.ndarray | None = None, prog: Progress | None = None,
-                    span: float = 1.0) -> Field:
+                    span: float = 1.0, method: str | None = None) -> Field:
     """Fit the local jets of every vertex (numpy kernel behind :func:`curvature`).
 
+    ``method="rusinkiewicz"`` uses the O(F) per-face estimate on normals and tensors smoothed
+    over :func:`ring_passes` rings instead of the jets (``cubic`` is then implied).
     ``prog`` is a parent :class:`Progress` of total 100; this step covers ``span`` of it.
     """
+    if method == "rusinkiewicz":
+        jet, A, k = _rusinkiewicz_jet(V, F, radius, normals)
+        _advance(prog, 100 * span)
+        return Field(V, F, radius, jet, None, _ring=(A, k))
     if normals is None:
         normals = smoothed_normals(V, F)
     a = float(face_areas(V, F).sum()) / max(len(V), 1)
@@ -237,9 +279,8 @@ def _smooth_lines(field: Field, theta: np.ndarray, strength: np.ndarray,
     v = np.cos(theta)[:, None] * jet.t1 + np.sin(theta)[:, None] * jet.t2
     T = strength[:, None] * np.stack([v[:, 0] ** 2, v[:, 0] * v[:, 1], v[:, 0] * v[:, 2],
                                       v[:, 1] ** 2, v[:, 1] * v[:, 2], v[:, 2] ** 2], 1)
-    W = field.weights()
     for _ in range(passes):
-        T = W @ T
+        T = field.smooth(T)
     t1, t2 = jet.t1, jet.t2
     M = np.empty((n, 3, 3))
     M[:, 0, 0], M[:, 0, 1], M[:, 0, 2] = T[:, 0], T[:, 1], T[:, 2]
@@ -297,7 +338,7 @@ def _prepare(mesh, radius, name="radius", *, cubic=True):
         raise InvalidMeshError(f"mesh has {len(V)} vertices: curvature needs at least 10")
     radius = _positive(name, radius)
     ell = mean_edge_length(V, F)
-    need = 2.5 if cubic else 2.0
+    need = {True: 2.5, False: 2.0, "rusinkiewicz": 1.0}[cubic]
     if radius is None:
         radius = RADIUS_EDGES * ell
     elif radius < need * ell:
@@ -333,9 +374,13 @@ def curvature(mesh, *, radius: float | None = None, method: str = "quadric",
     radius : float, optional
         Fit radius r in mm (Gaussian weights, σ = r/2). Default 3 mean edge lengths. Larger r
         averages out scan noise and small features.
-    method : {"quadric", "cubic"}
+    method : {"quadric", "cubic", "rusinkiewicz"}
         "quadric": z = ½(a u² + 2b uv + c v²) + d u + e v + f. "cubic" adds the third-order
         terms ⅙(p u³ + 3q u²v + 3s uv² + t v³), which also gives the derivative tensor C.
+        "rusinkiewicz": O(F) per-face estimate (Rusinkiewicz 2004) on vertex normals and
+        tensors smoothed over rings matching a Gaussian of σ = r/2, also with C; less accurate
+        at irregular vertices (5 % at the valence-5 vertices of a geodesic sphere, medians
+        within 0.3 %).
     progress_bar, progress
         tqdm bar / callback ``(fraction, message) -> bool | None`` (False cancels).
 
@@ -364,11 +409,14 @@ def curvature(mesh, *, radius: float | None = None, method: str = "quadric",
 
     from stelaevis.provenance import stamp
 
-    if method not in ("quadric", "cubic"):
-        raise InvalidParameterError(f"method must be 'quadric' or 'cubic', got {method!r}")
-    V, F, radius, _ = _prepare(mesh, radius, cubic=method == "cubic")
+    if method not in METHODS:
+        raise InvalidParameterError(
+            f"method must be one of {', '.join(map(repr, METHODS))}, got {method!r}")
+    rus = method == "rusinkiewicz"
+    V, F, radius, _ = _prepare(mesh, radius, cubic="rusinkiewicz" if rus else method == "cubic")
     with Progress(100, "curvature", progress_bar=progress_bar, progress=progress) as prog:
-        field = curvature_field(V, F, radius=radius, cubic=method == "cubic", prog=prog)
+        field = curvature_field(V, F, radius=radius, cubic=method != "quadric", prog=prog,
+                                method=method)
     jet = field.jet
     _check_support(jet, radius)
     k1, k2, d1, d2, phi = principal(jet)
@@ -381,7 +429,7 @@ def curvature(mesh, *, radius: float | None = None, method: str = "quadric",
     out.point_data[N.GAUSS_CURVATURE] = k1 * k2
     out.point_data[N.SHAPE_INDEX] = shape_index(k1, k2)
     out.point_data[N.CURVEDNESS] = curvedness(k1, k2)
-    if method == "cubic":
+    if method != "quadric":
         out.point_data[CURVATURE_DERIVATIVE] = _jet.rotate_cubic(jet.C, phi)
     return stamp(out, "curvature", {"radius": radius, "method": method,
                                     "sigma": 0.5 * radius}, source_mesh=mesh)
@@ -423,7 +471,7 @@ def colour_values(value: np.ndarray, colormap: str) -> np.ndarray:
 
 def curvature_coloring(mesh, *, radius: float | None = None, base_radius: float | None = None,
                        lam: float | None = None, colormap: str = "grey", reuse: bool = False,
-                       progress_bar: bool = False, progress=None):
+                       method: str = "cubic", progress_bar: bool = False, progress=None):
     """Prominent-direction curvature colouring of the D.o.R. system: colour = atan(λ κ_p).
 
     Parameters
@@ -443,6 +491,8 @@ def curvature_coloring(mesh, *, radius: float | None = None, base_radius: float 
         If the mesh already carries ``prominent_curvature`` (a previous colouring), only
         recompute the colour with the new ``lam``/``colormap`` (milliseconds); the geometry
         parameters are then ignored.
+    method : {"cubic", "rusinkiewicz"}
+        Estimator of II and C (see :func:`curvature`).
     progress_bar, progress
         tqdm bar / cancel-able callback.
 
@@ -468,12 +518,16 @@ def curvature_coloring(mesh, *, radius: float | None = None, base_radius: float 
         raise InvalidParameterError(f"colormap must be 'grey' or 'diverging', got {colormap!r}")
     if lam is not None:
         lam = _positive("lam", lam)
+    if method not in ("cubic", "rusinkiewicz"):
+        raise InvalidParameterError(
+            f"method must be 'cubic' or 'rusinkiewicz' (C is needed), got {method!r}")
     out = pv.PolyData(mesh, deep=True) if isinstance(mesh, pv.PolyData) else pv.wrap(mesh).copy()
     if reuse and N.PROMINENT_CURVATURE in mesh.point_data.keys():
         kp = np.asarray(mesh.point_data[N.PROMINENT_CURVATURE], dtype=np.float64)
         params = {"reuse": True}
     else:
-        V, F, radius, _ = _prepare(mesh, radius)
+        V, F, radius, _ = _prepare(mesh, radius,
+                                   cubic="rusinkiewicz" if method == "rusinkiewicz" else True)
         if base_radius is not None and float(base_radius) == 0.0:
             base = None
         else:
@@ -485,14 +539,15 @@ def curvature_coloring(mesh, *, radius: float | None = None, base_radius: float 
                     "the surface smoothed at a larger scale (use 0 to keep the base curvature)")
         with Progress(100, "curvature colouring", progress_bar=progress_bar,
                       progress=progress) as prog:
-            field = curvature_field(V, F, radius=radius, cubic=True, prog=prog, span=0.85)
+            field = curvature_field(V, F, radius=radius, cubic=True, prog=prog, span=0.85,
+                                    method=method)
             _check_support(field.jet, radius)
             prominent(field, base, prog=prog)
             _advance(prog, 100 - prog.done)
         kp = field.kappa_p
         out.point_data[N.PROMINENT_DIR] = field.prominent_dir
         out.point_data[N.PROMINENT_CURVATURE] = kp
-        params = {"radius": radius, "base_radius": base}
+        params = {"radius": radius, "base_radius": base, "method": method}
     lam_used = auto_lambda(kp) if lam is None else lam
     value = np.arctan(lam_used * kp)
     out.point_data[N.CURVATURE_COLOR] = value

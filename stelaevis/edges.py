@@ -202,7 +202,7 @@ def _polylines(points, strength, normals, segs):
 def relief_edges(mesh, *, radius: float | None = None, base_radius: float | None = None,
                  threshold: float | None = None, hysteresis: tuple[float, float] = (0.5, 1.0),
                  min_length: float | None = None, kind: str = "relief",
-                 progress_bar: bool = False, progress=None):
+                 method: str = "cubic", progress_bar: bool = False, progress=None):
     """Relief edges (or demarcating curves, ridges, valleys) as polylines on the surface.
 
     Parameters
@@ -225,6 +225,8 @@ def relief_edges(mesh, *, radius: float | None = None, base_radius: float | None
     min_length : float, optional
         Chains shorter than this (mm) are dropped; default 4 × radius.
     kind : {"relief", "ridges", "valleys", "demarcating"}
+    method : {"cubic", "rusinkiewicz"}
+        Estimator of II and C (see :func:`stelaevis.curvature`).
     progress_bar, progress
         tqdm bar / cancel-able callback.
 
@@ -257,7 +259,10 @@ def relief_edges(mesh, *, radius: float | None = None, base_radius: float | None
     min_length = None if min_length is None else float(min_length)
     if min_length is not None and min_length < 0:
         raise InvalidParameterError(f"min_length must be >= 0 mm, got {min_length}")
-    V, F, radius, _ = _prepare(mesh, radius)
+    if method not in ("cubic", "rusinkiewicz"):
+        raise InvalidParameterError(f"method must be 'cubic' or 'rusinkiewicz', got {method!r}")
+    V, F, radius, _ = _prepare(mesh, radius,
+                               cubic="rusinkiewicz" if method == "rusinkiewicz" else True)
     base = None
     if kind == "relief":
         base = _positive("base_radius", base_radius)
@@ -266,7 +271,8 @@ def relief_edges(mesh, *, radius: float | None = None, base_radius: float | None
             raise InvalidParameterError(
                 f"base_radius ({base:g} mm) must exceed radius ({radius:g} mm)")
     with Progress(100, f"{kind} lines", progress_bar=progress_bar, progress=progress) as prog:
-        field = curvature_field(V, F, radius=radius, cubic=True, prog=prog, span=0.8)
+        field = curvature_field(V, F, radius=radius, cubic=True, prog=prog, span=0.8,
+                                method=method)
         _check_support(field.jet, radius)
         jet = field.jet
         if kind in ("relief", "demarcating"):
@@ -303,7 +309,8 @@ def relief_edges(mesh, *, radius: float | None = None, base_radius: float | None
     out.field_data["threshold"] = [float(T)]
     out.field_data["kind"] = np.array([kind])
     assert isinstance(out, pv.PolyData)
-    return stamp(out, "relief_edges", {"kind": kind, "radius": radius, "base_radius": base,
+    return stamp(out, "relief_edges", {"kind": kind, "method": method, "radius": radius,
+                                       "base_radius": base,
                                        "threshold": T, "threshold_auto": threshold is None,
                                        "hysteresis": [low, high], "min_length": ml},
                  source_mesh=mesh)

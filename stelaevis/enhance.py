@@ -1,16 +1,18 @@
 """Enhancement of eroded carvings: prominent-field bilateral filter + inverse curvature flow.
 
 ALGORITHMS.md §B4 and §B6 (Kolomenkin, Shimshoni & Tal 2011; Fleishman, Drori & Cohen-Or 2003;
-Gilboa et al. 2013 §3.2.4). One outer iteration =
+Gilboa et al. 2013 §3.2.4). Two steps, as in the paper:
 
-1. **bilateral step** along the prominent field: for vertex p with (mollified) normal n and
-   prominent direction v, neighbours q_j within 2σ_c,
+1. **bilateral filtering** (``bilateral_iterations`` passes, default 1) along the prominent
+   field: for vertex p with (mollified) normal n and prominent direction v, neighbours q_j
+   within 2σ_c,
    t_j = |p − q_j|, h_j = ⟨n, p − q_j⟩, r_j = ⟨v, q_j − p⟩,
    w_j = exp(−t_j²/2σ_c²) exp(−h_j²/2σ_s²) exp(−r_j²/2σ_p²), p′ = p − n Σ w_j h_j / Σ w_j,
    σ_s = 0.5 σ_c, σ_p = 0.4 σ_c; the r_j term keeps points across a carving's edge out of the
    average, so noise is removed along edges while the cross-section is kept;
-2. **inverse curvature flow** in the prominent direction: p ← p + δt g κ_p n (κ_p relief
-   curvature along v_p), which deepens concave and raises convex parts of real features only:
+2. **inverse curvature flow** (up to ``iterations``) in the prominent direction:
+   p ← p + δt g κ_p n (κ_p relief curvature along v_p), which deepens concave and raises
+   convex parts of real features only:
    the gate g = clip(S/T − 1, 0, 1) is 0 where the edge strength S = |C(v_p, v_p, v_p)| is below
    the noise threshold T of :func:`stelaevis.relief_edges` and 1 above 2T.
 
@@ -79,6 +81,12 @@ def _height_range(V, n, nb: _jet.Ball, chunk=16384):
     return np.minimum(lo, 0.0), np.maximum(hi, 0.0)
 
 
+def _clamp(V, V0, n0, lo, hi):
+    """The paper's stopping rule: each vertex stays within its neighbourhood's height range."""
+    h = np.einsum("ij,ij->i", V - V0, n0)
+    return V + n0 * (np.clip(h, lo, hi) - h)[:, None]
+
+
 def _field_at(V, F, radius, base, nb: _jet.Ball | None = None) -> Field:
     if nb is None:
         field = curvature_field(V, F, radius=radius, cubic=True)
@@ -90,8 +98,8 @@ def _field_at(V, F, radius, base, nb: _jet.Ball | None = None) -> Field:
 
 def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
             flow_step: float | None = None, max_displacement: float | None = None,
-            tol: float = 0.01, bilateral_only: bool = False, radius: float | None = None,
-            progress_bar: bool = False, progress=None):
+            tol: float = 0.01, bilateral_only: bool = False, bilateral_iterations: int = 1,
+            radius: float | None = None, progress_bar: bool = False, progress=None):
     """Denoise along the prominent field and sharpen eroded carvings (a new, moved mesh).
 
     Parameters
@@ -102,7 +110,7 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
         σ_c in mm, the spatial scale of the bilateral filter (the neighbourhood is 2σ_c);
         σ_s = 0.5 σ_c, σ_p = 0.4 σ_c as in the paper. Default 2 mean edge lengths.
     iterations : int
-        Maximum number of outer iterations (bilateral step + flow step).
+        Maximum number of inverse-flow iterations (step 2).
     flow_step : float, optional
         δt of the inverse flow in mm² (displacement δt·g·κ_p per iteration). Default
         0.5 ℓ̄ / P95(|g κ_p|) over the gated vertices: the 95th-percentile feature vertex moves
@@ -113,6 +121,9 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
         Stop when E = Σ A κ_p² grows by less than this fraction in an iteration.
     bilateral_only : bool
         Only the bilateral steps (denoising, no sharpening).
+    bilateral_iterations : int
+        Bilateral steps before the flow (step 1), default 1. Each one also smooths faint
+        carvings shallower than σ_s, so more than one or two lowers their contrast.
     radius : float, optional
         Fit radius for the curvature and the prominent field (default 3 ℓ̄).
     progress_bar, progress
@@ -134,10 +145,14 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
     sigma = 2.0 * ell if sigma is None else sigma
     try:
         iterations = int(iterations)
+        bilateral_iterations = int(bilateral_iterations)
     except (TypeError, ValueError):
-        raise InvalidParameterError(f"iterations must be an integer, got {iterations!r}") from None
-    if iterations < 1:
-        raise InvalidParameterError(f"iterations must be >= 1, got {iterations}")
+        raise InvalidParameterError(
+            f"iterations must be integers, got {iterations!r}, {bilateral_iterations!r}") from None
+    if iterations < 1 or bilateral_iterations < 0:
+        raise InvalidParameterError(
+            f"iterations must be >= 1 and bilateral_iterations >= 0, got {iterations}, "
+            f"{bilateral_iterations}")
     flow_step = _positive("flow_step", flow_step)
     max_disp = _positive("max_displacement", max_displacement)
     max_disp = 0.5 * sigma if max_disp is None else max_disp
@@ -156,20 +171,25 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
     stop = "iterations"
     done = 0
     energy = None
-    with Progress(iterations, "enhance", progress_bar=progress_bar, progress=progress) as prog:
+    with Progress(bilateral_iterations + (0 if bilateral_only else iterations), "enhance",
+                  progress_bar=progress_bar, progress=progress) as prog:
         field = _field_at(V, F, radius, base)
         fit_ball = field.ball
-        for it in range(iterations):
+        # step 1: bilateral filtering along the prominent field (denoising)
+        for _ in range(bilateral_iterations):
             n = smoothed_normals(V, F)
             V = _bilateral(V, n, field.prominent_dir, bball, sigma, cap, fixed)
-            if not bilateral_only:
+            V = _clamp(V, V0, n0, lo, hi)
+            prog.advance(1)
+        # step 2: inverse curvature flow in the prominent direction (sharpening)
+        if not bilateral_only:
+            for it in range(iterations):
                 field = _field_at(V, F, radius, base, fit_ball)
                 A = vertex_areas(V, F)
                 e = float((A * field.kappa_p ** 2).sum())
                 if energy is not None and e < energy * (1.0 + tol):
                     stop = "energy"
-                    done = it + 1
-                    prog.advance(1)
+                    prog.advance(iterations - it)
                     break
                 energy = e
                 # only real features flow: gate by the edge strength over the noise floor
@@ -184,12 +204,9 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
                 step = np.clip(flow_step * kp, -cap, cap)
                 V = V + field.jet.n * step[:, None]
                 V[fixed] = V0[fixed]
-            # the paper's stopping rule: stay within the neighbourhood's height range
-            h = np.einsum("ij,ij->i", V - V0, n0)
-            hc = np.clip(h, lo, hi)
-            V = V + n0 * (hc - h)[:, None]
-            done = it + 1
-            prog.advance(1)
+                V = _clamp(V, V0, n0, lo, hi)
+                done = it + 1
+                prog.advance(1)
     out = pv.PolyData(mesh, deep=True)
     out.points = V
     out.point_data["enhance_displacement"] = np.einsum("ij,ij->i", V - V0, n0)
@@ -197,6 +214,7 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
     out.field_data["enhance_stop"] = np.array([stop])
     return stamp(out, "enhance", {"sigma_c": sigma, "sigma_s": 0.5 * sigma,
                                   "sigma_p": 0.4 * sigma, "iterations": iterations,
+                                  "bilateral_iterations": bilateral_iterations,
                                   "iterations_done": done, "stop": stop,
                                   "flow_step": flow_step, "max_displacement": max_disp,
                                   "tol": tol, "bilateral_only": bilateral_only,

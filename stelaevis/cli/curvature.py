@@ -19,8 +19,9 @@ def register(sub) -> None:
     add_output(p)
     p.add_argument("--radius", type=float, default=None,
                    help="fit radius in mm (default 3 mean edge lengths)")
-    p.add_argument("--method", choices=["quadric", "cubic"], default="quadric",
-                   help="local fit (cubic also writes the derivative tensor)")
+    p.add_argument("--method", choices=["quadric", "cubic", "rusinkiewicz"], default=None,
+                   help="estimator: quadric (default) or cubic jets in the radius, or the faster "
+                        "O(F) rusinkiewicz; with --color cubic (default) or rusinkiewicz")
     p.add_argument("--color", "--colour", action="store_true", dest="color",
                    help="prominent-direction colouring instead of the tensor arrays")
     p.add_argument("--base-radius", type=float, default=None,
@@ -41,12 +42,13 @@ def run(args) -> int:
 
         out = curvature_coloring(mesh, radius=args.radius, base_radius=args.base_radius,
                                  lam=args.lam, colormap=args.colormap,
+                                 method=args.method or "cubic",
                                  progress_bar=not args.no_progress)
         print(f"lambda = {float(out.field_data['curvature_lambda'][0]):.4g} mm")
     else:
         from stelaevis.curvature import curvature
 
-        out = curvature(mesh, radius=args.radius, method=args.method,
+        out = curvature(mesh, radius=args.radius, method=args.method or "quadric",
                         progress_bar=not args.no_progress)
     save(out, args)
     return 0

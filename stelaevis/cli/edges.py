@@ -19,6 +19,8 @@ def register(sub) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace existing files")
     p.add_argument("--kind", choices=["relief", "ridges", "valleys", "demarcating"],
                    default="relief")
+    p.add_argument("--method", choices=["cubic", "rusinkiewicz"], default="cubic",
+                   help="curvature estimator (rusinkiewicz: faster O(F))")
     p.add_argument("--radius", type=float, default=None,
                    help="fit radius in mm (default 3 mean edge lengths)")
     p.add_argument("--base-radius", type=float, default=None,
@@ -66,7 +68,7 @@ def run(args) -> int:
     mesh = load(args)
     lines = relief_edges(mesh, radius=args.radius, base_radius=args.base_radius,
                          threshold=args.threshold, hysteresis=tuple(args.hysteresis),
-                         min_length=args.min_length, kind=args.kind,
+                         min_length=args.min_length, kind=args.kind, method=args.method,
                          progress_bar=not args.no_progress)
     write_lines(lines, args.output, overwrite=True)
     print(f"{lines.n_lines} polylines, {lines.n_points} points "

@@ -40,6 +40,25 @@ def test_sphere_principal_curvatures_within_2_percent(sphere):
     assert history(out)[-1]["operation"] == "curvature"
 
 
+def test_rusinkiewicz_sphere_cylinder_and_derivative(sphere):
+    out = curvature(sphere, method="rusinkiewicz")
+    H = np.asarray(out[N.MEAN_CURVATURE]) * 10.0
+    assert abs(np.median(H) - 1.0) < 0.01
+    assert np.abs(np.asarray(out[N.K2]) * 10.0 - 1.0).max() < 0.07   # valence-5 vertices: 5.6 %
+    c = syn.cylinder(10.0, 30.0, spacing=0.25, capped=False)
+    oc = curvature(c, method="rusinkiewicz")
+    P = np.asarray(c.points)
+    inner = (P[:, 2] > 5) & (P[:, 2] < 25)
+    assert np.abs(np.asarray(oc[N.K1])[inner] * 10.0 - 1.0).max() < 0.03
+    assert np.abs(np.asarray(oc[N.K2])[inner] * 10.0).max() < 0.04
+    s = syn.height_field(lambda x, y: 0.3 * x ** 3 / 6, size=4.0, spacing=0.05)
+    o3 = curvature(s, radius=0.3, method="rusinkiewicz")
+    i = int(np.argmin(np.linalg.norm(np.asarray(s.points)[:, :2], axis=1)))
+    d1, d2 = o3[N.DIR1][i], o3[N.DIR2][i]
+    C = np.asarray(o3[N.CURVATURE_DERIVATIVE])[i:i + 1]
+    assert cubic_form(C, np.array([np.arctan2(d2[0], d1[0])]))[0] == pytest.approx(-0.3, rel=0.03)
+
+
 def test_sphere_noisy_mean_curvature():
     m = syn.sphere(10.0, spacing=0.5, noise=0.02, seed=3)
     out = curvature(m, radius=3.0)
@@ -184,6 +203,16 @@ def test_groove_colour_symmetric_and_darkest_at_bottom(groove, groove_colour):
     # the prominent direction runs across the groove
     _, dy = _profile(groove, np.abs(groove_colour[N.PROMINENT_DIR][:, 1]))
     assert dy[(np.abs(x) > 2) & (np.abs(x) < 24)].max() < 0.01
+
+
+def test_groove_colour_with_the_fast_estimator(groove, groove_colour):
+    fast = curvature_coloring(groove, base_radius=20.0, method="rusinkiewicz")
+    x, kp = _profile(groove, fast[N.PROMINENT_CURVATURE])
+    inner = np.abs(x) <= 40
+    lut = dict(zip(x[inner], kp[inner]))
+    assert max(abs(lut[k] - lut[-k]) for k in lut if -k in lut) < 0.03 * np.abs(kp).max()
+    assert abs(x[inner][np.argmin(kp[inner])]) <= 1
+    assert kp[x == 0][0] == pytest.approx(-0.25, rel=0.2)
 
 
 def test_colour_reuse_and_maps(groove, groove_colour):

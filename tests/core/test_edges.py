@@ -49,6 +49,11 @@ def test_smoothed_step_one_line_at_inflection(step):
     assert np.median(lines[N.EDGE_STRENGTH]) == pytest.approx(0.125, rel=0.25)
 
 
+def test_step_line_with_the_fast_estimator(step):
+    lines = relief_edges(step, base_radius=60.0, method="rusinkiewicz")
+    assert lines.n_lines == 1 and np.abs(np.asarray(lines.points)[:, 0]).max() < 0.25
+
+
 def test_demarcating_on_step_and_noisy_step(step):
     d = relief_edges(step, kind="demarcating")
     assert d.n_lines == 1 and np.abs(np.asarray(d.points)[:, 0]).max() < 0.25
