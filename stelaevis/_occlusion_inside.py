@@ -72,17 +72,33 @@ class Tracer:
         r[:, 3:] = d
         return r
 
-    def cast_rays(self, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """First hit of a float32 ray buffer: ``(t float32, face int64)``; inf / -1 on a miss."""
+    def cast_rays(self, R: np.ndarray, *, normals: bool = False):
+        """First hit of a float32 ray buffer: ``(t float32, face int64)``; inf / -1 on a miss.
+
+        With ``normals=True`` also the hit face's unit normal (float32 (n, 3), Embree's
+        geometric normal, oriented like our faces), which saves a gather per hit.
+        """
         if len(R) == 0:
-            return np.empty(0, np.float32), np.empty(0, np.int64)
+            e = (np.empty(0, np.float32), np.empty(0, np.int64))
+            return (*e, np.empty((0, 3), np.float32)) if normals else e
         self.n_cast += len(R)
         R = np.ascontiguousarray(R, dtype=np.float32)
         ans = self.scene.cast_rays(self._o3d.core.Tensor.from_numpy(R), nthreads=self.threads)
         t = ans["t_hit"].numpy()
         f = ans["primitive_ids"].numpy().astype(np.int64)
         f[~np.isfinite(t)] = -1
+        if normals:
+            return t, f, ans["primitive_normals"].numpy()
         return t, f
+
+    @staticmethod
+    def sign_n(d: np.ndarray, n: np.ndarray, hit: np.ndarray) -> np.ndarray:
+        """+1 leaving, -1 entering, 0 grazing or no hit, from hit normals ``n``."""
+        dn = np.einsum("ij,ij->i", d, n)
+        ln = np.sqrt(np.einsum("ij,ij->i", d, d))
+        s = np.sign(dn).astype(np.int8)
+        s[(np.abs(dn) <= GRAZING * ln) | ~hit] = 0
+        return s
 
     def occluded_rays(self, R: np.ndarray, tfar: float = 1.0) -> np.ndarray:
         """Any hit with t in [0, tfar] (bool) for a float32 ray buffer."""
@@ -254,37 +270,41 @@ class Tracer:
         out = np.zeros((m, 2), dtype=np.float32)
         if m == 0:
             return out
-        tF, fF = self.cast_rays(R)
-        hit = np.flatnonzero(tF <= 1.0)
-        sF = self.sign(R[hit, 3:], fF[hit])
+        tF, fF, nF = self.cast_rays(R, normals=True)
+        # full-length array passes: cheaper than gathers when nearly every chord hits
+        d = R[:, 3:]
+        dn = np.einsum("ij,ij->i", d, nF)
+        ln = np.sqrt(np.einsum("ij,ij->i", d, d))
+        hitm = tF <= 1.0
+        ok = hitm & (np.abs(dn) > GRAZING * ln)
         # hit once on the segment? test the rest of it for a second crossing
-        ok = sF != 0
-        cand = hit[ok]
-        tc = tF[cand] + delta[cand]
-        B = R[cand]
-        rest = 1.0 - tc
-        B[:, :3] += tc[:, None] * B[:, 3:]
-        B[:, 3:] *= rest[:, None]
+        tc = np.where(ok, tF + delta, np.float32(0))
+        rest = np.where(ok, np.float32(1) - tc, np.float32(0))
+        np.clip(rest, 0, None, out=rest)
+        B = np.empty_like(R)
+        np.multiply(tc[:, None], d, out=B[:, :3])
+        B[:, :3] += R[:, :3]
+        np.multiply(rest[:, None], d, out=B[:, 3:])
         more = self.occluded_rays(B) & (rest > 0)
-        single = cand[~more]
-        ts = tF[single]
-        leaving = sF[ok][~more] > 0
+        single = ok & ~more
+        leaving = dn > 0
         # inside = [0, t*] when leaving, [t*, 1] when entering
-        lo = np.where(leaving, np.float32(0), ts)
-        hi = np.where(leaving, ts, np.float32(1))
-        out[single, 0] = np.clip(np.minimum(hi, 0.5) - lo, 0, None)
-        out[single, 1] = np.clip(hi - np.maximum(lo, 0.5), 0, None)
+        lo = np.where(leaving, np.float32(0), tF)
+        hi = np.where(leaving, tF, np.float32(1))
+        out[:, 0] = np.where(single, np.clip(np.minimum(hi, 0.5) - lo, 0, None), 0)
+        out[:, 1] = np.where(single, np.clip(hi - np.maximum(lo, 0.5), 0, None), 0)
+        hit = np.flatnonzero(hitm & ~single)      # to the general path
         # no crossing on the segment: the crossings beyond both ends decide
         none = np.flatnonzero(tF > 1.0)
         if len(none):
             Rn = R[none]
-            st = self._beyond(Rn, tF[none], self.sign(Rn[:, 3:], fF[none]))
+            st = self._beyond(Rn, tF[none], self.sign_n(Rn[:, 3:], nF[none], fF[none] >= 0))
             amb = st < 0
             if amb.any():
                 mid = Rn[amb, :3].astype(np.float64) + 0.5 * Rn[amb, 3:].astype(np.float64)
                 st[amb] = (self.winding(mid) > 0).astype(np.int8)
             out[none[st == 1]] = 0.5
-        g = np.concatenate([hit[~ok], cand[more]])
+        g = hit
         if len(g):
             Rg = R[g].astype(np.float64)
             out[g] = self.general_segments(Rg[:, :3], Rg[:, 3:])
@@ -301,8 +321,8 @@ class Tracer:
         fwd = np.where(sF > 0, 1, 0)           # leaving later -> inside now
         Bk = R.copy()
         Bk[:, 3:] *= -1.0
-        uB, fB = self.cast_rays(Bk)
-        sB = self.sign(d, fB)                   # orientation along +d
+        uB, fB, nB = self.cast_rays(Bk, normals=True)
+        sB = self.sign_n(d, nB, fB >= 0)        # orientation along +d
         bwd_known = (uB <= D) & (sB != 0)
         bwd = np.where(sB < 0, 1, 0)           # entered earlier -> inside now
         st = np.zeros(len(R), dtype=np.int8)
@@ -331,17 +351,17 @@ class Tracer:
         """
         m = len(R)
         out = np.ones(m, dtype=bool)
-        tF, fF = self.cast_rays(R)
+        tF, fF, nF = self.cast_rays(R, normals=True)
         hit = np.flatnonzero(tF <= 1.0)
         if len(hit) == 0:
             return out
         Rh = R[hit]
-        sF = self.sign(Rh[:, 3:], fF[hit])
+        sF = self.sign_n(Rh[:, 3:], nF[hit], np.ones(len(hit), bool))
         B = Rh.copy()
         B[:, :3] += B[:, 3:]
         B[:, 3:] *= -1.0
-        uB, fB = self.cast_rays(B)
-        sB = self.sign(Rh[:, 3:], fB)
+        uB, fB, nB = self.cast_rays(B, normals=True)
+        sB = self.sign_n(Rh[:, 3:], nB, fB >= 0)
         tB = 1.0 - uB
         L = np.sqrt(np.einsum("ij,ij->i", Rh[:, 3:], Rh[:, 3:]))
         single = np.abs(tB - tF[hit]) <= 1e-5 + 1e-6 / np.maximum(L, 1e-12)

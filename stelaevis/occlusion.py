@@ -125,9 +125,18 @@ def _tracer(V, F, tracer, radius):
     return Tracer(V, F, winding_radius=2.0 * float(radius))
 
 
+def _mean_edge(V, F) -> float:
+    """Mean edge length over the half-edges (interior edges counted twice): within a hair of
+    ``meshutil.mean_edge_length`` without its sort, which costs ~1 s per million faces."""
+    if len(F) == 0:
+        return 0.0
+    e = V[F[:, [1, 2, 0]]] - V[F]
+    return float(np.sqrt((e * e).sum(axis=2)).mean())
+
+
 def _eps(V, F, epsilon) -> float:
     rel = DEFAULT_EPSILON if epsilon is None else float(epsilon)
-    return rel * meshutil.mean_edge_length(V, F)
+    return rel * _mean_edge(V, F)
 
 
 def _delta(tr, eps):
@@ -687,7 +696,7 @@ def ambient_occlusion(
     if epsilon is not None:
         _check_positive("epsilon (mean edge lengths)", epsilon, strict=False)
     V, F = meshutil.triangles(mesh)
-    ell = meshutil.mean_edge_length(V, F)
+    ell = _mean_edge(V, F)
     if r <= ell:
         raise InvalidParameterError(
             f"radius {r:g} mm is not larger than the mean edge length {ell:.3g} mm: the ball "
