@@ -64,6 +64,22 @@ class ValidationReport:
                 and self.n_unreferenced_vertices == 0 and self.n_non_manifold_edges == 0
                 and self.orientation_consistent and self.n_non_triangles == 0)
 
+    def _clean_line(self) -> str:
+        if self.is_clean:
+            return "yes"
+        fixable = (self.n_degenerate_faces or self.n_duplicate_vertices
+                   or self.n_unreferenced_vertices or not self.orientation_consistent)
+        parts = []
+        if fixable:
+            parts.append("stelaevis clean fixes the degenerate/duplicate/unreferenced/"
+                         "orientation defects")
+        if self.n_non_manifold_edges:
+            parts.append("non-manifold edges need a repair tool (e.g. MeshLab's 'Repair non "
+                         "Manifold Edges')")
+        if self.n_non_triangles:
+            parts.append("triangulate the polygons (stelaevis.read does by default)")
+        return "no: " + "; ".join(parts)
+
     def to_dict(self) -> dict:
         d = asdict(self)
         d["extent_mm"] = list(self.extent_mm)
@@ -104,8 +120,7 @@ class ValidationReport:
             ("signed volume", vol),
             ("point arrays", ", ".join(self.point_arrays) or "none"),
             ("cell arrays", ", ".join(self.cell_arrays) or "none"),
-            ("clean", yes(self.is_clean) + ("" if self.is_clean else
-                                            "  (stelaevis clean / stelaevis.clean fixes it)")),
+            ("clean", self._clean_line()),
         ]
         w = max(len(k) for k, _ in rows)
         return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)

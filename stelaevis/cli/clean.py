@@ -35,6 +35,8 @@ FIELDS = [("n_vertices", "vertices"), ("n_faces", "faces"),
 
 def run(args: argparse.Namespace) -> int:
     import os
+    import sys
+    import warnings
 
     from stelaevis.cli._common import load, save
     from stelaevis.errors import MeshFileError
@@ -43,7 +45,11 @@ def run(args: argparse.Namespace) -> int:
     if os.path.exists(args.output) and not args.overwrite:
         raise MeshFileError(args.output, "already exists; refusing to overwrite it",
                             "choose another name, or pass --overwrite")
-    mesh = load(args)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        mesh = load(args)
+    for w in caught:
+        print(f"stelaevis: note: {' '.join(str(w.message).split())}", file=sys.stderr)
     before = validate(mesh)
     out = clean(mesh, merge_duplicates=not args.keep_duplicates,
                 drop_degenerate=not args.keep_degenerate,
