@@ -238,8 +238,9 @@ def _check_vtk_counts(path, head: bytes, size: int, legacy: bool) -> None:
                 raise fail(path, f"VTK header declares {n:,} {m.group(1).decode()} entries, more "
                            f"than a {size:,}-byte file can hold", FIX)
         return
-    # XML: zlib compresses by at most ~1032:1, so no honest file declares more than this
-    bound = 1100 * size
+    # XML: zlib compresses by at most ~1032:1 and lzma by a few thousand to one on real arrays;
+    # a generous bound still catches a small file that claims billions of points
+    bound = 100_000 * size
     for key in (b"NumberOfPoints", b"NumberOfCells", b"NumberOfPolys", b"NumberOfStrips",
                 b"NumberOfVerts", b"NumberOfLines"):
         for m in re.finditer(key + rb'\s*=\s*"(\d+)"', head):
