@@ -221,3 +221,46 @@ def test_errors_and_progress():
     assert seen and seen[-1] == pytest.approx(1.0)
     with pytest.raises(Cancelled):
         exact_volumetric_obscurance(V, F, 2.0, progress=lambda f, m: f < 0.5)
+
+
+# ----------------------------------------------------------------------------- sample stela
+@pytest.fixture(scope="module")
+def stela_pair():
+    from stelaevis import samples
+
+    mo, mc = samples.stela("open"), samples.stela("closed")
+    Vo, Fo = triangles(mo)
+    Vc, Fc = triangles(mc)
+    # h = r/5 keeps this test at a few seconds; the discretisation then costs ~0.5 %
+    oo = exact_volumetric_obscurance(Vo, Fo, 10.0, voxel=2.0)
+    oc = exact_volumetric_obscurance(Vc, Fc, 10.0, voxel=2.0)
+    return mo, Vo, Fo, oo, oc
+
+
+def test_stela_open_matches_closed(stela_pair):
+    """Open stela (front only, 3 holes, no base) vs the closed block: within 2 % off borders."""
+    mo, Vo, Fo, oo, oc = stela_pair
+    assert oo["open_mesh"] and not oc["open_mesh"]
+    ok = ~oo["open_border"]
+    ci = np.asarray(mo.point_data["closed_index"])
+    rel = np.abs(oo["vo"][ok] / oc["vo"][ci[ok]] - 1)
+    assert ok.sum() > 0.8 * len(Vo)
+    assert rel.max() < 0.02
+    # carvings are darker (lower VO) than the uncarved surface
+    carved = np.asarray(mo.point_data["carved_mask"]) == 1
+    assert np.median(oo["vo"][ok & carved]) < np.median(oo["vo"][ok & ~carved]) - 0.05
+
+
+def test_stela_agrees_with_1000_sample_line_vo(stela_pair):
+    """On carved stela vertices: 8 runs of 1000-chord line VO vs exact, within 4 s.e. + 1 %."""
+    mo, Vo, Fo, oo, _ = stela_pair
+    carved = np.flatnonzero((np.asarray(mo.point_data["carved_mask"]) == 1)
+                            & ~oo["open_border"])
+    sel = np.random.default_rng(0).choice(carved, 30, replace=False)
+    scene = RayScene(Vo, Fo)
+    vn = vertex_normals(Vo, Fo)[sel]
+    runs = np.array([_line_vo(scene, Vo[sel], vn, 10.0, 1000, seed) for seed in range(8)])
+    mean = runs.mean(axis=0)
+    se = runs.std(axis=0, ddof=1) / np.sqrt(len(runs))
+    ex = oo["vo"][sel]
+    assert np.all(np.abs(mean - ex) < 4 * se + 1e-2 * ex)
