@@ -24,7 +24,7 @@ import numpy as np
 from stelaevis import names, provenance
 from stelaevis._io_check import ValidationReport, clean, validate
 from stelaevis._io_common import RawMesh, atomic_output, fail, fan_triangulate
-from stelaevis.errors import MeshFileError
+from stelaevis.errors import InvalidParameterError, MeshFileError
 
 __all__ = ["read", "write", "validate", "clean", "ValidationReport", "READ_FORMATS",
            "WRITE_FORMATS", "UNITS", "guess_units"]
@@ -117,7 +117,7 @@ def read(path: str | os.PathLike, units: str = "auto", *, verbose: bool = False,
 def _check_units(units) -> str:
     u = str(units).lower()
     if u not in ("auto", *UNITS):
-        raise ValueError(f"units={units!r}: use one of 'auto', 'mm', 'cm', 'm'")
+        raise InvalidParameterError(f"units={units!r}: use one of 'auto', 'mm', 'cm', 'm'")
     return u
 
 
@@ -380,6 +380,3 @@ def _as_polydata(path, mesh):
         return mesh.extract_surface()
     raise fail(path, f"cannot write a {type(mesh).__name__}", "pass a pyvista.PolyData")
 
-
-# keep the documented array names importable from here
-RGB = names.RGB
