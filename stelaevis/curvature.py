@@ -18,6 +18,8 @@ Sign convention: outward normals, convex > 0 (a sphere of radius R has k1 = k2 =
 
 from __future__ import annotations
 
+import sys
+import types
 from dataclasses import dataclass
 
 import numpy as np
@@ -442,7 +444,7 @@ def auto_lambda(kappa_p: np.ndarray) -> float:
     the colour stays graded over 99 % of the surface and only the strongest carvings saturate.
     ALGORITHMS.md §B4 suggests c / median |κ_p|; on a mostly smooth stone the median is the noise
     floor and that choice saturates every carving alike (measured on the sample stela: W1
-    carved/uncarved 0.93 with 2/median against 2.25 with 1.5/P99; mean curvature gives 2.05).
+    carved/uncarved 0.95 with 2/median against 2.25 with 1.5/P99; mean curvature gives 2.05).
     """
     a = np.abs(kappa_p[np.isfinite(kappa_p)])
     if len(a) == 0:
@@ -555,3 +557,15 @@ def curvature_coloring(mesh, *, radius: float | None = None, base_radius: float 
     out.field_data["curvature_lambda"] = [lam_used]
     params.update({"lam": lam_used, "lam_auto": lam is None, "colormap": colormap})
     return stamp(out, "curvature_coloring", params, source_mesh=mesh)
+
+
+class _CallableModule(types.ModuleType):
+    """Importing ``stelaevis.curvature`` binds the package attribute ``stelaevis.curvature`` to this
+    module (Python's import system), which would hide the public function of the same name;
+    calling the module calls the function, so ``stelaevis.curvature(mesh, ...)`` always works."""
+
+    def __call__(self, *args, **kwargs):
+        return curvature(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule

@@ -242,8 +242,6 @@ def relief_edges(mesh, *, radius: float | None = None, base_radius: float | None
     A relief-edge point satisfies κ_R(v_p) = 0 with |C(v_p, v_p, v_p)| > T (Kolomenkin, Shimshoni
     & Tal, CVPR 2009; ALGORITHMS.md §B3); demarcating curves use II instead of II_R (§B2).
     """
-    import pyvista as pv
-
     from stelaevis.provenance import stamp
 
     if kind not in KINDS:
@@ -308,7 +306,6 @@ def relief_edges(mesh, *, radius: float | None = None, base_radius: float | None
         _advance(prog, 100 - prog.done)
     out.field_data["threshold"] = [float(T)]
     out.field_data["kind"] = np.array([kind])
-    assert isinstance(out, pv.PolyData)
     return stamp(out, "relief_edges", {"kind": kind, "method": method, "radius": radius,
                                        "base_radius": base,
                                        "threshold": T, "threshold_auto": threshold is None,

@@ -254,5 +254,16 @@ def test_stela_colouring_separates_carvings_better_than_mean_curvature():
     plain = curvature(m)
     w_col = wasserstein(colour[N.CURVATURE_COLOR], mask)
     w_h = wasserstein(plain[N.MEAN_CURVATURE], mask)
-    # measured 2.24 vs 2.05 (standardised W1)
+    # measured 2.25 vs 2.05 (standardised W1)
     assert w_col > w_h
+
+
+def test_public_names_are_callable_after_import():
+    import stelaevis
+    import stelaevis.curvature  # noqa: F401 - binds the package attribute to the module
+    import stelaevis.enhance  # noqa: F401
+
+    m = syn.plane(6.0, spacing=0.5)
+    assert N.K1 in stelaevis.curvature(m).point_data.keys()
+    assert stelaevis.enhance(m, bilateral_only=True).n_points == m.n_points
+    assert N.K1 in m.stelaevis.curvature().point_data.keys()
