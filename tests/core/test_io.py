@@ -679,3 +679,21 @@ def test_clean_keeps_a_carved_open_sheet_facing_the_majority_way():
     n = np.cross(Vo[Fo[:, 1]] - Vo[Fo[:, 0]], Vo[Fo[:, 2]] - Vo[Fo[:, 0]])
     # the ray vote is a near tie here (|front - back| ~ 0.1 % of the rays) and would pick +z
     assert validate(out).orientation_consistent and np.all(n[:, 2] < 0)
+
+
+@pytest.mark.parametrize("ext", [".ply", ".obj", ".off", ".vtp"])
+def test_polygons_round_trip_untriangulated(tmp_path, ext):
+    p = tmp_path / "q.obj"
+    p.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nf 1 2 3 4\nf 2 5 3\n")
+    q = read(p, units="mm", triangulate=False)
+    out = tmp_path / f"out{ext}"
+    write(q, out)
+    r = read(out, units="mm", triangulate=False)
+    from stelaevis._io_ply import polygons
+
+    sizes, conn = polygons(r)
+    starts = np.cumsum(sizes) - sizes
+    faces = {tuple(conn[a:a + k].tolist()) for a, k in zip(starts, sizes, strict=True)}
+    assert faces == {(0, 1, 2, 3), (1, 4, 2)}        # PLY groups faces by size: order may change
+    np.testing.assert_array_equal(r.points, q.points)
+    assert read(out, units="mm").n_cells == 3
