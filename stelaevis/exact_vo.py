@@ -158,8 +158,44 @@ def _brick_occupancy(col, u, e, w, s0, z0: int, S: int, ncol: int):
 _CACHE_SIZE = 256  # column sets kept for reuse by neighbouring bricks (~0.1-0.2 MB each)
 
 
+def _closest_side(scene, grid: _Grid, corner: np.ndarray, unknown: np.ndarray,
+                  flip: float, stride: int = 4) -> np.ndarray:
+    """Solid fraction, over the whole brick, from the side of the nearest surface point.
+
+    On a lattice of every ``stride``-th voxel, q is solid when (q − c)·n_f < 0 for its closest
+    surface point c on face f (the local side test of §0.6 e); only the lattice nodes of cells
+    that hold an ``unknown`` voxel are queried, and the 0/1 states are interpolated
+    trilinearly. This closes holes (a voxel under a hole sees the rim's faces, which point
+    up) and continues an open sheet sideways beyond its outline instead of leaving a void.
+    """
+    S = grid.S
+    n = -(-S // stride)                       # cells per axis
+    pad = n * stride - S
+    u = np.pad(unknown, ((0, pad),) * 3)
+    cells = u.reshape(n, stride, n, stride, n, stride).any(axis=(1, 3, 5))
+    need = np.zeros((n + 1,) * 3, dtype=bool)  # the 8 corners of every such cell
+    for da in (0, 1):
+        for db in (0, 1):
+            for dc in (0, 1):
+                need[da:da + n, db:db + n, dc:dc + n] |= cells
+    ii = np.argwhere(need)
+    q = grid.g0 + (corner + ii * stride) * grid.h
+    cp = scene.closest(q)
+    side = np.einsum("ij,ij->i", q - cp["points"], scene.face_normals[cp["face"]]) * flip
+    state = np.zeros(need.shape)
+    state[need] = side < 0
+    # separable linear interpolation from the lattice to every voxel
+    x = np.arange(S) / stride
+    i0 = np.floor(x).astype(np.int64)
+    M = np.zeros((S, n + 1))
+    M[np.arange(S), i0] = 1.0 - (x - i0)
+    M[np.arange(S), i0 + 1] += x - i0
+    return np.einsum("ia,jb,kc,abc->ijk", M, M, M, state, optimize=True)
+
+
 def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
-                    flip: float = 1.0, cache: dict | None = None) -> np.ndarray:
+                    flip: float = 1.0, cache: dict | None = None,
+                    fill_unknown: bool = True) -> np.ndarray:
     """Fractional occupancy of the S³ voxels from integer voxel index ``corner`` (3,).
 
     Three sweeps, one per axis, each exact along its own columns. In voxels that the surface
@@ -167,8 +203,9 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
     surface piece is measured by the columns most nearly normal to it (a wall parallel to one
     axis is resolved by the other two). Elsewhere the sweeps agree (each sees the state of the
     voxel centre) and the z sweep is used, or for an open mesh the first sweep whose column
-    crosses the mesh at all; a voxel that no sweep knows (a column through a hole, or beside
-    the mesh, in all three directions) is taken as free.
+    crosses the mesh at all. A voxel that no sweep knows (open mesh: a column through a hole,
+    or beside the mesh, in all three directions) takes the side of its nearest surface point
+    (:func:`_closest_side`), or is free with ``fill_unknown=False``.
 
     ``cache`` (a dict) keeps the column events of the last bricks: bricks that share a row of
     columns along an axis reuse them.
@@ -209,7 +246,11 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
         ky = np.broadcast_to(knowns[1].T[:, None, :], (S, S, S))    # known per (z, x) -> (x, z)
         fill = np.where(kx, np.transpose(occs[0], (2, 0, 1)),
                         np.where(ky, np.transpose(occs[1], (1, 2, 0)), 0.0))
-        out = np.where(knowns[2][:, :, None], out, fill)
+        kz = np.broadcast_to(knowns[2][:, :, None], (S, S, S))
+        out = np.where(kz, out, fill)
+        unknown = ~(kx | ky | kz)
+        if fill_unknown and unknown.any():
+            out = np.where(unknown, _closest_side(scene, grid, corner, unknown, flip), out)
 
     P = np.concatenate(flat_xyz)
     if len(P):
@@ -277,6 +318,7 @@ def exact_volumetric_obscurance(
     voxel: float | None = None,
     normals: np.ndarray | None = None,
     open_mesh: bool | None = None,
+    close_holes: bool = True,
     tile: int = DEFAULT_TILE,
     progress_bar: bool = False,
     progress=None,
@@ -301,6 +343,10 @@ def exact_volumetric_obscurance(
     open_mesh : bool, optional
         Force the open-mesh (oriented crossings) or closed-mesh (parity) occupancy. Default:
         open iff the mesh has boundary edges.
+    close_holes : bool
+        Open meshes: voxels that no column crossing decides (under a hole, beside the mesh
+        outline) take the side of their nearest surface point, which closes holes and continues
+        the sheet beyond its outline. False leaves them free (a hole then acts as a well).
     tile : int
         FFT length of one padded brick per axis (memory ≈ 40·tile³ bytes per brick); must leave a
         core of at least 8 voxels: ``tile >= 2 ceil(r/h + 1/2) + 11``.
@@ -434,7 +480,7 @@ def exact_volumetric_obscurance(
         for b in range(len(bricks)):
             corner = bricks[b] * B - 1 - rk
             occ = brick_occupancy(scene, grid, corner, closed=not is_open, flip=flip,
-                                  cache=cache)
+                                  cache=cache, fill_unknown=close_holes)
             conv = fft.irfftn(fft.rfftn(occ.astype(np.float32), workers=-1) * Kf,
                               s=(S, S, S), workers=-1)
             conv = conv[2 * rk: S, 2 * rk: S, 2 * rk: S]

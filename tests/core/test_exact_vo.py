@@ -136,6 +136,25 @@ def test_open_with_holes_matches_closed_slab():
     assert np.abs(oo["vo"][far] / oc["vo"][src[far]] - 1).max() < 1e-4
 
 
+def test_holes_are_closed_by_the_nearest_surface_side():
+    """Vertices within r of a hole (flagged, but still computed) see the hole closed."""
+    top = synthetic.dimple(R=5, size=40, spacing=0.5)
+    holes = [(11, 0), (-6, -12)]
+    holed = synthetic.punch_holes(top, holes, 2.0)
+    Vc, Fc = triangles(synthetic.slab(top, 8.0))
+    Vo, Fo = triangles(holed)
+    src = np.asarray(holed.point_data["source_index"])
+    ref = exact_volumetric_obscurance(Vc, Fc, 5.0)["vo"][src]
+    d_hole = np.min([np.hypot(Vo[:, 0] - cx, Vo[:, 1] - cy) - 2 for cx, cy in holes], axis=0)
+    d_out = 20 - np.abs(Vo[:, :2]).max(axis=1)
+    near = (d_hole < 5) & (d_out > 7)
+    assert near.sum() > 300
+    closed = exact_volumetric_obscurance(Vo, Fo, 5.0)["vo"]
+    well = exact_volumetric_obscurance(Vo, Fo, 5.0, close_holes=False)["vo"]
+    assert np.abs(closed[near] / ref[near] - 1).max() < 0.05
+    assert np.abs(well[near] / ref[near] - 1).max() > 0.2
+
+
 def test_open_orientation_from_normals():
     V, F = triangles(synthetic.dimple(R=5, size=24, spacing=0.5))
     vn = vertex_normals(V, F)
