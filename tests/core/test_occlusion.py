@@ -178,24 +178,25 @@ def test_convex_box_edge_and_corner(box):
 # ---------------------------------------------------------------------------------- open meshes
 @pytest.fixture(scope="module")
 def open_closed():
-    top = S.v_groove(w=4.0, d=1.5, length=30.0, size=60.0, spacing=0.5)
-    closed = S.slab(top, thickness=25.0)
-    holes = S.punch_holes(top, centers=[(11.0, 0.0), (-9.0, 14.0)], radius=2.0)
+    top = S.v_groove(w=4.0, d=1.5, length=24.0, size=40.0, spacing=0.5)
+    closed = S.slab(top, thickness=20.0)
+    holes = S.punch_holes(top, centers=[(8.5, 0.0), (-8.0, 9.0)], radius=1.5)
     return closed, holes
 
 
 def test_open_mesh_matches_closed(open_closed):
-    """Missing base + sides and two holes 7-9 mm from the groove: VO within 2 % away from the
-    open edges, every other method within its noise (identical samples by construction)."""
+    """Missing base + sides and two holes 5-6 mm from the groove: VO within 2 % away from the
+    open edges, every other method the same (identical samples by construction)."""
     closed, holes = open_closed
-    r = 5.0
+    r = 4.0
     methods = ["vo", "ao_sphere", "svf", "po", "gi"]
-    kw = dict(method=methods, radius=r, samples=16, lights=128, normal="vertex")
+    kw = dict(method=methods, radius=r, samples=16, lights=64, elevations=10,
+              normal="vertex")
     a = O.ambient_occlusion(closed, **kw)
     b = O.ambient_occlusion(holes, **kw)
     src = holes.point_data[S.SOURCE_INDEX]
     ok = b.point_data[N.OPEN_BORDER] == 0
-    assert ok.sum() > 2000
+    assert ok.sum() > 1500
     # the groove is among the compared vertices, and the holes are near it
     Vb = np.asarray(holes.points)
     assert (np.abs(Vb[ok, 0]) < 2).sum() > 100
@@ -205,16 +206,16 @@ def test_open_mesh_matches_closed(open_closed):
     for m in ("ao_sphere", "svf", "po", "gi"):
         np.testing.assert_allclose(b.point_data[m][ok], a.point_data[m][src[ok]], atol=1e-9)
     # the carving is more occluded than the flat
-    groove = (np.abs(Vb[ok, 0]) < 1) & (np.abs(Vb[ok, 1]) < 12)
+    groove = (np.abs(Vb[ok, 0]) < 1) & (np.abs(Vb[ok, 1]) < 9)
     assert groove.sum() > 50
-    assert vo_b[groove].mean() < 0.8 < vo_b[np.abs(Vb[ok, 0]) > 12].mean()
+    assert vo_b[groove].mean() < 0.8 < vo_b[np.abs(Vb[ok, 0]) > 10].mean()
 
 
 def test_open_mesh_bfrp_frames(open_closed):
     """With best-fit-plane frames (default) the planes of vertices near the open edge tilt
     slightly (their support reaches ~r/2 past r), so compare from 1.5 r."""
     closed, holes = open_closed
-    r = 5.0
+    r = 4.0
     a = O.ambient_occlusion(closed, method="vo", radius=r, samples=16)
     b = O.ambient_occlusion(holes, method="vo", radius=r, samples=16)
     src = holes.point_data[S.SOURCE_INDEX]
