@@ -233,13 +233,15 @@ class Controller(QObject):
 
     def _make_layer(self, op, values, surface, result, layer_id=None) -> Layer:
         def fmt(p, v):
+            if p.type == "bool":
+                return p.label.lower() if v else ""
             if v is None:
-                return f"{p.label.lower()} auto"
+                return ""           # automatic: the library's default (see the details)
             text = f"{v:g}" if isinstance(v, float) else str(v)
             return f"{p.label.lower()} {text}{(' ' + p.unit) if p.unit else ''}"
 
-        summary = ", ".join(fmt(op.param(k), v) for k, v in values.items()
-                            if k not in ("seed", "light_distance"))
+        summary = ", ".join(t for t in (fmt(op.param(k), v) for k, v in values.items()
+                                        if k not in ("seed", "light_distance")) if t)
         name = op.short_label + (f" ({summary})" if summary else "")
         lay = Layer(id=layer_id or self.doc.new_id(), name=name, kind=op.kind,
                     operation=op.id, params=dict(values), surface=surface, data=result)

@@ -131,6 +131,7 @@ class ProcessingPanel(QWidget):
         self.form = QFormLayout(self.form_box)
         v.addWidget(self.form_box)
         self.target = QLabel()
+        self.target.setWordWrap(True)
         self.target.setStyleSheet("color: #555;")
         v.addWidget(self.target)
         row = QHBoxLayout()

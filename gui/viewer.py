@@ -80,6 +80,10 @@ class Viewer:
         else:
             p.add_mesh(disp, color="#d8cfc0", ambient=0.12, diffuse=0.9, specular=0.05,
                        **kwargs)
+        # push the surface's polygons back so lines lying on it (edges, paths) stay visible
+        mapper = p.actors[SURFACE].GetMapper()
+        mapper.SetResolveCoincidentTopologyToPolygonOffset()
+        mapper.SetRelativeCoincidentTopologyPolygonOffsetParameters(2.0, 2.0)
         for name in list(self._overlay_names):
             if name.startswith("lines:"):
                 p.remove_actor(name, render=False)
@@ -87,7 +91,8 @@ class Viewer:
         for lay in doc.lines_on():
             if lay.data is not None and lay.data.n_points:
                 name = f"lines:{lay.id}"
-                p.add_mesh(lay.data, color=lay.style.color, line_width=lay.style.line_width,
+                p.add_mesh(lay.data, color=lay.style.color,
+                           line_width=max(lay.style.line_width, 2.5),
                            name=name, pickable=False, reset_camera=False,
                            render_lines_as_tubes=False, show_scalar_bar=False)
                 self._overlay_names.add(name)
