@@ -293,7 +293,7 @@ def _cubic_basis(theta: np.ndarray) -> np.ndarray:
     return np.stack([c ** 3, 3.0 * c * c * s, 3.0 * c * s * s, s ** 3])    # (4, n_theta)
 
 
-def max_cubic_direction(C: np.ndarray, samples: int = 48, chunk: int = 262144):
+def max_cubic_direction(C: np.ndarray, samples: int = 32, chunk: int = 262144):
     """θ maximising C(w_θ, w_θ, w_θ) over [0, 2π) (C is odd, so this also maximises |C| over
     line directions), and the maximum.
 

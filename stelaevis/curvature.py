@@ -27,11 +27,7 @@ import numpy as np
 from stelaevis import _jet
 from stelaevis import names as N
 from stelaevis.errors import InvalidMeshError, InvalidParameterError
-from stelaevis.meshutil import (
-    face_areas,
-    mean_edge_length,
-    triangles,
-)
+from stelaevis.meshutil import face_areas, triangles
 from stelaevis.progress import Progress
 
 #: curvature estimators: jets in a metric ball, or O(F) per-face differences
@@ -83,18 +79,30 @@ def area_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
 
 
-def smoothed_normals(V: np.ndarray, F: np.ndarray, rings: int = 2) -> np.ndarray:
+def smoothed_normals(V: np.ndarray, F: np.ndarray, rings: int = 2, *, A=None) -> np.ndarray:
     """Area-weighted vertex normals averaged ``rings`` times over the 1-ring (frames for the
-    fits; a noisy vertex normal would tilt the local frame)."""
+    fits; a noisy vertex normal would tilt the local frame). ``A``: a prebuilt
+    :func:`ring_matrix`."""
     n = area_normals(V, F)
     if rings <= 0:
         return n
-    A = ring_matrix(F, len(V))
+    A = ring_matrix(F, len(V)) if A is None else A
     for _ in range(rings):
         n = A @ n
         ln = np.linalg.norm(n, axis=1, keepdims=True)
         n = np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
     return n
+
+
+def mean_edge_length(V: np.ndarray, F: np.ndarray) -> float:
+    """Mean edge length ℓ̄ over the half-edges (sort-free, so O(F) on 10⁷ faces; equals the
+    mean over unique edges on closed meshes, boundary edges count half on open ones)."""
+    if len(F) == 0:
+        return 0.0
+    total = 0.0
+    for a, b in ((0, 1), (1, 2), (2, 0)):
+        total += float(np.linalg.norm(V[F[:, b]] - V[F[:, a]], axis=1).sum())
+    return total / (3 * len(F))
 
 
 def default_radius(V: np.ndarray, F: np.ndarray) -> float:
@@ -176,8 +184,9 @@ def curvature_field(V: np.ndarray, F: np.ndarray, *, radius: float, cubic: bool,
         jet, A, k = _rusinkiewicz_jet(V, F, radius, normals)
         _advance(prog, 100 * span)
         return Field(V, F, radius, jet, None, _ring=(A, k))
+    A = ring_matrix(F, len(V))
     if normals is None:
-        normals = smoothed_normals(V, F)
+        normals = smoothed_normals(V, F, A=A)
     a = float(face_areas(V, F).sum()) / max(len(V), 1)
     nb = _jet.ball(V, radius, area_per_point=a, normals=normals,
                    prog=_sub(prog, 0.35 * span, "neighbourhoods", len(V)))
@@ -185,7 +194,7 @@ def curvature_field(V: np.ndarray, F: np.ndarray, *, radius: float, cubic: bool,
     jet = _jet.jet_fit(V, normals, nb, cubic=cubic,
                        prog=_sub(prog, 0.65 * span, "curvature fit", len(V)))
     _advance(prog, 65 * span)
-    return Field(V, F, radius, jet, nb)
+    return Field(V, F, radius, jet, nb, _ring=(A, ring_passes(radius, mean_edge_length(V, F))))
 
 
 def _sub(prog, fraction, desc, total):
