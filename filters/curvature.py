@@ -73,9 +73,9 @@ class ReliefEdgesFilter(StelaevisFilter):
 
 class EnhancementFilter(StelaevisFilter):
     """vtkPolyData → vtkPolyData with moved points (bilateral filter along the prominent field
-    and inverse curvature flow). Setters: ``SetSigma`` (σ_c mm, None = 2 ℓ̄), ``SetIterations``,
-    ``SetFlowStep`` (mm²), ``SetMaxDisplacement`` (mm), ``SetTol``, ``SetBilateralOnly``,
-    ``SetRadius`` (curvature fit, mm)."""
+    and inverse curvature flow). Setters: ``SetSigma`` (σ_c mm, None = 2 ℓ̄), ``SetIterations``
+    (flow steps), ``SetFlowStep`` (mm²), ``SetMaxDisplacement`` (mm), ``SetTol``,
+    ``SetBilateralOnly``, ``SetBilateralIterations``, ``SetRadius`` (curvature fit, mm)."""
 
     _function = staticmethod(enhance)
     _parameters = {
@@ -85,5 +85,6 @@ class EnhancementFilter(StelaevisFilter):
         "MaxDisplacement": ("max_displacement", None),
         "Tol": ("tol", 0.01),
         "BilateralOnly": ("bilateral_only", False),
+        "BilateralIterations": ("bilateral_iterations", 1),
         "Radius": ("radius", None),
     }

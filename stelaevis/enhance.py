@@ -137,7 +137,7 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
     pyvista.PolyData
         Copy of ``mesh`` with moved points (same connectivity and arrays), point array
         ``enhance_displacement`` (mm along the original normal, + outward) and field data
-        ``enhance_iterations`` (iterations done) and ``enhance_stop`` (reason).
+        ``enhance_iterations`` (flow iterations done) and ``enhance_stop`` (reason).
     """
     import pyvista as pv
 

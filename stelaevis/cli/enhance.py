@@ -17,7 +17,10 @@ def register(sub) -> None:
     add_output(p)
     p.add_argument("--sigma", type=float, default=None,
                    help="sigma_c in mm (default 2 mean edge lengths)")
-    p.add_argument("--iterations", type=int, default=5, help="maximum iterations (5)")
+    p.add_argument("--iterations", type=int, default=5,
+                   help="maximum inverse-flow iterations (5)")
+    p.add_argument("--bilateral-iterations", type=int, default=1,
+                   help="bilateral denoising passes before the flow (1)")
     p.add_argument("--max-displacement", type=float, default=None,
                    help="bound on any vertex's displacement, mm (default 0.5 sigma)")
     p.add_argument("--bilateral-only", action="store_true", help="denoise only, no sharpening")
@@ -31,6 +34,7 @@ def run(args) -> int:
 
     mesh = load(args)
     out = enhance(mesh, sigma=args.sigma, iterations=args.iterations,
+                  bilateral_iterations=args.bilateral_iterations,
                   max_displacement=args.max_displacement, bilateral_only=args.bilateral_only,
                   progress_bar=not args.no_progress)
     d = out.point_data["enhance_displacement"]
