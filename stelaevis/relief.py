@@ -155,8 +155,10 @@ def smooth_normals(
     Nn = X if normals is None else np.asarray(normals, dtype=np.float64)
     G = grid if grid is not None else _Grid(V, sigma, max_voxels)
     S = G.gather(G.convolve(X))
-    # far side of thin objects: subtract the opposite-facing bucket where it comes close
-    b = _bucket(Nn)
+    # far side of thin objects: subtract the opposite-facing bucket where it comes close. The
+    # buckets follow the smoothed normals (not the raw ones), so the facing walls of a groove
+    # stay in their face's bucket; only sheets facing away from each other are separated.
+    b = _bucket(np.where(np.linalg.norm(S, axis=1, keepdims=True) > 0, S, Nn))
     present = np.bincount(b, minlength=6) > 0
     reach = int(np.ceil(_TRUNCATE * G.sg))
     for bb in (0, 2, 4):
@@ -265,7 +267,7 @@ def integrate_heights(
     *,
     x0: np.ndarray | None = None,
     eps: float = 1e-8,
-    tol: float = 1e-8,
+    tol: float = 1e-7,
     solver: str = "auto",
     cache: dict | None = None,
 ) -> tuple[np.ndarray, dict]:
@@ -312,8 +314,11 @@ def integrate_heights(
 
         ml = cache.get("amg")
         if ml is None:
-            ml = cache["amg"] = pyamg.smoothed_aggregation_solver(A, symmetry="symmetric",
-                                                                   max_coarse=500)
+            # 'local' weighting: a Gershgorin bound instead of an eigenvalue estimate in the
+            # prolongation smoother (setup 10x faster on graph Laplacians, same iterations)
+            ml = cache["amg"] = pyamg.smoothed_aggregation_solver(
+                A, symmetry="symmetric", max_coarse=500,
+                smooth=("jacobi", {"weighting": "local"}))
         res: list[float] = []
         h = ml.solve(b, x0=x0, tol=tol, accel="cg", maxiter=500, residuals=res)
         info["iterations"] = len(res) - 1
@@ -451,6 +456,8 @@ def extract_relief(
     min_area: float | None = None,
     two_pass: bool = True,
     adaptive: bool = True,
+    covariance: str = "tied",
+    local_reference: bool = True,
     solver: str = "auto",
     seed: int = 0,
     scale: float | None = None,
@@ -481,6 +488,17 @@ def extract_relief(
         Per-vertex scale ``sigma = clip(min(sigma_B, d_border / 2, R_B / 3), sigma_B / 4,
         sigma_B)`` (``d_border`` distance to an open edge, ``R_B`` radius of curvature of the
         pass-1 base normals); False uses ``sigma_B`` everywhere.
+    covariance : {"tied", "full"}
+        Variances of the two mixture components. "tied" (one shared variance; the crossing is
+        then the mid-point shifted by ``s^2 ln(pi_b / pi_r) / (mu_r - mu_b)``) puts the border
+        of a relief with a clean plateau at mid-height (20 mm square: 2 % area error). "full"
+        (two variances) puts it where the base's own scatter ends: better for carvings of many
+        depths on a rough surface (stela engravings), but on a noise-free base it drops to the
+        noise floor and takes in the whole foot of the walls.
+    local_reference : bool
+        In pass 2, subtract the local base level (Gaussian mean of the heights over base
+        vertices at ``base_scale``): removes slow drift and the level steps between faces of
+        closed objects joined by sharp edges.
     solver : {"auto", "amg", "direct", "cg"}
         Linear solver of the height integration (see :func:`integrate_heights`).
     seed : int
@@ -526,6 +544,8 @@ def extract_relief(
         base_scale = scale
     if kind is not None and mode == "auto":
         mode = kind
+    if covariance not in ("tied", "full"):
+        raise InvalidParameterError(f"covariance must be 'tied' or 'full', not {covariance!r}")
     if mode not in _MODES:
         raise InvalidParameterError(f"mode must be one of {', '.join(_MODES)}, not {mode!r}")
     V, F = meshutil.triangles(mesh)
@@ -582,6 +602,7 @@ def extract_relief(
         h, sinfo = integrate_heights(Vc, E, nB, areas, solver=solver, cache=scache)
         prog.advance()
         h = _rereference(h, comp, ncomp, None)
+        # passes 1-2 detect with the tied mixture (robust); ``covariance`` sets the final cut
         gm = gmm_threshold(h, areas, seed=seed)
         mask, rkind = _split(h, gm, mode)
         prog.advance()
@@ -594,10 +615,32 @@ def extract_relief(
             h, sinfo = integrate_heights(Vc, E, nB, areas, x0=h, solver=solver, cache=scache)
             prog.advance()
             h = _rereference(h, comp, ncomp, ~excl)
+            if local_reference:
+                h = _local_reference(Vc, vn, h, areas, ~excl, base_scale, ncache)
             gm = gmm_threshold(h, areas, seed=seed)
             mask, rkind = _split(h, gm, mode)
+            if local_reference and mask is not None and mask.any():
+                # once more with the base of this pass (the relief itself, dilated, left out)
+                h = _local_reference(Vc, vn, h, areas, ~_dilate(mask, W, 2), base_scale, ncache)
+                gm = gmm_threshold(h, areas, seed=seed)
+                mask, rkind = _split(h, gm, mode)
             passes = 2
             prog.advance()
+        if covariance == "full" and mask is not None and mask.any():
+            gmf = gmm_threshold(h, areas, covariance="full", seed=seed)
+            side = rkind if rkind in ("raised", "sunken") else mode
+            tau_f = gmf["tau"]
+            if tau_f is not None and side in ("raised", "sunken"):
+                gm = gmf
+                mask = (h > tau_f) if side == "raised" else (h < tau_f)
+                if local_reference and two_pass:
+                    # the wider mask also leaves the shallow parts out of the base level
+                    h = _local_reference(Vc, vn, h, areas, ~_dilate(mask, W, 2), base_scale,
+                                         ncache)
+                    gmf = gmm_threshold(h, areas, covariance="full", seed=seed)
+                    if gmf["tau"] is not None:
+                        gm = gmf
+                        mask = (h > gmf["tau"]) if side == "raised" else (h < gmf["tau"])
         if mask is None:
             mask = np.zeros(n, dtype=bool)
         mask = _clean_regions(mask, W, areas, min_area)
@@ -627,7 +670,8 @@ def extract_relief(
     out.field_data[INFO_KEY] = np.array([json.dumps(info, default=_json_default)])
     out.field_data[TABLE_KEY] = np.array([json.dumps(table, default=_json_default)])
     params = {"base_scale": base_scale, "mode": mode, "min_area": min_area,
-              "two_pass": bool(two_pass), "adaptive": bool(adaptive), "solver": solver,
+              "two_pass": bool(two_pass), "adaptive": bool(adaptive), "covariance": covariance,
+              "local_reference": bool(local_reference), "solver": solver,
               "seed": seed}
     provenance.stamp(out, "extract_relief", params, source_mesh=mesh,
                      outputs=[names.RELIEF_HEIGHT, names.RELIEF_MASK, names.RELIEF_REGION])
@@ -640,6 +684,28 @@ def _json_default(o):
     if isinstance(o, np.ndarray):
         return o.tolist()
     return str(o)
+
+
+def _local_reference(V, normals, h, areas, base, scale, cache):
+    """Subtract the local base level: Gaussian (scale ``scale``) mean of h over base vertices.
+
+    ``h - sum_j g(x_i - x_j) A_j b_j h_j / sum_j g(x_i - x_j) A_j b_j`` (normalised convolution
+    on the voxel grid of :func:`smooth_normals`). It removes what the integration leaves at
+    scales above the relief: slow drift on curved or rough bases, and level steps between faces
+    joined by sharp edges. Where no base lies within reach (inside a very wide relief) the
+    global level (0) is kept.
+    """
+    key = ("grid-ref", float(scale))
+    G = cache.get(key)
+    if G is None:
+        G = cache[key] = _Grid(V, scale, 12_000_000)
+    w = areas * base
+    S = smooth_normals(V, np.stack([h * w, w, np.zeros_like(w)], axis=1), scale,
+                       normals=normals, grid=G)
+    den = S[:, 1]
+    full = float(np.max(den)) if len(den) else 1.0
+    eps = 1e-3 * full
+    return h - S[:, 0] / (den + eps) * (den / (den + eps))
 
 
 def _rereference(h, comp, ncomp, base):
