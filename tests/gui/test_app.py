@@ -50,6 +50,20 @@ def test_open_file_shows_report_and_remembers_it(window, qtbot, idle, no_errors,
     assert window.report.text.toPlainText().strip() != ""
     assert window.recent_files()[0].endswith("dimple.ply")
     assert window.recent_menu.actions()[0].text() == "dimple.ply"
+    # drop another file on the window (a real QDropEvent), then reopen the first from the menu
+    from PySide6.QtCore import QMimeData, QPointF, QUrl
+    from PySide6.QtGui import QDropEvent
+
+    other = _write(synthetic.plane(size=12, spacing=1.0), tmp_path / "other.ply")
+    mime = QMimeData()
+    mime.setUrls([QUrl.fromLocalFile(other)])
+    drop = QDropEvent(QPointF(10, 10), Qt.CopyAction, mime, Qt.LeftButton, Qt.NoModifier)
+    window.dropEvent(drop)
+    idle(window)
+    assert window.ctrl.doc.path == other and window.recent_files()[1].endswith("dimple.ply")
+    window.recent_menu.actions()[1].trigger()
+    qtbot.waitUntil(lambda: window.ctrl.doc.path.endswith("dimple.ply"), timeout=20000)
+    idle(window)
     assert window.processing.run_button.isEnabled() == window.processing._available["vo"][0]
 
 
@@ -113,14 +127,15 @@ def test_vo_on_the_sample_stela_from_the_panel(window, qtbot, idle, no_errors):
     idle(window)
     qtbot.waitUntil(lambda: window.ctrl.doc.is_open, timeout=30000)
     assert "watertight" in window.report.text.toPlainText()
-    n = _run_from_panel(window, qtbot, "vo", {"radius": 10.0, "samples": 16})
+    # the fast preset (Part II: 10 samples are enough for VO)
+    n = _run_from_panel(window, qtbot, "vo", {"radius": 10.0, "samples": 10})
     assert window.processing.cancel_button.isEnabled()
     qtbot.waitUntil(lambda: len(window.ctrl.doc.layers) == n + 1, timeout=90000)
     no_errors(window)
     doc = window.ctrl.doc
     lay = doc.layers[-1]
     assert lay.kind == "scalar" and lay.array == "vo" and doc.active == lay.id
-    assert lay.params == {"radius": 10.0, "samples": 16, "seed": 0}
+    assert lay.params == {"radius": 10.0, "samples": 10, "seed": 0}
     vo = np.asarray(lay.data.point_data["vo"])
     carved = np.asarray(doc.mesh.point_data["carved_mask"]).astype(bool)
     # VO < 1 in the carvings, about 1 (plane value) on the flat face
@@ -328,18 +343,32 @@ def test_project_save_and_reopen(make_window, qtbot, idle, no_errors, tmp_path, 
     assert win2.measure.table.rowCount() == 2
 
 
-def test_save_enhanced_mesh_and_screenshot(window, qtbot, idle, no_errors, tmp_path,
-                                           dimple_mesh):
-    import pyvista as pv
+def test_save_mesh_with_its_layers_and_a_screenshot(window, qtbot, idle, no_errors, tmp_path,
+                                                    dimple_mesh):
+    import stelaevis
 
     window.ctrl.open_mesh(dimple_mesh, path=None)
     idle(window)
+    has_vo = window.processing._available["vo"][0]
+    if has_vo:
+        _run_from_panel(window, qtbot, "vo", {"radius": 2.5, "samples": 10})
+        idle(window)
     out = tmp_path / "out.ply"
     window.ctrl.save_mesh(str(out))
     idle(window)
     no_errors(window)
-    back = pv.read(out)
+    back = stelaevis.read(str(out), units="mm")
     assert back.n_points == dimple_mesh.n_points
+    if has_vo:
+        vo = window.ctrl.doc.layers[0].data.point_data["vo"]
+        np.testing.assert_allclose(back.point_data["vo"], vo, rtol=1e-6)
+        grey = window.viewer.last_display
+        np.testing.assert_array_equal(back.point_data["RGB"][:, 0], grey)   # the shown grey
+    glb = tmp_path / "out.glb"
+    window.ctrl.save_mesh(str(glb))
+    idle(window)
+    no_errors(window)
+    assert glb.read_bytes()[:4] == b"glTF"
     png = tmp_path / "shot.png"
     window.viewer.screenshot(str(png))
     assert png.stat().st_size > 1000
