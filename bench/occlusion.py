@@ -99,22 +99,26 @@ def main() -> None:
           f"(built in {time.perf_counter() - t:.1f} s)")
     t = time.perf_counter()
     tr = Tracer(V, F, winding_radius=2 * r)
-    t_scene = time.perf_counter() - t
-    cast_rate, occl_rate = rates(tr.rs, o3d, min(len(V) * ns, 8 << 20), 2 * r, V)
-    print(f"Embree floor: cast_rays {cast_rate / 1e6:.2f} M rays/s, test_occlusions "
-          f"{occl_rate / 1e6:.2f} M rays/s (scene build {t_scene:.2f} s)")
+    print(f"Embree scene build {time.perf_counter() - t:.2f} s")
 
-    def floor(tr0):
-        return tr0.n_cast / cast_rate + tr0.n_occluded / occl_rate
-
+    probe = min(len(V) * ns, 4 << 20)
     rows = []
+    state = {}
 
-    def report(name, nv, seconds, tr0, extra=""):
-        fl = floor(tr0)
-        rows.append((name, nv, tr0.n_cast + tr0.n_occluded, seconds, fl))
+    def remeasure():
+        # the machine is shared: measure the floor rates again right before each method
+        state["cast"], state["occl"] = rates(tr.rs, o3d, probe, 2 * r, V)
+
+    def report(name, nv, seconds, tr0, extra="", nominal=None):
+        fl = tr0.n_cast / state["cast"] + tr0.n_occluded / state["occl"]
+        nom = None if nominal is None else nominal / state["cast"]
+        rows.append((name, nv, tr0.n_cast + tr0.n_occluded, seconds, fl, nom))
         print(f"{name:28s} {nv:>9,} vert  {tr0.n_cast + tr0.n_occluded:>12,} rays  "
               f"{seconds:7.2f} s   floor {fl:6.2f} s   ratio {seconds / fl:5.2f}  "
-              f"general-path rays {tr0.n_general:,} winding {tr0.n_winding:,} {extra}")
+              + (f"vs {nominal:,} casts {seconds / nom:5.2f}  " if nom else "")
+              + f"(cast {state['cast'] / 1e6:.2f}, occl {state['occl'] / 1e6:.2f} M/s; "
+              f"general-path rays {tr0.n_general:,} winding {tr0.n_winding:,}) {extra}",
+              flush=True)
 
     t = time.perf_counter()
     frames = O.best_fit_frames(V, F, r)
@@ -124,32 +128,62 @@ def main() -> None:
     normals = frames[0]
 
     tr = Tracer(V, F, winding_radius=2 * r)
+
+    def vo_floor():
+        """cast_rays on exactly the chords VO traces first (same chunks), Embree time only."""
+        from stelaevis.neighbours import tangent_frame
+
+        t1, t2 = tangent_frame(normals)
+        Vc32 = tr.Vc.astype(np.float32)
+        total = 0.0
+        for i0, i1 in O._vertex_chunks(len(V), ns):
+            idx = np.arange(i0, i1)
+            R, _ = O.vo_chords(V[idx], Vc32[idx], normals[idx], t1[idx], t2[idx], r, ns)
+            T = o3d.core.Tensor.from_numpy(R)
+            t0 = time.perf_counter()
+            tr.scene.cast_rays(T)
+            total += time.perf_counter() - t0
+        return total
+
+    remeasure()
+    f0 = vo_floor()
     t = time.perf_counter()
     vo = O.volumetric_obscurance(V, F, r, ns, normals=normals, tracer=tr)
-    report(f"VO ({ns} chords)", len(V), time.perf_counter() - t, tr,
-           f"median VO {np.median(vo['vo']):.3f}")
+    dt = time.perf_counter() - t
+    f1 = vo_floor()
+    state["cast"] = len(V) * ns / (0.5 * (f0 + f1))
+    report(f"VO ({ns} chords)", len(V), dt, tr,
+           f"median VO {np.median(vo['vo']):.3f}; floor = cast_rays on the same chords, "
+           f"{f0:.2f} s before, {f1:.2f} s after", nominal=len(V) * ns)
 
     rng = np.random.default_rng(2)
     sub = np.sort(rng.choice(len(V), min(args.subset, len(V)), replace=False))
     tr = Tracer(V, F, winding_radius=2 * r)
+    remeasure()
     t = time.perf_counter()
     O.sphere_ao(V, F, r, ns, vertices=sub, tracer=tr)
-    report(f"Crytek AO sphere ({ns})", len(sub), time.perf_counter() - t, tr)
+    report(f"Crytek AO sphere ({ns})", len(sub), time.perf_counter() - t, tr,
+           nominal=len(sub) * ns)
     tr = Tracer(V, F, winding_radius=2 * r)
+    remeasure()
     t = time.perf_counter()
     O.sphere_ao(V, F, r, ns, vertices=sub, tracer=tr, hemisphere=True,
                 normals=normals, _tag="ao_hemisphere_bfrp")
-    report(f"Crytek AO hemisphere ({ns})", len(sub), time.perf_counter() - t, tr)
+    report(f"Crytek AO hemisphere ({ns})", len(sub), time.perf_counter() - t, tr,
+           nominal=len(sub) * ns)
     tr = Tracer(V, F, winding_radius=2 * r)
+    remeasure()
     t = time.perf_counter()
     O.sky_view_factor(V, F, r, vertices=sub, normals=normals, tracer=tr)
     report("SVF (8 x 18, bisect 4)", len(sub), time.perf_counter() - t, tr)
     tr = Tracer(V, F, winding_radius=2 * r)
+    remeasure()
     t = time.perf_counter()
     O.openness(V, F, r, vertices=sub, normals=normals, tracer=tr)
     report("positive openness", len(sub), time.perf_counter() - t, tr)
     gsub = sub[: min(args.gi_vertices, len(sub))]
     tr = Tracer(V, F, winding_radius=2 * r)
+    remeasure()
     t = time.perf_counter()
     O.global_illumination(V, F, vertices=gsub, tracer=tr)
     dt = time.perf_counter() - t
@@ -158,10 +192,12 @@ def main() -> None:
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak RSS {rss:,.0f} MB for {len(V):,} vertices "
           f"({rss * 1024 * 1024 / len(V):,.0f} bytes per vertex, including the scene)")
-    print("\n| method | vertices | rays | time (s) | floor (s) | ratio |")
-    print("|---|---:|---:|---:|---:|---:|")
-    for name, nv, nr, s, fl in rows:
-        print(f"| {name} | {nv:,} | {nr:,} | {s:.2f} | {fl:.2f} | {s / fl:.2f} |")
+    print("\n| method | vertices | rays traced | time (s) | floor of those rays (s) | ratio "
+          "| ratio vs N·n cast_rays |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for name, nv, nr, s, fl, nom in rows:
+        print(f"| {name} | {nv:,} | {nr:,} | {s:.2f} | {fl:.2f} | {s / fl:.2f} | "
+              + (f"{s / nom:.2f} |" if nom else "- |"))
 
 
 if __name__ == "__main__":

@@ -194,6 +194,30 @@ def _frames(V, F, radius, normals, progress_bar, progress):
 
 
 # ------------------------------------------------------------------------------ kernels
+def vo_chords(P: np.ndarray, Pc: np.ndarray, n: np.ndarray, t1: np.ndarray, t2: np.ndarray,
+              r: float, ns: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The VO chords of vertices at ``P`` (mm; hashed for the random numbers), ``Pc`` centred.
+
+    q = P + ρ (cos φ t1 + sin φ t2), ρ = r √U, φ = 2π U'; chord a = q − h n → a + 2 h n,
+    h = √(r² − ρ²). Returns the float32 ray buffer (nv·ns, 6) and h (nv, ns).
+    """
+    nv = len(P)
+    U = _uniforms(seed, "vo", P, (2, ns))
+    rho = np.float32(r) * np.sqrt(np.minimum(U[:, 0], np.float32(1 - 1e-6)))
+    phi = np.float32(2 * np.pi) * U[:, 1]
+    h = np.sqrt(np.float32(r * r) - rho * rho)                               # (nv, ns)
+    c, s = rho * np.cos(phi), rho * np.sin(phi)
+    n = n.astype(np.float32)
+    t1 = t1.astype(np.float32)
+    t2 = t2.astype(np.float32)
+    Pc = Pc.astype(np.float32)
+    R = np.empty((nv, ns, 6), dtype=np.float32)
+    for k in range(3):
+        R[:, :, k] = Pc[:, k, None] + c * t1[:, k, None] + s * t2[:, k, None] - h * n[:, k, None]
+        R[:, :, 3 + k] = (2 * h) * n[:, k, None]
+    return R.reshape(-1, 6), h
+
+
 def volumetric_obscurance(
     V: np.ndarray, F: np.ndarray, radius: float = 10.0, samples: int = 16, *, seed: int = 0,
     normals: np.ndarray | None = None, epsilon: float | None = None,
@@ -253,22 +277,9 @@ def volumetric_obscurance(
         for i0, i1 in _vertex_chunks(nsel, ns):
             idx = sel[i0:i1]
             nv = len(idx)
-            U = _uniforms(seed, "vo", V[idx], (2, ns))
-            rho = np.float32(r) * np.sqrt(np.minimum(U[:, 0], np.float32(1 - 1e-6)))
-            phi = np.float32(2 * np.pi) * U[:, 1]
-            h = np.sqrt(np.float32(r * r) - rho * rho)                       # (nv, ns)
-            c, s = rho * np.cos(phi), rho * np.sin(phi)
-            n = n_all[idx].astype(np.float32)
-            t1 = t1_all[idx].astype(np.float32)
-            t2 = t2_all[idx].astype(np.float32)
-            P = Vc32[idx]
-            R = np.empty((nv, ns, 6), dtype=np.float32)
-            for k in range(3):   # chord a = q - h n, direction 2 h n, q = P + c t1 + s t2
-                R[:, :, k] = (P[:, k, None] + c * t1[:, k, None] + s * t2[:, k, None]
-                              - h * n[:, k, None])
-                R[:, :, 3 + k] = (2 * h) * n[:, k, None]
-            frac = tr.segment_rays(R.reshape(-1, 6),
-                                   delta=(np.float32(delta_mm / 2) / h).ravel())
+            R, h = vo_chords(V[idx], Vc32[idx], n_all[idx], t1_all[idx], t2_all[idx], r, ns,
+                             seed)
+            frac = tr.segment_rays(R, delta=(np.float32(delta_mm / 2) / h).ravel())
             frac = frac.reshape(nv, ns, 2)
             L = 2 * h
             lin_lo = (frac[:, :, 0] * L).sum(axis=1, dtype=np.float64)
