@@ -274,7 +274,6 @@ def _native(a: np.ndarray) -> np.ndarray:
 # ------------------------------------------------------------------------------------ ascii
 class _AsciiBody:
     def __init__(self, path, data: bytes, header_lines: int):
-        check_text(path, data, "ASCII PLY")
         buf = np.frombuffer(data, dtype=np.uint8)
         counts, _ = line_token_counts(buf)
         self.lineno = np.flatnonzero(counts > 0) + header_lines + 1
@@ -355,10 +354,67 @@ def read_ply(path) -> RawMesh:
     else:
         with open(path, "rb") as fh:
             header_lines = fh.read(data_start).count(b"\n")
-        body = _AsciiBody(path, data, header_lines)
-        for el in elements:
-            parsed[el.name] = body.element(el)
+        check_text(path, data, "ASCII PLY")
+        fast = _ascii_fast(data, elements)
+        if fast is not None:
+            parsed = fast
+        else:  # irregular layout, or an error to locate: the line-by-line parser says where
+            body = _AsciiBody(path, data, header_lines)
+            for el in elements:
+                parsed[el.name] = body.element(el)
     return _to_raw(path, elements, parsed, comments)
+
+
+def _ascii_fast(data: bytes, elements) -> dict | None:
+    """Parse an ASCII body as one stream of numbers when every element has a fixed layout
+    (the lists of each element all as long as in its first record: triangle meshes). None when
+    that does not hold, or when any token is not a number."""
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", DeprecationWarning)
+            vals = np.fromstring(data, dtype=np.float64, sep=" ")
+    except (ValueError, DeprecationWarning):
+        return None
+    pos = 0
+    out = {}
+    for el in elements:
+        n = el.count
+        if n == 0:
+            out[el.name] = {i: ((np.empty(0, np.int64), np.empty(0)) if p.is_list else
+                                np.empty(0, p.dtype)) for i, p in enumerate(el.props)}
+            continue
+        offs, lengths, rec = [], [], 0
+        for p in el.props:
+            offs.append(rec)
+            if p.is_list:
+                if pos + rec >= len(vals):
+                    return None
+                k = vals[pos + rec]
+                if k < 0 or k != int(k):
+                    return None
+                lengths.append(int(k))
+                rec += 1 + int(k)
+            else:
+                lengths.append(0)
+                rec += 1
+        if pos + n * rec > len(vals):
+            return None
+        block = vals[pos: pos + n * rec].reshape(n, rec)
+        cols = {}
+        for i, p in enumerate(el.props):
+            o = offs[i]
+            if p.is_list:
+                if not np.all(block[:, o] == lengths[i]):
+                    return None
+                items = block[:, o + 1: o + 1 + lengths[i]].reshape(-1)
+                cols[i] = (np.full(n, lengths[i], dtype=np.int64), items)
+            else:
+                cols[i] = block[:, o].astype(p.dtype)
+        out[el.name] = cols
+        pos += n * rec
+    return out if pos == len(vals) else None
 
 
 def _to_raw(path, elements, parsed, comments) -> RawMesh:
