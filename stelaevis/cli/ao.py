@@ -62,14 +62,9 @@ def render_png(mesh, path: str, *, size=(1600, 1200)) -> str:
     from stelaevis import names as N
     from stelaevis.errors import StelaevisError
 
+    pl = None
     try:
         pl = pv.Plotter(off_screen=True, window_size=list(size))
-    except Exception as exc:  # noqa: BLE001 - no OpenGL context on this machine
-        raise StelaevisError(
-            f"cannot render {path}: no off-screen OpenGL ({type(exc).__name__}: {exc}); the "
-            "mesh was written, open it in a viewer, or install OSMesa/EGL VTK or run under "
-            "xvfb-run") from exc
-    try:
         m = mesh.copy(deep=False)
         g = np.asarray(m.point_data[N.GREY]) if N.GREY in m.point_data else None
         if g is not None:
@@ -82,18 +77,22 @@ def render_png(mesh, path: str, *, size=(1600, 1200)) -> str:
         # look along the thinnest axis of the bounding box: the stela's broad face
         b = np.asarray(m.bounds).reshape(3, 2)
         ext = b[:, 1] - b[:, 0]
-        view = int(np.argmin(ext))
-        up = int(np.argmax(ext))
         vec = np.zeros(3)
-        vec[view] = 1.0
+        vec[int(np.argmin(ext))] = 1.0
         upv = np.zeros(3)
-        upv[up] = 1.0
+        upv[int(np.argmax(ext))] = 1.0
         pl.view_vector(vec, viewup=upv)
         pl.enable_parallel_projection()
         pl.reset_camera()
         pl.screenshot(path)
+    except Exception as exc:  # noqa: BLE001 - no usable OpenGL context on this machine
+        raise StelaevisError(
+            f"cannot render {path}: off-screen OpenGL failed ({type(exc).__name__}: {exc}). "
+            "The mesh itself was written: open it in any viewer (grey = the method), or run "
+            "under xvfb-run, or install a VTK build with OSMesa/EGL") from exc
     finally:
-        pl.close()
+        if pl is not None:
+            pl.close()
     return path
 
 

@@ -62,3 +62,13 @@ def test_ao_clear_errors(groove_ply, tmp_path, capsys):
                "--no-progress"])
     assert rc == 2
     assert "--samples" in capsys.readouterr().err
+
+
+def test_render_failure_is_one_clear_error(tmp_path):
+    from stelaevis.cli.ao import render_png
+    from stelaevis.errors import StelaevisError
+    from stelaevis.occlusion import ambient_occlusion
+
+    m = ambient_occlusion(S.plane(size=10.0, spacing=1.0), method="svf", radius=2.0)
+    with pytest.raises(StelaevisError, match="cannot render"):
+        render_png(m, str(tmp_path / "missing" / "dir" / "x.png"), size=(64, 48))
