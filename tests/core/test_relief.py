@@ -1,0 +1,207 @@
+"""Relief extraction (§B5) against analytic cases and the samples with known relief."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from scipy import sparse
+from scipy.spatial import cKDTree
+
+from stelaevis import meshutil, relief, samples, synthetic
+from stelaevis import names as N
+from stelaevis.errors import InvalidParameterError
+
+
+def _iou(a, b):
+    a, b = np.asarray(a, bool), np.asarray(b, bool)
+    return (a & b).sum() / max((a | b).sum(), 1)
+
+
+def _report(name, out, truth_h):
+    h = out.point_data[N.RELIEF_HEIGHT]
+    err = h - truth_h
+    print(f"{name}: height error RMS {np.sqrt(np.mean(err ** 2)):.3f} mm, "
+          f"max {np.abs(err).max():.3f} mm")
+    return err
+
+
+@pytest.fixture(scope="module")
+def square():
+    return synthetic.raised_square(side=20.0, h=1.0, size=60.0, spacing=0.5)
+
+
+@pytest.fixture(scope="module")
+def square_out(square):
+    return relief.extract_relief(square, base_scale=8.0)
+
+
+def test_smooth_normals_matches_exact_gaussian(square):
+    # grid convolution (splat, separable Gaussian, gather) against the direct Gaussian sum
+    V, F = meshutil.triangles(square)
+    vec = meshutil.vertex_normals(V, F) * meshutil.vertex_areas(V, F)[:, None]
+    sig = 8.0
+    S = relief.smooth_normals(V, vec, sig)
+    # exact sums at 400 vertices (a few near the square's walls, where the field turns most)
+    rng = np.random.default_rng(0)
+    q = np.r_[rng.choice(len(V), 300, replace=False),
+              np.flatnonzero(np.abs(np.abs(V[:, 0]) - 12) < 0.3)[:100]]
+    D = cKDTree(V[q]).sparse_distance_matrix(cKDTree(V), 4 * sig, output_type="coo_matrix")
+    Wm = sparse.csr_matrix((np.exp(-D.data ** 2 / (2 * sig ** 2)), (D.row, D.col)),
+                           shape=(len(q), len(V)))
+    Wm = Wm + sparse.csr_matrix((np.ones(len(q)), (np.arange(len(q)), q)), shape=Wm.shape)
+    Se = Wm @ vec
+    a, b = relief._normalise(S[q]), relief._normalise(Se)
+    ang = np.degrees(np.arccos(np.clip((a * b).sum(1), -1, 1)))
+    tilt = np.degrees(np.arccos(np.clip(b[:, 2], -1, 1)))
+    # the field itself tilts by up to ~2 degrees; the grid is within 0.2 (mean 0.03) of it
+    assert tilt.max() > 1.0
+    assert ang.max() < 0.2 and ang.mean() < 0.03
+
+
+def test_integration_exact_with_exact_base_normals(square):
+    # §B5 [MC]: with the true base normals the least-squares heights are exact
+    V, F = meshutil.triangles(square)
+    n = len(V)
+    E = relief._edge_list(F, n)
+    nB = np.tile([0.0, 0.0, 1.0], (n, 1))
+    for solver in ("amg", "direct"):
+        if solver == "amg":
+            pytest.importorskip("pyamg", reason="pyamg not installed: AMG solver unavailable")
+        h, info = relief.integrate_heights(V - V.mean(0), E, nB, meshutil.vertex_areas(V, F),
+                                           solver=solver, tol=1e-10)
+        err = (h - h.mean()) - (V[:, 2] - V[:, 2].mean())
+        assert np.abs(err).max() < 1e-5, (solver, info)
+
+
+def test_raised_square_b5_numbers(square, square_out):
+    # §B5 / §D: 20 x 20 mm square, flat base, two-pass sigma_B = 8 mm -> area ~ 400 mm² (±5 %),
+    # plateau ~ 0.92 of 1 mm (we measure 0.96: the pass-2 exclusion is dilated by sigma_B / 4)
+    out = square_out
+    info = relief.relief_info(out)
+    table = relief.relief_table(out)
+    assert info["kind"] == "raised" and info["passes"] == 2
+    assert len(table) == 1
+    assert table[0]["area_mm2"] == pytest.approx(400.0, rel=0.05)
+    P = out.points
+    centre = (np.abs(P[:, 0]) < 3) & (np.abs(P[:, 1]) < 3)
+    plateau = out.point_data[N.RELIEF_HEIGHT][centre].mean()
+    assert 0.88 <= plateau <= 1.02
+    mask = out.point_data[N.RELIEF_MASK]
+    assert mask.dtype == np.uint8
+    assert _iou(mask, square.point_data[N.RELIEF_MASK_TRUE]) > 0.95
+    # volume = integral of the height over the region ~ plateau x 400 mm²
+    assert table[0]["volume_mm3"] == pytest.approx(400.0 * plateau, rel=0.1)
+    assert table[0]["max_mm"] == pytest.approx(plateau, abs=0.05)
+    assert -11 < table[0]["xmin"] <= -10 and 10 <= table[0]["xmax"] < 11
+    region = out.point_data[N.RELIEF_REGION]
+    assert region.dtype == np.int32 and set(np.unique(region)) == {-1, 0}
+    _report("raised square", out, square.point_data[N.TRUE_HEIGHT])
+
+
+def test_single_pass_underestimates_the_plateau(square, square_out):
+    one = relief.extract_relief(square, base_scale=8.0, two_pass=False, adaptive=False)
+    P = square.points
+    centre = (np.abs(P[:, 0]) < 3) & (np.abs(P[:, 1]) < 3)
+    h1 = one.point_data[N.RELIEF_HEIGHT][centre].mean()
+    h2 = square_out.point_data[N.RELIEF_HEIGHT][centre].mean()
+    # plain Gaussian smoothing flattens the relief (§B5: 0.50 at 8 mm; exact 3-D Gaussian 0.40)
+    assert 0.3 < h1 < 0.6 and h2 > h1 + 0.3
+
+
+def test_noisy_plane_has_no_relief():
+    m = synthetic.plane(size=60.0, spacing=0.5, noise=0.03, seed=1)
+    out = relief.extract_relief(m, base_scale=8.0)
+    area = meshutil.vertex_areas(*meshutil.triangles(m)).sum()
+    info = relief.relief_info(out)
+    assert info["relief_area_mm2"] < 0.002 * area
+    assert np.abs(out.point_data[N.RELIEF_HEIGHT]).max() < 0.3
+
+
+def test_incised_groove_is_sunken():
+    m = synthetic.v_groove(w=4.0, d=1.0, length=40.0, size=60.0, spacing=0.5, noise=0.02)
+    out = relief.extract_relief(m, base_scale=4.0)
+    info = relief.relief_info(out)
+    assert info["kind"] == "sunken"
+    h = out.point_data[N.RELIEF_HEIGHT]
+    assert h.min() == pytest.approx(-1.0, abs=0.25)
+    assert relief.relief_table(out)[0]["max_mm"] > 0.7   # depth, positive
+
+
+def test_open_mesh_with_holes_and_noise():
+    m = synthetic.raised_square(size=60.0, spacing=0.5, noise=0.02, seed=2)
+    m = synthetic.punch_holes(m, [(18.0, 0.0, 0.0), (-15.0, -15.0, 0.0)], 3.0)
+    out = relief.extract_relief(m, base_scale=8.0)
+    assert _iou(out.point_data[N.RELIEF_MASK], m.point_data[N.RELIEF_MASK_TRUE]) > 0.93
+    assert relief.relief_table(out)[0]["area_mm2"] == pytest.approx(400.0, rel=0.06)
+
+
+def test_gmm_threshold_is_the_analytic_crossing():
+    rng = np.random.default_rng(0)
+    h = np.r_[rng.normal(0.0, 1.0, 160_000), rng.normal(4.0, 1.0, 40_000)]
+    gm = relief.gmm_threshold(h, np.ones(len(h)))
+    # 0.8 N(t; 0, 1) = 0.2 N(t; 4, 1)  ->  t = 2 + ln(4) / 4; sampling error ~0.01
+    assert gm["tau"] == pytest.approx(2.0 + np.log(4.0) / 4.0, abs=0.05)
+    assert gm["weights"][0] == pytest.approx(0.8, abs=0.01)
+    gf = relief.gmm_threshold(h, np.ones(len(h)), covariance="full")
+    assert gf["tau"] == pytest.approx(2.0 + np.log(4.0) / 4.0, abs=0.08)
+
+
+def test_relief_object_iou_and_height_error():
+    m = samples.load("relief")
+    out = relief.extract_relief(m, base_scale=6.0)
+    iou = _iou(out.point_data[N.RELIEF_MASK], m.point_data[N.RELIEF_MASK_TRUE])
+    err = _report(f"relief object (IoU {iou:.3f})", out, m.point_data[N.TRUE_HEIGHT])
+    assert iou >= 0.85
+    assert relief.relief_info(out)["kind"] == "raised"
+    assert np.sqrt(np.mean(err ** 2)) < 0.1
+
+
+@pytest.mark.slow
+def test_stela_open_engravings_iou_and_depth_error():
+    # carvings of 0.6-4 mm on a surface with 0.35 mm roughness: the heteroscedastic mixture
+    # (covariance="full") cuts where the base's scatter ends; pits of 7-28 mm² are kept
+    m = samples.load("stela_open")
+    out = relief.extract_relief(m, base_scale=6.0, covariance="full", min_area=2.0)
+    iou = _iou(out.point_data[N.RELIEF_MASK], m.point_data[N.CARVED_MASK])
+    err = _report(f"stela open (IoU {iou:.3f})", out, -m.point_data[N.TRUE_DEPTH])
+    assert relief.relief_info(out)["kind"] == "sunken"
+    assert iou >= 0.75
+    assert np.sqrt(np.mean(err ** 2)) < 0.25
+
+
+def test_table_csv_and_json(square_out, tmp_path):
+    p_csv = relief.write_relief_table(square_out, tmp_path / "regions.csv")
+    with open(p_csv, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 1 and float(rows[0]["area_mm2"]) == pytest.approx(400, rel=0.05)
+    assert set(relief.TABLE_COLUMNS) == set(rows[0])
+    p_json = relief.write_relief_table(square_out, tmp_path / "regions.json")
+    doc = json.loads(open(p_json).read())
+    assert doc["unit"] == "mm" and doc["regions"][0]["kind"] == "raised"
+    assert doc["provenance"]["history"][-1]["operation"] == "extract_relief"
+    with pytest.raises(InvalidParameterError, match="csv"):
+        relief.write_relief_table(square_out, tmp_path / "regions.txt")
+
+
+def test_validation_and_accessor(square):
+    with pytest.raises(InvalidParameterError, match="mode"):
+        relief.extract_relief(square, mode="up")
+    with pytest.raises(InvalidParameterError, match="base_scale"):
+        relief.extract_relief(square, base_scale=-1.0)
+    with pytest.raises(InvalidParameterError, match="edge length"):
+        relief.extract_relief(square, base_scale=0.3)
+    with pytest.raises(InvalidParameterError, match="extract_relief"):
+        relief.relief_table(square)
+    small = synthetic.raised_square(side=10.0, size=30.0, spacing=0.5)
+    out = small.stelaevis.extract_relief(base_scale=4.0, mode="raised")
+    assert out.point_data[N.RELIEF_MASK].any() and N.RELIEF_MASK not in small.point_data
+
+
+def test_cancel_through_progress(square):
+    from stelaevis.errors import Cancelled
+
+    with pytest.raises(Cancelled):
+        relief.extract_relief(square, base_scale=8.0, progress=lambda f, m: f < 0.3)
