@@ -342,3 +342,16 @@ def test_sampling_is_chunk_and_order_independent():
     finally:
         O.RAY_BUDGET = old
     np.testing.assert_array_equal(a, c)
+
+
+def test_exact_vo_branch(dimple):
+    """samples=None routes method='vo' to the exact (voxel) VO of stelaevis.exact_vo."""
+    pytest.importorskip("stelaevis.exact_vo", reason="exact VO (issue 8) not installed")
+    import pyvista as pv
+
+    V, F, b = dimple
+    mesh = pv.PolyData(V, np.hstack([np.full((len(F), 1), 3), F]).ravel())
+    out = O.ambient_occlusion(mesh, method="vo", radius=2.5, samples=None)
+    assert out.point_data[N.VO][b] == pytest.approx((40 - 7.5) / (40 + 7.5), rel=0.03)
+    np.testing.assert_allclose(out.point_data[N.VO_FRACTION],
+                               out.point_data[N.VO] / (1 + out.point_data[N.VO]), rtol=1e-6)
