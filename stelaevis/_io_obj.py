@@ -34,7 +34,7 @@ from stelaevis._io_common import (
 )
 from stelaevis.errors import MeshFileError
 
-GROUP = "group"
+GROUP = names.GROUP
 GROUP_NAMES = "group_names"
 FIX = "the file is corrupted or not an OBJ file: export it again"
 

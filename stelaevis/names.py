@@ -25,6 +25,7 @@ GI = "gi"                            # fraction of visible distant lights, plane
 OPEN_BORDER = "open_border"          # uint8 1 = within r of an open edge (unreliable)
 GREY = "grey"                        # uint8 0-255 display value, carvings dark
 RGB = "RGB"                          # uint8 (N, 3) vertex colours
+GROUP = "group"                      # int32 per face: OBJ group (names: field data group_names)
 
 # --- curvature and D.o.R. (issue 4) ----------------------------------------------------------
 K1 = "k1"                            # 1/mm, max principal curvature (signed, k1 >= k2)
