@@ -69,17 +69,31 @@ class ParamField(QWidget):
         lay.addWidget(self.editor, 1)
         if p.optional:
             self.auto = QCheckBox(p.none_label or "none")
-            self.auto.toggled.connect(lambda on: self.editor.setEnabled(not on))
+            self.auto.toggled.connect(self._auto_toggled)
             lay.addWidget(self.auto)
         tip = p.tooltip + (f"  [{p.unit}]" if p.unit else "")
         self.setToolTip(tip)
         self.editor.setToolTip(tip)
         self.set_value(p.default)
 
+    def _auto_toggled(self, on: bool) -> None:
+        ed = self.editor
+        ed.setEnabled(not on)
+        if not hasattr(ed, "setSpecialValueText"):
+            return
+        if on:              # show the word, not a meaningless number
+            ed.setSpecialValueText(self.param.none_label or "auto")
+            ed.setValue(ed.minimum())
+        else:
+            ed.setSpecialValueText("")
+            if ed.value() == ed.minimum() and self.param.suggest is not None:
+                ed.setValue(self.param.suggest)
+
     def set_value(self, value) -> None:
         p = self.param
         if self.auto is not None:
             self.auto.setChecked(value is None)
+            self._auto_toggled(value is None)
         if value is None:
             return
         if p.type == "bool":

@@ -96,6 +96,15 @@ class Viewer:
                            name=name, pickable=False, reset_camera=False,
                            render_lines_as_tubes=False, show_scalar_bar=False)
                 self._overlay_names.add(name)
+        self._remove("axis")
+        fd = surface.field_data
+        if "axis_point" in fd.keys() and "axis_direction" in fd.keys():
+            # a sherd in drawing position: show its rotation axis across the object
+            c = np.asarray(fd["axis_point"], dtype=float).ravel()[:3]
+            d = np.asarray(fd["axis_direction"], dtype=float).ravel()[:3]
+            half = 0.75 * surface.length
+            self._add_overlay("axis", pv.Line(c - half * d, c + half * d), color="blue",
+                              line_width=2)
         if reset_camera:
             p.view_xy()
             p.reset_camera()

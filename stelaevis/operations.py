@@ -54,6 +54,7 @@ class Param:
     optional: bool = False
     none_label: str = ""
     tooltip: str = ""
+    suggest: float | None = None    # value offered when the user switches "auto" off
 
     def validate(self, value):
         """Return ``value`` converted to the parameter's type, or raise ``ValueError``."""
@@ -270,7 +271,7 @@ OPERATIONS: tuple[Operation, ...] = (
                   none_label="auto", unit="mm", minimum=0.0, maximum=2000.0, step=1.0,
                   tooltip="Scale of the base surface removed (relief edges), above the "
                           "half-width of the widest carving. Auto: 10 x the fit radius."),
-            Param("threshold", "Strength threshold", default=None, optional=True,
+            Param("threshold", "Threshold", default=None, optional=True,
                   none_label="auto", unit="1/mm²", minimum=0.0, maximum=1e9, decimals=5,
                   tooltip="Minimum edge strength |C(w,w,w)|; hysteresis keeps weaker points "
                           "connected to strong ones. Auto: 4 x the median strength."),
@@ -313,7 +314,7 @@ OPERATIONS: tuple[Operation, ...] = (
         function="stelaevis.relief:extract_relief", kind="scalar",
         params=(
             Param("base_scale", "Base scale", default=None, optional=True, none_label="auto",
-                  unit="mm", minimum=0.1, maximum=1000.0, step=0.5,
+                  unit="mm", minimum=0.1, maximum=1000.0, step=0.5, suggest=8.0,
                   tooltip="Gaussian scale of the base normals in mm: at least the half-width "
                           "of the widest relief element. Auto: 8 mm (or diagonal / 20)."),
             Param("mode", "Relief", type="choice", default="auto",

@@ -496,3 +496,46 @@ def test_section_through_a_plane(window, qtbot, idle, no_errors, dimple_mesh):
     sec = window.ctrl.sections.current
     assert sec.normal == (0.0, 1.0, 0.0) and sec.profile.length > 29.0
     assert "section" in window.plotter.actors
+
+
+def test_relief_extraction_layer_and_table(window, qtbot, idle, no_errors, tmp_path):
+    if not window.processing._available["extract_relief"][0]:
+        pytest.skip(window.processing._available["extract_relief"][1])
+    square = synthetic.raised_square(side=20.0, h=1.0, size=40.0, spacing=0.5)
+    window.ctrl.open_mesh(square, path=None)
+    idle(window)
+    _run_from_panel(window, qtbot, "extract_relief", {"base_scale": 8.0, "mode": "raised"})
+    idle(window, 90000)
+    no_errors(window)
+    lay = window.ctrl.doc.layers[-1]
+    assert lay.kind == "scalar" and lay.array == "relief_height"
+    assert lay.style.cmap == "coolwarm"
+    mask = np.asarray(lay.data.point_data["relief_mask"]).astype(bool)
+    V = np.asarray(lay.data.points)
+    inside = (np.abs(V[:, 0]) < 9) & (np.abs(V[:, 1]) < 9)
+    outside = (np.abs(V[:, 0]) > 12) | (np.abs(V[:, 1]) > 12)
+    assert mask[inside].mean() > 0.95 and mask[outside].mean() < 0.05
+    assert lay.info["summary"]["regions"] == 1
+    out = tmp_path / "relief.csv"
+    window.ctrl.export_relief_table(str(out))
+    no_errors(window)
+    assert out.read_text().count("\n") >= 2               # header + the square
+
+
+def test_a_mouse_click_on_the_view_picks_a_surface_point(window, qtbot, idle, dimple_mesh):
+    window.ctrl.open_mesh(dimple_mesh, path=None)
+    idle(window)
+    window.plotter.view_xy()
+    window.plotter.reset_camera()
+    window.plotter.render()
+    window.set_mode("distance")
+    w, h = window.plotter.window_size
+    window.plotter.iren._mouse_left_button_click(w // 2, h // 2)   # a click in the centre
+    qtbot.waitUntil(lambda: len(window.ctrl.meas.picks) == 1, timeout=5000)
+    x, y, z = window.ctrl.meas.picks[0]
+    # the centre of the front view is the bottom of the dimple (0, 0, -5)
+    assert math.hypot(x, y) < 1.0 and z == pytest.approx(-5.0, abs=0.3)
+    window.set_mode("navigate")
+    window.plotter.iren._mouse_left_button_click(w // 2, h // 2)
+    qtbot.wait(100)
+    assert window.ctrl.meas.picks == []          # navigating picks nothing (mode reset clears)
