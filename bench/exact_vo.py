@@ -90,11 +90,19 @@ def main() -> None:
 
         print("\nW1 (standardised VO, carved vs uncarved, open-border vertices excluded)")
         print(f"{'variant':13s} {'exact':>8s} {'16':>8s} {'200':>8s}   times (s)")
-        print("(closed/front: the closed stela evaluated on its front face only)")
+        print("(closed/front: the closed stela on its front face only; closed/open-set: on the "
+              "vertices that are reliable in the open variant)")
+        from stelaevis.meshutil import distance_to_boundary
+
+        mo = samples.stela("open")
+        Vo, Fo = triangles(mo)
+        reliable_open = distance_to_boundary(Vo, Fo, max_distance=r) >= r
+        open_set = np.zeros(samples.stela("closed").n_points, dtype=bool)
+        open_set[np.asarray(mo.point_data["closed_index"])[reliable_open]] = True
         for variant in ("open", "closed"):
             m = samples.stela(variant)
             mask = np.asarray(m.point_data["carved_mask"])
-            rows = {variant: [], f"{variant}/front": []}
+            rows = {variant: [], f"{variant}/front": [], f"{variant}/open-set": []}
             times = []
             for smp in (None, 16, 200):
                 o, t = _timed(ao, m, method="vo", radius=r, samples=smp)
@@ -104,6 +112,8 @@ def main() -> None:
                     front = rel & (np.asarray(m.point_data["front_face"]) == 1)
                     rows["closed/front"].append(
                         wasserstein(o.point_data["vo"], mask, reliable=front))
+                    rows["closed/open-set"].append(
+                        wasserstein(o.point_data["vo"], mask, reliable=open_set))
                 times.append(t)
             for name, row in rows.items():
                 if row:

@@ -4,23 +4,29 @@ Line-sampled VO (Loos & Sloan 2010; Part II) estimates, with n random segments, 
 free to the solid volume of the ball B(P, r) centred on each vertex. This module computes that
 ratio directly, with no samples and no noise:
 
-1. **Occupancy.** A voxel grid of size h (default r/10) is swept by one all-hits ray per column
-   (Embree, :func:`stelaevis.rays.crossings`). Along a column the solid is a union of intervals
-   between crossings, so each voxel gets the *exact* solid length of its column segment divided
-   by h (fractional occupancy, computed as a cumulative sum of ±1 events split at the crossing).
+1. **Occupancy.** A voxel grid of size h (default r/10) is swept along each of the three axes by
+   one all-hits ray per column (Embree, :func:`stelaevis.rays.crossings`). Along a column the
+   solid is a union of intervals between crossings, so each voxel gets the *exact* solid length
+   of its column segment divided by h (fractional occupancy: a cumulative sum of ±1 events
+   split at the crossing). In voxels the surface crosses, the three sweeps are blended with
+   weights n_axis² of the crossed faces, so every surface piece is measured by the columns most
+   nearly normal to it (a wall parallel to one axis is resolved by the other two).
    Closed meshes use column parity; open meshes (no base, holes) use oriented crossings (§0.6 a):
    the state next to each crossing follows from its orientation, and where two consecutive
    crossings disagree (a hole or an overlap) each half of the gap takes the state of its nearer
-   crossing. No global inside/outside test is needed, so a missing base is harmless.
+   crossing. No global inside/outside test is needed, so a missing base is harmless. Voxels no
+   column decides (under a hole, beside the outline) take the side of their nearest surface
+   point (§0.6 e), which closes holes.
 2. **Ball convolution.** The occupancy is convolved with the discretised ball (voxel fractions
    inside the ball) by FFT, brick by brick: only bricks that contain vertices are built, each
    padded by the kernel radius, so memory is bounded by one brick whatever the object size.
-3. **Sampling.** The convolved solid volume is sampled trilinearly at the vertices.
+3. **Sampling.** The convolved solid volume is sampled at the vertices by local tricubic
+   (Lagrange) interpolation.
 
     V_in(P) = ∫_{B(P,r)} O(x) dx,   VO(P) = (V_ball − V_in) / V_in,   f_solid = V_in / V_ball
 
 with V_ball the discretised ball's own volume (the sum of the kernel), so a plane gives 1 up to
-the discretisation of the surface only.
+the discretisation of the surface only. Accuracy and speed figures: ``docs/exact_vo.md``.
 """
 
 from __future__ import annotations
@@ -62,7 +68,7 @@ def ball_kernel(R: float, rk: int | None = None, *, subsamples: int = 8) -> np.n
     Examples
     --------
     >>> K = ball_kernel(10.0)
-    >>> abs(K.sum() - 4 / 3 * np.pi * 1000) < 0.5
+    >>> bool(abs(K.sum() - 4 / 3 * np.pi * 1000) < 0.5)
     True
     """
     if rk is None:
