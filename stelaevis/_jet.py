@@ -63,21 +63,21 @@ def ball(points: np.ndarray, radius: float, *, area_per_point: float, k_max: int
         # K nearest points)
         keep = (k_max - 4) / expect
         ids = np.flatnonzero(np.random.default_rng(0).random(len(P)) < keep)
-        tree = cKDTree(P[ids])
+        base_pts = P[ids]
         lookup = np.append(ids, len(P))
     else:
-        tree = cKDTree(P)
+        base_pts = P
+        lookup = None
+    search = _searcher(base_pts, radius, k)
     idx = np.empty((len(Q), k), dtype=np.int64)
     dist = np.empty((len(Q), k), dtype=np.float32)
     if normals is not None:
         Np = np.vstack([np.asarray(normals, dtype=np.float32), np.zeros((1, 3), np.float32)])
         QN = Np[:-1] if query_normals is None else np.asarray(query_normals, dtype=np.float32)
     for s in chunked(len(Q), chunk, prog):
-        d, i = tree.query(Q[s], k=k, distance_upper_bound=radius, workers=-1)
-        i = np.asarray(i).reshape(len(d), k)
-        if ids is not None:
+        d, i = search(Q[s])
+        if lookup is not None:
             i = lookup[i]
-        d = np.asarray(d, dtype=np.float32).reshape(len(d), k)
         if normals is not None:
             dots = (Np[i] @ QN[s][:, :, None])[..., 0]
             d[dots <= facing] = np.inf
@@ -85,6 +85,46 @@ def ball(points: np.ndarray, radius: float, *, area_per_point: float, k_max: int
         dist[s] = d
     truncated = float(np.mean(np.isfinite(dist[:, -1]))) if k else 0.0
     return Ball(idx, dist, float(radius), truncated)
+
+
+def _searcher(P: np.ndarray, radius: float, k: int):
+    """``query(Q) -> (dist (q, k) float32, inf where missing; idx (q, k), len(P) where missing)``
+    for the k nearest points of ``P`` within ``radius``.
+
+    Open3D's multithreaded hybrid search (2.4× faster than ``cKDTree.query`` on 1 M points,
+    measured here) on float32 coordinates centred on the points' mean (search only; the fits
+    use float64); cKDTree if Open3D is unavailable.
+    """
+    n = len(P)
+    try:
+        import open3d.core as o3c
+
+        origin = P.mean(axis=0)
+        nns = o3c.nns.NearestNeighborSearch(o3c.Tensor(np.ascontiguousarray(
+            (P - origin).astype(np.float32))))
+        if not nns.hybrid_index(float(radius)):
+            raise RuntimeError("hybrid index failed")
+
+        def query(Q):
+            q = o3c.Tensor(np.ascontiguousarray((Q - origin).astype(np.float32)))
+            i, d2, _ = nns.hybrid_search(q, float(radius), int(k))
+            i = i.numpy().astype(np.int64)
+            d = np.sqrt(d2.numpy()).astype(np.float32)
+            miss = i < 0
+            i[miss] = n
+            d[miss] = np.inf
+            return d, i
+
+        return query
+    except (ImportError, RuntimeError, AttributeError):
+        tree = cKDTree(P)
+
+        def query(Q):
+            d, i = tree.query(Q, k=k, distance_upper_bound=radius, workers=-1)
+            return (np.asarray(d, dtype=np.float32).reshape(len(Q), k),
+                    np.asarray(i).reshape(len(Q), k))
+
+        return query
 
 
 @dataclass
