@@ -82,7 +82,7 @@ def line_token_counts(buf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def parse_numbers(path, block: bytes, n_expected: int, what: str,
-                  line_offset: int = 0) -> np.ndarray:
+                  line_offset: int = 0, line_map: np.ndarray | None = None) -> np.ndarray:
     """All whitespace-separated numbers of ``block`` as float64 (vectorised).
 
     Raises MeshFileError naming the first token that is not a number.
@@ -97,6 +97,8 @@ def parse_numbers(path, block: bytes, n_expected: int, what: str,
         vals = None
     if vals is None or len(vals) != n_expected:
         bad, line = _first_bad_token(block)
+        if line is not None and line_map is not None and 0 < line <= len(line_map):
+            line = int(line_map[line - 1]) - line_offset
         where = f" on line {line + line_offset}" if line is not None else ""
         raise fail(path, f"{what}: {bad!r}{where} is not a number",
                    "the file is corrupted or not in the format its name says")
@@ -157,6 +159,26 @@ def select_lines(buf: np.ndarray, s: np.ndarray, ends: np.ndarray, skip: int = 0
     if len(ends) and ends[-1] >= n:  # last line without a newline
         out = np.concatenate([out, np.array([10], np.uint8)])
     return out.tobytes()
+
+
+def blank_comments(buf: np.ndarray, mark: int = ord("#")) -> np.ndarray:
+    """Text with every comment (from ``mark`` to the end of its line) turned into blanks.
+
+    Returns ``buf`` itself when there is no comment, else a copy (vectorised over the marks).
+    """
+    hashes = np.flatnonzero(buf == mark)
+    if len(hashes) == 0:
+        return buf
+    nl = np.flatnonzero(buf == 10)
+    line = np.searchsorted(nl, hashes)
+    first = np.ones(len(hashes), dtype=bool)
+    first[1:] = line[1:] != line[:-1]          # the first mark of each line starts the comment
+    h, line = hashes[first], line[first]
+    stop = np.where(line < len(nl), nl[np.minimum(line, max(len(nl) - 1, 0))], len(buf)) \
+        if len(nl) else np.full(len(h), len(buf))
+    out = buf.copy()
+    out[interval_mask(len(buf), h, stop)] = 32
+    return out
 
 
 def interval_mask(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -22,6 +22,7 @@ import numpy as np
 from stelaevis import names, provenance
 from stelaevis._io_common import (
     RawMesh,
+    blank_comments,
     check_text,
     fail,
     line_prefix,
@@ -127,11 +128,7 @@ def read_off(path) -> RawMesh:
     with open(path, "rb") as fh:
         data = fh.read()
     check_text(path, data, "OFF")
-    buf = np.frombuffer(data, dtype=np.uint8).copy()
-    idx = np.arange(len(buf))
-    last_hash = np.maximum.accumulate(np.where(buf == ord("#"), idx, -1))
-    last_nl = np.maximum.accumulate(np.where(buf == 10, idx, -1))
-    buf[last_hash > last_nl] = 32   # comments become blanks
+    buf = blank_comments(np.frombuffer(data, dtype=np.uint8))
     s, e = text_lines(buf)
     s, e = s[(buf[s] != 32) | (e > s)], e[(buf[s] != 32) | (e > s)]
     counts, _ = line_token_counts(buf)

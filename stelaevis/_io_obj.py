@@ -21,6 +21,7 @@ from stelaevis import names, provenance
 from stelaevis._io_common import (
     WS,
     RawMesh,
+    blank_comments,
     check_text,
     fail,
     interval_mask,
@@ -40,9 +41,10 @@ FIX = "the file is corrupted or not an OBJ file: export it again"
 
 
 def _table(path, data: bytes, what: str, first_line: np.ndarray):
+    """Numbers of selected lines; ``first_line`` maps block lines to file line numbers."""
     buf = np.frombuffer(data, dtype=np.uint8)
     counts, _ = line_token_counts(buf)
-    vals = parse_numbers(path, data, int(counts.sum()), f"OBJ {what}")
+    vals = parse_numbers(path, data, int(counts.sum()), f"OBJ {what}", line_map=first_line)
     return vals, counts
 
 
@@ -50,13 +52,13 @@ def read_obj(path) -> RawMesh:
     with open(path, "rb") as fh:
         data = fh.read()
     check_text(path, data, "OBJ")
-    buf = np.frombuffer(data, dtype=np.uint8)
+    buf = blank_comments(np.frombuffer(data, dtype=np.uint8))
     s, ends = text_lines(buf)
     is_v = line_prefix(buf, s, ends, b"v")
     is_vt = line_prefix(buf, s, ends, b"vt")
     is_f = line_prefix(buf, s, ends, b"f")
     is_g = line_prefix(buf, s, ends, b"g")
-    lineno = np.arange(len(s)) + 1
+    lineno = np.searchsorted(np.flatnonzero(buf == 10), s) + 1   # 1-based file line numbers
     if not is_v.any():
         raise fail(path, "contains no vertices ('v' lines): not an OBJ mesh", FIX)
     # ---- vertices
@@ -107,17 +109,25 @@ def read_obj(path) -> RawMesh:
             if len(used) > 1 or used[0] >= 0:
                 raw.cell_data[GROUP] = gid.astype(np.int32)
                 raw.field_data[GROUP_NAMES] = json.dumps(gnames)
-    for a, b in zip(s[~(is_v | is_f | is_g | is_vt)], ends[~(is_v | is_f | is_g | is_vt)],
-                    strict=True):
-        line = bytes(buf[a:min(b, a + 200)])
-        if line.startswith(b"# stelaevis unit "):
-            raw.file_unit = line.split()[3].decode("ascii", "replace").strip()
-        elif line.startswith(b"# " + provenance.HISTORY_KEY.encode() + b" "):
-            raw.field_data[provenance.HISTORY_KEY] = bytes(buf[a:b]).decode(
-                "utf-8", "replace").split(" ", 2)[2].strip()
-        if not line.startswith(b"#"):
-            break  # only header comments carry stelaevis metadata
+    _header_comments(data, raw)
     return raw
+
+
+def _header_comments(data: bytes, raw: RawMesh) -> None:
+    """stelaevis metadata from the leading comment lines (unit, provenance history)."""
+    pos = 0
+    for _ in range(100):
+        if not data.startswith(b"#", pos):
+            break
+        end = data.find(b"\n", pos)
+        end = len(data) if end < 0 else end
+        line = data[pos:end].rstrip(b"\r")
+        if line.startswith(b"# stelaevis unit "):
+            raw.file_unit = line.split()[3].decode("ascii", "replace")
+        elif line.startswith(b"# " + provenance.HISTORY_KEY.encode() + b" "):
+            raw.field_data[provenance.HISTORY_KEY] = line.decode("utf-8", "replace").split(
+                " ", 2)[2].strip()
+        pos = end + 1
 
 
 def _after_slash(fdata: np.ndarray, which: int) -> np.ndarray:

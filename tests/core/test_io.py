@@ -350,6 +350,15 @@ def test_obj_colours_int_and_float_groups_quads_negative_indices(tmp_path):
                                   [[255, 128, 0], [0, 0, 0], [51, 51, 51]])
 
 
+def test_obj_comments_crlf_tabs_and_no_final_newline(tmp_path):
+    p = tmp_path / "c.obj"
+    p.write_bytes(b"# exported\r\nv 0 0 0 # origin\r\nv\t10 0 0\r\n\r\n  v 0 10 0\r\n"
+                  b"f 1 2 3 # one face")
+    r = read(p, units="mm")
+    np.testing.assert_array_equal(r.points, [[0, 0, 0], [10, 0, 0], [0, 10, 0]])
+    np.testing.assert_array_equal(r.regular_faces, [[0, 1, 2]])
+
+
 def test_obj_slashes_texcoords_pentagon(tmp_path):
     text = ("v 0 0 0\nv 2 0 0\nv 3 1 0\nv 1 2 0\nv -1 1 0\n"
             "vt 0 0\nvt 1 0\nvt 1 1\nvt 0.5 1\nvt 0 1\nvn 0 0 1\n"

@@ -141,7 +141,8 @@ def build_corpus(d) -> dict[str, tuple[str, str]]:
         b'["KHR_draco_mesh_compression"], "meshes": [{"primitives": [{"attributes": '
         b'{"POSITION": 0}}]}], "accessors": [{"componentType": 5126, "count": 3, '
         b'"type": "VEC3"}]}', "compressed")
-    add("obj_bad_number.obj", b"v 0 0 0\nv 1 zero 0\nv 0 1 0\nf 1 2 3\n", "not a number")
+    add("obj_bad_number.obj", b"# c\n\nv 0 0 0\nv 1 zero 0\nv 0 1 0\nf 1 2 3\n",
+        "'zero' on line 4 is not a number")
     add("stl_ascii_broken.stl", b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\n"
         b"vertex 1 0\nendloop\nendfacet\nendsolid\n", "")
     return cases
