@@ -319,7 +319,7 @@ def _polyline_length(P: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if len(P) > 1 else 0.0
 
 
-def geodesic_distance(mesh, a, b, *, method: str = "heat", path: bool = True,
+def geodesic_distance(mesh, a, b, *, method: str = "exact", path: bool = True,
                       t_coef: float = 1.0) -> Measurement:
     """Geodesic distance between two surface points, with its path on the surface.
 
@@ -331,13 +331,17 @@ def geodesic_distance(mesh, a, b, *, method: str = "heat", path: bool = True,
         Vertex ids or points (mm); a point is snapped to the closest surface point and then to the
         nearest vertex of that face (the geodesic runs between vertices; ``extra`` gives the snap
         distances, at most about one edge length).
-    method : {"heat", "exact"}
-        ``"heat"``: heat method (Crane et al. 2013) with the robust intrinsic-Delaunay Laplacian
-        (potpourri3d ``MeshHeatMethodDistanceSolver``), time step ``t = t_coef·h²``; about 1 %
-        error, smooth. ``"exact"``: length of the edge-flip geodesic (Sharp & Crane 2020,
+    method : {"exact", "heat"}
+        ``"exact"`` (default): length of the edge-flip geodesic (Sharp & Crane 2020,
         potpourri3d ``EdgeFlipGeodesicSolver``): an exact polyhedral geodesic, locally shortest,
         obtained by straightening the Dijkstra path (globally shortest unless a shorter path
-        of another homotopy class exists, e.g. around a hole).
+        of another homotopy class exists, e.g. around a hole). ``"heat"``: heat method (Crane
+        et al. 2013) with the robust intrinsic-Delaunay Laplacian (potpourri3d
+        ``MeshHeatMethodDistanceSolver``), time step ``t = t_coef·h²``: about 1 % error up to a
+        few hundred edges from the source, but the heat decays like exp(−d/√t) and is lost in
+        round-off far away (measured +4.5 % at 280 edges, +13 % at 460 edges on a fine scan:
+        raise ``t_coef`` there); its factorisation is also ~10× slower to build than the
+        edge-flip solver on 1 M vertices (docs/measurement.md).
     path : bool
         Also return the path (``extra["path"]``, (K, 3) mm) from the edge-flip solver.
     t_coef : float

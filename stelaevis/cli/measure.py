@@ -57,8 +57,9 @@ def register(sub) -> None:
     d.add_argument("--a", required=True, help="first point X,Y,Z (mm) or vertex id")
     d.add_argument("--b", required=True, help="second point X,Y,Z (mm) or vertex id")
     d.add_argument("--geodesic", action="store_true", help="distance along the surface")
-    d.add_argument("--method", choices=["heat", "exact"], default="heat",
-                   help="geodesic method: heat (fast, ~1%%) or exact (edge-flip polyhedral)")
+    d.add_argument("--method", choices=["exact", "heat"], default="exact",
+                   help="geodesic method: exact (edge-flip polyhedral geodesic, default) or heat "
+                        "(heat method, ~1%% near the source)")
     d.add_argument("--path", default=None,
                    help="with --geodesic: save the path as CSV (x_mm,y_mm,z_mm) to this file")
     _outputs(d)

@@ -56,7 +56,7 @@ def test_record_to_dict_and_save_json_csv(tmp_path, sphere):
     pc = M.save_measurements([rec, vol], tmp_path / "m.csv")
     rows = list(csv.DictReader(open(pc)))
     assert float(rows[1]["value"]) == pytest.approx(vol.value)
-    assert json.loads(rows[0]["inputs"])["method"] == "heat"
+    assert json.loads(rows[0]["inputs"])["method"] == "exact"  # the default
     assert not [f for f in os.listdir(tmp_path) if f.startswith(".tmp")]  # atomic, no leftovers
     with pytest.raises(InvalidParameterError, match="json or .csv"):
         M.save_measurements([rec], tmp_path / "m.txt")
@@ -139,20 +139,26 @@ def test_geodesic_goes_around_a_hole():
 
 def test_geodesic_solver_is_cached(sphere):
     M.clear_cache()
-    M.geodesic_distance(sphere, 0, 50)
+    M.geodesic_distance(sphere, 0, 50, method="heat")
     key = M._geometry_key(*meshutil.triangles(sphere))
     solver = M._CACHE[("heat1", key)]
-    M.geodesic_distance(sphere, 5, 60)
+    M.geodesic_distance(sphere, 5, 60, method="heat")
     assert M._CACHE[("heat1", key)] is solver
     # the reverse query 50 → 0 reads the field computed from 0: no new field
-    d1 = M.geodesic_distance(sphere, 50, 0, path=False).value
+    d1 = M.geodesic_distance(sphere, 50, 0, method="heat", path=False).value
     assert sorted(k[2] for k in M._FIELDS if k[0] == key) == [0, 5]
-    assert d1 == pytest.approx(M.geodesic_distance(sphere, 0, 50, path=False).value)
+    assert d1 == pytest.approx(M.geodesic_distance(sphere, 0, 50, method="heat",
+                                                       path=False).value)
     # a modified mesh is a different key: never a stale solver
     moved = sphere.copy()
     moved.points = moved.points * 1.5
-    M.geodesic_distance(moved, 0, 50, path=False)
+    M.geodesic_distance(moved, 0, 50, method="heat", path=False)
     assert ("heat1", M._geometry_key(*meshutil.triangles(moved))) in M._CACHE
+    # the default (exact) reuses its cached edge-flip solver the same way
+    M.geodesic_distance(sphere, 0, 50)
+    flip = M._CACHE[("edgeflip", key)]
+    M.geodesic_distance(sphere, 7, 70)
+    assert M._CACHE[("edgeflip", key)] is flip
 
 
 def test_geodesic_between_pieces_is_ill_posed(sphere):
