@@ -1,8 +1,8 @@
 """Mesh validation (:func:`validate`) and explicit cleaning (:func:`clean`), vectorised.
 
-Edges are handled as int64 keys ``min(i, j) · N + max(i, j)`` with one sort (``np.unique``), so a
-10 M-face mesh costs a few seconds; components and orientation propagation use
-``scipy.sparse.csgraph``.
+Edges are handled as int64 keys ``min(i, j) · N + max(i, j)`` with one sort (``np.argsort``);
+components and orientation propagation use ``scipy.sparse.csgraph``. Cost: about 3 s of CPU per
+million vertices for :func:`validate`, linear in size (figures in docs/io.md).
 """
 
 from __future__ import annotations
@@ -186,7 +186,8 @@ def _degenerate(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     e1 = V[F[:, 2]] - V[F[:, 0]]
     e2 = V[F[:, 2]] - V[F[:, 1]]
     cross2 = np.einsum("ij,ij->i", *(2 * [np.cross(e0, e1)]))
-    longest2 = np.maximum.reduce([np.einsum("ij,ij->i", e, e) for e in (e0, e1, e2)])
+    l0, l1, l2 = (np.einsum("ij,ij->i", e, e) for e in (e0, e1, e2))
+    longest2 = np.maximum(np.maximum(l0, l1), l2)
     return rep | (cross2 <= (DEGENERATE_REL ** 2) * longest2 ** 2)
 
 
@@ -260,7 +261,7 @@ def validate(mesh) -> ValidationReport:
         lo, hi = E.lo[E.boundary], E.hi[E.boundary]
         G = sparse.coo_matrix((np.ones(len(lo)), (lo, hi)), shape=(n, n))
         _, lab = csgraph.connected_components(G, directed=False)
-        n_holes = len(np.unique(lab[np.concatenate([lo, hi])]))
+        n_holes = int(np.count_nonzero(np.bincount(lab[np.concatenate([lo, hi])])))
     n_comp = n_vcomp = 0
     if len(F):
         Fr = F[rep_idx]   # faces with a repeated index still join their vertices
@@ -268,7 +269,7 @@ def validate(mesh) -> ValidationReport:
         cols = np.concatenate([E.hi, np.roll(Fr, -1, axis=1).ravel()])
         G = sparse.coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n, n))
         _, lab = csgraph.connected_components(G, directed=False)
-        n_vcomp = len(np.unique(lab[referenced]))
+        n_vcomp = int(np.count_nonzero(np.bincount(lab[referenced], minlength=1)))
         n_comp = E.patches(len(Ft))[0] if len(Ft) else 0
     dup = n - len(unique_rows(V)[0]) if n else 0
     mel = float(np.linalg.norm(V[E.lo] - V[E.hi], axis=1).mean()) if len(E.uniq) else 0.0
