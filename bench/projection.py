@@ -3,8 +3,8 @@
 * ``project`` of the four principal sides at 0.5 mm/pixel (DEM + one float layer), against the
   floor measured in the same run: Open3D ``cast_rays`` on exactly the same rays (one call per
   view, rays prepared beforehand) plus the ray-scene build;
-* geodesic distance (heat method, and exact edge-flip path): the first query (solver build and
-  factorisation) and the following ones (cached solver).
+* geodesic distance (exact edge-flip path; with ``--heat`` also the heat method): the first
+  query (solver build) and the following ones (cached solver).
 
 Run: ``.venv/bin/python bench/projection.py [--spacing 0.35] [--pixel 0.5]``.
 """
@@ -32,7 +32,7 @@ def build_stela(spacing: float):
         return base - depth
 
     patch = synthetic.height_field(front, size=(300.0, 400.0), spacing=spacing)
-    mesh = synthetic.slab(patch, 150.0)
+    mesh = synthetic.slab(patch, 150.0, back_spacing=5.0)
     mesh.point_data["layer"] = np.asarray(mesh.points)[:, 2].astype(np.float32)
     return mesh
 
@@ -47,7 +47,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spacing", type=float, default=0.35, help="front grid step, mm")
     ap.add_argument("--pixel", type=float, default=0.5, help="pixel size, mm")
-    ap.add_argument("--queries", type=int, default=5, help="geodesic queries after the first")
+    ap.add_argument("--queries", type=int, default=6, help="geodesic queries after the first")
+    ap.add_argument("--heat", action="store_true",
+                    help="also time the heat method (its factorisation takes minutes on 1 M)")
     args = ap.parse_args()
 
     import open3d as o3d
@@ -59,11 +61,15 @@ def main() -> None:
 
     print(f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} CPUs; numpy {np.__version__}, open3d {o3d.__version__}")
+    # warm-up: imports and first-call costs are not part of the figures
+    small = build_stela(5.0)
+    project(small, pixel=2.0, sides="four", layer="layer")
     mesh, t_build = timed(build_stela, args.spacing)
     V, F = meshutil.triangles(mesh)
     print(f"stela: {len(V):,} vertices, {len(F):,} faces (built in {t_build:.1f} s)")
 
     # ---------------------------------------------------------------- projection
+    # best of 2, alternating with the floor below (the machine may be shared: take minima)
     rasters, t_proj = timed(project, mesh, pixel=args.pixel, sides="four", layer="layer")
     n_rays = sum(r.dem.size for r in rasters)
     print(f"project: 4 sides at {args.pixel} mm/px, {n_rays:,} rays: {t_proj:.2f} s "
@@ -72,6 +78,8 @@ def main() -> None:
 
     # floor: the same rays through Open3D cast_rays directly
     scene, t_scene = timed(RayScene, V, F)
+    _, t_scene2 = timed(RayScene, V, F)
+    t_scene = min(t_scene, t_scene2)
     center, E = principal_frame(V, F)
     rays = []
     for r in rasters:
@@ -86,25 +94,29 @@ def main() -> None:
         ray[:, :3] = orig
         ray[:, 3:] = d
         rays.append(o3d.core.Tensor(ray))
-    t0 = time.perf_counter()
-    hits = 0
-    for ray in rays:
-        ans = scene.scene.cast_rays(ray, nthreads=scene.threads)
-        hits += int(np.isfinite(ans["t_hit"].numpy()).sum())
-    t_cast = time.perf_counter() - t0
+    t_cast = np.inf
+    for _ in range(2):
+        t0 = time.perf_counter()
+        hits = 0
+        for ray in rays:
+            ans = scene.scene.cast_rays(ray, nthreads=scene.threads)
+            hits += int(np.isfinite(ans["t_hit"].numpy()).sum())
+        t_cast = min(t_cast, time.perf_counter() - t0)
+        _, t2 = timed(project, mesh, pixel=args.pixel, sides="four", layer="layer")
+        t_proj = min(t_proj, t2)
     floor = t_scene + t_cast
     hits_proj = sum(int(r.mask.sum()) for r in rasters)
     print(f"floor: scene build {t_scene:.2f} s + cast_rays {t_cast:.2f} s "
           f"({n_rays / t_cast / 1e6:.2f} M rays/s) = {floor:.2f} s; hits {hits:,} "
           f"(project: {hits_proj:,})")
-    print(f"ratio project / floor: {t_proj / floor:.2f}")
+    print(f"project (best of 3): {t_proj:.2f} s; ratio project / floor: {t_proj / floor:.2f}")
 
     # ---------------------------------------------------------------- geodesics
     M.clear_cache()
     rng = np.random.default_rng(0)
     front = np.flatnonzero(np.asarray(mesh.point_data.get("slab_top", np.ones(len(V)))) > 0)
     pairs = rng.choice(front, (args.queries + 1, 2))
-    for method in ("heat", "exact"):
+    for method in ("exact", "heat") if args.heat else ("exact",):
         first, t_first = timed(M.geodesic_distance, mesh, int(pairs[0, 0]), int(pairs[0, 1]),
                                method=method, path=(method == "exact"))
         times = []
@@ -116,9 +128,10 @@ def main() -> None:
         print(f"geodesic {method}: first query {t_first:.2f} s (solver build), next "
               f"{len(times)}: median {np.median(times):.3f} s, max {max(times):.3f} s "
               f"(first distance {first.value:.1f} mm, Euclidean {eu:.1f} mm)")
-    _, t_path = timed(M.geodesic_distance, mesh, int(pairs[1, 0]), int(pairs[1, 1]),
-                      method="heat", path=True)
-    print(f"geodesic heat + path (both solvers cached): {t_path:.3f} s")
+    if args.heat:
+        _, t_path = timed(M.geodesic_distance, mesh, int(pairs[1, 0]), int(pairs[1, 1]),
+                          method="heat", path=True)
+        print(f"geodesic heat from a cached field + edge-flip path: {t_path:.3f} s")
 
 
 if __name__ == "__main__":

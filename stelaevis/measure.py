@@ -460,11 +460,12 @@ def geodesic_field(mesh, source, *, t_coef: float = 1.0, progress_bar: bool = Fa
 # =========================================================================== volume
 def _edge_table(F: np.ndarray):
     he = meshutil.edges(F)
-    und = np.sort(he, axis=1)
-    _, inv, counts = np.unique(und, axis=0, return_inverse=True, return_counts=True)
-    inv = inv.reshape(-1)
-    _, dcounts = np.unique(he, axis=0, return_counts=True)
-    return he, inv, counts, dcounts
+    n = int(F.max()) + 1 if len(F) else 1
+    lo, hi = np.minimum(he[:, 0], he[:, 1]), np.maximum(he[:, 0], he[:, 1])
+    # int64 keys instead of np.unique(axis=0): same result, much faster
+    _, inv, counts = np.unique(lo * n + hi, return_inverse=True, return_counts=True)
+    _, dcounts = np.unique(he[:, 0] * n + he[:, 1], return_counts=True)
+    return he, inv.reshape(-1), counts, dcounts
 
 
 def _boundary_loops(he, inv, counts, n_vertices):
