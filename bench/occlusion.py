@@ -51,9 +51,12 @@ def surface(n: int, spacing: float):
 
 
 def rates(scene, o3d, n_rays: int, L: float, V: np.ndarray, reps: int = 1):
-    """Rays/s of raw cast_rays and test_occlusions on near-surface rays of length L."""
+    """Rays/s of raw cast_rays and test_occlusions on near-surface rays of length L.
+
+    The rays start at vertices in mesh order (coherent, as the methods' rays are: Embree is
+    several times slower on rays in random order)."""
     rng = np.random.default_rng(1)
-    idx = rng.integers(0, len(V), n_rays)
+    idx = np.sort(rng.integers(0, len(V), n_rays))
     o = V[idx] - np.array([0, 0, L / 2]) - scene.center
     d = rng.normal(size=(n_rays, 3)) * 0.3
     d[:, 2] = 1.0
