@@ -96,7 +96,14 @@ def read(path: str | os.PathLike, units: str = "auto", *, verbose: bool = False,
     units = _check_units(units)
     ext = _check_path_readable(path)
     raw = _read_raw(path, ext)
-    mesh, stats = _finish(path, raw, triangulate=triangulate)
+    try:
+        mesh, stats = _finish(path, raw, triangulate=triangulate)
+    except MemoryError:
+        raise fail(path, "not enough memory for this mesh",
+                   "close other programs or decimate the mesh") from None
+    except (ValueError, IndexError, TypeError, OverflowError) as exc:
+        raise fail(path, f"is corrupted ({type(exc).__name__}: {exc})",
+                   "export the mesh again") from None
     file_unit, scale, guessed, diag = _decide_units(path, raw, mesh, units)
     if scale != 1.0:
         mesh.points = np.asarray(mesh.points) * np.asarray(scale, dtype=mesh.points.dtype)
@@ -201,6 +208,9 @@ def _finish(path: str, raw: RawMesh, *, triangulate: bool):
                    "stelaevis needs a triangle surface", FIX_RECONSTRUCT)
     sizes = np.asarray(raw.face_sizes, dtype=np.int64)
     conn = np.asarray(raw.face_conn, dtype=np.int64)
+    if np.any(sizes < 0) or int(sizes.sum()) != len(conn):
+        raise fail(path, "its face list is inconsistent (polygon sizes do not match the "
+                   "number of indices)", "the file is corrupted: export it again")
     if len(conn) and (conn.min() < 0 or conn.max() >= len(P)):
         bad = np.flatnonzero((conn < 0) | (conn >= len(P)))
         raise fail(path, f"{_count(len(bad), 'face corner', 'face corners')} referring to "

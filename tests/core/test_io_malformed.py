@@ -226,3 +226,46 @@ def test_no_permission(tmp_path):
     assert cli.stderr.strip().splitlines() == [
         f"stelaevis: error: {p}: permission denied: the file cannot be read (ask the file's "
         "owner for read access, or copy it somewhere readable)"]
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")  # dropped arrays, unit guesses, skips
+def test_random_corruption_never_escapes_as_another_error(tmp_path):
+    """Seeded mutations (truncation, overwritten, deleted and inserted bytes) of valid files
+    of every format: each read either succeeds or raises MeshFileError, nothing else."""
+    m = pv.Sphere(theta_resolution=8, phi_resolution=6)
+    m.point_data["RGB"] = np.random.default_rng(0).integers(0, 256, (m.n_points, 3)).astype(
+        np.uint8)
+    m.point_data["c"] = np.arange(m.n_points, dtype=np.float32)
+    sources = {}
+    for name, kw in (("b.ply", {}), ("a.ply", {"binary": False}), ("m.obj", {}),
+                     ("b.stl", {}), ("a.stl", {"binary": False}), ("m.off", {}),
+                     ("m.vtp", {}), ("m.glb", {}), ("m.gltf", {})):
+        write(m, tmp_path / name, **kw)
+        sources[name] = (tmp_path / name).read_bytes()
+    m.save(tmp_path / "m.vtk")
+    sources["m.vtk"] = (tmp_path / "m.vtk").read_bytes()
+    rng = np.random.default_rng(11)
+    outcomes = {"read": 0, "refused": 0}
+    for it in range(240):
+        name = list(sources)[it % len(sources)]
+        data = bytearray(sources[name])
+        kind, at = it % 4, int(rng.integers(0, len(data)))
+        if kind == 0:
+            data = data[:at]
+        elif kind == 1:
+            for pos in rng.integers(0, len(data), 8):
+                data[pos] = int(rng.integers(0, 256))
+        elif kind == 2:
+            del data[at:at + int(rng.integers(1, 40))]
+        else:
+            data[at:at] = rng.integers(0, 256, int(rng.integers(1, 30))).astype(np.uint8).tobytes()
+        p = tmp_path / f"fuzz{it}_{name}"
+        p.write_bytes(bytes(data))
+        try:
+            read(p, units="mm")
+            outcomes["read"] += 1
+        except MeshFileError as exc:
+            assert str(exc).startswith(str(p))
+            outcomes["refused"] += 1
+        p.unlink()
+    assert outcomes["refused"] > 100 and outcomes["read"] > 10   # both paths exercised
