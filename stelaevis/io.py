@@ -259,7 +259,9 @@ def _count(n: int, one: str, many: str) -> str:
 
 def _decide_units(path, raw: RawMesh, mesh, units: str):
     pts = np.asarray(mesh.points)
-    diag = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))) if len(pts) else 0.0
+    with np.errstate(over="ignore", invalid="ignore"):  # absurd coordinates give inf: fine
+        ext = (pts.max(axis=0) - pts.min(axis=0)).astype(np.float64) if len(pts) else np.zeros(3)
+        diag = float(np.sqrt(np.sum(ext * ext)))
     if units != "auto":
         return units, UNITS[units], False, diag
     if raw.file_unit in UNITS:

@@ -127,12 +127,14 @@ def build_corpus(d) -> dict[str, tuple[str, str]]:
     s = pv.Sphere()
     tmp = os.path.join(d, "full.vtp")
     s.save(tmp)
-    data = open(tmp, "rb").read()
+    with open(tmp, "rb") as fh:
+        data = fh.read()
     os.remove(tmp)
     add("truncated.vtp", data[: len(data) // 2], "")
     tmp = os.path.join(d, "full.glb")
     write(s, tmp)
-    data = open(tmp, "rb").read()
+    with open(tmp, "rb") as fh:
+        data = fh.read()
     os.remove(tmp)
     add("truncated.glb", data[: len(data) // 2], "truncated")
     add("bad_json.gltf", b'{"asset": {"version": "2.0"}, "meshes": [ }', "glTF")
