@@ -64,13 +64,18 @@ class ValidationReport:
                 and self.n_unreferenced_vertices == 0 and self.n_non_manifold_edges == 0
                 and self.orientation_consistent and self.n_non_triangles == 0)
 
+    @property
+    def needs_cleaning(self) -> bool:
+        """True when :func:`clean` would fix something (degenerate faces, duplicate or
+        unreferenced vertices, inconsistent orientation); non-manifold edges it cannot fix."""
+        return bool(self.n_degenerate_faces or self.n_duplicate_vertices
+                    or self.n_unreferenced_vertices or not self.orientation_consistent)
+
     def _clean_line(self) -> str:
         if self.is_clean:
             return "yes"
-        fixable = (self.n_degenerate_faces or self.n_duplicate_vertices
-                   or self.n_unreferenced_vertices or not self.orientation_consistent)
         parts = []
-        if fixable:
+        if self.needs_cleaning:
             parts.append("stelaevis clean fixes the degenerate/duplicate/unreferenced/"
                          "orientation defects")
         if self.n_non_manifold_edges:
@@ -84,6 +89,7 @@ class ValidationReport:
         d = asdict(self)
         d["extent_mm"] = list(self.extent_mm)
         d["is_clean"] = self.is_clean
+        d["needs_cleaning"] = self.needs_cleaning
         return d
 
     def __str__(self) -> str:

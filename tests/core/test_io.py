@@ -500,7 +500,10 @@ def test_validate_non_manifold_duplicates_degenerate_unreferenced():
     assert r.n_degenerate_faces == 2
     assert r.n_duplicate_vertices == 3          # V[:3] repeated
     assert r.n_unreferenced_vertices == 3       # the copies of V[:3]
-    assert not r.is_clean and not r.watertight
+    assert not r.is_clean and not r.watertight and r.needs_cleaning
+    fixed = validate(clean(pv.PolyData.from_regular_faces(extra_v, np.vstack([F, fin, rep,
+                                                                              line]))))
+    assert fixed.n_non_manifold_edges == 1 and not fixed.needs_cleaning and not fixed.is_clean
 
 
 def test_validate_flipped_face_is_inconsistent():
