@@ -392,8 +392,10 @@ class StelaevisWindow(MainWindow):
     def projection_dialog(self) -> None:
         if not self.ctrl.doc.is_open:
             return
+        doc = self.ctrl.doc
+        shown = doc.layer(doc.active).array if doc.active else None
         dlg = ProjectionDialog(self.ctrl.layer_arrays(),
-                               os.path.join(self._dir(), self._stem() + "_rasters"), self)
+                               os.path.join(self._dir(), self._stem() + "_rasters"), shown, self)
         if dlg.exec() == QDialog.Accepted:
             o = dlg.options()
             self.ctrl.export_projection(o["folder"], sides=o["sides"], pixel=o["pixel"],

@@ -74,7 +74,8 @@ SIDES = ("front", "back", "left", "right", "top", "bottom")
 class ProjectionDialog(QDialog):
     """Choose sides, pixel size (mm), layer, formats and folder for orthographic rasters."""
 
-    def __init__(self, layers: list[tuple[str, str]], folder: str = "", parent=None):
+    def __init__(self, layers: list[tuple[str, str]], folder: str = "",
+                 selected: str | None = None, parent=None):
         super().__init__(parent)
         self.setWindowTitle("Export orthographic rasters")
         v = QVBoxLayout(self)
@@ -101,9 +102,13 @@ class ProjectionDialog(QDialog):
         for label, array in layers:
             self.layer.addItem(label, array)
         self.layer.setToolTip("Per-vertex layer projected beside the DEM")
+        if selected is not None and self.layer.findData(selected) >= 0:
+            self.layer.setCurrentIndex(self.layer.findData(selected))
         form.addRow("Layer", self.layer)
-        form.addRow("Writes", QLabel("per side: DEM, mask and layer TIFFs (mm, resolution "
-                                     "tags), PNG with scale bar, JSON sidecar"))
+        writes = QLabel("Per side: DEM, mask and layer TIFFs (mm, with resolution tags), a PNG "
+                        "figure with a scale bar, and a JSON sidecar (pixel size, axes, origin).")
+        writes.setWordWrap(True)
+        form.addRow("Writes", writes)
         folder_row = QWidget()
         fr = QHBoxLayout(folder_row)
         fr.setContentsMargins(0, 0, 0, 0)

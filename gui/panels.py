@@ -7,6 +7,7 @@ its own beyond the widgets.
 from __future__ import annotations
 
 from PySide6.QtCore import Qt, Signal
+from PySide6.QtGui import QFontDatabase
 from PySide6.QtWidgets import (
     QAbstractItemView,
     QButtonGroup,
@@ -580,6 +581,8 @@ class ReportPanel(QWidget):
         v = QVBoxLayout(self)
         self.text = QPlainTextEdit()
         self.text.setReadOnly(True)
+        self.text.setFont(QFontDatabase.systemFont(QFontDatabase.FixedFont))  # a table
+        self.text.setLineWrapMode(QPlainTextEdit.NoWrap)
         self.text.setPlainText("Open a mesh (File ▸ Open, drag and drop, or a recent file).")
         v.addWidget(self.text, 1)
         self.clean_button = QPushButton("Clean mesh")

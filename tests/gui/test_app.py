@@ -289,22 +289,59 @@ def test_section_line_plots_a_true_scale_profile(window, qtbot, idle, no_errors,
 
 
 # ------------------------------------------------------------------------------ documents
-def test_projection_raster_reads_back(window, qtbot, idle, no_errors, tmp_path):
+def test_projection_dialog_and_rasters_read_back(window, qtbot, idle, no_errors, tmp_path):
     import tifffile
 
-    window.ctrl.open_mesh(synthetic.plane(size=20, spacing=0.5), path=None)
+    from stelaevis.gui.dialogs import ProjectionDialog
+
+    plane = synthetic.plane(size=20, spacing=0.5)
+    plane.point_data["ramp"] = np.asarray(plane.points[:, 0], dtype=np.float32)  # a layer = x
+    window.ctrl.open_mesh(plane, path=None)
     idle(window)
-    folder = tmp_path / "rasters"
-    window.ctrl.export_projection(str(folder), sides=["front"], pixel=0.5, layer=None)
+    dlg = ProjectionDialog([("ramp", "ramp")], str(tmp_path / "rasters"), "ramp", window)
+    for side, cb in dlg.sides.items():
+        cb.setChecked(side == "front")
+    dlg.pixel.setValue(0.5)
+    opts = dlg.options()
+    dlg.close()
+    assert opts == {"sides": ["front"], "pixel": 0.5, "layer": "ramp",
+                    "folder": str(tmp_path / "rasters")}
+    window.ctrl.export_projection(opts["folder"], sides=opts["sides"], pixel=opts["pixel"],
+                                  layer=opts["layer"])
     idle(window)
     no_errors(window)
-    tifs = sorted(folder.glob("*_dem.tif"))
-    assert len(tifs) == 1
-    dem = tifffile.imread(tifs[0])
-    # a 20 mm square at 0.5 mm/pixel covers 40 x 40 pixels (plus the margin)
+    folder = tmp_path / "rasters"
+    dem = tifffile.imread(next(folder.glob("*_dem.tif")))
+    # a 20 mm square at 0.5 mm/pixel covers (20/0.5)² = 1600 pixels (plus an empty margin)
     assert np.isfinite(dem).sum() == pytest.approx(40 * 40, rel=0.1)
     assert np.nanmax(dem) - np.nanmin(dem) < 0.05                # flat
-    assert sorted(p.suffix for p in folder.iterdir()) == [".json", ".png", ".tif", ".tif"]
+    ramp = tifffile.imread(next(folder.glob("*_ramp.tif")))
+    row, col = ramp[ramp.shape[0] // 2], ramp[:, ramp.shape[1] // 2]
+    row, col = row[np.isfinite(row)], col[np.isfinite(col)]
+    along, across = (row, col) if np.ptp(row) > np.ptp(col) else (col, row)
+    # x runs along one image axis (which one depends on the principal frame): 0.5 mm/pixel
+    assert np.allclose(np.abs(np.diff(along)), 0.5, atol=0.02)
+    assert np.ptp(along) == pytest.approx(19.5, abs=0.6) and np.ptp(across) < 1e-3
+    sidecar = json.loads(next(folder.glob("*.json")).read_text())
+    assert sidecar["pixel_size_mm"] == 0.5 and "ramp" in sidecar["layers"]
+    assert len(list(folder.glob("*.png"))) == 1
+
+
+def test_clean_is_offered_and_runs(window, qtbot, idle, no_errors):
+    import pyvista as pv
+
+    plane = synthetic.plane(size=10, spacing=1.0)
+    extra = np.vstack([plane.points, [[50.0, 50.0, 0.0], [51.0, 50.0, 0.0]]])
+    dirty = pv.PolyData(extra, plane.faces)          # two unreferenced vertices
+    window.ctrl.open_mesh(dirty, path=None)
+    idle(window)
+    assert window.report.clean_button.isEnabled()
+    assert "Cleaning is recommended" in window.report.text.toPlainText()
+    qtbot.mouseClick(window.report.clean_button, Qt.LeftButton)
+    idle(window)
+    no_errors(window)
+    assert window.ctrl.doc.cleaned and window.ctrl.doc.report.is_clean
+    assert window.ctrl.doc.mesh.n_points == plane.n_points
 
 
 def test_project_save_and_reopen(make_window, qtbot, idle, no_errors, tmp_path, dimple_mesh):

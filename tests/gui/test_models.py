@@ -111,3 +111,11 @@ def test_project_load_refuses_other_json(tmp_path):
     f.write_text('{"hello": 1}')
     with pytest.raises(MeshFileError, match="not a stelaevis project"):
         project.load(f)
+
+
+def test_command_line_help():
+    import subprocess
+
+    out = subprocess.run([sys.executable, "-m", "stelaevis.gui.app", "--help"],
+                         capture_output=True, text=True, check=True)
+    assert "stelaevis-gui" in out.stdout and "--units" in out.stdout
