@@ -55,7 +55,7 @@ class CurvatureColoringFilter(StelaevisFilter):
 
 class ReliefEdgesFilter(StelaevisFilter):
     """vtkPolyData surface → vtkPolyData polylines with point array ``strength``. Setters:
-    ``SetRadius``, ``SetBaseRadius`` (mm), ``SetThreshold`` (None = automatic),
+    ``SetRadius`` (mm, None = 5 ℓ̄), ``SetBaseRadius`` (mm), ``SetThreshold`` (None = automatic),
     ``SetHysteresis`` ((low, high) fractions of the threshold), ``SetMinLength`` (mm),
     ``SetKind`` ("relief", "ridges", "valleys", "demarcating"), ``SetMethod``."""
 

@@ -343,7 +343,7 @@ def curvedness(k1: np.ndarray, k2: np.ndarray) -> np.ndarray:
     return np.sqrt(0.5 * (k1 * k1 + k2 * k2))
 
 
-def _prepare(mesh, radius, name="radius", *, cubic=True):
+def _prepare(mesh, radius, name="radius", *, cubic=True, default_edges: float = RADIUS_EDGES):
     V, F = triangles(mesh)
     if len(V) < 10:
         raise InvalidMeshError(f"mesh has {len(V)} vertices: curvature needs at least 10")
@@ -351,13 +351,13 @@ def _prepare(mesh, radius, name="radius", *, cubic=True):
     ell = mean_edge_length(V, F)
     need = {True: 2.5, False: 2.0, "rusinkiewicz": 1.0}[cubic]
     if radius is None:
-        radius = RADIUS_EDGES * ell
+        radius = default_edges * ell
     elif radius < need * ell:
         raise InvalidParameterError(
             f"radius {radius:g} mm is below {need:g} mean edge lengths ({need * ell:.3g} mm): the "
             f"ball holds too few vertices for a {'cubic' if cubic else 'quadric'} fit; use at "
-            f"least {need * ell:.3g} mm (default {RADIUS_EDGES:g} edges = "
-            f"{RADIUS_EDGES * ell:.3g} mm)")
+            f"least {need * ell:.3g} mm (default {default_edges:g} edges = "
+            f"{default_edges * ell:.3g} mm)")
     return V, F, float(radius), ell
 
 

@@ -44,6 +44,10 @@ from stelaevis.errors import InvalidParameterError, MeshFileError
 from stelaevis.progress import Progress
 
 KINDS = ("relief", "ridges", "valleys", "demarcating")
+#: default fit radius in mean edge lengths: larger than for the tensors, because C (a third
+#: derivative) amplifies noise one order more; on the sample stela 3 ℓ̄ leaves the two rings
+#: without lines (scan roughness raises the automatic threshold), 5 ℓ̄ outlines every carving
+RADIUS_EDGES = 5.0
 #: automatic threshold: T = max(THRESH_MEDIAN · median strength, THRESH_ABS / r²)
 THRESH_MEDIAN = 4.0
 THRESH_ABS = 6e-3
@@ -210,7 +214,7 @@ def relief_edges(mesh, *, radius: float | None = None, base_radius: float | None
     mesh : pyvista.PolyData
         Triangle mesh in mm, outward faces.
     radius : float, optional
-        Scale of the cubic fit (mm), default 3 mean edge lengths.
+        Scale of the cubic fit (mm), default 5 mean edge lengths.
     base_radius : float, optional
         Scale of the base surface removed for ``kind="relief"`` (mm), default 10 × radius; set it
         above the half-width of the widest carving.
@@ -260,7 +264,8 @@ def relief_edges(mesh, *, radius: float | None = None, base_radius: float | None
     if method not in ("cubic", "rusinkiewicz"):
         raise InvalidParameterError(f"method must be 'cubic' or 'rusinkiewicz', got {method!r}")
     V, F, radius, _ = _prepare(mesh, radius,
-                               cubic="rusinkiewicz" if method == "rusinkiewicz" else True)
+                               cubic="rusinkiewicz" if method == "rusinkiewicz" else True,
+                               default_edges=RADIUS_EDGES)
     base = None
     if kind == "relief":
         base = _positive("base_radius", base_radius)
@@ -380,18 +385,24 @@ def view_basis(view, *, up=None, frame=None, lines=None, mesh=None):
     """Image right, image up and viewing direction for a named side or a viewing direction.
 
     Named sides follow :func:`stelaevis.projection.view_axes` in the principal frame of ``mesh``
-    (if given, so drawings overlay the rasters of :func:`stelaevis.project`), else of the line
-    points (e3 toward the mean surface normal, so "front" looks at the carved face).
+    (if given, so drawings overlay the rasters of :func:`stelaevis.project`; for an open scan
+    the mean normal fixes the front), else of the line points (e3 toward the mean surface
+    normal, so "front" looks at the carved face).
     A 3-vector is the viewing direction (the camera looks along it).
     """
     from stelaevis import projection
 
     if frame is None:
         if mesh is not None:
-            from stelaevis.meshutil import triangles
+            from stelaevis.meshutil import face_normals, triangles
 
             V, F = triangles(mesh)
-            _, frame = projection.principal_frame(V, F, up=up)
+            # an open scan faces its mean normal: make that the front (the third-moment rule of
+            # principal_frame is a coin toss on a flat patch); closed meshes keep the rule
+            mean_n = face_normals(V, F, unit=False).sum(axis=0)
+            area2 = np.linalg.norm(face_normals(V, F, unit=False), axis=1).sum()
+            front = mean_n if np.linalg.norm(mean_n) > 0.3 * area2 else None
+            _, frame = projection.principal_frame(V, F, up=up, front=front)
         else:
             P = np.asarray(lines.points, dtype=np.float64)
             nrm = (np.asarray(lines.point_data[SURFACE_NORMAL])

@@ -22,7 +22,7 @@ def register(sub) -> None:
     p.add_argument("--method", choices=["cubic", "rusinkiewicz"], default="cubic",
                    help="curvature estimator (rusinkiewicz: faster O(F))")
     p.add_argument("--radius", type=float, default=None,
-                   help="fit radius in mm (default 3 mean edge lengths)")
+                   help="fit radius in mm (default 5 mean edge lengths)")
     p.add_argument("--base-radius", type=float, default=None,
                    help="base smoothing scale in mm (default 10 x radius)")
     p.add_argument("--threshold", type=float, default=None,
