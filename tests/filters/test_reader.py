@@ -53,6 +53,8 @@ def test_reader_in_a_pipeline(sphere_file):
     tri.SetInputConnection(r.GetOutputPort())
     tri.Update()
     assert tri.GetOutput().GetNumberOfCells() == s.n_cells
+    composed = (r >> vtkTriangleFilter()).update().output   # VTK >= 9.4 pipeline syntax
+    assert composed.GetNumberOfCells() == s.n_cells
 
 
 def test_reader_errors_come_out_of_run(tmp_path):
