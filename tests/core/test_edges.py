@@ -151,3 +151,28 @@ def test_parameter_errors(step):
         relief_edges(step, hysteresis=(1.0, 0.5))
     with pytest.raises(InvalidParameterError, match="threshold"):
         relief_edges(step, threshold=-1)
+
+
+@pytest.mark.slow
+def test_stela_lines_follow_the_carvings():
+    from scipy.spatial import cKDTree
+
+    from stelaevis import samples
+
+    m = samples.load("stela_open")
+    top = m.extract_points(np.asarray(m.points)[:, 1] > 0.0, adjacent_cells=False)
+    top = top.extract_surface(algorithm="dataset_surface").triangulate()
+    lines = relief_edges(top)
+    P = np.asarray(lines.points)
+    Q = np.asarray(top.points)
+    carved = np.asarray(top.point_data[N.CARVED_MASK]) > 0
+    d, _ = cKDTree(Q[carved]).query(P)
+    assert np.mean(d < 4.0) > 0.9                 # the lines lie on the carvings' borders
+    # every carving of the upper half (two rings, the arc and its strokes) gets lines
+    cid = np.asarray(top.point_data["carving_id"])
+    _, near = cKDTree(Q).query(P)
+    for k in (1, 2):
+        assert (cid[near] == k).sum() > 50, k
+    # both rings (centres at x ≈ −60 and x ≈ +70, y ≈ 120-130) are outlined
+    ring = P[cid[near] == 1]
+    assert (ring[:, 0] < 0).sum() > 50 and (ring[:, 0] > 0).sum() > 20
