@@ -252,6 +252,7 @@ class Controller(QObject):
         except Exception as exc:  # noqa: BLE001 - the summary is informative only
             lay.info["summary"] = {"note": f"no summary ({exc})"}
         if op.kind == "scalar":
+            lay.data = result = self._arrays_on_surface(surface, result)
             present = [a for a in op.outputs if a in result.point_data]
             if not present:
                 raise RuntimeError(f"{op.label} returned none of the arrays {list(op.outputs)}; "
@@ -265,6 +266,24 @@ class Controller(QObject):
             lay.array = op.outputs[0] if op.outputs and op.outputs[0] in result.point_data \
                 else None
         return lay
+
+    def _arrays_on_surface(self, surface_id: str, result):
+        """A layer mesh sharing the surface's geometry, holding the result's new arrays only
+        (the library returns a full copy of the mesh; keeping that per layer would multiply
+        the memory by the number of layers)."""
+        import pyvista as pv
+
+        surface = self.doc.surface_mesh(surface_id)
+        if result.n_points != surface.n_points:
+            return result
+        out = pv.PolyData()
+        out.shallow_copy(surface)
+        for name in list(out.point_data.keys()):
+            out.point_data.remove(name)
+        for name in result.point_data.keys():
+            out.point_data[name] = result.point_data[name]   # references, not copies
+        out.field_data.update(result.field_data)
+        return out
 
     # --- picking and measurements ----------------------------------------------------------
     def pick(self, mode: str, point) -> None:
@@ -439,24 +458,30 @@ class Controller(QObject):
                 if lay.kind == "scalar" and lay.surface == self.doc.active_surface]
 
     def save_mesh(self, path: str) -> None:
-        """Write the shown surface with every layer's arrays on it (PLY, VTP, GLB, OBJ)."""
+        """Write the shown surface with every layer's arrays on it (PLY, VTP, GLB, OBJ); the
+        shown layer's grey levels become ``grey`` and the vertex colours ``RGB``."""
+        import pyvista as pv
+
+        if not self.doc.is_open:
+            return
+        # assembled here on the GUI thread (shallow copies), only the writing runs on the worker
+        surface = self.doc.surface_mesh()
+        out = pv.PolyData()
+        out.shallow_copy(surface)
+        out.field_data.update(surface.field_data)
+        for lay in self.doc.layers:
+            if lay.kind == "scalar" and lay.surface == self.doc.active_surface:
+                for name in lay.data.point_data.keys():
+                    out.point_data[name] = lay.data.point_data[name]
+        if self.doc.active is not None and self.viewer is not None and \
+                self.viewer.last_display is not None:
+            from stelaevis import names
+
+            grey = np.asarray(self.viewer.last_display, dtype=np.uint8)
+            out.point_data[names.GREY] = grey
+            out.point_data[names.RGB] = np.repeat(grey[:, None], 3, axis=1)
+
         def job(progress):
-            import pyvista as pv
-
-            out = pv.PolyData()
-            out.shallow_copy(self.doc.surface_mesh())
-            out.field_data.update(self.doc.surface_mesh().field_data)
-            for lay in self.doc.layers:
-                if lay.kind == "scalar" and lay.surface == self.doc.active_surface:
-                    for name in lay.data.point_data.keys():
-                        out.point_data[name] = lay.data.point_data[name]
-            if self.doc.active is not None and self.viewer is not None and \
-                    self.viewer.last_display is not None:
-                from stelaevis import names
-
-                grey = np.asarray(self.viewer.last_display, dtype=np.uint8)
-                out.point_data[names.GREY] = grey
-                out.point_data[names.RGB] = np.repeat(grey[:, None], 3, axis=1)
             services.write(out, path, overwrite=True)
             return path
 
