@@ -354,7 +354,7 @@ def exact_volumetric_obscurance(
         outline) take the side of their nearest surface point, which closes holes and continues
         the sheet beyond its outline. False leaves them free (a hole then acts as a well).
     tile : int
-        FFT length of one padded brick per axis (memory ≈ 40·tile³ bytes per brick); must leave a
+        FFT length of one padded brick per axis (memory ≈ 75·tile³ bytes per brick); must leave a
         core of at least 8 voxels: ``tile >= 2 ceil(r/h + 1/2) + 11``.
     progress_bar : bool
         Show a tqdm bar.
@@ -384,9 +384,9 @@ def exact_volumetric_obscurance(
     is what line-sampled VO estimates (Σ L_out / Σ L_in with area-uniform segments), taken to
     infinitely many segments.
 
-    Memory: per brick ≈ 40·tile³ bytes (occupancy, its FFT, the kernel's FFT), about 40 MB at
-    tile 96, plus ~100 bytes per vertex and the ray-tracing structure; it does not grow with the
-    object's volume.
+    Memory: per brick ≈ 50–75·tile³ bytes (the three sweeps, the blend, FFT buffers, the kernel's
+    FFT): 43 MB (closed) / 63 MB (open, with hole closing) at tile 96, measured; plus ~110 bytes
+    per vertex and the ray-tracing structure. It does not grow with the object's volume.
 
     References
     ----------
