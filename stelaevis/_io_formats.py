@@ -572,9 +572,20 @@ def write_gltf(mesh, tmp: str, *, glb: bool = True) -> None:
             normalized: bool = False, minmax: bool = False) -> int:
         arr = np.ascontiguousarray(arr)
         offset = sum(len(b) for b in blobs)
-        data = arr.tobytes()
+        elem = arr.dtype.itemsize * (arr.shape[1] if arr.ndim == 2 else 1)
+        stride = None
+        if target == 34962 and elem % 4:
+            # vertex attribute elements must start on 4-byte boundaries: pad each one
+            stride = elem + (-elem % 4)
+            padded = np.zeros((len(arr), stride), dtype=np.uint8)
+            padded[:, :elem] = arr.reshape(len(arr), -1).view(np.uint8).reshape(len(arr), elem)
+            data = padded.tobytes()
+        else:
+            data = arr.tobytes()
         blobs.append(data + b"\x00" * (-len(data) % 4))
         view = {"buffer": 0, "byteOffset": offset, "byteLength": len(data)}
+        if stride:
+            view["byteStride"] = stride
         if target:
             view["target"] = target
         views.append(view)

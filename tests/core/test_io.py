@@ -137,6 +137,14 @@ def test_gltf_round_trip_in_metres(tmp_path, ext):
     np.testing.assert_allclose(pos["max"], m.points.max(axis=0) / 1000, rtol=1e-6)  # mm -> m
     attrs = doc["meshes"][0]["primitives"][0]["attributes"]
     assert "COLOR_0" in attrs and "_confidence" in attrs
+    sizes = {5121: 1, 5123: 2, 5126: 4}
+    ncomp = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
+    for a in attrs.values():   # glTF: vertex attribute elements aligned to 4 bytes
+        acc = doc["accessors"][a]
+        view = doc["bufferViews"][acc["bufferView"]]
+        elem = sizes[acc["componentType"]] * ncomp[acc["type"]]
+        assert view["byteOffset"] % 4 == 0 and view.get("byteStride", elem) % 4 == 0
+        assert view["byteLength"] >= acc["count"] * view.get("byteStride", elem)
     r = read(p)  # glTF is metres by specification: not a guess
     src = provenance.source(r)
     assert src["file_unit"] == "m" and src["units_guessed"] is False
