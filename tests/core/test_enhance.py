@@ -56,7 +56,7 @@ def test_blurred_step_gets_sharper_without_moving():
     x1, z1 = P1[row, 0][o], P1[row, 2][o]
     s0 = np.max(np.diff(z0) / np.diff(x0))
     s1 = np.max(np.diff(z1) / np.diff(x1))
-    assert s1 > 1.04 * s0                       # measured +6.6 %
+    assert s1 > 1.2 * s0                        # measured +51 % (2 flow steps, energy stop)
     ell = 0.25 * (2 + np.sqrt(2)) / 3           # mean edge of the grid
     assert abs(np.interp(0.5, z1, x1) - np.interp(0.5, z0, x0)) < ell
     d = np.asarray(out.point_data["enhance_displacement"])
