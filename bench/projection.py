@@ -48,6 +48,7 @@ def main() -> None:
     ap.add_argument("--spacing", type=float, default=0.35, help="front grid step, mm")
     ap.add_argument("--pixel", type=float, default=0.5, help="pixel size, mm")
     ap.add_argument("--queries", type=int, default=6, help="geodesic queries after the first")
+    ap.add_argument("--no-geodesic", action="store_true", help="only the projection part")
     ap.add_argument("--heat", action="store_true",
                     help="also time the heat method (its factorisation takes minutes on 1 M)")
     args = ap.parse_args()
@@ -109,9 +110,16 @@ def main() -> None:
     print(f"floor: scene build {t_scene:.2f} s + cast_rays {t_cast:.2f} s "
           f"({n_rays / t_cast / 1e6:.2f} M rays/s) = {floor:.2f} s; hits {hits:,} "
           f"(project: {hits_proj:,})")
-    print(f"project (best of 3): {t_proj:.2f} s; ratio project / floor: {t_proj / floor:.2f}")
+    from stelaevis import provenance
+
+    _, t_frame = timed(principal_frame, V, F)
+    _, t_hash = timed(provenance.record, mesh)
+    print(f"project (best of 3): {t_proj:.2f} s; ratio project / floor: {t_proj / floor:.2f} "
+          f"(of which PCA frame {t_frame:.2f} s and input hash {t_hash:.2f} s, not in the floor)")
 
     # ---------------------------------------------------------------- geodesics
+    if args.no_geodesic:
+        return
     M.clear_cache()
     rng = np.random.default_rng(0)
     front = np.flatnonzero(np.asarray(mesh.point_data.get("slab_top", np.ones(len(V)))) > 0)

@@ -54,18 +54,22 @@ def principal_frame(V: np.ndarray, F: np.ndarray, *, up=None, front=None):
     Second moments are exact for the piecewise-linear surface: a triangle of area A and centroid
     g contributes A·(g−c)(g−c)ᵀ + (A/12) Σ_k (x_k − g)(x_k − g)ᵀ.
     """
-    A = meshutil.face_areas(V, F)
+    # one gather per corner, reused (2 M faces: 48 MB each); centred on the vertex mean first
+    c0 = V.mean(axis=0)
+    X0, X1, X2 = (V[F[:, k]] - c0 for k in range(3))
+    A = 0.5 * np.linalg.norm(np.cross(X1 - X0, X2 - X0), axis=1)
     tot = A.sum()
     if not tot > 0:
         raise InvalidMeshError("mesh has zero area: nothing to project")
-    g = (V[F[:, 0]] + V[F[:, 1]] + V[F[:, 2]]) / 3.0
-    c = (A[:, None] * g).sum(0) / tot
-    D = g - c
+    g = (X0 + X1 + X2) / 3.0
+    m = (A @ g) / tot  # area-weighted centroid, relative to c0
+    c = c0 + m
+    D = g - m
     # Σ_k (x_k − g)(x_k − g)ᵀ = Σ_k (x_k − c)(x_k − c)ᵀ − 3 (g − c)(g − c)ᵀ: BLAS products only
     w = A / 12.0
     C = 0.75 * (A[:, None] * D).T @ D
-    for k in range(3):
-        X = V[F[:, k]] - c
+    for X in (X0, X1, X2):
+        X -= m
         C += (w[:, None] * X).T @ X
     C /= tot
     evals, evecs = np.linalg.eigh(C)
@@ -525,13 +529,13 @@ def project(mesh, *, pixel: float = 0.5, sides="four", directions=None, layer=No
                 else:
                     lay[k] = np.zeros(shape, arr.dtype)
             for s in chunked(n, RAY_CHUNK, prog):
-                idx = np.arange(s.start, s.stop)
-                row, col = np.divmod(idx, W)
+                row, col = np.divmod(np.arange(s.start, s.stop), W)
                 uu = u0 + (col + 0.5) * pixel
                 vv = v0 - (row + 0.5) * pixel
-                orig = center + uu[:, None] * a_u + vv[:, None] * a_v - D * d
-                dirs = np.broadcast_to(d, orig.shape)
-                hit = scene.cast_full(orig, dirs)
+                orig = np.outer(uu, a_u)
+                orig += np.outer(vv, a_v)
+                orig += center - D * d
+                hit = scene.cast_full(orig, np.broadcast_to(d, orig.shape))
                 ok = np.isfinite(hit["t"]) & (hit["face"] >= 0)
                 dem[s][ok] = (D - hit["t"][ok]).astype(np.float32)
                 face[s][ok] = hit["face"][ok]
