@@ -153,9 +153,9 @@ def _brick_occupancy(col, u, e, w, s0, z0: int, S: int, ncol: int):
     np.clip(idx, 0, S, out=idx)
     D = np.bincount(c2 * (S + 1) + idx, weights=np.concatenate([e * f, e * (1.0 - f)]),
                     minlength=ncol * (S + 1))
-    D = D.astype(np.float64, copy=False).reshape(ncol, S + 1)[:, :S]
-    occ = np.cumsum(D, axis=1)
-    occ += s0[:, None]
+    D = D.astype(np.float32).reshape(ncol, S + 1)[:, :S]
+    occ = np.cumsum(D, axis=1, dtype=np.float32)  # float32: the FFT runs in float32 anyway
+    occ += s0[:, None].astype(np.float32)
     np.clip(occ, 0.0, 1.0, out=occ)  # round-off of the ±f pairs
     inside = (loc >= 0) & (loc < S) & (w > 0)
     return occ, col[inside] * S + loc[inside], w[inside]
@@ -248,15 +248,19 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
 
     out = occs[2].copy()                            # the z sweep's axes are (x, y, z)
     if not closed and not knowns[2].all():
-        kx = np.broadcast_to(knowns[0][None, :, :], (S, S, S))      # known per (y, z)
-        ky = np.broadcast_to(knowns[1].T[:, None, :], (S, S, S))    # known per (z, x) -> (x, z)
-        fill = np.where(kx, np.transpose(occs[0], (2, 0, 1)),
-                        np.where(ky, np.transpose(occs[1], (1, 2, 0)), 0.0))
-        kz = np.broadcast_to(knowns[2][:, :, None], (S, S, S))
-        out = np.where(kz, out, fill)
-        unknown = ~(kx | ky | kz)
-        if fill_unknown and unknown.any():
-            out = np.where(unknown, _closest_side(scene, grid, corner, unknown, flip), out)
+        # z columns that never cross the mesh: take the x or the y sweep there
+        cx, cy = np.nonzero(~knowns[2])
+        kx = knowns[0][cy]                                  # (m, S): known per (y, z)
+        ky = knowns[1][:, cx].T                             # (m, S): known per (z, x)
+        vx = np.transpose(occs[0], (2, 0, 1))[cx, cy]       # (m, S)
+        vy = np.transpose(occs[1], (1, 2, 0))[cx, cy]
+        out[cx, cy] = np.where(kx, vx, np.where(ky, vy, 0.0))
+        lost = ~(kx | ky)
+        if fill_unknown and lost.any():
+            unknown = np.zeros((S, S, S), dtype=bool)
+            unknown[cx, cy] = lost
+            side = _closest_side(scene, grid, corner, unknown, flip)
+            out[unknown] = side[unknown]
 
     P = np.concatenate(flat_xyz)
     if len(P):
