@@ -24,9 +24,19 @@ def add_progress(p: argparse.ArgumentParser) -> None:
 
 
 def load(args):
+    """Read ``args.input``; warnings (e.g. the units guess) become one-line notes."""
+    import sys
+    import warnings
+
     from stelaevis.io import read
 
-    return read(args.input, units=args.units, verbose=True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        mesh = read(args.input, units=args.units, verbose=True)
+    for w in caught:
+        text = " ".join(str(w.message).split())
+        print(f"stelaevis: note: {text}", file=sys.stderr)
+    return mesh
 
 
 def save(mesh, args, path: str | None = None) -> str:
