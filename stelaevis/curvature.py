@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import sys
 import types
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -262,7 +263,9 @@ def base_tensor(field: Field, base_radius: float, *, passes: int = 3) -> np.ndar
         avg = np.einsum("ck,ckj->cj", w, Tj) / np.maximum(w.sum(1), 1e-300)[:, None]
         for _ in range(passes):
             dev = np.sqrt(np.einsum("ckj,j->ck", (Tj - avg[:, None, :]) ** 2, off))
-            med = np.nanmedian(np.where(valid, dev, np.nan), axis=1)
+            with warnings.catch_warnings():  # a cell alone in its ball: all-NaN row, fine
+                warnings.simplefilter("ignore", RuntimeWarning)
+                med = np.nanmedian(np.where(valid, dev, np.nan), axis=1)
             scale = np.maximum(1.4826 * np.nan_to_num(med), 1e-12)
             w = w0 / (1.0 + (dev / (2.385 * scale[:, None])) ** 2)
             avg = np.einsum("ck,ckj->cj", w, Tj) / np.maximum(w.sum(1), 1e-300)[:, None]

@@ -267,3 +267,26 @@ def test_public_names_are_callable_after_import():
     assert N.K1 in stelaevis.curvature(m).point_data.keys()
     assert stelaevis.enhance(m, bilateral_only=True).n_points == m.n_points
     assert N.K1 in m.stelaevis.curvature().point_data.keys()
+
+
+@pytest.mark.slow
+def test_real_scans_give_finite_results(shared_data):
+    import warnings
+
+    import stelaevis
+    from stelaevis.edges import relief_edges
+    from stelaevis.enhance import enhance
+
+    for name in ("birdbath_carved_birds_nikolov_sfm.vtp", "flask_0976_geomagic_holes_vcolor.obj"):
+        m = stelaevis.read(shared_data / name, units="mm")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            c = curvature(m)
+            col = curvature_coloring(m)
+            lines = relief_edges(m)
+            e = enhance(m, iterations=1)
+        assert np.isfinite(c[N.K1]).all() and np.isfinite(c[N.DIR1]).all(), name
+        assert np.isfinite(col[N.CURVATURE_COLOR]).all(), name
+        assert lines.n_points == 0 or np.isfinite(lines[N.EDGE_STRENGTH]).all()
+        assert np.isfinite(e.points).all()
+        assert history(col)[-1]["operation"] == "curvature_coloring"
