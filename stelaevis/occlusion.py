@@ -164,7 +164,8 @@ def best_fit_frames(V: np.ndarray, F: np.ndarray, radius: float, *, progress_bar
     """Best-fit-plane frames (normal, t1, t2) at every vertex (§0.3), cached for reuse.
 
     The last result is kept (keyed by the geometry's SHA-256 and r), so switching method on the
-    same mesh, as the GUI does, does not pay the ~5 s per million vertices again.
+    same mesh, as the GUI does, does not pay the ~5 s per million vertices again; it holds
+    72 bytes per vertex until :func:`clear_cache` or the next mesh.
     """
     from stelaevis.neighbours import best_fit_planes
 
@@ -180,6 +181,11 @@ def best_fit_frames(V: np.ndarray, F: np.ndarray, radius: float, *, progress_bar
     _PLANES_CACHE.clear()
     _PLANES_CACHE[key] = frames
     return frames
+
+
+def clear_cache() -> None:
+    """Forget the cached best-fit-plane frames (frees 72 bytes per vertex of the last mesh)."""
+    _PLANES_CACHE.clear()
 
 
 def _frames(V, F, radius, normals, progress_bar, progress):
