@@ -221,8 +221,9 @@ def base_tensor(field: Field, base_radius: float, *, passes: int = 3) -> np.ndar
 
     Why an average and not a quadric fitted at the large scale: relief curvature integrates to
     ~0 across a carving (the slope is the same on both sides), a quadric over a ball comparable
-    to the object's radius of curvature is biased by the quartic terms (≈ 20 % on a cylinder of
-    R = 2 × ball radius), and the robust weights keep a step or a band from bending the base.
+    to the object's radius of curvature is biased by the quartic terms (measured on a cylinder:
+    +8 % with R = 1.5 × the ball radius, +24 % with R = 0.8 ×), and the robust weights keep a
+    step or a band from bending the base.
     """
     from scipy.spatial import cKDTree
 
