@@ -354,12 +354,13 @@ def _prepare(mesh, radius, name="radius", *, cubic=True, default_edges: float = 
     radius = _positive(name, radius)
     ell = mean_edge_length(V, F)
     need = {True: 2.5, False: 2.0, "rusinkiewicz": 1.0}[cubic]
+    kind = {True: "cubic", False: "quadric", "rusinkiewicz": "smoothing"}[cubic]
     if radius is None:
         radius = default_edges * ell
     elif radius < need * ell:
         raise InvalidParameterError(
             f"radius {radius:g} mm is below {need:g} mean edge lengths ({need * ell:.3g} mm): the "
-            f"ball holds too few vertices for a {'cubic' if cubic else 'quadric'} fit; use at "
+            f"ball holds too few vertices for a {kind} fit; use at "
             f"least {need * ell:.3g} mm (default {default_edges:g} edges = "
             f"{default_edges * ell:.3g} mm)")
     return V, F, float(radius), ell
