@@ -335,7 +335,7 @@ def sphere_ao(
     sel = _sel(vertices, len(V))
     m_all = meshutil.vertex_normals(V, F) if normals is None else np.asarray(normals, float)
     tr = _tracer(V, F, tracer, r)
-    eps = _eps(V, F, epsilon)
+    eps = _delta(tr, _eps(V, F, epsilon))    # at least a few float32 ulps of the coordinates
     res = np.empty(len(sel))
     with Progress(len(sel), "ambient occlusion", progress_bar=progress_bar,
                   progress=progress) as prog:
@@ -442,7 +442,7 @@ def _horizon_kernel(V, F, radius, azimuths, elevations, refine, normals, epsilon
         if flip:   # negative openness: the inverted solid (zenith −n, rays start inside)
             n_all, t2_all = -n_all, -t2_all
         tr = _tracer(V, F, tracer, r)
-        eps = _eps(V, F, epsilon)
+        eps = _delta(tr, _eps(V, F, epsilon))
         per = int(azimuths) * (2 * int(elevations) if zenith_down else int(elevations))
         res = np.empty((len(sel), int(azimuths)))
         for i0, i1 in _vertex_chunks(len(sel), max(per // 3, 1)):
@@ -537,7 +537,7 @@ def global_illumination(
     sel = _sel(vertices, len(V))
     nrm = meshutil.vertex_normals(V, F) if normals is None else np.asarray(normals, float)
     tr = _tracer(V, F, tracer, 10.0)
-    eps = _eps(V, F, epsilon)
+    eps = _delta(tr, _eps(V, F, epsilon))
     L = float(distance) * light_directions(lights, domain)    # centroid = origin (centred)
     nl = len(L)
     L32 = L.astype(np.float32)

@@ -355,3 +355,16 @@ def test_exact_vo_branch(dimple):
     assert out.point_data[N.VO][b] == pytest.approx((40 - 7.5) / (40 + 7.5), rel=0.03)
     np.testing.assert_allclose(out.point_data[N.VO_FRACTION],
                                out.point_data[N.VO] / (1 + out.point_data[N.VO]), rtol=1e-6)
+
+
+def test_georeferenced_coordinates(plane):
+    """UTM-like offsets (5e6 mm) must not cost precision: the scene is centred (§0.1)."""
+    V, F = plane
+    V = V + np.array([5.0e6, 4.0e6, 1.0e3])
+    sel = interior(V - [5.0e6, 4.0e6, 1.0e3], 8.0)[::23]
+    np.testing.assert_allclose(O.volumetric_obscurance(V, F, 5.0, 16, vertices=sel)["vo"], 1.0,
+                               atol=1e-4)
+    np.testing.assert_array_equal(O.sphere_ao(V, F, 5.0, 64, vertices=sel, hemisphere=True), 1)
+    np.testing.assert_allclose(O.sky_view_factor(V, F, 5.0, vertices=sel), 1.0, atol=1e-12)
+    np.testing.assert_allclose(O.global_illumination(V, F, vertices=sel, lights=256), 0.5,
+                               atol=1e-12)
