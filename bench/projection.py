@@ -78,9 +78,8 @@ def main() -> None:
           + ", ".join(f"{r.side} {r.shape[1]}x{r.shape[0]}" for r in rasters))
 
     # floor: the same rays through Open3D cast_rays directly
-    scene, t_scene = timed(RayScene, V, F)
-    _, t_scene2 = timed(RayScene, V, F)
-    t_scene = min(t_scene, t_scene2)
+    # Embree builds its BVH on the first query: the floor is a fresh scene + the first casts
+    scene = RayScene(V, F)
     center, E = principal_frame(V, F)
     rays = []
     for r in rasters:
@@ -95,21 +94,28 @@ def main() -> None:
         ray[:, :3] = orig
         ray[:, 3:] = d
         rays.append(o3d.core.Tensor(ray))
-    t_cast = np.inf
+    t_scene = t_cast = t_warm = np.inf
     for _ in range(2):
+        scene, ts = timed(RayScene, V, F)
         t0 = time.perf_counter()
         hits = 0
         for ray in rays:
             ans = scene.scene.cast_rays(ray, nthreads=scene.threads)
             hits += int(np.isfinite(ans["t_hit"].numpy()).sum())
-        t_cast = min(t_cast, time.perf_counter() - t0)
+        tc = time.perf_counter() - t0
+        if ts + tc < t_scene + t_cast:
+            t_scene, t_cast = ts, tc
+        t0 = time.perf_counter()
+        for ray in rays:  # again on the built BVH: the pure ray cost
+            scene.scene.cast_rays(ray, nthreads=scene.threads)
+        t_warm = min(t_warm, time.perf_counter() - t0)
         _, t2 = timed(project, mesh, pixel=args.pixel, sides="four", layer="layer")
         t_proj = min(t_proj, t2)
     floor = t_scene + t_cast
     hits_proj = sum(int(r.mask.sum()) for r in rasters)
-    print(f"floor: scene build {t_scene:.2f} s + cast_rays {t_cast:.2f} s "
-          f"({n_rays / t_cast / 1e6:.2f} M rays/s) = {floor:.2f} s; hits {hits:,} "
-          f"(project: {hits_proj:,})")
+    print(f"floor: scene {t_scene:.2f} s + first cast_rays incl. BVH build {t_cast:.2f} s = "
+          f"{floor:.2f} s (cast_rays on the built BVH: {t_warm:.2f} s, "
+          f"{n_rays / t_warm / 1e6:.2f} M rays/s); hits {hits:,} (project: {hits_proj:,})")
     from stelaevis import provenance
 
     _, t_frame = timed(principal_frame, V, F)
@@ -136,6 +142,17 @@ def main() -> None:
         print(f"geodesic {method}: first query {t_first:.2f} s (solver build), next "
               f"{len(times)}: median {np.median(times):.3f} s, max {max(times):.3f} s "
               f"(first distance {first.value:.1f} mm, Euclidean {eu:.1f} mm)")
+    # short measurements (a carving, ~20 mm): Dijkstra explores a disc of about the path length
+    tree_pts = V[front]
+    short = []
+    for a in pairs[1:, 0]:
+        dd = np.linalg.norm(tree_pts - V[a], axis=1)
+        cand = front[(dd > 15) & (dd < 25)]
+        if len(cand):
+            short.append((int(a), int(cand[0])))
+    ts = [timed(M.geodesic_distance, mesh, a, b)[1] for a, b in short]
+    print(f"geodesic exact, {len(ts)} queries of ~20 mm: median {np.median(ts):.3f} s, "
+          f"max {max(ts):.3f} s")
     if args.heat:
         _, t_path = timed(M.geodesic_distance, mesh, int(pairs[1, 0]), int(pairs[1, 1]),
                           method="heat", path=True)
