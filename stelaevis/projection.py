@@ -38,6 +38,7 @@ SIDES = ("front", "back", "left", "right", "top", "bottom")
 FOUR_SIDES = ("front", "back", "left", "right")
 MAX_PIXELS = 400_000_000  # all views together: ~5 GB of float32 rasters and ray buffers
 RAY_CHUNK = 1 << 20
+FRAME_FACES = 400_000  # faces used for the PCA frame (every k-th face beyond)
 
 
 # =========================================================================== frame
@@ -52,9 +53,14 @@ def principal_frame(V: np.ndarray, F: np.ndarray, *, up=None, front=None):
     Notes
     -----
     Second moments are exact for the piecewise-linear surface: a triangle of area A and centroid
-    g contributes A·(g−c)(g−c)ᵀ + (A/12) Σ_k (x_k − g)(x_k − g)ᵀ.
+    g contributes A·(g−c)(g−c)ᵀ + (A/12) Σ_k (x_k − g)(x_k − g)ᵀ. Meshes with more than
+    400 000 faces use every k-th face (k = ⌈M / 400 000⌉), enough to orient the views.
     """
-    # one gather per corner, reused (2 M faces: 48 MB each); centred on the vertex mean first
+    if len(F) > FRAME_FACES:
+        # the frame orients the views, it is not a measurement: every k-th face is plenty and
+        # keeps this step well under the ray casting (deterministic, no random sample)
+        F = F[:: int(math.ceil(len(F) / FRAME_FACES))]
+    # one gather per corner, reused; centred on the vertex mean first (round-off)
     c0 = V.mean(axis=0)
     X0, X1, X2 = (V[F[:, k]] - c0 for k in range(3))
     A = 0.5 * np.linalg.norm(np.cross(X1 - X0, X2 - X0), axis=1)
