@@ -69,7 +69,8 @@ def __getattr__(name: str):
     if mod is None:
         raise AttributeError(f"module 'stelaevis' has no attribute {name!r}")
     module = importlib.import_module(mod)
-    value = module if mod.rsplit(".", 1)[-1] == name else getattr(module, name)
+    # a function named like its module (curvature, enhance) wins over the module itself
+    value = getattr(module, name, module)
     globals()[name] = value
     return value
 

@@ -18,8 +18,6 @@ Sign convention: outward normals, convex > 0 (a sphere of radius R has k1 = k2 =
 
 from __future__ import annotations
 
-import sys
-import types
 import warnings
 from dataclasses import dataclass
 
@@ -27,6 +25,7 @@ import numpy as np
 
 from stelaevis import _jet
 from stelaevis import names as N
+from stelaevis._callable import make_module_callable
 from stelaevis.errors import InvalidMeshError, InvalidParameterError
 from stelaevis.meshutil import face_areas, triangles
 from stelaevis.progress import Progress
@@ -573,13 +572,4 @@ def curvature_coloring(mesh, *, radius: float | None = None, base_radius: float 
     return stamp(out, "curvature_coloring", params, source_mesh=mesh)
 
 
-class _CallableModule(types.ModuleType):
-    """Importing ``stelaevis.curvature`` binds the package attribute ``stelaevis.curvature`` to this
-    module (Python's import system), which would hide the public function of the same name;
-    calling the module calls the function, so ``stelaevis.curvature(mesh, ...)`` always works."""
-
-    def __call__(self, *args, **kwargs):
-        return curvature(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
+make_module_callable(__name__)

@@ -26,12 +26,10 @@ limited to 0.5 ℓ̄ (no flipped triangles); open-border vertices do not move.
 
 from __future__ import annotations
 
-import sys
-import types
-
 import numpy as np
 
 from stelaevis import _jet
+from stelaevis._callable import make_module_callable
 from stelaevis.curvature import (
     BASE_FACTOR,
     Field,
@@ -224,13 +222,4 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
                                   "radius": radius}, source_mesh=mesh)
 
 
-class _CallableModule(types.ModuleType):
-    """Importing ``stelaevis.enhance`` binds the package attribute ``stelaevis.enhance`` to this
-    module (Python's import system), which would hide the public function of the same name;
-    calling the module calls the function, so ``stelaevis.enhance(mesh, ...)`` always works."""
-
-    def __call__(self, *args, **kwargs):
-        return enhance(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
+make_module_callable(__name__)
