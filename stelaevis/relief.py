@@ -183,12 +183,43 @@ def _normalise(S: np.ndarray) -> np.ndarray:
     return np.divide(S, ln, out=np.zeros_like(S), where=ln > 0)
 
 
-def _edge_list(F: np.ndarray, n: int) -> np.ndarray:
-    """Unique undirected edges (E, 2), fast (1-D keys instead of ``np.unique(axis=0)``)."""
+def _edge_list(F: np.ndarray, n: int, *, counts: bool = False):
+    """Unique undirected edges (E, 2), fast (sorted 1-D keys instead of ``np.unique(axis=0)``);
+    with ``counts=True`` also how many faces use each edge (1 = open border)."""
     e = meshutil.edges(F)
-    a, b = np.minimum(e[:, 0], e[:, 1]), np.maximum(e[:, 0], e[:, 1])
-    key = np.unique(a * np.int64(n) + b)
-    return np.stack([key // n, key % n], axis=1)
+    key = np.minimum(e[:, 0], e[:, 1]) * np.int64(n) + np.maximum(e[:, 0], e[:, 1])
+    key.sort()
+    first = np.r_[True, key[1:] != key[:-1]]
+    uk = key[first]
+    E = np.stack([uk // n, uk % n], axis=1)
+    if not counts:
+        return E
+    starts = np.flatnonzero(first)
+    return E, np.diff(np.r_[starts, len(key)])
+
+
+def _distance_to_border(V: np.ndarray, E: np.ndarray, cnt: np.ndarray, step: float,
+                        upto: float = np.inf):
+    """Distance from each vertex to the open border, sampled every ``step`` mm (inf if closed,
+    or farther than ``upto``).
+
+    Same method as :func:`stelaevis.meshutil.distance_to_boundary`, fed with the edge list
+    already built here (the generic one sorts the 3M half-edges twice more).
+    """
+    from scipy.spatial import cKDTree
+
+    be = E[cnt == 1]
+    if len(be) == 0:
+        return np.full(len(V), np.inf)
+    a, b = V[be[:, 0]], V[be[:, 1]]
+    L = np.linalg.norm(b - a, axis=1)
+    k = np.maximum(np.ceil(L / max(step, 1e-12)).astype(int), 1)
+    idx = np.repeat(np.arange(len(be)), k)
+    t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(k, k)
+    pts = np.vstack([a[idx] + t[:, None] * (b - a)[idx], b])
+    # a bounded search is ~50x faster on big meshes (most vertices are far from the border)
+    d, _ = cKDTree(pts).query(V, distance_upper_bound=upto)
+    return d
 
 
 def _adjacency(E: np.ndarray, n: int) -> sparse.csr_matrix:
@@ -267,7 +298,7 @@ def integrate_heights(
     *,
     x0: np.ndarray | None = None,
     eps: float = 1e-8,
-    tol: float = 1e-7,
+    tol: float = 1e-6,
     solver: str = "auto",
     cache: dict | None = None,
 ) -> tuple[np.ndarray, dict]:
@@ -552,7 +583,8 @@ def extract_relief(
     n = len(V)
     if n < 10:
         raise InvalidMeshError(f"mesh has only {n} vertices: relief extraction needs a surface")
-    ell = meshutil.mean_edge_length(V, F)
+    E, ecount = _edge_list(F, n, counts=True)
+    ell = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean()) if len(E) else 0.0
     diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
     if base_scale is None:
         base_scale = min(8.0, diag / 20.0)
@@ -576,14 +608,13 @@ def extract_relief(
         center = V.mean(axis=0)
         Vc = V - center
         vn = meshutil.vertex_normals(V, F)
-        E = _edge_list(F, n)
         W = _adjacency(E, n)
         ncomp, comp = csgraph.connected_components(W, directed=False)
         ladder = [base_scale, base_scale / 2.0, base_scale / 4.0] if adaptive else [base_scale]
         ladder = [s for s in ladder if s >= 1.5 * ell] or [base_scale]
         scales = np.full(n, base_scale)
         if adaptive:
-            db = meshutil.distance_to_boundary(V, F)
+            db = _distance_to_border(V, E, ecount, ell / 4.0, upto=2.0 * base_scale)
             scales = np.minimum(scales, db / 2.0)
         prog.advance()
 
@@ -599,7 +630,9 @@ def extract_relief(
             if not two_pass:
                 nB = base_normals(Vc, vn, areas, scales, ladder, cache=ncache)
         prog.advance()
-        h, sinfo = integrate_heights(Vc, E, nB, areas, solver=solver, cache=scache)
+        # pass 1 only detects the relief to leave out: a looser tolerance is enough
+        h, sinfo = integrate_heights(Vc, E, nB, areas, solver=solver, cache=scache,
+                                     tol=1e-4 if two_pass else 1e-6)
         prog.advance()
         h = _rereference(h, comp, ncomp, None)
         # passes 1-2 detect with the tied mixture (robust); ``covariance`` sets the final cut
