@@ -22,6 +22,8 @@ _METHODS = {
     "enhance": ("stelaevis.enhance", "enhance"),
     "extract_relief": ("stelaevis.relief", "extract_relief"),
     "sherd_axis": ("stelaevis.axis", "sherd_axis"),
+    "fit_axis": ("stelaevis.axis", "fit_axis"),
+    "relief_table": ("stelaevis.relief", "relief_table"),
     "cross_section": ("stelaevis.section", "cross_section"),
     "project": ("stelaevis.projection", "project"),
     "volume": ("stelaevis.measure", "volume"),
