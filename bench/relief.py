@@ -30,8 +30,8 @@ def make_mesh(size: float, spacing: float):
     def fn(x, y):
         z = np.zeros_like(x)
         for cx, cy, side, h in sq:
-            sx = 1 / (1 + np.exp((np.abs(x - cx) - side / 2) / 0.5))
-            sy = 1 / (1 + np.exp((np.abs(y - cy) - side / 2) / 0.5))
+            sx = 1 / (1 + np.exp(np.minimum((np.abs(x - cx) - side / 2) / 0.5, 700)))
+            sy = 1 / (1 + np.exp(np.minimum((np.abs(y - cy) - side / 2) / 0.5, 700)))
             z = np.maximum(z, h * sx * sy)
         return z
 
@@ -60,21 +60,22 @@ def main() -> None:
     print(f"mesh: {mesh.n_points} vertices, {mesh.n_cells} faces "
           f"(built in {time.perf_counter() - t:.1f} s)")
 
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     out = relief.extract_relief(mesh, base_scale=a.base_scale)
-    t_full = time.perf_counter() - t
+    t_full, c_full = time.perf_counter() - t, time.process_time() - c
     mask = out.point_data["relief_mask"].astype(bool)
     info = relief.relief_info(out)
     iou = (mask & truth).sum() / max((mask | truth).sum(), 1)
-    print(f"extract_relief (2 passes, adaptive, {info['solver']['solver']}): {t_full:.1f} s; "
+    print(f"extract_relief (2 passes, adaptive, {info['solver']['solver']}): {t_full:.1f} s "
+          f"wall, {c_full:.1f} s CPU; "
           f"{info['regions']} regions, IoU {iou:.3f}, solver iterations "
           f"{info['solver'].get('iterations')}")
 
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     one = relief.extract_relief(mesh, base_scale=a.base_scale, two_pass=False, adaptive=False)
-    t_one = time.perf_counter() - t
+    t_one, c_one = time.perf_counter() - t, time.process_time() - c
     m1 = one.point_data["relief_mask"].astype(bool)
-    print(f"baseline A, one pass, fixed scale: {t_one:.1f} s; "
+    print(f"baseline A, one pass, fixed scale: {t_one:.1f} s wall, {c_one:.1f} s CPU; "
           f"IoU {(m1 & truth).sum() / max((m1 | truth).sum(), 1):.3f}")
 
     V, F = meshutil.triangles(mesh)
@@ -82,17 +83,18 @@ def main() -> None:
     E = relief._edge_list(F, len(V))
     nB = np.tile([0.0, 0.0, 1.0], (len(V), 1))
     A = meshutil.vertex_areas(V, F)
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     _, sinfo = relief.integrate_heights(V, E, nB, A)
-    t_solve = time.perf_counter() - t
-    print(f"baseline B, sparse solve alone ({sinfo['solver']}, setup + solve): {t_solve:.1f} s, "
+    t_solve, c_solve = time.perf_counter() - t, time.process_time() - c
+    print(f"baseline B, sparse solve alone ({sinfo['solver']}, setup + solve): {t_solve:.1f} s "
+          f"wall, {c_solve:.1f} s CPU, "
           f"{sinfo.get('iterations')} iterations, residual {sinfo['residual']:.1e}")
     if a.direct:
         t = time.perf_counter()
         relief.integrate_heights(V, E, nB, A, solver="direct")
         print(f"baseline B', SuperLU direct solve: {time.perf_counter() - t:.1f} s")
-    print(f"ratios: full / one-pass = {t_full / t_one:.2f}, full / solve alone = "
-          f"{t_full / t_solve:.2f}")
+    print(f"ratios (wall): full / one-pass = {t_full / t_one:.2f}, full / solve alone = "
+          f"{t_full / t_solve:.2f}; (CPU) {c_full / c_one:.2f}, {c_full / c_solve:.2f}")
 
 
 if __name__ == "__main__":

@@ -491,8 +491,6 @@ def extract_relief(
     local_reference: bool = True,
     solver: str = "auto",
     seed: int = 0,
-    scale: float | None = None,
-    kind: str | None = None,
     progress_bar: bool = False,
     progress=None,
 ):
@@ -534,8 +532,6 @@ def extract_relief(
         Linear solver of the height integration (see :func:`integrate_heights`).
     seed : int
         Seed of the area-weighted resampling fed to the mixture.
-    scale, kind : optional
-        Aliases of ``base_scale`` and ``mode`` (names used by the operations registry).
     progress_bar, progress
         tqdm bar / callback ``(fraction, message) -> bool | None`` (False cancels).
 
@@ -571,10 +567,6 @@ def extract_relief(
     """
     from stelaevis import provenance
 
-    if scale is not None and base_scale is None:
-        base_scale = scale
-    if kind is not None and mode == "auto":
-        mode = kind
     if covariance not in ("tied", "full"):
         raise InvalidParameterError(f"covariance must be 'tied' or 'full', not {covariance!r}")
     if mode not in _MODES:

@@ -78,3 +78,20 @@ def test_sherd_axis_filter_raises_ill_posed():
     f.SetInputConnection(src.GetOutputPort())
     with pytest.raises(IllPosedError):
         run(f)
+
+
+def test_relief_filter_takes_the_operation_registry_parameters():
+    # the GUI sets the filter's VTK setters from the stelaevis.operations parameters
+    from stelaevis import operations
+
+    op = operations.get("extract_relief")
+    f = ReliefExtractionFilter()
+    by_kw = {kw: vtk for vtk, (kw, _) in ReliefExtractionFilter._parameters.items()}
+    for kw, value in op.arguments({"base_scale": 4.0, "mode": "raised"}).items():
+        getattr(f, f"Set{by_kw[kw]}")(value)
+    sq = synthetic.raised_square(side=10.0, size=30.0, spacing=0.5)
+    src = _source(sq)  # keep the producer alive
+    f.SetInputConnection(src.GetOutputPort())
+    out = run(f)
+    info = relief.relief_info(out)
+    assert info["base_scale_mm"] == 4.0 and info["kind"] == "raised"
