@@ -378,6 +378,19 @@ def test_project_save_and_reopen(make_window, qtbot, idle, no_errors, tmp_path, 
         assert b.doc.layers[0].style.cmap == "bone"
     assert [r.to_dict() for r in b.meas.records] == [r.to_dict() for r in a.meas.records]
     assert win2.measure.table.rowCount() == 2
+    if has_vo:
+        # without the layer cache the layer is recomputed from its parameters (fixed seed)
+        import shutil
+
+        shutil.rmtree(tmp_path / "work.layers")
+        win2.ctrl.open_project(str(proj))
+        idle(win2)
+        qtbot.waitUntil(lambda: len(b.doc.layers) == 1, timeout=30000)
+        idle(win2)
+        no_errors(win2)
+        assert b.doc.layers[0].params == a.doc.layers[0].params
+        np.testing.assert_allclose(b.doc.layers[0].data.point_data["vo"],
+                                   a.doc.layers[0].data.point_data["vo"], rtol=1e-12)
 
 
 def test_save_mesh_with_its_layers_and_a_screenshot(window, qtbot, idle, no_errors, tmp_path,
