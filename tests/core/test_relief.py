@@ -61,19 +61,19 @@ def test_smooth_normals_matches_exact_gaussian(square):
     assert ang.max() < 0.2 and ang.mean() < 0.03
 
 
-def test_integration_exact_with_exact_base_normals(square):
+@pytest.mark.parametrize("solver", ["amg", "direct"])
+def test_integration_exact_with_exact_base_normals(square, solver):
     # §B5 [MC]: with the true base normals the least-squares heights are exact
+    if solver == "amg":
+        pytest.importorskip("pyamg", reason="pyamg not installed: AMG solver unavailable")
     V, F = meshutil.triangles(square)
     n = len(V)
     E = relief._edge_list(F, n)
     nB = np.tile([0.0, 0.0, 1.0], (n, 1))
-    for solver in ("amg", "direct"):
-        if solver == "amg":
-            pytest.importorskip("pyamg", reason="pyamg not installed: AMG solver unavailable")
-        h, info = relief.integrate_heights(V - V.mean(0), E, nB, meshutil.vertex_areas(V, F),
-                                           solver=solver, tol=1e-10)
-        err = (h - h.mean()) - (V[:, 2] - V[:, 2].mean())
-        assert np.abs(err).max() < 1e-5, (solver, info)
+    h, info = relief.integrate_heights(V - V.mean(0), E, nB, meshutil.vertex_areas(V, F),
+                                       solver=solver, tol=1e-10)
+    err = (h - h.mean()) - (V[:, 2] - V[:, 2].mean())
+    assert np.abs(err).max() < 1e-5, info
 
 
 def test_raised_square_b5_numbers(square, square_out):
