@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 
-os.environ.setdefault("QT_API", "pyside6")  # before pyvistaqt is imported
+os.environ["QT_API"] = "pyside6"  # before pyvistaqt is imported (also in __init__)
 
 import argparse  # noqa: E402
 import sys  # noqa: E402

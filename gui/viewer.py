@@ -41,12 +41,19 @@ class Viewer:
         sections.subscribe(self._on_sections)
         plotter.set_background("white", top="lightsteelblue")
         self.set_light(self.azimuth, self.elevation)
+        self._show_hint()
+
+    def _show_hint(self) -> None:
+        self.plotter.add_text("Open a mesh: File > Open, drop a file here,\n"
+                              "or File > Open sample", position="upper_left", font_size=11,
+                              color="#333333", name="hint")
 
     # --- drawing ---------------------------------------------------------------------------
     def _on_document(self, event, payload) -> None:
         if event == "closed":
             self.plotter.clear_actors()
             self._overlay_names.clear()
+            self._show_hint()
             self.render()
             return
         reset = event == "opened"
@@ -57,6 +64,7 @@ class Viewer:
         p = self.plotter
         if not doc.is_open:
             return
+        p.remove_actor("hint", render=False)
         surface = doc.surface_mesh()
         disp = pv.PolyData()
         disp.shallow_copy(surface)
