@@ -23,7 +23,7 @@ CUBIC_TERMS = 10     # U²/2, UV, V²/2, U³/6, U²V/2, UV²/2, V³/6, U, V, 1
 
 @dataclass
 class Ball:
-    """Padded neighbourhoods: ``idx`` (N, K) vertex ids (``N`` = no neighbour), ``dist`` (N, K)
+    """Padded neighbourhoods: ``idx`` (N, K) vertex ids (int32; ``N`` = no neighbour), ``dist`` (N, K)
     distances (inf where missing), the ball ``radius`` and whether the K cap truncated some balls
     (then those balls hold the K nearest vertices, a slightly smaller radius)."""
 
@@ -69,7 +69,7 @@ def ball(points: np.ndarray, radius: float, *, area_per_point: float, k_max: int
         base_pts = P
         lookup = None
     search = _searcher(base_pts, radius, k)
-    idx = np.empty((len(Q), k), dtype=np.int64)
+    idx = np.empty((len(Q), k), dtype=np.int32 if len(P) < 2 ** 31 - 1 else np.int64)
     dist = np.empty((len(Q), k), dtype=np.float32)
     if normals is not None:
         Np = np.vstack([np.asarray(normals, dtype=np.float32), np.zeros((1, 3), np.float32)])
@@ -79,7 +79,7 @@ def ball(points: np.ndarray, radius: float, *, area_per_point: float, k_max: int
         if lookup is not None:
             i = lookup[i]
         if normals is not None:
-            dots = (Np[i] @ QN[s][:, :, None])[..., 0]
+            dots = np.einsum("ckj,cj->ck", Np[i], QN[s])
             d[dots <= facing] = np.inf
         idx[s] = i
         dist[s] = d
@@ -108,8 +108,8 @@ def _searcher(P: np.ndarray, radius: float, k: int):
         def query(Q):
             q = o3c.Tensor(np.ascontiguousarray((Q - origin).astype(np.float32)))
             i, d2, _ = nns.hybrid_search(q, float(radius), int(k))
-            i = i.numpy().astype(np.int64)
-            d = np.sqrt(d2.numpy()).astype(np.float32)
+            i = i.numpy()
+            d = np.sqrt(d2.numpy(), dtype=np.float32)
             miss = i < 0
             i[miss] = n
             d[miss] = np.inf
@@ -145,64 +145,73 @@ class Jet:
     degenerate: np.ndarray
 
 
-def _fit_rows(Pc, Ppad, nb: Ball, rows, n0, cubic, weights, chunk, prog, robust=0):
-    """Fit at ``rows`` (indices into the query set) with frames built on normals ``n0``."""
-    m = CUBIC_TERMS if cubic else QUADRIC_TERMS
+# exponents (a, b) and coefficient of each monomial U^a V^b of the fit, in column order
+_MONOMIALS = {
+    False: ((2, 0, 0.5), (1, 1, 1.0), (0, 2, 0.5), (1, 0, 1.0), (0, 1, 1.0), (0, 0, 1.0)),
+    True: ((2, 0, 0.5), (1, 1, 1.0), (0, 2, 0.5), (3, 0, 1 / 6), (2, 1, 0.5), (1, 2, 0.5),
+           (0, 3, 1 / 6), (1, 0, 1.0), (0, 1, 1.0), (0, 0, 1.0)),
+}
+
+
+def _moment_maps(cubic: bool):
+    """Index maps from the weighted moments S_ab = Σ w U^a V^b to the normal matrix M_pq and
+    from T_ab = Σ w Z U^a V^b to the right-hand side b_p (M_pq = c_p c_q S_{a_p+a_q, b_p+b_q})."""
+    mono = _MONOMIALS[cubic]
+    a = np.array([t[0] for t in mono])
+    b = np.array([t[1] for t in mono])
+    c = np.array([t[2] for t in mono])
+    return a[:, None] + a[None, :], b[:, None] + b[None, :], np.outer(c, c), a, b, c
+
+
+def _fit_rows(Pc, Ppad, nb: Ball, rows, n0, cubic, weights, chunk, prog):
+    """Fit at ``rows`` (indices into the query set) with frames built on normals ``n0``.
+
+    The normal equations are assembled from weighted moments: S_ab = Σ_k w_k U_k^a V_k^b
+    (a + b ≤ 2·degree) and T_ab = Σ_k w_k Z_k U_k^a V_k^b (a + b ≤ degree), since every entry
+    of AᵀWA and AᵀWz is one of them times the monomials' constants (28 + 10 sums over the
+    neighbours for the cubic instead of 55 + 10 products of the design matrix). The sums run in
+    float32 in a fixed order (numpy's C einsum, no BLAS threading), so repeated runs are
+    bit-identical; the solve is float64.
+    """
+    deg = 3 if cubic else 2
+    ia, ib, cc, pa, pb, pc = _moment_maps(cubic)
+    m = len(pa)
     r = nb.radius
-    inv2s2 = 1.0 / (2.0 * (0.5 * r) ** 2)       # Gaussian weights, σ = r/2
+    inv2s2 = np.float32(1.0 / (2.0 * (0.5 * r) ** 2))       # Gaussian weights, σ = r/2
     nr = len(rows)
     out_x = np.zeros((nr, m))
     out_res = np.zeros(nr)
     out_sup = np.zeros(nr)
     t1a, t2a = tangent_frame(n0)
+    Fr_all = np.stack([t1a, t2a, n0], axis=2) * (1.0 / r)      # (n, 3, 3) columns t1 t2 n, /r
+    diag = np.arange(m)
     for s in chunked(nr, chunk, prog):
         rw = rows[s]
         I = nb.idx[rw]
         c, K = I.shape
-        D = Ppad[I] - Pc[rw][:, None, :]                          # (c, K, 3)
-        Fr = np.stack([t1a[s], t2a[s], n0[s]], axis=2)            # (c, 3, 3) columns t1 t2 n
-        L = (D @ Fr).astype(np.float32) * np.float32(1.0 / r)    # scaled (U, V, Z)
+        D = Ppad[I] - Pc[rw][:, None, :]                            # (c, K, 3)
+        L = np.einsum("ckj,cjl->lck", D, Fr_all[s]).astype(np.float32)   # (3, c, K): U, V, Z
+        U, V, Z = L[0], L[1], L[2]
         d = nb.dist[rw]
-        w = np.exp(-np.minimum(d, 3.0 * r) ** 2 * np.float32(inv2s2)).astype(np.float32)
+        w = np.exp(-np.square(np.minimum(d, np.float32(3.0 * r))) * inv2s2)
         w[~np.isfinite(d)] = 0.0
         if weights is not None:
             w *= weights[I]
-        U, V, Z = L[..., 0], L[..., 1], L[..., 2]
-        A = np.empty((c, m, K), dtype=np.float32)
-        np.multiply(U, U, out=A[:, 0])
-        np.multiply(U, V, out=A[:, 1])
-        np.multiply(V, V, out=A[:, 2])
-        if cubic:
-            np.multiply(A[:, 0], U, out=A[:, 3])
-            np.multiply(A[:, 0], V, out=A[:, 4])
-            np.multiply(A[:, 2], U, out=A[:, 5])
-            np.multiply(A[:, 2], V, out=A[:, 6])
-            A[:, 3] *= np.float32(1.0 / 6.0)
-            A[:, 4:6] *= np.float32(0.5)
-            A[:, 6] *= np.float32(1.0 / 6.0)
-        A[:, 0] *= np.float32(0.5)
-        A[:, 2] *= np.float32(0.5)
-        A[:, m - 3] = U
-        A[:, m - 2] = V
-        A[:, m - 1] = 1.0
-        w0 = w
-        x = None
-        for it in range(robust + 1):
-            if it:
-                # Cauchy reweighting of the residuals (scale: 1.4826 × MAD of the row, floored)
-                res = Z - np.einsum("cm,cmk->ck", x[..., 0].astype(np.float32), A)
-                ares = np.where(w0 > 0, np.abs(res), np.nan)
-                mad = 1.4826 * np.nanmedian(ares, axis=1)
-                mad = np.maximum(np.nan_to_num(mad, nan=0.0), 1e-6)
-                w = w0 / (1.0 + (res / (2.385 * mad[:, None])) ** 2)
-            Aw = A * w[:, None, :]
-            M = np.einsum("cpk,cqk->cpq", Aw, A, optimize=True).astype(np.float64)
-            b = (Aw @ Z[:, :, None]).astype(np.float64)               # (c, m, 1)
-            sw = M[:, m - 1, m - 1]
-            ridge = 1e-7 * np.maximum(sw, 1e-30)
-            M[:, np.arange(m), np.arange(m)] += ridge[:, None]
-            x = np.linalg.solve(M, b)
-        zz = np.einsum("ck,ck->c", w, Z * Z).astype(np.float64)
+        Up = np.empty((2 * deg + 1, c, K), dtype=np.float32)    # w U^a
+        Vp = np.empty((2 * deg + 1, c, K), dtype=np.float32)    # V^b
+        Up[0] = w
+        Vp[0] = 1.0
+        for a in range(1, 2 * deg + 1):
+            np.multiply(Up[a - 1], U, out=Up[a])
+            np.multiply(Vp[a - 1], V, out=Vp[a])
+        S = np.einsum("ack,bck->cab", Up, Vp).astype(np.float64)          # (c, 7, 7)
+        T = np.einsum("ack,bck->cab", Up[:deg + 1] * Z, Vp[:deg + 1]).astype(np.float64)
+        M = S[:, ia, ib] * cc
+        b = (T[:, pa, pb] * pc)[..., None]                                   # (c, m, 1)
+        sw = S[:, 0, 0]
+        M[:, diag, diag] += (1e-7 * np.maximum(sw, 1e-30))[:, None]
+        x = np.linalg.solve(M, b)
+        zz = np.einsum("ck,ck->c", Up[0] * Z, Z).astype(np.float64)
         sse = zz - 2.0 * (x[..., 0] * b[..., 0]).sum(1) + (x[..., 0] * (M @ x)[..., 0]).sum(1)
         out_x[s] = x[..., 0]
         out_res[s] = r * np.sqrt(np.maximum(sse, 0.0) / np.maximum(sw, 1e-30))
@@ -213,15 +222,13 @@ def _fit_rows(Pc, Ppad, nb: Ball, rows, n0, cubic, weights, chunk, prog, robust=
 def jet_fit(points: np.ndarray, normals: np.ndarray, nb: Ball, *, cubic: bool,
             query: np.ndarray | None = None, query_normals: np.ndarray | None = None,
             weights: np.ndarray | None = None, recentre_slope: float = 0.05,
-            robust: int = 0, chunk: int = 4096, prog=None) -> Jet:
+            chunk: int = 4096, prog=None) -> Jet:
     """Weighted least-squares fit of z = ½(a u² + 2b uv + c v²) [+ ⅙(p u³ + 3q u²v + 3s uv² + t v³)]
     + d u + e v + f in the tangent frame of each query point (Gaussian weights, σ = r/2).
 
     Points whose fitted slope |(d, e)| exceeds ``recentre_slope`` are refitted once in the frame of
     the fitted normal (the re-centring of §B0.5); below it, neglecting the slope changes κ by less
     than |g|² (0.25 % at the default). Back-facing neighbours are removed by :func:`ball`.
-    ``robust`` > 0: that many Cauchy reweighting passes (residual scale from the row's MAD), so
-    a minority of points off the dominant surface (carvings, for a base fit) is ignored.
     """
     P = np.asarray(points, dtype=np.float64)
     N = np.asarray(normals, dtype=np.float64)
@@ -237,8 +244,7 @@ def jet_fit(points: np.ndarray, normals: np.ndarray, nb: Ball, *, cubic: bool,
     r = nb.radius
     nq = len(Q)
     rows = np.arange(nq)
-    x, res, sup, t1, t2 = _fit_rows(Qc, Ppad, nb, rows, QN, cubic, wpad, chunk, prog,
-                                    robust)
+    x, res, sup, t1, t2 = _fit_rows(Qc, Ppad, nb, rows, QN, cubic, wpad, chunk, prog)
     n = QN.copy()
     m = x.shape[1]
     g = x[:, m - 3:m - 1]
@@ -246,8 +252,7 @@ def jet_fit(points: np.ndarray, normals: np.ndarray, nb: Ball, *, cubic: bool,
     if len(redo):
         nn = n[redo] - g[redo, 0:1] * t1[redo] - g[redo, 1:2] * t2[redo]
         nn /= np.linalg.norm(nn, axis=1, keepdims=True)
-        x2, res2, sup2, t1b, t2b = _fit_rows(Qc, Ppad, nb, redo, nn, cubic, wpad, chunk, None,
-                                             robust)
+        x2, res2, sup2, t1b, t2b = _fit_rows(Qc, Ppad, nb, redo, nn, cubic, wpad, chunk, None)
         x[redo], res[redo], sup[redo] = x2, res2, sup2
         t1[redo], t2[redo], n[redo] = t1b, t2b, nn
     g = x[:, m - 3:m - 1]

@@ -59,14 +59,21 @@ def _positive(name: str, value, allow_none: bool = True) -> float | None:
 
 
 def ring_matrix(F: np.ndarray, n: int):
-    """Sparse (n × n) 1-ring averaging operator including the vertex itself (rows sum to 1)."""
+    """Sparse (n × n) 1-ring averaging operator including the vertex itself (rows sum to 1).
+
+    Each half-edge contributes once (an interior edge twice), the diagonal once; the rows are
+    normalised through the data before the CSR conversion (no sparse product)."""
     from scipy import sparse
 
-    rows = np.concatenate([F[:, 0], F[:, 1], F[:, 2], F[:, 1], F[:, 2], F[:, 0], np.arange(n)])
-    cols = np.concatenate([F[:, 1], F[:, 2], F[:, 0], F[:, 0], F[:, 1], F[:, 2], np.arange(n)])
-    A = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-    deg = np.asarray(A.sum(axis=1)).ravel()
-    return sparse.diags(1.0 / np.maximum(deg, 1e-300)) @ A
+    F = np.asarray(F)
+    idx = np.int32 if n < 2 ** 31 - 1 else np.int64
+    rows = np.concatenate([F[:, 0], F[:, 1], F[:, 2], F[:, 1], F[:, 2], F[:, 0],
+                           np.arange(n)]).astype(idx)
+    cols = np.concatenate([F[:, 1], F[:, 2], F[:, 0], F[:, 0], F[:, 1], F[:, 2],
+                           np.arange(n)]).astype(idx)
+    deg = np.bincount(rows, minlength=n).astype(np.float64)
+    A = sparse.csr_matrix(((1.0 / deg)[rows], (rows, cols)), shape=(n, n))
+    return A
 
 
 def area_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -100,8 +107,10 @@ def mean_edge_length(V: np.ndarray, F: np.ndarray) -> float:
     if len(F) == 0:
         return 0.0
     total = 0.0
-    for a, b in ((0, 1), (1, 2), (2, 0)):
-        total += float(np.linalg.norm(V[F[:, b]] - V[F[:, a]], axis=1).sum())
+    for i in range(0, len(F), 1 << 18):
+        T = V[F[i:i + (1 << 18)]]                                   # (c, 3, 3)
+        E = T[:, [1, 2, 0]] - T
+        total += float(np.sqrt(np.einsum("cej,cej->ce", E, E)).sum())
     return total / (3 * len(F))
 
 
@@ -149,10 +158,10 @@ def ring_passes(radius: float, ell: float) -> int:
     return max(1, int(round((0.5 * radius / max(ell, 1e-300)) ** 2 / 0.43)))
 
 
-def _rusinkiewicz_jet(V, F, radius, normals=None):
+def _rusinkiewicz_jet(V, F, radius, normals=None, ell=None):
     from stelaevis import _rusinkiewicz as R
 
-    ell = mean_edge_length(V, F)
+    ell = mean_edge_length(V, F) if ell is None else ell
     k = ring_passes(radius, ell)
     A = ring_matrix(F, len(V))
     n = area_normals(V, F) if normals is None else normals
@@ -173,17 +182,21 @@ def _rusinkiewicz_jet(V, F, radius, normals=None):
 
 def curvature_field(V: np.ndarray, F: np.ndarray, *, radius: float, cubic: bool,
                     normals: np.ndarray | None = None, prog: Progress | None = None,
-                    span: float = 1.0, method: str | None = None) -> Field:
+                    span: float = 1.0, method: str | None = None,
+                    ell: float | None = None) -> Field:
     """Fit the local jets of every vertex (numpy kernel behind :func:`curvature`).
 
     ``method="rusinkiewicz"`` uses the O(F) per-face estimate on normals and tensors smoothed
     over :func:`ring_passes` rings instead of the jets (``cubic`` is then implied).
+    ``ell``: the mean edge length if already known.
     ``prog`` is a parent :class:`Progress` of total 100; this step covers ``span`` of it.
     """
     if method == "rusinkiewicz":
-        jet, A, k = _rusinkiewicz_jet(V, F, radius, normals)
+        jet, A, k = _rusinkiewicz_jet(V, F, radius, normals, ell=ell)
         _advance(prog, 100 * span)
         return Field(V, F, radius, jet, None, _ring=(A, k))
+    if ell is None:
+        ell = mean_edge_length(V, F)
     A = ring_matrix(F, len(V))
     if normals is None:
         normals = smoothed_normals(V, F, A=A)
@@ -194,7 +207,7 @@ def curvature_field(V: np.ndarray, F: np.ndarray, *, radius: float, cubic: bool,
     jet = _jet.jet_fit(V, normals, nb, cubic=cubic,
                        prog=_sub(prog, 0.65 * span, "curvature fit", len(V)))
     _advance(prog, 65 * span)
-    return Field(V, F, radius, jet, nb, _ring=(A, ring_passes(radius, mean_edge_length(V, F))))
+    return Field(V, F, radius, jet, nb, _ring=(A, ring_passes(radius, ell)))
 
 
 def _sub(prog, fraction, desc, total):
@@ -204,6 +217,19 @@ def _sub(prog, fraction, desc, total):
 def _advance(prog, units):
     if prog is not None:
         prog.advance(int(round(units)))
+
+
+_UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+def _embed6(II: np.ndarray, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
+    """Upper triangle (xx, xy, xz, yy, yz, zz) of e t1t1ᵀ + f (t1t2ᵀ + t2t1ᵀ) + g t2t2ᵀ."""
+    e, f, g = II[:, 0], II[:, 1], II[:, 2]
+    out = np.empty((len(II), 6))
+    for k, (i, j) in enumerate(_UPPER):
+        out[:, k] = (e * t1[:, i] * t1[:, j] + f * (t1[:, i] * t2[:, j] + t2[:, i] * t1[:, j])
+                     + g * t2[:, i] * t2[:, j])
+    return out
 
 
 def base_tensor(field: Field, base_radius: float, *, passes: int = 3) -> np.ndarray:
@@ -245,7 +271,7 @@ def base_tensor(field: Field, base_radius: float, *, passes: int = 3) -> np.ndar
     C = csum(V) / cnt[:, None]
     Nc = csum(jet.n)
     Nc /= np.maximum(np.linalg.norm(Nc, axis=1, keepdims=True), 1e-300)
-    T6 = _jet.embed(jet.II, jet.t1, jet.t2).reshape(len(V), 9)[:, [0, 1, 2, 4, 5, 8]]
+    T6 = _embed6(jet.II, jet.t1, jet.t2)
     Tc = csum(T6) / cnt[:, None]
     off = np.array([1.0, 2.0, 2.0, 1.0, 2.0, 1.0])   # Frobenius norm of the 6-vector
     nb = _jet.ball(C, base_radius, area_per_point=h * h, k_max=128, normals=Nc, facing=0.3)
@@ -428,10 +454,11 @@ def curvature(mesh, *, radius: float | None = None, method: str = "quadric",
         raise InvalidParameterError(
             f"method must be one of {', '.join(map(repr, METHODS))}, got {method!r}")
     rus = method == "rusinkiewicz"
-    V, F, radius, _ = _prepare(mesh, radius, cubic="rusinkiewicz" if rus else method == "cubic")
+    V, F, radius, ell = _prepare(mesh, radius,
+                                 cubic="rusinkiewicz" if rus else method == "cubic")
     with Progress(100, "curvature", progress_bar=progress_bar, progress=progress) as prog:
         field = curvature_field(V, F, radius=radius, cubic=method != "quadric", prog=prog,
-                                method=method)
+                                method=method, ell=ell)
     jet = field.jet
     _check_support(jet, radius)
     k1, k2, d1, d2, phi = principal(jet)
@@ -541,8 +568,8 @@ def curvature_coloring(mesh, *, radius: float | None = None, base_radius: float 
         kp = np.asarray(mesh.point_data[N.PROMINENT_CURVATURE], dtype=np.float64)
         params = {"reuse": True}
     else:
-        V, F, radius, _ = _prepare(mesh, radius,
-                                   cubic="rusinkiewicz" if method == "rusinkiewicz" else True)
+        V, F, radius, ell = _prepare(mesh, radius,
+                                     cubic="rusinkiewicz" if method == "rusinkiewicz" else True)
         if base_radius is not None and float(base_radius) == 0.0:
             base = None
         else:
@@ -555,7 +582,7 @@ def curvature_coloring(mesh, *, radius: float | None = None, base_radius: float 
         with Progress(100, "curvature colouring", progress_bar=progress_bar,
                       progress=progress) as prog:
             field = curvature_field(V, F, radius=radius, cubic=True, prog=prog, span=0.85,
-                                    method=method)
+                                    method=method, ell=ell)
             _check_support(field.jet, radius)
             prominent(field, base, prog=prog)
             _advance(prog, 100 - prog.done)

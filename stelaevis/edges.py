@@ -263,9 +263,9 @@ def relief_edges(mesh, *, radius: float | None = None, base_radius: float | None
         raise InvalidParameterError(f"min_length must be >= 0 mm, got {min_length}")
     if method not in ("cubic", "rusinkiewicz"):
         raise InvalidParameterError(f"method must be 'cubic' or 'rusinkiewicz', got {method!r}")
-    V, F, radius, _ = _prepare(mesh, radius,
-                               cubic="rusinkiewicz" if method == "rusinkiewicz" else True,
-                               default_edges=RADIUS_EDGES)
+    V, F, radius, ell = _prepare(mesh, radius,
+                                 cubic="rusinkiewicz" if method == "rusinkiewicz" else True,
+                                 default_edges=RADIUS_EDGES)
     base = None
     if kind == "relief":
         base = _positive("base_radius", base_radius)
@@ -275,7 +275,7 @@ def relief_edges(mesh, *, radius: float | None = None, base_radius: float | None
                 f"base_radius ({base:g} mm) must exceed radius ({radius:g} mm)")
     with Progress(100, f"{kind} lines", progress_bar=progress_bar, progress=progress) as prog:
         field = curvature_field(V, F, radius=radius, cubic=True, prog=prog, span=0.8,
-                                method=method)
+                                method=method, ell=ell)
         _check_support(field.jet, radius)
         jet = field.jet
         if kind in ("relief", "demarcating"):
