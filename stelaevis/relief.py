@@ -16,8 +16,9 @@ Pipeline of :func:`extract_relief`:
 2. heights ``h`` by ``(L + eps M) h = b`` (see :func:`integrate_heights`);
 3. two-component ``GaussianMixture`` on ``h`` (area-weighted by resampling), threshold at the
    crossing between the means (see :func:`gmm_threshold`);
-4. second pass: the relief of pass 1, dilated, is left out of the normal smoothing; steps 1-3
-   are repeated;
+4. second pass: the relief of pass 1, dilated by max(2 edges, sigma_B / 4), is left out of the
+   normal smoothing; heights are recomputed and re-referenced to the local base level; step
+   3 is repeated (with the tied or the full mixture, see ``covariance``);
 5. connected regions (vertex graph) smaller than ``min_area`` are removed (and base holes smaller
    than ``min_area`` inside relief are filled); one row of figures per region.
 """
@@ -127,9 +128,11 @@ def smooth_normals(
     sigma : float
         Gaussian scale in mm (Euclidean, in 3-D).
     normals : (N, 3), optional
-        Unit vertex normals. Contributions whose dominant normal axis is opposite to the query
-        vertex's are subtracted where the two sides come within ``4 sigma`` of each other, which
-        keeps the far side of a thin object out of the sum. Default: ``vectors`` themselves.
+        Unit vertex normals (fallback where the smoothed sum vanishes). Vertices are put in six
+        buckets by the dominant axis of their *smoothed* normal; where two opposite buckets come
+        within ``4 sigma`` of each other, each one's contribution is subtracted from the other's
+        sums, which keeps the far side of a thin object out (the facing walls of a groove share
+        their face's bucket and are kept). Default: ``vectors`` themselves.
     max_voxels : int
         Grid budget; the voxel is enlarged beyond ``sigma / 2`` when the bounding box needs more.
     grid : optional
@@ -550,8 +553,11 @@ def extract_relief(
     Notes
     -----
     Height integration (§B5): ``(L + eps M) h = b``, ``b_i = sum_j <x_i - x_j, n_ij>``; the heights
-    are re-referenced so that the median over base vertices of each connected part is 0. The
-    threshold is the crossing ``pi_b N(tau; mu_b, s_b) = pi_r N(tau; mu_r, s_r)`` between the means.
+    are re-referenced so that the median over base vertices of each connected part is 0, then (pass
+    2, ``local_reference``) to the local base level. The threshold is the crossing
+    ``pi_b N(tau; mu_b, s_b) = pi_r N(tau; mu_r, s_r)`` between the means. Known limitation:
+    closed solids with sharp edges (a squared block) leave level steps of millimetres between
+    faces; use the open scan of the carved face.
     In ``auto`` mode no relief is reported when the mixture does not separate (BIC gain <= 10,
     or ``|mu_r - mu_b| < 2 s_b``): a noisy plane gives an empty mask.
 
