@@ -433,9 +433,9 @@ def offer_recovery(win: StelaevisWindow) -> None:
         "stelaevis did not close normally last time. Restore the autosaved work "
         "(mesh, layers, measurements)?", QMessageBox.Yes | QMessageBox.No, QMessageBox.Yes)
     if ans == QMessageBox.Yes:
-        win.ctrl.open_project(path)
+        win.ctrl.restore_recovery(path)
     else:
-        win.ctrl.discard_recovery()
+        win.ctrl.discard_recovery(path)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -24,6 +24,8 @@ from stelaevis.gui.models import ORIGINAL, Document, Layer, Measurements, Sectio
 from stelaevis.gui.worker import TaskRunner
 
 AUTOSAVE_MS = 120_000
+HEARTBEAT_MS = 30_000
+STALE_S = 120.0        # a session whose heartbeat is older than this has died
 
 
 def recovery_dir() -> Path:
@@ -61,7 +63,18 @@ class Controller(QObject):
         self.project_path: str | None = None
         self._queue: list[tuple] = []
         self.runner.ended.connect(self._next_in_queue)
-        self.recovery_path = recovery_dir() / "recovery.stelaevis.json"
+        # one recovery file per session, so two open windows never overwrite each other's;
+        # a heartbeat file tells a live session from a crashed one (portable: no pid checks)
+        import uuid
+
+        self.session = f"{os.getpid()}-{uuid.uuid4().hex[:8]}"
+        self.recovery_path = recovery_dir() / f"recovery-{self.session}.stelaevis.json"
+        self.alive_path = self.recovery_path.with_name(f"recovery-{self.session}.alive")
+        self.heartbeat_timer = QTimer(self)
+        self.heartbeat_timer.setInterval(HEARTBEAT_MS)
+        self.heartbeat_timer.timeout.connect(self._heartbeat)
+        self.heartbeat_timer.start()
+        self._heartbeat()
         self.autosave_timer = QTimer(self)
         self.autosave_timer.setInterval(AUTOSAVE_MS)
         self.autosave_timer.timeout.connect(self.autosave)
@@ -596,23 +609,63 @@ class Controller(QObject):
         except Exception as exc:  # noqa: BLE001 - autosave must never interrupt work
             self.status.emit(f"autosave failed: {exc}")
 
-    def pending_recovery(self) -> str | None:
-        return str(self.recovery_path) if self.recovery_path.exists() else None
+    def _heartbeat(self) -> None:
+        try:
+            self.alive_path.parent.mkdir(parents=True, exist_ok=True)
+            self.alive_path.write_text(str(time.time()))
+        except OSError:
+            pass            # a read-only home: recovery is then simply unavailable
 
-    def discard_recovery(self) -> None:
+    def pending_recovery(self) -> str | None:
+        """The newest recovery project left by a session that did not exit (crashed)."""
+        folder = self.recovery_path.parent
+        if not folder.is_dir():
+            return None
+        found = []
+        for f in folder.glob("recovery-*.stelaevis.json"):
+            if f == self.recovery_path:
+                continue
+            alive = f.with_name(f.name.replace(".stelaevis.json", ".alive"))
+            try:
+                fresh = alive.exists() and time.time() - alive.stat().st_mtime < STALE_S
+            except OSError:
+                fresh = False
+            if not fresh:
+                found.append((f.stat().st_mtime, str(f)))
+        return max(found)[1] if found else None
+
+    def discard_recovery(self, path: str | os.PathLike | None = None) -> None:
+        """Delete a recovery project (default: this session's), its layer cache and heartbeat."""
         import shutil
 
-        if self.recovery_path.exists():
-            self.recovery_path.unlink()
-        cdir = projectfile.cache_dir(self.recovery_path)
+        target = Path(path) if path is not None else self.recovery_path
+        alive = target.with_name(target.name.replace(".stelaevis.json", ".alive"))
+        for f in (target, alive):
+            if f.exists():
+                f.unlink()
+        cdir = projectfile.cache_dir(target)
         if cdir.exists():
             shutil.rmtree(cdir, ignore_errors=True)
+
+    def restore_recovery(self, path: str) -> None:
+        """Reopen a crashed session's work; once restored it continues in this session's file."""
+        def restored(_path):
+            self.autosave()
+            if Path(path) != self.recovery_path:
+                self.discard_recovery(path)
+            self.opened.disconnect(restored)
+
+        self.opened.connect(restored)
+        self.open_project(path)
 
     def shutdown(self, clean_exit: bool = True) -> None:
         """Stop the worker; on a clean exit the recovery file is no longer needed."""
         self.autosave_timer.stop()
+        self.heartbeat_timer.stop()
         self._queue.clear()
         self.runner.cancel()
         self.runner.wait(30000)
         if clean_exit:
             self.discard_recovery()
+        elif self.alive_path.exists():
+            self.alive_path.unlink()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -360,8 +361,8 @@ def test_project_save_and_reopen(make_window, qtbot, idle, no_errors, tmp_path, 
     proj = tmp_path / "work.stelaevis.json"
     win.ctrl.save_project(str(proj))
     assert proj.exists()
-    # autosave wrote the recovery file too
-    assert win.ctrl.pending_recovery() is not None
+    # autosave wrote this session's recovery file too
+    assert win.ctrl.recovery_path.exists()
 
     win2 = make_window("other.ini")
     win2.ctrl.open_project(str(proj))
@@ -432,17 +433,24 @@ def test_autosave_lets_a_new_session_recover_the_work(make_window, qtbot, idle, 
     win.ctrl.pick("distance", (10.0, 0.0, 0.0))
     idle(win)
     no_errors(win)
-    # the measurement triggered an autosave; "crash" here: a second session starts
+    assert win.ctrl.recovery_path.exists()           # the measurement triggered an autosave
     win2 = make_window("second.ini")
+    assert win2.ctrl.pending_recovery() is None      # the first session is alive: not offered
+    # "crash" of the first session: its heartbeat stops (shutdown without a clean exit)
+    win.ctrl.shutdown(clean_exit=False)
     rec = win2.ctrl.pending_recovery()
-    assert rec is not None
-    win2.ctrl.open_project(rec)
+    assert rec == str(win.ctrl.recovery_path)
+    win2.ctrl.restore_recovery(rec)
     idle(win2)
     qtbot.waitUntil(lambda: win2.ctrl.doc.is_open, timeout=30000)
+    idle(win2)
     assert [r.value for r in win2.ctrl.meas.records] == [r.value for r in win.ctrl.meas.records]
-    # a clean exit removes the recovery file
-    win2.ctrl.shutdown(clean_exit=True)
+    # the work now lives in the second session's recovery file; the old one is gone
+    assert not os.path.exists(rec) and win2.ctrl.recovery_path.exists()
     assert win2.ctrl.pending_recovery() is None
+    # a clean exit removes the session's recovery file
+    win2.ctrl.shutdown(clean_exit=True)
+    assert not win2.ctrl.recovery_path.exists()
 
 
 def test_unexpected_errors_become_dialogs(window, monkeypatch):
