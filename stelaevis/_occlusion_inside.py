@@ -271,28 +271,39 @@ class Tracer:
         if m == 0:
             return out
         tF, fF, nF = self.cast_rays(R, normals=True)
-        # full-length array passes: cheaper than gathers when nearly every chord hits
-        d = R[:, 3:]
-        dn = np.einsum("ij,ij->i", d, nF)
-        ln = np.sqrt(np.einsum("ij,ij->i", d, d))
+        # full-length column passes, in place (no einsum over strided (m, 3) views, few
+        # temporaries): cheaper than gathers when nearly every chord hits
+        d0, d1, d2 = R[:, 3], R[:, 4], R[:, 5]
+        dn = d0 * nF[:, 0]
+        dn += d1 * nF[:, 1]
+        dn += d2 * nF[:, 2]
+        l2 = d0 * d0
+        l2 += d1 * d1
+        l2 += d2 * d2
+        l2 *= np.float32(GRAZING * GRAZING)
         hitm = tF <= 1.0
-        ok = hitm & (np.abs(dn) > GRAZING * ln)
-        # hit once on the segment? test the rest of it for a second crossing
-        tc = np.where(ok, tF + delta, np.float32(0))
-        rest = np.where(ok, np.float32(1) - tc, np.float32(0))
-        np.clip(rest, 0, None, out=rest)
+        ok = np.square(dn) > l2                  # |d·n| > GRAZING |d|: orientation known
+        ok &= hitm
+        # hit once on the segment? test the rest of it, [t* + delta, 1], for a second crossing
+        tc = np.add(tF, delta, out=np.zeros_like(tF), where=ok)
+        rest = np.subtract(np.float32(1), tc, out=np.zeros_like(tF), where=ok)
+        np.maximum(rest, 0, out=rest)
         B = np.empty_like(R)
-        np.multiply(tc[:, None], d, out=B[:, :3])
-        B[:, :3] += R[:, :3]
-        np.multiply(rest[:, None], d, out=B[:, 3:])
-        more = self.occluded_rays(B) & (rest > 0)
+        for k in range(3):
+            np.multiply(R[:, 3 + k], tc, out=B[:, k])
+            B[:, k] += R[:, k]
+            np.multiply(R[:, 3 + k], rest, out=B[:, 3 + k])
+        more = self.occluded_rays(B)
+        more &= rest > 0
+        del B
         single = ok & ~more
         leaving = dn > 0
         # inside = [0, t*] when leaving, [t*, 1] when entering
-        lo = np.where(leaving, np.float32(0), tF)
-        hi = np.where(leaving, tF, np.float32(1))
-        out[:, 0] = np.where(single, np.clip(np.minimum(hi, 0.5) - lo, 0, None), 0)
-        out[:, 1] = np.where(single, np.clip(hi - np.maximum(lo, 0.5), 0, None), 0)
+        ts = np.where(single, tF, np.float32(0))   # not single: [0, 0] (tF may be inf)
+        lo = np.where(leaving, np.float32(0), ts)
+        hi = np.where(leaving, ts, single.astype(np.float32))
+        np.maximum(np.minimum(hi, np.float32(0.5), out=out[:, 0]) - lo, 0, out=out[:, 0])
+        np.maximum(hi - np.maximum(lo, np.float32(0.5)), 0, out=out[:, 1])
         hit = np.flatnonzero(hitm & ~single)      # to the general path
         # no crossing on the segment: the crossings beyond both ends decide
         none = np.flatnonzero(tF > 1.0)

@@ -35,7 +35,9 @@ seed and the method, so they do not depend on chunking, vertex order or the rest
 from __future__ import annotations
 
 import hashlib
+import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -201,11 +203,12 @@ def _frames(V, F, radius, normals, progress_bar, progress):
 
 # ------------------------------------------------------------------------------ kernels
 def vo_chords(P: np.ndarray, Pc: np.ndarray, n: np.ndarray, t1: np.ndarray, t2: np.ndarray,
-              r: float, ns: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+              r: float, ns: int, seed: int = 0, *,
+              out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The VO chords of vertices at ``P`` (mm; hashed for the random numbers), ``Pc`` centred.
 
     q = P + ρ (cos φ t1 + sin φ t2), ρ = r √U, φ = 2π U'; chord a = q − h n → a + 2 h n,
-    h = √(r² − ρ²). Returns the float32 ray buffer (nv·ns, 6) and h (nv, ns).
+    h = √(r² − ρ²). Returns the float32 ray buffer (nv·ns, 6) (``out`` if given) and h (nv, ns).
     """
     nv = len(P)
     U = _uniforms(seed, "vo", P, (2, ns))
@@ -213,15 +216,46 @@ def vo_chords(P: np.ndarray, Pc: np.ndarray, n: np.ndarray, t1: np.ndarray, t2: 
     phi = np.float32(2 * np.pi) * U[:, 1]
     h = np.sqrt(np.float32(r * r) - rho * rho)                               # (nv, ns)
     c, s = rho * np.cos(phi), rho * np.sin(phi)
-    n = n.astype(np.float32)
-    t1 = t1.astype(np.float32)
-    t2 = t2.astype(np.float32)
-    Pc = Pc.astype(np.float32)
-    R = np.empty((nv, ns, 6), dtype=np.float32)
-    for k in range(3):
-        R[:, :, k] = Pc[:, k, None] + c * t1[:, k, None] + s * t2[:, k, None] - h * n[:, k, None]
-        R[:, :, 3 + k] = (2 * h) * n[:, k, None]
+    n = np.asarray(n, dtype=np.float32)
+    t1 = np.asarray(t1, dtype=np.float32)
+    t2 = np.asarray(t2, dtype=np.float32)
+    Pc = np.asarray(Pc, dtype=np.float32)
+    R = np.empty((nv, ns, 6), dtype=np.float32) if out is None else out.reshape(nv, ns, 6)
+    h2 = h + h
+    o = np.empty((nv, ns), dtype=np.float32)
+    tmp = np.empty((nv, ns), dtype=np.float32)
+    for k in range(3):      # in place: a = ((P + c t1) + s t2) - h n, d = 2 h n
+        np.multiply(c, t1[:, k, None], out=o)
+        np.add(Pc[:, k, None], o, out=o)
+        o += np.multiply(s, t2[:, k, None], out=tmp)
+        np.subtract(o, np.multiply(h, n[:, k, None], out=tmp), out=R[:, :, k])
+        np.multiply(h2, n[:, k, None], out=R[:, :, 3 + k])
     return R.reshape(-1, 6), h
+
+
+def _vo_chunk_chords(pool, V, Vc32, n_all, t1_all, t2_all, idx, r, ns, seed):
+    """:func:`vo_chords` of the vertices ``idx``, the halves generated in two threads.
+
+    numpy releases the GIL in its array loops, so on a multi-core machine the (single-threaded)
+    generation of a chunk runs on two cores; the hashed random numbers make the result
+    independent of the split. (Open3D keeps the GIL while it traces, so generation cannot
+    overlap the Embree calls themselves.)
+    """
+    nv = len(idx)
+    R = np.empty((nv * ns, 6), dtype=np.float32)
+    if pool is None or nv < 4096:
+        return vo_chords(V[idx], Vc32[idx], n_all[idx], t1_all[idx], t2_all[idx], r, ns, seed,
+                         out=R)
+    cut = nv // 2
+
+    def part(a, b):
+        j = idx[a:b]
+        return vo_chords(V[j], Vc32[j], n_all[j], t1_all[j], t2_all[j], r, ns, seed,
+                         out=R[a * ns:b * ns])[1]
+
+    futures = [pool.submit(part, 0, cut), pool.submit(part, cut, nv)]
+    h = np.concatenate([f.result() for f in futures])
+    return R, h
 
 
 def volumetric_obscurance(
@@ -280,25 +314,33 @@ def volumetric_obscurance(
         delta_mm = _delta(tr, eps)
         out = {k: np.empty(nsel) for k in ("vo", "vo_fraction", "vo_positive", "vo_negative")}
         Vc32 = tr.Vc.astype(np.float32)
-        for i0, i1 in _vertex_chunks(nsel, ns):
-            idx = sel[i0:i1]
-            nv = len(idx)
-            R, h = vo_chords(V[idx], Vc32[idx], n_all[idx], t1_all[idx], t2_all[idx], r, ns,
-                             seed)
-            frac = tr.segment_rays(R, delta=(np.float32(delta_mm / 2) / h).ravel())
-            frac = frac.reshape(nv, ns, 2)
-            L = 2 * h
-            lin_lo = (frac[:, :, 0] * L).sum(axis=1, dtype=np.float64)
-            lin_up = (frac[:, :, 1] * L).sum(axis=1, dtype=np.float64)
-            half = h.sum(axis=1, dtype=np.float64)
-            lin = lin_lo + lin_up
-            lout = np.clip(2.0 * half - lin, 0, None)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                out["vo"][i0:i1] = np.where(lin > 0, lout / np.where(lin > 0, lin, 1), np.inf)
-            out["vo_fraction"][i0:i1] = lout / (2.0 * half)
-            out["vo_positive"][i0:i1] = np.clip(1.0 - lin_up / half, 0, 1)
-            out["vo_negative"][i0:i1] = np.clip(lin_lo / half, 0, 1)
-            prog.advance(nv)
+        pool = ThreadPoolExecutor(2) if (os.cpu_count() or 1) > 1 else None
+        try:
+            for i0, i1 in _vertex_chunks(nsel, ns):
+                idx = sel[i0:i1]
+                nv = len(idx)
+                R, h = _vo_chunk_chords(pool, V, Vc32, n_all, t1_all, t2_all, idx, r, ns,
+                                        seed)
+                dl = np.divide(np.float32(delta_mm / 2), h).ravel()
+                frac = tr.segment_rays(R, delta=dl)
+                del R, dl
+                frac = frac.reshape(nv, ns, 2)
+                frac *= h[:, :, None]          # half the inside length, mm (L = 2 h)
+                lin = frac.sum(axis=1, dtype=np.float64)
+                lin_lo = 2.0 * lin[:, 0]
+                lin_up = 2.0 * lin[:, 1]
+                half = h.sum(axis=1, dtype=np.float64)
+                lin = lin_lo + lin_up
+                lout = np.clip(2.0 * half - lin, 0, None)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    out["vo"][i0:i1] = np.where(lin > 0, lout / np.where(lin > 0, lin, 1), np.inf)
+                out["vo_fraction"][i0:i1] = lout / (2.0 * half)
+                out["vo_positive"][i0:i1] = np.clip(1.0 - lin_up / half, 0, 1)
+                out["vo_negative"][i0:i1] = np.clip(lin_lo / half, 0, 1)
+                prog.advance(nv)
+        finally:
+            if pool is not None:
+                pool.shutdown()
     return out
 
 
