@@ -186,6 +186,14 @@ def run_operation(op: operations.Operation, values: dict | None, mesh,
     return run_filter(build_filter(op, values), mesh, progress)
 
 
+def display_normals(mesh) -> np.ndarray:
+    """Area-weighted unit vertex normals (float32) for smooth shading."""
+    from stelaevis import meshutil
+
+    V, F = meshutil.triangles(mesh)
+    return meshutil.vertex_normals(V, F).astype(np.float32)
+
+
 def grey_map(values, *, clip=(0.1, 0.9), invert: bool = False, mask=None):
     """Display values in [0, 255] with decile clipping (the library's mapping)."""
     fn = _lookup("stelaevis.occlusion", "grey_map")

@@ -35,6 +35,7 @@ class Viewer:
         self.pick_mode: str = "navigate"
         self._picking_on = False
         self._overlay_names: set[str] = set()
+        self._normals: dict[int, np.ndarray] = {}   # display normals per surface mesh
         self.last_display = None        # the display values of the shown layer (for tests)
         document.subscribe(self._on_document)
         measurements.subscribe(self._on_measurements)
@@ -68,8 +69,17 @@ class Viewer:
         surface = doc.surface_mesh()
         disp = pv.PolyData()
         disp.shallow_copy(surface)
-        kwargs = dict(name=SURFACE, smooth_shading=True, show_scalar_bar=False,
-                      reset_camera=False, pickable=True)
+        # vertex normals computed once per surface (the library's area-weighted normals) and
+        # given to the mapper: a style change then redraws without recomputing them
+        key = id(surface)
+        if key not in self._normals:
+            self._normals = {k: v for k, v in self._normals.items()
+                             if any(id(m) == k for m in self._surfaces())}
+            self._normals[key] = services.display_normals(surface)
+        disp.point_data["_normals"] = self._normals[key]
+        disp.point_data.active_normals_name = "_normals"
+        kwargs = dict(name=SURFACE, smooth_shading=False, interpolation="gouraud",
+                      show_scalar_bar=False, reset_camera=False, pickable=True, render=False)
         self.last_display = None
         if doc.active is not None:
             lay = doc.layer(doc.active)
@@ -101,7 +111,7 @@ class Viewer:
                 name = f"lines:{lay.id}"
                 p.add_mesh(lay.data, color=lay.style.color,
                            line_width=max(lay.style.line_width, 2.5),
-                           name=name, pickable=False, reset_camera=False,
+                           name=name, pickable=False, reset_camera=False, render=False,
                            render_lines_as_tubes=False, show_scalar_bar=False)
                 self._overlay_names.add(name)
         self._remove("axis")
@@ -118,6 +128,10 @@ class Viewer:
             p.reset_camera()
         self.render()
 
+    def _surfaces(self) -> list:
+        doc = self.doc
+        return [doc.mesh] + [x.data for x in doc.layers if x.kind == "surface"]
+
     def render(self) -> None:
         self.plotter.render()
 
@@ -129,6 +143,7 @@ class Viewer:
     def _add_overlay(self, name: str, mesh, **kwargs) -> None:
         kwargs.setdefault("pickable", False)
         kwargs.setdefault("reset_camera", False)
+        kwargs.setdefault("render", False)
         self.plotter.add_mesh(mesh, name=name, **kwargs)
         self._overlay_names.add(name)
 
