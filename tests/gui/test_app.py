@@ -453,17 +453,21 @@ def test_autosave_lets_a_new_session_recover_the_work(make_window, qtbot, idle, 
     assert not win2.ctrl.recovery_path.exists()
 
 
-def test_unexpected_errors_become_dialogs(window, monkeypatch):
+@pytest.mark.qt_no_exception_capture       # the app's own hook must see the error
+def test_unexpected_errors_become_dialogs(window, qtbot, monkeypatch):
     import sys
 
     from stelaevis.gui.app import install_excepthook
 
     monkeypatch.setattr(sys, "excepthook", sys.excepthook)
     install_excepthook(window.reporter)
-    try:
+
+    def slot():
         raise RuntimeError("boom in a slot")
-    except RuntimeError:
-        sys.excepthook(*sys.exc_info())
+
+    QTimer.singleShot(0, slot)                   # an exception inside a Qt slot
+    qtbot.waitUntil(lambda: bool(window.reporter.history), timeout=5000)
+    assert window.isVisible()                    # the app is still there
     title, exc = window.reporter.history[-1]
     assert title == "Unexpected error" and "boom" in str(exc)
     window.reporter.quiet = False                 # a real (non-blocking) message box opens
