@@ -140,6 +140,7 @@ class StelaevisWindow(MainWindow):
         self._action(f, "Export ortho&graphic rasters…", self.projection_dialog,
                      feature="project")
         self._action(f, "Export relief &table (CSV/JSON)…", self.relief_table_dialog)
+        self._action(f, "Export sherd pro&file (SVG/CSV)…", self.sherd_profile_dialog)
         f.addSeparator()
         self._action(f, "&Quit", self.close, QKeySequence.Quit)
         m = mb.addMenu("&Mesh")
@@ -358,6 +359,13 @@ class StelaevisWindow(MainWindow):
             os.path.join(self._dir(), self._stem() + "_relief.csv"), "CSV (*.csv);;JSON (*.json)")
         if path:
             self.ctrl.export_relief_table(path)
+
+    def sherd_profile_dialog(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(
+            self, "Export the sherd profile",
+            os.path.join(self._dir(), self._stem() + "_profile.svg"), "SVG (*.svg);;CSV (*.csv)")
+        if path:
+            self.ctrl.export_sherd_profile(path)
 
     def export_measurements_dialog(self) -> None:
         path, _ = QFileDialog.getSaveFileName(

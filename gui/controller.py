@@ -509,6 +509,15 @@ class Controller(QObject):
         self.guard("Cannot export the relief table", services.write_relief_table,
                    lays[-1].data, path)
 
+    def export_sherd_profile(self, path: str) -> None:
+        lays = [x for x in self.doc.layers if x.operation == "sherd_axis"]
+        if not lays:
+            self.reporter.report("No sherd profile", ValueError(
+                "run Sherd axis first (Processing ▸ Sherd axis and drawing position)"))
+            return
+        self.guard("Cannot export the sherd profile", services.write_sherd_profile,
+                   lays[-1].data, path)
+
     def save_line_drawing(self, path: str) -> None:
         lines = [lay for lay in self.doc.lines_on() if lay.data is not None]
         if not lines:

@@ -249,6 +249,11 @@ def result_summary(op_id: str, mesh) -> dict:
     return out
 
 
+def write_sherd_profile(mesh, path: str) -> str:
+    """The sherd's profile (radius against height) as SVG at true scale or CSV."""
+    return _lookup("stelaevis.axis", "write_profile")(mesh, path)
+
+
 def write_relief_table(mesh, path: str) -> str:
     """The relief regions (area, heights, volume, box) to CSV or JSON."""
     return _lookup("stelaevis.relief", "write_relief_table")(mesh, path)
