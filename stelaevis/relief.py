@@ -117,6 +117,7 @@ def smooth_normals(
     normals: np.ndarray | None = None,
     max_voxels: int = 12_000_000,
     grid: _Grid | None = None,
+    buckets: np.ndarray | None = None,
 ) -> np.ndarray:
     """Gaussian-weighted sums ``S(x_i) = sum_j g_sigma(|x_i - x_j|) v_j`` for every vertex.
 
@@ -137,6 +138,9 @@ def smooth_normals(
         Grid budget; the voxel is enlarged beyond ``sigma / 2`` when the bounding box needs more.
     grid : optional
         A grid built for these vertices and this sigma (reused between passes).
+    buckets : (N,) int, optional
+        Facing buckets 0..5 to use instead of those of the smoothed ``vectors`` (needed when
+        the vectors are not normals, e.g. heights and weights).
 
     Returns
     -------
@@ -161,7 +165,10 @@ def smooth_normals(
     # far side of thin objects: subtract the opposite-facing bucket where it comes close. The
     # buckets follow the smoothed normals (not the raw ones), so the facing walls of a groove
     # stay in their face's bucket; only sheets facing away from each other are separated.
-    b = _bucket(np.where(np.linalg.norm(S, axis=1, keepdims=True) > 0, S, Nn))
+    if buckets is None:
+        b = _bucket(np.where(np.linalg.norm(S, axis=1, keepdims=True) > 0, S, Nn))
+    else:
+        b = np.asarray(buckets, dtype=np.int64)
     present = np.bincount(b, minlength=6) > 0
     reach = int(np.ceil(_TRUNCATE * G.sg))
     for bb in (0, 2, 4):
@@ -388,6 +395,7 @@ def gmm_threshold(
     *,
     max_samples: int = 100_000,
     covariance: str = "tied",
+    trim: str | None = None,
     seed: int = 0,
 ) -> dict:
     """Two-component Gaussian mixture on ``h`` and the crossing of the weighted components.
@@ -397,6 +405,9 @@ def gmm_threshold(
     ``pi_1 N(tau; mu_1, s_1) = pi_2 N(tau; mu_2, s_2)``, i.e.
     ``ln(pi_1/s_1) - (tau-mu_1)^2/(2 s_1^2) = ln(pi_2/s_2) - (tau-mu_2)^2/(2 s_2^2)``, a quadratic
     whose root between the means is taken.
+
+    ``trim="raised"`` / ``"sunken"`` leaves out of the fit the sample beyond 3 MAD on the other
+    side of the median (the wanted kind is then the lighter component).
 
     Returns
     -------
@@ -414,6 +425,14 @@ def gmm_threshold(
         p = w / w.sum()
     m = min(max_samples, len(h))
     sample = h[rng.choice(len(h), size=m, replace=len(h) < m or p is not None, p=p)]
+    if trim in ("raised", "sunken"):
+        # a chosen kind: leave the other side's outliers (e.g. the rounded edges of a block when
+        # looking for carvings) out of the fit, so the lighter component is the wanted relief
+        med = float(np.median(sample))
+        mad = 1.4826 * float(np.median(np.abs(sample - med))) + 1e-12
+        keep = sample < med + 3 * mad if trim == "sunken" else sample > med - 3 * mad
+        sample = sample[keep]
+        m = len(sample)
     x = sample.reshape(-1, 1)
     g2 = GaussianMixture(2, covariance_type=covariance, random_state=seed, n_init=1,
                          tol=1e-4).fit(x)
@@ -452,7 +471,7 @@ def _split(h, gm, mode):
         kind = "raised" if mu_r > mu_b else "sunken"
     else:
         kind = mode
-        if tau is None:
+        if tau is None or (mu_r > mu_b) != (kind == "raised"):
             return None, kind
     return (h > tau) if kind == "raised" else (h < tau), kind
 
@@ -601,6 +620,7 @@ def extract_relief(
     if min_area < 0:
         raise InvalidParameterError(f"min_area must be >= 0 mm², got {min_area}")
 
+    trim = None if mode == "auto" else mode
     with Progress(10 if two_pass else 5, "relief extraction", progress_bar=progress_bar,
                   progress=progress) as prog:
         center = V.mean(axis=0)
@@ -633,8 +653,13 @@ def extract_relief(
                                      tol=1e-4 if two_pass else 1e-6)
         prog.advance()
         h = _rereference(h, comp, ncomp, None)
+        if local_reference and two_pass:
+            # level steps between the faces of a closed block would fool the first split: a
+            # broad local reference (all vertices, 2 sigma_B) is enough for detection
+            h = _local_reference(Vc, nB, h, areas, np.ones(n, dtype=bool), 2.0 * base_scale,
+                                 ncache)
         # passes 1-2 detect with the tied mixture (robust); ``covariance`` sets the final cut
-        gm = gmm_threshold(h, areas, seed=seed)
+        gm = gmm_threshold(h, areas, trim=trim, seed=seed)
         mask, rkind = _split(h, gm, mode)
         prog.advance()
         passes = 1
@@ -647,18 +672,18 @@ def extract_relief(
             prog.advance()
             h = _rereference(h, comp, ncomp, ~excl)
             if local_reference:
-                h = _local_reference(Vc, vn, h, areas, ~excl, base_scale, ncache)
-            gm = gmm_threshold(h, areas, seed=seed)
+                h = _local_reference(Vc, nB, h, areas, ~excl, base_scale, ncache)
+            gm = gmm_threshold(h, areas, trim=trim, seed=seed)
             mask, rkind = _split(h, gm, mode)
             if local_reference and mask is not None and mask.any():
                 # once more with the base of this pass (the relief itself, dilated, left out)
-                h = _local_reference(Vc, vn, h, areas, ~_dilate(mask, W, 2), base_scale, ncache)
-                gm = gmm_threshold(h, areas, seed=seed)
+                h = _local_reference(Vc, nB, h, areas, ~_dilate(mask, W, 2), base_scale, ncache)
+                gm = gmm_threshold(h, areas, trim=trim, seed=seed)
                 mask, rkind = _split(h, gm, mode)
             passes = 2
             prog.advance()
         if covariance == "full" and mask is not None and mask.any():
-            gmf = gmm_threshold(h, areas, covariance="full", seed=seed)
+            gmf = gmm_threshold(h, areas, covariance="full", trim=trim, seed=seed)
             side = rkind if rkind in ("raised", "sunken") else mode
             tau_f = gmf["tau"]
             if tau_f is not None and side in ("raised", "sunken"):
@@ -666,9 +691,9 @@ def extract_relief(
                 mask = (h > tau_f) if side == "raised" else (h < tau_f)
                 if local_reference and two_pass:
                     # the wider mask also leaves the shallow parts out of the base level
-                    h = _local_reference(Vc, vn, h, areas, ~_dilate(mask, W, 2), base_scale,
+                    h = _local_reference(Vc, nB, h, areas, ~_dilate(mask, W, 2), base_scale,
                                          ncache)
-                    gmf = gmm_threshold(h, areas, covariance="full", seed=seed)
+                    gmf = gmm_threshold(h, areas, covariance="full", trim=trim, seed=seed)
                     if gmf["tau"] is not None:
                         gm = gmf
                         mask = (h > gmf["tau"]) if side == "raised" else (h < gmf["tau"])
@@ -732,7 +757,7 @@ def _local_reference(V, normals, h, areas, base, scale, cache):
         G = cache[key] = _Grid(V, scale, 12_000_000)
     w = areas * base
     S = smooth_normals(V, np.stack([h * w, w, np.zeros_like(w)], axis=1), scale,
-                       normals=normals, grid=G)
+                       normals=normals, grid=G, buckets=_bucket(normals))
     den = S[:, 1]
     full = float(np.max(den)) if len(den) else 1.0
     eps = 1e-3 * full
