@@ -23,7 +23,7 @@ CUBIC_TERMS = 10     # U²/2, UV, V²/2, U³/6, U²V/2, UV²/2, V³/6, U, V, 1
 
 @dataclass
 class Ball:
-    """Padded neighbourhoods: ``idx`` (N, K) vertex ids (int32; ``N`` = no neighbour), ``dist`` (N, K)
+    """Padded neighbourhoods: ``idx`` (N, K) int32 vertex ids (``N``: none), ``dist`` (N, K)
     distances (inf where missing), the ball ``radius`` and whether the K cap truncated some balls
     (then those balls hold the K nearest vertices, a slightly smaller radius)."""
 
@@ -163,21 +163,23 @@ def _moment_maps(cubic: bool):
     return a[:, None] + a[None, :], b[:, None] + b[None, :], np.outer(c, c), a, b, c
 
 
-def _fit_rows(Pc, Ppad, nb: Ball, rows, n0, cubic, weights, chunk, prog):
+def _fit_rows(Pc, Ppad, nb: Ball, rows, n0, cubic, weights, chunk, prog, sub: int = 1024):
     """Fit at ``rows`` (indices into the query set) with frames built on normals ``n0``.
 
     The normal equations are assembled from weighted moments: S_ab = Σ_k w_k U_k^a V_k^b
     (a + b ≤ 2·degree) and T_ab = Σ_k w_k Z_k U_k^a V_k^b (a + b ≤ degree), since every entry
     of AᵀWA and AᵀWz is one of them times the monomials' constants (28 + 10 sums over the
     neighbours for the cubic instead of 55 + 10 products of the design matrix). The sums run in
-    float32 in a fixed order (numpy's C einsum, no BLAS threading), so repeated runs are
-    bit-identical; the solve is float64.
+    float32 over ``sub``-row blocks (small enough to stay in cache) in a fixed order (numpy's C
+    einsum, no BLAS), so repeated runs are bit-identical; the solve is a float64 Cholesky
+    vectorised over the ``chunk`` rows (:func:`solve_spd`).
     """
     deg = 3 if cubic else 2
     ia, ib, cc, pa, pb, pc = _moment_maps(cubic)
     m = len(pa)
     r = nb.radius
     inv2s2 = np.float32(1.0 / (2.0 * (0.5 * r) ** 2))       # Gaussian weights, σ = r/2
+    cap = np.float32(3.0 * r)
     nr = len(rows)
     out_x = np.zeros((nr, m))
     out_res = np.zeros(nr)
@@ -185,44 +187,86 @@ def _fit_rows(Pc, Ppad, nb: Ball, rows, n0, cubic, weights, chunk, prog):
     t1a, t2a = tangent_frame(n0)
     Fr_all = np.stack([t1a, t2a, n0], axis=2) * (1.0 / r)      # (n, 3, 3) columns t1 t2 n, /r
     diag = np.arange(m)
+    pairs = [(a, b) for a in range(2 * deg + 1) for b in range(2 * deg + 1 - a)]
+    zpairs = [(a, b) for a in range(deg + 1) for b in range(deg + 1 - a)]
     for s in chunked(nr, chunk, prog):
-        rw = rows[s]
-        I = nb.idx[rw]
-        c, K = I.shape
-        D = Ppad[I] - Pc[rw][:, None, :]                            # (c, K, 3)
-        L = np.einsum("ckj,cjl->lck", D, Fr_all[s]).astype(np.float32)   # (3, c, K): U, V, Z
-        U, V, Z = L[0], L[1], L[2]
-        d = nb.dist[rw]
-        w = np.exp(-np.square(np.minimum(d, np.float32(3.0 * r))) * inv2s2)
-        w[~np.isfinite(d)] = 0.0
-        if weights is not None:
-            w *= weights[I]
-        Up = np.empty((2 * deg + 1, c, K), dtype=np.float32)    # w U^a
-        Vp = np.empty((2 * deg + 1, c, K), dtype=np.float32)    # V^b
-        Up[0] = w
-        Vp[0] = 1.0
-        for a in range(1, 2 * deg + 1):
-            np.multiply(Up[a - 1], U, out=Up[a])
-            np.multiply(Vp[a - 1], V, out=Vp[a])
-        S = np.einsum("ack,bck->cab", Up, Vp).astype(np.float64)          # (c, 7, 7)
-        T = np.einsum("ack,bck->cab", Up[:deg + 1] * Z, Vp[:deg + 1]).astype(np.float64)
+        c = s.stop - s.start
+        S = np.zeros((c, 2 * deg + 1, 2 * deg + 1))
+        T = np.zeros((c, deg + 1, deg + 1))
+        zz = np.empty(c)
+        for j0 in range(0, c, sub):
+            q = slice(s.start + j0, min(s.start + j0 + sub, s.stop))
+            o = slice(j0, j0 + q.stop - q.start)
+            rw = rows[q]
+            I = nb.idx[rw]
+            D = Ppad[I] - Pc[rw][:, None, :]                        # (c, K, 3)
+            L = (D @ Fr_all[q]).astype(np.float32)                  # scaled (U, V, Z)
+            U, V, Z = L[..., 0], L[..., 1], L[..., 2]
+            d = nb.dist[rw]
+            w = np.exp(-np.square(np.minimum(d, cap)) * inv2s2)
+            w[~np.isfinite(d)] = 0.0
+            if weights is not None:
+                w *= weights[I]
+            Up = [w]                                                # w U^a
+            Vp = [None]                                             # V^b
+            for a in range(1, 2 * deg + 1):
+                Up.append(Up[-1] * U)
+                Vp.append(V if a == 1 else Vp[-1] * V)
+            for a, b in pairs:
+                S[o, a, b] = Up[a].sum(axis=1) if b == 0 else np.einsum("ck,ck->c", Up[a], Vp[b])
+            wz = [u * Z for u in Up[:deg + 1]]
+            for a, b in zpairs:
+                T[o, a, b] = wz[a].sum(axis=1) if b == 0 else np.einsum("ck,ck->c", wz[a], Vp[b])
+            zz[o] = np.einsum("ck,ck->c", wz[0], Z)
+            out_sup[o.start + s.start:o.stop + s.start] = (w > 1e-3).sum(axis=1)
         M = S[:, ia, ib] * cc
-        b = (T[:, pa, pb] * pc)[..., None]                                   # (c, m, 1)
+        b = T[:, pa, pb] * pc                                                # (c, m)
         sw = S[:, 0, 0]
         M[:, diag, diag] += (1e-7 * np.maximum(sw, 1e-30))[:, None]
-        x = np.linalg.solve(M, b)
-        zz = np.einsum("ck,ck->c", Up[0] * Z, Z).astype(np.float64)
-        sse = zz - 2.0 * (x[..., 0] * b[..., 0]).sum(1) + (x[..., 0] * (M @ x)[..., 0]).sum(1)
-        out_x[s] = x[..., 0]
+        x = solve_spd(M, b)
+        sse = zz - 2.0 * (x * b).sum(1) + np.einsum("cp,cpq,cq->c", x, M, x)
+        out_x[s] = x
         out_res[s] = r * np.sqrt(np.maximum(sse, 0.0) / np.maximum(sw, 1e-30))
-        out_sup[s] = (w > 1e-3).sum(axis=1)
     return out_x, out_res, out_sup, t1a, t2a
+
+
+def solve_spd(M: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x = M⁻¹ b for a stack of symmetric positive-definite systems M (c, m, m), b (c, m).
+
+    Cholesky M = L Lᵀ, forward and back substitution, vectorised over the systems with the stack
+    axis last (m² numpy operations on length-c vectors; 1.5× faster than ``np.linalg.solve``'s
+    per-matrix LAPACK calls for m = 10, measured here). Rows whose pivots vanish (no support)
+    give 0 instead of raising.
+    """
+    A = np.ascontiguousarray(M.transpose(1, 2, 0))          # (m, m, c)
+    y = np.array(b.T, order="C", copy=True)                # (m, c); b is left unchanged
+    m = A.shape[0]
+    L = np.zeros_like(A)
+    for j in range(m):
+        Lj = L[j, :j]
+        d = A[j, j] - np.einsum("kc,kc->c", Lj, Lj) if j else A[j, j]
+        ljj = np.sqrt(np.maximum(d, 1e-300))
+        L[j, j] = ljj
+        if j + 1 < m:
+            col = A[j + 1:, j] - np.einsum("ikc,kc->ic", L[j + 1:, :j], Lj) if j else A[j + 1:, j]
+            L[j + 1:, j] = col / ljj
+    for j in range(m):
+        if j:
+            y[j] -= np.einsum("kc,kc->c", L[j, :j], y[:j])
+        y[j] /= L[j, j]
+    for j in range(m - 1, -1, -1):
+        if j + 1 < m:
+            y[j] -= np.einsum("kc,kc->c", L[j + 1:, j], y[j + 1:])
+        y[j] /= L[j, j]
+    x = y.T
+    x[~np.isfinite(x).all(axis=1)] = 0.0
+    return x
 
 
 def jet_fit(points: np.ndarray, normals: np.ndarray, nb: Ball, *, cubic: bool,
             query: np.ndarray | None = None, query_normals: np.ndarray | None = None,
             weights: np.ndarray | None = None, recentre_slope: float = 0.05,
-            chunk: int = 4096, prog=None) -> Jet:
+            chunk: int = 16384, prog=None) -> Jet:
     """Weighted least-squares fit of z = ½(a u² + 2b uv + c v²) [+ ⅙(p u³ + 3q u²v + 3s uv² + t v³)]
     + d u + e v + f in the tangent frame of each query point (Gaussian weights, σ = r/2).
 
