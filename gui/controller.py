@@ -341,9 +341,8 @@ class Controller(QObject):
         """Add the vertices within ``radius`` mm of ``center`` to the region (sphere brush)."""
         mesh = self.doc.surface_mesh()
         r = float(radius if radius is not None else self.brush_radius)
-        V = np.asarray(mesh.points)
-        hit = np.einsum("ij,ij->i", V - center, V - center) <= r * r
-        mask = hit if self.meas.region is None or len(self.meas.region) != len(V) \
+        hit = services.select_sphere(mesh, center, r)
+        mask = hit if self.meas.region is None or len(self.meas.region) != len(hit) \
             else (np.asarray(self.meas.region, bool) | hit)
         self.meas.set_region(mask, {"vertices": int(mask.sum())})
 

@@ -273,6 +273,12 @@ def geodesic_distance(mesh, p, q):
     return _measure("geodesic_distance")(mesh, p, q, method="exact", path=True)
 
 
+def select_sphere(mesh, center, radius):
+    from stelaevis.measure import select_sphere as _select
+
+    return _select(mesh, center, radius)
+
+
 def region_area(mesh, mask):
     return _measure("region_area")(mesh, mask)
 

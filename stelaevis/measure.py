@@ -720,6 +720,19 @@ def fit_reference(X: np.ndarray, *, kind: str = "plane", normal_hint=None, weigh
 
 
 # =========================================================================== regions
+def select_sphere(mesh, center, radius: float) -> np.ndarray:
+    """Boolean mask of the vertices within ``radius`` mm of ``center`` (a sphere brush).
+
+    Euclidean, like a brush stroke on the view; combine masks with ``|`` to grow a region.
+    """
+    r = float(radius)
+    if not np.isfinite(r) or r <= 0:
+        raise InvalidParameterError(f"brush radius must be a positive length in mm, got {radius!r}")
+    V = np.asarray(mesh.points, dtype=np.float64)
+    d = V - np.asarray(center, dtype=np.float64).reshape(1, 3)
+    return np.einsum("ij,ij->i", d, d) <= r * r
+
+
 def region_area(mesh, mask) -> Measurement:
     """Surface area of a selected region, mm².
 

@@ -343,3 +343,18 @@ def test_sample_stela_known_depths(stela_open):
     bottom = P[np.argmax(np.where(ring, td, -1))]
     r = M.carving_depth(m, bottom + [0, 0, 20.0], radius=40.0)
     assert r.value == pytest.approx(4.0, abs=0.5)
+
+
+def test_select_sphere_brush():
+    import pyvista as pv
+
+    from stelaevis.errors import InvalidParameterError
+    from stelaevis.measure import select_sphere
+
+    grid = pv.Plane(i_size=10, j_size=10, i_resolution=10, j_resolution=10).triangulate()
+    m = select_sphere(grid, (0.0, 0.0, 0.0), 1.01)
+    # the centre vertex and its 4 axis neighbours at 1 mm; diagonals at 1.41 mm are outside
+    assert m.sum() == 5
+    assert (select_sphere(grid, (0, 0, 0), 1.5) | m).sum() == 9
+    with pytest.raises(InvalidParameterError, match="positive"):
+        select_sphere(grid, (0, 0, 0), 0.0)
