@@ -62,6 +62,7 @@ class Tracer:
         self.n_winding = 0      # winding-number evaluations (diagnostics)
         self.n_cast = 0         # first-hit rays traced (for benchmarks)
         self.n_occluded = 0     # any-hit rays traced
+        self.cache: dict = {}   # per-mesh quantities of the callers (mean edge, extent, ...)
 
     # ---------------------------------------------------------------- raw Embree calls
     @staticmethod

@@ -35,9 +35,7 @@ seed and the method, so they do not depend on chunking, vertex order or the rest
 from __future__ import annotations
 
 import hashlib
-import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -129,21 +127,35 @@ def _tracer(V, F, tracer, radius):
 
 def _mean_edge(V, F) -> float:
     """Mean edge length over the half-edges (interior edges counted twice): within a hair of
-    ``meshutil.mean_edge_length`` without its sort, which costs ~1 s per million faces."""
+    ``meshutil.mean_edge_length`` without its sort, which costs ~1 s per million faces. One
+    edge of every face at a time (no (M, 3, 3) gathers)."""
     if len(F) == 0:
         return 0.0
-    e = V[F[:, [1, 2, 0]]] - V[F]
-    return float(np.sqrt((e * e).sum(axis=2)).mean())
+    tot = 0.0
+    for a, b in ((0, 1), (1, 2), (2, 0)):
+        e = V[F[:, b]] - V[F[:, a]]
+        tot += float(np.sqrt(np.einsum("ij,ij->i", e, e)).sum())
+    return tot / (3 * len(F))
 
 
-def _eps(V, F, epsilon) -> float:
+def _cached(tr, key, fn):
+    """A per-mesh quantity kept on the tracer (built on that mesh), computed once."""
+    cache = getattr(tr, "cache", None)
+    if cache is None:
+        return fn()
+    if key not in cache:
+        cache[key] = fn()
+    return cache[key]
+
+
+def _eps(V, F, epsilon, tr=None) -> float:
     rel = DEFAULT_EPSILON if epsilon is None else float(epsilon)
-    return rel * _mean_edge(V, F)
+    return rel * _cached(tr, "mean_edge", lambda: _mean_edge(V, F))
 
 
 def _delta(tr, eps):
     """Step past a crossing (mm): a few float32 ulps of the centred coordinates, at least ε."""
-    ext = float(np.abs(tr.Vc).max(initial=1.0))
+    ext = _cached(tr, "extent", lambda: float(np.abs(tr.Vc).max(initial=1.0)))
     return max(eps, 8.0 * np.finfo(np.float32).eps * ext, 1e-9)
 
 
@@ -233,31 +245,6 @@ def vo_chords(P: np.ndarray, Pc: np.ndarray, n: np.ndarray, t1: np.ndarray, t2: 
     return R.reshape(-1, 6), h
 
 
-def _vo_chunk_chords(pool, V, Vc32, n_all, t1_all, t2_all, idx, r, ns, seed):
-    """:func:`vo_chords` of the vertices ``idx``, the halves generated in two threads.
-
-    numpy releases the GIL in its array loops, so on a multi-core machine the (single-threaded)
-    generation of a chunk runs on two cores; the hashed random numbers make the result
-    independent of the split. (Open3D keeps the GIL while it traces, so generation cannot
-    overlap the Embree calls themselves.)
-    """
-    nv = len(idx)
-    R = np.empty((nv * ns, 6), dtype=np.float32)
-    if pool is None or nv < 4096:
-        return vo_chords(V[idx], Vc32[idx], n_all[idx], t1_all[idx], t2_all[idx], r, ns, seed,
-                         out=R)
-    cut = nv // 2
-
-    def part(a, b):
-        j = idx[a:b]
-        return vo_chords(V[j], Vc32[j], n_all[j], t1_all[j], t2_all[j], r, ns, seed,
-                         out=R[a * ns:b * ns])[1]
-
-    futures = [pool.submit(part, 0, cut), pool.submit(part, cut, nv)]
-    h = np.concatenate([f.result() for f in futures])
-    return R, h
-
-
 def volumetric_obscurance(
     V: np.ndarray, F: np.ndarray, radius: float = 10.0, samples: int = 16, *, seed: int = 0,
     normals: np.ndarray | None = None, epsilon: float | None = None,
@@ -310,37 +297,32 @@ def volumetric_obscurance(
         else:
             n_all, t1_all, t2_all = _frames(V, F, r, normals, False, None)
         tr = _tracer(V, F, tracer, r)
-        eps = _eps(V, F, epsilon)
+        eps = _eps(V, F, epsilon, tr)
         delta_mm = _delta(tr, eps)
         out = {k: np.empty(nsel) for k in ("vo", "vo_fraction", "vo_positive", "vo_negative")}
-        Vc32 = tr.Vc.astype(np.float32)
-        pool = ThreadPoolExecutor(2) if (os.cpu_count() or 1) > 1 else None
-        try:
-            for i0, i1 in _vertex_chunks(nsel, ns):
-                idx = sel[i0:i1]
-                nv = len(idx)
-                R, h = _vo_chunk_chords(pool, V, Vc32, n_all, t1_all, t2_all, idx, r, ns,
-                                        seed)
-                dl = np.divide(np.float32(delta_mm / 2), h).ravel()
-                frac = tr.segment_rays(R, delta=dl)
-                del R, dl
-                frac = frac.reshape(nv, ns, 2)
-                frac *= h[:, :, None]          # half the inside length, mm (L = 2 h)
-                lin = frac.sum(axis=1, dtype=np.float64)
-                lin_lo = 2.0 * lin[:, 0]
-                lin_up = 2.0 * lin[:, 1]
-                half = h.sum(axis=1, dtype=np.float64)
-                lin = lin_lo + lin_up
-                lout = np.clip(2.0 * half - lin, 0, None)
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    out["vo"][i0:i1] = np.where(lin > 0, lout / np.where(lin > 0, lin, 1), np.inf)
-                out["vo_fraction"][i0:i1] = lout / (2.0 * half)
-                out["vo_positive"][i0:i1] = np.clip(1.0 - lin_up / half, 0, 1)
-                out["vo_negative"][i0:i1] = np.clip(lin_lo / half, 0, 1)
-                prog.advance(nv)
-        finally:
-            if pool is not None:
-                pool.shutdown()
+        Vc32 = _cached(tr, "Vc32", lambda: tr.Vc.astype(np.float32))
+        for i0, i1 in _vertex_chunks(nsel, ns):
+            idx = sel[i0:i1]
+            nv = len(idx)
+            R, h = vo_chords(V[idx], Vc32[idx], n_all[idx], t1_all[idx], t2_all[idx], r, ns,
+                             seed)
+            dl = np.divide(np.float32(delta_mm / 2), h).ravel()
+            frac = tr.segment_rays(R, delta=dl)
+            del R, dl
+            frac = frac.reshape(nv, ns, 2)
+            frac *= h[:, :, None]          # half the inside length, mm (L = 2 h)
+            lin = frac.sum(axis=1, dtype=np.float64)
+            lin_lo = 2.0 * lin[:, 0]
+            lin_up = 2.0 * lin[:, 1]
+            half = h.sum(axis=1, dtype=np.float64)
+            lin = lin_lo + lin_up
+            lout = np.clip(2.0 * half - lin, 0, None)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                out["vo"][i0:i1] = np.where(lin > 0, lout / np.where(lin > 0, lin, 1), np.inf)
+            out["vo_fraction"][i0:i1] = lout / (2.0 * half)
+            out["vo_positive"][i0:i1] = np.clip(1.0 - lin_up / half, 0, 1)
+            out["vo_negative"][i0:i1] = np.clip(lin_lo / half, 0, 1)
+            prog.advance(nv)
     return out
 
 
@@ -377,7 +359,7 @@ def sphere_ao(
     sel = _sel(vertices, len(V))
     m_all = meshutil.vertex_normals(V, F) if normals is None else np.asarray(normals, float)
     tr = _tracer(V, F, tracer, r)
-    eps = _delta(tr, _eps(V, F, epsilon))    # at least a few float32 ulps of the coordinates
+    eps = _delta(tr, _eps(V, F, epsilon, tr))    # at least a few float32 ulps of the coordinates
     res = np.empty(len(sel))
     with Progress(len(sel), "ambient occlusion", progress_bar=progress_bar,
                   progress=progress) as prog:
@@ -484,7 +466,7 @@ def _horizon_kernel(V, F, radius, azimuths, elevations, refine, normals, epsilon
         if flip:   # negative openness: the inverted solid (zenith −n, rays start inside)
             n_all, t2_all = -n_all, -t2_all
         tr = _tracer(V, F, tracer, r)
-        eps = _delta(tr, _eps(V, F, epsilon))
+        eps = _delta(tr, _eps(V, F, epsilon, tr))
         per = int(azimuths) * (2 * int(elevations) if zenith_down else int(elevations))
         res = np.empty((len(sel), int(azimuths)))
         for i0, i1 in _vertex_chunks(len(sel), max(per // 3, 1)):
@@ -579,7 +561,7 @@ def global_illumination(
     sel = _sel(vertices, len(V))
     nrm = meshutil.vertex_normals(V, F) if normals is None else np.asarray(normals, float)
     tr = _tracer(V, F, tracer, 10.0)
-    eps = _delta(tr, _eps(V, F, epsilon))
+    eps = _delta(tr, _eps(V, F, epsilon, tr))
     L = float(distance) * light_directions(lights, domain)    # centroid = origin (centred)
     nl = len(L)
     L32 = L.astype(np.float32)
