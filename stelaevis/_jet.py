@@ -74,12 +74,16 @@ def ball(points: np.ndarray, radius: float, *, area_per_point: float, k_max: int
     if normals is not None:
         Np = np.vstack([np.asarray(normals, dtype=np.float32), np.zeros((1, 3), np.float32)])
         QN = Np[:-1] if query_normals is None else np.asarray(query_normals, dtype=np.float32)
+        ncols = [np.ascontiguousarray(Np[:, j]) for j in range(3)]   # 1-D gathers are faster
     for s in chunked(len(Q), chunk, prog):
         d, i = search(Q[s])
         if lookup is not None:
             i = lookup[i]
         if normals is not None:
-            dots = np.einsum("ckj,cj->ck", Np[i], QN[s])
+            qn = QN[s]
+            dots = ncols[0][i] * qn[:, 0, None]
+            dots += ncols[1][i] * qn[:, 1, None]
+            dots += ncols[2][i] * qn[:, 2, None]
             d[dots <= facing] = np.inf
         idx[s] = i
         dist[s] = d
@@ -187,6 +191,7 @@ def _fit_rows(Pc, Ppad, nb: Ball, rows, n0, cubic, weights, chunk, prog, sub: in
     t1a, t2a = tangent_frame(n0)
     Fr_all = np.stack([t1a, t2a, n0], axis=2) * (1.0 / r)      # (n, 3, 3) columns t1 t2 n, /r
     diag = np.arange(m)
+    cols = [np.ascontiguousarray(Ppad[:, k]) for k in range(3)]   # gathers of 1-D columns
     pairs = [(a, b) for a in range(2 * deg + 1) for b in range(2 * deg + 1 - a)]
     zpairs = [(a, b) for a in range(deg + 1) for b in range(deg + 1 - a)]
     for s in chunked(nr, chunk, prog):
@@ -199,9 +204,10 @@ def _fit_rows(Pc, Ppad, nb: Ball, rows, n0, cubic, weights, chunk, prog, sub: in
             o = slice(j0, j0 + q.stop - q.start)
             rw = rows[q]
             I = nb.idx[rw]
-            D = Ppad[I] - Pc[rw][:, None, :]                        # (c, K, 3)
-            L = (D @ Fr_all[q]).astype(np.float32)                  # scaled (U, V, Z)
-            U, V, Z = L[..., 0], L[..., 1], L[..., 2]
+            X = [col[I] - Pc[rw, k, None] for k, col in enumerate(cols)]   # 3 × (c, K)
+            Fq = Fr_all[q]
+            U, V, Z = ((X[0] * Fq[:, 0, None, j] + X[1] * Fq[:, 1, None, j]
+                        + X[2] * Fq[:, 2, None, j]).astype(np.float32) for j in range(3))
             d = nb.dist[rw]
             w = np.exp(-np.square(np.minimum(d, cap)) * inv2s2)
             w[~np.isfinite(d)] = 0.0
@@ -335,7 +341,8 @@ def cubic_form(C: np.ndarray, theta) -> np.ndarray:
     """C(w, w, w) = a cos³θ + 3b cos²θ sinθ + 3c cosθ sin²θ + d sin³θ (θ broadcast over rows)."""
     c, s = np.cos(theta), np.sin(theta)
     a, b, cc, d = (C[:, k].reshape(-1, *([1] * (np.ndim(theta) - 1))) for k in range(4))
-    return a * c ** 3 + 3.0 * b * c * c * s + 3.0 * cc * c * s * s + d * s ** 3
+    c2, s2 = c * c, s * s
+    return c * (a * c2 + (3.0 * cc) * s2) + s * ((3.0 * b) * c2 + d * s2)
 
 
 def rotate_cubic(C: np.ndarray, phi: np.ndarray) -> np.ndarray:

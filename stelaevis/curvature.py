@@ -299,15 +299,36 @@ def base_tensor(field: Field, base_radius: float, *, passes: int = 3) -> np.ndar
     k = min(4, nc)
     dd, ii = cKDTree(C).query(V, k=k, workers=-1)
     dd, ii = dd.reshape(len(V), k), ii.reshape(len(V), k)
-    facing = np.einsum("vkj,vj->vk", Nc[ii], jet.n) > 0.3
+    n = jet.n
+    facing = np.empty(ii.shape, dtype=bool)
+    for j in range(k):                        # column gathers: far cheaper than (N, k, 3) ones
+        c = ii[:, j]
+        facing[:, j] = Nc[c, 0] * n[:, 0] + Nc[c, 1] * n[:, 1] + Nc[c, 2] * n[:, 2] > 0.3
     w = np.where(facing, 1.0 / (dd + 1e-3 * h), 0.0)
     none = w.sum(axis=1) == 0
     w[none, 0] = 1.0
     w /= w.sum(axis=1, keepdims=True)
-    t = np.einsum("vk,vkj->vj", w, Tb[ii])
-    M = np.stack([t[:, 0], t[:, 1], t[:, 2], t[:, 1], t[:, 3], t[:, 4], t[:, 2], t[:, 4],
-                  t[:, 5]], 1).reshape(len(V), 3, 3)
-    return _jet.project(M, jet.t1, jet.t2)
+    t = np.zeros((len(V), 6))
+    for j in range(k):
+        t += w[:, j, None] * Tb[ii[:, j]]
+    return _project6(t, jet.t1, jet.t2)
+
+
+def _project6(T: np.ndarray, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
+    """(e, f, g) = (t1ᵀ T t1, t1ᵀ T t2, t2ᵀ T t2) of symmetric 3×3 tensors given by their upper
+    triangles (xx, xy, xz, yy, yz, zz) (n, 6)."""
+    out = np.zeros((len(T), 3))
+    for k, (i, j) in enumerate(_UPPER):
+        s = 1.0 if i == j else 2.0
+        if i == j:
+            out[:, 0] += T[:, k] * t1[:, i] * t1[:, i]
+            out[:, 1] += T[:, k] * t1[:, i] * t2[:, i]
+            out[:, 2] += T[:, k] * t2[:, i] * t2[:, i]
+        else:
+            out[:, 0] += s * T[:, k] * t1[:, i] * t1[:, j]
+            out[:, 1] += T[:, k] * (t1[:, i] * t2[:, j] + t1[:, j] * t2[:, i])
+            out[:, 2] += s * T[:, k] * t2[:, i] * t2[:, j]
+    return out
 
 
 def _smooth_lines(field: Field, theta: np.ndarray, strength: np.ndarray,
@@ -315,18 +336,12 @@ def _smooth_lines(field: Field, theta: np.ndarray, strength: np.ndarray,
     """Smooth a line field: average the strength-weighted tensors s v vᵀ over the fit balls
     (Gaussian σ = r/2), ``passes`` times, and take each vertex's principal tangent axis."""
     jet = field.jet
-    n = len(theta)
     v = np.cos(theta)[:, None] * jet.t1 + np.sin(theta)[:, None] * jet.t2
     T = strength[:, None] * np.stack([v[:, 0] ** 2, v[:, 0] * v[:, 1], v[:, 0] * v[:, 2],
                                       v[:, 1] ** 2, v[:, 1] * v[:, 2], v[:, 2] ** 2], 1)
     for _ in range(passes):
         T = field.smooth(T)
-    t1, t2 = jet.t1, jet.t2
-    M = np.empty((n, 3, 3))
-    M[:, 0, 0], M[:, 0, 1], M[:, 0, 2] = T[:, 0], T[:, 1], T[:, 2]
-    M[:, 1, 1], M[:, 1, 2], M[:, 2, 2] = T[:, 3], T[:, 4], T[:, 5]
-    M[:, 1, 0], M[:, 2, 0], M[:, 2, 1] = T[:, 1], T[:, 2], T[:, 4]
-    return _jet.principal_axis(_jet.project(M, t1, t2))
+    return _jet.principal_axis(_project6(T, jet.t1, jet.t2))
 
 
 def prominent(field: Field, base_radius: float | None, *, smooth: int = 2,
@@ -338,8 +353,8 @@ def prominent(field: Field, base_radius: float | None, *, smooth: int = 2,
     else:
         II_B = base_tensor(field, base_radius)
     field.II_R = jet.II - II_B
-    theta, _ = _jet.max_cubic_direction(jet.C)
-    s0 = np.abs(_jet.cubic_form(jet.C, theta))
+    theta, s0 = _jet.max_cubic_direction(jet.C)
+    s0 = np.abs(s0)
     if smooth > 0:
         theta = _smooth_lines(field, theta, s0, passes=smooth)
     # orient each direction so that the curvature increases along it: C(v, v, v) >= 0
