@@ -365,7 +365,7 @@ def relief_object(seed: int = 0) -> pv.PolyData:
     pyvista.PolyData
         Point arrays ``true_height`` (float64 mm = 1.5 B, over the base) and
         ``true_relief_mask`` (uint8, B >= 0.5: the half-height contour, i.e. the design
-        rectangles). Field data ``sample``, ``relief_height`` (1.5), ``base_radius`` (80),
+        rectangles). Field data ``sample``, ``design_relief_height`` (1.5), ``base_radius`` (80),
         ``design_area`` (mm² of the design, measured along the base), ``design`` (JSON).
     """
     rng = np.random.default_rng(seed)
@@ -391,7 +391,7 @@ def relief_object(seed: int = 0) -> pv.PolyData:
     area = float(((rects[:, 1] - rects[:, 0]) * (rects[:, 3] - rects[:, 2])).sum())
     mesh.field_data["sample"] = np.array(["relief"])
     mesh.field_data[UNIT_FIELD] = np.array(["mm"])
-    mesh.field_data["relief_height"] = np.array([hgt])
+    mesh.field_data["design_relief_height"] = np.array([hgt])
     mesh.field_data["base_radius"] = np.array([Rc])
     mesh.field_data["design_area"] = np.array([area])
     mesh.field_data["design"] = _json({
