@@ -92,6 +92,9 @@ def main() -> None:
     ap.add_argument("--subset", type=int, default=200_000,
                     help="vertices for Crytek AO, SVF and openness")
     ap.add_argument("--gi-vertices", type=int, default=50_000)
+    ap.add_argument("--vo-repeats", type=int, default=1,
+                    help="VO runs (the first is reported; the first VO run of a tracer also "
+                    "pays its mean edge length)")
     args = ap.parse_args()
     r, ns = args.radius, args.samples
     print("machine:", machine())
@@ -112,22 +115,23 @@ def main() -> None:
         # the machine is shared: measure the floor rates again right before each method
         state["cast"], state["occl"] = rates(tr.rs, o3d, probe, 2 * r, V)
 
-    def report(name, nv, seconds, tr0, extra="", nominal=None):
+    def report(name, nv, seconds, tr0, extra="", nominal=None, cpu=None):
         fl = tr0.n_cast / state["cast"] + tr0.n_occluded / state["occl"]
         nom = None if nominal is None else nominal / state["cast"]
         rows.append((name, nv, tr0.n_cast + tr0.n_occluded, seconds, fl, nom))
         print(f"{name:28s} {nv:>9,} vert  {tr0.n_cast + tr0.n_occluded:>12,} rays  "
-              f"{seconds:7.2f} s   floor {fl:6.2f} s   ratio {seconds / fl:5.2f}  "
+              f"{seconds:7.2f} s " + (f"(CPU {cpu:.2f} s) " if cpu is not None else "")
+              + f"  floor {fl:6.2f} s   ratio {seconds / fl:5.2f}  "
               + (f"vs {nominal:,} casts {seconds / nom:5.2f}  " if nom else "")
               + f"(cast {state['cast'] / 1e6:.2f}, occl {state['occl'] / 1e6:.2f} M/s; "
               f"general-path rays {tr0.n_general:,} winding {tr0.n_winding:,}) {extra}",
               flush=True)
 
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     frames = O.best_fit_frames(V, F, r)
-    t_bfrp = time.perf_counter() - t
-    print(f"best-fit planes (r = {r} mm): {t_bfrp:.2f} s ({t_bfrp / len(V) * 1e6:.2f} s per "
-          "million vertices); reused by every method below")
+    t_bfrp, c_bfrp = time.perf_counter() - t, time.process_time() - c
+    print(f"best-fit planes (r = {r} mm): {t_bfrp:.2f} s, CPU {c_bfrp:.2f} s "
+          f"({t_bfrp / len(V) * 1e6:.2f} s per million vertices); reused by every method below")
     normals = frames[0]
 
     tr = Tracer(V, F, winding_radius=2 * r)
@@ -138,26 +142,37 @@ def main() -> None:
 
         t1, t2 = tangent_frame(normals)
         Vc32 = tr.Vc.astype(np.float32)
-        total = 0.0
+        total = cpu = 0.0
         for i0, i1 in O._vertex_chunks(len(V), ns):
             idx = np.arange(i0, i1)
             R, _ = O.vo_chords(V[idx], Vc32[idx], normals[idx], t1[idx], t2[idx], r, ns)
             T = o3d.core.Tensor.from_numpy(R)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             tr.scene.cast_rays(T)
             total += time.perf_counter() - t0
-        return total
+            cpu += time.process_time() - c0
+        return total, cpu
 
     remeasure()
-    f0 = vo_floor()
-    t = time.perf_counter()
-    vo = O.volumetric_obscurance(V, F, r, ns, normals=normals, tracer=tr)
-    dt = time.perf_counter() - t
-    f1 = vo_floor()
+    (f0, c0), dts, cpus, (f1, c1) = vo_floor(), [], [], None
+    n_rep = max(args.vo_repeats, 1)
+    for _ in range(n_rep):
+        t, c = time.perf_counter(), time.process_time()
+        vo = O.volumetric_obscurance(V, F, r, ns, normals=normals, tracer=tr)
+        dts.append(time.perf_counter() - t)
+        cpus.append(time.process_time() - c)
+        f1, c1 = vo_floor()
+    dt, cpu = dts[0], cpus[0]
     state["cast"] = len(V) * ns / (0.5 * (f0 + f1))
+    fc = 0.5 * (c0 + c1)
+    tr.n_cast //= n_rep
+    tr.n_occluded //= n_rep
     report(f"VO ({ns} chords)", len(V), dt, tr,
            f"median VO {np.median(vo['vo']):.3f}; floor = cast_rays on the same chords, "
-           f"{f0:.2f} s before, {f1:.2f} s after", nominal=len(V) * ns)
+           f"{f0:.2f} s before, {f1:.2f} s after (CPU {c0:.2f}, {c1:.2f} s); CPU ratio "
+           f"{cpu / fc:.2f}; all VO runs (wall / CPU s): "
+           + ", ".join(f"{a:.2f}/{b:.2f}" for a, b in zip(dts, cpus, strict=True)),
+           nominal=len(V) * ns, cpu=cpu)
 
     rng = np.random.default_rng(2)
     sub = np.sort(rng.choice(len(V), min(args.subset, len(V)), replace=False))

@@ -57,7 +57,7 @@ ARRAY_NAMES = {
 INVERTED = frozenset({"no", "vo_negative"})
 PRESETS = {"comparison": 200, "fast": 16}
 
-RAY_BUDGET = 1 << 20          # rays per chunk: ~100 MB of working arrays
+RAY_BUDGET = 1 << 18          # rays per chunk: ~25 MB of working arrays (cache-friendlier)
 DEFAULT_EPSILON = 1e-3        # ray-origin offset, in mean edge lengths (§0.1)
 _METHOD_TAG = {m: i + 1 for i, m in enumerate(METHODS)}
 
