@@ -389,12 +389,15 @@ def _cubic_basis(theta: np.ndarray) -> np.ndarray:
     return np.stack([c ** 3, 3.0 * c * c * s, 3.0 * c * s * s, s ** 3])    # (4, n_theta)
 
 
-def max_cubic_direction(C: np.ndarray, samples: int = 32, chunk: int = 262144):
+def max_cubic_direction(C: np.ndarray, samples: int = 32, chunk: int = 65536):
     """θ maximising C(w_θ, w_θ, w_θ) over [0, 2π) (C is odd, so this also maximises |C| over
     line directions), and the maximum.
 
-    Dense sampling (one small matrix product) plus one parabolic refinement; equivalent to taking
-    the best root of the cubic in sin²θ of §B2 without its spurious roots.
+    f(θ) = C(w_θ, w_θ, w_θ) is a trigonometric polynomial of harmonics 1 and 3: dense sampling
+    (one small matrix product) picks the lobe, a parabolic step and one Newton step on
+    f'(θ) = 3 C(w, w, w⊥) = 0 (f'' = 6 C(w, w⊥, w⊥) − 3 f, taken only where f'' < 0 and the step
+    is under half a sample) polish it; equivalent to taking the best root of the cubic in sin²θ
+    of §B2 without its spurious roots.
     """
     th = np.linspace(0.0, 2.0 * np.pi, samples, endpoint=False)
     B = _cubic_basis(th)
@@ -409,8 +412,18 @@ def max_cubic_direction(C: np.ndarray, samples: int = 32, chunk: int = 262144):
         fm = vals[rows, (k - 1) % samples]
         fp = vals[rows, (k + 1) % samples]
         den = fm - 2.0 * f0 + fp
-        ok = np.abs(den) > 0
-        shift = np.zeros(len(k))
-        shift[ok] = 0.5 * (fm[ok] - fp[ok]) / den[ok]
+        shift = 0.5 * (fm - fp) / np.where(den != 0, den, 1.0)
+        shift[den == 0] = 0.0
         theta[i:i + chunk] = th[k] + np.clip(shift, -0.5, 0.5) * step
+    # one Newton step
+    a, b, cc, d = C[:, 0], C[:, 1], C[:, 2], C[:, 3]
+    c, s = np.cos(theta), np.sin(theta)
+    c2, s2 = c * c, s * s
+    f = c * (a * c2 + 3.0 * cc * s2) + s * (3.0 * b * c2 + d * s2)
+    g = -a * c2 * s + b * (c2 * c - 2.0 * c * s2) + cc * (2.0 * c2 * s - s2 * s) + d * s2 * c
+    h = a * c * s2 + b * (s2 * s - 2.0 * c2 * s) + cc * (c2 * c - 2.0 * c * s2) + d * s * c2
+    fpp = 6.0 * h - 3.0 * f                                       # f' = 3 g
+    dt = -3.0 * g / np.where(fpp < 0, fpp, -1.0)
+    ok = (fpp < 0) & (np.abs(dt) < 0.5 * step)
+    theta = np.where(ok, theta + dt, theta)
     return theta, cubic_form(C, theta)

@@ -141,7 +141,11 @@ class Field:
         if self._ring is None:
             self._ring = (ring_matrix(self.F, len(self.V)),
                           ring_passes(self.radius, mean_edge_length(self.V, self.F)))
-        A, k = self._ring
+        A, k = self._ring[:2]
+        if X.dtype == np.float32:
+            if len(self._ring) < 3:
+                self._ring = (A, k, A.astype(np.float32))
+            A = self._ring[2]
         for _ in range(k):
             X = A @ X
         return X
@@ -339,8 +343,10 @@ def _smooth_lines(field: Field, theta: np.ndarray, strength: np.ndarray,
     v = np.cos(theta)[:, None] * jet.t1 + np.sin(theta)[:, None] * jet.t2
     T = strength[:, None] * np.stack([v[:, 0] ** 2, v[:, 0] * v[:, 1], v[:, 0] * v[:, 2],
                                       v[:, 1] ** 2, v[:, 1] * v[:, 2], v[:, 2] ** 2], 1)
+    T = T.astype(np.float32)               # a direction field: float32 halves the traffic
     for _ in range(passes):
         T = field.smooth(T)
+    T = T.astype(np.float64)
     return _jet.principal_axis(_project6(T, jet.t1, jet.t2))
 
 
