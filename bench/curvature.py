@@ -1,8 +1,10 @@
 """Benchmark: curvature tensors and prominent-direction colouring vs vtkCurvatures.
 
 Run: ``.venv/bin/python bench/curvature.py [--n 1000]`` (grid side; 1000 -> ~1 M vertices).
-Prints the machine, the sizes, the wall times and the ratios against vtkCurvatures (mean
-curvature, 1-ring, via ``pyvista.PolyData.curvature``) measured in the same run.
+Prints the machine, the sizes, the wall and CPU (``time.process_time``, this process, all
+threads) times and the ratios (wall) against vtkCurvatures (mean curvature, 1-ring, via
+``pyvista.PolyData.curvature``) measured in the same run. On a machine shared with other jobs the
+wall time includes waiting for a core: report the load average printed alongside.
 """
 
 from __future__ import annotations
@@ -26,48 +28,64 @@ def _mesh(n: int, seed: int = 0):
 
 
 def _time(fn, repeat=1):
-    best = np.inf
+    """Best wall time over ``repeat`` runs, the CPU time of that run, and the last result."""
+    best, cpu = np.inf, np.inf
     out = None
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         out = fn()
-        best = min(best, time.perf_counter() - t)
-    return best, out
+        w = time.perf_counter() - t
+        if w < best:
+            best, cpu = w, time.process_time() - c
+    return best, cpu, out
+
+
+def _row(label, wall, cpu, base):
+    ratio = f"{wall / base:5.1f} x" if base else ""
+    print(f"{label:46s} {wall:7.2f} s wall {cpu:7.2f} s CPU  {ratio}", flush=True)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=1000, help="grid side (n² vertices)")
     ap.add_argument("--n-small", type=int, default=388, help="grid side of the ~300 k-face model")
+    ap.add_argument("--repeat", type=int, default=2, help="runs per measurement (best wall)")
     args = ap.parse_args()
     from stelaevis.curvature import curvature, curvature_coloring
 
+    rep = args.repeat
     print(f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at start")
     big = _mesh(args.n)
-    print(f"large model: {big.n_points} vertices, {big.n_cells} triangles")
-    t_vtk, _ = _time(lambda: big.curvature("mean"))
-    print(f"vtkCurvatures (mean, 1-ring)                 {t_vtk:7.2f} s   1.00 x")
-    t_q, _ = _time(lambda: curvature(big))
-    print(f"curvature(), quadric, r = 3 l                {t_q:7.2f} s  {t_q / t_vtk:5.1f} x")
-    t_qr, _ = _time(lambda: curvature(big, method="rusinkiewicz"))
-    print(f"curvature(), rusinkiewicz O(F)               {t_qr:7.2f} s  {t_qr / t_vtk:5.1f} x")
-    t_c, col = _time(lambda: curvature_coloring(big))
-    print(f"curvature_coloring() (cubic + base + field)  {t_c:7.2f} s  {t_c / t_vtk:5.1f} x")
-    t_cr, _ = _time(lambda: curvature_coloring(big, method="rusinkiewicz"))
-    print(f"curvature_coloring(method='rusinkiewicz')    {t_cr:7.2f} s  {t_cr / t_vtk:5.1f} x")
-    t_r, _ = _time(lambda: curvature_coloring(col, lam=10.0, reuse=True), repeat=3)
-    print(f"recolour with a new lambda (reuse=True)      {t_r:7.3f} s")
+    print(f"large model: {big.n_points} vertices, {big.n_cells} triangles "
+          f"(best of {rep} runs each)")
+    curvature_coloring(_mesh(60), progress_bar=False)          # imports and first-call costs
+    t_vtk, c_vtk, _ = _time(lambda: big.curvature("mean"), rep)
+    _row("vtkCurvatures (mean, 1-ring)", t_vtk, c_vtk, t_vtk)
+    t, c, _ = _time(lambda: curvature(big), rep)
+    _row("curvature(), quadric, r = 3 l", t, c, t_vtk)
+    t, c, _ = _time(lambda: curvature(big, method="rusinkiewicz"), rep)
+    _row("curvature(), rusinkiewicz O(F)", t, c, t_vtk)
+    t, c, col = _time(lambda: curvature_coloring(big), rep)
+    _row("curvature_coloring() (cubic + base + field)", t, c, t_vtk)
+    t, c, _ = _time(lambda: curvature_coloring(big, method="rusinkiewicz"), rep)
+    _row("curvature_coloring(method='rusinkiewicz')", t, c, t_vtk)
+    t, c, _ = _time(lambda: curvature_coloring(col, lam=10.0, reuse=True), 3)
+    _row("recolour with a new lambda (reuse=True)", t, c, None)
+    again = curvature_coloring(big)
+    same = np.array_equal(np.asarray(again.point_data["prominent_curvature"]),
+                          np.asarray(col.point_data["prominent_curvature"]))
+    print(f"repeated colouring bit-identical: {same}")
     small = _mesh(args.n_small, seed=1)
     print(f"interactive model: {small.n_points} vertices, {small.n_cells} triangles")
-    t_vs, _ = _time(lambda: small.curvature("mean"))
-    t_s, cs = _time(lambda: curvature_coloring(small))
-    t_s2, _ = _time(lambda: curvature_coloring(small, method="rusinkiewicz"))
-    t_sr, _ = _time(lambda: curvature_coloring(cs, lam=10.0, reuse=True), repeat=3)
-    print(f"vtkCurvatures                                {t_vs:7.2f} s   1.00 x")
-    print(f"curvature_coloring()                         {t_s:7.2f} s  {t_s / t_vs:5.1f} x")
-    print(f"curvature_coloring(method='rusinkiewicz')    {t_s2:7.2f} s  {t_s2 / t_vs:5.1f} x")
-    print(f"recolour (reuse=True)                        {t_sr:7.3f} s")
+    t_vs, c_vs, _ = _time(lambda: small.curvature("mean"), 3)
+    _row("vtkCurvatures", t_vs, c_vs, t_vs)
+    t, c, cs = _time(lambda: curvature_coloring(small), 3)
+    _row("curvature_coloring()", t, c, t_vs)
+    t, c, _ = _time(lambda: curvature_coloring(small, method="rusinkiewicz"), 3)
+    _row("curvature_coloring(method='rusinkiewicz')", t, c, t_vs)
+    t, c, _ = _time(lambda: curvature_coloring(cs, lam=10.0, reuse=True), 3)
+    _row("recolour (reuse=True)", t, c, None)
     print(f"load average at end {os.getloadavg()[0]:.2f}")
 
 
