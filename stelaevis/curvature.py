@@ -76,29 +76,33 @@ def ring_matrix(F: np.ndarray, n: int):
     return A
 
 
-def area_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals (bincount version of meshutil.vertex_normals)."""
+def area_normals(V: np.ndarray, F: np.ndarray, *, return_area: bool = False):
+    """Area-weighted unit vertex normals (bincount version of meshutil.vertex_normals); with
+    ``return_area`` also the total area (mm², from the same cross products)."""
     fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
     idx = F.ravel()
     n = np.stack([np.bincount(idx, weights=np.repeat(fn[:, k], 3), minlength=len(V))
                   for k in range(3)], 1)
     ln = np.linalg.norm(n, axis=1, keepdims=True)
-    return np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
+    n = np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
+    if return_area:
+        return n, 0.5 * float(np.sqrt(np.einsum("fj,fj->f", fn, fn)).sum())
+    return n
 
 
-def smoothed_normals(V: np.ndarray, F: np.ndarray, rings: int = 2, *, A=None) -> np.ndarray:
+def smoothed_normals(V: np.ndarray, F: np.ndarray, rings: int = 2, *, A=None,
+                     return_area: bool = False):
     """Area-weighted vertex normals averaged ``rings`` times over the 1-ring (frames for the
     fits; a noisy vertex normal would tilt the local frame). ``A``: a prebuilt
-    :func:`ring_matrix`."""
-    n = area_normals(V, F)
-    if rings <= 0:
-        return n
-    A = ring_matrix(F, len(V)) if A is None else A
-    for _ in range(rings):
-        n = A @ n
-        ln = np.linalg.norm(n, axis=1, keepdims=True)
-        n = np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
-    return n
+    :func:`ring_matrix`; ``return_area``: also return the total area (mm²)."""
+    n, area = area_normals(V, F, return_area=True)
+    if rings > 0:
+        A = ring_matrix(F, len(V)) if A is None else A
+        for _ in range(rings):
+            n = A @ n
+            ln = np.linalg.norm(n, axis=1, keepdims=True)
+            n = np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
+    return (n, area) if return_area else n
 
 
 def mean_edge_length(V: np.ndarray, F: np.ndarray) -> float:
@@ -203,8 +207,10 @@ def curvature_field(V: np.ndarray, F: np.ndarray, *, radius: float, cubic: bool,
         ell = mean_edge_length(V, F)
     A = ring_matrix(F, len(V))
     if normals is None:
-        normals = smoothed_normals(V, F, A=A)
-    a = float(face_areas(V, F).sum()) / max(len(V), 1)
+        normals, area = smoothed_normals(V, F, A=A, return_area=True)
+    else:
+        area = float(face_areas(V, F).sum())
+    a = area / max(len(V), 1)
     nb = _jet.ball(V, radius, area_per_point=a, normals=normals,
                    prog=_sub(prog, 0.35 * span, "neighbourhoods", len(V)))
     _advance(prog, 35 * span)
