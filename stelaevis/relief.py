@@ -118,6 +118,7 @@ def smooth_normals(
     max_voxels: int = 12_000_000,
     grid: _Grid | None = None,
     buckets: np.ndarray | None = None,
+    allow: np.ndarray | None = None,
 ) -> np.ndarray:
     """Gaussian-weighted sums ``S(x_i) = sum_j g_sigma(|x_i - x_j|) v_j`` for every vertex.
 
@@ -141,6 +142,12 @@ def smooth_normals(
     buckets : (N,) int, optional
         Facing buckets 0..5 to use instead of those of the smoothed ``vectors`` (needed when
         the vectors are not normals, e.g. heights and weights).
+    allow : (6, 6) bool, optional
+        Crease-aware smoothing (with ``buckets``): a vertex of bucket ``p`` sums only the
+        vertices of the buckets ``q`` with ``allow[p, q]`` (one grid convolution per bucket
+        present). :func:`crease_buckets` builds it so that the faces of a block joined by a
+        sharp edge never mix, while a smooth surface that turns across buckets (a cylinder)
+        still does.
 
     Returns
     -------
@@ -161,6 +168,15 @@ def smooth_normals(
     X = np.asarray(vectors, dtype=np.float64)
     Nn = X if normals is None else np.asarray(normals, dtype=np.float64)
     G = grid if grid is not None else _Grid(V, sigma, max_voxels)
+    if allow is not None and buckets is not None and not np.all(allow):
+        b = np.asarray(buckets, dtype=np.int64)
+        S = np.zeros_like(X)
+        for q in np.flatnonzero(np.bincount(b, minlength=6) > 0):
+            dst = np.flatnonzero(allow[b, q])
+            if len(dst) == 0:
+                continue
+            S[dst] += G.gather(G.convolve(X * (b == q)[:, None]), dst)
+        return S
     S = G.gather(G.convolve(X))
     # far side of thin objects: subtract the opposite-facing bucket where it comes close. The
     # buckets follow the smoothed normals (not the raw ones), so the facing walls of a groove
@@ -188,6 +204,59 @@ def smooth_normals(
     return S
 
 
+def crease_buckets(
+    V: np.ndarray,
+    E: np.ndarray,
+    normals: np.ndarray,
+    areas: np.ndarray,
+    sigma: float,
+    *,
+    angle: float = 30.0,
+    grid: _Grid | None = None,
+    full: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Normal buckets and which of them may be smoothed together (sharp edges of a block).
+
+    Every vertex goes to one of six buckets by the dominant axis of its normal smoothed at
+    ``sigma`` (so relief walls stay with their face). Each bucket is then smoothed on its own;
+    across the mesh edges that join two buckets ``p`` and ``q`` the angle between the two
+    one-bucket normals is measured, and when its median exceeds ``angle`` degrees the edge
+    between the buckets is a crease: ``allow[p, q] = False``. On a block with 90 degree edges
+    the front, sides and back are then separate patches; on a smooth surface that turns across
+    buckets (a cylinder) the one-bucket normals agree across the bucket border and the
+    buckets keep mixing. Opposite buckets never mix (the far side of a thin object).
+
+    Returns
+    -------
+    buckets : (N,) int 0..5, and ``allow`` (6, 6) bool, or None when no crease was found (the
+    plain smoothing applies).
+    """
+    vec = normals * areas[:, None]
+    G = grid if grid is not None else _Grid(V, sigma, 12_000_000)
+    S = full if full is not None else smooth_normals(V, vec, sigma, normals=normals, grid=G)
+    b = _bucket(np.where(np.linalg.norm(S, axis=1, keepdims=True) > 0, S, normals))
+    cross = b[E[:, 0]] != b[E[:, 1]]
+    if not cross.any():
+        return b, None
+    own = _normalise(smooth_normals(V, vec, sigma, grid=G, buckets=b,
+                                    allow=np.eye(6, dtype=bool)))
+    Ec = E[cross]
+    cosang = np.einsum("ij,ij->i", own[Ec[:, 0]], own[Ec[:, 1]])
+    p, q = b[Ec[:, 0]], b[Ec[:, 1]]
+    key = np.minimum(p, q) * 6 + np.maximum(p, q)
+    allow = np.ones((6, 6), dtype=bool)
+    for k in range(6):
+        allow[2 * (k // 2) + (1 - k % 2), k] = False   # opposite buckets
+    found = False
+    lim = np.cos(np.radians(angle))
+    for kk in np.unique(key):
+        med = float(np.median(cosang[key == kk]))
+        if med < lim:
+            allow[kk // 6, kk % 6] = allow[kk % 6, kk // 6] = False
+            found = True
+    return b, (allow if found else None)
+
+
 def _normalise(S: np.ndarray) -> np.ndarray:
     ln = np.linalg.norm(S, axis=1, keepdims=True)
     return np.divide(S, ln, out=np.zeros_like(S), where=ln > 0)
@@ -209,16 +278,19 @@ def _edge_list(F: np.ndarray, n: int, *, counts: bool = False):
 
 
 def _distance_to_border(V: np.ndarray, E: np.ndarray, cnt: np.ndarray, step: float,
-                        upto: float = np.inf):
+                        upto: float = np.inf, extra: np.ndarray | None = None):
     """Distance from each vertex to the open border, sampled every ``step`` mm (inf if closed,
     or farther than ``upto``).
 
     Same method as :func:`stelaevis.meshutil.distance_to_boundary`, fed with the edge list
-    already built here (the generic one sorts the 3M half-edges twice more).
+    already built here (the generic one sorts the 3M half-edges twice more). ``extra`` edges
+    (creases) count as border too.
     """
     from scipy.spatial import cKDTree
 
     be = E[cnt == 1]
+    if extra is not None and len(extra):
+        be = np.vstack([be, extra])
     if len(be) == 0:
         return np.full(len(V), np.inf)
     a, b = V[be[:, 0]], V[be[:, 1]]
@@ -257,6 +329,8 @@ def base_normals(
     exclude: np.ndarray | None = None,
     max_voxels: int = 12_000_000,
     cache: dict | None = None,
+    buckets: np.ndarray | None = None,
+    allow: np.ndarray | None = None,
 ) -> np.ndarray:
     """Adaptive base normals: Gaussian-smoothed normals at per-vertex scales ``scales``.
 
@@ -264,7 +338,10 @@ def base_normals(
     two normals that bracket its own scale, linearly in ``log(sigma)``. ``exclude`` (bool) leaves
     vertices out of the sums (second pass: the relief of pass 1); where the remaining support is
     below 1e-3 of the full one (inside a relief wider than the kernel) the full sum takes over.
+    ``buckets``/``allow`` (from :func:`crease_buckets`) keep the faces joined by sharp edges
+    apart.
     """
+    kw = {"buckets": buckets, "allow": allow} if allow is not None else {}
     vec = normals * areas[:, None]
     L = np.asarray(ladder, dtype=np.float64)
     out = np.zeros_like(V)
@@ -283,9 +360,11 @@ def base_normals(
             grid = cache[("grid", k)] = _Grid(V, L[k], max_voxels)
         Sf = cache.get(("full", k))
         if Sf is None:
-            Sf = cache[("full", k)] = smooth_normals(V, vec, L[k], normals=normals, grid=grid)
+            Sf = cache[("full", k)] = smooth_normals(V, vec, L[k], normals=normals, grid=grid,
+                                                     **kw)
         if exclude is not None and exclude.any():
-            Se = smooth_normals(V, vec * (~exclude)[:, None], L[k], normals=normals, grid=grid)
+            Se = smooth_normals(V, vec * (~exclude)[:, None], L[k], normals=normals, grid=grid,
+                                **kw)
             Sk = Se + 1e-3 * Sf
         else:
             Sk = Sf
@@ -476,6 +555,46 @@ def _split(h, gm, mode):
     return (h > tau) if kind == "raised" else (h < tau), kind
 
 
+def _mixture_split(h, areas, patches, mode, *, trim=None, seed=0, covariance="tied",
+                   fallback=None):
+    """Mixture fit and relief mask, over the whole mesh or patch by patch.
+
+    ``patches`` (list of vertex index arrays, or None): the faces of a block separated by
+    creases. Each one gets its own mixture (a clean side must not set the base scatter of a
+    rough carved front); a patch counts only when its mixture separates (the ``auto`` tests of
+    :func:`_split`, whatever the mode), and the kind is that of the patch with the largest
+    relief; patches of the other kind are left out. ``fallback`` (bool mask) is kept on the
+    patches where no threshold is found. Returns ``(gm, mask or None, kind)``, ``gm`` the
+    mixture of the dominant patch.
+    """
+    if patches is None:
+        gm = gmm_threshold(h, areas, covariance=covariance, trim=trim, seed=seed)
+        mask, kind = _split(h, gm, mode)
+        if mask is None and fallback is not None:
+            return gm, fallback, kind
+        return gm, mask, kind
+    res = []
+    for idx in patches:
+        gm = gmm_threshold(h[idx], areas[idx], covariance=covariance, trim=trim, seed=seed)
+        mk, kind = _split(h[idx], gm, "auto")
+        if mk is not None and mode != "auto" and kind != mode:
+            mk = None
+        res.append((idx, gm, mk, kind, float(areas[idx][mk].sum()) if mk is not None else 0.0))
+    best = max(res, key=lambda r: (r[4], len(r[0])))
+    if best[2] is None:
+        if fallback is not None:
+            return best[1], fallback, mode
+        return best[1], None, ("none" if mode == "auto" else mode)
+    kind = best[3]
+    mask = np.zeros(len(h), dtype=bool)
+    for idx, _, mk, k, _ in res:
+        if mk is not None and k == kind:
+            mask[idx] = mk
+        elif fallback is not None:
+            mask[idx] = fallback[idx]
+    return best[1], mask, kind
+
+
 def _clean_regions(mask, W, areas, min_area):
     """Remove relief regions smaller than ``min_area``; fill base islands smaller than it."""
     def small_components(sel):
@@ -511,6 +630,7 @@ def extract_relief(
     adaptive: bool = True,
     covariance: str = "tied",
     local_reference: bool = True,
+    crease_angle: float | None = 30.0,
     solver: str = "auto",
     seed: int = 0,
     progress_bar: bool = False,
@@ -627,29 +747,68 @@ def extract_relief(
         Vc = V - center
         vn = meshutil.vertex_normals(V, F)
         W = _adjacency(E, n)
-        ncomp, comp = csgraph.connected_components(W, directed=False)
         ladder = [base_scale, base_scale / 2.0, base_scale / 4.0] if adaptive else [base_scale]
         ladder = [s for s in ladder if s >= 1.5 * ell] or [base_scale]
+        ncache: dict = {}
+        scache: dict = {}
+        # sharp edges (a squared block): faces joined by a crease are smoothed and integrated
+        # apart, and the crease counts as an open border for the adaptive scale
+        buckets, allow, crease = None, None, np.zeros(len(E), dtype=bool)
+        if crease_angle is not None:
+            grid0 = ncache[("grid", 0)] = _Grid(Vc, ladder[0], 12_000_000)
+            full0 = smooth_normals(Vc, vn * areas[:, None], ladder[0], normals=vn, grid=grid0)
+            buckets, allow = crease_buckets(Vc, E, vn, areas, ladder[0], angle=crease_angle,
+                                            grid=grid0, full=full0)
+            if allow is not None:
+                crease = ~allow[buckets[E[:, 0]], buckets[E[:, 1]]]
+            else:
+                ncache[("full", 0)] = full0     # the plain pass-1 sums, reused
+        bkw = {"buckets": buckets, "allow": allow}
+        Ei = E[~crease]
+        ncomp, comp = csgraph.connected_components(_adjacency(Ei, n), directed=False)
+        patches = None
+        if crease.any():
+            # one mixture per patch of at least 2 % of the area (smaller ones: no relief)
+            pa = np.bincount(comp, weights=areas, minlength=ncomp)
+            big = np.flatnonzero(pa >= 0.02 * pa.sum())
+            order = np.argsort(comp, kind="stable")
+            cuts = np.cumsum(np.bincount(comp, minlength=ncomp))[:-1]
+            groups = np.split(order, cuts)
+            patches = [groups[c] for c in big]
         scales = np.full(n, base_scale)
+        vw = areas
+        if crease.any():
+            # the normals of vertices on a crease mix both faces: they only receive
+            vw = areas.copy()
+            vw[E[crease].ravel()] = 0.0
         if adaptive:
-            db = _distance_to_border(V, E, ecount, ell / 4.0, upto=2.0 * base_scale)
+            db = _distance_to_border(V, E, ecount, ell / 4.0, upto=2.0 * base_scale,
+                                     extra=E[crease])
             scales = np.minimum(scales, db / 2.0)
+            if crease.any():
+                # coarse parts (the sides and back of a scanned block, edges > 2 x the mean):
+                # at least 1.5 local edge lengths
+                le = np.linalg.norm(V[E[:, 1]] - V[E[:, 0]], axis=1)
+                loc = (np.bincount(E.ravel(), weights=np.repeat(le, 2), minlength=n)
+                       / np.maximum(np.bincount(E.ravel(), minlength=n), 1))
+                floor = np.where(loc > 2.0 * ell, 1.5 * loc, 0.0)
+                scales = np.maximum(scales, floor)
         prog.advance()
 
         # pass 1
-        ncache: dict = {}
-        scache: dict = {}
-        nB = base_normals(Vc, vn, areas, scales, ladder, cache=ncache)
+        nB = base_normals(Vc, vn, vw, scales, ladder, cache=ncache, **bkw)
         if adaptive and len(ladder) > 1:
             # sigma <= R_B / 3 where the base bends (radius of curvature of the pass-1 normals);
             # applied in pass 2, or at once without a second pass
-            kB = _base_curvature(Vc, E, nB, n)
+            kB = _base_curvature(Vc, Ei, nB, n)
             scales = np.minimum(scales, 1.0 / (3.0 * np.maximum(kB, 1e-12)))
+            if crease.any():
+                scales = np.maximum(scales, floor)
             if not two_pass:
-                nB = base_normals(Vc, vn, areas, scales, ladder, cache=ncache)
+                nB = base_normals(Vc, vn, vw, scales, ladder, cache=ncache, **bkw)
         prog.advance()
         # pass 1 only detects the relief to leave out: a looser tolerance is enough
-        h, sinfo = integrate_heights(Vc, E, nB, areas, solver=solver, cache=scache,
+        h, sinfo = integrate_heights(Vc, Ei, nB, areas, solver=solver, cache=scache,
                                      tol=1e-4 if two_pass else 1e-6)
         prog.advance()
         h = _rereference(h, comp, ncomp, None)
@@ -657,46 +816,44 @@ def extract_relief(
             # level steps between the faces of a closed block would fool the first split: a
             # broad local reference (all vertices, 2 sigma_B) is enough for detection
             h = _local_reference(Vc, nB, h, areas, np.ones(n, dtype=bool), 2.0 * base_scale,
-                                 ncache)
+                                 ncache, **bkw)
         # passes 1-2 detect with the tied mixture (robust); ``covariance`` sets the final cut
-        gm = gmm_threshold(h, areas, trim=trim, seed=seed)
-        mask, rkind = _split(h, gm, mode)
+        gm, mask, rkind = _mixture_split(h, areas, patches, mode, trim=trim, seed=seed)
         prog.advance()
         passes = 1
         if two_pass and mask is not None and mask.any():
             rings = int(np.ceil(max(2.0 * ell, base_scale / 4.0) / ell))
             excl = _dilate(mask, W, rings)
-            nB = base_normals(Vc, vn, areas, scales, ladder, exclude=excl, cache=ncache)
+            nB = base_normals(Vc, vn, vw, scales, ladder, exclude=excl, cache=ncache, **bkw)
             prog.advance()
-            h, sinfo = integrate_heights(Vc, E, nB, areas, x0=h, solver=solver, cache=scache)
+            h, sinfo = integrate_heights(Vc, Ei, nB, areas, x0=h, solver=solver, cache=scache)
             prog.advance()
             h = _rereference(h, comp, ncomp, ~excl)
             if local_reference:
-                h = _local_reference(Vc, nB, h, areas, ~excl, base_scale, ncache)
-            gm = gmm_threshold(h, areas, trim=trim, seed=seed)
-            mask, rkind = _split(h, gm, mode)
+                h = _local_reference(Vc, nB, h, areas, ~excl, base_scale, ncache, **bkw)
+            gm, mask, rkind = _mixture_split(h, areas, patches, mode, trim=trim, seed=seed)
             if local_reference and mask is not None and mask.any():
                 # once more with the base of this pass (the relief itself, dilated, left out)
-                h = _local_reference(Vc, nB, h, areas, ~_dilate(mask, W, 2), base_scale, ncache)
-                gm = gmm_threshold(h, areas, trim=trim, seed=seed)
-                mask, rkind = _split(h, gm, mode)
+                h = _local_reference(Vc, nB, h, areas, ~_dilate(mask, W, 2), base_scale, ncache,
+                                     **bkw)
+                gm, mask, rkind = _mixture_split(h, areas, patches, mode, trim=trim, seed=seed)
             passes = 2
             prog.advance()
-        if covariance == "full" and mask is not None and mask.any():
-            gmf = gmm_threshold(h, areas, covariance="full", trim=trim, seed=seed)
-            side = rkind if rkind in ("raised", "sunken") else mode
-            tau_f = gmf["tau"]
-            if tau_f is not None and side in ("raised", "sunken"):
-                gm = gmf
-                mask = (h > tau_f) if side == "raised" else (h < tau_f)
+        side = rkind if rkind in ("raised", "sunken") else mode
+        if (covariance == "full" and mask is not None and mask.any()
+                and side in ("raised", "sunken")):
+            gmf, mf, _ = _mixture_split(h, areas, patches, side, trim=trim, seed=seed,
+                                        covariance="full")
+            if mf is not None:
+                gm, mask = gmf, mf
                 if local_reference and two_pass:
                     # the wider mask also leaves the shallow parts out of the base level
                     h = _local_reference(Vc, nB, h, areas, ~_dilate(mask, W, 2), base_scale,
-                                         ncache)
-                    gmf = gmm_threshold(h, areas, covariance="full", trim=trim, seed=seed)
-                    if gmf["tau"] is not None:
-                        gm = gmf
-                        mask = (h > gmf["tau"]) if side == "raised" else (h < gmf["tau"])
+                                         ncache, **bkw)
+                    gmf, mf, _ = _mixture_split(h, areas, patches, side, trim=trim, seed=seed,
+                                                covariance="full")
+                    if mf is not None:
+                        gm, mask = gmf, mf
         if mask is None:
             mask = np.zeros(n, dtype=bool)
         mask = _clean_regions(mask, W, areas, min_area)
@@ -742,7 +899,7 @@ def _json_default(o):
     return str(o)
 
 
-def _local_reference(V, normals, h, areas, base, scale, cache):
+def _local_reference(V, normals, h, areas, base, scale, cache, buckets=None, allow=None):
     """Subtract the local base level: Gaussian (scale ``scale``) mean of h over base vertices.
 
     ``h - sum_j g(x_i - x_j) A_j b_j h_j / sum_j g(x_i - x_j) A_j b_j`` (normalised convolution
@@ -757,7 +914,8 @@ def _local_reference(V, normals, h, areas, base, scale, cache):
         G = cache[key] = _Grid(V, scale, 12_000_000)
     w = areas * base
     S = smooth_normals(V, np.stack([h * w, w, np.zeros_like(w)], axis=1), scale,
-                       normals=normals, grid=G, buckets=_bucket(normals))
+                       normals=normals, grid=G,
+                       buckets=_bucket(normals) if allow is None else buckets, allow=allow)
     den = S[:, 1]
     full = float(np.max(den)) if len(den) else 1.0
     eps = 1e-3 * full
