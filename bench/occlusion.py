@@ -154,7 +154,7 @@ def main() -> None:
         return total, cpu
 
     remeasure()
-    (f0, c0), dts, cpus, (f1, c1) = vo_floor(), [], [], None
+    (f0, c0), dts, cpus = vo_floor(), [], []
     n_rep = max(args.vo_repeats, 1)
     for _ in range(n_rep):
         t, c = time.perf_counter(), time.process_time()

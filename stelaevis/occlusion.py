@@ -311,10 +311,15 @@ def volumetric_obscurance(
             del R, dl
             frac = frac.reshape(nv, ns, 2)
             frac *= h[:, :, None]          # half the inside length, mm (L = 2 h)
-            lin = frac.sum(axis=1, dtype=np.float64)
+            # float64 sums over the chords, one chord at a time (the order of a numpy axis-1
+            # reduction, twice as fast on these strided (nv, 2) slices)
+            lin = frac[:, 0].astype(np.float64)
+            half = h[:, 0].astype(np.float64)
+            for j in range(1, ns):
+                lin += frac[:, j]
+                half += h[:, j]
             lin_lo = 2.0 * lin[:, 0]
             lin_up = 2.0 * lin[:, 1]
-            half = h.sum(axis=1, dtype=np.float64)
             lin = lin_lo + lin_up
             lout = np.clip(2.0 * half - lin, 0, None)
             with np.errstate(divide="ignore", invalid="ignore"):
