@@ -43,6 +43,9 @@ INFO_KEY = "relief_info"        # field data: JSON dict (threshold, kind, scales
 
 _MODES = ("auto", "raised", "sunken")
 _TRUNCATE = 4.0                 # Gaussian truncated at 4 sigma
+# covariance="auto": the full mixture when the relief component's spread exceeds this fraction
+# of its distance to the base (one relief height with monotone walls: <= 1/sqrt(3) = 0.577)
+_SPREAD_FULL = 0.7
 
 
 # ----------------------------------------------------------------------------- base normals
@@ -628,7 +631,7 @@ def extract_relief(
     min_area: float | None = None,
     two_pass: bool = True,
     adaptive: bool = True,
-    covariance: str = "tied",
+    covariance: str = "auto",
     local_reference: bool = True,
     crease_angle: float | None = 30.0,
     solver: str = "auto",
@@ -659,17 +662,30 @@ def extract_relief(
         Per-vertex scale ``sigma = clip(min(sigma_B, d_border / 2, R_B / 3), sigma_B / 4,
         sigma_B)`` (``d_border`` distance to an open edge, ``R_B`` radius of curvature of the
         pass-1 base normals); False uses ``sigma_B`` everywhere.
-    covariance : {"tied", "full"}
+    covariance : {"auto", "tied", "full"}
         Variances of the two mixture components. "tied" (one shared variance; the crossing is
         then the mid-point shifted by ``s^2 ln(pi_b / pi_r) / (mu_r - mu_b)``) puts the border
         of a relief with a clean plateau at mid-height (20 mm square: 2 % area error). "full"
         (two variances) puts it where the base's own scatter ends: better for carvings of many
         depths on a rough surface (stela engravings), but on a noise-free base it drops to the
-        noise floor and takes in the whole foot of the walls.
+        noise floor and takes in the whole foot of the walls. "auto" (default) fits both and
+        takes "full" when the relief component of the full fit is wider than 0.7 of its
+        distance to the base, ``s_r > 0.7 |mu_r - mu_b|``: heights spread uniformly from the
+        base to one level (any monotone wall, with or without a plateau) give at most
+        ``1/sqrt(3) = 0.58``; carvings of many depths give more (stela: 0.85). BIC cannot
+        choose: it always favours the extra variance. The choice is in ``relief_info``.
     local_reference : bool
         In pass 2, subtract the local base level (Gaussian mean of the heights over base
         vertices at ``base_scale``): removes slow drift and the level steps between faces of
         closed objects joined by sharp edges.
+    crease_angle : float or None
+        Sharp edges (degrees, default 30): the vertices are put in six buckets by their normal
+        smoothed at ``base_scale``; two buckets whose one-bucket base normals differ by more
+        than this across the mesh edges joining them are split by a crease (the front and
+        sides of a squared block). Across a crease the normals are not smoothed together,
+        the height integration is cut (each face gets its own base level), the crease counts
+        as an open border for the adaptive scale, and each face gets its own mixture. A smooth
+        surface turning across buckets (a cylinder) has no crease. None: no crease test.
     solver : {"auto", "amg", "direct", "cg"}
         Linear solver of the height integration (see :func:`integrate_heights`).
     seed : int
@@ -694,9 +710,8 @@ def extract_relief(
     Height integration (§B5): ``(L + eps M) h = b``, ``b_i = sum_j <x_i - x_j, n_ij>``; the heights
     are re-referenced so that the median over base vertices of each connected part is 0, then (pass
     2, ``local_reference``) to the local base level. The threshold is the crossing
-    ``pi_b N(tau; mu_b, s_b) = pi_r N(tau; mu_r, s_r)`` between the means. Known limitation:
-    closed solids with sharp edges (a squared block) leave level steps of millimetres between
-    faces; use the open scan of the carved face.
+    ``pi_b N(tau; mu_b, s_b) = pi_r N(tau; mu_r, s_r)`` between the means. Closed solids with
+    sharp edges (a squared block) are split into faces at the creases (``crease_angle``).
     In ``auto`` mode no relief is reported when the mixture does not separate (BIC gain <= 10,
     or ``|mu_r - mu_b| < 2 s_b``): a noisy plane gives an empty mask.
 
@@ -712,10 +727,14 @@ def extract_relief(
     """
     from stelaevis import provenance
 
-    if covariance not in ("tied", "full"):
-        raise InvalidParameterError(f"covariance must be 'tied' or 'full', not {covariance!r}")
+    if covariance not in ("auto", "tied", "full"):
+        raise InvalidParameterError(
+            f"covariance must be 'auto', 'tied' or 'full', not {covariance!r}")
     if mode not in _MODES:
         raise InvalidParameterError(f"mode must be one of {', '.join(_MODES)}, not {mode!r}")
+    if crease_angle is not None and not (0.0 < float(crease_angle) < 180.0):
+        raise InvalidParameterError(f"crease_angle must be in (0, 180) degrees or None, got "
+                                    f"{crease_angle!r}")
     V, F = meshutil.triangles(mesh)
     n = len(V)
     if n < 10:
@@ -840,11 +859,17 @@ def extract_relief(
             passes = 2
             prog.advance()
         side = rkind if rkind in ("raised", "sunken") else mode
-        if (covariance == "full" and mask is not None and mask.any()
+        cov_used = "tied"
+        if (covariance != "tied" and mask is not None and mask.any()
                 and side in ("raised", "sunken")):
             gmf, mf, _ = _mixture_split(h, areas, patches, side, trim=trim, seed=seed,
                                         covariance="full")
+            if covariance == "auto" and mf is not None:
+                spread = gmf["sigmas"][1] / max(abs(gmf["means"][1] - gmf["means"][0]), 1e-300)
+                if spread <= _SPREAD_FULL:
+                    mf = None
             if mf is not None:
+                cov_used = "full"
                 gm, mask = gmf, mf
                 if local_reference and two_pass:
                     # the wider mask also leaves the shallow parts out of the base level
@@ -875,7 +900,8 @@ def extract_relief(
     out.point_data[names.RELIEF_MASK] = mask.astype(np.uint8)
     out.point_data[names.RELIEF_REGION] = region.astype(np.int32)
     info = {
-        "kind": rkind, "threshold_mm": tau, "mixture": gm, "base_scale_mm": base_scale,
+        "kind": rkind, "threshold_mm": tau, "mixture": gm, "covariance": cov_used,
+        "patches": 1 if patches is None else len(patches), "base_scale_mm": base_scale,
         "ladder_mm": ladder, "passes": passes, "min_area_mm2": min_area,
         "mean_edge_mm": ell, "solver": sinfo, "regions": len(table),
         "relief_area_mm2": float(sum(row["area_mm2"] for row in table)),
@@ -884,7 +910,8 @@ def extract_relief(
     out.field_data[TABLE_KEY] = np.array([json.dumps(table, default=_json_default)])
     params = {"base_scale": base_scale, "mode": mode, "min_area": min_area,
               "two_pass": bool(two_pass), "adaptive": bool(adaptive), "covariance": covariance,
-              "local_reference": bool(local_reference), "solver": solver,
+              "local_reference": bool(local_reference), "crease_angle": crease_angle,
+              "solver": solver,
               "seed": seed}
     provenance.stamp(out, "extract_relief", params, source_mesh=mesh,
                      outputs=[names.RELIEF_HEIGHT, names.RELIEF_MASK, names.RELIEF_REGION])
