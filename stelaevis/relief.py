@@ -92,6 +92,8 @@ class _Grid:
                 for c in (0, 1):
                     offs.append(a * sx + b * sy + c)
                     ws.append(wb * (f[:, 2] if c else 1.0 - f[:, 2]))
+        self.i0 = i0
+        self.f = f
         self.flat = base[:, None] + np.array(offs, dtype=np.int64)[None, :]   # (N, 8)
         self.w = np.stack(ws, axis=1)                                        # (N, 8)
         self._flat_r = self.flat.ravel()
@@ -104,6 +106,36 @@ class _Grid:
             g = np.bincount(self._flat_r, weights=vals, minlength=self.nvox)
             g = g.reshape(self.shape).astype(np.float32)
             out.append(ndimage.gaussian_filter(g, self.sg, truncate=_TRUNCATE, mode="constant"))
+        return out
+
+    def convolve_gather_cropped(self, X: np.ndarray, src: np.ndarray,
+                                dst: np.ndarray) -> np.ndarray:
+        """Sums of the vectors of rows ``src`` only, read at rows ``dst``, on the sub-grid
+        around ``src`` (a side of a block is a thin slab of the block's bounding box)."""
+        out = np.zeros((len(dst), X.shape[1]))
+        if len(src) == 0 or len(dst) == 0:
+            return out
+        reach = int(np.ceil(_TRUNCATE * self.sg)) + 1
+        shape = np.array(self.shape)
+        lo = np.maximum(self.i0[src].min(axis=0) - reach, 0)
+        hi = np.minimum(self.i0[src].max(axis=0) + 2 + reach, shape)
+        sub = tuple(int(v) for v in hi - lo)
+        sx, sy = sub[1] * sub[2], sub[2]
+        offs = np.array([a * sx + b * sy + c for a in (0, 1) for b in (0, 1) for c in (0, 1)])
+        il = self.i0[src] - lo
+        fl = np.ravel_multi_index((il[:, 0], il[:, 1], il[:, 2]), sub)[:, None] + offs
+        ins = np.all((self.i0[dst] >= lo) & (self.i0[dst] + 1 < hi), axis=1)
+        d = dst[ins]
+        dl = self.i0[d] - lo
+        fd = np.ravel_multi_index((dl[:, 0], dl[:, 1], dl[:, 2]), sub)[:, None] + offs
+        wd = self.w[d]
+        nsub = int(np.prod(sub))
+        for k in range(X.shape[1]):
+            vals = (X[src, k][:, None] * self.w[src]).ravel()
+            g = np.bincount(fl.ravel(), weights=vals, minlength=nsub)
+            g = ndimage.gaussian_filter(g.reshape(sub).astype(np.float32), self.sg,
+                                        truncate=_TRUNCATE, mode="constant").ravel()
+            out[ins, k] = np.einsum("ij,ij->i", g[fd], wd)
         return out
 
     def gather(self, grids, rows: np.ndarray | None = None) -> np.ndarray:
@@ -178,7 +210,7 @@ def smooth_normals(
             dst = np.flatnonzero(allow[b, q])
             if len(dst) == 0:
                 continue
-            S[dst] += G.gather(G.convolve(X * (b == q)[:, None]), dst)
+            S[dst] += G.convolve_gather_cropped(X, np.flatnonzero(b == q), dst)
         return S
     S = G.gather(G.convolve(X))
     # far side of thin objects: subtract the opposite-facing bucket where it comes close. The
