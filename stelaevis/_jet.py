@@ -247,7 +247,7 @@ def solve_spd(M: np.ndarray, b: np.ndarray) -> np.ndarray:
     A = np.ascontiguousarray(M.transpose(1, 2, 0))          # (m, m, c)
     y = np.array(b.T, order="C", copy=True)                # (m, c); b is left unchanged
     m = A.shape[0]
-    L = np.zeros_like(A)
+    L = np.empty_like(A)                                   # only the lower triangle is used
     for j in range(m):
         Lj = L[j, :j]
         d = A[j, j] - np.einsum("kc,kc->c", Lj, Lj) if j else A[j, j]
