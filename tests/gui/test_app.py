@@ -601,3 +601,28 @@ def test_a_mouse_click_on_the_view_picks_a_surface_point(window, qtbot, idle, di
     window.plotter.iren._mouse_left_button_click(w // 2, h // 2)
     qtbot.wait(100)
     assert window.ctrl.meas.picks == []          # navigating picks nothing (mode reset clears)
+
+
+def test_sherd_axis_from_the_panel_and_profile_export(window, qtbot, idle, no_errors, tmp_path):
+    from stelaevis import samples
+
+    if not window.processing._available["sherd_axis"][0]:
+        pytest.skip(window.processing._available["sherd_axis"][1])
+    sherd = samples.load("sherd")
+    window.ctrl.open_mesh(sherd, path=None)
+    idle(window)
+    n = _run_from_panel(window, qtbot, "sherd_axis", {})
+    qtbot.waitUntil(lambda: len(window.ctrl.doc.layers) == n + 1, timeout=90000)
+    idle(window)
+    no_errors(window)
+    lay = window.ctrl.doc.layers[-1]
+    assert lay.operation == "sherd_axis"
+    # the layer's summary reports the fitted axis in the input frame: the generating one
+    d_true = np.asarray(sherd.field_data["axis_direction"], float).ravel()
+    d_fit = np.asarray(lay.info["summary"]["direction"], float).ravel()
+    assert np.degrees(np.arccos(min(1.0, abs(float(d_true @ d_fit))))) < 0.5
+    out = tmp_path / "profile.csv"
+    window.ctrl.export_sherd_profile(str(out))
+    no_errors(window)
+    rows = out.read_text().strip().splitlines()
+    assert len(rows) > 10
