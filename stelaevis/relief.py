@@ -289,7 +289,22 @@ def crease_buckets(
         if med < lim:
             allow[kk // 6, kk % 6] = allow[kk % 6, kk // 6] = False
             found = True
-    return b, (allow if found else None)
+    if not found:
+        return b, None
+    # vertices of the crease band: the bucket whose one-bucket normal (with support there)
+    # agrees best with the vertex's own normal (a side vertex next to the top edge whose
+    # smoothed normal leaned to the top would otherwise be integrated with the top)
+    present = np.flatnonzero(np.bincount(b, minlength=6) > 0)
+    Sq = np.zeros((len(present), len(V), 3))
+    for k, q in enumerate(present):
+        Sq[k] = G.convolve_gather_cropped(vec, np.flatnonzero(b == q), np.arange(len(V)))
+    mag = np.linalg.norm(Sq, axis=2)
+    score = np.einsum("kij,ij->ki", Sq, normals) / np.maximum(mag, 1e-300)
+    ok = (mag >= 0.1 * mag.max(axis=0)) & ~allow[b][:, present].T
+    ok[np.searchsorted(present, b), np.arange(len(V))] = True
+    score[~ok] = -np.inf
+    b = present[np.argmax(score, axis=0)]
+    return b, allow
 
 
 def _normalise(S: np.ndarray) -> np.ndarray:
