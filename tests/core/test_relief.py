@@ -161,15 +161,77 @@ def test_relief_object_iou_and_height_error():
 
 @pytest.mark.slow
 def test_stela_open_engravings_iou_and_depth_error():
-    # carvings of 0.6-4 mm on a surface with 0.35 mm roughness: the heteroscedastic mixture
-    # (covariance="full") cuts where the base's scatter ends; pits of 7-28 mm² are kept
+    # carvings of 0.6-4 mm on a surface with 0.35 mm roughness: covariance="auto" takes the
+    # heteroscedastic mixture (relief spread > 0.7 of its depth), which cuts where the base's
+    # scatter ends; pits of 7-28 mm² are kept
     m = samples.load("stela_open")
-    out = relief.extract_relief(m, base_scale=6.0, covariance="full", min_area=2.0)
+    out = relief.extract_relief(m, base_scale=6.0, min_area=2.0)
     iou = _iou(out.point_data[N.RELIEF_MASK], m.point_data[N.CARVED_MASK])
     err = _report(f"stela open (IoU {iou:.3f})", out, -m.point_data[N.TRUE_DEPTH])
-    assert relief.relief_info(out)["kind"] == "sunken"
+    info = relief.relief_info(out)
+    assert info["kind"] == "sunken" and info["covariance"] == "full"
     assert iou >= 0.75
     assert np.sqrt(np.mean(err ** 2)) < 0.25
+
+
+@pytest.mark.slow
+def test_stela_closed_block_iou_over_all_vertices():
+    # the same carved front on a watertight block with 90 degree edges: the front, four sides
+    # and back are split at the creases (smoothed, integrated and thresholded apart), so the
+    # edges give neither level steps nor false relief. IoU over ALL vertices.
+    m = samples.load("stela_closed")
+    out = relief.extract_relief(m, base_scale=6.0, min_area=2.0)
+    mask = out.point_data[N.RELIEF_MASK].astype(bool)
+    iou = _iou(mask, m.point_data[N.CARVED_MASK])
+    err = _report(f"stela closed (IoU {iou:.3f})", out, -m.point_data[N.TRUE_DEPTH])
+    info = relief.relief_info(out)
+    assert info["kind"] == "sunken" and info["patches"] == 6
+    assert iou >= 0.75
+    front = m.point_data["front_face"].astype(bool)
+    assert not mask[~front].any()                        # no relief on the sides or back
+    h = out.point_data[N.RELIEF_HEIGHT]
+    assert np.abs(h[~front]).max() < 0.5                 # no level steps (noise 0.05 mm)
+    assert np.sqrt(np.mean(err[front] ** 2)) < 0.25
+
+
+def test_crease_buckets_block_and_smooth_cylinder():
+    def crease(m):
+        V, F = meshutil.triangles(m)
+        V = V - V.mean(0)
+        E = relief._edge_list(F, len(V))
+        return relief.crease_buckets(V, E, meshutil.vertex_normals(V, F),
+                                     meshutil.vertex_areas(V, F), 6.0)
+
+    # box: six faces, no two of them mix
+    b, allow = crease(synthetic.box(size=(60.0, 40.0, 30.0), spacing=1.0))
+    assert allow is not None and np.array_equal(allow, np.eye(6, dtype=bool))
+    assert len(np.unique(b)) == 6
+    # open tube R = 40: its side turns through four buckets smoothly -> no crease at all
+    assert crease(synthetic.cylinder(R=40.0, height=40.0, spacing=1.0, capped=False))[1] is None
+    # capped: caps cut from the side, the side's four buckets still mix
+    _, allow = crease(synthetic.cylinder(R=40.0, height=40.0, spacing=1.0, capped=True))
+    assert allow is not None and allow[0, 2] and allow[1, 3] and not allow[0, 4]
+    assert not allow[2, 5] and not allow[4, 5]
+
+
+@pytest.mark.parametrize("shape", ["box", "capped cylinder"])
+def test_closed_solids_without_relief(shape):
+    # sharp edges are base geometry: no relief, heights at the noise level everywhere
+    if shape == "box":
+        m = synthetic.box(size=(60.0, 40.0, 30.0), spacing=1.0, noise=0.02)
+    else:
+        m = synthetic.cylinder(R=40.0, height=40.0, spacing=1.0, noise=0.02)
+    out = relief.extract_relief(m, base_scale=6.0)
+    assert relief.relief_info(out)["relief_area_mm2"] == 0.0
+    assert np.abs(out.point_data[N.RELIEF_HEIGHT]).max() < 0.15   # 0.02 mm noise, max ~0.08
+    # without the crease test the edges read as relief or as level steps
+    plain = relief.extract_relief(m, base_scale=6.0, crease_angle=None)
+    assert np.abs(plain.point_data[N.RELIEF_HEIGHT]).max() > 0.5
+
+
+def test_covariance_auto_keeps_tied_on_a_plateau(square_out):
+    # one relief level (plateau + walls): spread <= 1/sqrt(3) of the height -> tied mixture
+    assert relief.relief_info(square_out)["covariance"] == "tied"
 
 
 def test_table_csv_and_json(square_out, tmp_path):
@@ -191,6 +253,10 @@ def test_validation_and_accessor(square):
         relief.extract_relief(square, mode="up")
     with pytest.raises(InvalidParameterError, match="base_scale"):
         relief.extract_relief(square, base_scale=-1.0)
+    with pytest.raises(InvalidParameterError, match="crease_angle"):
+        relief.extract_relief(square, crease_angle=200.0)
+    with pytest.raises(InvalidParameterError, match="covariance"):
+        relief.extract_relief(square, covariance="diag")
     with pytest.raises(InvalidParameterError, match="edge length"):
         relief.extract_relief(square, base_scale=0.3)
     with pytest.raises(InvalidParameterError, match="extract_relief"):
