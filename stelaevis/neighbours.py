@@ -196,10 +196,21 @@ def best_fit_planes(
 def tangent_frame(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A right-handed orthonormal tangent frame (t1, t2) for each unit normal (t1 × t2 = n)."""
     n = np.asarray(n, dtype=np.float64)
-    helper = np.where(np.abs(n[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
-    t1 = np.cross(helper, n)
-    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
-    t2 = np.cross(n, t1)
+    n0, n1, n2 = n[:, 0], n[:, 1], n[:, 2]
+    # t1 = helper × n with helper = x (|n_x| < 0.9) or y: (0, -n_z, n_y) or (n_z, 0, -n_x),
+    # written out (the same values as np.cross, without its (N, 3) temporaries)
+    ux = np.abs(n0) < 0.9
+    t1 = np.empty_like(n)
+    t1[:, 0] = np.where(ux, 0.0, n2)
+    t1[:, 1] = np.where(ux, -n2, 0.0)
+    t1[:, 2] = np.where(ux, n1, -n0)
+    a0, a1, a2 = t1[:, 0], t1[:, 1], t1[:, 2]
+    ln = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    t1 /= np.maximum(ln, 1e-300)[:, None]
+    t2 = np.empty_like(n)       # n × t1
+    t2[:, 0] = n1 * a2 - n2 * a1
+    t2[:, 1] = n2 * a0 - n0 * a2
+    t2[:, 2] = n0 * a1 - n1 * a0
     return t1, t2
 
 
