@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 
 import pyvista as pv
 
+from stelaevis.fileutil import atomic_write, atomic_write_text
 from stelaevis.gui import services
 from stelaevis.gui.models import Document, Layer, Measurements, SectionLine, Sections
 
@@ -63,19 +63,6 @@ def _graphics_dict(g: dict) -> dict:
     return out
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def save(path: str | os.PathLike, doc: Document, meas: Measurements, sections: Sections,
          light: dict, *, cache_layers: bool = True) -> Path:
     """Write the project JSON (atomically) and the layer cache; return the JSON path."""
@@ -90,13 +77,11 @@ def save(path: str | os.PathLike, doc: Document, meas: Measurements, sections: S
             f = cdir / f"{lay.id}.vtp"
             if str(f) not in lay.cached or not f.exists():
                 cdir.mkdir(parents=True, exist_ok=True)
-                tmp = f.with_name(f".tmp-{f.name}")
-                lay.data.save(tmp)
-                os.replace(tmp, f)
+                atomic_write(f, lay.data.save)
                 lay.cached.add(str(f))
             files[lay.id] = f.name
         data["layer_cache"] = {"folder": cdir.name, "files": files}
-    _atomic_write_text(path, services.to_json(data))
+    atomic_write_text(path, services.to_json(data))
     return path
 
 

@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from stelaevis.errors import MeshFileError
+from stelaevis.fileutil import atomic_output  # noqa: F401 - re-exported for the readers
 
 WS = np.zeros(256, dtype=bool)
 WS[[9, 10, 11, 12, 13, 32]] = True
@@ -249,29 +249,6 @@ def ranges(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
         return np.empty(0, dtype=np.int64)
     offs = np.repeat(np.cumsum(lengths) - lengths, lengths)
     return np.repeat(np.asarray(starts, dtype=np.int64), lengths) + (np.arange(total) - offs)
-
-
-@contextlib.contextmanager
-def atomic_output(path: str, suffix: str = ""):
-    """Yield a temporary path next to ``path``; on success it replaces ``path`` atomically.
-
-    On any error the temporary file is removed, so a failed write leaves nothing behind (and an
-    existing file at ``path`` untouched).
-    """
-    directory = os.path.dirname(os.path.abspath(path))
-    base = os.path.basename(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{base}.", suffix=f".tmp{suffix}", dir=directory)
-    os.close(fd)
-    try:
-        yield tmp
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.remove(tmp)
-        raise
 
 
 @contextlib.contextmanager

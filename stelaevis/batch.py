@@ -89,10 +89,9 @@ def _resolve(op: str) -> Callable:
 
 
 def _atomic_json(path: Path, data) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(data, fh, indent=2, default=str)
-    os.replace(tmp, path)
+    from stelaevis.fileutil import atomic_write_text
+
+    atomic_write_text(path, json.dumps(data, indent=2, default=str))
 
 
 def process_one(path: str, steps: list[dict], outdir: str, *, units: str = "auto",

@@ -16,7 +16,6 @@ import hashlib
 import io
 import json
 import os
-import tempfile
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
@@ -28,6 +27,7 @@ from scipy.spatial import cKDTree
 
 from stelaevis import meshutil, names, provenance
 from stelaevis.errors import IllPosedError, InvalidMeshError, InvalidParameterError
+from stelaevis.fileutil import atomic_write_text
 from stelaevis.progress import Progress
 
 __all__ = [
@@ -98,22 +98,6 @@ class Measurement:
                    extra=dict(d.get("extra") or {}))
 
 
-def _atomic_write_text(path: str | os.PathLike, text: str) -> str:
-    path = os.fspath(path)
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.basename(path), dir=d)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
 def save_measurements(records, path: str | os.PathLike) -> str:
     """Write measurement records to ``path`` (``.json`` or ``.csv``), atomically.
 
@@ -140,7 +124,7 @@ def save_measurements(records, path: str | os.PathLike) -> str:
     else:
         raise InvalidParameterError(
             f"cannot save measurements to {os.fspath(path)!r}: use a .json or .csv file name")
-    return _atomic_write_text(path, text)
+    return atomic_write_text(path, text)
 
 
 # =========================================================================== caching

@@ -23,13 +23,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from stelaevis import meshutil, names, provenance
 from stelaevis.errors import InvalidMeshError, InvalidParameterError
+from stelaevis.fileutil import atomic_write
 from stelaevis.progress import Progress, chunked
 
 __all__ = ["Raster", "project", "principal_frame", "view_axes", "SIDES"]
@@ -142,21 +142,6 @@ def _axes_for_direction(d, E, up=None):
 
 
 # =========================================================================== raster
-def _atomic(path: str, write) -> str:
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1], dir=d)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
 def _hillshade(dem: np.ndarray, pixel: float, mask: np.ndarray) -> np.ndarray:
     z = np.where(mask, dem, np.nanmin(dem) if mask.any() else 0.0).astype(np.float64)
     gy, gx = np.gradient(z, pixel)
@@ -291,7 +276,7 @@ class Raster:
             elif ext == ".png":
                 written.append(self._write_png(target, layer, scale_bar))
             json_path = target if ext == ".json" else base + ".json"
-            written.append(_atomic(json_path, lambda p: _write_text(p, json.dumps(meta,
+            written.append(atomic_write(json_path, lambda p: _write_text(p, json.dumps(meta,
                                                                                    indent=2))))
             return written
         stem = stem or "projection"
@@ -303,7 +288,7 @@ class Raster:
             safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in name)
             written.append(_write_tiff(f"{base}_{safe}.tif", arr, self.pixel, desc))
         written.append(self._write_png(base + ".png", layer, scale_bar))
-        written.append(_atomic(base + ".json",
+        written.append(atomic_write(base + ".json",
                                lambda p: _write_text(p, json.dumps(meta, indent=2))))
         return written
 
@@ -332,7 +317,7 @@ class Raster:
         else:
             im = Image.fromarray(img)
         dpi = 25.4 / self.pixel
-        return _atomic(path, lambda p: im.save(p, format="PNG", dpi=(dpi, dpi)))
+        return atomic_write(path, lambda p: im.save(p, format="PNG", dpi=(dpi, dpi)))
 
 
 def _write_text(path, text):
@@ -351,7 +336,7 @@ def _write_tiff(path: str, data: np.ndarray, pixel: float, description: str) -> 
                          resolutionunit="CENTIMETER", description=description, metadata=None,
                          software="stelaevis")
 
-    return _atomic(path, write)
+    return atomic_write(path, write)
 
 
 def _grey(values: np.ndarray, mask: np.ndarray) -> np.ndarray:

@@ -524,10 +524,9 @@ def write_sample(mesh: pv.PolyData, filename: str | os.PathLike, *,
             raise InvalidParameterError("only .vtp can be written without stelaevis.io") \
                 from exc
         return write(mesh, filename, overwrite=overwrite)
-    tmp = filename + ".tmp.vtp"
-    mesh.save(tmp, binary=True, compression="lzma")
-    os.replace(tmp, filename)
-    return filename
+    from stelaevis.fileutil import atomic_write
+
+    return atomic_write(filename, lambda tmp: mesh.save(tmp, binary=True, compression="lzma"))
 
 
 def regenerate(folder: str | os.PathLike | None = None, *, which=None,

@@ -17,13 +17,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from stelaevis import meshutil, names, provenance
 from stelaevis.errors import InvalidParameterError
+from stelaevis.fileutil import atomic_write
 from stelaevis.progress import Progress
 
 __all__ = ["Section", "ReliefProfile", "cross_section", "section_from_line", "relief_profile",
@@ -50,22 +50,6 @@ def _unit(v, name) -> np.ndarray:
     if ln == 0:
         raise InvalidParameterError(f"{name} must be a non-zero vector")
     return a / ln
-
-
-def _atomic(path: str, write) -> str:
-    path = os.fspath(path)
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1], dir=d)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
 
 
 def _robust_line(P: np.ndarray, w: np.ndarray, iterations: int = 30):
@@ -249,7 +233,7 @@ class Section:
                 lines.append(f"{k},{int(self.closed[k])},{i},{uv[i, 0]:.6f},{uv[i, 1]:.6f},"
                              f"{P[i, 0]:.6f},{P[i, 1]:.6f},{P[i, 2]:.6f},{rs},{rh}")
         text = "\n".join(lines) + "\n"
-        return _atomic(path, lambda p: open(p, "w", encoding="utf-8").write(text))
+        return atomic_write(path, lambda p: open(p, "w", encoding="utf-8").write(text))
 
     def to_svg(self, path, *, margin: float = 5.0, stroke: float = 0.25,
                scale_bar: bool = True) -> str:
@@ -289,7 +273,7 @@ class Section:
                        f'font-size="3.5" font-family="sans-serif">{bar:g} mm</text>')
         out.append("</svg>")
         text = "\n".join(out) + "\n"
-        return _atomic(path, lambda p: open(p, "w", encoding="utf-8").write(text))
+        return atomic_write(path, lambda p: open(p, "w", encoding="utf-8").write(text))
 
     def to_dxf(self, path) -> str:
         """DXF (R2010, $INSUNITS = mm): LWPOLYLINEs in the plane's (u, v) on layer PROFILE and
@@ -307,7 +291,7 @@ class Section:
                                dxfattribs={"layer": "PROFILE"})
             msp.add_polyline3d([tuple(p) for p in self.polylines[k]],
                                close=bool(self.closed[k]), dxfattribs={"layer": "SECTION_3D"})
-        return _atomic(path, lambda p: doc.saveas(p))
+        return atomic_write(path, lambda p: doc.saveas(p))
 
     def save(self, path) -> str:
         """Export by extension: .csv, .svg, .dxf, or a figure (.png, .pdf) via plot_profile."""
@@ -699,7 +683,7 @@ def plot_profile(section: Section, path=None, *, ax=None, relief: bool | None = 
         fig.tight_layout()
         if path is not None:
             ext = os.path.splitext(os.fspath(path))[1].lstrip(".") or "png"
-            return _atomic(os.fspath(path), lambda p: fig.savefig(p, format=ext, dpi=150))
+            return atomic_write(os.fspath(path), lambda p: fig.savefig(p, format=ext, dpi=150))
         return axes
     return axes if len(axes) > 1 else a0
 

@@ -138,7 +138,9 @@ def run(args) -> int:
     if getattr(args, "path", None) and "path" in rec.extra:
         P = np.asarray(rec.extra["path"])
         text = "x_mm,y_mm,z_mm\n" + "\n".join(f"{x:.6f},{y:.6f},{z:.6f}" for x, y, z in P) + "\n"
-        M._atomic_write_text(args.path, text)
+        from stelaevis.fileutil import atomic_write_text
+
+        atomic_write_text(args.path, text)
         print(f"wrote {os.path.abspath(args.path)}")
     for out in (args.json, args.csv):
         if out:
