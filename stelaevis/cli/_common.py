@@ -46,3 +46,16 @@ def save(mesh, args, path: str | None = None) -> str:
     write(mesh, path, overwrite=getattr(args, "overwrite", False))
     print(f"wrote {os.path.abspath(path)}")
     return path
+
+
+def vec3(text, name: str) -> list[float]:
+    """Parse ``X,Y,Z`` from the command line; a clear error names the option otherwise."""
+    from stelaevis.errors import InvalidParameterError
+
+    try:
+        vals = [float(v) for v in str(text).split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) != 3:
+        raise InvalidParameterError(f"{name} must be three numbers X,Y,Z, got {text!r}")
+    return vals

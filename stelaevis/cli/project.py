@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from stelaevis.cli._common import add_input, add_progress
+from stelaevis.cli._common import add_input, add_progress, vec3
 
 
 def register(sub) -> None:
@@ -36,18 +36,6 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _vec(text, name):
-    from stelaevis.errors import InvalidParameterError
-
-    try:
-        vals = [float(v) for v in str(text).split(",")]
-    except ValueError:
-        vals = []
-    if len(vals) != 3:
-        raise InvalidParameterError(f"{name} must be three numbers X,Y,Z, got {text!r}")
-    return vals
-
-
 def run(args) -> int:
     import os
 
@@ -57,13 +45,13 @@ def run(args) -> int:
 
     layers = [s.strip() for item in args.layer for s in item.split(",") if s.strip()]
     sides = [] if args.sides.strip().lower() == "none" else args.sides
-    dirs = [_vec(d, "--direction") for d in args.direction] or None
+    dirs = [vec3(d, "--direction") for d in args.direction] or None
     stem = args.stem or os.path.splitext(os.path.basename(args.input))[0]
     mesh = load(args)
     rasters = project(mesh, pixel=args.pixel, sides=sides, directions=dirs,
                       layer=layers or None, margin_px=args.margin,
-                      up=None if args.up is None else _vec(args.up, "--up"),
-                      front=None if args.front is None else _vec(args.front, "--front"),
+                      up=None if args.up is None else vec3(args.up, "--up"),
+                      front=None if args.front is None else vec3(args.front, "--front"),
                       progress_bar=not args.no_progress)
     if not args.overwrite:
         for r in rasters:

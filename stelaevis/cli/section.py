@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from stelaevis.cli._common import add_input, add_progress
+from stelaevis.cli._common import add_input, add_progress, vec3
 
 
 def register(sub) -> None:
@@ -32,18 +32,6 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _vec(text, name):
-    from stelaevis.errors import InvalidParameterError
-
-    try:
-        vals = [float(v) for v in str(text).split(",")]
-    except ValueError:
-        vals = []
-    if len(vals) != 3:
-        raise InvalidParameterError(f"{name} must be three numbers X,Y,Z, got {text!r}")
-    return vals
-
-
 def run(args) -> int:
     import os
 
@@ -62,15 +50,15 @@ def run(args) -> int:
         if args.p0 is None or args.p1 is None or args.view is None:
             raise InvalidParameterError(
                 "a section along a line needs --p0, --p1 and --view DX,DY,DZ")
-        sec = section_from_line(mesh, _vec(args.p0, "--p0"), _vec(args.p1, "--p1"),
-                                _vec(args.view, "--view"), progress_bar=not args.no_progress)
+        sec = section_from_line(mesh, vec3(args.p0, "--p0"), vec3(args.p1, "--p1"),
+                                vec3(args.view, "--view"), progress_bar=not args.no_progress)
     else:
         if args.origin is None or args.normal is None:
             raise InvalidParameterError(
                 "give --origin X,Y,Z and --normal NX,NY,NZ (or --p0, --p1, --view)")
-        sec = cross_section(mesh, origin=_vec(args.origin, "--origin"),
-                            normal=_vec(args.normal, "--normal"),
-                            up=None if args.up is None else _vec(args.up, "--up"),
+        sec = cross_section(mesh, origin=vec3(args.origin, "--origin"),
+                            normal=vec3(args.normal, "--normal"),
+                            up=None if args.up is None else vec3(args.up, "--up"),
                             progress_bar=not args.no_progress)
     if not sec.polylines:
         raise StelaevisError("the plane does not cut the mesh: check --origin and --normal")
