@@ -9,6 +9,9 @@ away from the base.
 
 Pipeline of :func:`extract_relief`:
 
+0. sharp edges: vertices in six buckets by their smoothed normal; buckets whose one-bucket
+   normals disagree across their common edges by more than ``crease_angle`` are faces apart
+   (see :func:`crease_buckets`): smoothed, integrated and thresholded separately;
 1. base normals ``n_B``: Gaussian-weighted mean of the area-weighted vertex normals over a
    Euclidean ball of scale ``sigma`` (mm), computed on a voxel grid (see :func:`smooth_normals`),
    at a ladder of scales and blended per vertex (adaptive scale: smaller near open borders and
@@ -18,7 +21,8 @@ Pipeline of :func:`extract_relief`:
    crossing between the means (see :func:`gmm_threshold`);
 4. second pass: the relief of pass 1, dilated by max(2 edges, sigma_B / 4), is left out of the
    normal smoothing; heights are recomputed and re-referenced to the local base level; step
-   3 is repeated (with the tied or the full mixture, see ``covariance``);
+   3 is repeated (with the tied or the full mixture, see ``covariance``; one mixture per
+   face of a closed block);
 5. connected regions (vertex graph) smaller than ``min_area`` are removed (and base holes smaller
    than ``min_area`` inside relief are filled); one row of figures per region.
 """
