@@ -41,6 +41,7 @@ from stelaevis.curvature import (
     prominent,
 )
 from stelaevis.errors import InvalidParameterError, MeshFileError
+from stelaevis.fileutil import atomic_write, atomic_write_text
 from stelaevis.progress import Progress
 
 KINDS = ("relief", "ridges", "valleys", "demarcating")
@@ -349,24 +350,19 @@ def write_lines(lines, path, *, overwrite: bool = True) -> str:
                             "use .vtp (keeps the strength array) or .obj")
     if os.path.exists(path) and not overwrite:
         raise MeshFileError(path, "file exists", "pass overwrite=True or choose another name")
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    tmp = os.path.join(d, f".{os.path.basename(path)}.tmp{os.getpid()}{ext}")
-    try:
+
+    def write(tmp: str) -> None:
         if ext == ".vtp":
             lines.save(tmp)
-        else:
-            P = np.asarray(lines.points)
-            with open(tmp, "w", encoding="ascii") as fh:
-                fh.write("# stelaevis line drawing, units mm\n")
-                np.savetxt(fh, P, fmt="v %.6f %.6f %.6f")
-                for c in _line_cells(lines):
-                    fh.write("l " + " ".join(str(int(i) + 1) for i in c) + "\n")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    return path
+            return
+        P = np.asarray(lines.points)
+        with open(tmp, "w", encoding="ascii") as fh:
+            fh.write("# stelaevis line drawing, units mm\n")
+            np.savetxt(fh, P, fmt="v %.6f %.6f %.6f")
+            for c in _line_cells(lines):
+                fh.write("l " + " ".join(str(int(i) + 1) for i in c) + "\n")
+
+    return atomic_write(path, write)
 
 
 def _frame_from_lines(P, normals):
@@ -499,13 +495,7 @@ def lines_to_svg(lines, path, *, view="front", up=None, scale: float = 1.0, mesh
            f'</desc>\n'
            f'<g fill="none" stroke="black" stroke-linecap="round" stroke-linejoin="round">\n'
            + "\n".join(body) + "\n</g>\n</svg>\n")
-    d_ = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d_, exist_ok=True)
-    tmp = os.path.join(d_, f".{os.path.basename(path)}.tmp{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(svg)
-    os.replace(tmp, path)
-    return path
+    return atomic_write_text(path, svg)
 
 
 def _nice(x: float) -> float:
