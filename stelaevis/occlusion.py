@@ -769,6 +769,8 @@ def ambient_occlusion(
         pos += span
         prog.advance(1)
     tracer = None if exact else _tracer(V, F, None, r)
+    if tracer is not None:
+        tracer.cache["mean_edge"] = ell      # computed above: the methods reuse it
     arrays: dict[str, np.ndarray] = {}
     vo_res = None
     eps = epsilon
