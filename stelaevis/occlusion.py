@@ -178,7 +178,7 @@ def best_fit_frames(V: np.ndarray, F: np.ndarray, radius: float, *, progress_bar
     """Best-fit-plane frames (normal, t1, t2) at every vertex (§0.3), cached for reuse.
 
     The last result is kept (keyed by the geometry's SHA-256 and r), so switching method on the
-    same mesh, as the GUI does, does not pay the ~5 s per million vertices again; it holds
+    same mesh, as the GUI does, does not pay the ~3 s CPU per million vertices again; it holds
     72 bytes per vertex until :func:`clear_cache` or the next mesh.
     """
     from stelaevis.neighbours import best_fit_planes
