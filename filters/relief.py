@@ -23,7 +23,7 @@ class ReliefExtractionFilter(StelaevisFilter):
 
     Setters (``Modified()`` only on change): ``SetBaseScale`` (mm, None = automatic),
     ``SetMode`` ("auto"/"raised"/"sunken"), ``SetMinArea`` (mm², None = automatic),
-    ``SetTwoPass`` (True), ``SetAdaptive`` (True), ``SetCovariance`` ("tied"/"full"),
+    ``SetTwoPass`` (True), ``SetAdaptive`` (True), ``SetCovariance`` ("auto"/"tied"/"full"),
     ``SetLocalReference`` (True), ``SetSolver`` ("auto"), ``SetSeed`` (0). The region table is
     in the output's field data (``stelaevis.relief.relief_table(mesh)``).
     """
@@ -35,7 +35,7 @@ class ReliefExtractionFilter(StelaevisFilter):
         "MinArea": ("min_area", None),
         "TwoPass": ("two_pass", True),
         "Adaptive": ("adaptive", True),
-        "Covariance": ("covariance", "tied"),
+        "Covariance": ("covariance", "auto"),
         "LocalReference": ("local_reference", True),
         "Solver": ("solver", "auto"),
         "Seed": ("seed", 0),

@@ -47,9 +47,19 @@ INFO_KEY = "relief_info"        # field data: JSON dict (threshold, kind, scales
 
 _MODES = ("auto", "raised", "sunken")
 _TRUNCATE = 4.0                 # Gaussian truncated at 4 sigma
-# covariance="auto": the full mixture when the relief component's spread exceeds this fraction
-# of its distance to the base (one relief height with monotone walls: <= 1/sqrt(3) = 0.577)
-_SPREAD_FULL = 0.7
+# covariance="auto": the full mixture when the heights the tied split calls relief spread widely,
+# (P90 - P10) / P50 of |h| over them. Measured: raised squares 0.28-0.64, raised letters 0.55,
+# a V-groove 0.67 (one level each: tied is right); the sample stela's carvings of 1-4 mm 0.83.
+_SPREAD_FULL = 0.75
+
+
+def _depth_spread(h: np.ndarray, mask: np.ndarray) -> float:
+    """(P90 - P10) / P50 of |h| over the relief vertices: ~0.3-0.67 for one relief level."""
+    a = np.abs(h[mask])
+    if a.size < 10:
+        return 0.0
+    p10, p50, p90 = np.percentile(a, [10, 50, 90])
+    return float((p90 - p10) / max(p50, 1e-300))
 
 
 # ----------------------------------------------------------------------------- base normals
@@ -719,12 +729,13 @@ def extract_relief(
         of a relief with a clean plateau at mid-height (20 mm square: 2 % area error). "full"
         (two variances) puts it where the base's own scatter ends: better for carvings of many
         depths on a rough surface (stela engravings), but on a noise-free base it drops to the
-        noise floor and takes in the whole foot of the walls. "auto" (default) fits both and
-        takes "full" when the relief component of the full fit is wider than 0.7 of its
-        distance to the base, ``s_r > 0.7 |mu_r - mu_b|``: heights spread uniformly from the
-        base to one level (any monotone wall, with or without a plateau) give at most
-        ``1/sqrt(3) = 0.58``; carvings of many depths give more (stela: 0.85). BIC cannot
-        choose: it always favours the extra variance. The choice is in ``relief_info``.
+        noise floor and takes in the whole foot of the walls. "auto" (default) takes "full" only
+        when the heights the tied split calls relief spread widely:
+        ``(P90 - P10) / P50`` of ``|h|`` over them above 0.75. One relief level (a plateau or
+        a groove, walls included) gives 0.3-0.67 (raised squares of 6-20 mm, raised letters,
+        a V-groove); carvings of many depths give more (the sample stela's 1-4 mm carvings:
+        0.83). BIC cannot choose: it always favours the extra variance. The choice is in
+        ``relief_info``.
     local_reference : bool
         In pass 2, subtract the local base level (Gaussian mean of the heights over base
         vertices at ``base_scale``): removes slow drift and the level steps between faces of
@@ -915,10 +926,9 @@ def extract_relief(
                 and side in ("raised", "sunken")):
             gmf, mf, _ = _mixture_split(h, areas, patches, side, trim=trim, seed=seed,
                                         covariance="full")
-            if covariance == "auto" and mf is not None:
-                spread = gmf["sigmas"][1] / max(abs(gmf["means"][1] - gmf["means"][0]), 1e-300)
-                if spread <= _SPREAD_FULL:
-                    mf = None
+            if covariance == "auto" and mf is not None and \
+                    _depth_spread(h, mask) <= _SPREAD_FULL:
+                mf = None
             if mf is not None:
                 cov_used = "full"
                 gm, mask = gmf, mf

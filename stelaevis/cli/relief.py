@@ -24,9 +24,10 @@ def register(sub) -> None:
                    help="raised relief, sunken (carved) relief, or detect (default)")
     p.add_argument("--min-area", type=float, default=None,
                    help="remove regions smaller than this, mm² (default: 40 vertex areas)")
-    p.add_argument("--covariance", choices=["tied", "full"], default="tied",
-                   help="mixture variances: tied (clean plateaus, default) or full (carvings "
-                        "of many depths on a rough surface)")
+    p.add_argument("--covariance", choices=["auto", "tied", "full"], default="auto",
+                   help="mixture variances: auto (default: full when the relief's depths "
+                        "spread widely), tied (clean plateaus) or full (carvings of many "
+                        "depths on a rough surface)")
     p.add_argument("--single-pass", action="store_true",
                    help="skip the second pass that leaves the relief out of the base normals")
     p.add_argument("--table", action="append", default=[],

@@ -271,3 +271,13 @@ def test_cancel_through_progress(square):
 
     with pytest.raises(Cancelled):
         relief.extract_relief(square, base_scale=8.0, progress=lambda f, m: f < 0.3)
+
+
+@pytest.mark.parametrize("side,size,scale", [(6.0, 30.0, 3.0), (10.0, 30.0, 4.0)])
+def test_auto_mixture_keeps_small_plateaus_at_mid_height(side, size, scale):
+    # one relief level: "auto" must keep the tied cut (the full one takes in the walls' foot)
+    sq = synthetic.raised_square(side=side, size=size, spacing=0.5)
+    out = relief.extract_relief(sq, base_scale=scale)
+    assert relief.relief_info(out)["covariance"] == "tied"
+    area = relief.relief_table(out)[0]["area_mm2"]
+    assert area == pytest.approx(side * side, rel=0.15)
