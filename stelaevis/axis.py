@@ -404,7 +404,7 @@ def fit_axis(
             if (~parts).any():
                 dist, _ = cKDTree(V[~parts]).query(V, distance_upper_bound=r + ell)
                 far &= dist > r + ell
-            far &= meshutil.distance_to_boundary(V, F) > r + ell
+            far &= meshutil.distance_to_boundary(V, F, max_distance=r + ell) > r + ell
             ok &= parts & far if areas[parts & far].sum() >= 0.2 * areas.sum() else parts
         c0 = (V * areas[:, None]).sum(0) / areas.sum()
         scale = float(np.sqrt(np.average(((V - c0) ** 2).sum(1), weights=areas)))

@@ -821,7 +821,7 @@ def ambient_occlusion(
         out.point_data[name] = val
     border = np.zeros(len(V), dtype=np.uint8)
     if mask_border:
-        border = (meshutil.distance_to_boundary(V, F) < r).astype(np.uint8)
+        border = (meshutil.distance_to_boundary(V, F, max_distance=r) < r).astype(np.uint8)
     out.point_data[N.OPEN_BORDER] = border
     if grey:
         first = methods[0]

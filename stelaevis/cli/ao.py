@@ -60,31 +60,34 @@ def render_png(mesh, path: str, *, size=(1600, 1200)) -> str:
     import pyvista as pv
 
     from stelaevis import names as N
+    from stelaevis._io_common import quiet_vtk
     from stelaevis.errors import StelaevisError
 
     pl = None
     try:
-        pl = pv.Plotter(off_screen=True, window_size=list(size))
-        m = mesh.copy(deep=False)
-        g = np.asarray(m.point_data[N.GREY]) if N.GREY in m.point_data else None
-        if g is not None:
-            m.point_data["_grey_f"] = g.astype(np.float32)
-            pl.add_mesh(m, scalars="_grey_f", cmap="gray", clim=(0, 255), lighting=False,
-                        show_scalar_bar=False)
-        else:
-            pl.add_mesh(m, color="lightgrey")
-        pl.set_background("white")
-        # look along the thinnest axis of the bounding box: the stela's broad face
-        b = np.asarray(m.bounds).reshape(3, 2)
-        ext = b[:, 1] - b[:, 0]
-        vec = np.zeros(3)
-        vec[int(np.argmin(ext))] = 1.0
-        upv = np.zeros(3)
-        upv[int(np.argmax(ext))] = 1.0
-        pl.view_vector(vec, viewup=upv)
-        pl.enable_parallel_projection()
-        pl.reset_camera()
-        pl.screenshot(path)
+        # VTK tries an X display first and warns before it falls back to EGL: keep that quiet
+        with quiet_vtk():
+            pl = pv.Plotter(off_screen=True, window_size=list(size))
+            m = mesh.copy(deep=False)
+            g = np.asarray(m.point_data[N.GREY]) if N.GREY in m.point_data else None
+            if g is not None:
+                m.point_data["_grey_f"] = g.astype(np.float32)
+                pl.add_mesh(m, scalars="_grey_f", cmap="gray", clim=(0, 255), lighting=False,
+                            show_scalar_bar=False)
+            else:
+                pl.add_mesh(m, color="lightgrey")
+            pl.set_background("white")
+            # look along the thinnest axis of the bounding box: the stela's broad face
+            b = np.asarray(m.bounds).reshape(3, 2)
+            ext = b[:, 1] - b[:, 0]
+            vec = np.zeros(3)
+            vec[int(np.argmin(ext))] = 1.0
+            upv = np.zeros(3)
+            upv[int(np.argmax(ext))] = 1.0
+            pl.view_vector(vec, viewup=upv)
+            pl.enable_parallel_projection()
+            pl.reset_camera()
+            pl.screenshot(path)
     except Exception as exc:  # noqa: BLE001 - no usable OpenGL context on this machine
         raise StelaevisError(
             f"cannot render {path}: off-screen OpenGL failed ({type(exc).__name__}: {exc}). "
