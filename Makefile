@@ -37,7 +37,7 @@ $(VENV)/.system-stamp:
 venv: $(VENV)/.install-stamp
 $(VENV)/.install-stamp: pyproject.toml $(VENV)/.system-stamp
 	@[ -x $(BIN)/python ] || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q --upgrade pip setuptools wheel
 	$(BIN)/python -m pip install -q -e ".[gui,dev]"
 	@touch $@
 
