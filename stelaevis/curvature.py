@@ -65,12 +65,11 @@ def ring_matrix(F: np.ndarray, n: int):
     normalised through the data before the CSR conversion (no sparse product)."""
     from scipy import sparse
 
-    F = np.asarray(F)
     idx = np.int32 if n < 2 ** 31 - 1 else np.int64
-    rows = np.concatenate([F[:, 0], F[:, 1], F[:, 2], F[:, 1], F[:, 2], F[:, 0],
-                           np.arange(n)]).astype(idx)
-    cols = np.concatenate([F[:, 1], F[:, 2], F[:, 0], F[:, 0], F[:, 1], F[:, 2],
-                           np.arange(n)]).astype(idx)
+    F = np.asarray(F).astype(idx)                  # one cast of F, not of the 7 × larger lists
+    ar = np.arange(n, dtype=idx)
+    rows = np.concatenate([F[:, 0], F[:, 1], F[:, 2], F[:, 1], F[:, 2], F[:, 0], ar])
+    cols = np.concatenate([F[:, 1], F[:, 2], F[:, 0], F[:, 0], F[:, 1], F[:, 2], ar])
     deg = np.bincount(rows, minlength=n).astype(np.float64)
     A = sparse.csr_matrix(((1.0 / deg)[rows], (rows, cols)), shape=(n, n))
     return A
@@ -307,21 +306,30 @@ def base_tensor(field: Field, base_radius: float, *, passes: int = 3) -> np.ndar
             avg = np.einsum("ck,ckj->cj", w, Tj) / np.maximum(w.sum(1), 1e-300)[:, None]
         Tb[i:i + 8192] = avg
     k = min(4, nc)
-    dd, ii = cKDTree(C).query(V, k=k, workers=-1)
-    dd, ii = dd.reshape(len(V), k), ii.reshape(len(V), k)
+    tree = cKDTree(C)
     n = jet.n
-    facing = np.empty(ii.shape, dtype=bool)
-    for j in range(k):                        # column gathers: far cheaper than (N, k, 3) ones
-        c = ii[:, j]
-        facing[:, j] = Nc[c, 0] * n[:, 0] + Nc[c, 1] * n[:, 1] + Nc[c, 2] * n[:, 2] > 0.3
-    w = np.where(facing, 1.0 / (dd + 1e-3 * h), 0.0)
-    none = w.sum(axis=1) == 0
-    w[none, 0] = 1.0
-    w /= w.sum(axis=1, keepdims=True)
-    t = np.zeros((len(V), 6))
-    for j in range(k):
-        t += w[:, j, None] * Tb[ii[:, j]]
-    return _project6(t, jet.t1, jet.t2)
+    out = np.empty((len(V), 3))
+    # the blend in row chunks: the (c, k) and (c, 6) work arrays stay in cache (the whole-array
+    # version spent most of its time faulting in fresh 50 MB temporaries); same arithmetic
+    for i in range(0, len(V), 65536):
+        sl = slice(i, min(i + 65536, len(V)))
+        m = sl.stop - sl.start
+        dd, ii = tree.query(V[sl], k=k, workers=-1)
+        dd, ii = dd.reshape(m, k), ii.reshape(m, k)
+        ns = n[sl]
+        facing = np.empty(ii.shape, dtype=bool)
+        for j in range(k):                    # column gathers: far cheaper than (c, k, 3) ones
+            c = ii[:, j]
+            facing[:, j] = Nc[c, 0] * ns[:, 0] + Nc[c, 1] * ns[:, 1] + Nc[c, 2] * ns[:, 2] > 0.3
+        w = np.where(facing, 1.0 / (dd + 1e-3 * h), 0.0)
+        none = w.sum(axis=1) == 0
+        w[none, 0] = 1.0
+        w /= w.sum(axis=1, keepdims=True)
+        t = np.zeros((m, 6))
+        for j in range(k):
+            t += w[:, j, None] * Tb[ii[:, j]]
+        out[sl] = _project6(t, jet.t1[sl], jet.t2[sl])
+    return out
 
 
 def _project6(T: np.ndarray, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
@@ -346,14 +354,22 @@ def _smooth_lines(field: Field, theta: np.ndarray, strength: np.ndarray,
     """Smooth a line field: average the strength-weighted tensors s v vᵀ over the fit balls
     (Gaussian σ = r/2), ``passes`` times, and take each vertex's principal tangent axis."""
     jet = field.jet
-    v = np.cos(theta)[:, None] * jet.t1 + np.sin(theta)[:, None] * jet.t2
-    T = strength[:, None] * np.stack([v[:, 0] ** 2, v[:, 0] * v[:, 1], v[:, 0] * v[:, 2],
-                                      v[:, 1] ** 2, v[:, 1] * v[:, 2], v[:, 2] ** 2], 1)
-    T = T.astype(np.float32)               # a direction field: float32 halves the traffic
+    n = len(theta)
+    T = np.empty((n, 6), dtype=np.float32)  # a direction field: float32 halves the traffic
+    for i in range(0, n, 65536):            # row chunks: the work arrays stay in cache
+        sl = slice(i, min(i + 65536, n))
+        v = np.cos(theta[sl])[:, None] * jet.t1[sl] + np.sin(theta[sl])[:, None] * jet.t2[sl]
+        T[sl] = strength[sl, None] * np.stack([v[:, 0] ** 2, v[:, 0] * v[:, 1],
+                                               v[:, 0] * v[:, 2], v[:, 1] ** 2,
+                                               v[:, 1] * v[:, 2], v[:, 2] ** 2], 1)
     for _ in range(passes):
         T = field.smooth(T)
-    T = T.astype(np.float64)
-    return _jet.principal_axis(_project6(T, jet.t1, jet.t2))
+    out = np.empty(n)
+    for i in range(0, n, 65536):
+        sl = slice(i, min(i + 65536, n))
+        out[sl] = _jet.principal_axis(_project6(T[sl].astype(np.float64), jet.t1[sl],
+                                                jet.t2[sl]))
+    return out
 
 
 def prominent(field: Field, base_radius: float | None, *, smooth: int = 2,
