@@ -255,17 +255,178 @@ class Tracer:
         out[ray[sel]] = state[sel] == 1
         return out
 
-    # ---------------------------------------------------------------- fast paths
-    def segments(self, a: np.ndarray, d: np.ndarray, *, delta: np.ndarray) -> np.ndarray:
-        """Inside length (units of |d|) on the lower [0, ½] and upper [½, 1] halves of a + t d."""
-        return self.segment_rays(self.rays(a, d), delta=np.asarray(delta, np.float32))
+    # ---------------------------------------------------------------- height-field balls
+    def _ball_cones(self, s: float):
+        """Per grid cell of size ``s`` (mm): a cone holding the normals of every face that can
+        meet a ball of radius <= s centred in the cell. Cached per ``s``.
 
-    def segment_rays(self, R: np.ndarray, *, delta: np.ndarray) -> np.ndarray:
+        Every face is registered in each cell its bounding box overlaps, so a ball of radius
+        <= s around a point sees only faces registered in the 27 cells around the point's
+        cell. Per cell, the registered normals lie in a cone (unit mean normal, half-angle of
+        the farthest one); the 27 cones around a cell are merged into one (mean axis,
+        half-angle max(angle to each axis + its half-angle)). Returns ``(origin, dims,
+        vertex_cells, axis, alpha)``: flat cell ids of the vertices and per cell the merged
+        axis (ncell, 3) and half-angle (ncell,), -1 where no face is near, pi where a face
+        spans too many cells to register; or None when the grid would be too large.
+        """
+        key = ("cones", s)
+        if key in self.cache:
+            return self.cache[key]
+        Vc, F = self.Vc, self.F
+        lo_p, hi_p = Vc.min(axis=0), Vc.max(axis=0)
+        origin = lo_p - 2 * s                 # two empty cells of padding on every side
+        dims = (np.floor((hi_p - origin) / s) + 3).astype(np.int64)
+        ncell = int(np.prod(dims))
+        ans = None
+        if len(F) and ncell <= 16_000_000:
+            cv = np.floor((Vc - origin) / s).astype(np.int32)
+            c0, c1, c2 = cv[F[:, 0]], cv[F[:, 1]], cv[F[:, 2]]
+            lo = np.minimum(np.minimum(c0, c1), c2)
+            hi = np.maximum(np.maximum(c0, c1), c2)
+            del c0, c1, c2
+            span = hi - lo
+            st = (int(dims[1] * dims[2]), int(dims[2]))
+            base = lo[:, 0].astype(np.int64) * st[0] + lo[:, 1].astype(np.int64) * st[1] + lo[:, 2]
+            vcell = cv[:, 0].astype(np.int64) * st[0] + cv[:, 1].astype(np.int64) * st[1] \
+                + cv[:, 2]
+            fn = self.fn                       # float32 unit face normals
+            # every face is registered in its lowest cell, faces spanning several cells also
+            # in the others; faces spanning more than 4 cells on an axis are rare (long base or
+            # hole-filling triangles): the boxes they span are marked uncertifiable
+            bad = np.zeros(tuple(dims), bool)
+            big = np.flatnonzero((span > 3).any(axis=1))
+            if len(big) > 20_000:
+                bad[:] = True
+            else:
+                for f in big:
+                    bad[lo[f, 0]:hi[f, 0] + 1, lo[f, 1]:hi[f, 1] + 1, lo[f, 2]:hi[f, 2] + 1] = True
+            code = (span[:, 0] * 4 + span[:, 1]) * 4 + span[:, 2]
+            code[big] = 0
+            fid, cid = [], []
+            for c in np.unique(code[code > 0]):
+                sel = np.flatnonzero(code == c)
+                sx, sy, sz = int(c) // 16, (int(c) // 4) % 4, int(c) % 4
+                for dx in range(sx + 1):
+                    for dy in range(sy + 1):
+                        for dz in range(sz + 1):
+                            if dx or dy or dz:
+                                fid.append(sel)
+                                cid.append(base[sel] + (dx * st[0] + dy * st[1] + dz))
+            fid = np.concatenate(fid) if fid else np.empty(0, np.int64)
+            cid = np.concatenate(cid) if cid else np.empty(0, np.int64)
+            fx = fn[fid]
+            S = np.stack([np.bincount(base, weights=fn[:, k], minlength=ncell)
+                          + np.bincount(cid, weights=fx[:, k], minlength=ncell)
+                          for k in range(3)], axis=1)
+            ln = np.linalg.norm(S, axis=1)
+            a = np.divide(S, ln[:, None], out=np.zeros_like(S), where=ln[:, None] > 0)
+            a32 = a.astype(np.float32)
+            cmin = np.full(ncell, 2.0)
+            for f_, c_ in ((fn, base), (fx, cid)):
+                ac = a32[c_]
+                dot = f_[:, 0] * ac[:, 0]
+                dot += f_[:, 1] * ac[:, 1]
+                dot += f_[:, 2] * ac[:, 2]
+                np.minimum.at(cmin, c_, dot.astype(np.float64) - 1e-6)   # float32 rounding
+            alpha = np.where(cmin > 1.5, -1.0, np.arccos(np.clip(cmin, -1.0, 1.0)))
+            alpha[bad.ravel()] = np.pi
+            # merge the 27 cones around each cell (dense shifts; the padding stays empty)
+            S3, a3, al3 = S.reshape(*dims, 3), a.reshape(*dims, 3), alpha.reshape(tuple(dims))
+            inner = tuple(slice(1, d - 1) for d in dims)
+
+            def shifted(X, dx, dy, dz):
+                return X[1 + dx:dims[0] - 1 + dx, 1 + dy:dims[1] - 1 + dy,
+                         1 + dz:dims[2] - 1 + dz]
+
+            offs = [(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)]
+            SB = sum(shifted(S3, *o) for o in offs)
+            lb = np.linalg.norm(SB, axis=-1, keepdims=True)
+            AB = np.divide(SB, lb, out=np.zeros_like(SB), where=lb > 0)
+            alB = np.full(AB.shape[:3], -1.0)
+            for o in offs:
+                al = shifted(al3, *o)
+                ang = np.arccos(np.clip(np.einsum("...j,...j->...", AB, shifted(a3, *o)), -1, 1))
+                alB = np.where(al < 0, alB, np.maximum(alB, np.minimum(ang + al, np.pi)))
+            axis = np.zeros_like(S3)
+            axis[inner] = AB
+            half = np.full(tuple(dims), -1.0)
+            half[inner] = alB
+            ans = (origin, dims, vcell, axis.reshape(-1, 3), half.ravel(), a32, alpha)
+        self.cache[key] = ans
+        return ans
+
+    def single_crossing_balls(self, m: np.ndarray, r: float, vertices: np.ndarray | None = None,
+                              *, margin: float = 0.02) -> np.ndarray:
+        """Whether the ball B(P, r) of each vertex is certainly a height field normal to m.
+
+        True where every face that can meet the ball has ``n_f · m > sin(margin)``: each
+        crossing of a chord parallel to m inside the ball then leaves the solid, and since the
+        crossings of an oriented surface alternate, such a chord crosses the surface at most
+        once, so an any-hit test of the rest of the chord is unnecessary. Conservative: the
+        face normals near each vertex are bounded by a cone (:meth:`_ball_cones`, cells of
+        size r) and the test is angle(m, axis) + half-angle < 90° − margin. ``m``: unit
+        normals of the ``vertices`` (default all).
+        """
+        sel = np.arange(len(self.Vc)) if vertices is None else np.asarray(vertices, np.int64)
+        s = float(r) * (1.0 + 1e-3)
+        cones = self._ball_cones(s)
+        if cones is None or len(sel) == 0:
+            return np.zeros(len(sel), bool)
+        origin, dims, vcell, axis, half, a_cell, al_cell = cones
+        m = np.asarray(m, np.float64)
+        c = vcell[sel]
+        al = half[c]
+        need = np.sin(np.minimum(al + margin, np.pi / 2))
+        dots = np.einsum("ij,ij->i", m, axis[c])
+        ok = (al < 0) | ((al + margin < np.pi / 2) & (dots > need))
+        # the merged cone is loose (27 cells, 3r wide): retest the others cell by cell,
+        # skipping the cells that lie wholly outside the ball
+        rest = np.flatnonzero(~ok)
+        if len(rest):
+            ok[rest] = self._cells_test(self.Vc[sel[rest]], m[rest], c[rest], float(r), s,
+                                        origin, dims, a_cell, al_cell, margin)
+        return ok
+
+    @staticmethod
+    def _cells_test(P, m, c, r, s, origin, dims, a_cell, al_cell, margin):
+        st = np.array([dims[1] * dims[2], dims[2], 1], np.int64)
+        cc = np.stack([c // st[0], (c // st[1]) % dims[1], c % dims[2]], axis=1)
+        f = (P - origin) / s - cc                    # position in the cell, [0, 1) per axis
+        near = [f * s, np.zeros_like(f), (1.0 - f) * s]   # axis distance to cells -1, 0, +1
+        ok = np.ones(len(P), bool)
+        r2 = r * r * (1.0 + 1e-6)
+        m32 = m.astype(np.float32)
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                for dz in (-1, 0, 1):
+                    d2 = (near[dx + 1][:, 0] ** 2 + near[dy + 1][:, 1] ** 2
+                          + near[dz + 1][:, 2] ** 2)
+                    j = c + (dx * st[0] + dy * st[1] + dz)
+                    al = al_cell[j]
+                    need = np.sin(np.minimum(al + margin, np.pi / 2))
+                    a = a_cell[j]
+                    dots = m32[:, 0] * a[:, 0] + m32[:, 1] * a[:, 1] + m32[:, 2] * a[:, 2]
+                    ok &= (d2 > r2) | (al < 0) | ((al + margin < np.pi / 2)
+                                                   & (dots > need + 1e-6))
+        return ok
+
+    # ---------------------------------------------------------------- fast paths
+    def segments(self, a: np.ndarray, d: np.ndarray, *, delta: np.ndarray,
+                 single: np.ndarray | None = None) -> np.ndarray:
+        """Inside length (units of |d|) on the lower [0, ½] and upper [½, 1] halves of a + t d."""
+        return self.segment_rays(self.rays(a, d), delta=np.asarray(delta, np.float32),
+                                 single=single)
+
+    def segment_rays(self, R: np.ndarray, *, delta: np.ndarray,
+                     single: np.ndarray | None = None) -> np.ndarray:
         """Inside length on the lower/upper halves of each segment ray of the buffer ``R``.
 
         ``R`` (m, 6) float32: origin a and direction d (t in [0, 1] = the segment). ``delta``
         (per ray, t units) is the step past a crossing before looking for the next one (a
-        few float32 ulps of the coordinates). Returns (m, 2) float32 fractions of |d|.
+        few float32 ulps of the coordinates). ``single`` (bool per ray, optional) marks rays
+        proven to cross the surface at most once (:meth:`single_crossing_balls`): their
+        any-hit test of the rest of the segment is skipped. Returns (m, 2) float32 fractions
+        of |d|.
         """
         m = len(R)
         out = np.zeros((m, 2), dtype=np.float32)
@@ -286,17 +447,21 @@ class Tracer:
         ok = np.square(dn) > l2                  # |d·n| > GRAZING |d|: orientation known
         ok &= hitm
         # hit once on the segment? test the rest of it, [t* + delta, 1], for a second crossing
-        tc = np.add(tF, delta, out=np.zeros_like(tF), where=ok)
-        rest = np.subtract(np.float32(1), tc, out=np.zeros_like(tF), where=ok)
-        np.maximum(rest, 0, out=rest)
-        B = np.empty_like(R)
-        for k in range(3):
-            np.multiply(R[:, 3 + k], tc, out=B[:, k])
-            B[:, k] += R[:, k]
-            np.multiply(R[:, 3 + k], rest, out=B[:, 3 + k])
-        more = self.occluded_rays(B)
-        more &= rest > 0
-        del B
+        # (not needed for rays proven to cross at most once)
+        test = ok if single is None else ok & ~np.asarray(single, bool)
+        ti = np.flatnonzero(test)
+        more = np.zeros(m, bool)
+        if len(ti):
+            Rt = R[ti]
+            tc = tF[ti] + np.broadcast_to(np.asarray(delta, np.float32), (m,))[ti]
+            rest = np.maximum(np.float32(1) - tc, np.float32(0))
+            B = np.empty_like(Rt)
+            for k in range(3):
+                np.multiply(Rt[:, 3 + k], tc, out=B[:, k])
+                B[:, k] += Rt[:, k]
+                np.multiply(Rt[:, 3 + k], rest, out=B[:, 3 + k])
+            more[ti] = self.occluded_rays(B) & (rest > 0)
+            del B, Rt
         single = ok & ~more
         leaving = dn > 0
         # inside = [0, t*] when leaving, [t*, 1] when entering

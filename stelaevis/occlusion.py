@@ -307,7 +307,9 @@ def volumetric_obscurance(
             R, h = vo_chords(V[idx], Vc32[idx], n_all[idx], t1_all[idx], t2_all[idx], r, ns,
                              seed)
             dl = np.divide(np.float32(delta_mm / 2), h).ravel()
-            frac = tr.segment_rays(R, delta=dl)
+            # balls that are height fields over the disc: each chord crosses at most once
+            one = np.repeat(tr.single_crossing_balls(n_all[idx], r, idx), ns)
+            frac = tr.segment_rays(R, delta=dl, single=one)
             del R, dl
             frac = frac.reshape(nv, ns, 2)
             frac *= h[:, :, None]          # half the inside length, mm (L = 2 h)

@@ -121,3 +121,96 @@ def test_missing_base_beyond_the_ends():
     d = np.array([[0, 0, 4.0], [0, 0, 4.0], [0, 0, 2.0]])
     res = tr.segments(a, d, delta=np.full(3, 1e-6))
     np.testing.assert_allclose(res.sum(1), [1.0, 0.0, 0.0])
+
+
+# ------------------------------------------------------------------ height-field certificate
+def _faces_meeting_balls(V, F, P, r, per_edge=6):
+    """For each point P, the faces that have a sample point (a barycentric grid, vertices
+    included) within r: a subset of the faces meeting the ball, which only makes the soundness
+    check below weaker, never wrong."""
+    from scipy.spatial import cKDTree
+
+    ij = [(i, j) for i in range(per_edge + 1) for j in range(per_edge + 1 - i)]
+    w = np.array([(i, j, per_edge - i - j) for i, j in ij], float) / per_edge
+    S_ = np.einsum("sk,fkj->fsj", w, V[F]).reshape(-1, 3)
+    owner = np.repeat(np.arange(len(F)), len(w))
+    hits = cKDTree(S_).query_ball_point(P, r)
+    return [np.unique(owner[h]) for h in hits]
+
+
+@pytest.mark.parametrize("shape", ["box", "dimple", "open_stela"])
+def test_certified_balls_are_height_fields(shape):
+    """Soundness: every face meeting a certified ball faces the disc normal's side (n·m > 0),
+    so a chord along m crosses at most once; and the certificate is not vacuous."""
+    from stelaevis import occlusion as O
+    from stelaevis import samples
+
+    r = 4.0
+    if shape == "box":
+        mesh = S.box(size=(40.0, 40.0, 24.0), spacing=1.0)
+    elif shape == "dimple":
+        mesh = S.punch_holes(S.dimple(R=3.0, size=30.0, spacing=0.5), [(8.0, 8.0, 0.0)], 2.0)
+        r = 2.0
+    else:
+        mesh = samples.load("stela_open")
+        r = 10.0
+    V, F = meshutil.triangles(mesh)
+    tr = Tracer(V, F, winding_radius=2 * r)
+    m = O.best_fit_frames(V, F, r)[0]
+    cert = tr.single_crossing_balls(m, r)
+    assert 0.2 < cert.mean() < 1.0
+    rng = np.random.default_rng(0)
+    pick = rng.choice(np.flatnonzero(cert), min(400, int(cert.sum())), replace=False)
+    fn = meshutil.face_normals(V, F)
+    for i, faces in zip(pick, _faces_meeting_balls(V, F, V[pick], r), strict=True):
+        assert len(faces) > 0
+        assert (fn[faces] @ m[i]).min() > 0, (shape, i)
+    if shape == "box":
+        # the middle of a face, 18 mm from the edges and 24 mm above the far face, is a
+        # height field at r = 4
+        top = np.flatnonzero((np.abs(V[:, 2] - V[:, 2].max()) < 1e-9)
+                             & (np.abs(V[:, 0] - V[:, 0].mean()) < 2)
+                             & (np.abs(V[:, 1] - V[:, 1].mean()) < 2))
+        assert len(top) and cert[top].all()
+    if shape == "dimple":
+        # the dimple's wall is vertical at its rim (n·m -> 0): balls reaching it are not
+        # height fields with margin, but every ball farther than R + 3r from the axis is
+        # certified (the cells of size r seen from a ball reach at most r + √3 r past it),
+        # the hole notwithstanding (a missing face adds no crossing)
+        far = np.hypot(V[:, 0], V[:, 1]) > 3.0 + 3 * r
+        assert far.sum() > 1000 and cert[far].all()
+
+
+def test_thin_plate_is_not_certified():
+    """Both faces of a plate thinner than r meet the ball: its faces point both ways along m, a
+    chord crosses twice, and no vertex may be certified."""
+    from stelaevis import occlusion as O
+
+    V, F = meshutil.triangles(S.box(size=(30.0, 30.0, 2.0), spacing=1.0))
+    tr = Tracer(V, F, winding_radius=10.0)
+    m = O.best_fit_frames(V, F, 4.0)[0]
+    assert not tr.single_crossing_balls(m, 4.0).any()
+    # with r smaller than the thickness, the middle of the top face is a height field again
+    cert = tr.single_crossing_balls(m, 0.9)
+    mid = (np.abs(V[:, 2] - 1.0) < 1e-9) & (np.abs(V[:, 0]) < 5) & (np.abs(V[:, 1]) < 5)
+    assert mid.any() and cert[mid].all()
+
+
+def test_certified_vo_equals_the_any_hit_path():
+    """VO with the certificate is bit-identical to VO testing every chord's rest for a second
+    crossing, on an open, holed carved stela (and the certificate covers most vertices)."""
+    from stelaevis import occlusion as O
+    from stelaevis import samples
+
+    mesh = samples.load("stela_open")
+    V, F = meshutil.triangles(mesh)
+    sel = np.arange(0, len(V), 7)
+    tr = Tracer(V, F, winding_radius=20.0)
+    fast = O.volumetric_obscurance(V, F, 10.0, 8, vertices=sel, tracer=tr)
+    n_occl = tr.n_occluded
+    plain = Tracer(V, F, winding_radius=20.0)
+    plain.single_crossing_balls = lambda m, r, vertices=None: np.zeros(len(vertices), bool)
+    ref = O.volumetric_obscurance(V, F, 10.0, 8, vertices=sel, tracer=plain)
+    for k in ref:
+        np.testing.assert_array_equal(fast[k], ref[k])
+    assert n_occl < 0.25 * plain.n_occluded
