@@ -171,7 +171,7 @@ def best_fit_planes(
             planarity = np.empty(len(Q))
             support = np.empty(len(Q))
             for s in chunked(len(Q), chunk * 4, prog):
-                d, idx = site_tree.query(Qc[s], k=k)
+                d, idx = site_tree.query(Qc[s], k=k, workers=-1)
                 d, idx = d.reshape(len(d), -1), idx.reshape(len(idx), -1)
                 nb = cn[idx]                                           # (q, k, 3)
                 dots = np.einsum("qkj,qj->qk", nb, QN[s])

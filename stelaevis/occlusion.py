@@ -188,8 +188,8 @@ def best_fit_frames(V: np.ndarray, F: np.ndarray, radius: float, *, progress_bar
     key = (h.hexdigest(), float(radius))
     if key in _PLANES_CACHE:
         return _PLANES_CACHE[key]
-    vn = meshutil.vertex_normals(V, F)
-    pl = best_fit_planes(V, radius, vn, weights=meshutil.vertex_areas(V, F),
+    vn, va = meshutil.vertex_normals_and_areas(V, F)
+    pl = best_fit_planes(V, radius, vn, weights=va,
                          progress_bar=progress_bar, progress=progress)
     frames = (pl.normal, pl.t1, pl.t2)
     _PLANES_CACHE.clear()

@@ -62,3 +62,17 @@ def test_mean_edge_length():
     n_diag = 16
     expect = (2.0 * (len(e) - n_diag) + 2 * np.sqrt(2) * n_diag) / len(e)
     assert meshutil.mean_edge_length(V, F) == pytest.approx(expect)
+
+
+def test_normals_and_areas_in_one_pass_match_the_separate_functions():
+    from stelaevis import synthetic
+
+    mesh = synthetic.punch_holes(synthetic.dimple(R=4.0, size=20.0, spacing=0.5),
+                                 [(5.0, 5.0, 0.0)], 1.5)
+    V, F = meshutil.triangles(mesh)
+    vn, va = meshutil.vertex_normals_and_areas(V, F)
+    np.testing.assert_allclose(vn, meshutil.vertex_normals(V, F), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(va, meshutil.vertex_areas(V, F), rtol=1e-13)
+    # the vertex areas share out the whole surface area; the normals are unit
+    assert abs(va.sum() - meshutil.face_areas(V, F).sum()) < 1e-9 * va.sum()
+    np.testing.assert_allclose(np.linalg.norm(vn, axis=1), 1.0, atol=1e-12)
