@@ -45,15 +45,24 @@ from stelaevis.fileutil import atomic_write, atomic_write_text
 from stelaevis.progress import Progress
 
 KINDS = ("relief", "ridges", "valleys", "demarcating")
-#: default fit radius in mean edge lengths: larger than for the tensors, because C (a third
-#: derivative) amplifies noise one order more; on the sample stela 3 ℓ̄ leaves the two rings
-#: without lines (scan roughness raises the automatic threshold), 5 ℓ̄ outlines every carving
-RADIUS_EDGES = 5.0
-#: automatic threshold: T = max(THRESH_MEDIAN · median strength, THRESH_ABS / r²)
+#: default fit radius in typical vertex spacings h (:func:`typical_spacing`): r = 3 h, the
+#: tensor default of :func:`stelaevis.curvature`. h is the median over the vertices of the mean
+#: edge length around each one, not the mean edge length ℓ̄: a decimated or photogrammetric mesh
+#: keeps small triangles where the carving is and large ones on the smooth parts, which inflate
+#: ℓ̄ (birdbath SfM scan: ℓ̄ = 3.46 mm, h = 2.89 mm); on a regular grid h ≈ ℓ̄. Measured on the
+#: sample stela (recall/precision of the carving borders within 1 mm, docs/curvature.md): r = 3 h
+#: 0.68/0.89, 5 ℓ̄ (the previous default) with chains ≥ 4 r 0.43/0.78
+RADIUS_EDGES = 3.0
+#: automatic threshold: T = max(THRESH_MEDIAN · median strength of the fitted vertices,
+#: THRESH_ABS / r²)
 THRESH_MEDIAN = 4.0
 THRESH_ABS = 6e-3
-#: default minimum chain length in fit radii
-MIN_LENGTH_RADII = 4.0
+#: default minimum chain length in fit radii: noise gives zero-crossing loops of about the
+#: size of the fit ball; 4 r (the previous default, 69 mm on the birdbath) dropped every bird
+#: outline and all the stela's cup pits
+MIN_LENGTH_RADII = 1.0
+#: chains shorter than SHORT_RADII · r need a peak of up to 2 T (:func:`filter_segments`)
+SHORT_RADII = 2.0
 COS45 = np.cos(np.pi / 4)
 SURFACE_NORMAL = "surface_normal"
 
@@ -61,6 +70,26 @@ SURFACE_NORMAL = "surface_normal"
 # --------------------------------------------------------------------------------------------
 # numpy kernels
 # --------------------------------------------------------------------------------------------
+
+def typical_spacing(V: np.ndarray, F: np.ndarray) -> float:
+    """Median over the vertices of the mean length of the edges of their faces (mm).
+
+    h = median_i mean_{f ∋ i} (|e_f,0| + |e_f,1| + |e_f,2|)/3. Unlike the mean edge length ℓ̄
+    it follows the spacing where most vertices are: a decimated or SfM mesh has small triangles
+    on the detail and large ones on smooth parts (which inflate ℓ̄). Vertices of no face are
+    ignored.
+    """
+    if len(F) == 0:
+        return 0.0
+    fe = np.empty(len(F))
+    for i in range(0, len(F), 1 << 18):
+        T = V[F[i:i + (1 << 18)]]
+        fe[i:i + (1 << 18)] = np.linalg.norm(T[:, [1, 2, 0]] - T, axis=2).mean(axis=1)
+    count = np.bincount(F.ravel(), minlength=len(V))
+    total = np.bincount(F.ravel(), weights=np.repeat(fe, 3), minlength=len(V))
+    used = count > 0
+    return float(np.median(total[used] / count[used]))
+
 
 def zero_crossings(V: np.ndarray, F: np.ndarray, value: np.ndarray, direction: np.ndarray,
                    strength: np.ndarray, *, odd: bool, slope_sign: int,
@@ -152,9 +181,17 @@ def zero_crossings(V: np.ndarray, F: np.ndarray, value: np.ndarray, direction: n
 
 
 def filter_segments(points: np.ndarray, strength: np.ndarray, segs: np.ndarray, *,
-                    low: float, high: float, min_length: float) -> np.ndarray:
-    """Hysteresis and length filter: keep segments of strength ≥ ``low`` in connected chains that
-    reach ``high`` somewhere and are at least ``min_length`` mm long. Returns the kept rows."""
+                    low: float, high: float, min_length: float,
+                    short: float | None = None) -> np.ndarray:
+    """Hysteresis and length filter; returns the kept rows of ``segs``.
+
+    Segments of strength ≥ ``low`` are chained (connected components); a chain of length L is
+    kept when L ≥ ``min_length`` (mm) and its peak strength reaches ``high`` — or, with
+    ``short`` = ℓ_s (mm), high · max(1, 2 − L/ℓ_s): a chain shorter than ℓ_s must be up to twice
+    as strong. Noise makes short chains just over the threshold (zero-crossing loops of about
+    the fit ball's size, peaks 1.0-1.2 T measured on a noisy cylinder) while a short carving
+    such as a cup pit is a clear peak (median 3 T on the sample stela).
+    """
     from scipy import sparse
     from scipy.sparse.csgraph import connected_components
 
@@ -174,7 +211,8 @@ def filter_segments(points: np.ndarray, strength: np.ndarray, segs: np.ndarray, 
     length = np.bincount(comp, weights=L, minlength=nc)
     peak = np.zeros(nc)
     np.maximum.at(peak, comp, ss[keep])
-    good = (length >= min_length) & (peak >= high)
+    need = high if not short else high * np.maximum(1.0, 2.0 - length / short)
+    good = (length >= min_length) & (peak >= need)
     return keep[good[comp]]
 
 
@@ -264,9 +302,13 @@ def relief_edges(mesh, *, radius: float | None = None, base_radius: float | None
         raise InvalidParameterError(f"min_length must be >= 0 mm, got {min_length}")
     if method not in ("cubic", "rusinkiewicz"):
         raise InvalidParameterError(f"method must be 'cubic' or 'rusinkiewicz', got {method!r}")
+    auto_radius = radius is None
     V, F, radius, ell = _prepare(mesh, radius,
                                  cubic="rusinkiewicz" if method == "rusinkiewicz" else True,
                                  default_edges=RADIUS_EDGES)
+    if auto_radius:
+        # 3 typical spacings, never below the fit's minimum of 2.5 mean edge lengths
+        radius = max(RADIUS_EDGES * typical_spacing(V, F), 2.5 * ell)
     base = None
     if kind == "relief":
         base = _positive("base_radius", base_radius)
@@ -303,11 +345,16 @@ def relief_edges(mesh, *, radius: float | None = None, base_radius: float | None
         _advance(prog, 10)
         T = threshold
         if T is None:
-            T = max(THRESH_MEDIAN * float(np.median(strength)), floor)
+            # the noise floor of the vertices that have a fit (an SfM mesh's large smooth
+            # triangles leave some without neighbours, at strength 0)
+            fitted = ~jet.degenerate & np.isfinite(strength)
+            T = max(THRESH_MEDIAN * float(np.median(strength[fitted] if fitted.any()
+                                                     else strength)), floor)
         pts, ps, pn, segs = zero_crossings(V, F, value, direction, strength, odd=odd,
                                            slope_sign=slope, normals=jet.n)
         ml = MIN_LENGTH_RADII * radius if min_length is None else min_length
-        keep = filter_segments(pts, ps, segs, low=low * T, high=high * T, min_length=ml)
+        keep = filter_segments(pts, ps, segs, low=low * T, high=high * T, min_length=ml,
+                               short=SHORT_RADII * radius)
         out = _polylines(pts, ps, pn, segs[keep])
         _advance(prog, 100 - prog.done)
     out.field_data["threshold"] = [float(T)]
