@@ -55,9 +55,10 @@ class CurvatureColoringFilter(StelaevisFilter):
 
 class ReliefEdgesFilter(StelaevisFilter):
     """vtkPolyData surface → vtkPolyData polylines with point array ``strength``. Setters:
-    ``SetRadius`` (mm, None = 5 ℓ̄), ``SetBaseRadius`` (mm), ``SetThreshold`` (None = automatic),
-    ``SetHysteresis`` ((low, high) fractions of the threshold), ``SetMinLength`` (mm),
-    ``SetKind`` ("relief", "ridges", "valleys", "demarcating"), ``SetMethod``."""
+    ``SetRadius`` (mm, None = 3 typical spacings), ``SetBaseRadius`` (mm), ``SetThreshold``
+    (None = automatic), ``SetHysteresis`` ((low, high) fractions of the threshold),
+    ``SetMinLength`` (mm, None = radius), ``SetKind`` ("relief", "ridges", "valleys",
+    "demarcating"), ``SetMethod``."""
 
     _function = staticmethod(relief_edges)
     _parameters = {

@@ -253,20 +253,25 @@ def relief_edges(mesh, *, radius: float | None = None, base_radius: float | None
     mesh : pyvista.PolyData
         Triangle mesh in mm, outward faces.
     radius : float, optional
-        Scale of the cubic fit (mm), default 5 mean edge lengths.
+        Scale of the cubic fit (mm), default 3 typical vertex spacings (:func:`typical_spacing`,
+        the median spacing; the mean edge length ℓ̄ of a decimated scan is inflated by its large
+        smooth triangles), at least 2.5 ℓ̄.
     base_radius : float, optional
         Scale of the base surface removed for ``kind="relief"`` (mm), default 10 × radius; set it
         above the half-width of the widest carving.
     threshold : float, optional
         Strength threshold T (1/mm² for relief/demarcating, 1/mm for ridges/valleys). Default
-        ``max(4 × median vertex strength, 6e-3 / r²)``: four times the scan's typical strength
-        (its noise floor on a mostly smooth stone), and never below a cubic term that bends the
-        cross-section by 0.1 % of the fit radius (so a noise-free smooth surface has no lines).
+        ``max(4 × median strength of the fitted vertices, 6e-3 / r²)``: four times the scan's
+        typical strength (its noise floor on a mostly smooth stone; vertices without a fit, at
+        strength 0, do not count), and never below a cubic term that bends the cross-section by
+        0.1 % of the fit radius (so a noise-free smooth surface has no lines).
         For ridges/valleys the absolute floor is 0.02 / r (curvature radius below 50 r).
     hysteresis : (low, high)
-        Fractions of T: segments of strength ≥ low·T are kept when their chain reaches high·T.
+        Fractions of T: segments of strength ≥ low·T are kept when their chain reaches high·T;
+        a chain of length L < 2 r must reach high·T·(2 − L/2r) (noise makes short chains just
+        over T, see :func:`filter_segments`).
     min_length : float, optional
-        Chains shorter than this (mm) are dropped; default 4 × radius.
+        Chains shorter than this (mm) are dropped; default 1 × radius.
     kind : {"relief", "ridges", "valleys", "demarcating"}
     method : {"cubic", "rusinkiewicz"}
         Estimator of II and C (see :func:`stelaevis.curvature`).

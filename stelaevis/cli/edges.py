@@ -22,7 +22,7 @@ def register(sub) -> None:
     p.add_argument("--method", choices=["cubic", "rusinkiewicz"], default="cubic",
                    help="curvature estimator (rusinkiewicz: faster O(F))")
     p.add_argument("--radius", type=float, default=None,
-                   help="fit radius in mm (default 5 mean edge lengths)")
+                   help="fit radius in mm (default 3 median vertex spacings)")
     p.add_argument("--base-radius", type=float, default=None,
                    help="base smoothing scale in mm (default 10 x radius)")
     p.add_argument("--threshold", type=float, default=None,
@@ -30,7 +30,7 @@ def register(sub) -> None:
     p.add_argument("--hysteresis", type=float, nargs=2, default=(0.5, 1.0),
                    metavar=("LOW", "HIGH"), help="fractions of the threshold (0.5 1.0)")
     p.add_argument("--min-length", type=float, default=None,
-                   help="drop chains shorter than this, mm (default 4 x radius)")
+                   help="drop chains shorter than this, mm (default 1 x radius)")
     p.add_argument("--svg", default=None, help="also write an orthographic SVG drawing")
     p.add_argument("--view", default="front",
                    help="SVG view: front/back/left/right/top/bottom or a direction 'x,y,z'")

@@ -9,7 +9,14 @@ import pytest
 
 from stelaevis import names as N
 from stelaevis import synthetic as syn
-from stelaevis.edges import _line_cells, lines_to_svg, relief_edges, write_lines
+from stelaevis.edges import (
+    _line_cells,
+    filter_segments,
+    lines_to_svg,
+    relief_edges,
+    typical_spacing,
+    write_lines,
+)
 from stelaevis.errors import InvalidParameterError, MeshFileError
 
 
@@ -176,3 +183,132 @@ def test_stela_lines_follow_the_carvings():
     # both rings (centres at x ≈ −60 and x ≈ +70, y ≈ 120-130) are outlined
     ring = P[cid[near] == 1]
     assert (ring[:, 0] < 0).sum() > 50 and (ring[:, 0] > 0).sum() > 20
+
+
+def _line_samples(lines, step=0.2):
+    """Points every ≤ ``step`` mm along the polylines, and the line length each stands for."""
+    P = np.asarray(lines.points)
+    pts, w = [np.zeros((0, 3))], [np.zeros(0)]
+    for c in _line_cells(lines):
+        A, B = P[c[:-1]], P[c[1:]]
+        k = np.maximum(1, np.ceil(np.linalg.norm(B - A, axis=1) / step).astype(int))
+        seg = np.repeat(np.arange(len(A)), k)
+        t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k) + 0.5) / k[seg]
+        pts.append(A[seg] + t[:, None] * (B - A)[seg])
+        w.append(np.linalg.norm(B - A, axis=1)[seg] / k[seg])
+    return np.vstack(pts), np.concatenate(w)
+
+
+def test_typical_spacing_follows_most_vertices():
+    from stelaevis.curvature import mean_edge_length
+    from stelaevis.meshutil import triangles
+
+    V, F = triangles(syn.plane(20.0, spacing=0.5))
+    assert typical_spacing(V, F) == pytest.approx(mean_edge_length(V, F), rel=0.02)
+    # a fine grid (0.5 mm, 1681 vertices) joined to a coarse one (4 mm, 36 vertices, larger
+    # area): ℓ̄ is pulled up by the coarse triangles, the typical spacing stays with the fine
+    fine = syn.plane(20.0, spacing=0.5)
+    coarse = syn.plane(20.0, spacing=4.0).translate((20.0, 0.0, 0.0))
+    both = fine.merge(coarse, merge_points=False)
+    V, F = triangles(both)
+    h = typical_spacing(V, F)
+    assert h == pytest.approx(0.5 * (2 + np.sqrt(2)) / 3, rel=0.05)
+    assert mean_edge_length(V, F) > 1.1 * h
+
+
+def test_short_chains_must_be_stronger():
+    # three straight chains along x, 1 mm segments: 2 mm long at 1.1 T (noise-like), 2 mm long
+    # at 2.5 T (a strong short carving), 6 mm long at 1.1 T
+    def chain(y, n, s):
+        return np.c_[np.arange(n + 1.0), np.full(n + 1, y), np.zeros(n + 1)], np.full(n + 1, s)
+
+    parts = [chain(0.0, 2, 1.1), chain(5.0, 2, 2.5), chain(10.0, 6, 1.1)]
+    pts = np.vstack([p for p, _ in parts])
+    st = np.concatenate([s for _, s in parts])
+    off = np.cumsum([0] + [len(p) for p, _ in parts])
+    segs = np.vstack([np.c_[np.arange(o, o + len(p) - 1), np.arange(o + 1, o + len(p))]
+                      for o, (p, _) in zip(off, parts)])
+    row_chain = np.repeat(np.arange(3), [len(p) - 1 for p, _ in parts])
+    kept = set(row_chain[filter_segments(pts, st, segs, low=0.5, high=1.0, min_length=1.0,
+                                         short=4.0)])
+    assert kept == {1, 2}        # 2 mm < ℓ_s = 4 mm needs (2 − 2/4) T = 1.5 T
+    kept = set(row_chain[filter_segments(pts, st, segs, low=0.5, high=1.0, min_length=1.0)])
+    assert kept == {0, 1, 2}     # without the rule every chain over T and 1 mm stays
+
+
+@pytest.mark.slow
+def test_stela_defaults_recall_and_precision():
+    """Carving borders (mesh edges between carved and uncarved vertices) near a line, and line
+    length near a border, both within 1 mm, with the default parameters on the whole open stela.
+
+    Measured 0.67 / 0.89 (the previous defaults, 5 ℓ̄ and chains ≥ 4 r: 0.43 / 0.78). The
+    rings' lines lie at the inflection of their 4 mm walls, ~1.8 mm inside the mask border
+    (beyond 1 mm), so recall cannot approach 1; the floors leave room for the noise of the
+    per-edge placement and fail the previous defaults on both counts."""
+    from scipy.spatial import cKDTree
+
+    from stelaevis import samples
+    from stelaevis.meshutil import triangles, unique_edges
+
+    m = samples.load("stela_open")
+    V, F = triangles(m)
+    E = unique_edges(F)[0]
+    carved = np.asarray(m.point_data[N.CARVED_MASK]) > 0
+    b = E[carved[E[:, 0]] != carved[E[:, 1]]]
+    border = 0.5 * (V[b[:, 0]] + V[b[:, 1]])
+    lines = relief_edges(m)
+    S, w = _line_samples(lines)
+    recall = np.mean(cKDTree(S).query(border)[0] <= 1.0)
+    precision = np.sum(w * (cKDTree(border).query(S)[0] <= 1.0)) / w.sum()
+    assert recall > 0.6, recall
+    assert precision > 0.85, precision
+    # every kind of carving is drawn: V-grooves, faint line and cup pits within 1 mm
+    cid = np.asarray(m.point_data["carving_id"])
+    kind = np.maximum(cid[b[:, 0]], cid[b[:, 1]])
+    near = cKDTree(S).query(border)[0] <= 1.0
+    for k, floor in ((2, 0.8), (3, 0.9), (4, 0.5)):
+        assert near[kind == k].mean() > floor, (k, near[kind == k].mean())
+
+
+def test_birdbath_lines_lie_on_the_carved_birds(shared_data):
+    """The real SfM scan (18.8 k vertices, open, 97 components): the default drawing finds the
+    two carved birds rather than the hewn outer wall or the scan's open borders.
+
+    The birds rise above the rim (top at z ≈ 75-95 mm in the file's frame): their region is every
+    vertex within 12 mm of a vertex above z = 98 mm, 14 % of the area. Measured: 733 mm of lines,
+    285 mm on the birds (200 mm front bird, 84 mm right bird), line density on the birds 3.8 × the
+    density elsewhere, and 1.35 × the area's share near the open borders. The previous defaults
+    gave no line at all."""
+    import warnings
+
+    from scipy.spatial import cKDTree
+
+    import stelaevis
+    from stelaevis.meshutil import boundary_vertices, triangles, vertex_areas
+
+    path = shared_data / "birdbath_carved_birds_nikolov_sfm.vtp"
+    if not path.exists():
+        pytest.skip(f"{path.name} not in {shared_data}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        mesh = stelaevis.read(path, units="mm")
+    V, F = triangles(mesh)
+    A = vertex_areas(V, F)
+    bird = cKDTree(V[V[:, 2] > 98.0]).query(V)[0] < 12.0
+    lines = relief_edges(mesh)
+    S, w = _line_samples(lines)
+    assert w.sum() > 300.0, w.sum()
+    _, nv = cKDTree(V).query(S)
+    on = bird[nv]
+    density_birds = w[on].sum() / A[bird].sum()
+    density_rest = w[~on].sum() / A[~bird].sum()
+    assert density_birds > 2.0 * density_rest, (density_birds, density_rest)
+    right = V[nv, 0] > 80.0                         # the bird on the +x side of the rim
+    assert w[on & right].sum() > 40.0 and w[on & ~right].sum() > 100.0
+    # not a drawing of the scan's open borders: no denser within 7 mm of them than its area
+    # share allows (the border band holds 26 % of the area)
+    bv = boundary_vertices(F, len(V))
+    near_b = cKDTree(V[bv]).query(V)[0] < 7.0
+    line_b = near_b[nv]
+    assert w[line_b].sum() / w.sum() < 2.0 * A[near_b].sum() / A.sum()
+    assert density_birds > 2.0 * w[line_b].sum() / A[near_b].sum()
