@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from stelaevis.neighbours import tangent_frame
 from stelaevis.progress import chunked
@@ -68,67 +67,29 @@ def ball(points: np.ndarray, radius: float, *, area_per_point: float, k_max: int
     else:
         base_pts = P
         lookup = None
-    search = _searcher(base_pts, radius, k)
+    from stelaevis import _curvature_kernels as ck
+
+    # float32 coordinates centred on the points' mean for the search (the fits use float64)
+    origin = base_pts.mean(axis=0)
+    h = float(radius) * (1.0 + 1e-6)                      # cells of side ≥ r: 27 cover a ball
+    grid = ck.grid_build(np.ascontiguousarray((base_pts - origin).astype(np.float32)), h)
     idx = np.empty((len(Q), k), dtype=np.int32 if len(P) < 2 ** 31 - 1 else np.int64)
     dist = np.empty((len(Q), k), dtype=np.float32)
+    lookup = np.empty(0, np.int64) if lookup is None else lookup.astype(np.int64)
     if normals is not None:
         Np = np.vstack([np.asarray(normals, dtype=np.float32), np.zeros((1, 3), np.float32)])
         QN = Np[:-1] if query_normals is None else np.asarray(query_normals, dtype=np.float32)
-        ncols = [np.ascontiguousarray(Np[:, j]) for j in range(3)]   # 1-D gathers are faster
+        ncols = np.ascontiguousarray(Np.T)                 # (3, n + 1): 1-D gathers
+    else:
+        QN = np.zeros((len(Q), 3), np.float32)
+        ncols = np.zeros((3, 0), np.float32)
     for s in chunked(len(Q), chunk, prog):
-        d, i = search(Q[s])
-        if lookup is not None:
-            i = lookup[i]
-        if normals is not None:
-            qn = QN[s]
-            dots = ncols[0][i] * qn[:, 0, None]
-            dots += ncols[1][i] * qn[:, 1, None]
-            dots += ncols[2][i] * qn[:, 2, None]
-            d[dots <= facing] = np.inf
-        idx[s] = i
-        dist[s] = d
+        Q32 = np.ascontiguousarray((Q[s] - origin).astype(np.float32))
+        # search, missing -> (len(P), inf), sub-sample ids -> point ids, facing test: one pass
+        ck.grid_ball(Q32, *grid, h, float(radius), len(P), lookup, ncols,
+                     np.ascontiguousarray(QN[s]), float(facing), idx[s], dist[s])
     truncated = float(np.mean(np.isfinite(dist[:, -1]))) if k else 0.0
     return Ball(idx, dist, float(radius), truncated)
-
-
-def _searcher(P: np.ndarray, radius: float, k: int):
-    """``query(Q) -> (dist (q, k) float32, inf where missing; idx (q, k), len(P) where missing)``
-    for the k nearest points of ``P`` within ``radius``.
-
-    Open3D's multithreaded hybrid search (2.4× faster than ``cKDTree.query`` on 1 M points,
-    measured here) on float32 coordinates centred on the points' mean (search only; the fits
-    use float64); cKDTree if Open3D is unavailable.
-    """
-    n = len(P)
-    try:
-        import open3d.core as o3c
-
-        origin = P.mean(axis=0)
-        nns = o3c.nns.NearestNeighborSearch(o3c.Tensor(np.ascontiguousarray(
-            (P - origin).astype(np.float32))))
-        if not nns.hybrid_index(float(radius)):
-            raise RuntimeError("hybrid index failed")
-
-        def query(Q):
-            q = o3c.Tensor(np.ascontiguousarray((Q - origin).astype(np.float32)))
-            i, d2, _ = nns.hybrid_search(q, float(radius), int(k))
-            i = i.numpy()
-            d = np.sqrt(d2.numpy(), dtype=np.float32)
-            miss = i < 0
-            i[miss] = n
-            d[miss] = np.inf
-            return d, i
-
-        return query
-    except (ImportError, RuntimeError, AttributeError):
-        tree = cKDTree(P)
-
-        def query(Q):
-            d, i = tree.query(Q, k=k, distance_upper_bound=radius, workers=-1)
-            return (np.asarray(d, dtype=np.float32).reshape(len(Q), k),
-                    np.asarray(i).reshape(len(Q), k))
-
-        return query
 
 
 @dataclass
@@ -167,72 +128,34 @@ def _moment_maps(cubic: bool):
     return a[:, None] + a[None, :], b[:, None] + b[None, :], np.outer(c, c), a, b, c
 
 
-def _fit_rows(Pc, Ppad, nb: Ball, rows, n0, cubic, weights, chunk, prog, sub: int = 1024):
+def _fit_rows(Pc, Ppad, nb: Ball, rows, n0, cubic, weights, chunk, prog):
     """Fit at ``rows`` (indices into the query set) with frames built on normals ``n0``.
 
     The normal equations are assembled from weighted moments: S_ab = Σ_k w_k U_k^a V_k^b
     (a + b ≤ 2·degree) and T_ab = Σ_k w_k Z_k U_k^a V_k^b (a + b ≤ degree), since every entry
     of AᵀWA and AᵀWz is one of them times the monomials' constants (28 + 10 sums over the
-    neighbours for the cubic instead of 55 + 10 products of the design matrix). The sums run in
-    float32 over ``sub``-row blocks (small enough to stay in cache) in a fixed order (numpy's C
-    einsum, no BLAS), so repeated runs are bit-identical; the solve is a float64 Cholesky
-    vectorised over the ``chunk`` rows (:func:`solve_spd`).
+    neighbours for the cubic instead of 55 + 10 products of the design matrix), and solved by a
+    Cholesky factorisation, per vertex in one compiled pass (``_curvature_kernels.jet_rows_cubic``
+    / ``jet_rows_quadric``: float64 throughout, rows in parallel, each row in a fixed order, so
+    repeated runs are bit-identical whatever the thread count).
     """
-    deg = 3 if cubic else 2
-    ia, ib, cc, pa, pb, pc = _moment_maps(cubic)
+    from stelaevis import _curvature_kernels as ck
+
+    kernel = ck.jet_rows_cubic if cubic else ck.jet_rows_quadric
+    _, _, _, pa, pb, pc = _moment_maps(cubic)
     m = len(pa)
-    r = nb.radius
-    inv2s2 = np.float32(1.0 / (2.0 * (0.5 * r) ** 2))       # Gaussian weights, σ = r/2
-    cap = np.float32(3.0 * r)
     nr = len(rows)
     out_x = np.zeros((nr, m))
     out_res = np.zeros(nr)
     out_sup = np.zeros(nr)
     t1a, t2a = tangent_frame(n0)
-    Fr_all = np.stack([t1a, t2a, n0], axis=2) * (1.0 / r)      # (n, 3, 3) columns t1 t2 n, /r
-    diag = np.arange(m)
-    cols = [np.ascontiguousarray(Ppad[:, k]) for k in range(3)]   # gathers of 1-D columns
-    pairs = [(a, b) for a in range(2 * deg + 1) for b in range(2 * deg + 1 - a)]
-    zpairs = [(a, b) for a in range(deg + 1) for b in range(deg + 1 - a)]
+    n0 = np.ascontiguousarray(n0, dtype=np.float64)
+    rows = np.asarray(rows, dtype=np.int64)
+    wts = np.zeros(0, np.float32) if weights is None else weights
+    pa, pb = pa.astype(np.int64), pb.astype(np.int64)
     for s in chunked(nr, chunk, prog):
-        c = s.stop - s.start
-        S = np.zeros((c, 2 * deg + 1, 2 * deg + 1))
-        T = np.zeros((c, deg + 1, deg + 1))
-        zz = np.empty(c)
-        for j0 in range(0, c, sub):
-            q = slice(s.start + j0, min(s.start + j0 + sub, s.stop))
-            o = slice(j0, j0 + q.stop - q.start)
-            rw = rows[q]
-            I = nb.idx[rw]
-            X = [col[I] - Pc[rw, k, None] for k, col in enumerate(cols)]   # 3 × (c, K)
-            Fq = Fr_all[q]
-            U, V, Z = ((X[0] * Fq[:, 0, None, j] + X[1] * Fq[:, 1, None, j]
-                        + X[2] * Fq[:, 2, None, j]).astype(np.float32) for j in range(3))
-            d = nb.dist[rw]
-            w = np.exp(-np.square(np.minimum(d, cap)) * inv2s2)
-            w[~np.isfinite(d)] = 0.0
-            if weights is not None:
-                w *= weights[I]
-            Up = [w]                                                # w U^a
-            Vp = [None]                                             # V^b
-            for a in range(1, 2 * deg + 1):
-                Up.append(Up[-1] * U)
-                Vp.append(V if a == 1 else Vp[-1] * V)
-            for a, b in pairs:
-                S[o, a, b] = Up[a].sum(axis=1) if b == 0 else np.einsum("ck,ck->c", Up[a], Vp[b])
-            wz = [u * Z for u in Up[:deg + 1]]
-            for a, b in zpairs:
-                T[o, a, b] = wz[a].sum(axis=1) if b == 0 else np.einsum("ck,ck->c", wz[a], Vp[b])
-            zz[o] = np.einsum("ck,ck->c", wz[0], Z)
-            out_sup[o.start + s.start:o.stop + s.start] = (w > 1e-3).sum(axis=1)
-        M = S[:, ia, ib] * cc
-        b = T[:, pa, pb] * pc                                                # (c, m)
-        sw = S[:, 0, 0]
-        M[:, diag, diag] += (1e-7 * np.maximum(sw, 1e-30))[:, None]
-        x = solve_spd(M, b)
-        sse = zz - 2.0 * (x * b).sum(1) + np.einsum("cp,cpq,cq->c", x, M, x)
-        out_x[s] = x
-        out_res[s] = r * np.sqrt(np.maximum(sse, 0.0) / np.maximum(sw, 1e-30))
+        kernel(Ppad, Pc, nb.idx, nb.dist, rows[s], t1a[s], t2a[s], n0[s], float(nb.radius),
+               wts, pa, pb, pc, out_x[s], out_res[s], out_sup[s])
     return out_x, out_res, out_sup, t1a, t2a
 
 
@@ -394,36 +317,18 @@ def max_cubic_direction(C: np.ndarray, samples: int = 32, chunk: int = 65536):
     line directions), and the maximum.
 
     f(θ) = C(w_θ, w_θ, w_θ) is a trigonometric polynomial of harmonics 1 and 3: dense sampling
-    (one small matrix product) picks the lobe, a parabolic step and one Newton step on
+    picks the lobe, a parabolic step and one Newton step on
     f'(θ) = 3 C(w, w, w⊥) = 0 (f'' = 6 C(w, w⊥, w⊥) − 3 f, taken only where f'' < 0 and the step
     is under half a sample) polish it; equivalent to taking the best root of the cubic in sin²θ
-    of §B2 without its spurious roots.
+    of §B2 without its spurious roots. One compiled pass per row
+    (:func:`stelaevis._curvature_kernels.max_cubic`); ``chunk`` is no longer used.
     """
+    from stelaevis import _curvature_kernels as ck
+
     th = np.linspace(0.0, 2.0 * np.pi, samples, endpoint=False)
-    B = _cubic_basis(th)
-    n = len(C)
-    theta = np.empty(n)
-    step = 2.0 * np.pi / samples
-    for i in range(0, n, chunk):
-        vals = C[i:i + chunk] @ B                                  # (c, samples)
-        k = np.argmax(vals, axis=1)
-        rows = np.arange(len(k))
-        f0 = vals[rows, k]
-        fm = vals[rows, (k - 1) % samples]
-        fp = vals[rows, (k + 1) % samples]
-        den = fm - 2.0 * f0 + fp
-        shift = 0.5 * (fm - fp) / np.where(den != 0, den, 1.0)
-        shift[den == 0] = 0.0
-        theta[i:i + chunk] = th[k] + np.clip(shift, -0.5, 0.5) * step
-    # one Newton step
-    a, b, cc, d = C[:, 0], C[:, 1], C[:, 2], C[:, 3]
-    c, s = np.cos(theta), np.sin(theta)
-    c2, s2 = c * c, s * s
-    f = c * (a * c2 + 3.0 * cc * s2) + s * (3.0 * b * c2 + d * s2)
-    g = -a * c2 * s + b * (c2 * c - 2.0 * c * s2) + cc * (2.0 * c2 * s - s2 * s) + d * s2 * c
-    h = a * c * s2 + b * (s2 * s - 2.0 * c2 * s) + cc * (c2 * c - 2.0 * c * s2) + d * s * c2
-    fpp = 6.0 * h - 3.0 * f                                       # f' = 3 g
-    dt = -3.0 * g / np.where(fpp < 0, fpp, -1.0)
-    ok = (fpp < 0) & (np.abs(dt) < 0.5 * step)
-    theta = np.where(ok, theta + dt, theta)
-    return theta, cubic_form(C, theta)
+    B = np.ascontiguousarray(_cubic_basis(th))
+    C = np.ascontiguousarray(C, dtype=np.float64)
+    theta = np.empty(len(C))
+    value = np.empty(len(C))
+    ck.max_cubic(C, th, B, theta, value)          # one compiled pass per row (no (n, 32) array)
+    return theta, value

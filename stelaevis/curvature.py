@@ -61,31 +61,39 @@ def _positive(name: str, value, allow_none: bool = True) -> float | None:
 def ring_matrix(F: np.ndarray, n: int):
     """Sparse (n × n) 1-ring averaging operator including the vertex itself (rows sum to 1).
 
-    Each half-edge contributes once (an interior edge twice), the diagonal once; the rows are
-    normalised through the data before the CSR conversion (no sparse product)."""
+    Each half-edge contributes once (an interior edge twice), the diagonal once: the matrix
+    ``csr_matrix(((1/deg)[rows], (rows, cols)))`` of the half-edge lists, with sorted indices and
+    summed duplicates, built directly as CSR arrays by a compiled pass (no COO sort)."""
     from scipy import sparse
 
+    from stelaevis import _curvature_kernels as ck
+
     idx = np.int32 if n < 2 ** 31 - 1 else np.int64
-    F = np.asarray(F).astype(idx)                  # one cast of F, not of the 7 × larger lists
-    ar = np.arange(n, dtype=idx)
-    rows = np.concatenate([F[:, 0], F[:, 1], F[:, 2], F[:, 1], F[:, 2], F[:, 0], ar])
-    cols = np.concatenate([F[:, 1], F[:, 2], F[:, 0], F[:, 0], F[:, 1], F[:, 2], ar])
-    deg = np.bincount(rows, minlength=n).astype(np.float64)
-    A = sparse.csr_matrix(((1.0 / deg)[rows], (rows, cols)), shape=(n, n))
-    return A
+    indptr, indices, data = ck.ring_csr(np.ascontiguousarray(F, dtype=idx), int(n))
+    return sparse.csr_matrix((data, indices, indptr), shape=(n, n))
+
+
+def ring_apply(A, X: np.ndarray) -> np.ndarray:
+    """A @ X for a CSR matrix and a dense (n, c) array, rows in parallel (the same sums in the
+    same order as scipy's single-threaded product: identical results)."""
+    from stelaevis import _curvature_kernels as ck
+
+    X = np.asarray(X)
+    if X.ndim != 2 or A.dtype != X.dtype or X.dtype not in (np.float32, np.float64):
+        return A @ X
+    return ck.csr_matmat(A.indptr, A.indices, A.data, X)
 
 
 def area_normals(V: np.ndarray, F: np.ndarray, *, return_area: bool = False):
-    """Area-weighted unit vertex normals (bincount version of meshutil.vertex_normals); with
+    """Area-weighted unit vertex normals (compiled version of meshutil.vertex_normals); with
     ``return_area`` also the total area (mm², from the same cross products)."""
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    idx = F.ravel()
-    n = np.stack([np.bincount(idx, weights=np.repeat(fn[:, k], 3), minlength=len(V))
-                  for k in range(3)], 1)
-    ln = np.linalg.norm(n, axis=1, keepdims=True)
-    n = np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
+    from stelaevis import _curvature_kernels as ck
+
+    n, norms = ck.face_normal_sums(np.ascontiguousarray(V, dtype=np.float64),
+                                   np.ascontiguousarray(F))
+    n = ck.normalise_rows(n)
     if return_area:
-        return n, 0.5 * float(np.sqrt(np.einsum("fj,fj->f", fn, fn)).sum())
+        return n, 0.5 * float(norms.sum())
     return n
 
 
@@ -94,13 +102,13 @@ def smoothed_normals(V: np.ndarray, F: np.ndarray, rings: int = 2, *, A=None,
     """Area-weighted vertex normals averaged ``rings`` times over the 1-ring (frames for the
     fits; a noisy vertex normal would tilt the local frame). ``A``: a prebuilt
     :func:`ring_matrix`; ``return_area``: also return the total area (mm²)."""
+    from stelaevis import _curvature_kernels as ck
+
     n, area = area_normals(V, F, return_area=True)
     if rings > 0:
         A = ring_matrix(F, len(V)) if A is None else A
         for _ in range(rings):
-            n = A @ n
-            ln = np.linalg.norm(n, axis=1, keepdims=True)
-            n = np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
+            n = ck.normalise_rows(ring_apply(A, n))
     return (n, area) if return_area else n
 
 
@@ -150,7 +158,7 @@ class Field:
                 self._ring = (A, k, A.astype(np.float32))
             A = self._ring[2]
         for _ in range(k):
-            X = A @ X
+            X = ring_apply(A, X)
         return X
 
     @property
@@ -307,28 +315,19 @@ def base_tensor(field: Field, base_radius: float, *, passes: int = 3) -> np.ndar
         Tb[i:i + 8192] = avg
     k = min(4, nc)
     tree = cKDTree(C)
+    from stelaevis import _curvature_kernels as ck
+
     n = jet.n
     out = np.empty((len(V), 3))
-    # the blend in row chunks: the (c, k) and (c, 6) work arrays stay in cache (the whole-array
-    # version spent most of its time faulting in fresh 50 MB temporaries); same arithmetic
+    eps = 1e-3 * h
+    # in row chunks (the query's work arrays stay in cache); the facing test, the weights, the
+    # blend and the projection in one compiled pass
     for i in range(0, len(V), 65536):
         sl = slice(i, min(i + 65536, len(V)))
         m = sl.stop - sl.start
         dd, ii = tree.query(V[sl], k=k, workers=-1)
-        dd, ii = dd.reshape(m, k), ii.reshape(m, k)
-        ns = n[sl]
-        facing = np.empty(ii.shape, dtype=bool)
-        for j in range(k):                    # column gathers: far cheaper than (c, k, 3) ones
-            c = ii[:, j]
-            facing[:, j] = Nc[c, 0] * ns[:, 0] + Nc[c, 1] * ns[:, 1] + Nc[c, 2] * ns[:, 2] > 0.3
-        w = np.where(facing, 1.0 / (dd + 1e-3 * h), 0.0)
-        none = w.sum(axis=1) == 0
-        w[none, 0] = 1.0
-        w /= w.sum(axis=1, keepdims=True)
-        t = np.zeros((m, 6))
-        for j in range(k):
-            t += w[:, j, None] * Tb[ii[:, j]]
-        out[sl] = _project6(t, jet.t1[sl], jet.t2[sl])
+        ck.base_blend(dd.reshape(m, k), ii.reshape(m, k), Nc, n[sl], Tb, jet.t1[sl],
+                      jet.t2[sl], eps, out[sl])
     return out
 
 
