@@ -173,6 +173,13 @@ def main() -> None:
            f"{cpu / fc:.2f}; all VO runs (wall / CPU s): "
            + ", ".join(f"{a:.2f}/{b:.2f}" for a, b in zip(dts, cpus, strict=True)),
            nominal=len(V) * ns, cpu=cpu)
+    print(f"  chords certified single-crossing (height-field balls, no any-hit test): "
+          f"{tr.n_certified // n_rep:,} of {len(V) * ns:,}")
+    fl16 = len(V) * ns / state["cast"]
+    print(f"VO from the raw mesh (best-fit frames {t_bfrp:.2f} s + VO {dt:.2f} s): "
+          f"{t_bfrp + dt:.2f} s, ratio {(t_bfrp + dt) / fl16:.2f} vs the {len(V) * ns:,} "
+          f"cast_rays floor {fl16:.2f} s")
+    rows.append(("VO from the raw mesh (frames + VO)", len(V), None, t_bfrp + dt, None, fl16))
 
     rng = np.random.default_rng(2)
     sub = np.sort(rng.choice(len(V), min(args.subset, len(V)), replace=False))
@@ -214,6 +221,9 @@ def main() -> None:
           "| ratio vs N·n cast_rays |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     for name, nv, nr, s, fl, nom in rows:
+        if nr is None:     # frames + VO: only the ratio against the nominal cast floor
+            print(f"| {name} | {nv:,} | - | {s:.2f} | - | - | {s / nom:.2f} |")
+            continue
         print(f"| {name} | {nv:,} | {nr:,} | {s:.2f} | {fl:.2f} | {s / fl:.2f} | "
               + (f"{s / nom:.2f} |" if nom else "- |"))
 

@@ -70,6 +70,16 @@ def main() -> None:
         rows.append((m, w_ao, w_var, dt))
         print(f"  {m:20s} W1(AO) {w_ao:.3f}  W1(variability) {w_var:.3f}  ({dt:.1f} s)",
               flush=True)
+        if m == "vo":
+            # the same chords as the free fraction f = VO / (1 + VO) in [0, 1]: W1 of
+            # standardised values is not invariant under this monotone map, and the ratio's
+            # long convex tail widens its standard deviation
+            f = np.asarray(out.point_data[N.VO_FRACTION], dtype=float)
+            rows.append(("vo_fraction", wasserstein(f, carved, reliable=reliable),
+                         wasserstein(spatial_variability(V, f, r), carved, reliable=reliable),
+                         dt))
+            print(f"  {'vo_fraction':20s} W1(AO) {rows[-1][1]:.3f}  "
+                  f"W1(variability) {rows[-1][2]:.3f}", flush=True)
     if args.exact:
         try:
             t = time.perf_counter()

@@ -62,6 +62,7 @@ class Tracer:
         self.n_winding = 0      # winding-number evaluations (diagnostics)
         self.n_cast = 0         # first-hit rays traced (for benchmarks)
         self.n_occluded = 0     # any-hit rays traced
+        self.n_certified = 0    # segment rays proven to cross at most once (no any-hit test)
         self.cache: dict = {}   # per-mesh quantities of the callers (mean edge, extent, ...)
 
     # ---------------------------------------------------------------- raw Embree calls
@@ -449,6 +450,8 @@ class Tracer:
         # hit once on the segment? test the rest of it, [t* + delta, 1], for a second crossing
         # (not needed for rays proven to cross at most once)
         test = ok if single is None else ok & ~np.asarray(single, bool)
+        if single is not None:
+            self.n_certified += int(np.count_nonzero(single))
         ti = np.flatnonzero(test)
         more = np.zeros(m, bool)
         if len(ti):

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -128,12 +129,13 @@ def _tracer(V, F, tracer, radius):
 def _mean_edge(V, F) -> float:
     """Mean edge length over the half-edges (interior edges counted twice): within a hair of
     ``meshutil.mean_edge_length`` without its sort, which costs ~1 s per million faces. One
-    edge of every face at a time (no (M, 3, 3) gathers)."""
+    gather per corner, reused by the three edges."""
     if len(F) == 0:
         return 0.0
     tot = 0.0
+    P = [V[F[:, k]] for k in range(3)]
     for a, b in ((0, 1), (1, 2), (2, 0)):
-        e = V[F[:, b]] - V[F[:, a]]
+        e = P[b] - P[a]
         tot += float(np.sqrt(np.einsum("ij,ij->i", e, e)).sum())
     return tot / (3 * len(F))
 
@@ -301,35 +303,49 @@ def volumetric_obscurance(
         delta_mm = _delta(tr, eps)
         out = {k: np.empty(nsel) for k in ("vo", "vo_fraction", "vo_positive", "vo_negative")}
         Vc32 = _cached(tr, "Vc32", lambda: tr.Vc.astype(np.float32))
-        for i0, i1 in _vertex_chunks(nsel, ns):
+
+        def prepare(i0, i1):
             idx = sel[i0:i1]
-            nv = len(idx)
             R, h = vo_chords(V[idx], Vc32[idx], n_all[idx], t1_all[idx], t2_all[idx], r, ns,
                              seed)
             dl = np.divide(np.float32(delta_mm / 2), h).ravel()
             # balls that are height fields over the disc: each chord crosses at most once
             one = np.repeat(tr.single_crossing_balls(n_all[idx], r, idx), ns)
-            frac = tr.segment_rays(R, delta=dl, single=one)
-            del R, dl
-            frac = frac.reshape(nv, ns, 2)
-            frac *= h[:, :, None]          # half the inside length, mm (L = 2 h)
-            # float64 sums over the chords, one chord at a time (the order of a numpy axis-1
-            # reduction, twice as fast on these strided (nv, 2) slices)
-            lin = frac[:, 0].astype(np.float64)
-            half = h[:, 0].astype(np.float64)
-            for j in range(1, ns):
-                lin += frac[:, j]
-                half += h[:, j]
-            lin_lo = 2.0 * lin[:, 0]
-            lin_up = 2.0 * lin[:, 1]
-            lin = lin_lo + lin_up
-            lout = np.clip(2.0 * half - lin, 0, None)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                out["vo"][i0:i1] = np.where(lin > 0, lout / np.where(lin > 0, lin, 1), np.inf)
-            out["vo_fraction"][i0:i1] = lout / (2.0 * half)
-            out["vo_positive"][i0:i1] = np.clip(1.0 - lin_up / half, 0, 1)
-            out["vo_negative"][i0:i1] = np.clip(lin_lo / half, 0, 1)
-            prog.advance(nv)
+            return R, h, dl, one
+
+        tr.single_crossing_balls(n_all[:0], r, sel[:0])      # cell cones, built once
+        chunks = list(_vertex_chunks(nsel, ns))
+        # the next chunk's chords are generated on a worker thread while Embree traces this
+        # one (both release the GIL), so the numpy work hides behind the ray tracing
+        with ThreadPoolExecutor(1) as pool:
+            nxt = pool.submit(prepare, *chunks[0]) if chunks else None
+            for k, (i0, i1) in enumerate(chunks):
+                R, h, dl, one = nxt.result()
+                if k + 1 < len(chunks):
+                    nxt = pool.submit(prepare, *chunks[k + 1])
+                nv = i1 - i0
+                frac = tr.segment_rays(R, delta=dl, single=one)
+                del R, dl, one
+                frac = frac.reshape(nv, ns, 2)
+                frac *= h[:, :, None]          # half the inside length, mm (L = 2 h)
+                # float64 sums over the chords, one chord at a time (the order of a numpy
+                # axis-1 reduction, twice as fast on these strided (nv, 2) slices)
+                lin = frac[:, 0].astype(np.float64)
+                half = h[:, 0].astype(np.float64)
+                for j in range(1, ns):
+                    lin += frac[:, j]
+                    half += h[:, j]
+                lin_lo = 2.0 * lin[:, 0]
+                lin_up = 2.0 * lin[:, 1]
+                lin = lin_lo + lin_up
+                lout = np.clip(2.0 * half - lin, 0, None)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    out["vo"][i0:i1] = np.where(lin > 0, lout / np.where(lin > 0, lin, 1),
+                                                np.inf)
+                out["vo_fraction"][i0:i1] = lout / (2.0 * half)
+                out["vo_positive"][i0:i1] = np.clip(1.0 - lin_up / half, 0, 1)
+                out["vo_negative"][i0:i1] = np.clip(lin_lo / half, 0, 1)
+                prog.advance(nv)
     return out
 
 
