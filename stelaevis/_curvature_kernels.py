@@ -733,3 +733,73 @@ def max_cubic(C, th, B, theta_out, value_out):
                 c2, s2 = c * c, s * s
         theta_out[i] = theta
         value_out[i] = c * (a * c2 + (3.0 * cc) * s2) + s * ((3.0 * b) * c2 + d * s2)
+
+
+# ------------------------------------------------------------------------------------------
+# tensors in tangent frames
+# ------------------------------------------------------------------------------------------
+
+
+@njit(parallel=True, cache=True)
+def embed6(II, t1, t2, out):
+    """Upper triangles (xx, xy, xz, yy, yz, zz) of e t1t1ᵀ + f (t1t2ᵀ + t2t1ᵀ) + g t2t2ᵀ."""
+    for r in prange(II.shape[0]):
+        e, f, g = II[r, 0], II[r, 1], II[r, 2]
+        k = 0
+        for i in range(3):
+            for j in range(i, 3):
+                out[r, k] = (e * t1[r, i] * t1[r, j] + f * (t1[r, i] * t2[r, j]
+                                                            + t2[r, i] * t1[r, j])
+                             + g * t2[r, i] * t2[r, j])
+                k += 1
+
+
+@njit(parallel=True, cache=True)
+def line_tensors(theta, strength, t1, t2, out):
+    """float32 upper triangles of s v vᵀ for v = cos θ t1 + sin θ t2 (computed in float64)."""
+    for r in prange(theta.shape[0]):
+        c, s = np.cos(theta[r]), np.sin(theta[r])
+        v0 = c * t1[r, 0] + s * t2[r, 0]
+        v1 = c * t1[r, 1] + s * t2[r, 1]
+        v2 = c * t1[r, 2] + s * t2[r, 2]
+        w = strength[r]
+        out[r, 0] = w * (v0 * v0)
+        out[r, 1] = w * (v0 * v1)
+        out[r, 2] = w * (v0 * v2)
+        out[r, 3] = w * (v1 * v1)
+        out[r, 4] = w * (v1 * v2)
+        out[r, 5] = w * (v2 * v2)
+
+
+@njit(parallel=True, cache=True)
+def line_axis(T, t1, t2, out):
+    """Angle from t1 of the principal axis of the float32 tensors ``T`` (upper triangles)
+    restricted to (t1, t2): ½ atan2(2f, e − g) of (e, f, g) = (t1ᵀTt1, t1ᵀTt2, t2ᵀTt2), the
+    terms summed in the order of ``curvature._project6``."""
+    for r in prange(T.shape[0]):
+        a0, a1, a2 = t1[r, 0], t1[r, 1], t1[r, 2]
+        b0, b1, b2 = t2[r, 0], t2[r, 1], t2[r, 2]
+        x0, x1, x2 = np.float64(T[r, 0]), np.float64(T[r, 1]), np.float64(T[r, 2])
+        x3, x4, x5 = np.float64(T[r, 3]), np.float64(T[r, 4]), np.float64(T[r, 5])
+        e = 0.0
+        f = 0.0
+        g = 0.0
+        e += x0 * a0 * a0
+        f += x0 * a0 * b0
+        g += x0 * b0 * b0
+        e += 2.0 * x1 * a0 * a1
+        f += x1 * (a0 * b1 + a1 * b0)
+        g += 2.0 * x1 * b0 * b1
+        e += 2.0 * x2 * a0 * a2
+        f += x2 * (a0 * b2 + a2 * b0)
+        g += 2.0 * x2 * b0 * b2
+        e += x3 * a1 * a1
+        f += x3 * a1 * b1
+        g += x3 * b1 * b1
+        e += 2.0 * x4 * a1 * a2
+        f += x4 * (a1 * b2 + a2 * b1)
+        g += 2.0 * x4 * b1 * b2
+        e += x5 * a2 * a2
+        f += x5 * a2 * b2
+        g += x5 * b2 * b2
+        out[r] = 0.5 * np.arctan2(2.0 * f, e - g)

@@ -241,11 +241,11 @@ _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 
 def _embed6(II: np.ndarray, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
     """Upper triangle (xx, xy, xz, yy, yz, zz) of e t1t1ᵀ + f (t1t2ᵀ + t2t1ᵀ) + g t2t2ᵀ."""
-    e, f, g = II[:, 0], II[:, 1], II[:, 2]
+    from stelaevis import _curvature_kernels as ck
+
     out = np.empty((len(II), 6))
-    for k, (i, j) in enumerate(_UPPER):
-        out[:, k] = (e * t1[:, i] * t1[:, j] + f * (t1[:, i] * t2[:, j] + t2[:, i] * t1[:, j])
-                     + g * t2[:, i] * t2[:, j])
+    ck.embed6(np.ascontiguousarray(II, dtype=np.float64), np.ascontiguousarray(t1),
+              np.ascontiguousarray(t2), out)
     return out
 
 
@@ -352,22 +352,17 @@ def _smooth_lines(field: Field, theta: np.ndarray, strength: np.ndarray,
                   passes: int = 2) -> np.ndarray:
     """Smooth a line field: average the strength-weighted tensors s v vᵀ over the fit balls
     (Gaussian σ = r/2), ``passes`` times, and take each vertex's principal tangent axis."""
+    from stelaevis import _curvature_kernels as ck
+
     jet = field.jet
-    n = len(theta)
-    T = np.empty((n, 6), dtype=np.float32)  # a direction field: float32 halves the traffic
-    for i in range(0, n, 65536):            # row chunks: the work arrays stay in cache
-        sl = slice(i, min(i + 65536, n))
-        v = np.cos(theta[sl])[:, None] * jet.t1[sl] + np.sin(theta[sl])[:, None] * jet.t2[sl]
-        T[sl] = strength[sl, None] * np.stack([v[:, 0] ** 2, v[:, 0] * v[:, 1],
-                                               v[:, 0] * v[:, 2], v[:, 1] ** 2,
-                                               v[:, 1] * v[:, 2], v[:, 2] ** 2], 1)
+    t1, t2 = np.ascontiguousarray(jet.t1), np.ascontiguousarray(jet.t2)
+    T = np.empty((len(theta), 6), dtype=np.float32)  # a direction field: float32 halves the traffic
+    ck.line_tensors(np.ascontiguousarray(theta, dtype=np.float64),
+                    np.ascontiguousarray(strength, dtype=np.float64), t1, t2, T)
     for _ in range(passes):
         T = field.smooth(T)
-    out = np.empty(n)
-    for i in range(0, n, 65536):
-        sl = slice(i, min(i + 65536, n))
-        out[sl] = _jet.principal_axis(_project6(T[sl].astype(np.float64), jet.t1[sl],
-                                                jet.t2[sl]))
+    out = np.empty(len(theta))
+    ck.line_axis(np.ascontiguousarray(T), t1, t2, out)
     return out
 
 
