@@ -138,21 +138,25 @@ def boundary_vertices(F: np.ndarray, n_vertices: int) -> np.ndarray:
 
 
 def distance_to_boundary(V: np.ndarray, F: np.ndarray, *,
-                         max_distance: float | None = None) -> np.ndarray:
+                         max_distance: float | None = None,
+                         unique: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Euclidean distance from each vertex to the nearest point on an open edge (inf if closed).
 
     Open edges are sampled densely (every quarter of the mean edge length), so the result is
     within ~ℓ/8 of the exact point-to-segment distance. With ``max_distance`` (mm), distances
     beyond it are returned as inf: the search is bounded, which is far faster on big meshes
     when only "within r of an open edge" is needed (``distance_to_boundary(V, F,
-    max_distance=r) < r``).
+    max_distance=r) < r``). ``unique``: the result of :func:`unique_edges` if the caller
+    already has it (it costs a sort of all edges).
     """
-    be = boundary_edges(F)
+    e, c = unique_edges(F) if unique is None else unique
+    be = e[c == 1]
     if len(be) == 0:
         return np.full(len(V), np.inf)
     a, b = V[be[:, 0]], V[be[:, 1]]
     L = np.linalg.norm(b - a, axis=1)
-    step = max(mean_edge_length(V, F) / 4.0, 1e-12)
+    mean_edge = float(np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1).mean())
+    step = max(mean_edge / 4.0, 1e-12)
     k = np.maximum(np.ceil(L / step).astype(int), 1)
     idx = np.repeat(np.arange(len(be)), k)
     t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(k, k)

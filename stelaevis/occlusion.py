@@ -766,12 +766,13 @@ def ambient_occlusion(
             f"radius {r:g} mm is not larger than the mean edge length {ell:.3g} mm: the ball "
             "would see only the vertex's own triangles. Is the mesh in mm (stelaevis.read("
             "..., units=...))? Choose r of 1-3 groove widths, e.g. 10 mm for deer stones")
-    if meshutil.signed_volume(V, F) < 0 and len(meshutil.boundary_edges(F)) == 0:
+    edges = meshutil.unique_edges(F)          # shared with the open-border distance below
+    closed = not (edges[1] == 1).any()
+    if closed and meshutil.signed_volume(V, F) < 0:
         raise InvalidMeshError(
             "the closed mesh is oriented inwards (negative volume): flip it first, "
             "e.g. mesh.flip_faces() (pyvista >= 0.45: mesh.flip_faces(inplace=True))")
 
-    vn = meshutil.vertex_normals(V, F)
     framed = ("svf", "po", "no", "vo", "vo_positive", "vo_negative")
     needs_planes = not exact and any(
         m == "ao_hemisphere_bfrp" or (m in framed and normal != "vertex")
@@ -786,6 +787,11 @@ def ambient_occlusion(
                                    progress=_sub(progress, pos, span))[0]
         pos += span
         prog.advance(1)
+    # vertex normals: for the methods on the vertex normal, exact VO and GI
+    needs_vn = exact or normal == "vertex" or any(
+        m in ("ao_sphere", "gi") or (m == "ao_hemisphere" and normal != "bfrp")
+        for m in methods)
+    vn = meshutil.vertex_normals(V, F) if needs_vn else None
     tracer = None if exact else _tracer(V, F, None, r)
     if tracer is not None:
         tracer.cache["mean_edge"] = ell      # computed above: the methods reuse it
@@ -839,7 +845,9 @@ def ambient_occlusion(
         out.point_data[name] = val
     border = np.zeros(len(V), dtype=np.uint8)
     if mask_border:
-        border = (meshutil.distance_to_boundary(V, F, max_distance=r) < r).astype(np.uint8)
+        border = np.zeros(len(V), dtype=np.uint8) if closed else (
+            meshutil.distance_to_boundary(V, F, max_distance=r, unique=edges) < r
+        ).astype(np.uint8)
     out.point_data[N.OPEN_BORDER] = border
     if grey:
         first = methods[0]
