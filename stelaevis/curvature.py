@@ -181,13 +181,13 @@ def _rusinkiewicz_jet(V, F, radius, normals=None, ell=None):
     A = ring_matrix(F, len(V))
     n = area_normals(V, F) if normals is None else normals
     for _ in range(k):
-        n = A @ n
+        n = ring_apply(A, n)
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
     t1, t2 = R.frames(n)
     II = R.second_form(V, F, n, t1, t2)
     T6 = R.embed6(II, t1, t2)
     for _ in range(k):
-        T6 = A @ T6
+        T6 = ring_apply(A, T6)
     II = R._project6(T6, t1, t2)
     C = R.derivative(V, F, II, t1, t2)
     z = np.zeros(len(V))
