@@ -547,8 +547,9 @@ def _cell(x, lo, h):
 def grid_build(P32, h):
     """Cell grid of cube side ``h`` over float32 points: returns (sorted cell keys (n,), the
     point order (n,), the points in that order (n, 3), the grid's lower corner (3,), its
-    padded dimensions (3,) and a bound on the candidates of one query, 27 × the most points in
-    a cell). Cell (i, j, k), counted from 1 so that every neighbour of an
+    padded dimensions (3,), a bound on the candidates of one query (27 × the most points in
+    a cell) and, unless the grid has more than 8 cells per point, the first sorted position of
+    each cell (empty otherwise)). Cell (i, j, k), counted from 1 so that every neighbour of an
     occupied cell has a valid key, has key (i·D_y + j)·D_z + k."""
     n = P32.shape[0]
     lo = np.empty(3)
@@ -579,7 +580,16 @@ def grid_build(P32, h):
     for i in range(n):
         for a in range(3):
             Ps[i, a] = P32[order[i], a]
-    return skeys, order, Ps, lo, dims, 27 * most
+    total = dims[0] * dims[1] * dims[2]
+    if total <= 8 * n + 4096:                         # a dense table of the cells' first points
+        start = np.zeros(total + 1, dtype=np.int64)
+        for i in range(n):
+            start[skeys[i] + 1] += 1
+        for c in range(total):
+            start[c + 1] += start[c]
+    else:                                             # sparse grid: binary searches instead
+        start = np.zeros(0, dtype=np.int64)
+    return skeys, order, Ps, lo, dims, 27 * most, start
 
 
 @njit(cache=True)
@@ -611,11 +621,12 @@ def _select(bd, bi, cnt, k):
 
 
 @njit(parallel=True, cache=True)
-def grid_ball(Q32, skeys, order, Ps, lo, dims, most, h, radius, n_points, lookup, ncols, qn,
-              facing, idx_out, dist_out):
+def grid_ball(Q32, skeys, order, Ps, lo, dims, most, start, h, radius, n_points, lookup, ncols,
+              qn, facing, idx_out, dist_out):
     """The points within ``radius`` of each query (float32 squared distances
     (Δx² + Δy²) + Δz² ≤ r²), at most K = ``idx_out.shape[1]``, from the 27 cells of side ``h``
-    (≥ r) around the query's cell (``most`` bounds their count), with the facing test.
+    (≥ r) around the query's cell (``most`` bounds their count; ``start``: the cells' first
+    positions, or empty for binary searches), with the facing test.
 
     Order: the grid's (cell by cell, then point id), fixed whatever the thread count; a ball
     holding more than K points keeps its K nearest (ties by id), nearest first. Missing
@@ -628,6 +639,7 @@ def grid_ball(Q32, skeys, order, Ps, lo, dims, most, h, radius, n_points, lookup
     r2 = np.float32(radius) * np.float32(radius)
     use_lookup = lookup.shape[0] > 0
     use_normals = ncols.shape[1] > 0
+    dense = start.shape[0] > 0
     f = np.float32(facing)
     inf = np.float32(np.inf)
     nblk = (q + 255) // 256
@@ -657,8 +669,12 @@ def grid_ball(Q32, skeys, order, Ps, lo, dims, most, h, radius, n_points, lookup
                             run1[t] = 0
                         else:
                             base = (i * dims[1] + j) * dims[2]
-                            run0[t] = _lower_bound(skeys, base + k0)
-                            run1[t] = _lower_bound(skeys, base + k1 + 1)
+                            if dense:
+                                run0[t] = start[base + k0]
+                                run1[t] = start[base + k1 + 1]
+                            else:
+                                run0[t] = _lower_bound(skeys, base + k0)
+                                run1[t] = _lower_bound(skeys, base + k1 + 1)
                         t += 1
             cnt = 0
             for t in range(9):
@@ -803,3 +819,17 @@ def line_axis(T, t1, t2, out):
         f += x5 * a2 * b2
         g += x5 * b2 * b2
         out[r] = 0.5 * np.arctan2(2.0 * f, e - g)
+
+
+@njit(cache=True)
+def edge_length_sum(V, F):
+    """Σ over the faces of their three edge lengths (half-edges), in face order."""
+    total = 0.0
+    for f in range(F.shape[0]):
+        for j in range(3):
+            a, b = F[f, j], F[f, (j + 1) % 3]
+            d0 = V[b, 0] - V[a, 0]
+            d1 = V[b, 1] - V[a, 1]
+            d2 = V[b, 2] - V[a, 2]
+            total += np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    return total

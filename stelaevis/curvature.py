@@ -114,14 +114,13 @@ def smoothed_normals(V: np.ndarray, F: np.ndarray, rings: int = 2, *, A=None,
 
 def mean_edge_length(V: np.ndarray, F: np.ndarray) -> float:
     """Mean edge length ℓ̄ over the half-edges (sort-free, so O(F) on 10⁷ faces; equals the
-    mean over unique edges on closed meshes, boundary edges count half on open ones)."""
+    mean over unique edges on closed meshes, boundary edges count half on open ones); one
+    compiled pass, summed in face order."""
+    from stelaevis import _curvature_kernels as ck
+
     if len(F) == 0:
         return 0.0
-    total = 0.0
-    for i in range(0, len(F), 1 << 18):
-        T = V[F[i:i + (1 << 18)]]                                   # (c, 3, 3)
-        E = T[:, [1, 2, 0]] - T
-        total += float(np.sqrt(np.einsum("cej,cej->ce", E, E)).sum())
+    total = ck.edge_length_sum(np.ascontiguousarray(V, dtype=np.float64), np.ascontiguousarray(F))
     return total / (3 * len(F))
 
 
