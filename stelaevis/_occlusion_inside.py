@@ -51,7 +51,8 @@ class Tracer:
         self.scene = self.rs.scene
         self.threads = self.rs.threads
         self.center = self.rs.center
-        self.Vc = np.asarray(V, dtype=np.float64) - self.center
+        self.V = np.asarray(V, dtype=np.float64)
+        self.Vc = self.V - self.center
         self.F = np.asarray(F, dtype=np.int64)
         self.fn = self.rs.face_normals.astype(np.float32)
         self.winding_radius = float(winding_radius)
@@ -257,102 +258,122 @@ class Tracer:
         return out
 
     # ---------------------------------------------------------------- height-field balls
+    _OFFSETS = [(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)]
+    _MAX_BOX_CELLS = 2_000_000     # cells spanned by the few faces longer than 3 cells
+
     def _ball_cones(self, s: float):
-        """Per grid cell of size ``s`` (mm): a cone holding the normals of every face that can
-        meet a ball of radius <= s centred in the cell. Cached per ``s``.
+        """Normal cones per occupied cell of a grid of size ``s`` (mm), cached per ``s``.
 
         Every face is registered in each cell its bounding box overlaps, so a ball of radius
-        <= s around a point sees only faces registered in the 27 cells around the point's
-        cell. Per cell, the registered normals lie in a cone (unit mean normal, half-angle of
-        the farthest one); the 27 cones around a cell are merged into one (mean axis,
-        half-angle max(angle to each axis + its half-angle)). Returns ``(origin, dims,
-        vertex_cells, axis, alpha)``: flat cell ids of the vertices and per cell the merged
-        axis (ncell, 3) and half-angle (ncell,), -1 where no face is near, pi where a face
-        spans too many cells to register; or None when the grid would be too large.
+        <= s around a point meets only faces registered in the 27 cells around the point's
+        cell. Per occupied cell (sorted int64 keys ``keys``), the registered normals lie in a
+        cone: unit mean normal ``a``, half-angle ``alpha`` of the farthest one (pi for the
+        cells of faces spanning more than 4 cells on an axis: long base or hole-filling
+        triangles, not worth a cone). The 27 cones around each cell are merged into one
+        (``axis``, ``half``: mean axis, max of angle to each axis plus its half-angle), a
+        looser bound that one dot product per vertex tests. Returns a dict, or None when the
+        long faces span too many cells (then nothing is certified).
         """
         key = ("cones", s)
         if key in self.cache:
             return self.cache[key]
-        Vc, F = self.Vc, self.F
-        lo_p, hi_p = Vc.min(axis=0), Vc.max(axis=0)
-        origin = lo_p - 2 * s                 # two empty cells of padding on every side
-        dims = (np.floor((hi_p - origin) / s) + 3).astype(np.int64)
-        ncell = int(np.prod(dims))
+        # the grid lines sit at multiples of s in the mesh's own coordinates, so a vertex's
+        # cells (hence its certificate) do not depend on how far the rest of the mesh extends
+        Vc, F = self.V, self.F
+        origin = (np.floor(Vc.min(axis=0) / s) - 2) * s
+        dims = (np.floor((Vc.max(axis=0) - origin) / s) + 3).astype(np.int64)
+        st = (int(dims[1] * dims[2]), int(dims[2]))
         ans = None
-        if len(F) and ncell <= 16_000_000:
+        if len(F):
+            if dims.max() >= 2**31:
+                self.cache[key] = None
+                return None
             cv = np.floor((Vc - origin) / s).astype(np.int32)
-            c0, c1, c2 = cv[F[:, 0]], cv[F[:, 1]], cv[F[:, 2]]
-            lo = np.minimum(np.minimum(c0, c1), c2)
-            hi = np.maximum(np.maximum(c0, c1), c2)
-            del c0, c1, c2
+            c0, c1 = cv[F[:, 0]], cv[F[:, 1]]
+            lo = np.minimum(c0, c1)
+            hi = np.maximum(c0, c1, out=c0)
+            c1 = cv[F[:, 2]]
+            np.minimum(lo, c1, out=lo)
+            np.maximum(hi, c1, out=hi)
+            del c0, c1
             span = hi - lo
-            st = (int(dims[1] * dims[2]), int(dims[2]))
-            base = lo[:, 0].astype(np.int64) * st[0] + lo[:, 1].astype(np.int64) * st[1] + lo[:, 2]
-            vcell = cv[:, 0].astype(np.int64) * st[0] + cv[:, 1].astype(np.int64) * st[1] \
-                + cv[:, 2]
+            base = lo[:, 0].astype(np.int64) * st[0] + lo[:, 1].astype(np.int64) * st[1] \
+                + lo[:, 2]
             fn = self.fn                       # float32 unit face normals
-            # every face is registered in its lowest cell, faces spanning several cells also
-            # in the others; faces spanning more than 4 cells on an axis are rare (long base or
-            # hole-filling triangles): the boxes they span are marked uncertifiable
-            bad = np.zeros(tuple(dims), bool)
             big = np.flatnonzero((span > 3).any(axis=1))
-            if len(big) > 20_000:
-                bad[:] = True
-            else:
+            box_cells = int(np.prod(span[big] + 1, axis=1).sum()) if len(big) else 0
+            if box_cells <= self._MAX_BOX_CELLS:
+                code = (span[:, 0] * 4 + span[:, 1]) * 4 + span[:, 2]
+                code[big] = 0
+                fid, cid = [np.arange(len(F))], [base]
+                for c in np.unique(code[code > 0]):
+                    sel = np.flatnonzero(code == c)
+                    sx, sy, sz = int(c) // 16, (int(c) // 4) % 4, int(c) % 4
+                    for dx in range(sx + 1):
+                        for dy in range(sy + 1):
+                            for dz in range(sz + 1):
+                                if dx or dy or dz:
+                                    fid.append(sel)
+                                    cid.append(base[sel] + (dx * st[0] + dy * st[1] + dz))
+                bad = [np.empty(0, np.int64)]
                 for f in big:
-                    bad[lo[f, 0]:hi[f, 0] + 1, lo[f, 1]:hi[f, 1] + 1, lo[f, 2]:hi[f, 2] + 1] = True
-            code = (span[:, 0] * 4 + span[:, 1]) * 4 + span[:, 2]
-            code[big] = 0
-            fid, cid = [], []
-            for c in np.unique(code[code > 0]):
-                sel = np.flatnonzero(code == c)
-                sx, sy, sz = int(c) // 16, (int(c) // 4) % 4, int(c) % 4
-                for dx in range(sx + 1):
-                    for dy in range(sy + 1):
-                        for dz in range(sz + 1):
-                            if dx or dy or dz:
-                                fid.append(sel)
-                                cid.append(base[sel] + (dx * st[0] + dy * st[1] + dz))
-            fid = np.concatenate(fid) if fid else np.empty(0, np.int64)
-            cid = np.concatenate(cid) if cid else np.empty(0, np.int64)
-            fx = fn[fid]
-            S = np.stack([np.bincount(base, weights=fn[:, k], minlength=ncell)
-                          + np.bincount(cid, weights=fx[:, k], minlength=ncell)
-                          for k in range(3)], axis=1)
-            ln = np.linalg.norm(S, axis=1)
-            a = np.divide(S, ln[:, None], out=np.zeros_like(S), where=ln[:, None] > 0)
-            a32 = a.astype(np.float32)
-            cmin = np.full(ncell, 2.0)
-            for f_, c_ in ((fn, base), (fx, cid)):
-                ac = a32[c_]
-                dot = f_[:, 0] * ac[:, 0]
-                dot += f_[:, 1] * ac[:, 1]
-                dot += f_[:, 2] * ac[:, 2]
-                np.minimum.at(cmin, c_, dot.astype(np.float64) - 1e-6)   # float32 rounding
-            alpha = np.where(cmin > 1.5, -1.0, np.arccos(np.clip(cmin, -1.0, 1.0)))
-            alpha[bad.ravel()] = np.pi
-            # merge the 27 cones around each cell (dense shifts; the padding stays empty)
-            S3, a3, al3 = S.reshape(*dims, 3), a.reshape(*dims, 3), alpha.reshape(tuple(dims))
-            inner = tuple(slice(1, d - 1) for d in dims)
-
-            def shifted(X, dx, dy, dz):
-                return X[1 + dx:dims[0] - 1 + dx, 1 + dy:dims[1] - 1 + dy,
-                         1 + dz:dims[2] - 1 + dz]
-
-            offs = [(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)]
-            SB = sum(shifted(S3, *o) for o in offs)
-            lb = np.linalg.norm(SB, axis=-1, keepdims=True)
-            AB = np.divide(SB, lb, out=np.zeros_like(SB), where=lb > 0)
-            alB = np.full(AB.shape[:3], -1.0)
-            for o in offs:
-                al = shifted(al3, *o)
-                ang = np.arccos(np.clip(np.einsum("...j,...j->...", AB, shifted(a3, *o)), -1, 1))
-                alB = np.where(al < 0, alB, np.maximum(alB, np.minimum(ang + al, np.pi)))
-            axis = np.zeros_like(S3)
-            axis[inner] = AB
-            half = np.full(tuple(dims), -1.0)
-            half[inner] = alB
-            ans = (origin, dims, vcell, axis.reshape(-1, 3), half.ravel(), a32, alpha)
+                    g = np.mgrid[lo[f, 0]:hi[f, 0] + 1, lo[f, 1]:hi[f, 1] + 1,
+                                 lo[f, 2]:hi[f, 2] + 1].reshape(3, -1)
+                    bad.append(g[0] * st[0] + g[1] * st[1] + g[2])
+                fid, cid, bad = np.concatenate(fid), np.concatenate(cid), np.concatenate(bad)
+                allk = np.concatenate([cid, bad])
+                ncell = int(np.prod(dims))
+                if ncell <= 16_000_000:      # compact ids by a dense table: no sort
+                    occ = np.zeros(ncell, bool)
+                    occ[allk] = True
+                    keys = np.flatnonzero(occ)
+                    del occ
+                    table = np.empty(ncell, np.int32)
+                    table[keys] = np.arange(len(keys), dtype=np.int32)
+                    inv = table[allk].astype(np.int64)
+                    del table
+                else:
+                    keys, inv = np.unique(allk, return_inverse=True)
+                ci, bi = inv[:len(cid)], inv[len(cid):]
+                n = len(keys)
+                fx = np.concatenate([fn, fn[fid[len(F):]]]) if len(fid) > len(F) else fn
+                S = np.stack([np.bincount(ci, weights=fx[:, k], minlength=n)
+                              for k in range(3)], axis=1)
+                ln = np.linalg.norm(S, axis=1)
+                a = np.divide(S, ln[:, None], out=np.zeros_like(S), where=ln[:, None] > 0)
+                a32 = a.astype(np.float32)
+                ac = a32[ci]
+                dot = fx[:, 0] * ac[:, 0]
+                dot += fx[:, 1] * ac[:, 1]
+                dot += fx[:, 2] * ac[:, 2]
+                del ac
+                cmin = np.full(n, 2.0)
+                np.minimum.at(cmin, ci, dot.astype(np.float64) - 1e-6)   # float32 rounding
+                alpha = np.arccos(np.clip(cmin, -1.0, 1.0))
+                alpha[bi] = np.pi
+                # merge the 27 cones around each occupied cell
+                nb = []
+                for dx, dy, dz in self._OFFSETS:
+                    q = keys + (dx * st[0] + dy * st[1] + dz)
+                    pos = np.minimum(np.searchsorted(keys, q), n - 1)
+                    nb.append(np.where(keys[pos] == q, pos, -1))
+                SB = np.zeros_like(S)
+                for p_ in nb:
+                    ok = p_ >= 0
+                    SB[ok] += S[p_[ok]]
+                lb = np.linalg.norm(SB, axis=1, keepdims=True)
+                AB = np.divide(SB, lb, out=np.zeros_like(SB), where=lb > 0)
+                half = np.zeros(n)
+                for p_ in nb:
+                    ok = np.flatnonzero(p_ >= 0)
+                    j = p_[ok]
+                    ang = np.arccos(np.clip(np.einsum("ij,ij->i", AB[ok], a[j]), -1.0, 1.0))
+                    half[ok] = np.maximum(half[ok], np.minimum(ang + alpha[j], np.pi))
+                vkey = cv[:, 0].astype(np.int64) * st[0] + cv[:, 1].astype(np.int64) * st[1] \
+                    + cv[:, 2]
+                vcell = np.searchsorted(keys, vkey)   # a vertex's own faces occupy its cell
+                ans = dict(origin=origin, dims=dims, st=st, keys=keys, vcell=vcell,
+                           axis=AB, half=half, a=a32, alpha=alpha)
         self.cache[key] = ans
         return ans
 
@@ -364,51 +385,50 @@ class Tracer:
         crossing of a chord parallel to m inside the ball then leaves the solid, and since the
         crossings of an oriented surface alternate, such a chord crosses the surface at most
         once, so an any-hit test of the rest of the chord is unnecessary. Conservative: the
-        face normals near each vertex are bounded by a cone (:meth:`_ball_cones`, cells of
-        size r) and the test is angle(m, axis) + half-angle < 90° − margin. ``m``: unit
-        normals of the ``vertices`` (default all).
+        face normals near each vertex are bounded by cones (:meth:`_ball_cones`, cells of
+        size r): first the merged cone of the 27 cells around the vertex, then, for the
+        vertices it does not clear, each of those cells that reaches into the ball; the test
+        is angle(m, axis) + half-angle < 90° − margin. ``m``: unit normals of the
+        ``vertices`` (default all).
         """
         sel = np.arange(len(self.Vc)) if vertices is None else np.asarray(vertices, np.int64)
         s = float(r) * (1.0 + 1e-3)
         cones = self._ball_cones(s)
         if cones is None or len(sel) == 0:
             return np.zeros(len(sel), bool)
-        origin, dims, vcell, axis, half, a_cell, al_cell = cones
         m = np.asarray(m, np.float64)
-        c = vcell[sel]
-        al = half[c]
+        c = cones["vcell"][sel]
+        al = cones["half"][c]
         need = np.sin(np.minimum(al + margin, np.pi / 2))
-        dots = np.einsum("ij,ij->i", m, axis[c])
-        ok = (al < 0) | ((al + margin < np.pi / 2) & (dots > need))
-        # the merged cone is loose (27 cells, 3r wide): retest the others cell by cell,
-        # skipping the cells that lie wholly outside the ball
+        dots = np.einsum("ij,ij->i", m, cones["axis"][c])
+        ok = (al + margin < np.pi / 2) & (dots > need)
         rest = np.flatnonzero(~ok)
         if len(rest):
-            ok[rest] = self._cells_test(self.Vc[sel[rest]], m[rest], c[rest], float(r), s,
-                                        origin, dims, a_cell, al_cell, margin)
+            ok[rest] = self._cells_test(self.V[sel[rest]], m[rest], float(r), s, cones,
+                                        margin)
         return ok
 
-    @staticmethod
-    def _cells_test(P, m, c, r, s, origin, dims, a_cell, al_cell, margin):
-        st = np.array([dims[1] * dims[2], dims[2], 1], np.int64)
-        cc = np.stack([c // st[0], (c // st[1]) % dims[1], c % dims[2]], axis=1)
-        f = (P - origin) / s - cc                    # position in the cell, [0, 1) per axis
+    def _cells_test(self, P, m, r, s, cones, margin):
+        """Per-cell version of the test for points ``P``: the cells of the 27 around each
+        point's cell that reach within r of it (empty cells impose nothing)."""
+        keys, st, n = cones["keys"], cones["st"], len(cones["keys"])
+        cc = np.floor((P - cones["origin"]) / s).astype(np.int64)
+        f = (P - cones["origin"]) / s - cc           # position in the cell, [0, 1) per axis
         near = [f * s, np.zeros_like(f), (1.0 - f) * s]   # axis distance to cells -1, 0, +1
+        k0 = cc[:, 0] * st[0] + cc[:, 1] * st[1] + cc[:, 2]
         ok = np.ones(len(P), bool)
         r2 = r * r * (1.0 + 1e-6)
         m32 = m.astype(np.float32)
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                for dz in (-1, 0, 1):
-                    d2 = (near[dx + 1][:, 0] ** 2 + near[dy + 1][:, 1] ** 2
-                          + near[dz + 1][:, 2] ** 2)
-                    j = c + (dx * st[0] + dy * st[1] + dz)
-                    al = al_cell[j]
-                    need = np.sin(np.minimum(al + margin, np.pi / 2))
-                    a = a_cell[j]
-                    dots = m32[:, 0] * a[:, 0] + m32[:, 1] * a[:, 1] + m32[:, 2] * a[:, 2]
-                    ok &= (d2 > r2) | (al < 0) | ((al + margin < np.pi / 2)
-                                                   & (dots > need + 1e-6))
+        for dx, dy, dz in self._OFFSETS:
+            d2 = near[dx + 1][:, 0] ** 2 + near[dy + 1][:, 1] ** 2 + near[dz + 1][:, 2] ** 2
+            q = k0 + (dx * st[0] + dy * st[1] + dz)
+            pos = np.minimum(np.searchsorted(keys, q), n - 1)
+            occupied = keys[pos] == q
+            al = cones["alpha"][pos]
+            a = cones["a"][pos]
+            dots = m32[:, 0] * a[:, 0] + m32[:, 1] * a[:, 1] + m32[:, 2] * a[:, 2]
+            need = np.sin(np.minimum(al + margin, np.pi / 2))
+            ok &= (d2 > r2) | ~occupied | ((al + margin < np.pi / 2) & (dots > need + 1e-6))
         return ok
 
     # ---------------------------------------------------------------- fast paths

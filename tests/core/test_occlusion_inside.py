@@ -214,3 +214,35 @@ def test_certified_vo_equals_the_any_hit_path():
     for k in ref:
         np.testing.assert_array_equal(fast[k], ref[k])
     assert n_occl < 0.25 * plain.n_occluded
+
+
+def test_certificate_on_sparse_grids_and_long_faces():
+    """A scene far wider than r (two patches 8.7 m apart: the cell grid is stored sparsely)
+    certifies the same vertices of a patch as the patch alone (the grid sits at absolute
+    positions); long faces (a box of 12 triangles) are never trusted, and VO there still
+    equals the any-hit path."""
+    from stelaevis import occlusion as O
+
+    V0, F0 = meshutil.triangles(S.dimple(R=3.0, size=20.0, spacing=0.5))
+    far = V0 + 5000.0
+    V, F = _merge((V0, F0), (far, F0))
+    m0 = O.best_fit_frames(V0, F0, 2.0)[0]
+    alone = Tracer(V0, F0, winding_radius=4.0).single_crossing_balls(m0, 2.0)
+    both = Tracer(V, F, winding_radius=4.0).single_crossing_balls(np.vstack([m0, m0]), 2.0)
+    assert alone.mean() > 0.5
+    np.testing.assert_array_equal(both[:len(V0)], alone)
+
+    box = pv.Box(bounds=(-10, 10, -10, 10, -10, 10)).triangulate()
+    Vb, Fb = meshutil.triangles(box)
+    assert len(Fb) == 12
+    tr = Tracer(Vb, Fb, winding_radius=4.0)
+    mb = meshutil.vertex_normals(Vb, Fb)
+    assert not tr.single_crossing_balls(mb, 2.0).any()
+    fast = O.volumetric_obscurance(Vb, Fb, 2.0, 200, normals=mb, tracer=tr)
+    plain = Tracer(Vb, Fb, winding_radius=4.0)
+    plain.single_crossing_balls = lambda m, r, vertices=None: np.zeros(len(vertices), bool)
+    ref = O.volumetric_obscurance(Vb, Fb, 2.0, 200, normals=mb, tracer=plain)
+    np.testing.assert_array_equal(fast["vo"], ref["vo"])
+    # a box corner: the solid octant fills 1/8 of the ball, free fraction 7/8 (200 chords:
+    # standard error of the fraction < 0.02)
+    np.testing.assert_allclose(fast["vo_fraction"], 7 / 8, atol=0.05)
