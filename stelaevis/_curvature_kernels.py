@@ -833,3 +833,61 @@ def edge_length_sum(V, F):
             d2 = V[b, 2] - V[a, 2]
             total += np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
     return total
+
+
+@njit(parallel=True, cache=True)
+def tangent_frame(n):
+    """:func:`stelaevis.neighbours.tangent_frame` in one pass (the same arithmetic): t1 =
+    helper × n normalised, helper = x (|n_x| < 0.9) or y; t2 = n × t1."""
+    t1 = np.empty_like(n)
+    t2 = np.empty_like(n)
+    for i in prange(n.shape[0]):
+        n0, n1, n2 = n[i, 0], n[i, 1], n[i, 2]
+        if abs(n0) < 0.9:
+            a0, a1, a2 = 0.0, -n2, n1
+        else:
+            a0, a1, a2 = n2, 0.0, -n0
+        ln = max(np.sqrt(a0 * a0 + a1 * a1 + a2 * a2), 1e-300)
+        a0, a1, a2 = a0 / ln, a1 / ln, a2 / ln
+        t1[i, 0], t1[i, 1], t1[i, 2] = a0, a1, a2
+        t2[i, 0] = n1 * a2 - n2 * a1
+        t2[i, 1] = n2 * a0 - n0 * a2
+        t2[i, 2] = n0 * a1 - n1 * a0
+    return t1, t2
+
+
+@njit(parallel=True, cache=True)
+def grid_count(Q32, skeys, order, Ps, lo, dims, most, start, h, radius):
+    """Number of points within ``radius`` of each query (the test of :func:`grid_ball`,
+    uncapped), to size the ball arrays."""
+    q = Q32.shape[0]
+    out = np.zeros(q, dtype=np.int64)
+    r2 = np.float32(radius) * np.float32(radius)
+    dense = start.shape[0] > 0
+    for r in prange(q):
+        qx, qy, qz = Q32[r, 0], Q32[r, 1], Q32[r, 2]
+        ci = _cell(qx, lo[0], h)
+        cj = _cell(qy, lo[1], h)
+        cz = _cell(qz, lo[2], h)
+        k0 = max(cz - 1, 1)
+        k1 = min(cz + 1, dims[2] - 2)
+        cnt = 0
+        for di in range(-1, 2):
+            for dj in range(-1, 2):
+                i = ci + di
+                j = cj + dj
+                if i < 1 or i > dims[0] - 2 or j < 1 or j > dims[1] - 2 or k0 > k1:
+                    continue
+                base = (i * dims[1] + j) * dims[2]
+                if dense:
+                    a, b = start[base + k0], start[base + k1 + 1]
+                else:
+                    a, b = _lower_bound(skeys, base + k0), _lower_bound(skeys, base + k1 + 1)
+                for p in range(a, b):
+                    dx = Ps[p, 0] - qx
+                    dy = Ps[p, 1] - qy
+                    dz = Ps[p, 2] - qz
+                    if dx * dx + dy * dy + dz * dz <= r2:
+                        cnt += 1
+        out[r] = cnt
+    return out

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stelaevis.neighbours import tangent_frame
 from stelaevis.progress import chunked
 
 # monomials of the fit, in the scaled coordinates U = u/r, V = v/r
@@ -23,8 +22,8 @@ CUBIC_TERMS = 10     # U²/2, UV, V²/2, U³/6, U²V/2, UV²/2, V³/6, U, V, 1
 @dataclass
 class Ball:
     """Padded neighbourhoods: ``idx`` (N, K) int32 vertex ids (``N``: none), ``dist`` (N, K)
-    distances (inf where missing), the ball ``radius`` and whether the K cap truncated some balls
-    (then those balls hold the K nearest vertices, a slightly smaller radius)."""
+    distances (inf where missing), the ball ``radius`` and the fraction of balls the K cap
+    truncated (those hold the K nearest vertices, a slightly smaller radius)."""
 
     idx: np.ndarray
     dist: np.ndarray
@@ -43,12 +42,18 @@ def ball(points: np.ndarray, radius: float, *, area_per_point: float, k_max: int
          chunk: int = 65536, prog=None) -> Ball:
     """Neighbours of each query point within ``radius`` (self included), padded to K columns.
 
-    K = min(k_max, 1.15 × the expected count of a flat disc + 4). When the expected count exceeds
+    K = min(k_max, 1.15 × the expected count of a flat disc + 4), less where even the fullest
+    ball holds fewer points (the columns would all be empty). When the expected count exceeds
     the cap (a large radius on a dense mesh) the neighbours are drawn from a fixed random subset
     of the points (seed 0) of density k_max / count, so the ball keeps its radius; on patches
     denser than average the cap keeps the K nearest (their Gaussian weights at the rim are
     already below 0.14). With ``normals``, neighbours whose normal has a dot product
     ≤ ``facing`` with the query's are dropped (keeps the far side of thin parts out, §0.3 i).
+
+    The search is a compiled cell-grid search (cells of side r, float32 coordinates centred on
+    the points' mean, as Open3D's hybrid search that it replaced: the same neighbour sets);
+    each ball lists its points in the grid's order (a capped ball: its K nearest, nearest
+    first), the same whatever the thread count.
     """
     P = np.asarray(points, dtype=np.float64)
     Q = P if query is None else np.asarray(query, dtype=np.float64)
@@ -73,6 +78,12 @@ def ball(points: np.ndarray, radius: float, *, area_per_point: float, k_max: int
     origin = base_pts.mean(axis=0)
     h = float(radius) * (1.0 + 1e-6)                      # cells of side ≥ r: 27 cover a ball
     grid = ck.grid_build(np.ascontiguousarray((base_pts - origin).astype(np.float32)), h)
+    Q32 = np.ascontiguousarray((Q - origin).astype(np.float32))
+    # count first: the arrays get min(K, the fullest ball) columns (K pads the expected count
+    # by 15 % + 4, which on regular meshes is never reached)
+    count = ck.grid_count(Q32, *grid, h, float(radius))
+    truncated = float(np.mean(count > k)) if len(count) else 0.0
+    k = max(1, min(k, int(count.max()) if len(count) else 1))
     idx = np.empty((len(Q), k), dtype=np.int32 if len(P) < 2 ** 31 - 1 else np.int64)
     dist = np.empty((len(Q), k), dtype=np.float32)
     lookup = np.empty(0, np.int64) if lookup is None else lookup.astype(np.int64)
@@ -84,11 +95,9 @@ def ball(points: np.ndarray, radius: float, *, area_per_point: float, k_max: int
         QN = np.zeros((len(Q), 3), np.float32)
         ncols = np.zeros((3, 0), np.float32)
     for s in chunked(len(Q), chunk, prog):
-        Q32 = np.ascontiguousarray((Q[s] - origin).astype(np.float32))
         # search, missing -> (len(P), inf), sub-sample ids -> point ids, facing test: one pass
-        ck.grid_ball(Q32, *grid, h, float(radius), len(P), lookup, ncols,
+        ck.grid_ball(Q32[s], *grid, h, float(radius), len(P), lookup, ncols,
                      np.ascontiguousarray(QN[s]), float(facing), idx[s], dist[s])
-    truncated = float(np.mean(np.isfinite(dist[:, -1]))) if k else 0.0
     return Ball(idx, dist, float(radius), truncated)
 
 
@@ -148,8 +157,8 @@ def _fit_rows(Pc, Ppad, nb: Ball, rows, n0, cubic, weights, chunk, prog):
     out_x = np.zeros((nr, m))
     out_res = np.zeros(nr)
     out_sup = np.zeros(nr)
-    t1a, t2a = tangent_frame(n0)
     n0 = np.ascontiguousarray(n0, dtype=np.float64)
+    t1a, t2a = ck.tangent_frame(n0)                  # = neighbours.tangent_frame, one pass
     rows = np.asarray(rows, dtype=np.int64)
     wts = np.zeros(0, np.float32) if weights is None else weights
     pa, pb = pa.astype(np.int64), pb.astype(np.int64)
@@ -208,9 +217,11 @@ def jet_fit(points: np.ndarray, normals: np.ndarray, nb: Ball, *, cubic: bool,
     Q = P if query is None else np.asarray(query, dtype=np.float64)
     QN = N if query_normals is None else np.asarray(query_normals, dtype=np.float64)
     origin = P.mean(axis=0)
-    Pc = P - origin
-    Qc = Q - origin
-    Ppad = np.vstack([Pc, np.zeros((1, 3))])
+    Ppad = np.empty((len(P) + 1, 3))                 # the centred points and a zero pad row
+    np.subtract(P, origin, out=Ppad[:-1])
+    Ppad[-1] = 0.0
+    Pc = Ppad[:-1]
+    Qc = Pc if query is None else Q - origin
     wpad = None
     if weights is not None:
         wpad = np.append(np.asarray(weights, dtype=np.float32), np.float32(0.0))

@@ -30,6 +30,7 @@ from stelaevis.curvature import (
     smoothed_normals,
 )
 from stelaevis.meshutil import triangles
+from stelaevis.neighbours import tangent_frame
 
 
 @pytest.fixture(scope="module")
@@ -123,7 +124,7 @@ def test_radius_search_cap_keeps_the_nearest_and_facing_test(holed):
 def _lstsq_jet(V, n, nb, i, cubic):
     """Weighted least squares of the jet at vertex i in the frame of n[i], from the design
     matrix (with the kernel's 1e-7 Σw ridge against empty balls)."""
-    t1, t2 = _jet.tangent_frame(n[i:i + 1])
+    t1, t2 = tangent_frame(n[i:i + 1])
     ok = np.isfinite(nb.dist[i])
     X = (V[nb.idx[i][ok]] - V[i]) / nb.radius
     U, W, Z = X @ t1[0], X @ t2[0], X @ n[i]
@@ -216,7 +217,11 @@ def test_tensor_kernels_identical_to_numpy():
     rng = np.random.default_rng(5)
     n = rng.normal(size=(1000, 3))
     n /= np.linalg.norm(n, axis=1, keepdims=True)
-    t1, t2 = _jet.tangent_frame(n)
+    t1, t2 = tangent_frame(n)
+    from stelaevis import _curvature_kernels as ck
+
+    k1, k2 = ck.tangent_frame(n)
+    assert np.array_equal(k1, t1) and np.array_equal(k2, t2)
     II = rng.normal(size=(1000, 3))
     ref = np.empty((1000, 6))
     for k, (i, j) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
@@ -238,7 +243,7 @@ def test_base_blend_identical_to_numpy():
     Nc /= np.linalg.norm(Nc, axis=1, keepdims=True)
     ns = rng.normal(size=(m, 3))
     ns /= np.linalg.norm(ns, axis=1, keepdims=True)
-    t1, t2 = _jet.tangent_frame(ns)
+    t1, t2 = tangent_frame(ns)
     Tb = rng.normal(size=(nc, 6))
     eps = 1e-3 * 0.7
     facing = np.stack([Nc[ii[:, j], 0] * ns[:, 0] + Nc[ii[:, j], 1] * ns[:, 1]
