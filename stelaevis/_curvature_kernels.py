@@ -891,3 +891,52 @@ def grid_count(Q32, skeys, order, Ps, lo, dims, most, start, h, radius):
                         cnt += 1
         out[r] = cnt
     return out
+
+
+@njit(parallel=True, cache=True)
+def grid_knn(X, C, skeys, order, lo, dims, start, g, k, dd, ii, ok):
+    """The ``k`` nearest of the points ``C`` to each query ``X`` (float64), nearest first (ties
+    by id), from the 27 cells of side ``g`` around the query's cell of a :func:`grid_build` grid
+    of C; ``ok[r]`` is False where that block cannot prove the result (fewer than k points in
+    it, or the k-th farther than g: the caller asks a k-d tree there). Distances
+    √((Δx² + Δy²) + Δz²), as ``scipy.spatial.cKDTree`` computes them."""
+    q = X.shape[0]
+    dense = start.shape[0] > 0
+    for r in prange(q):
+        bd = np.full(k, np.inf)
+        bi = np.full(k, -1, dtype=np.int64)
+        x0, x1, x2 = X[r, 0], X[r, 1], X[r, 2]
+        ci = _cell(x0, lo[0], g)
+        cj = _cell(x1, lo[1], g)
+        cz = _cell(x2, lo[2], g)
+        k0 = max(cz - 1, 1)
+        k1 = min(cz + 1, dims[2] - 2)
+        for di in range(-1, 2):
+            for dj in range(-1, 2):
+                i = ci + di
+                j = cj + dj
+                if i < 1 or i > dims[0] - 2 or j < 1 or j > dims[1] - 2 or k0 > k1:
+                    continue
+                base = (i * dims[1] + j) * dims[2]
+                if dense:
+                    a, b = start[base + k0], start[base + k1 + 1]
+                else:
+                    a, b = _lower_bound(skeys, base + k0), _lower_bound(skeys, base + k1 + 1)
+                for p in range(a, b):
+                    c = order[p]
+                    e0 = x0 - C[c, 0]
+                    e1 = x1 - C[c, 1]
+                    e2 = x2 - C[c, 2]
+                    d2 = e0 * e0 + e1 * e1 + e2 * e2
+                    if d2 < bd[k - 1] or (d2 == bd[k - 1] and c < bi[k - 1]):
+                        s = k - 1
+                        while s > 0 and (bd[s - 1] > d2 or (bd[s - 1] == d2 and bi[s - 1] > c)):
+                            bd[s] = bd[s - 1]
+                            bi[s] = bi[s - 1]
+                            s -= 1
+                        bd[s] = d2
+                        bi[s] = c
+        for j in range(k):
+            dd[r, j] = np.sqrt(bd[j])
+            ii[r, j] = bi[j]
+        ok[r] = bi[k - 1] >= 0 and dd[r, k - 1] <= g * (1.0 - 1e-9)

@@ -268,6 +268,8 @@ def base_tensor(field: Field, base_radius: float, *, passes: int = 3) -> np.ndar
     """
     from scipy.spatial import cKDTree
 
+    from stelaevis import _curvature_kernels as ck
+
     V, jet = field.V, field.jet
     h = base_radius / 4.0
     origin = V.min(axis=0)
@@ -313,20 +315,30 @@ def base_tensor(field: Field, base_radius: float, *, passes: int = 3) -> np.ndar
             avg = np.einsum("ck,ckj->cj", w, Tj) / np.maximum(w.sum(1), 1e-300)[:, None]
         Tb[i:i + 8192] = avg
     k = min(4, nc)
-    tree = cKDTree(C)
-    from stelaevis import _curvature_kernels as ck
-
+    # the 4 nearest cells of each vertex from a grid over the cell centres (side 2h: a vertex is
+    # within √3 h of its own cell's centre, so the 27 grid cells around it almost always prove
+    # the result); the rare unproven rows, and only those, ask a k-d tree
+    g = 2.0 * h
+    skeys, order, _, glo, gdims, _, gstart = ck.grid_build(C, g)
+    tree = None
     n = jet.n
     out = np.empty((len(V), 3))
     eps = 1e-3 * h
-    # in row chunks (the query's work arrays stay in cache); the facing test, the weights, the
-    # blend and the projection in one compiled pass
+    # in row chunks (the work arrays stay in cache); the facing test, the weights, the blend
+    # and the projection in one compiled pass
     for i in range(0, len(V), 65536):
         sl = slice(i, min(i + 65536, len(V)))
         m = sl.stop - sl.start
-        dd, ii = tree.query(V[sl], k=k, workers=-1)
-        ck.base_blend(dd.reshape(m, k), ii.reshape(m, k), Nc, n[sl], Tb, jet.t1[sl],
-                      jet.t2[sl], eps, out[sl])
+        dd = np.empty((m, k))
+        ii = np.empty((m, k), dtype=np.int64)
+        ok = np.empty(m, dtype=np.bool_)
+        ck.grid_knn(V[sl], C, skeys, order, glo, gdims, gstart, g, k, dd, ii, ok)
+        if not ok.all():
+            bad = np.flatnonzero(~ok)
+            tree = cKDTree(C) if tree is None else tree
+            d2, i2 = tree.query(V[sl][bad], k=k, workers=-1)
+            dd[bad], ii[bad] = d2.reshape(-1, k), i2.reshape(-1, k)
+        ck.base_blend(dd, ii, Nc, n[sl], Tb, jet.t1[sl], jet.t2[sl], eps, out[sl])
     return out
 
 

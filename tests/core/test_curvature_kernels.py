@@ -266,3 +266,37 @@ def test_import_stelaevis_does_not_import_numba():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_grid_knn_identical_to_kdtree_or_flags_the_row():
+    from stelaevis import _curvature_kernels as ck
+
+    rng = np.random.default_rng(7)
+    C = rng.random((3000, 3)) * [40.0, 40.0, 2.0]        # cell centres on a thick sheet
+    X = np.vstack([rng.random((5000, 3)) * [40.0, 40.0, 2.0],
+                   [[20.0, 20.0, 30.0], [-50.0, 0.0, 0.0]]])   # two far queries
+    g = 2.0
+    skeys, order, _, lo, dims, _, start = ck.grid_build(C, g)
+    dd = np.empty((len(X), 4))
+    ii = np.empty((len(X), 4), dtype=np.int64)
+    ok = np.empty(len(X), dtype=np.bool_)
+    ck.grid_knn(X, C, skeys, order, lo, dims, start, g, 4, dd, ii, ok)
+    d_ref, i_ref = cKDTree(C).query(X, k=4)
+    assert ok[:5000].mean() > 0.95 and not ok[5000:].any()
+    assert np.array_equal(ii[ok], i_ref[ok])
+    assert np.array_equal(dd[ok], d_ref[ok])
+
+
+def test_radius_search_sparse_grid_equals_dense_grid(holed):
+    V, _ = holed
+    from stelaevis import _curvature_kernels as ck
+
+    far = np.vstack([V, V + [5000.0, 5000.0, 5000.0]])     # 10⁹ cells: binary searches
+    assert len(ck.grid_build(far.astype(np.float32), 1.0)[6]) == 0
+    assert len(ck.grid_build(V.astype(np.float32), 1.0)[6]) > 0
+    a = _jet.ball(V, 1.0, area_per_point=0.16)
+    b = _jet.ball(far, 1.0, area_per_point=0.16)
+    # the copies do not see each other; the first copy's balls are the same sets, same order
+    assert np.array_equal(b.idx[:len(V)], np.where(a.idx == len(V), len(far), a.idx))
+    # distances from float32 coordinates centred 4300 mm away: one float32 step there is 5e-4
+    assert np.allclose(b.dist[:len(V)], a.dist, rtol=0, atol=2e-3)
