@@ -74,8 +74,9 @@ class ReliefEdgesFilter(StelaevisFilter):
 
 class EnhancementFilter(StelaevisFilter):
     """vtkPolyData → vtkPolyData with moved points (bilateral filter along the prominent field
-    and inverse curvature flow). Setters: ``SetSigma`` (σ_c mm, None = 2 ℓ̄), ``SetIterations``
-    (flow steps), ``SetFlowStep`` (mm²), ``SetMaxDisplacement`` (mm), ``SetTol``,
+    and inverse curvature flow). Setters: ``SetSigma`` (σ_c mm, None = 1.3 ℓ̄), ``SetIterations``
+    (flow steps), ``SetFlowStep`` (mm²), ``SetFlowTime`` (mm², None = r²/8),
+    ``SetMaxDisplacement`` (mm), ``SetTol``,
     ``SetBilateralOnly``, ``SetBilateralIterations``, ``SetRadius`` (curvature fit, mm)."""
 
     _function = staticmethod(enhance)
@@ -83,6 +84,7 @@ class EnhancementFilter(StelaevisFilter):
         "Sigma": ("sigma", None),
         "Iterations": ("iterations", 5),
         "FlowStep": ("flow_step", None),
+        "FlowTime": ("flow_time", None),
         "MaxDisplacement": ("max_displacement", None),
         "Tol": ("tol", 0.01),
         "BilateralOnly": ("bilateral_only", False),

@@ -16,12 +16,23 @@ Gilboa et al. 2013 §3.2.4). Two steps, as in the paper:
    the gate g = clip(S/T − 1, 0, 1) is 0 where the edge strength S = |C(v_p, v_p, v_p)| is below
    the noise threshold T of :func:`stelaevis.relief_edges` and 1 above 2T.
 
+The flow is the heat equation run backwards, which is ill-posed: with κ from cubic jets at
+radius r (a Gaussian of σ = r/2), a wavelength λ = 2π/k grows at the rate k² exp(−k²r²/8),
+at most 8/(e r²) for λ ≈ 2.2 r. Its total time Σ δt is therefore bounded by ``flow_time``
+τ = r²/8 (no scale grows by more than e^(1/e) = 1.44 ×); the iterations share τ (finer steps
+of the same flow, κ_p refitted each time), so iterating does not keep sharpening the stone's
+roughness along with the carvings.
+
 Stopping (the paper's criterion is "a point should not exceed the extremum of the height
-function in its neighbourhood"): each vertex's cumulative displacement along its original normal
-is clamped to [min_j H_j, max_j H_j], the heights of its original neighbours within 2σ_c above
-its tangent plane, and to ±``max_displacement``; the iteration stops when the relative increase
-of the feature energy E = Σ_i A_i κ_p,i² falls below ``tol`` or after ``iterations``. Every step is
-limited to 0.5 ℓ̄ (no flipped triangles); open-border vertices do not move.
+function in its neighbourhood"): each vertex's cumulative displacement along the base normal
+n_B (vertex normals averaged over a Gaussian of 4σ_c) is clamped to [min_j H_j, max_j H_j],
+H_j = ⟨n_B, q_j − p⟩ the heights of its original neighbours within 2σ_c — a carving's shoulder
+may rise towards the plateau beside it, a bump cannot grow above its neighbourhood (heights
+above the vertex's own tangent plane would forbid both: every neighbour of a convex point lies
+below that plane) — and to ±``max_displacement``; the iteration stops when τ is spent, when the
+relative increase of the feature energy E = Σ_i A_i κ_p,i² falls below ``tol``, or after
+``iterations``. Every step is limited to 0.5 ℓ̄ (no flipped triangles); open-border vertices do
+not move.
 """
 
 from __future__ import annotations
@@ -37,12 +48,21 @@ from stelaevis.curvature import (
     _prepare,
     curvature_field,
     prominent,
+    ring_passes,
     smoothed_normals,
 )
 from stelaevis.edges import THRESH_ABS, THRESH_MEDIAN
 from stelaevis.errors import InvalidParameterError
 from stelaevis.meshutil import boundary_vertices, face_areas, vertex_areas
 from stelaevis.progress import Progress
+
+#: default σ_c of the bilateral step in mean edge lengths
+SIGMA_EDGES = 1.3
+#: default inverse-flow time τ in squared fit radii (see :func:`enhance`, ``flow_time``)
+FLOW_TIME = 1.0 / 8.0
+#: the base normal n_B of the displacement bound: vertex normals averaged over a Gaussian of
+#: σ = BASE_NORMAL_SIGMAS · σ_c (twice the 2σ_c neighbourhood whose heights bound the motion)
+BASE_NORMAL_SIGMAS = 4.0
 
 
 def _bilateral(V, n, v, nb: _jet.Ball, sigma_c, step_cap, fixed, chunk=16384):
@@ -69,17 +89,28 @@ def _bilateral(V, n, v, nb: _jet.Ball, sigma_c, step_cap, fixed, chunk=16384):
 
 
 def _height_range(V, n, nb: _jet.Ball, chunk=16384):
-    """min/max over each vertex's ball of the neighbour heights ⟨n, q_j − p⟩ (original mesh)."""
+    """Base normals n_B (the mean normal over each vertex's ball) and the min/max over the ball
+    of the neighbour heights ⟨n_B, q_j − p⟩ above the vertex (original mesh).
+
+    Heights are taken along the ball's mean normal, not the vertex's own: relative to its own
+    tangent plane every neighbour of a convex point lies below it (and of a concave point above),
+    so the range would forbid exactly the motion the inverse flow makes (raising a shoulder
+    towards the plateau next to it)."""
     Vp = np.vstack([V, np.zeros((1, 3))])
+    npad = np.vstack([n, np.zeros((1, 3))])
+    nB = np.empty_like(n)
     lo = np.zeros(len(V))
     hi = np.zeros(len(V))
     for i in range(0, len(V), chunk):
         s = slice(i, i + chunk)
         valid = np.isfinite(nb.dist[s])
-        H = np.einsum("ckj,cj->ck", Vp[nb.idx[s]] - V[s][:, None, :], n[s])
+        m = (npad[nb.idx[s]] * valid[..., None]).sum(1) + n[s]
+        m /= np.maximum(np.linalg.norm(m, axis=1, keepdims=True), 1e-300)
+        nB[s] = m
+        H = np.einsum("ckj,cj->ck", Vp[nb.idx[s]] - V[s][:, None, :], m)
         lo[s] = np.where(valid, H, np.inf).min(1)
         hi[s] = np.where(valid, H, -np.inf).max(1)
-    return np.minimum(lo, 0.0), np.maximum(hi, 0.0)
+    return nB, np.minimum(lo, 0.0), np.maximum(hi, 0.0)
 
 
 def _clamp(V, V0, n0, lo, hi):
@@ -98,8 +129,9 @@ def _field_at(V, F, radius, base, nb: _jet.Ball | None = None) -> Field:
 
 
 def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
-            flow_step: float | None = None, max_displacement: float | None = None,
-            tol: float = 0.01, bilateral_only: bool = False, bilateral_iterations: int = 1,
+            flow_step: float | None = None, flow_time: float | None = None,
+            max_displacement: float | None = None, tol: float = 0.01,
+            bilateral_only: bool = False, bilateral_iterations: int = 1,
             radius: float | None = None, progress_bar: bool = False, progress=None):
     """Denoise along the prominent field and sharpen eroded carvings (a new, moved mesh).
 
@@ -109,13 +141,23 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
         Triangle mesh in mm, outward faces.
     sigma : float, optional
         σ_c in mm, the spatial scale of the bilateral filter (the neighbourhood is 2σ_c);
-        σ_s = 0.5 σ_c, σ_p = 0.4 σ_c as in the paper. Default 2 mean edge lengths.
+        σ_s = 0.5 σ_c, σ_p = 0.4 σ_c as in the paper. Default 1.3 mean edge lengths (at 2 ℓ̄
+        one pass already blurs the sample stela's 1.5 mm cup pits: W1 1.72 → 1.64).
     iterations : int
-        Maximum number of inverse-flow iterations (step 2).
+        Maximum number of inverse-flow iterations (step 2). They share the flow time: more
+        iterations integrate the same flow in finer steps (κ_p refitted each time), they do
+        not sharpen further.
     flow_step : float, optional
-        δt of the inverse flow in mm² (displacement δt·g·κ_p per iteration). Default
-        0.5 ℓ̄ / P95(|g κ_p|) over the gated vertices: the 95th-percentile feature vertex moves
-        half an edge per iteration (before the clamps).
+        δt of one inverse-flow iteration in mm² (displacement δt·g·κ_p). Default: the remaining
+        flow time over the remaining iterations, at most 0.5 ℓ̄ / P95(|g κ_p|) over the gated
+        vertices (the 95th-percentile feature vertex moves at most half an edge).
+    flow_time : float, optional
+        Total time τ (mm²) of the inverse flow, default r²/8 with r the fit radius. The flow
+        runs the heat equation backwards, and the cubic-fit curvature at radius r makes a
+        wavelength λ grow at the rate k² exp(−k² r²/8) (k = 2π/λ, Gaussian σ = r/2), at most
+        8/(e r²): τ = r²/8 grows no scale by more than e^(1/e) = 1.44 ×. Longer flows sharpen
+        the stone's roughness as much as the carvings (the sample stela's W1 fell from 1.77
+        to 1.64 in three unbounded steps).
     max_displacement : float, optional
         Bound (mm) on any vertex's cumulative displacement, default 0.5 σ_c.
     tol : float
@@ -126,7 +168,8 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
         Bilateral steps before the flow (step 1), default 1. Each one also smooths faint
         carvings shallower than σ_s, so more than one or two lowers their contrast.
     radius : float, optional
-        Fit radius for the curvature and the prominent field (default 3 ℓ̄).
+        Fit radius for the curvature and the prominent field (default 3 ℓ̄); it sets the scale
+        the flow sharpens (and its time, see ``flow_time``).
     progress_bar, progress
         tqdm bar / cancel-able callback.
 
@@ -135,7 +178,16 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
     pyvista.PolyData
         Copy of ``mesh`` with moved points (same connectivity and arrays), point array
         ``enhance_displacement`` (mm along the original normal, + outward) and field data
-        ``enhance_iterations`` (flow iterations done) and ``enhance_stop`` (reason).
+        ``enhance_iterations`` (flow iterations done) and ``enhance_stop`` (reason:
+        "iterations", "energy" or "flow_time").
+
+    Notes
+    -----
+    Inverse flow p ← p + δt g κ_p n, g = clip(S/T − 1, 0, 1), Σ δt ≤ τ. Each vertex's
+    cumulative displacement along the base normal n_B (normals averaged over ≈ 4σ_c) stays
+    within the heights ⟨n_B, q_j − p⟩ of its original neighbours within 2σ_c (no new extremum:
+    a shoulder may rise to the plateau beside it, a roughness bump cannot grow) and within
+    ± ``max_displacement``.
     """
     import pyvista as pv
 
@@ -143,7 +195,7 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
 
     V0, F, radius, ell = _prepare(mesh, radius)
     sigma = _positive("sigma", sigma)
-    sigma = 2.0 * ell if sigma is None else sigma
+    sigma = SIGMA_EDGES * ell if sigma is None else sigma
     try:
         iterations = int(iterations)
         bilateral_iterations = int(bilateral_iterations)
@@ -155,6 +207,8 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
             f"iterations must be >= 1 and bilateral_iterations >= 0, got {iterations}, "
             f"{bilateral_iterations}")
     flow_step = _positive("flow_step", flow_step)
+    flow_time = _positive("flow_time", flow_time)
+    budget = FLOW_TIME * radius ** 2 if flow_time is None else flow_time
     max_disp = _positive("max_displacement", max_displacement)
     max_disp = 0.5 * sigma if max_disp is None else max_disp
     if not (0 <= tol < 1):
@@ -164,11 +218,13 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
     area_pt = float(face_areas(V0, F).sum()) / len(V0)
     n0 = smoothed_normals(V0, F)
     bball = _jet.ball(V0, 2.0 * sigma, area_per_point=area_pt, normals=n0, k_max=96)
-    lo, hi = _height_range(V0, n0, bball)
+    nB, lo, hi = _height_range(V0, smoothed_normals(V0, F, rings=ring_passes(
+        2.0 * BASE_NORMAL_SIGMAS * sigma, ell)), bball)
     lo = np.maximum(lo, -max_disp)
     hi = np.minimum(hi, max_disp)
     cap = 0.5 * ell
     V = V0.copy()
+    used = 0.0
     stop = "iterations"
     done = 0
     energy = None
@@ -180,11 +236,16 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
         for _ in range(bilateral_iterations):
             n = smoothed_normals(V, F)
             V = _bilateral(V, n, field.prominent_dir, bball, sigma, cap, fixed)
-            V = _clamp(V, V0, n0, lo, hi)
+            V = _clamp(V, V0, nB, lo, hi)
             prog.advance(1)
         # step 2: inverse curvature flow in the prominent direction (sharpening)
         if not bilateral_only:
             for it in range(iterations):
+                left = budget - used
+                if left <= 1e-9 * budget:
+                    stop = "flow_time"
+                    prog.advance(iterations - it)
+                    break
                 field = _field_at(V, F, radius, base, fit_ball)
                 A = vertex_areas(V, F)
                 e = float((A * field.kappa_p ** 2).sum())
@@ -195,17 +256,22 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
                 energy = e
                 # only real features flow: gate by the edge strength over the noise floor
                 S = field.strength
-                T = max(THRESH_MEDIAN * float(np.median(S)), THRESH_ABS / radius ** 2)
+                fitted = ~field.jet.degenerate & np.isfinite(S)
+                T = max(THRESH_MEDIAN * float(np.median(S[fitted] if fitted.any() else S)),
+                        THRESH_ABS / radius ** 2)
                 gate = np.clip(S / T - 1.0, 0.0, 1.0)
                 kp = gate * field.kappa_p
                 if flow_step is None:
                     p95 = float(np.percentile(np.abs(kp[gate > 0]), 95)) if (gate > 0).any() \
                         else 0.0
-                    flow_step = 0.5 * ell / p95 if p95 > 0 else 0.0
-                step = np.clip(flow_step * kp, -cap, cap)
+                    dt = min(0.5 * ell / p95 if p95 > 0 else 0.0, left / (iterations - it))
+                else:
+                    dt = min(flow_step, left)
+                used += dt
+                step = np.clip(dt * kp, -cap, cap)
                 V = V + field.jet.n * step[:, None]
                 V[fixed] = V0[fixed]
-                V = _clamp(V, V0, n0, lo, hi)
+                V = _clamp(V, V0, nB, lo, hi)
                 done = it + 1
                 prog.advance(1)
     out = pv.PolyData(mesh, deep=True)
@@ -217,7 +283,8 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
                                   "sigma_p": 0.4 * sigma, "iterations": iterations,
                                   "bilateral_iterations": bilateral_iterations,
                                   "iterations_done": done, "stop": stop,
-                                  "flow_step": flow_step, "max_displacement": max_disp,
+                                  "flow_step": flow_step, "flow_time": budget,
+                                  "flow_time_used": used, "max_displacement": max_disp,
                                   "tol": tol, "bilateral_only": bilateral_only,
                                   "radius": radius}, source_mesh=mesh)
 

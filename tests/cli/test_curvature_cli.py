@@ -58,3 +58,12 @@ def test_enhance_cli(tmp_path, capsys):
     m = pv.read(out)
     assert m.n_points == pv.read(src).n_points
     assert "iterations" in capsys.readouterr().out
+
+
+def test_enhance_cli_flow_time(tmp_path, capsys):
+    src = _step_file(tmp_path)
+    out = tmp_path / "enh_ft.vtp"
+    assert main(["enhance", str(src), "-o", str(out), "--units", "mm", "--iterations", "4",
+                 "--flow-step", "0.02", "--flow-time", "0.04", "--no-progress"]) == 0
+    prov = " ".join(str(v) for v in pv.read(out).field_data["stelaevis_provenance"])
+    assert '"flow_step": 0.02' in prov and '"flow_time": 0.04' in prov

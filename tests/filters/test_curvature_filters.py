@@ -81,3 +81,21 @@ def test_abort_cancels(step):
     f.AbortExecuteOn()
     with pytest.raises(Cancelled):
         run(f)
+
+
+def test_enhancement_filter_flow_time(step):
+    """SetFlowTime reaches enhance(): the filter's output equals the direct call."""
+    from stelaevis.enhance import enhance
+
+    src = _source(step)                 # keep the producer alive while the pipeline runs
+    enh = EnhancementFilter()
+    enh.SetInputConnection(src.GetOutputPort())
+    enh.SetBilateralIterations(0)
+    enh.SetIterations(2)
+    enh.SetFlowTime(0.05)
+    assert enh.GetFlowTime() == 0.05
+    moved = run(enh)
+    direct = enhance(step, bilateral_iterations=0, iterations=2, flow_time=0.05)
+    assert np.allclose(np.asarray(moved.points), np.asarray(direct.points))
+    longer = enhance(step, bilateral_iterations=0, iterations=2, flow_time=0.2)
+    assert not np.allclose(np.asarray(longer.points), np.asarray(direct.points))
