@@ -266,7 +266,8 @@ OPERATIONS: tuple[Operation, ...] = (
         params=(
             Param("radius", "Fit radius", default=None, optional=True, none_label="auto",
                   unit="mm", minimum=0.05, maximum=200.0, step=0.25,
-                  tooltip="Scale of the cubic curvature fit in mm. Auto: 3 mean edge lengths."),
+                  tooltip="Scale of the cubic curvature fit in mm. Auto: 3 median vertex "
+                          "spacings."),
             Param("base_radius", "Base radius", default=None, optional=True,
                   none_label="auto", unit="mm", minimum=0.0, maximum=2000.0, step=1.0,
                   tooltip="Scale of the base surface removed (relief edges), above the "
@@ -274,10 +275,11 @@ OPERATIONS: tuple[Operation, ...] = (
             Param("threshold", "Threshold", default=None, optional=True,
                   none_label="auto", unit="1/mm²", minimum=0.0, maximum=1e9, decimals=5,
                   tooltip="Minimum edge strength |C(w,w,w)|; hysteresis keeps weaker points "
-                          "connected to strong ones. Auto: 4 x the median strength."),
+                          "connected to strong ones. Auto: 4 x the median strength; "
+                          "short chains must be up to twice as strong."),
             Param("min_length", "Minimum length", default=None, optional=True,
                   none_label="auto", unit="mm", minimum=0.0, maximum=1000.0,
-                  tooltip="Chains shorter than this are dropped. Auto: 4 x the fit radius."),
+                  tooltip="Chains shorter than this are dropped. Auto: the fit radius."),
             Param("kind", "Lines", type="choice", default="relief",
                   choices=("relief", "ridges", "valleys", "demarcating"),
                   tooltip="Relief edges (CVPR 2009), ridges, valleys or demarcating curves "
@@ -297,7 +299,7 @@ OPERATIONS: tuple[Operation, ...] = (
             Param("sigma", "Spatial sigma", default=None, optional=True, none_label="auto",
                   unit="mm", minimum=0.01, maximum=100.0, step=0.1,
                   tooltip="sigma_c in mm (neighbourhood 2 sigma_c); sigma_s = 0.5 sigma_c and "
-                          "sigma_p = 0.4 sigma_c (IJCV 2011). Auto: 2 mean edge lengths."),
+                          "sigma_p = 0.4 sigma_c (IJCV 2011). Auto: 1.3 mean edge lengths."),
             Param("iterations", "Iterations", type="int", default=5, minimum=1, maximum=100,
                   tooltip="Maximum outer iterations (bilateral step + sharpening flow)."),
             Param("bilateral_only", "Denoise only (no sharpening)", type="bool",
