@@ -18,8 +18,18 @@ blocks (more accurate; the change is quantified in ``docs/curvature.md``, Speed)
 
 from __future__ import annotations
 
+import os
+
+import numba
 import numpy as np
 from numba import njit, prange
+
+# OpenMP first: Open3D (imported by other stelaevis modules) loads a TBB older than numba's
+# TBB layer accepts, and probing it prints a NumbaWarning at the first parallel call; GNU
+# OpenMP is also safe for launches from several threads (the GUI's worker). Set before any
+# parallel kernel runs; NUMBA_THREADING_LAYER(_PRIORITY) set by the user still win.
+if "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
 
 # ------------------------------------------------------------------------------------------
 # neighbourhoods

@@ -300,3 +300,14 @@ def test_radius_search_sparse_grid_equals_dense_grid(holed):
     assert np.array_equal(b.idx[:len(V)], np.where(a.idx == len(V), len(far), a.idx))
     # distances from float32 coordinates centred 4300 mm away: one float32 step there is 5e-4
     assert np.allclose(b.dist[:len(V)], a.dist, rtol=0, atol=2e-3)
+
+
+def test_no_numba_warning_after_open3d_is_loaded():
+    code = ("import warnings; from numba.core.errors import NumbaWarning; "
+            "warnings.simplefilter('error', NumbaWarning); import open3d.core; "
+            "from stelaevis import synthetic as syn; from stelaevis.curvature import curvature; "
+            "curvature(syn.plane(8.0, spacing=0.5)); import numba; "
+            "print(numba.threading_layer())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "NumbaWarning" not in out.stderr
