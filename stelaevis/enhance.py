@@ -63,6 +63,8 @@ FLOW_TIME = 1.0 / 8.0
 #: the base normal n_B of the displacement bound: vertex normals averaged over a Gaussian of
 #: σ = BASE_NORMAL_SIGMAS · σ_c (twice the 2σ_c neighbourhood whose heights bound the motion)
 BASE_NORMAL_SIGMAS = 4.0
+#: one flow step moves the CFL_PERCENTILE-th percentile gated vertex by at most 0.5 ℓ̄
+CFL_PERCENTILE = 95.0
 
 
 def _bilateral(V, n, v, nb: _jet.Ball, sigma_c, step_cap, fixed, chunk=16384):
@@ -262,9 +264,9 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
                 gate = np.clip(S / T - 1.0, 0.0, 1.0)
                 kp = gate * field.kappa_p
                 if flow_step is None:
-                    p95 = float(np.percentile(np.abs(kp[gate > 0]), 95)) if (gate > 0).any() \
-                        else 0.0
-                    dt = min(0.5 * ell / p95 if p95 > 0 else 0.0, left / (iterations - it))
+                    gated = np.abs(kp[gate > 0])
+                    ref = float(np.percentile(gated, CFL_PERCENTILE)) if len(gated) else 0.0
+                    dt = min(0.5 * ell / ref if ref > 0 else 0.0, left / (iterations - it))
                 else:
                     dt = min(flow_step, left)
                 used += dt
