@@ -508,6 +508,7 @@ def curvature(mesh, *, radius: float | None = None, method: str = "quadric",
         field = curvature_field(V, F, radius=radius, cubic=method != "quadric", prog=prog,
                                 method=method, ell=ell)
     jet = field.jet
+    field = None                        # frees the neighbour arrays before the outputs
     _check_support(jet, radius)
     k1, k2, d1, d2, phi = principal(jet)
     out = pv.PolyData(mesh, deep=True) if isinstance(mesh, pv.PolyData) else pv.wrap(mesh).copy()
@@ -632,6 +633,10 @@ def curvature_coloring(mesh, *, radius: float | None = None, base_radius: float 
             field = curvature_field(V, F, radius=radius, cubic=True, prog=prog, span=0.85,
                                     method=method, ell=ell)
             _check_support(field.jet, radius)
+            # the neighbour arrays (≈ 300 MB on 1 M vertices) are not needed any more: freed
+            # before the base and the line field allocate theirs (fresh pages are what makes a
+            # first call in a new process slow)
+            field.ball = None
             prominent(field, base, prog=prog)
             _advance(prog, 100 - prog.done)
         kp = field.kappa_p
