@@ -51,7 +51,7 @@ KINDS = ("relief", "ridges", "valleys", "demarcating")
 #: keeps small triangles where the carving is and large ones on the smooth parts, which inflate
 #: ℓ̄ (birdbath SfM scan: ℓ̄ = 3.46 mm, h = 2.89 mm); on a regular grid h ≈ ℓ̄. Measured on the
 #: sample stela (recall/precision of the carving borders within 1 mm, docs/curvature.md): r = 3 h
-#: 0.68/0.89, 5 ℓ̄ (the previous default) with chains ≥ 4 r 0.43/0.78
+#: 0.67/0.89, 5 ℓ̄ (the previous default) with chains ≥ 4 r 0.43/0.78
 RADIUS_EDGES = 3.0
 #: automatic threshold: T = max(THRESH_MEDIAN · median strength of the fitted vertices,
 #: THRESH_ABS / r²)
