@@ -43,8 +43,8 @@ if "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
 
 @njit(cache=True)
 def _cholesky_solve(M, b, L, y):
-    """x = M⁻¹ b (in ``y``) by Cholesky; a vanishing pivot is floored at 1e-300 (no support:
-    the caller zeroes non-finite solutions)."""
+    """x = M⁻¹ b (in ``y``) by Cholesky, reading M's lower triangle; a vanishing pivot is
+    floored at 1e-300 (no support: the caller zeroes non-finite solutions)."""
     m = M.shape[0]
     for j in range(m):
         d = M[j, j]
@@ -74,33 +74,32 @@ def _finish(S, T, zz, pa, pb, pc, radius, M, bv, L, y):
     """Solve the normal equations of one jet from its moments; the coefficients go to ``y``,
     the RMS residual (mm) is returned.
 
-    M_pq = c_p c_q S_{a_p+a_q, b_p+b_q} + 1e-7 Σw δ_pq (a ridge against empty balls),
-    b_p = c_p T_{a_p, b_p} for the monomials c_p U^{a_p} V^{b_p} (``pa``, ``pb``, ``pc``);
-    a non-finite solution (no support) becomes 0; residual r √(max(zz − 2 xᵀb + xᵀMx, 0)/Σw).
+    M_pq = c_p c_q S_{a_p+a_q, b_p+b_q} + 1e-7 Σw δ_pq (a ridge against empty balls; only the
+    lower triangle is formed), b_p = c_p T_{a_p, b_p} for the monomials c_p U^{a_p} V^{b_p}
+    (``pa``, ``pb``, ``pc``); a non-finite solution (no support) becomes 0; residual
+    r √(max(zz − 2 xᵀb + xᵀMx, 0)/Σw).
     """
     m = pa.shape[0]
     sw = S[0, 0]
     ridge = 1e-7 * max(sw, 1e-30)
     for p in range(m):
         bv[p] = pc[p] * T[pa[p], pb[p]]
-        for r_ in range(m):
+        for r_ in range(p + 1):
             M[p, r_] = pc[p] * pc[r_] * S[pa[p] + pa[r_], pb[p] + pb[r_]]
         M[p, p] += ridge
     _cholesky_solve(M, bv, L, y)
-    ok = True
-    for p in range(m):
-        if not np.isfinite(y[p]):
-            ok = False
-    if not ok:
-        y[:] = 0.0
     xb = 0.0
     xmx = 0.0
     for p in range(m):
         xb += y[p] * bv[p]
-        s = 0.0
-        for r_ in range(m):
-            s += M[p, r_] * y[r_]
+        s = M[p, p] * y[p]
+        for r_ in range(p):
+            s += 2.0 * M[p, r_] * y[r_]
         xmx += y[p] * s
+    if not np.isfinite(xb + xmx):
+        y[:] = 0.0
+        xb = 0.0
+        xmx = 0.0
     sse = zz - 2.0 * xb + xmx
     return radius * np.sqrt(max(sse, 0.0) / max(sw, 1e-30))
 
