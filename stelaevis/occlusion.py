@@ -299,25 +299,27 @@ def volumetric_obscurance(
         else:
             n_all, t1_all, t2_all = _frames(V, F, r, normals, False, None)
         tr = _tracer(V, F, tracer, r)
-        eps = _eps(V, F, epsilon, tr)
-        delta_mm = _delta(tr, eps)
-        out = {k: np.empty(nsel) for k in ("vo", "vo_fraction", "vo_positive", "vo_negative")}
-        Vc32 = _cached(tr, "Vc32", lambda: tr.Vc.astype(np.float32))
-
-        def prepare(i0, i1):
-            idx = sel[i0:i1]
-            R, h = vo_chords(V[idx], Vc32[idx], n_all[idx], t1_all[idx], t2_all[idx], r, ns,
-                             seed)
-            dl = np.divide(np.float32(delta_mm / 2), h).ravel()
-            # balls that are height fields over the disc: each chord crosses at most once
-            one = np.repeat(tr.single_crossing_balls(n_all[idx], r, idx), ns)
-            return R, h, dl, one
-
-        tr.single_crossing_balls(n_all[:0], r, sel[:0])      # cell cones, built once
-        chunks = list(_vertex_chunks(nsel, ns))
         # the next chunk's chords are generated on a worker thread while Embree traces this
-        # one (both release the GIL), so the numpy work hides behind the ray tracing
+        # one (both release the GIL), so the numpy work hides behind the ray tracing; the
+        # cell cones of the certificate are built there too, while the mean edge is measured
         with ThreadPoolExecutor(1) as pool:
+            cones = pool.submit(tr.single_crossing_balls, n_all[:0], r, sel[:0])
+            eps = _eps(V, F, epsilon, tr)
+            delta_mm = _delta(tr, eps)
+            out = {k: np.empty(nsel) for k in ("vo", "vo_fraction", "vo_positive", "vo_negative")}
+            Vc32 = _cached(tr, "Vc32", lambda: tr.Vc.astype(np.float32))
+
+            def prepare(i0, i1):
+                idx = sel[i0:i1]
+                R, h = vo_chords(V[idx], Vc32[idx], n_all[idx], t1_all[idx], t2_all[idx], r, ns,
+                                 seed)
+                dl = np.divide(np.float32(delta_mm / 2), h).ravel()
+                # balls that are height fields over the disc: each chord crosses at most once
+                one = np.repeat(tr.single_crossing_balls(n_all[idx], r, idx), ns)
+                return R, h, dl, one
+
+            chunks = list(_vertex_chunks(nsel, ns))
+            cones.result()
             nxt = pool.submit(prepare, *chunks[0]) if chunks else None
             for k, (i0, i1) in enumerate(chunks):
                 R, h, dl, one = nxt.result()
