@@ -173,10 +173,27 @@ def _sub(progress, start: float, span: float):
 
 # ------------------------------------------------------------------------------ frames
 _PLANES_CACHE: dict = {}
+_TRACER_CACHE: dict = {}
+_MESH_META: dict = {}      # mean edge, closedness, open-border flags per r
+
+
+def _geometry_key(V: np.ndarray, F: np.ndarray) -> str:
+    h = hashlib.sha256(np.ascontiguousarray(V).tobytes())
+    h.update(np.ascontiguousarray(F).tobytes())
+    return h.hexdigest()
+
+
+def _forget_other_meshes(gkey: str) -> None:
+    """Drop what is cached for another mesh before working on this one (bounded memory)."""
+    for cache in (_PLANES_CACHE, _TRACER_CACHE):
+        if any(k[0] != gkey for k in cache):
+            cache.clear()
+    if any(k != gkey for k in _MESH_META):
+        _MESH_META.clear()
 
 
 def best_fit_frames(V: np.ndarray, F: np.ndarray, radius: float, *, progress_bar: bool = False,
-                    progress=None):
+                    progress=None, _key: str | None = None):
     """Best-fit-plane frames (normal, t1, t2) at every vertex (§0.3), cached for reuse.
 
     The last result is kept (keyed by the geometry's SHA-256 and r), so switching method on the
@@ -185,9 +202,7 @@ def best_fit_frames(V: np.ndarray, F: np.ndarray, radius: float, *, progress_bar
     """
     from stelaevis.neighbours import best_fit_planes
 
-    h = hashlib.sha256(np.ascontiguousarray(V).tobytes())
-    h.update(np.ascontiguousarray(F).tobytes())
-    key = (h.hexdigest(), float(radius))
+    key = (_key or _geometry_key(V, F), float(radius))
     if key in _PLANES_CACHE:
         return _PLANES_CACHE[key]
     vn, va = meshutil.vertex_normals_and_areas(V, F)
@@ -199,9 +214,31 @@ def best_fit_frames(V: np.ndarray, F: np.ndarray, radius: float, *, progress_bar
     return frames
 
 
+def shared_tracer(V: np.ndarray, F: np.ndarray, radius: float, *, _key: str | None = None):
+    """The ray scene (:class:`~stelaevis._occlusion_inside.Tracer`) of the last mesh, reused.
+
+    Keyed by the geometry's SHA-256 and r (the tracer's winding radius is 2r), so running
+    several methods, or the same one again, on one mesh builds the Embree scene, its BVH and
+    the per-mesh quantities (mean edge, the VO certificate's cell cones) once. It holds about
+    0.4 kB per vertex of the last mesh until :func:`clear_cache` or the next mesh.
+    """
+    from stelaevis._occlusion_inside import Tracer
+
+    key = (_key or _geometry_key(V, F), float(radius))
+    tr = _TRACER_CACHE.get(key)
+    if tr is None:
+        _TRACER_CACHE.clear()
+        tr = Tracer(V, F, winding_radius=2.0 * float(radius))
+        _TRACER_CACHE[key] = tr
+    return tr
+
+
 def clear_cache() -> None:
-    """Forget the cached best-fit-plane frames (frees 72 bytes per vertex of the last mesh)."""
+    """Forget the cached best-fit-plane frames and ray scene of the last mesh (frees about
+    0.5 kB per vertex)."""
     _PLANES_CACHE.clear()
+    _TRACER_CACHE.clear()
+    _MESH_META.clear()
 
 
 def _frames(V, F, radius, normals, progress_bar, progress):
@@ -762,14 +799,22 @@ def ambient_occlusion(
     if epsilon is not None:
         _check_positive("epsilon (mean edge lengths)", epsilon, strict=False)
     V, F = meshutil.triangles(mesh)
-    ell = _mean_edge(V, F)
+    gkey = _geometry_key(V, F)
+    _forget_other_meshes(gkey)
+    meta = _MESH_META.setdefault(gkey, {})      # per-mesh facts, kept with the caches
+    ell = meta.get("mean_edge")
+    if ell is None:
+        ell = meta["mean_edge"] = _mean_edge(V, F)
     if r <= ell:
         raise InvalidParameterError(
             f"radius {r:g} mm is not larger than the mean edge length {ell:.3g} mm: the ball "
             "would see only the vertex's own triangles. Is the mesh in mm (stelaevis.read("
             "..., units=...))? Choose r of 1-3 groove widths, e.g. 10 mm for deer stones")
-    edges = meshutil.unique_edges(F)          # shared with the open-border distance below
-    closed = not (edges[1] == 1).any()
+    edges = None
+    if "closed" not in meta:
+        edges = meshutil.unique_edges(F)      # shared with the open-border distance below
+        meta["closed"] = not (edges[1] == 1).any()
+    closed = meta["closed"]
     if closed and meshutil.signed_volume(V, F) < 0:
         raise InvalidMeshError(
             "the closed mesh is oriented inwards (negative volume): flip it first, "
@@ -786,7 +831,7 @@ def ambient_occlusion(
     planes_n = None
     if needs_planes:
         planes_n = best_fit_frames(V, F, r, progress_bar=progress_bar,
-                                   progress=_sub(progress, pos, span))[0]
+                                   progress=_sub(progress, pos, span), _key=gkey)[0]
         pos += span
         prog.advance(1)
     # vertex normals: for the methods on the vertex normal, exact VO and GI
@@ -794,7 +839,7 @@ def ambient_occlusion(
         m in ("ao_sphere", "gi") or (m == "ao_hemisphere" and normal != "bfrp")
         for m in methods)
     vn = meshutil.vertex_normals(V, F) if needs_vn else None
-    tracer = None if exact else _tracer(V, F, None, r)
+    tracer = None if exact else shared_tracer(V, F, r, _key=gkey)
     if tracer is not None:
         tracer.cache["mean_edge"] = ell      # computed above: the methods reuse it
     arrays: dict[str, np.ndarray] = {}
@@ -847,9 +892,13 @@ def ambient_occlusion(
         out.point_data[name] = val
     border = np.zeros(len(V), dtype=np.uint8)
     if mask_border:
-        border = np.zeros(len(V), dtype=np.uint8) if closed else (
-            meshutil.distance_to_boundary(V, F, max_distance=r, unique=edges) < r
-        ).astype(np.uint8)
+        if ("border", r) not in meta:
+            if not closed and edges is None:
+                edges = meshutil.unique_edges(F)
+            meta["border", r] = np.zeros(len(V), dtype=np.uint8) if closed else (
+                meshutil.distance_to_boundary(V, F, max_distance=r, unique=edges) < r
+            ).astype(np.uint8)
+        border = meta["border", r].copy()
     out.point_data[N.OPEN_BORDER] = border
     if grey:
         first = methods[0]

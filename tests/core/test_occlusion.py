@@ -368,3 +368,30 @@ def test_georeferenced_coordinates(plane):
     np.testing.assert_allclose(O.sky_view_factor(V, F, 5.0, vertices=sel), 1.0, atol=1e-12)
     np.testing.assert_allclose(O.global_illumination(V, F, vertices=sel, lights=256), 0.5,
                                atol=1e-12)
+
+
+def test_ray_scene_and_planes_are_reused_for_one_mesh_only():
+    """Several methods on one mesh share one ray scene (and its certificate cones) and one set
+    of best-fit planes; the results equal those of a fresh scene; another mesh replaces both
+    caches (one mesh's worth of memory at most) and clear_cache() empties them."""
+    mesh = S.punch_holes(S.dimple(R=4.0, size=30.0, spacing=0.5), [(9.0, 9.0, 0.0)], 2.0)
+    O.clear_cache()
+    a = O.ambient_occlusion(mesh, method="vo", radius=3.0, samples=8)
+    assert len(O._TRACER_CACHE) == 1 and len(O._PLANES_CACHE) == 1
+    tr = next(iter(O._TRACER_CACHE.values()))
+    b = O.ambient_occlusion(mesh.copy(deep=True), method=["vo", "svf"], radius=3.0, samples=8)
+    assert next(iter(O._TRACER_CACHE.values())) is tr      # same geometry: same scene
+    np.testing.assert_array_equal(a.point_data[N.VO], b.point_data[N.VO])
+    np.testing.assert_array_equal(a.point_data[N.OPEN_BORDER], b.point_data[N.OPEN_BORDER])
+    V, F = meshutil.triangles(mesh)
+    near = meshutil.distance_to_boundary(V, F) < 3.0        # the flags of a fresh computation
+    np.testing.assert_array_equal(b.point_data[N.OPEN_BORDER], near.astype(np.uint8))
+    fresh = O.sky_view_factor(V, F, 3.0, normals=O.best_fit_frames(V, F, 3.0)[0])
+    np.testing.assert_array_equal(b.point_data[N.SVF], fresh)
+    other = S.plane(size=20.0, spacing=0.5)
+    O.ambient_occlusion(other, method="vo", radius=3.0, samples=8)
+    assert len(O._TRACER_CACHE) == 1 and next(iter(O._TRACER_CACHE.values())) is not tr
+    assert len(O._PLANES_CACHE) == 1
+    assert len(O._MESH_META) == 1
+    O.clear_cache()
+    assert not O._TRACER_CACHE and not O._PLANES_CACHE and not O._MESH_META
