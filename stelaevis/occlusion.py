@@ -219,8 +219,9 @@ def shared_tracer(V: np.ndarray, F: np.ndarray, radius: float, *, _key: str | No
 
     Keyed by the geometry's SHA-256 and r (the tracer's winding radius is 2r), so running
     several methods, or the same one again, on one mesh builds the Embree scene, its BVH and
-    the per-mesh quantities (mean edge, the VO certificate's cell cones) once. It holds about
-    0.4 kB per vertex of the last mesh until :func:`clear_cache` or the next mesh.
+    the per-mesh quantities (mean edge, the VO certificate's cell cones) once. With the planes
+    it holds about 0.3 kB per vertex of the last mesh (298 MB measured for 1 M vertices) until
+    :func:`clear_cache` or the next mesh.
     """
     from stelaevis._occlusion_inside import Tracer
 
@@ -234,8 +235,8 @@ def shared_tracer(V: np.ndarray, F: np.ndarray, radius: float, *, _key: str | No
 
 
 def clear_cache() -> None:
-    """Forget the cached best-fit-plane frames and ray scene of the last mesh (frees about
-    0.5 kB per vertex)."""
+    """Forget the cached best-fit-plane frames, ray scene and per-mesh facts of the last mesh
+    (about 0.3 kB per vertex)."""
     _PLANES_CACHE.clear()
     _TRACER_CACHE.clear()
     _MESH_META.clear()
