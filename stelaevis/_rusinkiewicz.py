@@ -153,3 +153,42 @@ def derivative(V: np.ndarray, F: np.ndarray, II: np.ndarray, t1: np.ndarray,
 
 def frames(normals):
     return tangent_frame(normals)
+
+
+def tensors(V: np.ndarray, F: np.ndarray, normals: np.ndarray, A, passes: int):
+    """The whole O(F) estimate through the compiled kernels (``_rusinkiewicz_kernels``).
+
+    ``normals``: unsmoothed unit vertex normals; ``A``: the CSR 1-ring operator
+    (:func:`stelaevis.curvature.ring_matrix`); ``passes``: ring passes for the normals and for
+    the tensors. Returns (n, t1, t2, II, C): the smoothed normals, their tangent frames, the
+    smoothed II (e, f, g) and C (a, b, c, d) in those frames. The same arithmetic, in the same
+    order, as the numpy path (:func:`second_form`, ring products, :func:`_project6`,
+    :func:`derivative`) except the per-face 3 × 3 / 4 × 4 solves (tridiagonal LDLᵀ against
+    LAPACK's LU: last-bit differences).
+    """
+    from stelaevis import _curvature_kernels as ck
+    from stelaevis import _rusinkiewicz_kernels as rk
+
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    F = np.ascontiguousarray(F)
+    n = rk.ring_normalised(A.indptr, A.indices, A.data,
+                           np.ascontiguousarray(normals, dtype=np.float64), int(passes))
+    t1, t2 = ck.tangent_frame(n)
+    ptr, ent = rk.corner_lists(F, len(V))
+    fd = np.empty((len(F), 7))
+    rk.face_second_form(V, F, n, fd)
+    T6 = np.empty((len(V), 6))
+    rk.vertex_second_form(ptr, ent, fd, t1, t2, T6)
+    fd = None
+    for _ in range(passes):
+        T6 = ck.csr_matmat(A.indptr, A.indices, A.data, T6)
+    II = np.empty((len(V), 3))
+    E6 = np.empty((len(V), 6))
+    rk.project_embed(T6, t1, t2, II, E6)
+    T6 = None
+    fd = np.empty((len(F), 11))
+    rk.face_derivative(V, F, E6, fd)
+    E6 = None
+    C = np.empty((len(V), 4))
+    rk.vertex_derivative(ptr, ent, fd, t1, t2, C)
+    return n, t1, t2, II, C

@@ -179,16 +179,8 @@ def _rusinkiewicz_jet(V, F, radius, normals=None, ell=None):
     k = ring_passes(radius, ell)
     A = ring_matrix(F, len(V))
     n = area_normals(V, F) if normals is None else normals
-    for _ in range(k):
-        n = ring_apply(A, n)
-        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    t1, t2 = R.frames(n)
-    II = R.second_form(V, F, n, t1, t2)
-    T6 = R.embed6(II, t1, t2)
-    for _ in range(k):
-        T6 = ring_apply(A, T6)
-    II = R._project6(T6, t1, t2)
-    C = R.derivative(V, F, II, t1, t2)
+    # compiled kernels; the numpy reference is R.second_form / R.derivative (tests compare them)
+    n, t1, t2, II, C = R.tensors(V, F, n, A, k)
     z = np.zeros(len(V))
     return _jet.Jet(t1, t2, n, II, C, np.zeros((len(V), 2)), z, z + k,
                     np.zeros(len(V), dtype=bool)), A, k
