@@ -395,3 +395,31 @@ def test_ray_scene_and_planes_are_reused_for_one_mesh_only():
     assert len(O._MESH_META) == 1
     O.clear_cache()
     assert not O._TRACER_CACHE and not O._PLANES_CACHE and not O._MESH_META
+
+
+def test_vo_cancel_between_chunks_stops_the_worker(monkeypatch):
+    """VO generates the next chunk on a worker thread: a cancel between chunks raises
+    Cancelled, leaves no thread behind, and results before/after a cancel are unaffected."""
+    import threading
+
+    from stelaevis.errors import Cancelled
+
+    monkeypatch.setattr(O, "RAY_BUDGET", 1024)        # 64 vertices per chunk: many chunks
+    V, F = meshutil.triangles(S.plane(size=20.0, spacing=0.5))
+    n = O.best_fit_frames(V, F, 3.0)[0]
+    ref = O.volumetric_obscurance(V, F, 3.0, 16, normals=n)
+    before = threading.active_count()
+    calls = []
+
+    def stop_halfway(fraction, message=""):
+        calls.append(fraction)
+        return fraction < 0.5
+
+    with pytest.raises(Cancelled):
+        O.volumetric_obscurance(V, F, 3.0, 16, normals=n, progress=stop_halfway)
+    assert 0.45 < calls[-1] < 0.6 and len(calls) > 5
+    assert threading.active_count() == before
+    again = O.volumetric_obscurance(V, F, 3.0, 16, normals=n)
+    np.testing.assert_array_equal(again["vo"], ref["vo"])
+    inner = meshutil.distance_to_boundary(V, F) > 3.0     # farther than r from the open edge
+    np.testing.assert_allclose(ref["vo"][inner], 1.0, atol=1e-5)      # a plane: VO = 1
