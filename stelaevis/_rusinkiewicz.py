@@ -73,8 +73,9 @@ def embed6(II, t1, t2):
 
 
 def second_form(V: np.ndarray, F: np.ndarray, normals: np.ndarray, t1: np.ndarray,
-                t2: np.ndarray) -> np.ndarray:
-    """Vertex II as (e, f, g) in (t1, t2), convex > 0 for outward ``normals``."""
+                t2: np.ndarray, *, solve=np.linalg.solve) -> np.ndarray:
+    """Vertex II as (e, f, g) in (t1, t2), convex > 0 for outward ``normals`` (the numpy
+    reference of :func:`tensors`; ``solve(M, r)`` solves the batched face systems)."""
     edges, t, b, area = _face_frames(V, F)
     uv = _edges_uv(edges, t, b)
     # edge j runs from vertex (j+1) to (j+2): normal difference along the same direction
@@ -94,7 +95,7 @@ def second_form(V: np.ndarray, F: np.ndarray, normals: np.ndarray, t1: np.ndarra
     M[:, 1, 1] = Suu + Svv + eps
     M[:, 2, 2] = Svv + eps
     M[:, 0, 1] = M[:, 1, 0] = M[:, 1, 2] = M[:, 2, 1] = Suv
-    efg = np.linalg.solve(M, r[..., None])[..., 0]
+    efg = solve(M, r[..., None])[..., 0]
     e, f, g = efg.T
     comps = [e * t[:, i] * t[:, j] + f * (t[:, i] * b[:, j] + b[:, i] * t[:, j])
              + g * b[:, i] * b[:, j] for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))]
@@ -112,8 +113,9 @@ def _form3(C, x, y, z):
 
 
 def derivative(V: np.ndarray, F: np.ndarray, II: np.ndarray, t1: np.ndarray,
-               t2: np.ndarray) -> np.ndarray:
-    """Vertex derivative tensors C = (a, b, c, d) in (t1, t2) from the vertex tensors II."""
+               t2: np.ndarray, *, solve=np.linalg.solve) -> np.ndarray:
+    """Vertex derivative tensors C = (a, b, c, d) in (t1, t2) from the vertex tensors II (the
+    numpy reference of :func:`tensors`; ``solve`` as in :func:`second_form`)."""
     edges, t, b, area = _face_frames(V, F)
     uv = _edges_uv(edges, t, b)
     T6 = embed6(II, t1, t2)
@@ -135,7 +137,7 @@ def derivative(V: np.ndarray, F: np.ndarray, II: np.ndarray, t1: np.ndarray,
     M[:, 3, 3] = Svv + eps
     for i in range(3):
         M[:, i, i + 1] = M[:, i + 1, i] = Suv
-    C = np.linalg.solve(M, r[..., None])[..., 0].T
+    C = solve(M, r[..., None])[..., 0].T
     # restrict to the vertex frames, corner by corner: x = (t·t1, b·t1), y = (t·t2, b·t2)
     out = np.zeros((len(V), 4))
     den = np.zeros(len(V))
@@ -171,22 +173,21 @@ def tensors(V: np.ndarray, F: np.ndarray, normals: np.ndarray, A, passes: int):
 
     V = np.ascontiguousarray(V, dtype=np.float64)
     F = np.ascontiguousarray(F)
-    n = rk.ring_normalised(A.indptr, A.indices, A.data,
-                           np.ascontiguousarray(normals, dtype=np.float64), int(passes))
+    n = rk.ring_smooth(A.indptr, A.indices, A.data,
+                       np.ascontiguousarray(normals, dtype=np.float64), int(passes), True)
     t1, t2 = ck.tangent_frame(n)
     ptr, ent = rk.corner_lists(F, len(V))
-    fd = np.empty((len(F), 7))
-    rk.face_second_form(V, F, n, fd)
+    # one face buffer for both steps (fresh pages are slow on large meshes): II's 7 columns,
+    # then C's 11
+    fd = np.empty((len(F), 11))
+    rk.face_second_form(V, F, n, fd[:, :7])
     T6 = np.empty((len(V), 6))
-    rk.vertex_second_form(ptr, ent, fd, t1, t2, T6)
-    fd = None
-    for _ in range(passes):
-        T6 = ck.csr_matmat(A.indptr, A.indices, A.data, T6)
+    rk.vertex_second_form(ptr, ent, fd[:, :7], t1, t2, T6)
+    T6 = rk.ring_smooth(A.indptr, A.indices, A.data, T6, int(passes), False)
     II = np.empty((len(V), 3))
     E6 = np.empty((len(V), 6))
     rk.project_embed(T6, t1, t2, II, E6)
     T6 = None
-    fd = np.empty((len(F), 11))
     rk.face_derivative(V, F, E6, fd)
     E6 = None
     C = np.empty((len(V), 4))

@@ -45,28 +45,33 @@ def corner_lists(F, n):
 
 
 @njit(parallel=True, cache=True)
-def ring_normalised(indptr, indices, data, X, passes):
-    """``passes`` times X ← A X / max(‖A X‖, 1e-300) (the ring average of
-    :func:`stelaevis.curvature.ring_apply`, summed in index order from 0, then each row divided
-    by √((x0² + x1²) + x2²) as ``np.linalg.norm(axis=1)`` computes it)."""
+def ring_smooth(indptr, indices, data, X, passes, normalise):
+    """``passes`` times X ← A X (the ring average of :func:`stelaevis.curvature.ring_apply`:
+    each row summed in index order from 0, as scipy's CSR product), with ``normalise`` each row
+    then divided by max(√((x0² + x1²) + x2²), 1e-300) as ``np.linalg.norm(axis=1)`` computes it
+    (3 columns). Two buffers for all passes."""
     n = indptr.shape[0] - 1
+    c = X.shape[1]
     cur = X.copy()
     nxt = np.empty_like(X)
+    nb = (n + 255) // 256
     for _ in range(passes):
-        for i in prange(n):
-            s0 = 0.0
-            s1 = 0.0
-            s2 = 0.0
-            for p in range(indptr[i], indptr[i + 1]):
-                a = data[p]
-                j = indices[p]
-                s0 += a * cur[j, 0]
-                s1 += a * cur[j, 1]
-                s2 += a * cur[j, 2]
-            ln = max(np.sqrt((s0 * s0 + s1 * s1) + s2 * s2), 1e-300)
-            nxt[i, 0] = s0 / ln
-            nxt[i, 1] = s1 / ln
-            nxt[i, 2] = s2 / ln
+        for blk in prange(nb):
+            s = np.empty(c)
+            for i in range(blk * 256, min(n, blk * 256 + 256)):
+                s[:] = 0.0
+                for p in range(indptr[i], indptr[i + 1]):
+                    a = data[p]
+                    j = indices[p]
+                    for q in range(c):
+                        s[q] += a * cur[j, q]
+                if normalise:
+                    ln = max(np.sqrt((s[0] * s[0] + s[1] * s[1]) + s[2] * s[2]), 1e-300)
+                    for q in range(c):
+                        nxt[i, q] = s[q] / ln
+                else:
+                    for q in range(c):
+                        nxt[i, q] = s[q]
         cur, nxt = nxt, cur
     return cur
 
