@@ -8,6 +8,11 @@ tensors are carried to the vertices by restricting their 3-D embedding to each v
 plane and averaging with the face areas. On scans the vertex normals are first smoothed over
 ``rings`` of the mesh (the scale of the estimate), which is what makes the method usable on noisy
 data; the tensors are smoothed the same way before C is estimated.
+
+:func:`tensors` runs the whole estimate through compiled kernels
+(:mod:`stelaevis._rusinkiewicz_kernels`, 1 M vertices in ≈ 0.6 s); :func:`second_form` and
+:func:`derivative` are the numpy reference they are tested against (identical with the same
+per-face solve).
 """
 
 from __future__ import annotations
@@ -157,7 +162,7 @@ def frames(normals):
     return tangent_frame(normals)
 
 
-def tensors(V: np.ndarray, F: np.ndarray, normals: np.ndarray, A, passes: int):
+def tensors(V: np.ndarray, F: np.ndarray, normals: np.ndarray, A, passes: int, *, prog=None):
     """The whole O(F) estimate through the compiled kernels (``_rusinkiewicz_kernels``).
 
     ``normals``: unsmoothed unit vertex normals; ``A``: the CSR 1-ring operator
@@ -166,7 +171,8 @@ def tensors(V: np.ndarray, F: np.ndarray, normals: np.ndarray, A, passes: int):
     smoothed II (e, f, g) and C (a, b, c, d) in those frames. The same arithmetic, in the same
     order, as the numpy path (:func:`second_form`, ring products, :func:`_project6`,
     :func:`derivative`) except the per-face 3 × 3 / 4 × 4 solves (tridiagonal LDLᵀ against
-    LAPACK's LU: last-bit differences).
+    LAPACK's LU: last-bit differences). ``prog``: a :class:`~stelaevis.progress.Progress`
+    asked between the steps (cancel).
     """
     from stelaevis import _curvature_kernels as ck
     from stelaevis import _rusinkiewicz_kernels as rk
@@ -176,6 +182,7 @@ def tensors(V: np.ndarray, F: np.ndarray, normals: np.ndarray, A, passes: int):
     n = rk.ring_smooth(A.indptr, A.indices, A.data,
                        np.ascontiguousarray(normals, dtype=np.float64), int(passes), True)
     t1, t2 = ck.tangent_frame(n)
+    _check(prog)
     ptr, ent = rk.corner_lists(F, len(V))
     # one face buffer for both steps (fresh pages are slow on large meshes): II's 7 columns,
     # then C's 11
@@ -183,13 +190,20 @@ def tensors(V: np.ndarray, F: np.ndarray, normals: np.ndarray, A, passes: int):
     rk.face_second_form(V, F, n, fd[:, :7])
     T6 = np.empty((len(V), 6))
     rk.vertex_second_form(ptr, ent, fd[:, :7], t1, t2, T6)
+    _check(prog)
     T6 = rk.ring_smooth(A.indptr, A.indices, A.data, T6, int(passes), False)
     II = np.empty((len(V), 3))
     E6 = np.empty((len(V), 6))
     rk.project_embed(T6, t1, t2, II, E6)
     T6 = None
+    _check(prog)
     rk.face_derivative(V, F, E6, fd)
     E6 = None
     C = np.empty((len(V), 4))
     rk.vertex_derivative(ptr, ent, fd, t1, t2, C)
     return n, t1, t2, II, C
+
+
+def _check(prog) -> None:
+    if prog is not None:
+        prog.check()

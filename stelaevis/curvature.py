@@ -172,7 +172,7 @@ def ring_passes(radius: float, ell: float) -> int:
     return max(1, int(round((0.5 * radius / max(ell, 1e-300)) ** 2 / 0.43)))
 
 
-def _rusinkiewicz_jet(V, F, radius, normals=None, ell=None):
+def _rusinkiewicz_jet(V, F, radius, normals=None, ell=None, prog=None):
     from stelaevis import _rusinkiewicz as R
 
     ell = mean_edge_length(V, F) if ell is None else ell
@@ -180,7 +180,7 @@ def _rusinkiewicz_jet(V, F, radius, normals=None, ell=None):
     A = ring_matrix(F, len(V))
     n = area_normals(V, F) if normals is None else normals
     # compiled kernels; the numpy reference is R.second_form / R.derivative (tests compare them)
-    n, t1, t2, II, C = R.tensors(V, F, n, A, k)
+    n, t1, t2, II, C = R.tensors(V, F, n, A, k, prog=prog)
     z = np.zeros(len(V))
     return _jet.Jet(t1, t2, n, II, C, np.zeros((len(V), 2)), z, z + k,
                     np.zeros(len(V), dtype=bool)), A, k
@@ -198,7 +198,7 @@ def curvature_field(V: np.ndarray, F: np.ndarray, *, radius: float, cubic: bool,
     ``prog`` is a parent :class:`Progress` of total 100; this step covers ``span`` of it.
     """
     if method == "rusinkiewicz":
-        jet, A, k = _rusinkiewicz_jet(V, F, radius, normals, ell=ell)
+        jet, A, k = _rusinkiewicz_jet(V, F, radius, normals, ell=ell, prog=prog)
         _advance(prog, 100 * span)
         return Field(V, F, radius, jet, None, _ring=(A, k))
     if ell is None:

@@ -153,3 +153,24 @@ def test_public_curvature_on_the_holed_patch_equals_the_numpy_path(holed):
     e, f, g = II.T
     k1 = 0.5 * (e + g) + np.hypot(0.5 * (e - g), f)
     assert np.abs(np.asarray(out["k1"]) - k1).max() <= 1e-12 * np.abs(k1).max()
+
+
+def test_cancel_between_the_steps(holed):
+    """A callback returning False stops the O(F) path between its steps, before the tensors
+    are finished (the fraction then still 0), with Cancelled."""
+    import pyvista as pv
+
+    from stelaevis.errors import Cancelled
+
+    V, F = holed
+    F = F[:-1]
+    mesh = pv.PolyData(V, np.hstack([np.full((len(F), 1), 3), F]).ravel())
+    seen = []
+
+    def cb(fraction, message):
+        seen.append(fraction)
+        return len(seen) < 3                  # the start, one step, then stop
+
+    with pytest.raises(Cancelled):
+        curvature(mesh, method="rusinkiewicz", progress=cb)
+    assert len(seen) == 3 and seen[-1] == 0.0
