@@ -204,6 +204,26 @@ def tensors(V: np.ndarray, F: np.ndarray, normals: np.ndarray, A, passes: int, *
     return n, t1, t2, II, C
 
 
+def reference_tensors(V: np.ndarray, F: np.ndarray, normals: np.ndarray, A, passes: int, *,
+                      solve=np.linalg.solve):
+    """The numpy path that :func:`tensors` replaced (same arguments and returns; the
+    reference of the tests and of ``bench/rusinkiewicz.py``)."""
+    from stelaevis.curvature import ring_apply
+
+    n = normals
+    for _ in range(passes):
+        n = ring_apply(A, n)
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    t1, t2 = frames(n)
+    II = second_form(V, F, n, t1, t2, solve=solve)
+    T6 = embed6(II, t1, t2)
+    for _ in range(passes):
+        T6 = ring_apply(A, T6)
+    II = _project6(T6, t1, t2)
+    C = derivative(V, F, II, t1, t2, solve=solve)
+    return n, t1, t2, II, C
+
+
 def _check(prog) -> None:
     if prog is not None:
         prog.check()

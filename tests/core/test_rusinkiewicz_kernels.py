@@ -23,7 +23,6 @@ from stelaevis.curvature import (
     area_normals,
     curvature,
     mean_edge_length,
-    ring_apply,
     ring_matrix,
     ring_passes,
 )
@@ -66,19 +65,7 @@ def _ldl(M, r):
 def _numpy_path(V, F, radius, solve):
     """The numpy Rusinkiewicz path the kernels replaced (curvature._rusinkiewicz_jet before)."""
     k = ring_passes(radius, mean_edge_length(V, F))
-    A = ring_matrix(F, len(V))
-    n = area_normals(V, F)
-    for _ in range(k):
-        n = ring_apply(A, n)
-        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    t1, t2 = R.frames(n)
-    II = R.second_form(V, F, n, t1, t2, solve=solve)
-    T6 = R.embed6(II, t1, t2)
-    for _ in range(k):
-        T6 = ring_apply(A, T6)
-    II = R._project6(T6, t1, t2)
-    C = R.derivative(V, F, II, t1, t2, solve=solve)
-    return n, t1, t2, II, C
+    return R.reference_tensors(V, F, area_normals(V, F), ring_matrix(F, len(V)), k, solve=solve)
 
 
 @pytest.mark.parametrize("mesh", ["holed", "sphere"])
