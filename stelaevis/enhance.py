@@ -67,8 +67,9 @@ BASE_NORMAL_SIGMAS = 4.0
 CFL_PERCENTILE = 95.0
 
 
-def _bilateral(V, n, v, nb: _jet.Ball, sigma_c, step_cap, fixed, chunk=16384):
-    """One prominent-field bilateral step (numpy kernel). Returns the new positions."""
+def _bilateral(V, n, v, nb: _jet.Ball, sigma_c, step_cap, fixed, chunk=16384, check=None):
+    """One prominent-field bilateral step (numpy kernel). Returns the new positions.
+    ``check()`` is called between chunks (progress / cancel)."""
     ss2 = 2.0 * (0.5 * sigma_c) ** 2
     sp2 = 2.0 * (0.4 * sigma_c) ** 2
     sc2 = 2.0 * sigma_c ** 2
@@ -86,11 +87,13 @@ def _bilateral(V, n, v, nb: _jet.Ball, sigma_c, step_cap, fixed, chunk=16384):
         delta = (w * h).sum(1) / np.maximum(w.sum(1), 1e-300)
         delta = np.clip(delta, -step_cap, step_cap)
         out[s] = V[s] - n[s] * delta[:, None]
+        if check is not None:
+            check()
     out[fixed] = V[fixed]
     return out
 
 
-def _height_range(V, n, nb: _jet.Ball, chunk=16384):
+def _height_range(V, n, nb: _jet.Ball, chunk=16384, check=None):
     """Base normals n_B (the mean normal over each vertex's ball) and the min/max over the ball
     of the neighbour heights ⟨n_B, q_j − p⟩ above the vertex (original mesh).
 
@@ -112,6 +115,8 @@ def _height_range(V, n, nb: _jet.Ball, chunk=16384):
         H = np.einsum("ckj,cj->ck", Vp[nb.idx[s]] - V[s][:, None, :], m)
         lo[s] = np.where(valid, H, np.inf).min(1)
         hi[s] = np.where(valid, H, -np.inf).max(1)
+        if check is not None:
+            check()
     return nB, np.minimum(lo, 0.0), np.maximum(hi, 0.0)
 
 
@@ -121,13 +126,17 @@ def _clamp(V, V0, n0, lo, hi):
     return V + n0 * (np.clip(h, lo, hi) - h)[:, None]
 
 
-def _field_at(V, F, radius, base, nb: _jet.Ball | None = None) -> Field:
+def _field_at(V, F, radius, base, nb: _jet.Ball | None = None, prog=None) -> Field:
+    """Jets and prominent field at the current positions; ``prog`` a Progress of total 100."""
     if nb is None:
-        field = curvature_field(V, F, radius=radius, cubic=True)
+        field = curvature_field(V, F, radius=radius, cubic=True, prog=prog, span=1.0)
     else:
-        jet = _jet.jet_fit(V, smoothed_normals(V, F), nb, cubic=True)
+        jet = _jet.jet_fit(V, smoothed_normals(V, F), nb, cubic=True,
+                           prog=None if prog is None else prog.sub(0.85, total=len(V)))
+        if prog is not None:
+            prog.advance(85)
         field = Field(V, F, radius, jet, nb)
-    return prominent(field, base)
+    return prominent(field, base, prog=prog)
 
 
 def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
@@ -218,64 +227,76 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
     base = BASE_FACTOR * radius
     fixed = boundary_vertices(F, len(V0))
     area_pt = float(face_areas(V0, F).sum()) / len(V0)
-    n0 = smoothed_normals(V0, F)
-    bball = _jet.ball(V0, 2.0 * sigma, area_per_point=area_pt, normals=n0, k_max=96)
-    nB, lo, hi = _height_range(V0, smoothed_normals(V0, F, rings=ring_passes(
-        2.0 * BASE_NORMAL_SIGMAS * sigma, ell)), bball)
-    lo = np.maximum(lo, -max_disp)
-    hi = np.minimum(hi, max_disp)
     cap = 0.5 * ell
     V = V0.copy()
     used = 0.0
     stop = "iterations"
     done = 0
     energy = None
-    with Progress(bilateral_iterations + (0 if bilateral_only else iterations), "enhance",
-                  progress_bar=progress_bar, progress=progress) as prog:
-        field = _field_at(V, F, radius, base)
+    # progress in 100 units: set-up 10, first field 20, bilateral 10, flow 60 (or 70 / 80
+    # when a step is absent); the long phases report from inside (chunks, jet fits)
+    n_flow = 0 if bilateral_only else iterations
+    u_bil = 10 if bilateral_iterations else 0
+    u_flow = 90 - 20 - u_bil if n_flow else 0
+    u_field = 100 - 10 - u_bil - u_flow
+    with Progress(100, "enhance", progress_bar=progress_bar, progress=progress) as prog:
+        n0 = smoothed_normals(V0, F)
+        bball = _jet.ball(V0, 2.0 * sigma, area_per_point=area_pt, normals=n0, k_max=96,
+                          prog=prog.sub(0.07, "neighbourhoods", total=len(V0)))
+        prog.advance(7)
+        nbase = smoothed_normals(V0, F, rings=ring_passes(2.0 * BASE_NORMAL_SIGMAS * sigma, ell))
+        prog.check()
+        nB, lo, hi = _height_range(V0, nbase, bball, check=prog.check)
+        lo = np.maximum(lo, -max_disp)
+        hi = np.minimum(hi, max_disp)
+        prog.advance(3)
+        field = _field_at(V, F, radius, base, prog=prog.sub(u_field / 100, total=100))
+        prog.advance(u_field)
         fit_ball = field.ball
         # step 1: bilateral filtering along the prominent field (denoising)
         for _ in range(bilateral_iterations):
             n = smoothed_normals(V, F)
-            V = _bilateral(V, n, field.prominent_dir, bball, sigma, cap, fixed)
+            V = _bilateral(V, n, field.prominent_dir, bball, sigma, cap, fixed, check=prog.check)
             V = _clamp(V, V0, nB, lo, hi)
-            prog.advance(1)
+            prog.advance(u_bil // bilateral_iterations)
+        prog.advance(u_bil - (u_bil // bilateral_iterations) * bilateral_iterations
+                     if bilateral_iterations else 0)
         # step 2: inverse curvature flow in the prominent direction (sharpening)
-        if not bilateral_only:
-            for it in range(iterations):
-                left = budget - used
-                if left <= 1e-9 * budget:
-                    stop = "flow_time"
-                    prog.advance(iterations - it)
-                    break
-                field = _field_at(V, F, radius, base, fit_ball)
-                A = vertex_areas(V, F)
-                e = float((A * field.kappa_p ** 2).sum())
-                if energy is not None and e < energy * (1.0 + tol):
-                    stop = "energy"
-                    prog.advance(iterations - it)
-                    break
-                energy = e
-                # only real features flow: gate by the edge strength over the noise floor
-                S = field.strength
-                fitted = ~field.jet.degenerate & np.isfinite(S)
-                T = max(THRESH_MEDIAN * float(np.median(S[fitted] if fitted.any() else S)),
-                        THRESH_ABS / radius ** 2)
-                gate = np.clip(S / T - 1.0, 0.0, 1.0)
-                kp = gate * field.kappa_p
-                if flow_step is None:
-                    gated = np.abs(kp[gate > 0])
-                    ref = float(np.percentile(gated, CFL_PERCENTILE)) if len(gated) else 0.0
-                    dt = min(0.5 * ell / ref if ref > 0 else 0.0, left / (iterations - it))
-                else:
-                    dt = min(flow_step, left)
-                used += dt
-                step = np.clip(dt * kp, -cap, cap)
-                V = V + field.jet.n * step[:, None]
-                V[fixed] = V0[fixed]
-                V = _clamp(V, V0, nB, lo, hi)
-                done = it + 1
-                prog.advance(1)
+        per = u_flow // n_flow if n_flow else 0
+        for it in range(n_flow):
+            left = budget - used
+            if left <= 1e-9 * budget:
+                stop = "flow_time"
+                break
+            field = _field_at(V, F, radius, base, fit_ball,
+                              prog=prog.sub(per / 100, "flow", total=100))
+            A = vertex_areas(V, F)
+            e = float((A * field.kappa_p ** 2).sum())
+            if energy is not None and e < energy * (1.0 + tol):
+                stop = "energy"
+                break
+            energy = e
+            # only real features flow: gate by the edge strength over the noise floor
+            S = field.strength
+            fitted = ~field.jet.degenerate & np.isfinite(S)
+            T = max(THRESH_MEDIAN * float(np.median(S[fitted] if fitted.any() else S)),
+                    THRESH_ABS / radius ** 2)
+            gate = np.clip(S / T - 1.0, 0.0, 1.0)
+            kp = gate * field.kappa_p
+            if flow_step is None:
+                gated = np.abs(kp[gate > 0])
+                ref = float(np.percentile(gated, CFL_PERCENTILE)) if len(gated) else 0.0
+                dt = min(0.5 * ell / ref if ref > 0 else 0.0, left / (iterations - it))
+            else:
+                dt = min(flow_step, left)
+            used += dt
+            step = np.clip(dt * kp, -cap, cap)
+            V = V + field.jet.n * step[:, None]
+            V[fixed] = V0[fixed]
+            V = _clamp(V, V0, nB, lo, hi)
+            done = it + 1
+            prog.advance(per)
+        prog.advance(100 - prog.done)
     out = pv.PolyData(mesh, deep=True)
     out.points = V
     out.point_data["enhance_displacement"] = np.einsum("ij,ij->i", V - V0, n0)

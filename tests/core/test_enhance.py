@@ -125,3 +125,27 @@ def test_enhance_parameter_errors(noisy_plane):
         enhance(noisy_plane, tol=2.0)
     with pytest.raises(InvalidParameterError, match="flow_time"):
         enhance(noisy_plane, flow_time=-1.0)
+
+
+def test_enhance_reports_progress_and_can_be_cancelled():
+    """Progress rises monotonically to 1 through every phase (set-up, first field, bilateral,
+    each flow step), and a callback returning False stops the work with Cancelled."""
+    from stelaevis.errors import Cancelled
+
+    mesh = syn.smoothed_step(h=1.0, s=1.0, size=24.0, spacing=0.5)
+    seen = []
+    out = enhance(mesh, iterations=3, progress=lambda f, msg="": seen.append(f))
+    assert out.n_points == mesh.n_points
+    assert len(seen) > 10 and seen[-1] == pytest.approx(1.0)
+    assert np.all(np.diff(seen) >= -1e-12), "progress went backwards"
+    assert any(0.3 < f < 0.95 for f in seen)          # the flow steps report too
+    for stop_at in (0.05, 0.5):
+        calls = []
+
+        def cb(f, msg="", stop_at=stop_at):
+            calls.append(f)
+            return f < stop_at
+
+        with pytest.raises(Cancelled):
+            enhance(mesh, iterations=3, progress=cb)
+        assert calls[-1] >= stop_at and calls[-1] < stop_at + 0.35
