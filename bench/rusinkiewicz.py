@@ -26,7 +26,13 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from curvature import _mesh, _row, _time  # noqa: E402  (the bench model of bench/curvature.py)
+from curvature import _mesh, _time  # noqa: E402  (the bench model of bench/curvature.py)
+
+
+def _row(label, wall, cpu, base):
+    """One line: wall, CPU, and the speed-up against the numpy path (its wall / this wall)."""
+    print(f"{label:46s} {wall:7.2f} s wall {cpu:7.2f} s CPU  {base / wall:6.1f}x faster",
+          flush=True)
 
 
 def _child(n: int) -> None:
