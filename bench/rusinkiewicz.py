@@ -2,7 +2,7 @@
 
 Run: ``.venv/bin/python bench/rusinkiewicz.py [--n 1000]`` (grid side; 1000 -> ~1 M vertices,
 the model of ``bench/curvature.py``). Prints the machine, the sizes, wall and CPU
-(``time.process_time``, all threads of this process) times, and the ratios against the numpy
+(``time.process_time``, all threads of this process) times, and the speed-ups against the numpy
 path (``_rusinkiewicz.reference_tensors``) measured in the same run; the jet path
 (``curvature()`` quadric, ``curvature_coloring()`` cubic) for comparison; the kernels on one
 thread; the largest change of the results (kernels against numpy, all vertices); and the first
