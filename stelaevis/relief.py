@@ -395,6 +395,7 @@ def base_normals(
     cache: dict | None = None,
     buckets: np.ndarray | None = None,
     allow: np.ndarray | None = None,
+    check=None,
 ) -> np.ndarray:
     """Adaptive base normals: Gaussian-smoothed normals at per-vertex scales ``scales``.
 
@@ -403,7 +404,7 @@ def base_normals(
     vertices out of the sums (second pass: the relief of pass 1); where the remaining support is
     below 1e-3 of the full one (inside a relief wider than the kernel) the full sum takes over.
     ``buckets``/``allow`` (from :func:`crease_buckets`) keep the faces joined by sharp edges
-    apart.
+    apart. ``check()`` is called after each smoothing (progress / cancel).
     """
     kw = {"buckets": buckets, "allow": allow} if allow is not None else {}
     vec = normals * areas[:, None]
@@ -426,9 +427,13 @@ def base_normals(
         if Sf is None:
             Sf = cache[("full", k)] = smooth_normals(V, vec, L[k], normals=normals, grid=grid,
                                                      **kw)
+            if check is not None:
+                check()
         if exclude is not None and exclude.any():
             Se = smooth_normals(V, vec * (~exclude)[:, None], L[k], normals=normals, grid=grid,
                                 **kw)
+            if check is not None:
+                check()
             Sk = Se + 1e-3 * Sf
         else:
             Sk = Sf
@@ -454,6 +459,7 @@ def integrate_heights(
     tol: float = 1e-6,
     solver: str = "auto",
     cache: dict | None = None,
+    check=None,
 ) -> tuple[np.ndarray, dict]:
     """Heights by global least squares over the edges (§B5 step 2).
 
@@ -467,6 +473,9 @@ def integrate_heights(
     ``"direct"`` (SuperLU, fine up to a few 1e5 vertices), ``"cg"`` (Jacobi-preconditioned CG,
     slow on big meshes); ``"auto"`` takes amg when pyamg is installed, else direct below
     600 000 vertices, else cg.
+
+    ``check()``, if given, is called once per iteration of the iterative solvers (progress /
+    cancel: it may raise :class:`~stelaevis.errors.Cancelled`).
 
     Returns
     -------
@@ -504,7 +513,10 @@ def integrate_heights(
                 A, symmetry="symmetric", max_coarse=500,
                 smooth=("jacobi", {"weighting": "local"}))
         res: list[float] = []
-        h = ml.solve(b, x0=x0, tol=tol, accel="cg", maxiter=500, residuals=res)
+        if check is not None:
+            check()
+        h = ml.solve(b, x0=x0, tol=tol, accel="cg", maxiter=500, residuals=res,
+                     callback=None if check is None else (lambda _x: check()))
         info["iterations"] = len(res) - 1
     elif solver == "direct":
         from scipy.sparse.linalg import factorized
@@ -522,6 +534,8 @@ def integrate_heights(
 
         def cb(_):
             count[0] += 1
+            if check is not None:
+                check()
 
         h, _ = cg(A, b, x0=x0, rtol=tol, maxiter=20_000, M=M, callback=cb)
         info["iterations"] = count[0]
@@ -877,7 +891,7 @@ def extract_relief(
         prog.advance()
 
         # pass 1
-        nB = base_normals(Vc, vn, vw, scales, ladder, cache=ncache, **bkw)
+        nB = base_normals(Vc, vn, vw, scales, ladder, cache=ncache, check=prog.check, **bkw)
         if adaptive and len(ladder) > 1:
             # sigma <= R_B / 3 where the base bends (radius of curvature of the pass-1 normals);
             # applied in pass 2, or at once without a second pass
@@ -886,11 +900,11 @@ def extract_relief(
             if crease.any():
                 scales = np.maximum(scales, floor)
             if not two_pass:
-                nB = base_normals(Vc, vn, vw, scales, ladder, cache=ncache, **bkw)
+                nB = base_normals(Vc, vn, vw, scales, ladder, cache=ncache, check=prog.check, **bkw)
         prog.advance()
         # pass 1 only detects the relief to leave out: a looser tolerance is enough
         h, sinfo = integrate_heights(Vc, Ei, nB, areas, solver=solver, cache=scache,
-                                     tol=1e-4 if two_pass else 1e-6)
+                                     tol=1e-4 if two_pass else 1e-6, check=prog.check)
         prog.advance()
         h = _rereference(h, comp, ncomp, None)
         if local_reference and two_pass:
@@ -905,9 +919,11 @@ def extract_relief(
         if two_pass and mask is not None and mask.any():
             rings = int(np.ceil(max(2.0 * ell, base_scale / 4.0) / ell))
             excl = _dilate(mask, W, rings)
-            nB = base_normals(Vc, vn, vw, scales, ladder, exclude=excl, cache=ncache, **bkw)
+            nB = base_normals(Vc, vn, vw, scales, ladder, exclude=excl, cache=ncache,
+                             check=prog.check, **bkw)
             prog.advance()
-            h, sinfo = integrate_heights(Vc, Ei, nB, areas, x0=h, solver=solver, cache=scache)
+            h, sinfo = integrate_heights(Vc, Ei, nB, areas, x0=h, solver=solver, cache=scache,
+                                         check=prog.check)
             prog.advance()
             h = _rereference(h, comp, ncomp, ~excl)
             if local_reference:

@@ -281,3 +281,27 @@ def test_auto_mixture_keeps_small_plateaus_at_mid_height(side, size, scale):
     assert relief.relief_info(out)["covariance"] == "tied"
     area = relief.relief_table(out)[0]["area_mm2"]
     assert area == pytest.approx(side * side, rel=0.15)
+
+
+def test_cancel_reaches_the_solver_iterations(square):
+    """The callback is consulted inside the long phases too (each base-normal smoothing, each
+    iteration of the height solver), so a cancel does not wait for a whole phase: stopping at
+    the first check after the pass-1 solve has started raises Cancelled."""
+    from stelaevis.errors import Cancelled
+
+    seen = []
+    relief.extract_relief(square, progress=lambda f, msg="": seen.append(f))
+    steps = len(set(seen))
+    assert len(seen) > steps + 3          # checks between the progress steps (solver, smoothing)
+    at_solve = [i for i, f in enumerate(seen) if f == pytest.approx(0.2)]
+    assert len(at_solve) > 2              # the pass-1 solve reports each iteration
+    k = at_solve[1]
+    calls = []
+
+    def stop(f, msg=""):
+        calls.append(f)
+        return len(calls) <= k
+
+    with pytest.raises(Cancelled):
+        relief.extract_relief(square, progress=stop)
+    assert len(calls) == k + 1 and calls[-1] == pytest.approx(0.2)
