@@ -162,7 +162,8 @@ def frames(normals):
     return tangent_frame(normals)
 
 
-def tensors(V: np.ndarray, F: np.ndarray, normals: np.ndarray, A, passes: int, *, prog=None):
+def tensors(V: np.ndarray, F: np.ndarray, normals: np.ndarray, A, passes: int, *,
+            corners=None, prog=None):
     """The whole O(F) estimate through the compiled kernels (``_rusinkiewicz_kernels``).
 
     ``normals``: unsmoothed unit vertex normals; ``A``: the CSR 1-ring operator
@@ -172,7 +173,8 @@ def tensors(V: np.ndarray, F: np.ndarray, normals: np.ndarray, A, passes: int, *
     order, as the numpy path (:func:`second_form`, ring products, :func:`_project6`,
     :func:`derivative`) except the per-face 3 × 3 / 4 × 4 solves (tridiagonal LDLᵀ against
     LAPACK's LU: last-bit differences). ``prog``: a :class:`~stelaevis.progress.Progress`
-    asked between the steps (cancel).
+    asked between the steps (cancel); ``corners``: the :func:`ring_and_corners` lists if
+    already built.
     """
     from stelaevis import _curvature_kernels as ck
     from stelaevis import _rusinkiewicz_kernels as rk
@@ -183,7 +185,7 @@ def tensors(V: np.ndarray, F: np.ndarray, normals: np.ndarray, A, passes: int, *
                        np.ascontiguousarray(normals, dtype=np.float64), int(passes), True)
     t1, t2 = ck.tangent_frame(n)
     _check(prog)
-    ptr, ent = rk.corner_lists(F, len(V))
+    ptr, ent = rk.corner_lists(F, len(V)) if corners is None else corners
     # one face buffer for both steps (fresh pages are slow on large meshes): II's 7 columns,
     # then C's 11
     fd = np.empty((len(F), 11))
@@ -202,6 +204,20 @@ def tensors(V: np.ndarray, F: np.ndarray, normals: np.ndarray, A, passes: int, *
     C = np.empty((len(V), 4))
     rk.vertex_derivative(ptr, ent, fd, t1, t2, C)
     return n, t1, t2, II, C
+
+
+def ring_and_corners(F: np.ndarray, n: int):
+    """The 1-ring operator of :func:`stelaevis.curvature.ring_matrix` (the same CSR arrays,
+    built row-parallel) and the vertex → corner lists of the kernels, from one pass."""
+    from scipy import sparse
+
+    from stelaevis import _rusinkiewicz_kernels as rk
+
+    F = np.ascontiguousarray(F)
+    ptr, ent = rk.corner_lists(F, int(n))
+    like = np.empty(0, dtype=np.int32 if n < 2 ** 31 - 1 else np.int64)
+    indptr, indices, data = rk.ring_from_corners(F, ptr, ent, like)
+    return sparse.csr_matrix((data, indices, indptr), shape=(n, n)), (ptr, ent)
 
 
 def reference_tensors(V: np.ndarray, F: np.ndarray, normals: np.ndarray, A, passes: int, *,

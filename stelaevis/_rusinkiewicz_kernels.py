@@ -375,3 +375,65 @@ def vertex_derivative(ptr, ent, fdata, t1, t2, out):
             den = max(acc[4], 1e-300)
             for q in range(4):
                 out[i, q] = acc[q] / den
+
+
+@njit(cache=True)
+def _ring_row(F, ptr, ent, i, buf):
+    """Sorted columns of row i of the 1-ring operator (self, then the two other vertices of
+    each incident face) in ``buf``; returns their count and the number of distinct ones."""
+    cnt = 1
+    buf[0] = i
+    for p in range(ptr[i], ptr[i + 1]):
+        f = ent[p] // 3
+        k = ent[p] - 3 * f
+        buf[cnt] = F[f, (k + 1) % 3]
+        buf[cnt + 1] = F[f, (k + 2) % 3]
+        cnt += 2
+    for p in range(1, cnt):                     # insertion sort (short rows)
+        c = buf[p]
+        s = p - 1
+        while s >= 0 and buf[s] > c:
+            buf[s + 1] = buf[s]
+            s -= 1
+        buf[s + 1] = c
+    u = 0
+    for p in range(cnt):
+        if p == 0 or buf[p] != buf[p - 1]:
+            u += 1
+    return cnt, u
+
+
+@njit(parallel=True, cache=True)
+def ring_from_corners(F, ptr, ent, like):
+    """CSR arrays (indptr, indices, data; integer type of ``like``) of the 1-ring averaging
+    operator, row by row in parallel from the :func:`corner_lists`: the matrix of
+    ``_curvature_kernels.ring_csr`` (sorted columns, 1/deg summed over each column's
+    repetitions; equal terms, so the same sums in any order)."""
+    n = ptr.shape[0] - 1
+    most = 1
+    for i in range(n):
+        most = max(most, 2 * (ptr[i + 1] - ptr[i]) + 1)
+    uniq = np.zeros(n + 1, dtype=np.int64)
+    nb = (n + 255) // 256
+    for blk in prange(nb):
+        buf = np.empty(most, dtype=np.int64)
+        for i in range(blk * 256, min(n, blk * 256 + 256)):
+            uniq[i + 1] = _ring_row(F, ptr, ent, i, buf)[1]
+    for i in range(n):
+        uniq[i + 1] += uniq[i]
+    indices = np.empty(uniq[n], dtype=like.dtype)
+    data = np.empty(uniq[n])
+    for blk in prange(nb):
+        buf = np.empty(most, dtype=np.int64)
+        for i in range(blk * 256, min(n, blk * 256 + 256)):
+            cnt, _ = _ring_row(F, ptr, ent, i, buf)
+            inv = 1.0 / np.float64(cnt)
+            o = uniq[i] - 1
+            for p in range(cnt):
+                if p == 0 or buf[p] != buf[p - 1]:
+                    o += 1
+                    indices[o] = buf[p]
+                    data[o] = inv
+                else:
+                    data[o] += inv
+    return uniq.astype(like.dtype), indices, data

@@ -177,10 +177,10 @@ def _rusinkiewicz_jet(V, F, radius, normals=None, ell=None, prog=None):
 
     ell = mean_edge_length(V, F) if ell is None else ell
     k = ring_passes(radius, ell)
-    A = ring_matrix(F, len(V))
+    A, corners = R.ring_and_corners(F, len(V))          # = ring_matrix(F, len(V)), tested
     n = area_normals(V, F) if normals is None else normals
-    # compiled kernels; the numpy reference is R.second_form / R.derivative (tests compare them)
-    n, t1, t2, II, C = R.tensors(V, F, n, A, k, prog=prog)
+    # compiled kernels; the numpy reference is R.reference_tensors (tests compare them)
+    n, t1, t2, II, C = R.tensors(V, F, n, A, k, corners=corners, prog=prog)
     z = np.zeros(len(V))
     return _jet.Jet(t1, t2, n, II, C, np.zeros((len(V), 2)), z, z + k,
                     np.zeros(len(V), dtype=bool)), A, k

@@ -108,6 +108,15 @@ def test_corner_lists_are_in_bincount_order(holed):
     assert np.count_nonzero(f[ptr[v]:ptr[v + 1]] == bad) == 2
 
 
+def test_ring_operator_from_the_corner_lists_identical_to_ring_matrix(holed, sphere):
+    for V, F in (holed, sphere):
+        A, _ = R.ring_and_corners(F, len(V))
+        B = ring_matrix(F, len(V))
+        for name in ("indptr", "indices", "data"):
+            assert np.array_equal(getattr(A, name), getattr(B, name)), name
+            assert getattr(A, name).dtype == getattr(B, name).dtype, name
+
+
 def test_kernels_do_not_depend_on_the_thread_count(holed):
     import numba
 
@@ -118,8 +127,8 @@ def test_kernels_do_not_depend_on_the_thread_count(holed):
         out = []
         for threads in (1, before):
             numba.set_num_threads(threads)
-            jet, _, _ = _rusinkiewicz_jet(V, F, r)
-            out.append((jet.n, jet.II, jet.C))
+            jet, A, _ = _rusinkiewicz_jet(V, F, r)
+            out.append((jet.n, jet.II, jet.C, A.indices, A.data))
     finally:
         numba.set_num_threads(before)
     for a, b in zip(*out, strict=True):
