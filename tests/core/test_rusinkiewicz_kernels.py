@@ -31,12 +31,13 @@ from stelaevis.meshutil import triangles
 
 @pytest.fixture(scope="module")
 def holed():
-    """An open, bumpy patch with two holes (open borders, irregular valences) and one
-    degenerate face (a repeated vertex: zero area, two corners at the same vertex)."""
+    """An open, bumpy patch with two holes (open borders, irregular valences), one vertex in
+    no face and one degenerate face (a repeated vertex: zero area, two corners at one vertex)."""
     m = syn.height_field(lambda x, y: 0.5 * np.sin(x / 3.0) * np.cos(y / 4.0), size=20.0,
                          spacing=0.4, noise=0.01, seed=3)
     m = syn.punch_holes(m, [(2.0, 1.0, 0.0), (-5.0, -4.0, 0.0)], 1.5)
     V, F = triangles(m)
+    V = np.vstack([V, [[30.0, 30.0, 0.0]]])
     return V, np.vstack([F, [[F[10, 0], F[10, 0], F[10, 1]]]])
 
 
