@@ -142,7 +142,7 @@ def test_enhance_reports_progress_and_can_be_cancelled():
     for stop_at in (0.05, 0.5):
         calls = []
 
-        def cb(f, msg="", stop_at=stop_at):
+        def cb(f, msg="", stop_at=stop_at, calls=calls):
             calls.append(f)
             return f < stop_at
 
