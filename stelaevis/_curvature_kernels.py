@@ -372,61 +372,6 @@ def jet_rows_cubic(Ppad, Qc, idx, dist, rows, t1, t2, n0, radius, wts, pa, pb, p
 # ------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
-def ring_csr(F, n):
-    """CSR arrays of the 1-ring averaging operator (self included, rows sum to 1), equal to
-    ``scipy.sparse.csr_matrix(((1/deg)[rows], (rows, cols)))`` of the half-edge lists: sorted
-    column indices, duplicates (interior edges) summed in order."""
-    cnt = np.ones(n, dtype=np.int64)
-    for f in range(F.shape[0]):
-        for j in range(3):
-            cnt[F[f, j]] += 2
-    ptr = np.zeros(n + 1, dtype=np.int64)
-    for i in range(n):
-        ptr[i + 1] = ptr[i] + cnt[i]
-    cols = np.empty(ptr[n], dtype=F.dtype)
-    cur = ptr[:-1].copy()
-    for i in range(n):
-        cols[cur[i]] = i
-        cur[i] += 1
-    for f in range(F.shape[0]):
-        for j in range(3):
-            v = F[f, j]
-            cols[cur[v]] = F[f, (j + 1) % 3]
-            cols[cur[v] + 1] = F[f, (j + 2) % 3]
-            cur[v] += 2
-    uniq = np.zeros(n + 1, dtype=np.int64)
-    for i in range(n):                      # insertion sort of each (short) row, then dedupe
-        a, b = ptr[i], ptr[i + 1]
-        for p in range(a + 1, b):
-            c = cols[p]
-            s = p - 1
-            while s >= a and cols[s] > c:
-                cols[s + 1] = cols[s]
-                s -= 1
-            cols[s + 1] = c
-        u = 0
-        for p in range(a, b):
-            if p == a or cols[p] != cols[p - 1]:
-                u += 1
-        uniq[i + 1] = u
-    for i in range(n):
-        uniq[i + 1] += uniq[i]
-    indices = np.empty(uniq[n], dtype=F.dtype)
-    data = np.empty(uniq[n])
-    for i in range(n):
-        inv = 1.0 / np.float64(cnt[i])
-        o = uniq[i] - 1
-        for p in range(ptr[i], ptr[i + 1]):
-            if p == ptr[i] or cols[p] != cols[p - 1]:
-                o += 1
-                indices[o] = cols[p]
-                data[o] = inv
-            else:
-                data[o] += inv
-    return uniq.astype(F.dtype), indices, data
-
-
 @njit(parallel=True, cache=True)
 def csr_matmat(indptr, indices, data, X):
     """Y = A X for a CSR matrix A and a dense (n, c) X, each row summed in index order from 0

@@ -407,8 +407,9 @@ def _ring_row(F, ptr, ent, i, buf):
 def ring_from_corners(F, ptr, ent, like):
     """CSR arrays (indptr, indices, data; integer type of ``like``) of the 1-ring averaging
     operator, row by row in parallel from the :func:`corner_lists`: the matrix of
-    ``_curvature_kernels.ring_csr`` (sorted columns, 1/deg summed over each column's
-    repetitions; equal terms, so the same sums in any order)."""
+    ``scipy.sparse.csr_matrix(((1/deg)[rows], (rows, cols)))`` of the half-edge lists (sorted
+    columns, 1/deg summed over each column's repetitions; equal terms, so the same sums in any
+    order)."""
     n = ptr.shape[0] - 1
     most = 1
     for i in range(n):

@@ -63,14 +63,11 @@ def ring_matrix(F: np.ndarray, n: int):
 
     Each half-edge contributes once (an interior edge twice), the diagonal once: the matrix
     ``csr_matrix(((1/deg)[rows], (rows, cols)))`` of the half-edge lists, with sorted indices and
-    summed duplicates, built directly as CSR arrays by a compiled pass (no COO sort)."""
-    from scipy import sparse
+    summed duplicates, built directly as CSR arrays, row-parallel, by a compiled pass from the
+    vertex → corner lists (:func:`stelaevis._rusinkiewicz.ring_and_corners`; no COO sort)."""
+    from stelaevis._rusinkiewicz import ring_and_corners
 
-    from stelaevis import _curvature_kernels as ck
-
-    idx = np.int32 if n < 2 ** 31 - 1 else np.int64
-    indptr, indices, data = ck.ring_csr(np.ascontiguousarray(F, dtype=idx), int(n))
-    return sparse.csr_matrix((data, indices, indptr), shape=(n, n))
+    return ring_and_corners(F, int(n))[0]
 
 
 def ring_apply(A, X: np.ndarray) -> np.ndarray:

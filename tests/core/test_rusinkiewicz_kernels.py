@@ -109,13 +109,19 @@ def test_corner_lists_are_in_bincount_order(holed):
     assert np.count_nonzero(f[ptr[v]:ptr[v + 1]] == bad) == 2
 
 
-def test_ring_operator_from_the_corner_lists_identical_to_ring_matrix(holed, sphere):
+def test_ring_operator_from_the_corner_lists_identical_to_scipy(holed, sphere):
+    from scipy import sparse
+
     for V, F in (holed, sphere):
-        A, _ = R.ring_and_corners(F, len(V))
-        B = ring_matrix(F, len(V))
+        n = len(V)
+        A, _ = R.ring_and_corners(F, n)
+        rows = np.concatenate([F[:, 0], F[:, 1], F[:, 2], F[:, 1], F[:, 2], F[:, 0], np.arange(n)])
+        cols = np.concatenate([F[:, 1], F[:, 2], F[:, 0], F[:, 0], F[:, 1], F[:, 2], np.arange(n)])
+        deg = np.bincount(rows, minlength=n).astype(np.float64)
+        B = sparse.csr_matrix(((1.0 / deg)[rows], (rows, cols)), shape=(n, n))
         for name in ("indptr", "indices", "data"):
             assert np.array_equal(getattr(A, name), getattr(B, name)), name
-            assert getattr(A, name).dtype == getattr(B, name).dtype, name
+        assert A.indices.dtype == np.int32 and A.indptr.dtype == np.int32
 
 
 def test_kernels_do_not_depend_on_the_thread_count(holed):
