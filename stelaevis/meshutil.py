@@ -41,6 +41,11 @@ def triangles(mesh) -> tuple[np.ndarray, np.ndarray]:
     F = np.asarray(mesh.regular_faces, dtype=np.int64)
     if not np.isfinite(V).all():
         raise InvalidMeshError("mesh has NaN or infinite coordinates: clean the file first")
+    if len(F) and (F.min() < 0 or F.max() >= len(V)):
+        # the compiled kernels index without bounds checks: refuse rather than crash
+        raise InvalidMeshError(
+            f"mesh has faces that refer to vertices outside 0..{len(V) - 1}: the connectivity "
+            "is corrupt; rebuild the mesh or read the file again with stelaevis.read")
     return V, F
 
 

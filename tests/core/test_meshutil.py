@@ -76,3 +76,17 @@ def test_normals_and_areas_in_one_pass_match_the_separate_functions():
     # the vertex areas share out the whole surface area; the normals are unit
     assert abs(va.sum() - meshutil.face_areas(V, F).sum()) < 1e-9 * va.sum()
     np.testing.assert_allclose(np.linalg.norm(vn, axis=1), 1.0, atol=1e-12)
+
+
+def test_faces_referring_to_missing_vertices_are_refused():
+    """Corrupt connectivity gets a clear error, not a crash in a compiled kernel."""
+    V, F = _grid(4)
+    cells = np.hstack([np.full((len(F), 1), 3), F]).ravel()
+    cells[-1] = len(V) + 5                # the last face's last corner points past the end
+    bad = pv.PolyData(V, cells)
+    with pytest.raises(InvalidMeshError, match="outside 0..15"):
+        meshutil.triangles(bad)
+    import stelaevis
+
+    with pytest.raises(InvalidMeshError, match="connectivity is corrupt"):
+        stelaevis.curvature(bad)
