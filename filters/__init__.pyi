@@ -20,10 +20,13 @@ __all__ = [
     "CurvatureColoringFilter",
     "CurvatureFilter",
     "EnhancementFilter",
+    "ExaggeratedShadingFilter",
     "MeshReader",
     "ProjectionFilter",
+    "RadianceScalingFilter",
     "ReliefEdgesFilter",
     "ReliefExtractionFilter",
+    "RelightFilter",
     "SherdAxisFilter",
     "StelaevisFilterError",
     "run",
@@ -302,3 +305,117 @@ class ProjectionFilter(CapabilityFilter):
     def SetFront(self, value: Sequence[float] | None) -> None:
         """Set ``front``; default None."""
     def GetFront(self) -> Sequence[float] | None: ...
+
+
+class RelightFilter(CapabilityFilter):
+    """Raking-light renders: :func:`stelaevis.relight`."""
+
+    stack: Any
+    def SetPixel(self, value: float) -> None:
+        """Set ``pixel`` (mm); default 0.2."""
+    def GetPixel(self) -> float: ...
+    def SetSide(self, value: Literal["front", "back", "left", "right", "top", "bottom"]) -> None:
+        """Set ``side``; default 'front'."""
+    def GetSide(self) -> Literal["front", "back", "left", "right", "top", "bottom"]: ...
+    def SetAzimuths(self, value: Any) -> None:
+        """Set ``azimuths``; default 16."""
+    def GetAzimuths(self) -> Any: ...
+    def SetElevations(self, value: Any) -> None:
+        """Set ``elevations`` (degree); default (10.0, 25.0)."""
+    def GetElevations(self) -> Any: ...
+    def SetAzimuth(self, value: float | None) -> None:
+        """Set ``azimuth`` (degree); default None."""
+    def GetAzimuth(self) -> float | None: ...
+    def SetElevation(self, value: float | None) -> None:
+        """Set ``elevation`` (degree); default None."""
+    def GetElevation(self) -> float | None: ...
+    def SetLights(self, value: Any) -> None:
+        """Set ``lights``; default None."""
+    def GetLights(self) -> Any: ...
+    def SetShadows(self, value: bool) -> None:
+        """Set ``shadows``; default True."""
+    def GetShadows(self) -> bool: ...
+    def ShadowsOn(self) -> None: ...
+    def ShadowsOff(self) -> None: ...
+    def SetAmbient(self, value: float) -> None:
+        """Set ``ambient``; default 0.0."""
+    def GetAmbient(self) -> float: ...
+    def SetAlbedo(self, value: Any) -> None:
+        """Set ``albedo``; default 'auto'."""
+    def GetAlbedo(self) -> Any: ...
+    def SetNormals(self, value: Literal["vertex", "face"]) -> None:
+        """Set ``normals``; default 'vertex'."""
+    def GetNormals(self) -> Literal["vertex", "face"]: ...
+    def SetDirection(self, value: Sequence[float] | None) -> None:
+        """Set ``direction``; default None."""
+    def GetDirection(self) -> Sequence[float] | None: ...
+    def SetUp(self, value: Sequence[float] | None) -> None:
+        """Set ``up``; default None."""
+    def GetUp(self) -> Sequence[float] | None: ...
+    def SetFront(self, value: Sequence[float] | None) -> None:
+        """Set ``front``; default None."""
+    def GetFront(self) -> Sequence[float] | None: ...
+    def SetMarginPx(self, value: int) -> None:
+        """Set ``margin_px``; default 2."""
+    def GetMarginPx(self) -> int: ...
+    def SetLayer(self, value: Any) -> None:
+        """Set ``layer``; default None."""
+    def GetLayer(self) -> Any: ...
+
+
+class ExaggeratedShadingFilter(CapabilityFilter):
+    """Exaggerated shading (per vertex): :func:`stelaevis.exaggerated_shading_layer`."""
+
+    def SetLight(self, value: Sequence[float] | None) -> None:
+        """Set ``light``; default None."""
+    def GetLight(self) -> Sequence[float] | None: ...
+    def SetAzimuth(self, value: float) -> None:
+        """Set ``azimuth`` (degree); default 315.0."""
+    def GetAzimuth(self) -> float: ...
+    def SetElevation(self, value: float) -> None:
+        """Set ``elevation`` (degree); default 45.0."""
+    def GetElevation(self) -> float: ...
+    def SetSide(self, value: Literal["front", "back", "left", "right", "top", "bottom"]) -> None:
+        """Set ``side``; default 'front'."""
+    def GetSide(self) -> Literal["front", "back", "left", "right", "top", "bottom"]: ...
+    def SetScales(self, value: Sequence[float]) -> None:
+        """Set ``scales`` (mm); default (0.5, 1.0, 2.0, 4.0, 8.0)."""
+    def GetScales(self) -> Sequence[float]: ...
+    def SetExaggeration(self, value: float) -> None:
+        """Set ``exaggeration``; default 5.0."""
+    def GetExaggeration(self) -> float: ...
+    def SetDetail(self, value: float) -> None:
+        """Set ``detail``; default 0.5."""
+    def GetDetail(self) -> float: ...
+    def SetBase(self, value: float) -> None:
+        """Set ``base``; default 0.25."""
+    def GetBase(self) -> float: ...
+
+
+class RadianceScalingFilter(CapabilityFilter):
+    """Radiance scaling (per vertex): :func:`stelaevis.radiance_scaling_layer`."""
+
+    def SetLight(self, value: Sequence[float] | None) -> None:
+        """Set ``light``; default None."""
+    def GetLight(self) -> Sequence[float] | None: ...
+    def SetAzimuth(self, value: float) -> None:
+        """Set ``azimuth`` (degree); default 315.0."""
+    def GetAzimuth(self) -> float: ...
+    def SetElevation(self, value: float) -> None:
+        """Set ``elevation`` (degree); default 45.0."""
+    def GetElevation(self) -> float: ...
+    def SetSide(self, value: Literal["front", "back", "left", "right", "top", "bottom"]) -> None:
+        """Set ``side``; default 'front'."""
+    def GetSide(self) -> Literal["front", "back", "left", "right", "top", "bottom"]: ...
+    def SetGamma(self, value: float) -> None:
+        """Set ``gamma``; default 1.0."""
+    def GetGamma(self) -> float: ...
+    def SetAlpha(self, value: float) -> None:
+        """Set ``alpha``; default 0.5."""
+    def GetAlpha(self) -> float: ...
+    def SetCurvatureScale(self, value: float) -> None:
+        """Set ``curvature_scale`` (mm); default 2.0."""
+    def GetCurvatureScale(self) -> float: ...
+    def SetRadius(self, value: float | None) -> None:
+        """Set ``radius`` (mm); default None."""
+    def GetRadius(self) -> float | None: ...

@@ -38,6 +38,7 @@ from stelaevis.gui.panels import (  # noqa: E402
     ProcessingPanel,
     ReportPanel,
 )
+from stelaevis.gui.relight_panel import LightFollower, RelightPanel, light_tab  # noqa: E402
 from stelaevis.gui.section_panel import SectionPanel  # noqa: E402
 from stelaevis.gui.viewer import Viewer  # noqa: E402
 
@@ -88,7 +89,10 @@ class StelaevisWindow(MainWindow):
         left = QTabWidget()
         left.addTab(self.processing, "Processing")
         left.addTab(self.layers, "Layers")
-        left.addTab(self.light, "Light")
+        self.relight = RelightPanel(self.ctrl, self.viewer, self.light)
+        self.light_follower = LightFollower(self.ctrl, self.viewer, self.light, parent=self)
+        self.light_tab = light_tab(self.light, self.relight)
+        left.addTab(self.light_tab, "Light")
         left.addTab(self.report, "Mesh report")
         self.left_tabs = left
         self.left_dock = self._dock(left, "Tools", Qt.LeftDockWidgetArea, "tools")

@@ -112,6 +112,11 @@ class Controller(QObject):
         task.ended.connect(lambda st, lab=label: self.task_ended.emit(lab, st))
         self.status.emit(f"{label}…")
 
+    def start_task(self, fn: Callable, label: str, on_success: Callable,
+                   on_cancel: Callable | None = None) -> None:
+        """Run ``fn(progress)`` on the worker (queued if busy); for panels with their own jobs."""
+        self._start(fn, label, on_success, on_cancel)
+
     def _next_in_queue(self, status: str) -> None:
         if status == "cancelled":
             self._queue.clear()

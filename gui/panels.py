@@ -468,6 +468,23 @@ class LightPanel(QWidget):
         self.raking.toggled.connect(self._emit)
         self._labels()
 
+    def set_angles(self, azimuth: float, elevation: float, *, raking: bool = True) -> None:
+        """Move the sliders to a light without emitting ``changed`` (the caller sets the light).
+
+        The sliders hold whole degrees; the labels show the exact angles.
+        """
+        for w in (self.azimuth, self.elevation, self.raking):
+            w.blockSignals(True)
+        self.azimuth.setValue(int(round(azimuth)) % 360)
+        self.elevation.setValue(int(round(elevation)))
+        self.raking.setChecked(bool(raking))
+        for w in (self.azimuth, self.elevation, self.raking):
+            w.blockSignals(False)
+        self.azimuth.setEnabled(bool(raking))
+        self.elevation.setEnabled(bool(raking))
+        self.az_label.setText(f"{azimuth:.1f}°")
+        self.el_label.setText(f"{elevation:.1f}°")
+
     def _labels(self) -> None:
         self.az_label.setText(f"{self.azimuth.value()}°")
         self.el_label.setText(f"{self.elevation.value()}°")

@@ -682,6 +682,124 @@ RELIGHT = Capability(
     ),
 )
 
+_SIDES = ("front", "back", "left", "right", "top", "bottom")
+_SIDE = Param("side", "choice", "front", choices=_SIDES, label="Side",
+              help="The principal side (PCA frame, as stelaevis project) whose raster frame "
+                   "the azimuth and elevation are in")
+_LIGHT = _vec("light", None, "World direction toward the light, X,Y,Z (replaces azimuth and "
+              "elevation; the desktop app fills it from the viewer's light)", unit="",
+              metavar="LX,LY,LZ", none_label="from azimuth/elevation")
+_LIGHT_AZ = Param("azimuth", "float", 315.0, unit="degree", minimum=0.0, maximum=360.0,
+                  label="Azimuth",
+                  help="Light azimuth, degrees clockwise from image up in the side's raster "
+                       "frame (315 = upper left)")
+_LIGHT_EL = Param("elevation", "float", 45.0, unit="degree", minimum=0.0, maximum=90.0,
+                  label="Elevation", help="Light elevation above the side's image plane, "
+                                          "degrees")
+
+RELIGHT_STACK = Capability(
+    "relight", "stelaevis.relight.render:render", kind="raster", group="Relighting",
+    label="Raking-light renders", vtk_class="RelightFilter", lazy=False,
+    description="Orthographic raking-light renders of a side at a stated pixel size (Lambert "
+                "shading, ray-traced cast shadows): a Stack of images and their lights "
+                "(mesh.stelaevis.relight; stelaevis.relight is the package).",
+    params=(
+        Param("pixel", "float", 0.2, unit="mm", minimum=1e-4, label="Pixel size",
+              help="Pixel size, mm/pixel"),
+        Param("side", "choice", "front", choices=_SIDES, label="Side",
+              help="The principal side rendered (PCA frame, as stelaevis project)"),
+        Param("azimuths", "any", 16, label="Azimuths",
+              help="Light azimuths: a count evenly spaced from 0°, or degrees clockwise from "
+                   "image up"),
+        Param("elevations", "any", (10.0, 25.0), unit="degree", label="Elevations",
+              help="Light elevations above the image plane, degrees (elevation-major stack)"),
+        Param("azimuth", "float", None, optional=True, unit="degree", label="Azimuth",
+              help="A single light's azimuth instead of the grid (with elevation)"),
+        Param("elevation", "float", None, optional=True, unit="degree", label="Elevation",
+              help="A single light's elevation instead of the grid (with azimuth)"),
+        Param("lights", "any", None, optional=True, label="Lights",
+              help="Explicit (azimuth, elevation) pairs in degrees instead of the grid"),
+        Param("shadows", "bool", True, label="Cast shadows",
+              help="Trace cast shadows toward each light"),
+        Param("ambient", "float", 0.0, minimum=0.0, maximum=1.0, label="Ambient",
+              help="Fraction of the albedo added uniformly (0: shadows are black)"),
+        Param("albedo", "any", "auto", label="Albedo",
+              help="'auto' (vertex colours RGB if present, else 1), a point array, a constant "
+                   "or None"),
+        Param("normals", "choice", "vertex", choices=("vertex", "face"), label="Normals",
+              help="Interpolated vertex normals (smooth) or the hit face's normal (flat)"),
+        _vec("direction", None, "A viewing direction instead of the side, DX,DY,DZ", unit="",
+             metavar="DX,DY,DZ"),
+        _vec("up", None, "Up hint X,Y,Z (sign of e1; image up of a direction)", unit=""),
+        _vec("front", None, "Outward normal of the front face, X,Y,Z", unit=""),
+        Param("margin_px", "int", 2, minimum=0, label="Margin",
+              help="Empty pixels around the object"),
+        Param("layer", "any", None, optional=True, label="Layers",
+              help="Point array(s) projected into the view as well (e.g. carved_mask)"),
+    ),
+)
+
+EXAGGERATED_SHADING = Capability(
+    "exaggerated_shading_layer", "stelaevis.relight.shading:exaggerated_shading_layer",
+    kind="scalar", group="Relighting", label="Exaggerated shading (per vertex)",
+    vtk_class="ExaggeratedShadingFilter", cli="exaggerated-shading", batch=True,
+    description="Multi-scale exaggerated shading (Rusinkiewicz, Burns & DeCarlo 2006) as a "
+                "per-vertex layer: normals smoothed at several scales in mm, the light made "
+                "grazing to each coarser scale; in the desktop app it follows the viewer's "
+                "light.",
+    outputs=(N.EXAGGERATED_SHADING,),
+    params=(
+        _LIGHT, _LIGHT_AZ, _LIGHT_EL, _SIDE,
+        Param("scales", "vector", (0.5, 1.0, 2.0, 4.0, 8.0), unit="mm", metavar="S1,S2,...",
+              label="Scales", help="Smoothing sigmas of the normals, mm, increasing (about "
+                                   "the stroke width up to the stone's undulation)"),
+        Param("exaggeration", "float", 5.0, minimum=0.01, maximum=100.0, step=0.5,
+              label="Exaggeration",
+              help="a: 1 = plain cosines, larger = harder, toon-like transitions"),
+        Param("detail", "float", 0.5, minimum=0.0, maximum=4.0, step=0.1, label="Detail",
+              help="b: pass weights proportional to sigma^-b (larger = more fine detail)"),
+        Param("base", "float", 0.25, minimum=0.0, maximum=1.0, step=0.05, label="Base coat",
+              help="Weight of the base coat (the most smoothed normals under the real light)"),
+        Param("name", "str", N.EXAGGERATED_SHADING, gui=False, filter=False, cli=False,
+              label="Array name", help="The point array written"),
+    ),
+    presets=(Preset("exaggerated_shading_layer", short="Exaggerated shading",
+                    show=("light", "azimuth", "elevation", "side", "exaggeration", "detail",
+                          "base"),
+                    overrides={"light": {"gui": True}}),),
+)
+
+RADIANCE_SCALING = Capability(
+    "radiance_scaling_layer", "stelaevis.relight.shading:radiance_scaling_layer",
+    kind="scalar", group="Relighting", label="Radiance scaling (per vertex)",
+    vtk_class="RadianceScalingFilter", cli="radiance-scaling", batch=True,
+    description="Curvature-driven radiance scaling (Vergne et al. 2010) of the Lambert shading "
+                "as a per-vertex layer: on convex parts bright shading is brightened and dark "
+                "shading darkened, on concave parts the reverse; in the desktop app it follows "
+                "the viewer's light.",
+    outputs=(N.RADIANCE_SCALING,),
+    params=(
+        _LIGHT, _LIGHT_AZ, _LIGHT_EL, _SIDE,
+        Param("gamma", "float", 1.0, minimum=0.0, maximum=20.0, step=0.25, label="Strength",
+              help="gamma >= 0: the shading is scaled by up to exp(+-gamma k) (0 = plain "
+                   "Lambert)"),
+        Param("alpha", "float", 0.5, minimum=0.01, maximum=0.99, step=0.05, label="Threshold",
+              help="alpha in (0, 1): shading values at alpha are left unchanged"),
+        Param("curvature_scale", "float", 2.0, unit="mm", minimum=1e-3, maximum=1000.0,
+              step=0.5, label="Curvature scale",
+              help="k = tanh(H * curvature_scale): the curvature that saturates, as a length"),
+        Param("radius", "float", None, optional=True, none_label="auto", unit="mm",
+              minimum=0.01, maximum=200.0, step=0.25, label="Curvature radius",
+              help="Radius of the mean-curvature estimate, mm (auto: 3 mean edge lengths)"),
+        Param("name", "str", N.RADIANCE_SCALING, gui=False, filter=False, cli=False,
+              label="Array name", help="The point array written"),
+    ),
+    presets=(Preset("radiance_scaling_layer", short="Radiance scaling",
+                    show=("light", "azimuth", "elevation", "side", "gamma", "alpha",
+                          "curvature_scale", "radius"),
+                    overrides={"light": {"gui": True}}),),
+)
+
 #: Every built-in capability, in the order of menus, help and the GUI's operation list.
 BUILTIN: tuple[Capability, ...] = (
     READ, WRITE, VALIDATE, CLEAN,
@@ -691,6 +809,6 @@ BUILTIN: tuple[Capability, ...] = (
     CROSS_SECTION, SECTION_FROM_LINE, PROJECT,
     VOLUME, GEODESIC_DISTANCE, EUCLIDEAN_DISTANCE, CARVING_DEPTH, CARVING_VOLUME, REGION_AREA,
     GEODESIC_FIELD, DEPTH_MAP,
-    RELIGHT,
+    RELIGHT, RELIGHT_STACK, EXAGGERATED_SHADING, RADIANCE_SCALING,
     SAVE_MEASUREMENTS, PLOT_PROFILE, LINES_TO_SVG, LOAD_SAMPLE,
 )

@@ -99,6 +99,11 @@ RASTER_CENTER = "center"             # array (1, 3), mm: the image centre
 RASTER_AXES = "axes"                 # array (3, 3): image right, image up, viewing direction
 RASTER_SIDECAR = "sidecar"           # JSON: the raster's sidecar (pixel size, provenance)
 
+# --- relighting (issue 17) ------------------------------------------------------------------
+EXAGGERATED_SHADING = "exaggerated_shading"  # float32 [0, 1], multi-scale exaggerated shading
+RADIANCE_SCALING = "radiance_scaling"        # float32 >= 0, radiance-scaled Lambert shading
+RELIGHT_STACK = "relight"                    # float32 (N_lights) per pixel: a stack as an image
+
 # --- generated samples (stelaevis.samples) ---------------------------------------------------
 SAMPLE = "sample"                    # text: stela_closed, stela_open, relief, sherd
 DESIGN = "design"                    # JSON: the generator's design parameters

@@ -17,6 +17,7 @@ from stelaevis.relight.best import (  # noqa: F401 - the package's public names
     BestLight,
     best_light,
     light_score,
+    search_pixel,
 )
 from stelaevis.relight.files import (  # noqa: F401 - the package's public names
     RelightFiles,
@@ -45,6 +46,7 @@ from stelaevis.relight.render import (  # noqa: F401 - the package's public name
     light_grid,
     light_vector,
     render,
+    screen_angles,
     surface,
 )
 from stelaevis.relight.shading import (  # noqa: F401 - the package's public names
@@ -82,6 +84,8 @@ __all__ = [
     "relight_to_folder",
     "render",
     "scaling_factor",
+    "screen_angles",
+    "search_pixel",
     "stack_sidecar",
     "surface",
     "write_images",

@@ -33,9 +33,43 @@ from stelaevis.relight.render import Surface, _surface, light_grid, light_vector
 if TYPE_CHECKING:
     import pyvista as pv
 
-__all__ = ["BestLight", "best_light", "light_score", "MEASURES"]
+__all__ = ["BestLight", "best_light", "light_score", "search_pixel", "MEASURES"]
 
 MEASURES = ("separation", "contrast")
+#: Pixels across the longest side of the bounding box at ``best_light(pixel=None)``.
+AUTO_PIXELS = 300
+
+
+def search_pixel(mesh: pv.PolyData, pixels: int = AUTO_PIXELS) -> float:
+    """A search resolution that scales with the object: its longest extent / ``pixels``, mm.
+
+    About ``pixels`` × ``pixels`` renders whatever the object's size (0.07 mm/px for a 20 mm
+    coin, 10 mm/px for a 3 m stela at the default 300), so the search takes the same time.
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        The surface, mm.
+    pixels : int
+        Pixels across the longest side of the axis-aligned bounding box.
+
+    Returns
+    -------
+    float
+        Pixel size, mm.
+
+    Raises
+    ------
+    InvalidParameterError
+        ``pixels`` < 8, or an empty or flat-to-a-point mesh.
+    """
+    if int(pixels) < 8:
+        raise InvalidParameterError(f"pixels must be at least 8, got {pixels!r}")
+    b = np.asarray(mesh.bounds, dtype=np.float64).reshape(3, 2)
+    extent = float(np.max(b[:, 1] - b[:, 0])) if mesh.n_points else 0.0
+    if not (np.isfinite(extent) and extent > 0):
+        raise InvalidParameterError("the mesh has no extent (no points, or all at one place)")
+    return extent / int(pixels)
 
 
 def _truth_raster(surf: Surface, truth) -> np.ndarray | None:
@@ -154,7 +188,7 @@ class BestLight:
     truth: np.ndarray | None = field(repr=False, default=None)
 
 
-def best_light(mesh: pv.PolyData | Surface, *, pixel: float = 1.0, side: str = "front",
+def best_light(mesh: pv.PolyData | Surface, *, pixel: float | None = 1.0, side: str = "front",
                truth: str | np.ndarray | None = None, measure: str | None = None,
                azimuths: int | Sequence[float] = 24,
                elevations: float | Sequence[float] = (5.0, 10.0, 15.0, 20.0, 30.0, 45.0, 60.0,
@@ -171,8 +205,10 @@ def best_light(mesh: pv.PolyData | Surface, *, pixel: float = 1.0, side: str = "
     mesh : pyvista.PolyData or Surface
         The mesh (a view is built with ``pixel``, ``side`` and ``surface_options``), or a
         :class:`Surface` already built (then those are ignored).
-    pixel : float
+    pixel : float or None
         Pixel size of the search renders, mm (the score is computed at this resolution).
+        None: :func:`search_pixel` (the longest extent / 300; the value used is
+        ``result.surface.pixel``).
     side : str
         The view (see :func:`surface`).
     truth : str or (H, W) array, optional
@@ -224,6 +260,8 @@ def best_light(mesh: pv.PolyData | Surface, *, pixel: float = 1.0, side: str = "
                                                list(layer))
             if isinstance(truth, str) and truth not in layers:
                 layers.append(truth)
+            if pixel is None:
+                pixel = search_pixel(mesh)
             surf = _surface(mesh, pixel=pixel, side=side, layer=layers or None,
                             direction=surface_options.pop("direction", None),
                             up=surface_options.pop("up", None),

@@ -39,7 +39,7 @@ if TYPE_CHECKING:
     import pyvista as pv
 
 __all__ = ["Surface", "Stack", "surface", "render", "light_vector", "light_grid",
-           "light_angles"]
+           "light_angles", "screen_angles"]
 
 RAY_CHUNK = 1 << 20
 MAX_PIXELS = 100_000_000  # one view: ~3 GB of per-pixel work arrays
@@ -91,6 +91,54 @@ def light_angles(light: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     L = L / np.linalg.norm(L, axis=-1, keepdims=True)
     az = np.degrees(np.arctan2(L[..., 0], L[..., 1])) % 360.0
     el = np.degrees(np.arcsin(np.clip(L[..., 2], -1.0, 1.0)))
+    return az, el
+
+
+def screen_angles(light: ArrayLike, *, direction: ArrayLike, up: ArrayLike
+                  ) -> tuple[float, float]:
+    """A world light direction as a 3-D viewer's camera light: angles in its screen frame.
+
+    The screen frame of a camera looking along ``direction`` with ``up``: x = screen right
+    (``up × (−direction)``), y = ``up`` made perpendicular to the direction, z = toward the
+    viewer (``−direction``). The azimuth is counted **counter-clockwise from screen right**
+    (0° = from the right, 90° = from the top: the desktop app's light control), unlike
+    :func:`light_angles` (clockwise from image up, the rasters' compass convention); the
+    elevation is above the screen plane. For a view of a raster's side, azimuth_screen =
+    90° − azimuth_raster (mod 360).
+
+    Parameters
+    ----------
+    light : (3,) array_like
+        World direction toward the light.
+    direction : (3,) array_like
+        The camera's viewing direction (from the eye toward the focal point).
+    up : (3,) array_like
+        The camera's up vector (need not be perpendicular to ``direction``).
+
+    Returns
+    -------
+    azimuth, elevation : float
+        Degrees; azimuth in [0, 360).
+
+    Raises
+    ------
+    InvalidParameterError
+        A zero vector, or ``up`` parallel to ``direction``.
+    """
+    L = np.asarray(light, dtype=np.float64).reshape(3)
+    d = np.asarray(direction, dtype=np.float64).reshape(3)
+    u = np.asarray(up, dtype=np.float64).reshape(3)
+    nl, nd = np.linalg.norm(L), np.linalg.norm(d)
+    if not (nl > 0 and nd > 0):
+        raise InvalidParameterError("light and direction must be non-zero vectors")
+    L, z = L / nl, -d / nd
+    u = u - z * (u @ z)
+    if not np.linalg.norm(u) > 1e-9:
+        raise InvalidParameterError("up is parallel to the viewing direction: give another up")
+    u /= np.linalg.norm(u)
+    x = np.cross(u, z)
+    az = float(np.degrees(np.arctan2(L @ u, L @ x))) % 360.0
+    el = float(np.degrees(np.arcsin(np.clip(L @ z, -1.0, 1.0))))
     return az, el
 
 

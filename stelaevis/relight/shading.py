@@ -35,6 +35,8 @@ from stelaevis.relight.render import Surface, light_vector
 if TYPE_CHECKING:
     import pyvista as pv
 
+    from stelaevis._core.context import MeshContext
+
 __all__ = ["exaggerated_shading", "radiance_scaling", "exaggerated_shading_layer",
            "radiance_scaling_layer", "scaling_factor", "normal_curvature"]
 
@@ -350,8 +352,8 @@ def exaggerated_shading_layer(mesh: pv.PolyData, *, light: ArrayLike | None = No
                               side: str = "front", scales: Sequence[float] = DEFAULT_SCALES,
                               exaggeration: float = 5.0, detail: float = 0.5,
                               base: float = 0.25, name: str = "exaggerated_shading",
-                              progress: Callable[[float, str], bool | None] | None = None
-                              ) -> pv.PolyData:
+                              progress: Callable[[float, str], bool | None] | None = None,
+                              context: MeshContext | None = None) -> pv.PolyData:
     """Exaggerated shading as a per-vertex layer.
 
     Normals smoothed at ``scales`` (mm) by 1-ring averaging (variance ≈ 0.43 ℓ̄² per pass), or,
@@ -377,6 +379,9 @@ def exaggerated_shading_layer(mesh: pv.PolyData, *, light: ArrayLike | None = No
         The point array written.
     progress : callable, optional
         ``progress(fraction, message) -> bool | None``; returning False cancels.
+    context : MeshContext, optional
+        The surface's context: the smoothed normals are kept there per set of scales, so a
+        new light (the desktop app's light control) costs only the shading sums.
 
     Returns
     -------
@@ -391,14 +396,17 @@ def exaggerated_shading_layer(mesh: pv.PolyData, *, light: ArrayLike | None = No
     import pyvista as pv
 
     from stelaevis._core import meshutil
+    from stelaevis._core.context import context_of
     from stelaevis._core.progress import Progress
     from stelaevis._core.provenance import stamp
 
     V, F = meshutil.triangles(mesh)
     s = _scales(scales)
     L = _world_light(mesh, V, F, light, azimuth, elevation, side)
+    ctx = context_of(mesh, context=context)
     with Progress(1, "exaggerated shading", progress=progress) as prog:
-        normals = _mesh_normals_at_scales(V, F, s, prog)
+        normals = ctx.cached(("relight.exaggerated_normals", tuple(s.tolist())),
+                             lambda: _mesh_normals_at_scales(V, F, s, prog))
     val = _combine(normals, L, s, float(exaggeration), float(detail), float(base))
     out = pv.PolyData(mesh, deep=True)
     out.point_data[name] = val.astype(np.float32)
@@ -412,8 +420,8 @@ def radiance_scaling_layer(mesh: pv.PolyData, *, light: ArrayLike | None = None,
                            side: str = "front", gamma: float = 1.0, alpha: float = 0.5,
                            curvature_scale: float = 2.0, radius: float | None = None,
                            name: str = "radiance_scaling",
-                           progress: Callable[[float, str], bool | None] | None = None
-                           ) -> pv.PolyData:
+                           progress: Callable[[float, str], bool | None] | None = None,
+                           context: MeshContext | None = None) -> pv.PolyData:
     """Radiance-scaled Lambert shading as a per-vertex layer.
 
     The curvature is the mean curvature of :func:`stelaevis.curvature` (Rusinkiewicz estimate at
@@ -439,6 +447,9 @@ def radiance_scaling_layer(mesh: pv.PolyData, *, light: ArrayLike | None = None,
         The point array written.
     progress : callable, optional
         ``progress(fraction, message) -> bool | None``; returning False cancels.
+    context : MeshContext, optional
+        The surface's context: the mean curvature is kept there per radius, so a new light
+        costs only the scaling.
 
     Returns
     -------
@@ -453,13 +464,17 @@ def radiance_scaling_layer(mesh: pv.PolyData, *, light: ArrayLike | None = None,
     import pyvista as pv
 
     from stelaevis._core import meshutil
+    from stelaevis._core.context import context_of
     from stelaevis._core.provenance import stamp
     from stelaevis.dor.curvatures import area_normals, curvature
 
     V, F = meshutil.triangles(mesh)
     L = _world_light(mesh, V, F, light, azimuth, elevation, side)
-    H = np.asarray(curvature(mesh, radius=radius, method="rusinkiewicz",
-                             progress=progress).point_data["mean_curvature"])
+    ctx = context_of(mesh, context=context)
+    H = ctx.cached(("relight.mean_curvature", None if radius is None else float(radius)),
+                   lambda: np.asarray(curvature(mesh, radius=radius, method="rusinkiewicz",
+                                                progress=progress)
+                                      .point_data["mean_curvature"]))
     n = area_normals(V, F)
     delta = np.clip(n @ L, 0.0, 1.0)
     k = np.tanh(H * float(curvature_scale))
