@@ -10,7 +10,7 @@ and radiance-scaling layers are generated filters (``ExaggeratedShadingFilter``,
     f = RelightFilter()
     f.SetInputConnection(reader.GetOutputPort())
     f.SetPixel(0.2); f.SetAzimuths(16); f.SetElevations((10, 25))
-    image = run(f, port=1)                 # ImageData; image["relight"] has 32 components
+    image = run(f, port=1)[0]              # ImageData; image["relight"] has 32 components
     f.stack.images[0]                      # the same renders as a Stack
 """
 
@@ -28,7 +28,10 @@ from stelaevis.relight.render import render
 class RelightFilter(CapabilityFilter, capability="relight"):
     """vtkPolyData → port 0: the input unchanged; port 1: the renders as one ``vtkImageData``.
 
-    The image is in the view's frame (mm), laid out as ``ProjectionFilter``'s rasters:
+    Port 1 is a ``vtkMultiBlockDataSet`` holding that image as its one block, named by the side
+    (as ``ProjectionFilter``'s rasters: an image's extent is known only once it is rendered,
+    and VTK's executive crops a bare image output to the extent announced before). The image is
+    in the view's frame (mm), laid out as ``ProjectionFilter``'s rasters:
     dimensions (W, H, 1), spacing = the pixel size, origin (u0 + pixel/2, v0 − (H − ½)·pixel,
     0); its point (i, j) is raster pixel (row H − 1 − j, column i). Point arrays: ``relight``
     (float32, one component per light in the stack's order for a grey albedo, three per light
@@ -48,7 +51,7 @@ class RelightFilter(CapabilityFilter, capability="relight"):
     ``SetLayer``.
     """
 
-    _output_types = ("vtkPolyData", "vtkImageData")
+    _output_types = ("vtkPolyData", "vtkMultiBlockDataSet")
 
     def __init__(self):
         super().__init__()
@@ -56,9 +59,13 @@ class RelightFilter(CapabilityFilter, capability="relight"):
 
     def compute(self, mesh):
         """Render the input mesh; returns it (port 0) and the renders as an image (port 1)."""
+        import pyvista as pv
+
         self.stack = None
         self.stack = render(mesh, progress=self._progress, **self.parameters())
-        return mesh, stack_image(self.stack)
+        blocks = pv.MultiBlock()
+        blocks.append(stack_image(self.stack), self.stack.surface.side)
+        return mesh, blocks
 
 
 def stack_image(stack):
@@ -84,7 +91,7 @@ def stack_image(stack):
     img.point_data.active_scalars_name = N.RELIGHT_STACK
     img.field_data["lights"] = np.column_stack([stack.azimuth, stack.elevation])
     img.field_data["light_vectors"] = np.asarray(stack.lights, dtype=np.float64)
-    img.field_data["world_lights"] = np.asarray(stack.world_lights, dtype=np.float64)
+    img.field_data["world_lights"] = np.asarray(stack.world_lights(), dtype=np.float64)
     img.field_data[N.RASTER_SIDE] = [surf.side]
     img.field_data[N.RASTER_CENTER] = np.asarray(surf.center, dtype=np.float64).reshape(1, 3)
     img.field_data[N.RASTER_AXES] = np.asarray(surf.axes, dtype=np.float64)

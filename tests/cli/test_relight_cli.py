@@ -45,3 +45,25 @@ def test_relight_bad_elevations_is_one_clear_error(tmp_path, capsys):
     rc = main(["relight", str(samples.path("stela_open")), "--elevations", "low",
                "-o", str(tmp_path), "--no-progress"])
     assert rc == 2 and "--elevations" in capsys.readouterr().err
+
+
+def test_shading_layer_subcommands_write_the_arrays(tmp_path):
+    import numpy as np
+    import pyvista as pv
+
+    from stelaevis import synthetic
+
+    src = str(tmp_path / "plane.vtp")
+    synthetic.plane(30.0, spacing=1.0).save(src)
+    el = 30.0
+    L = f"{np.cos(np.radians(el))},0,{np.sin(np.radians(el))}"
+    out = str(tmp_path / "ex.vtp")
+    assert main(["exaggerated-shading", src, "-o", out, "--light", L, "--scales", "1,2"]) == 0
+    val = np.asarray(pv.read(out).point_data["exaggerated_shading"])
+    # a plane: the base coat only, ½ + ½ · 0.25 · sin(el)
+    np.testing.assert_allclose(val, 0.5 + 0.125 * np.sin(np.radians(el)), atol=1e-5)
+    out = str(tmp_path / "rs.vtp")
+    assert main(["radiance-scaling", src, "-o", out, "--light", L, "--gamma", "3"]) == 0
+    # a plane has H = 0: radiance scaling leaves the Lambert shading sin(el)
+    np.testing.assert_allclose(np.asarray(pv.read(out).point_data["radiance_scaling"]),
+                               np.sin(np.radians(el)), atol=1e-5)

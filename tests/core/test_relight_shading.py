@@ -105,3 +105,25 @@ def test_radiance_scaling_layer(stela):
     v = out.point_data["radiance_scaling"]
     assert v.shape == (stela.n_points,) and np.isfinite(v).all() and v.min() >= 0
     assert out.field_data["stelaevis_provenance"] is not None
+
+
+def test_shading_layers_are_accessor_methods_and_reuse_the_context():
+    from stelaevis import synthetic
+    from stelaevis._core.context import MeshContext
+
+    mesh = synthetic.dimple(R=5.0, size=30.0, spacing=0.5)
+    L = (0.3, -0.4, 0.866)
+    direct = exaggerated_shading_layer(mesh, light=L)
+    via = mesh.stelaevis.exaggerated_shading_layer(light=L)
+    np.testing.assert_allclose(via.point_data["exaggerated_shading"],
+                               direct.point_data["exaggerated_shading"], atol=1e-7)
+    rs = mesh.stelaevis.radiance_scaling_layer(light=L)
+    assert rs.point_data["radiance_scaling"].shape == (mesh.n_points,)
+    # a held context keeps the smoothed normals: a second light rebuilds nothing
+    ctx = MeshContext(mesh)
+    exaggerated_shading_layer(mesh, light=L, context=ctx)
+    builds = dict(ctx.builds)
+    other = exaggerated_shading_layer(mesh, light=(-0.3, 0.4, 0.866), context=ctx)
+    assert dict(ctx.builds) == builds
+    assert np.abs(other.point_data["exaggerated_shading"]
+                  - direct.point_data["exaggerated_shading"]).max() > 0.05
