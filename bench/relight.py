@@ -243,39 +243,79 @@ def part_quality(args) -> dict:
               f"lights (az +11.25°, el 12/18/22°): mean {np.mean(ps):.2f} dB, min "
               f"{np.min(ps):.2f} dB")
 
-    # bird bath: no ground truth, contrast score
+    # bird bath: no ground truth. The carved mask used: the relief mask of extract_relief
+    # (mode "raised", base_scale 30 mm, about half a bird's width), i.e. the two carved birds
+    # standing on the rim; W1 then says how well an image separates the birds from the basin.
+    # Also the mean local contrast, which needs no mask.
     if os.path.exists(BIRDBATH):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             bb = stelaevis.read(BIRDBATH, units="mm")
-        bst = render(bb, pixel=px, side="back")
+            rel, t_rel = timed(stelaevis.extract_relief, bb, mode="raised", base_scale=30.0)
+        bb.point_data["carved_mask"] = np.asarray(rel.point_data["relief_mask"]).astype(np.uint8)
+        bst = render(bb, pixel=px, side="back", layer="carved_mask")
         bs = bst.surface
+        btruth = np.nan_to_num(bs.layers["carved_mask"]) > 0.5
         sig = 2.0 / px
+        vo_bb = stelaevis.ambient_occlusion(bb, method="vo", radius=10.0, samples=16)
+        rb = project(vo_bb, pixel=px, sides=["back"], layer=["vo", "open_border"])[0]
+        assert rb.shape == bs.shape and np.array_equal(rb.mask, bs.mask)
+        bm = bs.mask & (rb.layers["open_border"] == 0)
+
+        def bw1(img):
+            img = np.asarray(img, dtype=np.float64)
+            return wasserstein(img[bm], btruth[bm])
+
         scores = [light_score(img, bs.mask, sigma_px=sig) for img in bst.images]
         kb = int(np.argmax(scores))
+        bb_w1 = [bw1(img) for img in bst.images]
+        kw = int(np.argmax(bb_w1))
         bbest, t_bb = timed(best_light, bs)
-        vo_bb = stelaevis.ambient_occlusion(bb, method="vo", radius=10.0, samples=16)
-        rb = project(vo_bb, pixel=px, sides=["back"], layer="vo")[0]
+        wbest, t_wbb = timed(best_light, bs, truth=btruth)
         vo_img = np.nan_to_num(rb.layers["vo"])
         # VO is not an intensity: compare on its [p1, p99] range mapped to [0, 1]
         lo, hi = np.percentile(vo_img[rb.mask], [1, 99])
         vo01 = np.clip((vo_img - lo) / (hi - lo), 0, 1)
         ex_bb = exaggerated_shading(bs)
+        vo_v = np.asarray(vo_bb.point_data["vo"])
+        w_vo_v = wasserstein(vo_v, bb.point_data["carved_mask"],
+                             reliable=np.asarray(vo_bb.point_data["open_border"]) == 0)
         out["birdbath"] = dict(auto=(bbest.azimuth, bbest.elevation, bbest.score),
                                stack_best=(float(bst.azimuth[kb]), float(bst.elevation[kb]),
                                            scores[kb]), zenith=bbest.zenith_score,
                                vo=light_score(vo01, rb.mask, sigma_px=sig),
                                exaggerated=light_score(ex_bb, bs.mask, sigma_px=sig),
-                               t=t_bb, shape=bs.shape)
+                               t=t_bb, shape=bs.shape,
+                               w1_auto=(wbest.azimuth, wbest.elevation, wbest.score,
+                                        bw1(wbest.image)),
+                               w1_zenith=bw1(bs.shade(0.0, 90.0)),
+                               w1_stack_best=(float(bst.azimuth[kw]), float(bst.elevation[kw]),
+                                              bb_w1[kw]), w1_stack_median=float(np.median(bb_w1)),
+                               w1_contrast_auto=bw1(bbest.image), w1_vo_pixels=bw1(vo_img),
+                               w1_vo_vertex=w_vo_v, w1_exaggerated=bw1(ex_bb))
+        n_c = int(bb.point_data["carved_mask"].sum())
         print(f"bird bath (side 'back' = the basin seen from above), {px} mm/px "
-              f"({bs.shape[1]} x {bs.shape[0]}), mean local contrast (σ = 2 mm):")
-        print(f"  automatic light (az {bbest.azimuth:.1f}, el {bbest.elevation:.2f}, "
-              f"{t_bb:.1f} s): {bbest.score:.4f}; zenith {bbest.zenith_score:.4f}")
+              f"({bs.shape[1]} x {bs.shape[0]}); carved mask = extract_relief(mode='raised', "
+              f"base_scale=30) ({t_rel:.1f} s): {n_c:,} of {bb.n_points:,} vertices, "
+              f"{int((bm & btruth).sum()):,} of the {int(bm.sum()):,} pixels farther than 10 mm "
+              f"from an open edge")
+        print(f"  W1 carved vs uncarved on those pixels: automatic light by W1 (az "
+              f"{wbest.azimuth:.1f}, el {wbest.elevation:.2f}, {len(wbest.tried)} lights, "
+              f"{t_wbb:.1f} s): {wbest.score:.3f} on all object pixels, {bw1(wbest.image):.3f} "
+              f"on these; zenith {bw1(bs.shade(0.0, 90.0)):.3f}")
+        print(f"  best of the 32 stack images by W1 (az {bst.azimuth[kw]:.1f}, el "
+              f"{bst.elevation[kw]:.0f}): {bb_w1[kw]:.3f}; median {np.median(bb_w1):.3f}")
+        print(f"  automatic light by contrast: W1 {bw1(bbest.image):.3f}; exaggerated shading "
+              f"{bw1(ex_bb):.3f}; VO r = 10 mm: on the pixels {bw1(vo_img):.3f}, per vertex "
+              f"(reliable) {w_vo_v:.3f}")
+        print(f"  mean local contrast (σ = 2 mm): automatic light (az {bbest.azimuth:.1f}, el "
+              f"{bbest.elevation:.2f}, {t_bb:.1f} s): {bbest.score:.4f}; zenith "
+              f"{bbest.zenith_score:.4f}")
         print(f"  best of the 32 stack images (az {bst.azimuth[kb]:.1f}, el "
               f"{bst.elevation[kb]:.0f}): {scores[kb]:.4f}")
         print(f"  exaggerated shading {out['birdbath']['exaggerated']:.4f}; VO (p1–p99 → 0–1) "
               f"{out['birdbath']['vo']:.4f}")
-        out["_bb"] = (bst, bbest, ex_bb, vo01)
+        out["_bb"] = (bst, bbest, ex_bb, vo01, wbest, btruth)
     out["_stela"] = (st, b, cbest, ex, rs, r)
     return out
 
@@ -313,12 +353,14 @@ def figures(q: dict, path: str) -> None:
              ("VO r=10", vo8(r.layers["vo"], r.mask))]
     rows = [tiles]
     if "_bb" in q:
-        bst, bbest, ex_bb, vo01 = q["_bb"]
+        bst, bbest, ex_bb, vo01, wbest, btruth = q["_bb"]
         bm = bst.surface.mask
         kb = 13
-        rows.append([("stack az %.1f el %.0f" % (bst.azimuth[kb], bst.elevation[kb]),
+        rows.append([("carved mask (relief, raised)", to8(np.where(btruth, 0.0, 0.75), bm)),
+                     ("stack az %.1f el %.0f" % (bst.azimuth[kb], bst.elevation[kb]),
                       to8(bst.images[kb], bm)),
                      ("auto (contrast) el %.0f" % bbest.elevation, to8(bbest.image, bm)),
+                     ("auto (W1) el %.0f" % wbest.elevation, to8(wbest.image, bm)),
                      ("exaggerated (p1-p99)", stretch8(ex_bb, bm)), ("VO r=10", to8(vo01, bm))])
     th = 200
     cells = []
