@@ -134,8 +134,12 @@ class RelightPanel(QWidget):
             self.progress.setValue(int(1000 * min(max(fraction, 0.0), 1.0)))
 
     def _ended(self, status: str) -> None:
+        if not self._running:
+            return
         last = self.ctrl.runner.last
-        if not self._running or last is None or last.label != LABEL:
+        mine = last is not None and last.label == LABEL
+        # a cancel also drops queued jobs: a search that never started ends with the other one
+        if not mine and not (status == "cancelled" and not self.ctrl.runner.busy):
             return
         self._running = False
         self.progress.setVisible(False)

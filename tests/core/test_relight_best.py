@@ -58,3 +58,42 @@ def test_best_light_errors_and_cancel(stela_view):
         best_light(stela_view, measure="sharpness")
     with pytest.raises(Cancelled):
         best_light(stela_view, azimuths=4, elevations=(10, 20), progress=lambda f, m: f < 0.3)
+
+
+def test_screen_angles_analytic_and_against_the_raster_convention():
+    from stelaevis import synthetic
+    from stelaevis.relight import screen_angles
+
+    # camera looking down -z, up +y: screen right = +x, toward the viewer = +z
+    down, up = (0.0, 0.0, -1.0), (0.0, 1.0, 0.0)
+    assert screen_angles((1, 0, 0), direction=down, up=up) == pytest.approx((0.0, 0.0))
+    az, el = screen_angles((0, 1, 1), direction=down, up=up)
+    assert (az, el) == pytest.approx((90.0, 45.0))
+    az, el = screen_angles((-1, -1, 0), direction=down, up=(0.0, 2.0, 5.0))  # up not ⊥ view
+    assert (az, el) == pytest.approx((225.0, 0.0))
+    assert screen_angles((0, 0, 1), direction=down, up=up)[1] == pytest.approx(90.0)
+    with pytest.raises(InvalidParameterError, match="parallel"):
+        screen_angles((1, 0, 0), direction=down, up=(0, 0, 3))
+    # a raster light seen by a camera along the view's axes: azimuth 90° − raster azimuth
+    surf = surface(synthetic.dimple(R=5.0, size=30.0, spacing=1.0), pixel=1.0)
+    for a, e in ((0.0, 10.0), (37.5, 25.0), (200.0, 60.0), (315.0, 5.0)):
+        L = surf.world_light(light_vector(a, e))
+        saz, sel = screen_angles(L, direction=surf.axes[2], up=surf.axes[1])
+        assert (saz - (90.0 - a)) % 360.0 == pytest.approx(0.0, abs=1e-9) or \
+            (saz - (90.0 - a)) % 360.0 == pytest.approx(360.0, abs=1e-9)
+        assert sel == pytest.approx(e, abs=1e-9)
+
+
+def test_search_pixel_scales_with_the_object():
+    from stelaevis import synthetic
+    from stelaevis.relight import search_pixel
+
+    coin = synthetic.dimple(R=2.0, size=20.0, spacing=0.25)
+    assert search_pixel(coin) == pytest.approx(20.0 / 300, rel=1e-6)
+    big = coin.scale(150.0, inplace=False)                   # a 3 m slab
+    assert search_pixel(big) == pytest.approx(3000.0 / 300, rel=1e-6)
+    assert search_pixel(coin, 100) == pytest.approx(0.2, rel=1e-6)
+    with pytest.raises(InvalidParameterError, match="at least 8"):
+        search_pixel(coin, 4)
+    b = best_light(coin, pixel=None, azimuths=4, elevations=(20.0, 45.0), refine=False)
+    assert b.surface.pixel == pytest.approx(search_pixel(coin))
