@@ -89,9 +89,9 @@ def stack_image(stack):
     img.point_data[N.RASTER_DEM] = np.ascontiguousarray(
         np.flipud(np.asarray(surf.dem, dtype=np.float32)).reshape(-1))
     img.point_data.active_scalars_name = N.RELIGHT_STACK
-    img.field_data["lights"] = np.column_stack([stack.azimuth, stack.elevation])
-    img.field_data["light_vectors"] = np.asarray(stack.lights, dtype=np.float64)
-    img.field_data["world_lights"] = np.asarray(stack.world_lights(), dtype=np.float64)
+    img.field_data[N.RELIGHT_LIGHTS] = np.column_stack([stack.azimuth, stack.elevation])
+    img.field_data[N.RELIGHT_LIGHT_VECTORS] = np.asarray(stack.lights, dtype=np.float64)
+    img.field_data[N.RELIGHT_WORLD_LIGHTS] = np.asarray(stack.world_lights(), dtype=np.float64)
     img.field_data[N.RASTER_SIDE] = [surf.side]
     img.field_data[N.RASTER_CENTER] = np.asarray(surf.center, dtype=np.float64).reshape(1, 3)
     img.field_data[N.RASTER_AXES] = np.asarray(surf.axes, dtype=np.float64)

@@ -103,6 +103,9 @@ RASTER_SIDECAR = "sidecar"           # JSON: the raster's sidecar (pixel size, p
 EXAGGERATED_SHADING = "exaggerated_shading"  # float32 [0, 1], multi-scale exaggerated shading
 RADIANCE_SCALING = "radiance_scaling"        # float32 >= 0, radiance-scaled Lambert shading
 RELIGHT_STACK = "relight"                    # float32 (N_lights) per pixel: a stack as an image
+RELIGHT_LIGHTS = "lights"                    # field data (N, 2): azimuth, elevation, degrees
+RELIGHT_LIGHT_VECTORS = "light_vectors"      # field data (N, 3): unit lights, raster frame
+RELIGHT_WORLD_LIGHTS = "world_lights"        # field data (N, 3): unit lights, mesh frame
 
 # --- generated samples (stelaevis.samples) ---------------------------------------------------
 SAMPLE = "sample"                    # text: stela_closed, stela_open, relief, sherd
