@@ -168,3 +168,18 @@ def test_birdbath_scan_renders(shared_data):
     assert st.images.min() >= 0 and st.images.max() <= 1
     dark = [(img[m] == 0).mean() for img in st.images]
     assert dark[0] < 0.02 and dark[0] < dark[1] < dark[2]
+
+
+def test_relight_is_an_accessor_method_not_a_top_level_function():
+    import stelaevis
+    from stelaevis import registry
+
+    mesh = synthetic.dimple(R=5.0, size=30.0, spacing=1.0)
+    via = mesh.stelaevis.relight(pixel=1.0, azimuth=90.0, elevation=20.0)
+    ref = render(mesh, pixel=1.0, azimuth=90.0, elevation=20.0)
+    np.testing.assert_array_equal(via.images, ref.images)
+    assert registry.get("relight").vtk_class == "RelightFilter"
+    # stelaevis.relight stays the package (the capability is declared lazy=False)
+    import types
+
+    assert isinstance(stelaevis.relight, types.ModuleType)
