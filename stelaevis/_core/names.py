@@ -86,6 +86,7 @@ ENHANCE_ITERATIONS = "enhance_iterations"  # number: iterations run by enhance
 ENHANCE_STOP = "enhance_stop"        # text: why enhance stopped
 RELIEF_TABLE = "relief_table"        # JSON: list of region rows (extract_relief)
 RELIEF_INFO = "relief_info"          # JSON: threshold, kind, scales, components
+ORIENTATION = "orientation"          # JSON: the Orientation record of orient (input frame)
 AXIS_RESULT = "axis_result"          # JSON: the AxisResult of sherd_axis (input frame)
 AXIS_POINT = "axis_point"            # array (3,), mm: a point of the rotation axis
 AXIS_DIRECTION = "axis_direction"    # array (3,): unit direction of the rotation axis
