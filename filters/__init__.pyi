@@ -21,6 +21,7 @@ __all__ = [
     "CurvatureFilter",
     "EnhancementFilter",
     "MeshReader",
+    "OrientFilter",
     "ProjectionFilter",
     "ReliefEdgesFilter",
     "ReliefExtractionFilter",
@@ -302,3 +303,20 @@ class ProjectionFilter(CapabilityFilter):
     def SetFront(self, value: Sequence[float] | None) -> None:
         """Set ``front``; default None."""
     def GetFront(self) -> Sequence[float] | None: ...
+
+
+class OrientFilter(CapabilityFilter):
+    """Orient (long axis up, carved side to the front): :func:`stelaevis.orient`."""
+
+    def SetUp(self, value: Sequence[float] | None) -> None:
+        """Set ``up``; default None."""
+    def GetUp(self) -> Sequence[float] | None: ...
+    def SetFront(self, value: Sequence[float] | None) -> None:
+        """Set ``front``; default None."""
+    def GetFront(self) -> Sequence[float] | None: ...
+    def SetLayer(self, value: str | None) -> None:
+        """Set ``layer``; default None."""
+    def GetLayer(self) -> str | None: ...
+    def SetDetail(self, value: float | None) -> None:
+        """Set ``detail`` (mm); default None."""
+    def GetDetail(self) -> float | None: ...

@@ -490,6 +490,28 @@ PROJECT = Capability(
     ),
 )
 
+ORIENT = Capability(
+    "orient", "stelaevis.measure.orientation:orient", kind="surface", group="Measurement",
+    label="Orient (long axis up, carved side to the front)", vtk_class="OrientFilter",
+    cli="orient", batch=True, gui=True,
+    description="Move the mesh into its object frame: x right, y up (the long axis, or the "
+                "normal of a flat base), z the outward normal of the side carrying the most "
+                "relief; every choice recorded in field data 'orientation'.",
+    params=(
+        _vec("up", None, "Up direction X,Y,Z (default: the long axis, a flat base's normal; "
+                         "sign from the base or the input's +z/+y)", unit=""),
+        _vec("front", None, "Outward normal of the front side X,Y,Z (default: the side of the "
+                            "largest relief score)", unit=""),
+        Param("layer", "str", None, optional=True, none_label="relief", label="Score layer",
+              help="Point array whose spread scores the sides (e.g. vo); default: the RMS of "
+                   "each side's high-passed DEM"),
+        Param("detail", "float", None, optional=True, none_label="auto", unit="mm",
+              minimum=0.001, label="Detail scale",
+              help="Sigma of the relief score's low-pass, mm (auto: 2 % of the longest "
+                   "extent)"),
+    ),
+)
+
 _REFERENCE = Param("reference", "choice", "plane", choices=("plane", "quadric"),
                    label="Reference",
                    help="Reference surface fitted around the region (quadric for curved stones)")
@@ -688,7 +710,7 @@ BUILTIN: tuple[Capability, ...] = (
     AMBIENT_OCCLUSION, GREY_MAP,
     CURVATURE, CURVATURE_COLORING, RELIEF_EDGES, ENHANCE,
     EXTRACT_RELIEF, SHERD_AXIS, FIT_AXIS, RELIEF_TABLE,
-    CROSS_SECTION, SECTION_FROM_LINE, PROJECT,
+    CROSS_SECTION, SECTION_FROM_LINE, PROJECT, ORIENT,
     VOLUME, GEODESIC_DISTANCE, EUCLIDEAN_DISTANCE, CARVING_DEPTH, CARVING_VOLUME, REGION_AREA,
     GEODESIC_FIELD, DEPTH_MAP,
     RELIGHT,
