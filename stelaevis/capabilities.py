@@ -512,6 +512,44 @@ ORIENT = Capability(
     ),
 )
 
+PLATE = Capability(
+    "plate", "stelaevis.measure.plate:plate", kind="document", group="Documents",
+    label="Publication plate", cli="plate", lazy=True,
+    description="The standard views (6, or 8 with the obliques) in the unfolded arrangement at "
+                "a true scale on paper, with scale bar, up arrow, name and provenance: vector "
+                "PDF and SVG with the rasters embedded at the stated DPI, a TIFF, a JSON record.",
+    params=(
+        Param("path", "str", None, optional=True, positional=True, cli=False, gui=False,
+              help="Write the plate there (.pdf, .svg or .tif: the stem of every file)"),
+        Param("layers", "any", ("vo", "curvature_color"), cli=False, label="Layers",
+              help="Point arrays shown, one set of sheets each; vo and curvature_color are "
+                   "computed when missing"),
+        Param("views", "choice", "six", choices=("six", "eight", "four", "front"),
+              label="Views", help="six (front, sides, back, top, bottom), eight (and the two "
+                                  "front obliques), four, front"),
+        Param("scale", "float", 0.5, minimum=1e-4, maximum=100.0, label="Scale",
+              help="Paper mm per object mm: 1 = 1:1, 0.5 = 1:2, 0.2 = 1:5"),
+        Param("paper", "choice", "A4", choices=("A5", "A4", "A3", "A2", "A1", "A0", "letter",
+                                                "legal", "tabloid"), label="Paper",
+              help="Paper size"),
+        Param("orientation", "choice", "auto", choices=("auto", "portrait", "landscape"),
+              label="Orientation", help="Sheet orientation (auto: the arrangement on one "
+                                        "sheet if it fits, else fewer sheets)"),
+        Param("dpi", "float", 300.0, minimum=10.0, maximum=2400.0, label="DPI",
+              help="Resolution of the embedded rasters on paper (object pixel = 25.4 / dpi / "
+                   "scale mm)"),
+        Param("lines", "bool", False, label="Line drawing",
+              help="Overlay the visible relief edges"),
+        _vec("up", None, "Up direction X,Y,Z (default: stelaevis orient's choice)", unit=""),
+        _vec("front", None, "Outward normal of the front X,Y,Z (default: the side of most "
+                            "relief)", unit=""),
+        Param("name", "str", None, optional=True, label="Object name",
+              help="Name printed on the sheets (default: the file's stem)"),
+        Param("overwrite", "bool", False, cli=False, gui=False,
+              help="Replace existing files"),
+    ),
+)
+
 _REFERENCE = Param("reference", "choice", "plane", choices=("plane", "quadric"),
                    label="Reference",
                    help="Reference surface fitted around the region (quadric for curved stones)")
@@ -710,7 +748,7 @@ BUILTIN: tuple[Capability, ...] = (
     AMBIENT_OCCLUSION, GREY_MAP,
     CURVATURE, CURVATURE_COLORING, RELIEF_EDGES, ENHANCE,
     EXTRACT_RELIEF, SHERD_AXIS, FIT_AXIS, RELIEF_TABLE,
-    CROSS_SECTION, SECTION_FROM_LINE, PROJECT, ORIENT,
+    CROSS_SECTION, SECTION_FROM_LINE, PROJECT, ORIENT, PLATE,
     VOLUME, GEODESIC_DISTANCE, EUCLIDEAN_DISTANCE, CARVING_DEPTH, CARVING_VOLUME, REGION_AREA,
     GEODESIC_FIELD, DEPTH_MAP,
     RELIGHT,

@@ -30,6 +30,7 @@ COMMANDS = [
     "measure",
     "section",
     "project",
+    "plate",
     "relight",
     "batch",
     "sample",
