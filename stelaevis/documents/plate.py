@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import os
+import textwrap
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -130,7 +131,9 @@ def sheet_figure(plate: Plate, layer: str, page: Sequence, number: int = 1,
     sheet.patch.set_alpha(0)
     fs = 9.0
     sheet.text(MARGIN, MARGIN + 4, plate.name, fontsize=12, fontweight="bold", va="center")
-    sheet.text(W / 2, MARGIN + 4, f"layer: {layer}", fontsize=fs, va="center", ha="center")
+    where = f"  ·  sheet {number} / {total}" if total > 1 else ""
+    sheet.text(W / 2, MARGIN + 4, f"layer: {layer}{where}", fontsize=fs, va="center",
+               ha="center")
     sheet.text(W - MARGIN, MARGIN + 4, f"Scale {plate.scale_label}", fontsize=12,
                va="center", ha="right", gid="scale-text")
     for pv_ in page:
@@ -158,11 +161,11 @@ def sheet_figure(plate: Plate, layer: str, page: Sequence, number: int = 1,
                                    head_length=3.0, length_includes_head=True,
                                    color="black", gid="up-arrow"))
         sheet.text(ax_x + 2.5, y0 - 4.0, "up", fontsize=7, va="center")
-    sheet.text(MARGIN, H - MARGIN - 4.0, _provenance_text(plate), fontsize=5.2, va="center",
-               linespacing=1.4)
-    if total > 1:
-        sheet.text(W - MARGIN, H - MARGIN - 4.0, f"sheet {number} / {total}", fontsize=7,
-                   ha="right", va="center")
+    # DejaVu Sans at 5.2 pt: ~1 mm a character on average, wrapped to the printable width
+    width_chars = max(int((W - 2 * MARGIN) / 1.05), 40)
+    text = "\n".join(textwrap.fill(line, width_chars) for line in
+                     _provenance_text(plate).splitlines())
+    sheet.text(MARGIN, H - MARGIN - 5.0, text, fontsize=5.2, va="center", linespacing=1.4)
     return fig
 
 

@@ -1,0 +1,247 @@
+"""stelaevis.measure.plate: views at a true scale on paper, measured on the written PDF and SVG.
+
+The files are read back with independent readers: the SVG as XML (its images decoded with
+Pillow), the PDF with pypdf (content-stream operators: the current transformation matrix of
+each image and the filled rectangles of the scale bar, the text extracted).
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import re
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from stelaevis import synthetic
+from stelaevis._core.errors import InvalidParameterError
+from stelaevis.measure.plate import layout, plate, scale_label
+
+PT = 72.0 / 25.4        # points per mm
+SVG = "{http://www.w3.org/2000/svg}"
+XLINK = "{http://www.w3.org/1999/xlink}href"
+GROOVE = 25.0           # the carving runs over |x| <= 25 mm
+SPACING = 1.0           # grid step of the carved face, mm
+
+
+def _carved_slab():
+    """A 80 x 120 mm slab, 15 mm thick; a 2 mm deep groove along x over |x| <= 25 at y = 20.
+
+    Layer ``RGB``: red on the groove's vertices, grey elsewhere. Shown as it is on the plate,
+    red and grey meet half way between the last red and the first grey vertex (barycentric
+    interpolation), so the red run measures 2 × 25 + 1 spacing = 51 mm on the object.
+    """
+    def fn(x, y):
+        return -2.0 * np.clip(1.0 - np.abs(y - 20.0) / 3.0, 0, None) * (np.abs(x) <= GROOVE)
+
+    top = synthetic.height_field(fn, size=(80.0, 120.0), spacing=SPACING)
+    P = np.asarray(top.points)
+    red = (np.abs(P[:, 0]) <= GROOVE + 1e-9) & (np.abs(P[:, 1] - 20.0) < 3.0)
+    m = synthetic.slab(top, 15.0, back_spacing=3.0)
+    rgb = np.full((m.n_points, 3), 200, np.uint8)
+    rgb[np.flatnonzero(red)] = (255, 0, 0)
+    m.point_data["RGB"] = rgb
+    return m
+
+
+def _red_run(img: np.ndarray) -> float:
+    """Width in pixels of the red run (R > 127, G < 128) along its row, sub-pixel free."""
+    red = (img[..., 0] > 127) & (img[..., 1] < 128)
+    cols = np.flatnonzero(red.any(axis=0))
+    return float(cols.max() - cols.min() + 1)
+
+
+# ------------------------------------------------------------------ SVG reader
+def _svg_numbers(d: str) -> np.ndarray:
+    return np.array([float(t) for t in re.findall(r"-?\d+(?:\.\d+)?(?:e-?\d+)?", d)])
+
+
+def _svg_measure(path):
+    root = ET.parse(path).getroot()
+    groups = {g.get("id"): g for g in root.iter(f"{SVG}g") if g.get("id")}
+    bars = []
+    for k in range(10):
+        g = groups.get(f"scalebar-{k}")
+        if g is None:
+            break
+        xy = _svg_numbers(next(g.iter(f"{SVG}path")).get("d")).reshape(-1, 2)
+        bars.append((xy[:, 0].min(), xy[:, 0].max()))
+    bar_pt = max(b[1] for b in bars) - min(b[0] for b in bars)
+    label = "".join(groups["scalebar-label"].itertext()).strip()
+    scale_text = "".join(groups["scale-text"].itertext()).strip()
+    img_el = next(groups["view-front"].iter(f"{SVG}image"))
+    data = img_el.get(XLINK).split(",", 1)[1]
+    img = np.asarray(Image.open(io.BytesIO(base64.b64decode(data))).convert("RGB"))
+    width_pt = float(img_el.get("width"))
+    tr = img_el.get("transform")
+    if tr:   # matrix(a b c d e f): the width is scaled by a
+        width_pt *= _svg_numbers(tr)[0]
+    return {"bar_mm": bar_pt / PT, "label": label, "scale_text": scale_text, "image": img,
+            "image_width_mm": width_pt / PT, "n_bars": len(bars)}
+
+
+# ------------------------------------------------------------------ PDF reader
+def _mul(m, n):
+    a, b, c, d, e, f = m
+    A, B, C, D, E, F = n
+    return (a * A + b * C, a * B + b * D, c * A + d * C, c * B + d * D,
+            e * A + f * C + E, e * B + f * D + F)
+
+
+def _pdf_measure(path, page_no=0):
+    from pypdf import PdfReader
+    from pypdf.generic import ContentStream
+
+    reader = PdfReader(path)
+    page = reader.pages[page_no]
+    ops = ContentStream(page.get_contents(), reader).operations
+    ctm, stack = (1, 0, 0, 1, 0, 0), []
+    placed, rects, sub, fill = {}, [], [], None
+    for operands, op in ops:
+        op = op.decode() if isinstance(op, bytes) else op
+        if op == "q":
+            stack.append(ctm)
+        elif op == "Q":
+            ctm = stack.pop()
+        elif op == "cm":
+            ctm = _mul(tuple(float(v) for v in operands), ctm)
+        elif op == "Do":
+            placed[str(operands[0])] = ctm
+        elif op in ("rg", "g"):
+            fill = tuple(float(v) for v in operands)
+        elif op == "m":
+            sub = [tuple(float(v) for v in operands)]
+        elif op == "l":
+            sub.append(tuple(float(v) for v in operands))
+        elif op == "re":
+            x, y, w, h = (float(v) for v in operands)
+            sub = [(x, y), (x + w, y), (x + w, y + h), (x, y + h)]
+        elif op in ("f", "B", "f*", "B*", "b"):
+            pts = np.array([(ctm[0] * x + ctm[2] * y + ctm[4], ctm[1] * x + ctm[3] * y + ctm[5])
+                            for x, y in sub]) if sub else np.zeros((0, 2))
+            uniq = np.unique(np.round(pts, 3), axis=0)
+            if len(uniq) == 4 and len(np.unique(uniq[:, 0])) == 2 \
+                    and len(np.unique(uniq[:, 1])) == 2:
+                rects.append((uniq[:, 0].min(), uniq[:, 0].max(), uniq[:, 1].min(),
+                              uniq[:, 1].max(), fill))
+            sub = []
+        elif op == "n":
+            sub = []
+    # the scale bar: filled rectangles 2 mm high on one baseline
+    bar = [r for r in rects if abs((r[3] - r[2]) / PT - 2.0) < 0.05]
+    base = min(r[2] for r in bar)
+    bar = [r for r in bar if abs(r[2] - base) < 0.01]
+    bar_mm = (max(r[1] for r in bar) - min(r[0] for r in bar)) / PT
+    xobjects = page["/Resources"]["/XObject"]
+    images = []
+    for name, m in placed.items():
+        obj = xobjects[name].get_object()
+        if obj.get("/Subtype") != "/Image":
+            continue
+        images.append({"name": name, "width_px": int(obj["/Width"]),
+                       "height_px": int(obj["/Height"]), "width_mm": m[0] / PT,
+                       "height_mm": m[3] / PT})
+    pil = {im.name.lstrip("/").split(".")[0]: np.asarray(im.image.convert("RGB"))
+           for im in page.images}
+    return {"bar_mm": bar_mm, "n_bars": len(bar), "images": images, "pil": pil,
+            "text": page.extract_text()}
+
+
+# ------------------------------------------------------------------ tests
+@pytest.fixture(scope="module")
+def written(tmp_path_factory):
+    out = tmp_path_factory.mktemp("plate")
+    p = plate(_carved_slab(), out / "slab.pdf", layers=["RGB"], views="front", scale=0.5,
+              dpi=200, name="carved slab")
+    return p, out
+
+
+def test_svg_scale_bar_and_carving_measure_true_on_paper(written):
+    p, out = written
+    m = _svg_measure(out / "slab.svg")
+    assert m["scale_text"] == "Scale 1:2"
+    L = float(m["label"].split()[0])
+    assert m["label"] == f"{L:g} mm"
+    # the bar: L object mm at 1:2. Paths are written with 6 significant digits (< 1e-4 mm)
+    assert m["bar_mm"] == pytest.approx(L * 0.5, abs=1e-3)
+    # the carving: 51 mm on the object (see _carved_slab) -> 25.5 mm on paper; the red run is
+    # counted in whole pixels (25.4 / 200 = 0.127 mm on paper): within one paper pixel
+    img = m["image"]
+    px_mm = m["image_width_mm"] / img.shape[1]
+    assert px_mm == pytest.approx(25.4 / 200, rel=1e-4)          # embedded at 200 dpi
+    assert _red_run(img) * px_mm == pytest.approx(
+        (2 * GROOVE + SPACING) * 0.5, abs=px_mm + 1e-6)
+
+
+def test_pdf_scale_bar_and_carving_measure_true_on_paper(written):
+    p, out = written
+    m = _pdf_measure(out / "slab.pdf")
+    assert "Scale 1:2" in m["text"]
+    labels = [float(x) for x in re.findall(r"(\d+(?:\.\d+)?) mm", m["text"])]
+    # the bar is L object mm long at 1:2, L one of the labels printed (1, 2 or 5 x 10^k)
+    assert any(abs(m["bar_mm"] - L * 0.5) < 0.01 for L in labels), (m["bar_mm"], labels)
+    assert m["n_bars"] >= 4
+    (im,) = m["images"]
+    dpi = im["width_px"] / (im["width_mm"] / 25.4)
+    assert dpi == pytest.approx(200.0, rel=1e-4)                  # embedded unresampled
+    img = next(iter(m["pil"].values()))
+    assert img.shape[1] == im["width_px"]
+    px_mm = im["width_mm"] / im["width_px"]
+    assert _red_run(img) * px_mm == pytest.approx(
+        (2 * GROOVE + SPACING) * 0.5, abs=px_mm + 1e-6)
+    # the image is the whole view: the slab's 80 mm width (+ the margins) at 1:2
+    r = p.views["front"]
+    assert im["width_mm"] == pytest.approx(r.extent_mm[0] * 0.5, abs=1e-3)
+    assert r.extent_mm[0] == pytest.approx(80.0 + 2 * 2 * r.pixel, abs=r.pixel + 1e-9)
+
+
+def test_tiff_and_record(written):
+    import json
+
+    import tifffile
+
+    p, out = written
+    with tifffile.TiffFile(out / "slab.tif") as t:
+        page = t.pages[0]
+        res = page.tags["XResolution"].value
+        assert res[0] / res[1] == pytest.approx(200 / 2.54, rel=1e-6)   # pixels per cm
+        # the sheet at 200 dpi: Agg truncates the pixel count of the 297 x 210 mm figure
+        assert page.shape[:2] == (int(297 / 25.4 * 200), int(210 / 25.4 * 200))
+    rec = json.loads((out / "slab.json").read_text())
+    assert rec["scale_label"] == "1:2" and rec["dpi"] == 200
+    assert rec["frame"]["front_source"] == "relief"
+    assert rec["provenance"]["input_sha256"]
+
+
+def test_six_views_unfolded_on_one_a4_else_flow():
+    sizes = {"front": (60.0, 80.0), "left": (20.0, 80.0), "right": (20.0, 80.0),
+             "back": (60.0, 80.0), "top": (60.0, 20.0), "bottom": (60.0, 20.0)}
+    pages, size, orient, arr = layout(sizes, "A4")
+    assert arr == "unfolded" and len(pages) == 1 and orient == "portrait"  # 178 mm of 190
+    at = {v.name: v for v in pages[0]}
+    # the left flank is left of the front, the top above it, the back far right
+    assert at["left"].x + at["left"].width < at["front"].x
+    assert at["top"].y + at["top"].height < at["front"].y
+    assert at["bottom"].y > at["front"].y + at["front"].height
+    assert at["back"].x > at["right"].x > at["front"].x
+    big = {k: (2.5 * w, 2.5 * h) for k, (w, h) in sizes.items()}
+    pages, size, orient, arr = layout(big, "A4")
+    assert arr == "flow" and len(pages) > 1
+    assert [v.name for pg in pages for v in pg] == list(big)
+    with pytest.raises(InvalidParameterError, match="smaller scale or a larger paper"):
+        layout({"front": (500.0, 500.0)}, "A4")
+
+
+def test_scale_labels_and_bad_input():
+    assert scale_label(0.5) == "1:2" and scale_label(1) == "1:1" and scale_label(0.2) == "1:5"
+    assert scale_label(2) == "2:1"
+    m = _carved_slab()
+    with pytest.raises(InvalidParameterError, match="compute it first"):
+        plate(m, layers=["nope"], views="front")
+    with pytest.raises(InvalidParameterError, match="unknown view"):
+        plate(m, layers=["RGB"], views="sideways")
+    with pytest.raises(InvalidParameterError, match="smaller scale"):
+        plate(m, layers=["RGB"], views="front", scale=5.0)
