@@ -139,6 +139,8 @@ class StelaevisWindow(MainWindow):
                      feature="lines_to_svg")
         self._action(f, "Export ortho&graphic rasters…", self.projection_dialog,
                      feature="project")
+        self._action(f, "&Plate… (views at a true scale: PDF/SVG/TIFF)", self.plate_dialog,
+                     feature="plate")
         self._action(f, "Export relief &table (CSV/JSON)…", self.relief_table_dialog)
         self._action(f, "Export sherd pro&file (SVG/CSV)…", self.sherd_profile_dialog)
         f.addSeparator()
@@ -408,6 +410,11 @@ class StelaevisWindow(MainWindow):
             o = dlg.options()
             self.ctrl.export_projection(o["folder"], sides=o["sides"], pixel=o["pixel"],
                                         layer=o["layer"])
+
+    def plate_dialog(self) -> None:
+        from stelaevis.gui.plate_dialog import open_plate_dialog
+
+        open_plate_dialog(self)
 
     # --- closing ---------------------------------------------------------------------------
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt API

@@ -30,7 +30,7 @@ import numpy as np
 
 from stelaevis._core.fileutil import atomic_write, refuse_existing
 from stelaevis.documents._common import nice_length, write_text
-from stelaevis.documents.colour import colour_values, grey_image
+from stelaevis.documents.colour import colour_values, grey_image, hillshade
 
 if TYPE_CHECKING:
     from stelaevis.measure.plate import Plate
@@ -38,6 +38,8 @@ if TYPE_CHECKING:
 __all__ = ["FORMATS", "layer_image", "plate_paths", "sheet_figure", "write_plate"]
 
 FORMATS = ("pdf", "svg", "tif")
+#: the pseudo-layer drawn as a hillshade of each view's DEM
+SHADE = "shade"
 #: the layers shown in colour-value form (radians in (−π/2, π/2), grey concave dark)
 COLOUR_VALUE_LAYERS = ("curvature_color",)
 PT = 72.0 / 25.4   # points per mm
@@ -58,11 +60,17 @@ RC = {"pdf.fonttype": 42, "svg.fonttype": "none", "image.composite_image": False
 def layer_image(raster, layer: str) -> np.ndarray:
     """The 8-bit RGB image of a layer of a view; white off the object.
 
-    RGB layers as they are; ``curvature_color`` through its grey colour values (concave
-    dark); any other scalar grey between its 1st and 9th deciles (VO: carvings dark).
+    ``shade``: a hillshade of the view's DEM (no point array needed); RGB layers as they are;
+    ``curvature_color`` through its grey colour values (concave dark); any other scalar grey
+    between its 1st and 9th deciles (VO: carvings dark).
     """
-    arr = raster.layers[layer]
     mask = raster.mask
+    if layer == SHADE:
+        g = hillshade(raster.dem, raster.pixel, mask)
+        img = np.repeat(g[..., None], 3, axis=2)
+        img[~mask] = 255
+        return img
+    arr = raster.layers[layer]
     if arr.ndim == 3 and arr.dtype == np.uint8:
         img = arr[..., :3].copy()
     elif layer in COLOUR_VALUE_LAYERS:

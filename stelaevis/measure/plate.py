@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike
 from stelaevis._core import meshutil, names, provenance
 from stelaevis._core.errors import InvalidParameterError
 from stelaevis._core.progress import Progress
-from stelaevis.documents.plate import FOOTER, GAP, HEADER, LABEL, MARGIN
+from stelaevis.documents.plate import FOOTER, GAP, HEADER, LABEL, MARGIN, SHADE
 
 if TYPE_CHECKING:
     import pyvista as pv
@@ -245,7 +245,7 @@ def _ensure_layers(mesh, layers, progress_bar):
 
     made = {}
     for name in layers:
-        if name in mesh.point_data.keys():
+        if name == SHADE or name in mesh.point_data.keys():
             continue
         if name not in COMPUTED_LAYERS:
             raise InvalidParameterError(
@@ -300,8 +300,9 @@ def plate_views(mesh: pv.PolyData, *, views: str | Sequence[str] = "six",
     with Progress(len(groups), "plate views", progress_bar=progress_bar,
                   progress=progress) as prog:
         for key, group in groups.items():
+            arrays = [x for x in layers if x != SHADE]
             rasters = project(mesh, sides=[], directions=[table[v][0] for v in group],
-                              up=np.asarray(key), pixel=pixel, layer=list(layers) or None,
+                              up=np.asarray(key), pixel=pixel, layer=arrays or None,
                               margin_px=MARGIN_PX)
             for v, r in zip(group, rasters):
                 r.side = v
@@ -494,7 +495,8 @@ def plate(mesh: pv.PolyData, path: str | None = None, *,
         Write the plate there (``.pdf``, ``.svg`` or ``.tif``; see :meth:`Plate.save`).
     layers : str or list of str
         Point arrays shown, one set of sheets each (comma-separated in a string); ``vo`` and
-        ``curvature_color`` are computed with their declared defaults when missing.
+        ``curvature_color`` are computed with their declared defaults when missing;
+        ``shade`` is a hillshade of each view's DEM.
     views : str or list of str
         ``"six"`` (front, left, right, back, top, bottom), ``"eight"`` (and the two front
         obliques), ``"four"``, ``"front"``, or a list.
