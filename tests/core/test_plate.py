@@ -2,7 +2,8 @@
 
 The files are read back with independent readers: the SVG as XML (its images decoded with
 Pillow), the PDF with pypdf (content-stream operators: the current transformation matrix of
-each image and the filled rectangles of the scale bar, the text extracted).
+each image and the filled rectangles of the scale bar, the text extracted; the image streams
+decoded by Pillow as PNG).
 """
 
 from __future__ import annotations
@@ -91,6 +92,53 @@ def _mul(m, n):
             e * A + f * C + E, e * B + f * D + F)
 
 
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    import struct
+    import zlib
+
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(
+        ">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+
+def _pdf_image(obj) -> np.ndarray:
+    """RGB pixels of a PDF image XObject (Flate, with or without PNG predictors).
+
+    Decoded by Pillow from a PNG rebuilt around the stream: a Flate stream with predictor
+    >= 10 is a PNG IDAT as it is (pypdf's own decoder mis-reads 1-bit predicted rows).
+    """
+    import struct
+    import zlib
+
+    W, H = int(obj["/Width"]), int(obj["/Height"])
+    bpc = int(obj["/BitsPerComponent"])
+    cs = obj["/ColorSpace"]
+    palette = None
+    if isinstance(cs, list) or hasattr(cs, "__getitem__") and not isinstance(cs, str):
+        cs = [c.get_object() if hasattr(c, "get_object") else c for c in cs]
+    if isinstance(cs, list) and str(cs[0]) == "/Indexed":
+        lookup = cs[3]
+        palette = lookup.get_data() if hasattr(lookup, "get_data") else bytes(lookup)
+        colour_type, channels = 3, 1
+    elif str(cs) == "/DeviceGray":
+        colour_type, channels = 0, 1
+    else:
+        colour_type, channels = 2, 3
+    assert str(obj["/Filter"]) == "/FlateDecode", obj["/Filter"]
+    parms = obj.get("/DecodeParms") or {}
+    data = obj._data
+    if int(parms.get("/Predictor", 1)) < 10:      # plain rows: add PNG's filter byte 0
+        raw = zlib.decompress(data)
+        stride = (W * channels * bpc + 7) // 8
+        data = zlib.compress(b"".join(b"\0" + raw[i:i + stride]
+                                      for i in range(0, H * stride, stride)))
+    png = b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", struct.pack(
+        ">IIBBBBB", W, H, bpc, colour_type, 0, 0, 0))
+    if palette is not None:
+        png += _png_chunk(b"PLTE", palette)
+    png += _png_chunk(b"IDAT", data) + _png_chunk(b"IEND", b"")
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+
+
 def _pdf_measure(path, page_no=0):
     from pypdf import PdfReader
     from pypdf.generic import ContentStream
@@ -136,16 +184,23 @@ def _pdf_measure(path, page_no=0):
     bar = [r for r in bar if abs(r[2] - base) < 0.01]
     bar_mm = (max(r[1] for r in bar) - min(r[0] for r in bar)) / PT
     xobjects = page["/Resources"]["/XObject"]
-    images = []
+    images, pil = [], {}
     for name, m in placed.items():
         obj = xobjects[name].get_object()
         if obj.get("/Subtype") != "/Image":
             continue
-        images.append({"name": name, "width_px": int(obj["/Width"]),
-                       "height_px": int(obj["/Height"]), "width_mm": m[0] / PT,
-                       "height_mm": m[3] / PT})
-    pil = {im.name.lstrip("/").split(".")[0]: np.asarray(im.image.convert("RGB"))
-           for im in page.images}
+        img = _pdf_image(obj)
+        # the placement matrix [a 0 0 d e f] maps the unit square to the page: a negative d
+        # (matplotlib's) puts the image's first row at the bottom
+        if m[3] < 0:
+            img = img[::-1]
+        if m[0] < 0:
+            img = img[:, ::-1]
+        key = name.lstrip("/")
+        pil[key] = img
+        images.append({"name": key, "width_px": int(obj["/Width"]),
+                       "height_px": int(obj["/Height"]), "width_mm": abs(m[0]) / PT,
+                       "height_mm": abs(m[3]) / PT})
     return {"bar_mm": bar_mm, "n_bars": len(bar), "images": images, "pil": pil,
             "text": page.extract_text()}
 
@@ -187,7 +242,7 @@ def test_pdf_scale_bar_and_carving_measure_true_on_paper(written):
     (im,) = m["images"]
     dpi = im["width_px"] / (im["width_mm"] / 25.4)
     assert dpi == pytest.approx(200.0, rel=1e-4)                  # embedded unresampled
-    img = next(iter(m["pil"].values()))
+    img = m["pil"][im["name"]]
     assert img.shape[1] == im["width_px"]
     px_mm = im["width_mm"] / im["width_px"]
     assert _red_run(img) * px_mm == pytest.approx(
@@ -245,3 +300,87 @@ def test_scale_labels_and_bad_input():
         plate(m, layers=["RGB"], views="sideways")
     with pytest.raises(InvalidParameterError, match="smaller scale"):
         plate(m, layers=["RGB"], views="front", scale=5.0)
+
+
+# ------------------------------------------------------------------ the issue's command
+def _chord(g: np.ndarray, row: int, c0: float, half: float, test) -> float:
+    """Width (pixels) of the run of pixels passing ``test`` around column c0 on a row."""
+    cols = np.arange(max(int(c0 - half), 0), min(int(c0 + half) + 1, g.shape[1]))
+    hit = cols[test(g[row, cols])]
+    return float(hit.max() - hit.min() + 1) if len(hit) else 0.0
+
+
+@pytest.mark.slow
+def test_sample_stela_plate_from_the_command_line(tmp_path, capsys):
+    """``stelaevis plate sample_data/stela_closed.vtp --layers vo,curvature_color --scale 0.5
+    -o plate.pdf`` (with the design's carved mask as a third layer, to find the ring's edge).
+
+    Measured on the PDF: the scale bar of every sheet (L object mm at 1:2), the embedded DPI,
+    the stela's 300 mm width on the front VO sheet, and the big ring's outer diameter on the
+    carved-mask sheet. The mask is 1 at the vertices where the design depth exceeds 0.2 mm:
+    (2u/w)^4 < 0.95 for the profile d(1 − (2u/w)^4), w = 9 mm, so u < 4.5 · 0.95^(1/4) =
+    4.443 mm of the 30 mm centre line; on the 1 mm grid through the centre (-60, 120) the last
+    carved vertex is 34 mm out and the integer mask is projected by nearest corner, to 34.5 mm:
+    a 69 mm chord (34.5 mm on paper).
+    """
+    import json
+
+    from stelaevis import samples
+    from stelaevis.cli import main
+
+    out = tmp_path / "plate.pdf"
+    rc = main(["plate", str(samples.path("stela_closed")), "--layers",
+               "vo,curvature_color,carved_mask", "--scale", "0.5", "-o", str(out),
+               "--no-progress"])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "at 1:2" in printed and "wrote" in printed
+    rec = json.loads((tmp_path / "plate.json").read_text())
+    assert rec["frame"]["front_source"] == "relief"
+    assert np.dot(rec["frame"]["front"], [0, 0, 1.0]) > 0.999
+    pages_per_layer = len(rec["pages"])
+    front_page = [k for k, pg in enumerate(rec["pages"]) if any(v["name"] == "front" for v in pg)]
+    from pypdf import PdfReader
+
+    n_sheets = len(PdfReader(out).pages)
+    assert n_sheets == 3 * pages_per_layer
+    for k in range(n_sheets):
+        m = _pdf_measure(out, k)
+        assert "Scale 1:2" in m["text"]
+        labels = [float(x) for x in re.findall(r"(\d+(?:\.\d+)?) mm", m["text"])]
+        assert any(abs(m["bar_mm"] - L * 0.5) < 0.01 for L in labels), (k, m["bar_mm"], labels)
+        for im in m["images"]:
+            assert im["width_px"] / (im["width_mm"] / 25.4) == pytest.approx(300.0, rel=1e-4)
+
+    view = rec["views"]["front"]
+    px = rec["pixel_mm"]                       # object mm per pixel (0.1693 at 300 dpi, 1:2)
+    o, right, up = (np.asarray(view[k]) for k in ("origin_top_left", "image_right",
+                                                   "image_up"))
+
+    def front_image(sheet):
+        m = _pdf_measure(out, sheet)
+        im = [i for i in m["images"] if i["width_px"] == view["shape_rows_cols"][1]
+              and i["height_px"] == view["shape_rows_cols"][0]][0]
+        g = m["pil"][im["name"]].astype(float).mean(axis=2)
+        return g, im["width_mm"] / im["width_px"]          # paper mm per pixel
+
+    # the stela's width on the VO sheet: the chord of the object across the middle row. The
+    # frame is the PCA's (within 0.1° of the design axes): the 166 mm deep side walls seen
+    # 0.0007 rad off add 0.12 mm, the pixels ±1: within 0.3 mm on paper (0.2 %)
+    g, paper_px = front_image(front_page[0])
+    assert paper_px == pytest.approx(25.4 / 300, rel=1e-4)
+    H, W = g.shape
+    chord = _chord(g, H // 2, W / 2, W, lambda x: x < 254.5) * paper_px
+    assert chord == pytest.approx(300.0 * 0.5, abs=0.3)
+
+    # the big ring (centre (-60, 120) mm) on the carved-mask sheet (two grey levels): the
+    # largest chord of the carved level within ±2 mm of the centre row, within ±1 pixel + 0.05 mm
+    g, paper_px = front_image(front_page[0] + 2 * pages_per_layer)
+    q = np.array([-60.0, 120.0, 0.0]) - o
+    r0, c0 = -(q @ up) / px, (q @ right) / px
+    rows = range(int(r0 - 2 / px), int(r0 + 2 / px) + 1)
+    bg = g[int(r0), int(c0 - 40.0 / px)]                      # uncarved stone
+    diameter = max(_chord(g, r, c0, 40.0 / px, lambda x: np.abs(x - bg) > 127.5)
+                   for r in rows) * paper_px
+    assert 2 * (30.0 + 4.5 * 0.95 ** 0.25) < 69.0               # the last vertex in: 34 mm
+    assert diameter == pytest.approx(69.0 * 0.5, abs=paper_px + 0.05)
