@@ -117,7 +117,10 @@ def _pdf_image(obj) -> np.ndarray:
         cs = [c.get_object() if hasattr(c, "get_object") else c for c in cs]
     if isinstance(cs, list) and str(cs[0]) == "/Indexed":
         lookup = cs[3]
-        palette = lookup.get_data() if hasattr(lookup, "get_data") else bytes(lookup)
+        if hasattr(lookup, "get_data"):                      # a stream
+            palette = lookup.get_data()
+        else:                                                # a (text or byte) string
+            palette = bytes(getattr(lookup, "original_bytes", lookup))
         colour_type, channels = 3, 1
     elif str(cs) == "/DeviceGray":
         colour_type, channels = 0, 1
