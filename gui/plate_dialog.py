@@ -65,18 +65,9 @@ class _Job(QThread):
 
 def sheet_image(plate, sheet: int = 0, dpi: float = PREVIEW_DPI) -> np.ndarray:
     """(H, W, 3) uint8 rendering of one sheet of a plate (the preview)."""
-    import matplotlib
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from stelaevis.documents.plate import render_sheet
 
-    from stelaevis.documents.plate import RC, sheet_figure
-
-    layer, page = plate.sheets[sheet]
-    with matplotlib.rc_context(RC):
-        fig = sheet_figure(plate, layer, page, sheet + 1, len(plate.sheets))
-        fig.set_dpi(dpi)
-        canvas = FigureCanvasAgg(fig)
-        canvas.draw()
-        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+    return render_sheet(plate, sheet, dpi)
 
 
 def show_frame(plotter, frame: dict | None, size: float) -> None:

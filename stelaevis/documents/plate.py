@@ -35,7 +35,8 @@ from stelaevis.documents.colour import colour_values, grey_image, hillshade
 if TYPE_CHECKING:
     from stelaevis.measure.plate import Plate
 
-__all__ = ["FORMATS", "layer_image", "plate_paths", "sheet_figure", "write_plate"]
+__all__ = ["FORMATS", "layer_image", "layer_limits", "plate_paths", "render_sheet",
+           "sheet_figure", "write_plate"]
 
 FORMATS = ("pdf", "svg", "tif")
 #: the pseudo-layer drawn as a hillshade of each view's DEM
@@ -57,12 +58,33 @@ RC = {"pdf.fonttype": 42, "svg.fonttype": "none", "image.composite_image": False
       "font.family": "DejaVu Sans", "svg.hashsalt": "stelaevis"}
 
 
-def layer_image(raster, layer: str) -> np.ndarray:
+def layer_limits(values: np.ndarray) -> tuple[float, float] | None:
+    """The grey range of a scalar layer: its 1st and 9th deciles over the mesh's vertices.
+
+    The minimum and maximum where the deciles coincide (a mostly constant layer, a mask);
+    None for colour arrays and layers without finite values. One range per layer keeps the
+    greys of every view of a plate comparable (Part II's mapping, :func:`grey_map`).
+    """
+    a = np.asarray(values)
+    if a.ndim != 1 or not np.issubdtype(a.dtype, np.number):
+        return None
+    a = a[np.isfinite(a)].astype(np.float64)
+    if len(a) == 0:
+        return None
+    lo, hi = np.quantile(a, [0.1, 0.9])
+    if not hi > lo:
+        lo, hi = float(a.min()), float(a.max())
+    return float(lo), float(hi)
+
+
+def layer_image(raster, layer: str, limits: tuple[float, float] | None = None) -> np.ndarray:
     """The 8-bit RGB image of a layer of a view; white off the object.
 
     ``shade``: a hillshade of the view's DEM (no point array needed); RGB layers as they are;
     ``curvature_color`` through its grey colour values (concave dark); any other scalar grey
-    between its 1st and 9th deciles (VO: carvings dark).
+    between ``limits`` (:func:`layer_limits`: the layer's deciles over the whole mesh, the
+    same for every view), or the view's own 1st and 9th deciles without them (VO: carvings
+    dark).
     """
     mask = raster.mask
     if layer == SHADE:
@@ -77,8 +99,14 @@ def layer_image(raster, layer: str) -> np.ndarray:
         a = np.nan_to_num(np.asarray(arr, dtype=np.float64))
         img = colour_values(a.reshape(-1), "grey").reshape(a.shape + (3,))
     else:
-        a = arr if arr.ndim == 2 else np.linalg.norm(arr.astype(float), axis=2)
-        g = grey_image(np.asarray(a, dtype=np.float64), mask)
+        a = np.asarray(arr if arr.ndim == 2 else np.linalg.norm(arr.astype(float), axis=2),
+                       dtype=np.float64)
+        if limits is not None and limits[1] > limits[0]:
+            lo, hi = limits
+            t = (np.clip(np.nan_to_num(a, nan=lo), lo, hi) - lo) / (hi - lo)
+            g = np.rint(255.0 * t).astype(np.uint8)
+        else:
+            g = grey_image(a, mask)
         img = np.repeat(g[..., None], 3, axis=2)
     img[~mask] = 255
     return img
@@ -122,8 +150,8 @@ def sheet_figure(plate: Plate, layer: str, page: Sequence, number: int = 1,
         ax = fig.add_axes((pv_.x / W, 1 - (pv_.y + pv_.height) / H, pv_.width / W,
                            pv_.height / H))
         ax.set_gid(f"view-{pv_.name}")
-        ax.imshow(layer_image(r, layer), interpolation="none", aspect="auto",
-                  extent=(0, pv_.width, pv_.height, 0), origin="upper")
+        ax.imshow(layer_image(r, layer, plate.limits.get(layer)), interpolation="none",
+                  aspect="auto", extent=(0, pv_.width, pv_.height, 0), origin="upper")
         if plate.lines is not None and len(plate.lines.get(pv_.name, ())):
             from matplotlib.collections import LineCollection
 
@@ -175,6 +203,27 @@ def sheet_figure(plate: Plate, layer: str, page: Sequence, number: int = 1,
                      _provenance_text(plate).splitlines())
     sheet.text(MARGIN, H - MARGIN - 5.0, text, fontsize=5.2, va="center", linespacing=1.4)
     return fig
+
+
+def render_sheet(plate: Plate, sheet: int = 0, dpi: float | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 rendering of sheet ``sheet`` of a plate at ``dpi`` (default the plate's).
+
+    The TIFF's pages and the desktop app's preview.
+    """
+    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    layer, page = plate.sheets[sheet]
+    with matplotlib.rc_context(RC):
+        fig = sheet_figure(plate, layer, page, sheet + 1, len(plate.sheets))
+        return _rasterise(fig, plate.dpi if dpi is None else dpi, FigureCanvasAgg)
+
+
+def _rasterise(fig, dpi, canvas_class) -> np.ndarray:
+    canvas = canvas_class(fig)
+    fig.set_dpi(dpi)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
 def plate_paths(path: str | os.PathLike, n_sheets: int,
@@ -262,10 +311,7 @@ def write_plate(plate: Plate, path: str | os.PathLike, *,
             def write_tif(p):
                 with tifffile.TiffWriter(p) as tw:
                     for fig in figs:
-                        canvas = FigureCanvasAgg(fig)
-                        fig.set_dpi(plate.dpi)
-                        canvas.draw()
-                        img = np.asarray(canvas.buffer_rgba())[..., :3].copy()
+                        img = _rasterise(fig, plate.dpi, FigureCanvasAgg)
                         tw.write(img, photometric="rgb", compression="zlib",
                                  resolution=(res, res), resolutionunit="CENTIMETER",
                                  description=json.dumps({"plate": plate.name,

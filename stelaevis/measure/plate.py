@@ -131,6 +131,8 @@ class Plate:
         How each computed layer was made.
     provenance : dict
         Input hash, version, history.
+    limits : dict of str to (float, float)
+        Grey range of each scalar layer (its deciles over the mesh, the same for every view).
     """
 
     name: str
@@ -148,6 +150,7 @@ class Plate:
     frame: dict = field(default_factory=dict)
     layer_params: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
+    limits: dict = field(default_factory=dict)
 
     @property
     def scale_label(self) -> str:
@@ -175,6 +178,7 @@ class Plate:
                           "origin_top_left": r.origin.tolist()}
                       for k, r in self.views.items()},
             "frame": self.frame, "layer_params": self.layer_params,
+            "grey_limits": self.limits,
             "provenance": self.provenance,
         }, default=provenance._json_default))
 
@@ -575,6 +579,9 @@ def plate(mesh: pv.PolyData, path: str | None = None, *,
 
         edges = registry.resolve("relief_edges")(work, progress_bar=progress_bar)
         segs = {v: _visible_segments(edges, r, scale) for v, r in rasters.items()}
+    from stelaevis.documents.plate import layer_limits
+
+    limits = {x: layer_limits(work.point_data[x]) for x in layer_list if x != SHADE}
     prov = provenance.record(mesh)
     prov["operation"] = "plate"
     prov["parameters"] = {"layers": layer_list, "views": view_list, "scale": scale,
@@ -585,7 +592,8 @@ def plate(mesh: pv.PolyData, path: str | None = None, *,
     out = Plate(name=name, scale=scale, paper=paper if isinstance(paper, str) else "custom",
                 paper_size=size, orientation=orient_used, dpi=dpi, pixel=pixel,
                 layers=layer_list, views=rasters, pages=pages, arrangement=arrangement,
-                lines=segs, frame=frame, layer_params=made, provenance=prov)
+                lines=segs, frame=frame, layer_params=made, provenance=prov,
+                limits={k: v for k, v in limits.items() if v is not None})
     if path is not None:
         out.save(path, overwrite=overwrite)
     return out
