@@ -68,7 +68,7 @@ def test_validation_names_the_range():
 
 def test_groups_keep_registry_order():
     g = operations.groups()
-    assert list(g) == ["Occlusion", "D.o.R.", "Relief"]
+    assert list(g) == ["Occlusion", "D.o.R.", "Relief", "Measurement"]
     assert g["Occlusion"][0].id == "vo"
 
 

@@ -96,3 +96,21 @@ def test_plate_dialog_frame_flip_rotate_preview_export(window, qtbot, idle, no_e
     assert rec["scale_label"] == "1:2" and rec["layers"] == ["depth"] and rec["dpi"] == 100
     assert (tmp_path / "slab.pdf").stat().st_size > 0 and (tmp_path / "slab.svg").exists()
     assert (tmp_path / "slab.tif").exists()
+
+
+def test_orient_operation_gives_an_oriented_surface_layer(window, qtbot, idle, no_errors):
+    mesh, R = _carved_slab()
+    window.ctrl.open_mesh(mesh, path=None)
+    idle(window)
+    n = len(window.ctrl.doc.layers)
+    window.ctrl.run_operation("orient", {})
+    idle(window)
+    no_errors(window)
+    assert len(window.ctrl.doc.layers) == n + 1
+    lay = window.ctrl.doc.layers[-1]
+    P = np.asarray(lay.data.points)
+    # in the frame: 90 mm up (y), 60 mm across (x), the carved face toward +z
+    assert np.ptp(P[:, 1]) == pytest.approx(90.0, abs=0.5)
+    assert np.ptp(P[:, 0]) == pytest.approx(60.0, abs=0.5)
+    rec = json.loads(lay.data.field_data["orientation"][0])
+    assert np.dot(rec["front"], R @ [0, 0, 1.0]) > 0.999
