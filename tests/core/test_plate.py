@@ -387,3 +387,30 @@ def test_sample_stela_plate_from_the_command_line(tmp_path, capsys):
                    for r in rows) * paper_px
     assert 2 * (30.0 + 4.5 * 0.95 ** 0.25) < 69.0               # the last vertex in: 34 mm
     assert diameter == pytest.approx(69.0 * 0.5, abs=paper_px + 0.05)
+
+
+def test_line_drawing_overlay_keeps_only_the_visible_edges():
+    p = plate(_carved_slab(), layers=["RGB"], views=["front", "back"], scale=0.5, dpi=100,
+              lines=True)
+    assert set(p.lines) == {"front", "back"}
+
+    def in_groove(view):
+        r = p.views[view]
+        segs = p.lines[view].reshape(-1, 2)
+        # the groove (|x| <= 25, y = 20 ± 3 mm on the object) in this view's paper coordinates
+        P = np.array([[x, 20.0, -1.0] for x in (-25.0, 25.0)])
+        u = (P - r.center) @ r.axes[0]
+        v = (P - r.center) @ r.axes[1]
+        xs, y = np.sort((u - r.u0) * 0.5), float(((r.v0 - v) * 0.5).mean())
+        hit = (segs[:, 0] > xs[0] + 1) & (segs[:, 0] < xs[1] - 1) & \
+            (np.abs(segs[:, 1] - y) < 1.5 * 0.5 + 0.5)
+        return int(hit.sum())
+
+    n_front = in_groove("front")
+    assert n_front > 20, n_front          # the groove's edges are drawn on the front...
+    assert in_groove("back") == 0         # ...and hidden behind the slab in the back view
+    # every segment end lies on its view's image (paper mm from the image's corner)
+    for view, segs in p.lines.items():
+        w, h = (e * 0.5 for e in p.views[view].extent_mm)
+        assert (segs[..., 0] >= 0).all() and (segs[..., 0] <= w).all()
+        assert (segs[..., 1] >= 0).all() and (segs[..., 1] <= h).all()
