@@ -414,3 +414,19 @@ def test_line_drawing_overlay_keeps_only_the_visible_edges():
         w, h = (e * 0.5 for e in p.views[view].extent_mm)
         assert (segs[..., 0] >= 0).all() and (segs[..., 0] <= w).all()
         assert (segs[..., 1] >= 0).all() and (segs[..., 1] <= h).all()
+
+
+def test_eight_views_obliques_at_45_degrees():
+    """The obliques see the 80 mm face and the 17 mm deep flank at 45°: (80 + 17)/√2 wide."""
+    p = plate(_carved_slab(), layers=["shade"], views="eight", scale=0.5, dpi=100)
+    assert list(p.views) == ["front", "left", "right", "back", "top", "bottom", "front_left",
+                             "front_right"]
+    placed = [v.name for pg in p.pages for v in pg]
+    assert sorted(placed) == sorted(p.views)
+    for name in ("front_left", "front_right"):
+        r = p.views[name]
+        width = r.extent_mm[0] - 2 * 2 * r.pixel                  # without the margins
+        assert width == pytest.approx((80.0 + 17.0) / np.sqrt(2), abs=r.pixel + 0.1)
+        d = r.axes[2]
+        front = np.asarray(p.frame["front"])
+        assert np.dot(-d, front) == pytest.approx(np.sqrt(0.5), abs=1e-9)
