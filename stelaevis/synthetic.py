@@ -38,10 +38,12 @@ __all__ = [
     "SLAB_TOP",
     "SOURCE_INDEX",
     "box",
+    "carved_block",
     "cylinder",
     "dimple",
     "gaussian_groove",
     "height_field",
+    "open_scan",
     "plane",
     "punch_holes",
     "raised_square",
@@ -1055,4 +1057,115 @@ def slab(height_field_mesh: pv.PolyData, thickness: float, *, side_spacing: floa
     top[:n_top] = 1
     out.point_data[SLAB_TOP] = top
     out.field_data[N.THICKNESS] = [float(thickness)]
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# a carved block and its open scan (issue 15: occlusion up to the open border)
+# --------------------------------------------------------------------------------------------
+
+def carved_block(size: float | tuple[float, float] = (120.0, 80.0), spacing: float = 1.0,
+                 thickness: float = 40.0, *, grooves: int = 5, groove_width: float = 4.0,
+                 groove_depth: float = 1.5, seed: int = 0) -> pv.PolyData:
+    """A closed carved block: a rough front with grooves and a ring on a :func:`slab`.
+
+    The front (facing +z, ``size`` mm at ``spacing``) is a gentle bulge plus roughness, cut by
+    ``grooves`` straight V-grooves in random directions (width ``groove_width``, depth
+    ``groove_depth``, profile ``d (1 - 2u/w)``) and one ring (centre-line radius a quarter of
+    the smaller side, same profile); the slab's sides and back close it. Not a height field
+    seen from any direction.
+
+    Parameters
+    ----------
+    size : float or (float, float)
+        Front extent in x and y, mm.
+    spacing : float
+        Front grid step, mm (the sides' band too; the back at 5 steps).
+    thickness : float
+        Depth of the block behind the lowest front point, mm.
+    grooves : int
+        Number of straight grooves.
+    groove_width, groove_depth : float
+        Groove (and ring) width and depth, mm.
+    seed : int
+        Seed of the groove directions and the roughness.
+
+    Returns
+    -------
+    pyvista.PolyData
+        Closed, outward oriented. Point arrays ``true_depth`` (mm) and ``carved_mask``
+        (uint8, depth > 0.2 mm), both 0 off the front; ``slab_top`` marks the front.
+    """
+    sx, sy = _pair(size)
+    _check_positive(size_x=sx, size_y=sy, spacing=spacing, thickness=thickness,
+                    groove_width=groove_width, groove_depth=groove_depth)
+    rng = np.random.default_rng(seed)
+    ang = rng.uniform(0, np.pi, int(grooves))
+    off = rng.uniform(-0.35, 0.35, int(grooves)) * min(sx, sy)
+    ph = rng.uniform(0, 2 * np.pi, 4)
+    ring_r = 0.25 * min(sx, sy)
+    w, d = float(groove_width), float(groove_depth)
+
+    def depth(x, y):
+        u = np.full(np.shape(x), np.inf)
+        for a, o in zip(ang, off, strict=True):
+            u = np.minimum(u, np.abs(np.cos(a) * x + np.sin(a) * y - o))
+        u = np.minimum(u, np.abs(np.hypot(x - 0.15 * sx, y + 0.1 * sy) - ring_r))
+        return d * np.clip(1.0 - 2.0 * u / w, 0.0, None)
+
+    def fn(x, y):
+        z = -(x * x) / (25.0 * sx) - (y * y) / (25.0 * sy)
+        z = z + 0.15 * np.sin(x * 0.9 + ph[0]) * np.sin(y * 1.3 + ph[1])
+        z = z + 0.08 * np.sin(x * 2.1 + ph[2]) * np.cos(y * 1.7 + ph[3])
+        return z - depth(x, y)
+
+    front = height_field(fn, size=(sx, sy), spacing=spacing)
+    V = np.asarray(front.points)
+    dep = depth(V[:, 0], V[:, 1])
+    front.point_data[N.TRUE_DEPTH] = dep
+    front.point_data[N.CARVED_MASK] = (dep > 0.2).astype(np.uint8)
+    mesh = slab(front, float(thickness), back_spacing=5.0 * spacing,
+                band=min(float(thickness) / 2, 10.0 * spacing))
+    mesh.field_data.pop(N.THICKNESS, None)
+    return mesh
+
+
+def open_scan(mesh: pv.PolyData, *, holes: ArrayLike = (), hole_radius: float | ArrayLike = 8.0,
+              cut: float | None = None) -> pv.PolyData:
+    """The open scan of a closed block: no back, sides cut, holes in the front.
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        A closed block facing +z (:func:`carved_block`, :func:`slab`).
+    holes : array (k, 2)
+        xy centres of holes through the front, mm (each removes the front faces whose centroid
+        lies within ``hole_radius`` in 3-D of the front point above it).
+    hole_radius : float or array (k,)
+        Hole radii, mm.
+    cut : float, optional
+        Keep only the faces whose centroid lies less than ``cut`` mm below the highest front
+        point (the back and the lower sides go, as in a scan without its back); default: keep
+        the sides, remove the back only.
+
+    Returns
+    -------
+    pyvista.PolyData
+        Open mesh; ``source_index`` (int64) gives each vertex's index in ``mesh``.
+    """
+    V, F = triangles(mesh)
+    below = None if cut is None else float(V[:, 2].max() - float(cut))
+    out = remove_base(mesh, angle=30.0, below=below)
+    C = np.atleast_2d(np.asarray(holes, dtype=float)).reshape(-1, 2)
+    if len(C):
+        P, _ = triangles(out)
+        top = np.asarray(out.point_data[SLAB_TOP]).astype(bool) if SLAB_TOP in out.point_data \
+            else np.ones(len(P), dtype=bool)
+        from scipy.spatial import cKDTree
+
+        _, j = cKDTree(P[top, :2]).query(C)
+        C3 = P[np.flatnonzero(top)[j]]
+        src = np.asarray(out.point_data[SOURCE_INDEX])
+        out = punch_holes(out, C3, hole_radius)
+        out.point_data[SOURCE_INDEX] = src[np.asarray(out.point_data[SOURCE_INDEX])]
     return out

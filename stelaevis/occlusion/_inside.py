@@ -160,6 +160,28 @@ class Tracer:
         s[(np.abs(dn) <= GRAZING * ln) | ~ok] = 0
         return s
 
+    # ---------------------------------------------------------------- open borders
+    def side_inside(self, q: np.ndarray) -> np.ndarray:
+        """Whether each centred point ``q`` is in the solid by its nearest surface point (§0.6 e).
+
+        q is inside when (q − c)·n_f < 0, c its closest point on the mesh and n_f the normal
+        of c's face. Beyond an open edge the nearest point lies on the edge, so the test
+        continues the boundary face's plane past the edge, within the edge's own Voronoi
+        region: the surface extension that the exact VO uses (:mod:`stelaevis.occlusion.exact`),
+        which closes holes and continues a cut side. Points on the surface count as outside.
+        """
+        q = np.asarray(q, dtype=np.float32).reshape(-1, 3)
+        out = np.zeros(len(q), dtype=bool)
+        step = self.rs.chunk
+        for i in range(0, len(q), step):
+            qi = np.ascontiguousarray(q[i:i + step])
+            ans = self.scene.compute_closest_points(self._o3d.core.Tensor.from_numpy(qi),
+                                                    nthreads=self.threads)
+            c = ans["points"].numpy()
+            n = self.fn[ans["primitive_ids"].numpy().astype(np.int64)]
+            out[i:i + step] = np.einsum("ij,ij->i", qi - c, n) < 0
+        return out
+
     # ---------------------------------------------------------------- winding number
     def winding(self, q: np.ndarray, *, max_pairs: int = 4_000_000) -> np.ndarray:
         """Generalised winding number of the faces near each centred point ``q``.
@@ -612,3 +634,110 @@ class Tracer:
             Rb = R[bad].astype(np.float64)
             out[bad] = ~self.general_points(Rb[:, :3], Rb[:, 3:])
         return out
+
+
+class Skirt:
+    """The open edges of a mesh continued by a band of triangles, for occlusion tests only.
+
+    Each open edge a → b of face f (normal n_f) is extruded by ``length`` mm along its
+    outward in-plane direction (b − a) × n_f, averaged at each boundary vertex so that the
+    quads of neighbouring edges join; with ``normals`` (the best-fit-plane normals) that
+    direction is projected into the local best-fit plane, so the band follows the surface at
+    the scale r rather than the single rough boundary face. Rays that would leave through a
+    hole or a cut side are stopped there, as the closed object's surface would stop them;
+    the bands from the two sides of a small hole overlap, which an any-hit test does not
+    mind.
+    Coordinates are the tracer's centred ones.
+
+    Parameters
+    ----------
+    V, F : mesh arrays (mm; F int (M, 3), outward oriented).
+    boundary : (E_b, 2) int array
+        The open edges (sorted or not).
+    length : float
+        How far the band reaches past the edges, mm.
+    center : (3,) array
+        The tracer's centre, subtracted from the band's coordinates.
+    threads : int
+        Embree threads.
+    normals : (N, 3) array, optional
+        Unit normals of the local plane at each vertex (only the boundary vertices' are used).
+    """
+
+    def __init__(self, V, F, boundary, length, center, threads=0, normals=None):
+        import open3d as o3d
+
+        self._o3d = o3d
+        self.threads = int(threads)
+        V = np.asarray(V, dtype=np.float64)
+        F = np.asarray(F, dtype=np.int64)
+        b = np.asarray(boundary, dtype=np.int64).reshape(-1, 2)
+        n = int(len(V))
+        key = np.sort(b, axis=1)
+        bkey = np.unique(key[:, 0] * n + key[:, 1])
+        he = np.stack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]], axis=1).reshape(-1, 2)
+        hk = np.minimum(he[:, 0], he[:, 1]) * n + np.maximum(he[:, 0], he[:, 1])
+        hit = np.flatnonzero(np.isin(hk, bkey))
+        a, c = he[hit, 0], he[hit, 1]
+        face = hit // 3
+        fn = np.cross(V[F[face, 1]] - V[F[face, 0]], V[F[face, 2]] - V[F[face, 0]])
+        fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+        e = np.cross(V[c] - V[a], fn)
+        e /= np.maximum(np.linalg.norm(e, axis=1, keepdims=True), 1e-300)
+        ev = np.zeros((n, 3))
+        np.add.at(ev, a, e)
+        np.add.at(ev, c, e)
+        if normals is not None:   # in the local best-fit plane: smooth, not the rough face
+            nv = np.asarray(normals, dtype=np.float64)
+            ev -= np.einsum("ij,ij->i", ev, nv)[:, None] * nv
+        ev /= np.maximum(np.linalg.norm(ev, axis=1, keepdims=True), 1e-300)
+        self.n_edges = len(hit)
+        L = self._reach(V, F, np.unique(np.r_[a, c]), ev, float(length), threads)
+        pa, pc = V[a] - center, V[c] - center
+        qa, qc = pa + L[a, None] * ev[a], pc + L[c, None] * ev[c]
+        P = np.concatenate([pa, pc, qa, qc]).astype(np.float32)
+        m = len(hit)
+        i = np.arange(m)
+        T = np.concatenate([np.stack([i + m, i, i + 2 * m], 1),
+                            np.stack([i + m, i + 2 * m, i + 3 * m], 1)]).astype(np.uint32)
+        self.scene = None
+        if m:
+            self.scene = o3d.t.geometry.RaycastingScene()
+            self.scene.add_triangles(o3d.core.Tensor(P), o3d.core.Tensor(T))
+        self.points = P
+        self.triangles = T
+
+    def _reach(self, V, F, bv, ev, length, threads, samples=16):
+        """Per boundary vertex: how far its band goes (array over all vertices, 0 elsewhere).
+
+        The band stops where it comes back towards other surface: at the first sample t
+        along it whose distance to the mesh is below t/2 (across a hole of radius a it ends
+        at about 4a/3, past the middle, before the far rim; along a cut side or a free outline
+        it runs the full ``length``).
+        """
+        o3d = self._o3d
+        L = np.zeros(len(V))
+        if len(bv) == 0:
+            return L
+        c0 = V.mean(axis=0)
+        sc = o3d.t.geometry.RaycastingScene()
+        sc.add_triangles(o3d.core.Tensor((V - c0).astype(np.float32)),
+                         o3d.core.Tensor(F.astype(np.uint32)))
+        t = length * (np.arange(1, samples + 1) / samples)
+        q = (V[bv, None, :] - c0) + t[None, :, None] * ev[bv, None, :]
+        d = sc.compute_distance(o3d.core.Tensor(q.reshape(-1, 3).astype(np.float32)),
+                                nthreads=int(threads)).numpy().reshape(len(bv), samples)
+        close = d < 0.5 * t[None, :]
+        first = np.where(close.any(axis=1), close.argmax(axis=1), samples)
+        L[bv] = np.where(first > 0, t[np.maximum(first - 1, 0)], 0.0)
+        L[bv] = np.where(first == samples, length, L[bv])
+        return L
+
+    def occluded_rays(self, R: np.ndarray, tfar: float = 1.0) -> np.ndarray:
+        """Any hit on the band with t in [0, tfar] (bool) for a float32 ray buffer."""
+        if self.scene is None or len(R) == 0:
+            return np.zeros(len(R), dtype=bool)
+        R = np.ascontiguousarray(R, dtype=np.float32)
+        ans = self.scene.test_occlusions(self._o3d.core.Tensor.from_numpy(R), tnear=0.0,
+                                         tfar=float(tfar), nthreads=self.threads)
+        return ans.numpy().astype(bool, copy=False)

@@ -72,6 +72,8 @@ PRESETS = {"comparison": 200, "fast": 16}
 
 RAY_BUDGET = 1 << 18          # rays per chunk: ~25 MB of working arrays (cache-friendlier)
 DEFAULT_EPSILON = 1e-3        # ray-origin offset, in mean edge lengths (§0.1)
+#: how far (in r) the open edges are continued for the rays of svf, po, no and gi
+SKIRT_REACH = 2.0
 _METHOD_TAG = {m: i + 1 for i, m in enumerate(METHODS)}
 
 
@@ -184,6 +186,65 @@ def _delta(tr, eps):
     """Step past a crossing (mm): a few float32 ulps of the centred coordinates, at least ε."""
     ext = _cached(tr, "extent", lambda: float(np.abs(tr.Vc).max(initial=1.0)))
     return max(eps, 8.0 * np.finfo(np.float32).eps * ext, 1e-9)
+
+
+def _border(ctx, radius) -> np.ndarray:
+    """Bool per vertex: within r of an open edge (the ball reaches past the scanned surface)."""
+    if ctx.is_closed:
+        return np.zeros(ctx.n_points, dtype=bool)
+    return ctx.open_border(radius).astype(bool)
+
+
+def _skirt(ctx, tr, radius):
+    """The open edges continued by :data:`SKIRT_REACH` r (a :class:`_inside.Skirt`), or None.
+
+    Kept in the context per radius; a closed mesh has none.
+    """
+    if ctx.is_closed:
+        return None
+    from stelaevis.occlusion._inside import Skirt
+
+    return ctx.cached("skirt", lambda: Skirt(ctx.points, ctx.faces, ctx.boundary_edges,
+                                             SKIRT_REACH * float(radius), tr.center,
+                                             tr.threads, normals=ctx.frames(radius)[0]),
+                      radius=radius)
+
+
+def _virtual_chords(tr, R: np.ndarray, steps: int = 14) -> tuple[np.ndarray, np.ndarray]:
+    """Inside fractions (lower, upper half) of chords that cross no real surface.
+
+    For the chords of ``R`` (float32 (m, 6), centred) that Embree finds no hit on, the state
+    of both ends is taken from the nearest surface point (:meth:`Tracer.side_inside`, the
+    surface continued past its open edges); where the ends differ the crossing of the
+    continued surface is found by ``steps`` bisections (to 2^-steps of the chord). Returns the
+    indices of those chords and their (k, 2) fractions of |d| inside on [0, ½] and [½, 1].
+    """
+    none = np.flatnonzero(~tr.occluded_rays(R))
+    if len(none) == 0:
+        return none, np.zeros((0, 2), np.float32)
+    Rn = R[none].astype(np.float64)
+    a, d = Rn[:, :3], Rn[:, 3:]
+    sa = tr.side_inside(a)
+    sb = tr.side_inside(a + d)
+    lo = np.zeros(len(none))
+    hi = np.ones(len(none))
+    cut = np.flatnonzero(sa != sb)
+    for _ in range(int(steps)):
+        if len(cut) == 0:
+            break
+        mid = 0.5 * (lo[cut] + hi[cut])
+        sm = tr.side_inside(a[cut] + mid[:, None] * d[cut])
+        same = sm == sa[cut]
+        lo[cut] = np.where(same, mid, lo[cut])
+        hi[cut] = np.where(same, hi[cut], mid)
+    ts = 0.5 * (lo + hi)
+    # inside: [0, 1] both ends in, [0, t*] lower end in only, [t*, 1] upper end in only
+    i0 = np.where(sa, 0.0, np.where(sb, ts, 1.0))
+    i1 = np.where(sa, np.where(sb, 1.0, ts), np.where(sb, 1.0, 1.0))
+    out = np.empty((len(none), 2), np.float32)
+    out[:, 0] = np.clip(np.minimum(i1, 0.5) - i0, 0, None)
+    out[:, 1] = np.clip(i1 - np.maximum(i0, 0.5), 0, None)
+    return none, out
 
 
 def _sub(progress, start: float, span: float):
@@ -378,6 +439,7 @@ def volumetric_obscurance(
             cones = pool.submit(tr.single_crossing_balls, n_all[:0], r, sel[:0])
             eps = _eps(ctx, epsilon)
             delta_mm = _delta(tr, eps)
+            border = _border(ctx, r)
             out = {k: np.empty(nsel) for k in ("vo", "vo_fraction", "vo_positive", "vo_negative")}
             Vc32 = _cached(tr, "Vc32", lambda: tr.Vc.astype(np.float32))
 
@@ -399,6 +461,10 @@ def volumetric_obscurance(
                     nxt = pool.submit(prepare, *chunks[k + 1])
                 nv = i1 - i0
                 frac = tr.segment_rays(R, delta=dl, single=one)
+                bo = np.flatnonzero(np.repeat(border[sel[i0:i1]], ns))
+                if len(bo):   # open edge within r: chords through the missing part
+                    k_, fr = _virtual_chords(tr, R[bo])
+                    frac[bo[k_]] = fr
                 del R, dl, one
                 frac = frac.reshape(nv, ns, 2)
                 frac *= h[:, :, None]          # half the inside length, mm (L = 2 h)
@@ -486,6 +552,7 @@ def sphere_ao(
     m_all = ctx.vertex_normals if normals is None else np.asarray(normals, float)
     tr = _tracer(ctx, tracer, r)
     eps = _delta(tr, _eps(ctx, epsilon))    # at least a few float32 ulps of the coordinates
+    border = _border(ctx, r)
     res = np.empty(len(sel))
     with Progress(len(sel), "ambient occlusion", progress_bar=progress_bar,
                   progress=progress) as prog:
@@ -509,12 +576,17 @@ def sphere_ao(
             R[:, :, :3] = A[:, None, :]
             R[:, :, 3:] = P[:, None, :] + rho[..., None] * u - A[:, None, :]
             free = tr.point_rays_outside(R.reshape(-1, 6)).reshape(nv, ns)
+            bo = np.flatnonzero(border[idx])
+            if len(bo):   # open edge within r: the nearest surface point decides
+                q = (P[bo, None, :] + rho[bo, :, None] * u[bo]).reshape(-1, 3)
+                free[bo] = ~tr.side_inside(q).reshape(len(bo), ns)
             res[i0:i1] = free.mean(axis=1)
             prog.advance(nv)
     return res
 
 
-def _horizon_scan(tr, P, n, t1, t2, r, eps, azimuths, elevations, refine, *, zenith_down):
+def _horizon_scan(tr, P, n, t1, t2, r, eps, azimuths, elevations, refine, *, zenith_down,
+                  skirt=None, border=None):
     """Per (vertex, azimuth): the horizon angle by a top-down scan with early exit + bisection.
 
     ``zenith_down=False`` (SVF): elevations θ from π/2 (zenith) down to 0; returns the highest
@@ -538,8 +610,16 @@ def _horizon_scan(tr, P, n, t1, t2, r, eps, azimuths, elevations, refine, *, zen
                                     + np.cos(ang)[:, None] * nk[ids])
         return np.float32(r) * (np.cos(ang)[:, None] * dk[ids] + np.sin(ang)[:, None] * nk[ids])
 
+    pair_border = None if skirt is None or border is None else np.repeat(border, K)
+
     def blocked(ids, ang):
-        return tr.occluded(o[ids], direction(ids, ang))
+        d = direction(ids, ang)
+        b = tr.occluded(o[ids], d)
+        if pair_border is not None:   # rays through a hole or past a cut side
+            j = np.flatnonzero(pair_border[ids] & ~b)
+            if len(j):
+                b[j] = skirt.occluded_rays(tr.rays(o[ids[j]], d[j]))
+        return b
 
     npair = nv * K
     found = np.full(npair, -1, dtype=np.int64)
@@ -595,12 +675,15 @@ def _horizon_kernel(V, F, radius, azimuths, elevations, refine, normals, epsilon
         tr = _tracer(ctx, tracer, r)
         eps = _delta(tr, _eps(ctx, epsilon))
         per = int(azimuths) * (2 * int(elevations) if zenith_down else int(elevations))
+        border = _border(ctx, r)
+        skirt = _skirt(ctx, tr, r) if border.any() else None
         res = np.empty((len(sel), int(azimuths)))
         for i0, i1 in _vertex_chunks(len(sel), max(per // 3, 1)):
             idx = sel[i0:i1]
             res[i0:i1] = _horizon_scan(tr, tr.Vc[idx], n_all[idx], t1_all[idx], t2_all[idx], r,
                                        eps, azimuths, elevations, refine,
-                                       zenith_down=zenith_down)
+                                       zenith_down=zenith_down, skirt=skirt,
+                                       border=border[idx])
             prog.advance(len(idx))
     return res
 
@@ -739,7 +822,7 @@ def global_illumination(
     domain: str = "sphere", normals: np.ndarray | None = None, epsilon: float | None = None,
     vertices: np.ndarray | None = None, tracer: Tracer | None = None,
     progress_bar: bool = False, progress: Callable[[float, str], bool | None] | None = None,
-    context: MeshContext | None = None,
+    context: MeshContext | None = None, radius: float = 10.0,
 ) -> np.ndarray:
     """Fraction of distant point lights visible from each vertex (Part II; §A6).
 
@@ -775,6 +858,10 @@ def global_illumination(
     context : MeshContext, optional
         The mesh context of (V, F) (:mod:`stelaevis._core.context`): frames, ray scene and mean
         edge come from it; default the shared one of this geometry.
+    radius : float
+        Open meshes: the rays of the vertices within ``radius`` mm of an open edge are also
+        stopped by the surface continued :data:`SKIRT_REACH` ``radius`` past it (a hole or a
+        cut side blocks them as the closed object would); :func:`ambient_occlusion` passes its r.
 
     Returns
     -------
@@ -785,12 +872,15 @@ def global_illumination(
     sel = _sel(vertices, len(V))
     ctx = _context(V, F, context)
     nrm = ctx.vertex_normals if normals is None else np.asarray(normals, float)
+    r_border = _check_positive("radius (mm)", radius)
     # the winding radius only matters on the general path; 20 mm, not kept per radius
     tr = tracer if tracer is not None else _base_tracer(ctx).with_radius(20.0)
     eps = _delta(tr, _eps(ctx, epsilon))
     L = float(distance) * light_directions(lights, domain)    # centroid = origin (centred)
     nl = len(L)
     L32 = L.astype(np.float32)
+    border = _border(ctx, r_border)
+    skirt = _skirt(ctx, tr, r_border) if border[sel].any() else None
     res = np.empty(len(sel))
     with Progress(len(sel), "global illumination", progress_bar=progress_bar,
                   progress=progress) as prog:
@@ -801,6 +891,13 @@ def global_illumination(
             R[:, :, :3] = o[:, None, :]
             R[:, :, 3:] = L32[None, :, :] - o[:, None, :]
             occ = tr.occluded_rays(R.reshape(-1, 6)).reshape(len(idx), nl)
+            bo = np.flatnonzero(border[idx])
+            if skirt is not None and len(bo):   # rays leaving through a hole or a cut side
+                j = np.flatnonzero(~occ[bo].ravel())
+                if len(j):
+                    ob = occ[bo].ravel()
+                    ob[j] = skirt.occluded_rays(R[bo].reshape(-1, 6)[j])
+                    occ[bo] = ob.reshape(len(bo), nl)
             res[i0:i1] = 1.0 - occ.mean(axis=1)
             prog.advance(len(idx))
     return res
@@ -870,7 +967,7 @@ def _run_exact_vo(c: _Call, m, normals, progress):
 
 def _run_gi(c: _Call, m, normals, progress):
     return {N.GI: global_illumination(c.V, c.F, lights=c.lights, distance=c.light_distance,
-                                      domain=c.light_domain, normals=normals,
+                                      domain=c.light_domain, normals=normals, radius=c.r,
                                       **c.kw(progress))}
 
 

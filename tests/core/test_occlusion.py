@@ -462,7 +462,7 @@ def test_dispatch_table_calls_each_kernel_on_its_frame(normal):
         N.SVF: O.sky_view_factor(V, F, r, normals=frame["svf"], **hor),
         N.PO: O.openness(V, F, r, normals=frame["po"], **hor),
         N.NO: O.openness(V, F, r, negative=True, normals=frame["no"], **hor),
-        N.GI: O.global_illumination(V, F, lights=16, domain="hemisphere", normals=vn,
+        N.GI: O.global_illumination(V, F, lights=16, domain="hemisphere", normals=vn, radius=r,
                                     tracer=O.shared_tracer(V, F, r, context=ctx), context=ctx),
     }
     vo = O.volumetric_obscurance(V, F, r, 6, seed=2, normals=frame["vo"], context=ctx)

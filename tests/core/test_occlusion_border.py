@@ -1,0 +1,152 @@
+"""Occlusion up to the open border (issue 15): an open scan gives what the closed object gives.
+
+Every method, on a carved block with holes and cut sides versus the same block closed, and on
+a plane with a hole (analytic values at every vertex, rim included).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from stelaevis import synthetic as S
+from stelaevis._core import meshutil
+from stelaevis._core import names as N
+from stelaevis._core.context import context_of
+from stelaevis.evaluate import wasserstein
+from stelaevis.occlusion import ambient as O
+
+R = 5.0
+BANDS = [(0.0, 0.25), (0.25, 0.5), (0.5, 1.0)]     # distance to the open edge, in r
+
+
+@pytest.fixture(scope="module")
+def block():
+    closed = S.carved_block((80.0, 60.0), 1.0, 30.0, seed=1)
+    P = np.asarray(closed.points)
+    tree = cKDTree(P[np.asarray(closed.point_data[N.TRUE_DEPTH]) > 0, :2])
+    holes = []     # hole centres whose disc (radius 6) stays r clear of the carvings
+    for hx in np.arange(-30.0, 31.0, 4.0):
+        for hy in np.arange(-20.0, 21.0, 4.0):
+            if tree.query([hx, hy])[0] > 6.0 + R and \
+                    all(np.hypot(hx - a, hy - b) > 20 for a, b in holes):
+                holes.append((hx, hy))
+    assert len(holes) >= 2
+    op = S.open_scan(closed, holes=holes[:2], hole_radius=[6.0, 4.0], cut=15.0)
+    Vc, Fc = meshutil.triangles(closed)
+    Vo, Fo = meshutil.triangles(op)
+    src = np.asarray(op.point_data[S.SOURCE_INDEX])
+    front = np.asarray(closed.point_data[S.SLAB_TOP])[src] == 1
+    d = meshutil.distance_to_boundary(Vo, Fo)
+    rng = np.random.default_rng(0)
+    near = np.flatnonzero(front & (d < R))
+    near = np.sort(rng.choice(near, min(1500, len(near)), replace=False))
+    return dict(closed=closed, open=op, Vc=Vc, Fc=Fc, Vo=Vo, Fo=Fo, src=src, d=d, near=near)
+
+
+def _run(m, V, F, idx, nrm):
+    if m == "vo":
+        return O.volumetric_obscurance(V, F, R, 64, vertices=idx, normals=nrm)["vo"]
+    if m == "ao_sphere":
+        return O.sphere_ao(V, F, R, 256, vertices=idx)
+    if m == "ao_hemisphere":
+        return O.sphere_ao(V, F, R, 256, vertices=idx, hemisphere=True, normals=nrm,
+                           _tag=m)
+    if m == "svf":
+        return O.sky_view_factor(V, F, R, vertices=idx, normals=nrm)
+    if m in ("po", "no"):
+        return O.openness(V, F, R, vertices=idx, normals=nrm, negative=m == "no")
+    return O.global_illumination(V, F, vertices=idx, lights=256, radius=R)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["vo", "ao_sphere", "ao_hemisphere", "svf", "po", "no",
+                                    "gi"])
+def test_open_block_matches_closed_up_to_the_border(block, method):
+    b = block
+    # vertex-normal frames on both: the same hashed samples at the same vertex, so the
+    # difference is the open-border treatment, not Monte Carlo noise between two frames
+    no_ = context_of(b["Vo"], b["Fo"]).vertex_normals
+    nc = context_of(b["Vc"], b["Fc"]).vertex_normals
+    idx = b["near"]
+    a = _run(method, b["Vo"], b["Fo"], idx, no_)
+    c = _run(method, b["Vc"], b["Fc"], b["src"][idx], nc)
+    err = np.abs(a - c) / np.abs(c)
+    d = b["d"][idx]
+    for lo, hi in BANDS:
+        k = (d >= lo * R) & (d < hi * R)
+        assert k.sum() > 50
+        # measured means 0.04-2.0 %; the hole's missing roughness (0.15 mm) is the limit
+        assert err[k].mean() < 0.025, (method, lo, hi, err[k].mean())
+    far = d >= 0.25 * R
+    # measured maxima beyond r/4: VO 2.7 %, AO 3.1 %, GI 2.5 %, the others < 1.5 %
+    assert err[far].max() < 0.05, (method, err[far].max())
+
+
+def test_untreated_border_was_wrong(block):
+    """The same comparison without the treatment: the fix is what makes the test pass."""
+    b = block
+    idx = b["near"][b["d"][b["near"]] < 0.25 * R]
+    tr = O._context_tracer(context_of(b["Vo"], b["Fo"]), R)
+    P = tr.Vc[idx]
+    n = context_of(b["Vo"], b["Fo"]).vertex_normals[idx]
+    # anchors above the rim, samples 0.6 r below it: the crossing logic alone says "free"
+    A = (P + 1e-3 * n).astype(np.float32)
+    S_ = (P - 0.6 * R * n).astype(np.float32)
+    Rb = np.hstack([A, S_ - A])
+    free_rays = tr.point_rays_outside(Rb)
+    free_side = ~tr.side_inside(S_)
+    assert free_rays.mean() > free_side.mean() + 0.2
+    assert free_side.mean() < 0.05
+
+
+@pytest.fixture(scope="module")
+def holed_plane():
+    m = S.punch_holes(S.plane(40.0, 1.0), [(0.0, 0.0), (10.0, 9.0)], [5.0, 3.0])
+    V, F = meshutil.triangles(m)
+    return V, F
+
+
+def test_plane_with_holes_analytic_at_every_vertex(holed_plane):
+    V, F = holed_plane
+    out = O.ambient_occlusion(_poly(V, F), method=["vo", "svf", "po", "gi"],
+                              radius=R, samples=32)
+    border = out.point_data[N.OPEN_BORDER] == 1
+    assert border.mean() > 0.3          # the holes and the outline: a third of the plane
+    # a plane continued past its open edges: VO 1, SVF 1, PO π/2, GI 1/2 everywhere
+    np.testing.assert_allclose(out.point_data[N.VO], 1.0, atol=2e-3)
+    np.testing.assert_allclose(out.point_data[N.SVF], 1.0, atol=1e-6)
+    np.testing.assert_allclose(out.point_data[N.PO], np.pi / 2, atol=(np.pi / 2) / 17 / 2 ** 4)
+    np.testing.assert_allclose(out.point_data[N.GI], 0.5, atol=8 / 1024)
+
+
+def test_plane_with_holes_sphere_ao(holed_plane):
+    V, F = holed_plane
+    n = 400
+    a = O.sphere_ao(V, F, R, n)
+    # binomial: 4σ of one vertex at A = ½
+    assert np.abs(a - 0.5).max() < 4 * np.sqrt(0.25 / n) + 0.01
+    h = O.sphere_ao(V, F, R, n, hemisphere=True)
+    np.testing.assert_allclose(h, 1.0, atol=1e-9)
+
+
+def _poly(V, F):
+    import pyvista as pv
+
+    return pv.PolyData(V, np.c_[np.full(len(F), 3), F].ravel())
+
+
+@pytest.mark.slow
+def test_open_block_w1_near_border_as_far(block):
+    """Issue 15 'done when': W1 over all front vertices within 5 % of W1 away from borders."""
+    b = block
+    out = O.ambient_occlusion(b["open"], method="vo", radius=R, samples=16)
+    src = b["src"]
+    carved = np.asarray(b["closed"].point_data[N.CARVED_MASK])[src].astype(bool)
+    front = np.asarray(b["closed"].point_data[S.SLAB_TOP])[src] == 1
+    vo = out.point_data[N.VO]
+    far = front & (out.point_data[N.OPEN_BORDER] == 0)
+    w_all = wasserstein(vo, carved, reliable=front)
+    w_far = wasserstein(vo, carved, reliable=far)
+    assert abs(w_all - w_far) / w_far < 0.05
