@@ -210,7 +210,7 @@ def _skirt(ctx, tr, radius):
                       radius=radius)
 
 
-def _virtual_chords(tr, R: np.ndarray, steps: int = 14) -> tuple[np.ndarray, np.ndarray]:
+def _virtual_chords(tr, R: np.ndarray, steps: int = 11) -> tuple[np.ndarray, np.ndarray]:
     """Inside fractions (lower, upper half) of chords that cross no real surface.
 
     For the chords of ``R`` (float32 (m, 6), centred) that Embree finds no hit on, the state
@@ -577,9 +577,15 @@ def sphere_ao(
             R[:, :, 3:] = P[:, None, :] + rho[..., None] * u - A[:, None, :]
             free = tr.point_rays_outside(R.reshape(-1, 6)).reshape(nv, ns)
             bo = np.flatnonzero(border[idx])
-            if len(bo):   # open edge within r: the nearest surface point decides
-                q = (P[bo, None, :] + rho[bo, :, None] * u[bo]).reshape(-1, 3)
-                free[bo] = ~tr.side_inside(q).reshape(len(bo), ns)
+            if len(bo):
+                # open edge within r: a segment that crosses no surface may pass through the
+                # missing part; the nearest surface point decides those samples (a segment
+                # that crosses real surface does not also cross its local continuation)
+                fb = free[bo]
+                vi, si = np.nonzero(fb)
+                q = P[bo[vi]] + rho[bo[vi], si, None] * u[bo[vi], si]
+                fb[vi, si] = ~tr.side_inside(q)
+                free[bo] = fb
             res[i0:i1] = free.mean(axis=1)
             prog.advance(nv)
     return res
