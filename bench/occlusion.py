@@ -11,6 +11,16 @@ the same kind (rays counted by the tracer, rates measured here on pre-built tens
 ratio says how much our vectorised generation + reduction + robust inside/outside costs on top
 of pure ray tracing. Crytek AO, SVF and openness run on a subset of vertices, GI (1024 lights)
 on ``--gi-vertices`` vertices; their ratios use the rays they actually traced.
+
+Then (``--objects``, on by default) two objects that are not height fields, each in a fresh
+Python process so that the first call pays what a GUI or CLI user pays (imports, numba's
+kernel cache, the mesh context, the Embree scene and BVH, the planes): a closed carved block
+(``synthetic.carved_block``, about ``--object-vertices`` vertices) and its open scan with holes
+(``synthetic.open_scan``: no back, sides cut, five holes). For each: ``ambient_occlusion(
+method="vo", samples=16)`` first and second call, the floor of the second (``cast_rays`` on the
+very chords it traces, timed in the same process), and the exact VO (``method="vo_exact"``)
+first and second call; for the open one the border error against the closed block by distance
+to the open edge (vertex-normal frames on both, so both draw the same samples).
 """
 
 from __future__ import annotations
@@ -92,6 +102,10 @@ def main() -> None:
     ap.add_argument("--subset", type=int, default=200_000,
                     help="vertices for Crytek AO, SVF and openness")
     ap.add_argument("--gi-vertices", type=int, default=50_000)
+    ap.add_argument("--objects", action=argparse.BooleanOptionalAction, default=True,
+                    help="also time the closed carved block and its open scan (fresh processes)")
+    ap.add_argument("--object-vertices", type=int, default=1_000_000)
+    ap.add_argument("--only-objects", action="store_true", help="skip the height field")
     ap.add_argument("--vo-repeats", type=int, default=1,
                     help="VO runs (the first is reported; the first VO run of a tracer also "
                     "pays its mean edge length)")
@@ -99,6 +113,9 @@ def main() -> None:
     r, ns = args.radius, args.samples
     print("machine:", machine())
     print("date:", time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()))
+    if args.only_objects:
+        objects(args)
+        return
     t = time.perf_counter()
     V, F = surface(args.n, args.spacing)
     print(f"surface: {len(V):,} vertices, {len(F):,} faces, spacing {args.spacing} mm "
@@ -226,7 +243,140 @@ def main() -> None:
             continue
         print(f"| {name} | {nv:,} | {nr:,} | {s:.2f} | {fl:.2f} | {s / fl:.2f} | "
               + (f"{s / nom:.2f} |" if nom else "- |"))
+    if args.objects:
+        objects(args)
+
+
+def objects_pair(vertices: int):
+    """The closed carved block of about ``vertices`` vertices and its open scan with holes."""
+    from stelaevis import synthetic
+
+    sp = 0.5
+    nx = int(np.sqrt(vertices / 0.75))
+    closed = synthetic.carved_block((nx * sp, 0.75 * nx * sp), sp, 60.0, groove_width=3.0,
+                                    seed=3)
+    P = np.asarray(closed.points)
+    lo, hi = P[:, :2].min(axis=0), P[:, :2].max(axis=0)
+    rng = np.random.default_rng(4)
+    holes = lo + (hi - lo) * rng.uniform(0.15, 0.85, size=(5, 2))
+    op = synthetic.open_scan(closed, holes=holes, hole_radius=rng.uniform(8, 15, 5), cut=30.0)
+    return closed, op
+
+
+def first_call(which: str, vertices: int, r: float, ns: int) -> None:
+    """One fresh process: first and second call, their floor, exact VO; prints one JSON line."""
+    import json
+
+    t = time.perf_counter()
+    import pyvista as pv
+
+    import stelaevis
+    t_import = time.perf_counter() - t
+    from stelaevis._core import meshutil
+
+    closed, op = objects_pair(vertices)
+    mesh = closed if which == "closed" else op
+    V, F = meshutil.triangles(mesh)
+    mesh = pv.PolyData.from_regular_faces(V, F)
+    out = {"object": which, "vertices": len(V), "faces": len(F), "import_s": t_import}
+
+    def timed(key, fn):
+        t, c = time.perf_counter(), time.process_time()
+        res = fn()
+        out[key] = (time.perf_counter() - t, time.process_time() - c)
+        return res
+
+    timed("vo_first", lambda: stelaevis.ambient_occlusion(mesh, method="vo", radius=r,
+                                                          samples=ns))
+    res = timed("vo_second", lambda: stelaevis.ambient_occlusion(mesh, method="vo", radius=r,
+                                                                 samples=ns))
+    import open3d as o3d
+
+    from stelaevis._core.context import context_of
+    from stelaevis.occlusion import ambient as O
+
+    ctx = context_of(V, F)
+    tr = O._context_tracer(ctx, r)
+    n, t1, t2 = ctx.frames(r)
+    Vc32 = tr.Vc.astype(np.float32)
+    wall = cpu = 0.0
+    for i0, i1 in O._vertex_chunks(len(V), ns):
+        R, _ = O.vo_chords(V[i0:i1], Vc32[i0:i1], n[i0:i1], t1[i0:i1], t2[i0:i1], r, ns)
+        T = o3d.core.Tensor.from_numpy(R)
+        t, c = time.perf_counter(), time.process_time()
+        tr.scene.cast_rays(T)
+        wall += time.perf_counter() - t
+        cpu += time.process_time() - c
+    out["floor"] = (wall, cpu)
+    timed("exact_first", lambda: stelaevis.ambient_occlusion(mesh, method="vo_exact",
+                                                             radius=r))
+    timed("exact_second", lambda: stelaevis.ambient_occlusion(mesh, method="vo_exact",
+                                                              radius=r))
+    out["median_vo"] = float(np.median(res.point_data["vo"]))
+    if which == "open":
+        Vk, Fk = meshutil.triangles(closed)
+        src = np.asarray(op.point_data["source_index"])
+        d = meshutil.distance_to_boundary(V, F, max_distance=2 * r)
+        near = np.flatnonzero(d < 2 * r)
+        no_ = ctx.vertex_normals
+        nk = context_of(Vk, Fk).vertex_normals
+        a = O.volumetric_obscurance(V, F, r, ns, vertices=near, normals=no_)["vo"]
+        b = O.volumetric_obscurance(Vk, Fk, r, ns, vertices=src[near], normals=nk)["vo"]
+        err = np.abs(a - b) / b
+        bands = []
+        for lo, hi in ((0, 0.25), (0.25, 0.5), (0.5, 1.0), (1.0, 2.0)):
+            k = (d[near] >= lo * r) & (d[near] < hi * r)
+            bands.append((lo, hi, int(k.sum()), float(err[k].mean()), float(err[k].max())))
+        out["border"] = bands
+        out["border_fraction"] = float(np.mean(d < r))
+    print("RESULT " + json.dumps(out), flush=True)
+
+
+def objects(args) -> None:
+    """The two objects, each in a fresh process (see the module docstring)."""
+    import json
+    import subprocess
+    import sys
+
+    print(f"\nobjects (fresh process each; r = {args.radius} mm, {args.samples} chords; "
+          "wall / CPU s):", flush=True)
+    print("| object | vertices | first VO | second VO | floor (cast_rays, its chords) | "
+          "first / second | second / floor | exact VO first | exact second |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    border = None
+    for which in ("closed", "open"):
+        p = subprocess.run([sys.executable, __file__, "--first-call", which,
+                            "--object-vertices", str(args.object_vertices),
+                            "--radius", str(args.radius), "--samples", str(args.samples)],
+                           capture_output=True, text=True, check=True)
+        line = [x for x in p.stdout.splitlines() if x.startswith("RESULT ")][-1]
+        o = json.loads(line[7:])
+        f, s_, fl = o["vo_first"], o["vo_second"], o["floor"]
+        ef, es = o["exact_first"], o["exact_second"]
+        print(f"| {which} | {o['vertices']:,} | {f[0]:.2f} / {f[1]:.2f} | "
+              f"{s_[0]:.2f} / {s_[1]:.2f} | {fl[0]:.2f} / {fl[1]:.2f} | "
+              f"{f[0] / s_[0]:.2f} / {f[1] / s_[1]:.2f} | {s_[0] / fl[0]:.2f} / "
+              f"{s_[1] / fl[1]:.2f} | {ef[0]:.2f} / {ef[1]:.2f} | {es[0]:.2f} / {es[1]:.2f} |",
+              flush=True)
+        if "border" in o:
+            border = o
+    if border is not None:
+        print(f"\nopen object: {border['border_fraction']:.1%} of the vertices within r of an "
+              "open edge; VO relative error against the closed block (vertex-normal frames):")
+        for lo, hi, k, mean, mx in border["border"]:
+            print(f"  distance {lo:g}-{hi:g} r: {k:,} vertices, mean {mean:.2%}, max {mx:.2%}")
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    if "--first-call" in sys.argv:
+        ap = argparse.ArgumentParser()
+        ap.add_argument("--first-call", choices=("closed", "open"))
+        ap.add_argument("--object-vertices", type=int, default=1_000_000)
+        ap.add_argument("--radius", type=float, default=10.0)
+        ap.add_argument("--samples", type=int, default=16)
+        a = ap.parse_args()
+        first_call(a.first_call, a.object_vertices, a.radius, a.samples)
+    else:
+        main()

@@ -151,6 +151,12 @@ def _base_tracer(ctx):
     return ctx.cached("tracer_base", lambda: Tracer(ctx.points, ctx.faces, scene=ctx.ray_scene))
 
 
+def _prime_scene(ctx) -> None:
+    """Build the context's ray scene and its Embree BVH (built at the first query)."""
+    rs = ctx.ray_scene
+    rs.occluded(rs.center[None, :], np.array([[0.0, 0.0, 1e-3]]))
+
+
 def _context_tracer(ctx, radius):
     """The tracer of winding radius 2r on the context's ray scene.
 
@@ -966,7 +972,8 @@ def _run_exact_vo(c: _Call, m, normals, progress):
     from stelaevis.occlusion.exact import exact_volumetric_obscurance
 
     res = exact_volumetric_obscurance(c.V, c.F, c.r, voxel=None, normals=normals,
-                                      progress_bar=c.progress_bar, progress=progress)
+                                      progress_bar=c.progress_bar, progress=progress,
+                                      scene=c.context.ray_scene)
     return {N.VO: np.asarray(res["vo"], dtype=np.float64),
             N.VO_FRACTION: 1.0 - np.asarray(res["solid_fraction"], np.float64)}
 
@@ -1181,11 +1188,23 @@ def ambient_occlusion(
     pos = 0.0
     prog = Progress(steps, "ambient occlusion", progress=progress)
     frames = {"bfrp": None, "vertex": None}
-    if needs_planes:
-        frames["bfrp"] = ctx.frames(r, progress_bar=progress_bar,
-                                    progress=_sub(progress, pos, span))[0]
-        pos += span
-        prog.advance(1)
+    # the ray scene (Open3D's import, the Embree BVH) is built on a worker thread while the
+    # compiled plane kernels (which release the GIL) run here: a first call overlaps the two
+    prime = None
+    if traced and needs_planes and ctx.get("ray_scene") is None:
+        prime = ThreadPoolExecutor(1)
+        primed = prime.submit(_prime_scene, ctx)
+    try:
+        if needs_planes:
+            frames["bfrp"] = ctx.frames(r, progress_bar=progress_bar,
+                                        progress=_sub(progress, pos, span))[0]
+            pos += span
+            prog.advance(1)
+    finally:
+        if prime is not None:
+            prime.shutdown(wait=True)
+    if prime is not None:
+        primed.result()         # its error, if any, here
     if "vertex" in kinds.values():
         frames["vertex"] = ctx.vertex_normals
     call = _Call(V=V, F=F, r=r, samples=samples, seed=seed, azimuths=azimuths,

@@ -338,6 +338,7 @@ def exact_volumetric_obscurance(
     tile: int = DEFAULT_TILE,
     progress_bar: bool = False,
     progress: Callable[[float, str], bool | None] | None = None,
+    scene=None,
 ) -> dict[str, np.ndarray | float]:
     """Exact volumetric obscurance per vertex: free over solid volume of the ball B(P, r).
 
@@ -370,6 +371,9 @@ def exact_volumetric_obscurance(
         Show a tqdm bar.
     progress : callable, optional
         ``progress(fraction, message) -> bool | None``; returning False cancels.
+    scene : stelaevis._core.rays.RayScene, optional
+        An Embree scene already built on (V, F) (a mesh context's ``ray_scene``: shared with
+        the ray methods, built once per mesh); default: one built here.
 
     Returns
     -------
@@ -489,7 +493,8 @@ def exact_volumetric_obscurance(
     Kf = fft.rfftn(Kp, workers=-1)
     del Kp
 
-    scene = RayScene(V, F)
+    if scene is None:
+        scene = RayScene(V, F)
     cache: dict = {}
     C = np.empty(len(V))
     with Progress(len(bricks), "exact VO", progress_bar=progress_bar, progress=progress) as prog:
