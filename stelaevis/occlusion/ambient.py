@@ -201,6 +201,27 @@ def _border(ctx, radius) -> np.ndarray:
     return ctx.open_border(radius).astype(bool)
 
 
+def _beyond_zone(ctx, radius) -> np.ndarray:
+    """Bool per vertex: within r + 2r of an open edge.
+
+    A chord that crosses nothing is decided by the crossings up to 2r past its ends
+    (:meth:`Tracer._beyond`), so the missing part can mislead the chords of vertices up to
+    3r from an open edge; theirs are decided by the nearest surface point instead.
+    """
+    if ctx.is_closed:
+        return np.zeros(ctx.n_points, dtype=bool)
+
+    def build():
+        from stelaevis._core import meshutil
+
+        reach = 3.0 * float(radius)
+        d = meshutil.distance_to_boundary(ctx.points, ctx.faces, max_distance=reach,
+                                          boundary=(ctx.boundary_edges, ctx.mean_edge_length))
+        return d < reach
+
+    return ctx.cached("beyond_zone", build, radius=radius)
+
+
 def _skirt(ctx, tr, radius):
     """The open edges continued by :data:`SKIRT_REACH` r (a :class:`_inside.Skirt`), or None.
 
@@ -445,7 +466,7 @@ def volumetric_obscurance(
             cones = pool.submit(tr.single_crossing_balls, n_all[:0], r, sel[:0])
             eps = _eps(ctx, epsilon)
             delta_mm = _delta(tr, eps)
-            border = _border(ctx, r)
+            border = _beyond_zone(ctx, r)
             out = {k: np.empty(nsel) for k in ("vo", "vo_fraction", "vo_positive", "vo_negative")}
             Vc32 = _cached(tr, "Vc32", lambda: tr.Vc.astype(np.float32))
 
