@@ -501,7 +501,7 @@ class Tracer:
                                  single=single)
 
     def segment_rays(self, R: np.ndarray, *, delta: np.ndarray,
-                     single: np.ndarray | None = None) -> np.ndarray:
+                     single: np.ndarray | None = None, missed: bool = False):
         """Inside length on the lower/upper halves of each segment ray of the buffer ``R``.
 
         ``R`` (m, 6) float32: origin a and direction d (t in [0, 1] = the segment). ``delta``
@@ -509,12 +509,13 @@ class Tracer:
         few float32 ulps of the coordinates). ``single`` (bool per ray, optional) marks rays
         proven to cross the surface at most once (:meth:`single_crossing_balls`): their
         any-hit test of the rest of the segment is skipped. Returns (m, 2) float32 fractions
-        of |d|.
+        of |d|; with ``missed=True`` also the indices of the rays that hit nothing on the
+        segment (decided by the crossings beyond its ends).
         """
         m = len(R)
         out = np.zeros((m, 2), dtype=np.float32)
         if m == 0:
-            return out
+            return (out, np.empty(0, np.int64)) if missed else out
         tF, fF, nF = self.cast_rays(R, normals=True)
         # full-length column passes, in place (no einsum over strided (m, 3) views, few
         # temporaries): cheaper than gathers when nearly every chord hits
@@ -570,7 +571,7 @@ class Tracer:
         if len(g):
             Rg = R[g].astype(np.float64)
             out[g] = self.general_segments(Rg[:, :3], Rg[:, 3:])
-        return out
+        return (out, none) if missed else out
 
     def _beyond(self, R, tF, sF):
         """State of segments that cross nothing, from the nearest crossings past both ends.

@@ -237,19 +237,17 @@ def _skirt(ctx, tr, radius):
                       radius=radius)
 
 
-def _virtual_chords(tr, R: np.ndarray, steps: int = 11) -> tuple[np.ndarray, np.ndarray]:
+def _virtual_chords(tr, Rn: np.ndarray, steps: int = 11) -> np.ndarray:
     """Inside fractions (lower, upper half) of chords that cross no real surface.
 
-    For the chords of ``R`` (float32 (m, 6), centred) that Embree finds no hit on, the state
+    For the chords ``Rn`` (float32 (k, 6), centred) on which Embree found no hit, the state
     of both ends is taken from the nearest surface point (:meth:`Tracer.side_inside`, the
     surface continued past its open edges); where the ends differ the crossing of the
-    continued surface is found by ``steps`` bisections (to 2^-steps of the chord). Returns the
-    indices of those chords and their (k, 2) fractions of |d| inside on [0, ½] and [½, 1].
+    continued surface is found by ``steps`` bisections (to 2^-steps of the chord). Returns
+    their (k, 2) fractions of |d| inside on [0, ½] and [½, 1].
     """
-    none = np.flatnonzero(~tr.occluded_rays(R))
-    if len(none) == 0:
-        return none, np.zeros((0, 2), np.float32)
-    Rn = R[none].astype(np.float64)
+    none = np.arange(len(Rn))
+    Rn = np.asarray(Rn).astype(np.float64)
     a, d = Rn[:, :3], Rn[:, 3:]
     sa = tr.side_inside(a)
     sb = tr.side_inside(a + d)
@@ -271,7 +269,7 @@ def _virtual_chords(tr, R: np.ndarray, steps: int = 11) -> tuple[np.ndarray, np.
     out = np.empty((len(none), 2), np.float32)
     out[:, 0] = np.clip(np.minimum(i1, 0.5) - i0, 0, None)
     out[:, 1] = np.clip(i1 - np.maximum(i0, 0.5), 0, None)
-    return none, out
+    return out
 
 
 def _sub(progress, start: float, span: float):
@@ -487,11 +485,12 @@ def volumetric_obscurance(
                 if k + 1 < len(chunks):
                     nxt = pool.submit(prepare, *chunks[k + 1])
                 nv = i1 - i0
-                frac = tr.segment_rays(R, delta=dl, single=one)
-                bo = np.flatnonzero(np.repeat(border[sel[i0:i1]], ns))
-                if len(bo):   # open edge within r: chords through the missing part
-                    k_, fr = _virtual_chords(tr, R[bo])
-                    frac[bo[k_]] = fr
+                frac, missed = tr.segment_rays(R, delta=dl, single=one, missed=True)
+                # open edge within 3r: a chord that crosses nothing may pass through the
+                # missing part (or see through it past its ends)
+                bo = missed[border[sel[i0 + missed // ns]]]
+                if len(bo):
+                    frac[bo] = _virtual_chords(tr, R[bo])
                 del R, dl, one
                 frac = frac.reshape(nv, ns, 2)
                 frac *= h[:, :, None]          # half the inside length, mm (L = 2 h)

@@ -33,11 +33,15 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from stelaevis._core.errors import InvalidMeshError, InvalidParameterError
 from stelaevis._core.progress import Progress
+
+if TYPE_CHECKING:
+    from stelaevis._core.rays import RayScene
 
 # sub-voxel offsets of the grid origin (fractions of h): keeps column rays off the vertices and
 # edges of meshes generated on regular grids, where Embree may report a hit twice or not at all
@@ -338,7 +342,7 @@ def exact_volumetric_obscurance(
     tile: int = DEFAULT_TILE,
     progress_bar: bool = False,
     progress: Callable[[float, str], bool | None] | None = None,
-    scene=None,
+    scene: RayScene | None = None,
 ) -> dict[str, np.ndarray | float]:
     """Exact volumetric obscurance per vertex: free over solid volume of the ball B(P, r).
 
@@ -422,7 +426,7 @@ def exact_volumetric_obscurance(
     from scipy import fft
 
     from stelaevis._core.meshutil import signed_volume, unique_edges
-    from stelaevis._core.rays import RayScene
+    from stelaevis._core.rays import RayScene  # noqa: F811 (the run-time import)
 
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
