@@ -925,7 +925,10 @@ def global_illumination(
             occ = tr.occluded_rays(R.reshape(-1, 6)).reshape(len(idx), nl)
             bo = np.flatnonzero(border[idx])
             if skirt is not None and len(bo):   # rays leaving through a hole or a cut side
-                j = np.flatnonzero(~occ[bo].ravel())
+                down = np.einsum("vk,lk->vl", nrm[idx[bo]], L32) < \
+                    np.einsum("vk,vk->v", nrm[idx[bo]], o[bo])[:, None]
+                cand = ~occ[bo] & down       # towards lights below the tangent plane
+                j = np.flatnonzero(cand.ravel())
                 if len(j):
                     ob = occ[bo].ravel()
                     ob[j] = skirt.occluded_rays(R[bo].reshape(-1, 6)[j])

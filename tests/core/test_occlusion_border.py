@@ -80,7 +80,7 @@ def test_open_block_matches_closed_up_to_the_border(block, method):
         # measured means 0.04-2.0 %; the hole's missing roughness (0.15 mm) is the limit
         assert err[k].mean() < 0.025, (method, lo, hi, err[k].mean())
     far = d >= 0.25 * R
-    # measured maxima beyond r/4: VO 2.7 %, AO 3.1 %, GI 2.5 %, the others < 1.5 %
+    # measured maxima beyond r/4: VO 2.7 %, AO 3.2 %, GI 2.3 %, the others < 1.7 %
     assert err[far].max() < 0.05, (method, err[far].max())
 
 
