@@ -164,23 +164,87 @@ class Tracer:
     def side_inside(self, q: np.ndarray) -> np.ndarray:
         """Whether each centred point ``q`` is in the solid by its nearest surface point (§0.6 e).
 
-        q is inside when (q − c)·n_f < 0, c its closest point on the mesh and n_f the normal
-        of c's face. Beyond an open edge the nearest point lies on the edge, so the test
-        continues the boundary face's plane past the edge, within the edge's own Voronoi
-        region: the surface extension that the exact VO uses (:mod:`stelaevis.occlusion.exact`),
-        which closes holes and continues a cut side. Points on the surface count as outside.
+        q is inside when (q − c)·n < 0, c its closest point on the mesh and n the pseudo-normal
+        there (Bærentzen & Aanæs 2005): the face normal inside a face, the sum of the two
+        faces' normals on an edge, the angle-weighted normal at a vertex — exact for closed
+        manifolds, also at convex and concave creases where one face's normal is not. Beyond
+        an open edge the nearest point lies on the edge, whose only face gives the normal, so
+        the test continues the boundary face's plane past the edge, within the edge's Voronoi
+        region: the surface extension that the exact VO uses
+        (:mod:`stelaevis.occlusion.exact`), which closes holes and continues a cut side.
+        Points on the surface count as outside.
         """
         q = np.asarray(q, dtype=np.float32).reshape(-1, 3)
         out = np.zeros(len(q), dtype=bool)
+        vn, nbr = self._pseudo_normals()
         step = self.rs.chunk
+        tol = np.float32(1e-4)
         for i in range(0, len(q), step):
             qi = np.ascontiguousarray(q[i:i + step])
             ans = self.scene.compute_closest_points(self._o3d.core.Tensor.from_numpy(qi),
                                                     nthreads=self.threads)
             c = ans["points"].numpy()
-            n = self.fn[ans["primitive_ids"].numpy().astype(np.int64)]
+            f = ans["primitive_ids"].numpy().astype(np.int64)
+            uv = ans["primitive_uvs"].numpy()
+            w = np.stack([1 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
+            n = self.fn[f].copy()
+            k = np.argmin(w, axis=1)
+            edge = np.flatnonzero(np.take_along_axis(w, k[:, None], 1)[:, 0] < tol)
+            if len(edge):     # on the edge opposite corner k: both faces' normals
+                g = nbr[f[edge], k[edge]]
+                n[edge] += np.where(g[:, None] >= 0, self.fn[np.maximum(g, 0)], 0)
+            kv = np.argmax(w, axis=1)
+            vert = np.flatnonzero(np.take_along_axis(w, kv[:, None], 1)[:, 0] > 1 - tol)
+            if len(vert):     # at a corner: the angle-weighted vertex normal
+                n[vert] = vn[self.F[f[vert], kv[vert]]]
             out[i:i + step] = np.einsum("ij,ij->i", qi - c, n) < 0
         return out
+
+    def _pseudo_normals(self):
+        """Angle-weighted vertex normals and the face across each edge.
+
+        (N, 3) float32 unit normals, and per face and corner k the face across the edge
+        opposite k ((M, 3) int64, -1 on an open or non-manifold edge); built once, shared by
+        every radius.
+        """
+        shared = self._shared
+        with shared["lock"]:
+            if "pseudo" not in shared:
+                V, F = self.Vc, self.F
+                tri = V[F]
+                vn = np.zeros_like(V)
+                for k in range(3):
+                    e1 = tri[:, (k + 1) % 3] - tri[:, k]
+                    e2 = tri[:, (k + 2) % 3] - tri[:, k]
+                    cosang = np.einsum("ij,ij->i", e1, e2) / np.maximum(
+                        np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1), 1e-300)
+                    ang = np.arccos(np.clip(cosang, -1.0, 1.0))
+                    np.add.at(vn, F[:, k], ang[:, None] * self.fn.astype(np.float64))
+                vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
+                # half-edge (a -> b) of corner k is the edge opposite corner (k + 2) % 3
+                m = len(F)
+                a = F[:, [0, 1, 2]].ravel()
+                b = F[:, [1, 2, 0]].ravel()
+                n = int(len(V))
+                key = np.minimum(a, b) * n + np.maximum(a, b)
+                order = np.argsort(key, kind="stable")
+                ks = key[order]
+                nbr = np.full(3 * m, -1, dtype=np.int64)
+                pair = np.flatnonzero(ks[1:] == ks[:-1])
+                lone = np.ones(len(pair), dtype=bool)
+                lone[1:] = pair[1:] != pair[:-1] + 1     # only clean pairs (manifold edges)
+                if len(pair) > 1:
+                    lone[:-1] &= pair[:-1] + 1 != pair[1:]
+                p = pair[lone]
+                h1, h2 = order[p], order[p + 1]
+                nbr[h1] = h2 // 3
+                nbr[h2] = h1 // 3
+                # half-edge index f*3 + j is edge (F[f, j], F[f, j+1]): opposite corner j+2
+                opp = np.full((m, 3), -1, dtype=np.int64)
+                j = np.arange(3 * m)
+                opp[j // 3, (j % 3 + 2) % 3] = nbr
+                shared["pseudo"] = (vn.astype(np.float32), opp)
+        return shared["pseudo"]
 
     # ---------------------------------------------------------------- winding number
     def winding(self, q: np.ndarray, *, max_pairs: int = 4_000_000) -> np.ndarray:
