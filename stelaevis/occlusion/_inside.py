@@ -213,13 +213,16 @@ class Tracer:
                 V, F = self.Vc, self.F
                 tri = V[F]
                 vn = np.zeros_like(V)
+                fn = self.fn.astype(np.float64)
                 for k in range(3):
                     e1 = tri[:, (k + 1) % 3] - tri[:, k]
                     e2 = tri[:, (k + 2) % 3] - tri[:, k]
                     cosang = np.einsum("ij,ij->i", e1, e2) / np.maximum(
                         np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1), 1e-300)
                     ang = np.arccos(np.clip(cosang, -1.0, 1.0))
-                    np.add.at(vn, F[:, k], ang[:, None] * self.fn.astype(np.float64))
+                    for c in range(3):
+                        vn[:, c] += np.bincount(F[:, k], weights=ang * fn[:, c],
+                                                minlength=len(V))
                 vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
                 # half-edge (a -> b) of corner k is the edge opposite corner (k + 2) % 3
                 m = len(F)
