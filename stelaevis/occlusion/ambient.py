@@ -19,8 +19,12 @@ method (array name)    what                              plane     carving      
 
 ``vo`` also stores ``vo_fraction`` = V_free / V_ball = VO / (1 + VO) in [0, 1]. Every method
 writes ``open_border`` (1 = within r of an open edge: the ball or hemisphere reaches past the
-scanned surface, so the value is unreliable; those vertices are left out of the grey-scale
-limits and of :mod:`stelaevis.evaluate`).
+scanned surface; information only, those vertices are left out of the grey-scale limits and of
+:mod:`stelaevis.evaluate`). There every method sees the surface continued past its open edges
+(the exact VO's extension): samples and chords that cross no surface are decided by the
+nearest surface point (:meth:`~stelaevis.occlusion._inside.Tracer.side_inside`), rays are also
+stopped by a skirt along the open edges (:class:`~stelaevis.occlusion._inside.Skirt`), so an
+open scan gives what the closed object gives (docs/occlusion.md, "Up to the open border").
 
 Kernels are numpy functions on ``(V, F)``; :func:`ambient_occlusion` is the thin PyVista face.
 Inside/outside decisions use oriented crossings on short segments, robust to holes and to a
@@ -1125,7 +1129,8 @@ def ambient_occlusion(
         Ray-origin offset in mean edge lengths (default 1e-3).
     mask_border : bool
         Flag vertices within r of an open edge in ``open_border`` and leave them out of the
-        grey-scale limits.
+        grey-scale limits (their values come from the surface continued past the edge,
+        whatever this flag).
     grey : bool
         Add ``grey`` (uint8, decile-clipped, carvings dark) and ``RGB`` for the first method.
     progress_bar : bool
