@@ -150,3 +150,47 @@ def test_open_block_w1_near_border_as_far(block):
     w_all = wasserstein(vo, carved, reliable=front)
     w_far = wasserstein(vo, carved, reliable=far)
     assert abs(w_all - w_far) / w_far < 0.05
+
+
+def test_side_test_exact_at_the_edges_and_corners_of_a_box():
+    """The nearest-point test with pseudo-normals classifies points around a box exactly,
+    also those nearest to an edge or a corner (where one face's normal would be wrong)."""
+    from stelaevis.occlusion._inside import Tracer
+
+    V, F = meshutil.triangles(S.box((20.0, 16.0, 12.0), spacing=2.0))
+    tr = Tracer(V, F, winding_radius=10.0)
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-16, 16, size=(20000, 3))
+    half = np.array([10.0, 8.0, 6.0])
+    # signed distance to the box: keep points more than 1e-3 mm from its surface
+    out_d = np.linalg.norm(np.maximum(np.abs(q) - half, 0), axis=1)
+    in_d = np.min(half - np.abs(q), axis=1)
+    inside = np.all(np.abs(q) < half, axis=1)
+    keep = np.where(inside, in_d, out_d) > 1e-3
+    got = tr.side_inside(q[keep] - tr.center)
+    np.testing.assert_array_equal(got, inside[keep])
+    # points nearest to an edge or a corner are many of them
+    near_feature = (~inside[keep]) & (np.sum(np.abs(q[keep]) > half, axis=1) >= 2)
+    assert near_feature.sum() > 2000
+
+
+def test_skirt_stops_across_a_hole():
+    """The skirt of a hole of radius a reaches past its middle but not to the far rim."""
+    from stelaevis.occlusion._inside import Skirt
+
+    a = 5.0
+    m = S.punch_holes(S.plane(60.0, 0.5), [(0.0, 0.0)], a)
+    V, F = meshutil.triangles(m)
+    be = meshutil.boundary_edges(F)
+    sk = Skirt(V, F, be, 20.0, np.zeros(3))
+    P = sk.points.astype(np.float64)
+    rim = np.hypot(P[:, 0], P[:, 1]) < 10.0
+    n = len(P) // 4
+    base, tip = P[:n], P[2 * n:3 * n]        # rim points and their band ends (first corners)
+    reach = np.linalg.norm(tip - base, axis=1)[rim[:n]]
+    # 4a/3 less one sample step (20/16 mm) for most; the jagged rim's corners stop at 5 mm
+    assert reach.min() >= 0.75 * a and reach.max() < 2 * a
+    assert 4 * a / 3 - 1.25 <= np.median(reach) <= 4 * a / 3
+    np.testing.assert_allclose(P[:, 2], 0.0, atol=1e-9)   # in the plane
+    outer = ~rim[:n]
+    assert np.allclose(np.linalg.norm(tip - base, axis=1)[outer], 20.0)   # the outline: full
