@@ -107,8 +107,13 @@ def history(mesh) -> list[dict]:
     return list(_get_json(mesh, HISTORY_KEY) or [])
 
 
-def entry(operation: str, params: dict[str, Any], *, source_mesh=None, outputs=None) -> dict:
-    """One provenance entry (also used for raster/table sidecars)."""
+def entry(operation: str, params: dict[str, Any], *, source_mesh=None, outputs=None,
+          geometry_hash: str | None = None) -> dict:
+    """One provenance entry (also used for raster/table sidecars).
+
+    ``geometry_hash``: the source mesh's geometry hash if the caller has it already (its mesh
+    context's), so it is not computed again.
+    """
     e = {
         "operation": operation,
         "software": "stelaevis",
@@ -118,7 +123,7 @@ def entry(operation: str, params: dict[str, Any], *, source_mesh=None, outputs=N
         "time_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }
     if source_mesh is not None:
-        e["input_sha256"] = input_hash(source_mesh)
+        e["input_sha256"] = input_hash(source_mesh, geometry_hash=geometry_hash)
         src = source(source_mesh)
         if src:
             e["input_path"] = src.get("path")
@@ -127,11 +132,13 @@ def entry(operation: str, params: dict[str, Any], *, source_mesh=None, outputs=N
     return e
 
 
-def stamp(mesh, operation: str, params: dict[str, Any], *, source_mesh=None, outputs=None):
+def stamp(mesh, operation: str, params: dict[str, Any], *, source_mesh=None, outputs=None,
+          geometry_hash: str | None = None):
     """Append a provenance entry to ``mesh`` (in place) and return the mesh.
 
     ``source_mesh`` is the input the result was computed from; its source record and history are
-    carried over so the output stays traceable to the file.
+    carried over so the output stays traceable to the file. ``geometry_hash``: the source's
+    geometry hash if already known (see :func:`entry`).
     """
     if source_mesh is not None and source_mesh is not mesh:
         src = source(source_mesh)
@@ -142,7 +149,8 @@ def stamp(mesh, operation: str, params: dict[str, Any], *, source_mesh=None, out
             if prior:
                 _set_json(mesh, HISTORY_KEY, prior)
     hist = history(mesh)
-    hist.append(entry(operation, params, source_mesh=source_mesh or mesh, outputs=outputs))
+    hist.append(entry(operation, params, source_mesh=source_mesh or mesh, outputs=outputs,
+                      geometry_hash=geometry_hash))
     _set_json(mesh, HISTORY_KEY, hist)
     return mesh
 

@@ -1263,5 +1263,6 @@ def ambient_occlusion(
                   light_distance=float(light_distance), light_domain=light_domain,
                   epsilon=DEFAULT_EPSILON if epsilon is None else float(epsilon),
                   mask_border=bool(mask_border))
-    provenance.stamp(out, "ambient_occlusion", params, source_mesh=mesh)
+    provenance.stamp(out, "ambient_occlusion", params, source_mesh=mesh,
+                     geometry_hash=ctx.geometry_hash if context is None else None)
     return out
