@@ -31,6 +31,72 @@ GRAZING = 1e-4          # |cos| between ray and face below this: orientation unk
 FOUR_PI = 4.0 * np.pi
 
 
+def pseudo_normals(V: np.ndarray, F: np.ndarray, fn: np.ndarray):
+    """Angle-weighted vertex normals and the face across each edge of a triangle mesh.
+
+    Returns (N, 3) float32 unit normals (Σ angle · face normal at each vertex), and per face
+    and corner k the face across the edge opposite k ((M, 3) int64, -1 on an open or
+    non-manifold edge): what :func:`side_of` needs for the pseudo-normals of edges and corners.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    tri = V[F]
+    vn = np.zeros_like(V)
+    fn64 = np.asarray(fn, dtype=np.float64)
+    for k in range(3):
+        e1 = tri[:, (k + 1) % 3] - tri[:, k]
+        e2 = tri[:, (k + 2) % 3] - tri[:, k]
+        cosang = np.einsum("ij,ij->i", e1, e2) / np.maximum(
+            np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1), 1e-300)
+        ang = np.arccos(np.clip(cosang, -1.0, 1.0))
+        for c in range(3):
+            vn[:, c] += np.bincount(F[:, k], weights=ang * fn64[:, c], minlength=len(V))
+    vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
+    # half-edge f*3 + j is (F[f, j], F[f, j+1]), the edge opposite corner (j + 2) % 3
+    m = len(F)
+    a = F[:, [0, 1, 2]].ravel()
+    b = F[:, [1, 2, 0]].ravel()
+    n = int(len(V))
+    key = np.minimum(a, b) * n + np.maximum(a, b)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    nbr = np.full(3 * m, -1, dtype=np.int64)
+    pair = np.flatnonzero(ks[1:] == ks[:-1])
+    lone = np.ones(len(pair), dtype=bool)      # only clean pairs (manifold edges)
+    if len(pair) > 1:
+        lone[1:] &= pair[1:] != pair[:-1] + 1
+        lone[:-1] &= pair[:-1] + 1 != pair[1:]
+    p = pair[lone]
+    h1, h2 = order[p], order[p + 1]
+    nbr[h1] = h2 // 3
+    nbr[h2] = h1 // 3
+    opp = np.full((m, 3), -1, dtype=np.int64)
+    j = np.arange(3 * m)
+    opp[j // 3, (j % 3 + 2) % 3] = nbr
+    return vn.astype(np.float32), opp
+
+
+def side_of(q, c, f, uv, F, fn, vn, opp, tol: float = 1e-4) -> np.ndarray:
+    """(q − c)·n per point, n the pseudo-normal at its closest point c on face f (uv on f).
+
+    The face normal inside a face, the sum of the two faces' normals on an edge (one face on an
+    open edge), the angle-weighted vertex normal at a corner (Bærentzen & Aanæs 2005):
+    negative inside the solid.
+    """
+    w = np.stack([1 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
+    n = np.asarray(fn)[f].astype(np.float32, copy=True)
+    k = np.argmin(w, axis=1)
+    edge = np.flatnonzero(np.take_along_axis(w, k[:, None], 1)[:, 0] < tol)
+    if len(edge):
+        g = opp[f[edge], k[edge]]
+        n[edge] += np.where(g[:, None] >= 0, np.asarray(fn)[np.maximum(g, 0)], 0)
+    kv = np.argmax(w, axis=1)
+    vert = np.flatnonzero(np.take_along_axis(w, kv[:, None], 1)[:, 0] > 1 - tol)
+    if len(vert):
+        n[vert] = vn[F[f[vert], kv[vert]]]
+    return np.einsum("ij,ij->i", np.asarray(q, np.float64) - c, n)
+
+
 class Tracer:
     """A ray scene plus what the inside/outside logic needs (face normals, winding data).
 
@@ -176,77 +242,27 @@ class Tracer:
         """
         q = np.asarray(q, dtype=np.float32).reshape(-1, 3)
         out = np.zeros(len(q), dtype=bool)
-        vn, nbr = self._pseudo_normals()
+        vn, opp = self._pseudo_normals()
         step = self.rs.chunk
-        tol = np.float32(1e-4)
         for i in range(0, len(q), step):
             qi = np.ascontiguousarray(q[i:i + step])
             ans = self.scene.compute_closest_points(self._o3d.core.Tensor.from_numpy(qi),
                                                     nthreads=self.threads)
-            c = ans["points"].numpy()
             f = ans["primitive_ids"].numpy().astype(np.int64)
-            uv = ans["primitive_uvs"].numpy()
-            w = np.stack([1 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
-            n = self.fn[f].copy()
-            k = np.argmin(w, axis=1)
-            edge = np.flatnonzero(np.take_along_axis(w, k[:, None], 1)[:, 0] < tol)
-            if len(edge):     # on the edge opposite corner k: both faces' normals
-                g = nbr[f[edge], k[edge]]
-                n[edge] += np.where(g[:, None] >= 0, self.fn[np.maximum(g, 0)], 0)
-            kv = np.argmax(w, axis=1)
-            vert = np.flatnonzero(np.take_along_axis(w, kv[:, None], 1)[:, 0] > 1 - tol)
-            if len(vert):     # at a corner: the angle-weighted vertex normal
-                n[vert] = vn[self.F[f[vert], kv[vert]]]
-            out[i:i + step] = np.einsum("ij,ij->i", qi - c, n) < 0
+            out[i:i + step] = side_of(qi, ans["points"].numpy(), f,
+                                      ans["primitive_uvs"].numpy(), self.F, self.fn, vn,
+                                      opp) < 0
         return out
 
     def _pseudo_normals(self):
-        """Angle-weighted vertex normals and the face across each edge.
+        """Angle-weighted vertex normals and the face across each edge (:func:`pseudo_normals`).
 
-        (N, 3) float32 unit normals, and per face and corner k the face across the edge
-        opposite k ((M, 3) int64, -1 on an open or non-manifold edge); built once, shared by
-        every radius.
+        Built once, shared by every radius.
         """
         shared = self._shared
         with shared["lock"]:
             if "pseudo" not in shared:
-                V, F = self.Vc, self.F
-                tri = V[F]
-                vn = np.zeros_like(V)
-                fn = self.fn.astype(np.float64)
-                for k in range(3):
-                    e1 = tri[:, (k + 1) % 3] - tri[:, k]
-                    e2 = tri[:, (k + 2) % 3] - tri[:, k]
-                    cosang = np.einsum("ij,ij->i", e1, e2) / np.maximum(
-                        np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1), 1e-300)
-                    ang = np.arccos(np.clip(cosang, -1.0, 1.0))
-                    for c in range(3):
-                        vn[:, c] += np.bincount(F[:, k], weights=ang * fn[:, c],
-                                                minlength=len(V))
-                vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
-                # half-edge (a -> b) of corner k is the edge opposite corner (k + 2) % 3
-                m = len(F)
-                a = F[:, [0, 1, 2]].ravel()
-                b = F[:, [1, 2, 0]].ravel()
-                n = int(len(V))
-                key = np.minimum(a, b) * n + np.maximum(a, b)
-                order = np.argsort(key, kind="stable")
-                ks = key[order]
-                nbr = np.full(3 * m, -1, dtype=np.int64)
-                pair = np.flatnonzero(ks[1:] == ks[:-1])
-                lone = np.ones(len(pair), dtype=bool)
-                lone[1:] = pair[1:] != pair[:-1] + 1     # only clean pairs (manifold edges)
-                if len(pair) > 1:
-                    lone[:-1] &= pair[:-1] + 1 != pair[1:]
-                p = pair[lone]
-                h1, h2 = order[p], order[p + 1]
-                nbr[h1] = h2 // 3
-                nbr[h2] = h1 // 3
-                # half-edge index f*3 + j is edge (F[f, j], F[f, j+1]): opposite corner j+2
-                opp = np.full((m, 3), -1, dtype=np.int64)
-                j = np.arange(3 * m)
-                opp[j // 3, (j % 3 + 2) % 3] = nbr
-                shared["pseudo"] = (vn.astype(np.float32), opp)
+                shared["pseudo"] = pseudo_normals(self.Vc, self.F, self.fn)
         return shared["pseudo"]
 
     # ---------------------------------------------------------------- winding number
