@@ -31,6 +31,72 @@ GRAZING = 1e-4          # |cos| between ray and face below this: orientation unk
 FOUR_PI = 4.0 * np.pi
 
 
+def pseudo_normals(V: np.ndarray, F: np.ndarray, fn: np.ndarray):
+    """Angle-weighted vertex normals and the face across each edge of a triangle mesh.
+
+    Returns (N, 3) float32 unit normals (Σ angle · face normal at each vertex), and per face
+    and corner k the face across the edge opposite k ((M, 3) int64, -1 on an open or
+    non-manifold edge): what :func:`side_of` needs for the pseudo-normals of edges and corners.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    tri = V[F]
+    vn = np.zeros_like(V)
+    fn64 = np.asarray(fn, dtype=np.float64)
+    for k in range(3):
+        e1 = tri[:, (k + 1) % 3] - tri[:, k]
+        e2 = tri[:, (k + 2) % 3] - tri[:, k]
+        cosang = np.einsum("ij,ij->i", e1, e2) / np.maximum(
+            np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1), 1e-300)
+        ang = np.arccos(np.clip(cosang, -1.0, 1.0))
+        for c in range(3):
+            vn[:, c] += np.bincount(F[:, k], weights=ang * fn64[:, c], minlength=len(V))
+    vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
+    # half-edge f*3 + j is (F[f, j], F[f, j+1]), the edge opposite corner (j + 2) % 3
+    m = len(F)
+    a = F[:, [0, 1, 2]].ravel()
+    b = F[:, [1, 2, 0]].ravel()
+    n = int(len(V))
+    key = np.minimum(a, b) * n + np.maximum(a, b)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    nbr = np.full(3 * m, -1, dtype=np.int64)
+    pair = np.flatnonzero(ks[1:] == ks[:-1])
+    lone = np.ones(len(pair), dtype=bool)      # only clean pairs (manifold edges)
+    if len(pair) > 1:
+        lone[1:] &= pair[1:] != pair[:-1] + 1
+        lone[:-1] &= pair[:-1] + 1 != pair[1:]
+    p = pair[lone]
+    h1, h2 = order[p], order[p + 1]
+    nbr[h1] = h2 // 3
+    nbr[h2] = h1 // 3
+    opp = np.full((m, 3), -1, dtype=np.int64)
+    j = np.arange(3 * m)
+    opp[j // 3, (j % 3 + 2) % 3] = nbr
+    return vn.astype(np.float32), opp
+
+
+def side_of(q, c, f, uv, F, fn, vn, opp, tol: float = 1e-4) -> np.ndarray:
+    """(q − c)·n per point, n the pseudo-normal at its closest point c on face f (uv on f).
+
+    The face normal inside a face, the sum of the two faces' normals on an edge (one face on an
+    open edge), the angle-weighted vertex normal at a corner (Bærentzen & Aanæs 2005):
+    negative inside the solid.
+    """
+    w = np.stack([1 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
+    n = np.asarray(fn)[f].astype(np.float32, copy=True)
+    k = np.argmin(w, axis=1)
+    edge = np.flatnonzero(np.take_along_axis(w, k[:, None], 1)[:, 0] < tol)
+    if len(edge):
+        g = opp[f[edge], k[edge]]
+        n[edge] += np.where(g[:, None] >= 0, np.asarray(fn)[np.maximum(g, 0)], 0)
+    kv = np.argmax(w, axis=1)
+    vert = np.flatnonzero(np.take_along_axis(w, kv[:, None], 1)[:, 0] > 1 - tol)
+    if len(vert):
+        n[vert] = vn[F[f[vert], kv[vert]]]
+    return np.einsum("ij,ij->i", np.asarray(q, np.float64) - c, n)
+
+
 class Tracer:
     """A ray scene plus what the inside/outside logic needs (face normals, winding data).
 
@@ -159,6 +225,45 @@ class Tracer:
         s = np.sign(dn).astype(np.int8)
         s[(np.abs(dn) <= GRAZING * ln) | ~ok] = 0
         return s
+
+    # ---------------------------------------------------------------- open borders
+    def side_inside(self, q: np.ndarray) -> np.ndarray:
+        """Whether each centred point ``q`` is in the solid by its nearest surface point (§0.6 e).
+
+        q is inside when (q − c)·n < 0, c its closest point on the mesh and n the pseudo-normal
+        there (Bærentzen & Aanæs 2005): the face normal inside a face, the sum of the two
+        faces' normals on an edge, the angle-weighted normal at a vertex — exact for closed
+        manifolds, also at convex and concave creases where one face's normal is not. Beyond
+        an open edge the nearest point lies on the edge, whose only face gives the normal, so
+        the test continues the boundary face's plane past the edge, within the edge's Voronoi
+        region: the surface extension that the exact VO uses
+        (:mod:`stelaevis.occlusion.exact`), which closes holes and continues a cut side.
+        Points on the surface count as outside.
+        """
+        q = np.asarray(q, dtype=np.float32).reshape(-1, 3)
+        out = np.zeros(len(q), dtype=bool)
+        vn, opp = self._pseudo_normals()
+        step = self.rs.chunk
+        for i in range(0, len(q), step):
+            qi = np.ascontiguousarray(q[i:i + step])
+            ans = self.scene.compute_closest_points(self._o3d.core.Tensor.from_numpy(qi),
+                                                    nthreads=self.threads)
+            f = ans["primitive_ids"].numpy().astype(np.int64)
+            out[i:i + step] = side_of(qi, ans["points"].numpy(), f,
+                                      ans["primitive_uvs"].numpy(), self.F, self.fn, vn,
+                                      opp) < 0
+        return out
+
+    def _pseudo_normals(self):
+        """Angle-weighted vertex normals and the face across each edge (:func:`pseudo_normals`).
+
+        Built once, shared by every radius.
+        """
+        shared = self._shared
+        with shared["lock"]:
+            if "pseudo" not in shared:
+                shared["pseudo"] = pseudo_normals(self.Vc, self.F, self.fn)
+        return shared["pseudo"]
 
     # ---------------------------------------------------------------- winding number
     def winding(self, q: np.ndarray, *, max_pairs: int = 4_000_000) -> np.ndarray:
@@ -479,7 +584,7 @@ class Tracer:
                                  single=single)
 
     def segment_rays(self, R: np.ndarray, *, delta: np.ndarray,
-                     single: np.ndarray | None = None) -> np.ndarray:
+                     single: np.ndarray | None = None, missed: bool = False):
         """Inside length on the lower/upper halves of each segment ray of the buffer ``R``.
 
         ``R`` (m, 6) float32: origin a and direction d (t in [0, 1] = the segment). ``delta``
@@ -487,12 +592,13 @@ class Tracer:
         few float32 ulps of the coordinates). ``single`` (bool per ray, optional) marks rays
         proven to cross the surface at most once (:meth:`single_crossing_balls`): their
         any-hit test of the rest of the segment is skipped. Returns (m, 2) float32 fractions
-        of |d|.
+        of |d|; with ``missed=True`` also the indices of the rays that hit nothing on the
+        segment (decided by the crossings beyond its ends).
         """
         m = len(R)
         out = np.zeros((m, 2), dtype=np.float32)
         if m == 0:
-            return out
+            return (out, np.empty(0, np.int64)) if missed else out
         tF, fF, nF = self.cast_rays(R, normals=True)
         # full-length column passes, in place (no einsum over strided (m, 3) views, few
         # temporaries): cheaper than gathers when nearly every chord hits
@@ -548,7 +654,7 @@ class Tracer:
         if len(g):
             Rg = R[g].astype(np.float64)
             out[g] = self.general_segments(Rg[:, :3], Rg[:, 3:])
-        return out
+        return (out, none) if missed else out
 
     def _beyond(self, R, tF, sF):
         """State of segments that cross nothing, from the nearest crossings past both ends.
@@ -612,3 +718,110 @@ class Tracer:
             Rb = R[bad].astype(np.float64)
             out[bad] = ~self.general_points(Rb[:, :3], Rb[:, 3:])
         return out
+
+
+class Skirt:
+    """The open edges of a mesh continued by a band of triangles, for occlusion tests only.
+
+    Each open edge a → b of face f (normal n_f) is extruded by ``length`` mm along its
+    outward in-plane direction (b − a) × n_f, averaged at each boundary vertex so that the
+    quads of neighbouring edges join; with ``normals`` (the best-fit-plane normals) that
+    direction is projected into the local best-fit plane, so the band follows the surface at
+    the scale r rather than the single rough boundary face. Rays that would leave through a
+    hole or a cut side are stopped there, as the closed object's surface would stop them;
+    the bands from the two sides of a small hole overlap, which an any-hit test does not
+    mind.
+    Coordinates are the tracer's centred ones.
+
+    Parameters
+    ----------
+    V, F : mesh arrays (mm; F int (M, 3), outward oriented).
+    boundary : (E_b, 2) int array
+        The open edges (sorted or not).
+    length : float
+        How far the band reaches past the edges, mm.
+    center : (3,) array
+        The tracer's centre, subtracted from the band's coordinates.
+    threads : int
+        Embree threads.
+    normals : (N, 3) array, optional
+        Unit normals of the local plane at each vertex (only the boundary vertices' are used).
+    """
+
+    def __init__(self, V, F, boundary, length, center, threads=0, normals=None):
+        import open3d as o3d
+
+        self._o3d = o3d
+        self.threads = int(threads)
+        V = np.asarray(V, dtype=np.float64)
+        F = np.asarray(F, dtype=np.int64)
+        b = np.asarray(boundary, dtype=np.int64).reshape(-1, 2)
+        n = int(len(V))
+        key = np.sort(b, axis=1)
+        bkey = np.unique(key[:, 0] * n + key[:, 1])
+        he = np.stack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]], axis=1).reshape(-1, 2)
+        hk = np.minimum(he[:, 0], he[:, 1]) * n + np.maximum(he[:, 0], he[:, 1])
+        hit = np.flatnonzero(np.isin(hk, bkey))
+        a, c = he[hit, 0], he[hit, 1]
+        face = hit // 3
+        fn = np.cross(V[F[face, 1]] - V[F[face, 0]], V[F[face, 2]] - V[F[face, 0]])
+        fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+        e = np.cross(V[c] - V[a], fn)
+        e /= np.maximum(np.linalg.norm(e, axis=1, keepdims=True), 1e-300)
+        ev = np.zeros((n, 3))
+        np.add.at(ev, a, e)
+        np.add.at(ev, c, e)
+        if normals is not None:   # in the local best-fit plane: smooth, not the rough face
+            nv = np.asarray(normals, dtype=np.float64)
+            ev -= np.einsum("ij,ij->i", ev, nv)[:, None] * nv
+        ev /= np.maximum(np.linalg.norm(ev, axis=1, keepdims=True), 1e-300)
+        self.n_edges = len(hit)
+        L = self._reach(V, F, np.unique(np.r_[a, c]), ev, float(length), threads)
+        pa, pc = V[a] - center, V[c] - center
+        qa, qc = pa + L[a, None] * ev[a], pc + L[c, None] * ev[c]
+        P = np.concatenate([pa, pc, qa, qc]).astype(np.float32)
+        m = len(hit)
+        i = np.arange(m)
+        T = np.concatenate([np.stack([i + m, i, i + 2 * m], 1),
+                            np.stack([i + m, i + 2 * m, i + 3 * m], 1)]).astype(np.uint32)
+        self.scene = None
+        if m:
+            self.scene = o3d.t.geometry.RaycastingScene()
+            self.scene.add_triangles(o3d.core.Tensor(P), o3d.core.Tensor(T))
+        self.points = P
+        self.triangles = T
+
+    def _reach(self, V, F, bv, ev, length, threads, samples=16):
+        """Per boundary vertex: how far its band goes (array over all vertices, 0 elsewhere).
+
+        The band stops where it comes back towards other surface: at the first sample t
+        along it whose distance to the mesh is below t/2 (across a hole of radius a it ends
+        at about 4a/3, past the middle, before the far rim; along a cut side or a free outline
+        it runs the full ``length``).
+        """
+        o3d = self._o3d
+        L = np.zeros(len(V))
+        if len(bv) == 0:
+            return L
+        c0 = V.mean(axis=0)
+        sc = o3d.t.geometry.RaycastingScene()
+        sc.add_triangles(o3d.core.Tensor((V - c0).astype(np.float32)),
+                         o3d.core.Tensor(F.astype(np.uint32)))
+        t = length * (np.arange(1, samples + 1) / samples)
+        q = (V[bv, None, :] - c0) + t[None, :, None] * ev[bv, None, :]
+        d = sc.compute_distance(o3d.core.Tensor(q.reshape(-1, 3).astype(np.float32)),
+                                nthreads=int(threads)).numpy().reshape(len(bv), samples)
+        close = d < 0.5 * t[None, :]
+        first = np.where(close.any(axis=1), close.argmax(axis=1), samples)
+        L[bv] = np.where(first > 0, t[np.maximum(first - 1, 0)], 0.0)
+        L[bv] = np.where(first == samples, length, L[bv])
+        return L
+
+    def occluded_rays(self, R: np.ndarray, tfar: float = 1.0) -> np.ndarray:
+        """Any hit on the band with t in [0, tfar] (bool) for a float32 ray buffer."""
+        if self.scene is None or len(R) == 0:
+            return np.zeros(len(R), dtype=bool)
+        R = np.ascontiguousarray(R, dtype=np.float32)
+        ans = self.scene.test_occlusions(self._o3d.core.Tensor.from_numpy(R), tnear=0.0,
+                                         tfar=float(tfar), nthreads=self.threads)
+        return ans.numpy().astype(bool, copy=False)

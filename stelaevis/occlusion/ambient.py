@@ -19,8 +19,12 @@ method (array name)    what                              plane     carving      
 
 ``vo`` also stores ``vo_fraction`` = V_free / V_ball = VO / (1 + VO) in [0, 1]. Every method
 writes ``open_border`` (1 = within r of an open edge: the ball or hemisphere reaches past the
-scanned surface, so the value is unreliable; those vertices are left out of the grey-scale
-limits and of :mod:`stelaevis.evaluate`).
+scanned surface; information only, those vertices are left out of the grey-scale limits and of
+:mod:`stelaevis.evaluate`). There every method sees the surface continued past its open edges
+(the exact VO's extension): samples and chords that cross no surface are decided by the
+nearest surface point (:meth:`~stelaevis.occlusion._inside.Tracer.side_inside`), rays are also
+stopped by a skirt along the open edges (:class:`~stelaevis.occlusion._inside.Skirt`), so an
+open scan gives what the closed object gives (docs/occlusion.md, "Up to the open border").
 
 Kernels are numpy functions on ``(V, F)``; :func:`ambient_occlusion` is the thin PyVista face.
 Inside/outside decisions use oriented crossings on short segments, robust to holes and to a
@@ -72,6 +76,8 @@ PRESETS = {"comparison": 200, "fast": 16}
 
 RAY_BUDGET = 1 << 18          # rays per chunk: ~25 MB of working arrays (cache-friendlier)
 DEFAULT_EPSILON = 1e-3        # ray-origin offset, in mean edge lengths (§0.1)
+#: how far (in r) the open edges are continued for the rays of svf, po, no and gi
+SKIRT_REACH = 2.0
 _METHOD_TAG = {m: i + 1 for i, m in enumerate(METHODS)}
 
 
@@ -149,6 +155,12 @@ def _base_tracer(ctx):
     return ctx.cached("tracer_base", lambda: Tracer(ctx.points, ctx.faces, scene=ctx.ray_scene))
 
 
+def _prime_scene(ctx) -> None:
+    """Build the context's ray scene and its Embree BVH (built at the first query)."""
+    rs = ctx.ray_scene
+    rs.occluded(rs.center[None, :], np.array([[0.0, 0.0, 1e-3]]))
+
+
 def _context_tracer(ctx, radius):
     """The tracer of winding radius 2r on the context's ray scene.
 
@@ -184,6 +196,84 @@ def _delta(tr, eps):
     """Step past a crossing (mm): a few float32 ulps of the centred coordinates, at least ε."""
     ext = _cached(tr, "extent", lambda: float(np.abs(tr.Vc).max(initial=1.0)))
     return max(eps, 8.0 * np.finfo(np.float32).eps * ext, 1e-9)
+
+
+def _border(ctx, radius) -> np.ndarray:
+    """Bool per vertex: within r of an open edge (the ball reaches past the scanned surface)."""
+    if ctx.is_closed:
+        return np.zeros(ctx.n_points, dtype=bool)
+    return ctx.open_border(radius).astype(bool)
+
+
+def _beyond_zone(ctx, radius) -> np.ndarray:
+    """Bool per vertex: within r + 2r of an open edge.
+
+    A chord that crosses nothing is decided by the crossings up to 2r past its ends
+    (:meth:`Tracer._beyond`), so the missing part can mislead the chords of vertices up to
+    3r from an open edge; theirs are decided by the nearest surface point instead.
+    """
+    if ctx.is_closed:
+        return np.zeros(ctx.n_points, dtype=bool)
+
+    def build():
+        from stelaevis._core import meshutil
+
+        reach = 3.0 * float(radius)
+        d = meshutil.distance_to_boundary(ctx.points, ctx.faces, max_distance=reach,
+                                          boundary=(ctx.boundary_edges, ctx.mean_edge_length))
+        return d < reach
+
+    return ctx.cached("beyond_zone", build, radius=radius)
+
+
+def _skirt(ctx, tr, radius):
+    """The open edges continued by :data:`SKIRT_REACH` r (a :class:`_inside.Skirt`), or None.
+
+    Kept in the context per radius; a closed mesh has none.
+    """
+    if ctx.is_closed:
+        return None
+    from stelaevis.occlusion._inside import Skirt
+
+    return ctx.cached("skirt", lambda: Skirt(ctx.points, ctx.faces, ctx.boundary_edges,
+                                             SKIRT_REACH * float(radius), tr.center,
+                                             tr.threads, normals=ctx.frames(radius)[0]),
+                      radius=radius)
+
+
+def _virtual_chords(tr, Rn: np.ndarray, steps: int = 11) -> np.ndarray:
+    """Inside fractions (lower, upper half) of chords that cross no real surface.
+
+    For the chords ``Rn`` (float32 (k, 6), centred) on which Embree found no hit, the state
+    of both ends is taken from the nearest surface point (:meth:`Tracer.side_inside`, the
+    surface continued past its open edges); where the ends differ the crossing of the
+    continued surface is found by ``steps`` bisections (to 2^-steps of the chord). Returns
+    their (k, 2) fractions of |d| inside on [0, ½] and [½, 1].
+    """
+    none = np.arange(len(Rn))
+    Rn = np.asarray(Rn).astype(np.float64)
+    a, d = Rn[:, :3], Rn[:, 3:]
+    sa = tr.side_inside(a)
+    sb = tr.side_inside(a + d)
+    lo = np.zeros(len(none))
+    hi = np.ones(len(none))
+    cut = np.flatnonzero(sa != sb)
+    for _ in range(int(steps)):
+        if len(cut) == 0:
+            break
+        mid = 0.5 * (lo[cut] + hi[cut])
+        sm = tr.side_inside(a[cut] + mid[:, None] * d[cut])
+        same = sm == sa[cut]
+        lo[cut] = np.where(same, mid, lo[cut])
+        hi[cut] = np.where(same, hi[cut], mid)
+    ts = 0.5 * (lo + hi)
+    # inside: [0, 1] both ends in, [0, t*] lower end in only, [t*, 1] upper end in only
+    i0 = np.where(sa, 0.0, np.where(sb, ts, 1.0))
+    i1 = np.where(sa, np.where(sb, 1.0, ts), np.where(sb, 1.0, 1.0))
+    out = np.empty((len(none), 2), np.float32)
+    out[:, 0] = np.clip(np.minimum(i1, 0.5) - i0, 0, None)
+    out[:, 1] = np.clip(i1 - np.maximum(i0, 0.5), 0, None)
+    return out
 
 
 def _sub(progress, start: float, span: float):
@@ -378,6 +468,7 @@ def volumetric_obscurance(
             cones = pool.submit(tr.single_crossing_balls, n_all[:0], r, sel[:0])
             eps = _eps(ctx, epsilon)
             delta_mm = _delta(tr, eps)
+            border = _beyond_zone(ctx, r)
             out = {k: np.empty(nsel) for k in ("vo", "vo_fraction", "vo_positive", "vo_negative")}
             Vc32 = _cached(tr, "Vc32", lambda: tr.Vc.astype(np.float32))
 
@@ -398,7 +489,12 @@ def volumetric_obscurance(
                 if k + 1 < len(chunks):
                     nxt = pool.submit(prepare, *chunks[k + 1])
                 nv = i1 - i0
-                frac = tr.segment_rays(R, delta=dl, single=one)
+                frac, missed = tr.segment_rays(R, delta=dl, single=one, missed=True)
+                # open edge within 3r: a chord that crosses nothing may pass through the
+                # missing part (or see through it past its ends)
+                bo = missed[border[sel[i0 + missed // ns]]]
+                if len(bo):
+                    frac[bo] = _virtual_chords(tr, R[bo])
                 del R, dl, one
                 frac = frac.reshape(nv, ns, 2)
                 frac *= h[:, :, None]          # half the inside length, mm (L = 2 h)
@@ -486,6 +582,7 @@ def sphere_ao(
     m_all = ctx.vertex_normals if normals is None else np.asarray(normals, float)
     tr = _tracer(ctx, tracer, r)
     eps = _delta(tr, _eps(ctx, epsilon))    # at least a few float32 ulps of the coordinates
+    border = _border(ctx, r)
     res = np.empty(len(sel))
     with Progress(len(sel), "ambient occlusion", progress_bar=progress_bar,
                   progress=progress) as prog:
@@ -509,12 +606,23 @@ def sphere_ao(
             R[:, :, :3] = A[:, None, :]
             R[:, :, 3:] = P[:, None, :] + rho[..., None] * u - A[:, None, :]
             free = tr.point_rays_outside(R.reshape(-1, 6)).reshape(nv, ns)
+            bo = np.flatnonzero(border[idx])
+            if len(bo):
+                # open edge within r: a segment that crosses no surface may pass through the
+                # missing part; the nearest surface point decides those samples (a segment
+                # that crosses real surface does not also cross its local continuation)
+                fb = free[bo]
+                vi, si = np.nonzero(fb)
+                q = P[bo[vi]] + rho[bo[vi], si, None] * u[bo[vi], si]
+                fb[vi, si] = ~tr.side_inside(q)
+                free[bo] = fb
             res[i0:i1] = free.mean(axis=1)
             prog.advance(nv)
     return res
 
 
-def _horizon_scan(tr, P, n, t1, t2, r, eps, azimuths, elevations, refine, *, zenith_down):
+def _horizon_scan(tr, P, n, t1, t2, r, eps, azimuths, elevations, refine, *, zenith_down,
+                  skirt=None, border=None):
     """Per (vertex, azimuth): the horizon angle by a top-down scan with early exit + bisection.
 
     ``zenith_down=False`` (SVF): elevations θ from π/2 (zenith) down to 0; returns the highest
@@ -538,8 +646,16 @@ def _horizon_scan(tr, P, n, t1, t2, r, eps, azimuths, elevations, refine, *, zen
                                     + np.cos(ang)[:, None] * nk[ids])
         return np.float32(r) * (np.cos(ang)[:, None] * dk[ids] + np.sin(ang)[:, None] * nk[ids])
 
+    pair_border = None if skirt is None or border is None else np.repeat(border, K)
+
     def blocked(ids, ang):
-        return tr.occluded(o[ids], direction(ids, ang))
+        d = direction(ids, ang)
+        b = tr.occluded(o[ids], d)
+        if pair_border is not None:   # rays through a hole or past a cut side
+            j = np.flatnonzero(pair_border[ids] & ~b)
+            if len(j):
+                b[j] = skirt.occluded_rays(tr.rays(o[ids[j]], d[j]))
+        return b
 
     npair = nv * K
     found = np.full(npair, -1, dtype=np.int64)
@@ -595,12 +711,15 @@ def _horizon_kernel(V, F, radius, azimuths, elevations, refine, normals, epsilon
         tr = _tracer(ctx, tracer, r)
         eps = _delta(tr, _eps(ctx, epsilon))
         per = int(azimuths) * (2 * int(elevations) if zenith_down else int(elevations))
+        border = _border(ctx, r)
+        skirt = _skirt(ctx, tr, r) if border.any() else None
         res = np.empty((len(sel), int(azimuths)))
         for i0, i1 in _vertex_chunks(len(sel), max(per // 3, 1)):
             idx = sel[i0:i1]
             res[i0:i1] = _horizon_scan(tr, tr.Vc[idx], n_all[idx], t1_all[idx], t2_all[idx], r,
                                        eps, azimuths, elevations, refine,
-                                       zenith_down=zenith_down)
+                                       zenith_down=zenith_down, skirt=skirt,
+                                       border=border[idx])
             prog.advance(len(idx))
     return res
 
@@ -739,7 +858,7 @@ def global_illumination(
     domain: str = "sphere", normals: np.ndarray | None = None, epsilon: float | None = None,
     vertices: np.ndarray | None = None, tracer: Tracer | None = None,
     progress_bar: bool = False, progress: Callable[[float, str], bool | None] | None = None,
-    context: MeshContext | None = None,
+    context: MeshContext | None = None, radius: float = 10.0,
 ) -> np.ndarray:
     """Fraction of distant point lights visible from each vertex (Part II; §A6).
 
@@ -775,6 +894,10 @@ def global_illumination(
     context : MeshContext, optional
         The mesh context of (V, F) (:mod:`stelaevis._core.context`): frames, ray scene and mean
         edge come from it; default the shared one of this geometry.
+    radius : float
+        Open meshes: the rays of the vertices within ``radius`` mm of an open edge are also
+        stopped by the surface continued :data:`SKIRT_REACH` ``radius`` past it (a hole or a
+        cut side blocks them as the closed object would); :func:`ambient_occlusion` passes its r.
 
     Returns
     -------
@@ -785,12 +908,15 @@ def global_illumination(
     sel = _sel(vertices, len(V))
     ctx = _context(V, F, context)
     nrm = ctx.vertex_normals if normals is None else np.asarray(normals, float)
+    r_border = _check_positive("radius (mm)", radius)
     # the winding radius only matters on the general path; 20 mm, not kept per radius
     tr = tracer if tracer is not None else _base_tracer(ctx).with_radius(20.0)
     eps = _delta(tr, _eps(ctx, epsilon))
     L = float(distance) * light_directions(lights, domain)    # centroid = origin (centred)
     nl = len(L)
     L32 = L.astype(np.float32)
+    border = _border(ctx, r_border)
+    skirt = _skirt(ctx, tr, r_border) if border[sel].any() else None
     res = np.empty(len(sel))
     with Progress(len(sel), "global illumination", progress_bar=progress_bar,
                   progress=progress) as prog:
@@ -801,6 +927,16 @@ def global_illumination(
             R[:, :, :3] = o[:, None, :]
             R[:, :, 3:] = L32[None, :, :] - o[:, None, :]
             occ = tr.occluded_rays(R.reshape(-1, 6)).reshape(len(idx), nl)
+            bo = np.flatnonzero(border[idx])
+            if skirt is not None and len(bo):   # rays leaving through a hole or a cut side
+                down = np.einsum("vk,lk->vl", nrm[idx[bo]], L32) < \
+                    np.einsum("vk,vk->v", nrm[idx[bo]], o[bo])[:, None]
+                cand = ~occ[bo] & down       # towards lights below the tangent plane
+                j = np.flatnonzero(cand.ravel())
+                if len(j):
+                    ob = occ[bo].ravel()
+                    ob[j] = skirt.occluded_rays(R[bo].reshape(-1, 6)[j])
+                    occ[bo] = ob.reshape(len(bo), nl)
             res[i0:i1] = 1.0 - occ.mean(axis=1)
             prog.advance(len(idx))
     return res
@@ -863,14 +999,15 @@ def _run_exact_vo(c: _Call, m, normals, progress):
     from stelaevis.occlusion.exact import exact_volumetric_obscurance
 
     res = exact_volumetric_obscurance(c.V, c.F, c.r, voxel=None, normals=normals,
-                                      progress_bar=c.progress_bar, progress=progress)
+                                      progress_bar=c.progress_bar, progress=progress,
+                                      scene=c.context.ray_scene)
     return {N.VO: np.asarray(res["vo"], dtype=np.float64),
             N.VO_FRACTION: 1.0 - np.asarray(res["solid_fraction"], np.float64)}
 
 
 def _run_gi(c: _Call, m, normals, progress):
     return {N.GI: global_illumination(c.V, c.F, lights=c.lights, distance=c.light_distance,
-                                      domain=c.light_domain, normals=normals,
+                                      domain=c.light_domain, normals=normals, radius=c.r,
                                       **c.kw(progress))}
 
 
@@ -992,7 +1129,8 @@ def ambient_occlusion(
         Ray-origin offset in mean edge lengths (default 1e-3).
     mask_border : bool
         Flag vertices within r of an open edge in ``open_border`` and leave them out of the
-        grey-scale limits.
+        grey-scale limits (their values come from the surface continued past the edge,
+        whatever this flag).
     grey : bool
         Add ``grey`` (uint8, decile-clipped, carvings dark) and ``RGB`` for the first method.
     progress_bar : bool
@@ -1078,11 +1216,23 @@ def ambient_occlusion(
     pos = 0.0
     prog = Progress(steps, "ambient occlusion", progress=progress)
     frames = {"bfrp": None, "vertex": None}
-    if needs_planes:
-        frames["bfrp"] = ctx.frames(r, progress_bar=progress_bar,
-                                    progress=_sub(progress, pos, span))[0]
-        pos += span
-        prog.advance(1)
+    # the ray scene (Open3D's import, the Embree BVH) is built on a worker thread while the
+    # compiled plane kernels (which release the GIL) run here: a first call overlaps the two
+    prime = None
+    if traced and needs_planes and ctx.get("ray_scene") is None:
+        prime = ThreadPoolExecutor(1)
+        primed = prime.submit(_prime_scene, ctx)
+    try:
+        if needs_planes:
+            frames["bfrp"] = ctx.frames(r, progress_bar=progress_bar,
+                                        progress=_sub(progress, pos, span))[0]
+            pos += span
+            prog.advance(1)
+    finally:
+        if prime is not None:
+            prime.shutdown(wait=True)
+    if prime is not None:
+        primed.result()         # its error, if any, here
     if "vertex" in kinds.values():
         frames["vertex"] = ctx.vertex_normals
     call = _Call(V=V, F=F, r=r, samples=samples, seed=seed, azimuths=azimuths,
@@ -1113,5 +1263,6 @@ def ambient_occlusion(
                   light_distance=float(light_distance), light_domain=light_domain,
                   epsilon=DEFAULT_EPSILON if epsilon is None else float(epsilon),
                   mask_border=bool(mask_border))
-    provenance.stamp(out, "ambient_occlusion", params, source_mesh=mesh)
+    provenance.stamp(out, "ambient_occlusion", params, source_mesh=mesh,
+                     geometry_hash=ctx.geometry_hash if context is None else None)
     return out
