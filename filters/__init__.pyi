@@ -41,9 +41,9 @@ class MeshReader(StelaevisAlgorithm):
     def SetFileName(self, value: str | None) -> None:
         """Set ``path``; default None."""
     def GetFileName(self) -> str | None: ...
-    def SetUnits(self, value: Literal["auto", "mm", "cm", "m"]) -> None:
+    def SetUnits(self, value: str) -> None:
         """Set ``units``; default 'auto'."""
-    def GetUnits(self) -> Literal["auto", "mm", "cm", "m"]: ...
+    def GetUnits(self) -> str: ...
 
 
 class AmbientOcclusionFilter(CapabilityFilter):

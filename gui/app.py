@@ -30,7 +30,12 @@ from pyvistaqt import MainWindow, QtInteractor  # noqa: E402
 
 from stelaevis.gui import services  # noqa: E402
 from stelaevis.gui.controller import Controller  # noqa: E402
-from stelaevis.gui.dialogs import ErrorReporter, ProjectionDialog, UnitsDialog  # noqa: E402
+from stelaevis.gui.dialogs import (  # noqa: E402
+    ErrorReporter,
+    ProjectionDialog,
+    RescaleDialog,
+    UnitsDialog,
+)
 from stelaevis.gui.panels import (  # noqa: E402
     LayersPanel,
     LightPanel,
@@ -146,6 +151,9 @@ class StelaevisWindow(MainWindow):
         m = mb.addMenu("&Mesh")
         self._action(m, "&Clean", self.ctrl.clean_mesh, feature="clean",
                      tip="Remove duplicates and degenerate faces, fix orientation")
+        self._action(m, "&Rescale…", self.rescale_dialog, feature="rescale",
+                     tip="Fix a wrong unit: multiply by a factor, or scale from a known "
+                         "distance (pick two points, type their true length)")
         self._action(m, "Show &report", lambda: self.left_tabs.setCurrentWidget(self.report))
         meas = mb.addMenu("Mea&sure")
         for mode, label in MeasurePanel.MODES:
@@ -190,6 +198,8 @@ class StelaevisWindow(MainWindow):
         c.status.connect(self.status_label.setText)
         c.opened.connect(self._opened)
         c.doc.subscribe(self._on_document)
+        c.parameter_suggested.connect(self._take_suggestion)
+        c.rescale_points.connect(self._rescale_points)
         self.light.changed.connect(self._light_changed)
         self.measure.mode_changed.connect(self.set_mode)
         self.measure.measure_region.connect(c.measure_region)
@@ -231,11 +241,44 @@ class StelaevisWindow(MainWindow):
         self.processing.set_has_mesh(doc.is_open)
         if event in ("opened",):
             rep = doc.report
+            self.processing.set_mesh_size(getattr(rep, "diagonal_mm", None),
+                                          getattr(rep, "mean_edge_length_mm", None))
             self.report.show_report(services.report_text(rep), services.report_needs_cleaning(
                 rep), services.feature("clean")[0])
         sname = "original mesh" if doc.active_surface == "original" else \
             doc.layer(doc.active_surface).name if doc.is_open else ""
         self.processing.set_target(f"Runs on: {sname}" if doc.is_open else "")
+
+    def rescale_dialog(self) -> RescaleDialog | None:
+        """Mesh ▸ Rescale (kept as ``self.rescale_box`` while it is open)."""
+        if not self.ctrl.doc.is_open:
+            return None
+        dlg = RescaleDialog(float(self.ctrl.doc.mesh.length), self)
+        dlg.setAttribute(Qt.WA_DeleteOnClose)
+        dlg.pick_button.clicked.connect(self._rescale_pick)
+        dlg.accepted.connect(lambda: self.ctrl.rescale_mesh(**dlg.options()))
+        dlg.finished.connect(lambda *_: setattr(self, "rescale_box", None))
+        self.rescale_box = dlg
+        dlg.open()
+        return dlg
+
+    rescale_box: RescaleDialog | None = None
+
+    def _rescale_pick(self) -> None:
+        self.rescale_box.hide()
+        self.set_mode("rescale")
+
+    def _rescale_points(self, a, b) -> None:
+        self.set_mode("navigate")
+        if self.rescale_box is not None:
+            self.rescale_box.set_points(a, b)
+            self.rescale_box.show()
+
+    def _take_suggestion(self, op_id: str, name: str, value) -> None:
+        """The error dialog's suggested value, taken: the form shows it too."""
+        if self.processing.operation is not None and self.processing.operation.id == op_id \
+                and name in self.processing.fields:
+            self.processing.fields[name].set_value(value)
 
     def _opened(self, path: str) -> None:
         name = os.path.basename(path) if path else "untitled"
@@ -257,7 +300,8 @@ class StelaevisWindow(MainWindow):
         hints = {"navigate": "Navigate: drag to rotate, scroll to zoom.",
                  "distance": "Distance: click two points on the surface.",
                  "brush": "Region brush: click on the surface to paint; then Measure region.",
-                 "section": "Section: click two points; the cut follows the view direction."}
+                 "section": "Section: click two points; the cut follows the view direction.",
+                 "rescale": "Rescale: click the two ends of the known distance."}
         self.status_label.setText(hints[mode])
 
     def _clear_measurements(self) -> None:
@@ -265,7 +309,10 @@ class StelaevisWindow(MainWindow):
         self.ctrl.clear_region()
 
     def _ask_units(self, path: str, guess: str) -> str | None:
-        dlg = UnitsDialog(path, guess, self)
+        info = self.ctrl.units_question or {}
+        dlg = UnitsDialog(path, guess, self, diagonal=info.get("diagonal"),
+                          why=info.get("why", ""))
+        self.units_dialog = dlg           # tests answer it as a user does
         return dlg.unit() if dlg.exec() == QDialog.Accepted else None
 
     # --- recent files, drag and drop ---------------------------------------------------------
@@ -450,8 +497,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="stelaevis-gui",
                                      description="Desktop app for revealing carvings on 3D scans")
     parser.add_argument("file", nargs="?", help="mesh or project file to open")
-    parser.add_argument("--units", choices=["auto", "mm", "cm", "m"], default=None,
-                        help="unit of the mesh file (default: guess, ask when unsure)")
+    parser.add_argument("--units", default=None, metavar="UNIT",
+                        help="unit of the mesh file: auto, um, mm, cm, m, or a scale factor "
+                             "in mm per file unit (default: guess, ask when unsure)")
     args = parser.parse_args(argv)
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("stelaevis-gui")

@@ -48,6 +48,8 @@ class Controller(QObject):
     operation_done = Signal(str)
     task_ended = Signal(str, str)         # label, status
     exported = Signal(list)
+    parameter_suggested = Signal(str, str, object)   # operation, parameter, value taken
+    rescale_points = Signal(tuple, tuple)             # two points picked for Mesh ▸ Rescale
 
     def __init__(self, reporter: ErrorReporter, parent=None):
         super().__init__(parent)
@@ -58,6 +60,8 @@ class Controller(QObject):
         self.runner = TaskRunner(self)
         self.viewer = None                 # set by the window (view direction, light state)
         self.ask_units: Callable[[str, str], str | None] | None = None
+        #: what the reader said about the last guessed unit (diagonal in file units, reason)
+        self.units_question: dict = {}
         self.light = {"azimuth": 135.0, "elevation": 30.0, "raking": True}
         self.project_path: str | None = None
         self._queue: list[tuple] = []
@@ -83,10 +87,14 @@ class Controller(QObject):
 
     # --- running tasks ---------------------------------------------------------------------
     def _start(self, fn: Callable, label: str, on_success: Callable,
-               on_cancel: Callable | None = None) -> None:
-        """Run ``fn(progress)`` on the worker; failures become dialogs titled ``label``."""
+               on_cancel: Callable | None = None, fix: Callable | None = None) -> None:
+        """Run ``fn(progress)`` on the worker; failures become dialogs titled ``label``.
+
+        ``fix(exc)`` may return ``(button text, callable)``: the dialog offers it as a button.
+        """
         def failed(exc, tb):
-            self.reporter.report(f"{label} failed", exc, tb)
+            self.reporter.report(f"{label} failed", exc, tb,
+                                 fix=fix(exc) if fix is not None else None)
             self.status.emit(f"{label} failed: {exc}")
 
         def succeeded(result):
@@ -104,7 +112,7 @@ class Controller(QObject):
                 on_cancel()
 
         if self.runner.busy:
-            self._queue.append((fn, label, on_success, on_cancel))
+            self._queue.append((fn, label, on_success, on_cancel, fix))
             self.status.emit(f"{label} queued after '{self.runner.current.label}'")
             return
         task = self.runner.start(fn, label, on_success=succeeded, on_failure=failed,
@@ -151,6 +159,9 @@ class Controller(QObject):
         def done(result):
             mesh, report = result
             unit, guessed = services.units_were_guessed(mesh)
+            src = services.source_info(mesh)
+            self.units_question = {"diagonal": src.get("diagonal_file_units"),
+                                   "why": src.get("units_reason", "")}
             if units is None and guessed and self.ask_units is not None:
                 answer = self.ask_units(path, unit)
                 if answer is None:
@@ -214,6 +225,34 @@ class Controller(QObject):
 
         self._start(job, "Cleaning the mesh", done)
 
+    def rescale_mesh(self, factor: float | None = None, *, a=None, b=None,
+                     length: float | None = None) -> None:
+        """Mesh ▸ Rescale: by ``factor``, or so that ``|b - a|`` becomes ``length`` mm.
+
+        The layers and measurements made at the old scale are dropped (their values in mm
+        would be wrong); the project remembers the new unit, so it reopens at this scale.
+        """
+        if not self.doc.is_open:
+            return
+        mesh = self.doc.mesh
+
+        def job(progress):
+            out = services.rescale(mesh, factor, a=a, b=b, length=length)
+            return out, services.validate(out)
+
+        def done(result):
+            out, report = result
+            src = services.source_info(out)
+            self.doc.units = str(src.get("file_unit", self.doc.units))
+            self.doc.replace_mesh(out, cleaned=self.doc.cleaned, report=report)
+            self.meas.clear()
+            self.sections.clear()
+            self.status.emit(f"rescaled ×{src.get('scale_to_mm', 1.0):.6g} to mm: the mesh "
+                             f"is {out.length:.4g} mm across")
+            self.autosave()
+
+        self._start(job, "Rescaling the mesh", done)
+
     # --- processing ------------------------------------------------------------------------
     def run_operation(self, op_id: str, values: dict | None = None,
                       surface: str | None = None, *, layer_id: str | None = None,
@@ -226,7 +265,7 @@ class Controller(QObject):
             self.reporter.report("Nothing to process",
                                  ValueError("no mesh is open: use File ▸ Open first"))
             return
-        op = operations.get(op_id)
+        op = self.operation(op_id)
         try:
             args = op.arguments(values)       # validates before starting a thread
         except ValueError as exc:
@@ -249,7 +288,30 @@ class Controller(QObject):
             self.status.emit(f"{op.label} done")
             self.autosave()
 
-        self._start(job, op.label, done)
+        def fix(exc):
+            name, value = getattr(exc, "param", None), getattr(exc, "suggested", None)
+            if name is None or value is None or name not in user_values:
+                return None
+            p = op.param(name)
+            text = f"Use {p.label.lower()} = {value:g}{(' ' + p.unit) if p.unit else ''}" \
+                if isinstance(value, (int, float)) else f"Use {p.label.lower()} = {value}"
+
+            def apply():
+                self.parameter_suggested.emit(op.id, name, value)
+                self.run_operation(op.id, {**user_values, name: value}, sid,
+                                   layer_id=layer_id, activate=activate)
+
+            return text, apply
+
+        self._start(job, op.label, done, fix=fix)
+
+    def operation(self, op_id: str) -> operations.Operation:
+        """Operation ``op_id`` with its length ranges following the open mesh's size."""
+        op = operations.get(op_id)
+        rep = self.doc.report if self.doc.is_open else None
+        diag = getattr(rep, "diagonal_mm", None)
+        mel = getattr(rep, "mean_edge_length_mm", None)
+        return op.for_size(diag, mel) if diag and mel else op
 
     def _make_layer(self, op, values, surface, result, layer_id=None) -> Layer:
         def fmt(p, v):
@@ -316,6 +378,12 @@ class Controller(QObject):
             self.meas.add_pick(point)
             if len(self.meas.picks) == 2:
                 self.measure_distance(*self.meas.picks)
+        elif mode == "rescale":
+            self.meas.add_pick(point)
+            if len(self.meas.picks) == 2:
+                p0, p1 = self.meas.picks
+                self.meas.clear_picks()
+                self.rescale_points.emit(tuple(p0), tuple(p1))
         elif mode == "brush":
             self.brush(point)
         elif mode == "section":

@@ -38,34 +38,173 @@ from stelaevis._core.errors import (
 
 
 class UnitsDialog(QDialog):
-    """Ask the unit of a file's coordinates when the size-based guess is unsure."""
+    """Ask the unit of a file's coordinates when the size-based guess is unsure.
 
-    def __init__(self, path: str, guess: str = "mm", parent=None):
+    Offers µm, mm, cm, m and a free scale factor (mm per file unit), with the size the object
+    would have in each, so an implausible choice shows at once.
+    """
+
+    UNITS = (("um", "micrometres (µm)", 0.001), ("mm", "millimetres (mm)", 1.0),
+             ("cm", "centimetres (cm)", 10.0), ("m", "metres (m)", 1000.0))
+
+    def __init__(self, path: str, guess: str = "mm", parent=None, *, diagonal: float | None = None,
+                 why: str = ""):
         super().__init__(parent)
         self.setWindowTitle("Units of the mesh")
+        self.diagonal = diagonal          # bounding-box diagonal in file units
         v = QVBoxLayout(self)
-        v.addWidget(QLabel(
-            f"The unit of <b>{os.path.basename(path)}</b> cannot be told reliably from its "
-            "size.<br>In which unit are its coordinates? Everything is converted to mm."))
+        text = (f"The unit of <b>{os.path.basename(path)}</b> cannot be told reliably from its "
+                "size.")
+        if why:
+            text += f"<br><i>{_escape(why)}</i>"
+        text += "<br>In which unit are its coordinates? Everything is converted to mm."
+        intro = QLabel(text)
+        intro.setWordWrap(True)
+        v.addWidget(intro)
         self.group = QButtonGroup(self)
         self.buttons: dict[str, QRadioButton] = {}
-        for unit, label in (("mm", "millimetres (mm)"), ("cm", "centimetres (cm)"),
-                            ("m", "metres (m)")):
-            b = QRadioButton(label)
+        for unit, label, factor in self.UNITS:
+            b = QRadioButton(label + self._size(factor))
             self.group.addButton(b)
             self.buttons[unit] = b
             v.addWidget(b)
+        row = QHBoxLayout()
+        self.buttons["factor"] = b = QRadioButton("other: scale factor")
+        self.group.addButton(b)
+        self.factor = QDoubleSpinBox()
+        self.factor.setDecimals(6)
+        self.factor.setRange(1e-6, 1e6)
+        self.factor.setValue(1.0)
+        self.factor.setSuffix(" mm per file unit")
+        self.factor.setToolTip("Millimetres per unit of the file, e.g. 0.0102 for a scan stored "
+                               "in units of 10.2 µm (Mesh ▸ Rescale can also scale from a known "
+                               "distance later)")
+        self.factor_size = QLabel()
+        self.factor.valueChanged.connect(self._factor_changed)
+        self.factor.valueChanged.connect(lambda *_: b.setChecked(True))
+        row.addWidget(b)
+        row.addWidget(self.factor, 1)
+        v.addLayout(row)
+        v.addWidget(self.factor_size)
+        self._factor_changed()
         self.buttons.get(guess, self.buttons["mm"]).setChecked(True)
         bb = QDialogButtonBox(QDialogButtonBox.Ok | QDialogButtonBox.Cancel)
         bb.accepted.connect(self.accept)
         bb.rejected.connect(self.reject)
         v.addWidget(bb)
 
+    def _size(self, factor: float) -> str:
+        if self.diagonal is None:
+            return ""
+        mm = self.diagonal * factor
+        return f" — {mm / 1000:.3g} m across" if mm >= 1000 else f" — {mm:.3g} mm across"
+
+    def _factor_changed(self, *_):
+        self.factor_size.setText(self._size(self.factor.value()).lstrip(" —"))
+
     def unit(self) -> str:
+        """The answer: a unit name, or the scale factor as a string (``"0.0102 mm"``)."""
+        if self.buttons["factor"].isChecked():
+            return f"{self.factor.value():.6g} mm"
         for unit, b in self.buttons.items():
             if b.isChecked():
                 return unit
         return "mm"
+
+
+class RescaleDialog(QDialog):
+    """Mesh ▸ Rescale: a factor, or two picked points and their true distance."""
+
+    def __init__(self, diagonal_mm: float, parent=None):
+        super().__init__(parent)
+        self.setWindowTitle("Rescale the mesh")
+        self.diagonal = float(diagonal_mm)
+        self.points: list = []
+        v = QVBoxLayout(self)
+        self.by_factor = QRadioButton("Multiply every coordinate by")
+        self.by_distance = QRadioButton("Scale from a known distance")
+        self.factor = QDoubleSpinBox()
+        self.factor.setDecimals(6)
+        self.factor.setRange(1e-6, 1e6)
+        self.factor.setValue(1.0)
+        self.factor.setToolTip("0.001: the file was in µm but read as mm; 10: it was in cm")
+        self.size = QLabel()
+        row = QHBoxLayout()
+        row.addWidget(self.by_factor)
+        row.addWidget(self.factor, 1)
+        v.addLayout(row)
+        v.addWidget(self.size)
+        v.addWidget(self.by_distance)
+        form = QFormLayout()
+        self.picked = QLabel("no points picked")
+        self.pick_button = QPushButton("Pick two points on the surface…")
+        self.pick_button.setToolTip("Close this box, click two points on the mesh; the box "
+                                    "comes back with their distance")
+        self.length = QDoubleSpinBox()
+        self.length.setDecimals(4)
+        self.length.setRange(1e-6, 1e9)
+        self.length.setValue(10.0)
+        self.length.setSuffix(" mm")
+        self.length.setToolTip("The true distance between the two points (e.g. a coin's "
+                               "diameter, a ruler in the scan)")
+        form.addRow("Points", self.picked)
+        form.addRow("", self.pick_button)
+        form.addRow("True length", self.length)
+        v.addLayout(form)
+        self.bb = QDialogButtonBox(QDialogButtonBox.Ok | QDialogButtonBox.Cancel)
+        self.bb.button(QDialogButtonBox.Ok).setText("Rescale")
+        self.bb.accepted.connect(self.accept)
+        self.bb.rejected.connect(self.reject)
+        v.addWidget(self.bb)
+        self.by_factor.setChecked(True)
+        for w in (self.factor, self.length):
+            w.valueChanged.connect(self._update)
+        self.by_factor.toggled.connect(self._update)
+        self.factor.valueChanged.connect(lambda *_: self.by_factor.setChecked(True))
+        self.length.valueChanged.connect(lambda *_: self.by_distance.setChecked(True))
+        self._update()
+
+    def set_points(self, a, b) -> None:
+        """The two points picked on the surface (mm, as the mesh is now)."""
+        import numpy as np
+
+        self.points = [tuple(map(float, a)), tuple(map(float, b))]
+        d = float(np.linalg.norm(np.subtract(b, a)))
+        self.picked.setText(f"{d:.4g} mm apart now")
+        self.by_distance.setChecked(True)
+        self._update()
+
+    def _measured(self) -> float | None:
+        if len(self.points) != 2:
+            return None
+        import numpy as np
+
+        d = float(np.linalg.norm(np.subtract(self.points[1], self.points[0])))
+        return d if d > 0 else None
+
+    def scale(self) -> float | None:
+        """The factor the dialog will apply (None when the distance is not picked yet)."""
+        if self.by_factor.isChecked():
+            return float(self.factor.value())
+        d = self._measured()
+        return None if d is None else float(self.length.value()) / d
+
+    def _update(self, *_):
+        s = self.scale()
+        ok = self.bb.button(QDialogButtonBox.Ok)
+        ok.setEnabled(s is not None)
+        if s is None:
+            self.size.setText("Pick two points first.")
+            return
+        mm = self.diagonal * s
+        self.size.setText(f"×{s:.6g}: the mesh becomes {mm:.4g} mm across "
+                          f"(now {self.diagonal:.4g} mm)")
+
+    def options(self) -> dict:
+        """The keywords of :func:`stelaevis.rescale`."""
+        if self.by_factor.isChecked():
+            return {"factor": float(self.factor.value())}
+        return {"a": self.points[0], "b": self.points[1], "length": float(self.length.value())}
 
 
 SIDES = ("front", "back", "left", "right", "top", "bottom")
@@ -166,14 +305,23 @@ class ErrorReporter(QObject):
         self.parent_widget = parent_widget
         self.history: list[tuple[str, BaseException]] = []
         self._boxes: list[QMessageBox] = []
+        self.fixes: list = []     # the fix offered with each history entry (or None)
         self.quiet = False      # tests set this to avoid stacking windows
 
-    def report(self, title: str, exc: BaseException, tb: str | None = None) -> None:
+    def report(self, title: str, exc: BaseException, tb: str | None = None, *,
+               fix: tuple[str, object] | None = None) -> QMessageBox | None:
+        """Show ``exc``; ``fix = (button text, callable)`` adds a button that applies the fix.
+
+        The fix is usually the library's suggested value of the parameter at fault
+        (:class:`~stelaevis._core.errors.InvalidParameterError` ``.suggested``): the button
+        reruns the operation with it.
+        """
         if isinstance(exc, Cancelled):
-            return
+            return None
         self.history.append((title, exc))
+        self.fixes.append(fix)
         if self.quiet:
-            return
+            return None
         box = QMessageBox(self.parent_widget)
         box.setIcon(QMessageBox.Warning if isinstance(exc, StelaevisError)
                     else QMessageBox.Critical)
@@ -182,11 +330,23 @@ class ErrorReporter(QObject):
         box.setInformativeText(advice(exc))
         details = tb or "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
         box.setDetailedText(details)
+        if fix is not None:
+            text, apply = fix
+            btn = box.addButton(text, QMessageBox.AcceptRole)
+            btn.setToolTip("Run again with the value the library suggests for this mesh")
+            btn.clicked.connect(lambda *_: apply())
+            box.addButton(QMessageBox.Close)
+            box.fix_button = btn
         box.setWindowModality(Qt.WindowModal)
         box.setAttribute(Qt.WA_DeleteOnClose)
         box.finished.connect(lambda *_: self._boxes.remove(box) if box in self._boxes else None)
         self._boxes.append(box)
         box.open()
+        return box
+
+    def boxes(self) -> list[QMessageBox]:
+        """The message boxes shown now (oldest first)."""
+        return list(self._boxes)
 
     def close_all(self) -> None:
         for box in list(self._boxes):

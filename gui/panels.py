@@ -188,8 +188,27 @@ class ProcessingPanel(QWidget):
     # --- selection and form -----------------------------------------------------------------
     @property
     def operation(self) -> operations.Operation | None:
+        """The chosen operation, its length ranges following the open mesh's size."""
         op_id = self.combo.currentData()
-        return operations.get(op_id) if op_id else None
+        if not op_id:
+            return None
+        op = operations.get(op_id)
+        return op.for_size(*self.mesh_size) if self.mesh_size else op
+
+    mesh_size: tuple[float, float] | None = None
+
+    def set_mesh_size(self, diagonal_mm: float | None, mean_edge_mm: float | None) -> None:
+        """Make the length boxes' ranges follow the open mesh (the values typed are kept)."""
+        size = (float(diagonal_mm), float(mean_edge_mm)) \
+            if diagonal_mm and mean_edge_mm else None
+        if size == self.mesh_size:
+            return
+        kept = self.values()
+        self.mesh_size = size
+        self._changed()
+        for name, value in kept.items():
+            if name in self.fields:
+                self.fields[name].set_value(value)
 
     def select(self, op_id: str) -> None:
         idx = self.combo.findData(op_id)
@@ -550,7 +569,16 @@ class MeasurePanel(QWidget):
         measurements.subscribe(self._on_model)
 
     def set_mode(self, mode: str) -> None:
-        self.mode_buttons[mode].setChecked(True)
+        btn = self.mode_buttons.get(mode)
+        if btn is not None:
+            btn.setChecked(True)
+        else:                       # a mode of another tool (Rescale's two points)
+            group = self.mode_buttons["navigate"].group()
+            if group is not None:
+                group.setExclusive(False)
+                for b in self.mode_buttons.values():
+                    b.setChecked(False)
+                group.setExclusive(True)
 
     def _on_model(self, event, payload) -> None:
         if event == "region_changed":

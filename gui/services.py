@@ -118,6 +118,11 @@ def clean(mesh):
     return _fn("clean")(mesh)
 
 
+def rescale(mesh, factor=None, *, a=None, b=None, length=None):
+    """The mesh scaled by ``factor``, or so that ``|b - a|`` becomes ``length`` mm."""
+    return _fn("rescale")(mesh, factor, a=a, b=b, length=length)
+
+
 def write(mesh, path: str, overwrite: bool = True) -> None:
     _fn("write")(mesh, path, overwrite=overwrite)
 

@@ -15,9 +15,10 @@ from stelaevis._core import names as N
 from stelaevis._core.declaration import REQUIRED, Capability, Param, Preset
 
 # --- shared parameter texts -----------------------------------------------------------------
-_UNITS = Param("units", "choice", "auto", choices=("auto", "mm", "cm", "m"), label="Units",
-               help="Unit of the file's coordinates: auto uses the unit the file states, else "
-                    "a guess from the size (announced)")
+_UNITS = Param("units", "str", "auto", label="Units", metavar="UNIT",
+               help="Unit of the file's coordinates: auto (the unit the file states when the "
+                    "size is plausible, else a guess from the size, announced), um (µm), mm, "
+                    "cm, m, or a scale factor in mm per file unit (e.g. 0.0102)")
 _MESH_PATH = Param("path", "str", REQUIRED, positional=True, label="File", filter="FileName",
                    cli=False, gui=False, help="Mesh file (PLY, OBJ, STL, OFF, VTP/VTK/VTU, "
                                               "glTF/GLB)")
@@ -83,6 +84,22 @@ CLEAN = Capability(
               help="Orient faces consistently across manifold edges and outward"),
         Param("seed", "int", 0, cli=False,
               help="Seed of the ray directions of the orientation vote"),
+    ),
+)
+
+RESCALE = Capability(
+    "rescale", "stelaevis.io.files:rescale", kind="surface", group="Files",
+    label="Rescale a mesh", cli="rescale", batch=True,
+    description="Scale a mesh whose unit was wrong: by a factor, or from two points and "
+                "their true distance.",
+    params=(
+        Param("factor", "float", None, optional=True, none_label="from a known distance",
+              minimum=1e-9, maximum=1e9, decimals=6,
+              help="Multiply every coordinate by this (e.g. 0.001: the file was in µm)"),
+        _vec("a", help="First point of a known distance (mm, as the mesh is now)"),
+        _vec("b", help="Second point of a known distance (mm, as the mesh is now)"),
+        Param("length", "float", None, optional=True, unit="mm", minimum=1e-9,
+              help="True distance between a and b in mm (the factor is length / |b - a|)"),
     ),
 )
 
@@ -684,7 +701,7 @@ RELIGHT = Capability(
 
 #: Every built-in capability, in the order of menus, help and the GUI's operation list.
 BUILTIN: tuple[Capability, ...] = (
-    READ, WRITE, VALIDATE, CLEAN,
+    READ, WRITE, VALIDATE, CLEAN, RESCALE,
     AMBIENT_OCCLUSION, GREY_MAP,
     CURVATURE, CURVATURE_COLORING, RELIEF_EDGES, ENHANCE,
     EXTRACT_RELIEF, SHERD_AXIS, FIT_AXIS, RELIEF_TABLE,

@@ -122,6 +122,38 @@ class Param:
         if not self.label:
             object.__setattr__(self, "label", self.name.replace("_", " ").capitalize())
 
+    def for_size(self, diagonal_mm: float, mean_edge_mm: float) -> Param:
+        """The parameter with its range following a mesh's size (lengths in mm only).
+
+        A length parameter (``unit="mm"``, float) gets its minimum lowered to a tenth of the
+        mean edge length and its maximum raised to twice the bounding-box diagonal, enough
+        decimals to show a tenth of an edge and a step of about one edge, so a 19 mm coin and a
+        2 km survey both fit the form. Other parameters are returned unchanged.
+
+        Parameters
+        ----------
+        diagonal_mm, mean_edge_mm : float
+            Bounding-box diagonal and mean edge length of the mesh, mm.
+
+        Returns
+        -------
+        Param
+            A copy with the widened range (never narrower than the declared one).
+        """
+        import math
+
+        if self.unit != "mm" or self.type != "float" or not (
+                math.isfinite(diagonal_mm) and math.isfinite(mean_edge_mm)
+                and diagonal_mm > 0 and mean_edge_mm > 0):
+            return self
+        fine = mean_edge_mm / 10.0
+        lo = self.minimum if self.minimum is None or self.minimum <= 0 else \
+            min(self.minimum, float(f"{fine:.1g}"))
+        hi = None if self.maximum is None else max(self.maximum, float(f"{2 * diagonal_mm:.2g}"))
+        decimals = max(self.decimals, min(9, 1 - math.floor(math.log10(fine))))
+        step = self.step if self.step is None else float(f"{mean_edge_mm:.1g}")
+        return replace(self, minimum=lo, maximum=hi, decimals=decimals, step=step)
+
     # --- derived names ------------------------------------------------------------------------
     @property
     def required(self) -> bool:
@@ -429,6 +461,14 @@ class Operation:
             if p.name == name:
                 return p
         raise KeyError(f"operation {self.id!r} has no parameter {name!r}")
+
+    def for_size(self, diagonal_mm: float, mean_edge_mm: float) -> Operation:
+        """The operation with its length parameters' ranges following a mesh's size.
+
+        See :meth:`Param.for_size`.
+        """
+        return replace(self, params=tuple(p.for_size(diagonal_mm, mean_edge_mm)
+                                          for p in self.params))
 
     def arguments(self, values: dict | None = None) -> dict:
         """All keyword arguments of the function: fixed ones plus validated user values.

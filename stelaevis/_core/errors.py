@@ -43,7 +43,22 @@ class InvalidMeshError(StelaevisError, ValueError):
 
 
 class InvalidParameterError(StelaevisError, ValueError):
-    """A parameter is out of range or inconsistent; the message names the valid range."""
+    """A parameter is out of range or inconsistent; the message names the valid range.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong and the valid range.
+    param : str, optional
+        The keyword of the parameter at fault.
+    suggested : optional
+        A value of ``param`` that works for this input (the GUI offers it as a button).
+    """
+
+    def __init__(self, message: str = "", *, param: str | None = None, suggested=None):
+        super().__init__(message)
+        self.param = param
+        self.suggested = suggested
 
 
 class IllPosedError(StelaevisError):

@@ -15,7 +15,9 @@ from stelaevis.io.files import (  # noqa: F401 - the package's public names
     ValidationReport,
     clean,
     guess_units,
+    parse_units,
     read,
+    rescale,
     validate,
     write,
 )
@@ -28,7 +30,9 @@ __all__ = [
     "clean",
     "guess_units",
     "orient_faces",
+    "parse_units",
     "read",
+    "rescale",
     "validate",
     "write",
 ]

@@ -31,12 +31,20 @@ if TYPE_CHECKING:
     import pyvista as pv
 
 __all__ = ["read", "write", "validate", "clean", "ValidationReport", "READ_FORMATS",
-           "WRITE_FORMATS", "UNITS", "guess_units"]
+           "WRITE_FORMATS", "UNITS", "guess_units", "parse_units", "rescale",
+           "PLAUSIBLE_MM"]
 
 log = logging.getLogger("stelaevis.io.files")
 
 #: unit name -> factor to millimetres
-UNITS = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
+UNITS = {"um": 0.001, "mm": 1.0, "cm": 10.0, "m": 1000.0}
+#: other spellings of the named units
+UNIT_ALIASES = {"µm": "um", "μm": "um", "micron": "um", "microns": "um", "micrometre": "um",
+                "micrometer": "um", "millimetre": "mm", "centimetre": "cm", "metre": "m",
+                "meter": "m"}
+#: the sizes (bounding-box diagonal, mm) of the objects stelaevis is made for: a 5 mm bead to a
+#: 20 m rock face; a file whose stated unit puts it outside is not trusted (glTF says metres)
+PLAUSIBLE_MM = (5.0, 20_000.0)
 #: auto units: a bounding-box diagonal below this (in file units) is taken as metres
 AUTO_METRES_BELOW = 10.0
 #: a diagonal above this (100 m in mm) gets a warning: georeferenced, or micrometres?
@@ -68,12 +76,16 @@ def read(path: str | os.PathLike, units: str = "auto", *, verbose: bool = False,
     ----------
     path : str or os.PathLike
         PLY, OBJ, STL, OFF, VTK, VTP, VTU, glTF or GLB file.
-    units : {"auto", "mm", "cm", "m"}
-        Unit of the file's coordinates. ``"auto"`` uses the unit the file states (glTF is metres
-        by specification; files written by stelaevis say mm) and otherwise guesses from the
+    units : {"auto", "um", "mm", "cm", "m"} or float
+        Unit of the file's coordinates. ``"auto"`` uses the unit the file states (files written
+        by stelaevis say mm; glTF is metres by specification, trusted only when the object is
+        then between 5 mm and 20 m across, :data:`PLAUSIBLE_MM`) and otherwise guesses from the
         bounding-box diagonal d in file units: d < 10 → metres, else millimetres (centimetres
         are never guessed). The guess is announced with a ``UserWarning`` (and printed when
-        ``verbose``) and recorded (``units_guessed`` in the source record).
+        ``verbose``) and recorded (``units_guessed`` in the source record). ``"µm"`` is
+        accepted for ``"um"``. A number (or a string holding one, optionally followed by
+        ``mm``) is a free scale factor: the millimetres per file unit (e.g. 0.0102 for a scan
+        stored in units of 10.2 µm).
     verbose : bool
         Print what was read and the unit decision.
     triangulate : bool
@@ -94,7 +106,8 @@ def read(path: str | os.PathLike, units: str = "auto", *, verbose: bool = False,
 
     Notes
     -----
-    Scale to mm: ``x_mm = s · x_file`` with s = 1 (mm), 10 (cm), 1000 (m).
+    Scale to mm: ``x_mm = s · x_file`` with s = 0.001 (µm), 1 (mm), 10 (cm), 1000 (m), or the
+    factor given.
     """
     path = os.fspath(path)
     units = _check_units(units)
@@ -108,13 +121,16 @@ def read(path: str | os.PathLike, units: str = "auto", *, verbose: bool = False,
     except (ValueError, IndexError, TypeError, OverflowError) as exc:
         raise fail(path, f"is corrupted ({type(exc).__name__}: {exc})",
                    "export the mesh again") from None
-    file_unit, scale, guessed, diag = _decide_units(path, raw, mesh, units)
+    file_unit, scale, guessed, diag, why = _decide_units(path, raw, mesh, units)
     if scale != 1.0:
         mesh.points = np.asarray(mesh.points) * np.asarray(scale, dtype=mesh.points.dtype)
     provenance.set_source(mesh, path=path, sha256=provenance.sha256_file(path),
                           file_unit=file_unit, scale_to_mm=scale)
     src = provenance.source(mesh)
     src["units_guessed"] = bool(guessed)
+    src["diagonal_file_units"] = diag
+    if guessed:
+        src["units_reason"] = why
     src["format"] = READ_FORMATS[ext]
     mesh.field_data[provenance.SOURCE_KEY] = np.array([json.dumps(src)])
     msg = (f"read {path}: {mesh.n_points:,} vertices, {mesh.n_cells:,} faces"
@@ -126,10 +142,54 @@ def read(path: str | os.PathLike, units: str = "auto", *, verbose: bool = False,
 
 
 def _check_units(units) -> str:
-    u = str(units).lower()
-    if u not in ("auto", *UNITS):
-        raise InvalidParameterError(f"units={units!r}: use one of 'auto', 'mm', 'cm', 'm'")
-    return u
+    unit, _ = parse_units(units)
+    return unit
+
+
+def parse_units(units) -> tuple[str, float | None]:
+    """A ``units`` argument as ``(name, factor to mm)``.
+
+    Parameters
+    ----------
+    units : str or float
+        ``"auto"``, a unit name (``"um"``/``"µm"``, ``"mm"``, ``"cm"``, ``"m"``), or a free scale
+        factor in mm per file unit: a positive number, or a string holding one (``"0.0102"``,
+        ``"0.0102 mm"``).
+
+    Returns
+    -------
+    name : str
+        ``"auto"``, the unit name, or the factor written as ``"<factor> mm"``.
+    factor : float or None
+        Millimetres per file unit (None for ``"auto"``).
+
+    Raises
+    ------
+    InvalidParameterError
+        Anything else, with the accepted forms.
+    """
+    if isinstance(units, (int, float, np.integer, np.floating)) and not isinstance(units, bool):
+        factor = float(units)
+    else:
+        u = str(units).strip().lower()
+        u = UNIT_ALIASES.get(u, u)
+        if u == "auto":
+            return "auto", None
+        if u in UNITS:
+            return u, UNITS[u]
+        num = u[:-2].strip() if u.endswith("mm") else u
+        num = num.lstrip("×x* ").strip()
+        try:
+            factor = float(num)
+        except ValueError:
+            raise InvalidParameterError(
+                f"units={units!r}: use 'auto', 'um' (µm), 'mm', 'cm', 'm', or a scale factor "
+                "in mm per file unit (e.g. 0.0102)") from None
+    if not np.isfinite(factor) or factor <= 0:
+        raise InvalidParameterError(
+            f"units={units!r}: a scale factor must be a positive number of mm per file unit")
+    named = next((k for k, v in UNITS.items() if v == factor), None)
+    return (named or f"{factor:.6g} mm"), factor
 
 
 def _check_path_readable(path: str) -> str:
@@ -268,18 +328,25 @@ def _decide_units(path, raw: RawMesh, mesh, units: str):
         ext = (pts.max(axis=0) - pts.min(axis=0)).astype(np.float64) if len(pts) else np.zeros(3)
         diag = float(np.sqrt(np.sum(ext * ext)))
     if units != "auto":
-        return units, UNITS[units], False, diag
+        return units, parse_units(units)[1], False, diag, ""
+    why_not = ""
     if raw.file_unit in UNITS:
-        return raw.file_unit, UNITS[raw.file_unit], False, diag
+        size = diag * UNITS[raw.file_unit]
+        if raw.file_unit == "mm" or PLAUSIBLE_MM[0] <= size <= PLAUSIBLE_MM[1]:
+            return raw.file_unit, UNITS[raw.file_unit], False, diag, ""
+        why_not = (f"the file says '{raw.file_unit}', but the object would then be "
+                   f"{size / 1000:.4g} m across; ")
     unit, why = guess_units(diag)
+    why = why_not + why
     msg = (f"{path}: units not given, guessed '{unit}' ({why}); everything is converted to mm "
-           f"(×{UNITS[unit]:g}). Pass units='mm'|'cm'|'m' (--units on the command line) if wrong")
+           f"(×{UNITS[unit]:g}). Pass units='um'|'mm'|'cm'|'m' or a factor in mm per file unit "
+           "(--units on the command line) if wrong")
     warnings.warn(msg, UserWarning, stacklevel=3)
     if diag > AUTO_SUSPICIOUS_ABOVE:
         warnings.warn(f"{path}: the mesh is {diag:.3g} units across: georeferenced "
                       "coordinates or micrometres? stelaevis centres before ray casting, but "
                       "check the unit", UserWarning, stacklevel=3)
-    return unit, UNITS[unit], True, diag
+    return unit, UNITS[unit], True, diag, why
 
 
 def guess_units(diagonal: float) -> tuple[str, str]:
@@ -305,6 +372,80 @@ def guess_units(diagonal: float) -> tuple[str, str]:
     if diagonal < AUTO_METRES_BELOW:
         return "m", f"bounding-box diagonal {diagonal:.3g} < {AUTO_METRES_BELOW:g}"
     return "mm", f"bounding-box diagonal {diagonal:.3g} >= {AUTO_METRES_BELOW:g}"
+
+
+# ----------------------------------------------------------------------------------- rescale
+def rescale(mesh: pv.PolyData, factor: float | None = None, *, a=None, b=None,
+            length: float | None = None) -> pv.PolyData:
+    """Scale a mesh whose unit was wrong: by a factor, or from a known distance.
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        The mesh as read (its coordinates taken as mm).
+    factor : float, optional
+        Multiply every coordinate by this (e.g. 0.001 for a file read as mm that was in µm).
+    a, b : (3,) array_like, optional
+        Two points on the mesh (mm, as it is now) whose true distance is known.
+    length : float, optional
+        The true distance between ``a`` and ``b`` in mm; the factor is then
+        ``length / |b - a|``. Give either ``factor`` or ``a``, ``b`` and ``length``.
+
+    Returns
+    -------
+    pyvista.PolyData
+        A scaled copy (about the origin; point arrays kept, ``Normals`` unchanged since a
+        uniform scale keeps directions). Its source record's ``scale_to_mm`` and ``file_unit``
+        are updated (the file re-read with ``units=file_unit`` gives the same coordinates) and
+        the provenance records the factor and, from a known distance, the points and length.
+
+    Raises
+    ------
+    InvalidParameterError
+        Neither or both ways given, a factor that is not a positive number, two equal points.
+
+    Notes
+    -----
+    ``x' = s · x`` with ``s = factor`` or ``s = L / |b − a|``.
+    """
+    known = (a is not None, b is not None, length is not None)
+    if factor is not None and any(known):
+        raise InvalidParameterError("rescale: give either factor, or a, b and length, not both")
+    params: dict = {}
+    if factor is None:
+        if not all(known):
+            raise InvalidParameterError(
+                "rescale: give factor, or the two points a, b and their true length in mm")
+        pa, pb = (np.asarray(x, dtype=np.float64).reshape(-1) for x in (a, b))
+        if pa.shape != (3,) or pb.shape != (3,):
+            raise InvalidParameterError("rescale: a and b must be points (x, y, z) in mm")
+        d = float(np.linalg.norm(pb - pa))
+        true = float(length)
+        if not np.isfinite(true) or true <= 0:
+            raise InvalidParameterError(
+                f"rescale: length must be a positive distance in mm, got {length!r}")
+        if not d > 0:
+            raise InvalidParameterError("rescale: the two points are the same: pick two "
+                                        "points apart")
+        factor = true / d
+        params = {"a": pa.tolist(), "b": pb.tolist(), "measured_length": d, "length": true}
+    try:
+        factor = float(factor)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"rescale: factor must be a number, got {factor!r}") \
+            from None
+    if not np.isfinite(factor) or factor <= 0:
+        raise InvalidParameterError(f"rescale: factor must be a positive number, got {factor!r}")
+    out = mesh.copy()
+    out.points = np.asarray(mesh.points) * np.asarray(factor, dtype=mesh.points.dtype)
+    src = provenance.source(mesh)
+    if src is not None:
+        scale = float(src.get("scale_to_mm") or 1.0) * factor
+        named = next((k for k, v in UNITS.items() if abs(v - scale) <= 1e-12 * v), None)
+        src = {**src, "scale_to_mm": scale, "file_unit": named or f"{scale:.6g} mm",
+               "units_guessed": False, "rescaled": True}
+        out.field_data[provenance.SOURCE_KEY] = np.array([json.dumps(src)])
+    return provenance.stamp(out, "rescale", {"factor": factor, **params}, source_mesh=mesh)
 
 
 # ------------------------------------------------------------------------------------- write

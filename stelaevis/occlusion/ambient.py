@@ -1060,10 +1060,13 @@ def ambient_occlusion(
     V, F = ctx.points, ctx.faces
     ell = _ell(ctx)
     if r <= ell:
+        suggested = float(f"{8 * ell:.2g}")     # eight edges: the ball sees a neighbourhood
         raise InvalidParameterError(
             f"radius {r:g} mm is not larger than the mean edge length {ell:.3g} mm: the ball "
-            "would see only the vertex's own triangles. Is the mesh in mm (stelaevis.read("
-            "..., units=...))? Choose r of 1-3 groove widths, e.g. 10 mm for deer stones")
+            "would see only the vertex's own triangles. Is the mesh in mm (read it with its "
+            "unit, stelaevis.read(..., units=...), or rescale it)? Choose r of 1-3 groove "
+            f"widths, e.g. 10 mm for deer stones; r = {suggested:g} mm is 8 mean edges here",
+            param="radius", suggested=suggested)
     if ctx.is_closed and ctx.signed_volume < 0:
         raise InvalidMeshError(
             "the closed mesh is oriented inwards (negative volume): flip it first, "
