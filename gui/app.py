@@ -24,6 +24,7 @@ from PySide6.QtWidgets import (  # noqa: E402
     QLabel,
     QMessageBox,
     QProgressBar,
+    QPushButton,
     QTabWidget,
 )
 from pyvistaqt import MainWindow, QtInteractor  # noqa: E402
@@ -185,8 +186,13 @@ class StelaevisWindow(MainWindow):
         self.status_progress.setRange(0, 1000)
         self.status_progress.setMaximumWidth(220)
         self.status_progress.setVisible(False)
+        self.status_cancel = QPushButton("Cancel")
+        self.status_cancel.setToolTip("Stop the running computation or measurement")
+        self.status_cancel.setVisible(False)
+        self.status_cancel.clicked.connect(self.ctrl.cancel)
         sb.addWidget(self.status_label, 1)
         sb.addPermanentWidget(self.status_progress)
+        sb.addPermanentWidget(self.status_cancel)
 
     def _connect(self) -> None:
         c = self.ctrl
@@ -224,6 +230,7 @@ class StelaevisWindow(MainWindow):
         self.processing.set_busy(True, label)
         self.status_progress.setVisible(True)
         self.status_progress.setValue(0)
+        self.status_cancel.setVisible(True)
 
     def _task_progress(self, fraction: float, message: str) -> None:
         self.processing.show_progress(fraction, message)
@@ -233,6 +240,7 @@ class StelaevisWindow(MainWindow):
         last = self.ctrl.runner.last
         self.processing.show_ended(status, last.label if last is not None else "")
         self.status_progress.setVisible(self.ctrl.runner.busy)
+        self.status_cancel.setVisible(self.ctrl.runner.busy)
         if self.ctrl.runner.busy:
             self.processing.set_busy(True, self.ctrl.runner.current.label)
 

@@ -395,25 +395,51 @@ class Controller(QObject):
                 self.add_section_line(p0, p1, view)
 
     def measure_distance(self, p, q) -> None:
+        """The straight-line and the geodesic distance between two picked points.
+
+        The straight line never depends on the geodesic: it is kept when the geodesic fails
+        (points on two pieces, a solver error), and the geodesic falls back to the heat method
+        on meshes the exact solver refuses (the record says which method answered).
+        """
+        from stelaevis._core.errors import Cancelled
+
         mesh = self.doc.surface_mesh()
         ctx = self.doc.context()
 
         def job(progress):
             e = services.euclidean_distance(mesh, p, q, context=ctx)
-            progress(0.3, "geodesic distance")
-            g = services.geodesic_distance(mesh, p, q, context=ctx)
-            return e, g
+            if progress(0.2, "geodesic distance") is False:
+                raise Cancelled("the distance measurement was cancelled")
+            try:
+                g, err = services.geodesic_distance(mesh, p, q, context=ctx), None
+            except Cancelled:
+                raise
+            except Exception as exc:  # noqa: BLE001 - the straight line still answers
+                g, err = None, exc
+            if progress(1.0, "geodesic distance") is False:
+                raise Cancelled("the distance measurement was cancelled")
+            return e, g, err
 
         def done(result):
-            e, g = result
+            e, g, err = result
             self.meas.add(e, {"segment": [list(p), list(q)]})
-            path = services.record_path(g)
-            self.meas.add(g, {"path": path.tolist() if path is not None else None})
+            ev = services.record_dict(e).get("value", 0.0)
+            if g is not None:
+                path = services.record_path(g)
+                self.meas.add(g, {"path": path.tolist() if path is not None else None})
+                gd = services.record_dict(g)
+                used = (gd.get("inputs") or {}).get("method_used", "exact")
+                how = "" if used == "exact" else f", {used} method: the exact solver refused " \
+                                                 "this mesh (Mesh ▸ Clean repairs it)"
+                self.status.emit(f"distance: {ev:.3f} mm (geodesic {gd.get('value', 0):.3f} mm"
+                                 f"{how})")
+            else:
+                self.status.emit(f"distance: {ev:.3f} mm (no geodesic: {err})")
+                self.reporter.report("No geodesic distance (the straight line is kept)", err)
             self.meas.clear_picks()
-            self.status.emit(f"distance: {services.record_dict(e).get('value', 0):.3f} mm "
-                             f"(geodesic {services.record_dict(g).get('value', 0):.3f} mm)")
 
-        self._start(job, "Measuring the distance", done)
+        self._start(job, "Measuring the distance", done,
+                    on_cancel=lambda: self.meas.clear_picks())
 
     def brush(self, center, radius: float | None = None) -> None:
         """Add the vertices within ``radius`` mm of ``center`` to the region (sphere brush)."""

@@ -71,13 +71,16 @@ VALIDATE = Capability(
 CLEAN = Capability(
     "clean", "stelaevis.io.files:clean", kind="surface", group="Files", label="Clean a mesh",
     cli="clean", batch=True,
-    description="Merge duplicates, drop degenerate faces and unreferenced vertices, orient "
-                "faces consistently outward.",
+    description="Merge duplicates, drop degenerate faces, repair non-manifold edges and "
+                "vertices, drop unreferenced vertices, orient faces consistently outward.",
     params=(
         Param("merge_duplicates", "bool", True, cli="--keep-duplicates",
               help="Merge vertices at exactly the same position"),
         Param("drop_degenerate", "bool", True, cli="--keep-degenerate",
               help="Remove faces with a repeated vertex or zero area"),
+        Param("repair_non_manifold", "bool", True, cli="--keep-non-manifold",
+              help="Split non-manifold vertices and edges into their sheets (an edge of "
+                   "three or more faces that cannot be split keeps two), drop repeated faces"),
         Param("drop_unreferenced", "bool", True, cli="--keep-unreferenced",
               help="Remove vertices no face uses"),
         Param("orient", "bool", True, cli="--no-orient",
@@ -546,6 +549,9 @@ GEODESIC_DISTANCE = _measure(
                    "method, ~1% near the source)"),
         Param("path", "bool", True, cli=False, help="Also return the path on the surface"),
         Param("t_coef", "float", 1.0, cli=False, help="Heat-method time coefficient"),
+        Param("fallback", "bool", True, cli="--no-fallback",
+              help="When the exact solver rejects the mesh (non-manifold), answer with the "
+                   "heat method (or the graph distance), named in the record"),
     ),
 )
 EUCLIDEAN_DISTANCE = _measure(

@@ -29,6 +29,7 @@ FIELDS = [("n_vertices", "vertices"), ("n_faces", "faces"),
           ("n_degenerate_faces", "degenerate faces"),
           ("n_unreferenced_vertices", "unreferenced vertices"),
           ("n_non_manifold_edges", "non-manifold edges"),
+          ("n_non_manifold_vertices", "non-manifold vertices"),
           ("n_boundary_edges", "boundary edges"), ("n_holes", "holes"),
           ("n_components", "components"), ("n_inconsistent_edges", "inconsistent edges")]
 

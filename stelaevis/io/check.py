@@ -52,6 +52,10 @@ class ValidationReport:
         Mean length of the unique edges, mm.
     n_edges, n_boundary_edges, n_non_manifold_edges : int
         Unique edges; used by one face; used by three or more.
+    n_non_manifold_vertices : int
+        Vertices whose faces form more than one fan (joined across their manifold edges):
+        two sheets touching at a point, or a vertex on two boundary loops. The exact geodesic
+        solver and other half-edge structures refuse them; :func:`clean` splits them.
     n_holes : int
         Connected loops of boundary edges.
     n_components, n_vertex_components : int
@@ -101,12 +105,14 @@ class ValidationReport:
     units_guessed: bool = False
     point_arrays: list[str] = field(default_factory=list)
     cell_arrays: list[str] = field(default_factory=list)
+    n_non_manifold_vertices: int = 0
 
     @property
     def is_clean(self) -> bool:
         """True when the mesh has no defect :func:`clean` or the user must fix."""
         return (self.n_degenerate_faces == 0 and self.n_duplicate_vertices == 0
                 and self.n_unreferenced_vertices == 0 and self.n_non_manifold_edges == 0
+                and self.n_non_manifold_vertices == 0
                 and self.orientation_consistent and self.n_non_triangles == 0)
 
     @property
@@ -114,10 +120,11 @@ class ValidationReport:
         """True when :func:`clean` would fix something.
 
         True when :func:`clean` would fix something (degenerate faces, duplicate or
-        unreferenced vertices, inconsistent orientation); non-manifold edges it cannot fix.
+        unreferenced vertices, non-manifold edges and vertices, inconsistent orientation).
         """
         return bool(self.n_degenerate_faces or self.n_duplicate_vertices
-                    or self.n_unreferenced_vertices or not self.orientation_consistent)
+                    or self.n_unreferenced_vertices or not self.orientation_consistent
+                    or self.n_non_manifold_edges or self.n_non_manifold_vertices)
 
     def _clean_line(self) -> str:
         if self.is_clean:
@@ -125,10 +132,7 @@ class ValidationReport:
         parts = []
         if self.needs_cleaning:
             parts.append("stelaevis clean fixes the degenerate/duplicate/unreferenced/"
-                         "orientation defects")
-        if self.n_non_manifold_edges:
-            parts.append("non-manifold edges need a repair tool (e.g. MeshLab's 'Repair non "
-                         "Manifold Edges')")
+                         "non-manifold/orientation defects")
         if self.n_non_triangles:
             parts.append("triangulate the polygons (stelaevis.read does by default)")
         return "no: " + "; ".join(parts)
@@ -163,6 +167,7 @@ class ValidationReport:
             ("boundary edges", f"{self.n_boundary_edges:,} in {self.n_holes:,} holes "
                                "(boundary loops)"),
             ("non-manifold edges", f"{self.n_non_manifold_edges:,}"),
+            ("non-manifold vertices", f"{self.n_non_manifold_vertices:,}"),
             ("components", f"{self.n_components:,} (faces joined by manifold edges; "
                            f"{self.n_vertex_components:,} joined by any shared vertex)"),
             ("degenerate faces", f"{self.n_degenerate_faces:,}"),
@@ -246,6 +251,187 @@ def _degenerate(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return rep | (cross2 <= (DEGENERATE_REL ** 2) * longest2 ** 2)
 
 
+def _corner_graph(F: np.ndarray, h1: np.ndarray, h2: np.ndarray) -> np.ndarray:
+    """Fan labels of the corners when the faces of the half-edge pairs (h1, h2) are joined."""
+    nxt1 = 3 * (h1 // 3) + (h1 % 3 + 1) % 3
+    nxt2 = 3 * (h2 // 3) + (h2 % 3 + 1) % 3
+    flat = F.reshape(-1)
+    same = flat[h1] == flat[h2]          # both faces traverse the edge the same way
+    rows = np.concatenate([h1, nxt1])
+    cols = np.concatenate([np.where(same, h2, nxt2), np.where(same, nxt2, h2)])
+    n = 3 * len(F)
+    G = sparse.coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n, n))
+    return csgraph.connected_components(G, directed=False)[1]
+
+
+def _fans(V: np.ndarray, F: np.ndarray, E: _Edges) -> np.ndarray:
+    """The fan of every corner: corners of a vertex joined across its sheets' edges.
+
+    Corner ``3 f + k`` is vertex ``F[f, k]`` in face f. Two corners of the same vertex are in
+    one fan when their faces share an edge through that vertex that joins them into one sheet,
+    directly or through other faces of the vertex. A manifold edge joins its two faces; at an
+    edge of three or more faces one pair is joined, the one that continues the surface best:
+    faces already in one fan around both ends (or one), then consistently oriented, then with
+    the most aligned normals (a plane stays whole, a fin standing on it comes off). Returns a
+    label per corner (length 3·len(F)); a vertex with corners of several labels is
+    non-manifold.
+    """
+    first = E.starts[E.counts == 2]
+    h1, h2 = E.order[first], E.order[first + 1]
+    ok = (h1 // 3) != (h2 // 3)
+    h1, h2 = h1[ok], h2[ok]
+    bad = np.flatnonzero(E.counts > 2)
+    if not len(bad):
+        return _corner_graph(F, h1, h2)
+    lab = _corner_graph(F, h1, h2)
+    flat = F.reshape(-1)
+    nrm = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+    extra1, extra2 = [], []
+    for g in bad:
+        hs = np.sort(E.order[E.starts[g]:E.starts[g] + E.counts[g]])
+        nx = 3 * (hs // 3) + (hs % 3 + 1) % 3
+        best, key = None, None
+        for i in range(len(hs)):
+            for j in range(i + 1, len(hs)):
+                fi, fj = hs[i] // 3, hs[j] // 3
+                if fi == fj:
+                    continue
+                opposite = flat[hs[i]] != flat[hs[j]]
+                if opposite:
+                    ends = int(lab[hs[i]] == lab[nx[j]]) + int(lab[nx[i]] == lab[hs[j]])
+                else:
+                    ends = int(lab[hs[i]] == lab[hs[j]]) + int(lab[nx[i]] == lab[nx[j]])
+                k = (ends, opposite, float(nrm[fi] @ nrm[fj]) * (1.0 if opposite else -1.0))
+                if key is None or k > key:
+                    best, key = (hs[i], hs[j]), k
+        if best is not None:
+            extra1.append(best[0])
+            extra2.append(best[1])
+    h1 = np.concatenate([h1, np.asarray(extra1, dtype=h1.dtype)])
+    h2 = np.concatenate([h2, np.asarray(extra2, dtype=h2.dtype)])
+    return _corner_graph(F, h1, h2)
+
+
+def _fan_vertices(F: np.ndarray, labels: np.ndarray, n_vertices: int):
+    """Per fan label: its vertex, and whether it is the vertex's first fan (keeps the id)."""
+    flat = F.reshape(-1)
+    n_lab = int(labels.max()) + 1 if len(labels) else 0
+    vert = np.full(n_lab, -1, dtype=np.int64)
+    vert[labels] = flat
+    order = np.lexsort((np.arange(n_lab), vert))
+    vs = vert[order]
+    first = np.ones(n_lab, dtype=bool)
+    first[1:] = vs[1:] != vs[:-1]
+    is_first = np.empty(n_lab, dtype=bool)
+    is_first[order] = first
+    return vert, is_first
+
+
+def _non_manifold_vertices(V: np.ndarray, F: np.ndarray, E: _Edges) -> tuple[int, int]:
+    """(vertices with more than one fan, fans beyond the first summed over the vertices)."""
+    n_vertices = len(V)
+    if not len(F):
+        return 0, 0
+    vert, is_first = _fan_vertices(F, _fans(V, F, E), n_vertices)
+    extra = np.zeros(n_vertices, dtype=bool)
+    extra[vert[~is_first]] = True
+    return int(extra.sum()), int((~is_first).sum())
+
+
+def _mergeable_duplicates(V: np.ndarray, F: np.ndarray, extra_fans: int) -> int:
+    """Duplicate vertices that :func:`clean` merges and does not split again.
+
+    Copies at one position that belong to different sheets (a vertex split by the
+    non-manifold repair) are not a defect: merging them would make the vertex non-manifold
+    again. Counted: N − distinct positions − the fans the merge would add.
+    """
+    rep, inv = unique_rows(V)
+    n_dup = len(V) - len(rep)
+    if n_dup == 0 or not len(F):
+        return n_dup
+    Fm = inv[F]
+    ok = (Fm[:, 0] != Fm[:, 1]) & (Fm[:, 1] != Fm[:, 2]) & (Fm[:, 0] != Fm[:, 2])
+    Fm = Fm[ok]
+    _, key = np.unique(np.sort(Fm, axis=1), axis=0, return_index=True)
+    Fm = Fm[np.sort(key)]
+    added = _non_manifold_vertices(V[rep], Fm, _Edges(Fm, len(rep)))[1] - extra_fans
+    return max(n_dup - max(added, 0), 0)
+
+
+def make_manifold(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                        dict]:
+    """Make every edge and vertex manifold: split vertices into their fans, drop extra faces.
+
+    Parameters
+    ----------
+    V : (N, 3) float array
+        Vertices (the normals choose which faces of a non-manifold edge stay joined).
+    F : (M, 3) int array
+        Triangles without a repeated index.
+
+    Returns
+    -------
+    F : (M', 3) int array
+        The faces, re-indexed to the split vertices.
+    source : (N',) int array
+        For every vertex of the result, the input vertex it copies (the first N are the
+        input's own; split copies are appended).
+    kept : (M',) int array
+        For every face of the result, the input face it is.
+    stats : dict
+        ``split_vertices`` (copies added), ``dropped_non_manifold_faces`` and
+        ``dropped_duplicate_faces``.
+
+    Notes
+    -----
+    1. Faces with the same three vertices (either orientation) are kept once.
+    2. At an edge of three or more faces, the two faces that continue each other best
+       (consistently oriented, most aligned normals) stay joined; every vertex whose faces
+       then form several fans gets one copy per extra fan. This separates sheets that touch
+       at a point or along an edge (a fin standing on a plane comes off, the plane stays
+       whole): each sheet keeps its faces.
+    3. An edge still used by three or more faces (its faces joined around both ends) keeps
+       its first two faces; the others are removed. Steps 2-3 repeat until nothing changes.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    kept = np.arange(len(F))
+    stats = {"split_vertices": 0, "dropped_non_manifold_faces": 0,
+             "dropped_duplicate_faces": 0}
+    key = np.sort(F, axis=1)
+    _, keep = np.unique(key, axis=0, return_index=True)
+    if len(keep) < len(F):
+        stats["dropped_duplicate_faces"] = len(F) - len(keep)
+        kept = np.sort(keep)
+        F = F[kept]
+    source = np.arange(len(V), dtype=np.int64)
+    for _ in range(8):
+        E = _Edges(F, len(source))
+        labels = _fans(V[source], F, E)
+        vert, is_first = _fan_vertices(F, labels, len(source))
+        if not is_first.all():
+            new_id = np.where(is_first, vert, 0)
+            extra = np.flatnonzero(~is_first)
+            new_id[extra] = len(source) + np.arange(len(extra))
+            source = np.concatenate([source, source[vert[extra]]])
+            F = new_id[labels].reshape(-1, 3)
+            stats["split_vertices"] += len(extra)
+            E = _Edges(F, len(source))
+        hs = np.flatnonzero(E.counts[E.inv] > 2)
+        if not len(hs):
+            break
+        # the faces of each non-manifold edge beyond its first two (by face index)
+        g, fs = E.inv[hs], hs // 3
+        o = np.lexsort((fs, g))
+        g, fs = g[o], fs[o]
+        rank = np.arange(len(g)) - np.searchsorted(g, g, side="left")
+        drop = np.zeros(len(F), dtype=bool)
+        drop[fs[rank >= 2]] = True
+        stats["dropped_non_manifold_faces"] += int(drop.sum())
+        F, kept = F[~drop], kept[~drop]
+    return F, source, kept, stats
+
+
 def _arrays(mesh):
     V = np.asarray(mesh.points, dtype=np.float64)
     if mesh.n_cells == 0 or mesh.n_faces == 0:
@@ -286,7 +472,10 @@ def validate(mesh: pv.PolyData) -> ValidationReport:
       faces), i.e. surface patches that can be oriented and walked across;
       ``n_vertex_components`` counts faces joined by any shared vertex instead.
     * degenerate face: a repeated vertex index, or twice the area ≤ 1e-10 · (longest edge)².
-    * duplicate vertices: N − number of distinct positions (exact equality).
+    * duplicate vertices: N − number of distinct positions (exact equality), less the copies
+      that belong to different sheets (merging them would make a non-manifold vertex: the
+      copies :func:`clean` makes when it splits one).
+    * non-manifold vertex: its faces form more than one fan across its manifold edges.
     * orientation consistent: every edge shared by two faces is traversed in opposite
       directions by them; the count of edges where both go the same way is reported.
     * watertight: faces exist, no boundary and no non-manifold edges; then the signed volume
@@ -316,6 +505,7 @@ def validate(mesh: pv.PolyData) -> ValidationReport:
     referenced[F.ravel()] = True
     n_boundary = int(E.boundary.sum())
     n_nm = int(E.non_manifold.sum())
+    n_nmv, n_extra_fans = _non_manifold_vertices(V, Ft, E)
     n_holes = 0
     if n_boundary:
         lo, hi = E.lo[E.boundary], E.hi[E.boundary]
@@ -331,7 +521,7 @@ def validate(mesh: pv.PolyData) -> ValidationReport:
         _, lab = csgraph.connected_components(G, directed=False)
         n_vcomp = int(np.count_nonzero(np.bincount(lab[referenced], minlength=1)))
         n_comp = E.patches(len(Ft))[0] if len(Ft) else 0
-    dup = n - len(unique_rows(V)[0]) if n else 0
+    dup = _mergeable_duplicates(V, Ft, n_extra_fans) if n else 0
     mel = meshutil.mean_edge_length(V, Ft, edges=np.column_stack([E.lo, E.hi]))
     n_incons = int(E.inconsistent.sum())
     watertight = len(Ft) > 0 and n_boundary == 0 and n_nm == 0
@@ -353,6 +543,7 @@ def validate(mesh: pv.PolyData) -> ValidationReport:
         file_unit=src.get("file_unit"), scale_to_mm=src.get("scale_to_mm"),
         units_guessed=bool(src.get("units_guessed", False)),
         point_arrays=list(mesh.point_data.keys()), cell_arrays=list(mesh.cell_data.keys()),
+        n_non_manifold_vertices=n_nmv,
     )
 
 
@@ -502,13 +693,17 @@ def _ray_scores(V, F, label, comp_open, k, sample_faces, seed) -> np.ndarray:
 
 # ------------------------------------------------------------------------------------ clean
 def clean(mesh: pv.PolyData, *, merge_duplicates: bool = True,
-          drop_degenerate: bool = True, drop_unreferenced: bool = True, orient: bool = True,
+          drop_degenerate: bool = True, repair_non_manifold: bool = True,
+          drop_unreferenced: bool = True, orient: bool = True,
           seed: int = 0, progress_bar: bool = False,
           progress: Callable[[float, str], bool | None] | None = None) -> pv.PolyData:
     """Repair a triangle mesh.
 
-    Merge duplicates, drop degenerate faces and unreferenced vertices, orient faces consistently and
-    outward. An explicit step: :func:`stelaevis.read` never does it.
+    Merge duplicates, drop degenerate and duplicate faces, split non-manifold vertices and edges
+    (removing the faces an edge has beyond two where splitting cannot separate them), drop
+    unreferenced vertices, orient faces consistently and outward. Afterwards
+    :func:`validate` reports ``clean yes`` and the half-edge solvers (the exact geodesic)
+    accept the mesh. An explicit step: :func:`stelaevis.read` never does it.
 
     Parameters
     ----------
@@ -519,6 +714,12 @@ def clean(mesh: pv.PolyData, *, merge_duplicates: bool = True,
         lowest-index vertex of each group).
     drop_degenerate : bool
         Remove faces with a repeated vertex or zero area (see :func:`validate`).
+    repair_non_manifold : bool
+        Make every edge and vertex manifold: faces repeated
+        with the same vertices are kept once, a vertex where sheets touch is split into one
+        copy per sheet (point arrays copied), an edge still shared by three or more faces
+        keeps two (:func:`make_manifold`). The counts are recorded (``split_vertices``,
+        ``dropped_non_manifold_faces``, ``dropped_duplicate_faces`` in the provenance).
     drop_unreferenced : bool
         Remove vertices no face uses.
     orient : bool
@@ -559,6 +760,13 @@ def clean(mesh: pv.PolyData, *, merge_duplicates: bool = True,
             if deg.any():
                 F = F[~deg]
                 cd = {k: a[~deg] for k, a in cd.items()}
+        if repair_non_manifold and len(F):
+            F, src, kept, rstats = make_manifold(V, F)
+            stats.update(rstats)
+            if len(src) > len(V):
+                V = V[src]
+                pd = {k: a[src] for k, a in pd.items()}
+            cd = {k: a[kept] for k, a in cd.items()}
         prog.advance()
         if drop_unreferenced:
             used = np.zeros(len(V), dtype=bool)
@@ -591,5 +799,6 @@ def clean(mesh: pv.PolyData, *, merge_duplicates: bool = True,
         except (TypeError, ValueError):
             continue
     params = {"merge_duplicates": merge_duplicates, "drop_degenerate": drop_degenerate,
-              "drop_unreferenced": drop_unreferenced, "orient": orient, "seed": seed, **stats}
+              "repair_non_manifold": repair_non_manifold, "drop_unreferenced": drop_unreferenced,
+              "orient": orient, "seed": seed, **stats}
     return provenance.stamp(out, "clean", params, source_mesh=mesh)

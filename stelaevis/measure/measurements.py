@@ -268,12 +268,30 @@ class _MeshCtx:
             try:
                 return pp3d.EdgeFlipGeodesicSolver(self.V, self.F)
             except (RuntimeError, ValueError) as exc:
-                raise InvalidMeshError(
+                # kept, so a rejected mesh is not rebuilt (and rejected) at every query
+                return InvalidMeshError(
                     f"the exact geodesic solver rejected the mesh ({exc}): it needs a manifold, "
                     "consistently oriented surface; run stelaevis.clean(mesh) first, or use "
-                    "method='heat'") from exc
+                    "method='heat'")
 
-        return self.ctx.cached("edgeflip", build)
+        solver = self.ctx.cached("edgeflip", build)
+        if isinstance(solver, Exception):
+            raise solver
+        return solver
+
+    def edge_graph(self):
+        """The sparse graph of the edges weighted by their lengths (for graph distances)."""
+        def build():
+            from scipy import sparse
+
+            E = meshutil.edges(self.F)
+            E = np.unique(np.sort(E, axis=1), axis=0)
+            w = np.linalg.norm(self.V[E[:, 0]] - self.V[E[:, 1]], axis=1)
+            w = np.maximum(w, np.finfo(np.float64).tiny)     # a zero weight means no edge
+            n = len(self.V)
+            return sparse.coo_matrix((w, (E[:, 0], E[:, 1])), shape=(n, n)).tocsr()
+
+        return self.ctx.cached("edge_graph", build)
 
 
 class _Fields:
@@ -414,6 +432,7 @@ def _polyline_length(P: np.ndarray) -> float:
 
 def geodesic_distance(mesh: pv.PolyData, a: int | ArrayLike, b: int | ArrayLike, *,
                       method: str = "exact", path: bool = True, t_coef: float = 1.0,
+                      fallback: bool = True,
                       context: MeshContext | None = None) -> Measurement:
     """Geodesic distance between two surface points, with its path on the surface.
 
@@ -440,6 +459,15 @@ def geodesic_distance(mesh: pv.PolyData, a: int | ArrayLike, b: int | ArrayLike,
         Also return the path (``extra["path"]``, (K, 3) mm) from the edge-flip solver.
     t_coef : float
         Heat-method time coefficient (m in t = m·h²).
+    fallback : bool
+        When the exact solver rejects the mesh (non-manifold edges, a vertex on several
+        boundary loops: geometry-central's half-edge mesh refuses them), answer with the heat
+        method, whose robust Laplacian accepts non-manifold meshes (Sharp & Crane 2020), and
+        draw the shortest path along the edges; should the heat method fail too, the graph
+        distance along the edges (Dijkstra, an upper bound). The record says so: ``method``
+        names the method used and the reason, ``inputs["method_used"]`` is ``"exact"``,
+        ``"heat"`` or ``"graph"``, ``extra["fallback_reason"]`` the solver's message. False
+        raises instead.
     context : MeshContext, optional
         The mesh's context, which keeps the solvers (see :func:`euclidean_distance`).
 
@@ -447,7 +475,7 @@ def geodesic_distance(mesh: pv.PolyData, a: int | ArrayLike, b: int | ArrayLike,
     -------
     Measurement
         ``kind="geodesic_distance"``, value in mm; ``extra`` has ``path``, ``path_length``,
-        the snap distances and the vertex ids used.
+        ``path_kind``, the snap distances and the vertex ids used.
 
     Raises
     ------
@@ -456,7 +484,7 @@ def geodesic_distance(mesh: pv.PolyData, a: int | ArrayLike, b: int | ArrayLike,
     IllPosedError
         The two points lie on different connected pieces.
     InvalidMeshError
-        A mesh the edge-flip solver cannot handle (non-manifold).
+        With ``fallback=False``, a mesh the edge-flip solver cannot handle (non-manifold).
 
     Notes
     -----
@@ -481,26 +509,79 @@ def geodesic_distance(mesh: pv.PolyData, a: int | ArrayLike, b: int | ArrayLike,
     extra: dict[str, Any] = {"a_vertex": ia, "b_vertex": ib,
                              "a_snap_distance": la["snap_distance"],
                              "b_snap_distance": lb["snap_distance"]}
-    P = None
+    heat_desc = "heat method (potpourri3d, robust Laplacian, t = %g h^2)" % t_coef
+    used = method
+    reason = None
     if path or method == "exact":
-        P = np.asarray(ctx.edgeflip().find_geodesic_path(ia, ib), dtype=np.float64) \
-            if ia != ib else ctx.V[[ia]]
+        try:
+            P = np.asarray(ctx.edgeflip().find_geodesic_path(ia, ib), dtype=np.float64) \
+                if ia != ib else ctx.V[[ia]]
+            extra["path_kind"] = "exact geodesic (edge flips)"
+        except (InvalidMeshError, RuntimeError, ValueError) as exc:
+            if not fallback:
+                if isinstance(exc, InvalidMeshError):
+                    raise
+                raise InvalidMeshError(
+                    f"the exact geodesic solver failed on this mesh ({exc}): run "
+                    "stelaevis.clean(mesh) first, or use method='heat'") from exc
+            reason = str(exc)
+            P = _graph_path(ctx, ia, ib)
+            extra["path_kind"] = "shortest path along the edges (Dijkstra)"
+            if method == "exact":
+                used = "heat"
         extra["path"] = P
         extra["path_length"] = _polyline_length(P)
-    if method == "heat":
-        value = max(_heat_distance(ctx, ia, ib, t_coef), 0.0)
-        desc = "heat method (potpourri3d, robust Laplacian, t = %g h^2)" % t_coef
+    if used == "heat":
+        try:
+            value = max(_heat_distance(ctx, ia, ib, t_coef), 0.0)
+            desc = heat_desc
+        except (RuntimeError, ValueError) as exc:   # the robust Laplacian failed too
+            if not fallback:
+                raise
+            reason = f"{reason}; heat method: {exc}" if reason else f"heat method: {exc}"
+            used = "graph"
+            if "path" not in extra:
+                extra["path"] = P = _graph_path(ctx, ia, ib)
+                extra["path_length"] = _polyline_length(P)
+                extra["path_kind"] = "shortest path along the edges (Dijkstra)"
+            value = float(extra["path_length"])
+            desc = ("graph distance along the mesh edges (Dijkstra; an upper bound of the "
+                    "geodesic, typically a few % longer)")
     else:
         value = float(extra["path_length"])
         desc = "edge-flip exact polyhedral geodesic (potpourri3d)"
+    if reason is not None:
+        extra["fallback"] = used
+        extra["fallback_reason"] = reason
+        desc += f" — fallback: the {method} method failed on this mesh ({reason})"
+        if used == "heat" and method == "exact":
+            desc = (f"{heat_desc} — fallback: the exact solver rejected this mesh "
+                    f"(non-manifold or several boundary loops at a vertex: {reason}); "
+                    "Mesh ▸ Clean repairs it")
     if la["snapped"] or lb["snapped"]:
         desc += "; points snapped to the nearest vertex of the closest face"
     return Measurement(
         "geodesic_distance", value, "mm", desc,
-        inputs={"a": la["given"], "b": lb["given"], "method": method, "t_coef": t_coef,
-                "input_sha256": ctx.input_hash()},
+        inputs={"a": la["given"], "b": lb["given"], "method": method, "method_used": used,
+                "t_coef": t_coef, "fallback": fallback, "input_sha256": ctx.input_hash()},
         extra=extra,
     )
+
+
+def _graph_path(ctx: _MeshCtx, ia: int, ib: int) -> np.ndarray:
+    """The shortest path from vertex ia to ib along the edges (Dijkstra), (K, 3) mm."""
+    from scipy.sparse.csgraph import dijkstra
+
+    if ia == ib:
+        return ctx.V[[ia]]
+    _, pred = dijkstra(ctx.edge_graph(), directed=False, indices=ia, return_predecessors=True)
+    chain = [ib]
+    while chain[-1] != ia:
+        p = int(pred[chain[-1]])
+        if p < 0:
+            raise IllPosedError("no path along the edges joins the two points")
+        chain.append(p)
+    return ctx.V[np.asarray(chain[::-1])]
 
 
 def _heat_distance(ctx: _MeshCtx, ia: int, ib: int, t_coef: float) -> float:

@@ -511,7 +511,9 @@ def test_validate_non_manifold_duplicates_degenerate_unreferenced():
     assert not r.is_clean and not r.watertight and r.needs_cleaning
     fixed = validate(clean(pv.PolyData.from_regular_faces(extra_v, np.vstack([F, fin, rep,
                                                                               line]))))
-    assert fixed.n_non_manifold_edges == 1 and not fixed.needs_cleaning and not fixed.is_clean
+    # clean repairs the non-manifold edge too (issue 16): the fin is split off the sphere
+    assert fixed.n_non_manifold_edges == 0 and fixed.n_non_manifold_vertices == 0
+    assert not fixed.needs_cleaning and fixed.is_clean
 
 
 def test_validate_flipped_face_is_inconsistent():
@@ -530,10 +532,19 @@ def test_validate_components_touching_at_a_vertex():
     both = pv.PolyData.from_regular_faces(np.vstack([V, Vb]),
                                           np.vstack([F, F[:, ::-1] + len(V)]))
     r = validate(both)
-    assert r.n_components == r.n_vertex_components == 2 and r.n_duplicate_vertices == 1
-    merged = clean(both)           # one shared vertex now: two surface pieces, one vertex set
-    r2 = validate(merged)
-    assert r2.n_vertex_components == 1 and r2.n_components == 2
+    # the two copies of p belong to different sheets: merging them would make a non-manifold
+    # vertex (issue 16), so they are not a duplicate to clean and the mesh is clean as it is
+    assert r.n_components == r.n_vertex_components == 2 and r.n_duplicate_vertices == 0
+    assert r.is_clean
+    # merged by hand, p is a vertex on two sheets: reported, and clean splits it again
+    inv = np.arange(2 * len(V))
+    inv[len(V) + int(np.argmin(np.linalg.norm(Vb - p, axis=1)))] = int(np.argmax(V[:, 0]))
+    touching = pv.PolyData.from_regular_faces(np.vstack([V, Vb]),
+                                              inv[np.vstack([F, F[:, ::-1] + len(V)])])
+    r1 = validate(touching)
+    assert r1.n_vertex_components == 1 and r1.n_non_manifold_vertices == 1 and not r1.is_clean
+    r2 = validate(clean(touching))
+    assert r2.n_vertex_components == 2 and r2.n_components == 2 and r2.is_clean
     assert r2.n_non_manifold_edges == 0 and r2.watertight
 
 

@@ -174,3 +174,126 @@ def test_length_boxes_follow_the_mesh_and_the_error_offers_its_value(window, qtb
     assert 10 ** -radius.decimals() <= mel / 10
     assert radius.maximum() >= 1000.0             # never narrower than declared
     QApplication.processEvents()
+
+
+# ------------------------------------------------------------------ measurements answer
+def _menu_action(win, menu_text, prefix):
+    menu = next(a for a in win.menuBar().actions() if a.text() == menu_text).menu()
+    return next(a for a in menu.actions() if a.text().startswith(prefix))
+
+
+def _finned_plane():
+    """A plane with a fin on a line of its edges (3 faces per edge), in mm."""
+    import pyvista as pv
+
+    from stelaevis._core import meshutil
+
+    p = synthetic.plane(size=20.0, spacing=0.5)
+    V, F = meshutil.triangles(p)
+    V = np.asarray(V, float)
+    line = np.flatnonzero(np.isclose(V[:, 0], 0.0))
+    line = line[np.argsort(V[line, 1])]
+    n = len(V)
+    quads = [[line[k], line[k + 1], n + k + 1, n + k] for k in range(len(line) - 1)]
+    Ff = [[a, b, c] for a, b, c, d in quads] + [[a, c, d] for a, b, c, d in quads]
+    return pv.PolyData.from_regular_faces(np.vstack([V, V[line] + [0, 0, 3.0]]),
+                                          np.vstack([F, Ff]))
+
+
+def _pick_distance(win, qtbot, idle, a, b):
+    win.set_mode("distance")                       # Measure ▸ Distance
+    n = len(win.ctrl.meas.records)
+    win.viewer._picked(a)                          # two clicks on the surface
+    win.viewer._picked(b)
+    idle(win)
+    return win.ctrl.meas.records[n:]
+
+
+def test_distance_answers_on_a_non_manifold_mesh_and_clean_makes_it_exact(
+        window, qtbot, idle, no_errors, tmp_path):
+    import stelaevis
+
+    path = tmp_path / "fin.ply"
+    stelaevis.write(_finned_plane(), str(path))
+    window.open_file(str(path), "mm")
+    idle(window)
+    assert "non-manifold edges      40" in window.report.text.toPlainText()
+    a, b = (-8.0, -7.0, 0.0), (8.0, 4.0, 0.0)        # grid vertices across the fin's foot
+    truth = float(np.hypot(16.0, 11.0))
+    recs = _pick_distance(window, qtbot, idle, a, b)
+    no_errors(window)
+    kinds = [r.kind for r in recs]
+    assert kinds == ["euclidean_distance", "geodesic_distance"]
+    assert recs[0].value == pytest.approx(truth, rel=1e-9)
+    g = recs[1]
+    assert g.inputs["method_used"] == "heat" and "fallback" in g.method
+    assert g.value == pytest.approx(truth, rel=0.05)     # heat method on an open grid
+    assert "heat method" in window.status_label.text()
+    table = window.measure.table                       # the table says which method answered
+    methods = [table.item(r, 3).text() for r in range(table.rowCount())]
+    assert len(methods) == 2 and "fallback" in methods[1]
+    # Mesh ▸ Clean: its report says clean, and it is true for the exact solver
+    _menu_action(window, "&Mesh", "&Clean").trigger()
+    idle(window)
+    no_errors(window)
+    text = window.report.text.toPlainText()
+    assert "non-manifold edges      0" in text and text.rstrip().endswith("yes")
+    recs = _pick_distance(window, qtbot, idle, a, b)
+    no_errors(window)
+    g = recs[1]
+    assert g.inputs["method_used"] == "exact" and "fallback" not in g.extra
+    assert g.value == pytest.approx(truth, rel=1e-9)      # exact geodesic on a plane
+
+
+def test_straight_line_is_kept_when_no_surface_path_exists(window, qtbot, idle):
+    import pyvista as pv
+
+    two = synthetic.plane(size=10, spacing=1.0).merge(
+        synthetic.plane(size=10, spacing=1.0).translate((20.0, 0, 0)))
+    window.ctrl.open_mesh(pv.PolyData(two), path=None)
+    idle(window)
+    recs = _pick_distance(window, qtbot, idle, (0.0, 0.0, 0.0), (20.0, 0.0, 0.0))
+    assert [r.kind for r in recs] == ["euclidean_distance"]
+    assert recs[0].value == pytest.approx(20.0, rel=1e-12)
+    title, exc = window.reporter.history[-1]
+    assert "straight line is kept" in title and "different connected pieces" in str(exc)
+
+
+def test_a_long_measurement_can_be_cancelled(window, qtbot, idle):
+    mesh = synthetic.plane(size=200, spacing=0.5)          # 160 k vertices: a slow solver build
+    window.ctrl.open_mesh(mesh, path=None)
+    idle(window)
+    window.set_mode("distance")
+    window.viewer._picked((-90.0, -90.0, 0.0))
+    window.viewer._picked((90.0, 90.0, 0.0))
+    task = window.ctrl.runner.current
+    assert task is not None and window.status_cancel.isVisible()
+    qtbot.mouseClick(window.status_cancel, Qt.LeftButton)
+    with qtbot.waitSignal(task.ended, timeout=120000):
+        pass
+    idle(window)
+    assert task.status == "cancelled"
+    assert window.ctrl.meas.records == [] and window.ctrl.meas.picks == []
+    assert not window.reporter.history and not window.status_cancel.isVisible()
+    assert "cancelled" in window.status_label.text()
+
+
+def test_bird_bath_cleaned_gives_an_exact_geodesic(window, qtbot, idle, no_errors, shared_scan):
+    import pyvista as pv
+
+    path = shared_scan("birdbath_carved_birds_nikolov_sfm.vtp")
+    window.open_file(str(path), "mm")
+    idle(window)
+    _menu_action(window, "&Mesh", "&Clean").trigger()
+    idle(window)
+    no_errors(window)
+    rep = window.ctrl.doc.report
+    assert rep.is_clean and rep.n_non_manifold_edges == 0 and rep.n_non_manifold_vertices == 0
+    big = pv.PolyData(window.ctrl.doc.mesh).connectivity("largest")
+    P = np.asarray(big.points)
+    a, b = P[np.argmin(P[:, 0])], P[np.argmax(P[:, 0])]
+    recs = _pick_distance(window, qtbot, idle, tuple(a), tuple(b))
+    no_errors(window)
+    e, g = recs
+    assert g.inputs["method_used"] == "exact"
+    assert g.value >= e.value * (1 - 1e-9)             # a surface path is never shorter
