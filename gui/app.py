@@ -456,9 +456,10 @@ class StelaevisWindow(MainWindow):
         if not self.ctrl.doc.is_open:
             return
         doc = self.ctrl.doc
-        shown = doc.layer(doc.active).array if doc.active else None
+        shown = doc.active if doc.active else None
         dlg = ProjectionDialog(self.ctrl.layer_arrays(),
                                os.path.join(self._dir(), self._stem() + "_rasters"), shown, self)
+        self.projection_box = dlg        # tests answer it as a user does
         if dlg.exec() == QDialog.Accepted:
             o = dlg.options()
             self.ctrl.export_projection(o["folder"], sides=o["sides"], pixel=o["pixel"],

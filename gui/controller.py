@@ -532,22 +532,37 @@ class Controller(QObject):
                           layer: str | None) -> None:
         """Orthographic rasters of ``sides`` at ``pixel`` mm/pixel, the chosen layer projected.
 
-        DEM, mask and layer TIFFs, PNG with scale bar and JSON sidecar per side in ``folder``.
+        ``sides`` are principal sides, ``"best"`` (the side with the most relief) and
+        ``"view"`` (the 3-D view's direction and up). ``layer`` is a layer id (or an array of
+        the surface): the layer itself is projected, whatever its array is called (two VO
+        layers both hold ``vo``; each gets its own name in the files). DEM, mask and layer
+        TIFFs, PNG with scale bar and JSON sidecar per side in ``folder``.
         """
         try:
-            mesh = self._mesh_with_layer(layer)
+            mesh, array = self._layer_export(layer)
         except ValueError as exc:
             self.reporter.report("Cannot project", exc)
             return
         stem = Path(self.doc.path).stem if self.doc.path else "mesh"
+        named = [s for s in sides if s != "view"]
+        directions = up = None
+        if "view" in sides:
+            view = self.viewer.view_direction() if self.viewer else (0.0, 0.0, -1.0)
+            directions = [tuple(view)]
+            up = self.viewer.view_up() if self.viewer else None
 
         def job(progress):
-            rasters = services.project(mesh, sides=list(sides), pixel=pixel, layer=layer,
-                                       progress=progress)
+            rasters = services.project(mesh, sides=named, pixel=pixel, layer=array,
+                                       progress=progress) if named else []
+            if directions:              # its own call: the view's up must not turn the sides
+                rasters += services.project(mesh, sides=[], pixel=pixel, layer=array,
+                                            directions=directions, up=up)
             os.makedirs(folder, exist_ok=True)
             written: list[str] = []
             for r in rasters:
-                written += services.save_raster(r, folder, stem, layer)
+                if r.side.startswith("dir"):
+                    r.side = "view"
+                written += services.save_raster(r, folder, stem, array)
             return written
 
         def done(written):
@@ -557,24 +572,56 @@ class Controller(QObject):
 
         self._start(job, "Projecting", done)
 
-    def _mesh_with_layer(self, array: str | None):
-        """The shown surface carrying the named layer array (arrays live on layer meshes)."""
+    def export_array_names(self) -> dict[str, dict[str, str]]:
+        """Unique array names of the shown surface's layers: ``{layer id: {array: name}}``.
+
+        A layer's arrays keep their names unless another layer already uses one (two VO
+        layers); the later ones then get the layer id appended (``vo_L3``).
+        """
+        surface = self.doc.surface_mesh()
+        taken = set(surface.point_data.keys())
+        out: dict[str, dict[str, str]] = {}
+        for lay in self.doc.layers:
+            if lay.kind != "scalar" or lay.surface != self.doc.active_surface or \
+                    lay.data is None:
+                continue
+            names = {}
+            for name in lay.data.point_data.keys():
+                new = name if name not in taken else f"{name}_{lay.id}"
+                taken.add(new)
+                names[name] = new
+            out[lay.id] = names
+        return out
+
+    def _layer_export(self, key: str | None):
+        """The shown surface carrying one layer's values, and that array's unique name."""
         mesh = self.doc.surface_mesh()
-        if array is None or array in mesh.point_data:
-            return mesh
+        if key is None:
+            return mesh, None
+        lays = [x for x in self.doc.layers if x.kind == "scalar"
+                and x.surface == self.doc.active_surface]
+        lay = next((x for x in lays if x.id == key), None)
+        if lay is None:
+            if key in mesh.point_data.keys():
+                return mesh, key
+            lay = next((x for x in lays if x.array == key), None)   # an array name (scripts)
+        if lay is None or lay.array is None:
+            raise ValueError(f"no layer {key!r} on the shown surface")
         import pyvista as pv
 
+        name = self.export_array_names()[lay.id][lay.array]
         out = pv.PolyData()
         out.shallow_copy(mesh)
-        for lay in self.doc.layers:
-            if lay.kind == "scalar" and lay.surface == self.doc.active_surface and \
-                    array in lay.data.point_data:
-                out.point_data[array] = lay.data.point_data[array]
-                return out
-        raise ValueError(f"no layer has the array {array!r}")
+        out.point_data[name] = lay.data.point_data[lay.array]
+        return out, name
+
+    def _mesh_with_layer(self, array: str | None):
+        """The shown surface carrying the named layer (a layer id or an array name)."""
+        return self._layer_export(array)[0]
 
     def layer_arrays(self) -> list[tuple[str, str]]:
-        return [(lay.name, lay.array) for lay in self.doc.layers
+        """(name, layer id) of the scalar layers of the shown surface (the export choices)."""
+        return [(lay.name, lay.id) for lay in self.doc.layers
                 if lay.kind == "scalar" and lay.surface == self.doc.active_surface]
 
     def save_mesh(self, path: str) -> None:
@@ -591,10 +638,17 @@ class Controller(QObject):
         out = pv.PolyData()
         out.shallow_copy(surface)
         out.field_data.update(surface.field_data)
+        names_of = self.export_array_names()
+        legend = {}
         for lay in self.doc.layers:
-            if lay.kind == "scalar" and lay.surface == self.doc.active_surface:
-                for name in lay.data.point_data.keys():
-                    out.point_data[name] = lay.data.point_data[name]
+            if lay.id in names_of:
+                for name, new in names_of[lay.id].items():
+                    out.point_data[new] = lay.data.point_data[name]
+                    legend[new] = lay.name
+        if legend:
+            import json
+
+            out.field_data["stelaevis_layers"] = np.array([json.dumps(legend)])
         if self.doc.active is not None and self.viewer is not None and \
                 self.viewer.last_display is not None:
             from stelaevis._core import names

@@ -215,6 +215,7 @@ class ProjectionDialog(QDialog):
 
     def __init__(self, layers: list[tuple[str, str]], folder: str = "",
                  selected: str | None = None, parent=None):
+        """``layers``: (label, layer id) of the layers that can be projected."""
         super().__init__(parent)
         self.setWindowTitle("Export orthographic rasters")
         v = QVBoxLayout(self)
@@ -225,6 +226,15 @@ class ProjectionDialog(QDialog):
             cb = QCheckBox(side)
             cb.setChecked(side in ("front", "back", "left", "right"))
             grid.addWidget(cb, i // 3, i % 3)
+            self.sides[side] = cb
+        for i, (side, label, tip) in enumerate((
+                ("best", "best front",
+                 "The principal side that carries the most relief (scored on coarse views)"),
+                ("view", "current view",
+                 "The view of the 3-D window now: its direction and its up"))):
+            cb = QCheckBox(label)
+            cb.setToolTip(tip)
+            grid.addWidget(cb, 2, i)
             self.sides[side] = cb
         v.addWidget(sides_box)
         form = QFormLayout()

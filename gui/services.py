@@ -368,10 +368,16 @@ def save_profile(profile, path: str) -> None:
 
 
 # --- projection, drawings ----------------------------------------------------------------------
-def project(mesh, *, sides, pixel: float, layer: str | None, progress: ProgressFn | None = None):
-    """Orthographic rasters (list of ``stelaevis.measure.projection.Raster``)."""
+def project(mesh, *, sides, pixel: float, layer: str | None, directions=None, up=None,
+            progress: ProgressFn | None = None):
+    """Orthographic rasters (list of ``stelaevis.measure.projection.Raster``).
+
+    ``sides`` may name ``"best"`` (the side with the most relief); ``directions`` adds views
+    along those directions with ``up`` as the image up.
+    """
     fn = _fn("project")
-    return fn(mesh, sides=list(sides), pixel=float(pixel), layer=layer, progress=progress)
+    return fn(mesh, sides=list(sides), pixel=float(pixel), layer=layer,
+              directions=directions, up=up, progress=progress)
 
 
 def save_raster(raster, folder: str, stem: str, layer: str | None = None) -> list[str]:

@@ -497,7 +497,8 @@ PROJECT = Capability(
               help="Pixel size, mm/pixel (0.5 mm = 20 px/cm)"),
         Param("sides", "str", "four", label="Sides",
               help="'all' (6), 'four' (front, back, left, right), 'none' or a comma list of "
-                   "front,back,left,right,top,bottom"),
+                   "front,back,left,right,top,bottom,best (best: the side with the most "
+                   "relief)"),
         Param("directions", "any", None, optional=True, cli=False, label="Directions",
               help="Extra viewing directions (3-vectors)"),
         Param("layer", "any", None, optional=True, cli=False, label="Layers",

@@ -20,6 +20,27 @@ def nice_length(x: float) -> float:
     return float(10 ** k)
 
 
+def length_label(length_mm: float) -> str:
+    """A scale bar's label in the unit that reads best: µm below 1 mm, m from 1 m, else mm.
+
+    Parameters
+    ----------
+    length_mm : float
+        The bar's length in mm (a :func:`nice_length`).
+
+    Returns
+    -------
+    str
+        ``"500 µm"``, ``"5 mm"``, ``"2 m"``...
+    """
+    x = float(length_mm)
+    if 0 < x < 1.0:
+        return f"{x * 1000:.4g} µm"
+    if x >= 1000.0:
+        return f"{x / 1000:.4g} m"
+    return f"{x:.4g} mm"
+
+
 def xml_escape(s: str) -> str:
     """``&``, ``<`` and ``>`` escaped for XML text content."""
     return s.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")

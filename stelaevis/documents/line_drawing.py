@@ -19,7 +19,7 @@ import numpy as np
 from stelaevis._core import names as N
 from stelaevis._core.errors import MeshFileError
 from stelaevis._core.fileutil import atomic_write, atomic_write_text, refuse_existing
-from stelaevis.documents._common import nice_length
+from stelaevis.documents._common import length_label, nice_length
 
 if TYPE_CHECKING:
     import pyvista as pv
@@ -174,7 +174,8 @@ def drawing_svg(lines: pv.PolyData, path: str | os.PathLike, *,
         body.append(f'<line x1="{margin:.3f}" y1="{yb:.3f}" x2="{margin + L:.3f}" y2="{yb:.3f}" '
                     f'stroke-width="0.5"/>')
         body.append(f'<text x="{margin:.3f}" y="{yb - 1.0:.3f}" font-size="3" '
-                    f'font-family="sans-serif" stroke="none" fill="black">{obj_len:g} mm</text>')
+                    f'font-family="sans-serif" stroke="none" fill="black">'
+                    f'{length_label(obj_len)}</text>')
     svg = (f'<?xml version="1.0" encoding="UTF-8"?>\n'
            f'<svg xmlns="http://www.w3.org/2000/svg" width="{W:.3f}mm" height="{H:.3f}mm" '
            f'viewBox="0 0 {W:.3f} {H:.3f}">\n'

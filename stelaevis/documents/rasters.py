@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from stelaevis._core.fileutil import atomic_write, refuse_existing
-from stelaevis.documents._common import nice_length, write_text
+from stelaevis.documents._common import length_label, nice_length, write_text
 from stelaevis.documents.colour import grey_image, hillshade
 
 if TYPE_CHECKING:
@@ -95,7 +95,7 @@ def write_png(raster: Raster, path: str, layer: str | None = None,
             font = ImageFont.load_default(size=max(band // 2, 8))
         except TypeError:  # Pillow < 10.1
             font = ImageFont.load_default()
-        draw.text((x0 + npx + 4, H + 1), f"{L:g} mm", fill=(0, 0, 0), font=font)
+        draw.text((x0 + npx + 4, H + 1), length_label(L), fill=(0, 0, 0), font=font)
     else:
         im = Image.fromarray(img)
     dpi = 25.4 / raster.pixel
@@ -111,6 +111,8 @@ def write_tiff(path: str, data: np.ndarray, pixel: float, description: str) -> s
     import tifffile
 
     res = 10.0 / pixel  # pixels per centimetre
+    if np.issubdtype(np.asarray(data).dtype, np.floating):
+        data = np.where(np.isfinite(data), data, np.nan).astype(data.dtype, copy=False)
     photometric = "rgb" if data.ndim == 3 and data.shape[2] in (3, 4) else "minisblack"
 
     def write(p):

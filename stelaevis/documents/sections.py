@@ -27,7 +27,7 @@ import numpy as np
 from stelaevis._core import provenance
 from stelaevis._core.errors import InvalidParameterError
 from stelaevis._core.fileutil import atomic_write, refuse_existing
-from stelaevis.documents._common import nice_length, write_text, xml_escape
+from stelaevis.documents._common import length_label, nice_length, write_text, xml_escape
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -139,7 +139,7 @@ def section_svg(section: Section, path: str | os.PathLike, *, margin: float = 5.
         out.append(f'<line x1="{margin}" y1="{y0:.4f}" x2="{margin + bar:.4f}" '
                    f'y2="{y0:.4f}" stroke="black" stroke-width="{2 * stroke}"/>')
         out.append(f'<text x="{margin + bar + 1:.4f}" y="{y0 + 1.2:.4f}" '
-                   f'font-size="3.5" font-family="sans-serif">{bar:g} mm</text>')
+                   f'font-size="3.5" font-family="sans-serif">{length_label(bar)}</text>')
     out.append("</svg>")
     text = "\n".join(out) + "\n"
     return atomic_write(path, lambda p: write_text(p, text))

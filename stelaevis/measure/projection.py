@@ -32,7 +32,8 @@ from stelaevis.documents import rasters as documents
 if TYPE_CHECKING:
     import pyvista as pv
 
-__all__ = ["Raster", "project", "pixel_count", "principal_frame", "view_axes", "SIDES"]
+__all__ = ["Raster", "project", "pixel_count", "principal_frame", "view_axes", "SIDES",
+           "best_front", "relief_scores"]
 
 SIDES = ("front", "back", "left", "right", "top", "bottom")
 FOUR_SIDES = ("front", "back", "left", "right")
@@ -331,6 +332,8 @@ class Raster:
 
 # =========================================================================== projection
 #: names of sets of sides
+#: the side name that stands for the principal side carrying the most relief (best_front)
+BEST = "best"
 _SIDE_SETS = {"all": SIDES, "four": FOUR_SIDES, "sides4": FOUR_SIDES, "4": FOUR_SIDES}
 
 
@@ -344,9 +347,10 @@ def _parse_sides(sides):
         sides = [s.strip() for s in key.split(",") if s.strip()]
     out = []
     for s in sides:
-        if s not in SIDES:
+        if s not in SIDES and s != BEST:
             raise InvalidParameterError(
-                f"unknown side {s!r}: use 'all', 'four' or a list of {', '.join(SIDES)}")
+                f"unknown side {s!r}: use 'all', 'four' or a list of {', '.join(SIDES)} "
+                f"or '{BEST}' (the side with the most relief)")
         out.append(s)
     return out
 
@@ -388,7 +392,7 @@ def _interp(arr, F, face, uv, hit):
             out[~hit] = 0
         else:
             out = vals.astype(np.float32)
-            out[~hit] = np.nan
+            out[~hit | ~np.isfinite(out)] = np.nan     # no data is NaN, never inf
         return out
     corner = np.argmax(b, axis=1)
     out = arr[tri[np.arange(n), corner]].copy()
@@ -412,7 +416,9 @@ def project(mesh: pv.PolyData, *, pixel: float = 0.5, sides: str | Sequence[str]
         Pixel size s, mm/pixel (0.5 mm = 20 px/cm).
     sides : "all", "four", "none", a comma-separated string or a list
         Named principal sides (front, back, left, right, top, bottom; "four" = the first four,
-        "all" = six), defined from the PCA frame (see :func:`principal_frame`, :func:`view_axes`).
+        "all" = six), defined from the PCA frame (see :func:`principal_frame`, :func:`view_axes`);
+        ``"best"`` is the side that carries the most relief (:func:`best_front`; the raster is
+        named after that side and its parameters record ``best_front`` with every side's score).
     directions : sequence of 3-vectors, optional
         Extra viewing directions d (from the viewer toward the object); image up = e1 projected.
     layer : str or list of str, optional
@@ -464,6 +470,11 @@ def project(mesh: pv.PolyData, *, pixel: float = 0.5, sides: str | Sequence[str]
     if margin_px < 0:
         raise InvalidParameterError("margin_px must be >= 0")
     side_list = _parse_sides(sides)
+    best = None
+    if BEST in side_list:
+        chosen, scores = best_front(mesh, up=up, front=front)
+        best = {"side": chosen, "relief_scores_mm3": scores}
+        side_list = list(dict.fromkeys(chosen if s == BEST else s for s in side_list))
     dir_list = [] if directions is None else [np.asarray(d, float) for d in
                                               np.atleast_2d(np.asarray(directions, float))]
     if not side_list and not dir_list:
@@ -495,6 +506,8 @@ def project(mesh: pv.PolyData, *, pixel: float = 0.5, sides: str | Sequence[str]
               "up": None if up is None else list(map(float, up)),
               "front": None if front is None else list(map(float, front)),
               "frame_e1_e2_e3": E.tolist(), "frame_center": center.tolist()}
+    if best is not None:
+        params["best_front"] = best
     prov = provenance.record(mesh)
     prov["operation"] = "project"
     scene = RayScene(V, F)
@@ -537,6 +550,86 @@ def project(mesh: pv.PolyData, *, pixel: float = 0.5, sides: str | Sequence[str]
             )
             out.append(r)
     return out
+
+
+def relief_scores(rasters: Sequence[Raster], *, sigma_mm: float | None = None,
+                  min_incidence: float = 0.3) -> dict[str, float]:
+    """How much relief each raster's view shows: the volume of its DEM's high-pass, mm³.
+
+    Parameters
+    ----------
+    rasters : sequence of Raster
+        Views of one object (:func:`project`).
+    sigma_mm : float, optional
+        Scale of the smooth surface removed (Gaussian, NaN-aware): default 3 % of the largest
+        raster extent, so carvings count and the object's overall shape does not.
+    min_incidence : float
+        Pixels seen more obliquely (``incidence`` below this) and pixels within 2 σ of the
+        silhouette are left out (steep flanks are not relief).
+
+    Returns
+    -------
+    dict
+        ``side name -> Σ |DEM − G_σ * DEM| · pixel²`` over the kept pixels (mm³).
+    """
+    from scipy import ndimage
+
+    if not rasters:
+        return {}
+    if sigma_mm is None:
+        sigma_mm = 0.03 * max(max(r.dem.shape) * r.pixel for r in rasters)
+    out = {}
+    for r in rasters:
+        sig = max(float(sigma_mm) / r.pixel, 0.5)
+        m = r.mask & np.isfinite(r.dem)
+        z = np.where(m, r.dem, 0.0).astype(np.float64)
+        w = ndimage.gaussian_filter(m.astype(np.float64), sig)
+        smooth = ndimage.gaussian_filter(z, sig) / np.maximum(w, 1e-12)
+        keep = ndimage.binary_erosion(m, iterations=max(int(round(2 * sig)), 1))
+        keep &= np.nan_to_num(r.incidence, nan=0.0) >= min_incidence
+        out[r.side] = float(np.abs(z - smooth)[keep].sum() * r.pixel ** 2)
+    return out
+
+
+def best_front(mesh: pv.PolyData, *, sides: Sequence[str] = SIDES, pixel: float | None = None,
+               up: ArrayLike | None = None, front: ArrayLike | None = None,
+               progress: Callable[[float, str], bool | None] | None = None
+               ) -> tuple[str, dict[str, float]]:
+    """The principal side that carries the most relief (the "best front" of an export).
+
+    Each principal side (:func:`view_axes`) is projected coarsely (about 200 pixels across
+    the object) and scored by :func:`relief_scores`; the side with the largest score wins. A
+    coin's obverse beats its rim, a bird bath seen from above (its carved birds) beats the
+    smooth bowl seen from below.
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        Triangle surface in mm.
+    sides : sequence of str
+        The candidate sides (default all six).
+    pixel : float, optional
+        Pixel size of the scoring rasters (default: the bounding-box diagonal / 200).
+    up, front : 3-vectors, optional
+        The frame's sign hints (as in :func:`project`).
+    progress : callable, optional
+        ``progress(fraction, message)``; returning False cancels.
+
+    Returns
+    -------
+    side : str
+        The best side's name.
+    scores : dict
+        Every candidate's score (mm³, see :func:`relief_scores`).
+    """
+    V = np.asarray(mesh.points, dtype=np.float64)
+    diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+    if pixel is None:
+        pixel = diag / 200.0
+    rasters = project(mesh, pixel=pixel, sides=list(sides), up=up, front=front,
+                      progress=progress)
+    scores = relief_scores(rasters)
+    return max(scores, key=scores.get), scores
 
 
 # names used by the CLI/GUI for the figure layer

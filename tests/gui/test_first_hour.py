@@ -297,3 +297,89 @@ def test_bird_bath_cleaned_gives_an_exact_geodesic(window, qtbot, idle, no_error
     e, g = recs
     assert g.inputs["method_used"] == "exact"
     assert g.value >= e.value * (1 - 1e-9)             # a surface path is never shorter
+
+
+# --------------------------------------------------------------------- faithful exports
+@pytest.fixture(scope="module")
+def carved_slab():
+    """A 60 × 40 mm slab, 8 mm thick, a Gaussian groove carved in its top (+z) face."""
+    top = synthetic.gaussian_groove(depth=1.5, sigma=1.5, size=(60, 40), spacing=0.5)
+    return synthetic.slab(top, 8.0)
+
+
+def _run_vo(win, qtbot, idle, radius):
+    panel = win.processing
+    panel.select("vo")
+    panel.set_values({"radius": radius, "samples": 10})
+    n = len(win.ctrl.doc.layers)
+    qtbot.mouseClick(panel.run_button, Qt.LeftButton)
+    qtbot.waitUntil(lambda: len(win.ctrl.doc.layers) == n + 1, timeout=120000)
+    idle(win)
+    return win.ctrl.doc.layers[-1]
+
+
+def test_exports_follow_the_layer_not_its_array_name(window, qtbot, idle, no_errors, tmp_path,
+                                                     carved_slab):
+    import json
+
+    import pyvista as pv
+    import tifffile
+
+    import stelaevis
+
+    path = tmp_path / "slab.ply"
+    stelaevis.write(carved_slab, str(path))
+    window.open_file(str(path), "mm")
+    idle(window)
+    l5 = _run_vo(window, qtbot, idle, 2.0)
+    l10 = _run_vo(window, qtbot, idle, 4.0)
+    no_errors(window)
+    assert l5.array == l10.array == "vo"
+    v5 = np.asarray(l5.data.point_data["vo"])
+    v10 = np.asarray(l10.data.point_data["vo"])
+    assert np.abs(v5 - v10).max() > 0.05                  # two different layers
+    window.ctrl.doc.set_active(l10.id)                     # the r = 4 one is shown
+    window.plotter.view_xy()                               # the user looks from +z
+    folder = tmp_path / "rasters"
+
+    def answer():
+        dlg = window.projection_box
+        for side, cb in dlg.sides.items():
+            cb.setChecked(side in ("best", "view"))
+        dlg.layer.setCurrentIndex(dlg.layer.findData(l5.id))   # export the other one
+        dlg.pixel.setValue(0.5)
+        dlg.folder.setText(str(folder))
+        dlg.accept()
+
+    wait = _when(qtbot, lambda: getattr(window, "projection_box", None) is not None
+                 and window.projection_box.isVisible(), answer)
+    _menu_action(window, "&File", "Export ortho").trigger()
+    wait()
+    idle(window)
+    no_errors(window)
+    # the best front is the carved top, seen from above (view direction -z)
+    best = next(p for p in folder.glob("*.json") if "_view" not in p.name)
+    meta = json.loads(best.read_text())
+    assert meta["parameters"]["best_front"]["side"] == meta["side"]
+    assert meta["view_direction"][2] == pytest.approx(-1.0, abs=1e-6)
+    view = json.loads(next(folder.glob("*_view.json")).read_text())
+    d = np.asarray(window.viewer.view_direction())
+    np.testing.assert_allclose(view["view_direction"], d / np.linalg.norm(d), atol=1e-9)
+    # the exported layer is the r = 2 layer: its values, projected by the library, match
+    tif = tifffile.imread(next(folder.glob(f"*_{meta['side']}_vo.tif")))
+    assert not np.isinf(tif).any() and np.isnan(tif).any()   # no data is NaN, never inf
+    ref = carved_slab.copy()
+    ref.point_data["vo"] = v5
+    want = stelaevis.project(ref, sides=[meta["side"]], pixel=0.5, layer="vo")[0].layers["vo"]
+    np.testing.assert_allclose(tif, want, atol=1e-6, equal_nan=True)
+    # Save mesh keeps both layers, under unique names, with the layers' names beside them
+    out = tmp_path / "both.vtp"
+    window.ctrl.save_mesh(str(out))
+    idle(window)
+    no_errors(window)
+    back = pv.read(str(out))
+    assert "vo" in back.point_data and f"vo_{l10.id}" in back.point_data
+    np.testing.assert_allclose(back.point_data["vo"], v5, atol=1e-7)
+    np.testing.assert_allclose(back.point_data[f"vo_{l10.id}"], v10, atol=1e-7)
+    legend = json.loads(str(back.field_data["stelaevis_layers"][0]))
+    assert legend["vo"] == l5.name and legend[f"vo_{l10.id}"] == l10.name
