@@ -73,6 +73,19 @@ class Controller(QObject):
         self.session = f"{os.getpid()}-{uuid.uuid4().hex[:8]}"
         self.recovery_path = recovery_dir() / f"recovery-{self.session}.stelaevis.json"
         self.alive_path = self.recovery_path.with_name(f"recovery-{self.session}.alive")
+        # a lock file held while this session lives: Qt records the pid and host in it, so
+        # the next start knows at once that a session whose lock it can take has crashed
+        # (the heartbeat alone needed STALE_S, two minutes, to tell)
+        from PySide6.QtCore import QLockFile
+
+        self.lock_path = self.recovery_path.with_name(f"recovery-{self.session}.lock")
+        try:
+            self.lock_path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            pass
+        self.lock = QLockFile(str(self.lock_path))
+        self.lock.setStaleLockTime(0)         # never stale by age: only by a dead owner
+        self.lock.tryLock(0)
         self.heartbeat_timer = QTimer(self)
         self.heartbeat_timer.setInterval(HEARTBEAT_MS)
         self.heartbeat_timer.timeout.connect(self._heartbeat)
@@ -180,6 +193,7 @@ class Controller(QObject):
         self.sections.clear()
         self.project_path = None
         self.opened.emit(path)
+        self.autosave()             # a crash from now on finds the file again
         self.status.emit(f"opened {os.path.basename(path)}: {mesh.n_points:,} vertices, "
                          f"{mesh.n_cells:,} triangles, unit {unit} (converted to mm)")
 
@@ -792,17 +806,37 @@ class Controller(QObject):
         folder = self.recovery_path.parent
         if not folder.is_dir():
             return None
+        from PySide6.QtCore import QLockFile
+
         found = []
         for f in folder.glob("recovery-*.stelaevis.json"):
             if f == self.recovery_path:
                 continue
-            alive = f.with_name(f.name.replace(".stelaevis.json", ".alive"))
+            lock = f.with_name(f.name.replace(".stelaevis.json", ".lock"))
+            if lock.exists():
+                # the owner's lock: taken at once when its process is gone (a crash)
+                probe = QLockFile(str(lock))
+                probe.setStaleLockTime(0)
+                if not probe.tryLock(0):
+                    continue                      # that session is alive
+                probe.unlock()                    # its owner is gone: so is its heartbeat
+                dead = f.with_name(f.name.replace(".stelaevis.json", ".alive"))
+                try:
+                    dead.unlink(missing_ok=True)
+                except OSError:
+                    pass
+            else:                                 # no lock (an older version): the heartbeat
+                alive = f.with_name(f.name.replace(".stelaevis.json", ".alive"))
+                try:
+                    fresh = alive.exists() and time.time() - alive.stat().st_mtime < STALE_S
+                except OSError:
+                    fresh = False
+                if fresh:
+                    continue
             try:
-                fresh = alive.exists() and time.time() - alive.stat().st_mtime < STALE_S
-            except OSError:
-                fresh = False
-            if not fresh:
                 found.append((f.stat().st_mtime, str(f)))
+            except OSError:
+                continue
         return max(found)[1] if found else None
 
     def discard_recovery(self, path: str | os.PathLike | None = None) -> None:
@@ -811,7 +845,9 @@ class Controller(QObject):
 
         target = Path(path) if path is not None else self.recovery_path
         alive = target.with_name(target.name.replace(".stelaevis.json", ".alive"))
-        for f in (target, alive):
+        lock = target.with_name(target.name.replace(".stelaevis.json", ".lock"))
+        others = (alive,) if target == self.recovery_path else (alive, lock)
+        for f in (target, *others):
             if f.exists():
                 f.unlink()
         cdir = projectfile.cache_dir(target)
@@ -840,3 +876,4 @@ class Controller(QObject):
             self.discard_recovery()
         elif self.alive_path.exists():
             self.alive_path.unlink()
+        self.lock.unlock()

@@ -383,3 +383,69 @@ def test_exports_follow_the_layer_not_its_array_name(window, qtbot, idle, no_err
     np.testing.assert_allclose(back.point_data[f"vo_{l10.id}"], v10, atol=1e-7)
     legend = json.loads(str(back.field_data["stelaevis_layers"][0]))
     assert legend["vo"] == l5.name and legend[f"vo_{l10.id}"] == l10.name
+
+
+# ------------------------------------------------------------------------ recovery at once
+CRASH = r"""
+import os, sys, time
+os.environ["QT_QPA_PLATFORM"] = "offscreen"
+from PySide6.QtWidgets import QApplication
+app = QApplication([])
+from stelaevis.gui.controller import Controller
+from stelaevis.gui.dialogs import ErrorReporter
+from stelaevis.gui import services
+rep = ErrorReporter(None)
+rep.quiet = True
+ctrl = Controller(rep)
+ctrl.open_path(sys.argv[1], "mm")
+t0 = time.time()
+while not ctrl.doc.is_open and time.time() - t0 < 60:
+    app.processEvents()
+    time.sleep(0.01)
+ctrl.meas.add(services.euclidean_distance(ctrl.doc.mesh, (-10.0, 0, 0), (10.0, 0, 0)), {})
+assert ctrl.recovery_path.exists(), rep.history
+print(ctrl.recovery_path, flush=True)
+os._exit(3)                      # a crash: no clean-up, the heartbeat is fresh
+"""
+
+
+def test_after_a_crash_the_next_start_offers_the_work_at_once(make_window, qtbot, idle,
+                                                               no_errors, tmp_path, monkeypatch):
+    import os
+    import subprocess
+    import sys
+    import time
+
+    import stelaevis
+    from stelaevis.gui.app import offer_recovery
+
+    mesh = synthetic.dimple(R=5.0, size=30.0, spacing=0.5)
+    path = tmp_path / "d.ply"
+    stelaevis.write(mesh, str(path))
+    home = tmp_path / "home"                       # make_window's STELAEVIS_GUI_HOME
+    env = dict(os.environ, STELAEVIS_GUI_HOME=str(home))
+    run = subprocess.run([sys.executable, "-c", CRASH, str(path)], env=env,
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 3, run.stderr
+    crashed = run.stdout.strip().splitlines()[-1]
+    t_crash = time.time()
+    win = make_window()
+    assert win.ctrl.pending_recovery() == crashed  # at once, not after the 2-minute heartbeat
+    assert time.time() - t_crash < 60
+
+    def yes():
+        box = QApplication.activeModalWidget()
+        box.button(box.StandardButton.Yes).click()
+
+    wait = _when(qtbot, lambda: QApplication.activeModalWidget() is not None, yes)
+    offer_recovery(win)                            # what the start of the app does
+    wait()
+    qtbot.waitUntil(lambda: win.ctrl.doc.is_open, timeout=30000)
+    idle(win)
+    no_errors(win)
+    assert win.ctrl.doc.path == str(path)
+    recs = win.ctrl.meas.records
+    assert [r.kind for r in recs] == ["euclidean_distance"]
+    assert recs[0].value == pytest.approx(20.0, abs=0.5)
+    assert not os.path.exists(crashed)             # continued in this session's file
+    assert win.ctrl.pending_recovery() is None
