@@ -72,6 +72,7 @@ class StelaevisWindow(MainWindow):
         self.ctrl.viewer = self.viewer
         self._build_panels()
         self._build_menus()
+        self._build_toolbar()
         self._build_status()
         self._connect()
         self.resize(1400, 900)
@@ -149,10 +150,19 @@ class StelaevisWindow(MainWindow):
         self._action(f, "Export sherd pro&file (SVG/CSV)…", self.sherd_profile_dialog)
         f.addSeparator()
         self._action(f, "&Quit", self.close, QKeySequence.Quit)
+        e = mb.addMenu("&Edit")
+        self.undo_action = self._action(e, "&Undo", self.ctrl.undo, QKeySequence.Undo,
+                                        tip="Undo the last Clean, Rescale, Enhance or Remove")
+        self.redo_action = self._action(e, "&Redo", self.ctrl.redo, QKeySequence.Redo,
+                                        tip="Redo what was undone")
+        self.ctrl.doc.subscribe(lambda ev, _p: self._history_changed())
+        self._history_changed()
         m = mb.addMenu("&Mesh")
-        self._action(m, "&Clean", self.ctrl.clean_mesh, feature="clean",
-                     tip="Remove duplicates and degenerate faces, fix orientation")
-        self._action(m, "&Rescale…", self.rescale_dialog, feature="rescale",
+        self.clean_action = self._action(
+            m, "&Clean", self.ctrl.clean_mesh, feature="clean",
+            tip="Repair the mesh: merge duplicate vertices, remove degenerate and repeated "
+                "faces, split non-manifold edges and vertices, orient the faces outward")
+        self.rescale_action = self._action(m, "&Rescale…", self.rescale_dialog, feature="rescale",
                      tip="Fix a wrong unit: multiply by a factor, or scale from a known "
                          "distance (pick two points, type their true length)")
         self._action(m, "Show &report", lambda: self.left_tabs.setCurrentWidget(self.report))
@@ -178,6 +188,53 @@ class StelaevisWindow(MainWindow):
         for dock in (self.left_dock, self.measure_dock, self.section_dock):
             v.addAction(dock.toggleViewAction())
         self._refresh_recent()
+
+    def _history_changed(self) -> None:
+        doc = self.ctrl.doc
+        for act, stack, word in ((self.undo_action, doc.undo_stack, "Undo"),
+                                 (self.redo_action, doc.redo_stack, "Redo")):
+            act.setEnabled(bool(stack))
+            act.setText(f"&{word} {stack[-1][0]}" if stack else f"&{word}")
+
+    def _build_toolbar(self) -> None:
+        """The common actions, one click away."""
+        from PySide6.QtWidgets import QStyle, QToolBar
+
+        tb = QToolBar("Main", self)
+        tb.setObjectName("main_toolbar")
+        tb.setToolButtonStyle(Qt.ToolButtonTextBesideIcon)
+        st = self.style()
+        self.toolbar = tb
+        self.toolbar_actions: dict[str, QAction] = {}
+
+        def add(key, text, slot, icon=None, tip=""):
+            act = QAction(text, self)
+            if icon is not None:
+                act.setIcon(st.standardIcon(icon))
+            act.setToolTip(tip or text)
+            act.triggered.connect(slot)
+            tb.addAction(act)
+            self.toolbar_actions[key] = act
+            return act
+
+        add("open", "Open", self.open_dialog, QStyle.SP_DialogOpenButton, "Open a mesh file")
+        add("save", "Save project", self.save_project_dialog, QStyle.SP_DialogSaveButton,
+            "Save the project (mesh, layers, measurements, camera)")
+        tb.addSeparator()
+        add("undo", "Undo", self.ctrl.undo, QStyle.SP_ArrowBack, "Undo the last change")
+        add("redo", "Redo", self.ctrl.redo, QStyle.SP_ArrowForward, "Redo")
+        tb.addSeparator()
+        add("clean", "Clean", self.ctrl.clean_mesh, None, self.clean_action.toolTip())
+        add("rescale", "Rescale", self.rescale_dialog, None, self.rescale_action.toolTip())
+        tb.addSeparator()
+        add("distance", "Distance", lambda: self.set_mode("distance"), None,
+            "Measure a distance: click two points (straight line and along the surface)")
+        add("navigate", "Navigate", lambda: self.set_mode("navigate"), None,
+            "Rotate and zoom the view")
+        add("reset", "Reset view", lambda: (self.plotter.reset_camera(), self.viewer.render()),
+            QStyle.SP_BrowserReload, "Show the whole object")
+        add("shot", "Screenshot", self.screenshot_dialog, None, "Save the view as PNG")
+        self.addToolBar(Qt.TopToolBarArea, tb)
 
     def _build_status(self) -> None:
         sb = self.statusBar()

@@ -25,6 +25,7 @@ from stelaevis.gui.worker import TaskRunner
 AUTOSAVE_MS = 120_000
 HEARTBEAT_MS = 30_000
 STALE_S = 120.0        # a session whose heartbeat is older than this has died
+SCAN_COLOURS = "scan_colours"   # the id of the layer of the file's own vertex colours
 
 
 def recovery_dir() -> Path:
@@ -96,6 +97,7 @@ class Controller(QObject):
         self.autosave_timer.timeout.connect(self.autosave)
         self.autosave_timer.start()
         self.meas.subscribe(self._on_measurements)
+        self.doc.subscribe(self._on_document)
         self.last_autosave: float | None = None
 
     # --- running tasks ---------------------------------------------------------------------
@@ -257,8 +259,9 @@ class Controller(QObject):
         def done(result):
             out, report = result
             src = services.source_info(out)
-            self.doc.units = str(src.get("file_unit", self.doc.units))
-            self.doc.replace_mesh(out, cleaned=self.doc.cleaned, report=report)
+            self.doc.replace_mesh(out, cleaned=self.doc.cleaned, report=report,
+                                  label="Rescale",
+                                  units=str(src.get("file_unit", self.doc.units)))
             self.meas.clear()
             self.sections.clear()
             self.status.emit(f"rescaled ×{src.get('scale_to_mm', 1.0):.6g} to mm: the mesh "
@@ -266,6 +269,38 @@ class Controller(QObject):
             self.autosave()
 
         self._start(job, "Rescaling the mesh", done)
+
+    def undo(self) -> None:
+        """Edit ▸ Undo: back to the state before the last Clean, Rescale, Enhance or Remove."""
+        label = self.doc.undo()
+        if label is not None:
+            self.status.emit(f"undone: {label}")
+            self.autosave()
+
+    def redo(self) -> None:
+        """Edit ▸ Redo."""
+        label = self.doc.redo()
+        if label is not None:
+            self.status.emit(f"redone: {label}")
+            self.autosave()
+
+    def _on_document(self, event, payload) -> None:
+        """A mesh with vertex colours gets them as a layer ("Scan colours")."""
+        if event != "opened" or not self.doc.is_open:
+            return
+        from stelaevis._core import names
+
+        surface = self.doc.mesh
+        if names.RGB not in surface.point_data.keys() or \
+                any(x.id == SCAN_COLOURS for x in self.doc.layers):
+            return
+        rgb = np.asarray(surface.point_data[names.RGB])
+        if rgb.ndim != 2 or rgb.shape[1] not in (3, 4):
+            return
+        self.doc.add_layer(Layer(id=SCAN_COLOURS, name="Scan colours (from the file)",
+                                 kind="scalar", operation=SCAN_COLOURS, params={},
+                                 surface=ORIGINAL, data=surface, array=names.RGB),
+                           activate=False)
 
     # --- processing ------------------------------------------------------------------------
     def run_operation(self, op_id: str, values: dict | None = None,
@@ -597,7 +632,7 @@ class Controller(QObject):
         out: dict[str, dict[str, str]] = {}
         for lay in self.doc.layers:
             if lay.kind != "scalar" or lay.surface != self.doc.active_surface or \
-                    lay.data is None:
+                    lay.data is None or lay.id == SCAN_COLOURS:   # the surface's own arrays
                 continue
             names = {}
             for name in lay.data.point_data.keys():
@@ -621,6 +656,8 @@ class Controller(QObject):
             lay = next((x for x in lays if x.array == key), None)   # an array name (scripts)
         if lay is None or lay.array is None:
             raise ValueError(f"no layer {key!r} on the shown surface")
+        if lay.id == SCAN_COLOURS:
+            return mesh, lay.array
         import pyvista as pv
 
         name = self.export_array_names()[lay.id][lay.array]
@@ -715,10 +752,13 @@ class Controller(QObject):
                 "this mesh has no file: save it first (File ▸ Save mesh), then open that file"))
             return
         res = self.guard("Cannot save the project", projectfile.save, path, self.doc,
-                         self.meas, self.sections, self.light)
+                         self.meas, self.sections, self.light, camera=self._camera())
         if res is not None:
             self.project_path = str(res)
             self.status.emit(f"saved project {res}")
+
+    def _camera(self) -> dict | None:
+        return self.viewer.camera_state() if self.viewer is not None else None
 
     def open_project(self, path: str) -> None:
         data = self.guard("Cannot open the project", projectfile.load, path)
@@ -778,6 +818,8 @@ class Controller(QObject):
                 self.light.update(light)
                 self.viewer.set_light(light.get("azimuth", 45.0), light.get("elevation", 20.0),
                                       raking=light.get("raking", True))
+            if self.viewer is not None:
+                self.viewer.set_camera_state(data.get("camera"))
             self.project_path = str(path)
             self.opened.emit(mesh_path)
 
@@ -789,7 +831,7 @@ class Controller(QObject):
             return
         try:
             projectfile.save(self.recovery_path, self.doc, self.meas, self.sections,
-                             self.light)
+                             self.light, camera=self._camera())
             self.last_autosave = time.time()
         except Exception as exc:  # noqa: BLE001 - autosave must never interrupt work
             self.status.emit(f"autosave failed: {exc}")

@@ -100,8 +100,16 @@ class Document(Observable):
     """The opened mesh, its validation report and the layers computed from it.
 
     Events: ``"opened"``, ``"closed"``, ``"layer_added"``, ``"layer_removed"``,
-    ``"layer_changed"``, ``"active_changed"``, ``"surface_changed"``.
+    ``"layer_changed"``, ``"active_changed"``, ``"surface_changed"``, ``"history_changed"``.
+
+    Undo and redo: :meth:`replace_mesh` (Clean, Rescale), a new surface layer (Enhance) and
+    :meth:`remove_layer` first record the document's state (:meth:`checkpoint`); :meth:`undo`
+    and :meth:`redo` step through those states. The states share the meshes and layers (no
+    copies: a cleaned mesh is a new object, the old one is simply kept; the mesh contexts
+    are not kept).
     """
+
+    MAX_UNDO = 20
 
     def __init__(self):
         super().__init__()
@@ -115,10 +123,60 @@ class Document(Observable):
         self.active_surface: str = ORIGINAL    # surface that operations run on and that is shown
         self._ids = itertools.count(1)
         self._contexts: dict[str, Any] = {}    # surface id -> its stelaevis MeshContext
+        self.undo_stack: list[tuple[str, dict]] = []
+        self.redo_stack: list[tuple[str, dict]] = []
+
+    # --- undo ------------------------------------------------------------------------------
+    def _state(self) -> dict:
+        return {"mesh": self.mesh, "path": self.path, "units": self.units,
+                "report": self.report, "cleaned": self.cleaned, "layers": list(self.layers),
+                "active": self.active, "active_surface": self.active_surface}
+
+    def _set_state(self, st: dict) -> None:
+        self.mesh, self.path, self.units = st["mesh"], st["path"], st["units"]
+        self.report, self.cleaned = st["report"], st["cleaned"]
+        self.layers = list(st["layers"])
+        self.active, self.active_surface = st["active"], st["active_surface"]
+        # contexts (ray scenes, solvers) are not kept in the history: rebuilt when first
+        # needed (the history would otherwise hold a ray scene per state)
+        self._contexts = {}
+        self._emit("opened", self)
+
+    def checkpoint(self, label: str) -> None:
+        """Record the state before the change ``label`` (undo goes back to it)."""
+        if not self.is_open:
+            return
+        self.undo_stack.append((label, self._state()))
+        del self.undo_stack[:-self.MAX_UNDO]
+        self.redo_stack.clear()
+        self._emit("history_changed", None)
+
+    def undo(self) -> str | None:
+        """Go back to the state before the last change; returns its label (None: nothing)."""
+        if not self.undo_stack:
+            return None
+        label, st = self.undo_stack.pop()
+        self.redo_stack.append((label, self._state()))
+        self._set_state(st)
+        self._emit("history_changed", None)
+        return label
+
+    def redo(self) -> str | None:
+        """Do again the last change undone; returns its label (None: nothing)."""
+        if not self.redo_stack:
+            return None
+        label, st = self.redo_stack.pop()
+        self.undo_stack.append((label, self._state()))
+        self._set_state(st)
+        self._emit("history_changed", None)
+        return label
 
     # --- mesh ------------------------------------------------------------------------------
     def set_mesh(self, mesh, *, path: str | None, units: str, report=None,
-                 cleaned: bool = False) -> None:
+                 cleaned: bool = False, keep_history: bool = False) -> None:
+        if not keep_history:
+            self.undo_stack.clear()
+            self.redo_stack.clear()
         self._contexts.clear()
         self.layers.clear()
         self.active = None
@@ -128,9 +186,16 @@ class Document(Observable):
         self.cleaned = cleaned
         self._emit("opened", self)
 
-    def replace_mesh(self, mesh, *, cleaned: bool = True, report=None) -> None:
-        """Swap the original mesh (after cleaning); the layers computed on it are dropped."""
-        self.set_mesh(mesh, path=self.path, units=self.units, report=report, cleaned=cleaned)
+    def replace_mesh(self, mesh, *, cleaned: bool = True, report=None,
+                     label: str = "Clean", units: str | None = None) -> None:
+        """Swap the original mesh (after cleaning); the layers computed on it are dropped.
+
+        Undoable: the state before is recorded as ``label``.
+        """
+        self.checkpoint(label)
+        self.set_mesh(mesh, path=self.path, units=units or self.units, report=report,
+                      cleaned=cleaned, keep_history=True)
+        self._emit("history_changed", None)
 
     def close(self) -> None:
         self._contexts.clear()
@@ -185,6 +250,8 @@ class Document(Observable):
     def add_layer(self, layer: Layer, *, activate: bool = True) -> Layer:
         if any(lay.id == layer.id for lay in self.layers):
             layer.id = self.new_id()
+        if layer.kind == "surface":
+            self.checkpoint(f"{layer.name}")       # an enhanced surface: undoable
         self.layers.append(layer)
         self._emit("layer_added", layer)
         if activate:
@@ -194,11 +261,13 @@ class Document(Observable):
                 self.set_active(layer.id)
         return layer
 
-    def remove_layer(self, layer_id: str) -> None:
+    def remove_layer(self, layer_id: str, *, _top: bool = True) -> None:
         lay = self.layer(layer_id)
+        if _top:
+            self.checkpoint(f"Remove {lay.name}")
         dependants = [x.id for x in self.layers if x.surface == layer_id]
         for dep in dependants:
-            self.remove_layer(dep)
+            self.remove_layer(dep, _top=False)
         self.layers.remove(lay)
         self._contexts.pop(layer_id, None)
         if self.active == layer_id:

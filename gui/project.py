@@ -29,8 +29,13 @@ def cache_dir(project_path: str | os.PathLike) -> Path:
     return p.with_name(name + ".layers")
 
 
+def _saved(doc: Document) -> list:
+    """The layers a project keeps (the file's own colours come back with the file)."""
+    return [lay for lay in doc.layers if lay.operation != "scan_colours"]
+
+
 def to_dict(doc: Document, meas: Measurements, sections: Sections, light: dict,
-            project_path: str | os.PathLike | None = None) -> dict:
+            project_path: str | os.PathLike | None = None, camera: dict | None = None) -> dict:
     mesh_path = doc.path
     rel = None
     if mesh_path and project_path:
@@ -43,13 +48,14 @@ def to_dict(doc: Document, meas: Measurements, sections: Sections, light: dict,
         "version": VERSION,
         "mesh": {"path": os.path.abspath(mesh_path) if mesh_path else None,
                  "relative_path": rel, "units": doc.units, "cleaned": doc.cleaned},
-        "layers": [lay.to_dict() for lay in doc.layers],
+        "layers": [lay.to_dict() for lay in _saved(doc)],
         "active": doc.active,
         "active_surface": doc.active_surface,
         "measurements": [services.record_dict(r) for r in meas.records],
         "measurement_graphics": [_graphics_dict(g) for g in meas.graphics],
         "sections": [s.to_dict() for s in sections.items],
         "light": dict(light),
+        "camera": camera,
     }
 
 
@@ -64,14 +70,14 @@ def _graphics_dict(g: dict) -> dict:
 
 
 def save(path: str | os.PathLike, doc: Document, meas: Measurements, sections: Sections,
-         light: dict, *, cache_layers: bool = True) -> Path:
+         light: dict, *, cache_layers: bool = True, camera: dict | None = None) -> Path:
     """Write the project JSON (atomically) and the layer cache; return the JSON path."""
     path = Path(path)
-    data = to_dict(doc, meas, sections, light, path)
+    data = to_dict(doc, meas, sections, light, path, camera)
     if cache_layers:
         cdir = cache_dir(path)
         files = {}
-        for lay in doc.layers:
+        for lay in _saved(doc):
             if lay.data is None:
                 continue
             f = cdir / f"{lay.id}.vtp"

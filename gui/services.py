@@ -207,6 +207,21 @@ def grey_map(values, *, clip=(0.1, 0.9), invert: bool = False, mask=None):
                          mask=mask))
 
 
+def grey_limits(values, *, clip=(0.1, 0.9), mask=None):
+    """The values drawn black and white by :func:`grey_map` (a colour bar's range), or None."""
+    from stelaevis.documents.colour import grey_limits as _limits
+
+    lo, hi = clip
+    return _limits(values, lower=float(lo), upper=float(hi), mask=mask)
+
+
+def quantity(array: str) -> tuple[str, str]:
+    """``(quantity in plain words, unit)`` of a point array, for legends."""
+    from stelaevis._core import names
+
+    return names.quantity(array)
+
+
 def _field(mesh, key, kind):
     from stelaevis._core import names
 

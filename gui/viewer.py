@@ -43,7 +43,52 @@ class Viewer:
         sections.subscribe(self._on_sections)
         plotter.set_background("white", top="lightsteelblue")
         self.set_light(self.azimuth, self.elevation)
+        self.colour_bar_title: str | None = None   # the legend of the shown layer (tests)
         self._show_hint()
+        try:
+            plotter.add_axes(interactive=False, color="black")   # orientation axes
+        except Exception:  # noqa: BLE001 - a build without the widget still shows the mesh
+            pass
+        self.scale_bar = None
+
+    def _show_scale_bar(self) -> None:
+        """A live scale: VTK's legend-scale actor follows the zoom (lengths in mm)."""
+        if self.scale_bar is not None:
+            return
+        try:
+            self.scale_bar = self.plotter.add_legend_scale(
+                top_axis_visibility=False, left_axis_visibility=False,
+                right_axis_visibility=False, bottom_axis_visibility=False,
+                legend_visibility=True, color="black", render=False,
+                label_format="%-#6.3g mm")
+        except Exception:  # noqa: BLE001 - an older VTK without vtkLegendScaleActor
+            self.scale_bar = None
+
+    def _colour_bar(self, lay, values, mask) -> None:
+        """The shown layer's colour bar: its quantity and unit, over the grey range shown."""
+        p = self.plotter
+        if self.colour_bar_title is not None:
+            try:
+                p.remove_scalar_bar(self.colour_bar_title, render=False)
+            except (KeyError, ValueError, AttributeError):
+                pass
+            self.colour_bar_title = None
+        if lay is None:
+            return
+        lims = services.grey_limits(values, clip=lay.style.clip, mask=mask)
+        if lims is None or not lims[1] > lims[0]:
+            return
+        what, unit = services.quantity(lay.array)
+        title = f"{what} [{unit}]" if unit else what
+        cmap = lay.style.cmap + ("_r" if lay.style.invert else "")
+        lut = pv.LookupTable(cmap=cmap, scalar_range=lims)
+        mapper = pv.DataSetMapper()
+        mapper.lookup_table = lut
+        mapper.scalar_range = lims
+        p.add_scalar_bar(title=title, mapper=mapper, n_labels=3, fmt="%.3g", color="black",
+                         vertical=True, position_x=0.88, position_y=0.25, height=0.5,
+                         width=0.06, title_font_size=12, label_font_size=11, render=False)
+        self.colour_bar_title = title
 
     def _show_hint(self) -> None:
         self.plotter.add_text("Open a mesh: File > Open, drop a file here,\n"
@@ -82,8 +127,15 @@ class Viewer:
         kwargs = dict(name=SURFACE, smooth_shading=False, interpolation="gouraud",
                       show_scalar_bar=False, reset_camera=False, pickable=True, render=False)
         self.last_display = None
-        if doc.active is not None:
-            lay = doc.layer(doc.active)
+        self._show_scale_bar()
+        lay = doc.layer(doc.active) if doc.active is not None else None
+        if lay is not None and np.asarray(lay.data.point_data[lay.array]).ndim == 2:
+            # the scan's own vertex colours
+            self._colour_bar(None, None, None)
+            disp.point_data["_rgb"] = np.asarray(lay.data.point_data[lay.array])[:, :3]
+            p.add_mesh(disp, scalars="_rgb", rgb=True, opacity=lay.style.opacity,
+                       ambient=0.5, diffuse=0.6, specular=0.0, **kwargs)
+        elif lay is not None:
             values = np.asarray(lay.data.point_data[lay.array])
             mask = None
             if lay.info.get("mask_array") in lay.data.point_data:
@@ -96,7 +148,9 @@ class Viewer:
             p.add_mesh(disp, scalars="_display", cmap=lay.style.cmap, clim=(0, 255),
                        opacity=lay.style.opacity, ambient=0.6, diffuse=0.45, specular=0.0,
                        **kwargs)
+            self._colour_bar(lay, values, mask)
         else:
+            self._colour_bar(None, None, None)
             p.add_mesh(disp, color="#d8cfc0", ambient=0.12, diffuse=0.9, specular=0.05,
                        **kwargs)
         # push the surface's polygons back so lines lying on it (edges, paths) stay visible
@@ -244,6 +298,31 @@ class Viewer:
 
     def view_up(self) -> tuple[float, float, float]:
         return tuple(float(x) for x in self.plotter.camera.up)
+
+    # --- camera ----------------------------------------------------------------------------
+    def camera_state(self) -> dict:
+        """The camera as plain values (saved in projects)."""
+        cam = self.plotter.camera
+        return {"position": list(map(float, cam.position)),
+                "focal_point": list(map(float, cam.focal_point)),
+                "view_up": list(map(float, cam.up)),
+                "view_angle": float(cam.view_angle),
+                "parallel_projection": bool(cam.parallel_projection),
+                "parallel_scale": float(cam.parallel_scale)}
+
+    def set_camera_state(self, state: dict | None) -> None:
+        """Put the camera back where :meth:`camera_state` found it."""
+        if not state:
+            return
+        cam = self.plotter.camera
+        cam.position = state["position"]
+        cam.focal_point = state["focal_point"]
+        cam.up = state["view_up"]
+        cam.view_angle = state.get("view_angle", cam.view_angle)
+        cam.parallel_projection = bool(state.get("parallel_projection", False))
+        cam.parallel_scale = state.get("parallel_scale", cam.parallel_scale)
+        self.plotter.renderer.ResetCameraClippingRange()
+        self.render()
 
     # --- picking ---------------------------------------------------------------------------
     def set_pick_mode(self, mode: str) -> None:

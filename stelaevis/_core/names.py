@@ -125,6 +125,42 @@ HOLE_RADIUS = "hole_radius"          # array (k,), mm: punch_holes
 THICKNESS = "thickness"              # number, mm: slab
 
 
+#: point arrays as a colour bar names them: array -> (quantity in plain words, unit)
+QUANTITIES = {
+    AO_SPHERE: ("ambient occlusion (sphere)", "fraction"),
+    AO_HEMISPHERE: ("ambient occlusion (hemisphere)", "fraction"),
+    AO_HEMISPHERE_BFRP: ("ambient occlusion (hemisphere on the local plane)", "fraction"),
+    SVF: ("sky-view factor", "fraction"),
+    PO: ("positive openness", "rad"),
+    NO: ("negative openness", "rad"),
+    VO: ("volumetric obscurance (free / solid volume)", "ratio"),
+    VO_POSITIVE: ("volumetric obscurance above the local plane", "ratio"),
+    VO_NEGATIVE: ("volumetric obscurance below the local plane", "ratio"),
+    VO_FRACTION: ("free fraction of the ball", "fraction"),
+    GI: ("visible distant lights", "fraction"),
+    MEAN_CURVATURE: ("mean curvature", "1/mm"),
+    GAUSS_CURVATURE: ("Gaussian curvature", "1/mm²"),
+    SHAPE_INDEX: ("shape index", ""),
+    CURVEDNESS: ("curvedness", "1/mm"),
+    PROMINENT_CURVATURE: ("prominent curvature", "1/mm"),
+    CURVATURE_COLOR: ("curvature colouring (atan λκ)", "rad"),
+    ENHANCE_DISPLACEMENT: ("enhancement displacement", "mm"),
+    RELIEF_HEIGHT: ("relief height over the base", "mm"),
+    RELIEF_MASK: ("relief mask", ""),
+    RELIEF_REGION: ("relief region", "id"),
+    GEODESIC_DISTANCE: ("geodesic distance", "mm"),
+    DEPTH: ("depth below the reference", "mm"),
+    TRUE_DEPTH: ("design depth", "mm"),
+    CARVED_MASK: ("carved (design)", ""),
+    RGB: ("scan colours", "RGB"),
+}
+
+
+def quantity(array: str) -> tuple[str, str]:
+    """``(quantity, unit)`` of a point array for legends; the array's name and no unit else."""
+    return QUANTITIES.get(array, (array.replace("_", " "), ""))
+
+
 def _field(mesh, key: str):
     fd = getattr(mesh, "field_data", None)
     if fd is None or key not in fd.keys():

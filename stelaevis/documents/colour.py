@@ -18,7 +18,35 @@ import numpy as np
 
 from stelaevis._core.errors import InvalidParameterError
 
-__all__ = ["colour_values", "grey_image", "grey_map", "hillshade"]
+__all__ = ["colour_values", "grey_image", "grey_limits", "grey_map", "hillshade"]
+
+
+def grey_limits(values: np.ndarray, *, lower: float = 0.1, upper: float = 0.9,
+                mask: np.ndarray | None = None) -> tuple[float, float] | None:
+    """The values drawn black and white by :func:`grey_map`: its clipping quantiles.
+
+    Parameters
+    ----------
+    values : (n,) array
+        Per-vertex values.
+    lower, upper : float
+        Clipping quantiles.
+    mask : (n,) bool array, optional
+        Reliable vertices the quantiles are taken over.
+
+    Returns
+    -------
+    (float, float) or None
+        ``(q_lo, q_hi)`` in the values' unit (a colour bar's range); None without finite values.
+    """
+    a = np.asarray(values, dtype=np.float64).ravel()
+    use = np.isfinite(a)
+    if mask is not None:
+        use &= np.asarray(mask, dtype=bool).ravel()
+    if not use.any():
+        return None
+    lo, hi = np.quantile(a[use], [lower, upper])
+    return float(lo), float(hi)
 
 
 def grey_map(values: np.ndarray, *, lower: float = 0.1, upper: float = 0.9,

@@ -449,3 +449,76 @@ def test_after_a_crash_the_next_start_offers_the_work_at_once(make_window, qtbot
     assert recs[0].value == pytest.approx(20.0, abs=0.5)
     assert not os.path.exists(crashed)             # continued in this session's file
     assert win.ctrl.pending_recovery() is None
+
+
+# ---------------------------------------------------------------- a view that explains itself
+def test_view_legends_scan_colours_undo_and_camera_in_projects(window, qtbot, idle, no_errors,
+                                                               tmp_path, carved_slab):
+    import stelaevis
+
+    m = carved_slab.copy()
+    z = np.asarray(m.points[:, 2])
+    rgb = np.zeros((m.n_points, 3), np.uint8)
+    rgb[:, 0] = np.clip(255 * (z - z.min()) / np.ptp(z), 0, 255).astype(np.uint8)
+    m.point_data["RGB"] = rgb
+    path = tmp_path / "coloured.ply"
+    stelaevis.write(m, str(path))
+    window.open_file(str(path), "mm")
+    idle(window)
+    doc = window.ctrl.doc
+    # orientation axes and a live scale bar in mm
+    assert window.plotter.renderer.axes_widget is not None
+    assert window.viewer.scale_bar is not None
+    # the scan's own colours are a layer; shown, they are the file's colours
+    scan = next(x for x in doc.layers if x.id == "scan_colours")
+    items = [window.layers.list.item(i) for i in range(window.layers.list.count())]
+    item = next(it for it in items if it.data(Qt.UserRole) == scan.id)
+    window.layers._clicked(item)                      # the user clicks it in the list
+    assert doc.active == scan.id
+    shown = window.plotter.actors["surface"].GetMapper().GetInput()
+    np.testing.assert_array_equal(np.asarray(shown.point_data["_rgb"]), rgb)
+    assert window.viewer.colour_bar_title is None     # colours need no colour bar
+    # a VO layer gets a colour bar with its quantity and unit, over the grey range shown
+    lay = _run_vo(window, qtbot, idle, 2.0)
+    no_errors(window)
+    title = window.viewer.colour_bar_title
+    assert title == "volumetric obscurance (free / solid volume) [ratio]"
+    bar = window.plotter.scalar_bars[title]
+    lo, hi = bar.GetLookupTable().GetRange()
+    vo = np.asarray(lay.data.point_data["vo"])
+    ok = np.asarray(lay.data.point_data["open_border"]) == 0
+    assert (lo, hi) == pytest.approx(tuple(np.quantile(vo[ok], [0.1, 0.9])), rel=1e-9)
+    # undo / redo of Clean and Remove, from the toolbar and the Edit menu
+    before = doc.mesh
+    window.toolbar_actions["clean"].trigger()
+    idle(window)
+    assert doc.mesh is not before and doc.cleaned
+    assert window.undo_action.isEnabled() and window.undo_action.text() == "&Undo Clean"
+    window.toolbar_actions["undo"].trigger()
+    assert doc.mesh is before and not doc.cleaned
+    assert any(x.id == lay.id for x in doc.layers)    # the VO layer is back with the mesh
+    window.redo_action.trigger()
+    assert doc.cleaned and not any(x.id == lay.id for x in doc.layers)
+    window.undo_action.trigger()
+    window.layers._clicked(next(window.layers.list.item(i) for i in
+                                range(window.layers.list.count())
+                                if window.layers.list.item(i).data(Qt.UserRole) == lay.id))
+    qtbot.mouseClick(window.layers.remove_button, Qt.LeftButton)
+    assert not any(x.id == lay.id for x in doc.layers)
+    window.undo_action.trigger()
+    assert any(x.id == lay.id for x in doc.layers)
+    # the camera is saved in the project and comes back with it
+    window.plotter.view_yz()
+    window.plotter.camera.zoom(1.7)
+    cam = window.viewer.camera_state()
+    proj = tmp_path / "coloured.stelaevis.json"
+    window.ctrl.save_project(str(proj))
+    no_errors(window)
+    window.plotter.view_xy()
+    window.ctrl.open_project(str(proj))
+    idle(window)
+    no_errors(window)
+    got = window.viewer.camera_state()
+    for k in ("position", "focal_point", "view_up"):
+        np.testing.assert_allclose(got[k], cam[k], rtol=1e-9, atol=1e-9 * carved_slab.length)
+    assert any(x.id == "scan_colours" for x in window.ctrl.doc.layers)   # from the file again
