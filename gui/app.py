@@ -103,7 +103,8 @@ class StelaevisWindow(MainWindow):
                                        "measurements")
         self.section_dock = self._dock(self.section, "Cross-section profile",
                                        Qt.BottomDockWidgetArea, "section")
-        self.resizeDocks([self.left_dock, self.measure_dock], [380, 380], Qt.Horizontal)
+        # the 3-D view gets most of the width (docks at their contents' width)
+        self.resizeDocks([self.left_dock, self.measure_dock], [330, 300], Qt.Horizontal)
         self.resizeDocks([self.section_dock], [300], Qt.Vertical)
         self.section_dock.hide()          # shown with the first section
         self.ctrl.sections.subscribe(

@@ -58,9 +58,9 @@ class Viewer:
         try:
             self.scale_bar = self.plotter.add_legend_scale(
                 top_axis_visibility=False, left_axis_visibility=False,
-                right_axis_visibility=False, bottom_axis_visibility=False,
-                legend_visibility=True, color="black", render=False,
-                label_format="%-#6.3g mm")
+                right_axis_visibility=False, bottom_axis_visibility=True,
+                legend_visibility=False, color="black", render=False, font_size_factor=0.5,
+                label_format="%-#6.3g mm", bottom_border_offset=20, corner_offset_factor=4.0)
         except Exception:  # noqa: BLE001 - an older VTK without vtkLegendScaleActor
             self.scale_bar = None
 
@@ -79,15 +79,16 @@ class Viewer:
         if lims is None or not lims[1] > lims[0]:
             return
         what, unit = services.quantity(lay.array)
-        title = f"{what} [{unit}]" if unit else what
+        title = f"{what}\n[{unit}]" if unit else what
         cmap = lay.style.cmap + ("_r" if lay.style.invert else "")
         lut = pv.LookupTable(cmap=cmap, scalar_range=lims)
         mapper = pv.DataSetMapper()
         mapper.lookup_table = lut
         mapper.scalar_range = lims
         p.add_scalar_bar(title=title, mapper=mapper, n_labels=3, fmt="%.3g", color="black",
-                         vertical=True, position_x=0.88, position_y=0.25, height=0.5,
-                         width=0.06, title_font_size=12, label_font_size=11, render=False)
+                         vertical=True, position_x=0.88, position_y=0.3, height=0.45,
+                         width=0.05, title_font_size=11, label_font_size=10, render=False,
+                         unconstrained_font_size=True)
         self.colour_bar_title = title
 
     def _show_hint(self) -> None:

@@ -482,7 +482,7 @@ def test_view_legends_scan_colours_undo_and_camera_in_projects(window, qtbot, id
     lay = _run_vo(window, qtbot, idle, 2.0)
     no_errors(window)
     title = window.viewer.colour_bar_title
-    assert title == "volumetric obscurance (free / solid volume) [ratio]"
+    assert title == "obscurance (VO)\n[free/solid]"
     bar = window.plotter.scalar_bars[title]
     lo, hi = bar.GetLookupTable().GetRange()
     vo = np.asarray(lay.data.point_data["vo"])
