@@ -291,7 +291,15 @@ class StelaevisWindow(MainWindow):
         self.status_cancel.setVisible(True)
 
     def _task_progress(self, fraction: float, message: str) -> None:
-        self.processing.show_progress(fraction, message)
+        task = self.ctrl.runner.current
+        eta = task.eta() if task is not None else None
+        self.processing.show_progress(fraction, message, eta)
+        if eta is not None:
+            from stelaevis.gui.panels import format_seconds
+
+            self.status_progress.setFormat(f"%p% — {format_seconds(eta)} left")
+        else:
+            self.status_progress.setFormat("%p%")
         self.status_progress.setValue(int(1000 * min(max(fraction, 0.0), 1.0)))
 
     def _task_ended(self, status: str) -> None:

@@ -39,6 +39,15 @@ from stelaevis.gui.models import ORIGINAL, Document, Measurements
 COLORMAPS = ("gray", "bone", "viridis", "cividis", "coolwarm", "RdBu", "copper", "magma")
 
 
+def format_seconds(s: float) -> str:
+    """``"40 s"``, ``"3 min"``, ``"1 h 5 min"``: a remaining time in words."""
+    s = max(float(s), 0.0)
+    if s < 90:
+        return f"{max(int(round(s)), 1)} s"
+    m = int(round(s / 60))
+    return f"{m} min" if m < 60 else f"{m // 60} h {m % 60} min"
+
+
 class ParamField(QWidget):
     """One parameter editor built from a declared :class:`stelaevis.registry.Param`."""
 
@@ -282,8 +291,11 @@ class ProcessingPanel(QWidget):
         else:
             self.run_button.setToolTip("Run on a worker thread; the window stays responsive")
 
-    def show_progress(self, fraction: float, message: str) -> None:
+    def show_progress(self, fraction: float, message: str, eta: float | None = None) -> None:
+        """The bar at ``fraction``, with what runs and, past 2 s, about how long is left."""
         self.progress.setValue(int(round(1000 * min(max(fraction, 0.0), 1.0))))
+        left = "" if eta is None else f" — about {format_seconds(eta)} left"
+        self.progress.setFormat(f"{message}: %p%{left}" if message else f"%p%{left}")
 
     def show_ended(self, status: str, label: str = "") -> None:
         self.set_busy(False)

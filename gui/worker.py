@@ -43,6 +43,21 @@ class Task(QThread):
         self._cancel = threading.Event()
         self._last_emit = 0.0
         self.progress_seen = 0.0      # the largest fraction reported so far
+        self.started_at: float | None = None
+
+    def eta(self) -> float | None:
+        """Seconds left, from the elapsed time and the fraction done (None while unknown).
+
+        Linear extrapolation, given once the task has run 2 s and done at least 2 %: the
+        remaining time of work whose chunks cost alike.
+        """
+        if self.started_at is None:
+            return None
+        elapsed = time.monotonic() - self.started_at
+        f = self.progress_seen
+        if elapsed < 2.0 or not 0.02 <= f < 1.0:
+            return None
+        return elapsed * (1.0 - f) / f
 
     def cancel(self) -> None:
         """Ask the computation to stop at its next chunk."""
@@ -65,6 +80,7 @@ class Task(QThread):
 
     def run(self) -> None:  # noqa: D102 - QThread API
         t0 = time.perf_counter()
+        self.started_at = time.monotonic()
         try:
             result = self.fn(self.progress)
             if self._cancel.is_set():

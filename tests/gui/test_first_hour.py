@@ -522,3 +522,29 @@ def test_view_legends_scan_colours_undo_and_camera_in_projects(window, qtbot, id
     for k in ("position", "focal_point", "view_up"):
         np.testing.assert_allclose(got[k], cam[k], rtol=1e-9, atol=1e-9 * carved_slab.length)
     assert any(x.id == "scan_colours" for x in window.ctrl.doc.layers)   # from the file again
+
+
+# ------------------------------------------------------------------------- progress and ETA
+@pytest.mark.slow
+def test_long_work_shows_the_time_left(window, qtbot, idle):
+    from stelaevis.gui.panels import format_seconds
+
+    mesh = synthetic.plane(size=120, spacing=0.4)            # ~90 k vertices
+    window.ctrl.open_mesh(mesh, path=None)
+    idle(window)
+    panel = window.processing
+    panel.select("ao_sphere")
+    panel.set_values({"radius": 5.0, "samples": 2000})
+    qtbot.mouseClick(panel.run_button, Qt.LeftButton)
+    task = window.ctrl.runner.current
+    qtbot.waitUntil(lambda: "left" in panel.progress.format(), timeout=120000)
+    eta = task.eta()
+    text = panel.progress.format()
+    qtbot.mouseClick(window.status_cancel, Qt.LeftButton)
+    idle(window, 120000)
+    assert eta is not None and eta > 0
+    elapsed_needed = task.elapsed                            # it ran at least 2 s before
+    assert elapsed_needed >= 2.0
+    assert "about" in text and text.endswith("left")
+    assert format_seconds(40) == "40 s" and format_seconds(185) == "3 min"
+    assert format_seconds(3900) == "1 h 5 min"
