@@ -304,6 +304,20 @@ class Document(Observable):
             setattr(lay.style, k, tuple(v) if k == "clip" else v)
         self._emit("layer_changed", lay)
 
+    def rename_layer(self, layer_id: str, name: str) -> None:
+        """Give a layer a name of the user's (kept in projects)."""
+        lay = self.layer(layer_id)
+        lay.name = str(name)
+        self._emit("layer_changed", lay)
+
+    def show_array(self, layer_id: str, array: str) -> None:
+        """Show another point array of a layer (a relief mask, its regions...)."""
+        lay = self.layer(layer_id)
+        if lay.data is None or array not in lay.data.point_data.keys():
+            raise KeyError(f"layer {lay.name!r} has no array {array!r}")
+        lay.array = array
+        self._emit("layer_changed", lay)
+
     def set_visible(self, layer_id: str, visible: bool) -> None:
         lay = self.layer(layer_id)
         lay.visible = bool(visible)

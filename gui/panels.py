@@ -336,9 +336,21 @@ class LayersPanel(QWidget):
         self.low.setToolTip("Values below this percentile are drawn black (Part II: 1st decile)")
         self.high.setToolTip("Values above this percentile are drawn white (Part II: 9th decile)")
         self.invert = QCheckBox("Invert (carvings light)")
+        self.opacity = QDoubleSpinBox()
+        self.opacity.setRange(0.05, 1.0)
+        self.opacity.setSingleStep(0.1)
+        self.opacity.setDecimals(2)
+        self.opacity.setValue(1.0)
+        self.opacity.setToolTip("1 = opaque; lower values show what lies behind")
+        self.array = QComboBox()
+        self.array.setToolTip("What the layer shows: its main result, or another of its "
+                              "arrays (e.g. the relief mask or the regions of a relief "
+                              "extraction)")
+        form.addRow("Shows", self.array)
         form.addRow("Colour map", self.cmap)
         form.addRow("Clip low", self.low)
         form.addRow("Clip high", self.high)
+        form.addRow("Opacity", self.opacity)
         form.addRow(self.invert)
         v.addWidget(box)
         self.style_box = box
@@ -357,7 +369,10 @@ class LayersPanel(QWidget):
         self.low.valueChanged.connect(self._style_changed)
         self.high.valueChanged.connect(self._style_changed)
         self.invert.toggled.connect(self._style_changed)
+        self.opacity.valueChanged.connect(self._style_changed)
+        self.array.currentTextChanged.connect(self._array_changed)
         self.remove_button.clicked.connect(self._remove)
+        self.rename_hint = "Double-click a layer to rename it"
         document.subscribe(lambda e, p: self.refresh())
         self.refresh()
 
@@ -377,13 +392,19 @@ class LayersPanel(QWidget):
             self.list.addItem(plain)
             if doc.active is None:
                 plain.setSelected(True)
+            names = {ORIGINAL: "original mesh"}
+            names.update({x.id: x.name for x in doc.layers if x.kind == "surface"})
             for lay in doc.layers:
-                if lay.surface != doc.active_surface or lay.kind == "surface":
+                if lay.kind == "surface":
                     continue
-                it = QListWidgetItem(f"{lay.name}  [{lay.array or lay.kind}]")
+                where = "" if lay.surface == doc.active_surface else \
+                    f"  (on {names.get(lay.surface, lay.surface)})"
+                it = QListWidgetItem(f"{lay.name}  [{lay.array or lay.kind}]{where}")
                 it.setData(Qt.UserRole, lay.id)
+                it.setFlags(it.flags() | Qt.ItemIsEditable)
                 it.setToolTip(services.to_json({"operation": lay.operation,
-                                                "parameters": lay.params}))
+                                                "parameters": lay.params})
+                              + "\n(double-click to rename)")
                 if lay.kind == "lines":
                     it.setFlags(it.flags() | Qt.ItemIsUserCheckable)
                     it.setCheckState(Qt.Checked if lay.visible else Qt.Unchecked)
@@ -420,6 +441,15 @@ class LayersPanel(QWidget):
         if lay is None:
             return
         self.cmap.setCurrentText(lay.style.cmap)
+        self.opacity.setValue(lay.style.opacity)
+        self.array.clear()
+        if lay.data is not None:
+            n = lay.data.n_points
+            for name in lay.data.point_data.keys():
+                a = lay.data.point_data[name]
+                if len(a) == n and (a.ndim == 1 or name == lay.array):
+                    self.array.addItem(name)
+        self.array.setCurrentText(lay.array or "")
         self.low.setValue(100 * lay.style.clip[0])
         self.high.setValue(100 * lay.style.clip[1])
         self.invert.setChecked(lay.style.invert)
@@ -439,8 +469,21 @@ class LayersPanel(QWidget):
         if self._updating:
             return
         layer_id = item.data(Qt.UserRole)
-        if layer_id is not None and self.doc.layer(layer_id).kind == "lines":
+        if layer_id is None:
+            return
+        lay = self.doc.layer(layer_id)
+        name = item.text().split("  [")[0].strip()
+        if name and name != lay.name:         # renamed in place (double-click)
+            self.doc.rename_layer(layer_id, name)
+            return
+        if lay.kind == "lines":
             self.doc.set_visible(layer_id, item.checkState() == Qt.Checked)
+
+    def _array_changed(self, name: str) -> None:
+        if self._updating or self.doc.active is None or not name:
+            return
+        if name != self.doc.layer(self.doc.active).array:
+            self.doc.show_array(self.doc.active, name)
 
     def _surface_changed(self, *_):
         if self._updating:
@@ -456,7 +499,7 @@ class LayersPanel(QWidget):
         if high <= low:
             return
         self.doc.set_style(self.doc.active, cmap=self.cmap.currentText(), clip=(low, high),
-                           invert=self.invert.isChecked())
+                           invert=self.invert.isChecked(), opacity=self.opacity.value())
 
     def _remove(self) -> None:
         items = self.list.selectedItems()

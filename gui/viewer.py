@@ -64,7 +64,7 @@ class Viewer:
         except Exception:  # noqa: BLE001 - an older VTK without vtkLegendScaleActor
             self.scale_bar = None
 
-    def _colour_bar(self, lay, values, mask) -> None:
+    def _colour_bar(self, lay, values, mask, clip=None) -> None:
         """The shown layer's colour bar: its quantity and unit, over the grey range shown."""
         p = self.plotter
         if self.colour_bar_title is not None:
@@ -75,7 +75,7 @@ class Viewer:
             self.colour_bar_title = None
         if lay is None:
             return
-        lims = services.grey_limits(values, clip=lay.style.clip, mask=mask)
+        lims = services.grey_limits(values, clip=clip or lay.style.clip, mask=mask)
         if lims is None or not lims[1] > lims[0]:
             return
         what, unit = services.quantity(lay.array)
@@ -139,17 +139,19 @@ class Viewer:
         elif lay is not None:
             values = np.asarray(lay.data.point_data[lay.array])
             mask = None
-            if lay.info.get("mask_array") in lay.data.point_data:
+            clip = lay.style.clip
+            if values.dtype.kind in "biu":
+                clip = (0.0, 1.0)     # a mask or region ids: their whole range, every vertex
+            elif lay.info.get("mask_array") in lay.data.point_data:
                 mask = np.asarray(lay.data.point_data[lay.info["mask_array"]]) == 0
-            grey = services.grey_map(values, clip=lay.style.clip, invert=lay.style.invert,
-                                     mask=mask)
+            grey = services.grey_map(values, clip=clip, invert=lay.style.invert, mask=mask)
             disp.point_data["_display"] = grey.astype(np.float32)
             self.last_display = grey
             # mostly ambient: the grey levels stay readable, the light still rakes a little
             p.add_mesh(disp, scalars="_display", cmap=lay.style.cmap, clim=(0, 255),
                        opacity=lay.style.opacity, ambient=0.6, diffuse=0.45, specular=0.0,
                        **kwargs)
-            self._colour_bar(lay, values, mask)
+            self._colour_bar(lay, values, mask, clip)
         else:
             self._colour_bar(None, None, None)
             p.add_mesh(disp, color="#d8cfc0", ambient=0.12, diffuse=0.9, specular=0.05,

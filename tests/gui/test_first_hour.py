@@ -548,3 +548,53 @@ def test_long_work_shows_the_time_left(window, qtbot, idle):
     assert "about" in text and text.endswith("left")
     assert format_seconds(40) == "40 s" and format_seconds(185) == "3 min"
     assert format_seconds(3900) == "1 h 5 min"
+
+
+def test_layers_rename_opacity_masks_and_every_surface(window, qtbot, idle, no_errors):
+    # an open scan of a groove: VO marks the vertices within r of its open edges
+    window.ctrl.open_mesh(synthetic.gaussian_groove(depth=1.5, sigma=1.5, size=(60, 40),
+                                                    spacing=0.5), path=None)
+    idle(window)
+    lay = _run_vo(window, qtbot, idle, 2.0)
+    panel = window.layers
+    doc = window.ctrl.doc
+
+    def item_of(layer_id):
+        return next(panel.list.item(i) for i in range(panel.list.count())
+                    if panel.list.item(i).data(Qt.UserRole) == layer_id)
+
+    # rename in place (what a double-click and Enter commit)
+    it = item_of(lay.id)
+    assert it.flags() & Qt.ItemIsEditable
+    it.setText("VO fine  [vo]")
+    assert doc.layer(lay.id).name == "VO fine" and item_of(lay.id).text().startswith("VO fine")
+    # opacity
+    panel._clicked(item_of(lay.id))
+    panel.opacity.setValue(0.5)
+    assert lay.style.opacity == 0.5
+    actor = window.plotter.actors["surface"]
+    assert actor.GetProperty().GetOpacity() == pytest.approx(0.5)
+    # show another array of the layer: the open-border mask
+    shows = [panel.array.itemText(i) for i in range(panel.array.count())]
+    assert "vo" in shows and "open_border" in shows
+    panel.array.setCurrentText("open_border")
+    assert lay.array == "open_border"
+    mask = np.asarray(lay.data.point_data["open_border"]).astype(bool)
+    assert mask.any() and not mask.all()
+    shown = window.viewer.last_display
+    assert set(np.unique(shown[mask])) == {255} and set(np.unique(shown[~mask])) == {0}
+    assert window.viewer.colour_bar_title == "open border"      # a 0/1 mask, named
+    panel.array.setCurrentText("vo")
+    # an enhanced surface: the VO layer of the original mesh stays in the list, marked
+    panel_p = window.processing
+    panel_p.select("enhance")
+    n = len(doc.layers)
+    qtbot.mouseClick(panel_p.run_button, Qt.LeftButton)
+    qtbot.waitUntil(lambda: len(doc.layers) == n + 1, timeout=120000)
+    idle(window)
+    no_errors(window)
+    assert doc.active_surface == doc.layers[-1].id
+    it = item_of(lay.id)
+    assert "(on original mesh)" in it.text()
+    panel._clicked(it)                                # showing it goes back to its surface
+    assert doc.active == lay.id and doc.active_surface == "original"
