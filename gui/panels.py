@@ -39,6 +39,20 @@ from stelaevis.gui.models import ORIGINAL, Document, Measurements
 COLORMAPS = ("gray", "bone", "viridis", "cividis", "coolwarm", "RdBu", "copper", "magma")
 
 
+#: the registry's groups in plain words, with the papers they come from (tooltips)
+PLAIN_GROUPS = {
+    "Occlusion": ("Shading by enclosure (occlusion)",
+                  "How enclosed each point is: carvings are darker. After 'Documenting carved "
+                  "stones from 3D models. Part II – Ambient occlusion to reveal carved parts' "
+                  "(J. Cultural Heritage 2021)"),
+    "D.o.R.": ("Curvature, lines and enhancement",
+               "The D.o.R. system of Gilboa, Tal, Shimshoni and Kolomenkin (J. Archaeol. Sci. "
+               "40, 2013) and the papers under it: curvature colouring, relief edges, "
+               "enhancement"),
+    "Relief": ("Relief", "Relief extraction and sherd axes"),
+}
+
+
 def format_seconds(s: float) -> str:
     """``"40 s"``, ``"3 min"``, ``"1 h 5 min"``: a remaining time in words."""
     s = max(float(s), 0.0)
@@ -145,9 +159,12 @@ class ProcessingPanel(QWidget):
         v = QVBoxLayout(self)
         self.combo = QComboBox()
         for group, ops in operations.groups().items():
-            self.combo.addItem(f"— {group} —")
+            plain, papers = PLAIN_GROUPS.get(group, (group, ""))
+            self.combo.addItem(f"— {plain} —")
             idx = self.combo.count() - 1
             self.combo.model().item(idx).setEnabled(False)
+            if papers:
+                self.combo.setItemData(idx, papers, Qt.ToolTipRole)
             for op in ops:
                 ok, why = services.operation_available(op)
                 self._available[op.id] = (ok, why)
@@ -167,8 +184,9 @@ class ProcessingPanel(QWidget):
         self.target.setStyleSheet("color: #555;")
         v.addWidget(self.target)
         row = QHBoxLayout()
-        self.defaults_button = QPushButton("Paper defaults")
-        self.defaults_button.setToolTip("Reset the parameters to the defaults of the papers")
+        self.defaults_button = QPushButton("Defaults")
+        self.defaults_button.setToolTip("Reset the parameters to the defaults of the papers "
+                                        "the methods come from")
         self.run_button = QPushButton("Run")
         self.run_button.setDefault(True)
         self.cancel_button = QPushButton("Cancel")
@@ -333,8 +351,11 @@ class LayersPanel(QWidget):
             w.setSuffix(" %")
             w.setValue(val)
             w.setSingleStep(5.0)
-        self.low.setToolTip("Values below this percentile are drawn black (Part II: 1st decile)")
-        self.high.setToolTip("Values above this percentile are drawn white (Part II: 9th decile)")
+        self.low.setToolTip("Values below this percentile are drawn black (10 %, as in "
+                            "'Documenting carved stones from 3D models. Part II', J. Cult. "
+                            "Heritage 2021)")
+        self.high.setToolTip("Values above this percentile are drawn white (90 %, as in "
+                             "'Documenting carved stones from 3D models. Part II')")
         self.invert = QCheckBox("Invert (carvings light)")
         self.opacity = QDoubleSpinBox()
         self.opacity.setRange(0.05, 1.0)

@@ -22,8 +22,9 @@ _UNITS = Param("units", "str", "auto", label="Units", metavar="UNIT",
 _MESH_PATH = Param("path", "str", REQUIRED, positional=True, label="File", filter="FileName",
                    cli=False, gui=False, help="Mesh file (PLY, OBJ, STL, OFF, VTP/VTK/VTU, "
                                               "glTF/GLB)")
-_SEED = Param("seed", "int", 0, minimum=0, maximum=2**31 - 1, label="Seed",
-              help="Random seed of the sampling pattern: the same seed gives the same result.")
+_SEED = Param("seed", "int", 0, minimum=0, maximum=2**31 - 1, label="Sampling pattern",
+              help="Number of the random sampling pattern (the seed): the same number gives "
+                   "the same result.")
 _POINT = "int or (3,) point"
 #: The version of the renames of issue 13 (the old names warn until the next release).
 _SINCE = "0.2"

@@ -598,3 +598,23 @@ def test_layers_rename_opacity_masks_and_every_surface(window, qtbot, idle, no_e
     assert "(on original mesh)" in it.text()
     panel._clicked(it)                                # showing it goes back to its surface
     assert doc.active == lay.id and doc.active_surface == "original"
+
+
+def test_plain_words_in_the_panels_and_papers_in_the_tooltips(window):
+    combo = window.processing.combo
+    groups = [(combo.itemText(i), combo.itemData(i, Qt.ToolTipRole))
+              for i in range(combo.count()) if combo.itemText(i).startswith("— ")]
+    texts = " ".join(t for t, _ in groups)
+    for jargon in ("D.o.R.", "Part II", "BFRP"):
+        assert jargon not in texts
+    tips = dict(groups)
+    assert "Gilboa" in tips["— Curvature, lines and enhancement —"]
+    assert "Part II" in tips["— Shading by enclosure (occlusion) —"]
+    window.processing.select("vo")
+    from PySide6.QtWidgets import QFormLayout
+
+    form = window.processing.form
+    labels = [form.itemAt(i, QFormLayout.ItemRole.LabelRole).widget().text()
+              for i in range(form.rowCount())]
+    assert "Seed" not in labels and "Sampling pattern" in labels
+    assert "Part II" in window.layers.low.toolTip()
