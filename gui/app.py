@@ -575,11 +575,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--units", default=None, metavar="UNIT",
                         help="unit of the mesh file: auto, um, mm, cm, m, or a scale factor "
                              "in mm per file unit (default: guess, ask when unsure)")
+    parser.add_argument("--in-thread", action="store_true",
+                        help="run the operations on a thread of the app instead of a worker "
+                             "process (the window may then stutter during heavy work)")
     args = parser.parse_args(argv)
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("stelaevis-gui")
     app.setOrganizationName("stelaevis")
     win = StelaevisWindow()
+    if not args.in_thread:
+        from stelaevis.gui.process import ProcessWorker
+
+        win.ctrl.process_worker = ProcessWorker()   # heavy operations off the GUI process
     install_excepthook(win.reporter)
     win.show()
     if args.file:

@@ -60,6 +60,9 @@ class Controller(QObject):
         self.sections = Sections()
         self.runner = TaskRunner(self)
         self.viewer = None                 # set by the window (view direction, light state)
+        #: a :class:`stelaevis.gui.process.ProcessWorker` to run the scalar operations in
+        #: another process (the app's default, see ``main``); None runs them on the thread
+        self.process_worker = None
         self.ask_units: Callable[[str, str], str | None] | None = None
         #: what the reader said about the last guessed unit (diagonal in file units, reason)
         self.units_question: dict = {}
@@ -327,7 +330,14 @@ class Controller(QObject):
         # (one hash) and reuses its ray scene, planes and solvers across operations
         self.doc.context(sid)
 
+        in_process = self.process_worker is not None and op.kind == "scalar"
+        rep = self.doc.report
+        size = (rep.diagonal_mm, rep.mean_edge_length_mm) if getattr(
+            rep, "diagonal_mm", None) and getattr(rep, "mean_edge_length_mm", None) else None
+
         def job(progress):
+            if in_process:           # the window's thread never competes for the GIL
+                return self.process_worker.run(op, user_values, mesh, progress, size)
             return services.run_operation(op, user_values, mesh, progress)
 
         def done(result):
@@ -914,6 +924,8 @@ class Controller(QObject):
         self._queue.clear()
         self.runner.cancel()
         self.runner.wait(30000)
+        if self.process_worker is not None:
+            self.process_worker.close()
         if clean_exit:
             self.discard_recovery()
         elif self.alive_path.exists():

@@ -60,6 +60,14 @@ class InvalidParameterError(StelaevisError, ValueError):
         self.param = param
         self.suggested = suggested
 
+    def __reduce__(self):
+        # keep the suggestion when the error crosses a process boundary (the GUI's worker)
+        return (_invalid_parameter, (str(self), self.param, self.suggested))
+
+
+def _invalid_parameter(message, param, suggested):
+    return InvalidParameterError(message, param=param, suggested=suggested)
+
 
 class IllPosedError(StelaevisError):
     """The problem has no reliable answer for this input (e.g. a sherd axis on a flat piece)."""

@@ -618,3 +618,51 @@ def test_plain_words_in_the_panels_and_papers_in_the_tooltips(window):
               for i in range(form.rowCount())]
     assert "Seed" not in labels and "Sampling pattern" in labels
     assert "Part II" in window.layers.low.toolTip()
+
+
+# ------------------------------------------------------------------------------ no freezes
+@pytest.mark.slow
+def test_timer_keeps_its_ticks_while_vo_runs_in_the_worker_process(window, qtbot, idle):
+    """A 20 ms timer keeps >= 90 % of the ticks it gets when the app is idle (measured in the
+    same run: the machine is shared) while VO runs on 320 k triangles."""
+    from stelaevis.gui.process import ProcessWorker
+
+    window.ctrl.process_worker = ProcessWorker()        # what stelaevis-gui sets up
+    try:
+        mesh = synthetic.plane(size=(200.0, 200.0), spacing=0.5)   # 160 801 vertices
+        assert mesh.n_cells == 320_000
+        window.ctrl.open_mesh(mesh, path=None)
+        idle(window, 120000)
+        ticks = []
+        timer = QTimer()
+        timer.setInterval(20)
+        timer.timeout.connect(lambda: ticks.append(1))
+        timer.start()
+        qtbot.wait(2000)                                 # the idle baseline
+        timer.stop()
+        idle_ticks = len(ticks)
+        panel = window.processing
+        panel.select("vo")
+        panel.set_values({"radius": 3.0, "samples": 64})
+        qtbot.mouseClick(panel.run_button, Qt.LeftButton)
+        task = window.ctrl.runner.current
+        qtbot.waitUntil(lambda: task.progress_seen > 0.0, timeout=120000)   # computing now
+        ticks.clear()
+        timer.start()
+        qtbot.wait(2000)
+        timer.stop()
+        still_running = window.ctrl.runner.busy
+        busy_ticks = len(ticks)
+        qtbot.waitUntil(lambda: not window.ctrl.runner.busy, timeout=300000)
+        idle(window)
+        print(f"20 ms timer: {idle_ticks} ticks in 2 s idle, {busy_ticks} during VO")
+        assert still_running, "VO ended before the measurement window: use a larger mesh"
+        assert idle_ticks >= 50, f"the idle loop itself got only {idle_ticks} ticks in 2 s"
+        assert busy_ticks >= 0.9 * idle_ticks, (busy_ticks, idle_ticks)
+        assert task.status == "ok" and not window.reporter.history
+        lay = window.ctrl.doc.layers[-1]
+        vo = np.asarray(lay.data.point_data["vo"])
+        inner = np.asarray(lay.data.point_data["open_border"]) == 0
+        assert np.median(vo[inner]) == pytest.approx(1.0, abs=0.05)   # a plane: VO = 1
+    finally:
+        window.ctrl.process_worker.close()
