@@ -523,7 +523,7 @@ class StelaevisWindow(MainWindow):
             return
         doc = self.ctrl.doc
         shown = doc.active if doc.active else None
-        dlg = ProjectionDialog(self.ctrl.layer_arrays(),
+        dlg = ProjectionDialog(self.ctrl.layer_choices(),
                                os.path.join(self._dir(), self._stem() + "_rasters"), shown, self)
         self.projection_box = dlg        # tests answer it as a user does
         if dlg.exec() == QDialog.Accepted:

@@ -681,7 +681,15 @@ class Controller(QObject):
         return self._layer_export(array)[0]
 
     def layer_arrays(self) -> list[tuple[str, str]]:
-        """(name, layer id) of the scalar layers of the shown surface (the export choices)."""
+        """(name, array) of the scalar layers of the shown surface."""
+        return [(lay.name, lay.array) for lay in self.doc.layers
+                if lay.kind == "scalar" and lay.surface == self.doc.active_surface]
+
+    def layer_choices(self) -> list[tuple[str, str]]:
+        """(name, layer id) of the scalar layers of the shown surface: the export choices.
+
+        Two layers with the same array are two choices.
+        """
         return [(lay.name, lay.id) for lay in self.doc.layers
                 if lay.kind == "scalar" and lay.surface == self.doc.active_surface]
 
@@ -707,9 +715,9 @@ class Controller(QObject):
                     out.point_data[new] = lay.data.point_data[name]
                     legend[new] = lay.name
         if legend:
-            import json
+            from stelaevis._core import names
 
-            out.field_data["stelaevis_layers"] = np.array([json.dumps(legend)])
+            names.write_json(out, names.LAYER_NAMES, legend)
         if self.doc.active is not None and self.viewer is not None and \
                 self.viewer.last_display is not None:
             from stelaevis._core import names

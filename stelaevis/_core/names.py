@@ -77,6 +77,7 @@ UNIT = "stelaevis_unit"              # text: unit of the coordinates ("mm"), in 
 SOURCE = "stelaevis_source"          # JSON: the file read (path, SHA-256, unit decision)
 HISTORY = "stelaevis_provenance"     # JSON: list of operations (parameters, version, input hash)
 GROUP_NAMES = "group_names"          # JSON: list of OBJ group names (cell array ``group``)
+LAYER_NAMES = "stelaevis_layers"     # JSON: array name -> layer name (a mesh saved by the GUI)
 
 # --- results of the methods ------------------------------------------------------------------
 CURVATURE_LAMBDA = "curvature_lambda"  # number, mm: lambda used by curvature_coloring
@@ -126,7 +127,7 @@ THICKNESS = "thickness"              # number, mm: slab
 
 
 #: point arrays as a colour bar names them: array -> (quantity in plain words, unit)
-QUANTITIES = {
+_QUANTITIES = {
     AO_SPHERE: ("ambient occlusion (sphere)", "fraction"),
     AO_HEMISPHERE: ("ambient occlusion (hemisphere)", "fraction"),
     AO_HEMISPHERE_BFRP: ("ambient occlusion (local plane)", "fraction"),
@@ -158,7 +159,7 @@ QUANTITIES = {
 
 def quantity(array: str) -> tuple[str, str]:
     """``(quantity, unit)`` of a point array for legends; the array's name and no unit else."""
-    return QUANTITIES.get(array, (array.replace("_", " "), ""))
+    return _QUANTITIES.get(array, (array.replace("_", " "), ""))
 
 
 def _field(mesh, key: str):

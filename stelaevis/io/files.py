@@ -29,6 +29,7 @@ from stelaevis.io.check import ValidationReport, clean, validate
 
 if TYPE_CHECKING:
     import pyvista as pv
+    from numpy.typing import ArrayLike
 
 __all__ = ["read", "write", "validate", "clean", "ValidationReport", "READ_FORMATS",
            "WRITE_FORMATS", "UNITS", "guess_units", "parse_units", "rescale",
@@ -146,7 +147,7 @@ def _check_units(units) -> str:
     return unit
 
 
-def parse_units(units) -> tuple[str, float | None]:
+def parse_units(units: str | float) -> tuple[str, float | None]:
     """A ``units`` argument as ``(name, factor to mm)``.
 
     Parameters
@@ -375,8 +376,8 @@ def guess_units(diagonal: float) -> tuple[str, str]:
 
 
 # ----------------------------------------------------------------------------------- rescale
-def rescale(mesh: pv.PolyData, factor: float | None = None, *, a=None, b=None,
-            length: float | None = None) -> pv.PolyData:
+def rescale(mesh: pv.PolyData, factor: float | None = None, *, a: ArrayLike | None = None,
+            b: ArrayLike | None = None, length: float | None = None) -> pv.PolyData:
     """Scale a mesh whose unit was wrong: by a factor, or from a known distance.
 
     Parameters
