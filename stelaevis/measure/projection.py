@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     import pyvista as pv
 
 __all__ = ["Raster", "project", "pixel_count", "principal_frame", "view_axes", "SIDES",
-           "best_front", "relief_scores"]
+           "best_front"]
 
 SIDES = ("front", "back", "left", "right", "top", "bottom")
 FOUR_SIDES = ("front", "back", "left", "right")
@@ -417,8 +417,9 @@ def project(mesh: pv.PolyData, *, pixel: float = 0.5, sides: str | Sequence[str]
     sides : "all", "four", "none", a comma-separated string or a list
         Named principal sides (front, back, left, right, top, bottom; "four" = the first four,
         "all" = six), defined from the PCA frame (see :func:`principal_frame`, :func:`view_axes`);
-        ``"best"`` is the side that carries the most relief (:func:`best_front`; the raster is
-        named after that side and its parameters record ``best_front`` with every side's score).
+        ``"best"`` is the side that carries the most relief (:func:`best_front`, from the
+        automatic orientation; the raster is named after that side and its parameters record
+        ``best_front`` with the relief scores).
     directions : sequence of 3-vectors, optional
         Extra viewing directions d (from the viewer toward the object); image up = e1 projected.
     layer : str or list of str, optional
@@ -473,7 +474,7 @@ def project(mesh: pv.PolyData, *, pixel: float = 0.5, sides: str | Sequence[str]
     best = None
     if BEST in side_list:
         chosen, scores = best_front(mesh, up=up, front=front)
-        best = {"side": chosen, "relief_scores_mm3": scores}
+        best = {"side": chosen, "relief_scores": scores}
         side_list = list(dict.fromkeys(chosen if s == BEST else s for s in side_list))
     dir_list = [] if directions is None else [np.asarray(d, float) for d in
                                               np.atleast_2d(np.asarray(directions, float))]
@@ -552,55 +553,17 @@ def project(mesh: pv.PolyData, *, pixel: float = 0.5, sides: str | Sequence[str]
     return out
 
 
-def relief_scores(rasters: Sequence[Raster], *, sigma_mm: float | None = None,
-                  min_incidence: float = 0.3) -> dict[str, float]:
-    """How much relief each raster's view shows: the volume of its DEM's high-pass, mm³.
-
-    Parameters
-    ----------
-    rasters : sequence of Raster
-        Views of one object (:func:`project`).
-    sigma_mm : float, optional
-        Scale of the smooth surface removed (Gaussian, NaN-aware): default 3 % of the largest
-        raster extent, so carvings count and the object's overall shape does not.
-    min_incidence : float
-        Pixels seen more obliquely (``incidence`` below this) and pixels within 2 σ of the
-        silhouette are left out (steep flanks are not relief).
-
-    Returns
-    -------
-    dict
-        ``side name -> Σ |DEM − G_σ * DEM| · pixel²`` over the kept pixels (mm³).
-    """
-    from scipy import ndimage
-
-    if not rasters:
-        return {}
-    if sigma_mm is None:
-        sigma_mm = 0.03 * max(max(r.dem.shape) * r.pixel for r in rasters)
-    out = {}
-    for r in rasters:
-        sig = max(float(sigma_mm) / r.pixel, 0.5)
-        m = r.mask & np.isfinite(r.dem)
-        z = np.where(m, r.dem, 0.0).astype(np.float64)
-        w = ndimage.gaussian_filter(m.astype(np.float64), sig)
-        smooth = ndimage.gaussian_filter(z, sig) / np.maximum(w, 1e-12)
-        keep = ndimage.binary_erosion(m, iterations=max(int(round(2 * sig)), 1))
-        keep &= np.nan_to_num(r.incidence, nan=0.0) >= min_incidence
-        out[r.side] = float(np.abs(z - smooth)[keep].sum() * r.pixel ** 2)
-    return out
-
-
-def best_front(mesh: pv.PolyData, *, sides: Sequence[str] = SIDES, pixel: float | None = None,
+def best_front(mesh: pv.PolyData, *, sides: Sequence[str] = SIDES,
                up: ArrayLike | None = None, front: ArrayLike | None = None,
                progress: Callable[[float, str], bool | None] | None = None
                ) -> tuple[str, dict[str, float]]:
     """The principal side that carries the most relief (the "best front" of an export).
 
-    Each principal side (:func:`view_axes`) is projected coarsely (about 200 pixels across
-    the object) and scored by :func:`relief_scores`; the side with the largest score wins. A
-    coin's obverse beats its rim, a bird bath seen from above (its carved birds) beats the
-    smooth bowl seen from below.
+    The carved side is the one :func:`stelaevis.measure.orientation.orientation` chooses as
+    the front (its relief scores: the RMS of each side's DEM high-pass); the side returned is
+    the principal side (:func:`view_axes`) looking most directly at it. A coin's obverse
+    beats its rim, a bird bath seen from above (its carved birds) beats the smooth bowl seen
+    from below.
 
     Parameters
     ----------
@@ -608,10 +571,9 @@ def best_front(mesh: pv.PolyData, *, sides: Sequence[str] = SIDES, pixel: float 
         Triangle surface in mm.
     sides : sequence of str
         The candidate sides (default all six).
-    pixel : float, optional
-        Pixel size of the scoring rasters (default: the bounding-box diagonal / 200).
     up, front : 3-vectors, optional
-        The frame's sign hints (as in :func:`project`).
+        Sign hints of the principal frame (as in :func:`project`); ``front`` also fixes the
+        carved side.
     progress : callable, optional
         ``progress(fraction, message)``; returning False cancels.
 
@@ -620,16 +582,19 @@ def best_front(mesh: pv.PolyData, *, sides: Sequence[str] = SIDES, pixel: float 
     side : str
         The best side's name.
     scores : dict
-        Every candidate's score (mm³, see :func:`relief_scores`).
+        The orientation's relief score of each horizontal direction it compared.
     """
-    V = np.asarray(mesh.points, dtype=np.float64)
-    diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
-    if pixel is None:
-        pixel = diag / 200.0
-    rasters = project(mesh, pixel=pixel, sides=list(sides), up=up, front=front,
-                      progress=progress)
-    scores = relief_scores(rasters)
-    return max(scores, key=scores.get), scores
+    from stelaevis._core.progress import Progress
+    from stelaevis.measure.orientation import orientation
+
+    V, F = meshutil.triangles(mesh)
+    with Progress(1, "best front", progress=progress) as prog:
+        o = orientation(mesh, front=front)
+        prog.advance()
+    _, E = principal_frame(V, F, up=up, front=front)
+    toward = np.asarray(o.front, dtype=np.float64)
+    side = min(sides, key=lambda s: float(view_axes(s, E)[2] @ toward))   # d · front most < 0
+    return side, {k: float(v) for k, v in o.front_scores.items()}
 
 
 # names used by the CLI/GUI for the figure layer

@@ -1,4 +1,4 @@
-"""Exports of issue 16: the best front, NaN (never inf) in rasters, scale bars in any unit."""
+"""Exports of issue 16: the best front (from the orientation), NaN in rasters, scale bars."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from stelaevis import synthetic
 from stelaevis.documents._common import length_label, nice_length
-from stelaevis.measure.projection import best_front, project, relief_scores
+from stelaevis.measure.projection import best_front, project
 
 
 @pytest.fixture(scope="module")
@@ -20,23 +20,19 @@ def carved():
 
 def test_best_front_is_the_carved_face(carved):
     side, scores = best_front(carved)
-    assert set(scores) == {"front", "back", "left", "right", "top", "bottom"}
     r = project(carved, sides=[side], pixel=1.0)[0]
     assert r.axes[2][2] == pytest.approx(-1.0, abs=1e-9)     # looking down at the carved top
-    others = sorted(v for k, v in scores.items() if k != side)
-    assert scores[side] > 5 * max(others[-1], 1e-9)
-    # the groove's high-pass volume: at most its whole volume, 1.5·1.5·√(2π)·40 ≈ 226 mm³
-    assert 0 < scores[side] < 226.0
+    assert scores and max(scores.values()) > 0         # the orientation compared the sides
     # "best" as a side name projects that side and records the choice
     rb = project(carved, sides="best", pixel=1.0)[0]
     assert rb.side == side and rb.parameters["best_front"]["side"] == side
     np.testing.assert_allclose(rb.dem, r.dem, equal_nan=True)
-
-
-def test_relief_scores_of_a_flat_plate_are_zero():
-    flat = synthetic.slab(synthetic.plane(size=(60, 40), spacing=1.0), 8.0)
-    rs = project(flat, sides="all", pixel=0.5)
-    assert max(relief_scores(rs).values()) < 1e-6 * 60 * 40 * 8
+    # the same slab upside down: the best front follows the carving
+    flipped = carved.copy()
+    flipped.points = np.asarray(carved.points) * [1.0, -1.0, -1.0]
+    side2, _ = best_front(flipped)
+    r2 = project(flipped, sides=[side2], pixel=1.0)[0]
+    assert r2.axes[2][2] == pytest.approx(1.0, abs=1e-9)      # now looking up at it
 
 
 def test_rasters_hold_nan_never_inf(carved, tmp_path):
