@@ -114,9 +114,15 @@ def _uniforms(seed: int, method: str, P: np.ndarray, shape: tuple[int, ...]) -> 
     return u[:, :m].reshape(len(P), *shape)
 
 
+#: at least this many chunks per pass when the mesh has enough vertices: the progress bar then
+#: moves in steps of at most 5 % (the samples do not depend on the chunking)
+MIN_CHUNKS = 20
+
+
 def _vertex_chunks(n: int, per_vertex_rays: int):
-    """Chunks of vertex positions of about RAY_BUDGET rays each."""
+    """Chunks of vertex positions of about RAY_BUDGET rays each, and at least MIN_CHUNKS."""
     step = max(RAY_BUDGET // max(int(per_vertex_rays), 1), 1)
+    step = max(min(step, -(-n // MIN_CHUNKS)), 1)
     for i in range(0, n, step):
         yield i, min(i + step, n)
 
