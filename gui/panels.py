@@ -39,6 +39,29 @@ from stelaevis.gui.models import ORIGINAL, Document, Measurements
 COLORMAPS = ("gray", "bone", "viridis", "cividis", "coolwarm", "RdBu", "copper", "magma")
 
 
+#: the registry's groups in plain words, with the papers they come from (tooltips)
+PLAIN_GROUPS = {
+    "Occlusion": ("Shading by enclosure (occlusion)",
+                  "How enclosed each point is: carvings are darker. After 'Documenting carved "
+                  "stones from 3D models. Part II – Ambient occlusion to reveal carved parts' "
+                  "(J. Cultural Heritage 2021)"),
+    "D.o.R.": ("Curvature, lines and enhancement",
+               "The D.o.R. system of Gilboa, Tal, Shimshoni and Kolomenkin (J. Archaeol. Sci. "
+               "40, 2013) and the papers under it: curvature colouring, relief edges, "
+               "enhancement"),
+    "Relief": ("Relief", "Relief extraction and sherd axes"),
+}
+
+
+def format_seconds(s: float) -> str:
+    """``"40 s"``, ``"3 min"``, ``"1 h 5 min"``: a remaining time in words."""
+    s = max(float(s), 0.0)
+    if s < 90:
+        return f"{max(int(round(s)), 1)} s"
+    m = int(round(s / 60))
+    return f"{m} min" if m < 60 else f"{m // 60} h {m % 60} min"
+
+
 class ParamField(QWidget):
     """One parameter editor built from a declared :class:`stelaevis.registry.Param`."""
 
@@ -136,9 +159,12 @@ class ProcessingPanel(QWidget):
         v = QVBoxLayout(self)
         self.combo = QComboBox()
         for group, ops in operations.groups().items():
-            self.combo.addItem(f"— {group} —")
+            plain, papers = PLAIN_GROUPS.get(group, (group, ""))
+            self.combo.addItem(f"— {plain} —")
             idx = self.combo.count() - 1
             self.combo.model().item(idx).setEnabled(False)
+            if papers:
+                self.combo.setItemData(idx, papers, Qt.ToolTipRole)
             for op in ops:
                 ok, why = services.operation_available(op)
                 self._available[op.id] = (ok, why)
@@ -158,8 +184,9 @@ class ProcessingPanel(QWidget):
         self.target.setStyleSheet("color: #555;")
         v.addWidget(self.target)
         row = QHBoxLayout()
-        self.defaults_button = QPushButton("Paper defaults")
-        self.defaults_button.setToolTip("Reset the parameters to the defaults of the papers")
+        self.defaults_button = QPushButton("Defaults")
+        self.defaults_button.setToolTip("Reset the parameters to the defaults of the papers "
+                                        "the methods come from")
         self.run_button = QPushButton("Run")
         self.run_button.setDefault(True)
         self.cancel_button = QPushButton("Cancel")
@@ -188,8 +215,27 @@ class ProcessingPanel(QWidget):
     # --- selection and form -----------------------------------------------------------------
     @property
     def operation(self) -> operations.Operation | None:
+        """The chosen operation, its length ranges following the open mesh's size."""
         op_id = self.combo.currentData()
-        return operations.get(op_id) if op_id else None
+        if not op_id:
+            return None
+        op = operations.get(op_id)
+        return op.for_size(*self.mesh_size) if self.mesh_size else op
+
+    mesh_size: tuple[float, float] | None = None
+
+    def set_mesh_size(self, diagonal_mm: float | None, mean_edge_mm: float | None) -> None:
+        """Make the length boxes' ranges follow the open mesh (the values typed are kept)."""
+        size = (float(diagonal_mm), float(mean_edge_mm)) \
+            if diagonal_mm and mean_edge_mm else None
+        if size == self.mesh_size:
+            return
+        kept = self.values()
+        self.mesh_size = size
+        self._changed()
+        for name, value in kept.items():
+            if name in self.fields:
+                self.fields[name].set_value(value)
 
     def select(self, op_id: str) -> None:
         idx = self.combo.findData(op_id)
@@ -263,8 +309,11 @@ class ProcessingPanel(QWidget):
         else:
             self.run_button.setToolTip("Run on a worker thread; the window stays responsive")
 
-    def show_progress(self, fraction: float, message: str) -> None:
+    def show_progress(self, fraction: float, message: str, eta: float | None = None) -> None:
+        """The bar at ``fraction``, with what runs and, past 2 s, about how long is left."""
         self.progress.setValue(int(round(1000 * min(max(fraction, 0.0), 1.0))))
+        left = "" if eta is None else f" — about {format_seconds(eta)} left"
+        self.progress.setFormat(f"{message}: %p%{left}" if message else f"%p%{left}")
 
     def show_ended(self, status: str, label: str = "") -> None:
         self.set_busy(False)
@@ -302,12 +351,27 @@ class LayersPanel(QWidget):
             w.setSuffix(" %")
             w.setValue(val)
             w.setSingleStep(5.0)
-        self.low.setToolTip("Values below this percentile are drawn black (Part II: 1st decile)")
-        self.high.setToolTip("Values above this percentile are drawn white (Part II: 9th decile)")
+        self.low.setToolTip("Values below this percentile are drawn black (10 %, as in "
+                            "'Documenting carved stones from 3D models. Part II', J. Cult. "
+                            "Heritage 2021)")
+        self.high.setToolTip("Values above this percentile are drawn white (90 %, as in "
+                             "'Documenting carved stones from 3D models. Part II')")
         self.invert = QCheckBox("Invert (carvings light)")
+        self.opacity = QDoubleSpinBox()
+        self.opacity.setRange(0.05, 1.0)
+        self.opacity.setSingleStep(0.1)
+        self.opacity.setDecimals(2)
+        self.opacity.setValue(1.0)
+        self.opacity.setToolTip("1 = opaque; lower values show what lies behind")
+        self.array = QComboBox()
+        self.array.setToolTip("What the layer shows: its main result, or another of its "
+                              "arrays (e.g. the relief mask or the regions of a relief "
+                              "extraction)")
+        form.addRow("Shows", self.array)
         form.addRow("Colour map", self.cmap)
         form.addRow("Clip low", self.low)
         form.addRow("Clip high", self.high)
+        form.addRow("Opacity", self.opacity)
         form.addRow(self.invert)
         v.addWidget(box)
         self.style_box = box
@@ -326,7 +390,10 @@ class LayersPanel(QWidget):
         self.low.valueChanged.connect(self._style_changed)
         self.high.valueChanged.connect(self._style_changed)
         self.invert.toggled.connect(self._style_changed)
+        self.opacity.valueChanged.connect(self._style_changed)
+        self.array.currentTextChanged.connect(self._array_changed)
         self.remove_button.clicked.connect(self._remove)
+        self.rename_hint = "Double-click a layer to rename it"
         document.subscribe(lambda e, p: self.refresh())
         self.refresh()
 
@@ -346,13 +413,19 @@ class LayersPanel(QWidget):
             self.list.addItem(plain)
             if doc.active is None:
                 plain.setSelected(True)
+            names = {ORIGINAL: "original mesh"}
+            names.update({x.id: x.name for x in doc.layers if x.kind == "surface"})
             for lay in doc.layers:
-                if lay.surface != doc.active_surface or lay.kind == "surface":
+                if lay.kind == "surface":
                     continue
-                it = QListWidgetItem(f"{lay.name}  [{lay.array or lay.kind}]")
+                where = "" if lay.surface == doc.active_surface else \
+                    f"  (on {names.get(lay.surface, lay.surface)})"
+                it = QListWidgetItem(f"{lay.name}  [{lay.array or lay.kind}]{where}")
                 it.setData(Qt.UserRole, lay.id)
+                it.setFlags(it.flags() | Qt.ItemIsEditable)
                 it.setToolTip(services.to_json({"operation": lay.operation,
-                                                "parameters": lay.params}))
+                                                "parameters": lay.params})
+                              + "\n(double-click to rename)")
                 if lay.kind == "lines":
                     it.setFlags(it.flags() | Qt.ItemIsUserCheckable)
                     it.setCheckState(Qt.Checked if lay.visible else Qt.Unchecked)
@@ -389,6 +462,15 @@ class LayersPanel(QWidget):
         if lay is None:
             return
         self.cmap.setCurrentText(lay.style.cmap)
+        self.opacity.setValue(lay.style.opacity)
+        self.array.clear()
+        if lay.data is not None:
+            n = lay.data.n_points
+            for name in lay.data.point_data.keys():
+                a = lay.data.point_data[name]
+                if len(a) == n and (a.ndim == 1 or name == lay.array):
+                    self.array.addItem(name)
+        self.array.setCurrentText(lay.array or "")
         self.low.setValue(100 * lay.style.clip[0])
         self.high.setValue(100 * lay.style.clip[1])
         self.invert.setChecked(lay.style.invert)
@@ -408,8 +490,21 @@ class LayersPanel(QWidget):
         if self._updating:
             return
         layer_id = item.data(Qt.UserRole)
-        if layer_id is not None and self.doc.layer(layer_id).kind == "lines":
+        if layer_id is None:
+            return
+        lay = self.doc.layer(layer_id)
+        name = item.text().split("  [")[0].strip()
+        if name and name != lay.name:         # renamed in place (double-click)
+            self.doc.rename_layer(layer_id, name)
+            return
+        if lay.kind == "lines":
             self.doc.set_visible(layer_id, item.checkState() == Qt.Checked)
+
+    def _array_changed(self, name: str) -> None:
+        if self._updating or self.doc.active is None or not name:
+            return
+        if name != self.doc.layer(self.doc.active).array:
+            self.doc.show_array(self.doc.active, name)
 
     def _surface_changed(self, *_):
         if self._updating:
@@ -425,7 +520,7 @@ class LayersPanel(QWidget):
         if high <= low:
             return
         self.doc.set_style(self.doc.active, cmap=self.cmap.currentText(), clip=(low, high),
-                           invert=self.invert.isChecked())
+                           invert=self.invert.isChecked(), opacity=self.opacity.value())
 
     def _remove(self) -> None:
         items = self.list.selectedItems()
@@ -567,7 +662,16 @@ class MeasurePanel(QWidget):
         measurements.subscribe(self._on_model)
 
     def set_mode(self, mode: str) -> None:
-        self.mode_buttons[mode].setChecked(True)
+        btn = self.mode_buttons.get(mode)
+        if btn is not None:
+            btn.setChecked(True)
+        else:                       # a mode of another tool (Rescale's two points)
+            group = self.mode_buttons["navigate"].group()
+            if group is not None:
+                group.setExclusive(False)
+                for b in self.mode_buttons.values():
+                    b.setChecked(False)
+                group.setExclusive(True)
 
     def _on_model(self, event, payload) -> None:
         if event == "region_changed":

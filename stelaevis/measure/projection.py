@@ -32,7 +32,8 @@ from stelaevis.documents import rasters as documents
 if TYPE_CHECKING:
     import pyvista as pv
 
-__all__ = ["Raster", "project", "pixel_count", "principal_frame", "view_axes", "SIDES"]
+__all__ = ["Raster", "project", "pixel_count", "principal_frame", "view_axes", "SIDES",
+           "best_front"]
 
 SIDES = ("front", "back", "left", "right", "top", "bottom")
 FOUR_SIDES = ("front", "back", "left", "right")
@@ -331,6 +332,8 @@ class Raster:
 
 # =========================================================================== projection
 #: names of sets of sides
+#: the side name that stands for the principal side carrying the most relief (best_front)
+BEST = "best"
 _SIDE_SETS = {"all": SIDES, "four": FOUR_SIDES, "sides4": FOUR_SIDES, "4": FOUR_SIDES}
 
 
@@ -344,9 +347,10 @@ def _parse_sides(sides):
         sides = [s.strip() for s in key.split(",") if s.strip()]
     out = []
     for s in sides:
-        if s not in SIDES:
+        if s not in SIDES and s != BEST:
             raise InvalidParameterError(
-                f"unknown side {s!r}: use 'all', 'four' or a list of {', '.join(SIDES)}")
+                f"unknown side {s!r}: use 'all', 'four' or a list of {', '.join(SIDES)} "
+                f"or '{BEST}' (the side with the most relief)")
         out.append(s)
     return out
 
@@ -388,7 +392,7 @@ def _interp(arr, F, face, uv, hit):
             out[~hit] = 0
         else:
             out = vals.astype(np.float32)
-            out[~hit] = np.nan
+            out[~hit | ~np.isfinite(out)] = np.nan     # no data is NaN, never inf
         return out
     corner = np.argmax(b, axis=1)
     out = arr[tri[np.arange(n), corner]].copy()
@@ -412,7 +416,10 @@ def project(mesh: pv.PolyData, *, pixel: float = 0.5, sides: str | Sequence[str]
         Pixel size s, mm/pixel (0.5 mm = 20 px/cm).
     sides : "all", "four", "none", a comma-separated string or a list
         Named principal sides (front, back, left, right, top, bottom; "four" = the first four,
-        "all" = six), defined from the PCA frame (see :func:`principal_frame`, :func:`view_axes`).
+        "all" = six), defined from the PCA frame (see :func:`principal_frame`, :func:`view_axes`);
+        ``"best"`` is the side that carries the most relief (:func:`best_front`, from the
+        automatic orientation; the raster is named after that side and its parameters record
+        ``best_front`` with the relief scores).
     directions : sequence of 3-vectors, optional
         Extra viewing directions d (from the viewer toward the object); image up = e1 projected.
     layer : str or list of str, optional
@@ -464,6 +471,11 @@ def project(mesh: pv.PolyData, *, pixel: float = 0.5, sides: str | Sequence[str]
     if margin_px < 0:
         raise InvalidParameterError("margin_px must be >= 0")
     side_list = _parse_sides(sides)
+    best = None
+    if BEST in side_list:
+        chosen, scores = best_front(mesh, up=up, front=front)
+        best = {"side": chosen, "relief_scores": scores}
+        side_list = list(dict.fromkeys(chosen if s == BEST else s for s in side_list))
     dir_list = [] if directions is None else [np.asarray(d, float) for d in
                                               np.atleast_2d(np.asarray(directions, float))]
     if not side_list and not dir_list:
@@ -495,6 +507,8 @@ def project(mesh: pv.PolyData, *, pixel: float = 0.5, sides: str | Sequence[str]
               "up": None if up is None else list(map(float, up)),
               "front": None if front is None else list(map(float, front)),
               "frame_e1_e2_e3": E.tolist(), "frame_center": center.tolist()}
+    if best is not None:
+        params["best_front"] = best
     prov = provenance.record(mesh)
     prov["operation"] = "project"
     scene = RayScene(V, F)
@@ -537,6 +551,50 @@ def project(mesh: pv.PolyData, *, pixel: float = 0.5, sides: str | Sequence[str]
             )
             out.append(r)
     return out
+
+
+def best_front(mesh: pv.PolyData, *, sides: Sequence[str] = SIDES,
+               up: ArrayLike | None = None, front: ArrayLike | None = None,
+               progress: Callable[[float, str], bool | None] | None = None
+               ) -> tuple[str, dict[str, float]]:
+    """The principal side that carries the most relief (the "best front" of an export).
+
+    The carved side is the one :func:`stelaevis.measure.orientation.orientation` chooses as
+    the front (its relief scores: the RMS of each side's DEM high-pass); the side returned is
+    the principal side (:func:`view_axes`) looking most directly at it. A coin's obverse
+    beats its rim, a bird bath seen from above (its carved birds) beats the smooth bowl seen
+    from below.
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        Triangle surface in mm.
+    sides : sequence of str
+        The candidate sides (default all six).
+    up, front : 3-vectors, optional
+        Sign hints of the principal frame (as in :func:`project`); ``front`` also fixes the
+        carved side.
+    progress : callable, optional
+        ``progress(fraction, message)``; returning False cancels.
+
+    Returns
+    -------
+    side : str
+        The best side's name.
+    scores : dict
+        The orientation's relief score of each horizontal direction it compared.
+    """
+    from stelaevis._core.progress import Progress
+    from stelaevis.measure.orientation import orientation
+
+    V, F = meshutil.triangles(mesh)
+    with Progress(1, "best front", progress=progress) as prog:
+        o = orientation(mesh, front=front)
+        prog.advance()
+    _, E = principal_frame(V, F, up=up, front=front)
+    toward = np.asarray(o.front, dtype=np.float64)
+    side = min(sides, key=lambda s: float(view_axes(s, E)[2] @ toward))   # d · front most < 0
+    return side, {k: float(v) for k, v in o.front_scores.items()}
 
 
 # names used by the CLI/GUI for the figure layer

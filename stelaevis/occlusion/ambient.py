@@ -120,9 +120,15 @@ def _uniforms(seed: int, method: str, P: np.ndarray, shape: tuple[int, ...]) -> 
     return u[:, :m].reshape(len(P), *shape)
 
 
+#: at least this many chunks per pass when the mesh has enough vertices: the progress bar then
+#: moves in steps of at most 5 % (the samples do not depend on the chunking)
+MIN_CHUNKS = 20
+
+
 def _vertex_chunks(n: int, per_vertex_rays: int):
-    """Chunks of vertex positions of about RAY_BUDGET rays each."""
+    """Chunks of vertex positions of about RAY_BUDGET rays each, and at least MIN_CHUNKS."""
     step = max(RAY_BUDGET // max(int(per_vertex_rays), 1), 1)
+    step = max(min(step, -(-n // MIN_CHUNKS)), 1)
     for i in range(0, n, step):
         yield i, min(i + step, n)
 
@@ -1198,10 +1204,13 @@ def ambient_occlusion(
     V, F = ctx.points, ctx.faces
     ell = _ell(ctx)
     if r <= ell:
+        suggested = float(f"{8 * ell:.2g}")     # eight edges: the ball sees a neighbourhood
         raise InvalidParameterError(
             f"radius {r:g} mm is not larger than the mean edge length {ell:.3g} mm: the ball "
-            "would see only the vertex's own triangles. Is the mesh in mm (stelaevis.read("
-            "..., units=...))? Choose r of 1-3 groove widths, e.g. 10 mm for deer stones")
+            "would see only the vertex's own triangles. Is the mesh in mm (read it with its "
+            "unit, stelaevis.read(..., units=...), or rescale it)? Choose r of 1-3 groove "
+            f"widths, e.g. 10 mm for deer stones; r = {suggested:g} mm is 8 mean edges here",
+            param="radius", suggested=suggested)
     if ctx.is_closed and ctx.signed_volume < 0:
         raise InvalidMeshError(
             "the closed mesh is oriented inwards (negative volume): flip it first, "
