@@ -16,6 +16,7 @@ from stelaevis.filters._pipeline import StelaevisFilterError as StelaevisFilterE
 
 __all__ = [
     "AmbientOcclusionFilter",
+    "BlendFilter",
     "CrossSectionFilter",
     "CurvatureColoringFilter",
     "CurvatureFilter",
@@ -96,6 +97,32 @@ class AmbientOcclusionFilter(CapabilityFilter):
     def SetNormal(self, value: Literal["bfrp", "vertex"] | None) -> None: ...
     @deprecated("deprecated since 0.2: use GetFrame")
     def GetNormal(self) -> Literal["bfrp", "vertex"] | None: ...
+
+
+class BlendFilter(CapabilityFilter):
+    """Blend (RVT / VAT): :func:`stelaevis.blend`."""
+
+    def SetLayers(self, value: str) -> None:
+        """Set ``layers``; default 'vat'."""
+    def GetLayers(self) -> str: ...
+    def SetRadius(self, value: float) -> None:
+        """Set ``radius`` (mm); default 10.0."""
+    def GetRadius(self) -> float: ...
+    def SetAzimuths(self, value: int) -> None:
+        """Set ``azimuths``; default 8."""
+    def GetAzimuths(self) -> int: ...
+    def SetElevations(self, value: int) -> None:
+        """Set ``elevations``; default 18."""
+    def GetElevations(self) -> int: ...
+    def SetSunAzimuth(self, value: float) -> None:
+        """Set ``sun_azimuth`` (°); default 315.0."""
+    def GetSunAzimuth(self) -> float: ...
+    def SetSunElevation(self, value: float) -> None:
+        """Set ``sun_elevation`` (°); default 35.0."""
+    def GetSunElevation(self) -> float: ...
+    def SetUp(self, value: Sequence[float] | None) -> None:
+        """Set ``up``; default None."""
+    def GetUp(self) -> Sequence[float] | None: ...
 
 
 class CurvatureFilter(CapabilityFilter):

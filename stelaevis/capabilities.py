@@ -227,6 +227,50 @@ GREY_MAP = Capability(
     ),
 )
 
+_BLEND_SUN = dict(unit="°", minimum=0.0, maximum=360.0, step=5.0)
+
+BLEND = Capability(
+    "blend", "stelaevis.occlusion.blend:blend", kind="scalar", group="Occlusion",
+    label="Blend (RVT / VAT)", vtk_class="BlendFilter", cli="blend", batch=True,
+    description="A stack of visualisation layers blended per vertex (RVT's blender): the VAT "
+                "recipe (sky-view factor, positive openness, slope, hillshade; Kokalj & Somrak "
+                "2019) or any point arrays with multiply, screen, overlay, soft light, "
+                "luminosity or normal modes and opacities.",
+    outputs=(N.BLEND, N.SVF, N.PO, N.SLOPE, N.HILLSHADE, N.OPEN_BORDER),
+    params=(
+        Param("layers", "str", "vat", label="Layers",
+              help="'vat' (RVT: svf multiply 25 % 0.7-1, po overlay 50 % 68-93°, slope "
+                   "luminosity 50 % 0-50° inverted, hillshade normal 100 % 0-1), or a stack, "
+                   "top first: array:mode:opacity[:min:max][:invert],... (modes normal, "
+                   "multiply, screen, overlay, soft_light, luminosity; opacity in %; min/max "
+                   "in the array's unit, auto = deciles)"),
+        _R.but(help="Analysis radius r in mm: ray length of svf/po/no and the best-fit planes "
+                    "that slope and hillshade are measured against."),
+        _AZ,
+        _EL,
+        Param("sun_azimuth", "float", 315.0, **_BLEND_SUN, label="Sun azimuth",
+              help="Hillshade light azimuth, degrees clockwise from up (RVT: 315°)"),
+        Param("sun_elevation", "float", 35.0, **{**_BLEND_SUN, "maximum": 90.0},
+              label="Sun elevation",
+              help="Hillshade light elevation above the local base plane, degrees (RVT: 35°)"),
+        _vec("up", None, "Up of the object X,Y,Z: the hillshade's north (default: the long "
+                         "principal axis)", unit=""),
+    ),
+    presets=(
+        Preset("blend_vat", label="Blend: VAT (RVT archaeological)", short="VAT",
+               fixed={"layers": "vat"}, show=("radius", "sun_azimuth", "sun_elevation"),
+               display=N.BLEND,
+               description="RVT's Visualisation for Archaeological Topography on the mesh: "
+                           "3D sky-view factor, positive openness, slope and hillshade "
+                           "blended per vertex (carvings dark)."),
+        Preset("blend_layers", label="Blend layers…", short="Blend",
+               show=("layers", "radius"), display=N.BLEND,
+               overrides={"layers": {"default": "vo:multiply:50,curvature_color:normal:100"}},
+               description="Blend any layers already computed (top first): "
+                           "array:mode:opacity[:min:max][:invert]."),
+    ),
+)
+
 # --- D.o.R. ---------------------------------------------------------------------------------
 _FIT_RADIUS = dict(type="float", default=None, optional=True, none_label="auto", unit="mm",
                    minimum=0.05, maximum=200.0, step=0.25, label="Fit radius")
@@ -685,7 +729,7 @@ RELIGHT = Capability(
 #: Every built-in capability, in the order of menus, help and the GUI's operation list.
 BUILTIN: tuple[Capability, ...] = (
     READ, WRITE, VALIDATE, CLEAN,
-    AMBIENT_OCCLUSION, GREY_MAP,
+    AMBIENT_OCCLUSION, GREY_MAP, BLEND,
     CURVATURE, CURVATURE_COLORING, RELIEF_EDGES, ENHANCE,
     EXTRACT_RELIEF, SHERD_AXIS, FIT_AXIS, RELIEF_TABLE,
     CROSS_SECTION, SECTION_FROM_LINE, PROJECT,

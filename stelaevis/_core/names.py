@@ -32,6 +32,11 @@ GREY = "grey"                        # uint8 0-255 display value, carvings dark
 RGB = "RGB"                          # uint8 (N, 3) vertex colours
 GROUP = "group"                      # int32 per face: OBJ group (names: field data group_names)
 
+# --- blends (issue 18) -----------------------------------------------------------------------
+SLOPE = "slope"                      # degrees, vertex normal against the best-fit plane within r
+HILLSHADE = "hillshade"              # [-1, 1], n . light in the best-fit-plane frame (RVT)
+BLEND = "blend"                      # float [0, 1], a blend stack's render (VAT by default)
+
 # --- curvature and D.o.R. (issue 4) ----------------------------------------------------------
 K1 = "k1"                            # 1/mm, max principal curvature (signed, k1 >= k2)
 K2 = "k2"
