@@ -62,6 +62,8 @@ CAP_COSINE = 0.7
 #: is a prism; a taper above CONE_DEGREES is a cone
 PRISM_SPREAD = 0.04
 CONE_DEGREES = 1.0
+#: the running median of the prism's section spans this many mean edge lengths of arc
+SECTION_SMOOTH = 2.0
 #: the seam window, as a fraction of the full turn
 SEAM_WINDOW = 0.02
 
@@ -287,8 +289,11 @@ def _robust_line(h, rho):
     return float(a), float(b)
 
 
-def _section(theta, rho, bins: int) -> tuple[np.ndarray, np.ndarray]:
-    """Section points (θ_k, r_k): the medians of θ and ρ in each non-empty angle bin."""
+def _section(theta, rho, bins: int, smooth: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Section points (θ_k, r_k): the medians of θ and ρ in each non-empty angle bin.
+
+    ``smooth``: the arc (mm) of a running median of r_k (0: none).
+    """
     th = np.mod(theta, 2 * math.pi)
     k = np.minimum((th / (2 * math.pi) * bins).astype(np.int64), bins - 1)
     order = np.argsort(k, kind="stable")
@@ -300,6 +305,15 @@ def _section(theta, rho, bins: int) -> tuple[np.ndarray, np.ndarray]:
         raise InvalidParameterError("too few side vertices to take the prism's section from")
     t_k = np.array([np.median(ts[starts[i]:ends[i]]) for i in full])
     r_k = np.array([np.median(rs[starts[i]:ends[i]]) for i in full])
+    if smooth > 0 and len(r_k) > 8:
+        # neighbouring bins see different heights of a stone whose section is not quite
+        # constant (a taper, an axis a little off its generators): a running median over
+        # `smooth` mm of arc removes the zigzag this would put into the section's length
+        from scipy.ndimage import median_filter, uniform_filter1d
+        step = 2 * math.pi * float(np.median(r_k)) / len(r_k)
+        m = int(np.clip(round(smooth / max(step, 1e-12)), 1, len(r_k) // 8))
+        r_k = uniform_filter1d(median_filter(r_k, size=2 * m + 1, mode="wrap"), 3,
+                               mode="wrap")
     return t_k, r_k
 
 
@@ -495,10 +509,11 @@ def rollout(mesh: pv.PolyData, *, surface: str = "auto", pixel: float = 0.5,
 
     # the reference surface
     a, b = _robust_line(h[side], rho[side])
-    # angle bins of about half a mean edge on the median radius
-    bins = int(np.clip(round(4 * math.pi * np.median(rho[side]) /
+    # angle bins of about a quarter of a mean edge on the median radius
+    bins = int(np.clip(round(8 * math.pi * np.median(rho[side]) /
                              max(meshutil.mean_edge_length(V, F), 1e-9)), 180, 20000))
-    sec_t, sec_r = _section(theta[side], rho[side], bins)
+    ell = meshutil.mean_edge_length(V, F)
+    sec_t, sec_r = _section(theta[side], rho[side], bins, smooth=SECTION_SMOOTH * ell)
     spread = (np.percentile(sec_r, 90) - np.percentile(sec_r, 10)) / np.median(sec_r)
     taper = math.degrees(math.atan(abs(b)))
     kind = surface
