@@ -534,6 +534,38 @@ PROJECT = Capability(
     ),
 )
 
+ROLLOUT = Capability(
+    "rollout", "stelaevis.measure.rollout:rollout", kind="raster", group="Measurement",
+    label="Rollout (unrolled surface)", cli="rollout",
+    description="Unroll the surface around an axis onto a cylinder, a cone or a prism's "
+                "developed section: rasters of any layer at a stated pixel size, with per-pixel "
+                "areal and linear distortion, the seam where there is least relief.",
+    params=(
+        Param("surface", "choice", "auto", choices=("auto", "cylinder", "cone", "prism"),
+              label="Surface",
+              help="Developable reference: auto (a prism when the section's radius varies "
+                   "> 4 %, a cone when it tapers > 1°, else a cylinder), cylinder, cone, prism"),
+        Param("pixel", "float", 0.5, unit="mm", minimum=1e-3, maximum=100.0, step=0.1,
+              decimals=3, label="Pixel size", help="Pixel size of the developed plane, mm/pixel"),
+        Param("layer", "any", None, optional=True, cli=False, label="Layers",
+              help="Point array(s) rolled out (vo, blend, curvature_color, RGB...)"),
+        _vec("axis_point", None, "A point of the axis X,Y,Z (with --axis-direction; default: "
+                                 "fitted)"),
+        _vec("axis_direction", None, "Axis direction DX,DY,DZ (image up; default: the "
+                                     "sherd-axis fit, or the long principal axis for a "
+                                     "prism)", unit="", metavar="DX,DY,DZ"),
+        Param("seam", "float", None, optional=True, none_label="least relief", unit="°",
+              label="Seam angle",
+              help="Seam angle about the axis, degrees from e1 (default: where there is "
+                   "least relief)"),
+        Param("max_stretch", "float", None, optional=True, none_label="keep all",
+              minimum=1.0, label="Max stretch",
+              help="Drop triangles whose linear distortion exceeds this (1.05 = 5 %)"),
+        Param("margin_px", "int", 2, cli="--margin", minimum=0, label="Margin",
+              help="Empty pixels around the development"),
+    ),
+)
+
 _REFERENCE = Param("reference", "choice", "plane", choices=("plane", "quadric"),
                    label="Reference",
                    help="Reference surface fitted around the region (quadric for curved stones)")
@@ -732,7 +764,7 @@ BUILTIN: tuple[Capability, ...] = (
     AMBIENT_OCCLUSION, GREY_MAP, BLEND,
     CURVATURE, CURVATURE_COLORING, RELIEF_EDGES, ENHANCE,
     EXTRACT_RELIEF, SHERD_AXIS, FIT_AXIS, RELIEF_TABLE,
-    CROSS_SECTION, SECTION_FROM_LINE, PROJECT,
+    CROSS_SECTION, SECTION_FROM_LINE, PROJECT, ROLLOUT,
     VOLUME, GEODESIC_DISTANCE, EUCLIDEAN_DISTANCE, CARVING_DEPTH, CARVING_VOLUME, REGION_AREA,
     GEODESIC_FIELD, DEPTH_MAP,
     RELIGHT,

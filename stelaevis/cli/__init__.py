@@ -30,6 +30,7 @@ COMMANDS = [
     "measure",
     "section",
     "project",
+    "rollout",
     "relight",
     "batch",
     "sample",

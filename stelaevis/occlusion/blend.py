@@ -49,6 +49,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyvista as pv
@@ -56,6 +57,10 @@ import pyvista as pv
 from stelaevis._core import names as N
 from stelaevis._core.errors import InvalidParameterError
 from stelaevis._core.progress import Progress
+
+if TYPE_CHECKING:
+    from stelaevis._core.context import MeshContext
+    from stelaevis.measure.projection import Raster
 
 __all__ = ["BLEND_MODES", "VAT", "BlendLayer", "blend", "blend_arrays", "blend_modes",
            "blend_raster", "normalise", "parse_layers", "raster_slope_hillshade", "recipe",
@@ -389,7 +394,7 @@ def blend(mesh: pv.PolyData, *, layers: str = "vat", radius: float = 10.0,
           sun_elevation: float = 35.0, up: Sequence[float] | None = None,
           progress_bar: bool = False,
           progress: Callable[[float, str], bool | None] | None = None,
-          context=None) -> pv.PolyData:
+          context: MeshContext | None = None) -> pv.PolyData:
     """Blend visualisation layers per vertex: RVT's VAT recipe, or any stack of point arrays.
 
     Parameters
@@ -507,9 +512,9 @@ def blend(mesh: pv.PolyData, *, layers: str = "vat", radius: float = 10.0,
     return out
 
 
-def blend_raster(raster, layers: str | Sequence[BlendLayer | str] = "vat", *,
+def blend_raster(raster: Raster, layers: str | Sequence[BlendLayer | str] = "vat", *,
                  sun_azimuth: float = 315.0, sun_elevation: float = 35.0,
-                 name: str = N.BLEND):
+                 name: str = N.BLEND) -> tuple[np.ndarray, tuple[BlendLayer, ...]]:
     """Blend the layers of an orthographic raster (:class:`stelaevis.measure.projection.Raster`).
 
     The stack reads the raster's projected layers; ``slope`` and ``hillshade`` missing from
