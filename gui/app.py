@@ -28,7 +28,7 @@ from PySide6.QtWidgets import (  # noqa: E402
 )
 from pyvistaqt import MainWindow, QtInteractor  # noqa: E402
 
-from stelaevis.gui import services  # noqa: E402
+from stelaevis.gui import rollout_dialog, services  # noqa: E402
 from stelaevis.gui.controller import Controller  # noqa: E402
 from stelaevis.gui.dialogs import ErrorReporter, ProjectionDialog, UnitsDialog  # noqa: E402
 from stelaevis.gui.panels import (  # noqa: E402
@@ -147,6 +147,8 @@ class StelaevisWindow(MainWindow):
         self._action(m, "&Clean", self.ctrl.clean_mesh, feature="clean",
                      tip="Remove duplicates and degenerate faces, fix orientation")
         self._action(m, "Show &report", lambda: self.left_tabs.setCurrentWidget(self.report))
+        self._action(m, "R&ollout…", lambda: rollout_dialog.open_rollout(self), feature="rollout",
+                     tip="Unroll the surface around its axis into true-scale rasters")
         meas = mb.addMenu("Mea&sure")
         for mode, label in MeasurePanel.MODES:
             self._action(meas, label, lambda _=False, md=mode: self.set_mode(md))
