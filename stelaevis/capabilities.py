@@ -554,6 +554,8 @@ ROLLOUT = Capability(
         _vec("axis_direction", None, "Axis direction DX,DY,DZ (image up; default: the "
                                      "sherd-axis fit, or the long principal axis for a "
                                      "prism)", unit="", metavar="DX,DY,DZ"),
+        _vec("up", None, "Up hint X,Y,Z: the fitted axis is turned toward it (default: the "
+                         "rim for the sherd-axis fit, else +z or +y)", unit=""),
         Param("seam", "float", None, optional=True, none_label="least relief", unit="°",
               label="Seam angle",
               help="Seam angle about the axis, degrees from e1 (default: where there is "

@@ -307,13 +307,19 @@ def _section(theta, rho, bins: int, smooth: float = 0.0) -> tuple[np.ndarray, np
     r_k = np.array([np.median(rs[starts[i]:ends[i]]) for i in full])
     if smooth > 0 and len(r_k) > 8:
         # neighbouring bins see different heights of a stone whose section is not quite
-        # constant (a taper, an axis a little off its generators): a running median over
-        # `smooth` mm of arc removes the zigzag this would put into the section's length
-        from scipy.ndimage import median_filter, uniform_filter1d
-        step = 2 * math.pi * float(np.median(r_k)) / len(r_k)
+        # constant (a taper, an axis a little off its generators), which would zigzag the
+        # polygon and lengthen it: a running median of the points' x and y (not of r, which
+        # changes fast with θ on a flat face) over `smooth` mm of arc straightens it
+        from scipy.ndimage import median_filter
+        xy = np.column_stack([r_k * np.cos(t_k), r_k * np.sin(t_k)])
+        step = float(np.median(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
         m = int(np.clip(round(smooth / max(step, 1e-12)), 1, len(r_k) // 8))
-        r_k = uniform_filter1d(median_filter(r_k, size=2 * m + 1, mode="wrap"), 3,
-                               mode="wrap")
+        xs = median_filter(xy[:, 0], size=2 * m + 1, mode="wrap")
+        ys = median_filter(xy[:, 1], size=2 * m + 1, mode="wrap")
+        t_k = np.mod(np.arctan2(ys, xs), 2 * math.pi)
+        r_k = np.hypot(xs, ys)
+        order = np.argsort(t_k, kind="stable")
+        t_k, r_k = t_k[order], r_k[order]
     return t_k, r_k
 
 
@@ -423,7 +429,8 @@ def _axis(mesh, surface, axis_point, axis_direction, V, F):
 def rollout(mesh: pv.PolyData, *, surface: str = "auto", pixel: float = 0.5,
             layer: str | Sequence[str] | None = None,
             axis_point: Sequence[float] | None = None,
-            axis_direction: Sequence[float] | None = None, seam: float | None = None,
+            axis_direction: Sequence[float] | None = None,
+            up: Sequence[float] | None = None, seam: float | None = None,
             max_stretch: float | None = None, margin_px: int = 2,
             progress_bar: bool = False,
             progress: Callable[[float, str], bool | None] | None = None) -> Rollout:
@@ -445,6 +452,11 @@ def rollout(mesh: pv.PolyData, *, surface: str = "auto", pixel: float = 0.5,
         The axis; default: fitted with the sherd-axis fit (:func:`stelaevis.relief.axis.
         fit_axis`) for cylinders and cones, the long principal axis e1 through the centroid
         for prisms (and when the fit is ill-posed in ``auto``).
+    up : 3-vector, optional
+        Which way the fitted axis points (the image's up): the axis is turned toward it.
+        Default: the sherd-axis fit's own (the rim up); the principal axis toward +z when it is
+        within 60° of z, else toward +y when within 60° of y (the usual scanner up axes).
+        Ignored with ``axis_direction``.
     seam : float, optional
         The seam angle, degrees about the axis from e1 (recorded in the result); default:
         where there is least relief.
@@ -497,6 +509,17 @@ def rollout(mesh: pv.PolyData, *, surface: str = "auto", pixel: float = 0.5,
     prog = Progress(4, "rollout", progress_bar=progress_bar, progress=progress)
 
     point, direction, how = _axis(mesh, surface, axis_point, axis_direction, V, F)
+    if axis_direction is None:
+        if up is not None:
+            hint = np.asarray(up, dtype=np.float64)
+            if hint.shape != (3,) or not np.linalg.norm(hint) > 0:
+                raise InvalidParameterError(f"up must be a non-zero 3-vector, got {up!r}")
+            direction = direction if direction @ hint >= 0 else -direction
+        elif not how.startswith("sherd"):
+            for k in (2, 1):
+                if abs(direction[k]) > 0.5:
+                    direction = direction if direction[k] > 0 else -direction
+                    break
     prog.advance(1)
     axes = _frame(direction)
     theta, h, rho = _cylindrical(V, point, axes)
@@ -624,6 +647,7 @@ def rollout(mesh: pv.PolyData, *, surface: str = "auto", pixel: float = 0.5,
     params = {"surface": kind, "surface_requested": surface, "pixel": pixel,
               "layer": sorted(layers_in), "axis": how, "axis_point": point.tolist(),
               "axis_direction": direction.tolist(),
+              "up": None if up is None else [float(x) for x in up],
               "seam_deg": math.degrees(seam_rad), "seam": "given" if seam is not None else
               "least relief", "max_stretch": None if max_stretch is None else float(max_stretch),
               "margin_px": margin_px, "section_spread": float(spread),
