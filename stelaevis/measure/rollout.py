@@ -11,7 +11,8 @@ about d from e1 (counter-clockwise seen from the tip of d), θ' = (θ − θ_sea
                a fan: generator distance s from the apex, developed angle ψ = θ' sin α,
                u = s sin(ψ − ψ_c), v = sgn(b) s cos(ψ − ψ_c) (ψ_c the fan's middle).
 ``prism``      a prism-like stone (rounded edges, any star-shaped section): the reference
-               section r(θ) (median radius per angle bin) is developed by its arc length,
+               section r(θ) (per angle, the median over 64 heights of the outermost surface,
+               found by rays toward the axis) is developed by its arc length,
                u = S(θ') = ∫₀^θ' √(r² + r'²) dθ, v = h. Its flat faces come out as flat strips of
                their true widths, its rounded edges at their arc lengths.
 
@@ -62,8 +63,6 @@ CAP_COSINE = 0.7
 #: is a prism; a taper above CONE_DEGREES is a cone
 PRISM_SPREAD = 0.04
 CONE_DEGREES = 1.0
-#: the running median of the prism's section spans this many mean edge lengths of arc
-SECTION_SMOOTH = 2.0
 #: the seam window, as a fraction of the full turn
 SEAM_WINDOW = 0.02
 
@@ -289,38 +288,35 @@ def _robust_line(h, rho):
     return float(a), float(b)
 
 
-def _section(theta, rho, bins: int, smooth: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """Section points (θ_k, r_k): the medians of θ and ρ in each non-empty angle bin.
+def _section_rays(V, F, point, axes, h_side, K: int, J: int = 64):
+    """Section points (θ_k, r_k): per angle, the median over J heights of the outermost hit.
 
-    ``smooth``: the arc (mm) of a running median of r_k (0: none).
+    Rays perpendicular to the axis come in from outside toward it at the angles
+    θ_k = (k + ½) 2π/K and the heights of the middle 90 % of the side; each θ_k thus sees the
+    same heights, so a stone whose section changes along the axis (a taper, relief, an axis a
+    little off its generators) gives a smooth, robust section (the median), not a zigzag.
     """
-    th = np.mod(theta, 2 * math.pi)
-    k = np.minimum((th / (2 * math.pi) * bins).astype(np.int64), bins - 1)
-    order = np.argsort(k, kind="stable")
-    ks, ts, rs = k[order], th[order], rho[order]
-    starts = np.searchsorted(ks, np.arange(bins))
-    ends = np.searchsorted(ks, np.arange(bins), side="right")
-    full = np.nonzero(ends > starts)[0]
-    if len(full) < 3:
-        raise InvalidParameterError("too few side vertices to take the prism's section from")
-    t_k = np.array([np.median(ts[starts[i]:ends[i]]) for i in full])
-    r_k = np.array([np.median(rs[starts[i]:ends[i]]) for i in full])
-    if smooth > 0 and len(r_k) > 8:
-        # neighbouring bins see different heights of a stone whose section is not quite
-        # constant (a taper, an axis a little off its generators), which would zigzag the
-        # polygon and lengthen it: a running median of the points' x and y (not of r, which
-        # changes fast with θ on a flat face) over `smooth` mm of arc straightens it
-        from scipy.ndimage import median_filter
-        xy = np.column_stack([r_k * np.cos(t_k), r_k * np.sin(t_k)])
-        step = float(np.median(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
-        m = int(np.clip(round(smooth / max(step, 1e-12)), 1, len(r_k) // 8))
-        xs = median_filter(xy[:, 0], size=2 * m + 1, mode="wrap")
-        ys = median_filter(xy[:, 1], size=2 * m + 1, mode="wrap")
-        t_k = np.mod(np.arctan2(ys, xs), 2 * math.pi)
-        r_k = np.hypot(xs, ys)
-        order = np.argsort(t_k, kind="stable")
-        t_k, r_k = t_k[order], r_k[order]
-    return t_k, r_k
+    from stelaevis._core.rays import RayScene
+
+    lo, hi = np.percentile(h_side, [5.0, 95.0])
+    hs = np.linspace(lo, hi, J) if hi > lo else np.array([lo])
+    th = (np.arange(K) + 0.5) * (2 * math.pi / K)
+    e = np.cos(th)[:, None] * axes[0] + np.sin(th)[:, None] * axes[1]        # (K, 3)
+    far = float(np.linalg.norm(V - point, axis=1).max()) * 1.5 + 1.0
+    O = (point[None, None, :] + hs[None, :, None] * axes[2][None, None, :]
+         + far * e[:, None, :]).reshape(-1, 3)
+    D = np.repeat(-e, len(hs), axis=0)
+    t, f = RayScene(V, F).cast(O, D)
+    rad = (far - t).reshape(K, len(hs))
+    rad[(f.reshape(K, len(hs)) < 0) | ~np.isfinite(rad)] = np.nan
+    ok = np.isfinite(rad).any(axis=1)
+    if ok.sum() < 3:
+        raise InvalidParameterError(
+            "the rays toward the axis hit too little of the surface to take the prism's "
+            "section: is the axis inside the stone?")
+    with np.errstate(all="ignore"):
+        r = np.nanmedian(rad[ok], axis=1)
+    return th[ok], r
 
 
 def _seam(theta, relief, use, bins: int = 720) -> float:
@@ -532,11 +528,10 @@ def rollout(mesh: pv.PolyData, *, surface: str = "auto", pixel: float = 0.5,
 
     # the reference surface
     a, b = _robust_line(h[side], rho[side])
-    # angle bins of about a quarter of a mean edge on the median radius
-    bins = int(np.clip(round(8 * math.pi * np.median(rho[side]) /
+    # section angles about half a mean edge apart on the median radius
+    bins = int(np.clip(round(4 * math.pi * np.median(rho[side]) /
                              max(meshutil.mean_edge_length(V, F), 1e-9)), 180, 20000))
-    ell = meshutil.mean_edge_length(V, F)
-    sec_t, sec_r = _section(theta[side], rho[side], bins, smooth=SECTION_SMOOTH * ell)
+    sec_t, sec_r = _section_rays(V, F, point, axes, h[side], bins)
     spread = (np.percentile(sec_r, 90) - np.percentile(sec_r, 10)) / np.median(sec_r)
     taper = math.degrees(math.atan(abs(b)))
     kind = surface
