@@ -528,8 +528,8 @@ def rollout(mesh: pv.PolyData, *, surface: str = "auto", pixel: float = 0.5,
 
     # the reference surface
     a, b = _robust_line(h[side], rho[side])
-    # section angles about half a mean edge apart on the median radius
-    bins = int(np.clip(round(4 * math.pi * np.median(rho[side]) /
+    # section angles about a quarter of a mean edge apart on the median radius
+    bins = int(np.clip(round(8 * math.pi * np.median(rho[side]) /
                              max(meshutil.mean_edge_length(V, F), 1e-9)), 180, 20000))
     sec_t, sec_r = _section_rays(V, F, point, axes, h[side], bins)
     spread = (np.percentile(sec_r, 90) - np.percentile(sec_r, 10)) / np.median(sec_r)
