@@ -531,8 +531,11 @@ def rollout(mesh: pv.PolyData, *, surface: str = "auto", pixel: float = 0.5,
     # section angles about a quarter of a mean edge apart on the median radius
     bins = int(np.clip(round(8 * math.pi * np.median(rho[side]) /
                              max(meshutil.mean_edge_length(V, F), 1e-9)), 180, 20000))
-    sec_t, sec_r = _section_rays(V, F, point, axes, h[side], bins)
-    spread = (np.percentile(sec_r, 90) - np.percentile(sec_r, 10)) / np.median(sec_r)
+    spread = None
+    if surface in ("auto", "prism"):
+        sec_t, sec_r = _section_rays(V, F, point, axes, h[side], bins)
+        spread = float((np.percentile(sec_r, 90) - np.percentile(sec_r, 10)) /
+                       np.median(sec_r))
     taper = math.degrees(math.atan(abs(b)))
     kind = surface
     if kind == "auto":
@@ -645,7 +648,7 @@ def rollout(mesh: pv.PolyData, *, surface: str = "auto", pixel: float = 0.5,
               "up": None if up is None else [float(x) for x in up],
               "seam_deg": math.degrees(seam_rad), "seam": "given" if seam is not None else
               "least relief", "max_stretch": None if max_stretch is None else float(max_stretch),
-              "margin_px": margin_px, "section_spread": float(spread),
+              "margin_px": margin_px, "section_spread": spread,
               "taper_deg": float(taper)}
     prov = provenance.record(mesh)
     prov["operation"] = "rollout"
