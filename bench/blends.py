@@ -168,7 +168,7 @@ def _figures(ras, slope, shade):
         ax.axis("off")
     fig.tight_layout()
     fig.savefig("docs/img/blend_front_layers.png", dpi=80)
-    from PIL import Image                  # grey panels: an 8-bit grey PNG is a third the size
+    from PIL import Image  # grey panels: an 8-bit grey PNG is a third the size
     Image.open("docs/img/blend_front_layers.png").convert("L").save(
         "docs/img/blend_front_layers.png", optimize=True)
     print("wrote docs/img/blend_front_layers.png")

@@ -155,8 +155,6 @@ class RolloutPreview(QDialog):
     def __init__(self, ro, files: list[str], parent=None):
         import numpy as np
 
-        from stelaevis.documents.colour import grey_image
-
         super().__init__(parent)
         self.setWindowTitle("Rollout preview")
         self.setAttribute(Qt.WA_DeleteOnClose)
@@ -174,8 +172,9 @@ class RolloutPreview(QDialog):
         layer = next(iter(ro.layers), None)
         self.figure = QLabel()
         self.figure.setPixmap(_pixmap(ro.figure_image(layer)))
+        # 255 at true scale down to 0 at 5 % error and more (a fixed ramp, not deciles)
         d = np.clip(np.nan_to_num(ro.linear - 1.0, nan=0.0), 0, 0.05) / 0.05
-        g = grey_image(-d, ro.mask)                 # dark = stretched (5 % and more)
+        g = np.round(255 * (1.0 - d)).astype(np.uint8)
         g[~ro.mask] = 255
         self.distortion = QLabel()
         self.distortion.setPixmap(_pixmap(np.repeat(g[..., None], 3, axis=2)))

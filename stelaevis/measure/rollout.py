@@ -11,10 +11,12 @@ about d from e1 (counter-clockwise seen from the tip of d), θ' = (θ − θ_sea
                a fan: generator distance s from the apex, developed angle ψ = θ' sin α,
                u = s sin(ψ − ψ_c), v = sgn(b) s cos(ψ − ψ_c) (ψ_c the fan's middle).
 ``prism``      a prism-like stone (rounded edges, any star-shaped section): the reference
-               section r(θ) (per angle, the median over 64 heights of the outermost surface,
-               found by rays toward the axis) is developed by its arc length,
-               u = S(θ') = ∫₀^θ' √(r² + r'²) dθ, v = h. Its flat faces come out as flat strips of
-               their true widths, its rounded edges at their arc lengths.
+               section (per angle, the interquartile mean over 64 heights of the outermost
+               surface, found by rays toward the axis) is developed by its arc length: each
+               vertex goes to the closest point of the section (orthogonal projection, so a
+               point's place along a flat face does not depend on its depth), u = the arc
+               length S of that point from the seam, v = h. The flat faces come out as flat
+               strips of their true widths, the rounded edges at their arc lengths.
 
 So lengths along the axis are true, and lengths around it are true on the reference surface
 (the cylinder, the cone, the reference section). The image's up is +d; the surface is seen
@@ -92,6 +94,8 @@ class Rollout(Raster):
         dev = _Development.from_reference(self.surface, self.reference)
         theta, h, rho = _cylindrical(P, self.axis_point, self.axes)
         t = np.mod(theta - math.radians(self.seam_deg), 2 * math.pi)
+        if self.surface == "prism":
+            return np.column_stack([dev.closest(_xy(t, rho))[0], h])
         u, v = dev.uv(t, h, rho)
         return np.column_stack([u, v])
 
@@ -175,6 +179,11 @@ def _frame(direction) -> np.ndarray:
     return np.stack([e1, np.cross(d, e1), d])
 
 
+def _xy(t, rho):
+    """Points at angle t and distance rho in the (e1, e2) plane."""
+    return np.column_stack([rho * np.cos(t), rho * np.sin(t)])
+
+
 def _cylindrical(P, point, axes):
     X = P - np.asarray(point, dtype=np.float64)
     x, y, h = X @ axes[0], X @ axes[1], X @ axes[2]
@@ -216,17 +225,40 @@ class _Development:
         arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
         return cls("prism", ang=ang, pts=pts, arc=arc)
 
-    def _prism_at(self, t):
-        """Arc length S(θ') and reference radius r(θ') on the section polygon."""
-        t = np.asarray(t, dtype=np.float64)
-        per = float(self.arc[-1])
-        turns = np.floor(t / (2 * math.pi))
-        tt = t - turns * 2 * math.pi
-        k = np.clip(np.searchsorted(self.ang, tt, side="right") - 1, 0, len(self.ang) - 2)
-        a, b = self.pts[k], self.pts[k + 1]
-        q = _ray_chord(tt, a, b)
-        lam = np.linalg.norm(q - a, axis=1)
-        return self.arc[k] + lam + turns * per, np.linalg.norm(q, axis=1)
+    @property
+    def perimeter(self) -> float:
+        return float(self.arc[-1])
+
+    def closest(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Orthogonal projection of 2-D points (axis frame, from the seam) on the section.
+
+        Returns the arc length S (mm from the seam) of the closest point of the polygon and
+        the signed distance to it (outward +): a point off a flat face keeps its position
+        along the face, whatever its depth.
+        """
+        from scipy.spatial import cKDTree
+
+        if getattr(self, "_tree", None) is None:
+            self._tree = cKDTree(self.pts[:-1])
+        xy = np.asarray(xy, dtype=np.float64)
+        nseg = len(self.pts) - 1
+        _, i = self._tree.query(xy)
+        best_d = np.full(len(xy), np.inf)
+        best_s = np.zeros(len(xy))
+        best_sign = np.ones(len(xy))
+        for j in (np.mod(i - 1, nseg), i):
+            a, b = self.pts[j], self.pts[j + 1]
+            d = b - a
+            dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+            lam = np.clip(np.einsum("ij,ij->i", xy - a, d) / dd, 0.0, 1.0)
+            q = a + lam[:, None] * d
+            dist = np.linalg.norm(xy - q, axis=1)
+            cross = d[:, 0] * (xy - a)[:, 1] - d[:, 1] * (xy - a)[:, 0]
+            take = dist < best_d
+            best_d[take] = dist[take]
+            best_s[take] = (self.arc[j] + lam * np.sqrt(dd))[take]
+            best_sign[take] = np.where(cross > 0, -1.0, 1.0)[take]   # left of a ccw polygon
+        return best_s, best_sign * best_d
 
     @property
     def sin_alpha(self) -> float:
@@ -235,8 +267,8 @@ class _Development:
     def uv(self, t, h, rho):
         if self.surface == "cylinder":
             return self.R * t, h
-        if self.surface == "prism":
-            return self._prism_at(t)[0], h
+        if self.surface == "prism":          # t is the arc parameter 2π S / perimeter
+            return self.perimeter * np.asarray(t) / (2 * math.pi), h
         b, sa = self.b, self.sin_alpha
         s = np.sign(b) * ((h + self.a / b) + b * rho) / math.sqrt(1.0 + b * b)
         psi = t * sa - math.pi * sa
@@ -246,7 +278,7 @@ class _Development:
         if self.surface == "cylinder":
             return rho - self.R
         if self.surface == "prism":
-            return rho - self._prism_at(t)[1]
+            raise ValueError("a prism's relief comes from _Development.closest")
         return (rho - self.a - self.b * h) / math.sqrt(1.0 + self.b * self.b)
 
     def reference(self) -> dict:
@@ -289,12 +321,12 @@ def _robust_line(h, rho):
 
 
 def _section_rays(V, F, point, axes, h_side, K: int, J: int = 64):
-    """Section points (θ_k, r_k): per angle, the median over J heights of the outermost hit.
+    """Section points (θ_k, r_k): per angle, the interquartile mean of the outermost hits.
 
     Rays perpendicular to the axis come in from outside toward it at the angles
     θ_k = (k + ½) 2π/K and the heights of the middle 90 % of the side; each θ_k thus sees the
     same heights, so a stone whose section changes along the axis (a taper, relief, an axis a
-    little off its generators) gives a smooth, robust section (the median), not a zigzag.
+    little off its generators) gives a smooth, robust section, not a zigzag.
     """
     from stelaevis._core.rays import RayScene
 
@@ -314,9 +346,17 @@ def _section_rays(V, F, point, axes, h_side, K: int, J: int = 64):
         raise InvalidParameterError(
             "the rays toward the axis hit too little of the surface to take the prism's "
             "section: is the axis inside the stone?")
-    with np.errstate(all="ignore"):
-        r = np.nanmedian(rad[ok], axis=1)
-    return th[ok], r
+    # the interquartile mean over the heights: robust to carvings as a median is, and, unlike
+    # a median, continuous in its inputs, so that it does not jump from one height to another
+    # between neighbouring angles (a wobbly polygon stretches and shrinks the faces on it)
+    rad = np.sort(np.where(np.isfinite(rad), rad, np.inf)[ok], axis=1)
+    cnt = np.isfinite(rad).sum(axis=1)
+    lo_i, hi_i = cnt // 4, np.maximum(cnt - cnt // 4, cnt // 4 + 1)
+    col = np.arange(rad.shape[1])[None, :]
+    inner = (col >= lo_i[:, None]) & (col < hi_i[:, None])
+    r = np.where(inner, np.where(np.isfinite(rad), rad, 0.0), 0.0).sum(1) / inner.sum(1)
+    th = th[ok]
+    return th, r
 
 
 def _seam(theta, relief, use, bins: int = 720) -> float:
@@ -553,7 +593,7 @@ def rollout(mesh: pv.PolyData, *, surface: str = "auto", pixel: float = 0.5,
         dev = None
     # the seam: least relief about the reference (absolute angles, before any rotation)
     if kind == "prism":
-        relief_abs = _Development.prism(sec_t, sec_r, 0.0).relief(theta, h, rho)
+        relief_abs = _Development.prism(sec_t, sec_r, 0.0).closest(_xy(theta, rho))[1]
     else:
         relief_abs = dev.relief(None, h, rho)
     seam_rad = math.radians(float(seam)) if seam is not None else \
@@ -561,7 +601,14 @@ def rollout(mesh: pv.PolyData, *, surface: str = "auto", pixel: float = 0.5,
     seam_rad = float(np.mod(seam_rad, 2 * math.pi))
     t = np.mod(theta - seam_rad, 2 * math.pi)
     if kind == "prism":
+        # the faces are developed orthogonally: each vertex goes to the closest point of the
+        # section (its position along a flat face does not depend on its depth), and its
+        # "angle" becomes that point's arc parameter 2π S / perimeter
         dev = _Development.prism(sec_t, sec_r, seam_rad)
+        S, relief_v = dev.closest(_xy(t, rho))
+        t = np.mod(S * (2 * math.pi / dev.perimeter), 2 * math.pi)
+    else:
+        relief_v = dev.relief(None, h, rho)
     prog.advance(1)
 
     # seam triangles: two copies, one with its low-angle corners moved by +2π, one with its
@@ -578,7 +625,7 @@ def rollout(mesh: pv.PolyData, *, surface: str = "auto", pixel: float = 0.5,
                                 np.nonzero(cross)[0]])
     Hh, Rr = h[idx], rho[idx]
     U, W = dev.uv(T, Hh, Rr)
-    D = dev.relief(T, Hh, Rr)
+    D = relief_v[idx]
 
     # per-triangle distortion, from the original (unshifted-equivalent) geometry
     det, s1, s2 = _jacobian_svd(V[F[orig_face]], np.stack([U[FF], W[FF]], axis=-1))

@@ -32,7 +32,8 @@ def _tube(point_at, n_around: int, heights: np.ndarray, marks, arc_at):
     """A tube from ``point_at(t, h) -> (x, y)`` (t in [0, 1), counter-clockwise), open ends.
 
     ``marks`` are (arc mm, height mm) on the design surface; ``arc_at(t, h)`` the arc length at
-    (t, h). Vertices inside a mark move toward the axis by MARK_D·w, w = cos²(π d / 2R_m).
+    (t, h). Vertices inside a mark move inward along the section normal by MARK_D·w,
+    w = cos²(π d / 2R_m).
     """
     t = np.arange(n_around) / n_around
     T, H = np.meshgrid(t, heights, indexing="ij")
@@ -46,8 +47,12 @@ def _tube(point_at, n_around: int, heights: np.ndarray, marks, arc_at):
         da = np.minimum(da, per - da)
         d = np.hypot(da, P[:, 2] - ha)
         w = np.maximum(w, np.where(d < MARK_R, np.cos(np.pi * d / (2 * MARK_R)) ** 2, 0.0))
-    rad = np.hypot(P[:, 0], P[:, 1])
-    P[:, :2] *= ((rad - MARK_D * w) / rad)[:, None]
+    # cut along the section's normal (in the plane across the axis), as a carver cuts
+    ring = XY[0], XY[1]
+    tx = (np.roll(ring[0], -1, axis=0) - np.roll(ring[0], 1, axis=0)).reshape(-1)
+    ty = (np.roll(ring[1], -1, axis=0) - np.roll(ring[1], 1, axis=0)).reshape(-1)
+    nrm = np.column_stack([ty, -tx]) / np.hypot(tx, ty)[:, None]   # outward of a ccw ring
+    P[:, :2] -= (MARK_D * w)[:, None] * nrm
     nh = len(heights)
     i, j = np.meshgrid(np.arange(n_around), np.arange(nh - 1), indexing="ij")
     a = (i * nh + j).ravel()
