@@ -234,8 +234,8 @@ def main() -> None:
     n = np.cross(V[Fa[:, 1]] - V[Fa[:, 0]], V[Fa[:, 2]] - V[Fa[:, 0]])
     front = n[:, 2] / np.linalg.norm(n, axis=1) > 0.9
     cols = np.nonzero((np.isin(ro.face, np.nonzero(front)[0])).mean(axis=0) > 0.5)[0]
-    print(f"front face on the rollout: {len(cols) * ro.pixel:.1f} mm wide (the design: 300 mm, "
-          f"edges rounded by the mesh's side strips; {len(fc):,} pixels)")
+    print(f"front face on the rollout: {len(cols) * ro.pixel:.1f} mm wide (the design: 300 mm; "
+          f"{len(fc):,} pixels on the rollout)")
     figs.append(("stela_closed, VAT blend", ro))
     if args.figures:
         _figures(figs)

@@ -11,7 +11,7 @@ about d from e1 (counter-clockwise seen from the tip of d), θ' = (θ − θ_sea
                a fan: generator distance s from the apex, developed angle ψ = θ' sin α,
                u = s sin(ψ − ψ_c), v = sgn(b) s cos(ψ − ψ_c) (ψ_c the fan's middle).
 ``prism``      a prism-like stone (rounded edges, any star-shaped section): the reference
-               section (per angle, the interquartile mean over 64 heights of the outermost
+               section (per angle, the interquartile mean over 256 heights of the outermost
                surface, found by rays toward the axis) is developed by its arc length: each
                vertex goes to the closest point of the section (orthogonal projection, so a
                point's place along a flat face does not depend on its depth), u = the arc
@@ -320,7 +320,7 @@ def _robust_line(h, rho):
     return float(a), float(b)
 
 
-def _section_rays(V, F, point, axes, h_side, K: int, J: int = 64):
+def _section_rays(V, F, point, axes, h_side, K: int, J: int = 256):
     """Section points (θ_k, r_k): per angle, the interquartile mean of the outermost hits.
 
     Rays perpendicular to the axis come in from outside toward it at the angles
