@@ -256,8 +256,8 @@ def test_errors_and_save(tmp_path):
         rollout(mesh, axis_point=(0, 0, 0))
     with pytest.raises(InvalidParameterError, match="not a point array"):
         rollout(mesh, layer="nope")
-    ro = rollout(mesh, pixel=1.0, layer="mark", axis_point=(0, 0, 0),
-                 axis_direction=(0, 0, 1), seam=45.0)
+    ro = mesh.stelaevis.rollout(pixel=1.0, layer="mark", axis_point=(0, 0, 0),
+                                axis_direction=(0, 0, 1), seam=45.0)       # the accessor
     assert ro.seam_deg == pytest.approx(45.0)
     files = ro.save(tmp_path, "cyl", layer="mark")
     names = sorted(p.rsplit("/", 1)[-1] for p in files)
