@@ -38,6 +38,7 @@ from stelaevis.gui.panels import (  # noqa: E402
     ProcessingPanel,
     ReportPanel,
 )
+from stelaevis.gui.relight_panel import LightFollower, RelightPanel, light_tab  # noqa: E402
 from stelaevis.gui.section_panel import SectionPanel  # noqa: E402
 from stelaevis.gui.viewer import Viewer  # noqa: E402
 
@@ -88,7 +89,10 @@ class StelaevisWindow(MainWindow):
         left = QTabWidget()
         left.addTab(self.processing, "Processing")
         left.addTab(self.layers, "Layers")
-        left.addTab(self.light, "Light")
+        self.relight = RelightPanel(self.ctrl, self.viewer, self.light)
+        self.light_follower = LightFollower(self.ctrl, self.viewer, self.light, parent=self)
+        self.light_tab = light_tab(self.light, self.relight)
+        left.addTab(self.light_tab, "Light")
         left.addTab(self.report, "Mesh report")
         self.left_tabs = left
         self.left_dock = self._dock(left, "Tools", Qt.LeftDockWidgetArea, "tools")
@@ -139,6 +143,8 @@ class StelaevisWindow(MainWindow):
                      feature="lines_to_svg")
         self._action(f, "Export ortho&graphic rasters…", self.projection_dialog,
                      feature="project")
+        self._action(f, "&Plate… (views at a true scale: PDF/SVG/TIFF)", self.plate_dialog,
+                     feature="plate")
         self._action(f, "Export relief &table (CSV/JSON)…", self.relief_table_dialog)
         self._action(f, "Export sherd pro&file (SVG/CSV)…", self.sherd_profile_dialog)
         f.addSeparator()
@@ -410,6 +416,11 @@ class StelaevisWindow(MainWindow):
             o = dlg.options()
             self.ctrl.export_projection(o["folder"], sides=o["sides"], pixel=o["pixel"],
                                         layer=o["layer"])
+
+    def plate_dialog(self) -> None:
+        from stelaevis.gui.plate_dialog import open_plate_dialog
+
+        open_plate_dialog(self)
 
     # --- closing ---------------------------------------------------------------------------
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt API

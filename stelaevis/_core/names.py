@@ -91,6 +91,7 @@ ENHANCE_ITERATIONS = "enhance_iterations"  # number: iterations run by enhance
 ENHANCE_STOP = "enhance_stop"        # text: why enhance stopped
 RELIEF_TABLE = "relief_table"        # JSON: list of region rows (extract_relief)
 RELIEF_INFO = "relief_info"          # JSON: threshold, kind, scales, components
+ORIENTATION = "orientation"          # JSON: the Orientation record of orient (input frame)
 AXIS_RESULT = "axis_result"          # JSON: the AxisResult of sherd_axis (input frame)
 AXIS_POINT = "axis_point"            # array (3,), mm: a point of the rotation axis
 AXIS_DIRECTION = "axis_direction"    # array (3,): unit direction of the rotation axis
@@ -103,6 +104,14 @@ RASTER_SIDE = "side"                 # text: front, back, ..., dir0
 RASTER_CENTER = "center"             # array (1, 3), mm: the image centre
 RASTER_AXES = "axes"                 # array (3, 3): image right, image up, viewing direction
 RASTER_SIDECAR = "sidecar"           # JSON: the raster's sidecar (pixel size, provenance)
+
+# --- relighting (issue 17) ------------------------------------------------------------------
+EXAGGERATED_SHADING = "exaggerated_shading"  # float32 [0, 1], multi-scale exaggerated shading
+RADIANCE_SCALING = "radiance_scaling"        # float32 >= 0, radiance-scaled Lambert shading
+RELIGHT_STACK = "relight"                    # float32 (N_lights) per pixel: a stack as an image
+RELIGHT_LIGHTS = "lights"                    # field data (N, 2): azimuth, elevation, degrees
+RELIGHT_LIGHT_VECTORS = "light_vectors"      # field data (N, 3): unit lights, raster frame
+RELIGHT_WORLD_LIGHTS = "world_lights"        # field data (N, 3): unit lights, mesh frame
 
 # --- generated samples (stelaevis.samples) ---------------------------------------------------
 SAMPLE = "sample"                    # text: stela_closed, stela_open, relief, sherd
