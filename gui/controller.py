@@ -240,6 +240,8 @@ class Controller(QObject):
         user_values = {p.name: args[p.name] for p in op.params}
         sid = surface or self.doc.active_surface
         mesh = self.doc.surface_mesh(sid)
+        if op.capability == "blend":
+            mesh = self._mesh_with_layers(sid)     # a blend reads the layers computed so far
         # the surface's context, held by the document: the library finds it by the geometry
         # (one hash) and reuses its ray scene, planes and solvers across operations
         self.doc.context(sid)
@@ -483,6 +485,20 @@ class Controller(QObject):
                 out.point_data[array] = lay.data.point_data[array]
                 return out
         raise ValueError(f"no layer has the array {array!r}")
+
+    def _mesh_with_layers(self, sid: str):
+        """The surface ``sid`` carrying the point arrays of all its scalar layers (shallow)."""
+        import pyvista as pv
+
+        mesh = self.doc.surface_mesh(sid)
+        out = pv.PolyData()
+        out.shallow_copy(mesh)
+        for lay in self.doc.layers:
+            if lay.kind == "scalar" and lay.surface == sid and lay.data is not None:
+                for name in lay.data.point_data.keys():
+                    if name not in out.point_data:
+                        out.point_data[name] = lay.data.point_data[name]
+        return out
 
     def layer_arrays(self) -> list[tuple[str, str]]:
         return [(lay.name, lay.array) for lay in self.doc.layers
