@@ -274,6 +274,8 @@ class Controller(QObject):
                     operation=op.id, params=dict(values), surface=surface, data=result)
         lay.style.cmap = op.colormap
         lay.style.invert = op.invert
+        if op.capability == "blend":
+            lay.style.clip = (0.0, 1.0)        # a blend is a display value: shown as it is
         try:
             lay.info["summary"] = services.result_summary(op.id, result)
         except Exception as exc:  # noqa: BLE001 - the summary is informative only

@@ -25,7 +25,7 @@ def test_blend_layers_reads_the_layers_computed_so_far(window, qtbot, idle, no_e
     idle(window)
     no_errors(window)
     lay = window.ctrl.doc.layer(window.ctrl.doc.active)
-    assert lay.array == "blend"
+    assert lay.array == "blend" and lay.style.clip == (0.0, 1.0)   # shown as it is
     b = np.asarray(lay.data.point_data["blend"])
     vo = [la for la in window.ctrl.doc.layers if la.array == "vo"][0]
     t = np.clip((np.asarray(vo.data.point_data["vo"]) - 0.2) / 0.8, 0, 1)
