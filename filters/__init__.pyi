@@ -241,6 +241,9 @@ class ReliefExtractionFilter(CapabilityFilter):
     def SetSeed(self, value: int) -> None:
         """Set ``seed``; default 0."""
     def GetSeed(self) -> int: ...
+    def SetMethod(self, value: Literal["hysteresis", "mixture"]) -> None:
+        """Set ``method``; default 'hysteresis'."""
+    def GetMethod(self) -> Literal["hysteresis", "mixture"]: ...
 
 
 class SherdAxisFilter(CapabilityFilter):

@@ -365,12 +365,14 @@ EXTRACT_RELIEF = Capability(
         Param("base_scale", "float", None, optional=True, none_label="auto", unit="mm",
               minimum=0.1, maximum=1000.0, step=0.5, suggest=8.0, label="Base scale",
               help="Gaussian scale of the base normals in mm: at least the half-width of the "
-                   "widest relief element. Auto: 8 mm (or diagonal / 20)."),
+                   "widest relief element. Auto: chosen from the data (scale-space of the "
+                   "relief height, recorded in relief_info)."),
         Param("mode", "choice", "auto", choices=("auto", "raised", "sunken"), label="Relief",
               help="Raised or sunken (carved) relief; auto detects it."),
         Param("min_area", "float", None, optional=True, none_label="auto", unit="mm²",
               minimum=0.0, maximum=1e6, label="Minimum region area",
-              help="Regions smaller than this are removed. Auto: 40 vertex areas."),
+              help="Regions smaller than this are removed. Auto: a disc of radius three mean "
+                   "edges."),
         Param("two_pass", "bool", True, cli="--single-pass", gui=False, label="Two passes",
               help="Run a second pass that leaves the relief out of the base normals"),
         Param("adaptive", "bool", True, cli=False, gui=False, label="Adaptive scale",
@@ -388,6 +390,10 @@ EXTRACT_RELIEF = Capability(
               gui=False, label="Solver", help="Linear solver of the height integration"),
         Param("seed", "int", 0, cli=False, gui=False, label="Seed",
               help="Seed of the area-weighted resampling fed to the mixture"),
+        Param("method", "choice", "hysteresis", choices=("hysteresis", "mixture"),
+              label="Threshold",
+              help="hysteresis (mixture seeds grown to 3 base scatters; default) or mixture "
+                   "(the D.o.R. two-Gaussian cut alone)"),
     ),
     presets=(Preset("extract_relief", short="Relief", colormap="coolwarm"),),
 )

@@ -59,6 +59,7 @@ from stelaevis.relief.base import (
 )
 from stelaevis.relief.heights import integrate_heights, local_rereference, rereference
 from stelaevis.relief.regions import clean_regions, dilate, label_regions
+from stelaevis.relief.scale import auto_base_scale, min_area_default
 from stelaevis.relief.smoothing import crease_buckets, smooth_normals  # noqa: F401 (public here)
 from stelaevis.relief.table import (  # noqa: F401 (public here)
     INFO_KEY,
@@ -70,10 +71,14 @@ from stelaevis.relief.table import (  # noqa: F401 (public here)
     write_relief_table,
 )
 from stelaevis.relief.threshold import (  # noqa: F401 (public here)
+    METHODS,
     MODES,
+    SEED_K,
     SPREAD_FULL,
+    base_scatter,
     depth_spread,
     gmm_threshold,
+    hysteresis_split,
     mixture_split,
 )
 
@@ -98,6 +103,7 @@ class _Options:
     crease_angle: float | None
     solver: str
     seed: int
+    method: str = "hysteresis"
 
     @property
     def trim(self) -> str | None:
@@ -169,6 +175,7 @@ class _Fit:
     kind: str
     passes: int = 1
     covariance: str = "tied"
+    hysteresis: dict | None = None
 
 
 # ----------------------------------------------------------------------------- the steps
@@ -183,11 +190,55 @@ def _check_options(mode: str, covariance: str, crease_angle) -> None:
                                     f"{crease_angle!r}")
 
 
-def _surface(mesh, base_scale, min_area) -> tuple[_Surface, float, float]:
+def _auto_scale(V, F, E, ecount, ell, areas, crease_angle, seed):
+    """The data-chosen base scale: scale-space away from open borders and sharp creases.
+
+    Creases are found at a provisional scale (8 mm, or 1/20 of the diagonal if smaller); each
+    vertex is weighted by its distance to the nearest border or crease vertex (see
+    :func:`~stelaevis.relief.scale.auto_base_scale`).
+    """
+    from scipy.spatial import cKDTree
+
+    Vc = V - V.mean(axis=0)
+    vn = meshutil.vertex_normals(V, F)
+    diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+    s_p = max(min(8.0, diag / 20.0), 2.0 * ell)
+    buckets, allow, crease = crease_split(Vc, E, vn, areas, s_p, crease_angle, {})
+    # fragments (scan debris: components under 5 % of the area) neither count nor cut
+    ncomp, comp = csgraph.connected_components(adjacency(E, len(V)), directed=False)
+    carea = np.bincount(comp, weights=areas, minlength=ncomp)
+    big = carea[comp] >= 0.05 * carea.sum()
+    # open borders and creases: only the chains of at least a tenth of the longest one (the
+    # outline of a scan, the edges of a block; not small photogrammetry holes or the short
+    # creases that noise makes on a decimated scan)
+    edge = ((ecount == 1) | crease) & big[E[:, 0]]
+    if edge.any():
+        eb = E[edge]
+        nl, lab = csgraph.connected_components(adjacency(eb, len(V)), directed=False)
+        le = np.linalg.norm(V[eb[:, 0]] - V[eb[:, 1]], axis=1)
+        chain = np.bincount(lab[eb[:, 0]], weights=le, minlength=nl)
+        keep_e = np.zeros(len(E), dtype=bool)
+        keep_e[np.flatnonzero(edge)[(chain >= 0.1 * chain.max())[lab[eb[:, 0]]]]] = True
+        edge = keep_e
+    dE = None
+    if edge.any():
+        ev = np.unique(E[edge].ravel())
+        dE, _ = cKDTree(Vc[ev]).query(Vc, k=1)
+    w = np.where(big, areas, 0.0)
+    el = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
+    return auto_base_scale(Vc, vn, w, float(np.median(el)), edge_distance=dE,
+                           buckets=buckets,
+                           allow=allow, seed=seed)
+
+
+def _surface(mesh, base_scale, min_area, seed=0, crease_angle=30.0
+             ) -> tuple[_Surface, float, float, dict]:
     """The mesh's triangles, edges and areas.
 
-    ``base_scale`` and ``min_area`` checked, or their defaults (8 mm or 1/20 of the diagonal; 40
-    mean vertex areas).
+    ``base_scale`` and ``min_area`` checked, or chosen from the data (``None``): the base scale
+    by the scale-space of :func:`~stelaevis.relief.scale.auto_base_scale`, ``min_area`` as a
+    disc of radius three mean edges (:func:`~stelaevis.relief.scale.min_area_default`). Returns
+    the surface, both values and a record of how they were chosen.
     """
     V, F = meshutil.triangles(mesh)
     n = len(V)
@@ -195,9 +246,13 @@ def _surface(mesh, base_scale, min_area) -> tuple[_Surface, float, float]:
         raise InvalidMeshError(f"mesh has only {n} vertices: relief extraction needs a surface")
     E, ecount = edge_list(F, n, counts=True)
     ell = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean()) if len(E) else 0.0
-    diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+    areas = meshutil.vertex_areas(V, F)
+    chosen: dict = {"base_scale": "user" if base_scale is not None else "auto",
+                    "min_area": "user" if min_area is not None else "auto"}
     if base_scale is None:
-        base_scale = min(8.0, diag / 20.0)
+        base_scale, chosen["scale_space"] = _auto_scale(V, F, E, ecount, ell, areas,
+                                                        crease_angle, seed)
+        base_scale = max(base_scale, 2 * ell)
     base_scale = float(base_scale)
     if not np.isfinite(base_scale) or base_scale <= 0:
         raise InvalidParameterError(f"base_scale must be a positive length in mm, got "
@@ -206,13 +261,12 @@ def _surface(mesh, base_scale, min_area) -> tuple[_Surface, float, float]:
         raise InvalidParameterError(
             f"base_scale {base_scale:g} mm is below twice the mean edge length ({ell:.3g} mm): "
             "use a scale of at least the half-width of the relief (e.g. 8 mm for 20 mm letters)")
-    areas = meshutil.vertex_areas(V, F)
     if min_area is None:
-        min_area = 40.0 * float(areas[areas > 0].mean()) if (areas > 0).any() else 0.0
+        min_area = min_area_default(ell)
     min_area = float(min_area)
     if min_area < 0:
         raise InvalidParameterError(f"min_area must be >= 0 mm², got {min_area}")
-    return _Surface(V, F, E, ecount, ell, areas), base_scale, min_area
+    return _Surface(V, F, E, ecount, ell, areas), base_scale, min_area, chosen
 
 
 def _set_up_base(s: _Surface, o: _Options) -> _Base:
@@ -346,6 +400,64 @@ def _choose_covariance(s: _Surface, b: _Base, o: _Options, fit: _Fit) -> _Fit:
                 covariance="full")
 
 
+def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit) -> _Fit:
+    """The final cut of ``method="hysteresis"``.
+
+    The tied mixture's relief (strict) seeds a region growing into every connected vertex
+    beyond ``3 s_b`` on the relief's side, ``s_b`` the robust scatter of the base's own heights
+    (per face of a block); the local base level is then taken again without the grown relief
+    and the growth repeated once. See :func:`~stelaevis.relief.threshold.hysteresis_split`.
+    """
+    side = fit.kind if fit.kind in ("raised", "sunken") else o.mode
+    h = fit.h
+    seeds = fit.mask
+    kind = fit.kind
+    if seeds is None or not seeds.any():
+        # the mixture does not separate (relief of many depths on a rough base): seeds from
+        # the base's own noise alone, beyond SEED_K robust scatters, if they cover min_area
+        seeds, side = _noise_seeds(s, o, h)
+        if seeds is None:
+            return fit
+        kind = side
+    if side not in ("raised", "sunken"):
+        return fit
+    base = ~dilate(seeds, s.W, 2)
+    mask, hinfo = hysteresis_split(h, seeds, side, s.W, b.patches, base=base)
+    if o.local_reference and o.two_pass:
+        h = local_rereference(s.Vc, fit.nB, h, s.areas, ~dilate(mask, s.W, 2), o.base_scale,
+                              b.ncache, **b.bkw)
+        seeds = seeds & (h > 0 if side == "raised" else h < 0)
+        mask, hinfo = hysteresis_split(h, seeds, side, s.W, b.patches,
+                                       base=~dilate(mask, s.W, 2))
+    gm = dict(fit.gm)
+    if hinfo["detection_limit_mm"] is not None:
+        gm["tau"] = hinfo["detection_limit_mm"] * (1.0 if side == "raised" else -1.0)
+    hinfo["seeded_by"] = "mixture" if fit.mask is not None and fit.mask.any() else "noise"
+    return _Fit(fit.nB, h, fit.sinfo, gm, mask, kind, passes=fit.passes,
+                covariance="tied", hysteresis=hinfo)
+
+
+def _noise_seeds(s: _Surface, o: _Options, h):
+    """Seeds beyond ``SEED_K`` robust scatters of all heights, on the side with more area.
+
+    Returns ``(seeds, kind)``, or ``(None, kind)`` when neither side covers ``min_area``
+    (at least 3 vertex areas): a plane with noise gives no seeds.
+    """
+    sb = base_scatter(h, np.ones(len(h), dtype=bool))
+    if sb <= 0:
+        return None, o.mode
+    need = max(o.min_area, 3.0 * float(s.areas.mean()))
+    best = (None, o.mode, 0.0)
+    for kind, cand in (("raised", h > SEED_K * sb), ("sunken", h < -SEED_K * sb)):
+        if o.mode != "auto" and kind != o.mode:
+            continue
+        cand = clean_regions(cand, s.W, s.areas, need)
+        a = float(s.areas[cand].sum())
+        if a > best[2]:
+            best = (cand, kind, a)
+    return (best[0], best[1]) if best[2] > 0 else (None, o.mode)
+
+
 def _final_mask(s: _Surface, b: _Base, o: _Options, fit: _Fit):
     """Step 5.
 
@@ -369,7 +481,7 @@ def _final_mask(s: _Surface, b: _Base, o: _Options, fit: _Fit):
 
 
 def _annotated(mesh, o: _Options, s: _Surface, b: _Base, fit: _Fit, h, mask, region, tau,
-               table):
+               table, chosen=None):
     """The output.
 
     A copy of ``mesh`` with the point arrays, ``relief_info``, ``relief_table`` and the provenance
@@ -385,13 +497,17 @@ def _annotated(mesh, o: _Options, s: _Surface, b: _Base, fit: _Fit, h, mask, reg
         "ladder_mm": b.ladder, "passes": fit.passes, "min_area_mm2": o.min_area,
         "mean_edge_mm": s.ell, "solver": fit.sinfo, "regions": len(table),
         "relief_area_mm2": float(sum(row["area_mm2"] for row in table)),
+        "chosen": chosen or {}, "method": o.method,
+        "hysteresis": fit.hysteresis,
+        "detection_limit_mm": (fit.hysteresis or {}).get("detection_limit_mm"),
     }
     names.write_json(out, INFO_KEY, info, default=provenance._json_default)
     names.write_json(out, TABLE_KEY, table, default=provenance._json_default)
     params = {"base_scale": o.base_scale, "mode": o.mode, "min_area": o.min_area,
               "two_pass": bool(o.two_pass), "adaptive": bool(o.adaptive),
               "covariance": o.covariance, "local_reference": bool(o.local_reference),
-              "crease_angle": o.crease_angle, "solver": o.solver, "seed": o.seed}
+              "crease_angle": o.crease_angle, "solver": o.solver, "seed": o.seed,
+              "method": o.method}
     provenance.stamp(out, "extract_relief", params, source_mesh=mesh,
                      outputs=[names.RELIEF_HEIGHT, names.RELIEF_MASK, names.RELIEF_REGION])
     return out
@@ -412,6 +528,7 @@ def extract_relief(
     crease_angle: float | None = 30.0,
     solver: str = "auto",
     seed: int = 0,
+    method: str = "hysteresis",
     progress_bar: bool = False,
     progress: Callable[[float, str], bool | None] | None = None,
 ) -> pv.PolyData:
@@ -422,15 +539,18 @@ def extract_relief(
     mesh : pyvista.PolyData
         Triangle surface in mm (open meshes with holes and no base are fine).
     base_scale : float, optional
-        Gaussian scale sigma_B of the base normals, mm. Choose at least the half-width of the
-        widest relief element (a 20 mm letter: 8-10 mm). Default: 8 mm, or 1/20 of the
-        bounding-box diagonal if that is smaller.
+        Gaussian scale sigma_B of the base normals, mm; at least the half-width of the widest
+        relief element (a 20 mm letter: 8-10 mm). Default (None): chosen from the data by a
+        scale-space of the relief height, the scale beyond which the relief no longer changes
+        (:func:`~stelaevis.relief.scale.auto_base_scale`); the choice, its ladder and change
+        ratios are recorded in ``relief_info["chosen"]``. A given value is used as is.
     mode : {"auto", "raised", "sunken"}
         Relief above the base (raised), below it (sunken, carved/incised), or detected: the
         lighter mixture component is the relief.
     min_area : float, optional
         Regions smaller than this (mm^2) are removed, and base islands smaller than it inside
-        relief are filled. Default: the area of 40 average vertices.
+        relief are filled. Default (None): a disc of radius three mean edges, ``pi (3 l)^2``
+        (recorded in ``relief_info["min_area_mm2"]``).
     two_pass : bool
         Recompute the base normals with the pass-1 relief (dilated by 2 rings) left out: heights
         are then much closer to the truth (§B5: 0.92 instead of 0.50 of the height at 8 mm).
@@ -467,6 +587,13 @@ def extract_relief(
         Linear solver of the height integration (see :func:`integrate_heights`).
     seed : int
         Seed of the area-weighted resampling fed to the mixture.
+    method : {"hysteresis", "mixture"}
+        The final cut. "hysteresis" (default): the tied mixture's relief seeds a region that
+        grows into every connected vertex beyond ``3 s_b`` on the relief's side, ``s_b`` the
+        robust scatter of the base's own heights (per face of a block); the level ``3 s_b`` is
+        the detection limit reported in ``relief_info["detection_limit_mm"]``. "mixture": the
+        D.o.R. two-Gaussian cut alone (``covariance`` then chooses tied or full), kept for
+        comparison.
     progress_bar, progress
         tqdm bar / callback ``(fraction, message) -> bool | None`` (False cancels).
 
@@ -506,10 +633,13 @@ def extract_relief(
     >>> write_relief_table(out, "regions.csv")                          # doctest: +SKIP
     """
     _check_options(mode, covariance, crease_angle)
-    s, base_scale, min_area = _surface(mesh, base_scale, min_area)
+    if method not in METHODS:
+        raise InvalidParameterError(f"method must be one of {', '.join(METHODS)}, not "
+                                    f"{method!r}")
+    s, base_scale, min_area, chosen = _surface(mesh, base_scale, min_area, seed, crease_angle)
     o = _Options(base_scale=base_scale, mode=mode, min_area=min_area, two_pass=two_pass,
                  adaptive=adaptive, covariance=covariance, local_reference=local_reference,
-                 crease_angle=crease_angle, solver=solver, seed=seed)
+                 crease_angle=crease_angle, solver=solver, seed=seed, method=method)
     with Progress(10 if two_pass else 5, "relief extraction", progress_bar=progress_bar,
                   progress=progress) as prog:
         b = _set_up_base(s, o)                                  # step 0: scales, creases
@@ -517,8 +647,11 @@ def extract_relief(
         fit = _detect(s, b, o, prog)                            # pass 1: steps 1-3
         if two_pass and fit.mask is not None and fit.mask.any():
             fit = _refine(s, b, o, fit, prog)                   # pass 2: step 4
-        fit = _choose_covariance(s, b, o, fit)                  # tied or full mixture
+        if method == "hysteresis":
+            fit = _hysteresis(s, b, o, fit)                     # strict seeds, loose growth
+        else:
+            fit = _choose_covariance(s, b, o, fit)              # tied or full mixture
         h, mask, region, tau = _final_mask(s, b, o, fit)        # step 5: regions
         table = region_table(s.V, s.F, h, s.areas, region, fit.kind, tau)
         prog.advance(prog.total - prog.done)
-    return _annotated(mesh, o, s, b, fit, h, mask, region, tau, table)
+    return _annotated(mesh, o, s, b, fit, h, mask, region, tau, table, chosen)

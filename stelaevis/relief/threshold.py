@@ -150,3 +150,91 @@ def mixture_split(h, areas, patches, mode, *, trim=None, seed=0, covariance="tie
         elif fallback is not None:
             mask[idx] = fallback[idx]
     return best[1], mask, kind
+
+
+#: hysteresis: the loose level is this many base scatters (robust SD of the base's heights)
+HYSTERESIS_K = 3.0
+#: hysteresis: vertices beyond this many base scatters are seeds too (besides the mixture's)
+SEED_K = 6.0
+#: the split methods of :func:`~stelaevis.relief.extraction.extract_relief`
+METHODS = ("hysteresis", "mixture")
+
+
+def base_scatter(h: np.ndarray, base: np.ndarray) -> float:
+    """Robust SD of the heights of base vertices: 1.4826 MAD about their median (mm)."""
+    hb = h[base]
+    if hb.size < 10:
+        return 0.0
+    med = float(np.median(hb))
+    return float(1.4826 * np.median(np.abs(hb - med)))
+
+
+def hysteresis_split(h, seeds, kind, W, patches=None, *, base=None, k=HYSTERESIS_K,
+                     k_seed=SEED_K):
+    """Grow the strict mixture mask (``seeds``) into the vertices beyond the base's own noise.
+
+    Per patch (face of a block, or the whole mesh), the base scatter ``s_b`` is the robust SD of
+    the heights of ``base`` vertices (default: the non-seed ones); the loose level is
+    ``k s_b`` on the relief's side (``h > k s_b`` raised, ``h < -k s_b`` sunken). Seeds are the
+    mixture's relief and, on patches where the mixture found relief, the vertices beyond
+    ``k_seed s_b`` (a carving shallower than the mixture's crossing, set by the deep ones, is
+    still far out of the base's own noise). A vertex is
+    relief when it passes the loose level and is connected, through such vertices, to a seed:
+    hysteresis as in Canny's edge detector. Faint parts of a carving that the mixture's crossing
+    (set by the deep parts) leaves out are taken back, while isolated noise crossings of the
+    loose level are not.
+
+    Parameters
+    ----------
+    h : (N,) array
+        Heights over the base (mm), base level 0.
+    seeds : (N,) bool array
+        Strict relief mask (the mixture's).
+    kind : {"raised", "sunken"}
+        Side of the relief.
+    W : sparse matrix
+        Vertex adjacency.
+    patches : list of index arrays, optional
+        Faces of a block (own scatter each).
+    base : (N,) bool array, optional
+        Vertices whose scatter sets the loose level (default ``~seeds``).
+    k : float
+        Loose level in base scatters.
+    k_seed : float
+        Strict level in base scatters.
+
+    Returns
+    -------
+    (mask, dict)
+        The grown mask and ``{"loose_mm": [per patch], "base_scatter_mm": [per patch],
+        "detection_limit_mm": largest loose level among patches with relief}``.
+    """
+    from scipy.sparse import csgraph
+
+    sgn = 1.0 if kind == "raised" else -1.0
+    base = ~seeds if base is None else base
+    groups = [np.arange(len(h))] if patches is None else patches
+    loose = np.zeros(len(h), dtype=bool)
+    seeds = seeds.copy()
+    levels, scatters, limits = [], [], []
+    for idx in groups:
+        sb = base_scatter(h[idx], base[idx])
+        lv = k * sb
+        loose[idx] = sgn * h[idx] > lv
+        levels.append(lv)
+        scatters.append(sb)
+        if seeds[idx].any():
+            limits.append(lv)
+            seeds[idx] |= sgn * h[idx] > k_seed * sb
+    cand = loose | seeds
+    sel = np.flatnonzero(cand)
+    if not len(sel):
+        return seeds.copy(), {"loose_mm": levels, "base_scatter_mm": scatters,
+                              "detection_limit_mm": None}
+    _, lab = csgraph.connected_components(W[sel][:, sel], directed=False)
+    has_seed = np.zeros(lab.max() + 1, dtype=bool)
+    has_seed[lab[seeds[sel]]] = True
+    mask = np.zeros(len(h), dtype=bool)
+    mask[sel[has_seed[lab]]] = True
+    return mask, {"loose_mm": levels, "base_scatter_mm": scatters,
+                  "detection_limit_mm": float(max(limits)) if limits else None}

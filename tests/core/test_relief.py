@@ -37,7 +37,8 @@ def square():
 
 @pytest.fixture(scope="module")
 def square_out(square):
-    return relief.extract_relief(square, base_scale=8.0)
+    # the D.o.R. mixture cut (half height), whose §B5 figures these tests check
+    return relief.extract_relief(square, base_scale=8.0, method="mixture")
 
 
 def test_smooth_normals_matches_exact_gaussian(square):
@@ -105,7 +106,8 @@ def test_raised_square_b5_numbers(square, square_out):
 
 @pytest.mark.slow
 def test_single_pass_underestimates_the_plateau(square, square_out):
-    one = relief.extract_relief(square, base_scale=8.0, two_pass=False, adaptive=False)
+    one = relief.extract_relief(square, base_scale=8.0, two_pass=False, adaptive=False,
+                                method="mixture")
     P = square.points
     centre = (np.abs(P[:, 0]) < 3) & (np.abs(P[:, 1]) < 3)
     h1 = one.point_data[N.RELIEF_HEIGHT][centre].mean()
@@ -139,7 +141,7 @@ def test_incised_groove_is_sunken():
 def test_open_mesh_with_holes_and_noise():
     m = synthetic.raised_square(size=60.0, spacing=0.5, noise=0.02, seed=2)
     m = synthetic.punch_holes(m, [(18.0, 0.0, 0.0), (-15.0, -15.0, 0.0)], 3.0)
-    out = relief.extract_relief(m, base_scale=8.0)
+    out = relief.extract_relief(m, base_scale=8.0, method="mixture")
     assert _iou(out.point_data[N.RELIEF_MASK], m.point_data[N.RELIEF_MASK_TRUE]) > 0.93
     assert relief.relief_table(out)[0]["area_mm2"] == pytest.approx(400.0, rel=0.06)
 
@@ -159,7 +161,8 @@ def test_gmm_threshold_is_the_analytic_crossing():
 @pytest.mark.slow
 def test_relief_object_iou_and_height_error():
     m = samples.load("relief")
-    out = relief.extract_relief(m, base_scale=6.0)
+    # truth = the half-height contour: the D.o.R. mixture's tied cut
+    out = relief.extract_relief(m, base_scale=6.0, method="mixture")
     iou = _iou(out.point_data[N.RELIEF_MASK], m.point_data[N.RELIEF_MASK_TRUE])
     err = _report(f"relief object (IoU {iou:.3f})", out, m.point_data[N.TRUE_HEIGHT])
     assert iou >= 0.85
@@ -173,7 +176,7 @@ def test_stela_open_engravings_iou_and_depth_error():
     # heteroscedastic mixture (relief spread > 0.7 of its depth), which cuts where the base's
     # scatter ends; pits of 7-28 mm² are kept
     m = samples.load("stela_open")
-    out = relief.extract_relief(m, base_scale=6.0, min_area=2.0)
+    out = relief.extract_relief(m, base_scale=6.0, min_area=2.0, method="mixture")
     iou = _iou(out.point_data[N.RELIEF_MASK], m.point_data[N.CARVED_MASK])
     err = _report(f"stela open (IoU {iou:.3f})", out, -m.point_data[N.TRUE_DEPTH])
     info = relief.relief_info(out)
@@ -188,7 +191,7 @@ def test_stela_closed_block_iou_over_all_vertices():
     # and back are split at the creases (smoothed, integrated and thresholded apart), so the
     # edges give neither level steps nor false relief. IoU over ALL vertices.
     m = samples.load("stela_closed")
-    out = relief.extract_relief(m, base_scale=6.0, min_area=2.0)
+    out = relief.extract_relief(m, base_scale=6.0, min_area=2.0, method="mixture")
     mask = out.point_data[N.RELIEF_MASK].astype(bool)
     iou = _iou(mask, m.point_data[N.CARVED_MASK])
     err = _report(f"stela closed (IoU {iou:.3f})", out, -m.point_data[N.TRUE_DEPTH])
@@ -291,7 +294,7 @@ def test_cancel_through_progress(square):
 def test_auto_mixture_keeps_small_plateaus_at_mid_height(side, size, scale):
     # one relief level: "auto" must keep the tied cut (the full one takes in the walls' foot)
     sq = synthetic.raised_square(side=side, size=size, spacing=0.5)
-    out = relief.extract_relief(sq, base_scale=scale)
+    out = relief.extract_relief(sq, base_scale=scale, method="mixture")
     assert relief.relief_info(out)["covariance"] == "tied"
     area = relief.relief_table(out)[0]["area_mm2"]
     assert area == pytest.approx(side * side, rel=0.15)

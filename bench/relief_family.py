@@ -1,0 +1,132 @@
+"""Relief extraction with its defaults on the whole test family (issue 14).
+
+For every member of :mod:`stelaevis.family` and every variant (open, holes, closed) it runs
+``extract_relief`` with the defaults (the data-chosen base scale) and, as the baseline measured
+in the same run, the former defaults (base scale 8 mm or 1/20 of the diagonal, the D.o.R. mixture
+cut, ``method="mixture"``), and prints
+IoU, precision, recall by true-depth band, the median height error on carvings deeper than
+1 mm, the closed-vs-open figures on the carved face, the chosen scale and the time per member.
+
+Run: ``python bench/relief_family.py [--members a,b] [--variants open,closed] [--big]``
+(``--big`` adds a 1 M vertex member: ``stela_wavy`` at scale 4, spacing 0.6 mm).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import time
+import warnings
+
+import numpy as np
+
+from stelaevis import family
+from stelaevis._core import names as N
+from stelaevis.relief import extract_relief, relief_info
+
+BANDS = ((0.0, 0.5), (0.5, 1.5), (1.5, 2.5), (2.5, np.inf))
+
+
+def score(mesh, out, sel=None):
+    """IoU, precision, recall, recall per |true height| band, median height error (> 1 mm)."""
+    t = np.asarray(mesh.point_data[N.RELIEF_MASK_TRUE]).astype(bool)
+    p = np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)
+    th = np.asarray(mesh.point_data[N.TRUE_HEIGHT])
+    h = np.asarray(out.point_data[N.RELIEF_HEIGHT])
+    if sel is not None:
+        t, p, th, h = t[sel], p[sel], th[sel], h[sel]
+    inter, union = int((t & p).sum()), int((t | p).sum())
+    a = np.abs(th)
+    bands = []
+    for lo, hi in BANDS:
+        b = t & (a > lo) & (a <= hi)
+        bands.append(float((p & b).sum() / b.sum()) if b.any() else float("nan"))
+    deep = a > 1.0
+    return {"iou": inter / union if union else 1.0,
+            "precision": inter / p.sum() if p.any() else float("nan"),
+            "recall": inter / t.sum() if t.any() else float("nan"),
+            "bands": bands,
+            "height_err": float(np.median(np.abs(h[deep] - th[deep]))) if deep.any()
+            else float("nan")}
+
+
+def _run(mesh, **kw):
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        out = extract_relief(mesh, **kw)
+    return out, time.perf_counter() - t0
+
+
+def _old_scale(mesh):
+    d = float(np.linalg.norm(np.ptp(np.asarray(mesh.points), axis=0)))
+    return min(8.0, d / 20.0)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--members", default=",".join(family.names()))
+    ap.add_argument("--variants", default="open,holes,closed")
+    ap.add_argument("--big", action="store_true")
+    ap.add_argument("--no-baseline", action="store_true")
+    args = ap.parse_args(argv)
+    load = os.getloadavg()
+    print(f"machine: {platform.node()} {platform.machine()} {os.cpu_count()} CPUs, "
+          f"load {load[0]:.1f} (shared machine)")
+    print(f"date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
+          f"uptime: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
+    print("| member | variant | vertices | σ_B auto (mm) | IoU | P | R | R 0-0.5/0.5-1.5/"
+          "1.5-2.5/>2.5 | height err >1 mm | time (s) | baseline σ_B | baseline IoU | "
+          "baseline time (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    opened = {}
+    for name in args.members.split(","):
+        for var in args.variants.split(","):
+            mesh = family.build(name, var)
+            out, dt = _run(mesh)
+            sc = score(mesh, out)
+            info = relief_info(out)
+            row = (f"| {name} | {var} | {mesh.n_points} | {info['base_scale_mm']:.1f} | "
+                   f"{sc['iou']:.3f} | {sc['precision']:.3f} | {sc['recall']:.3f} | "
+                   + "/".join("-" if np.isnan(b) else f"{b:.2f}" for b in sc["bands"])
+                   + f" | {sc['height_err']:.3f} | {dt:.1f} |")
+            if not args.no_baseline:
+                s_old = _old_scale(mesh)
+                out_b, dt_b = _run(mesh, base_scale=s_old, method="mixture")
+                row += f" {s_old:.1f} | {score(mesh, out_b)['iou']:.3f} | {dt_b:.1f} |"
+            else:
+                row += " | | |"
+            print(row, flush=True)
+            if var == "open":
+                opened[name] = (mesh, out)
+            if var == "closed" and name in opened:
+                fi = np.asarray(mesh.point_data[family.FRONT_INDEX])
+                on = fi >= 0
+                mo, oo = opened[name]
+                po = np.asarray(oo.point_data[N.RELIEF_MASK]).astype(bool)[fi[on]]
+                pc = np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)[on]
+                union = (po | pc).sum()
+                agree = (po & pc).sum() / union if union else 1.0
+                dh = np.median(np.abs(np.asarray(oo.point_data[N.RELIEF_HEIGHT])[fi[on]]
+                                      - np.asarray(out.point_data[N.RELIEF_HEIGHT])[on]))
+                off = ~on & (np.asarray(mesh.point_data[N.RELIEF_MASK_TRUE]) == 0)
+                false_off = int((np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)
+                                 & off).sum())
+                print(f"|   closed vs open ({name}) | mask IoU {agree:.3f} | median |Δh| "
+                      f"{dh:.3f} mm | false relief off the face: {false_off} vertices |",
+                      flush=True)
+    if args.big:
+        mesh = family.build("stela_wavy", "open", scale=4.0, spacing=0.6)
+        out, dt = _run(mesh)
+        sc = score(mesh, out)
+        s_old = _old_scale(mesh)
+        _, dt_b = _run(mesh, base_scale=s_old, two_pass=False, adaptive=False)
+        print(f"big: stela_wavy x4 at 0.6 mm, {mesh.n_points} vertices: {dt:.1f} s (IoU "
+              f"{sc['iou']:.3f}, σ_B {relief_info(out)['base_scale_mm']:.1f} mm); baseline "
+              f"one pass at a fixed {s_old:.1f} mm: {dt_b:.1f} s; ratio {dt / dt_b:.2f}")
+
+
+if __name__ == "__main__":
+    main()

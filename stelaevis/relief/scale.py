@@ -1,0 +1,148 @@
+"""The base scale chosen from the data: a scale-space of the relief height (issue 14).
+
+For a ladder of scales ``sigma_k = sqrt(2)^k`` mm (from three edge lengths up) the one-pass
+relief height over a Gaussian-smoothed base,
+
+    ``h_k(x) = <x - mu_k(x), n_k(x)>``,  ``mu_k`` = Gaussian (``sigma_k``) mean position,
+    ``n_k`` = normalised Gaussian mean of the area-weighted normals,
+
+is computed on the voxel grid of :func:`~stelaevis.relief.smoothing.smooth_normals` (for big
+meshes on an area-reweighted random subset of at most 100 k vertices), crease-aware, and only
+over vertices farther than ``sigma_k`` from an open border or a sharp crease. A smooth base
+adds ``c sigma^2`` (its curvature); since ``sigma_k^2 = 2 sigma_{k-1}^2`` the extrapolation
+``r_k = 2 h_{k-1} - h_k`` removes it. While ``sigma_k`` is below the half-width of the widest
+relief element ``r_k`` still changes from one scale to the next (the element's interior is taken
+for base); once the relief is resolved it settles. The change ratio
+
+    ``c_k = rms(r_k - r_{k-1}) / rms(r_k - median(r_k))``
+
+(area-weighted, over the vertices of the largest departures, 10 % of the area, so that the
+base's roughness does not set it) falls; the base scale is the first ``sigma_k`` with
+``c_k < 0.1`` (:data:`SETTLED`), else the one of the smallest ``c_k``, clipped to
+``[3 l, diag / 5]``. The ladder, the ratios and the choice are returned for ``relief_info``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stelaevis.relief._mesh import normalise
+from stelaevis.relief.smoothing import Grid, facing_bucket, smooth_normals
+
+#: vertices used by the scale-space (a random, area-reweighted subset beyond this)
+MAX_SAMPLES = 100_000
+#: at scale sigma only vertices farther than EDGE_K sigma from a border or crease count
+EDGE_K = 1.0
+#: the relief has settled when it changes by less than this fraction over one sqrt(2) step
+SETTLED = 0.1
+
+
+def min_area_default(ell: float) -> float:
+    """Default ``min_area`` (mm²): a disc of radius three mean edges, ``pi (3 ell)^2``.
+
+    A region smaller than that holds fewer than ~30 vertices: the spacing cannot resolve its
+    shape, and isolated noise crossings of the threshold are of that size (the scan noise is
+    uncorrelated from vertex to vertex).
+    """
+    return float(np.pi * (3.0 * ell) ** 2)
+
+
+def auto_base_scale(V: np.ndarray, normals: np.ndarray, areas: np.ndarray, ell: float, *,
+                    edge_distance: np.ndarray | None = None, buckets=None, allow=None,
+                    seed: int = 0, check=None) -> tuple[float, dict]:
+    """Choose ``base_scale`` (mm) from the scale-space of the relief height.
+
+    Parameters
+    ----------
+    V : (N, 3) array
+        Vertices (mm), centred.
+    normals : (N, 3) array
+        Unit vertex normals.
+    areas : (N,) array
+        Vertex areas (mm²).
+    ell : float
+        Mean edge length (mm).
+    edge_distance : (N,) array, optional
+        Distance (mm) of every vertex to the nearest open border or sharp crease. At scale
+        ``sigma`` only vertices farther than ``sigma`` count (a one-sided kernel and a
+        rounded edge change the heights at every scale); the ladder stops where they cover
+        less than a tenth of the area.
+    buckets, allow : optional
+        Crease-aware smoothing (:func:`~stelaevis.relief.base.crease_split`).
+    seed : int
+        Seed of the subset drawn for big meshes.
+    check : callable, optional
+        Called between scales (cancellation).
+
+    Returns
+    -------
+    (float, dict)
+        The scale, and ``{"ladder_mm", "change_ratio", "chosen_mm", "samples"}``.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    n = len(V)
+    diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+    # a fixed ladder (powers of sqrt 2 in mm) from three edges up: the open scan of a face and
+    # the closed object with that face then see the same scales
+    s_min = 3.0 * ell
+    s_max = max(s_min, diag / 5.0)
+    ladder = [float(2.0 ** (k / 2.0)) for k in range(int(np.ceil(2 * np.log2(s_min))),
+                                                       int(np.floor(2 * np.log2(s_max))) + 1)]
+    if len(ladder) < 3:
+        return float(s_max), {"ladder_mm": ladder, "change_ratio": [], "chosen_mm": s_max,
+                              "samples": n}
+    if n > MAX_SAMPLES:
+        idx = np.random.default_rng(seed).choice(n, size=MAX_SAMPLES, replace=False)
+        w = areas[idx] * (n / MAX_SAMPLES)
+    else:
+        idx = np.arange(n)
+        w = areas
+    X, Nn = V[idx], normals[idx]
+    dE = None if edge_distance is None else np.asarray(edge_distance, dtype=np.float64)[idx]
+    bk = None if buckets is None else np.asarray(buckets)[idx]
+    total = float(w.sum())
+    if dE is not None:
+        ladder = ([x for x in ladder if float(w[dE > EDGE_K * x].sum()) >= 0.1 * total]
+                  or ladder[:1])
+    if len(ladder) < 3:
+        chosen = float(ladder[-1])
+        return chosen, {"ladder_mm": [float(x) for x in ladder], "change_ratio": [],
+                        "chosen_mm": chosen, "samples": int(len(idx))}
+    keep = w > 0
+    hs = []
+    for s in ladder:
+        if check is not None:
+            check()
+        G = Grid(X, s, 12_000_000)
+        kw = {"buckets": bk, "allow": allow} if allow is not None else {}
+        nS = smooth_normals(X, Nn * w[:, None], s, normals=Nn, grid=G, **kw)
+        b = facing_bucket(np.where(np.linalg.norm(nS, axis=1, keepdims=True) > 0, nS, Nn))
+        kw = kw or {"buckets": b}
+        mu = smooth_normals(X, X * w[:, None], s, grid=G, **kw)
+        den = smooth_normals(X, np.column_stack([w, np.zeros_like(w), np.zeros_like(w)]), s,
+                             grid=G, **kw)[:, 0]
+        ok = den > 1e-12 * max(float(den.max()), 1e-300)
+        mu = np.where(ok[:, None], mu / np.where(ok, den, 1.0)[:, None], X)
+        hs.append(np.einsum("ij,ij->i", X - mu, normalise(nS)))
+    # a smooth base adds c sigma^2 to the heights (its curvature); since sigma_k^2 = 2
+    # sigma_{k-1}^2, r_k = 2 h_{k-1} - h_k removes that term (Richardson extrapolation)
+    rs = [2.0 * hs[k - 1] - hs[k] for k in range(1, len(hs))]
+    rl = ladder[1:]
+    ratios = []
+    for k in range(1, len(rl)):
+        use = keep if dE is None else keep & (dE > EDGE_K * rl[k])
+        h, hp, ww = rs[k][use], rs[k - 1][use], w[use]
+        dev = np.abs(h - np.median(h))
+        # the relief: the vertices of the largest departures (top 10 % of the area), where the
+        # base's roughness does not dominate the statistic
+        order = np.argsort(-dev)
+        cum = np.cumsum(ww[order])
+        top = order[: max(10, int(np.searchsorted(cum, 0.1 * cum[-1])) + 1)]
+        spread = np.sqrt(np.average(dev[top] ** 2, weights=ww[top]))
+        change = np.sqrt(np.average((h[top] - hp[top]) ** 2, weights=ww[top]))
+        ratios.append(float(change / max(spread, 1e-300)))
+    below = np.flatnonzero(np.asarray(ratios) < SETTLED)
+    k_best = (int(below[0]) if len(below) else int(np.argmin(ratios))) + 1
+    chosen = float(np.clip(rl[k_best], s_min, s_max))
+    return chosen, {"ladder_mm": [float(x) for x in rl], "change_ratio": ratios,
+                    "chosen_mm": chosen, "samples": int(len(idx))}

@@ -1,0 +1,128 @@
+"""Relief extraction with its defaults: data-chosen scale, hysteresis cut, closed = open (issue 14).
+
+Ground truth from :mod:`stelaevis.family` (true height per vertex, mask = |height| > the member's
+threshold) and :mod:`stelaevis.synthetic`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import sparse
+
+from stelaevis import family, relief, synthetic
+from stelaevis._core import names as N
+from stelaevis._core.errors import InvalidParameterError
+from stelaevis.relief.threshold import base_scatter, hysteresis_split
+
+
+def _iou(a, b):
+    a, b = np.asarray(a).astype(bool), np.asarray(b).astype(bool)
+    return (a & b).sum() / max((a | b).sum(), 1)
+
+
+def _path_graph(n):
+    i = np.arange(n - 1)
+    W = sparse.coo_matrix((np.ones(n - 1), (i, i + 1)), shape=(n, n))
+    return (W + W.T).tocsr()
+
+
+def test_hysteresis_grows_from_seeds_only():
+    """A path of heights: the loose level (3 robust SDs of the base) is taken where it joins a
+    seed; an isolated excursion beyond it is not."""
+    rng = np.random.default_rng(0)
+    h = rng.normal(0.0, 0.01, 200)
+    h[50:60] = -np.array([0.05, 0.1, 0.3, 0.8, 1.0, 1.0, 0.8, 0.3, 0.1, 0.05])   # a groove
+    h[150:153] = -0.045        # beyond the loose level (3 SD), short of the seed level (6 SD)
+    seeds = h < -0.5
+    base = np.ones(200, dtype=bool)
+    base[45:65] = False
+    sb = base_scatter(h, base)
+    assert sb == pytest.approx(0.01, rel=0.25)
+    mask, info = hysteresis_split(h, seeds, "sunken", _path_graph(200), base=base)
+    expect = np.zeros(200, dtype=bool)
+    expect[50:60] = h[50:60] < -3 * sb
+    np.testing.assert_array_equal(mask, expect)
+    assert info["detection_limit_mm"] == pytest.approx(3 * sb)
+    assert not mask[150:153].any()
+
+
+def test_auto_scale_recorded_and_user_value_wins():
+    sq = synthetic.raised_square(side=6.0, size=40.0, spacing=0.5, noise=0.01)
+    out = relief.extract_relief(sq)
+    info = relief.relief_info(out)
+    ch = info["chosen"]
+    assert ch["base_scale"] == "auto" and ch["min_area"] == "auto"
+    ss = ch["scale_space"]
+    assert info["base_scale_mm"] == pytest.approx(ss["chosen_mm"])
+    assert info["base_scale_mm"] in ss["ladder_mm"]
+    assert len(ss["change_ratio"]) == len(ss["ladder_mm"]) - 1
+    # min_area: a disc of three mean edges
+    assert info["min_area_mm2"] == pytest.approx(np.pi * (3 * info["mean_edge_mm"]) ** 2)
+    assert info["method"] == "hysteresis" and info["detection_limit_mm"] > 0
+    user = relief.relief_info(relief.extract_relief(sq, base_scale=5.0, min_area=4.0))
+    assert user["base_scale_mm"] == 5.0 and user["min_area_mm2"] == 4.0
+    assert user["chosen"] == {"base_scale": "user", "min_area": "user"}
+
+
+def test_auto_scale_follows_the_relief_width():
+    """A wider plateau needs (and gets) a larger base scale: at least its half-width."""
+    scales = []
+    for side, size in ((6.0, 40.0), (20.0, 80.0)):
+        sq = synthetic.raised_square(side=side, size=size, spacing=0.5, noise=0.01)
+        sc = relief.relief_info(relief.extract_relief(sq))["base_scale_mm"]
+        assert sc >= side / 2
+        scales.append(sc)
+    assert scales[1] > scales[0]
+
+
+def test_method_option():
+    sq = synthetic.raised_square(side=6.0, size=30.0, spacing=0.5)
+    old = relief.relief_info(relief.extract_relief(sq, base_scale=3.0, method="mixture"))
+    assert old["method"] == "mixture" and old["hysteresis"] is None
+    with pytest.raises(InvalidParameterError, match="method"):
+        relief.extract_relief(sq, method="otsu")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name,iou_min", [("stela_faint", 0.9), ("coin", 0.9)])
+def test_family_member_with_defaults(name, iou_min):
+    """Defaults on a member (open, and open with holes): IoU with the truth mask."""
+    for variant in ("open", "holes"):
+        m = family.build(name, variant)
+        out = relief.extract_relief(m)
+        iou = _iou(out.point_data[N.RELIEF_MASK], m.point_data[N.RELIEF_MASK_TRUE])
+        assert iou >= iou_min, (variant, iou)
+        kind = relief.relief_info(out)["kind"]
+        assert kind == ("raised" if name == "coin" else "sunken")
+
+
+@pytest.mark.slow
+def test_deep_carvings_height_error_with_defaults():
+    """Median height error on carvings deeper than 1 mm (stela_flat, open): <= 0.15 mm."""
+    m = family.build("stela_flat", "open")
+    out = relief.extract_relief(m)
+    th = np.asarray(m.point_data[N.TRUE_HEIGHT])
+    h = np.asarray(out.point_data[N.RELIEF_HEIGHT])
+    deep = np.abs(th) > 1.0
+    assert np.median(np.abs(h[deep] - th[deep])) <= 0.15
+    assert _iou(out.point_data[N.RELIEF_MASK], m.point_data[N.RELIEF_MASK_TRUE]) >= 0.9
+
+
+@pytest.mark.slow
+def test_closed_equals_open_on_the_carved_face():
+    """The carved face of the closed member gets the open scan's mask (IoU >= 0.98) and heights
+    (median |dh| <= 0.1 mm); sides and back get no relief."""
+    op = family.build("stela_faint", "open")
+    cl = family.build("stela_faint", "closed")
+    oo, oc = relief.extract_relief(op), relief.extract_relief(cl)
+    fi = np.asarray(cl.point_data[family.FRONT_INDEX])
+    on = fi >= 0
+    mo = np.asarray(oo.point_data[N.RELIEF_MASK]).astype(bool)[fi[on]]
+    mc = np.asarray(oc.point_data[N.RELIEF_MASK]).astype(bool)
+    assert _iou(mo, mc[on]) >= 0.98
+    dh = np.asarray(oo.point_data[N.RELIEF_HEIGHT])[fi[on]] - np.asarray(
+        oc.point_data[N.RELIEF_HEIGHT])[on]
+    assert np.median(np.abs(dh)) <= 0.1
+    assert not mc[~on].any()
+    assert relief.relief_info(oc)["base_scale_mm"] == relief.relief_info(oo)["base_scale_mm"]
