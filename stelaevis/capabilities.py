@@ -371,7 +371,7 @@ EXTRACT_RELIEF = Capability(
               help="Raised or sunken (carved) relief; auto detects it."),
         Param("min_area", "float", None, optional=True, none_label="auto", unit="mm²",
               minimum=0.0, maximum=1e6, label="Minimum region area",
-              help="Regions smaller than this are removed. Auto: a disc of radius three mean "
+              help="Regions smaller than this are removed. Auto: a disc of radius 1.5 mean "
                    "edges."),
         Param("two_pass", "bool", True, cli="--single-pass", gui=False, label="Two passes",
               help="Run a second pass that leaves the relief out of the base normals"),

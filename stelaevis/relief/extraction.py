@@ -225,6 +225,12 @@ def _auto_scale(V, F, E, ecount, ell, areas, crease_angle, seed):
         ev = np.unique(E[edge].ravel())
         dE, _ = cKDTree(Vc[ev]).query(Vc, k=1)
     w = np.where(big, areas, 0.0)
+    if crease.any():
+        # a block: the face with the most vertices (the scanned, carved one; a closed model's
+        # sides and back are meshed coarser) sets the scale, as it would scanned alone
+        nf, face = csgraph.connected_components(adjacency(E[~crease], len(V)), directed=False)
+        counts = np.bincount(face[big], minlength=nf)
+        w = np.where(face == int(np.argmax(counts)), w, 0.0)
     el = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
     return auto_base_scale(Vc, vn, w, float(np.median(el)), edge_distance=dE,
                            buckets=buckets,
@@ -237,7 +243,7 @@ def _surface(mesh, base_scale, min_area, seed=0, crease_angle=30.0
 
     ``base_scale`` and ``min_area`` checked, or chosen from the data (``None``): the base scale
     by the scale-space of :func:`~stelaevis.relief.scale.auto_base_scale`, ``min_area`` as a
-    disc of radius three mean edges (:func:`~stelaevis.relief.scale.min_area_default`). Returns
+    disc of radius 1.5 mean edges (:func:`~stelaevis.relief.scale.min_area_default`). Returns
     the surface, both values and a record of how they were chosen.
     """
     V, F = meshutil.triangles(mesh)
@@ -549,7 +555,7 @@ def extract_relief(
         lighter mixture component is the relief.
     min_area : float, optional
         Regions smaller than this (mm^2) are removed, and base islands smaller than it inside
-        relief are filled. Default (None): a disc of radius three mean edges, ``pi (3 l)^2``
+        relief are filled. Default (None): a disc of radius 1.5 mean edges, ``pi (1.5 l)^2``
         (recorded in ``relief_info["min_area_mm2"]``).
     two_pass : bool
         Recompute the base normals with the pass-1 relief (dilated by 2 rings) left out: heights

@@ -17,9 +17,10 @@ for base); once the relief is resolved it settles. The change ratio
     ``c_k = rms(r_k - r_{k-1}) / rms(r_k - median(r_k))``
 
 (area-weighted, over the vertices of the largest departures, 10 % of the area, so that the
-base's roughness does not set it) falls; the base scale is the first ``sigma_k`` with
-``c_k < 0.1`` (:data:`SETTLED`), else the one of the smallest ``c_k``, clipped to
-``[3 l, diag / 5]``. The ladder, the ratios and the choice are returned for ``relief_info``.
+base's roughness does not set it) falls; the base scale is where ``c_k`` first falls below 0.1
+(:data:`SETTLED`, interpolated in ``log sigma`` between the two ladder steps), else the scale of
+the smallest ``c_k``, clipped to ``[3 l, diag / 5]``. The ladder, the ratios and the choice
+are returned for ``relief_info``.
 """
 
 from __future__ import annotations
@@ -38,13 +39,14 @@ SETTLED = 0.1
 
 
 def min_area_default(ell: float) -> float:
-    """Default ``min_area`` (mm²): a disc of radius three mean edges, ``pi (3 ell)^2``.
+    """Default ``min_area`` (mm²): a disc of radius 1.5 mean edges, ``pi (1.5 ell)^2``.
 
-    A region smaller than that holds fewer than ~30 vertices: the spacing cannot resolve its
-    shape, and isolated noise crossings of the threshold are of that size (the scan noise is
-    uncorrelated from vertex to vertex).
+    About eight vertices: below that the spacing cannot resolve a region's shape. Isolated
+    crossings of the noise are not kept anyway (the hysteresis cut keeps only regions joined to a
+    seed beyond six base scatters), so the limit can stay at the spacing's resolution and keeps
+    pecked dots of 1-3 mm radius.
     """
-    return float(np.pi * (3.0 * ell) ** 2)
+    return float(np.pi * (1.5 * ell) ** 2)
 
 
 def auto_base_scale(V: np.ndarray, normals: np.ndarray, areas: np.ndarray, ell: float, *,
@@ -141,8 +143,18 @@ def auto_base_scale(V: np.ndarray, normals: np.ndarray, areas: np.ndarray, ell: 
         spread = np.sqrt(np.average(dev[top] ** 2, weights=ww[top]))
         change = np.sqrt(np.average((h[top] - hp[top]) ** 2, weights=ww[top]))
         ratios.append(float(change / max(spread, 1e-300)))
-    below = np.flatnonzero(np.asarray(ratios) < SETTLED)
-    k_best = (int(below[0]) if len(below) else int(np.argmin(ratios))) + 1
-    chosen = float(np.clip(rl[k_best], s_min, s_max))
+    r = np.asarray(ratios)
+    below = np.flatnonzero(r < SETTLED)
+    if len(below):
+        k = int(below[0])
+        chosen = rl[k + 1]
+        if k > 0:
+            # where the ratio crosses SETTLED, interpolated in log sigma: a continuous choice
+            # (the open scan and the closed object of a face then agree closely)
+            t = (r[k - 1] - SETTLED) / (r[k - 1] - r[k])
+            chosen = float(np.exp(np.log(rl[k]) + t * (np.log(rl[k + 1]) - np.log(rl[k]))))
+    else:
+        chosen = rl[int(np.argmin(r)) + 1]
+    chosen = float(np.clip(chosen, s_min, s_max))
     return chosen, {"ladder_mm": [float(x) for x in rl], "change_ratio": ratios,
                     "chosen_mm": chosen, "samples": int(len(idx))}

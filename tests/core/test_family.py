@@ -80,7 +80,8 @@ def test_scale_and_spacing():
     assert abs(big.n_points / small.n_points - 1.0) < 0.05       # twice the size, twice the step
     frac_s = np.asarray(small.point_data[N.RELIEF_MASK_TRUE]).mean()
     frac_b = np.asarray(big.point_data[N.RELIEF_MASK_TRUE]).mean()
-    assert abs(frac_b - frac_s) < 0.5 * frac_s
+    # whole 100 mm motif cells are tiled: the carved fraction stays within a factor of 2
+    assert 0.5 * frac_s < frac_b < 2.0 * frac_s
 
 
 def test_bad_arguments():

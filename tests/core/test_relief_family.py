@@ -55,10 +55,10 @@ def test_auto_scale_recorded_and_user_value_wins():
     assert ch["base_scale"] == "auto" and ch["min_area"] == "auto"
     ss = ch["scale_space"]
     assert info["base_scale_mm"] == pytest.approx(ss["chosen_mm"])
-    assert info["base_scale_mm"] in ss["ladder_mm"]
+    assert ss["ladder_mm"][0] <= info["base_scale_mm"] <= ss["ladder_mm"][-1]
     assert len(ss["change_ratio"]) == len(ss["ladder_mm"]) - 1
-    # min_area: a disc of three mean edges
-    assert info["min_area_mm2"] == pytest.approx(np.pi * (3 * info["mean_edge_mm"]) ** 2)
+    # min_area: a disc of 1.5 mean edges
+    assert info["min_area_mm2"] == pytest.approx(np.pi * (1.5 * info["mean_edge_mm"]) ** 2)
     assert info["method"] == "hysteresis" and info["detection_limit_mm"] > 0
     user = relief.relief_info(relief.extract_relief(sq, base_scale=5.0, min_area=4.0))
     assert user["base_scale_mm"] == 5.0 and user["min_area_mm2"] == 4.0
