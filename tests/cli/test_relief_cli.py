@@ -28,7 +28,10 @@ def square_ply(tmp_path_factory):
 def test_relief_cli_writes_mesh_and_tables(square_ply, tmp_path, capsys):
     from stelaevis.io import files as io
     out = tmp_path / "out.ply"
+    # the D.o.R. mixture cut (half height: the design's 100 mm²); the default hysteresis cut
+    # goes down to the foot of the walls
     rc = main(["relief", str(square_ply), "-o", str(out), "--units", "mm", "--base-scale", "4",
+               "--method", "mixture",
                "--table", str(tmp_path / "r.csv"), "--table", str(tmp_path / "r.json"),
                "--no-progress"])
     assert rc == 0
