@@ -19,8 +19,11 @@ for base); once the relief is resolved it settles. The change ratio
 (area-weighted, over the vertices of the largest departures, 10 % of the area, so that the
 base's roughness does not set it) falls; the base scale is where ``c_k`` first falls below 0.1
 (:data:`SETTLED`, interpolated in ``log sigma`` between the two ladder steps), else the scale of
-the smallest ``c_k``, clipped to ``[3 l, diag / 5]``. The ladder, the ratios and the choice
-are returned for ``relief_info``.
+the smallest ``c_k``. The extraction itself does not extrapolate, so its heights carry the
+curvature term ``c sigma_k^2 = 2 (h_k - h_{k-1})``: the scale is capped at the last ladder step
+before that term's robust spread exceeds the relief's (``r_k``), then clipped to
+``[3 l, diag / 5]``. The ladder, the ratios, both spreads, the cap and the choice are returned
+for ``relief_info``.
 """
 
 from __future__ import annotations
@@ -155,6 +158,18 @@ def auto_base_scale(V: np.ndarray, normals: np.ndarray, areas: np.ndarray, ell: 
             chosen = float(np.exp(np.log(rl[k]) + t * (np.log(rl[k + 1]) - np.log(rl[k]))))
     else:
         chosen = rl[int(np.argmin(r)) + 1]
-    chosen = float(np.clip(chosen, s_min, s_max))
+    # the extraction does not extrapolate: its heights carry the base's curvature term
+    # c sigma^2 = 2 (h_k - h_{k-1}). Cap the scale where that term spreads more than the relief
+    # itself (robust SDs over the vertices away from the edges)
+    curv, rmad = [], []
+    for k in range(1, len(hs)):
+        use = keep if dE is None else keep & (dE > EDGE_K * ladder[k])
+        q, rr = 2.0 * (hs[k] - hs[k - 1])[use], rs[k - 1][use]
+        curv.append(float(1.4826 * np.median(np.abs(q - np.median(q)))) if q.size else 0.0)
+        rmad.append(float(1.4826 * np.median(np.abs(rr - np.median(rr)))) if rr.size else 0.0)
+    over = np.flatnonzero(np.asarray(curv) > np.asarray(rmad))
+    cap = float(rl[max(int(over[0]) - 1, 0)]) if len(over) else float(rl[-1])
+    chosen = float(np.clip(min(chosen, cap), s_min, s_max))
     return chosen, {"ladder_mm": [float(x) for x in rl], "change_ratio": ratios,
+                    "curvature_mad_mm": curv, "relief_mad_mm": rmad, "curvature_cap_mm": cap,
                     "chosen_mm": chosen, "samples": int(len(idx))}
