@@ -37,7 +37,7 @@ The names of the steps' modules stay importable from here (``smooth_normals``,
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -519,6 +519,23 @@ def _annotated(mesh, o: _Options, s: _Surface, b: _Base, fit: _Fit, h, mask, reg
     return out
 
 
+def _pipeline(s: _Surface, o: _Options, prog: Progress):
+    """Steps 0-5 at one base scale: ``(base, fit, h, mask, region, tau, table)``."""
+    s.Vc = s.vn = s.W = None
+    b = _set_up_base(s, o)                                      # step 0: scales, creases
+    prog.advance()
+    fit = _detect(s, b, o, prog)                                # pass 1: steps 1-3
+    if o.two_pass and fit.mask is not None and fit.mask.any():
+        fit = _refine(s, b, o, fit, prog)                       # pass 2: step 4
+    if o.method == "hysteresis":
+        fit = _hysteresis(s, b, o, fit)                         # strict seeds, loose growth
+    else:
+        fit = _choose_covariance(s, b, o, fit)                  # tied or full mixture
+    h, mask, region, tau = _final_mask(s, b, o, fit)            # step 5: regions
+    table = region_table(s.V, s.F, h, s.areas, region, fit.kind, tau)
+    return b, fit, h, mask, region, tau, table
+
+
 # ----------------------------------------------------------------------------- public API
 
 def extract_relief(
@@ -646,18 +663,18 @@ def extract_relief(
     o = _Options(base_scale=base_scale, mode=mode, min_area=min_area, two_pass=two_pass,
                  adaptive=adaptive, covariance=covariance, local_reference=local_reference,
                  crease_angle=crease_angle, solver=solver, seed=seed, method=method)
-    with Progress(10 if two_pass else 5, "relief extraction", progress_bar=progress_bar,
+    ss = chosen.get("scale_space") or {}
+    cap = ss.get("curvature_cap_mm")
+    retry = cap is not None and cap < base_scale and cap >= 2 * s.ell
+    steps = 10 if two_pass else 5
+    with Progress(2 * steps if retry else steps, "relief extraction", progress_bar=progress_bar,
                   progress=progress) as prog:
-        b = _set_up_base(s, o)                                  # step 0: scales, creases
-        prog.advance()
-        fit = _detect(s, b, o, prog)                            # pass 1: steps 1-3
-        if two_pass and fit.mask is not None and fit.mask.any():
-            fit = _refine(s, b, o, fit, prog)                   # pass 2: step 4
-        if method == "hysteresis":
-            fit = _hysteresis(s, b, o, fit)                     # strict seeds, loose growth
-        else:
-            fit = _choose_covariance(s, b, o, fit)              # tied or full mixture
-        h, mask, region, tau = _final_mask(s, b, o, fit)        # step 5: regions
-        table = region_table(s.V, s.F, h, s.areas, region, fit.kind, tau)
+        b, fit, h, mask, region, tau, table = _pipeline(s, o, prog)
+        if retry and not mask.any():
+            # nothing at the chosen scale: the base's curvature may swamp the relief there
+            # (a bumpy natural panel); try the scale where it does not yet
+            o = replace(o, base_scale=float(cap))
+            chosen["fallback"] = "curvature_cap"
+            b, fit, h, mask, region, tau, table = _pipeline(s, o, prog)
         prog.advance(prog.total - prog.done)
     return _annotated(mesh, o, s, b, fit, h, mask, region, tau, table, chosen)

@@ -20,10 +20,13 @@ for base); once the relief is resolved it settles. The change ratio
 base's roughness does not set it) falls; the base scale is where ``c_k`` first falls below 0.1
 (:data:`SETTLED`, interpolated in ``log sigma`` between the two ladder steps), else the scale of
 the smallest ``c_k``. The extraction itself does not extrapolate, so its heights carry the
-curvature term ``c sigma_k^2 = 2 (h_k - h_{k-1})``: the scale is capped at the last ladder step
-before that term's robust spread exceeds the relief's (``r_k``), then clipped to
-``[3 l, diag / 5]``. The ladder, the ratios, both spreads, the cap and the choice are returned
-for ``relief_info``.
+curvature term ``c sigma_k^2 = 2 (h_k - h_{k-1})``. The last ladder step before that term's
+robust spread over the base (all but the largest departures, 25 % of the area) exceeds the
+spread of ``r_k`` there (the base's own roughness and noise) is returned as
+``curvature_cap_mm``: ``extract_relief`` falls back to it when the chosen scale finds no
+relief (a strongly curved or bumpy base whose curvature swamps the carvings). The scale is
+clipped to ``[3 l, diag / 5]``. The ladder, the ratios, both spreads, the cap and the choice
+are returned for ``relief_info``.
 """
 
 from __future__ import annotations
@@ -37,6 +40,12 @@ from stelaevis.relief.smoothing import Grid, facing_bucket, smooth_normals
 MAX_SAMPLES = 100_000
 #: at scale sigma only vertices farther than EDGE_K sigma from a border or crease count
 EDGE_K = 1.0
+#: the scale is capped where the base's curvature term spreads this many times more than its
+#: roughness
+CURVATURE_K = 1.0
+#: ... over the base: all but the largest departures, this fraction of the area (the relief and
+#: the neighbourhood whose heights it moves)
+BASE_TOP = 0.25
 #: the relief has settled when it changes by less than this fraction over one sqrt(2) step
 SETTLED = 0.1
 
@@ -164,12 +173,24 @@ def auto_base_scale(V: np.ndarray, normals: np.ndarray, areas: np.ndarray, ell: 
     curv, rmad = [], []
     for k in range(1, len(hs)):
         use = keep if dE is None else keep & (dE > EDGE_K * ladder[k])
-        q, rr = 2.0 * (hs[k] - hs[k - 1])[use], rs[k - 1][use]
-        curv.append(float(1.4826 * np.median(np.abs(q - np.median(q)))) if q.size else 0.0)
-        rmad.append(float(1.4826 * np.median(np.abs(rr - np.median(rr)))) if rr.size else 0.0)
-    over = np.flatnonzero(np.asarray(curv) > np.asarray(rmad))
+        q, rr, ww = 2.0 * (hs[k] - hs[k - 1])[use], rs[k - 1][use], w[use]
+        if rr.size < 10:
+            curv.append(0.0)
+            rmad.append(0.0)
+            continue
+        # the base: all but the largest departures (BASE_TOP of the area)
+        dev = np.abs(rr - np.median(rr))
+        order = np.argsort(-dev)
+        cum = np.cumsum(ww[order])
+        base = np.ones(len(rr), dtype=bool)
+        base[order[: int(np.searchsorted(cum, BASE_TOP * cum[-1])) + 1]] = False
+        qb, rb = q[base], rr[base]
+        curv.append(float(1.4826 * np.median(np.abs(qb - np.median(qb)))))
+        rmad.append(float(1.4826 * np.median(np.abs(rb - np.median(rb)))))
+    over = np.flatnonzero(np.asarray(curv) > CURVATURE_K * np.asarray(rmad))
     cap = float(rl[max(int(over[0]) - 1, 0)]) if len(over) else float(rl[-1])
-    chosen = float(np.clip(min(chosen, cap), s_min, s_max))
+    chosen = float(np.clip(chosen, s_min, s_max))
+    cap = float(np.clip(cap, s_min, s_max))
     return chosen, {"ladder_mm": [float(x) for x in rl], "change_ratio": ratios,
                     "curvature_mad_mm": curv, "relief_mad_mm": rmad, "curvature_cap_mm": cap,
                     "chosen_mm": chosen, "samples": int(len(idx))}
