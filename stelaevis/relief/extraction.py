@@ -225,9 +225,9 @@ def _auto_scale(V, F, E, ecount, ell, areas, crease_angle, seed):
         ev = np.unique(E[edge].ravel())
         dE, _ = cKDTree(Vc[ev]).query(Vc, k=1)
     w = np.where(big, areas, 0.0)
-    if crease.any():
-        # a block: the face with the most vertices (the scanned, carved one; a closed model's
-        # sides and back are meshed coarser) sets the scale, as it would scanned alone
+    if crease.any() and not ((ecount == 1) & big[E[:, 0]]).any():
+        # a closed block: the face with the most vertices (the scanned, carved one; a closed
+        # model's sides and back are meshed coarser) sets the scale, as it would scanned alone
         nf, face = csgraph.connected_components(adjacency(E[~crease], len(V)), directed=False)
         counts = np.bincount(face[big], minlength=nf)
         w = np.where(face == int(np.argmax(counts)), w, 0.0)
