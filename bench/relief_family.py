@@ -7,8 +7,8 @@ cut, ``method="mixture"``), and prints
 IoU, precision, recall by true-depth band, the median height error on carvings deeper than
 1 mm, the closed-vs-open figures on the carved face, the chosen scale and the time per member.
 
-Run: ``python bench/relief_family.py [--members a,b] [--variants open,closed] [--big]``
-(``--big`` adds a 1 M vertex member: ``stela_wavy`` at scale 4, spacing 0.6 mm).
+Run: ``python bench/relief_family.py [--members a,b|none] [--variants open,closed] [--big]``
+(``--big`` adds a 1 M vertex member: ``stela_wavy`` at scale 4, spacing 1.4 mm: 1.2 x 1.6 m).
 """
 
 from __future__ import annotations
@@ -82,7 +82,7 @@ def main(argv=None):
           "baseline time (s) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     opened = {}
-    for name in args.members.split(","):
+    for name in ([] if args.members == "none" else args.members.split(",")):
         for var in args.variants.split(","):
             mesh = family.build(name, var)
             out, dt = _run(mesh)
@@ -118,12 +118,12 @@ def main(argv=None):
                       f"{dh:.3f} mm | false relief off the face: {false_off} vertices |",
                       flush=True)
     if args.big:
-        mesh = family.build("stela_wavy", "open", scale=4.0, spacing=0.6)
+        mesh = family.build("stela_wavy", "open", scale=4.0, spacing=1.4)
         out, dt = _run(mesh)
         sc = score(mesh, out)
         s_old = _old_scale(mesh)
         _, dt_b = _run(mesh, base_scale=s_old, two_pass=False, adaptive=False)
-        print(f"big: stela_wavy x4 at 0.6 mm, {mesh.n_points} vertices: {dt:.1f} s (IoU "
+        print(f"big: stela_wavy x4 at 1.4 mm, {mesh.n_points} vertices: {dt:.1f} s (IoU "
               f"{sc['iou']:.3f}, σ_B {relief_info(out)['base_scale_mm']:.1f} mm); baseline "
               f"one pass at a fixed {s_old:.1f} mm: {dt_b:.1f} s; ratio {dt / dt_b:.2f}")
 
