@@ -685,7 +685,7 @@ def _finish(V, F, true_h, m, variant, scale, spacing, elements, seed, front_inde
         mesh.point_data["carved_face"] = face.astype(np.uint8)
     mesh.field_data[N.SAMPLE] = np.array([f"family:{m.name}:{variant}"])
     mesh.field_data[N.MASK_THRESHOLD] = np.array([m.threshold])
-    mesh.field_data["unit"] = np.array(["mm"])
+    mesh.field_data[N.UNIT] = np.array(["mm"])
     mesh.field_data[N.DESIGN] = np.array([json.dumps({
         "member": m.name, "variant": variant, "base": m.base, "scale": scale,
         "spacing_mm": spacing, "roughness_rms_mm": m.roughness, "scan_noise_mm": m.noise,
@@ -925,7 +925,7 @@ def build(name: str, variant: str = "open", *, scale: float = 1.0,
     pyvista.PolyData
         The mesh (mm) with point arrays ``true_height``, ``true_relief_mask`` (and, closed,
         ``front_index`` and ``carved_face``), field data ``sample``, ``mask_threshold``,
-        ``unit`` and ``design`` (JSON).
+        ``stelaevis_unit`` ("mm") and ``design`` (JSON).
 
     Raises
     ------
