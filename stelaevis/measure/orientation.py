@@ -216,11 +216,11 @@ def _relief_scores(mesh, center, up, axes, detail, layer):
     """Relief score of each candidate side (:data:`CANDIDATES`), and the pixel size."""
     from scipy.ndimage import binary_erosion, gaussian_filter
 
-    from stelaevis.measure.projection import project
+    from stelaevis.measure._views import cast_views
 
     pixel = detail / DETAIL_PIXELS
     dirs = [-a for a in axes]  # viewing direction of a side: against its outward normal
-    rasters = project(mesh, sides=[], directions=dirs, up=up, pixel=pixel,
+    rasters = cast_views(mesh, sides=[], directions=dirs, up=up, pixel=pixel,
                       layer=layer, margin_px=int(math.ceil(3 * DETAIL_PIXELS)))
     scores = {}
     for name, r in zip(CANDIDATES, rasters):
@@ -279,7 +279,7 @@ def orientation(mesh: pv.PolyData, *, up: ArrayLike | None = None,
     InvalidMeshError
         A mesh of zero area.
     """
-    from stelaevis.measure.projection import principal_frame
+    from stelaevis.measure._views import principal_frame
 
     V, F = meshutil.triangles(mesh)
     if layer is not None and layer not in mesh.point_data.keys():
