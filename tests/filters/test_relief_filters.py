@@ -39,6 +39,9 @@ def test_relief_filter_pipeline_and_modified():
     src = _source(sq)  # keep the producer alive
     f.SetInputConnection(src.GetOutputPort())
     f.SetBaseScale(4.0)
+    # the half-height area of the design is the D.o.R. mixture cut's; the default hysteresis
+    # cut reaches the foot of the walls (docs/relief.md), so the area check names the mixture
+    f.SetMethod("mixture")
     out = run(f)
     assert out.point_data[N.RELIEF_MASK].sum() > 0
     assert relief.relief_table(out)[0]["area_mm2"] == pytest.approx(100.0, rel=0.1)
