@@ -112,6 +112,7 @@ def best_fit_planes(
     min_support: int = 5,
     progress_bar: bool = False,
     progress=None,
+    center: np.ndarray | None = None,
 ) -> Planes:
     """Best-fit regression plane within ``radius`` (mm) of each vertex (or of ``query_points``).
 
@@ -131,6 +132,10 @@ def best_fit_planes(
         fraction of a degree of the exact ones on smooth surfaces. True: one ball per point.
     query_points, query_normals : optional
         Evaluate the planes at other points than V (default: at V with ``normals``).
+    center : (3,) float, optional
+        The point whose rounding to a multiple of ``radius`` is the origin of the moments and
+        of the aggregation grids (default: the vertex centroid). A tile of a bigger mesh passes
+        the whole mesh's centroid, so that its cells and planes are the in-core ones.
 
     Returns
     -------
@@ -146,7 +151,8 @@ def best_fit_planes(
     cell = float(radius) / 6.0 if cell is None else float(cell)
     # centred moments (no cancellation in the covariance); the origin is rounded to a multiple
     # of the radius so that the aggregation grids (r/6, r/3) sit at fixed absolute positions
-    origin = np.round(V.mean(axis=0) / float(radius)) * float(radius)
+    ref = V.mean(axis=0) if center is None else np.asarray(center, dtype=np.float64)
+    origin = np.round(ref / float(radius)) * float(radius)
     Vc, Qc = V - origin, Q - origin  # centred moments: no cancellation in the covariance
     inv, W, S1, S2, SN, C = _aggregate(Vc, N, w, cell)
     cnt = np.bincount(inv, minlength=len(W)).astype(np.float64)

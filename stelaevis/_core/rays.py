@@ -55,16 +55,23 @@ class RayScene:
         Embree threads (0 = automatic).
     chunk : int
         Rays per Embree call.
+    center : (3,) float, optional
+        The point subtracted before the float32 conversion (default: the vertex centroid).
+        A tile of a bigger mesh passes the whole mesh's centroid, so that its triangles and
+        rays are the same float32 numbers as in-core (:mod:`stelaevis.tiles`).
     """
 
     def __init__(self, V: np.ndarray, F: np.ndarray, *, threads: int | None = None,
-                 chunk: int = DEFAULT_CHUNK):
+                 chunk: int = DEFAULT_CHUNK, center: np.ndarray | None = None):
         import open3d as o3d
 
         self._o3d = o3d
         V = np.asarray(V, dtype=np.float64)
         F = np.asarray(F, dtype=np.int64)
-        self.center = V.mean(axis=0) if len(V) else np.zeros(3)
+        if center is not None:      # tiling hook: the float32 frame of the whole mesh
+            self.center = np.asarray(center, dtype=np.float64).reshape(3).copy()
+        else:
+            self.center = V.mean(axis=0) if len(V) else np.zeros(3)
         self.threads = default_threads() if threads is None else int(threads)
         self.chunk = int(chunk)
         self.V = V

@@ -39,7 +39,7 @@ def expected_count(area_per_point: float, radius: float) -> float:
 def ball(points: np.ndarray, radius: float, *, area_per_point: float, k_max: int = 64,
          query: np.ndarray | None = None, normals: np.ndarray | None = None,
          query_normals: np.ndarray | None = None, facing: float = 0.0,
-         chunk: int = 65536, prog=None) -> Ball:
+         chunk: int = 65536, prog=None, center: np.ndarray | None = None) -> Ball:
     """Neighbours of each query point within ``radius`` (self included), padded to K columns.
 
     K = min(k_max, 1.15 × the expected count of a flat disc + 4), less where even the fullest
@@ -53,7 +53,9 @@ def ball(points: np.ndarray, radius: float, *, area_per_point: float, k_max: int
     The search is a compiled cell-grid search (cells of side r, float32 coordinates centred on
     the points' mean, as Open3D's hybrid search that it replaced: the same neighbour sets);
     each ball lists its points in the grid's order (a capped ball: its K nearest, nearest
-    first), the same whatever the thread count.
+    first), the same whatever the thread count. ``center``: the centre of the float32
+    coordinates (default: the points' mean); a tile of a bigger mesh passes the whole mesh's,
+    so that its balls hold the in-core neighbours.
     """
     P = np.asarray(points, dtype=np.float64)
     Q = P if query is None else np.asarray(query, dtype=np.float64)
@@ -75,7 +77,7 @@ def ball(points: np.ndarray, radius: float, *, area_per_point: float, k_max: int
     from stelaevis.dor import _curvature_kernels as ck
 
     # float32 coordinates centred on the points' mean for the search (the fits use float64)
-    origin = base_pts.mean(axis=0)
+    origin = base_pts.mean(axis=0) if center is None else np.asarray(center, dtype=np.float64)
     h = float(radius) * (1.0 + 1e-6)                      # cells of side ≥ r: 27 cover a ball
     grid = ck.grid_build(np.ascontiguousarray((base_pts - origin).astype(np.float32)), h)
     Q32 = np.ascontiguousarray((Q - origin).astype(np.float32))

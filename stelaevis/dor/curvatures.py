@@ -230,7 +230,9 @@ def _embed6(II: np.ndarray, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
     return out
 
 
-def base_tensor(field: Field, base_radius: float, *, passes: int = 3) -> np.ndarray:
+def base_tensor(field: Field, base_radius: float, *, passes: int = 3,
+                origin: np.ndarray | None = None,
+                center: np.ndarray | None = None) -> np.ndarray:
     """II of the base surface at each vertex, (e, f, g) in the vertex frame (§B3 step 1).
 
     The base curvature is a robust average of the curvature tensor field at the scale
@@ -247,13 +249,21 @@ def base_tensor(field: Field, base_radius: float, *, passes: int = 3) -> np.ndar
     to the object's radius of curvature is biased by the quartic terms (measured on a cylinder:
     +8 % with R = 1.5 × the ball radius, +24 % with R = 0.8 ×), and the robust weights keep a
     step or a band from bending the base.
+
+    ``origin`` (default: the vertices' lower corner) anchors the cell grid and ``center``
+    (default: the vertex centroid) centres the float32 search among the cells; a tile of a
+    bigger mesh passes the whole mesh's, so that its cells and their balls are the in-core
+    ones (:mod:`stelaevis.tiles`).
     """
     from scipy.spatial import cKDTree
 
     from stelaevis.dor import _curvature_kernels as ck
     V, jet = field.V, field.jet
     h = base_radius / 4.0
-    origin = V.min(axis=0)
+    origin = V.min(axis=0) if origin is None else np.asarray(origin, dtype=np.float64)
+    # the cell search is centred on the vertex centroid (not on the cells' own mean, which a
+    # tile of the mesh cannot know): the same neighbour cells in-core and tiled
+    center = V.mean(axis=0) if center is None else np.asarray(center, dtype=np.float64)
     key = np.floor((V - origin) / h).astype(np.int64)
     ax = np.argmax(np.abs(jet.n), axis=1)
     sgn = (jet.n[np.arange(len(V)), ax] > 0).astype(np.int64)
@@ -273,7 +283,8 @@ def base_tensor(field: Field, base_radius: float, *, passes: int = 3) -> np.ndar
     T6 = _embed6(jet.II, jet.t1, jet.t2)
     Tc = csum(T6) / cnt[:, None]
     off = np.array([1.0, 2.0, 2.0, 1.0, 2.0, 1.0])   # Frobenius norm of the 6-vector
-    nb = _jet.ball(C, base_radius, area_per_point=h * h, k_max=128, normals=Nc, facing=0.3)
+    nb = _jet.ball(C, base_radius, area_per_point=h * h, k_max=128, normals=Nc, facing=0.3,
+                   center=center)
     sig2 = 2.0 * (0.5 * base_radius) ** 2
     Tb = np.empty_like(Tc)
     for i in range(0, nc, 8192):
@@ -358,13 +369,16 @@ def _smooth_lines(field: Field, theta: np.ndarray, strength: np.ndarray,
 
 
 def prominent(field: Field, base_radius: float | None, *, smooth: int = 2,
-              prog: Progress | None = None) -> Field:
-    """Add the relief tensor, the prominent field and κ_p to a cubic ``field`` (in place)."""
+              prog: Progress | None = None, origin: np.ndarray | None = None,
+              center: np.ndarray | None = None) -> Field:
+    """Add the relief tensor, the prominent field and κ_p to a cubic ``field`` (in place).
+
+    ``origin``, ``center``: the base's frame (see :func:`base_tensor`), given by a tile."""
     jet = field.jet
     if base_radius is None:
         II_B = np.zeros_like(jet.II)
     else:
-        II_B = base_tensor(field, base_radius)
+        II_B = base_tensor(field, base_radius, origin=origin, center=center)
     field.II_R = jet.II - II_B
     theta, s0 = _jet.max_cubic_direction(jet.C)
     s0 = np.abs(s0)

@@ -40,14 +40,17 @@ class Tracer:
         number; farther faces subtend small solid angles and are ignored (see
         :func:`Tracer.winding`). Also how far (mm) past a segment's ends crossings are looked
         for when the segment itself crosses nothing.
+    center : (3,) float, optional
+        Centre of the float32 coordinates (default: the vertex centroid); a tile of a bigger
+        mesh passes the whole mesh's centroid (see :class:`~stelaevis._core.rays.RayScene`).
     """
 
     def __init__(self, V: np.ndarray, F: np.ndarray, *, threads: int | None = None,
-                 winding_radius: float = 20.0):
+                 winding_radius: float = 20.0, center: np.ndarray | None = None):
         import open3d as o3d
 
         self._o3d = o3d
-        self.rs = RayScene(V, F, threads=threads)
+        self.rs = RayScene(V, F, threads=threads, center=center)
         self.scene = self.rs.scene
         self.threads = self.rs.threads
         self.center = self.rs.center
