@@ -1,0 +1,448 @@
+"""What each capability needs to run per tile: parameters, halo, tile kernel, global finish.
+
+A capability here is a named entry of :data:`CAPABILITIES` with
+
+``resolve(params, stats)``
+    Checks the parameters as the in-core function does and fixes every automatic value
+    *once, globally* (the curvature radius from the streamed mean edge length, ...): a value
+    chosen per tile would differ between tiles. The result is recorded in the manifest.
+``halo(params, stats)``
+    How far (mm) from a vertex the in-core computation looks (:data:`HALOS`); the tile plan
+    grows every core box by it.
+``run(tile, params, frame)``
+    The in-core kernels on the tile mesh, in the whole mesh's frame (``frame``: centroid,
+    lower corner, mean edge, ... from :class:`~stelaevis.tiles.stats.MeshStats`), returning
+    per-vertex arrays for the core vertices and a few per-tile facts.
+``finish(ctx)``
+    The global pass after every tile: what depends on all vertices (the decile limits of the
+    grey map, the open-border flags, the automatic curvature contrast λ).
+
+Supported: ``ambient_occlusion`` (every sampled or scanned method but ``gi``, whose lights are
+at 100 m, and exact VO) and ``curvature_coloring`` (``cubic`` and ``rusinkiewicz``).
+``extract_relief`` has its halo and a plan (``docs/scale.md``) but no tiled kernel yet.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from stelaevis._core.errors import InvalidMeshError, InvalidParameterError
+
+#: relative safety margin on every halo (floating-point slack of the ball tests)
+HALO_MARGIN = 1.02
+
+
+@dataclass
+class Capability:
+    """A tileable capability (see the module docstring)."""
+
+    name: str
+    resolve: Callable
+    halo: Callable
+    run: Callable
+    finish: Callable
+    bytes_per_vertex: float         # peak memory of the tile kernel per loaded vertex
+    outputs: Callable               # params -> {array name: (dtype, width)}
+
+
+# ------------------------------------------------------------------------------------- AO
+_AO_DEFAULTS = dict(method="vo", radius=10.0, samples=16, seed=0, normal=None, azimuths=8,
+                    elevations=18, lights=1024, light_distance=1e5, light_domain="sphere",
+                    epsilon=None, mask_border=True, grey=True)
+_FRAMED = ("svf", "po", "no", "vo", "vo_positive", "vo_negative")
+
+
+def ao_resolve(params: dict, stats) -> dict:
+    """The parameters of :func:`stelaevis.ambient_occlusion`, checked, defaults filled."""
+    from stelaevis.occlusion import ambient as A
+
+    unknown = set(params) - set(_AO_DEFAULTS)
+    if unknown:
+        raise InvalidParameterError(
+            f"ambient_occlusion has no parameter(s) {sorted(unknown)}; known: "
+            f"{', '.join(sorted(_AO_DEFAULTS))}")
+    p = {**_AO_DEFAULTS, **params}
+    methods = A._methods_list(p["method"])
+    if "gi" in methods:
+        raise InvalidParameterError(
+            "method 'gi' cannot be tiled: its lights are 100 m away, so every vertex sees the "
+            "whole mesh; run it in-core (stelaevis.ambient_occlusion) on a decimated copy")
+    r = A._check_positive("radius (mm)", p["radius"])
+    if p["samples"] is None:
+        raise InvalidParameterError(
+            "exact VO (samples=None) is not tiled yet: give a sample count (e.g. 16)")
+    samples = int(A._check_positive("samples", p["samples"], integer=True))
+    A._check_positive("azimuths", p["azimuths"], integer=True)
+    if int(A._check_positive("elevations", p["elevations"], integer=True)) < 2:
+        raise InvalidParameterError(f"elevations must be >= 2, got {p['elevations']}")
+    if p["normal"] not in (None, "bfrp", "vertex"):
+        raise InvalidParameterError(f"normal must be 'bfrp' or 'vertex', got {p['normal']!r}")
+    if p["epsilon"] is not None:
+        A._check_positive("epsilon (mean edge lengths)", p["epsilon"], strict=False)
+    ell = float(stats.mean_edge)
+    if r <= ell:
+        raise InvalidParameterError(
+            f"radius {r:g} mm is not larger than the mean edge length {ell:.3g} mm: the ball "
+            "would see only the vertex's own triangles. Is the mesh in mm? Choose r of 1-3 "
+            "groove widths, e.g. 10 mm for deer stones")
+    return dict(p, method=methods, radius=r, samples=samples, seed=int(p["seed"]),
+                azimuths=int(p["azimuths"]), elevations=int(p["elevations"]),
+                mask_border=bool(p["mask_border"]), grey=bool(p["grey"]))
+
+
+def ao_halo(params: dict, stats) -> float:
+    """Reach of the occlusion kernels around a vertex, mm.
+
+    * chords and samples lie in the ball B(P, r); a chord that crosses nothing looks for the
+      nearest crossings up to the winding radius 2r past its ends, and the winding number
+      counts the faces within 2r of a point of the chord: 3r;
+    * the best-fit plane at P blends the planes of its 4 nearest sites (cells of r/3) fitted on
+      the cells (r/6) within r of them: about 2.5r;
+    * the height-field certificate reads the 27 cells of side r around P's cell: 2r;
+    * the horizon methods (svf, po, no) cast rays of length r.
+
+    Plus the longest edge twice (faces reaching into those balls are whole) and 2 %.
+    """
+    r = float(params["radius"])
+    return HALO_MARGIN * 3.0 * r + 2.0 * float(stats.max_edge)
+
+
+def _needs(p: dict):
+    methods, normal = p["method"], p["normal"]
+    planes = any(m == "ao_hemisphere_bfrp" or (m in _FRAMED and normal != "vertex")
+                 or (m == "ao_hemisphere" and normal == "bfrp") for m in methods)
+    vn = normal == "vertex" or any(m == "ao_sphere" or (m == "ao_hemisphere" and normal != "bfrp")
+                                   for m in methods)
+    return planes, vn
+
+
+def ao_outputs(p: dict) -> dict:
+    from stelaevis._core import names as N
+    from stelaevis.occlusion.ambient import ARRAY_NAMES
+
+    out = {}
+    for m in p["method"]:
+        out[ARRAY_NAMES[m]] = ("f8", 1)
+        if m == "vo":
+            out[N.VO_FRACTION] = ("f8", 1)
+    return out
+
+
+def ao_run(tm, p: dict, frame) -> dict:
+    """In-core :func:`stelaevis.ambient_occlusion` kernels on one tile, core vertices only."""
+    from stelaevis._core import meshutil
+    from stelaevis._core import names as N
+    from stelaevis._core.neighbours import best_fit_planes
+    from stelaevis.occlusion import ambient as A
+    from stelaevis.occlusion._inside import Tracer
+    from stelaevis.tiles.extract import open_edges
+
+    V, F = tm.V, tm.F
+    core = np.flatnonzero(tm.core)
+    r, samples, seed = p["radius"], p["samples"], p["seed"]
+    normal = p["normal"]
+    needs_planes, needs_vn = _needs(p)
+    planes_n = None
+    if needs_planes:
+        vn_a, va = meshutil.vertex_normals_and_areas(V, F)
+        pl = best_fit_planes(V, r, vn_a, weights=va, query_points=V[core],
+                             query_normals=vn_a[core], center=frame.center)
+        planes_n = np.zeros_like(V)
+        planes_n[core] = pl.normal
+        del vn_a, va, pl
+    vn = meshutil.vertex_normals(V, F) if needs_vn else None
+    tracer = Tracer(V, F, winding_radius=2.0 * r, center=frame.center)
+    # the per-mesh quantities of the whole mesh, not of the tile (ray step, origin offset)
+    tracer.cache["mean_edge"] = float(frame.mean_edge_ao)
+    tracer.cache["extent"] = float(frame.extent)
+
+    def fr(m):
+        if m == "ao_hemisphere_bfrp":
+            return planes_n
+        if m == "ao_hemisphere":
+            return planes_n if normal == "bfrp" else vn
+        return vn if normal == "vertex" else planes_n
+
+    arrays: dict[str, np.ndarray] = {}
+    vo_res = None
+    kw = dict(epsilon=p["epsilon"], tracer=tracer, vertices=core)
+    for m in p["method"]:
+        if m == "ao_sphere":
+            arrays[N.AO_SPHERE] = A.sphere_ao(V, F, r, samples, seed=seed, normals=vn, **kw)
+        elif m in ("ao_hemisphere", "ao_hemisphere_bfrp"):
+            arrays[A.ARRAY_NAMES[m]] = A.sphere_ao(V, F, r, samples, seed=seed,
+                                                   hemisphere=True, normals=fr(m), _tag=m,
+                                                   **kw)
+        elif m == "svf":
+            arrays[N.SVF] = A.sky_view_factor(V, F, r, azimuths=p["azimuths"],
+                                              elevations=p["elevations"], normals=fr(m), **kw)
+        elif m in ("po", "no"):
+            arrays[A.ARRAY_NAMES[m]] = A.openness(V, F, r, negative=(m == "no"),
+                                                  azimuths=p["azimuths"],
+                                                  elevations=p["elevations"], normals=fr(m),
+                                                  **kw)
+        elif m.startswith("vo"):
+            if vo_res is None:
+                vo_res = A.volumetric_obscurance(V, F, r, samples, seed=seed, normals=fr(m),
+                                                 **kw)
+            arrays[A.ARRAY_NAMES[m]] = vo_res[m]
+            if m == "vo":
+                arrays[N.VO_FRACTION] = vo_res["vo_fraction"]
+    # the open edges this tile owns (the lower end is a core vertex): each counted once
+    be = open_edges(tm)
+    lower = np.minimum(tm.gid[be[:, 0]], tm.gid[be[:, 1]])
+    own = tm.core[np.where(tm.gid[be[:, 0]] == lower, be[:, 0], be[:, 1])]
+    be = be[own]
+    edges = np.stack([V[be[:, 0]], V[be[:, 1]]], axis=1) if len(be) else np.empty((0, 2, 3))
+    return {"arrays": arrays, "extra": {"open_edges": edges}}
+
+
+def ao_finish(ctx) -> dict:
+    """Open-border flags (within r of an open edge of the whole mesh), grey map and RGB.
+
+    The open edges of every tile are gathered (each once), sampled as
+    :func:`stelaevis._core.meshutil.distance_to_boundary` samples them, and every vertex is
+    tested against them in blocks; the grey map's deciles are taken over all reliable vertices
+    (the rule of :func:`stelaevis.grey_map`).
+    """
+    from scipy.spatial import cKDTree
+
+    from stelaevis._core import names as N
+    from stelaevis.occlusion.ambient import ARRAY_NAMES, INVERTED
+
+    p, stats, store = ctx.params, ctx.stats, ctx.store
+    r = p["radius"]
+    n = stats.n_vertices
+    edges = ctx.gather_extra("open_edges")
+    edges = np.concatenate(edges) if edges else np.empty((0, 2, 3))
+    store.create(N.OPEN_BORDER, "u1", 1, fill=0)
+    if p["mask_border"] and len(edges):
+        a, b = edges[:, 0], edges[:, 1]
+        L = np.linalg.norm(b - a, axis=1)
+        # the unique-edge mean of the in-core border test: (Σ half-edges + Σ open edges) /
+        # (half-edges + open edges) on a manifold mesh
+        mean_unique = (stats.half_edge_sum + float(L.sum())) / (3 * stats.n_faces + len(L))
+        step = max(mean_unique / 4.0, 1e-12)
+        k = np.maximum(np.ceil(L / step).astype(int), 1)
+        idx = np.repeat(np.arange(len(edges)), k)
+        t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(k, k)
+        pts = np.vstack([a[idx] + t[:, None] * (b - a)[idx], b])
+        tree = cKDTree(pts)
+        for s, P in ctx.ply.vertex_chunks(ctx.block):
+            d, _ = tree.query(P, workers=-1, distance_upper_bound=r)
+            store.write(N.OPEN_BORDER, s, (d < r).astype(np.uint8))
+    out = {"open_edges": int(len(edges))}
+    if p["grey"]:
+        first = ARRAY_NAMES[p["method"][0]]
+        ref = ctx.store.load(first)[ctx.store.load(N.OPEN_BORDER) == 0]
+        ref = ref[np.isfinite(ref)]
+        store.create(N.GREY, "u1", 1, fill=128)
+        store.create(N.RGB, "u1", 3, fill=128)
+        limits = None
+        if len(ref):
+            qlo, qhi = (float(q) for q in np.quantile(ref, [0.1, 0.9]))
+            limits = [qlo, qhi]
+            del ref
+            inv = p["method"][0] in INVERTED
+            for s in range(0, n, ctx.block):
+                e = min(s + ctx.block, n)
+                gg = _grey_block(store.read(first, s, e), qlo, qhi, inv)
+                store.write(N.GREY, s, gg)
+                store.write(N.RGB, s, np.repeat(gg[:, None], 3, axis=1))
+        out["grey_limits"] = limits
+    return out
+
+
+def _grey_block(a: np.ndarray, qlo: float, qhi: float, invert: bool) -> np.ndarray:
+    """:func:`stelaevis.grey_map` for one block, with the global limits."""
+    out = np.full(len(a), 128, dtype=np.uint8)
+    ok = ~np.isnan(a)
+    if qhi > qlo:
+        y = (np.clip(a[ok], qlo, qhi) - qlo) / (qhi - qlo)
+        gg = np.rint(255.0 * y).astype(np.uint8)
+        out[ok] = 255 - gg if invert else gg
+    return out
+
+
+# ------------------------------------------------------------------------------ curvature
+_CC_DEFAULTS = dict(radius=None, base_radius=None, lam=None, colormap="grey", method="cubic")
+
+
+def cc_resolve(params: dict, stats) -> dict:
+    """The parameters of :func:`stelaevis.curvature_coloring`, with the automatic radius
+    (3 mean edge lengths, the streamed mean) and base radius (10 radii) fixed once."""
+    from stelaevis.dor import curvatures as C
+
+    unknown = set(params) - set(_CC_DEFAULTS)
+    if unknown:
+        raise InvalidParameterError(
+            f"curvature_coloring has no parameter(s) {sorted(unknown)} when tiled; known: "
+            f"{', '.join(sorted(_CC_DEFAULTS))}")
+    p = {**_CC_DEFAULTS, **params}
+    if p["colormap"] not in ("grey", "diverging"):
+        raise InvalidParameterError(
+            f"colormap must be 'grey' or 'diverging', got {p['colormap']!r}")
+    if p["method"] not in ("cubic", "rusinkiewicz"):
+        raise InvalidParameterError(
+            f"method must be 'cubic' or 'rusinkiewicz' (C is needed), got {p['method']!r}")
+    lam = None if p["lam"] is None else C._positive("lam", p["lam"])
+    if stats.n_vertices < 10:
+        raise InvalidMeshError(f"mesh has {stats.n_vertices} vertices: curvature needs at "
+                               "least 10")
+    ell = float(stats.mean_edge)
+    rus = p["method"] == "rusinkiewicz"
+    need = 1.0 if rus else 2.5
+    radius = C._positive("radius", p["radius"])
+    auto_radius = radius is None
+    if radius is None:
+        radius = C.RADIUS_EDGES * ell
+    elif radius < need * ell:
+        raise InvalidParameterError(
+            f"radius {radius:g} mm is below {need:g} mean edge lengths ({need * ell:.3g} mm): "
+            f"the ball holds too few vertices for a {'smoothing' if rus else 'cubic'} fit; use "
+            f"at least {need * ell:.3g} mm (default {C.RADIUS_EDGES:g} edges = "
+            f"{C.RADIUS_EDGES * ell:.3g} mm)")
+    if p["base_radius"] is not None and float(p["base_radius"]) == 0.0:
+        base = None
+    else:
+        base = C._positive("base_radius", p["base_radius"])
+        base = C.BASE_FACTOR * radius if base is None else base
+        if base <= radius:
+            raise InvalidParameterError(
+                f"base_radius ({base:g} mm) must exceed radius ({radius:g} mm): the base is "
+                "the surface smoothed at a larger scale (use 0 to keep the base curvature)")
+    return dict(radius=float(radius), base_radius=base, lam=lam, colormap=p["colormap"],
+                method=p["method"], radius_auto=auto_radius, mean_edge=ell,
+                ring_passes=C.ring_passes(float(radius), ell))
+
+
+def cc_halo(params: dict, stats) -> float:
+    """Reach of the curvature colouring around a vertex, mm.
+
+    * the frames: area normals averaged over 2 rings; the fit: the neighbours within r;
+    * the prominent direction: 2 passes of ``k`` 1-ring averages (``ring_passes``) of the
+      fitted line tensors (Rusinkiewicz: k more passes for its tensors);
+    * the base (radius R_B): the 4 nearest cells (side h = R_B/4) of a vertex, each averaging
+      the cells within R_B, each cell the mean of its vertices: R_B + 2h + √3 h ≈ 1.93 R_B,
+      plus the fit radius for the tensors of those vertices.
+
+    Rings are counted in longest edges; plus 4 longest edges and 2 %.
+    """
+    r = float(params["radius"])
+    e = float(stats.max_edge)
+    k = int(params["ring_passes"])
+    rings = 2 * k + (k if params["method"] == "rusinkiewicz" else 0) + 3
+    reach = r + rings * e
+    if params["base_radius"] is not None:
+        R = float(params["base_radius"])
+        reach = max(reach, R * (1.5 + np.sqrt(3) / 4) + r + 3 * e)
+    return HALO_MARGIN * reach + 4 * e
+
+
+def cc_outputs(p: dict) -> dict:
+    from stelaevis._core import names as N
+
+    return {N.PROMINENT_DIR: ("f8", 3), N.PROMINENT_CURVATURE: ("f8", 1)}
+
+
+def cc_run(tm, p: dict, frame) -> dict:
+    """In-core :func:`stelaevis.curvature_coloring` kernels on one tile (κ_p, v_p)."""
+    from stelaevis._core import names as N
+    from stelaevis.dor import _jet
+    from stelaevis.dor import curvatures as C
+
+    V, F = tm.V, tm.F
+    core = np.flatnonzero(tm.core)
+    radius = p["radius"]
+    if p["method"] == "rusinkiewicz":
+        jet, A, k = C._rusinkiewicz_jet(V, F, radius, None, ell=p["mean_edge"])
+        field = C.Field(V, F, radius, jet, None, _ring=(A, k))
+    else:
+        A = C.ring_matrix(F, len(V))
+        normals = C.smoothed_normals(V, F, A=A)
+        nb = _jet.ball(V, radius, area_per_point=frame.area_per_vertex, normals=normals,
+                       center=frame.center)
+        jet = _jet.jet_fit(V, normals, nb, cubic=True)
+        del nb
+        field = C.Field(V, F, radius, jet, None, _ring=(A, C.ring_passes(radius,
+                                                                         p["mean_edge"])))
+    degenerate = int(np.count_nonzero(field.jet.degenerate[core]))
+    C.prominent(field, p["base_radius"], origin=frame.lo, center=frame.center)
+    return {"arrays": {N.PROMINENT_DIR: field.prominent_dir[core],
+                       N.PROMINENT_CURVATURE: field.kappa_p[core]},
+            "extra": {"degenerate": degenerate}}
+
+
+def cc_finish(ctx) -> dict:
+    """The fit-support check, the automatic contrast λ = 1.5 / P99 |κ_p| over the whole mesh,
+    and the colour atan(λ κ_p) with its RGB, in blocks."""
+    from stelaevis._core import names as N
+    from stelaevis.dor import curvatures as C
+
+    p, n = ctx.params, ctx.stats.n_vertices
+    bad = sum(int(x) for x in ctx.gather_extra("degenerate")) / max(n, 1)
+    if bad > 0.5:
+        raise InvalidParameterError(
+            f"{100 * bad:.0f} % of the vertices have too few neighbours within radius "
+            f"{p['radius']:g} mm for the fit: increase the radius (the mesh may be sparser than "
+            "its mean edge length suggests)")
+    store = ctx.store
+    lam = p["lam"] if p["lam"] is not None else C.auto_lambda(store.load(N.PROMINENT_CURVATURE))
+    store.create(N.CURVATURE_COLOR, "f8", 1)
+    store.create(N.RGB, "u1", 3)
+    for s in range(0, n, ctx.block):
+        e = min(s + ctx.block, n)
+        v = np.arctan(lam * store.read(N.PROMINENT_CURVATURE, s, e))
+        store.write(N.CURVATURE_COLOR, s, v)
+        store.write(N.RGB, s, C.colour_values(v, p["colormap"]))
+    return {"curvature_lambda": float(lam), "lam_auto": p["lam"] is None}
+
+
+# --------------------------------------------------------------------------------- relief
+def relief_halo(params: dict, stats) -> float:
+    """Reach of the relief extraction's *local* steps around a vertex, mm: the base normals are
+    Gaussians of σ_B truncated at 4σ_B (twice: pass 1, then pass 2 with the dilated relief
+    left out), the local base level a Gaussian at σ_B. Its height integration and mixture
+    split are global; see ``docs/scale.md`` for the reconciliation plan."""
+    sigma = params.get("base_scale") or 8.0
+    return HALO_MARGIN * (2 * 4.0 * float(sigma) + float(sigma)) + 4 * float(stats.max_edge)
+
+
+CAPABILITIES: dict[str, Capability] = {
+    "ambient_occlusion": Capability("ambient_occlusion", ao_resolve, ao_halo, ao_run,
+                                    ao_finish, 900.0, ao_outputs),
+    "curvature_coloring": Capability("curvature_coloring", cc_resolve, cc_halo, cc_run,
+                                     cc_finish, 1100.0, cc_outputs),
+}
+
+#: capability name -> ``halo(params, mesh_stats)`` in mm (params as resolved)
+HALOS: dict[str, Callable] = {
+    "ambient_occlusion": ao_halo,
+    "curvature_coloring": cc_halo,
+    "extract_relief": relief_halo,
+}
+
+
+def get(name: str) -> Capability:
+    if name not in CAPABILITIES:
+        known = ", ".join(sorted(CAPABILITIES))
+        hint = (" (extract_relief: halo and plan only so far)" if name in HALOS else "")
+        raise InvalidParameterError(f"capability {name!r} cannot be tiled{hint}; tiled: {known}")
+    return CAPABILITIES[name]
+
+
+def halo(name: str, params: dict, mesh_stats) -> float:
+    """The halo (mm) of capability ``name`` for ``params`` on a mesh with ``mesh_stats``.
+
+    ``params`` are resolved first where the capability is tiled (automatic values fixed), so
+    ``halo("curvature_coloring", {}, stats)`` is the halo of the default radius.
+    """
+    if name in CAPABILITIES:
+        params = CAPABILITIES[name].resolve(dict(params), mesh_stats)
+    elif name not in HALOS:
+        raise InvalidParameterError(f"no halo known for capability {name!r}; known: "
+                                    f"{', '.join(sorted(HALOS))}")
+    return float(HALOS[name](params, mesh_stats))

@@ -1,0 +1,106 @@
+"""Cut one tile (core + halo) out of a big binary PLY without loading the rest.
+
+The tile holds every face with at least one vertex in the halo box (the core box grown by the
+halo) and the vertices of those faces; vertices keep the file's order and faces too (sorted
+global ids), so every per-vertex sum of the in-core kernels (normals, areas, ring averages)
+adds the same terms in the same order. Only the blocks of the file whose bounding box (for
+vertices) or vertex-id range (for faces) can touch the tile are read (the block index comes
+from :func:`~stelaevis.tiles.stats.mesh_stats`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stelaevis.tiles.plan import core_mask
+
+
+@dataclass
+class TileMesh:
+    """A tile's mesh: ``V`` (n, 3) float64 mm, ``F`` (m, 3) int64 local ids, ``gid`` (n,)
+    global vertex ids (ascending), ``core`` (n,) bool, ``fid`` (m,) global face ids, and
+    ``exact_edges``: per vertex, whether it lies in the halo box, where its edges are whole
+    (every face of an edge with such an end is in the tile, so the tile knows whether the edge
+    is open)."""
+
+    V: np.ndarray
+    F: np.ndarray
+    gid: np.ndarray
+    core: np.ndarray
+    fid: np.ndarray
+    exact_edges: np.ndarray
+
+    @property
+    def n_core(self) -> int:
+        return int(self.core.sum())
+
+
+def load_tile(ply, stats, lo, hi, halo: float) -> TileMesh:
+    """Read the tile with core box ``[lo, hi)`` and halo ``halo`` (mm) from ``ply``."""
+    lo = np.asarray(lo, float)
+    hi = np.asarray(hi, float)
+    e_lo, e_hi = lo - halo, hi + halo                     # the halo box E
+    m = 1.01 * float(stats.max_edge) + 1e-9
+    x_lo, x_hi = e_lo - m, e_hi + m                       # E grown by an edge: whole faces
+    block = int(stats.block)
+    vb = np.asarray(stats.vertex_blocks).reshape(-1, 6)
+    ids_parts, pos_parts, inE_parts = [], [], []
+    n = int(stats.n_vertices)
+    inE_all = np.zeros(n, dtype=bool)
+    for k in range(len(vb)):
+        if np.any(vb[k, 3:] < x_lo) or np.any(vb[k, :3] > x_hi):
+            continue
+        s = k * block
+        P = ply.xyz(ply.vertex_block(s, s + block), s)
+        keep = np.all((P >= x_lo) & (P <= x_hi), axis=1)
+        idx = np.flatnonzero(keep)
+        inE = np.all((P[idx] >= e_lo) & (P[idx] <= e_hi), axis=1)
+        ids_parts.append(idx + s)
+        pos_parts.append(P[idx])
+        inE_parts.append(inE)
+        inE_all[idx[inE] + s] = True
+    gidX = np.concatenate(ids_parts) if ids_parts else np.empty(0, np.int64)
+    PX = np.concatenate(pos_parts) if pos_parts else np.empty((0, 3))
+    inEX = np.concatenate(inE_parts) if inE_parts else np.empty(0, bool)
+    if len(gidX):
+        gmin, gmax = int(gidX[inEX].min(initial=n)), int(gidX[inEX].max(initial=-1))
+    else:
+        gmin, gmax = n, -1
+    fb = np.asarray(stats.face_blocks).reshape(-1, 2)
+    f_parts, fid_parts = [], []
+    for k in range(len(fb)):
+        if fb[k, 1] < gmin or fb[k, 0] > gmax:
+            continue
+        s = k * block
+        F = ply.face_block(s, s + block)
+        sel = np.flatnonzero(inE_all[F].any(axis=1))
+        f_parts.append(F[sel])
+        fid_parts.append(sel + s)
+    Fg = np.concatenate(f_parts) if f_parts else np.empty((0, 3), np.int64)
+    fid = np.concatenate(fid_parts) if fid_parts else np.empty(0, np.int64)
+    used = np.unique(Fg)
+    pos = np.searchsorted(gidX, used)
+    if len(used) and (np.any(pos >= len(gidX)) or np.any(gidX[np.minimum(pos, len(gidX) - 1)]
+                                                        != used)):
+        raise RuntimeError("a face of the tile reaches farther than the longest edge: the "
+                           "mesh statistics do not belong to this file")
+    V = PX[pos]
+    F = np.searchsorted(used, Fg)
+    return TileMesh(V=V, F=F, gid=used, core=core_mask(V, lo, hi), fid=fid,
+                    exact_edges=inEX[pos])
+
+
+def open_edges(tm: TileMesh) -> np.ndarray:
+    """Local (k, 2) open edges of the tile that are open in the whole mesh too.
+
+    An edge with an end in the halo box has all its faces in the tile, so its face count is the
+    in-core one; other edges (at the rim of the tile) are left out.
+    """
+    from stelaevis._core.meshutil import unique_edges
+
+    e, c = unique_edges(tm.F)
+    b = e[c == 1]
+    ok = tm.exact_edges[b[:, 0]] | tm.exact_edges[b[:, 1]]
+    return b[ok]

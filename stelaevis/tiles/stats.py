@@ -1,0 +1,232 @@
+"""One streaming pass over a big binary PLY: the global facts every tile must share.
+
+A tile sees only part of the mesh, but several quantities of the in-core kernels are properties
+of the *whole* mesh: the centroid (the float32 frame of the ray scene and of the neighbour
+searches), the lower corner (the anchor of the curvature base grid), the largest coordinate
+offset (the ray step), the mean edge length (the ray-origin offset, the automatic curvature
+radius, the smoothing passes), the area per vertex (the neighbour-ball size). They are measured
+here once, in the order the in-core code sums them where that order is sequential (centroid:
+bit for bit the in-core ``V.mean(axis=0)``; the curvature mean edge: bit for bit
+``stelaevis.dor.curvatures.mean_edge_length``), and handed to every tile.
+
+The same pass records a vertex-density histogram for the tile plan and, per block of the file,
+the bounding box of the vertices and the vertex-id range of the faces, so that a tile reads only
+the blocks that can touch it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from stelaevis._core.errors import MeshFileError
+
+#: rows per block of the stats pass and of the tile reads (the block index is per this size)
+BLOCK = 1 << 20
+#: cells of the density histogram along the longest axis
+HIST_CELLS = 128
+
+
+@dataclass
+class MeshStats:
+    """Global facts of a mesh file, measured in one streaming pass (:func:`mesh_stats`).
+
+    Attributes
+    ----------
+    path, sha256 : the file and its SHA-256 (the resume key).
+    n_vertices, n_faces : counts.
+    lo, hi : (3,) bounding box, mm.
+    center : (3,) vertex centroid, exactly the in-core ``V.mean(axis=0)``.
+    extent : max |V − center| over coordinates (at least 1), the in-core ray-step scale.
+    mean_edge : mean half-edge length (sequential sum in face order, as the curvature code).
+    max_edge : the longest edge (mm): the margin that keeps every face of a tile whole.
+    area : total surface area, mm².
+    half_edge_sum : Σ of the half-edge lengths (for the unique-edge mean of open borders).
+    hist, hist_origin, hist_cell : vertex counts on a grid of cubic cells (plan density).
+    vertex_blocks : (n_blocks, 6) bounding box (lo, hi) of each block of ``block`` vertices.
+    face_blocks : (n_blocks, 2) smallest and largest vertex id of each block of faces.
+    block : rows per block.
+    unit : the unit the file states, if any.
+    """
+
+    path: str
+    sha256: str
+    n_vertices: int
+    n_faces: int
+    lo: np.ndarray
+    hi: np.ndarray
+    center: np.ndarray
+    extent: float
+    mean_edge: float
+    max_edge: float
+    area: float
+    half_edge_sum: float
+    hist: np.ndarray
+    hist_origin: np.ndarray
+    hist_cell: float
+    vertex_blocks: np.ndarray
+    face_blocks: np.ndarray
+    block: int = BLOCK
+    unit: str | None = None
+    seconds: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def area_per_vertex(self) -> float:
+        return self.area / max(self.n_vertices, 1)
+
+    def to_json(self) -> dict:
+        """A JSON-able dict (arrays as lists; floats exact through ``repr``)."""
+        out = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = v.tolist() if isinstance(v, np.ndarray) else v
+        out["hist_shape"] = list(self.hist.shape)
+        out["hist"] = _rle(self.hist.ravel())
+        return out
+
+    @classmethod
+    def from_json(cls, d: dict) -> MeshStats:
+        d = dict(d)
+        shape = d.pop("hist_shape")
+        d["hist"] = _unrle(d["hist"]).reshape(shape)
+        for k in ("lo", "hi", "center", "hist_origin"):
+            d[k] = np.asarray(d[k], dtype=np.float64)
+        d["vertex_blocks"] = np.asarray(d["vertex_blocks"], dtype=np.float64).reshape(-1, 6)
+        d["face_blocks"] = np.asarray(d["face_blocks"], dtype=np.int64).reshape(-1, 2)
+        return cls(**d)
+
+
+def _rle(a: np.ndarray) -> list:
+    """Run-length code of a mostly-empty integer histogram: [value, run, value, run, ...]."""
+    if len(a) == 0:
+        return []
+    change = np.flatnonzero(np.diff(a)) + 1
+    starts = np.concatenate([[0], change])
+    runs = np.diff(np.concatenate([starts, [len(a)]]))
+    return np.stack([a[starts], runs], axis=1).ravel().tolist()
+
+
+def _unrle(r: list) -> np.ndarray:
+    r = np.asarray(r, dtype=np.int64).reshape(-1, 2)
+    return np.repeat(r[:, 0], r[:, 1])
+
+
+def sha256_file(path: str, chunk: int = 1 << 24) -> str:
+    """SHA-256 of a file, read in blocks (constant memory)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while True:
+            b = fh.read(chunk)
+            if not b:
+                break
+            h.update(b)
+    return h.hexdigest()
+
+
+def mesh_stats(path: str | os.PathLike, *, block: int = BLOCK, sha256: str | None = None,
+               progress=None) -> MeshStats:
+    """Measure the global facts of a binary PLY in one streaming pass (constant memory).
+
+    Memory: one block of vertices and faces, plus the vertex positions gathered by the
+    faces through a read-only memory map of the file (the page cache, shared by processes).
+
+    Raises
+    ------
+    MeshFileError
+        Everything :class:`~stelaevis.io.stream.PlyFile` refuses, NaN coordinates, face
+        corners out of range, a mesh without faces.
+    """
+    import time
+
+    from stelaevis.io.stream import PlyFile
+
+    t0 = time.perf_counter()
+    path = os.fspath(path)
+    ply = PlyFile(path)
+    nv, nf = ply.n_vertices, ply.n_faces
+    if nv == 0:
+        raise MeshFileError(path, "contains no vertices", "the file is empty or not a mesh")
+    if nf == 0:
+        raise MeshFileError(path, f"has {nv:,} points but no faces: it is a point cloud, and "
+                            "stelaevis needs a triangle surface",
+                            "reconstruct a surface first, e.g. screened Poisson "
+                            "reconstruction in MeshLab, CloudCompare or Open3D")
+    sha = sha256 or sha256_file(path)
+    nblocks_v = -(-nv // block)
+    total = nblocks_v * 2 + 2 * (-(-nf // block))
+    done = 0
+
+    def tick():
+        nonlocal done
+        done += 1
+        if progress is not None and progress(min(done / total, 1.0), "mesh statistics") is False:
+            from stelaevis._core.errors import Cancelled
+
+            raise Cancelled("mesh statistics cancelled")
+
+    # pass 1: bounding box, centroid (sequential sum, as numpy's axis-0 mean), block boxes
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    run = np.zeros(3)
+    vblocks = np.empty((nblocks_v, 6))
+    for k, (_, P) in enumerate(ply.vertex_chunks(block)):
+        lo = np.minimum(lo, P.min(axis=0))
+        hi = np.maximum(hi, P.max(axis=0))
+        vblocks[k, :3], vblocks[k, 3:] = P.min(axis=0), P.max(axis=0)
+        run = np.add.reduce(np.vstack([run[None], P]), axis=0)
+        tick()
+    center = run / nv
+    ext = max(float(np.max(np.maximum(hi - center, center - lo))), 1.0)
+    # density histogram on cubic cells (HIST_CELLS along the longest axis)
+    span = np.maximum(hi - lo, 1e-9)
+    cell = float(span.max() / HIST_CELLS)
+    dims = np.maximum(np.ceil(span / cell).astype(np.int64), 1)
+    while int(np.prod(dims)) > 8_000_000:
+        cell *= 1.25
+        dims = np.maximum(np.ceil(span / cell).astype(np.int64), 1)
+    hist = np.zeros(int(np.prod(dims)), dtype=np.int64)
+    for _, P in ply.vertex_chunks(block):
+        c = np.minimum(((P - lo) / cell).astype(np.int64), dims - 1)
+        hist += np.bincount((c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2],
+                            minlength=len(hist))
+        tick()
+    # pass 2: faces: edge lengths (sequential in face order), longest edge, area, id ranges
+    nblocks_f = -(-nf // block)
+    fblocks = np.empty((nblocks_f, 2), dtype=np.int64)
+    esum = 0.0
+    emax = 0.0
+    area = 0.0
+    for k, (_, F) in enumerate(ply.face_chunks(block)):
+        fblocks[k] = int(F.min()), int(F.max())
+        tick()
+        u, inv = np.unique(F, return_inverse=True)
+        Pu = ply.points(u)
+        T = Pu[inv.reshape(-1, 3)]
+        del Pu, inv, u
+        L = np.empty((len(F), 3))
+        for j in range(3):
+            d = T[:, (j + 1) % 3] - T[:, j]
+            d0, d1, d2 = d[:, 0], d[:, 1], d[:, 2]
+            L[:, j] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        # the curvature code's compiled loop adds the half-edges one by one in face order:
+        # a cumulative sum that starts from the running total is the same chain of additions
+        esum = float(np.cumsum(np.concatenate([[esum], L.ravel()]))[-1])
+        emax = max(emax, float(L.max()))
+        e = T[:, 1] - T[:, 0]
+        g = T[:, 2] - T[:, 0]
+        cr = np.cross(e, g)
+        area += 0.5 * float(np.sqrt(np.einsum("ij,ij->i", cr, cr)).sum())
+        tick()
+    ply.close()
+    return MeshStats(path=path, sha256=sha, n_vertices=nv, n_faces=nf, lo=lo, hi=hi,
+                     center=center, extent=ext, mean_edge=esum / (3 * nf), max_edge=emax,
+                     area=area, half_edge_sum=esum, hist=hist.reshape(tuple(dims)),
+                     hist_origin=lo.copy(), hist_cell=cell, vertex_blocks=vblocks,
+                     face_blocks=fblocks, block=block, unit=ply.unit,
+                     seconds=time.perf_counter() - t0)
