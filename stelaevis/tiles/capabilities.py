@@ -231,9 +231,19 @@ def ao_finish(ctx) -> dict:
         t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(k, k)
         pts = np.vstack([a[idx] + t[:, None] * (b - a)[idx], b])
         tree = cKDTree(pts)
+        # only vertices in the 27 cells (side r) around a sample's cell can be within r of it
+        o = np.asarray(stats.lo, float) - 2 * r
+        keys = _cell_keys(pts, r, o)
+        near = np.unique((keys[:, None, :] + _OFFS[None]).reshape(-1, 3) @ _PACK)
         for s, P in ctx.ply.vertex_chunks(ctx.block):
-            d, _ = tree.query(P, workers=-1, distance_upper_bound=r)
-            store.write(N.OPEN_BORDER, s, (d < r).astype(np.uint8))
+            kv = _cell_keys(P, r, o) @ _PACK
+            pos = np.minimum(np.searchsorted(near, kv), len(near) - 1)
+            cand = np.flatnonzero(near[pos] == kv)
+            flag = np.zeros(len(P), np.uint8)
+            if len(cand):
+                d, _ = tree.query(P[cand], workers=-1, distance_upper_bound=r)
+                flag[cand] = d < r
+            store.write(N.OPEN_BORDER, s, flag)
     out = {"open_edges": int(len(edges))}
     if p["grey"]:
         first = ARRAY_NAMES[p["method"][0]]
@@ -254,6 +264,16 @@ def ao_finish(ctx) -> dict:
                 store.write(N.RGB, s, np.repeat(gg[:, None], 3, axis=1))
         out["grey_limits"] = limits
     return out
+
+
+_OFFS = np.stack(np.meshgrid(*([np.arange(-1, 2)] * 3), indexing="ij"), -1).reshape(-1, 3)
+_PACK = np.array([1 << 42, 1 << 21, 1], dtype=np.int64)
+
+
+def _cell_keys(P: np.ndarray, size: float, origin: np.ndarray) -> np.ndarray:
+    """Integer cell coordinates (side ``size``) from ``origin`` (below every point), clipped to
+    21 bits per axis (2 M cells: 20 km at r = 10 mm; beyond, cells merge, still correct)."""
+    return np.clip(np.floor((P - origin) / size).astype(np.int64), 1, (1 << 21) - 2)
 
 
 def _grey_block(a: np.ndarray, qlo: float, qhi: float, invert: bool) -> np.ndarray:

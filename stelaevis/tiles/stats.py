@@ -196,33 +196,28 @@ def mesh_stats(path: str | os.PathLike, *, block: int = BLOCK, sha256: str | Non
         hist += np.bincount((c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2],
                             minlength=len(hist))
         tick()
-    # pass 2: faces: edge lengths (sequential in face order), longest edge, area, id ranges
+    # pass 2: faces: edge lengths (sequential in face order), longest edge, area, id ranges,
+    # one compiled loop per block over the coordinates through the file's memory map
+    from stelaevis.tiles._kernels import face_pass
+
     nblocks_f = -(-nf // block)
     fblocks = np.empty((nblocks_f, 2), dtype=np.int64)
     esum = 0.0
     emax = 0.0
     area = 0.0
+    rec = ply.vertex_records()
+    cols = [rec[k] for k in ("x", "y", "z")]
+    if any(c.dtype.byteorder not in ("=", "|", "<" if np.little_endian else ">")
+           for c in cols):
+        cols = [np.ascontiguousarray(c, dtype=c.dtype.newbyteorder("=")) for c in cols]
     for k, (_, F) in enumerate(ply.face_chunks(block)):
-        fblocks[k] = int(F.min()), int(F.max())
         tick()
-        u, inv = np.unique(F, return_inverse=True)
-        Pu = ply.points(u)
-        T = Pu[inv.reshape(-1, 3)]
-        del Pu, inv, u
-        L = np.empty((len(F), 3))
-        for j in range(3):
-            d = T[:, (j + 1) % 3] - T[:, j]
-            d0, d1, d2 = d[:, 0], d[:, 1], d[:, 2]
-            L[:, j] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        # the curvature code's compiled loop adds the half-edges one by one in face order:
-        # a cumulative sum that starts from the running total is the same chain of additions
-        esum = float(np.cumsum(np.concatenate([[esum], L.ravel()]))[-1])
-        emax = max(emax, float(L.max()))
-        e = T[:, 1] - T[:, 0]
-        g = T[:, 2] - T[:, 0]
-        cr = np.cross(e, g)
-        area += 0.5 * float(np.sqrt(np.einsum("ij,ij->i", cr, cr)).sum())
+        esum, emx, ar, flo, fhi = face_pass(cols[0], cols[1], cols[2], F, esum)
+        fblocks[k] = flo, fhi
+        emax = max(emax, emx)
+        area += ar
         tick()
+    del rec, cols
     ply.close()
     return MeshStats(path=path, sha256=sha, n_vertices=nv, n_faces=nf, lo=lo, hi=hi,
                      center=center, extent=ext, mean_edge=esum / (3 * nf), max_edge=emax,

@@ -1,0 +1,42 @@
+"""Compiled loops of the streaming statistics pass (numba; cached on disk after the first run)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def face_pass(x, y, z, F, esum):
+    """Over the faces ``F`` (k, 3) of float32 coordinate columns ``x, y, z`` (any stride):
+    the running half-edge sum continued from ``esum`` one edge at a time in face order (the
+    order of :func:`stelaevis.dor._curvature_kernels.edge_length_sum`), the longest edge,
+    the area and the smallest and largest vertex id."""
+    emax = 0.0
+    area = 0.0
+    lo = np.int64(1) << 62
+    hi = np.int64(-1)
+    for f in range(F.shape[0]):
+        for j in range(3):
+            a = F[f, j]
+            b = F[f, (j + 1) % 3]
+            lo = min(lo, a)
+            hi = max(hi, a)
+            d0 = np.float64(x[b]) - np.float64(x[a])
+            d1 = np.float64(y[b]) - np.float64(y[a])
+            d2 = np.float64(z[b]) - np.float64(z[a])
+            ln = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            esum += ln
+            emax = max(emax, ln)
+        a, b, c = F[f, 0], F[f, 1], F[f, 2]
+        e0 = np.float64(x[b]) - np.float64(x[a])
+        e1 = np.float64(y[b]) - np.float64(y[a])
+        e2 = np.float64(z[b]) - np.float64(z[a])
+        g0 = np.float64(x[c]) - np.float64(x[a])
+        g1 = np.float64(y[c]) - np.float64(y[a])
+        g2 = np.float64(z[c]) - np.float64(z[a])
+        n0 = e1 * g2 - e2 * g1
+        n1 = e2 * g0 - e0 * g2
+        n2 = e0 * g1 - e1 * g0
+        area += 0.5 * np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    return esum, emax, area, lo, hi

@@ -1,0 +1,260 @@
+"""Tiling with halos (stelaevis.tiles): plans, tile cuts, seams equal to in-core, resume, Dask.
+
+The seam tests run a capability tile by tile and compare every vertex with the in-core result
+of the same file: deterministic and counter-based sampled methods must agree within 1e-6
+relative (they agree bit for bit for the occlusion family, to ~1e-10 for the curvature
+colouring, whose neighbour sums are added in another order). The Dask test kills a worker
+process in the middle of a run and counts, in the run's event log, that no finished tile was
+computed again.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import warnings
+
+import numpy as np
+import pytest
+
+import stelaevis
+from stelaevis import synthetic
+from stelaevis._core.errors import Cancelled, InvalidParameterError
+from stelaevis.io.stream import PlyFile
+from stelaevis.tiles import (
+    HALOS,
+    halo,
+    load_tile,
+    mesh_stats,
+    plan_tiles,
+    read_events,
+    run_tiled,
+    write_stela_ply,
+)
+
+
+def _rotation(angle, axis):
+    k = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+@pytest.fixture(scope="module")
+def stela(tmp_path_factory):
+    p = tmp_path_factory.mktemp("tiles") / "stela.ply"
+    write_stela_ply(p, nx=110, ny=220, spacing=0.5)
+    return p
+
+
+def _read(p):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return stelaevis.read(p, units="mm")
+
+
+def _assert_close(a, b, rtol=1e-6, name=""):
+    a = np.asarray(a, np.float64)
+    b = np.asarray(b, np.float64)
+    assert a.shape == b.shape, name
+    same = (a == b) | (np.isnan(a) & np.isnan(b))
+    with np.errstate(invalid="ignore"):         # inf - inf where both are inf: same
+        err = np.abs(a - b) / np.maximum(np.abs(b), 1e-12)
+    bad = ~same & ~(err <= rtol)
+    assert not bad.any(), f"{name}: {int(bad.sum())} vertices differ, max rel {err[bad].max()}"
+
+
+def test_stats_match_the_in_core_frame(stela):
+    from stelaevis.dor.curvatures import mean_edge_length
+
+    st = mesh_stats(stela)
+    m = _read(stela)
+    V = np.asarray(m.points, np.float64)
+    assert np.array_equal(st.center, V.mean(axis=0))            # bit for bit
+    assert st.mean_edge == mean_edge_length(V, m.regular_faces)  # bit for bit
+    assert np.array_equal(st.lo, V.min(axis=0)) and np.array_equal(st.hi, V.max(axis=0))
+    assert st.extent == max(float(np.abs(V - V.mean(axis=0)).max()), 1.0)
+    assert st.hist.sum() == st.n_vertices == m.n_points and st.n_faces == m.n_cells
+    assert np.isclose(st.area, m.area, rtol=1e-9)
+
+
+def test_plan_partitions_the_vertices_and_respects_the_budget(stela):
+    from stelaevis.tiles.plan import core_mask
+
+    st = mesh_stats(stela)
+    plan = plan_tiles(st, 6.0, budget=9000)
+    assert len(plan) > 2
+    V = _read(stela).points
+    owners = np.zeros(len(V), int)
+    for t in plan.tiles:
+        owners += core_mask(np.asarray(V, float), t.lo, t.hi)
+        assert t.n_load <= 9000
+    assert (owners == 1).all()
+    with pytest.raises(InvalidParameterError, match="halo"):
+        plan_tiles(st, 40.0, budget=2000)
+
+
+def test_a_tile_holds_the_whole_star_of_its_vertices(stela):
+    st = mesh_stats(stela)
+    plan = plan_tiles(st, 4.0, n_tiles=4)
+    m = _read(stela)
+    F = m.regular_faces
+    deg = np.bincount(F.ravel(), minlength=m.n_points)
+    seen = np.zeros(m.n_points, int)
+    for t in plan.tiles:
+        tm = load_tile(PlyFile(stela), st, t.lo, t.hi, plan.halo)
+        assert np.all(np.diff(tm.gid) > 0) and np.all(np.diff(tm.fid) > 0)  # file order
+        assert np.array_equal(tm.gid[tm.F], F[tm.fid])
+        # every vertex within the halo of the core has all its faces in the tile
+        d = np.bincount(tm.F.ravel(), minlength=len(tm.V))
+        inner = tm.exact_edges
+        assert np.array_equal(d[inner], deg[tm.gid[inner]])
+        seen[tm.gid[tm.core]] += 1
+    assert (seen == 1).all()
+
+
+def test_halos_of_every_capability(stela):
+    st = mesh_stats(stela)
+    assert set(HALOS) >= {"ambient_occlusion", "curvature_coloring", "extract_relief"}
+    h = halo("ambient_occlusion", {"radius": 5.0}, st)
+    assert 15.0 < h < 15.0 * 1.05 + 2 * st.max_edge
+    hc = halo("curvature_coloring", {}, st)       # default radius 3 ℓ, base 10 r
+    r = 3 * st.mean_edge
+    assert 1.93 * 10 * r < hc < 2.2 * 10 * r + 10 * st.max_edge
+    k = 5                                          # ring passes at 3 edges
+    assert halo("curvature_coloring", {"base_radius": 0}, st) == pytest.approx(
+        1.02 * (r + (2 * k + 3) * st.max_edge) + 4 * st.max_edge)
+    assert halo("extract_relief", {"base_scale": 4.0}, st) > 32.0
+    with pytest.raises(InvalidParameterError, match="gi"):
+        halo("ambient_occlusion", {"method": "gi"}, st)
+
+
+@pytest.mark.parametrize("case", ["open", "holes", "closed"])
+def test_occlusion_seams_equal_in_core(tmp_path, stela, case):
+    if case == "open":
+        path = stela
+    else:
+        hf = synthetic.height_field(lambda x, y: 0.8 * np.sin(x / 4) * np.cos(y / 5),
+                                    size=(50, 70), spacing=0.5)
+        mesh = synthetic.punch_holes(hf, [(-8, 5), (10, -12)], 3.0) if case == "holes" \
+            else synthetic.slab(hf, 8.0)
+        # a generic pose, as a scan has: on a grid aligned with the kernels' cells, exactly
+        # equidistant cells tie in the k-nearest searches, and a k-d tree breaks ties by its
+        # shape, which depends on the tile (see docs/scale.md)
+        mesh.points = np.asarray(mesh.points) @ _rotation(0.3, (1.0, 2.0, 3.0)).T + 0.37
+        path = tmp_path / f"{case}.ply"
+        stelaevis.write(mesh, path)
+    methods = ["vo", "po", "ao_hemisphere_bfrp", "ao_sphere"] if case == "open" else ["vo"]
+    params = {"method": methods, "radius": 4.0, "samples": 8, "azimuths": 4,
+              "elevations": 6}
+    res = run_tiled(path, "ambient_occlusion", params, tmp_path / "out", tiles=5,
+                    scheduler="serial")
+    assert res.n_tiles >= 5 and len(res.computed) == res.n_tiles
+    ref = stelaevis.ambient_occlusion(_read(path), **params)
+    border = np.load(res.arrays["open_border"])
+    inner = border == 0
+    for name in ("vo", "vo_fraction", "po", "ao_hemisphere_bfrp", "ao_sphere",
+                 "open_border", "grey", "RGB"):
+        if name in ref.point_data.keys():
+            a, b = np.load(res.arrays[name]), np.asarray(ref.point_data[name])
+            if name == "po":
+                # the nadir ray of openness passes exactly through its vertex: at a vertex of
+                # an open edge Embree's hit-or-miss there depends on the scene it is built on
+                # (seen on 6 of 24 200 vertices, all flagged open_border, the unreliable ones)
+                assert np.count_nonzero(a[~inner] != b[~inner]) <= 0.01 * (~inner).sum()
+                a, b = a[inner], b[inner]
+            _assert_close(a, b, 1e-6, name)
+    assert border.any() == (case != "closed")      # no false borders at the tile cuts
+
+
+def test_curvature_seams_equal_in_core(tmp_path, stela):
+    res = run_tiled(stela, "curvature_coloring", {"base_radius": 6.0},
+                    tmp_path / "cc.ply", tiles=4, scheduler="serial")
+    assert res.params["radius_auto"] and res.n_tiles >= 4
+    m = _read(stela)
+    ref = stelaevis.curvature_coloring(m, base_radius=6.0)   # auto radius in-core
+    assert res.params["radius"] == pytest.approx(3 * res.params["mean_edge"])
+    out = _read(tmp_path / "cc.ply")
+    for name in ("prominent_curvature", "prominent_dir", "curvature_color"):
+        _assert_close(out.point_data[name], ref.point_data[name], 1e-6, name)
+    assert res.finish["curvature_lambda"] == pytest.approx(
+        float(ref.field_data["curvature_lambda"][0]), rel=1e-9)
+    assert np.array_equal(out.point_data["RGB"], ref.point_data["RGB"])
+    assert np.array_equal(out.points, m.points)
+
+
+def test_cancel_then_resume_computes_only_the_rest(tmp_path, stela):
+    params = {"method": "vo", "radius": 4.0, "samples": 8}
+    seen = []
+
+    def stop_after_two(fraction, message):
+        seen.append(message)
+        if message.startswith("2 of"):
+            return False
+        return None
+
+    out = tmp_path / "vo"
+    with pytest.raises(Cancelled):
+        run_tiled(stela, "ambient_occlusion", params, out, tiles=6, scheduler="serial",
+                  progress=stop_after_two)
+    work = str(out) + ".tiles"
+    first = [t for k, t, _ in read_events(work) if k == "done"]
+    assert len(first) == 2
+    res = run_tiled(stela, "ambient_occlusion", params, out, tiles=6, scheduler="serial")
+    assert sorted(res.reused) == sorted(first)
+    assert sorted(res.computed) == sorted(set(range(res.n_tiles)) - set(first))
+    done = [t for k, t, _ in read_events(work) if k == "done"]
+    assert sorted(done) == list(range(res.n_tiles))           # every tile computed once
+    ref = stelaevis.ambient_occlusion(_read(stela), **params)
+    _assert_close(np.load(res.arrays["vo"]), ref.point_data["vo"], 0.0, "vo")
+    # a finished run is not redone; other parameters are a new run
+    again = run_tiled(stela, "ambient_occlusion", params, out, tiles=6, scheduler="serial")
+    assert again.computed == [] and len(read_events(work)) == len(read_events(work))
+    with pytest.raises(stelaevis.MeshFileError, match="already exists"):
+        run_tiled(stela, "ambient_occlusion", {**params, "seed": 1}, out, tiles=6,
+                  scheduler="serial")
+
+
+@pytest.mark.slow
+def test_dask_run_survives_a_killed_worker_without_recomputing(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    path = tmp_path / "s.ply"
+    write_stela_ply(path, nx=160, ny=320, spacing=0.5)
+    params = {"method": "vo", "radius": 5.0, "samples": 16}
+    env = {"STELAEVIS_THREADS": "1", "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    killed = {}
+    work = str(tmp_path / "vo.ply") + ".tiles"
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, memory_limit="3GB",
+                                  env=env) as cluster, distributed.Client(cluster) as client:
+        client.run(lambda: __import__("stelaevis.tiles.run"))     # warm imports
+
+        def kill_one(fraction, message):
+            # after the first finished tile, kill a worker that is computing another one
+            if not killed and message.startswith("1 of"):
+                busy = [w for w, tasks in client.processing().items() if tasks]
+                pids = client.run(os.getpid)
+                victim = busy[0] if busy else next(iter(pids))
+                ev = read_events(work)
+                killed["done"] = {t for k, t, _ in ev if k == "done"}
+                killed["in_flight"] = {t for k, t, pid in ev if k == "start"
+                                       and pid == pids[victim]} - killed["done"]
+                os.kill(pids[victim], signal.SIGKILL)
+
+        res = run_tiled(path, "ambient_occlusion", params, tmp_path / "vo.ply", tiles=8,
+                        scheduler=client, progress=kill_one)
+    assert killed, "no worker was killed"
+    ev = read_events(res.work_dir)
+    done = [t for k, t, _ in ev if k == "done"]
+    starts = [t for k, t, _ in ev if k == "start"]
+    assert sorted(done) == list(range(res.n_tiles)), "each tile finished exactly once"
+    # the tile in flight on the killed worker ran twice, every other tile once; in
+    # particular no tile finished before the kill was computed again
+    assert len(killed["in_flight"]) == 1, killed
+    assert len(starts) == res.n_tiles + 1
+    assert all(starts.count(t) == (2 if t in killed["in_flight"] else 1)
+               for t in range(res.n_tiles))
+    assert killed["done"] and all(starts.count(t) == 1 for t in killed["done"])
+    assert len(res.computed) == res.n_tiles and len({*res.worker_peak_rss}) >= 2
+    ref = stelaevis.ambient_occlusion(_read(path), **params)
+    out = _read(tmp_path / "vo.ply")
+    _assert_close(out.point_data["vo"], ref.point_data["vo"], 0.0, "vo")
