@@ -433,9 +433,9 @@ def relief_halo(params: dict, stats) -> float:
 
 CAPABILITIES: dict[str, Capability] = {
     "ambient_occlusion": Capability("ambient_occlusion", ao_resolve, ao_halo, ao_run,
-                                    ao_finish, 900.0, ao_outputs),
+                                    ao_finish, 800.0, ao_outputs),
     "curvature_coloring": Capability("curvature_coloring", cc_resolve, cc_halo, cc_run,
-                                     cc_finish, 1100.0, cc_outputs),
+                                     cc_finish, 800.0, cc_outputs),
 }
 
 #: capability name -> ``halo(params, mesh_stats)`` in mm (params as resolved)

@@ -47,7 +47,18 @@ def parse_bytes(value) -> int:
 
 
 def peak_rss() -> int:
-    """Peak resident memory of this process so far, bytes (Linux ru_maxrss is in kB)."""
+    """Peak resident memory of this process so far, bytes.
+
+    Linux: ``VmHWM`` of ``/proc/self/status`` (the high-water mark of this program's own
+    memory). ``ru_maxrss`` is the fallback; on Linux it also counts the parent's memory at
+    the fork of a spawned worker (it survives ``execve``), so it overstates workers."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
     import resource
 
     return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024
@@ -448,8 +459,10 @@ def run_tiled(path: str | os.PathLike, capability: str, params: dict | None = No
                           "capability": capability, "params": p, "halo": halo_mm},
                          sort_keys=True, default=_json_default)
     key = hashlib.sha256(key_src.encode()).hexdigest()
+    # a worker holds ~0.45 GB before its first tile (Python, numpy, Open3D, numba); the
+    # tile's estimate (histogram cells) is an upper bound of what it loads
     budget = int(max_tile_vertices) if max_tile_vertices else \
-        max(int(0.55 * (mem - 500e6) / cap.bytes_per_vertex), 10_000)
+        max(int((0.7 * mem - 0.5e9) / cap.bytes_per_vertex), 10_000)
     want = tiles_for_budget(tiles, stats.n_vertices)
     n_want = want if want is not None else (int(workers) if scheduler != "serial" else 1)
     plan_src = {"budget": budget, "n_tiles": n_want}
@@ -524,7 +537,9 @@ def run_tiled(path: str | os.PathLike, capability: str, params: dict | None = No
         nonlocal done_w
         i = int(res["index"])
         _stitch(store, work, i, outputs)
-        (computed if res["status"] == "computed" else reused).append(i)
+        # "reused" here means a rerun of a task whose first answer was lost with its worker:
+        # the tile was still computed by this run (once)
+        computed.append(i)
         wpeak[res["pid"]] = max(wpeak.get(res["pid"], 0), int(res.get("peak_rss", 0)))
         manifest["tiles"][str(i)] = {**{k: v for k, v in res.items() if k != "index"},
                                      "status": "done", "stitched": True}

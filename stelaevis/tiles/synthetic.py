@@ -52,7 +52,8 @@ def stela_height(x: np.ndarray, y: np.ndarray, width: float, height: float,
     # sloping V-grooves (deer lines), periodic in the lower half
     u = (x * 0.8 + y * 0.6) / (0.08 * w)
     dist = np.abs(u - np.round(u)) * 0.08 * w      # mm to the nearest line
-    v = np.clip(1.0 - dist / (2.0 * s), 0.0, None) * (y < 0.5 * h)
+    fade = np.clip((0.5 * h - y) / (0.05 * h), 0.0, 1.0)      # the lines end gently
+    v = np.clip(1.0 - dist / (2.0 * s), 0.0, None) * fade
     carve += depth * v
     carve = np.minimum(carve, 1.5 * depth)
     return z - carve, carve

@@ -254,7 +254,10 @@ def test_dask_run_survives_a_killed_worker_without_recomputing(tmp_path):
     assert all(starts.count(t) == (2 if t in killed["in_flight"] else 1)
                for t in range(res.n_tiles))
     assert killed["done"] and all(starts.count(t) == 1 for t in killed["done"])
-    assert len(res.computed) == res.n_tiles and len({*res.worker_peak_rss}) >= 2
+    # a tile finished on the killed worker whose answer was lost is rerun by Dask, finds its
+    # result on disk and is not computed again (no second start in the log)
+    assert sorted(res.computed) == list(range(res.n_tiles)) and not res.reused
+    assert len({*res.worker_peak_rss}) >= 2
     ref = stelaevis.ambient_occlusion(_read(path), **params)
     out = _read(tmp_path / "vo.ply")
     _assert_close(out.point_data["vo"], ref.point_data["vo"], 0.0, "vo")
