@@ -18,8 +18,10 @@ A capability here is a named entry of :data:`CAPABILITIES` with
     grey map, the open-border flags, the automatic curvature contrast λ).
 
 Supported: ``ambient_occlusion`` (every sampled or scanned method but ``gi``, whose lights are
-at 100 m, and exact VO) and ``curvature_coloring`` (``cubic`` and ``rusinkiewicz``).
-``extract_relief`` has its halo and a plan (``docs/scale.md``) but no tiled kernel yet.
+at 100 m, and exact VO) and ``curvature_coloring`` (``cubic`` and ``rusinkiewicz``): per vertex
+as in-core. ``extract_relief``: heights per tile with the base levels reconciled across tiles
+and one mixture split for the whole mesh: close to in-core, not equal (its height integration
+is a global least-squares problem), and without the region table (``docs/scale.md``).
 """
 
 from __future__ import annotations
@@ -422,13 +424,141 @@ def cc_finish(ctx) -> dict:
 
 
 # --------------------------------------------------------------------------------- relief
+_RE_DEFAULTS = dict(base_scale=None, mode="auto", min_area=None, two_pass=True, adaptive=True,
+                    covariance="tied", local_reference=True, crease_angle=30.0, solver="auto",
+                    seed=0)
+
+
+def relief_resolve(params: dict, stats) -> dict:
+    """The parameters of :func:`stelaevis.extract_relief`, the automatic base scale (8 mm, or
+    1/20 of the whole mesh's diagonal) and minimum area (40 mean vertex areas) fixed once."""
+    unknown = set(params) - set(_RE_DEFAULTS)
+    if unknown:
+        raise InvalidParameterError(
+            f"extract_relief has no parameter(s) {sorted(unknown)} when tiled; known: "
+            f"{', '.join(sorted(_RE_DEFAULTS))}")
+    p = {**_RE_DEFAULTS, **params}
+    if p["mode"] not in ("auto", "raised", "sunken"):
+        raise InvalidParameterError(f"mode must be auto, raised or sunken, not {p['mode']!r}")
+    if p["covariance"] not in ("tied", "full"):
+        raise InvalidParameterError("covariance must be 'tied' or 'full' when tiled ('auto' "
+                                    "decides from all relief heights at once)")
+    diag = float(np.linalg.norm(np.asarray(stats.hi) - np.asarray(stats.lo)))
+    sigma = min(8.0, diag / 20.0) if p["base_scale"] is None else float(p["base_scale"])
+    if not np.isfinite(sigma) or sigma <= 0:
+        raise InvalidParameterError(f"base_scale must be a positive length in mm, got "
+                                    f"{p['base_scale']!r}")
+    if sigma < 2 * stats.mean_edge:
+        raise InvalidParameterError(
+            f"base_scale {sigma:g} mm is below twice the mean edge length "
+            f"({stats.mean_edge:.3g} mm): use a scale of at least the half-width of the relief")
+    min_area = 40.0 * stats.area / max(stats.n_vertices, 1) if p["min_area"] is None \
+        else float(p["min_area"])
+    return dict(p, base_scale=sigma, min_area=min_area, seed=int(p["seed"]))
+
+
 def relief_halo(params: dict, stats) -> float:
-    """Reach of the relief extraction's *local* steps around a vertex, mm: the base normals are
-    Gaussians of σ_B truncated at 4σ_B (twice: pass 1, then pass 2 with the dilated relief
-    left out), the local base level a Gaussian at σ_B. Its height integration and mixture
-    split are global; see ``docs/scale.md`` for the reconciliation plan."""
+    """Reach of the relief extraction's *local* steps around a vertex, mm: base normals are
+    Gaussians of σ_B truncated at 4σ_B, in pass 1, then in pass 2 with the pass-1 relief
+    (dilated by σ_B/4) left out, then the local base level, a Gaussian at σ_B (4σ_B): 12.25σ_B.
+    The height integration and the mixture split are global: the tiles' base levels are
+    reconciled and the split made once in the global pass (see ``docs/scale.md``)."""
     sigma = params.get("base_scale") or 8.0
-    return HALO_MARGIN * (2 * 4.0 * float(sigma) + float(sigma)) + 4 * float(stats.max_edge)
+    return HALO_MARGIN * 12.25 * float(sigma) + 4 * float(stats.max_edge)
+
+
+def relief_outputs(p: dict) -> dict:
+    from stelaevis._core import names as N
+
+    return {N.RELIEF_HEIGHT: ("f8", 1), "relief_tile": ("i4", 1), "vertex_area": ("f8", 1)}
+
+
+def relief_run(tm, p: dict, frame) -> dict:
+    """In-core :func:`stelaevis.extract_relief` on the tile; heights of the core and of the
+    band of neighbouring cores within 2σ_B of this core (for the base-level reconciliation)."""
+    import pyvista as pv
+
+    from stelaevis._core import meshutil
+    from stelaevis._core import names as N
+    from stelaevis.relief.extraction import extract_relief
+
+    mesh = pv.PolyData.from_regular_faces(tm.V, tm.F)
+    kw = {k: p[k] for k in _RE_DEFAULTS}
+    out = extract_relief(mesh, **kw)
+    h = np.asarray(out.point_data[N.RELIEF_HEIGHT], dtype=np.float64)
+    core = tm.core
+    lo, hi = np.asarray(tm.box[0]), np.asarray(tm.box[1])
+    band_w = 2.0 * p["base_scale"]
+    band = ~core & np.all((tm.V >= lo - band_w) & (tm.V <= hi + band_w), axis=1)
+    areas = meshutil.vertex_areas(tm.V, tm.F)
+    return {"arrays": {N.RELIEF_HEIGHT: h[core],
+                       "relief_tile": np.full(int(core.sum()), tm.index, np.int32),
+                       "vertex_area": areas[core]},
+            "extra": {"band_gid": tm.gid[band], "band_h": h[band]}}
+
+
+def relief_finish(ctx) -> dict:
+    """Reconcile the tiles' base levels, then one mixture split for the whole mesh.
+
+    Each tile's heights are known up to its own base level (the integration constant and the
+    reference of its part). For every pair of neighbouring tiles (t, s) the median of
+    h_s − h_t over the vertices of s's core in t's band estimates c_t − c_s; the offsets c
+    solve that graph least-squares problem (weighted by the band sizes, gauge: area-weighted
+    mean 0) and are added tile by tile. The relief mask is then the side of the mixture
+    threshold (:func:`stelaevis.relief.extraction.gmm_threshold` on an area-weighted sample of
+    up to 2 M vertices) given by ``mode``.
+    """
+    from stelaevis._core import names as N
+    from stelaevis.relief.extraction import _split, gmm_threshold
+
+    p, stats, store = ctx.params, ctx.stats, ctx.store
+    n, T = stats.n_vertices, ctx.n_tiles
+    owner = store.load("relief_tile")
+    hcore = store.load(N.RELIEF_HEIGHT)
+    rows, rhs, wts = [], [], []
+    bands = ctx.gather_extra("band_gid")
+    bh = ctx.gather_extra("band_h")
+    for t, (g, ht) in enumerate(zip(bands, bh)):
+        if len(g) == 0:
+            continue
+        s_of = owner[g]
+        d = hcore[g] - ht
+        for s in np.unique(s_of):
+            sel = s_of == s
+            if s == t or sel.sum() < 10:
+                continue
+            rows.append((t, int(s)))
+            rhs.append(float(np.median(d[sel])))        # ≈ c_t - c_s
+            wts.append(float(sel.sum()))
+    c = np.zeros(T)
+    if rows:
+        A = np.zeros((len(rows) + 1, T))
+        b = np.zeros(len(rows) + 1)
+        w = np.sqrt(np.asarray(wts) / max(wts))
+        for k, (t, s) in enumerate(rows):
+            A[k, t], A[k, s], b[k] = w[k], -w[k], w[k] * rhs[k]
+        area_t = np.bincount(owner, weights=store.load("vertex_area"), minlength=T)
+        A[-1] = area_t / max(area_t.sum(), 1e-300)        # gauge: area-weighted mean 0
+        c = np.linalg.lstsq(A, b, rcond=None)[0]
+    del hcore
+    for s0 in range(0, n, ctx.block):
+        e0 = min(s0 + ctx.block, n)
+        h = store.read(N.RELIEF_HEIGHT, s0, e0) + c[owner[s0:e0]]
+        store.write(N.RELIEF_HEIGHT, s0, h)
+    # one mixture for the whole mesh, on an area-weighted sample
+    h = store.load(N.RELIEF_HEIGHT)
+    areas = store.load("vertex_area")
+    ok = np.isfinite(h)
+    trim = None if p["mode"] == "auto" else p["mode"]
+    gm = gmm_threshold(h[ok], areas[ok], max_samples=2_000_000, covariance=p["covariance"],
+                       trim=trim, seed=p["seed"])
+    mask, kind = _split(h, gm, p["mode"])
+    store.create(N.RELIEF_MASK, "u1", 1, fill=0)
+    if mask is not None:
+        for s0 in range(0, n, ctx.block):
+            store.write(N.RELIEF_MASK, s0, mask[s0:s0 + ctx.block].astype(np.uint8))
+    return {"offsets_mm": c.tolist(), "threshold_mm": gm["tau"], "kind": kind,
+            "mixture": gm, "pairs": len(rows)}
 
 
 CAPABILITIES: dict[str, Capability] = {
@@ -436,6 +566,8 @@ CAPABILITIES: dict[str, Capability] = {
                                     ao_finish, 800.0, ao_outputs),
     "curvature_coloring": Capability("curvature_coloring", cc_resolve, cc_halo, cc_run,
                                      cc_finish, 800.0, cc_outputs),
+    "extract_relief": Capability("extract_relief", relief_resolve, relief_halo, relief_run,
+                                 relief_finish, 1500.0, relief_outputs),
 }
 
 #: capability name -> ``halo(params, mesh_stats)`` in mm (params as resolved)
@@ -449,8 +581,7 @@ HALOS: dict[str, Callable] = {
 def get(name: str) -> Capability:
     if name not in CAPABILITIES:
         known = ", ".join(sorted(CAPABILITIES))
-        hint = (" (extract_relief: halo and plan only so far)" if name in HALOS else "")
-        raise InvalidParameterError(f"capability {name!r} cannot be tiled{hint}; tiled: {known}")
+        raise InvalidParameterError(f"capability {name!r} cannot be tiled; tiled: {known}")
     return CAPABILITIES[name]
 
 

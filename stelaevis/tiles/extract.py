@@ -23,7 +23,7 @@ class TileMesh:
     global vertex ids (ascending), ``core`` (n,) bool, ``fid`` (m,) global face ids, and
     ``exact_edges``: per vertex, whether it lies in the halo box, where its edges are whole
     (every face of an edge with such an end is in the tile, so the tile knows whether the edge
-    is open)."""
+    is open); ``box`` the core box, ``index`` the tile's number in its plan."""
 
     V: np.ndarray
     F: np.ndarray
@@ -31,6 +31,8 @@ class TileMesh:
     core: np.ndarray
     fid: np.ndarray
     exact_edges: np.ndarray
+    box: tuple = ()             # (lo, hi) of the core
+    index: int = -1             # the tile's index in its plan
 
     @property
     def n_core(self) -> int:
@@ -89,7 +91,7 @@ def load_tile(ply, stats, lo, hi, halo: float) -> TileMesh:
     V = PX[pos]
     F = np.searchsorted(used, Fg)
     return TileMesh(V=V, F=F, gid=used, core=core_mask(V, lo, hi), fid=fid,
-                    exact_edges=inEX[pos])
+                    exact_edges=inEX[pos], box=(lo, hi))
 
 
 def open_edges(tm: TileMesh) -> np.ndarray:

@@ -220,6 +220,7 @@ def tile_task(spec: dict) -> dict:
     ply = PlyFile(spec["path"])
     t_read = time.perf_counter()
     tm = load_tile(ply, sv, spec["lo"], spec["hi"], float(spec["halo"]))
+    tm.index = index
     t_read = time.perf_counter() - t_read
     ply.close()
     params = dict(spec["params"])

@@ -261,3 +261,19 @@ def test_dask_run_survives_a_killed_worker_without_recomputing(tmp_path):
     ref = stelaevis.ambient_occlusion(_read(path), **params)
     out = _read(tmp_path / "vo.ply")
     _assert_close(out.point_data["vo"], ref.point_data["vo"], 0.0, "vo")
+
+
+@pytest.mark.slow
+def test_relief_base_levels_are_reconciled(tmp_path, stela):
+    """Tiled relief: per-tile extraction, base levels reconciled, one global split. Not
+    in-core exact (the height integration is global), but close."""
+    res = run_tiled(stela, "extract_relief", {"base_scale": 3.0}, tmp_path / "rel",
+                    tiles=3, scheduler="serial")
+    assert res.n_tiles >= 3 and res.finish["pairs"] >= 2
+    ref = stelaevis.extract_relief(_read(stela), base_scale=3.0)
+    h = np.load(res.arrays["relief_height"])
+    d = np.abs(h - np.asarray(ref.point_data["relief_height"]))
+    assert np.median(d) < 0.01 and np.percentile(d, 95) < 0.05      # mm; relief ~1.5 mm
+    agree = np.mean(np.load(res.arrays["relief_mask"]) == ref.point_data["relief_mask"])
+    assert agree > 0.99
+    assert res.finish["kind"] == "sunken"
