@@ -470,7 +470,7 @@ def relief_halo(params: dict, stats) -> float:
 def relief_outputs(p: dict) -> dict:
     from stelaevis._core import names as N
 
-    return {N.RELIEF_HEIGHT: ("f8", 1), "relief_tile": ("i4", 1), "vertex_area": ("f8", 1)}
+    return {N.RELIEF_HEIGHT: ("f8", 1), "_tile": ("i4", 1), "_area": ("f8", 1)}
 
 
 def relief_run(tm, p: dict, frame) -> dict:
@@ -492,8 +492,8 @@ def relief_run(tm, p: dict, frame) -> dict:
     band = ~core & np.all((tm.V >= lo - band_w) & (tm.V <= hi + band_w), axis=1)
     areas = meshutil.vertex_areas(tm.V, tm.F)
     return {"arrays": {N.RELIEF_HEIGHT: h[core],
-                       "relief_tile": np.full(int(core.sum()), tm.index, np.int32),
-                       "vertex_area": areas[core]},
+                       "_tile": np.full(int(core.sum()), tm.index, np.int32),
+                       "_area": areas[core]},
             "extra": {"band_gid": tm.gid[band], "band_h": h[band]}}
 
 
@@ -513,7 +513,7 @@ def relief_finish(ctx) -> dict:
 
     p, stats, store = ctx.params, ctx.stats, ctx.store
     n, T = stats.n_vertices, ctx.n_tiles
-    owner = store.load("relief_tile")
+    owner = store.load("_tile")
     hcore = store.load(N.RELIEF_HEIGHT)
     rows, rhs, wts = [], [], []
     bands = ctx.gather_extra("band_gid")
@@ -537,7 +537,7 @@ def relief_finish(ctx) -> dict:
         w = np.sqrt(np.asarray(wts) / max(wts))
         for k, (t, s) in enumerate(rows):
             A[k, t], A[k, s], b[k] = w[k], -w[k], w[k] * rhs[k]
-        area_t = np.bincount(owner, weights=store.load("vertex_area"), minlength=T)
+        area_t = np.bincount(owner, weights=store.load("_area"), minlength=T)
         A[-1] = area_t / max(area_t.sum(), 1e-300)        # gauge: area-weighted mean 0
         c = np.linalg.lstsq(A, b, rcond=None)[0]
     del hcore
@@ -547,7 +547,7 @@ def relief_finish(ctx) -> dict:
         store.write(N.RELIEF_HEIGHT, s0, h)
     # one mixture for the whole mesh, on an area-weighted sample
     h = store.load(N.RELIEF_HEIGHT)
-    areas = store.load("vertex_area")
+    areas = store.load("_area")
     ok = np.isfinite(h)
     trim = None if p["mode"] == "auto" else p["mode"]
     gm = gmm_threshold(h[ok], areas[ok], max_samples=2_000_000, covariance=p["covariance"],

@@ -198,13 +198,14 @@ def tile_task(spec: dict) -> dict:
     if _tile_done(out, key):
         return {**base, "status": "reused", "seconds": 0.0, "peak_rss": peak_rss()}
     threads = int(spec.get("threads", 1))
-    os.environ["STELAEVIS_THREADS"] = str(threads)
-    try:
-        import numba
+    if threads > 0:             # 0: leave the process's settings alone (serial runs)
+        os.environ["STELAEVIS_THREADS"] = str(threads)
+        try:
+            import numba
 
-        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
-    except Exception:  # noqa: BLE001 - numba absent or fixed: the kernels still run
-        pass
+            numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+        except Exception:  # noqa: BLE001 - numba absent or fixed: the kernels still run
+            pass
     _event(work, f"start {index} {os.getpid()}")
     from stelaevis.io.stream import PlyFile
     from stelaevis.tiles import capabilities
@@ -275,7 +276,7 @@ def _execute(specs: list[dict], scheduler, workers: int, memory_limit: int, thre
         return
     if scheduler in ("serial", "sync", "synchronous"):
         for spec in specs:
-            if on_result(tile_task(spec)) is False:
+            if on_result(tile_task({**spec, "threads": 0})) is False:
                 raise Cancelled("tiled run cancelled")
         return
     try:
@@ -551,6 +552,15 @@ def run_tiled(path: str | os.PathLike, capability: str, params: dict | None = No
 
     try:
         _execute(specs, scheduler, workers, mem, threads_per_worker, on_result)
+    except Exception as exc:
+        if type(exc).__name__ == "KilledWorker":     # dask: a task that kept killing workers
+            from stelaevis._core.errors import StelaevisError
+
+            raise StelaevisError(
+                f"a tile killed its worker repeatedly ({exc}); usually it needs more memory "
+                f"than memory_limit={memory_limit!r}: give the workers more memory, or smaller "
+                "tiles (max_tile_vertices=...); finished tiles are kept for resume=True") from exc
+        raise
     finally:
         _json_dump(mpath, manifest)
     timings["tiles"] = time.perf_counter() - t0
@@ -562,7 +572,9 @@ def run_tiled(path: str | os.PathLike, capability: str, params: dict | None = No
     if not report(0.95, "writing the output"):
         raise Cancelled("tiled run cancelled")
     t0 = time.perf_counter()
-    names = list(outputs) + [n for n in store.names() if n not in outputs]
+    # arrays named "_..." are the capability's own bookkeeping (tile of each vertex, ...)
+    names = [n for n in list(outputs) + [n for n in store.names() if n not in outputs]
+             if not n.startswith("_")]
     arrays = {n: store.path(n) for n in names}
     comment = json.dumps({"tiled": capability, "params": p, "finish": finish},
                          separators=(",", ":"), default=_json_default)
