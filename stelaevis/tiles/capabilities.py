@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stelaevis._core.errors import InvalidMeshError, InvalidParameterError
+from stelaevis.tiles.quantile import blocked_quantiles
 
 #: relative safety margin on every halo (floating-point slack of the ball tests)
 HALO_MARGIN = 1.02
@@ -249,15 +250,19 @@ def ao_finish(ctx) -> dict:
     out = {"open_edges": int(len(edges))}
     if p["grey"]:
         first = ARRAY_NAMES[p["method"][0]]
-        ref = ctx.store.load(first)[ctx.store.load(N.OPEN_BORDER) == 0]
-        ref = ref[np.isfinite(ref)]
+
+        def reliable():       # the values grey_map takes its deciles from, block by block
+            for s in range(0, n, ctx.block):
+                v = store.read(first, s, s + ctx.block)
+                ok = (store.read(N.OPEN_BORDER, s, s + ctx.block) == 0) & np.isfinite(v)
+                yield v[ok]
+
         store.create(N.GREY, "u1", 1, fill=128)
         store.create(N.RGB, "u1", 3, fill=128)
+        qlo, qhi = blocked_quantiles(reliable, [0.1, 0.9])      # np.quantile's, exactly
         limits = None
-        if len(ref):
-            qlo, qhi = (float(q) for q in np.quantile(ref, [0.1, 0.9]))
+        if qlo is not None:
             limits = [qlo, qhi]
-            del ref
             inv = p["method"][0] in INVERTED
             for s in range(0, n, ctx.block):
                 e = min(s + ctx.block, n)
@@ -412,7 +417,16 @@ def cc_finish(ctx) -> dict:
             f"{p['radius']:g} mm for the fit: increase the radius (the mesh may be sparser than "
             "its mean edge length suggests)")
     store = ctx.store
-    lam = p["lam"] if p["lam"] is not None else C.auto_lambda(store.load(N.PROMINENT_CURVATURE))
+    lam = p["lam"]
+    if lam is None:           # auto_lambda over the whole mesh: 1.5 / P99 |κ_p|, in blocks
+
+        def absolute():
+            for s in range(0, n, ctx.block):
+                a = np.abs(store.read(N.PROMINENT_CURVATURE, s, s + ctx.block))
+                yield a[np.isfinite(a)]
+
+        ref = blocked_quantiles(absolute, [99 / 100])[0]
+        lam = C.LAMBDA_C / ref if ref is not None and ref > 0 else 1.0
     store.create(N.CURVATURE_COLOR, "f8", 1)
     store.create(N.RGB, "u1", 3)
     for s in range(0, n, ctx.block):

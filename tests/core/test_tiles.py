@@ -277,3 +277,23 @@ def test_relief_base_levels_are_reconciled(tmp_path, stela):
     agree = np.mean(np.load(res.arrays["relief_mask"]) == ref.point_data["relief_mask"])
     assert agree > 0.99
     assert res.finish["kind"] == "sunken"
+
+
+def test_blocked_quantiles_are_numpys():
+    from stelaevis.tiles.quantile import blocked_quantiles
+
+    rng = np.random.default_rng(3)
+    for trial in range(60):
+        n = int(rng.integers(1, 3000))
+        a = rng.standard_normal(n) * 10 ** rng.uniform(-3, 3)
+        if trial % 3 == 0:
+            a = np.round(a, 1)                      # ties
+        step = max(n // int(rng.integers(1, 6)), 1)
+
+        def blocks(a=a, step=step):
+            return (a[i:i + step] for i in range(0, len(a), step))
+
+        qs = [0.1, 0.9, 0.99, 0.0, 1.0, 0.37]
+        assert blocked_quantiles(blocks, qs, bins=int(rng.choice([4, 256]))) == \
+            [float(x) for x in np.quantile(a, qs)]
+    assert blocked_quantiles(lambda: iter([np.empty(0)]), [0.5]) == [None]
