@@ -40,3 +40,34 @@ def face_pass(x, y, z, F, esum):
         n2 = e0 * g1 - e1 * g0
         area += 0.5 * np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
     return esum, emax, area, lo, hi
+
+
+@njit(cache=True)
+def in_box(P, lo, hi):
+    """Rows of ``P`` (k, 3) with lo <= p <= hi on every axis (bool (k,))."""
+    out = np.empty(P.shape[0], dtype=np.bool_)
+    for i in range(P.shape[0]):
+        out[i] = (lo[0] <= P[i, 0] <= hi[0]) and (lo[1] <= P[i, 1] <= hi[1]) \
+            and (lo[2] <= P[i, 2] <= hi[2])
+    return out
+
+
+@njit(cache=True)
+def faces_touching(F, mask):
+    """Faces (k, 3) with at least one corner where ``mask`` (bool per vertex) is set."""
+    out = np.empty(F.shape[0], dtype=np.bool_)
+    for f in range(F.shape[0]):
+        out[f] = mask[F[f, 0]] or mask[F[f, 1]] or mask[F[f, 2]]
+    return out
+
+
+@njit(cache=True)
+def lookup_rows(ids, lut, base):
+    """``lut[ids - base]`` with -1 outside the table (ids: any shape, flattened)."""
+    flat = ids.ravel()
+    out = np.empty(flat.shape[0], dtype=np.int64)
+    span = lut.shape[0]
+    for i in range(flat.shape[0]):
+        o = flat[i] - base
+        out[i] = lut[o] if 0 <= o < span else -1
+    return out.reshape(ids.shape)

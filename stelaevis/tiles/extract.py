@@ -41,6 +41,8 @@ class TileMesh:
 
 def load_tile(ply, stats, lo, hi, halo: float) -> TileMesh:
     """Read the tile with core box ``[lo, hi)`` and halo ``halo`` (mm) from ``ply``."""
+    from stelaevis.tiles import _kernels as K
+
     lo = np.asarray(lo, float)
     hi = np.asarray(hi, float)
     e_lo, e_hi = lo - halo, hi + halo                     # the halo box E
@@ -56,9 +58,8 @@ def load_tile(ply, stats, lo, hi, halo: float) -> TileMesh:
             continue
         s = k * block
         P = ply.xyz(ply.vertex_block(s, s + block), s)
-        keep = np.all((P >= x_lo) & (P <= x_hi), axis=1)
-        idx = np.flatnonzero(keep)
-        inE = np.all((P[idx] >= e_lo) & (P[idx] <= e_hi), axis=1)
+        idx = np.flatnonzero(K.in_box(P, x_lo, x_hi))
+        inE = K.in_box(P[idx], e_lo, e_hi)
         ids_parts.append(idx + s)
         pos_parts.append(P[idx])
         inE_parts.append(inE)
@@ -77,21 +78,42 @@ def load_tile(ply, stats, lo, hi, halo: float) -> TileMesh:
             continue
         s = k * block
         F = ply.face_block(s, s + block)
-        sel = np.flatnonzero(inE_all[F].any(axis=1))
+        sel = np.flatnonzero(K.faces_touching(F, inE_all))
         f_parts.append(F[sel])
         fid_parts.append(sel + s)
     Fg = np.concatenate(f_parts) if f_parts else np.empty((0, 3), np.int64)
     fid = np.concatenate(fid_parts) if fid_parts else np.empty(0, np.int64)
-    used = np.unique(Fg)
-    pos = np.searchsorted(gidX, used)
-    if len(used) and (np.any(pos >= len(gidX)) or np.any(gidX[np.minimum(pos, len(gidX) - 1)]
-                                                        != used)):
+    # global ids -> rows of the candidates (all the faces' corners are candidates): a lookup
+    # table over the candidates' id range when it is compact (file order follows space, as
+    # scans and grids do), else a binary search
+    pos = _rows_of(gidX, Fg)
+    if len(Fg) and (pos.min() < 0 or not np.array_equal(gidX[pos], Fg)):
         raise RuntimeError("a face of the tile reaches farther than the longest edge: the "
                            "mesh statistics do not belong to this file")
-    V = PX[pos]
-    F = np.searchsorted(used, Fg)
-    return TileMesh(V=V, F=F, gid=used, core=core_mask(V, lo, hi), fid=fid,
-                    exact_edges=inEX[pos], box=(lo, hi))
+    used = np.zeros(len(gidX), dtype=bool)
+    used[pos.ravel()] = True
+    rows = np.flatnonzero(used)
+    remap = np.cumsum(used) - 1
+    V = PX[rows]
+    F = remap[pos]
+    return TileMesh(V=V, F=F, gid=gidX[rows], core=core_mask(V, lo, hi), fid=fid,
+                    exact_edges=inEX[rows], box=(lo, hi))
+
+
+def _rows_of(sorted_ids: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """Positions of ``ids`` in the ascending ``sorted_ids`` (-1 or a wrong row where absent:
+    the caller checks)."""
+    if len(sorted_ids) == 0:
+        return np.full(ids.shape, -1, dtype=np.int64)
+    base = int(sorted_ids[0])
+    span = int(sorted_ids[-1]) - base + 1
+    if span <= 8 * len(sorted_ids) + 4096:
+        from stelaevis.tiles import _kernels as K
+
+        lut = np.full(span, -1, dtype=np.int64)
+        lut[sorted_ids - base] = np.arange(len(sorted_ids))
+        return K.lookup_rows(np.ascontiguousarray(ids), lut, base)
+    return np.minimum(np.searchsorted(sorted_ids, ids), len(sorted_ids) - 1)
 
 
 def open_edges(tm: TileMesh) -> np.ndarray:
