@@ -579,7 +579,7 @@ CAPABILITIES: dict[str, Capability] = {
     "ambient_occlusion": Capability("ambient_occlusion", ao_resolve, ao_halo, ao_run,
                                     ao_finish, 800.0, ao_outputs),
     "curvature_coloring": Capability("curvature_coloring", cc_resolve, cc_halo, cc_run,
-                                     cc_finish, 800.0, cc_outputs),
+                                     cc_finish, 1000.0, cc_outputs),
     "extract_relief": Capability("extract_relief", relief_resolve, relief_halo, relief_run,
                                  relief_finish, 1500.0, relief_outputs),
 }
