@@ -222,7 +222,9 @@ def main() -> None:
                        "file_GB": info["bytes"] / 1e9, "generate_s": gen,
                        "load_at_start": os.getloadavg()[0]}
                 out = os.path.join(args.dir, f"{cap}_{size // 1_000_000}M.ply")
+                results["runs"].append(run)          # saved after every step
                 run["tiled"] = tiled(path, cap, params, out, args)
+                save()
                 print(f"tiled {cap}: {run['tiled']['wall_s']:.0f} s, "
                       f"{run['tiled']['n_tiles']} tiles, "
                       f"max RSS {gb(run['tiled']['sampled_peak_rss'])}", flush=True)
@@ -232,6 +234,7 @@ def main() -> None:
                     run["incore"] = incore(path, cap, p, ref)
                     print(f"in-core {cap}: {run['incore']['total_s']:.0f} s, "
                           f"RSS {gb(run['incore']['peak_rss'])}", flush=True)
+                    save()
                     border = run["tiled"]["arrays"].get("open_border")
                     run["seam"] = seam(run["tiled"], ref, names, border)
                     print("seam", json.dumps(run["seam"]), flush=True)
@@ -241,7 +244,6 @@ def main() -> None:
                         except OSError:
                             pass
                 run["load_at_end"] = os.getloadavg()[0]
-                results["runs"].append(run)
                 save()
                 if not args.keep:
                     for f in (out,):
