@@ -2,7 +2,8 @@
 
 No maths here: each filter wraps its input with PyVista, calls the library function
 (:func:`stelaevis.measure.section.cross_section`, :func:`stelaevis.measure.project`) and
-shallow-copies the result. Example::
+shallow-copies the result. Their parameters (setters) come from the declarations in
+:mod:`stelaevis.capabilities`. Example::
 
     from stelaevis.filters import CrossSectionFilter, ProjectionFilter, run
     cut = CrossSectionFilter()
@@ -23,12 +24,13 @@ import json
 
 import numpy as np
 
-from stelaevis.filters._base import StelaevisFilter
+from stelaevis._core import names as N
+from stelaevis.filters._generated import CapabilityFilter
 from stelaevis.measure.projection import project
 from stelaevis.measure.section import cross_section
 
 
-class CrossSectionFilter(StelaevisFilter):
+class CrossSectionFilter(CapabilityFilter, capability="cross_section"):
     """vtkPolyData (surface) → vtkPolyData (ordered polylines of the plane cut).
 
     Setters: ``SetOrigin`` (mm, (0, 0, 0)), ``SetNormal`` ((0, 0, 1)), ``SetUp`` (None: +z, or
@@ -37,27 +39,23 @@ class CrossSectionFilter(StelaevisFilter):
     kept as ``filter.section`` (relief profile, CSV/SVG/DXF exports).
     """
 
-    _function = staticmethod(cross_section)
-    _parameters = {
-        "Origin": ("origin", (0.0, 0.0, 0.0)),
-        "Normal": ("normal", (0.0, 0.0, 1.0)),
-        "Up": ("up", None),
-    }
-
     def __init__(self):
         super().__init__()
         self.section = None
 
     def compute(self, mesh):
+        """Cut the input mesh; the section is kept as ``self.section``."""
         self.section = None
         self.section = cross_section(mesh, progress=self._progress, **self.parameters())
         return self.section.to_polydata()
 
 
-class ProjectionFilter(StelaevisFilter):
-    """vtkPolyData → port 0: the input passed through unchanged; port 1: its orthographic rasters
-    (:func:`stelaevis.measure.project`) as a ``vtkMultiBlockDataSet`` of ``vtkImageData``,
-    one block per view, named by its side ("front", …, then "dir0", … for ``SetDirections``).
+class ProjectionFilter(CapabilityFilter, capability="project"):
+    """vtkPolyData → port 0.
+
+    The input passed through unchanged; port 1: its orthographic rasters
+    (:func:`stelaevis.measure.project`) as a ``vtkMultiBlockDataSet`` of ``vtkImageData``, one block
+    per view, named by its side ("front", …, then "dir0", … for ``SetDirections``).
 
     Each image is in its projection frame (mm): x along the image right ``a_u``, y along the
     image up ``a_v``, measured from the frame centre; dimensions (W, H, 1), spacing = the pixel
@@ -75,16 +73,6 @@ class ProjectionFilter(StelaevisFilter):
     ``SetLayer`` (None or point-array name(s)), ``SetMarginPx`` (2), ``SetUp``, ``SetFront``.
     """
 
-    _function = staticmethod(project)
-    _parameters = {
-        "Pixel": ("pixel", 0.5),
-        "Sides": ("sides", "four"),
-        "Directions": ("directions", None),
-        "Layer": ("layer", None),
-        "MarginPx": ("margin_px", 2),
-        "Up": ("up", None),
-        "Front": ("front", None),
-    }
     _output_types = ("vtkPolyData", "vtkMultiBlockDataSet")
 
     def __init__(self):
@@ -92,6 +80,7 @@ class ProjectionFilter(StelaevisFilter):
         self.rasters = []
 
     def compute(self, mesh):
+        """Project the input mesh; returns it (port 0) and the rasters (port 1)."""
         self.rasters = []
         self.rasters = project(mesh, progress=self._progress, **self.parameters())
         return mesh, _raster_blocks(self.rasters)
@@ -110,19 +99,19 @@ def _raster_image(r):
         a = np.flipud(np.asarray(a))
         return np.ascontiguousarray(a.reshape((H * W,) + a.shape[2:]))
 
-    img.point_data["dem"] = points(r.dem)
-    img.point_data["mask"] = points(r.mask).astype(np.uint8)
+    img.point_data[N.RASTER_DEM] = points(r.dem)
+    img.point_data[N.RASTER_MASK] = points(r.mask).astype(np.uint8)
     if r.face is not None:
-        img.point_data["face"] = points(r.face)
+        img.point_data[N.RASTER_FACE] = points(r.face)
     if r.incidence is not None:
-        img.point_data["incidence"] = points(r.incidence)
+        img.point_data[N.RASTER_INCIDENCE] = points(r.incidence)
     for name, arr in r.layers.items():
         img.point_data[name] = points(arr)
-    img.point_data.active_scalars_name = "dem"
-    img.field_data["side"] = [r.side]
-    img.field_data["center"] = np.asarray(r.center, dtype=np.float64).reshape(1, 3)
-    img.field_data["axes"] = np.asarray(r.axes, dtype=np.float64)
-    img.field_data["sidecar"] = [json.dumps(r.sidecar())]
+    img.point_data.active_scalars_name = N.RASTER_DEM
+    img.field_data[N.RASTER_SIDE] = [r.side]
+    img.field_data[N.RASTER_CENTER] = np.asarray(r.center, dtype=np.float64).reshape(1, 3)
+    img.field_data[N.RASTER_AXES] = np.asarray(r.axes, dtype=np.float64)
+    img.field_data[N.RASTER_SIDECAR] = [json.dumps(r.sidecar())]
     return img
 
 

@@ -16,9 +16,8 @@ from pathlib import Path
 import numpy as np
 from PySide6.QtCore import QObject, QStandardPaths, QTimer, Signal
 
-from stelaevis import operations
+from stelaevis.gui import operations, services
 from stelaevis.gui import project as projectfile
-from stelaevis.gui import services
 from stelaevis.gui.dialogs import ErrorReporter
 from stelaevis.gui.models import ORIGINAL, Document, Layer, Measurements, SectionLine, Sections
 from stelaevis.gui.worker import TaskRunner
@@ -136,9 +135,12 @@ class Controller(QObject):
 
     # --- opening ---------------------------------------------------------------------------
     def open_path(self, path: str, units: str | None = None) -> None:
-        """Read ``path`` on the worker. With ``units=None`` the reader decides (the file's
-        stated unit, else a guess from the size); a guess is confirmed with the user through
-        ``ask_units``, and the file is re-read if the user names another unit."""
+        """Read ``path`` on the worker.
+
+        With ``units=None`` the reader decides (the file's stated unit, else a guess from the size);
+        a guess is confirmed with the user through ``ask_units``, and the file is re-read if the
+        user names another unit.
+        """
         path = os.fspath(path)
 
         def job(progress):
@@ -216,8 +218,10 @@ class Controller(QObject):
     def run_operation(self, op_id: str, values: dict | None = None,
                       surface: str | None = None, *, layer_id: str | None = None,
                       activate: bool = True) -> None:
-        """Run operation ``op_id`` with ``values`` on a surface (default: the shown one); the
-        result becomes a layer."""
+        """Run operation ``op_id`` with ``values`` on a surface (default: the shown one).
+
+        The result becomes a layer.
+        """
         if not self.doc.is_open:
             self.reporter.report("Nothing to process",
                                  ValueError("no mesh is open: use File ▸ Open first"))
@@ -231,6 +235,9 @@ class Controller(QObject):
         user_values = {p.name: args[p.name] for p in op.params}
         sid = surface or self.doc.active_surface
         mesh = self.doc.surface_mesh(sid)
+        # the surface's context, held by the document: the library finds it by the geometry
+        # (one hash) and reuses its ray scene, planes and solvers across operations
+        self.doc.context(sid)
 
         def job(progress):
             return services.run_operation(op, user_values, mesh, progress)
@@ -280,9 +287,12 @@ class Controller(QObject):
         return lay
 
     def _arrays_on_surface(self, surface_id: str, result):
-        """A layer mesh sharing the surface's geometry, holding the result's new arrays only
+        """The layer mesh of a result: the surface's geometry and the result's new arrays.
+
+        A layer mesh sharing the surface's geometry, holding the result's new arrays only
         (the library returns a full copy of the mesh; keeping that per layer would multiply
-        the memory by the number of layers)."""
+        the memory by the number of layers).
+        """
         import pyvista as pv
 
         surface = self.doc.surface_mesh(surface_id)
@@ -318,11 +328,12 @@ class Controller(QObject):
 
     def measure_distance(self, p, q) -> None:
         mesh = self.doc.surface_mesh()
+        ctx = self.doc.context()
 
         def job(progress):
-            e = services.euclidean_distance(mesh, p, q)
+            e = services.euclidean_distance(mesh, p, q, context=ctx)
             progress(0.3, "geodesic distance")
-            g = services.geodesic_distance(mesh, p, q)
+            g = services.geodesic_distance(mesh, p, q, context=ctx)
             return e, g
 
         def done(result):
@@ -356,14 +367,15 @@ class Controller(QObject):
                 "paint a region first: Measure ▸ Region brush, then click on the surface"))
             return
         mesh = self.doc.surface_mesh()
+        ctx = self.doc.context()
         mask = np.asarray(self.meas.region, dtype=bool).copy()
 
         def job(progress):
-            recs = [services.region_area(mesh, mask)]
+            recs = [services.region_area(mesh, mask, context=ctx)]
             progress(0.3, "carving volume")
-            recs.append(services.carving_volume(mesh, mask))
+            recs.append(services.carving_volume(mesh, mask, context=ctx))
             progress(0.6, "carving depth")
-            recs.append(services.carving_depth(mesh, mask))
+            recs.append(services.carving_depth(mesh, mask, context=ctx))
             return recs
 
         def done(recs):
@@ -376,7 +388,8 @@ class Controller(QObject):
         if not self.doc.is_open:
             return
         mesh = self.doc.surface_mesh()
-        self._start(lambda progress: services.volume(mesh), "Measuring the volume",
+        ctx = self.doc.context()
+        self._start(lambda progress: services.volume(mesh, context=ctx), "Measuring the volume",
                     lambda rec: self.meas.add(rec, {}))
 
     def export_measurements(self, path: str) -> None:
@@ -423,8 +436,10 @@ class Controller(QObject):
     # --- documents -------------------------------------------------------------------------
     def export_projection(self, folder: str, *, sides, pixel: float,
                           layer: str | None) -> None:
-        """Orthographic rasters of ``sides`` at ``pixel`` mm/pixel, the chosen layer projected;
-        DEM, mask and layer TIFFs, PNG with scale bar and JSON sidecar per side in ``folder``."""
+        """Orthographic rasters of ``sides`` at ``pixel`` mm/pixel, the chosen layer projected.
+
+        DEM, mask and layer TIFFs, PNG with scale bar and JSON sidecar per side in ``folder``.
+        """
         try:
             mesh = self._mesh_with_layer(layer)
         except ValueError as exc:
@@ -469,8 +484,10 @@ class Controller(QObject):
                 if lay.kind == "scalar" and lay.surface == self.doc.active_surface]
 
     def save_mesh(self, path: str) -> None:
-        """Write the shown surface with every layer's arrays on it (PLY, VTP, GLB, OBJ); the
-        shown layer's grey levels become ``grey`` and the vertex colours ``RGB``."""
+        """Write the shown surface with every layer's arrays on it (PLY, VTP, GLB, OBJ).
+
+        The shown layer's grey levels become ``grey`` and the vertex colours ``RGB``.
+        """
         import pyvista as pv
 
         if not self.doc.is_open:

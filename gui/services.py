@@ -1,8 +1,9 @@
 """The one place where the GUI calls the library (no Qt here, no maths either).
 
 Every call the app makes into ``stelaevis`` and ``stelaevis.filters`` goes through this module, so
-a library signature that changes is fixed here only. :func:`feature` tells whether a library
-piece exists; actions whose piece is missing are disabled with the reason as their tooltip.
+a library signature that changes is fixed here only. :func:`feature` tells whether a capability
+of :mod:`stelaevis.registry` can be loaded; actions whose piece is missing are disabled with the
+reason as their tooltip.
 """
 
 from __future__ import annotations
@@ -15,55 +16,46 @@ from typing import Any
 
 import numpy as np
 
-from stelaevis import operations
+from stelaevis import registry
+from stelaevis.gui import operations
 
 ProgressFn = Callable[[float, str], bool]
-
-#: feature -> (module, attribute) that must exist for it
-FEATURES = {
-    "read": ("stelaevis.io.files", "read"),
-    "write": ("stelaevis.io.files", "write"),
-    "validate": ("stelaevis.io.files", "validate"),
-    "clean": ("stelaevis.io.files", "clean"),
-    "grey_map": ("stelaevis.occlusion.ambient", "grey_map"),
-    "euclidean_distance": ("stelaevis.measure.measurements", "euclidean_distance"),
-    "geodesic_distance": ("stelaevis.measure.measurements", "geodesic_distance"),
-    "region_area": ("stelaevis.measure.measurements", "region_area"),
-    "carving_volume": ("stelaevis.measure.measurements", "carving_volume"),
-    "carving_depth": ("stelaevis.measure.measurements", "carving_depth"),
-    "volume": ("stelaevis.measure.measurements", "volume"),
-    "save_measurements": ("stelaevis.measure.measurements", "save_measurements"),
-    "section_from_line": ("stelaevis.measure.section", "section_from_line"),
-    "cross_section": ("stelaevis.measure.section", "cross_section"),
-    "plot_profile": ("stelaevis.measure.section", "plot_profile"),
-    "project": ("stelaevis.measure.projection", "project"),
-    "lines_to_svg": ("stelaevis.dor.edges", "lines_to_svg"),
-    "samples": ("stelaevis.samples", "load"),
-}
 
 
 def _lookup(module: str, attr: str):
     return getattr(importlib.import_module(module), attr)
 
 
+def _fn(name: str):
+    """The function of the capability ``name`` (see :mod:`stelaevis.registry`)."""
+    return registry.resolve(registry.get(name))
+
+
 def feature(name: str) -> tuple[bool, str]:
-    """``(available, reason)`` for a library feature named in :data:`FEATURES`."""
-    module, attr = FEATURES[name]
+    """``(available, reason)`` for the capability ``name`` of :mod:`stelaevis.registry`."""
+    cap = registry.find(name)
+    if cap is None:
+        return False, f"unavailable: this build declares no {name}"
     try:
-        _lookup(module, attr)
+        registry.resolve(cap)
     except ImportError as exc:
-        return False, f"unavailable: {module} is not installed in this build ({exc})"
+        return False, f"unavailable: {cap.module} is not installed in this build ({exc})"
     except AttributeError:
-        return False, f"unavailable: {module}.{attr} does not exist in this build"
+        return False, f"unavailable: {cap.function} does not exist in this build"
     return True, ""
 
 
 def operation_available(op: operations.Operation) -> tuple[bool, str]:
-    """Whether the filter class of ``op`` can be imported (and the reason if not)."""
+    """Whether the filter class or function of ``op`` can be imported, and why not.
+
+    Whether the filter class (or, without one, the function) of ``op`` can be imported
+    (and the reason if not).
+    """
+    target = op.filter or op.function
     try:
-        operations.resolve(op.filter)
-    except (ImportError, AttributeError) as exc:
-        return False, f"unavailable in this build: {op.filter} ({exc})"
+        operations.resolve(target)
+    except (ImportError, AttributeError, TypeError) as exc:
+        return False, f"unavailable in this build: {target} ({exc})"
     return True, ""
 
 
@@ -75,20 +67,20 @@ def units_were_guessed(mesh) -> tuple[str, bool]:
 
 
 def read(path: str, units: str = "auto"):
-    return _lookup("stelaevis.io.files", "read")(path, units=units)
+    return _fn("read")(path, units=units)
 
 
 def source_info(mesh) -> dict:
-    from stelaevis._core.provenance import SOURCE_KEY, _get_json
+    from stelaevis._core import names
 
-    return _get_json(mesh, SOURCE_KEY) or {}
+    return names.read_json(mesh, names.SOURCE) or {}
 
 
 def validate(mesh):
     """The library's validation report, or None where this build has no validator."""
     if not feature("validate")[0]:
         return None
-    return _lookup("stelaevis.io.files", "validate")(mesh)
+    return _fn("validate")(mesh)
 
 
 def report_text(report) -> str:
@@ -123,15 +115,15 @@ def report_needs_cleaning(report) -> bool:
 
 
 def clean(mesh):
-    return _lookup("stelaevis.io.files", "clean")(mesh)
+    return _fn("clean")(mesh)
 
 
 def write(mesh, path: str, overwrite: bool = True) -> None:
-    _lookup("stelaevis.io.files", "write")(mesh, path, overwrite=overwrite)
+    _fn("write")(mesh, path, overwrite=overwrite)
 
 
 def sample(name: str):
-    return _lookup("stelaevis.samples", "load")(name)
+    return _fn("load_sample")(name)
 
 
 # --- processing --------------------------------------------------------------------------------
@@ -142,6 +134,8 @@ def filter_arguments(op: operations.Operation, values: dict | None = None) -> di
 
 def build_filter(op: operations.Operation, values: dict | None = None):
     """A ``stelaevis.filters`` instance of ``op`` with its parameters set (VTK setters)."""
+    if op.filter is None:
+        raise ValueError(f"{op.label}: its capability declares no VTK filter")
     cls = operations.resolve(op.filter)
     alg = cls()
     by_kw = {kw: vtk for vtk, (kw, _) in getattr(cls, "_parameters", {}).items()}
@@ -182,7 +176,14 @@ def run_filter(alg, mesh, progress: ProgressFn | None = None):
 
 def run_operation(op: operations.Operation, values: dict | None, mesh,
                   progress: ProgressFn | None = None):
-    """Build the filter of ``op`` and run it on ``mesh``: the GUI's processing entry point."""
+    """Build the filter of ``op`` and run it on ``mesh``.
+
+    The GUI's processing entry point (an operation whose capability has no VTK filter calls its
+    function).
+    """
+    if op.filter is None:
+        fn = operations.resolve(op.function)
+        return fn(mesh, **filter_arguments(op, values), progress=progress)
     return run_filter(build_filter(op, values), mesh, progress)
 
 
@@ -195,24 +196,19 @@ def display_normals(mesh) -> np.ndarray:
 
 def grey_map(values, *, clip=(0.1, 0.9), invert: bool = False, mask=None):
     """Display values in [0, 255] with decile clipping (the library's mapping)."""
-    fn = _lookup("stelaevis.occlusion.ambient", "grey_map")
+    fn = _fn("grey_map")
     lo, hi = clip
     return np.asarray(fn(values, lower=float(lo), upper=float(hi), invert=bool(invert),
                          mask=mask))
 
 
-def _field(mesh, key):
-    fd = mesh.field_data
-    if key not in fd.keys():
-        return None
-    v = np.asarray(fd[key])
-    if v.dtype.kind in "US":
-        text = str(v.ravel()[0]) if v.size else ""
-        try:
-            return json.loads(text)
-        except ValueError:
-            return text
-    return v.item() if v.size == 1 else v.tolist()
+def _field(mesh, key, kind):
+    from stelaevis._core import names
+
+    if kind == "text":
+        return names.read_text(mesh, key)
+    value = names.read_number(mesh, key)
+    return int(value) if kind == "int" and value is not None else value
 
 
 def result_summary(op_id: str, mesh) -> dict:
@@ -230,13 +226,14 @@ def result_summary(op_id: str, mesh) -> dict:
     if op_id == "extract_relief":
         info = _lookup("stelaevis.relief.extraction", "relief_info")(mesh)
         out.update({k: v for k, v in info.items() if isinstance(v, (int, float, str, bool))})
-        out["regions"] = len(_lookup("stelaevis.relief.extraction", "relief_table")(mesh))
+        out["regions"] = len(_fn("relief_table")(mesh))
         return out
-    keys = {"curvature_coloring": ("curvature_lambda",),
-            "relief_edges": ("threshold", "kind"),
-            "enhance": ("enhance_iterations", "enhance_stop")}.get(op_id, ())
-    for k in keys:
-        v = _field(mesh, k)
+    keys = {"curvature_coloring": ((names.CURVATURE_LAMBDA, "number"),),
+            "relief_edges": ((names.LINES_THRESHOLD, "number"), (names.LINES_KIND, "text")),
+            "enhance": ((names.ENHANCE_ITERATIONS, "int"), (names.ENHANCE_STOP, "text")),
+            }.get(op_id, ())
+    for k, kind in keys:
+        v = _field(mesh, k, kind)
         if v is not None:
             out[k] = v
     if op_id == "relief_edges":
@@ -249,26 +246,30 @@ def result_summary(op_id: str, mesh) -> dict:
 
 def write_sherd_profile(mesh, path: str) -> str:
     """The sherd's profile (radius against height) as SVG at true scale or CSV."""
-    return _lookup("stelaevis.relief.axis", "write_profile")(mesh, path)
+    return _lookup("stelaevis.relief.axis", "write_profile")(mesh, path, overwrite=True)
 
 
 def write_relief_table(mesh, path: str) -> str:
     """The relief regions (area, heights, volume, box) to CSV or JSON."""
-    return _lookup("stelaevis.relief.extraction", "write_relief_table")(mesh, path)
+    return _lookup("stelaevis.relief.extraction", "write_relief_table")(mesh, path,
+                                                                        overwrite=True)
 
 
 # --- measurements ------------------------------------------------------------------------------
 def _measure(name: str):
+    if registry.find(name) is not None:
+        return _fn(name)
     return _lookup("stelaevis.measure.measurements", name)
 
 
-def euclidean_distance(mesh, p, q):
-    return _measure("euclidean_distance")(mesh, p, q)
+def euclidean_distance(mesh, p, q, context=None):
+    return _measure("euclidean_distance")(mesh, p, q, context=context)
 
 
-def geodesic_distance(mesh, p, q):
+def geodesic_distance(mesh, p, q, context=None):
     # the exact edge-flip geodesic: the value is the length of the path that is drawn
-    return _measure("geodesic_distance")(mesh, p, q, method="exact", path=True)
+    return _measure("geodesic_distance")(mesh, p, q, method="exact", path=True,
+                                         context=context)
 
 
 def select_sphere(mesh, center, radius):
@@ -277,24 +278,24 @@ def select_sphere(mesh, center, radius):
     return _select(mesh, center, radius)
 
 
-def region_area(mesh, mask):
-    return _measure("region_area")(mesh, mask)
+def region_area(mesh, mask, context=None):
+    return _measure("region_area")(mesh, mask, context=context)
 
 
-def carving_volume(mesh, mask):
-    return _measure("carving_volume")(mesh, mask)
+def carving_volume(mesh, mask, context=None):
+    return _measure("carving_volume")(mesh, mask, context=context)
 
 
-def carving_depth(mesh, mask):
-    return _measure("carving_depth")(mesh, mask)
+def carving_depth(mesh, mask, context=None):
+    return _measure("carving_depth")(mesh, mask, context=context)
 
 
-def volume(mesh):
-    return _measure("volume")(mesh)
+def volume(mesh, context=None):
+    return _measure("volume")(mesh, context=context)
 
 
 def save_measurements(records, path: str) -> None:
-    _measure("save_measurements")(list(records), path)
+    _measure("save_measurements")(list(records), path, overwrite=True)   # the dialog asked
 
 
 def record_dict(record) -> dict:
@@ -331,17 +332,16 @@ def record_path(record):
 
 # --- sections ----------------------------------------------------------------------------------
 def section_from_line(mesh, p0, p1, view_direction):
-    return _lookup("stelaevis.measure.section", "section_from_line")(
-        mesh, p0, p1, view_direction=view_direction)
+    return _fn("section_from_line")(mesh, p0, p1, view_direction=view_direction)
 
 
 def cross_section(mesh, origin, normal):
-    return _lookup("stelaevis.measure.section", "cross_section")(mesh, origin=origin, normal=normal)
+    return _fn("cross_section")(mesh, origin=origin, normal=normal)
 
 
 def plot_profile(profile, ax):
     """Draw the profile at true scale into ``ax`` (one axes, or two: profile and relief)."""
-    return _lookup("stelaevis.measure.section", "plot_profile")(profile, ax=ax)
+    return _fn("plot_profile")(profile, ax=ax)
 
 
 def profile_lines(profile):
@@ -354,30 +354,30 @@ def save_profile(profile, path: str) -> None:
     for attr in ("save", "to_file", "export"):
         fn = getattr(profile, attr, None)
         if callable(fn):
-            fn(path)
+            fn(path, overwrite=True)     # the save dialog asked before replacing a file
             return
     fn = getattr(importlib.import_module("stelaevis.measure.section"), "save_profile", None)
     if fn is None:
         raise RuntimeError("this build of stelaevis.measure.section cannot export profiles")
-    fn(profile, path)
+    fn(profile, path, overwrite=True)
 
 
 # --- projection, drawings ----------------------------------------------------------------------
 def project(mesh, *, sides, pixel: float, layer: str | None, progress: ProgressFn | None = None):
     """Orthographic rasters (list of ``stelaevis.measure.projection.Raster``)."""
-    fn = _lookup("stelaevis.measure.projection", "project")
+    fn = _fn("project")
     return fn(mesh, sides=list(sides), pixel=float(pixel), layer=layer, progress=progress)
 
 
 def save_raster(raster, folder: str, stem: str, layer: str | None = None) -> list[str]:
     """Write a raster's DEM/mask/layer TIFFs, PNG with scale bar and JSON sidecar."""
-    return [os.fspath(p) for p in raster.save(folder, stem, layer=layer)]
+    return [os.fspath(p) for p in raster.save(folder, stem, layer=layer, overwrite=True)]
 
 
 def lines_to_svg(lines, path: str, *, view_direction=None, view_up=None, mesh=None) -> str:
     """The 2-D line drawing of ``lines`` seen along ``view_direction`` (true scale SVG)."""
-    fn = _lookup("stelaevis.dor.edges", "lines_to_svg")
-    kwargs: dict[str, Any] = {"overwrite": True}
+    fn = _fn("lines_to_svg")
+    kwargs: dict[str, Any] = {"overwrite": True}     # the save dialog asked before replacing
     if view_direction is not None:
         kwargs["view"] = np.asarray(view_direction, dtype=float)
     if view_up is not None:

@@ -1,12 +1,13 @@
 """Batch processing: one pipeline over many scans, on local processes or a Dask cluster.
 
 A pipeline is a list of steps, each ``{"op": NAME, **keyword arguments}`` naming a stelaevis
-function (see :data:`OPERATIONS`). Every input file becomes one job: read (with its unit) → the
-steps in order → outputs in ``outdir/<stem>/``: the final mesh as PLY (scalars and colours),
-line drawings as VTP, rasters as TIFF/PNG/JSON, and ``manifest.json`` with the provenance of
-everything (input SHA-256, parameters, unit, version, timings). A job whose manifest already
-records the same input hash and pipeline is skipped, so an interrupted batch resumes where it
-stopped. One failing file is reported and does not stop the others.
+function: a capability declared ``batch`` in :mod:`stelaevis.registry` (see :func:`operations`),
+whose declared parameters the keywords are checked against. Every input file becomes one job:
+read (with its unit) → the steps in order → outputs in ``outdir/<stem>/``: the final mesh as PLY
+(scalars and colours), line drawings as VTP, rasters as TIFF/PNG/JSON, and ``manifest.json``
+with the provenance of everything (input SHA-256, parameters, unit, version, timings). A job
+whose manifest already records the same input hash and pipeline is skipped, so an interrupted
+batch resumes where it stopped. One failing file is reported and does not stop the others.
 
 Engines: ``"local"`` (a process pool, ``workers`` processes) or ``"dask"`` (an existing
 ``dask.distributed`` scheduler given by its address, or a local cluster when none is given) —
@@ -15,7 +16,6 @@ the same job function runs on either.
 
 from __future__ import annotations
 
-import importlib
 import json
 import os
 import time
@@ -24,24 +24,46 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from stelaevis import registry
 from stelaevis._core.errors import InvalidParameterError
 
-# op name -> (module, function)
-OPERATIONS: dict[str, tuple[str, str]] = {
-    "clean": ("stelaevis.io.files", "clean"),
-    "ambient_occlusion": ("stelaevis.occlusion.ambient", "ambient_occlusion"),
-    "curvature": ("stelaevis.dor.curvatures", "curvature"),
-    "curvature_coloring": ("stelaevis.dor.curvatures", "curvature_coloring"),
-    "relief_edges": ("stelaevis.dor.edges", "relief_edges"),
-    "enhance": ("stelaevis.dor.enhancement", "enhance"),
-    "extract_relief": ("stelaevis.relief.extraction", "extract_relief"),
-    "project": ("stelaevis.measure.projection", "project"),
-}
+__all__ = [
+    "JobResult",
+    "load_pipeline",
+    "operations",
+    "process_one",
+    "run_batch",
+]
+
+
+def operations() -> list[str]:
+    """The step names a pipeline may use.
+
+    Returns
+    -------
+    list of str
+        Every capability of :mod:`stelaevis.registry` declared ``batch``, in declaration order.
+    """
+    return [cap.name for cap in registry.capabilities("batch")]
 
 
 @dataclass
 class JobResult:
-    """What one job did: status "done" | "skipped" | "failed", its outputs and timing."""
+    """What one job did: its status, its outputs and its timing.
+
+    Parameters
+    ----------
+    input : str
+        The input file.
+    status : {"done", "skipped", "failed"}
+        ``skipped``: its manifest already recorded the same input hash and pipeline.
+    outputs : list of str
+        The files written (the final mesh first).
+    seconds : float
+        Wall time of the job.
+    error : str, optional
+        The error message of a failed job.
+    """
 
     input: str
     status: str
@@ -50,11 +72,30 @@ class JobResult:
     error: str | None = None
 
     def to_dict(self) -> dict:
+        """The result as a plain dict (for the manifest)."""
         return dict(self.__dict__)
 
 
 def load_pipeline(spec: str | os.PathLike | Sequence[dict]) -> list[dict]:
-    """A pipeline from a JSON file, a JSON string, or a list of step dicts; validated."""
+    """A pipeline from a JSON file, a JSON string or a list of steps, validated.
+
+    Parameters
+    ----------
+    spec : str, os.PathLike or sequence of dict
+        A JSON file, a JSON string (a list of steps, or ``{"steps": [...]}``), or the steps:
+        each ``{"op": NAME, **keyword arguments}``.
+
+    Returns
+    -------
+    list of dict
+        The steps (copies).
+
+    Raises
+    ------
+    InvalidParameterError
+        Not valid JSON, no steps, a step without ``op``, an unknown op or an unknown keyword
+        (the message names the step).
+    """
     if isinstance(spec, (str, os.PathLike)):
         text = str(spec)
         if os.path.exists(text):
@@ -76,16 +117,21 @@ def load_pipeline(spec: str | os.PathLike | Sequence[dict]) -> list[dict]:
     for i, step in enumerate(steps):
         if not isinstance(step, dict) or "op" not in step:
             raise InvalidParameterError(f"pipeline step {i} must be an object with an 'op' key")
-        if step["op"] not in OPERATIONS:
+        known = operations()
+        if step["op"] not in known:
             raise InvalidParameterError(
-                f"pipeline step {i}: unknown op {step['op']!r}; known: {', '.join(OPERATIONS)}"
+                f"pipeline step {i}: unknown op {step['op']!r}; known: {', '.join(known)}"
             )
+        try:
+            registry.get(step["op"]).check_arguments({k: v for k, v in step.items()
+                                                      if k != "op"})
+        except ValueError as exc:
+            raise InvalidParameterError(f"pipeline step {i}: {exc}") from None
     return [dict(s) for s in steps]
 
 
 def _resolve(op: str) -> Callable:
-    mod, fn = OPERATIONS[op]
-    return getattr(importlib.import_module(mod), fn)
+    return registry.resolve(registry.get(op))
 
 
 def _atomic_json(path: Path, data) -> None:
@@ -96,7 +142,28 @@ def _atomic_json(path: Path, data) -> None:
 
 def process_one(path: str, steps: list[dict], outdir: str, *, units: str = "auto",
                 overwrite: bool = False) -> JobResult:
-    """Run the pipeline on one file (the job function of both engines; never raises)."""
+    """Run the pipeline on one file; the job function of both engines.
+
+    Never raises: a failure is reported in the result.
+
+    Parameters
+    ----------
+    path : str
+        The input mesh file.
+    steps : list of dict
+        The validated pipeline (:func:`load_pipeline`).
+    outdir : str
+        The batch's output folder; the job writes into ``outdir/<stem>/``.
+    units : str
+        Unit of the input's coordinates (``"auto"``, ``"mm"``, ``"cm"``, ``"m"``).
+    overwrite : bool
+        Recompute even when the manifest records the same input and pipeline.
+
+    Returns
+    -------
+    JobResult
+        Status ``"done"``, ``"skipped"`` or ``"failed"`` with its outputs and timing.
+    """
     import pyvista as pv
 
     from stelaevis._core import provenance
@@ -135,7 +202,7 @@ def process_one(path: str, steps: list[dict], outdir: str, *, units: str = "auto
                 mesh = result
             elif isinstance(result, (list, tuple)) and result and hasattr(result[0], "save"):
                 for r in result:
-                    saved = r.save(job_dir, f"{stem}_{getattr(r, 'side', i)}")
+                    saved = r.save(job_dir, f"{stem}_{getattr(r, 'side', i)}", overwrite=True)
                     outputs.extend(str(s) for s in (saved if isinstance(saved, (list, tuple))
                                                     else [saved]))
             else:
@@ -178,16 +245,44 @@ def run_batch(
     progress_bar: bool = False,
     progress: Callable[[float, str], bool | None] | None = None,
 ) -> list[JobResult]:
-    """Run ``pipeline`` on every input; returns one :class:`JobResult` per input, in order.
+    """Run a pipeline on every input, locally or on a Dask cluster.
 
     Parameters
     ----------
-    engine : "local" | "dask"
+    inputs : iterable of str or os.PathLike
+        The mesh files.
+    pipeline : str, os.PathLike or sequence of dict
+        The steps (see :func:`load_pipeline`).
+    outdir : str or os.PathLike
+        Output folder: ``outdir/<stem>/`` per input, and the batch's report.
+    units : str
+        Unit of the inputs' coordinates (``"auto"``, ``"mm"``, ``"cm"``, ``"m"``).
+    engine : {"local", "dask"}
         ``local``: a process pool of ``workers`` processes (default: CPU count; 1 runs in this
         process). ``dask``: submit to the ``dask.distributed`` scheduler at ``scheduler``
         (e.g. ``"tcp://10.0.0.5:8786"``), or to a local cluster of ``workers`` when None.
+    workers : int, optional
+        Processes of the local pool or of the local Dask cluster.
+    scheduler : str, optional
+        Address of an existing Dask scheduler.
+    overwrite : bool
+        Recompute jobs whose manifest records the same input and pipeline.
+    progress_bar : bool
+        Show a tqdm bar.
     progress : callable, optional
         ``progress(fraction_of_jobs_done, message)``; returning False cancels pending jobs.
+
+    Returns
+    -------
+    list of JobResult
+        One per input, in order.
+
+    Raises
+    ------
+    InvalidParameterError
+        No inputs, an input that is not a file, an invalid pipeline or an unknown engine.
+    Cancelled
+        ``progress`` returned False.
     """
     from stelaevis._core.errors import Cancelled
     from stelaevis._core.progress import Progress

@@ -1,9 +1,12 @@
 """Sample meshes with ground truth: a carved stela section, a relief object, a vessel sherd.
 
 The generators are deterministic (fixed seeds through :func:`numpy.random.default_rng`, grid
-construction, no library call whose result depends on threads or timing), so
-``stelaevis sample --regenerate --check`` reproduces the committed files in ``sample_data/``
-exactly. Everything is in millimetres.
+construction, no library call whose result depends on threads or timing): on one machine they
+give the same mesh bit for bit, run after run. Across CPUs the last bits of NumPy's vectorised
+transcendental functions differ, so ``stelaevis sample --regenerate --check`` compares with the
+committed files in ``sample_data/`` within :data:`POINT_ATOL` (mm, points) and
+:data:`ARRAY_RTOL` (float arrays), exactly for integer arrays, strings and faces.
+Everything is in millimetres.
 
 =================  ===================================================================
 name               what
@@ -26,6 +29,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
@@ -37,8 +41,9 @@ from stelaevis._core import names as _names
 from stelaevis._core.errors import InvalidParameterError
 from stelaevis.synthetic import _assemble, _orient, _patch, _polydata, slab
 
-__all__ = ["FILES", "SAMPLE_DIR", "build", "check", "compare", "load", "names", "path",
-           "regenerate", "relief_object", "sherd", "stela", "write_sample"]
+__all__ = ["ARRAY_RTOL", "FILES", "POINT_ATOL", "SAMPLE_DIR", "build", "check", "compare",
+           "load", "names", "path", "regenerate", "relief_object", "sherd", "stela",
+           "write_sample"]
 
 #: the committed sample files: name -> file name in ``sample_data/``
 FILES = {
@@ -61,19 +66,56 @@ FRONT_FACE = "front_face"
 CLOSED_INDEX = "closed_index"
 
 #: field data naming the unit of the coordinates (as stelaevis.io.files writes it): "mm"
-UNIT_FIELD = "stelaevis_unit"
+UNIT_FIELD = _names.UNIT
+
+# Tolerances of :func:`compare` (and so of ``stelaevis sample --regenerate --check``). The
+# generators call np.sin, np.hypot, np.exp (NumPy picks their SIMD kernels per CPU: SSE4.2,
+# AVX2, AVX-512 round the last bit differently, each within ~1 ulp), scipy's erf and
+# gaussian_filter, and float reductions. A value made by n ~ 50 such steps, each off by <= 1 ulp
+# of values <= 200 mm, may move by n * eps * |x| = 50 * 2.2e-16 * 200 mm = 2.2e-12 mm (relative:
+# 50 * 2.2e-16 = 1.1e-14). Measured: 1.4e-14 mm on points, 4.4e-16 mm in true_depth (AVX2 or
+# SSE4.2 vs AVX-512). The tolerances are ~500 x that bound and 5e7 x below the smallest designed
+# quantity (0.05 mm scan noise), so any real change of a generator still fails the check.
+#: largest coordinate difference accepted by :func:`compare`, mm
+POINT_ATOL = 1e-9
+#: largest difference of a float array accepted by :func:`compare`, relative to the array's
+#: largest magnitude (``|a - b| <= ARRAY_RTOL * max(|b|)``, elementwise)
+ARRAY_RTOL = 1e-9
 
 # carving kinds in ``carving_id``
 RING, VGROOVE, FAINT, PECKED = 1, 2, 3, 4
 
 
 def names() -> list[str]:
-    """The sample names :func:`load` accepts."""
+    """The sample names :func:`load` accepts.
+
+    Returns
+    -------
+    list of str
+        ``stela_closed``, ``stela_open``, ``relief``, ``sherd``.
+    """
     return list(FILES)
 
 
 def path(name: str) -> Path:
-    """Path of a committed sample file."""
+    """Path of a committed sample file.
+
+    Parameters
+    ----------
+    name : str
+        A sample name (:func:`names`).
+
+    Returns
+    -------
+    pathlib.Path
+        ``sample_data/<file>`` (or under ``STELAEVIS_SAMPLE_DATA``); it may not exist in an
+        installed wheel.
+
+    Raises
+    ------
+    InvalidParameterError
+        Unknown sample.
+    """
     if name not in FILES:
         raise InvalidParameterError(f"unknown sample {name!r}: use one of {', '.join(FILES)}")
     return SAMPLE_DIR / FILES[name]
@@ -84,13 +126,29 @@ def load(name: str) -> pv.PolyData:
 
     Reads through :func:`stelaevis.read` (``units="mm"``) when the I/O module is available,
     else with PyVista. Where the file is absent (an installed wheel has no ``sample_data/``)
-    the sample is generated in memory instead, with a warning: the same mesh, bit for bit.
+    the sample is generated in memory instead, with a warning: the same mesh (bit for bit on the
+    machine that wrote the files, else within the tolerances of :func:`compare`).
+
+    Parameters
+    ----------
+    name : str
+        A sample name (:func:`names`).
+
+    Returns
+    -------
+    pyvista.PolyData
+        The sample, with its ground-truth point arrays and field data.
+
+    Raises
+    ------
+    InvalidParameterError
+        Unknown sample.
     """
     p = path(name)
     if not p.is_file():  # e.g. installed from a wheel, without the source tree's sample_data/
         import warnings
 
-        warnings.warn(f"sample file {p} not found: generating {name!r} in memory (identical "
+        warnings.warn(f"sample file {p} not found: generating {name!r} in memory (the same "
                       "mesh; `stelaevis sample NAME -o FILE` writes it)", UserWarning,
                       stacklevel=2)
         return build(name)
@@ -107,8 +165,11 @@ def load(name: str) -> pv.PolyData:
 # --------------------------------------------------------------------------------------------
 
 def _roughness(shape, spacing, rng, rms=0.35, wavelengths=(50.0, 28.0, 16.0, 9.0, 5.0)):
-    """Multi-octave smooth noise on a grid: white noise low-passed at each wavelength,
-    each octave normalised, weighted ∝ λ^0.8, the sum scaled to ``rms`` mm."""
+    """Multi-octave smooth noise on a grid.
+
+    White noise low-passed at each wavelength, each octave normalised, weighted ∝ λ^0.8, the sum
+    scaled to ``rms`` mm.
+    """
     total = np.zeros(shape)
     for lam in wavelengths:
         w = gaussian_filter(rng.standard_normal(shape), sigma=lam / (2 * np.pi * spacing),
@@ -124,8 +185,11 @@ def _grid_window(xs, ys, lo, hi):
 
 
 def _polyline_distance(xs, ys, poly, reach):
-    """Distance from every grid node to a polyline (inf beyond ``reach``), one pass per
-    segment over the nodes of its bounding box."""
+    """Distance from every grid node to a polyline.
+
+    Distance from every grid node to a polyline (inf beyond ``reach``), one pass per
+    segment over the nodes of its bounding box.
+    """
     D = np.full((len(xs), len(ys)), np.inf)
     for a, b in zip(poly[:-1], poly[1:], strict=True):
         si, sj = _grid_window(xs, ys, np.minimum(a, b) - reach, np.maximum(a, b) + reach)
@@ -259,6 +323,11 @@ def stela(variant: str = "closed", seed: int = 0) -> pv.PolyData:
         ``ring_depth``, ``vgroove_depth``, ``faint_depth``, ``mask_threshold``; open:
         ``hole_centers`` (xy), ``hole_radius``, ``hole_clearance`` (mm from each hole's edge
         to the nearest carved vertex).
+
+    Raises
+    ------
+    InvalidParameterError
+        Another ``variant``.
     """
     if variant not in ("closed", "open"):
         raise InvalidParameterError(f"variant={variant!r}: use 'closed' or 'open'")
@@ -280,7 +349,7 @@ def stela(variant: str = "closed", seed: int = 0) -> pv.PolyData:
         n = vertex_normals(P, np.asarray(mesh.regular_faces))
         P[new] += n[new] * rng.normal(0.0, 0.05, size=int(new.sum()))[:, None]
         mesh.points = P
-        mesh.field_data.pop("thickness", None)
+        mesh.field_data.pop(_names.THICKNESS, None)
     else:
         from stelaevis.synthetic import punch_holes
 
@@ -291,16 +360,16 @@ def stela(variant: str = "closed", seed: int = 0) -> pv.PolyData:
         carved = V[depth > 0, :2]
         gap = np.hypot(carved[:, None, 0] - centers[None, :, 0],
                        carved[:, None, 1] - centers[None, :, 1]).min(axis=0) - radii
-        mesh.field_data["hole_clearance"] = gap
-        mesh.field_data.pop("fixture", None)
-    mesh.field_data.pop("fixture", None)
-    mesh.field_data["sample"] = np.array([f"stela_{variant}"])
+        mesh.field_data[_names.HOLE_CLEARANCE] = gap
+        mesh.field_data.pop(_names.FIXTURE, None)
+    mesh.field_data.pop(_names.FIXTURE, None)
+    mesh.field_data[_names.SAMPLE] = np.array([f"stela_{variant}"])
     mesh.field_data[UNIT_FIELD] = np.array(["mm"])
-    mesh.field_data["ring_depth"] = np.array([r[3] for r in design["rings"]])
-    mesh.field_data["vgroove_depth"] = np.array([2.0])
-    mesh.field_data["faint_depth"] = np.array([1.0])
-    mesh.field_data["mask_threshold"] = np.array([MASK_DEPTH])
-    mesh.field_data["design"] = _json({
+    mesh.field_data[_names.RING_DEPTH] = np.array([r[3] for r in design["rings"]])
+    mesh.field_data[_names.VGROOVE_DEPTH] = np.array([2.0])
+    mesh.field_data[_names.FAINT_DEPTH] = np.array([1.0])
+    mesh.field_data[_names.MASK_THRESHOLD] = np.array([MASK_DEPTH])
+    mesh.field_data[_names.DESIGN] = _json({
         "seed": seed, "front_mm": [300, 400], "spacing_mm": 1.0, "thickness_mm": 150.0,
         "roughness_rms_mm": 0.35, "roughness_wavelengths_mm": [50, 28, 16, 9, 5],
         "scan_noise_mm": 0.05,
@@ -360,6 +429,11 @@ def relief_object(seed: int = 0) -> pv.PolyData:
     0.03 mm RMS (5-20 mm wavelengths) is part of the base; then 0.02 mm iid scan noise along
     the normal. Normals point away from the axis (+z at the centre).
 
+    Parameters
+    ----------
+    seed : int
+        Seed of the roughness and the noise (the committed file uses 0).
+
     Returns
     -------
     pyvista.PolyData
@@ -385,16 +459,16 @@ def relief_object(seed: int = 0) -> pv.PolyData:
     P = np.stack([r * np.sin(ang), Vv, r * np.cos(ang) - Rc], -1)
     V, F = _patch(P)
     mesh = _polydata(V, F, "")
-    mesh.field_data.pop("fixture", None)
+    mesh.field_data.pop(_names.FIXTURE, None)
     mesh.point_data[_names.TRUE_HEIGHT] = (hgt * B).ravel()
     mesh.point_data[_names.RELIEF_MASK_TRUE] = (B >= 0.5).ravel().astype(np.uint8)
     area = float(((rects[:, 1] - rects[:, 0]) * (rects[:, 3] - rects[:, 2])).sum())
-    mesh.field_data["sample"] = np.array(["relief"])
+    mesh.field_data[_names.SAMPLE] = np.array(["relief"])
     mesh.field_data[UNIT_FIELD] = np.array(["mm"])
-    mesh.field_data["design_relief_height"] = np.array([hgt])
-    mesh.field_data["base_radius"] = np.array([Rc])
-    mesh.field_data["design_area"] = np.array([area])
-    mesh.field_data["design"] = _json({
+    mesh.field_data[_names.DESIGN_RELIEF_HEIGHT] = np.array([hgt])
+    mesh.field_data[_names.CYLINDER_RADIUS] = np.array([Rc])
+    mesh.field_data[_names.DESIGN_AREA] = np.array([area])
+    mesh.field_data[_names.DESIGN] = _json({
         "seed": seed, "text": "STELA", "cell_mm": 2.4, "frame_mm": [74.0, 54.0],
         "frame_width_mm": 2.0, "wall_sigma_mm": sigma, "base": "cylinder about y",
         "base_radius_mm": Rc, "patch_mm": [80.0, 60.0], "spacing_mm": h,
@@ -432,6 +506,11 @@ def sherd(seed: int = 0) -> pv.PolyData:
     Outer and inner faces on a ~0.5 mm grid, facets every ~0.5 mm across the wall. Then a
     random rotation and a translation of up to ±100 mm, then 0.05 mm iid noise along the
     vertex normals. Closed, outward oriented.
+
+    Parameters
+    ----------
+    seed : int
+        Seed of the roughness and the noise (the committed file uses 0).
 
     Returns
     -------
@@ -475,19 +554,19 @@ def sherd(seed: int = 0) -> pv.PolyData:
 
     V = V + vertex_normals(V, F) * rng.normal(0.0, 0.05, size=len(V))[:, None]
     mesh = _polydata(V, F, "")
-    mesh.field_data.pop("fixture", None)
+    mesh.field_data.pop(_names.FIXTURE, None)
     mesh.point_data["outer"] = outer
     pz = np.linspace(0.0, 60.0, 121)
-    mesh.field_data["sample"] = np.array(["sherd"])
+    mesh.field_data[_names.SAMPLE] = np.array(["sherd"])
     mesh.field_data[UNIT_FIELD] = np.array(["mm"])
-    mesh.field_data["axis_point"] = tr.copy()
-    mesh.field_data["axis_direction"] = Rm[:, 2].copy()
-    mesh.field_data["profile_z"] = pz
-    mesh.field_data["profile_r"] = 50.0 + 10.0 * np.sin(pz / 20.0)
-    mesh.field_data["wall_thickness"] = np.array([6.0])
-    mesh.field_data["rotation"] = Rm
-    mesh.field_data["translation"] = tr
-    mesh.field_data["design"] = _json({
+    mesh.field_data[_names.AXIS_POINT] = tr.copy()
+    mesh.field_data[_names.AXIS_DIRECTION] = Rm[:, 2].copy()
+    mesh.field_data[_names.PROFILE_Z] = pz
+    mesh.field_data[_names.PROFILE_R] = 50.0 + 10.0 * np.sin(pz / 20.0)
+    mesh.field_data[_names.WALL_THICKNESS] = np.array([6.0])
+    mesh.field_data[_names.ROTATION] = Rm
+    mesh.field_data[_names.TRANSLATION] = tr
+    mesh.field_data[_names.DESIGN] = _json({
         "seed": seed, "profile": "rho(z) = 50 + 10 sin(z/20) mm", "z_mm": [0, 60],
         "angle": "0 to pi/2 (25 %)", "wall_mm": 6.0, "noise_mm": 0.05,
         "outline_wiggle": {"angle_rad": 0.06, "z_mm": 2.5}})
@@ -499,7 +578,25 @@ def sherd(seed: int = 0) -> pv.PolyData:
 # --------------------------------------------------------------------------------------------
 
 def build(name: str, seed: int = 0) -> pv.PolyData:
-    """Generate the sample ``name`` (see :data:`FILES`)."""
+    """Generate a sample in memory.
+
+    Parameters
+    ----------
+    name : str
+        A sample name (see :data:`FILES`).
+    seed : int
+        Seed of its random parts (the committed files use 0).
+
+    Returns
+    -------
+    pyvista.PolyData
+        The sample (:func:`stela`, :func:`relief_object` or :func:`sherd`).
+
+    Raises
+    ------
+    InvalidParameterError
+        Unknown sample.
+    """
     makers = {"stela_closed": lambda: stela("closed", seed),
               "stela_open": lambda: stela("open", seed),
               "relief": lambda: relief_object(seed), "sherd": lambda: sherd(seed)}
@@ -510,7 +607,29 @@ def build(name: str, seed: int = 0) -> pv.PolyData:
 
 def write_sample(mesh: pv.PolyData, filename: str | os.PathLike, *,
                  overwrite: bool = False) -> str:
-    """Write a sample as binary, LZMA-compressed VTP (float64, all point and field arrays kept)."""
+    """Write a sample as binary, LZMA-compressed VTP (float64, all arrays kept).
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        The sample.
+    filename : str or os.PathLike
+        A ``.vtp`` file (another extension goes through :func:`stelaevis.write`).
+    overwrite : bool
+        Replace an existing file.
+
+    Returns
+    -------
+    str
+        The path written (atomically).
+
+    Raises
+    ------
+    MeshFileError
+        The file exists and ``overwrite`` is False.
+    InvalidParameterError
+        Not ``.vtp`` and :mod:`stelaevis.io.files` is not available.
+    """
     filename = os.fspath(filename)
     if os.path.exists(filename) and not overwrite:
         from stelaevis._core.errors import MeshFileError
@@ -529,9 +648,30 @@ def write_sample(mesh: pv.PolyData, filename: str | os.PathLike, *,
     return atomic_write(filename, lambda tmp: mesh.save(tmp, binary=True, compression="lzma"))
 
 
-def regenerate(folder: str | os.PathLike | None = None, *, which=None,
-               progress=None) -> list[str]:
-    """Rewrite the sample files (default: the committed ones in ``sample_data/``)."""
+def regenerate(folder: str | os.PathLike | None = None, *,
+               which: Iterable[str] | None = None,
+               progress: Callable[[str], object] | None = None) -> list[str]:
+    """Rewrite the sample files from the generator.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike, optional
+        Where to write them (default: the committed ones in ``sample_data/``).
+    which : iterable of str, optional
+        The samples to write (default: all).
+    progress : callable, optional
+        Called with each sample's name before it is built.
+
+    Returns
+    -------
+    list of str
+        The files written.
+
+    Raises
+    ------
+    InvalidParameterError
+        An unknown sample name.
+    """
     folder = Path(folder) if folder is not None else SAMPLE_DIR
     folder.mkdir(parents=True, exist_ok=True)
     out = []
@@ -549,16 +689,57 @@ def _read_plain(p) -> pv.PolyData:
     return pv.read(str(p))
 
 
-def compare(a: pv.PolyData, b: pv.PolyData) -> list[str]:
-    """Differences between two sample meshes: points, faces, point/cell/field arrays, compared
-    bit for bit (``np.array_equal``; strings exactly). The reader's source record is ignored.
-    Returns an empty list when they are identical."""
+def _largest(x: np.ndarray, y: np.ndarray) -> float:
+    """Largest ``|x - y|`` (0 for empty arrays; inf where only one side is NaN)."""
+    if x.size == 0:
+        return 0.0
+    d = np.abs(x - y)
+    both_nan = np.isnan(x) & np.isnan(y)
+    return float(np.where(both_nan, 0.0, np.nan_to_num(d, nan=np.inf)).max())
+
+
+def compare(a: pv.PolyData, b: pv.PolyData, *, exact: bool = False,
+            atol: float = POINT_ATOL, rtol: float = ARRAY_RTOL,
+            largest: dict | None = None) -> list[str]:
+    """Differences between two sample meshes: points, faces, point/cell/field arrays.
+
+    Faces, integer and boolean arrays and strings must be equal; points within ``atol`` mm;
+    float arrays within ``rtol`` times their largest magnitude (``|a - b| <= rtol * max |b|``;
+    NaN matches NaN). ``exact=True`` compares everything bit for bit (``np.array_equal``): true
+    for files written and read on one machine, not across CPUs (see :data:`POINT_ATOL`).
+    dtypes and shapes must always agree. The reader's source record is ignored.
+
+    Parameters
+    ----------
+    a, b : pyvista.PolyData
+        The meshes (``b`` is the reference: the committed file).
+    exact : bool
+        Bit for bit instead of within the tolerances.
+    atol, rtol : float
+        Tolerances on coordinates (mm) and on float arrays (relative).
+    largest : dict, optional
+        Filled with the largest absolute difference of the points (key ``"points"``) and of
+        every float array compared (keys like ``"point array 'true_depth'"``).
+
+    Returns
+    -------
+    list of str
+        Empty when the meshes agree.
+    """
     from stelaevis._core.provenance import SOURCE_KEY
 
+    if exact:
+        atol = rtol = 0.0
+    largest = {} if largest is None else largest
     diffs = []
-    if not np.array_equal(np.asarray(a.points), np.asarray(b.points)) or \
-            a.points.dtype != b.points.dtype:
-        diffs.append("points differ")
+    pa, pb = np.asarray(a.points), np.asarray(b.points)
+    if pa.dtype != pb.dtype or pa.shape != pb.shape:
+        diffs.append(f"points differ: {pa.dtype}{pa.shape} vs {pb.dtype}{pb.shape}")
+    else:
+        largest["points"] = dp = _largest(pa, pb)
+        if not (np.array_equal(pa, pb) if exact else dp <= atol):
+            diffs.append(f"points differ by up to {dp:.3g} mm"
+                         + ("" if exact else f" (tolerance {atol:g} mm)"))
     if not np.array_equal(np.asarray(a.faces), np.asarray(b.faces)):
         diffs.append("faces differ")
     for kind, da, db in (("point", a.point_data, b.point_data), ("cell", a.cell_data, b.cell_data),
@@ -569,17 +750,51 @@ def compare(a: pv.PolyData, b: pv.PolyData) -> list[str]:
             diffs.append(f"{kind} arrays differ: {sorted(ka ^ kb)}")
         for k in sorted(ka & kb):
             x, y = np.asarray(da[k]), np.asarray(db[k])
-            if x.dtype != y.dtype or x.shape != y.shape or not np.array_equal(x, y):
-                diffs.append(f"{kind} array {k!r} differs")
+            label = f"{kind} array {k!r}"
+            if x.dtype != y.dtype or x.shape != y.shape:
+                diffs.append(f"{label} differs: {x.dtype}{x.shape} vs {y.dtype}{y.shape}")
+            elif not np.issubdtype(x.dtype, np.floating):
+                if not np.array_equal(x, y):
+                    diffs.append(f"{label} differs")
+            else:
+                largest[label] = d = _largest(x, y)
+                scale = float(np.nanmax(np.abs(y))) if np.isfinite(y).any() else 0.0
+                if exact and not np.array_equal(x, y, equal_nan=True):
+                    diffs.append(f"{label} differs by up to {d:.3g}")
+                elif not exact and not d <= rtol * scale:
+                    diffs.append(f"{label} differs by up to {d:.3g} (tolerance {rtol:g} x "
+                                 f"{scale:.3g})")
     return diffs
 
 
-def check(folder: str | os.PathLike | None = None, *, which=None, progress=None) -> dict:
-    """Regenerate every sample and compare it, bit for bit, with the committed file read back.
+def check(folder: str | os.PathLike | None = None, *, which: Iterable[str] | None = None,
+          progress: Callable[[str], object] | None = None, exact: bool = False,
+          largest: dict | None = None) -> dict[str, list[str]]:
+    """Regenerate every sample and compare it with the committed file read back.
 
-    Returns ``{name: [differences]}`` (empty lists when everything matches; a missing
-    committed file is reported as a difference). The comparison is with the generator's
-    in-memory mesh, so it also catches anything the file format would lose.
+    The comparison is :func:`compare`'s: within :data:`POINT_ATOL` / :data:`ARRAY_RTOL`, or
+    bit for bit with ``exact=True`` (which holds only on the machine that wrote the files). It
+    is with the generator's in-memory mesh, so it also catches anything the file format would
+    lose.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike, optional
+        The folder of the files (default: ``sample_data/``).
+    which : iterable of str, optional
+        The samples to check (default: all).
+    progress : callable, optional
+        Called with each sample's name before it is checked.
+    exact : bool
+        Bit for bit instead of within the tolerances.
+    largest : dict, optional
+        Filled with ``{name: {what: largest absolute difference}}``.
+
+    Returns
+    -------
+    dict of str to list of str
+        ``{name: [differences]}``: empty lists when everything matches; a missing committed file
+        is reported as a difference.
     """
     folder = Path(folder) if folder is not None else SAMPLE_DIR
     result = {}
@@ -590,5 +805,8 @@ def check(folder: str | os.PathLike | None = None, *, which=None, progress=None)
         if not committed.is_file():
             result[name] = [f"{committed} is missing"]
             continue
-        result[name] = compare(build(name), _read_plain(committed))
+        found = {}
+        result[name] = compare(build(name), _read_plain(committed), exact=exact, largest=found)
+        if largest is not None:
+            largest[name] = found
     return result

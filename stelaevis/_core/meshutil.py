@@ -121,8 +121,17 @@ def unique_edges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return uniq, counts
 
 
-def mean_edge_length(V: np.ndarray, F: np.ndarray) -> float:
-    e, _ = unique_edges(F)
+def mean_edge_length(V: np.ndarray, F: np.ndarray, *, edges: np.ndarray | None = None) -> float:
+    """Mean length ℓ̄ of the unique edges, mm: every edge counts once, interior or open.
+
+    The one mean edge length of stelaevis (the mesh context caches it). ``edges``: the unique
+    edges (E, 2) if already known (:func:`unique_edges` costs a sort of all edges, ~1 s per
+    million faces). On a closed mesh it equals the mean over the half-edges (each edge twice);
+    on an open one the half-edge mean weighs the open edges half as much as the others, which
+    on scans (open edges shorter than the diagonals) makes it larger than ℓ̄: by 0.03 % on
+    ``stela_open``, 0.06 % on ``relief``, 1.8 % on a 5 × 5 vertex grid.
+    """
+    e = unique_edges(F)[0] if edges is None else edges
     if len(e) == 0:
         return 0.0
     return float(np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1).mean())
@@ -144,7 +153,8 @@ def boundary_vertices(F: np.ndarray, n_vertices: int) -> np.ndarray:
 
 def distance_to_boundary(V: np.ndarray, F: np.ndarray, *,
                          max_distance: float | None = None,
-                         unique: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+                         unique: tuple[np.ndarray, np.ndarray] | None = None,
+                         boundary: tuple[np.ndarray, float] | None = None) -> np.ndarray:
     """Euclidean distance from each vertex to the nearest point on an open edge (inf if closed).
 
     Open edges are sampled densely (every quarter of the mean edge length), so the result is
@@ -152,15 +162,20 @@ def distance_to_boundary(V: np.ndarray, F: np.ndarray, *,
     beyond it are returned as inf: the search is bounded, which is far faster on big meshes
     when only "within r of an open edge" is needed (``distance_to_boundary(V, F,
     max_distance=r) < r``). ``unique``: the result of :func:`unique_edges` if the caller
-    already has it (it costs a sort of all edges).
+    already has it (it costs a sort of all edges); or ``boundary``: the open edges and
+    :func:`mean_edge_length`, all that is used of it.
     """
-    e, c = unique_edges(F) if unique is None else unique
-    be = e[c == 1]
+    if boundary is None:
+        e, c = unique_edges(F) if unique is None else unique
+        be = e[c == 1]
+    else:
+        be, mean_edge = boundary
     if len(be) == 0:
         return np.full(len(V), np.inf)
+    if boundary is None:
+        mean_edge = mean_edge_length(V, F, edges=e)
     a, b = V[be[:, 0]], V[be[:, 1]]
     L = np.linalg.norm(b - a, axis=1)
-    mean_edge = float(np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1).mean())
     step = max(mean_edge / 4.0, 1e-12)
     k = np.maximum(np.ceil(L / step).astype(int), 1)
     idx = np.repeat(np.arange(len(be)), k)

@@ -1,25 +1,25 @@
-"""``stelaevis clean INPUT -o OUTPUT``: merge duplicates, drop degenerate faces and unreferenced
-vertices, orient faces consistently outward; prints the counts before and after."""
+"""``stelaevis clean INPUT -o OUTPUT``.
+
+Merge duplicates, drop degenerate faces and unreferenced vertices, orient faces consistently
+outward; prints the counts before and after.
+"""
 
 from __future__ import annotations
 
 import argparse
 
-from stelaevis.cli._common import add_input, add_output, add_progress
+from stelaevis.cli._common import add_input, add_output, add_params, add_progress
 
 
 def register(subparsers) -> None:
+    """Add the ``clean`` subcommand to the subparsers ``sub``."""
     p = subparsers.add_parser(
         "clean", help="repair a mesh: merge duplicates, drop degenerate/unreferenced, orient",
         description="Clean a mesh explicitly (stelaevis never does it behind your back) and "
                     "print the defect counts before and after.")
     add_input(p)
     add_output(p)
-    p.add_argument("--keep-duplicates", action="store_true", help="do not merge duplicates")
-    p.add_argument("--keep-degenerate", action="store_true", help="keep degenerate faces")
-    p.add_argument("--keep-unreferenced", action="store_true",
-                   help="keep vertices no face uses")
-    p.add_argument("--no-orient", action="store_true", help="do not reorient faces")
+    add_params(p, "clean")
     add_progress(p)
     p.set_defaults(func=run)
 
@@ -34,13 +34,14 @@ FIELDS = [("n_vertices", "vertices"), ("n_faces", "faces"),
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``stelaevis clean`` with the parsed ``args``; returns the exit status."""
     import os
     import sys
     import warnings
 
     from stelaevis._core.errors import MeshFileError
-    from stelaevis.cli._common import load, save
-    from stelaevis.io.files import clean, validate
+    from stelaevis.cli._common import call, load, save
+    from stelaevis.io.files import validate
 
     if os.path.exists(args.output) and not args.overwrite:
         raise MeshFileError(args.output, "already exists; refusing to overwrite it",
@@ -51,10 +52,7 @@ def run(args: argparse.Namespace) -> int:
     for w in caught:
         print(f"stelaevis: note: {' '.join(str(w.message).split())}", file=sys.stderr)
     before = validate(mesh)
-    out = clean(mesh, merge_duplicates=not args.keep_duplicates,
-                drop_degenerate=not args.keep_degenerate,
-                drop_unreferenced=not args.keep_unreferenced, orient=not args.no_orient,
-                progress_bar=not args.no_progress)
+    out = call(args, "clean", mesh, progress_bar=not args.no_progress)
     after = validate(out)
     b, a = before.to_dict(), after.to_dict()
     w = max(len(label) for _, label in FIELDS)

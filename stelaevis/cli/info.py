@@ -9,8 +9,11 @@ from __future__ import annotations
 import argparse
 import sys
 
+from stelaevis.cli._common import add_params
+
 
 def register(subparsers) -> None:
+    """Add the ``info`` subcommand to the subparsers ``sub``."""
     p = subparsers.add_parser(
         "info", help="validation report of mesh files (size in mm, holes, defects, units guess)",
         description="Read each mesh file and print its validation report: vertices, faces, "
@@ -19,8 +22,7 @@ def register(subparsers) -> None:
                     "orientation and the unit decision. Exit status 0 if all files were read, "
                     "2 otherwise.")
     p.add_argument("files", nargs="+", metavar="FILE", help="mesh files")
-    p.add_argument("--units", default="auto", choices=["auto", "mm", "cm", "m"],
-                   help="unit of the files' coordinates (default: guess from the size)")
+    add_params(p, "read", only=("units",))
     p.add_argument("--json", action="store_true", help="print a JSON list instead of text")
     p.set_defaults(func=run)
 
@@ -30,6 +32,7 @@ def _note(message) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``stelaevis info`` with the parsed ``args``; returns the exit status."""
     import json
     import warnings
 

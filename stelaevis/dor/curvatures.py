@@ -8,7 +8,7 @@ second fundamental form II (principal curvatures k1 ≥ k2, their directions, H,
 curvedness) and, for the cubic, the curvature-derivative tensor C = (a, b, c, d) of §B1.
 
 The colouring (§B4) removes the curvature of a smooth base (the same quadric fitted at a larger
-scale ``base_radius`` on a voxel-aggregated copy of the surface and interpolated back), giving the
+scale ``base_scale`` on a voxel-aggregated copy of the surface and interpolated back), giving the
 relief tensor II_R = II − II_B; the prominent direction v_p is the unit tangent of strongest
 inflection, argmax_θ |C(w_θ, w_θ, w_θ)| (the edge normal of the rank-one step-edge model of §B3),
 smoothed as a strength-weighted line field; the colour is atan(λ κ_p) with κ_p = v_pᵀ II_R v_p.
@@ -19,15 +19,23 @@ Sign convention: outward normals, convex > 0 (a sphere of radius R has k1 = k2 =
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from stelaevis._core import names as N
+from stelaevis._core.deprecation import renamed
 from stelaevis._core.errors import InvalidMeshError, InvalidParameterError
 from stelaevis._core.meshutil import face_areas, triangles
 from stelaevis._core.progress import Progress
+from stelaevis.documents.colour import colour_values
 from stelaevis.dor import _jet
+from stelaevis.dor._rings import ring_and_corners, ring_apply, ring_matrix
+
+if TYPE_CHECKING:
+    import pyvista as pv
 
 #: curvature estimators: jets in a metric ball, or O(F) per-face differences
 METHODS = ("quadric", "cubic", "rusinkiewicz")
@@ -57,31 +65,11 @@ def _positive(name: str, value, allow_none: bool = True) -> float | None:
     return v
 
 
-def ring_matrix(F: np.ndarray, n: int):
-    """Sparse (n × n) 1-ring averaging operator including the vertex itself (rows sum to 1).
-
-    Each half-edge contributes once (an interior edge twice), the diagonal once: the matrix
-    ``csr_matrix(((1/deg)[rows], (rows, cols)))`` of the half-edge lists, with sorted indices and
-    summed duplicates, built directly as CSR arrays, row-parallel, by a compiled pass from the
-    vertex → corner lists (:func:`stelaevis.dor._rusinkiewicz.ring_and_corners`; no COO sort)."""
-    from stelaevis.dor._rusinkiewicz import ring_and_corners
-
-    return ring_and_corners(F, int(n))[0]
-
-
-def ring_apply(A, X: np.ndarray) -> np.ndarray:
-    """A @ X for a CSR matrix and a dense (n, c) array, rows in parallel (the same sums in the
-    same order as scipy's single-threaded product: identical results)."""
-    from stelaevis.dor import _curvature_kernels as ck
-    X = np.asarray(X)
-    if X.ndim != 2 or A.dtype != X.dtype or X.dtype not in (np.float32, np.float64):
-        return A @ X
-    return ck.csr_matmat(A.indptr, A.indices, A.data, X)
-
-
 def area_normals(V: np.ndarray, F: np.ndarray, *, return_area: bool = False):
-    """Area-weighted unit vertex normals (compiled version of meshutil.vertex_normals); with
-    ``return_area`` also the total area (mm², from the same cross products)."""
+    """Area-weighted unit vertex normals (compiled version of meshutil.vertex_normals).
+
+    With ``return_area`` also the total area (mm², from the same cross products).
+    """
     from stelaevis.dor import _curvature_kernels as ck
     n, norms = ck.face_normal_sums(np.ascontiguousarray(V, dtype=np.float64),
                                    np.ascontiguousarray(F))
@@ -93,9 +81,12 @@ def area_normals(V: np.ndarray, F: np.ndarray, *, return_area: bool = False):
 
 def smoothed_normals(V: np.ndarray, F: np.ndarray, rings: int = 2, *, A=None,
                      return_area: bool = False):
-    """Area-weighted vertex normals averaged ``rings`` times over the 1-ring (frames for the
+    """Area-weighted vertex normals averaged ``rings`` times over the 1-ring.
+
+    Area-weighted vertex normals averaged ``rings`` times over the 1-ring (frames for the
     fits; a noisy vertex normal would tilt the local frame). ``A``: a prebuilt
-    :func:`ring_matrix`; ``return_area``: also return the total area (mm²)."""
+    :func:`ring_matrix`; ``return_area``: also return the total area (mm²).
+    """
     from stelaevis.dor import _curvature_kernels as ck
     n, area = area_normals(V, F, return_area=True)
     if rings > 0:
@@ -106,14 +97,15 @@ def smoothed_normals(V: np.ndarray, F: np.ndarray, rings: int = 2, *, A=None,
 
 
 def mean_edge_length(V: np.ndarray, F: np.ndarray) -> float:
-    """Mean edge length ℓ̄ over the half-edges (sort-free, so O(F) on 10⁷ faces; equals the
-    mean over unique edges on closed meshes, boundary edges count half on open ones); one
-    compiled pass, summed in face order."""
-    from stelaevis.dor import _curvature_kernels as ck
-    if len(F) == 0:
-        return 0.0
-    total = ck.edge_length_sum(np.ascontiguousarray(V, dtype=np.float64), np.ascontiguousarray(F))
-    return total / (3 * len(F))
+    """Mean edge length ℓ̄ (mm).
+
+    The one of :func:`stelaevis._core.meshutil.mean_edge_length` (unique edges), kept in the mesh
+    context of (V, F) with its edges, so it is computed once per mesh
+    (:func:`stelaevis._core.context.context_of`).
+    """
+    from stelaevis._core.context import context_of
+
+    return context_of(V, F).mean_edge_length
 
 
 def default_radius(V: np.ndarray, F: np.ndarray) -> float:
@@ -137,9 +129,12 @@ class Field:
     _ring: tuple | None = None
 
     def smooth(self, X: np.ndarray) -> np.ndarray:
-        """One Gaussian smoothing pass (σ ≈ r/2) of per-vertex values by repeated 1-ring
+        """One Gaussian smoothing pass of per-vertex values by 1-ring averaging.
+
+        One Gaussian smoothing pass (σ ≈ r/2) of per-vertex values by repeated 1-ring
         averaging (:func:`ring_passes`; O(F) per pass, far cheaper than averaging over the
-        fit balls)."""
+        fit balls).
+        """
         if self._ring is None:
             self._ring = (ring_matrix(self.F, len(self.V)),
                           ring_passes(self.radius, mean_edge_length(self.V, self.F)))
@@ -154,13 +149,17 @@ class Field:
 
     @property
     def prominent_dir(self) -> np.ndarray:
+        """Unit prominent direction per vertex, (N, 3)."""
         c, s = np.cos(self.theta), np.sin(self.theta)
         return c[:, None] * self.jet.t1 + s[:, None] * self.jet.t2
 
 
 def ring_passes(radius: float, ell: float) -> int:
-    """1-ring averaging passes whose diffusion matches a Gaussian of σ = r/2 (each pass adds a
-    variance of ≈ 0.43 ℓ̄² per axis on a regular triangulation)."""
+    """1-ring averaging passes whose diffusion matches a Gaussian of σ = r/2.
+
+    1-ring averaging passes whose diffusion matches a Gaussian of σ = r/2 (each pass adds a
+    variance of ≈ 0.43 ℓ̄² per axis on a regular triangulation).
+    """
     return max(1, int(round((0.5 * radius / max(ell, 1e-300)) ** 2 / 0.43)))
 
 
@@ -168,7 +167,7 @@ def _rusinkiewicz_jet(V, F, radius, normals=None, ell=None, prog=None):
     from stelaevis.dor import _rusinkiewicz as R
     ell = mean_edge_length(V, F) if ell is None else ell
     k = ring_passes(radius, ell)
-    A, corners = R.ring_and_corners(F, len(V))          # = ring_matrix(F, len(V)), tested
+    A, corners = ring_and_corners(F, len(V))            # = ring_matrix(F, len(V)), tested
     n = area_normals(V, F) if normals is None else normals
     # compiled kernels; the numpy reference is R.reference_tensors (tests compare them)
     n, t1, t2, II, C = R.tensors(V, F, n, A, k, corners=corners, prog=prog)
@@ -230,15 +229,15 @@ def _embed6(II: np.ndarray, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
     return out
 
 
-def base_tensor(field: Field, base_radius: float, *, passes: int = 3,
+def base_tensor(field: Field, base_scale: float, *, passes: int = 3,
                 origin: np.ndarray | None = None,
                 center: np.ndarray | None = None) -> np.ndarray:
     """II of the base surface at each vertex, (e, f, g) in the vertex frame (§B3 step 1).
 
     The base curvature is a robust average of the curvature tensor field at the scale
-    ``base_radius``: the vertex tensors II (embedded in 3-D as e t1t1ᵀ + f(t1t2ᵀ + t2t1ᵀ) +
-    g t2t2ᵀ) are summed into voxel cells of base_radius/4 (split by dominant normal direction);
-    each cell averages the cells within ``base_radius`` (Gaussian weights, σ = base_radius/2,
+    ``base_scale``: the vertex tensors II (embedded in 3-D as e t1t1ᵀ + f(t1t2ᵀ + t2t1ᵀ) +
+    g t2t2ᵀ) are summed into voxel cells of base_scale/4 (split by dominant normal direction);
+    each cell averages the cells within ``base_scale`` (Gaussian weights, σ = base_scale/2,
     times vertex counts), then ``passes`` Cauchy reweightings of the tensor deviations from that
     average (scale 1.4826 × their median) leave out the carvings, whose curvature stands out
     from the surrounding surface. The result is blended to the vertices from the 4 nearest
@@ -259,7 +258,7 @@ def base_tensor(field: Field, base_radius: float, *, passes: int = 3,
 
     from stelaevis.dor import _curvature_kernels as ck
     V, jet = field.V, field.jet
-    h = base_radius / 4.0
+    h = base_scale / 4.0
     origin = V.min(axis=0) if origin is None else np.asarray(origin, dtype=np.float64)
     # the cell search is centred on the vertex centroid (not on the cells' own mean, which a
     # tile of the mesh cannot know): the same neighbour cells in-core and tiled
@@ -283,16 +282,16 @@ def base_tensor(field: Field, base_radius: float, *, passes: int = 3,
     T6 = _embed6(jet.II, jet.t1, jet.t2)
     Tc = csum(T6) / cnt[:, None]
     off = np.array([1.0, 2.0, 2.0, 1.0, 2.0, 1.0])   # Frobenius norm of the 6-vector
-    nb = _jet.ball(C, base_radius, area_per_point=h * h, k_max=128, normals=Nc, facing=0.3,
+    nb = _jet.ball(C, base_scale, area_per_point=h * h, k_max=128, normals=Nc, facing=0.3,
                    center=center)
-    sig2 = 2.0 * (0.5 * base_radius) ** 2
+    sig2 = 2.0 * (0.5 * base_scale) ** 2
     Tb = np.empty_like(Tc)
     for i in range(0, nc, 8192):
         idx = nb.idx[i:i + 8192]
         d = nb.dist[i:i + 8192].astype(np.float64)
         valid = np.isfinite(d)
         idc = np.where(valid, idx, 0)
-        w0 = np.where(valid, np.exp(-np.minimum(d, 3 * base_radius) ** 2 / sig2), 0.0)
+        w0 = np.where(valid, np.exp(-np.minimum(d, 3 * base_scale) ** 2 / sig2), 0.0)
         w0 = w0 * cnt[idc]
         Tj = Tc[idc]                                          # (c, K, 6)
         w = w0
@@ -335,8 +334,11 @@ def base_tensor(field: Field, base_radius: float, *, passes: int = 3,
 
 
 def _project6(T: np.ndarray, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
-    """(e, f, g) = (t1ᵀ T t1, t1ᵀ T t2, t2ᵀ T t2) of symmetric 3×3 tensors given by their upper
-    triangles (xx, xy, xz, yy, yz, zz) (n, 6)."""
+    """(e, f, g) of symmetric 3×3 tensors in the frames (t1, t2).
+
+    (e, f, g) = (t1ᵀ T t1, t1ᵀ T t2, t2ᵀ T t2) of symmetric 3×3 tensors given by their upper
+    triangles (xx, xy, xz, yy, yz, zz) (n, 6).
+    """
     out = np.zeros((len(T), 3))
     for k, (i, j) in enumerate(_UPPER):
         s = 1.0 if i == j else 2.0
@@ -353,8 +355,11 @@ def _project6(T: np.ndarray, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
 
 def _smooth_lines(field: Field, theta: np.ndarray, strength: np.ndarray,
                   passes: int = 2) -> np.ndarray:
-    """Smooth a line field: average the strength-weighted tensors s v vᵀ over the fit balls
-    (Gaussian σ = r/2), ``passes`` times, and take each vertex's principal tangent axis."""
+    """Smooth a line field.
+
+    Average the strength-weighted tensors s v vᵀ over the fit balls (Gaussian σ = r/2), ``passes``
+    times, and take each vertex's principal tangent axis.
+    """
     from stelaevis.dor import _curvature_kernels as ck
     jet = field.jet
     t1, t2 = np.ascontiguousarray(jet.t1), np.ascontiguousarray(jet.t2)
@@ -368,17 +373,18 @@ def _smooth_lines(field: Field, theta: np.ndarray, strength: np.ndarray,
     return out
 
 
-def prominent(field: Field, base_radius: float | None, *, smooth: int = 2,
+def prominent(field: Field, base_scale: float | None, *, smooth: int = 2,
               prog: Progress | None = None, origin: np.ndarray | None = None,
               center: np.ndarray | None = None) -> Field:
     """Add the relief tensor, the prominent field and κ_p to a cubic ``field`` (in place).
 
-    ``origin``, ``center``: the base's frame (see :func:`base_tensor`), given by a tile."""
+    ``origin``, ``center``: the base's frame (see :func:`base_tensor`), given by a tile.
+    """
     jet = field.jet
-    if base_radius is None:
+    if base_scale is None:
         II_B = np.zeros_like(jet.II)
     else:
-        II_B = base_tensor(field, base_radius, origin=origin, center=center)
+        II_B = base_tensor(field, base_scale, origin=origin, center=center)
     field.II_R = jet.II - II_B
     theta, s0 = _jet.max_cubic_direction(jet.C)
     s0 = np.abs(s0)
@@ -446,8 +452,9 @@ def _check_support(jet: _jet.Jet, radius: float) -> None:
 # public functions
 # --------------------------------------------------------------------------------------------
 
-def curvature(mesh, *, radius: float | None = None, method: str = "quadric",
-              progress_bar: bool = False, progress=None):
+def curvature(mesh: pv.PolyData, *, radius: float | None = None, method: str = "quadric",
+              progress_bar: bool = False,
+              progress: Callable[[float, str], bool | None] | None = None) -> pv.PolyData:
     """Per-vertex curvature tensor at a metric scale, as exportable point arrays.
 
     Parameters
@@ -475,6 +482,13 @@ def curvature(mesh, *, radius: float | None = None, method: str = "quadric",
         ``shape_index``, ``curvedness``; with "cubic" also ``curvature_derivative`` (N, 4) =
         (a, b, c, d) of C in the frame (dir1, dir2): C(w, w, w) = a cos³θ + 3b cos²θ sinθ +
         3c cosθ sin²θ + d sin³θ for w = cosθ dir1 + sinθ dir2.
+
+    Raises
+    ------
+    InvalidMeshError
+        Not a triangle mesh, or too few vertices for the fits.
+    InvalidParameterError
+        An unknown method or a radius that is not positive; the message names the valid range.
 
     Notes
     -----
@@ -536,27 +550,13 @@ def auto_lambda(kappa_p: np.ndarray) -> float:
     return LAMBDA_C / ref if ref > 0 else 1.0
 
 
-_DIVERGING = np.array([[59, 76, 192], [141, 176, 254], [221, 221, 221], [244, 154, 123],
-                       [180, 4, 38]], dtype=np.float64)  # cool-warm anchors, concave = blue
-
-
-def colour_values(value: np.ndarray, colormap: str) -> np.ndarray:
-    """uint8 RGB of colour values in (−π/2, π/2): grey (concave dark) or cool-warm diverging
-    (concave blue)."""
-    t = np.clip(0.5 + value / np.pi, 0.0, 1.0)
-    if colormap == "grey":
-        g = np.round(255.0 * t).astype(np.uint8)
-        return np.repeat(g[:, None], 3, axis=1)
-    x = t * (len(_DIVERGING) - 1)
-    i = np.minimum(x.astype(int), len(_DIVERGING) - 2)
-    f = (x - i)[:, None]
-    rgb = (1 - f) * _DIVERGING[i] + f * _DIVERGING[i + 1]
-    return np.round(rgb).astype(np.uint8)
-
-
-def curvature_coloring(mesh, *, radius: float | None = None, base_radius: float | None = None,
-                       lam: float | None = None, colormap: str = "grey", reuse: bool = False,
-                       method: str = "cubic", progress_bar: bool = False, progress=None):
+@renamed({"base_radius": "base_scale"}, since="0.2")
+def curvature_coloring(mesh: pv.PolyData, *, radius: float | None = None,
+                       base_scale: float | None = None, lam: float | None = None,
+                       colormap: str = "grey", reuse: bool = False, method: str = "cubic",
+                       progress_bar: bool = False,
+                       progress: Callable[[float, str], bool | None] | None = None
+                       ) -> pv.PolyData:
     """Prominent-direction curvature colouring of the D.o.R. system: colour = atan(λ κ_p).
 
     Parameters
@@ -565,7 +565,7 @@ def curvature_coloring(mesh, *, radius: float | None = None, base_radius: float 
         Triangle mesh in mm, outward faces.
     radius : float, optional
         Scale of the cubic fit in mm (default 3 mean edge lengths).
-    base_radius : float, optional
+    base_scale : float, optional
         Scale of the base surface whose curvature is removed (mm, default 10 × radius); choose it
         above the half-width of the widest carving. ``0`` keeps the base (κ_p from II itself).
     lam : float, optional
@@ -587,6 +587,12 @@ def curvature_coloring(mesh, *, radius: float | None = None, base_radius: float 
         Copy of ``mesh`` with ``prominent_dir`` (unit (N, 3) tangent, oriented so that the
         curvature increases along it), ``prominent_curvature`` κ_p (1/mm), ``curvature_color``
         (radians in (−π/2, π/2)) and ``RGB`` (uint8 (N, 3)). Field data ``curvature_lambda``.
+
+    Raises
+    ------
+    InvalidParameterError
+        An unknown colormap or method, a contrast that is not positive, or a base scale not
+        above the fit radius.
 
     Notes
     -----
@@ -613,14 +619,14 @@ def curvature_coloring(mesh, *, radius: float | None = None, base_radius: float 
     else:
         V, F, radius, ell = _prepare(mesh, radius,
                                      cubic="rusinkiewicz" if method == "rusinkiewicz" else True)
-        if base_radius is not None and float(base_radius) == 0.0:
+        if base_scale is not None and float(base_scale) == 0.0:
             base = None
         else:
-            base = _positive("base_radius", base_radius)
+            base = _positive("base_scale", base_scale)
             base = BASE_FACTOR * radius if base is None else base
             if base <= radius:
                 raise InvalidParameterError(
-                    f"base_radius ({base:g} mm) must exceed radius ({radius:g} mm): the base is "
+                    f"base_scale ({base:g} mm) must exceed radius ({radius:g} mm): the base is "
                     "the surface smoothed at a larger scale (use 0 to keep the base curvature)")
         with Progress(100, "curvature colouring", progress_bar=progress_bar,
                       progress=progress) as prog:
@@ -636,12 +642,12 @@ def curvature_coloring(mesh, *, radius: float | None = None, base_radius: float 
         kp = field.kappa_p
         out.point_data[N.PROMINENT_DIR] = field.prominent_dir
         out.point_data[N.PROMINENT_CURVATURE] = kp
-        params = {"radius": radius, "base_radius": base, "method": method}
+        params = {"radius": radius, "base_scale": base, "method": method}
     lam_used = auto_lambda(kp) if lam is None else lam
     value = np.arctan(lam_used * kp)
     out.point_data[N.CURVATURE_COLOR] = value
     out.point_data[N.RGB] = colour_values(value, colormap)
-    out.field_data["curvature_lambda"] = [lam_used]
+    out.field_data[N.CURVATURE_LAMBDA] = [lam_used]
     params.update({"lam": lam_used, "lam_auto": lam is None, "colormap": colormap})
     return stamp(out, "curvature_coloring", params, source_mesh=mesh)
 

@@ -37,8 +37,12 @@ not move.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
 import numpy as np
 
+from stelaevis._core import names as N
 from stelaevis._core.errors import InvalidParameterError
 from stelaevis._core.meshutil import boundary_vertices, face_areas, vertex_areas
 from stelaevis._core.progress import Progress
@@ -55,6 +59,9 @@ from stelaevis.dor.curvatures import (
 )
 from stelaevis.dor.edges import THRESH_ABS, THRESH_MEDIAN
 
+if TYPE_CHECKING:
+    import pyvista as pv
+
 #: default σ_c of the bilateral step in mean edge lengths
 SIGMA_EDGES = 1.3
 #: default inverse-flow time τ in squared fit radii (see :func:`enhance`, ``flow_time``)
@@ -67,8 +74,10 @@ CFL_PERCENTILE = 95.0
 
 
 def _bilateral(V, n, v, nb: _jet.Ball, sigma_c, step_cap, fixed, chunk=16384, check=None):
-    """One prominent-field bilateral step (numpy kernel). Returns the new positions.
-    ``check()`` is called between chunks (progress / cancel)."""
+    """One prominent-field bilateral step (numpy kernel).
+
+    Returns the new positions. ``check()`` is called between chunks (progress / cancel).
+    """
     ss2 = 2.0 * (0.5 * sigma_c) ** 2
     sp2 = 2.0 * (0.4 * sigma_c) ** 2
     sc2 = 2.0 * sigma_c ** 2
@@ -93,13 +102,16 @@ def _bilateral(V, n, v, nb: _jet.Ball, sigma_c, step_cap, fixed, chunk=16384, ch
 
 
 def _height_range(V, n, nb: _jet.Ball, chunk=16384, check=None):
-    """Base normals n_B (the mean normal over each vertex's ball) and the min/max over the ball
+    """Base normals and the range of the neighbour heights over each vertex's ball.
+
+    Base normals n_B (the mean normal over each vertex's ball) and the min/max over the ball
     of the neighbour heights ⟨n_B, q_j − p⟩ above the vertex (original mesh).
 
     Heights are taken along the ball's mean normal, not the vertex's own: relative to its own
     tangent plane every neighbour of a convex point lies below it (and of a concave point above),
     so the range would forbid exactly the motion the inverse flow makes (raising a shoulder
-    towards the plateau next to it)."""
+    towards the plateau next to it).
+    """
     Vp = np.vstack([V, np.zeros((1, 3))])
     npad = np.vstack([n, np.zeros((1, 3))])
     nB = np.empty_like(n)
@@ -138,11 +150,12 @@ def _field_at(V, F, radius, base, nb: _jet.Ball | None = None, prog=None) -> Fie
     return prominent(field, base, prog=prog)
 
 
-def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
+def enhance(mesh: pv.PolyData, *, sigma: float | None = None, iterations: int = 5,
             flow_step: float | None = None, flow_time: float | None = None,
             max_displacement: float | None = None, tol: float = 0.01,
             bilateral_only: bool = False, bilateral_iterations: int = 1,
-            radius: float | None = None, progress_bar: bool = False, progress=None):
+            radius: float | None = None, progress_bar: bool = False,
+            progress: Callable[[float, str], bool | None] | None = None) -> pv.PolyData:
     """Denoise along the prominent field and sharpen eroded carvings (a new, moved mesh).
 
     Parameters
@@ -190,6 +203,11 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
         ``enhance_displacement`` (mm along the original normal, + outward) and field data
         ``enhance_iterations`` (flow iterations done) and ``enhance_stop`` (reason:
         "iterations", "energy" or "flow_time").
+
+    Raises
+    ------
+    InvalidParameterError
+        A parameter out of range; the message names the valid range.
 
     Notes
     -----
@@ -298,9 +316,9 @@ def enhance(mesh, *, sigma: float | None = None, iterations: int = 5,
         prog.advance(100 - prog.done)
     out = pv.PolyData(mesh, deep=True)
     out.points = V
-    out.point_data["enhance_displacement"] = np.einsum("ij,ij->i", V - V0, n0)
-    out.field_data["enhance_iterations"] = [done]
-    out.field_data["enhance_stop"] = np.array([stop])
+    out.point_data[N.ENHANCE_DISPLACEMENT] = np.einsum("ij,ij->i", V - V0, n0)
+    out.field_data[N.ENHANCE_ITERATIONS] = [done]
+    out.field_data[N.ENHANCE_STOP] = np.array([stop])
     return stamp(out, "enhance", {"sigma_c": sigma, "sigma_s": 0.5 * sigma,
                                   "sigma_p": 0.4 * sigma, "iterations": iterations,
                                   "bilateral_iterations": bilateral_iterations,

@@ -38,7 +38,7 @@ from stelaevis.io._common import (
 )
 
 FIX = "the file is truncated or corrupted: export it again"
-UNIT_FIELD = "stelaevis_unit"   # field data written to VTP: the unit of the coordinates
+UNIT_FIELD = names.UNIT   # field data written to VTP: the unit of the coordinates
 STL_DTYPE = np.dtype([("n", "<f4", (3,)), ("v", "<f4", (3, 3)), ("attr", "<u2")])
 
 
@@ -333,7 +333,7 @@ def _polydata_to_raw(path, mesh) -> RawMesh:
                 raw.cell_data[key] = arr[n_other:n_other + n_polys]
     for key in mesh.field_data.keys():
         if key == UNIT_FIELD:
-            raw.file_unit = str(mesh.field_data[key][0])
+            raw.file_unit = names.read_text(mesh, UNIT_FIELD)
             continue
         if key == provenance.SOURCE_KEY:
             src = provenance.source(mesh)
@@ -558,7 +558,7 @@ def read_gltf(path) -> RawMesh:
 
 
 def write_gltf(mesh, tmp: str, *, glb: bool = True) -> None:
-    """glTF 2.0 (one mesh, one triangle primitive), coordinates converted mm → m."""
+    """GlTF 2.0 (one mesh, one triangle primitive), coordinates converted mm → m."""
     from stelaevis._version import __version__
     from stelaevis.io._common import fan_triangulate
     from stelaevis.io._ply import polygons

@@ -36,7 +36,7 @@ from stelaevis.io._common import (
 )
 
 GROUP = names.GROUP
-GROUP_NAMES = "group_names"
+GROUP_NAMES = names.GROUP_NAMES
 FIX = "the file is corrupted or not an OBJ file: export it again"
 
 
@@ -114,7 +114,7 @@ def read_obj(path) -> RawMesh:
 
 
 def _header_comments(data: bytes, raw: RawMesh) -> None:
-    """stelaevis metadata from the leading comment lines (unit, provenance history)."""
+    """Stelaevis metadata from the leading comment lines (unit, provenance history)."""
     pos = 0
     for _ in range(100):
         if not data.startswith(b"#", pos):
@@ -131,8 +131,10 @@ def _header_comments(data: bytes, raw: RawMesh) -> None:
 
 
 def _after_slash(fdata: np.ndarray, which: int) -> np.ndarray:
-    """Byte mask over face text: which=0 marks every byte from a token's first '/' to its end;
-    which=1 marks the bytes strictly between its first and second '/' (the texture index).
+    """Byte mask over face text.
+
+    Which=0 marks every byte from a token's first '/' to its end; which=1 marks the bytes strictly
+    between its first and second '/' (the texture index).
 
     Works on the positions of the special bytes (blanks and slashes) only.
     """
@@ -215,11 +217,7 @@ def write_obj(mesh, tmp: str, chunk: int = 1 << 17) -> None:
     gnames = None
     if GROUP in mesh.cell_data.keys() and len(mesh.cell_data[GROUP]) == len(sizes):
         gid = np.asarray(mesh.cell_data[GROUP]).astype(np.int64)
-        if GROUP_NAMES in mesh.field_data.keys():
-            try:
-                gnames = json.loads(str(mesh.field_data[GROUP_NAMES][0]))
-            except (ValueError, IndexError):
-                gnames = None
+        gnames = names.read_json(mesh, GROUP_NAMES)
     with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
         fh.write(f"# written by stelaevis {__version__}\n# stelaevis unit mm\n")
         hist = provenance.history(mesh)

@@ -215,6 +215,7 @@ class PlyFile:
     # ------------------------------------------------------------------ sizes
     @property
     def nbytes(self) -> int:
+        """Size of the file in bytes."""
         return os.path.getsize(self.path)
 
     def __repr__(self) -> str:
@@ -315,8 +316,10 @@ class PlyFile:
         return self._fmap
 
     def points(self, ids: np.ndarray) -> np.ndarray:
-        """(k, 3) float64 positions of the vertices ``ids`` (memory-mapped gather; sorted ids
-        touch the fewest pages)."""
+        """(k, 3) float64 positions of the vertices ``ids``.
+
+        A memory-mapped gather: sorted ids touch the fewest pages.
+        """
         ids = np.asarray(ids, dtype=np.int64)
         return self.xyz(self.vertex_records()[ids], check=False)
 
@@ -342,10 +345,26 @@ _PLY_NAMES = {"i1": "char", "u1": "uchar", "i2": "short", "u2": "ushort", "i4": 
 
 
 def ply_columns(name: str, dtype, width: int = 1) -> list[tuple[str, str]]:
-    """The PLY properties ``(name, numpy code)`` an array ``name`` of ``dtype`` and ``width``
-    components becomes, with the in-core writer's conventions: ``RGB`` → ``red green blue``
-    (uchar), ``Normals`` → ``nx ny nz``, other (n, k) arrays → ``name_0 .. name_k-1``,
-    booleans → uchar, 64-bit integers → int."""
+    """The PLY properties ``(name, numpy code)`` that an array becomes.
+
+    The in-core writer's conventions: ``RGB`` → ``red green blue`` (uchar), ``Normals`` →
+    ``nx ny nz``, other (n, k) arrays → ``name_0 .. name_k-1``, booleans → uchar, 64-bit
+    integers → int.
+
+    Parameters
+    ----------
+    name : str
+        The array's name.
+    dtype : numpy dtype
+        Its type.
+    width : int
+        Its number of components.
+
+    Returns
+    -------
+    list of (str, str)
+        The PLY property names with their numpy type codes.
+    """
     from stelaevis._core import names
 
     dt = np.dtype(dtype)
@@ -667,6 +686,13 @@ class StlWriter:
         self.faces_written += len(T)
 
     def close(self) -> str:
+        """Finish the file: rename it over the target once every declared triangle is written.
+
+        Returns
+        -------
+        str
+            The path written.
+        """
         if self._closed:
             return self.path
         if self.faces_written != self.n_faces:
@@ -679,6 +705,7 @@ class StlWriter:
         return self.path
 
     def abort(self) -> None:
+        """Drop the partial file; the target is left as it was."""
         if self._closed:
             return
         self._closed = True

@@ -7,49 +7,79 @@ so the
 DEM is exact at the pixel centres (float32 mm) and per-vertex layers (VO, curvature colour, relief
 mask, RGB) are interpolated with the hit's barycentric coordinates.
 
-Files written by :meth:`Raster.save` (every write atomic: temporary file + ``os.replace``):
-
-* ``<stem>_<side>_dem.tif`` float32 mm (NaN off the object), ``<stem>_<side>_mask.tif`` uint8,
-  ``<stem>_<side>_<layer>.tif``; TIFF resolution tags in **pixels per centimetre**
-  (``ResolutionUnit = CENTIMETER``, X/YResolution = 10 / pixel_mm), the JSON sidecar also in the
-  ``ImageDescription`` tag;
-* ``<stem>_<side>.png`` figure with a scale bar (DPI tag = 25.4 / pixel_mm, so it prints at 1:1):
-  the first layer in grey between its 1st and 9th deciles (:func:`stelaevis.occlusion.grey_map`),
-  or its colours for RGB, else a hillshade of the DEM;
-* ``<stem>_<side>.json`` sidecar: pixel size, axes, origin, input hash, parameters, provenance.
+Files written by :meth:`Raster.save` (:mod:`stelaevis.documents.rasters`; every write atomic):
+``<stem>_<side>_dem.tif`` float32 mm, ``_mask.tif``, one TIFF per layer (resolution tags in pixels
+per centimetre), ``<stem>_<side>.png`` figure at 1:1 with a scale bar, ``<stem>_<side>.json``
+sidecar (:meth:`Raster.sidecar`: pixel size, axes, origin, input hash, parameters, provenance).
 """
 
 from __future__ import annotations
 
 import json
 import math
-import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from stelaevis._core import meshutil, names, provenance
 from stelaevis._core.errors import InvalidMeshError, InvalidParameterError
-from stelaevis._core.fileutil import atomic_write
 from stelaevis._core.progress import Progress, chunked
+from stelaevis.documents import rasters as documents
 
-__all__ = ["Raster", "project", "principal_frame", "view_axes", "SIDES"]
+if TYPE_CHECKING:
+    import pyvista as pv
+
+__all__ = ["Raster", "project", "pixel_count", "principal_frame", "view_axes", "SIDES"]
 
 SIDES = ("front", "back", "left", "right", "top", "bottom")
 FOUR_SIDES = ("front", "back", "left", "right")
 MAX_PIXELS = 400_000_000  # all views together: ~5 GB of float32 rasters and ray buffers
 RAY_CHUNK = 1 << 20
 FRAME_FACES = 400_000  # faces used for the PCA frame (every k-th face beyond)
+#: an extent within this relative tolerance of a whole number n of pixels gets exactly n pixels.
+#: The extent u_max − u_min is a difference of dot products with the PCA axes (LAPACK ``eigh``,
+#: whose last bits depend on the CPU's BLAS kernels): a few ulp, ~1e-15 relative (measured:
+#: 20.000000000000004 mm for a 20 mm box side on an AVX2 machine, 20.0 on AVX-512); 1e-9 is
+#: ~1e6 × that and leaves the object outside the raster by at most 1e-9 of its extent.
+EXTENT_RTOL = 1e-9
 
 
 # =========================================================================== frame
-def principal_frame(V: np.ndarray, F: np.ndarray, *, up=None, front=None):
+def principal_frame(V: np.ndarray, F: np.ndarray, *, up: ArrayLike | None = None,
+                    front: ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Area-weighted principal axes of a surface (ALGORITHMS.md §C5).
 
-    Returns ``(center, E)`` with ``E`` rows ``e1, e2, e3`` (largest to smallest extent),
-    right-handed. Signs: ``e1`` along ``up`` if given, else toward +z when the mesh is roughly
-    upright (|e1·z| > 0.5), else toward the positive third moment; ``e3`` along ``front`` if given,
-    else toward the positive third moment; ``e2 = e3 × e1``.
+    Signs: ``e1`` along ``up`` if given, else toward +z when the mesh is roughly upright
+    (|e1·z| > 0.5), else toward the positive third moment; ``e3`` along ``front`` if given, else
+    toward the positive third moment; ``e2 = e3 × e1``.
+
+    Parameters
+    ----------
+    V : (N, 3) array
+        Vertices, mm.
+    F : (M, 3) int array
+        Triangles.
+    up : (3,) array_like, optional
+        Hint for the sign of e1.
+    front : (3,) array_like, optional
+        Hint for the sign of e3 (outward normal of the front face).
+
+    Returns
+    -------
+    center : (3,) array
+        Area-weighted centroid, mm.
+    E : (3, 3) array
+        Rows e1, e2, e3 (largest to smallest extent), right-handed.
+
+    Raises
+    ------
+    InvalidMeshError
+        Zero area.
+    InvalidParameterError
+        ``front`` parallel to the up axis, or a zero hint.
 
     Notes
     -----
@@ -115,12 +145,29 @@ def _unit(v, name):
     return v / np.linalg.norm(v)
 
 
-def view_axes(side: str, E: np.ndarray):
+def view_axes(side: str, E: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Image right ``a_u``, image up ``a_v`` and viewing direction ``d`` for a named side.
 
     front: looking along −e3, up e1; back: +e3; left: −e2 (the +e2 face, on the viewer's left in
     the front view); right: +e2; top: −e1 with up −e3 (front face at the bottom of the image);
     bottom: +e1 with up −e3. Always ``a_u = a_v × (−d)``, so every face is seen from outside.
+
+    Parameters
+    ----------
+    side : str
+        One of :data:`SIDES`.
+    E : (3, 3) array
+        Principal axes (rows e1, e2, e3, :func:`principal_frame`).
+
+    Returns
+    -------
+    a_u, a_v, d : (3,) arrays
+        Unit vectors.
+
+    Raises
+    ------
+    InvalidParameterError
+        Unknown side.
     """
     e1, e2, e3 = E
     table = {"front": (-e3, e1), "back": (e3, e1), "left": (-e2, e1), "right": (e2, e1),
@@ -143,25 +190,18 @@ def _axes_for_direction(d, E, up=None):
 
 
 # =========================================================================== raster
-def _hillshade(dem: np.ndarray, pixel: float, mask: np.ndarray) -> np.ndarray:
-    z = np.where(mask, dem, np.nanmin(dem) if mask.any() else 0.0).astype(np.float64)
-    gy, gx = np.gradient(z, pixel)
-    # light from the upper left (azimuth 315°, elevation 45°), image y axis points down
-    n = np.stack([-gx, gy, np.ones_like(z)])
-    n /= np.linalg.norm(n, axis=0)
-    light = np.array([-1.0, 1.0, math.sqrt(2.0)]) / 2.0
-    s = np.clip(np.tensordot(light, n, axes=1), 0, 1)
-    return (s * 255).astype(np.uint8)
+def pixel_count(extent: float, pixel: float) -> int:
+    """Pixels needed to cover ``extent`` mm at ``pixel`` mm/pixel (at least 1).
 
-
-def _nice_length(max_mm: float) -> float:
-    if max_mm <= 0:
-        return 1.0
-    k = math.floor(math.log10(max_mm))
-    for m in (5, 2, 1):
-        if m * 10 ** k <= max_mm:
-            return float(m * 10 ** k)
-    return float(10 ** k)
+    ``⌈extent / pixel⌉``, except that an extent which is a whole number n of pixels up to the
+    relative tolerance :data:`EXTENT_RTOL` gets exactly n (so a 20 mm side at 1 mm/pixel is 20
+    pixels whatever the last bits of its computed extent).
+    """
+    k = float(extent) / float(pixel)
+    n = round(k)
+    if abs(k - n) <= EXTENT_RTOL * max(n, 1):
+        return max(int(n), 1)
+    return max(int(math.ceil(k)), 1)
 
 
 @dataclass
@@ -173,6 +213,33 @@ class Raster:
     (x − center)·a_v)``; ``dem`` is the height toward the viewer, mm, above the plane through
     ``center`` perpendicular to ``d`` (``(x − center)·(−d)``), NaN where the ray missed.
     ``origin`` is the 3-D point of the image's top-left corner on that plane.
+
+    Parameters
+    ----------
+    side : str
+        The view: a side name (front, back, ...) or ``dir<k>``.
+    dem : (H, W) float32 array
+        Height toward the viewer, mm (NaN off the object).
+    mask : (H, W) bool array
+        Pixels on the object.
+    layers : dict of str to array
+        Projected point arrays, (H, W) or (H, W, C).
+    pixel : float
+        Pixel size, mm.
+    axes : (3, 3) array
+        Rows a_u (image right), a_v (image up), d (viewing direction).
+    center : (3,) array
+        Origin of the image plane, mm.
+    u0, v0 : float
+        Image coordinates of the top-left corner, mm.
+    face : (H, W) int array, optional
+        Face hit per pixel (-1 off the object).
+    incidence : (H, W) float array, optional
+        −n_f·d at each hit (a validity cue for steep flanks).
+    parameters : dict
+        The parameters of the projection.
+    provenance : dict
+        Its provenance entry.
     """
 
     side: str
@@ -191,10 +258,12 @@ class Raster:
 
     @property
     def shape(self) -> tuple[int, int]:
+        """(rows, columns) of the raster."""
         return self.dem.shape
 
     @property
     def origin(self) -> np.ndarray:
+        """The 3-D point of the image's top-left corner on the plane through center, mm."""
         return self.center + self.u0 * self.axes[0] + self.v0 * self.axes[1]
 
     @property
@@ -239,134 +308,39 @@ class Raster:
         }, default=provenance._json_default))
 
     def figure_image(self, layer: str | None = None) -> np.ndarray:
-        """The 8-bit figure: the layer (grey by deciles, or colours), else a DEM hillshade."""
-        if layer is None:
-            layer = next(iter(self.layers), None)
-        if layer is not None:
-            arr = self.layers[layer]
-            if arr.ndim == 3 and arr.dtype == np.uint8:
-                img = arr[..., :3].copy()
-            else:
-                a = arr if arr.ndim == 2 else np.linalg.norm(arr.astype(float), axis=2)
-                g = _grey(a.astype(np.float64), self.mask)
-                img = np.repeat(g[..., None], 3, axis=2)
-        else:
-            g = _hillshade(self.dem, self.pixel, self.mask)
-            img = np.repeat(g[..., None], 3, axis=2)
-        img[~self.mask] = 255
-        return img
+        """The 8-bit figure.
+
+        The layer (grey by deciles, or colours), else a DEM hillshade
+        (:func:`stelaevis.documents.figure_image`).
+        """
+        return documents.figure_image(self, layer)
 
     def save(self, target, stem: str | None = None, *, layer: str | None = None,
-             scale_bar: bool = True) -> list[str]:
-        """Write the raster's files; return their paths.
+             scale_bar: bool = True, overwrite: bool = False) -> list[str]:
+        """Write the raster's files; return their paths (:func:`stelaevis.documents.save_raster`).
 
         ``target`` is a folder (then ``<stem>_<side>_*.tif``, ``.png`` and ``.json`` are written
         into it, ``stem`` default "projection"), or one file name ending in ``.tif``/``.tiff``
         (the DEM), ``.png`` (the figure) or ``.json`` (the sidecar); a sidecar is always written
-        next to a TIFF or PNG.
+        next to a TIFF or PNG. Nothing is written if one of the files exists, unless
+        ``overwrite``.
         """
-        target = os.fspath(target)
-        ext = os.path.splitext(target)[1].lower()
-        meta = self.sidecar()
-        desc = json.dumps(meta)
-        written: list[str] = []
-        if ext in (".tif", ".tiff", ".png", ".json"):
-            base = os.path.splitext(target)[0]
-            if ext in (".tif", ".tiff"):
-                written.append(_write_tiff(target, self.dem, self.pixel, desc))
-            elif ext == ".png":
-                written.append(self._write_png(target, layer, scale_bar))
-            json_path = target if ext == ".json" else base + ".json"
-            written.append(atomic_write(json_path, lambda p: _write_text(p, json.dumps(meta,
-                                                                                   indent=2))))
-            return written
-        stem = stem or "projection"
-        base = os.path.join(target, f"{stem}_{self.side}")
-        written.append(_write_tiff(base + "_dem.tif", self.dem, self.pixel, desc))
-        written.append(_write_tiff(base + "_mask.tif", self.mask.astype(np.uint8) * 255,
-                                   self.pixel, desc))
-        for name, arr in self.layers.items():
-            safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in name)
-            written.append(_write_tiff(f"{base}_{safe}.tif", arr, self.pixel, desc))
-        written.append(self._write_png(base + ".png", layer, scale_bar))
-        written.append(atomic_write(base + ".json",
-                               lambda p: _write_text(p, json.dumps(meta, indent=2))))
-        return written
-
-    def _write_png(self, path: str, layer, scale_bar: bool) -> str:
-        from PIL import Image, ImageDraw, ImageFont
-
-        img = self.figure_image(layer)
-        H, W = img.shape[:2]
-        if scale_bar:
-            band = max(16, H // 20)
-            canvas = np.full((H + band, W, 3), 255, np.uint8)
-            canvas[:H] = img
-            im = Image.fromarray(canvas)
-            draw = ImageDraw.Draw(im)
-            L = _nice_length(0.25 * W * self.pixel)
-            npx = max(int(round(L / self.pixel)), 1)
-            x0 = max(W // 40, 2)
-            y0 = H + band // 3
-            bh = max(band // 5, 2)
-            draw.rectangle([x0, y0, x0 + npx - 1, y0 + bh - 1], fill=(0, 0, 0))
-            try:
-                font = ImageFont.load_default(size=max(band // 2, 8))
-            except TypeError:  # Pillow < 10.1
-                font = ImageFont.load_default()
-            draw.text((x0 + npx + 4, H + 1), f"{L:g} mm", fill=(0, 0, 0), font=font)
-        else:
-            im = Image.fromarray(img)
-        dpi = 25.4 / self.pixel
-        return atomic_write(path, lambda p: im.save(p, format="PNG", dpi=(dpi, dpi)))
-
-
-def _write_text(path, text):
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write(text)
-
-
-def _write_tiff(path: str, data: np.ndarray, pixel: float, description: str) -> str:
-    import tifffile
-
-    res = 10.0 / pixel  # pixels per centimetre
-    photometric = "rgb" if data.ndim == 3 and data.shape[2] in (3, 4) else "minisblack"
-
-    def write(p):
-        tifffile.imwrite(p, data, photometric=photometric, resolution=(res, res),
-                         resolutionunit="CENTIMETER", description=description, metadata=None,
-                         software="stelaevis")
-
-    return atomic_write(path, write)
-
-
-def _grey(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Grey display of a scalar image: linear between the 1st and 9th deciles of the object's
-    pixels (:func:`stelaevis.occlusion.grey_map`, Part II's mapping), min-max when the deciles
-    coincide, white off the object."""
-    from stelaevis.occlusion.ambient import grey_map
-
-    out = np.full(values.shape, 255, np.uint8)
-    ok = mask & np.isfinite(values)
-    if ok.any():
-        g = grey_map(values[ok])
-        if g.min() == g.max():  # the deciles coincide (e.g. a mostly-zero layer): min-max
-            lo, hi = float(values[ok].min()), float(values[ok].max())
-            g = np.round(255 * (values[ok] - lo) / (hi - lo)).astype(np.uint8) if hi > lo else g
-        out[ok] = g
-    return out
+        return documents.save_raster(self, target, stem, layer=layer, scale_bar=scale_bar,
+                                     overwrite=overwrite)
 
 
 # =========================================================================== projection
+#: names of sets of sides
+_SIDE_SETS = {"all": SIDES, "four": FOUR_SIDES, "sides4": FOUR_SIDES, "4": FOUR_SIDES}
+
+
 def _parse_sides(sides):
     if sides is None:
         return []
     if isinstance(sides, str):
         key = sides.strip().lower()
-        if key == "all":
-            return list(SIDES)
-        if key in ("four", "sides4", "4"):
-            return list(FOUR_SIDES)
+        if key in _SIDE_SETS:
+            return list(_SIDE_SETS[key])
         sides = [s.strip() for s in key.split(",") if s.strip()]
     out = []
     for s in sides:
@@ -396,8 +370,11 @@ def _layer_arrays(mesh, layer, n):
 
 
 def _interp(arr, F, face, uv, hit):
-    """Layer values at the hit points: barycentric for floats and colours, nearest corner for
-    integer labels/masks. Returns the full-size flat array for the chunk."""
+    """Layer values at the hit points.
+
+    Barycentric for floats and colours, nearest corner for integer labels/masks. Returns the
+    full-size flat array for the chunk.
+    """
     n = len(face)
     b = np.zeros((n, 3))
     b[:, 0] = 1.0 - uv[:, 0] - uv[:, 1]
@@ -419,9 +396,12 @@ def _interp(arr, F, face, uv, hit):
     return out
 
 
-def project(mesh, *, pixel: float = 0.5, sides="four", directions=None, layer=None,
-            margin_px: int = 2, up=None, front=None, progress_bar: bool = False,
-            progress=None) -> list[Raster]:
+def project(mesh: pv.PolyData, *, pixel: float = 0.5, sides: str | Sequence[str] = "four",
+            directions: Sequence[ArrayLike] | None = None,
+            layer: str | Sequence[str] | None = None, margin_px: int = 2,
+            up: ArrayLike | None = None, front: ArrayLike | None = None,
+            progress_bar: bool = False,
+            progress: Callable[[float, str], bool | None] | None = None) -> list[Raster]:
     """Orthographic rasters (DEM, mask, projected layers) of a mesh at a stated pixel size.
 
     Parameters
@@ -430,7 +410,7 @@ def project(mesh, *, pixel: float = 0.5, sides="four", directions=None, layer=No
         Triangle surface in mm (faces oriented outward for a meaningful ``incidence``).
     pixel : float
         Pixel size s, mm/pixel (0.5 mm = 20 px/cm).
-    sides : "all", "four", a comma-separated string or a list
+    sides : "all", "four", "none", a comma-separated string or a list
         Named principal sides (front, back, left, right, top, bottom; "four" = the first four,
         "all" = six), defined from the PCA frame (see :func:`principal_frame`, :func:`view_axes`).
     directions : sequence of 3-vectors, optional
@@ -443,16 +423,31 @@ def project(mesh, *, pixel: float = 0.5, sides="four", directions=None, layer=No
     up, front : 3-vectors, optional
         Hints fixing the signs of e1 (up) and e3 (outward normal of the front face). ``up`` is
         also the image up of the ``directions`` views (projected; default e1).
+    progress_bar : bool
+        Show a tqdm bar.
+    progress : callable, optional
+        ``progress(fraction, message) -> bool | None``; returning False cancels.
 
     Returns
     -------
     list of Raster
         One per side, then one per direction.
 
+    Raises
+    ------
+    InvalidParameterError
+        A pixel size that is not positive, a negative margin, nothing to project, an unknown
+        side or layer, or a layer not one value per vertex.
+    InvalidMeshError
+        A mesh of zero area.
+
     Notes
     -----
-    For a view (a_u, a_v, d): W = ⌈(u_max − u_min)/s⌉ + 2·margin, likewise H; one ray per pixel
-    centre from the plane D in front of the object along d; DEM = D − t_hit (float32). Cost:
+    For a view (a_u, a_v, d): W = ⌈(u_max − u_min)/s⌉ + 2·margin, likewise H, where an extent
+    that is a whole number of pixels up to a relative 1e-9 (:data:`EXTENT_RTOL`, round-off of
+    the frame) counts as that number (:func:`pixel_count`); u0 = u_min − margin·s,
+    v0 = v_max + margin·s. One ray per pixel centre from the plane D in front of the object
+    along d; DEM = D − t_hit (float32). Cost:
     W·H rays, ~ cast_rays time (see bench/projection.py). Steep flanks are under-sampled:
     ``Raster.incidence`` = −n_f·d at each hit is a validity cue.
     """
@@ -483,9 +478,8 @@ def project(mesh, *, pixel: float = 0.5, sides="four", directions=None, layer=No
     Vc = V - center
     for name, a_u, a_v, d in views:
         u, v, w = Vc @ a_u, Vc @ a_v, Vc @ (-d)
-        W = int(math.ceil((u.max() - u.min()) / pixel)) + 2 * margin_px
-        H = int(math.ceil((v.max() - v.min()) / pixel)) + 2 * margin_px
-        W, H = max(W, 1), max(H, 1)
+        W = pixel_count(u.max() - u.min(), pixel) + 2 * margin_px
+        H = pixel_count(v.max() - v.min(), pixel) + 2 * margin_px
         u0 = float(u.min()) - margin_px * pixel
         v0 = float(v.max()) + margin_px * pixel
         D = float(w.max()) + max(1.0, 0.01 * float(w.max() - w.min()))

@@ -1,4 +1,4 @@
-"""Cross-section profiles: plane cuts as ordered polylines, relief profiles, plots and exports.
+"""Cross-section profiles: plane cuts as ordered polylines and relief profiles.
 
 ALGORITHMS.md §C4. A plane (origin o, unit normal ν) cuts every triangle whose corners have signed
 distances s_k = ν·(x_k − o) of both signs (s = 0 counts as positive, so a vertex on the plane
@@ -10,21 +10,30 @@ own 2-D coordinates at true scale, (u, v) = ((x − o)·e_u, (x − o)·e_v), mm
 The relief profile (Part II, Fig. 9c) is the deviation of an open profile from a robustly fitted
 base line (or low-degree curve): h > 0 toward +v (toward the viewer for a section drawn in a view),
 so a carving's depth is max(−h).
+
+The files of a section (CSV, SVG, DXF, figures: :meth:`Section.save`, :func:`plot_profile`) are
+written by :mod:`stelaevis.documents.sections`.
 """
 
 from __future__ import annotations
 
 import json
-import math
-import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from stelaevis._core import meshutil, names, provenance
+from stelaevis._core.deprecation import renamed, warn_deprecated
 from stelaevis._core.errors import InvalidParameterError
-from stelaevis._core.fileutil import atomic_write
 from stelaevis._core.progress import Progress
+from stelaevis.documents import sections as documents
+from stelaevis.documents.sections import plot_profile, save_profile
+
+if TYPE_CHECKING:
+    import pyvista as pv
 
 __all__ = ["Section", "ReliefProfile", "cross_section", "section_from_line", "relief_profile",
            "plot_profile", "save_profile"]
@@ -53,8 +62,11 @@ def _unit(v, name) -> np.ndarray:
 
 
 def _robust_line(P: np.ndarray, w: np.ndarray, iterations: int = 30):
-    """Total-least-squares line through 2-D points, IRLS with Tukey weights after a Huber start,
-    offset re-centred on the median residual at each step (the carving drags the mean)."""
+    """Robust total-least-squares line through 2-D points.
+
+    Total-least-squares line through 2-D points, IRLS with Tukey weights after a Huber start,
+    offset re-centred on the median residual at each step (the carving drags the mean).
+    """
     c = (w[:, None] * P).sum(0) / w.sum()
     wk = w.copy()
     n = np.array([0.0, 1.0])
@@ -89,10 +101,29 @@ def _robust_line(P: np.ndarray, w: np.ndarray, iterations: int = 30):
 # =========================================================================== data
 @dataclass
 class ReliefProfile:
-    """Deviation of a profile from its robust base: ``h`` (mm, > 0 toward +v) at abscissa ``s``
-    (mm along the base line). ``depth`` = max(−h), the deepest point below the base (a profile
-    has few points at a groove's bottom, so no percentile); ``height`` = max(h);
-    ``relief_range`` = max(h) − min(h)."""
+    """Deviation of a profile from its robust base.
+
+    ``h`` (mm, > 0 toward +v) at abscissa ``s`` (mm along the base line). ``depth`` = max(−h), the
+    deepest point below the base (a profile has few points at a groove's bottom, so no percentile);
+    ``height`` = max(h); ``relief_range`` = max(h) − min(h).
+
+    Parameters
+    ----------
+    polyline : int
+        The section polyline it was taken from.
+    s : (K,) array
+        Abscissa along the base line, mm.
+    h : (K,) array
+        Height above the base, mm (> 0 toward +v).
+    base_point, base_direction, base_normal : (2,) arrays
+        The base line in the plane's (u, v): a point, its direction and its normal toward +v.
+    degree : int
+        Degree of the base polynomial h₀(s).
+    coeffs : array
+        Its coefficients.
+    sigma : float
+        Robust scale of the residuals, mm.
+    """
 
     s: np.ndarray
     h: np.ndarray
@@ -106,14 +137,17 @@ class ReliefProfile:
 
     @property
     def depth(self) -> float:
+        """Largest depth below the base line, mm."""
         return float(max(-self.h.min(), 0.0))
 
     @property
     def height(self) -> float:
+        """Largest height above the base line, mm."""
         return float(max(self.h.max(), 0.0))
 
     @property
     def relief_range(self) -> float:
+        """Height plus depth: the relief's full range, mm."""
         return float(self.h.max() - self.h.min())
 
 
@@ -123,6 +157,25 @@ class Section:
 
     ``polylines[k]`` is (K, 3) in mm (world), ``closed[k]`` whether it is a loop (first point not
     repeated), ``uv[k]`` its (K, 2) in-plane coordinates. ``e_u × e_v = normal``.
+
+    Parameters
+    ----------
+    origin : (3,) array
+        A point of the plane, mm.
+    normal : (3,) array
+        Unit plane normal ν.
+    e_u, e_v : (3,) arrays
+        The plane's axes (e_u × e_v = ν).
+    polylines : list of (K, 3) arrays
+        The cut, world coordinates in mm.
+    closed : list of bool
+        Whether each polyline is a loop.
+    view_direction : (3,) array, optional
+        The viewing direction of a section drawn in a view.
+    parameters : dict
+        The parameters of the cut.
+    provenance : dict
+        Its provenance entry.
     """
 
     origin: np.ndarray
@@ -131,18 +184,27 @@ class Section:
     e_v: np.ndarray
     polylines: list
     closed: list
-    view_dir: np.ndarray | None = None
+    view_direction: np.ndarray | None = None
     parameters: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
     _relief: object = field(default=None, repr=False)
 
+    @property
+    def view_dir(self) -> np.ndarray | None:
+        """Deprecated since 0.2: :attr:`view_direction`."""
+        warn_deprecated("Section.view_dir is deprecated since stelaevis 0.2: use "
+                        "Section.view_direction", stacklevel=2)
+        return self.view_direction
+
     # ------------------------------------------------------------------ geometry
     @property
     def uv(self) -> list:
+        """(K, 2) in-plane coordinates (u, v) of each polyline, mm."""
         return [np.stack([(P - self.origin) @ self.e_u, (P - self.origin) @ self.e_v], 1)
                 for P in self.polylines]
 
     def polyline_length(self, k: int) -> float:
+        """Length of polyline ``k``, mm (a loop includes its closing segment)."""
         P = self.polylines[k]
         if len(P) < 2:
             return 0.0
@@ -153,6 +215,7 @@ class Section:
 
     @property
     def lengths(self) -> list:
+        """Length of every polyline, mm."""
         return [self.polyline_length(k) for k in range(len(self.polylines))]
 
     @property
@@ -162,16 +225,20 @@ class Section:
 
     @property
     def n_points(self) -> int:
+        """Number of points of all polylines."""
         return int(sum(len(P) for P in self.polylines))
 
     # ------------------------------------------------------------------ relief
     def main_polyline(self) -> int | None:
-        """The open polyline nearest to the viewer (sections drawn in a view), else the longest
-        open polyline; None when every polyline is closed."""
+        """The open polyline nearest to the viewer, else the longest open one.
+
+        The open polyline nearest to the viewer (sections drawn in a view), else the longest
+        open polyline; None when every polyline is closed.
+        """
         open_ids = [k for k, c in enumerate(self.closed) if not c and len(self.polylines[k]) >= 5]
         if not open_ids:
             return None
-        if self.view_dir is not None:
+        if self.view_direction is not None:
             return max(open_ids, key=lambda k: float(np.mean(self.uv[k][:, 1])))
         return max(open_ids, key=self.polyline_length)
 
@@ -187,11 +254,13 @@ class Section:
 
     @property
     def depth(self) -> float | None:
+        """Depth of the relief profile, mm (None without one)."""
         r = self.relief
         return None if r is None else r.depth
 
     @property
     def relief_range(self) -> float | None:
+        """Full range of the relief profile, mm (None without one)."""
         r = self.relief
         return None if r is None else r.relief_range
 
@@ -220,109 +289,31 @@ class Section:
             [self.provenance] if self.provenance else [], default=provenance._json_default)])
         return out
 
-    def to_csv(self, path) -> str:
-        """CSV: polyline, closed, index, u_mm, v_mm, x_mm, y_mm, z_mm, relief_s_mm, relief_h_mm
-        (the relief columns filled on the relief polyline only)."""
-        rel = self.relief
-        lines = ["polyline,closed,index,u_mm,v_mm,x_mm,y_mm,z_mm,relief_s_mm,relief_h_mm"]
-        for k, (P, uv) in enumerate(zip(self.polylines, self.uv)):
-            for i in range(len(P)):
-                rs = rh = ""
-                if rel is not None and rel.polyline == k:
-                    rs, rh = f"{rel.s[i]:.6f}", f"{rel.h[i]:.6f}"
-                lines.append(f"{k},{int(self.closed[k])},{i},{uv[i, 0]:.6f},{uv[i, 1]:.6f},"
-                             f"{P[i, 0]:.6f},{P[i, 1]:.6f},{P[i, 2]:.6f},{rs},{rh}")
-        text = "\n".join(lines) + "\n"
-        return atomic_write(path, lambda p: open(p, "w", encoding="utf-8").write(text))
+    def to_csv(self, path, *, overwrite: bool = False) -> str:
+        """CSV of the points and the relief profile (:func:`stelaevis.documents.section_csv`)."""
+        return documents.section_csv(self, path, overwrite=overwrite)
 
     def to_svg(self, path, *, margin: float = 5.0, stroke: float = 0.25,
-               scale_bar: bool = True) -> str:
-        """SVG at true scale: one user unit = 1 mm (width/height given in mm), v upward."""
-        uvs = self.uv
-        if uvs:
-            allp = np.vstack(uvs)
-            umin, vmin = allp.min(0)
-            umax, vmax = allp.max(0)
-        else:
-            umin = vmin = 0.0
-            umax = vmax = 1.0
-        bar = _nice(0.25 * (umax - umin)) if scale_bar else 0.0
-        extra = 8.0 if scale_bar else 0.0
-        W = (umax - umin) + 2 * margin
-        H = (vmax - vmin) + 2 * margin + extra
-        out = ['<?xml version="1.0" encoding="UTF-8"?>',
-               f'<svg xmlns="http://www.w3.org/2000/svg" width="{W:.4f}mm" height="{H:.4f}mm" '
-               f'viewBox="0 0 {W:.4f} {H:.4f}">']
-        meta = json.dumps({"unit": "mm", "origin": self.origin.tolist(),
-                           "normal": self.normal.tolist(), "e_u": self.e_u.tolist(),
-                           "e_v": self.e_v.tolist(), "provenance": self.provenance},
-                          default=provenance._json_default)
-        out.append("<metadata>" + _xml_escape(meta) + "</metadata>")
-        for k, uv in enumerate(uvs):
-            x = uv[:, 0] - umin + margin
-            y = vmax - uv[:, 1] + margin
-            pts = " ".join(f"{a:.4f},{b:.4f}" for a, b in zip(x, y))
-            tag = "polygon" if self.closed[k] else "polyline"
-            out.append(f'<{tag} id="section{k}" points="{pts}" fill="none" stroke="black" '
-                       f'stroke-width="{stroke}"/>')
-        if scale_bar and bar > 0:
-            y0 = H - extra / 2 - margin / 2
-            out.append(f'<line x1="{margin}" y1="{y0:.4f}" x2="{margin + bar:.4f}" '
-                       f'y2="{y0:.4f}" stroke="black" stroke-width="{2 * stroke}"/>')
-            out.append(f'<text x="{margin + bar + 1:.4f}" y="{y0 + 1.2:.4f}" '
-                       f'font-size="3.5" font-family="sans-serif">{bar:g} mm</text>')
-        out.append("</svg>")
-        text = "\n".join(out) + "\n"
-        return atomic_write(path, lambda p: open(p, "w", encoding="utf-8").write(text))
+               scale_bar: bool = True, overwrite: bool = False) -> str:
+        """SVG at true scale: one user unit = 1 mm (:func:`stelaevis.documents.section_svg`)."""
+        return documents.section_svg(self, path, margin=margin, stroke=stroke,
+                                     scale_bar=scale_bar, overwrite=overwrite)
 
-    def to_dxf(self, path) -> str:
-        """DXF (R2010, $INSUNITS = mm): LWPOLYLINEs in the plane's (u, v) on layer PROFILE and
-        the 3-D polylines in world coordinates on layer SECTION_3D."""
-        import ezdxf
+    def to_dxf(self, path, *, overwrite: bool = False) -> str:
+        """DXF (R2010, mm), profile and 3-D polylines (:func:`stelaevis.documents.section_dxf`)."""
+        return documents.section_dxf(self, path, overwrite=overwrite)
 
-        doc = ezdxf.new("R2010")
-        doc.header["$INSUNITS"] = 4  # millimetres
-        doc.header["$MEASUREMENT"] = 1  # metric
-        msp = doc.modelspace()
-        doc.layers.add("PROFILE")
-        doc.layers.add("SECTION_3D")
-        for k, uv in enumerate(self.uv):
-            msp.add_lwpolyline([tuple(p) for p in uv], close=bool(self.closed[k]),
-                               dxfattribs={"layer": "PROFILE"})
-            msp.add_polyline3d([tuple(p) for p in self.polylines[k]],
-                               close=bool(self.closed[k]), dxfattribs={"layer": "SECTION_3D"})
-        return atomic_write(path, lambda p: doc.saveas(p))
+    def save(self, path, *, overwrite: bool = False) -> str:
+        """Export by extension.
 
-    def save(self, path) -> str:
-        """Export by extension: .csv, .svg, .dxf, or a figure (.png, .pdf) via plot_profile."""
-        ext = os.path.splitext(os.fspath(path))[1].lower()
-        if ext == ".csv":
-            return self.to_csv(path)
-        if ext == ".svg":
-            return self.to_svg(path)
-        if ext == ".dxf":
-            return self.to_dxf(path)
-        if ext in (".png", ".pdf", ".jpg", ".jpeg", ".tif", ".tiff"):
-            return plot_profile(self, path)
-        raise InvalidParameterError(
-            f"cannot export a profile to {os.fspath(path)!r}: use .csv, .svg, .dxf or .png/.pdf")
+        .csv, .svg, .dxf, or a figure (.png, .pdf) via plot_profile
+        (:func:`stelaevis.documents.save_profile`); an existing file only with ``overwrite``.
+        """
+        return documents.save_profile(self, path, overwrite=overwrite)
 
     def plot(self, path=None, **kw):
-        return plot_profile(self, path, **kw)
-
-
-def _xml_escape(s: str) -> str:
-    return s.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
-
-
-def _nice(x: float) -> float:
-    if not x > 0:
-        return 0.0
-    k = math.floor(math.log10(x))
-    for m in (5, 2, 1):
-        if m * 10 ** k <= x:
-            return float(m * 10 ** k)
-    return float(10 ** k)
+        """Plot the profile (:func:`stelaevis.documents.plot_profile`)."""
+        return documents.plot_profile(self, path, **kw)
 
 
 # =========================================================================== cutting
@@ -421,7 +412,7 @@ def _frame(normal: np.ndarray, up) -> tuple[np.ndarray, np.ndarray]:
     return e_u, e_v
 
 
-def _build(mesh, origin, normal, e_u, e_v, *, view_dir=None, u_range=None, operation,
+def _build(mesh, origin, normal, e_u, e_v, *, view_direction=None, u_range=None, operation,
            params, progress_bar=False, progress=None) -> Section:
     V, F = meshutil.triangles(mesh)
     with Progress(2, "cross section", progress_bar=progress_bar, progress=progress) as prog:
@@ -451,7 +442,8 @@ def _build(mesh, origin, normal, e_u, e_v, *, view_dir=None, u_range=None, opera
         prog.advance(1)
     entry = provenance.entry(operation, params, source_mesh=mesh)
     return Section(origin=origin, normal=normal, e_u=e_u, e_v=e_v, polylines=polylines,
-                   closed=closed, view_dir=view_dir, parameters=params, provenance=entry)
+                   closed=closed, view_direction=view_direction, parameters=params,
+                   provenance=entry)
 
 
 def _clip_u(Q, origin, e_u, umin, umax, is_loop):
@@ -493,14 +485,15 @@ def _clip_u(Q, origin, e_u, umin, umax, is_loop):
     return out
 
 
-def cross_section(mesh, *, origin, normal, up=None, progress_bar: bool = False,
-                  progress=None) -> Section:
+def cross_section(mesh: pv.PolyData, *, origin: ArrayLike, normal: ArrayLike,
+                  up: ArrayLike | None = None, progress_bar: bool = False,
+                  progress: Callable[[float, str], bool | None] | None = None) -> Section:
     """Cut a mesh with a plane into ordered polylines (ALGORITHMS.md §C4).
 
     Parameters
     ----------
     mesh : pyvista.PolyData
-        Triangle surface, mm.
+        Triangle surface in mm.
     origin : (3,) array_like
         A point of the plane, mm.
     normal : (3,) array_like
@@ -508,12 +501,21 @@ def cross_section(mesh, *, origin, normal, up=None, progress_bar: bool = False,
     up : (3,) array_like, optional
         Direction shown upward in the profile: e_v = up projected on the plane (default +z, or +y
         for a horizontal plane); e_u = e_v × ν, so (e_u, e_v, ν) is right-handed.
+    progress_bar : bool
+        Show a tqdm bar.
+    progress : callable, optional
+        ``progress(fraction, message) -> bool | None``; returning False cancels.
 
     Returns
     -------
     Section
         Polylines in mm (loops counter-clockwise in (u, v), open ones with increasing u), their
         (u, v) profile, length, relief profile and CSV/SVG/DXF exports.
+
+    Raises
+    ------
+    InvalidParameterError
+        Vectors that are not three finite numbers, a zero normal, or ``up`` parallel to it.
 
     Notes
     -----
@@ -530,32 +532,47 @@ def cross_section(mesh, *, origin, normal, up=None, progress_bar: bool = False,
                   progress_bar=progress_bar, progress=progress)
 
 
-def section_from_line(mesh, p0, p1, view_dir=None, *, view_direction=None, clip: bool = True,
-                      progress_bar: bool = False, progress=None) -> Section:
-    """Section along a line drawn in a view: the plane through p0, p1 containing the viewing
-    direction.
+@renamed({"view_dir": "view_direction"}, since="0.2")
+def section_from_line(mesh: pv.PolyData, p0: ArrayLike, p1: ArrayLike,
+                      view_direction: ArrayLike | None = None, *, clip: bool = True,
+                      progress_bar: bool = False,
+                      progress: Callable[[float, str], bool | None] | None = None) -> Section:
+    """Section along a line drawn in a view.
+
+    The plane through p0 and p1 that contains the viewing direction.
 
     Parameters
     ----------
     mesh : pyvista.PolyData
+        Triangle surface in mm.
     p0, p1 : (3,) array_like
         End points of the line (mm), e.g. picked on the surface.
-    view_dir : (3,) array_like
-        Viewing direction d (from the eye into the scene). ``view_direction`` is an alias.
+    view_direction : (3,) array_like
+        Viewing direction d (from the eye into the scene); positional or keyword (its old
+        keyword ``view_dir`` is deprecated).
     clip : bool
         Keep only the part of the cut between p0 and p1 (0 ≤ u ≤ |p1 − p0|).
+    progress_bar : bool
+        Show a tqdm bar.
+    progress : callable, optional
+        ``progress(fraction, message) -> bool | None``; returning False cancels.
 
     Returns
     -------
     Section
         e_u along p1 − p0, e_v = −d made perpendicular to the line (height toward the viewer),
         ν = e_u × e_v; origin p0. ``relief`` uses the polyline nearest to the viewer.
+
+    Raises
+    ------
+    InvalidParameterError
+        No viewing direction, p0 = p1, or a line parallel to the viewing direction.
     """
-    d = view_dir if view_dir is not None else view_direction
-    if d is None:
-        raise InvalidParameterError("section_from_line needs the viewing direction (view_dir)")
+    if view_direction is None:
+        raise InvalidParameterError(
+            "section_from_line needs the viewing direction (view_direction)")
     a, b = _vec(p0, "p0"), _vec(p1, "p1")
-    d = _unit(d, "view_dir")
+    d = _unit(view_direction, "view_direction")
     L = b - a
     ln = np.linalg.norm(L)
     if ln == 0:
@@ -567,8 +584,8 @@ def section_from_line(mesh, p0, p1, view_dir=None, *, view_direction=None, clip:
             "the line is parallel to the viewing direction: draw it across the view")
     e_v /= np.linalg.norm(e_v)
     n = np.cross(e_u, e_v)
-    params = {"p0": a.tolist(), "p1": b.tolist(), "view_dir": d.tolist(), "clip": clip}
-    return _build(mesh, a, n, e_u, e_v, view_dir=d, u_range=(0.0, ln) if clip else None,
+    params = {"p0": a.tolist(), "p1": b.tolist(), "view_direction": d.tolist(), "clip": clip}
+    return _build(mesh, a, n, e_u, e_v, view_direction=d, u_range=(0.0, ln) if clip else None,
                   operation="section_from_line", params=params, progress_bar=progress_bar,
                   progress=progress)
 
@@ -581,7 +598,26 @@ def relief_profile(section: Section, polyline: int | None = None, *, degree: int
     A total-least-squares line is fitted to the profile's (u, v) points (weights = arc length
     per point; IRLS, Huber then Tukey, so the carvings are rejected as outliers); with
     ``degree`` ≥ 2 a polynomial h₀(s) is then fitted robustly in the line's frame (curved faces).
-    Returns s (mm along the base) and h = (p − c)·n_b − h₀(s), n_b the base normal toward +v.
+
+    Parameters
+    ----------
+    section : Section
+        The cut.
+    polyline : int, optional
+        The polyline (default: :meth:`Section.main_polyline`).
+    degree : int
+        Degree of the base: 1 a line, 2 or more a polynomial in the line's frame.
+
+    Returns
+    -------
+    ReliefProfile
+        s (mm along the base) and h = (p − c)·n_b − h₀(s), n_b the base normal toward +v.
+
+    Raises
+    ------
+    InvalidParameterError
+        No open profile, a polyline index out of range, ``degree`` below 1 or a profile of
+        fewer than 5 points.
     """
     if polyline is None:
         polyline = section.main_polyline()
@@ -626,68 +662,3 @@ def relief_profile(section: Section, polyline: int | None = None, *, degree: int
         h = h - np.vander(s, int(degree) + 1) @ coeffs
     return ReliefProfile(s=s, h=h, polyline=int(polyline), base_point=c, base_direction=t,
                          base_normal=n, degree=int(degree), coeffs=coeffs, sigma=float(sigma))
-
-
-# =========================================================================== plots
-def plot_profile(section: Section, path=None, *, ax=None, relief: bool | None = None,
-                 title: str | None = None):
-    """Plot a profile at true scale (equal axes, mm); optionally its relief profile below.
-
-    Parameters
-    ----------
-    section : Section
-    path : str, optional
-        Save the figure there (PNG, PDF, SVG...; atomic write) and close it.
-    ax : matplotlib Axes or a sequence of two
-        Draw into these axes instead (the second one, if given, gets the relief profile).
-    relief : bool, optional
-        Draw the relief profile (default: when the section has one and a second axes or a new
-        figure is used).
-
-    Returns
-    -------
-    The path written, or the axes drawn into.
-    """
-    from matplotlib.figure import Figure  # no pyplot: no GUI backend, no global state
-
-    rel = section.relief if relief is not False else None
-    fig = None
-    if ax is None:
-        nrows = 2 if rel is not None else 1
-        fig = Figure(figsize=(8, 3 * nrows + 1))
-        axes = fig.subplots(nrows, 1, squeeze=False)
-        axes = list(axes[:, 0])
-    else:
-        axes = list(np.atleast_1d(ax).ravel()) if not hasattr(ax, "plot") else [ax]
-        if len(axes) < 2:
-            rel = None if relief is not True else rel
-    a0 = axes[0]
-    for k, uv in enumerate(section.uv):
-        pts = np.vstack([uv, uv[:1]]) if section.closed[k] else uv
-        lw = 1.6 if (rel is not None and rel.polyline == k) else 1.0
-        a0.plot(pts[:, 0], pts[:, 1], "-", color="k", lw=lw)
-    a0.set_aspect("equal", adjustable="datalim")
-    a0.set_xlabel("u (mm)")
-    a0.set_ylabel("v (mm)")
-    a0.grid(True, lw=0.3)
-    a0.set_title(title or f"cross section at true scale, length {section.length:.1f} mm")
-    if rel is not None and len(axes) >= 2:
-        a1 = axes[1]
-        a1.plot(rel.s, rel.h, "-", color="tab:red", lw=1.0)
-        a1.axhline(0.0, color="0.5", lw=0.6)
-        a1.set_xlabel("distance along the base line (mm)")
-        a1.set_ylabel("relief (mm)")
-        a1.grid(True, lw=0.3)
-        a1.set_title(f"relief profile (vertical scale exaggerated), depth {rel.depth:.2f} mm")
-    if fig is not None:
-        fig.tight_layout()
-        if path is not None:
-            ext = os.path.splitext(os.fspath(path))[1].lstrip(".") or "png"
-            return atomic_write(os.fspath(path), lambda p: fig.savefig(p, format=ext, dpi=150))
-        return axes
-    return axes if len(axes) > 1 else a0
-
-
-def save_profile(section: Section, path) -> str:
-    """Export a section by extension (.csv, .svg, .dxf, .png/.pdf); see :meth:`Section.save`."""
-    return section.save(path)

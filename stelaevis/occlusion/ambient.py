@@ -27,32 +27,44 @@ Inside/outside decisions use oriented crossings on short segments, robust to hol
 missing base (:mod:`stelaevis.occlusion._inside`).
 
 Presets: ``samples=200`` reproduces the paper's comparison; 10–16 samples ("fast") are enough
-for VO (line samples integrate one dimension exactly). A fixed ``seed`` gives identical results
+for VO (line samples integrate one dimension exactly); ``method="vo_exact"`` is the noise-free
+limit of VO (no samples). A fixed ``seed`` gives identical results
 on every run; the random numbers of a vertex are a counter-based hash of its coordinates, the
 seed and the method, so they do not depend on chunking, vertex order or the rest of the mesh.
 """
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stelaevis._core import meshutil
 from stelaevis._core import names as N
+from stelaevis._core.deprecation import renamed, warn_deprecated
 from stelaevis._core.errors import InvalidMeshError, InvalidParameterError
 from stelaevis._core.progress import Progress
+from stelaevis.documents.colour import grey_map
+
+if TYPE_CHECKING:
+    import pyvista as pv
+
+    from stelaevis._core.context import MeshContext
+    from stelaevis.occlusion._inside import Tracer
 
 METHODS = (
     "ao_sphere", "ao_hemisphere", "ao_hemisphere_bfrp", "svf", "po", "no",
     "vo", "vo_positive", "vo_negative", "gi",
 )
+#: the methods without sampling or rays (the exact VO); ``method=`` takes both sets
+EXACT_METHODS = ("vo_exact",)
 ARRAY_NAMES = {
     "ao_sphere": N.AO_SPHERE, "ao_hemisphere": N.AO_HEMISPHERE,
     "ao_hemisphere_bfrp": N.AO_HEMISPHERE_BFRP, "svf": N.SVF, "po": N.PO, "no": N.NO,
     "vo": N.VO, "vo_positive": N.VO_POSITIVE, "vo_negative": N.VO_NEGATIVE, "gi": N.GI,
+    "vo_exact": N.VO,
 }
 #: methods whose high values mean "closed/convex" for carvings: inverted in the grey map
 INVERTED = frozenset({"no", "vo_negative"})
@@ -118,31 +130,44 @@ def _sel(vertices, n):
     return np.arange(n) if vertices is None else np.asarray(vertices, dtype=np.int64)
 
 
-def _tracer(V, F, tracer, radius):
+def _context(V, F, context):
+    """The mesh context of (V, F): ``context`` if given, else the shared one of this geometry."""
+    from stelaevis._core.context import context_of
+
+    return context_of(V, F, context=context)
+
+
+def _tracer(ctx, tracer, radius):
+    """``tracer`` if given, else the context's tracer for ``radius`` (its shared scene)."""
+    return tracer if tracer is not None else _context_tracer(ctx, radius)
+
+
+def _base_tracer(ctx):
+    """The context's tracer on its ray scene: built once per mesh, whatever the radius."""
     from stelaevis.occlusion._inside import Tracer
 
-    if tracer is not None:
-        return tracer
-    return Tracer(V, F, winding_radius=2.0 * float(radius))
+    return ctx.cached("tracer_base", lambda: Tracer(ctx.points, ctx.faces, scene=ctx.ray_scene))
 
 
-def _mean_edge(V, F) -> float:
-    """Mean edge length over the half-edges (interior edges counted twice): within a hair of
-    ``meshutil.mean_edge_length`` without its sort, which costs ~1 s per million faces. One
-    gather per corner, reused by the three edges."""
-    if len(F) == 0:
-        return 0.0
-    tot = 0.0
-    P = [V[F[:, k]] for k in range(3)]
-    for a, b in ((0, 1), (1, 2), (2, 0)):
-        e = P[b] - P[a]
-        tot += float(np.sqrt(np.einsum("ij,ij->i", e, e)).sum())
-    return tot / (3 * len(F))
+def _context_tracer(ctx, radius):
+    """The tracer of winding radius 2r on the context's ray scene.
+
+    The tracer of winding radius 2r on the context's ray scene, kept per radius (with the
+    VO certificate's cell cones); the scene, the arrays and the winding tree are built once
+    per mesh, whatever r.
+    """
+    return ctx.cached("tracer", lambda: _base_tracer(ctx).with_radius(2.0 * float(radius)),
+                      radius=radius)
+
+
+def _ell(ctx) -> float:
+    """The mean edge length ℓ̄ of the mesh (the context's, computed once with its edges)."""
+    return ctx.mean_edge_length
 
 
 def _cached(tr, key, fn):
-    """A per-mesh quantity kept on the tracer (built on that mesh), computed once."""
-    cache = getattr(tr, "cache", None)
+    """A radius-independent quantity kept on the tracer's mesh (shared by every radius)."""
+    cache = getattr(tr, "shared_cache", None)
     if cache is None:
         return fn()
     if key not in cache:
@@ -150,9 +175,9 @@ def _cached(tr, key, fn):
     return cache[key]
 
 
-def _eps(V, F, epsilon, tr=None) -> float:
+def _eps(ctx, epsilon) -> float:
     rel = DEFAULT_EPSILON if epsilon is None else float(epsilon)
-    return rel * _cached(tr, "mean_edge", lambda: _mean_edge(V, F))
+    return rel * _ell(ctx)
 
 
 def _delta(tr, eps):
@@ -172,81 +197,71 @@ def _sub(progress, start: float, span: float):
 
 
 # ------------------------------------------------------------------------------ frames
-_PLANES_CACHE: dict = {}
-_TRACER_CACHE: dict = {}
-_MESH_META: dict = {}      # mean edge, closedness, open-border flags per r
-
-
-def _geometry_key(V: np.ndarray, F: np.ndarray) -> str:
-    h = hashlib.sha256(np.ascontiguousarray(V).tobytes())
-    h.update(np.ascontiguousarray(F).tobytes())
-    return h.hexdigest()
-
-
-def _forget_other_meshes(gkey: str) -> None:
-    """Drop what is cached for another mesh before working on this one (bounded memory)."""
-    for cache in (_PLANES_CACHE, _TRACER_CACHE):
-        if any(k[0] != gkey for k in cache):
-            cache.clear()
-    if any(k != gkey for k in _MESH_META):
-        _MESH_META.clear()
-
-
 def best_fit_frames(V: np.ndarray, F: np.ndarray, radius: float, *, progress_bar: bool = False,
-                    progress=None, _key: str | None = None):
+                    progress: Callable[[float, str], bool | None] | None = None,
+                    context: MeshContext | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Best-fit-plane frames (normal, t1, t2) at every vertex (§0.3), cached for reuse.
 
-    The last result is kept (keyed by the geometry's SHA-256 and r), so switching method on the
-    same mesh, as the GUI does, does not pay the ~3 s CPU per million vertices again; it holds
-    72 bytes per vertex until :func:`clear_cache` or the next mesh.
+    Kept in the mesh context (``context``, default the shared context of this geometry,
+    :func:`stelaevis._core.context.context_of`) per radius, so switching method on the same
+    mesh, as the GUI does, does not pay the ~3 s CPU per million vertices again; 72 bytes per
+    vertex and radius, until :func:`clear_cache` (shared contexts) or the context goes.
+
+    Parameters
+    ----------
+    V : (N, 3) float array
+        Vertices, mm.
+    F : (M, 3) int array
+        Triangles, outward oriented.
+    radius : float
+        Radius of the plane fits, mm.
+    progress_bar : bool
+        Show a tqdm bar.
+    progress : callable, optional
+        ``progress(fraction, message) -> bool | None``; returning False cancels.
+    context : MeshContext, optional
+        The mesh context of (V, F) (:mod:`stelaevis._core.context`): frames, ray scene and mean
+        edge come from it; default the shared one of this geometry.
+
+    Returns
+    -------
+    normal, t1, t2 : (N, 3) float arrays
+        Unit best-fit-plane normal (oriented by the vertex normal) and two tangents.
     """
-    from stelaevis._core.neighbours import best_fit_planes
-
-    key = (_key or _geometry_key(V, F), float(radius))
-    if key in _PLANES_CACHE:
-        return _PLANES_CACHE[key]
-    vn, va = meshutil.vertex_normals_and_areas(V, F)
-    pl = best_fit_planes(V, radius, vn, weights=va,
-                         progress_bar=progress_bar, progress=progress)
-    frames = (pl.normal, pl.t1, pl.t2)
-    _PLANES_CACHE.clear()
-    _PLANES_CACHE[key] = frames
-    return frames
+    return _context(V, F, context).frames(radius, progress_bar=progress_bar, progress=progress)
 
 
-def shared_tracer(V: np.ndarray, F: np.ndarray, radius: float, *, _key: str | None = None):
-    """The ray scene (:class:`~stelaevis.occlusion._inside.Tracer`) of the last mesh, reused.
+def shared_tracer(V: np.ndarray, F: np.ndarray, radius: float, *, context=None):
+    """The ray scene (:class:`~stelaevis.occlusion._inside.Tracer`) of a mesh for radius r, reused.
 
-    Keyed by the geometry's SHA-256 and r (the tracer's winding radius is 2r), so running
-    several methods, or the same one again, on one mesh builds the Embree scene, its BVH and
-    the per-mesh quantities (mean edge, the VO certificate's cell cones) once. With the planes
-    it holds about 0.3 kB per vertex of the last mesh (298 MB measured for 1 M vertices) until
-    :func:`clear_cache` or the next mesh.
+    Kept in the mesh context (``context``, default the shared context of this geometry):
+    running several methods, or the same one again, on one mesh builds the Embree scene, its
+    BVH and the winding-number tree once, and changing only r builds none of them again (the
+    tracer of a new r is a view of the same scene with winding radius 2r, plus its own VO
+    certificate cones). With the planes it holds about 0.3 kB per vertex (see
+    docs/occlusion.md) until :func:`clear_cache` (shared contexts) or the context goes.
     """
-    from stelaevis.occlusion._inside import Tracer
-
-    key = (_key or _geometry_key(V, F), float(radius))
-    tr = _TRACER_CACHE.get(key)
-    if tr is None:
-        _TRACER_CACHE.clear()
-        tr = Tracer(V, F, winding_radius=2.0 * float(radius))
-        _TRACER_CACHE[key] = tr
-    return tr
+    return _context_tracer(_context(V, F, context), radius)
 
 
 def clear_cache() -> None:
-    """Forget the cached best-fit-plane frames, ray scene and per-mesh facts of the last mesh
-    (about 0.3 kB per vertex)."""
-    _PLANES_CACHE.clear()
-    _TRACER_CACHE.clear()
-    _MESH_META.clear()
+    """Forget the shared mesh contexts.
+
+    Best-fit-plane frames, ray scenes and per-mesh facts of the meshes nobody holds a context for
+    (about 0.3 kB per vertex). Contexts held by a caller (the GUI's) are left alone: ``ctx.clear()``
+    empties one.
+    """
+    from stelaevis._core.context import clear_shared
+
+    clear_shared()
 
 
-def _frames(V, F, radius, normals, progress_bar, progress):
+def _frames(ctx, radius, normals, progress_bar, progress):
     from stelaevis._core.neighbours import tangent_frame
 
     if normals is None:
-        return best_fit_frames(V, F, radius, progress_bar=progress_bar, progress=progress)
+        return ctx.frames(radius, progress_bar=progress_bar, progress=progress)
     n = np.asarray(normals, dtype=np.float64)
     n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
     t1, t2 = tangent_frame(n)
@@ -288,8 +303,9 @@ def vo_chords(P: np.ndarray, Pc: np.ndarray, n: np.ndarray, t1: np.ndarray, t2: 
 def volumetric_obscurance(
     V: np.ndarray, F: np.ndarray, radius: float = 10.0, samples: int = 16, *, seed: int = 0,
     normals: np.ndarray | None = None, epsilon: float | None = None,
-    vertices: np.ndarray | None = None, tracer=None, progress_bar: bool = False,
-    progress=None,
+    vertices: np.ndarray | None = None, tracer: Tracer | None = None,
+    progress_bar: bool = False, progress: Callable[[float, str], bool | None] | None = None,
+    context: MeshContext | None = None,
 ) -> dict[str, np.ndarray]:
     """Volumetric obscurance by line sampling (Loos & Sloan 2010; Part II; §A5).
 
@@ -306,14 +322,31 @@ def volumetric_obscurance(
 
     Parameters
     ----------
-    V, F : (N, 3) float, (M, 3) int -- mesh in mm, outward-oriented faces.
-    radius : float -- r in mm.
-    samples : int -- chords per vertex (16 fast, 200 comparison).
-    seed : int -- fixed seed, results reproducible.
-    normals : (N, 3), optional -- disc normals; default the best-fit-plane normals within r.
-    epsilon : float, optional -- step past a crossing, in mean edge lengths (default 1e-3).
-    vertices : int array, optional -- evaluate only these vertices (the scene is still whole).
-    tracer : Tracer, optional -- reuse a ray scene built on the same (V, F).
+    V : (N, 3) float array
+        Vertices, mm.
+    F : (M, 3) int array
+        Triangles, outward oriented.
+    radius : float
+        Ball radius r, mm.
+    samples : int
+        Chords per vertex (16 fast, 200 comparison).
+    seed : int
+        Fixed seed, results reproducible.
+    normals : (N, 3) array, optional
+        Disc normals; default the best-fit-plane normals within r.
+    epsilon : float, optional
+        Step past a crossing, in mean edge lengths (default 1e-3).
+    vertices : int array, optional
+        Evaluate only these vertices (the scene is still whole).
+    tracer : Tracer, optional
+        Reuse a ray scene built on the same (V, F).
+    progress_bar : bool
+        Show a tqdm bar.
+    progress : callable, optional
+        ``progress(fraction, message) -> bool | None``; returning False cancels.
+    context : MeshContext, optional
+        The mesh context of (V, F) (:mod:`stelaevis._core.context`): frames, ray scene and mean
+        edge come from it; default the shared one of this geometry.
 
     Returns
     -------
@@ -329,20 +362,21 @@ def volumetric_obscurance(
     ns = int(samples)
     sel = _sel(vertices, len(V))
     nsel = len(sel)
+    ctx = _context(V, F, context)
     with Progress(nsel + (nsel if normals is None else 0), "volumetric obscurance",
                   progress_bar=progress_bar, progress=progress) as prog:
         if normals is None:
-            n_all, t1_all, t2_all = _frames(V, F, r, None, False, _sub(progress, 0.0, 0.5))
+            n_all, t1_all, t2_all = _frames(ctx, r, None, False, _sub(progress, 0.0, 0.5))
             prog.advance(nsel)
         else:
-            n_all, t1_all, t2_all = _frames(V, F, r, normals, False, None)
-        tr = _tracer(V, F, tracer, r)
+            n_all, t1_all, t2_all = _frames(ctx, r, normals, False, None)
+        tr = _tracer(ctx, tracer, r)
         # the next chunk's chords are generated on a worker thread while Embree traces this
         # one (both release the GIL), so the numpy work hides behind the ray tracing; the
         # cell cones of the certificate are built there too, while the mean edge is measured
         with ThreadPoolExecutor(1) as pool:
             cones = pool.submit(tr.single_crossing_balls, n_all[:0], r, sel[:0])
-            eps = _eps(V, F, epsilon, tr)
+            eps = _eps(ctx, epsilon)
             delta_mm = _delta(tr, eps)
             out = {k: np.empty(nsel) for k in ("vo", "vo_fraction", "vo_positive", "vo_negative")}
             Vc32 = _cached(tr, "Vc32", lambda: tr.Vc.astype(np.float32))
@@ -392,8 +426,10 @@ def volumetric_obscurance(
 def sphere_ao(
     V: np.ndarray, F: np.ndarray, radius: float = 10.0, samples: int = 200, *, seed: int = 0,
     hemisphere: bool = False, normals: np.ndarray | None = None,
-    epsilon: float | None = None, vertices: np.ndarray | None = None, tracer=None,
-    progress_bar: bool = False, progress=None, _tag: str = "ao_sphere",
+    epsilon: float | None = None, vertices: np.ndarray | None = None,
+    tracer: Tracer | None = None, progress_bar: bool = False,
+    progress: Callable[[float, str], bool | None] | None = None,
+    context: MeshContext | None = None, _tag: str = "ao_sphere",
 ) -> np.ndarray:
     """Crytek-style ambient occlusion in object space (Mittring 2007; Part II; §A1–A2).
 
@@ -406,23 +442,50 @@ def sphere_ao(
 
     Parameters
     ----------
-    V, F : mesh in mm. radius : r (mm). samples : n per vertex. seed : fixed seed.
-    hemisphere : sample the half ball on the side of ``normals``.
-    normals : (N, 3), optional -- anchor / hemisphere normals (default: vertex normals).
-    epsilon : anchor offset in mean edge lengths (default 1e-3).
-    vertices, tracer : as in :func:`volumetric_obscurance`.
+    V : (N, 3) float array
+        Vertices, mm.
+    F : (M, 3) int array
+        Triangles, outward oriented.
+    radius : float
+        Ball radius r, mm.
+    samples : int
+        Points per vertex.
+    seed : int
+        Fixed seed.
+    hemisphere : bool
+        Sample the half ball on the side of ``normals``.
+    normals : (N, 3) array, optional
+        Anchor / hemisphere normals (default: vertex normals).
+    epsilon : float, optional
+        Anchor offset in mean edge lengths (default 1e-3).
+    vertices : int array, optional
+        Evaluate only these vertices.
+    tracer : Tracer, optional
+        Reuse a ray scene built on the same (V, F).
+    progress_bar : bool
+        Show a tqdm bar.
+    progress : callable, optional
+        ``progress(fraction, message) -> bool | None``; returning False cancels.
+    context : MeshContext, optional
+        The mesh context of (V, F) (:mod:`stelaevis._core.context`): frames, ray scene and mean
+        edge come from it; default the shared one of this geometry.
+    _tag : str
+        The random stream of the method (internal: ``ao_hemisphere`` and ``ao_hemisphere_bfrp``
+        draw different samples).
 
     Returns
     -------
-    (n_vertices,) float array in [0, 1].
+    (N,) float array
+        The free fraction, in [0, 1].
     """
     V = np.asarray(V, np.float64)
     F = np.asarray(F, np.int64)
     r, ns = float(radius), int(samples)
     sel = _sel(vertices, len(V))
-    m_all = meshutil.vertex_normals(V, F) if normals is None else np.asarray(normals, float)
-    tr = _tracer(V, F, tracer, r)
-    eps = _delta(tr, _eps(V, F, epsilon, tr))    # at least a few float32 ulps of the coordinates
+    ctx = _context(V, F, context)
+    m_all = ctx.vertex_normals if normals is None else np.asarray(normals, float)
+    tr = _tracer(ctx, tracer, r)
+    eps = _delta(tr, _eps(ctx, epsilon))    # at least a few float32 ulps of the coordinates
     res = np.empty(len(sel))
     with Progress(len(sel), "ambient occlusion", progress_bar=progress_bar,
                   progress=progress) as prog:
@@ -514,22 +577,23 @@ def _horizon_scan(tr, P, n, t1, t2, r, eps, azimuths, elevations, refine, *, zen
 
 
 def _horizon_kernel(V, F, radius, azimuths, elevations, refine, normals, epsilon, vertices,
-                    tracer, progress_bar, progress, *, desc, zenith_down, flip=False):
+                    tracer, progress_bar, progress, context, *, desc, zenith_down, flip=False):
     V = np.asarray(V, np.float64)
     F = np.asarray(F, np.int64)
     r = float(radius)
     sel = _sel(vertices, len(V))
+    ctx = _context(V, F, context)
     with Progress(2 * len(sel) if normals is None else len(sel), desc,
                   progress_bar=progress_bar, progress=progress) as prog:
         if normals is None:
-            n_all, t1_all, t2_all = _frames(V, F, r, None, False, _sub(progress, 0.0, 0.5))
+            n_all, t1_all, t2_all = _frames(ctx, r, None, False, _sub(progress, 0.0, 0.5))
             prog.advance(len(sel))
         else:
-            n_all, t1_all, t2_all = _frames(V, F, r, normals, False, None)
+            n_all, t1_all, t2_all = _frames(ctx, r, normals, False, None)
         if flip:   # negative openness: the inverted solid (zenith −n, rays start inside)
             n_all, t2_all = -n_all, -t2_all
-        tr = _tracer(V, F, tracer, r)
-        eps = _delta(tr, _eps(V, F, epsilon, tr))
+        tr = _tracer(ctx, tracer, r)
+        eps = _delta(tr, _eps(ctx, epsilon))
         per = int(azimuths) * (2 * int(elevations) if zenith_down else int(elevations))
         res = np.empty((len(sel), int(azimuths)))
         for i0, i1 in _vertex_chunks(len(sel), max(per // 3, 1)):
@@ -544,8 +608,10 @@ def _horizon_kernel(V, F, radius, azimuths, elevations, refine, normals, epsilon
 def sky_view_factor(
     V: np.ndarray, F: np.ndarray, radius: float = 10.0, *, azimuths: int = 8,
     elevations: int = 18, refine: int = 4, normals: np.ndarray | None = None,
-    epsilon: float | None = None, vertices: np.ndarray | None = None, tracer=None,
-    progress_bar: bool = False, progress=None,
+    epsilon: float | None = None, vertices: np.ndarray | None = None,
+    tracer: Tracer | None = None, progress_bar: bool = False,
+    progress: Callable[[float, str], bool | None] | None = None,
+    context: MeshContext | None = None,
 ) -> np.ndarray:
     """3D sky-view factor (Zakšek et al. 2011, in 3D as in Part II; §A3).
 
@@ -555,12 +621,42 @@ def sky_view_factor(
     ``refine`` bisection steps); rays of length r from P + ε n. Plane 1; dimple bottom
     1 − r/(2R) (r ≤ √2 R); slot w = 2, d = 1 floor centre ≈ 0.5345.
 
+    Parameters
+    ----------
+    V : (N, 3) float array
+        Vertices, mm.
+    F : (M, 3) int array
+        Triangles, outward oriented.
+    radius : float
+        Ray length r, mm.
+    azimuths : int
+        k azimuth directions in the best-fit plane.
+    elevations : int
+        j samples per meridian from the horizon to the zenith (>= 2).
+    refine : int
+        Bisection steps refining the blocked angle.
+    normals : (N, 3) array, optional
+        Frame normals (default: the best-fit-plane normals within r).
+    epsilon : float, optional
+        Ray-origin offset in mean edge lengths (default 1e-3).
+    vertices : int array, optional
+        Evaluate only these vertices (the scene is still whole).
+    tracer : Tracer, optional
+        Reuse a ray scene built on the same (V, F).
+    progress_bar : bool
+        Show a tqdm bar.
+    progress : callable, optional
+        ``progress(fraction, message) -> bool | None``; returning False cancels.
+    context : MeshContext, optional
+        The mesh context of (V, F) (:mod:`stelaevis._core.context`): frames, ray scene and mean
+        edge come from it; default the shared one of this geometry.
+
     Returns
     -------
     (n_vertices,) float array in [0, 1].
     """
     th = _horizon_kernel(V, F, radius, azimuths, elevations, refine, normals, epsilon, vertices,
-                         tracer, progress_bar, progress, desc="sky-view factor",
+                         tracer, progress_bar, progress, context, desc="sky-view factor",
                          zenith_down=False)
     return 1.0 - np.sin(np.clip(th, 0, None)).mean(axis=1)
 
@@ -569,8 +665,9 @@ def openness(
     V: np.ndarray, F: np.ndarray, radius: float = 10.0, *, negative: bool = False,
     azimuths: int = 8, elevations: int = 18, refine: int = 4,
     normals: np.ndarray | None = None, epsilon: float | None = None,
-    vertices: np.ndarray | None = None, tracer=None, progress_bar: bool = False,
-    progress=None,
+    vertices: np.ndarray | None = None, tracer: Tracer | None = None,
+    progress_bar: bool = False, progress: Callable[[float, str], bool | None] | None = None,
+    context: MeshContext | None = None,
 ) -> np.ndarray:
     """3D positive (or negative) openness in radians (Yokoyama et al. 2002, in 3D; §A4).
 
@@ -581,20 +678,55 @@ def openness(
     Plane π/2; dimple bottom (r ≥ √2 R) π/4; slot w = 2, d = 1: 61.12°; convex 90° box edge
     118.88°.
 
+    Parameters
+    ----------
+    V : (N, 3) float array
+        Vertices, mm.
+    F : (M, 3) int array
+        Triangles, outward oriented.
+    radius : float
+        Ray length r, mm.
+    azimuths : int
+        k azimuth directions in the best-fit plane.
+    elevations : int
+        j samples per meridian from the horizon to the zenith (>= 2).
+    negative : bool
+        Negative openness (seen from below the surface).
+    refine : int
+        Bisection steps refining the blocked angle.
+    normals : (N, 3) array, optional
+        Frame normals (default: the best-fit-plane normals within r).
+    epsilon : float, optional
+        Ray-origin offset in mean edge lengths (default 1e-3).
+    vertices : int array, optional
+        Evaluate only these vertices (the scene is still whole).
+    tracer : Tracer, optional
+        Reuse a ray scene built on the same (V, F).
+    progress_bar : bool
+        Show a tqdm bar.
+    progress : callable, optional
+        ``progress(fraction, message) -> bool | None``; returning False cancels.
+    context : MeshContext, optional
+        The mesh context of (V, F) (:mod:`stelaevis._core.context`): frames, ray scene and mean
+        edge come from it; default the shared one of this geometry.
+
     Returns
     -------
     (n_vertices,) float array in [0, π].
     """
     ph = _horizon_kernel(V, F, radius, azimuths, elevations, refine, normals, epsilon, vertices,
-                         tracer, progress_bar, progress,
+                         tracer, progress_bar, progress, context,
                          desc="negative openness" if negative else "positive openness",
                          zenith_down=True, flip=negative)
     return ph.mean(axis=1)
 
 
 def light_directions(n: int, domain: str = "sphere") -> np.ndarray:
-    """Near-uniform unit directions: Fibonacci sphere z_k = 1 − (2k+1)/n, φ_k = kπ(3 − √5);
-    ``domain="hemisphere"``: the same spiral on z ≥ 0, z_k = 1 − (k + ½)/n."""
+    """Near-uniform unit directions.
+
+    Fibonacci sphere z_k = 1 − (2k+1)/n, φ_k = kπ(3 − √5); ``domain="hemisphere"``: the same spiral
+    on z ≥ 0, z_k = 1 − (k + ½)/n.
+    """
     k = np.arange(int(n)) + 0.5
     z = 1.0 - 2.0 * k / n if domain == "sphere" else 1.0 - k / n
     phi = (k - 0.5) * np.pi * (3.0 - np.sqrt(5.0))
@@ -605,8 +737,9 @@ def light_directions(n: int, domain: str = "sphere") -> np.ndarray:
 def global_illumination(
     V: np.ndarray, F: np.ndarray, *, lights: int = 1024, distance: float = 1e5,
     domain: str = "sphere", normals: np.ndarray | None = None, epsilon: float | None = None,
-    vertices: np.ndarray | None = None, tracer=None, progress_bar: bool = False,
-    progress=None,
+    vertices: np.ndarray | None = None, tracer: Tracer | None = None,
+    progress_bar: bool = False, progress: Callable[[float, str], bool | None] | None = None,
+    context: MeshContext | None = None,
 ) -> np.ndarray:
     """Fraction of distant point lights visible from each vertex (Part II; §A6).
 
@@ -615,6 +748,34 @@ def global_illumination(
     (1 − cos 45°)/2 = 0.146) or on the upper hemisphere z ≥ 0 (plane facing +z: 1).
     D = 1e5 mm (100 m) makes the lights effectively directional.
 
+    Parameters
+    ----------
+    V : (N, 3) float array
+        Vertices, mm.
+    F : (M, 3) int array
+        Triangles, outward oriented.
+    lights : int
+        Number of lights n.
+    distance : float
+        Their distance D from the centroid, mm.
+    domain : {"sphere", "hemisphere"}
+        Lights on a sphere or on the upper hemisphere z ≥ 0.
+    normals : (N, 3) array, optional
+        Ray-origin offset directions (default: vertex normals).
+    epsilon : float, optional
+        Ray-origin offset in mean edge lengths (default 1e-3).
+    vertices : int array, optional
+        Evaluate only these vertices (the scene is still whole).
+    tracer : Tracer, optional
+        Reuse a ray scene built on the same (V, F).
+    progress_bar : bool
+        Show a tqdm bar.
+    progress : callable, optional
+        ``progress(fraction, message) -> bool | None``; returning False cancels.
+    context : MeshContext, optional
+        The mesh context of (V, F) (:mod:`stelaevis._core.context`): frames, ray scene and mean
+        edge come from it; default the shared one of this geometry.
+
     Returns
     -------
     (n_vertices,) float array in [0, 1].
@@ -622,9 +783,11 @@ def global_illumination(
     V = np.asarray(V, np.float64)
     F = np.asarray(F, np.int64)
     sel = _sel(vertices, len(V))
-    nrm = meshutil.vertex_normals(V, F) if normals is None else np.asarray(normals, float)
-    tr = _tracer(V, F, tracer, 10.0)
-    eps = _delta(tr, _eps(V, F, epsilon, tr))
+    ctx = _context(V, F, context)
+    nrm = ctx.vertex_normals if normals is None else np.asarray(normals, float)
+    # the winding radius only matters on the general path; 20 mm, not kept per radius
+    tr = tracer if tracer is not None else _base_tracer(ctx).with_radius(20.0)
+    eps = _delta(tr, _eps(ctx, epsilon))
     L = float(distance) * light_directions(lights, domain)    # centroid = origin (centred)
     nl = len(L)
     L32 = L.astype(np.float32)
@@ -643,45 +806,110 @@ def global_illumination(
     return res
 
 
-# ------------------------------------------------------------------------------ display
-def grey_map(values: np.ndarray, *, lower: float = 0.1, upper: float = 0.9,
-             mask: np.ndarray | None = None, invert: bool = False) -> np.ndarray:
-    """Grey levels 0–255 clipped at the ``lower`` and ``upper`` quantiles (Part II; §A7.3).
+# ------------------------------------------------------------------------------ dispatch
+@dataclass
+class _Call:
+    """The arguments of one :func:`ambient_occlusion` call that the kernels share."""
 
-    q_lo, q_hi = quantiles of the finite values on the ``mask`` (reliable vertices; default
-    all); grey = round(255 (clip(a, q_lo, q_hi) − q_lo) / (q_hi − q_lo)); 128 where q_hi = q_lo
-    and for NaN. ``invert`` flips dark and light (used for methods where carvings are high).
-    With the defaults (1st and 9th deciles) carvings are dark for every method of
-    :func:`ambient_occlusion` once its documented inversion is applied.
+    V: np.ndarray
+    F: np.ndarray
+    r: float
+    samples: int | None
+    seed: int
+    azimuths: int
+    elevations: int
+    lights: int
+    light_distance: float
+    light_domain: str
+    epsilon: float | None
+    progress_bar: bool
+    context: object
+    tracer: object
+    vo: dict | None = None      # one set of chords serves vo, vo_positive and vo_negative
 
-    Returns
-    -------
-    (n,) uint8 array.
-    """
-    a = np.asarray(values, dtype=np.float64).ravel()
-    if not 0.0 <= lower < upper <= 1.0:
-        raise InvalidParameterError(
-            f"grey_map needs 0 <= lower < upper <= 1 (quantiles), got lower={lower}, "
-            f"upper={upper}")
-    use = np.isfinite(a) | np.isinf(a)
-    if mask is not None:
-        m = np.asarray(mask, dtype=bool).ravel()
-        if len(m) != len(a):
-            raise InvalidParameterError(
-                f"mask has {len(m)} entries for {len(a)} values: pass one flag per vertex")
-        use &= m
-    ref = a[use & np.isfinite(a)]
-    out = np.full(len(a), 128, dtype=np.uint8)
-    if len(ref) == 0:
-        return out
-    qlo, qhi = np.quantile(ref, [lower, upper])
-    ok = ~np.isnan(a)
-    if qhi > qlo:
-        y = (np.clip(a[ok], qlo, qhi) - qlo) / (qhi - qlo)
-        g = np.rint(255.0 * y).astype(np.uint8)
-        g = 255 - g if invert else g
-        out[ok] = g
+    def kw(self, progress) -> dict:
+        return dict(epsilon=self.epsilon, tracer=self.tracer, progress_bar=self.progress_bar,
+                    progress=progress, context=self.context)
+
+
+def _run_sphere(c: _Call, m, normals, progress):
+    return {ARRAY_NAMES[m]: sphere_ao(c.V, c.F, c.r, c.samples, seed=c.seed,
+                                      hemisphere=m != "ao_sphere", normals=normals, _tag=m,
+                                      **c.kw(progress))}
+
+
+def _run_svf(c: _Call, m, normals, progress):
+    return {N.SVF: sky_view_factor(c.V, c.F, c.r, azimuths=c.azimuths, elevations=c.elevations,
+                                   normals=normals, **c.kw(progress))}
+
+
+def _run_openness(c: _Call, m, normals, progress):
+    return {ARRAY_NAMES[m]: openness(c.V, c.F, c.r, negative=m == "no", azimuths=c.azimuths,
+                                     elevations=c.elevations, normals=normals,
+                                     **c.kw(progress))}
+
+
+def _run_vo(c: _Call, m, normals, progress):
+    if c.vo is None:
+        c.vo = volumetric_obscurance(c.V, c.F, c.r, c.samples, seed=c.seed, normals=normals,
+                                     **c.kw(progress))
+    out = {ARRAY_NAMES[m]: c.vo[m]}
+    if m == "vo":
+        out[N.VO_FRACTION] = c.vo["vo_fraction"]
     return out
+
+
+def _run_exact_vo(c: _Call, m, normals, progress):
+    from stelaevis.occlusion.exact import exact_volumetric_obscurance
+
+    res = exact_volumetric_obscurance(c.V, c.F, c.r, voxel=None, normals=normals,
+                                      progress_bar=c.progress_bar, progress=progress)
+    return {N.VO: np.asarray(res["vo"], dtype=np.float64),
+            N.VO_FRACTION: 1.0 - np.asarray(res["solid_fraction"], np.float64)}
+
+
+def _run_gi(c: _Call, m, normals, progress):
+    return {N.GI: global_illumination(c.V, c.F, lights=c.lights, distance=c.light_distance,
+                                      domain=c.light_domain, normals=normals,
+                                      **c.kw(progress))}
+
+
+@dataclass(frozen=True)
+class _Kernel:
+    """A method of :func:`ambient_occlusion`: its kernel adapter and its frame.
+
+    ``run(call, method, normals, progress)`` returns the method's arrays by name. ``default``
+    is the frame it uses by default (``"bfrp"``: best-fit planes within r, ``"vertex"``: vertex
+    normals); ``follows_frame``: whether the ``frame=`` argument overrides it. ``traced``: it
+    casts rays (needs the ray scene).
+    """
+
+    run: Callable[[_Call, str, np.ndarray, Callable | None], dict[str, np.ndarray]]
+    default: str
+    follows_frame: bool = True
+    traced: bool = True
+
+    def frame(self, frame: str | None) -> str:
+        return frame if self.follows_frame and frame is not None else self.default
+
+
+#: method -> kernel, for the Monte Carlo / ray-cast methods
+_KERNELS = {
+    "ao_sphere": _Kernel(_run_sphere, "vertex", follows_frame=False),
+    "ao_hemisphere": _Kernel(_run_sphere, "vertex"),
+    "ao_hemisphere_bfrp": _Kernel(_run_sphere, "bfrp", follows_frame=False),
+    "svf": _Kernel(_run_svf, "bfrp"),
+    "po": _Kernel(_run_openness, "bfrp"),
+    "no": _Kernel(_run_openness, "bfrp"),
+    "vo": _Kernel(_run_vo, "bfrp"),
+    "vo_positive": _Kernel(_run_vo, "bfrp"),
+    "vo_negative": _Kernel(_run_vo, "bfrp"),
+    "gi": _Kernel(_run_gi, "vertex", follows_frame=False),
+    # the exact (voxel) VO, on the vertex normals, without samples (stelaevis.occlusion.exact)
+    "vo_exact": _Kernel(_run_exact_vo, "vertex", follows_frame=False, traced=False),
+}
+assert set(_KERNELS) == set(METHODS + EXACT_METHODS)
+
 
 
 # ------------------------------------------------------------------------------ PyVista face
@@ -689,10 +917,11 @@ def _methods_list(method) -> list[str]:
     ms = [method] if isinstance(method, str) else list(method)
     if not ms:
         raise InvalidParameterError("method list is empty: pass e.g. method='vo'")
-    bad = [m for m in ms if m not in METHODS]
+    bad = [m for m in ms if m not in METHODS + EXACT_METHODS]
     if bad:
         raise InvalidParameterError(
-            f"unknown occlusion method {bad[0]!r}: choose from {', '.join(METHODS)}")
+            f"unknown occlusion method {bad[0]!r}: choose from "
+            f"{', '.join(METHODS + EXACT_METHODS)}")
     seen: list[str] = []
     for m in ms:
         if m not in seen:
@@ -713,14 +942,16 @@ def _check_positive(name, value, *, integer=False, minimum=0.0, strict=True):
     return v
 
 
+@renamed({"normal": "frame"}, since="0.2")
 def ambient_occlusion(
-    mesh, *, method: str | Sequence[str] = "vo", radius: float = 10.0,
-    samples: int | None = 16, seed: int = 0, normal: str | None = None, azimuths: int = 8,
+    mesh: pv.PolyData, *, method: str | Sequence[str] = "vo", radius: float = 10.0,
+    samples: int | None = 16, seed: int = 0, frame: str | None = None, azimuths: int = 8,
     elevations: int = 18, lights: int = 1024, light_distance: float = 1e5,
     light_domain: str = "sphere", epsilon: float | None = None, mask_border: bool = True,
     grey: bool = True, progress_bar: bool = False,
     progress: Callable[[float, str], bool | None] | None = None,
-):
+    context: MeshContext | None = None,
+) -> pv.PolyData:
     """Ambient occlusion, sky visibility or volumetric obscurance at every vertex (Part II).
 
     Parameters
@@ -732,23 +963,31 @@ def ambient_occlusion(
         One of ``ao_sphere``, ``ao_hemisphere`` (half ball on the vertex normal),
         ``ao_hemisphere_bfrp`` (on the best-fit-plane normal), ``svf``, ``po``, ``no``,
         ``vo`` (default; also stores ``vo_fraction``), ``vo_positive``, ``vo_negative``,
-        ``gi``; a list computes several in one call, sharing the ray scene and the planes.
+        ``gi``, ``vo_exact`` (the noise-free limit of VO by voxel occupancy, no samples:
+        :mod:`stelaevis.occlusion.exact`; stores ``vo`` and ``vo_fraction``); a list computes
+        several in one call, sharing the ray scene and the planes.
     radius : float
         Analysis radius r in mm (paper: 10 mm; choose 1–3 times the groove width).
     samples : int or None
-        Samples per vertex for the Monte Carlo methods (``ao_*``, ``vo*``): 200 = the paper's
-        comparison preset, 10–16 = fast preset for VO. ``None`` with ``method="vo"``: exact VO
-        (noise-free limit, by voxel occupancy; :mod:`stelaevis.occlusion.exact`).
+        Samples per vertex for the Monte Carlo methods (``ao_*``, ``vo``, ``vo_positive``,
+        ``vo_negative``): 200 = the paper's comparison preset, 10–16 = fast preset for VO.
+        Ignored by ``method="vo_exact"`` (recorded as None). ``samples=None`` with
+        ``method="vo"`` is the deprecated spelling of ``method="vo_exact"`` (a warning).
     seed : int
         Fixed seed: identical results on every run.
-    normal : {"bfrp", "vertex"}, optional
-        Frame for ``ao_hemisphere``, ``svf``, ``po``, ``no`` and ``vo*``. Default: the vertex
-        normal for ``ao_hemisphere``, the best-fit plane within r for the others.
+    frame : {"bfrp", "vertex"}, optional
+        The normal the local frame is built on, for ``ao_hemisphere``, ``svf``, ``po``, ``no``
+        and the sampled ``vo*``: the best-fit regression plane within r or the vertex normal.
+        Default: the vertex normal for ``ao_hemisphere``, the best-fit plane for the others.
+        (Called ``normal`` before 0.2; the old keyword warns.)
     azimuths, elevations : int
         k azimuths and j samples per meridian for ``svf``/``po``/``no`` (defaults 8 and 18).
-    lights, light_distance, light_domain :
-        GI set-up: n lights (1024) at D mm (1e5 = 100 m) on a ``"sphere"`` (paper) or the
-        upper ``"hemisphere"`` (z ≥ 0).
+    lights : int
+        Number of distant lights for ``gi`` (1024).
+    light_distance : float
+        Their distance, mm (1e5 = 100 m).
+    light_domain : {"sphere", "hemisphere"}
+        Lights on a sphere (paper) or on the upper hemisphere (z ≥ 0).
     epsilon : float, optional
         Ray-origin offset in mean edge lengths (default 1e-3).
     mask_border : bool
@@ -756,8 +995,16 @@ def ambient_occlusion(
         grey-scale limits.
     grey : bool
         Add ``grey`` (uint8, decile-clipped, carvings dark) and ``RGB`` for the first method.
-    progress_bar, progress :
-        tqdm bar; callback ``(fraction, message) -> bool | None`` (False cancels).
+    progress_bar : bool
+        Show a tqdm bar.
+    progress : callable, optional
+        ``progress(fraction, message) -> bool | None``; returning False cancels.
+    context : MeshContext, optional
+        The mesh's context (:class:`stelaevis._core.context.MeshContext`), which keeps the ray
+        scene, the planes per radius, the mean edge and the open-border flags between calls
+        (the GUI holds one per surface). Default: the context of this geometry that a caller
+        holds, else the shared one (:func:`stelaevis._core.context.context_of`, emptied by
+        :func:`clear_cache`).
 
     Returns
     -------
@@ -767,8 +1014,11 @@ def ambient_occlusion(
 
     Raises
     ------
-    InvalidMeshError, InvalidParameterError
-        With the fix in the message.
+    InvalidMeshError
+        A closed mesh oriented inwards; the message names the fix.
+    InvalidParameterError
+        A parameter out of range, an unknown method, ``samples=None`` with a sampled method, or a
+        radius not larger than the mean edge (is the mesh in mm?).
 
     Examples
     --------
@@ -778,14 +1028,22 @@ def ambient_occlusion(
     from stelaevis._core import provenance
     methods = _methods_list(method)
     r = _check_positive("radius (mm)", radius)
-    exact = samples is None
-    if exact:
-        if methods != ["vo"]:
-            raise InvalidParameterError(
-                "samples=None (exact VO) only applies to method='vo'; give an integer sample "
-                "count for the other methods")
+    if samples is None and methods == ["vo"]:
+        warn_deprecated("ambient_occlusion(method='vo', samples=None) is deprecated since "
+                        "stelaevis 0.2: call ambient_occlusion(method='vo_exact') for the exact "
+                        "VO", stacklevel=4)
+        methods = ["vo_exact"]
+    if methods == ["vo_exact"]:
+        samples = None          # no sampling (recorded so, as by the exact path before 0.2)
+    elif samples is None:
+        raise InvalidParameterError(
+            "samples=None (no sampling) only applies to method='vo_exact', the exact VO; give "
+            "an integer sample count for the other methods")
     else:
         samples = int(_check_positive("samples", samples, integer=True))
+    if "vo" in methods and "vo_exact" in methods:
+        raise InvalidParameterError(
+            "method 'vo' and 'vo_exact' both write the vo array: compute them in two calls")
     _check_positive("azimuths", azimuths, integer=True)
     if int(_check_positive("elevations", elevations, integer=True)) < 2:
         raise InvalidParameterError(f"elevations must be >= 2, got {elevations}")
@@ -794,111 +1052,53 @@ def ambient_occlusion(
     if light_domain not in ("sphere", "hemisphere"):
         raise InvalidParameterError(
             f"light_domain must be 'sphere' or 'hemisphere', got {light_domain!r}")
-    if normal not in (None, "bfrp", "vertex"):
-        raise InvalidParameterError(f"normal must be 'bfrp' or 'vertex', got {normal!r}")
+    if frame not in (None, "bfrp", "vertex"):
+        raise InvalidParameterError(f"frame must be 'bfrp' or 'vertex', got {frame!r}")
     if epsilon is not None:
         _check_positive("epsilon (mean edge lengths)", epsilon, strict=False)
-    V, F = meshutil.triangles(mesh)
-    gkey = _geometry_key(V, F)
-    _forget_other_meshes(gkey)
-    meta = _MESH_META.setdefault(gkey, {})      # per-mesh facts, kept with the caches
-    ell = meta.get("mean_edge")
-    if ell is None:
-        ell = meta["mean_edge"] = _mean_edge(V, F)
+    ctx = _context(mesh, None, context)
+    V, F = ctx.points, ctx.faces
+    ell = _ell(ctx)
     if r <= ell:
         raise InvalidParameterError(
             f"radius {r:g} mm is not larger than the mean edge length {ell:.3g} mm: the ball "
             "would see only the vertex's own triangles. Is the mesh in mm (stelaevis.read("
             "..., units=...))? Choose r of 1-3 groove widths, e.g. 10 mm for deer stones")
-    edges = None
-    if "closed" not in meta:
-        edges = meshutil.unique_edges(F)      # shared with the open-border distance below
-        meta["closed"] = not (edges[1] == 1).any()
-    closed = meta["closed"]
-    if closed and meshutil.signed_volume(V, F) < 0:
+    if ctx.is_closed and ctx.signed_volume < 0:
         raise InvalidMeshError(
             "the closed mesh is oriented inwards (negative volume): flip it first, "
             "e.g. mesh.flip_faces() (pyvista >= 0.45: mesh.flip_faces(inplace=True))")
 
-    framed = ("svf", "po", "no", "vo", "vo_positive", "vo_negative")
-    needs_planes = not exact and any(
-        m == "ao_hemisphere_bfrp" or (m in framed and normal != "vertex")
-        or (m == "ao_hemisphere" and normal == "bfrp") for m in methods)
+    table = _KERNELS
+    kinds = {m: table[m].frame(frame) for m in methods}
+    traced = any(table[m].traced for m in methods)
+    needs_planes = "bfrp" in kinds.values()
     steps = len(methods) + (1 if needs_planes else 0) + 1
     span = 1.0 / steps
     pos = 0.0
     prog = Progress(steps, "ambient occlusion", progress=progress)
-    planes_n = None
+    frames = {"bfrp": None, "vertex": None}
     if needs_planes:
-        planes_n = best_fit_frames(V, F, r, progress_bar=progress_bar,
-                                   progress=_sub(progress, pos, span), _key=gkey)[0]
+        frames["bfrp"] = ctx.frames(r, progress_bar=progress_bar,
+                                    progress=_sub(progress, pos, span))[0]
         pos += span
         prog.advance(1)
-    # vertex normals: for the methods on the vertex normal, exact VO and GI
-    needs_vn = exact or normal == "vertex" or any(
-        m in ("ao_sphere", "gi") or (m == "ao_hemisphere" and normal != "bfrp")
-        for m in methods)
-    vn = meshutil.vertex_normals(V, F) if needs_vn else None
-    tracer = None if exact else shared_tracer(V, F, r, _key=gkey)
-    if tracer is not None:
-        tracer.cache["mean_edge"] = ell      # computed above: the methods reuse it
+    if "vertex" in kinds.values():
+        frames["vertex"] = ctx.vertex_normals
+    call = _Call(V=V, F=F, r=r, samples=samples, seed=seed, azimuths=azimuths,
+                 elevations=elevations, lights=lights, light_distance=light_distance,
+                 light_domain=light_domain, epsilon=epsilon, progress_bar=progress_bar,
+                 context=ctx, tracer=_context_tracer(ctx, r) if traced else None)
     arrays: dict[str, np.ndarray] = {}
-    vo_res = None
-    eps = epsilon
-
-    def frame(m):
-        if m == "ao_hemisphere_bfrp":
-            return planes_n
-        if m == "ao_hemisphere":
-            return planes_n if normal == "bfrp" else vn
-        return vn if normal == "vertex" else planes_n
-
     for m in methods:
-        cb = _sub(progress, pos, span)
-        kw = dict(epsilon=eps, tracer=tracer, progress_bar=progress_bar, progress=cb)
-        if m == "ao_sphere":
-            arrays[N.AO_SPHERE] = sphere_ao(V, F, r, samples, seed=seed, normals=vn, **kw)
-        elif m in ("ao_hemisphere", "ao_hemisphere_bfrp"):
-            arrays[ARRAY_NAMES[m]] = sphere_ao(V, F, r, samples, seed=seed, hemisphere=True,
-                                               normals=frame(m), _tag=m, **kw)
-        elif m == "svf":
-            arrays[N.SVF] = sky_view_factor(V, F, r, azimuths=azimuths, elevations=elevations,
-                                            normals=frame(m), **kw)
-        elif m in ("po", "no"):
-            arrays[ARRAY_NAMES[m]] = openness(V, F, r, negative=(m == "no"), azimuths=azimuths,
-                                              elevations=elevations, normals=frame(m), **kw)
-        elif m.startswith("vo") and exact:
-            from stelaevis.occlusion.exact import exact_volumetric_obscurance
-
-            res = exact_volumetric_obscurance(V, F, r, voxel=None, normals=vn,
-                                              progress_bar=progress_bar, progress=cb)
-            arrays[N.VO] = np.asarray(res["vo"], dtype=np.float64)
-            arrays[N.VO_FRACTION] = 1.0 - np.asarray(res["solid_fraction"], np.float64)
-        elif m.startswith("vo"):
-            if vo_res is None:   # one set of chords serves vo, vo_positive and vo_negative
-                vo_res = volumetric_obscurance(V, F, r, samples, seed=seed, normals=frame(m),
-                                               **kw)
-            arrays[ARRAY_NAMES[m]] = vo_res[m]
-            if m == "vo":
-                arrays[N.VO_FRACTION] = vo_res["vo_fraction"]
-        elif m == "gi":
-            arrays[N.GI] = global_illumination(V, F, lights=lights, distance=light_distance,
-                                               domain=light_domain, normals=vn, **kw)
+        arrays.update(table[m].run(call, m, frames[kinds[m]], _sub(progress, pos, span)))
         pos += span
         prog.advance(1)
 
     out = mesh.copy(deep=True)
     for name, val in arrays.items():
         out.point_data[name] = val
-    border = np.zeros(len(V), dtype=np.uint8)
-    if mask_border:
-        if ("border", r) not in meta:
-            if not closed and edges is None:
-                edges = meshutil.unique_edges(F)
-            meta["border", r] = np.zeros(len(V), dtype=np.uint8) if closed else (
-                meshutil.distance_to_boundary(V, F, max_distance=r, unique=edges) < r
-            ).astype(np.uint8)
-        border = meta["border", r].copy()
+    border = ctx.open_border(r).copy() if mask_border else np.zeros(len(V), dtype=np.uint8)
     out.point_data[N.OPEN_BORDER] = border
     if grey:
         first = methods[0]
@@ -908,7 +1108,7 @@ def ambient_occlusion(
     prog.advance(1)
     prog.close()
     params = dict(method=methods if len(methods) > 1 else methods[0], radius=r,
-                  samples=samples, seed=int(seed), normal=normal, azimuths=int(azimuths),
+                  samples=samples, seed=int(seed), frame=frame, azimuths=int(azimuths),
                   elevations=int(elevations), lights=int(lights),
                   light_distance=float(light_distance), light_domain=light_domain,
                   epsilon=DEFAULT_EPSILON if epsilon is None else float(epsilon),

@@ -8,10 +8,11 @@ from numba import njit
 
 @njit(cache=True)
 def face_pass(x, y, z, F, esum):
-    """Over the faces ``F`` (k, 3) of float32 coordinate columns ``x, y, z`` (any stride):
-    the running half-edge sum continued from ``esum`` one edge at a time in face order (the
-    order of :func:`stelaevis.dor._curvature_kernels.edge_length_sum`), the longest edge,
-    the area and the smallest and largest vertex id."""
+    """Half-edge sum, longest edge, area and vertex-id range of the faces ``F`` (k, 3).
+
+    Coordinates from the float32 columns ``x, y, z`` (any stride); the half-edge sum is
+    continued from ``esum`` one edge at a time in face order.
+    """
     emax = 0.0
     area = 0.0
     lo = np.int64(1) << 62
@@ -71,3 +72,60 @@ def lookup_rows(ids, lut, base):
         o = flat[i] - base
         out[i] = lut[o] if 0 <= o < span else -1
     return out.reshape(ids.shape)
+
+
+@njit(cache=True)
+def min_id_hist(F, nv, hist):
+    """Add to ``hist`` the half-edges of ``F`` binned by their smaller vertex id.
+
+    ``len(hist)`` equal bins over the ids 0..nv-1 (the sizes of the unique-edge buckets).
+    """
+    nb = hist.shape[0]
+    for f in range(F.shape[0]):
+        for j in range(3):
+            a = F[f, j]
+            b = F[f, (j + 1) % 3]
+            lo = min(a, b)
+            hist[lo * nb // nv] += 1
+
+
+@njit(cache=True)
+def edge_keys(F, v0, v1, span, out, n):
+    """Append the half-edges of ``F`` whose smaller id is in [v0, v1) to ``out`` from row ``n``.
+
+    Key: (smaller id − v0) × span + larger id (one int64 per undirected edge). Returns the new
+    row count.
+    """
+    for f in range(F.shape[0]):
+        for j in range(3):
+            a = F[f, j]
+            b = F[f, (j + 1) % 3]
+            lo = min(a, b)
+            if v0 <= lo < v1:
+                out[n] = (lo - v0) * span + max(a, b)
+                n += 1
+    return n
+
+
+@njit(cache=True)
+def unique_edge_sum(keys, v0, span, x, y, z):
+    """Sum and count of the lengths of the distinct keys of the sorted ``keys`` (see edge_keys).
+
+    Coordinates from the float32 columns ``x, y, z`` (any stride), in float64.
+    """
+    s = 0.0
+    count = 0
+    prev = np.int64(-1)
+    for i in range(keys.shape[0]):
+        k = keys[i]
+        if k == prev:
+            continue
+        prev = k
+        a = k // span + v0
+        b = k % span
+        d0 = np.float64(x[b]) - np.float64(x[a])
+        d1 = np.float64(y[b]) - np.float64(y[a])
+        d2 = np.float64(z[b]) - np.float64(z[a])
+        s += np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        count += 1
+    return s, count

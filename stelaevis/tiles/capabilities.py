@@ -52,37 +52,87 @@ class Capability:
 
 
 # ------------------------------------------------------------------------------------- AO
-_AO_DEFAULTS = dict(method="vo", radius=10.0, samples=16, seed=0, normal=None, azimuths=8,
-                    elevations=18, lights=1024, light_distance=1e5, light_domain="sphere",
-                    epsilon=None, mask_border=True, grey=True)
-_FRAMED = ("svf", "po", "no", "vo", "vo_positive", "vo_negative")
+#: the methods a tile cannot run: gi (its lights are 100 m away, every vertex sees the whole
+#: mesh) and the exact voxel VO (its grid is the whole mesh's)
+_UNTILED = {"gi": "its lights are 100 m away, so every vertex sees the whole mesh; run it "
+                  "in-core (stelaevis.ambient_occlusion) on a decimated copy",
+            "vo_exact": "its voxel grid is the whole mesh's; use the sampled vo (e.g. "
+                        "samples=64) or run it in-core"}
+
+
+def declared_defaults(name: str) -> dict:
+    """The keyword parameters of capability ``name`` and their defaults, from its declaration.
+
+    Parameters
+    ----------
+    name : str
+        A capability of :mod:`stelaevis.capabilities` (the registry's declaration).
+
+    Returns
+    -------
+    dict
+        Parameter name -> declared default (the plumbing ``progress``/``context`` excluded).
+    """
+    from stelaevis import registry
+
+    return {q.name: q.default for q in registry.get(name).params if not q.positional}
+
+
+def _declared(name: str, params: dict, *, skip=()) -> dict:
+    """``params`` over the declared defaults; old names renamed (with the registry's warning)."""
+    from stelaevis import registry
+    from stelaevis._core.deprecation import warn_deprecated
+
+    cap = registry.get(name)
+    params = dict(params)
+    for old, new in cap.renamed.items():
+        if old in params:
+            if new in params:
+                raise InvalidParameterError(f"{name}: give {new}= only ({old}= is its old name)")
+            warn_deprecated(f"{name}({old}=...) is deprecated since stelaevis {cap.since}: "
+                            f"use {new}=", stacklevel=4)
+            params[new] = params.pop(old)
+    defaults = {k: v for k, v in declared_defaults(name).items() if k not in skip}
+    unknown = set(params) - set(defaults)
+    if unknown:
+        raise InvalidParameterError(
+            f"{name} has no parameter(s) {sorted(unknown)} when tiled; known: "
+            f"{', '.join(sorted(defaults))}")
+    return {**defaults, **params}
 
 
 def ao_resolve(params: dict, stats) -> dict:
-    """The parameters of :func:`stelaevis.ambient_occlusion`, checked, defaults filled."""
+    """Check the parameters of :func:`stelaevis.ambient_occlusion` and fill the defaults.
+
+    Parameters
+    ----------
+    params : dict
+        Keyword arguments, names as declared in :mod:`stelaevis.capabilities`.
+    stats : MeshStats
+        The whole mesh's statistics.
+
+    Returns
+    -------
+    dict
+        The resolved parameters (method as a list).
+    """
     from stelaevis.occlusion import ambient as A
 
-    unknown = set(params) - set(_AO_DEFAULTS)
-    if unknown:
-        raise InvalidParameterError(
-            f"ambient_occlusion has no parameter(s) {sorted(unknown)}; known: "
-            f"{', '.join(sorted(_AO_DEFAULTS))}")
-    p = {**_AO_DEFAULTS, **params}
+    p = _declared("ambient_occlusion", params)
     methods = A._methods_list(p["method"])
-    if "gi" in methods:
-        raise InvalidParameterError(
-            "method 'gi' cannot be tiled: its lights are 100 m away, so every vertex sees the "
-            "whole mesh; run it in-core (stelaevis.ambient_occlusion) on a decimated copy")
+    for m in methods:
+        if m in _UNTILED:
+            raise InvalidParameterError(f"method {m!r} cannot be tiled: {_UNTILED[m]}")
     r = A._check_positive("radius (mm)", p["radius"])
     if p["samples"] is None:
         raise InvalidParameterError(
-            "exact VO (samples=None) is not tiled yet: give a sample count (e.g. 16)")
+            "samples=None (exact) cannot be tiled: give a sample count (e.g. 16)")
     samples = int(A._check_positive("samples", p["samples"], integer=True))
     A._check_positive("azimuths", p["azimuths"], integer=True)
     if int(A._check_positive("elevations", p["elevations"], integer=True)) < 2:
         raise InvalidParameterError(f"elevations must be >= 2, got {p['elevations']}")
-    if p["normal"] not in (None, "bfrp", "vertex"):
-        raise InvalidParameterError(f"normal must be 'bfrp' or 'vertex', got {p['normal']!r}")
+    if p["frame"] not in (None, "bfrp", "vertex"):
+        raise InvalidParameterError(f"frame must be 'bfrp' or 'vertex', got {p['frame']!r}")
     if p["epsilon"] is not None:
         A._check_positive("epsilon (mean edge lengths)", p["epsilon"], strict=False)
     ell = float(stats.mean_edge)
@@ -113,16 +163,15 @@ def ao_halo(params: dict, stats) -> float:
     return HALO_MARGIN * 3.0 * r + 2.0 * float(stats.max_edge)
 
 
-def _needs(p: dict):
-    methods, normal = p["method"], p["normal"]
-    planes = any(m == "ao_hemisphere_bfrp" or (m in _FRAMED and normal != "vertex")
-                 or (m == "ao_hemisphere" and normal == "bfrp") for m in methods)
-    vn = normal == "vertex" or any(m == "ao_sphere" or (m == "ao_hemisphere" and normal != "bfrp")
-                                   for m in methods)
-    return planes, vn
+def _kinds(p: dict) -> dict:
+    """Method -> the frame it uses ("bfrp" or "vertex"), by the in-core rule."""
+    from stelaevis.occlusion.ambient import _KERNELS
+
+    return {m: _KERNELS[m].frame(p["frame"]) for m in p["method"]}
 
 
 def ao_outputs(p: dict) -> dict:
+    """The per-vertex arrays a tile returns: array name -> (dtype code, width)."""
     from stelaevis._core import names as N
     from stelaevis.occlusion.ambient import ARRAY_NAMES
 
@@ -134,63 +183,81 @@ def ao_outputs(p: dict) -> dict:
     return out
 
 
+def tile_context(tm, frame):
+    """The mesh context of a tile, in the whole mesh's frame.
+
+    Its ray scene and best-fit-plane grids are centred on the whole mesh's centroid and its
+    mean edge length is the whole mesh's, so that the in-core kernels give the tile's core
+    vertices their in-core values; held while the tile runs, so that the kernels that look a
+    context up (:func:`stelaevis._core.context.context_of`) find this one.
+    """
+    from stelaevis._core.context import MeshContext
+
+    return MeshContext(tm.V, tm.F, center=frame.center, mean_edge=frame.mean_edge)
+
+
 def ao_run(tm, p: dict, frame) -> dict:
-    """In-core :func:`stelaevis.ambient_occlusion` kernels on one tile, core vertices only."""
-    from stelaevis._core import meshutil
+    """In-core :func:`stelaevis.ambient_occlusion` kernels on one tile, core vertices only.
+
+    Parameters
+    ----------
+    tm : TileMesh
+        The tile (core and halo).
+    p : dict
+        Resolved parameters (:func:`ao_resolve`).
+    frame : Frame
+        The whole mesh's frame.
+
+    Returns
+    -------
+    dict
+        ``arrays`` (per core vertex) and ``extra`` (the open edges the tile owns).
+    """
+    from stelaevis._core import _plane_kernels as pk
     from stelaevis._core import names as N
     from stelaevis._core.neighbours import best_fit_planes
     from stelaevis.occlusion import ambient as A
-    from stelaevis.occlusion._inside import Tracer
     from stelaevis.tiles.extract import open_edges
 
     V, F = tm.V, tm.F
     core = np.flatnonzero(tm.core)
     r, samples, seed = p["radius"], p["samples"], p["seed"]
-    normal = p["normal"]
-    needs_planes, needs_vn = _needs(p)
-    planes_n = None
-    if needs_planes:
-        vn_a, va = meshutil.vertex_normals_and_areas(V, F)
+    ctx = tile_context(tm, frame)
+    kinds = _kinds(p)
+    frames = {"bfrp": None, "vertex": None}
+    if "bfrp" in kinds.values():          # the planes of the core vertices only
+        vn_a, va = pk.normals_and_areas(np.ascontiguousarray(V), np.ascontiguousarray(F))
         pl = best_fit_planes(V, r, vn_a, weights=va, query_points=V[core],
                              query_normals=vn_a[core], center=frame.center)
-        planes_n = np.zeros_like(V)
-        planes_n[core] = pl.normal
+        frames["bfrp"] = np.zeros_like(V)
+        frames["bfrp"][core] = pl.normal
         del vn_a, va, pl
-    vn = meshutil.vertex_normals(V, F) if needs_vn else None
-    tracer = Tracer(V, F, winding_radius=2.0 * r, center=frame.center)
-    # the per-mesh quantities of the whole mesh, not of the tile (ray step, origin offset)
-    tracer.cache["mean_edge"] = float(frame.mean_edge_ao)
-    tracer.cache["extent"] = float(frame.extent)
-
-    def fr(m):
-        if m == "ao_hemisphere_bfrp":
-            return planes_n
-        if m == "ao_hemisphere":
-            return planes_n if normal == "bfrp" else vn
-        return vn if normal == "vertex" else planes_n
+    if "vertex" in kinds.values():
+        frames["vertex"] = ctx.vertex_normals
+    tracer = A.shared_tracer(V, F, r, context=ctx)
+    # the ray step of the whole mesh (its largest centred coordinate), not the tile's
+    tracer.shared_cache["extent"] = float(frame.extent)
 
     arrays: dict[str, np.ndarray] = {}
     vo_res = None
-    kw = dict(epsilon=p["epsilon"], tracer=tracer, vertices=core)
+    kw = dict(epsilon=p["epsilon"], tracer=tracer, vertices=core, context=ctx)
     for m in p["method"]:
-        if m == "ao_sphere":
-            arrays[N.AO_SPHERE] = A.sphere_ao(V, F, r, samples, seed=seed, normals=vn, **kw)
-        elif m in ("ao_hemisphere", "ao_hemisphere_bfrp"):
+        nrm = frames[kinds[m]]
+        if m in ("ao_sphere", "ao_hemisphere", "ao_hemisphere_bfrp"):
             arrays[A.ARRAY_NAMES[m]] = A.sphere_ao(V, F, r, samples, seed=seed,
-                                                   hemisphere=True, normals=fr(m), _tag=m,
-                                                   **kw)
+                                                   hemisphere=m != "ao_sphere", normals=nrm,
+                                                   _tag=m, **kw)
         elif m == "svf":
             arrays[N.SVF] = A.sky_view_factor(V, F, r, azimuths=p["azimuths"],
-                                              elevations=p["elevations"], normals=fr(m), **kw)
+                                              elevations=p["elevations"], normals=nrm, **kw)
         elif m in ("po", "no"):
             arrays[A.ARRAY_NAMES[m]] = A.openness(V, F, r, negative=(m == "no"),
                                                   azimuths=p["azimuths"],
-                                                  elevations=p["elevations"], normals=fr(m),
+                                                  elevations=p["elevations"], normals=nrm,
                                                   **kw)
         elif m.startswith("vo"):
             if vo_res is None:
-                vo_res = A.volumetric_obscurance(V, F, r, samples, seed=seed, normals=fr(m),
-                                                 **kw)
+                vo_res = A.volumetric_obscurance(V, F, r, samples, seed=seed, normals=nrm, **kw)
             arrays[A.ARRAY_NAMES[m]] = vo_res[m]
             if m == "vo":
                 arrays[N.VO_FRACTION] = vo_res["vo_fraction"]
@@ -225,10 +292,8 @@ def ao_finish(ctx) -> dict:
     if p["mask_border"] and len(edges):
         a, b = edges[:, 0], edges[:, 1]
         L = np.linalg.norm(b - a, axis=1)
-        # the unique-edge mean of the in-core border test: (Σ half-edges + Σ open edges) /
-        # (half-edges + open edges) on a manifold mesh
-        mean_unique = (stats.half_edge_sum + float(L.sum())) / (3 * stats.n_faces + len(L))
-        step = max(mean_unique / 4.0, 1e-12)
+        # the samples of the in-core border test: every quarter of the unique-edge mean
+        step = max(float(stats.mean_edge) / 4.0, 1e-12)
         k = np.maximum(np.ceil(L / step).astype(int), 1)
         idx = np.repeat(np.arange(len(edges)), k)
         t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(k, k)
@@ -295,20 +360,30 @@ def _grey_block(a: np.ndarray, qlo: float, qhi: float, invert: bool) -> np.ndarr
 
 
 # ------------------------------------------------------------------------------ curvature
-_CC_DEFAULTS = dict(radius=None, base_radius=None, lam=None, colormap="grey", method="cubic")
-
-
 def cc_resolve(params: dict, stats) -> dict:
-    """The parameters of :func:`stelaevis.curvature_coloring`, with the automatic radius
-    (3 mean edge lengths, the streamed mean) and base radius (10 radii) fixed once."""
+    """Check the parameters of :func:`stelaevis.curvature_coloring` and fix the automatic ones.
+
+    The automatic radius (3 mean edge lengths, the streamed ℓ̄) and base scale (10 radii) are
+    fixed once for the whole mesh.
+
+    Parameters
+    ----------
+    params : dict
+        Keyword arguments, names as declared in :mod:`stelaevis.capabilities`.
+    stats : MeshStats
+        The whole mesh's statistics.
+
+    Returns
+    -------
+    dict
+        The resolved parameters.
+    """
     from stelaevis.dor import curvatures as C
 
-    unknown = set(params) - set(_CC_DEFAULTS)
-    if unknown:
-        raise InvalidParameterError(
-            f"curvature_coloring has no parameter(s) {sorted(unknown)} when tiled; known: "
-            f"{', '.join(sorted(_CC_DEFAULTS))}")
-    p = {**_CC_DEFAULTS, **params}
+    p = _declared("curvature_coloring", params)
+    if p.pop("reuse"):
+        raise InvalidParameterError("reuse=True cannot be tiled: the tiled run computes κ_p "
+                                    "once; rerun the colour step with another lam instead")
     if p["colormap"] not in ("grey", "diverging"):
         raise InvalidParameterError(
             f"colormap must be 'grey' or 'diverging', got {p['colormap']!r}")
@@ -332,16 +407,16 @@ def cc_resolve(params: dict, stats) -> dict:
             f"the ball holds too few vertices for a {'smoothing' if rus else 'cubic'} fit; use "
             f"at least {need * ell:.3g} mm (default {C.RADIUS_EDGES:g} edges = "
             f"{C.RADIUS_EDGES * ell:.3g} mm)")
-    if p["base_radius"] is not None and float(p["base_radius"]) == 0.0:
+    if p["base_scale"] is not None and float(p["base_scale"]) == 0.0:
         base = None
     else:
-        base = C._positive("base_radius", p["base_radius"])
+        base = C._positive("base_scale", p["base_scale"])
         base = C.BASE_FACTOR * radius if base is None else base
         if base <= radius:
             raise InvalidParameterError(
-                f"base_radius ({base:g} mm) must exceed radius ({radius:g} mm): the base is "
+                f"base_scale ({base:g} mm) must exceed radius ({radius:g} mm): the base is "
                 "the surface smoothed at a larger scale (use 0 to keep the base curvature)")
-    return dict(radius=float(radius), base_radius=base, lam=lam, colormap=p["colormap"],
+    return dict(radius=float(radius), base_scale=base, lam=lam, colormap=p["colormap"],
                 method=p["method"], radius_auto=auto_radius, mean_edge=ell,
                 ring_passes=C.ring_passes(float(radius), ell))
 
@@ -363,8 +438,8 @@ def cc_halo(params: dict, stats) -> float:
     k = int(params["ring_passes"])
     rings = 2 * k + (k if params["method"] == "rusinkiewicz" else 0) + 3
     reach = r + rings * e
-    if params["base_radius"] is not None:
-        R = float(params["base_radius"])
+    if params["base_scale"] is not None:
+        R = float(params["base_scale"])
         reach = max(reach, R * (1.5 + np.sqrt(3) / 4) + r + 3 * e)
     return HALO_MARGIN * reach + 4 * e
 
@@ -384,6 +459,7 @@ def cc_run(tm, p: dict, frame) -> dict:
     V, F = tm.V, tm.F
     core = np.flatnonzero(tm.core)
     radius = p["radius"]
+    ctx = tile_context(tm, frame)       # held: the kernels' mean edge is the whole mesh's
     if p["method"] == "rusinkiewicz":
         jet, A, k = C._rusinkiewicz_jet(V, F, radius, None, ell=p["mean_edge"])
         field = C.Field(V, F, radius, jet, None, _ring=(A, k))
@@ -397,7 +473,8 @@ def cc_run(tm, p: dict, frame) -> dict:
         field = C.Field(V, F, radius, jet, None, _ring=(A, C.ring_passes(radius,
                                                                          p["mean_edge"])))
     degenerate = int(np.count_nonzero(field.jet.degenerate[core]))
-    C.prominent(field, p["base_radius"], origin=frame.lo, center=frame.center)
+    C.prominent(field, p["base_scale"], origin=frame.lo, center=frame.center)
+    del ctx
     return {"arrays": {N.PROMINENT_DIR: field.prominent_dir[core],
                        N.PROMINENT_CURVATURE: field.kappa_p[core]},
             "extra": {"degenerate": degenerate}}
@@ -438,22 +515,14 @@ def cc_finish(ctx) -> dict:
 
 
 # --------------------------------------------------------------------------------- relief
-_RE_DEFAULTS = dict(base_scale=None, mode="auto", min_area=None, two_pass=True, adaptive=True,
-                    covariance="tied", local_reference=True, crease_angle=30.0, solver="auto",
-                    seed=0)
-
-
 def relief_resolve(params: dict, stats) -> dict:
     """The parameters of :func:`stelaevis.extract_relief`, the automatic base scale (8 mm, or
     1/20 of the whole mesh's diagonal) and minimum area (40 mean vertex areas) fixed once."""
-    unknown = set(params) - set(_RE_DEFAULTS)
-    if unknown:
-        raise InvalidParameterError(
-            f"extract_relief has no parameter(s) {sorted(unknown)} when tiled; known: "
-            f"{', '.join(sorted(_RE_DEFAULTS))}")
-    p = {**_RE_DEFAULTS, **params}
+    p = _declared("extract_relief", params)
     if p["mode"] not in ("auto", "raised", "sunken"):
         raise InvalidParameterError(f"mode must be auto, raised or sunken, not {p['mode']!r}")
+    if p["covariance"] == "auto":       # decided from all heights at once: tied when tiled
+        p["covariance"] = "tied"
     if p["covariance"] not in ("tied", "full"):
         raise InvalidParameterError("covariance must be 'tied' or 'full' when tiled ('auto' "
                                     "decides from all relief heights at once)")
@@ -497,7 +566,7 @@ def relief_run(tm, p: dict, frame) -> dict:
     from stelaevis.relief.extraction import extract_relief
 
     mesh = pv.PolyData.from_regular_faces(tm.V, tm.F)
-    kw = {k: p[k] for k in _RE_DEFAULTS}
+    kw = {k: p[k] for k in declared_defaults("extract_relief")}
     out = extract_relief(mesh, **kw)
     h = np.asarray(out.point_data[N.RELIEF_HEIGHT], dtype=np.float64)
     core = tm.core
@@ -523,7 +592,7 @@ def relief_finish(ctx) -> dict:
     up to 2 M vertices) given by ``mode``.
     """
     from stelaevis._core import names as N
-    from stelaevis.relief.extraction import _split, gmm_threshold
+    from stelaevis.relief.threshold import gmm_threshold, split_at_threshold
 
     p, stats, store = ctx.params, ctx.stats, ctx.store
     n, T = stats.n_vertices, ctx.n_tiles
@@ -566,7 +635,7 @@ def relief_finish(ctx) -> dict:
     trim = None if p["mode"] == "auto" else p["mode"]
     gm = gmm_threshold(h[ok], areas[ok], max_samples=2_000_000, covariance=p["covariance"],
                        trim=trim, seed=p["seed"])
-    mask, kind = _split(h, gm, p["mode"])
+    mask, kind = split_at_threshold(h, gm, p["mode"])
     store.create(N.RELIEF_MASK, "u1", 1, fill=0)
     if mask is not None:
         for s0 in range(0, n, ctx.block):

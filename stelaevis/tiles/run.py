@@ -89,7 +89,7 @@ class Frame:
     center: np.ndarray
     lo: np.ndarray
     extent: float
-    mean_edge_ao: float
+    mean_edge: float
     area_per_vertex: float
 
     @classmethod
@@ -217,7 +217,7 @@ def tile_task(spec: dict) -> dict:
     sv.face_blocks = np.asarray(sv.face_blocks, np.int64).reshape(-1, 2)
     fr = spec["frame"]
     frame = Frame(np.asarray(fr["center"], float), np.asarray(fr["lo"], float),
-                  float(fr["extent"]), float(fr["mean_edge_ao"]), float(fr["area_per_vertex"]))
+                  float(fr["extent"]), float(fr["mean_edge"]), float(fr["area_per_vertex"]))
     ply = PlyFile(spec["path"])
     t_read = time.perf_counter()
     tm = load_tile(ply, sv, spec["lo"], spec["hi"], float(spec["halo"]))
@@ -509,7 +509,7 @@ def run_tiled(path: str | os.PathLike, capability: str, params: dict | None = No
              "vertex_blocks": stats.vertex_blocks.tolist(),
              "face_blocks": stats.face_blocks.tolist()}
     fdict = {"center": frame.center.tolist(), "lo": frame.lo.tolist(), "extent": frame.extent,
-             "mean_edge_ao": frame.mean_edge_ao, "area_per_vertex": frame.area_per_vertex}
+             "mean_edge": frame.mean_edge, "area_per_vertex": frame.area_per_vertex}
     computed, reused = [], []
     wpeak: dict[int, int] = {}
     n_tiles = len(plan)

@@ -3,11 +3,12 @@
 A tile sees only part of the mesh, but several quantities of the in-core kernels are properties
 of the *whole* mesh: the centroid (the float32 frame of the ray scene and of the neighbour
 searches), the lower corner (the anchor of the curvature base grid), the largest coordinate
-offset (the ray step), the mean edge length (the ray-origin offset, the automatic curvature
-radius, the smoothing passes), the area per vertex (the neighbour-ball size). They are measured
-here once, in the order the in-core code sums them where that order is sequential (centroid:
-bit for bit the in-core ``V.mean(axis=0)``; the curvature mean edge: bit for bit
-``stelaevis.dor.curvatures.mean_edge_length``), and handed to every tile.
+offset (the ray step), the mean edge length ℓ̄ (the ray-origin offset, the automatic curvature
+radius, the smoothing passes, the open-border samples), the area per vertex (the
+neighbour-ball size). They are measured here once and handed to every tile: the centroid in
+the order numpy sums it (bit for bit the in-core ``V.mean(axis=0)``), ℓ̄ as the mean over the
+*unique* edges (:func:`stelaevis._core.meshutil.mean_edge_length`, the one definition of
+stelaevis; to rounding), from buckets of edges by their smaller vertex id, each sorted once.
 
 The same pass records a vertex-density histogram for the tile plan and, per block of the file,
 the bounding box of the vertices and the vertex-id range of the faces, so that a tile reads only
@@ -28,6 +29,8 @@ from stelaevis._core.errors import MeshFileError
 BLOCK = 1 << 20
 #: cells of the density histogram along the longest axis
 HIST_CELLS = 128
+#: half-edges per bucket of the unique-edge pass (8 bytes each, sorted in place)
+EDGE_ROWS = 1 << 25
 
 
 @dataclass
@@ -41,10 +44,12 @@ class MeshStats:
     lo, hi : (3,) bounding box, mm.
     center : (3,) vertex centroid, exactly the in-core ``V.mean(axis=0)``.
     extent : max |V − center| over coordinates (at least 1), the in-core ray-step scale.
-    mean_edge : mean half-edge length (sequential sum in face order, as the curvature code).
+    mean_edge : mean length of the unique edges ℓ̄ (:func:`~stelaevis._core.meshutil.
+        mean_edge_length`), mm.
+    n_edges : number of unique edges.
     max_edge : the longest edge (mm): the margin that keeps every face of a tile whole.
     area : total surface area, mm².
-    half_edge_sum : Σ of the half-edge lengths (for the unique-edge mean of open borders).
+    half_edge_sum : Σ of the half-edge lengths (each face's three edges).
     hist, hist_origin, hist_cell : vertex counts on a grid of cubic cells (plan density).
     vertex_blocks : (n_blocks, 6) bounding box (lo, hi) of each block of ``block`` vertices.
     face_blocks : (n_blocks, 2) smallest and largest vertex id of each block of faces.
@@ -61,6 +66,7 @@ class MeshStats:
     center: np.ndarray
     extent: float
     mean_edge: float
+    n_edges: int
     max_edge: float
     area: float
     half_edge_sum: float
@@ -159,7 +165,7 @@ def mesh_stats(path: str | os.PathLike, *, block: int = BLOCK, sha256: str | Non
                             "reconstruction in MeshLab, CloudCompare or Open3D")
     sha = sha256 or sha256_file(path)
     nblocks_v = -(-nv // block)
-    total = nblocks_v * 2 + 2 * (-(-nf // block))
+    total = nblocks_v * 2 + 2 * (-(-nf // block)) + _edge_steps(nf, block)
     done = 0
 
     def tick():
@@ -217,11 +223,61 @@ def mesh_stats(path: str | os.PathLike, *, block: int = BLOCK, sha256: str | Non
         emax = max(emax, emx)
         area += ar
         tick()
+    usum, ucount = _unique_edges(ply, cols, nv, nf, block, tick)
     del rec, cols
     ply.close()
     return MeshStats(path=path, sha256=sha, n_vertices=nv, n_faces=nf, lo=lo, hi=hi,
-                     center=center, extent=ext, mean_edge=esum / (3 * nf), max_edge=emax,
+                     center=center, extent=ext, mean_edge=usum / max(ucount, 1),
+                     n_edges=int(ucount), max_edge=emax,
                      area=area, half_edge_sum=esum, hist=hist.reshape(tuple(dims)),
                      hist_origin=lo.copy(), hist_cell=cell, vertex_blocks=vblocks,
                      face_blocks=fblocks, block=block, unit=ply.unit,
                      seconds=time.perf_counter() - t0)
+
+
+def _edge_steps(nf: int, block: int) -> int:
+    """Progress steps of :func:`_unique_edges` (a histogram pass, then one pass per bucket)."""
+    buckets = max(1, -(-3 * nf // EDGE_ROWS))
+    return (1 + buckets) * (-(-nf // block))
+
+
+def _unique_edges(ply, cols, nv: int, nf: int, block: int, tick) -> tuple[float, int]:
+    """Σ length and count of the unique undirected edges, in bounded memory.
+
+    The half-edges are bucketed by their smaller vertex id (contiguous id ranges of at most
+    :data:`EDGE_ROWS` half-edges, from a histogram pass); each bucket's int64 keys are sorted
+    once and its distinct edges summed (compiled).
+    """
+    from stelaevis.tiles._kernels import edge_keys, min_id_hist, unique_edge_sum
+
+    bins = int(min(max(nv // 64, 1), 1 << 16))
+    hist = np.zeros(bins, dtype=np.int64)
+    for _, F in ply.face_chunks(block):
+        min_id_hist(F, nv, hist)
+        tick()
+    # bin b holds the ids [ceil(b nv / bins), ceil((b + 1) nv / bins))
+    edges_of_bin = (np.arange(bins + 1, dtype=np.int64) * nv + bins - 1) // bins
+    groups, start, rows = [], 0, 0
+    for b in range(bins):
+        if rows and rows + hist[b] > EDGE_ROWS:
+            groups.append((start, b, rows))
+            start, rows = b, 0
+        rows += int(hist[b])
+    groups.append((start, bins, rows))
+    total, count = 0.0, 0
+    planned = max(1, -(-3 * nf // EDGE_ROWS))
+    for g, (b0, b1, n_rows) in enumerate(groups):
+        v0, v1 = int(edges_of_bin[b0]), int(edges_of_bin[b1])
+        keys = np.empty(n_rows, dtype=np.int64)
+        n = 0
+        for _, F in ply.face_chunks(block):
+            n = edge_keys(F, v0, v1, nv, keys, n)
+            if g < planned:
+                tick()
+        keys = keys[:n]
+        keys.sort()
+        s, c = unique_edge_sum(keys, v0, nv, cols[0], cols[1], cols[2])
+        total += s
+        count += c
+        del keys
+    return total, count

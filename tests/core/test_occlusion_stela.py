@@ -5,12 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from stelaevis import samples
 from stelaevis._core import meshutil
 from stelaevis._core import names as N
 from stelaevis.evaluate import wasserstein
 from stelaevis.occlusion import ambient as O
-
-samples = pytest.importorskip("stelaevis.samples", reason="sample generator not installed")
 
 
 @pytest.fixture(scope="module")
@@ -23,6 +22,7 @@ def open_vo(stelae):
     return O.ambient_occlusion(stelae[1], method="vo", radius=10.0, samples=16)
 
 
+@pytest.mark.slow
 def test_open_stela_carvings_dark(stelae, open_vo):
     _, op = stelae
     ok = open_vo.point_data[N.OPEN_BORDER] == 0
@@ -34,6 +34,7 @@ def test_open_stela_carvings_dark(stelae, open_vo):
     assert g[ok & carved].mean() < g[ok & ~carved].mean() - 60
 
 
+@pytest.mark.slow
 def test_open_stela_matches_closed(stelae, open_vo):
     closed, op = stelae
     ci = op.point_data["closed_index"]

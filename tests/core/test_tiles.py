@@ -64,13 +64,16 @@ def _assert_close(a, b, rtol=1e-6, name=""):
 
 
 def test_stats_match_the_in_core_frame(stela):
-    from stelaevis.dor.curvatures import mean_edge_length
+    from stelaevis._core import meshutil
 
     st = mesh_stats(stela)
     m = _read(stela)
     V = np.asarray(m.points, np.float64)
+    F = m.regular_faces
     assert np.array_equal(st.center, V.mean(axis=0))            # bit for bit
-    assert st.mean_edge == mean_edge_length(V, m.regular_faces)  # bit for bit
+    # the unique-edge mean of stelaevis, summed in another order: to rounding (n ε)
+    assert st.mean_edge == pytest.approx(meshutil.mean_edge_length(V, F), rel=1e-12)
+    assert st.n_edges == len(meshutil.unique_edges(F)[0])
     assert np.array_equal(st.lo, V.min(axis=0)) and np.array_equal(st.hi, V.max(axis=0))
     assert st.extent == max(float(np.abs(V - V.mean(axis=0)).max()), 1.0)
     assert st.hist.sum() == st.n_vertices == m.n_points and st.n_faces == m.n_cells
@@ -121,7 +124,7 @@ def test_halos_of_every_capability(stela):
     r = 3 * st.mean_edge
     assert 1.93 * 10 * r < hc < 2.2 * 10 * r + 10 * st.max_edge
     k = 5                                          # ring passes at 3 edges
-    assert halo("curvature_coloring", {"base_radius": 0}, st) == pytest.approx(
+    assert halo("curvature_coloring", {"base_scale": 0}, st) == pytest.approx(
         1.02 * (r + (2 * k + 3) * st.max_edge) + 4 * st.max_edge)
     assert halo("extract_relief", {"base_scale": 4.0}, st) > 32.0
     with pytest.raises(InvalidParameterError, match="gi"):
@@ -141,6 +144,12 @@ def test_occlusion_seams_equal_in_core(tmp_path, stela, case):
         # equidistant cells tie in the k-nearest searches, and a k-d tree breaks ties by its
         # shape, which depends on the tile (see docs/scale.md)
         mesh.points = np.asarray(mesh.points) @ _rotation(0.3, (1.0, 2.0, 3.0)).T + 0.37
+        # and a scan's noise (1 µm): the slab's back is an exact lattice, whose sites tie in
+        # distance; the compiled best-fit planes break such ties by site index, which depends
+        # on the extent of the mesh (measured: 0.145 rad at 5 of 35 682 vertices, in-core
+        # against the numpy reference as well as against a tile)
+        mesh.points = np.asarray(mesh.points) + np.random.default_rng(7).normal(
+            scale=1e-3, size=(mesh.n_points, 3))
         path = tmp_path / f"{case}.ply"
         stelaevis.write(mesh, path)
     methods = ["vo", "po", "ao_hemisphere_bfrp", "ao_sphere"] if case == "open" else ["vo"]
@@ -167,11 +176,11 @@ def test_occlusion_seams_equal_in_core(tmp_path, stela, case):
 
 
 def test_curvature_seams_equal_in_core(tmp_path, stela):
-    res = run_tiled(stela, "curvature_coloring", {"base_radius": 6.0},
+    res = run_tiled(stela, "curvature_coloring", {"base_scale": 6.0},
                     tmp_path / "cc.ply", tiles=4, scheduler="serial")
     assert res.params["radius_auto"] and res.n_tiles >= 4
     m = _read(stela)
-    ref = stelaevis.curvature_coloring(m, base_radius=6.0)   # auto radius in-core
+    ref = stelaevis.curvature_coloring(m, base_scale=6.0)   # auto radius in-core
     assert res.params["radius"] == pytest.approx(3 * res.params["mean_edge"])
     out = _read(tmp_path / "cc.ply")
     for name in ("prominent_curvature", "prominent_dir", "curvature_color"):

@@ -1,4 +1,5 @@
-"""The operations registry (stelaevis.operations) agrees with the library it describes (no Qt)."""
+"""The GUI operations (stelaevis.gui.operations, presets of stelaevis.registry) agree with the
+library they describe (no Qt)."""
 
 from __future__ import annotations
 
@@ -6,8 +7,9 @@ import inspect
 
 import pytest
 
-from stelaevis import operations
+from stelaevis import registry
 from stelaevis._core import names
+from stelaevis.gui import operations, services  # no Qt in these modules
 
 
 @pytest.mark.parametrize("op", operations.OPERATIONS, ids=lambda op: op.id)
@@ -21,10 +23,9 @@ def test_every_parameter_is_a_keyword_of_the_function(op):
 
 @pytest.mark.parametrize("op", operations.OPERATIONS, ids=lambda op: op.id)
 def test_every_parameter_has_a_vtk_setter_on_the_filter(op):
-    try:
-        cls = operations.resolve(op.filter)
-    except (ImportError, AttributeError) as exc:
-        pytest.skip(f"{op.filter} has not landed in this build ({exc}); the GUI disables it")
+    # every filter is part of the product: one that fails to import fails here (the GUI would
+    # silently disable it), it is not skipped
+    cls = operations.resolve(op.filter)
     by_kw = {kw for kw, _ in cls._parameters.values()}
     for kw in op.arguments({}):
         assert kw in by_kw, f"{cls.__name__} has no parameter for {kw!r}"
@@ -69,3 +70,17 @@ def test_groups_keep_registry_order():
     g = operations.groups()
     assert list(g) == ["Occlusion", "D.o.R.", "Relief"]
     assert g["Occlusion"][0].id == "vo"
+
+
+@pytest.mark.parametrize("op", operations.OPERATIONS, ids=lambda op: op.id)
+def test_every_operation_is_available_to_the_gui(op):
+    """The GUI disables an operation whose filter cannot be imported, with the reason as its
+    tooltip: in the product every one must be available."""
+    assert services.operation_available(op) == (True, "")
+
+
+@pytest.mark.parametrize("name", [c.name for c in registry.capabilities()])
+def test_every_gui_feature_is_available(name):
+    """Likewise for the library pieces behind the GUI's buttons (section, volume, samples...):
+    every declared capability resolves."""
+    assert services.feature(name) == (True, "")
