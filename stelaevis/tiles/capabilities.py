@@ -343,8 +343,10 @@ _PACK = np.array([1 << 42, 1 << 21, 1], dtype=np.int64)
 
 
 def _cell_keys(P: np.ndarray, size: float, origin: np.ndarray) -> np.ndarray:
-    """Integer cell coordinates (side ``size``) from ``origin`` (below every point), clipped to
-    21 bits per axis (2 M cells: 20 km at r = 10 mm; beyond, cells merge, still correct)."""
+    """Integer cell coordinates (side ``size``) from ``origin`` (below every point).
+
+    Clipped to 21 bits per axis (2 M cells: 20 km at r = 10 mm; beyond, cells merge, still correct).
+    """
     return np.clip(np.floor((P - origin) / size).astype(np.int64), 1, (1 << 21) - 2)
 
 
@@ -445,6 +447,7 @@ def cc_halo(params: dict, stats) -> float:
 
 
 def cc_outputs(p: dict) -> dict:
+    """The per-vertex arrays a tile returns: array name -> (dtype code, width)."""
     from stelaevis._core import names as N
 
     return {N.PROMINENT_DIR: ("f8", 3), N.PROMINENT_CURVATURE: ("f8", 1)}
@@ -481,8 +484,11 @@ def cc_run(tm, p: dict, frame) -> dict:
 
 
 def cc_finish(ctx) -> dict:
-    """The fit-support check, the automatic contrast λ = 1.5 / P99 |κ_p| over the whole mesh,
-    and the colour atan(λ κ_p) with its RGB, in blocks."""
+    """The fit-support check, the automatic contrast and the colour, in blocks.
+
+    The automatic contrast is λ = 1.5 / P99 |κ_p| over the whole mesh; the colour is
+    atan(λ κ_p) with its RGB.
+    """
     from stelaevis._core import names as N
     from stelaevis.dor import curvatures as C
 
@@ -516,8 +522,11 @@ def cc_finish(ctx) -> dict:
 
 # --------------------------------------------------------------------------------- relief
 def relief_resolve(params: dict, stats) -> dict:
-    """The parameters of :func:`stelaevis.extract_relief`, the automatic base scale (8 mm, or
-    1/20 of the whole mesh's diagonal) and minimum area (40 mean vertex areas) fixed once."""
+    """Check the parameters of :func:`stelaevis.extract_relief` and fix the automatic ones.
+
+    The automatic base scale (8 mm, or 1/20 of the whole mesh's diagonal) and minimum area
+    (40 mean vertex areas) are fixed once for the whole mesh.
+    """
     p = _declared("extract_relief", params)
     if p["mode"] not in ("auto", "raised", "sunken"):
         raise InvalidParameterError(f"mode must be auto, raised or sunken, not {p['mode']!r}")
@@ -541,24 +550,31 @@ def relief_resolve(params: dict, stats) -> dict:
 
 
 def relief_halo(params: dict, stats) -> float:
-    """Reach of the relief extraction's *local* steps around a vertex, mm: base normals are
-    Gaussians of σ_B truncated at 4σ_B, in pass 1, then in pass 2 with the pass-1 relief
-    (dilated by σ_B/4) left out, then the local base level, a Gaussian at σ_B (4σ_B): 12.25σ_B.
+    """Reach of the relief extraction's *local* steps around a vertex, mm.
+
+    Base normals are Gaussians of σ_B truncated at 4σ_B, in pass 1, then in pass 2 with the
+    pass-1 relief (dilated by σ_B/4) left out, then the local base level, a Gaussian at σ_B
+    (4σ_B): 12.25σ_B.
     The height integration and the mixture split are global: the tiles' base levels are
-    reconciled and the split made once in the global pass (see ``docs/scale.md``)."""
+    reconciled and the split made once in the global pass (see ``docs/scale.md``).
+    """
     sigma = params.get("base_scale") or 8.0
     return HALO_MARGIN * 12.25 * float(sigma) + 4 * float(stats.max_edge)
 
 
 def relief_outputs(p: dict) -> dict:
+    """The per-vertex arrays a tile returns (``_tile``, ``_area``: bookkeeping, not output)."""
     from stelaevis._core import names as N
 
     return {N.RELIEF_HEIGHT: ("f8", 1), "_tile": ("i4", 1), "_area": ("f8", 1)}
 
 
 def relief_run(tm, p: dict, frame) -> dict:
-    """In-core :func:`stelaevis.extract_relief` on the tile; heights of the core and of the
-    band of neighbouring cores within 2σ_B of this core (for the base-level reconciliation)."""
+    """In-core :func:`stelaevis.extract_relief` on the tile.
+
+    Heights of the core and of the band of neighbouring cores within 2σ_B of this core (for
+    the base-level reconciliation).
+    """
     import pyvista as pv
 
     from stelaevis._core import meshutil
@@ -662,6 +678,7 @@ HALOS: dict[str, Callable] = {
 
 
 def get(name: str) -> Capability:
+    """The tileable capability ``name`` (an error naming the tileable ones otherwise)."""
     if name not in CAPABILITIES:
         known = ", ".join(sorted(CAPABILITIES))
         raise InvalidParameterError(f"capability {name!r} cannot be tiled; tiled: {known}")

@@ -19,11 +19,14 @@ from stelaevis.tiles.plan import core_mask
 
 @dataclass
 class TileMesh:
-    """A tile's mesh: ``V`` (n, 3) float64 mm, ``F`` (m, 3) int64 local ids, ``gid`` (n,)
+    """A tile's mesh (core and halo) cut out of a file.
+
+    ``V`` (n, 3) float64 mm, ``F`` (m, 3) int64 local ids, ``gid`` (n,)
     global vertex ids (ascending), ``core`` (n,) bool, ``fid`` (m,) global face ids, and
     ``exact_edges``: per vertex, whether it lies in the halo box, where its edges are whole
     (every face of an edge with such an end is in the tile, so the tile knows whether the edge
-    is open); ``box`` the core box, ``index`` the tile's number in its plan."""
+    is open); ``box`` the core box, ``index`` the tile's number in its plan.
+    """
 
     V: np.ndarray
     F: np.ndarray
@@ -36,6 +39,7 @@ class TileMesh:
 
     @property
     def n_core(self) -> int:
+        """Number of core vertices."""
         return int(self.core.sum())
 
 
@@ -101,8 +105,10 @@ def load_tile(ply, stats, lo, hi, halo: float) -> TileMesh:
 
 
 def _rows_of(sorted_ids: np.ndarray, ids: np.ndarray) -> np.ndarray:
-    """Positions of ``ids`` in the ascending ``sorted_ids`` (-1 or a wrong row where absent:
-    the caller checks)."""
+    """Positions of ``ids`` in the ascending ``sorted_ids``.
+
+    -1 or a wrong row where absent: the caller checks.
+    """
     if len(sorted_ids) == 0:
         return np.full(ids.shape, -1, dtype=np.int64)
     base = int(sorted_ids[0])

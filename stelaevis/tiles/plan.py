@@ -23,8 +23,11 @@ from stelaevis._core.errors import InvalidParameterError
 
 @dataclass
 class Tile:
-    """One tile: index, core box ``[lo, hi)`` (mm; ±inf on the outer sides), estimated vertex
-    counts of the core and of the core plus halo."""
+    """One tile of a plan.
+
+    Its index, core box ``[lo, hi)`` (mm; ±inf on the outer sides), estimated vertex counts of
+    the core and of the core plus halo.
+    """
 
     index: int
     lo: np.ndarray
@@ -33,12 +36,14 @@ class Tile:
     n_load: int
 
     def to_json(self) -> dict:
+        """A JSON-able dict."""
         return {"index": self.index, "lo": [float(x) for x in self.lo],
                 "hi": [float(x) for x in self.hi], "n_core": int(self.n_core),
                 "n_load": int(self.n_load)}
 
     @classmethod
     def from_json(cls, d: dict) -> Tile:
+        """The tile of :meth:`to_json`'s dict."""
         return cls(int(d["index"]), np.asarray(d["lo"], float), np.asarray(d["hi"], float),
                    int(d["n_core"]), int(d["n_load"]))
 
@@ -55,11 +60,13 @@ class TilePlan:
         return len(self.tiles)
 
     def to_json(self) -> dict:
+        """A JSON-able dict."""
         return {"halo": float(self.halo), "budget": int(self.budget),
                 "tiles": [t.to_json() for t in self.tiles]}
 
     @classmethod
     def from_json(cls, d: dict) -> TilePlan:
+        """The plan of :meth:`to_json`'s dict."""
         return cls([Tile.from_json(t) for t in d["tiles"]], float(d["halo"]), int(d["budget"]))
 
     @property
@@ -172,8 +179,11 @@ def plan_tiles(stats, halo_mm: float, *, budget: int | None = None,
 
 
 def _split(C: _Counter, lo, hi, side_min):
-    """(axis, coordinate) splitting the box at the median vertex along its longest side (on a
-    histogram cell boundary), or None when the box is too narrow or cannot be split."""
+    """The (axis, coordinate) that splits the box at its median vertex, or None.
+
+    Along its longest side, on a histogram cell boundary; None when the box is too narrow or
+    cannot be split.
+    """
     order = np.argsort(-(hi - lo))
     for axis in order:
         if hi[axis] - lo[axis] < 2 * side_min:

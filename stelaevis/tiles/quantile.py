@@ -15,7 +15,7 @@ import numpy as np
 
 
 def _lerp(a: float, b: float, t: float) -> float:
-    """numpy's linear interpolation of quantiles (``numpy.lib._function_base_impl._lerp``)."""
+    """Numpy's linear interpolation of quantiles (``numpy.lib._function_base_impl._lerp``)."""
     d = b - a
     return float(b - d * (1.0 - t)) if t >= 0.5 else float(a + d * t)
 

@@ -51,7 +51,8 @@ def peak_rss() -> int:
 
     Linux: ``VmHWM`` of ``/proc/self/status`` (the high-water mark of this program's own
     memory). ``ru_maxrss`` is the fallback; on Linux it also counts the parent's memory at
-    the fork of a spawned worker (it survives ``execve``), so it overstates workers."""
+    the fork of a spawned worker (it survives ``execve``), so it overstates workers.
+    """
     try:
         with open("/proc/self/status", encoding="ascii") as fh:
             for line in fh:
@@ -94,6 +95,7 @@ class Frame:
 
     @classmethod
     def of(cls, stats) -> Frame:
+        """The frame of a mesh from its statistics (:class:`~stelaevis.tiles.stats.MeshStats`)."""
         return cls(np.asarray(stats.center, float), np.asarray(stats.lo, float),
                    float(stats.extent), float(stats.mean_edge), float(stats.area_per_vertex))
 
@@ -270,8 +272,11 @@ def _stitch(store, work_dir: str, index: int, outputs: dict) -> None:
 # ------------------------------------------------------------------------------ execution
 def _execute(specs: list[dict], scheduler, workers: int, memory_limit: int, threads: int,
              on_result: Callable[[dict], bool]) -> None:
-    """Run ``tile_task`` on every spec; ``on_result`` is called in the caller's process as each
-    finishes and returns False to cancel the rest (then :class:`Cancelled` is raised)."""
+    """Run ``tile_task`` on every spec.
+
+    ``on_result`` is called in the caller's process as each finishes and returns False to
+    cancel the rest (then :class:`Cancelled` is raised).
+    """
     if not specs:
         return
     if scheduler in ("serial", "sync", "synchronous"):
@@ -609,8 +614,10 @@ def run_tiled(path: str | os.PathLike, capability: str, params: dict | None = No
 
 
 class _Rows:
-    """A per-vertex array of the store seen as a sliceable sequence (one block read per
-    slice), for the streaming PLY writer."""
+    """A per-vertex array of the store seen as a sliceable sequence.
+
+    One block read per slice, for the streaming PLY writer.
+    """
 
     def __init__(self, store, name):
         self.store, self.name = store, name

@@ -82,6 +82,7 @@ class MeshStats:
 
     @property
     def area_per_vertex(self) -> float:
+        """Surface area per vertex, mm²."""
         return self.area / max(self.n_vertices, 1)
 
     def to_json(self) -> dict:
@@ -96,6 +97,7 @@ class MeshStats:
 
     @classmethod
     def from_json(cls, d: dict) -> MeshStats:
+        """The statistics of :meth:`to_json`'s dict."""
         d = dict(d)
         shape = d.pop("hist_shape")
         d["hist"] = _unrle(d["hist"]).reshape(shape)

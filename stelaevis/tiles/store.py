@@ -24,9 +24,11 @@ class ArrayStore:
         self._info: dict[str, tuple[int, np.dtype, tuple]] = {}
 
     def path(self, name: str) -> str:
+        """The ``.npy`` file of array ``name``."""
         return os.path.join(self.folder, f"{name}.npy")
 
     def exists(self, name: str) -> bool:
+        """Whether array ``name`` exists with this store's row count."""
         try:
             self.info(name)
             return True
@@ -34,6 +36,7 @@ class ArrayStore:
             return False
 
     def names(self) -> list[str]:
+        """The arrays of the store, sorted."""
         return sorted(f[:-4] for f in os.listdir(self.folder) if f.endswith(".npy"))
 
     def info(self, name: str) -> tuple[int, np.dtype, tuple]:
@@ -51,8 +54,11 @@ class ArrayStore:
 
     def create(self, name: str, code: str, width: int = 1, *, fill=None,
                chunk: int = 1 << 20) -> None:
-        """A new array (replacing any old one): ``code`` numpy type, ``width`` columns; filled
-        with ``fill`` (default NaN for floats, 0 otherwise) block by block."""
+        """Create a new array (replacing any old one), filled block by block.
+
+        ``code``: numpy type, ``width``: columns; ``fill``: default NaN for floats, 0
+        otherwise.
+        """
         shape = (self.n,) if int(width) == 1 else (self.n, int(width))
         dt = np.dtype(code)
         self._info.pop(name, None)
