@@ -115,7 +115,7 @@ def _samples(default: int, help: str) -> dict:
 AMBIENT_OCCLUSION = Capability(
     "ambient_occlusion", "stelaevis.occlusion.ambient:ambient_occlusion", kind="scalar",
     group="Occlusion", label="Ambient occlusion family", vtk_class="AmbientOcclusionFilter",
-    cli="ao", batch=True,
+    cli="ao", batch=True, tiles="stelaevis.tiles.capabilities:AMBIENT_OCCLUSION",
     description="Ambient occlusion, sky visibility or volumetric obscurance at every vertex "
                 "(Part II), with a decile-clipped grey colour (carvings dark).",
     outputs=(N.VO, N.VO_FRACTION, N.AO_SPHERE, N.AO_HEMISPHERE, N.AO_HEMISPHERE_BFRP,
@@ -254,6 +254,7 @@ CURVATURE_COLORING = Capability(
     "curvature_coloring", "stelaevis.dor.curvatures:curvature_coloring", kind="scalar",
     group="D.o.R.", label="Curvature colouring (prominent direction)",
     vtk_class="CurvatureColoringFilter", cli="curvature", batch=True,
+    tiles="stelaevis.tiles.capabilities:CURVATURE_COLORING",
     description="Relief curvature along the prominent direction, atan-compressed: concave "
                 "dark, convex light (D.o.R., Kolomenkin et al. 2011). Run it on an enhanced "
                 "surface to colour the enhanced mesh.",
@@ -358,6 +359,7 @@ EXTRACT_RELIEF = Capability(
     "extract_relief", "stelaevis.relief.extraction:extract_relief", kind="scalar",
     group="Relief", label="Relief extraction (two-Gaussian mixture)",
     vtk_class="ReliefExtractionFilter", cli="relief", batch=True,
+    tiles="stelaevis.tiles.capabilities:EXTRACT_RELIEF",
     description="Height over a smoothed base by global least squares; relief separated by a "
                 "two-component Gaussian mixture (Zatzarinni et al. 2009).",
     outputs=(N.RELIEF_HEIGHT, N.RELIEF_MASK, N.RELIEF_REGION),

@@ -276,6 +276,11 @@ class Capability:
         batch step's keyword and a GUI project's saved value.
     since : str
         The version of the renames (stated in the warnings).
+    tiles : str, optional
+        ``"package.module:attr"`` of the capability's tile specification (its halo, per-tile
+        kernel and global pass, :mod:`stelaevis.tiles`): it can then run out of core on a mesh
+        file of any size (``stelaevis.tiles.run_tiled``, the CLI's ``--tiles``). None: in-core
+        only.
     """
 
     name: str
@@ -297,6 +302,7 @@ class Capability:
     plumbing: tuple[str, ...] = PLUMBING
     renamed: dict = field(default_factory=dict)
     since: str = ""
+    tiles: str | None = None
 
     def __post_init__(self):
         if self.kind not in KINDS:

@@ -225,3 +225,68 @@ def call(args: argparse.Namespace, cap, *inputs, **extra):
     kwargs = arguments(args, cap)
     positional = [kwargs.pop(p.name) for p in cap.params if p.positional and p.name in kwargs]
     return registry.resolve(cap)(*inputs, *positional, **kwargs, **extra)
+
+
+# --- out-of-core runs (stelaevis.tiles) of the capabilities declared with tiles= -----------
+def add_tiles(p: argparse.ArgumentParser, *caps) -> None:
+    """Add ``--tiles``, ``--scheduler``, ``--workers``, ``--memory-limit`` for ``caps``.
+
+    Only capabilities whose declaration names a tile specification (``tiles=``) can run tiled;
+    the halo and the tile plan come from their declared parameters (:mod:`stelaevis.tiles`).
+    """
+    names = [c.name for c in map(_cap, caps) if c.tiles]
+    if not names:
+        return
+    g = p.add_argument_group(
+        "big meshes", "process a binary PLY of any size out of core: spatial tiles with halos "
+                      "(derived from the parameters) on a Dask cluster; the results equal the "
+                      "in-core ones (docs/scale.md)")
+    g.add_argument("--tiles", default=None, metavar="auto|N",
+                   help="run tile by tile: 'auto' (tiles as large as --memory-limit allows) or "
+                        "at least N tiles; the input must be a binary PLY in mm, the output a "
+                        ".ply (the input's geometry with the results) or a folder of .npy "
+                        "arrays; finished tiles are kept in OUTPUT.tiles/ and reused by a rerun")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="Dask scheduler, e.g. tcp://10.0.0.5:8786 (default: a local cluster of "
+                        "--workers processes; 'serial': the tiles one after the other here)")
+    g.add_argument("--workers", type=int, default=2,
+                   help="processes of the local cluster [default 2]")
+    g.add_argument("--memory-limit", default="4GB",
+                   help="memory per worker, which sizes the tiles [default 4GB]")
+    g.add_argument("--threads-per-worker", type=int, default=1,
+                   help="Embree and numba threads per worker [default 1]")
+
+
+def run_tiles(args: argparse.Namespace, cap, **extra):
+    """Run ``cap`` tile by tile on ``args.input`` with the parsed options; returns its result.
+
+    The keyword arguments are :func:`arguments` (the declared parameters) and ``extra``.
+    """
+    from stelaevis._core.errors import InvalidParameterError
+    from stelaevis.tiles import run_tiled
+
+    cap = _cap(cap)
+    if getattr(args, "units", "auto") not in ("auto", "mm"):
+        raise InvalidParameterError(
+            f"--tiles reads the file as it is, in mm (not --units {args.units}): convert it "
+            "first, e.g. stelaevis clean IN --units m -o IN_mm.ply")
+    tiles = str(args.tiles).strip().lower()
+    if tiles != "auto":
+        try:
+            tiles = int(tiles)
+        except ValueError:
+            raise InvalidParameterError(
+                f"--tiles must be 'auto' or a number of tiles, got {args.tiles!r}") from None
+    params = {**arguments(args, cap), **extra}
+    res = run_tiled(args.input, cap.name, params, args.output, tiles=tiles,
+                    scheduler=args.scheduler, workers=args.workers,
+                    memory_limit=args.memory_limit,
+                    threads_per_worker=args.threads_per_worker,
+                    progress_bar=not getattr(args, "no_progress", False),
+                    overwrite=getattr(args, "overwrite", False))
+    peak = max([res.peak_rss, *res.worker_peak_rss.values()])
+    print(f"{res.n_tiles} tiles (halo {res.halo:.3g} mm): {len(res.computed)} computed, "
+          f"{len(res.reused)} reused; {res.seconds:.0f} s, peak memory of a process "
+          f"{peak / 1e9:.2f} GB")
+    print(f"wrote {res.out_path}")
+    return res

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from stelaevis.cli._common import add_input, add_output, add_params, add_progress
+from stelaevis.cli._common import add_input, add_output, add_params, add_progress, add_tiles
 
 
 def register(sub) -> None:
@@ -23,6 +23,7 @@ def register(sub) -> None:
     p.add_argument("--png", default=None, help="also render the grey mesh to this PNG file")
     p.add_argument("--png-size", type=int, nargs=2, default=(1600, 1200), metavar=("W", "H"))
     add_progress(p)
+    add_tiles(p, "ambient_occlusion")
     p.set_defaults(func=run)
 
 
@@ -87,6 +88,20 @@ def run(args) -> int:
         warn_deprecated("--samples exact is deprecated since stelaevis 0.2: use --method "
                         "vo_exact", stacklevel=2)
         args.method, args.samples = "vo_exact", None
+    if args.tiles:                       # out of core: the results are written tile by tile
+        from stelaevis.cli._common import run_tiles
+
+        if args.png:
+            from stelaevis._core.errors import InvalidParameterError
+
+            raise InvalidParameterError("--png renders the whole mesh in memory: leave it out "
+                                        "with --tiles (render a decimated copy instead)")
+        res = run_tiles(args, "ambient_occlusion")
+        n = res.finish.get("border_vertices")
+        if n:
+            print(f"{n} of {res.n_vertices} vertices are within r of an open edge "
+                  "(open_border = 1; left out of the grey-scale limits)", file=sys.stderr)
+        return 0
     mesh = load(args)
     out = call(args, "ambient_occlusion", mesh, progress_bar=not args.no_progress)
     save(out, args)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from stelaevis.cli._common import add_input, add_output, add_params, add_progress
+from stelaevis.cli._common import add_input, add_output, add_params, add_progress, add_tiles
 
 
 def register(sub) -> None:
@@ -23,6 +23,7 @@ def register(sub) -> None:
                         "tensor arrays (curvature)")
     add_params(p, "curvature", "curvature_coloring")
     add_progress(p)
+    add_tiles(p, "curvature_coloring")
     p.set_defaults(func=run)
 
 
@@ -31,6 +32,16 @@ def run(args) -> int:
     from stelaevis._core import names as N
     from stelaevis.cli._common import call, load, save
 
+    if args.tiles:                       # out of core: the colouring only
+        from stelaevis._core.errors import InvalidParameterError
+        from stelaevis.cli._common import run_tiles
+
+        if not args.color:
+            raise InvalidParameterError("--tiles runs the colouring (--color); the tensor "
+                                        "arrays are in-core only")
+        res = run_tiles(args, "curvature_coloring")
+        print(f"lambda = {res.finish['curvature_lambda']:.4g} mm")
+        return 0
     mesh = load(args)
     if args.color:
         out = call(args, "curvature_coloring", mesh, progress_bar=not args.no_progress)

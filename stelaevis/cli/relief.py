@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from stelaevis.cli._common import add_input, add_output, add_params, add_progress
+from stelaevis.cli._common import add_input, add_output, add_params, add_progress, add_tiles
 
 
 def register(sub) -> None:
@@ -22,6 +22,7 @@ def register(sub) -> None:
     p.add_argument("--table", action="append", default=[],
                    help="write the region table to this .csv or .json (repeatable)")
     add_progress(p)
+    add_tiles(p, "extract_relief")
     p.set_defaults(func=run)
 
 
@@ -31,6 +32,20 @@ def run(args) -> int:
     from stelaevis.cli._common import call, load, save
     from stelaevis.relief.extraction import relief_info, write_relief_table
 
+    if args.tiles:                 # out of core: heights and mask, no region table
+        from stelaevis._core.errors import InvalidParameterError
+        from stelaevis.cli._common import run_tiles
+
+        if args.table:
+            raise InvalidParameterError("--table needs the whole mesh's regions: leave it out "
+                                        "with --tiles")
+        res = run_tiles(args, "extract_relief")
+        f = res.finish
+        tau = f.get("threshold_mm")
+        print(f"relief: {f.get('kind')}, threshold "
+              f"{'none' if tau is None else f'{tau:.3f} mm'}, base scale "
+              f"{res.params['base_scale']:g} mm, {f.get('pairs', 0)} tile pairs reconciled")
+        return 0
     for path in args.table:        # before any work, and before the mesh is written
         refuse_existing(path, args.overwrite)
     mesh = load(args)

@@ -1,6 +1,8 @@
 """What each capability needs to run per tile: parameters, halo, tile kernel, global finish.
 
-A capability here is a named entry of :data:`CAPABILITIES` with
+A capability is tileable when its declaration (:mod:`stelaevis.capabilities`) names a
+:class:`TileSpec` with ``tiles="stelaevis.tiles.capabilities:NAME"``; its parameters are the
+declared ones (names, defaults, renames), and the spec gives
 
 ``resolve(params, stats)``
     Checks the parameters as the in-core function does and fixes every automatic value
@@ -39,8 +41,8 @@ HALO_MARGIN = 1.02
 
 
 @dataclass
-class Capability:
-    """A tileable capability (see the module docstring)."""
+class TileSpec:
+    """How a capability runs tile by tile (see the module docstring)."""
 
     name: str
     resolve: Callable
@@ -289,6 +291,7 @@ def ao_finish(ctx) -> dict:
     edges = ctx.gather_extra("open_edges")
     edges = np.concatenate(edges) if edges else np.empty((0, 2, 3))
     store.create(N.OPEN_BORDER, "u1", 1, fill=0)
+    n_border = 0
     if p["mask_border"] and len(edges):
         a, b = edges[:, 0], edges[:, 1]
         L = np.linalg.norm(b - a, axis=1)
@@ -312,7 +315,8 @@ def ao_finish(ctx) -> dict:
                 d, _ = tree.query(P[cand], workers=-1, distance_upper_bound=r)
                 flag[cand] = d < r
             store.write(N.OPEN_BORDER, s, flag)
-    out = {"open_edges": int(len(edges))}
+            n_border += int(flag.sum())
+    out = {"open_edges": int(len(edges)), "border_vertices": n_border}
     if p["grey"]:
         first = ARRAY_NAMES[p["method"][0]]
 
@@ -660,29 +664,52 @@ def relief_finish(ctx) -> dict:
             "mixture": gm, "pairs": len(rows)}
 
 
-CAPABILITIES: dict[str, Capability] = {
-    "ambient_occlusion": Capability("ambient_occlusion", ao_resolve, ao_halo, ao_run,
-                                    ao_finish, 800.0, ao_outputs),
-    "curvature_coloring": Capability("curvature_coloring", cc_resolve, cc_halo, cc_run,
-                                     cc_finish, 1000.0, cc_outputs),
-    "extract_relief": Capability("extract_relief", relief_resolve, relief_halo, relief_run,
-                                 relief_finish, 1500.0, relief_outputs),
-}
+AMBIENT_OCCLUSION = TileSpec("ambient_occlusion", ao_resolve, ao_halo, ao_run, ao_finish,
+                               800.0, ao_outputs)
+CURVATURE_COLORING = TileSpec("curvature_coloring", cc_resolve, cc_halo, cc_run, cc_finish,
+                                1000.0, cc_outputs)
+EXTRACT_RELIEF = TileSpec("extract_relief", relief_resolve, relief_halo, relief_run,
+                            relief_finish, 1500.0, relief_outputs)
+
+#: capability name -> tile specification, for the capabilities the built-in declarations
+#: (:mod:`stelaevis.capabilities`) name here with ``tiles=``
+CAPABILITIES: dict[str, TileSpec] = {c.name: c for c in
+                                       (AMBIENT_OCCLUSION, CURVATURE_COLORING, EXTRACT_RELIEF)}
 
 #: capability name -> ``halo(params, mesh_stats)`` in mm (params as resolved)
-HALOS: dict[str, Callable] = {
-    "ambient_occlusion": ao_halo,
-    "curvature_coloring": cc_halo,
-    "extract_relief": relief_halo,
-}
+HALOS: dict[str, Callable] = {name: c.halo for name, c in CAPABILITIES.items()}
 
 
-def get(name: str) -> Capability:
-    """The tileable capability ``name`` (an error naming the tileable ones otherwise)."""
-    if name not in CAPABILITIES:
-        known = ", ".join(sorted(CAPABILITIES))
-        raise InvalidParameterError(f"capability {name!r} cannot be tiled; tiled: {known}")
-    return CAPABILITIES[name]
+def tileable() -> list[str]:
+    """The registered capabilities that can run tile by tile (declared with ``tiles=``)."""
+    from stelaevis import registry
+
+    return sorted(c.name for c in registry.capabilities() if getattr(c, "tiles", None))
+
+
+def get(name: str) -> TileSpec:
+    """The tile specification of capability ``name``, from its declaration's ``tiles=``.
+
+    Raises
+    ------
+    InvalidParameterError
+        ``name`` is not a capability, or one that cannot be tiled (the message names those
+        that can).
+    """
+    import importlib
+
+    from stelaevis import registry
+
+    try:
+        decl = registry.get(name)
+    except (KeyError, InvalidParameterError):
+        decl = None
+    target = getattr(decl, "tiles", None)
+    if not target:
+        raise InvalidParameterError(f"capability {name!r} cannot be tiled; tiled: "
+                                    f"{', '.join(tileable())}")
+    module, _, attr = target.partition(":")
+    return getattr(importlib.import_module(module), attr)
 
 
 def halo(name: str, params: dict, mesh_stats) -> float:
@@ -691,9 +718,5 @@ def halo(name: str, params: dict, mesh_stats) -> float:
     ``params`` are resolved first where the capability is tiled (automatic values fixed), so
     ``halo("curvature_coloring", {}, stats)`` is the halo of the default radius.
     """
-    if name in CAPABILITIES:
-        params = CAPABILITIES[name].resolve(dict(params), mesh_stats)
-    elif name not in HALOS:
-        raise InvalidParameterError(f"no halo known for capability {name!r}; known: "
-                                    f"{', '.join(sorted(HALOS))}")
-    return float(HALOS[name](params, mesh_stats))
+    cap = get(name)
+    return float(cap.halo(cap.resolve(dict(params), mesh_stats), mesh_stats))

@@ -581,7 +581,9 @@ def run_tiled(path: str | os.PathLike, capability: str, params: dict | None = No
     names = [n for n in list(outputs) + [n for n in store.names() if n not in outputs]
              if not n.startswith("_")]
     arrays = {n: store.path(n) for n in names}
-    comment = json.dumps({"tiled": capability, "params": p, "finish": finish},
+    # provenance: parameters, unit, version, input hash (as stelaevis._core.provenance)
+    comment = json.dumps({"tiled": capability, "params": p, "finish": finish, "unit": "mm",
+                          "stelaevis": __version__, "input_sha256": sha},
                          separators=(",", ":"), default=_json_default)
     if as_ply:
         copy_with_arrays(ply, out_path, {n: _Rows(store, n) for n in names},

@@ -306,3 +306,42 @@ def test_blocked_quantiles_are_numpys():
         assert blocked_quantiles(blocks, qs, bins=int(rng.choice([4, 256]))) == \
             [float(x) for x in np.quantile(a, qs)]
     assert blocked_quantiles(lambda: iter([np.empty(0)]), [0.5]) == [None]
+
+
+def test_cli_tiles_equal_in_core_and_resume(tmp_path, stela, capsys):
+    """``stelaevis ao|curvature --color|relief IN --tiles N`` runs the declared capability tile
+    by tile (its options are the declared parameters) and equals the in-core command."""
+    from stelaevis.cli import main
+
+    out = tmp_path / "vo.ply"
+    argv = ["ao", str(stela), "-o", str(out), "--radius", "4", "--samples", "8", "--tiles", "3",
+            "--scheduler", "serial", "--no-progress"]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "3 computed, 0 reused" in text and "wrote" in text
+    ref = stelaevis.ambient_occlusion(_read(stela), radius=4.0, samples=8)
+    m = _read(out)
+    for name in ("vo", "vo_fraction", "open_border", "grey"):
+        _assert_close(m.point_data[name], ref.point_data[name], 1e-6, name)
+    # provenance in the header: parameters, unit, version, the input's SHA-256
+    from stelaevis.tiles.stats import sha256_file
+
+    tiled = [c for c in PlyFile(out).comments if c.startswith("stelaevis_tiled")]
+    assert len(tiled) == 1 and sha256_file(stela) in tiled[0] and '"unit":"mm"' in tiled[0]
+    # a rerun finds the finished run (same input hash and parameters): nothing is computed
+    assert main(argv) == 0
+    assert "0 computed, 3 reused" in capsys.readouterr().out
+    cc = tmp_path / "cc.ply"
+    assert main(["curvature", str(stela), "-o", str(cc), "--color", "--base-scale", "6",
+                 "--tiles", "2", "--scheduler", "serial", "--no-progress"]) == 0
+    ref = stelaevis.curvature_coloring(_read(stela), base_scale=6.0)
+    _assert_close(_read(cc).point_data["prominent_curvature"],
+                  ref.point_data["prominent_curvature"], 1e-6, "prominent_curvature")
+    assert "lambda =" in capsys.readouterr().out
+    # what cannot be tiled says so, on one line, before any work
+    assert main(["ao", str(stela), "-o", str(tmp_path / "gi.ply"), "--method", "gi",
+                 "--tiles", "auto", "--scheduler", "serial"]) == 2
+    assert "cannot be tiled" in capsys.readouterr().err
+    assert main(["relief", str(stela), "-o", str(tmp_path / "r.ply"), "--tiles", "2",
+                 "--table", str(tmp_path / "t.csv"), "--scheduler", "serial"]) == 2
+    assert "--table" in capsys.readouterr().err
