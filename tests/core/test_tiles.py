@@ -225,14 +225,16 @@ def test_cancel_then_resume_computes_only_the_rest(tmp_path, stela):
 
 @pytest.mark.slow
 def test_dask_run_survives_a_killed_worker_without_recomputing(tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
+    # dask is a dev dependency: without it this test fails, it does not skip
+    from dask import distributed
+
     path = tmp_path / "s.ply"
     write_stela_ply(path, nx=160, ny=320, spacing=0.5)
     params = {"method": "vo", "radius": 5.0, "samples": 16}
     env = {"STELAEVIS_THREADS": "1", "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
     killed = {}
     work = str(tmp_path / "vo.ply") + ".tiles"
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+    with distributed.LocalCluster(n_workers=3, threads_per_worker=1, processes=True,
                                   dashboard_address=None, memory_limit="3GB",
                                   env=env) as cluster, distributed.Client(cluster) as client:
         client.run(lambda: __import__("stelaevis.tiles.run"))     # warm imports
@@ -345,3 +347,25 @@ def test_cli_tiles_equal_in_core_and_resume(tmp_path, stela, capsys):
     assert main(["relief", str(stela), "-o", str(tmp_path / "r.ply"), "--tiles", "2",
                  "--table", str(tmp_path / "t.csv"), "--scheduler", "serial"]) == 2
     assert "--table" in capsys.readouterr().err
+
+
+def test_the_frame_hooks_of_the_mesh_context():
+    """``MeshContext(center=, mean_edge=)``: a tile's scene, frames and ℓ̄ in the whole mesh's
+    frame; the defaults are the in-core ones."""
+    from stelaevis._core import meshutil
+    from stelaevis._core.context import MeshContext
+
+    mesh = synthetic.height_field(lambda x, y: 0.3 * np.sin(x / 3), size=(20, 20), spacing=0.5)
+    # 1 µm of noise: no exact ties between lattice sites (see docs/scale.md, "Ties")
+    V = np.asarray(mesh.points, float) + np.random.default_rng(1).normal(
+        scale=1e-3, size=(mesh.n_points, 3))
+    F = mesh.regular_faces
+    plain = MeshContext(V, F)
+    assert np.array_equal(plain.ray_scene.center, V.mean(axis=0))
+    assert plain.mean_edge_length == meshutil.mean_edge_length(V, F)
+    c = V.mean(axis=0) + np.array([100.0, -40.0, 7.0])
+    ctx = MeshContext(V, F, center=c, mean_edge=0.25)
+    assert np.array_equal(ctx.ray_scene.center, c) and ctx.mean_edge_length == 0.25
+    # the frames with the grid origin moved by whole radii are the in-core ones (rounding)
+    n0, n1 = plain.frames(2.0)[0], MeshContext(V, F, center=V.mean(axis=0) + 6.0).frames(2.0)[0]
+    assert np.abs(n0 - n1).max() < 1e-9
