@@ -129,3 +129,64 @@ def unique_edge_sum(keys, v0, span, x, y, z):
         s += np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         count += 1
     return s, count
+
+
+@njit(cache=True)
+def unique_edge_lengths(keys, v0, span, x, y, z, out):
+    """Lengths of the distinct keys of the sorted ``keys`` into ``out``; returns their count.
+
+    As :func:`unique_edge_sum`, each length sqrt(dx² + dy² + dz²) summed left to right, the
+    arithmetic of ``np.linalg.norm(..., axis=1)``.
+    """
+    count = 0
+    prev = np.int64(-1)
+    for i in range(keys.shape[0]):
+        k = keys[i]
+        if k == prev:
+            continue
+        prev = k
+        a = k // span + v0
+        b = k % span
+        d0 = np.float64(x[b]) - np.float64(x[a])
+        d1 = np.float64(y[b]) - np.float64(y[a])
+        d2 = np.float64(z[b]) - np.float64(z[a])
+        out[count] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        count += 1
+    return count
+
+
+@njit(cache=True)
+def pairwise_sum(a, lo, n):
+    """Σ a[lo:lo+n] with numpy's pairwise summation (``np.add.reduce`` of a float64 array).
+
+    Blocks of at most 128 with 8 accumulators, halves split at a multiple of 8: the same
+    additions in the same order, hence the same value bit for bit.
+    """
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    if n <= 128:
+        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+        i = 8
+        while i < n - (n % 8):
+            j = lo + i
+            r0 += a[j]
+            r1 += a[j + 1]
+            r2 += a[j + 2]
+            r3 += a[j + 3]
+            r4 += a[j + 4]
+            r5 += a[j + 5]
+            r6 += a[j + 6]
+            r7 += a[j + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += a[lo + i]
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return pairwise_sum(a, lo, n2) + pairwise_sum(a, lo + n2, n - n2)

@@ -8,7 +8,8 @@ radius, the smoothing passes, the open-border samples), the area per vertex (the
 neighbour-ball size). They are measured here once and handed to every tile: the centroid in
 the order numpy sums it (bit for bit the in-core ``V.mean(axis=0)``), ℓ̄ as the mean over the
 *unique* edges (:func:`stelaevis._core.meshutil.mean_edge_length`, the one definition of
-stelaevis; to rounding), from buckets of edges by their smaller vertex id, each sorted once.
+stelaevis), from buckets of edges by their smaller vertex id, each sorted once, summed as numpy
+sums them (bit for bit the in-core value).
 
 The same pass records a vertex-density histogram for the tile plan and, per block of the file,
 the bounding box of the vertices and the vertex-id range of the faces, so that a tile reads only
@@ -44,8 +45,8 @@ class MeshStats:
     lo, hi : (3,) bounding box, mm.
     center : (3,) vertex centroid, exactly the in-core ``V.mean(axis=0)``.
     extent : max |V − center| over coordinates (at least 1), the in-core ray-step scale.
-    mean_edge : mean length of the unique edges ℓ̄ (:func:`~stelaevis._core.meshutil.
-        mean_edge_length`), mm.
+    mean_edge : mean length of the unique edges ℓ̄, mm: bit for bit the in-core
+        :func:`~stelaevis._core.meshutil.mean_edge_length`.
     n_edges : number of unique edges.
     max_edge : the longest edge (mm): the margin that keeps every face of a tile whole.
     area : total surface area, mm².
@@ -248,9 +249,16 @@ def _unique_edges(ply, cols, nv: int, nf: int, block: int, tick) -> tuple[float,
 
     The half-edges are bucketed by their smaller vertex id (contiguous id ranges of at most
     :data:`EDGE_ROWS` half-edges, from a histogram pass); each bucket's int64 keys are sorted
-    once and its distinct edges summed (compiled).
+    once and its distinct edges' lengths appended to a scratch file next to the input's
+    statistics (8 bytes per edge, removed at the end). The buckets come in id order and the
+    keys sorted, so the file holds the lengths in the order of
+    :func:`stelaevis._core.meshutil.unique_edges`; their sum is numpy's pairwise sum of that
+    array (:func:`_pairwise_file`), so the mean is bit for bit the in-core
+    ``mean_edge_length``.
     """
-    from stelaevis.tiles._kernels import edge_keys, min_id_hist, unique_edge_sum
+    import tempfile
+
+    from stelaevis.tiles._kernels import edge_keys, min_id_hist, unique_edge_lengths
 
     bins = int(min(max(nv // 64, 1), 1 << 16))
     hist = np.zeros(bins, dtype=np.int64)
@@ -266,20 +274,48 @@ def _unique_edges(ply, cols, nv: int, nf: int, block: int, tick) -> tuple[float,
             start, rows = b, 0
         rows += int(hist[b])
     groups.append((start, bins, rows))
-    total, count = 0.0, 0
     planned = max(1, -(-3 * nf // EDGE_ROWS))
-    for g, (b0, b1, n_rows) in enumerate(groups):
-        v0, v1 = int(edges_of_bin[b0]), int(edges_of_bin[b1])
-        keys = np.empty(n_rows, dtype=np.int64)
-        n = 0
-        for _, F in ply.face_chunks(block):
-            n = edge_keys(F, v0, v1, nv, keys, n)
-            if g < planned:
-                tick()
-        keys = keys[:n]
-        keys.sort()
-        s, c = unique_edge_sum(keys, v0, nv, cols[0], cols[1], cols[2])
-        total += s
-        count += c
-        del keys
+    count = 0
+    fd, scratch = tempfile.mkstemp(prefix="stelaevis_edges_", suffix=".f8")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            for g, (b0, b1, n_rows) in enumerate(groups):
+                v0, v1 = int(edges_of_bin[b0]), int(edges_of_bin[b1])
+                keys = np.empty(n_rows, dtype=np.int64)
+                n = 0
+                for _, F in ply.face_chunks(block):
+                    n = edge_keys(F, v0, v1, nv, keys, n)
+                    if g < planned:
+                        tick()
+                keys = keys[:n]
+                keys.sort()
+                lengths = np.empty(n, dtype=np.float64)
+                c = unique_edge_lengths(keys, v0, nv, cols[0], cols[1], cols[2], lengths)
+                del keys
+                lengths[:c].tofile(fh)
+                count += c
+                del lengths
+        total = _pairwise_file(scratch, count)
+    finally:
+        os.remove(scratch)
     return total, count
+
+
+#: elements per read of :func:`_pairwise_file` (32 MB)
+_PAIRWISE_READ = 1 << 22
+
+
+def _pairwise_file(path: str, n: int, lo: int = 0) -> float:
+    """The pairwise sum (numpy's) of the ``n`` float64 values of a file from element ``lo``.
+
+    The recursion of ``np.add.reduce`` (halves at multiples of 8) is followed down to pieces
+    of at most :data:`_PAIRWISE_READ` values, each read once and summed compiled.
+    """
+    from stelaevis.tiles._kernels import pairwise_sum
+
+    if n <= _PAIRWISE_READ:
+        a = np.fromfile(path, dtype=np.float64, count=n, offset=8 * lo)
+        return float(pairwise_sum(a, 0, n))
+    n2 = n // 2
+    n2 -= n2 % 8
+    return _pairwise_file(path, n2, lo) + _pairwise_file(path, n - n2, lo + n2)

@@ -63,7 +63,7 @@ def _assert_close(a, b, rtol=1e-6, name=""):
     assert not bad.any(), f"{name}: {int(bad.sum())} vertices differ, max rel {err[bad].max()}"
 
 
-def test_stats_match_the_in_core_frame(stela):
+def test_stats_match_the_in_core_frame(stela, monkeypatch):
     from stelaevis._core import meshutil
 
     st = mesh_stats(stela)
@@ -71,9 +71,16 @@ def test_stats_match_the_in_core_frame(stela):
     V = np.asarray(m.points, np.float64)
     F = m.regular_faces
     assert np.array_equal(st.center, V.mean(axis=0))            # bit for bit
-    # the unique-edge mean of stelaevis, summed in another order: to rounding (n ε)
-    assert st.mean_edge == pytest.approx(meshutil.mean_edge_length(V, F), rel=1e-12)
+    # the unique-edge mean of stelaevis, streamed in buckets and summed as numpy does
+    assert st.mean_edge == meshutil.mean_edge_length(V, F)       # bit for bit
     assert st.n_edges == len(meshutil.unique_edges(F)[0])
+    # many buckets and many reads of the lengths' file: the same numbers
+    from stelaevis.tiles import stats as S
+
+    monkeypatch.setattr(S, "EDGE_ROWS", 5000)
+    monkeypatch.setattr(S, "_PAIRWISE_READ", 1000)
+    small = mesh_stats(stela, block=7000)
+    assert small.mean_edge == st.mean_edge and small.n_edges == st.n_edges
     assert np.array_equal(st.lo, V.min(axis=0)) and np.array_equal(st.hi, V.max(axis=0))
     assert st.extent == max(float(np.abs(V - V.mean(axis=0)).max()), 1.0)
     assert st.hist.sum() == st.n_vertices == m.n_points and st.n_faces == m.n_cells
