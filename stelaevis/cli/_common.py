@@ -239,8 +239,9 @@ def add_tiles(p: argparse.ArgumentParser, *caps) -> None:
         return
     g = p.add_argument_group(
         "big meshes", "process a binary PLY of any size out of core: spatial tiles with halos "
-                      "(derived from the parameters) on a Dask cluster; the results equal the "
-                      "in-core ones (docs/scale.md)")
+                      "(derived from the parameters) on a Dask cluster; occlusion and the "
+                      "curvature colouring equal the in-core results, the relief has its "
+                      "tiles' base levels reconciled (docs/scale.md)")
     g.add_argument("--tiles", default=None, metavar="auto|N",
                    help="run tile by tile: 'auto' (tiles as large as --memory-limit allows) or "
                         "at least N tiles; the input must be a binary PLY in mm, the output a "
