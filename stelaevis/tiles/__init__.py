@@ -15,6 +15,10 @@ Entry point::
                     "big_vo.ply", tiles="auto", scheduler=None, workers=2,
                     memory_limit="4GB")
 
+The command line: ``stelaevis ao BIG.ply -o BIG_vo.ply --tiles auto [--scheduler tcp://…]``
+(and ``curvature --color``, ``relief``). A capability is tileable when its declaration names a
+:class:`~stelaevis.tiles.capabilities.TileSpec` (``Capability(..., tiles=...)``).
+
 See ``docs/scale.md`` for the design, the measured figures and the plan for 200 M vertices.
 Importing this package is light: numpy, Dask and the kernels load on first use.
 """
@@ -38,6 +42,8 @@ _LAZY = {
     "halo": "stelaevis.tiles.capabilities",
     "HALOS": "stelaevis.tiles.capabilities",
     "CAPABILITIES": "stelaevis.tiles.capabilities",
+    "TileSpec": "stelaevis.tiles.capabilities",
+    "tileable": "stelaevis.tiles.capabilities",
     "ArrayStore": "stelaevis.tiles.store",
     "write_stela_ply": "stelaevis.tiles.synthetic",
 }
