@@ -136,6 +136,19 @@ def test_halos_of_every_capability(stela):
     assert halo("extract_relief", {"base_scale": 4.0}, st) > 32.0
     with pytest.raises(InvalidParameterError, match="gi"):
         halo("ambient_occlusion", {"method": "gi"}, st)
+    # tileable = declared with tiles= in the registry; parameters are the declared ones
+    from stelaevis import registry
+    from stelaevis.tiles.capabilities import get, tileable
+
+    assert tileable() == sorted(c.name for c in registry.capabilities() if c.tiles)
+    assert set(tileable()) == set(HALOS)
+    with pytest.raises(InvalidParameterError, match="cannot be tiled; tiled: ambient"):
+        get("curvature")
+    with pytest.raises(InvalidParameterError, match="no parameter"):
+        halo("ambient_occlusion", {"radius": 5.0, "bogus": 1}, st)
+    with pytest.warns(stelaevis.StelaevisDeprecationWarning, match="base_scale"):
+        assert halo("curvature_coloring", {"base_radius": 0}, st) == halo(
+            "curvature_coloring", {"base_scale": 0}, st)
 
 
 @pytest.mark.parametrize("case", ["open", "holes", "closed"])
