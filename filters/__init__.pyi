@@ -22,6 +22,7 @@ __all__ = [
     "EnhancementFilter",
     "ExaggeratedShadingFilter",
     "MeshReader",
+    "OrientFilter",
     "ProjectionFilter",
     "RadianceScalingFilter",
     "ReliefEdgesFilter",
@@ -305,6 +306,23 @@ class ProjectionFilter(CapabilityFilter):
     def SetFront(self, value: Sequence[float] | None) -> None:
         """Set ``front``; default None."""
     def GetFront(self) -> Sequence[float] | None: ...
+
+
+class OrientFilter(CapabilityFilter):
+    """Orient (long axis up, carved side to the front): :func:`stelaevis.orient`."""
+
+    def SetUp(self, value: Sequence[float] | None) -> None:
+        """Set ``up``; default None."""
+    def GetUp(self) -> Sequence[float] | None: ...
+    def SetFront(self, value: Sequence[float] | None) -> None:
+        """Set ``front``; default None."""
+    def GetFront(self) -> Sequence[float] | None: ...
+    def SetLayer(self, value: str | None) -> None:
+        """Set ``layer``; default None."""
+    def GetLayer(self) -> str | None: ...
+    def SetDetail(self, value: float | None) -> None:
+        """Set ``detail`` (mm); default None."""
+    def GetDetail(self) -> float | None: ...
 
 
 class RelightFilter(CapabilityFilter):
