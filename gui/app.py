@@ -24,13 +24,19 @@ from PySide6.QtWidgets import (  # noqa: E402
     QLabel,
     QMessageBox,
     QProgressBar,
+    QPushButton,
     QTabWidget,
 )
 from pyvistaqt import MainWindow, QtInteractor  # noqa: E402
 
 from stelaevis.gui import services  # noqa: E402
 from stelaevis.gui.controller import Controller  # noqa: E402
-from stelaevis.gui.dialogs import ErrorReporter, ProjectionDialog, UnitsDialog  # noqa: E402
+from stelaevis.gui.dialogs import (  # noqa: E402
+    ErrorReporter,
+    ProjectionDialog,
+    RescaleDialog,
+    UnitsDialog,
+)
 from stelaevis.gui.panels import (  # noqa: E402
     LayersPanel,
     LightPanel,
@@ -67,6 +73,7 @@ class StelaevisWindow(MainWindow):
         self.ctrl.viewer = self.viewer
         self._build_panels()
         self._build_menus()
+        self._build_toolbar()
         self._build_status()
         self._connect()
         self.resize(1400, 900)
@@ -100,7 +107,8 @@ class StelaevisWindow(MainWindow):
                                        "measurements")
         self.section_dock = self._dock(self.section, "Cross-section profile",
                                        Qt.BottomDockWidgetArea, "section")
-        self.resizeDocks([self.left_dock, self.measure_dock], [380, 380], Qt.Horizontal)
+        # the 3-D view gets most of the width (docks at their contents' width)
+        self.resizeDocks([self.left_dock, self.measure_dock], [330, 300], Qt.Horizontal)
         self.resizeDocks([self.section_dock], [300], Qt.Vertical)
         self.section_dock.hide()          # shown with the first section
         self.ctrl.sections.subscribe(
@@ -149,9 +157,21 @@ class StelaevisWindow(MainWindow):
         self._action(f, "Export sherd pro&file (SVG/CSV)…", self.sherd_profile_dialog)
         f.addSeparator()
         self._action(f, "&Quit", self.close, QKeySequence.Quit)
+        e = mb.addMenu("&Edit")
+        self.undo_action = self._action(e, "&Undo", self.ctrl.undo, QKeySequence.Undo,
+                                        tip="Undo the last Clean, Rescale, Enhance or Remove")
+        self.redo_action = self._action(e, "&Redo", self.ctrl.redo, QKeySequence.Redo,
+                                        tip="Redo what was undone")
+        self.ctrl.doc.subscribe(lambda ev, _p: self._history_changed())
+        self._history_changed()
         m = mb.addMenu("&Mesh")
-        self._action(m, "&Clean", self.ctrl.clean_mesh, feature="clean",
-                     tip="Remove duplicates and degenerate faces, fix orientation")
+        self.clean_action = self._action(
+            m, "&Clean", self.ctrl.clean_mesh, feature="clean",
+            tip="Repair the mesh: merge duplicate vertices, remove degenerate and repeated "
+                "faces, split non-manifold edges and vertices, orient the faces outward")
+        self.rescale_action = self._action(m, "&Rescale…", self.rescale_dialog, feature="rescale",
+                     tip="Fix a wrong unit: multiply by a factor, or scale from a known "
+                         "distance (pick two points, type their true length)")
         self._action(m, "Show &report", lambda: self.left_tabs.setCurrentWidget(self.report))
         meas = mb.addMenu("Mea&sure")
         for mode, label in MeasurePanel.MODES:
@@ -176,6 +196,53 @@ class StelaevisWindow(MainWindow):
             v.addAction(dock.toggleViewAction())
         self._refresh_recent()
 
+    def _history_changed(self) -> None:
+        doc = self.ctrl.doc
+        for act, stack, word in ((self.undo_action, doc.undo_stack, "Undo"),
+                                 (self.redo_action, doc.redo_stack, "Redo")):
+            act.setEnabled(bool(stack))
+            act.setText(f"&{word} {stack[-1][0]}" if stack else f"&{word}")
+
+    def _build_toolbar(self) -> None:
+        """The common actions, one click away."""
+        from PySide6.QtWidgets import QStyle, QToolBar
+
+        tb = QToolBar("Main", self)
+        tb.setObjectName("main_toolbar")
+        tb.setToolButtonStyle(Qt.ToolButtonTextBesideIcon)
+        st = self.style()
+        self.toolbar = tb
+        self.toolbar_actions: dict[str, QAction] = {}
+
+        def add(key, text, slot, icon=None, tip=""):
+            act = QAction(text, self)
+            if icon is not None:
+                act.setIcon(st.standardIcon(icon))
+            act.setToolTip(tip or text)
+            act.triggered.connect(slot)
+            tb.addAction(act)
+            self.toolbar_actions[key] = act
+            return act
+
+        add("open", "Open", self.open_dialog, QStyle.SP_DialogOpenButton, "Open a mesh file")
+        add("save", "Save project", self.save_project_dialog, QStyle.SP_DialogSaveButton,
+            "Save the project (mesh, layers, measurements, camera)")
+        tb.addSeparator()
+        add("undo", "Undo", self.ctrl.undo, QStyle.SP_ArrowBack, "Undo the last change")
+        add("redo", "Redo", self.ctrl.redo, QStyle.SP_ArrowForward, "Redo")
+        tb.addSeparator()
+        add("clean", "Clean", self.ctrl.clean_mesh, None, self.clean_action.toolTip())
+        add("rescale", "Rescale", self.rescale_dialog, None, self.rescale_action.toolTip())
+        tb.addSeparator()
+        add("distance", "Distance", lambda: self.set_mode("distance"), None,
+            "Measure a distance: click two points (straight line and along the surface)")
+        add("navigate", "Navigate", lambda: self.set_mode("navigate"), None,
+            "Rotate and zoom the view")
+        add("reset", "Reset view", lambda: (self.plotter.reset_camera(), self.viewer.render()),
+            QStyle.SP_BrowserReload, "Show the whole object")
+        add("shot", "Screenshot", self.screenshot_dialog, None, "Save the view as PNG")
+        self.addToolBar(Qt.TopToolBarArea, tb)
+
     def _build_status(self) -> None:
         sb = self.statusBar()
         self.status_label = QLabel("Ready. Open a mesh (File ▸ Open) or drop one here.")
@@ -183,8 +250,13 @@ class StelaevisWindow(MainWindow):
         self.status_progress.setRange(0, 1000)
         self.status_progress.setMaximumWidth(220)
         self.status_progress.setVisible(False)
+        self.status_cancel = QPushButton("Cancel")
+        self.status_cancel.setToolTip("Stop the running computation or measurement")
+        self.status_cancel.setVisible(False)
+        self.status_cancel.clicked.connect(self.ctrl.cancel)
         sb.addWidget(self.status_label, 1)
         sb.addPermanentWidget(self.status_progress)
+        sb.addPermanentWidget(self.status_cancel)
 
     def _connect(self) -> None:
         c = self.ctrl
@@ -196,6 +268,8 @@ class StelaevisWindow(MainWindow):
         c.status.connect(self.status_label.setText)
         c.opened.connect(self._opened)
         c.doc.subscribe(self._on_document)
+        c.parameter_suggested.connect(self._take_suggestion)
+        c.rescale_points.connect(self._rescale_points)
         self.light.changed.connect(self._light_changed)
         self.measure.mode_changed.connect(self.set_mode)
         self.measure.measure_region.connect(c.measure_region)
@@ -220,15 +294,25 @@ class StelaevisWindow(MainWindow):
         self.processing.set_busy(True, label)
         self.status_progress.setVisible(True)
         self.status_progress.setValue(0)
+        self.status_cancel.setVisible(True)
 
     def _task_progress(self, fraction: float, message: str) -> None:
-        self.processing.show_progress(fraction, message)
+        task = self.ctrl.runner.current
+        eta = task.eta() if task is not None else None
+        self.processing.show_progress(fraction, message, eta)
+        if eta is not None:
+            from stelaevis.gui.panels import format_seconds
+
+            self.status_progress.setFormat(f"%p% — {format_seconds(eta)} left")
+        else:
+            self.status_progress.setFormat("%p%")
         self.status_progress.setValue(int(1000 * min(max(fraction, 0.0), 1.0)))
 
     def _task_ended(self, status: str) -> None:
         last = self.ctrl.runner.last
         self.processing.show_ended(status, last.label if last is not None else "")
         self.status_progress.setVisible(self.ctrl.runner.busy)
+        self.status_cancel.setVisible(self.ctrl.runner.busy)
         if self.ctrl.runner.busy:
             self.processing.set_busy(True, self.ctrl.runner.current.label)
 
@@ -237,11 +321,44 @@ class StelaevisWindow(MainWindow):
         self.processing.set_has_mesh(doc.is_open)
         if event in ("opened",):
             rep = doc.report
+            self.processing.set_mesh_size(getattr(rep, "diagonal_mm", None),
+                                          getattr(rep, "mean_edge_length_mm", None))
             self.report.show_report(services.report_text(rep), services.report_needs_cleaning(
                 rep), services.feature("clean")[0])
         sname = "original mesh" if doc.active_surface == "original" else \
             doc.layer(doc.active_surface).name if doc.is_open else ""
         self.processing.set_target(f"Runs on: {sname}" if doc.is_open else "")
+
+    def rescale_dialog(self) -> RescaleDialog | None:
+        """Mesh ▸ Rescale (kept as ``self.rescale_box`` while it is open)."""
+        if not self.ctrl.doc.is_open:
+            return None
+        dlg = RescaleDialog(float(self.ctrl.doc.mesh.length), self)
+        dlg.setAttribute(Qt.WA_DeleteOnClose)
+        dlg.pick_button.clicked.connect(self._rescale_pick)
+        dlg.accepted.connect(lambda: self.ctrl.rescale_mesh(**dlg.options()))
+        dlg.finished.connect(lambda *_: setattr(self, "rescale_box", None))
+        self.rescale_box = dlg
+        dlg.open()
+        return dlg
+
+    rescale_box: RescaleDialog | None = None
+
+    def _rescale_pick(self) -> None:
+        self.rescale_box.hide()
+        self.set_mode("rescale")
+
+    def _rescale_points(self, a, b) -> None:
+        self.set_mode("navigate")
+        if self.rescale_box is not None:
+            self.rescale_box.set_points(a, b)
+            self.rescale_box.show()
+
+    def _take_suggestion(self, op_id: str, name: str, value) -> None:
+        """The error dialog's suggested value, taken: the form shows it too."""
+        if self.processing.operation is not None and self.processing.operation.id == op_id \
+                and name in self.processing.fields:
+            self.processing.fields[name].set_value(value)
 
     def _opened(self, path: str) -> None:
         name = os.path.basename(path) if path else "untitled"
@@ -263,7 +380,8 @@ class StelaevisWindow(MainWindow):
         hints = {"navigate": "Navigate: drag to rotate, scroll to zoom.",
                  "distance": "Distance: click two points on the surface.",
                  "brush": "Region brush: click on the surface to paint; then Measure region.",
-                 "section": "Section: click two points; the cut follows the view direction."}
+                 "section": "Section: click two points; the cut follows the view direction.",
+                 "rescale": "Rescale: click the two ends of the known distance."}
         self.status_label.setText(hints[mode])
 
     def _clear_measurements(self) -> None:
@@ -271,7 +389,10 @@ class StelaevisWindow(MainWindow):
         self.ctrl.clear_region()
 
     def _ask_units(self, path: str, guess: str) -> str | None:
-        dlg = UnitsDialog(path, guess, self)
+        info = self.ctrl.units_question or {}
+        dlg = UnitsDialog(path, guess, self, diagonal=info.get("diagonal"),
+                          why=info.get("why", ""))
+        self.units_dialog = dlg           # tests answer it as a user does
         return dlg.unit() if dlg.exec() == QDialog.Accepted else None
 
     # --- recent files, drag and drop ---------------------------------------------------------
@@ -407,9 +528,10 @@ class StelaevisWindow(MainWindow):
         if not self.ctrl.doc.is_open:
             return
         doc = self.ctrl.doc
-        shown = doc.layer(doc.active).array if doc.active else None
-        dlg = ProjectionDialog(self.ctrl.layer_arrays(),
+        shown = doc.active if doc.active else None
+        dlg = ProjectionDialog(self.ctrl.layer_choices(),
                                os.path.join(self._dir(), self._stem() + "_rasters"), shown, self)
+        self.projection_box = dlg        # tests answer it as a user does
         if dlg.exec() == QDialog.Accepted:
             o = dlg.options()
             self.ctrl.export_projection(o["folder"], sides=o["sides"], pixel=o["pixel"],
@@ -461,13 +583,21 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="stelaevis-gui",
                                      description="Desktop app for revealing carvings on 3D scans")
     parser.add_argument("file", nargs="?", help="mesh or project file to open")
-    parser.add_argument("--units", choices=["auto", "mm", "cm", "m"], default=None,
-                        help="unit of the mesh file (default: guess, ask when unsure)")
+    parser.add_argument("--units", default=None, metavar="UNIT",
+                        help="unit of the mesh file: auto, um, mm, cm, m, or a scale factor "
+                             "in mm per file unit (default: guess, ask when unsure)")
+    parser.add_argument("--in-thread", action="store_true",
+                        help="run the operations on a thread of the app instead of a worker "
+                             "process (the window may then stutter during heavy work)")
     args = parser.parse_args(argv)
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("stelaevis-gui")
     app.setOrganizationName("stelaevis")
     win = StelaevisWindow()
+    if not args.in_thread:
+        from stelaevis.gui.process import ProcessWorker
+
+        win.ctrl.process_worker = ProcessWorker()   # heavy operations off the GUI process
     install_excepthook(win.reporter)
     win.show()
     if args.file:

@@ -25,6 +25,7 @@ from stelaevis.gui.worker import TaskRunner
 AUTOSAVE_MS = 120_000
 HEARTBEAT_MS = 30_000
 STALE_S = 120.0        # a session whose heartbeat is older than this has died
+SCAN_COLOURS = "scan_colours"   # the id of the layer of the file's own vertex colours
 
 
 def recovery_dir() -> Path:
@@ -48,6 +49,8 @@ class Controller(QObject):
     operation_done = Signal(str)
     task_ended = Signal(str, str)         # label, status
     exported = Signal(list)
+    parameter_suggested = Signal(str, str, object)   # operation, parameter, value taken
+    rescale_points = Signal(tuple, tuple)             # two points picked for Mesh ▸ Rescale
 
     def __init__(self, reporter: ErrorReporter, parent=None):
         super().__init__(parent)
@@ -57,7 +60,12 @@ class Controller(QObject):
         self.sections = Sections()
         self.runner = TaskRunner(self)
         self.viewer = None                 # set by the window (view direction, light state)
+        #: a :class:`stelaevis.gui.process.ProcessWorker` to run the scalar operations in
+        #: another process (the app's default, see ``main``); None runs them on the thread
+        self.process_worker = None
         self.ask_units: Callable[[str, str], str | None] | None = None
+        #: what the reader said about the last guessed unit (diagonal in file units, reason)
+        self.units_question: dict = {}
         self.light = {"azimuth": 135.0, "elevation": 30.0, "raking": True}
         self.project_path: str | None = None
         self._queue: list[tuple] = []
@@ -69,6 +77,19 @@ class Controller(QObject):
         self.session = f"{os.getpid()}-{uuid.uuid4().hex[:8]}"
         self.recovery_path = recovery_dir() / f"recovery-{self.session}.stelaevis.json"
         self.alive_path = self.recovery_path.with_name(f"recovery-{self.session}.alive")
+        # a lock file held while this session lives: Qt records the pid and host in it, so
+        # the next start knows at once that a session whose lock it can take has crashed
+        # (the heartbeat alone needed STALE_S, two minutes, to tell)
+        from PySide6.QtCore import QLockFile
+
+        self.lock_path = self.recovery_path.with_name(f"recovery-{self.session}.lock")
+        try:
+            self.lock_path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            pass
+        self.lock = QLockFile(str(self.lock_path))
+        self.lock.setStaleLockTime(0)         # never stale by age: only by a dead owner
+        self.lock.tryLock(0)
         self.heartbeat_timer = QTimer(self)
         self.heartbeat_timer.setInterval(HEARTBEAT_MS)
         self.heartbeat_timer.timeout.connect(self._heartbeat)
@@ -79,14 +100,19 @@ class Controller(QObject):
         self.autosave_timer.timeout.connect(self.autosave)
         self.autosave_timer.start()
         self.meas.subscribe(self._on_measurements)
+        self.doc.subscribe(self._on_document)
         self.last_autosave: float | None = None
 
     # --- running tasks ---------------------------------------------------------------------
     def _start(self, fn: Callable, label: str, on_success: Callable,
-               on_cancel: Callable | None = None) -> None:
-        """Run ``fn(progress)`` on the worker; failures become dialogs titled ``label``."""
+               on_cancel: Callable | None = None, fix: Callable | None = None) -> None:
+        """Run ``fn(progress)`` on the worker; failures become dialogs titled ``label``.
+
+        ``fix(exc)`` may return ``(button text, callable)``: the dialog offers it as a button.
+        """
         def failed(exc, tb):
-            self.reporter.report(f"{label} failed", exc, tb)
+            self.reporter.report(f"{label} failed", exc, tb,
+                                 fix=fix(exc) if fix is not None else None)
             self.status.emit(f"{label} failed: {exc}")
 
         def succeeded(result):
@@ -104,7 +130,7 @@ class Controller(QObject):
                 on_cancel()
 
         if self.runner.busy:
-            self._queue.append((fn, label, on_success, on_cancel))
+            self._queue.append((fn, label, on_success, on_cancel, fix))
             self.status.emit(f"{label} queued after '{self.runner.current.label}'")
             return
         task = self.runner.start(fn, label, on_success=succeeded, on_failure=failed,
@@ -156,6 +182,9 @@ class Controller(QObject):
         def done(result):
             mesh, report = result
             unit, guessed = services.units_were_guessed(mesh)
+            src = services.source_info(mesh)
+            self.units_question = {"diagonal": src.get("diagonal_file_units"),
+                                   "why": src.get("units_reason", "")}
             if units is None and guessed and self.ask_units is not None:
                 answer = self.ask_units(path, unit)
                 if answer is None:
@@ -174,6 +203,7 @@ class Controller(QObject):
         self.sections.clear()
         self.project_path = None
         self.opened.emit(path)
+        self.autosave()             # a crash from now on finds the file again
         self.status.emit(f"opened {os.path.basename(path)}: {mesh.n_points:,} vertices, "
                          f"{mesh.n_cells:,} triangles, unit {unit} (converted to mm)")
 
@@ -219,6 +249,67 @@ class Controller(QObject):
 
         self._start(job, "Cleaning the mesh", done)
 
+    def rescale_mesh(self, factor: float | None = None, *, a=None, b=None,
+                     length: float | None = None) -> None:
+        """Mesh ▸ Rescale: by ``factor``, or so that ``|b - a|`` becomes ``length`` mm.
+
+        The layers and measurements made at the old scale are dropped (their values in mm
+        would be wrong); the project remembers the new unit, so it reopens at this scale.
+        """
+        if not self.doc.is_open:
+            return
+        mesh = self.doc.mesh
+
+        def job(progress):
+            out = services.rescale(mesh, factor, a=a, b=b, length=length)
+            return out, services.validate(out)
+
+        def done(result):
+            out, report = result
+            src = services.source_info(out)
+            self.doc.replace_mesh(out, cleaned=self.doc.cleaned, report=report,
+                                  label="Rescale",
+                                  units=str(src.get("file_unit", self.doc.units)))
+            self.meas.clear()
+            self.sections.clear()
+            self.status.emit(f"rescaled ×{src.get('scale_to_mm', 1.0):.6g} to mm: the mesh "
+                             f"is {out.length:.4g} mm across")
+            self.autosave()
+
+        self._start(job, "Rescaling the mesh", done)
+
+    def undo(self) -> None:
+        """Edit ▸ Undo: back to the state before the last Clean, Rescale, Enhance or Remove."""
+        label = self.doc.undo()
+        if label is not None:
+            self.status.emit(f"undone: {label}")
+            self.autosave()
+
+    def redo(self) -> None:
+        """Edit ▸ Redo."""
+        label = self.doc.redo()
+        if label is not None:
+            self.status.emit(f"redone: {label}")
+            self.autosave()
+
+    def _on_document(self, event, payload) -> None:
+        """A mesh with vertex colours gets them as a layer ("Scan colours")."""
+        if event != "opened" or not self.doc.is_open:
+            return
+        from stelaevis._core import names
+
+        surface = self.doc.mesh
+        if names.RGB not in surface.point_data.keys() or \
+                any(x.id == SCAN_COLOURS for x in self.doc.layers):
+            return
+        rgb = np.asarray(surface.point_data[names.RGB])
+        if rgb.ndim != 2 or rgb.shape[1] not in (3, 4):
+            return
+        self.doc.add_layer(Layer(id=SCAN_COLOURS, name="Scan colours (from the file)",
+                                 kind="scalar", operation=SCAN_COLOURS, params={},
+                                 surface=ORIGINAL, data=surface, array=names.RGB),
+                           activate=False)
+
     # --- processing ------------------------------------------------------------------------
     def run_operation(self, op_id: str, values: dict | None = None,
                       surface: str | None = None, *, layer_id: str | None = None,
@@ -231,7 +322,7 @@ class Controller(QObject):
             self.reporter.report("Nothing to process",
                                  ValueError("no mesh is open: use File ▸ Open first"))
             return
-        op = operations.get(op_id)
+        op = self.operation(op_id)
         try:
             args = op.arguments(values)       # validates before starting a thread
         except ValueError as exc:
@@ -244,7 +335,14 @@ class Controller(QObject):
         # (one hash) and reuses its ray scene, planes and solvers across operations
         self.doc.context(sid)
 
+        in_process = self.process_worker is not None and op.kind == "scalar"
+        rep = self.doc.report
+        size = (rep.diagonal_mm, rep.mean_edge_length_mm) if getattr(
+            rep, "diagonal_mm", None) and getattr(rep, "mean_edge_length_mm", None) else None
+
         def job(progress):
+            if in_process:           # the window's thread never competes for the GIL
+                return self.process_worker.run(op, user_values, mesh, progress, size)
             return services.run_operation(op, user_values, mesh, progress)
 
         def done(result):
@@ -254,7 +352,30 @@ class Controller(QObject):
             self.status.emit(f"{op.label} done")
             self.autosave()
 
-        self._start(job, op.label, done)
+        def fix(exc):
+            name, value = getattr(exc, "param", None), getattr(exc, "suggested", None)
+            if name is None or value is None or name not in user_values:
+                return None
+            p = op.param(name)
+            text = f"Use {p.label.lower()} = {value:g}{(' ' + p.unit) if p.unit else ''}" \
+                if isinstance(value, (int, float)) else f"Use {p.label.lower()} = {value}"
+
+            def apply():
+                self.parameter_suggested.emit(op.id, name, value)
+                self.run_operation(op.id, {**user_values, name: value}, sid,
+                                   layer_id=layer_id, activate=activate)
+
+            return text, apply
+
+        self._start(job, op.label, done, fix=fix)
+
+    def operation(self, op_id: str) -> operations.Operation:
+        """Operation ``op_id`` with its length ranges following the open mesh's size."""
+        op = operations.get(op_id)
+        rep = self.doc.report if self.doc.is_open else None
+        diag = getattr(rep, "diagonal_mm", None)
+        mel = getattr(rep, "mean_edge_length_mm", None)
+        return op.for_size(diag, mel) if diag and mel else op
 
     def _make_layer(self, op, values, surface, result, layer_id=None) -> Layer:
         def fmt(p, v):
@@ -321,6 +442,12 @@ class Controller(QObject):
             self.meas.add_pick(point)
             if len(self.meas.picks) == 2:
                 self.measure_distance(*self.meas.picks)
+        elif mode == "rescale":
+            self.meas.add_pick(point)
+            if len(self.meas.picks) == 2:
+                p0, p1 = self.meas.picks
+                self.meas.clear_picks()
+                self.rescale_points.emit(tuple(p0), tuple(p1))
         elif mode == "brush":
             self.brush(point)
         elif mode == "section":
@@ -332,25 +459,51 @@ class Controller(QObject):
                 self.add_section_line(p0, p1, view)
 
     def measure_distance(self, p, q) -> None:
+        """The straight-line and the geodesic distance between two picked points.
+
+        The straight line never depends on the geodesic: it is kept when the geodesic fails
+        (points on two pieces, a solver error), and the geodesic falls back to the heat method
+        on meshes the exact solver refuses (the record says which method answered).
+        """
+        from stelaevis._core.errors import Cancelled
+
         mesh = self.doc.surface_mesh()
         ctx = self.doc.context()
 
         def job(progress):
             e = services.euclidean_distance(mesh, p, q, context=ctx)
-            progress(0.3, "geodesic distance")
-            g = services.geodesic_distance(mesh, p, q, context=ctx)
-            return e, g
+            if progress(0.2, "geodesic distance") is False:
+                raise Cancelled("the distance measurement was cancelled")
+            try:
+                g, err = services.geodesic_distance(mesh, p, q, context=ctx), None
+            except Cancelled:
+                raise
+            except Exception as exc:  # noqa: BLE001 - the straight line still answers
+                g, err = None, exc
+            if progress(1.0, "geodesic distance") is False:
+                raise Cancelled("the distance measurement was cancelled")
+            return e, g, err
 
         def done(result):
-            e, g = result
+            e, g, err = result
             self.meas.add(e, {"segment": [list(p), list(q)]})
-            path = services.record_path(g)
-            self.meas.add(g, {"path": path.tolist() if path is not None else None})
+            ev = services.record_dict(e).get("value", 0.0)
+            if g is not None:
+                path = services.record_path(g)
+                self.meas.add(g, {"path": path.tolist() if path is not None else None})
+                gd = services.record_dict(g)
+                used = (gd.get("inputs") or {}).get("method_used", "exact")
+                how = "" if used == "exact" else f", {used} method: the exact solver refused " \
+                                                 "this mesh (Mesh ▸ Clean repairs it)"
+                self.status.emit(f"distance: {ev:.3f} mm (geodesic {gd.get('value', 0):.3f} mm"
+                                 f"{how})")
+            else:
+                self.status.emit(f"distance: {ev:.3f} mm (no geodesic: {err})")
+                self.reporter.report("No geodesic distance (the straight line is kept)", err)
             self.meas.clear_picks()
-            self.status.emit(f"distance: {services.record_dict(e).get('value', 0):.3f} mm "
-                             f"(geodesic {services.record_dict(g).get('value', 0):.3f} mm)")
 
-        self._start(job, "Measuring the distance", done)
+        self._start(job, "Measuring the distance", done,
+                    on_cancel=lambda: self.meas.clear_picks())
 
     def brush(self, center, radius: float | None = None) -> None:
         """Add the vertices within ``radius`` mm of ``center`` to the region (sphere brush)."""
@@ -443,22 +596,37 @@ class Controller(QObject):
                           layer: str | None) -> None:
         """Orthographic rasters of ``sides`` at ``pixel`` mm/pixel, the chosen layer projected.
 
-        DEM, mask and layer TIFFs, PNG with scale bar and JSON sidecar per side in ``folder``.
+        ``sides`` are principal sides, ``"best"`` (the side with the most relief) and
+        ``"view"`` (the 3-D view's direction and up). ``layer`` is a layer id (or an array of
+        the surface): the layer itself is projected, whatever its array is called (two VO
+        layers both hold ``vo``; each gets its own name in the files). DEM, mask and layer
+        TIFFs, PNG with scale bar and JSON sidecar per side in ``folder``.
         """
         try:
-            mesh = self._mesh_with_layer(layer)
+            mesh, array = self._layer_export(layer)
         except ValueError as exc:
             self.reporter.report("Cannot project", exc)
             return
         stem = Path(self.doc.path).stem if self.doc.path else "mesh"
+        named = [s for s in sides if s != "view"]
+        directions = up = None
+        if "view" in sides:
+            view = self.viewer.view_direction() if self.viewer else (0.0, 0.0, -1.0)
+            directions = [tuple(view)]
+            up = self.viewer.view_up() if self.viewer else None
 
         def job(progress):
-            rasters = services.project(mesh, sides=list(sides), pixel=pixel, layer=layer,
-                                       progress=progress)
+            rasters = services.project(mesh, sides=named, pixel=pixel, layer=array,
+                                       progress=progress) if named else []
+            if directions:              # its own call: the view's up must not turn the sides
+                rasters += services.project(mesh, sides=[], pixel=pixel, layer=array,
+                                            directions=directions, up=up)
             os.makedirs(folder, exist_ok=True)
             written: list[str] = []
             for r in rasters:
-                written += services.save_raster(r, folder, stem, layer)
+                if r.side.startswith("dir"):
+                    r.side = "view"
+                written += services.save_raster(r, folder, stem, array)
             return written
 
         def done(written):
@@ -468,24 +636,66 @@ class Controller(QObject):
 
         self._start(job, "Projecting", done)
 
-    def _mesh_with_layer(self, array: str | None):
-        """The shown surface carrying the named layer array (arrays live on layer meshes)."""
+    def export_array_names(self) -> dict[str, dict[str, str]]:
+        """Unique array names of the shown surface's layers: ``{layer id: {array: name}}``.
+
+        A layer's arrays keep their names unless another layer already uses one (two VO
+        layers); the later ones then get the layer id appended (``vo_L3``).
+        """
+        surface = self.doc.surface_mesh()
+        taken = set(surface.point_data.keys())
+        out: dict[str, dict[str, str]] = {}
+        for lay in self.doc.layers:
+            if lay.kind != "scalar" or lay.surface != self.doc.active_surface or \
+                    lay.data is None or lay.id == SCAN_COLOURS:   # the surface's own arrays
+                continue
+            names = {}
+            for name in lay.data.point_data.keys():
+                new = name if name not in taken else f"{name}_{lay.id}"
+                taken.add(new)
+                names[name] = new
+            out[lay.id] = names
+        return out
+
+    def _layer_export(self, key: str | None):
+        """The shown surface carrying one layer's values, and that array's unique name."""
         mesh = self.doc.surface_mesh()
-        if array is None or array in mesh.point_data:
-            return mesh
+        if key is None:
+            return mesh, None
+        lays = [x for x in self.doc.layers if x.kind == "scalar"
+                and x.surface == self.doc.active_surface]
+        lay = next((x for x in lays if x.id == key), None)
+        if lay is None:
+            if key in mesh.point_data.keys():
+                return mesh, key
+            lay = next((x for x in lays if x.array == key), None)   # an array name (scripts)
+        if lay is None or lay.array is None:
+            raise ValueError(f"no layer {key!r} on the shown surface")
+        if lay.id == SCAN_COLOURS:
+            return mesh, lay.array
         import pyvista as pv
 
+        name = self.export_array_names()[lay.id][lay.array]
         out = pv.PolyData()
         out.shallow_copy(mesh)
-        for lay in self.doc.layers:
-            if lay.kind == "scalar" and lay.surface == self.doc.active_surface and \
-                    array in lay.data.point_data:
-                out.point_data[array] = lay.data.point_data[array]
-                return out
-        raise ValueError(f"no layer has the array {array!r}")
+        out.point_data[name] = lay.data.point_data[lay.array]
+        return out, name
+
+    def _mesh_with_layer(self, array: str | None):
+        """The shown surface carrying the named layer (a layer id or an array name)."""
+        return self._layer_export(array)[0]
 
     def layer_arrays(self) -> list[tuple[str, str]]:
+        """(name, array) of the scalar layers of the shown surface."""
         return [(lay.name, lay.array) for lay in self.doc.layers
+                if lay.kind == "scalar" and lay.surface == self.doc.active_surface]
+
+    def layer_choices(self) -> list[tuple[str, str]]:
+        """(name, layer id) of the scalar layers of the shown surface: the export choices.
+
+        Two layers with the same array are two choices.
+        """
+        return [(lay.name, lay.id) for lay in self.doc.layers
                 if lay.kind == "scalar" and lay.surface == self.doc.active_surface]
 
     def save_mesh(self, path: str) -> None:
@@ -502,10 +712,17 @@ class Controller(QObject):
         out = pv.PolyData()
         out.shallow_copy(surface)
         out.field_data.update(surface.field_data)
+        names_of = self.export_array_names()
+        legend = {}
         for lay in self.doc.layers:
-            if lay.kind == "scalar" and lay.surface == self.doc.active_surface:
-                for name in lay.data.point_data.keys():
-                    out.point_data[name] = lay.data.point_data[name]
+            if lay.id in names_of:
+                for name, new in names_of[lay.id].items():
+                    out.point_data[new] = lay.data.point_data[name]
+                    legend[new] = lay.name
+        if legend:
+            from stelaevis._core import names
+
+            names.write_json(out, names.LAYER_NAMES, legend)
         if self.doc.active is not None and self.viewer is not None and \
                 self.viewer.last_display is not None:
             from stelaevis._core import names
@@ -558,10 +775,13 @@ class Controller(QObject):
                 "this mesh has no file: save it first (File ▸ Save mesh), then open that file"))
             return
         res = self.guard("Cannot save the project", projectfile.save, path, self.doc,
-                         self.meas, self.sections, self.light)
+                         self.meas, self.sections, self.light, camera=self._camera())
         if res is not None:
             self.project_path = str(res)
             self.status.emit(f"saved project {res}")
+
+    def _camera(self) -> dict | None:
+        return self.viewer.camera_state() if self.viewer is not None else None
 
     def open_project(self, path: str) -> None:
         data = self.guard("Cannot open the project", projectfile.load, path)
@@ -621,6 +841,8 @@ class Controller(QObject):
                 self.light.update(light)
                 self.viewer.set_light(light.get("azimuth", 45.0), light.get("elevation", 20.0),
                                       raking=light.get("raking", True))
+            if self.viewer is not None:
+                self.viewer.set_camera_state(data.get("camera"))
             self.project_path = str(path)
             self.opened.emit(mesh_path)
 
@@ -632,7 +854,7 @@ class Controller(QObject):
             return
         try:
             projectfile.save(self.recovery_path, self.doc, self.meas, self.sections,
-                             self.light)
+                             self.light, camera=self._camera())
             self.last_autosave = time.time()
         except Exception as exc:  # noqa: BLE001 - autosave must never interrupt work
             self.status.emit(f"autosave failed: {exc}")
@@ -649,17 +871,37 @@ class Controller(QObject):
         folder = self.recovery_path.parent
         if not folder.is_dir():
             return None
+        from PySide6.QtCore import QLockFile
+
         found = []
         for f in folder.glob("recovery-*.stelaevis.json"):
             if f == self.recovery_path:
                 continue
-            alive = f.with_name(f.name.replace(".stelaevis.json", ".alive"))
+            lock = f.with_name(f.name.replace(".stelaevis.json", ".lock"))
+            if lock.exists():
+                # the owner's lock: taken at once when its process is gone (a crash)
+                probe = QLockFile(str(lock))
+                probe.setStaleLockTime(0)
+                if not probe.tryLock(0):
+                    continue                      # that session is alive
+                probe.unlock()                    # its owner is gone: so is its heartbeat
+                dead = f.with_name(f.name.replace(".stelaevis.json", ".alive"))
+                try:
+                    dead.unlink(missing_ok=True)
+                except OSError:
+                    pass
+            else:                                 # no lock (an older version): the heartbeat
+                alive = f.with_name(f.name.replace(".stelaevis.json", ".alive"))
+                try:
+                    fresh = alive.exists() and time.time() - alive.stat().st_mtime < STALE_S
+                except OSError:
+                    fresh = False
+                if fresh:
+                    continue
             try:
-                fresh = alive.exists() and time.time() - alive.stat().st_mtime < STALE_S
-            except OSError:
-                fresh = False
-            if not fresh:
                 found.append((f.stat().st_mtime, str(f)))
+            except OSError:
+                continue
         return max(found)[1] if found else None
 
     def discard_recovery(self, path: str | os.PathLike | None = None) -> None:
@@ -668,7 +910,9 @@ class Controller(QObject):
 
         target = Path(path) if path is not None else self.recovery_path
         alive = target.with_name(target.name.replace(".stelaevis.json", ".alive"))
-        for f in (target, alive):
+        lock = target.with_name(target.name.replace(".stelaevis.json", ".lock"))
+        others = (alive,) if target == self.recovery_path else (alive, lock)
+        for f in (target, *others):
             if f.exists():
                 f.unlink()
         cdir = projectfile.cache_dir(target)
@@ -693,7 +937,10 @@ class Controller(QObject):
         self._queue.clear()
         self.runner.cancel()
         self.runner.wait(30000)
+        if self.process_worker is not None:
+            self.process_worker.close()
         if clean_exit:
             self.discard_recovery()
         elif self.alive_path.exists():
             self.alive_path.unlink()
+        self.lock.unlock()

@@ -118,6 +118,11 @@ def clean(mesh):
     return _fn("clean")(mesh)
 
 
+def rescale(mesh, factor=None, *, a=None, b=None, length=None):
+    """The mesh scaled by ``factor``, or so that ``|b - a|`` becomes ``length`` mm."""
+    return _fn("rescale")(mesh, factor, a=a, b=b, length=length)
+
+
 def write(mesh, path: str, overwrite: bool = True) -> None:
     _fn("write")(mesh, path, overwrite=overwrite)
 
@@ -200,6 +205,21 @@ def grey_map(values, *, clip=(0.1, 0.9), invert: bool = False, mask=None):
     lo, hi = clip
     return np.asarray(fn(values, lower=float(lo), upper=float(hi), invert=bool(invert),
                          mask=mask))
+
+
+def grey_limits(values, *, clip=(0.1, 0.9), mask=None):
+    """The values drawn black and white by :func:`grey_map` (a colour bar's range), or None."""
+    from stelaevis.documents.colour import grey_limits as _limits
+
+    lo, hi = clip
+    return _limits(values, lower=float(lo), upper=float(hi), mask=mask)
+
+
+def quantity(array: str) -> tuple[str, str]:
+    """``(quantity in plain words, unit)`` of a point array, for legends."""
+    from stelaevis._core import names
+
+    return names.quantity(array)
 
 
 def _field(mesh, key, kind):
@@ -363,10 +383,16 @@ def save_profile(profile, path: str) -> None:
 
 
 # --- projection, drawings ----------------------------------------------------------------------
-def project(mesh, *, sides, pixel: float, layer: str | None, progress: ProgressFn | None = None):
-    """Orthographic rasters (list of ``stelaevis.measure.projection.Raster``)."""
+def project(mesh, *, sides, pixel: float, layer: str | None, directions=None, up=None,
+            progress: ProgressFn | None = None):
+    """Orthographic rasters (list of ``stelaevis.measure.projection.Raster``).
+
+    ``sides`` may name ``"best"`` (the side with the most relief); ``directions`` adds views
+    along those directions with ``up`` as the image up.
+    """
     fn = _fn("project")
-    return fn(mesh, sides=list(sides), pixel=float(pixel), layer=layer, progress=progress)
+    return fn(mesh, sides=list(sides), pixel=float(pixel), layer=layer,
+              directions=directions, up=up, progress=progress)
 
 
 def save_raster(raster, folder: str, stem: str, layer: str | None = None) -> list[str]:

@@ -15,14 +15,16 @@ from stelaevis._core import names as N
 from stelaevis._core.declaration import REQUIRED, Capability, Param, Preset
 
 # --- shared parameter texts -----------------------------------------------------------------
-_UNITS = Param("units", "choice", "auto", choices=("auto", "mm", "cm", "m"), label="Units",
-               help="Unit of the file's coordinates: auto uses the unit the file states, else "
-                    "a guess from the size (announced)")
+_UNITS = Param("units", "str", "auto", label="Units", metavar="UNIT",
+               help="Unit of the file's coordinates: auto (the unit the file states when the "
+                    "size is plausible, else a guess from the size, announced), um (µm), mm, "
+                    "cm, m, or a scale factor in mm per file unit (e.g. 0.0102)")
 _MESH_PATH = Param("path", "str", REQUIRED, positional=True, label="File", filter="FileName",
                    cli=False, gui=False, help="Mesh file (PLY, OBJ, STL, OFF, VTP/VTK/VTU, "
                                               "glTF/GLB)")
-_SEED = Param("seed", "int", 0, minimum=0, maximum=2**31 - 1, label="Seed",
-              help="Random seed of the sampling pattern: the same seed gives the same result.")
+_SEED = Param("seed", "int", 0, minimum=0, maximum=2**31 - 1, label="Sampling pattern",
+              help="Number of the random sampling pattern (the seed): the same number gives "
+                   "the same result.")
 _POINT = "int or (3,) point"
 #: The version of the renames of issue 13 (the old names warn until the next release).
 _SINCE = "0.2"
@@ -70,19 +72,38 @@ VALIDATE = Capability(
 CLEAN = Capability(
     "clean", "stelaevis.io.files:clean", kind="surface", group="Files", label="Clean a mesh",
     cli="clean", batch=True,
-    description="Merge duplicates, drop degenerate faces and unreferenced vertices, orient "
-                "faces consistently outward.",
+    description="Merge duplicates, drop degenerate faces, repair non-manifold edges and "
+                "vertices, drop unreferenced vertices, orient faces consistently outward.",
     params=(
         Param("merge_duplicates", "bool", True, cli="--keep-duplicates",
               help="Merge vertices at exactly the same position"),
         Param("drop_degenerate", "bool", True, cli="--keep-degenerate",
               help="Remove faces with a repeated vertex or zero area"),
+        Param("repair_non_manifold", "bool", True, cli="--keep-non-manifold",
+              help="Split non-manifold vertices and edges into their sheets (an edge of "
+                   "three or more faces that cannot be split keeps two), drop repeated faces"),
         Param("drop_unreferenced", "bool", True, cli="--keep-unreferenced",
               help="Remove vertices no face uses"),
         Param("orient", "bool", True, cli="--no-orient",
               help="Orient faces consistently across manifold edges and outward"),
         Param("seed", "int", 0, cli=False,
               help="Seed of the ray directions of the orientation vote"),
+    ),
+)
+
+RESCALE = Capability(
+    "rescale", "stelaevis.io.files:rescale", kind="surface", group="Files",
+    label="Rescale a mesh", cli="rescale", batch=True,
+    description="Scale a mesh whose unit was wrong: by a factor, or from two points and "
+                "their true distance.",
+    params=(
+        Param("factor", "float", None, optional=True, none_label="from a known distance",
+              minimum=1e-9, maximum=1e9, decimals=6,
+              help="Multiply every coordinate by this (e.g. 0.001: the file was in µm)"),
+        _vec("a", help="First point of a known distance (mm, as the mesh is now)"),
+        _vec("b", help="Second point of a known distance (mm, as the mesh is now)"),
+        Param("length", "float", None, optional=True, unit="mm", minimum=1e-9,
+              help="True distance between a and b in mm (the factor is length / |b - a|)"),
     ),
 )
 
@@ -479,7 +500,8 @@ PROJECT = Capability(
               help="Pixel size, mm/pixel (0.5 mm = 20 px/cm)"),
         Param("sides", "str", "four", label="Sides",
               help="'all' (6), 'four' (front, back, left, right), 'none' or a comma list of "
-                   "front,back,left,right,top,bottom"),
+                   "front,back,left,right,top,bottom,best (best: the side with the most "
+                   "relief)"),
         Param("directions", "any", None, optional=True, cli=False, label="Directions",
               help="Extra viewing directions (3-vectors)"),
         Param("layer", "any", None, optional=True, cli=False, label="Layers",
@@ -591,6 +613,9 @@ GEODESIC_DISTANCE = _measure(
                    "method, ~1% near the source)"),
         Param("path", "bool", True, cli=False, help="Also return the path on the surface"),
         Param("t_coef", "float", 1.0, cli=False, help="Heat-method time coefficient"),
+        Param("fallback", "bool", True, cli="--no-fallback",
+              help="When the exact solver rejects the mesh (non-manifold), answer with the "
+                   "heat method (or the graph distance), named in the record"),
     ),
 )
 EUCLIDEAN_DISTANCE = _measure(
@@ -864,7 +889,7 @@ RADIANCE_SCALING = Capability(
 
 #: Every built-in capability, in the order of menus, help and the GUI's operation list.
 BUILTIN: tuple[Capability, ...] = (
-    READ, WRITE, VALIDATE, CLEAN,
+    READ, WRITE, VALIDATE, CLEAN, RESCALE,
     AMBIENT_OCCLUSION, GREY_MAP,
     CURVATURE, CURVATURE_COLORING, RELIEF_EDGES, ENHANCE,
     EXTRACT_RELIEF, SHERD_AXIS, FIT_AXIS, RELIEF_TABLE,

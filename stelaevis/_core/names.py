@@ -77,6 +77,7 @@ UNIT = "stelaevis_unit"              # text: unit of the coordinates ("mm"), in 
 SOURCE = "stelaevis_source"          # JSON: the file read (path, SHA-256, unit decision)
 HISTORY = "stelaevis_provenance"     # JSON: list of operations (parameters, version, input hash)
 GROUP_NAMES = "group_names"          # JSON: list of OBJ group names (cell array ``group``)
+LAYER_NAMES = "stelaevis_layers"     # JSON: array name -> layer name (a mesh saved by the GUI)
 
 # --- results of the methods ------------------------------------------------------------------
 CURVATURE_LAMBDA = "curvature_lambda"  # number, mm: lambda used by curvature_coloring
@@ -132,6 +133,42 @@ FIXTURE = "fixture"                  # text: the fixture's name
 HOLE_CENTERS = "hole_centers"        # array (k, 3), mm: punch_holes
 HOLE_RADIUS = "hole_radius"          # array (k,), mm: punch_holes
 THICKNESS = "thickness"              # number, mm: slab
+
+
+#: point arrays as a colour bar names them: array -> (quantity in plain words, unit)
+_QUANTITIES = {
+    AO_SPHERE: ("ambient occlusion (sphere)", "fraction"),
+    AO_HEMISPHERE: ("ambient occlusion (hemisphere)", "fraction"),
+    AO_HEMISPHERE_BFRP: ("ambient occlusion (local plane)", "fraction"),
+    SVF: ("sky-view factor", "fraction"),
+    PO: ("positive openness", "rad"),
+    NO: ("negative openness", "rad"),
+    VO: ("obscurance (VO)", "free/solid"),
+    VO_POSITIVE: ("VO above plane", "free/solid"),
+    VO_NEGATIVE: ("VO below plane", "free/solid"),
+    VO_FRACTION: ("free fraction of the ball", "fraction"),
+    GI: ("visible distant lights", "fraction"),
+    MEAN_CURVATURE: ("mean curvature", "1/mm"),
+    GAUSS_CURVATURE: ("Gaussian curvature", "1/mm²"),
+    SHAPE_INDEX: ("shape index", ""),
+    CURVEDNESS: ("curvedness", "1/mm"),
+    PROMINENT_CURVATURE: ("prominent curvature", "1/mm"),
+    CURVATURE_COLOR: ("curvature colouring (atan λκ)", "rad"),
+    ENHANCE_DISPLACEMENT: ("enhancement displacement", "mm"),
+    RELIEF_HEIGHT: ("relief height", "mm"),
+    RELIEF_MASK: ("relief mask", ""),
+    RELIEF_REGION: ("relief region", "id"),
+    GEODESIC_DISTANCE: ("geodesic distance", "mm"),
+    DEPTH: ("depth", "mm"),
+    TRUE_DEPTH: ("design depth", "mm"),
+    CARVED_MASK: ("carved (design)", ""),
+    RGB: ("scan colours", "RGB"),
+}
+
+
+def quantity(array: str) -> tuple[str, str]:
+    """``(quantity, unit)`` of a point array for legends; the array's name and no unit else."""
+    return _QUANTITIES.get(array, (array.replace("_", " "), ""))
 
 
 def _field(mesh, key: str):

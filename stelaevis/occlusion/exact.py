@@ -33,11 +33,15 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from stelaevis._core.errors import InvalidMeshError, InvalidParameterError
 from stelaevis._core.progress import Progress
+
+if TYPE_CHECKING:
+    from stelaevis._core.rays import RayScene
 
 # sub-voxel offsets of the grid origin (fractions of h): keeps column rays off the vertices and
 # edges of meshes generated on regular grids, where Embree may report a hit twice or not at all
@@ -338,6 +342,7 @@ def exact_volumetric_obscurance(
     tile: int = DEFAULT_TILE,
     progress_bar: bool = False,
     progress: Callable[[float, str], bool | None] | None = None,
+    scene: RayScene | None = None,
 ) -> dict[str, np.ndarray | float]:
     """Exact volumetric obscurance per vertex: free over solid volume of the ball B(P, r).
 
@@ -370,6 +375,9 @@ def exact_volumetric_obscurance(
         Show a tqdm bar.
     progress : callable, optional
         ``progress(fraction, message) -> bool | None``; returning False cancels.
+    scene : stelaevis._core.rays.RayScene, optional
+        An Embree scene already built on (V, F) (a mesh context's ``ray_scene``: shared with
+        the ray methods, built once per mesh); default: one built here.
 
     Returns
     -------
@@ -418,7 +426,7 @@ def exact_volumetric_obscurance(
     from scipy import fft
 
     from stelaevis._core.meshutil import signed_volume, unique_edges
-    from stelaevis._core.rays import RayScene
+    from stelaevis._core.rays import RayScene  # noqa: F811 (the run-time import)
 
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
@@ -489,7 +497,8 @@ def exact_volumetric_obscurance(
     Kf = fft.rfftn(Kp, workers=-1)
     del Kp
 
-    scene = RayScene(V, F)
+    if scene is None:
+        scene = RayScene(V, F)
     cache: dict = {}
     C = np.empty(len(V))
     with Progress(len(bricks), "exact VO", progress_bar=progress_bar, progress=progress) as prog:
