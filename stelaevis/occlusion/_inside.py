@@ -776,7 +776,8 @@ class Skirt:
             ev -= np.einsum("ij,ij->i", ev, nv)[:, None] * nv
         ev /= np.maximum(np.linalg.norm(ev, axis=1, keepdims=True), 1e-300)
         self.n_edges = len(hit)
-        L = self._reach(V, F, np.unique(np.r_[a, c]), ev, float(length), threads)
+        L = self._reach(V, F, np.unique(np.r_[a, c]), ev, float(length), threads,
+                        center=center)
         pa, pc = V[a] - center, V[c] - center
         qa, qc = pa + L[a, None] * ev[a], pc + L[c, None] * ev[c]
         P = np.concatenate([pa, pc, qa, qc]).astype(np.float32)
@@ -791,19 +792,21 @@ class Skirt:
         self.points = P
         self.triangles = T
 
-    def _reach(self, V, F, bv, ev, length, threads, samples=16):
+    def _reach(self, V, F, bv, ev, length, threads, samples=16, center=None):
         """Per boundary vertex: how far its band goes (array over all vertices, 0 elsewhere).
 
         The band stops where it comes back towards other surface: at the first sample t
         along it whose distance to the mesh is below t/2 (across a hole of radius a it ends
         at about 4a/3, past the middle, before the far rim; along a cut side or a free outline
-        it runs the full ``length``).
+        it runs the full ``length``). ``center``: the float32 frame of the distance queries
+        (default the vertex centroid; the skirt passes the tracer's, which a tile of a bigger
+        mesh sets to the whole mesh's centroid, :mod:`stelaevis.tiles`).
         """
         o3d = self._o3d
         L = np.zeros(len(V))
         if len(bv) == 0:
             return L
-        c0 = V.mean(axis=0)
+        c0 = V.mean(axis=0) if center is None else np.asarray(center, dtype=np.float64)
         sc = o3d.t.geometry.RaycastingScene()
         sc.add_triangles(o3d.core.Tensor((V - c0).astype(np.float32)),
                          o3d.core.Tensor(F.astype(np.uint32)))

@@ -159,10 +159,17 @@ def ao_halo(params: dict, stats) -> float:
     * the height-field certificate reads the 27 cells of side r around P's cell: 2r;
     * the horizon methods (svf, po, no) cast rays of length r.
 
+    * near an open edge (the vertices within r of one), rays are also stopped by the skirt,
+      a band continuing the open edges ``SKIRT_REACH`` r (2r) past them, whose reach is cut
+      where the band comes within t/2 of other surface (t ≤ 2r along it): r + 2r + r = 4r.
+
     Plus the longest edge twice (faces reaching into those balls are whole) and 2 %.
     """
+    from stelaevis.occlusion.ambient import SKIRT_REACH
+
     r = float(params["radius"])
-    return HALO_MARGIN * 3.0 * r + 2.0 * float(stats.max_edge)
+    reach = max(3.0, 1.0 + 1.5 * float(SKIRT_REACH)) * r
+    return HALO_MARGIN * reach + 2.0 * float(stats.max_edge)
 
 
 def _kinds(p: dict) -> dict:
@@ -215,9 +222,7 @@ def ao_run(tm, p: dict, frame) -> dict:
     dict
         ``arrays`` (per core vertex) and ``extra`` (the open edges the tile owns).
     """
-    from stelaevis._core import _plane_kernels as pk
     from stelaevis._core import names as N
-    from stelaevis._core.neighbours import best_fit_planes
     from stelaevis.occlusion import ambient as A
     from stelaevis.tiles.extract import open_edges
 
@@ -227,13 +232,11 @@ def ao_run(tm, p: dict, frame) -> dict:
     ctx = tile_context(tm, frame)
     kinds = _kinds(p)
     frames = {"bfrp": None, "vertex": None}
-    if "bfrp" in kinds.values():          # the planes of the core vertices only
-        vn_a, va = pk.normals_and_areas(np.ascontiguousarray(V), np.ascontiguousarray(F))
-        pl = best_fit_planes(V, r, vn_a, weights=va, query_points=V[core],
-                             query_normals=vn_a[core], center=frame.center)
-        frames["bfrp"] = np.zeros_like(V)
-        frames["bfrp"][core] = pl.normal
-        del vn_a, va, pl
+    if "bfrp" in kinds.values():
+        # the context's frames, as in-core: the same planes bit for bit at the core vertices
+        # (the open-border chords of VO bisect against the surface and would amplify any
+        # rounding difference), and the ones the open-edge skirt is built with
+        frames["bfrp"] = ctx.frames(r)[0]
     if "vertex" in kinds.values():
         frames["vertex"] = ctx.vertex_normals
     tracer = A.shared_tracer(V, F, r, context=ctx)

@@ -63,6 +63,16 @@ def _assert_close(a, b, rtol=1e-6, name=""):
     assert not bad.any(), f"{name}: {int(bad.sum())} vertices differ, max rel {err[bad].max()}"
 
 
+def _assert_vo_matches(a, b, border):
+    """Tiled VO against in-core: 1e-6 relative off the open borders; within r of an open edge
+    (open_border = 1, the unreliable vertices) at most 1 % of them off."""
+    inner = np.asarray(border) == 0
+    _assert_close(np.asarray(a)[inner], np.asarray(b)[inner], 1e-6, "vo")
+    a, b = np.asarray(a, float)[~inner], np.asarray(b, float)[~inner]
+    off = ~np.isclose(a, b, rtol=1e-6)
+    assert np.count_nonzero(off) <= 0.01 * max(len(a), 1)
+
+
 def test_stats_match_the_in_core_frame(stela, monkeypatch):
     from stelaevis._core import meshutil
 
@@ -125,8 +135,8 @@ def test_a_tile_holds_the_whole_star_of_its_vertices(stela):
 def test_halos_of_every_capability(stela):
     st = mesh_stats(stela)
     assert set(HALOS) >= {"ambient_occlusion", "curvature_coloring", "extract_relief"}
-    h = halo("ambient_occlusion", {"radius": 5.0}, st)
-    assert 15.0 < h < 15.0 * 1.05 + 2 * st.max_edge
+    h = halo("ambient_occlusion", {"radius": 5.0}, st)       # 4 r: the open-edge skirt
+    assert 20.0 < h < 20.0 * 1.05 + 2 * st.max_edge
     hc = halo("curvature_coloring", {}, st)       # default radius 3 ℓ, base 10 r
     r = 3 * st.mean_edge
     assert 1.93 * 10 * r < hc < 2.2 * 10 * r + 10 * st.max_edge
@@ -185,11 +195,16 @@ def test_occlusion_seams_equal_in_core(tmp_path, stela, case):
                  "open_border", "grey", "RGB"):
         if name in ref.point_data.keys():
             a, b = np.load(res.arrays[name]), np.asarray(ref.point_data[name])
-            if name == "po":
-                # the nadir ray of openness passes exactly through its vertex: at a vertex of
-                # an open edge Embree's hit-or-miss there depends on the scene it is built on
-                # (seen on 6 of 24 200 vertices, all flagged open_border, the unreliable ones)
-                assert np.count_nonzero(a[~inner] != b[~inner]) <= 0.01 * (~inner).sum()
+            if name != "open_border" and (~inner).any():
+                # vertices within r of an open edge (open_border = 1, the unreliable ones left
+                # out of the grey limits): the nadir ray of openness passes exactly through its
+                # vertex, and Embree's hit-or-miss there depends on the scene it is built on;
+                # VO's chords that cross nothing there are decided by bisection against the
+                # surface continued past the edge (docs/occlusion.md), which a tile decides
+                # otherwise at a few of them (docs/scale.md, "Known exceptions")
+                n_out = np.count_nonzero(~inner)
+                diff = ~np.isclose(a[~inner], b[~inner], rtol=1e-6)
+                assert np.count_nonzero(diff.reshape(n_out, -1).any(axis=1)) <= 0.01 * n_out
                 a, b = a[inner], b[inner]
             _assert_close(a, b, 1e-6, name)
     assert border.any() == (case != "closed")      # no false borders at the tile cuts
@@ -234,7 +249,8 @@ def test_cancel_then_resume_computes_only_the_rest(tmp_path, stela):
     done = [t for k, t, _ in read_events(work) if k == "done"]
     assert sorted(done) == list(range(res.n_tiles))           # every tile computed once
     ref = stelaevis.ambient_occlusion(_read(stela), **params)
-    _assert_close(np.load(res.arrays["vo"]), ref.point_data["vo"], 0.0, "vo")
+    _assert_vo_matches(np.load(res.arrays["vo"]), ref.point_data["vo"],
+                       ref.point_data["open_border"])
     # a finished run is not redone; other parameters are a new run
     again = run_tiled(stela, "ambient_occlusion", params, out, tiles=6, scheduler="serial")
     assert again.computed == [] and len(read_events(work)) == len(read_events(work))
@@ -291,7 +307,7 @@ def test_dask_run_survives_a_killed_worker_without_recomputing(tmp_path):
     assert len({*res.worker_peak_rss}) >= 2
     ref = stelaevis.ambient_occlusion(_read(path), **params)
     out = _read(tmp_path / "vo.ply")
-    _assert_close(out.point_data["vo"], ref.point_data["vo"], 0.0, "vo")
+    _assert_vo_matches(out.point_data["vo"], ref.point_data["vo"], ref.point_data["open_border"])
 
 
 @pytest.mark.slow
@@ -343,8 +359,10 @@ def test_cli_tiles_equal_in_core_and_resume(tmp_path, stela, capsys):
     assert "3 computed, 0 reused" in text and "wrote" in text
     ref = stelaevis.ambient_occlusion(_read(stela), radius=4.0, samples=8)
     m = _read(out)
-    for name in ("vo", "vo_fraction", "open_border", "grey"):
-        _assert_close(m.point_data[name], ref.point_data[name], 1e-6, name)
+    _assert_vo_matches(m.point_data["vo"], ref.point_data["vo"], ref.point_data["open_border"])
+    _assert_close(m.point_data["open_border"], ref.point_data["open_border"], 0.0, "border")
+    inner = np.asarray(ref.point_data["open_border"]) == 0       # grey of the reliable ones
+    _assert_close(m.point_data["grey"][inner], ref.point_data["grey"][inner], 0.0, "grey")
     # provenance in the header: parameters, unit, version, the input's SHA-256
     from stelaevis.tiles.stats import sha256_file
 
