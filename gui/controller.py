@@ -331,6 +331,8 @@ class Controller(QObject):
         user_values = {p.name: args[p.name] for p in op.params}
         sid = surface or self.doc.active_surface
         mesh = self.doc.surface_mesh(sid)
+        if op.capability == "blend":
+            mesh = self._mesh_with_layers(sid)     # a blend reads the layers computed so far
         # the surface's context, held by the document: the library finds it by the geometry
         # (one hash) and reuses its ray scene, planes and solvers across operations
         self.doc.context(sid)
@@ -393,6 +395,8 @@ class Controller(QObject):
                     operation=op.id, params=dict(values), surface=surface, data=result)
         lay.style.cmap = op.colormap
         lay.style.invert = op.invert
+        if op.capability == "blend":
+            lay.style.clip = (0.0, 1.0)        # a blend is a display value: shown as it is
         try:
             lay.info["summary"] = services.result_summary(op.id, result)
         except Exception as exc:  # noqa: BLE001 - the summary is informative only
@@ -684,6 +688,20 @@ class Controller(QObject):
     def _mesh_with_layer(self, array: str | None):
         """The shown surface carrying the named layer (a layer id or an array name)."""
         return self._layer_export(array)[0]
+
+    def _mesh_with_layers(self, sid: str):
+        """The surface ``sid`` carrying the point arrays of all its scalar layers (shallow)."""
+        import pyvista as pv
+
+        mesh = self.doc.surface_mesh(sid)
+        out = pv.PolyData()
+        out.shallow_copy(mesh)
+        for lay in self.doc.layers:
+            if lay.kind == "scalar" and lay.surface == sid and lay.data is not None:
+                for name in lay.data.point_data.keys():
+                    if name not in out.point_data:
+                        out.point_data[name] = lay.data.point_data[name]
+        return out
 
     def layer_arrays(self) -> list[tuple[str, str]]:
         """(name, array) of the scalar layers of the shown surface."""

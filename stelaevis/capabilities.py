@@ -248,6 +248,50 @@ GREY_MAP = Capability(
     ),
 )
 
+_BLEND_SUN = dict(unit="°", minimum=0.0, maximum=360.0, step=5.0)
+
+BLEND = Capability(
+    "blend", "stelaevis.occlusion.blend:blend", kind="scalar", group="Occlusion",
+    label="Blend (RVT / VAT)", vtk_class="BlendFilter", cli="blend", batch=True,
+    description="A stack of visualisation layers blended per vertex (RVT's blender): the VAT "
+                "recipe (sky-view factor, positive openness, slope, hillshade; Kokalj & Somrak "
+                "2019) or any point arrays with multiply, screen, overlay, soft light, "
+                "luminosity or normal modes and opacities.",
+    outputs=(N.BLEND, N.SVF, N.PO, N.SLOPE, N.HILLSHADE, N.OPEN_BORDER),
+    params=(
+        Param("layers", "str", "vat", label="Layers",
+              help="'vat' (RVT: svf multiply 25 % 0.7-1, po overlay 50 % 68-93°, slope "
+                   "luminosity 50 % 0-50° inverted, hillshade normal 100 % 0-1), or a stack, "
+                   "top first: array:mode:opacity[:min:max][:invert],... (modes normal, "
+                   "multiply, screen, overlay, soft_light, luminosity; opacity in %; min/max "
+                   "in the array's unit, auto = deciles)"),
+        _R.but(help="Analysis radius r in mm: ray length of svf/po/no and the best-fit planes "
+                    "that slope and hillshade are measured against."),
+        _AZ,
+        _EL,
+        Param("sun_azimuth", "float", 315.0, **_BLEND_SUN, label="Sun azimuth",
+              help="Hillshade light azimuth, degrees clockwise from up (RVT: 315°)"),
+        Param("sun_elevation", "float", 35.0, **{**_BLEND_SUN, "maximum": 90.0},
+              label="Sun elevation",
+              help="Hillshade light elevation above the local base plane, degrees (RVT: 35°)"),
+        _vec("up", None, "Up of the object X,Y,Z: the hillshade's north (default: the long "
+                         "principal axis)", unit=""),
+    ),
+    presets=(
+        Preset("blend_vat", label="Blend: VAT (RVT archaeological)", short="VAT",
+               fixed={"layers": "vat"}, show=("radius", "sun_azimuth", "sun_elevation"),
+               display=N.BLEND,
+               description="RVT's Visualisation for Archaeological Topography on the mesh: "
+                           "3D sky-view factor, positive openness, slope and hillshade "
+                           "blended per vertex (carvings dark)."),
+        Preset("blend_layers", label="Blend layers…", short="Blend",
+               show=("layers", "radius"), display=N.BLEND,
+               overrides={"layers": {"default": "vo:multiply:50,curvature_color:normal:100"}},
+               description="Blend any layers already computed (top first): "
+                           "array:mode:opacity[:min:max][:invert]."),
+    ),
+)
+
 # --- D.o.R. ---------------------------------------------------------------------------------
 _FIT_RADIUS = dict(type="float", default=None, optional=True, none_label="auto", unit="mm",
                    minimum=0.05, maximum=200.0, step=0.25, label="Fit radius")
@@ -388,12 +432,14 @@ EXTRACT_RELIEF = Capability(
         Param("base_scale", "float", None, optional=True, none_label="auto", unit="mm",
               minimum=0.1, maximum=1000.0, step=0.5, suggest=8.0, label="Base scale",
               help="Gaussian scale of the base normals in mm: at least the half-width of the "
-                   "widest relief element. Auto: 8 mm (or diagonal / 20)."),
+                   "widest relief element. Auto: chosen from the data (scale-space of the "
+                   "relief height, recorded in relief_info)."),
         Param("mode", "choice", "auto", choices=("auto", "raised", "sunken"), label="Relief",
               help="Raised or sunken (carved) relief; auto detects it."),
         Param("min_area", "float", None, optional=True, none_label="auto", unit="mm²",
               minimum=0.0, maximum=1e6, label="Minimum region area",
-              help="Regions smaller than this are removed. Auto: 40 vertex areas."),
+              help="Regions smaller than this are removed. Auto: a disc of radius 1.5 mean "
+                   "edges."),
         Param("two_pass", "bool", True, cli="--single-pass", gui=False, label="Two passes",
               help="Run a second pass that leaves the relief out of the base normals"),
         Param("adaptive", "bool", True, cli=False, gui=False, label="Adaptive scale",
@@ -411,6 +457,10 @@ EXTRACT_RELIEF = Capability(
               gui=False, label="Solver", help="Linear solver of the height integration"),
         Param("seed", "int", 0, cli=False, gui=False, label="Seed",
               help="Seed of the area-weighted resampling fed to the mixture"),
+        Param("method", "choice", "hysteresis", choices=("hysteresis", "mixture"),
+              label="Threshold",
+              help="hysteresis (mixture seeds grown to 3 base scatters; default) or mixture "
+                   "(the D.o.R. two-Gaussian cut alone)"),
     ),
     presets=(Preset("extract_relief", short="Relief", colormap="coolwarm"),),
 )
@@ -511,6 +561,40 @@ PROJECT = Capability(
         _vec("up", None, "Up hint X,Y,Z (sign of e1; image up of the extra directions)",
              unit=""),
         _vec("front", None, "Outward normal of the front face, X,Y,Z", unit=""),
+    ),
+)
+
+ROLLOUT = Capability(
+    "rollout", "stelaevis.measure.rollout:rollout", kind="raster", group="Measurement",
+    label="Rollout (unrolled surface)", cli="rollout",
+    description="Unroll the surface around an axis onto a cylinder, a cone or a prism's "
+                "developed section: rasters of any layer at a stated pixel size, with per-pixel "
+                "areal and linear distortion, the seam where there is least relief.",
+    params=(
+        Param("surface", "choice", "auto", choices=("auto", "cylinder", "cone", "prism"),
+              label="Surface",
+              help="Developable reference: auto (a prism when the section's radius varies "
+                   "> 4 %, a cone when it tapers > 1°, else a cylinder), cylinder, cone, prism"),
+        Param("pixel", "float", 0.5, unit="mm", minimum=1e-3, maximum=100.0, step=0.1,
+              decimals=3, label="Pixel size", help="Pixel size of the developed plane, mm/pixel"),
+        Param("layer", "any", None, optional=True, cli=False, label="Layers",
+              help="Point array(s) rolled out (vo, blend, curvature_color, RGB...)"),
+        _vec("axis_point", None, "A point of the axis X,Y,Z (with --axis-direction; default: "
+                                 "fitted)"),
+        _vec("axis_direction", None, "Axis direction DX,DY,DZ (image up; default: the "
+                                     "sherd-axis fit, or the long principal axis for a "
+                                     "prism)", unit="", metavar="DX,DY,DZ"),
+        _vec("up", None, "Up hint X,Y,Z: the fitted axis is turned toward it (default: the "
+                         "rim for the sherd-axis fit, else +z or +y)", unit=""),
+        Param("seam", "float", None, optional=True, none_label="least relief", unit="°",
+              label="Seam angle",
+              help="Seam angle about the axis, degrees from e1 (default: where there is "
+                   "least relief)"),
+        Param("max_stretch", "float", None, optional=True, none_label="keep all",
+              minimum=1.0, label="Max stretch",
+              help="Drop triangles whose linear distortion exceeds this (1.05 = 5 %)"),
+        Param("margin_px", "int", 2, cli="--margin", minimum=0, label="Margin",
+              help="Empty pixels around the development"),
     ),
 )
 
@@ -890,10 +974,10 @@ RADIANCE_SCALING = Capability(
 #: Every built-in capability, in the order of menus, help and the GUI's operation list.
 BUILTIN: tuple[Capability, ...] = (
     READ, WRITE, VALIDATE, CLEAN, RESCALE,
-    AMBIENT_OCCLUSION, GREY_MAP,
+    AMBIENT_OCCLUSION, GREY_MAP, BLEND,
     CURVATURE, CURVATURE_COLORING, RELIEF_EDGES, ENHANCE,
     EXTRACT_RELIEF, SHERD_AXIS, FIT_AXIS, RELIEF_TABLE,
-    CROSS_SECTION, SECTION_FROM_LINE, PROJECT, ORIENT, PLATE,
+    CROSS_SECTION, SECTION_FROM_LINE, PROJECT, ORIENT, PLATE, ROLLOUT,
     VOLUME, GEODESIC_DISTANCE, EUCLIDEAN_DISTANCE, CARVING_DEPTH, CARVING_VOLUME, REGION_AREA,
     GEODESIC_FIELD, DEPTH_MAP,
     RELIGHT, RELIGHT_STACK, EXAGGERATED_SHADING, RADIANCE_SCALING,

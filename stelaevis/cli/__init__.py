@@ -31,6 +31,7 @@ COMMANDS = [
     "section",
     "project",
     "plate",
+    "rollout",
     "relight",
     "batch",
     "sample",
