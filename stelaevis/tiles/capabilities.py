@@ -539,6 +539,11 @@ def relief_resolve(params: dict, stats) -> dict:
         raise InvalidParameterError(f"mode must be auto, raised or sunken, not {p['mode']!r}")
     if p["covariance"] == "auto":       # decided from all heights at once: tied when tiled
         p["covariance"] = "tied"
+    if p.get("method") == "hysteresis":
+        # the hysteresis growth runs over the whole mesh's vertex graph: tiled, the relief is
+        # the mixture cut (recorded in the manifest and the output's comment)
+        p["method"] = "mixture"
+        p["tiled_note"] = "method hysteresis -> mixture (its growth needs the whole mesh)"
     if p["covariance"] not in ("tied", "full"):
         raise InvalidParameterError("covariance must be 'tied' or 'full' when tiled ('auto' "
                                     "decides from all relief heights at once)")

@@ -317,7 +317,8 @@ def test_relief_base_levels_are_reconciled(tmp_path, stela):
     res = run_tiled(stela, "extract_relief", {"base_scale": 3.0}, tmp_path / "rel",
                     tiles=3, scheduler="serial")
     assert res.n_tiles >= 3 and res.finish["pairs"] >= 2
-    ref = stelaevis.extract_relief(_read(stela), base_scale=3.0)
+    assert res.params["method"] == "mixture"          # hysteresis needs the whole graph
+    ref = stelaevis.extract_relief(_read(stela), base_scale=3.0, method="mixture")
     h = np.load(res.arrays["relief_height"])
     d = np.abs(h - np.asarray(ref.point_data["relief_height"]))
     assert np.median(d) < 0.01 and np.percentile(d, 95) < 0.05      # mm; relief ~1.5 mm
