@@ -144,6 +144,13 @@ class MeshContext:
         when ``faces`` is given.
     faces : (M, 3) int array, optional
         Triangles, with ``mesh`` the points.
+    center : (3,) float, optional
+        The float32 frame of the ray scene and the origin of the best-fit-plane grids (default:
+        the vertex centroid). A tile of a bigger mesh passes the whole mesh's centroid
+        (:mod:`stelaevis.tiles`), so that its scene and frames are the in-core ones.
+    mean_edge : float, optional
+        The mean edge length ℓ̄ to use (default: measured on this surface); a tile passes the
+        whole mesh's.
 
     Examples
     --------
@@ -152,9 +159,13 @@ class MeshContext:
     >>> out = stelaevis.ambient_occlusion(mesh, radius=8.0, context=ctx)   # same ray scene
     """
 
-    def __init__(self, mesh, faces=None):
+    def __init__(self, mesh, faces=None, *, center=None, mean_edge: float | None = None):
         V, F = _arrays(mesh, faces)
         self._init(V, F, None)
+        if center is not None:          # tiling hooks (stelaevis.tiles): the whole mesh's frame
+            self._center = np.asarray(center, dtype=np.float64).reshape(3).copy()
+        if mean_edge is not None:
+            self._mean_edge = float(mean_edge)
         with _registry_lock:
             _held.add(self)
 
@@ -172,6 +183,8 @@ class MeshContext:
         self._locks: dict[Hashable, threading.RLock] = {}
         self._radii: OrderedDict[float, None] = OrderedDict()
         self._generation = 0
+        self._center = None             # None: the vertex centroid (see __init__)
+        self._mean_edge = None          # None: measured
         #: how many times each key was built (diagnostics, tests)
         self.builds: Counter = Counter()
         if digest is not None:
@@ -311,7 +324,8 @@ class MeshContext:
             e, c = meshutil.unique_edges(self._F)
             boundary = e[c == 1]
             return {"closed": len(boundary) == 0, "boundary": boundary,
-                    "mean_edge": meshutil.mean_edge_length(self._V, self._F, edges=e)}
+                    "mean_edge": meshutil.mean_edge_length(self._V, self._F, edges=e)
+                    if self._mean_edge is None else self._mean_edge}
 
         return self.cached("edge_facts", build)
 
@@ -357,7 +371,7 @@ class MeshContext:
         """
         from stelaevis._core.rays import RayScene
 
-        return self.cached("ray_scene", lambda: RayScene(self._V, self._F))
+        return self.cached("ray_scene", lambda: RayScene(self._V, self._F, center=self._center))
 
     # ---------------------------------------------------------------- per radius
     def frames(self, radius: float, *, progress_bar: bool = False, progress=None):
@@ -373,7 +387,8 @@ class MeshContext:
             from stelaevis._core.neighbours import mesh_best_fit_planes
 
             pl = mesh_best_fit_planes(self._V, self._F, float(radius),
-                                      progress_bar=progress_bar, progress=progress)
+                                      progress_bar=progress_bar, progress=progress,
+                                      center=self._center)
             return pl.normal, pl.t1, pl.t2
 
         return self.cached("frames", build, radius=radius)

@@ -161,6 +161,7 @@ def best_fit_planes(
     min_support: int = 5,
     progress_bar: bool = False,
     progress=None,
+    center: np.ndarray | None = None,
 ) -> Planes:
     """Best-fit regression plane within ``radius`` (mm) of each vertex (or of ``query_points``).
 
@@ -204,6 +205,10 @@ def best_fit_planes(
         Points with fewer vertices than this in their ball are ``degenerate``.
     progress_bar, progress
         See :class:`~stelaevis._core.progress.Progress`.
+    center : (3,) float, optional
+        The point whose rounding to a multiple of ``radius`` is the origin of the moments and
+        of the aggregation grids (default: the vertex centroid). A tile of a bigger mesh passes
+        the whole mesh's centroid, so that its cells and planes are the in-core ones.
 
     Returns
     -------
@@ -230,11 +235,12 @@ def best_fit_planes(
         return _best_fit_planes_numpy(V, radius, N, weights=w, cell=cell, exact=exact,
                                       query_points=Q, query_normals=QN, chunk=chunk,
                                       min_support=min_support, progress_bar=progress_bar,
-                                      progress=progress)
+                                      progress=progress, center=center)
     # the origin is rounded to a multiple of the radius so that the aggregation grids (cell,
     # r/3) sit at fixed absolute positions; moments are taken about it (no cancellation)
     total, lo, hi = pk.bounds(V)
-    origin = np.round(total / len(V) / radius) * radius
+    ref = total / len(V) if center is None else np.asarray(center, dtype=np.float64)
+    origin = np.round(ref / radius) * radius
     nq = len(Q)
     m = max(1, int(np.ceil(radius / cell)))      # coarse voxels of m cells: ≥ r wide
     with Progress(nq + nq, "best-fit planes", progress_bar=progress_bar,
@@ -305,6 +311,7 @@ def mesh_best_fit_planes(
     min_support: int = 5,
     progress_bar: bool = False,
     progress=None,
+    center: np.ndarray | None = None,
 ) -> Planes:
     """Best-fit planes at the vertices of a triangle mesh, area-weighted (ALGORITHMS.md §0.3).
 
@@ -324,7 +331,7 @@ def mesh_best_fit_planes(
         checks them; the kernel does not).
     radius : float
         Ball radius r in mm.
-    cell, exact, min_support, progress_bar, progress
+    cell, exact, min_support, progress_bar, progress, center
         As in :func:`best_fit_planes`.
 
     Returns
@@ -338,7 +345,7 @@ def mesh_best_fit_planes(
     vn, va = pk.normals_and_areas(V, F)
     return best_fit_planes(V, radius, vn, weights=va, cell=cell, exact=exact,
                            min_support=min_support, progress_bar=progress_bar,
-                           progress=progress)
+                           progress=progress, center=center)
 
 
 def _best_fit_planes_numpy(
@@ -355,6 +362,7 @@ def _best_fit_planes_numpy(
     min_support: int = 5,
     progress_bar: bool = False,
     progress=None,
+    center: np.ndarray | None = None,
 ) -> Planes:
     """The numpy/scipy implementation of :func:`best_fit_planes`.
 
@@ -371,7 +379,8 @@ def _best_fit_planes_numpy(
     cell = float(radius) / 6.0 if cell is None else float(cell)
     # centred moments (no cancellation in the covariance); the origin is rounded to a multiple
     # of the radius so that the aggregation grids (r/6, r/3) sit at fixed absolute positions
-    origin = np.round(V.mean(axis=0) / float(radius)) * float(radius)
+    ref = V.mean(axis=0) if center is None else np.asarray(center, dtype=np.float64)
+    origin = np.round(ref / float(radius)) * float(radius)
     Vc, Qc = V - origin, Q - origin  # centred moments: no cancellation in the covariance
     inv, W, S1, S2, SN, C = _aggregate(Vc, N, w, cell)
     cnt = np.bincount(inv, minlength=len(W)).astype(np.float64)
