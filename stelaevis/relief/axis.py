@@ -357,7 +357,9 @@ def fit_axis(
         mean edge length; 0 uses the area-weighted vertex normals.
     up : None, "wider" or (3,) vector
         Orientation of the direction: towards ``up`` (a rough vector in the input frame), or, by
-        default ("wider"), towards the end where the outer surface is wider (the rim of open
+        default ("wider"), towards the rim: away from the base when the surface closes across
+        the axis at one end only (a whole vessel: a flask's base, not its wider belly, goes
+        down), otherwise towards the end where the outer surface is wider (the rim of open
         forms: bowls, plates, cups; give ``up`` for closed forms).
     min_condition, min_position_condition, max_angle_error : float
         Ill-posedness limits (see Raises); ``max_angle_error`` in degrees.
@@ -542,12 +544,19 @@ def fit_axis(
             if upv @ direction < 0:
                 direction = -direction
         elif up in (None, "wider"):
-            outer = used & (np.einsum("ij,ij->i", Nrm, radial) > 0)
-            sel = outer if outer.sum() >= 10 else np.ones(len(V), bool)
-            zs, rs = z[sel], rho[sel]
-            lo, hi = np.quantile(zs, [0.15, 0.85])
-            if rs[zs <= lo].mean() > rs[zs >= hi].mean():
-                direction = -direction
+            base = _closed_end(z, rho)
+            if base is not None:
+                # a whole vessel: its base closes across the axis, its mouth does not (a
+                # flask or a jar is wider at the belly than at the rim): the rim goes up
+                if base > 0:
+                    direction = -direction
+            else:
+                outer = used & (np.einsum("ij,ij->i", Nrm, radial) > 0)
+                sel = outer if outer.sum() >= 10 else np.ones(len(V), bool)
+                zs, rs = z[sel], rho[sel]
+                lo, hi = np.quantile(zs, [0.15, 0.85])
+                if rs[zs <= lo].mean() > rs[zs >= hi].mean():
+                    direction = -direction
         else:
             raise InvalidParameterError(f"up must be None, 'wider' or a vector, not {up!r}")
         zc = (c0 - point) @ direction
@@ -562,6 +571,24 @@ def fit_axis(
         result.profile_r, result.profile_z = _profile(mesh, result.transform)
         prog.advance()
     return result
+
+
+def _closed_end(z, rho, band: float = 0.04, near: float = 0.15, count: int = 3) -> int | None:
+    """The end of the axis where the surface closes across it (a vessel's base), if only one.
+
+    An end is closed when at least ``count`` vertices within ``band`` x the height of it lie
+    within ``near`` x the largest radius of the axis. Returns -1 (the low end, z small), +1
+    (the high end) or None (neither, e.g. a wall sherd, or both: a closed form).
+    """
+    if len(z) == 0:
+        return None
+    h = float(z.max() - z.min())
+    lim = near * float(rho.max())
+    closed = [int(np.count_nonzero(rho[sel] < lim)) >= count
+              for sel in (z <= z.min() + band * h, z >= z.max() - band * h)]
+    if closed[0] == closed[1]:
+        return None
+    return 1 if closed[1] else -1
 
 
 def _drawing_transform(V, res: AxisResult) -> np.ndarray:

@@ -146,3 +146,40 @@ def test_accessor_and_result_roundtrip():
     again = axis.AxisResult.from_dict(res.to_dict())
     np.testing.assert_allclose(again.direction, res.direction)
     np.testing.assert_allclose(out.field_data["axis_source_direction"], res.direction)
+
+
+def _jar(seed=3):
+    """A whole jar: flat base (r 0..30 at z = 0), belly r = 50 at z = 35, neck r = 15 at z = 90,
+    open at the mouth; wider at the belly than at the rim (the "wider" end is not the rim).
+    Randomly moved. Returns (mesh, direction from the base to the mouth)."""
+    from scipy.spatial.transform import Rotation
+
+    zs = np.linspace(0, 90, 91)
+    rs = np.interp(zs, [0, 35, 75, 90], [30, 50, 18, 15])
+    prof = np.vstack([np.column_stack([np.linspace(0, 30, 16)[:-1], np.zeros(15)]),
+                      np.column_stack([rs, zs])])
+    line = pv.lines_from_points(np.column_stack([prof[:, 0], np.zeros(len(prof)), prof[:, 1]]))
+    surf = line.extrude_rotate(resolution=90, capping=False).triangulate().clean()
+    Rm = Rotation.random(random_state=seed).as_matrix()
+    V = np.asarray(surf.points) @ Rm.T + np.array([10.0, -40.0, 25.0])
+    return pv.PolyData(V, surf.faces), Rm @ np.array([0.0, 0, 1])
+
+
+def test_whole_vessel_rim_up_not_the_wider_belly(tmp_path):
+    import re
+
+    mesh, d_true = _jar()
+    res = axis.fit_axis(mesh)
+    # the base closes across the axis: the direction points to the mouth (the rim)
+    assert float(res.direction @ d_true) > np.cos(np.radians(1.0))
+    out = axis.write_profile(res, tmp_path / "jar.svg")
+    txt = open(out).read()
+    pts = np.array([[float(a), float(b)] for a, b in re.findall(r"([\d.]+),([\d.]+)", txt)])
+    top = pts[np.argmin(pts[:, 1])]         # SVG y grows downwards: the top of the drawing
+    bottom = pts[np.argmax(pts[:, 1])]
+    margin = 5.0
+    # the rim (r = 15 mm) at the top of the drawing, the base (r 0..30, z = 0) at the bottom
+    assert top[0] - margin == pytest.approx(15.0, abs=1.0)
+    assert bottom[1] - top[1] == pytest.approx(90.0, abs=1.0)
+    # the wall sherd keeps the rule of open forms (no end closes across its axis)
+    assert axis._closed_end(np.linspace(0, 60, 50), np.full(50, 50.0)) is None
