@@ -21,6 +21,7 @@ from PySide6.QtWidgets import (  # noqa: E402
     QDialog,
     QDockWidget,
     QFileDialog,
+    QInputDialog,
     QLabel,
     QMessageBox,
     QProgressBar,
@@ -192,9 +193,35 @@ class StelaevisWindow(MainWindow):
                           ("Side", self.plotter.view_yz)):
             self._action(v, label, lambda _=False, fn=fn: (fn(), self.viewer.render()))
         v.addSeparator()
+        self._action(v, "Save &viewpoint…", self.save_viewpoint_dialog,
+                     tip="Name the current view; projects keep the named viewpoints")
+        self.viewpoints_menu = v.addMenu("View&points")
+        self.ctrl.viewpoints_changed.connect(self._refresh_viewpoints)
+        self._refresh_viewpoints()
+        v.addSeparator()
         for dock in (self.left_dock, self.measure_dock, self.section_dock):
             v.addAction(dock.toggleViewAction())
         self._refresh_recent()
+
+    def save_viewpoint_dialog(self) -> None:
+        """View ▸ Save viewpoint…: ask a name, keep the camera under it."""
+        n = len(self.ctrl.viewpoints) + 1
+        name, ok = QInputDialog.getText(self, "Save viewpoint", "Name of this view:",
+                                        text=f"View {n}")
+        if ok and name.strip():
+            self.ctrl.save_viewpoint(name)
+
+    def _refresh_viewpoints(self) -> None:
+        m = self.viewpoints_menu
+        m.clear()
+        for name in self.ctrl.viewpoints:
+            act = m.addAction(name)
+            act.setToolTip(f"Go to the viewpoint {name!r}")
+            act.triggered.connect(lambda _=False, n=name: self.ctrl.restore_viewpoint(n))
+        if not self.ctrl.viewpoints:
+            act = m.addAction("(none saved: View ▸ Save viewpoint…)")
+            act.setEnabled(False)
+        m.setEnabled(True)
 
     def _history_changed(self) -> None:
         doc = self.ctrl.doc
@@ -323,8 +350,8 @@ class StelaevisWindow(MainWindow):
             rep = doc.report
             self.processing.set_mesh_size(getattr(rep, "diagonal_mm", None),
                                           getattr(rep, "mean_edge_length_mm", None))
-            self.report.show_report(services.report_text(rep), services.report_needs_cleaning(
-                rep), services.feature("clean")[0])
+            self.report.show_report(services.report_text(rep), services.clean_advice(
+                rep, doc.cleaned), services.feature("clean")[0])
         sname = "original mesh" if doc.active_surface == "original" else \
             doc.layer(doc.active_surface).name if doc.is_open else ""
         self.processing.set_target(f"Runs on: {sname}" if doc.is_open else "")

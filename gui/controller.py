@@ -51,6 +51,7 @@ class Controller(QObject):
     exported = Signal(list)
     parameter_suggested = Signal(str, str, object)   # operation, parameter, value taken
     rescale_points = Signal(tuple, tuple)             # two points picked for Mesh ▸ Rescale
+    viewpoints_changed = Signal()
 
     def __init__(self, reporter: ErrorReporter, parent=None):
         super().__init__(parent)
@@ -67,6 +68,7 @@ class Controller(QObject):
         #: what the reader said about the last guessed unit (diagonal in file units, reason)
         self.units_question: dict = {}
         self.light = {"azimuth": 135.0, "elevation": 30.0, "raking": True}
+        self.viewpoints: dict[str, dict] = {}   # named cameras (View ▸ Save viewpoint…)
         self.project_path: str | None = None
         self._queue: list[tuple] = []
         self.runner.ended.connect(self._next_in_queue)
@@ -775,10 +777,30 @@ class Controller(QObject):
                 "this mesh has no file: save it first (File ▸ Save mesh), then open that file"))
             return
         res = self.guard("Cannot save the project", projectfile.save, path, self.doc,
-                         self.meas, self.sections, self.light, camera=self._camera())
+                         self.meas, self.sections, self.light, camera=self._camera(),
+                         viewpoints=self.viewpoints)
         if res is not None:
             self.project_path = str(res)
             self.status.emit(f"saved project {res}")
+
+    def save_viewpoint(self, name: str) -> None:
+        """Keep the current camera under ``name`` (saved in the project; same name replaces)."""
+        name = name.strip()
+        if not name or self.viewer is None:
+            return
+        self.viewpoints[name] = self.viewer.camera_state()
+        self.viewpoints_changed.emit()
+        self.status.emit(f"viewpoint {name!r} saved")
+        self.autosave()
+
+    def restore_viewpoint(self, name: str) -> None:
+        """Put the camera where the viewpoint ``name`` was saved."""
+        if self.viewer is not None and name in self.viewpoints:
+            self.viewer.set_camera_state(self.viewpoints[name])
+
+    def remove_viewpoint(self, name: str) -> None:
+        if self.viewpoints.pop(name, None) is not None:
+            self.viewpoints_changed.emit()
 
     def _camera(self) -> dict | None:
         return self.viewer.camera_state() if self.viewer is not None else None
@@ -841,6 +863,8 @@ class Controller(QObject):
                 self.light.update(light)
                 self.viewer.set_light(light.get("azimuth", 45.0), light.get("elevation", 20.0),
                                       raking=light.get("raking", True))
+            self.viewpoints = dict(data.get("viewpoints") or {})
+            self.viewpoints_changed.emit()
             if self.viewer is not None:
                 self.viewer.set_camera_state(data.get("camera"))
             self.project_path = str(path)
@@ -854,7 +878,8 @@ class Controller(QObject):
             return
         try:
             projectfile.save(self.recovery_path, self.doc, self.meas, self.sections,
-                             self.light, camera=self._camera())
+                             self.light, camera=self._camera(),
+                         viewpoints=self.viewpoints)
             self.last_autosave = time.time()
         except Exception as exc:  # noqa: BLE001 - autosave must never interrupt work
             self.status.emit(f"autosave failed: {exc}")

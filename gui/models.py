@@ -100,7 +100,8 @@ class Document(Observable):
     """The opened mesh, its validation report and the layers computed from it.
 
     Events: ``"opened"``, ``"closed"``, ``"layer_added"``, ``"layer_removed"``,
-    ``"layer_changed"``, ``"active_changed"``, ``"surface_changed"``, ``"history_changed"``.
+    ``"layer_changed"``, ``"active_changed"``, ``"surface_changed"``, ``"history_changed"``,
+    ``"layers_reordered"``.
 
     Undo and redo: :meth:`replace_mesh` (Clean, Rescale), a new surface layer (Enhance) and
     :meth:`remove_layer` first record the document's state (:meth:`checkpoint`); :meth:`undo`
@@ -260,6 +261,23 @@ class Document(Observable):
             elif layer.kind == "scalar":
                 self.set_active(layer.id)
         return layer
+
+    def move_layer(self, layer_id: str, step: int) -> bool:
+        """Move a layer ``step`` places up (< 0) or down (> 0) among the listed layers.
+
+        The listed layers are the non-surface ones (the layer list's order: line layers are
+        drawn in it, projects keep it). Returns whether the layer moved.
+        """
+        listed = [i for i, x in enumerate(self.layers) if x.kind != "surface"]
+        pos = [self.layers[i].id for i in listed].index(layer_id)
+        new = pos + int(step)
+        if step == 0 or not 0 <= new < len(listed):
+            return False
+        i, j = listed[pos], listed[new]
+        lay = self.layers.pop(i)
+        self.layers.insert(j, lay)
+        self._emit("layers_reordered", layer_id)
+        return True
 
     def remove_layer(self, layer_id: str, *, _top: bool = True) -> None:
         lay = self.layer(layer_id)

@@ -7,7 +7,7 @@ its own beyond the widgets.
 from __future__ import annotations
 
 from PySide6.QtCore import Qt, Signal
-from PySide6.QtGui import QFontDatabase
+from PySide6.QtGui import QFontDatabase, QTextOption
 from PySide6.QtWidgets import (
     QAbstractItemView,
     QButtonGroup,
@@ -380,8 +380,18 @@ class LayersPanel(QWidget):
         self.details.setMaximumHeight(130)
         self.details.setPlaceholderText("Parameters and figures of the selected layer")
         v.addWidget(self.details)
+        row = QHBoxLayout()
+        self.up_button = QPushButton("Move up")
+        self.up_button.setToolTip("Move the selected layer up the list (line layers are "
+                                  "drawn in the list's order; projects keep it)")
+        self.down_button = QPushButton("Move down")
+        self.down_button.setToolTip("Move the selected layer down the list")
         self.remove_button = QPushButton("Remove layer")
-        v.addWidget(self.remove_button)
+        for b in (self.up_button, self.down_button, self.remove_button):
+            row.addWidget(b)
+        v.addLayout(row)
+        self.up_button.clicked.connect(lambda: self.move_selected(-1))
+        self.down_button.clicked.connect(lambda: self.move_selected(1))
         self._updating = False
         self.list.itemClicked.connect(self._clicked)
         self.list.itemChanged.connect(self._item_changed)
@@ -521,6 +531,16 @@ class LayersPanel(QWidget):
             return
         self.doc.set_style(self.doc.active, cmap=self.cmap.currentText(), clip=(low, high),
                            invert=self.invert.isChecked(), opacity=self.opacity.value())
+
+    def move_selected(self, step: int) -> None:
+        """Move the selected layer ``step`` places (the Move up / Move down buttons)."""
+        items = self.list.selectedItems()
+        layer_id = items[0].data(Qt.UserRole) if items else None
+        if layer_id is None or not self.doc.move_layer(layer_id, step):
+            return
+        for i in range(self.list.count()):       # keep it selected after the refresh
+            it = self.list.item(i)
+            it.setSelected(it.data(Qt.UserRole) == layer_id)
 
     def _remove(self) -> None:
         items = self.list.selectedItems()
@@ -689,14 +709,10 @@ class MeasurePanel(QWidget):
             d = services.record_dict(rec)
             row = self.table.rowCount()
             self.table.insertRow(row)
-            value = d.get("value")
-            text = f"{value:.4g}" if isinstance(value, (int, float)) else str(value)
-            kind = str(d.get("kind", d.get("name", ""))).replace("_", " ")
-            cells = (kind, text,
-                     str(d.get("unit", "")), str(d.get("method", "")))
+            cells = services.record_row(rec)
             for col, c in enumerate(cells):
                 item = QTableWidgetItem(c)
-                item.setToolTip(services.to_json(d.get("inputs", {})))
+                item.setToolTip(cells[3] + "\n" + services.to_json(d.get("inputs", {})))
                 self.table.setItem(row, col, item)
 
 
@@ -711,7 +727,11 @@ class ReportPanel(QWidget):
         self.text = QPlainTextEdit()
         self.text.setReadOnly(True)
         self.text.setFont(QFontDatabase.systemFont(QFontDatabase.FixedFont))  # a table
-        self.text.setLineWrapMode(QPlainTextEdit.NoWrap)
+        # long values (the file's path, the non-manifold counts' explanations) wrap: no
+        # horizontal scrolling at any width
+        self.text.setLineWrapMode(QPlainTextEdit.WidgetWidth)
+        self.text.setWordWrapMode(QTextOption.WrapAtWordBoundaryOrAnywhere)
+        self.text.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
         self.text.setPlainText("Open a mesh (File ▸ Open, drag and drop, or a recent file).")
         v.addWidget(self.text, 1)
         self.clean_button = QPushButton("Clean mesh")
@@ -721,8 +741,9 @@ class ReportPanel(QWidget):
         v.addWidget(self.clean_button)
         self.clean_button.clicked.connect(self.clean_requested)
 
-    def show_report(self, text: str, suggest_clean: bool, can_clean: bool) -> None:
-        if suggest_clean:
-            text += "\n\nCleaning is recommended: press “Clean mesh”."
+    def show_report(self, text: str, advice: str, can_clean: bool) -> None:
+        """The report, and under it ``advice`` about Clean (``""``: none)."""
+        if advice:
+            text += "\n\n" + advice
         self.text.setPlainText(text)
         self.clean_button.setEnabled(can_clean)

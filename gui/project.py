@@ -35,7 +35,8 @@ def _saved(doc: Document) -> list:
 
 
 def to_dict(doc: Document, meas: Measurements, sections: Sections, light: dict,
-            project_path: str | os.PathLike | None = None, camera: dict | None = None) -> dict:
+            project_path: str | os.PathLike | None = None, camera: dict | None = None,
+            viewpoints: dict | None = None) -> dict:
     mesh_path = doc.path
     rel = None
     if mesh_path and project_path:
@@ -56,6 +57,7 @@ def to_dict(doc: Document, meas: Measurements, sections: Sections, light: dict,
         "sections": [s.to_dict() for s in sections.items],
         "light": dict(light),
         "camera": camera,
+        "viewpoints": dict(viewpoints or {}),     # name -> camera, in the order saved
     }
 
 
@@ -70,10 +72,11 @@ def _graphics_dict(g: dict) -> dict:
 
 
 def save(path: str | os.PathLike, doc: Document, meas: Measurements, sections: Sections,
-         light: dict, *, cache_layers: bool = True, camera: dict | None = None) -> Path:
+         light: dict, *, cache_layers: bool = True, camera: dict | None = None,
+         viewpoints: dict | None = None) -> Path:
     """Write the project JSON (atomically) and the layer cache; return the JSON path."""
     path = Path(path)
-    data = to_dict(doc, meas, sections, light, path, camera)
+    data = to_dict(doc, meas, sections, light, path, camera, viewpoints)
     if cache_layers:
         cdir = cache_dir(path)
         files = {}

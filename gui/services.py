@@ -97,6 +97,29 @@ def report_dict(report) -> dict:
     return to_dict() if callable(to_dict) else {"report": str(report)}
 
 
+def clean_advice(report, cleaned: bool) -> str:
+    """The line under the mesh report about Clean ("" when there is nothing to say).
+
+    Clean is recommended only while it has something to repair and has not run on this mesh;
+    once it has run, a defect it left is named as one Clean cannot repair (no endless advice).
+    """
+    if report is None or getattr(report, "is_clean", False):
+        return ""
+    if not cleaned:
+        return ("Cleaning is recommended: press “Clean mesh”."
+                if report_needs_cleaning(report) else "")
+    left = [f"{n} {what}" for n, what in (
+        (getattr(report, "n_non_manifold_edges", 0), "non-manifold edges"),
+        (getattr(report, "n_non_manifold_vertices", 0), "non-manifold vertices"),
+        (getattr(report, "n_degenerate_faces", 0), "degenerate faces"),
+        (getattr(report, "n_duplicate_vertices", 0), "duplicate vertices"),
+        (getattr(report, "n_inconsistent_edges", 0), "edges of inconsistent orientation"),
+        (getattr(report, "n_non_triangles", 0), "non-triangle faces")) if n]
+    return ("Clean has repaired all it can" + (f"; left: {', '.join(left)} (these need a "
+                                                 "repair in a mesh editor)" if left else "")
+            + ".")
+
+
 def report_needs_cleaning(report) -> bool:
     """Whether the report lists problems that :func:`clean` fixes."""
     if report is None:
@@ -316,6 +339,31 @@ def volume(mesh, context=None):
 
 def save_measurements(records, path: str) -> None:
     _measure("save_measurements")(list(records), path, overwrite=True)   # the dialog asked
+
+
+def record_row(record) -> tuple[str, str, str, str]:
+    """The measurements table's row of a record: quantity, value, unit, method.
+
+    A carving depth says its sense: a sunken carving's depth, or a raised one's height above
+    the reference (the library's signed depth is then negative), and the method says which.
+    """
+    d = record_dict(record)
+    value = d.get("value")
+    kind = str(d.get("kind", d.get("name", ""))).replace("_", " ")
+    method = str(d.get("method", ""))
+    extra = d.get("extra") or {}
+    if d.get("kind") == "carving_depth" and isinstance(value, (int, float)):
+        raised = extra.get("sense", "raised" if value < 0 else "sunken") == "raised"
+        if raised:
+            kind = "raised height"
+            value = float(extra.get("height", -value))
+            method = ("raised carving (relief): height above the reference, 99th percentile "
+                      f"(signed depth {d['value']:.4g} mm); " + method)
+        else:
+            kind = "carving depth (sunken)"
+            method = "sunken carving: depth below the reference; " + method
+    text = f"{value:.4g}" if isinstance(value, (int, float)) else str(value)
+    return kind, text, str(d.get("unit", "")), method
 
 
 def record_dict(record) -> dict:

@@ -19,6 +19,26 @@ from stelaevis.gui.models import Document, Measurements, Sections
 SURFACE = "surface"
 
 
+def nice_length(limit: float) -> float:
+    """The largest 1, 2 or 5 x 10^k not above ``limit`` (> 0): a scale bar's length."""
+    if not limit > 0 or not math.isfinite(limit):
+        return 0.0
+    k = math.floor(math.log10(limit))
+    for m in (5.0, 2.0, 1.0):
+        if m * 10.0 ** k <= limit * (1 + 1e-12):
+            return float(f"{m * 10.0 ** k:.12g}")
+    return float(f"{10.0 ** (k - 1) * 5:.12g}")
+
+
+def length_label(mm: float) -> str:
+    """A length in mm as a short label: ``"50 mm"``, ``"0.2 mm"``, ``"2 m"``, ``"20 µm"``."""
+    if mm >= 1000.0:
+        return f"{mm / 1000.0:g} m"
+    if mm < 0.1:
+        return f"{mm * 1000.0:g} µm"
+    return f"{mm:g} mm"
+
+
 class Viewer:
     """Wraps a ``pyvistaqt.QtInteractor`` and keeps it in sync with the models."""
 
@@ -36,6 +56,7 @@ class Viewer:
         self.pick_mode: str = "navigate"
         self._picking_on = False
         self._overlay_names: set[str] = set()
+        self._side_on: set[int] = set()      # positioned sherds already turned side-on
         self._normals: dict[int, np.ndarray] = {}   # display normals per surface mesh
         self.last_display = None        # the display values of the shown layer (for tests)
         document.subscribe(self._on_document)
@@ -52,17 +73,72 @@ class Viewer:
         self.scale_bar = None
 
     def _show_scale_bar(self) -> None:
-        """A live scale: VTK's legend-scale actor follows the zoom (lengths in mm)."""
+        """A live scale bar: a round length (1, 2 or 5 x 10^k mm) that follows the zoom."""
         if self.scale_bar is not None:
             return
-        try:
-            self.scale_bar = self.plotter.add_legend_scale(
-                top_axis_visibility=False, left_axis_visibility=False,
-                right_axis_visibility=False, bottom_axis_visibility=True,
-                legend_visibility=False, color="black", render=False, font_size_factor=0.5,
-                label_format="%-#6.3g mm", bottom_border_offset=20, corner_offset_factor=4.0)
-        except Exception:  # noqa: BLE001 - an older VTK without vtkLegendScaleActor
-            self.scale_bar = None
+        import vtk
+
+        pts = vtk.vtkPoints()
+        pts.SetNumberOfPoints(6)
+        lines = vtk.vtkCellArray()
+        for a, b in ((0, 1), (2, 3), (4, 5)):       # the bar and its two end ticks
+            lines.InsertNextCell(2)
+            lines.InsertCellPoint(a)
+            lines.InsertCellPoint(b)
+        poly = vtk.vtkPolyData()
+        poly.SetPoints(pts)
+        poly.SetLines(lines)
+        mapper = vtk.vtkPolyDataMapper2D()
+        mapper.SetInputData(poly)
+        bar = vtk.vtkActor2D()
+        bar.SetMapper(mapper)
+        bar.GetProperty().SetColor(0, 0, 0)
+        bar.GetProperty().SetLineWidth(2)
+        text = vtk.vtkTextActor()
+        tp = text.GetTextProperty()
+        tp.SetColor(0, 0, 0)
+        tp.SetFontSize(14)
+        tp.SetJustificationToCentered()
+        ren = self.plotter.renderer
+        ren.AddViewProp(bar)
+        ren.AddViewProp(text)
+        self.scale_bar = (bar, text, poly)
+        self.scale_bar_label = ""
+        self.scale_bar_length = 0.0
+        ren.AddObserver("StartEvent", lambda *_: self._update_scale_bar())
+        self._update_scale_bar()
+
+    def _update_scale_bar(self) -> None:
+        """Place the bar for the current zoom (called before every render)."""
+        if self.scale_bar is None:
+            return
+        bar, text, poly = self.scale_bar
+        ren = self.plotter.renderer
+        w, h = ren.GetSize()
+        cam = ren.GetActiveCamera()
+        if cam.GetParallelProjection():
+            world_h = 2.0 * cam.GetParallelScale()
+        else:
+            world_h = 2.0 * cam.GetDistance() * math.tan(math.radians(cam.GetViewAngle()) / 2)
+        visible = self.doc.is_open and w > 0 and h > 0 and world_h > 0
+        bar.SetVisibility(visible)
+        text.SetVisibility(visible)
+        if not visible:
+            return
+        mm_per_px = world_h / h
+        length = nice_length(0.25 * w * mm_per_px)
+        px = length / mm_per_px
+        x0, y0, tick = (w - px) / 2.0, 24.0, 6.0
+        P = poly.GetPoints()
+        for i, (x, y) in enumerate(((x0, y0), (x0 + px, y0), (x0, y0 - tick), (x0, y0 + tick),
+                                    (x0 + px, y0 - tick), (x0 + px, y0 + tick))):
+            P.SetPoint(i, x, y, 0.0)
+        P.Modified()
+        poly.Modified()
+        self.scale_bar_length = length
+        self.scale_bar_label = length_label(length)
+        text.SetInput(self.scale_bar_label)
+        text.SetPosition(w / 2.0, y0 + tick + 2)
 
     def _colour_bar(self, lay, values, mask, clip=None) -> None:
         """The shown layer's colour bar: its quantity and unit, over the grey range shown."""
@@ -184,7 +260,31 @@ class Viewer:
         if reset_camera:
             p.view_xy()
             p.reset_camera()
+        if c is not None and d is not None and id(surface) not in self._side_on:
+            self._side_on.add(id(surface))
+            self.view_side_on(c, d)
         self.render()
+
+    def view_side_on(self, point, direction) -> None:
+        """Look at a positioned sherd side-on: its axis vertical, the sherd right of it.
+
+        The drawing position puts the axis along +z and the sherd at +x; the camera looks along
+        +y (the sherd on the right of the axis, as in the profile drawing), ``direction`` up.
+        """
+        p = self.plotter
+        d = np.asarray(direction, float).ravel()[:3]
+        d = d / np.linalg.norm(d)
+        side = np.cross(np.array([1.0, 0, 0]), d)       # -y for the axis +z
+        if np.linalg.norm(side) < 1e-6:
+            side = np.cross(np.array([0.0, 1, 0]), d)
+        side /= np.linalg.norm(side)
+        cam = p.camera
+        focal = np.asarray(self.doc.surface_mesh().center, float)
+        dist = max(float(self.doc.surface_mesh().length), 1e-6) * 2.0
+        cam.focal_point = tuple(focal)
+        cam.position = tuple(focal + dist * side)
+        cam.up = tuple(d)
+        p.reset_camera(render=False)
 
     def _surfaces(self) -> list:
         doc = self.doc

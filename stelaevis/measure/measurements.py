@@ -1199,7 +1199,10 @@ def carving_depth(mesh: pv.PolyData, region: int | str | ArrayLike, *,
     Measurement
         ``kind="carving_depth"``. Point mode: the depth at the point. Region mode: the maximum
         depth as the 99th percentile (robust to spikes); ``extra`` has the true max, mean and
-        median depth over the region and the reference.
+        median depth over the region and the reference. The depth is signed (below the
+        reference > 0): ``extra["sense"]`` says whether the carving is ``"sunken"`` or
+        ``"raised"`` (relief: median depth < 0) and ``extra["height"]`` is the raised height
+        (99th percentile of the height above the reference; 0 for a sunken carving).
 
     Raises
     ------
@@ -1259,7 +1262,8 @@ def carving_depth(mesh: pv.PolyData, region: int | str | ArrayLike, *,
             inputs={"point": loc["given"], "reference": reference, "radius": radius,
                     "loss": loss, "input_sha256": ctx.input_hash()},
             extra={"surface_point": p, "surface_point_is": how,
-                   "snap_distance": loc["snap_distance"], "reference": ref.to_dict()},
+                   "snap_distance": loc["snap_distance"], "reference": ref.to_dict(),
+                   "sense": "raised" if dval < 0 else "sunken", "height": max(-dval, 0.0)},
         )
     m = _mask_of(mesh, region, n, "region")
     loss = loss or "huber"
@@ -1273,7 +1277,12 @@ def carving_depth(mesh: pv.PolyData, region: int | str | ArrayLike, *,
                 "reference": reference, "ring": ring, "loss": loss,
                 "input_sha256": ctx.input_hash()},
         extra={"max_depth": float(dm.max()), "mean_depth": float(dm.mean()),
-               "median_depth": float(np.median(dm)), "selected_vertices": int(m.sum()),
+               "median_depth": float(np.median(dm)),
+               # a raised carving (relief) lies above the reference: its depth is negative;
+               # its height is the 99th percentile of the height above the reference
+               "sense": "raised" if np.median(dm) < 0 else "sunken",
+               "height": float(max(np.percentile(-dm, 99), 0.0)),
+               "selected_vertices": int(m.sum()),
                "support_vertices": int(len(sup)), "reference": ref.to_dict()},
     )
 
