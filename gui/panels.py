@@ -6,7 +6,7 @@ its own beyond the widgets.
 
 from __future__ import annotations
 
-from PySide6.QtCore import Qt, Signal
+from PySide6.QtCore import QEvent, Qt, Signal
 from PySide6.QtGui import QFontDatabase, QTextOption
 from PySide6.QtWidgets import (
     QAbstractItemView,
@@ -732,7 +732,10 @@ class ReportPanel(QWidget):
         self.text.setLineWrapMode(QPlainTextEdit.WidgetWidth)
         self.text.setWordWrapMode(QTextOption.WrapAtWordBoundaryOrAnywhere)
         self.text.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
-        self.text.setPlainText("Open a mesh (File ▸ Open, drag and drop, or a recent file).")
+        self._raw = "Open a mesh (File ▸ Open, drag and drop, or a recent file)."
+        self._cols, self._shown = 0, None      # the wrapping last shown (width, text)
+        self.text.setPlainText(self._raw)
+        self.text.viewport().installEventFilter(self)
         v.addWidget(self.text, 1)
         self.clean_button = QPushButton("Clean mesh")
         self.clean_button.setToolTip("Remove duplicate vertices, degenerate faces and unused "
@@ -745,5 +748,29 @@ class ReportPanel(QWidget):
         """The report, and under it ``advice`` about Clean (``""``: none)."""
         if advice:
             text += "\n\n" + advice
-        self.text.setPlainText(text)
+        self._raw = text
+        self._rewrap()
         self.clean_button.setEnabled(can_clean)
+
+    def eventFilter(self, obj, event) -> bool:
+        if event.type() == QEvent.Resize:
+            self._rewrap()
+        return False
+
+    def _rewrap(self) -> None:
+        """Wrap the report's long values under their column (a hanging indent)."""
+        import re
+        import textwrap
+
+        char = max(self.text.fontMetrics().horizontalAdvance("M"), 1)
+        cols = max(24, (self.text.viewport().width() - 12) // char)
+        if (cols, self._raw) == (self._cols, self._shown):
+            return
+        out = []
+        for line in self._raw.splitlines():
+            m = re.match(r"^(\S.*?\s{2,})\S", line)
+            indent = len(m.group(1)) if m and len(m.group(1)) < cols - 12 else 2
+            out += textwrap.wrap(line, cols, subsequent_indent=" " * indent,
+                                 break_on_hyphens=False) or [""]
+        self._cols, self._shown = cols, self._raw
+        self.text.setPlainText("\n".join(out))

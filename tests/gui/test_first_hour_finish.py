@@ -128,7 +128,13 @@ def test_mesh_report_wraps_long_values_without_horizontal_scrolling(window, qtbo
     window.left_tabs.setCurrentWidget(window.report)
     qtbot.wait(50)
     text = window.report.text
-    assert str(path) in text.toPlainText().replace("\n", "")
+    shown = text.toPlainText()
+    assert str(path) in re.sub(r"\n *", "", shown)
+    # a long value continues under its column (hanging indent), not at the left edge
+    lines = shown.splitlines()
+    first = next(i for i, x in enumerate(lines) if x.startswith("file "))
+    col = len(lines[first]) - len(lines[first][4:].lstrip())
+    assert lines[first + 1].startswith(" " * col) and not lines[first + 1][col].isspace()
     bar = text.horizontalScrollBar()
     assert bar.maximum() == 0 and not bar.isVisible()
     assert text.document().size().width() <= text.viewport().width() + 1
@@ -156,13 +162,13 @@ def _mobius(n=60, m=5, R=20.0, w=5.0):
 def test_clean_advice_goes_once_clean_has_done_what_it_can(window, qtbot, idle, no_errors):
     window.ctrl.open_mesh(_mobius(), path=None)
     idle(window)
-    assert "Cleaning is recommended" in window.report.text.toPlainText()
+    assert "Cleaning is recommended" in " ".join(window.report.text.toPlainText().split())
     qtbot.mouseClick(window.report.clean_button, Qt.LeftButton)
     idle(window)
     no_errors(window)
     rep = window.ctrl.doc.report
     assert window.ctrl.doc.cleaned and not rep.orientation_consistent   # not repairable
-    text = window.report.text.toPlainText()
+    text = " ".join(window.report.text.toPlainText().split())     # unwrapped
     assert "Cleaning is recommended" not in text
     assert "Clean has repaired all it can; left:" in text
     assert f"{rep.n_inconsistent_edges} edges of inconsistent orientation" in text
@@ -171,10 +177,10 @@ def test_clean_advice_goes_once_clean_has_done_what_it_can(window, qtbot, idle, 
     dirty = pv.PolyData(np.vstack([plane.points, [[50.0, 50.0, 0.0]]]), plane.faces)
     window.ctrl.open_mesh(dirty, path=None)
     idle(window)
-    assert "Cleaning is recommended" in window.report.text.toPlainText()
+    assert "Cleaning is recommended" in " ".join(window.report.text.toPlainText().split())
     qtbot.mouseClick(window.report.clean_button, Qt.LeftButton)
     idle(window)
-    text = window.report.text.toPlainText()
+    text = " ".join(window.report.text.toPlainText().split())
     assert window.ctrl.doc.report.is_clean
     assert "Cleaning is recommended" not in text and "Clean has" not in text
 
