@@ -54,7 +54,7 @@ def main(out: str) -> int:
         wait(app, win)
         win.left_tabs.setCurrentWidget(win.layers)
         shot(app, win, out / "gui_flask_sherd_axis.png")
-        win.ctrl.export_sherd_profile(str(out / "flask_profile.svg"))
+        win.ctrl.export_sherd_profile(str(tmp / "flask_profile.svg"))
 
     m = synthetic.plane(size=60, spacing=0.4)
     P = np.asarray(m.points).copy()

@@ -762,8 +762,10 @@ class ReportPanel(QWidget):
         import re
         import textwrap
 
-        char = max(self.text.fontMetrics().horizontalAdvance("M"), 1)
-        cols = max(24, (self.text.viewport().width() - 12) // char)
+        char = max(self.text.fontMetrics().horizontalAdvance("M" * 10) / 10.0, 1.0)
+        margin = 2 * self.text.document().documentMargin() + 4
+        # a column to spare: the widget's own wrapping must never be needed
+        cols = max(24, int((self.text.viewport().width() - margin) // char) - 1)
         if (cols, self._raw) == (self._cols, self._shown):
             return
         out = []

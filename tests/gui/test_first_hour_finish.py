@@ -135,6 +135,10 @@ def test_mesh_report_wraps_long_values_without_horizontal_scrolling(window, qtbo
     first = next(i for i, x in enumerate(lines) if x.startswith("file "))
     col = len(lines[first]) - len(lines[first][4:].lstrip())
     assert lines[first + 1].startswith(" " * col) and not lines[first + 1][col].isspace()
+    # the panel's own wrapping never has to break a line (each block is one laid-out line)
+    doc = text.document()
+    assert all(doc.findBlockByNumber(i).layout().lineCount() == 1
+               for i in range(doc.blockCount()))
     bar = text.horizontalScrollBar()
     assert bar.maximum() == 0 and not bar.isVisible()
     assert text.document().size().width() <= text.viewport().width() + 1
