@@ -262,10 +262,10 @@ class Viewer:
             p.reset_camera()
         if c is not None and d is not None and id(surface) not in self._side_on:
             self._side_on.add(id(surface))
-            self.view_side_on(c, d)
+            self.view_side_on(d)
         self.render()
 
-    def view_side_on(self, point, direction) -> None:
+    def view_side_on(self, direction) -> None:
         """Look at a positioned sherd side-on: its axis vertical, the sherd right of it.
 
         The drawing position puts the axis along +z and the sherd at +x; the camera looks along
