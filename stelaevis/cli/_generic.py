@@ -17,6 +17,20 @@ from stelaevis.cli._common import add_input, add_output, add_params, add_progres
 MESH_KINDS = ("scalar", "surface", "lines")
 
 
+def _example_value(p) -> str:
+    """A value for the help's example: the parameter's default, else its choices' first."""
+    if p.default is not None and not isinstance(p.default, bool):
+        d = p.default
+        if isinstance(d, (tuple, list)):
+            return ",".join(str(x) for x in d)
+        return f"{d:g}" if isinstance(d, float) else str(d)
+    if getattr(p, "choices", None):
+        return str(p.choices[0])
+    if p.type == "vector":
+        return "X,Y,Z"
+    return p.cli_flag.lstrip("-").replace("-", "_").upper()
+
+
 def register(sub, command: str, caps: list[registry.Capability]) -> None:
     """Add ``command`` for the single capability in ``caps``."""
     if len(caps) != 1 or " " in caps[0].cli:
@@ -24,7 +38,8 @@ def register(sub, command: str, caps: list[registry.Capability]) -> None:
         raise ValueError(f"the CLI command {command!r} serves {names}: a command shared by "
                          "several capabilities, or a nested one, needs a hand-written module")
     cap = caps[0]
-    flags = " ".join(f"{p.cli_flag} ..." for p in cap.cli_params[:2])
+    flags = " ".join(f"{p.cli_flag} {_example_value(p)}" for p in cap.cli_params[:2]
+                     if p.type != "bool")
     p = sub.add_parser(
         command, help=cap.label[:1].lower() + cap.label[1:],
         description=f"{cap.description} Example: stelaevis {command} in.ply -o out.ply {flags}"

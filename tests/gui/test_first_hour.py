@@ -624,13 +624,13 @@ def test_plain_words_in_the_panels_and_papers_in_the_tooltips(window):
 @pytest.mark.slow
 def test_timer_keeps_its_ticks_while_vo_runs_in_the_worker_process(window, qtbot, idle):
     """A 20 ms timer keeps >= 90 % of the ticks it gets when the app is idle (measured in the
-    same run: the machine is shared) while VO runs on 320 k triangles."""
+    same run: the machine is shared) while VO runs on 1 M triangles (the issue's size)."""
     from stelaevis.gui.process import ProcessWorker
 
     window.ctrl.process_worker = ProcessWorker()        # what stelaevis-gui sets up
     try:
-        mesh = synthetic.plane(size=(200.0, 200.0), spacing=0.5)   # 160 801 vertices
-        assert mesh.n_cells == 320_000
+        mesh = synthetic.plane(size=(200.0, 200.0), spacing=200.0 / 708)   # 502 681 vertices
+        assert mesh.n_cells >= 1_000_000
         window.ctrl.open_mesh(mesh, path=None)
         idle(window, 120000)
         ticks = []
@@ -643,7 +643,7 @@ def test_timer_keeps_its_ticks_while_vo_runs_in_the_worker_process(window, qtbot
         idle_ticks = len(ticks)
         panel = window.processing
         panel.select("vo")
-        panel.set_values({"radius": 3.0, "samples": 64})
+        panel.set_values({"radius": 3.0, "samples": 16})
         qtbot.mouseClick(panel.run_button, Qt.LeftButton)
         task = window.ctrl.runner.current
         qtbot.waitUntil(lambda: task.progress_seen > 0.0, timeout=120000)   # computing now
