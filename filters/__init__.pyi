@@ -61,7 +61,7 @@ class AmbientOcclusionFilter(CapabilityFilter):
         """Set ``radius`` (mm); default 10.0."""
     def GetRadius(self) -> float: ...
     def SetSamples(self, value: int | None) -> None:
-        """Set ``samples``; default 16."""
+        """Set ``samples``; default None."""
     def GetSamples(self) -> int | None: ...
     def SetSeed(self, value: int) -> None:
         """Set ``seed``; default 0."""

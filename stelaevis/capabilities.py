@@ -145,16 +145,18 @@ AMBIENT_OCCLUSION = Capability(
     renamed={"normal": "frame"}, since=_SINCE,
     params=(
         Param("method", "choice", "vo", choices=OCCLUSION_METHODS, gui=False, label="Method",
-              help="Method: vo = volumetric obscurance (default), vo_exact = its noise-free "
-                   "limit (no samples), ao_sphere / ao_hemisphere / ao_hemisphere_bfrp = Crytek "
+              help="Method: vo = volumetric obscurance (default; exact unless samples are "
+                   "given), vo_exact = the exact VO whatever the samples, ao_sphere / "
+                   "ao_hemisphere / ao_hemisphere_bfrp = Crytek "
                    "AO, svf = sky-view factor, po / no = positive / negative openness, gi = "
                    "global illumination; the function also takes a list"),
         _R,
-        Param("samples", "int", 16, minimum=1, maximum=100000, optional=True,
+        Param("samples", "int", None, minimum=1, maximum=100000, optional=True,
               none_label="exact", label="Samples",
-              help="Samples per vertex for ao_* and the sampled vo* (16 fast, 200 = the paper's "
-                   "comparison); ignored by vo_exact. exact (None) with method vo is the "
-                   "deprecated spelling of method vo_exact"),
+              help="Samples per vertex. exact (default): vo is the exact VO (no sampling) and "
+                   "the other Monte Carlo methods draw 16. A number: the sampled VO of Part II "
+                   "and that many samples for ao_* and vo_positive/negative (16 fast, 200 = the "
+                   "paper's comparison); ignored by vo_exact"),
         _SEED,
         Param("frame", "choice", None, choices=("bfrp", "vertex"), optional=True,
               none_label="auto", gui=False, label="Frame",
@@ -181,16 +183,22 @@ AMBIENT_OCCLUSION = Capability(
                    "method"),
     ),
     presets=(
-        _occ("vo", "VO", "Volumetric obscurance (VO)", "vo", ("radius", "samples", "seed"),
+        _occ("vo", "VO", "Volumetric obscurance (VO)", "vo", ("radius",),
              (N.VO, N.VO_FRACTION, N.OPEN_BORDER),
              "Free over solid volume of the ball of radius r around each vertex (plane = 1, "
-             "carvings < 1). Exact segment lengths, robust on open meshes.",
-             _samples(16, "Line samples through the ball. 10-16 is the fast preset (Part II "
-                          "found 10 enough for VO); 200 is the comparison preset.")),
-        _occ("vo_exact", "VO exact", "VO, exact (no sampling)", "vo_exact", ("radius",),
-             (N.VO, N.VO_FRACTION, N.OPEN_BORDER),
-             "Volumetric obscurance computed without Monte-Carlo sampling (method vo_exact).",
-             fixed={"samples": None}),
+             "carvings < 1), computed exactly (no sampling, no noise), right up to open "
+             "borders.", fixed={"samples": None}),
+        _occ("vo_sampled", "VO sampled", "VO, sampled (paper)", "vo",
+             ("radius", "samples", "seed"), (N.VO, N.VO_FRACTION, N.OPEN_BORDER),
+             "The Monte-Carlo VO of Part II: exact segment lengths along line samples through "
+             "the ball (the fast preset, for comparisons with the paper).",
+             _samples(16, "Line samples through the ball. 10-16 is the paper's fast preset "
+                          "(Part II found 10 enough for VO).")),
+        _occ("vo_paper", "VO 200", "VO, sampled (paper comparison, 200)", "vo",
+             ("radius", "samples", "seed"), (N.VO, N.VO_FRACTION, N.OPEN_BORDER),
+             "The Monte-Carlo VO of Part II with the paper's comparison preset of 200 line "
+             "samples.",
+             _samples(200, "Line samples through the ball (Part II comparison: 200).")),
         _occ("ao_sphere", "AO sphere", "AO, spherical sampling (Crytek)", "ao_sphere",
              ("radius", "samples", "seed"), (N.AO_SPHERE, N.OPEN_BORDER),
              "Fraction of the ball of radius r outside the object (plane = 0.5, carvings "

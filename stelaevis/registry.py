@@ -313,13 +313,18 @@ def operations() -> tuple[Operation, ...]:
                  for preset in cap.presets_or_default())
 
 
+#: operation ids of earlier versions -> the operation that now does the same (saved sessions)
+OPERATION_ALIASES = {"vo_exact": "vo"}     # 0.2: the exact VO became the default "vo"
+
+
 def operation(op_id: str) -> Operation:
     """The GUI operation called ``op_id``.
 
     Parameters
     ----------
     op_id : str
-        The operation id (``"vo"``, ``"vo_exact"``...).
+        The operation id (``"vo"``, ``"vo_sampled"``...; an earlier id of
+        :data:`OPERATION_ALIASES`, such as ``"vo_exact"``, gives its successor).
 
     Returns
     -------
@@ -332,6 +337,7 @@ def operation(op_id: str) -> Operation:
         Unknown id; the message lists the known ones.
     """
     ops = operations()
+    op_id = OPERATION_ALIASES.get(op_id, op_id)
     for op in ops:
         if op.id == op_id:
             return op

@@ -14,8 +14,9 @@ def register(sub) -> None:
         help="ambient occlusion / volumetric obscurance per vertex (reveals carvings)",
         description="Compute an ambient-occlusion-family method at every vertex and write the "
                     "mesh with the values and a decile-clipped grey colour (carvings dark). "
-                    "Example: stelaevis ao stela.ply -o stela_vo.ply --method vo --radius 10 "
-                    "--samples 16 --png stela_vo.png",
+                    "The default --method vo is the exact VO; --samples N gives the sampled VO "
+                    "of Part II (16 fast, 200 the paper's comparison). Example: stelaevis ao "
+                    "stela.ply -o stela_vo.ply --radius 10 --png stela_vo.png",
     )
     add_input(p)
     add_output(p)
@@ -81,12 +82,6 @@ def run(args) -> int:
         from stelaevis._core.errors import StelaevisError
 
         raise StelaevisError(f"{args.png} exists: pass --overwrite to replace it")
-    if args.method == "vo" and str(args.samples).strip().lower() == "exact":
-        from stelaevis._core.deprecation import warn_deprecated
-
-        warn_deprecated("--samples exact is deprecated since stelaevis 0.2: use --method "
-                        "vo_exact", stacklevel=2)
-        args.method, args.samples = "vo_exact", None
     mesh = load(args)
     out = call(args, "ambient_occlusion", mesh, progress_bar=not args.no_progress)
     save(out, args)

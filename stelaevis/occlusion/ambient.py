@@ -30,9 +30,11 @@ Kernels are numpy functions on ``(V, F)``; :func:`ambient_occlusion` is the thin
 Inside/outside decisions use oriented crossings on short segments, robust to holes and to a
 missing base (:mod:`stelaevis.occlusion._inside`).
 
-Presets: ``samples=200`` reproduces the paper's comparison; 10–16 samples ("fast") are enough
-for VO (line samples integrate one dimension exactly); ``method="vo_exact"`` is the noise-free
-limit of VO (no samples). A fixed ``seed`` gives identical results
+``method="vo"`` is by default the exact VO, the noise-free limit of the line samples
+(:mod:`stelaevis.occlusion.exact`; ``method="vo_exact"`` is the same); with ``samples=`` it is
+the sampled VO of Part II. Presets: ``samples=200`` reproduces the paper's comparison; 10–16
+samples ("fast") are enough for the sampled VO (line samples integrate one dimension exactly)
+and are the default of the other Monte Carlo methods. A fixed ``seed`` gives identical results
 on every run; the random numbers of a vertex are a counter-based hash of its coordinates, the
 seed and the method, so they do not depend on chunking, vertex order or the rest of the mesh.
 """
@@ -47,7 +49,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from stelaevis._core import names as N
-from stelaevis._core.deprecation import renamed, warn_deprecated
+from stelaevis._core.deprecation import renamed
 from stelaevis._core.errors import InvalidMeshError, InvalidParameterError
 from stelaevis._core.progress import Progress
 from stelaevis.documents.colour import grey_map
@@ -73,6 +75,11 @@ ARRAY_NAMES = {
 #: methods whose high values mean "closed/convex" for carvings: inverted in the grey map
 INVERTED = frozenset({"no", "vo_negative"})
 PRESETS = {"comparison": 200, "fast": 16}
+#: the methods that draw samples (``samples=``); the others ignore it
+SAMPLED_METHODS = frozenset({"ao_sphere", "ao_hemisphere", "ao_hemisphere_bfrp", "vo",
+                             "vo_positive", "vo_negative"})
+#: the sample count of a sampled method when ``samples=None`` (the fast preset)
+DEFAULT_SAMPLES = PRESETS["fast"]
 
 RAY_BUDGET = 1 << 18          # rays per chunk: ~25 MB of working arrays (cache-friendlier)
 DEFAULT_EPSILON = 1e-3        # ray-origin offset, in mean edge lengths (§0.1)
@@ -1088,7 +1095,7 @@ def _check_positive(name, value, *, integer=False, minimum=0.0, strict=True):
 @renamed({"normal": "frame"}, since="0.2")
 def ambient_occlusion(
     mesh: pv.PolyData, *, method: str | Sequence[str] = "vo", radius: float = 10.0,
-    samples: int | None = 16, seed: int = 0, frame: str | None = None, azimuths: int = 8,
+    samples: int | None = None, seed: int = 0, frame: str | None = None, azimuths: int = 8,
     elevations: int = 18, lights: int = 1024, light_distance: float = 1e5,
     light_domain: str = "sphere", epsilon: float | None = None, mask_border: bool = True,
     grey: bool = True, progress_bar: bool = False,
@@ -1105,17 +1112,21 @@ def ambient_occlusion(
     method : str or list of str
         One of ``ao_sphere``, ``ao_hemisphere`` (half ball on the vertex normal),
         ``ao_hemisphere_bfrp`` (on the best-fit-plane normal), ``svf``, ``po``, ``no``,
-        ``vo`` (default; also stores ``vo_fraction``), ``vo_positive``, ``vo_negative``,
-        ``gi``, ``vo_exact`` (the noise-free limit of VO by voxel occupancy, no samples:
-        :mod:`stelaevis.occlusion.exact`; stores ``vo`` and ``vo_fraction``); a list computes
-        several in one call, sharing the ray scene and the planes.
+        ``vo`` (default; also stores ``vo_fraction``; exact unless ``samples`` is given),
+        ``vo_positive``, ``vo_negative``, ``gi``, ``vo_exact`` (the same as ``vo`` with
+        ``samples=None``); a list computes several in one call, sharing the ray scene and the
+        planes.
     radius : float
         Analysis radius r in mm (paper: 10 mm; choose 1–3 times the groove width).
     samples : int or None
-        Samples per vertex for the Monte Carlo methods (``ao_*``, ``vo``, ``vo_positive``,
-        ``vo_negative``): 200 = the paper's comparison preset, 10–16 = fast preset for VO.
-        Ignored by ``method="vo_exact"`` (recorded as None). ``samples=None`` with
-        ``method="vo"`` is the deprecated spelling of ``method="vo_exact"`` (a warning).
+        ``None`` (default): ``vo`` is the exact VO, the noise-free limit of the line samples by
+        voxel occupancy (:mod:`stelaevis.occlusion.exact`; right up to open borders, and
+        about as fast as 16 samples), and the other Monte Carlo methods
+        (``ao_*``, ``vo_positive``, ``vo_negative``) draw 16 samples. An integer: samples per
+        vertex for every Monte Carlo method, ``vo`` included (the sampled VO of Part II: 200 =
+        the paper's comparison preset, 10–16 = its fast preset). Ignored by
+        ``method="vo_exact"``. The record says ``vo_algorithm="exact"`` or ``"sampled"``, and
+        ``samples`` the count drawn (None when nothing is sampled).
     seed : int
         Fixed seed: identical results on every run.
     frame : {"bfrp", "vertex"}, optional
@@ -1161,33 +1172,31 @@ def ambient_occlusion(
     InvalidMeshError
         A closed mesh oriented inwards; the message names the fix.
     InvalidParameterError
-        A parameter out of range, an unknown method, ``samples=None`` with a sampled method, or a
+        A parameter out of range, an unknown method, ``vo`` and ``vo_exact`` together, or a
         radius not larger than the mean edge (is the mesh in mm?).
 
     Examples
     --------
-    >>> out = stelaevis.ambient_occlusion(mesh, method="vo", radius=10.0, samples=16)
+    >>> out = stelaevis.ambient_occlusion(mesh, method="vo", radius=10.0)    # exact VO
+    >>> out = stelaevis.ambient_occlusion(mesh, method="vo", radius=10.0, samples=16)  # sampled
     >>> out = mesh.stelaevis.ambient_occlusion(method=["vo", "po"])
     """
     from stelaevis._core import provenance
     methods = _methods_list(method)
     r = _check_positive("radius (mm)", radius)
-    if samples is None and methods == ["vo"]:
-        warn_deprecated("ambient_occlusion(method='vo', samples=None) is deprecated since "
-                        "stelaevis 0.2: call ambient_occlusion(method='vo_exact') for the exact "
-                        "VO", stacklevel=4)
-        methods = ["vo_exact"]
-    if methods == ["vo_exact"]:
-        samples = None          # no sampling (recorded so, as by the exact path before 0.2)
-    elif samples is None:
-        raise InvalidParameterError(
-            "samples=None (no sampling) only applies to method='vo_exact', the exact VO; give "
-            "an integer sample count for the other methods")
-    else:
-        samples = int(_check_positive("samples", samples, integer=True))
-    if "vo" in methods and "vo_exact" in methods:
+    # samples=None: the exact VO for vo (the default), the default count for the sampled rest
+    vo_algorithm = None
+    if "vo" in methods or "vo_exact" in methods:
+        vo_algorithm = "exact" if samples is None or "vo_exact" in methods else "sampled"
+    kernels = ["vo_exact" if m == "vo" and vo_algorithm == "exact" else m for m in methods]
+    if kernels.count("vo_exact") > 1 or ("vo" in kernels and "vo_exact" in kernels):
         raise InvalidParameterError(
             "method 'vo' and 'vo_exact' both write the vo array: compute them in two calls")
+    if any(m in SAMPLED_METHODS for m in kernels):
+        samples = (DEFAULT_SAMPLES if samples is None
+                   else int(_check_positive("samples", samples, integer=True)))
+    else:
+        samples = None          # nothing is sampled (recorded so)
     _check_positive("azimuths", azimuths, integer=True)
     if int(_check_positive("elevations", elevations, integer=True)) < 2:
         raise InvalidParameterError(f"elevations must be >= 2, got {elevations}")
@@ -1217,10 +1226,10 @@ def ambient_occlusion(
             "e.g. mesh.flip_faces() (pyvista >= 0.45: mesh.flip_faces(inplace=True))")
 
     table = _KERNELS
-    kinds = {m: table[m].frame(frame) for m in methods}
-    traced = any(table[m].traced for m in methods)
+    kinds = {m: table[m].frame(frame) for m in kernels}
+    traced = any(table[m].traced for m in kernels)
     needs_planes = "bfrp" in kinds.values()
-    steps = len(methods) + (1 if needs_planes else 0) + 1
+    steps = len(kernels) + (1 if needs_planes else 0) + 1
     span = 1.0 / steps
     pos = 0.0
     prog = Progress(steps, "ambient occlusion", progress=progress)
@@ -1249,7 +1258,7 @@ def ambient_occlusion(
                  light_domain=light_domain, epsilon=epsilon, progress_bar=progress_bar,
                  context=ctx, tracer=_context_tracer(ctx, r) if traced else None)
     arrays: dict[str, np.ndarray] = {}
-    for m in methods:
+    for m in kernels:
         arrays.update(table[m].run(call, m, frames[kinds[m]], _sub(progress, pos, span)))
         pos += span
         prog.advance(1)
@@ -1272,6 +1281,8 @@ def ambient_occlusion(
                   light_distance=float(light_distance), light_domain=light_domain,
                   epsilon=DEFAULT_EPSILON if epsilon is None else float(epsilon),
                   mask_border=bool(mask_border))
+    if vo_algorithm is not None:
+        params["vo_algorithm"] = vo_algorithm
     provenance.stamp(out, "ambient_occlusion", params, source_mesh=mesh,
                      geometry_hash=ctx.geometry_hash if context is None else None)
     return out

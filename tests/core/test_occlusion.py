@@ -273,8 +273,8 @@ def test_validation_messages():
         O.ambient_occlusion(m, radius=0.5)
     with pytest.raises(InvalidParameterError, match="samples"):
         O.ambient_occlusion(m, samples=0)
-    with pytest.raises(InvalidParameterError, match="exact"):
-        O.ambient_occlusion(m, method="ao_sphere", samples=None)
+    with pytest.raises(InvalidParameterError, match="two calls"):
+        O.ambient_occlusion(m, method=["vo", "vo_exact"])
     with pytest.raises(InvalidParameterError, match="light_domain"):
         O.ambient_occlusion(m, method="gi", light_domain="dome")
     with pytest.raises(InvalidMeshError, match="triangulate"):
@@ -346,14 +346,14 @@ def test_sampling_is_chunk_and_order_independent():
 
 
 def test_exact_vo_branch(dimple):
-    """samples=None routes method='vo' to the exact (voxel) VO of stelaevis.occlusion.exact."""
+    """method='vo' without samples is the exact (voxel) VO of stelaevis.occlusion.exact."""
     import pyvista as pv
 
     import stelaevis.occlusion.exact  # noqa: F401  (part of the product: fail, not skip)
 
     V, F, b = dimple
     mesh = pv.PolyData(V, np.hstack([np.full((len(F), 1), 3), F]).ravel())
-    out = O.ambient_occlusion(mesh, method="vo", radius=2.5, samples=None)
+    out = O.ambient_occlusion(mesh, method="vo", radius=2.5)
     assert out.point_data[N.VO][b] == pytest.approx((40 - 7.5) / (40 + 7.5), rel=0.03)
     np.testing.assert_allclose(out.point_data[N.VO_FRACTION],
                                out.point_data[N.VO] / (1 + out.point_data[N.VO]), rtol=1e-6)

@@ -60,11 +60,14 @@ def test_register_refuses_clashes_and_unknown_preset_parameters():
 
 
 def test_the_exact_vo_spellings_are_kept():
-    # samples=None is "exact" in the CLI and the vo_exact operation in the GUI
+    # samples=None ("exact", the default) is the exact VO in the CLI and the GUI's "vo"
     samples = registry.get("ambient_occlusion").param("samples")
-    assert samples.optional and samples.none_label == "exact" and samples.default == 16
-    assert registry.operation("vo_exact").arguments({})["samples"] is None
-    assert not registry.operation("vo").param("samples").optional
+    assert samples.optional and samples.none_label == "exact" and samples.default is None
+    assert registry.operation("vo").arguments({})["samples"] is None
+    assert registry.operation("vo_exact").id == "vo"
+    assert not registry.operation("vo_sampled").param("samples").optional
+    assert registry.operation("vo_sampled").arguments({})["samples"] == 16
+    assert registry.operation("vo_paper").arguments({})["samples"] == 200
 
 
 def test_registry_is_stdlib_only():

@@ -120,7 +120,7 @@ def test_view_dir_keyword(no_warning):
         assert np.array_equal(pos.view_dir, pos.view_direction)
 
 
-# --- ambient_occlusion: normal= -> frame=, samples=None -> method="vo_exact" -----------------
+# --- ambient_occlusion: normal= -> frame=; vo is the exact VO unless samples are given -----
 @pytest.fixture(scope="module")
 def dimple():
     return syn.dimple(R=5.0, size=20.0, spacing=0.5)
@@ -145,49 +145,74 @@ def test_normal_keyword(dimple, no_warning):
         ambient_occlusion(dimple, method="svf", radius=2.5, frame="normal")
 
 
-def test_vo_exact_method_equals_the_samples_none_path(dimple, no_warning):
+def test_vo_is_exact_by_default_and_sampled_with_samples(dimple, no_warning):
     from stelaevis._core.provenance import history
     from stelaevis.occlusion import ambient_occlusion
 
-    new = ambient_occlusion(dimple, method="vo_exact", radius=2.5)
-    with pytest.warns(DEP, match=r"samples=None\) is deprecated.*method='vo_exact'"):
-        old = ambient_occlusion(dimple, method="vo", radius=2.5, samples=None)
+    exact = ambient_occlusion(dimple, method="vo_exact", radius=2.5)
+    default = ambient_occlusion(dimple, method="vo", radius=2.5)      # no warning (0.2)
+    none = ambient_occlusion(dimple, method="vo", radius=2.5, samples=None)
     for name in (N.VO, N.VO_FRACTION, N.OPEN_BORDER, N.GREY, N.RGB):
-        assert np.array_equal(new[name], old[name]), name
-    assert set(new.point_data.keys()) == set(old.point_data.keys())
-    p_new, p_old = history(new)[-1]["parameters"], history(old)[-1]["parameters"]
-    assert p_new["method"] == p_old["method"] == "vo_exact"
-    assert p_new["samples"] is p_old["samples"] is None
+        assert np.array_equal(default[name], exact[name]), name
+        assert np.array_equal(none[name], exact[name]), name
+    assert set(default.point_data.keys()) == set(exact.point_data.keys())
+    p_def, p_ex = history(default)[-1]["parameters"], history(exact)[-1]["parameters"]
+    assert p_def["method"] == "vo" and p_ex["method"] == "vo_exact"
+    assert p_def["vo_algorithm"] == p_ex["vo_algorithm"] == "exact"
+    assert p_def["samples"] is p_ex["samples"] is None
+    # samples given: the sampled VO of Part II, recorded so
+    sampled = ambient_occlusion(dimple, method="vo", radius=2.5, samples=16)
+    p_s = history(sampled)[-1]["parameters"]
+    assert p_s["vo_algorithm"] == "sampled" and p_s["samples"] == 16
+    assert not np.array_equal(sampled[N.VO], exact[N.VO])
     # vo_exact takes no samples: any value is ignored, without a warning
     again = ambient_occlusion(dimple, method="vo_exact", radius=2.5, samples=200)
-    assert np.array_equal(again[N.VO], new[N.VO])
+    assert np.array_equal(again[N.VO], exact[N.VO])
     with pytest.raises(InvalidParameterError, match="two calls"):
         ambient_occlusion(dimple, method=["vo", "vo_exact"], radius=2.5)
-    with pytest.raises(InvalidParameterError, match="exact"):
-        ambient_occlusion(dimple, method="ao_sphere", radius=2.5, samples=None)
-    both = ambient_occlusion(dimple, method=["vo_exact", "po"], radius=2.5, elevations=6)
-    assert np.array_equal(both[N.VO], new[N.VO]) and N.PO in both.point_data.keys()
+    both = ambient_occlusion(dimple, method=["vo", "po"], radius=2.5, elevations=6)
+    assert np.array_equal(both[N.VO], exact[N.VO]) and N.PO in both.point_data.keys()
+    assert history(both)[-1]["parameters"]["samples"] is None     # nothing sampled
 
 
-def test_vo_exact_cli_filter_and_gui(tmp_path, dimple):
+def test_other_sampled_methods_draw_16_by_default(dimple, no_warning):
+    from stelaevis._core.provenance import history
+    from stelaevis.occlusion import ambient_occlusion
+
+    a = ambient_occlusion(dimple, method="ao_sphere", radius=2.5)
+    b = ambient_occlusion(dimple, method="ao_sphere", radius=2.5, samples=16)
+    assert np.array_equal(a[N.AO_SPHERE], b[N.AO_SPHERE])
+    assert history(a)[-1]["parameters"]["samples"] == 16
+    assert "vo_algorithm" not in history(a)[-1]["parameters"]
+    # a list with vo: vo exact, the sampled rest at 16
+    mix = ambient_occlusion(dimple, method=["vo", "ao_sphere"], radius=2.5)
+    assert np.array_equal(mix[N.AO_SPHERE], a[N.AO_SPHERE])
+    p = history(mix)[-1]["parameters"]
+    assert p["vo_algorithm"] == "exact" and p["samples"] == 16
+
+
+def test_vo_exact_cli_filter_and_gui(tmp_path, dimple, no_warning):
     from stelaevis.cli import main
     from stelaevis.filters import AmbientOcclusionFilter
 
     src = tmp_path / "dimple.vtp"
     pv.PolyData(dimple.points, faces=dimple.faces).save(src)
-    new, old = tmp_path / "new.vtp", tmp_path / "old.vtp"
-    assert main(["ao", str(src), "-o", str(new), "--units", "mm", "--radius", "2.5",
-                 "--method", "vo_exact", "--no-progress"]) == 0
-    with pytest.warns(DEP, match="--samples exact is deprecated.*--method vo_exact"):
-        assert main(["ao", str(src), "-o", str(old), "--units", "mm", "--radius", "2.5",
-                     "--samples", "exact", "--no-progress"]) == 0
-    assert np.array_equal(pv.read(new)[N.VO], pv.read(old)[N.VO])
+    runs = {"vo_exact": ["--method", "vo_exact"], "default": [],
+            "exact_word": ["--samples", "exact"], "sampled": ["--samples", "16"]}
+    for name, extra in runs.items():
+        assert main(["ao", str(src), "-o", str(tmp_path / f"{name}.vtp"), "--units", "mm",
+                     "--radius", "2.5", "--no-progress", *extra]) == 0
+    vo = {name: pv.read(tmp_path / f"{name}.vtp")[N.VO] for name in runs}
+    assert np.array_equal(vo["default"], vo["vo_exact"])
+    assert np.array_equal(vo["exact_word"], vo["vo_exact"])
+    assert not np.array_equal(vo["sampled"], vo["vo_exact"])
+    # the old GUI operation id of the exact VO opens the default VO (saved sessions)
+    assert registry.operation("vo_exact").id == "vo"
+    assert registry.operation("vo").arguments({})["samples"] is None
     f = AmbientOcclusionFilter()
     with pytest.warns(DEP, match="SetNormal is deprecated.*SetFrame"):
         f.SetNormal("vertex")
     assert f.GetFrame() == "vertex"
-    op = registry.operation("vo_exact")
-    assert op.arguments({})["method"] == "vo_exact"
     with pytest.warns(DEP, match="normal"):
         p = tmp_path / "x.vtp"
         assert main(["ao", str(src), "-o", str(p), "--units", "mm", "--radius", "2.5",

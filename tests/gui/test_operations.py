@@ -47,8 +47,11 @@ def test_defaults_are_valid_and_documented(op):
 
 def test_paper_defaults_and_fixed_arguments():
     vo = operations.get("vo")
-    assert vo.arguments({}) == {"method": "vo", "radius": 10.0, "samples": 16, "seed": 0}
-    assert operations.get("vo_exact").arguments({})["samples"] is None
+    assert vo.arguments({}) == {"method": "vo", "radius": 10.0, "samples": None}   # exact
+    assert operations.get("vo_sampled").arguments({}) == {"method": "vo", "radius": 10.0,
+                                                          "samples": 16, "seed": 0}
+    assert operations.get("vo_paper").defaults()["samples"] == 200
+    assert operations.get("vo_exact").id == "vo"          # the 0.1 id of the exact VO
     assert operations.get("ao_sphere").defaults()["samples"] == 200
     gi = operations.get("gi").arguments({})
     assert gi["lights"] == 1024 and gi["light_distance"] == 1e5      # 1024 lights at 100 m
