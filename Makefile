@@ -45,7 +45,7 @@ $(VENV)/.install-stamp: pyproject.toml $(VENV)/.system-stamp
 demo: setup
 	@mkdir -p $(OUT)
 	$(BIN)/stelaevis info $(SAMPLE)
-	$(BIN)/stelaevis ao $(SAMPLE) -o $(OUT)/stela_vo.ply --method vo --radius 10 --samples 16 \
+	$(BIN)/stelaevis ao $(SAMPLE) -o $(OUT)/stela_vo.ply --method vo --radius 10 \
 	  --png $(OUT)/stela_vo.png --overwrite
 	@echo "demo done: open $(OUT)/stela_vo.ply in any viewer (grey = volumetric obscurance), or see $(OUT)/stela_vo.png"
 

@@ -1,6 +1,6 @@
 """The processing operations of the Processing panel: a view of :mod:`stelaevis.registry` (no Qt).
 
-Each :class:`~stelaevis.registry.Operation` is a GUI preset of a capability (``vo``, ``vo_exact``,
+Each :class:`~stelaevis.registry.Operation` is a GUI preset of a capability (``vo``, ``vo_sampled``,
 ``ao_sphere``... are presets of ``ambient_occlusion``), with the parameters the form shows (unit,
 the papers' default, range, tooltip), what it returns and its output arrays. It names the
 capability's VTK filter class (``op.filter``, a class of :mod:`stelaevis.filters`) and its
@@ -15,6 +15,8 @@ Examples
 10.0
 >>> [p.name for p in op.params]
 ['radius', 'samples', 'seed']
+>>> op.defaults()["samples"] is None       # the exact VO; a number gives the sampled one
+True
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ Scripting::
 
     import stelaevis
     mesh = stelaevis.read("stela.ply", units="auto")
-    out = stelaevis.ambient_occlusion(mesh, method="vo", radius=10.0, samples=16)
+    out = stelaevis.ambient_occlusion(mesh, method="vo", radius=10.0)   # exact VO
     stelaevis.write(out, "stela_vo.ply")
     # or, through the PyVista accessor: mesh.stelaevis.ambient_occlusion(method="vo")
 """

@@ -183,11 +183,15 @@ AMBIENT_OCCLUSION = Capability(
                    "method"),
     ),
     presets=(
-        _occ("vo", "VO", "Volumetric obscurance (VO)", "vo", ("radius",),
+        _occ("vo", "VO", "Volumetric obscurance (VO)", "vo", ("radius", "samples", "seed"),
              (N.VO, N.VO_FRACTION, N.OPEN_BORDER),
              "Free over solid volume of the ball of radius r around each vertex (plane = 1, "
              "carvings < 1), computed exactly (no sampling, no noise), right up to open "
-             "borders.", fixed={"samples": None}),
+             "borders; untick exact for the sampled VO of Part II.",
+             {"samples": {"default": None, "optional": True, "suggest": 16,
+                          "help": "exact (default): the exact VO, no sampling. A number: the "
+                                  "sampled VO of Part II with that many line samples (10-16 "
+                                  "fast, 200 the paper's comparison)."}}),
         _occ("vo_sampled", "VO sampled", "VO, sampled (paper)", "vo",
              ("radius", "samples", "seed"), (N.VO, N.VO_FRACTION, N.OPEN_BORDER),
              "The Monte-Carlo VO of Part II: exact segment lengths along line samples through "

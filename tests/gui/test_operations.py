@@ -47,7 +47,9 @@ def test_defaults_are_valid_and_documented(op):
 
 def test_paper_defaults_and_fixed_arguments():
     vo = operations.get("vo")
-    assert vo.arguments({}) == {"method": "vo", "radius": 10.0, "samples": None}   # exact
+    assert vo.arguments({}) == {"method": "vo", "radius": 10.0, "samples": None,   # exact
+                                "seed": 0}
+    assert vo.arguments({"samples": 10})["samples"] == 10       # sampled, from the same form
     assert operations.get("vo_sampled").arguments({}) == {"method": "vo", "radius": 10.0,
                                                           "samples": 16, "seed": 0}
     assert operations.get("vo_paper").defaults()["samples"] == 200
