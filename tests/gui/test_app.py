@@ -171,6 +171,32 @@ def test_vo_on_the_sample_stela_from_the_panel(window, qtbot, idle, no_errors):
 
 
 @pytest.mark.slow
+def test_the_panel_vo_is_exact_unless_samples_are_given(window, qtbot, idle, no_errors):
+    """The VO form starts on "exact" (the exact VO, issue 15): a dimple's bottom gets the
+    analytic (8R - 3r) / (8R + 3r) within the exact method's 3 %; a sample count runs the
+    sampled VO from the same form."""
+    from stelaevis._core.provenance import history
+
+    window.ctrl.open_mesh(synthetic.dimple(R=5.0, size=20.0, spacing=0.5), path=None)
+    idle(window)
+    panel = window.processing
+    panel.select("vo")
+    assert panel.values()["samples"] is None                     # "exact" ticked
+    runs = {}
+    for samples in (None, 16):
+        n = _run_from_panel(window, qtbot, "vo", {"radius": 2.5, "samples": samples})
+        qtbot.waitUntil(lambda n=n: len(window.ctrl.doc.layers) == n + 1, timeout=90000)
+        no_errors(window)
+        lay = window.ctrl.doc.layers[-1]
+        assert lay.params["samples"] == samples
+        runs[samples] = history(lay.data)[-1]["parameters"]["vo_algorithm"], lay
+    assert runs[None][0] == "exact" and runs[16][0] == "sampled"
+    mesh = window.ctrl.doc.mesh
+    bottom = int(np.argmin(np.linalg.norm(np.asarray(mesh.points)[:, :2], axis=1)))
+    vo = np.asarray(runs[None][1].data.point_data["vo"])
+    assert vo[bottom] == pytest.approx((40 - 7.5) / (40 + 7.5), rel=0.03)
+
+
 def test_cancel_stops_a_long_run(window, qtbot, idle, tmp_path):
     _require(window, "ao_sphere")
     mesh = synthetic.plane(size=120, spacing=0.4)        # ~90 k vertices
