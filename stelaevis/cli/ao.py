@@ -14,8 +14,9 @@ def register(sub) -> None:
         help="ambient occlusion / volumetric obscurance per vertex (reveals carvings)",
         description="Compute an ambient-occlusion-family method at every vertex and write the "
                     "mesh with the values and a decile-clipped grey colour (carvings dark). "
-                    "Example: stelaevis ao stela.ply -o stela_vo.ply --method vo --radius 10 "
-                    "--samples 16 --png stela_vo.png",
+                    "The default --method vo is the exact VO; --samples N gives the sampled VO "
+                    "of Part II (16 fast, 200 the paper's comparison). Example: stelaevis ao "
+                    "stela.ply -o stela_vo.ply --radius 10 --png stela_vo.png",
     )
     add_input(p)
     add_output(p)
@@ -82,20 +83,21 @@ def run(args) -> int:
         from stelaevis._core.errors import StelaevisError
 
         raise StelaevisError(f"{args.png} exists: pass --overwrite to replace it")
-    if args.method == "vo" and str(args.samples).strip().lower() == "exact":
-        from stelaevis._core.deprecation import warn_deprecated
-
-        warn_deprecated("--samples exact is deprecated since stelaevis 0.2: use --method "
-                        "vo_exact", stacklevel=2)
-        args.method, args.samples = "vo_exact", None
     if args.tiles:                       # out of core: the results are written tile by tile
         from stelaevis.cli._common import run_tiles
+        from stelaevis.tiles import capabilities as tiles_capabilities
 
         if args.png:
             from stelaevis._core.errors import InvalidParameterError
 
             raise InvalidParameterError("--png renders the whole mesh in memory: leave it out "
                                         "with --tiles (render a decimated copy instead)")
+        if args.samples is None and args.method in ("vo", "vo_positive", "vo_negative",
+                                                    "ao_sphere", "ao_hemisphere",
+                                                    "ao_hemisphere_bfrp"):
+            print(f"tiled {args.method}: the sampled method with "
+                  f"{tiles_capabilities.TILED_SAMPLES} samples (the exact VO runs in-core "
+                  "only; give --samples to choose the count)", file=sys.stderr)
         res = run_tiles(args, "ambient_occlusion")
         n = res.finish.get("border_vertices")
         if n:

@@ -56,6 +56,10 @@ class TileSpec:
 # ------------------------------------------------------------------------------------- AO
 #: the methods a tile cannot run: gi (its lights are 100 m away, every vertex sees the whole
 #: mesh) and the exact voxel VO (its grid is the whole mesh's)
+#: samples drawn by a tiled sampled method when none are given (the in-core default of vo is
+#: the exact VO, which is not tiled)
+TILED_SAMPLES = 16
+
 _UNTILED = {"gi": "its lights are 100 m away, so every vertex sees the whole mesh; run it "
                   "in-core (stelaevis.ambient_occlusion) on a decimated copy",
             "vo_exact": "its voxel grid is the whole mesh's; use the sampled vo (e.g. "
@@ -126,10 +130,11 @@ def ao_resolve(params: dict, stats) -> dict:
         if m in _UNTILED:
             raise InvalidParameterError(f"method {m!r} cannot be tiled: {_UNTILED[m]}")
     r = A._check_positive("radius (mm)", p["radius"])
-    if p["samples"] is None:
-        raise InvalidParameterError(
-            "samples=None (exact) cannot be tiled: give a sample count (e.g. 16)")
-    samples = int(A._check_positive("samples", p["samples"], integer=True))
+    # the in-core default of vo (samples=None) is the exact VO, whose voxel grid is the whole
+    # mesh's: tile by tile the sampled method runs instead, with TILED_SAMPLES unless a count
+    # is given; the count drawn is what the output records
+    samples = TILED_SAMPLES if p["samples"] is None else p["samples"]
+    samples = int(A._check_positive("samples", samples, integer=True))
     A._check_positive("azimuths", p["azimuths"], integer=True)
     if int(A._check_positive("elevations", p["elevations"], integer=True)) < 2:
         raise InvalidParameterError(f"elevations must be >= 2, got {p['elevations']}")
