@@ -388,6 +388,25 @@ def test_cli_tiles_equal_in_core_and_resume(tmp_path, stela, capsys):
     assert "--table" in capsys.readouterr().err
 
 
+def test_cli_tiled_vo_by_default_is_the_sampled_vo_and_says_so(tmp_path, stela, capsys):
+    """In-core ``--method vo`` defaults to the exact VO, which is not tiled: with ``--tiles`` and
+    no ``--samples`` the sampled VO runs with TILED_SAMPLES samples, stderr says so, the header
+    records the count, and the values are the in-core sampled VO's with that count."""
+    from stelaevis.cli import main
+    from stelaevis.tiles.capabilities import TILED_SAMPLES
+
+    out = tmp_path / "vo_default.ply"
+    assert main(["ao", str(stela), "-o", str(out), "--radius", "4", "--tiles", "2",
+                 "--scheduler", "serial", "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert f"{TILED_SAMPLES} samples" in err and "exact VO runs in-core only" in err
+    tiled = [c for c in PlyFile(out).comments if c.startswith("stelaevis_tiled")]
+    assert len(tiled) == 1 and f'"samples":{TILED_SAMPLES}' in tiled[0].replace(" ", "")
+    ref = stelaevis.ambient_occlusion(_read(stela), radius=4.0, samples=TILED_SAMPLES)
+    _assert_vo_matches(_read(out).point_data["vo"], ref.point_data["vo"],
+                       ref.point_data["open_border"])
+
+
 def test_the_frame_hooks_of_the_mesh_context():
     """``MeshContext(center=, mean_edge=)``: a tile's scene, frames and ℓ̄ in the whole mesh's
     frame; the defaults are the in-core ones."""
