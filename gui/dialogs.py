@@ -258,26 +258,9 @@ class ProjectionDialog(QDialog):
                         "figure with a scale bar, and a JSON sidecar (pixel size, axes, origin).")
         writes.setWordWrap(True)
         form.addRow("Writes", writes)
-        folder_row = QWidget()
-        fr = QHBoxLayout(folder_row)
-        fr.setContentsMargins(0, 0, 0, 0)
-        self.folder = QLineEdit(folder)
-        browse = QPushButton("…")
-        browse.clicked.connect(self._browse)
-        fr.addWidget(self.folder, 1)
-        fr.addWidget(browse)
-        form.addRow("Folder", folder_row)
+        self.folder = folder_field(self, form, folder, "Folder for the rasters")
         v.addLayout(form)
-        bb = QDialogButtonBox(QDialogButtonBox.Ok | QDialogButtonBox.Cancel)
-        bb.button(QDialogButtonBox.Ok).setText("Export")
-        bb.accepted.connect(self.accept)
-        bb.rejected.connect(self.reject)
-        v.addWidget(bb)
-
-    def _browse(self) -> None:
-        d = QFileDialog.getExistingDirectory(self, "Folder for the rasters", self.folder.text())
-        if d:
-            self.folder.setText(d)
+        ok_cancel(self, v, "Export")
 
     def options(self) -> dict:
         return {
@@ -366,3 +349,33 @@ class ErrorReporter(QObject):
 
 def _escape(text: str) -> str:
     return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+def folder_field(dialog: QDialog, form: QFormLayout, folder: str, title: str) -> QLineEdit:
+    """Add a "Folder" row (a line edit and a browse button) to ``form``; return the line edit."""
+    row = QWidget()
+    lay = QHBoxLayout(row)
+    lay.setContentsMargins(0, 0, 0, 0)
+    edit = QLineEdit(folder)
+    browse = QPushButton("…")
+
+    def pick() -> None:
+        d = QFileDialog.getExistingDirectory(dialog, title, edit.text())
+        if d:
+            edit.setText(d)
+
+    browse.clicked.connect(pick)
+    lay.addWidget(edit, 1)
+    lay.addWidget(browse)
+    form.addRow("Folder", row)
+    return edit
+
+
+def ok_cancel(dialog: QDialog, layout, ok_text: str) -> QDialogButtonBox:
+    """Add OK (labelled ``ok_text``) and Cancel buttons wired to accept/reject."""
+    bb = QDialogButtonBox(QDialogButtonBox.Ok | QDialogButtonBox.Cancel)
+    bb.button(QDialogButtonBox.Ok).setText(ok_text)
+    bb.accepted.connect(dialog.accept)
+    bb.rejected.connect(dialog.reject)
+    layout.addWidget(bb)
+    return bb

@@ -18,18 +18,16 @@ from PySide6.QtWidgets import (
     QDialog,
     QDialogButtonBox,
     QDoubleSpinBox,
-    QFileDialog,
     QFormLayout,
     QHBoxLayout,
     QLabel,
-    QLineEdit,
-    QPushButton,
     QScrollArea,
     QVBoxLayout,
     QWidget,
 )
 
 from stelaevis import registry
+from stelaevis.gui.dialogs import folder_field, ok_cancel
 
 __all__ = ["RolloutDialog", "RolloutPreview", "export_rollout", "open_rollout"]
 
@@ -107,26 +105,9 @@ class RolloutDialog(QDialog):
                         "sidecar (axis, seam, reference surface).")
         writes.setWordWrap(True)
         form.addRow("Writes", writes)
-        folder_row = QWidget()
-        fr = QHBoxLayout(folder_row)
-        fr.setContentsMargins(0, 0, 0, 0)
-        self.folder = QLineEdit(folder)
-        browse = QPushButton("…")
-        browse.clicked.connect(self._browse)
-        fr.addWidget(self.folder, 1)
-        fr.addWidget(browse)
-        form.addRow("Folder", folder_row)
+        self.folder = folder_field(self, form, folder, "Folder for the rollout")
         v.addLayout(form)
-        bb = QDialogButtonBox(QDialogButtonBox.Ok | QDialogButtonBox.Cancel)
-        bb.button(QDialogButtonBox.Ok).setText("Roll out")
-        bb.accepted.connect(self.accept)
-        bb.rejected.connect(self.reject)
-        v.addWidget(bb)
-
-    def _browse(self) -> None:
-        d = QFileDialog.getExistingDirectory(self, "Folder for the rollout", self.folder.text())
-        if d:
-            self.folder.setText(d)
+        ok_cancel(self, v, "Roll out")
 
     def options(self) -> dict:
         """The chosen options, as keyword arguments of :func:`export_rollout`."""
