@@ -25,6 +25,8 @@ import numpy as np
 import pyvista as pv
 from scipy import ndimage
 
+from stelaevis import synthetic
+
 MARK_R, MARK_D = 2.5, 0.6
 
 
@@ -56,34 +58,6 @@ def tube(point_at, n_around, heights, marks, arc_at):
     mesh = pv.PolyData(P, np.column_stack([np.full(len(F), 3), F]).ravel())
     mesh.point_data["mark"] = w
     return mesh
-
-
-def rounded_rect(W=80.0, D=40.0, rc=6.0):
-    """Arc-length parametrisation of a rounded rectangle; (at, perimeter, segment starts)."""
-    a, b = W / 2 - rc, D / 2 - rc
-    q = 0.5 * math.pi * rc
-    cum = np.concatenate([[0.0], np.cumsum([2 * b, q, 2 * a, q, 2 * b, q, 2 * a, q])])
-    per = float(cum[-1])
-    lines = {0: ((W / 2, -b), (0, 1)), 2: ((a, D / 2), (-1, 0)), 4: ((-W / 2, b), (0, -1)),
-             6: ((-a, -D / 2), (1, 0))}
-    arcs = {1: (a, b, 0.0), 3: (-a, b, 0.5 * math.pi), 5: (-a, -b, math.pi),
-            7: (a, -b, 1.5 * math.pi)}
-
-    def at(s):
-        s = np.mod(s, per)
-        x, y = np.zeros_like(s), np.zeros_like(s)
-        k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, 7)
-        t = s - cum[k]
-        for i, ((ox, oy), (dx, dy)) in lines.items():
-            sel = k == i
-            x[sel], y[sel] = ox + dx * t[sel], oy + dy * t[sel]
-        for i, (cx, cy, p0) in arcs.items():
-            sel = k == i
-            x[sel] = cx + rc * np.cos(p0 + t[sel] / rc)
-            y[sel] = cy + rc * np.sin(p0 + t[sel] / rc)
-        return x, y
-
-    return at, per, cum
 
 
 def centroids(ro):
@@ -159,7 +133,7 @@ def main() -> None:
         return np.column_stack([s_true * np.sin(psi), np.sign(b) * s_true * np.cos(psi)])
     cases.append(("cone, half-angle 17.7°", cone, "cone", pred_cone))
 
-    at, per, cum = rounded_rect()
+    at, per, cum = synthetic.rounded_rectangle()
     pm = ((cum[2] + 10.0, -20.0), (cum[2] + 50.0, -20.0), (cum[3] + 4.0, 10.0),
           (cum[4] + 14.0, 25.0), (cum[6] + 30.0, 0.0))
     prism = tube(lambda T, H: at(T * per), int(round(per / 0.4)), np.linspace(-40, 40, 201),

@@ -18,6 +18,7 @@ radius ``R``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -43,6 +44,7 @@ __all__ = [
     "dimple",
     "gaussian_groove",
     "height_field",
+    "rounded_rectangle",
     "open_scan",
     "plane",
     "punch_holes",
@@ -1169,3 +1171,59 @@ def open_scan(mesh: pv.PolyData, *, holes: ArrayLike = (), hole_radius: float | 
         out = punch_holes(out, C3, hole_radius)
         out.point_data[SOURCE_INDEX] = src[np.asarray(out.point_data[SOURCE_INDEX])]
     return out
+
+
+def rounded_rectangle(W: float = 80.0, D: float = 40.0, rc: float = 6.0
+                      ) -> tuple[Callable[[ArrayLike], tuple[np.ndarray, np.ndarray]], float,
+                                 np.ndarray]:
+    """Arc-length parametrisation of a rounded rectangle, the section of a rounded prism.
+
+    Centred on the origin, counter-clockwise from the bottom of the right face (x = W/2).
+
+    Parameters
+    ----------
+    W, D : float
+        Width (x) and depth (y), mm.
+    rc : float
+        Corner radius, mm (``0 < rc <= min(W, D)/2``).
+
+    Returns
+    -------
+    at : callable
+        ``at(s) -> (x, y)`` for arc lengths ``s`` (mm, taken modulo the perimeter).
+    perimeter : float
+        The perimeter, mm.
+    starts : (9,) float array
+        Arc length at the start of each of the 8 segments (4 faces, 4 corners) and the perimeter.
+
+    Raises
+    ------
+    InvalidParameterError
+        A corner radius that is not positive or exceeds half the width or depth.
+    """
+    if not (rc > 0 and 2 * rc <= min(W, D)):
+        raise InvalidParameterError(f"corner radius {rc!r} mm must be in (0, min(W, D)/2]")
+    a, b = W / 2 - rc, D / 2 - rc
+    q = 0.5 * math.pi * rc
+    cum = np.concatenate([[0.0], np.cumsum([2 * b, q, 2 * a, q, 2 * b, q, 2 * a, q])])
+    per = float(cum[-1])
+    lines = {0: ((W / 2, -b), (0, 1)), 2: ((a, D / 2), (-1, 0)), 4: ((-W / 2, b), (0, -1)),
+             6: ((-a, -D / 2), (1, 0))}
+    arcs = {1: (a, b, 0.0), 3: (-a, b, 0.5 * math.pi), 5: (-a, -b, math.pi),
+            7: (a, -b, 1.5 * math.pi)}
+
+    def at(s):
+        s = np.mod(np.asarray(s, dtype=np.float64), per)
+        x, y = np.zeros_like(s), np.zeros_like(s)
+        k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, 7)
+        t = s - cum[k]
+        for i, ((ox, oy), (dx, dy)) in lines.items():
+            sel = k == i
+            x[sel], y[sel] = ox + dx * t[sel], oy + dy * t[sel]
+        for i, (cx, cy, phi0) in arcs.items():
+            sel = k == i
+            x[sel] = cx + rc * np.cos(phi0 + t[sel] / rc)
+            y[sel] = cy + rc * np.sin(phi0 + t[sel] / rc)
+        return x, y
+
+    return at, per, cum

@@ -182,38 +182,8 @@ def test_cone_lengths_along_and_around():
     assert np.nanmax(ro.linear[flat]) < 1.002
 
 
-def _rounded_rect(W=80.0, D=40.0, rc=6.0):
-    """Arc-length parametrisation of a rounded rectangle (centred, counter-clockwise from the
-    bottom of the right face)."""
-    a, b = W / 2 - rc, D / 2 - rc
-    q = 0.5 * math.pi * rc
-    seg = [2 * b, q, 2 * a, q, 2 * b, q, 2 * a, q]
-    per = sum(seg)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    lines = {0: ((W / 2, -b), (0, 1)), 2: ((a, D / 2), (-1, 0)), 4: ((-W / 2, b), (0, -1)),
-             6: ((-a, -D / 2), (1, 0))}
-    arcs = {1: (a, b, 0.0), 3: (-a, b, 0.5 * math.pi), 5: (-a, -b, math.pi),
-            7: (a, -b, 1.5 * math.pi)}
-
-    def at(s):
-        s = np.mod(s, per)
-        x, y = np.zeros_like(s), np.zeros_like(s)
-        k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, 7)
-        t = s - cum[k]
-        for i, ((ox, oy), (dx, dy)) in lines.items():
-            sel = k == i
-            x[sel], y[sel] = ox + dx * t[sel], oy + dy * t[sel]
-        for i, (cx, cy, phi0) in arcs.items():
-            sel = k == i
-            x[sel] = cx + rc * np.cos(phi0 + t[sel] / rc)
-            y[sel] = cy + rc * np.sin(phi0 + t[sel] / rc)
-        return x, y
-
-    return at, per, cum
-
-
 def test_rounded_prism_lengths_on_its_developed_faces():
-    at, per, cum = _rounded_rect()
+    at, per, cum = S.rounded_rectangle()
     heights = np.linspace(-40.0, 40.0, 201)
     n = int(round(per / 0.4))
     # marks: two on the wide face, one on a rounded edge, one on the narrow face, at heights
