@@ -259,9 +259,26 @@ class ProcessingPanel(QWidget):
             label.setToolTip(f.toolTip())
             self.form.addRow(label, f)
             self.fields[p.name] = f
+        for f in self.fields.values():
+            self._link_needs(f)
         if not op.params:
             self.form.addRow(QLabel("No parameters."))
         self._update_buttons()
+
+    def _link_needs(self, field: ParamField) -> None:
+        # a parameter that matters only while an optional one has a value (Param.needs)
+        other = self.fields.get(field.param.needs) if field.param.needs else None
+        if other is None or other.auto is None:
+            return
+        label = self.form.labelForField(field)
+
+        def follow(none: bool) -> None:
+            field.setEnabled(not none)
+            if label is not None:
+                label.setEnabled(not none)
+
+        other.auto.toggled.connect(follow)
+        follow(other.auto.isChecked())
 
     def reset_defaults(self) -> None:
         op = self.operation

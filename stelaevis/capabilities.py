@@ -191,7 +191,8 @@ AMBIENT_OCCLUSION = Capability(
              {"samples": {"default": None, "optional": True, "suggest": 16,
                           "help": "exact (default): the exact VO, no sampling. A number: the "
                                   "sampled VO of Part II with that many line samples (10-16 "
-                                  "fast, 200 the paper's comparison)."}}),
+                                  "fast, 200 the paper's comparison)."},
+              "seed": {"needs": "samples"}}),
         _occ("vo_sampled", "VO sampled", "VO, sampled (paper)", "vo",
              ("radius", "samples", "seed"), (N.VO, N.VO_FRACTION, N.OPEN_BORDER),
              "The Monte-Carlo VO of Part II: exact segment lengths along line samples through "

@@ -113,6 +113,7 @@ class Param:
     cli_nargs: bool = False
     metavar: str | tuple | None = None
     filter: bool | str = True
+    needs: str = ""
 
     def __post_init__(self):
         if self.type not in TYPES:

@@ -34,6 +34,23 @@ def test_declarations_are_complete(cap):
         assert cap.inputs >= 1
 
 
+@pytest.mark.parametrize("op", registry.operations(), ids=lambda o: o.id)
+def test_a_parameter_needs_an_optional_one_of_its_own_form(op):
+    # Param.needs names a parameter shown in the same form; the GUI disables the field
+    # while that one is None (the VO's sampling pattern while the VO is exact)
+    shown = {p.name: p for p in op.params}
+    for p in op.params:
+        if p.needs:
+            assert p.needs in shown, f"{op.id}.{p.name} needs {p.needs!r}, not in the form"
+            assert p.needs != p.name
+
+
+def test_the_exact_vo_sampling_pattern_needs_samples():
+    assert registry.operation("vo").param("seed").needs == "samples"
+    assert registry.operation("vo").param("samples").optional
+    assert not registry.operation("vo_sampled").param("samples").optional
+
+
 def test_derived_names():
     p = registry.get("curvature_coloring").param("base_scale")
     assert p.vtk_name == "BaseScale" and p.cli_flag == "--base-scale"

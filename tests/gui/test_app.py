@@ -182,6 +182,15 @@ def test_the_panel_vo_is_exact_unless_samples_are_given(window, qtbot, idle, no_
     panel = window.processing
     panel.select("vo")
     assert panel.values()["samples"] is None                     # "exact" ticked
+    seed = panel.fields["seed"]                                  # no pattern to choose
+    assert not seed.isEnabled() and not panel.form.labelForField(seed).isEnabled()
+    panel.fields["samples"].auto.setChecked(False)
+    assert seed.isEnabled() and panel.form.labelForField(seed).isEnabled()
+    panel.fields["samples"].auto.setChecked(True)
+    assert not seed.isEnabled()
+    panel.select("vo_sampled")                                   # always sampled
+    assert panel.fields["seed"].isEnabled()
+    panel.select("vo")
     runs = {}
     for samples in (None, 16):
         n = _run_from_panel(window, qtbot, "vo", {"radius": 2.5, "samples": samples})
