@@ -8,7 +8,8 @@ IoU, precision, recall by true-depth band, the median height error on carvings d
 1 mm, the closed-vs-open figures on the carved face, the chosen scale and the time per member.
 
 Run: ``python bench/relief_family.py [--members a,b|none] [--variants open,closed] [--big]``
-(``--big`` adds a 1 M vertex member: ``stela_wavy`` at scale 4, spacing 1.4 mm: 1.2 x 1.6 m).
+(``--jobs 2`` runs two members at once; ``--big`` adds a 1 M vertex member: ``stela_wavy``
+at scale 4, spacing 1.4 mm: 1.2 x 1.6 m).
 """
 
 from __future__ import annotations
@@ -65,12 +66,57 @@ def _old_scale(mesh):
     return min(8.0, d / 20.0)
 
 
+def member_rows(name, variants, baseline=True):
+    """The table rows of one member (each variant, then closed vs open), as printed."""
+    rows = []
+    opened = {}
+    for var in variants:
+        mesh = family.build(name, var)
+        c0 = time.process_time()
+        out, dt = _run(mesh)
+        cpu = time.process_time() - c0
+        sc = score(mesh, out)
+        info = relief_info(out)
+        row = (f"| {name} | {var} | {mesh.n_points} | {info['base_scale_mm']:.1f} | "
+               f"{sc['iou']:.3f} | {sc['precision']:.3f} | {sc['recall']:.3f} | "
+               + "/".join("-" if np.isnan(b) else f"{b:.2f}" for b in sc["bands"])
+               + f" | {sc['height_err']:.3f} | {dt:.1f} ({cpu:.1f} CPU) |")
+        if baseline:
+            s_old = _old_scale(mesh)
+            out_b, dt_b = _run(mesh, base_scale=s_old, method="mixture")
+            row += f" {s_old:.1f} | {score(mesh, out_b)['iou']:.3f} | {dt_b:.1f} |"
+        else:
+            row += " | | |"
+        rows.append(row)
+        if var == "open":
+            opened[name] = (mesh, out)
+        if var == "closed" and name in opened:
+            fi = np.asarray(mesh.point_data[family.FRONT_INDEX])
+            on = fi >= 0
+            mo, oo = opened[name]
+            po = np.asarray(oo.point_data[N.RELIEF_MASK]).astype(bool)[fi[on]]
+            pc = np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)[on]
+            union = (po | pc).sum()
+            agree = (po & pc).sum() / union if union else 1.0
+            dh = np.median(np.abs(np.asarray(oo.point_data[N.RELIEF_HEIGHT])[fi[on]]
+                                  - np.asarray(out.point_data[N.RELIEF_HEIGHT])[on]))
+            off = ~on & (np.asarray(mesh.point_data[N.RELIEF_MASK_TRUE]) == 0)
+            false_off = int((np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)
+                             & off).sum())
+            rows.append(f"|   closed vs open ({name}) | mask IoU {agree:.3f} | median |Δh| "
+                        f"{dh:.3f} mm | false relief off the face: {false_off} vertices |")
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--members", default=",".join(family.names()))
     ap.add_argument("--variants", default="open,holes,closed")
     ap.add_argument("--big", action="store_true")
     ap.add_argument("--no-baseline", action="store_true")
+    ap.add_argument("--jobs", type=int, default=1,
+                    help="members run in this many processes at once (times then share the "
+                         "CPUs: compare the CPU column)")
     args = ap.parse_args(argv)
     load = os.getloadavg()
     print(f"machine: {platform.node()} {platform.machine()} {os.cpu_count()} CPUs, "
@@ -78,45 +124,22 @@ def main(argv=None):
     print(f"date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
           f"uptime: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
     print("| member | variant | vertices | σ_B auto (mm) | IoU | P | R | R 0-0.5/0.5-1.5/"
-          "1.5-2.5/>2.5 | height err >1 mm | time (s) | baseline σ_B | baseline IoU | "
+          "1.5-2.5/>2.5 | height err >1 mm | time (s, wall (CPU)) | baseline σ_B | baseline IoU | "
           "baseline time (s) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    opened = {}
-    for name in ([] if args.members == "none" else args.members.split(",")):
-        for var in args.variants.split(","):
-            mesh = family.build(name, var)
-            out, dt = _run(mesh)
-            sc = score(mesh, out)
-            info = relief_info(out)
-            row = (f"| {name} | {var} | {mesh.n_points} | {info['base_scale_mm']:.1f} | "
-                   f"{sc['iou']:.3f} | {sc['precision']:.3f} | {sc['recall']:.3f} | "
-                   + "/".join("-" if np.isnan(b) else f"{b:.2f}" for b in sc["bands"])
-                   + f" | {sc['height_err']:.3f} | {dt:.1f} |")
-            if not args.no_baseline:
-                s_old = _old_scale(mesh)
-                out_b, dt_b = _run(mesh, base_scale=s_old, method="mixture")
-                row += f" {s_old:.1f} | {score(mesh, out_b)['iou']:.3f} | {dt_b:.1f} |"
-            else:
-                row += " | | |"
-            print(row, flush=True)
-            if var == "open":
-                opened[name] = (mesh, out)
-            if var == "closed" and name in opened:
-                fi = np.asarray(mesh.point_data[family.FRONT_INDEX])
-                on = fi >= 0
-                mo, oo = opened[name]
-                po = np.asarray(oo.point_data[N.RELIEF_MASK]).astype(bool)[fi[on]]
-                pc = np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)[on]
-                union = (po | pc).sum()
-                agree = (po & pc).sum() / union if union else 1.0
-                dh = np.median(np.abs(np.asarray(oo.point_data[N.RELIEF_HEIGHT])[fi[on]]
-                                      - np.asarray(out.point_data[N.RELIEF_HEIGHT])[on]))
-                off = ~on & (np.asarray(mesh.point_data[N.RELIEF_MASK_TRUE]) == 0)
-                false_off = int((np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)
-                                 & off).sum())
-                print(f"|   closed vs open ({name}) | mask IoU {agree:.3f} | median |Δh| "
-                      f"{dh:.3f} mm | false relief off the face: {false_off} vertices |",
-                      flush=True)
+    members = [] if args.members == "none" else args.members.split(",")
+    variants = args.variants.split(",")
+    if args.jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(args.jobs) as pool:
+            for rows in pool.map(member_rows, members, [variants] * len(members),
+                                 [not args.no_baseline] * len(members)):
+                print("\n".join(rows), flush=True)
+    else:
+        for name in members:
+            for row in member_rows(name, variants, not args.no_baseline):
+                print(row, flush=True)
     if args.big:
         mesh = family.build("stela_wavy", "open", scale=4.0, spacing=1.4)
         out, dt = _run(mesh)
