@@ -670,6 +670,57 @@ PLATE = Capability(
     ),
 )
 
+TRACE = Capability(
+    "trace", "stelaevis.measure.tracing:trace", kind="document", group="Documents",
+    label="Tracing of relief regions", cli="trace", lazy=True,
+    description="The outlines of the relief regions (or of any 0/1 mask layer) as closed black "
+                "lines in an orthographic view of the side they face, at a true scale, "
+                "optionally filled and with the relief-edge lines inside, the object's "
+                "silhouette, a scale bar and a caption with the provenance: SVG (1 user unit "
+                "= 1 paper mm), PNG at the stated dpi, JSON record.",
+    params=(
+        Param("path", "str", None, optional=True, positional=True, cli=False, gui=False,
+              help="Write the tracing there (.svg: the stem of the .svg, .png and .json)"),
+        Param("layer", "str", N.RELIEF_MASK, label="Mask layer",
+              help="The 0/1 point array traced (relief_mask: the outline follows the relief "
+                   "height's threshold crossing; computed with extract_relief's defaults when "
+                   "missing on the command line)"),
+        Param("side", "choice", "best", choices=("best", "front", "back", "left", "right",
+                                                 "top", "bottom"), label="View",
+              help="best: the direction facing the kept regions (their outlines' vector "
+                   "area); or a principal side"),
+        _vec("direction", None, "Viewing direction DX,DY,DZ (overrides --side)", unit="",
+             metavar="DX,DY,DZ"),
+        _vec("up", None, "Image up X,Y,Z (default +z, or +y when looking along z)", unit=""),
+        Param("scale", "float", None, optional=True, none_label="auto", minimum=1e-4,
+              maximum=100.0, label="Scale",
+              help="Paper mm per object mm (1 = 1:1, 0.5 = 1:2). Auto: the largest of 10:1 "
+                   "... 1:1000 at which the drawing fits A4"),
+        Param("dpi", "float", 300.0, minimum=10.0, maximum=2400.0, label="DPI",
+              help="Resolution of the PNG on paper (object pixel 25.4 / dpi / scale mm; the "
+                   "outlines are simplified at half a pixel)"),
+        Param("mm_per_pixel", "float", None, optional=True, none_label="from dpi", unit="mm",
+              minimum=1e-4, maximum=1000.0, label="Pixel size",
+              help="Object mm per PNG pixel instead of --dpi"),
+        Param("fill", "choice", "none", choices=("none", "grey", "hatch"), label="Fill",
+              help="Fill of the regions"),
+        Param("lines", "choice", "none", choices=("none", "relief", "valleys", "ridges"),
+              label="Inner lines",
+              help="relief_edges lines of that kind (its defaults) drawn inside the regions"),
+        Param("outline", "bool", True, cli="--no-outline", label="Object outline",
+              help="Draw the object's silhouette (thin grey); the drawing covers the object"),
+        Param("largest", "int", None, optional=True, none_label="all", minimum=1,
+              maximum=1_000_000, label="Largest regions",
+              help="Keep only this many regions, the largest by surface area"),
+        Param("min_area", "float", None, optional=True, none_label="all", unit="mm²",
+              minimum=0.0, maximum=1e9, label="Minimum area",
+              help="Keep only regions of at least this surface area"),
+        Param("name", "str", None, optional=True, label="Object name",
+              help="Name printed in the caption (default: the file's stem)"),
+        Param("overwrite", "bool", False, cli=False, gui=False, help="Replace existing files"),
+    ),
+)
+
 _REFERENCE = Param("reference", "choice", "plane", choices=("plane", "quadric"),
                    label="Reference",
                    help="Reference surface fitted around the region (quadric for curved stones)")
@@ -989,7 +1040,7 @@ BUILTIN: tuple[Capability, ...] = (
     AMBIENT_OCCLUSION, GREY_MAP, BLEND,
     CURVATURE, CURVATURE_COLORING, RELIEF_EDGES, ENHANCE,
     EXTRACT_RELIEF, SHERD_AXIS, FIT_AXIS, RELIEF_TABLE,
-    CROSS_SECTION, SECTION_FROM_LINE, PROJECT, ORIENT, PLATE, ROLLOUT,
+    CROSS_SECTION, SECTION_FROM_LINE, PROJECT, ORIENT, PLATE, TRACE, ROLLOUT,
     VOLUME, GEODESIC_DISTANCE, EUCLIDEAN_DISTANCE, CARVING_DEPTH, CARVING_VOLUME, REGION_AREA,
     GEODESIC_FIELD, DEPTH_MAP,
     RELIGHT, RELIGHT_STACK, EXAGGERATED_SHADING, RADIANCE_SCALING,

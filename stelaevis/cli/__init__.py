@@ -31,6 +31,7 @@ COMMANDS = [
     "section",
     "project",
     "plate",
+    "trace",
     "rollout",
     "relight",
     "batch",
