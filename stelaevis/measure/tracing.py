@@ -732,6 +732,13 @@ def _raster_view(scene, con: _Contour, axes, center, ext, pixel, keep):
     return sil, seen, px
 
 
+def _densify(L: np.ndarray, step: float) -> np.ndarray:
+    """The polyline (k, 2) with points inserted so that no segment exceeds ``step``."""
+    n_sub = np.maximum(np.ceil(np.hypot(*np.diff(L, axis=0).T) / step), 1).astype(int)
+    parts = [a + np.outer(np.arange(n) / n, b - a) for a, b, n in zip(L[:-1], L[1:], n_sub)]
+    return np.vstack(parts + [L[-1:]])
+
+
 def _shoelace(Q: np.ndarray) -> float:
     """Signed area of a closed polygon (k, 2) (counter-clockwise positive)."""
     x, y = Q[:, 0], Q[:, 1]
@@ -1043,15 +1050,12 @@ def trace(mesh: pv.PolyData, path: str | None = None, *, layer: str = "relief_ma
 
         for reg, k in zip(regions, keep):
             reg.seen = seen[k]
-            near = [L for L in reg.visible + reg.border if len(L)]
+            near = [_densify(L, 0.5 * px_r) for L in reg.visible + reg.border if len(L) > 1]
             tree = cKDTree(np.vstack(near)) if near else None
             occ = []
             for L in seen[k]:
-                Lc = np.vstack([L, L[:1]])
-                # densify to the raster pixel, then keep the runs away from the drawn outline
-                n_sub = np.maximum(np.ceil(np.hypot(*np.diff(Lc, axis=0).T) / px_r), 1)
-                pts = np.vstack([a + np.outer(np.arange(int(n)) / n, b - a)
-                                 for a, b, n in zip(Lc[:-1], Lc[1:], n_sub)] + [Lc[-1:]])
+                # the edge of the part seen, where it is away from the drawn outline
+                pts = _densify(np.vstack([L, L[:1]]), px_r)
                 far = (np.ones(len(pts), bool) if tree is None
                        else tree.query(pts)[0] > 2.0 * px_r)
                 for s0, s1 in _runs(far[:-1].astype(int), False):
