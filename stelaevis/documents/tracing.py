@@ -110,9 +110,11 @@ def caption_lines(t: Tracing) -> list[str]:
         ", …" if n > 6 else "")
     a_u, a_v, d = t.axes
     best = (p.get("best") or {}).get("chosen")
-    view = {"best": "chosen as facing the regions best"
-                    + (f" ({best} {'direction' if best == 'regions' else 'side'})" if best
-                       else ""),
+    axis = {"front": "e3", "back": "e3", "left": "e2", "right": "e2", "top": "e1",
+            "bottom": "e1"}
+    how = ("" if not best else " (the regions' own direction)" if best == "regions" else
+           f" (principal view {best}, along {axis[best]})")
+    view = {"best": "chosen as facing the regions best" + how,
             "direction": "along the given direction"}.get(t.view, f"of the {t.view} side")
     rel = t.relief
     relief = ""

@@ -36,7 +36,8 @@ How the outlines are found
    direction (Embree, :class:`stelaevis._core.rays.RayScene`): a point is hidden when the ray
    meets the surface more than half a mean edge before it; a segment is drawn when both its ends
    are visible.
-6. **What is seen.** One ray per pixel (the PNG's pixel, at most :data:`SILHOUETTE_PX` across)
+6. **What is seen.** One ray per pixel (half the PNG's pixel, at most :data:`SILHOUETTE_PX`
+   across)
    gives the object's silhouette and, per region, the part of it seen: a hit is inside when its
    face is, or when it lies on the inside of the iso-line's segment across a face it cuts (so
    the raster agrees with the outline). Its outlines (marching squares) are the fill; where a
@@ -650,7 +651,8 @@ def _grid_loops(M: np.ndarray, u0: float, v0: float, px: float, min_area: float)
     """Closed 0.5 iso-lines of a boolean raster (pixel centres), object mm (u, v).
 
     Marching triangles on the mixed cells (each split in two triangles); loops enclosing less
-    than ``min_area`` mm² are left out; simplified at half a pixel.
+    than ``min_area`` mm² are left out; simplified at one pixel (the staircase of a binary
+    raster becomes straight lines).
     """
     H, W = M.shape
     c00, c01, c10, c11 = M[:-1, :-1], M[:-1, 1:], M[1:, :-1], M[1:, 1:]
@@ -671,7 +673,8 @@ def _grid_loops(M: np.ndarray, u0: float, v0: float, px: float, min_area: float)
         Q = con.P[nodes, :2]
         if closed and abs(_shoelace(Q)) < min_area:
             continue
-        loops.append(simplify_loop(Q, 0.5 * px) if closed else simplify(Q, 0.5 * px))
+        # one pixel: the raster's staircase becomes straight lines
+        loops.append(simplify_loop(Q, px) if closed else simplify(Q, px))
     return loops
 
 
@@ -694,7 +697,7 @@ def _raster_view(scene, con: _Contour, axes, center, ext, pixel, keep):
     """
     a_u, a_v, d = axes
     u_min, v_min, u_max, v_max = (float(x) for x in ext)
-    px = max(pixel, max(u_max - u_min, v_max - v_min) / SILHOUETTE_PX)
+    px = max(0.5 * pixel, max(u_max - u_min, v_max - v_min) / SILHOUETTE_PX)
     W = int(np.ceil((u_max - u_min) / px)) + 5
     H = int(np.ceil((v_max - v_min) / px)) + 5
     u0, v0 = u_min - 2.5 * px, v_max + 2.5 * px
