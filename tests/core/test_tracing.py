@@ -311,3 +311,24 @@ def test_simplify_keeps_within_tolerance():
                 / np.einsum("kd,kd->k", ab, ab), 0, 1)
     dist = np.linalg.norm(P[:, None, :] - (a[None] + t[..., None] * ab[None]), axis=2)
     assert dist.min(axis=1).max() <= 0.05 + 1e-12
+
+
+def test_a_hidden_foot_is_closed_by_the_occluding_contour():
+    # a ball, the region everything above z = -5 mm: seen from above, its outline (a circle
+    # of radius sqrt(10² - 5²) under the bulge) is hidden, and the ball's own edge (radius 10)
+    # closes the figure
+    ball = synthetic.sphere(10.0, 0.5)
+    P = np.asarray(ball.points)
+    ball.point_data["cap"] = (P[:, 2] > -5.0).astype(np.uint8)
+    tr = trace(ball, layer="cap", direction=(0, 0, -1), outline=False, dpi=300.0, scale=2.0)
+    (r,) = tr.regions
+    assert r.visible_fraction == 0.0 and not r.visible
+    assert r.occluding
+    px = max(0.5 * tr.pixel, 20.0 / 1500)         # the raster's pixel
+    c = np.asarray(ball.center)
+    for L in r.occluding:
+        rad = np.hypot(*(L - [(c - tr.center) @ tr.axes[0], (c - tr.center) @ tr.axes[1]]).T)
+        # on the ball's silhouette: within a raster pixel (plus the mesh's chords, 0.5²/8/10)
+        assert np.abs(rad - 10.0).max() < 2 * px + 0.5 ** 2 / 80
+    seen = sum(_shoelace(L) for L in r.seen)
+    assert seen == pytest.approx(math.pi * 10.0 ** 2, abs=2 * math.pi * 10.0 * 2 * px)
