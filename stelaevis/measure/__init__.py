@@ -1,6 +1,6 @@
 """Measurement on the 3D model.
 
-Distances, volumes, carving depth, cross sections, orthographic projections.
+Distances, volumes, carving depth, cross sections, orthographic projections, tracings.
 """
 
 from __future__ import annotations
@@ -36,6 +36,11 @@ from stelaevis.measure.section import (  # noqa: F401 - the package's public nam
     save_profile,
     section_from_line,
 )
+from stelaevis.measure.tracing import (  # noqa: F401 - the package's public names
+    TracedRegion,
+    Tracing,
+    trace,
+)
 
 __all__ = [
     "Measurement",
@@ -44,6 +49,8 @@ __all__ = [
     "ReliefProfile",
     "SIDES",
     "Section",
+    "TracedRegion",
+    "Tracing",
     "carving_depth",
     "carving_volume",
     "clear_cache",
@@ -61,6 +68,7 @@ __all__ = [
     "save_measurements",
     "save_profile",
     "section_from_line",
+    "trace",
     "view_axes",
     "volume",
 ]
