@@ -332,3 +332,31 @@ def test_a_hidden_foot_is_closed_by_the_occluding_contour():
         assert np.abs(rad - 10.0).max() < 2 * px + 0.5 ** 2 / 80
     seen = sum(_shoelace(L) for L in r.seen)
     assert seen == pytest.approx(math.pi * 10.0 ** 2, abs=2 * math.pi * 10.0 * 2 * px)
+
+
+def test_inner_lines_stay_inside_the_regions(stela):
+    tr = trace(stela, layer="design_mask", lines="relief", outline=False)
+    assert tr.lines and tr.parameters["lines_made"]["kind"] == "relief"
+    uv = np.vstack(tr.lines)
+    xy = tr.center[:2] + uv[:, :1] * tr.axes[0][:2] + uv[:, 1:] * tr.axes[1][:2]
+    # kept where the nearest vertex is in the mask: within an edge of the design's outline
+    sd = np.minimum(_sd_square(xy[:, 0], xy[:, 1]), _sd_ring(xy[:, 0], xy[:, 1]))
+    assert sd.max() < DIAG
+    ring_only = trace(stela, layer="design_mask", lines="relief", outline=False, largest=1)
+    uv = np.vstack(ring_only.lines)
+    xy = tr.center[:2] + uv[:, :1] * tr.axes[0][:2] + uv[:, 1:] * tr.axes[1][:2]
+    kept = ring_only.regions[0]
+    far_sq = _sd_square(xy[:, 0], xy[:, 1]) > DIAG
+    far_ring = _sd_ring(xy[:, 0], xy[:, 1]) > DIAG
+    # the largest region's lines only
+    assert (far_sq if np.hypot(*(kept.centroid_3d[:2] - (RX, RY))) < 1 else far_ring).all()
+
+
+def test_progress_and_cancel(stela):
+    from stelaevis._core.errors import Cancelled
+
+    seen = []
+    trace(stela, layer="design_mask", outline=False, progress=lambda f, m: seen.append(f))
+    assert seen[0] == 0.0 and seen[-1] == 1.0 and seen == sorted(seen)
+    with pytest.raises(Cancelled):
+        trace(stela, layer="design_mask", progress=lambda f, m: f < 0.3)
