@@ -206,9 +206,133 @@ def _closest_side(scene, grid: _Grid, corner: np.ndarray, unknown: np.ndarray,
     return np.einsum("ia,jb,kc,abc->ijk", M, M, M, state, optimize=True)
 
 
+@dataclass
+class Extension:
+    """What the surface extension of an open mesh needs (§0.6 e), built once per call.
+
+    ``fn`` (M, 3) unit face normals (the scene's), ``F`` the faces, ``vn`` (N, 3) unit
+    angle-weighted vertex normals and ``opp`` (M, 3) the face across the edge opposite each
+    corner (-1 on an open edge), as :func:`stelaevis.occlusion._inside.pseudo_normals` gives
+    them; ``border_vertex`` (N,) bool: the vertices of the open edges; ``tree``: a k-d tree of
+    points along the open edges (every quarter edge or r/40), ``reach`` (mm): the distance from
+    an open edge within which a voxel can matter (r plus the kernel's and the stencil's
+    margin); ``flip`` the orientation (-1: faces point inwards).
+    """
+
+    fn: np.ndarray
+    F: np.ndarray
+    V: np.ndarray
+    vn: np.ndarray
+    opp: np.ndarray
+    border_vertex: np.ndarray
+    tree: object
+    reach: float
+    flip: float = 1.0
+
+
+def _open_edge_points(V: np.ndarray, be: np.ndarray, r: float) -> np.ndarray:
+    """Points along the open edges ``be`` (E_b, 2), every quarter edge length or r/40."""
+    a, b = V[be[:, 0]], V[be[:, 1]]
+    L = np.linalg.norm(b - a, axis=1)
+    ell = float(L.mean()) if len(L) else 0.0
+    step = max(ell / 4.0, r / 40.0, 1e-12)
+    k = np.maximum(np.ceil(L / step).astype(np.int64), 1)
+    idx = np.repeat(np.arange(len(be)), k)
+    t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(k, k)
+    return np.vstack([a[idx] + t[:, None] * (b - a)[idx], b])
+
+
+def extension_distance(scene, ext: Extension, q: np.ndarray, tol: float = 1e-4):
+    """Signed distance ψ of points ``q`` (n, 3) to the surface continued past its open edges.
+
+    ψ = (q − c)·n̂, c the closest surface point and n̂ the unit pseudo-normal there
+    (Bærentzen & Aanæs 2005: the face normal inside a face, the normalised sum of the two
+    faces' normals on an edge, the angle-weighted normal at a vertex), negative in the solid:
+    the signed distance to the surface where c is an interior point. Where c lies on an open
+    edge (one face) or an open vertex, q is past the scanned surface (in the edge's Voronoi
+    region) and ψ is its height over the plane of that face (or the vertex's tangent plane):
+    the surface continued in the plane of its last face, the extension the sampled methods
+    use (:meth:`stelaevis.occlusion._inside.Tracer.side_inside`). Returns ``(psi, beyond)``,
+    ``beyond`` (bool) marking the points nearest to an open edge or vertex.
+    """
+    cp = scene.closest(q)
+    c, f = cp["points"], cp["face"]
+    tri = ext.V[ext.F[f]]
+    # barycentric weights of c on its face
+    e0, e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], c - tri[:, 0]
+    d00 = np.einsum("ij,ij->i", e0, e0)
+    d01 = np.einsum("ij,ij->i", e0, e1)
+    d11 = np.einsum("ij,ij->i", e1, e1)
+    d20 = np.einsum("ij,ij->i", e2, e0)
+    d21 = np.einsum("ij,ij->i", e2, e1)
+    den = np.maximum(d00 * d11 - d01 * d01, 1e-300)
+    u = (d11 * d20 - d01 * d21) / den
+    v = (d00 * d21 - d01 * d20) / den
+    w = np.stack([1.0 - u - v, u, v], axis=1)
+    n = ext.fn[f].astype(np.float64, copy=True)
+    beyond = np.zeros(len(q), dtype=bool)
+    k = np.argmin(w, axis=1)
+    on_edge = np.take_along_axis(w, k[:, None], 1)[:, 0] < tol
+    g = np.where(on_edge, ext.opp[f, k], 0)
+    inner_edge = on_edge & (g >= 0)
+    n[inner_edge] += ext.fn[g[inner_edge]]
+    beyond |= on_edge & (g < 0)
+    kv = np.argmax(w, axis=1)
+    at_vertex = np.take_along_axis(w, kv[:, None], 1)[:, 0] > 1.0 - tol
+    vid = ext.F[f, kv]
+    n[at_vertex] = ext.vn[vid[at_vertex]]
+    beyond[at_vertex] = ext.border_vertex[vid[at_vertex]]
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    return np.einsum("ij,ij->i", q - c, n) * ext.flip, beyond
+
+
+def _extension_field(scene, grid: _Grid, corner: np.ndarray, unknown: np.ndarray,
+                     ext: Extension, stride: int = 4):
+    """ψ and the past-the-edge indicator on a lattice of every ``stride``-th voxel, interpolated.
+
+    The lattice cells queried are those that hold an ``unknown`` voxel (S³ bool) or lie within
+    ``ext.reach`` of an open edge; ψ (:func:`extension_distance`) and the indicator are
+    interpolated trilinearly to every voxel of those cells (ψ is linear across a plane, so a
+    plane continued past an edge is interpolated exactly). Returns ``(psi, beyond, cells)``
+    over the S³ voxels: ψ in mm, the indicator in [0, 1], and whether the voxel's cell was
+    queried (elsewhere ψ is 0 and the indicator 0).
+    """
+    S = grid.S
+    n = -(-S // stride)                       # cells per axis
+    pad = n * stride - S
+    u = np.pad(unknown, ((0, pad),) * 3)
+    cells = u.reshape(n, stride, n, stride, n, stride).any(axis=(1, 3, 5))
+    # cells within reach of an open edge: centre closer than reach + half the cell's diagonal
+    cc = np.argwhere(np.ones((n, n, n), dtype=bool))
+    centre = grid.g0 + (corner + cc * stride + 0.5 * (stride - 1)) * grid.h
+    half = 0.5 * np.sqrt(3.0) * stride * grid.h
+    d, _ = ext.tree.query(centre, distance_upper_bound=ext.reach + half, workers=-1)
+    cells |= np.isfinite(d).reshape(n, n, n)
+    need = np.zeros((n + 1,) * 3, dtype=bool)  # the 8 corners of every such cell
+    for da in (0, 1):
+        for db in (0, 1):
+            for dc in (0, 1):
+                need[da:da + n, db:db + n, dc:dc + n] |= cells
+    ii = np.argwhere(need)
+    q = grid.g0 + (corner + ii * stride) * grid.h
+    psi, beyond = extension_distance(scene, ext, q)
+    vals = np.zeros((2,) + need.shape)
+    vals[0][need] = psi
+    vals[1][need] = beyond
+    x = np.arange(S) / stride
+    i0 = np.floor(x).astype(np.int64)
+    M = np.zeros((S, n + 1))
+    M[np.arange(S), i0] = 1.0 - (x - i0)
+    M[np.arange(S), i0 + 1] += x - i0
+    out = np.einsum("ia,jb,kc,vabc->vijk", M, M, M, vals, optimize=True)
+    inside = np.repeat(np.repeat(np.repeat(cells, stride, 0), stride, 1), stride, 2)
+    return out[0], out[1], inside[:S, :S, :S]
+
+
 def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
                     flip: float = 1.0, cache: dict | None = None,
-                    fill_unknown: bool = True) -> np.ndarray:
+                    fill_unknown: bool = True, extension: Extension | None = None,
+                    stride: int = 4) -> np.ndarray:
     """Fractional occupancy of the S³ voxels from integer voxel index ``corner`` (3,).
 
     Three sweeps, one per axis, each exact along its own columns. In voxels that the surface
@@ -219,6 +343,17 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
     crosses the mesh at all. A voxel that no sweep knows (open mesh: a column through a hole,
     or beside the mesh, in all three directions) takes the side of its nearest surface point
     (:func:`_closest_side`), or is free with ``fill_unknown=False``.
+
+    With ``extension`` (an open mesh, :class:`Extension`), the columns decide only what they
+    can know: a voxel whose z column crosses no surface, or whose nearest surface point lies
+    on an open edge (past the scanned surface: under a hole, beside the outline, below a cut
+    side), takes its occupancy from the surface continued past the open edges instead,
+    clip(½ − ψ/h, 0, 1) with ψ the signed distance of :func:`extension_distance`
+    (interpolated from a lattice of every ``stride``-th voxel). A column through such a place
+    crosses no surface there, so its state would come from crossings elsewhere: through a hole
+    in a rough front, a column that grazes the front takes the state of whatever bump it met
+    last (rows of solid over the hole), and one missed crossing of a grazing column leaves
+    the rest of the column solid.
 
     ``cache`` (a dict) keeps the column events of the last bricks: bricks that share a row of
     columns along an axis reuse them.
@@ -254,7 +389,14 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
         weights.append(pw)
 
     out = occs[2].copy()                            # the z sweep's axes are (x, y, z)
-    if not closed and not knowns[2].all():
+    beyond = None
+    if not closed and fill_unknown and extension is not None:
+        unknown = np.broadcast_to(~knowns[2][:, :, None], (S, S, S))
+        psi, ind, queried = _extension_field(scene, grid, corner, unknown, extension, stride)
+        ramp = np.clip(0.5 - psi / grid.h, 0.0, 1.0)
+        out[unknown] = ramp[unknown]
+        beyond = queried & (ind >= 0.5)
+    elif not closed and not knowns[2].all():
         # z columns that never cross the mesh: take the x or the y sweep there
         cx, cy = np.nonzero(~knowns[2])
         kx = knowns[0][cy]                                  # (m, S): known per (y, z)
@@ -278,7 +420,29 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
         num = np.bincount(inv, weights=W * val, minlength=len(cells))
         flat = out.reshape(-1)
         flat[cells] = num / den
+    if beyond is not None:     # past the open edges: the continued surface, also at the rims
+        out[beyond] = ramp[beyond]
     return out
+
+
+def _extension(V, F, scene, be, r, h, rk, flip, pseudo) -> Extension:
+    """The :class:`Extension` of an open mesh with open edges ``be``."""
+    from scipy.spatial import cKDTree
+
+    fn = np.asarray(scene.face_normals, dtype=np.float64)
+    if pseudo is None:
+        from stelaevis.occlusion._inside import pseudo_normals
+
+        pseudo = pseudo_normals(V, F, fn)
+    vn, opp = pseudo
+    bv = np.zeros(len(V), dtype=bool)
+    bv[be.ravel()] = True
+    tree = cKDTree(_open_edge_points(V, be, r))
+    # a voxel matters to a vertex within the kernel's reach (rk + ½ voxels) plus the tricubic
+    # stencil (2 voxels); past an open edge its nearest surface point is on that edge, and no
+    # farther from it than the vertex is
+    return Extension(fn=fn, F=F, V=V, vn=np.asarray(vn, np.float64), opp=opp,
+                     border_vertex=bv, tree=tree, reach=(rk + 2.5) * h, flip=flip)
 
 
 def _near_open_edge(V: np.ndarray, edges: np.ndarray, counts: np.ndarray,
@@ -343,6 +507,7 @@ def exact_volumetric_obscurance(
     progress_bar: bool = False,
     progress: Callable[[float, str], bool | None] | None = None,
     scene: RayScene | None = None,
+    pseudo: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict[str, np.ndarray | float]:
     """Exact volumetric obscurance per vertex: free over solid volume of the ball B(P, r).
 
@@ -378,6 +543,10 @@ def exact_volumetric_obscurance(
     scene : stelaevis._core.rays.RayScene, optional
         An Embree scene already built on (V, F) (a mesh context's ``ray_scene``: shared with
         the ray methods, built once per mesh); default: one built here.
+    pseudo : (vertex normals, opposite faces), optional
+        Open meshes: the angle-weighted vertex normals and the face across each edge of
+        :func:`stelaevis.occlusion._inside.pseudo_normals` (a tracer's, shared with the
+        sampled methods); default: computed here when the mesh has open edges.
 
     Returns
     -------
@@ -499,13 +668,16 @@ def exact_volumetric_obscurance(
 
     if scene is None:
         scene = RayScene(V, F)
+    ext = None
+    if is_open and has_border and close_holes:
+        ext = _extension(V, F, scene, edges[ecount == 1], r, h, rk, flip, pseudo)
     cache: dict = {}
     C = np.empty(len(V))
     with Progress(len(bricks), "exact VO", progress_bar=progress_bar, progress=progress) as prog:
         for b in range(len(bricks)):
             corner = bricks[b] * B - 1 - rk
             occ = brick_occupancy(scene, grid, corner, closed=not is_open, flip=flip,
-                                  cache=cache, fill_unknown=close_holes)
+                                  cache=cache, fill_unknown=close_holes, extension=ext)
             conv = fft.irfftn(fft.rfftn(occ.astype(np.float32), workers=-1) * Kf,
                               s=(S, S, S), workers=-1)
             conv = conv[2 * rk: S, 2 * rk: S, 2 * rk: S]
