@@ -1011,9 +1011,12 @@ def _run_vo(c: _Call, m, normals, progress):
 def _run_exact_vo(c: _Call, m, normals, progress):
     from stelaevis.occlusion.exact import exact_volumetric_obscurance
 
+    ctx = c.context
+    # an open mesh: the pseudo-normals of the surface extension, shared with the tracer's
+    pseudo = None if ctx.is_closed else _base_tracer(ctx)._pseudo_normals()
     res = exact_volumetric_obscurance(c.V, c.F, c.r, voxel=None, normals=normals,
                                       progress_bar=c.progress_bar, progress=progress,
-                                      scene=c.context.ray_scene)
+                                      scene=ctx.ray_scene, pseudo=pseudo)
     return {N.VO: np.asarray(res["vo"], dtype=np.float64),
             N.VO_FRACTION: 1.0 - np.asarray(res["solid_fraction"], np.float64)}
 

@@ -291,11 +291,13 @@ def _extension_field(scene, grid: _Grid, corner: np.ndarray, unknown: np.ndarray
     """ψ and the past-the-edge indicator on a lattice of every ``stride``-th voxel, interpolated.
 
     The lattice cells queried are those that hold an ``unknown`` voxel (S³ bool) or lie within
-    ``ext.reach`` of an open edge; ψ (:func:`extension_distance`) and the indicator are
-    interpolated trilinearly to every voxel of those cells (ψ is linear across a plane, so a
-    plane continued past an edge is interpolated exactly). Returns ``(psi, beyond, cells)``
-    over the S³ voxels: ψ in mm, the indicator in [0, 1], and whether the voxel's cell was
-    queried (elsewhere ψ is 0 and the indicator 0).
+    ``ext.reach`` of an open edge; ψ (:func:`extension_distance`) is interpolated trilinearly
+    to every voxel of those cells (ψ is linear across a plane, so a plane continued past an
+    edge is interpolated exactly). Returns None when no cell is
+    queried, else ``(box, psi, beyond, cells)``: ``box`` the slices of the S³ brick that
+    hold the queried cells and, over that box, ψ in mm, the indicator of the nearest lattice
+    node (bool) and whether the voxel's cell was queried (elsewhere ψ is 0, the indicator
+    False).
     """
     S = grid.S
     n = -(-S // stride)                       # cells per axis
@@ -303,30 +305,54 @@ def _extension_field(scene, grid: _Grid, corner: np.ndarray, unknown: np.ndarray
     u = np.pad(unknown, ((0, pad),) * 3)
     cells = u.reshape(n, stride, n, stride, n, stride).any(axis=(1, 3, 5))
     # cells within reach of an open edge: centre closer than reach + half the cell's diagonal
-    cc = np.argwhere(np.ones((n, n, n), dtype=bool))
-    centre = grid.g0 + (corner + cc * stride + 0.5 * (stride - 1)) * grid.h
     half = 0.5 * np.sqrt(3.0) * stride * grid.h
-    d, _ = ext.tree.query(centre, distance_upper_bound=ext.reach + half, workers=-1)
-    cells |= np.isfinite(d).reshape(n, n, n)
-    need = np.zeros((n + 1,) * 3, dtype=bool)  # the 8 corners of every such cell
+    mid = grid.g0 + (corner + 0.5 * (S - 1)) * grid.h
+    if np.isfinite(ext.tree.query(mid, distance_upper_bound=ext.reach + 0.5 * np.sqrt(3.0)
+                                  * (n * stride) * grid.h)[0]):
+        cc = np.argwhere(np.ones((n, n, n), dtype=bool))
+        centre = grid.g0 + (corner + cc * stride + 0.5 * (stride - 1)) * grid.h
+        d, _ = ext.tree.query(centre, distance_upper_bound=ext.reach + half, workers=-1)
+        cells |= np.isfinite(d).reshape(n, n, n)
+    if not cells.any():
+        return None
+    # the box of queried cells, and its lattice nodes (the 8 corners of every such cell)
+    nz = np.nonzero(cells)
+    c0 = np.array([a.min() for a in nz])
+    c1 = np.array([a.max() for a in nz]) + 1
+    cells = cells[c0[0]:c1[0], c0[1]:c1[1], c0[2]:c1[2]]
+    m = c1 - c0
+    need = np.zeros(tuple(m + 1), dtype=bool)
     for da in (0, 1):
         for db in (0, 1):
             for dc in (0, 1):
-                need[da:da + n, db:db + n, dc:dc + n] |= cells
+                need[da:da + m[0], db:db + m[1], dc:dc + m[2]] |= cells
     ii = np.argwhere(need)
-    q = grid.g0 + (corner + ii * stride) * grid.h
+    q = grid.g0 + (corner + (c0 + ii) * stride) * grid.h
     psi, beyond = extension_distance(scene, ext, q)
-    vals = np.zeros((2,) + need.shape)
-    vals[0][need] = psi
-    vals[1][need] = beyond
-    x = np.arange(S) / stride
-    i0 = np.floor(x).astype(np.int64)
-    M = np.zeros((S, n + 1))
-    M[np.arange(S), i0] = 1.0 - (x - i0)
-    M[np.arange(S), i0 + 1] += x - i0
-    out = np.einsum("ia,jb,kc,vabc->vijk", M, M, M, vals, optimize=True)
+    val = np.zeros(need.shape, dtype=np.float32)
+    val[need] = psi
+    flag = np.zeros(need.shape, dtype=bool)
+    flag[need] = beyond
+    v0 = c0 * stride
+    v1 = np.minimum(c1 * stride, S)
+    near = []
+    psi_v = val
+    for a in range(3):     # separable linear interpolation, one axis at a time
+        k = np.arange(v1[a] - v0[a])
+        i0 = k // stride
+        f = ((k - i0 * stride) / stride).astype(np.float32)
+        shape = [1, 1, 1]
+        shape[a] = len(k)
+        f = f.reshape(shape)
+        lo = np.take(psi_v, i0, axis=a)
+        psi_v = lo + f * (np.take(psi_v, i0 + 1, axis=a) - lo)
+        near.append((k + stride // 2) // stride)
+    # the indicator of the nearest lattice node (the Voronoi boundary of an open edge is where
+    # the columns and the extension agree, so its exact place matters little)
+    beyond_v = flag[np.ix_(*near)]
     inside = np.repeat(np.repeat(np.repeat(cells, stride, 0), stride, 1), stride, 2)
-    return out[0], out[1], inside[:S, :S, :S]
+    box = tuple(slice(int(v0[a]), int(v1[a])) for a in range(3))
+    return box, psi_v, beyond_v, inside[:v1[0] - v0[0], :v1[1] - v0[1], :v1[2] - v0[2]]
 
 
 def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
@@ -389,13 +415,17 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
         weights.append(pw)
 
     out = occs[2].copy()                            # the z sweep's axes are (x, y, z)
-    beyond = None
+    field = None
     if not closed and fill_unknown and extension is not None:
         unknown = np.broadcast_to(~knowns[2][:, :, None], (S, S, S))
-        psi, ind, queried = _extension_field(scene, grid, corner, unknown, extension, stride)
-        ramp = np.clip(0.5 - psi / grid.h, 0.0, 1.0)
-        out[unknown] = ramp[unknown]
-        beyond = queried & (ind >= 0.5)
+        field = _extension_field(scene, grid, corner, unknown, extension, stride)
+        if field is not None:
+            box, psi, ind, queried = field
+            ramp = np.clip(0.5 - psi / np.float32(grid.h), 0.0, 1.0)
+            sub = out[box]
+            unk = unknown[box]
+            sub[unk] = ramp[unk]
+            beyond = queried & ind
     elif not closed and not knowns[2].all():
         # z columns that never cross the mesh: take the x or the y sweep there
         cx, cy = np.nonzero(~knowns[2])
@@ -420,8 +450,9 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
         num = np.bincount(inv, weights=W * val, minlength=len(cells))
         flat = out.reshape(-1)
         flat[cells] = num / den
-    if beyond is not None:     # past the open edges: the continued surface, also at the rims
-        out[beyond] = ramp[beyond]
+    if field is not None:      # past the open edges: the continued surface, also at the rims
+        sub = out[box]
+        sub[beyond] = ramp[beyond]
     return out
 
 

@@ -84,6 +84,69 @@ def test_open_block_matches_closed_up_to_the_border(block, method):
     assert err[far].max() < 0.05, (method, err[far].max())
 
 
+@pytest.mark.slow
+def test_exact_vo_open_block_matches_closed_up_to_the_border(block):
+    """The exact VO (the default of method="vo") on the open block within 2 % of the closed."""
+    from stelaevis.occlusion.exact import exact_volumetric_obscurance
+
+    b = block
+    a = exact_volumetric_obscurance(b["Vo"], b["Fo"], R)["vo"]
+    c = exact_volumetric_obscurance(b["Vc"], b["Fc"], R)["vo"][b["src"]]
+    err = np.abs(a - c) / np.abs(c)
+    d = b["d"]
+    front = np.asarray(b["closed"].point_data[S.SLAB_TOP])[b["src"]] == 1
+    for lo, hi in BANDS:
+        k = front & (d >= lo * R) & (d < hi * R)
+        assert k.sum() > 100
+        # measured means 1.45 / 0.61 / 0.13 %: the hole's missing roughness is the limit
+        assert err[k].mean() < 0.02, (lo, hi, err[k].mean())
+    # measured maxima 2.5 % (r/4-r/2), 0.7 % (r/2-r); beyond r at most 0.3 % (the kernel's
+    # reach of r + 2.5 h): before the extension, block corners 12 mm from a hole were 5-8 % off,
+    # as one missed crossing of a column grazing the rough front left the rest of it solid
+    assert err[front & (d >= 0.25 * R)].max() < 0.05
+    assert err[front & (d >= R)].max() < 0.01
+
+
+def test_exact_vo_plane_with_holes_analytic_at_every_vertex(holed_plane):
+    """Exact VO of a plane with two holes (and its outline): 1 at every vertex, rims included,
+    also for the plane tilted to every grid axis; the tolerance is the exact VO's
+    discretisation of a plane at h = r/10 (docs/exact_vo.md: within 0.2 %)."""
+    from stelaevis.occlusion.exact import exact_volumetric_obscurance
+
+    V, F = holed_plane
+    c, s = np.cos([0.5, 0.3]), np.sin([0.5, 0.3])
+    tilt = np.array([[c[1], 0, s[1]], [0, 1, 0], [-s[1], 0, c[1]]]) @ \
+        np.array([[1, 0, 0], [0, c[0], -s[0]], [0, s[0], c[0]]])
+    for P in (V, V @ tilt.T):
+        out = exact_volumetric_obscurance(P, F, R)
+        assert out["open_border"].mean() > 0.3      # the holes and the outline
+        np.testing.assert_allclose(out["vo"], 1.0, atol=2e-3)
+
+
+def test_exact_vo_occupancy_of_a_plane_with_holes_is_the_half_space(holed_plane):
+    """The brick occupancy of the holed plane z = 0 is the half space z < 0, voxel for voxel,
+    under the holes and beyond the outline too (clip(½ − z/h, 0, 1) for an axis-aligned
+    plane); the columns alone (no extension) leave the hole's columns empty."""
+    from stelaevis._core.rays import RayScene
+    from stelaevis.occlusion import exact as X
+
+    V, F = holed_plane
+    edges, counts = meshutil.unique_edges(F)
+    h, rk, Sz = 0.5, 11, 96
+    g0 = np.array([-24.0, -24.0, -24.0]) + X._JITTER * h
+    grid = X._Grid(g0=g0, h=h, rk=rk, B=Sz - 3 - 2 * rk, S=Sz,
+                   start=V.min(0) - (rk + 4) * h, length=V.max(0) - V.min(0) + 2 * (rk + 4) * h)
+    scene = RayScene(V, F)
+    ext = X._extension(V, F, scene, edges[counts == 1], R, h, rk, 1.0, None)
+    corner = np.zeros(3, dtype=np.int64)
+    occ = X.brick_occupancy(scene, grid, corner, closed=False, extension=ext)
+    z = g0[2] + np.arange(Sz) * h
+    truth = np.clip(0.5 - z / h, 0.0, 1.0)
+    np.testing.assert_allclose(occ, np.broadcast_to(truth, occ.shape), atol=1e-5)
+    cols = X.brick_occupancy(scene, grid, corner, closed=False, fill_unknown=False)
+    assert np.abs(cols - truth).max() == pytest.approx(1.0)
+
+
 def test_untreated_border_was_wrong(block):
     """The same comparison without the treatment: the fix is what makes the test pass."""
     b = block
