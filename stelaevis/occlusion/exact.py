@@ -14,9 +14,12 @@ ratio directly, with no samples and no noise:
    Closed meshes use column parity; open meshes (no base, holes) use oriented crossings (§0.6 a):
    the state next to each crossing follows from its orientation, and where two consecutive
    crossings disagree (a hole or an overlap) each half of the gap takes the state of its nearer
-   crossing. No global inside/outside test is needed, so a missing base is harmless. Voxels no
-   column decides (under a hole, beside the outline) take the side of their nearest surface
-   point (§0.6 e), which closes holes.
+   crossing. No global inside/outside test is needed, so a missing base is harmless. Past the
+   open edges (voxels whose nearest surface point lies on an open edge: under a hole, beside
+   the outline, below a cut side) and where the z column crosses nothing, the columns know
+   nothing reliable; there the occupancy is that of the surface continued in the plane of its
+   nearest face (§0.6 e, :func:`extension_distance`), as the sampled methods continue it,
+   which closes holes.
 2. **Ball convolution.** The occupancy is convolved with the discretised ball (voxel fractions
    inside the ball) by FFT, brick by brick: only bricks that contain vertices are built, each
    padded by the kernel radius, so memory is bounded by one brick whatever the object size.
@@ -561,9 +564,11 @@ def exact_volumetric_obscurance(
         Force the open-mesh (oriented crossings) or closed-mesh (parity) occupancy. Default:
         open iff the mesh has boundary edges.
     close_holes : bool
-        Open meshes: voxels that no column crossing decides (under a hole, beside the mesh
-        outline) take the side of their nearest surface point, which closes holes and continues
-        the sheet beyond its outline. False leaves them free (a hole then acts as a well).
+        Open meshes: voxels past the open edges (nearest surface point on an open edge: under
+        a hole, beside the outline, below a cut side) or in a z column that crosses nothing
+        take the occupancy of the surface continued in the plane of its nearest face, which
+        closes holes and continues the sheet beyond its outline. False: the columns decide
+        what they can and the rest is free (a hole then acts as a well).
     tile : int
         FFT length of one padded brick per axis (memory ≈ 75·tile³ bytes per brick); must leave a
         core of at least 8 voxels: ``tile >= 2 ceil(r/h + 1/2) + 11``.

@@ -200,19 +200,95 @@ def _poly(V, F):
     return pv.PolyData(V, np.c_[np.full(len(F), 3), F].ravel())
 
 
+# every method of issue 15, exact VO (the default of "vo") and the sampled one included
+W1_METHODS = [("vo", {}), ("vo", {"samples": 16}), ("ao_sphere", {}), ("ao_hemisphere", {}),
+              ("svf", {}), ("po", {}), ("gi", {"lights": 256})]
+
+
+def _w1_ratios(values, carved, front, far):
+    """W1 over the front / W1 away from the borders: standardised, and in the values' unit."""
+    std = wasserstein(values, carved, reliable=front) / wasserstein(values, carved, reliable=far)
+    raw = (wasserstein(values, carved, reliable=front, standardize=False)
+           / wasserstein(values, carved, reliable=far, standardize=False))
+    return std, raw
+
+
 @pytest.mark.slow
-def test_open_block_w1_near_border_as_far(block):
-    """Issue 15 'done when': W1 over all front vertices within 5 % of W1 away from borders."""
+@pytest.mark.parametrize("method, kw", W1_METHODS)
+def test_open_block_w1_as_the_closed_block(block, method, kw):
+    """Issue 15 'done when' on the open block: its front vertices separate carved from uncarved
+    as the closed block's do, the vertices within r of the holes included.
+
+    The ratio W1(all front) / W1(away from the borders) is the closed block's own on the same
+    vertices (measured 0.93 for sphere AO to 1.03 for SVF, open and closed within 0.004): the
+    border band is not a random sample of the face (no carvings by the holes; the front's
+    convex edges, VO up to 7, are all "away"), so that ratio measures the stone as much as
+    the border treatment, and the open scan must reproduce it, not 1.
+    """
     b = block
-    out = O.ambient_occlusion(b["open"], method="vo", radius=R, samples=16)
     src = b["src"]
     carved = np.asarray(b["closed"].point_data[N.CARVED_MASK])[src].astype(bool)
     front = np.asarray(b["closed"].point_data[S.SLAB_TOP])[src] == 1
-    vo = out.point_data[N.VO]
+    name = O.ARRAY_NAMES[method]
+    out = O.ambient_occlusion(b["open"], method=method, radius=R, **kw)
+    ref = O.ambient_occlusion(b["closed"], method=method, radius=R, **kw)
+    a = np.asarray(out.point_data[name])
+    c = np.asarray(ref.point_data[name])[src]
     far = front & (out.point_data[N.OPEN_BORDER] == 0)
-    w_all = wasserstein(vo, carved, reliable=front)
-    w_far = wasserstein(vo, carved, reliable=far)
-    assert abs(w_all - w_far) / w_far < 0.05
+    assert (front & ~far).sum() > 300
+    wa, wc = (wasserstein(x, carved, reliable=front) for x in (a, c))
+    assert abs(wa / wc - 1) < 0.01, (method, wa, wc)
+    ra, rc = _w1_ratios(a, carved, front, far)[0], _w1_ratios(c, carved, front, far)[0]
+    assert abs(ra - rc) < 0.01, (method, ra, rc)
+
+
+@pytest.fixture(scope="module")
+def holed_stela():
+    from stelaevis import family
+
+    return family.build("stela_flat", "holes")      # 200 x 300 mm face, 3 holes, no back
+
+
+def _stand_in(V, values, carved, border):
+    """The values with each border vertex's replaced by its nearest non-border vertex's of
+    the same class: what a border treatment that makes the band look like the rest of the
+    face would give (deterministic)."""
+    out = values.copy()
+    for cls in (False, True):
+        sel = np.flatnonzero(border & (carved == cls))
+        pool = np.flatnonzero(~border & (carved == cls))
+        if len(sel):
+            out[sel] = values[pool[cKDTree(V[pool]).query(V[sel])[1]]]
+    return out
+
+
+@pytest.mark.slow
+def test_done_when_w1_with_the_borders_as_without(holed_stela):
+    """Issue 15 'done when' on an open stela with holes (the face only, 23 % of it within
+    r = 10 mm of the outline or a hole): for every method the carved/uncarved W1 over all
+    vertices is within 5 % of the W1 away from the borders.
+
+    In the values' unit (``standardize=False``): adding border vertices whose values follow
+    the rest of the face leaves both class distributions, and so W1, unchanged. The
+    standardised W1 is divided by the pooled standard deviation, which depends on the class
+    mix: the band holds 1.1 % carved vertices against 7.0 % on the face, so the standardised
+    ratio is 1.08-1.10 even for a perfect band (the stand-in below gives the same), and it is
+    compared with the stand-in's. Measured: unit ratios 0.96 (sphere AO) to 0.99,
+    standardised / stand-in 0.97 (sphere AO) to 1.002.
+    """
+    m = holed_stela
+    carved = np.asarray(m.point_data[N.RELIEF_MASK_TRUE]).astype(bool)
+    V = np.asarray(m.points)
+    allv = np.ones(len(V), dtype=bool)
+    for method, kw in W1_METHODS:
+        out = O.ambient_occlusion(m, method=method, radius=10.0, **kw)
+        v = np.asarray(out.point_data[O.ARRAY_NAMES[method]])
+        border = out.point_data[N.OPEN_BORDER] == 1
+        assert 0.15 < border.mean() < 0.35
+        std, raw = _w1_ratios(v, carved, allv, ~border)
+        assert 0.95 <= raw <= 1.05, (method, kw, raw)
+        ideal = _w1_ratios(_stand_in(V, v, carved, border), carved, allv, ~border)[0]
+        assert 0.95 <= std / ideal <= 1.05, (method, kw, std, ideal)
 
 
 def test_side_test_exact_at_the_edges_and_corners_of_a_box():
