@@ -154,7 +154,10 @@ def test_holes_are_closed_by_the_nearest_surface_side():
     assert near.sum() > 300
     closed = exact_volumetric_obscurance(Vo, Fo, 5.0)["vo"]
     well = exact_volumetric_obscurance(Vo, Fo, 5.0, close_holes=False)["vo"]
-    assert np.abs(closed[near] / ref[near] - 1).max() < 0.05
+    # the holes lie in the flat part: the plane continued past their rims is the slab's own
+    # surface, so only the discretisation of a plane remains (0.2 %; measured < 5e-5, 3.5 %
+    # before 0.3, when the voxels under a hole took the x and y columns' states)
+    assert np.abs(closed[near] / ref[near] - 1).max() < 2e-3
     assert np.abs(well[near] / ref[near] - 1).max() > 0.2
 
 
