@@ -41,16 +41,18 @@ def pseudo_normals(V: np.ndarray, F: np.ndarray, fn: np.ndarray):
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     tri = V[F]
-    vn = np.zeros_like(V)
+    # the angle at corner k, between its edges to corners k + 1 and k + 2 (= k - 1)
+    e = tri[:, [1, 2, 0]] - tri                  # e[:, k]: corner k -> corner k + 1
+    del tri
+    L = np.sqrt(np.einsum("ijk,ijk->ij", e, e))
+    cosang = -np.einsum("ijk,ijk->ij", e, e[:, [2, 0, 1]]) / np.maximum(
+        L * L[:, [2, 0, 1]], 1e-300)
+    del e, L
+    w = np.arccos(np.clip(cosang, -1.0, 1.0, out=cosang), out=cosang).ravel()
+    fr = F.ravel()
     fn64 = np.asarray(fn, dtype=np.float64)
-    for k in range(3):
-        e1 = tri[:, (k + 1) % 3] - tri[:, k]
-        e2 = tri[:, (k + 2) % 3] - tri[:, k]
-        cosang = np.einsum("ij,ij->i", e1, e2) / np.maximum(
-            np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1), 1e-300)
-        ang = np.arccos(np.clip(cosang, -1.0, 1.0))
-        for c in range(3):
-            vn[:, c] += np.bincount(F[:, k], weights=ang * fn64[:, c], minlength=len(V))
+    vn = np.stack([np.bincount(fr, weights=w * np.repeat(fn64[:, c], 3), minlength=len(V))
+                   for c in range(3)], axis=1)
     vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
     # half-edge f*3 + j is (F[f, j], F[f, j+1]), the edge opposite corner (j + 2) % 3
     m = len(F)

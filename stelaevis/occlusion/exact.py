@@ -475,7 +475,7 @@ def _extension(V, F, scene, be, r, h, rk, flip, pseudo) -> Extension:
     # a voxel matters to a vertex within the kernel's reach (rk + ½ voxels) plus the tricubic
     # stencil (2 voxels); past an open edge its nearest surface point is on that edge, and no
     # farther from it than the vertex is
-    return Extension(fn=fn, F=F, V=V, vn=np.asarray(vn, np.float64), opp=opp,
+    return Extension(fn=fn, F=F, V=V, vn=np.asarray(vn), opp=opp,
                      border_vertex=bv, tree=tree, reach=(rk + 2.5) * h, flip=flip)
 
 
