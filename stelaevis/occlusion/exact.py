@@ -14,9 +14,12 @@ ratio directly, with no samples and no noise:
    Closed meshes use column parity; open meshes (no base, holes) use oriented crossings (§0.6 a):
    the state next to each crossing follows from its orientation, and where two consecutive
    crossings disagree (a hole or an overlap) each half of the gap takes the state of its nearer
-   crossing. No global inside/outside test is needed, so a missing base is harmless. Voxels no
-   column decides (under a hole, beside the outline) take the side of their nearest surface
-   point (§0.6 e), which closes holes.
+   crossing. No global inside/outside test is needed, so a missing base is harmless. Past the
+   open edges (voxels whose nearest surface point lies on an open edge: under a hole, beside
+   the outline, below a cut side) and where the z column crosses nothing, the columns know
+   nothing reliable; there the occupancy is that of the surface continued in the plane of its
+   nearest face (§0.6 e, :func:`extension_distance`), as the sampled methods continue it,
+   which closes holes.
 2. **Ball convolution.** The occupancy is convolved with the discretised ball (voxel fractions
    inside the ball) by FFT, brick by brick: only bricks that contain vertices are built, each
    padded by the kernel radius, so memory is bounded by one brick whatever the object size.
@@ -206,9 +209,159 @@ def _closest_side(scene, grid: _Grid, corner: np.ndarray, unknown: np.ndarray,
     return np.einsum("ia,jb,kc,abc->ijk", M, M, M, state, optimize=True)
 
 
+@dataclass
+class Extension:
+    """What the surface extension of an open mesh needs (§0.6 e), built once per call.
+
+    ``fn`` (M, 3) unit face normals (the scene's), ``F`` the faces, ``vn`` (N, 3) unit
+    angle-weighted vertex normals and ``opp`` (M, 3) the face across the edge opposite each
+    corner (-1 on an open edge), as :func:`stelaevis.occlusion._inside.pseudo_normals` gives
+    them; ``border_vertex`` (N,) bool: the vertices of the open edges; ``tree``: a k-d tree of
+    points along the open edges (every quarter edge or r/40), ``reach`` (mm): the distance from
+    an open edge within which a voxel can matter (r plus the kernel's and the stencil's
+    margin); ``flip`` the orientation (-1: faces point inwards).
+    """
+
+    fn: np.ndarray
+    F: np.ndarray
+    V: np.ndarray
+    vn: np.ndarray
+    opp: np.ndarray
+    border_vertex: np.ndarray
+    tree: object
+    reach: float
+    flip: float = 1.0
+
+
+def _open_edge_points(V: np.ndarray, be: np.ndarray, r: float) -> np.ndarray:
+    """Points along the open edges ``be`` (E_b, 2), every quarter edge length or r/40."""
+    a, b = V[be[:, 0]], V[be[:, 1]]
+    L = np.linalg.norm(b - a, axis=1)
+    ell = float(L.mean()) if len(L) else 0.0
+    step = max(ell / 4.0, r / 40.0, 1e-12)
+    k = np.maximum(np.ceil(L / step).astype(np.int64), 1)
+    idx = np.repeat(np.arange(len(be)), k)
+    t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(k, k)
+    return np.vstack([a[idx] + t[:, None] * (b - a)[idx], b])
+
+
+def extension_distance(scene, ext: Extension, q: np.ndarray, tol: float = 1e-4):
+    """Signed distance ψ of points ``q`` (n, 3) to the surface continued past its open edges.
+
+    ψ = (q − c)·n̂, c the closest surface point and n̂ the unit pseudo-normal there
+    (Bærentzen & Aanæs 2005: the face normal inside a face, the normalised sum of the two
+    faces' normals on an edge, the angle-weighted normal at a vertex), negative in the solid:
+    the signed distance to the surface where c is an interior point. Where c lies on an open
+    edge (one face) or an open vertex, q is past the scanned surface (in the edge's Voronoi
+    region) and ψ is its height over the plane of that face (or the vertex's tangent plane):
+    the surface continued in the plane of its last face, the extension the sampled methods
+    use (:meth:`stelaevis.occlusion._inside.Tracer.side_inside`). Returns ``(psi, beyond)``,
+    ``beyond`` (bool) marking the points nearest to an open edge or vertex.
+    """
+    cp = scene.closest(q)
+    c, f = cp["points"], cp["face"]
+    tri = ext.V[ext.F[f]]
+    # barycentric weights of c on its face
+    e0, e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], c - tri[:, 0]
+    d00 = np.einsum("ij,ij->i", e0, e0)
+    d01 = np.einsum("ij,ij->i", e0, e1)
+    d11 = np.einsum("ij,ij->i", e1, e1)
+    d20 = np.einsum("ij,ij->i", e2, e0)
+    d21 = np.einsum("ij,ij->i", e2, e1)
+    den = np.maximum(d00 * d11 - d01 * d01, 1e-300)
+    u = (d11 * d20 - d01 * d21) / den
+    v = (d00 * d21 - d01 * d20) / den
+    w = np.stack([1.0 - u - v, u, v], axis=1)
+    n = ext.fn[f].astype(np.float64, copy=True)
+    beyond = np.zeros(len(q), dtype=bool)
+    k = np.argmin(w, axis=1)
+    on_edge = np.take_along_axis(w, k[:, None], 1)[:, 0] < tol
+    g = np.where(on_edge, ext.opp[f, k], 0)
+    inner_edge = on_edge & (g >= 0)
+    n[inner_edge] += ext.fn[g[inner_edge]]
+    beyond |= on_edge & (g < 0)
+    kv = np.argmax(w, axis=1)
+    at_vertex = np.take_along_axis(w, kv[:, None], 1)[:, 0] > 1.0 - tol
+    vid = ext.F[f, kv]
+    n[at_vertex] = ext.vn[vid[at_vertex]]
+    beyond[at_vertex] = ext.border_vertex[vid[at_vertex]]
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    return np.einsum("ij,ij->i", q - c, n) * ext.flip, beyond
+
+
+def _extension_field(scene, grid: _Grid, corner: np.ndarray, unknown: np.ndarray,
+                     ext: Extension, stride: int = 4):
+    """ψ and the past-the-edge indicator on a lattice of every ``stride``-th voxel, interpolated.
+
+    The lattice cells queried are those that hold an ``unknown`` voxel (S³ bool) or lie within
+    ``ext.reach`` of an open edge; ψ (:func:`extension_distance`) is interpolated trilinearly
+    to every voxel of those cells (ψ is linear across a plane, so a plane continued past an
+    edge is interpolated exactly). Returns None when no cell is
+    queried, else ``(box, psi, beyond, cells)``: ``box`` the slices of the S³ brick that
+    hold the queried cells and, over that box, ψ in mm, the indicator of the nearest lattice
+    node (bool) and whether the voxel's cell was queried (elsewhere ψ is 0, the indicator
+    False).
+    """
+    S = grid.S
+    n = -(-S // stride)                       # cells per axis
+    pad = n * stride - S
+    u = np.pad(unknown, ((0, pad),) * 3)
+    cells = u.reshape(n, stride, n, stride, n, stride).any(axis=(1, 3, 5))
+    # cells within reach of an open edge: centre closer than reach + half the cell's diagonal
+    half = 0.5 * np.sqrt(3.0) * stride * grid.h
+    mid = grid.g0 + (corner + 0.5 * (S - 1)) * grid.h
+    if np.isfinite(ext.tree.query(mid, distance_upper_bound=ext.reach + 0.5 * np.sqrt(3.0)
+                                  * (n * stride) * grid.h)[0]):
+        cc = np.argwhere(np.ones((n, n, n), dtype=bool))
+        centre = grid.g0 + (corner + cc * stride + 0.5 * (stride - 1)) * grid.h
+        d, _ = ext.tree.query(centre, distance_upper_bound=ext.reach + half, workers=-1)
+        cells |= np.isfinite(d).reshape(n, n, n)
+    if not cells.any():
+        return None
+    # the box of queried cells, and its lattice nodes (the 8 corners of every such cell)
+    nz = np.nonzero(cells)
+    c0 = np.array([a.min() for a in nz])
+    c1 = np.array([a.max() for a in nz]) + 1
+    cells = cells[c0[0]:c1[0], c0[1]:c1[1], c0[2]:c1[2]]
+    m = c1 - c0
+    need = np.zeros(tuple(m + 1), dtype=bool)
+    for da in (0, 1):
+        for db in (0, 1):
+            for dc in (0, 1):
+                need[da:da + m[0], db:db + m[1], dc:dc + m[2]] |= cells
+    ii = np.argwhere(need)
+    q = grid.g0 + (corner + (c0 + ii) * stride) * grid.h
+    psi, beyond = extension_distance(scene, ext, q)
+    val = np.zeros(need.shape, dtype=np.float32)
+    val[need] = psi
+    flag = np.zeros(need.shape, dtype=bool)
+    flag[need] = beyond
+    v0 = c0 * stride
+    v1 = np.minimum(c1 * stride, S)
+    near = []
+    psi_v = val
+    for a in range(3):     # separable linear interpolation, one axis at a time
+        k = np.arange(v1[a] - v0[a])
+        i0 = k // stride
+        f = ((k - i0 * stride) / stride).astype(np.float32)
+        shape = [1, 1, 1]
+        shape[a] = len(k)
+        f = f.reshape(shape)
+        lo = np.take(psi_v, i0, axis=a)
+        psi_v = lo + f * (np.take(psi_v, i0 + 1, axis=a) - lo)
+        near.append((k + stride // 2) // stride)
+    # the indicator of the nearest lattice node (the Voronoi boundary of an open edge is where
+    # the columns and the extension agree, so its exact place matters little)
+    beyond_v = flag[np.ix_(*near)]
+    inside = np.repeat(np.repeat(np.repeat(cells, stride, 0), stride, 1), stride, 2)
+    box = tuple(slice(int(v0[a]), int(v1[a])) for a in range(3))
+    return box, psi_v, beyond_v, inside[:v1[0] - v0[0], :v1[1] - v0[1], :v1[2] - v0[2]]
+
+
 def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
                     flip: float = 1.0, cache: dict | None = None,
-                    fill_unknown: bool = True) -> np.ndarray:
+                    fill_unknown: bool = True, extension: Extension | None = None,
+                    stride: int = 4) -> np.ndarray:
     """Fractional occupancy of the S³ voxels from integer voxel index ``corner`` (3,).
 
     Three sweeps, one per axis, each exact along its own columns. In voxels that the surface
@@ -219,6 +372,17 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
     crosses the mesh at all. A voxel that no sweep knows (open mesh: a column through a hole,
     or beside the mesh, in all three directions) takes the side of its nearest surface point
     (:func:`_closest_side`), or is free with ``fill_unknown=False``.
+
+    With ``extension`` (an open mesh, :class:`Extension`), the columns decide only what they
+    can know: a voxel whose z column crosses no surface, or whose nearest surface point lies
+    on an open edge (past the scanned surface: under a hole, beside the outline, below a cut
+    side), takes its occupancy from the surface continued past the open edges instead,
+    clip(½ − ψ/h, 0, 1) with ψ the signed distance of :func:`extension_distance`
+    (interpolated from a lattice of every ``stride``-th voxel). A column through such a place
+    crosses no surface there, so its state would come from crossings elsewhere: through a hole
+    in a rough front, a column that grazes the front takes the state of whatever bump it met
+    last (rows of solid over the hole), and one missed crossing of a grazing column leaves
+    the rest of the column solid.
 
     ``cache`` (a dict) keeps the column events of the last bricks: bricks that share a row of
     columns along an axis reuse them.
@@ -254,7 +418,18 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
         weights.append(pw)
 
     out = occs[2].copy()                            # the z sweep's axes are (x, y, z)
-    if not closed and not knowns[2].all():
+    field = None
+    if not closed and fill_unknown and extension is not None:
+        unknown = np.broadcast_to(~knowns[2][:, :, None], (S, S, S))
+        field = _extension_field(scene, grid, corner, unknown, extension, stride)
+        if field is not None:
+            box, psi, ind, queried = field
+            ramp = np.clip(0.5 - psi / np.float32(grid.h), 0.0, 1.0)
+            sub = out[box]
+            unk = unknown[box]
+            sub[unk] = ramp[unk]
+            beyond = queried & ind
+    elif not closed and not knowns[2].all():
         # z columns that never cross the mesh: take the x or the y sweep there
         cx, cy = np.nonzero(~knowns[2])
         kx = knowns[0][cy]                                  # (m, S): known per (y, z)
@@ -278,7 +453,30 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
         num = np.bincount(inv, weights=W * val, minlength=len(cells))
         flat = out.reshape(-1)
         flat[cells] = num / den
+    if field is not None:      # past the open edges: the continued surface, also at the rims
+        sub = out[box]
+        sub[beyond] = ramp[beyond]
     return out
+
+
+def _extension(V, F, scene, be, r, h, rk, flip, pseudo) -> Extension:
+    """The :class:`Extension` of an open mesh with open edges ``be``."""
+    from scipy.spatial import cKDTree
+
+    fn = np.asarray(scene.face_normals, dtype=np.float64)
+    if pseudo is None:
+        from stelaevis.occlusion._inside import pseudo_normals
+
+        pseudo = pseudo_normals(V, F, fn)
+    vn, opp = pseudo
+    bv = np.zeros(len(V), dtype=bool)
+    bv[be.ravel()] = True
+    tree = cKDTree(_open_edge_points(V, be, r))
+    # a voxel matters to a vertex within the kernel's reach (rk + ½ voxels) plus the tricubic
+    # stencil (2 voxels); past an open edge its nearest surface point is on that edge, and no
+    # farther from it than the vertex is
+    return Extension(fn=fn, F=F, V=V, vn=np.asarray(vn), opp=opp,
+                     border_vertex=bv, tree=tree, reach=(rk + 2.5) * h, flip=flip)
 
 
 def _near_open_edge(V: np.ndarray, edges: np.ndarray, counts: np.ndarray,
@@ -343,6 +541,7 @@ def exact_volumetric_obscurance(
     progress_bar: bool = False,
     progress: Callable[[float, str], bool | None] | None = None,
     scene: RayScene | None = None,
+    pseudo: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict[str, np.ndarray | float]:
     """Exact volumetric obscurance per vertex: free over solid volume of the ball B(P, r).
 
@@ -365,9 +564,11 @@ def exact_volumetric_obscurance(
         Force the open-mesh (oriented crossings) or closed-mesh (parity) occupancy. Default:
         open iff the mesh has boundary edges.
     close_holes : bool
-        Open meshes: voxels that no column crossing decides (under a hole, beside the mesh
-        outline) take the side of their nearest surface point, which closes holes and continues
-        the sheet beyond its outline. False leaves them free (a hole then acts as a well).
+        Open meshes: voxels past the open edges (nearest surface point on an open edge: under
+        a hole, beside the outline, below a cut side) or in a z column that crosses nothing
+        take the occupancy of the surface continued in the plane of its nearest face, which
+        closes holes and continues the sheet beyond its outline. False: the columns decide
+        what they can and the rest is free (a hole then acts as a well).
     tile : int
         FFT length of one padded brick per axis (memory ≈ 75·tile³ bytes per brick); must leave a
         core of at least 8 voxels: ``tile >= 2 ceil(r/h + 1/2) + 11``.
@@ -378,6 +579,10 @@ def exact_volumetric_obscurance(
     scene : stelaevis._core.rays.RayScene, optional
         An Embree scene already built on (V, F) (a mesh context's ``ray_scene``: shared with
         the ray methods, built once per mesh); default: one built here.
+    pseudo : (vertex normals, opposite faces), optional
+        Open meshes: the angle-weighted vertex normals and the face across each edge of
+        :func:`stelaevis.occlusion._inside.pseudo_normals` (a tracer's, shared with the
+        sampled methods); default: computed here when the mesh has open edges.
 
     Returns
     -------
@@ -499,13 +704,16 @@ def exact_volumetric_obscurance(
 
     if scene is None:
         scene = RayScene(V, F)
+    ext = None
+    if is_open and has_border and close_holes:
+        ext = _extension(V, F, scene, edges[ecount == 1], r, h, rk, flip, pseudo)
     cache: dict = {}
     C = np.empty(len(V))
     with Progress(len(bricks), "exact VO", progress_bar=progress_bar, progress=progress) as prog:
         for b in range(len(bricks)):
             corner = bricks[b] * B - 1 - rk
             occ = brick_occupancy(scene, grid, corner, closed=not is_open, flip=flip,
-                                  cache=cache, fill_unknown=close_holes)
+                                  cache=cache, fill_unknown=close_holes, extension=ext)
             conv = fft.irfftn(fft.rfftn(occ.astype(np.float32), workers=-1) * Kf,
                               s=(S, S, S), workers=-1)
             conv = conv[2 * rk: S, 2 * rk: S, 2 * rk: S]
