@@ -222,8 +222,11 @@ def _auto_scale(V, F, E, ecount, ell, areas, crease_angle, seed):
         edge = keep_e
     dE = None
     if edge.any():
-        ev = np.unique(E[edge].ravel())
-        dE, _ = cKDTree(Vc[ev]).query(Vc, k=1)
+        # measured only at the vertices the scale-space uses (a sample of a big mesh)
+        tree = cKDTree(Vc[np.unique(E[edge].ravel())])
+
+        def dE(rows, upto):
+            return tree.query(Vc[rows], k=1, distance_upper_bound=upto)[0]
     w = np.where(big, areas, 0.0)
     if crease.any() and not ((ecount == 1) & big[E[:, 0]]).any():
         # a closed block: the face with the most vertices (the scanned, carved one; a closed

@@ -14,6 +14,7 @@ from scipy import sparse
 
 from stelaevis._core.errors import InvalidParameterError
 from stelaevis.relief._mesh import adjacency, normalise
+from stelaevis.relief._threads import one_thread
 from stelaevis.relief.smoothing import Grid, facing_bucket, smooth_normals
 
 
@@ -33,10 +34,19 @@ def _solve_amg(A, b, *, x0, tol, cache, check, info):
     ml = cache.get("amg")
     if ml is None:
         # 'local' weighting: a Gershgorin bound instead of an eigenvalue estimate in the
-        # prolongation smoother (setup 10x faster on graph Laplacians, same iterations)
+        # prolongation smoother (setup 10x faster on graph Laplacians, same iterations); the
+        # coarsest level (<= 500 unknowns) by sparse LU: the default dense pseudo-inverse (an
+        # SVD) takes 1-2 s in a threaded BLAS on a loaded machine, the LU milliseconds
         ml = cache["amg"] = pyamg.smoothed_aggregation_solver(
             A, symmetry="symmetric", max_coarse=500,
-            smooth=("jacobi", {"weighting": "local"}))
+            smooth=("jacobi", {"weighting": "local"}), coarse_solver="splu")
+        for lvl in ml.levels:
+            # the coarse levels come as BSR of 1 x 1 blocks: the same operators in CSR make the
+            # V-cycle's Gauss-Seidel sweeps and transfers about 1.4x faster
+            lvl.A = lvl.A.tocsr()
+            for op in ("P", "R"):
+                if getattr(lvl, op, None) is not None:
+                    setattr(lvl, op, getattr(lvl, op).tocsr())
     res: list[float] = []
     if check is not None:
         check()
@@ -130,7 +140,8 @@ def integrate_heights(
     solve = SOLVERS.get(solver)
     if solve is None:
         raise InvalidParameterError(f"solver must be auto, amg, direct or cg, not {solver!r}")
-    h = solve(A, b, x0=x0, tol=tol, cache=cache, check=check, info=info)
+    with one_thread():
+        h = solve(A, b, x0=x0, tol=tol, cache=cache, check=check, info=info)
     info["residual"] = float(np.linalg.norm(A @ h - b) / max(np.linalg.norm(b), 1e-300))
     return np.asarray(h, dtype=np.float64), info
 

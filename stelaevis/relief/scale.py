@@ -76,8 +76,10 @@ def auto_base_scale(V: np.ndarray, normals: np.ndarray, areas: np.ndarray, ell: 
         Vertex areas (mm²).
     ell : float
         Mean edge length (mm).
-    edge_distance : (N,) array, optional
-        Distance (mm) of every vertex to the nearest open border or sharp crease. At scale
+    edge_distance : (N,) array or callable, optional
+        Distance (mm) of every vertex to the nearest open border or sharp crease, or a function
+        ``(rows, upto) -> distances`` of the vertices ``rows`` (``inf`` beyond ``upto`` mm; only
+        the vertices of the scale-space are then measured). At scale
         ``sigma`` only vertices farther than ``sigma`` count (a one-sided kernel and a
         rounded edge change the heights at every scale); the ladder stops where they cover
         less than a tenth of the area.
@@ -112,7 +114,13 @@ def auto_base_scale(V: np.ndarray, normals: np.ndarray, areas: np.ndarray, ell: 
         idx = np.arange(n)
         w = areas
     X, Nn = V[idx], normals[idx]
-    dE = None if edge_distance is None else np.asarray(edge_distance, dtype=np.float64)[idx]
+    if callable(edge_distance):
+        # distances beyond the largest scale only compare as "far"
+        dE = np.asarray(edge_distance(idx, 1.01 * EDGE_K * s_max), dtype=np.float64)
+    elif edge_distance is not None:
+        dE = np.asarray(edge_distance, dtype=np.float64)[idx]
+    else:
+        dE = None
     bk = None if buckets is None else np.asarray(buckets)[idx]
     total = float(w.sum())
     if dE is not None:

@@ -22,8 +22,24 @@ def facing_bucket(N: np.ndarray) -> np.ndarray:
     return ax * 2 + pos.astype(np.int64)
 
 
+#: grids of at least this many voxels are smoothed, and reads of at least this many vertices
+#: done, by the parallel kernels (below, a parallel region costs more than it saves: on a loaded
+#: machine a 2-thread region on a small grid took 30x the serial time)
+PARALLEL_VOXELS = 1_000_000
+PARALLEL_ROWS = 200_000
+
+#: voxels kept around the vertices' bounding box: the convolution's zero boundary
+#: (``mode="constant"``) equals the infinite grid's empty voxels, so no wider margin is needed
+MARGIN = 1
+
+
 def _grid_spec(V: np.ndarray, sigma: float, max_voxels: int):
-    """Voxel size (sigma/2, enlarged to fit ``max_voxels``), origin and shape of the grid."""
+    """Voxel size, origin and shape of the grid.
+
+    The voxel is sigma/2, enlarged by steps of 15 % while the grid *with a margin of the
+    kernel's reach* (4 sigma + 2 voxels) would exceed ``max_voxels`` (the budget as it was
+    first set); the grid itself keeps only :data:`MARGIN` voxels around the vertices.
+    """
     lo, hi = V.min(axis=0), V.max(axis=0)
     h = sigma / 2.0
     for _ in range(60):
@@ -32,12 +48,50 @@ def _grid_spec(V: np.ndarray, sigma: float, max_voxels: int):
         if int(np.prod(shape)) <= max_voxels:
             break
         h *= 1.15
-    origin = lo - pad * h
+    shape = np.floor((hi - lo) / h).astype(np.int64) + 2 + 2 * MARGIN
+    origin = lo - MARGIN * h
     return h, origin, tuple(int(s) for s in shape)
 
 
+def _gaussian_weights(sd: float) -> np.ndarray:
+    """The normalised 1-D kernel of ``scipy.ndimage.gaussian_filter1d`` (truncated at 4 sd)."""
+    r = int(TRUNCATE * float(sd) + 0.5)
+    x = np.arange(-r, r + 1)
+    phi = np.exp(-0.5 / (sd * sd) * x ** 2)
+    return phi / phi.sum()
+
+
+def _gaussian(g: np.ndarray, sd: float, need=None, out: np.ndarray | None = None) -> np.ndarray:
+    """``ndimage.gaussian_filter(g, sd, truncate=4, mode="constant")`` of a float32 3-D grid.
+
+    The same sums (compiled kernel :func:`~stelaevis.relief._kernels.gauss_axis`), computed only
+    near the non-zero input and, with ``need`` (three bool grids, see :meth:`Grid.needs`), only
+    at the voxels each pass must give: the read-back's voxels for the last pass, those within
+    reach of them along the last axis for the second, and so on (the rest is left zero). ``g``
+    is overwritten; the result is in ``out`` (a new grid if None).
+    """
+    from stelaevis.relief import _kernels
+
+    w = _gaussian_weights(sd)
+    a = np.empty_like(g) if out is None else out
+    run = _kernels.gauss_axis if g.size >= PARALLEL_VOXELS else _kernels.gauss_axis_serial
+    masked = need is not None
+    n1, n2, n3 = need if masked else (_NO_MASK,) * 3
+    run(g, a, w, 0, n1, masked)
+    run(a, g, w, 1, n2, masked)
+    run(g, a, w, 2, n3, masked)
+    return a
+
+
+_NO_MASK = np.zeros((1, 1, 1), dtype=np.bool_)
+
+
 class Grid:
-    """Voxel grid of one Gaussian scale: trilinear splat/gather indices of every vertex."""
+    """Voxel grid of one Gaussian scale: each vertex's lower corner voxel and position in it.
+
+    Splat (trilinear, float64 sums), separable Gaussian (float32) and trilinear read-back run in
+    compiled kernels (:mod:`stelaevis.relief._kernels`) that compute the tent weights on the fly.
+    """
 
     def __init__(self, V: np.ndarray, sigma: float, max_voxels: int):
         h, origin, shape = _grid_spec(V, float(sigma), max_voxels)
@@ -47,33 +101,82 @@ class Grid:
         self.sg = np.sqrt(max(sigma ** 2 - h ** 2 / 3.0, (0.25 * sigma) ** 2)) / h
         P = (V - origin) / h
         i0 = np.floor(P).astype(np.int64)
-        f = P - i0
-        base = np.ravel_multi_index((i0[:, 0], i0[:, 1], i0[:, 2]), shape)
-        sx, sy, _ = shape[1] * shape[2], shape[2], 1
-        offs, ws = [], []
-        for a in (0, 1):
-            wa = f[:, 0] if a else 1.0 - f[:, 0]
-            for b in (0, 1):
-                wb = wa * (f[:, 1] if b else 1.0 - f[:, 1])
-                for c in (0, 1):
-                    offs.append(a * sx + b * sy + c)
-                    ws.append(wb * (f[:, 2] if c else 1.0 - f[:, 2]))
+        self.f = P - i0
         self.i0 = i0
-        self.f = f
-        self.flat = base[:, None] + np.array(offs, dtype=np.int64)[None, :]   # (N, 8)
-        self.w = np.stack(ws, axis=1)                                        # (N, 8)
-        self._flat_r = self.flat.ravel()
-        self._w_r = self.w.ravel()
+        self._all = np.arange(len(V), dtype=np.int64)
+        self._zero = np.zeros(3, dtype=np.int64)
+        self._need = None
 
-    def convolve(self, X: np.ndarray) -> list[np.ndarray]:
-        """Separable Gaussian convolution of the splatted vectors ``X`` on the grid."""
-        out = []
-        for k in range(X.shape[1]):
-            vals = np.repeat(X[:, k], 8) * self._w_r
-            g = np.bincount(self._flat_r, weights=vals, minlength=self.nvox)
-            g = g.reshape(self.shape).astype(np.float32)
-            out.append(ndimage.gaussian_filter(g, self.sg, truncate=TRUNCATE, mode="constant"))
+    @property
+    def base(self) -> np.ndarray:
+        """Flat index of every vertex's lower corner voxel (N,)."""
+        i0 = self.i0
+        return np.ravel_multi_index((i0[:, 0], i0[:, 1], i0[:, 2]), self.shape)
+
+    def needs(self, rows: np.ndarray, lo: np.ndarray, shape: tuple) -> tuple:
+        """The voxels each Gaussian pass must give for a read-back at ``rows``.
+
+        Three bool grids of ``shape`` (offset ``lo``): the 8 corners of the rows' voxels (the
+        last pass, along axis 2), those dilated by the kernel's radius along axis 2 (the second
+        pass), then along axis 1 (the first).
+        """
+        from stelaevis.relief import _kernels
+
+        r = int(TRUNCATE * float(self.sg) + 0.5)
+        n3 = np.zeros(shape, dtype=np.bool_)
+        _kernels.corners(self.i0, rows, lo, n3)
+        n2 = np.empty_like(n3)
+        _kernels.dilate_axis(n3, n2, r, 2)
+        n1 = np.empty_like(n3)
+        _kernels.dilate_axis(n2, n1, r, 1)
+        return n1, n2, n3
+
+    def _convolve(self, X: np.ndarray, rows: np.ndarray, lo: np.ndarray, shape: tuple,
+                  need=None):
+        """Splat the columns of ``X`` (rows ``rows``) on a grid of ``shape`` at ``lo``; smooth.
+
+        Returns ``(grids (C, *shape) float32, used (C,) bool)``; an all-zero column gives a zero
+        grid (not smoothed). ``need``: the voxels to give (:meth:`needs`), else all.
+        """
+        from stelaevis.relief import _kernels
+
+        nc = X.shape[1]
+        grids = np.zeros((nc, *shape), dtype=np.float32)
+        used = np.zeros(nc, dtype=np.bool_)
+        acc = tmp = None
+        for k in range(nc):
+            x = np.ascontiguousarray(X[:, k], dtype=np.float64)
+            if not x[rows].any():
+                continue
+            if acc is None:
+                acc = np.zeros(shape, dtype=np.float64)
+                tmp = np.empty(shape, dtype=np.float32)
+            else:
+                acc.fill(0.0)
+            _kernels.splat(self.i0, self.f, x, rows, lo, acc)
+            tmp[...] = acc
+            _gaussian(tmp, self.sg, need, out=grids[k])
+            used[k] = True
+        return grids, used
+
+    def _gather(self, grids, used, rows: np.ndarray, lo: np.ndarray) -> np.ndarray:
+        from stelaevis.relief import _kernels
+
+        out = np.zeros((len(rows), grids.shape[0]))
+        if len(rows) and used.any():
+            run = _kernels.gather if len(rows) >= PARALLEL_ROWS else _kernels.gather_serial
+            run(self.i0, self.f, grids, used, rows, lo, out)
         return out
+
+    def convolve(self, X: np.ndarray):
+        """Separable Gaussian convolution of the splatted vectors ``X`` on the grid.
+
+        Only the voxels that a read-back at the grid's vertices uses are computed (the others
+        are zero): read the result with :meth:`gather`.
+        """
+        if self._need is None:
+            self._need = self.needs(self._all, self._zero, self.shape)
+        return self._convolve(X, self._all, self._zero, self.shape, self._need)
 
     def convolve_gather_cropped(self, X: np.ndarray, src: np.ndarray,
                                 dst: np.ndarray) -> np.ndarray:
@@ -87,32 +190,22 @@ class Grid:
             return out
         reach = int(np.ceil(TRUNCATE * self.sg)) + 1
         shape = np.array(self.shape)
+        src = np.asarray(src, dtype=np.int64)
         lo = np.maximum(self.i0[src].min(axis=0) - reach, 0)
         hi = np.minimum(self.i0[src].max(axis=0) + 2 + reach, shape)
         sub = tuple(int(v) for v in hi - lo)
-        sx, sy = sub[1] * sub[2], sub[2]
-        offs = np.array([a * sx + b * sy + c for a in (0, 1) for b in (0, 1) for c in (0, 1)])
-        il = self.i0[src] - lo
-        fl = np.ravel_multi_index((il[:, 0], il[:, 1], il[:, 2]), sub)[:, None] + offs
         ins = np.all((self.i0[dst] >= lo) & (self.i0[dst] + 1 < hi), axis=1)
-        d = dst[ins]
-        dl = self.i0[d] - lo
-        fd = np.ravel_multi_index((dl[:, 0], dl[:, 1], dl[:, 2]), sub)[:, None] + offs
-        wd = self.w[d]
-        nsub = int(np.prod(sub))
-        for k in range(X.shape[1]):
-            vals = (X[src, k][:, None] * self.w[src]).ravel()
-            g = np.bincount(fl.ravel(), weights=vals, minlength=nsub)
-            g = ndimage.gaussian_filter(g.reshape(sub).astype(np.float32), self.sg,
-                                        truncate=TRUNCATE, mode="constant").ravel()
-            out[ins, k] = np.einsum("ij,ij->i", g[fd], wd)
+        d = np.asarray(dst, dtype=np.int64)[ins]
+        lo = lo.astype(np.int64)
+        grids, used = self._convolve(X, src, lo, sub, self.needs(d, lo, sub))
+        out[ins] = self._gather(grids, used, d, lo)
         return out
 
     def gather(self, grids, rows: np.ndarray | None = None) -> np.ndarray:
-        """Read the convolved ``grids`` back at the vertices (all, or ``rows``)."""
-        f = self.flat if rows is None else self.flat[rows]
-        ww = self.w if rows is None else self.w[rows]
-        return np.stack([np.einsum("ij,ij->i", g.ravel()[f], ww) for g in grids], axis=1)
+        """Read the convolved ``grids`` (from :meth:`convolve`) back at the vertices."""
+        g, used = grids
+        rows = self._all if rows is None else np.asarray(rows, dtype=np.int64)
+        return self._gather(g, used, rows, self._zero)
 
 
 def smooth_normals(
@@ -197,10 +290,11 @@ def smooth_normals(
         opp = bb + 1
         if not (present[bb] and present[opp]):
             continue
+        base = G.base
         occ_b = np.zeros(G.nvox, dtype=bool)
-        occ_b[G.flat[b == bb, 0]] = True
+        occ_b[base[b == bb]] = True
         occ_o = np.zeros(G.nvox, dtype=bool)
-        occ_o[G.flat[b == opp, 0]] = True
+        occ_o[base[b == opp]] = True
         near = ndimage.binary_dilation(occ_b.reshape(G.shape), iterations=reach)
         if not (near.ravel() & occ_o).any():
             continue

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from stelaevis.relief._threads import one_thread
+
 MODES = ("auto", "raised", "sunken")
 # covariance="auto": the full mixture when the heights the tied split calls relief spread widely,
 # (P90 - P10) / P50 of |h| over them. Measured: raised squares 0.28-0.64, raised letters 0.55,
@@ -70,8 +72,9 @@ def gmm_threshold(
         sample = sample[keep]
         m = len(sample)
     x = sample.reshape(-1, 1)
-    g2 = GaussianMixture(2, covariance_type=covariance, random_state=seed, n_init=1,
-                         tol=1e-4).fit(x)
+    with one_thread(None):   # k-means start and EM on one thread (see relief._threads)
+        g2 = GaussianMixture(2, covariance_type=covariance, random_state=seed, n_init=1,
+                             tol=1e-4).fit(x)
     # BIC of one Gaussian in closed form: -2 log L + 2 log m
     var1 = max(float(sample.var()), 1e-300)
     bic1 = m * (np.log(2 * np.pi * var1) + 1.0) + 2 * np.log(m)

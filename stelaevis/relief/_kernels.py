@@ -1,0 +1,305 @@
+"""Compiled (numba) kernels of the voxel-grid smoothing (:mod:`stelaevis.relief.smoothing`).
+
+The trilinear splat of per-vertex values onto a voxel grid, the trilinear read-back, and the
+separable Gaussian of the grid. Imported lazily, inside the :class:`~stelaevis.relief.smoothing.
+Grid` methods that use them, so ``import stelaevis`` never imports numba. Every kernel is
+``@njit(cache=True)`` (compiled once per install, loaded from the cache in later processes); no
+``fastmath``.
+
+* :func:`splat` adds the vertices' values in vertex order into a float64 grid, with the tent
+  weights computed as the numpy code did (``((1 - fx) (1 - fy)) (1 - fz)`` ...): the same sums
+  as ``np.bincount`` over the (N, 8) corner lists, without those lists.
+* :func:`gather` reads the grids back, one vertex per row (parallel over rows: the result does
+  not depend on the number of threads).
+* :func:`gauss_axis` is one 1-D pass of ``scipy.ndimage.gaussian_filter`` (``mode="constant"``,
+  the same normalised kernel, sums in float64 with the symmetric taps paired as scipy does),
+  computed only where it can be non-zero: a line whose input is zero gives zero, and a line's
+  output is zero beyond ``radius`` voxels of its first and last non-zero input. On the thin
+  shell of a scanned surface in its bounding box most lines of the first passes are empty.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+# OpenMP first (see stelaevis.dor._curvature_kernels): Open3D loads a TBB older than numba's
+# TBB layer accepts. Set before any parallel kernel runs; a user's setting wins.
+if "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
+
+
+@njit(cache=True)
+def splat(i0, f, x, rows, lo, grid):
+    """Add ``x[i] * tent weights`` of the rows ``rows`` into ``grid`` (float64, 3-D).
+
+    ``i0`` (N, 3) lower corner voxel, ``f`` (N, 3) fractional position, ``lo`` (3,) the grid's
+    offset in the voxel indices of ``i0``. Zero values are skipped (adding 0 changes no sum).
+    """
+    for t in range(rows.shape[0]):
+        i = rows[t]
+        v = x[i]
+        if v == 0.0:
+            continue
+        a = i0[i, 0] - lo[0]
+        b = i0[i, 1] - lo[1]
+        c = i0[i, 2] - lo[2]
+        fx = f[i, 0]
+        fy = f[i, 1]
+        fz = f[i, 2]
+        for da in range(2):
+            wa = fx if da else 1.0 - fx
+            for db in range(2):
+                wb = wa * (fy if db else 1.0 - fy)
+                for dc in range(2):
+                    w = wb * (fz if dc else 1.0 - fz)
+                    grid[a + da, b + db, c + dc] += v * w
+
+
+@njit(cache=True)
+def _gather_row(i0, f, grids, used, i, lo, out, t):
+    a = i0[i, 0] - lo[0]
+    b = i0[i, 1] - lo[1]
+    c = i0[i, 2] - lo[2]
+    fx = f[i, 0]
+    fy = f[i, 1]
+    fz = f[i, 2]
+    for k in range(grids.shape[0]):
+        if not used[k]:
+            continue
+        s = 0.0
+        for da in range(2):
+            wa = fx if da else 1.0 - fx
+            for db in range(2):
+                wb = wa * (fy if db else 1.0 - fy)
+                for dc in range(2):
+                    w = wb * (fz if dc else 1.0 - fz)
+                    s += np.float64(grids[k, a + da, b + db, c + dc]) * w
+        out[t, k] = s
+
+
+@njit(cache=True, parallel=True)
+def gather(i0, f, grids, used, rows, lo, out):
+    """``out[t, k]`` = trilinear read of ``grids[k]`` at vertex ``rows[t]`` (``used[k]``).
+
+    ``grids`` (C, nx, ny, nz) float32; channels with ``used[k] == 0`` are left as they are
+    (zero grids). Parallel over the rows (:func:`gather_serial`: the same, one thread).
+    """
+    for t in prange(rows.shape[0]):
+        _gather_row(i0, f, grids, used, rows[t], lo, out, t)
+
+
+@njit(cache=True)
+def gather_serial(i0, f, grids, used, rows, lo, out):
+    """:func:`gather` on one thread (small work: a parallel region costs more than it saves)."""
+    for t in range(rows.shape[0]):
+        _gather_row(i0, f, grids, used, rows[t], lo, out, t)
+
+
+@njit(cache=True)
+def _gauss_line(src, dst, weights, axis, q, line, need, masked):
+    n0, n1, n2 = src.shape
+    r = (weights.shape[0] - 1) // 2
+    if axis == 0:
+        nl, nb = n0, n2
+    elif axis == 1:
+        nl, nb = n1, n2
+    else:
+        nl, nb = n2, n1
+    a = q // nb
+    b = q - a * nb
+    first = -1
+    last = -1
+    for j in range(nl):
+        if axis == 0:
+            v = src[j, a, b]
+        elif axis == 1:
+            v = src[a, j, b]
+        else:
+            v = src[a, b, j]
+        line[j] = v
+        if v != 0.0:
+            if first < 0:
+                first = j
+            last = j
+    if first < 0:
+        lo = nl
+        hi = nl
+    else:
+        lo = max(first - r, 0)
+        hi = min(last + r + 1, nl)
+    for j in range(nl):
+        val = 0.0
+        if lo <= j < hi:
+            if masked:
+                if axis == 0:
+                    ok = need[j, a, b]
+                elif axis == 1:
+                    ok = need[a, j, b]
+                else:
+                    ok = need[a, b, j]
+            else:
+                ok = True
+            if ok:
+                val = line[j] * weights[r]
+                for m in range(r, 0, -1):
+                    left = line[j - m] if j - m >= 0 else 0.0
+                    right = line[j + m] if j + m < nl else 0.0
+                    val += (left + right) * weights[r - m]
+        if axis == 0:
+            dst[j, a, b] = val
+        elif axis == 1:
+            dst[a, j, b] = val
+        else:
+            dst[a, b, j] = val
+
+
+@njit(cache=True)
+def _gauss_plane(src, dst, weights, axis, p, need, masked, first, last):
+    """Pass along axis 0 or 1 over the plane ``p`` of the other one, axis 2 innermost.
+
+    The lines of the plane (one per axis-2 index) are walked together, so that the reads are
+    contiguous; each output is the same sum as :func:`_gauss_line`'s.
+    """
+    n0, n1, n2 = src.shape
+    r = (weights.shape[0] - 1) // 2
+    nl = n0 if axis == 0 else n1
+    for b in range(n2):
+        first[b] = nl
+        last[b] = -1
+    for j in range(nl):
+        for b in range(n2):
+            v = src[j, p, b] if axis == 0 else src[p, j, b]
+            if v != 0.0:
+                if j < first[b]:
+                    first[b] = j
+                last[b] = j
+    for j in range(nl):
+        for b in range(n2):
+            val = 0.0
+            if first[b] - r <= j <= last[b] + r:
+                if masked:
+                    ok = need[j, p, b] if axis == 0 else need[p, j, b]
+                else:
+                    ok = True
+                if ok:
+                    if axis == 0:
+                        val = np.float64(src[j, p, b]) * weights[r]
+                        for m in range(r, 0, -1):
+                            left = np.float64(src[j - m, p, b]) if j - m >= 0 else 0.0
+                            right = np.float64(src[j + m, p, b]) if j + m < nl else 0.0
+                            val += (left + right) * weights[r - m]
+                    else:
+                        val = np.float64(src[p, j, b]) * weights[r]
+                        for m in range(r, 0, -1):
+                            left = np.float64(src[p, j - m, b]) if j - m >= 0 else 0.0
+                            right = np.float64(src[p, j + m, b]) if j + m < nl else 0.0
+                            val += (left + right) * weights[r - m]
+            if axis == 0:
+                dst[j, p, b] = val
+            else:
+                dst[p, j, b] = val
+
+
+@njit(cache=True, parallel=True)
+def gauss_axis(src, dst, weights, axis, need, masked):
+    """One 1-D Gaussian pass along ``axis`` (0, 1 or 2) of the 3-D float32 ``src`` into ``dst``.
+
+    ``weights`` (2 r + 1,) the normalised symmetric kernel; zero outside the grid
+    (``mode="constant"``). Only the output within ``r`` of a line's non-zero input is computed,
+    and with ``masked`` only where ``need`` (bool, the grid's shape) is set (the voxels that a
+    later pass or the read-back uses); the rest of ``dst`` is set to zero. Parallel over the
+    planes (axes 0, 1) or lines (axis 2) (:func:`gauss_axis_serial`: the same, one thread).
+    """
+    n0, n1, n2 = src.shape
+    if axis == 2:
+        for q in prange(n0 * n1):
+            line = np.empty(n2, dtype=np.float64)
+            _gauss_line(src, dst, weights, axis, q, line, need, masked)
+    else:
+        for p in prange(n1 if axis == 0 else n0):
+            first = np.empty(n2, dtype=np.int64)
+            last = np.empty(n2, dtype=np.int64)
+            _gauss_plane(src, dst, weights, axis, p, need, masked, first, last)
+
+
+@njit(cache=True)
+def gauss_axis_serial(src, dst, weights, axis, need, masked):
+    """:func:`gauss_axis` on one thread."""
+    n0, n1, n2 = src.shape
+    if axis == 2:
+        line = np.empty(n2, dtype=np.float64)
+        for q in range(n0 * n1):
+            _gauss_line(src, dst, weights, axis, q, line, need, masked)
+    else:
+        first = np.empty(n2, dtype=np.int64)
+        last = np.empty(n2, dtype=np.int64)
+        for p in range(n1 if axis == 0 else n0):
+            _gauss_plane(src, dst, weights, axis, p, need, masked, first, last)
+
+
+@njit(cache=True)
+def corners(i0, rows, lo, need):
+    """Set the 8 corner voxels of every vertex of ``rows`` in the bool grid ``need``."""
+    for t in range(rows.shape[0]):
+        i = rows[t]
+        a = i0[i, 0] - lo[0]
+        b = i0[i, 1] - lo[1]
+        c = i0[i, 2] - lo[2]
+        for da in range(2):
+            for db in range(2):
+                for dc in range(2):
+                    need[a + da, b + db, c + dc] = True
+
+
+@njit(cache=True)
+def dilate_axis(src, dst, r, axis):
+    """``dst`` = ``src`` (bool, 3-D) dilated by ``r`` voxels along ``axis`` (a 1-D segment)."""
+    n0, n1, n2 = src.shape
+    nl = (n0, n1, n2)[axis]
+    if axis == 0:
+        nb = n2
+    elif axis == 1:
+        nb = n2
+    else:
+        nb = n1
+    nlines = n0 * n1 * n2 // nl
+    for q in range(nlines):
+        a = q // nb
+        b = q - a * nb
+        # distance to the last set voxel on the left, then on the right
+        run = r + 1
+        for j in range(nl):
+            if axis == 0:
+                v = src[j, a, b]
+            elif axis == 1:
+                v = src[a, j, b]
+            else:
+                v = src[a, b, j]
+            run = 0 if v else run + 1
+            val = run <= r
+            if axis == 0:
+                dst[j, a, b] = val
+            elif axis == 1:
+                dst[a, j, b] = val
+            else:
+                dst[a, b, j] = val
+        run = r + 1
+        for j in range(nl - 1, -1, -1):
+            if axis == 0:
+                v = src[j, a, b]
+            elif axis == 1:
+                v = src[a, j, b]
+            else:
+                v = src[a, b, j]
+            run = 0 if v else run + 1
+            if run <= r:
+                if axis == 0:
+                    dst[j, a, b] = True
+                elif axis == 1:
+                    dst[a, j, b] = True
+                else:
+                    dst[a, b, j] = True
