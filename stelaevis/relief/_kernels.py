@@ -33,6 +33,17 @@ if "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
 
 
 @njit(cache=True)
+def locate(V, origin, h, i0, f):
+    """Lower corner voxel ``i0 = floor((V - origin) / h)`` and position ``f`` in it, per vertex."""
+    for i in range(V.shape[0]):
+        for d in range(3):
+            p = (V[i, d] - origin[d]) / h
+            k = np.floor(p)
+            i0[i, d] = np.int64(k)
+            f[i, d] = p - k
+
+
+@njit(cache=True)
 def splat(i0, f, x, rows, lo, grid):
     """Add ``x[i] * tent weights`` of the rows ``rows`` into ``grid`` (float64, 3-D).
 
@@ -115,11 +126,11 @@ def _gauss_line(src, dst, weights, axis, q, line, need, masked):
     last = -1
     for j in range(nl):
         if axis == 0:
-            v = src[j, a, b]
+            v = np.float32(src[j, a, b])
         elif axis == 1:
-            v = src[a, j, b]
+            v = np.float32(src[a, j, b])
         else:
-            v = src[a, b, j]
+            v = np.float32(src[a, b, j])
         line[j] = v
         if v != 0.0:
             if first < 0:
@@ -131,24 +142,21 @@ def _gauss_line(src, dst, weights, axis, q, line, need, masked):
     else:
         lo = max(first - r, 0)
         hi = min(last + r + 1, nl)
-    for j in range(nl):
-        val = 0.0
-        if lo <= j < hi:
-            if masked:
-                if axis == 0:
-                    ok = need[j, a, b]
-                elif axis == 1:
-                    ok = need[a, j, b]
-                else:
-                    ok = need[a, b, j]
+    for j in range(lo, hi):
+        if masked:
+            if axis == 0:
+                ok = need[j, a, b]
+            elif axis == 1:
+                ok = need[a, j, b]
             else:
-                ok = True
-            if ok:
-                val = line[j] * weights[r]
-                for m in range(r, 0, -1):
-                    left = line[j - m] if j - m >= 0 else 0.0
-                    right = line[j + m] if j + m < nl else 0.0
-                    val += (left + right) * weights[r - m]
+                ok = need[a, b, j]
+            if not ok:
+                continue
+        val = line[j] * weights[r]
+        for m in range(r, 0, -1):
+            left = line[j - m] if j - m >= 0 else 0.0
+            right = line[j + m] if j + m < nl else 0.0
+            val += (left + right) * weights[r - m]
         if axis == 0:
             dst[j, a, b] = val
         elif axis == 1:
@@ -173,46 +181,45 @@ def _gauss_plane(src, dst, weights, axis, p, need, masked, first, last):
     for j in range(nl):
         for b in range(n2):
             v = src[j, p, b] if axis == 0 else src[p, j, b]
-            if v != 0.0:
+            if v != 0:
                 if j < first[b]:
                     first[b] = j
                 last[b] = j
     for j in range(nl):
         for b in range(n2):
-            val = 0.0
-            if first[b] - r <= j <= last[b] + r:
-                if masked:
-                    ok = need[j, p, b] if axis == 0 else need[p, j, b]
-                else:
-                    ok = True
-                if ok:
-                    if axis == 0:
-                        val = np.float64(src[j, p, b]) * weights[r]
-                        for m in range(r, 0, -1):
-                            left = np.float64(src[j - m, p, b]) if j - m >= 0 else 0.0
-                            right = np.float64(src[j + m, p, b]) if j + m < nl else 0.0
-                            val += (left + right) * weights[r - m]
-                    else:
-                        val = np.float64(src[p, j, b]) * weights[r]
-                        for m in range(r, 0, -1):
-                            left = np.float64(src[p, j - m, b]) if j - m >= 0 else 0.0
-                            right = np.float64(src[p, j + m, b]) if j + m < nl else 0.0
-                            val += (left + right) * weights[r - m]
+            if not (first[b] - r <= j <= last[b] + r):
+                continue
+            if masked:
+                if not (need[j, p, b] if axis == 0 else need[p, j, b]):
+                    continue
             if axis == 0:
+                val = np.float64(np.float32(src[j, p, b])) * weights[r]
+                for m in range(r, 0, -1):
+                    left = np.float64(np.float32(src[j - m, p, b])) if j - m >= 0 else 0.0
+                    right = np.float64(np.float32(src[j + m, p, b])) if j + m < nl else 0.0
+                    val += (left + right) * weights[r - m]
                 dst[j, p, b] = val
             else:
+                val = np.float64(np.float32(src[p, j, b])) * weights[r]
+                for m in range(r, 0, -1):
+                    left = np.float64(np.float32(src[p, j - m, b])) if j - m >= 0 else 0.0
+                    right = np.float64(np.float32(src[p, j + m, b])) if j + m < nl else 0.0
+                    val += (left + right) * weights[r - m]
                 dst[p, j, b] = val
 
 
 @njit(cache=True, parallel=True)
 def gauss_axis(src, dst, weights, axis, need, masked):
-    """One 1-D Gaussian pass along ``axis`` (0, 1 or 2) of the 3-D float32 ``src`` into ``dst``.
+    """One 1-D Gaussian pass along ``axis`` (0, 1 or 2) of the 3-D ``src`` into ``dst``.
 
-    ``weights`` (2 r + 1,) the normalised symmetric kernel; zero outside the grid
-    (``mode="constant"``). Only the output within ``r`` of a line's non-zero input is computed,
-    and with ``masked`` only where ``need`` (bool, the grid's shape) is set (the voxels that a
-    later pass or the read-back uses); the rest of ``dst`` is set to zero. Parallel over the
-    planes (axes 0, 1) or lines (axis 2) (:func:`gauss_axis_serial`: the same, one thread).
+    ``src`` float32, or float64 read as float32 (the splat's sums, rounded as
+    ``astype(float32)`` would); ``dst`` float32 and zero on entry. ``weights`` (2 r + 1,) the
+    normalised symmetric kernel; zero outside the grid (``mode="constant"``). Only the output
+    within ``r`` of a line's non-zero input is computed, and with ``masked`` only where ``need``
+    (bool, the grid's shape) is set (the voxels that a later pass or the read-back uses); the
+    rest of ``dst`` is left zero (a fresh ``np.zeros`` grid: untouched pages cost nothing).
+    Parallel over the planes (axes 0, 1) or lines (axis 2) (:func:`gauss_axis_serial`: the
+    same, one thread).
     """
     n0, n1, n2 = src.shape
     if axis == 2:

@@ -128,6 +128,8 @@ class _Surface:
     Vc: np.ndarray | None = None
     vn: np.ndarray | None = None
     W: sparse.csr_matrix | None = None
+    #: the vertex normals, once computed (the scale-space's, reused by step 0)
+    normals: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -190,7 +192,7 @@ def _check_options(mode: str, covariance: str, crease_angle) -> None:
                                     f"{crease_angle!r}")
 
 
-def _auto_scale(V, F, E, ecount, ell, areas, crease_angle, seed):
+def _auto_scale(V, F, E, ecount, ell, areas, crease_angle, seed, vn=None):
     """The data-chosen base scale: scale-space away from open borders and sharp creases.
 
     Creases are found at a provisional scale (8 mm, or 1/20 of the diagonal if smaller); each
@@ -200,7 +202,7 @@ def _auto_scale(V, F, E, ecount, ell, areas, crease_angle, seed):
     from scipy.spatial import cKDTree
 
     Vc = V - V.mean(axis=0)
-    vn = meshutil.vertex_normals(V, F)
+    vn = meshutil.vertex_normals(V, F) if vn is None else vn
     diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
     s_p = max(min(8.0, diag / 20.0), 2.0 * ell)
     buckets, allow, crease = crease_split(Vc, E, vn, areas, s_p, crease_angle, {})
@@ -258,9 +260,11 @@ def _surface(mesh, base_scale, min_area, seed=0, crease_angle=30.0
     areas = meshutil.vertex_areas(V, F)
     chosen: dict = {"base_scale": "user" if base_scale is not None else "auto",
                     "min_area": "user" if min_area is not None else "auto"}
+    vn = None
     if base_scale is None:
+        vn = meshutil.vertex_normals(V, F)
         base_scale, chosen["scale_space"] = _auto_scale(V, F, E, ecount, ell, areas,
-                                                        crease_angle, seed)
+                                                        crease_angle, seed, vn=vn)
         base_scale = max(base_scale, 2 * ell)
     base_scale = float(base_scale)
     if not np.isfinite(base_scale) or base_scale <= 0:
@@ -275,7 +279,7 @@ def _surface(mesh, base_scale, min_area, seed=0, crease_angle=30.0
     min_area = float(min_area)
     if min_area < 0:
         raise InvalidParameterError(f"min_area must be >= 0 mm², got {min_area}")
-    return _Surface(V, F, E, ecount, ell, areas), base_scale, min_area, chosen
+    return _Surface(V, F, E, ecount, ell, areas, normals=vn), base_scale, min_area, chosen
 
 
 def _set_up_base(s: _Surface, o: _Options) -> _Base:
@@ -288,7 +292,7 @@ def _set_up_base(s: _Surface, o: _Options) -> _Base:
     n, E, areas, ell, base_scale = s.n, s.E, s.areas, s.ell, o.base_scale
     center = s.V.mean(axis=0)
     s.Vc = s.V - center
-    s.vn = meshutil.vertex_normals(s.V, s.F)
+    s.vn = s.normals if s.normals is not None else meshutil.vertex_normals(s.V, s.F)
     s.W = adjacency(E, n)
     ladder = [base_scale, base_scale / 2.0, base_scale / 4.0] if o.adaptive else [base_scale]
     ladder = [sc for sc in ladder if sc >= 1.5 * ell] or [base_scale]

@@ -62,25 +62,29 @@ def _gaussian_weights(sd: float) -> np.ndarray:
 
 
 def _gaussian(g: np.ndarray, sd: float, need=None, out: np.ndarray | None = None) -> np.ndarray:
-    """``ndimage.gaussian_filter(g, sd, truncate=4, mode="constant")`` of a float32 3-D grid.
+    """``ndimage.gaussian_filter(g.astype(float32), sd, truncate=4, mode="constant")``, 3-D.
 
     The same sums (compiled kernel :func:`~stelaevis.relief._kernels.gauss_axis`), computed only
     near the non-zero input and, with ``need`` (three bool grids, see :meth:`Grid.needs`), only
     at the voxels each pass must give: the read-back's voxels for the last pass, those within
     reach of them along the last axis for the second, and so on (the rest is left zero). ``g``
-    is overwritten; the result is in ``out`` (a new grid if None).
+    float64 or float32; the result (float32) in ``out`` (zero on entry; a new grid if None).
     """
     from stelaevis.relief import _kernels
 
     w = _gaussian_weights(sd)
-    a = np.empty_like(g) if out is None else out
     run = _kernels.gauss_axis if g.size >= PARALLEL_VOXELS else _kernels.gauss_axis_serial
     masked = need is not None
     n1, n2, n3 = need if masked else (_NO_MASK,) * 3
+    # fresh zero grids (calloc): the passes write only what they compute
+    a = np.zeros(g.shape, dtype=np.float32)
     run(g, a, w, 0, n1, masked)
-    run(a, g, w, 1, n2, masked)
-    run(g, a, w, 2, n3, masked)
-    return a
+    b = np.zeros(g.shape, dtype=np.float32)
+    run(a, b, w, 1, n2, masked)
+    del a
+    out = np.zeros(g.shape, dtype=np.float32) if out is None else out
+    run(b, out, w, 2, n3, masked)
+    return out
 
 
 _NO_MASK = np.zeros((1, 1, 1), dtype=np.bool_)
@@ -99,10 +103,12 @@ class Grid:
         self.nvox = int(np.prod(shape))
         # Gaussian of the grid: splat + gather add 2 tents of variance h^2/6 per axis
         self.sg = np.sqrt(max(sigma ** 2 - h ** 2 / 3.0, (0.25 * sigma) ** 2)) / h
-        P = (V - origin) / h
-        i0 = np.floor(P).astype(np.int64)
-        self.f = P - i0
-        self.i0 = i0
+        from stelaevis.relief import _kernels
+
+        V = np.ascontiguousarray(V, dtype=np.float64)
+        self.i0 = np.empty(V.shape, dtype=np.int64)
+        self.f = np.empty(V.shape)
+        _kernels.locate(V, np.asarray(origin, dtype=np.float64), float(h), self.i0, self.f)
         self._all = np.arange(len(V), dtype=np.int64)
         self._zero = np.zeros(3, dtype=np.int64)
         self._need = None
@@ -143,19 +149,13 @@ class Grid:
         nc = X.shape[1]
         grids = np.zeros((nc, *shape), dtype=np.float32)
         used = np.zeros(nc, dtype=np.bool_)
-        acc = tmp = None
         for k in range(nc):
             x = np.ascontiguousarray(X[:, k], dtype=np.float64)
-            if not x[rows].any():
+            if not (x.any() if rows is self._all else x[rows].any()):
                 continue
-            if acc is None:
-                acc = np.zeros(shape, dtype=np.float64)
-                tmp = np.empty(shape, dtype=np.float32)
-            else:
-                acc.fill(0.0)
+            acc = np.zeros(shape, dtype=np.float64)    # calloc: only touched pages are used
             _kernels.splat(self.i0, self.f, x, rows, lo, acc)
-            tmp[...] = acc
-            _gaussian(tmp, self.sg, need, out=grids[k])
+            _gaussian(acc, self.sg, need, out=grids[k])
             used[k] = True
         return grids, used
 
