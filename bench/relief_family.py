@@ -119,13 +119,19 @@ def main(argv=None):
                       flush=True)
     if args.big:
         mesh = family.build("stela_wavy", "open", scale=4.0, spacing=1.4)
+        c0 = time.process_time()
         out, dt = _run(mesh)
+        cpu = time.process_time() - c0
         sc = score(mesh, out)
         s_old = _old_scale(mesh)
+        c0 = time.process_time()
         _, dt_b = _run(mesh, base_scale=s_old, two_pass=False, adaptive=False)
-        print(f"big: stela_wavy x4 at 1.4 mm, {mesh.n_points} vertices: {dt:.1f} s (IoU "
-              f"{sc['iou']:.3f}, σ_B {relief_info(out)['base_scale_mm']:.1f} mm); baseline "
-              f"one pass at a fixed {s_old:.1f} mm: {dt_b:.1f} s; ratio {dt / dt_b:.2f}")
+        cpu_b = time.process_time() - c0
+        print(f"big: stela_wavy x4 at 1.4 mm, {mesh.n_points} vertices: {dt:.1f} s, {cpu:.1f} s "
+              f"CPU (IoU {sc['iou']:.3f}, σ_B {relief_info(out)['base_scale_mm']:.1f} mm); "
+              f"baseline one pass at a fixed {s_old:.1f} mm: {dt_b:.1f} s, {cpu_b:.1f} s CPU; "
+              f"ratio {dt / dt_b:.2f} (CPU {cpu / cpu_b:.2f}); load "
+              f"{os.getloadavg()[0]:.1f} after", flush=True)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,122 @@
+"""The compiled kernels of the relief smoothing against their numpy/scipy definitions (issue 14).
+
+:mod:`stelaevis.relief._kernels` replaced ``np.bincount`` splats, ``scipy.ndimage.gaussian_filter``
+and ``einsum`` read-backs, computing only the voxels the read-back uses on a grid with a one-voxel
+margin. Each is checked here against the plain definition on a padded grid (the former code), at
+float32 rounding: the grid values are float32 (relative 6e-8 per operation), so 1e-6 of the
+largest value bounds the difference of sums of a few hundred terms.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from stelaevis.relief import smoothing
+from stelaevis.relief.smoothing import TRUNCATE, Grid, smooth_normals
+
+#: float32 grids: relative rounding 6e-8 per operation, a few hundred operations per value
+RTOL = 1e-6
+
+
+def _reference_sums(V, X, sigma, pad_voxels):
+    """Gaussian sums by the plain definition: bincount splat, ndimage filter, einsum read-back.
+
+    The voxel size and kernel are the ones :class:`Grid` uses; the grid has ``pad_voxels`` of
+    margin (the former code: the kernel's reach).
+    """
+    h = Grid(V, sigma, 12_000_000).h
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    shape = tuple(int(s) for s in np.floor((hi - lo) / h).astype(np.int64) + 2 + 2 * pad_voxels)
+    origin = lo - pad_voxels * h
+    sg = np.sqrt(max(sigma ** 2 - h ** 2 / 3.0, (0.25 * sigma) ** 2)) / h
+    P = (V - origin) / h
+    i0 = np.floor(P).astype(np.int64)
+    f = P - i0
+    flat, ws = [], []
+    for a in (0, 1):
+        for b in (0, 1):
+            for c in (0, 1):
+                idx = np.ravel_multi_index((i0[:, 0] + a, i0[:, 1] + b, i0[:, 2] + c), shape)
+                flat.append(idx)
+                ws.append((f[:, 0] if a else 1 - f[:, 0]) * (f[:, 1] if b else 1 - f[:, 1])
+                          * (f[:, 2] if c else 1 - f[:, 2]))
+    flat, ws = np.stack(flat, axis=1), np.stack(ws, axis=1)
+    out = np.zeros_like(X)
+    for k in range(X.shape[1]):
+        g = np.bincount(flat.ravel(), weights=(X[:, k][:, None] * ws).ravel(),
+                        minlength=int(np.prod(shape)))
+        g = ndimage.gaussian_filter(g.reshape(shape).astype(np.float32), sg,
+                                    truncate=TRUNCATE, mode="constant").ravel()
+        out[:, k] = np.einsum("ij,ij->i", g[flat], ws)
+    return out
+
+
+def _shell(n=20_000, seed=0):
+    """Points on a curved, wavy sheet (a bent stela face) with unit-ish vectors."""
+    rng = np.random.default_rng(seed)
+    u, v = rng.uniform(-60, 60, n), rng.uniform(-90, 90, n)
+    z = -v ** 2 / 400.0 + 0.8 * np.sin(u / 7.0)
+    V = np.column_stack([u, v, z])
+    X = rng.normal(size=(n, 3)) + [0.0, 0.0, 3.0]
+    return V, X
+
+
+@pytest.mark.parametrize("sigma", [2.0, 6.0, 15.0])
+def test_grid_sums_equal_the_plain_definition_on_a_padded_grid(sigma):
+    """Margin of one voxel and compiled kernels: the sums of the padded bincount/ndimage grid."""
+    V, X = _shell()
+    ref = _reference_sums(V, X, sigma, int(np.ceil(TRUNCATE * 2.0)) + 2)
+    got = Grid(V, sigma, 12_000_000)
+    got = got.gather(got.convolve(X))
+    assert np.abs(got - ref).max() <= RTOL * np.abs(ref).max()
+
+
+def test_compiled_gaussian_equals_ndimage():
+    """The three 1-D passes: ndimage's kernel and sums, zero outside (mode='constant')."""
+    rng = np.random.default_rng(1)
+    g = np.zeros((37, 45, 23), dtype=np.float32)
+    g[5:30, 3:40, 9:13] = rng.normal(size=(25, 37, 4)).astype(np.float32)
+    g[rng.random(g.shape) < 0.002] = 5.0          # isolated spikes near the borders
+    for sd in (0.7, 1.4, 1.91, 3.3):
+        ref = ndimage.gaussian_filter(g, sd, truncate=TRUNCATE, mode="constant")
+        got = smoothing._gaussian(g.copy(), sd)
+        assert np.abs(got - ref).max() <= RTOL * np.abs(ref).max()
+
+
+def test_only_the_voxels_read_back_are_computed_and_they_are_right():
+    """With the need masks: equal to the full filter at every voxel the read-back uses."""
+    V, X = _shell(5_000, seed=2)
+    G = Grid(V, 4.0, 12_000_000)
+    n1, n2, n3 = G.needs(G._all, G._zero, G.shape)
+    assert n3.mean() < n2.mean() <= n1.mean() < 1.0   # less work in every pass
+    from stelaevis.relief import _kernels
+
+    acc = np.zeros(G.shape)
+    _kernels.splat(G.i0, G.f, np.ascontiguousarray(X[:, 2]), G._all, G._zero, acc)
+    full = ndimage.gaussian_filter(acc.astype(np.float32), G.sg, truncate=TRUNCATE,
+                                   mode="constant")
+    masked = smoothing._gaussian(acc, G.sg, (n1, n2, n3))
+    assert np.abs(masked[n3] - full[n3]).max() <= RTOL * np.abs(full).max()
+    assert not masked[~n1].any()
+
+
+def test_cropped_sums_and_thin_slab_equal_the_plain_definition():
+    """The crease-aware path (sums of some rows read at others) and the far-side subtraction."""
+    V, X = _shell(8_000, seed=3)
+    G = Grid(V, 5.0, 12_000_000)
+    src = np.flatnonzero(V[:, 0] > 10.0)
+    dst = np.arange(len(V))
+    Xs = np.where((V[:, 0] > 10.0)[:, None], X, 0.0)
+    ref = _reference_sums(V, Xs, 5.0, 12)
+    got = G.convolve_gather_cropped(X, src, dst)
+    assert np.abs(got - ref).max() <= RTOL * np.abs(ref).max()
+    # a thin slab (two sheets 2 mm apart facing away): the far sheet is subtracted, as before
+    top = np.column_stack([V[:, :2], np.full(len(V), 1.0)])
+    bot = np.column_stack([V[:, :2], np.full(len(V), -1.0)])
+    P = np.vstack([top, bot])
+    N = np.vstack([np.tile([0, 0, 1.0], (len(V), 1)), np.tile([0, 0, -1.0], (len(V), 1))])
+    S = smooth_normals(P, N, 4.0)
+    nz = S[:, 2] / np.linalg.norm(S, axis=1)
+    assert np.all(nz[: len(V)] > 0.99) and np.all(nz[len(V):] < -0.99)
