@@ -255,8 +255,10 @@ def smooth_normals(
     Notes
     -----
     The vectors are splatted trilinearly onto a voxel grid of size ``h = sigma / 2``, the grid is
-    convolved with a separable Gaussian of ``sigma_g^2 = sigma^2 - h^2 / 3`` (``scipy.ndimage``,
-    float32) and read back trilinearly at the vertices. Splat and read-back are each a tent kernel
+    convolved with a separable Gaussian of ``sigma_g^2 = sigma^2 - h^2 / 3`` (the kernel and
+    sums of ``scipy.ndimage.gaussian_filter``, float32, in the compiled kernels of
+    :mod:`stelaevis.relief._kernels`, computed only at the voxels read back) and read back
+    trilinearly at the vertices. Splat and read-back are each a tent kernel
     of variance ``h^2 / 6`` per axis, so the effective kernel has variance ``sigma^2`` per axis and
     is Gaussian to second order; the cost is O(N + voxels) whatever ``sigma`` is (a direct sum
     over a 10 mm ball at 0.5 mm spacing would touch ~5000 neighbours per vertex). Measured
