@@ -28,25 +28,65 @@ def _auto_solver(n: int) -> str:
         return "direct" if n <= 600_000 else "cg"
 
 
-def _solve_amg(A, b, *, x0, tol, cache, check, info):
+#: pyamg's smoothed aggregation as the heights use it: 'local' weighting (a Gershgorin bound
+#: instead of an eigenvalue estimate in the prolongation smoother: set-up 10x faster on graph
+#: Laplacians, same iterations); the coarsest level (<= 500 unknowns) by sparse LU: the default
+#: dense pseudo-inverse (an SVD) takes 1-2 s in a threaded BLAS on a loaded machine, the LU
+#: milliseconds
+_AMG = {"symmetry": "symmetric", "max_coarse": 500, "smooth": ("jacobi", {"weighting": "local"})}
+
+
+def _amg_hierarchy(A):
+    """The levels of ``pyamg.smoothed_aggregation_solver(A, **_AMG, coarse_solver="splu")``, CSR.
+
+    pyamg makes the coarse operators 1 x 1-block BSR, on which its 'local' prolongation
+    smoother calls scipy's pure-Python ``sum_duplicates`` (about 1 s per 1 M fine unknowns) and
+    the Gauss-Seidel sweeps run 1.4x slower. The same levels are built here by pyamg's own
+    level step, each new coarse operator turned into CSR (the same matrix) before the next
+    level is made from it. Should pyamg's internals differ (another version), the public solver
+    is used and its levels converted afterwards.
+    """
     import pyamg
 
+    ml = None
+    try:
+        from pyamg.aggregation import aggregation as agg
+
+        A = A.tocsr()
+        A.symmetry = "symmetric"
+        max_levels, max_coarse, strength = agg.levelize_strength_or_aggregation(
+            "symmetric", 10, _AMG["max_coarse"])
+        max_levels, max_coarse, aggregate = agg.levelize_strength_or_aggregation(
+            "standard", max_levels, max_coarse)
+        improve = agg.levelize_smooth_or_improve_candidates(
+            (("block_gauss_seidel", {"sweep": "symmetric", "iterations": 4}), None), max_levels)
+        smooth = agg.levelize_smooth_or_improve_candidates(_AMG["smooth"], max_levels)
+        level = agg.MultilevelSolver.Level()
+        level.A, level.B = A, np.ones((A.shape[0], 1))
+        levels = [level]
+        while len(levels) < max_levels and levels[-1].A.shape[0] > max_coarse:
+            agg._extend_hierarchy(levels, strength, aggregate, smooth, improve, False, False)
+            Ac = levels[-1].A.tocsr()
+            Ac.symmetry = "symmetric"
+            levels[-1].A = Ac
+        ml = agg.MultilevelSolver(levels, coarse_solver="splu")
+        agg.change_smoothers(ml, ("block_gauss_seidel", {"sweep": "symmetric"}),
+                             ("block_gauss_seidel", {"sweep": "symmetric"}))
+    except (AttributeError, ImportError, TypeError, ValueError):
+        ml = pyamg.smoothed_aggregation_solver(A, coarse_solver="splu", **_AMG)
+    for lvl in ml.levels:
+        # CSR operators: the V-cycle's Gauss-Seidel sweeps and transfers about 1.4x faster
+        lvl.A = lvl.A.tocsr()
+        for op in ("P", "R"):
+            if getattr(lvl, op, None) is not None:
+                setattr(lvl, op, getattr(lvl, op).tocsr())
+    return ml
+
+
+def _solve_amg(A, b, *, x0, tol, cache, check, info):
     ml = cache.get("amg")
     if ml is None:
-        # 'local' weighting: a Gershgorin bound instead of an eigenvalue estimate in the
-        # prolongation smoother (setup 10x faster on graph Laplacians, same iterations); the
-        # coarsest level (<= 500 unknowns) by sparse LU: the default dense pseudo-inverse (an
-        # SVD) takes 1-2 s in a threaded BLAS on a loaded machine, the LU milliseconds
-        ml = cache["amg"] = pyamg.smoothed_aggregation_solver(
-            A, symmetry="symmetric", max_coarse=500,
-            smooth=("jacobi", {"weighting": "local"}), coarse_solver="splu")
-        for lvl in ml.levels:
-            # the coarse levels come as BSR of 1 x 1 blocks: the same operators in CSR make the
-            # V-cycle's Gauss-Seidel sweeps and transfers about 1.4x faster
-            lvl.A = lvl.A.tocsr()
-            for op in ("P", "R"):
-                if getattr(lvl, op, None) is not None:
-                    setattr(lvl, op, getattr(lvl, op).tocsr())
+        ml = cache["amg"] = _amg_hierarchy(A)
     res: list[float] = []
     if check is not None:
         check()
