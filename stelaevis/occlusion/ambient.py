@@ -1013,7 +1013,7 @@ def _run_exact_vo(c: _Call, m, normals, progress):
 
     res = exact_volumetric_obscurance(c.V, c.F, c.r, voxel=None, normals=normals,
                                       progress_bar=c.progress_bar, progress=progress,
-                                      scene=c.context.ray_scene)
+                                      context=c.context)
     return {N.VO: np.asarray(res["vo"], dtype=np.float64),
             N.VO_FRACTION: 1.0 - np.asarray(res["solid_fraction"], np.float64)}
 

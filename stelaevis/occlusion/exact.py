@@ -41,6 +41,7 @@ from stelaevis._core.errors import InvalidMeshError, InvalidParameterError
 from stelaevis._core.progress import Progress
 
 if TYPE_CHECKING:
+    from stelaevis._core.context import MeshContext
     from stelaevis._core.rays import RayScene
 
 # sub-voxel offsets of the grid origin (fractions of h): keeps column rays off the vertices and
@@ -48,6 +49,9 @@ if TYPE_CHECKING:
 _JITTER = np.array([0.3183098861837907, 0.2718281828459045, 0.1414213562373095])
 
 DEFAULT_TILE = 96  # FFT length per brick axis (padded brick); 96 = 2^5 * 3 is a fast length
+#: the FFT lengths ``tile=None`` chooses from (products of 2, 3 and 5: fast lengths), by the
+#: estimated volume work of the bricks that hold vertices; 128 keeps a brick near 160 MB
+TILES = (64, 72, 80, 96, 100, 108, 120, 128)
 
 
 @dataclass
@@ -95,9 +99,10 @@ def ball_kernel(R: float, rk: int | None = None, *, subsamples: int = 8) -> np.n
 def _column_events(scene, o: np.ndarray, axis: int, grid: _Grid, *, closed: bool, flip: float):
     """Occupancy events along columns parallel to ``axis`` starting at ``o`` (n, 3).
 
-    Returns ``(col, u, e, w, s0, known)``: for each event its column, its position ``u`` in voxel
-    units along the axis (voxel k centred at u = k), ``e`` = +1 where the solid starts and -1
-    where it ends (going along +axis), ``w`` = n_axis² of the crossed face (0 for the virtual
+    Returns ``(cstart, u, e, w, s0, known)``: the events grouped by column (column c holds
+    events ``cstart[c] .. cstart[c + 1]``), for each event its position ``u`` in voxel units
+    along the axis (voxel k centred at u = k), ``e`` = +1 where the solid starts and -1 where
+    it ends (going along +axis), ``w`` = n_axis² of the crossed face (0 for the virtual
     events); per column the state ``s0`` before every crossing (1 = solid) and whether the
     column's states are known at all (an open mesh says nothing along a column it never crosses).
     """
@@ -138,34 +143,12 @@ def _column_events(scene, o: np.ndarray, axis: int, grid: _Grid, *, closed: bool
     ee = np.concatenate([e, sig[j].astype(np.float64)])
     ww = np.concatenate([w, np.zeros(len(j))])
     known = np.ones(n, dtype=bool) if closed else has
-    return col, uu, ee, ww, s0, known
-
-
-def _brick_occupancy(col, u, e, w, s0, z0: int, S: int, ncol: int):
-    """Fractional occupancy (ncol, S) of voxels z0 ..
-
-    Z0+S-1 along columns, and the voxels crossed by the surface (flat indices ``col·S + k``) with
-    their weights n_axis².
-
-    An event at u (voxel k = round(u)) contributes e·f to voxel k, with f = k + ½ − u the part of
-    the voxel after the event, and e·(1 − f) to voxel k + 1; a cumulative sum along the column
-    then gives the exact solid fraction of the column's segment in every voxel. Events before
-    the window are moved to its first voxel (same cumulative sum); those after are dropped.
-    """
-    k = np.floor(u + 0.5)
-    f = k + 0.5 - u
-    loc = k.astype(np.int64) - z0
-    idx = np.concatenate([loc, loc + 1])
-    c2 = np.concatenate([col, col])
-    np.clip(idx, 0, S, out=idx)
-    D = np.bincount(c2 * (S + 1) + idx, weights=np.concatenate([e * f, e * (1.0 - f)]),
-                    minlength=ncol * (S + 1))
-    D = D.astype(np.float32).reshape(ncol, S + 1)[:, :S]
-    occ = np.cumsum(D, axis=1, dtype=np.float32)  # float32: the FFT runs in float32 anyway
-    occ += s0[:, None].astype(np.float32)
-    np.clip(occ, 0.0, 1.0, out=occ)  # round-off of the ±f pairs
-    inside = (loc >= 0) & (loc < S) & (w > 0)
-    return occ, col[inside] * S + loc[inside], w[inside]
+    # grouped by column (CSR), for the compiled sweep: the crossings come sorted by column,
+    # the midpoint events after them
+    order = np.argsort(col, kind="stable")
+    cstart = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(col, minlength=n), out=cstart[1:])
+    return cstart, uu[order], ee[order], ww[order], s0, known
 
 
 _CACHE_SIZE = 256  # column sets kept for reuse by neighbouring bricks (~0.1-0.2 MB each)
@@ -223,10 +206,15 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
     ``cache`` (a dict) keeps the column events of the last bricks: bricks that share a row of
     columns along an axis reuse them.
     """
+    from stelaevis.occlusion import _exact_kernels as ek
+
     S = grid.S
     ii = np.arange(S)
-    occs, knowns, flat_xyz, flat_own, weights = [], [], [], [], []
-    for a in range(3):
+    work = _scratch(cache, S)
+    out = np.empty((S, S, S), dtype=np.float32)
+    num, den = work["num"], work["den"]
+    occs, knowns, touched = [None, None, None], [None, None, None], []
+    for a in (2, 0, 1):
         o1, o2 = (a + 1) % 3, (a + 2) % 3
         key = (a, int(corner[o1]), int(corner[o2]))
         ev = None if cache is None else cache.get(key)
@@ -240,27 +228,27 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
             ev = _column_events(scene, o, a, grid, closed=closed, flip=flip)
             if cache is not None:
                 if len(cache) >= _CACHE_SIZE:
-                    cache.pop(next(iter(cache)))
+                    cache.pop(next(k for k in cache if k != "scratch"))
                 cache[key] = ev
-        col, u, e, w, s0, known = ev
-        occ, p, pw = _brick_occupancy(col, u, e, w, s0, int(corner[a]), S, S * S)
-        occ *= known[:, None]
-        v = np.empty((3, len(p)), dtype=np.int64)
-        v[o1], v[o2], v[a] = p // (S * S), (p // S) % S, p % S
-        occs.append(occ.reshape(S, S, S))          # axes (o1, o2, a)
-        knowns.append(known.reshape(S, S))
-        flat_xyz.append((v[0] * S + v[1]) * S + v[2])
-        flat_own.append(p)
-        weights.append(pw)
+        cstart, u, e, w, s0, known = ev
+        # the sweep's voxel (i1, i2, k) along (o1, o2, a) is voxel [x, y, z] of the brick
+        st = (S * S, S, 1)
+        occ = out if a == 2 else work[f"occ{a}"]
+        tj = np.empty(len(u), dtype=np.int64)
+        ek.sweep(cstart, u, e, w, s0, known, int(corner[a]), S, st[o1], st[o2], st[a], occ,
+                 num.reshape(-1), den.reshape(-1), tj)
+        occs[a] = occ
+        knowns[a] = known.reshape(S, S)
+        touched.append(tj)
 
-    out = occs[2].copy()                            # the z sweep's axes are (x, y, z)
     if not closed and not knowns[2].all():
         # z columns that never cross the mesh: take the x or the y sweep there
         cx, cy = np.nonzero(~knowns[2])
         kx = knowns[0][cy]                                  # (m, S): known per (y, z)
         ky = knowns[1][:, cx].T                             # (m, S): known per (z, x)
-        vx = np.transpose(occs[0], (2, 0, 1))[cx, cy]       # (m, S)
-        vy = np.transpose(occs[1], (1, 2, 0))[cx, cy]
+        zz = np.arange(S)[None, :]
+        vx = occs[0][cy[:, None], zz, cx[:, None]]          # (m, S); x sweep axes (y, z, x)
+        vy = occs[1][zz, cx[:, None], cy[:, None]]          # y sweep axes (z, x, y)
         out[cx, cy] = np.where(kx, vx, np.where(ky, vy, 0.0))
         lost = ~(kx | ky)
         if fill_unknown and lost.any():
@@ -269,16 +257,77 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
             side = _closest_side(scene, grid, corner, unknown, flip)
             out[unknown] = side[unknown]
 
-    P = np.concatenate(flat_xyz)
-    if len(P):
-        cells, inv = np.unique(P, return_inverse=True)
-        W = np.concatenate(weights)
-        val = np.concatenate([occs[a].ravel()[flat_own[a]] for a in range(3)])
-        den = np.bincount(inv, weights=W, minlength=len(cells))
-        num = np.bincount(inv, weights=W * val, minlength=len(cells))
-        flat = out.reshape(-1)
-        flat[cells] = num / den
+    # voxels the surface crosses: the sweeps blended with the weights n_axis²
+    ek.blend(out, num.reshape(-1), den.reshape(-1), np.concatenate(touched))
     return out
+
+
+def _scratch(cache: dict | None, S: int) -> dict:
+    """Work arrays of one brick size (the x and y sweeps, the blend's sums), kept in ``cache``."""
+    work = None if cache is None else cache.get("scratch")
+    if work is None or work["S"] != S:
+        work = {"S": S, "occ0": np.empty((S, S, S), np.float32),
+                "occ1": np.empty((S, S, S), np.float32),
+                "num": np.zeros((S, S, S)), "den": np.zeros((S, S, S))}
+        if cache is not None:
+            cache["scratch"] = work
+    return work
+
+
+def _tiling(ivox: np.ndarray, rk: int, tile: int | None) -> tuple[int, np.ndarray]:
+    """The FFT length S and the brick alignment (a voxel shift per axis) for these vertices.
+
+    ``ivox``: the vertices' floor voxel indices. For each candidate length (``tile``, or each
+    of :data:`TILES` whose core B = S − 3 − 2 rk holds at least 8 voxels) the shift per axis is
+    the one that spreads the vertices' voxel rows over the fewest slabs of B (so an object
+    thinner than B takes one layer of bricks, not two); the candidate kept is the one with
+    the least estimated volume work, bricks × S³ log S, the bricks counted on a 4-voxel
+    lattice. Returns ``(S, shift)``; the bricks themselves are exact (the caller's).
+    """
+    cands = [int(tile)] if tile is not None else [t for t in TILES if t - 3 - 2 * rk >= 8]
+    if not cands:                               # r/h beyond what TILES allow: the smallest
+        cands = [2 * rk + 11]
+    lo = ivox.min(axis=0)
+    rows = []                                   # the occupied voxel rows along each axis
+    for a in range(3):
+        occ = np.zeros(int(ivox[:, a].max() - lo[a]) + 1, dtype=bool)
+        occ[ivox[:, a] - lo[a]] = True
+        rows.append(np.flatnonzero(occ) + lo[a])
+    coarse = None
+    if len(cands) > 1:                          # the occupied 4-voxel cells
+        c = (ivox - lo) // 4
+        dims = c.max(axis=0) + 1
+        key = (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]
+        if np.prod(dims.astype(float)) <= 64e6:
+            cells = np.zeros(int(np.prod(dims)), dtype=bool)
+            cells[key] = True
+            k = np.flatnonzero(cells)
+        else:
+            k = np.unique(key)
+        coarse = np.stack([k // (dims[1] * dims[2]), (k // dims[2]) % dims[1], k % dims[2]],
+                          axis=1) * 4 + lo + 2
+    best = None
+    for S in cands:
+        B = S - 3 - 2 * rk
+        shift = np.zeros(3, dtype=np.int64)
+        for a in range(3):
+            u = rows[a]
+            if len(u) < 2:
+                continue
+            off = np.arange(B)[:, None]
+            slab = (u[None, :] + off) // B                      # (B, rows)
+            slabs = 1 + np.count_nonzero(np.diff(slab, axis=1), axis=1)
+            shift[a] = int(np.argmin(slabs))
+        if coarse is None:
+            return S, shift
+        bk = (coarse + shift) // B
+        bk -= bk.min(axis=0)
+        bd = bk.max(axis=0) + 1
+        nb = len(np.unique((bk[:, 0] * bd[1] + bk[:, 1]) * bd[2] + bk[:, 2]))
+        cost = nb * float(S) ** 3 * np.log2(S)
+        if best is None or cost < best[0]:
+            best = (cost, S, shift)
+    return best[1], best[2]
 
 
 def _near_open_edge(V: np.ndarray, edges: np.ndarray, counts: np.ndarray,
@@ -339,10 +388,11 @@ def exact_volumetric_obscurance(
     normals: np.ndarray | None = None,
     open_mesh: bool | None = None,
     close_holes: bool = True,
-    tile: int = DEFAULT_TILE,
+    tile: int | None = None,
     progress_bar: bool = False,
     progress: Callable[[float, str], bool | None] | None = None,
     scene: RayScene | None = None,
+    context: MeshContext | None = None,
 ) -> dict[str, np.ndarray | float]:
     """Exact volumetric obscurance per vertex: free over solid volume of the ball B(P, r).
 
@@ -368,9 +418,13 @@ def exact_volumetric_obscurance(
         Open meshes: voxels that no column crossing decides (under a hole, beside the mesh
         outline) take the side of their nearest surface point, which closes holes and continues
         the sheet beyond its outline. False leaves them free (a hole then acts as a well).
-    tile : int
+    tile : int, optional
         FFT length of one padded brick per axis (memory ≈ 75·tile³ bytes per brick); must leave a
-        core of at least 8 voxels: ``tile >= 2 ceil(r/h + 1/2) + 11``.
+        core of at least 8 voxels: ``tile >= 2 ceil(r/h + 1/2) + 11``. Default: the length of
+        :data:`TILES` that needs the least volume work for this mesh (the bricks are also
+        aligned on the mesh, so that, e.g., a 60 mm slab fits in one layer of bricks). The
+        values do not depend on the tiling beyond float32 rounding of the FFT (and, for open
+        meshes, the lattice of the hole closing, which starts at each brick's corner).
     progress_bar : bool
         Show a tqdm bar.
     progress : callable, optional
@@ -378,6 +432,10 @@ def exact_volumetric_obscurance(
     scene : stelaevis._core.rays.RayScene, optional
         An Embree scene already built on (V, F) (a mesh context's ``ray_scene``: shared with
         the ray methods, built once per mesh); default: one built here.
+    context : stelaevis._core.context.MeshContext, optional
+        The mesh context of (V, F): its ray scene, closedness, signed volume, vertex normals
+        and open-border flags (``open_border``: the context's, as :func:`ambient_occlusion`
+        records them) are used instead of computing them again.
 
     Returns
     -------
@@ -447,19 +505,22 @@ def exact_volumetric_obscurance(
             f"voxel {h:g} mm is too coarse for radius {r:g} mm: use voxel <= radius / 2 "
             "(radius / 10 is the default)")
     rk = int(np.ceil(R + 0.5))
-    S = int(tile)
-    B = S - 3 - 2 * rk
-    if B < 8:
+    if tile is not None and int(tile) - 3 - 2 * rk < 8:
         raise InvalidParameterError(
             f"tile {tile} is too small for radius/voxel = {R:g}: use tile >= {2 * rk + 11}")
 
-    edges, ecount = unique_edges(F)
-    has_border = bool((ecount == 1).any())
+    if context is not None:
+        has_border = not context.is_closed
+        edges = ecount = None
+    else:
+        edges, ecount = unique_edges(F)
+        has_border = bool((ecount == 1).any())
     is_open = has_border if open_mesh is None else bool(open_mesh)
 
     flip = 1.0
     if not is_open:
-        if signed_volume(V, F) < 0:
+        vol = context.signed_volume if context is not None else signed_volume(V, F)
+        if vol < 0:
             flip = -1.0
     elif normals is not None:
         from stelaevis._core.meshutil import vertex_normals
@@ -467,20 +528,26 @@ def exact_volumetric_obscurance(
         nv = np.asarray(normals, dtype=np.float64)
         if nv.shape != V.shape:
             raise InvalidParameterError(f"normals must have shape {V.shape}, got {nv.shape}")
-        agree = np.einsum("ij,ij->i", vertex_normals(V, F), nv)
+        vn = context.vertex_normals if context is not None else vertex_normals(V, F)
+        agree = np.einsum("ij,ij->i", vn, nv)
         if np.sum(agree < 0) > np.sum(agree > 0):
             flip = -1.0
 
     lo = V.min(axis=0)
     hi = V.max(axis=0)
     g0 = lo - (rk + 2) * h + _JITTER * h
+    uvw = (V - g0) / h
+    ivox = np.floor(uvw).astype(np.int64)
+    S, shift = _tiling(ivox, rk, tile)
+    B = S - 3 - 2 * rk
     margin = (rk + 4) * h
     grid = _Grid(g0=g0, h=h, rk=rk, B=B, S=S, start=lo - margin, length=hi - lo + 2 * margin)
 
-    # bricks that hold vertices: brick b holds the vertices whose floor voxel index is in
-    # b·B .. b·B + B - 1 and outputs voxels b·B - 1 .. b·B + B + 1 (the tricubic stencil)
-    uvw = (V - g0) / h
-    bidx = np.floor(uvw).astype(np.int64) // B
+    # bricks that hold vertices: brick b holds the vertices whose floor voxel index i has
+    # i + shift in b·B .. b·B + B - 1 and outputs voxels b·B - shift - 1 .. b·B - shift + B + 1
+    # (the tricubic stencil)
+    bidx = (ivox + shift) // B
+    del ivox
     bmin = bidx.min(axis=0)
     nb = bidx.max(axis=0) - bmin + 1
     key = ((bidx[:, 0] - bmin[0]) * nb[1] + (bidx[:, 1] - bmin[1])) * nb[2] + (bidx[:, 2] - bmin[2])
@@ -490,6 +557,8 @@ def exact_volumetric_obscurance(
     bricks = bidx[order[bstart[:-1]]]
     del bidx, key, ks
 
+    from stelaevis.occlusion import _exact_kernels as ek
+
     K = ball_kernel(R, rk)
     ksum = float(K.sum())
     Kp = np.zeros((S, S, S), dtype=np.float32)
@@ -498,26 +567,31 @@ def exact_volumetric_obscurance(
     del Kp
 
     if scene is None:
-        scene = RayScene(V, F)
+        scene = context.ray_scene if context is not None else RayScene(V, F)
     cache: dict = {}
     C = np.empty(len(V))
     with Progress(len(bricks), "exact VO", progress_bar=progress_bar, progress=progress) as prog:
         for b in range(len(bricks)):
-            corner = bricks[b] * B - 1 - rk
+            first = bricks[b] * B - shift        # the brick's first core voxel
+            corner = first - 1 - rk
             occ = brick_occupancy(scene, grid, corner, closed=not is_open, flip=flip,
                                   cache=cache, fill_unknown=close_holes)
-            conv = fft.irfftn(fft.rfftn(occ.astype(np.float32), workers=-1) * Kf,
-                              s=(S, S, S), workers=-1)
-            conv = conv[2 * rk: S, 2 * rk: S, 2 * rk: S]
+            conv = fft.irfftn(fft.rfftn(occ, workers=-1, overwrite_x=True) * Kf,
+                              s=(S, S, S), workers=-1, overwrite_x=True)
+            # conv[i] is the ball around the brick's voxel i - rk (global corner + i - rk),
+            # wrap-free from i = 2 rk on
             vid = order[bstart[b]:bstart[b + 1]]
-            C[vid] = _tricubic(conv, uvw[vid] - (bricks[b] * B - 1))
+            cv = np.empty(len(vid))
+            ek.tricubic(conv, uvw[vid] - (corner - rk), cv)
+            C[vid] = cv
             prog.advance(1)
 
     C = np.clip(C, 0.0, ksum)
     with np.errstate(divide="ignore", invalid="ignore"):
         vo = np.where(C > 0, (ksum - C) / C, np.inf)
     if is_open and has_border:
-        border = _near_open_edge(V, edges, ecount, r)
+        border = (context.open_border(r).astype(bool) if context is not None
+                  else _near_open_edge(V, edges, ecount, r))
     else:
         border = np.zeros(len(V), dtype=bool)
     return {
