@@ -81,6 +81,54 @@ def sweep(cstart, u, e, w, s0, known, z0, S, s1, s2, sa, occ, num, den,
 
 
 @njit(cache=True, nogil=True)
+def sweep_crossed(cstart, u, e, w, s0, known, z0, S, s1, s2, sa, num, den,
+                  touched):  # pragma: no cover
+    """:func:`sweep` at the crossed voxels only: their blend terms, without the S³ occupancy.
+
+    The occupancy at a crossing's voxel is s0 plus the ±f parts of the column's events at or
+    before it (the cumulative sum of :func:`sweep` at that voxel, the same terms summed in
+    event order), clipped to [0, 1]: what the blend needs from a sweep whose full occupancy
+    is not used (the x and y sweeps, where every z column knows its states).
+    """
+    for i1 in range(S):    # a few events per column: serial
+        for i2 in range(S):
+            c = i1 * S + i2
+            j0, j1 = cstart[c], cstart[c + 1]
+            for j in range(j0, j1):
+                touched[j] = -1
+            if not known[c]:
+                continue
+            base = i1 * s1 + i2 * s2
+            for j in range(j0, j1):
+                if w[j] <= 0.0:
+                    continue
+                loc = int(np.floor(u[j] + 0.5)) - z0
+                if loc < 0 or loc >= S:
+                    continue
+                # the parts of buf[0 .. loc] of sweep() (summed in event order: the same
+                # value up to float64 rounding)
+                acc = 0.0
+                for i in range(j0, j1):
+                    kk = np.floor(u[i] + 0.5)
+                    f = kk + 0.5 - u[i]
+                    li = int(kk) - z0
+                    if min(max(li, 0), S) <= loc:
+                        acc += e[i] * f
+                    if min(max(li + 1, 0), S) <= loc:
+                        acc += e[i] * (1.0 - f)
+                acc += s0[c]
+                v = acc
+                if v < 0.0:
+                    v = 0.0
+                elif v > 1.0:
+                    v = 1.0
+                p = base + loc * sa
+                num[p] += w[j] * v
+                den[p] += w[j]
+                touched[j] = p
+
+
+@njit(cache=True, nogil=True)
 def blend(out, num, den, touched):  # pragma: no cover
     """``out = num / den`` at the ``touched`` voxels (-1: none); num and den reset to 0 there."""
     o = out.reshape(-1)

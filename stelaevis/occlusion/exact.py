@@ -233,11 +233,14 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
         cstart, u, e, w, s0, known = ev
         # the sweep's voxel (i1, i2, k) along (o1, o2, a) is voxel [x, y, z] of the brick
         st = (S * S, S, 1)
-        occ = out if a == 2 else work[f"occ{a}"]
         tj = np.empty(len(u), dtype=np.int64)
-        ek.sweep(cstart, u, e, w, s0, known, int(corner[a]), S, st[o1], st[o2], st[a], occ,
-                 num.reshape(-1), den.reshape(-1), tj)
-        occs[a] = occ
+        args = (cstart, u, e, w, s0, known, int(corner[a]), S, st[o1], st[o2], st[a])
+        if a == 2 or (not closed and not knowns[2].all()):
+            occ = out if a == 2 else work.setdefault(f"occ{a}", np.empty((S, S, S), np.float32))
+            ek.sweep(*args, occ, num.reshape(-1), den.reshape(-1), tj)
+            occs[a] = occ
+        else:   # every z column knows its states: only the crossed voxels of this sweep
+            ek.sweep_crossed(*args, num.reshape(-1), den.reshape(-1), tj)
         knowns[a] = known.reshape(S, S)
         touched.append(tj)
 
@@ -263,12 +266,14 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
 
 
 def _scratch(cache: dict | None, S: int) -> dict:
-    """Work arrays of one brick size (the x and y sweeps, the blend's sums), kept in ``cache``."""
+    """Work arrays of one brick size, kept in ``cache``.
+
+    The blend's sums; the x and y sweeps' occupancy, when they are needed whole, is added by
+    the caller.
+    """
     work = None if cache is None else cache.get("scratch")
     if work is None or work["S"] != S:
-        work = {"S": S, "occ0": np.empty((S, S, S), np.float32),
-                "occ1": np.empty((S, S, S), np.float32),
-                "num": np.zeros((S, S, S)), "den": np.zeros((S, S, S))}
+        work = {"S": S, "num": np.zeros((S, S, S)), "den": np.zeros((S, S, S))}
         if cache is not None:
             cache["scratch"] = work
     return work
