@@ -115,9 +115,9 @@ class Tracer:
 
     Notes
     -----
-    Only ``winding_radius`` (and what is cached per radius, the VO certificate's cell cones)
-    depends on the analysis radius: :meth:`with_radius` gives a tracer for another radius on
-    the same scene, arrays and winding-number tree, without building anything.
+    Only ``winding_radius`` depends on the analysis radius: :meth:`with_radius` gives a tracer
+    for another radius on the same scene, arrays, winding-number tree and VO certificate
+    cells (:meth:`cone_cells`), without building anything.
     """
 
     def __init__(self, V: np.ndarray, F: np.ndarray, *, threads: int | None = None,
@@ -135,7 +135,8 @@ class Tracer:
         self.fn = self.rs.face_normals.astype(np.float32)
         # radius-independent, shared with the tracers of other radii (with_radius): the
         # winding-number tree and the callers' per-mesh quantities (float32 coordinates, extent)
-        self._shared = {"tree": None, "max_circum": 0.0, "lock": threading.Lock()}
+        self._shared = {"tree": None, "max_circum": 0.0, "lock": threading.Lock(),
+                        "cones_lock": threading.Lock()}
         self.shared_cache: dict = {}
         self._set_radius(winding_radius)
 
@@ -147,8 +148,7 @@ class Tracer:
         self.n_cast = 0         # first-hit rays traced (for benchmarks)
         self.n_occluded = 0     # any-hit rays traced
         self.n_certified = 0    # segment rays proven to cross at most once (no any-hit test)
-        self.cache: dict = {}   # per-radius quantities (the certificate's cell cones)
-        self._cones_lock = threading.Lock()
+        self.cache: dict = {}   # per-radius quantities
 
     def with_radius(self, winding_radius: float) -> Tracer:
         """A tracer with another winding radius on the same scene.
@@ -395,32 +395,56 @@ class Tracer:
         return out
 
     # ---------------------------------------------------------------- height-field balls
-    _OFFSETS = [(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)]
     _MAX_BOX_CELLS = 2_000_000     # cells spanned by the few faces longer than 3 cells
 
-    def _ball_cones(self, s: float):
-        """Normal cones per occupied cell of a grid of size ``s`` (mm), cached per ``s``.
+    #: a cell size s serves the radii r with s / CELL_REUSE <= r <= 2 s (the cells within r of
+    #: a point are then at most 5 per axis); another r builds cells of size r (1 + 1e-3)
+    CELL_REUSE = 2.0
 
-        Every face is registered in each cell its bounding box overlaps, so a ball of radius
-        <= s around a point meets only faces registered in the 27 cells around the point's
-        cell. Per occupied cell (sorted int64 keys ``keys``), the registered normals lie in a
-        cone: unit mean normal ``a``, half-angle ``alpha`` of the farthest one (pi for the
-        cells of faces spanning more than 4 cells on an axis: long base or hole-filling
-        triangles, not worth a cone). The 27 cones around each cell are merged into one
-        (``axis``, ``half``: mean axis, max of angle to each axis plus its half-angle), a
-        looser bound that one dot product per vertex tests. Returns a dict, or None when the
-        long faces span too many cells (then nothing is certified).
+    def cone_cells(self, r: float):
+        """The cells and normal cones of the height-field certificate for radius ``r``.
+
+        Built once per mesh and shared by every radius and every tracer of the scene
+        (:meth:`with_radius`): the cells of size s = r (1 + 1e-3) of the first radius asked
+        serve every later r from s / 2 to 2 s (a new r only changes which cells reach the ball,
+        :meth:`single_crossing_balls`); a radius outside that range builds (once) cells of its
+        own size. ``self.cone_builds`` counts the builds of this mesh (diagnostics, tests).
+        Returns the dict of :meth:`_build_cones`, or None (nothing certified).
         """
-        key = ("cones", s)
-        if key in self.cache:
-            return self.cache[key]
-        with self._cones_lock:       # one build when several threads ask at once
-            if key not in self.cache:
-                self.cache[key] = self._build_cones(s)
-        return self.cache[key]
+        shared = self._shared
+        r = float(r)
+        with shared["lock"]:
+            cells = shared.setdefault("cones", {})
+        for s_, c in list(cells.items()):
+            if s_ / self.CELL_REUSE <= r * (1.0 + 1e-3) and r <= 2.0 * s_:
+                return c
+        with shared["cones_lock"]:   # one build when several threads ask at once
+            for s_, c in list(cells.items()):
+                if s_ / self.CELL_REUSE <= r * (1.0 + 1e-3) and r <= 2.0 * s_:
+                    return c
+            s_ = r * (1.0 + 1e-3)
+            c = self._build_cones(s_)
+            with shared["lock"]:
+                cells[s_] = c
+                shared["cone_builds"] = shared.get("cone_builds", 0) + 1
+            return c
+
+    @property
+    def cone_builds(self) -> int:
+        """How many times the certificate's cells and cones were built for this mesh."""
+        return int(self._shared.get("cone_builds", 0))
 
     def _build_cones(self, s: float):
-        """:meth:`_ball_cones` without the cache."""
+        """Normal cones per occupied cell of a grid of size ``s`` (mm).
+
+        Every face is registered in each cell its bounding box overlaps, so a ball around a
+        point meets only faces registered in the cells that reach within r of the point. Per
+        occupied cell (sorted int64 keys ``keys``, hashed in ``tab``), the registered normals
+        lie in a cone: unit mean normal ``a``, half-angle ``alpha`` of the farthest one (pi for
+        the cells of faces spanning more than 4 cells on an axis: long base or hole-filling
+        triangles, not worth a cone). Returns a dict, or None when the long faces span too
+        many cells (then nothing is certified).
+        """
         # the grid lines sit at multiples of s in the mesh's own coordinates, so a vertex's
         # cells (hence its certificate) do not depend on how far the rest of the mesh extends
         Vc, F = self.V, self.F
@@ -429,9 +453,9 @@ class Tracer:
         st = (int(dims[1] * dims[2]), int(dims[2]))
         ans = None
         if len(F):
-            if dims.max() >= 2**31:
+            if np.prod(dims.astype(float)) >= 2.0**62:
                 return None
-            cv = np.floor((Vc - origin) / s).astype(np.int32)
+            cv = np.floor((Vc - origin) / s).astype(np.int64)
             c0, c1 = cv[F[:, 0]], cv[F[:, 1]]
             lo = np.minimum(c0, c1)
             hi = np.maximum(c0, c1, out=c0)
@@ -440,8 +464,7 @@ class Tracer:
             np.maximum(hi, c1, out=hi)
             del c0, c1
             span = hi - lo
-            base = lo[:, 0].astype(np.int64) * st[0] + lo[:, 1].astype(np.int64) * st[1] \
-                + lo[:, 2]
+            base = lo[:, 0] * st[0] + lo[:, 1] * st[1] + lo[:, 2]
             fn = self.fn                       # float32 unit face normals
             big = np.flatnonzero((span > 3).any(axis=1))
             box_cells = int(np.prod(span[big] + 1, axis=1).sum()) if len(big) else 0
@@ -494,29 +517,10 @@ class Tracer:
                 np.minimum.at(cmin, ci, dot.astype(np.float64) - 1e-6)   # float32 rounding
                 alpha = np.arccos(np.clip(cmin, -1.0, 1.0))
                 alpha[bi] = np.pi
-                # merge the 27 cones around each occupied cell
-                nb = []
-                for dx, dy, dz in self._OFFSETS:
-                    q = keys + (dx * st[0] + dy * st[1] + dz)
-                    pos = np.minimum(np.searchsorted(keys, q), n - 1)
-                    nb.append(np.where(keys[pos] == q, pos, -1))
-                SB = np.zeros_like(S)
-                for p_ in nb:
-                    ok = p_ >= 0
-                    SB[ok] += S[p_[ok]]
-                lb = np.linalg.norm(SB, axis=1, keepdims=True)
-                AB = np.divide(SB, lb, out=np.zeros_like(SB), where=lb > 0)
-                half = np.zeros(n)
-                for p_ in nb:
-                    ok = np.flatnonzero(p_ >= 0)
-                    j = p_[ok]
-                    ang = np.arccos(np.clip(np.einsum("ij,ij->i", AB[ok], a[j]), -1.0, 1.0))
-                    half[ok] = np.maximum(half[ok], np.minimum(ang + alpha[j], np.pi))
-                vkey = cv[:, 0].astype(np.int64) * st[0] + cv[:, 1].astype(np.int64) * st[1] \
-                    + cv[:, 2]
-                vcell = np.searchsorted(keys, vkey)   # a vertex's own faces occupy its cell
-                ans = dict(origin=origin, dims=dims, st=st, keys=keys, vcell=vcell,
-                           axis=AB, half=half, a=a32, alpha=alpha)
+                from stelaevis._core._plane_kernels import build_table
+
+                ans = dict(s=s, origin=origin, dims=dims, keys=keys, tab=build_table(keys),
+                           a=a32, alpha=alpha)
         return ans
 
     def single_crossing_balls(self, m: np.ndarray, r: float, vertices: np.ndarray | None = None,
@@ -527,53 +531,22 @@ class Tracer:
         crossing of a chord parallel to m inside the ball then leaves the solid, and since the
         crossings of an oriented surface alternate, such a chord crosses the surface at most
         once, so an any-hit test of the rest of the chord is unnecessary. Conservative: the
-        face normals near each vertex are bounded by cones (:meth:`_ball_cones`, cells of
-        size r): first the merged cone of the 27 cells around the vertex, then, for the
-        vertices it does not clear, each of those cells that reaches into the ball; the test
-        is angle(m, axis) + half-angle < 90° − margin. ``m``: unit normals of the
+        face normals are bounded by cones per cell (:meth:`cone_cells`, cells of about r,
+        built once per mesh whatever r), and every occupied cell that reaches within r of
+        the vertex must satisfy angle(m, axis) + half-angle < 90° − margin (a compiled test,
+        :mod:`stelaevis.occlusion._certificate_kernels`). ``m``: unit normals of the
         ``vertices`` (default all).
         """
         sel = np.arange(len(self.Vc)) if vertices is None else np.asarray(vertices, np.int64)
-        s = float(r) * (1.0 + 1e-3)
-        cones = self._ball_cones(s)
+        cones = self.cone_cells(r)
         if cones is None or len(sel) == 0:
             return np.zeros(len(sel), bool)
-        m = np.asarray(m, np.float64)
-        c = cones["vcell"][sel]
-        al = cones["half"][c]
-        need = np.sin(np.minimum(al + margin, np.pi / 2))
-        dots = np.einsum("ij,ij->i", m, cones["axis"][c])
-        ok = (al + margin < np.pi / 2) & (dots > need)
-        rest = np.flatnonzero(~ok)
-        if len(rest):
-            ok[rest] = self._cells_test(self.V[sel[rest]], m[rest], float(r), s, cones,
-                                        margin)
-        return ok
+        from stelaevis.occlusion._certificate_kernels import certify
 
-    def _cells_test(self, P, m, r, s, cones, margin):
-        """Per-cell version of the test for points ``P``.
-
-        The cells of the 27 around each point's cell that reach within r of it (empty cells impose
-        nothing).
-        """
-        keys, st, n = cones["keys"], cones["st"], len(cones["keys"])
-        cc = np.floor((P - cones["origin"]) / s).astype(np.int64)
-        f = (P - cones["origin"]) / s - cc           # position in the cell, [0, 1) per axis
-        near = [f * s, np.zeros_like(f), (1.0 - f) * s]   # axis distance to cells -1, 0, +1
-        k0 = cc[:, 0] * st[0] + cc[:, 1] * st[1] + cc[:, 2]
-        ok = np.ones(len(P), bool)
-        r2 = r * r * (1.0 + 1e-6)
-        m32 = m.astype(np.float32)
-        for dx, dy, dz in self._OFFSETS:
-            d2 = near[dx + 1][:, 0] ** 2 + near[dy + 1][:, 1] ** 2 + near[dz + 1][:, 2] ** 2
-            q = k0 + (dx * st[0] + dy * st[1] + dz)
-            pos = np.minimum(np.searchsorted(keys, q), n - 1)
-            occupied = keys[pos] == q
-            al = cones["alpha"][pos]
-            a = cones["a"][pos]
-            dots = m32[:, 0] * a[:, 0] + m32[:, 1] * a[:, 1] + m32[:, 2] * a[:, 2]
-            need = np.sin(np.minimum(al + margin, np.pi / 2))
-            ok &= (d2 > r2) | ~occupied | ((al + margin < np.pi / 2) & (dots > need + 1e-6))
+        ok = np.empty(len(sel), dtype=np.bool_)
+        certify(np.ascontiguousarray(self.V[sel]), np.ascontiguousarray(m, dtype=np.float64),
+                float(r), float(cones["s"]), cones["origin"], cones["dims"], cones["tab"],
+                cones["a"], cones["alpha"], float(margin), ok)
         return ok
 
     # ---------------------------------------------------------------- fast paths

@@ -1,0 +1,89 @@
+"""What a mesh builds once for every occlusion method and radius (issue 15, deliverable 3).
+
+The Embree scene, the base tracer and the VO certificate's cells and cones belong to the mesh:
+a second call with another method or only another r reuses them (asserted on the context's and
+the tracer's build counters, never by timing), and reusing them changes no value.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stelaevis import synthetic as S
+from stelaevis._core import context as C
+from stelaevis._core import meshutil
+from stelaevis.occlusion import ambient as O
+from stelaevis.occlusion._inside import Tracer
+
+
+@pytest.fixture(autouse=True)
+def _no_shared_contexts():
+    C.clear_shared()
+    yield
+    C.clear_shared()
+
+
+@pytest.fixture(scope="module")
+def block():
+    """A closed carved block, 50 × 40 mm front at 1 mm, 20 mm thick."""
+    return S.carved_block((50.0, 40.0), 1.0, 20.0, groove_width=3.0, seed=2)
+
+
+def test_a_new_radius_builds_no_scene_and_no_cones(block):
+    ctx = C.MeshContext(block)
+    out10 = O.ambient_occlusion(block, method="vo", radius=5.0, samples=8, context=ctx)
+    tr10 = O._context_tracer(ctx, 5.0)
+    assert tr10.cone_builds == 1
+    out8 = O.ambient_occlusion(block, method="vo", radius=4.0, samples=8, context=ctx)
+    tr8 = O._context_tracer(ctx, 4.0)
+    assert tr8 is not tr10 and tr8.winding_radius == 8.0
+    # one Embree scene, one base tracer, one set of certificate cells for both radii
+    assert ctx.builds["ray_scene"] == 1
+    assert ctx.builds["tracer_base"] == 1
+    assert tr8.cone_builds == 1 and tr8.cone_cells(4.0) is tr10.cone_cells(5.0)
+    assert tr8.n_certified > 0          # the shared cells still certify at the new r
+    # the exact VO and the other methods use the same scene
+    O.ambient_occlusion(block, method=["vo", "svf"], radius=4.0, context=ctx)
+    assert ctx.builds["ray_scene"] == 1 and tr8.cone_builds == 1
+    # reuse changes nothing: a fresh context gives the same values, bit for bit
+    for r, out in ((5.0, out10), (4.0, out8)):
+        C.clear_shared()
+        fresh = O.ambient_occlusion(block, method="vo", radius=r, samples=8,
+                                    context=C.MeshContext(block))
+        np.testing.assert_array_equal(out.point_data["vo"], fresh.point_data["vo"])
+
+
+def test_cells_serve_radii_within_a_factor_two():
+    """Cells of size s serve r from s/2 to 2s; a radius farther off builds its own cells
+    (once), and the certificate stays sound there: every face meeting a certified ball faces
+    the disc normal's side."""
+    V, F = meshutil.triangles(S.dimple(R=3.0, size=24.0, spacing=0.5))
+    tr = Tracer(V, F, winding_radius=4.0)
+    m = meshutil.vertex_normals(V, F)
+    first = tr.single_crossing_balls(m, 2.0)
+    assert tr.cone_builds == 1
+    for r in (1.1, 3.9, 2.0):
+        tr.with_radius(2 * r).single_crossing_balls(m, r)
+    assert tr.cone_builds == 1
+    small = tr.single_crossing_balls(m, 0.6)
+    assert tr.cone_builds == 2
+    np.testing.assert_array_equal(tr.single_crossing_balls(m, 2.0), first)
+    fn = meshutil.face_normals(V, F)
+    for r, cert in ((2.0, first), (0.6, small)):
+        assert 0.3 < cert.mean() < 1.0
+        pick = np.flatnonzero(cert)[::37]
+        for i, faces in zip(pick, _faces_meeting_balls(V, F, V[pick], r), strict=True):
+            assert len(faces) and (fn[faces] @ m[i]).min() > 0, (r, i)
+
+
+def _faces_meeting_balls(V, F, P, r, per_edge=6):
+    """For each point P, the faces with a sample point (a barycentric grid, vertices included)
+    within r: a subset of the faces meeting the ball (a weaker check, never a wrong one)."""
+    from scipy.spatial import cKDTree
+
+    ij = [(i, j) for i in range(per_edge + 1) for j in range(per_edge + 1 - i)]
+    w = np.array([(i, j, per_edge - i - j) for i, j in ij], float) / per_edge
+    pts = np.einsum("sk,fkj->fsj", w, V[F]).reshape(-1, 3)
+    owner = np.repeat(np.arange(len(F)), len(w))
+    return [np.unique(owner[h]) for h in cKDTree(pts).query_ball_point(P, r)]
