@@ -111,9 +111,16 @@ def edges(F: np.ndarray) -> np.ndarray:
 
 def unique_edges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unique undirected edges (E, 2) sorted per row, and how many faces use each one."""
+    F = np.asarray(F)
+    if F.size == 0:
+        return np.empty((0, 2), dtype=np.int64), np.empty(0, dtype=np.int64)
+    if F.ndim == 2 and F.shape[1] == 3 and F.min() >= 0:
+        # compiled: a counting sort by the smaller vertex (the order of np.unique below)
+        from stelaevis._core import _mesh_kernels
+
+        F64 = np.ascontiguousarray(F, dtype=np.int64)
+        return _mesh_kernels.unique_edges(F64, int(F64.max()) + 1)
     e = np.sort(edges(F), axis=1)
-    if len(e) == 0:
-        return e.reshape(0, 2), np.empty(0, dtype=np.int64)
     # one int64 key per edge: same lexicographic order as np.unique(axis=0), ~10x faster
     n = int(e.max()) + 1
     keys, counts = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)
@@ -200,6 +207,10 @@ def vertex_adjacency(F: np.ndarray, n_vertices: int) -> sparse.csr_matrix:
 
 def signed_volume(V: np.ndarray, F: np.ndarray) -> float:
     """Signed enclosed volume by the divergence theorem (after centring, for round-off)."""
-    c = V.mean(axis=0)
-    a, b, cc = V[F[:, 0]] - c, V[F[:, 1]] - c, V[F[:, 2]] - c
-    return float(np.einsum("ij,ij->i", a, np.cross(b, cc)).sum() / 6.0)
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    if len(F) == 0:
+        return 0.0
+    from stelaevis._core import _mesh_kernels  # compiled: one pass, no (M, 3) temporaries
+
+    return float(_mesh_kernels.signed_volume(V, F, V.mean(axis=0)))

@@ -429,6 +429,12 @@ class Tracer:
                 shared["cone_builds"] = shared.get("cone_builds", 0) + 1
             return c
 
+    def has_cone_cells(self, r: float) -> bool:
+        """Whether :meth:`cone_cells` for ``r`` is built already (builds nothing)."""
+        r = float(r)
+        return any(s_ / self.CELL_REUSE <= r * (1.0 + 1e-3) and r <= 2.0 * s_
+                   for s_ in list(self._shared.get("cones", {})))
+
     @property
     def cone_builds(self) -> int:
         """How many times the certificate's cells and cones were built for this mesh."""
@@ -452,6 +458,18 @@ class Tracer:
         dims = (np.floor((Vc.max(axis=0) - origin) / s) + 3).astype(np.int64)
         st = (int(dims[1] * dims[2]), int(dims[2]))
         ans = None
+        if len(F) and np.prod(dims.astype(float)) <= 16e6:     # compiled, on a dense grid
+            from stelaevis._core._plane_kernels import build_table
+            from stelaevis.occlusion._certificate_kernels import cell_cones
+
+            cv = np.floor((Vc - origin) / s).astype(np.int64)
+            ok, keys, a32, alpha = cell_cones(cv, np.ascontiguousarray(F, dtype=np.int64),
+                                              np.ascontiguousarray(self.fn), dims,
+                                              self._MAX_BOX_CELLS)
+            if not ok:
+                return None
+            return dict(s=s, origin=origin, dims=dims, keys=keys, tab=build_table(keys),
+                        a=a32, alpha=alpha)
         if len(F):
             if np.prod(dims.astype(float)) >= 2.0**62:
                 return None

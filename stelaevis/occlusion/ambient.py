@@ -174,6 +174,32 @@ def _prime_scene(ctx) -> None:
     rs.occluded(rs.center[None, :], np.array([[0.0, 0.0, 1e-3]]))
 
 
+def _needs_priming(ctx, radius, kernels) -> bool:
+    """Whether :func:`_prime` has something to build for these kernels on this context."""
+    if ctx.get("ray_scene") is None:
+        return True
+    if "vo" in kernels or "vo_positive" in kernels or "vo_negative" in kernels:
+        tr = ctx.get("tracer", radius=radius)
+        return tr is None or not tr.has_cone_cells(radius)
+    return False
+
+
+def _prime(ctx, radius, kernels) -> None:
+    """What a first call builds once per mesh, in the order the kernels need it.
+
+    The ray scene and its BVH; for the sampled VO the tracer of r, the certificate's cells
+    and, on an open mesh, the side test's pseudo-normals and the vertices within 3r of an
+    open edge. Everything goes into the context (built once whichever thread asks first).
+    """
+    _prime_scene(ctx)
+    if {"vo", "vo_positive", "vo_negative"} & set(kernels):
+        tr = _context_tracer(ctx, radius)
+        tr.cone_cells(radius)
+        if not ctx.is_closed:
+            tr._pseudo_normals()
+            _beyond_zone(ctx, radius)
+
+
 def _context_tracer(ctx, radius):
     """The tracer of winding radius 2r on the context's ray scene.
 
@@ -1211,48 +1237,53 @@ def ambient_occlusion(
         _check_positive("epsilon (mean edge lengths)", epsilon, strict=False)
     ctx = _context(mesh, None, context)
     V, F = ctx.points, ctx.faces
-    ell = _ell(ctx)
-    if r <= ell:
-        suggested = float(f"{8 * ell:.2g}")     # eight edges: the ball sees a neighbourhood
-        raise InvalidParameterError(
-            f"radius {r:g} mm is not larger than the mean edge length {ell:.3g} mm: the ball "
-            "would see only the vertex's own triangles. Is the mesh in mm (read it with its "
-            "unit, stelaevis.read(..., units=...), or rescale it)? Choose r of 1-3 groove "
-            f"widths, e.g. 10 mm for deer stones; r = {suggested:g} mm is 8 mean edges here",
-            param="radius", suggested=suggested)
-    if ctx.is_closed and ctx.signed_volume < 0:
-        raise InvalidMeshError(
-            "the closed mesh is oriented inwards (negative volume): flip it first, "
-            "e.g. mesh.flip_faces() (pyvista >= 0.45: mesh.flip_faces(inplace=True))")
-
     table = _KERNELS
     kinds = {m: table[m].frame(frame) for m in kernels}
+    # a first call on this mesh: the ray scene (Open3D's import, the Embree BVH) and what the
+    # kernels build once per mesh (the VO certificate's cells, the side test's pseudo-normals)
+    # are built on a worker thread while this one measures the edges and fits the planes
+    # (numpy sorts and compiled kernels that release the GIL)
+    prime = None
+    if _needs_priming(ctx, r, kernels):
+        prime = ThreadPoolExecutor(1)
+        primed = prime.submit(_prime, ctx, r, kernels)
     traced = any(table[m].traced for m in kernels)
     needs_planes = "bfrp" in kinds.values()
     steps = len(kernels) + (1 if needs_planes else 0) + 1
     span = 1.0 / steps
     pos = 0.0
-    prog = Progress(steps, "ambient occlusion", progress=progress)
     frames = {"bfrp": None, "vertex": None}
-    # the ray scene (Open3D's import, the Embree BVH) is built on a worker thread while the
-    # compiled plane kernels (which release the GIL) run here: a first call overlaps the two
-    prime = None
-    if traced and needs_planes and ctx.get("ray_scene") is None:
-        prime = ThreadPoolExecutor(1)
-        primed = prime.submit(_prime_scene, ctx)
     try:
+        ell = _ell(ctx)
+        if r <= ell:
+            suggested = float(f"{8 * ell:.2g}")     # eight edges: the ball sees a neighbourhood
+            raise InvalidParameterError(
+                f"radius {r:g} mm is not larger than the mean edge length {ell:.3g} mm: the "
+                "ball would see only the vertex's own triangles. Is the mesh in mm (read it "
+                "with its unit, stelaevis.read(..., units=...), or rescale it)? Choose r of 1-3 "
+                f"groove widths, e.g. 10 mm for deer stones; r = {suggested:g} mm is 8 mean "
+                "edges here", param="radius", suggested=suggested)
+        if ctx.is_closed and ctx.signed_volume < 0:
+            raise InvalidMeshError(
+                "the closed mesh is oriented inwards (negative volume): flip it first, "
+                "e.g. mesh.flip_faces() (pyvista >= 0.45: mesh.flip_faces(inplace=True))")
+        prog = Progress(steps, "ambient occlusion", progress=progress)
+        if "vo_exact" in kernels:
+            from stelaevis.occlusion import exact
+
+            exact.load_kernels()         # numba's cache, here while the scene is built
         if needs_planes:
             frames["bfrp"] = ctx.frames(r, progress_bar=progress_bar,
                                         progress=_sub(progress, pos, span))[0]
             pos += span
             prog.advance(1)
+        if "vertex" in kinds.values():
+            frames["vertex"] = ctx.vertex_normals
     finally:
         if prime is not None:
             prime.shutdown(wait=True)
     if prime is not None:
         primed.result()         # its error, if any, here
-    if "vertex" in kinds.values():
-        frames["vertex"] = ctx.vertex_normals
     call = _Call(V=V, F=F, r=r, samples=samples, seed=seed, azimuths=azimuths,
                  elevations=elevations, lights=lights, light_distance=light_distance,
                  light_domain=light_domain, epsilon=epsilon, progress_bar=progress_bar,

@@ -279,6 +279,29 @@ def _scratch(cache: dict | None, S: int) -> dict:
     return work
 
 
+def load_kernels() -> None:
+    """Load the compiled kernels (from numba's cache) now, on tiny inputs.
+
+    A first call pays this anyway; :func:`stelaevis.ambient_occlusion` does it while its
+    worker thread builds the ray scene.
+    """
+    from stelaevis.occlusion import _exact_kernels as ek
+
+    S = 2
+    one = np.zeros(S * S + 1, dtype=np.int64)
+    e = np.zeros(0)
+    known = np.ones(S * S, dtype=bool)
+    occ = np.zeros((S, S, S), dtype=np.float32)
+    acc = np.zeros(S ** 3)
+    t = np.zeros(0, dtype=np.int64)
+    ek.sweep(one, e, e, e, np.zeros(S * S), known, 0, S, S * S, S, 1, occ, acc, acc.copy(), t)
+    ek.sweep_crossed(one, e, e, e, np.zeros(S * S), known, 0, S, S * S, S, 1, acc, acc.copy(),
+                     t)
+    ek.blend(occ, acc, acc.copy(), t)
+    A = np.zeros((4, 4, 4), dtype=np.float32)
+    ek.tricubic(A, np.ones((1, 3)), np.zeros(1))
+
+
 def _tiling(ivox: np.ndarray, rk: int, tile: int | None) -> tuple[int, np.ndarray]:
     """The FFT length S and the brick alignment (a voxel shift per axis) for these vertices.
 
