@@ -76,12 +76,12 @@ def pseudo_normals(V: np.ndarray, F: np.ndarray, fn: np.ndarray):
     return vn.astype(np.float32), opp
 
 
-def side_of(q, c, f, uv, F, fn, vn, opp, tol: float = 1e-4) -> np.ndarray:
+def side_of(q, c, f, uv, F, fn, vn, opp, tol: float = 1e-4, *, normal: bool = False):
     """(q − c)·n per point, n the pseudo-normal at its closest point c on face f (uv on f).
 
     The face normal inside a face, the sum of the two faces' normals on an edge (one face on an
     open edge), the angle-weighted vertex normal at a corner (Bærentzen & Aanæs 2005):
-    negative inside the solid.
+    negative inside the solid. With ``normal=True`` also n (float32 (k, 3)).
     """
     w = np.stack([1 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
     n = np.asarray(fn)[f].astype(np.float32, copy=True)
@@ -94,7 +94,8 @@ def side_of(q, c, f, uv, F, fn, vn, opp, tol: float = 1e-4) -> np.ndarray:
     vert = np.flatnonzero(np.take_along_axis(w, kv[:, None], 1)[:, 0] > 1 - tol)
     if len(vert):
         n[vert] = vn[F[f[vert], kv[vert]]]
-    return np.einsum("ij,ij->i", np.asarray(q, np.float64) - c, n)
+    val = np.einsum("ij,ij->i", np.asarray(q, np.float64) - c, n)
+    return (val, n) if normal else val
 
 
 class Tracer:
@@ -227,6 +228,32 @@ class Tracer:
         return s
 
     # ---------------------------------------------------------------- open borders
+    def side_planes(self, q: np.ndarray):
+        """The side test of :meth:`side_inside` with its plane: ``(inside, c, n)``.
+
+        ``c`` (float32) is the closest surface point of each centred point ``q`` and ``n``
+        the pseudo-normal there: q is inside when (q − c)·n < 0, and the plane (c, n) is
+        the surface (or its continuation past an open edge) that the test sees.
+        """
+        q = np.asarray(q, dtype=np.float32).reshape(-1, 3)
+        inside = np.zeros(len(q), dtype=bool)
+        cs = np.empty((len(q), 3), dtype=np.float32)
+        ns = np.empty((len(q), 3), dtype=np.float32)
+        vn, opp = self._pseudo_normals()
+        step = self.rs.chunk
+        for i in range(0, len(q), step):
+            qi = np.ascontiguousarray(q[i:i + step])
+            ans = self.scene.compute_closest_points(self._o3d.core.Tensor.from_numpy(qi),
+                                                    nthreads=self.threads)
+            f = ans["primitive_ids"].numpy().astype(np.int64)
+            c = ans["points"].numpy()
+            val, n = side_of(qi, c, f, ans["primitive_uvs"].numpy(), self.F, self.fn, vn, opp,
+                             normal=True)
+            inside[i:i + step] = val < 0
+            cs[i:i + step] = c
+            ns[i:i + step] = n
+        return inside, cs, ns
+
     def side_inside(self, q: np.ndarray) -> np.ndarray:
         """Whether each centred point ``q`` is in the solid by its nearest surface point (§0.6 e).
 
@@ -575,7 +602,8 @@ class Tracer:
                                  single=single)
 
     def segment_rays(self, R: np.ndarray, *, delta: np.ndarray,
-                     single: np.ndarray | None = None, missed: bool = False):
+                     single: np.ndarray | None = None, missed: bool = False,
+                     undecided: np.ndarray | None = None):
         """Inside length on the lower/upper halves of each segment ray of the buffer ``R``.
 
         ``R`` (m, 6) float32: origin a and direction d (t in [0, 1] = the segment). ``delta``
@@ -584,7 +612,10 @@ class Tracer:
         proven to cross the surface at most once (:meth:`single_crossing_balls`): their
         any-hit test of the rest of the segment is skipped. Returns (m, 2) float32 fractions
         of |d|; with ``missed=True`` also the indices of the rays that hit nothing on the
-        segment (decided by the crossings beyond its ends).
+        segment (decided by the crossings beyond its ends). ``undecided`` (bool per ray,
+        optional): rays that, if they hit nothing, the caller decides itself (the chords
+        near an open edge, :func:`stelaevis.occlusion.ambient._virtual_chords`): no
+        crossings beyond their ends are looked for, and their fractions are left at 0.
         """
         m = len(R)
         out = np.zeros((m, 2), dtype=np.float32)
@@ -633,14 +664,15 @@ class Tracer:
         hit = np.flatnonzero(hitm & ~single)      # to the general path
         # no crossing on the segment: the crossings beyond both ends decide
         none = np.flatnonzero(tF > 1.0)
-        if len(none):
-            Rn = R[none]
-            st = self._beyond(Rn, tF[none], self.sign_n(Rn[:, 3:], nF[none], fF[none] >= 0))
+        todo = none if undecided is None else none[~np.asarray(undecided, bool)[none]]
+        if len(todo):
+            Rn = R[todo]
+            st = self._beyond(Rn, tF[todo], self.sign_n(Rn[:, 3:], nF[todo], fF[todo] >= 0))
             amb = st < 0
             if amb.any():
                 mid = Rn[amb, :3].astype(np.float64) + 0.5 * Rn[amb, 3:].astype(np.float64)
                 st[amb] = (self.winding(mid) > 0).astype(np.int8)
-            out[none[st == 1]] = 0.5
+            out[todo[st == 1]] = 0.5
         g = hit
         if len(g):
             Rg = R[g].astype(np.float64)

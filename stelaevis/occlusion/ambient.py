@@ -292,11 +292,25 @@ def _virtual_chords(tr, Rn: np.ndarray, steps: int = 11) -> np.ndarray:
     none = np.arange(len(Rn))
     Rn = np.asarray(Rn).astype(np.float64)
     a, d = Rn[:, :3], Rn[:, 3:]
-    sa = tr.side_inside(a)
-    sb = tr.side_inside(a + d)
+    sa, ca, na = tr.side_planes(a)
+    sb, cb, nb = tr.side_planes(a + d)
     lo = np.zeros(len(none))
     hi = np.ones(len(none))
     cut = np.flatnonzero(sa != sb)
+    if len(cut):
+        # where the planes seen from both ends agree (the same face, or the same open edge
+        # continued), the crossing is where the chord meets that plane: no bisection
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta = np.einsum("ij,ij->i", ca[cut] - a[cut], na[cut]) / \
+                np.einsum("ij,ij->i", d[cut], na[cut])
+            tb = np.einsum("ij,ij->i", cb[cut] - a[cut], nb[cut]) / \
+                np.einsum("ij,ij->i", d[cut], nb[cut])
+        tol = 2.0 ** -(int(steps) + 1)
+        good = (np.abs(ta - tb) <= tol) & (ta >= 0) & (ta <= 1) & (tb >= 0) & (tb <= 1)
+        t_ = 0.5 * (ta[good] + tb[good])
+        lo[cut[good]] = t_
+        hi[cut[good]] = t_
+        cut = cut[~good]
     for _ in range(int(steps)):
         if len(cut) == 0:
             break
@@ -508,6 +522,7 @@ def volumetric_obscurance(
             eps = _eps(ctx, epsilon)
             delta_mm = _delta(tr, eps)
             border = _beyond_zone(ctx, r)
+            any_border = bool(border[sel].any())
             out = {k: np.empty(nsel) for k in ("vo", "vo_fraction", "vo_positive", "vo_negative")}
             Vc32 = _cached(tr, "Vc32", lambda: tr.Vc.astype(np.float32))
 
@@ -518,23 +533,26 @@ def volumetric_obscurance(
                 dl = np.divide(np.float32(delta_mm / 2), h).ravel()
                 # balls that are height fields over the disc: each chord crosses at most once
                 one = np.repeat(tr.single_crossing_balls(n_all[idx], r, idx), ns)
-                return R, h, dl, one
+                zone = np.repeat(border[idx], ns) if any_border else None
+                return R, h, dl, one, zone
 
             chunks = list(_vertex_chunks(nsel, ns))
             cones.result()
             nxt = pool.submit(prepare, *chunks[0]) if chunks else None
             for k, (i0, i1) in enumerate(chunks):
-                R, h, dl, one = nxt.result()
+                R, h, dl, one, zone = nxt.result()
                 if k + 1 < len(chunks):
                     nxt = pool.submit(prepare, *chunks[k + 1])
                 nv = i1 - i0
-                frac, missed = tr.segment_rays(R, delta=dl, single=one, missed=True)
                 # open edge within 3r: a chord that crosses nothing may pass through the
-                # missing part (or see through it past its ends)
-                bo = missed[border[sel[i0 + missed // ns]]]
+                # missing part (or see through it past its ends): the surface continued past
+                # the edge decides it, not the crossings beyond its ends
+                frac, missed = tr.segment_rays(R, delta=dl, single=one, missed=True,
+                                               undecided=zone)
+                bo = missed[zone[missed]] if zone is not None else missed[:0]
                 if len(bo):
                     frac[bo] = _virtual_chords(tr, R[bo])
-                del R, dl, one
+                del R, dl, one, zone
                 frac = frac.reshape(nv, ns, 2)
                 frac *= h[:, :, None]          # half the inside length, mm (L = 2 h)
                 # float64 sums over the chords, one chord at a time (the order of a numpy
