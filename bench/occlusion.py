@@ -18,9 +18,11 @@ kernel cache, the mesh context, the Embree scene and BVH, the planes): a closed 
 (``synthetic.carved_block``, about ``--object-vertices`` vertices) and its open scan with holes
 (``synthetic.open_scan``: no back, sides cut, five holes). For each: ``ambient_occlusion(
 method="vo", samples=16)`` first and second call, the floor of the second (``cast_rays`` on the
-very chords it traces, timed in the same process), and the exact VO (``method="vo_exact"``)
-first and second call; for the open one the border error against the closed block by distance
-to the open edge (vertex-normal frames on both, so both draw the same samples).
+very chords it traces, timed in the same process), and the exact VO (``method="vo"``, the
+default) first and second call, with the ratios exact / sampled; for the open one the border
+error against the closed block by distance to the open edge (vertex-normal frames on both, so
+both draw the same samples). The height field also runs the exact VO (first and second call on
+its scene) against its sampled VO.
 """
 
 from __future__ import annotations
@@ -198,6 +200,21 @@ def main() -> None:
           f"cast_rays floor {fl16:.2f} s")
     rows.append(("VO from the raw mesh (frames + VO)", len(V), None, t_bfrp + dt, None, fl16))
 
+    # the exact VO (the default of method="vo") on the same mesh and scene: its first call
+    # loads its compiled kernels and measures the edges, the second is warm
+    from stelaevis.occlusion.exact import exact_volumetric_obscurance
+    ex = []
+    for _ in range(2):
+        t, c = time.perf_counter(), time.process_time()
+        res = exact_volumetric_obscurance(V, F, r, scene=tr.rs)
+        ex.append((time.perf_counter() - t, time.process_time() - c))
+    print(f"exact VO (h = r/10, {res['bricks']} bricks of {res['tile']}^3): first "
+          f"{ex[0][0]:.2f} s (CPU {ex[0][1]:.2f} s), second {ex[1][0]:.2f} s (CPU "
+          f"{ex[1][1]:.2f} s); exact / sampled ({ns} chords, frames given, first VO call "
+          f"{dt:.2f} s, CPU {cpu:.2f} s): {ex[1][0] / dt:.2f} wall, {ex[1][1] / cpu:.2f} CPU "
+          f"(second exact call); median exact VO {np.median(res['vo']):.3f}", flush=True)
+    rows.append(("exact VO, second call", len(V), None, ex[1][0], None, fl16))
+
     rng = np.random.default_rng(2)
     sub = np.sort(rng.choice(len(V), min(args.subset, len(V)), replace=False))
     tr = Tracer(V, F, winding_radius=2 * r)
@@ -308,10 +325,8 @@ def first_call(which: str, vertices: int, r: float, ns: int) -> None:
         wall += time.perf_counter() - t
         cpu += time.process_time() - c
     out["floor"] = (wall, cpu)
-    timed("exact_first", lambda: stelaevis.ambient_occlusion(mesh, method="vo_exact",
-                                                             radius=r))
-    timed("exact_second", lambda: stelaevis.ambient_occlusion(mesh, method="vo_exact",
-                                                              radius=r))
+    timed("exact_first", lambda: stelaevis.ambient_occlusion(mesh, method="vo", radius=r))
+    timed("exact_second", lambda: stelaevis.ambient_occlusion(mesh, method="vo", radius=r))
     out["median_vo"] = float(np.median(res.point_data["vo"]))
     if which == "open":
         Vk, Fk = meshutil.triangles(closed)
@@ -341,8 +356,9 @@ def objects(args) -> None:
     print(f"\nobjects (fresh process each; r = {args.radius} mm, {args.samples} chords; "
           "wall / CPU s):", flush=True)
     print("| object | vertices | first VO | second VO | floor (cast_rays, its chords) | "
-          "first / second | second / floor | exact VO first | exact second |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "first / second | second / floor | exact VO first | exact second | exact first / "
+          "second | exact / sampled, first | exact / sampled, second |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     border = None
     for which in ("closed", "open"):
         p = subprocess.run([sys.executable, __file__, "--first-call", which,
@@ -356,8 +372,9 @@ def objects(args) -> None:
         print(f"| {which} | {o['vertices']:,} | {f[0]:.2f} / {f[1]:.2f} | "
               f"{s_[0]:.2f} / {s_[1]:.2f} | {fl[0]:.2f} / {fl[1]:.2f} | "
               f"{f[0] / s_[0]:.2f} / {f[1] / s_[1]:.2f} | {s_[0] / fl[0]:.2f} / "
-              f"{s_[1] / fl[1]:.2f} | {ef[0]:.2f} / {ef[1]:.2f} | {es[0]:.2f} / {es[1]:.2f} |",
-              flush=True)
+              f"{s_[1] / fl[1]:.2f} | {ef[0]:.2f} / {ef[1]:.2f} | {es[0]:.2f} / {es[1]:.2f} | "
+              f"{ef[0] / es[0]:.2f} / {ef[1] / es[1]:.2f} | {ef[0] / f[0]:.2f} / "
+              f"{ef[1] / f[1]:.2f} | {es[0] / s_[0]:.2f} / {es[1] / s_[1]:.2f} |", flush=True)
         if "border" in o:
             border = o
     if border is not None:

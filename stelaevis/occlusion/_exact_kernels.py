@@ -150,29 +150,45 @@ def _lagrange(x):  # pragma: no cover
             tm * t * t1 / 6.0)
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _tricubic_at(flat, n1, n2, u, p):  # pragma: no cover
+    """The tricubic interpolation of :func:`tricubic` at point ``p`` of ``u``."""
+    ix, x0, x1, x2, x3 = _lagrange(u[p, 0])
+    iy, y0, y1, y2, y3 = _lagrange(u[p, 1])
+    iz, z0, z1, z2, z3 = _lagrange(u[p, 2])
+    wx = (x0, x1, x2, x3)
+    wy = (y0, y1, y2, y3)
+    base = (ix - 1) * (n1 * n2) + (iy - 1) * n2 + (iz - 1)
+    total = 0.0
+    for a in range(4):
+        for b in range(4):
+            row = base + a * n1 * n2 + b * n2
+            acc = z0 * flat[row]
+            acc += z1 * flat[row + 1]
+            acc += z2 * flat[row + 2]
+            acc += z3 * flat[row + 3]
+            total += (wx[a] * wy[b]) * acc
+    return total
+
+
 @njit(cache=True, nogil=True, parallel=True)
 def tricubic(A, u, out):  # pragma: no cover
     """Local tricubic Lagrange interpolation of ``A`` at the points ``u`` (n, 3), voxel units.
 
     Each point needs floor(u) - 1 .. floor(u) + 2 on every axis inside ``A``; the weights and
-    the order of the sums are those of the numpy code (``exact._tricubic``).
+    the order of the sums are those of the numpy code it replaced. Parallel over the points
+    (:func:`tricubic_serial`: the same, on one thread, for a few thousand points).
     """
     n1, n2 = A.shape[1], A.shape[2]
     flat = A.reshape(-1)
     for p in prange(u.shape[0]):
-        ix, x0, x1, x2, x3 = _lagrange(u[p, 0])
-        iy, y0, y1, y2, y3 = _lagrange(u[p, 1])
-        iz, z0, z1, z2, z3 = _lagrange(u[p, 2])
-        wx = (x0, x1, x2, x3)
-        wy = (y0, y1, y2, y3)
-        base = (ix - 1) * (n1 * n2) + (iy - 1) * n2 + (iz - 1)
-        total = 0.0
-        for a in range(4):
-            for b in range(4):
-                row = base + a * n1 * n2 + b * n2
-                acc = z0 * flat[row]
-                acc += z1 * flat[row + 1]
-                acc += z2 * flat[row + 2]
-                acc += z3 * flat[row + 3]
-                total += (wx[a] * wy[b]) * acc
-        out[p] = total
+        out[p] = _tricubic_at(flat, n1, n2, u, p)
+
+
+@njit(cache=True, nogil=True)
+def tricubic_serial(A, u, out):  # pragma: no cover
+    """:func:`tricubic` on one thread (no thread start-up: cheaper for few points)."""
+    n1, n2 = A.shape[1], A.shape[2]
+    flat = A.reshape(-1)
+    for p in range(u.shape[0]):
+        out[p] = _tricubic_at(flat, n1, n2, u, p)

@@ -300,6 +300,7 @@ def load_kernels() -> None:
     ek.blend(occ, acc, acc.copy(), t)
     A = np.zeros((4, 4, 4), dtype=np.float32)
     ek.tricubic(A, np.ones((1, 3)), np.zeros(1))
+    ek.tricubic_serial(A, np.ones((1, 3)), np.zeros(1))
 
 
 def _tiling(ivox: np.ndarray, rk: int, tile: int | None) -> tuple[int, np.ndarray]:
@@ -309,8 +310,10 @@ def _tiling(ivox: np.ndarray, rk: int, tile: int | None) -> tuple[int, np.ndarra
     of :data:`TILES` whose core B = S − 3 − 2 rk holds at least 8 voxels) the shift per axis is
     the one that spreads the vertices' voxel rows over the fewest slabs of B (so an object
     thinner than B takes one layer of bricks, not two); the candidate kept is the one with
-    the least estimated volume work, bricks × S³ log S, the bricks counted on a 4-voxel
-    lattice. Returns ``(S, shift)``; the bricks themselves are exact (the caller's).
+    the least estimated work, bricks × (S³ log S + 64³ · 6): the volume work, counted on a
+    4-voxel lattice, plus a fixed cost per brick (its column casts and kernel launches, taken
+    as the FFT work of a 64³ brick). Returns ``(S, shift)``; the bricks themselves are exact (the
+    caller's).
     """
     cands = [int(tile)] if tile is not None else [t for t in TILES if t - 3 - 2 * rk >= 8]
     if not cands:                               # r/h beyond what TILES allow: the smallest
@@ -352,7 +355,7 @@ def _tiling(ivox: np.ndarray, rk: int, tile: int | None) -> tuple[int, np.ndarra
         bk -= bk.min(axis=0)
         bd = bk.max(axis=0) + 1
         nb = len(np.unique((bk[:, 0] * bd[1] + bk[:, 1]) * bd[2] + bk[:, 2]))
-        cost = nb * float(S) ** 3 * np.log2(S)
+        cost = nb * (float(S) ** 3 * np.log2(S) + 64.0 ** 3 * 6.0)
         if best is None or cost < best[0]:
             best = (cost, S, shift)
     return best[1], best[2]
@@ -610,7 +613,8 @@ def exact_volumetric_obscurance(
             # wrap-free from i = 2 rk on
             vid = order[bstart[b]:bstart[b + 1]]
             cv = np.empty(len(vid))
-            ek.tricubic(conv, uvw[vid] - (corner - rk), cv)
+            interp = ek.tricubic if len(vid) > 50_000 else ek.tricubic_serial
+            interp(conv, uvw[vid] - (corner - rk), cv)
             C[vid] = cv
             prog.advance(1)
 
