@@ -492,8 +492,9 @@ def exact_volumetric_obscurance(
     infinitely many segments.
 
     Memory: per brick ≈ 50–75·tile³ bytes (the three sweeps, the blend, FFT buffers, the kernel's
-    FFT): 43 MB (closed) / 63 MB (open, with hole closing) at tile 96, measured; plus ~110 bytes
-    per vertex and the ray-tracing structure. It does not grow with the object's volume.
+    FFT): 43 MB (closed) / 63 MB (open, with hole closing) at tile 96, measured (the default
+    chooses tiles up to 128: ≈ 100–160 MB by the same rate, not measured); plus ~110 bytes per
+    vertex and the ray-tracing structure. It does not grow with the object's volume.
 
     References
     ----------
