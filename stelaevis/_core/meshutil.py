@@ -109,12 +109,19 @@ def edges(F: np.ndarray) -> np.ndarray:
     return np.stack([F, np.roll(F, -1, axis=1)], axis=2).reshape(-1, 2)
 
 
+#: from this many faces on, :func:`unique_edges` and :func:`signed_volume` run compiled kernels
+#: (:mod:`stelaevis._core._mesh_kernels`, 5x faster on 1 M vertices); below, numpy (no numba
+#: import for small meshes). The edges are the same either way, the volume the same up to the
+#: order of the float64 sum.
+_COMPILED_FACES = 200_000
+
+
 def unique_edges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unique undirected edges (E, 2) sorted per row, and how many faces use each one."""
     F = np.asarray(F)
     if F.size == 0:
         return np.empty((0, 2), dtype=np.int64), np.empty(0, dtype=np.int64)
-    if F.ndim == 2 and F.shape[1] == 3 and F.min() >= 0:
+    if F.ndim == 2 and F.shape[1] == 3 and len(F) >= _COMPILED_FACES and F.min() >= 0:
         # compiled: a counting sort by the smaller vertex (the order of np.unique below)
         from stelaevis._core import _mesh_kernels
 
@@ -207,10 +214,11 @@ def vertex_adjacency(F: np.ndarray, n_vertices: int) -> sparse.csr_matrix:
 
 def signed_volume(V: np.ndarray, F: np.ndarray) -> float:
     """Signed enclosed volume by the divergence theorem (after centring, for round-off)."""
-    V = np.ascontiguousarray(V, dtype=np.float64)
-    F = np.ascontiguousarray(F, dtype=np.int64)
-    if len(F) == 0:
-        return 0.0
-    from stelaevis._core import _mesh_kernels  # compiled: one pass, no (M, 3) temporaries
+    c = V.mean(axis=0)
+    if len(F) >= _COMPILED_FACES:
+        from stelaevis._core import _mesh_kernels  # compiled: one pass, no (M, 3) temporaries
 
-    return float(_mesh_kernels.signed_volume(V, F, V.mean(axis=0)))
+        return float(_mesh_kernels.signed_volume(np.ascontiguousarray(V, dtype=np.float64),
+                                                 np.ascontiguousarray(F, dtype=np.int64), c))
+    a, b, cc = V[F[:, 0]] - c, V[F[:, 1]] - c, V[F[:, 2]] - c
+    return float(np.einsum("ij,ij->i", a, np.cross(b, cc)).sum() / 6.0)
