@@ -108,9 +108,10 @@ def main() -> None:
                     help="also time the closed carved block and its open scan (fresh processes)")
     ap.add_argument("--object-vertices", type=int, default=1_000_000)
     ap.add_argument("--only-objects", action="store_true", help="skip the height field")
-    ap.add_argument("--vo-repeats", type=int, default=1,
-                    help="VO runs (the first is reported; the first VO run of a tracer also "
-                    "pays its mean edge length)")
+    ap.add_argument("--vo-repeats", type=int, default=2,
+                    help="VO runs on the height field (the first is the table's; the first VO "
+                    "run of a tracer also pays its certificate cells and, near the outline, "
+                    "its pseudo-normals; the second is printed as the warm call)")
     args = ap.parse_args()
     r, ns = args.radius, args.samples
     print("machine:", machine())
@@ -194,6 +195,10 @@ def main() -> None:
            nominal=len(V) * ns, cpu=cpu)
     print(f"  chords certified single-crossing (height-field balls, no any-hit test): "
           f"{tr.n_certified // n_rep:,} of {len(V) * ns:,}")
+    if n_rep > 1:
+        print(f"  VO warm (second call on the tracer): {dts[1]:.2f} s (CPU {cpus[1]:.2f} s), "
+              f"{dts[1] / (0.5 * (f0 + f1)):.2f}x the floor wall, {cpus[1] / fc:.2f}x CPU; "
+              f"first / second {dts[0] / dts[1]:.2f} wall, {cpus[0] / cpus[1]:.2f} CPU")
     fl16 = len(V) * ns / state["cast"]
     print(f"VO from the raw mesh (best-fit frames {t_bfrp:.2f} s + VO {dt:.2f} s): "
           f"{t_bfrp + dt:.2f} s, ratio {(t_bfrp + dt) / fl16:.2f} vs the {len(V) * ns:,} "
@@ -210,9 +215,10 @@ def main() -> None:
         ex.append((time.perf_counter() - t, time.process_time() - c))
     print(f"exact VO (h = r/10, {res['bricks']} bricks of {res['tile']}^3): first "
           f"{ex[0][0]:.2f} s (CPU {ex[0][1]:.2f} s), second {ex[1][0]:.2f} s (CPU "
-          f"{ex[1][1]:.2f} s); exact / sampled ({ns} chords, frames given, first VO call "
-          f"{dt:.2f} s, CPU {cpu:.2f} s): {ex[1][0] / dt:.2f} wall, {ex[1][1] / cpu:.2f} CPU "
-          f"(second exact call); median exact VO {np.median(res['vo']):.3f}", flush=True)
+          f"{ex[1][1]:.2f} s); exact / sampled ({ns} chords, frames given), first calls "
+          f"{ex[0][0] / dts[0]:.2f} wall, {ex[0][1] / cpus[0]:.2f} CPU, last calls "
+          f"{ex[1][0] / dts[-1]:.2f} wall, {ex[1][1] / cpus[-1]:.2f} CPU; median exact VO "
+          f"{np.median(res['vo']):.3f}", flush=True)
     rows.append(("exact VO, second call", len(V), None, ex[1][0], None, fl16))
 
     rng = np.random.default_rng(2)
