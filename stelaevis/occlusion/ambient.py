@@ -174,6 +174,32 @@ def _prime_scene(ctx) -> None:
     rs.occluded(rs.center[None, :], np.array([[0.0, 0.0, 1e-3]]))
 
 
+def _needs_priming(ctx, radius, kernels) -> bool:
+    """Whether :func:`_prime` has something to build for these kernels on this context."""
+    if ctx.get("ray_scene") is None:
+        return True
+    if "vo" in kernels or "vo_positive" in kernels or "vo_negative" in kernels:
+        tr = ctx.get("tracer", radius=radius)
+        return tr is None or not tr.has_cone_cells(radius)
+    return False
+
+
+def _prime(ctx, radius, kernels) -> None:
+    """What a first call builds once per mesh, in the order the kernels need it.
+
+    The ray scene and its BVH; for the sampled VO the tracer of r, the certificate's cells
+    and, on an open mesh, the side test's pseudo-normals and the vertices within 3r of an
+    open edge. Everything goes into the context (built once whichever thread asks first).
+    """
+    _prime_scene(ctx)
+    if {"vo", "vo_positive", "vo_negative"} & set(kernels):
+        tr = _context_tracer(ctx, radius)
+        tr.cone_cells(radius)
+        if not ctx.is_closed:
+            tr._pseudo_normals()
+            _beyond_zone(ctx, radius)
+
+
 def _context_tracer(ctx, radius):
     """The tracer of winding radius 2r on the context's ray scene.
 
@@ -266,11 +292,25 @@ def _virtual_chords(tr, Rn: np.ndarray, steps: int = 11) -> np.ndarray:
     none = np.arange(len(Rn))
     Rn = np.asarray(Rn).astype(np.float64)
     a, d = Rn[:, :3], Rn[:, 3:]
-    sa = tr.side_inside(a)
-    sb = tr.side_inside(a + d)
+    sa, ca, na = tr.side_planes(a)
+    sb, cb, nb = tr.side_planes(a + d)
     lo = np.zeros(len(none))
     hi = np.ones(len(none))
     cut = np.flatnonzero(sa != sb)
+    if len(cut):
+        # where the planes seen from both ends agree (the same face, or the same open edge
+        # continued), the crossing is where the chord meets that plane: no bisection
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta = np.einsum("ij,ij->i", ca[cut] - a[cut], na[cut]) / \
+                np.einsum("ij,ij->i", d[cut], na[cut])
+            tb = np.einsum("ij,ij->i", cb[cut] - a[cut], nb[cut]) / \
+                np.einsum("ij,ij->i", d[cut], nb[cut])
+        tol = 2.0 ** -(int(steps) + 1)
+        good = (np.abs(ta - tb) <= tol) & (ta >= 0) & (ta <= 1) & (tb >= 0) & (tb <= 1)
+        t_ = 0.5 * (ta[good] + tb[good])
+        lo[cut[good]] = t_
+        hi[cut[good]] = t_
+        cut = cut[~good]
     for _ in range(int(steps)):
         if len(cut) == 0:
             break
@@ -482,6 +522,7 @@ def volumetric_obscurance(
             eps = _eps(ctx, epsilon)
             delta_mm = _delta(tr, eps)
             border = _beyond_zone(ctx, r)
+            any_border = bool(border[sel].any())
             out = {k: np.empty(nsel) for k in ("vo", "vo_fraction", "vo_positive", "vo_negative")}
             Vc32 = _cached(tr, "Vc32", lambda: tr.Vc.astype(np.float32))
 
@@ -492,23 +533,26 @@ def volumetric_obscurance(
                 dl = np.divide(np.float32(delta_mm / 2), h).ravel()
                 # balls that are height fields over the disc: each chord crosses at most once
                 one = np.repeat(tr.single_crossing_balls(n_all[idx], r, idx), ns)
-                return R, h, dl, one
+                zone = np.repeat(border[idx], ns) if any_border else None
+                return R, h, dl, one, zone
 
             chunks = list(_vertex_chunks(nsel, ns))
             cones.result()
             nxt = pool.submit(prepare, *chunks[0]) if chunks else None
             for k, (i0, i1) in enumerate(chunks):
-                R, h, dl, one = nxt.result()
+                R, h, dl, one, zone = nxt.result()
                 if k + 1 < len(chunks):
                     nxt = pool.submit(prepare, *chunks[k + 1])
                 nv = i1 - i0
-                frac, missed = tr.segment_rays(R, delta=dl, single=one, missed=True)
                 # open edge within 3r: a chord that crosses nothing may pass through the
-                # missing part (or see through it past its ends)
-                bo = missed[border[sel[i0 + missed // ns]]]
+                # missing part (or see through it past its ends): the surface continued past
+                # the edge decides it, not the crossings beyond its ends
+                frac, missed = tr.segment_rays(R, delta=dl, single=one, missed=True,
+                                               undecided=zone)
+                bo = missed[zone[missed]] if zone is not None else missed[:0]
                 if len(bo):
                     frac[bo] = _virtual_chords(tr, R[bo])
-                del R, dl, one
+                del R, dl, one, zone
                 frac = frac.reshape(nv, ns, 2)
                 frac *= h[:, :, None]          # half the inside length, mm (L = 2 h)
                 # float64 sums over the chords, one chord at a time (the order of a numpy
@@ -1016,7 +1060,7 @@ def _run_exact_vo(c: _Call, m, normals, progress):
     pseudo = None if ctx.is_closed else _base_tracer(ctx)._pseudo_normals()
     res = exact_volumetric_obscurance(c.V, c.F, c.r, voxel=None, normals=normals,
                                       progress_bar=c.progress_bar, progress=progress,
-                                      scene=ctx.ray_scene, pseudo=pseudo)
+                                      context=ctx, pseudo=pseudo)
     return {N.VO: np.asarray(res["vo"], dtype=np.float64),
             N.VO_FRACTION: 1.0 - np.asarray(res["solid_fraction"], np.float64)}
 
@@ -1214,48 +1258,53 @@ def ambient_occlusion(
         _check_positive("epsilon (mean edge lengths)", epsilon, strict=False)
     ctx = _context(mesh, None, context)
     V, F = ctx.points, ctx.faces
-    ell = _ell(ctx)
-    if r <= ell:
-        suggested = float(f"{8 * ell:.2g}")     # eight edges: the ball sees a neighbourhood
-        raise InvalidParameterError(
-            f"radius {r:g} mm is not larger than the mean edge length {ell:.3g} mm: the ball "
-            "would see only the vertex's own triangles. Is the mesh in mm (read it with its "
-            "unit, stelaevis.read(..., units=...), or rescale it)? Choose r of 1-3 groove "
-            f"widths, e.g. 10 mm for deer stones; r = {suggested:g} mm is 8 mean edges here",
-            param="radius", suggested=suggested)
-    if ctx.is_closed and ctx.signed_volume < 0:
-        raise InvalidMeshError(
-            "the closed mesh is oriented inwards (negative volume): flip it first, "
-            "e.g. mesh.flip_faces() (pyvista >= 0.45: mesh.flip_faces(inplace=True))")
-
     table = _KERNELS
     kinds = {m: table[m].frame(frame) for m in kernels}
+    # a first call on this mesh: the ray scene (Open3D's import, the Embree BVH) and what the
+    # kernels build once per mesh (the VO certificate's cells, the side test's pseudo-normals)
+    # are built on a worker thread while this one measures the edges and fits the planes
+    # (numpy sorts and compiled kernels that release the GIL)
+    prime = None
+    if _needs_priming(ctx, r, kernels):
+        prime = ThreadPoolExecutor(1)
+        primed = prime.submit(_prime, ctx, r, kernels)
     traced = any(table[m].traced for m in kernels)
     needs_planes = "bfrp" in kinds.values()
     steps = len(kernels) + (1 if needs_planes else 0) + 1
     span = 1.0 / steps
     pos = 0.0
-    prog = Progress(steps, "ambient occlusion", progress=progress)
     frames = {"bfrp": None, "vertex": None}
-    # the ray scene (Open3D's import, the Embree BVH) is built on a worker thread while the
-    # compiled plane kernels (which release the GIL) run here: a first call overlaps the two
-    prime = None
-    if traced and needs_planes and ctx.get("ray_scene") is None:
-        prime = ThreadPoolExecutor(1)
-        primed = prime.submit(_prime_scene, ctx)
     try:
+        ell = _ell(ctx)
+        if r <= ell:
+            suggested = float(f"{8 * ell:.2g}")     # eight edges: the ball sees a neighbourhood
+            raise InvalidParameterError(
+                f"radius {r:g} mm is not larger than the mean edge length {ell:.3g} mm: the "
+                "ball would see only the vertex's own triangles. Is the mesh in mm (read it "
+                "with its unit, stelaevis.read(..., units=...), or rescale it)? Choose r of 1-3 "
+                f"groove widths, e.g. 10 mm for deer stones; r = {suggested:g} mm is 8 mean "
+                "edges here", param="radius", suggested=suggested)
+        if ctx.is_closed and ctx.signed_volume < 0:
+            raise InvalidMeshError(
+                "the closed mesh is oriented inwards (negative volume): flip it first, "
+                "e.g. mesh.flip_faces() (pyvista >= 0.45: mesh.flip_faces(inplace=True))")
+        prog = Progress(steps, "ambient occlusion", progress=progress)
+        if "vo_exact" in kernels:
+            from stelaevis.occlusion import exact
+
+            exact.load_kernels()         # numba's cache, here while the scene is built
         if needs_planes:
             frames["bfrp"] = ctx.frames(r, progress_bar=progress_bar,
                                         progress=_sub(progress, pos, span))[0]
             pos += span
             prog.advance(1)
+        if "vertex" in kinds.values():
+            frames["vertex"] = ctx.vertex_normals
     finally:
         if prime is not None:
             prime.shutdown(wait=True)
     if prime is not None:
         primed.result()         # its error, if any, here
-    if "vertex" in kinds.values():
-        frames["vertex"] = ctx.vertex_normals
     call = _Call(V=V, F=F, r=r, samples=samples, seed=seed, azimuths=azimuths,
                  elevations=elevations, lights=lights, light_distance=light_distance,
                  light_domain=light_domain, epsilon=epsilon, progress_bar=progress_bar,
