@@ -89,6 +89,10 @@ class Param:
         A vector given as separate numbers (``--up X Y Z``) instead of ``X,Y,Z``.
     metavar : str or tuple, optional
         The CLI metavar.
+    needs : str
+        The name of an optional parameter of the same form: this one matters only while that
+        one has a value (the VO's sampling pattern only while samples are given, not for the
+        exact VO); forms disable it otherwise. Empty: always used.
     """
 
     name: str
