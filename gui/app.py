@@ -154,6 +154,10 @@ class StelaevisWindow(MainWindow):
                      feature="project")
         self._action(f, "&Plate… (views at a true scale: PDF/SVG/TIFF)", self.plate_dialog,
                      feature="plate")
+        self._action(f, "&Tracing… (relief outlines at a true scale: SVG/PNG)",
+                     self.tracing_dialog, feature="trace",
+                     tip="Draw the outlines of the relief regions (or of a 0/1 mask layer) "
+                         "in an orthographic view, with a scale bar and the provenance")
         self._action(f, "Export relief &table (CSV/JSON)…", self.relief_table_dialog)
         self._action(f, "Export sherd pro&file (SVG/CSV)…", self.sherd_profile_dialog)
         f.addSeparator()
@@ -570,6 +574,11 @@ class StelaevisWindow(MainWindow):
         from stelaevis.gui.plate_dialog import open_plate_dialog
 
         open_plate_dialog(self)
+
+    def tracing_dialog(self) -> None:
+        from stelaevis.gui.tracing_dialog import open_tracing_dialog
+
+        open_tracing_dialog(self)
 
     # --- closing ---------------------------------------------------------------------------
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt API

@@ -35,7 +35,8 @@ from stelaevis.documents._common import length_label, nice_length, write_text, x
 if TYPE_CHECKING:
     from stelaevis.measure.tracing import Tracing
 
-__all__ = ["FORMATS", "Sheet", "sheet", "svg_text", "tracing_paths", "write_tracing"]
+__all__ = ["FORMATS", "Sheet", "render_image", "sheet", "svg_text", "tracing_paths",
+           "write_tracing"]
 
 FORMATS = ("svg", "png")
 MARGIN = 8.0          # paper mm around the drawing
@@ -290,6 +291,22 @@ def figure(tracing: Tracing):
         ax.text(MARGIN, sh.caption_y + k * LINE, line, fontsize=fs, va="baseline",
                 fontweight="bold" if k == 0 else "normal")
     return fig
+
+
+def render_image(tracing: Tracing, dpi: float | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 rendering of the tracing's sheet at ``dpi`` (default the tracing's).
+
+    The PNG's drawing, as pixels: the desktop app's preview.
+    """
+    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    with matplotlib.rc_context({"font.family": "DejaVu Sans"}):
+        fig = figure(tracing)
+        canvas = FigureCanvasAgg(fig)
+        fig.set_dpi(tracing.dpi if dpi is None else float(dpi))
+        canvas.draw()
+        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
 def tracing_paths(path: str | os.PathLike,

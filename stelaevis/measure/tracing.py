@@ -69,7 +69,7 @@ if TYPE_CHECKING:
     import pyvista as pv
 
 __all__ = ["FILLS", "LINES", "SCALES", "TracedRegion", "Tracing", "auto_scale", "contour_loops",
-           "trace"]
+           "mask_layers", "trace"]
 
 #: fills of the regions
 FILLS = ("none", "grey", "hatch")
@@ -565,6 +565,26 @@ def auto_scale(width: float, height: float, fit: tuple[float, float] = FIT_MM) -
         if (w <= fit[0] and h <= fit[1]) or (w <= fit[1] and h <= fit[0]):
             return s
     return SCALES[-1]
+
+
+def mask_layers(mesh) -> list[str]:
+    """The point arrays of ``mesh`` that are masks a tracing can take: boolean, or only 0 and 1.
+
+    One value per vertex, every value 0 or 1 (an empty mask, all 0, is listed too: tracing it
+    says so). Layers of values in [0, 1] that are not only 0 and 1 (a sky-view factor) are
+    not listed, although :func:`trace` accepts them.
+    """
+    n = mesh.n_points
+    out = []
+    for key in mesh.point_data.keys():
+        a = np.asarray(mesh.point_data[key])
+        if a.ndim != 1 or len(a) != n or n == 0:
+            continue
+        if a.dtype == bool:
+            out.append(key)
+        elif np.issubdtype(a.dtype, np.number) and np.isin(a, (0, 1)).all():
+            out.append(key)
+    return out
 
 
 def _mask_values(mesh, layer: str, n: int) -> np.ndarray:
