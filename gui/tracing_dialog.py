@@ -49,6 +49,7 @@ PREVIEW_DPI = 40.0
 CURRENT_VIEW = "current view"
 #: the relief extraction the dialog offers when the surface has no mask
 RELIEF_OP = "extract_relief"
+EXTRACT_TEXT = "Extract relief (defaults)"
 
 
 def _param(name: str):
@@ -132,6 +133,7 @@ class TracingDialog(QDialog):
         self._pending = False
         self._generation = 0
         self._img = None
+        self._extracting = False
 
         outer = QHBoxLayout(self)
         left = QVBoxLayout()
@@ -151,7 +153,7 @@ class TracingDialog(QDialog):
                               "(its defaults) first.")
         self.no_mask.setWordWrap(True)
         self.no_mask.setStyleSheet("color: #a04000;")
-        self.extract_button = QPushButton("Extract relief (defaults)")
+        self.extract_button = QPushButton(EXTRACT_TEXT)
         self.extract_button.setToolTip("Processing ▸ Relief extraction with its defaults on the "
                                        "shown surface; its relief_mask is then traced")
         self.extract_button.clicked.connect(self.extract_relief)
@@ -286,6 +288,7 @@ class TracingDialog(QDialog):
                     self.min_area.valueChanged):
             sig.connect(self._schedule)
         ctrl.operation_done.connect(self._operation_done)
+        ctrl.task_ended.connect(self._task_ended)
         self.finished.connect(lambda _: self._cleanup())
         self.resize(1000, 660)
         self.refresh_layers()
@@ -311,15 +314,28 @@ class TracingDialog(QDialog):
             self.preview.setText("no mask layer to trace")
 
     def extract_relief(self) -> None:
-        """Run the relief extraction with its defaults on the shown surface (the worker)."""
-        self.extract_button.setEnabled(False)
+        """Run the relief extraction with its defaults on the shown surface (the worker).
+
+        While it runs the button cancels it (the window's own Cancel is behind this dialog).
+        """
+        if self._extracting:
+            self.ctrl.cancel()
+            return
+        self._extracting = True
+        self.extract_button.setText("Cancel the extraction")
         self.info.setText("extracting the relief (defaults)… the mask appears here when done")
         self.extraction_requested.emit()
         self.ctrl.run_operation(RELIEF_OP, {})
 
+    def _task_ended(self, label: str, status: str) -> None:
+        if self._extracting and label == self.ctrl.operation(RELIEF_OP).label:
+            self._extracting = False
+            self.extract_button.setText(EXTRACT_TEXT)
+            if status != "ok":
+                self.info.setText(f"relief extraction {status}")
+
     def _operation_done(self, layer_id: str) -> None:
         lay = self.ctrl.doc.layer(layer_id)
-        self.extract_button.setEnabled(True)
         if lay.operation == RELIEF_OP:
             self.refresh_layers(select=(layer_id, "relief_mask"))
         else:
@@ -450,10 +466,12 @@ class TracingDialog(QDialog):
 
     def _cleanup(self) -> None:
         self.wait()
-        try:
-            self.ctrl.operation_done.disconnect(self._operation_done)
-        except (RuntimeError, TypeError):
-            pass
+        for sig, slot in ((self.ctrl.operation_done, self._operation_done),
+                          (self.ctrl.task_ended, self._task_ended)):
+            try:
+                sig.disconnect(slot)
+            except (RuntimeError, TypeError):
+                pass
 
 
 def _escape(text: str) -> str:

@@ -360,3 +360,35 @@ def test_progress_and_cancel(stela):
     assert seen[0] == 0.0 and seen[-1] == 1.0 and seen == sorted(seen)
     with pytest.raises(Cancelled):
         trace(stela, layer="design_mask", progress=lambda f, m: f < 0.3)
+
+
+def test_mask_layers_lists_the_0_1_and_boolean_arrays(stela):
+    from stelaevis.measure.tracing import mask_layers
+
+    m = stela.copy()
+    m.point_data["flags"] = np.asarray(m.point_data["design_mask"]).astype(bool)
+    m.point_data["empty"] = np.zeros(m.n_points, np.float32)
+    m.point_data["normals3"] = np.zeros((m.n_points, 3))
+    # design_level lies in [0, 1] (trace takes it) but is not a 0/1 mask; heights are not either
+    assert sorted(mask_layers(m)) == ["design_mask", "empty", "flags"]
+    for name in mask_layers(m):
+        if name != "empty":
+            assert len(trace(m, layer=name).regions) == 2
+
+
+def test_render_image_is_the_png_at_its_dpi(stela, tmp_path):
+    from PIL import Image
+
+    from stelaevis.documents.tracing import render_image
+
+    tr = trace(stela, layer="design_mask", scale=1.0, dpi=50.0, fill="grey")
+    tr.save(tmp_path / "r.svg")
+    img = render_image(tr)
+    with Image.open(tmp_path / "r.png") as im:
+        png = np.asarray(im.convert("RGB"))
+    assert img.dtype == np.uint8 and img.shape == png.shape
+    # the same drawing (matplotlib, same figure): equal but for antialiasing of a few pixels
+    assert np.mean(np.abs(img.astype(int) - png.astype(int)) > 8) < 0.01
+    # at another dpi, the sheet's size in pixels follows: W mm / 25.4 x dpi
+    small = render_image(tr, 25.0)
+    assert small.shape[1] == pytest.approx(img.shape[1] / 2, abs=1)

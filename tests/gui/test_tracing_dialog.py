@@ -81,8 +81,10 @@ def test_tracing_menu_extracts_previews_and_exports(window, qtbot, idle, no_erro
     ok = dlg.buttons.button(QDialogButtonBox.Ok)
     assert not ok.isEnabled()
     dlg.extract_button.click()
+    assert dlg.extract_button.text() == "Cancel the extraction"
     idle(window, 120000)
     no_errors(window)
+    assert dlg.extract_button.text() == "Extract relief (defaults)"
     relief = [x for x in window.ctrl.doc.layers if x.operation == "extract_relief"]
     assert len(relief) == 1
     assert dlg.layer.currentData() == (relief[0].id, "relief_mask") and ok.isEnabled()
@@ -187,6 +189,13 @@ def test_tracing_current_view_is_the_camera(window, qtbot, idle, no_errors):
     d = np.asarray(window.viewer.view_direction())
     np.testing.assert_allclose(dlg.tracing.axes[2], d, atol=1e-9)
     assert dlg.tracing.view == "direction"
+    # the extraction started from the dialog is cancelled from it (the window is behind it)
+    dlg.extract_button.click()
+    dlg.extract_button.click()
+    idle(window, 120000)
+    assert not [x for x in window.ctrl.doc.layers if x.operation == "extract_relief"]
+    assert dlg.extract_button.text() == "Extract relief (defaults)"
+    assert "cancelled" in dlg.info.text()
     dlg.reject()
     no_errors(window)
 
