@@ -287,6 +287,8 @@ class TracingDialog(QDialog):
                     self.regions_group.buttonToggled, self.largest.valueChanged,
                     self.min_area.valueChanged):
             sig.connect(self._schedule)
+        for sig in (self.dpi.valueChanged, self.pixel.valueChanged, self.pixel_on.toggled):
+            sig.connect(self._describe)
         ctrl.operation_done.connect(self._operation_done)
         ctrl.task_ended.connect(self._task_ended)
         self.finished.connect(lambda _: self._cleanup())
@@ -380,7 +382,11 @@ class TracingDialog(QDialog):
         o = self.options()
         key = o.pop("key")
         o.update(dpi=PREVIEW_DPI, mm_per_pixel=None)
-        mesh = mask_mesh(self.ctrl, key)
+        try:
+            mesh = mask_mesh(self.ctrl, key)
+        except KeyError:                   # the layer was removed meanwhile
+            self.refresh_layers()
+            return
         trace = services._fn("trace")
         from stelaevis.documents.tracing import render_image
 
@@ -414,19 +420,28 @@ class TracingDialog(QDialog):
         qimg = QImage(self._img.data, w, h, 3 * w, QImage.Format_RGB888)
         self.preview.setPixmap(QPixmap.fromImage(qimg).scaled(
             self.preview.size(), Qt.KeepAspectRatio, Qt.SmoothTransformation))
+        self._describe()
+        self.preview_ready.emit()
+
+    def _describe(self, *_) -> None:
+        """The preview's figures and the export's resolution (dpi and mm per pixel)."""
         t = self.tracing
+        if t is None:
+            return
         areas = ", ".join(f"{r.area_mm2:,.0f}" for r in t.regions[:4]) + (
             ", …" if len(t.regions) > 4 else "")
         best = (t.parameters.get("best") or {}).get("chosen")
         view = t.view + (f" ({best})" if best else "")
-        dpi = self.dpi.value() if not self.pixel_on.isChecked() else 25.4 / (
-            self.pixel.value() * t.scale)
-        px = self.pixel.value() if self.pixel_on.isChecked() else 25.4 / (dpi * t.scale)
+        if self.pixel_on.isChecked():     # the relation the library states (trace's docs)
+            px = self.pixel.value()
+            dpi = 25.4 / (px * t.scale)
+        else:
+            dpi = self.dpi.value()
+            px = 25.4 / (dpi * t.scale)
         self.info.setText(
             f"{len(t.regions)} of {t.parameters['regions_found']} region(s), surface areas "
             f"{areas} mm²; view {view}; scale {t.scale_label}; export at {dpi:.4g} dpi = "
             f"{px:.3g} mm per pixel (preview at {PREVIEW_DPI:g} dpi)")
-        self.preview_ready.emit()
 
     # --- export -----------------------------------------------------------------------------
     def accept(self) -> None:

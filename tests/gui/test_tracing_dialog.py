@@ -104,6 +104,7 @@ def test_tracing_menu_extracts_previews_and_exports(window, qtbot, idle, no_erro
     assert dlg.tracing is not first
     assert dlg.tracing.fill == "grey" and dlg.tracing.scale_label == "1:1"
     dlg.dpi.setValue(100)
+    assert "export at 100 dpi = 0.254 mm per pixel" in dlg.info.text()     # 25.4 / 100 at 1:1
     dlg.folder.setText(str(tmp_path / "out"))
     dlg.base.setText("square")
     opts = dlg.options()
