@@ -57,7 +57,12 @@ from stelaevis.relief.base import (
     crease_patches,
     crease_split,
 )
-from stelaevis.relief.heights import integrate_heights, local_rereference, rereference
+from stelaevis.relief.heights import (
+    base_residual,
+    integrate_heights,
+    local_rereference,
+    rereference,
+)
 from stelaevis.relief.regions import clean_regions, dilate, label_regions
 from stelaevis.relief.scale import auto_base_scale, min_area_default
 from stelaevis.relief.smoothing import crease_buckets, smooth_normals  # noqa: F401 (public here)
@@ -73,6 +78,8 @@ from stelaevis.relief.table import (  # noqa: F401 (public here)
 from stelaevis.relief.threshold import (  # noqa: F401 (public here)
     METHODS,
     MODES,
+    REGION_FRACTION,
+    RESIDUAL_EDGES,
     SEED_K,
     SPREAD_FULL,
     base_scatter,
@@ -80,6 +87,7 @@ from stelaevis.relief.threshold import (  # noqa: F401 (public here)
     gmm_threshold,
     hysteresis_split,
     mixture_split,
+    trim_to_fraction,
 )
 
 if TYPE_CHECKING:
@@ -406,41 +414,109 @@ def _choose_covariance(s: _Surface, b: _Base, o: _Options, fit: _Fit) -> _Fit:
                 covariance="full")
 
 
-def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit) -> _Fit:
+def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | None = None
+                ) -> _Fit:
     """The final cut of ``method="hysteresis"``.
 
     The tied mixture's relief (strict) seeds a region growing into every connected vertex
     beyond ``3 s_b`` on the relief's side, ``s_b`` the robust scatter of the base's own heights
-    (per face of a block); the local base level is then taken again without the grown relief
-    and the growth repeated once. See :func:`~stelaevis.relief.threshold.hysteresis_split`.
+    (per face of a block); see :func:`_grow` for the steps. When the mixture does not separate
+    the seeds come from the base's noise (:func:`_noise_seeds`), and the grown relief is left
+    out of a second base (:func:`_noise_pass`) before the final growth.
     """
     side = fit.kind if fit.kind in ("raised", "sunken") else o.mode
-    h = fit.h
     seeds = fit.mask
     kind = fit.kind
-    if seeds is None or not seeds.any():
+    by_noise = seeds is None or not seeds.any()
+    if by_noise:
         # the mixture does not separate (relief of many depths on a rough base): seeds from
         # the base's own noise alone, beyond SEED_K robust scatters, if they cover min_area
-        seeds, side = _noise_seeds(s, o, h)
+        seeds, side = _noise_seeds(s, o, fit.h)
         if seeds is None:
             return fit
         kind = side
     if side not in ("raised", "sunken"):
         return fit
-    base = ~dilate(seeds, s.W, 2)
-    mask, hinfo = hysteresis_split(h, seeds, side, s.W, b.patches, base=base)
+    h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side)
+    if by_noise and o.two_pass and fit.passes == 1:
+        fit, seeds = _noise_pass(s, b, o, fit, mask, seeds, side, prog)
+        h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side)
+    gm = dict(fit.gm)
+    if hinfo["detection_limit_mm"] is not None:
+        gm["tau"] = hinfo["loose_limit_mm"] * (1.0 if side == "raised" else -1.0)
+    hinfo["seeded_by"] = "noise" if by_noise else "mixture"
+    return _Fit(fit.nB, h, fit.sinfo, gm, mask, kind, passes=fit.passes,
+                covariance="tied", hysteresis=hinfo)
+
+
+def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
+    """Seeds grown by hysteresis, over a base level taken without the relief.
+
+    1. growth into the vertices beyond ``3 s_b`` (:func:`hysteresis_split`);
+    2. (``local_reference``, two passes) the local base level again without the grown relief,
+       growth again;
+    3. the base's residual undulation (a membrane fitted to the heights outside the dilated
+       relief at :data:`RESIDUAL_EDGES` mean edges, :func:`base_residual`) subtracted: the
+       roughness of the uncarved surface at wavelengths the base scale leaves in the heights
+       no longer sets ``s_b``; seeds are then the vertices beyond ``SEED_K s_b`` and the growth
+       is repeated;
+    4. each region cut at :data:`REGION_FRACTION` of its own height
+       (:func:`trim_to_fraction`).
+
+    Returns ``(h, mask, info, seeds)``.
+    """
+    h = fit.h
+    mask, hinfo = hysteresis_split(h, seeds, side, s.W, b.patches, base=~dilate(seeds, s.W, 2))
     if o.local_reference and o.two_pass:
         h = local_rereference(s.Vc, fit.nB, h, s.areas, ~dilate(mask, s.W, 2), o.base_scale,
                               b.ncache, **b.bkw)
         seeds = seeds & (h > 0 if side == "raised" else h < 0)
         mask, hinfo = hysteresis_split(h, seeds, side, s.W, b.patches,
                                        base=~dilate(mask, s.W, 2))
-    gm = dict(fit.gm)
-    if hinfo["detection_limit_mm"] is not None:
-        gm["tau"] = hinfo["detection_limit_mm"] * (1.0 if side == "raised" else -1.0)
-    hinfo["seeded_by"] = "mixture" if fit.mask is not None and fit.mask.any() else "noise"
-    return _Fit(fit.nB, h, fit.sinfo, gm, mask, kind, passes=fit.passes,
-                covariance="tied", hysteresis=hinfo)
+    if RESIDUAL_EDGES > 0 and mask.any():
+        sgn = 1.0 if side == "raised" else -1.0
+        r = base_residual(h, ~dilate(mask, s.W, 2), b.Ei, RESIDUAL_EDGES * s.ell, s.ell,
+                          solver=o.solver)
+        h = h - r
+        base = ~dilate(mask, s.W, 2)
+        seeds = seeds & (sgn * h > 0)
+        strict = np.zeros(s.n, dtype=bool)
+        for idx in [np.arange(s.n)] if b.patches is None else b.patches:
+            strict[idx] = sgn * h[idx] > SEED_K * base_scatter(h[idx], base[idx])
+        seeds &= strict
+        mask, hinfo = hysteresis_split(h, seeds, side, s.W, b.patches, base=base)
+    mask = trim_to_fraction(h, mask, seeds, side, s.W, REGION_FRACTION)
+    return h, mask, hinfo, seeds
+
+
+def _noise_pass(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, seeds, side, prog):
+    """The second pass of a noise-seeded cut: the pass-1 base followed the carvings in.
+
+    The relief grown from the noise seeds over the pass-1 heights is left out of the base
+    normals as the mixture's relief is in :func:`_refine`; on the new heights the seeds are the
+    mixture's relief if it now separates on the relief's side, else the noise seeds again
+    (beyond ``SEED_K`` scatters of the base outside the grown relief). Returns ``(fit, seeds)``.
+    """
+    fit2 = _refine(s, b, o, replace(fit, mask=grown), prog or _NoProgress())
+    sgn = 1.0 if side == "raised" else -1.0
+    if fit2.mask is not None and fit2.mask.any() and fit2.kind == side:
+        return replace(fit2, mask=None, kind=side), fit2.mask
+    sb = base_scatter(fit2.h, ~dilate(grown, s.W, 2))
+    new = clean_regions(sgn * fit2.h > SEED_K * sb, s.W, s.areas,
+                        max(o.min_area, 3.0 * float(s.areas.mean())))
+    if not new.any():
+        new = seeds & (sgn * fit2.h > 0)
+    return replace(fit2, mask=None, kind=side), new
+
+
+class _NoProgress:
+    """A stand-in progress for the optional extra pass (no step of its own)."""
+
+    def check(self):
+        """Nothing to check."""
+
+    def advance(self, n: int = 1):
+        """Nothing to count."""
 
 
 def _noise_seeds(s: _Surface, o: _Options, h):
@@ -528,7 +604,7 @@ def _pipeline(s: _Surface, o: _Options, prog: Progress):
     if o.two_pass and fit.mask is not None and fit.mask.any():
         fit = _refine(s, b, o, fit, prog)                       # pass 2: step 4
     if o.method == "hysteresis":
-        fit = _hysteresis(s, b, o, fit)                         # strict seeds, loose growth
+        fit = _hysteresis(s, b, o, fit, prog)                   # strict seeds, loose growth
     else:
         fit = _choose_covariance(s, b, o, fit)                  # tied or full mixture
     h, mask, region, tau = _final_mask(s, b, o, fit)            # step 5: regions
@@ -613,10 +689,13 @@ def extract_relief(
     method : {"hysteresis", "mixture"}
         The final cut. "hysteresis" (default): the tied mixture's relief seeds a region that
         grows into every connected vertex beyond ``3 s_b`` on the relief's side, ``s_b`` the
-        robust scatter of the base's own heights (per face of a block); the level ``3 s_b`` is
-        the detection limit reported in ``relief_info["detection_limit_mm"]``. "mixture": the
-        D.o.R. two-Gaussian cut alone (``covariance`` then chooses tied or full), kept for
-        comparison.
+        robust scatter of the base's own heights (per face of a block); the base's residual
+        undulation (a membrane over the heights outside the relief) is then subtracted, the
+        seeds kept beyond ``6 s_b`` and the growth repeated, and each region is cut at 1/8 of
+        its own height. The seed level ``6 s_b`` is the detection limit reported in
+        ``relief_info["detection_limit_mm"]`` (the outline's level ``3 s_b`` in
+        ``relief_info["hysteresis"]["loose_limit_mm"]``). "mixture": the D.o.R. two-Gaussian
+        cut alone (``covariance`` then chooses tied or full), kept for comparison.
     progress_bar, progress
         tqdm bar / callback ``(fraction, message) -> bool | None`` (False cancels).
 

@@ -173,3 +173,29 @@ def rereference(h, comp, ncomp, base):
         c = np.bincount(comp[ref], minlength=ncomp)
         h -= (s / np.maximum(c, 1))[comp]
     return h
+
+
+def base_residual(h, base, E, length, ell, *, solver="auto", check=None):
+    """The base's own undulation left in the heights, smoothed at ``length`` (mm).
+
+    A membrane fitted to the heights of the ``base`` vertices and stretched over the rest (the
+    relief): ``r`` minimises ``sum_edges (r_i - r_j)^2 + lam sum_{i in base} (r_i - h_i)^2``,
+    i.e. ``(L + lam B) r = lam B h`` with ``L`` the unit-weight graph Laplacian and
+    ``B = diag(base)``. On a regular grid of edge ``ell`` the unit-weight Laplacian is about
+    ``-(deg ell^2 / 4) nabla^2``, so ``lam = deg ell^2 / (4 length^2)`` makes the fit a
+    screened-Poisson smoothing of length ``length`` on the base (response
+    ``1 / (1 + (k length)^2)`` at wavenumber ``k``) and a harmonic interpolation over the relief.
+    Subtracting it takes out the roughness of the uncarved surface at wavelengths the base
+    scale leaves in the heights, and fills the base level under the relief from its border.
+    """
+    n = len(h)
+    W = adjacency(E, n)
+    deg = np.asarray(W.sum(axis=1)).ravel()
+    lam = float(deg.mean()) * ell ** 2 / (4.0 * length ** 2)
+    wb = lam * base.astype(np.float64) + 1e-9 * lam
+    A = (sparse.diags(deg + wb) - W).tocsr()
+    rhs = wb * h
+    if solver == "auto":
+        solver = _auto_solver(n)
+    r = SOLVERS[solver](A, rhs, x0=None, tol=1e-6, cache={}, check=check, info={})
+    return np.asarray(r, dtype=np.float64)

@@ -158,6 +158,11 @@ HYSTERESIS_K = 3.0
 SEED_K = 6.0
 #: the split methods of :func:`~stelaevis.relief.extraction.extract_relief`
 METHODS = ("hysteresis", "mixture")
+#: the membrane of the base's residual undulation (:func:`~stelaevis.relief.heights.
+#: base_residual`) is fitted at this many mean edges (0: off)
+RESIDUAL_EDGES = 2.0
+#: each relief region is cut at this fraction of its own height (:func:`trim_to_fraction`)
+REGION_FRACTION = 0.125
 
 
 def base_scatter(h: np.ndarray, base: np.ndarray) -> float:
@@ -207,7 +212,11 @@ def hysteresis_split(h, seeds, kind, W, patches=None, *, base=None, k=HYSTERESIS
     -------
     (mask, dict)
         The grown mask and ``{"loose_mm": [per patch], "base_scatter_mm": [per patch],
-        "detection_limit_mm": largest loose level among patches with relief}``.
+        "loose_limit_mm": largest loose level among patches with relief (the outline's level),
+        "detection_limit_mm": largest seed level ``k_seed s_b`` among them}``. A relief whose
+        heights stay short of the seed level everywhere is found only through the mixture's
+        seeds; :func:`~stelaevis.relief.extraction.extract_relief` keeps only seeds beyond it,
+        so there it is the shallowest relief found.
     """
     from scipy.sparse import csgraph
 
@@ -216,7 +225,7 @@ def hysteresis_split(h, seeds, kind, W, patches=None, *, base=None, k=HYSTERESIS
     groups = [np.arange(len(h))] if patches is None else patches
     loose = np.zeros(len(h), dtype=bool)
     seeds = seeds.copy()
-    levels, scatters, limits = [], [], []
+    levels, scatters, limits, seed_levels = [], [], [], []
     for idx in groups:
         sb = base_scatter(h[idx], base[idx])
         lv = k * sb
@@ -225,16 +234,51 @@ def hysteresis_split(h, seeds, kind, W, patches=None, *, base=None, k=HYSTERESIS
         scatters.append(sb)
         if seeds[idx].any():
             limits.append(lv)
+            seed_levels.append(k_seed * sb)
             seeds[idx] |= sgn * h[idx] > k_seed * sb
     cand = loose | seeds
     sel = np.flatnonzero(cand)
     if not len(sel):
         return seeds.copy(), {"loose_mm": levels, "base_scatter_mm": scatters,
-                              "detection_limit_mm": None}
+                              "loose_limit_mm": None, "detection_limit_mm": None}
     _, lab = csgraph.connected_components(W[sel][:, sel], directed=False)
     has_seed = np.zeros(lab.max() + 1, dtype=bool)
     has_seed[lab[seeds[sel]]] = True
     mask = np.zeros(len(h), dtype=bool)
     mask[sel[has_seed[lab]]] = True
     return mask, {"loose_mm": levels, "base_scatter_mm": scatters,
-                  "detection_limit_mm": float(max(limits)) if limits else None}
+                  "loose_limit_mm": float(max(limits)) if limits else None,
+                  "detection_limit_mm": float(max(seed_levels)) if seed_levels else None}
+
+
+def trim_to_fraction(h, mask, seeds, kind, W, frac):
+    """Cut each relief region at ``frac`` of its own height (the analogue of a half-height contour).
+
+    A region of ``mask`` (connected in ``W``) of peak ``p`` (95th percentile of its heights on
+    the relief's side) keeps the vertices beyond ``frac * p`` that stay connected, through such
+    vertices, to a seed. The hysteresis growth stops at the base's noise level, i.e. at the foot
+    of the walls; on a clean surface with blurred walls (raised letters) that foot is wide.
+    """
+    from scipy.sparse import csgraph
+
+    if frac <= 0 or not mask.any():
+        return mask
+    sgn = 1.0 if kind == "raised" else -1.0
+    idx = np.flatnonzero(mask)
+    nl, lab = csgraph.connected_components(W[idx][:, idx], directed=False)
+    a = sgn * h[idx]
+    order = np.lexsort((a, lab))
+    counts = np.bincount(lab, minlength=nl)
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    peak = a[order[start + np.floor(0.95 * (counts - 1)).astype(np.int64)]]
+    keep_i = a >= frac * peak[lab]
+    sel = idx[keep_i]
+    if not len(sel):
+        return mask
+    _, lab2 = csgraph.connected_components(W[sel][:, sel], directed=False)
+    core = seeds[sel] | (a[keep_i] >= 0.5 * peak[lab[keep_i]])
+    has = np.zeros(lab2.max() + 1, dtype=bool)
+    has[lab2[core]] = True
+    out = np.zeros(len(h), dtype=bool)
+    out[sel[has[lab2]]] = True
+    return out

@@ -43,7 +43,8 @@ def test_hysteresis_grows_from_seeds_only():
     expect = np.zeros(200, dtype=bool)
     expect[50:60] = h[50:60] < -3 * sb
     np.testing.assert_array_equal(mask, expect)
-    assert info["detection_limit_mm"] == pytest.approx(3 * sb)
+    assert info["loose_limit_mm"] == pytest.approx(3 * sb)
+    assert info["detection_limit_mm"] == pytest.approx(6 * sb)      # the seed level
     assert not mask[150:153].any()
 
 
@@ -129,3 +130,98 @@ def test_closed_equals_open_on_the_carved_face():
     # because the face's border is a crease there: measured 8.8 vs 9.4 mm)
     assert relief.relief_info(oc)["base_scale_mm"] == pytest.approx(
         relief.relief_info(oo)["base_scale_mm"], rel=0.15)
+
+
+def _grid_edges(nx, ny):
+    """Edges of a regular triangulated nx x ny grid (vertex i*ny + j)."""
+    idx = np.arange(nx * ny).reshape(nx, ny)
+    e = [np.column_stack([idx[:-1, :].ravel(), idx[1:, :].ravel()]),
+         np.column_stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()]),
+         np.column_stack([idx[:-1, :-1].ravel(), idx[1:, 1:].ravel()])]
+    return np.concatenate(e)
+
+
+def test_base_residual_membrane_analytic():
+    """The membrane of the base residual: a constant base is kept exactly (also over a hole in
+    the base, filled from its border), and a sinusoid of wavenumber k is followed with the
+    screened-Poisson response 1 / (1 + (k L)^2) of its length L."""
+    from stelaevis.relief.heights import base_residual
+
+    nx, ny, a = 240, 60, 0.5
+    E = _grid_edges(nx, ny)
+    X, Y = np.meshgrid(np.arange(nx) * a, np.arange(ny) * a, indexing="ij")
+    x, y = X.ravel(), Y.ravel()
+    hole = np.hypot(x - 60.0, y - 15.0) < 8.0
+    h = np.where(hole, -2.0, 0.7)                    # a carving in a constant base
+    r = base_residual(h, ~hole, E, 1.0, a)
+    np.testing.assert_allclose(r, 0.7, atol=1e-5)
+    # a sinusoid along x (wavelength 20 mm), no hole; compare the amplitude mid-grid
+    lam, L = 20.0, 1.0
+    h = np.sin(2 * np.pi * x / lam)
+    r = base_residual(h, np.ones_like(h, dtype=bool), E, L, a)
+    mid = (x > 30) & (x < 90)
+    gain = float(np.sum(r[mid] * h[mid]) / np.sum(h[mid] ** 2))
+    # the unit-weight Laplacian of this 6-neighbour grid (deg 6 inside) is ~(3/2) a^2 del^2 in
+    # x: the discrete response is 1 / (1 + 4 lam' sin^2(k a / 2) / lam'' ...); within 10 % of
+    # the continuous one at k a = 0.16
+    k = 2 * np.pi / lam
+    assert gain == pytest.approx(1.0 / (1.0 + (k * L) ** 2), rel=0.1)
+
+
+def test_trim_to_fraction_path():
+    """A region of peak p keeps the vertices beyond frac * p that join a seed."""
+    from stelaevis.relief.threshold import trim_to_fraction
+
+    h = np.zeros(100)
+    h[20:40] = np.concatenate([np.linspace(0.05, 1.0, 10), np.linspace(1.0, 0.05, 10)])
+    h[60:70] = 0.3                                  # a lower region: its own peak
+    mask = h > 0.01
+    seeds = h > 0.25
+    out = trim_to_fraction(h, mask, seeds, "raised", _path_graph(100), 0.5)
+    np.testing.assert_array_equal(out[20:40], h[20:40] >= 0.5 * np.percentile(h[20:40], 95))
+    assert out[60:70].all()                         # a plateau is kept whole
+    assert not out[:20].any() and not out[40:60].any()
+    assert trim_to_fraction(h, mask, seeds, "raised", _path_graph(100), 0.0) is mask
+
+
+def test_detection_limit_is_the_shallowest_relief_found():
+    """relief_info["detection_limit_mm"]: on a plane with noise s, a groove deeper than the
+    reported limit is found, one at half the limit is not (the limit is SEED_K = 6 robust
+    scatters of the base: 6 * 0.03 mm here, within the scatter's sampling error)."""
+    from stelaevis.relief.threshold import SEED_K
+
+    s = 0.03
+
+    def fn(x, y):
+        z = np.zeros_like(x)
+        for xc, d in ((-25.0, 1.0), (0.0, 0.3), (25.0, 0.09)):
+            z = z - d * np.clip(1.0 - np.abs(x - xc) / 2.0, 0.0, None) * (np.abs(y) < 20)
+        return z
+
+    m = synthetic.height_field(fn, (80.0, 60.0), 0.5, noise=s, seed=3)
+    out = relief.extract_relief(m, base_scale=6.0)
+    info = relief.relief_info(out)
+    dl = info["detection_limit_mm"]
+    assert dl == pytest.approx(SEED_K * s, rel=0.15)
+    assert info["hysteresis"]["loose_limit_mm"] == pytest.approx(dl / 2, rel=1e-6)
+    x = np.asarray(out.points)[:, 0]
+    y = np.asarray(out.points)[:, 1]
+    mask = np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)
+    core = np.abs(y) < 15
+    for xc, found in ((-25.0, True), (0.0, True), (25.0, False)):   # 1, 0.3 (1.7 dl), 0.09 mm
+        on = core & (np.abs(x - xc) < 0.3)
+        assert (mask[on].mean() > 0.9) == found, (xc, mask[on].mean(), dl)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name,iou_min", [("letters", 0.95), ("seal", 0.95),
+                                          ("stela_wavy", 0.89), ("rock_panel", 0.62)])
+def test_rough_and_clean_members_open(name, iou_min):
+    """Defaults on the open variant: the base residual and the per-region cut (issue 14
+    deliverable 3). Measured 2026-12-17: letters 0.978 (0.847 before), seal 0.975 (0.922),
+    stela_wavy 0.917 (0.861), rock_panel 0.69 (0.050); the bounds leave room for the
+    CPU-dependent mixture fits."""
+    m = family.build(name, "open")
+    out = relief.extract_relief(m)
+    iou = _iou(out.point_data[N.RELIEF_MASK], m.point_data[N.RELIEF_MASK_TRUE])
+    assert iou >= iou_min, iou
