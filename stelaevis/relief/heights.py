@@ -197,5 +197,7 @@ def base_residual(h, base, E, length, ell, *, solver="auto", check=None):
     rhs = wb * h
     if solver == "auto":
         solver = _auto_solver(n)
-    r = SOLVERS[solver](A, rhs, x0=None, tol=1e-6, cache={}, check=check, info={})
+    # warm start: on the base the membrane is close to the heights themselves
+    r = SOLVERS[solver](A, rhs, x0=np.asarray(h, dtype=np.float64), tol=1e-6, cache={},
+                        check=check, info={})
     return np.asarray(r, dtype=np.float64)
