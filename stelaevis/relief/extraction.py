@@ -458,8 +458,8 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
     3. the base's residual undulation (a membrane fitted to the heights outside the dilated
        relief at :data:`RESIDUAL_EDGES` mean edges, :func:`base_residual`) subtracted: the
        roughness of the uncarved surface at wavelengths the base scale leaves in the heights
-       no longer sets ``s_b``; seeds are then the vertices beyond ``SEED_K s_b`` and the growth
-       is repeated;
+       no longer sets ``s_b``; the seeds are then the vertices of the relief found so far
+       beyond ``SEED_K s_b`` (no new regions) and the growth is repeated;
     4. each region cut at :data:`REGION_FRACTION` of its own height
        (:func:`trim_to_fraction`).
 
@@ -475,16 +475,27 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
                                        base=~dilate(mask, s.W, 2))
     if RESIDUAL_EDGES > 0 and mask.any():
         sgn = 1.0 if side == "raised" else -1.0
-        r = base_residual(h, ~dilate(mask, s.W, 2), b.Ei, RESIDUAL_EDGES * s.ell, s.ell,
-                          solver=o.solver)
-        h = h - r
         base = ~dilate(mask, s.W, 2)
-        seeds = seeds & (sgn * h > 0)
+        hr = h - base_residual(h, base, b.Ei, RESIDUAL_EDGES * s.ell, s.ell, solver=o.solver)
         strict = np.zeros(s.n, dtype=bool)
+        post = []
         for idx in [np.arange(s.n)] if b.patches is None else b.patches:
-            strict[idx] = sgn * h[idx] > SEED_K * base_scatter(h[idx], base[idx])
-        seeds &= strict
-        mask, hinfo = hysteresis_split(h, seeds, side, s.W, b.patches, base=base)
+            sb = base_scatter(hr[idx], base[idx])
+            strict[idx] = sgn * hr[idx] > SEED_K * sb
+            if mask[idx].any():
+                post.append(SEED_K * sb)
+        # the seeds: the relief found so far, where it stands beyond SEED_K s_b of the new
+        # heights. No new regions: what the membrane leaves beyond that level outside the
+        # relief found is mostly narrower than the membrane, a sharp edge of the base (a
+        # bowl's rim) or a noise spike
+        new_seeds = mask & strict
+        if new_seeds.any():
+            # (else no seed stands out of the new scatter: the relief found so far is kept)
+            pre = hinfo["detection_limit_mm"]
+            h, seeds = hr, new_seeds
+            mask, hinfo = hysteresis_split(h, seeds, side, s.W, b.patches, base=base,
+                                           k_seed=np.inf)
+            hinfo["detection_limit_mm"] = max([pre or 0.0] + post)
     mask = trim_to_fraction(h, mask, seeds, side, s.W, REGION_FRACTION)
     return h, mask, hinfo, seeds
 

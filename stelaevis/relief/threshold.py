@@ -213,10 +213,8 @@ def hysteresis_split(h, seeds, kind, W, patches=None, *, base=None, k=HYSTERESIS
     (mask, dict)
         The grown mask and ``{"loose_mm": [per patch], "base_scatter_mm": [per patch],
         "loose_limit_mm": largest loose level among patches with relief (the outline's level),
-        "detection_limit_mm": largest seed level ``k_seed s_b`` among them}``. A relief whose
-        heights stay short of the seed level everywhere is found only through the mixture's
-        seeds; :func:`~stelaevis.relief.extraction.extract_relief` keeps only seeds beyond it,
-        so there it is the shallowest relief found.
+        "detection_limit_mm": largest seed level ``k_seed s_b`` among them}``: a relief that
+        goes beyond it is seeded whatever the mixture (``k_seed=inf``: only ``seeds`` seed).
     """
     from scipy.sparse import csgraph
 
@@ -235,7 +233,8 @@ def hysteresis_split(h, seeds, kind, W, patches=None, *, base=None, k=HYSTERESIS
         if seeds[idx].any():
             limits.append(lv)
             seed_levels.append(k_seed * sb)
-            seeds[idx] |= sgn * h[idx] > k_seed * sb
+            if np.isfinite(k_seed):
+                seeds[idx] |= sgn * h[idx] > k_seed * sb
     cand = loose | seeds
     sel = np.flatnonzero(cand)
     if not len(sel):
