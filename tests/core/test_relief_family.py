@@ -203,7 +203,9 @@ def test_detection_limit_is_the_shallowest_relief_found():
     info = relief.relief_info(out)
     dl = info["detection_limit_mm"]
     assert dl == pytest.approx(SEED_K * s, rel=0.15)
-    assert info["hysteresis"]["loose_limit_mm"] == pytest.approx(dl / 2, rel=1e-6)
+    # the outline's level is 3 s_b after the base residual, which takes a little of the noise
+    # too (the larger scatter, before it, sets the detection limit)
+    assert 0.8 * dl / 2 <= info["hysteresis"]["loose_limit_mm"] <= dl / 2 * (1 + 1e-9)
     x = np.asarray(out.points)[:, 0]
     y = np.asarray(out.points)[:, 1]
     mask = np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)
