@@ -114,10 +114,54 @@ def crease_split(V: np.ndarray, E: np.ndarray, normals: np.ndarray, areas: np.nd
         buckets, allow = crease_buckets(V, E, normals, areas, sigma, angle=angle,
                                         grid=grid0, full=full0)
         if allow is not None:
+            buckets, allow = _fine_creases(V, E, normals, areas, sigma, angle, buckets, allow)
+        if allow is not None:
             crease = ~allow[buckets[E[:, 0]], buckets[E[:, 1]]]
         else:
             cache[("full", 0)] = full0     # the plain pass-1 sums, reused
     return buckets, allow, crease
+
+
+#: a thin block's faces are told apart at this fraction of the base scale (see
+#: :func:`_fine_creases`)
+CREASE_FINE = 0.25
+
+
+def _thickness(V, buckets, areas) -> float:
+    """Median distance (mm) from the largest bucket's vertices to the opposite-facing bucket.
+
+    The thickness of a slab or a coin through its main face (inf when nothing faces away).
+    """
+    from scipy.spatial import cKDTree
+
+    barea = np.bincount(buckets, weights=areas, minlength=6)
+    p = int(np.argmax(barea))
+    q = p + 1 if p % 2 == 0 else p - 1
+    if barea[q] <= 0:
+        return float("inf")
+    d, _ = cKDTree(V[buckets == q]).query(V[buckets == p], k=1)
+    return float(np.median(d))
+
+
+def _fine_creases(V, E, normals, areas, sigma, angle, buckets, allow):
+    """A thin block's buckets and creases again at ``CREASE_FINE sigma`` (at least 3 edges).
+
+    When the block is thinner than the base scale through its main face (a 1.5 mm coin
+    smoothed at 5 mm), its faces blend at that scale: the outer half of the coin's face leans
+    over to the side and takes the side's bucket, so the face is cut in parts that are
+    integrated apart. A crease is a local property, and a finer scale still keeps a relief's
+    walls with their face (it is several times the relief's height), so the faces are found
+    again there. Thick blocks keep the base scale's faces: there a rounded corner (the deer
+    stone's R 30 mm) is cut where an open scan of the face ends, and a strongly curved face (a
+    dome) is not cut where it turns through 45 degrees.
+    """
+    if _thickness(V, buckets, areas) >= sigma:
+        return buckets, allow
+    el = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
+    fine = max(CREASE_FINE * sigma, 3.0 * float(np.median(el)))
+    if fine >= sigma:
+        return buckets, allow
+    return crease_buckets(V, E, normals, areas, fine, angle=angle)
 
 
 def crease_patches(comp: np.ndarray, ncomp: int, areas: np.ndarray) -> list[np.ndarray]:

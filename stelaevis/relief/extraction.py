@@ -327,6 +327,58 @@ def _pass1_normals(s: _Surface, b: _Base, o: _Options, check) -> np.ndarray:
     return nB
 
 
+#: a face of a block keeps its relief only when the relief's median |height| reaches this many
+#: base scatters of the block's largest face (see :func:`faces_with_relief`)
+FACE_K = 3.0
+
+
+def _largest(patches, areas) -> int:
+    """Index of the patch of most area (a block's scanned face: its noise is the scan's)."""
+    return int(np.argmax([float(areas[idx].sum()) for idx in patches]))
+
+
+def faces_with_relief(h, mask, patches, areas, k=FACE_K):
+    """The relief mask without the faces of a block whose relief is too faint to be carved.
+
+    Each face of a block gets its own mixture, and a mixture separates any two levels, however
+    close: on a clean, modelled side or back the heights of a few hundredths of a mm (the
+    integration's own ripple along the block's edges) come out as "relief". The scan's noise
+    and roughness are those of its largest face: a face keeps its relief only when that
+    relief's median ``|h|`` is at least ``k`` robust scatters of the largest face's base (its
+    non-relief heights), i.e. when it would have been seen there. Returns the mask (a copy, or
+    ``mask`` itself when nothing is dropped).
+    """
+    if patches is None or mask is None or not mask.any():
+        return mask
+    main = patches[_largest(patches, areas)]
+    sb = base_scatter(h[main], ~mask[main])
+    out = mask
+    for idx in patches:
+        mk = mask[idx]
+        if mk.any() and float(np.median(np.abs(h[idx][mk]))) < k * sb:
+            out = out.copy() if out is mask else out
+            out[idx] = False
+    return out
+
+
+def _split(h, s: _Surface, b: _Base, o: _Options):
+    """The tied mixture of passes 1-2 (per face), without the faces whose relief is too faint.
+
+    A faint face must not set the kind either (the kind is that of the face with the largest
+    relief): the mixture is taken again without the faces dropped.
+    """
+    patches = b.patches
+    while True:
+        gm, mask, kind = mixture_split(h, s.areas, patches, o.mode, trim=o.trim, seed=o.seed)
+        kept = faces_with_relief(h, mask, b.patches, s.areas)
+        if kept is mask or patches is None:
+            return gm, kept, kind
+        left = [idx for idx in patches if not (mask[idx].any() and not kept[idx].any())]
+        if not left or len(left) == len(patches):
+            return gm, kept, kind
+        patches = left
+
+
 def _detect(s: _Surface, b: _Base, o: _Options, prog: Progress) -> _Fit:
     """Pass 1 (steps 1-3): base normals, heights, the tied mixture's split."""
     nB = _pass1_normals(s, b, o, prog.check)
@@ -342,7 +394,7 @@ def _detect(s: _Surface, b: _Base, o: _Options, prog: Progress) -> _Fit:
         h = local_rereference(s.Vc, nB, h, s.areas, np.ones(s.n, dtype=bool),
                               2.0 * o.base_scale, b.ncache, **b.bkw)
     # passes 1-2 detect with the tied mixture (robust); ``covariance`` sets the final cut
-    gm, mask, kind = mixture_split(h, s.areas, b.patches, o.mode, trim=o.trim, seed=o.seed)
+    gm, mask, kind = _split(h, s, b, o)
     prog.advance()
     return _Fit(nB, h, sinfo, gm, mask, kind, passes=1)
 
@@ -366,12 +418,12 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
     h = rereference(h, b.comp, b.ncomp, ~excl)
     if o.local_reference:
         h = local_rereference(s.Vc, nB, h, s.areas, ~excl, o.base_scale, b.ncache, **b.bkw)
-    gm, mask, kind = mixture_split(h, s.areas, b.patches, o.mode, trim=o.trim, seed=o.seed)
+    gm, mask, kind = _split(h, s, b, o)
     if o.local_reference and mask is not None and mask.any():
         # once more with the base of this pass (the relief itself, dilated, left out)
         h = local_rereference(s.Vc, nB, h, s.areas, ~dilate(mask, W, 2), o.base_scale,
                               b.ncache, **b.bkw)
-        gm, mask, kind = mixture_split(h, s.areas, b.patches, o.mode, trim=o.trim, seed=o.seed)
+        gm, mask, kind = _split(h, s, b, o)
     prog.advance()
     return _Fit(nB, h, sinfo, gm, mask, kind, passes=2)
 
@@ -428,19 +480,42 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit) -> _Fit:
     if side not in ("raised", "sunken"):
         return fit
     base = ~dilate(seeds, s.W, 2)
-    mask, hinfo = hysteresis_split(h, seeds, side, s.W, b.patches, base=base)
+    # the growth stays on its face: it does not cross a block's creases (a side without
+    # relief of its own has a tiny scatter, and the front's relief would spill onto it)
+    Wg = adjacency(b.Ei, s.n) if b.crease.any() else s.W
+    mask, hinfo = hysteresis_split(h, seeds, side, Wg, b.patches, base=base)
     if o.local_reference and o.two_pass:
         h = local_rereference(s.Vc, fit.nB, h, s.areas, ~dilate(mask, s.W, 2), o.base_scale,
                               b.ncache, **b.bkw)
         seeds = seeds & (h > 0 if side == "raised" else h < 0)
-        mask, hinfo = hysteresis_split(h, seeds, side, s.W, b.patches,
+        mask, hinfo = hysteresis_split(h, seeds, side, Wg, b.patches,
                                        base=~dilate(mask, s.W, 2))
+    mask = _above_main_limit(h, mask, b.patches, s.areas, side, hinfo)
     gm = dict(fit.gm)
     if hinfo["detection_limit_mm"] is not None:
         gm["tau"] = hinfo["detection_limit_mm"] * (1.0 if side == "raised" else -1.0)
     hinfo["seeded_by"] = "mixture" if fit.mask is not None and fit.mask.any() else "noise"
     return _Fit(fit.nB, h, fit.sinfo, gm, mask, kind, passes=fit.passes,
                 covariance="tied", hysteresis=hinfo)
+
+
+def _above_main_limit(h, mask, patches, areas, side, hinfo):
+    """The grown relief of a block's other faces, cut at the main face's detection limit.
+
+    The loose level of a clean, modelled side is a few thousandths of a mm (its own scatter):
+    the growth there would take its ripple for relief. No face detects below the main face's
+    (the face with the largest relief area) loose level: the scan's noise and roughness are
+    the same all round (the main face: the largest, see :func:`faces_with_relief`).
+    """
+    if patches is None or not mask.any():
+        return mask
+    lim = hinfo["loose_mm"][_largest(patches, areas)]
+    sgn = 1.0 if side == "raised" else -1.0
+    out = mask.copy()
+    for idx, lv in zip(patches, hinfo["loose_mm"], strict=True):
+        if lv < lim:
+            out[idx] &= sgn * h[idx] > lim
+    return out
 
 
 def _noise_seeds(s: _Surface, o: _Options, h):

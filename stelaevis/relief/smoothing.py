@@ -274,5 +274,30 @@ def crease_buckets(
     ok = (mag >= 0.1 * mag.max(axis=0)) & ~allow[b][:, present].T
     ok[np.searchsorted(present, b), np.arange(len(V))] = True
     score[~ok] = -np.inf
-    b = present[np.argmax(score, axis=0)]
+    b = connected_to_bucket(b, present[np.argmax(score, axis=0)], E)
     return b, allow
+
+
+def connected_to_bucket(old: np.ndarray, new: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """Keep a vertex's new bucket only where it joins that bucket's own vertices.
+
+    ``new`` moves the vertices of a crease band to the face whose normal they match. A vertex
+    keeps its move only when a mesh path through vertices moved to (or already in) the same
+    bucket joins it to a vertex that was in that bucket before: the band along a block's edge.
+    The steep walls of a carving or a raised letter on the face, whose own normals also match a
+    nearby side, are surrounded by the face's base and stay with the face (else they are cut
+    out of the face's integration and come out as false relief).
+    """
+    from scipy.sparse import coo_matrix, csgraph
+
+    moved = new != old
+    if not moved.any():
+        return new
+    n = len(old)
+    same = new[E[:, 0]] == new[E[:, 1]]
+    Es = E[same]
+    W = coo_matrix((np.ones(len(Es)), (Es[:, 0], Es[:, 1])), shape=(n, n))
+    _, lab = csgraph.connected_components(W, directed=False)
+    anchored = np.zeros(lab.max() + 1, dtype=bool)
+    anchored[lab[new == old]] = True
+    return np.where(anchored[lab], new, old)

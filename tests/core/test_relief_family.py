@@ -11,8 +11,12 @@ import pytest
 from scipy import sparse
 
 from stelaevis import family, relief, synthetic
+from stelaevis._core import meshutil
 from stelaevis._core import names as N
 from stelaevis._core.errors import InvalidParameterError
+from stelaevis.relief.base import crease_split
+from stelaevis.relief.extraction import faces_with_relief
+from stelaevis.relief.smoothing import connected_to_bucket
 from stelaevis.relief.threshold import base_scatter, hysteresis_split
 
 
@@ -129,3 +133,80 @@ def test_closed_equals_open_on_the_carved_face():
     # because the face's border is a crease there: measured 8.8 vs 9.4 mm)
     assert relief.relief_info(oc)["base_scale_mm"] == pytest.approx(
         relief.relief_info(oo)["base_scale_mm"], rel=0.15)
+
+
+def test_crease_band_moves_only_along_the_edge():
+    """A vertex moved to another face's bucket keeps the move only when joined, through moved
+    vertices, to that face (the band along the edge); an island (the wall of a letter on the
+    face, facing like a side) goes back to the face."""
+    old = np.array([5] * 7 + [0] * 3)            # a path: 0-6 the face, 7-9 the side
+    new = old.copy()
+    new[[2, 3, 6]] = 0                           # 6: the edge row; 2-3: an island
+    E = np.column_stack([np.arange(9), np.arange(1, 10)])
+    expect = old.copy()
+    expect[6] = 0
+    np.testing.assert_array_equal(connected_to_bucket(old, new, E), expect)
+    # nothing moved: returned as is
+    np.testing.assert_array_equal(connected_to_bucket(old, old, E), old)
+
+
+def test_faint_faces_drop_their_relief():
+    """A face keeps its relief only when that relief's median |h| reaches 3 base scatters of
+    the face with the most relief: a clean side's 0.05 mm ripple is dropped, a carved side's
+    0.8 mm relief is kept."""
+    rng = np.random.default_rng(1)
+    h = np.concatenate([rng.normal(0.0, 0.1, 1000), rng.normal(0.0, 0.001, 1000),
+                        rng.normal(0.0, 0.1, 1000)])
+    mask = np.zeros(3000, dtype=bool)
+    for lo, depth in ((0, -1.0), (1000, -0.05), (2000, -0.8)):
+        h[lo:lo + 100] = depth
+        mask[lo:lo + 100] = True
+    patches = [np.arange(0, 1000), np.arange(1000, 2000), np.arange(2000, 3000)]
+    out = faces_with_relief(h, mask, patches, np.ones(3000))
+    expect = mask.copy()
+    expect[1000:1100] = False
+    np.testing.assert_array_equal(out, expect)
+    assert faces_with_relief(h, mask, None, np.ones(3000)) is mask      # one face: as is
+
+
+def test_thin_disc_face_is_one_patch():
+    """The closed coin (1.5 mm thick, base scale 5.4 mm): at the base scale the outer half of the
+    face leans to the side; the faces found again at a quarter of it keep the whole face (but
+    its outermost 0.5 mm) in one bucket, cut from the side and the back."""
+    m = family.build("coin", "closed")
+    V, F = meshutil.triangles(m)
+    V = V - V.mean(axis=0)
+    E = relief._edge_list(F, len(V))
+    b, allow, crease = crease_split(V, E, meshutil.vertex_normals(V, F),
+                                    meshutil.vertex_areas(V, F), 5.4, 30.0, {})
+    fi = np.asarray(m.point_data[family.FRONT_INDEX])
+    r = np.linalg.norm(V[:, :2] - V[fi >= 0, :2].mean(axis=0), axis=1)
+    inner = (fi >= 0) & (r < 9.5)
+    assert allow is not None and crease.any()
+    face = np.bincount(b[inner]).argmax()
+    assert np.all(b[inner] == face)
+    assert not allow[face, b[fi < 0]].any()      # side and back cut from the face
+
+
+def _closed_vs_open(name):
+    op, cl = family.build(name, "open"), family.build(name, "closed")
+    oo, oc = relief.extract_relief(op), relief.extract_relief(cl)
+    fi = np.asarray(cl.point_data[family.FRONT_INDEX])
+    on = fi >= 0
+    mo = np.asarray(oo.point_data[N.RELIEF_MASK]).astype(bool)[fi[on]]
+    mc = np.asarray(oc.point_data[N.RELIEF_MASK]).astype(bool)
+    dh = np.asarray(oo.point_data[N.RELIEF_HEIGHT])[fi[on]] - np.asarray(
+        oc.point_data[N.RELIEF_HEIGHT])[on]
+    truth = np.asarray(cl.point_data[N.RELIEF_MASK_TRUE]).astype(bool)
+    return {"agree": _iou(mo, mc[on]), "dh": float(np.median(np.abs(dh))),
+            "off": int((mc & ~on & ~truth).sum()), "iou": _iou(mc, truth)}
+
+
+@pytest.mark.slow
+def test_closed_seal_equals_open():
+    """The seal on a 10 mm slab (closed): the face's relief walls stay with the face (they were
+    cut out of it and the whole face read as sunken, IoU 0), so the closed slab gets the open
+    face's mask (IoU >= 0.98) and heights (median |dh| <= 0.1 mm), no relief off the face."""
+    r = _closed_vs_open("seal")
+    assert r["agree"] >= 0.98 and r["dh"] <= 0.1, r
+    assert r["off"] == 0 and r["iou"] >= 0.85, r
