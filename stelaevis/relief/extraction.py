@@ -60,7 +60,11 @@ from stelaevis.relief.base import (
 from stelaevis.relief.heights import integrate_heights, local_rereference, rereference
 from stelaevis.relief.regions import clean_regions, dilate, label_regions
 from stelaevis.relief.scale import auto_base_scale, min_area_default
-from stelaevis.relief.smoothing import crease_buckets, smooth_normals  # noqa: F401 (public here)
+from stelaevis.relief.smoothing import (  # noqa: F401 (public here)
+    crease_buckets,
+    facing_bucket,
+    smooth_normals,
+)
 from stelaevis.relief.table import (  # noqa: F401 (public here)
     INFO_KEY,
     TABLE_COLUMNS,
@@ -303,6 +307,12 @@ def _set_up_base(s: _Surface, o: _Options) -> _Base:
     scales, floor = np.full(n, base_scale), None
     if o.adaptive:
         scales, floor = adaptive_scales(s.V, E, s.ecount, crease, ell, base_scale)
+    if crease.any():
+        # so do the steep walls of a face's relief (their own normal faces another bucket than
+        # their face) within sigma_B of a crease: there a relief's outer wall may belong to the
+        # side (a coin's rim), and its inner wall alone would tilt the face's normals at the
+        # small scales near the crease (an open scan keeps both walls, which cancel)
+        vw[(facing_bucket(s.vn) != buckets) & (scales < base_scale / 2.0)] = 0.0
     return _Base(ladder=ladder, scales=scales, floor=floor, buckets=buckets, allow=allow,
                  crease=crease, Ei=Ei, comp=comp, ncomp=ncomp, patches=patches, vw=vw,
                  ncache=ncache, scache={})

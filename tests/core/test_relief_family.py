@@ -14,6 +14,7 @@ from stelaevis import family, relief, synthetic
 from stelaevis._core import meshutil
 from stelaevis._core import names as N
 from stelaevis._core.errors import InvalidParameterError
+from stelaevis.relief._mesh import edge_list
 from stelaevis.relief.base import crease_split
 from stelaevis.relief.extraction import faces_with_relief
 from stelaevis.relief.smoothing import connected_to_bucket
@@ -176,7 +177,7 @@ def test_thin_disc_face_is_one_patch():
     m = family.build("coin", "closed")
     V, F = meshutil.triangles(m)
     V = V - V.mean(axis=0)
-    E = relief._edge_list(F, len(V))
+    E = edge_list(F, len(V))
     b, allow, crease = crease_split(V, E, meshutil.vertex_normals(V, F),
                                     meshutil.vertex_areas(V, F), 5.4, 30.0, {})
     fi = np.asarray(m.point_data[family.FRONT_INDEX])
