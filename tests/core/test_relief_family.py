@@ -204,10 +204,26 @@ def _closed_vs_open(name):
 
 
 @pytest.mark.slow
-def test_closed_seal_equals_open():
-    """The seal on a 10 mm slab (closed): the face's relief walls stay with the face (they were
-    cut out of it and the whole face read as sunken, IoU 0), so the closed slab gets the open
-    face's mask (IoU >= 0.98) and heights (median |dh| <= 0.1 mm), no relief off the face."""
-    r = _closed_vs_open("seal")
-    assert r["agree"] >= 0.98 and r["dh"] <= 0.1, r
+@pytest.mark.parametrize("name,agree_min", [("seal", 0.98), ("coin", 0.88)])
+def test_closed_thin_block_equals_open(name, agree_min):
+    """Thin closed members against their open face: the seal on a 10 mm slab (its letters'
+    walls were cut out of the face, which then read as sunken: IoU 0) and the 1.5 mm coin (its
+    face leaned to the side at the base scale, and its rim's lone inner wall tilted the
+    normals: IoU 0.29). Mask agreement on the face (seal >= 0.98, the target; coin >= 0.88,
+    measured 0.908: its rim's outer wall belongs to the side when closed), median |dh| <= 0.1
+    mm, no relief off the face, IoU with the truth >= 0.85."""
+    r = _closed_vs_open(name)
+    assert r["agree"] >= agree_min and r["dh"] <= 0.1, r
     assert r["off"] == 0 and r["iou"] >= 0.85, r
+
+
+@pytest.mark.slow
+def test_closed_wavy_stela_no_relief_off_the_face():
+    """Issue 14's stela closed: the clean sides and back got relief of their own (a mixture
+    separates their few-hundredths-of-a-mm ripple) and the front's grew onto them (388 vertices
+    off the face). A face's relief must reach 3 base scatters of the largest face, and the
+    growth stays on its face: none off the face, the face's mask as open (IoU >= 0.97,
+    measured 0.981)."""
+    r = _closed_vs_open("stela_wavy")
+    assert r["off"] == 0, r
+    assert r["agree"] >= 0.97 and r["dh"] <= 0.1, r
