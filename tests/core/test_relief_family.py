@@ -11,8 +11,13 @@ import pytest
 from scipy import sparse
 
 from stelaevis import family, relief, synthetic
+from stelaevis._core import meshutil
 from stelaevis._core import names as N
 from stelaevis._core.errors import InvalidParameterError
+from stelaevis.relief._mesh import edge_list
+from stelaevis.relief.base import crease_split
+from stelaevis.relief.extraction import faces_with_relief
+from stelaevis.relief.smoothing import connected_to_bucket
 from stelaevis.relief.threshold import base_scatter, hysteresis_split
 
 
@@ -227,3 +232,96 @@ def test_rough_and_clean_members_open(name, iou_min):
     out = relief.extract_relief(m)
     iou = _iou(out.point_data[N.RELIEF_MASK], m.point_data[N.RELIEF_MASK_TRUE])
     assert iou >= iou_min, iou
+
+
+def test_crease_band_moves_only_along_the_edge():
+    """A vertex moved to another face's bucket keeps the move only when joined, through moved
+    vertices, to that face (the band along the edge); an island (the wall of a letter on the
+    face, facing like a side) goes back to the face."""
+    old = np.array([5] * 7 + [0] * 3)            # a path: 0-6 the face, 7-9 the side
+    new = old.copy()
+    new[[2, 3, 6]] = 0                           # 6: the edge row; 2-3: an island
+    E = np.column_stack([np.arange(9), np.arange(1, 10)])
+    expect = old.copy()
+    expect[6] = 0
+    np.testing.assert_array_equal(connected_to_bucket(old, new, E), expect)
+    # nothing moved: returned as is
+    np.testing.assert_array_equal(connected_to_bucket(old, old, E), old)
+
+
+def test_faint_faces_drop_their_relief():
+    """A face keeps its relief only when that relief's median |h| reaches 3 base scatters of
+    the face with the most relief: a clean side's 0.05 mm ripple is dropped, a carved side's
+    0.8 mm relief is kept."""
+    rng = np.random.default_rng(1)
+    h = np.concatenate([rng.normal(0.0, 0.1, 1000), rng.normal(0.0, 0.001, 1000),
+                        rng.normal(0.0, 0.1, 1000)])
+    mask = np.zeros(3000, dtype=bool)
+    for lo, depth in ((0, -1.0), (1000, -0.05), (2000, -0.8)):
+        h[lo:lo + 100] = depth
+        mask[lo:lo + 100] = True
+    patches = [np.arange(0, 1000), np.arange(1000, 2000), np.arange(2000, 3000)]
+    out = faces_with_relief(h, mask, patches, np.ones(3000))
+    expect = mask.copy()
+    expect[1000:1100] = False
+    np.testing.assert_array_equal(out, expect)
+    assert faces_with_relief(h, mask, None, np.ones(3000)) is mask      # one face: as is
+
+
+def test_thin_disc_face_is_one_patch():
+    """The closed coin (1.5 mm thick, base scale 5.4 mm): at the base scale the outer half of the
+    face leans to the side; the faces found again at a quarter of it keep the whole face (but
+    its outermost 0.5 mm) in one bucket, cut from the side and the back."""
+    m = family.build("coin", "closed")
+    V, F = meshutil.triangles(m)
+    V = V - V.mean(axis=0)
+    E = edge_list(F, len(V))
+    b, allow, crease = crease_split(V, E, meshutil.vertex_normals(V, F),
+                                    meshutil.vertex_areas(V, F), 5.4, 30.0, {})
+    fi = np.asarray(m.point_data[family.FRONT_INDEX])
+    r = np.linalg.norm(V[:, :2] - V[fi >= 0, :2].mean(axis=0), axis=1)
+    inner = (fi >= 0) & (r < 9.5)
+    assert allow is not None and crease.any()
+    face = np.bincount(b[inner]).argmax()
+    assert np.all(b[inner] == face)
+    assert not allow[face, b[fi < 0]].any()      # side and back cut from the face
+
+
+def _closed_vs_open(name):
+    op, cl = family.build(name, "open"), family.build(name, "closed")
+    oo, oc = relief.extract_relief(op), relief.extract_relief(cl)
+    fi = np.asarray(cl.point_data[family.FRONT_INDEX])
+    on = fi >= 0
+    mo = np.asarray(oo.point_data[N.RELIEF_MASK]).astype(bool)[fi[on]]
+    mc = np.asarray(oc.point_data[N.RELIEF_MASK]).astype(bool)
+    dh = np.asarray(oo.point_data[N.RELIEF_HEIGHT])[fi[on]] - np.asarray(
+        oc.point_data[N.RELIEF_HEIGHT])[on]
+    truth = np.asarray(cl.point_data[N.RELIEF_MASK_TRUE]).astype(bool)
+    return {"agree": _iou(mo, mc[on]), "dh": float(np.median(np.abs(dh))),
+            "off": int((mc & ~on & ~truth).sum()), "iou": _iou(mc, truth)}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name,agree_min", [("seal", 0.98), ("coin", 0.88)])
+def test_closed_thin_block_equals_open(name, agree_min):
+    """Thin closed members against their open face: the seal on a 10 mm slab (its letters'
+    walls were cut out of the face, which then read as sunken: IoU 0) and the 1.5 mm coin (its
+    face leaned to the side at the base scale, and its rim's lone inner wall tilted the
+    normals: IoU 0.29). Mask agreement on the face (seal >= 0.98, the target; coin >= 0.88,
+    measured 0.908: its rim's outer wall belongs to the side when closed), median |dh| <= 0.1
+    mm, no relief off the face, IoU with the truth >= 0.85."""
+    r = _closed_vs_open(name)
+    assert r["agree"] >= agree_min and r["dh"] <= 0.1, r
+    assert r["off"] == 0 and r["iou"] >= 0.85, r
+
+
+@pytest.mark.slow
+def test_closed_wavy_stela_no_relief_off_the_face():
+    """Issue 14's stela closed: the clean sides and back got relief of their own (a mixture
+    separates their few-hundredths-of-a-mm ripple) and the front's grew onto them (388 vertices
+    off the face). A face's relief must reach 3 base scatters of the largest face, and the
+    growth stays on its face: none off the face, the face's mask as open (IoU >= 0.97,
+    measured 0.981)."""
+    r = _closed_vs_open("stela_wavy")
+    assert r["off"] == 0, r
+    assert r["agree"] >= 0.97 and r["dh"] <= 0.1, r
