@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import traceback
 
-from PySide6.QtCore import QObject, Qt
+from PySide6.QtCore import QObject, Qt, QThread, Signal
 from PySide6.QtWidgets import (
     QButtonGroup,
     QCheckBox,
@@ -35,6 +35,26 @@ from stelaevis._core.errors import (
     MeshFileError,
     StelaevisError,
 )
+
+
+class PreviewJob(QThread):
+    """Run ``fn()`` off the GUI thread; ``result`` carries (ok, value).
+
+    The previews of the document dialogs (plate, tracing): a short computation whose result
+    or exception the dialog shows.
+    """
+
+    result = Signal(bool, object)
+
+    def __init__(self, fn, parent=None):
+        super().__init__(parent)
+        self._fn = fn
+
+    def run(self) -> None:  # noqa: D102 - QThread API
+        try:
+            self.result.emit(True, self._fn())
+        except Exception as exc:  # noqa: BLE001 - shown in the dialog
+            self.result.emit(False, exc)
 
 
 class UnitsDialog(QDialog):

@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 
 import numpy as np
-from PySide6.QtCore import Qt, QThread, Signal
+from PySide6.QtCore import Qt, Signal
 from PySide6.QtGui import QImage, QPixmap
 from PySide6.QtWidgets import (
     QCheckBox,
@@ -35,6 +35,7 @@ from PySide6.QtWidgets import (
 )
 
 from stelaevis.gui import services
+from stelaevis.gui.dialogs import PreviewJob
 
 #: scales offered (paper mm per object mm)
 SCALES = ((1.0, "1:1"), (0.5, "1:2"), (0.2, "1:5"), (0.1, "1:10"), (0.05, "1:20"),
@@ -45,22 +46,6 @@ PREVIEW_DPI = 36.0
 FRAME_ACTOR = "orient_frame"
 #: the layers the library computes when missing
 COMPUTED = ("vo", "curvature_color")
-
-
-class _Job(QThread):
-    """Run ``fn()`` off the GUI thread; ``result`` carries (ok, value)."""
-
-    result = Signal(bool, object)
-
-    def __init__(self, fn, parent=None):
-        super().__init__(parent)
-        self._fn = fn
-
-    def run(self) -> None:  # noqa: D102 - QThread API
-        try:
-            self.result.emit(True, self._fn())
-        except Exception as exc:  # noqa: BLE001 - shown in the dialog
-            self.result.emit(False, exc)
 
 
 def sheet_image(plate, sheet: int = 0, dpi: float = PREVIEW_DPI) -> np.ndarray:
@@ -115,7 +100,7 @@ class PlateDialog(QDialog):
         self.frame: dict | None = None
         self.plate = None
         self.error: Exception | None = None
-        self._jobs: list[_Job] = []
+        self._jobs: list[PreviewJob] = []
         self._up: np.ndarray | None = None
         self._front: np.ndarray | None = None
         self._pending = False
@@ -318,7 +303,7 @@ class PlateDialog(QDialog):
 
     # --- plumbing --------------------------------------------------------------------------
     def _run(self, fn, slot) -> None:
-        job = _Job(fn, self)
+        job = PreviewJob(fn, self)
         job.result.connect(slot)
         self._jobs.append(job)
         job.start()

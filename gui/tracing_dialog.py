@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 
 import numpy as np
-from PySide6.QtCore import Qt, QThread, QTimer, Signal
+from PySide6.QtCore import Qt, QTimer, Signal
 from PySide6.QtGui import QImage, QPixmap
 from PySide6.QtWidgets import (
     QButtonGroup,
@@ -38,7 +38,7 @@ from PySide6.QtWidgets import (
 
 from stelaevis import registry
 from stelaevis.gui import services
-from stelaevis.gui.dialogs import folder_field, ok_cancel
+from stelaevis.gui.dialogs import PreviewJob, folder_field, ok_cancel
 
 __all__ = ["CURRENT_VIEW", "TracingDialog", "export_tracing", "mask_choices",
            "open_tracing_dialog"]
@@ -86,22 +86,6 @@ def mask_mesh(ctrl, key: tuple[str | None, str]):
     return ctrl.doc.layer(lay_id).data
 
 
-class _Job(QThread):
-    """Run ``fn()`` off the GUI thread; ``result`` carries (ok, value)."""
-
-    result = Signal(bool, object)
-
-    def __init__(self, fn, parent=None):
-        super().__init__(parent)
-        self._fn = fn
-
-    def run(self) -> None:  # noqa: D102 - QThread API
-        try:
-            self.result.emit(True, self._fn())
-        except Exception as exc:  # noqa: BLE001 - shown in the dialog
-            self.result.emit(False, exc)
-
-
 class TracingDialog(QDialog):
     """Options and preview of a tracing; Export writes ``<base>.svg``, ``.png`` and ``.json``.
 
@@ -128,7 +112,7 @@ class TracingDialog(QDialog):
         self.tracing = None              # the preview's tracing
         self.error: Exception | None = None
         self.overwrite = False
-        self._jobs: list[_Job] = []
+        self._jobs: list[PreviewJob] = []
         self._running = False
         self._pending = False
         self._generation = 0
@@ -468,7 +452,7 @@ class TracingDialog(QDialog):
 
     # --- plumbing --------------------------------------------------------------------------
     def _run(self, fn, slot) -> None:
-        job = _Job(fn, self)
+        job = PreviewJob(fn, self)
         job.result.connect(slot)
         self._jobs.append(job)
         job.start()
