@@ -116,6 +116,8 @@ class _Options:
     solver: str
     seed: int
     method: str = "hysteresis"
+    #: the scale (mm) at which a block's faces are found (step 0); None: ``base_scale``
+    crease_scale: float | None = None
 
     @property
     def trim(self) -> str | None:
@@ -170,6 +172,8 @@ class _Base:
     vw: np.ndarray
     ncache: dict
     scache: dict
+    #: the relief mask of pass 1 (each face's own detection), once found
+    first: np.ndarray | None = None
 
     @property
     def bkw(self) -> dict:
@@ -211,12 +215,47 @@ def _auto_scale(V, F, E, ecount, ell, areas, crease_angle, seed, vn=None):
     vertex is weighted by its distance to the nearest border or crease vertex (see
     :func:`~stelaevis.relief.scale.auto_base_scale`).
     """
-    from scipy.spatial import cKDTree
-
     Vc = V - V.mean(axis=0)
     vn = meshutil.vertex_normals(V, F) if vn is None else vn
     diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
     s_p = max(min(8.0, diag / 20.0), 2.0 * ell)
+    seen = []
+    for _ in range(FACE_ROUNDS):
+        sigma, info, face_n = _scale_space(Vc, E, ecount, vn, areas, s_p, crease_angle, seed)
+        seen.append(float(s_p))
+        if face_n is None or sigma <= s_p:
+            break
+        # a closed block: its faces are those of the extraction's scale, not of the provisional
+        # one (a rounded corner that a larger scale cuts, as an open scan of the face ends there)
+        if _largest_face(Vc, E, vn, areas, sigma, crease_angle) >= (1.0 - FACE_SAME) * face_n:
+            break
+        s_p = sigma
+    info["crease_scales_mm"] = seen
+    return sigma, info
+
+
+#: a closed block's scale-space is taken again (at most this many times) on its largest face as
+#: found at the chosen scale, while that face shrinks by more than FACE_SAME of its vertices
+FACE_ROUNDS = 3
+FACE_SAME = 0.05
+
+
+def _largest_face(Vc, E, vn, areas, sigma, crease_angle) -> int:
+    """Vertex count of the largest part between the creases found at ``sigma``."""
+    _, _, crease = crease_split(Vc, E, vn, areas, sigma, crease_angle, {})
+    nf, face = csgraph.connected_components(adjacency(E[~crease], len(Vc)), directed=False)
+    return int(np.bincount(face, minlength=nf).max())
+
+
+def _scale_space(Vc, E, ecount, vn, areas, s_p, crease_angle, seed):
+    """One scale-space with the creases found at ``s_p``.
+
+    Returns the scale, its record and, on a closed block, the vertex count of the face that set
+    it (else None).
+    """
+    from scipy.spatial import cKDTree
+
+    V = Vc
     buckets, allow, crease = crease_split(Vc, E, vn, areas, s_p, crease_angle, {})
     # fragments (scan debris: components under 5 % of the area) neither count nor cut
     ncomp, comp = csgraph.connected_components(adjacency(E, len(V)), directed=False)
@@ -242,16 +281,18 @@ def _auto_scale(V, F, E, ecount, ell, areas, crease_angle, seed, vn=None):
         def dE(rows, upto):
             return tree.query(Vc[rows], k=1, distance_upper_bound=upto)[0]
     w = np.where(big, areas, 0.0)
+    face_n = None
     if crease.any() and not ((ecount == 1) & big[E[:, 0]]).any():
         # a closed block: the face with the most vertices (the scanned, carved one; a closed
         # model's sides and back are meshed coarser) sets the scale, as it would scanned alone
         nf, face = csgraph.connected_components(adjacency(E[~crease], len(V)), directed=False)
         counts = np.bincount(face[big], minlength=nf)
         w = np.where(face == int(np.argmax(counts)), w, 0.0)
+        face_n = int(counts.max())
     el = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
-    return auto_base_scale(Vc, vn, w, float(np.median(el)), edge_distance=dE,
-                           buckets=buckets,
-                           allow=allow, seed=seed)
+    sigma, info = auto_base_scale(Vc, vn, w, float(np.median(el)), edge_distance=dE,
+                                  buckets=buckets, allow=allow, seed=seed)
+    return sigma, info, face_n
 
 
 def _surface(mesh, base_scale, min_area, seed=0, crease_angle=30.0
@@ -309,8 +350,10 @@ def _set_up_base(s: _Surface, o: _Options) -> _Base:
     ladder = [base_scale, base_scale / 2.0, base_scale / 4.0] if o.adaptive else [base_scale]
     ladder = [sc for sc in ladder if sc >= 1.5 * ell] or [base_scale]
     ncache: dict = {}
-    buckets, allow, crease = crease_split(s.Vc, E, s.vn, areas, ladder[0], o.crease_angle,
-                                          ncache)
+    cs = ladder[0] if o.crease_scale is None else float(o.crease_scale)
+    # the smoothing cache keeps the grid (and sums) of the crease scale as the ladder's first
+    buckets, allow, crease = crease_split(s.Vc, E, s.vn, areas, cs, o.crease_angle,
+                                          ncache if cs == ladder[0] else {})
     Ei = E[~crease]
     ncomp, comp = csgraph.connected_components(adjacency(Ei, n), directed=False)
     patches = crease_patches(comp, ncomp, areas) if crease.any() else None
@@ -679,6 +722,7 @@ def _annotated(mesh, o: _Options, s: _Surface, b: _Base, fit: _Fit, h, mask, reg
     info = {
         "kind": fit.kind, "threshold_mm": tau, "mixture": fit.gm, "covariance": fit.covariance,
         "patches": 1 if b.patches is None else len(b.patches), "base_scale_mm": o.base_scale,
+        "crease_scale_mm": o.base_scale if o.crease_scale is None else o.crease_scale,
         "ladder_mm": b.ladder, "passes": fit.passes, "min_area_mm2": o.min_area,
         "mean_edge_mm": s.ell, "solver": fit.sinfo, "regions": len(table),
         "relief_area_mm2": float(sum(row["area_mm2"] for row in table)),
@@ -698,12 +742,28 @@ def _annotated(mesh, o: _Options, s: _Surface, b: _Base, fit: _Fit, h, mask, reg
     return out
 
 
+def _scale_face(mask, b: _Base) -> np.ndarray:
+    """The relief on the surface that chose the base scale: all of it, or a block's largest face.
+
+    On a block (the face of most vertices, as in :func:`_auto_scale`: the scanned, carved one)
+    the face's relief counts only where its own pass-1 mixture found some: an open scan of the
+    face that finds nothing in pass 1 stops there, while on the block the other faces' relief
+    takes it into pass 2.
+    """
+    if b.patches is None:
+        return mask
+    idx = max(b.patches, key=len)
+    first = np.zeros(len(mask), dtype=bool) if b.first is None else b.first
+    return mask[idx] & first[idx].any()
+
+
 def _pipeline(s: _Surface, o: _Options, prog: Progress):
     """Steps 0-5 at one base scale: ``(base, fit, h, mask, region, tau, table)``."""
     s.Vc = s.vn = s.W = None
     b = _set_up_base(s, o)                                      # step 0: scales, creases
     prog.advance()
     fit = _detect(s, b, o, prog)                                # pass 1: steps 1-3
+    b.first = fit.mask
     if o.two_pass and fit.mask is not None and fit.mask.any():
         fit = _refine(s, b, o, fit, prog)                       # pass 2: step 4
     if o.method == "hysteresis":
@@ -852,10 +912,14 @@ def extract_relief(
     with Progress(2 * steps if retry else steps, "relief extraction", progress_bar=progress_bar,
                   progress=progress) as prog:
         b, fit, h, mask, region, tau, table = _pipeline(s, o, prog)
-        if retry and not mask.any():
-            # nothing at the chosen scale: the base's curvature may swamp the relief there
-            # (a bumpy natural panel); try the scale where it does not yet
-            o = replace(o, base_scale=float(cap))
+        if retry and not _scale_face(mask, b).any():
+            # nothing at the chosen scale on the surface that chose it (an open scan; a closed
+            # block's largest face, as if scanned alone): the base's curvature may swamp the
+            # relief there (a bumpy natural panel, a rounded stone); try the scale where it does
+            # not yet. A block keeps the faces found at the chosen scale (a rounded corner is
+            # cut there, where the open scan of the face ends)
+            o = replace(o, base_scale=float(cap),
+                        crease_scale=None if b.patches is None else o.base_scale)
             chosen["fallback"] = "curvature_cap"
             b, fit, h, mask, region, tau, table = _pipeline(s, o, prog)
         prog.advance(prog.total - prog.done)

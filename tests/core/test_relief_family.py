@@ -325,3 +325,33 @@ def test_closed_wavy_stela_no_relief_off_the_face():
     r = _closed_vs_open("stela_wavy")
     assert r["off"] == 0, r
     assert r["agree"] >= 0.97 and r["dh"] <= 0.1, r
+
+
+@pytest.mark.slow
+def test_closed_rounded_prism_equals_open():
+    """The deer stone (a rounded prism carved on all four faces) closed against its front face.
+
+    The closed stone chose its scale on the whole tube (the provisional 8 mm scale does not cut
+    its R 30 mm corners), 16 mm, where its open face chooses 27.9 mm, finds nothing and falls
+    back to the 8 mm curvature cap: mask IoU on the face 0.940, median |dh| 0.022 mm, height
+    error 0.182 mm. Now its scale-space is taken again on its largest face as cut at the chosen
+    scale (the open scan's face), and the fallback follows the same rule as the open scan's
+    (nothing found by that face's own pass 1), keeping the faces found at the chosen scale.
+    Targets of issue 14: agreement >= 0.98 (measured 0.987), |dh| <= 0.1 mm (0.006), height
+    error on carvings deeper than 1 mm <= 0.15 mm (0.105), IoU with the truth >= 0.85 (0.870).
+    The false relief on the other faces beside their carvings (683 vertices before) drops to
+    452 (bound 550: the base's fit where a flat side meets its rounded corner)."""
+    r = _closed_vs_open("deer_stone")
+    assert r["agree"] >= 0.98 and r["dh"] <= 0.1, r
+    assert r["iou"] >= 0.85 and r["off"] <= 550, r
+    cl = family.build("deer_stone", "closed")
+    out = relief.extract_relief(cl)
+    info = relief.relief_info(out)
+    assert info["chosen"]["fallback"] == "curvature_cap"
+    ss = info["chosen"]["scale_space"]
+    assert len(ss["crease_scales_mm"]) == 2              # the face taken again once
+    assert info["base_scale_mm"] == pytest.approx(ss["curvature_cap_mm"])
+    assert info["crease_scale_mm"] == pytest.approx(ss["chosen_mm"])
+    th = np.asarray(cl.point_data[N.TRUE_HEIGHT])
+    deep = np.abs(th) > 1.0
+    assert np.median(np.abs(np.asarray(out.point_data[N.RELIEF_HEIGHT])[deep] - th[deep])) <= 0.15
