@@ -742,15 +742,17 @@ def _annotated(mesh, o: _Options, s: _Surface, b: _Base, fit: _Fit, h, mask, reg
     return out
 
 
-def _scale_face(mask, b: _Base) -> np.ndarray:
+def _scale_face(mask, b: _Base, block: bool) -> np.ndarray:
     """The relief on the surface that chose the base scale: all of it, or a block's largest face.
 
-    On a block (the face of most vertices, as in :func:`_auto_scale`: the scanned, carved one)
-    the face's relief counts only where its own pass-1 mixture found some: an open scan of the
-    face that finds nothing in pass 1 stops there, while on the block the other faces' relief
-    takes it into pass 2.
+    On a closed block (``block``: faces between creases and no open edge; the face of most
+    vertices, as in :func:`_auto_scale`: the scanned, carved one) the face's relief counts only
+    where its own pass-1 mixture found some: an open scan of the face that finds nothing in
+    pass 1 stops there, while on the block the other faces' relief takes it into pass 2. An
+    open mesh with creases (a scanned bowl whose birds are not on its largest part) keeps all
+    of its relief.
     """
-    if b.patches is None:
+    if b.patches is None or not block:
         return mask
     idx = max(b.patches, key=len)
     first = np.zeros(len(mask), dtype=bool) if b.first is None else b.first
@@ -912,14 +914,15 @@ def extract_relief(
     with Progress(2 * steps if retry else steps, "relief extraction", progress_bar=progress_bar,
                   progress=progress) as prog:
         b, fit, h, mask, region, tau, table = _pipeline(s, o, prog)
-        if retry and not _scale_face(mask, b).any():
+        block = b.patches is not None and not bool((s.ecount == 1).any())
+        if retry and not _scale_face(mask, b, block).any():
             # nothing at the chosen scale on the surface that chose it (an open scan; a closed
             # block's largest face, as if scanned alone): the base's curvature may swamp the
             # relief there (a bumpy natural panel, a rounded stone); try the scale where it does
             # not yet. A block keeps the faces found at the chosen scale (a rounded corner is
             # cut there, where the open scan of the face ends)
             o = replace(o, base_scale=float(cap),
-                        crease_scale=None if b.patches is None else o.base_scale)
+                        crease_scale=o.base_scale if block else None)
             chosen["fallback"] = "curvature_cap"
             b, fit, h, mask, region, tau, table = _pipeline(s, o, prog)
         prog.advance(prog.total - prog.done)

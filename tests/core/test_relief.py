@@ -323,3 +323,35 @@ def test_cancel_reaches_the_solver_iterations(square):
     with pytest.raises(Cancelled):
         relief.extract_relief(square, progress=stop)
     assert len(calls) == k + 1 and calls[-1] == pytest.approx(0.2)
+
+
+def test_birdbath_defaults_give_the_two_birds_raised(shared_scan):
+    """The real SfM bird bath (18.8 k vertices, open, 97 components, creases at its rims): with
+    the defaults the two carved birds are the two largest raised regions and nothing else is
+    large (issue 14). The birds rise above the rim (z > 98 mm in the file's frame; their zone:
+    within 12 mm of such a vertex). Measured: scale 32 mm, regions of 7,501 and 5,415 mm², the
+    next 67 mm²; an open mesh's largest part between creases (the bowl) carries no relief here, so
+    the closed-block fallback rule must not apply to it (it gave 16 mm and 5,879 / 3,624 mm²)."""
+    import warnings
+
+    import stelaevis
+    from stelaevis.relief import relief_info, relief_table
+
+    path = shared_scan("birdbath_carved_birds_nikolov_sfm.vtp")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        mesh = stelaevis.read(path, units="mm")
+        out = relief.extract_relief(mesh)
+    info = relief_info(out)
+    assert info["kind"] == "raised"
+    table = sorted(relief_table(out), key=lambda r: -r["area_mm2"])
+    assert len(table) >= 2
+    a1, a2 = table[0]["area_mm2"], table[1]["area_mm2"]
+    assert a1 > 4000.0 and a2 > 4000.0, (a1, a2)
+    assert all(r["area_mm2"] < 0.1 * a2 for r in table[2:]), [r["area_mm2"] for r in table[:4]]
+    V = np.asarray(out.points)
+    bird = cKDTree(V[V[:, 2] > 98.0]).query(V)[0] < 12.0
+    region = np.asarray(out.point_data[N.RELIEF_REGION])
+    for row in table[:2]:
+        on = region == row["region"]
+        assert bird[on].mean() > 0.6, (row["region"], bird[on].mean())
