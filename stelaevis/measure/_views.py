@@ -404,6 +404,21 @@ def _check_pixel_margin(pixel, margin_px) -> tuple[float, int]:
     return pixel, margin_px
 
 
+def pixel_origins(s: slice, W: int, u0: float, v0: float, pixel: float, a_u, a_v,
+                  start) -> np.ndarray:
+    """Origins (k, 3) of the orthographic rays through the centres of pixels ``s`` (row-major).
+
+    The raster is ``W`` pixels wide, its top-left corner at (u0, v0) in the view plane spanned
+    by the unit axes ``a_u`` (right) and ``a_v`` (up); ``start`` is the point of the view plane
+    at (u, v) = (0, 0), moved back along the view direction (``center - D d``).
+    """
+    row, col = np.divmod(np.arange(s.start, s.stop), W)
+    orig = np.outer(u0 + (col + 0.5) * pixel, a_u)
+    orig += np.outer(v0 - (row + 0.5) * pixel, a_v)
+    orig += start
+    return orig
+
+
 def cast_views(mesh: pv.PolyData, *, pixel: float, sides: str | Sequence[str] = (),
                directions: Sequence[ArrayLike] | None = None,
                layer: str | Sequence[str] | None = None, margin_px: int = 2,
@@ -483,12 +498,7 @@ def cast_views(mesh: pv.PolyData, *, pixel: float, sides: str | Sequence[str] = 
                 else:
                     lay[k] = np.zeros(shape, arr.dtype)
             for s in chunked(n, RAY_CHUNK, prog):
-                row, col = np.divmod(np.arange(s.start, s.stop), W)
-                uu = u0 + (col + 0.5) * pixel
-                vv = v0 - (row + 0.5) * pixel
-                orig = np.outer(uu, a_u)
-                orig += np.outer(vv, a_v)
-                orig += center - D * d
+                orig = pixel_origins(s, W, u0, v0, pixel, a_u, a_v, center - D * d)
                 hit = scene.cast_full(orig, np.broadcast_to(d, orig.shape))
                 ok = np.isfinite(hit["t"]) & (hit["face"] >= 0)
                 dem[s][ok] = (D - hit["t"][ok]).astype(np.float32)

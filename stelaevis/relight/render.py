@@ -435,6 +435,7 @@ def surface(mesh: pv.PolyData, *, pixel: float = 0.2, side: str = "front",
 def _surface(mesh, *, pixel, side, direction, up, front, margin_px, albedo, normals, layer,
              prog: Progress, span: float) -> Surface:
     from stelaevis._core.rays import RayScene
+    from stelaevis.measure._views import pixel_origins
     from stelaevis.measure.projection import (
         _axes_for_direction,
         _interp,
@@ -501,12 +502,7 @@ def _surface(mesh, *, pixel, side, direction, up, front, margin_px, albedo, norm
     frame = np.stack([a_u, a_v, -d])
     sub = prog.sub(span, "relight: view rays", total=n)
     for s in chunked(n, RAY_CHUNK, sub):
-        row, col = np.divmod(np.arange(s.start, s.stop), W)
-        uu = u0 + (col + 0.5) * pixel
-        vv = v0 - (row + 0.5) * pixel
-        orig = np.outer(uu, a_u)
-        orig += np.outer(vv, a_v)
-        orig += center - D * d
+        orig = pixel_origins(s, W, u0, v0, pixel, a_u, a_v, center - D * d)
         hit = scene.cast_full(orig, np.broadcast_to(d, orig.shape))
         ok = np.isfinite(hit["t"]) & (hit["face"] >= 0)
         if not ok.any():
