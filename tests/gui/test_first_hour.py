@@ -623,9 +623,29 @@ def test_plain_words_in_the_panels_and_papers_in_the_tooltips(window):
 # ------------------------------------------------------------------------------ no freezes
 @pytest.mark.slow
 def test_timer_keeps_its_ticks_while_vo_runs_in_the_worker_process(window, qtbot, idle):
-    """A 20 ms timer keeps >= 90 % of the ticks it gets when the app is idle (measured in the
-    same run: the machine is shared) while VO runs on 1 M triangles (the issue's size)."""
+    """A 20 ms timer keeps >= 90 % of its idle tick rate (measured in the same run: the machine
+    is shared) while VO runs on 1 M triangles (the issue's size), and no tick comes later than
+    100 ms (a stall a user would see).
+
+    The rate is ticks per second of the *measured* time between the first and the last tick:
+    ``qtbot.wait(2000)`` itself lasts 1.9-2.1 s here, so counting ticks in it gave +-5 % of
+    noise by itself (an idle 105 against a busy 93 failed a CI run whose gaps were all 20 ms).
+    """
+    import time
+
     from stelaevis.gui.process import ProcessWorker
+
+    def tick_rate():
+        stamps = []
+        timer = QTimer()
+        timer.setInterval(20)
+        timer.timeout.connect(lambda: stamps.append(time.perf_counter()))
+        timer.start()
+        qtbot.wait(2000)
+        timer.stop()
+        gaps = np.diff(stamps)
+        assert len(stamps) >= 50, f"the event loop got only {len(stamps)} ticks in 2 s"
+        return (len(stamps) - 1) / (stamps[-1] - stamps[0]), float(gaps.max())
 
     window.ctrl.process_worker = ProcessWorker()        # what stelaevis-gui sets up
     try:
@@ -633,32 +653,22 @@ def test_timer_keeps_its_ticks_while_vo_runs_in_the_worker_process(window, qtbot
         assert mesh.n_cells >= 1_000_000
         window.ctrl.open_mesh(mesh, path=None)
         idle(window, 120000)
-        ticks = []
-        timer = QTimer()
-        timer.setInterval(20)
-        timer.timeout.connect(lambda: ticks.append(1))
-        timer.start()
-        qtbot.wait(2000)                                 # the idle baseline
-        timer.stop()
-        idle_ticks = len(ticks)
+        idle_rate, _ = tick_rate()                       # the idle baseline
         panel = window.processing
         panel.select("vo")
         panel.set_values({"radius": 3.0, "samples": 16})
         qtbot.mouseClick(panel.run_button, Qt.LeftButton)
         task = window.ctrl.runner.current
         qtbot.waitUntil(lambda: task.progress_seen > 0.0, timeout=120000)   # computing now
-        ticks.clear()
-        timer.start()
-        qtbot.wait(2000)
-        timer.stop()
+        busy_rate, busy_gap = tick_rate()
         still_running = window.ctrl.runner.busy
-        busy_ticks = len(ticks)
         qtbot.waitUntil(lambda: not window.ctrl.runner.busy, timeout=300000)
         idle(window)
-        print(f"20 ms timer: {idle_ticks} ticks in 2 s idle, {busy_ticks} during VO")
+        print(f"20 ms timer: {idle_rate:.1f} ticks/s idle, {busy_rate:.1f} during VO, "
+              f"longest gap {1000 * busy_gap:.0f} ms")
         assert still_running, "VO ended before the measurement window: use a larger mesh"
-        assert idle_ticks >= 50, f"the idle loop itself got only {idle_ticks} ticks in 2 s"
-        assert busy_ticks >= 0.9 * idle_ticks, (busy_ticks, idle_ticks)
+        assert busy_rate >= 0.9 * idle_rate, (busy_rate, idle_rate)
+        assert busy_gap <= 0.100, f"the event loop stalled {1000 * busy_gap:.0f} ms during VO"
         assert task.status == "ok" and not window.reporter.history
         lay = window.ctrl.doc.layers[-1]
         vo = np.asarray(lay.data.point_data["vo"])
