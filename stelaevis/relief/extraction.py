@@ -80,6 +80,8 @@ from stelaevis.relief.table import (  # noqa: F401 (public here)
     write_relief_table,
 )
 from stelaevis.relief.threshold import (  # noqa: F401 (public here)
+    FINAL_RESIDUAL_EDGES,
+    FINAL_RESIDUAL_RINGS,
     METHODS,
     MODES,
     REGION_FRACTION,
@@ -689,13 +691,24 @@ def _noise_seeds(s: _Surface, o: _Options, h):
 def _final_mask(s: _Surface, b: _Base, o: _Options, fit: _Fit):
     """Step 5.
 
-    Small regions removed, small holes filled; heights re-referenced to the median of the base of
-    each connected part, the threshold moved with them; regions numbered. Returns ``(h, mask,
-    region, tau)``.
+    Small regions removed, small holes filled; (``method="hysteresis"``) the base's residual
+    undulation fitted just outside the final relief taken out of the heights
+    (:data:`~stelaevis.relief.threshold.FINAL_RESIDUAL_RINGS`,
+    :data:`~stelaevis.relief.threshold.FINAL_RESIDUAL_EDGES`); heights re-referenced to the
+    median of the base of each connected part, the threshold moved with them; regions numbered.
+    Returns ``(h, mask, region, tau)``.
     """
     mask = fit.mask if fit.mask is not None else np.zeros(s.n, dtype=bool)
     mask = clean_regions(mask, s.W, s.areas, o.min_area)
     h = fit.h
+    if (o.method == "hysteresis" and FINAL_RESIDUAL_EDGES > 0 and mask.any()
+            and (~mask).any()):
+        # the heights over the final relief: the base's residual undulation fitted just
+        # outside it (the mask is final now, so closer than the growth's membrane)
+        base = ~dilate(mask, s.W, FINAL_RESIDUAL_RINGS)
+        if base.any():
+            h = h - base_residual(h, base, b.Ei, FINAL_RESIDUAL_EDGES * s.ell, s.ell,
+                                  solver=o.solver)
     shift = 0.0
     if mask.any() and (~mask).any():
         h_before = h

@@ -166,6 +166,15 @@ METHODS = ("hysteresis", "mixture")
 RESIDUAL_EDGES = 2.0
 #: each relief region is cut at this fraction of its own height (:func:`trim_to_fraction`)
 REGION_FRACTION = 0.125
+#: the reported heights (``method="hysteresis"``): the base's residual once more, fitted outside
+#: the final relief grown by this many rings, at this many mean edges (0: off). Closer than
+#: the growth's membrane (2 rings, 2 edges: it must not take in a wall the mask has not
+#: reached yet), as the mask is final; on the family's rough members it brings the median
+#: height error on carvings > 1 mm from 0.192 / 0.339 / 0.386 to 0.157 / 0.292 / 0.339 mm
+#: (stela_wavy / stela_wide / rock_panel; the oracle bound with the true roughness and mask:
+#: 0.122 / 0.194 / 0.228, bench/relief_height_bound.py)
+FINAL_RESIDUAL_RINGS = 1
+FINAL_RESIDUAL_EDGES = 0.5
 
 
 def base_scatter(h: np.ndarray, base: np.ndarray) -> float:
