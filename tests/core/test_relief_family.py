@@ -355,3 +355,24 @@ def test_closed_rounded_prism_equals_open():
     th = np.asarray(cl.point_data[N.TRUE_HEIGHT])
     deep = np.abs(th) > 1.0
     assert np.median(np.abs(np.asarray(out.point_data[N.RELIEF_HEIGHT])[deep] - th[deep])) <= 0.15
+
+
+@pytest.mark.slow
+def test_final_residual_membrane_brings_the_heights_closer(monkeypatch):
+    """The reported heights' own membrane (1 ring, 0.5 edges outside the final relief) on the
+    rough ``stela_wavy``: the same mask, and the median height error on carvings deeper than
+    1 mm lower than without it. Measured 2026-12-17: 0.157 mm against 0.192 (oracle bound with
+    the true roughness and mask 0.122, bench/relief_height_bound.py); the bounds leave room
+    for the CPU-dependent mixture fits."""
+    from stelaevis.relief import extraction
+
+    m = family.build("stela_wavy", "open")
+    th = np.asarray(m.point_data[N.TRUE_HEIGHT])
+    deep = np.abs(th) > 1.0
+    out = relief.extract_relief(m)
+    monkeypatch.setattr(extraction, "FINAL_RESIDUAL_EDGES", 0.0)
+    before = relief.extract_relief(m)
+    err = np.median(np.abs(np.asarray(out.point_data[N.RELIEF_HEIGHT])[deep] - th[deep]))
+    err0 = np.median(np.abs(np.asarray(before.point_data[N.RELIEF_HEIGHT])[deep] - th[deep]))
+    np.testing.assert_array_equal(out.point_data[N.RELIEF_MASK], before.point_data[N.RELIEF_MASK])
+    assert err <= 0.17 and err <= 0.9 * err0, (err, err0)
