@@ -88,6 +88,7 @@ from stelaevis.relief.threshold import (  # noqa: F401 (public here)
     SPREAD_FULL,
     base_scatter,
     depth_spread,
+    extend_walls,
     gmm_threshold,
     hysteresis_split,
     mixture_split,
@@ -561,6 +562,12 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
                 covariance="tied", hysteresis=hinfo)
 
 
+#: the post-residual seeds of a region must cover min_area (issue 14, rock_panel)
+SEED_AREA = True
+#: each noise-limited region's outline carried one ring down its wall (:func:`extend_walls`)
+WALL_EXTENSION = True
+
+
 def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
     """Seeds grown by hysteresis, over a base level taken without the relief.
 
@@ -604,6 +611,9 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
         # relief found is mostly narrower than the membrane, a sharp edge of the base (a
         # bowl's rim) or a noise spike
         new_seeds = mask & strict
+        if SEED_AREA:
+            new_seeds = _seeded_regions(mask, new_seeds, Wg, s.areas,
+                                        max(o.min_area, 3.0 * float(s.areas.mean())))
         if new_seeds.any():
             # (else no seed stands out of the new scatter: the relief found so far is kept)
             pre = hinfo["detection_limit_mm"]
@@ -613,7 +623,32 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
             hinfo["detection_limit_mm"] = max([pre or 0.0] + post)
     mask = _above_main_limit(h, mask, b.patches, s.areas, side, hinfo)
     mask = trim_to_fraction(h, mask, seeds, side, Wg, REGION_FRACTION)
+    if WALL_EXTENSION:
+        loose = np.full(s.n, float(hinfo["loose_mm"][0]))
+        if b.patches is not None:
+            for idx, lv in zip(b.patches, hinfo["loose_mm"], strict=True):
+                loose[idx] = lv
+        mask, hinfo["wall_extension"] = extend_walls(h, mask, side, Wg, s.Vc, REGION_FRACTION,
+                                                     loose)
     return h, mask, hinfo, seeds
+
+
+def _seeded_regions(mask, seeds, W, areas, need):
+    """The seeds of the regions of ``mask`` whose seeds cover at least ``need`` (mm²) in all.
+
+    After the base residual a region stands out of the new scatter only where its seeds do as
+    a body, over ``min_area`` as the noise seeds must: a roughness dip grown onto the relief
+    before the residual keeps one to five vertices beyond the seed level, a carved figure of
+    pecked dots (each pit its own few seeds) tens.
+    """
+    idx = np.flatnonzero(mask)
+    if not len(idx):
+        return seeds
+    nl, lab = csgraph.connected_components(W[idx][:, idx], directed=False)
+    got = np.bincount(lab, weights=areas[idx] * seeds[idx], minlength=nl)
+    out = np.zeros(len(mask), dtype=bool)
+    out[idx] = seeds[idx] & (got[lab] >= need)
+    return out
 
 
 def _noise_pass(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, seeds, side, prog):

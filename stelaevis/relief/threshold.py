@@ -284,3 +284,124 @@ def trim_to_fraction(h, mask, seeds, kind, W, frac):
     out = np.zeros(len(h), dtype=bool)
     out[sel[has[lab2]]] = True
     return out
+
+
+#: :func:`extend_walls`: the extrapolated wall must stand beyond this fraction of the region's
+#: height, and the vertex's own height beyond WALL_OWN_K base scatters
+WALL_REACH = 1.0 / 3.0
+WALL_OWN_K = 1.0
+
+
+def extend_walls(h, mask, kind, W, points, frac, loose, *, reach=None, k_own=WALL_OWN_K):
+    """Each region's outline carried one ring down its own wall, where noise stopped it early.
+
+    A region cut at the loose level ``loose`` (per vertex: ``k s_b`` of its face) stops short
+    of its foot wherever that level is above ``frac`` of the region's height ``p`` (95th
+    percentile on the relief's side), the level at which :func:`trim_to_fraction` cuts a region
+    on a clean surface. A carving's wall is continuous, so there the wall is extrapolated:
+    at each boundary vertex ``u`` of the region (one with a neighbour outside it) the wall's
+    slope ``g_u = (a_in - a_u) / |x_in - x_u|`` (``a`` the height on the relief's side, ``a_in``
+    and ``x_in`` the mean height and position of ``u``'s neighbours inside the region that are
+    not on its boundary, ``g_u >= 0``) gives the height the wall still has at an outside
+    neighbour ``v``, ``a_u - g_u |x_v - x_u|``; ``v`` joins the region when that extrapolated
+    height is beyond ``reach p`` and ``v``'s own height is beyond ``k_own s_b`` on the relief's
+    side (``s_b = loose / k``, :data:`HYSTERESIS_K`). One ring at most, only from the region's
+    own boundary: a roughness dip apart from the region, however deep, is not reached.
+
+    The extrapolation from the steep part of a wall overshoots at its foot (a U, V or bowl
+    profile flattens there) and the vertex's own height is one noisy sample: on ``rock_panel``
+    (0.6 mm roughness, truth at 0.25 mm under 1-3 mm carvings, s_b ~ 0.23 mm) the open /
+    holes / closed IoU was 0.725 / 0.738 / 0.728 without the extension, 0.762 / 0.718 / 0.751
+    with ``reach`` 1/8 and ``k_own`` 0 (the holed scan's outline already stood lower: it
+    took mostly roughness), 0.773 / 0.751 / 0.764 with ``reach`` 1/3 and ``k_own`` 1
+    (:data:`WALL_REACH`, :data:`WALL_OWN_K`).
+
+    Parameters
+    ----------
+    h : (N,) array
+        Heights (mm), base level 0.
+    mask : (N,) bool array
+        The relief grown and trimmed.
+    kind : {"raised", "sunken"}
+        Side of the relief.
+    W : sparse matrix
+        Vertex adjacency (the growth's: it does not cross a block's creases).
+    points : (N, 3) array
+        Vertex positions (mm).
+    frac : float
+        The outline's level as a fraction of each region's height.
+    loose : (N,) array
+        The loose level at each vertex (mm).
+    reach : float, optional
+        The extrapolated wall must still stand beyond this fraction of the region's height
+        (default :data:`WALL_REACH`).
+    k_own : float
+        The vertex's own height must stand beyond this many base scatters.
+
+    Returns
+    -------
+    (mask, dict)
+        The extended mask and ``{"vertices": added, "regions": regions extended,
+        "regions_noise_limited": regions whose loose level is above frac p}``.
+    """
+    info = {"vertices": 0, "regions": 0, "regions_noise_limited": 0}
+    if frac <= 0 or not mask.any() or mask.all():
+        return mask, info
+    sgn = 1.0 if kind == "raised" else -1.0
+    a = sgn * np.asarray(h, dtype=np.float64)
+    idx = np.flatnonzero(mask)
+    nl, lab = csgraph_labels(W, idx)
+    order = np.lexsort((a[idx], lab))
+    counts = np.bincount(lab, minlength=nl)
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    peak = a[idx][order[start + np.floor(0.95 * (counts - 1)).astype(np.int64)]]
+    region = np.full(len(h), -1, dtype=np.int64)
+    region[idx] = lab
+    reach = WALL_REACH if reach is None else reach
+    target = frac * peak
+    # the regions whose outline the noise stopped above frac * p (the loose level at their
+    # boundary, its median, above the target)
+    Wc = W.tocsr()
+    outside = ~mask
+    nb_out = np.asarray(Wc @ outside.astype(np.float64)).ravel() > 0
+    bnd = mask & nb_out
+    bi = np.flatnonzero(bnd)
+    by = np.argsort(region[bi], kind="stable")
+    groups = np.split(loose[bi][by], np.cumsum(np.bincount(region[bi], minlength=nl))[:-1])
+    lv_med = np.array([np.median(x) if len(x) else 0.0 for x in groups])
+    limited = lv_med > target
+    info["regions_noise_limited"] = int(limited.sum())
+    if not limited.any():
+        return mask, info
+    # the wall's slope at each boundary vertex, towards the region's interior
+    inner = mask & ~nb_out
+    M = Wc[bi].multiply(inner[None, :].astype(np.float64)).tocsr()
+    M.eliminate_zeros()
+    cnt = np.asarray(M.sum(axis=1)).ravel()
+    a_in = np.asarray(M @ a).ravel() / np.maximum(cnt, 1)
+    x_in = np.asarray(M @ points) / np.maximum(cnt, 1)[:, None]
+    run = np.linalg.norm(x_in - points[bi], axis=1)
+    ok = (cnt > 0) & limited[region[bi]] & (run > 0)
+    slope = np.where(ok, np.clip((a_in - a[bi]) / np.where(run > 0, run, 1.0), 0.0, None), 0.0)
+    # the outside neighbours of those boundary vertices, on the relief's side of the base
+    C = Wc[bi].multiply(outside[None, :].astype(np.float64)).tocsr()
+    C.eliminate_zeros()
+    C = C.tocoo()
+    u, v = C.row, C.col
+    keep = ok[u] & (a[v] > k_own * loose[v] / HYSTERESIS_K)
+    u, v = u[keep], v[keep]
+    pred = a[bi[u]] - slope[u] * np.linalg.norm(points[v] - points[bi[u]], axis=1)
+    join = pred > reach * peak[region[bi[u]]]
+    add = np.zeros(len(h), dtype=bool)
+    add[v[join]] = True
+    out = mask | add
+    info["vertices"] = int(add.sum())
+    info["regions"] = int(len(np.unique(region[bi[u[join]]])))
+    return out, info
+
+
+def csgraph_labels(W, idx):
+    """Connected components of the subgraph of ``W`` on the vertices ``idx``: (count, labels)."""
+    from scipy.sparse import csgraph
+
+    return csgraph.connected_components(W[idx][:, idx], directed=False)
