@@ -624,12 +624,11 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
     mask = _above_main_limit(h, mask, b.patches, s.areas, side, hinfo)
     mask = trim_to_fraction(h, mask, seeds, side, Wg, REGION_FRACTION)
     if WALL_EXTENSION:
-        loose = np.full(s.n, float(hinfo["loose_mm"][0]))
+        sb = np.full(s.n, float(hinfo["base_scatter_mm"][0]))
         if b.patches is not None:
-            for idx, lv in zip(b.patches, hinfo["loose_mm"], strict=True):
-                loose[idx] = lv
-        mask, hinfo["wall_extension"] = extend_walls(h, mask, side, Wg, s.Vc, REGION_FRACTION,
-                                                     loose)
+            for idx, v in zip(b.patches, hinfo["base_scatter_mm"], strict=True):
+                sb[idx] = v
+        mask, hinfo["wall_extension"] = extend_walls(h, mask, side, Wg, s.Vc, sb)
     return h, mask, hinfo, seeds
 
 

@@ -286,122 +286,141 @@ def trim_to_fraction(h, mask, seeds, kind, W, frac):
     return out
 
 
-#: :func:`extend_walls`: the extrapolated wall must stand beyond this fraction of the region's
-#: height, and the vertex's own height beyond WALL_OWN_K base scatters
+#: :func:`extend_walls`: a region's outline counts as stopped by the noise where the loose level
+#: at its boundary (median) stands above this fraction of the region's height
+WALL_GATE = 0.2
+#: ... and the wall visibly goes on: the median height of its outside ring, in base scatters
+WALL_RING_K = 0.6
+#: a vertex joins when the wall extrapolated to it still stands beyond this fraction of the
+#: region's height, and its own height beyond WALL_OWN_K base scatters
 WALL_REACH = 1.0 / 3.0
 WALL_OWN_K = 1.0
 
 
-def extend_walls(h, mask, kind, W, points, frac, loose, *, reach=None, k_own=WALL_OWN_K):
-    """Each region's outline carried one ring down its own wall, where noise stopped it early.
+def extend_walls(h, mask, kind, W, points, scatter, *, gate=WALL_GATE, k_ring=WALL_RING_K,
+                 reach=WALL_REACH, k_own=WALL_OWN_K):
+    """Each noise-limited region's outline carried one ring down its own wall.
 
-    A region cut at the loose level ``loose`` (per vertex: ``k s_b`` of its face) stops short
-    of its foot wherever that level is above ``frac`` of the region's height ``p`` (95th
-    percentile on the relief's side), the level at which :func:`trim_to_fraction` cuts a region
-    on a clean surface. A carving's wall is continuous, so there the wall is extrapolated:
-    at each boundary vertex ``u`` of the region (one with a neighbour outside it) the wall's
-    slope ``g_u = (a_in - a_u) / |x_in - x_u|`` (``a`` the height on the relief's side, ``a_in``
-    and ``x_in`` the mean height and position of ``u``'s neighbours inside the region that are
-    not on its boundary, ``g_u >= 0``) gives the height the wall still has at an outside
-    neighbour ``v``, ``a_u - g_u |x_v - x_u|``; ``v`` joins the region when that extrapolated
-    height is beyond ``reach p`` and ``v``'s own height is beyond ``k_own s_b`` on the relief's
-    side (``s_b = loose / k``, :data:`HYSTERESIS_K`). One ring at most, only from the region's
-    own boundary: a roughness dip apart from the region, however deep, is not reached.
+    The hysteresis outline stops at the loose level ``k s_b`` (:data:`HYSTERESIS_K`). On a
+    rough surface that level can stand high on a carving's wall, short of its foot; a global
+    lower level lets roughness dips join (on ``rock_panel``, 2.5 or 2 ``s_b`` gave IoU 0.631 /
+    0.522 against 0.688). A carving's wall is continuous, so each region's own wall is
+    extrapolated instead, one ring and only from the region's boundary:
 
-    The extrapolation from the steep part of a wall overshoots at its foot (a U, V or bowl
-    profile flattens there) and the vertex's own height is one noisy sample: on ``rock_panel``
-    (0.6 mm roughness, truth at 0.25 mm under 1-3 mm carvings, s_b ~ 0.23 mm) the open /
-    holes / closed IoU was 0.725 / 0.738 / 0.728 without the extension, 0.762 / 0.718 / 0.751
-    with ``reach`` 1/8 and ``k_own`` 0 (the holed scan's outline already stood lower: it
-    took mostly roughness), 0.773 / 0.751 / 0.764 with ``reach`` 1/3 and ``k_own`` 1
-    (:data:`WALL_REACH`, :data:`WALL_OWN_K`).
+    * a region of height ``p`` (95th percentile of ``a``, the height on the relief's side)
+      counts when its outline is noise-limited, the median loose level at its boundary above
+      ``gate p``, and when its wall visibly goes on, the median ``a / s_b`` of its outside ring
+      (the vertices next to its boundary) above ``k_ring`` (a region cut at its foot has a ring
+      at about 0);
+    * at each boundary vertex ``u`` of such a region, the wall's slope towards the interior
+      ``g_u = max(0, (a_in - a_u) / |x_in - x_u|)``, ``a_in`` and ``x_in`` the mean height and
+      position of ``u``'s neighbours inside the region and off its boundary;
+    * an outside neighbour ``v`` of ``u`` joins when the wall extrapolated to it,
+      ``a_u - g_u |x_v - x_u|``, still stands beyond ``reach p`` and its own height beyond
+      ``k_own s_b``.
+
+    A roughness dip apart from the region, however deep, is not reached (one ring), and a
+    region whose outline already stands at its foot is left as it is (the ring test).
 
     Parameters
     ----------
     h : (N,) array
         Heights (mm), base level 0.
     mask : (N,) bool array
-        The relief grown and trimmed.
+        The relief, grown and trimmed.
     kind : {"raised", "sunken"}
         Side of the relief.
     W : sparse matrix
         Vertex adjacency (the growth's: it does not cross a block's creases).
     points : (N, 3) array
         Vertex positions (mm).
-    frac : float
-        The outline's level as a fraction of each region's height.
-    loose : (N,) array
-        The loose level at each vertex (mm).
-    reach : float, optional
-        The extrapolated wall must still stand beyond this fraction of the region's height
-        (default :data:`WALL_REACH`).
-    k_own : float
-        The vertex's own height must stand beyond this many base scatters.
+    scatter : (N,) array
+        The base scatter ``s_b`` at each vertex (mm; its face's).
+    gate, k_ring, reach, k_own : float
+        See above (defaults :data:`WALL_GATE`, :data:`WALL_RING_K`, :data:`WALL_REACH`,
+        :data:`WALL_OWN_K`).
 
     Returns
     -------
     (mask, dict)
-        The extended mask and ``{"vertices": added, "regions": regions extended,
-        "regions_noise_limited": regions whose loose level is above frac p}``.
+        The extended mask and ``{"vertices": vertices added, "regions": regions extended,
+        "regions_noise_limited": regions past the gate, "regions_wall_going_on": those past
+        the ring test too}``.
+
+    Notes
+    -----
+    The extrapolation from the steep part of a wall overshoots at its foot (a U, V or bowl
+    profile flattens there) and a vertex's own height is one noisy sample, hence ``reach``
+    above the outline's usual 1/8 (:data:`REGION_FRACTION`) and ``k_own`` 1. Measured on
+    ``rock_panel`` (0.6 mm roughness; truth at 0.25 mm under 1-3 mm carvings; ``s_b`` about
+    0.23 mm), open / holes / closed IoU: 0.725 / 0.738 / 0.728 without the extension;
+    ``reach`` 1/8, ``k_own`` 0, gate 1/8, no ring test: 0.762 / 0.718 / 0.751; ``reach`` 1/3,
+    ``k_own`` 1: 0.773 / 0.751 / 0.764, but -0.016 on both cylinders and -0.010 on
+    ``stela_wavy`` (their outline at ``3 s_b`` of 0.06-0.14 mm already stands at the
+    carvings' foot); with the ring test and gate 1/5 (the defaults): 0.770 / 0.749 / 0.761,
+    the cylinders within 0.002 and ``stela_wavy`` within 0.006 of the rule without it.
     """
-    info = {"vertices": 0, "regions": 0, "regions_noise_limited": 0}
-    if frac <= 0 or not mask.any() or mask.all():
+    info = {"vertices": 0, "regions": 0, "regions_noise_limited": 0,
+            "regions_wall_going_on": 0}
+    if not mask.any() or mask.all():
         return mask, info
+    from scipy.sparse import csgraph
+
     sgn = 1.0 if kind == "raised" else -1.0
     a = sgn * np.asarray(h, dtype=np.float64)
+    sb = np.maximum(np.asarray(scatter, dtype=np.float64), 1e-300)
     idx = np.flatnonzero(mask)
-    nl, lab = csgraph_labels(W, idx)
-    order = np.lexsort((a[idx], lab))
-    counts = np.bincount(lab, minlength=nl)
-    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    peak = a[idx][order[start + np.floor(0.95 * (counts - 1)).astype(np.int64)]]
+    nl, lab = csgraph.connected_components(W[idx][:, idx], directed=False)
     region = np.full(len(h), -1, dtype=np.int64)
     region[idx] = lab
-    reach = WALL_REACH if reach is None else reach
-    target = frac * peak
-    # the regions whose outline the noise stopped above frac * p (the loose level at their
-    # boundary, its median, above the target)
+    peak = _group_quantile(lab, a[idx], nl, 0.95)
     Wc = W.tocsr()
     outside = ~mask
     nb_out = np.asarray(Wc @ outside.astype(np.float64)).ravel() > 0
-    bnd = mask & nb_out
-    bi = np.flatnonzero(bnd)
-    by = np.argsort(region[bi], kind="stable")
-    groups = np.split(loose[bi][by], np.cumsum(np.bincount(region[bi], minlength=nl))[:-1])
-    lv_med = np.array([np.median(x) if len(x) else 0.0 for x in groups])
-    limited = lv_med > target
+    bi = np.flatnonzero(mask & nb_out)                 # the boundary
+    if not len(bi):
+        return mask, info
+    limited = _group_quantile(region[bi], HYSTERESIS_K * sb[bi], nl, 0.5) > gate * peak
+    # boundary -> outside pairs (u indexes bi, v a vertex)
+    C = Wc[bi].multiply(outside[None, :].astype(np.float64)).tocsr()
+    C.eliminate_zeros()
+    C = C.tocoo()
+    u, v = C.row, C.col
     info["regions_noise_limited"] = int(limited.sum())
+    rv = np.unique(np.column_stack([region[bi[u]], v]), axis=0)   # each region's outside ring
+    ring = _group_quantile(rv[:, 0], a[rv[:, 1]] / sb[rv[:, 1]], nl, 0.5)
+    limited &= ring > k_ring
+    info["regions_wall_going_on"] = int(limited.sum())
     if not limited.any():
         return mask, info
     # the wall's slope at each boundary vertex, towards the region's interior
-    inner = mask & ~nb_out
-    M = Wc[bi].multiply(inner[None, :].astype(np.float64)).tocsr()
+    inner = (mask & ~nb_out).astype(np.float64)
+    M = Wc[bi].multiply(inner[None, :]).tocsr()
     M.eliminate_zeros()
     cnt = np.asarray(M.sum(axis=1)).ravel()
     a_in = np.asarray(M @ a).ravel() / np.maximum(cnt, 1)
     x_in = np.asarray(M @ points) / np.maximum(cnt, 1)[:, None]
     run = np.linalg.norm(x_in - points[bi], axis=1)
-    ok = (cnt > 0) & limited[region[bi]] & (run > 0)
-    slope = np.where(ok, np.clip((a_in - a[bi]) / np.where(run > 0, run, 1.0), 0.0, None), 0.0)
-    # the outside neighbours of those boundary vertices, on the relief's side of the base
-    C = Wc[bi].multiply(outside[None, :].astype(np.float64)).tocsr()
-    C.eliminate_zeros()
-    C = C.tocoo()
-    u, v = C.row, C.col
-    keep = ok[u] & (a[v] > k_own * loose[v] / HYSTERESIS_K)
+    ok = (cnt > 0) & (run > 0) & limited[region[bi]]
+    slope = np.clip((a_in - a[bi]) / np.where(run > 0, run, 1.0), 0.0, None)
+    keep = ok[u] & (a[v] > k_own * sb[v])
     u, v = u[keep], v[keep]
-    pred = a[bi[u]] - slope[u] * np.linalg.norm(points[v] - points[bi[u]], axis=1)
-    join = pred > reach * peak[region[bi[u]]]
+    wall = a[bi[u]] - slope[u] * np.linalg.norm(points[v] - points[bi[u]], axis=1)
+    join = wall > reach * peak[region[bi[u]]]
     add = np.zeros(len(h), dtype=bool)
     add[v[join]] = True
-    out = mask | add
     info["vertices"] = int(add.sum())
     info["regions"] = int(len(np.unique(region[bi[u[join]]])))
-    return out, info
+    return mask | add, info
 
 
-def csgraph_labels(W, idx):
-    """Connected components of the subgraph of ``W`` on the vertices ``idx``: (count, labels)."""
-    from scipy.sparse import csgraph
-
-    return csgraph.connected_components(W[idx][:, idx], directed=False)
+def _group_quantile(group, values, n, q):
+    """The ``q`` quantile (by rank, rounded down) of ``values`` per group (-inf: empty)."""
+    order = np.lexsort((values, group))
+    counts = np.bincount(group, minlength=n)
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    pick = start + np.floor(q * np.maximum(counts - 1, 0)).astype(np.int64)
+    out = np.full(n, -np.inf)
+    has = counts > 0
+    out[has] = np.asarray(values)[order][pick[has]]
+    return out
