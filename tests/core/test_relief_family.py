@@ -355,3 +355,86 @@ def test_closed_rounded_prism_equals_open():
     th = np.asarray(cl.point_data[N.TRUE_HEIGHT])
     deep = np.abs(th) > 1.0
     assert np.median(np.abs(np.asarray(out.point_data[N.RELIEF_HEIGHT])[deep] - th[deep])) <= 0.15
+
+
+def _rough_carved_grid(noise_mm, seed, hole=False):
+    """A 80 x 60 mm grid (1 mm) with known carvings on a rough base, and a roughness dip apart.
+
+    Carvings (true depth ``d``): a U line 8 mm wide, 2.5 mm deep; a bowl pit R 5 mm, 2 mm deep;
+    a flat band 2 mm deep with 2 mm walls. Roughness: a Gaussian random field (1.5 mm
+    correlation) of RMS ``noise_mm``; the dip: 1.1 mm deep, sigma 2 mm, 20 mm from the nearest
+    carving. ``hole``: the faces within 2.5 mm of (-16, 5) removed (a hole across the U
+    line's wall).
+    Returns ``(points, W, h, d, dip)``.
+    """
+    from scipy.ndimage import gaussian_filter
+
+    from stelaevis.relief._mesh import adjacency
+
+    m = synthetic.height_field(lambda x, y: np.zeros_like(x), (80.0, 60.0), 1.0)
+    P = np.asarray(m.points)
+    x, y = P[:, 0], P[:, 1]
+    u = np.abs(x + 20) / 4.0
+    d = np.where(u < 1, 2.5 * (1 - u ** 4), 0.0) * (np.abs(y) < 20)
+    r2 = ((x - 10) ** 2 + (y - 10) ** 2) / 25.0
+    d = np.maximum(d, np.where(r2 < 1, 2.0 * (1 - r2), 0.0))
+    band = np.clip((8 - np.abs(x - 10)) / 2, 0, 1) * np.clip((4 - np.abs(y + 12)) / 2, 0, 1)
+    d = np.maximum(d, 2.0 * band)
+    rng = np.random.default_rng(seed)
+    nx, ny = len(np.unique(x)), len(np.unique(y))
+    g = gaussian_filter(rng.normal(size=(ny, nx)), 1.5)
+    rough = np.empty(len(x))
+    rough[np.lexsort((x, y))] = (g * noise_mm / g.std()).ravel()
+    dip = 1.1 * np.exp(-((x - 30) ** 2 + y ** 2) / (2 * 2.0 ** 2))
+    F = m.faces.reshape(-1, 4)[:, 1:]
+    if hole:
+        c = P[F].mean(axis=1)
+        F = F[np.hypot(c[:, 0] + 16, c[:, 1] - 5) > 2.5]
+    W = adjacency(edge_list(F, len(x)), len(x))
+    return P, W, -d + rough - dip, d, dip
+
+
+@pytest.mark.parametrize("seed,hole", [(1, False), (2, False), (1, True)])
+def test_wall_extension_reaches_the_true_outline_not_a_dip(seed, hole):
+    """extend_walls against ground truth on a rough base (RMS 0.25 mm, truth = depth > 0.25 mm):
+    the hysteresis outline (3 s_b ~ 0.75 mm) stops on the walls; the extension carries it one
+    ring down them. Every vertex it adds lies within one spacing (1 mm) of the true outline
+    (measured: all 16 / 10 / 16 added are true relief), at least 40 % of the true vertices
+    missed next to the outline are taken (measured 50 %), nothing is added more than one ring
+    from the hysteresis relief, and the separate roughness dip (1.1 mm, 4.4 s_b: beyond the
+    loose level, short of the seeds) gets nothing."""
+    from stelaevis.relief.regions import dilate
+    from stelaevis.relief.threshold import HYSTERESIS_K, SEED_K, extend_walls
+
+    P, W, h, d, dip = _rough_carved_grid(0.25, seed, hole)
+    truth = d > 0.25
+    sb = base_scatter(h, (d == 0) & (dip < 0.05))
+    assert sb == pytest.approx(0.25, rel=0.1)
+    mask0, _ = hysteresis_split(h, h < -SEED_K * sb, "sunken", W, base=d == 0)
+    mask1, info = extend_walls(h, mask0, "sunken", W, P, np.full(len(h), sb))
+    added = mask1 & ~mask0
+    assert not (mask0 & ~mask1).any()
+    assert info["vertices"] == int(added.sum()) > 0
+    assert not (added & ~dilate(mask0, W, 1)).any()                 # one ring at most
+    assert not (added & ~dilate(truth, W, 1)).any()                 # within 1 mm of the truth
+    assert (added & truth).sum() >= 0.9 * added.sum()
+    missed = lambda mk: int((dilate(mk, W, 1) & ~mk & truth).sum())   # noqa: E731
+    assert missed(mask1) <= 0.6 * missed(mask0), (missed(mask0), missed(mask1))
+    iou0, iou1 = _iou(mask0, truth), _iou(mask1, truth)
+    assert iou1 > iou0, (iou0, iou1)
+    on_dip = dip > 0.1
+    assert (h[on_dip] < -HYSTERESIS_K * sb).any()                   # the dip passes the loose level
+    assert not mask1[on_dip].any()
+
+
+def test_wall_extension_leaves_a_clean_outline():
+    """On a clean base (RMS 0.02 mm) the hysteresis outline stands at the carvings' foot: no
+    region passes the gate (loose level 0.06 mm against 1/5 of 2-2.5 mm), nothing is added."""
+    from stelaevis.relief.threshold import SEED_K, extend_walls
+
+    P, W, h, d, dip = _rough_carved_grid(0.02, 1)
+    sb = base_scatter(h, (d == 0) & (dip < 0.05))
+    mask0, _ = hysteresis_split(h, h < -SEED_K * sb, "sunken", W, base=d == 0)
+    mask1, info = extend_walls(h, mask0, "sunken", W, P, np.full(len(h), sb))
+    assert info["regions_noise_limited"] == 0 and info["vertices"] == 0
+    np.testing.assert_array_equal(mask1, mask0)
