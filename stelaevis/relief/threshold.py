@@ -355,10 +355,10 @@ def extend_walls(h, mask, kind, W, points, scatter, *, gate=WALL_GATE, k_ring=WA
     ``rock_panel`` (0.6 mm roughness; truth at 0.25 mm under 1-3 mm carvings; ``s_b`` about
     0.23 mm), open / holes / closed IoU: 0.725 / 0.738 / 0.728 without the extension;
     ``reach`` 1/8, ``k_own`` 0, gate 1/8, no ring test: 0.762 / 0.718 / 0.751; ``reach`` 1/3,
-    ``k_own`` 1: 0.773 / 0.751 / 0.764, but -0.016 on both cylinders and -0.010 on
+    ``k_own`` 1: 0.773 / 0.751 / 0.764, but -0.016 / -0.018 on the cylinders and -0.010 on
     ``stela_wavy`` (their outline at ``3 s_b`` of 0.06-0.14 mm already stands at the
     carvings' foot); with the ring test and gate 1/5 (the defaults): 0.770 / 0.749 / 0.761,
-    the cylinders within 0.002 and ``stela_wavy`` within 0.006 of the rule without it.
+    the cylinders within 0.002 and ``stela_wavy`` within 0.006 of the code before it.
     """
     info = {"vertices": 0, "regions": 0, "regions_noise_limited": 0,
             "regions_wall_going_on": 0}

@@ -222,12 +222,13 @@ def test_detection_limit_is_the_shallowest_relief_found():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name,iou_min", [("letters", 0.95), ("seal", 0.95),
-                                          ("stela_wavy", 0.89), ("rock_panel", 0.62)])
+                                          ("stela_wavy", 0.89), ("rock_panel", 0.75)])
 def test_rough_and_clean_members_open(name, iou_min):
     """Defaults on the open variant: the base residual and the per-region cut (issue 14
     deliverable 3). Measured 2026-12-17: letters 0.978 (0.847 before), seal 0.975 (0.922),
-    stela_wavy 0.917 (0.861), rock_panel 0.69 (0.050); the bounds leave room for the
-    CPU-dependent mixture fits."""
+    stela_wavy 0.910 (0.861), rock_panel 0.770 (0.050; 0.688 before the seed-area rule and
+    the wall extension); the bounds leave room for the CPU-dependent mixture fits (rock_panel:
+    its target, 0.75)."""
     m = family.build(name, "open")
     out = relief.extract_relief(m)
     iou = _iou(out.point_data[N.RELIEF_MASK], m.point_data[N.RELIEF_MASK_TRUE])
