@@ -562,7 +562,8 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
                 covariance="tied", hysteresis=hinfo)
 
 
-#: the post-residual seeds of a region must cover min_area (issue 14, rock_panel)
+#: after the base residual a region keeps its seeds only where they cover min_area in all
+#: (:func:`_seeded_regions`; issue 14, rock_panel)
 SEED_AREA = True
 #: each noise-limited region's outline carried one ring down its wall (:func:`extend_walls`)
 WALL_EXTENSION = True
@@ -578,9 +579,12 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
        relief at :data:`RESIDUAL_EDGES` mean edges, :func:`base_residual`) subtracted: the
        roughness of the uncarved surface at wavelengths the base scale leaves in the heights
        no longer sets ``s_b``; the seeds are then the vertices of the relief found so far
-       beyond ``SEED_K s_b`` (no new regions) and the growth is repeated;
+       beyond ``SEED_K s_b`` (no new regions; only in the regions where those seeds cover
+       ``min_area`` in all, :func:`_seeded_regions`) and the growth is repeated;
     4. each region cut at :data:`REGION_FRACTION` of its own height
-       (:func:`trim_to_fraction`).
+       (:func:`trim_to_fraction`);
+    5. each noise-limited region's outline carried one ring down its own wall
+       (:func:`extend_walls`, recorded as ``info["wall_extension"]``).
 
     Returns ``(h, mask, info, seeds)``.
     """
