@@ -615,9 +615,10 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
         # relief found is mostly narrower than the membrane, a sharp edge of the base (a
         # bowl's rim) or a noise spike
         new_seeds = mask & strict
+        dropped = 0
         if SEED_AREA:
-            new_seeds = _seeded_regions(mask, new_seeds, Wg, s.areas,
-                                        max(o.min_area, 3.0 * float(s.areas.mean())))
+            new_seeds, dropped = _seeded_regions(mask, new_seeds, Wg, s.areas,
+                                                 max(o.min_area, 3.0 * float(s.areas.mean())))
         if new_seeds.any():
             # (else no seed stands out of the new scatter: the relief found so far is kept)
             pre = hinfo["detection_limit_mm"]
@@ -625,6 +626,7 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
             mask, hinfo = hysteresis_split(h, seeds, side, Wg, b.patches, base=base,
                                            k_seed=np.inf)
             hinfo["detection_limit_mm"] = max([pre or 0.0] + post)
+            hinfo["regions_seeds_under_min_area"] = dropped
     mask = _above_main_limit(h, mask, b.patches, s.areas, side, hinfo)
     mask = trim_to_fraction(h, mask, seeds, side, Wg, REGION_FRACTION)
     if WALL_EXTENSION:
@@ -639,6 +641,8 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
 def _seeded_regions(mask, seeds, W, areas, need):
     """The seeds of the regions of ``mask`` whose seeds cover at least ``need`` (mm²) in all.
 
+    Returns ``(seeds, number of regions whose seeds were dropped)``.
+
     After the base residual a region stands out of the new scatter only where its seeds do as
     a body, over ``min_area`` as the noise seeds must: a roughness dip grown onto the relief
     before the residual keeps one to five vertices beyond the seed level, a carved figure of
@@ -646,12 +650,12 @@ def _seeded_regions(mask, seeds, W, areas, need):
     """
     idx = np.flatnonzero(mask)
     if not len(idx):
-        return seeds
+        return seeds, 0
     nl, lab = csgraph.connected_components(W[idx][:, idx], directed=False)
     got = np.bincount(lab, weights=areas[idx] * seeds[idx], minlength=nl)
     out = np.zeros(len(mask), dtype=bool)
     out[idx] = seeds[idx] & (got[lab] >= need)
-    return out
+    return out, int(((got > 0) & (got < need)).sum())
 
 
 def _noise_pass(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, seeds, side, prog):

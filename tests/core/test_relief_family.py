@@ -233,6 +233,12 @@ def test_rough_and_clean_members_open(name, iou_min):
     out = relief.extract_relief(m)
     iou = _iou(out.point_data[N.RELIEF_MASK], m.point_data[N.RELIEF_MASK_TRUE])
     assert iou >= iou_min, iou
+    hy = relief.relief_info(out)["hysteresis"]
+    if name == "rock_panel":     # the rough panel's outline is noise-limited: both rules act
+        assert hy["wall_extension"]["vertices"] > 0
+        assert hy["regions_seeds_under_min_area"] > 0
+    elif name in ("letters", "seal"):   # clean: the outline stands at the foot already
+        assert hy["wall_extension"]["vertices"] == 0
 
 
 def test_crease_band_moves_only_along_the_edge():
