@@ -90,6 +90,7 @@ from stelaevis.relief.threshold import (  # noqa: F401 (public here)
     SPREAD_FULL,
     base_scatter,
     depth_spread,
+    extend_walls,
     gmm_threshold,
     hysteresis_split,
     mixture_split,
@@ -563,6 +564,13 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
                 covariance="tied", hysteresis=hinfo)
 
 
+#: after the base residual a region keeps its seeds only where they cover min_area in all
+#: (:func:`_seeded_regions`; issue 14, rock_panel)
+SEED_AREA = True
+#: each noise-limited region's outline carried one ring down its wall (:func:`extend_walls`)
+WALL_EXTENSION = True
+
+
 def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
     """Seeds grown by hysteresis, over a base level taken without the relief.
 
@@ -573,9 +581,12 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
        relief at :data:`RESIDUAL_EDGES` mean edges, :func:`base_residual`) subtracted: the
        roughness of the uncarved surface at wavelengths the base scale leaves in the heights
        no longer sets ``s_b``; the seeds are then the vertices of the relief found so far
-       beyond ``SEED_K s_b`` (no new regions) and the growth is repeated;
+       beyond ``SEED_K s_b`` (no new regions; only in the regions where those seeds cover
+       ``min_area`` in all, :func:`_seeded_regions`) and the growth is repeated;
     4. each region cut at :data:`REGION_FRACTION` of its own height
-       (:func:`trim_to_fraction`).
+       (:func:`trim_to_fraction`);
+    5. each noise-limited region's outline carried one ring down its own wall
+       (:func:`extend_walls`, recorded as ``info["wall_extension"]``).
 
     Returns ``(h, mask, info, seeds)``.
     """
@@ -606,6 +617,10 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
         # relief found is mostly narrower than the membrane, a sharp edge of the base (a
         # bowl's rim) or a noise spike
         new_seeds = mask & strict
+        dropped = 0
+        if SEED_AREA:
+            new_seeds, dropped = _seeded_regions(mask, new_seeds, Wg, s.areas,
+                                                 max(o.min_area, 3.0 * float(s.areas.mean())))
         if new_seeds.any():
             # (else no seed stands out of the new scatter: the relief found so far is kept)
             pre = hinfo["detection_limit_mm"]
@@ -613,9 +628,36 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
             mask, hinfo = hysteresis_split(h, seeds, side, Wg, b.patches, base=base,
                                            k_seed=np.inf)
             hinfo["detection_limit_mm"] = max([pre or 0.0] + post)
+            hinfo["regions_seeds_under_min_area"] = dropped
     mask = _above_main_limit(h, mask, b.patches, s.areas, side, hinfo)
     mask = trim_to_fraction(h, mask, seeds, side, Wg, REGION_FRACTION)
+    if WALL_EXTENSION:
+        sb = np.full(s.n, float(hinfo["base_scatter_mm"][0]))
+        if b.patches is not None:
+            for idx, v in zip(b.patches, hinfo["base_scatter_mm"], strict=True):
+                sb[idx] = v
+        mask, hinfo["wall_extension"] = extend_walls(h, mask, side, Wg, s.Vc, sb)
     return h, mask, hinfo, seeds
+
+
+def _seeded_regions(mask, seeds, W, areas, need):
+    """The seeds of the regions of ``mask`` whose seeds cover at least ``need`` (mm²) in all.
+
+    Returns ``(seeds, number of regions whose seeds were dropped)``.
+
+    After the base residual a region stands out of the new scatter only where its seeds do as
+    a body, over ``min_area`` as the noise seeds must: a roughness dip grown onto the relief
+    before the residual keeps one to five vertices beyond the seed level, a carved figure of
+    pecked dots (each pit its own few seeds) tens.
+    """
+    idx = np.flatnonzero(mask)
+    if not len(idx):
+        return seeds, 0
+    nl, lab = csgraph.connected_components(W[idx][:, idx], directed=False)
+    got = np.bincount(lab, weights=areas[idx] * seeds[idx], minlength=nl)
+    out = np.zeros(len(mask), dtype=bool)
+    out[idx] = seeds[idx] & (got[lab] >= need)
+    return out, int(((got > 0) & (got < need)).sum())
 
 
 def _noise_pass(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, seeds, side, prog):
