@@ -8,7 +8,7 @@ Imported lazily, inside the meshutil functions, so ``import stelaevis`` never im
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 @njit(cache=True, nogil=True)
@@ -78,3 +78,171 @@ def signed_volume(V, F, c):  # pragma: no cover
         d2 = V[F[f, 2], 2] - c[2]
         total += a0 * (b1 * d2 - b2 * d1) + a1 * (b2 * d0 - b0 * d2) + a2 * (b0 * d1 - b1 * d0)
     return total / 6.0
+
+
+@njit(cache=True, nogil=True)
+def angle_weighted_normals(V, F, fn):  # pragma: no cover
+    """Σ angle · face normal at each vertex, normalised (the corners summed in face order).
+
+    The angle at corner k of face f lies between its edges to corners k + 1 and k − 1; the
+    sums run over f, then k, as ``np.bincount(F.ravel(), weights=...)`` adds them.
+    """
+    n = V.shape[0]
+    vn = np.zeros((n, 3))
+    for f in range(F.shape[0]):
+        for k in range(3):
+            p = F[f, k]
+            q = F[f, (k + 1) % 3]
+            s = F[f, (k + 2) % 3]
+            e0 = V[q, 0] - V[p, 0]
+            e1 = V[q, 1] - V[p, 1]
+            e2 = V[q, 2] - V[p, 2]
+            # the previous edge, corner k - 1 -> corner k, as numpy's e[:, k + 2]
+            g0 = V[p, 0] - V[s, 0]
+            g1 = V[p, 1] - V[s, 1]
+            g2 = V[p, 2] - V[s, 2]
+            la = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+            lb = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+            c = -(e0 * g0 + e1 * g1 + e2 * g2) / max(la * lb, 1e-300)
+            w = np.arccos(min(max(c, -1.0), 1.0))
+            vn[p, 0] += w * fn[f, 0]
+            vn[p, 1] += w * fn[f, 1]
+            vn[p, 2] += w * fn[f, 2]
+    out = np.empty((n, 3), dtype=np.float32)
+    for v in range(n):
+        ln = max(np.sqrt(vn[v, 0] ** 2 + vn[v, 1] ** 2 + vn[v, 2] ** 2), 1e-300)
+        out[v, 0] = vn[v, 0] / ln
+        out[v, 1] = vn[v, 1] / ln
+        out[v, 2] = vn[v, 2] / ln
+    return out
+
+
+@njit(cache=True, nogil=True)
+def opposite_faces(F, n):  # pragma: no cover
+    """Per face and corner k the face across the edge opposite k, -1 if none.
+
+    -1 on an open or non-manifold edge (only an edge used by exactly two faces pairs them).
+    The half-edges are grouped by their smaller vertex (a counting sort, as
+    :func:`unique_edges`); within a group, the half-edges of one larger vertex are an edge.
+    """
+    m = F.shape[0]
+    start = np.zeros(n + 1, dtype=np.int64)
+    for f in range(m):
+        for j in range(3):
+            a, b = F[f, j], F[f, (j + 1) % 3]
+            start[min(a, b) + 1] += 1
+    for v in range(n):
+        start[v + 1] += start[v]
+    pos = start[:-1].copy()
+    other = np.empty(3 * m, dtype=np.int64)
+    half = np.empty(3 * m, dtype=np.int64)
+    for f in range(m):
+        for j in range(3):
+            a, b = F[f, j], F[f, (j + 1) % 3]
+            lo = min(a, b)
+            other[pos[lo]] = max(a, b)
+            half[pos[lo]] = 3 * f + j
+            pos[lo] += 1
+    opp = np.full((m, 3), -1, dtype=np.int64)
+    for v in range(n):
+        s, e = start[v], start[v + 1]
+        if e - s < 2:
+            continue
+        order = np.argsort(other[s:e], kind="mergesort") + s
+        i = 0
+        g = e - s
+        while i < g:
+            k = i + 1
+            while k < g and other[order[k]] == other[order[i]]:
+                k += 1
+            if k - i == 2:
+                h1, h2 = half[order[i]], half[order[i + 1]]
+                opp[h1 // 3, (h1 % 3 + 2) % 3] = h2 // 3
+                opp[h2 // 3, (h2 % 3 + 2) % 3] = h1 // 3
+            i = k
+    return opp
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def edge_sample_distance(V, A, B, K, ub, origin, c, dims):  # pragma: no cover
+    """Distance from each vertex to the nearest sample of the segments (A, B), inf from ``ub``.
+
+    Segment i carries the samples A + (j / K_i)(B − A), j = 0 … K_i (as
+    :func:`stelaevis._core.meshutil.distance_to_boundary` places them); the nearest sample of
+    a segment is one of the two around the vertex's projection on it. The segments are
+    listed in the cells of size ``c`` (``dims`` per axis from ``origin``) that their boxes
+    touch; a vertex visits the cells within ⌈ub / c⌉ of its own, skipping those whose box is
+    no nearer than the nearest sample found so far.
+    """
+    ne = A.shape[0]
+    d1, d2 = dims[1], dims[2]
+    ncell = dims[0] * d1 * d2
+    lo = np.empty((ne, 3), dtype=np.int64)
+    hi = np.empty((ne, 3), dtype=np.int64)
+    count = np.zeros(ncell + 1, dtype=np.int64)
+    for i in range(ne):
+        for a in range(3):
+            lo[i, a] = int(np.floor((min(A[i, a], B[i, a]) - origin[a]) / c))
+            hi[i, a] = int(np.floor((max(A[i, a], B[i, a]) - origin[a]) / c))
+        for x in range(lo[i, 0], hi[i, 0] + 1):
+            for y in range(lo[i, 1], hi[i, 1] + 1):
+                for z in range(lo[i, 2], hi[i, 2] + 1):
+                    count[(x * d1 + y) * d2 + z + 1] += 1
+    for q in range(ncell):
+        count[q + 1] += count[q]
+    pos = count[:-1].copy()
+    items = np.empty(count[ncell], dtype=np.int64)
+    for i in range(ne):
+        for x in range(lo[i, 0], hi[i, 0] + 1):
+            for y in range(lo[i, 1], hi[i, 1] + 1):
+                for z in range(lo[i, 2], hi[i, 2] + 1):
+                    q = (x * d1 + y) * d2 + z
+                    items[pos[q]] = i
+                    pos[q] += 1
+    ub2 = ub * ub
+    w = int(np.ceil(ub / c))            # cells a sample within ub can be away, per axis
+    out = np.empty(V.shape[0])
+    for p in prange(V.shape[0]):
+        v0, v1, v2 = V[p, 0], V[p, 1], V[p, 2]
+        cx = int(np.floor((v0 - origin[0]) / c))
+        cy = int(np.floor((v1 - origin[1]) / c))
+        cz = int(np.floor((v2 - origin[2]) / c))
+        best = ub2                      # only samples nearer than ub count
+        for x in range(max(cx - w, 0), min(cx + w, dims[0] - 1) + 1):
+            bx = max(origin[0] + x * c - v0, v0 - origin[0] - (x + 1) * c, 0.0)
+            if bx * bx >= best:
+                continue                # no nearer sample in this slab of cells
+            for y in range(max(cy - w, 0), min(cy + w, d1 - 1) + 1):
+                by = max(origin[1] + y * c - v1, v1 - origin[1] - (y + 1) * c, 0.0)
+                if bx * bx + by * by >= best:
+                    continue
+                for z in range(max(cz - w, 0), min(cz + w, d2 - 1) + 1):
+                    bz = max(origin[2] + z * c - v2, v2 - origin[2] - (z + 1) * c, 0.0)
+                    q = (x * d1 + y) * d2 + z
+                    if count[q] == count[q + 1] or bx * bx + by * by + bz * bz >= best:
+                        continue        # empty, or no nearer sample in this cell's box
+                    for t in range(count[q], count[q + 1]):
+                        i = items[t]
+                        w0 = B[i, 0] - A[i, 0]
+                        w1 = B[i, 1] - A[i, 1]
+                        w2 = B[i, 2] - A[i, 2]
+                        L2 = w0 * w0 + w1 * w1 + w2 * w2
+                        k = K[i]
+                        s = 0.0
+                        if L2 > 0.0:
+                            s = ((v0 - A[i, 0]) * w0 + (v1 - A[i, 1]) * w1
+                                 + (v2 - A[i, 2]) * w2) / L2 * k
+                        j0 = min(max(int(np.floor(s)), 0), k)
+                        for j in range(j0, min(j0 + 1, k) + 1):
+                            if j == k:
+                                s0, s1, s2 = B[i, 0], B[i, 1], B[i, 2]
+                            else:
+                                tj = j / k
+                                s0 = A[i, 0] + tj * w0
+                                s1 = A[i, 1] + tj * w1
+                                s2 = A[i, 2] + tj * w2
+                            dd = (v0 - s0) ** 2 + (v1 - s1) ** 2 + (v2 - s2) ** 2
+                            if dd < best:
+                                best = dd
+        out[p] = np.sqrt(best) if best < ub2 else np.inf
+    return out

@@ -40,6 +40,17 @@ def pseudo_normals(V: np.ndarray, F: np.ndarray, fn: np.ndarray):
     """
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
+    from stelaevis._core import meshutil
+
+    if len(F) >= meshutil._COMPILED_FACES:
+        # compiled: one pass over the corners, a counting sort of the edges (3.7 s -> 0.2 s
+        # on 1 M vertices); the same normals up to arccos' last bits, the same neighbours
+        from stelaevis._core import _mesh_kernels
+
+        F64 = np.ascontiguousarray(F)
+        vn = _mesh_kernels.angle_weighted_normals(np.ascontiguousarray(V), F64,
+                                                  np.ascontiguousarray(fn, dtype=np.float64))
+        return vn, _mesh_kernels.opposite_faces(F64, len(V))
     tri = V[F]
     # the angle at corner k, between its edges to corners k + 1 and k + 2 (= k - 1)
     e = tri[:, [1, 2, 0]] - tri                  # e[:, k]: corner k -> corner k + 1

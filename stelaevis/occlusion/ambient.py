@@ -260,6 +260,9 @@ def _beyond_zone(ctx, radius) -> np.ndarray:
         reach = 3.0 * float(radius)
         d = meshutil.distance_to_boundary(ctx.points, ctx.faces, max_distance=reach,
                                           boundary=(ctx.boundary_edges, ctx.mean_edge_length))
+        # the same distances give the open-border flags of r (MeshContext.open_border's own
+        # search, bounded at r, finds the same nearest samples below r): one search, not two
+        ctx.cached("open_border", lambda: (d < float(radius)).astype(np.uint8), radius=radius)
         return d < reach
 
     return ctx.cached("beyond_zone", build, radius=radius)
