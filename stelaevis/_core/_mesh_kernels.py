@@ -246,3 +246,42 @@ def edge_sample_distance(V, A, B, K, ub, origin, c, dims):  # pragma: no cover
                                 best = dd
         out[p] = np.sqrt(best) if best < ub2 else np.inf
     return out
+
+
+@njit(cache=True, nogil=True)
+def edge_lengths(V, E):  # pragma: no cover
+    """|V[E[i, 1]] − V[E[i, 0]]| per edge (the row norms numpy computes, in the same order)."""
+    out = np.empty(E.shape[0])
+    for i in range(E.shape[0]):
+        a, b = E[i, 0], E[i, 1]
+        d0 = V[a, 0] - V[b, 0]
+        d1 = V[a, 1] - V[b, 1]
+        d2 = V[a, 2] - V[b, 2]
+        out[i] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def face_normals(V, F):  # pragma: no cover
+    """Unit normals (b − a) × (c − a) of the faces (a, b, c), zero on degenerate faces.
+
+    The components as ``np.cross`` forms them, divided by their norm as numpy's row norm.
+    """
+    out = np.zeros((F.shape[0], 3))
+    for f in range(F.shape[0]):
+        a, b, c = F[f, 0], F[f, 1], F[f, 2]
+        u0 = V[b, 0] - V[a, 0]
+        u1 = V[b, 1] - V[a, 1]
+        u2 = V[b, 2] - V[a, 2]
+        w0 = V[c, 0] - V[a, 0]
+        w1 = V[c, 1] - V[a, 1]
+        w2 = V[c, 2] - V[a, 2]
+        n0 = u1 * w2 - u2 * w1
+        n1 = u2 * w0 - u0 * w2
+        n2 = u0 * w1 - u1 * w0
+        ln = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+        if ln > 0:
+            out[f, 0] = n0 / ln
+            out[f, 1] = n1 / ln
+            out[f, 2] = n2 / ln
+    return out

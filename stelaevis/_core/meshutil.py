@@ -148,6 +148,11 @@ def mean_edge_length(V: np.ndarray, F: np.ndarray, *, edges: np.ndarray | None =
     e = unique_edges(F)[0] if edges is None else edges
     if len(e) == 0:
         return 0.0
+    if len(e) >= _COMPILED_FACES:       # compiled: no (E, 3) temporaries, the same lengths
+        from stelaevis._core import _mesh_kernels
+
+        return float(_mesh_kernels.edge_lengths(np.ascontiguousarray(V, dtype=np.float64),
+                                                np.ascontiguousarray(e, dtype=np.int64)).mean())
     return float(np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1).mean())
 
 

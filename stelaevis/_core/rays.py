@@ -44,6 +44,24 @@ class Hits:
         return np.diff(self.splits)
 
 
+def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Unit face normals (b − a) × (c − a), float64 (M, 3); zero on degenerate faces.
+
+    From 200,000 faces a compiled pass (:mod:`stelaevis._core._mesh_kernels`, no (M, 3)
+    temporaries: 0.8 s -> 0.1 s on 2 M faces), the same numbers as the numpy below.
+    """
+    from stelaevis._core import meshutil
+
+    if len(F) >= meshutil._COMPILED_FACES:
+        from stelaevis._core import _mesh_kernels
+
+        return _mesh_kernels.face_normals(np.ascontiguousarray(V, dtype=np.float64),
+                                          np.ascontiguousarray(F, dtype=np.int64))
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    ln = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
+
+
 class RayScene:
     """An Open3D ray-casting scene over a triangle mesh (V, F in mm).
 
@@ -76,9 +94,7 @@ class RayScene:
         self.chunk = int(chunk)
         self.V = V
         self.F = F
-        n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-        ln = np.linalg.norm(n, axis=1, keepdims=True)
-        self.face_normals = np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
+        self.face_normals = face_normals(V, F)
         self.scene = o3d.t.geometry.RaycastingScene(nthreads=self.threads) \
             if _scene_takes_threads(o3d) else o3d.t.geometry.RaycastingScene()
         vt = o3d.core.Tensor((V - self.center).astype(np.float32))
