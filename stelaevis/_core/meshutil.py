@@ -5,11 +5,14 @@ Every kernel of stelaevis works on ``V`` (N, 3) float64 in mm and ``F`` (M, 3) i
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-from scipy import sparse
-from scipy.spatial import cKDTree
 
 from stelaevis._core.errors import InvalidMeshError
+
+if TYPE_CHECKING:      # scipy is imported where it is used: not by every first call
+    from scipy import sparse
 
 
 def triangles(mesh) -> tuple[np.ndarray, np.ndarray]:
@@ -204,6 +207,8 @@ def distance_to_boundary(V: np.ndarray, F: np.ndarray, *,
     pts = a[idx] + t[:, None] * (b - a)[idx]
     pts = np.vstack([pts, b])
     ub = np.inf if max_distance is None else float(max_distance)
+    from scipy.spatial import cKDTree
+
     d, _ = cKDTree(pts).query(V, workers=-1, distance_upper_bound=ub)
     return d
 
@@ -231,6 +236,8 @@ def _bounded_distance(V: np.ndarray, a: np.ndarray, b: np.ndarray, k: np.ndarray
 
 def vertex_adjacency(F: np.ndarray, n_vertices: int) -> sparse.csr_matrix:
     """Symmetric 0/1 vertex adjacency matrix (CSR) of the mesh edges."""
+    from scipy import sparse
+
     e, _ = unique_edges(F)
     data = np.ones(2 * len(e), dtype=np.float64)
     rows = np.concatenate([e[:, 0], e[:, 1]])

@@ -17,13 +17,15 @@ normal are left out: that keeps the opposite face of a thin object out of the pl
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import sparse
-from scipy.spatial import cKDTree
 
 from stelaevis._core.errors import InvalidParameterError
 from stelaevis._core.progress import Progress, chunked
+
+if TYPE_CHECKING:      # scipy is imported where it is used: not by every first call
+    from scipy import sparse
 
 
 @dataclass
@@ -74,6 +76,9 @@ def _planes_at(Qc, QN, tree, SNu, W, S1, S2, cnt, radius, chunk, prog):
     center = np.empty((nq, 3))
     planarity = np.empty(nq)
     support = np.empty(nq)
+    from scipy import sparse
+    from scipy.spatial import cKDTree
+
     for s in chunked(nq, chunk, prog):
         M = cKDTree(Qc[s]).sparse_distance_matrix(tree, radius, output_type="coo_matrix")
         rows, cols = M.row, M.col
@@ -289,6 +294,8 @@ def best_fit_planes(
                             1e-3 * cell, normal, center, planarity, support, unresolved)
             rows = np.flatnonzero(unresolved)
             if len(rows):                 # sparse parts: the exact k nearest by the k-d tree
+                from scipy.spatial import cKDTree
+
                 d, idx = cKDTree(Cs).query(Q[rows] - origin, k=k, workers=-1)
                 pk.blend_rows(rows, Q, origin, QN,
                               np.ascontiguousarray(idx.reshape(len(rows), k), dtype=np.int64),
@@ -384,6 +391,8 @@ def _best_fit_planes_numpy(
     Vc, Qc = V - origin, Q - origin  # centred moments: no cancellation in the covariance
     inv, W, S1, S2, SN, C = _aggregate(Vc, N, w, cell)
     cnt = np.bincount(inv, minlength=len(W)).astype(np.float64)
+    from scipy.spatial import cKDTree
+
     tree = cKDTree(C)
     ln = np.linalg.norm(SN, axis=1, keepdims=True)
     SNu = np.divide(SN, ln, out=np.zeros_like(SN), where=ln > 0)
@@ -458,6 +467,9 @@ def radius_neighbours(V: np.ndarray, radius: float, *, query_points: np.ndarray 
     """
     V = np.asarray(V, dtype=np.float64)
     Q = V if query_points is None else np.asarray(query_points, dtype=np.float64)
+    from scipy import sparse
+    from scipy.spatial import cKDTree
+
     tree = cKDTree(V)
     blocks = []
     for i in range(0, len(Q), chunk):

@@ -23,7 +23,6 @@ import copy
 import threading
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from stelaevis._core.rays import RayScene, crossings
 
@@ -325,6 +324,8 @@ class Tracer:
                 cen = tri.mean(axis=1)
                 shared["max_circum"] = float(
                     np.linalg.norm(tri - cen[:, None], axis=2).max(initial=0))
+                from scipy.spatial import cKDTree
+
                 shared["tree"] = cKDTree(cen)
         tree, max_circum = shared["tree"], shared["max_circum"]
         out = np.zeros(len(q))
