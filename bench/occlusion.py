@@ -108,6 +108,9 @@ def main() -> None:
                     help="also time the closed carved block and its open scan (fresh processes)")
     ap.add_argument("--object-vertices", type=int, default=1_000_000)
     ap.add_argument("--only-objects", action="store_true", help="skip the height field")
+    ap.add_argument("--warm-cache", action=argparse.BooleanOptionalAction, default=True,
+                    help="before the objects' fresh processes, an untimed small run of each so "
+                    "that numba's kernel cache is compiled (a user's first call loads it)")
     ap.add_argument("--vo-repeats", type=int, default=2,
                     help="VO runs on the height field (the first is the table's; the first VO "
                     "run of a tracer also pays its certificate cells and, near the outline, "
@@ -360,12 +363,21 @@ def objects(args) -> None:
     import sys
 
     print(f"\nobjects (fresh process each; r = {args.radius} mm, {args.samples} chords; "
-          "wall / CPU s):", flush=True)
+          "wall / CPU s" + ("; numba's cache warmed by an untimed 150,000-vertex run of each"
+                           if args.warm_cache else "") + "):", flush=True)
     print("| object | vertices | first VO | second VO | floor (cast_rays, its chords) | "
           "first / second | second / floor | exact VO first | exact second | exact first / "
           "second | exact / sampled, first | exact / sampled, second |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     border = None
+    if args.warm_cache:
+        # numba compiles its kernels once per install (and again after a kernel's source file
+        # changes): a small run of each object first, untimed, so that the first calls below
+        # load them from the cache as a user's do (>= 200,000 faces: the compiled paths)
+        for which in ("closed", "open"):
+            subprocess.run([sys.executable, __file__, "--first-call", which,
+                            "--object-vertices", "150000", "--radius", str(args.radius),
+                            "--samples", str(args.samples)], capture_output=True, check=True)
     for which in ("closed", "open"):
         p = subprocess.run([sys.executable, __file__, "--first-call", which,
                             "--object-vertices", str(args.object_vertices),
