@@ -289,8 +289,10 @@ def _virtual_chords(tr, Rn: np.ndarray, steps: int = 11) -> np.ndarray:
     For the chords ``Rn`` (float32 (k, 6), centred) on which Embree found no hit, the state
     of both ends is taken from the nearest surface point (:meth:`Tracer.side_inside`, the
     surface continued past its open edges); where the ends differ the crossing of the
-    continued surface is found by ``steps`` bisections (to 2^-steps of the chord). Returns
-    their (k, 2) fractions of |d| inside on [0, ½] and [½, 1].
+    continued surface is where the chord meets the planes seen from both ends if they agree
+    (within 2^-(steps+1) of the chord), else found by bisection, at most ``steps`` steps (to
+    2^-steps of the chord), stopping at the step where the planes seen from both ends of the
+    bracket agree. Returns their (k, 2) fractions of |d| inside on [0, ½] and [½, 1].
     """
     none = np.arange(len(Rn))
     Rn = np.asarray(Rn).astype(np.float64)
@@ -299,29 +301,46 @@ def _virtual_chords(tr, Rn: np.ndarray, steps: int = 11) -> np.ndarray:
     sb, cb, nb = tr.side_planes(a + d)
     lo = np.zeros(len(none))
     hi = np.ones(len(none))
+    tol = 2.0 ** -(int(steps) + 1)
+
+    def meet(ids, c, n):
+        """Where the chords ``ids`` meet the planes (c, n) (nan if parallel)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.einsum("ij,ij->i", c - a[ids], n) / np.einsum("ij,ij->i", d[ids], n)
+
     cut = np.flatnonzero(sa != sb)
     if len(cut):
         # where the planes seen from both ends agree (the same face, or the same open edge
         # continued), the crossing is where the chord meets that plane: no bisection
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ta = np.einsum("ij,ij->i", ca[cut] - a[cut], na[cut]) / \
-                np.einsum("ij,ij->i", d[cut], na[cut])
-            tb = np.einsum("ij,ij->i", cb[cut] - a[cut], nb[cut]) / \
-                np.einsum("ij,ij->i", d[cut], nb[cut])
-        tol = 2.0 ** -(int(steps) + 1)
+        ta = meet(cut, ca[cut], na[cut])
+        tb = meet(cut, cb[cut], nb[cut])
         good = (np.abs(ta - tb) <= tol) & (ta >= 0) & (ta <= 1) & (tb >= 0) & (tb <= 1)
         t_ = 0.5 * (ta[good] + tb[good])
         lo[cut[good]] = t_
         hi[cut[good]] = t_
+        # the bracket ends' planes, kept for the same test after each bisection step
+        tl, th = ta[~good], tb[~good]
         cut = cut[~good]
     for _ in range(int(steps)):
         if len(cut) == 0:
             break
         mid = 0.5 * (lo[cut] + hi[cut])
-        sm = tr.side_inside(a[cut] + mid[:, None] * d[cut])
+        sm, cm, nm = tr.side_planes(a[cut] + mid[:, None] * d[cut])
         same = sm == sa[cut]
         lo[cut] = np.where(same, mid, lo[cut])
         hi[cut] = np.where(same, hi[cut], mid)
+        # the plane at the new bracket end against the plane at the other one: where they
+        # agree within the bracket, the crossing is there (most chords stop after a step or
+        # two instead of bisecting to the end: each step is a closest-point query)
+        tm = meet(cut, cm, nm)
+        tl = np.where(same, tm, tl)
+        th = np.where(same, th, tm)
+        good = ((np.abs(tl - th) <= tol) & (tl >= lo[cut]) & (tl <= hi[cut])
+                & (th >= lo[cut]) & (th <= hi[cut]))
+        t_ = 0.5 * (tl[good] + th[good])
+        lo[cut[good]] = t_
+        hi[cut[good]] = t_
+        cut, tl, th = cut[~good], tl[~good], th[~good]
     ts = 0.5 * (lo + hi)
     # inside: [0, 1] both ends in, [0, t*] lower end in only, [t*, 1] upper end in only
     i0 = np.where(sa, 0.0, np.where(sb, ts, 1.0))
