@@ -87,3 +87,32 @@ def _faces_meeting_balls(V, F, P, r, per_edge=6):
     pts = np.einsum("sk,fkj->fsj", w, V[F]).reshape(-1, 3)
     owner = np.repeat(np.arange(len(F)), len(w))
     return [np.unique(owner[h]) for h in cKDTree(pts).query_ball_point(P, r)]
+
+
+def test_one_border_search_gives_the_zone_and_the_open_border_flags(monkeypatch):
+    """On an open scan with holes, a sampled VO searches the open edges once (to 3r): the
+    vertices within 3r (the zone of the continued surface) and the open-border flags of r
+    both come from it, and the flags equal those of their own search bounded at r."""
+    closed = S.carved_block((50.0, 40.0), 1.0, 20.0, groove_width=3.0, seed=2)
+    op = S.open_scan(closed, holes=[(20.0, 15.0)], hole_radius=[5.0], cut=8.0)
+    V, F = meshutil.triangles(op)
+    calls = []
+    search = meshutil.distance_to_boundary
+
+    def counted(*args, **kwargs):
+        calls.append(kwargs.get("max_distance"))
+        return search(*args, **kwargs)
+
+    monkeypatch.setattr(meshutil, "distance_to_boundary", counted)
+    ctx = C.MeshContext(op)
+    r = 4.0
+    out = O.ambient_occlusion(op, method="vo", radius=r, samples=8, context=ctx)
+    assert calls == [3 * r]
+    assert ctx.builds["open_border"] == 1 and ctx.builds["beyond_zone"] == 1
+    monkeypatch.setattr(meshutil, "distance_to_boundary", search)
+    d = search(V, F)
+    flags = np.asarray(out.point_data["open_border"])
+    np.testing.assert_array_equal(flags, (d < r).astype(np.uint8))
+    np.testing.assert_array_equal(flags, C.MeshContext(op).open_border(r))
+    np.testing.assert_array_equal(O._beyond_zone(ctx, r), d < 3 * r)
+    assert 0 < flags.mean() < (d < 3 * r).mean() < 1
