@@ -1,14 +1,26 @@
 """Compiled (numba) kernels of :mod:`stelaevis._core.meshutil`'s per-mesh passes.
 
 Imported lazily, inside the meshutil functions, so ``import stelaevis`` never imports numba.
-``@njit(cache=True)``, ``nogil``, no ``fastmath``, serial: the results are the numpy code's
-(the unique edges and their counts identical; the signed volume summed face by face).
+``@njit(cache=True)``, ``nogil``, no ``fastmath``, serial but for the bounded border distance
+(each vertex decided by one thread): the results are the numpy code's (the unique edges and
+their counts, the face normals, edge lengths, pseudo-normals' neighbours and the border
+distances identical; the signed volume summed face by face, the angle-weighted normals to
+arccos' last bit).
 """
 
 from __future__ import annotations
 
+import os
+
+import numba
 import numpy as np
 from numba import njit, prange
+
+# the threading-layer preference of the other parallel kernels (stelaevis._core._plane_kernels:
+# Open3D's old TBB makes numba warn; GNU OpenMP is safe from several threads, and the border
+# search runs on the first call's worker thread while the planes run on the caller's)
+if "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
 
 
 @njit(cache=True, nogil=True)
