@@ -200,3 +200,98 @@ def adaptive_scales(V: np.ndarray, E: np.ndarray, ecount: np.ndarray, crease: np
         floor = np.where(loc > 2.0 * ell, 1.5 * loc, 0.0)
         scales = np.maximum(scales, floor)
     return scales, floor
+
+
+#: rounds of :func:`claim_across_creases` (each moves one more ring of a band)
+CLAIM_ROUNDS = 16
+
+
+def claim_across_creases(V: np.ndarray, E: np.ndarray, h: np.ndarray, nB: np.ndarray,
+                         buckets: np.ndarray, allow: np.ndarray, comp: np.ndarray,
+                         level: float):
+    """Vertices across a crease that stand on a face's relief: they join that face.
+
+    A crease is found from the surface's normals, so a relief that reaches the very edge of a
+    face is cut along its own wall: a coin's rim ends in a 0.3 mm outer wall at the edge of
+    the disc, which faces like the side it meets and is put in the side's bucket (an open scan
+    of the face keeps it). Which face such a vertex belongs to is decided here by its heights
+    over both bases: a vertex ``v`` of face ``G`` next to face ``F`` (an edge across a crease)
+    has its height over ``G``'s base (``h[v]``, integrated on ``G``) and one over ``F``'s
+    base, ``h_F(v)``, the mean over its neighbours ``u`` in ``F`` of
+    ``h[u] + <x_v - x_u, n_B(u)>`` (one step of ``F``'s integration). It joins ``F`` when it
+    stands outside ``F``'s base and inside ``G``'s, each by more than ``level``:
+    ``h_F(v) > level`` and ``h[v] < -level``. On a convex edge the solid lies below both bases,
+    so such a point is relief of ``F`` rising over the edge (it belongs to the face it stands
+    highest over). A plain side (on its own base, ``h ~ 0``), a carving of either face (below
+    both bases) and a concave edge (the other face rises from this one's base but stands on
+    its own) keep their vertices. Repeated while vertices move (one ring of a band per round,
+    at most :data:`CLAIM_ROUNDS`); a move that would join two faces (an edge between them no
+    longer a crease) is undone. Of several faces, ``v`` joins the one it stands highest over.
+
+    Parameters
+    ----------
+    V, E : vertices (mm) and unique edges.
+    h : (N,) heights, each face's base at 0 (pass 2).
+    nB : (N, 3) base normals.
+    buckets, allow : the crease buckets (see :func:`crease_split`).
+    comp : (N,) int, the parts between creases.
+    level : the noise level of the heights (mm, the main face's loose level).
+
+    Returns
+    -------
+    moved : (N,) bool, and the new ``buckets``, ``comp``, ``h`` and ``nB`` (copies; the
+    inputs themselves when nothing moved).
+    """
+    moved = np.zeros(len(V), dtype=bool)
+    nb, cp, hh, nn = buckets, comp, h, nB
+    for _ in range(CLAIM_ROUNDS):
+        cr = ~allow[nb[E[:, 0]], nb[E[:, 1]]]
+        if not cr.any():
+            break
+        Ec = E[cr]
+        u = np.r_[Ec[:, 0], Ec[:, 1]]          # in F
+        v = np.r_[Ec[:, 1], Ec[:, 0]]          # across the crease, in G
+        hf = hh[u] + np.einsum("ij,ij->i", V[v] - V[u], nn[u])
+        # mean over each (v, F) pair
+        nc = int(cp.max()) + 1
+        key, inv = np.unique(v.astype(np.int64) * nc + cp[u], return_inverse=True)
+        hfm = np.bincount(inv, weights=hf) / np.bincount(inv)
+        kv, kf = key // nc, key % nc
+        hv = hh[kv]
+        ok = (hv < -level) & (hfm > level)
+        if not ok.any():
+            break
+        # per vertex the face it stands highest over
+        kv, kf, hfm = kv[ok], kf[ok], hfm[ok]
+        order = np.lexsort((-hfm, kv))
+        first = np.r_[True, kv[order][1:] != kv[order][:-1]]
+        sel = order[first]
+        kv, kf, hfm = kv[sel], kf[sel], hfm[sel]
+        if nb is buckets:
+            nb, cp, hh, nn = buckets.copy(), comp.copy(), h.copy(), nB.copy()
+        # the bucket of a neighbour in F, and F's normal (mean over the neighbours in F)
+        pick = np.zeros(len(V), dtype=bool)
+        pick[kv] = True
+        target = np.full(len(V), -1, dtype=np.int64)
+        target[kv] = kf
+        inF = pick[v] & (cp[u] == target[v])
+        bu = np.full(len(V), -1, dtype=np.int64)
+        bu[v[inF]] = nb[u[inF]]
+        ns = np.zeros((len(V), 3))
+        np.add.at(ns, v[inF], nn[u[inF]])
+        old = (nb[kv].copy(), cp[kv].copy(), hh[kv].copy(), nn[kv].copy())
+        nb[kv], cp[kv], hh[kv] = bu[kv], kf, hfm
+        nn[kv] = ns[kv] / np.maximum(np.linalg.norm(ns[kv], axis=1, keepdims=True), 1e-300)
+        # a move must not join two faces: every edge between different parts stays a crease
+        bad = (cp[E[:, 0]] != cp[E[:, 1]]) & allow[nb[E[:, 0]], nb[E[:, 1]]]
+        if bad.any():
+            back = np.zeros(len(V), dtype=bool)
+            back[E[bad].ravel()] = True
+            back &= pick
+            r = np.flatnonzero(back[kv])
+            nb[kv[r]], cp[kv[r]], hh[kv[r]], nn[kv[r]] = (x[r] for x in old)
+            pick[kv[r]] = False
+        if not pick.any():
+            break
+        moved |= pick
+    return moved, nb, cp, hh, nn

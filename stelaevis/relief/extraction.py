@@ -54,6 +54,7 @@ from stelaevis.relief.base import (
     adaptive_scales,
     base_curvature,
     base_normals,
+    claim_across_creases,
     crease_patches,
     crease_split,
 )
@@ -80,6 +81,7 @@ from stelaevis.relief.table import (  # noqa: F401 (public here)
     write_relief_table,
 )
 from stelaevis.relief.threshold import (  # noqa: F401 (public here)
+    HYSTERESIS_K,
     METHODS,
     MODES,
     REGION_FRACTION,
@@ -496,6 +498,41 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
     return _Fit(nB, h, sinfo, gm, mask, kind, passes=2)
 
 
+def _claim_across_creases(s: _Surface, b: _Base, fit: _Fit) -> _Fit:
+    """A block's faces take back their relief that the creases gave to the next face.
+
+    The vertices across a crease that stand on a face's relief (higher over its base than over
+    their own, and inside their own face's base; see :func:`~stelaevis.relief.base.
+    claim_across_creases`) join that face: a coin's rim wall at the edge of the disc, which
+    faces like the side. The level is the main face's loose level (``HYSTERESIS_K`` robust
+    scatters of its base heights: the scan's noise). The parts between creases, the patches
+    and the integration's edges follow; the moved vertices take their heights and normals
+    over the new face's base and only receive in any later smoothing.
+    """
+    if (b.patches is None or b.allow is None or fit.mask is None or not fit.mask.any()
+            or fit.kind not in ("raised", "sunken")):
+        return fit
+    main = b.patches[_largest(b.patches, s.areas)]
+    level = HYSTERESIS_K * base_scatter(fit.h[main], ~fit.mask[main])
+    moved, bk, _, h, nB = claim_across_creases(s.Vc, s.E, fit.h, fit.nB, b.buckets, b.allow,
+                                               b.comp, level)
+    if not moved.any():
+        return fit
+    E = s.E
+    b.buckets = bk
+    b.crease = ~b.allow[bk[E[:, 0]], bk[E[:, 1]]]
+    b.Ei = E[~b.crease]
+    b.ncomp, b.comp = csgraph.connected_components(adjacency(b.Ei, s.n), directed=False)
+    b.patches = crease_patches(b.comp, b.ncomp, s.areas)
+    b.vw = b.vw.copy()
+    b.vw[moved] = 0.0
+    # the integration's matrix and the plain sums of the old faces no longer hold
+    b.scache.clear()
+    for key in [k for k in b.ncache if k[0] == "full"]:
+        del b.ncache[key]
+    return replace(fit, h=h, nB=nB)
+
+
 def _choose_covariance(s: _Surface, b: _Base, o: _Options, fit: _Fit) -> _Fit:
     """The final cut.
 
@@ -768,6 +805,7 @@ def _pipeline(s: _Surface, o: _Options, prog: Progress):
     b.first = fit.mask
     if o.two_pass and fit.mask is not None and fit.mask.any():
         fit = _refine(s, b, o, fit, prog)                       # pass 2: step 4
+    fit = _claim_across_creases(s, b, fit)                      # relief over a block's edge
     if o.method == "hysteresis":
         fit = _hysteresis(s, b, o, fit, prog)                   # strict seeds, loose growth
     else:
