@@ -295,39 +295,3 @@ def claim_across_creases(V: np.ndarray, E: np.ndarray, h: np.ndarray, nB: np.nda
             break
         moved |= pick
     return moved, nb, cp, hh, nn
-
-
-def base_divergence(V: np.ndarray, E: np.ndarray, nB: np.ndarray, n: int) -> np.ndarray:
-    """Per-vertex divergence of the base normals, ``div n_B = kappa_1 + kappa_2`` (1/mm).
-
-    Twice the mean over the incident edges of ``<n_j - n_i, x_j - x_i> / |x_j - x_i|^2`` (the
-    normal curvature along the edge; its mean over the directions is half the trace of the
-    shape operator).
-    """
-    d = V[E[:, 1]] - V[E[:, 0]]
-    k = np.einsum("ij,ij->i", nB[E[:, 1]] - nB[E[:, 0]], d) / np.maximum(
-        np.einsum("ij,ij->i", d, d), 1e-24)
-    s = np.bincount(E.ravel(), weights=np.repeat(k, 2), minlength=n)
-    c = np.bincount(E.ravel(), minlength=n)
-    return 2.0 * s / np.maximum(c, 1)
-
-
-def smoothing_bias(V: np.ndarray, E: np.ndarray, nB: np.ndarray, scales: np.ndarray,
-                   ladder: list[float]) -> np.ndarray:
-    """Per edge, the height difference that Gaussian-smoothed base normals add (mm).
-
-    Smoothing the normal field at scale ``sigma`` changes it by ``(sigma^2 / 2) lap n +
-    O(sigma^4)``, and the Laplacian of a normal field is the gradient of its divergence
-    (``curl n = 0``). The integrated heights then carry ``(sigma^2 / 2) div n`` up to a constant:
-    nothing on a plane or a cylinder (constant divergence: Gaussian-smoothed normals of a
-    circle are exact), but a step of ``sigma^2 / (2 R)`` where a flat side meets a corner of
-    radius ``R`` (a deer stone's R 30 mm corners at 8 mm: 1.07 mm, half of it on the flat
-    side, beside its carvings). The divergence of the smoothed base normals is
-    ``g * div n``, the true divergence smoothed once, so ``(sigma^2 / 2) (D_j - D_i)`` per edge
-    (``D`` from :func:`base_divergence`, ``sigma^2`` the mean of the edge's two vertices' scales
-    squared) is the bias to subtract, exact on the flat-to-arc step. Returns that per edge
-    of ``E``.
-    """
-    D = base_divergence(V, E, nB, len(V))
-    s2 = np.clip(scales, min(ladder), max(ladder)) ** 2
-    return 0.25 * (s2[E[:, 0]] + s2[E[:, 1]]) * (D[E[:, 1]] - D[E[:, 0]])

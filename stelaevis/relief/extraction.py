@@ -57,7 +57,6 @@ from stelaevis.relief.base import (
     claim_across_creases,
     crease_patches,
     crease_split,
-    smoothing_bias,
 )
 from stelaevis.relief.heights import (
     base_residual,
@@ -470,11 +469,6 @@ def _detect(s: _Surface, b: _Base, o: _Options, prog: Progress) -> _Fit:
     return _Fit(nB, h, sinfo, gm, mask, kind, passes=1)
 
 
-#: pass 2 subtracts the height differences that the Gaussian smoothing of the base normals adds
-#: (:func:`~stelaevis.relief.base.smoothing_bias`), outside the excluded relief
-BIAS_CORRECTION = True
-
-
 def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _Fit:
     """Pass 2 (step 4).
 
@@ -488,16 +482,8 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
     nB = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl, cache=b.ncache,
                       check=prog.check, **b.bkw)
     prog.advance()
-    off = None
-    if BIAS_CORRECTION:
-        # the smoothing's second-order bias, where the sums had their whole support: in and
-        # next to the excluded relief the normals come from one side of it, which the bias
-        # model does not describe (corrected there, carvings by a flat-to-round transition
-        # came out worse)
-        off = -smoothing_bias(s.Vc, b.Ei, nB, b.scales, b.ladder)
-        off[excl[b.Ei[:, 0]] | excl[b.Ei[:, 1]]] = 0.0
     h, sinfo = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=fit.h, solver=o.solver,
-                                 cache=b.scache, check=prog.check, offsets=off)
+                                 cache=b.scache, check=prog.check)
     prog.advance()
     h = rereference(h, b.comp, b.ncomp, ~excl)
     if o.local_reference:

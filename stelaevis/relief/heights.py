@@ -140,7 +140,6 @@ def integrate_heights(
     solver: str = "auto",
     cache: dict | None = None,
     check=None,
-    offsets: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Heights by global least squares over the edges (§B5 step 2).
 
@@ -155,9 +154,6 @@ def integrate_heights(
     slow on big meshes); ``"auto"`` takes amg when pyamg is installed, else direct below
     600 000 vertices, else cg.
 
-    ``offsets`` (per edge, mm), if given, are added to ``g_ij`` (a correction of the base's
-    height differences, see :func:`~stelaevis.relief.base.smoothing_bias`).
-
     ``check()``, if given, is called once per iteration of the iterative solvers (progress /
     cancel: it may raise :class:`~stelaevis._core.errors.Cancelled`).
 
@@ -168,8 +164,6 @@ def integrate_heights(
     n = len(V)
     nij = normalise(nB[E[:, 0]] + nB[E[:, 1]])
     g = np.einsum("ij,ij->i", V[E[:, 1]] - V[E[:, 0]], nij)  # h_j - h_i
-    if offsets is not None:
-        g = g + offsets
     b = np.bincount(E[:, 0], weights=-g, minlength=n) + np.bincount(E[:, 1], weights=g,
                                                                      minlength=n)
     cache = {} if cache is None else cache
