@@ -15,7 +15,7 @@ from stelaevis._core import meshutil
 from stelaevis._core import names as N
 from stelaevis._core.errors import InvalidParameterError
 from stelaevis.relief._mesh import edge_list
-from stelaevis.relief.base import crease_split
+from stelaevis.relief.base import claim_across_creases, crease_split
 from stelaevis.relief.extraction import faces_with_relief
 from stelaevis.relief.smoothing import connected_to_bucket
 from stelaevis.relief.threshold import base_scatter, hysteresis_split
@@ -287,6 +287,93 @@ def test_thin_disc_face_is_one_patch():
     assert not allow[face, b[fi < 0]].any()      # side and back cut from the face
 
 
+def test_claim_across_creases_rim_wall_analytic():
+    """A section through a coin's edge: the face (bucket 5, z up) carries a rim 0.3 mm high to
+    its edge; the rim's outer wall (two vertices facing +x, like the side) and the side (x = 4)
+    are in the side's bucket 0. The wall stands over the face's base (0.3 and 0.1 mm) and inside
+    the side's (-0.5 and -0.2 mm): it joins the face with those heights, one ring per round;
+    the corner and the side stay. A concave edge (the other face rising from this one's base,
+    on its own base) keeps its vertices, and so does a carving below both bases."""
+    X = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0.3], [3, 0, 0.3],      # face, rim plateau
+                  [3.5, 0, 0.3], [3.8, 0, 0.1],                           # the rim's outer wall
+                  [4, 0, 0], [4, 0, -1], [4, 0, -2]])                     # corner, side
+    E = np.column_stack([np.arange(8), np.arange(1, 9)])
+    h = np.array([0, 0, 0.3, 0.3, -0.5, -0.2, 0, 0, 0])
+    nB = np.array([[0.0, 0, 1]] * 4 + [[1.0, 0, 0]] * 5)
+    buckets = np.array([5] * 4 + [0] * 5)
+    comp = np.array([0] * 4 + [1] * 5)
+    allow = np.eye(6, dtype=bool)
+    moved, nb, cp, hh, nn = claim_across_creases(X, E, h, nB, buckets, allow, comp, 0.05)
+    np.testing.assert_array_equal(moved, np.isin(np.arange(9), [4, 5]))
+    np.testing.assert_array_equal(nb, [5] * 6 + [0] * 3)
+    np.testing.assert_array_equal(cp, [0] * 6 + [1] * 3)
+    # one step of the face's integration: 0.3 + <(0.5, 0, 0), z>, then 0.3 + (0.1 - 0.3)
+    np.testing.assert_allclose(hh[[4, 5]], [0.3, 0.1], atol=1e-12)
+    np.testing.assert_allclose(nn[[4, 5]], [[0, 0, 1]] * 2, atol=1e-12)
+    # concave edge: the side rises from the face's base (x = 3) on its own base (h = 0)
+    Xc = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0], [3, 0, 1], [3, 0, 2]])
+    Ec = np.column_stack([np.arange(5), np.arange(1, 6)])
+    hc = np.zeros(6)
+    nc = np.array([[0.0, 0, 1]] * 4 + [[-1.0, 0, 0]] * 2)
+    bc, cc = np.array([5] * 4 + [1] * 2), np.array([0] * 4 + [1] * 2)
+    moved, nb, *_ = claim_across_creases(Xc, Ec, hc, nc, bc, allow, cc, 0.05)
+    assert not moved.any() and nb is bc
+    # a groove across the edge: below both bases
+    hg = h.copy()
+    hg[[4, 5]] = -0.5
+    Xg = X.copy()
+    Xg[[4, 5], 2] = -0.5
+    moved, *_ = claim_across_creases(Xg, E, hg, nB, buckets, allow, comp, 0.05)
+    assert not moved.any()
+
+
+def test_base_step_where_a_flat_meets_a_round_analytic():
+    """Why the deer stone's flat sides get false relief beside their carvings, near the rounded
+    corners: a flat strip meeting an arc of radius R = 30 mm (an extruded section, 1 mm
+    spacing, no relief) integrated from its Gaussian-smoothed normals at sigma = 8 mm. The
+    smoothing changes a normal field by (sigma^2 / 2) lap n = (sigma^2 / 2) grad div n, so the
+    heights carry (sigma^2 / 2) div n: nothing on the plane or on the arc (smoothed normals of
+    a circle are exact), but a step of sigma^2 / (2 R) = 1.07 mm across the transition, half of
+    it on the flat side within about 2 sigma. The step is the 1-D convolution result for a
+    curvature step, (1 - g*) K with K the double integral of kappa, computed here on a fine
+    grid (within 5 %: the 3-D kernel on the curved strip and the voxel grid)."""
+    from stelaevis.relief.base import base_normals
+    from stelaevis.relief.heights import integrate_heights
+
+    R, sp, sig = 30.0, 1.0, 8.0
+    s = np.arange(-60.0, 80.0 + 1e-9, sp)
+    ang = np.clip(s, 0.0, None) / R
+    x = np.where(s < 0, s, R * np.sin(ang))
+    y = np.where(s < 0, 0.0, R * (np.cos(ang) - 1.0))
+    zs = np.arange(0.0, 60.0 + 1e-9, sp)
+    nu, nv = len(s), len(zs)
+    V = np.column_stack([np.repeat(x, nv), np.repeat(y, nv), np.tile(zs, nu)])
+    i, j = np.meshgrid(np.arange(nu - 1), np.arange(nv - 1), indexing="ij")
+    a, b = (i * nv + j).ravel(), ((i + 1) * nv + j).ravel()
+    F = np.concatenate([np.stack([a, b, b + 1], 1), np.stack([a, b + 1, a + 1], 1)])
+    E = edge_list(F, len(V))
+    vn = meshutil.vertex_normals(V, F)
+    vn = vn if vn[:, 1].mean() > 0 else -vn
+    ar = meshutil.vertex_areas(V, F)
+    nB = base_normals(V, vn, ar, np.full(len(V), sig), [sig])
+    h, _ = integrate_heights(V, E, nB, ar)
+    h = h.reshape(nu, nv)[:, np.abs(zs - 30) < 10].mean(axis=1)
+    h = h - h[np.argmin(np.abs(s + 40))]                  # the flat, 5 sigma from the arc
+    # the 1-D prediction on a fine grid (s > 0: the arc)
+    t = np.linspace(-100.0, 100.0, 40001)
+    K = np.where(t > 0, t ** 2 / (2 * R), 0.0)
+    g = np.exp(-0.5 * (t / sig) ** 2)
+    g /= g.sum()
+    pred = K - np.convolve(K, g, "same")
+    step = sig ** 2 / (2 * R)
+    assert pred[np.argmin(np.abs(t - 40))] == pytest.approx(-step, rel=1e-3)
+    assert pred[np.argmin(np.abs(t))] == pytest.approx(-step / 2, rel=1e-3)
+    at = [np.argmin(np.abs(s - v)) for v in (0.0, 40.0)]
+    # the sign of h depends on the normals' orientation: compare magnitudes
+    np.testing.assert_allclose(np.abs(h[at]), [step / 2, step], rtol=0.05)
+    assert np.abs(h[np.abs(s + 40) < 20]).max() < 0.05 * step   # the flat far from the arc
+
+
 def _closed_vs_open(name):
     op, cl = family.build(name, "open"), family.build(name, "closed")
     oo, oc = relief.extract_relief(op), relief.extract_relief(cl)
@@ -302,14 +389,15 @@ def _closed_vs_open(name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name,agree_min", [("seal", 0.98), ("coin", 0.88)])
+@pytest.mark.parametrize("name,agree_min", [("seal", 0.98), ("coin", 0.98)])
 def test_closed_thin_block_equals_open(name, agree_min):
     """Thin closed members against their open face: the seal on a 10 mm slab (its letters'
     walls were cut out of the face, which then read as sunken: IoU 0) and the 1.5 mm coin (its
     face leaned to the side at the base scale, and its rim's lone inner wall tilted the
-    normals: IoU 0.29). Mask agreement on the face (seal >= 0.98, the target; coin >= 0.88,
-    measured 0.908: its rim's outer wall belongs to the side when closed), median |dh| <= 0.1
-    mm, no relief off the face, IoU with the truth >= 0.85."""
+    normals: IoU 0.29). Mask agreement on the face >= 0.98 (the target; the coin measured
+    0.908, then 0.928, while its rim's outer wall went to the side: now the vertices across the
+    crease that stand over the face's base and inside the side's join the face, 0.999),
+    median |dh| <= 0.1 mm, no relief off the face, IoU with the truth >= 0.85."""
     r = _closed_vs_open(name)
     assert r["agree"] >= agree_min and r["dh"] <= 0.1, r
     assert r["off"] == 0 and r["iou"] >= 0.85, r
