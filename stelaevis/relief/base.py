@@ -37,6 +37,7 @@ def base_normals(
     buckets: np.ndarray | None = None,
     allow: np.ndarray | None = None,
     check=None,
+    recentre: np.ndarray | None = None,
 ) -> np.ndarray:
     """Adaptive base normals: Gaussian-smoothed normals at per-vertex scales ``scales``.
 
@@ -46,6 +47,17 @@ def base_normals(
     below 1e-3 of the full one (inside a relief wider than the kernel) the full sum takes over.
     ``buckets``/``allow`` (from :func:`crease_buckets`) keep the faces joined by sharp edges
     apart. ``check()`` is called after each smoothing (progress / cancel).
+
+    ``recentre`` (the mesh edges, used with ``exclude``): next to the excluded relief (and an
+    open border) the sums come from one side, and their mean normal is that of the support's
+    centre ``x_bar``, not of ``x``: on a base of curvature ``kappa`` it leans by
+    ``kappa |x_bar - x|`` (first order), and the heights integrated from it drift. For a
+    Gaussian kernel ``sum_j g(x - x_j) w_j (x_j - x) = sigma^2 grad W(x)`` with ``W`` the
+    summed weights, so ``x_bar - x = sigma^2 grad W / W`` (:func:`_support_shift`, per ladder
+    scale, blended like the normals); the normal is then taken back from the centre to the
+    vertex along the base normals' own derivative, ``n - (dn/dx) (x_bar - x)``
+    (:func:`_recentre`). A plane (``dn/dx = 0``) and a full support (``x_bar = x``) are left
+    as they were.
     """
     kw = {"buckets": buckets, "allow": allow} if allow is not None else {}
     vec = normals * areas[:, None]
@@ -56,6 +68,7 @@ def base_normals(
     logL = np.log(L)
     t = np.interp(-np.log(s), -logL, np.arange(len(L)))
     prev = None
+    shift = metric = None
     for k in range(len(L)):
         wk = np.clip(1.0 - np.abs(t - k), 0.0, 1.0)
         if not (wk > 0).any():
@@ -76,16 +89,90 @@ def base_normals(
             if check is not None:
                 check()
             Sk = Se + 1e-3 * Sf
+            if recentre is not None:
+                # the support's centre: x_bar - x = sigma^2 grad W / W, W ~ |Se| (the summed
+                # normals nearly agree within a scale)
+                metric = _edge_metric(V, recentre) if metric is None else metric
+                shift = (0.0 if shift is None else shift) + wk[:, None] * _support_shift(
+                    recentre, metric, Se, Sf, L[k])
         else:
             Sk = Sf
         nk = normalise(Sk)
         out += wk[:, None] * nk
         prev = nk
     out = normalise(out)
+    if shift is not None:
+        out = _recentre(recentre, metric, out, shift)
     bad = np.linalg.norm(out, axis=1) == 0
     if bad.any():
         out[bad] = normals[bad] if prev is None else prev[bad]
     return out
+
+
+def _edge_metric(V, E):
+    """Per vertex the inverse of sum over its edges of dx dx^T (regularised along the normal)."""
+    n = len(V)
+    d = V[E[:, 1]] - V[E[:, 0]]
+    M = np.zeros((n, 3, 3))
+    for a in range(3):
+        for b in range(a, 3):
+            w = d[:, a] * d[:, b]
+            v = np.bincount(E[:, 0], weights=w, minlength=n) + np.bincount(E[:, 1], weights=w,
+                                                                           minlength=n)
+            M[:, a, b] = M[:, b, a] = v
+    tr = np.trace(M, axis1=1, axis2=2)
+    # along the normal the edges span nothing; a vertex without edges gets a zero gradient
+    M += np.where(tr > 0, 1e-3 * tr, 1.0)[:, None, None] * np.eye(3)
+    return np.linalg.inv(M), d
+
+
+def _support_shift(E, metric, Se, Sf, sigma):
+    """The shift of the support's centre, ``x_bar - x = sigma^2 grad W / W`` (mm).
+
+    ``W ~ |Se|`` (the summed normals nearly agree within a scale). Where less than a
+    hundredth of the full support is left (inside a relief wider than the kernel, where the
+    full sums take over) no shift; it is at most ``sigma`` (a half-space cut: 0.8 sigma).
+    """
+    W = np.linalg.norm(Se, axis=1)
+    ok = W > 1e-2 * np.linalg.norm(Sf, axis=1)
+    g = sigma ** 2 * _vertex_gradient(E, metric, np.log(np.maximum(W, 1e-300)))
+    g[~ok] = 0.0
+    ln = np.linalg.norm(g, axis=1, keepdims=True)
+    return g * np.minimum(1.0, sigma / np.maximum(ln, 1e-300))
+
+
+def _vertex_gradient(E, metric, f):
+    """Least-squares gradient of a per-vertex field over each vertex's edges."""
+    Minv, d = metric
+    n = len(f)
+    df = f[E[:, 1]] - f[E[:, 0]]
+    r = np.stack([np.bincount(E[:, 0], weights=d[:, a] * df, minlength=n)
+                  + np.bincount(E[:, 1], weights=d[:, a] * df, minlength=n) for a in range(3)], 1)
+    return np.einsum("nij,nj->ni", Minv, r)
+
+
+def _recentre(E, metric, nB, shift):
+    """Base normals at the vertex, from normals summed around the support's centre.
+
+    Next to excluded relief (pass 2) or a border the sums come from one side: their mean normal
+    is that of the support's centre ``x + shift``, on a curved base tilted by ``J shift``
+    (``J = d n / dx``, from the edges). Returns ``n_bar - J shift``, normalised, with ``J``
+    taken from the one-sided sums themselves: where the shift grows towards the relief their
+    derivative is too small (``d n_bar / dx = J (1 + d shift / dx)``), so about half of the
+    tilt is taken out (on a R 50 mm cylinder at 8 mm next to an excluded band: 5.0 -> 3.0
+    degrees on average; taking ``J`` from the corrected normals again diverges).
+    """
+    Minv, d = metric
+    n = len(nB)
+    dn = nB[E[:, 1]] - nB[E[:, 0]]
+    B = np.zeros((n, 3, 3))
+    for a in range(3):
+        for b in range(3):
+            w = dn[:, a] * d[:, b]
+            B[:, a, b] = np.bincount(E[:, 0], weights=w, minlength=n) + np.bincount(
+                E[:, 1], weights=w, minlength=n)
+    J = np.einsum("nij,njk->nik", B, Minv)
+    return normalise(nB - np.einsum("nij,nj->ni", J, shift))
 
 
 def crease_split(V: np.ndarray, E: np.ndarray, normals: np.ndarray, areas: np.ndarray,

@@ -469,6 +469,11 @@ def _detect(s: _Surface, b: _Base, o: _Options, prog: Progress) -> _Fit:
     return _Fit(nB, h, sinfo, gm, mask, kind, passes=1)
 
 
+#: pass 2 takes the first-order bias of the one-sided sums out of the base normals (see
+#: :func:`~stelaevis.relief.base.base_normals`, ``recentre``)
+RECENTRE = True
+
+
 def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _Fit:
     """Pass 2 (step 4).
 
@@ -480,7 +485,7 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
     rings = int(np.ceil(max(2.0 * ell, o.base_scale / 4.0) / ell))
     excl = dilate(fit.mask, W, rings)
     nB = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl, cache=b.ncache,
-                      check=prog.check, **b.bkw)
+                      check=prog.check, recentre=b.Ei if RECENTRE else None, **b.bkw)
     prog.advance()
     h, sinfo = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=fit.h, solver=o.solver,
                                  cache=b.scache, check=prog.check)

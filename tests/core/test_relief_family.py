@@ -374,6 +374,57 @@ def test_base_step_where_a_flat_meets_a_round_analytic():
     assert np.abs(h[np.abs(s + 40) < 20]).max() < 0.05 * step   # the flat far from the arc
 
 
+def _strip(R, sp=1.0, length=120.0, height=60.0):
+    """An open strip of a cylinder of radius R (axis z), its arc-length coordinate and normals."""
+    a = np.arange(-length / 2, length / 2 + 1e-9, sp) / R
+    zs = np.arange(0.0, height + 1e-9, sp)
+    nu, nv = len(a), len(zs)
+    V = np.column_stack([np.repeat(R * np.sin(a), nv), np.repeat(R * np.cos(a), nv),
+                         np.tile(zs, nu)])
+    i, j = np.meshgrid(np.arange(nu - 1), np.arange(nv - 1), indexing="ij")
+    p, q = (i * nv + j).ravel(), ((i + 1) * nv + j).ravel()
+    F = np.concatenate([np.stack([p, q, q + 1], 1), np.stack([p, q + 1, p + 1], 1)])
+    vn = meshutil.vertex_normals(V, F)
+    vn = vn if np.einsum("ij,ij->", vn, V * [1, 1, 0]) > 0 else -vn
+    return V, F, vn, np.repeat(a * R, nv), np.tile(zs, nu)
+
+
+def test_recentred_base_normals_next_to_excluded_relief():
+    """A R 50 mm cylinder strip smoothed at 8 mm with a 25 mm band left out (pass 2's excluded
+    relief): next to the band the one-sided sums give the normal of the support's centre,
+    about kappa * 0.8 sigma = 7 degrees off at the band's edge (measured 6.2, mean 5.0 over
+    the 6 mm beside it). Recentred (x_bar - x = sigma^2 grad W / W, n - J (x_bar - x)) the
+    tilt is at least a third smaller (measured 3.0 mean: J comes from the one-sided sums,
+    whose derivative is too small there). 2.5-4 sigma from the band and the borders, where the
+    support is nearly whole (plain: 0.02-0.07 degree off), the recentred normals are off by up
+    to 0.8 degree: the derivative J of the grid-smoothed normals, from one ring of edges,
+    carries the grid's ripple, multiplied by the small shift there (bound 1 degree). On a
+    plane nothing changes."""
+    from stelaevis.relief.base import base_normals
+
+    V, F, vn, s, z = _strip(50.0)
+    E = edge_list(F, len(V))
+    ar = meshutil.vertex_areas(V, F)
+    true = V * [1, 1, 0] / 50.0
+    excl = (s > 0) & (s < 25)
+    near = (s > -6) & (s < 0) & (np.abs(z - 30) < 10)
+    whole = (s > -35) & (s < -20) & (np.abs(z - 30) < 10)
+    err = {}
+    for rc in (None, E):
+        nB = base_normals(V, vn, ar, np.full(len(V), 8.0), [8.0], exclude=excl, recentre=rc)
+        err[rc is None] = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", nB, true), -1, 1)))
+    assert 4.0 < err[True][near].mean() < 0.8 * 8.0 / 50.0 * 180 / np.pi
+    assert err[False][near].mean() < (2.0 / 3.0) * err[True][near].mean()
+    assert err[True][whole].max() < 0.1 and err[False][whole].max() < 1.0
+    # a plane: dn/dx = 0
+    Vp = V.copy()
+    Vp[:, 0], Vp[:, 1] = s, 0.0
+    np_ = np.tile([0.0, 1.0, 0.0], (len(V), 1))
+    a = base_normals(Vp, np_, ar, np.full(len(V), 8.0), [8.0], exclude=excl)
+    b = base_normals(Vp, np_, ar, np.full(len(V), 8.0), [8.0], exclude=excl, recentre=E)
+    np.testing.assert_allclose(a, b, atol=1e-9)
+
+
 def _closed_vs_open(name):
     op, cl = family.build(name, "open"), family.build(name, "closed")
     oo, oc = relief.extract_relief(op), relief.extract_relief(cl)
@@ -427,11 +478,13 @@ def test_closed_rounded_prism_equals_open():
     (nothing found by that face's own pass 1), keeping the faces found at the chosen scale.
     Targets of issue 14: agreement >= 0.98 (measured 0.987), |dh| <= 0.1 mm (0.006), height
     error on carvings deeper than 1 mm <= 0.15 mm (0.105), IoU with the truth >= 0.85 (0.870).
-    The false relief on the other faces beside their carvings (683 vertices before) drops to
-    452 (bound 550: the base's fit where a flat side meets its rounded corner)."""
+    The false relief on the other faces beside their carvings (683 vertices before, then 452:
+    strips where a flat side meets its rounded corner, the base's sigma^2 / (2 R) step made
+    worse by the one-sided sums beside the excluded carving) drops to 184-188 with pass 2's
+    normals recentred (bound 250; closed IoU 0.870 -> 0.901)."""
     r = _closed_vs_open("deer_stone")
     assert r["agree"] >= 0.98 and r["dh"] <= 0.1, r
-    assert r["iou"] >= 0.85 and r["off"] <= 550, r
+    assert r["iou"] >= 0.85 and r["off"] <= 250, r
     cl = family.build("deer_stone", "closed")
     out = relief.extract_relief(cl)
     info = relief.relief_info(out)
