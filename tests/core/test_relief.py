@@ -329,8 +329,10 @@ def test_birdbath_defaults_give_the_two_birds_raised(shared_scan):
     """The real SfM bird bath (18.8 k vertices, open, 97 components, creases at its rims): with
     the defaults the two carved birds are the two largest raised regions and nothing else is
     large (issue 14). The birds rise above the rim (z > 98 mm in the file's frame; their zone:
-    within 12 mm of such a vertex). Measured: scale 32 mm, regions of 7,501 and 5,415 mm², the
-    next 67 mm²; an open mesh's largest part between creases (the bowl) carries no relief here, so
+    within 12 mm of such a vertex). Measured: scale 32 mm, regions of 8,522 and 6,121 mm² (7,501
+    and 5,415 before the crease claim took in 197 vertices of the birds' walls across the rim's
+    crease, and pass 2's recentred normals), the next 67 mm²; an open mesh's largest part
+    between creases (the bowl) carries no relief here, so
     the closed-block fallback rule must not apply to it (it gave 16 mm and 5,879 / 3,624 mm²)."""
     import warnings
 
