@@ -338,6 +338,11 @@ def claim_across_creases(V: np.ndarray, E: np.ndarray, h: np.ndarray, nB: np.nda
         Ec = E[cr]
         u = np.r_[Ec[:, 0], Ec[:, 1]]          # in F
         v = np.r_[Ec[:, 1], Ec[:, 0]]          # across the crease, in G
+        # (two buckets that may not mix can still share a part, through a third one)
+        other = cp[u] != cp[v]
+        u, v = u[other], v[other]
+        if not len(u):
+            break
         hf = hh[u] + np.einsum("ij,ij->i", V[v] - V[u], nn[u])
         # mean over each (v, F) pair
         nc = int(cp.max()) + 1
