@@ -54,6 +54,7 @@ from stelaevis.relief.base import (
     adaptive_scales,
     base_curvature,
     base_normals,
+    claim_across_creases,
     crease_patches,
     crease_split,
 )
@@ -82,6 +83,7 @@ from stelaevis.relief.table import (  # noqa: F401 (public here)
 from stelaevis.relief.threshold import (  # noqa: F401 (public here)
     FINAL_RESIDUAL_EDGES,
     FINAL_RESIDUAL_RINGS,
+    HYSTERESIS_K,
     METHODS,
     MODES,
     REGION_FRACTION,
@@ -470,6 +472,11 @@ def _detect(s: _Surface, b: _Base, o: _Options, prog: Progress) -> _Fit:
     return _Fit(nB, h, sinfo, gm, mask, kind, passes=1)
 
 
+#: pass 2 takes the first-order bias of the one-sided sums out of the base normals (see
+#: :func:`~stelaevis.relief.base.base_normals`, ``recentre``)
+RECENTRE = True
+
+
 def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _Fit:
     """Pass 2 (step 4).
 
@@ -481,7 +488,7 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
     rings = int(np.ceil(max(2.0 * ell, o.base_scale / 4.0) / ell))
     excl = dilate(fit.mask, W, rings)
     nB = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl, cache=b.ncache,
-                      check=prog.check, **b.bkw)
+                      check=prog.check, recentre=b.Ei if RECENTRE else None, **b.bkw)
     prog.advance()
     h, sinfo = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=fit.h, solver=o.solver,
                                  cache=b.scache, check=prog.check)
@@ -497,6 +504,41 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
         gm, mask, kind = _split(h, s, b, o)
     prog.advance()
     return _Fit(nB, h, sinfo, gm, mask, kind, passes=2)
+
+
+def _claim_across_creases(s: _Surface, b: _Base, fit: _Fit) -> _Fit:
+    """A block's faces take back their relief that the creases gave to the next face.
+
+    The vertices across a crease that stand on a face's relief (higher over its base than over
+    their own, and inside their own face's base; see :func:`~stelaevis.relief.base.
+    claim_across_creases`) join that face: a coin's rim wall at the edge of the disc, which
+    faces like the side. The level is the main face's loose level (``HYSTERESIS_K`` robust
+    scatters of its base heights: the scan's noise). The parts between creases, the patches
+    and the integration's edges follow; the moved vertices take their heights and normals
+    over the new face's base and only receive in any later smoothing.
+    """
+    if (b.patches is None or b.allow is None or fit.mask is None or not fit.mask.any()
+            or fit.kind not in ("raised", "sunken")):
+        return fit
+    main = b.patches[_largest(b.patches, s.areas)]
+    level = HYSTERESIS_K * base_scatter(fit.h[main], ~fit.mask[main])
+    moved, bk, _, h, nB = claim_across_creases(s.Vc, s.E, fit.h, fit.nB, b.buckets, b.allow,
+                                               b.comp, level)
+    if not moved.any():
+        return fit
+    E = s.E
+    b.buckets = bk
+    b.crease = ~b.allow[bk[E[:, 0]], bk[E[:, 1]]]
+    b.Ei = E[~b.crease]
+    b.ncomp, b.comp = csgraph.connected_components(adjacency(b.Ei, s.n), directed=False)
+    b.patches = crease_patches(b.comp, b.ncomp, s.areas)
+    b.vw = b.vw.copy()
+    b.vw[moved] = 0.0
+    # the integration's matrix and the plain sums of the old faces no longer hold
+    b.scache.clear()
+    for key in [k for k in b.ncache if k[0] == "full"]:
+        del b.ncache[key]
+    return replace(fit, h=h, nB=nB)
 
 
 def _choose_covariance(s: _Surface, b: _Base, o: _Options, fit: _Fit) -> _Fit:
@@ -823,6 +865,7 @@ def _pipeline(s: _Surface, o: _Options, prog: Progress):
     b.first = fit.mask
     if o.two_pass and fit.mask is not None and fit.mask.any():
         fit = _refine(s, b, o, fit, prog)                       # pass 2: step 4
+    fit = _claim_across_creases(s, b, fit)                      # relief over a block's edge
     if o.method == "hysteresis":
         fit = _hysteresis(s, b, o, fit, prog)                   # strict seeds, loose growth
     else:
