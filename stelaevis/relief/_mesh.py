@@ -31,6 +31,10 @@ def edge_list(F: np.ndarray, n: int, *, counts: bool = False):
     return E, np.diff(np.r_[starts, len(key)])
 
 
+#: from this many vertices on, a bounded :func:`distance_to_border` runs the compiled search
+COMPILED_VERTICES = 100_000
+
+
 def distance_to_border(V: np.ndarray, E: np.ndarray, cnt: np.ndarray, step: float,
                         upto: float = np.inf, extra: np.ndarray | None = None):
     """Distance from each vertex to the open border.
@@ -52,6 +56,12 @@ def distance_to_border(V: np.ndarray, E: np.ndarray, cnt: np.ndarray, step: floa
     a, b = V[be[:, 0]], V[be[:, 1]]
     L = np.linalg.norm(b - a, axis=1)
     k = np.maximum(np.ceil(L / max(step, 1e-12)).astype(int), 1)
+    if np.isfinite(upto) and len(V) >= COMPILED_VERTICES:
+        # the same samples searched by the compiled grid of meshutil's bounded distance
+        # (1.6 s -> 0.2 s on a 1 M vertex open scan; the same distances)
+        from stelaevis._core.meshutil import _bounded_distance
+
+        return _bounded_distance(np.asarray(V, dtype=np.float64), a, b, k, float(upto))
     idx = np.repeat(np.arange(len(be)), k)
     t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(k, k)
     pts = np.vstack([a[idx] + t[:, None] * (b - a)[idx], b])

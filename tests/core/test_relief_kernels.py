@@ -120,3 +120,28 @@ def test_cropped_sums_and_thin_slab_equal_the_plain_definition():
     S = smooth_normals(P, N, 4.0)
     nz = S[:, 2] / np.linalg.norm(S, axis=1)
     assert np.all(nz[: len(V)] > 0.99) and np.all(nz[len(V):] < -0.99)
+
+
+@pytest.mark.parametrize("upto", [3.0, 40.0])
+def test_compiled_border_distance_equals_the_kd_tree(monkeypatch, upto):
+    """The relief's bounded distance to the open border (holes, creases given as extra border
+    edges) is the k-d tree's on the same edge samples: the same vertices within ``upto`` and
+    the same distances (both are the distance to the nearest sample, computed the same way)."""
+    from stelaevis import family
+    from stelaevis._core import meshutil
+    from stelaevis.relief import _mesh
+
+    m = family.build("stela_flat", "holes")
+    V = np.asarray(m.points)
+    F = meshutil.triangles(m)[1]
+    E, cnt = _mesh.edge_list(F, len(V), counts=True)
+    step = meshutil.mean_edge_length(V, F) / 4.0
+    extra = E[::97][:500]
+    out = {}
+    for k, thr in (("compiled", 0), ("kd", 10 ** 12)):
+        monkeypatch.setattr(_mesh, "COMPILED_VERTICES", thr)
+        out[k] = _mesh.distance_to_border(V, E, cnt, step, upto=upto, extra=extra)
+    fin = np.isfinite(out["kd"])
+    assert 0 < fin.sum() < len(V)
+    np.testing.assert_array_equal(np.isfinite(out["compiled"]), fin)
+    np.testing.assert_allclose(out["compiled"][fin], out["kd"][fin], rtol=0, atol=1e-9)
