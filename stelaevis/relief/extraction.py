@@ -516,9 +516,15 @@ def _claim_across_creases(s: _Surface, b: _Base, fit: _Fit) -> _Fit:
     scatters of its base heights: the scan's noise). The parts between creases, the patches
     and the integration's edges follow; the moved vertices take their heights and normals
     over the new face's base and only receive in any later smoothing.
+
+    Closed blocks only (no open edge), as the closed-block fallback of :func:`_scale_face`:
+    on an open scan with creases the parts between them are not the faces of one solid (the
+    bird bath's birds sit on the bowl's rim, and the claim took in their feather grooves
+    across the rim's crease: 1,152 -> 1,300 relief vertices, the grooves gone from the
+    tracing).
     """
     if (b.patches is None or b.allow is None or fit.mask is None or not fit.mask.any()
-            or fit.kind not in ("raised", "sunken")):
+            or fit.kind not in ("raised", "sunken") or bool((s.ecount == 1).any())):
         return fit
     main = b.patches[_largest(b.patches, s.areas)]
     level = HYSTERESIS_K * base_scatter(fit.h[main], ~fit.mask[main])

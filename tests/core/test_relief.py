@@ -329,11 +329,12 @@ def test_birdbath_defaults_give_the_two_birds_raised(shared_scan):
     """The real SfM bird bath (18.8 k vertices, open, 97 components, creases at its rims): with
     the defaults the two carved birds are the two largest raised regions and nothing else is
     large (issue 14). The birds rise above the rim (z > 98 mm in the file's frame; their zone:
-    within 12 mm of such a vertex). Measured: scale 32 mm, regions of 8,522 and 6,121 mm² (7,501
-    and 5,415 before the crease claim took in 197 vertices of the birds' walls across the rim's
-    crease, and pass 2's recentred normals), the next 67 mm²; an open mesh's largest part
-    between creases (the bowl) carries no relief here, so
-    the closed-block fallback rule must not apply to it (it gave 16 mm and 5,879 / 3,624 mm²)."""
+    within 12 mm of such a vertex). Measured: scale 32 mm, regions of 7,434 and 5,417 mm², the
+    next 67 mm²; an open mesh's largest part between creases (the bowl) carries no relief
+    here, so the closed-block fallback rule must not apply to it (it gave 16 mm and 5,879 /
+    3,624 mm²), nor the closed blocks' crease claim: across the rim's crease it took in the
+    wings' feather grooves (8,578 and 6,143 mm², the grooves gone from the tracing), so the
+    birds stay under 8,000 and 5,800 mm² (halfway)."""
     import warnings
 
     import stelaevis
@@ -350,6 +351,7 @@ def test_birdbath_defaults_give_the_two_birds_raised(shared_scan):
     assert len(table) >= 2
     a1, a2 = table[0]["area_mm2"], table[1]["area_mm2"]
     assert a1 > 4000.0 and a2 > 4000.0, (a1, a2)
+    assert a1 < 8000.0 and a2 < 5800.0, (a1, a2)      # the feather grooves stay out
     assert all(r["area_mm2"] < 0.1 * a2 for r in table[2:]), [r["area_mm2"] for r in table[:4]]
     V = np.asarray(out.points)
     bird = cKDTree(V[V[:, 2] > 98.0]).query(V)[0] < 12.0
