@@ -24,9 +24,7 @@ Pipeline of :func:`extract_relief` (each step a function below, its pieces in th
 4. second pass (:func:`_refine`, then :func:`_choose_covariance`): the relief of pass 1, dilated
    by max(2 edges, sigma_B / 4), is left out of the normal smoothing; heights are recomputed and
    re-referenced to the local base level; step 3 is repeated (with the tied or the full
-   mixture, see ``covariance``; one mixture per face of a closed block); with the hysteresis
-   cut, the grown relief, where it reaches beyond pass 2's, left out once more (see
-   :func:`_hysteresis`);
+   mixture, see ``covariance``; one mixture per face of a closed block);
 5. connected regions (vertex graph) smaller than ``min_area`` are removed (and base holes smaller
    than ``min_area`` inside relief are filled) (:func:`_final_mask`,
    :mod:`~stelaevis.relief.regions`); one row of figures per region (:func:`region_table`,
@@ -587,10 +585,7 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
     beyond ``3 s_b`` on the relief's side, ``s_b`` the robust scatter of the base's own heights
     (per face of a block); see :func:`_grow` for the steps. When the mixture does not separate
     the seeds come from the base's noise (:func:`_noise_seeds`), and the grown relief is left
-    out of a second base (:func:`_noise_pass`) before the final growth. When the mixture's
-    seeds grow beyond the relief pass 2 left out of the base (:func:`_grown_beyond`), the
-    grown relief is left out of a third base, the mixture's split of its heights seeds the
-    final growth (recorded as ``grown_relief_excluded``).
+    out of a second base (:func:`_noise_pass`) before the final growth.
     """
     side = fit.kind if fit.kind in ("raised", "sunken") else o.mode
     seeds = fit.mask
@@ -606,90 +601,15 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
     if side not in ("raised", "sunken"):
         return fit
     h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side)
-    regrown = False
     if by_noise and o.two_pass and fit.passes == 1:
         fit, seeds = _noise_pass(s, b, o, fit, mask, seeds, side, prog)
         h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side)
-    elif EXCLUDE_GROWN and o.two_pass and fit.passes == 2 and (
-            wide := _grown_beyond(s, b, o, mask)) is not None:
-        fit2 = _refine(s, b, o, replace(fit, mask=b.first | wide), _CheckOnly(prog))
-        if fit2.mask is not None and fit2.mask.any() and fit2.kind == side:
-            fit, regrown = replace(fit2, kind=kind), True
-            h, mask, hinfo, seeds = _grow(s, b, o, fit, fit2.mask, side)
-    hinfo["grown_relief_excluded"] = regrown
     gm = dict(fit.gm)
     if hinfo["detection_limit_mm"] is not None:
         gm["tau"] = hinfo["loose_limit_mm"] * (1.0 if side == "raised" else -1.0)
     hinfo["seeded_by"] = "noise" if by_noise else "mixture"
     return _Fit(fit.nB, h, fit.sinfo, gm, mask, kind, passes=fit.passes,
                 covariance="tied", hysteresis=hinfo)
-
-
-#: the relief grown from the mixture's seeds, where it reaches beyond pass 2's exclusion, is
-#: left out of the base normals once more before the final growth (:func:`_grown_beyond`;
-#: issue 14, stela_wavy with holes)
-EXCLUDE_GROWN = True
-#: ... only when one connected part of it outside pass 2's exclusion has at least this share
-#: of the kernel's support (``2 pi sigma_B^2``)
-GROWN_WEIGHT = 1.0 / 16.0
-
-
-def _grown_beyond(s: _Surface, b: _Base, o: _Options, grown):
-    """The relief to leave out of a third base, or None when pass 2's exclusion holds.
-
-    Pass 2 leaves out of the base normals the mixture's relief of pass 1, dilated by
-    ``r = max(2 l, sigma_B / 4)`` (see :func:`_refine`). Where the growth finds more (the
-    middle of a carving as wide as the base scale, which pass 1 saw too shallow: a 35 mm pecked
-    band at sigma_B = 22 mm), that part still pulls the base normals towards itself and reads
-    too shallow; next to a hole, which takes uncarved support out of the sums, so much more
-    that it falls below the loose level and is lost (the band's middle on the holed stela_wavy:
-    0.83 mm median depth error within 5-15 mm of a hole).
-
-    The relief to leave out: the connected parts of the grown relief that hold pass-1 relief
-    (the growth of a carving already found, not an island of roughness grown from the noise
-    seeds), on a block its face of most area only (the scanned face; the other faces keep
-    pass 2's exclusion: on the closed deer stone their grown edges would deepen into false
-    relief). Taken only when one connected part of it outside pass 2's exclusion weighs at
-    least :data:`GROWN_WEIGHT` of the kernel's support (``2 pi sigma_B^2``): smaller parts
-    tilt the normals less than the base's own noise does, and leaving them out deepens
-    the roughness grown onto a carving's edge (the holed rock panel).
-    """
-    if b.first is None or not grown.any():
-        return None
-    rings = int(np.ceil(max(2.0 * s.ell, o.base_scale / 4.0) / s.ell))
-    idx = np.flatnonzero(grown)
-    nl, lab = csgraph.connected_components(s.W[idx][:, idx], directed=False)
-    hit = np.bincount(lab, weights=b.first[idx].astype(np.float64), minlength=nl) > 0
-    wide = np.zeros(s.n, dtype=bool)
-    wide[idx[hit[lab]]] = True
-    if b.patches is not None:
-        # a block: the face of most area only (the scanned one); the others keep pass 2's
-        on = np.zeros(s.n, dtype=bool)
-        on[b.patches[_largest(b.patches, s.areas)]] = True
-        wide &= on
-    new = np.flatnonzero(wide & ~dilate(b.first, s.W, rings))
-    if not len(new):
-        return None
-    nl, lab = csgraph.connected_components(s.W[new][:, new], directed=False)
-    if float(np.bincount(lab, weights=s.areas[new], minlength=nl).max()) < GROWN_WEIGHT * (
-            2.0 * np.pi * o.base_scale ** 2):
-        return None
-    return wide
-
-
-class _CheckOnly:
-    """The progress of an extra pass: cancel checks only (no steps of its own)."""
-
-    def __init__(self, prog):
-        self._prog = prog
-
-    def check(self):
-        """Ask the caller's progress whether to go on."""
-        if self._prog is not None:
-            self._prog.check()
-
-    def advance(self, n: int = 1):
-        """Nothing to count."""
 
 
 #: after the base residual a region keeps its seeds only where they cover min_area in all
