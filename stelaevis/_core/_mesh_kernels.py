@@ -24,11 +24,12 @@ if "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
 
 
 @njit(cache=True, nogil=True)
-def unique_edges(F, n):  # pragma: no cover
-    """Unique undirected edges (E, 2) sorted per row and lexicographically, and their counts.
+def _half_edges_by_lower_vertex(F, n):  # pragma: no cover
+    """The half-edges grouped by their smaller vertex (a counting sort, in face order).
 
-    The half-edges are grouped by their smaller vertex (a counting sort), each group sorted
-    by the other vertex: the order of ``np.unique`` on the keys min · n + max.
+    Returns ``(start, other, half)``: the half-edges of vertex v (as the smaller end) are
+    ``start[v]:start[v + 1]``, ``other`` their larger vertex and ``half`` their index 3 f + k
+    (edge k of face f runs from corner k to corner k + 1).
     """
     m = F.shape[0]
     start = np.zeros(n + 1, dtype=np.int64)
@@ -40,12 +41,26 @@ def unique_edges(F, n):  # pragma: no cover
         start[v + 1] += start[v]
     pos = start[:-1].copy()
     other = np.empty(3 * m, dtype=np.int64)
+    half = np.empty(3 * m, dtype=np.int64)
     for f in range(m):
         for k in range(3):
             a, b = F[f, k], F[f, (k + 1) % 3]
             lo = min(a, b)
             other[pos[lo]] = max(a, b)
+            half[pos[lo]] = 3 * f + k
             pos[lo] += 1
+    return start, other, half
+
+
+@njit(cache=True, nogil=True)
+def unique_edges(F, n):  # pragma: no cover
+    """Unique undirected edges (E, 2) sorted per row and lexicographically, and their counts.
+
+    The half-edges are grouped by their smaller vertex (a counting sort), each group sorted
+    by the other vertex: the order of ``np.unique`` on the keys min · n + max.
+    """
+    m = F.shape[0]
+    start, other, _ = _half_edges_by_lower_vertex(F, n)
     uniq = np.empty((3 * m, 2), dtype=np.int64)
     counts = np.empty(3 * m, dtype=np.int64)
     ne = 0
@@ -138,23 +153,7 @@ def opposite_faces(F, n):  # pragma: no cover
     :func:`unique_edges`); within a group, the half-edges of one larger vertex are an edge.
     """
     m = F.shape[0]
-    start = np.zeros(n + 1, dtype=np.int64)
-    for f in range(m):
-        for j in range(3):
-            a, b = F[f, j], F[f, (j + 1) % 3]
-            start[min(a, b) + 1] += 1
-    for v in range(n):
-        start[v + 1] += start[v]
-    pos = start[:-1].copy()
-    other = np.empty(3 * m, dtype=np.int64)
-    half = np.empty(3 * m, dtype=np.int64)
-    for f in range(m):
-        for j in range(3):
-            a, b = F[f, j], F[f, (j + 1) % 3]
-            lo = min(a, b)
-            other[pos[lo]] = max(a, b)
-            half[pos[lo]] = 3 * f + j
-            pos[lo] += 1
+    start, other, half = _half_edges_by_lower_vertex(F, n)
     opp = np.full((m, 3), -1, dtype=np.int64)
     for v in range(n):
         s, e = start[v], start[v + 1]
