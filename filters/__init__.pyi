@@ -234,7 +234,7 @@ class EnhancementFilter(CapabilityFilter):
 
 
 class ReliefExtractionFilter(CapabilityFilter):
-    """Relief extraction (two-Gaussian mixture): :func:`stelaevis.extract_relief`."""
+    """Relief extraction (height over the base): :func:`stelaevis.extract_relief`."""
 
     def SetBaseScale(self, value: float | None) -> None:
         """Set ``base_scale`` (mm); default None."""

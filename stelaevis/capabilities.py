@@ -435,7 +435,7 @@ ENHANCE = Capability(
 # --- relief ---------------------------------------------------------------------------------
 EXTRACT_RELIEF = Capability(
     "extract_relief", "stelaevis.relief.extraction:extract_relief", kind="scalar",
-    group="Relief", label="Relief extraction (two-Gaussian mixture)",
+    group="Relief", label="Relief extraction (height over the base)",
     vtk_class="ReliefExtractionFilter", cli="relief", batch=True,
     tiles="stelaevis.tiles.capabilities:EXTRACT_RELIEF",
     description="Height over a smoothed base by global least squares; relief separated by a "
