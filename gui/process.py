@@ -8,7 +8,8 @@ memory copy, no VTK serialisation) and sends progress back through a queue; the 
 of :mod:`stelaevis.gui.worker` waits on that queue (which releases the GIL) and forwards it.
 Cancel sets an event the process's progress callback reads: the library raises ``Cancelled``
 at its next chunk there, exactly as on a thread. The process runs at a lower priority
-(``nice`` 10), so on a busy machine the window's thread is scheduled first.
+(``nice`` 10, and the ``SCHED_IDLE`` class where the OS has it) and its thread pools leave
+one core to the window, so on a busy machine the window's thread is scheduled first.
 """
 
 from __future__ import annotations
@@ -29,8 +30,23 @@ def _init(q, cancel) -> None:
     _QUEUE, _CANCEL = q, cancel
     import os
 
+    # one core left to the window (and the X server): the compiled kernels' thread pools
+    # (numba, OpenMP) and Embree's ray casts (STELAEVIS_THREADS) are set up later in this
+    # process and read these (a user's setting wins)
+    threads = str(max(1, (os.cpu_count() or 2) - 1))
+    for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "STELAEVIS_THREADS"):
+        os.environ.setdefault(var, threads)
+
     try:
         os.nice(10)          # below the window: on a busy machine the event loop goes first
+    except (AttributeError, OSError):
+        pass
+    try:
+        # and in the idle class (Linux): the process's threads (numba's, Embree's, all made
+        # after this and inheriting it) run only on CPU time nothing else wants, so the
+        # window's thread is never queued behind them when it wakes (with nice 10 alone a
+        # 20 ms timer drifted to 44.5 ticks/s during VO on the 2-core CI machine)
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
     except (AttributeError, OSError):
         pass
 
