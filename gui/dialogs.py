@@ -6,6 +6,7 @@ import os
 import traceback
 
 from PySide6.QtCore import QObject, Qt, QThread, Signal
+from PySide6.QtGui import QImage, QPixmap
 from PySide6.QtWidgets import (
     QButtonGroup,
     QCheckBox,
@@ -35,6 +36,16 @@ from stelaevis._core.errors import (
     MeshFileError,
     StelaevisError,
 )
+
+
+def rgb_pixmap(rgb) -> QPixmap:
+    """An (h, w, 3 or 4) uint8 image as a QPixmap (the pixels copied: the array may go)."""
+    import numpy as np
+
+    a = np.ascontiguousarray(rgb[..., :3], dtype=np.uint8)
+    h, w = a.shape[:2]
+    img = QImage(a.data, w, h, 3 * w, QImage.Format_RGB888)
+    return QPixmap.fromImage(img.copy())
 
 
 class PreviewJob(QThread):

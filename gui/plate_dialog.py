@@ -14,7 +14,6 @@ import os
 
 import numpy as np
 from PySide6.QtCore import Qt, Signal
-from PySide6.QtGui import QImage, QPixmap
 from PySide6.QtWidgets import (
     QCheckBox,
     QComboBox,
@@ -35,7 +34,7 @@ from PySide6.QtWidgets import (
 )
 
 from stelaevis.gui import services
-from stelaevis.gui.dialogs import PreviewJob
+from stelaevis.gui.dialogs import PreviewJob, rgb_pixmap
 
 #: scales offered (paper mm per object mm)
 SCALES = ((1.0, "1:1"), (0.5, "1:2"), (0.2, "1:5"), (0.1, "1:10"), (0.05, "1:20"),
@@ -288,10 +287,7 @@ class PlateDialog(QDialog):
             return
         self.error = None
         self.plate, img = value
-        h, w = img.shape[:2]
-        self._img = np.ascontiguousarray(img)
-        qimg = QImage(self._img.data, w, h, 3 * w, QImage.Format_RGB888)
-        pix = QPixmap.fromImage(qimg)
+        pix = rgb_pixmap(img)
         self.preview.setPixmap(pix.scaled(self.preview.size(), Qt.KeepAspectRatio,
                                           Qt.SmoothTransformation))
         p = self.plate

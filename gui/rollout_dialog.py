@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 
 from PySide6.QtCore import Qt
-from PySide6.QtGui import QImage, QPixmap
 from PySide6.QtWidgets import (
     QCheckBox,
     QComboBox,
@@ -27,7 +26,7 @@ from PySide6.QtWidgets import (
 )
 
 from stelaevis import registry
-from stelaevis.gui.dialogs import folder_field, ok_cancel
+from stelaevis.gui.dialogs import folder_field, ok_cancel, rgb_pixmap
 
 __all__ = ["RolloutDialog", "RolloutPreview", "export_rollout", "open_rollout"]
 
@@ -121,15 +120,6 @@ class RolloutDialog(QDialog):
         }
 
 
-def _pixmap(rgb) -> QPixmap:
-    import numpy as np
-
-    a = np.ascontiguousarray(rgb[..., :3], dtype=np.uint8)
-    h, w = a.shape[:2]
-    img = QImage(a.data, w, h, 3 * w, QImage.Format_RGB888)
-    return QPixmap.fromImage(img.copy())
-
-
 class RolloutPreview(QDialog):
     """The rollout's figure and its linear-distortion map, with the numbers that go with them."""
 
@@ -152,13 +142,13 @@ class RolloutPreview(QDialog):
         v.addWidget(info)
         layer = next(iter(ro.layers), None)
         self.figure = QLabel()
-        self.figure.setPixmap(_pixmap(ro.figure_image(layer)))
+        self.figure.setPixmap(rgb_pixmap(ro.figure_image(layer)))
         # 255 at true scale down to 0 at 5 % error and more (a fixed ramp, not deciles)
         d = np.clip(np.nan_to_num(ro.linear - 1.0, nan=0.0), 0, 0.05) / 0.05
         g = np.round(255 * (1.0 - d)).astype(np.uint8)
         g[~ro.mask] = 255
         self.distortion = QLabel()
-        self.distortion.setPixmap(_pixmap(np.repeat(g[..., None], 3, axis=2)))
+        self.distortion.setPixmap(rgb_pixmap(np.repeat(g[..., None], 3, axis=2)))
         for title, w in (("Rollout", self.figure),
                          ("Linear distortion (white: true scale, black: 5 % or more)",
                           self.distortion)):

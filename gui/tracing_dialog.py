@@ -14,9 +14,8 @@ from __future__ import annotations
 
 import os
 
-import numpy as np
 from PySide6.QtCore import Qt, QTimer, Signal
-from PySide6.QtGui import QImage, QPixmap
+from PySide6.QtGui import QPixmap
 from PySide6.QtWidgets import (
     QButtonGroup,
     QCheckBox,
@@ -38,7 +37,7 @@ from PySide6.QtWidgets import (
 
 from stelaevis import registry
 from stelaevis.gui import services
-from stelaevis.gui.dialogs import PreviewJob, folder_field, ok_cancel
+from stelaevis.gui.dialogs import PreviewJob, folder_field, ok_cancel, rgb_pixmap
 
 __all__ = ["CURRENT_VIEW", "TracingDialog", "export_tracing", "mask_choices",
            "open_tracing_dialog"]
@@ -116,7 +115,6 @@ class TracingDialog(QDialog):
         self._running = False
         self._pending = False
         self._generation = 0
-        self._img = None
         self._extracting = False
 
         outer = QHBoxLayout(self)
@@ -399,10 +397,7 @@ class TracingDialog(QDialog):
             return
         self.error = None
         self.tracing, img = value
-        h, w = img.shape[:2]
-        self._img = np.ascontiguousarray(img)
-        qimg = QImage(self._img.data, w, h, 3 * w, QImage.Format_RGB888)
-        self.preview.setPixmap(QPixmap.fromImage(qimg).scaled(
+        self.preview.setPixmap(rgb_pixmap(img).scaled(
             self.preview.size(), Qt.KeepAspectRatio, Qt.SmoothTransformation))
         self._describe()
         self.preview_ready.emit()
