@@ -24,7 +24,9 @@ Pipeline of :func:`extract_relief` (each step a function below, its pieces in th
 4. second pass (:func:`_refine`, then :func:`_choose_covariance`): the relief of pass 1, dilated
    by max(2 edges, sigma_B / 4), is left out of the normal smoothing; heights are recomputed and
    re-referenced to the local base level; step 3 is repeated (with the tied or the full
-   mixture, see ``covariance``; one mixture per face of a closed block);
+   mixture, see ``covariance``; one mixture per face of a closed block); with the hysteresis
+   cut, the grown relief, where it reaches beyond pass 2's, left out once more (see
+   :func:`_hysteresis`);
 5. connected regions (vertex graph) smaller than ``min_area`` are removed (and base holes smaller
    than ``min_area`` inside relief are filled) (:func:`_final_mask`,
    :mod:`~stelaevis.relief.regions`); one row of figures per region (:func:`region_table`,
@@ -585,7 +587,10 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
     beyond ``3 s_b`` on the relief's side, ``s_b`` the robust scatter of the base's own heights
     (per face of a block); see :func:`_grow` for the steps. When the mixture does not separate
     the seeds come from the base's noise (:func:`_noise_seeds`), and the grown relief is left
-    out of a second base (:func:`_noise_pass`) before the final growth.
+    out of a second base (:func:`_noise_pass`) before the final growth. When the mixture's
+    seeds grow beyond the relief pass 2 left out of the base (:func:`_grown_beyond`), the
+    grown relief is left out of a third base, the mixture's split of its heights seeds the
+    final growth (recorded as ``grown_relief_excluded``).
     """
     side = fit.kind if fit.kind in ("raised", "sunken") else o.mode
     seeds = fit.mask
@@ -601,15 +606,62 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
     if side not in ("raised", "sunken"):
         return fit
     h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side)
+    regrown = False
     if by_noise and o.two_pass and fit.passes == 1:
         fit, seeds = _noise_pass(s, b, o, fit, mask, seeds, side, prog)
         h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side)
+    elif EXCLUDE_GROWN and o.two_pass and fit.passes == 2 and _grown_beyond(s, b, o, mask):
+        fit2 = _refine(s, b, o, replace(fit, mask=mask), _CheckOnly(prog))
+        if fit2.mask is not None and fit2.mask.any() and fit2.kind == side:
+            fit, regrown = replace(fit2, kind=kind), True
+            h, mask, hinfo, seeds = _grow(s, b, o, fit, fit2.mask, side)
+    hinfo["grown_relief_excluded"] = regrown
     gm = dict(fit.gm)
     if hinfo["detection_limit_mm"] is not None:
         gm["tau"] = hinfo["loose_limit_mm"] * (1.0 if side == "raised" else -1.0)
     hinfo["seeded_by"] = "noise" if by_noise else "mixture"
     return _Fit(fit.nB, h, fit.sinfo, gm, mask, kind, passes=fit.passes,
                 covariance="tied", hysteresis=hinfo)
+
+
+#: the relief grown from the mixture's seeds, where it reaches beyond pass 2's exclusion, is
+#: left out of the base normals once more before the final growth (:func:`_grown_beyond`;
+#: issue 14, stela_wavy with holes)
+EXCLUDE_GROWN = True
+
+
+def _grown_beyond(s: _Surface, b: _Base, o: _Options, grown) -> bool:
+    """Whether the grown relief covers ``min_area`` outside the relief pass 2 left out.
+
+    Pass 2 leaves out of the base normals the mixture's relief of pass 1, dilated (see
+    :func:`_refine`). Where the growth finds more (the middle of a carving as wide as the
+    base scale, which pass 1 saw too shallow: a 35 mm pecked band at sigma_B = 22 mm), that
+    part still pulls the base normals towards itself and reads too shallow; next to a hole,
+    which takes uncarved support out of the sums, so much more that it falls below the loose
+    level and is lost (the band's middle on the holed stela_wavy: 0.83 mm median depth error
+    within 5-15 mm of the hole). Then the base normals and heights are taken once more with
+    the grown relief left out (:func:`_hysteresis`), as pass 2 does with pass 1's.
+    """
+    if b.first is None or not grown.any():
+        return False
+    rings = int(np.ceil(max(2.0 * s.ell, o.base_scale / 4.0) / s.ell))
+    new = grown & ~dilate(b.first, s.W, rings)
+    return float(s.areas[new].sum()) >= max(o.min_area, 3.0 * float(s.areas.mean()))
+
+
+class _CheckOnly:
+    """The progress of an extra pass: cancel checks only (no steps of its own)."""
+
+    def __init__(self, prog):
+        self._prog = prog
+
+    def check(self):
+        """Ask the caller's progress whether to go on."""
+        if self._prog is not None:
+            self._prog.check()
+
+    def advance(self, n: int = 1):
+        """Nothing to count."""
 
 
 #: after the base residual a region keeps its seeds only where they cover min_area in all

@@ -607,3 +607,43 @@ def test_wall_extension_leaves_a_clean_outline():
     mask1, info = extend_walls(h, mask0, "sunken", W, P, np.full(len(h), sb))
     assert info["regions_noise_limited"] == 0 and info["vertices"] == 0
     np.testing.assert_array_equal(mask1, mask0)
+
+
+@pytest.mark.slow
+def test_carvings_next_to_holes_keep_their_depth():
+    """Deep carvings next to a hole get their true depth (stela_wavy with holes, defaults).
+
+    The issue's realistic stela (wavy base, 0.25 mm roughness, 1.5 mm spacing) with 3 holes;
+    one cuts the 35 mm pecked band, 2 mm deep. Ground truth: the generated depth. Within
+    40 mm (about 2 sigma_B) of a hole's rim the median error on carvings deeper than 1 mm is
+    at most 0.2 mm in every distance band (0-5, 5-15, 15-40 mm; measured 0.13 / 0.09 / 0.17,
+    before the grown relief was left out of a third base 0.24 / 0.83 / 0.47: the band's middle
+    read 0.7 mm too shallow and was lost), and the holed scan's mask is within 0.02 IoU of the
+    open one's.
+    """
+    from scipy.spatial import cKDTree
+
+    m = family.build("stela_wavy", "holes")
+    out = relief.extract_relief(m)
+    V = np.asarray(m.points)
+    F = meshutil.triangles(m)[1]
+    E, cnt = edge_list(F, len(V), counts=True)
+    border = np.unique(E[cnt == 1].ravel())
+    # the rims of the holes: border vertices off the sheet's outer frame (|x|, |y| extremes)
+    lo, hi = V[:, :2].min(axis=0) + 1.0, V[:, :2].max(axis=0) - 1.0
+    rim = border[np.all((V[border, :2] > lo) & (V[border, :2] < hi), axis=1)]
+    assert len(rim) > 0
+    d = cKDTree(V[rim]).query(V)[0]
+    th = np.asarray(m.point_data[N.TRUE_HEIGHT])
+    err = np.abs(np.asarray(out.point_data[N.RELIEF_HEIGHT]) - th)
+    deep = np.abs(th) > 1.0
+    for a, b in ((0.0, 5.0), (5.0, 15.0), (15.0, 40.0)):
+        sel = deep & (d >= a) & (d < b)
+        assert sel.sum() >= 50, (a, b, sel.sum())
+        assert np.median(err[sel]) <= 0.2, (a, b, np.median(err[sel]))
+    iou_h = _iou(out.point_data[N.RELIEF_MASK], m.point_data[N.RELIEF_MASK_TRUE])
+    mo = family.build("stela_wavy", "open")
+    oo = relief.extract_relief(mo)
+    iou_o = _iou(oo.point_data[N.RELIEF_MASK], mo.point_data[N.RELIEF_MASK_TRUE])
+    assert iou_h >= iou_o - 0.02, (iou_h, iou_o)
+    assert relief.relief_info(out)["hysteresis"]["grown_relief_excluded"]
