@@ -610,8 +610,9 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
     if by_noise and o.two_pass and fit.passes == 1:
         fit, seeds = _noise_pass(s, b, o, fit, mask, seeds, side, prog)
         h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side)
-    elif EXCLUDE_GROWN and o.two_pass and fit.passes == 2 and _grown_beyond(s, b, o, mask):
-        fit2 = _refine(s, b, o, replace(fit, mask=mask), _CheckOnly(prog))
+    elif EXCLUDE_GROWN and o.two_pass and fit.passes == 2 and (
+            wide := _grown_beyond(s, b, o, mask)) is not None:
+        fit2 = _refine(s, b, o, replace(fit, mask=b.first | wide), _CheckOnly(prog))
         if fit2.mask is not None and fit2.mask.any() and fit2.kind == side:
             fit, regrown = replace(fit2, kind=kind), True
             h, mask, hinfo, seeds = _grow(s, b, o, fit, fit2.mask, side)
@@ -628,25 +629,52 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
 #: left out of the base normals once more before the final growth (:func:`_grown_beyond`;
 #: issue 14, stela_wavy with holes)
 EXCLUDE_GROWN = True
+#: ... only when one connected part of it outside pass 2's exclusion has at least this share
+#: of the kernel's support (``2 pi sigma_B^2``)
+GROWN_WEIGHT = 1.0 / 16.0
 
 
-def _grown_beyond(s: _Surface, b: _Base, o: _Options, grown) -> bool:
-    """Whether the grown relief covers ``min_area`` outside the relief pass 2 left out.
+def _grown_beyond(s: _Surface, b: _Base, o: _Options, grown):
+    """The relief to leave out of a third base, or None when pass 2's exclusion holds.
 
-    Pass 2 leaves out of the base normals the mixture's relief of pass 1, dilated (see
-    :func:`_refine`). Where the growth finds more (the middle of a carving as wide as the
-    base scale, which pass 1 saw too shallow: a 35 mm pecked band at sigma_B = 22 mm), that
-    part still pulls the base normals towards itself and reads too shallow; next to a hole,
-    which takes uncarved support out of the sums, so much more that it falls below the loose
-    level and is lost (the band's middle on the holed stela_wavy: 0.83 mm median depth error
-    within 5-15 mm of the hole). Then the base normals and heights are taken once more with
-    the grown relief left out (:func:`_hysteresis`), as pass 2 does with pass 1's.
+    Pass 2 leaves out of the base normals the mixture's relief of pass 1, dilated by
+    ``r = max(2 l, sigma_B / 4)`` (see :func:`_refine`). Where the growth finds more (the
+    middle of a carving as wide as the base scale, which pass 1 saw too shallow: a 35 mm pecked
+    band at sigma_B = 22 mm), that part still pulls the base normals towards itself and reads
+    too shallow; next to a hole, which takes uncarved support out of the sums, so much more
+    that it falls below the loose level and is lost (the band's middle on the holed stela_wavy:
+    0.83 mm median depth error within 5-15 mm of a hole).
+
+    The relief to leave out: the connected parts of the grown relief that hold pass-1 relief
+    (the growth of a carving already found, not an island of roughness grown from the noise
+    seeds), on a block its face of most area only (the scanned face; the other faces keep
+    pass 2's exclusion: on the closed deer stone their grown edges would deepen into false
+    relief). Taken only when one connected part of it outside pass 2's exclusion weighs at
+    least :data:`GROWN_WEIGHT` of the kernel's support (``2 pi sigma_B^2``): smaller parts
+    tilt the normals less than the base's own noise does, and leaving them out deepens
+    the roughness grown onto a carving's edge (the holed rock panel).
     """
     if b.first is None or not grown.any():
-        return False
+        return None
     rings = int(np.ceil(max(2.0 * s.ell, o.base_scale / 4.0) / s.ell))
-    new = grown & ~dilate(b.first, s.W, rings)
-    return float(s.areas[new].sum()) >= max(o.min_area, 3.0 * float(s.areas.mean()))
+    idx = np.flatnonzero(grown)
+    nl, lab = csgraph.connected_components(s.W[idx][:, idx], directed=False)
+    hit = np.bincount(lab, weights=b.first[idx].astype(np.float64), minlength=nl) > 0
+    wide = np.zeros(s.n, dtype=bool)
+    wide[idx[hit[lab]]] = True
+    if b.patches is not None:
+        # a block: the face of most area only (the scanned one); the others keep pass 2's
+        on = np.zeros(s.n, dtype=bool)
+        on[b.patches[_largest(b.patches, s.areas)]] = True
+        wide &= on
+    new = np.flatnonzero(wide & ~dilate(b.first, s.W, rings))
+    if not len(new):
+        return None
+    nl, lab = csgraph.connected_components(s.W[new][:, new], directed=False)
+    if float(np.bincount(lab, weights=s.areas[new], minlength=nl).max()) < GROWN_WEIGHT * (
+            2.0 * np.pi * o.base_scale ** 2):
+        return None
+    return wide
 
 
 class _CheckOnly:
