@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from stelaevis.relief._mesh import distance_to_border, normalise
-from stelaevis.relief.smoothing import Grid, crease_buckets, smooth_normals
+from stelaevis.relief.smoothing import Grid, crease_buckets, facing_bucket, smooth_normals
 
 
 def base_curvature(V, E, nB, n):
@@ -38,6 +38,8 @@ def base_normals(
     allow: np.ndarray | None = None,
     check=None,
     recentre: np.ndarray | None = None,
+    rows: np.ndarray | None = None,
+    prev: np.ndarray | None = None,
 ) -> np.ndarray:
     """Adaptive base normals: Gaussian-smoothed normals at per-vertex scales ``scales``.
 
@@ -58,7 +60,21 @@ def base_normals(
     vertex along the base normals' own derivative, ``n - (dn/dx) (x_bar - x)``
     (:func:`_recentre`). A plane (``dn/dx = 0``) and a full support (``x_bar = x``) are left
     as they were.
+
+    ``rows`` (bool, N) with ``prev`` (N, 3): the normals of ``rows`` only, the others taken
+    from ``prev`` (the normals of an earlier call whose ``exclude`` differs from this one only
+    where it cannot reach the other vertices, :func:`normals_reach`). The sums are read at
+    ``rows`` and one ring of ``recentre`` edges around them (the support's shift and the
+    normals' derivative at a vertex use its edges), the same terms as the full call; the
+    full sums and the grids come from ``cache``. Without creases (``allow``) the far side of
+    a thin object is subtracted by the full call only where two opposite buckets are present:
+    then the full call is made.
     """
+    if rows is not None and prev is not None:
+        out = _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allow,
+                          check, recentre, rows, prev)
+        if out is not None:
+            return out
     kw = {"buckets": buckets, "allow": allow} if allow is not None else {}
     vec = normals * areas[:, None]
     L = np.asarray(ladder, dtype=np.float64)
@@ -86,6 +102,9 @@ def base_normals(
         if exclude is not None and exclude.any():
             Se = smooth_normals(V, vec * (~exclude)[:, None], L[k], normals=normals, grid=grid,
                                 **kw)
+            # the facing buckets of these sums, for a later call on some rows (_normals_at)
+            cache[("excluded-buckets", k)] = facing_bucket(
+                np.where(np.linalg.norm(Se, axis=1, keepdims=True) > 0, Se, normals))
             if check is not None:
                 check()
             Sk = Se + 1e-3 * Sf
@@ -107,6 +126,95 @@ def base_normals(
     if bad.any():
         out[bad] = normals[bad] if prev is None else prev[bad]
     return out
+
+
+def normals_reach(changed: np.ndarray, ladder: list[float], scales: np.ndarray, cache: dict,
+                  E: np.ndarray | None) -> np.ndarray:
+    """The vertices whose base normals a change of ``exclude`` on ``changed`` can change.
+
+    Per ladder scale used by some vertex, the vertices within the grid's reach of ``changed``
+    (:meth:`~stelaevis.relief.smoothing.Grid.within_reach`: the truncated kernel, splat and
+    read-back), of those the ones that blend that scale; then one ring of the edges ``E``
+    (the support's shift and the normals' derivative, :func:`_recentre`). The grids come from
+    ``cache`` (a full :func:`base_normals` call made them).
+    """
+    L = np.asarray(ladder, dtype=np.float64)
+    s = np.clip(scales, L.min(), L.max())
+    t = np.interp(-np.log(s), -np.log(L), np.arange(len(L)))
+    out = np.zeros(len(scales), dtype=bool)
+    for k in range(len(L)):
+        wk = np.clip(1.0 - np.abs(t - k), 0.0, 1.0) > 0
+        if wk.any():
+            out |= wk & cache[("grid", k)].within_reach(changed)
+    if E is not None and out.any():
+        ring = out[E[:, 0]] | out[E[:, 1]]
+        out[E[ring].ravel()] = True
+    return out
+
+
+def _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allow, check,
+                recentre, rows, prev):
+    """:func:`base_normals` at ``rows`` only, ``prev`` elsewhere (None: make the full call)."""
+    L = np.asarray(ladder, dtype=np.float64)
+    n = len(V)
+    ext = rows.copy()
+    if recentre is not None:
+        ring = ext[recentre[:, 0]] | ext[recentre[:, 1]]
+        ext[recentre[ring].ravel()] = True
+    idx = np.flatnonzero(ext)
+    if exclude is None or not exclude.any() or cache is None:
+        return None
+    s = np.clip(scales[idx], L.min(), L.max())
+    t = np.interp(-np.log(s), -np.log(L), np.arange(len(L)))
+    vec = normals * areas[:, None]
+    kw = {"buckets": buckets, "allow": allow} if allow is not None else {}
+    El = metric = shift = None
+    if recentre is not None:
+        pos = np.full(n, -1, dtype=np.int64)
+        pos[idx] = np.arange(len(idx))
+        El = pos[recentre[ext[recentre[:, 0]] & ext[recentre[:, 1]]]]
+        metric = _edge_metric(V[idx], El)
+    out = np.zeros((len(idx), 3))
+    prev_k = None
+    for k in range(len(L)):
+        wk = np.clip(1.0 - np.abs(t - k), 0.0, 1.0)
+        if not (wk > 0).any():
+            continue
+        grid, Sf = cache.get(("grid", k)), cache.get(("full", k))
+        if grid is None or Sf is None:
+            return None
+        Se = smooth_normals(V, vec * (~exclude)[:, None], L[k], normals=normals, grid=grid,
+                            rows=idx, **kw)
+        if allow is None:
+            # the full call subtracts the far side where opposite buckets are present
+            bk = cache.get(("excluded-buckets", k))
+            if bk is None:
+                return None
+            bk = bk.copy()
+            bk[idx] = facing_bucket(np.where(np.linalg.norm(Se, axis=1, keepdims=True) > 0, Se,
+                                             normals[idx]))
+            present = np.bincount(bk, minlength=6) > 0
+            if (present[0::2] & present[1::2]).any():
+                return None
+            cache[("excluded-buckets", k)] = bk
+        if check is not None:
+            check()
+        Sfk = Sf[idx]
+        if recentre is not None:
+            shift = (0.0 if shift is None else shift) + wk[:, None] * _support_shift(
+                El, metric, Se, Sfk, L[k])
+        nk = normalise(Se + 1e-3 * Sfk)
+        out += wk[:, None] * nk
+        prev_k = nk
+    out = normalise(out)
+    if shift is not None:
+        out = _recentre(El, metric, out, shift)
+    bad = np.linalg.norm(out, axis=1) == 0
+    if bad.any():
+        out[bad] = normals[idx][bad] if prev_k is None else prev_k[bad]
+    res = prev.copy()
+    res[rows] = out[rows[idx]]
+    return res
 
 
 def _edge_metric(V, E):

@@ -59,6 +59,7 @@ from stelaevis.relief.base import (
     claim_across_creases,
     crease_patches,
     crease_split,
+    normals_reach,
 )
 from stelaevis.relief.heights import (
     base_residual,
@@ -181,6 +182,10 @@ class _Base:
     scache: dict
     #: the relief mask of pass 1 (each face's own detection), once found
     first: np.ndarray | None = None
+    #: pass 2's exclusion and its integrated heights (before any re-reference), for a third
+    #: base computed near what it adds only (:func:`_third_base`); None once a block's
+    #: creases moved (:func:`_claim_across_creases`)
+    pass2: dict | None = None
 
     @property
     def bkw(self) -> dict:
@@ -495,6 +500,13 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
     h, sinfo = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=fit.h, solver=o.solver,
                                  cache=b.scache, check=prog.check)
     prog.advance()
+    b.pass2 = {"exclude": excl, "h": h}
+    return _referenced(s, b, o, nB, h, sinfo, excl, prog)
+
+
+def _referenced(s: _Surface, b: _Base, o: _Options, nB, h, sinfo, excl, prog) -> _Fit:
+    """The end of a pass (:func:`_refine`, :func:`_third_base`): references and the split."""
+    W = s.W
     h = rereference(h, b.comp, b.ncomp, ~excl)
     if o.local_reference:
         h = local_rereference(s.Vc, nB, h, s.areas, ~excl, o.base_scale, b.ncache, **b.bkw)
@@ -546,6 +558,7 @@ def _claim_across_creases(s: _Surface, b: _Base, fit: _Fit) -> _Fit:
     b.scache.clear()
     for key in [k for k in b.ncache if k[0] == "full"]:
         del b.ncache[key]
+    b.pass2 = None
     return replace(fit, h=h, nB=nB)
 
 
@@ -605,18 +618,22 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
         kind = side
     if side not in ("raised", "sunken"):
         return fit
-    h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side)
-    regrown = False
+    rcache: dict = {}
+    h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side, rcache)
+    regrown, third = False, {"ran": False}
     if by_noise and o.two_pass and fit.passes == 1:
         fit, seeds = _noise_pass(s, b, o, fit, mask, seeds, side, prog)
         h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side)
     elif EXCLUDE_GROWN and o.two_pass and fit.passes == 2 and (
             wide := _grown_beyond(s, b, o, mask)) is not None:
-        fit2 = _refine(s, b, o, replace(fit, mask=b.first | wide), _CheckOnly(prog))
+        fit2, third = _third_base(s, b, o, fit, wide, _CheckOnly(prog))
         if fit2.mask is not None and fit2.mask.any() and fit2.kind == side:
             fit, regrown = replace(fit2, kind=kind), True
-            h, mask, hinfo, seeds = _grow(s, b, o, fit, fit2.mask, side)
+            h, mask, hinfo, seeds = _grow(s, b, o, fit, fit2.mask, side, rcache)
+        else:
+            third["kept"] = "pass 2 (the third base found no relief of this kind)"
     hinfo["grown_relief_excluded"] = regrown
+    hinfo["third_base"] = third
     gm = dict(fit.gm)
     if hinfo["detection_limit_mm"] is not None:
         gm["tau"] = hinfo["loose_limit_mm"] * (1.0 if side == "raised" else -1.0)
@@ -667,14 +684,79 @@ def _grown_beyond(s: _Surface, b: _Base, o: _Options, grown):
         on = np.zeros(s.n, dtype=bool)
         on[b.patches[_largest(b.patches, s.areas)]] = True
         wide &= on
-    new = np.flatnonzero(wide & ~dilate(b.first, s.W, rings))
+    ex2 = dilate(b.first, s.W, rings)
+    new = np.flatnonzero(wide & ~ex2)
     if not len(new):
         return None
     nl, lab = csgraph.connected_components(s.W[new][:, new], directed=False)
-    if float(np.bincount(lab, weights=s.areas[new], minlength=nl).max()) < GROWN_WEIGHT * (
-            2.0 * np.pi * o.base_scale ** 2):
+    weighty = np.bincount(lab, weights=s.areas[new], minlength=nl) >= GROWN_WEIGHT * (
+        2.0 * np.pi * o.base_scale ** 2)
+    if not weighty.any():
         return None
+    if not THIRD_ALL_GROWN:
+        # the parts that pull the base normals: a weighty one, or one that holds a vertex
+        # where they make GROWN_WEIGHT of the support pass 2 left (a hole takes support away)
+        G = b.ncache[("grid", 0)]
+        X = np.stack([s.areas * np.isin(np.arange(s.n), new), s.areas * ~ex2,
+                      np.zeros(s.n)], axis=1)
+        S = smooth_normals(s.Vc, X, b.ladder[0], normals=s.vn, grid=G, rows=new,
+                           buckets=facing_bucket(s.vn) if b.allow is None else b.buckets,
+                           allow=b.allow)
+        share = S[:, 0] / np.maximum(S[:, 1], 1e-300)
+        top = np.zeros(nl)
+        np.maximum.at(top, lab, share)
+        wide = np.zeros(s.n, dtype=bool)
+        wide[new[(weighty | (top >= GROWN_WEIGHT))[lab]]] = True
     return wide
+
+
+#: the third base leaves out all of the grown relief of found carvings (True), or only its
+#: parts beyond pass 2's exclusion that weigh :data:`GROWN_WEIGHT` (False: the rims the growth
+#: adds around every carving tilt the normals less than the base's noise, and leaving them
+#: out would make the third base's reach the whole surface, :func:`_third_base`)
+THIRD_ALL_GROWN = False
+#: the third base computed near what it adds to the exclusion only (:func:`_third_base`);
+#: False: a full pass (:func:`_refine`)
+THIRD_LOCAL = True
+
+
+def _third_base(s: _Surface, b: _Base, o: _Options, fit: _Fit, wide, prog):
+    """Pass 2 again with ``wide`` left out of the base normals too, computed near it only.
+
+    Pass 2 left ``excl2``, its relief of pass 1 dilated by ``r = max(2 l, sigma_B / 4)``,
+    out of the normal sums; this pass leaves out ``excl3 = excl2 | dilate(wide, r)``.
+    The base normals are Gaussian sums truncated at 4 sigma on a voxel grid: a vertex's
+    normal can change only when it lies within the grid's reach of ``X = excl3 & ~excl2``
+    (per axis ``(int(4 sg + 0.5) + 1)`` voxels, per ladder scale it blends) or one edge from
+    such a vertex (the support's shift, :func:`~stelaevis.relief.base.normals_reach`). Only
+    those normals are computed (the same sums as the full pass, the grids and full sums of
+    pass 2 reused); the others are pass 2's, term by term. The heights are integrated over
+    the whole mesh from pass 2's integrated heights (the right-hand side differs on the edges
+    of the changed normals only: a few preconditioned iterations with pass 2's hierarchy);
+    references and split as in pass 2 (:func:`_referenced`). After a block's creases moved
+    (:func:`_claim_across_creases`: the plain sums and the integration's edges changed) or
+    with :data:`THIRD_LOCAL` off, the full pass (:func:`_refine`).
+
+    Returns ``(fit, record)``: the record says whether the pass was local and over how many
+    vertices its normals were computed (``relief_info["hysteresis"]["third_base"]``).
+    """
+    rings = int(np.ceil(max(2.0 * s.ell, o.base_scale / 4.0) / s.ell))
+    if b.pass2 is None or not THIRD_LOCAL:
+        fit2 = _refine(s, b, o, replace(fit, mask=b.first | wide), prog)
+        return fit2, {"ran": True, "local": False, "vertices": s.n}
+    ex2 = b.pass2["exclude"]
+    excl = ex2 | dilate(wide, s.W, rings)
+    changed = excl & ~ex2
+    Er = b.Ei if RECENTRE else None
+    rows = normals_reach(changed, b.ladder, b.scales, b.ncache, Er)
+    nB = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl, cache=b.ncache,
+                      check=prog.check, recentre=Er, rows=rows, prev=fit.nB, **b.bkw)
+    h, sinfo = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=b.pass2["h"], solver=o.solver,
+                                 cache=b.scache, check=prog.check)
+    fit2 = _referenced(s, b, o, nB, h, sinfo, excl, prog)
+    return fit2, {"ran": True, "local": True, "vertices": int(rows.sum()),
+                  "excluded_vertices_added": int(changed.sum()),
+                  "integration_iterations": sinfo.get("iterations")}
 
 
 class _CheckOnly:
@@ -699,7 +781,7 @@ SEED_AREA = True
 WALL_EXTENSION = True
 
 
-def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
+def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side, rcache=None):
     """Seeds grown by hysteresis, over a base level taken without the relief.
 
     1. growth into the vertices beyond ``3 s_b`` (:func:`hysteresis_split`);
@@ -715,6 +797,10 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
        (:func:`trim_to_fraction`);
     5. each noise-limited region's outline carried one ring down its own wall
        (:func:`extend_walls`, recorded as ``info["wall_extension"]``).
+
+    ``rcache`` (a dict) keeps the membrane's solver and solution for a later growth on the
+    same surface (after the third base, :func:`_third_base`): that membrane starts from this
+    one, preconditioned by its hierarchy (see :func:`~stelaevis.relief.heights.base_residual`).
 
     Returns ``(h, mask, info, seeds)``.
     """
@@ -732,7 +818,8 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
     if RESIDUAL_EDGES > 0 and mask.any():
         sgn = 1.0 if side == "raised" else -1.0
         base = ~dilate(mask, s.W, 2)
-        hr = h - base_residual(h, base, b.Ei, RESIDUAL_EDGES * s.ell, s.ell, solver=o.solver)
+        hr = h - base_residual(h, base, b.Ei, RESIDUAL_EDGES * s.ell, s.ell, solver=o.solver,
+                               cache=rcache)
         strict = np.zeros(s.n, dtype=bool)
         post = []
         for idx in [np.arange(s.n)] if b.patches is None else b.patches:

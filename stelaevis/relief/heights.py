@@ -226,7 +226,7 @@ def rereference(h, comp, ncomp, base):
     return h
 
 
-def base_residual(h, base, E, length, ell, *, solver="auto", check=None):
+def base_residual(h, base, E, length, ell, *, solver="auto", check=None, cache=None):
     """The base's own undulation left in the heights, smoothed at ``length`` (mm).
 
     A membrane fitted to the heights of the ``base`` vertices and stretched over the rest (the
@@ -238,6 +238,11 @@ def base_residual(h, base, E, length, ell, *, solver="auto", check=None):
     ``1 / (1 + (k length)^2)`` at wavenumber ``k``) and a harmonic interpolation over the relief.
     Subtracting it takes out the roughness of the uncarved surface at wavelengths the base
     scale leaves in the heights, and fills the base level under the relief from its border.
+
+    ``cache`` (a dict, amg solver): the first call keeps its hierarchy and solution there; a
+    later call on the same edges and length (other heights, another base) starts from that
+    solution and is preconditioned by that hierarchy (conjugate gradients on its own matrix,
+    to the same tolerance): the membrane after a third base that moved a few heights.
     """
     n = len(h)
     W = adjacency(E, n)
@@ -248,7 +253,19 @@ def base_residual(h, base, E, length, ell, *, solver="auto", check=None):
     rhs = wb * h
     if solver == "auto":
         solver = _auto_solver(n)
+    key = (len(E), float(length))
+    if cache is not None and solver == "amg" and cache.get("key") == key:
+        from scipy.sparse.linalg import cg
+
+        M = cache["amg"].aspreconditioner(cycle="V")
+        r, _ = cg(A, rhs, x0=cache["r"], rtol=1e-6, maxiter=500, M=M,
+                  callback=None if check is None else (lambda _x: check()))
+        return np.asarray(r, dtype=np.float64)
+    sc: dict = {}
     # warm start: on the base the membrane is close to the heights themselves
-    r = SOLVERS[solver](A, rhs, x0=np.asarray(h, dtype=np.float64), tol=1e-6, cache={},
+    r = SOLVERS[solver](A, rhs, x0=np.asarray(h, dtype=np.float64), tol=1e-6, cache=sc,
                         check=check, info={})
-    return np.asarray(r, dtype=np.float64)
+    r = np.asarray(r, dtype=np.float64)
+    if cache is not None and solver == "amg":
+        cache.update(key=key, amg=sc["amg"], r=r)
+    return r

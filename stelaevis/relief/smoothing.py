@@ -201,6 +201,37 @@ class Grid:
         out[ins] = self._gather(grids, used, d, lo)
         return out
 
+    def within_reach(self, src: np.ndarray) -> np.ndarray:
+        """The vertices whose sums a change of the vectors of ``src`` (bool, N) can change.
+
+        A vertex ``j`` is splatted to the 8 corners of its voxel ``i0_j``, the grid convolved
+        with a kernel of ``r = int(4 sg + 0.5)`` voxels per axis (:data:`TRUNCATE`) and read
+        back at the 8 corners of ``i0_i``: ``j`` reaches ``i`` only when ``|i0_i - i0_j| <= r + 1``
+        on every axis. Returns that set (bool, N): beyond it the sums are those without the
+        change, term by term.
+        """
+        from stelaevis.relief import _kernels
+
+        r = int(TRUNCATE * float(self.sg) + 0.5) + 1
+        idx = np.flatnonzero(src)
+        out = np.zeros(len(self.i0), dtype=bool)
+        if not len(idx):
+            return out
+        lo = np.maximum(self.i0[idx].min(axis=0) - r, 0).astype(np.int64)
+        hi = np.minimum(self.i0[idx].max(axis=0) + r + 1, np.array(self.shape))
+        sub = tuple(int(v) for v in hi - lo)
+        a = np.zeros(sub, dtype=np.bool_)
+        k = self.i0[idx] - lo
+        a[k[:, 0], k[:, 1], k[:, 2]] = True
+        bgrid = np.empty_like(a)
+        for ax in range(3):
+            _kernels.dilate_axis(a, bgrid, r, ax)
+            a, bgrid = bgrid, a
+        k = self.i0 - lo
+        ins = np.all((k >= 0) & (k < np.array(sub)), axis=1)
+        out[ins] = a[k[ins, 0], k[ins, 1], k[ins, 2]]
+        return out
+
     def gather(self, grids, rows: np.ndarray | None = None) -> np.ndarray:
         """Read the convolved ``grids`` (from :meth:`convolve`) back at the vertices."""
         g, used = grids
@@ -218,6 +249,7 @@ def smooth_normals(
     grid: Grid | None = None,
     buckets: np.ndarray | None = None,
     allow: np.ndarray | None = None,
+    rows: np.ndarray | None = None,
 ) -> np.ndarray:
     """Gaussian-weighted sums ``S(x_i) = sum_j g_sigma(|x_i - x_j|) v_j`` for every vertex.
 
@@ -247,10 +279,15 @@ def smooth_normals(
         present). :func:`crease_buckets` builds it so that the faces of a block joined by a
         sharp edge never mix, while a smooth surface that turns across buckets (a cylinder)
         still does.
+    rows : (M,) int, optional
+        Read the sums back at these vertices only (the sums of all vertices, the same terms as
+        the full call; the grid computed only where the read-back needs it). Without ``allow``
+        the far-side subtraction (below) is not made: the caller checks that no two opposite
+        buckets are present (:func:`~stelaevis.relief.base.base_normals`).
 
     Returns
     -------
-    (N, 3) unnormalised sums (normalise them to get the base normals).
+    (N, 3) unnormalised sums (normalise them to get the base normals); (M, 3) with ``rows``.
 
     Notes
     -----
@@ -269,6 +306,8 @@ def smooth_normals(
     X = np.asarray(vectors, dtype=np.float64)
     Nn = X if normals is None else np.asarray(normals, dtype=np.float64)
     G = grid if grid is not None else Grid(V, sigma, max_voxels)
+    if rows is not None:
+        return _sums_at(G, X, np.asarray(rows, dtype=np.int64), buckets, allow)
     if allow is not None and buckets is not None and not np.all(allow):
         b = np.asarray(buckets, dtype=np.int64)
         S = np.zeros_like(X)
@@ -304,6 +343,21 @@ def smooth_normals(
             rows = np.flatnonzero(b == dst)
             S[rows] -= G.gather(G.convolve(X * (b == src)[:, None]), rows)
     return S
+
+
+def _sums_at(G: Grid, X: np.ndarray, rows: np.ndarray, buckets, allow) -> np.ndarray:
+    """The sums of :func:`smooth_normals` read at ``rows`` only (see its ``rows``)."""
+    if allow is not None and buckets is not None and not np.all(allow):
+        b = np.asarray(buckets, dtype=np.int64)
+        S = np.zeros((len(rows), X.shape[1]))
+        br = b[rows]
+        for q in np.flatnonzero(np.bincount(b, minlength=6) > 0):
+            dst = np.flatnonzero(allow[br, q])
+            if len(dst):
+                S[dst] += G.convolve_gather_cropped(X, np.flatnonzero(b == q), rows[dst])
+        return S
+    grids = G._convolve(X, G._all, G._zero, G.shape, G.needs(rows, G._zero, G.shape))
+    return G._gather(*grids, rows, G._zero)
 
 
 def crease_buckets(

@@ -647,3 +647,65 @@ def test_carvings_next_to_holes_keep_their_depth():
     iou_o = _iou(oo.point_data[N.RELIEF_MASK], mo.point_data[N.RELIEF_MASK_TRUE])
     assert iou_h >= iou_o - 0.02, (iou_h, iou_o)
     assert relief.relief_info(out)["hysteresis"]["grown_relief_excluded"]
+
+
+def _holed_sheet():
+    """A wavy 160 x 120 mm sheet at 1 mm with a 20 mm hole: vertices, faces, edges, areas."""
+    import pyvista as pv
+
+    g = pv.Plane(i_size=160.0, j_size=120.0, i_resolution=160, j_resolution=120).triangulate()
+    V = np.asarray(g.points).copy()
+    V[:, 2] = 3.0 * np.sin(V[:, 0] / 25.0) * np.cos(V[:, 1] / 30.0)
+    r2 = (V[:, 0] - 30.0) ** 2 + (V[:, 1] - 10.0) ** 2
+    F = meshutil.triangles(g)[1]
+    F = F[~np.any(r2[F] < 10.0 ** 2, axis=1)]
+    used = np.unique(F)
+    remap = np.full(len(V), -1)
+    remap[used] = np.arange(len(used))
+    return V[used], remap[F]
+
+
+def test_third_base_normals_local_equal_full():
+    """The third base's normals at the rows within reach equal the full pass; beyond, pass 2's.
+
+    A wavy sheet with a hole (open mesh); pass 2 leaves out a disc, the third pass a second
+    disc that cuts the hole. The normals are Gaussian sums truncated at 4 sigma on a voxel grid
+    (float32 sums): the full third pass must give pass 2's normals outside
+    :func:`~stelaevis.relief.base.normals_reach` (the same terms) and the local computation
+    the full one inside it, both to float32 round-off of unit vectors (1e-6, about 16 ulps),
+    while the change itself is large (> 1e-3) and local (under 70 % of the vertices).
+    """
+    from stelaevis.relief import extraction as ex
+    from stelaevis.relief.base import base_normals, normals_reach
+    from stelaevis.relief.regions import dilate
+
+    V, F = _holed_sheet()
+    import pyvista as pv
+
+    mesh = pv.PolyData(V, np.c_[np.full(len(F), 3), F].ravel())
+    s, sigma, amin, _ = ex._surface(mesh, 8.0, None)
+    o = ex._Options(base_scale=sigma, mode="auto", min_area=amin, two_pass=True, adaptive=True,
+                    covariance="auto", local_reference=True, crease_angle=30.0, solver="auto",
+                    seed=0)
+    b = ex._set_up_base(s, o)
+    ex._pass1_normals(s, b, o, None)
+    d1 = np.hypot(s.V[:, 0] + 40.0, s.V[:, 1])
+    d2 = np.hypot(s.V[:, 0] - 30.0, s.V[:, 1] + 4.0)
+    excl2 = d1 < 12.0
+    excl3 = excl2 | (d2 < 8.0)
+    kw = dict(cache=b.ncache, recentre=b.Ei, **b.bkw)
+    n2 = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl2, **kw)
+    full = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl3, **kw)
+    rows = normals_reach(excl3 & ~excl2, b.ladder, b.scales, b.ncache, b.Ei)
+    local = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl3, rows=rows,
+                         prev=n2, **kw)
+    assert 0.05 < rows.mean() < 0.7, rows.mean()
+    assert np.abs(full - n2)[~rows].max() <= 1e-6
+    assert np.abs(local - full).max() <= 1e-6
+    assert np.abs(full - n2)[rows].max() > 1e-3
+    # the reach is not wider than it must be: the change reaches past the kernel's 2 sigma
+    far = dilate(~rows, s.W, 1) & rows
+    assert np.abs(full - n2)[far].max() < 1e-3
+    # the second disc cuts the hole's rim (an open border: small scales there)
+    rim = np.abs(np.hypot(s.V[:, 0] - 30.0, s.V[:, 1] - 10.0) - 10.5) < 1.0
+    assert (rim & rows).sum() > 20
