@@ -62,12 +62,14 @@ def base_normals(
     as they were.
 
     ``rows`` (bool, N) with ``prev`` (N, 3): the normals of ``rows`` only, the others taken
-    from ``prev`` (the normals of an earlier call whose ``exclude`` differs from this one only
-    where it cannot reach the other vertices, :func:`normals_reach`). The sums are read at
-    ``rows`` and one ring of ``recentre`` edges around them (the support's shift and the
-    normals' derivative at a vertex use its edges), the same terms as the full call; the
-    full sums and the grids come from ``cache``. Without creases (``allow``) the far side of
-    a thin object is subtracted by the full call only where two opposite buckets are present:
+    from ``prev``, the normals of the last full call with an exclusion (whose sums ``cache``
+    keeps), which must differ from this one only where it cannot reach the other vertices
+    (:func:`normals_reach`). The sums are read at ``rows`` and one ring of ``recentre`` edges
+    around them (the support's shift and the normals' derivative at a vertex use its edges):
+    the earlier call's sums minus the sums of the vertices whose exclusion changed (the sums
+    are linear in the vectors; the grid's passes run only near those vertices), i.e. the
+    full call's terms, to float32 round-off. Without creases (``allow``) the far side of a
+    thin object is subtracted by the full call only where two opposite buckets are present:
     then the full call is made.
     """
     if rows is not None and prev is not None:
@@ -102,9 +104,11 @@ def base_normals(
         if exclude is not None and exclude.any():
             Se = smooth_normals(V, vec * (~exclude)[:, None], L[k], normals=normals, grid=grid,
                                 **kw)
-            # the facing buckets of these sums, for a later call on some rows (_normals_at)
+            # these sums and their facing buckets, for a later call on some rows (_normals_at)
+            cache[("excluded", k)] = Se
             cache[("excluded-buckets", k)] = facing_bucket(
                 np.where(np.linalg.norm(Se, axis=1, keepdims=True) > 0, Se, normals))
+            cache["excluded-mask"] = exclude
             if check is not None:
                 check()
             Sk = Se + 1e-3 * Sf
@@ -162,8 +166,9 @@ def _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allo
         ring = ext[recentre[:, 0]] | ext[recentre[:, 1]]
         ext[recentre[ring].ravel()] = True
     idx = np.flatnonzero(ext)
-    if exclude is None or not exclude.any() or cache is None:
+    if exclude is None or not exclude.any() or cache is None or "excluded-mask" not in cache:
         return None
+    delta = exclude.astype(np.float64) - cache["excluded-mask"]
     s = np.clip(scales[idx], L.min(), L.max())
     t = np.interp(-np.log(s), -np.log(L), np.arange(len(L)))
     vec = normals * areas[:, None]
@@ -180,11 +185,11 @@ def _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allo
         wk = np.clip(1.0 - np.abs(t - k), 0.0, 1.0)
         if not (wk > 0).any():
             continue
-        grid, Sf = cache.get(("grid", k)), cache.get(("full", k))
-        if grid is None or Sf is None:
+        grid, Sf, S0 = cache.get(("grid", k)), cache.get(("full", k)), cache.get(("excluded", k))
+        if grid is None or Sf is None or S0 is None:
             return None
-        Se = smooth_normals(V, vec * (~exclude)[:, None], L[k], normals=normals, grid=grid,
-                            rows=idx, **kw)
+        Se = S0[idx] - smooth_normals(V, vec * delta[:, None], L[k], normals=normals, grid=grid,
+                                      rows=idx, **kw)
         if allow is None:
             # the full call subtracts the far side where opposite buckets are present
             bk = cache.get(("excluded-buckets", k))

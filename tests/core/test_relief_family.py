@@ -646,7 +646,10 @@ def test_carvings_next_to_holes_keep_their_depth():
     oo = relief.extract_relief(mo)
     iou_o = _iou(oo.point_data[N.RELIEF_MASK], mo.point_data[N.RELIEF_MASK_TRUE])
     assert iou_h >= iou_o - 0.02, (iou_h, iou_o)
-    assert relief.relief_info(out)["hysteresis"]["grown_relief_excluded"]
+    hy = relief.relief_info(out)["hysteresis"]
+    assert hy["grown_relief_excluded"]
+    # the third base computed near what it added to the exclusion only
+    assert hy["third_base"]["local"] and 0 < hy["third_base"]["vertices"] < m.n_points
 
 
 def _holed_sheet():
@@ -695,13 +698,24 @@ def test_third_base_normals_local_equal_full():
     excl3 = excl2 | (d2 < 8.0)
     kw = dict(cache=b.ncache, recentre=b.Ei, **b.bkw)
     n2 = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl2, **kw)
-    full = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl3, **kw)
+    # (the local call uses the sums pass 2's call left in the cache; the full one replaces them)
     rows = normals_reach(excl3 & ~excl2, b.ladder, b.scales, b.ncache, b.Ei)
     local = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl3, rows=rows,
                          prev=n2, **kw)
+    full = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl3, **kw)
     assert 0.05 < rows.mean() < 0.7, rows.mean()
     assert np.abs(full - n2)[~rows].max() <= 1e-6
-    assert np.abs(local - full).max() <= 1e-6
+    # the local sums are pass 2's minus the changed vertices' (float32 grids): at a vertex left
+    # with a part of its support the round-off grows as |S_full| / |S_third| (the full sums
+    # take over below 1e-3 of them), and the support's shift (<= sigma) multiplies the
+    # normals' derivative (differences over an edge): 32 ulps x that ratio x (1 + sigma / l)
+    ratio = np.max([np.linalg.norm(b.ncache[("full", k)], axis=1)
+                    / np.maximum(np.linalg.norm(b.ncache[("excluded", k)], axis=1),
+                                 1e-3 * np.linalg.norm(b.ncache[("full", k)], axis=1))
+                    for k in range(len(b.ladder))], axis=0)
+    tol = 32 * 2.0 ** -24 * ratio * (1.0 + sigma / s.ell)
+    err = np.abs(local - full).max(axis=1)
+    assert np.all(err <= tol), (err / tol).max()
     assert np.abs(full - n2)[rows].max() > 1e-3
     # the reach is not wider than it must be: the change reaches past the kernel's 2 sigma
     far = dilate(~rows, s.W, 1) & rows
