@@ -104,10 +104,8 @@ def base_normals(
         if exclude is not None and exclude.any():
             Se = smooth_normals(V, vec * (~exclude)[:, None], L[k], normals=normals, grid=grid,
                                 **kw)
-            # these sums and their facing buckets, for a later call on some rows (_normals_at)
+            # these sums, for a later call on some rows (_normals_at)
             cache[("excluded", k)] = Se
-            cache[("excluded-buckets", k)] = facing_bucket(
-                np.where(np.linalg.norm(Se, axis=1, keepdims=True) > 0, Se, normals))
             cache["excluded-mask"] = exclude
             if check is not None:
                 check()
@@ -191,17 +189,15 @@ def _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allo
         Se = S0[idx] - smooth_normals(V, vec * delta[:, None], L[k], normals=normals, grid=grid,
                                       rows=idx, **kw)
         if allow is None:
-            # the full call subtracts the far side where opposite buckets are present
-            bk = cache.get(("excluded-buckets", k))
-            if bk is None:
-                return None
-            bk = bk.copy()
+            # the full call subtracts the far side where opposite buckets are present (the
+            # buckets of its own sums: the earlier call's away from the rows)
+            bk = facing_bucket(np.where(np.linalg.norm(S0, axis=1, keepdims=True) > 0, S0,
+                                        normals))
             bk[idx] = facing_bucket(np.where(np.linalg.norm(Se, axis=1, keepdims=True) > 0, Se,
                                              normals[idx]))
             present = np.bincount(bk, minlength=6) > 0
             if (present[0::2] & present[1::2]).any():
                 return None
-            cache[("excluded-buckets", k)] = bk
         if check is not None:
             check()
         Sfk = Sf[idx]

@@ -25,8 +25,8 @@ Pipeline of :func:`extract_relief` (each step a function below, its pieces in th
    by max(2 edges, sigma_B / 4), is left out of the normal smoothing; heights are recomputed and
    re-referenced to the local base level; step 3 is repeated (with the tied or the full
    mixture, see ``covariance``; one mixture per face of a closed block); with the hysteresis
-   cut, the grown relief, where it reaches beyond pass 2's, left out once more (see
-   :func:`_hysteresis`);
+   cut, the grown relief, where it reaches beyond pass 2's and pulls the normals, left out
+   of a third base computed near it only (:func:`_hysteresis`, :func:`_third_base`);
 5. connected regions (vertex graph) smaller than ``min_area`` are removed (and base holes smaller
    than ``min_area`` inside relief are filled) (:func:`_final_mask`,
    :mod:`~stelaevis.relief.regions`); one row of figures per region (:func:`region_table`,
@@ -601,9 +601,11 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
     (per face of a block); see :func:`_grow` for the steps. When the mixture does not separate
     the seeds come from the base's noise (:func:`_noise_seeds`), and the grown relief is left
     out of a second base (:func:`_noise_pass`) before the final growth. When the mixture's
-    seeds grow beyond the relief pass 2 left out of the base (:func:`_grown_beyond`), the
-    grown relief is left out of a third base, the mixture's split of its heights seeds the
-    final growth (recorded as ``grown_relief_excluded``).
+    seeds grow beyond the relief pass 2 left out of the base (:func:`_grown_beyond`), that
+    grown relief is left out of a third base (:func:`_third_base`, computed near it only),
+    the mixture's split of its heights seeds the final growth (recorded as
+    ``grown_relief_excluded``; ``third_base``: whether it ran, locally, over how many
+    vertices).
     """
     side = fit.kind if fit.kind in ("raised", "sunken") else o.mode
     seeds = fit.mask
@@ -644,8 +646,13 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
 
 #: the relief grown from the mixture's seeds, where it reaches beyond pass 2's exclusion, is
 #: left out of the base normals once more before the final growth (:func:`_grown_beyond`;
-#: issue 14, stela_wavy with holes)
-EXCLUDE_GROWN = True
+#: issue 14, stela_wavy with holes). Off by default: on the 1 M vertex stela
+#: (``bench/relief_family.py --big``) the parts to leave out lie all over the 1.2 x 1.6 m face
+#: and the third base's reach covers 71 % of the vertices, so even computed near them only it
+#: costs about 13 s CPU more (the issue's 30 s target); on, it gives stela_wavy IoU
+#: 0.930 / 0.927 / 0.929 and height errors 0.136 / 0.146 / 0.136 mm (open / holes / closed),
+#: see docs/relief.md
+EXCLUDE_GROWN = False
 #: ... only when one connected part of it outside pass 2's exclusion has at least this share
 #: of the kernel's support (``2 pi sigma_B^2``)
 GROWN_WEIGHT = 1.0 / 16.0
@@ -670,6 +677,17 @@ def _grown_beyond(s: _Surface, b: _Base, o: _Options, grown):
     least :data:`GROWN_WEIGHT` of the kernel's support (``2 pi sigma_B^2``): smaller parts
     tilt the normals less than the base's own noise does, and leaving them out deepens
     the roughness grown onto a carving's edge (the holed rock panel).
+
+    Of these (:data:`THIRD_ALL_GROWN` off) only the parts outside pass 2's exclusion that pull
+    the normals are left out: a part of that weight, or one that holds a vertex where it
+    makes at least :data:`GROWN_WEIGHT` of the support pass 2 left there (its area's Gaussian
+    sum at sigma_B over that of the vertices pass 2 did not leave out: next to a hole or to
+    pass 2's exclusion the same part weighs more). The thin rims the growth adds around every
+    carving are left in: they would make the third base's reach the whole surface (on
+    stela_wavy 84-100 % of the vertices lie within 2 sigma_B of them), and on the holed
+    stela_wavy the weighty part alone, 95 mm from any hole, left the band's middle next to the
+    hole lost (IoU 0.857; the pieces of the band there, 20-100 mm² each, make 0.08-0.18 of
+    the support pass 2 left).
     """
     if b.first is None or not grown.any():
         return None

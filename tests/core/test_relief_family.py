@@ -610,19 +610,23 @@ def test_wall_extension_leaves_a_clean_outline():
 
 
 @pytest.mark.slow
-def test_carvings_next_to_holes_keep_their_depth():
-    """Deep carvings next to a hole get their true depth (stela_wavy with holes, defaults).
+def test_carvings_next_to_holes_keep_their_depth(monkeypatch):
+    """Deep carvings next to a hole get their true depth (stela_wavy with holes, third base on).
 
     The issue's realistic stela (wavy base, 0.25 mm roughness, 1.5 mm spacing) with 3 holes;
     one cuts the 35 mm pecked band, 2 mm deep. Ground truth: the generated depth. Within
     40 mm (about 2 sigma_B) of a hole's rim the median error on carvings deeper than 1 mm is
-    at most 0.2 mm in every distance band (0-5, 5-15, 15-40 mm; measured 0.13 / 0.09 / 0.17,
-    before the grown relief was left out of a third base 0.24 / 0.83 / 0.47: the band's middle
-    read 0.7 mm too shallow and was lost), and the holed scan's mask is within 0.02 IoU of the
-    open one's.
+    at most 0.2 mm in every distance band (0-5, 5-15, 15-40 mm; measured 0.15 / 0.11 / 0.18
+    with the third base computed locally, 0.13 / 0.09 / 0.17 with the full one of branch
+    relief-holes, without a third base 0.24 / 0.83 / 0.47: the band's middle read 0.7 mm too
+    shallow and was lost), and the holed scan's mask is within 0.02 IoU of the open one's.
     """
     from scipy.spatial import cKDTree
 
+    from stelaevis.relief import extraction
+
+    # the third base is an option (off by default: its cost on 1 M vertices)
+    monkeypatch.setattr(extraction, "EXCLUDE_GROWN", True)
     m = family.build("stela_wavy", "holes")
     out = relief.extract_relief(m)
     V = np.asarray(m.points)
