@@ -40,6 +40,7 @@ def base_normals(
     recentre: np.ndarray | None = None,
     rows: np.ndarray | None = None,
     prev: np.ndarray | None = None,
+    keep: bool = False,
 ) -> np.ndarray:
     """Adaptive base normals: Gaussian-smoothed normals at per-vertex scales ``scales``.
 
@@ -70,7 +71,8 @@ def base_normals(
     are linear in the vectors; the grid's passes run only near those vertices), i.e. the
     full call's terms, to float32 round-off. Without creases (``allow``) the far side of a
     thin object is subtracted by the full call only where two opposite buckets are present:
-    then the full call is made.
+    then the full call is made. ``keep``: a full call keeps its sums in ``cache`` for such a
+    later call (N x 3 per ladder scale).
     """
     if rows is not None and prev is not None:
         out = _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allow,
@@ -104,9 +106,10 @@ def base_normals(
         if exclude is not None and exclude.any():
             Se = smooth_normals(V, vec * (~exclude)[:, None], L[k], normals=normals, grid=grid,
                                 **kw)
-            # these sums, for a later call on some rows (_normals_at)
-            cache[("excluded", k)] = Se
-            cache["excluded-mask"] = exclude
+            if keep:
+                # these sums, for a later call on some rows (_normals_at)
+                cache[("excluded", k)] = Se
+                cache["excluded-mask"] = exclude
             if check is not None:
                 check()
             Sk = Se + 1e-3 * Sf

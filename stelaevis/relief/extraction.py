@@ -495,7 +495,8 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
     rings = int(np.ceil(max(2.0 * ell, o.base_scale / 4.0) / ell))
     excl = dilate(fit.mask, W, rings)
     nB = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl, cache=b.ncache,
-                      check=prog.check, recentre=b.Ei if RECENTRE else None, **b.bkw)
+                      check=prog.check, recentre=b.Ei if RECENTRE else None,
+                      keep=EXCLUDE_GROWN and THIRD_LOCAL, **b.bkw)
     prog.advance()
     h, sinfo = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=fit.h, solver=o.solver,
                                  cache=b.scache, check=prog.check)

@@ -700,7 +700,7 @@ def test_third_base_normals_local_equal_full():
     d2 = np.hypot(s.V[:, 0] - 30.0, s.V[:, 1] + 4.0)
     excl2 = d1 < 12.0
     excl3 = excl2 | (d2 < 8.0)
-    kw = dict(cache=b.ncache, recentre=b.Ei, **b.bkw)
+    kw = dict(cache=b.ncache, recentre=b.Ei, keep=True, **b.bkw)
     n2 = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl2, **kw)
     # (the local call uses the sums pass 2's call left in the cache; the full one replaces them)
     rows = normals_reach(excl3 & ~excl2, b.ladder, b.scales, b.ncache, b.Ei)
