@@ -727,3 +727,36 @@ def test_third_base_normals_local_equal_full():
     # the second disc cuts the hole's rim (an open border: small scales there)
     rim = np.abs(np.hypot(s.V[:, 0] - 30.0, s.V[:, 1] - 10.0) - 10.5) < 1.0
     assert (rim & rows).sum() > 20
+
+
+@pytest.mark.slow
+def test_third_base_consults_the_progress_and_cancels(monkeypatch):
+    """The third base asks the progress callback (each smoothing, each solver iteration), and a
+    stop asked for inside it raises Cancelled there (stela_wavy with holes, third base on)."""
+    from stelaevis._core.errors import Cancelled
+    from stelaevis.relief import extraction
+
+    monkeypatch.setattr(extraction, "EXCLUDE_GROWN", True)
+    m = family.build("stela_wavy", "holes")
+    calls, span = [], []
+    orig = extraction._third_base
+
+    def timed(*a, **k):
+        span.append(len(calls))
+        r = orig(*a, **k)
+        span.append(len(calls))
+        return r
+
+    monkeypatch.setattr(extraction, "_third_base", timed)
+    relief.extract_relief(m, progress=lambda f, msg="": calls.append(f))
+    assert len(span) == 2 and span[1] - span[0] >= 3, span
+    k = (span[0] + span[1]) // 2
+    seen = []
+
+    def stop(f, msg=""):
+        seen.append(f)
+        return len(seen) <= k
+
+    with pytest.raises(Cancelled):
+        relief.extract_relief(m, progress=stop)
+    assert len(seen) == k + 1 and len(span) == 3   # stopped inside the third base
