@@ -24,7 +24,9 @@ Pipeline of :func:`extract_relief` (each step a function below, its pieces in th
 4. second pass (:func:`_refine`, then :func:`_choose_covariance`): the relief of pass 1, dilated
    by max(2 edges, sigma_B / 4), is left out of the normal smoothing; heights are recomputed and
    re-referenced to the local base level; step 3 is repeated (with the tied or the full
-   mixture, see ``covariance``; one mixture per face of a closed block);
+   mixture, see ``covariance``; one mixture per face of a closed block); with the hysteresis
+   cut, the grown relief, where it reaches beyond pass 2's and pulls the normals, left out
+   of a third base computed near it only (:func:`_hysteresis`, :func:`_third_base`);
 5. connected regions (vertex graph) smaller than ``min_area`` are removed (and base holes smaller
    than ``min_area`` inside relief are filled) (:func:`_final_mask`,
    :mod:`~stelaevis.relief.regions`); one row of figures per region (:func:`region_table`,
@@ -57,6 +59,7 @@ from stelaevis.relief.base import (
     claim_across_creases,
     crease_patches,
     crease_split,
+    normals_reach,
 )
 from stelaevis.relief.heights import (
     base_residual,
@@ -179,6 +182,10 @@ class _Base:
     scache: dict
     #: the relief mask of pass 1 (each face's own detection), once found
     first: np.ndarray | None = None
+    #: pass 2's exclusion and its integrated heights (before any re-reference), for a third
+    #: base computed near what it adds only (:func:`_third_base`); None once a block's
+    #: creases moved (:func:`_claim_across_creases`)
+    pass2: dict | None = None
 
     @property
     def bkw(self) -> dict:
@@ -488,11 +495,19 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
     rings = int(np.ceil(max(2.0 * ell, o.base_scale / 4.0) / ell))
     excl = dilate(fit.mask, W, rings)
     nB = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl, cache=b.ncache,
-                      check=prog.check, recentre=b.Ei if RECENTRE else None, **b.bkw)
+                      check=prog.check, recentre=b.Ei if RECENTRE else None,
+                      keep=EXCLUDE_GROWN and THIRD_LOCAL, **b.bkw)
     prog.advance()
     h, sinfo = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=fit.h, solver=o.solver,
                                  cache=b.scache, check=prog.check)
     prog.advance()
+    b.pass2 = {"exclude": excl, "h": h}
+    return _referenced(s, b, o, nB, h, sinfo, excl, prog)
+
+
+def _referenced(s: _Surface, b: _Base, o: _Options, nB, h, sinfo, excl, prog) -> _Fit:
+    """The end of a pass (:func:`_refine`, :func:`_third_base`): references and the split."""
+    W = s.W
     h = rereference(h, b.comp, b.ncomp, ~excl)
     if o.local_reference:
         h = local_rereference(s.Vc, nB, h, s.areas, ~excl, o.base_scale, b.ncache, **b.bkw)
@@ -544,6 +559,7 @@ def _claim_across_creases(s: _Surface, b: _Base, fit: _Fit) -> _Fit:
     b.scache.clear()
     for key in [k for k in b.ncache if k[0] == "full"]:
         del b.ncache[key]
+    b.pass2 = None
     return replace(fit, h=h, nB=nB)
 
 
@@ -585,7 +601,12 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
     beyond ``3 s_b`` on the relief's side, ``s_b`` the robust scatter of the base's own heights
     (per face of a block); see :func:`_grow` for the steps. When the mixture does not separate
     the seeds come from the base's noise (:func:`_noise_seeds`), and the grown relief is left
-    out of a second base (:func:`_noise_pass`) before the final growth.
+    out of a second base (:func:`_noise_pass`) before the final growth. When the mixture's
+    seeds grow beyond the relief pass 2 left out of the base (:func:`_grown_beyond`), that
+    grown relief is left out of a third base (:func:`_third_base`, computed near it only),
+    the mixture's split of its heights seeds the final growth (recorded as
+    ``grown_relief_excluded``; ``third_base``: whether it ran, locally, over how many
+    vertices).
     """
     side = fit.kind if fit.kind in ("raised", "sunken") else o.mode
     seeds = fit.mask
@@ -600,16 +621,176 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
         kind = side
     if side not in ("raised", "sunken"):
         return fit
-    h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side)
+    rcache: dict = {}
+    h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side, rcache)
+    regrown, third = False, {"ran": False}
     if by_noise and o.two_pass and fit.passes == 1:
         fit, seeds = _noise_pass(s, b, o, fit, mask, seeds, side, prog)
         h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side)
+    elif EXCLUDE_GROWN and o.two_pass and fit.passes == 2 and (
+            wide := _grown_beyond(s, b, o, mask)) is not None:
+        fit2, third = _third_base(s, b, o, fit, wide, _CheckOnly(prog))
+        if fit2.mask is not None and fit2.mask.any() and fit2.kind == side:
+            fit, regrown = replace(fit2, kind=kind), True
+            h, mask, hinfo, seeds = _grow(s, b, o, fit, fit2.mask, side, rcache)
+        else:
+            third["kept"] = "pass 2 (the third base found no relief of this kind)"
+    hinfo["grown_relief_excluded"] = regrown
+    hinfo["third_base"] = third
     gm = dict(fit.gm)
     if hinfo["detection_limit_mm"] is not None:
         gm["tau"] = hinfo["loose_limit_mm"] * (1.0 if side == "raised" else -1.0)
     hinfo["seeded_by"] = "noise" if by_noise else "mixture"
     return _Fit(fit.nB, h, fit.sinfo, gm, mask, kind, passes=fit.passes,
                 covariance="tied", hysteresis=hinfo)
+
+
+#: the relief grown from the mixture's seeds, where it reaches beyond pass 2's exclusion, is
+#: left out of the base normals once more before the final growth (:func:`_grown_beyond`;
+#: issue 14, stela_wavy with holes). Off by default: on the 1 M vertex stela
+#: (``bench/relief_family.py --big``) the parts to leave out lie all over the 1.2 x 1.6 m face
+#: and the third base's reach covers 71 % of the vertices, so even computed near them only it
+#: costs about 13 s CPU more (the issue's 30 s target); on, it gives stela_wavy IoU
+#: 0.930 / 0.927 / 0.929 and height errors 0.136 / 0.146 / 0.136 mm (open / holes / closed),
+#: see docs/relief.md
+EXCLUDE_GROWN = False
+#: ... only when one connected part of it outside pass 2's exclusion has at least this share
+#: of the kernel's support (``2 pi sigma_B^2``)
+GROWN_WEIGHT = 1.0 / 16.0
+
+
+def _grown_beyond(s: _Surface, b: _Base, o: _Options, grown):
+    """The relief to leave out of a third base, or None when pass 2's exclusion holds.
+
+    Pass 2 leaves out of the base normals the mixture's relief of pass 1, dilated by
+    ``r = max(2 l, sigma_B / 4)`` (see :func:`_refine`). Where the growth finds more (the
+    middle of a carving as wide as the base scale, which pass 1 saw too shallow: a 35 mm pecked
+    band at sigma_B = 22 mm), that part still pulls the base normals towards itself and reads
+    too shallow; next to a hole, which takes uncarved support out of the sums, so much more
+    that it falls below the loose level and is lost (the band's middle on the holed stela_wavy:
+    0.83 mm median depth error within 5-15 mm of a hole).
+
+    The relief to leave out: the connected parts of the grown relief that hold pass-1 relief
+    (the growth of a carving already found, not an island of roughness grown from the noise
+    seeds), on a block its face of most area only (the scanned face; the other faces keep
+    pass 2's exclusion: on the closed deer stone their grown edges would deepen into false
+    relief). Taken only when one connected part of it outside pass 2's exclusion weighs at
+    least :data:`GROWN_WEIGHT` of the kernel's support (``2 pi sigma_B^2``): smaller parts
+    tilt the normals less than the base's own noise does, and leaving them out deepens
+    the roughness grown onto a carving's edge (the holed rock panel).
+
+    Of these (:data:`THIRD_ALL_GROWN` off) only the parts outside pass 2's exclusion that pull
+    the normals are left out: a part of that weight, or one that holds a vertex where it
+    makes at least :data:`GROWN_WEIGHT` of the support pass 2 left there (its area's Gaussian
+    sum at sigma_B over that of the vertices pass 2 did not leave out: next to a hole or to
+    pass 2's exclusion the same part weighs more). The thin rims the growth adds around every
+    carving are left in: they would make the third base's reach the whole surface (on
+    stela_wavy 84-100 % of the vertices lie within 2 sigma_B of them), and on the holed
+    stela_wavy the weighty part alone, 95 mm from any hole, left the band's middle next to the
+    hole lost (IoU 0.857; the pieces of the band there, 20-100 mm² each, make 0.08-0.18 of
+    the support pass 2 left).
+    """
+    if b.first is None or not grown.any():
+        return None
+    rings = int(np.ceil(max(2.0 * s.ell, o.base_scale / 4.0) / s.ell))
+    idx = np.flatnonzero(grown)
+    nl, lab = csgraph.connected_components(s.W[idx][:, idx], directed=False)
+    hit = np.bincount(lab, weights=b.first[idx].astype(np.float64), minlength=nl) > 0
+    wide = np.zeros(s.n, dtype=bool)
+    wide[idx[hit[lab]]] = True
+    if b.patches is not None:
+        # a block: the face of most area only (the scanned one); the others keep pass 2's
+        on = np.zeros(s.n, dtype=bool)
+        on[b.patches[_largest(b.patches, s.areas)]] = True
+        wide &= on
+    ex2 = dilate(b.first, s.W, rings)
+    new = np.flatnonzero(wide & ~ex2)
+    if not len(new):
+        return None
+    nl, lab = csgraph.connected_components(s.W[new][:, new], directed=False)
+    weighty = np.bincount(lab, weights=s.areas[new], minlength=nl) >= GROWN_WEIGHT * (
+        2.0 * np.pi * o.base_scale ** 2)
+    if not weighty.any():
+        return None
+    if not THIRD_ALL_GROWN:
+        # the parts that pull the base normals: a weighty one, or one that holds a vertex
+        # where they make GROWN_WEIGHT of the support pass 2 left (a hole takes support away)
+        G = b.ncache[("grid", 0)]
+        X = np.stack([s.areas * np.isin(np.arange(s.n), new), s.areas * ~ex2,
+                      np.zeros(s.n)], axis=1)
+        S = smooth_normals(s.Vc, X, b.ladder[0], normals=s.vn, grid=G, rows=new,
+                           buckets=facing_bucket(s.vn) if b.allow is None else b.buckets,
+                           allow=b.allow)
+        share = S[:, 0] / np.maximum(S[:, 1], 1e-300)
+        top = np.zeros(nl)
+        np.maximum.at(top, lab, share)
+        wide = np.zeros(s.n, dtype=bool)
+        wide[new[(weighty | (top >= GROWN_WEIGHT))[lab]]] = True
+    return wide
+
+
+#: the third base leaves out all of the grown relief of found carvings (True), or only its
+#: parts beyond pass 2's exclusion that weigh :data:`GROWN_WEIGHT` (False: the rims the growth
+#: adds around every carving tilt the normals less than the base's noise, and leaving them
+#: out would make the third base's reach the whole surface, :func:`_third_base`)
+THIRD_ALL_GROWN = False
+#: the third base computed near what it adds to the exclusion only (:func:`_third_base`);
+#: False: a full pass (:func:`_refine`)
+THIRD_LOCAL = True
+
+
+def _third_base(s: _Surface, b: _Base, o: _Options, fit: _Fit, wide, prog):
+    """Pass 2 again with ``wide`` left out of the base normals too, computed near it only.
+
+    Pass 2 left ``excl2``, its relief of pass 1 dilated by ``r = max(2 l, sigma_B / 4)``,
+    out of the normal sums; this pass leaves out ``excl3 = excl2 | dilate(wide, r)``.
+    The base normals are Gaussian sums truncated at 4 sigma on a voxel grid: a vertex's
+    normal can change only when it lies within the grid's reach of ``X = excl3 & ~excl2``
+    (per axis ``(int(4 sg + 0.5) + 1)`` voxels, per ladder scale it blends) or one edge from
+    such a vertex (the support's shift, :func:`~stelaevis.relief.base.normals_reach`). Only
+    those normals are computed (the same sums as the full pass, the grids and full sums of
+    pass 2 reused); the others are pass 2's, term by term. The heights are integrated over
+    the whole mesh from pass 2's integrated heights (the right-hand side differs on the edges
+    of the changed normals only: a few preconditioned iterations with pass 2's hierarchy);
+    references and split as in pass 2 (:func:`_referenced`). After a block's creases moved
+    (:func:`_claim_across_creases`: the plain sums and the integration's edges changed) or
+    with :data:`THIRD_LOCAL` off, the full pass (:func:`_refine`).
+
+    Returns ``(fit, record)``: the record says whether the pass was local and over how many
+    vertices its normals were computed (``relief_info["hysteresis"]["third_base"]``).
+    """
+    rings = int(np.ceil(max(2.0 * s.ell, o.base_scale / 4.0) / s.ell))
+    if b.pass2 is None or not THIRD_LOCAL:
+        fit2 = _refine(s, b, o, replace(fit, mask=b.first | wide), prog)
+        return fit2, {"ran": True, "local": False, "vertices": s.n}
+    ex2 = b.pass2["exclude"]
+    excl = ex2 | dilate(wide, s.W, rings)
+    changed = excl & ~ex2
+    Er = b.Ei if RECENTRE else None
+    rows = normals_reach(changed, b.ladder, b.scales, b.ncache, Er)
+    nB = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl, cache=b.ncache,
+                      check=prog.check, recentre=Er, rows=rows, prev=fit.nB, **b.bkw)
+    h, sinfo = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=b.pass2["h"], solver=o.solver,
+                                 cache=b.scache, check=prog.check)
+    fit2 = _referenced(s, b, o, nB, h, sinfo, excl, prog)
+    return fit2, {"ran": True, "local": True, "vertices": int(rows.sum()),
+                  "excluded_vertices_added": int(changed.sum()),
+                  "integration_iterations": sinfo.get("iterations")}
+
+
+class _CheckOnly:
+    """The progress of an extra pass: cancel checks only (no steps of its own)."""
+
+    def __init__(self, prog):
+        self._prog = prog
+
+    def check(self):
+        """Ask the caller's progress whether to go on."""
+        if self._prog is not None:
+            self._prog.check()
+
+    def advance(self, n: int = 1):
+        """Nothing to count."""
 
 
 #: after the base residual a region keeps its seeds only where they cover min_area in all
@@ -619,7 +800,7 @@ SEED_AREA = True
 WALL_EXTENSION = True
 
 
-def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
+def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side, rcache=None):
     """Seeds grown by hysteresis, over a base level taken without the relief.
 
     1. growth into the vertices beyond ``3 s_b`` (:func:`hysteresis_split`);
@@ -635,6 +816,10 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
        (:func:`trim_to_fraction`);
     5. each noise-limited region's outline carried one ring down its own wall
        (:func:`extend_walls`, recorded as ``info["wall_extension"]``).
+
+    ``rcache`` (a dict) keeps the membrane's solver and solution for a later growth on the
+    same surface (after the third base, :func:`_third_base`): that membrane starts from this
+    one, preconditioned by its hierarchy (see :func:`~stelaevis.relief.heights.base_residual`).
 
     Returns ``(h, mask, info, seeds)``.
     """
@@ -652,7 +837,8 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side):
     if RESIDUAL_EDGES > 0 and mask.any():
         sgn = 1.0 if side == "raised" else -1.0
         base = ~dilate(mask, s.W, 2)
-        hr = h - base_residual(h, base, b.Ei, RESIDUAL_EDGES * s.ell, s.ell, solver=o.solver)
+        hr = h - base_residual(h, base, b.Ei, RESIDUAL_EDGES * s.ell, s.ell, solver=o.solver,
+                               cache=rcache)
         strict = np.zeros(s.n, dtype=bool)
         post = []
         for idx in [np.arange(s.n)] if b.patches is None else b.patches:

@@ -607,3 +607,156 @@ def test_wall_extension_leaves_a_clean_outline():
     mask1, info = extend_walls(h, mask0, "sunken", W, P, np.full(len(h), sb))
     assert info["regions_noise_limited"] == 0 and info["vertices"] == 0
     np.testing.assert_array_equal(mask1, mask0)
+
+
+@pytest.mark.slow
+def test_carvings_next_to_holes_keep_their_depth(monkeypatch):
+    """Deep carvings next to a hole get their true depth (stela_wavy with holes, third base on).
+
+    The issue's realistic stela (wavy base, 0.25 mm roughness, 1.5 mm spacing) with 3 holes;
+    one cuts the 35 mm pecked band, 2 mm deep. Ground truth: the generated depth. Within
+    40 mm (about 2 sigma_B) of a hole's rim the median error on carvings deeper than 1 mm is
+    at most 0.2 mm in every distance band (0-5, 5-15, 15-40 mm; measured 0.15 / 0.11 / 0.18
+    with the third base computed locally, 0.13 / 0.09 / 0.17 with the full one of branch
+    relief-holes, without a third base 0.24 / 0.83 / 0.47: the band's middle read 0.7 mm too
+    shallow and was lost), and the holed scan's mask is within 0.02 IoU of the open one's.
+    """
+    from scipy.spatial import cKDTree
+
+    from stelaevis.relief import extraction
+
+    # the third base is an option (off by default: its cost on 1 M vertices)
+    monkeypatch.setattr(extraction, "EXCLUDE_GROWN", True)
+    m = family.build("stela_wavy", "holes")
+    out = relief.extract_relief(m)
+    V = np.asarray(m.points)
+    F = meshutil.triangles(m)[1]
+    E, cnt = edge_list(F, len(V), counts=True)
+    border = np.unique(E[cnt == 1].ravel())
+    # the rims of the holes: border vertices off the sheet's outer frame (|x|, |y| extremes)
+    lo, hi = V[:, :2].min(axis=0) + 1.0, V[:, :2].max(axis=0) - 1.0
+    rim = border[np.all((V[border, :2] > lo) & (V[border, :2] < hi), axis=1)]
+    assert len(rim) > 0
+    d = cKDTree(V[rim]).query(V)[0]
+    th = np.asarray(m.point_data[N.TRUE_HEIGHT])
+    err = np.abs(np.asarray(out.point_data[N.RELIEF_HEIGHT]) - th)
+    deep = np.abs(th) > 1.0
+    for a, b in ((0.0, 5.0), (5.0, 15.0), (15.0, 40.0)):
+        sel = deep & (d >= a) & (d < b)
+        assert sel.sum() >= 50, (a, b, sel.sum())
+        assert np.median(err[sel]) <= 0.2, (a, b, np.median(err[sel]))
+    iou_h = _iou(out.point_data[N.RELIEF_MASK], m.point_data[N.RELIEF_MASK_TRUE])
+    mo = family.build("stela_wavy", "open")
+    oo = relief.extract_relief(mo)
+    iou_o = _iou(oo.point_data[N.RELIEF_MASK], mo.point_data[N.RELIEF_MASK_TRUE])
+    assert iou_h >= iou_o - 0.02, (iou_h, iou_o)
+    hy = relief.relief_info(out)["hysteresis"]
+    assert hy["grown_relief_excluded"]
+    # the third base computed near what it added to the exclusion only
+    assert hy["third_base"]["local"] and 0 < hy["third_base"]["vertices"] < m.n_points
+
+
+def _holed_sheet():
+    """A wavy 160 x 120 mm sheet at 1 mm with a 20 mm hole: vertices, faces, edges, areas."""
+    import pyvista as pv
+
+    g = pv.Plane(i_size=160.0, j_size=120.0, i_resolution=160, j_resolution=120).triangulate()
+    V = np.asarray(g.points).copy()
+    V[:, 2] = 3.0 * np.sin(V[:, 0] / 25.0) * np.cos(V[:, 1] / 30.0)
+    r2 = (V[:, 0] - 30.0) ** 2 + (V[:, 1] - 10.0) ** 2
+    F = meshutil.triangles(g)[1]
+    F = F[~np.any(r2[F] < 10.0 ** 2, axis=1)]
+    used = np.unique(F)
+    remap = np.full(len(V), -1)
+    remap[used] = np.arange(len(used))
+    return V[used], remap[F]
+
+
+def test_third_base_normals_local_equal_full():
+    """The third base's normals at the rows within reach equal the full pass; beyond, pass 2's.
+
+    A wavy sheet with a hole (open mesh); pass 2 leaves out a disc, the third pass a second
+    disc that cuts the hole. The normals are Gaussian sums truncated at 4 sigma on a voxel grid
+    (float32 sums): the full third pass must give pass 2's normals outside
+    :func:`~stelaevis.relief.base.normals_reach` (the same terms) and the local computation
+    the full one inside it, both to float32 round-off of unit vectors (1e-6, about 16 ulps),
+    while the change itself is large (> 1e-3) and local (under 70 % of the vertices).
+    """
+    from stelaevis.relief import extraction as ex
+    from stelaevis.relief.base import base_normals, normals_reach
+    from stelaevis.relief.regions import dilate
+
+    V, F = _holed_sheet()
+    import pyvista as pv
+
+    mesh = pv.PolyData(V, np.c_[np.full(len(F), 3), F].ravel())
+    s, sigma, amin, _ = ex._surface(mesh, 8.0, None)
+    o = ex._Options(base_scale=sigma, mode="auto", min_area=amin, two_pass=True, adaptive=True,
+                    covariance="auto", local_reference=True, crease_angle=30.0, solver="auto",
+                    seed=0)
+    b = ex._set_up_base(s, o)
+    ex._pass1_normals(s, b, o, None)
+    d1 = np.hypot(s.V[:, 0] + 40.0, s.V[:, 1])
+    d2 = np.hypot(s.V[:, 0] - 30.0, s.V[:, 1] + 4.0)
+    excl2 = d1 < 12.0
+    excl3 = excl2 | (d2 < 8.0)
+    kw = dict(cache=b.ncache, recentre=b.Ei, keep=True, **b.bkw)
+    n2 = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl2, **kw)
+    # (the local call uses the sums pass 2's call left in the cache; the full one replaces them)
+    rows = normals_reach(excl3 & ~excl2, b.ladder, b.scales, b.ncache, b.Ei)
+    local = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl3, rows=rows,
+                         prev=n2, **kw)
+    full = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl3, **kw)
+    assert 0.05 < rows.mean() < 0.7, rows.mean()
+    assert np.abs(full - n2)[~rows].max() <= 1e-6
+    # the local sums are pass 2's minus the changed vertices' (float32 grids): at a vertex left
+    # with a part of its support the round-off grows as |S_full| / |S_third| (the full sums
+    # take over below 1e-3 of them), and the support's shift (<= sigma) multiplies the
+    # normals' derivative (differences over an edge): 32 ulps x that ratio x (1 + sigma / l)
+    ratio = np.max([np.linalg.norm(b.ncache[("full", k)], axis=1)
+                    / np.maximum(np.linalg.norm(b.ncache[("excluded", k)], axis=1),
+                                 1e-3 * np.linalg.norm(b.ncache[("full", k)], axis=1))
+                    for k in range(len(b.ladder))], axis=0)
+    tol = 32 * 2.0 ** -24 * ratio * (1.0 + sigma / s.ell)
+    err = np.abs(local - full).max(axis=1)
+    assert np.all(err <= tol), (err / tol).max()
+    assert np.abs(full - n2)[rows].max() > 1e-3
+    # the reach is not wider than it must be: the change reaches past the kernel's 2 sigma
+    far = dilate(~rows, s.W, 1) & rows
+    assert np.abs(full - n2)[far].max() < 1e-3
+    # the second disc cuts the hole's rim (an open border: small scales there)
+    rim = np.abs(np.hypot(s.V[:, 0] - 30.0, s.V[:, 1] - 10.0) - 10.5) < 1.0
+    assert (rim & rows).sum() > 20
+
+
+@pytest.mark.slow
+def test_third_base_consults_the_progress_and_cancels(monkeypatch):
+    """The third base asks the progress callback (each smoothing, each solver iteration), and a
+    stop asked for inside it raises Cancelled there (stela_wavy with holes, third base on)."""
+    from stelaevis._core.errors import Cancelled
+    from stelaevis.relief import extraction
+
+    monkeypatch.setattr(extraction, "EXCLUDE_GROWN", True)
+    m = family.build("stela_wavy", "holes")
+    calls, span = [], []
+    orig = extraction._third_base
+
+    def timed(*a, **k):
+        span.append(len(calls))
+        r = orig(*a, **k)
+        span.append(len(calls))
+        return r
+
+    monkeypatch.setattr(extraction, "_third_base", timed)
+    relief.extract_relief(m, progress=lambda f, msg="": calls.append(f))
+    assert len(span) == 2 and span[1] - span[0] >= 3, span
+    k = (span[0] + span[1]) // 2
+    seen = []
+
+    def stop(f, msg=""):
+        seen.append(f)
+        return len(seen) <= k
+
+    with pytest.raises(Cancelled):
+        relief.extract_relief(m, progress=stop)
+    assert len(seen) == k + 1 and len(span) == 3   # stopped inside the third base
