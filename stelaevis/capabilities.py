@@ -474,6 +474,10 @@ EXTRACT_RELIEF = Capability(
               label="Threshold",
               help="hysteresis (mixture seeds grown to 3 base scatters; default) or mixture "
                    "(the D.o.R. two-Gaussian cut alone)"),
+        Param("third_pass", "bool", True, cli="--no-third-pass", gui=False, label="Third pass",
+              help="Leave the grown relief out of a third base where pass 2 left it in: truer "
+                   "depths of wide carvings and of carvings next to holes; about 1.4x the time "
+                   "on a large scan whose carvings cover the face"),
     ),
     presets=(Preset("extract_relief", short="Relief", colormap="coolwarm"),),
 )

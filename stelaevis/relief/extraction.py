@@ -124,6 +124,8 @@ class _Options:
     solver: str
     seed: int
     method: str = "hysteresis"
+    #: the grown relief left out of a third base (:func:`_hysteresis`)
+    third_pass: bool = True
     #: the scale (mm) at which a block's faces are found (step 0); None: ``base_scale``
     crease_scale: float | None = None
 
@@ -496,7 +498,7 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
     excl = dilate(fit.mask, W, rings)
     nB = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl, cache=b.ncache,
                       check=prog.check, recentre=b.Ei if RECENTRE else None,
-                      keep=EXCLUDE_GROWN and THIRD_LOCAL, **b.bkw)
+                      keep=o.third_pass and THIRD_LOCAL, **b.bkw)
     prog.advance()
     h, sinfo = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=fit.h, solver=o.solver,
                                  cache=b.scache, check=prog.check)
@@ -627,7 +629,7 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
     if by_noise and o.two_pass and fit.passes == 1:
         fit, seeds = _noise_pass(s, b, o, fit, mask, seeds, side, prog)
         h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side)
-    elif EXCLUDE_GROWN and o.two_pass and fit.passes == 2 and (
+    elif o.third_pass and o.two_pass and fit.passes == 2 and (
             wide := _grown_beyond(s, b, o, mask)) is not None:
         fit2, third = _third_base(s, b, o, fit, wide, _CheckOnly(prog))
         if fit2.mask is not None and fit2.mask.any() and fit2.kind == side:
@@ -645,15 +647,13 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
                 covariance="tied", hysteresis=hinfo)
 
 
-#: the relief grown from the mixture's seeds, where it reaches beyond pass 2's exclusion, is
-#: left out of the base normals once more before the final growth (:func:`_grown_beyond`;
-#: issue 14, stela_wavy with holes). Off by default: on the 1 M vertex stela
-#: (``bench/relief_family.py --big``) the parts to leave out lie all over the 1.2 x 1.6 m face
-#: and the third base's reach covers 71 % of the vertices, so even computed near them only it
-#: costs about 13 s CPU more (the issue's 30 s target); on, it gives stela_wavy IoU
-#: 0.930 / 0.927 / 0.929 and height errors 0.136 / 0.146 / 0.136 mm (open / holes / closed),
-#: see docs/relief.md
-EXCLUDE_GROWN = False
+#: ``third_pass`` (default on): the relief grown from the mixture's seeds, where it reaches
+#: beyond pass 2's exclusion, is left out of the base normals once more before the final growth
+#: (:func:`_grown_beyond`; issue 14, stela_wavy with holes: IoU 0.857 -> 0.927, height error
+#: 0.170 -> 0.146 mm). Its cost: on the 1 M vertex stela (``bench/relief_family.py --big``) the
+#: parts to leave out lie all over the 1.2 x 1.6 m face and the third base's reach covers 71 %
+#: of the vertices, so even computed near them only it costs about 13 s CPU more;
+#: ``third_pass=False`` saves it (see docs/relief.md)
 #: ... only when one connected part of it outside pass 2's exclusion has at least this share
 #: of the kernel's support (``2 pi sigma_B^2``)
 GROWN_WEIGHT = 1.0 / 16.0
@@ -1025,7 +1025,7 @@ def _annotated(mesh, o: _Options, s: _Surface, b: _Base, fit: _Fit, h, mask, reg
               "two_pass": bool(o.two_pass), "adaptive": bool(o.adaptive),
               "covariance": o.covariance, "local_reference": bool(o.local_reference),
               "crease_angle": o.crease_angle, "solver": o.solver, "seed": o.seed,
-              "method": o.method}
+              "method": o.method, "third_pass": bool(o.third_pass)}
     provenance.stamp(out, "extract_relief", params, source_mesh=mesh,
                      outputs=[names.RELIEF_HEIGHT, names.RELIEF_MASK, names.RELIEF_REGION])
     return out
@@ -1083,6 +1083,7 @@ def extract_relief(
     solver: str = "auto",
     seed: int = 0,
     method: str = "hysteresis",
+    third_pass: bool = True,
     progress_bar: bool = False,
     progress: Callable[[float, str], bool | None] | None = None,
 ) -> pv.PolyData:
@@ -1151,6 +1152,15 @@ def extract_relief(
         ``relief_info["detection_limit_mm"]`` (the outline's level ``3 s_b`` in
         ``relief_info["hysteresis"]["loose_limit_mm"]``). "mixture": the D.o.R. two-Gaussian
         cut alone (``covariance`` then chooses tied or full), kept for comparison.
+    third_pass : bool
+        With the hysteresis cut and two passes: where the grown relief reaches beyond what pass
+        2 left out of the base (the middle of a carving as wide as the base scale, which pass 1
+        saw too shallow, above all next to a hole, which takes uncarved support away), it is
+        left out of a third base, computed near what it changes only, before the final growth
+        (the holed stela_wavy: IoU 0.857 -> 0.927, median height error 0.170 -> 0.146 mm;
+        near its holes 0.83 -> 0.11 mm). Recorded in ``relief_info["hysteresis"]["third_base"]``.
+        False saves its cost: about 1.4x the time on a 1 M vertex stela whose carvings cover
+        the face.
     progress_bar, progress
         tqdm bar / callback ``(fraction, message) -> bool | None`` (False cancels).
 
@@ -1196,7 +1206,8 @@ def extract_relief(
     s, base_scale, min_area, chosen = _surface(mesh, base_scale, min_area, seed, crease_angle)
     o = _Options(base_scale=base_scale, mode=mode, min_area=min_area, two_pass=two_pass,
                  adaptive=adaptive, covariance=covariance, local_reference=local_reference,
-                 crease_angle=crease_angle, solver=solver, seed=seed, method=method)
+                 crease_angle=crease_angle, solver=solver, seed=seed, method=method,
+                 third_pass=bool(third_pass))
     ss = chosen.get("scale_space") or {}
     cap = ss.get("curvature_cap_mm")
     retry = cap is not None and cap < base_scale and cap >= 2 * s.ell

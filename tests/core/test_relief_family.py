@@ -610,8 +610,8 @@ def test_wall_extension_leaves_a_clean_outline():
 
 
 @pytest.mark.slow
-def test_carvings_next_to_holes_keep_their_depth(monkeypatch):
-    """Deep carvings next to a hole get their true depth (stela_wavy with holes, third base on).
+def test_carvings_next_to_holes_keep_their_depth():
+    """Deep carvings next to a hole get their true depth (stela_wavy with holes, the defaults).
 
     The issue's realistic stela (wavy base, 0.25 mm roughness, 1.5 mm spacing) with 3 holes;
     one cuts the 35 mm pecked band, 2 mm deep. Ground truth: the generated depth. Within
@@ -623,10 +623,6 @@ def test_carvings_next_to_holes_keep_their_depth(monkeypatch):
     """
     from scipy.spatial import cKDTree
 
-    from stelaevis.relief import extraction
-
-    # the third base is an option (off by default: its cost on 1 M vertices)
-    monkeypatch.setattr(extraction, "EXCLUDE_GROWN", True)
     m = family.build("stela_wavy", "holes")
     out = relief.extract_relief(m)
     V = np.asarray(m.points)
@@ -654,6 +650,15 @@ def test_carvings_next_to_holes_keep_their_depth(monkeypatch):
     assert hy["grown_relief_excluded"]
     # the third base computed near what it added to the exclusion only
     assert hy["third_base"]["local"] and 0 < hy["third_base"]["vertices"] < m.n_points
+    # third_pass=False: no third base, and the band's middle next to the hole reads too shallow
+    # (measured 0.83 mm median error at 5-15 mm against 0.11 with it)
+    off = relief.extract_relief(m, third_pass=False)
+    hy_off = relief.relief_info(off)["hysteresis"]
+    assert not hy_off["third_base"]["ran"] and not hy_off["grown_relief_excluded"]
+    err_off = np.abs(np.asarray(off.point_data[N.RELIEF_HEIGHT]) - th)
+    sel = deep & (d >= 5.0) & (d < 15.0)
+    assert np.median(err_off[sel]) > 2.0 * np.median(err[sel]), (
+        np.median(err_off[sel]), np.median(err[sel]))
 
 
 def _holed_sheet():
@@ -736,7 +741,6 @@ def test_third_base_consults_the_progress_and_cancels(monkeypatch):
     from stelaevis._core.errors import Cancelled
     from stelaevis.relief import extraction
 
-    monkeypatch.setattr(extraction, "EXCLUDE_GROWN", True)
     m = family.build("stela_wavy", "holes")
     calls, span = [], []
     orig = extraction._third_base
