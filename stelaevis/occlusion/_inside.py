@@ -149,7 +149,7 @@ class Tracer:
         # radius-independent, shared with the tracers of other radii (with_radius): the
         # winding-number tree and the callers' per-mesh quantities (float32 coordinates, extent)
         self._shared = {"tree": None, "max_circum": 0.0, "lock": threading.Lock(),
-                        "cones_lock": threading.Lock()}
+                        "cones_lock": threading.Lock(), "pseudo_lock": threading.Lock()}
         self.shared_cache: dict = {}
         self._set_radius(winding_radius)
 
@@ -299,7 +299,7 @@ class Tracer:
         Built once, shared by every radius.
         """
         shared = self._shared
-        with shared["lock"]:
+        with shared["pseudo_lock"]:     # its own lock: the cones may build meanwhile
             if "pseudo" not in shared:
                 shared["pseudo"] = pseudo_normals(self.Vc, self.F, self.fn)
         return shared["pseudo"]

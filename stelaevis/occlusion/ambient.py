@@ -184,20 +184,50 @@ def _needs_priming(ctx, radius, kernels) -> bool:
     return False
 
 
+def _sampled_vo(kernels) -> bool:
+    return bool({"vo", "vo_positive", "vo_negative"} & set(kernels))
+
+
 def _prime(ctx, radius, kernels) -> None:
     """What a first call builds once per mesh, in the order the kernels need it.
 
-    The ray scene and its BVH; for the sampled VO the tracer of r, the certificate's cells
-    and, on an open mesh, the side test's pseudo-normals and the vertices within 3r of an
-    open edge. Everything goes into the context (built once whichever thread asks first).
+    The ray scene and its BVH; for the sampled VO the tracer of r (before the BVH: it needs
+    the scene's arrays only), the certificate's cells and, on an open mesh, the side test's
+    pseudo-normals and the vertices within 3r of an open edge. Everything goes into the
+    context (built once whichever thread asks first): the caller's thread takes the last
+    three when it is done with the planes first (:func:`_prime_rest`).
     """
+    if _sampled_vo(kernels):
+        _context_tracer(ctx, radius)
     _prime_scene(ctx)
-    if {"vo", "vo_positive", "vo_negative"} & set(kernels):
+    if _sampled_vo(kernels):
         tr = _context_tracer(ctx, radius)
         tr.cone_cells(radius)
         if not ctx.is_closed:
             tr._pseudo_normals()
             _beyond_zone(ctx, radius)
+
+
+def _prime_rest(ctx, radius, kernels) -> None:
+    """The caller's share of :func:`_prime`, once its planes are done.
+
+    The one-offs of the sampled VO that need no BVH: the 3r zone (the mesh's edges only),
+    then, if the worker has built the tracer already, the certificate's cells and the
+    pseudo-normals (the tracer's arrays). The caller never builds the scene itself (that
+    would import Open3D on two threads at once, which some of its imports do not survive).
+    One that the worker is building already is waited for (the context's and the tracer's
+    locks), not built twice; none changes a value.
+    """
+    if not _sampled_vo(kernels):
+        return
+    if not ctx.is_closed:
+        _beyond_zone(ctx, radius)
+    tr = ctx.get("tracer", radius=radius)
+    if tr is None:
+        return
+    tr.cone_cells(radius)
+    if not ctx.is_closed:
+        tr._pseudo_normals()
 
 
 def _context_tracer(ctx, radius):
@@ -1282,12 +1312,16 @@ def ambient_occlusion(
     V, F = ctx.points, ctx.faces
     table = _KERNELS
     kinds = {m: table[m].frame(frame) for m in kernels}
-    # a first call on this mesh: the ray scene (Open3D's import, the Embree BVH) and what the
-    # kernels build once per mesh (the VO certificate's cells, the side test's pseudo-normals)
-    # are built on a worker thread while this one measures the edges and fits the planes
-    # (numpy sorts and compiled kernels that release the GIL)
+    # a first call on this mesh: the ray scene (the Embree BVH) and what the kernels build
+    # once per mesh (the VO certificate's cells, the side test's pseudo-normals) are built on
+    # a worker thread while this one measures the edges and fits the planes (numpy sorts and
+    # compiled kernels that release the GIL). Open3D is imported here first, never on the
+    # worker: its import (dash, pydantic) beside another thread's imports (numba's, on this
+    # one) failed one first call in three with an ImportError once PySide6 was loaded
+    # (shiboken's import hook); imports hold the GIL anyway, so little overlap is lost
     prime = None
     if _needs_priming(ctx, r, kernels):
+        import open3d  # noqa: F401
         prime = ThreadPoolExecutor(1)
         primed = prime.submit(_prime, ctx, r, kernels)
     traced = any(table[m].traced for m in kernels)
@@ -1322,6 +1356,8 @@ def ambient_occlusion(
             prog.advance(1)
         if "vertex" in kinds.values():
             frames["vertex"] = ctx.vertex_normals
+        if prime is not None:
+            _prime_rest(ctx, r, kernels)    # what the worker has not started yet, here
     finally:
         if prime is not None:
             prime.shutdown(wait=True)

@@ -116,3 +116,34 @@ def test_one_border_search_gives_the_zone_and_the_open_border_flags(monkeypatch)
     np.testing.assert_array_equal(flags, C.MeshContext(op).open_border(r))
     np.testing.assert_array_equal(O._beyond_zone(ctx, r), d < 3 * r)
     assert 0 < flags.mean() < (d < 3 * r).mean() < 1
+
+
+def test_a_first_call_imports_open3d_on_the_callers_thread_only():
+    """A first call's worker thread builds the scene but imports no Open3D: Open3D's import
+    (dash, pydantic) beside the caller's numba import failed about one first call in three
+    with an ImportError once PySide6 was loaded (shiboken's import hook). A fresh process
+    records which thread imports open3d, and the sampled and the exact VO each run once."""
+    import subprocess
+    import sys
+
+    code = """if True:
+        import builtins, sys, threading
+        seen = []
+        _import = builtins.__import__
+        def spy(name, *args, **kwargs):
+            if name.split(".")[0] == "open3d" and "open3d" not in sys.modules:
+                seen.append(threading.current_thread() is threading.main_thread())
+            return _import(name, *args, **kwargs)
+        builtins.__import__ = spy
+        import PySide6.QtCore
+        from stelaevis import synthetic
+        from stelaevis.occlusion import ambient
+        block = synthetic.carved_block((30.0, 20.0), 1.0, 10.0, groove_width=3.0, seed=2)
+        out = ambient.ambient_occlusion(block, method="vo", radius=4.0, samples=8)
+        assert out.point_data["vo"].size == block.n_points
+        print("SEEN", seen)
+    """
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-2000:]
+    line = [x for x in p.stdout.splitlines() if x.startswith("SEEN")][-1]
+    assert line == "SEEN [True]", line
