@@ -457,6 +457,11 @@ def _frames(ctx, radius, normals, progress_bar, progress):
 
     if normals is None:
         return ctx.frames(radius, progress_bar=progress_bar, progress=progress)
+    kept = ctx.get("frames", radius=radius)
+    if kept is not None and normals is kept[0]:
+        # the context's planes of r (what ambient_occlusion passes): their own tangent frame,
+        # not normalised and framed again on every call (0.1-0.3 s per million vertices)
+        return kept
     n = np.asarray(normals, dtype=np.float64)
     n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
     t1, t2 = tangent_frame(n)
