@@ -340,8 +340,15 @@ def crease_buckets(
     cross = b[E[:, 0]] != b[E[:, 1]]
     if not cross.any():
         return b, None
+    # the band along a sharp edge goes to the face it belongs to before the buckets are
+    # compared: at ``sigma`` the smoothed normals of a face tilted towards the edge lean over
+    # to the side, so its edge band takes the side's bucket and the angle measured across the
+    # bucket border is then that between "band + side" and the face's interior, not the edge's
+    b0 = b
+    b = _band_to_face(V, E, vec, normals, b, G, np.ones((6, 6), dtype=bool))
     own = normalise(smooth_normals(V, vec, sigma, grid=G, buckets=b,
                                     allow=np.eye(6, dtype=bool)))
+    cross = b[E[:, 0]] != b[E[:, 1]]
     Ec = E[cross]
     cosang = np.einsum("ij,ij->i", own[Ec[:, 0]], own[Ec[:, 1]])
     p, q = b[Ec[:, 0]], b[Ec[:, 1]]
@@ -357,21 +364,33 @@ def crease_buckets(
             allow[kk // 6, kk % 6] = allow[kk % 6, kk // 6] = False
             found = True
     if not found:
-        return b, None
+        return b0, None
     # vertices of the crease band: the bucket whose one-bucket normal (with support there)
     # agrees best with the vertex's own normal (a side vertex next to the top edge whose
     # smoothed normal leaned to the top would otherwise be integrated with the top)
+    b = _band_to_face(V, E, vec, normals, b, G, ~allow)
+    return b, allow
+
+
+def _band_to_face(V, E, vec, normals, b, G, across):
+    """Move the vertices of a band to the bucket whose one-bucket normal matches their own.
+
+    For each vertex, each bucket ``q`` with ``across[b, q]`` (and its own) that has support
+    there (a smoothed area at least a tenth of the largest) is scored by the cosine between its
+    one-bucket smoothed normal and the vertex's own normal; the best wins, kept only where it
+    joins that bucket's vertices (:func:`connected_to_bucket`: carving walls stay with their
+    face).
+    """
     present = np.flatnonzero(np.bincount(b, minlength=6) > 0)
     Sq = np.zeros((len(present), len(V), 3))
     for k, q in enumerate(present):
         Sq[k] = G.convolve_gather_cropped(vec, np.flatnonzero(b == q), np.arange(len(V)))
     mag = np.linalg.norm(Sq, axis=2)
     score = np.einsum("kij,ij->ki", Sq, normals) / np.maximum(mag, 1e-300)
-    ok = (mag >= 0.1 * mag.max(axis=0)) & ~allow[b][:, present].T
+    ok = (mag >= 0.1 * mag.max(axis=0)) & across[b][:, present].T
     ok[np.searchsorted(present, b), np.arange(len(V))] = True
     score[~ok] = -np.inf
-    b = connected_to_bucket(b, present[np.argmax(score, axis=0)], E)
-    return b, allow
+    return connected_to_bucket(b, present[np.argmax(score, axis=0)], E)
 
 
 def connected_to_bucket(old: np.ndarray, new: np.ndarray, E: np.ndarray) -> np.ndarray:

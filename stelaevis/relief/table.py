@@ -54,7 +54,7 @@ def region_areas(V, F, h, region, tau, kind, k):
     inr = rf >= 0
     cnt = inr.sum(axis=1)
     fid = rf.max(axis=1)
-    A = np.bincount(fid[cnt == 3], weights=fa[cnt == 3], minlength=k)
+    A = np.bincount(fid[cnt == 3], weights=fa[cnt == 3], minlength=k).astype(float)  # int if none
     mixed = (cnt > 0) & (cnt < 3)
     if mixed.any():
         frac = cnt[mixed] / 3.0

@@ -225,6 +225,61 @@ def test_crease_buckets_block_and_smooth_cylinder():
     assert not allow[2, 5] and not allow[4, 5]
 
 
+def test_crease_buckets_face_tilted_towards_a_sharp_edge():
+    # a 80 x 60 x 30 mm box bent about y over its -x half (radius R, neutral plane z = 0): the
+    # top face is an arc that tilts 31 degrees down at x = -40 mm, and the -x side stays
+    # perpendicular to it there (a 90 degree dihedral, analytic). At sigma = 6 mm the top's
+    # edge band leans over to the side's -x bucket; measured between "band + side" and the
+    # top's interior the crease reads 45-60 degrees and a 60 degree crease angle missed it.
+    # Moving the band to the face whose one-bucket normal matches its own normals before the
+    # buckets are compared measures the edge itself (about 90 degrees).
+    a, h, w, tilt = 40.0, 30.0, 60.0, np.radians(31.0)
+    m = synthetic.box(size=(2 * a, w, h), spacing=1.0)
+    V0, F = meshutil.triangles(m)
+    V0 = V0 - V0.mean(0)
+    x, y, z = V0.T
+    R = a / tilt
+    ph, r = np.minimum(x, 0.0) / R, R + z
+    V = np.where((x < 0)[:, None], np.c_[r * np.sin(ph), y, r * np.cos(ph) - R], V0)
+    E = relief._edge_list(F, len(V))
+    b, allow = relief.crease_buckets(V, E, meshutil.vertex_normals(V, F),
+                                     meshutil.vertex_areas(V, F), 6.0, angle=60.0)
+    assert allow is not None and not allow[0, 5]          # top / -x side: a crease
+    inner = np.abs(y) < w / 2 - 0.5                        # off the +-y rims
+    top = (z > h / 2 - 1e-6) & inner & (x > -a + 0.5)      # the top, edge row excluded
+    side = (x < -a + 1e-6) & inner & (z < h / 2 - 0.5)     # the -x side below it
+    assert top.sum() > 4000 and side.sum() > 1500
+    assert np.all(b[top] == 5)        # the band (tilted 31 degrees) stays with the top
+    assert np.all(b[side] == 0)
+    # and the crease edges run along the true edge: every crease edge touches the edge row
+    # or the side (none inside the top)
+    crease = ~allow[b[E[:, 0]], b[E[:, 1]]]
+    on_top = top[E[:, 0]] & top[E[:, 1]]
+    assert crease.any() and not (crease & on_top).any()
+
+
+@pytest.mark.slow
+def test_crease_buckets_rock_panel_closed_edges():
+    # the closed rock panel (generated; front vertices known): at the provisional 8 mm its
+    # dome's band along x = -150 mm (tilted 31 degrees against a perpendicular side) took the
+    # side's bucket and the crease there measured 29.7 degrees, under the 30 degree angle
+    from stelaevis import family
+
+    m = family.build("rock_panel", "closed")
+    V, F = meshutil.triangles(m)
+    V = V - V.mean(0)
+    E = relief._edge_list(F, len(V))
+    front = np.asarray(m.point_data["front_index"]) >= 0
+    b, allow = relief.crease_buckets(V, E, meshutil.vertex_normals(V, F),
+                                     meshutil.vertex_areas(V, F), 8.0)
+    assert allow is not None
+    assert not allow[0, 5] and not allow[1, 5] and not allow[2, 5] and not allow[3, 5]
+    assert not (b[~front] == 5).any()
+    # the face keeps its band: only vertices on or next to its outline (the outline is about
+    # 800 vertices; 1,953 left the face's bucket before) are in a side's bucket
+    assert (b[front] != 5).sum() < 800
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("shape", ["box", "capped cylinder"])
 def test_closed_solids_without_relief(shape):
