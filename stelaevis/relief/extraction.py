@@ -300,6 +300,26 @@ def _scale_space(Vc, E, ecount, vn, areas, s_p, crease_angle, seed):
     return sigma, info, face_n
 
 
+#: edges longer than this many median edges are not the scan's spacing (see :func:`mean_spacing`)
+SPACING_OUTLIER = 2.0
+
+
+def mean_spacing(V: np.ndarray, E: np.ndarray) -> float:
+    """The scan's mean edge length (mm), without the edges of a coarsely meshed part.
+
+    The mean over the edges at most ``SPACING_OUTLIER`` median edges long. On a scan meshed at
+    one spacing it is the plain mean (a grid's diagonals are 1.41 of its sides); a closed block
+    whose back and sides are meshed coarser than the carved face (7 % of the edges, 4-5 times
+    longer, on the closed ``rock_panel``) keeps the face's spacing instead of a mean 23 % longer,
+    so that ``min_area``, the residual's width and the scale floors are those of the same face
+    scanned open.
+    """
+    if not len(E):
+        return 0.0
+    ln = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
+    return float(ln[ln <= SPACING_OUTLIER * np.median(ln)].mean())
+
+
 def _surface(mesh, base_scale, min_area, seed=0, crease_angle=30.0
              ) -> tuple[_Surface, float, float, dict]:
     """The mesh's triangles, edges and areas.
@@ -314,7 +334,7 @@ def _surface(mesh, base_scale, min_area, seed=0, crease_angle=30.0
     if n < 10:
         raise InvalidMeshError(f"mesh has only {n} vertices: relief extraction needs a surface")
     E, ecount = edge_list(F, n, counts=True)
-    ell = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean()) if len(E) else 0.0
+    ell = mean_spacing(V, E)
     areas = meshutil.vertex_areas(V, F)
     chosen: dict = {"base_scale": "user" if base_scale is not None else "auto",
                     "min_area": "user" if min_area is not None else "auto"}

@@ -414,3 +414,19 @@ def test_birdbath_defaults_give_the_two_birds_raised(shared_scan):
     for row in table[:2]:
         on = region == row["region"]
         assert bird[on].mean() > 0.6, (row["region"], bird[on].mean())
+
+
+def test_region_areas_of_regions_without_a_whole_face():
+    # two one-vertex regions on a grid: no face lies wholly inside either (the whole-face sum is
+    # empty, which numpy counts in integers), so each region's area is a third of each face
+    # around it (no threshold given): its barycentric vertex area
+    from stelaevis.relief.table import region_areas
+
+    m = synthetic.plane(size=4.0, spacing=1.0)
+    V, F = meshutil.triangles(m)
+    inner = np.flatnonzero((np.abs(V[:, 0]) < 1.5) & (np.abs(V[:, 1]) < 1.5))
+    region = np.full(len(V), -1)
+    region[inner[0]], region[inner[-1]] = 0, 1
+    A = region_areas(V, F, np.zeros(len(V)), region, None, "raised", 2)
+    assert A.dtype.kind == "f"
+    np.testing.assert_allclose(A, meshutil.vertex_areas(V, F)[[inner[0], inner[-1]]], rtol=1e-9)

@@ -462,6 +462,45 @@ def test_closed_thin_block_equals_open(name, agree_min):
 
 
 @pytest.mark.slow
+def test_closed_rock_panel_scale_and_face_as_open():
+    """The closed rock panel (a dome tilted 31 degrees at its x = -150 mm edge, closed by walls
+    perpendicular to it) chose 11.3 mm where its open face chooses 16 mm (closed vs open 0.859):
+    the crease along that edge was missed (the dome's edge band took the side's normal bucket
+    and the angle across the buckets read 29.7 degrees), so its largest face ran down the side.
+    With the band moved to its face before the buckets are compared the scale is the open
+    scan's; with the mean spacing taken without the coarse walls and back (2.26 -> 1.84 mm, the
+    open scan's 1.84) min_area and the residual's width are the open scan's too. Measured:
+    agreement 0.953, |dh| 0.000 mm, nothing off the face. The target 0.98 is not met: the rest
+    is the hysteresis growth in four regions (see docs/relief.md)."""
+    r = _closed_vs_open("rock_panel")
+    info_o = relief.relief_info(relief.extract_relief(family.build("rock_panel", "open")))
+    info_c = relief.relief_info(relief.extract_relief(family.build("rock_panel", "closed")))
+    assert info_c["base_scale_mm"] == pytest.approx(info_o["base_scale_mm"], rel=0.01)
+    assert info_c["mean_edge_mm"] == pytest.approx(info_o["mean_edge_mm"], rel=0.01)
+    assert r["agree"] >= 0.94 and r["dh"] <= 0.1 and r["off"] == 0, r
+    assert r["iou"] >= 0.75, r
+
+
+def test_mean_spacing_without_a_coarse_back():
+    """A grid's mean edge (sides and alternating diagonals, analytic) is kept; a slab whose back
+    and lower sides are meshed 5 times coarser keeps its top's spacing."""
+    from stelaevis.relief.extraction import mean_spacing
+
+    top = synthetic.plane(size=60.0, spacing=1.0)
+    V, F = meshutil.triangles(top)
+    E = edge_list(F, len(V))
+    ln = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
+    assert mean_spacing(V, E) == pytest.approx(ln.mean(), rel=1e-12)
+    assert mean_spacing(V, E) == pytest.approx((2 + np.sqrt(2)) / 3, rel=0.02)
+    closed = synthetic.slab(top, 30.0, back_spacing=5.0)
+    Vc, Fc = meshutil.triangles(closed)
+    Ec = edge_list(Fc, len(Vc))
+    lc = np.linalg.norm(Vc[Ec[:, 0]] - Vc[Ec[:, 1]], axis=1)
+    assert lc.mean() > 1.1 * ln.mean()                  # the plain mean: the back's edges
+    assert mean_spacing(Vc, Ec) == pytest.approx(ln.mean(), rel=0.03)
+
+
+@pytest.mark.slow
 def test_closed_wavy_stela_no_relief_off_the_face():
     """Issue 14's stela closed: the clean sides and back got relief of their own (a mixture
     separates their few-hundredths-of-a-mm ripple) and the front's grew onto them (388 vertices
