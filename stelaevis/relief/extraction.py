@@ -292,32 +292,16 @@ def _scale_space(Vc, E, ecount, vn, areas, s_p, crease_angle, seed):
         # model's sides and back are meshed coarser) sets the scale, as it would scanned alone
         nf, face = csgraph.connected_components(adjacency(E[~crease], len(V)), directed=False)
         counts = np.bincount(face[big], minlength=nf)
-        w = np.where(face == int(np.argmax(counts)), w, 0.0)
+        main = face == int(np.argmax(counts))
+        w = np.where(main, w, 0.0)
         face_n = int(counts.max())
     el = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
     sigma, info = auto_base_scale(Vc, vn, w, float(np.median(el)), edge_distance=dE,
                                   buckets=buckets, allow=allow, seed=seed)
+    if face_n is not None:
+        inside = main[E[:, 0]] & main[E[:, 1]]
+        info["face_mean_edge_mm"] = float(el[inside].mean())
     return sigma, info, face_n
-
-
-#: edges longer than this many median edges are not the scan's spacing (see :func:`mean_spacing`)
-SPACING_OUTLIER = 2.0
-
-
-def mean_spacing(V: np.ndarray, E: np.ndarray) -> float:
-    """The scan's mean edge length (mm), without the edges of a coarsely meshed part.
-
-    The mean over the edges at most ``SPACING_OUTLIER`` median edges long. On a scan meshed at
-    one spacing it is the plain mean (a grid's diagonals are 1.41 of its sides); a closed block
-    whose back and sides are meshed coarser than the carved face (7 % of the edges, 4-5 times
-    longer, on the closed ``rock_panel``) keeps the face's spacing instead of a mean 23 % longer,
-    so that ``min_area``, the residual's width and the scale floors are those of the same face
-    scanned open.
-    """
-    if not len(E):
-        return 0.0
-    ln = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
-    return float(ln[ln <= SPACING_OUTLIER * np.median(ln)].mean())
 
 
 def _surface(mesh, base_scale, min_area, seed=0, crease_angle=30.0
@@ -334,7 +318,7 @@ def _surface(mesh, base_scale, min_area, seed=0, crease_angle=30.0
     if n < 10:
         raise InvalidMeshError(f"mesh has only {n} vertices: relief extraction needs a surface")
     E, ecount = edge_list(F, n, counts=True)
-    ell = mean_spacing(V, E)
+    ell = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean()) if len(E) else 0.0
     areas = meshutil.vertex_areas(V, F)
     chosen: dict = {"base_scale": "user" if base_scale is not None else "auto",
                     "min_area": "user" if min_area is not None else "auto"}
@@ -353,7 +337,11 @@ def _surface(mesh, base_scale, min_area, seed=0, crease_angle=30.0
             f"base_scale {base_scale:g} mm is below twice the mean edge length ({ell:.3g} mm): "
             "use a scale of at least the half-width of the relief (e.g. 8 mm for 20 mm letters)")
     if min_area is None:
-        min_area = min_area_default(ell)
+        # a closed block: from the mean edge of the face that set the scale, as scanned alone
+        # (its sides and back, meshed coarser, do not count: the closed rock panel's mean edge
+        # is 2.26 mm, its face's 1.84 as open)
+        ss = chosen.get("scale_space") or {}
+        min_area = min_area_default(float(ss.get("face_mean_edge_mm", ell)))
     min_area = float(min_area)
     if min_area < 0:
         raise InvalidParameterError(f"min_area must be >= 0 mm², got {min_area}")

@@ -468,36 +468,39 @@ def test_closed_rock_panel_scale_and_face_as_open():
     the crease along that edge was missed (the dome's edge band took the side's normal bucket
     and the angle across the buckets read 29.7 degrees), so its largest face ran down the side.
     With the band moved to its face before the buckets are compared the scale is the open
-    scan's; with the mean spacing taken without the coarse walls and back (2.26 -> 1.84 mm, the
-    open scan's 1.84) min_area and the residual's width are the open scan's too. Measured:
-    agreement 0.953, |dh| 0.000 mm, nothing off the face. The target 0.98 is not met: the rest
+    scan's; with min_area from the mean edge of that face (1.84 mm, the open scan's; 2.26 mm over
+    the block with its coarse walls and back) min_area is the open scan's too. Measured:
+    agreement 0.955, |dh| 0.000 mm, nothing off the face. The target 0.98 is not met: the rest
     is the hysteresis growth in four regions (see docs/relief.md)."""
     r = _closed_vs_open("rock_panel")
     info_o = relief.relief_info(relief.extract_relief(family.build("rock_panel", "open")))
     info_c = relief.relief_info(relief.extract_relief(family.build("rock_panel", "closed")))
     assert info_c["base_scale_mm"] == pytest.approx(info_o["base_scale_mm"], rel=0.01)
-    assert info_c["mean_edge_mm"] == pytest.approx(info_o["mean_edge_mm"], rel=0.01)
+    assert info_c["min_area_mm2"] == pytest.approx(info_o["min_area_mm2"], rel=0.01)
     assert r["agree"] >= 0.94 and r["dh"] <= 0.1 and r["off"] == 0, r
     assert r["iou"] >= 0.75, r
 
 
-def test_mean_spacing_without_a_coarse_back():
-    """A grid's mean edge (sides and alternating diagonals, analytic) is kept; a slab whose back
-    and lower sides are meshed 5 times coarser keeps its top's spacing."""
-    from stelaevis.relief.extraction import mean_spacing
-
-    top = synthetic.plane(size=60.0, spacing=1.0)
-    V, F = meshutil.triangles(top)
-    E = edge_list(F, len(V))
-    ln = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
-    assert mean_spacing(V, E) == pytest.approx(ln.mean(), rel=1e-12)
-    assert mean_spacing(V, E) == pytest.approx((2 + np.sqrt(2)) / 3, rel=0.02)
+def test_min_area_of_a_closed_block_from_its_face():
+    """A slab whose back and lower sides are meshed 5 times coarser than its top takes the
+    default min_area (a disc of 1.5 mean edges) from the mean edge of its top, the face that
+    set the scale, as the open patch does; the mean over all its edges is 10 % longer or more."""
+    top = synthetic.gaussian_groove(depth=1.0, sigma=2.0, size=(60.0, 60.0), spacing=1.0,
+                                    noise=0.02)
     closed = synthetic.slab(top, 30.0, back_spacing=5.0)
     Vc, Fc = meshutil.triangles(closed)
     Ec = edge_list(Fc, len(Vc))
-    lc = np.linalg.norm(Vc[Ec[:, 0]] - Vc[Ec[:, 1]], axis=1)
-    assert lc.mean() > 1.1 * ln.mean()                  # the plain mean: the back's edges
-    assert mean_spacing(Vc, Ec) == pytest.approx(ln.mean(), rel=0.03)
+    V, F = meshutil.triangles(top)
+    E = edge_list(F, len(V))
+    mean_all = float(np.linalg.norm(Vc[Ec[:, 0]] - Vc[Ec[:, 1]], axis=1).mean())
+    mean_top = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
+    assert mean_all > 1.1 * mean_top
+    info_o = relief.relief_info(relief.extract_relief(top))
+    info_c = relief.relief_info(relief.extract_relief(closed))
+    ss = info_c["chosen"]["scale_space"]
+    assert ss["face_mean_edge_mm"] == pytest.approx(mean_top, rel=0.02)
+    assert info_c["min_area_mm2"] == pytest.approx(info_o["min_area_mm2"], rel=0.04)
+    assert info_c["min_area_mm2"] == pytest.approx(np.pi * (1.5 * mean_top) ** 2, rel=0.04)
 
 
 @pytest.mark.slow
