@@ -320,13 +320,17 @@ def crease_buckets(
     """Normal buckets and which of them may be smoothed together (sharp edges of a block).
 
     Every vertex goes to one of six buckets by the dominant axis of its normal smoothed at
-    ``sigma`` (so relief walls stay with their face). Each bucket is then smoothed on its own;
-    across the mesh edges that join two buckets ``p`` and ``q`` the angle between the two
-    one-bucket normals is measured, and when its median exceeds ``angle`` degrees the edge
-    between the buckets is a crease: ``allow[p, q] = False``. On a block with 90 degree edges
-    the front, sides and back are then separate patches; on a smooth surface that turns across
-    buckets (a cylinder) the one-bucket normals agree across the bucket border and the
-    buckets keep mixing. Opposite buckets never mix (the far side of a thin object).
+    ``sigma`` (so relief walls stay with their face). The band along a sharp edge, whose
+    smoothed normals lean over to the side (a face tilted 30 degrees towards a perpendicular
+    side), then goes to the bucket whose one-bucket normal matches its own normals
+    (:func:`_band_to_face`), so that the buckets meet at the edge itself. Each bucket is then
+    smoothed on its own; across the mesh edges that join two buckets ``p`` and ``q`` the angle
+    between the two one-bucket normals is measured, and when its median exceeds ``angle``
+    degrees the edge between the buckets is a crease: ``allow[p, q] = False``. On a block with
+    90 degree edges the front, sides and back are then separate patches; on a smooth surface
+    that turns across buckets (a cylinder) the one-bucket normals agree across the bucket
+    border and the buckets keep mixing (and the buckets of the first step are returned).
+    Opposite buckets never mix (the far side of a thin object).
 
     Returns
     -------
