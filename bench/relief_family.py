@@ -9,7 +9,8 @@ IoU, precision, recall by true-depth band, the median height error on carvings d
 
 Run: ``python bench/relief_family.py [--members a,b|none] [--variants open,closed] [--big]``
 (``--jobs 2`` runs two members at once; ``--big`` adds a 1 M vertex member: ``stela_wavy``
-at scale 4, spacing 1.4 mm: 1.2 x 1.6 m).
+at scale 4, spacing 1.4 mm: 1.2 x 1.6 m, run with the defaults, the baseline and
+``third_pass=False``).
 """
 
 from __future__ import annotations
@@ -154,6 +155,15 @@ def main(argv=None):
               f"CPU (IoU {sc['iou']:.3f}, σ_B {relief_info(out)['base_scale_mm']:.1f} mm); "
               f"baseline one pass at a fixed {s_old:.1f} mm: {dt_b:.1f} s, {cpu_b:.1f} s CPU; "
               f"ratio {dt / dt_b:.2f} (CPU {cpu / cpu_b:.2f}); load "
+              f"{os.getloadavg()[0]:.1f} after", flush=True)
+        # the defaults without their third base pass (third_pass=False), same mesh, same run
+        c0 = time.process_time()
+        out3, dt3 = _run(mesh, third_pass=False)
+        cpu3 = time.process_time() - c0
+        sc3 = score(mesh, out3)
+        print(f"big, third_pass=False: {dt3:.1f} s, {cpu3:.1f} s CPU (IoU {sc3['iou']:.3f}, "
+              f"height err {sc3['height_err']:.3f} mm against {sc['height_err']:.3f} with it); "
+              f"ratio to the baseline {dt3 / dt_b:.2f} (CPU {cpu3 / cpu_b:.2f}); load "
               f"{os.getloadavg()[0]:.1f} after", flush=True)
 
 
