@@ -124,13 +124,7 @@ def base_normals(
         nk = normalise(Sk)
         out += wk[:, None] * nk
         prev = nk
-    out = normalise(out)
-    if shift is not None:
-        out = _recentre(recentre, metric, out, shift)
-    bad = np.linalg.norm(out, axis=1) == 0
-    if bad.any():
-        out[bad] = normals[bad] if prev is None else prev[bad]
-    return out
+    return _blended(out, shift, recentre, metric, normals if prev is None else prev)
 
 
 def normals_reach(changed: np.ndarray, ladder: list[float], scales: np.ndarray, cache: dict,
@@ -154,6 +148,22 @@ def normals_reach(changed: np.ndarray, ladder: list[float], scales: np.ndarray, 
     if E is not None and out.any():
         ring = out[E[:, 0]] | out[E[:, 1]]
         out[E[ring].ravel()] = True
+    return out
+
+
+def _blended(out, shift, edges, metric, fallback):
+    """The ladder's blend of normals normalised and recentred; ``fallback`` where it is zero.
+
+    ``shift`` (None: no recentring) the blended support shift along ``edges`` (``metric``
+    their per-vertex inverse moments, :func:`_recentre`); a vertex whose blend sums to zero
+    takes its ``fallback`` normal (the last scale's, or the vertex normal).
+    """
+    out = normalise(out)
+    if shift is not None:
+        out = _recentre(edges, metric, out, shift)
+    bad = np.linalg.norm(out, axis=1) == 0
+    if bad.any():
+        out[bad] = fallback[bad]
     return out
 
 
@@ -210,12 +220,7 @@ def _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allo
         nk = normalise(Se + 1e-3 * Sfk)
         out += wk[:, None] * nk
         prev_k = nk
-    out = normalise(out)
-    if shift is not None:
-        out = _recentre(El, metric, out, shift)
-    bad = np.linalg.norm(out, axis=1) == 0
-    if bad.any():
-        out[bad] = normals[idx][bad] if prev_k is None else prev_k[bad]
+    out = _blended(out, shift, El, metric, normals[idx] if prev_k is None else prev_k)
     res = prev.copy()
     res[rows] = out[rows[idx]]
     return res

@@ -232,25 +232,47 @@ def test_cancel_stops_a_long_run(window, qtbot, idle, tmp_path):
 
 @pytest.mark.slow
 def test_event_loop_turns_during_a_computation_on_1m_triangles(window, qtbot, idle):
+    """VO on 1 M triangles in the worker process (what ``stelaevis-gui`` sets up): the event loop
+    keeps turning (a 20 ms timer ticks at least 20 times per measured second, and no gap
+    exceeds 250 ms), and Cancel ends the run.
+
+    The GUI tests' windows otherwise run operations on a thread (``--in-thread``). That mode
+    is not held to this: Open3D keeps the GIL while it builds the ray scene's BVH, which froze
+    the window for 0.5-2.4 s on 1 M triangles (measured 2026-12-17 23:58 UTC; a CI run then saw
+    39 ticks in 2 s), so the worker process is the app's default. The tick rate is taken over
+    the measured time (first to last tick), not over ``qtbot.wait``'s own, varying length.
+    """
+    import time
+
+    from stelaevis.gui.process import ProcessWorker
+
     _require(window, "vo")
-    mesh = synthetic.plane(size=(353.0, 353.0), spacing=0.5)    # 707² · 2 ≈ 1.0 M triangles
-    assert mesh.n_cells >= 990_000
-    window.ctrl.open_mesh(mesh, path=None)
-    idle(window, 120000)
-    ticks = []
-    timer = QTimer()
-    timer.setInterval(20)
-    timer.timeout.connect(lambda: ticks.append(1))
-    _run_from_panel(window, qtbot, "vo", {"radius": 3.0, "samples": 16})
-    task = window.ctrl.runner.current
-    timer.start()
-    qtbot.wait(2000)                          # 2 s of computing: a free loop ticks ~100 times
-    still_running = window.ctrl.runner.busy
-    timer.stop()
-    window.ctrl.cancel()
-    idle(window, 120000)
+    window.ctrl.process_worker = ProcessWorker()        # what stelaevis-gui sets up
+    try:
+        mesh = synthetic.plane(size=(353.0, 353.0), spacing=0.5)    # 707² · 2 ≈ 1.0 M triangles
+        assert mesh.n_cells >= 990_000
+        window.ctrl.open_mesh(mesh, path=None)
+        idle(window, 120000)
+        stamps = []
+        timer = QTimer()
+        timer.setInterval(20)
+        timer.timeout.connect(lambda: stamps.append(time.perf_counter()))
+        _run_from_panel(window, qtbot, "vo", {"radius": 3.0, "samples": 16})
+        task = window.ctrl.runner.current
+        timer.start()
+        qtbot.wait(2000)                      # 2 s of computing: a free loop ticks ~100 times
+        still_running = window.ctrl.runner.busy
+        timer.stop()
+        window.ctrl.cancel()
+        idle(window, 120000)
+    finally:
+        window.ctrl.process_worker.close()
     assert still_running, "the computation ended before the measurement window"
-    assert len(ticks) >= 40, f"only {len(ticks)} timer ticks in 2 s: the UI froze"
+    assert len(stamps) >= 20, f"only {len(stamps)} timer ticks in 2 s: the UI froze"
+    rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+    gap = float(np.diff(stamps).max())
+    assert rate >= 20.0, f"{rate:.1f} timer ticks per second during the computation"
+    assert gap <= 0.250, f"the event loop stalled {1000 * gap:.0f} ms"
     assert task.status in ("cancelled", "ok")
 
 
