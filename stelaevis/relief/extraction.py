@@ -501,9 +501,8 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
     re-referenced to the base and to the local base level; the tied split again (twice with the
     local reference: once more with this pass's relief).
     """
-    ell, W = s.ell, s.W
-    rings = int(np.ceil(max(2.0 * ell, o.base_scale / 4.0) / ell))
-    excl = dilate(fit.mask, W, rings)
+    W = s.W
+    excl = dilate(fit.mask, W, _exclusion_rings(s, o))
     nB = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl, cache=b.ncache,
                       check=prog.check, recentre=b.Ei if RECENTRE else None,
                       keep=o.third_pass and THIRD_LOCAL, **b.bkw)
@@ -513,6 +512,14 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
     prog.advance()
     b.pass2 = {"exclude": excl, "h": h}
     return _referenced(s, b, o, nB, h, sinfo, excl, prog)
+
+
+def _exclusion_rings(s: _Surface, o: _Options) -> int:
+    """Rings by which relief is dilated before it is left out of the base normals.
+
+    ``r = max(2 l, sigma_B / 4)`` in edges (pass 2, :func:`_grown_beyond`, :func:`_third_base`).
+    """
+    return int(np.ceil(max(2.0 * s.ell, o.base_scale / 4.0) / s.ell))
 
 
 def _referenced(s: _Surface, b: _Base, o: _Options, nB, h, sinfo, excl, prog) -> _Fit:
@@ -661,9 +668,9 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
 #: 0.170 -> 0.146 mm). Its cost: on the 1 M vertex stela (``bench/relief_family.py --big``) the
 #: parts to leave out lie all over the 1.2 x 1.6 m face and the third base's reach covers 71 %
 #: of the vertices, so even computed near them only it costs about 13 s CPU more;
-#: ``third_pass=False`` saves it (see docs/relief.md)
-#: ... only when one connected part of it outside pass 2's exclusion has at least this share
-#: of the kernel's support (``2 pi sigma_B^2``)
+#: ``third_pass=False`` saves it (see docs/relief.md). It runs only when one connected part of
+#: that relief outside pass 2's exclusion has at least this share of the kernel's support
+#: (``2 pi sigma_B^2``, :func:`_grown_beyond`)
 GROWN_WEIGHT = 1.0 / 16.0
 
 
@@ -700,7 +707,6 @@ def _grown_beyond(s: _Surface, b: _Base, o: _Options, grown):
     """
     if b.first is None or not grown.any():
         return None
-    rings = int(np.ceil(max(2.0 * s.ell, o.base_scale / 4.0) / s.ell))
     idx = np.flatnonzero(grown)
     nl, lab = csgraph.connected_components(s.W[idx][:, idx], directed=False)
     hit = np.bincount(lab, weights=b.first[idx].astype(np.float64), minlength=nl) > 0
@@ -711,7 +717,7 @@ def _grown_beyond(s: _Surface, b: _Base, o: _Options, grown):
         on = np.zeros(s.n, dtype=bool)
         on[b.patches[_largest(b.patches, s.areas)]] = True
         wide &= on
-    ex2 = dilate(b.first, s.W, rings)
+    ex2 = dilate(b.first, s.W, _exclusion_rings(s, o))
     new = np.flatnonzero(wide & ~ex2)
     if not len(new):
         return None
@@ -724,8 +730,9 @@ def _grown_beyond(s: _Surface, b: _Base, o: _Options, grown):
         # the parts that pull the base normals: a weighty one, or one that holds a vertex
         # where they make GROWN_WEIGHT of the support pass 2 left (a hole takes support away)
         G = b.ncache[("grid", 0)]
-        X = np.stack([s.areas * np.isin(np.arange(s.n), new), s.areas * ~ex2,
-                      np.zeros(s.n)], axis=1)
+        on_new = np.zeros(s.n, dtype=bool)
+        on_new[new] = True
+        X = np.stack([s.areas * on_new, s.areas * ~ex2, np.zeros(s.n)], axis=1)
         S = smooth_normals(s.Vc, X, b.ladder[0], normals=s.vn, grid=G, rows=new,
                            buckets=facing_bucket(s.vn) if b.allow is None else b.buckets,
                            allow=b.allow)
@@ -767,12 +774,11 @@ def _third_base(s: _Surface, b: _Base, o: _Options, fit: _Fit, wide, prog):
     Returns ``(fit, record)``: the record says whether the pass was local and over how many
     vertices its normals were computed (``relief_info["hysteresis"]["third_base"]``).
     """
-    rings = int(np.ceil(max(2.0 * s.ell, o.base_scale / 4.0) / s.ell))
     if b.pass2 is None or not THIRD_LOCAL:
         fit2 = _refine(s, b, o, replace(fit, mask=b.first | wide), prog)
         return fit2, {"ran": True, "local": False, "vertices": s.n}
     ex2 = b.pass2["exclude"]
-    excl = ex2 | dilate(wide, s.W, rings)
+    excl = ex2 | dilate(wide, s.W, _exclusion_rings(s, o))
     changed = excl & ~ex2
     Er = b.Ei if RECENTRE else None
     rows = normals_reach(changed, b.ladder, b.scales, b.ncache, Er)
