@@ -10,6 +10,7 @@ the surface into patches that are smoothed, integrated and thresholded apart
 from __future__ import annotations
 
 import numpy as np
+from scipy.special import erfc
 
 from stelaevis.relief._mesh import distance_to_border, normalise
 from stelaevis.relief.smoothing import Grid, crease_buckets, facing_bucket, smooth_normals
@@ -243,19 +244,68 @@ def _edge_metric(V, E):
     return np.linalg.inv(M), d
 
 
+#: :func:`_support_shift`: the gradient's part along the normal left out (the centre moves along
+#: the surface); False: as before issue 14's closed = open work (a R 50 mm strip read shifts of
+#: 0.4 sigma along the normal 3 sigma from any cut)
+TANGENT_SHIFT = True
+#: :func:`_support_shift`: the shift divided by the rate at which the support's centre follows
+#: the vertex (:func:`_centre_gain`); False: the plain shift, of which the recentring took out
+#: about half of the tilt
+CENTRE_GAIN = True
+#: :func:`_centre_gain`: that rate floored at this value, i.e. the shift at most doubled (a
+#: straight cut gives 0.36 at its edge, and the shift's cap at sigma 0.27, but the derivative J
+#: it multiplies comes from one ring of edges, one-sided at a border: at 0.3 the open deer
+#: stone's belt walls at the scan's border read 0.1 mm shallower, IoU 0.908 -> 0.899, against
+#: 0.901 at 0.5; closed rock panel and deer stone alike, issue 14)
+CENTRE_GAIN_FLOOR = 0.5
+# the half-space model of :func:`_centre_gain`: r(u) = phi(u) / Phi(u), decreasing in u
+_U = np.linspace(-3.0, 8.0, 2201)
+_R = np.exp(-0.5 * _U ** 2) / np.sqrt(2.0 * np.pi) / (0.5 * erfc(-_U / np.sqrt(2.0)))
+
+
 def _support_shift(E, metric, Se, Sf, sigma):
     """The shift of the support's centre, ``x_bar - x = sigma^2 grad W / W`` (mm).
 
     ``W ~ |Se|`` (the summed normals nearly agree within a scale). Where less than a
     hundredth of the full support is left (inside a relief wider than the kernel, where the
     full sums take over) no shift; it is at most ``sigma`` (a half-space cut: 0.8 sigma).
+    Only its part along the surface counts (:data:`TANGENT_SHIFT`): the edges span little
+    along the normal, and the regularised metric of :func:`_edge_metric` turns the grid's
+    ripple there into shifts of 0.4 sigma where the support is whole. Returned divided by
+    the rate at which the centre follows the vertex (:func:`_centre_gain`,
+    :data:`CENTRE_GAIN`), as :func:`_recentre` needs it.
     """
     W = np.linalg.norm(Se, axis=1)
     ok = W > 1e-2 * np.linalg.norm(Sf, axis=1)
     g = sigma ** 2 * _vertex_gradient(E, metric, np.log(np.maximum(W, 1e-300)))
     g[~ok] = 0.0
+    if TANGENT_SHIFT:
+        nrm = normalise(Se)
+        g -= np.einsum("ij,ij->i", g, nrm)[:, None] * nrm
     ln = np.linalg.norm(g, axis=1, keepdims=True)
-    return g * np.minimum(1.0, sigma / np.maximum(ln, 1e-300))
+    g = g * np.minimum(1.0, sigma / np.maximum(ln, 1e-300))
+    if not CENTRE_GAIN:
+        return g
+    return g * _centre_gain(np.linalg.norm(g, axis=1) / sigma)[:, None]
+
+
+def _centre_gain(r):
+    """``1 / (1 + D)`` for a support of relative shift ``r = |x_bar - x| / sigma``.
+
+    The one-sided sums' normal is that of the support's centre ``c = x + shift``; its
+    derivative is ``d n_bar / dx = J (I + D)``, ``D = d shift / dx``: where the shift changes
+    towards the relief the centre follows the vertex slower, and the derivative of the
+    one-sided sums (the ``J`` of :func:`_recentre`) is too small by ``1 + D`` along the shift,
+    so ``J_true shift = J shift / (1 + D)``. ``D`` is not taken from the shift's own
+    derivative (a second derivative of the grid-smoothed weights: their ripple made the tilt
+    scatter by +-3 degrees from row to row on a R 50 mm strip) but from the model of a
+    support cut by a straight edge at distance ``u sigma``: ``W = Phi(u)``,
+    ``r = phi(u) / Phi(u)`` and ``1 + D = 1 - r (u + r)`` along the shift, a function of
+    ``r`` alone (0.36 at the edge, 1 where the support is whole), floored at
+    :data:`CENTRE_GAIN_FLOOR`.
+    """
+    u = np.interp(r, _R[::-1], _U[::-1])
+    return 1.0 / np.maximum(1.0 - r * (u + r), CENTRE_GAIN_FLOOR)
 
 
 def _vertex_gradient(E, metric, f):
@@ -275,9 +325,10 @@ def _recentre(E, metric, nB, shift):
     is that of the support's centre ``x + shift``, on a curved base tilted by ``J shift``
     (``J = d n / dx``, from the edges). Returns ``n_bar - J shift``, normalised, with ``J``
     taken from the one-sided sums themselves: where the shift grows towards the relief their
-    derivative is too small (``d n_bar / dx = J (1 + d shift / dx)``), so about half of the
-    tilt is taken out (on a R 50 mm cylinder at 8 mm next to an excluded band: 5.0 -> 3.0
-    degrees on average; taking ``J`` from the corrected normals again diverges).
+    derivative is too small (``d n_bar / dx = J (1 + d shift / dx)``), which ``shift``
+    already makes up for (:func:`_centre_gain`: on a R 50 mm cylinder at 8 mm next to an
+    excluded band the tilt 5.0 -> 0.8 degrees on average, 3.0 without; taking ``J`` from the
+    corrected normals again diverges).
     """
     Minv, d = metric
     n = len(nB)

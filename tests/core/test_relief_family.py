@@ -400,14 +400,19 @@ def test_recentred_base_normals_next_to_excluded_relief():
     """A R 50 mm cylinder strip smoothed at 8 mm with a 25 mm band left out (pass 2's excluded
     relief): next to the band the one-sided sums give the normal of the support's centre,
     about kappa * 0.8 sigma = 7 degrees off at the band's edge (measured 6.2, mean 5.0 over
-    the 6 mm beside it). Recentred (x_bar - x = sigma^2 grad W / W, n - J (x_bar - x)) the
-    tilt is at least a third smaller (measured 3.0 mean: J comes from the one-sided sums,
-    whose derivative is too small there). 2.5-4 sigma from the band and the borders, where the
-    support is nearly whole (plain: 0.02-0.07 degree off), the recentred normals are off by up
-    to 0.8 degree: the derivative J of the grid-smoothed normals, from one ring of edges,
-    carries the grid's ripple, multiplied by the small shift there (bound 1 degree). On a
-    plane nothing changes."""
-    from stelaevis.relief.base import base_normals
+    the 6 mm beside it). Recentred (x_bar - x = sigma^2 grad W / W, n - J (x_bar - x)) with
+    J the one-sided sums' own derivative, too small by the rate 1 + D at which the support's
+    centre follows the vertex, the tilt fell to 3.0 degrees only; with the shift divided by
+    that rate (the half-space model, ``_centre_gain``, floored at 0.5) it is 0.84 (bound: a
+    quarter of the plain tilt). Where the support is whole (2.5-4 sigma from the band and the
+    borders) the shift read 0.44 sigma, mostly along the normal (the edges span little there and the
+    regularised metric amplified the grid's ripple): its part along the surface alone is
+    0.10 sigma at most (bound 0.15); the recentred normals there are off by up to 1.03
+    degrees (0.80 before; plain 0.02-0.07): the derivative J of the grid-smoothed normals,
+    from one ring of edges, carries the grid's ripple, multiplied by the small shift there
+    (bound 1.25 degrees, mean 0.39 both, bound 0.5). On a plane nothing changes."""
+    from stelaevis.relief.base import _edge_metric, _support_shift, base_normals
+    from stelaevis.relief.smoothing import Grid, smooth_normals
 
     V, F, vn, s, z = _strip(50.0)
     E = edge_list(F, len(V))
@@ -421,8 +426,16 @@ def test_recentred_base_normals_next_to_excluded_relief():
         nB = base_normals(V, vn, ar, np.full(len(V), 8.0), [8.0], exclude=excl, recentre=rc)
         err[rc is None] = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", nB, true), -1, 1)))
     assert 4.0 < err[True][near].mean() < 0.8 * 8.0 / 50.0 * 180 / np.pi
-    assert err[False][near].mean() < (2.0 / 3.0) * err[True][near].mean()
-    assert err[True][whole].max() < 0.1 and err[False][whole].max() < 1.0
+    assert err[False][near].mean() < 0.25 * err[True][near].mean()
+    assert err[True][whole].max() < 0.1 and err[False][whole].max() < 1.25
+    assert err[False][whole].mean() < 0.5
+    # the shift where the support is whole
+    G = Grid(V, 8.0, 12_000_000)
+    vec = vn * ar[:, None]
+    Sf = smooth_normals(V, vec, 8.0, normals=vn, grid=G)
+    Se = smooth_normals(V, vec * (~excl)[:, None], 8.0, normals=vn, grid=G)
+    shift = _support_shift(E, _edge_metric(V, E), Se, Sf, 8.0)
+    assert np.linalg.norm(shift[whole], axis=1).max() < 0.15 * 8.0
     # a plane: dn/dx = 0
     Vp = V.copy()
     Vp[:, 0], Vp[:, 1] = s, 0.0
@@ -430,6 +443,73 @@ def test_recentred_base_normals_next_to_excluded_relief():
     a = base_normals(Vp, np_, ar, np.full(len(V), 8.0), [8.0], exclude=excl)
     b = base_normals(Vp, np_, ar, np.full(len(V), 8.0), [8.0], exclude=excl, recentre=E)
     np.testing.assert_allclose(a, b, atol=1e-9)
+
+
+def test_centre_gain_half_space_model():
+    """The rate 1 + D at which the centre of a support cut by a straight edge follows the
+    vertex, against finite differences of the half-space's shift r(u) = phi(u) / Phi(u)
+    (in sigma; u the distance from the cut in sigma): 1 + dr/d(-u) at the shift r."""
+    from scipy.stats import norm
+
+    from stelaevis.relief.base import CENTRE_GAIN_FLOOR, _centre_gain
+
+    u = np.linspace(-0.2, 4.0, 50)
+    r = norm.pdf(u) / norm.cdf(u)
+    du = 1e-5
+    dr = (norm.pdf(u + du) / norm.cdf(u + du) - norm.pdf(u - du) / norm.cdf(u - du)) / (2 * du)
+    rate = 1.0 + dr                       # d shift / dx = -dr/du . (-1): the shift points away
+    np.testing.assert_allclose(1.0 / _centre_gain(r), np.maximum(rate, CENTRE_GAIN_FLOOR),
+                               rtol=1e-3)
+    assert _centre_gain(np.array([0.0]))[0] == pytest.approx(1.0)
+
+
+def _corner_strip(R=30.0, flat=60.0, height=80.0, sp=1.0, depth=1.5, half=4.0, gap=6.0,
+                  noise=0.02, seed=0):
+    """A flat side (x = R) meeting a quarter round of radius R, extruded along z, with a U
+    groove along z on the flat ``gap`` mm from the transition; its arc-length coordinate
+    (< 0 on the flat, 0 at the transition), z and the true height."""
+    import pyvista as pv
+
+    t = np.arange(-flat, np.pi * R / 2 + 1e-9, sp)
+    zs = np.arange(0.0, height + 1e-9, sp)
+    th = np.clip(t / R, 0.0, None)
+    P2 = np.where((t < 0)[:, None], np.column_stack([np.full_like(t, R), t]),
+                  np.column_stack([R * np.cos(th), R * np.sin(th)]))
+    N2 = np.where((t < 0)[:, None], np.column_stack([np.ones_like(t), 0 * t]),
+                  np.column_stack([np.cos(th), np.sin(th)]))
+    T, Z = np.meshgrid(t, zs, indexing="ij")
+    u = np.abs(T + gap + half) / half
+    g = np.where((u < 1) & (Z > 15) & (Z < height - 15), -depth * (1 - u ** 2), 0.0)
+    hh = g + np.random.default_rng(seed).normal(0.0, noise, g.shape)
+    P = np.stack([P2[:, 0][:, None] + hh * N2[:, 0][:, None],
+                  P2[:, 1][:, None] + hh * N2[:, 1][:, None], Z], -1)
+    nu, nv = T.shape
+    i, j = np.meshgrid(np.arange(nu - 1), np.arange(nv - 1), indexing="ij")
+    p, q = (i * nv + j).ravel(), ((i + 1) * nv + j).ravel()
+    F = np.concatenate([np.stack([p, q, q + 1], 1), np.stack([p, q + 1, p + 1], 1)])
+    mesh = pv.PolyData(P.reshape(-1, 3), np.column_stack([np.full(len(F), 3), F]).ravel())
+    return mesh, T.ravel(), Z.ravel(), g.ravel()
+
+
+def test_no_false_relief_between_a_carving_and_a_rounded_corner():
+    """The closed deer stone's false relief on its flat sides (strips between a carving and
+    the flat's transition to a R 30 mm corner) on a generated section: a flat meeting a
+    quarter round, a U groove 8 mm wide, 1.5 mm deep, 6 mm from the transition, 0.02 mm
+    noise, base scale 8 mm. With the groove left out of pass 2's sums the support of the
+    vertices between it and the corner is one-sided and leans on the corner's turning
+    normals; the recentring took out about half of that tilt and the strip read -0.19 to
+    -0.37 mm (301 of its 546 vertices relief, measured 2026-12-18). With the shift along the
+    surface and divided by the rate at which the support's centre follows the vertex
+    (``base._support_shift``): none (bound 10), the groove whole, its depth within 0.1 mm."""
+    mesh, t, z, g = _corner_strip()
+    out = relief.extract_relief(mesh, base_scale=8.0)
+    mk = np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)
+    h = np.asarray(out.point_data[N.RELIEF_HEIGHT])
+    between = (t > -4.5) & (t < 10.0) & (z > 20) & (z < 60)
+    groove = g < -0.25
+    assert (mk & between).sum() <= 10, (mk & between).sum()
+    assert mk[groove].mean() > 0.98
+    assert np.median(np.abs(h[groove] - g[groove])) < 0.1
 
 
 def _closed_vs_open(name):
@@ -470,14 +550,19 @@ def test_closed_rock_panel_scale_and_face_as_open():
     With the band moved to its face before the buckets are compared the scale is the open
     scan's; with min_area from the mean edge of that face (1.84 mm, the open scan's; 2.26 mm over
     the block with its coarse walls and back) min_area is the open scan's too. Measured:
-    agreement 0.955, |dh| 0.000 mm, nothing off the face. The target 0.98 is not met: the rest
-    is the hysteresis growth in four regions (see docs/relief.md)."""
+    agreement 0.955, |dh| 0.000 mm, nothing off the face. The rest was the base near the outline
+    (the closed face's support ends at its crease, the open one's at its border, one row
+    apart): the recentring of pass 2's one-sided sums took out about half of their tilt on
+    the curved dome, so the heights differed by 0.1-0.2 mm within 13 mm of the outline and
+    the growth took three regions further; with the shift along the surface and divided by
+    the rate at which the support's centre follows the vertex (``base._support_shift``)
+    0.9875 (target 0.98)."""
     r = _closed_vs_open("rock_panel")
     info_o = relief.relief_info(relief.extract_relief(family.build("rock_panel", "open")))
     info_c = relief.relief_info(relief.extract_relief(family.build("rock_panel", "closed")))
     assert info_c["base_scale_mm"] == pytest.approx(info_o["base_scale_mm"], rel=0.01)
     assert info_c["min_area_mm2"] == pytest.approx(info_o["min_area_mm2"], rel=0.01)
-    assert r["agree"] >= 0.94 and r["dh"] <= 0.1 and r["off"] == 0, r
+    assert r["agree"] >= 0.98 and r["dh"] <= 0.1 and r["off"] == 0, r
     assert r["iou"] >= 0.75, r
 
 
