@@ -615,10 +615,15 @@ def test_closed_rounded_prism_equals_open():
     The false relief on the other faces beside their carvings (683 vertices before, then 452:
     strips where a flat side meets its rounded corner, the base's sigma^2 / (2 R) step made
     worse by the one-sided sums beside the excluded carving) drops to 184-188 with pass 2's
-    normals recentred (bound 250; closed IoU 0.870 -> 0.901)."""
+    normals recentred (closed IoU 0.870 -> 0.901), and to 78 with the recentring's shift along
+    the surface and divided by the rate at which the support's centre follows the vertex
+    (``base._support_shift``; 2026-12-18: 37 of them at the other faces' carvings' outlines,
+    within one edge of their true relief, as the face's own 13; one strip of 47 beside a
+    carving 4 mm from a flat-to-round transition; bound 100, main 178; closed IoU 0.913,
+    agreement 0.991)."""
     r = _closed_vs_open("deer_stone")
     assert r["agree"] >= 0.98 and r["dh"] <= 0.1, r
-    assert r["iou"] >= 0.85 and r["off"] <= 250, r
+    assert r["iou"] >= 0.85 and r["off"] <= 100, r
     cl = family.build("deer_stone", "closed")
     out = relief.extract_relief(cl)
     info = relief.relief_info(out)
