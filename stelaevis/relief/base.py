@@ -261,6 +261,7 @@ CENTRE_GAIN_FLOOR = 0.5
 # the half-space model of :func:`_centre_gain`: r(u) = phi(u) / Phi(u), decreasing in u
 _U = np.linspace(-3.0, 8.0, 2201)
 _R = np.exp(-0.5 * _U ** 2) / np.sqrt(2.0 * np.pi) / (0.5 * erfc(-_U / np.sqrt(2.0)))
+_R0 = float(np.sqrt(2.0 / np.pi))              # r at the cut's edge (u = 0)
 
 
 def _support_shift(E, metric, Se, Sf, sigma):
@@ -302,10 +303,17 @@ def _centre_gain(r):
     support cut by a straight edge at distance ``u sigma``: ``W = Phi(u)``,
     ``r = phi(u) / Phi(u)`` and ``1 + D = 1 - r (u + r)`` along the shift, a function of
     ``r`` alone (0.36 at the edge, 1 where the support is whole), floored at
-    :data:`CENTRE_GAIN_FLOOR`.
+    :data:`CENTRE_GAIN_FLOOR`. Inside the cut (``r`` beyond its value at the edge,
+    ``sqrt(2 / pi)``) the factor returns linearly to 1 at the shift's cap (``r = 1``), where
+    the shift no longer changes (``D = 0``): capped shifts doubled in the middle of the holed
+    stela_wavy's pecked band next to a hole read it 1.5 mm too shallow.
     """
     u = np.interp(r, _R[::-1], _U[::-1])
-    return 1.0 / np.maximum(1.0 - r * (u + r), CENTRE_GAIN_FLOOR)
+    gain = 1.0 / np.maximum(1.0 - r * (u + r), CENTRE_GAIN_FLOOR)
+    # beyond the cut's edge (r > phi(0) / Phi(0)) towards the shift's cap at sigma, where
+    # the shift no longer changes (D = 0), back to 1
+    w = np.clip((1.0 - r) / (1.0 - _R0), 0.0, 1.0)
+    return 1.0 + w * (gain - 1.0)
 
 
 def _vertex_gradient(E, metric, f):

@@ -448,12 +448,16 @@ def test_recentred_base_normals_next_to_excluded_relief():
 def test_centre_gain_half_space_model():
     """The rate 1 + D at which the centre of a support cut by a straight edge follows the
     vertex, against finite differences of the half-space's shift r(u) = phi(u) / Phi(u)
-    (in sigma; u the distance from the cut in sigma): 1 + dr/d(-u) at the shift r."""
+    (in sigma; u the distance from the cut in sigma): 1 + dr/d(-u) at the shift r, for the
+    vertices outside the cut (u >= 0); at the shift's cap (r = 1), where the shift no longer
+    changes, the gain is 1 (on the holed stela_wavy the capped shifts doubled in the middle of
+    the pecked band next to a hole read it 1.5 mm too shallow: IoU 0.927 -> 0.881)."""
     from scipy.stats import norm
 
     from stelaevis.relief.base import CENTRE_GAIN_FLOOR, _centre_gain
 
-    u = np.linspace(-0.2, 4.0, 50)
+    assert _centre_gain(np.array([1.0]))[0] == pytest.approx(1.0)
+    u = np.linspace(0.0, 4.0, 50)
     r = norm.pdf(u) / norm.cdf(u)
     du = 1e-5
     dr = (norm.pdf(u + du) / norm.cdf(u + du) - norm.pdf(u - du) / norm.cdf(u - du)) / (2 * du)
