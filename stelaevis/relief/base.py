@@ -254,9 +254,10 @@ TANGENT_SHIFT = True
 CENTRE_GAIN = True
 #: :func:`_centre_gain`: that rate floored at this value, i.e. the shift at most doubled (a
 #: straight cut gives 0.36 at its edge, and the shift's cap at sigma 0.27, but the derivative J
-#: it multiplies comes from one ring of edges, one-sided at a border: at 0.3 the open deer
-#: stone's belt walls at the scan's border read 0.1 mm shallower, IoU 0.908 -> 0.899, against
-#: 0.901 at 0.5; closed rock panel and deer stone alike, issue 14)
+#: it multiplies comes from one ring of edges, one-sided at a border: at 0.3 the open / holed
+#: deer stone 0.908 / 0.893 -> 0.899 / 0.881, its belt's wall row lost under the regions' 1/8
+#: cut, against 0.901 / 0.885 at 0.5, both measured before the return to 1 inside the cut;
+#: closed rock panel and deer stone alike; issue 14)
 CENTRE_GAIN_FLOOR = 0.5
 # the half-space model of :func:`_centre_gain`: r(u) = phi(u) / Phi(u), decreasing in u
 _U = np.linspace(-3.0, 8.0, 2201)
