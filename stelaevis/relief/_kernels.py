@@ -310,3 +310,107 @@ def dilate_axis(src, dst, r, axis):
                     dst[a, j, b] = True
                 else:
                     dst[a, b, j] = True
+
+
+# ------------------------------------------------------------------ per-vertex sums over edges
+# (stelaevis.relief.base: the support's shift and the normals' derivative). Each sum is that of
+# ``np.bincount(E[:, 0], w) + np.bincount(E[:, 1], w)``: the terms of each end added in edge
+# order into their own sum, the two sums added last (the same float64 results), in one pass
+# over the edges instead of one bincount per component and end.
+
+
+@njit(cache=True)
+def edge_moments(E, d, n):
+    """``M[v, a, b]`` = sum over the edges at ``v`` of ``d[e, a] d[e, b]`` (n, 3, 3)."""
+    m0 = np.zeros((n, 3, 3))
+    m1 = np.zeros((n, 3, 3))
+    for e in range(E.shape[0]):
+        i = E[e, 0]
+        j = E[e, 1]
+        for a in range(3):
+            for b in range(a, 3):
+                w = d[e, a] * d[e, b]
+                m0[i, a, b] += w
+                m1[j, a, b] += w
+    for v in range(n):
+        for a in range(3):
+            for b in range(a, 3):
+                s = m0[v, a, b] + m1[v, a, b]
+                m0[v, a, b] = s
+                m0[v, b, a] = s
+    return m0
+
+
+@njit(cache=True)
+def edge_gradient_sums(E, d, f, n):
+    """``r[v, a]`` = sum over the edges at ``v`` of ``d[e, a] (f[E1] - f[E0])`` (n, 3)."""
+    r0 = np.zeros((n, 3))
+    r1 = np.zeros((n, 3))
+    for e in range(E.shape[0]):
+        i = E[e, 0]
+        j = E[e, 1]
+        df = f[j] - f[i]
+        for a in range(3):
+            w = d[e, a] * df
+            r0[i, a] += w
+            r1[j, a] += w
+    for v in range(n):
+        for a in range(3):
+            r0[v, a] += r1[v, a]
+    return r0
+
+
+@njit(cache=True)
+def edge_jacobian_sums(E, d, nB, n):
+    """``B[v, a, b]`` = sum over the edges at ``v`` of ``(nB[E1] - nB[E0])_a d[e, b]``."""
+    b0 = np.zeros((n, 3, 3))
+    b1 = np.zeros((n, 3, 3))
+    for e in range(E.shape[0]):
+        i = E[e, 0]
+        j = E[e, 1]
+        for a in range(3):
+            dn = nB[j, a] - nB[i, a]
+            for b in range(3):
+                w = dn * d[e, b]
+                b0[i, a, b] += w
+                b1[j, a, b] += w
+    for v in range(n):
+        for a in range(3):
+            for b in range(3):
+                b0[v, a, b] += b1[v, a, b]
+    return b0
+
+
+@njit(cache=True)
+def apply_metric(Minv, r):
+    """``g[v] = Minv[v] @ r[v]`` (``np.einsum("nij,nj->ni")``, the sums in ``j`` order)."""
+    n = r.shape[0]
+    g = np.empty((n, 3))
+    for v in range(n):
+        for i in range(3):
+            s = 0.0
+            for j in range(3):
+                s += Minv[v, i, j] * r[v, j]
+            g[v, i] = s
+    return g
+
+
+@njit(cache=True)
+def recentred(B, Minv, nB, shift):
+    """``nB - (B Minv) shift`` per vertex (``J = B Minv``, both products summed in order)."""
+    n = nB.shape[0]
+    out = np.empty((n, 3))
+    J = np.empty((3, 3))
+    for v in range(n):
+        for i in range(3):
+            for k in range(3):
+                s = 0.0
+                for j in range(3):
+                    s += B[v, i, j] * Minv[v, j, k]
+                J[i, k] = s
+        for i in range(3):
+            s = 0.0
+            for k in range(3):
+                s += J[i, k] * shift[v, k]
+            out[v, i] = nB[v, i] - s
+    return out

@@ -124,6 +124,9 @@ def base_normals(
         nk = normalise(Sk)
         out += wk[:, None] * nk
         prev = nk
+    if keep and metric is not None:
+        # the edges' moments, for a later call on some rows (the same at a row: all its edges)
+        cache["metric"] = (recentre, metric)
     return _blended(out, shift, recentre, metric, normals if prev is None else prev)
 
 
@@ -188,8 +191,15 @@ def _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allo
     if recentre is not None:
         pos = np.full(n, -1, dtype=np.int64)
         pos[idx] = np.arange(len(idx))
-        El = pos[recentre[ext[recentre[:, 0]] & ext[recentre[:, 1]]]]
-        metric = _edge_metric(V[idx], El)
+        inner = ext[recentre[:, 0]] & ext[recentre[:, 1]]
+        El = pos[recentre[inner]]
+        known = cache.get("metric")
+        if known is not None and known[0] is recentre:
+            # the earlier call's moments: at a row (all its edges in El) the same sums; the
+            # ring's values only serve the ring's own normals, which are not kept
+            metric = (known[1][0][idx], known[1][1][inner])
+        else:
+            metric = _edge_metric(V[idx], El)
     out = np.zeros((len(idx), 3))
     prev_k = None
     for k in range(len(L)):
@@ -204,11 +214,13 @@ def _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allo
         if allow is None:
             # the full call subtracts the far side where opposite buckets are present (the
             # buckets of its own sums: the earlier call's away from the rows)
-            bk = facing_bucket(np.where(np.linalg.norm(S0, axis=1, keepdims=True) > 0, S0,
-                                        normals))
-            bk[idx] = facing_bucket(np.where(np.linalg.norm(Se, axis=1, keepdims=True) > 0, Se,
-                                             normals[idx]))
-            present = np.bincount(bk, minlength=6) > 0
+            out_rows = ~ext
+            So = S0[out_rows]
+            present = (np.bincount(facing_bucket(np.where(
+                np.linalg.norm(So, axis=1, keepdims=True) > 0, So, normals[out_rows])),
+                minlength=6) > 0) | (np.bincount(facing_bucket(np.where(
+                    np.linalg.norm(Se, axis=1, keepdims=True) > 0, Se, normals[idx])),
+                    minlength=6) > 0)
             if (present[0::2] & present[1::2]).any():
                 return None
         if check is not None:
@@ -228,15 +240,11 @@ def _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allo
 
 def _edge_metric(V, E):
     """Per vertex the inverse of sum over its edges of dx dx^T (regularised along the normal)."""
+    from stelaevis.relief import _kernels
+
     n = len(V)
     d = V[E[:, 1]] - V[E[:, 0]]
-    M = np.zeros((n, 3, 3))
-    for a in range(3):
-        for b in range(a, 3):
-            w = d[:, a] * d[:, b]
-            v = np.bincount(E[:, 0], weights=w, minlength=n) + np.bincount(E[:, 1], weights=w,
-                                                                           minlength=n)
-            M[:, a, b] = M[:, b, a] = v
+    M = _kernels.edge_moments(np.ascontiguousarray(E, dtype=np.int64), d, n)
     tr = np.trace(M, axis1=1, axis2=2)
     # along the normal the edges span nothing; a vertex without edges gets a zero gradient
     M += np.where(tr > 0, 1e-3 * tr, 1.0)[:, None, None] * np.eye(3)
@@ -260,12 +268,12 @@ def _support_shift(E, metric, Se, Sf, sigma):
 
 def _vertex_gradient(E, metric, f):
     """Least-squares gradient of a per-vertex field over each vertex's edges."""
+    from stelaevis.relief import _kernels
+
     Minv, d = metric
-    n = len(f)
-    df = f[E[:, 1]] - f[E[:, 0]]
-    r = np.stack([np.bincount(E[:, 0], weights=d[:, a] * df, minlength=n)
-                  + np.bincount(E[:, 1], weights=d[:, a] * df, minlength=n) for a in range(3)], 1)
-    return np.einsum("nij,nj->ni", Minv, r)
+    r = _kernels.edge_gradient_sums(np.ascontiguousarray(E, dtype=np.int64), d,
+                                    np.ascontiguousarray(f, dtype=np.float64), len(f))
+    return _kernels.apply_metric(Minv, r)
 
 
 def _recentre(E, metric, nB, shift):
@@ -279,17 +287,13 @@ def _recentre(E, metric, nB, shift):
     tilt is taken out (on a R 50 mm cylinder at 8 mm next to an excluded band: 5.0 -> 3.0
     degrees on average; taking ``J`` from the corrected normals again diverges).
     """
+    from stelaevis.relief import _kernels
+
     Minv, d = metric
-    n = len(nB)
-    dn = nB[E[:, 1]] - nB[E[:, 0]]
-    B = np.zeros((n, 3, 3))
-    for a in range(3):
-        for b in range(3):
-            w = dn[:, a] * d[:, b]
-            B[:, a, b] = np.bincount(E[:, 0], weights=w, minlength=n) + np.bincount(
-                E[:, 1], weights=w, minlength=n)
-    J = np.einsum("nij,njk->nik", B, Minv)
-    return normalise(nB - np.einsum("nij,nj->ni", J, shift))
+    B = _kernels.edge_jacobian_sums(np.ascontiguousarray(E, dtype=np.int64), d,
+                                    np.ascontiguousarray(nB, dtype=np.float64), len(nB))
+    return normalise(_kernels.recentred(B, Minv, np.ascontiguousarray(nB, dtype=np.float64),
+                                        np.ascontiguousarray(shift, dtype=np.float64)))
 
 
 def crease_split(V: np.ndarray, E: np.ndarray, normals: np.ndarray, areas: np.ndarray,

@@ -377,7 +377,8 @@ def _set_up_base(s: _Surface, o: _Options) -> _Base:
     buckets, allow, crease = crease_split(s.Vc, E, s.vn, areas, cs, o.crease_angle,
                                           ncache if cs == ladder[0] else {})
     Ei = E[~crease]
-    ncomp, comp = csgraph.connected_components(adjacency(Ei, n), directed=False)
+    ncomp, comp = csgraph.connected_components(s.W if not crease.any() else adjacency(Ei, n),
+                                               directed=False)
     patches = crease_patches(comp, ncomp, areas) if crease.any() else None
     vw = areas
     if crease.any():
@@ -852,7 +853,7 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side, rcache=Non
         sgn = 1.0 if side == "raised" else -1.0
         base = ~dilate(mask, s.W, 2)
         hr = h - base_residual(h, base, b.Ei, RESIDUAL_EDGES * s.ell, s.ell, solver=o.solver,
-                               cache=rcache)
+                               cache=rcache, W=Wg)
         strict = np.zeros(s.n, dtype=bool)
         post = []
         for idx in [np.arange(s.n)] if b.patches is None else b.patches:
@@ -998,7 +999,7 @@ def _final_mask(s: _Surface, b: _Base, o: _Options, fit: _Fit):
         base = ~dilate(mask, s.W, FINAL_RESIDUAL_RINGS)
         if base.any():
             h = h - base_residual(h, base, b.Ei, FINAL_RESIDUAL_EDGES * s.ell, s.ell,
-                                  solver=o.solver)
+                                  solver=o.solver, W=None if b.crease.any() else s.W)
     shift = 0.0
     if mask.any() and (~mask).any():
         h_before = h

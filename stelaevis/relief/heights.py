@@ -226,7 +226,7 @@ def rereference(h, comp, ncomp, base):
     return h
 
 
-def base_residual(h, base, E, length, ell, *, solver="auto", check=None, cache=None):
+def base_residual(h, base, E, length, ell, *, solver="auto", check=None, cache=None, W=None):
     """The base's own undulation left in the heights, smoothed at ``length`` (mm).
 
     A membrane fitted to the heights of the ``base`` vertices and stretched over the rest (the
@@ -243,9 +243,10 @@ def base_residual(h, base, E, length, ell, *, solver="auto", check=None, cache=N
     later call on the same edges and length (other heights, another base) starts from that
     solution and is preconditioned by that hierarchy (conjugate gradients on its own matrix,
     to the same tolerance): the membrane after a third base that moved a few heights.
+    ``W``: the adjacency of ``E`` (:func:`~stelaevis.relief._mesh.adjacency`) if known.
     """
     n = len(h)
-    W = adjacency(E, n)
+    W = adjacency(E, n) if W is None else W
     deg = np.asarray(W.sum(axis=1)).ravel()
     lam = float(deg.mean()) * ell ** 2 / (4.0 * length ** 2)
     wb = lam * base.astype(np.float64) + 1e-9 * lam
@@ -258,13 +259,17 @@ def base_residual(h, base, E, length, ell, *, solver="auto", check=None, cache=N
         from scipy.sparse.linalg import cg
 
         M = cache["amg"].aspreconditioner(cycle="V")
-        r, _ = cg(A, rhs, x0=cache["r"], rtol=1e-6, maxiter=500, M=M,
-                  callback=None if check is None else (lambda _x: check()))
+        # one BLAS thread, as the integration (relief._threads): 19 iterations on the 1 M
+        # vertex stela took 5.3 s CPU with the threaded BLAS, 2.8 s without, at load 3.5
+        with one_thread():
+            r, _ = cg(A, rhs, x0=cache["r"], rtol=1e-6, maxiter=500, M=M,
+                      callback=None if check is None else (lambda _x: check()))
         return np.asarray(r, dtype=np.float64)
     sc: dict = {}
     # warm start: on the base the membrane is close to the heights themselves
-    r = SOLVERS[solver](A, rhs, x0=np.asarray(h, dtype=np.float64), tol=1e-6, cache=sc,
-                        check=check, info={})
+    with one_thread():
+        r = SOLVERS[solver](A, rhs, x0=np.asarray(h, dtype=np.float64), tol=1e-6, cache=sc,
+                            check=check, info={})
     r = np.asarray(r, dtype=np.float64)
     if cache is not None and solver == "amg":
         cache.update(key=key, amg=sc["amg"], r=r)
