@@ -853,7 +853,7 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side, rcache=Non
         sgn = 1.0 if side == "raised" else -1.0
         base = ~dilate(mask, s.W, 2)
         hr = h - base_residual(h, base, b.Ei, RESIDUAL_EDGES * s.ell, s.ell, solver=o.solver,
-                               cache=rcache, W=Wg)
+                               cache=rcache, W=Wg, amg=b.scache.get("amg"))
         strict = np.zeros(s.n, dtype=bool)
         post = []
         for idx in [np.arange(s.n)] if b.patches is None else b.patches:
@@ -999,7 +999,8 @@ def _final_mask(s: _Surface, b: _Base, o: _Options, fit: _Fit):
         base = ~dilate(mask, s.W, FINAL_RESIDUAL_RINGS)
         if base.any():
             h = h - base_residual(h, base, b.Ei, FINAL_RESIDUAL_EDGES * s.ell, s.ell,
-                                  solver=o.solver, W=None if b.crease.any() else s.W)
+                                  solver=o.solver, W=None if b.crease.any() else s.W,
+                                  amg=b.scache.get("amg"))
     shift = 0.0
     if mask.any() and (~mask).any():
         h_before = h

@@ -83,6 +83,37 @@ def _amg_hierarchy(A):
     return ml
 
 
+def _rebased(ml, A):
+    """The hierarchy ``ml``'s transfers with the Galerkin operators of ``A``, or None.
+
+    ``A`` a matrix of the same size and sparsity as ``ml``'s finest (another diagonal on the
+    same graph: the membrane of :func:`base_residual` on the integration's edges). The
+    prolongators and restrictions are kept, the coarse operators ``R A P`` made again (0.1-0.3 s
+    CPU on 1 M vertices, a new set-up 2.5-3 s), the coarsest by a new sparse LU. None when the
+    sizes differ or pyamg lacks the calls.
+    """
+    A0 = ml.levels[0].A
+    if A0.shape != A.shape or A0.nnz != A.nnz:
+        return None
+    try:
+        import copy
+
+        from pyamg.multilevel import MultilevelSolver
+        from pyamg.relaxation.smoothing import change_smoothers
+    except ImportError:  # pragma: no cover - pyamg's layout of 5.x
+        return None
+    levels = [copy.copy(lvl) for lvl in ml.levels]
+    levels[0].A = A
+    for i in range(len(levels) - 1):
+        Ac = (levels[i].R @ levels[i].A @ levels[i].P).tocsr()
+        Ac.symmetry = "symmetric"
+        levels[i + 1].A = Ac
+    out = MultilevelSolver(levels, coarse_solver="splu")
+    change_smoothers(out, ("block_gauss_seidel", {"sweep": "symmetric"}),
+                     ("block_gauss_seidel", {"sweep": "symmetric"}))
+    return out
+
+
 def _solve_amg(A, b, *, x0, tol, cache, check, info):
     ml = cache.get("amg")
     if ml is None:
@@ -226,7 +257,8 @@ def rereference(h, comp, ncomp, base):
     return h
 
 
-def base_residual(h, base, E, length, ell, *, solver="auto", check=None, cache=None, W=None):
+def base_residual(h, base, E, length, ell, *, solver="auto", check=None, cache=None, W=None,
+                  amg=None):
     """The base's own undulation left in the heights, smoothed at ``length`` (mm).
 
     A membrane fitted to the heights of the ``base`` vertices and stretched over the rest (the
@@ -244,6 +276,11 @@ def base_residual(h, base, E, length, ell, *, solver="auto", check=None, cache=N
     solution and is preconditioned by that hierarchy (conjugate gradients on its own matrix,
     to the same tolerance): the membrane after a third base that moved a few heights.
     ``W``: the adjacency of ``E`` (:func:`~stelaevis.relief._mesh.adjacency`) if known.
+    ``amg`` (amg solver): a hierarchy of a matrix on the same edges (the integration's,
+    :func:`integrate_heights`' ``cache["amg"]``): its transfers serve with this matrix's own
+    coarse operators (:func:`_rebased`), no new set-up; on the 1 M vertex stela 8 iterations
+    instead of 7 with its own set-up (1.3 s vs 2.9 s CPU) and, after the third base, 8 instead
+    of the 19 preconditioned by the first membrane's hierarchy. The same tolerance (1e-6).
     """
     n = len(h)
     W = adjacency(E, n) if W is None else W
@@ -255,6 +292,16 @@ def base_residual(h, base, E, length, ell, *, solver="auto", check=None, cache=N
     if solver == "auto":
         solver = _auto_solver(n)
     key = (len(E), float(length))
+    ml = _rebased(amg, A) if amg is not None and solver == "amg" else None
+    if ml is not None:
+        x0 = cache["r"] if cache is not None and cache.get("key") == key else h
+        with one_thread():
+            r = ml.solve(rhs, x0=np.array(x0, dtype=np.float64), tol=1e-6, accel="cg",
+                         maxiter=500, callback=None if check is None else (lambda _x: check()))
+        r = np.asarray(r, dtype=np.float64)
+        if cache is not None:
+            cache.update(key=key, amg=ml, r=r)
+        return r
     if cache is not None and solver == "amg" and cache.get("key") == key:
         from scipy.sparse.linalg import cg
 
