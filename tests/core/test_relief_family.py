@@ -806,3 +806,41 @@ def test_third_base_consults_the_progress_and_cancels(monkeypatch):
     with pytest.raises(Cancelled):
         relief.extract_relief(m, progress=stop)
     assert len(seen) == k + 1 and len(span) == 3   # stopped inside the third base
+
+
+def test_base_residual_on_the_integrations_hierarchy():
+    """The membrane solved on the integration's AMG transfers (``amg=``) meets its tolerance.
+
+    Both solves stop at ``|A r - b| <= 1e-6 |b|``; so the two solutions differ by at most
+    ``2e-6 |b| / lambda_min(A)`` (checked, with lambda_min from the matrix).
+    """
+    from scipy import sparse
+    from scipy.sparse.linalg import eigsh
+
+    from stelaevis.relief._mesh import adjacency
+    from stelaevis.relief.heights import base_residual, integrate_heights
+
+    nx, ny, a = 240, 60, 0.5
+    E = _grid_edges(nx, ny)
+    X, Y = np.meshgrid(np.arange(nx) * a, np.arange(ny) * a, indexing="ij")
+    x, y = X.ravel(), Y.ravel()
+    V = np.c_[x, y, 0.2 * np.sin(x / 7.0)]
+    n = len(V)
+    nB = np.tile([0.0, 0.0, 1.0], (n, 1))
+    cache: dict = {}
+    integrate_heights(V, E, nB, np.full(n, a * a), solver="amg", cache=cache)
+    hole = np.hypot(x - 60.0, y - 15.0) < 8.0
+    rng = np.random.default_rng(0)
+    h = np.where(hole, -2.0, 0.7) + np.sin(x / 3.0) + 0.05 * rng.normal(size=n)
+    for L in (1.0, 0.25):
+        own = base_residual(h, ~hole, E, L, a, solver="amg")
+        reb = base_residual(h, ~hole, E, L, a, solver="amg", amg=cache["amg"])
+        W = adjacency(E, n)
+        deg = np.asarray(W.sum(axis=1)).ravel()
+        lam = float(deg.mean()) * a ** 2 / (4.0 * L ** 2)
+        wb = lam * (~hole).astype(float) + 1e-9 * lam
+        A = (sparse.diags(deg + wb) - W).tocsr()
+        b = wb * h
+        assert np.linalg.norm(A @ reb - b) <= 1e-6 * np.linalg.norm(b)
+        lmin = float(eigsh(A, k=1, sigma=0, which="LM", return_eigenvectors=False)[0])
+        assert np.linalg.norm(reb - own) <= 2e-6 * np.linalg.norm(b) / lmin

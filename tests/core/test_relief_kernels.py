@@ -145,3 +145,52 @@ def test_compiled_border_distance_equals_the_kd_tree(monkeypatch, upto):
     assert 0 < fin.sum() < len(V)
     np.testing.assert_array_equal(np.isfinite(out["compiled"]), fin)
     np.testing.assert_allclose(out["compiled"][fin], out["kd"][fin], rtol=0, atol=1e-9)
+
+
+def test_edge_sums_equal_the_bincounts():
+    """The per-vertex sums over edges (support shift, recentring) equal the bincount formulas.
+
+    The kernels add each end's terms in edge order, as ``np.bincount`` does, so the sums agree
+    to the rounding of the final additions: 4 ulps of the sum of the terms' magnitudes.
+    """
+    from stelaevis.relief import _kernels
+
+    rng = np.random.default_rng(3)
+    n = 500
+    V = rng.normal(size=(n, 3))
+    E = np.unique(np.sort(rng.integers(0, n, size=(3000, 2)), axis=1), axis=0)
+    E = E[E[:, 0] != E[:, 1]]
+    d = V[E[:, 1]] - V[E[:, 0]]
+    f = rng.normal(size=n)
+    nB = rng.normal(size=(n, 3))
+    eps = 4 * np.finfo(float).eps
+
+    def bc(w):
+        return np.bincount(E[:, 0], weights=w, minlength=n) + np.bincount(E[:, 1], weights=w,
+                                                                           minlength=n)
+
+    def babs(w):
+        return bc(np.abs(w))
+
+    M = _kernels.edge_moments(E, d, n)
+    df = f[E[:, 1]] - f[E[:, 0]]
+    r = _kernels.edge_gradient_sums(E, d, f, n)
+    dn = nB[E[:, 1]] - nB[E[:, 0]]
+    B = _kernels.edge_jacobian_sums(E, d, nB, n)
+    for a in range(3):
+        assert np.all(np.abs(r[:, a] - bc(d[:, a] * df)) <= eps * babs(d[:, a] * df))
+        for b in range(3):
+            w = d[:, a] * d[:, b]
+            assert np.all(np.abs(M[:, a, b] - bc(w)) <= eps * babs(w))
+            w = dn[:, a] * d[:, b]
+            assert np.all(np.abs(B[:, a, b] - bc(w)) <= eps * babs(w))
+    # the products with the metric: einsum's
+    Minv = np.linalg.inv(M + np.eye(3))
+    g = _kernels.apply_metric(Minv, r)
+    ref = np.einsum("nij,nj->ni", Minv, r)
+    assert np.all(np.abs(g - ref) <= eps * np.einsum("nij,nj->ni", np.abs(Minv), np.abs(r)))
+    shift = rng.normal(size=(n, 3))
+    J = np.einsum("nij,njk->nik", B, Minv)
+    ref = nB - np.einsum("nij,nj->ni", J, shift)
+    mag = np.abs(nB) + np.einsum("nij,njk,nk->ni", np.abs(B), np.abs(Minv), np.abs(shift))
+    assert np.all(np.abs(_kernels.recentred(B, Minv, nB, shift) - ref) <= 2 * eps * mag)
