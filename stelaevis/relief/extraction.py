@@ -668,8 +668,9 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
 #: (:func:`_grown_beyond`; issue 14, stela_wavy with holes: IoU 0.857 -> 0.927, height error
 #: 0.170 -> 0.146 mm). Its cost: on the 1 M vertex stela (``bench/relief_family.py --big``) the
 #: parts to leave out lie all over the 1.2 x 1.6 m face and the third base's reach covers 71 %
-#: of the vertices, so even computed near them only it costs about 13 s CPU more;
-#: ``third_pass=False`` saves it (see docs/relief.md). It runs only when one connected part of
+#: of the vertices, so even computed near them only it costs about 13 s CPU more (0.3.3; less
+#: since its local normals and the membranes got cheaper); ``third_pass=False`` saves it (see
+#: docs/relief.md). It runs only when one connected part of
 #: that relief outside pass 2's exclusion has at least this share of the kernel's support
 #: (``2 pi sigma_B^2``, :func:`_grown_beyond`)
 GROWN_WEIGHT = 1.0 / 16.0
