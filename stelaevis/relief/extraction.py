@@ -377,7 +377,8 @@ def _set_up_base(s: _Surface, o: _Options) -> _Base:
     buckets, allow, crease = crease_split(s.Vc, E, s.vn, areas, cs, o.crease_angle,
                                           ncache if cs == ladder[0] else {})
     Ei = E[~crease]
-    ncomp, comp = csgraph.connected_components(adjacency(Ei, n), directed=False)
+    ncomp, comp = csgraph.connected_components(s.W if not crease.any() else adjacency(Ei, n),
+                                               directed=False)
     patches = crease_patches(comp, ncomp, areas) if crease.any() else None
     vw = areas
     if crease.any():
@@ -667,8 +668,9 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
 #: (:func:`_grown_beyond`; issue 14, stela_wavy with holes: IoU 0.857 -> 0.927, height error
 #: 0.170 -> 0.146 mm). Its cost: on the 1 M vertex stela (``bench/relief_family.py --big``) the
 #: parts to leave out lie all over the 1.2 x 1.6 m face and the third base's reach covers 71 %
-#: of the vertices, so even computed near them only it costs about 13 s CPU more;
-#: ``third_pass=False`` saves it (see docs/relief.md). It runs only when one connected part of
+#: of the vertices, so even computed near them only it costs about 13 s CPU more (0.3.3; less
+#: since its local normals and the membranes got cheaper); ``third_pass=False`` saves it (see
+#: docs/relief.md). It runs only when one connected part of
 #: that relief outside pass 2's exclusion has at least this share of the kernel's support
 #: (``2 pi sigma_B^2``, :func:`_grown_beyond`)
 GROWN_WEIGHT = 1.0 / 16.0
@@ -852,7 +854,7 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side, rcache=Non
         sgn = 1.0 if side == "raised" else -1.0
         base = ~dilate(mask, s.W, 2)
         hr = h - base_residual(h, base, b.Ei, RESIDUAL_EDGES * s.ell, s.ell, solver=o.solver,
-                               cache=rcache)
+                               cache=rcache, W=Wg, amg=b.scache.get("amg"))
         strict = np.zeros(s.n, dtype=bool)
         post = []
         for idx in [np.arange(s.n)] if b.patches is None else b.patches:
@@ -998,7 +1000,8 @@ def _final_mask(s: _Surface, b: _Base, o: _Options, fit: _Fit):
         base = ~dilate(mask, s.W, FINAL_RESIDUAL_RINGS)
         if base.any():
             h = h - base_residual(h, base, b.Ei, FINAL_RESIDUAL_EDGES * s.ell, s.ell,
-                                  solver=o.solver)
+                                  solver=o.solver, W=None if b.crease.any() else s.W,
+                                  amg=b.scache.get("amg"))
     shift = 0.0
     if mask.any() and (~mask).any():
         h_before = h
