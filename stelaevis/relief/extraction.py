@@ -644,14 +644,33 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
     if by_noise and o.two_pass and fit.passes == 1:
         fit, seeds = _noise_pass(s, b, o, fit, mask, seeds, side, prog)
         h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side)
-    elif o.third_pass and o.two_pass and fit.passes == 2 and (
-            wide := _grown_beyond(s, b, o, mask)) is not None:
-        fit2, third = _third_base(s, b, o, fit, wide, _CheckOnly(prog))
-        if fit2.mask is not None and fit2.mask.any() and fit2.kind == side:
-            fit, regrown = replace(fit2, kind=kind), True
-            h, mask, hinfo, seeds = _grow(s, b, o, fit, fit2.mask, side, rcache)
-        else:
-            third["kept"] = "pass 2 (the third base found no relief of this kind)"
+    elif o.third_pass and o.two_pass and fit.passes == 2:
+        wide = _grown_beyond(s, b, o, mask)
+        flat, up, plateau = (_plateau_regions(s, b, o, fit, mask, side, _CheckOnly(prog))
+                             if PLATEAU_TEST else (None, None, {"ran": False}))
+        rescaled = None
+        if flat is not None:
+            wide = flat if wide is None else wide | flat
+        if up is not None:
+            # the plateaus' base at their own scale (within the ladder)
+            sc = np.minimum(np.maximum(b.scales, b.scales * up), b.ladder[0])
+            rescaled = sc != b.scales
+            b.scales = sc
+        if wide is not None:
+            fit2, third = _third_base(s, b, o, fit, wide, _CheckOnly(prog), rescaled)
+            sgn = 1.0 if side == "raised" else -1.0
+            seeds2 = fit2.mask if fit2.kind == side else None
+            if flat is not None:
+                # the plateaus seed the growth (beyond the loose level: hysteresis_split keeps
+                # only the seeds that pass it)
+                on = flat & (sgn * fit2.h > 0)
+                seeds2 = on if seeds2 is None else seeds2 | on
+            if seeds2 is not None and seeds2.any():
+                fit, regrown = replace(fit2, kind=kind, mask=seeds2), True
+                h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds2, side, rcache)
+            else:
+                third["kept"] = "pass 2 (the third base found no relief of this kind)"
+        hinfo["plateaus"] = plateau
     hinfo["grown_relief_excluded"] = regrown
     hinfo["third_base"] = third
     gm = dict(fit.gm)
@@ -744,6 +763,148 @@ def _grown_beyond(s: _Surface, b: _Base, o: _Options, grown):
     return wide
 
 
+#: wide shallow plateaus next to nothing found (issue 14, stela_wide's 1.0-1.1 mm flat areas 40 mm
+#: wide at sigma_B = 58 mm): the candidates that keep their height at larger base scales are
+#: left out of the third base and seed the final growth (:func:`_plateau_regions`)
+PLATEAU_TEST = True
+#: candidates: connected pass-2 heights beyond this many base scatters on the relief's side,
+#: outside the grown relief (dilated by 2 rings)
+PLATEAU_CAND_K = 2.0
+#: ... of at least this share of the kernel's support 2 pi sigma_B^2
+PLATEAU_AREA = 1.0 / 64.0
+#: the larger base scales of the test, in sigma_B
+PLATEAU_SCALES = (2.0, 4.0)
+#: the candidates are also sought in the heights over these larger bases (pass 2's exclusion)
+PLATEAU_SEARCH = (2.0,)
+#: a plateau: its median height at each larger scale within this factor of the one before
+PLATEAU_TOL = 1.1
+#: ... and, left out of the base at sigma_B, beyond this many base scatters
+PLATEAU_K = 2.5
+
+
+def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, cache: dict, x0,
+                     prog):
+    """The heights with ``excl`` left out of a base of ``k`` times the scales (pass 2's steps).
+
+    The ladder and every vertex's scale times ``k`` (its limits by borders and curvature too:
+    the question is whether the base's scale decides the height), the normals recentred as in
+    pass 2, integrated from ``x0`` and referenced to the base outside ``excl`` and to its local
+    level at ``k sigma_B``.
+    """
+    ladder = [sc * k for sc in b.ladder]
+    nB = base_normals(s.Vc, s.vn, b.vw, b.scales * k, ladder, exclude=excl, cache=cache,
+                      check=prog.check, recentre=b.Ei if RECENTRE else None, **b.bkw)
+    h, _ = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=x0, solver=o.solver, cache=b.scache,
+                             check=prog.check)
+    h = rereference(h, b.comp, b.ncomp, ~excl)
+    if o.local_reference:
+        h = local_rereference(s.Vc, nB, h, s.areas, ~excl, k * o.base_scale, cache, **b.bkw)
+    return h
+
+
+def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side, prog):
+    """Wide shallow relief that no seed reached: the candidates whose height is the base's choice.
+
+    A flat-bottomed carving as wide as the base scale (1.0-1.1 mm deep, 40 mm wide at
+    sigma_B = 58 mm on stela_wide) stays in pass 2's base when pass 1 missed it, and reads at
+    0.6 of its depth, under any seed level on a rough stone. The candidates: the connected
+    parts of pass 2's heights beyond :data:`PLATEAU_CAND_K` base scatters on the relief's side
+    outside the grown relief (dilated by 2 rings; on a block, the face of most area), of at
+    least :data:`PLATEAU_AREA` of the kernel's support ``2 pi sigma_B^2``. They are left out
+    of the base (dilated as pass 2's exclusion) at sigma_B and at :data:`PLATEAU_SCALES` times
+    every scale: a carving's height reaches its depth and stays there as the scale grows (a
+    plateau), while a dip of the base's own undulation or curvature changes with the scale
+    that defines the base. A candidate is kept when its median height left out at sigma_B is
+    beyond :data:`PLATEAU_K` scatters and each larger scale's is within a factor
+    :data:`PLATEAU_TOL` of the one before.
+
+    Returns ``(mask or None, record)``; the record (``relief_info["hysteresis"]["plateaus"]``)
+    holds the candidates' areas (mm²), their median heights in scatters per scale and which
+    were kept.
+    """
+    sgn = 1.0 if side == "raised" else -1.0
+    h = fit.h
+    base = ~dilate(grown, s.W, 2)
+    face = np.ones(s.n, dtype=bool)
+    if b.patches is not None:
+        face = np.zeros(s.n, dtype=bool)
+        face[b.patches[_largest(b.patches, s.areas)]] = True
+    sb = base_scatter(h[face], (base & face)[face])
+    rec: dict = {"ran": True, "candidates": 0, "kept": 0}
+    if sb <= 0 or b.pass2 is None:
+        return None, None, rec
+    cand = sgn * h > PLATEAU_CAND_K * sb
+    for k in PLATEAU_SEARCH:
+        # the candidates as a larger base sees them too (next to a hole the adaptive scale
+        # falls to d/2 and pass 2's base follows a wide carving's floor)
+        hk = _plateau_heights(s, b, o, b.pass2["exclude"], k, {}, h, prog)
+        cand |= sgn * hk > PLATEAU_CAND_K * base_scatter(hk[face], (base & face)[face])
+    cand &= base & face
+    idx = np.flatnonzero(cand)
+    if not len(idx):
+        return None, None, rec
+    nl, lab = csgraph.connected_components(s.W[idx][:, idx], directed=False)
+    area = np.bincount(lab, weights=s.areas[idx], minlength=nl)
+    big = np.flatnonzero(area >= PLATEAU_AREA * 2.0 * np.pi * o.base_scale ** 2)
+    rec["candidates"] = int(len(big))
+    if not len(big):
+        return None, None, rec
+    on = np.zeros(s.n, dtype=bool)
+    keep_lab = np.zeros(nl, dtype=bool)
+    keep_lab[big] = True
+    on[idx[keep_lab[lab]]] = True
+    excl = b.pass2["exclude"] | dilate(on, s.W, _exclusion_rings(s, o))
+    meds = []
+    for k in (1.0,) + tuple(PLATEAU_SCALES):
+        hk = _plateau_heights(s, b, o, excl, k, b.ncache if k == 1.0 else {}, h, prog)
+        med = np.zeros(nl)
+        sel = keep_lab[lab]
+        # medians per candidate
+        order = np.lexsort((sgn * hk[idx[sel]], lab[sel]))
+        labs, vals = lab[sel][order], (sgn * hk[idx[sel]])[order]
+        starts = np.searchsorted(labs, big)
+        ends = np.searchsorted(labs, big, side="right")
+        for c, a0, a1 in zip(big, starts, ends, strict=True):
+            med[c] = float(np.median(vals[a0:a1]))
+        meds.append(med[big] / sb)
+    M = np.array(meds)
+    ks = np.array((1.0,) + tuple(PLATEAU_SCALES))
+    # the plateau's scale: the smallest scale from which the height holds at the next one
+    held = (M[:-1] > 0) & (np.abs(np.log(np.maximum(M[1:], 1e-300) / np.maximum(M[:-1], 1e-300)))
+                           <= np.log(PLATEAU_TOL))
+    # from the plateau's scale on, the height holds at every larger one (it stops deepening)
+    tail = np.flip(np.logical_and.accumulate(np.flip(held, axis=0), axis=0), axis=0)
+    first = np.where(tail.any(axis=0), np.argmax(tail, axis=0), -1)
+    ok = first >= 0
+    at = np.where(ok, M[np.maximum(first, 0), np.arange(len(big))], 0.0)
+    ok &= at > PLATEAU_K
+    factor = np.where(ok, ks[np.maximum(first, 0)], 1.0)
+    rec.update(kept=int(ok.sum()), area_mm2=[float(a) for a in area[big]],
+               heights_in_scatters=[[float(x) for x in col] for col in M.T],
+               scales=[float(k) for k in ks], kept_candidates=[bool(x) for x in ok],
+               plateau_scale=[float(f) if k else None for f, k in zip(factor, ok, strict=True)],
+               scatter_mm=float(sb))
+    if not ok.any():
+        return None, None, rec
+    fl = np.ones(nl)
+    fl[big] = factor
+    keep_lab[:] = False
+    keep_lab[big[ok]] = True
+    out = np.zeros(s.n, dtype=bool)
+    out[idx[keep_lab[lab]]] = True
+    # each kept plateau's base at its own scale, over it and pass 2's exclusion margin
+    up = np.ones(s.n)
+    rings = _exclusion_rings(s, o)
+    for f in np.unique(factor[ok]):
+        if f > 1.0:
+            lab_f = np.zeros(nl, dtype=bool)
+            lab_f[big[ok & (factor == f)]] = True
+            m = np.zeros(s.n, dtype=bool)
+            m[idx[lab_f[lab]]] = True
+            up[dilate(m, s.W, rings)] = np.maximum(up[dilate(m, s.W, rings)], f)
+    return out, (up if (up > 1.0).any() else None), rec
+
+
 #: the third base leaves out all of the grown relief of found carvings (True), or only its
 #: parts beyond pass 2's exclusion that weigh :data:`GROWN_WEIGHT` (False: the rims the growth
 #: adds around every carving tilt the normals less than the base's noise, and leaving them
@@ -754,7 +915,7 @@ THIRD_ALL_GROWN = False
 THIRD_LOCAL = True
 
 
-def _third_base(s: _Surface, b: _Base, o: _Options, fit: _Fit, wide, prog):
+def _third_base(s: _Surface, b: _Base, o: _Options, fit: _Fit, wide, prog, rescaled=None):
     """Pass 2 again with ``wide`` left out of the base normals too, computed near it only.
 
     Pass 2 left ``excl2``, its relief of pass 1 dilated by ``r = max(2 l, sigma_B / 4)``,
@@ -782,6 +943,10 @@ def _third_base(s: _Surface, b: _Base, o: _Options, fit: _Fit, wide, prog):
     changed = excl & ~ex2
     Er = b.Ei if RECENTRE else None
     rows = normals_reach(changed, b.ladder, b.scales, b.ncache, Er)
+    if rescaled is not None:
+        # vertices whose own scale changed (a plateau's, :func:`_plateau_regions`), and one
+        # ring (the support's shift and the normals' derivative)
+        rows = rows | dilate(rescaled, s.W, 1)
     nB = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl, cache=b.ncache,
                       check=prog.check, recentre=Er, rows=rows, prev=fit.nB, **b.bkw)
     h, sinfo = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=b.pass2["h"], solver=o.solver,
