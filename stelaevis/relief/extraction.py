@@ -184,6 +184,8 @@ class _Base:
     scache: dict
     #: the relief mask of pass 1 (each face's own detection), once found
     first: np.ndarray | None = None
+    #: the scale the base's curvature allows at each vertex, R_B / 3 (pass 1; None: not adaptive)
+    curvature_cap: np.ndarray | None = None
     #: pass 2's exclusion and its integrated heights (before any re-reference), for a third
     #: base computed near what it adds only (:func:`_third_base`); None once a block's
     #: creases moved (:func:`_claim_across_creases`)
@@ -408,7 +410,8 @@ def _pass1_normals(s: _Surface, b: _Base, o: _Options, check) -> np.ndarray:
                       **b.bkw)
     if o.adaptive and len(b.ladder) > 1:
         kB = base_curvature(s.Vc, b.Ei, nB, s.n)
-        b.scales = np.minimum(b.scales, 1.0 / (3.0 * np.maximum(kB, 1e-12)))
+        b.curvature_cap = 1.0 / (3.0 * np.maximum(kB, 1e-12))
+        b.scales = np.minimum(b.scales, b.curvature_cap)
         if b.crease.any():
             b.scales = np.maximum(b.scales, b.floor)
         if not o.two_pass:
@@ -845,8 +848,13 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
         return None, None, rec
     nl, lab = csgraph.connected_components(s.W[idx][:, idx], directed=False)
     area = np.bincount(lab, weights=s.areas[idx], minlength=nl)
-    big = np.flatnonzero(area >= PLATEAU_AREA * 2.0 * np.pi * o.base_scale ** 2)
-    rec["candidates"] = int(len(big))
+    big = area >= PLATEAU_AREA * 2.0 * np.pi * o.base_scale ** 2
+    rec["candidates"] = int(big.sum())
+    scale_med = np.zeros(nl)
+    for c in np.flatnonzero(big):
+        scale_med[c] = np.median(b.scales[idx[lab == c]])
+    big = np.flatnonzero(big)
+    rec["testable"] = int(len(big))
     if not len(big):
         return None, None, rec
     on = np.zeros(s.n, dtype=bool)
@@ -879,6 +887,11 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
     at = np.where(ok, M[np.maximum(first, 0), np.arange(len(big))], 0.0)
     ok &= at > PLATEAU_K
     factor = np.where(ok, ks[np.maximum(first, 0)], 1.0)
+    # the plateau's scale must be one the base may take there: at most sigma_B (a vertex whose
+    # scale a border or a hole lowered, d / 2). A height that holds only at scales beyond
+    # sigma_B is the base's own undulation at those scales (the scale-space's choice)
+    ok &= factor * scale_med[big] <= b.ladder[0] * (1.0 + 1e-9)
+    factor = np.where(ok, factor, 1.0)
     rec.update(kept=int(ok.sum()), area_mm2=[float(a) for a in area[big]],
                heights_in_scatters=[[float(x) for x in col] for col in M.T],
                scales=[float(k) for k in ks], kept_candidates=[bool(x) for x in ok],
