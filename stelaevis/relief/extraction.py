@@ -783,6 +783,10 @@ PLATEAU_SEARCH = (2.0,)
 PLATEAU_TOL = 1.1
 #: ... and, left out of the base at sigma_B, beyond this many base scatters
 PLATEAU_K = 2.5
+#: a candidate's vertices: enough for its median height to decide the test, the median's
+#: sampling error (1.2533 s_b / sqrt(n) for a normal scatter) at most half the tolerance's
+#: width at the least height kept, (PLATEAU_TOL - 1) PLATEAU_K / 2: n >= 101
+PLATEAU_MIN_COUNT = int(np.ceil((2.0 * 1.2533 / ((PLATEAU_TOL - 1.0) * PLATEAU_K)) ** 2))
 
 
 def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, cache: dict, x0,
@@ -848,11 +852,19 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
         return None, None, rec
     nl, lab = csgraph.connected_components(s.W[idx][:, idx], directed=False)
     area = np.bincount(lab, weights=s.areas[idx], minlength=nl)
-    big = area >= PLATEAU_AREA * 2.0 * np.pi * o.base_scale ** 2
+    count = np.bincount(lab, minlength=nl)
+    big = (area >= PLATEAU_AREA * 2.0 * np.pi * o.base_scale ** 2) & (count >= PLATEAU_MIN_COUNT)
     rec["candidates"] = int(big.sum())
     scale_med = np.zeros(nl)
+    room = np.full(nl, np.inf)
     for c in np.flatnonzero(big):
-        scale_med[c] = np.median(b.scales[idx[lab == c]])
+        rows = idx[lab == c]
+        scale_med[c] = np.median(b.scales[rows])
+        if b.curvature_cap is not None:
+            room[c] = np.median(b.curvature_cap[rows] / np.maximum(b.scales[rows], 1e-300))
+    # the larger bases only where the base's curvature allows them (sigma <= R_B / 3, the rule
+    # of pass 1): on a rounded stone every dip deepens as the base cuts the curve
+    big &= room >= max(PLATEAU_SCALES)
     big = np.flatnonzero(big)
     rec["testable"] = int(len(big))
     if not len(big):
