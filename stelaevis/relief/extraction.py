@@ -670,7 +670,8 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
                 seeds2 = on if seeds2 is None else seeds2 | on
             if seeds2 is not None and seeds2.any():
                 fit, regrown = replace(fit2, kind=kind, mask=seeds2), True
-                h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds2, side, rcache)
+                h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds2, side, rcache,
+                                              plateaus=flat)
             else:
                 third["kept"] = "pass 2 (the third base found no relief of this kind)"
         hinfo["plateaus"] = plateau
@@ -783,6 +784,11 @@ PLATEAU_SEARCH = (2.0,)
 PLATEAU_TOL = 1.1
 #: ... and, left out of the base at sigma_B, beyond this many base scatters
 PLATEAU_K = 2.5
+#: after the base residual a region seeded by plateaus alone keeps its seeds (beyond 6 s_b)
+#: only when they cover this share of it (:func:`_seeded_regions`): measured on the family,
+#: stela_wide's kept elements 0.17-0.86, a roughness dip of stela_flat (0.05 mm rms) kept by
+#: the test 0.07
+PLATEAU_SEED_SHARE = 0.125
 #: a candidate's vertices: enough for its median height to decide the test, the median's
 #: sampling error (1.2533 s_b / sqrt(n) for a normal scatter) at most half the tolerance's
 #: width at the least height kept, (PLATEAU_TOL - 1) PLATEAU_K / 2: n >= 101
@@ -1004,7 +1010,8 @@ SEED_AREA = True
 WALL_EXTENSION = True
 
 
-def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side, rcache=None):
+def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side, rcache=None,
+          plateaus=None):
     """Seeds grown by hysteresis, over a base level taken without the relief.
 
     1. growth into the vertices beyond ``3 s_b`` (:func:`hysteresis_split`);
@@ -1020,6 +1027,10 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side, rcache=Non
        (:func:`trim_to_fraction`);
     5. each noise-limited region's outline carried one ring down its own wall
        (:func:`extend_walls`, recorded as ``info["wall_extension"]``).
+
+    ``plateaus`` (bool, N): seeds kept by the plateau test (:func:`_plateau_regions`); a
+    region seeded by them alone keeps its seeds after the base residual only where those
+    cover :data:`PLATEAU_SEED_SHARE` of its area.
 
     ``rcache`` (a dict) keeps the membrane's solver and solution for a later growth on the
     same surface (after the third base, :func:`_third_base`): that membrane starts from this
@@ -1057,8 +1068,9 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side, rcache=Non
         new_seeds = mask & strict
         dropped = 0
         if SEED_AREA:
-            new_seeds, dropped = _seeded_regions(mask, new_seeds, Wg, s.areas,
-                                                 max(o.min_area, 3.0 * float(s.areas.mean())))
+            new_seeds, dropped = _seeded_regions(
+                mask, new_seeds, Wg, s.areas, max(o.min_area, 3.0 * float(s.areas.mean())),
+                weak=None if plateaus is None else (seeds & ~plateaus, PLATEAU_SEED_SHARE))
         if new_seeds.any():
             # (else no seed stands out of the new scatter: the relief found so far is kept)
             pre = hinfo["detection_limit_mm"]
@@ -1078,8 +1090,12 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side, rcache=Non
     return h, mask, hinfo, seeds
 
 
-def _seeded_regions(mask, seeds, W, areas, need):
+def _seeded_regions(mask, seeds, W, areas, need, weak=None):
     """The seeds of the regions of ``mask`` whose seeds cover at least ``need`` (mm²) in all.
+
+    ``weak = (strong, share)``: a region holding no vertex of ``strong`` (the mixture's seeds:
+    a region seeded by the plateau test alone) keeps its seeds only when they also cover
+    ``share`` of its area.
 
     Returns ``(seeds, number of regions whose seeds were dropped)``.
 
@@ -1093,9 +1109,14 @@ def _seeded_regions(mask, seeds, W, areas, need):
         return seeds, 0
     nl, lab = csgraph.connected_components(W[idx][:, idx], directed=False)
     got = np.bincount(lab, weights=areas[idx] * seeds[idx], minlength=nl)
+    ok = got >= need
+    if weak is not None:
+        strong, share = weak
+        held = np.bincount(lab, weights=strong[idx].astype(np.float64), minlength=nl) > 0
+        ok &= held | (got >= share * np.bincount(lab, weights=areas[idx], minlength=nl))
     out = np.zeros(len(mask), dtype=bool)
-    out[idx] = seeds[idx] & (got[lab] >= need)
-    return out, int(((got > 0) & (got < need)).sum())
+    out[idx] = seeds[idx] & ok[lab]
+    return out, int(((got > 0) & ~ok).sum())
 
 
 def _noise_pass(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, seeds, side, prog):

@@ -806,3 +806,94 @@ def test_third_base_consults_the_progress_and_cancels(monkeypatch):
     with pytest.raises(Cancelled):
         relief.extract_relief(m, progress=stop)
     assert len(seen) == k + 1 and len(span) == 3   # stopped inside the third base
+
+
+def _rough_plane_with(feature, seed=1, rms=0.2):
+    """A 240 x 240 mm plane at 1.5 mm with a rough surface (16 plane waves of 8-30 mm, rms
+    ``rms``) and 0.05 mm noise, a deep groove at x = -80 (3 mm, 8 mm wide: the mixture's relief)
+    and ``feature(x, y)`` (mm, added) around (30, 0)."""
+    rng = np.random.default_rng(seed)
+    nw = 16
+    lam, th, ph = rng.uniform(8.0, 30.0, nw), rng.uniform(0, np.pi, nw), rng.uniform(0, 2 * np.pi,
+                                                                                      nw)
+    amp = np.sqrt(2.0 / nw) * rms
+
+    def fn(x, y):
+        z = -3.0 * np.clip(1 - np.abs(x + 80) / 4.0, 0, None) ** 0.5 * (np.abs(y) < 80)
+        for lk, tk, pk in zip(lam, th, ph, strict=True):
+            z = z + amp * np.sin(2 * np.pi / lk * (x * np.cos(tk) + y * np.sin(tk)) + pk)
+        return z + feature(x, y)
+
+    return synthetic.height_field(fn, (240.0, 240.0), 1.5, noise=0.05, seed=seed)
+
+
+def test_wide_flat_plateau_found_at_full_depth_analytic(monkeypatch):
+    """A flat-bottomed square 60 x 60 mm, 1 mm deep (3 mm walls), on a rough plane (0.2 mm rms,
+    8-30 mm wavelengths) at a base scale of 30 mm: pass 2's base follows its floor (nothing of it
+    in pass 1), it reads at about half its depth, under the seed level 6 s_b (1.2-1.3 mm here):
+    without the plateau test nothing of it is found and its reported height is the base's (0).
+    With it (the default) the square is the one candidate kept, at the base scale itself (its
+    height left out of the base holds at 2 and 4 sigma_B), and it is found at full depth: its
+    floor's median height within 0.15 mm (the issue's height target) of -1 mm. Measured
+    2026-12-18 (seeds 1 and 2): without, found 0.00, median 0.002 / 0.003 mm; with, found 1.00,
+    median -1.049 / -1.027 mm, 4.6 / 4.5 scatters at every scale."""
+    from stelaevis.relief import extraction as X
+
+    d, half = 1.0, 30.0
+    m = _rough_plane_with(lambda x, y: -d * np.clip(
+        -np.maximum(np.abs(x - 30) - half, np.abs(y) - half) / 3.0 + 0.5, 0, 1))
+    P = np.asarray(m.points)
+    floor = (np.abs(P[:, 0] - 30) < half - 3) & (np.abs(P[:, 1]) < half - 3)
+    far = ((np.abs(P[:, 0] - 30) > half + 10) | (np.abs(P[:, 1]) > half + 10)) & (
+        np.abs(P[:, 0] + 80) > 10)
+    res = {}
+    for on in (False, True):
+        monkeypatch.setattr(X, "PLATEAU_TEST", on)
+        out = relief.extract_relief(m, base_scale=30.0)
+        mask = np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)
+        h = np.asarray(out.point_data[N.RELIEF_HEIGHT])
+        res[on] = (mask, h, relief.relief_info(out)["hysteresis"])
+        assert not mask[far].any()                      # nothing else, either way
+        assert mask[np.abs(P[:, 0] + 80) < 1].mean() > 0.5   # the groove, either way
+    mask, h, info = res[False]
+    assert mask[floor].mean() < 0.05
+    assert abs(np.median(h[floor])) < 0.5 * d           # too shallow: the base followed it
+    mask, h, info = res[True]
+    pl = info["plateaus"]
+    assert pl["kept"] == 1 and pl["plateau_scale"].count(1.0) == 1
+    kept = [hs for hs, k in zip(pl["heights_in_scatters"], pl["kept_candidates"], strict=True)
+            if k][0]
+    assert max(kept) / min(kept) <= X.PLATEAU_TOL
+    assert mask[floor].mean() > 0.95
+    assert np.median(h[floor]) == pytest.approx(-d, abs=0.15)
+
+
+def test_smooth_basin_is_not_a_plateau_analytic():
+    """A smooth Gaussian basin (sigma 40 mm, 1.5 mm deep) on the same rough plane is a candidate
+    of the plateau test but keeps deepening as the base scale grows (left out of the base at
+    30 mm its median reads 2.4 / 3.9 / 4.4 scatters at 1 / 2 / 4 sigma_B; measured 2026-12-18),
+    as the base's own undulation does: it is not kept, and no relief is reported on it."""
+    m = _rough_plane_with(lambda x, y: -1.5 * np.exp(-((x - 30) ** 2 + y ** 2) / (2 * 40.0 ** 2)))
+    out = relief.extract_relief(m, base_scale=30.0)
+    pl = relief.relief_info(out)["hysteresis"]["plateaus"]
+    assert pl["testable"] >= 1 and pl["kept"] == 0
+    H = np.array(pl["heights_in_scatters"])
+    assert (H[:, 1] / H[:, 0] > 1.1).any() or (H[:, 2] / H[:, 1] > 1.1).any()
+    P = np.asarray(out.points)
+    mask = np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)
+    assert not mask[np.abs(P[:, 0] + 80) > 10].any()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", ["open", "holes"])
+def test_wide_weathered_stela_with_defaults(variant):
+    """stela_wide (0.4 mm roughness correlated up to 50 mm, flat areas and bands 20-40 mm wide,
+    1-5 mm deep) with the defaults: IoU >= 0.85 (issue 14). Two of its elements, flat areas
+    1.0 and 1.1 mm deep, were never found (0.795 / 0.795 on open / holes) until the plateau
+    test kept them; measured 2026-12-18: 0.908 / 0.865."""
+    m = family.build("stela_wide", variant)
+    out = relief.extract_relief(m)
+    truth = np.asarray(m.point_data[N.RELIEF_MASK_TRUE]).astype(bool)
+    mask = np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)
+    assert relief.relief_info(out)["hysteresis"]["plateaus"]["kept"] >= 1
+    assert _iou(mask, truth) >= 0.85
