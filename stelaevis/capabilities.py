@@ -476,8 +476,9 @@ EXTRACT_RELIEF = Capability(
                    "(the D.o.R. two-Gaussian cut alone)"),
         Param("third_pass", "bool", True, cli="--no-third-pass", gui=False, label="Third pass",
               help="Leave the grown relief out of a third base where pass 2 left it in: truer "
-                   "depths of wide carvings and of carvings next to holes; about 1.4x the time "
-                   "on a large scan whose carvings cover the face"),
+                   "depths of wide carvings and of carvings next to holes; wide shallow "
+                   "plateaus that keep their depth at larger base scales found too; about 1.4x "
+                   "the time on a large scan whose carvings cover the face"),
     ),
     presets=(Preset("extract_relief", short="Relief", colormap="coolwarm"),),
 )

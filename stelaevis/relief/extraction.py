@@ -1384,6 +1384,12 @@ def extract_relief(
         left out of a third base, computed near what it changes only, before the final growth
         (the holed stela_wavy: IoU 0.857 -> 0.927, median height error 0.170 -> 0.146 mm;
         near its holes 0.83 -> 0.11 mm). Recorded in ``relief_info["hysteresis"]["third_base"]``.
+        With it, wide shallow relief that no seed reached is tested at larger base scales
+        (:func:`_plateau_regions`): the candidates whose height, left out of the base, holds
+        from some scale up to sigma_B on (a flat-bottomed carving, not the stone's own
+        undulation) are left out of the third base at that scale and seed the final growth
+        (stela_wide's 1.0-1.1 mm flat areas: IoU 0.795 -> 0.908 open); recorded in
+        ``relief_info["hysteresis"]["plateaus"]``.
         False saves its cost: about 1.4x the time on a 1 M vertex stela whose carvings cover
         the face.
     progress_bar, progress
