@@ -795,24 +795,78 @@ PLATEAU_SEED_SHARE = 0.125
 PLATEAU_MIN_COUNT = int(np.ceil((2.0 * 1.2533 / ((PLATEAU_TOL - 1.0) * PLATEAU_K)) ** 2))
 
 
-def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, cache: dict, x0,
+def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: dict, x0,
                      prog):
     """The heights with ``excl`` left out of a base of ``k`` times the scales (pass 2's steps).
 
     The ladder and every vertex's scale times ``k`` (its limits by borders and curvature too:
     the question is whether the base's scale decides the height), the normals recentred as in
     pass 2, integrated from ``x0`` and referenced to the base outside ``excl`` and to its local
-    level at ``k sigma_B``.
+    level at ``k sigma_B``. ``pool`` (a dict, scale -> grid and full sums) shares the grids and
+    the unexcluded sums between the calls: the ladders of 1, 2 and 4 sigma_B have scales in
+    common, and those do not depend on the exclusion.
     """
     ladder = [sc * k for sc in b.ladder]
+    if not pool:
+        _pool_from(pool, b.ncache, b.ladder)
+    cache: dict = {}
+    for i, sc in enumerate(ladder):
+        got = pool.get(round(sc, 9))
+        if got is not None:
+            cache[("grid", i)] = got[0]
+            if got[1] is not None:
+                cache[("full", i)] = got[1]
     nB = base_normals(s.Vc, s.vn, b.vw, b.scales * k, ladder, exclude=excl, cache=cache,
                       check=prog.check, recentre=b.Ei if RECENTRE else None, **b.bkw)
+    _pool_from(pool, cache, ladder)
     h, _ = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=x0, solver=o.solver, cache=b.scache,
                              check=prog.check)
     h = rereference(h, b.comp, b.ncomp, ~excl)
     if o.local_reference:
-        h = local_rereference(s.Vc, nB, h, s.areas, ~excl, k * o.base_scale, cache, **b.bkw)
+        # (keyed by its scale: pass 2's reference grid at k = 1)
+        h = local_rereference(s.Vc, nB, h, s.areas, ~excl, k * o.base_scale, b.ncache, **b.bkw)
     return h
+
+
+def _plateau_first(M, ks, scale_med, sigma_b) -> np.ndarray:
+    """Each candidate's plateau scale (an index into ``ks``), or -1, given its heights ``M``.
+
+    The smallest scale ``k_i`` so far at which the height is beyond :data:`PLATEAU_K`, that
+    the base may take there (``k_i`` times the candidate's scale at most sigma_B: a vertex
+    whose scale a border or a hole lowered, d / 2; a height that holds only beyond sigma_B is
+    the base's own undulation at the scales the scale-space left to the base), and from which
+    the height holds within :data:`PLATEAU_TOL` at every larger scale computed.
+    """
+    first = np.full(M.shape[1], -1)
+    for i in range(len(ks) - 1, -1, -1):
+        run = (M[i] > PLATEAU_K) & (ks[i] * scale_med <= sigma_b * (1.0 + 1e-9))
+        for j in range(i + 1, len(ks)):
+            run &= (M[j - 1] > 0) & (np.abs(np.log(np.maximum(M[j], 1e-300)
+                                                   / np.maximum(M[j - 1], 1e-300)))
+                                     <= np.log(PLATEAU_TOL))
+        first = np.where(run, i, first)
+    return first
+
+
+def _group_median(group, values, n) -> np.ndarray:
+    """The median of ``values`` per group ``0..n-1`` (as :func:`numpy.median`; 0 when empty)."""
+    order = np.lexsort((values, group))
+    v = np.asarray(values, dtype=np.float64)[order]
+    counts = np.bincount(group, minlength=n)
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    has = counts > 0
+    out = np.zeros(n)
+    lo = start[has] + (counts[has] - 1) // 2
+    hi = start[has] + counts[has] // 2
+    out[has] = 0.5 * (v[lo] + v[hi])
+    return out
+
+
+def _pool_from(pool: dict, cache: dict, ladder) -> None:
+    """Add the grids and unexcluded sums of a :func:`base_normals` cache to ``pool`` by scale."""
+    for i, sc in enumerate(ladder):
+        if ("grid", i) in cache:
+            pool[round(float(sc), 9)] = (cache[("grid", i)], cache.get(("full", i)))
 
 
 def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side, prog):
@@ -847,10 +901,11 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
     if sb <= 0 or b.pass2 is None:
         return None, None, rec
     cand = sgn * h > PLATEAU_CAND_K * sb
+    pool: dict = {}
     for k in PLATEAU_SEARCH:
         # the candidates as a larger base sees them too (next to a hole the adaptive scale
         # falls to d/2 and pass 2's base follows a wide carving's floor)
-        hk = _plateau_heights(s, b, o, b.pass2["exclude"], k, {}, h, prog)
+        hk = _plateau_heights(s, b, o, b.pass2["exclude"], k, pool, h, prog)
         cand |= sgn * hk > PLATEAU_CAND_K * base_scatter(hk[face], (base & face)[face])
     cand &= base & face
     idx = np.flatnonzero(cand)
@@ -861,16 +916,12 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
     count = np.bincount(lab, minlength=nl)
     big = (area >= PLATEAU_AREA * 2.0 * np.pi * o.base_scale ** 2) & (count >= PLATEAU_MIN_COUNT)
     rec["candidates"] = int(big.sum())
-    scale_med = np.zeros(nl)
-    room = np.full(nl, np.inf)
-    for c in np.flatnonzero(big):
-        rows = idx[lab == c]
-        scale_med[c] = np.median(b.scales[rows])
-        if b.curvature_cap is not None:
-            room[c] = np.median(b.curvature_cap[rows] / np.maximum(b.scales[rows], 1e-300))
-    # the larger bases only where the base's curvature allows them (sigma <= R_B / 3, the rule
-    # of pass 1): on a rounded stone every dip deepens as the base cuts the curve
-    big &= room >= max(PLATEAU_SCALES)
+    scale_med = _group_median(lab, b.scales[idx], nl)
+    if b.curvature_cap is not None:
+        # the larger bases only where the base's curvature allows them (sigma <= R_B / 3, the
+        # rule of pass 1): on a rounded stone every dip deepens as the base cuts the curve
+        room = _group_median(lab, b.curvature_cap[idx] / np.maximum(b.scales[idx], 1e-300), nl)
+        big &= room >= max(PLATEAU_SCALES)
     big = np.flatnonzero(big)
     rec["testable"] = int(len(big))
     if not len(big):
@@ -881,44 +932,27 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
     on[idx[keep_lab[lab]]] = True
     excl = b.pass2["exclude"] | dilate(on, s.W, _exclusion_rings(s, o))
     meds = []
-    for k in (1.0,) + tuple(PLATEAU_SCALES):
-        hk = _plateau_heights(s, b, o, excl, k, b.ncache if k == 1.0 else {}, h, prog)
-        med = np.zeros(nl)
-        sel = keep_lab[lab]
-        # medians per candidate
-        order = np.lexsort((sgn * hk[idx[sel]], lab[sel]))
-        labs, vals = lab[sel][order], (sgn * hk[idx[sel]])[order]
-        starts = np.searchsorted(labs, big)
-        ends = np.searchsorted(labs, big, side="right")
-        for c, a0, a1 in zip(big, starts, ends, strict=True):
-            med[c] = float(np.median(vals[a0:a1]))
-        meds.append(med[big] / sb)
-    M = np.array(meds)
     ks = np.array((1.0,) + tuple(PLATEAU_SCALES))
-    # the plateau's scale: the smallest scale from which the height holds at the next one
-    held = (M[:-1] > 0) & (np.abs(np.log(np.maximum(M[1:], 1e-300) / np.maximum(M[:-1], 1e-300)))
-                           <= np.log(PLATEAU_TOL))
-    # from the plateau's scale on, the height holds at every larger one (it stops deepening)
-    tail = np.flip(np.logical_and.accumulate(np.flip(held, axis=0), axis=0), axis=0)
-    first = np.where(tail.any(axis=0), np.argmax(tail, axis=0), -1)
+    for j, k in enumerate(ks):
+        if j >= 2 and not (_plateau_first(np.array(meds), ks[:j], scale_med[big],
+                                          b.ladder[0]) >= 0).any():
+            # no candidate can be kept whatever the larger scales give: spare them
+            meds += [np.full(len(big), np.nan)] * (len(ks) - j)
+            break
+        hk = _plateau_heights(s, b, o, excl, float(k), pool, h, prog)
+        meds.append(_group_median(lab, sgn * hk[idx], nl)[big] / sb)
+    M = np.array(meds)
+    first = _plateau_first(M, ks, scale_med[big], b.ladder[0])
     ok = first >= 0
-    at = np.where(ok, M[np.maximum(first, 0), np.arange(len(big))], 0.0)
-    ok &= at > PLATEAU_K
     factor = np.where(ok, ks[np.maximum(first, 0)], 1.0)
-    # the plateau's scale must be one the base may take there: at most sigma_B (a vertex whose
-    # scale a border or a hole lowered, d / 2). A height that holds only at scales beyond
-    # sigma_B is the base's own undulation at those scales (the scale-space's choice)
-    ok &= factor * scale_med[big] <= b.ladder[0] * (1.0 + 1e-9)
-    factor = np.where(ok, factor, 1.0)
     rec.update(kept=int(ok.sum()), area_mm2=[float(a) for a in area[big]],
-               heights_in_scatters=[[float(x) for x in col] for col in M.T],
+               heights_in_scatters=[[None if np.isnan(x) else float(x) for x in col]
+                                    for col in M.T],
                scales=[float(k) for k in ks], kept_candidates=[bool(x) for x in ok],
                plateau_scale=[float(f) if k else None for f, k in zip(factor, ok, strict=True)],
                scatter_mm=float(sb))
     if not ok.any():
         return None, None, rec
-    fl = np.ones(nl)
-    fl[big] = factor
     keep_lab[:] = False
     keep_lab[big[ok]] = True
     out = np.zeros(s.n, dtype=bool)
@@ -932,7 +966,8 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
             lab_f[big[ok & (factor == f)]] = True
             m = np.zeros(s.n, dtype=bool)
             m[idx[lab_f[lab]]] = True
-            up[dilate(m, s.W, rings)] = np.maximum(up[dilate(m, s.W, rings)], f)
+            m = dilate(m, s.W, rings)
+            up[m] = np.maximum(up[m], f)
     return out, (up if (up > 1.0).any() else None), rec
 
 
