@@ -871,14 +871,17 @@ def test_wide_flat_plateau_found_at_full_depth_analytic(monkeypatch):
 def test_smooth_basin_is_not_a_plateau_analytic():
     """A smooth Gaussian basin (sigma 40 mm, 1.5 mm deep) on the same rough plane is a candidate
     of the plateau test but keeps deepening as the base scale grows (left out of the base at
-    30 mm its median reads 2.4 / 3.9 / 4.4 scatters at 1 / 2 / 4 sigma_B; measured 2026-12-18),
-    as the base's own undulation does: it is not kept, and no relief is reported on it."""
+    30 mm its median reads 2.25 / 3.84 scatters at 1 / 2 sigma_B, measured 2026-12-18; the
+    4 sigma_B base is then spared: no height can hold from a scale the base may take), as the
+    base's own undulation does: it is not kept, and no relief is reported on it."""
+    from stelaevis.relief import extraction as X
+
     m = _rough_plane_with(lambda x, y: -1.5 * np.exp(-((x - 30) ** 2 + y ** 2) / (2 * 40.0 ** 2)))
     out = relief.extract_relief(m, base_scale=30.0)
     pl = relief.relief_info(out)["hysteresis"]["plateaus"]
     assert pl["testable"] >= 1 and pl["kept"] == 0
-    H = np.array(pl["heights_in_scatters"])
-    assert (H[:, 1] / H[:, 0] > 1.1).any() or (H[:, 2] / H[:, 1] > 1.1).any()
+    H = np.array(pl["heights_in_scatters"], dtype=float)    # None (spared) -> nan
+    assert (H[:, 1] / H[:, 0] > X.PLATEAU_TOL).all()
     P = np.asarray(out.points)
     mask = np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)
     assert not mask[np.abs(P[:, 0] + 80) > 10].any()
