@@ -874,20 +874,26 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
 
     A flat-bottomed carving as wide as the base scale (1.0-1.1 mm deep, 40 mm wide at
     sigma_B = 58 mm on stela_wide) stays in pass 2's base when pass 1 missed it, and reads at
-    0.6 of its depth, under any seed level on a rough stone. The candidates: the connected
-    parts of pass 2's heights beyond :data:`PLATEAU_CAND_K` base scatters on the relief's side
-    outside the grown relief (dilated by 2 rings; on a block, the face of most area), of at
-    least :data:`PLATEAU_AREA` of the kernel's support ``2 pi sigma_B^2``. They are left out
-    of the base (dilated as pass 2's exclusion) at sigma_B and at :data:`PLATEAU_SCALES` times
-    every scale: a carving's height reaches its depth and stays there as the scale grows (a
-    plateau), while a dip of the base's own undulation or curvature changes with the scale
-    that defines the base. A candidate is kept when its median height left out at sigma_B is
-    beyond :data:`PLATEAU_K` scatters and each larger scale's is within a factor
-    :data:`PLATEAU_TOL` of the one before.
+    0.3-0.7 of its depth, under any seed level on a rough stone. The candidates: the connected
+    parts beyond :data:`PLATEAU_CAND_K` base scatters on the relief's side, outside the grown
+    relief (dilated by 2 rings; on a block, the face of most area), of pass 2's heights and of
+    those over the bases of :data:`PLATEAU_SEARCH` times every vertex's scale (next to a hole
+    the adaptive scale falls to d / 2 and the base follows a wide floor more), of at least
+    :data:`PLATEAU_AREA` of the kernel's support ``2 pi sigma_B^2`` and
+    :data:`PLATEAU_MIN_COUNT` vertices, where the base's curvature allows the largest test
+    scale (``R_B / 3``, pass 1's rule). They are left out of the base (dilated as pass 2's
+    exclusion) at 1 and :data:`PLATEAU_SCALES` times every scale: a carving's height reaches
+    its depth once left out and stays there as the scale grows (a plateau), while a basin of
+    the base's own undulation keeps deepening. A candidate is kept at the smallest scale
+    (:func:`_plateau_first`) from which its median height holds within :data:`PLATEAU_TOL` at
+    every larger scale, if it is beyond :data:`PLATEAU_K` scatters there and that scale times
+    its vertices' scale is at most sigma_B.
 
-    Returns ``(mask or None, record)``; the record (``relief_info["hysteresis"]["plateaus"]``)
-    holds the candidates' areas (mm²), their median heights in scatters per scale and which
-    were kept.
+    Returns ``(mask or None, scale factors or None, record)``: the kept candidates, each
+    vertex's factor for the third base (a kept plateau's scale over it and pass 2's exclusion
+    margin, 1 elsewhere; None when all are 1), and the record
+    (``relief_info["hysteresis"]["plateaus"]``: candidates, testable, kept, their areas in
+    mm², median heights in scatters per scale, kept flags, plateau scales, the scatter).
     """
     sgn = 1.0 if side == "raised" else -1.0
     h = fit.h
@@ -1421,8 +1427,9 @@ def extract_relief(
         near its holes 0.83 -> 0.11 mm). Recorded in ``relief_info["hysteresis"]["third_base"]``.
         With it, wide shallow relief that no seed reached is tested at larger base scales
         (:func:`_plateau_regions`): the candidates whose height, left out of the base, holds
-        from some scale up to sigma_B on (a flat-bottomed carving, not the stone's own
-        undulation) are left out of the third base at that scale and seed the final growth
+        from some scale (at most sigma_B) on as the scale doubles (a flat-bottomed carving,
+        not the stone's own undulation) are left out of the third base at that scale and seed
+        the final growth
         (stela_wide's 1.0-1.1 mm flat areas: IoU 0.795 -> 0.908 open); recorded in
         ``relief_info["hysteresis"]["plateaus"]``.
         False saves its cost: about 1.4x the time on a 1 M vertex stela whose carvings cover
