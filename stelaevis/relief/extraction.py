@@ -819,8 +819,9 @@ def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: d
     nB = base_normals(s.Vc, s.vn, b.vw, b.scales * k, ladder, exclude=excl, cache=cache,
                       check=prog.check, recentre=b.Ei if RECENTRE else None, **b.bkw)
     _pool_from(pool, cache, ladder)
+    # a detection test, as pass 1: a looser tolerance is enough
     h, _ = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=x0, solver=o.solver, cache=b.scache,
-                             check=prog.check)
+                             tol=1e-4, check=prog.check)
     h = rereference(h, b.comp, b.ncomp, ~excl)
     if o.local_reference:
         # (keyed by its scale: pass 2's reference grid at k = 1)
