@@ -10,7 +10,8 @@ IoU, precision, recall by true-depth band, the median height error on carvings d
 Run: ``python bench/relief_family.py [--members a,b|none] [--variants open,closed] [--big]``
 (``--jobs 2`` runs two members at once; ``--big`` adds a 1 M vertex member: ``stela_wavy``
 at scale 4, spacing 1.4 mm: 1.2 x 1.6 m, run with the defaults, the baseline and
-``third_pass=False``).
+``third_pass=False``; ``--plateaus`` runs every member and the 1 M one with
+``plateaus=True`` instead of the defaults).
 """
 
 from __future__ import annotations
@@ -67,14 +68,14 @@ def _old_scale(mesh):
     return min(8.0, d / 20.0)
 
 
-def member_rows(name, variants, baseline=True):
+def member_rows(name, variants, baseline=True, kw=None):
     """The table rows of one member (each variant, then closed vs open), as printed."""
     rows = []
     opened = {}
     for var in variants:
         mesh = family.build(name, var)
         c0 = time.process_time()
-        out, dt = _run(mesh)
+        out, dt = _run(mesh, **(kw or {}))
         cpu = time.process_time() - c0
         sc = score(mesh, out)
         info = relief_info(out)
@@ -115,6 +116,8 @@ def main(argv=None):
     ap.add_argument("--variants", default="open,holes,closed")
     ap.add_argument("--big", action="store_true")
     ap.add_argument("--no-baseline", action="store_true")
+    ap.add_argument("--plateaus", action="store_true",
+                    help="plateaus=True (the wide shallow plateaus' test) instead of the defaults")
     ap.add_argument("--jobs", type=int, default=1,
                     help="members run in this many processes at once (times then share the "
                          "CPUs: compare the CPU column)")
@@ -130,21 +133,24 @@ def main(argv=None):
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     members = [] if args.members == "none" else args.members.split(",")
     variants = args.variants.split(",")
+    kw = {"plateaus": True} if args.plateaus else {}
+    if kw:
+        print("extract_relief with plateaus=True")
     if args.jobs > 1:
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(args.jobs) as pool:
             for rows in pool.map(member_rows, members, [variants] * len(members),
-                                 [not args.no_baseline] * len(members)):
+                                 [not args.no_baseline] * len(members), [kw] * len(members)):
                 print("\n".join(rows), flush=True)
     else:
         for name in members:
-            for row in member_rows(name, variants, not args.no_baseline):
+            for row in member_rows(name, variants, not args.no_baseline, kw):
                 print(row, flush=True)
     if args.big:
         mesh = family.build("stela_wavy", "open", scale=4.0, spacing=1.4)
         c0 = time.process_time()
-        out, dt = _run(mesh)
+        out, dt = _run(mesh, **kw)
         cpu = time.process_time() - c0
         sc = score(mesh, out)
         s_old = _old_scale(mesh)

@@ -476,8 +476,13 @@ EXTRACT_RELIEF = Capability(
                    "(the D.o.R. two-Gaussian cut alone)"),
         Param("third_pass", "bool", True, cli="--no-third-pass", gui=False, label="Third pass",
               help="Leave the grown relief out of a third base where pass 2 left it in: truer "
-                   "depths of wide carvings and of carvings next to holes; about 1.4x the time "
-                   "on a large scan whose carvings cover the face"),
+                   "depths of wide carvings and of carvings next to holes; about 1.4x "
+                   "the time on a large scan whose carvings cover the face"),
+        Param("plateaus", "bool", False, gui=False, label="Wide shallow plateaus",
+              help="With the third pass: test wide shallow relief that no seed reached at "
+                   "larger base scales and keep the flat-bottomed areas whose depth holds "
+                   "(weathered stones); each tested scale is a further base over the whole "
+                   "mesh (about 1.7x the time on 1 M vertices)"),
     ),
     presets=(Preset("extract_relief", short="Relief", colormap="coolwarm"),),
 )

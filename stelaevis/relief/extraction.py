@@ -126,6 +126,8 @@ class _Options:
     method: str = "hysteresis"
     #: the grown relief left out of a third base (:func:`_hysteresis`)
     third_pass: bool = True
+    #: wide shallow plateaus tested at larger base scales (:func:`_plateau_regions`)
+    plateaus: bool = False
     #: the scale (mm) at which a block's faces are found (step 0); None: ``base_scale``
     crease_scale: float | None = None
 
@@ -184,6 +186,8 @@ class _Base:
     scache: dict
     #: the relief mask of pass 1 (each face's own detection), once found
     first: np.ndarray | None = None
+    #: the scale the base's curvature allows at each vertex, R_B / 3 (pass 1; None: not adaptive)
+    curvature_cap: np.ndarray | None = None
     #: pass 2's exclusion and its integrated heights (before any re-reference), for a third
     #: base computed near what it adds only (:func:`_third_base`); None once a block's
     #: creases moved (:func:`_claim_across_creases`)
@@ -409,7 +413,8 @@ def _pass1_normals(s: _Surface, b: _Base, o: _Options, check) -> np.ndarray:
                       **b.bkw)
     if o.adaptive and len(b.ladder) > 1:
         kB = base_curvature(s.Vc, b.Ei, nB, s.n)
-        b.scales = np.minimum(b.scales, 1.0 / (3.0 * np.maximum(kB, 1e-12)))
+        b.curvature_cap = 1.0 / (3.0 * np.maximum(kB, 1e-12))
+        b.scales = np.minimum(b.scales, b.curvature_cap)
         if b.crease.any():
             b.scales = np.maximum(b.scales, b.floor)
         if not o.two_pass:
@@ -645,14 +650,35 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
     if by_noise and o.two_pass and fit.passes == 1:
         fit, seeds = _noise_pass(s, b, o, fit, mask, seeds, side, prog)
         h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side)
-    elif o.third_pass and o.two_pass and fit.passes == 2 and (
-            wide := _grown_beyond(s, b, o, mask)) is not None:
-        fit2, third = _third_base(s, b, o, fit, wide, _CheckOnly(prog))
-        if fit2.mask is not None and fit2.mask.any() and fit2.kind == side:
-            fit, regrown = replace(fit2, kind=kind), True
-            h, mask, hinfo, seeds = _grow(s, b, o, fit, fit2.mask, side, rcache)
-        else:
-            third["kept"] = "pass 2 (the third base found no relief of this kind)"
+    elif o.third_pass and o.two_pass and fit.passes == 2:
+        wide = _grown_beyond(s, b, o, mask)
+        flat, up, plateau = (_plateau_regions(s, b, o, fit, mask, side, _CheckOnly(prog))
+                             if PLATEAU_TEST and o.plateaus
+                             else (None, None, {"ran": False}))
+        rescaled = None
+        if flat is not None:
+            wide = flat if wide is None else wide | flat
+        if up is not None:
+            # the plateaus' base at their own scale (within the ladder)
+            sc = np.minimum(np.maximum(b.scales, b.scales * up), b.ladder[0])
+            rescaled = sc != b.scales
+            b.scales = sc
+        if wide is not None:
+            fit2, third = _third_base(s, b, o, fit, wide, _CheckOnly(prog), rescaled)
+            sgn = 1.0 if side == "raised" else -1.0
+            seeds2 = fit2.mask if fit2.kind == side else None
+            if flat is not None:
+                # the plateaus seed the growth (beyond the loose level: hysteresis_split keeps
+                # only the seeds that pass it)
+                on = flat & (sgn * fit2.h > 0)
+                seeds2 = on if seeds2 is None else seeds2 | on
+            if seeds2 is not None and seeds2.any():
+                fit, regrown = replace(fit2, kind=kind, mask=seeds2), True
+                h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds2, side, rcache,
+                                              plateaus=flat)
+            else:
+                third["kept"] = "pass 2 (the third base found no relief of this kind)"
+        hinfo["plateaus"] = plateau
     hinfo["grown_relief_excluded"] = regrown
     hinfo["third_base"] = third
     gm = dict(fit.gm)
@@ -746,6 +772,217 @@ def _grown_beyond(s: _Surface, b: _Base, o: _Options, grown):
     return wide
 
 
+#: wide shallow plateaus next to nothing found (issue 14, stela_wide's 1.0-1.1 mm flat areas 40 mm
+#: wide at sigma_B = 58 mm): the candidates that keep their height at larger base scales are
+#: left out of the third base and seed the final growth (:func:`_plateau_regions`)
+PLATEAU_TEST = True
+#: candidates: connected pass-2 heights beyond this many base scatters on the relief's side,
+#: outside the grown relief (dilated by 2 rings)
+PLATEAU_CAND_K = 2.0
+#: ... of at least this share of the kernel's support 2 pi sigma_B^2
+PLATEAU_AREA = 1.0 / 64.0
+#: the larger base scales of the test, in sigma_B
+PLATEAU_SCALES = (2.0, 4.0)
+#: the candidates are also sought in the heights over these larger bases (pass 2's exclusion)
+PLATEAU_SEARCH = (2.0,)
+#: a plateau: its median height at each larger scale within this factor of the one before
+PLATEAU_TOL = 1.1
+#: ... and, left out of the base at sigma_B, beyond this many base scatters
+PLATEAU_K = 2.5
+#: after the base residual a region seeded by plateaus alone keeps its seeds (beyond 6 s_b)
+#: only when they cover this share of it (:func:`_seeded_regions`): measured on the family,
+#: stela_wide's kept elements 0.17-0.86, a roughness dip of stela_flat (0.05 mm rms) kept by
+#: the test 0.07
+PLATEAU_SEED_SHARE = 0.125
+#: a candidate's vertices: enough for its median height to decide the test, the median's
+#: sampling error (1.2533 s_b / sqrt(n) for a normal scatter) at most half the tolerance's
+#: width at the least height kept, (PLATEAU_TOL - 1) PLATEAU_K / 2: n >= 101
+PLATEAU_MIN_COUNT = int(np.ceil((2.0 * 1.2533 / ((PLATEAU_TOL - 1.0) * PLATEAU_K)) ** 2))
+
+
+def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: dict, x0,
+                     prog):
+    """The heights with ``excl`` left out of a base of ``k`` times the scales (pass 2's steps).
+
+    The ladder and every vertex's scale times ``k`` (its limits by borders and curvature too:
+    the question is whether the base's scale decides the height), the normals recentred as in
+    pass 2, integrated from ``x0`` and referenced to the base outside ``excl`` and to its local
+    level at ``k sigma_B``. ``pool`` (a dict, scale -> grid and full sums) shares the grids and
+    the unexcluded sums between the calls: the ladders of 1, 2 and 4 sigma_B have scales in
+    common, and those do not depend on the exclusion.
+    """
+    ladder = [sc * k for sc in b.ladder]
+    if not pool:
+        _pool_from(pool, b.ncache, b.ladder)
+    cache: dict = {}
+    for i, sc in enumerate(ladder):
+        got = pool.get(round(sc, 9))
+        if got is not None:
+            cache[("grid", i)] = got[0]
+            if got[1] is not None:
+                cache[("full", i)] = got[1]
+    nB = base_normals(s.Vc, s.vn, b.vw, b.scales * k, ladder, exclude=excl, cache=cache,
+                      check=prog.check, recentre=b.Ei if RECENTRE else None, **b.bkw)
+    _pool_from(pool, cache, ladder)
+    # a detection test, as pass 1: a looser tolerance is enough
+    h, _ = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=x0, solver=o.solver, cache=b.scache,
+                             tol=1e-4, check=prog.check)
+    h = rereference(h, b.comp, b.ncomp, ~excl)
+    if o.local_reference:
+        # (keyed by its scale: pass 2's reference grid at k = 1)
+        h = local_rereference(s.Vc, nB, h, s.areas, ~excl, k * o.base_scale, b.ncache, **b.bkw)
+    return h
+
+
+def _plateau_first(M, ks, scale_med, sigma_b) -> np.ndarray:
+    """Each candidate's plateau scale (an index into ``ks``), or -1, given its heights ``M``.
+
+    The smallest scale ``k_i`` so far at which the height is beyond :data:`PLATEAU_K`, that
+    the base may take there (``k_i`` times the candidate's scale at most sigma_B: a vertex
+    whose scale a border or a hole lowered, d / 2; a height that holds only beyond sigma_B is
+    the base's own undulation at the scales the scale-space left to the base), and from which
+    the height holds within :data:`PLATEAU_TOL` at every larger scale computed.
+    """
+    first = np.full(M.shape[1], -1)
+    for i in range(len(ks) - 1, -1, -1):
+        run = (M[i] > PLATEAU_K) & (ks[i] * scale_med <= sigma_b * (1.0 + 1e-9))
+        for j in range(i + 1, len(ks)):
+            run &= (M[j - 1] > 0) & (np.abs(np.log(np.maximum(M[j], 1e-300)
+                                                   / np.maximum(M[j - 1], 1e-300)))
+                                     <= np.log(PLATEAU_TOL))
+        first = np.where(run, i, first)
+    return first
+
+
+def _group_median(group, values, n) -> np.ndarray:
+    """The median of ``values`` per group ``0..n-1`` (as :func:`numpy.median`; 0 when empty)."""
+    order = np.lexsort((values, group))
+    v = np.asarray(values, dtype=np.float64)[order]
+    counts = np.bincount(group, minlength=n)
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    has = counts > 0
+    out = np.zeros(n)
+    lo = start[has] + (counts[has] - 1) // 2
+    hi = start[has] + counts[has] // 2
+    out[has] = 0.5 * (v[lo] + v[hi])
+    return out
+
+
+def _pool_from(pool: dict, cache: dict, ladder) -> None:
+    """Add the grids and unexcluded sums of a :func:`base_normals` cache to ``pool`` by scale."""
+    for i, sc in enumerate(ladder):
+        if ("grid", i) in cache:
+            pool[round(float(sc), 9)] = (cache[("grid", i)], cache.get(("full", i)))
+
+
+def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side, prog):
+    """Wide shallow relief that no seed reached: the candidates whose height is the base's choice.
+
+    A flat-bottomed carving as wide as the base scale (1.0-1.1 mm deep, 40 mm wide at
+    sigma_B = 58 mm on stela_wide) stays in pass 2's base when pass 1 missed it, and reads at
+    0.3-0.7 of its depth, under any seed level on a rough stone. The candidates: the connected
+    parts beyond :data:`PLATEAU_CAND_K` base scatters on the relief's side, outside the grown
+    relief (dilated by 2 rings; on a block, the face of most area), of pass 2's heights and of
+    those over the bases of :data:`PLATEAU_SEARCH` times every vertex's scale (next to a hole
+    the adaptive scale falls to d / 2 and the base follows a wide floor more), of at least
+    :data:`PLATEAU_AREA` of the kernel's support ``2 pi sigma_B^2`` and
+    :data:`PLATEAU_MIN_COUNT` vertices, where the base's curvature allows the largest test
+    scale (``R_B / 3``, pass 1's rule). They are left out of the base (dilated as pass 2's
+    exclusion) at 1 and :data:`PLATEAU_SCALES` times every scale: a carving's height reaches
+    its depth once left out and stays there as the scale grows (a plateau), while a basin of
+    the base's own undulation keeps deepening. A candidate is kept at the smallest scale
+    (:func:`_plateau_first`) from which its median height holds within :data:`PLATEAU_TOL` at
+    every larger scale, if it is beyond :data:`PLATEAU_K` scatters there and that scale times
+    its vertices' scale is at most sigma_B.
+
+    Returns ``(mask or None, scale factors or None, record)``: the kept candidates, each
+    vertex's factor for the third base (a kept plateau's scale over it and pass 2's exclusion
+    margin, 1 elsewhere; None when all are 1), and the record
+    (``relief_info["hysteresis"]["plateaus"]``: candidates, testable, kept, their areas in
+    mm², median heights in scatters per scale, kept flags, plateau scales, the scatter).
+    """
+    sgn = 1.0 if side == "raised" else -1.0
+    h = fit.h
+    base = ~dilate(grown, s.W, 2)
+    face = np.ones(s.n, dtype=bool)
+    if b.patches is not None:
+        face = np.zeros(s.n, dtype=bool)
+        face[b.patches[_largest(b.patches, s.areas)]] = True
+    sb = base_scatter(h[face], (base & face)[face])
+    rec: dict = {"ran": True, "candidates": 0, "kept": 0}
+    if sb <= 0 or b.pass2 is None:
+        return None, None, rec
+    cand = sgn * h > PLATEAU_CAND_K * sb
+    pool: dict = {}
+    for k in PLATEAU_SEARCH:
+        # the candidates as a larger base sees them too (next to a hole the adaptive scale
+        # falls to d/2 and pass 2's base follows a wide carving's floor)
+        hk = _plateau_heights(s, b, o, b.pass2["exclude"], k, pool, h, prog)
+        cand |= sgn * hk > PLATEAU_CAND_K * base_scatter(hk[face], (base & face)[face])
+    cand &= base & face
+    idx = np.flatnonzero(cand)
+    if not len(idx):
+        return None, None, rec
+    nl, lab = csgraph.connected_components(s.W[idx][:, idx], directed=False)
+    area = np.bincount(lab, weights=s.areas[idx], minlength=nl)
+    count = np.bincount(lab, minlength=nl)
+    big = (area >= PLATEAU_AREA * 2.0 * np.pi * o.base_scale ** 2) & (count >= PLATEAU_MIN_COUNT)
+    rec["candidates"] = int(big.sum())
+    scale_med = _group_median(lab, b.scales[idx], nl)
+    if b.curvature_cap is not None:
+        # the larger bases only where the base's curvature allows them (sigma <= R_B / 3, the
+        # rule of pass 1): on a rounded stone every dip deepens as the base cuts the curve
+        room = _group_median(lab, b.curvature_cap[idx] / np.maximum(b.scales[idx], 1e-300), nl)
+        big &= room >= max(PLATEAU_SCALES)
+    big = np.flatnonzero(big)
+    rec["testable"] = int(len(big))
+    if not len(big):
+        return None, None, rec
+    on = np.zeros(s.n, dtype=bool)
+    keep_lab = np.zeros(nl, dtype=bool)
+    keep_lab[big] = True
+    on[idx[keep_lab[lab]]] = True
+    excl = b.pass2["exclude"] | dilate(on, s.W, _exclusion_rings(s, o))
+    meds = []
+    ks = np.array((1.0,) + tuple(PLATEAU_SCALES))
+    for j, k in enumerate(ks):
+        if j >= 2 and not (_plateau_first(np.array(meds), ks[:j], scale_med[big],
+                                          b.ladder[0]) >= 0).any():
+            # no candidate can be kept whatever the larger scales give: spare them
+            meds += [np.full(len(big), np.nan)] * (len(ks) - j)
+            break
+        hk = _plateau_heights(s, b, o, excl, float(k), pool, h, prog)
+        meds.append(_group_median(lab, sgn * hk[idx], nl)[big] / sb)
+    M = np.array(meds)
+    first = _plateau_first(M, ks, scale_med[big], b.ladder[0])
+    ok = first >= 0
+    factor = np.where(ok, ks[np.maximum(first, 0)], 1.0)
+    rec.update(kept=int(ok.sum()), area_mm2=[float(a) for a in area[big]],
+               heights_in_scatters=[[None if np.isnan(x) else float(x) for x in col]
+                                    for col in M.T],
+               scales=[float(k) for k in ks], kept_candidates=[bool(x) for x in ok],
+               plateau_scale=[float(f) if k else None for f, k in zip(factor, ok, strict=True)],
+               scatter_mm=float(sb))
+    if not ok.any():
+        return None, None, rec
+    keep_lab[:] = False
+    keep_lab[big[ok]] = True
+    out = np.zeros(s.n, dtype=bool)
+    out[idx[keep_lab[lab]]] = True
+    # each kept plateau's base at its own scale, over it and pass 2's exclusion margin
+    up = np.ones(s.n)
+    rings = _exclusion_rings(s, o)
+    for f in np.unique(factor[ok]):
+        if f > 1.0:
+            lab_f = np.zeros(nl, dtype=bool)
+            lab_f[big[ok & (factor == f)]] = True
+            m = np.zeros(s.n, dtype=bool)
+            m[idx[lab_f[lab]]] = True
+            m = dilate(m, s.W, rings)
+            up[m] = np.maximum(up[m], f)
+    return out, (up if (up > 1.0).any() else None), rec
+
+
 #: the third base leaves out all of the grown relief of found carvings (True), or only its
 #: parts beyond pass 2's exclusion that weigh :data:`GROWN_WEIGHT` (False: the rims the growth
 #: adds around every carving tilt the normals less than the base's noise, and leaving them
@@ -756,7 +993,7 @@ THIRD_ALL_GROWN = False
 THIRD_LOCAL = True
 
 
-def _third_base(s: _Surface, b: _Base, o: _Options, fit: _Fit, wide, prog):
+def _third_base(s: _Surface, b: _Base, o: _Options, fit: _Fit, wide, prog, rescaled=None):
     """Pass 2 again with ``wide`` left out of the base normals too, computed near it only.
 
     Pass 2 left ``excl2``, its relief of pass 1 dilated by ``r = max(2 l, sigma_B / 4)``,
@@ -784,6 +1021,10 @@ def _third_base(s: _Surface, b: _Base, o: _Options, fit: _Fit, wide, prog):
     changed = excl & ~ex2
     Er = b.Ei if RECENTRE else None
     rows = normals_reach(changed, b.ladder, b.scales, b.ncache, Er)
+    if rescaled is not None:
+        # vertices whose own scale changed (a plateau's, :func:`_plateau_regions`), and one
+        # ring (the support's shift and the normals' derivative)
+        rows = rows | dilate(rescaled, s.W, 1)
     nB = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl, cache=b.ncache,
                       check=prog.check, recentre=Er, rows=rows, prev=fit.nB, **b.bkw)
     h, sinfo = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=b.pass2["h"], solver=o.solver,
@@ -816,7 +1057,8 @@ SEED_AREA = True
 WALL_EXTENSION = True
 
 
-def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side, rcache=None):
+def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side, rcache=None,
+          plateaus=None):
     """Seeds grown by hysteresis, over a base level taken without the relief.
 
     1. growth into the vertices beyond ``3 s_b`` (:func:`hysteresis_split`);
@@ -832,6 +1074,10 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side, rcache=Non
        (:func:`trim_to_fraction`);
     5. each noise-limited region's outline carried one ring down its own wall
        (:func:`extend_walls`, recorded as ``info["wall_extension"]``).
+
+    ``plateaus`` (bool, N): seeds kept by the plateau test (:func:`_plateau_regions`); a
+    region seeded by them alone keeps its seeds after the base residual only where those
+    cover :data:`PLATEAU_SEED_SHARE` of its area.
 
     ``rcache`` (a dict) keeps the membrane's solver and solution for a later growth on the
     same surface (after the third base, :func:`_third_base`): that membrane starts from this
@@ -869,8 +1115,9 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side, rcache=Non
         new_seeds = mask & strict
         dropped = 0
         if SEED_AREA:
-            new_seeds, dropped = _seeded_regions(mask, new_seeds, Wg, s.areas,
-                                                 max(o.min_area, 3.0 * float(s.areas.mean())))
+            new_seeds, dropped = _seeded_regions(
+                mask, new_seeds, Wg, s.areas, max(o.min_area, 3.0 * float(s.areas.mean())),
+                weak=None if plateaus is None else (seeds & ~plateaus, PLATEAU_SEED_SHARE))
         if new_seeds.any():
             # (else no seed stands out of the new scatter: the relief found so far is kept)
             pre = hinfo["detection_limit_mm"]
@@ -890,8 +1137,12 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side, rcache=Non
     return h, mask, hinfo, seeds
 
 
-def _seeded_regions(mask, seeds, W, areas, need):
+def _seeded_regions(mask, seeds, W, areas, need, weak=None):
     """The seeds of the regions of ``mask`` whose seeds cover at least ``need`` (mm²) in all.
+
+    ``weak = (strong, share)``: a region holding no vertex of ``strong`` (the mixture's seeds:
+    a region seeded by the plateau test alone) keeps its seeds only when they also cover
+    ``share`` of its area.
 
     Returns ``(seeds, number of regions whose seeds were dropped)``.
 
@@ -905,9 +1156,14 @@ def _seeded_regions(mask, seeds, W, areas, need):
         return seeds, 0
     nl, lab = csgraph.connected_components(W[idx][:, idx], directed=False)
     got = np.bincount(lab, weights=areas[idx] * seeds[idx], minlength=nl)
+    ok = got >= need
+    if weak is not None:
+        strong, share = weak
+        held = np.bincount(lab, weights=strong[idx].astype(np.float64), minlength=nl) > 0
+        ok &= held | (got >= share * np.bincount(lab, weights=areas[idx], minlength=nl))
     out = np.zeros(len(mask), dtype=bool)
-    out[idx] = seeds[idx] & (got[lab] >= need)
-    return out, int(((got > 0) & (got < need)).sum())
+    out[idx] = seeds[idx] & ok[lab]
+    return out, int(((got > 0) & ~ok).sum())
 
 
 def _noise_pass(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, seeds, side, prog):
@@ -1042,7 +1298,8 @@ def _annotated(mesh, o: _Options, s: _Surface, b: _Base, fit: _Fit, h, mask, reg
               "two_pass": bool(o.two_pass), "adaptive": bool(o.adaptive),
               "covariance": o.covariance, "local_reference": bool(o.local_reference),
               "crease_angle": o.crease_angle, "solver": o.solver, "seed": o.seed,
-              "method": o.method, "third_pass": bool(o.third_pass)}
+              "method": o.method, "third_pass": bool(o.third_pass),
+              "plateaus": bool(o.plateaus)}
     provenance.stamp(out, "extract_relief", params, source_mesh=mesh,
                      outputs=[names.RELIEF_HEIGHT, names.RELIEF_MASK, names.RELIEF_REGION])
     return out
@@ -1101,6 +1358,7 @@ def extract_relief(
     seed: int = 0,
     method: str = "hysteresis",
     third_pass: bool = True,
+    plateaus: bool = False,
     progress_bar: bool = False,
     progress: Callable[[float, str], bool | None] | None = None,
 ) -> pv.PolyData:
@@ -1178,6 +1436,17 @@ def extract_relief(
         near its holes 0.83 -> 0.11 mm). Recorded in ``relief_info["hysteresis"]["third_base"]``.
         False saves its cost: about 1.4x the time on a 1 M vertex stela whose carvings cover
         the face.
+    plateaus : bool
+        With the third pass: wide shallow relief that no seed reached is tested at larger
+        base scales (:func:`_plateau_regions`): the candidates whose height, left out of the
+        base, holds from some scale (at most sigma_B) on as the scale doubles (a
+        flat-bottomed carving, not the stone's own undulation) are left out of the third base
+        at that scale and seed the final growth (stela_wide's 1.0-1.1 mm flat areas: IoU
+        0.795 -> 0.908 open, 0.865 holes, 0.903 closed); recorded in
+        ``relief_info["hysteresis"]["plateaus"]``. Off by default: every tested scale is a
+        further base over the whole mesh (on a 1 M vertex stela with 29 candidates, none kept,
+        the CPU time went from 57 to 97 s), so turn it on for weathered stones with wide,
+        shallow, flat-bottomed carvings.
     progress_bar, progress
         tqdm bar / callback ``(fraction, message) -> bool | None`` (False cancels).
 
@@ -1224,7 +1493,7 @@ def extract_relief(
     o = _Options(base_scale=base_scale, mode=mode, min_area=min_area, two_pass=two_pass,
                  adaptive=adaptive, covariance=covariance, local_reference=local_reference,
                  crease_angle=crease_angle, solver=solver, seed=seed, method=method,
-                 third_pass=bool(third_pass))
+                 third_pass=bool(third_pass), plateaus=bool(plateaus))
     ss = chosen.get("scale_space") or {}
     cap = ss.get("curvature_cap_mm")
     retry = cap is not None and cap < base_scale and cap >= 2 * s.ell
