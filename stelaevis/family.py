@@ -703,7 +703,7 @@ def _holes(mesh, rng, extent_pts, n=3):
     return punch_holes(mesh, extent_pts[idx], r)
 
 
-def _sheet(m: Member, variant, scale, spacing, seed):
+def _sheet(m: Member, variant, scale, spacing, seed, carved=True):
     rng = np.random.default_rng(seed)
     W, H = m.size[0] * scale, m.size[1] * scale
     us, vs = _knots(-W / 2, W / 2, spacing), _knots(-H / 2, H / 2, spacing)
@@ -712,6 +712,8 @@ def _sheet(m: Member, variant, scale, spacing, seed):
     elements = _design(m, (-W / 2 + margin, W / 2 - margin, -H / 2 + margin, H / 2 - margin),
                        spacing, rng)
     true_h = design_height(np.column_stack([U.ravel(), V.ravel()]), elements).reshape(U.shape)
+    if not carved:
+        true_h = np.zeros_like(true_h)
     P0, Nn = _sheet_base(m, U, V)
     rough = _roughness(U.shape, spacing, rng, m.roughness, m.rough_wavelengths)
     noise = rng.normal(0.0, m.noise, U.shape) if m.noise > 0 else 0.0
@@ -763,7 +765,7 @@ def _rounded_rect(width, depth, rc, n):
     return P, Nn, s, L
 
 
-def _prism(m: Member, variant, scale, spacing, seed):
+def _prism(m: Member, variant, scale, spacing, seed, carved=True):
     """Deer stone: rounded rectangular prism, carved on every face, flat caps with sharp edges."""
     rng = np.random.default_rng(seed)
     width, depth, rc = (x * scale for x in m.section)
@@ -798,6 +800,8 @@ def _prism(m: Member, variant, scale, spacing, seed):
         th2 = design_height(pts + np.array([sh, 0.0]), elements)
         th = np.where(np.abs(th2) > np.abs(th), th2, th)
     th = th.reshape(S.shape)
+    if not carved:
+        th = np.zeros_like(th)
     rough = _roughness(S.shape, spacing, rng, m.roughness, m.rough_wavelengths, wrap_u=True)
     noise = rng.normal(0.0, m.noise, S.shape) if m.noise > 0 else 0.0
     P0 = np.stack([P2[:, 0][:, None] + 0 * Z, P2[:, 1][:, None] + 0 * Z, Z], -1)
@@ -854,7 +858,7 @@ def _front_mask(Uc, width, rc):
     return np.abs(Uc) <= half
 
 
-def _coin(m: Member, variant, scale, spacing, seed):
+def _coin(m: Member, variant, scale, spacing, seed, carved=True):
     """A coin: a disc with raised rim, portrait and lettering; closed = with side and back."""
     from stelaevis.synthetic import _disc
     rng = np.random.default_rng(seed)
@@ -863,6 +867,8 @@ def _coin(m: Member, variant, scale, spacing, seed):
     Vd, Fd = _disc(R, n_rim, spacing, 0.0)
     elements = _design(m, (-R, R, -R, R), spacing, rng)
     th = design_height(Vd[:, :2], elements)
+    if not carved:
+        th = np.zeros_like(th)
     noise = rng.normal(0.0, m.noise, len(Vd)) if m.noise > 0 else 0.0
     Vt = Vd.copy()
     Vt[:, 2] = th + noise
@@ -903,7 +909,7 @@ def _coin(m: Member, variant, scale, spacing, seed):
 
 
 def build(name: str, variant: str = "open", *, scale: float = 1.0,
-          spacing: float | None = None, seed: int = 0) -> pv.PolyData:
+          spacing: float | None = None, seed: int = 0, carved: bool = True) -> pv.PolyData:
     """Generate one family member with its ground truth.
 
     Parameters
@@ -919,6 +925,9 @@ def build(name: str, variant: str = "open", *, scale: float = 1.0,
         Vertex spacing in mm (default: the member's).
     seed : int
         Seed of the design's random choices, the roughness and the noise.
+    carved : bool
+        False: the same surface (the same roughness and noise for the same seed) with its
+        carvings left out, ``true_height`` zero everywhere: a null for false relief.
 
     Returns
     -------
@@ -942,7 +951,7 @@ def build(name: str, variant: str = "open", *, scale: float = 1.0,
     if not (np.isfinite(h) and h > 0):
         raise InvalidParameterError(f"spacing must be a positive length in mm, got {spacing!r}")
     if m.base == "prism":
-        return _prism(m, variant, scale, h, seed)
+        return _prism(m, variant, scale, h, seed, carved)
     if m.base == "coin":
-        return _coin(m, variant, scale, h, seed)
-    return _sheet(m, variant, scale, h, seed)
+        return _coin(m, variant, scale, h, seed, carved)
+    return _sheet(m, variant, scale, h, seed, carved)

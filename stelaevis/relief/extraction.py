@@ -43,7 +43,7 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import sparse
+from scipy import sparse, special
 from scipy.sparse import csgraph
 
 from stelaevis._core import meshutil, names, provenance
@@ -629,10 +629,12 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
     seeds = fit.mask
     kind = fit.kind
     by_noise = seeds is None or not seeds.any()
+    nrec = None
     if by_noise:
         # the mixture does not separate (relief of many depths on a rough base): seeds from
-        # the base's own noise alone, beyond SEED_K robust scatters, if they cover min_area
-        seeds, side = _noise_seeds(s, o, fit.h)
+        # the base's own noise alone, beyond SEED_K robust scatters (or the ladder's first
+        # level below it), if they cover min_area
+        seeds, side, nrec = _noise_seeds(s, o, fit.h)
         if seeds is None:
             return fit
         kind = side
@@ -642,7 +644,7 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
     h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side, rcache)
     regrown, third = False, {"ran": False}
     if by_noise and o.two_pass and fit.passes == 1:
-        fit, seeds = _noise_pass(s, b, o, fit, mask, seeds, side, prog)
+        fit, seeds = _noise_pass(s, b, o, fit, mask, seeds, side, prog, nrec["level_k"])
         h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side)
     elif o.third_pass and o.two_pass and fit.passes == 2 and (
             wide := _grown_beyond(s, b, o, mask)) is not None:
@@ -658,6 +660,7 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
     if hinfo["detection_limit_mm"] is not None:
         gm["tau"] = hinfo["loose_limit_mm"] * (1.0 if side == "raised" else -1.0)
     hinfo["seeded_by"] = "noise" if by_noise else "mixture"
+    hinfo["noise_seeds"] = nrec
     return _Fit(fit.nB, h, fit.sinfo, gm, mask, kind, passes=fit.passes,
                 covariance="tied", hysteresis=hinfo)
 
@@ -908,20 +911,22 @@ def _seeded_regions(mask, seeds, W, areas, need):
     return out, int(((got > 0) & (got < need)).sum())
 
 
-def _noise_pass(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, seeds, side, prog):
+def _noise_pass(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, seeds, side, prog,
+                k=SEED_K):
     """The second pass of a noise-seeded cut: the pass-1 base followed the carvings in.
 
     The relief grown from the noise seeds over the pass-1 heights is left out of the base
     normals as the mixture's relief is in :func:`_refine`; on the new heights the seeds are the
     mixture's relief if it now separates on the relief's side, else the noise seeds again
-    (beyond ``SEED_K`` scatters of the base outside the grown relief). Returns ``(fit, seeds)``.
+    (beyond ``k`` scatters of the base outside the grown relief: the level the noise seeds
+    took, :func:`_noise_seeds`). Returns ``(fit, seeds)``.
     """
     fit2 = _refine(s, b, o, replace(fit, mask=grown), prog or _NoProgress())
     sgn = 1.0 if side == "raised" else -1.0
     if fit2.mask is not None and fit2.mask.any() and fit2.kind == side:
         return replace(fit2, mask=None, kind=side), fit2.mask
     sb = base_scatter(fit2.h, ~dilate(grown, s.W, 2))
-    new = clean_regions(sgn * fit2.h > SEED_K * sb, s.W, s.areas,
+    new = clean_regions(sgn * fit2.h > k * sb, s.W, s.areas,
                         max(o.min_area, 3.0 * float(s.areas.mean())))
     if not new.any():
         new = seeds & (sgn * fit2.h > 0)
@@ -957,25 +962,72 @@ def _above_main_limit(h, mask, patches, areas, side, hinfo):
     return out
 
 
-def _noise_seeds(s: _Surface, o: _Options, h):
-    """Seeds beyond ``SEED_K`` robust scatters of all heights, on the side with more area.
+#: the noise seeds' ladder (:func:`_noise_seeds`): when no region covers ``min_area`` beyond
+#: ``SEED_K`` scatters, the level descends by this step ...
+SEED_STEP = 0.5
+#: ... down to this many scatters at the lowest (or the Gaussian level whose tail area is
+#: ``min_area``, :func:`_noise_seeds`, if higher). On the family's rough panel with its carvings
+#: left out (``family.build("rock_panel", carved=False)``, open and with holes, both base
+#: scales the cut is tried at) the largest connected region beyond 4 scatters covers
+#: 38.6 mm^2, over ``min_area`` (23.7 mm^2): a false seed; beyond 4.5 at most 4.9 mm^2
+SEED_FLOOR = 4.5
 
-    Returns ``(seeds, kind)``, or ``(None, kind)`` when neither side covers ``min_area``
-    (at least 3 vertex areas): a plane with noise gives no seeds.
+
+def _largest_region(cand, W, areas):
+    """The area (mm^2) of the largest connected region of ``cand``."""
+    idx = np.flatnonzero(cand)
+    if not len(idx):
+        return 0.0
+    _, lab = csgraph.connected_components(W[idx][:, idx], directed=False)
+    return float(np.bincount(lab, weights=areas[idx]).max())
+
+
+def _noise_seeds(s: _Surface, o: _Options, h):
+    """Seeds beyond ``k`` robust scatters of all heights, on the side with more area.
+
+    ``k`` is :data:`SEED_K` where a region covers ``min_area`` (at least 3 vertex areas) there;
+    else the first level of the ladder ``SEED_K - SEED_STEP``, ... where a region on one side
+    covers it while none on the other side does (relief is one-sided, the base's roughness
+    two-sided: a level where both sides cover ``min_area`` is within the roughness's reach),
+    down to ``max(SEED_FLOOR, z)``, ``z`` the level beyond which a Gaussian scatter's tail
+    holds ``min_area`` of the surface's area in all (so not even all of it in one region
+    could seed). A relief hanging on one patch just over ``min_area`` at ``SEED_K`` no longer
+    vanishes when a little noise shrinks the patch: the next level seeds it.
+
+    Returns ``(seeds, kind, record)``, or ``(None, kind, record)`` when no level seeds (a plane
+    or an uncarved rough surface): ``record`` (``relief_info["hysteresis"]["noise_seeds"]``)
+    gives the level used (``level_k``, ``level_mm``), the ladder's floor and the seeds' area.
     """
     sb = base_scatter(h, np.ones(len(h), dtype=bool))
-    if sb <= 0:
-        return None, o.mode
     need = max(o.min_area, 3.0 * float(s.areas.mean()))
-    best = (None, o.mode, 0.0)
-    for kind, cand in (("raised", h > SEED_K * sb), ("sunken", h < -SEED_K * sb)):
-        if o.mode != "auto" and kind != o.mode:
+    tail = need / max(float(s.areas.sum()), need)
+    floor = max(SEED_FLOOR, float(-special.ndtri(min(tail, 0.5))))
+    rec = {"level_k": None, "level_mm": None, "floor_k": floor, "base_scatter_mm": sb,
+           "seed_area_mm2": 0.0}
+    if sb <= 0:
+        return None, o.mode, rec
+    sides = [kd for kd in ("raised", "sunken") if o.mode == "auto" or kd == o.mode]
+    ladder = [SEED_K]
+    while ladder[-1] - SEED_STEP >= floor - 1e-9:
+        ladder.append(ladder[-1] - SEED_STEP)
+    for k in ladder:
+        cands = {"raised": h > k * sb, "sunken": h < -k * sb}
+        best = (None, o.mode, 0.0)
+        for kind in sides:
+            cand = clean_regions(cands[kind], s.W, s.areas, need)
+            a = float(s.areas[cand].sum())
+            if a > best[2]:
+                best = (cand, kind, a)
+        if best[2] <= 0:
             continue
-        cand = clean_regions(cand, s.W, s.areas, need)
-        a = float(s.areas[cand].sum())
-        if a > best[2]:
-            best = (cand, kind, a)
-    return (best[0], best[1]) if best[2] > 0 else (None, o.mode)
+        if k < SEED_K:
+            other = "sunken" if best[1] == "raised" else "raised"
+            if _largest_region(cands[other], s.W, s.areas) >= need:
+                # both sides reach min_area: the roughness's level, not the relief's
+                break
+        rec.update(level_k=float(k), level_mm=float(k * sb), seed_area_mm2=best[2])
+        return best[0], best[1], rec
+    return None, o.mode, rec
 
 
 def _final_mask(s: _Surface, b: _Base, o: _Options, fit: _Fit):
