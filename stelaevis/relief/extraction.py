@@ -128,6 +128,9 @@ class _Options:
     third_pass: bool = True
     #: the scale (mm) at which a block's faces are found (step 0); None: ``base_scale``
     crease_scale: float | None = None
+    #: the noise seeds may descend the ladder below ``SEED_K`` (:func:`_noise_seeds`); off in
+    #: a first pipeline that a retry at another scale may follow (:func:`extract_relief`)
+    seed_ladder: bool = True
 
     @property
     def trim(self) -> str | None:
@@ -992,7 +995,10 @@ def _noise_seeds(s: _Surface, o: _Options, h):
     down to ``max(SEED_FLOOR, z)``, ``z`` the level beyond which a Gaussian scatter's tail
     holds ``min_area`` of the surface's area in all (so not even all of it in one region
     could seed). A relief hanging on one patch just over ``min_area`` at ``SEED_K`` no longer
-    vanishes when a little noise shrinks the patch: the next level seeds it.
+    vanishes when a little noise shrinks the patch: the next level seeds it. The ladder only
+    with ``o.seed_ladder``: it is off in a first pipeline that a retry at another scale may
+    follow (:func:`extract_relief`), so the strict level is tried at every scale first (on the
+    holed rock panel the ladder at the first scale, 32 mm, preempted the retry at 16 mm).
 
     Returns ``(seeds, kind, record)``, or ``(None, kind, record)`` when no level seeds (a plane
     or an uncarved rough surface): ``record`` (``relief_info["hysteresis"]["noise_seeds"]``)
@@ -1003,12 +1009,12 @@ def _noise_seeds(s: _Surface, o: _Options, h):
     tail = need / max(float(s.areas.sum()), need)
     floor = max(SEED_FLOOR, float(-special.ndtri(min(tail, 0.5))))
     rec = {"level_k": None, "level_mm": None, "floor_k": floor, "base_scatter_mm": sb,
-           "seed_area_mm2": 0.0}
+           "seed_area_mm2": 0.0, "ladder": bool(o.seed_ladder)}
     if sb <= 0:
         return None, o.mode, rec
     sides = [kd for kd in ("raised", "sunken") if o.mode == "auto" or kd == o.mode]
     ladder = [SEED_K]
-    while ladder[-1] - SEED_STEP >= floor - 1e-9:
+    while o.seed_ladder and ladder[-1] - SEED_STEP >= floor - 1e-9:
         ladder.append(ladder[-1] - SEED_STEP)
     for k in ladder:
         cands = {"raised": h > k * sb, "sunken": h < -k * sb}
@@ -1280,7 +1286,10 @@ def extract_relief(
     steps = 10 if two_pass else 5
     with Progress(2 * steps if retry else steps, "relief extraction", progress_bar=progress_bar,
                   progress=progress) as prog:
-        b, fit, h, mask, region, tau, table = _pipeline(s, o, prog)
+        # a lower noise-seed level is a last resort: the strict one is tried at every scale
+        # first (the ladder only in the last pipeline, :func:`_noise_seeds`)
+        b, fit, h, mask, region, tau, table = _pipeline(s, replace(o, seed_ladder=not retry),
+                                                        prog)
         block = b.patches is not None and not bool((s.ecount == 1).any())
         if retry and not _scale_face(mask, b, block).any():
             # nothing at the chosen scale on the surface that chose it (an open scan; a closed

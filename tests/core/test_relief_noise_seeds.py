@@ -29,8 +29,8 @@ def _grid(n):
     return SimpleNamespace(W=(W + W.T).tocsr(), areas=np.ones(n * n))
 
 
-def _opts(min_area):
-    return SimpleNamespace(min_area=min_area, mode="auto")
+def _opts(min_area, ladder=True):
+    return SimpleNamespace(min_area=min_area, mode="auto", seed_ladder=ladder)
 
 
 def _with_noise(mesh, sd, seed):
@@ -70,6 +70,9 @@ def test_noise_seed_ladder_analytic():
     expect[40:45, 40:45] = True
     np.testing.assert_array_equal(seeds, expect.ravel())
     assert rec["seed_area_mm2"] == pytest.approx(25.0)
+    # without the ladder (a first pipeline that a retry may follow) the strict level only
+    seeds, _, rec = ex._noise_seeds(s, _opts(20.0, ladder=False), pit.ravel())
+    assert seeds is None and rec["level_k"] is None and not rec["ladder"]
     both = pit.copy()
     both[70:75, 70:75] = 5.7
     seeds, _, rec = ex._noise_seeds(s, _opts(20.0), both.ravel())
