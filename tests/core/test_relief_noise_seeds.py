@@ -111,3 +111,19 @@ def test_uncarved_rough_surface_gives_no_relief(name, variant):
     assert not np.asarray(mesh.point_data[N.TRUE_HEIGHT]).any()
     out = _extract(mesh)
     assert not np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool).any()
+
+
+@pytest.mark.parametrize("name,variant", [("rock_panel", "holes"), ("deer_stone", "open"),
+                                          ("coin", "open")])
+def test_uncarved_member_is_the_same_surface(name, variant):
+    """``carved=False``: zero truth, and the same vertices wherever the carved member has none
+    (the same roughness and noise drawn), so it is the carved member's own null."""
+    a = family.build(name, variant)
+    b = family.build(name, variant, carved=False)
+    assert a.n_points == b.n_points
+    assert not np.asarray(b.point_data[N.TRUE_HEIGHT]).any()
+    assert not np.asarray(b.point_data[N.RELIEF_MASK_TRUE]).any()
+    flat = np.asarray(a.point_data[N.TRUE_HEIGHT]) == 0.0
+    assert flat.mean() > 0.5
+    np.testing.assert_allclose(np.asarray(a.points)[flat], np.asarray(b.points)[flat],
+                               atol=1e-9)
