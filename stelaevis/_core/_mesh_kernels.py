@@ -159,15 +159,27 @@ def opposite_faces(F, n):  # pragma: no cover
         s, e = start[v], start[v + 1]
         if e - s < 2:
             continue
-        order = np.argsort(other[s:e], kind="mergesort") + s
-        i = 0
-        g = e - s
-        while i < g:
+        if e - s > 32:
+            order = np.argsort(other[s:e], kind="mergesort") + s
+            other[s:e] = other[order]
+            half[s:e] = half[order]
+        else:       # a stable insertion sort in place: a vertex has a handful of edges
+            for i in range(s + 1, e):
+                x, y = other[i], half[i]
+                j = i - 1
+                while j >= s and other[j] > x:
+                    other[j + 1] = other[j]
+                    half[j + 1] = half[j]
+                    j -= 1
+                other[j + 1] = x
+                half[j + 1] = y
+        i = s
+        while i < e:
             k = i + 1
-            while k < g and other[order[k]] == other[order[i]]:
+            while k < e and other[k] == other[i]:
                 k += 1
             if k - i == 2:
-                h1, h2 = half[order[i]], half[order[i + 1]]
+                h1, h2 = half[i], half[i + 1]
                 opp[h1 // 3, (h1 % 3 + 2) % 3] = h2 // 3
                 opp[h2 // 3, (h2 % 3 + 2) % 3] = h1 // 3
             i = k
