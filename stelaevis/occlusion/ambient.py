@@ -649,8 +649,11 @@ def volumetric_obscurance(
         else:
             n_all, t1_all, t2_all = _frames(ctx, r, normals, False, None)
         tr = _tracer(ctx, tracer, r)
+        # the chords' kernels are imported here, never first on the worker (imports beside
+        # another thread's imports are what failed with PySide6 loaded, see ambient_occlusion)
+        from stelaevis.occlusion import _chord_kernels  # noqa: F401
         # the next chunk's chords are generated on a worker thread while Embree traces this
-        # one (both release the GIL), so the numpy work hides behind the ray tracing; the
+        # one (both release the GIL), so the chord work hides behind the ray tracing; the
         # cell cones of the certificate are built there too, while the mean edge is measured
         with ThreadPoolExecutor(1) as pool:
             cones = pool.submit(tr.single_crossing_balls, n_all[:0], r, sel[:0])
