@@ -658,8 +658,7 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
     elif o.third_pass and o.two_pass and fit.passes == 2:
         wide = _grown_beyond(s, b, o, mask)
         flat, up, plateau = (_plateau_regions(s, b, o, fit, mask, side, _CheckOnly(prog))
-                             if PLATEAU_TEST and o.plateaus
-                             else (None, None, {"ran": False}))
+                             if o.plateaus else (None, None, {"ran": False}))
         rescaled = None
         if flat is not None:
             wide = flat if wide is None else wide | flat
@@ -778,10 +777,6 @@ def _grown_beyond(s: _Surface, b: _Base, o: _Options, grown):
     return wide
 
 
-#: wide shallow plateaus next to nothing found (issue 14, stela_wide's 1.0-1.1 mm flat areas 40 mm
-#: wide at sigma_B = 58 mm): the candidates that keep their height at larger base scales are
-#: left out of the third base and seed the final growth (:func:`_plateau_regions`)
-PLATEAU_TEST = True
 #: candidates: connected pass-2 heights beyond this many base scatters on the relief's side,
 #: outside the grown relief (dilated by 2 rings)
 PLATEAU_CAND_K = 2.0
