@@ -55,6 +55,27 @@ def score(mesh, out, sel=None):
             else float("nan")}
 
 
+def off_face(mesh, out):
+    """False relief off a closed member's face: ``(all, apart)`` vertex counts.
+
+    ``all``: the vertices outside the open scan's face (``front_index`` < 0) marked relief
+    where the truth has none; on a member carved on more than one face (``deer_stone``) these
+    include the outline of the other faces' carvings: vertices of true depth under the truth's
+    level that share a mesh edge with a true relief vertex, which on the face itself count
+    against precision only. ``apart``: those that share no mesh edge with any true relief
+    vertex (relief where nothing is carved within one vertex spacing).
+    """
+    truth = np.asarray(mesh.point_data[N.RELIEF_MASK_TRUE]).astype(bool)
+    fi = np.asarray(mesh.point_data[family.FRONT_INDEX])
+    bad = np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool) & (fi < 0) & ~truth
+    F = np.asarray(mesh.faces).reshape(-1, 4)[:, 1:]
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    near = np.zeros(len(truth), dtype=bool)
+    near[E[truth[E[:, 0]], 1]] = True
+    near[E[truth[E[:, 1]], 0]] = True
+    return int(bad.sum()), int((bad & ~near).sum())
+
+
 def _run(mesh, **kw):
     t0 = time.perf_counter()
     with warnings.catch_warnings():
@@ -102,11 +123,10 @@ def member_rows(name, variants, baseline=True, kw=None):
             agree = (po & pc).sum() / union if union else 1.0
             dh = np.median(np.abs(np.asarray(oo.point_data[N.RELIEF_HEIGHT])[fi[on]]
                                   - np.asarray(out.point_data[N.RELIEF_HEIGHT])[on]))
-            off = ~on & (np.asarray(mesh.point_data[N.RELIEF_MASK_TRUE]) == 0)
-            false_off = int((np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)
-                             & off).sum())
+            false_off, apart = off_face(mesh, out)
             rows.append(f"|   closed vs open ({name}) | mask IoU {agree:.3f} | median |Δh| "
-                        f"{dh:.3f} mm | false relief off the face: {false_off} vertices |")
+                        f"{dh:.3f} mm | false relief off the face: {false_off} vertices "
+                        f"({apart} not next to true relief) |")
     return rows
 
 

@@ -523,6 +523,18 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
     return _referenced(s, b, o, nB, h, sinfo, excl, prog)
 
 
+#: the local base level of pass 2 and later (relief left out) taken back from its support's
+#: centre to the vertex, as the base normals are (:data:`RECENTRE`; see
+#: :func:`~stelaevis.relief.heights.local_rereference`, ``recentre``); False: as before
+#: (issue 14: the closed deer stone's strip between a carving and a rounded corner)
+RECENTRE_LEVEL = True
+
+
+def _level_edges(b: _Base):
+    """The edges along which the local base level is recentred (None: not recentred)."""
+    return b.Ei if RECENTRE_LEVEL else None
+
+
 def _exclusion_rings(s: _Surface, o: _Options) -> int:
     """Rings by which relief is dilated before it is left out of the base normals.
 
@@ -536,12 +548,13 @@ def _referenced(s: _Surface, b: _Base, o: _Options, nB, h, sinfo, excl, prog) ->
     W = s.W
     h = rereference(h, b.comp, b.ncomp, ~excl)
     if o.local_reference:
-        h = local_rereference(s.Vc, nB, h, s.areas, ~excl, o.base_scale, b.ncache, **b.bkw)
+        h = local_rereference(s.Vc, nB, h, s.areas, ~excl, o.base_scale, b.ncache,
+                              recentre=_level_edges(b), **b.bkw)
     gm, mask, kind = _split(h, s, b, o)
     if o.local_reference and mask is not None and mask.any():
         # once more with the base of this pass (the relief itself, dilated, left out)
         h = local_rereference(s.Vc, nB, h, s.areas, ~dilate(mask, W, 2), o.base_scale,
-                              b.ncache, **b.bkw)
+                              b.ncache, recentre=_level_edges(b), **b.bkw)
         gm, mask, kind = _split(h, s, b, o)
     prog.advance()
     return _Fit(nB, h, sinfo, gm, mask, kind, passes=2)
@@ -610,7 +623,7 @@ def _choose_covariance(s: _Surface, b: _Base, o: _Options, fit: _Fit) -> _Fit:
     if o.local_reference and o.two_pass:
         # the wider mask also leaves the shallow parts out of the base level
         h = local_rereference(s.Vc, fit.nB, h, s.areas, ~dilate(mask, s.W, 2), o.base_scale,
-                              b.ncache, **b.bkw)
+                              b.ncache, recentre=_level_edges(b), **b.bkw)
         gmf, mf, _ = mixture_split(h, s.areas, b.patches, side, trim=o.trim, seed=o.seed,
                                    covariance="full")
         if mf is not None:
@@ -1093,7 +1106,7 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side, rcache=Non
     mask, hinfo = hysteresis_split(h, seeds, side, Wg, b.patches, base=~dilate(seeds, s.W, 2))
     if o.local_reference and o.two_pass:
         h = local_rereference(s.Vc, fit.nB, h, s.areas, ~dilate(mask, s.W, 2), o.base_scale,
-                              b.ncache, **b.bkw)
+                              b.ncache, recentre=_level_edges(b), **b.bkw)
         seeds = seeds & (h > 0 if side == "raised" else h < 0)
         mask, hinfo = hysteresis_split(h, seeds, side, Wg, b.patches,
                                        base=~dilate(mask, s.W, 2))

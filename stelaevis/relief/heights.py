@@ -217,7 +217,8 @@ def integrate_heights(
     return np.asarray(h, dtype=np.float64), info
 
 
-def local_rereference(V, normals, h, areas, base, scale, cache, buckets=None, allow=None):
+def local_rereference(V, normals, h, areas, base, scale, cache, buckets=None, allow=None,
+                      recentre=None):
     """Subtract the local base level: Gaussian (scale ``scale``) mean of h over base vertices.
 
     ``h - sum_j g(x_i - x_j) A_j b_j h_j / sum_j g(x_i - x_j) A_j b_j`` (normalised convolution
@@ -225,19 +226,47 @@ def local_rereference(V, normals, h, areas, base, scale, cache, buckets=None, al
     scales above the relief: slow drift on curved or rough bases, and level steps between faces
     joined by sharp edges. Where no base lies within reach (inside a very wide relief) the
     global level (0) is kept.
+
+    ``recentre`` (mesh edges; those of the integration, so no gradient is taken across a
+    crease): next to the left-out relief (and an open border or a crease) the mean comes from
+    one side and is the level of the support's centre ``x_bar``, not of ``x``; where the heights
+    slope across the support (the step ``(sigma^2 / 2) div n`` that smoothed normals leave
+    where a flat meets a rounded corner, :func:`~stelaevis.relief.base.base_normals`) it is off
+    by the slope times ``|x_bar - x|``. As for the base normals, the level is taken back from
+    the centre to the vertex along its own gradient, ``L - grad L . (x_bar - x)``, the shift
+    from the summed weights (:func:`~stelaevis.relief.base._support_shift`, with the same
+    rate at which the centre follows the vertex). A whole support (shift 0) and a constant
+    level are left as they were. (The closed deer stone: a strip of 43 vertices between a
+    carving and a flat-to-round transition 4 mm away read -0.2 to -0.5 mm over a truth of 0.)
     """
     key = ("grid-ref", float(scale))
     G = cache.get(key)
     if G is None:
         G = cache[key] = Grid(V, scale, 12_000_000)
     w = areas * base
-    S = smooth_normals(V, np.stack([h * w, w, np.zeros_like(w)], axis=1), scale,
+    # the third channel: all vertices' weights (the full support, for the recentring)
+    S = smooth_normals(V, np.stack([h * w, w, areas if recentre is not None
+                                    else np.zeros_like(w)], axis=1), scale,
                        normals=normals, grid=G,
                        buckets=facing_bucket(normals) if allow is None else buckets, allow=allow)
     den = S[:, 1]
     full = float(np.max(den)) if len(den) else 1.0
     eps = 1e-3 * full
-    return h - S[:, 0] / (den + eps) * (den / (den + eps))
+    level = S[:, 0] / (den + eps) * (den / (den + eps))
+    if recentre is not None and len(recentre):
+        from stelaevis.relief.base import _edge_metric, _support_shift, _vertex_gradient
+
+        known = cache.get("metric")
+        if known is not None and known[0] is recentre:
+            metric = known[1]
+        else:
+            metric = _edge_metric(V, recentre)
+            cache["metric"] = (recentre, metric)
+        nrm = normalise(normals)
+        shift = _support_shift(recentre, metric, nrm * den[:, None], nrm * S[:, 2:3], scale)
+        grad = _vertex_gradient(recentre, metric, level)
+        level = level - np.einsum("ij,ij->i", grad, shift)
+    return h - level
 
 
 def rereference(h, comp, ncomp, base):
