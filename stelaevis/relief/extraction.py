@@ -525,9 +525,13 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
 
 #: the local base level of pass 2 and later (relief left out) taken back from its support's
 #: centre to the vertex, as the base normals are (:data:`RECENTRE`; see
-#: :func:`~stelaevis.relief.heights.local_rereference`, ``recentre``); False: as before
-#: (issue 14: the closed deer stone's strip between a carving and a rounded corner)
-RECENTRE_LEVEL = True
+#: :func:`~stelaevis.relief.heights.local_rereference`, ``recentre``). Off: on the closed
+#: deer stone it takes out the strip of false relief between a carving and a rounded corner
+#: (off the face 72 -> 38 vertices, IoU 0.913 -> 0.917), but where the base levels on the two
+#: sides of a wide relief differ, the Gaussian mean's blend of them reads as a slope and is
+#: extrapolated: the holed stela_cylinder_r300 0.954 -> 0.877, the holed stela_wavy 0.928 ->
+#: 0.889 (issue 14, docs/relief.md "The local level's one-sided mean")
+RECENTRE_LEVEL = False
 
 
 def _level_edges(b: _Base):

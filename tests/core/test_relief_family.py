@@ -516,6 +516,135 @@ def test_no_false_relief_between_a_carving_and_a_rounded_corner():
     assert np.median(np.abs(h[groove] - g[groove])) < 0.1
 
 
+def _seg_distance(P, a, b):
+    """Distance of the 2-D points ``P`` to the segment ``a b``."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    ab = b - a
+    u = np.clip(((P - a) @ ab) / (ab @ ab), 0.0, 1.0)
+    return np.linalg.norm(P - (a + u[:, None] * ab), axis=1)
+
+
+def _pocket_strip(R=30.0, flat=60.0, height=80.0, sp=1.0, depth=1.5, half=6.0, gap=4.0,
+                  notch=10.0, span=20.0, noise=0.02, seed=0):
+    """A flat side meeting a quarter round of radius R (as :func:`_corner_strip`), with a U
+    groove (half-width ``half``) along z ``gap`` mm from the transition that steps back by
+    ``notch`` mm over ``span`` mm of its length: the uncarved pocket it leaves between the
+    groove and the corner is enclosed by the groove on three sides (the closed deer stone's
+    +x face at z 183-200 mm). Returns the mesh, arc length t (< 0 on the flat), z, the true
+    height and the distance to the groove's centre line."""
+    import pyvista as pv
+
+    t = np.arange(-flat, np.pi * R / 2 + 1e-9, sp)
+    zs = np.arange(0.0, height + 1e-9, sp)
+    th = np.clip(t / R, 0.0, None)
+    P2 = np.where((t < 0)[:, None], np.column_stack([np.full_like(t, R), t]),
+                  np.column_stack([R * np.cos(th), R * np.sin(th)]))
+    N2 = np.where((t < 0)[:, None], np.column_stack([np.ones_like(t), 0 * t]),
+                  np.column_stack([np.cos(th), np.sin(th)]))
+    T, Z = np.meshgrid(t, zs, indexing="ij")
+    c = -gap - half
+    z0, z1 = height / 2 - span / 2 - half, height / 2 + span / 2 + half
+    line = [(c, 12.0), (c, z0), (c - notch, z0), (c - notch, z1), (c, z1), (c, height - 12.0)]
+    Q = np.column_stack([T.ravel(), Z.ravel()])
+    dist = np.min([_seg_distance(Q, line[i], line[i + 1]) for i in range(len(line) - 1)],
+                  axis=0)
+    u = (dist / half).reshape(T.shape)
+    g = np.where(u < 1, -depth * (1 - u ** 2), 0.0)
+    hh = g + np.random.default_rng(seed).normal(0.0, noise, g.shape)
+    P = np.stack([P2[:, 0][:, None] + hh * N2[:, 0][:, None],
+                  P2[:, 1][:, None] + hh * N2[:, 1][:, None], Z], -1)
+    nu, nv = T.shape
+    i, j = np.meshgrid(np.arange(nu - 1), np.arange(nv - 1), indexing="ij")
+    p, q = (i * nv + j).ravel(), ((i + 1) * nv + j).ravel()
+    F = np.concatenate([np.stack([p, q, q + 1], 1), np.stack([p, q + 1, p + 1], 1)])
+    mesh = pv.PolyData(P.reshape(-1, 3), np.column_stack([np.full(len(F), 3), F]).ravel())
+    return mesh, T.ravel(), Z.ravel(), g.ravel(), dist
+
+
+def test_no_false_relief_in_a_pocket_between_a_carving_and_a_rounded_corner(monkeypatch):
+    """The closed deer stone's last strip of false relief off its face (43 vertices on the +x
+    face, between a carving that bends away and the flat's transition to its R 30 mm corner
+    4 mm away, -0.2 to -0.5 mm over a truth of 0) on a generated section: a U groove 12 mm
+    wide, 1.5 mm deep, 4 mm from the transition, stepping back by 10 mm over 20 mm of its
+    length, 0.02 mm noise, base scale 8 mm. The local base level (a Gaussian mean of the
+    heights over the base, the relief left out) is one-sided in the pocket and is the level of
+    its support's centre, towards the corner, where the heights slope (the step (sigma^2 / 2)
+    div n of smoothed normals at a flat-to-round transition): with the defaults the pocket
+    reads down to -0.15 mm and 113 vertices are relief (measured 2026-12-18). Recentred to the
+    vertex along its own gradient, as the base normals are (``heights.local_rereference``,
+    ``recentre``; the option ``extraction.RECENTRE_LEVEL``, off by default: it costs the holed
+    cylinder and wavy stelae 0.08 and 0.04 IoU): none beyond 1 mm of the groove (bound 5), no
+    height there below -0.08 mm (measured -0.04; the noise is 0.02), the groove whole and its
+    depth within 0.1 mm (measured 0.041 mm, 0.050 plain)."""
+    from stelaevis.relief import extraction
+
+    monkeypatch.setattr(extraction, "RECENTRE_LEVEL", True)
+    mesh, t, z, g, dist = _pocket_strip()
+    out = relief.extract_relief(mesh, base_scale=8.0)
+    mk = np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)
+    h = np.asarray(out.point_data[N.RELIEF_HEIGHT])
+    far = (dist > 6.0 + 1.0) & (z > 15) & (z < 65)
+    pocket = far & (t > -20.0) & (t < 0.0) & (np.abs(z - 40.0) < 10.0)
+    groove = g < -0.25
+    assert pocket.sum() > 100
+    assert (mk & far).sum() <= 5, (mk & far).sum()
+    assert h[far].min() > -0.08, h[far].min()
+    assert mk[groove].mean() > 0.98
+    assert np.median(np.abs(h[groove] - g[groove])) < 0.1
+
+
+def test_local_level_recentred_next_to_left_out_relief_analytic():
+    """The local base level next to left-out relief on a plane (1 mm grid, scale 8 mm, the
+    half-plane x >= 0 left out) under heights that slope, h = 0.02 x: the plain Gaussian
+    mean of the base is the level of its support's centre, shifted by up to 0.8 sigma from a
+    vertex at the cut, so h minus that level reads 0.02 |x_bar - x|, about 0.13 mm at the cut;
+    recentred (the shift sigma^2 grad W / W divided by the rate at which the centre follows
+    the vertex, the level taken back along its own gradient) it is exact for a linear level
+    where that rate is above its floor of 0.5 (more than about 0.6 sigma from the cut in the
+    half-space model) up to the voxel grid's ripple in the level's one-ring gradient times the
+    shift: 5-25 mm from the cut measured 0.0032 mm at most (plain up to 0.076), bound 0.005 (a
+    quarter of the slope's rise over one edge); within 5 mm of the cut 0.029 at most (plain
+    0.121), bound a third of the plain. A whole support is left as it was (within 1e-3 mm),
+    a constant level within 1 % (the fade of the normalised convolution's regularisation)."""
+    from stelaevis.relief.heights import local_rereference
+
+    xs = np.arange(-60.0, 30.0 + 1e-9, 1.0)
+    ys = np.arange(0.0, 80.0 + 1e-9, 1.0)
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    V = np.column_stack([X.ravel(), Y.ravel(), np.zeros(X.size)])
+    nu, nv = X.shape
+    i, j = np.meshgrid(np.arange(nu - 1), np.arange(nv - 1), indexing="ij")
+    p, q = (i * nv + j).ravel(), ((i + 1) * nv + j).ravel()
+    F = np.concatenate([np.stack([p, q, q + 1], 1), np.stack([p, q + 1, p + 1], 1)])
+    E = edge_list(F, len(V))
+    nrm = np.tile([0.0, 0.0, 1.0], (len(V), 1))
+    ar = meshutil.vertex_areas(V, F)
+    h = 0.02 * V[:, 0]
+    base = V[:, 0] < 0
+    mid = np.abs(V[:, 1] - 40.0) < 5.0
+    plain = local_rereference(V, nrm, h, ar, base, 8.0, {})
+    rec = local_rereference(V, nrm, h, ar, base, 8.0, {}, recentre=E)
+    edge = mid & (V[:, 0] > -1.5) & (V[:, 0] < 0)
+    near = mid & (V[:, 0] > -5.0) & (V[:, 0] < 0)
+    away = mid & (V[:, 0] < -5.0) & (V[:, 0] > -25.0)
+    assert 0.10 < plain[edge].mean() < 0.02 * 0.8 * 8.0 + 0.01
+    assert np.abs(rec[away]).max() < 0.005
+    assert np.abs(rec[near]).max() < np.abs(plain[near]).max() / 3.0
+    # a whole support (nothing left out, away from the borders) and a constant level
+    inner = mid & (V[:, 0] > -30.0) & (V[:, 0] < 0.0)
+    whole = np.ones(len(V), dtype=bool)
+    d = (local_rereference(V, nrm, h, ar, whole, 8.0, {}, recentre=E)
+         - local_rereference(V, nrm, h, ar, whole, 8.0, {}))
+    assert np.abs(d[inner]).max() < 1e-3          # measured 4.7e-5
+    c = np.full(len(V), 0.7)
+    d = (local_rereference(V, nrm, c, ar, base, 8.0, {}, recentre=E)
+         - local_rereference(V, nrm, c, ar, base, 8.0, {}))
+    # the normalised convolution's regularisation (1e-3 of the largest summed weight) fades
+    # the level where the weights fall, and the recentring extrapolates the fade: measured
+    # 0.0031 (0.44 % of the level), bound 1 %
+    assert np.abs(d[mid & base]).max() < 0.01 * 0.7
+
+
 def _closed_vs_open(name):
     op, cl = family.build(name, "open"), family.build(name, "closed")
     oo, oc = relief.extract_relief(op), relief.extract_relief(cl)
