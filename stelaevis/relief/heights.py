@@ -235,9 +235,12 @@ def local_rereference(V, normals, h, areas, base, scale, cache, buckets=None, al
     by the slope times ``|x_bar - x|``. As for the base normals, the level is taken back from
     the centre to the vertex along its own gradient, ``L - grad L . (x_bar - x)``, the shift
     from the summed weights (:func:`~stelaevis.relief.base._support_shift`, with the same
-    rate at which the centre follows the vertex). A whole support (shift 0) and a constant
-    level are left as they were. (The closed deer stone: a strip of 43 vertices between a
-    carving and a flat-to-round transition 4 mm away read -0.2 to -0.5 mm over a truth of 0.)
+    rate at which the centre follows the vertex). A whole support (shift 0) is left as it
+    was, a constant level up to the fade of the regularisation ``eps``. The pipeline passes it
+    only with :data:`~stelaevis.relief.extraction.RECENTRE_LEVEL` (off): it takes out the closed
+    deer stone's strip of false relief between a carving and a flat-to-round transition 4 mm
+    away (-0.2 to -0.5 mm over a truth of 0), but where the base levels on the two sides of a
+    wide relief differ it extrapolates the mean's blend of them as a slope (issue 14).
     """
     key = ("grid-ref", float(scale))
     G = cache.get(key)
