@@ -70,6 +70,7 @@ from stelaevis.relief.heights import (
 from stelaevis.relief.regions import clean_regions, dilate, label_regions
 from stelaevis.relief.scale import auto_base_scale, min_area_default
 from stelaevis.relief.smoothing import (  # noqa: F401 (public here)
+    Grid,
     crease_buckets,
     facing_bucket,
     smooth_normals,
@@ -801,8 +802,48 @@ PLATEAU_SEED_SHARE = 0.125
 PLATEAU_MIN_COUNT = int(np.ceil((2.0 * 1.2533 / ((PLATEAU_TOL - 1.0) * PLATEAU_K)) ** 2))
 
 
+def _plateau_normals(s: _Surface, b: _Base, excl, k: float, pool: dict, prog, rows=None,
+                     prev=None):
+    """Pass 2's base normals at ``k`` times every scale with ``excl`` left out, at ``rows``.
+
+    :func:`~stelaevis.relief.base.base_normals` at ``rows`` (bool, N; None: all) from the
+    sums of a call with nothing excluded, i.e. the full sums of all vertices (computed once
+    per scale and mesh, shared through ``pool``: scale -> grid and full sums, seeded with
+    those of pass 1-2), less those of ``excl``, read on the whole mesh's grid of each scale:
+    the terms of the whole mesh's call, to float32 round-off, near ``rows`` or not; the
+    edges' moments of the recentring are pass 2's (``ncache["metric"]``). ``prev`` (N, 3):
+    the normals given outside ``rows``.
+    """
+    if not pool:
+        _pool_from(pool, b.ncache, b.ladder)
+    ladder = [sc * k for sc in b.ladder]
+    L = np.asarray(ladder, dtype=np.float64)
+    t = np.interp(-np.log(np.clip(b.scales * k, L.min(), L.max())), -np.log(L),
+                  np.arange(len(L)))
+    kw = {"buckets": b.buckets, "allow": b.allow} if b.allow is not None else {}
+    vec = s.vn * b.vw[:, None]
+    cache: dict = {"excluded-mask": np.zeros(s.n, dtype=bool)}
+    if "metric" in b.ncache:
+        cache["metric"] = b.ncache["metric"]
+    for i, sc in enumerate(ladder):
+        if not (np.abs(t - i) < 1.0).any():
+            continue        # a scale no vertex blends
+        G, Sf = pool.get(round(sc, 9), (None, None))
+        if G is None:
+            G = Grid(s.Vc, sc, 12_000_000)
+        if Sf is None:
+            Sf = smooth_normals(s.Vc, vec, sc, normals=s.vn, grid=G, **kw)
+            prog.check()
+        pool[round(sc, 9)] = (G, Sf)
+        cache[("grid", i)], cache[("full", i)], cache[("excluded", i)] = G, Sf, Sf
+    rows = np.ones(s.n, dtype=bool) if rows is None else rows
+    return base_normals(s.Vc, s.vn, b.vw, b.scales * k, ladder, exclude=excl, cache=cache,
+                        check=prog.check, recentre=b.Ei if RECENTRE else None, rows=rows,
+                        prev=s.vn if prev is None else prev, **b.bkw)
+
+
 def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: dict, x0,
-                     prog):
+                     prog, tol: float = 1e-4):
     """The heights with ``excl`` left out of a base of ``k`` times the scales (pass 2's steps).
 
     The ladder and every vertex's scale times ``k`` (its limits by borders and curvature too:
@@ -810,29 +851,86 @@ def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: d
     pass 2, integrated from ``x0`` and referenced to the base outside ``excl`` and to its local
     level at ``k sigma_B``. ``pool`` (a dict, scale -> grid and full sums) shares the grids and
     the unexcluded sums between the calls: the ladders of 1, 2 and 4 sigma_B have scales in
-    common, and those do not depend on the exclusion.
+    common, and those do not depend on the exclusion (:func:`_plateau_normals`).
     """
-    ladder = [sc * k for sc in b.ladder]
-    if not pool:
-        _pool_from(pool, b.ncache, b.ladder)
-    cache: dict = {}
-    for i, sc in enumerate(ladder):
-        got = pool.get(round(sc, 9))
-        if got is not None:
-            cache[("grid", i)] = got[0]
-            if got[1] is not None:
-                cache[("full", i)] = got[1]
-    nB = base_normals(s.Vc, s.vn, b.vw, b.scales * k, ladder, exclude=excl, cache=cache,
-                      check=prog.check, recentre=b.Ei if RECENTRE else None, **b.bkw)
-    _pool_from(pool, cache, ladder)
+    nB = _plateau_normals(s, b, excl, k, pool, prog)
     # a detection test, as pass 1: a looser tolerance is enough
     h, _ = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=x0, solver=o.solver, cache=b.scache,
-                             tol=1e-4, check=prog.check)
+                             tol=tol, check=prog.check)
     h = rereference(h, b.comp, b.ncomp, ~excl)
     if o.local_reference:
         # (keyed by its scale: pass 2's reference grid at k = 1)
         h = local_rereference(s.Vc, nB, h, s.areas, ~excl, k * o.base_scale, b.ncache, **b.bkw)
     return h
+
+
+#: the plateau test's heights at 1, 2 and 4 sigma_B computed near the candidates still tested
+#: only (:func:`_plateau_local`); False: over the whole mesh (:func:`_plateau_heights`)
+PLATEAU_LOCAL = True
+#: ... taken when the vertices it integrates are at most this share of the mesh (beyond it the
+#: submesh's own integration hierarchy costs more than the whole mesh's, which pass 2 built)
+PLATEAU_LOCAL_SHARE = 0.6
+
+
+def _plateau_local(s: _Surface, b: _Base, o: _Options, excl, k: float, on, pool: dict, x0,
+                   prev, prog, tol: float = 1e-4):
+    """The heights of :func:`_plateau_heights` at the vertices ``on``, computed near them only.
+
+    The height at a vertex ``i`` of ``on`` is its integrated height minus the local base level
+    at ``k sigma_B``, a Gaussian sum of the heights of the vertices within that grid's reach
+    of ``i`` (:meth:`~stelaevis.relief.smoothing.Grid.within_reach`, per axis
+    ``int(4 sg + 0.5) + 1`` voxels of ``k sigma_B / 2``: about ``4.5 k sigma_B``). Those
+    vertices, ``near``, are the submesh: their base normals are the whole mesh's, term by term
+    (:func:`~stelaevis.relief.base.base_normals` at ``rows=near``: the sums of all vertices
+    less those of ``excl``, each read on the whole mesh's grid, to float32 round-off; the
+    full sums of a scale once per mesh, shared through ``pool``), their heights are
+    integrated over the submesh (from ``x0``), referenced to its base outside ``excl``
+    (per connected part), and the local base level is taken on the whole mesh's grid, so that
+    at ``on`` only these heights enter it. What differs from the whole mesh: the integration
+    over the submesh (a least-squares integration of the same normals over less of the surface:
+    the whole mesh's edge residuals on the cut edges are missing; they are the base normals'
+    lack of integrability, far below the heights' scatter, and the local level takes out the
+    constant they leave) and the reference's constant (removed by the local level but for
+    ``1 - (d / (d + e))^2`` of it, ``e = 1e-3`` of the largest support ``d``: at most 2e-3 of
+    it where the support is whole). ``prev``: normals for the vertices outside the submesh
+    (facing buckets only). Returns ``(heights (N,), NaN outside on, vertices integrated)``, or
+    None when the submesh would hold more than :data:`PLATEAU_LOCAL_SHARE` of the mesh.
+    """
+    kr = float(k * o.base_scale)
+    Gr = b.ncache.get(("grid-ref", kr))
+    if Gr is None:
+        Gr = b.ncache[("grid-ref", kr)] = Grid(s.Vc, kr, 12_000_000)
+    near = Gr.within_reach(on) | on
+    if near.sum() > PLATEAU_LOCAL_SHARE * s.n:
+        return None
+    nB = _plateau_normals(s, b, excl, k, pool, prog, rows=near, prev=prev)
+    vidx = np.flatnonzero(near)
+    pos = np.full(s.n, -1, dtype=np.int64)
+    pos[vidx] = np.arange(len(vidx))
+    El = pos[b.Ei[near[b.Ei[:, 0]] & near[b.Ei[:, 1]]]]
+    hs, _ = integrate_heights(s.Vc[vidx], El, nB[vidx], s.areas[vidx], x0=x0[vidx],
+                              solver=o.solver, cache={}, tol=tol, check=prog.check)
+    nc, comp = csgraph.connected_components(adjacency(El, len(vidx)), directed=False)
+    h = np.zeros(s.n)
+    h[vidx] = rereference(hs, comp, nc, ~excl[vidx])
+    if o.local_reference:
+        h = local_rereference(s.Vc, nB, h, s.areas, ~excl, kr, b.ncache, **b.bkw)
+    out = np.full(s.n, np.nan)
+    out[on] = h[on]
+    return out, len(vidx)
+
+
+def _plateau_open(M, ks, j, scale_med, sigma_b) -> np.ndarray:
+    """The candidates that can still be kept once the heights ``M`` at ``ks[:j]`` are known.
+
+    Those with a plateau scale among ``ks[:j]`` so far (:func:`_plateau_first`), and those
+    whose scale times ``ks[j]`` is at most sigma_B (a plateau may start there); the others
+    cannot be kept whatever the larger scales give, and their heights there are spared.
+    """
+    future = ks[j] * scale_med <= sigma_b * (1.0 + 1e-9)
+    if j == 0:
+        return np.ones(len(scale_med), dtype=bool)
+    return (_plateau_first(M[:j], ks[:j], scale_med, sigma_b) >= 0) | future
 
 
 def _plateau_first(M, ks, scale_med, sigma_b) -> np.ndarray:
@@ -894,13 +992,19 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
     the base's own undulation keeps deepening. A candidate is kept at the smallest scale
     (:func:`_plateau_first`) from which its median height holds within :data:`PLATEAU_TOL` at
     every larger scale, if it is beyond :data:`PLATEAU_K` scatters there and that scale times
-    its vertices' scale is at most sigma_B.
+    its vertices' scale is at most sigma_B. At each scale only the candidates that can still be
+    kept are computed (:func:`_plateau_open`; the others' heights are recorded as None), and
+    near them only when they and the local level's reach around them hold at most
+    :data:`PLATEAU_LOCAL_SHARE` of the mesh (:func:`_plateau_local`; ``local_vertices`` in the
+    record: the vertices integrated per scale, None for the whole mesh). The normals of every
+    test base come from the full sums less the excluded ones (:func:`_plateau_normals`).
 
     Returns ``(mask or None, scale factors or None, record)``: the kept candidates, each
     vertex's factor for the third base (a kept plateau's scale over it and pass 2's exclusion
     margin, 1 elsewhere; None when all are 1), and the record
     (``relief_info["hysteresis"]["plateaus"]``: candidates, testable, kept, their areas in
-    mm², median heights in scatters per scale, kept flags, plateau scales, the scatter).
+    mm², median heights in scatters per scale, kept flags, plateau scales, the scatter, the
+    vertices integrated per scale).
     """
     sgn = 1.0 if side == "raised" else -1.0
     h = fit.h
@@ -944,17 +1048,29 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
     keep_lab[big] = True
     on[idx[keep_lab[lab]]] = True
     excl = b.pass2["exclude"] | dilate(on, s.W, _exclusion_rings(s, o))
-    meds = []
     ks = np.array((1.0,) + tuple(PLATEAU_SCALES))
+    M = np.full((len(ks), len(big)), np.nan)
+    local = []
     for j, k in enumerate(ks):
-        if j >= 2 and not (_plateau_first(np.array(meds), ks[:j], scale_med[big],
-                                          b.ladder[0]) >= 0).any():
-            # no candidate can be kept whatever the larger scales give: spare them
-            meds += [np.full(len(big), np.nan)] * (len(ks) - j)
+        # only the candidates that can still be kept (the others' heights are spared)
+        todo = _plateau_open(M, ks, j, scale_med[big], b.ladder[0])
+        if not todo.any():
             break
-        hk = _plateau_heights(s, b, o, excl, float(k), pool, h, prog)
-        meds.append(_group_median(lab, sgn * hk[idx], nl)[big] / sb)
-    M = np.array(meds)
+        keep_lab[:] = False
+        keep_lab[big[todo]] = True
+        on_j = np.zeros(s.n, dtype=bool)
+        on_j[idx[keep_lab[lab]]] = True
+        got = (_plateau_local(s, b, o, excl, float(k), on_j, pool, h, fit.nB, prog)
+               if PLATEAU_LOCAL else None)
+        if got is None:
+            hk = _plateau_heights(s, b, o, excl, float(k), pool, h, prog)
+            local.append(None)
+        else:
+            hk, nv = got
+            local.append(nv)
+        sel = keep_lab[lab]
+        med = _group_median(lab[sel], sgn * hk[idx[sel]], nl)
+        M[j, todo] = med[big[todo]] / sb
     first = _plateau_first(M, ks, scale_med[big], b.ladder[0])
     ok = first >= 0
     factor = np.where(ok, ks[np.maximum(first, 0)], 1.0)
@@ -963,7 +1079,7 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
                                     for col in M.T],
                scales=[float(k) for k in ks], kept_candidates=[bool(x) for x in ok],
                plateau_scale=[float(f) if k else None for f, k in zip(factor, ok, strict=True)],
-               scatter_mm=float(sb))
+               scatter_mm=float(sb), local_vertices=local)
     if not ok.any():
         return None, None, rec
     keep_lab[:] = False

@@ -940,10 +940,10 @@ def test_base_residual_on_the_integrations_hierarchy():
         assert np.linalg.norm(reb - own) <= 2e-6 * np.linalg.norm(b) / lmin
 
 
-def _rough_plane_with(feature, seed=1, rms=0.2):
-    """A 240 x 240 mm plane at 1.5 mm with a rough surface (16 plane waves of 8-30 mm, rms
-    ``rms``) and 0.05 mm noise, a deep groove at x = -80 (3 mm, 8 mm wide: the mixture's relief)
-    and ``feature(x, y)`` (mm, added) around (30, 0)."""
+def _rough_plane_with(feature, seed=1, rms=0.2, size=(240.0, 240.0)):
+    """A 240 x 240 mm plane (``size``) at 1.5 mm with a rough surface (16 plane waves of 8-30 mm,
+    rms ``rms``) and 0.05 mm noise, a deep groove at x = -80 (3 mm, 8 mm wide: the mixture's
+    relief) and ``feature(x, y)`` (mm, added) around (30, 0)."""
     rng = np.random.default_rng(seed)
     nw = 16
     lam, th, ph = rng.uniform(8.0, 30.0, nw), rng.uniform(0, np.pi, nw), rng.uniform(0, 2 * np.pi,
@@ -956,7 +956,7 @@ def _rough_plane_with(feature, seed=1, rms=0.2):
             z = z + amp * np.sin(2 * np.pi / lk * (x * np.cos(tk) + y * np.sin(tk)) + pk)
         return z + feature(x, y)
 
-    return synthetic.height_field(fn, (240.0, 240.0), 1.5, noise=0.05, seed=seed)
+    return synthetic.height_field(fn, size, 1.5, noise=0.05, seed=seed)
 
 
 def test_wide_flat_plateau_found_at_full_depth_analytic():
@@ -1016,6 +1016,50 @@ def test_smooth_basin_is_not_a_plateau_analytic():
     P = np.asarray(out.points)
     mask = np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)
     assert not mask[np.abs(P[:, 0] + 80) > 10].any()
+
+
+def test_plateau_test_computed_near_its_candidates_analytic(monkeypatch):
+    """The plateau test's heights computed on the submesh near its candidates equal the whole
+    mesh's. The 60 x 60 mm square of the test above, 1 mm deep, at the end of a 480 x 240 mm
+    rough plane (sigma_B = 30 mm): at sigma_B the vertices within the local level's reach of it
+    (``4.5 sigma_B``) are about half the mesh, and only they are integrated. Their base normals
+    are the whole mesh's to float32 round-off; what differs is the integration over less of the
+    surface (the whole mesh's edge residuals on the cut edges, the base normals' lack of
+    integrability). Tolerance, derived from what the heights decide: each candidate's median
+    height (in base scatters) within a tenth of the test's resolution at the least height kept,
+    ``(PLATEAU_TOL - 1) PLATEAU_K / 10`` = 0.025 scatters (a fifth of the median's own sampling
+    error allowed by PLATEAU_MIN_COUNT), the same candidates kept at the same scales and the
+    same mask. Measured 2026-12-18: 52 % of the vertices at sigma_B; on the 1 M vertex stela
+    (3 candidates tested) at most 0.007 mm, 0.03 scatters, over any vertex, far less in the
+    medians."""
+    from stelaevis.relief import extraction as X
+
+    d, half, x0 = 1.0, 30.0, 150.0
+    m = _rough_plane_with(lambda x, y: -d * np.clip(
+        -np.maximum(np.abs(x - x0) - half, np.abs(y) - half) / 3.0 + 0.5, 0, 1),
+        size=(480.0, 240.0))
+    res = {}
+    for local in (False, True):
+        monkeypatch.setattr(X, "PLATEAU_LOCAL", local)
+        out = relief.extract_relief(m, base_scale=30.0, plateaus=True)
+        res[local] = (np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool),
+                      relief.relief_info(out)["hysteresis"]["plateaus"])
+    (mw, pw), (ml, pl) = res[False], res[True]
+    assert pw["local_vertices"] == [None] * len(pw["local_vertices"])
+    nv = pl["local_vertices"][0]
+    assert nv is not None and nv < 0.6 * m.n_points            # a submesh at sigma_B
+    assert pl["kept"] == pw["kept"] == 1
+    assert pl["kept_candidates"] == pw["kept_candidates"]
+    assert pl["plateau_scale"] == pw["plateau_scale"]
+    Hw = np.array(pw["heights_in_scatters"], dtype=float)
+    Hl = np.array(pl["heights_in_scatters"], dtype=float)
+    assert np.array_equal(np.isnan(Hw), np.isnan(Hl))
+    tol = (X.PLATEAU_TOL - 1.0) * X.PLATEAU_K / 10.0
+    assert np.nanmax(np.abs(Hl - Hw)) <= tol
+    assert np.array_equal(ml, mw)
+    P = np.asarray(m.points)
+    floor = (np.abs(P[:, 0] - x0) < half - 3) & (np.abs(P[:, 1]) < half - 3)
+    assert ml[floor].mean() > 0.95
 
 
 @pytest.mark.slow
