@@ -810,9 +810,10 @@ def _plateau_normals(s: _Surface, b: _Base, excl, k: float, pool: dict, prog, ro
     sums of a call with nothing excluded, i.e. the full sums of all vertices (computed once
     per scale and mesh, shared through ``pool``: scale -> grid and full sums, seeded with
     those of pass 1-2), less those of ``excl``, read on the whole mesh's grid of each scale:
-    the terms of the whole mesh's call, to float32 round-off, near ``rows`` or not; the
-    edges' moments of the recentring are pass 2's (``ncache["metric"]``). ``prev`` (N, 3):
-    the normals given outside ``rows``.
+    the terms of the whole mesh's call, to float32 round-off; the edges' moments of the
+    recentring are pass 2's (``ncache["metric"]``). ``prev`` (N, 3): the normals given
+    outside ``rows``. (For all rows it costs as much as the whole mesh's call, 4-5 s CPU on
+    1 M vertices: its per-row bookkeeping eats what the reused moments save.)
     """
     if not pool:
         _pool_from(pool, b.ncache, b.ladder)
@@ -851,9 +852,21 @@ def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: d
     pass 2, integrated from ``x0`` and referenced to the base outside ``excl`` and to its local
     level at ``k sigma_B``. ``pool`` (a dict, scale -> grid and full sums) shares the grids and
     the unexcluded sums between the calls: the ladders of 1, 2 and 4 sigma_B have scales in
-    common, and those do not depend on the exclusion (:func:`_plateau_normals`).
+    common, and those do not depend on the exclusion.
     """
-    nB = _plateau_normals(s, b, excl, k, pool, prog)
+    ladder = [sc * k for sc in b.ladder]
+    if not pool:
+        _pool_from(pool, b.ncache, b.ladder)
+    cache: dict = {}
+    for i, sc in enumerate(ladder):
+        got = pool.get(round(sc, 9))
+        if got is not None:
+            cache[("grid", i)] = got[0]
+            if got[1] is not None:
+                cache[("full", i)] = got[1]
+    nB = base_normals(s.Vc, s.vn, b.vw, b.scales * k, ladder, exclude=excl, cache=cache,
+                      check=prog.check, recentre=b.Ei if RECENTRE else None, **b.bkw)
+    _pool_from(pool, cache, ladder)
     # a detection test, as pass 1: a looser tolerance is enough
     h, _ = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=x0, solver=o.solver, cache=b.scache,
                              tol=tol, check=prog.check)
@@ -996,8 +1009,7 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
     kept are computed (:func:`_plateau_open`; the others' heights are recorded as None), and
     near them only when they and the local level's reach around them hold at most
     :data:`PLATEAU_LOCAL_SHARE` of the mesh (:func:`_plateau_local`; ``local_vertices`` in the
-    record: the vertices integrated per scale, None for the whole mesh). The normals of every
-    test base come from the full sums less the excluded ones (:func:`_plateau_normals`).
+    record: the vertices integrated per scale, None for the whole mesh).
 
     Returns ``(mask or None, scale factors or None, record)``: the kept candidates, each
     vertex's factor for the third base (a kept plateau's scale over it and pass 2's exclusion
