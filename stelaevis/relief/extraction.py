@@ -1623,11 +1623,13 @@ def extract_relief(
         base, holds from some scale (at most sigma_B) on as the scale doubles (a
         flat-bottomed carving, not the stone's own undulation) are left out of the third base
         at that scale and seed the final growth (stela_wide's 1.0-1.1 mm flat areas: IoU
-        0.795 -> 0.908 open, 0.865 holes, 0.903 closed); recorded in
+        0.793 -> 0.896 open, 0.870 holes, 0.895 closed); recorded in
         ``relief_info["hysteresis"]["plateaus"]``. Off by default: every tested scale is a
-        further base over the whole mesh (on a 1 M vertex stela with 29 candidates, none kept,
-        the CPU time went from 57 to 97 s), so turn it on for weathered stones with wide,
-        shallow, flat-bottomed carvings.
+        further base, computed near the candidates only where they and their local level's
+        reach hold at most :data:`PLATEAU_LOCAL_SHARE` of the mesh, else over the whole mesh
+        (on a 1 M vertex stela with 29 candidates spread over its face, 1 kept, the CPU time
+        went from 36-45 to 60-64 s), so turn it on for weathered stones with wide, shallow,
+        flat-bottomed carvings.
     progress_bar, progress
         tqdm bar / callback ``(fraction, message) -> bool | None`` (False cancels).
 

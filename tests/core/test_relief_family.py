@@ -1029,9 +1029,9 @@ def test_plateau_test_computed_near_its_candidates_analytic(monkeypatch):
     height (in base scatters) within a tenth of the test's resolution at the least height kept,
     ``(PLATEAU_TOL - 1) PLATEAU_K / 10`` = 0.025 scatters (a fifth of the median's own sampling
     error allowed by PLATEAU_MIN_COUNT), the same candidates kept at the same scales and the
-    same mask. Measured 2026-12-18: 52 % of the vertices at sigma_B; on the 1 M vertex stela
-    (3 candidates tested) at most 0.007 mm, 0.03 scatters, over any vertex, far less in the
-    medians."""
+    same mask. Measured 2026-12-18: 53 % of the vertices at sigma_B, medians within 6e-4
+    scatters; on the 1 M vertex stela (3 candidates tested) at most 0.007 mm, 0.03 scatters,
+    over any vertex."""
     from stelaevis.relief import extraction as X
 
     d, half, x0 = 1.0, 30.0, 150.0
