@@ -414,3 +414,78 @@ def recentred(B, Minv, nB, shift):
                 s += J[i, k] * shift[v, k]
             out[v, i] = nB[v, i] - s
     return out
+
+
+# -------------------------------------------------------------- per-row vector pieces (issue 14)
+# One pass over the rows, no temporaries: the numpy expressions they replace made 2-4 (N, 3)
+# arrays each (``np.linalg.norm(S, axis=1)`` squares, sums and roots in three passes). The sums
+# are taken in the order numpy takes them (``(x0 x0 + x1 x1) + x2 x2``, no fused multiply-add).
+
+
+@njit(cache=True)
+def row_norms(S):
+    """``np.linalg.norm(S, axis=1)`` of an (N, 3) array."""
+    n = S.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = np.sqrt(S[i, 0] * S[i, 0] + S[i, 1] * S[i, 1] + S[i, 2] * S[i, 2])
+    return out
+
+
+@njit(cache=True)
+def normalised(S):
+    """Rows of ``S`` (N, 3) divided by their length; zero rows stay zero (``_mesh.normalise``)."""
+    n = S.shape[0]
+    out = np.zeros((n, 3))
+    for i in range(n):
+        ln = np.sqrt(S[i, 0] * S[i, 0] + S[i, 1] * S[i, 1] + S[i, 2] * S[i, 2])
+        if ln > 0.0:
+            out[i, 0] = S[i, 0] / ln
+            out[i, 1] = S[i, 1] / ln
+            out[i, 2] = S[i, 2] / ln
+    return out
+
+
+@njit(cache=True)
+def facing_bucket(N):
+    """Dominant-axis bucket ``2 axis + (N[axis] > 0)`` per row (the first axis on a tie)."""
+    n = N.shape[0]
+    out = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        ax = 0
+        best = abs(N[i, 0])
+        for a in range(1, 3):
+            v = abs(N[i, a])
+            if v > best:
+                best = v
+                ax = a
+        out[i] = 2 * ax + (1 if N[i, ax] > 0 else 0)
+    return out
+
+
+@njit(cache=True)
+def edge_rhs(E, V, nB, n):
+    """The right-hand side ``b`` of :func:`~stelaevis.relief.heights.integrate_heights`.
+
+    ``g_e = <V[E1] - V[E0], normalise(nB[E0] + nB[E1])>``; ``b = bincount(E0, -g) +
+    bincount(E1, g)``: each end's terms added in edge order into its own sum, the two sums
+    added last.
+    """
+    b0 = np.zeros(n)
+    b1 = np.zeros(n)
+    for e in range(E.shape[0]):
+        i = E[e, 0]
+        j = E[e, 1]
+        s0 = nB[i, 0] + nB[j, 0]
+        s1 = nB[i, 1] + nB[j, 1]
+        s2 = nB[i, 2] + nB[j, 2]
+        ln = np.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+        g = 0.0
+        if ln > 0.0:
+            g = ((V[j, 0] - V[i, 0]) * (s0 / ln) + (V[j, 1] - V[i, 1]) * (s1 / ln)
+                 + (V[j, 2] - V[i, 2]) * (s2 / ln))
+        b0[i] += -g
+        b1[j] += g
+    for v in range(n):
+        b0[v] += b1[v]
+    return b0

@@ -7,11 +7,33 @@ from scipy import sparse
 
 from stelaevis._core import meshutil
 
+#: from this many rows on, :func:`normalise` and :func:`row_norms` run compiled one-pass kernels
+#: (:mod:`stelaevis.relief._kernels`; numba is imported only then)
+COMPILED_ROWS = 50_000
+
+
+def _compiled(S) -> bool:
+    return (isinstance(S, np.ndarray) and S.ndim == 2 and S.shape[1] == 3
+            and S.dtype == np.float64 and len(S) >= COMPILED_ROWS)
+
 
 def normalise(S: np.ndarray) -> np.ndarray:
     """Rows of ``S`` (N, 3) divided by their length; zero rows stay zero."""
+    if _compiled(S):
+        from stelaevis.relief import _kernels
+
+        return _kernels.normalised(np.ascontiguousarray(S))
     ln = np.linalg.norm(S, axis=1, keepdims=True)
     return np.divide(S, ln, out=np.zeros_like(S), where=ln > 0)
+
+
+def row_norms(S: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(S, axis=1)`` of an (N, 3) array (compiled on big float64 arrays)."""
+    if _compiled(S):
+        from stelaevis.relief import _kernels
+
+        return _kernels.row_norms(np.ascontiguousarray(S))
+    return np.linalg.norm(S, axis=1)
 
 
 def edge_list(F: np.ndarray, n: int, *, counts: bool = False):

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import erfc
 
-from stelaevis.relief._mesh import distance_to_border, normalise
+from stelaevis.relief._mesh import distance_to_border, normalise, row_norms
 from stelaevis.relief.smoothing import Grid, crease_buckets, facing_bucket, smooth_normals
 
 
@@ -165,7 +165,7 @@ def _blended(out, shift, edges, metric, fallback):
     out = normalise(out)
     if shift is not None:
         out = _recentre(edges, metric, out, shift)
-    bad = np.linalg.norm(out, axis=1) == 0
+    bad = row_norms(out) == 0
     if bad.any():
         out[bad] = fallback[bad]
     return out
@@ -218,9 +218,9 @@ def _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allo
             out_rows = ~ext
             So = S0[out_rows]
             present = (np.bincount(facing_bucket(np.where(
-                np.linalg.norm(So, axis=1, keepdims=True) > 0, So, normals[out_rows])),
+                row_norms(So)[:, None] > 0, So, normals[out_rows])),
                 minlength=6) > 0) | (np.bincount(facing_bucket(np.where(
-                    np.linalg.norm(Se, axis=1, keepdims=True) > 0, Se, normals[idx])),
+                    row_norms(Se)[:, None] > 0, Se, normals[idx])),
                     minlength=6) > 0)
             if (present[0::2] & present[1::2]).any():
                 return None
@@ -285,18 +285,18 @@ def _support_shift(E, metric, Se, Sf, sigma):
     the rate at which the centre follows the vertex (:func:`_centre_gain`,
     :data:`CENTRE_GAIN`), as :func:`_recentre` needs it.
     """
-    W = np.linalg.norm(Se, axis=1)
-    ok = W > 1e-2 * np.linalg.norm(Sf, axis=1)
+    W = row_norms(Se)
+    ok = W > 1e-2 * row_norms(Sf)
     g = sigma ** 2 * _vertex_gradient(E, metric, np.log(np.maximum(W, 1e-300)))
     g[~ok] = 0.0
     if TANGENT_SHIFT:
         nrm = normalise(Se)
         g -= np.einsum("ij,ij->i", g, nrm)[:, None] * nrm
-    ln = np.linalg.norm(g, axis=1, keepdims=True)
+    ln = row_norms(g)[:, None]
     g = g * np.minimum(1.0, sigma / np.maximum(ln, 1e-300))
     if not CENTRE_GAIN:
         return g
-    return g * _centre_gain(np.linalg.norm(g, axis=1) / sigma)[:, None]
+    return g * _centre_gain(row_norms(g) / sigma)[:, None]
 
 
 def _centre_gain(r):

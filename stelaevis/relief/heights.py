@@ -159,6 +159,31 @@ def _solve_cg(A, b, *, x0, tol, cache, check, info):
 SOLVERS = {"amg": _solve_amg, "direct": _solve_direct, "cg": _solve_cg}
 
 
+#: from this many edges on, :func:`_rhs` runs the compiled one-pass kernel
+COMPILED_EDGES = 100_000
+
+
+def _rhs(V, E, nB):
+    """The right-hand side ``b_i = sum_j <x_i - x_j, n_ij>`` of :func:`integrate_heights`.
+
+    ``b = bincount(E0, -g) + bincount(E1, g)``, ``g = <x_j - x_i, normalise(n_B,i + n_B,j)>``;
+    from :data:`COMPILED_EDGES` edges on in one pass over the edges
+    (:func:`~stelaevis.relief._kernels.edge_rhs`: the same terms in the same order, no (E, 3)
+    temporaries).
+    """
+    n = len(V)
+    if len(E) >= COMPILED_EDGES:
+        from stelaevis.relief import _kernels
+
+        return _kernels.edge_rhs(np.ascontiguousarray(E, dtype=np.int64),
+                                 np.ascontiguousarray(V, dtype=np.float64),
+                                 np.ascontiguousarray(nB, dtype=np.float64), n)
+    nij = normalise(nB[E[:, 0]] + nB[E[:, 1]])
+    g = np.einsum("ij,ij->i", V[E[:, 1]] - V[E[:, 0]], nij)  # h_j - h_i
+    return np.bincount(E[:, 0], weights=-g, minlength=n) + np.bincount(E[:, 1], weights=g,
+                                                                        minlength=n)
+
+
 def integrate_heights(
     V: np.ndarray,
     E: np.ndarray,
@@ -193,10 +218,7 @@ def integrate_heights(
     h : (N,) heights (mm, arbitrary constant per connected part), and a dict of solver figures.
     """
     n = len(V)
-    nij = normalise(nB[E[:, 0]] + nB[E[:, 1]])
-    g = np.einsum("ij,ij->i", V[E[:, 1]] - V[E[:, 0]], nij)  # h_j - h_i
-    b = np.bincount(E[:, 0], weights=-g, minlength=n) + np.bincount(E[:, 1], weights=g,
-                                                                     minlength=n)
+    b = _rhs(V, E, nB)
     cache = {} if cache is None else cache
     A = cache.get("A")
     if A is None:

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stelaevis.relief._mesh import normalise
+from stelaevis.relief._mesh import normalise, row_norms
 from stelaevis.relief.smoothing import Grid, facing_bucket, smooth_normals
 
 #: vertices used by the scale-space (a random, area-reweighted subset beyond this)
@@ -138,7 +138,7 @@ def auto_base_scale(V: np.ndarray, normals: np.ndarray, areas: np.ndarray, ell: 
         G = Grid(X, s, 12_000_000)
         kw = {"buckets": bk, "allow": allow} if allow is not None else {}
         nS = smooth_normals(X, Nn * w[:, None], s, normals=Nn, grid=G, **kw)
-        b = facing_bucket(np.where(np.linalg.norm(nS, axis=1, keepdims=True) > 0, nS, Nn))
+        b = facing_bucket(np.where(row_norms(nS)[:, None] > 0, nS, Nn))
         kw = kw or {"buckets": b}
         mu = smooth_normals(X, X * w[:, None], s, grid=G, **kw)
         den = smooth_normals(X, np.column_stack([w, np.zeros_like(w), np.zeros_like(w)]), s,

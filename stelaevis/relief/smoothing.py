@@ -10,13 +10,17 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from stelaevis.relief._mesh import normalise
+from stelaevis.relief._mesh import _compiled, normalise, row_norms
 
 TRUNCATE = 4.0                 # Gaussian truncated at 4 sigma
 
 
 def facing_bucket(N: np.ndarray) -> np.ndarray:
     """Dominant-axis normal bucket 0..5 (axis*2 + positive)."""
+    if _compiled(N):
+        from stelaevis.relief import _kernels
+
+        return _kernels.facing_bucket(np.ascontiguousarray(N))
     ax = np.argmax(np.abs(N), axis=1)
     pos = N[np.arange(len(N)), ax] > 0
     return ax * 2 + pos.astype(np.int64)
@@ -322,7 +326,7 @@ def smooth_normals(
     # buckets follow the smoothed normals (not the raw ones), so the facing walls of a groove
     # stay in their face's bucket; only sheets facing away from each other are separated.
     if buckets is None:
-        b = facing_bucket(np.where(np.linalg.norm(S, axis=1, keepdims=True) > 0, S, Nn))
+        b = facing_bucket(np.where(row_norms(S)[:, None] > 0, S, Nn))
     else:
         b = np.asarray(buckets, dtype=np.int64)
     present = np.bincount(b, minlength=6) > 0

@@ -194,3 +194,71 @@ def test_edge_sums_equal_the_bincounts():
     ref = nB - np.einsum("nij,nj->ni", J, shift)
     mag = np.abs(nB) + np.einsum("nij,njk,nk->ni", np.abs(B), np.abs(Minv), np.abs(shift))
     assert np.all(np.abs(_kernels.recentred(B, Minv, nB, shift) - ref) <= 2 * eps * mag)
+
+
+def test_row_kernels_equal_numpy():
+    """Row norms, normalised rows, facing buckets and the integration's right-hand side.
+
+    Compiled one-pass versions (:mod:`stelaevis.relief._kernels`, issue 14 speed) against the
+    numpy expressions they replace, and an analytic case: the rows (3, 4, 0) have length 5;
+    the right-hand side of a plane z = 0 with normals +z is zero, and of a plane tilted by
+    ``z = a x`` with the normals of the untilted one, ``g = a dx`` per edge. Tolerances: a
+    few ulps of the terms' magnitudes (the sums are taken in numpy's order, without fused
+    multiply-adds, so they agree to the last bits on every CPU; 4 ulps allow for a compiler
+    that contracts them).
+    """
+    from stelaevis.relief import _kernels
+    from stelaevis.relief._mesh import normalise, row_norms
+    from stelaevis.relief.heights import _rhs
+    from stelaevis.relief.smoothing import facing_bucket
+
+    eps = 4 * np.finfo(float).eps
+    rng = np.random.default_rng(5)
+    S = rng.normal(size=(60_000, 3))
+    zero, five, tie = slice(0, 100), slice(100, 200), slice(200, 300)
+    S[zero] = 0.0
+    S[five] = (3.0, 4.0, 0.0)
+    S[tie] = (-1.0, 1.0, 0.5)           # a tie of |x| and |y|: the first axis wins
+    n_ref = np.linalg.norm(S, axis=1)
+    assert np.all(np.abs(row_norms(S) - n_ref) <= eps * n_ref)
+    np.testing.assert_allclose(_kernels.row_norms(S)[five], 5.0, rtol=eps)
+    u = normalise(S)
+    ref = np.divide(S, n_ref[:, None], out=np.zeros_like(S), where=n_ref[:, None] > 0)
+    assert np.all(np.abs(u - ref) <= eps)
+    assert np.all(u[zero] == 0.0)
+    np.testing.assert_allclose(u[five], [[0.6, 0.8, 0.0]] * 100, atol=eps)
+    ax = np.argmax(np.abs(S), axis=1)
+    fb = ax * 2 + (S[np.arange(len(S)), ax] > 0)
+    np.testing.assert_array_equal(facing_bucket(S), fb)
+    np.testing.assert_array_equal(facing_bucket(S)[tie], 0)
+
+    # the right-hand side: a grid's edges on the plane z = a x, normals of z = 0
+    m = 400
+    x, y = np.meshgrid(np.arange(m, dtype=float), np.arange(m, dtype=float), indexing="ij")
+    a = 0.01
+    V = np.stack([x.ravel(), y.ravel(), a * x.ravel()], axis=1)
+    ids = np.arange(m * m).reshape(m, m)
+    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
+                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
+    assert len(E) >= 100_000                        # the compiled path
+    nB = np.tile([0.0, 0.0, 1.0], (m * m, 1))
+    n = len(V)
+    g = a * (V[E[:, 1], 0] - V[E[:, 0], 0])
+    ref = np.bincount(E[:, 0], weights=-g, minlength=n) + np.bincount(E[:, 1], weights=g,
+                                                                       minlength=n)
+    b = _rhs(V, E, nB)
+    np.testing.assert_allclose(b, ref, rtol=0, atol=1e-15)
+    # the interior sums vanish (one edge in, one out along x), the borders carry -a / +a
+    inner = ids[1:-1, 1:-1].ravel()
+    np.testing.assert_allclose(b[inner], 0.0, atol=1e-15)
+    np.testing.assert_allclose(b[ids[0, 1:-1]], -a, rtol=1e-12)
+    # random normals: the numpy formula, to a few ulps of the terms
+    nB = rng.normal(size=(n, 3))
+    nij = np.linalg.norm(nB[E[:, 0]] + nB[E[:, 1]], axis=1)
+    gr = np.einsum("ij,ij->i", V[E[:, 1]] - V[E[:, 0]],
+                   (nB[E[:, 0]] + nB[E[:, 1]]) / nij[:, None])
+    ref = np.bincount(E[:, 0], weights=-gr, minlength=n) + np.bincount(E[:, 1], weights=gr,
+                                                                        minlength=n)
+    mag = (np.bincount(E[:, 0], weights=np.abs(gr), minlength=n)
+           + np.bincount(E[:, 1], weights=np.abs(gr), minlength=n))
+    assert np.all(np.abs(_rhs(V, E, nB) - ref) <= 8 * eps * (mag + 1.0))
