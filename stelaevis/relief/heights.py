@@ -114,6 +114,48 @@ def _rebased(ml, A):
     return out
 
 
+def _vcycle(ml):
+    """``ml.aspreconditioner()`` without its residual checks: one V-cycle from zero.
+
+    pyamg's preconditioner runs ``ml.solve(b, maxiter=1, tol=1e-12)``, which computes the
+    residual ``b - A x`` and its norm before and after the cycle (two fine-level products and
+    three norms per cycle, about a quarter of a V-cycle on the 1 M vertex stela) only to
+    return the same ``x`` after one cycle. Here the cycle itself (pyamg's own recursion): the
+    same operator, value for value. None when pyamg's internals differ (another version).
+    """
+    from scipy.sparse.linalg import LinearOperator
+
+    cycle = getattr(ml, "_MultilevelSolver__solve", None)
+    if cycle is None or len(ml.levels) < 2:
+        return None
+    A = ml.levels[0].A
+
+    def matvec(b):
+        b = np.ravel(np.asarray(b, dtype=np.float64))
+        x = np.zeros_like(b)
+        cycle(0, x, b, "V")
+        return x
+
+    return LinearOperator(A.shape, matvec, dtype=A.dtype)
+
+
+def _amg_cg(ml, b, *, x0, tol, maxiter=500, callback=None, residuals=None):
+    """``ml.solve(b, x0=x0, tol=tol, accel="cg", ...)`` with the V-cycle of :func:`_vcycle`.
+
+    pyamg's conjugate gradients preconditioned by one V-cycle, as ``ml.solve`` runs them (the
+    same iterates); falls back to ``ml.solve`` where :func:`_vcycle` cannot be built.
+    """
+    M = _vcycle(ml)
+    if M is None:
+        return ml.solve(b, x0=x0, tol=tol, accel="cg", maxiter=maxiter, residuals=residuals,
+                        callback=callback)
+    from pyamg import krylov
+
+    x, _ = krylov.cg(ml.levels[0].A, b, x0=x0, tol=tol, maxiter=maxiter, M=M,
+                     callback=callback, residuals=residuals)
+    return x
+
+
 def _solve_amg(A, b, *, x0, tol, cache, check, info):
     ml = cache.get("amg")
     if ml is None:
@@ -121,8 +163,8 @@ def _solve_amg(A, b, *, x0, tol, cache, check, info):
     res: list[float] = []
     if check is not None:
         check()
-    h = ml.solve(b, x0=x0, tol=tol, accel="cg", maxiter=500, residuals=res,
-                 callback=None if check is None else (lambda _x: check()))
+    h = _amg_cg(ml, b, x0=x0, tol=tol, maxiter=500, residuals=res,
+                callback=None if check is None else (lambda _x: check()))
     info["iterations"] = len(res) - 1
     return h
 
@@ -318,8 +360,8 @@ def base_residual(h, base, E, length, ell, *, solver="auto", check=None, cache=N
     if ml is not None:
         x0 = cache["r"] if cache is not None and cache.get("key") == key else h
         with one_thread():
-            r = ml.solve(rhs, x0=np.array(x0, dtype=np.float64), tol=1e-6, accel="cg",
-                         maxiter=500, callback=None if check is None else (lambda _x: check()))
+            r = _amg_cg(ml, rhs, x0=np.array(x0, dtype=np.float64), tol=1e-6, maxiter=500,
+                        callback=None if check is None else (lambda _x: check()))
         r = np.asarray(r, dtype=np.float64)
         if cache is not None:
             cache.update(key=key, amg=ml, r=r)
@@ -327,7 +369,8 @@ def base_residual(h, base, E, length, ell, *, solver="auto", check=None, cache=N
     if cache is not None and solver == "amg" and cache.get("key") == key:
         from scipy.sparse.linalg import cg
 
-        M = cache["amg"].aspreconditioner(cycle="V")
+        M = _vcycle(cache["amg"])
+        M = cache["amg"].aspreconditioner(cycle="V") if M is None else M
         # one BLAS thread, as the integration (relief._threads): 19 iterations on the 1 M
         # vertex stela took 5.3 s CPU with the threaded BLAS, 2.8 s without, at load 3.5
         with one_thread():

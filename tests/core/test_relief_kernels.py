@@ -262,3 +262,42 @@ def test_row_kernels_equal_numpy():
     mag = (np.bincount(E[:, 0], weights=np.abs(gr), minlength=n)
            + np.bincount(E[:, 1], weights=np.abs(gr), minlength=n))
     assert np.all(np.abs(_rhs(V, E, nB) - ref) <= 8 * eps * (mag + 1.0))
+
+
+def test_vcycle_preconditioner_equals_pyamgs():
+    """The bare V-cycle (``heights._vcycle``) is pyamg's preconditioner without its checks.
+
+    Analytic case: the screened graph Laplacian of a 120 x 120 grid, ``(L + c I) u = b`` with
+    ``b`` made from a known ``u``; the conjugate gradients preconditioned by the bare cycle
+    (``heights._amg_cg``) give ``ml.solve(..., accel="cg")``'s iterates (the same operations in
+    the same order: equal to 1e-12 of the solution's size, far below the solve's 1e-8) and
+    recover ``u`` to the tolerance (the relative residual 1e-8 bounds the error by the
+    condition number, here below 1e4: 1e-4).
+    """
+    from scipy import sparse
+
+    from stelaevis.relief import heights
+
+    m = 120
+    ids = np.arange(m * m).reshape(m, m)
+    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
+                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
+    n = m * m
+    W = sparse.csr_matrix((np.ones(2 * len(E)), (np.r_[E[:, 0], E[:, 1]],
+                                                  np.r_[E[:, 1], E[:, 0]])), shape=(n, n))
+    deg = np.asarray(W.sum(axis=1)).ravel()
+    A = (sparse.diags(deg + 1e-3) - W).tocsr()
+    x, y = np.divmod(np.arange(n), m)
+    u = np.sin(x / 9.0) * np.cos(y / 13.0)
+    b = A @ u
+    ml = heights._amg_hierarchy(A)
+    assert heights._vcycle(ml) is not None
+    r = np.random.default_rng(1).normal(size=n)
+    np.testing.assert_allclose(heights._vcycle(ml) @ r, ml.aspreconditioner() @ r,
+                               rtol=0, atol=1e-12 * np.abs(ml.aspreconditioner() @ r).max())
+    res_a, res_b = [], []
+    xa = heights._amg_cg(ml, b, x0=np.zeros(n), tol=1e-8, residuals=res_a)
+    xb = ml.solve(b, x0=np.zeros(n), tol=1e-8, accel="cg", maxiter=500, residuals=res_b)
+    assert len(res_a) == len(res_b)
+    np.testing.assert_allclose(xa, xb, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(xa, u, rtol=0, atol=1e-4)
