@@ -489,3 +489,90 @@ def edge_rhs(E, V, nB, n):
     for v in range(n):
         b0[v] += b1[v]
     return b0
+
+
+@njit(cache=True)
+def adjacency_csr(E, n):
+    """CSR arrays ``(indptr, indices, ok)`` of the symmetric 0/1 adjacency of the edges ``E``.
+
+    Each row's column indices sorted ascending (the CSR that scipy builds from the COO pairs
+    ``(E0, E1), (E1, E0)``, whose ``tocsr`` sums duplicates and sorts); int32 indices.
+    ``ok`` is False where an edge repeats or is a loop (scipy would sum those into entries
+    of 2): the caller then builds it with scipy.
+    """
+    m = E.shape[0]
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    for e in range(m):
+        indptr[E[e, 0] + 1] += 1
+        indptr[E[e, 1] + 1] += 1
+    for v in range(n):
+        indptr[v + 1] += indptr[v]
+    pos = indptr[:-1].copy()
+    indices = np.empty(2 * m, dtype=np.int32)
+    for e in range(m):
+        i = E[e, 0]
+        j = E[e, 1]
+        indices[pos[i]] = j
+        pos[i] += 1
+        indices[pos[j]] = i
+        pos[j] += 1
+    ok = True
+    for v in range(n):
+        a = indptr[v]
+        b = indptr[v + 1]
+        for k in range(a + 1, b):
+            x = indices[k]
+            t = k - 1
+            while t >= a and indices[t] > x:
+                indices[t + 1] = indices[t]
+                t -= 1
+            indices[t + 1] = x
+        for k in range(a, b):
+            if indices[k] == v or (k > a and indices[k] == indices[k - 1]):
+                ok = False
+    return indptr, indices, ok
+
+
+@njit(cache=True)
+def regularised_inverse(M):
+    """Per vertex ``inv(M + r I)``, ``r = 1e-3 tr M`` (1 where ``tr M = 0``), in place of ``M``.
+
+    ``base._edge_metric``'s ``np.linalg.inv`` of the regularised edge moments, by the
+    adjugate over the determinant (the matrices are symmetric and positive definite after
+    the regularisation, their condition under about 1e4: the same inverse to about 1e-12 of
+    its size, against LAPACK's LU).
+    """
+    n = M.shape[0]
+    out = np.empty((n, 3, 3))
+    for v in range(n):
+        tr = M[v, 0, 0] + M[v, 1, 1] + M[v, 2, 2]
+        r = 1e-3 * tr if tr > 0 else 1.0
+        a = M[v, 0, 0] + r
+        b = M[v, 0, 1]
+        c = M[v, 0, 2]
+        d = M[v, 1, 0]
+        e = M[v, 1, 1] + r
+        f = M[v, 1, 2]
+        g = M[v, 2, 0]
+        h = M[v, 2, 1]
+        k = M[v, 2, 2] + r
+        c00 = e * k - f * h
+        c01 = c * h - b * k
+        c02 = b * f - c * e
+        c10 = f * g - d * k
+        c11 = a * k - c * g
+        c12 = c * d - a * f
+        c20 = d * h - e * g
+        c21 = b * g - a * h
+        c22 = a * e - b * d
+        det = a * c00 + b * c10 + c * c20
+        out[v, 0, 0] = c00 / det
+        out[v, 0, 1] = c01 / det
+        out[v, 0, 2] = c02 / det
+        out[v, 1, 0] = c10 / det
+        out[v, 1, 1] = c11 / det
+        out[v, 1, 2] = c12 / det
+        out[v, 2, 0] = c20 / det
+        out[v, 2, 1] = c21 / det
+        out[v, 2, 2] = c22 / det
+    return out

@@ -53,6 +53,9 @@ def edge_list(F: np.ndarray, n: int, *, counts: bool = False):
     return E, np.diff(np.r_[starts, len(key)])
 
 
+#: from this many edges on, :func:`adjacency` builds its CSR arrays in a compiled kernel
+COMPILED_EDGES = 100_000
+
 #: from this many vertices on, a bounded :func:`distance_to_border` runs the compiled search
 COMPILED_VERTICES = 100_000
 
@@ -93,7 +96,19 @@ def distance_to_border(V: np.ndarray, E: np.ndarray, cnt: np.ndarray, step: floa
 
 
 def adjacency(E: np.ndarray, n: int) -> sparse.csr_matrix:
-    """The (n × n) symmetric 0/1 vertex adjacency of the edges ``E`` (E, 2)."""
+    """The (n × n) symmetric 0/1 vertex adjacency of the edges ``E`` (E, 2).
+
+    From :data:`COMPILED_EDGES` edges on, the CSR arrays are built by a compiled kernel
+    (:func:`~stelaevis.relief._kernels.adjacency_csr`: the same matrix, its rows' indices
+    sorted, as scipy's COO conversion gives it, without the (2E,) COO lists and their sort).
+    """
+    if len(E) >= COMPILED_EDGES and n < 2 ** 31 - 1 and 2 * len(E) < 2 ** 31 - 1:
+        from stelaevis.relief import _kernels
+
+        indptr, indices, ok = _kernels.adjacency_csr(np.ascontiguousarray(E, dtype=np.int64),
+                                                     int(n))
+        if ok:
+            return sparse.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n, n))
     data = np.ones(2 * len(E))
     return sparse.csr_matrix((data, (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
                              shape=(n, n))

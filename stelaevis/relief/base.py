@@ -246,10 +246,9 @@ def _edge_metric(V, E):
     n = len(V)
     d = V[E[:, 1]] - V[E[:, 0]]
     M = _kernels.edge_moments(np.ascontiguousarray(E, dtype=np.int64), d, n)
-    tr = np.trace(M, axis1=1, axis2=2)
-    # along the normal the edges span nothing; a vertex without edges gets a zero gradient
-    M += np.where(tr > 0, 1e-3 * tr, 1.0)[:, None, None] * np.eye(3)
-    return np.linalg.inv(M), d
+    # along the normal the edges span nothing (regularised by 1e-3 of the trace); a vertex
+    # without edges gets a zero gradient (identity)
+    return _kernels.regularised_inverse(M), d
 
 
 #: :func:`_support_shift`: the gradient's part along the normal left out (the centre moves along

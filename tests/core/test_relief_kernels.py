@@ -301,3 +301,64 @@ def test_vcycle_preconditioner_equals_pyamgs():
     assert len(res_a) == len(res_b)
     np.testing.assert_allclose(xa, xb, rtol=0, atol=1e-12)
     np.testing.assert_allclose(xa, u, rtol=0, atol=1e-4)
+
+
+def test_compiled_adjacency_equals_scipys():
+    """``_mesh.adjacency`` from the compiled CSR kernel equals scipy's COO conversion.
+
+    The same CSR arrays (row pointers, sorted column indices, ones) on a grid's edges; the
+    analytic degrees of a grid (4 inside, 3 on a side, 2 at a corner); repeated edges and
+    loops (entries of 2 in scipy's sum) go to scipy's conversion.
+    """
+    from scipy import sparse
+
+    from stelaevis.relief import _mesh
+
+    m = 300
+    ids = np.arange(m * m).reshape(m, m)
+    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
+                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
+    E = E[np.random.default_rng(2).permutation(len(E))]
+    assert len(E) >= _mesh.COMPILED_EDGES
+    n = m * m
+
+    def ref(E):
+        return sparse.csr_matrix((np.ones(2 * len(E)), (np.r_[E[:, 0], E[:, 1]],
+                                                         np.r_[E[:, 1], E[:, 0]])), shape=(n, n))
+
+    W, R = _mesh.adjacency(E, n), ref(E)
+    np.testing.assert_array_equal(W.indptr, R.indptr)
+    np.testing.assert_array_equal(W.indices, R.indices)
+    np.testing.assert_array_equal(W.data, R.data)
+    deg = np.asarray(W.sum(axis=1)).ravel().reshape(m, m)
+    assert deg[1:-1, 1:-1].min() == deg[1:-1, 1:-1].max() == 4
+    assert deg[0, 1:-1].min() == deg[0, 1:-1].max() == 3
+    assert deg[0, 0] == deg[-1, -1] == 2
+    Ed = np.vstack([E, E[:5], [[7, 7]]])
+    W, R = _mesh.adjacency(Ed, n), ref(Ed)
+    assert (W != R).nnz == 0 and W.max() == 2.0
+
+
+def test_regularised_inverse_equals_numpy():
+    """``_kernels.regularised_inverse`` (the edge metric's) against ``np.linalg.inv``.
+
+    Analytic: a diagonal moment diag(2, 8, 0) (a vertex whose edges span a plane) inverts to
+    diag(1 / 2.01, 1 / 8.01, 1 / 0.01); a zero moment (no edges) to the identity. Random
+    moments of a few edges (rank 2 or 3): numpy's inverse of the regularised matrices to 1e-9
+    of its size (the condition numbers here stay under 1e5).
+    """
+    from stelaevis.relief import _kernels
+
+    rng = np.random.default_rng(4)
+    d = rng.normal(size=(2000, 5, 3))
+    d[:1000, :, 2] = 0.0                                  # edges in a plane: rank 2
+    M = np.einsum("nea,neb->nab", d, d)
+    M[0] = np.diag([2.0, 8.0, 0.0])
+    M[1] = 0.0
+    tr = np.trace(M, axis1=1, axis2=2)
+    ref = np.linalg.inv(M + np.where(tr > 0, 1e-3 * tr, 1.0)[:, None, None] * np.eye(3))
+    out = _kernels.regularised_inverse(M)
+    np.testing.assert_allclose(out[0], np.diag([1 / 2.01, 1 / 8.01, 1 / 0.01]), rtol=1e-12)
+    np.testing.assert_array_equal(out[1], np.eye(3))
+    scale = np.abs(ref).max(axis=(1, 2))[:, None, None]
+    assert np.all(np.abs(out - ref) <= 1e-9 * scale)
