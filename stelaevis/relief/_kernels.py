@@ -576,3 +576,48 @@ def regularised_inverse(M):
         out[v, 2, 1] = c21 / det
         out[v, 2, 2] = c22 / det
     return out
+
+
+@njit(cache=True)
+def edge_curvature(E, V, nB, n):
+    """Per vertex the mean over its edges of ``|nB_j - nB_i| / max(|x_j - x_i|, 1e-12)``.
+
+    ``base.base_curvature``'s ``np.bincount(E.ravel(), np.repeat(k, 2)) / counts``: the terms
+    added into one sum in the order of ``E.ravel()`` (both ends of an edge, edge by edge).
+    """
+    s = np.zeros(n)
+    c = np.zeros(n)
+    for e in range(E.shape[0]):
+        i = E[e, 0]
+        j = E[e, 1]
+        d0 = V[j, 0] - V[i, 0]
+        d1 = V[j, 1] - V[i, 1]
+        d2 = V[j, 2] - V[i, 2]
+        d = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        m0 = nB[j, 0] - nB[i, 0]
+        m1 = nB[j, 1] - nB[i, 1]
+        m2 = nB[j, 2] - nB[i, 2]
+        k = np.sqrt(m0 * m0 + m1 * m1 + m2 * m2) / max(d, 1e-12)
+        s[i] += k
+        c[i] += 1.0
+        s[j] += k
+        c[j] += 1.0
+    for v in range(n):
+        s[v] = s[v] / max(c[v], 1.0)
+    return s
+
+
+@njit(cache=True)
+def half_edge_keys(F, n):
+    """``min(a, b) n + max(a, b)`` of every half-edge ``(F[f, k], F[f, k + 1 mod 3])``.
+
+    In face order (the keys of ``meshutil.edges(F)``, row ``3 f + k``), for ``_mesh.edge_list``.
+    """
+    m = F.shape[0]
+    out = np.empty(3 * m, dtype=np.int64)
+    for f in range(m):
+        for k in range(3):
+            a = np.int64(F[f, k])
+            b = np.int64(F[f, (k + 1) % 3])
+            out[3 * f + k] = a * n + b if a < b else b * n + a
+    return out

@@ -41,8 +41,13 @@ def edge_list(F: np.ndarray, n: int, *, counts: bool = False):
 
     With ``counts=True`` also how many faces use each edge (1 = open border).
     """
-    e = meshutil.edges(F)
-    key = np.minimum(e[:, 0], e[:, 1]) * np.int64(n) + np.maximum(e[:, 0], e[:, 1])
+    if F.ndim == 2 and F.shape[1] == 3 and 3 * len(F) >= COMPILED_EDGES:
+        from stelaevis.relief import _kernels
+
+        key = _kernels.half_edge_keys(np.ascontiguousarray(F, dtype=np.int64), np.int64(n))
+    else:
+        e = meshutil.edges(F)
+        key = np.minimum(e[:, 0], e[:, 1]) * np.int64(n) + np.maximum(e[:, 0], e[:, 1])
     key.sort()
     first = np.r_[True, key[1:] != key[:-1]]
     uk = key[first]

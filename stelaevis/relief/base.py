@@ -18,6 +18,12 @@ from stelaevis.relief.smoothing import Grid, crease_buckets, facing_bucket, smoo
 
 def base_curvature(V, E, nB, n):
     """Per-vertex |dn_B / dx| (1/mm), mean over incident edges."""
+    if len(E) >= 100_000:
+        from stelaevis.relief import _kernels
+
+        return _kernels.edge_curvature(np.ascontiguousarray(E, dtype=np.int64),
+                                       np.ascontiguousarray(V, dtype=np.float64),
+                                       np.ascontiguousarray(nB, dtype=np.float64), int(n))
     d = np.linalg.norm(V[E[:, 1]] - V[E[:, 0]], axis=1)
     k = np.linalg.norm(nB[E[:, 1]] - nB[E[:, 0]], axis=1) / np.maximum(d, 1e-12)
     s = np.bincount(E.ravel(), weights=np.repeat(k, 2), minlength=n)

@@ -398,7 +398,7 @@ def crease_buckets(
     vec = normals * areas[:, None]
     G = grid if grid is not None else Grid(V, sigma, 12_000_000)
     S = full if full is not None else smooth_normals(V, vec, sigma, normals=normals, grid=G)
-    b = facing_bucket(np.where(np.linalg.norm(S, axis=1, keepdims=True) > 0, S, normals))
+    b = facing_bucket(np.where(row_norms(S)[:, None] > 0, S, normals))
     cross = b[E[:, 0]] != b[E[:, 1]]
     if not cross.any():
         return b, None

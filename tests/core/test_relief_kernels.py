@@ -362,3 +362,63 @@ def test_regularised_inverse_equals_numpy():
     np.testing.assert_array_equal(out[1], np.eye(3))
     scale = np.abs(ref).max(axis=(1, 2))[:, None, None]
     assert np.all(np.abs(out - ref) <= 1e-9 * scale)
+
+
+def test_edge_curvature_equals_the_bincount_formula():
+    """``base.base_curvature`` compiled (from 100,000 edges) against its numpy formula.
+
+    Analytic: on a cylinder of radius R sampled on a grid, the normals turn by the edge's
+    angle along the circumference and not along the axis, so the mean of
+    ``|dn| / |dx|`` over a vertex's 4 edges is (2 / R + 2 * 0) / 4 = 1 / (2 R) to the chord's
+    second order. Random normals: the formula's value to a few ulps of the sum.
+    """
+    from stelaevis.relief import base
+
+    R, m = 50.0, 400
+    t = np.linspace(0.0, np.pi, m)
+    z = np.linspace(0.0, 100.0, m)
+    T, Z = np.meshgrid(t, z, indexing="ij")
+    V = np.stack([R * np.cos(T).ravel(), R * np.sin(T).ravel(), Z.ravel()], axis=1)
+    nB = np.stack([np.cos(T).ravel(), np.sin(T).ravel(), np.zeros(m * m)], axis=1)
+    ids = np.arange(m * m).reshape(m, m)
+    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
+                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
+    n = m * m
+    k = base.base_curvature(V, E, nB, n)
+    inner = ids[1:-1, 1:-1].ravel()
+    np.testing.assert_allclose(k[inner], 1.0 / (2.0 * R), rtol=1e-4)
+
+    def formula(V, E, nB):
+        d = np.linalg.norm(V[E[:, 1]] - V[E[:, 0]], axis=1)
+        kk = np.linalg.norm(nB[E[:, 1]] - nB[E[:, 0]], axis=1) / np.maximum(d, 1e-12)
+        s = np.bincount(E.ravel(), weights=np.repeat(kk, 2), minlength=n)
+        c = np.bincount(E.ravel(), minlength=n)
+        return s / np.maximum(c, 1)
+
+    nB = np.random.default_rng(6).normal(size=(n, 3))
+    ref = formula(V, E, nB)
+    np.testing.assert_allclose(base.base_curvature(V, E, nB, n), ref, rtol=1e-14, atol=0)
+
+
+def test_compiled_edge_list_equals_numpys(monkeypatch):
+    """``_mesh.edge_list`` with the compiled half-edge keys equals the numpy keys' result.
+
+    A grid of 200 x 200 vertices in two triangles per cell: (m - 1)^2 * 3 + 2 (m - 1) unique
+    edges, 4 (m - 1) of them on the border (one face each).
+    """
+    from stelaevis.relief import _mesh
+
+    m = 200
+    ids = np.arange(m * m).reshape(m, m)
+    a, b = ids[:-1, :-1].ravel(), ids[1:, :-1].ravel()
+    c, d = ids[1:, 1:].ravel(), ids[:-1, 1:].ravel()
+    F = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    n = m * m
+    assert 3 * len(F) >= _mesh.COMPILED_EDGES
+    E, cnt = _mesh.edge_list(F, n, counts=True)
+    monkeypatch.setattr(_mesh, "COMPILED_EDGES", 10 ** 12)
+    E0, cnt0 = _mesh.edge_list(F, n, counts=True)
+    np.testing.assert_array_equal(E, E0)
+    np.testing.assert_array_equal(cnt, cnt0)
+    assert len(E) == 3 * (m - 1) ** 2 + 2 * (m - 1)
+    assert int((cnt == 1).sum()) == 4 * (m - 1)
