@@ -293,7 +293,10 @@ def local_rereference(V, normals, h, areas, base, scale, cache, buckets=None, al
     key = ("grid-ref", float(scale))
     G = cache.get(key)
     if G is None:
-        G = cache[key] = Grid(V, scale, 12_000_000)
+        # the base normals' grid of this scale (base.base_normals' cache), if it is the same
+        same = [g for g in cache.values() if isinstance(g, Grid)
+                and g.made_for(V, scale, 12_000_000)]
+        G = cache[key] = same[0] if same else Grid(V, scale, 12_000_000)
     w = areas * base
     S = smooth_normals(V, np.stack([h * w, w, np.zeros_like(w)], axis=1), scale,
                        normals=normals, grid=G,

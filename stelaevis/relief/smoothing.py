@@ -102,6 +102,8 @@ class Grid:
     """
 
     def __init__(self, V: np.ndarray, sigma: float, max_voxels: int):
+        # what the grid was made for (:meth:`made_for`)
+        self._made = (V, float(sigma), int(max_voxels))
         h, origin, shape = _grid_spec(V, float(sigma), max_voxels)
         self.h, self.shape = h, shape
         self.nvox = int(np.prod(shape))
@@ -116,6 +118,11 @@ class Grid:
         self._all = np.arange(len(V), dtype=np.int64)
         self._zero = np.zeros(3, dtype=np.int64)
         self._need = None
+
+    def made_for(self, V: np.ndarray, sigma: float, max_voxels: int) -> bool:
+        """Whether this grid is ``Grid(V, sigma, max_voxels)`` (the same array ``V``)."""
+        v, s, m = self._made
+        return v is V and s == float(sigma) and m == int(max_voxels)
 
     @property
     def base(self) -> np.ndarray:
