@@ -414,3 +414,210 @@ def recentred(B, Minv, nB, shift):
                 s += J[i, k] * shift[v, k]
             out[v, i] = nB[v, i] - s
     return out
+
+
+# -------------------------------------------------------------- per-row vector pieces (issue 14)
+# One pass over the rows, no temporaries: the numpy expressions they replace made 2-4 (N, 3)
+# arrays each (``np.linalg.norm(S, axis=1)`` squares, sums and roots in three passes). The sums
+# are taken in the order numpy takes them (``(x0 x0 + x1 x1) + x2 x2``, no fused multiply-add).
+
+
+@njit(cache=True)
+def row_norms(S):
+    """``np.linalg.norm(S, axis=1)`` of an (N, 3) array."""
+    n = S.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = np.sqrt(S[i, 0] * S[i, 0] + S[i, 1] * S[i, 1] + S[i, 2] * S[i, 2])
+    return out
+
+
+@njit(cache=True)
+def normalised(S):
+    """Rows of ``S`` (N, 3) divided by their length; zero rows stay zero (``_mesh.normalise``)."""
+    n = S.shape[0]
+    out = np.zeros((n, 3))
+    for i in range(n):
+        ln = np.sqrt(S[i, 0] * S[i, 0] + S[i, 1] * S[i, 1] + S[i, 2] * S[i, 2])
+        if ln > 0.0:
+            out[i, 0] = S[i, 0] / ln
+            out[i, 1] = S[i, 1] / ln
+            out[i, 2] = S[i, 2] / ln
+    return out
+
+
+@njit(cache=True)
+def facing_bucket(N):
+    """Dominant-axis bucket ``2 axis + (N[axis] > 0)`` per row (the first axis on a tie)."""
+    n = N.shape[0]
+    out = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        ax = 0
+        best = abs(N[i, 0])
+        for a in range(1, 3):
+            v = abs(N[i, a])
+            if v > best:
+                best = v
+                ax = a
+        out[i] = 2 * ax + (1 if N[i, ax] > 0 else 0)
+    return out
+
+
+@njit(cache=True)
+def edge_rhs(E, V, nB, n):
+    """The right-hand side ``b`` of :func:`~stelaevis.relief.heights.integrate_heights`.
+
+    ``g_e = <V[E1] - V[E0], normalise(nB[E0] + nB[E1])>``; ``b = bincount(E0, -g) +
+    bincount(E1, g)``: each end's terms added in edge order into its own sum, the two sums
+    added last.
+    """
+    b0 = np.zeros(n)
+    b1 = np.zeros(n)
+    for e in range(E.shape[0]):
+        i = E[e, 0]
+        j = E[e, 1]
+        s0 = nB[i, 0] + nB[j, 0]
+        s1 = nB[i, 1] + nB[j, 1]
+        s2 = nB[i, 2] + nB[j, 2]
+        ln = np.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+        g = 0.0
+        if ln > 0.0:
+            g = ((V[j, 0] - V[i, 0]) * (s0 / ln) + (V[j, 1] - V[i, 1]) * (s1 / ln)
+                 + (V[j, 2] - V[i, 2]) * (s2 / ln))
+        b0[i] += -g
+        b1[j] += g
+    for v in range(n):
+        b0[v] += b1[v]
+    return b0
+
+
+@njit(cache=True)
+def adjacency_csr(E, n):
+    """CSR arrays ``(indptr, indices, ok)`` of the symmetric 0/1 adjacency of the edges ``E``.
+
+    Each row's column indices sorted ascending (the CSR that scipy builds from the COO pairs
+    ``(E0, E1), (E1, E0)``, whose ``tocsr`` sums duplicates and sorts); int32 indices.
+    ``ok`` is False where an edge repeats or is a loop (scipy would sum those into entries
+    of 2): the caller then builds it with scipy.
+    """
+    m = E.shape[0]
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    for e in range(m):
+        indptr[E[e, 0] + 1] += 1
+        indptr[E[e, 1] + 1] += 1
+    for v in range(n):
+        indptr[v + 1] += indptr[v]
+    pos = indptr[:-1].copy()
+    indices = np.empty(2 * m, dtype=np.int32)
+    for e in range(m):
+        i = E[e, 0]
+        j = E[e, 1]
+        indices[pos[i]] = j
+        pos[i] += 1
+        indices[pos[j]] = i
+        pos[j] += 1
+    ok = True
+    for v in range(n):
+        a = indptr[v]
+        b = indptr[v + 1]
+        for k in range(a + 1, b):
+            x = indices[k]
+            t = k - 1
+            while t >= a and indices[t] > x:
+                indices[t + 1] = indices[t]
+                t -= 1
+            indices[t + 1] = x
+        for k in range(a, b):
+            if indices[k] == v or (k > a and indices[k] == indices[k - 1]):
+                ok = False
+    return indptr, indices, ok
+
+
+@njit(cache=True)
+def regularised_inverse(M):
+    """Per vertex ``inv(M + r I)``, ``r = 1e-3 tr M`` (1 where ``tr M = 0``), in place of ``M``.
+
+    ``base._edge_metric``'s ``np.linalg.inv`` of the regularised edge moments, by the
+    adjugate over the determinant (the matrices are symmetric and positive definite after
+    the regularisation, their condition under about 1e4: the same inverse to about 1e-12 of
+    its size, against LAPACK's LU).
+    """
+    n = M.shape[0]
+    out = np.empty((n, 3, 3))
+    for v in range(n):
+        tr = M[v, 0, 0] + M[v, 1, 1] + M[v, 2, 2]
+        r = 1e-3 * tr if tr > 0 else 1.0
+        a = M[v, 0, 0] + r
+        b = M[v, 0, 1]
+        c = M[v, 0, 2]
+        d = M[v, 1, 0]
+        e = M[v, 1, 1] + r
+        f = M[v, 1, 2]
+        g = M[v, 2, 0]
+        h = M[v, 2, 1]
+        k = M[v, 2, 2] + r
+        c00 = e * k - f * h
+        c01 = c * h - b * k
+        c02 = b * f - c * e
+        c10 = f * g - d * k
+        c11 = a * k - c * g
+        c12 = c * d - a * f
+        c20 = d * h - e * g
+        c21 = b * g - a * h
+        c22 = a * e - b * d
+        det = a * c00 + b * c10 + c * c20
+        out[v, 0, 0] = c00 / det
+        out[v, 0, 1] = c01 / det
+        out[v, 0, 2] = c02 / det
+        out[v, 1, 0] = c10 / det
+        out[v, 1, 1] = c11 / det
+        out[v, 1, 2] = c12 / det
+        out[v, 2, 0] = c20 / det
+        out[v, 2, 1] = c21 / det
+        out[v, 2, 2] = c22 / det
+    return out
+
+
+@njit(cache=True)
+def edge_curvature(E, V, nB, n):
+    """Per vertex the mean over its edges of ``|nB_j - nB_i| / max(|x_j - x_i|, 1e-12)``.
+
+    ``base.base_curvature``'s ``np.bincount(E.ravel(), np.repeat(k, 2)) / counts``: the terms
+    added into one sum in the order of ``E.ravel()`` (both ends of an edge, edge by edge).
+    """
+    s = np.zeros(n)
+    c = np.zeros(n)
+    for e in range(E.shape[0]):
+        i = E[e, 0]
+        j = E[e, 1]
+        d0 = V[j, 0] - V[i, 0]
+        d1 = V[j, 1] - V[i, 1]
+        d2 = V[j, 2] - V[i, 2]
+        d = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        m0 = nB[j, 0] - nB[i, 0]
+        m1 = nB[j, 1] - nB[i, 1]
+        m2 = nB[j, 2] - nB[i, 2]
+        k = np.sqrt(m0 * m0 + m1 * m1 + m2 * m2) / max(d, 1e-12)
+        s[i] += k
+        c[i] += 1.0
+        s[j] += k
+        c[j] += 1.0
+    for v in range(n):
+        s[v] = s[v] / max(c[v], 1.0)
+    return s
+
+
+@njit(cache=True)
+def half_edge_keys(F, n):
+    """``min(a, b) n + max(a, b)`` of every half-edge ``(F[f, k], F[f, k + 1 mod 3])``.
+
+    In face order (the keys of ``meshutil.edges(F)``, row ``3 f + k``), for ``_mesh.edge_list``.
+    """
+    m = F.shape[0]
+    out = np.empty(3 * m, dtype=np.int64)
+    for f in range(m):
+        for k in range(3):
+            a = np.int64(F[f, k])
+            b = np.int64(F[f, (k + 1) % 3])
+            out[3 * f + k] = a * n + b if a < b else b * n + a
+    return out

@@ -114,6 +114,48 @@ def _rebased(ml, A):
     return out
 
 
+def _vcycle(ml):
+    """``ml.aspreconditioner()`` without its residual checks: one V-cycle from zero.
+
+    pyamg's preconditioner runs ``ml.solve(b, maxiter=1, tol=1e-12)``, which computes the
+    residual ``b - A x`` and its norm before and after the cycle (two fine-level products and
+    three norms per cycle, about a quarter of a V-cycle on the 1 M vertex stela) only to
+    return the same ``x`` after one cycle. Here the cycle itself (pyamg's own recursion): the
+    same operator, value for value. None when pyamg's internals differ (another version).
+    """
+    from scipy.sparse.linalg import LinearOperator
+
+    cycle = getattr(ml, "_MultilevelSolver__solve", None)
+    if cycle is None or len(ml.levels) < 2:
+        return None
+    A = ml.levels[0].A
+
+    def matvec(b):
+        b = np.ravel(np.asarray(b, dtype=np.float64))
+        x = np.zeros_like(b)
+        cycle(0, x, b, "V")
+        return x
+
+    return LinearOperator(A.shape, matvec, dtype=A.dtype)
+
+
+def _amg_cg(ml, b, *, x0, tol, maxiter=500, callback=None, residuals=None):
+    """``ml.solve(b, x0=x0, tol=tol, accel="cg", ...)`` with the V-cycle of :func:`_vcycle`.
+
+    pyamg's conjugate gradients preconditioned by one V-cycle, as ``ml.solve`` runs them (the
+    same iterates); falls back to ``ml.solve`` where :func:`_vcycle` cannot be built.
+    """
+    M = _vcycle(ml)
+    if M is None:
+        return ml.solve(b, x0=x0, tol=tol, accel="cg", maxiter=maxiter, residuals=residuals,
+                        callback=callback)
+    from pyamg import krylov
+
+    x, _ = krylov.cg(ml.levels[0].A, b, x0=x0, tol=tol, maxiter=maxiter, M=M,
+                     callback=callback, residuals=residuals)
+    return x
+
+
 def _solve_amg(A, b, *, x0, tol, cache, check, info):
     ml = cache.get("amg")
     if ml is None:
@@ -121,8 +163,8 @@ def _solve_amg(A, b, *, x0, tol, cache, check, info):
     res: list[float] = []
     if check is not None:
         check()
-    h = ml.solve(b, x0=x0, tol=tol, accel="cg", maxiter=500, residuals=res,
-                 callback=None if check is None else (lambda _x: check()))
+    h = _amg_cg(ml, b, x0=x0, tol=tol, maxiter=500, residuals=res,
+                callback=None if check is None else (lambda _x: check()))
     info["iterations"] = len(res) - 1
     return h
 
@@ -159,6 +201,31 @@ def _solve_cg(A, b, *, x0, tol, cache, check, info):
 SOLVERS = {"amg": _solve_amg, "direct": _solve_direct, "cg": _solve_cg}
 
 
+#: from this many edges on, :func:`_rhs` runs the compiled one-pass kernel
+COMPILED_EDGES = 100_000
+
+
+def _rhs(V, E, nB):
+    """The right-hand side ``b_i = sum_j <x_i - x_j, n_ij>`` of :func:`integrate_heights`.
+
+    ``b = bincount(E0, -g) + bincount(E1, g)``, ``g = <x_j - x_i, normalise(n_B,i + n_B,j)>``;
+    from :data:`COMPILED_EDGES` edges on in one pass over the edges
+    (:func:`~stelaevis.relief._kernels.edge_rhs`: the same terms in the same order, no (E, 3)
+    temporaries).
+    """
+    n = len(V)
+    if len(E) >= COMPILED_EDGES:
+        from stelaevis.relief import _kernels
+
+        return _kernels.edge_rhs(np.ascontiguousarray(E, dtype=np.int64),
+                                 np.ascontiguousarray(V, dtype=np.float64),
+                                 np.ascontiguousarray(nB, dtype=np.float64), n)
+    nij = normalise(nB[E[:, 0]] + nB[E[:, 1]])
+    g = np.einsum("ij,ij->i", V[E[:, 1]] - V[E[:, 0]], nij)  # h_j - h_i
+    return np.bincount(E[:, 0], weights=-g, minlength=n) + np.bincount(E[:, 1], weights=g,
+                                                                        minlength=n)
+
+
 def integrate_heights(
     V: np.ndarray,
     E: np.ndarray,
@@ -193,10 +260,7 @@ def integrate_heights(
     h : (N,) heights (mm, arbitrary constant per connected part), and a dict of solver figures.
     """
     n = len(V)
-    nij = normalise(nB[E[:, 0]] + nB[E[:, 1]])
-    g = np.einsum("ij,ij->i", V[E[:, 1]] - V[E[:, 0]], nij)  # h_j - h_i
-    b = np.bincount(E[:, 0], weights=-g, minlength=n) + np.bincount(E[:, 1], weights=g,
-                                                                     minlength=n)
+    b = _rhs(V, E, nB)
     cache = {} if cache is None else cache
     A = cache.get("A")
     if A is None:
@@ -245,7 +309,10 @@ def local_rereference(V, normals, h, areas, base, scale, cache, buckets=None, al
     key = ("grid-ref", float(scale))
     G = cache.get(key)
     if G is None:
-        G = cache[key] = Grid(V, scale, 12_000_000)
+        # the base normals' grid of this scale (base.base_normals' cache), if it is the same
+        same = [g for g in cache.values() if isinstance(g, Grid)
+                and g.made_for(V, scale, 12_000_000)]
+        G = cache[key] = same[0] if same else Grid(V, scale, 12_000_000)
     w = areas * base
     # the third channel: all vertices' weights (the full support, for the recentring)
     S = smooth_normals(V, np.stack([h * w, w, areas if recentre is not None
@@ -328,8 +395,8 @@ def base_residual(h, base, E, length, ell, *, solver="auto", check=None, cache=N
     if ml is not None:
         x0 = cache["r"] if cache is not None and cache.get("key") == key else h
         with one_thread():
-            r = ml.solve(rhs, x0=np.array(x0, dtype=np.float64), tol=1e-6, accel="cg",
-                         maxiter=500, callback=None if check is None else (lambda _x: check()))
+            r = _amg_cg(ml, rhs, x0=np.array(x0, dtype=np.float64), tol=1e-6, maxiter=500,
+                        callback=None if check is None else (lambda _x: check()))
         r = np.asarray(r, dtype=np.float64)
         if cache is not None:
             cache.update(key=key, amg=ml, r=r)
@@ -337,7 +404,8 @@ def base_residual(h, base, E, length, ell, *, solver="auto", check=None, cache=N
     if cache is not None and solver == "amg" and cache.get("key") == key:
         from scipy.sparse.linalg import cg
 
-        M = cache["amg"].aspreconditioner(cycle="V")
+        M = _vcycle(cache["amg"])
+        M = cache["amg"].aspreconditioner(cycle="V") if M is None else M
         # one BLAS thread, as the integration (relief._threads): 19 iterations on the 1 M
         # vertex stela took 5.3 s CPU with the threaded BLAS, 2.8 s without, at load 3.5
         with one_thread():

@@ -10,13 +10,17 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from stelaevis.relief._mesh import normalise
+from stelaevis.relief._mesh import _compiled, normalise, row_norms
 
 TRUNCATE = 4.0                 # Gaussian truncated at 4 sigma
 
 
 def facing_bucket(N: np.ndarray) -> np.ndarray:
     """Dominant-axis normal bucket 0..5 (axis*2 + positive)."""
+    if _compiled(N):
+        from stelaevis.relief import _kernels
+
+        return _kernels.facing_bucket(np.ascontiguousarray(N))
     ax = np.argmax(np.abs(N), axis=1)
     pos = N[np.arange(len(N)), ax] > 0
     return ax * 2 + pos.astype(np.int64)
@@ -98,6 +102,8 @@ class Grid:
     """
 
     def __init__(self, V: np.ndarray, sigma: float, max_voxels: int):
+        # what the grid was made for (:meth:`made_for`)
+        self._made = (V, float(sigma), int(max_voxels))
         h, origin, shape = _grid_spec(V, float(sigma), max_voxels)
         self.h, self.shape = h, shape
         self.nvox = int(np.prod(shape))
@@ -112,6 +118,11 @@ class Grid:
         self._all = np.arange(len(V), dtype=np.int64)
         self._zero = np.zeros(3, dtype=np.int64)
         self._need = None
+
+    def made_for(self, V: np.ndarray, sigma: float, max_voxels: int) -> bool:
+        """Whether this grid is ``Grid(V, sigma, max_voxels)`` (the same array ``V``)."""
+        v, s, m = self._made
+        return v is V and s == float(sigma) and m == int(max_voxels)
 
     @property
     def base(self) -> np.ndarray:
@@ -322,7 +333,7 @@ def smooth_normals(
     # buckets follow the smoothed normals (not the raw ones), so the facing walls of a groove
     # stay in their face's bucket; only sheets facing away from each other are separated.
     if buckets is None:
-        b = facing_bucket(np.where(np.linalg.norm(S, axis=1, keepdims=True) > 0, S, Nn))
+        b = facing_bucket(np.where(row_norms(S)[:, None] > 0, S, Nn))
     else:
         b = np.asarray(buckets, dtype=np.int64)
     present = np.bincount(b, minlength=6) > 0
@@ -394,7 +405,7 @@ def crease_buckets(
     vec = normals * areas[:, None]
     G = grid if grid is not None else Grid(V, sigma, 12_000_000)
     S = full if full is not None else smooth_normals(V, vec, sigma, normals=normals, grid=G)
-    b = facing_bucket(np.where(np.linalg.norm(S, axis=1, keepdims=True) > 0, S, normals))
+    b = facing_bucket(np.where(row_norms(S)[:, None] > 0, S, normals))
     cross = b[E[:, 0]] != b[E[:, 1]]
     if not cross.any():
         return b, None

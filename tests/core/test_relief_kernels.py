@@ -194,3 +194,231 @@ def test_edge_sums_equal_the_bincounts():
     ref = nB - np.einsum("nij,nj->ni", J, shift)
     mag = np.abs(nB) + np.einsum("nij,njk,nk->ni", np.abs(B), np.abs(Minv), np.abs(shift))
     assert np.all(np.abs(_kernels.recentred(B, Minv, nB, shift) - ref) <= 2 * eps * mag)
+
+
+def test_row_kernels_equal_numpy():
+    """Row norms, normalised rows, facing buckets and the integration's right-hand side.
+
+    Compiled one-pass versions (:mod:`stelaevis.relief._kernels`, issue 14 speed) against the
+    numpy expressions they replace, and an analytic case: the rows (3, 4, 0) have length 5;
+    the right-hand side of a plane z = 0 with normals +z is zero, and of a plane tilted by
+    ``z = a x`` with the normals of the untilted one, ``g = a dx`` per edge. Tolerances: a
+    few ulps of the terms' magnitudes (the sums are taken in numpy's order, without fused
+    multiply-adds, so they agree to the last bits on every CPU; 4 ulps allow for a compiler
+    that contracts them).
+    """
+    from stelaevis.relief import _kernels
+    from stelaevis.relief._mesh import normalise, row_norms
+    from stelaevis.relief.heights import _rhs
+    from stelaevis.relief.smoothing import facing_bucket
+
+    eps = 4 * np.finfo(float).eps
+    rng = np.random.default_rng(5)
+    S = rng.normal(size=(60_000, 3))
+    zero, five, tie = slice(0, 100), slice(100, 200), slice(200, 300)
+    S[zero] = 0.0
+    S[five] = (3.0, 4.0, 0.0)
+    S[tie] = (-1.0, 1.0, 0.5)           # a tie of |x| and |y|: the first axis wins
+    n_ref = np.linalg.norm(S, axis=1)
+    assert np.all(np.abs(row_norms(S) - n_ref) <= eps * n_ref)
+    np.testing.assert_allclose(_kernels.row_norms(S)[five], 5.0, rtol=eps)
+    u = normalise(S)
+    ref = np.divide(S, n_ref[:, None], out=np.zeros_like(S), where=n_ref[:, None] > 0)
+    assert np.all(np.abs(u - ref) <= eps)
+    assert np.all(u[zero] == 0.0)
+    np.testing.assert_allclose(u[five], [[0.6, 0.8, 0.0]] * 100, atol=eps)
+    ax = np.argmax(np.abs(S), axis=1)
+    fb = ax * 2 + (S[np.arange(len(S)), ax] > 0)
+    np.testing.assert_array_equal(facing_bucket(S), fb)
+    np.testing.assert_array_equal(facing_bucket(S)[tie], 0)
+
+    # the right-hand side: a grid's edges on the plane z = a x, normals of z = 0
+    m = 400
+    x, y = np.meshgrid(np.arange(m, dtype=float), np.arange(m, dtype=float), indexing="ij")
+    a = 0.01
+    V = np.stack([x.ravel(), y.ravel(), a * x.ravel()], axis=1)
+    ids = np.arange(m * m).reshape(m, m)
+    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
+                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
+    assert len(E) >= 100_000                        # the compiled path
+    nB = np.tile([0.0, 0.0, 1.0], (m * m, 1))
+    n = len(V)
+    g = a * (V[E[:, 1], 0] - V[E[:, 0], 0])
+    ref = np.bincount(E[:, 0], weights=-g, minlength=n) + np.bincount(E[:, 1], weights=g,
+                                                                       minlength=n)
+    b = _rhs(V, E, nB)
+    np.testing.assert_allclose(b, ref, rtol=0, atol=1e-15)
+    # the interior sums vanish (one edge in, one out along x), the borders carry -a / +a
+    inner = ids[1:-1, 1:-1].ravel()
+    np.testing.assert_allclose(b[inner], 0.0, atol=1e-15)
+    np.testing.assert_allclose(b[ids[0, 1:-1]], -a, rtol=1e-12)
+    # random normals: the numpy formula, to a few ulps of the terms
+    nB = rng.normal(size=(n, 3))
+    nij = np.linalg.norm(nB[E[:, 0]] + nB[E[:, 1]], axis=1)
+    gr = np.einsum("ij,ij->i", V[E[:, 1]] - V[E[:, 0]],
+                   (nB[E[:, 0]] + nB[E[:, 1]]) / nij[:, None])
+    ref = np.bincount(E[:, 0], weights=-gr, minlength=n) + np.bincount(E[:, 1], weights=gr,
+                                                                        minlength=n)
+    mag = (np.bincount(E[:, 0], weights=np.abs(gr), minlength=n)
+           + np.bincount(E[:, 1], weights=np.abs(gr), minlength=n))
+    assert np.all(np.abs(_rhs(V, E, nB) - ref) <= 8 * eps * (mag + 1.0))
+
+
+def test_vcycle_preconditioner_equals_pyamgs():
+    """The bare V-cycle (``heights._vcycle``) is pyamg's preconditioner without its checks.
+
+    Analytic case: the screened graph Laplacian of a 120 x 120 grid, ``(L + c I) u = b`` with
+    ``b`` made from a known ``u``; the conjugate gradients preconditioned by the bare cycle
+    (``heights._amg_cg``) give ``ml.solve(..., accel="cg")``'s iterates (the same operations in
+    the same order: equal to 1e-12 of the solution's size, far below the solve's 1e-8) and
+    recover ``u`` to the tolerance (the relative residual 1e-8 bounds the error by the
+    condition number, here below 1e4: 1e-4).
+    """
+    from scipy import sparse
+
+    from stelaevis.relief import heights
+
+    m = 120
+    ids = np.arange(m * m).reshape(m, m)
+    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
+                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
+    n = m * m
+    W = sparse.csr_matrix((np.ones(2 * len(E)), (np.r_[E[:, 0], E[:, 1]],
+                                                  np.r_[E[:, 1], E[:, 0]])), shape=(n, n))
+    deg = np.asarray(W.sum(axis=1)).ravel()
+    A = (sparse.diags(deg + 1e-3) - W).tocsr()
+    x, y = np.divmod(np.arange(n), m)
+    u = np.sin(x / 9.0) * np.cos(y / 13.0)
+    b = A @ u
+    ml = heights._amg_hierarchy(A)
+    assert heights._vcycle(ml) is not None
+    r = np.random.default_rng(1).normal(size=n)
+    np.testing.assert_allclose(heights._vcycle(ml) @ r, ml.aspreconditioner() @ r,
+                               rtol=0, atol=1e-12 * np.abs(ml.aspreconditioner() @ r).max())
+    res_a, res_b = [], []
+    xa = heights._amg_cg(ml, b, x0=np.zeros(n), tol=1e-8, residuals=res_a)
+    xb = ml.solve(b, x0=np.zeros(n), tol=1e-8, accel="cg", maxiter=500, residuals=res_b)
+    assert len(res_a) == len(res_b)
+    np.testing.assert_allclose(xa, xb, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(xa, u, rtol=0, atol=1e-4)
+
+
+def test_compiled_adjacency_equals_scipys():
+    """``_mesh.adjacency`` from the compiled CSR kernel equals scipy's COO conversion.
+
+    The same CSR arrays (row pointers, sorted column indices, ones) on a grid's edges; the
+    analytic degrees of a grid (4 inside, 3 on a side, 2 at a corner); repeated edges and
+    loops (entries of 2 in scipy's sum) go to scipy's conversion.
+    """
+    from scipy import sparse
+
+    from stelaevis.relief import _mesh
+
+    m = 300
+    ids = np.arange(m * m).reshape(m, m)
+    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
+                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
+    E = E[np.random.default_rng(2).permutation(len(E))]
+    assert len(E) >= _mesh.COMPILED_EDGES
+    n = m * m
+
+    def ref(E):
+        return sparse.csr_matrix((np.ones(2 * len(E)), (np.r_[E[:, 0], E[:, 1]],
+                                                         np.r_[E[:, 1], E[:, 0]])), shape=(n, n))
+
+    W, R = _mesh.adjacency(E, n), ref(E)
+    np.testing.assert_array_equal(W.indptr, R.indptr)
+    np.testing.assert_array_equal(W.indices, R.indices)
+    np.testing.assert_array_equal(W.data, R.data)
+    deg = np.asarray(W.sum(axis=1)).ravel().reshape(m, m)
+    assert deg[1:-1, 1:-1].min() == deg[1:-1, 1:-1].max() == 4
+    assert deg[0, 1:-1].min() == deg[0, 1:-1].max() == 3
+    assert deg[0, 0] == deg[-1, -1] == 2
+    Ed = np.vstack([E, E[:5], [[7, 7]]])
+    W, R = _mesh.adjacency(Ed, n), ref(Ed)
+    assert (W != R).nnz == 0 and W.max() == 2.0
+
+
+def test_regularised_inverse_equals_numpy():
+    """``_kernels.regularised_inverse`` (the edge metric's) against ``np.linalg.inv``.
+
+    Analytic: a diagonal moment diag(2, 8, 0) (a vertex whose edges span a plane) inverts to
+    diag(1 / 2.01, 1 / 8.01, 1 / 0.01); a zero moment (no edges) to the identity. Random
+    moments of a few edges (rank 2 or 3): numpy's inverse of the regularised matrices to 1e-9
+    of its size (the condition numbers here stay under 1e5).
+    """
+    from stelaevis.relief import _kernels
+
+    rng = np.random.default_rng(4)
+    d = rng.normal(size=(2000, 5, 3))
+    d[:1000, :, 2] = 0.0                                  # edges in a plane: rank 2
+    M = np.einsum("nea,neb->nab", d, d)
+    M[0] = np.diag([2.0, 8.0, 0.0])
+    M[1] = 0.0
+    tr = np.trace(M, axis1=1, axis2=2)
+    ref = np.linalg.inv(M + np.where(tr > 0, 1e-3 * tr, 1.0)[:, None, None] * np.eye(3))
+    out = _kernels.regularised_inverse(M)
+    np.testing.assert_allclose(out[0], np.diag([1 / 2.01, 1 / 8.01, 1 / 0.01]), rtol=1e-12)
+    np.testing.assert_array_equal(out[1], np.eye(3))
+    scale = np.abs(ref).max(axis=(1, 2))[:, None, None]
+    assert np.all(np.abs(out - ref) <= 1e-9 * scale)
+
+
+def test_edge_curvature_equals_the_bincount_formula():
+    """``base.base_curvature`` compiled (from 100,000 edges) against its numpy formula.
+
+    Analytic: on a cylinder of radius R sampled on a grid, the normals turn by the edge's
+    angle along the circumference and not along the axis, so the mean of
+    ``|dn| / |dx|`` over a vertex's 4 edges is (2 / R + 2 * 0) / 4 = 1 / (2 R) to the chord's
+    second order. Random normals: the formula's value to a few ulps of the sum.
+    """
+    from stelaevis.relief import base
+
+    R, m = 50.0, 400
+    t = np.linspace(0.0, np.pi, m)
+    z = np.linspace(0.0, 100.0, m)
+    T, Z = np.meshgrid(t, z, indexing="ij")
+    V = np.stack([R * np.cos(T).ravel(), R * np.sin(T).ravel(), Z.ravel()], axis=1)
+    nB = np.stack([np.cos(T).ravel(), np.sin(T).ravel(), np.zeros(m * m)], axis=1)
+    ids = np.arange(m * m).reshape(m, m)
+    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
+                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
+    n = m * m
+    k = base.base_curvature(V, E, nB, n)
+    inner = ids[1:-1, 1:-1].ravel()
+    np.testing.assert_allclose(k[inner], 1.0 / (2.0 * R), rtol=1e-4)
+
+    def formula(V, E, nB):
+        d = np.linalg.norm(V[E[:, 1]] - V[E[:, 0]], axis=1)
+        kk = np.linalg.norm(nB[E[:, 1]] - nB[E[:, 0]], axis=1) / np.maximum(d, 1e-12)
+        s = np.bincount(E.ravel(), weights=np.repeat(kk, 2), minlength=n)
+        c = np.bincount(E.ravel(), minlength=n)
+        return s / np.maximum(c, 1)
+
+    nB = np.random.default_rng(6).normal(size=(n, 3))
+    ref = formula(V, E, nB)
+    np.testing.assert_allclose(base.base_curvature(V, E, nB, n), ref, rtol=1e-14, atol=0)
+
+
+def test_compiled_edge_list_equals_numpys(monkeypatch):
+    """``_mesh.edge_list`` with the compiled half-edge keys equals the numpy keys' result.
+
+    A grid of 200 x 200 vertices in two triangles per cell: (m - 1)^2 * 3 + 2 (m - 1) unique
+    edges, 4 (m - 1) of them on the border (one face each).
+    """
+    from stelaevis.relief import _mesh
+
+    m = 200
+    ids = np.arange(m * m).reshape(m, m)
+    a, b = ids[:-1, :-1].ravel(), ids[1:, :-1].ravel()
+    c, d = ids[1:, 1:].ravel(), ids[:-1, 1:].ravel()
+    F = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    n = m * m
+    assert 3 * len(F) >= _mesh.COMPILED_EDGES
+    E, cnt = _mesh.edge_list(F, n, counts=True)
+    monkeypatch.setattr(_mesh, "COMPILED_EDGES", 10 ** 12)
+    E0, cnt0 = _mesh.edge_list(F, n, counts=True)
+    np.testing.assert_array_equal(E, E0)
+    np.testing.assert_array_equal(cnt, cnt0)
+    assert len(E) == 3 * (m - 1) ** 2 + 2 * (m - 1)
+    assert int((cnt == 1).sum()) == 4 * (m - 1)
