@@ -739,3 +739,82 @@ def finish(normal, QN, support, min_support, center, origin, t1, t2, degenerate)
         t2[i, 0] = n1 * a2 - n2 * a1
         t2[i, 1] = n2 * a0 - n0 * a2
         t2[i, 2] = n0 * a1 - n1 * a0
+
+
+# ------------------------------------------------------------------------------------------
+# the default mesh planes as one entry point (no Python between the passes)
+# ------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, nogil=True)
+def grid_arrays(V, origin, N, size, m, kmin, dims_c):
+    """The arrays of ``neighbours._grid``: (inv, number of cells, gkey, gstart, tab).
+
+    The same passes and the same numbers as the numpy glue there: the distinct cell keys in
+    first-appearance order, ranked by key (distinct keys: any sort gives the same ranks),
+    grouped by coarse voxel of ``m``³ cells, with the hash table of the voxels.
+    """
+    key = cell_keys(V, origin, N, size, kmin, dims_c, m)
+    ids, ukeys, _ = first_ids(key)
+    order = np.argsort(ukeys)
+    n = order.shape[0]
+    rank = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        rank[order[i]] = i
+    div = np.int64(m) * np.int64(m) * np.int64(m) * np.int64(6)
+    gk = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        gk[i] = ukeys[order[i]] // div
+    ng = 0
+    for i in range(n):
+        if i == 0 or gk[i] != gk[i - 1]:
+            ng += 1
+    gkey = np.empty(ng, dtype=np.int64)
+    gstart = np.empty(ng + 1, dtype=np.int64)
+    g = 0
+    for i in range(n):
+        if i == 0 or gk[i] != gk[i - 1]:
+            gkey[g] = gk[i]
+            gstart[g] = i
+            g += 1
+    gstart[ng] = n
+    return remap(ids, rank), n, gkey, gstart, build_table(gkey)
+
+
+@njit(cache=True, nogil=True)
+def mesh_planes(V, F, origin, cell, m, kmin, dims, dims_c, ssize, skmin, sdims, sdims_c,
+                radius, slop, eps, normal, center, planarity, support, unresolved):
+    """The default (site-blended) planes of a mesh at its own vertices, in one call.
+
+    What ``neighbours.best_fit_planes`` runs for ``mesh_best_fit_planes(V, F, radius)`` when
+    ``exact`` is False and the planes are asked at the vertices (the vertex normals and areas,
+    both grids, the sums, the site planes, the candidate lists and the blend), kernel for
+    kernel with the same arguments, so the same numbers; only the glue between the kernels is
+    compiled too. One entry point that releases the GIL for all of it: a thread that has
+    entered it keeps running while another holds the GIL (Open3D's BVH build does, for a
+    second per million triangles). Fills ``normal``, ``center``, ``planarity``, ``support``
+    and ``unresolved`` (points for the k-d tree) and returns (vertex normals, site centroids,
+    site normals, centres, planarities, supports).
+    """
+    N, w = normals_and_areas(V, F)
+    inv, nc, gkey, gstart, tab = grid_arrays(V, origin, N, cell, m, kmin, dims_c)
+    sinv, ns, sgkey, sgstart, stab = grid_arrays(V, origin, N, ssize, 1, skmin, sdims_c)
+    W, S1, S2, SN, cnt, Ws, S1s, SNs = accumulate(V, origin, N, w, inv, nc, True, sinv, ns)
+    C, U = centroids_and_unit(W, S1, SN)
+    Cs, Us = centroids_and_unit(Ws, S1s, SNs)
+    cn = np.empty((ns, 3))
+    cc = np.empty((ns, 3))
+    cp = np.empty(ns)
+    cs = np.empty(ns)
+    ball_planes(Cs, np.zeros(3), Us, C, U, W, S1, S2, cnt, gstart, tab, kmin, dims, m, cell,
+                radius, cn, cc, cp, cs)
+    group = np.empty(ns, dtype=np.int64)     # the voxel of each site
+    for g in range(sgkey.shape[0]):
+        for s in range(sgstart[g], sgstart[g + 1]):
+            group[s] = g
+    qgroup = remap(sinv, group)
+    cstart, cinner, cand = group_candidates(sgkey, sgstart, stab, sdims)
+    blend_points(V, origin, N, qgroup, cstart, cinner, cand, sgkey, skmin, sdims, Cs, cn, cc,
+                 cp, cs, ssize, slop, min(4, ns), radius, eps, normal, center, planarity,
+                 support, unresolved)
+    return N, Cs, cn, cc, cp, cs

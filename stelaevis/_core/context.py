@@ -374,24 +374,30 @@ class MeshContext:
         return self.cached("ray_scene", lambda: RayScene(self._V, self._F, center=self._center))
 
     # ---------------------------------------------------------------- per radius
-    def frames(self, radius: float, *, progress_bar: bool = False, progress=None):
+    def frames(self, radius: float, *, progress_bar: bool = False, progress=None,
+               on_kernel=None):
         """Best-fit-plane frames within ``radius`` mm of every vertex, kept per radius.
 
         Best-fit-plane frames ``(normal, t1, t2)`` ((N, 3) each) within ``radius`` mm of every
         vertex (ALGORITHMS.md §0.3; area-weighted, oriented by the vertex normals), per radius.
 
         About 0.4 s per million vertices to build (compiled normals, areas and planes), 72 bytes
-        per vertex to keep.
+        per vertex to keep. ``on_kernel``: called just before the build enters its compiled
+        call that runs without the GIL (``mesh_best_fit_planes``), and once more on return (at
+        once when the frames are kept already): ``threading.Event().set`` fits.
         """
         def build():
             from stelaevis._core.neighbours import mesh_best_fit_planes
 
             pl = mesh_best_fit_planes(self._V, self._F, float(radius),
                                       progress_bar=progress_bar, progress=progress,
-                                      center=self._center)
+                                      center=self._center, on_kernel=on_kernel)
             return pl.normal, pl.t1, pl.t2
 
-        return self.cached("frames", build, radius=radius)
+        out = self.cached("frames", build, radius=radius)
+        if on_kernel is not None:
+            on_kernel()         # kept already (or built by another thread): at once
+        return out
 
     def open_border(self, radius: float) -> np.ndarray:
         """uint8 per vertex.

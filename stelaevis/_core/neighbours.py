@@ -319,6 +319,7 @@ def mesh_best_fit_planes(
     progress_bar: bool = False,
     progress=None,
     center: np.ndarray | None = None,
+    on_kernel=None,
 ) -> Planes:
     """Best-fit planes at the vertices of a triangle mesh, area-weighted (ALGORITHMS.md §0.3).
 
@@ -340,6 +341,12 @@ def mesh_best_fit_planes(
         Ball radius r in mm.
     cell, exact, min_support, progress_bar, progress, center
         As in :func:`best_fit_planes`.
+    on_kernel : callable, optional
+        Called with no argument just before the default path enters its one compiled call
+        (loaded from numba's cache first), which releases the GIL until the blend is done and
+        then runs its parallel passes on one thread less; or at once on the other paths. A
+        first occlusion call starts Open3D's BVH build (which holds the GIL, on one core)
+        from it.
 
     Returns
     -------
@@ -349,10 +356,92 @@ def mesh_best_fit_planes(
 
     V = np.ascontiguousarray(V, dtype=np.float64)
     F = np.ascontiguousarray(F, dtype=np.int64)
+    radius = float(radius)
+    c = radius / 6.0 if cell is None else float(cell)
+    if not exact and len(V) and len(F) and radius > 0 and c > 0:
+        return _mesh_planes_compiled(pk, V, F, radius, c, min_support, progress_bar,
+                                     progress, center, on_kernel)
+    if on_kernel is not None:
+        on_kernel()
     vn, va = pk.normals_and_areas(V, F)
     return best_fit_planes(V, radius, vn, weights=va, cell=cell, exact=exact,
                            min_support=min_support, progress_bar=progress_bar,
                            progress=progress, center=center)
+
+
+def _mesh_planes_compiled(pk, V, F, radius, cell, min_support, progress_bar, progress,
+                          center, on_kernel=None) -> Planes:
+    """:func:`mesh_best_fit_planes`'s default path in one compiled call (``pk.mesh_planes``).
+
+    The kernels of :func:`best_fit_planes` with the arguments it gives them (site blend, the
+    planes at the vertices, the vertex normals and areas as weights), the glue compiled too:
+    the same numbers, and one entry point that runs without the GIL from start to blend (a
+    first occlusion call fits the planes beside Open3D's BVH build, which holds the GIL). The
+    progress advances (and a cancel is seen) before and after it: about 0.5 s of CPU per
+    million vertices. ``on_kernel`` (if given) is called just before the compiled call, once
+    that call is loaded (numba's cache read on this thread, with the GIL); the call then runs
+    its parallel passes on one thread less (the caller's job beside it takes one core).
+    """
+    n = len(V)
+    total, lo, hi = pk.bounds(V)
+    ref = total / n if center is None else np.asarray(center, dtype=np.float64)
+    origin = np.round(ref / radius) * radius
+    m = max(1, int(np.ceil(radius / cell)))
+    with Progress(n + n, "best-fit planes", progress_bar=progress_bar,
+                  progress=progress) as prog:
+        grids = []
+        for size, mm in ((cell, m), (radius / 3.0, 1)):
+            kmin = np.floor((lo - origin) / size).astype(np.int64)
+            dims = np.floor((hi - origin) / size).astype(np.int64) - kmin + 1
+            dims_c = (dims + mm - 1) // mm
+            if int(np.prod(dims_c.astype(object))) * mm ** 3 * 6 >= 2 ** 62:
+                raise InvalidParameterError(
+                    f"best-fit planes: the mesh spans {dims.tolist()} cells of {size:g} mm, too "
+                    "many for a 64-bit cell key: use a larger radius (or cell) for a mesh this "
+                    "large")
+            grids.append((kmin, dims, dims_c))
+        (kmin, dims, dims_c), (skmin, sdims, sdims_c) = grids
+        ssize = radius / 3.0
+        ext = float(np.abs(np.r_[lo - origin, hi - origin]).max())
+        slop = 1e-7 * ssize + 1e-15 * ext
+        normal, center_ = np.empty((n, 3)), np.empty((n, 3))
+        planarity, support = np.empty(n), np.empty(n)
+        unresolved = np.empty(n, dtype=bool)
+        args = (V, F, origin, cell, np.int64(m), kmin, dims, dims_c, ssize, skmin, sdims,
+                sdims_c, radius, slop, 1e-3 * cell, normal, center_, planarity, support,
+                unresolved)
+        threads = None
+        if on_kernel is not None:
+            import numba
+
+            pk.mesh_planes.compile(tuple(numba.typeof(a) for a in args))
+            # one core less for the parallel passes: the caller starts a one-core job beside
+            # them (a prange over every core waits for its slowest share, the one that shares
+            # a core with that job); the numbers do not depend on the thread count
+            threads = numba.get_num_threads()
+            numba.set_num_threads(max(1, threads - 1))
+            on_kernel()
+        try:
+            QN, Cs, cn, cc, cp, cs = pk.mesh_planes(*args)
+        finally:
+            if threads is not None:
+                numba.set_num_threads(threads)
+        prog.advance(n)
+        rows = np.flatnonzero(unresolved)
+        if len(rows):                 # sparse parts: the exact k nearest by the k-d tree
+            from scipy.spatial import cKDTree
+
+            k = min(4, len(Cs))
+            d, idx = cKDTree(Cs).query(V[rows] - origin, k=k, workers=-1)
+            pk.blend_rows(rows, V, origin, QN,
+                          np.ascontiguousarray(idx.reshape(len(rows), k), dtype=np.int64),
+                          np.ascontiguousarray(d.reshape(len(rows), k)), radius, cn, cc, cp,
+                          cs, 1e-3 * cell, normal, center_, planarity, support)
+        prog.advance(n)
+    t1, t2 = np.empty((n, 3)), np.empty((n, 3))
+    degenerate = np.empty(n, dtype=bool)
+    pk.finish(normal, QN, support, float(min_support), center_, origin, t1, t2, degenerate)
+    return Planes(normal, t1, t2, center_, planarity, support, degenerate)
 
 
 def _best_fit_planes_numpy(

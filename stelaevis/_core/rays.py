@@ -11,11 +11,57 @@ All inputs and outputs are float64 in the mesh's own (mm) coordinates.
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import dataclass
 
 import numpy as np
 
 DEFAULT_CHUNK = 1 << 20  # rays per Embree call: 24 MB of float32 rays, bounded memory
+
+
+class _LazyVisualization:
+    """A meta-path finder that loads ``open3d.visualization`` lazily (one import only)."""
+
+    NAME = "open3d.visualization"
+
+    def find_spec(self, name, path, target=None):
+        if name != self.NAME:
+            return None
+        import importlib.util
+
+        sys.meta_path.remove(self)      # the ordinary finders find it
+        try:
+            spec = importlib.util.find_spec(name)
+        finally:
+            sys.meta_path.insert(0, self)
+        if spec is None or spec.loader is None or not hasattr(spec.loader, "exec_module"):
+            return spec
+        spec.loader = importlib.util.LazyLoader(spec.loader)
+        return spec
+
+
+def import_open3d():
+    """``import open3d``, with its ``open3d.visualization`` loaded at its first use.
+
+    ``open3d/__init__.py`` imports ``open3d.visualization``, which imports plotly and dash
+    (``draw_plotly``): 0.22 s of the 0.55 s that ``import open3d`` takes, on every first call
+    of a ray method, for a package stelaevis never uses. Here that one submodule is loaded by
+    :class:`importlib.util.LazyLoader`: the module object exists (``open3d.visualization``
+    and ``from open3d.visualization import ...`` work as before) and is executed at its first
+    attribute access. The finder is installed for this import only; once Open3D is imported
+    this is a plain ``import open3d``.
+    """
+    if "open3d" in sys.modules:
+        import open3d
+
+        return open3d
+    finder = _LazyVisualization()
+    sys.meta_path.insert(0, finder)
+    try:
+        import open3d
+    finally:
+        sys.meta_path.remove(finder)
+    return open3d
 
 
 def default_threads() -> int:
@@ -81,8 +127,7 @@ class RayScene:
 
     def __init__(self, V: np.ndarray, F: np.ndarray, *, threads: int | None = None,
                  chunk: int = DEFAULT_CHUNK, center: np.ndarray | None = None):
-        import open3d as o3d
-
+        o3d = import_open3d()
         self._o3d = o3d
         V = np.asarray(V, dtype=np.float64)
         F = np.asarray(F, dtype=np.int64)

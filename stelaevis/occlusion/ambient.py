@@ -41,6 +41,7 @@ seed and the method, so they do not depend on chunking, vertex order or the rest
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -188,7 +189,11 @@ def _sampled_vo(kernels) -> bool:
     return bool({"vo", "vo_positive", "vo_negative"} & set(kernels))
 
 
-def _prime(ctx, radius, kernels) -> None:
+#: seconds the worker waits for the caller to enter the planes before building the BVH anyway
+GATE_TIMEOUT = 30.0
+
+
+def _prime(ctx, radius, kernels, gate=None) -> None:
     """What a first call builds once per mesh, in the order the kernels need it.
 
     The ray scene and its BVH; for the sampled VO the tracer of r (before the BVH: it needs
@@ -196,9 +201,20 @@ def _prime(ctx, radius, kernels) -> None:
     pseudo-normals and the vertices within 3r of an open edge. Everything goes into the
     context (built once whichever thread asks first): the caller's thread takes the last
     three when it is done with the planes first (:func:`_prime_rest`).
+
+    ``gate`` (a ``threading.Event``, optional): the BVH build waits for it (at most
+    :data:`GATE_TIMEOUT` s). Open3D holds the GIL for the whole build (about 1 s per million
+    triangles, on one core), so the caller's thread runs beside it only inside a compiled
+    call it entered before; the caller opens the gate just before it enters the planes'
+    single compiled call (:meth:`MeshContext.frames`, ``on_kernel``), which then runs on the
+    other core while the BVH is built.
     """
     if _sampled_vo(kernels):
         _context_tracer(ctx, radius)
+    else:
+        _ = ctx.ray_scene       # the scene's arrays (the BVH waits for the gate)
+    if gate is not None:
+        gate.wait(GATE_TIMEOUT)
     _prime_scene(ctx)
     if _sampled_vo(kernels):
         tr = _context_tracer(ctx, radius)
@@ -1406,13 +1422,20 @@ def ambient_occlusion(
     # worker: its import (dash, pydantic) beside another thread's imports (numba's, on this
     # one) failed one first call in three with an ImportError once PySide6 was loaded
     # (shiboken's import hook); imports hold the GIL anyway, so little overlap is lost
-    prime = None
-    if _needs_priming(ctx, r, kernels):
-        import open3d  # noqa: F401
-        prime = ThreadPoolExecutor(1)
-        primed = prime.submit(_prime, ctx, r, kernels)
+    # The worker builds the BVH once this thread has entered the planes' one compiled call
+    # (the gate): Open3D holds the GIL while it builds, so only a thread already inside a
+    # GIL-free kernel runs beside it
+    prime = gate = None
     traced = any(table[m].traced for m in kernels)
     needs_planes = "bfrp" in kinds.values()
+    if _needs_priming(ctx, r, kernels):
+        from stelaevis._core.rays import import_open3d
+
+        import_open3d()     # its visualisation package (plotly, dash) at its first use only
+        if needs_planes and ctx.get("frames", radius=r) is None:
+            gate = threading.Event()
+        prime = ThreadPoolExecutor(1)
+        primed = prime.submit(_prime, ctx, r, kernels, gate)
     steps = len(kernels) + (1 if needs_planes else 0) + 1
     span = 1.0 / steps
     pos = 0.0
@@ -1438,7 +1461,8 @@ def ambient_occlusion(
             exact.load_kernels()         # numba's cache, here while the scene is built
         if needs_planes:
             frames["bfrp"] = ctx.frames(r, progress_bar=progress_bar,
-                                        progress=_sub(progress, pos, span))[0]
+                                        progress=_sub(progress, pos, span),
+                                        on_kernel=None if gate is None else gate.set)[0]
             pos += span
             prog.advance(1)
         if "vertex" in kinds.values():
@@ -1446,6 +1470,8 @@ def ambient_occlusion(
         if prime is not None:
             _prime_rest(ctx, r, kernels)    # what the worker has not started yet, here
     finally:
+        if gate is not None:
+            gate.set()          # an error (or no planes) here: the worker goes on at once
         if prime is not None:
             prime.shutdown(wait=True)
     if prime is not None:
