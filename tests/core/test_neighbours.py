@@ -389,3 +389,62 @@ def test_extent_too_large_for_the_cell_keys_is_refused():
     V = np.array([[0.0, 0, 0], [1e7, 1e7, 1e7]])
     with pytest.raises(InvalidParameterError, match="64-bit"):
         best_fit_planes(V, 1e-3, np.tile([0, 0, 1.0], (2, 1)))
+
+
+@pytest.mark.parametrize("kind", ["holes", "sphere", "thin_plate", "block", "open_scan"])
+def test_one_compiled_call_equals_the_kernels_one_by_one(kind):
+    """mesh_best_fit_planes' default path (pk.mesh_planes: the kernels and their glue in one
+    GIL-free call) gives the planes of best_fit_planes on the same normals and areas (the
+    kernels called one by one from Python) bit for bit: the same kernels on the same numbers.
+    Also with ``on_kernel`` (called, and numba's thread count put back after the call)."""
+    import numba
+
+    from stelaevis import synthetic as syn
+    from stelaevis._core import _plane_kernels as pk
+    from stelaevis._core.meshutil import triangles
+    from stelaevis._core.neighbours import best_fit_planes, mesh_best_fit_planes
+
+    if kind == "block":
+        V, F = triangles(syn.carved_block((40.0, 30.0), 0.5, 10.0, groove_width=2.0, seed=1))
+    elif kind == "open_scan":
+        block = syn.carved_block((40.0, 30.0), 0.5, 10.0, groove_width=2.0, seed=1)
+        V, F = triangles(syn.open_scan(block, holes=np.array([[5.0, 4.0], [-8.0, -6.0]]),
+                                       hole_radius=np.array([3.0, 4.0]), cut=5.0))
+    else:
+        V, F = _mesh(kind)
+    vn, va = pk.normals_and_areas(np.ascontiguousarray(V, dtype=np.float64),
+                                  np.ascontiguousarray(F, dtype=np.int64))
+    before = numba.get_num_threads()
+    calls = []
+
+    def entered():
+        calls.append(numba.get_num_threads())
+
+    for r in (2.0, 5.0):
+        calls.clear()
+        one = mesh_best_fit_planes(V, F, r, on_kernel=entered)
+        assert numba.get_num_threads() == before
+        assert calls == [max(1, before - 1)]
+        ref = best_fit_planes(V, r, vn, weights=va)
+        plain = mesh_best_fit_planes(V, F, r)
+        for f in ("normal", "t1", "t2", "center", "planarity", "support", "degenerate"):
+            assert np.array_equal(getattr(one, f), getattr(ref, f)), (kind, r, f)
+            assert np.array_equal(getattr(plain, f), getattr(ref, f)), (kind, r, f)
+
+
+def test_one_compiled_call_sends_sparse_points_to_the_kd_tree():
+    """A vertex alone far from the rest (its 4th nearest site may lie beyond the searched
+    block) is answered by the k-d tree after the compiled call, as in best_fit_planes."""
+    from stelaevis._core import _plane_kernels as pk
+    from stelaevis._core.neighbours import best_fit_planes, mesh_best_fit_planes
+
+    V, F = _mesh("flat")
+    far = len(V)
+    V = np.r_[V, [[0.0, 0.0, 9.0], [0.5, 0.0, 9.0], [0.0, 0.5, 9.0]]]   # a speck 9 mm above
+    F = np.r_[F, [[far, far + 1, far + 2]]]
+    vn, va = pk.normals_and_areas(V, np.ascontiguousarray(F, dtype=np.int64))
+    one = mesh_best_fit_planes(V, F, 5.0)
+    ref = best_fit_planes(V, 5.0, vn, weights=va)
+    for f in ("normal", "t1", "t2", "center", "planarity", "support", "degenerate"):
+        assert np.array_equal(getattr(one, f), getattr(ref, f)), f
+    assert one.degenerate[far:].all()

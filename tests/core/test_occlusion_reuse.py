@@ -147,3 +147,123 @@ def test_a_first_call_imports_open3d_on_the_callers_thread_only():
     assert p.returncode == 0, p.stderr[-2000:]
     line = [x for x in p.stdout.splitlines() if x.startswith("SEEN")][-1]
     assert line == "SEEN [True]", line
+
+
+def _open_block():
+    block = S.carved_block((40.0, 30.0), 0.5, 10.0, groove_width=2.0, seed=1)
+    return S.open_scan(block, holes=np.array([[5.0, 4.0], [-8.0, -6.0]]),
+                       hole_radius=np.array([3.0, 4.0]), cut=5.0)
+
+
+@pytest.mark.parametrize("which", ["closed", "open"])
+def test_a_gated_first_call_equals_the_one_thread_order(which, block, monkeypatch):
+    """A first call fits the planes on the caller's thread inside one compiled call while the
+    worker builds the BVH once that call is entered (the gate). Its VO equals that of a call
+    whose one-offs were all built beforehand on one thread, one after the other, and of a
+    call whose planes were kept already (no gate): the order of the one-offs changes no
+    value."""
+    import threading
+
+    mesh = block if which == "closed" else _open_block()
+    r = 3.0
+    ctx = C.MeshContext(mesh)
+    order = []
+    frames, prime_scene = C.MeshContext.frames, O._prime_scene
+
+    def spied_frames(self, radius, **kw):
+        hook = kw.get("on_kernel")
+        if hook is not None:
+            def opened():
+                order.append(("gate", threading.current_thread() is threading.main_thread()))
+                hook()
+            kw["on_kernel"] = opened
+        return frames(self, radius, **kw)
+
+    def spied_scene(c):
+        order.append(("bvh", threading.current_thread() is threading.main_thread()))
+        prime_scene(c)
+
+    monkeypatch.setattr(C.MeshContext, "frames", spied_frames)
+    monkeypatch.setattr(O, "_prime_scene", spied_scene)
+    first = O.ambient_occlusion(mesh, method="vo", radius=r, samples=8, context=ctx)
+    monkeypatch.undo()
+    # the caller opened the gate (before its compiled call), then the worker built the BVH
+    assert order[0] == ("gate", True) and ("bvh", False) in order, order
+    assert ctx.builds["ray_scene"] == 1
+    serial = C.MeshContext(mesh)
+    serial.frames(r)
+    O._prime(serial, r, ["vo"])             # no gate: the one-offs on this thread, in order
+    one = O.ambient_occlusion(mesh, method="vo", radius=r, samples=8, context=serial)
+    kept = C.MeshContext(mesh)
+    kept.frames(r)                           # planes kept: the worker is not gated
+    two = O.ambient_occlusion(mesh, method="vo", radius=r, samples=8, context=kept)
+    for other in (one, two):
+        np.testing.assert_array_equal(first.point_data["vo"], other.point_data["vo"])
+        np.testing.assert_array_equal(first.point_data["open_border"],
+                                      other.point_data["open_border"])
+
+
+def test_an_error_in_the_first_calls_worker_reaches_the_caller(monkeypatch, block):
+    """The worker's error (here in the BVH build) is raised by the call, after the caller's
+    planes; no thread is left behind, and the next call builds the scene and succeeds."""
+    import threading
+
+    def broken(ctx):
+        raise RuntimeError("BVH build failed")
+
+    before = threading.active_count()
+    ctx = C.MeshContext(block)
+    monkeypatch.setattr(O, "_prime_scene", broken)
+    with pytest.raises(RuntimeError, match="BVH build failed"):
+        O.ambient_occlusion(block, method="vo", radius=3.0, samples=8, context=ctx)
+    assert threading.active_count() == before
+    monkeypatch.undo()
+    out = O.ambient_occlusion(block, method="vo", radius=3.0, samples=8, context=ctx)
+    assert np.isfinite(out.point_data["vo"]).all()
+
+
+def test_a_cancel_or_an_error_on_the_caller_opens_the_gate(monkeypatch, block):
+    """A cancel during the planes, or a bad radius found before them, raises at once: the
+    caller opens the gate on its way out, so the worker never waits for it (the gate's
+    timeout is set far above the time allowed here)."""
+    import threading
+    import time
+
+    from stelaevis._core.errors import Cancelled, InvalidParameterError
+
+    monkeypatch.setattr(O, "GATE_TIMEOUT", 600.0)
+    before = threading.active_count()
+    t = time.perf_counter()
+    with pytest.raises(Cancelled):
+        O.ambient_occlusion(block, method="vo", radius=3.0, samples=8,
+                            context=C.MeshContext(block),
+                            progress=lambda f, m="": "planes" not in m)
+    with pytest.raises(InvalidParameterError, match="mean edge"):
+        O.ambient_occlusion(block, method="vo", radius=0.5, samples=8,
+                            context=C.MeshContext(block))
+    assert time.perf_counter() - t < 60.0
+    assert threading.active_count() == before
+
+
+def test_open3d_is_imported_without_its_visualisation_package():
+    """A first call imports Open3D without plotly and dash (open3d.visualization is loaded
+    at its first use), and open3d.visualization still works when it is used."""
+    import subprocess
+    import sys
+
+    code = """if True:
+        import sys
+        from stelaevis import synthetic
+        from stelaevis.occlusion import ambient
+        block = synthetic.carved_block((30.0, 20.0), 1.0, 10.0, groove_width=3.0, seed=2)
+        ambient.ambient_occlusion(block, method="vo", radius=4.0, samples=8)
+        print("BEFORE", "dash" in sys.modules, "plotly" in sys.modules)
+        import open3d
+        f = open3d.visualization.draw_geometries
+        from open3d.visualization import draw_plotly
+        print("AFTER", "dash" in sys.modules, callable(f), callable(draw_plotly))
+    """
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-2000:]
+    lines = [x for x in p.stdout.splitlines() if x.startswith(("BEFORE", "AFTER"))]
+    assert lines == ["BEFORE False False", "AFTER True True True"], p.stdout[-2000:]
