@@ -152,6 +152,20 @@ def _grid(pk, V, origin, N, size, m, lo, hi):
                  pk.build_table(gkey[first]))
 
 
+def _blend_sparse(pk, rows, Q, origin, QN, Cs, k, radius, cells, cell, normal, center,
+                  planarity, support):
+    """Blend the rows the grid left unresolved (sparse parts) from their exact k nearest cells."""
+    if not len(rows):
+        return
+    from scipy.spatial import cKDTree
+
+    d, idx = cKDTree(Cs).query(Q[rows] - origin, k=k, workers=-1)
+    pk.blend_rows(rows, Q, origin, QN,
+                  np.ascontiguousarray(idx.reshape(len(rows), k), dtype=np.int64),
+                  np.ascontiguousarray(d.reshape(len(rows), k)), radius, *cells,
+                  1e-3 * cell, normal, center, planarity, support)
+
+
 def best_fit_planes(
     V: np.ndarray,
     radius: float,
@@ -293,14 +307,8 @@ def best_fit_planes(
                             sites.dims, Cs, cn, cc, cp, cs, sites.size, slop, k, radius,
                             1e-3 * cell, normal, center, planarity, support, unresolved)
             rows = np.flatnonzero(unresolved)
-            if len(rows):                 # sparse parts: the exact k nearest by the k-d tree
-                from scipy.spatial import cKDTree
-
-                d, idx = cKDTree(Cs).query(Q[rows] - origin, k=k, workers=-1)
-                pk.blend_rows(rows, Q, origin, QN,
-                              np.ascontiguousarray(idx.reshape(len(rows), k), dtype=np.int64),
-                              np.ascontiguousarray(d.reshape(len(rows), k)), radius, cn, cc, cp,
-                              cs, 1e-3 * cell, normal, center, planarity, support)
+            _blend_sparse(pk, rows, Q, origin, QN, Cs, k, radius, (cn, cc, cp, cs), cell,
+                          normal, center, planarity, support)
             prog.advance(nq)
     t1, t2 = np.empty((nq, 3)), np.empty((nq, 3))
     degenerate = np.empty(nq, dtype=bool)
@@ -428,15 +436,8 @@ def _mesh_planes_compiled(pk, V, F, radius, cell, min_support, progress_bar, pro
                 numba.set_num_threads(threads)
         prog.advance(n)
         rows = np.flatnonzero(unresolved)
-        if len(rows):                 # sparse parts: the exact k nearest by the k-d tree
-            from scipy.spatial import cKDTree
-
-            k = min(4, len(Cs))
-            d, idx = cKDTree(Cs).query(V[rows] - origin, k=k, workers=-1)
-            pk.blend_rows(rows, V, origin, QN,
-                          np.ascontiguousarray(idx.reshape(len(rows), k), dtype=np.int64),
-                          np.ascontiguousarray(d.reshape(len(rows), k)), radius, cn, cc, cp,
-                          cs, 1e-3 * cell, normal, center_, planarity, support)
+        _blend_sparse(pk, rows, V, origin, QN, Cs, min(4, len(Cs)), radius, (cn, cc, cp, cs),
+                      cell, normal, center_, planarity, support)
         prog.advance(n)
     t1, t2 = np.empty((n, 3)), np.empty((n, 3))
     degenerate = np.empty(n, dtype=bool)
