@@ -131,7 +131,8 @@ class _Grid:
     tab: np.ndarray
 
 
-def _grid(pk, V, origin, N, size, m, lo, hi):
+def _grid_dims(origin, size, m, lo, hi):
+    """The voxel grid's first index, its size and its size in blocks of ``m`` per axis."""
     # floor((x - o) / size) is monotone in x: the extreme voxels are those of the extreme x
     kmin = np.floor((lo - origin) / size).astype(np.int64)
     dims = np.floor((hi - origin) / size).astype(np.int64) - kmin + 1
@@ -140,6 +141,11 @@ def _grid(pk, V, origin, N, size, m, lo, hi):
         raise InvalidParameterError(
             f"best-fit planes: the mesh spans {dims.tolist()} cells of {size:g} mm, too many "
             "for a 64-bit cell key: use a larger radius (or cell) for a mesh this large")
+    return kmin, dims, dims_c
+
+
+def _grid(pk, V, origin, N, size, m, lo, hi):
+    kmin, dims, dims_c = _grid_dims(origin, size, m, lo, hi)
     key = pk.cell_keys(V, origin, N, size, kmin, dims_c, m)
     ids, ukeys, _ = pk.first_ids(key)
     order = np.argsort(ukeys)
@@ -397,19 +403,9 @@ def _mesh_planes_compiled(pk, V, F, radius, cell, min_support, progress_bar, pro
     m = max(1, int(np.ceil(radius / cell)))
     with Progress(n + n, "best-fit planes", progress_bar=progress_bar,
                   progress=progress) as prog:
-        grids = []
-        for size, mm in ((cell, m), (radius / 3.0, 1)):
-            kmin = np.floor((lo - origin) / size).astype(np.int64)
-            dims = np.floor((hi - origin) / size).astype(np.int64) - kmin + 1
-            dims_c = (dims + mm - 1) // mm
-            if int(np.prod(dims_c.astype(object))) * mm ** 3 * 6 >= 2 ** 62:
-                raise InvalidParameterError(
-                    f"best-fit planes: the mesh spans {dims.tolist()} cells of {size:g} mm, too "
-                    "many for a 64-bit cell key: use a larger radius (or cell) for a mesh this "
-                    "large")
-            grids.append((kmin, dims, dims_c))
-        (kmin, dims, dims_c), (skmin, sdims, sdims_c) = grids
         ssize = radius / 3.0
+        kmin, dims, dims_c = _grid_dims(origin, cell, m, lo, hi)
+        skmin, sdims, sdims_c = _grid_dims(origin, ssize, 1, lo, hi)
         ext = float(np.abs(np.r_[lo - origin, hi - origin]).max())
         slop = 1e-7 * ssize + 1e-15 * ext
         normal, center_ = np.empty((n, 3)), np.empty((n, 3))

@@ -467,23 +467,25 @@ def test_centre_gain_half_space_model():
     assert _centre_gain(np.array([0.0]))[0] == pytest.approx(1.0)
 
 
-def _corner_strip(R=30.0, flat=60.0, height=80.0, sp=1.0, depth=1.5, half=4.0, gap=6.0,
-                  noise=0.02, seed=0):
-    """A flat side (x = R) meeting a quarter round of radius R, extruded along z, with a U
-    groove along z on the flat ``gap`` mm from the transition; its arc-length coordinate
-    (< 0 on the flat, 0 at the transition), z and the true height."""
-    import pyvista as pv
-
+def _flat_round_grid(R, flat, height, sp):
+    """Arc length t (< 0 on a flat side x = R, >= 0 on the quarter round of radius R) and z
+    of a flat-to-round section extruded along z, on a grid of spacing ``sp`` (T, Z)."""
     t = np.arange(-flat, np.pi * R / 2 + 1e-9, sp)
     zs = np.arange(0.0, height + 1e-9, sp)
+    return np.meshgrid(t, zs, indexing="ij")
+
+
+def _flat_round_mesh(T, Z, R, g, noise, seed):
+    """The section of :func:`_flat_round_grid` displaced by ``g`` + Gaussian noise along its
+    normal, triangulated."""
+    import pyvista as pv
+
+    t = T[:, 0]
     th = np.clip(t / R, 0.0, None)
     P2 = np.where((t < 0)[:, None], np.column_stack([np.full_like(t, R), t]),
                   np.column_stack([R * np.cos(th), R * np.sin(th)]))
     N2 = np.where((t < 0)[:, None], np.column_stack([np.ones_like(t), 0 * t]),
                   np.column_stack([np.cos(th), np.sin(th)]))
-    T, Z = np.meshgrid(t, zs, indexing="ij")
-    u = np.abs(T + gap + half) / half
-    g = np.where((u < 1) & (Z > 15) & (Z < height - 15), -depth * (1 - u ** 2), 0.0)
     hh = g + np.random.default_rng(seed).normal(0.0, noise, g.shape)
     P = np.stack([P2[:, 0][:, None] + hh * N2[:, 0][:, None],
                   P2[:, 1][:, None] + hh * N2[:, 1][:, None], Z], -1)
@@ -492,6 +494,18 @@ def _corner_strip(R=30.0, flat=60.0, height=80.0, sp=1.0, depth=1.5, half=4.0, g
     p, q = (i * nv + j).ravel(), ((i + 1) * nv + j).ravel()
     F = np.concatenate([np.stack([p, q, q + 1], 1), np.stack([p, q + 1, p + 1], 1)])
     mesh = pv.PolyData(P.reshape(-1, 3), np.column_stack([np.full(len(F), 3), F]).ravel())
+    return mesh
+
+
+def _corner_strip(R=30.0, flat=60.0, height=80.0, sp=1.0, depth=1.5, half=4.0, gap=6.0,
+                  noise=0.02, seed=0):
+    """A flat side (x = R) meeting a quarter round of radius R, extruded along z, with a U
+    groove along z on the flat ``gap`` mm from the transition; its arc-length coordinate
+    (< 0 on the flat, 0 at the transition), z and the true height."""
+    T, Z = _flat_round_grid(R, flat, height, sp)
+    u = np.abs(T + gap + half) / half
+    g = np.where((u < 1) & (Z > 15) & (Z < height - 15), -depth * (1 - u ** 2), 0.0)
+    mesh = _flat_round_mesh(T, Z, R, g, noise, seed)
     return mesh, T.ravel(), Z.ravel(), g.ravel()
 
 
@@ -532,16 +546,7 @@ def _pocket_strip(R=30.0, flat=60.0, height=80.0, sp=1.0, depth=1.5, half=6.0, g
     groove and the corner is enclosed by the groove on three sides (the closed deer stone's
     +x face at z 183-200 mm). Returns the mesh, arc length t (< 0 on the flat), z, the true
     height and the distance to the groove's centre line."""
-    import pyvista as pv
-
-    t = np.arange(-flat, np.pi * R / 2 + 1e-9, sp)
-    zs = np.arange(0.0, height + 1e-9, sp)
-    th = np.clip(t / R, 0.0, None)
-    P2 = np.where((t < 0)[:, None], np.column_stack([np.full_like(t, R), t]),
-                  np.column_stack([R * np.cos(th), R * np.sin(th)]))
-    N2 = np.where((t < 0)[:, None], np.column_stack([np.ones_like(t), 0 * t]),
-                  np.column_stack([np.cos(th), np.sin(th)]))
-    T, Z = np.meshgrid(t, zs, indexing="ij")
+    T, Z = _flat_round_grid(R, flat, height, sp)
     c = -gap - half
     z0, z1 = height / 2 - span / 2 - half, height / 2 + span / 2 + half
     line = [(c, 12.0), (c, z0), (c - notch, z0), (c - notch, z1), (c, z1), (c, height - 12.0)]
@@ -550,14 +555,7 @@ def _pocket_strip(R=30.0, flat=60.0, height=80.0, sp=1.0, depth=1.5, half=6.0, g
                   axis=0)
     u = (dist / half).reshape(T.shape)
     g = np.where(u < 1, -depth * (1 - u ** 2), 0.0)
-    hh = g + np.random.default_rng(seed).normal(0.0, noise, g.shape)
-    P = np.stack([P2[:, 0][:, None] + hh * N2[:, 0][:, None],
-                  P2[:, 1][:, None] + hh * N2[:, 1][:, None], Z], -1)
-    nu, nv = T.shape
-    i, j = np.meshgrid(np.arange(nu - 1), np.arange(nv - 1), indexing="ij")
-    p, q = (i * nv + j).ravel(), ((i + 1) * nv + j).ravel()
-    F = np.concatenate([np.stack([p, q, q + 1], 1), np.stack([p, q + 1, p + 1], 1)])
-    mesh = pv.PolyData(P.reshape(-1, 3), np.column_stack([np.full(len(F), 3), F]).ravel())
+    mesh = _flat_round_mesh(T, Z, R, g, noise, seed)
     return mesh, T.ravel(), Z.ravel(), g.ravel(), dist
 
 
