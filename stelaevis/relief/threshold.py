@@ -50,7 +50,8 @@ def gmm_threshold(
     Returns
     -------
     dict with ``means``, ``sigmas``, ``weights`` (base = index 0, the heavier component),
-    ``tau`` (None when the densities do not cross between the means), ``separation``
+    ``tau`` (None when the densities do not cross between the means, or when the sample has one
+    value only), ``separation``
     ``|mu_r - mu_b| / s_b``, ``bic_gain`` (BIC of one component minus BIC of two; > 0 favours two).
     """
     from sklearn.mixture import GaussianMixture
@@ -71,6 +72,12 @@ def gmm_threshold(
         keep = sample < med + 3 * mad if trim == "sunken" else sample > med - 3 * mad
         sample = sample[keep]
         m = len(sample)
+    if m < 2 or not np.ptp(sample) > 0.0:
+        # one level only (a clean, modelled face whose heights are all equal): nothing to
+        # split, and a mixture of two components would be degenerate (k-means finds one cluster)
+        v = float(sample[0]) if m else 0.0
+        return {"means": [v, v], "sigmas": [0.0, 0.0], "weights": [1.0, 0.0], "tau": None,
+                "separation": 0.0, "bic_gain": 0.0, "samples": int(m)}
     x = sample.reshape(-1, 1)
     with one_thread(None):   # k-means start and EM on one thread (see relief._threads)
         g2 = GaussianMixture(2, covariance_type=covariance, random_state=seed, n_init=1,
@@ -87,7 +94,10 @@ def gmm_threshold(
     a1 = mu[0] / sd[0] ** 2 - mu[1] / sd[1] ** 2
     a0 = (mu[1] ** 2 / (2 * sd[1] ** 2) - mu[0] ** 2 / (2 * sd[0] ** 2)
           + np.log(pi[0] * sd[1] / (pi[1] * sd[0])))
-    roots = np.roots([a2, a1, a0]) if abs(a2) > 1e-300 else np.array([-a0 / a1])
+    if abs(a2) > 1e-300:
+        roots = np.roots([a2, a1, a0])
+    else:                              # equal sigmas: one root, none when the means coincide
+        roots = np.array([-a0 / a1]) if abs(a1) > 1e-300 else np.empty(0)
     lo, hi = min(mu), max(mu)
     real = roots[np.abs(np.imag(roots)) < 1e-9].real
     inside = real[(real > lo) & (real < hi)]

@@ -158,6 +158,27 @@ def test_gmm_threshold_is_the_analytic_crossing():
     assert gf["tau"] == pytest.approx(2.0 + np.log(4.0) / 4.0, abs=0.08)
 
 
+def test_gmm_threshold_on_a_single_level_splits_nothing_quietly():
+    # a clean, modelled face of a closed block: every height 0 (found on stela_wide's sides)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")      # no k-means or divide-by-zero warning
+        gm = relief.gmm_threshold(np.zeros(1200), np.ones(1200))
+        assert gm["tau"] is None and gm["separation"] == 0.0 and gm["samples"] == 1200
+        rng = np.random.default_rng(1)
+        h = np.r_[rng.normal(0.0, 0.1, 4000), rng.normal(-2.0, 0.1, 1000)]
+        flat = np.zeros(1300)
+        patches = [np.arange(5000), np.arange(5000, 6300)]
+        from stelaevis.relief.threshold import mixture_split
+
+        gm2, mask, kind = mixture_split(np.r_[h, flat], np.ones(6300), patches,
+                                        "auto")
+    assert kind == "sunken" and not mask[5000:].any()
+    # the carved patch's split: the crossing of 0.8 N(0, 0.1) and 0.2 N(-2, 0.1), about -1
+    assert mask[4000:5000].mean() > 0.99 and mask[:4000].mean() < 0.01
+
+
 @pytest.mark.slow
 def test_relief_object_iou_and_height_error():
     m = samples.load("relief")
