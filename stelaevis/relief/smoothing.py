@@ -68,11 +68,16 @@ def _gaussian_weights(sd: float) -> np.ndarray:
 def _gaussian(g: np.ndarray, sd: float, need=None, out: np.ndarray | None = None) -> np.ndarray:
     """``ndimage.gaussian_filter(g.astype(float32), sd, truncate=4, mode="constant")``, 3-D.
 
-    The same sums (compiled kernel :func:`~stelaevis.relief._kernels.gauss_axis`), computed only
-    near the non-zero input and, with ``need`` (three bool grids, see :meth:`Grid.needs`), only
-    at the voxels each pass must give: the read-back's voxels for the last pass, those within
-    reach of them along the last axis for the second, and so on (the rest is left zero). ``g``
-    float64 or float32; the result (float32) in ``out`` (zero on entry; a new grid if None).
+    The same kernel and sums per pass (compiled kernel
+    :func:`~stelaevis.relief._kernels.gauss_axis`), computed only near the non-zero input and,
+    with ``need`` (three bool grids, see :meth:`Grid.needs`), only at the voxels each pass must
+    give: the read-back's voxels for the last pass, those within reach of them along the last
+    pass's axis for the second, and so on (the rest is left zero). The passes run along the
+    axes in ``need.order`` (:meth:`Grid.needs` puts the surface's thin axis first, so that the
+    dilated masks of the first two passes stay thin); without ``need`` along 0, 1, 2 as scipy
+    does. Another order rounds the float32 passes differently (relative 6e-8 per pass), the
+    sums are the same. ``g`` float64 or float32; the result (float32) in ``out`` (zero on
+    entry; a new grid if None).
     """
     from stelaevis.relief import _kernels
 
@@ -80,15 +85,27 @@ def _gaussian(g: np.ndarray, sd: float, need=None, out: np.ndarray | None = None
     run = _kernels.gauss_axis if g.size >= PARALLEL_VOXELS else _kernels.gauss_axis_serial
     masked = need is not None
     n1, n2, n3 = need if masked else (_NO_MASK,) * 3
+    a1, a2, a3 = getattr(need, "order", (0, 1, 2))
     # fresh zero grids (calloc): the passes write only what they compute
     a = np.zeros(g.shape, dtype=np.float32)
-    run(g, a, w, 0, n1, masked)
+    run(g, a, w, a1, n1, masked)
     b = np.zeros(g.shape, dtype=np.float32)
-    run(a, b, w, 1, n2, masked)
+    run(a, b, w, a2, n2, masked)
     del a
     out = np.zeros(g.shape, dtype=np.float32) if out is None else out
-    run(b, out, w, 2, n3, masked)
+    run(b, out, w, a3, n3, masked)
     return out
+
+
+class _Need(tuple):
+    """The three need masks of :meth:`Grid.needs` ``(n1, n2, n3)`` and their passes' axes."""
+
+    order: tuple = (0, 1, 2)
+
+
+#: the Gaussian passes in the order that keeps their masks smallest (:meth:`Grid.needs`);
+#: False: along axes 0, 1, 2 (scipy's order)
+PASS_ORDER = True
 
 
 _NO_MASK = np.zeros((1, 1, 1), dtype=np.bool_)
@@ -134,19 +151,36 @@ class Grid:
         """The voxels each Gaussian pass must give for a read-back at ``rows``.
 
         Three bool grids of ``shape`` (offset ``lo``): the 8 corners of the rows' voxels (the
-        last pass, along axis 2), those dilated by the kernel's radius along axis 2 (the second
-        pass), then along axis 1 (the first).
+        last pass), those dilated by the kernel's radius along the last pass's axis (the second
+        pass), then along the second pass's axis (the first). With :data:`PASS_ORDER` the last
+        pass runs along the axis whose dilation of the corners is smallest, the second along
+        the next: on a scanned face in its bounding box the first pass then runs along the
+        face's thin axis, and the masks of the first two passes stay about as thin as the
+        face (on the 1 M vertex stela at 8 mm: 1.8 M voxels computed in all instead of
+        4.9 M). Returned as a tuple ``(n1, n2, n3)`` whose ``order`` gives the passes' axes.
         """
         from stelaevis.relief import _kernels
 
         r = int(TRUNCATE * float(self.sg) + 0.5)
         n3 = np.zeros(shape, dtype=np.bool_)
         _kernels.corners(self.i0, rows, lo, n3)
-        n2 = np.empty_like(n3)
-        _kernels.dilate_axis(n3, n2, r, 2)
+        if PASS_ORDER:
+            grown = []
+            for ax in range(3):
+                d = np.empty_like(n3)
+                _kernels.dilate_axis(n3, d, r, ax)
+                grown.append((int(np.count_nonzero(d)), ax, d))
+            grown.sort(key=lambda t: (t[0], t[1]))
+            (_, a3, n2), (_, a2, _), (_, a1, _) = grown
+        else:
+            a1, a2, a3 = 0, 1, 2
+            n2 = np.empty_like(n3)
+            _kernels.dilate_axis(n3, n2, r, a3)
         n1 = np.empty_like(n3)
-        _kernels.dilate_axis(n2, n1, r, 1)
-        return n1, n2, n3
+        _kernels.dilate_axis(n2, n1, r, a2)
+        need = _Need((n1, n2, n3))
+        need.order = (a1, a2, a3)
+        return need
 
     def _convolve(self, X: np.ndarray, rows: np.ndarray, lo: np.ndarray, shape: tuple,
                   need=None):

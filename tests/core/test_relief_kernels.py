@@ -89,7 +89,8 @@ def test_only_the_voxels_read_back_are_computed_and_they_are_right():
     """With the need masks: equal to the full filter at every voxel the read-back uses."""
     V, X = _shell(5_000, seed=2)
     G = Grid(V, 4.0, 12_000_000)
-    n1, n2, n3 = G.needs(G._all, G._zero, G.shape)
+    need = G.needs(G._all, G._zero, G.shape)
+    n1, n2, n3 = need
     assert n3.mean() < n2.mean() <= n1.mean() < 1.0   # less work in every pass
     from stelaevis.relief import _kernels
 
@@ -97,9 +98,42 @@ def test_only_the_voxels_read_back_are_computed_and_they_are_right():
     _kernels.splat(G.i0, G.f, np.ascontiguousarray(X[:, 2]), G._all, G._zero, acc)
     full = ndimage.gaussian_filter(acc.astype(np.float32), G.sg, truncate=TRUNCATE,
                                    mode="constant")
-    masked = smoothing._gaussian(acc, G.sg, (n1, n2, n3))
+    masked = smoothing._gaussian(acc, G.sg, need)
     assert np.abs(masked[n3] - full[n3]).max() <= RTOL * np.abs(full).max()
     assert not masked[~n1].any()
+
+
+@pytest.mark.parametrize("normal_axis", [0, 1, 2])
+def test_pass_order_puts_the_thin_axis_first(monkeypatch, normal_axis):
+    """The passes' order: the sheet's thin axis first, fewer voxels, the same sums.
+
+    A wavy sheet (the shell of ``_shell``) turned so that its normal lies along each grid axis
+    in turn: the first pass runs along that axis, the masks of the first two passes hold fewer
+    voxels than those of scipy's order (0, 1, 2) whenever that order does not already start
+    there, and the sums read back equal the full ``ndimage`` filter's (another order of the
+    float32 passes: rounding only).
+    """
+    V, X = _shell(5_000, seed=4)
+    perm = {0: [2, 0, 1], 1: [0, 2, 1], 2: [0, 1, 2]}[normal_axis]
+    V = V[:, perm]
+    G = Grid(V, 4.0, 12_000_000)
+    need = G.needs(G._all, G._zero, G.shape)
+    assert need.order[0] == normal_axis
+    monkeypatch.setattr(smoothing, "PASS_ORDER", False)
+    plain = G.needs(G._all, G._zero, G.shape)
+    assert plain.order == (0, 1, 2)
+    work = sum(int(m.sum()) for m in need[:2])
+    work0 = sum(int(m.sum()) for m in plain[:2])
+    assert work <= work0 and (normal_axis == 0 or work < 0.7 * work0)
+    from stelaevis.relief import _kernels
+
+    acc = np.zeros(G.shape)
+    _kernels.splat(G.i0, G.f, np.ascontiguousarray(X[:, 2]), G._all, G._zero, acc)
+    full = ndimage.gaussian_filter(acc.astype(np.float32), G.sg, truncate=TRUNCATE,
+                                   mode="constant")
+    for nd in (need, plain):
+        got = smoothing._gaussian(acc, G.sg, nd)
+        assert np.abs(got[nd[2]] - full[nd[2]]).max() <= RTOL * np.abs(full).max()
 
 
 def test_cropped_sums_and_thin_slab_equal_the_plain_definition():
