@@ -249,6 +249,100 @@ def gauss_axis_serial(src, dst, weights, axis, need, masked):
 
 
 @njit(cache=True)
+def need_ranges(need):
+    """Per line along axis 2 of the bool grid ``need``: ``[first, last + 1)`` of its set voxels.
+
+    Returns an int64 array ``(n0, n1, 2)``; an empty line gives ``[0, 0)``.
+    """
+    n0, n1, n2 = need.shape
+    out = np.zeros((n0, n1, 2), dtype=np.int64)
+    for a in range(n0):
+        for b in range(n1):
+            lo = -1
+            hi = -1
+            for j in range(n2):
+                if need[a, b, j]:
+                    if lo < 0:
+                        lo = j
+                    hi = j
+            if lo >= 0:
+                out[a, b, 0] = lo
+                out[a, b, 1] = hi + 1
+    return out
+
+
+@njit(cache=True)
+def _gauss_line_masked(src, dst, weights, a, b, line, acc, need, rng):
+    """:func:`_gauss_line` along axis 2 at the needed voxels of line ``(a, b)``.
+
+    Only the input within ``r`` of the line's needed range ``rng[a, b]`` is read, into
+    ``line`` between zeros (the voxels beyond the grid), and the taps are added for all the
+    range's voxels at once, tap by tap: each voxel's sum has the same terms in the same order
+    as :func:`_gauss_line`'s (the centre, then the pairs from the outermost in), so the same
+    value; a needed voxel with no non-zero input within ``r`` gets 0.0, as the full pass leaves
+    it. Only the needed voxels are written.
+    """
+    n2 = src.shape[2]
+    r = (weights.shape[0] - 1) // 2
+    nlo = rng[a, b, 0]
+    nhi = rng[a, b, 1]
+    if nlo >= nhi:
+        return
+    nz = False
+    # line[k] holds voxel k + nlo - r (zero beyond the grid)
+    for k in range(nhi - nlo + 2 * r):
+        j = k + nlo - r
+        v = np.float32(src[a, b, j]) if 0 <= j < n2 else np.float32(0.0)
+        line[k] = v
+        if v != 0.0:
+            nz = True
+    if not nz:
+        return
+    n = nhi - nlo
+    wc = weights[r]
+    for t in range(n):
+        acc[t] = line[t + r] * wc
+    for m in range(r, 0, -1):
+        wm = weights[r - m]
+        for t in range(n):
+            acc[t] += (line[t + r - m] + line[t + r + m]) * wm
+    for t in range(n):
+        if need[a, b, t + nlo]:
+            dst[a, b, t + nlo] = acc[t]
+
+
+@njit(cache=True, parallel=True)
+def gauss_axis_masked(src, dst, weights, need, rng):
+    """:func:`gauss_axis` along axis 2 with ``masked``, the needed voxels' ranges ``rng`` given.
+
+    ``rng`` from :func:`need_ranges` (``need``). The same values as :func:`gauss_axis`
+    (``axis=2``, ``masked=True``) at the needed voxels, the rest left zero; each line read only
+    within reach of its needed voxels, and the taps added along the line's needed range at
+    once (:func:`_gauss_line_masked`). Parallel over the planes of axis 0
+    (:func:`gauss_axis_masked_serial`: the same, one thread).
+    """
+    n0, n1, n2 = src.shape
+    r = (weights.shape[0] - 1) // 2
+    for a in prange(n0):
+        line = np.empty(n2 + 2 * r, dtype=np.float64)
+        acc = np.empty(n2, dtype=np.float64)
+        for b in range(n1):
+            _gauss_line_masked(src, dst, weights, a, b, line, acc, need, rng)
+
+
+@njit(cache=True)
+def gauss_axis_masked_serial(src, dst, weights, need, rng):
+    """:func:`gauss_axis_masked` on one thread."""
+    n0, n1, n2 = src.shape
+    r = (weights.shape[0] - 1) // 2
+    line = np.empty(n2 + 2 * r, dtype=np.float64)
+    acc = np.empty(n2, dtype=np.float64)
+    for a in range(n0):
+        for b in range(n1):
+            _gauss_line_masked(src, dst, weights, a, b, line, acc, need, rng)
+
+
+@njit(cache=True)
 def corners(i0, rows, lo, need):
     """Set the 8 corner voxels of every vertex of ``rows`` in the bool grid ``need``."""
     for t in range(rows.shape[0]):

@@ -82,30 +82,47 @@ def _gaussian(g: np.ndarray, sd: float, need=None, out: np.ndarray | None = None
     from stelaevis.relief import _kernels
 
     w = _gaussian_weights(sd)
-    run = _kernels.gauss_axis if g.size >= PARALLEL_VOXELS else _kernels.gauss_axis_serial
+    big = g.size >= PARALLEL_VOXELS
     masked = need is not None
-    n1, n2, n3 = need if masked else (_NO_MASK,) * 3
-    a1, a2, a3 = getattr(need, "order", (0, 1, 2))
-    # fresh zero grids (calloc): the passes write only what they compute
-    a = np.zeros(g.shape, dtype=np.float32)
-    run(g, a, w, a1, n1, masked)
-    b = np.zeros(g.shape, dtype=np.float32)
-    run(a, b, w, a2, n2, masked)
-    del a
-    out = np.zeros(g.shape, dtype=np.float32) if out is None else out
-    run(b, out, w, a3, n3, masked)
-    return out
+    masks = need if masked else (_NO_MASK,) * 3
+    order = getattr(need, "order", (0, 1, 2))
+    # the needed voxels' ranges along axis 2, if known (:data:`NEED_RANGES`)
+    rng = getattr(need, "ranges", None) if masked else None
+    run = _kernels.gauss_axis if big else _kernels.gauss_axis_serial
+    mrun = _kernels.gauss_axis_masked if big else _kernels.gauss_axis_masked_serial
+    src = g
+    for i in range(3):
+        # fresh zero grids (calloc): the passes write only what they compute
+        dst = out if i == 2 and out is not None else np.zeros(g.shape, dtype=np.float32)
+        if rng is not None and rng[i] is not None:
+            mrun(src, dst, w, masks[i], rng[i])
+        else:
+            run(src, dst, w, order[i], masks[i], masked)
+        src = dst
+    return src
 
 
 class _Need(tuple):
-    """The three need masks of :meth:`Grid.needs` ``(n1, n2, n3)`` and their passes' axes."""
+    """The three need masks of :meth:`Grid.needs` ``(n1, n2, n3)`` and their passes' axes.
+
+    ``ranges``: per mask whose pass runs along axis 2, each line's needed range
+    (:func:`~stelaevis.relief._kernels.need_ranges`); None for the others (or all).
+    """
 
     order: tuple = (0, 1, 2)
+    ranges: tuple | None = None
 
 
 #: the Gaussian passes in the order that keeps their masks smallest (:meth:`Grid.needs`);
 #: False: along axes 0, 1, 2 (scipy's order)
 PASS_ORDER = True
+#: the masked pass along axis 2 (the contiguous one) reads each line only within reach of its
+#: needed voxels and adds the taps along them at once
+#: (:func:`~stelaevis.relief._kernels.gauss_axis_masked`; the same values; on the 1 M vertex
+#: stela at 8 mm 23 ms against 34 ms, one thread). False: the line-by-line pass
+#: (:func:`~stelaevis.relief._kernels.gauss_axis`). Along axes 0 and 1 the same scheme
+#: (taps along axis 2 at once) was slower (36 against 22 ms): not used there
+NEED_RANGES = True
 
 
 _NO_MASK = np.zeros((1, 1, 1), dtype=np.bool_)
@@ -135,6 +152,8 @@ class Grid:
         self._all = np.arange(len(V), dtype=np.int64)
         self._zero = np.zeros(3, dtype=np.int64)
         self._need = None
+        # the passes' axes on the whole grid (:meth:`needs`), set by its first read
+        self._order = None
 
     def made_for(self, V: np.ndarray, sigma: float, max_voxels: int) -> bool:
         """Whether this grid is ``Grid(V, sigma, max_voxels)`` (the same array ``V``)."""
@@ -157,14 +176,26 @@ class Grid:
         the next: on a scanned face in its bounding box the first pass then runs along the
         face's thin axis, and the masks of the first two passes stay about as thin as the
         face (on the 1 M vertex stela at 8 mm: 1.8 M voxels computed in all instead of
-        4.9 M). Returned as a tuple ``(n1, n2, n3)`` whose ``order`` gives the passes' axes.
+        4.9 M). On the whole grid that order is chosen once, from all its vertices (a read at
+        some rows uses the same order); a cropped sub-grid (a block's side) chooses its own.
+        Returned as a tuple ``(n1, n2, n3)`` whose ``order`` gives the passes' axes and
+        ``ranges`` each line's needed range (:data:`NEED_RANGES`).
         """
         from stelaevis.relief import _kernels
 
         r = int(TRUNCATE * float(self.sg) + 0.5)
         n3 = np.zeros(shape, dtype=np.bool_)
         _kernels.corners(self.i0, rows, lo, n3)
-        if PASS_ORDER:
+        whole = tuple(shape) == tuple(self.shape) and not np.any(lo)
+        if PASS_ORDER and whole and self._order is None and rows is not self._all:
+            # the whole grid's order: that of all its vertices (then the same for every read)
+            self._need = self.needs(self._all, self._zero, self.shape)
+            self._order = self._need.order
+        if PASS_ORDER and whole and self._order is not None:
+            a1, a2, a3 = self._order
+            n2 = np.empty_like(n3)
+            _kernels.dilate_axis(n3, n2, r, a3)
+        elif PASS_ORDER:
             grown = []
             for ax in range(3):
                 d = np.empty_like(n3)
@@ -172,6 +203,8 @@ class Grid:
                 grown.append((int(np.count_nonzero(d)), ax, d))
             grown.sort(key=lambda t: (t[0], t[1]))
             (_, a3, n2), (_, a2, _), (_, a1, _) = grown
+            if whole:
+                self._order = (a1, a2, a3)
         else:
             a1, a2, a3 = 0, 1, 2
             n2 = np.empty_like(n3)
@@ -180,6 +213,9 @@ class Grid:
         _kernels.dilate_axis(n2, n1, r, a2)
         need = _Need((n1, n2, n3))
         need.order = (a1, a2, a3)
+        if NEED_RANGES:
+            need.ranges = tuple(_kernels.need_ranges(m) if ax == 2 else None
+                                for m, ax in zip(need, need.order, strict=True))
         return need
 
     def _convolve(self, X: np.ndarray, rows: np.ndarray, lo: np.ndarray, shape: tuple,

@@ -136,6 +136,52 @@ def test_pass_order_puts_the_thin_axis_first(monkeypatch, normal_axis):
         assert np.abs(got[nd[2]] - full[nd[2]]).max() <= RTOL * np.abs(full).max()
 
 
+def test_need_ranges_and_ranged_passes_equal_the_full_scan():
+    """The masked passes given each line's needed range: the values of the full scan, exactly.
+
+    :func:`~stelaevis.relief._kernels.need_ranges` against numpy's first and last set voxel of
+    every line; :func:`~stelaevis.relief._kernels.gauss_axis_masked` against
+    :func:`~stelaevis.relief._kernels.gauss_axis` (``masked``) along axis 2, on a grid with
+    sparse input (spikes at the borders), a sparse need mask and empty lines: the same float32
+    values at every voxel (the ranged pass skips only input farther than ``r`` from every
+    needed voxel, whose terms the full pass never adds to a needed voxel).
+    """
+    from stelaevis.relief import _kernels
+
+    rng = np.random.default_rng(7)
+    shape = (23, 31, 17)
+    g = np.zeros(shape)
+    g[4:19, 2:29, 6:10] = rng.normal(size=(15, 27, 4))
+    g[rng.random(shape) < 0.01] = 3.0
+    need = rng.random(shape) < 0.05
+    need[:, :, 11:] = False                       # lines with no needed voxel
+    need[0, 0, :] = True
+    w = smoothing._gaussian_weights(1.91)
+    got = _kernels.need_ranges(need)
+    anyv = need.any(axis=-1)
+    lo = np.where(anyv, np.argmax(need, axis=-1), 0)
+    hi = np.where(anyv, need.shape[-1] - np.argmax(need[..., ::-1], axis=-1), 0)
+    assert np.array_equal(got[..., 0], lo) and np.array_equal(got[..., 1], hi)
+    for src in (g, g.astype(np.float32)):
+        ref = np.zeros(shape, dtype=np.float32)
+        _kernels.gauss_axis_serial(src, ref, w, 2, need, True)
+        for run in (_kernels.gauss_axis_masked, _kernels.gauss_axis_masked_serial):
+            out = np.zeros(shape, dtype=np.float32)
+            run(src, out, w, need, got)
+            assert np.array_equal(out, ref)
+    # the whole filter, with and without the ranges, on a grid's own need masks
+    V, X = _shell(5_000, seed=5)
+    G = Grid(V, 4.0, 12_000_000)
+    need = G.needs(G._all, G._zero, G.shape)
+    assert any(m is not None for m in need.ranges)
+    acc = np.zeros(G.shape)
+    _kernels.splat(G.i0, G.f, np.ascontiguousarray(X[:, 0]), G._all, G._zero, acc)
+    plain = smoothing._Need(need)
+    plain.order = need.order
+    assert np.array_equal(smoothing._gaussian(acc, G.sg, need),
+                          smoothing._gaussian(acc, G.sg, plain))
+
+
 def test_cropped_sums_and_thin_slab_equal_the_plain_definition():
     """The crease-aware path (sums of some rows read at others) and the far-side subtraction."""
     V, X = _shell(8_000, seed=3)
