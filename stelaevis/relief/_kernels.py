@@ -70,6 +70,47 @@ def splat(i0, f, x, rows, lo, grid):
                     grid[a + da, b + db, c + dc] += v * w
 
 
+def threads() -> int:
+    """The number of threads numba's parallel kernels run on (``NUMBA_NUM_THREADS``...)."""
+    return int(numba.get_num_threads())
+
+
+@njit(cache=True, parallel=True)
+def splat_slabs(i0, f, x, rows, lo, grid, nslab):
+    """:func:`splat` on ``nslab`` threads, each adding into its own slab of axis 0.
+
+    Every thread walks all the rows in order and adds only the corners that fall in its slab
+    (``[t n0 / nslab, (t + 1) n0 / nslab)``): each voxel gets the same terms in the same
+    (vertex) order as :func:`splat` gives it, so the same sums, whatever ``nslab``.
+    """
+    n0 = grid.shape[0]
+    for s in prange(nslab):
+        s0 = (s * n0) // nslab
+        s1 = ((s + 1) * n0) // nslab
+        for t in range(rows.shape[0]):
+            i = rows[t]
+            a = i0[i, 0] - lo[0]
+            if a + 1 < s0 or a >= s1:
+                continue
+            v = x[i]
+            if v == 0.0:
+                continue
+            b = i0[i, 1] - lo[1]
+            c = i0[i, 2] - lo[2]
+            fx = f[i, 0]
+            fy = f[i, 1]
+            fz = f[i, 2]
+            for da in range(2):
+                if a + da < s0 or a + da >= s1:
+                    continue
+                wa = fx if da else 1.0 - fx
+                for db in range(2):
+                    wb = wa * (fy if db else 1.0 - fy)
+                    for dc in range(2):
+                        w = wb * (fz if dc else 1.0 - fz)
+                        grid[a + da, b + db, c + dc] += v * w
+
+
 @njit(cache=True)
 def _gather_row(i0, f, grids, used, i, lo, out, t):
     a = i0[i, 0] - lo[0]

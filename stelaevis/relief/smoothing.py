@@ -235,7 +235,12 @@ class Grid:
             if not (x.any() if rows is self._all else x[rows].any()):
                 continue
             acc = np.zeros(shape, dtype=np.float64)    # calloc: only touched pages are used
-            _kernels.splat(self.i0, self.f, x, rows, lo, acc)
+            nt = _kernels.threads() if len(rows) >= PARALLEL_ROWS else 1
+            if nt > 1 and acc.size >= PARALLEL_VOXELS:
+                # one slab of the grid per thread (the same sums, :func:`splat_slabs`)
+                _kernels.splat_slabs(self.i0, self.f, x, rows, lo, acc, nt)
+            else:
+                _kernels.splat(self.i0, self.f, x, rows, lo, acc)
             _gaussian(acc, self.sg, need, out=grids[k])
             used[k] = True
         return grids, used

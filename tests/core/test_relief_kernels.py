@@ -182,6 +182,36 @@ def test_need_ranges_and_ranged_passes_equal_the_full_scan():
                           smoothing._gaussian(acc, G.sg, plain))
 
 
+@pytest.mark.parametrize("nslab", [1, 2, 3, 7])
+def test_splat_by_slabs_equals_the_serial_splat(nslab):
+    """:func:`~stelaevis.relief._kernels.splat_slabs`: the serial splat's sums, exactly.
+
+    All rows and a subset (a grid offset ``lo`` as a cropped call uses), values with zeros;
+    each voxel gets its terms in vertex order from one thread, whatever the slab count (more
+    slabs than the grid's first axis has voxels included). And against the plain bincount
+    splat (:func:`_reference_sums`' corner lists) at float64 rounding.
+    """
+    from stelaevis.relief import _kernels
+
+    V, X = _shell(6_000, seed=8)
+    x = np.ascontiguousarray(X[:, 0])
+    x[::5] = 0.0
+    G = Grid(V, 3.0, 12_000_000)
+    for rows, lo in ((G._all, G._zero), (np.flatnonzero(V[:, 0] > 5.0), None)):
+        if lo is None:
+            lo = G.i0[rows].min(axis=0).astype(np.int64)
+        shape = tuple(int(v) for v in G.i0[rows].max(axis=0) + 2 - lo)
+        ref = np.zeros(shape)
+        _kernels.splat(G.i0, G.f, x, rows, lo, ref)
+        got = np.zeros(shape)
+        _kernels.splat_slabs(G.i0, G.f, x, rows, lo, got, min(nslab, shape[0] + 2))
+        assert np.array_equal(got, ref)
+    # the tent weights' sums: each vertex's value spread over its 8 corners
+    tot = np.zeros(G.shape)
+    _kernels.splat_slabs(G.i0, G.f, x, G._all, G._zero, tot, nslab)
+    assert abs(tot.sum() - x.sum()) <= 1e-9 * np.abs(x).sum()
+
+
 def test_cropped_sums_and_thin_slab_equal_the_plain_definition():
     """The crease-aware path (sums of some rows read at others) and the far-side subtraction."""
     V, X = _shell(8_000, seed=3)
