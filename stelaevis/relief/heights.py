@@ -65,7 +65,12 @@ def _amg_hierarchy(A):
         level.A, level.B = A, np.ones((A.shape[0], 1))
         levels = [level]
         while len(levels) < max_levels and levels[-1].A.shape[0] > max_coarse:
+            k = len(levels) - 1
+            if STRENGTH_IN_PLACE and strength[k] == "symmetric":
+                # the same strength matrix, made without pyamg's copies
+                strength[k] = ("predefined", {"C": _strength(levels[-1].A)})
             agg._extend_hierarchy(levels, strength, aggregate, smooth, improve, False, False)
+            strength[k] = None           # (the level's strength matrix is not kept)
             Ac = levels[-1].A.tocsr()
             Ac.symmetry = "symmetric"
             levels[-1].A = Ac
@@ -81,6 +86,36 @@ def _amg_hierarchy(A):
             if getattr(lvl, op, None) is not None:
                 setattr(lvl, op, getattr(lvl, op).tocsr())
     return ml
+
+
+#: the strength of connection of each level made in place (:func:`_strength`); False: pyamg's
+STRENGTH_IN_PLACE = True
+
+
+def _strength(A):
+    """``pyamg.strength.symmetric_strength_of_connection(A, theta=0)`` of a CSR ``A``.
+
+    pyamg's kernel, then the magnitudes scaled by each row's largest in place: pyamg copies
+    the matrix twice for these two steps (``abs``, ``scale_rows(copy=True)``), about 1.3 s
+    of a 1 M vertex hierarchy's set-up on a cold heap, 0.1-0.2 s warm. The same values
+    (the same products, row by row).
+    """
+    from pyamg import amg_core
+    from scipy.sparse._sparsetools import csr_scale_rows
+
+    n = A.shape[0]
+    Sp = np.empty_like(A.indptr)
+    Sj = np.empty_like(A.indices)
+    Sx = np.empty_like(A.data)
+    amg_core.symmetric_strength_of_connection(n, 0.0, A.indptr, A.indices, A.data, Sp, Sj, Sx)
+    S = sparse.csr_array((Sx, Sj, Sp), shape=A.shape)
+    np.abs(S.data, out=S.data)
+    top = np.zeros(n, dtype=S.dtype)
+    amg_core.maximum_row_value(n, top, S.indptr, S.indices, S.data)
+    nz = top != 0
+    top[nz] = 1.0 / top[nz]
+    csr_scale_rows(n, A.shape[1], S.indptr, S.indices, S.data, top)
+    return S
 
 
 def _rebased(ml, A):

@@ -413,6 +413,48 @@ def test_vcycle_preconditioner_equals_pyamgs():
     np.testing.assert_allclose(xa, u, rtol=0, atol=1e-4)
 
 
+def test_strength_in_place_equals_pyamgs(monkeypatch):
+    """``heights._strength``: pyamg's symmetric strength of connection (theta 0), exactly.
+
+    On a screened grid Laplacian with a zero row (an isolated vertex: its scale stays 0) and
+    uneven edge weights; and the hierarchy built with it has the same levels as with pyamg's
+    own strength (every operator and transfer equal), and solves the analytic case as before.
+    """
+    from pyamg.strength import symmetric_strength_of_connection
+    from scipy import sparse
+
+    from stelaevis.relief import heights
+
+    m = 60
+    ids = np.arange(m * m).reshape(m, m)
+    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
+                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
+    n = m * m + 1                                   # the last vertex isolated
+    w = np.random.default_rng(2).uniform(0.5, 2.0, len(E))
+    W = sparse.csr_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
+                          shape=(n, n))
+    deg = np.asarray(W.sum(axis=1)).ravel()
+    A = (sparse.diags(deg + 1e-3 * (np.arange(n) < n - 1)) - W).tocsr()
+    ref = symmetric_strength_of_connection(A, 0.0)
+    got = heights._strength(A)
+    for a in ("indptr", "indices", "data"):
+        assert np.array_equal(getattr(ref, a), getattr(got, a))
+    A = A[: n - 1][:, : n - 1].tocsr()
+    ml = heights._amg_hierarchy(A)
+    monkeypatch.setattr(heights, "STRENGTH_IN_PLACE", False)
+    ml0 = heights._amg_hierarchy(A)
+    assert len(ml.levels) == len(ml0.levels) > 1
+    for la, lb in zip(ml.levels, ml0.levels, strict=True):
+        for op in ("A", "P", "R"):
+            if getattr(la, op, None) is not None:
+                d = getattr(la, op) - getattr(lb, op)
+                assert d.nnz == 0 or np.abs(d.data).max() == 0.0
+    x, y = np.divmod(np.arange(n - 1), m)
+    u = np.sin(x / 9.0) * np.cos(y / 13.0)
+    xa = heights._amg_cg(ml, A @ u, x0=np.zeros(n - 1), tol=1e-8)
+    np.testing.assert_allclose(xa, u, rtol=0, atol=1e-4)
+
+
 def test_compiled_adjacency_equals_scipys():
     """``_mesh.adjacency`` from the compiled CSR kernel equals scipy's COO conversion.
 
