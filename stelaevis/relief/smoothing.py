@@ -68,27 +68,61 @@ def _gaussian_weights(sd: float) -> np.ndarray:
 def _gaussian(g: np.ndarray, sd: float, need=None, out: np.ndarray | None = None) -> np.ndarray:
     """``ndimage.gaussian_filter(g.astype(float32), sd, truncate=4, mode="constant")``, 3-D.
 
-    The same sums (compiled kernel :func:`~stelaevis.relief._kernels.gauss_axis`), computed only
-    near the non-zero input and, with ``need`` (three bool grids, see :meth:`Grid.needs`), only
-    at the voxels each pass must give: the read-back's voxels for the last pass, those within
-    reach of them along the last axis for the second, and so on (the rest is left zero). ``g``
-    float64 or float32; the result (float32) in ``out`` (zero on entry; a new grid if None).
+    The same kernel and sums per pass (compiled kernel
+    :func:`~stelaevis.relief._kernels.gauss_axis`), computed only near the non-zero input and,
+    with ``need`` (three bool grids, see :meth:`Grid.needs`), only at the voxels each pass must
+    give: the read-back's voxels for the last pass, those within reach of them along the last
+    pass's axis for the second, and so on (the rest is left zero). The passes run along the
+    axes in ``need.order`` (:meth:`Grid.needs` puts the surface's thin axis first, so that the
+    dilated masks of the first two passes stay thin); without ``need`` along 0, 1, 2 as scipy
+    does. Another order rounds the float32 passes differently (relative 6e-8 per pass), the
+    sums are the same. ``g`` float64 or float32; the result (float32) in ``out`` (zero on
+    entry; a new grid if None).
     """
     from stelaevis.relief import _kernels
 
     w = _gaussian_weights(sd)
-    run = _kernels.gauss_axis if g.size >= PARALLEL_VOXELS else _kernels.gauss_axis_serial
+    big = g.size >= PARALLEL_VOXELS
     masked = need is not None
-    n1, n2, n3 = need if masked else (_NO_MASK,) * 3
-    # fresh zero grids (calloc): the passes write only what they compute
-    a = np.zeros(g.shape, dtype=np.float32)
-    run(g, a, w, 0, n1, masked)
-    b = np.zeros(g.shape, dtype=np.float32)
-    run(a, b, w, 1, n2, masked)
-    del a
-    out = np.zeros(g.shape, dtype=np.float32) if out is None else out
-    run(b, out, w, 2, n3, masked)
-    return out
+    masks = need if masked else (_NO_MASK,) * 3
+    order = getattr(need, "order", (0, 1, 2))
+    # the needed voxels' ranges along axis 2, if known (:data:`NEED_RANGES`)
+    rng = getattr(need, "ranges", None) if masked else None
+    run = _kernels.gauss_axis if big else _kernels.gauss_axis_serial
+    mrun = _kernels.gauss_axis_masked if big else _kernels.gauss_axis_masked_serial
+    src = g
+    for i in range(3):
+        # fresh zero grids (calloc): the passes write only what they compute
+        dst = out if i == 2 and out is not None else np.zeros(g.shape, dtype=np.float32)
+        if rng is not None and rng[i] is not None:
+            mrun(src, dst, w, masks[i], rng[i])
+        else:
+            run(src, dst, w, order[i], masks[i], masked)
+        src = dst
+    return src
+
+
+class _Need(tuple):
+    """The three need masks of :meth:`Grid.needs` ``(n1, n2, n3)`` and their passes' axes.
+
+    ``ranges``: per mask whose pass runs along axis 2, each line's needed range
+    (:func:`~stelaevis.relief._kernels.need_ranges`); None for the others (or all).
+    """
+
+    order: tuple = (0, 1, 2)
+    ranges: tuple | None = None
+
+
+#: the Gaussian passes in the order that keeps their masks smallest (:meth:`Grid.needs`);
+#: False: along axes 0, 1, 2 (scipy's order)
+PASS_ORDER = True
+#: the masked pass along axis 2 (the contiguous one) reads each line only within reach of its
+#: needed voxels and adds the taps along them at once
+#: (:func:`~stelaevis.relief._kernels.gauss_axis_masked`; the same values; on the 1 M vertex
+#: stela at 8 mm 23 ms against 34 ms, one thread). False: the line-by-line pass
+#: (:func:`~stelaevis.relief._kernels.gauss_axis`). Along axes 0 and 1 the same scheme
+#: (taps along axis 2 at once) was slower (36 against 22 ms): not used there
+NEED_RANGES = True
 
 
 _NO_MASK = np.zeros((1, 1, 1), dtype=np.bool_)
@@ -118,6 +152,8 @@ class Grid:
         self._all = np.arange(len(V), dtype=np.int64)
         self._zero = np.zeros(3, dtype=np.int64)
         self._need = None
+        # the passes' axes on the whole grid (:meth:`needs`), set by its first read
+        self._order = None
 
     def made_for(self, V: np.ndarray, sigma: float, max_voxels: int) -> bool:
         """Whether this grid is ``Grid(V, sigma, max_voxels)`` (the same array ``V``)."""
@@ -134,19 +170,53 @@ class Grid:
         """The voxels each Gaussian pass must give for a read-back at ``rows``.
 
         Three bool grids of ``shape`` (offset ``lo``): the 8 corners of the rows' voxels (the
-        last pass, along axis 2), those dilated by the kernel's radius along axis 2 (the second
-        pass), then along axis 1 (the first).
+        last pass), those dilated by the kernel's radius along the last pass's axis (the second
+        pass), then along the second pass's axis (the first). With :data:`PASS_ORDER` the last
+        pass runs along the axis whose dilation of the corners is smallest, the second along
+        the next: on a scanned face in its bounding box the first pass then runs along the
+        face's thin axis, and the masks of the first two passes stay about as thin as the
+        face (on the 1 M vertex stela at 8 mm: 1.8 M voxels computed in all instead of
+        4.9 M). On the whole grid that order is chosen once, from all its vertices (a read at
+        some rows uses the same order); a cropped sub-grid (a block's side) chooses its own.
+        Returned as a tuple ``(n1, n2, n3)`` whose ``order`` gives the passes' axes and
+        ``ranges`` each line's needed range (:data:`NEED_RANGES`).
         """
         from stelaevis.relief import _kernels
 
         r = int(TRUNCATE * float(self.sg) + 0.5)
         n3 = np.zeros(shape, dtype=np.bool_)
         _kernels.corners(self.i0, rows, lo, n3)
-        n2 = np.empty_like(n3)
-        _kernels.dilate_axis(n3, n2, r, 2)
+        whole = tuple(shape) == tuple(self.shape) and not np.any(lo)
+        if PASS_ORDER and whole and self._order is None and rows is not self._all:
+            # the whole grid's order: that of all its vertices (then the same for every read)
+            self._need = self.needs(self._all, self._zero, self.shape)
+            self._order = self._need.order
+        if PASS_ORDER and whole and self._order is not None:
+            a1, a2, a3 = self._order
+            n2 = np.empty_like(n3)
+            _kernels.dilate_axis(n3, n2, r, a3)
+        elif PASS_ORDER:
+            grown = []
+            for ax in range(3):
+                d = np.empty_like(n3)
+                _kernels.dilate_axis(n3, d, r, ax)
+                grown.append((int(np.count_nonzero(d)), ax, d))
+            grown.sort(key=lambda t: (t[0], t[1]))
+            (_, a3, n2), (_, a2, _), (_, a1, _) = grown
+            if whole:
+                self._order = (a1, a2, a3)
+        else:
+            a1, a2, a3 = 0, 1, 2
+            n2 = np.empty_like(n3)
+            _kernels.dilate_axis(n3, n2, r, a3)
         n1 = np.empty_like(n3)
-        _kernels.dilate_axis(n2, n1, r, 1)
-        return n1, n2, n3
+        _kernels.dilate_axis(n2, n1, r, a2)
+        need = _Need((n1, n2, n3))
+        need.order = (a1, a2, a3)
+        if NEED_RANGES:
+            need.ranges = tuple(_kernels.need_ranges(m) if ax == 2 else None
+                                for m, ax in zip(need, need.order, strict=True))
+        return need
 
     def _convolve(self, X: np.ndarray, rows: np.ndarray, lo: np.ndarray, shape: tuple,
                   need=None):
@@ -165,7 +235,12 @@ class Grid:
             if not (x.any() if rows is self._all else x[rows].any()):
                 continue
             acc = np.zeros(shape, dtype=np.float64)    # calloc: only touched pages are used
-            _kernels.splat(self.i0, self.f, x, rows, lo, acc)
+            nt = _kernels.threads() if len(rows) >= PARALLEL_ROWS else 1
+            if nt > 1 and acc.size >= PARALLEL_VOXELS:
+                # one slab of the grid per thread (the same sums, :func:`splat_slabs`)
+                _kernels.splat_slabs(self.i0, self.f, x, rows, lo, acc, nt)
+            else:
+                _kernels.splat(self.i0, self.f, x, rows, lo, acc)
             _gaussian(acc, self.sg, need, out=grids[k])
             used[k] = True
         return grids, used

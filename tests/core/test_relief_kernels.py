@@ -89,7 +89,8 @@ def test_only_the_voxels_read_back_are_computed_and_they_are_right():
     """With the need masks: equal to the full filter at every voxel the read-back uses."""
     V, X = _shell(5_000, seed=2)
     G = Grid(V, 4.0, 12_000_000)
-    n1, n2, n3 = G.needs(G._all, G._zero, G.shape)
+    need = G.needs(G._all, G._zero, G.shape)
+    n1, n2, n3 = need
     assert n3.mean() < n2.mean() <= n1.mean() < 1.0   # less work in every pass
     from stelaevis.relief import _kernels
 
@@ -97,9 +98,118 @@ def test_only_the_voxels_read_back_are_computed_and_they_are_right():
     _kernels.splat(G.i0, G.f, np.ascontiguousarray(X[:, 2]), G._all, G._zero, acc)
     full = ndimage.gaussian_filter(acc.astype(np.float32), G.sg, truncate=TRUNCATE,
                                    mode="constant")
-    masked = smoothing._gaussian(acc, G.sg, (n1, n2, n3))
+    masked = smoothing._gaussian(acc, G.sg, need)
     assert np.abs(masked[n3] - full[n3]).max() <= RTOL * np.abs(full).max()
     assert not masked[~n1].any()
+
+
+@pytest.mark.parametrize("normal_axis", [0, 1, 2])
+def test_pass_order_puts_the_thin_axis_first(monkeypatch, normal_axis):
+    """The passes' order: the sheet's thin axis first, fewer voxels, the same sums.
+
+    A wavy sheet (the shell of ``_shell``) turned so that its normal lies along each grid axis
+    in turn: the first pass runs along that axis, the masks of the first two passes hold fewer
+    voxels than those of scipy's order (0, 1, 2) whenever that order does not already start
+    there, and the sums read back equal the full ``ndimage`` filter's (another order of the
+    float32 passes: rounding only).
+    """
+    V, X = _shell(5_000, seed=4)
+    perm = {0: [2, 0, 1], 1: [0, 2, 1], 2: [0, 1, 2]}[normal_axis]
+    V = V[:, perm]
+    G = Grid(V, 4.0, 12_000_000)
+    need = G.needs(G._all, G._zero, G.shape)
+    assert need.order[0] == normal_axis
+    monkeypatch.setattr(smoothing, "PASS_ORDER", False)
+    plain = G.needs(G._all, G._zero, G.shape)
+    assert plain.order == (0, 1, 2)
+    work = sum(int(m.sum()) for m in need[:2])
+    work0 = sum(int(m.sum()) for m in plain[:2])
+    assert work <= work0 and (normal_axis == 0 or work < 0.7 * work0)
+    from stelaevis.relief import _kernels
+
+    acc = np.zeros(G.shape)
+    _kernels.splat(G.i0, G.f, np.ascontiguousarray(X[:, 2]), G._all, G._zero, acc)
+    full = ndimage.gaussian_filter(acc.astype(np.float32), G.sg, truncate=TRUNCATE,
+                                   mode="constant")
+    for nd in (need, plain):
+        got = smoothing._gaussian(acc, G.sg, nd)
+        assert np.abs(got[nd[2]] - full[nd[2]]).max() <= RTOL * np.abs(full).max()
+
+
+def test_need_ranges_and_ranged_passes_equal_the_full_scan():
+    """The masked passes given each line's needed range: the values of the full scan, exactly.
+
+    :func:`~stelaevis.relief._kernels.need_ranges` against numpy's first and last set voxel of
+    every line; :func:`~stelaevis.relief._kernels.gauss_axis_masked` against
+    :func:`~stelaevis.relief._kernels.gauss_axis` (``masked``) along axis 2, on a grid with
+    sparse input (spikes at the borders), a sparse need mask and empty lines: the same float32
+    values at every voxel (the ranged pass skips only input farther than ``r`` from every
+    needed voxel, whose terms the full pass never adds to a needed voxel).
+    """
+    from stelaevis.relief import _kernels
+
+    rng = np.random.default_rng(7)
+    shape = (23, 31, 17)
+    g = np.zeros(shape)
+    g[4:19, 2:29, 6:10] = rng.normal(size=(15, 27, 4))
+    g[rng.random(shape) < 0.01] = 3.0
+    need = rng.random(shape) < 0.05
+    need[:, :, 11:] = False                       # lines with no needed voxel
+    need[0, 0, :] = True
+    w = smoothing._gaussian_weights(1.91)
+    got = _kernels.need_ranges(need)
+    anyv = need.any(axis=-1)
+    lo = np.where(anyv, np.argmax(need, axis=-1), 0)
+    hi = np.where(anyv, need.shape[-1] - np.argmax(need[..., ::-1], axis=-1), 0)
+    assert np.array_equal(got[..., 0], lo) and np.array_equal(got[..., 1], hi)
+    for src in (g, g.astype(np.float32)):
+        ref = np.zeros(shape, dtype=np.float32)
+        _kernels.gauss_axis_serial(src, ref, w, 2, need, True)
+        for run in (_kernels.gauss_axis_masked, _kernels.gauss_axis_masked_serial):
+            out = np.zeros(shape, dtype=np.float32)
+            run(src, out, w, need, got)
+            assert np.array_equal(out, ref)
+    # the whole filter, with and without the ranges, on a grid's own need masks
+    V, X = _shell(5_000, seed=5)
+    G = Grid(V, 4.0, 12_000_000)
+    need = G.needs(G._all, G._zero, G.shape)
+    assert any(m is not None for m in need.ranges)
+    acc = np.zeros(G.shape)
+    _kernels.splat(G.i0, G.f, np.ascontiguousarray(X[:, 0]), G._all, G._zero, acc)
+    plain = smoothing._Need(need)
+    plain.order = need.order
+    assert np.array_equal(smoothing._gaussian(acc, G.sg, need),
+                          smoothing._gaussian(acc, G.sg, plain))
+
+
+@pytest.mark.parametrize("nslab", [1, 2, 3, 7])
+def test_splat_by_slabs_equals_the_serial_splat(nslab):
+    """:func:`~stelaevis.relief._kernels.splat_slabs`: the serial splat's sums, exactly.
+
+    All rows and a subset (a grid offset ``lo`` as a cropped call uses), values with zeros;
+    each voxel gets its terms in vertex order from one thread, whatever the slab count (more
+    slabs than the grid's first axis has voxels included). And against the plain bincount
+    splat (:func:`_reference_sums`' corner lists) at float64 rounding.
+    """
+    from stelaevis.relief import _kernels
+
+    V, X = _shell(6_000, seed=8)
+    x = np.ascontiguousarray(X[:, 0])
+    x[::5] = 0.0
+    G = Grid(V, 3.0, 12_000_000)
+    for rows, lo in ((G._all, G._zero), (np.flatnonzero(V[:, 0] > 5.0), None)):
+        if lo is None:
+            lo = G.i0[rows].min(axis=0).astype(np.int64)
+        shape = tuple(int(v) for v in G.i0[rows].max(axis=0) + 2 - lo)
+        ref = np.zeros(shape)
+        _kernels.splat(G.i0, G.f, x, rows, lo, ref)
+        got = np.zeros(shape)
+        _kernels.splat_slabs(G.i0, G.f, x, rows, lo, got, min(nslab, shape[0] + 2))
+        assert np.array_equal(got, ref)
+    # the tent weights' sums: each vertex's value spread over its 8 corners
+    tot = np.zeros(G.shape)
+    _kernels.splat_slabs(G.i0, G.f, x, G._all, G._zero, tot, nslab)
+    assert abs(tot.sum() - x.sum()) <= 1e-9 * np.abs(x).sum()
 
 
 def test_cropped_sums_and_thin_slab_equal_the_plain_definition():
@@ -300,6 +410,48 @@ def test_vcycle_preconditioner_equals_pyamgs():
     xb = ml.solve(b, x0=np.zeros(n), tol=1e-8, accel="cg", maxiter=500, residuals=res_b)
     assert len(res_a) == len(res_b)
     np.testing.assert_allclose(xa, xb, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(xa, u, rtol=0, atol=1e-4)
+
+
+def test_strength_in_place_equals_pyamgs(monkeypatch):
+    """``heights._strength``: pyamg's symmetric strength of connection (theta 0), exactly.
+
+    On a screened grid Laplacian with a zero row (an isolated vertex: its scale stays 0) and
+    uneven edge weights; and the hierarchy built with it has the same levels as with pyamg's
+    own strength (every operator and transfer equal), and solves the analytic case as before.
+    """
+    from pyamg.strength import symmetric_strength_of_connection
+    from scipy import sparse
+
+    from stelaevis.relief import heights
+
+    m = 60
+    ids = np.arange(m * m).reshape(m, m)
+    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
+                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
+    n = m * m + 1                                   # the last vertex isolated
+    w = np.random.default_rng(2).uniform(0.5, 2.0, len(E))
+    W = sparse.csr_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
+                          shape=(n, n))
+    deg = np.asarray(W.sum(axis=1)).ravel()
+    A = (sparse.diags(deg + 1e-3 * (np.arange(n) < n - 1)) - W).tocsr()
+    ref = symmetric_strength_of_connection(A, 0.0)
+    got = heights._strength(A)
+    for a in ("indptr", "indices", "data"):
+        assert np.array_equal(getattr(ref, a), getattr(got, a))
+    A = A[: n - 1][:, : n - 1].tocsr()
+    ml = heights._amg_hierarchy(A)
+    monkeypatch.setattr(heights, "STRENGTH_IN_PLACE", False)
+    ml0 = heights._amg_hierarchy(A)
+    assert len(ml.levels) == len(ml0.levels) > 1
+    for la, lb in zip(ml.levels, ml0.levels, strict=True):
+        for op in ("A", "P", "R"):
+            if getattr(la, op, None) is not None:
+                d = getattr(la, op) - getattr(lb, op)
+                assert d.nnz == 0 or np.abs(d.data).max() == 0.0
+    x, y = np.divmod(np.arange(n - 1), m)
+    u = np.sin(x / 9.0) * np.cos(y / 13.0)
+    xa = heights._amg_cg(ml, A @ u, x0=np.zeros(n - 1), tol=1e-8)
     np.testing.assert_allclose(xa, u, rtol=0, atol=1e-4)
 
 
