@@ -308,3 +308,29 @@ def face_normals(V, F):  # pragma: no cover
             out[f, 1] = n1 / ln
             out[f, 2] = n2 / ln
     return out
+
+
+@njit(cache=True, nogil=True)
+def vertex_normal_sums(V, F, n):  # pragma: no cover
+    """Σ of the area-weighted face normals (b − a) × (c − a) at each of the ``n`` vertices.
+
+    The sums ``np.add.at`` forms in :func:`stelaevis._core.meshutil.vertex_normals`, in its
+    order: corner 0 of every face in face order, then corner 1, then corner 2 (each face's
+    normal formed again per corner, as ``np.cross`` forms it), so the same numbers; no (M, 3)
+    temporaries.
+    """
+    vn = np.zeros((n, 3))
+    for k in range(3):
+        for f in range(F.shape[0]):
+            a, b, c = F[f, 0], F[f, 1], F[f, 2]
+            u0 = V[b, 0] - V[a, 0]
+            u1 = V[b, 1] - V[a, 1]
+            u2 = V[b, 2] - V[a, 2]
+            w0 = V[c, 0] - V[a, 0]
+            w1 = V[c, 1] - V[a, 1]
+            w2 = V[c, 2] - V[a, 2]
+            v = F[f, k]
+            vn[v, 0] += u1 * w2 - u2 * w1
+            vn[v, 1] += u2 * w0 - u0 * w2
+            vn[v, 2] += u0 * w1 - u1 * w0
+    return vn

@@ -92,11 +92,25 @@ def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 
 
 def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Area-weighted vertex normals (unit; zero for unreferenced vertices)."""
-    fn = face_normals(V, F, unit=False)
-    vn = np.zeros_like(V)
-    for k in range(3):
-        np.add.at(vn, F[:, k], fn)
+    """Area-weighted vertex normals (unit; zero for unreferenced vertices).
+
+    From 200,000 faces the sums are formed by a compiled pass
+    (:func:`stelaevis._core._mesh_kernels.vertex_normal_sums`: the same numbers, in the same
+    order; 1 M vertices: about 1 s -> 0.05 s, a one-off of every first exact VO).
+    """
+    F = np.asarray(F)
+    if (len(F) >= _COMPILED_FACES and F.ndim == 2 and F.shape[1] == 3 and F.min() >= 0
+            and F.max() < len(V)):      # (the kernel indexes without bounds checks)
+        from stelaevis._core import _mesh_kernels
+
+        V = np.asarray(V, dtype=np.float64)
+        vn = _mesh_kernels.vertex_normal_sums(np.ascontiguousarray(V),
+                                              np.ascontiguousarray(F, dtype=np.int64), len(V))
+    else:
+        fn = face_normals(V, F, unit=False)
+        vn = np.zeros_like(V)
+        for k in range(3):
+            np.add.at(vn, F[:, k], fn)
     ln = np.linalg.norm(vn, axis=1, keepdims=True)
     return np.divide(vn, ln, out=np.zeros_like(vn), where=ln > 0)
 

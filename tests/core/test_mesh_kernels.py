@@ -74,6 +74,33 @@ def test_face_normals_and_edge_lengths_equal_numpy(monkeypatch):
     np.testing.assert_allclose(rays.face_normals(V, F), ref_n, rtol=0, atol=1e-15)
 
 
+def test_vertex_normals_compiled_equal_numpy_and_a_tilted_plane(monkeypatch):
+    """The compiled sums of :func:`meshutil.vertex_normals` (the exact VO's first call) are
+    the numpy code's on an open, non-manifold, degenerate mesh with an unreferenced vertex
+    (unit normals, atol 1e-14: a few ulps of sums of up to 61 terms formed in the same order),
+    and on the plane z = 0.3 x − 0.2 y every normal is (−0.3, 0.2, 1)/|·| to 1e-12."""
+    V, F = _open_nonmanifold()
+    V = np.vstack([V, [[100.0, 100.0, 100.0]]])          # referenced by no face: zero normal
+    monkeypatch.setattr(meshutil, "_COMPILED_FACES", 10 ** 12)     # the numpy code
+    ref = meshutil.vertex_normals(V, F)
+    monkeypatch.setattr(meshutil, "_COMPILED_FACES", 0)             # the compiled path
+    got = meshutil.vertex_normals(V, F)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-14)
+    assert np.all(got[-1] == 0.0) and np.all(ref[-1] == 0.0)
+    # a bad index falls back to numpy, which raises instead of reading past V
+    with np.testing.assert_raises(IndexError):
+        meshutil.vertex_normals(V[:10], F)
+    g = np.linspace(-5.0, 5.0, 21)
+    X, Y = np.meshgrid(g, g)
+    P = np.c_[X.ravel(), Y.ravel(), 0.3 * X.ravel() - 0.2 * Y.ravel()]
+    i = np.arange(20)[:, None] * 21 + np.arange(20)[None, :]
+    T = np.r_[np.c_[i.ravel(), i.ravel() + 1, i.ravel() + 22],
+              np.c_[i.ravel(), i.ravel() + 22, i.ravel() + 21]].astype(np.int64)
+    n = np.array([-0.3, 0.2, 1.0]) / np.sqrt(1.13)
+    np.testing.assert_allclose(meshutil.vertex_normals(P, T), np.tile(n, (len(P), 1)),
+                               rtol=0, atol=1e-12)
+
+
 def test_pseudo_normals_equal_numpy_on_open_nonmanifold_meshes(monkeypatch):
     """Angle-weighted normals (float32, to 1 ulp: arccos of another libm) and the face across
     each edge (-1 on open, fin and degenerate edges): the compiled pass equals the numpy one."""
