@@ -131,6 +131,8 @@ def _uniforms(seed: int, method: str, P: np.ndarray, shape: tuple[int, ...]) -> 
 #: at least this many chunks per pass when the mesh has enough vertices: the progress bar then
 #: moves in steps of at most 5 % (the samples do not depend on the chunking)
 MIN_CHUNKS = 20
+#: chords near open edges decided together by :func:`_virtual_chords` (at most ~60 MB held)
+VIRTUAL_BATCH = 1 << 20
 
 
 def _vertex_chunks(n: int, per_vertex_rays: int):
@@ -693,22 +695,10 @@ def volumetric_obscurance(
 
             chunks = list(_vertex_chunks(nsel, ns))
             cones.result()
-            nxt = pool.submit(prepare, *chunks[0]) if chunks else None
-            for k, (i0, i1) in enumerate(chunks):
-                R, h, dl, one, zone = nxt.result()
-                if k + 1 < len(chunks):
-                    nxt = pool.submit(prepare, *chunks[k + 1])
-                nv = i1 - i0
-                # open edge within 3r: a chord that crosses nothing may pass through the
-                # missing part (or see through it past its ends): the surface continued past
-                # the edge decides it, not the crossings beyond its ends
-                frac, missed = tr.segment_rays(R, delta=dl, single=one, missed=True,
-                                               undecided=zone)
-                bo = missed[zone[missed]] if zone is not None else missed[:0]
-                if len(bo):
-                    frac[bo] = _virtual_chords(tr, R[bo], same=far[sel[i0 + bo // ns]])
-                del R, dl, one, zone
-                frac = frac.reshape(nv, ns, 2)
+
+            def reduce(i0, frac, h):
+                """The outputs of the vertices i0.. from their chords' fractions (k, ns, 2)."""
+                nv = len(h)
                 frac *= h[:, :, None]          # half the inside length, mm (L = 2 h)
                 # float64 sums over the chords, one chord at a time (the order of a numpy
                 # axis-1 reduction, twice as fast on these strided (nv, 2) slices)
@@ -721,13 +711,58 @@ def volumetric_obscurance(
                 lin_up = 2.0 * lin[:, 1]
                 lin = lin_lo + lin_up
                 lout = np.clip(2.0 * half - lin, 0, None)
+                o = slice(i0, i0 + nv) if isinstance(i0, int) else i0
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    out["vo"][i0:i1] = np.where(lin > 0, lout / np.where(lin > 0, lin, 1),
-                                                np.inf)
-                out["vo_fraction"][i0:i1] = lout / (2.0 * half)
-                out["vo_positive"][i0:i1] = np.clip(1.0 - lin_up / half, 0, 1)
-                out["vo_negative"][i0:i1] = np.clip(lin_lo / half, 0, 1)
+                    out["vo"][o] = np.where(lin > 0, lout / np.where(lin > 0, lin, 1), np.inf)
+                out["vo_fraction"][o] = lout / (2.0 * half)
+                out["vo_positive"][o] = np.clip(1.0 - lin_up / half, 0, 1)
+                out["vo_negative"][o] = np.clip(lin_lo / half, 0, 1)
+
+            # the chords near an open edge that cross nothing are decided together, a few
+            # closest-point queries of many points instead of several small ones per chunk
+            # (each chord is decided alone, so the values are the same): their vertices'
+            # rows wait in ``held`` until VIRTUAL_BATCH chords are pending or the end
+            held: list = []
+
+            def flush():
+                if not held:
+                    return
+                Rb = np.concatenate([x[4] for x in held])
+                fb = _virtual_chords(tr, Rb, same=np.concatenate([x[5] for x in held]))
+                k0 = 0
+                for rows, fr, hh, pos, _, _ in held:
+                    fr.reshape(-1, 2)[pos] = fb[k0:k0 + len(pos)]
+                    k0 += len(pos)
+                    reduce(rows, fr, hh)
+                held.clear()
+
+            pending = 0
+            nxt = pool.submit(prepare, *chunks[0]) if chunks else None
+            for k, (i0, i1) in enumerate(chunks):
+                R, h, dl, one, zone = nxt.result()
+                if k + 1 < len(chunks):
+                    nxt = pool.submit(prepare, *chunks[k + 1])
+                nv = i1 - i0
+                # open edge within 3r: a chord that crosses nothing may pass through the
+                # missing part (or see through it past its ends): the surface continued past
+                # the edge decides it, not the crossings beyond its ends
+                frac, missed = tr.segment_rays(R, delta=dl, single=one, missed=True,
+                                               undecided=zone)
+                bo = missed[zone[missed]] if zone is not None else missed[:0]
+                frac = frac.reshape(nv, ns, 2)
+                if len(bo):
+                    rows = np.unique(bo // ns)
+                    at = np.searchsorted(rows, bo // ns)
+                    held.append((i0 + rows, frac[rows], h[rows], at * ns + bo % ns,
+                                 R[bo], far[sel[i0 + bo // ns]]))
+                    pending += len(bo)
+                del R, dl, one, zone
+                reduce(i0, frac, h)   # the held rows are written again at the flush
+                if pending >= VIRTUAL_BATCH:
+                    flush()
+                    pending = 0
                 prog.advance(nv)
+            flush()
     return out
 
 

@@ -128,3 +128,35 @@ def test_vo_on_an_open_block_as_with_two_queries_per_chord(open_block, monkeypat
     b = O.volumetric_obscurance(V, F, R, 32)
     for k in a:
         np.testing.assert_allclose(a[k], b[k], rtol=1e-12, atol=1e-12)
+
+
+def test_vo_with_the_chords_near_open_edges_batched_as_chunk_by_chunk(open_block, monkeypatch):
+    """The missed chords near open edges decided in batches across chunks (VIRTUAL_BATCH)
+    give the VO of deciding them chunk by chunk (each chord is decided alone, the held
+    vertices' sums are formed again in the same order: 1e-12 allows for nothing but the
+    last bits), on an open block with holes split into many chunks; and the plane-like top
+    far from every edge keeps VO ≈ 1 (a flat face: within the 16 chords' noise)."""
+    V, F = open_block
+    ctx = context_of(V, F)
+    zone = O._beyond_zone(ctx, R)
+    monkeypatch.setattr(O, "RAY_BUDGET", 1 << 12)           # 256 vertices a chunk
+    monkeypatch.setattr(O, "VIRTUAL_BATCH", 1)               # flushed after every chunk
+    a = O.volumetric_obscurance(V, F, R, 16)
+    monkeypatch.setattr(O, "VIRTUAL_BATCH", 3000)            # a few chunks together
+    b = O.volumetric_obscurance(V, F, R, 16)
+    monkeypatch.setattr(O, "VIRTUAL_BATCH", 1 << 30)         # all at the end
+    c = O.volumetric_obscurance(V, F, R, 16)
+    assert zone.sum() > 500
+    for k in a:
+        np.testing.assert_allclose(b[k], a[k], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(c[k], a[k], rtol=1e-12, atol=1e-12)
+    # the held vertices get the decided fractions, not the provisional ones (0 for those
+    # chords): with the virtual chords forced to 0 some zone vertices change
+    real = O._virtual_chords
+    monkeypatch.setattr(O, "_virtual_chords",
+                        lambda tr, Rn, same=None: np.zeros_like(real(tr, Rn, same=same)))
+    d = O.volumetric_obscurance(V, F, R, 16)
+    moved = np.abs(d["vo_fraction"] - a["vo_fraction"]) > 1e-3
+    assert moved.sum() > 20 and not moved[~zone].any()
+    top = (V[:, 2] > V[:, 2].max() - 0.5) & ~zone
+    assert top.sum() > 50 and abs(np.median(a["vo"][top]) - 1.0) < 0.15
