@@ -198,9 +198,9 @@ GATE_TIMEOUT = 30.0
 def _prime(ctx, radius, kernels, gate=None) -> None:
     """What a first call builds once per mesh, in the order the kernels need it.
 
-    The ray scene and its BVH; for the sampled VO the tracer of r (before the BVH: it needs
-    the scene's arrays only), the certificate's cells and, on an open mesh, the side test's
-    pseudo-normals and the vertices within 3r of an open edge. Everything goes into the
+    The ray scene and its BVH; for the sampled VO then the tracer of r, the certificate's
+    cells and, on an open mesh, the side test's pseudo-normals and the vertices within 3r of
+    an open edge. Everything goes into the
     context (built once whichever thread asks first): the caller's thread takes the last
     three when it is done with the planes first (:func:`_prime_rest`).
 
@@ -211,14 +211,14 @@ def _prime(ctx, radius, kernels, gate=None) -> None:
     single compiled call (:meth:`MeshContext.frames`, ``on_kernel``), which then runs on the
     other core while the BVH is built.
     """
-    if _sampled_vo(kernels):
-        _context_tracer(ctx, radius)
-    else:
-        _ = ctx.ray_scene       # the scene's arrays (the BVH waits for the gate)
+    _ = ctx.ray_scene           # the scene's arrays (the BVH waits for the gate)
     if gate is not None:
         gate.wait(GATE_TIMEOUT)
     _prime_scene(ctx)
     if _sampled_vo(kernels):
+        # the tracer after the BVH, not before: the BVH then starts as soon as the caller is
+        # inside the planes (the tracer's arrays delayed it by 0.5-0.7 s of a 1 M first call,
+        # and the planes ran beside them instead of beside the BVH)
         tr = _context_tracer(ctx, radius)
         tr.cone_cells(radius)
         if not ctx.is_closed:
