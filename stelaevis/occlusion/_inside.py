@@ -27,6 +27,8 @@ import numpy as np
 from stelaevis._core.rays import RayScene, crossings
 
 GRAZING = 1e-4          # |cos| between ray and face below this: orientation unknown
+#: segment_rays' passes around the first hit compiled (:mod:`._segment_kernels`); False: numpy
+COMPILED_SEGMENTS = True
 FOUR_PI = 4.0 * np.pi
 
 
@@ -636,6 +638,48 @@ class Tracer:
         if m == 0:
             return (out, np.empty(0, np.int64)) if missed else out
         tF, fF, nF = self.cast_rays(R, normals=True)
+        if single is not None:
+            self.n_certified += int(np.count_nonzero(single))
+        if COMPILED_SEGMENTS:
+            from stelaevis.occlusion import _segment_kernels as sk
+
+            one = (np.zeros(m, bool) if single is None
+                   else np.ascontiguousarray(single, dtype=bool))
+            dl = np.ascontiguousarray(np.broadcast_to(np.asarray(delta, np.float32), (m,)))
+            dn, ok, ti, B, pos = sk.first_crossing(np.ascontiguousarray(R, np.float32), tF,
+                                                   np.ascontiguousarray(nF), dl, one,
+                                                   np.float32(GRAZING * GRAZING))
+            more = np.zeros(m, bool)
+            if len(ti):
+                more[ti] = self.occluded_rays(B) & pos
+            del B
+            hit, none = sk.fractions(tF, dn, ok, more, out)
+        else:
+            hit, none = self._segment_first_numpy(R, tF, nF, delta, single, out)
+        # no crossing on the segment: the crossings beyond both ends decide
+        todo = none if undecided is None else none[~np.asarray(undecided, bool)[none]]
+        if len(todo):
+            Rn = R[todo]
+            st = self._beyond(Rn, tF[todo], self.sign_n(Rn[:, 3:], nF[todo], fF[todo] >= 0))
+            amb = st < 0
+            if amb.any():
+                mid = Rn[amb, :3].astype(np.float64) + 0.5 * Rn[amb, 3:].astype(np.float64)
+                st[amb] = (self.winding(mid) > 0).astype(np.int8)
+            out[todo[st == 1]] = 0.5
+        g = hit
+        if len(g):
+            Rg = R[g].astype(np.float64)
+            out[g] = self.general_segments(Rg[:, :3], Rg[:, 3:])
+        return (out, none) if missed else out
+
+    def _segment_first_numpy(self, R, tF, nF, delta, single, out):
+        """The passes of :meth:`segment_rays` around the first hit, in numpy.
+
+        The reference of :mod:`stelaevis.occlusion._segment_kernels`: fills ``out`` for the
+        chords crossed once and returns ``(hit, none)``, the rays for the general path and
+        the rays with no hit on the segment.
+        """
+        m = len(R)
         # full-length column passes, in place (no einsum over strided (m, 3) views, few
         # temporaries): cheaper than gathers when nearly every chord hits
         d0, d1, d2 = R[:, 3], R[:, 4], R[:, 5]
@@ -652,8 +696,6 @@ class Tracer:
         # hit once on the segment? test the rest of it, [t* + delta, 1], for a second crossing
         # (not needed for rays proven to cross at most once)
         test = ok if single is None else ok & ~np.asarray(single, bool)
-        if single is not None:
-            self.n_certified += int(np.count_nonzero(single))
         ti = np.flatnonzero(test)
         more = np.zeros(m, bool)
         if len(ti):
@@ -675,23 +717,7 @@ class Tracer:
         hi = np.where(leaving, ts, single.astype(np.float32))
         np.maximum(np.minimum(hi, np.float32(0.5), out=out[:, 0]) - lo, 0, out=out[:, 0])
         np.maximum(hi - np.maximum(lo, np.float32(0.5)), 0, out=out[:, 1])
-        hit = np.flatnonzero(hitm & ~single)      # to the general path
-        # no crossing on the segment: the crossings beyond both ends decide
-        none = np.flatnonzero(tF > 1.0)
-        todo = none if undecided is None else none[~np.asarray(undecided, bool)[none]]
-        if len(todo):
-            Rn = R[todo]
-            st = self._beyond(Rn, tF[todo], self.sign_n(Rn[:, 3:], nF[todo], fF[todo] >= 0))
-            amb = st < 0
-            if amb.any():
-                mid = Rn[amb, :3].astype(np.float64) + 0.5 * Rn[amb, 3:].astype(np.float64)
-                st[amb] = (self.winding(mid) > 0).astype(np.int8)
-            out[todo[st == 1]] = 0.5
-        g = hit
-        if len(g):
-            Rg = R[g].astype(np.float64)
-            out[g] = self.general_segments(Rg[:, :3], Rg[:, 3:])
-        return (out, none) if missed else out
+        return np.flatnonzero(hitm & ~single), np.flatnonzero(tF > 1.0)
 
     def _beyond(self, R, tF, sF):
         """State of segments that cross nothing, from the nearest crossings past both ends.

@@ -133,6 +133,9 @@ def _uniforms(seed: int, method: str, P: np.ndarray, shape: tuple[int, ...]) -> 
 MIN_CHUNKS = 20
 #: chords near open edges decided together by :func:`_virtual_chords` (at most ~60 MB held)
 VIRTUAL_BATCH = 1 << 20
+#: the per-vertex sums over the chords compiled (:func:`._segment_kernels.vo_sums`); False:
+#: the numpy reference
+COMPILED_SUMS = True
 
 
 def _vertex_chunks(n: int, per_vertex_rays: int):
@@ -696,9 +699,16 @@ def volumetric_obscurance(
             chunks = list(_vertex_chunks(nsel, ns))
             cones.result()
 
+            from stelaevis.occlusion import _segment_kernels as sk
+
             def reduce(i0, frac, h):
                 """The outputs of the vertices i0.. from their chords' fractions (k, ns, 2)."""
                 nv = len(h)
+                if COMPILED_SUMS:
+                    rows = np.arange(i0, i0 + nv) if isinstance(i0, int) else i0
+                    sk.vo_sums(frac, h, rows, out["vo"], out["vo_fraction"],
+                               out["vo_positive"], out["vo_negative"])
+                    return
                 frac *= h[:, :, None]          # half the inside length, mm (L = 2 h)
                 # float64 sums over the chords, one chord at a time (the order of a numpy
                 # axis-1 reduction, twice as fast on these strided (nv, 2) slices)
