@@ -87,6 +87,10 @@ def test_vertex_normals_compiled_equal_numpy_and_a_tilted_plane(monkeypatch):
     got = meshutil.vertex_normals(V, F)
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-14)
     assert np.all(got[-1] == 0.0) and np.all(ref[-1] == 0.0)
+    # float32 points keep numpy's float32 sums (the kernel is float64 only)
+    g32 = meshutil.vertex_normals(V.astype(np.float32), F)
+    assert g32.dtype == np.float32
+    np.testing.assert_allclose(g32, ref, rtol=0, atol=1e-4)
     # a bad index falls back to numpy, which raises instead of reading past V
     with np.testing.assert_raises(IndexError):
         meshutil.vertex_normals(V[:10], F)
