@@ -19,7 +19,9 @@ kernel cache, the mesh context, the Embree scene and BVH, the planes): a closed 
 (``synthetic.open_scan``: no back, sides cut, five holes). For each: ``ambient_occlusion(
 method="vo", samples=16)`` first and second call, the floor of the second (``cast_rays`` on the
 very chords it traces, timed in the same process), and the exact VO (``method="vo"``, the
-default) first and second call, with the ratios exact / sampled; for the open one the border
+default) first and second call after them, with the ratios exact / sampled (and, with
+``--fresh-exact``, on by default, the exact VO as the first call of a fresh process: what a
+user of the default pays); for the open one the border
 error against the closed block by distance to the open edge (vertex-normal frames on both, so
 both draw the same samples). The height field also runs the exact VO (first and second call on
 its scene) against its sampled VO.
@@ -111,6 +113,9 @@ def main() -> None:
     ap.add_argument("--warm-cache", action=argparse.BooleanOptionalAction, default=True,
                     help="before the objects' fresh processes, an untimed small run of each so "
                     "that numba's kernel cache is compiled (a user's first call loads it)")
+    ap.add_argument("--fresh-exact", action=argparse.BooleanOptionalAction, default=True,
+                    help="also time the exact VO (the default) as the first call of a fresh "
+                    "process on each object")
     ap.add_argument("--vo-repeats", type=int, default=2,
                     help="VO runs on the height field (the first is the table's; the first VO "
                     "run of a tracer also pays its certificate cells and, near the outline, "
@@ -289,8 +294,12 @@ def objects_pair(vertices: int):
     return closed, op
 
 
-def first_call(which: str, vertices: int, r: float, ns: int) -> None:
-    """One fresh process: first and second call, their floor, exact VO; prints one JSON line."""
+def first_call(which: str, vertices: int, r: float, ns: int, exact_only: bool = False) -> None:
+    """One fresh process: first and second call, their floor, exact VO; prints one JSON line.
+
+    With ``exact_only`` only the exact VO (the default of ``method="vo"``), first and second
+    call: the first call a user of the default pays in a fresh process.
+    """
     import json
 
     t = time.perf_counter()
@@ -312,6 +321,11 @@ def first_call(which: str, vertices: int, r: float, ns: int) -> None:
         out[key] = (time.perf_counter() - t, time.process_time() - c)
         return res
 
+    if exact_only:
+        timed("exact_first", lambda: stelaevis.ambient_occlusion(mesh, method="vo", radius=r))
+        timed("exact_second", lambda: stelaevis.ambient_occlusion(mesh, method="vo", radius=r))
+        print("RESULT " + json.dumps(out), flush=True)
+        return
     timed("vo_first", lambda: stelaevis.ambient_occlusion(mesh, method="vo", radius=r,
                                                           samples=ns))
     res = timed("vo_second", lambda: stelaevis.ambient_occlusion(mesh, method="vo", radius=r,
@@ -395,6 +409,21 @@ def objects(args) -> None:
               f"{ef[1] / f[1]:.2f} | {es[0] / s_[0]:.2f} / {es[1] / s_[1]:.2f} |", flush=True)
         if "border" in o:
             border = o
+    if args.fresh_exact:
+        print("\nexact VO (the default of method=\"vo\") as the first call of a fresh process "
+              "(wall / CPU s):")
+        print("| object | first call | second call | first / second |")
+        print("|---|---:|---:|---:|")
+        for which in ("closed", "open"):
+            p = subprocess.run([sys.executable, __file__, "--first-call", which,
+                                "--object-vertices", str(args.object_vertices),
+                                "--radius", str(args.radius), "--exact-only"],
+                               capture_output=True, text=True, check=True)
+            line = [x for x in p.stdout.splitlines() if x.startswith("RESULT ")][-1]
+            o = json.loads(line[7:])
+            ef, es = o["exact_first"], o["exact_second"]
+            print(f"| {which} | {ef[0]:.2f} / {ef[1]:.2f} | {es[0]:.2f} / {es[1]:.2f} | "
+                  f"{ef[0] / es[0]:.2f} / {ef[1] / es[1]:.2f} |", flush=True)
     if border is not None:
         print(f"\nopen object: {border['border_fraction']:.1%} of the vertices within r of an "
               "open edge; VO relative error against the closed block (vertex-normal frames):")
@@ -411,7 +440,8 @@ if __name__ == "__main__":
         ap.add_argument("--object-vertices", type=int, default=1_000_000)
         ap.add_argument("--radius", type=float, default=10.0)
         ap.add_argument("--samples", type=int, default=16)
+        ap.add_argument("--exact-only", action="store_true")
         a = ap.parse_args()
-        first_call(a.first_call, a.object_vertices, a.radius, a.samples)
+        first_call(a.first_call, a.object_vertices, a.radius, a.samples, a.exact_only)
     else:
         main()
