@@ -131,8 +131,9 @@ def _uniforms(seed: int, method: str, P: np.ndarray, shape: tuple[int, ...]) -> 
 #: at least this many chunks per pass when the mesh has enough vertices: the progress bar then
 #: moves in steps of at most 5 % (the samples do not depend on the chunking)
 MIN_CHUNKS = 20
-#: chords near open edges decided together by :func:`_virtual_chords` (at most ~60 MB held)
-VIRTUAL_BATCH = 1 << 20
+#: chords near open edges decided together by :func:`_virtual_chords`: held, their 25 bytes
+#: and their vertices' rows of 192 bytes (16 chords), at most ~57 MB
+VIRTUAL_BATCH = 1 << 18
 #: the per-vertex sums over the chords compiled (:func:`._segment_kernels.vo_sums`); False:
 #: the numpy reference
 COMPILED_SUMS = True
