@@ -99,14 +99,13 @@ def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     order; 1 M vertices: about 1 s -> 0.05 s, a one-off of every first exact VO).
     """
     F = np.asarray(F)
-    V = np.asarray(V)
-    if (len(F) >= _COMPILED_FACES and V.dtype == np.float64 and F.ndim == 2
+    if (len(F) >= _COMPILED_FACES and np.asarray(V).dtype == np.float64 and F.ndim == 2
             and F.shape[1] == 3 and F.min() >= 0 and F.max() < len(V)):
         # (float64 only: float32 points keep numpy's float32 sums; the kernel indexes without
         # bounds checks)
         from stelaevis._core import _mesh_kernels
 
-        vn = _mesh_kernels.vertex_normal_sums(np.ascontiguousarray(V),
+        vn = _mesh_kernels.vertex_normal_sums(np.ascontiguousarray(V, dtype=np.float64),
                                               np.ascontiguousarray(F, dtype=np.int64), len(V))
     else:
         fn = face_normals(V, F, unit=False)
