@@ -131,6 +131,12 @@ def _uniforms(seed: int, method: str, P: np.ndarray, shape: tuple[int, ...]) -> 
 #: at least this many chunks per pass when the mesh has enough vertices: the progress bar then
 #: moves in steps of at most 5 % (the samples do not depend on the chunking)
 MIN_CHUNKS = 20
+#: chords near open edges decided together by :func:`_virtual_chords`: held, their 25 bytes
+#: and their vertices' rows of 192 bytes (16 chords), at most ~57 MB
+VIRTUAL_BATCH = 1 << 18
+#: the per-vertex sums over the chords compiled (:func:`._segment_kernels.vo_sums`); False:
+#: the numpy reference
+COMPILED_SUMS = True
 
 
 def _vertex_chunks(n: int, per_vertex_rays: int):
@@ -196,9 +202,9 @@ GATE_TIMEOUT = 30.0
 def _prime(ctx, radius, kernels, gate=None) -> None:
     """What a first call builds once per mesh, in the order the kernels need it.
 
-    The ray scene and its BVH; for the sampled VO the tracer of r (before the BVH: it needs
-    the scene's arrays only), the certificate's cells and, on an open mesh, the side test's
-    pseudo-normals and the vertices within 3r of an open edge. Everything goes into the
+    The ray scene and its BVH; for the sampled VO then the tracer of r, the certificate's
+    cells and, on an open mesh, the side test's pseudo-normals and the vertices within 3r of
+    an open edge. Everything goes into the
     context (built once whichever thread asks first): the caller's thread takes the last
     three when it is done with the planes first (:func:`_prime_rest`).
 
@@ -209,14 +215,14 @@ def _prime(ctx, radius, kernels, gate=None) -> None:
     single compiled call (:meth:`MeshContext.frames`, ``on_kernel``), which then runs on the
     other core while the BVH is built.
     """
-    if _sampled_vo(kernels):
-        _context_tracer(ctx, radius)
-    else:
-        _ = ctx.ray_scene       # the scene's arrays (the BVH waits for the gate)
+    _ = ctx.ray_scene           # the scene's arrays (the BVH waits for the gate)
     if gate is not None:
         gate.wait(GATE_TIMEOUT)
     _prime_scene(ctx)
     if _sampled_vo(kernels):
+        # the tracer after the BVH, not before: the BVH then starts as soon as the caller is
+        # inside the planes (the tracer's arrays delayed it by 0.5-0.7 s of a 1 M first call,
+        # and the planes ran beside them instead of beside the BVH)
         tr = _context_tracer(ctx, radius)
         tr.cone_cells(radius)
         if not ctx.is_closed:
@@ -693,22 +699,17 @@ def volumetric_obscurance(
 
             chunks = list(_vertex_chunks(nsel, ns))
             cones.result()
-            nxt = pool.submit(prepare, *chunks[0]) if chunks else None
-            for k, (i0, i1) in enumerate(chunks):
-                R, h, dl, one, zone = nxt.result()
-                if k + 1 < len(chunks):
-                    nxt = pool.submit(prepare, *chunks[k + 1])
-                nv = i1 - i0
-                # open edge within 3r: a chord that crosses nothing may pass through the
-                # missing part (or see through it past its ends): the surface continued past
-                # the edge decides it, not the crossings beyond its ends
-                frac, missed = tr.segment_rays(R, delta=dl, single=one, missed=True,
-                                               undecided=zone)
-                bo = missed[zone[missed]] if zone is not None else missed[:0]
-                if len(bo):
-                    frac[bo] = _virtual_chords(tr, R[bo], same=far[sel[i0 + bo // ns]])
-                del R, dl, one, zone
-                frac = frac.reshape(nv, ns, 2)
+
+            from stelaevis.occlusion import _segment_kernels as sk
+
+            def reduce(i0, frac, h):
+                """The outputs of the vertices i0.. from their chords' fractions (k, ns, 2)."""
+                nv = len(h)
+                if COMPILED_SUMS:
+                    rows = np.arange(i0, i0 + nv) if isinstance(i0, int) else i0
+                    sk.vo_sums(frac, h, rows, out["vo"], out["vo_fraction"],
+                               out["vo_positive"], out["vo_negative"])
+                    return
                 frac *= h[:, :, None]          # half the inside length, mm (L = 2 h)
                 # float64 sums over the chords, one chord at a time (the order of a numpy
                 # axis-1 reduction, twice as fast on these strided (nv, 2) slices)
@@ -721,13 +722,58 @@ def volumetric_obscurance(
                 lin_up = 2.0 * lin[:, 1]
                 lin = lin_lo + lin_up
                 lout = np.clip(2.0 * half - lin, 0, None)
+                o = slice(i0, i0 + nv) if isinstance(i0, int) else i0
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    out["vo"][i0:i1] = np.where(lin > 0, lout / np.where(lin > 0, lin, 1),
-                                                np.inf)
-                out["vo_fraction"][i0:i1] = lout / (2.0 * half)
-                out["vo_positive"][i0:i1] = np.clip(1.0 - lin_up / half, 0, 1)
-                out["vo_negative"][i0:i1] = np.clip(lin_lo / half, 0, 1)
+                    out["vo"][o] = np.where(lin > 0, lout / np.where(lin > 0, lin, 1), np.inf)
+                out["vo_fraction"][o] = lout / (2.0 * half)
+                out["vo_positive"][o] = np.clip(1.0 - lin_up / half, 0, 1)
+                out["vo_negative"][o] = np.clip(lin_lo / half, 0, 1)
+
+            # the chords near an open edge that cross nothing are decided together, a few
+            # closest-point queries of many points instead of several small ones per chunk
+            # (each chord is decided alone, so the values are the same): their vertices'
+            # rows wait in ``held`` until VIRTUAL_BATCH chords are pending or the end
+            held: list = []
+
+            def flush():
+                if not held:
+                    return
+                Rb = np.concatenate([x[4] for x in held])
+                fb = _virtual_chords(tr, Rb, same=np.concatenate([x[5] for x in held]))
+                k0 = 0
+                for rows, fr, hh, pos, _, _ in held:
+                    fr.reshape(-1, 2)[pos] = fb[k0:k0 + len(pos)]
+                    k0 += len(pos)
+                    reduce(rows, fr, hh)
+                held.clear()
+
+            pending = 0
+            nxt = pool.submit(prepare, *chunks[0]) if chunks else None
+            for k, (i0, i1) in enumerate(chunks):
+                R, h, dl, one, zone = nxt.result()
+                if k + 1 < len(chunks):
+                    nxt = pool.submit(prepare, *chunks[k + 1])
+                nv = i1 - i0
+                # open edge within 3r: a chord that crosses nothing may pass through the
+                # missing part (or see through it past its ends): the surface continued past
+                # the edge decides it, not the crossings beyond its ends
+                frac, missed = tr.segment_rays(R, delta=dl, single=one, missed=True,
+                                               undecided=zone)
+                bo = missed[zone[missed]] if zone is not None else missed[:0]
+                frac = frac.reshape(nv, ns, 2)
+                if len(bo):
+                    rows = np.unique(bo // ns)
+                    at = np.searchsorted(rows, bo // ns)
+                    held.append((i0 + rows, frac[rows], h[rows], at * ns + bo % ns,
+                                 R[bo], far[sel[i0 + bo // ns]]))
+                    pending += len(bo)
+                del R, dl, one, zone
+                reduce(i0, frac, h)   # the held rows are written again at the flush
+                if pending >= VIRTUAL_BATCH:
+                    flush()
+                    pending = 0
                 prog.advance(nv)
+            flush()
     return out
 
 
