@@ -532,7 +532,7 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
 #: sides of a wide relief differ, the Gaussian mean's blend of them reads as a slope and is
 #: extrapolated: the holed stela_cylinder_r300 0.954 -> 0.877, the holed stela_wavy 0.928 ->
 #: 0.889 (issue 14, docs/relief.md "The local level's one-sided mean")
-RECENTRE_LEVEL = False
+RECENTRE_LEVEL = True
 
 
 def _level_edges(b: _Base):

@@ -314,16 +314,9 @@ def local_rereference(V, normals, h, areas, base, scale, cache, buckets=None, al
                 and g.made_for(V, scale, 12_000_000)]
         G = cache[key] = same[0] if same else Grid(V, scale, 12_000_000)
     w = areas * base
-    # the third channel: all vertices' weights (the full support, for the recentring)
-    S = smooth_normals(V, np.stack([h * w, w, areas if recentre is not None
-                                    else np.zeros_like(w)], axis=1), scale,
-                       normals=normals, grid=G,
-                       buckets=facing_bucket(normals) if allow is None else buckets, allow=allow)
-    den = S[:, 1]
-    full = float(np.max(den)) if len(den) else 1.0
-    eps = 1e-3 * full
-    level = S[:, 0] / (den + eps) * (den / (den + eps))
-    if recentre is not None and len(recentre):
+    rec = recentre is not None and len(recentre) > 0
+    chans = [h * w, w]
+    if rec:
         from stelaevis.relief.base import _edge_metric, _support_shift, _vertex_gradient
 
         known = cache.get("metric")
@@ -333,10 +326,75 @@ def local_rereference(V, normals, h, areas, base, scale, cache, buckets=None, al
             metric = _edge_metric(V, recentre)
             cache["metric"] = (recentre, metric)
         nrm = normalise(normals)
+        # the third channel: all vertices' weights (the full support, for the recentring);
+        # the fourth: the base normals' divergence over the base (:func:`_curvature_step`)
+        div = _divergence(recentre, metric, nrm) if LEVEL_GATE else np.zeros_like(w)
+        chans += [areas, div * w]
+    S = smooth_normals(V, np.stack(chans, axis=1), scale,
+                       normals=normals, grid=G,
+                       buckets=facing_bucket(normals) if allow is None else buckets, allow=allow)
+    den = S[:, 1]
+    full = float(np.max(den)) if len(den) else 1.0
+    eps = 1e-3 * full
+    level = S[:, 0] / (den + eps) * (den / (den + eps))
+    if rec:
         shift = _support_shift(recentre, metric, nrm * den[:, None], nrm * S[:, 2:3], scale)
         grad = _vertex_gradient(recentre, metric, level)
-        level = level - np.einsum("ij,ij->i", grad, shift)
+        c = np.einsum("ij,ij->i", grad, shift)
+        if LEVEL_GATE:
+            c = np.clip(c, *_curvature_step(V, G, div, kb_w=S[:, 3], den=den, full=S[:, 2],
+                                            areas=areas, base=base, scale=scale,
+                                            normals=normals, buckets=buckets, allow=allow))
+        level = level - c
     return h - level
+
+
+#: :func:`local_rereference`: the recentring's correction of the level kept between 0 and the
+#: step that the base's own curvature change across the support explains
+#: (:func:`_curvature_step`); False: the plain recentring, which extrapolates the Gaussian
+#: mean's blend of two base levels beside a wide relief as a slope (the holed
+#: stela_cylinder_r300 0.954 -> 0.877; issue 14)
+LEVEL_GATE = True
+
+
+def _curvature_step(V, G, div, *, kb_w, den, full, areas, base, scale, normals, buckets,
+                    allow):
+    """The bounds ``(lo, hi)`` of the level's recentring: between 0 and the curvature's step.
+
+    Smoothed normals leave heights of ``(sigma^2 / 2) div n`` plus a constant over the base
+    (the step where a flat meets a round: :func:`~stelaevis.relief.base.base_normals`), so the
+    mean of a one-sided support is off from that of the whole support by
+    ``(sigma^2 / 2) (<div n>_base - <div n>_all)``. ``<div n>_base`` is the Gaussian mean of
+    the base normals' divergence ``div`` over the base (``kb_w / den``); under the left-out
+    relief, whose base normals are an extrapolation (their one-ring divergence spikes by
+    100x at its walls), the base's curvature is taken as that mean, and ``<div n>_all`` is the
+    Gaussian mean over all vertices of the base's divergence so filled (a second smoothing).
+    Where the base's curvature is the same on the support and around the vertex (a cylinder,
+    a flat, a wide relief whose two sides stand at different levels) the step is zero and the
+    level is not moved; where less than a hundredth of the full support is base (inside a
+    relief wider than the kernel) neither.
+    """
+    b = np.asarray(base, dtype=bool)
+    ok = den > 1e-2 * full
+    kb = np.where(ok, kb_w / np.maximum(den, 1e-300), 0.0)
+    fill = np.where(b, div, kb)
+    wf = np.where(b | ok, areas, 0.0)
+    S = smooth_normals(V, np.stack([fill * wf, wf], axis=1), scale, normals=normals, grid=G,
+                       buckets=facing_bucket(normals) if allow is None else buckets,
+                       allow=allow)
+    ka = S[:, 0] / np.maximum(S[:, 1], 1e-300)
+    step = np.where(ok, 0.5 * scale ** 2 * (kb - ka), 0.0)
+    return np.minimum(step, 0.0), np.maximum(step, 0.0)
+
+
+def _divergence(E, metric, nrm):
+    """Per-vertex ``div n`` (1/mm) of unit normals, the trace of their edge Jacobian."""
+    from stelaevis.relief import _kernels
+
+    Minv, d = metric
+    B = _kernels.edge_jacobian_sums(np.ascontiguousarray(E, dtype=np.int64), d,
+                                    np.ascontiguousarray(nrm, dtype=np.float64), len(nrm))
+    return np.einsum("vij,vji->v", B, Minv)
 
 
 def rereference(h, comp, ncomp, base):
