@@ -559,7 +559,7 @@ def _pocket_strip(R=30.0, flat=60.0, height=80.0, sp=1.0, depth=1.5, half=6.0, g
     return mesh, T.ravel(), Z.ravel(), g.ravel(), dist
 
 
-def test_no_false_relief_in_a_pocket_between_a_carving_and_a_rounded_corner(monkeypatch):
+def test_no_false_relief_in_a_pocket_between_a_carving_and_a_rounded_corner():
     """The closed deer stone's last strip of false relief off its face (43 vertices on the +x
     face, between a carving that bends away and the flat's transition to its R 30 mm corner
     4 mm away, -0.2 to -0.5 mm over a truth of 0) on a generated section: a U groove 12 mm
@@ -567,16 +567,14 @@ def test_no_false_relief_in_a_pocket_between_a_carving_and_a_rounded_corner(monk
     length, 0.02 mm noise, base scale 8 mm. The local base level (a Gaussian mean of the
     heights over the base, the relief left out) is one-sided in the pocket and is the level of
     its support's centre, towards the corner, where the heights slope (the step (sigma^2 / 2)
-    div n of smoothed normals at a flat-to-round transition): with the defaults the pocket
-    reads down to -0.15 mm and 113 vertices are relief (measured 2026-12-18). Recentred to the
-    vertex along its own gradient, as the base normals are (``heights.local_rereference``,
-    ``recentre``; the option ``extraction.RECENTRE_LEVEL``, off by default: it costs the holed
-    cylinder and wavy stelae 0.08 and 0.04 IoU): none beyond 1 mm of the groove (bound 5), no
-    height there below -0.08 mm (measured -0.04; the noise is 0.02), the groove whole and its
-    depth within 0.1 mm (measured 0.041 mm, 0.050 plain)."""
-    from stelaevis.relief import extraction
-
-    monkeypatch.setattr(extraction, "RECENTRE_LEVEL", True)
+    div n of smoothed normals at a flat-to-round transition): without the recentring
+    (``extraction.RECENTRE_LEVEL = False``, main before 2026-12-18 07:00) the pocket reads
+    down to -0.155 mm and 113 vertices are relief. With the defaults (the level recentred to
+    the vertex along its own gradient, as the base normals are, the correction kept between 0
+    and the step the base's curvature change explains: ``heights._curvature_step``): none
+    beyond 1 mm of the groove (bound 5), no height there below -0.08 mm (measured -0.036;
+    the noise is 0.02), the groove whole and its depth within 0.1 mm (measured 0.037 mm,
+    0.050 without the recentring)."""
     mesh, t, z, g, dist = _pocket_strip()
     out = relief.extract_relief(mesh, base_scale=8.0)
     mk = np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)
@@ -591,7 +589,121 @@ def test_no_false_relief_in_a_pocket_between_a_carving_and_a_rounded_corner(monk
     assert np.median(np.abs(h[groove] - g[groove])) < 0.1
 
 
-def test_local_level_recentred_next_to_left_out_relief_analytic():
+def _band_cylinder(R=300.0, width=20.0, depth=1.5, step=0.8, sp=1.0, noise=0.05, seed=0):
+    """A R ``R`` mm cylinder face (200 x 160 mm, axis vertical) with a flat-bottomed band
+    ``width`` mm wide and ``depth`` deep (walls 2 mm wide) over v 30-130 mm, the base's level
+    ``step`` mm higher on one side of it than on the other (the change hidden under the band's
+    bottom), a hole of radius 8 mm 20 mm beside the band, noise along the normal. Returns the
+    mesh and its true relief mask (depth > 0.25 mm)."""
+    import pyvista as pv
+
+    us = np.arange(-100.0, 100.0 + 1e-9, sp)
+    vs = np.arange(0.0, 160.0 + 1e-9, sp)
+    U, Vv = np.meshgrid(us, vs, indexing="ij")
+    half = width / 2
+    wall = np.clip((np.abs(U) - (half - 2.0)) / 2.0, 0.0, 1.0)
+    g = np.where((Vv > 30) & (Vv < 130), -depth * (1 - wall), 0.0)
+    level = step * np.clip((U + half - 2.0) / (width - 4.0), 0.0, 1.0)
+    hh = g + level + np.random.default_rng(seed).normal(0.0, noise, g.shape)
+    th = U / R
+    P = np.stack([(R + hh) * np.sin(th), (R + hh) * np.cos(th), Vv], -1).reshape(-1, 3)
+    nu, nv = U.shape
+    i, j = np.meshgrid(np.arange(nu - 1), np.arange(nv - 1), indexing="ij")
+    p, q = (i * nv + j).ravel(), ((i + 1) * nv + j).ravel()
+    F = np.concatenate([np.stack([p, q, q + 1], 1), np.stack([p, q + 1, p + 1], 1)])
+    hole = np.hypot(U.ravel() - (half + 20.0), Vv.ravel() - 80.0) < 8.0
+    F = F[~hole[F].any(axis=1)]
+    used = np.unique(F)
+    remap = np.full(len(P), -1)
+    remap[used] = np.arange(len(used))
+    mesh = pv.PolyData(P[used], np.column_stack([np.full(len(F), 3), remap[F]]).ravel())
+    return mesh, (g.ravel() < -0.25)[used]
+
+
+def test_recentred_level_leaves_a_wide_relief_on_a_cylinder_alone(monkeypatch):
+    """Where the base levels on the two sides of a wide relief differ, the Gaussian mean of
+    the base blends them into a ramp; the plain recentring of the local level took that ramp
+    for a slope and extrapolated it (the holed stela_cylinder_r300, a 20 mm band at sigma_B
+    22.5 mm: IoU 0.954 -> 0.877). A generated case: a R 300 mm face with a flat-bottomed band
+    20 mm wide, 1.5 mm deep, its base 0.8 mm higher on one side, a hole beside it, 0.05 mm
+    noise, base scale 20 mm. The recentring kept between 0 and the step the base's curvature
+    change explains (none on a cylinder) gives the mask of the level not recentred (measured:
+    the same mask, no false vertex, the band whole); the plain recentring
+    (``heights.LEVEL_GATE = False``) marks 241 false vertices beside the band (bound: more
+    than 100, so the case exercises the mechanism)."""
+    from stelaevis.relief import extraction, heights
+
+    mesh, truth = _band_cylinder()
+
+    def mask():
+        out = relief.extract_relief(mesh, base_scale=20.0)
+        return np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)
+
+    gated = mask()
+    monkeypatch.setattr(extraction, "RECENTRE_LEVEL", False)
+    plain = mask()
+    monkeypatch.setattr(extraction, "RECENTRE_LEVEL", True)
+    monkeypatch.setattr(heights, "LEVEL_GATE", False)
+    ungated = mask()
+    assert _iou(gated, plain) > 0.995, _iou(gated, plain)
+    assert (gated & ~truth).sum() <= 5, (gated & ~truth).sum()
+    assert gated[truth].mean() > 0.98
+    assert (ungated & ~truth).sum() > 100, (ungated & ~truth).sum()
+
+
+def test_local_level_gate_analytic():
+    """The recentring's correction of the local level kept between 0 and the curvature's step
+    ``(sigma^2 / 2) (<div n>_base - <div n>_all)`` (``heights._curvature_step``), on two
+    analytic cases at the pipeline's pieces. (a) A flat meeting a R 30 mm quarter round (1 mm
+    spacing, no relief), its heights integrated from the base normals at 8 mm, the flat beyond
+    6 mm from the transition left out: the plain level leaves the pocket between the cut and
+    the transition at 0.150 mm on average (0.182 at most), the gated recentring 0.077 (the
+    plain recentring 0.046); bound: at most 0.6 of the plain. (b) A R 300 mm cylinder strip
+    with a 20 mm band left out and the base's level 0 on one side, 0.8 mm on the other (scale
+    20 mm): the curvature is the same everywhere, so the gated level is the plain one (measured
+    within 5.6e-5 mm, bound 1e-3) while the plain recentring moves it by 0.13 mm (bound: more
+    than 0.05)."""
+    from stelaevis.relief import heights
+    from stelaevis.relief.base import base_normals
+    from stelaevis.relief.heights import integrate_heights, local_rereference
+
+    R, sig, gap = 30.0, 8.0, 6.0
+    T, Z = _flat_round_grid(R, 60.0, 60.0, 1.0)
+    mesh = _flat_round_mesh(T, Z, R, np.zeros(T.shape), 0.0, 0)
+    V = np.asarray(mesh.points)
+    F = np.asarray(mesh.faces).reshape(-1, 4)[:, 1:]
+    E = edge_list(F, len(V))
+    vn = meshutil.vertex_normals(V, F)
+    ar = meshutil.vertex_areas(V, F)
+    t, z = T.ravel(), Z.ravel()
+    base = t > -gap
+    nB = base_normals(V, vn, ar, np.full(len(V), sig), [sig], exclude=~base, recentre=E)
+    h, _ = integrate_heights(V, E, nB, ar)
+    plain = local_rereference(V, nB, h, ar, base, sig, {})
+    gated = local_rereference(V, nB, h, ar, base, sig, {}, recentre=E)
+    pocket = base & (t < 0) & (np.abs(z - 30) < 10)
+    assert np.abs(plain[pocket]).mean() > 0.1
+    assert np.abs(gated[pocket]).mean() < 0.6 * np.abs(plain[pocket]).mean()
+    # (b) the cylinder: no curvature change, no correction
+    V, F, vn, a, z = _strip(300.0, length=160.0, height=80.0)
+    E = edge_list(F, len(V))
+    ar = meshutil.vertex_areas(V, F)
+    band = np.abs(a) < 10.0
+    h = np.where(a > 0, 0.8, 0.0)
+    plain = local_rereference(V, vn, h, ar, ~band, 20.0, {})
+    gated = local_rereference(V, vn, h, ar, ~band, 20.0, {}, recentre=E)
+    old = heights.LEVEL_GATE
+    heights.LEVEL_GATE = False
+    try:
+        free = local_rereference(V, vn, h, ar, ~band, 20.0, {}, recentre=E)
+    finally:
+        heights.LEVEL_GATE = old
+    mid = ~band & (np.abs(z - 40) < 10) & (np.abs(a) < 40)
+    assert np.abs(gated - plain)[mid].max() < 1e-3
+    assert np.abs(free - plain)[mid].max() > 0.05
+
+
+def test_local_level_recentred_next_to_left_out_relief_analytic(monkeypatch):
     """The local base level next to left-out relief on a plane (1 mm grid, scale 8 mm, the
     half-plane x >= 0 left out) under heights that slope, h = 0.02 x: the plain Gaussian
     mean of the base is the level of its support's centre, shifted by up to 0.8 sigma from a
@@ -603,7 +715,11 @@ def test_local_level_recentred_next_to_left_out_relief_analytic():
     shift: 5-25 mm from the cut measured 0.0032 mm at most (plain up to 0.076), bound 0.005 (a
     quarter of the slope's rise over one edge); within 5 mm of the cut 0.029 at most (plain
     0.121), bound a third of the plain. A whole support is left as it was (within 1e-3 mm),
-    a constant level within 1 % (the fade of the normalised convolution's regularisation)."""
+    a constant level within 1 % (the fade of the normalised convolution's regularisation).
+    The recentring's mechanics without its gate (``heights.LEVEL_GATE = False``): with it, on
+    a plane (no curvature, so no step that a slope could come from) the level is the plain
+    mean (within 1e-9 mm)."""
+    from stelaevis.relief import heights
     from stelaevis.relief.heights import local_rereference
 
     xs = np.arange(-60.0, 30.0 + 1e-9, 1.0)
@@ -621,6 +737,9 @@ def test_local_level_recentred_next_to_left_out_relief_analytic():
     base = V[:, 0] < 0
     mid = np.abs(V[:, 1] - 40.0) < 5.0
     plain = local_rereference(V, nrm, h, ar, base, 8.0, {})
+    gated = local_rereference(V, nrm, h, ar, base, 8.0, {}, recentre=E)
+    assert np.abs(gated - plain).max() < 1e-9
+    monkeypatch.setattr(heights, "LEVEL_GATE", False)
     rec = local_rereference(V, nrm, h, ar, base, 8.0, {}, recentre=E)
     edge = mid & (V[:, 0] > -1.5) & (V[:, 0] < 0)
     near = mid & (V[:, 0] > -5.0) & (V[:, 0] < 0)
