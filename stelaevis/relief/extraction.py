@@ -526,12 +526,14 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
 
 #: the local base level of pass 2 and later (relief left out) taken back from its support's
 #: centre to the vertex, as the base normals are (:data:`RECENTRE`; see
-#: :func:`~stelaevis.relief.heights.local_rereference`, ``recentre``). Off: on the closed
-#: deer stone it takes out the strip of false relief between a carving and a rounded corner
-#: (off the face 72 -> 38 vertices, IoU 0.913 -> 0.917), but where the base levels on the two
-#: sides of a wide relief differ, the Gaussian mean's blend of them reads as a slope and is
-#: extrapolated: the holed stela_cylinder_r300 0.954 -> 0.877, the holed stela_wavy 0.928 ->
-#: 0.889 (issue 14, docs/relief.md "The local level's one-sided mean")
+#: :func:`~stelaevis.relief.heights.local_rereference`, ``recentre``), by no more than the
+#: step the base's curvature change explains (``heights.LEVEL_GATE``). On the closed deer
+#: stone it takes out the strip of false relief between a carving and a rounded corner (off
+#: the face 72 -> 31 vertices, 38 -> 4 of them not next to true relief, IoU 0.913 -> 0.920);
+#: without that bound, where the base levels on the two sides of a wide relief differ, the
+#: Gaussian mean's blend of them read as a slope and was extrapolated (the holed
+#: stela_cylinder_r300 0.954 -> 0.877; issue 14, docs/relief.md "The local level's one-sided
+#: mean"). False: the plain Gaussian mean (main before 2026-12-18 07:00)
 RECENTRE_LEVEL = True
 
 

@@ -16,6 +16,7 @@ from stelaevis._core.errors import InvalidParameterError
 from stelaevis.relief._mesh import adjacency, normalise
 from stelaevis.relief._threads import one_thread
 from stelaevis.relief.smoothing import Grid, facing_bucket, smooth_normals
+from stelaevis.relief.threshold import base_scatter
 
 
 def _auto_solver(n: int) -> str:
@@ -300,11 +301,14 @@ def local_rereference(V, normals, h, areas, base, scale, cache, buckets=None, al
     the centre to the vertex along its own gradient, ``L - grad L . (x_bar - x)``, the shift
     from the summed weights (:func:`~stelaevis.relief.base._support_shift`, with the same
     rate at which the centre follows the vertex). A whole support (shift 0) is left as it
-    was, a constant level up to the fade of the regularisation ``eps``. The pipeline passes it
-    only with :data:`~stelaevis.relief.extraction.RECENTRE_LEVEL` (off): it takes out the closed
-    deer stone's strip of false relief between a carving and a flat-to-round transition 4 mm
-    away (-0.2 to -0.5 mm over a truth of 0), but where the base levels on the two sides of a
-    wide relief differ it extrapolates the mean's blend of them as a slope (issue 14).
+    was, a constant level up to the fade of the regularisation ``eps``. Where the base levels
+    on the two sides of a wide relief differ, the mean's blend of them is a ramp that is no
+    slope of the base: the correction is therefore kept between 0 and the step that the base's
+    own curvature change across the support explains (:func:`_curvature_step`,
+    :data:`LEVEL_GATE`), none on a flat or a cylinder. The pipeline passes ``recentre`` with
+    :data:`~stelaevis.relief.extraction.RECENTRE_LEVEL` (on): it takes out the closed deer
+    stone's strip of false relief between a carving and a flat-to-round transition 4 mm away
+    (-0.2 to -0.5 mm over a truth of 0; issue 14).
     """
     key = ("grid-ref", float(scale))
     G = cache.get(key)
@@ -342,8 +346,8 @@ def local_rereference(V, normals, h, areas, base, scale, cache, buckets=None, al
         grad = _vertex_gradient(recentre, metric, level)
         c = np.einsum("ij,ij->i", grad, shift)
         if LEVEL_GATE:
-            c = np.clip(c, *_curvature_step(V, G, div, kb_w=S[:, 3], den=den, full=S[:, 2],
-                                            areas=areas, base=base, scale=scale,
+            c = np.clip(c, *_curvature_step(V, G, div, h - level, kb_w=S[:, 3], den=den,
+                                            full=S[:, 2], areas=areas, base=base, scale=scale,
                                             normals=normals, buckets=buckets, allow=allow))
         level = level - c
     return h - level
@@ -357,8 +361,8 @@ def local_rereference(V, normals, h, areas, base, scale, cache, buckets=None, al
 LEVEL_GATE = True
 
 
-def _curvature_step(V, G, div, *, kb_w, den, full, areas, base, scale, normals, buckets,
-                    allow):
+def _curvature_step(V, G, div, resid, *, kb_w, den, full, areas, base, scale, normals,
+                    buckets, allow):
     """The bounds ``(lo, hi)`` of the level's recentring: between 0 and the curvature's step.
 
     Smoothed normals leave heights of ``(sigma^2 / 2) div n`` plus a constant over the base
@@ -372,7 +376,11 @@ def _curvature_step(V, G, div, *, kb_w, den, full, areas, base, scale, normals, 
     Where the base's curvature is the same on the support and around the vertex (a cylinder,
     a flat, a wide relief whose two sides stand at different levels) the step is zero and the
     level is not moved; where less than a hundredth of the full support is base (inside a
-    relief wider than the kernel) neither.
+    relief wider than the kernel) neither; nor where the step is within the base's robust
+    height scatter (of ``resid``, the heights less the plain level, over the base): a rough
+    base's curvature leaves steps of the order of its heights, and corrections that small
+    moved the threshold rows of the open and closed rock panel and deer stone apart (closed
+    vs open 0.990 -> 0.981 and 0.987 -> 0.985 without this rule, 0.990 and 0.987 with it).
     """
     b = np.asarray(base, dtype=bool)
     ok = den > 1e-2 * full
@@ -384,6 +392,9 @@ def _curvature_step(V, G, div, *, kb_w, den, full, areas, base, scale, normals, 
                        allow=allow)
     ka = S[:, 0] / np.maximum(S[:, 1], 1e-300)
     step = np.where(ok, 0.5 * scale ** 2 * (kb - ka), 0.0)
+    # a step within the base's own height scatter is not told from the curvature of its
+    # roughness (whose steps are of the order of its heights)
+    step = np.where(np.abs(step) > base_scatter(resid, b), step, 0.0)
     return np.minimum(step, 0.0), np.maximum(step, 0.0)
 
 
