@@ -341,15 +341,25 @@ def local_rereference(V, normals, h, areas, base, scale, cache, buckets=None, al
     full = float(np.max(den)) if len(den) else 1.0
     eps = 1e-3 * full
     level = S[:, 0] / (den + eps) * (den / (den + eps))
-    if rec:
+    if rec and not LEVEL_GATE:
         shift = _support_shift(recentre, metric, nrm * den[:, None], nrm * S[:, 2:3], scale)
         grad = _vertex_gradient(recentre, metric, level)
-        c = np.einsum("ij,ij->i", grad, shift)
-        if LEVEL_GATE:
-            c = np.clip(c, *_curvature_step(V, G, div, h - level, kb_w=S[:, 3], den=den,
-                                            full=S[:, 2], areas=areas, base=base, scale=scale,
-                                            normals=normals, buckets=buckets, allow=allow))
-        level = level - c
+        level = level - np.einsum("ij,ij->i", grad, shift)
+    elif rec:
+        lo, hi = _curvature_step(V, G, div, h - level, kb_w=S[:, 3], den=den, full=S[:, 2],
+                                 areas=areas, base=base, scale=scale, normals=normals,
+                                 buckets=buckets, allow=allow)
+        m = hi > lo
+        if m.any():
+            # the shift and the level's gradient only where the step allows a correction:
+            # over the edges at those vertices (their sums there are complete)
+            sel = m[recentre[:, 0]] | m[recentre[:, 1]]
+            Es, ms = recentre[sel], (metric[0], metric[1][sel])
+            shift = _support_shift(Es, ms, nrm * den[:, None], nrm * S[:, 2:3], scale)
+            grad = _vertex_gradient(Es, ms, level)
+            c = np.einsum("ij,ij->i", grad[m], shift[m])
+            level = level.copy()
+            level[m] -= np.clip(c, lo[m], hi[m])
     return h - level
 
 
