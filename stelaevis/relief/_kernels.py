@@ -621,3 +621,27 @@ def half_edge_keys(F, n):
             b = np.int64(F[f, (k + 1) % 3])
             out[3 * f + k] = a * n + b if a < b else b * n + a
     return out
+
+
+
+@njit(cache=True)
+def edge_divergence(E, d, nB, Minv, n):
+    """``trace(B[v] Minv[v])`` of :func:`edge_jacobian_sums` without its (n, 3, 3) sums.
+
+    The sum over the edges at ``v`` of ``(nB[E1] - nB[E0]) . (Minv[v]^T d[e])``: the one-ring
+    divergence of ``nB`` (:func:`stelaevis.relief.heights._divergence`).
+    """
+    out = np.zeros(n)
+    for e in range(E.shape[0]):
+        i = E[e, 0]
+        j = E[e, 1]
+        for k in range(2):
+            v = i if k == 0 else j
+            s = 0.0
+            for a in range(3):
+                t = 0.0
+                for c in range(3):
+                    t += d[e, c] * Minv[v, c, a]
+                s += (nB[j, a] - nB[i, a]) * t
+            out[v] += s
+    return out

@@ -413,9 +413,8 @@ def _divergence(E, metric, nrm):
     from stelaevis.relief import _kernels
 
     Minv, d = metric
-    B = _kernels.edge_jacobian_sums(np.ascontiguousarray(E, dtype=np.int64), d,
-                                    np.ascontiguousarray(nrm, dtype=np.float64), len(nrm))
-    return np.einsum("vij,vji->v", B, Minv)
+    return _kernels.edge_divergence(np.ascontiguousarray(E, dtype=np.int64), d,
+                                    np.ascontiguousarray(nrm, dtype=np.float64), Minv, len(nrm))
 
 
 def rereference(h, comp, ncomp, base):

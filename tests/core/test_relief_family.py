@@ -661,8 +661,8 @@ def test_local_level_gate_analytic():
     plain recentring 0.046); bound: at most 0.6 of the plain. (b) A R 300 mm cylinder strip
     with a 20 mm band left out and the base's level 0 on one side, 0.8 mm on the other (scale
     20 mm): the curvature is the same everywhere, so the gated level is the plain one (measured
-    within 5.6e-5 mm, bound 1e-3) while the plain recentring moves it by 0.13 mm (bound: more
-    than 0.05)."""
+    equal, bound 1e-3 mm) while the plain recentring moves it by 0.13 mm (bound: more than
+    0.05)."""
     from stelaevis.relief import heights
     from stelaevis.relief.base import base_normals
     from stelaevis.relief.heights import integrate_heights, local_rereference
@@ -701,6 +701,19 @@ def test_local_level_gate_analytic():
     mid = ~band & (np.abs(z - 40) < 10) & (np.abs(a) < 40)
     assert np.abs(gated - plain)[mid].max() < 1e-3
     assert np.abs(free - plain)[mid].max() > 0.05
+    # the one-ring divergence (compiled, without the (n, 3, 3) Jacobian sums): 1 / R on the
+    # cylinder's normals (the vertex normals of a 1 mm mesh: within 1 %), and the trace of
+    # the Jacobian sums times the metric on any field (within 1e-12 relative)
+    from stelaevis.relief import _kernels
+    from stelaevis.relief.base import _edge_metric
+
+    metric = _edge_metric(V, E)
+    div = heights._divergence(E, metric, vn)
+    np.testing.assert_allclose(div[mid], 1.0 / 300.0, rtol=0.01)
+    f = np.random.default_rng(0).normal(size=vn.shape)
+    B = _kernels.edge_jacobian_sums(E, metric[1], f, len(V))
+    ref = np.einsum("vij,vji->v", B, metric[0])
+    assert np.abs(heights._divergence(E, metric, f) - ref).max() < 1e-12 * np.abs(ref).max()
 
 
 def test_local_level_recentred_next_to_left_out_relief_analytic(monkeypatch):
