@@ -623,7 +623,6 @@ def half_edge_keys(F, n):
     return out
 
 
-
 @njit(cache=True)
 def edge_divergence(E, d, nB, Minv, n):
     """``trace(B[v] Minv[v])`` of :func:`edge_jacobian_sums` without its (n, 3, 3) sums.

@@ -529,7 +529,7 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
 #: :func:`~stelaevis.relief.heights.local_rereference`, ``recentre``), by no more than the
 #: step the base's curvature change explains (``heights.LEVEL_GATE``). On the closed deer
 #: stone it takes out the strip of false relief between a carving and a rounded corner (off
-#: the face 72 -> 31 vertices, 38 -> 4 of them not next to true relief, IoU 0.913 -> 0.920);
+#: the face 72 -> 22 vertices, 38 -> 3 of them not next to true relief, IoU 0.913 -> 0.920);
 #: without that bound, where the base levels on the two sides of a wide relief differ, the
 #: Gaussian mean's blend of them read as a slope and was extrapolated (the holed
 #: stela_cylinder_r300 0.954 -> 0.877; issue 14, docs/relief.md "The local level's one-sided
