@@ -16,6 +16,7 @@ from stelaevis._core.errors import InvalidParameterError
 from stelaevis.relief._mesh import adjacency, normalise
 from stelaevis.relief._threads import one_thread
 from stelaevis.relief.smoothing import Grid, facing_bucket, smooth_normals
+from stelaevis.relief.threshold import base_scatter
 
 
 def _auto_solver(n: int) -> str:
@@ -335,11 +336,14 @@ def local_rereference(V, normals, h, areas, base, scale, cache, buckets=None, al
     the centre to the vertex along its own gradient, ``L - grad L . (x_bar - x)``, the shift
     from the summed weights (:func:`~stelaevis.relief.base._support_shift`, with the same
     rate at which the centre follows the vertex). A whole support (shift 0) is left as it
-    was, a constant level up to the fade of the regularisation ``eps``. The pipeline passes it
-    only with :data:`~stelaevis.relief.extraction.RECENTRE_LEVEL` (off): it takes out the closed
-    deer stone's strip of false relief between a carving and a flat-to-round transition 4 mm
-    away (-0.2 to -0.5 mm over a truth of 0), but where the base levels on the two sides of a
-    wide relief differ it extrapolates the mean's blend of them as a slope (issue 14).
+    was, a constant level up to the fade of the regularisation ``eps``. Where the base levels
+    on the two sides of a wide relief differ, the mean's blend of them is a ramp that is no
+    slope of the base: the correction is therefore kept between 0 and the step that the base's
+    own curvature change across the support explains (:func:`_curvature_step`,
+    :data:`LEVEL_GATE`), none on a flat or a cylinder. The pipeline passes ``recentre`` with
+    :data:`~stelaevis.relief.extraction.RECENTRE_LEVEL` (on): it takes out the closed deer
+    stone's strip of false relief between a carving and a flat-to-round transition 4 mm away
+    (-0.2 to -0.5 mm over a truth of 0; issue 14).
     """
     key = ("grid-ref", float(scale))
     G = cache.get(key)
@@ -349,16 +353,9 @@ def local_rereference(V, normals, h, areas, base, scale, cache, buckets=None, al
                 and g.made_for(V, scale, 12_000_000)]
         G = cache[key] = same[0] if same else Grid(V, scale, 12_000_000)
     w = areas * base
-    # the third channel: all vertices' weights (the full support, for the recentring)
-    S = smooth_normals(V, np.stack([h * w, w, areas if recentre is not None
-                                    else np.zeros_like(w)], axis=1), scale,
-                       normals=normals, grid=G,
-                       buckets=facing_bucket(normals) if allow is None else buckets, allow=allow)
-    den = S[:, 1]
-    full = float(np.max(den)) if len(den) else 1.0
-    eps = 1e-3 * full
-    level = S[:, 0] / (den + eps) * (den / (den + eps))
-    if recentre is not None and len(recentre):
+    rec = recentre is not None and len(recentre) > 0
+    chans = [h * w, w]
+    if rec:
         from stelaevis.relief.base import _edge_metric, _support_shift, _vertex_gradient
 
         known = cache.get("metric")
@@ -368,10 +365,91 @@ def local_rereference(V, normals, h, areas, base, scale, cache, buckets=None, al
             metric = _edge_metric(V, recentre)
             cache["metric"] = (recentre, metric)
         nrm = normalise(normals)
+        # the third channel: all vertices' weights (the full support, for the recentring);
+        # the fourth: the base normals' divergence over the base (:func:`_curvature_step`)
+        div = _divergence(recentre, metric, nrm) if LEVEL_GATE else np.zeros_like(w)
+        chans += [areas, div * w]
+    S = smooth_normals(V, np.stack(chans, axis=1), scale,
+                       normals=normals, grid=G,
+                       buckets=facing_bucket(normals) if allow is None else buckets, allow=allow)
+    den = S[:, 1]
+    full = float(np.max(den)) if len(den) else 1.0
+    eps = 1e-3 * full
+    level = S[:, 0] / (den + eps) * (den / (den + eps))
+    if rec and not LEVEL_GATE:
         shift = _support_shift(recentre, metric, nrm * den[:, None], nrm * S[:, 2:3], scale)
         grad = _vertex_gradient(recentre, metric, level)
         level = level - np.einsum("ij,ij->i", grad, shift)
+    elif rec:
+        lo, hi = _curvature_step(V, G, div, h - level, kb_w=S[:, 3], den=den, full=S[:, 2],
+                                 areas=areas, base=base, scale=scale, normals=normals,
+                                 buckets=buckets, allow=allow)
+        m = hi > lo
+        if m.any():
+            # the shift and the level's gradient only where the step allows a correction:
+            # over the edges at those vertices (their sums there are complete)
+            sel = m[recentre[:, 0]] | m[recentre[:, 1]]
+            Es, ms = recentre[sel], (metric[0], metric[1][sel])
+            shift = _support_shift(Es, ms, nrm * den[:, None], nrm * S[:, 2:3], scale)
+            grad = _vertex_gradient(Es, ms, level)
+            c = np.einsum("ij,ij->i", grad[m], shift[m])
+            level = level.copy()
+            level[m] -= np.clip(c, lo[m], hi[m])
     return h - level
+
+
+#: :func:`local_rereference`: the recentring's correction of the level kept between 0 and the
+#: step that the base's own curvature change across the support explains
+#: (:func:`_curvature_step`); False: the plain recentring, which extrapolates the Gaussian
+#: mean's blend of two base levels beside a wide relief as a slope (the holed
+#: stela_cylinder_r300 0.954 -> 0.877; issue 14)
+LEVEL_GATE = True
+
+
+def _curvature_step(V, G, div, resid, *, kb_w, den, full, areas, base, scale, normals,
+                    buckets, allow):
+    """The bounds ``(lo, hi)`` of the level's recentring: between 0 and the curvature's step.
+
+    Smoothed normals leave heights of ``(sigma^2 / 2) div n`` plus a constant over the base
+    (the step where a flat meets a round: :func:`~stelaevis.relief.base.base_normals`), so the
+    mean of a one-sided support is off from that of the whole support by
+    ``(sigma^2 / 2) (<div n>_base - <div n>_all)``. ``<div n>_base`` is the Gaussian mean of
+    the base normals' divergence ``div`` over the base (``kb_w / den``); under the left-out
+    relief, whose base normals are an extrapolation (their one-ring divergence spikes by
+    100x at its walls), the base's curvature is taken as that mean, and ``<div n>_all`` is the
+    Gaussian mean over all vertices of the base's divergence so filled (a second smoothing).
+    Where the base's curvature is the same on the support and around the vertex (a cylinder,
+    a flat, a wide relief whose two sides stand at different levels) the step is zero and the
+    level is not moved; where less than a hundredth of the full support is base (inside a
+    relief wider than the kernel) neither; nor where the step is within the base's robust
+    height scatter (of ``resid``, the heights less the plain level, over the base): a rough
+    base's curvature leaves steps of the order of its heights, and corrections that small
+    moved the threshold rows of the open and closed rock panel and deer stone apart (closed
+    vs open 0.990 -> 0.981 and 0.987 -> 0.985 without this rule, 0.990 and 0.987 with it).
+    """
+    b = np.asarray(base, dtype=bool)
+    ok = den > 1e-2 * full
+    kb = np.where(ok, kb_w / np.maximum(den, 1e-300), 0.0)
+    fill = np.where(b, div, kb)
+    wf = np.where(b | ok, areas, 0.0)
+    S = smooth_normals(V, np.stack([fill * wf, wf], axis=1), scale, normals=normals, grid=G,
+                       buckets=facing_bucket(normals) if allow is None else buckets,
+                       allow=allow)
+    ka = S[:, 0] / np.maximum(S[:, 1], 1e-300)
+    step = np.where(ok, 0.5 * scale ** 2 * (kb - ka), 0.0)
+    # a step within the base's own height scatter is not told from the curvature of its
+    # roughness (whose steps are of the order of its heights)
+    step = np.where(np.abs(step) > base_scatter(resid, b), step, 0.0)
+    return np.minimum(step, 0.0), np.maximum(step, 0.0)
+
+
+def _divergence(E, metric, nrm):
+    """Per-vertex ``div n`` (1/mm) of unit normals, the trace of their edge Jacobian."""
+    from stelaevis.relief import _kernels
+
+    Minv, d = metric
+    return _kernels.edge_divergence(np.ascontiguousarray(E, dtype=np.int64), d,
+                                    np.ascontiguousarray(nrm, dtype=np.float64), Minv, len(nrm))
 
 
 def rereference(h, comp, ncomp, base):
