@@ -182,7 +182,17 @@ def _prime_scene(ctx) -> None:
 
 
 def _needs_priming(ctx, radius, kernels) -> bool:
-    """Whether :func:`_prime` has something to build for these kernels on this context."""
+    """Whether :func:`_prime` has something to build for these kernels on this context.
+
+    Nothing for the exact VO alone on a closed mesh with
+    :data:`stelaevis.occlusion.exact.COMPILED_COLUMNS`: its column crossings need no ray
+    scene (no BVH, no Open3D import).
+    """
+    if set(kernels) == {"vo_exact"} and ctx.is_closed:
+        from stelaevis.occlusion import exact
+
+        if exact.COMPILED_COLUMNS:
+            return False
     if ctx.get("ray_scene") is None:
         return True
     if "vo" in kernels or "vo_positive" in kernels or "vo_negative" in kernels:

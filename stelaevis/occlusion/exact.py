@@ -5,7 +5,8 @@ free to the solid volume of the ball B(P, r) centred on each vertex. This module
 ratio directly, with no samples and no noise:
 
 1. **Occupancy.** A voxel grid of size h (default r/10) is swept along each of the three axes by
-   one all-hits ray per column (Embree, :func:`stelaevis._core.rays.crossings`). Along a column the
+   one all-hits ray per column (Embree, :func:`stelaevis._core.rays.crossings`; on a closed mesh
+   the same crossings rasterised on the column lattice, :class:`LatticeColumns`). Along a column the
    solid is a union of intervals between crossings, so each voxel gets the *exact* solid length
    of its column segment divided by h (fractional occupancy: a cumulative sum of ±1 events
    split at the crossing). In voxels the surface crosses, the three sweeps are blended with
@@ -99,7 +100,60 @@ def ball_kernel(R: float, rk: int | None = None, *, subsamples: int = 8) -> np.n
     return (ov + ov.transpose(1, 2, 0) + ov.transpose(2, 0, 1)) / 3.0
 
 
-def _column_events(scene, o: np.ndarray, axis: int, grid: _Grid, *, closed: bool, flip: float):
+#: closed meshes: the column crossings from the compiled lattice rasteriser
+#: (:class:`LatticeColumns`, no BVH and no Open3D) instead of Embree's all-hits rays; open
+#: meshes always use the ray scene (their extension needs closest points)
+COMPILED_COLUMNS = True
+
+
+class LatticeColumns:
+    """The column crossings of a closed mesh on the grid's lattice, without a ray tracer.
+
+    Stands in for the ray scene in :func:`_column_events` (``face_normals`` and
+    :meth:`crossings`): the triangles are binned once per axis on the lattice of the grid's
+    columns (:func:`stelaevis.occlusion._column_kernels.bin_triangles`, at the first brick
+    that sweeps that axis), then each brick's S × S columns are rasterised in float64
+    (:func:`~stelaevis.occlusion._column_kernels.brick_crossings`) and their hits merged by
+    the rules of :func:`stelaevis._core.rays.crossings`.
+    """
+
+    def __init__(self, V: np.ndarray, F: np.ndarray, grid: _Grid):
+        from stelaevis._core.rays import face_normals
+
+        self.V = np.ascontiguousarray(V, dtype=np.float64)
+        self.F = np.ascontiguousarray(F, dtype=np.int64)
+        self.grid = grid
+        self.face_normals = face_normals(self.V, self.F)
+        self._bins: dict[int, tuple] = {}
+
+    def crossings(self, axis: int, k1: int, k2: int, S: int, merge_eps: float = 1e-6):
+        """Crossings of the S × S columns from lattice node (k1, k2) along ``axis``.
+
+        Column i1 S + i2 passes through the lattice node (k1 + i1, k2 + i2) of the axes
+        ((axis + 1) % 3, (axis + 2) % 3) and runs from ``grid.start`` over ``grid.length``
+        along ``axis`` (t in [0, 1]), as the ray columns of :func:`brick_occupancy`.
+        """
+        from stelaevis._core.rays import Crossings
+        from stelaevis.occlusion import _column_kernels as ck
+
+        g = self.grid
+        o1, o2 = (axis + 1) % 3, (axis + 2) % 3
+        b = self._bins.get(axis)
+        if b is None:
+            b = ck.bin_triangles(self.V, self.F, o1, o2, float(g.g0[o1]), float(g.g0[o2]),
+                                 float(g.h), ck.CELL)
+            self._bins[axis] = b
+        lo, hi, nc1, nc2, cstart, tri = b
+        splits, ray, t, faces, sign = ck.brick_crossings(
+            self.V, self.F, self.face_normals, axis, o1, o2, float(g.g0[o1]),
+            float(g.g0[o2]), float(g.h), float(g.start[axis]), float(g.length[axis]),
+            int(k1), int(k2), int(S), lo, hi, nc1, nc2, cstart, tri, ck.CELL, ck.EDGE_EPS,
+            float(merge_eps))
+        return Crossings(splits, ray, t, faces, sign)
+
+
+def _column_events(scene, o: np.ndarray, axis: int, grid: _Grid, *, closed: bool, flip: float,
+                   nodes: tuple[int, int] | None = None):
     """Occupancy events along columns parallel to ``axis`` starting at ``o`` (n, 3).
 
     Returns ``(cstart, u, e, w, s0, known)``: the events grouped by column (column c holds
@@ -109,12 +163,15 @@ def _column_events(scene, o: np.ndarray, axis: int, grid: _Grid, *, closed: bool
     events); per column the state ``s0`` before every crossing (1 = solid) and whether the
     column's states are known at all (an open mesh says nothing along a column it never crosses).
     """
-    from stelaevis._core.rays import crossings
-
     n = len(o)
-    d = np.zeros((n, 3))
-    d[:, axis] = grid.length[axis]
-    cr = crossings(scene, o, d, tmax=1.0)
+    if isinstance(scene, LatticeColumns):
+        cr = scene.crossings(axis, nodes[0], nodes[1], grid.S)
+    else:
+        from stelaevis._core.rays import crossings
+
+        d = np.zeros((n, 3))
+        d[:, axis] = grid.length[axis]
+        cr = crossings(scene, o, d, tmax=1.0)
     sig = cr.sign.astype(np.int64) * int(flip)
     keep = sig != 0
     ray = cr.ray_ids[keep]
@@ -390,7 +447,8 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
             o[:, o1] = A.ravel()
             o[:, o2] = Bm.ravel()
             o[:, a] = grid.start[a]
-            ev = _column_events(scene, o, a, grid, closed=closed, flip=flip)
+            ev = _column_events(scene, o, a, grid, closed=closed, flip=flip,
+                                nodes=(int(corner[o1]), int(corner[o2])))
             if cache is not None:
                 if len(cache) >= _CACHE_SIZE:
                     cache.pop(next(k for k in cache if k != "scratch"))
@@ -500,6 +558,14 @@ def load_kernels() -> None:
     A = np.zeros((4, 4, 4), dtype=np.float32)
     ek.tricubic(A, np.ones((1, 3)), np.zeros(1))
     ek.tricubic_serial(A, np.ones((1, 3)), np.zeros(1))
+    if COMPILED_COLUMNS:
+        from stelaevis.occlusion import _column_kernels as ck
+
+        V = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+        Ft = np.array([[0, 1, 2]])
+        b = ck.bin_triangles(V, Ft, 0, 1, 0.0, 0.0, 1.0, ck.CELL)
+        ck.brick_crossings(V, Ft, np.array([[0.0, 0.0, 1.0]]), 2, 0, 1, 0.0, 0.0, 1.0, -1.0,
+                           2.0, 0, 0, 2, *b, ck.CELL, ck.EDGE_EPS, 1e-6)
 
 
 def _tiling(ivox: np.ndarray, rk: int, tile: int | None) -> tuple[int, np.ndarray]:
@@ -664,7 +730,9 @@ def exact_volumetric_obscurance(
         ``progress(fraction, message) -> bool | None``; returning False cancels.
     scene : stelaevis._core.rays.RayScene, optional
         An Embree scene already built on (V, F) (a mesh context's ``ray_scene``: shared with
-        the ray methods, built once per mesh); default: one built here.
+        the ray methods, built once per mesh); default: on a closed mesh none (with
+        :data:`COMPILED_COLUMNS`, the column crossings are rasterised on the lattice,
+        :class:`LatticeColumns`: no BVH), else the context's or one built here.
     pseudo : (vertex normals, opposite faces), optional
         Open meshes: the angle-weighted vertex normals and the face across each edge of
         :func:`stelaevis.occlusion._inside.pseudo_normals` (a tracer's, shared with the
@@ -805,7 +873,10 @@ def exact_volumetric_obscurance(
     del Kp
 
     if scene is None:
-        scene = context.ray_scene if context is not None else RayScene(V, F)
+        if not is_open and COMPILED_COLUMNS:
+            scene = LatticeColumns(V, F, grid)      # no BVH: a closed mesh needs no tracer
+        else:
+            scene = context.ray_scene if context is not None else RayScene(V, F)
     ext = None
     if is_open and has_border and close_holes:
         be = context.boundary_edges if context is not None else edges[ecount == 1]
