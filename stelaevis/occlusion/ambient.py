@@ -1521,7 +1521,9 @@ def ambient_occlusion(
                                         on_kernel=None if gate is None else gate.set)[0]
             pos += span
             prog.advance(1)
-        if "vertex" in kinds.values():
+        # the exact VO uses the vertex normals only on an open mesh (its orientation)
+        if any(k == "vertex" and not (m == "vo_exact" and ctx.is_closed)
+               for m, k in kinds.items()):
             frames["vertex"] = ctx.vertex_normals
         if prime is not None:
             _prime_rest(ctx, r, kernels)    # what the worker has not started yet, here
