@@ -103,9 +103,17 @@ def test_crossings_match_embree(name):
     assert total > 1000
 
 
-@pytest.mark.parametrize("name", ["sphere", "box", "carved_block"])
+def _bench_block(vertices):
+    """The closed object of ``bench/occlusion.py`` (``objects_pair``), at ``vertices``."""
+    nx = int(np.sqrt(vertices / 0.75))
+    return synthetic.carved_block((nx * 0.5, 0.75 * nx * 0.5), 0.5, 60.0, groove_width=3.0,
+                                  seed=3), 10.0
+
+
+@pytest.mark.parametrize("name", ["sphere", "box", "carved_block",
+                                  pytest.param("bench_block", marks=pytest.mark.slow)])
 def test_occupancy_and_vo_match_embree(name):
-    m, r = _meshes()[name]
+    m, r = _bench_block(100_000) if name == "bench_block" else _meshes()[name]
     V, F = triangles(m)
     a = exact_volumetric_obscurance(V, F, r)
     b = exact_volumetric_obscurance(V, F, r, scene=RayScene(V, F))
