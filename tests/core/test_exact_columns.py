@@ -175,3 +175,24 @@ def test_closed_exact_vo_builds_no_scene():
     assert context_of(V, F).get("ray_scene") is None
     ref = exact_volumetric_obscurance(V, F, 3.0, scene=RayScene(V, F))["vo"]
     assert np.allclose(out.point_data["vo"], ref, rtol=1e-4)
+
+
+def test_fresh_process_closed_exact_vo_imports_no_open3d():
+    """A fresh process's default VO on a closed mesh never imports Open3D (no ray scene)."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np, stelaevis\n"
+            "from stelaevis import synthetic\n"
+            "out = stelaevis.ambient_occlusion(synthetic.sphere(R=8.0, spacing=0.8), "
+            "method='vo', radius=3.0)\n"
+            "assert np.isfinite(out.point_data['vo']).all()\n"
+            "print('open3d' in sys.modules)\n")
+    env = dict(os.environ)
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip().splitlines()[-1] == "False"
