@@ -182,7 +182,17 @@ def _prime_scene(ctx) -> None:
 
 
 def _needs_priming(ctx, radius, kernels) -> bool:
-    """Whether :func:`_prime` has something to build for these kernels on this context."""
+    """Whether :func:`_prime` has something to build for these kernels on this context.
+
+    Nothing for the exact VO alone on a closed mesh with
+    :data:`stelaevis.occlusion.exact.COMPILED_COLUMNS`: its column crossings need no ray
+    scene (no BVH, no Open3D import).
+    """
+    if set(kernels) == {"vo_exact"} and ctx.is_closed:
+        from stelaevis.occlusion import exact
+
+        if exact.COMPILED_COLUMNS:
+            return False
     if ctx.get("ray_scene") is None:
         return True
     if "vo" in kernels or "vo_positive" in kernels or "vo_negative" in kernels:
@@ -1511,7 +1521,9 @@ def ambient_occlusion(
                                         on_kernel=None if gate is None else gate.set)[0]
             pos += span
             prog.advance(1)
-        if "vertex" in kinds.values():
+        # the exact VO uses the vertex normals only on an open mesh (its orientation)
+        if any(k == "vertex" and not (m == "vo_exact" and ctx.is_closed)
+               for m, k in kinds.items()):
             frames["vertex"] = ctx.vertex_normals
         if prime is not None:
             _prime_rest(ctx, r, kernels)    # what the worker has not started yet, here
