@@ -285,6 +285,22 @@ def edge_lengths(V, E):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True)
+def face_cross(V, a, b, c):  # pragma: no cover
+    """The cross product (b − a) × (c − a) of the points ``V[a], V[b], V[c]``.
+
+    The components as ``np.cross`` forms them (twice the face's area-weighted normal): the one
+    arithmetic of every per-face normal in the compiled kernels, so they agree to the bit.
+    """
+    u0 = V[b, 0] - V[a, 0]
+    u1 = V[b, 1] - V[a, 1]
+    u2 = V[b, 2] - V[a, 2]
+    w0 = V[c, 0] - V[a, 0]
+    w1 = V[c, 1] - V[a, 1]
+    w2 = V[c, 2] - V[a, 2]
+    return u1 * w2 - u2 * w1, u2 * w0 - u0 * w2, u0 * w1 - u1 * w0
+
+
+@njit(cache=True, nogil=True)
 def face_normals(V, F):  # pragma: no cover
     """Unit normals (b − a) × (c − a) of the faces (a, b, c), zero on degenerate faces.
 
@@ -292,16 +308,7 @@ def face_normals(V, F):  # pragma: no cover
     """
     out = np.zeros((F.shape[0], 3))
     for f in range(F.shape[0]):
-        a, b, c = F[f, 0], F[f, 1], F[f, 2]
-        u0 = V[b, 0] - V[a, 0]
-        u1 = V[b, 1] - V[a, 1]
-        u2 = V[b, 2] - V[a, 2]
-        w0 = V[c, 0] - V[a, 0]
-        w1 = V[c, 1] - V[a, 1]
-        w2 = V[c, 2] - V[a, 2]
-        n0 = u1 * w2 - u2 * w1
-        n1 = u2 * w0 - u0 * w2
-        n2 = u0 * w1 - u1 * w0
+        n0, n1, n2 = face_cross(V, F[f, 0], F[f, 1], F[f, 2])
         ln = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
         if ln > 0:
             out[f, 0] = n0 / ln
@@ -322,15 +329,9 @@ def vertex_normal_sums(V, F, n):  # pragma: no cover
     vn = np.zeros((n, 3))
     for k in range(3):
         for f in range(F.shape[0]):
-            a, b, c = F[f, 0], F[f, 1], F[f, 2]
-            u0 = V[b, 0] - V[a, 0]
-            u1 = V[b, 1] - V[a, 1]
-            u2 = V[b, 2] - V[a, 2]
-            w0 = V[c, 0] - V[a, 0]
-            w1 = V[c, 1] - V[a, 1]
-            w2 = V[c, 2] - V[a, 2]
+            n0, n1, n2 = face_cross(V, F[f, 0], F[f, 1], F[f, 2])
             v = F[f, k]
-            vn[v, 0] += u1 * w2 - u2 * w1
-            vn[v, 1] += u2 * w0 - u0 * w2
-            vn[v, 2] += u0 * w1 - u1 * w0
+            vn[v, 0] += n0
+            vn[v, 1] += n1
+            vn[v, 2] += n2
     return vn

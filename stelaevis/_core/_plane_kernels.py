@@ -35,6 +35,8 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from stelaevis._core._mesh_kernels import face_cross
+
 # the same threading-layer preference as the curvature kernels (stelaevis.dor._curvature_kernels:
 # Open3D's old TBB makes numba warn; GNU OpenMP is safe from several threads)
 if "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
@@ -98,15 +100,7 @@ def normals_and_areas(V, F):
     va = np.zeros(n)
     for f in range(F.shape[0]):
         a, b, c = F[f, 0], F[f, 1], F[f, 2]
-        e0 = V[b, 0] - V[a, 0]
-        e1 = V[b, 1] - V[a, 1]
-        e2 = V[b, 2] - V[a, 2]
-        g0 = V[c, 0] - V[a, 0]
-        g1 = V[c, 1] - V[a, 1]
-        g2 = V[c, 2] - V[a, 2]
-        n0 = e1 * g2 - e2 * g1
-        n1 = e2 * g0 - e0 * g2
-        n2 = e0 * g1 - e1 * g0
+        n0, n1, n2 = face_cross(V, a, b, c)
         ar = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2) / 6.0
         for v in (a, b, c):
             vn[v, 0] += n0

@@ -27,6 +27,8 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from stelaevis._core._mesh_kernels import face_cross
+
 # OpenMP first: Open3D (imported by other stelaevis modules) loads a TBB older than numba's
 # TBB layer accepts, and probing it prints a NumbaWarning at the first parallel call; GNU
 # OpenMP is also safe for launches from several threads (the GUI's worker). Set before any
@@ -421,15 +423,7 @@ def face_normal_sums(V, F):
     norms = np.empty(F.shape[0])
     for f in range(F.shape[0]):
         a, b, c = F[f, 0], F[f, 1], F[f, 2]
-        e0 = V[b, 0] - V[a, 0]
-        e1 = V[b, 1] - V[a, 1]
-        e2 = V[b, 2] - V[a, 2]
-        g0 = V[c, 0] - V[a, 0]
-        g1 = V[c, 1] - V[a, 1]
-        g2 = V[c, 2] - V[a, 2]
-        n0 = e1 * g2 - e2 * g1
-        n1 = e2 * g0 - e0 * g2
-        n2 = e0 * g1 - e1 * g0
+        n0, n1, n2 = face_cross(V, a, b, c)
         for v in (a, b, c):
             out[v, 0] += n0
             out[v, 1] += n1
