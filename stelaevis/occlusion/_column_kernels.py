@@ -82,6 +82,38 @@ def bin_triangles(V, F, o1, o2, g1, g2, h, cell):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True)
+def window_triangles(lo, hi, k1, k2, e1, e2, nc1, nc2, cstart, tri, cell):  # pragma: no cover
+    """The triangles whose lattice box meets the window [k1, e1] × [k2, e2], each once.
+
+    The window covers cells of :func:`bin_triangles`; a triangle binned in several of them is
+    taken in the first of its cells inside the window (the cell of (max(lo, k1), max(lo, k2))),
+    in cell order, then in the order of the cell's list.
+    """
+    b1 = max(k1, 0) // cell
+    b2 = max(k2, 0) // cell
+    f1 = min(e1 // cell, nc1 - 1)
+    f2 = min(e2 // cell, nc2 - 1)
+    room = 0
+    for c1 in range(b1, f1 + 1):
+        for c2 in range(b2, f2 + 1):
+            room += cstart[c1 * nc2 + c2 + 1] - cstart[c1 * nc2 + c2]
+    out = np.empty(room, dtype=np.int64)
+    m = 0
+    for c1 in range(b1, f1 + 1):
+        for c2 in range(b2, f2 + 1):
+            q = c1 * nc2 + c2
+            for j in range(cstart[q], cstart[q + 1]):
+                f = tri[j]
+                if max(lo[f, 0], k1) // cell != c1 or max(lo[f, 1], k2) // cell != c2:
+                    continue
+                if (min(hi[f, 0], e1) >= max(lo[f, 0], k1)
+                        and min(hi[f, 1], e2) >= max(lo[f, 1], k2)):
+                    out[m] = f
+                    m += 1
+    return out[:m]
+
+
+@njit(cache=True, nogil=True)
 def brick_crossings(V, F, fn, a, o1, o2, g1, g2, h, start, length, k1, k2, S, lo, hi,
                     nc1, nc2, cstart, tri, cell, eps, merge_eps):  # pragma: no cover
     """Merged crossings of the S × S columns (k1 + i1, k2 + i2) along axis ``a``.
@@ -94,66 +126,48 @@ def brick_crossings(V, F, fn, a, o1, o2, g1, g2, h, start, length, k1, k2, S, lo
     n = S * S
     e1 = k1 + S - 1
     e2 = k2 + S - 1
-    b1 = max(k1, 0) // cell
-    b2 = max(k2, 0) // cell
-    f1 = min(e1 // cell, nc1 - 1)
-    f2 = min(e2 // cell, nc2 - 1)
-    # the candidate triangles, each once: in the first of its cells inside the window
+    cand = window_triangles(lo, hi, k1, k2, e1, e2, nc1, nc2, cstart, tri, cell)
     cap = 0
-    for c1 in range(b1, f1 + 1):
-        for c2 in range(b2, f2 + 1):
-            q = c1 * nc2 + c2
-            for j in range(cstart[q], cstart[q + 1]):
-                f = tri[j]
-                if max(lo[f, 0], k1) // cell != c1 or max(lo[f, 1], k2) // cell != c2:
-                    continue
-                w1 = min(hi[f, 0], e1) - max(lo[f, 0], k1) + 1
-                w2 = min(hi[f, 1], e2) - max(lo[f, 1], k2) + 1
-                if w1 > 0 and w2 > 0:
-                    cap += w1 * w2
+    for f in cand:
+        cap += ((min(hi[f, 0], e1) - max(lo[f, 0], k1) + 1)
+                * (min(hi[f, 1], e2) - max(lo[f, 1], k2) + 1))
     col = np.empty(cap, dtype=np.int64)
     tt = np.empty(cap)
     ff = np.empty(cap, dtype=np.int64)
     m = 0
-    for c1 in range(b1, f1 + 1):
-        for c2 in range(b2, f2 + 1):
-            q = c1 * nc2 + c2
-            for j in range(cstart[q], cstart[q + 1]):
-                f = tri[j]
-                if max(lo[f, 0], k1) // cell != c1 or max(lo[f, 1], k2) // cell != c2:
+    for f in cand:
+        ia = F[f, 0]
+        ib = F[f, 1]
+        ic = F[f, 2]
+        for j1 in range(max(lo[f, 0], k1), min(hi[f, 0], e1) + 1):
+            p1 = g1 + j1 * h
+            a1 = V[ia, o1] - p1
+            b1_ = V[ib, o1] - p1
+            c1_ = V[ic, o1] - p1
+            for j2 in range(max(lo[f, 1], k2), min(hi[f, 1], e2) + 1):
+                p2 = g2 + j2 * h
+                a2 = V[ia, o2] - p2
+                b2_ = V[ib, o2] - p2
+                c2_ = V[ic, o2] - p2
+                wa = b1_ * c2_ - b2_ * c1_     # opposite vertex a
+                wb = c1_ * a2 - c2_ * a1
+                wc = a1 * b2_ - a2 * b1_
+                area = wa + wb + wc
+                if area == 0.0:
                     continue
-                ia = F[f, 0]
-                ib = F[f, 1]
-                ic = F[f, 2]
-                for j1 in range(max(lo[f, 0], k1), min(hi[f, 0], e1) + 1):
-                    p1 = g1 + j1 * h
-                    a1 = V[ia, o1] - p1
-                    b1_ = V[ib, o1] - p1
-                    c1_ = V[ic, o1] - p1
-                    for j2 in range(max(lo[f, 1], k2), min(hi[f, 1], e2) + 1):
-                        p2 = g2 + j2 * h
-                        a2 = V[ia, o2] - p2
-                        b2_ = V[ib, o2] - p2
-                        c2_ = V[ic, o2] - p2
-                        wa = b1_ * c2_ - b2_ * c1_     # opposite vertex a
-                        wb = c1_ * a2 - c2_ * a1
-                        wc = a1 * b2_ - a2 * b1_
-                        area = wa + wb + wc
-                        if area == 0.0:
-                            continue
-                        la = wa / area
-                        lb = wb / area
-                        lc = wc / area
-                        if la < -eps or lb < -eps or lc < -eps:
-                            continue
-                        x = la * V[ia, a] + lb * V[ib, a] + lc * V[ic, a]
-                        t = (x - start) / length
-                        if t < 0.0 or t > 1.0:
-                            continue
-                        col[m] = (j1 - k1) * S + (j2 - k2)
-                        tt[m] = t
-                        ff[m] = f
-                        m += 1
+                la = wa / area
+                lb = wb / area
+                lc = wc / area
+                if la < -eps or lb < -eps or lc < -eps:
+                    continue
+                x = la * V[ia, a] + lb * V[ib, a] + lc * V[ic, a]
+                t = (x - start) / length
+                if t < 0.0 or t > 1.0:
+                    continue
+                col[m] = (j1 - k1) * S + (j2 - k2)
+                tt[m] = t
+                ff[m] = f
+                m += 1
     # group by column, sort each column by t (insertion sort: a few hits per column)
     cnt = np.zeros(n + 1, dtype=np.int64)
     for i in range(m):
