@@ -186,12 +186,14 @@ def _needs_priming(ctx, radius, kernels) -> bool:
 
     Nothing for the exact VO alone on a closed mesh with
     :data:`stelaevis.occlusion.exact.COMPILED_COLUMNS`: its column crossings need no ray
-    scene (no BVH, no Open3D import).
+    scene (no BVH, no Open3D import); nor on an open mesh with
+    :data:`~stelaevis.occlusion.exact.COMPILED_CLOSEST` too (its extension's closest points
+    are compiled as well).
     """
-    if set(kernels) == {"vo_exact"} and ctx.is_closed:
+    if set(kernels) == {"vo_exact"}:
         from stelaevis.occlusion import exact
 
-        if exact.COMPILED_COLUMNS:
+        if exact.COMPILED_COLUMNS and (ctx.is_closed or exact.COMPILED_CLOSEST):
             return False
     if ctx.get("ray_scene") is None:
         return True
@@ -1268,7 +1270,16 @@ def _run_exact_vo(c: _Call, m, normals, progress):
 
     ctx = c.context
     # an open mesh: the pseudo-normals of the surface extension, shared with the tracer's
-    pseudo = None if ctx.is_closed else _base_tracer(ctx)._pseudo_normals()
+    # (without a ray scene, with the compiled closest points: the context's own)
+    pseudo = None
+    if not ctx.is_closed:
+        from stelaevis.occlusion import exact
+
+        if (exact.COMPILED_COLUMNS and exact.COMPILED_CLOSEST
+                and ctx.get("tracer_base") is None):
+            pseudo = ctx.get("pseudo_normals")      # None: the exact VO builds and keeps them
+        else:
+            pseudo = _base_tracer(ctx)._pseudo_normals()
     res = exact_volumetric_obscurance(c.V, c.F, c.r, voxel=None, normals=normals,
                                       progress_bar=c.progress_bar, progress=progress,
                                       context=ctx, pseudo=pseudo)

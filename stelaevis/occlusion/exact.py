@@ -36,6 +36,7 @@ the discretisation of the surface only. Accuracy and speed figures: ``docs/exact
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -101,9 +102,12 @@ def ball_kernel(R: float, rk: int | None = None, *, subsamples: int = 8) -> np.n
 
 
 #: closed meshes: the column crossings from the compiled lattice rasteriser
-#: (:class:`LatticeColumns`, no BVH and no Open3D) instead of Embree's all-hits rays; open
-#: meshes always use the ray scene (their extension needs closest points)
+#: (:class:`LatticeColumns`, no BVH and no Open3D) instead of Embree's all-hits rays
 COMPILED_COLUMNS = True
+#: open meshes too (with :data:`COMPILED_COLUMNS`): the lattice crossings, and the closest
+#: points of the surface extension from the compiled query of
+#: :class:`stelaevis.occlusion._closest_kernels.ClosestPoints` instead of Embree's
+COMPILED_CLOSEST = True
 
 
 class LatticeColumns:
@@ -115,16 +119,31 @@ class LatticeColumns:
     that sweeps that axis), then each brick's S × S columns are rasterised in float64
     (:func:`~stelaevis.occlusion._column_kernels.brick_crossings`) and their hits merged by
     the rules of :func:`stelaevis._core.rays.crossings`.
+
+    On an open mesh it also answers the closest-point queries of the surface extension
+    (:meth:`closest`, from ``closest``: a
+    :class:`~stelaevis.occlusion._closest_kernels.ClosestPoints` of the same mesh, or one
+    built at the first query).
     """
 
-    def __init__(self, V: np.ndarray, F: np.ndarray, grid: _Grid):
+    def __init__(self, V: np.ndarray, F: np.ndarray, grid: _Grid, closest=None):
         from stelaevis._core.rays import face_normals
 
         self.V = np.ascontiguousarray(V, dtype=np.float64)
         self.F = np.ascontiguousarray(F, dtype=np.int64)
         self.grid = grid
-        self.face_normals = face_normals(self.V, self.F)
+        self.face_normals = (closest.face_normals if closest is not None
+                             else face_normals(self.V, self.F))
+        self._closest = closest
         self._bins: dict[int, tuple] = {}
+
+    def closest(self, points: np.ndarray) -> dict[str, np.ndarray]:
+        """Closest surface point, its face and distance (as ``RayScene.closest``), in float64."""
+        if self._closest is None:
+            from stelaevis.occlusion._closest_kernels import ClosestPoints
+
+            self._closest = ClosestPoints(self.V, self.F, self.face_normals)
+        return self._closest.closest(points)
 
     def crossings(self, axis: int, k1: int, k2: int, S: int, merge_eps: float = 1e-6):
         """Crossings of the S × S columns from lattice node (k1, k2) along ``axis``.
@@ -265,12 +284,20 @@ class Extension:
     fn: np.ndarray
     F: np.ndarray
     V: np.ndarray
-    vn: np.ndarray
-    opp: np.ndarray
+    vn: np.ndarray | None
+    opp: np.ndarray | None
     border_vertex: np.ndarray
     tree: object
     reach: float
     flip: float = 1.0
+    pending: object = None      # a future of (vn, opp), still being built by another thread
+
+    def resolve(self) -> None:
+        """Take ``vn`` and ``opp`` from ``pending`` (waiting for it) if they are built there."""
+        if self.pending is not None:
+            vn, opp = self.pending.result()
+            self.vn, self.opp = np.asarray(vn), opp
+            self.pending = None
 
 
 def _open_edge_points(V: np.ndarray, be: np.ndarray, r: float) -> np.ndarray:
@@ -299,6 +326,7 @@ def extension_distance(scene, ext: Extension, q: np.ndarray, tol: float = 1e-4):
     ``beyond`` (bool) marking the points nearest to an open edge or vertex.
     """
     cp = scene.closest(q)
+    ext.resolve()
     c, f = cp["points"], cp["face"]
     tri = ext.V[ext.F[f]]
     # barycentric weights of c on its face
@@ -507,19 +535,81 @@ def _extension(V, F, scene, be, r, h, rk, flip, pseudo) -> Extension:
     from scipy.spatial import cKDTree
 
     fn = np.asarray(scene.face_normals, dtype=np.float64)
+    pending = None
     if pseudo is None:
         from stelaevis.occlusion._inside import pseudo_normals
 
         pseudo = pseudo_normals(V, F, fn)
-    vn, opp = pseudo
+    if isinstance(pseudo, Future):      # built by a worker thread meanwhile
+        pending, vn, opp = pseudo, None, None
+    else:
+        vn, opp = pseudo
+        vn = np.asarray(vn)
     bv = np.zeros(len(V), dtype=bool)
     bv[be.ravel()] = True
     tree = cKDTree(_open_edge_points(V, be, r))
     # a voxel matters to a vertex within the kernel's reach (rk + ½ voxels) plus the tricubic
     # stencil (2 voxels); past an open edge its nearest surface point is on that edge, and no
     # farther from it than the vertex is
-    return Extension(fn=fn, F=F, V=V, vn=np.asarray(vn), opp=opp,
-                     border_vertex=bv, tree=tree, reach=(rk + 2.5) * h, flip=flip)
+    return Extension(fn=fn, F=F, V=V, vn=vn, opp=opp, border_vertex=bv, tree=tree,
+                     reach=(rk + 2.5) * h, flip=flip, pending=pending)
+
+
+def _start_one_offs(V, F, cp, pseudo, context):
+    """Start what an open mesh's first exact VO builds once, on a worker thread.
+
+    The tree of the compiled closest points ``cp`` and, when ``pseudo`` is None, the
+    pseudo-normals (kept in ``context`` as ``"pseudo_normals"``), both compiled and GIL-free,
+    so they run beside the caller's set-up and first bricks. Returns ``(worker, pseudo)``:
+    the executor (None when nothing was started; the caller shuts it down) and the
+    pseudo-normals or their future.
+    """
+    if cp.built and pseudo is not None:
+        return None, pseudo
+    from concurrent.futures import ThreadPoolExecutor
+
+    worker = ThreadPoolExecutor(1, thread_name_prefix="stelaevis-exact")
+    if not cp.built:
+        worker.submit(cp.build)
+    if pseudo is None:
+        fn = cp.face_normals
+
+        def build():
+            from stelaevis.occlusion._inside import pseudo_normals
+
+            return pseudo_normals(V, F, fn)
+
+        pseudo = worker.submit(context.cached, "pseudo_normals", build) if context is not None \
+            else worker.submit(build)
+    return worker, pseudo
+
+
+def _bricks(V, uvw, scene, grid, bricks, order, bstart, B, shift, rk, S, Kf, is_open, flip,
+            close_holes, ext, progress_bar, progress) -> np.ndarray:
+    """The ball integral V_in at every vertex, brick by brick (occupancy, FFT, tricubic)."""
+    from scipy import fft
+
+    from stelaevis.occlusion import _exact_kernels as ek
+
+    cache: dict = {}
+    C = np.empty(len(V))
+    with Progress(len(bricks), "exact VO", progress_bar=progress_bar, progress=progress) as prog:
+        for b in range(len(bricks)):
+            first = bricks[b] * B - shift        # the brick's first core voxel
+            corner = first - 1 - rk
+            occ = brick_occupancy(scene, grid, corner, closed=not is_open, flip=flip,
+                                  cache=cache, fill_unknown=close_holes, extension=ext)
+            conv = fft.irfftn(fft.rfftn(occ, workers=-1, overwrite_x=True) * Kf,
+                              s=(S, S, S), workers=-1, overwrite_x=True)
+            # conv[i] is the ball around the brick's voxel i - rk (global corner + i - rk),
+            # wrap-free from i = 2 rk on
+            vid = order[bstart[b]:bstart[b + 1]]
+            cv = np.empty(len(vid))
+            interp = ek.tricubic if len(vid) > 50_000 else ek.tricubic_serial
+            interp(conv, uvw[vid] - (corner - rk), cv)
+            C[vid] = cv
+            prog.advance(1)
+    return C
 
 
 def _scratch(cache: dict | None, S: int) -> dict:
@@ -566,6 +656,10 @@ def load_kernels() -> None:
         b = ck.bin_triangles(V, Ft, 0, 1, 0.0, 0.0, 1.0, ck.CELL)
         ck.brick_crossings(V, Ft, np.array([[0.0, 0.0, 1.0]]), 2, 0, 1, 0.0, 0.0, 1.0, -1.0,
                            2.0, 0, 0, 2, *b, ck.CELL, ck.EDGE_EPS, 1e-6)
+        if COMPILED_CLOSEST:
+            from stelaevis.occlusion._closest_kernels import ClosestPoints
+
+            ClosestPoints(V, Ft, np.array([[0.0, 0.0, 1.0]])).closest(np.ones((1, 3)))
 
 
 def _tiling(ivox: np.ndarray, rk: int, tile: int | None) -> tuple[int, np.ndarray]:
@@ -787,10 +881,7 @@ def exact_volumetric_obscurance(
     >>> round(float(out["vo"][20 * 41 + 20]), 2)
     1.0
     """
-    from scipy import fft
-
     from stelaevis._core.meshutil import signed_volume, unique_edges
-    from stelaevis._core.rays import RayScene  # noqa: F811 (the run-time import)
 
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
@@ -839,6 +930,30 @@ def exact_volumetric_obscurance(
         if np.sum(agree < 0) > np.sum(agree > 0):
             flip = -1.0
 
+    # an open mesh without a ray scene: the lattice crossings and the compiled closest points
+    # (their tree kept in the mesh context, whatever the radius), the tree and the
+    # pseudo-normals built on a worker thread from here on (GIL-free) while the caller goes on
+    cp = worker = None
+    if scene is None and is_open and COMPILED_COLUMNS and COMPILED_CLOSEST:
+        from stelaevis.occlusion._closest_kernels import ClosestPoints
+
+        cp = (context.cached("closest_points", lambda: ClosestPoints(V, F))
+              if context is not None else ClosestPoints(V, F))
+        if has_border and close_holes:
+            worker, pseudo = _start_one_offs(V, F, cp, pseudo, context)
+    try:
+        return _exact_vo(V, F, r, h, R, rk, tile, context, is_open, has_border, edges, ecount,
+                         flip, scene, cp, pseudo, close_holes, progress_bar, progress)
+    finally:
+        if worker is not None:
+            worker.shutdown(wait=True)
+
+
+def _exact_vo(V, F, r, h, R, rk, tile, context, is_open, has_border, edges, ecount, flip,
+              scene, cp, pseudo, close_holes, progress_bar, progress):
+    """:func:`exact_volumetric_obscurance` once its arguments are checked."""
+    from scipy import fft
+
     lo = V.min(axis=0)
     hi = V.max(axis=0)
     g0 = lo - (rk + 2) * h + _JITTER * h
@@ -863,8 +978,6 @@ def exact_volumetric_obscurance(
     bricks = bidx[order[bstart[:-1]]]
     del bidx, key, ks
 
-    from stelaevis.occlusion import _exact_kernels as ek
-
     K = ball_kernel(R, rk)
     ksum = float(K.sum())
     Kp = np.zeros((S, S, S), dtype=np.float32)
@@ -875,30 +988,18 @@ def exact_volumetric_obscurance(
     if scene is None:
         if not is_open and COMPILED_COLUMNS:
             scene = LatticeColumns(V, F, grid)      # no BVH: a closed mesh needs no tracer
+        elif cp is not None:
+            scene = LatticeColumns(V, F, grid, closest=cp)   # an open mesh, no BVH either
         else:
+            from stelaevis._core.rays import RayScene  # noqa: F811 (the run-time import)
+
             scene = context.ray_scene if context is not None else RayScene(V, F)
     ext = None
     if is_open and has_border and close_holes:
         be = context.boundary_edges if context is not None else edges[ecount == 1]
         ext = _extension(V, F, scene, be, r, h, rk, flip, pseudo)
-    cache: dict = {}
-    C = np.empty(len(V))
-    with Progress(len(bricks), "exact VO", progress_bar=progress_bar, progress=progress) as prog:
-        for b in range(len(bricks)):
-            first = bricks[b] * B - shift        # the brick's first core voxel
-            corner = first - 1 - rk
-            occ = brick_occupancy(scene, grid, corner, closed=not is_open, flip=flip,
-                                  cache=cache, fill_unknown=close_holes, extension=ext)
-            conv = fft.irfftn(fft.rfftn(occ, workers=-1, overwrite_x=True) * Kf,
-                              s=(S, S, S), workers=-1, overwrite_x=True)
-            # conv[i] is the ball around the brick's voxel i - rk (global corner + i - rk),
-            # wrap-free from i = 2 rk on
-            vid = order[bstart[b]:bstart[b + 1]]
-            cv = np.empty(len(vid))
-            interp = ek.tricubic if len(vid) > 50_000 else ek.tricubic_serial
-            interp(conv, uvw[vid] - (corner - rk), cv)
-            C[vid] = cv
-            prog.advance(1)
+    C = _bricks(V, uvw, scene, grid, bricks, order, bstart, B, shift, rk, S, Kf, is_open,
+                flip, close_holes, ext, progress_bar, progress)
 
     C = np.clip(C, 0.0, ksum)
     with np.errstate(divide="ignore", invalid="ignore"):
