@@ -1269,15 +1269,15 @@ def _run_exact_vo(c: _Call, m, normals, progress):
     from stelaevis.occlusion.exact import exact_volumetric_obscurance
 
     ctx = c.context
-    # an open mesh: the pseudo-normals of the surface extension, shared with the tracer's
-    # (without a ray scene, with the compiled closest points: the context's own)
+    # an open mesh: the pseudo-normals of the surface extension; with the compiled closest
+    # points the context's own (None: the exact VO builds and keeps them), the same whether
+    # or not a sampled method has built the tracer's, else shared with the tracer's
     pseudo = None
     if not ctx.is_closed:
         from stelaevis.occlusion import exact
 
-        if (exact.COMPILED_COLUMNS and exact.COMPILED_CLOSEST
-                and ctx.get("tracer_base") is None):
-            pseudo = ctx.get("pseudo_normals")      # None: the exact VO builds and keeps them
+        if exact.COMPILED_COLUMNS and exact.COMPILED_CLOSEST:
+            pseudo = ctx.get("pseudo_normals")
         else:
             pseudo = _base_tracer(ctx)._pseudo_normals()
     res = exact_volumetric_obscurance(c.V, c.F, c.r, voxel=None, normals=normals,

@@ -824,17 +824,22 @@ def exact_volumetric_obscurance(
         ``progress(fraction, message) -> bool | None``; returning False cancels.
     scene : stelaevis._core.rays.RayScene, optional
         An Embree scene already built on (V, F) (a mesh context's ``ray_scene``: shared with
-        the ray methods, built once per mesh); default: on a closed mesh none (with
+        the ray methods, built once per mesh); default: none (with
         :data:`COMPILED_COLUMNS`, the column crossings are rasterised on the lattice,
-        :class:`LatticeColumns`: no BVH), else the context's or one built here.
+        :class:`LatticeColumns`: no BVH; on an open mesh, with :data:`COMPILED_CLOSEST`
+        too, the extension's closest points come from
+        :class:`~stelaevis.occlusion._closest_kernels.ClosestPoints`), else the context's or
+        one built here.
     pseudo : (vertex normals, opposite faces), optional
         Open meshes: the angle-weighted vertex normals and the face across each edge of
-        :func:`stelaevis.occlusion._inside.pseudo_normals` (a tracer's, shared with the
-        sampled methods); default: computed here when the mesh has open edges.
+        :func:`stelaevis.occlusion._inside.pseudo_normals`; default: computed here when the
+        mesh has open edges (on a worker thread, beside the set-up, with the compiled
+        closest points; kept in ``context`` as ``"pseudo_normals"``).
     context : stelaevis._core.context.MeshContext, optional
         The mesh context of (V, F): its ray scene, closedness, signed volume, vertex normals
         and open-border flags (``open_border``: the context's, as :func:`ambient_occlusion`
-        records them) are used instead of computing them again.
+        records them) are used instead of computing them again; the compiled closest
+        points' tree and the pseudo-normals are kept in it.
 
     Returns
     -------
