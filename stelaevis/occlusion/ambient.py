@@ -1532,9 +1532,9 @@ def ambient_occlusion(
                                         on_kernel=None if gate is None else gate.set)[0]
             pos += span
             prog.advance(1)
-        # the exact VO uses the vertex normals only on an open mesh (its orientation)
-        if any(k == "vertex" and not (m == "vo_exact" and ctx.is_closed)
-               for m, k in kinds.items()):
+        # the exact VO needs none: they would only orient an open mesh against the context's
+        # own vertex normals, which always agree with themselves (no flip)
+        if any(k == "vertex" and m != "vo_exact" for m, k in kinds.items()):
             frames["vertex"] = ctx.vertex_normals
         if prime is not None:
             _prime_rest(ctx, r, kernels)    # what the worker has not started yet, here
