@@ -365,6 +365,42 @@ def closest_points(V, Fs, node, box, Q, out_p, out_f, out_uv):  # pragma: no cov
         out_uv[i, 1] = bv
 
 
+@njit(cache=True, nogil=True)
+def near_cells(P, origin, step, n, bound):  # pragma: no cover
+    """Which cells of an n³ lattice have their centre within ``bound`` of a point of ``P``.
+
+    Cell (i, j, k) is centred at ``origin + (i, j, k) · step``; ``P`` (m, 3) are the points
+    (the samples of the open edges). Returns an (n, n, n) bool array: what a k-d tree query
+    of every centre with ``distance_upper_bound=bound`` finds finite, by visiting the cells
+    around each point instead.
+    """
+    out = np.zeros((n, n, n), dtype=np.bool_)
+    b2 = bound * bound
+    for p in range(P.shape[0]):
+        lo = np.empty(3, dtype=np.int64)
+        hi = np.empty(3, dtype=np.int64)
+        empty = False
+        for k in range(3):
+            lo[k] = max(int(np.ceil((P[p, k] - bound - origin[k]) / step)), 0)
+            hi[k] = min(int(np.floor((P[p, k] + bound - origin[k]) / step)), n - 1)
+            if lo[k] > hi[k]:
+                empty = True
+        if empty:
+            continue
+        for i in range(lo[0], hi[0] + 1):
+            dx = origin[0] + i * step - P[p, 0]
+            for j in range(lo[1], hi[1] + 1):
+                dy = origin[1] + j * step - P[p, 1]
+                dxy = dx * dx + dy * dy
+                if dxy >= b2:
+                    continue
+                for k in range(lo[2], hi[2] + 1):
+                    dz = origin[2] + k * step - P[p, 2]
+                    if dxy + dz * dz < b2:
+                        out[i, j, k] = True
+    return out
+
+
 class ClosestPoints:
     """Closest points on a triangle mesh (V, F in mm), in float64, without Embree.
 

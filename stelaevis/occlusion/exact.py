@@ -275,7 +275,7 @@ class Extension:
     ``fn`` (M, 3) unit face normals (the scene's), ``F`` the faces, ``vn`` (N, 3) unit
     angle-weighted vertex normals and ``opp`` (M, 3) the face across the edge opposite each
     corner (-1 on an open edge), as :func:`stelaevis.occlusion._inside.pseudo_normals` gives
-    them; ``border_vertex`` (N,) bool: the vertices of the open edges; ``tree``: a k-d tree of
+    them; ``border_vertex`` (N,) bool: the vertices of the open edges; ``points`` (P, 3):
     points along the open edges (every quarter edge or r/40), ``reach`` (mm): the distance from
     an open edge within which a voxel can matter (r plus the kernel's and the stencil's
     margin); ``flip`` the orientation (-1: faces point inwards).
@@ -287,7 +287,7 @@ class Extension:
     vn: np.ndarray | None
     opp: np.ndarray | None
     border_vertex: np.ndarray
-    tree: object
+    points: np.ndarray
     reach: float
     flip: float = 1.0
     pending: object = None      # a future of (vn, opp), still being built by another thread
@@ -378,12 +378,15 @@ def _extension_field(scene, grid: _Grid, corner: np.ndarray, unknown: np.ndarray
     # cells within reach of an open edge: centre closer than reach + half the cell's diagonal
     half = 0.5 * np.sqrt(3.0) * stride * grid.h
     mid = grid.g0 + (corner + 0.5 * (S - 1)) * grid.h
-    if np.isfinite(ext.tree.query(mid, distance_upper_bound=ext.reach + 0.5 * np.sqrt(3.0)
-                                  * (n * stride) * grid.h)[0]):
-        cc = np.argwhere(np.ones((n, n, n), dtype=bool))
-        centre = grid.g0 + (corner + cc * stride + 0.5 * (stride - 1)) * grid.h
-        d, _ = ext.tree.query(centre, distance_upper_bound=ext.reach + half, workers=-1)
-        cells |= np.isfinite(d).reshape(n, n, n)
+    P = ext.points
+    d2 = np.einsum("ij,ij->i", P - mid, P - mid)
+    near = d2 < (ext.reach + 0.5 * np.sqrt(3.0) * (n * stride) * grid.h) ** 2
+    if near.any():
+        from stelaevis.occlusion._closest_kernels import near_cells
+
+        origin = grid.g0 + (corner + 0.5 * (stride - 1)) * grid.h
+        cells |= near_cells(np.ascontiguousarray(P[near]), origin, float(stride * grid.h), n,
+                            float(ext.reach + half))
     if not cells.any():
         return None
     # the box of queried cells, and its lattice nodes (the 8 corners of every such cell)
@@ -532,8 +535,6 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
 
 def _extension(V, F, scene, be, r, h, rk, flip, pseudo) -> Extension:
     """The :class:`Extension` of an open mesh with open edges ``be``."""
-    from scipy.spatial import cKDTree
-
     fn = np.asarray(scene.face_normals, dtype=np.float64)
     pending = None
     if pseudo is None:
@@ -547,11 +548,11 @@ def _extension(V, F, scene, be, r, h, rk, flip, pseudo) -> Extension:
         vn = np.asarray(vn)
     bv = np.zeros(len(V), dtype=bool)
     bv[be.ravel()] = True
-    tree = cKDTree(_open_edge_points(V, be, r))
+    points = _open_edge_points(V, be, r)
     # a voxel matters to a vertex within the kernel's reach (rk + ½ voxels) plus the tricubic
     # stencil (2 voxels); past an open edge its nearest surface point is on that edge, and no
     # farther from it than the vertex is
-    return Extension(fn=fn, F=F, V=V, vn=vn, opp=opp, border_vertex=bv, tree=tree,
+    return Extension(fn=fn, F=F, V=V, vn=vn, opp=opp, border_vertex=bv, points=points,
                      reach=(rk + 2.5) * h, flip=flip, pending=pending)
 
 
@@ -659,7 +660,10 @@ def load_kernels() -> None:
         if COMPILED_CLOSEST:
             from stelaevis.occlusion._closest_kernels import ClosestPoints
 
+            from stelaevis.occlusion._closest_kernels import near_cells
+
             ClosestPoints(V, Ft, np.array([[0.0, 0.0, 1.0]])).closest(np.ones((1, 3)))
+            near_cells(V, np.zeros(3), 1.0, 2, 1.0)
 
 
 def _tiling(ivox: np.ndarray, rk: int, tile: int | None) -> tuple[int, np.ndarray]:

@@ -51,6 +51,24 @@ def _brute(V, F, q):
     return best
 
 
+def test_near_cells_match_a_kd_tree():
+    """The lattice cells near the open-edge points (the extension's queried cells): the same
+    as a k-d tree's bounded query of every cell centre."""
+    from scipy.spatial import cKDTree
+
+    from stelaevis.occlusion._closest_kernels import near_cells
+
+    rng = np.random.default_rng(5)
+    P = rng.uniform(-5, 25, size=(300, 3))
+    origin, step, n, bound = np.array([0.3, -0.2, 0.1]), 0.8, 24, 2.7
+    got = near_cells(P, origin, step, n, bound)
+    c = origin + np.argwhere(np.ones((n, n, n), dtype=bool)) * step
+    d, _ = cKDTree(P).query(c, distance_upper_bound=bound)
+    ref = np.isfinite(d).reshape(n, n, n)
+    assert 0 < ref.mean() < 1
+    np.testing.assert_array_equal(got, ref)
+
+
 def _plane_with_holes(n=41, spacing=1.0):
     g = (np.arange(n) - (n - 1) / 2) * spacing
     X, Y = np.meshgrid(g, g)
@@ -151,20 +169,38 @@ def test_degenerate_and_tiny_meshes():
                        atol=1e-12)
 
 
-def _open_meshes():
-    block = _open_block()
-    sheet = _plane_with_holes(81, 0.5)
-    return {"open_block": (triangles(block), 4.0), "holed_sheet": (sheet, 3.0)}
+def _bench_open(vertices):
+    """The open object of ``bench/occlusion.py`` (``objects_pair``: the carved block's open
+    scan, five holes, cut sides, no back), at ``vertices``."""
+    sp = 0.5
+    nx = int(np.sqrt(vertices / 0.75))
+    closed = synthetic.carved_block((nx * sp, 0.75 * nx * sp), sp, 60.0, groove_width=3.0,
+                                    seed=3)
+    P = np.asarray(closed.points)
+    lo, hi = P[:, :2].min(axis=0), P[:, :2].max(axis=0)
+    rng = np.random.default_rng(4)
+    holes = lo + (hi - lo) * rng.uniform(0.15, 0.85, size=(5, 2))
+    return triangles(synthetic.open_scan(closed, holes=holes,
+                                         hole_radius=rng.uniform(8, 15, 5), cut=30.0))
 
 
-@pytest.mark.parametrize("name", ["open_block", "holed_sheet"])
+def _open_meshes(name):
+    if name == "bench_open":
+        return _bench_open(100_000), 10.0
+    if name == "open_block":
+        return triangles(_open_block()), 4.0
+    return _plane_with_holes(81, 0.5), 3.0
+
+
+@pytest.mark.parametrize("name", ["open_block", "holed_sheet",
+                                  pytest.param("bench_open", marks=pytest.mark.slow)])
 def test_open_exact_vo_compiled_closest_matches_embree(name, monkeypatch):
     """The open exact VO with the lattice crossings and the compiled closest points against
     the Embree path (COMPILED_CLOSEST off): the same VO within the float32 error of Embree's
     crossings (tests/core/test_exact_columns.py: tol_f = 3 δu / R + 3e-6) and of its closest
     points (each moves ψ by at most δ, so each extension voxel's occupancy by δ / h, and the
     ball's solid fraction by at most δ / h)."""
-    (V, F), r = _open_meshes()[name]
+    (V, F), r = _open_meshes(name)
     a = exact_volumetric_obscurance(V, F, r)
     monkeypatch.setattr(exact, "COMPILED_CLOSEST", False)
     b = exact_volumetric_obscurance(V, F, r)
