@@ -401,6 +401,101 @@ def near_cells(P, origin, step, n, bound):  # pragma: no cover
     return out
 
 
+@njit(cache=True, nogil=True)
+def vertex_corners(F, n):  # pragma: no cover
+    """The corners at each vertex: ``(start, corner)``, corner 3 f + k in face order (CSR).
+
+    The corners of vertex v are ``corner[start[v]:start[v + 1]]``, by increasing face and
+    corner, the order in which :func:`stelaevis._core._mesh_kernels.angle_weighted_normals`
+    sums them.
+    """
+    m = F.shape[0]
+    start = np.zeros(n + 1, dtype=np.int64)
+    for f in range(m):
+        for k in range(3):
+            start[F[f, k] + 1] += 1
+    for v in range(n):
+        start[v + 1] += start[v]
+    pos = start[:-1].copy()
+    corner = np.empty(3 * m, dtype=np.int64)
+    for f in range(m):
+        for k in range(3):
+            v = F[f, k]
+            corner[pos[v]] = 3 * f + k
+            pos[v] += 1
+    return start, corner
+
+
+@njit(cache=True, nogil=True)
+def angle_normals_at(V, F, fn, start, corner, vids):  # pragma: no cover
+    """The unit angle-weighted normals (float32) of the vertices ``vids`` only.
+
+    The same sums in the same order as :func:`stelaevis._core._mesh_kernels.
+    angle_weighted_normals` (its corners by increasing face and corner), so the same numbers.
+    """
+    out = np.empty((vids.shape[0], 3), dtype=np.float32)
+    for i in range(vids.shape[0]):
+        p = vids[i]
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for j in range(start[p], start[p + 1]):
+            f = corner[j] // 3
+            k = corner[j] % 3
+            q = F[f, (k + 1) % 3]
+            s = F[f, (k + 2) % 3]
+            e0 = V[q, 0] - V[p, 0]
+            e1 = V[q, 1] - V[p, 1]
+            e2 = V[q, 2] - V[p, 2]
+            g0 = V[p, 0] - V[s, 0]
+            g1 = V[p, 1] - V[s, 1]
+            g2 = V[p, 2] - V[s, 2]
+            la = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+            lb = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+            c = -(e0 * g0 + e1 * g1 + e2 * g2) / max(la * lb, 1e-300)
+            w = np.arccos(min(max(c, -1.0), 1.0))
+            s0 += w * fn[f, 0]
+            s1 += w * fn[f, 1]
+            s2 += w * fn[f, 2]
+        ln = max(np.sqrt(s0 ** 2 + s1 ** 2 + s2 ** 2), 1e-300)
+        out[i, 0] = s0 / ln
+        out[i, 1] = s1 / ln
+        out[i, 2] = s2 / ln
+    return out
+
+
+@njit(cache=True, nogil=True)
+def opposite_at(F, start, corner, fs, ks):  # pragma: no cover
+    """The face across the edge opposite corner ``ks[i]`` of face ``fs[i]``, −1 if none.
+
+    As :func:`stelaevis._core._mesh_kernels.opposite_faces`: −1 on an open or non-manifold
+    edge (only an edge of exactly two half-edges pairs them). The half-edges of edge {a, b}
+    all lie in the faces at a, so only those are looked at.
+    """
+    out = np.empty(fs.shape[0], dtype=np.int64)
+    for i in range(fs.shape[0]):
+        f = fs[i]
+        a = F[f, (ks[i] + 1) % 3]
+        b = F[f, (ks[i] + 2) % 3]
+        count = 0
+        other = -1
+        last = -1
+        for j in range(start[a], start[a + 1]):
+            g = corner[j] // 3
+            if g == last:                           # a face at a by two corners: once
+                continue
+            last = g
+            for t in range(3):
+                x = F[g, t]
+                y = F[g, (t + 1) % 3]
+                if (x == a and y == b) or (x == b and y == a):
+                    count += 1
+                    if not (g == f and t == (ks[i] + 1) % 3):
+                        other = g
+        out[i] = other if count == 2 else -1
+    return out
+
+
 class ClosestPoints:
     """Closest points on a triangle mesh (V, F in mm), in float64, without Embree.
 
@@ -434,12 +529,40 @@ class ClosestPoints:
             threads = os.cpu_count() or 1
         self.threads = max(int(threads), 1)
         self._tree = None
+        self._corners = None
         self._lock = threading.Lock()
+        self._corners_lock = threading.Lock()
 
     @property
     def built(self) -> bool:
         """Whether the tree is built."""
         return self._tree is not None
+
+    def corners(self):
+        """The corners at each vertex (:func:`vertex_corners`), built once."""
+        with self._corners_lock:
+            if self._corners is None:
+                self._corners = vertex_corners(self.F, len(self.V))
+        return self._corners
+
+    def vertex_normals(self, vids: np.ndarray) -> np.ndarray:
+        """Unit angle-weighted normals (float32) of the vertices ``vids``.
+
+        As :func:`stelaevis.occlusion._inside.pseudo_normals` gives them (compiled path).
+        """
+        start, corner = self.corners()
+        return angle_normals_at(self.V, self.F, np.ascontiguousarray(self.face_normals,
+                                                                      dtype=np.float64),
+                                start, corner, np.ascontiguousarray(vids, dtype=np.int64))
+
+    def opposite(self, f: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """The face across the edge opposite corner ``k`` of face ``f`` (−1: none).
+
+        As :func:`stelaevis.occlusion._inside.pseudo_normals` gives it.
+        """
+        start, corner = self.corners()
+        return opposite_at(self.F, start, corner, np.ascontiguousarray(f, dtype=np.int64),
+                           np.ascontiguousarray(k, dtype=np.int64))
 
     def build(self):
         """Build the tree now (once; a second thread asking meanwhile waits for it)."""

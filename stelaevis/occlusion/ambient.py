@@ -1269,16 +1269,14 @@ def _run_exact_vo(c: _Call, m, normals, progress):
     from stelaevis.occlusion.exact import exact_volumetric_obscurance
 
     ctx = c.context
-    # an open mesh: the pseudo-normals of the surface extension; with the compiled closest
-    # points the context's own (None: the exact VO builds and keeps them), the same whether
-    # or not a sampled method has built the tracer's, else shared with the tracer's
+    # an open mesh: the pseudo-normals of the surface extension, shared with the tracer's;
+    # none with the compiled closest points (they give them where they are needed, the same
+    # whether or not a sampled method has built the tracer's)
     pseudo = None
     if not ctx.is_closed:
         from stelaevis.occlusion import exact
 
-        if exact.COMPILED_COLUMNS and exact.COMPILED_CLOSEST:
-            pseudo = ctx.get("pseudo_normals")
-        else:
+        if not (exact.COMPILED_COLUMNS and exact.COMPILED_CLOSEST):
             pseudo = _base_tracer(ctx)._pseudo_normals()
     res = exact_volumetric_obscurance(c.V, c.F, c.r, voxel=None, normals=normals,
                                       progress_bar=c.progress_bar, progress=progress,

@@ -36,7 +36,6 @@ the discretisation of the surface only. Accuracy and speed figures: ``docs/exact
 from __future__ import annotations
 
 from collections.abc import Callable
-from concurrent.futures import Future
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -275,8 +274,11 @@ class Extension:
     ``fn`` (M, 3) unit face normals (the scene's), ``F`` the faces, ``vn`` (N, 3) unit
     angle-weighted vertex normals and ``opp`` (M, 3) the face across the edge opposite each
     corner (-1 on an open edge), as :func:`stelaevis.occlusion._inside.pseudo_normals` gives
-    them; ``border_vertex`` (N,) bool: the vertices of the open edges; ``points`` (P, 3):
-    points along the open edges (every quarter edge or r/40), ``reach`` (mm): the distance from
+    them (or None, and ``lookup``, a
+    :class:`~stelaevis.occlusion._closest_kernels.ClosestPoints`, computes them for the
+    vertices and faces asked only: the same numbers); ``border_vertex`` (N,) bool: the
+    vertices of the open edges; ``points`` (P, 3): points along the open edges (every
+    quarter edge or r/40), ``reach`` (mm): the distance from
     an open edge within which a voxel can matter (r plus the kernel's and the stencil's
     margin); ``flip`` the orientation (-1: faces point inwards).
     """
@@ -290,14 +292,15 @@ class Extension:
     points: np.ndarray
     reach: float
     flip: float = 1.0
-    pending: object = None      # a future of (vn, opp), still being built by another thread
+    lookup: object = None       # without vn and opp: who gives them where they are needed
 
-    def resolve(self) -> None:
-        """Take ``vn`` and ``opp`` from ``pending`` (waiting for it) if they are built there."""
-        if self.pending is not None:
-            vn, opp = self.pending.result()
-            self.vn, self.opp = np.asarray(vn), opp
-            self.pending = None
+    def vertex_normals(self, vids: np.ndarray) -> np.ndarray:
+        """The unit angle-weighted normals of the vertices ``vids``."""
+        return self.vn[vids] if self.vn is not None else self.lookup.vertex_normals(vids)
+
+    def opposite(self, f: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """The face across the edge opposite corner ``k`` of face ``f`` (-1: none)."""
+        return self.opp[f, k] if self.opp is not None else self.lookup.opposite(f, k)
 
 
 def _open_edge_points(V: np.ndarray, be: np.ndarray, r: float) -> np.ndarray:
@@ -326,7 +329,6 @@ def extension_distance(scene, ext: Extension, q: np.ndarray, tol: float = 1e-4):
     ``beyond`` (bool) marking the points nearest to an open edge or vertex.
     """
     cp = scene.closest(q)
-    ext.resolve()
     c, f = cp["points"], cp["face"]
     tri = ext.V[ext.F[f]]
     # barycentric weights of c on its face
@@ -344,14 +346,15 @@ def extension_distance(scene, ext: Extension, q: np.ndarray, tol: float = 1e-4):
     beyond = np.zeros(len(q), dtype=bool)
     k = np.argmin(w, axis=1)
     on_edge = np.take_along_axis(w, k[:, None], 1)[:, 0] < tol
-    g = np.where(on_edge, ext.opp[f, k], 0)
+    g = np.zeros(len(q), dtype=np.int64)
+    g[on_edge] = ext.opposite(f[on_edge], k[on_edge])
     inner_edge = on_edge & (g >= 0)
     n[inner_edge] += ext.fn[g[inner_edge]]
     beyond |= on_edge & (g < 0)
     kv = np.argmax(w, axis=1)
     at_vertex = np.take_along_axis(w, kv[:, None], 1)[:, 0] > 1.0 - tol
     vid = ext.F[f, kv]
-    n[at_vertex] = ext.vn[vid[at_vertex]]
+    n[at_vertex] = ext.vertex_normals(vid[at_vertex])
     beyond[at_vertex] = ext.border_vertex[vid[at_vertex]]
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
     return np.einsum("ij,ij->i", q - c, n) * ext.flip, beyond
@@ -536,16 +539,17 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
 def _extension(V, F, scene, be, r, h, rk, flip, pseudo) -> Extension:
     """The :class:`Extension` of an open mesh with open edges ``be``."""
     fn = np.asarray(scene.face_normals, dtype=np.float64)
-    pending = None
-    if pseudo is None:
+    lookup = getattr(scene, "_closest", None)
+    if pseudo is None and lookup is None:
         from stelaevis.occlusion._inside import pseudo_normals
 
         pseudo = pseudo_normals(V, F, fn)
-    if isinstance(pseudo, Future):      # built by a worker thread meanwhile
-        pending, vn, opp = pseudo, None, None
+    if pseudo is None:      # the compiled closest points give them where they are needed
+        vn = opp = None
     else:
         vn, opp = pseudo
         vn = np.asarray(vn)
+        lookup = None
     bv = np.zeros(len(V), dtype=bool)
     bv[be.ravel()] = True
     points = _open_edge_points(V, be, r)
@@ -553,36 +557,25 @@ def _extension(V, F, scene, be, r, h, rk, flip, pseudo) -> Extension:
     # stencil (2 voxels); past an open edge its nearest surface point is on that edge, and no
     # farther from it than the vertex is
     return Extension(fn=fn, F=F, V=V, vn=vn, opp=opp, border_vertex=bv, points=points,
-                     reach=(rk + 2.5) * h, flip=flip, pending=pending)
+                     reach=(rk + 2.5) * h, flip=flip, lookup=lookup)
 
 
-def _start_one_offs(V, F, cp, pseudo, context):
+def _start_one_offs(cp):
     """Start what an open mesh's first exact VO builds once, on a worker thread.
 
-    The tree of the compiled closest points ``cp`` and, when ``pseudo`` is None, the
-    pseudo-normals (kept in ``context`` as ``"pseudo_normals"``), both compiled and GIL-free,
-    so they run beside the caller's set-up and first bricks. Returns ``(worker, pseudo)``:
-    the executor (None when nothing was started; the caller shuts it down) and the
-    pseudo-normals or their future.
+    The tree of the compiled closest points ``cp`` and the corners at each vertex (for the
+    pseudo-normals where they are needed), both compiled and GIL-free, so they are built
+    beside the caller's set-up and first bricks. Returns the executor (None when both are
+    built already; the caller shuts it down).
     """
-    if cp.built and pseudo is not None:
-        return None, pseudo
+    if cp.built and cp._corners is not None:
+        return None
     from concurrent.futures import ThreadPoolExecutor
 
     worker = ThreadPoolExecutor(1, thread_name_prefix="stelaevis-exact")
-    if not cp.built:
-        worker.submit(cp.build)
-    if pseudo is None:
-        fn = cp.face_normals
-
-        def build():
-            from stelaevis.occlusion._inside import pseudo_normals
-
-            return pseudo_normals(V, F, fn)
-
-        pseudo = worker.submit(context.cached, "pseudo_normals", build) if context is not None \
-            else worker.submit(build)
-    return worker, pseudo
+    worker.submit(cp.build)
+    worker.submit(cp.corners)
+    return worker
 
 
 def _bricks(V, uvw, scene, grid, bricks, order, bstart, B, shift, rk, S, Kf, is_open, flip,
@@ -658,12 +651,13 @@ def load_kernels() -> None:
         ck.brick_crossings(V, Ft, np.array([[0.0, 0.0, 1.0]]), 2, 0, 1, 0.0, 0.0, 1.0, -1.0,
                            2.0, 0, 0, 2, *b, ck.CELL, ck.EDGE_EPS, 1e-6)
         if COMPILED_CLOSEST:
-            from stelaevis.occlusion._closest_kernels import ClosestPoints
+            from stelaevis.occlusion import _closest_kernels as cl
 
-            from stelaevis.occlusion._closest_kernels import near_cells
-
-            ClosestPoints(V, Ft, np.array([[0.0, 0.0, 1.0]])).closest(np.ones((1, 3)))
-            near_cells(V, np.zeros(3), 1.0, 2, 1.0)
+            cp = cl.ClosestPoints(V, Ft, np.array([[0.0, 0.0, 1.0]]))
+            cp.closest(np.ones((1, 3)))
+            cp.vertex_normals(np.zeros(1, dtype=np.int64))
+            cp.opposite(np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64))
+            cl.near_cells(V, np.zeros(3), 1.0, 2, 1.0)
 
 
 def _tiling(ivox: np.ndarray, rk: int, tile: int | None) -> tuple[int, np.ndarray]:
@@ -949,7 +943,7 @@ def exact_volumetric_obscurance(
         cp = (context.cached("closest_points", lambda: ClosestPoints(V, F))
               if context is not None else ClosestPoints(V, F))
         if has_border and close_holes:
-            worker, pseudo = _start_one_offs(V, F, cp, pseudo, context)
+            worker = _start_one_offs(cp)
     try:
         return _exact_vo(V, F, r, h, R, rk, tile, context, is_open, has_border, edges, ecount,
                          flip, scene, cp, pseudo, close_holes, progress_bar, progress)

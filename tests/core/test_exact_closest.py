@@ -51,6 +51,37 @@ def _brute(V, F, q):
     return best
 
 
+@pytest.mark.parametrize("name", ["sphere", "holed_sheet", "open_block", "non_manifold"])
+def test_pseudo_normals_where_needed_equal_the_whole_pass(name):
+    """The vertex normals and opposite faces that ``ClosestPoints`` computes for the vertices
+    and faces asked only: the same numbers as the whole-mesh kernels of ``pseudo_normals``
+    (the same sums in the same order; -1 on open and non-manifold edges)."""
+    from stelaevis._core import _mesh_kernels as mk
+    from stelaevis._core.rays import face_normals
+
+    if name == "non_manifold":
+        V, F = _plane_with_holes(9, 1.0)
+        # a fin on an inner edge (three faces), a face repeating a vertex, a lone face
+        V = np.vstack([V, [[0.3, 0.2, 2.0], [30.0, 30.0, 0.0], [31.0, 30.0, 0.0]]])
+        e = F[10, :2]
+        F = np.vstack([F, [e[0], e[1], len(V) - 3], [F[20, 0], F[20, 0], F[20, 1]],
+                       [len(V) - 2, len(V) - 1, F[0, 0]]])
+    else:
+        V, F = _meshes()[name]
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    fn = face_normals(V, F)
+    vn = mk.angle_weighted_normals(V, F, fn)
+    opp = mk.opposite_faces(F, len(V))
+    cp = ClosestPoints(V, F, fn)
+    vids = np.arange(len(V))
+    np.testing.assert_array_equal(cp.vertex_normals(vids), vn)
+    f = np.repeat(np.arange(len(F)), 3)
+    k = np.tile(np.arange(3), len(F))
+    np.testing.assert_array_equal(cp.opposite(f, k), opp[f, k])
+    assert (opp >= 0).any() and (opp == -1).any() == (name != "sphere")
+
+
 def test_near_cells_match_a_kd_tree():
     """The lattice cells near the open-edge points (the extension's queried cells): the same
     as a k-d tree's bounded query of every cell centre."""
