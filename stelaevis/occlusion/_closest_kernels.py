@@ -511,7 +511,8 @@ class ClosestPoints:
     face_normals : (M, 3) float array, optional
         Unit face normals (computed if not given).
     threads : int, optional
-        Threads for large queries (default: the CPU count).
+        Threads for large queries (default: ``STELAEVIS_THREADS`` if set, else the CPU
+        count).
     """
 
     def __init__(self, V: np.ndarray, F: np.ndarray, face_normals: np.ndarray | None = None,
@@ -523,10 +524,12 @@ class ClosestPoints:
         if len(self.F) == 0:
             raise ValueError("closest points need at least one triangle")
         self.face_normals = _fn(self.V, self.F) if face_normals is None else face_normals
-        if threads is None:
+        if threads is None:         # STELAEVIS_THREADS if set, else the CPU count
             import os
 
-            threads = os.cpu_count() or 1
+            from stelaevis._core.rays import default_threads
+
+            threads = default_threads() or os.cpu_count() or 1
         self.threads = max(int(threads), 1)
         self._tree = None
         self._corners = None

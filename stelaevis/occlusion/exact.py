@@ -578,34 +578,6 @@ def _start_one_offs(cp):
     return worker
 
 
-def _bricks(V, uvw, scene, grid, bricks, order, bstart, B, shift, rk, S, Kf, is_open, flip,
-            close_holes, ext, progress_bar, progress) -> np.ndarray:
-    """The ball integral V_in at every vertex, brick by brick (occupancy, FFT, tricubic)."""
-    from scipy import fft
-
-    from stelaevis.occlusion import _exact_kernels as ek
-
-    cache: dict = {}
-    C = np.empty(len(V))
-    with Progress(len(bricks), "exact VO", progress_bar=progress_bar, progress=progress) as prog:
-        for b in range(len(bricks)):
-            first = bricks[b] * B - shift        # the brick's first core voxel
-            corner = first - 1 - rk
-            occ = brick_occupancy(scene, grid, corner, closed=not is_open, flip=flip,
-                                  cache=cache, fill_unknown=close_holes, extension=ext)
-            conv = fft.irfftn(fft.rfftn(occ, workers=-1, overwrite_x=True) * Kf,
-                              s=(S, S, S), workers=-1, overwrite_x=True)
-            # conv[i] is the ball around the brick's voxel i - rk (global corner + i - rk),
-            # wrap-free from i = 2 rk on
-            vid = order[bstart[b]:bstart[b + 1]]
-            cv = np.empty(len(vid))
-            interp = ek.tricubic if len(vid) > 50_000 else ek.tricubic_serial
-            interp(conv, uvw[vid] - (corner - rk), cv)
-            C[vid] = cv
-            prog.advance(1)
-    return C
-
-
 def _scratch(cache: dict | None, S: int) -> dict:
     """Work arrays of one brick size, kept in ``cache``.
 
@@ -624,7 +596,9 @@ def load_kernels() -> None:
     """Load the compiled kernels (from numba's cache) now, on tiny inputs.
 
     A first call pays this anyway; :func:`stelaevis.ambient_occlusion` does it while its
-    worker thread builds the ray scene.
+    worker thread builds the ray scene. Not the closest-point kernels of an open mesh
+    (:mod:`stelaevis.occlusion._closest_kernels`): a closed mesh never needs them, and an open
+    one loads its tree's on the worker thread that builds the tree (:func:`_start_one_offs`).
     """
     from stelaevis.occlusion import _exact_kernels as ek
 
@@ -650,14 +624,6 @@ def load_kernels() -> None:
         b = ck.bin_triangles(V, Ft, 0, 1, 0.0, 0.0, 1.0, ck.CELL)
         ck.brick_crossings(V, Ft, np.array([[0.0, 0.0, 1.0]]), 2, 0, 1, 0.0, 0.0, 1.0, -1.0,
                            2.0, 0, 0, 2, *b, ck.CELL, ck.EDGE_EPS, 1e-6)
-        if COMPILED_CLOSEST:
-            from stelaevis.occlusion import _closest_kernels as cl
-
-            cp = cl.ClosestPoints(V, Ft, np.array([[0.0, 0.0, 1.0]]))
-            cp.closest(np.ones((1, 3)))
-            cp.vertex_normals(np.zeros(1, dtype=np.int64))
-            cp.opposite(np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64))
-            cl.near_cells(V, np.zeros(3), 1.0, 2, 1.0)
 
 
 def _tiling(ivox: np.ndarray, rk: int, tile: int | None) -> tuple[int, np.ndarray]:
@@ -830,14 +796,14 @@ def exact_volumetric_obscurance(
         one built here.
     pseudo : (vertex normals, opposite faces), optional
         Open meshes: the angle-weighted vertex normals and the face across each edge of
-        :func:`stelaevis.occlusion._inside.pseudo_normals`; default: computed here when the
-        mesh has open edges (on a worker thread, beside the set-up, with the compiled
-        closest points; kept in ``context`` as ``"pseudo_normals"``).
+        :func:`stelaevis.occlusion._inside.pseudo_normals`; default: with the compiled
+        closest points (:data:`COMPILED_CLOSEST`) the same numbers computed where they are
+        needed only, else computed here when the mesh has open edges.
     context : stelaevis._core.context.MeshContext, optional
         The mesh context of (V, F): its ray scene, closedness, signed volume, vertex normals
         and open-border flags (``open_border``: the context's, as :func:`ambient_occlusion`
         records them) are used instead of computing them again; the compiled closest
-        points' tree and the pseudo-normals are kept in it.
+        points (their tree) are kept in it.
 
     Returns
     -------
@@ -934,8 +900,8 @@ def exact_volumetric_obscurance(
             flip = -1.0
 
     # an open mesh without a ray scene: the lattice crossings and the compiled closest points
-    # (their tree kept in the mesh context, whatever the radius), the tree and the
-    # pseudo-normals built on a worker thread from here on (GIL-free) while the caller goes on
+    # (kept in the mesh context, whatever the radius), their tree and vertex corners built on
+    # a worker thread from here on (GIL-free) while the caller goes on
     cp = worker = None
     if scene is None and is_open and COMPILED_COLUMNS and COMPILED_CLOSEST:
         from stelaevis.occlusion._closest_kernels import ClosestPoints
@@ -981,6 +947,8 @@ def _exact_vo(V, F, r, h, R, rk, tile, context, is_open, has_border, edges, ecou
     bricks = bidx[order[bstart[:-1]]]
     del bidx, key, ks
 
+    from stelaevis.occlusion import _exact_kernels as ek
+
     K = ball_kernel(R, rk)
     ksum = float(K.sum())
     Kp = np.zeros((S, S, S), dtype=np.float32)
@@ -1001,8 +969,24 @@ def _exact_vo(V, F, r, h, R, rk, tile, context, is_open, has_border, edges, ecou
     if is_open and has_border and close_holes:
         be = context.boundary_edges if context is not None else edges[ecount == 1]
         ext = _extension(V, F, scene, be, r, h, rk, flip, pseudo)
-    C = _bricks(V, uvw, scene, grid, bricks, order, bstart, B, shift, rk, S, Kf, is_open,
-                flip, close_holes, ext, progress_bar, progress)
+    cache: dict = {}
+    C = np.empty(len(V))
+    with Progress(len(bricks), "exact VO", progress_bar=progress_bar, progress=progress) as prog:
+        for b in range(len(bricks)):
+            first = bricks[b] * B - shift        # the brick's first core voxel
+            corner = first - 1 - rk
+            occ = brick_occupancy(scene, grid, corner, closed=not is_open, flip=flip,
+                                  cache=cache, fill_unknown=close_holes, extension=ext)
+            conv = fft.irfftn(fft.rfftn(occ, workers=-1, overwrite_x=True) * Kf,
+                              s=(S, S, S), workers=-1, overwrite_x=True)
+            # conv[i] is the ball around the brick's voxel i - rk (global corner + i - rk),
+            # wrap-free from i = 2 rk on
+            vid = order[bstart[b]:bstart[b + 1]]
+            cv = np.empty(len(vid))
+            interp = ek.tricubic if len(vid) > 50_000 else ek.tricubic_serial
+            interp(conv, uvw[vid] - (corner - rk), cv)
+            C[vid] = cv
+            prog.advance(1)
 
     C = np.clip(C, 0.0, ksum)
     with np.errstate(divide="ignore", invalid="ignore"):
