@@ -56,18 +56,17 @@ def _spread(x):  # pragma: no cover
 def morton_order(V, F):  # pragma: no cover
     """The faces in Morton order of their centroids (:data:`BITS` bits per axis).
 
-    The centroids are quantised over their box; a stable least-significant-digit radix sort
-    (three passes of ``BITS`` bits) orders them. Returns ``(order, codes)``: the order (M,)
-    and the sorted codes.
+    The centroids are quantised over the vertices' box; a stable least-significant-digit
+    radix sort (three passes of ``BITS`` bits) orders them. Returns ``(order, codes, Fs)``:
+    the order (M,), the sorted codes and the faces in that order.
     """
     M = F.shape[0]
-    lo = np.full(3, np.inf)
+    lo = np.full(3, np.inf)     # the vertices' box (holds the centroids), times 3
     hi = np.full(3, -np.inf)
-    for f in range(M):
+    for v in range(V.shape[0]):
         for k in range(3):
-            c = V[F[f, 0], k] + V[F[f, 1], k] + V[F[f, 2], k]
-            lo[k] = min(lo[k], c)
-            hi[k] = max(hi[k], c)
+            lo[k] = min(lo[k], 3.0 * V[v, k])
+            hi[k] = max(hi[k], 3.0 * V[v, k])
     top = (1 << BITS) - 1
     scale = np.empty(3)
     for k in range(3):
@@ -106,7 +105,11 @@ def morton_order(V, F):  # pragma: no cover
             cnt[d] = j + 1
         order, o2 = o2, order
         code, c2 = c2, code
-    return order, code
+    Fs = np.empty((M, 3), dtype=np.int64)
+    for i in range(M):
+        for k in range(3):
+            Fs[i, k] = F[order[i], k]
+    return order, code, Fs
 
 
 @njit(cache=True, nogil=True)
@@ -571,8 +574,7 @@ class ClosestPoints:
         """Build the tree now (once; a second thread asking meanwhile waits for it)."""
         with self._lock:
             if self._tree is None:
-                order, codes = morton_order(self.V, self.F)
-                Fs = np.ascontiguousarray(self.F[order])
+                order, codes, Fs = morton_order(self.V, self.F)
                 node, box = build_tree(self.V, Fs, codes, LEAF)
                 self._tree = (order, Fs, node, box)
         return self._tree
