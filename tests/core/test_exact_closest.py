@@ -223,6 +223,15 @@ def _open_meshes(name):
     return _plane_with_holes(81, 0.5), 3.0
 
 
+def _tol_f(V, r, h):
+    """The solid-fraction tolerance of the open exact VO, compiled vs Embree (see below)."""
+    D = np.linalg.norm(V - V.mean(axis=0), axis=1).max()
+    lo, hi = V.min(0), V.max(0)
+    length = float((hi - lo).max()) + 2 * (int(np.ceil(r / h + 0.5)) + 4) * h
+    delta = 8 * 2.0**-24 * (D + length)
+    return 3 * (delta / h) / (r / h) + delta / h + 3e-6
+
+
 @pytest.mark.parametrize("name", ["open_block", "holed_sheet",
                                   pytest.param("bench_open", marks=pytest.mark.slow)])
 def test_open_exact_vo_compiled_closest_matches_embree(name, monkeypatch):
@@ -236,16 +245,36 @@ def test_open_exact_vo_compiled_closest_matches_embree(name, monkeypatch):
     monkeypatch.setattr(exact, "COMPILED_CLOSEST", False)
     b = exact_volumetric_obscurance(V, F, r)
     assert a["open_mesh"] and b["open_mesh"]
-    h = a["voxel"]
-    D = np.linalg.norm(V - V.mean(axis=0), axis=1).max()
-    lo, hi = V.min(0), V.max(0)
-    length = float((hi - lo).max()) + 2 * (int(np.ceil(r / h + 0.5)) + 4) * h
-    delta = 8 * 2.0**-24 * (D + length)
-    tol_f = 3 * (delta / h) / (r / h) + delta / h + 3e-6
+    tol_f = _tol_f(V, r, a["voxel"])
     fa, fb = a["solid_fraction"], b["solid_fraction"]
     assert np.abs(fa - fb).max() <= tol_f
     rel = np.abs(a["vo"] - b["vo"]) / b["vo"]
     assert np.all(rel <= tol_f / (fb * (1 - fb)))
+
+
+def test_open_exact_vo_builds_no_scene_and_one_tree():
+    """The default VO of an open mesh builds no ray scene in its context; its closest-point
+    tree is built once and kept for another radius; the values are those of the Embree path
+    (a ray scene given) within the tolerance of the test above."""
+    import stelaevis
+    from stelaevis._core.context import context_of
+
+    m = _open_block()
+    V, F = triangles(m)
+    out = stelaevis.ambient_occlusion(m, method="vo", radius=4.0)
+    ctx = context_of(V, F)
+    assert ctx.get("ray_scene") is None and ctx.get("tracer_base") is None
+    cp = ctx.get("closest_points")
+    assert cp is not None and cp.built
+    tree = cp.build()
+    stelaevis.ambient_occlusion(m, method="vo", radius=3.0)
+    assert ctx.get("closest_points") is cp and cp.build() is tree
+    ref = exact_volumetric_obscurance(V, F, 4.0, scene=RayScene(V, F))
+    fb = ref["solid_fraction"]
+    got = np.asarray(out.point_data["vo"])
+    assert np.all(np.abs(got - ref["vo"]) / ref["vo"] <= _tol_f(V, 4.0, ref["voxel"])
+                  / (fb * (1 - fb)))
+    assert np.asarray(out.point_data["open_border"]).any()
 
 
 def test_fresh_process_open_exact_vo_imports_no_open3d():
