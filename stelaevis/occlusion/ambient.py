@@ -186,12 +186,14 @@ def _needs_priming(ctx, radius, kernels) -> bool:
 
     Nothing for the exact VO alone on a closed mesh with
     :data:`stelaevis.occlusion.exact.COMPILED_COLUMNS`: its column crossings need no ray
-    scene (no BVH, no Open3D import).
+    scene (no BVH, no Open3D import); nor on an open mesh with
+    :data:`~stelaevis.occlusion.exact.COMPILED_CLOSEST` too (its extension's closest points
+    are compiled as well).
     """
-    if set(kernels) == {"vo_exact"} and ctx.is_closed:
+    if set(kernels) == {"vo_exact"}:
         from stelaevis.occlusion import exact
 
-        if exact.COMPILED_COLUMNS:
+        if exact.COMPILED_COLUMNS and (ctx.is_closed or exact.COMPILED_CLOSEST):
             return False
     if ctx.get("ray_scene") is None:
         return True
@@ -1267,8 +1269,15 @@ def _run_exact_vo(c: _Call, m, normals, progress):
     from stelaevis.occlusion.exact import exact_volumetric_obscurance
 
     ctx = c.context
-    # an open mesh: the pseudo-normals of the surface extension, shared with the tracer's
-    pseudo = None if ctx.is_closed else _base_tracer(ctx)._pseudo_normals()
+    # an open mesh: the pseudo-normals of the surface extension, shared with the tracer's;
+    # none with the compiled closest points (they give them where they are needed, the same
+    # whether or not a sampled method has built the tracer's)
+    pseudo = None
+    if not ctx.is_closed:
+        from stelaevis.occlusion import exact
+
+        if not (exact.COMPILED_COLUMNS and exact.COMPILED_CLOSEST):
+            pseudo = _base_tracer(ctx)._pseudo_normals()
     res = exact_volumetric_obscurance(c.V, c.F, c.r, voxel=None, normals=normals,
                                       progress_bar=c.progress_bar, progress=progress,
                                       context=ctx, pseudo=pseudo)
@@ -1521,9 +1530,9 @@ def ambient_occlusion(
                                         on_kernel=None if gate is None else gate.set)[0]
             pos += span
             prog.advance(1)
-        # the exact VO uses the vertex normals only on an open mesh (its orientation)
-        if any(k == "vertex" and not (m == "vo_exact" and ctx.is_closed)
-               for m, k in kinds.items()):
+        # the exact VO needs none: they would only orient an open mesh against the context's
+        # own vertex normals, which always agree with themselves (no flip)
+        if any(k == "vertex" and m != "vo_exact" for m, k in kinds.items()):
             frames["vertex"] = ctx.vertex_normals
         if prime is not None:
             _prime_rest(ctx, r, kernels)    # what the worker has not started yet, here

@@ -101,9 +101,12 @@ def ball_kernel(R: float, rk: int | None = None, *, subsamples: int = 8) -> np.n
 
 
 #: closed meshes: the column crossings from the compiled lattice rasteriser
-#: (:class:`LatticeColumns`, no BVH and no Open3D) instead of Embree's all-hits rays; open
-#: meshes always use the ray scene (their extension needs closest points)
+#: (:class:`LatticeColumns`, no BVH and no Open3D) instead of Embree's all-hits rays
 COMPILED_COLUMNS = True
+#: open meshes too (with :data:`COMPILED_COLUMNS`): the lattice crossings, and the closest
+#: points of the surface extension from the compiled query of
+#: :class:`stelaevis.occlusion._closest_kernels.ClosestPoints` instead of Embree's
+COMPILED_CLOSEST = True
 
 
 class LatticeColumns:
@@ -115,16 +118,31 @@ class LatticeColumns:
     that sweeps that axis), then each brick's S × S columns are rasterised in float64
     (:func:`~stelaevis.occlusion._column_kernels.brick_crossings`) and their hits merged by
     the rules of :func:`stelaevis._core.rays.crossings`.
+
+    On an open mesh it also answers the closest-point queries of the surface extension
+    (:meth:`closest`, from ``closest``: a
+    :class:`~stelaevis.occlusion._closest_kernels.ClosestPoints` of the same mesh, or one
+    built at the first query).
     """
 
-    def __init__(self, V: np.ndarray, F: np.ndarray, grid: _Grid):
+    def __init__(self, V: np.ndarray, F: np.ndarray, grid: _Grid, closest=None):
         from stelaevis._core.rays import face_normals
 
         self.V = np.ascontiguousarray(V, dtype=np.float64)
         self.F = np.ascontiguousarray(F, dtype=np.int64)
         self.grid = grid
-        self.face_normals = face_normals(self.V, self.F)
+        self.face_normals = (closest.face_normals if closest is not None
+                             else face_normals(self.V, self.F))
+        self._closest = closest
         self._bins: dict[int, tuple] = {}
+
+    def closest(self, points: np.ndarray) -> dict[str, np.ndarray]:
+        """Closest surface point, its face and distance (as ``RayScene.closest``), in float64."""
+        if self._closest is None:
+            from stelaevis.occlusion._closest_kernels import ClosestPoints
+
+            self._closest = ClosestPoints(self.V, self.F, self.face_normals)
+        return self._closest.closest(points)
 
     def crossings(self, axis: int, k1: int, k2: int, S: int, merge_eps: float = 1e-6):
         """Crossings of the S × S columns from lattice node (k1, k2) along ``axis``.
@@ -256,8 +274,11 @@ class Extension:
     ``fn`` (M, 3) unit face normals (the scene's), ``F`` the faces, ``vn`` (N, 3) unit
     angle-weighted vertex normals and ``opp`` (M, 3) the face across the edge opposite each
     corner (-1 on an open edge), as :func:`stelaevis.occlusion._inside.pseudo_normals` gives
-    them; ``border_vertex`` (N,) bool: the vertices of the open edges; ``tree``: a k-d tree of
-    points along the open edges (every quarter edge or r/40), ``reach`` (mm): the distance from
+    them (or None, and ``lookup``, a
+    :class:`~stelaevis.occlusion._closest_kernels.ClosestPoints`, computes them for the
+    vertices and faces asked only: the same numbers); ``border_vertex`` (N,) bool: the
+    vertices of the open edges; ``points`` (P, 3): points along the open edges (every
+    quarter edge or r/40), ``reach`` (mm): the distance from
     an open edge within which a voxel can matter (r plus the kernel's and the stencil's
     margin); ``flip`` the orientation (-1: faces point inwards).
     """
@@ -265,12 +286,21 @@ class Extension:
     fn: np.ndarray
     F: np.ndarray
     V: np.ndarray
-    vn: np.ndarray
-    opp: np.ndarray
+    vn: np.ndarray | None
+    opp: np.ndarray | None
     border_vertex: np.ndarray
-    tree: object
+    points: np.ndarray
     reach: float
     flip: float = 1.0
+    lookup: object = None       # without vn and opp: who gives them where they are needed
+
+    def vertex_normals(self, vids: np.ndarray) -> np.ndarray:
+        """The unit angle-weighted normals of the vertices ``vids``."""
+        return self.vn[vids] if self.vn is not None else self.lookup.vertex_normals(vids)
+
+    def opposite(self, f: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """The face across the edge opposite corner ``k`` of face ``f`` (-1: none)."""
+        return self.opp[f, k] if self.opp is not None else self.lookup.opposite(f, k)
 
 
 def _open_edge_points(V: np.ndarray, be: np.ndarray, r: float) -> np.ndarray:
@@ -316,14 +346,15 @@ def extension_distance(scene, ext: Extension, q: np.ndarray, tol: float = 1e-4):
     beyond = np.zeros(len(q), dtype=bool)
     k = np.argmin(w, axis=1)
     on_edge = np.take_along_axis(w, k[:, None], 1)[:, 0] < tol
-    g = np.where(on_edge, ext.opp[f, k], 0)
+    g = np.zeros(len(q), dtype=np.int64)
+    g[on_edge] = ext.opposite(f[on_edge], k[on_edge])
     inner_edge = on_edge & (g >= 0)
     n[inner_edge] += ext.fn[g[inner_edge]]
     beyond |= on_edge & (g < 0)
     kv = np.argmax(w, axis=1)
     at_vertex = np.take_along_axis(w, kv[:, None], 1)[:, 0] > 1.0 - tol
     vid = ext.F[f, kv]
-    n[at_vertex] = ext.vn[vid[at_vertex]]
+    n[at_vertex] = ext.vertex_normals(vid[at_vertex])
     beyond[at_vertex] = ext.border_vertex[vid[at_vertex]]
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
     return np.einsum("ij,ij->i", q - c, n) * ext.flip, beyond
@@ -350,12 +381,15 @@ def _extension_field(scene, grid: _Grid, corner: np.ndarray, unknown: np.ndarray
     # cells within reach of an open edge: centre closer than reach + half the cell's diagonal
     half = 0.5 * np.sqrt(3.0) * stride * grid.h
     mid = grid.g0 + (corner + 0.5 * (S - 1)) * grid.h
-    if np.isfinite(ext.tree.query(mid, distance_upper_bound=ext.reach + 0.5 * np.sqrt(3.0)
-                                  * (n * stride) * grid.h)[0]):
-        cc = np.argwhere(np.ones((n, n, n), dtype=bool))
-        centre = grid.g0 + (corner + cc * stride + 0.5 * (stride - 1)) * grid.h
-        d, _ = ext.tree.query(centre, distance_upper_bound=ext.reach + half, workers=-1)
-        cells |= np.isfinite(d).reshape(n, n, n)
+    P = ext.points
+    d2 = np.einsum("ij,ij->i", P - mid, P - mid)
+    near = d2 < (ext.reach + 0.5 * np.sqrt(3.0) * (n * stride) * grid.h) ** 2
+    if near.any():
+        from stelaevis.occlusion._closest_kernels import near_cells
+
+        origin = grid.g0 + (corner + 0.5 * (stride - 1)) * grid.h
+        cells |= near_cells(np.ascontiguousarray(P[near]), origin, float(stride * grid.h), n,
+                            float(ext.reach + half))
     if not cells.any():
         return None
     # the box of queried cells, and its lattice nodes (the 8 corners of every such cell)
@@ -504,22 +538,44 @@ def brick_occupancy(scene, grid: _Grid, corner: np.ndarray, *, closed: bool,
 
 def _extension(V, F, scene, be, r, h, rk, flip, pseudo) -> Extension:
     """The :class:`Extension` of an open mesh with open edges ``be``."""
-    from scipy.spatial import cKDTree
-
     fn = np.asarray(scene.face_normals, dtype=np.float64)
-    if pseudo is None:
+    lookup = getattr(scene, "_closest", None)
+    if pseudo is None and lookup is None:
         from stelaevis.occlusion._inside import pseudo_normals
 
         pseudo = pseudo_normals(V, F, fn)
-    vn, opp = pseudo
+    if pseudo is None:      # the compiled closest points give them where they are needed
+        vn = opp = None
+    else:
+        vn, opp = pseudo
+        vn = np.asarray(vn)
+        lookup = None
     bv = np.zeros(len(V), dtype=bool)
     bv[be.ravel()] = True
-    tree = cKDTree(_open_edge_points(V, be, r))
+    points = _open_edge_points(V, be, r)
     # a voxel matters to a vertex within the kernel's reach (rk + ½ voxels) plus the tricubic
     # stencil (2 voxels); past an open edge its nearest surface point is on that edge, and no
     # farther from it than the vertex is
-    return Extension(fn=fn, F=F, V=V, vn=np.asarray(vn), opp=opp,
-                     border_vertex=bv, tree=tree, reach=(rk + 2.5) * h, flip=flip)
+    return Extension(fn=fn, F=F, V=V, vn=vn, opp=opp, border_vertex=bv, points=points,
+                     reach=(rk + 2.5) * h, flip=flip, lookup=lookup)
+
+
+def _start_one_offs(cp):
+    """Start what an open mesh's first exact VO builds once, on a worker thread.
+
+    The tree of the compiled closest points ``cp`` and the corners at each vertex (for the
+    pseudo-normals where they are needed), both compiled and GIL-free, so they are built
+    beside the caller's set-up and first bricks. Returns the executor (None when both are
+    built already; the caller shuts it down).
+    """
+    if cp.built and cp._corners is not None:
+        return None
+    from concurrent.futures import ThreadPoolExecutor
+
+    worker = ThreadPoolExecutor(1, thread_name_prefix="stelaevis-exact")
+    worker.submit(cp.build)
+    worker.submit(cp.corners)
+    return worker
 
 
 def _scratch(cache: dict | None, S: int) -> dict:
@@ -540,7 +596,9 @@ def load_kernels() -> None:
     """Load the compiled kernels (from numba's cache) now, on tiny inputs.
 
     A first call pays this anyway; :func:`stelaevis.ambient_occlusion` does it while its
-    worker thread builds the ray scene.
+    worker thread builds the ray scene. Not the closest-point kernels of an open mesh
+    (:mod:`stelaevis.occlusion._closest_kernels`): a closed mesh never needs them, and an open
+    one loads its tree's on the worker thread that builds the tree (:func:`_start_one_offs`).
     """
     from stelaevis.occlusion import _exact_kernels as ek
 
@@ -730,17 +788,22 @@ def exact_volumetric_obscurance(
         ``progress(fraction, message) -> bool | None``; returning False cancels.
     scene : stelaevis._core.rays.RayScene, optional
         An Embree scene already built on (V, F) (a mesh context's ``ray_scene``: shared with
-        the ray methods, built once per mesh); default: on a closed mesh none (with
+        the ray methods, built once per mesh); default: none (with
         :data:`COMPILED_COLUMNS`, the column crossings are rasterised on the lattice,
-        :class:`LatticeColumns`: no BVH), else the context's or one built here.
+        :class:`LatticeColumns`: no BVH; on an open mesh, with :data:`COMPILED_CLOSEST`
+        too, the extension's closest points come from
+        :class:`~stelaevis.occlusion._closest_kernels.ClosestPoints`), else the context's or
+        one built here.
     pseudo : (vertex normals, opposite faces), optional
         Open meshes: the angle-weighted vertex normals and the face across each edge of
-        :func:`stelaevis.occlusion._inside.pseudo_normals` (a tracer's, shared with the
-        sampled methods); default: computed here when the mesh has open edges.
+        :func:`stelaevis.occlusion._inside.pseudo_normals`; default: with the compiled
+        closest points (:data:`COMPILED_CLOSEST`) the same numbers computed where they are
+        needed only, else computed here when the mesh has open edges.
     context : stelaevis._core.context.MeshContext, optional
         The mesh context of (V, F): its ray scene, closedness, signed volume, vertex normals
         and open-border flags (``open_border``: the context's, as :func:`ambient_occlusion`
-        records them) are used instead of computing them again.
+        records them) are used instead of computing them again; the compiled closest
+        points (their tree) are kept in it.
 
     Returns
     -------
@@ -787,10 +850,7 @@ def exact_volumetric_obscurance(
     >>> round(float(out["vo"][20 * 41 + 20]), 2)
     1.0
     """
-    from scipy import fft
-
     from stelaevis._core.meshutil import signed_volume, unique_edges
-    from stelaevis._core.rays import RayScene  # noqa: F811 (the run-time import)
 
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
@@ -839,6 +899,30 @@ def exact_volumetric_obscurance(
         if np.sum(agree < 0) > np.sum(agree > 0):
             flip = -1.0
 
+    # an open mesh without a ray scene: the lattice crossings and the compiled closest points
+    # (kept in the mesh context, whatever the radius), their tree and vertex corners built on
+    # a worker thread from here on (GIL-free) while the caller goes on
+    cp = worker = None
+    if scene is None and is_open and COMPILED_COLUMNS and COMPILED_CLOSEST:
+        from stelaevis.occlusion._closest_kernels import ClosestPoints
+
+        cp = (context.cached("closest_points", lambda: ClosestPoints(V, F))
+              if context is not None else ClosestPoints(V, F))
+        if has_border and close_holes:
+            worker = _start_one_offs(cp)
+    try:
+        return _exact_vo(V, F, r, h, R, rk, tile, context, is_open, has_border, edges, ecount,
+                         flip, scene, cp, pseudo, close_holes, progress_bar, progress)
+    finally:
+        if worker is not None:
+            worker.shutdown(wait=True)
+
+
+def _exact_vo(V, F, r, h, R, rk, tile, context, is_open, has_border, edges, ecount, flip,
+              scene, cp, pseudo, close_holes, progress_bar, progress):
+    """:func:`exact_volumetric_obscurance` once its arguments are checked."""
+    from scipy import fft
+
     lo = V.min(axis=0)
     hi = V.max(axis=0)
     g0 = lo - (rk + 2) * h + _JITTER * h
@@ -875,7 +959,11 @@ def exact_volumetric_obscurance(
     if scene is None:
         if not is_open and COMPILED_COLUMNS:
             scene = LatticeColumns(V, F, grid)      # no BVH: a closed mesh needs no tracer
+        elif cp is not None:
+            scene = LatticeColumns(V, F, grid, closest=cp)   # an open mesh, no BVH either
         else:
+            from stelaevis._core.rays import RayScene  # noqa: F811 (the run-time import)
+
             scene = context.ray_scene if context is not None else RayScene(V, F)
     ext = None
     if is_open and has_border and close_holes:
