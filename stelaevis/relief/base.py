@@ -96,6 +96,10 @@ def base_normals(
     t = np.interp(-np.log(s), -logL, np.arange(len(L)))
     prev = None
     shift = metric = None
+    known = None if cache is None else cache.get("metric")
+    if known is not None and recentre is not None and known[0] is recentre:
+        # the edges' moments of an earlier call on the same edges (pass 2's, kept by ``keep``)
+        metric = known[1]
     for k in range(len(L)):
         wk = np.clip(1.0 - np.abs(t - k), 0.0, 1.0)
         if not (wk > 0).any():
