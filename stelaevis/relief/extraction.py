@@ -990,8 +990,9 @@ def _plateau_first(M, ks, scale_med, sigma_b) -> np.ndarray:
             run &= (M[j - 1] > 0) & (np.abs(np.log(np.maximum(M[j], 1e-300)
                                                    / np.maximum(M[j - 1], 1e-300)))
                                      <= np.log(PLATEAU_TOL))
-            if PLATEAU_ACCEL and j >= 2:
-                run &= ~_plateau_accelerates(M[j - 2], M[j - 1], M[j])
+        for j in range(max(i, 2), len(ks)) if PLATEAU_ACCEL else ():
+            # (the step into the plateau scale counts: a basin does not start holding there)
+            run &= ~_plateau_accelerates(M[j - 2], M[j - 1], M[j])
         first = np.where(run, i, first)
     return first
 

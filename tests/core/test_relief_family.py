@@ -1321,6 +1321,98 @@ def test_plateau_test_computed_near_its_candidates_analytic(monkeypatch):
     assert ml[floor].mean() > 0.95
 
 
+def test_plateau_test_on_a_coarse_graph_analytic(monkeypatch):
+    """The plateau test's base normals computed on the coarse graph (``PLATEAU_COARSE``, off by
+    default) give the mesh's decisions. The 60 x 60 mm square of the tests above (1 mm deep, on
+    the 0.2 mm rms rough plane at sigma_B = 30 mm): the clusters, a quarter of each vertex's
+    ladder scale wide, are fewer than half the vertices (0.36 here: within 30 mm of the border
+    the scales fall to sigma_B / 2 and / 4, and so do the clusters); the change of the normals from pass
+    2's base to each test base is computed on them and added to pass 2's normals, the heights
+    integrated on the mesh. Tolerance from what the heights decide: each candidate's median
+    within a fifth of the tolerance's width at the least height kept,
+    ``(PLATEAU_TOL - 1) PLATEAU_K / 5`` = 0.05 scatters (measured on stela_wide 0.022, on the 1 M
+    vertex stela 0.047); the same candidates kept at the same scales, the same floor found."""
+    from stelaevis.relief import extraction as X
+
+    d, half = 1.0, 30.0
+    m = _rough_plane_with(lambda x, y: -d * np.clip(
+        -np.maximum(np.abs(x - 30) - half, np.abs(y) - half) / 3.0 + 0.5, 0, 1))
+    res = {}
+    for share in (0.0, 0.25):
+        monkeypatch.setattr(X, "PLATEAU_COARSE", share)
+        out = relief.extract_relief(m, base_scale=30.0, plateaus=True)
+        res[share] = (np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool),
+                      relief.relief_info(out)["hysteresis"]["plateaus"])
+    (mw, pw), (mc, pc) = res[0.0], res[0.25]
+    assert "coarse_clusters" not in pw
+    assert max(pc["coarse_clusters"]) <= 0.5 * m.n_points
+    assert pc["kept"] == pw["kept"] == 1
+    assert pc["kept_candidates"] == pw["kept_candidates"]
+    assert pc["plateau_scale"] == pw["plateau_scale"]
+    Hw = np.array(pw["heights_in_scatters"], dtype=float)
+    Hc = np.array(pc["heights_in_scatters"], dtype=float)
+    assert np.array_equal(np.isnan(Hw), np.isnan(Hc))
+    assert np.nanmax(np.abs(Hc - Hw)) <= (X.PLATEAU_TOL - 1.0) * X.PLATEAU_K / 5.0
+    P = np.asarray(m.points)
+    floor = (np.abs(P[:, 0] - 30) < half - 3) & (np.abs(P[:, 1]) < half - 3)
+    assert mc[floor].mean() > 0.95 and mw[floor].mean() > 0.95
+    assert (mc != mw).mean() < 0.002
+
+
+def test_accelerating_deepening_is_not_a_plateau():
+    """The rule of ``PLATEAU_ACCEL`` on the heights (in scatters) at 1, 2 and 4 sigma_B, all
+    beyond ``PLATEAU_K`` and each step within ``PLATEAU_TOL``: a height that deepens at both
+    octaves, the second faster by more than ``PLATEAU_ACCEL_MARGIN`` in log, is not kept (the
+    stela_wide natural dip measured on branch relief-plateau3: 3.19 / 3.29 / 3.53); one that
+    deepens slower at the second octave (a carved band: 3.47 / 3.65 / 3.78), equally at both
+    (the closed face's band piece: 3.716 / 3.848 / 3.986, 4e-4 faster), or that first rises and
+    then falls is kept at sigma_B; a dip still accelerating from 2 sigma_B on is not kept there
+    either (the step into the plateau scale counts)."""
+    from stelaevis.relief import extraction as X
+
+    ks = np.array([1.0, 2.0, 4.0])
+    M = np.array([[3.19, 3.29, 3.53], [3.47, 3.65, 3.78], [3.716, 3.848, 3.986],
+                  [3.30, 3.20, 3.32], [2.45, 2.52, 2.73]]).T
+    scale = np.full(M.shape[1], 10.0)           # k times it within sigma_B at every scale
+    first = X._plateau_first(M, ks, scale, 40.0)
+    assert first.tolist() == [-1, 0, 0, 0, -1]
+    # the same heights without the rule: only the ratio test (the dip kept at sigma_B, the
+    # last one from 2 sigma_B on, under PLATEAU_K at sigma_B)
+    try:
+        X.PLATEAU_ACCEL = False
+        assert X._plateau_first(M, ks, scale, 40.0).tolist() == [0, 0, 0, 0, 1]
+    finally:
+        X.PLATEAU_ACCEL = True
+    # the margin: a second octave faster by just under / over it
+    g = 0.03
+    for extra, kept in ((0.9, True), (1.1, False)):
+        c = 3.0 * np.exp(g) * np.exp(g + extra * X.PLATEAU_ACCEL_MARGIN)
+        Mm = np.array([[3.0], [3.0 * np.exp(g)], [c]])
+        assert (X._plateau_first(Mm, ks, scale[:1], 40.0)[0] == 0) == kept
+
+
+@pytest.mark.slow
+def test_wide_weathered_stela_closed_equals_open_with_the_plateau_test():
+    """stela_wide with ``plateaus=True``: its closed slab's face gets the open scan's mask (IoU
+    >= 0.98, issue 14), and no relief off the face. Before branch relief-plateau3 0.963: the
+    open scan kept a natural dip 1.47 mm deep (now not kept: its heights deepen faster at
+    the second octave, ``PLATEAU_ACCEL``) and the closed face lacked a band piece of 95
+    vertices (under the former 101-vertex rule, ``PLATEAU_MIN_COUNT``); measured 0.993."""
+    o = family.build("stela_wide", "open")
+    c = family.build("stela_wide", "closed")
+    mo = np.asarray(relief.extract_relief(o, plateaus=True).point_data[N.RELIEF_MASK]).astype(
+        bool)
+    mc = np.asarray(relief.extract_relief(c, plateaus=True).point_data[N.RELIEF_MASK]).astype(
+        bool)
+    front = np.asarray(c.point_data["front_index"])
+    on = front >= 0
+    face = np.zeros(o.n_points, dtype=bool)
+    face[front[on]] = mc[on]
+    assert _iou(face, mo) >= 0.98
+    truth = np.asarray(c.point_data[N.RELIEF_MASK_TRUE]).astype(bool)
+    assert not (mc & ~on & ~truth).any()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("variant", ["open", "holes"])
 def test_wide_weathered_stela_with_the_plateau_test(variant):
