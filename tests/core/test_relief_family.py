@@ -1326,9 +1326,9 @@ def test_plateau_test_on_a_coarse_graph_analytic(monkeypatch):
     default) give the mesh's decisions. The 60 x 60 mm square of the tests above (1 mm deep, on
     the 0.2 mm rms rough plane at sigma_B = 30 mm): the clusters, a quarter of each vertex's
     ladder scale wide, are fewer than half the vertices (0.36 here: within 30 mm of the border
-    the scales fall to sigma_B / 2 and / 4, and so do the clusters); the change of the normals from pass
-    2's base to each test base is computed on them and added to pass 2's normals, the heights
-    integrated on the mesh. Tolerance from what the heights decide: each candidate's median
+    the scales fall to sigma_B / 2 and / 4, and so do the clusters); the change of the normals
+    from pass 2's base to each test base is computed on them and added to pass 2's normals, the
+    heights integrated on the mesh. Tolerance from what the heights decide: each candidate's median
     within a fifth of the tolerance's width at the least height kept,
     ``(PLATEAU_TOL - 1) PLATEAU_K / 5`` = 0.05 scatters (measured on stela_wide 0.022, on the 1 M
     vertex stela 0.047); the same candidates kept at the same scales, the same floor found."""
