@@ -1421,7 +1421,7 @@ def test_wide_weathered_stela_with_the_plateau_test(variant):
     1-5 mm deep) with ``plateaus=True`` (off by default, for its cost on large scans): IoU >=
     0.85 (issue 14). Two of its elements, flat areas 1.0 and 1.1 mm deep, were never found
     (0.795 / 0.795 on open / holes, the defaults) until the plateau test kept them; measured
-    2026-12-18: 0.908 / 0.865."""
+    2026-12-18: 0.908 / 0.865, on branch relief-plateau3 0.909 / 0.870."""
     m = family.build("stela_wide", variant)
     out = relief.extract_relief(m, plateaus=True)
     truth = np.asarray(m.point_data[N.RELIEF_MASK_TRUE]).astype(bool)
