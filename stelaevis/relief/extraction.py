@@ -867,7 +867,7 @@ def _plateau_normals(s: _Surface, b: _Base, excl, k: float, pool: dict, prog, ro
 
 
 def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: dict, x0,
-                     prog, tol: float = 1e-4, nB=None):
+                     prog, tol: float = 1e-4):
     """The heights with ``excl`` left out of a base of ``k`` times the scales (pass 2's steps).
 
     The ladder and every vertex's scale times ``k`` (its limits by borders and curvature too:
@@ -875,26 +875,24 @@ def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: d
     pass 2, integrated from ``x0`` and referenced to the base outside ``excl`` and to its local
     level at ``k sigma_B``. ``pool`` (a dict, scale -> grid and full sums) shares the grids and
     the unexcluded sums between the calls: the ladders of 1, 2 and 4 sigma_B have scales in
-    common, and those do not depend on the exclusion. ``nB``: the base normals, if known
-    (:func:`_plateau_coarse`).
+    common, and those do not depend on the exclusion.
     """
-    if nB is None:
-        ladder = [sc * k for sc in b.ladder]
-        if not pool:
-            _pool_from(pool, b.ncache, b.ladder)
-        cache: dict = {}
-        if "metric" in b.ncache:
-            # pass 2's edge moments (the same edges): not computed again per base
-            cache["metric"] = b.ncache["metric"]
-        for i, sc in enumerate(ladder):
-            got = pool.get(round(sc, 9))
-            if got is not None:
-                cache[("grid", i)] = got[0]
-                if got[1] is not None:
-                    cache[("full", i)] = got[1]
-        nB = base_normals(s.Vc, s.vn, b.vw, b.scales * k, ladder, exclude=excl, cache=cache,
-                          check=prog.check, recentre=b.Ei if RECENTRE else None, **b.bkw)
-        _pool_from(pool, cache, ladder)
+    ladder = [sc * k for sc in b.ladder]
+    if not pool:
+        _pool_from(pool, b.ncache, b.ladder)
+    cache: dict = {}
+    if "metric" in b.ncache:
+        # pass 2's edge moments (the same edges): not computed again per base
+        cache["metric"] = b.ncache["metric"]
+    for i, sc in enumerate(ladder):
+        got = pool.get(round(sc, 9))
+        if got is not None:
+            cache[("grid", i)] = got[0]
+            if got[1] is not None:
+                cache[("full", i)] = got[1]
+    nB = base_normals(s.Vc, s.vn, b.vw, b.scales * k, ladder, exclude=excl, cache=cache,
+                      check=prog.check, recentre=b.Ei if RECENTRE else None, **b.bkw)
+    _pool_from(pool, cache, ladder)
     # a detection test, as pass 1: a looser tolerance is enough
     h, _ = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=x0, solver=o.solver, cache=b.scache,
                              tol=tol, check=prog.check)
@@ -1043,47 +1041,6 @@ def _pool_from(pool: dict, cache: dict, ladder) -> None:
             pool[round(float(sc), 9)] = (cache[("grid", i)], cache.get(("full", i)))
 
 
-#: the plateau test's bases (the search at :data:`PLATEAU_SEARCH`, the test at 1 and
-#: :data:`PLATEAU_SCALES` sigma_B) computed on a coarse graph of the surface
-#: (:class:`~stelaevis.relief._coarse.CoarseGraph`): clusters of this share of each vertex's
-#: own ladder scale; the change of the heights from pass 2's base to each of them, computed
-#: there, is added to pass 2's normals (:func:`_plateau_coarse`), the heights integrated on the
-#: mesh; 0 (the default): on the mesh itself. Measured (branch relief-plateau3): at 0.25 the
-#: candidates' medians within 0.022 scatters of the mesh's on stela_wide, 0.047 on the 1 M
-#: vertex stela, the same candidates kept, but only 15 % cheaper there (the clusters' Gaussian
-#: sums cost what the mesh's do: the voxel grids' convolutions, not the vertices, set it)
-PLATEAU_COARSE = 0.0
-
-
-def _plateau_graph(s: _Surface, b: _Base, fit: _Fit, label):
-    """The coarse graph of the plateau test, with the exclusion ``label`` (int, N), or None.
-
-    None when :data:`PLATEAU_COARSE` is 0 or the graph would hold more than half the vertices
-    (a mesh as coarse as the scales).
-    """
-    if PLATEAU_COARSE <= 0:
-        return None
-    from stelaevis.relief._coarse import CoarseGraph
-
-    C = CoarseGraph(s.Vc, s.vn, b.vw, s.areas, b.scales, b.ladder, b.Ei, b.comp, b.buckets,
-                    fit.nB, label, PLATEAU_COARSE, x0=fit.h)
-    return C if C.n <= 0.5 * s.n else None
-
-
-def _plateau_coarse(s: _Surface, b: _Base, o: _Options, C, ex_c, excl, k: float, ref, h,
-                    nB2, prog):
-    """The heights over a base of ``k`` sigma_B without ``excl``, its normals from ``C``.
-
-    The base normals are pass 2's (``nB2``) plus their change to the base of ``k`` times
-    every scale without ``excl`` (``ex_c`` on the clusters), computed on the coarse graph
-    ``C`` (``ref``: its normals over pass 2's base) and carried to the vertices; the heights
-    are then integrated and referenced on the mesh (:func:`_plateau_heights`).
-    """
-    Nk = C.normals(ex_c, float(k), b.ladder, allow=b.allow, recentre=RECENTRE, check=prog.check)
-    nB = _normalise(nB2 + C.to_fine(Nk - ref, s.Vc))
-    return _plateau_heights(s, b, o, excl, k, {}, h, prog, nB=nB)
-
-
 def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side, prog):
     """Wide shallow relief that no seed reached: the candidates whose height is the base's choice.
 
@@ -1129,18 +1086,10 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
     cand = sgn * h > PLATEAU_CAND_K * sb
     pool: dict = {}
     ex2 = b.pass2["exclude"]
-    C = _plateau_graph(s, b, fit, ex2.astype(np.int64)) if PLATEAU_SEARCH else None
-    if C is not None:
-        rec["coarse_clusters"] = [int(C.n)]
-        ref = C.normals(C.label == 1, 1.0, b.ladder, allow=b.allow, recentre=RECENTRE,
-                        check=prog.check)
     for k in PLATEAU_SEARCH:
         # the candidates as a larger base sees them too (next to a hole the adaptive scale
         # falls to d/2 and pass 2's base follows a wide carving's floor)
-        if C is not None:
-            hk = _plateau_coarse(s, b, o, C, C.label == 1, ex2, k, ref, h, fit.nB, prog)
-        else:
-            hk = _plateau_heights(s, b, o, ex2, k, pool, h, prog)
+        hk = _plateau_heights(s, b, o, ex2, k, pool, h, prog)
         cand |= sgn * hk > PLATEAU_CAND_K * base_scatter(hk[face], (base & face)[face])
     cand &= base & face
     idx = np.flatnonzero(cand)
@@ -1169,12 +1118,6 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
     ks = np.array((1.0,) + tuple(PLATEAU_SCALES))
     M = np.full((len(ks), len(big)), np.nan)
     local = []
-    C = _plateau_graph(s, b, fit, ex2.astype(np.int64) + 2 * (excl & ~ex2))
-    if C is not None:
-        rec.setdefault("coarse_clusters", []).append(int(C.n))
-        ex_c = C.label > 0
-        ref = C.normals(C.label == 1, 1.0, b.ladder, allow=b.allow, recentre=RECENTRE,
-                        check=prog.check)
     for j, k in enumerate(ks):
         # only the candidates that can still be kept (the others' heights are spared)
         todo = _plateau_open(M, ks, j, scale_med[big], b.ladder[0])
@@ -1185,11 +1128,8 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
         on_j = np.zeros(s.n, dtype=bool)
         on_j[idx[keep_lab[lab]]] = True
         got = (_plateau_local(s, b, o, excl, float(k), on_j, pool, h, fit.nB, prog)
-               if PLATEAU_LOCAL and C is None else None)
-        if C is not None:
-            hk = _plateau_coarse(s, b, o, C, ex_c, excl, float(k), ref, h, fit.nB, prog)
-            local.append(None)
-        elif got is None:
+               if PLATEAU_LOCAL else None)
+        if got is None:
             hk = _plateau_heights(s, b, o, excl, float(k), pool, h, prog)
             local.append(None)
         else:

@@ -1321,45 +1321,6 @@ def test_plateau_test_computed_near_its_candidates_analytic(monkeypatch):
     assert ml[floor].mean() > 0.95
 
 
-def test_plateau_test_on_a_coarse_graph_analytic(monkeypatch):
-    """The plateau test's base normals computed on the coarse graph (``PLATEAU_COARSE``, off by
-    default) give the mesh's decisions. The 60 x 60 mm square of the tests above (1 mm deep, on
-    the 0.2 mm rms rough plane at sigma_B = 30 mm): the clusters, a quarter of each vertex's
-    ladder scale wide, are fewer than half the vertices (0.36 here: within 30 mm of the border
-    the scales fall to sigma_B / 2 and / 4, and so do the clusters); the change of the normals
-    from pass 2's base to each test base is computed on them and added to pass 2's normals, the
-    heights integrated on the mesh. Tolerance from what the heights decide: each candidate's
-    median within a quarter of the tolerance's width at the least height kept,
-    ``(PLATEAU_TOL - 1) PLATEAU_K / 4`` = 0.0625 scatters (measured 2026-12-18: 0.050 here, on
-    stela_wide at most 0.022, on the 1 M vertex stela 0.047); the same candidates kept at the same
-    scales, the same floor found (the same mask here)."""
-    from stelaevis.relief import extraction as X
-
-    d, half = 1.0, 30.0
-    m = _rough_plane_with(lambda x, y: -d * np.clip(
-        -np.maximum(np.abs(x - 30) - half, np.abs(y) - half) / 3.0 + 0.5, 0, 1))
-    res = {}
-    for share in (0.0, 0.25):
-        monkeypatch.setattr(X, "PLATEAU_COARSE", share)
-        out = relief.extract_relief(m, base_scale=30.0, plateaus=True)
-        res[share] = (np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool),
-                      relief.relief_info(out)["hysteresis"]["plateaus"])
-    (mw, pw), (mc, pc) = res[0.0], res[0.25]
-    assert "coarse_clusters" not in pw
-    assert max(pc["coarse_clusters"]) <= 0.5 * m.n_points
-    assert pc["kept"] == pw["kept"] == 1
-    assert pc["kept_candidates"] == pw["kept_candidates"]
-    assert pc["plateau_scale"] == pw["plateau_scale"]
-    Hw = np.array(pw["heights_in_scatters"], dtype=float)
-    Hc = np.array(pc["heights_in_scatters"], dtype=float)
-    assert np.array_equal(np.isnan(Hw), np.isnan(Hc))
-    assert np.nanmax(np.abs(Hc - Hw)) <= (X.PLATEAU_TOL - 1.0) * X.PLATEAU_K / 4.0
-    P = np.asarray(m.points)
-    floor = (np.abs(P[:, 0] - 30) < half - 3) & (np.abs(P[:, 1]) < half - 3)
-    assert mc[floor].mean() > 0.95 and mw[floor].mean() > 0.95
-    assert (mc != mw).mean() < 0.002
-
-
 def test_accelerating_deepening_is_not_a_plateau():
     """The rule of ``PLATEAU_ACCEL`` on the heights (in scatters) at 1, 2 and 4 sigma_B, all
     beyond ``PLATEAU_K`` and each step within ``PLATEAU_TOL``: a height that deepens at both
