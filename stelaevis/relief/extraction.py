@@ -815,10 +815,14 @@ PLATEAU_K = 2.5
 #: stela_wide's kept elements 0.17-0.86, a roughness dip of stela_flat (0.05 mm rms) kept by
 #: the test 0.07
 PLATEAU_SEED_SHARE = 0.125
-#: a candidate's vertices: enough for its median height to decide the test, the median's
-#: sampling error (1.2533 s_b / sqrt(n) for a normal scatter) at most half the tolerance's
-#: width at the least height kept, (PLATEAU_TOL - 1) PLATEAU_K / 2: n >= 101
-PLATEAU_MIN_COUNT = int(np.ceil((2.0 * 1.2533 / ((PLATEAU_TOL - 1.0) * PLATEAU_K)) ** 2))
+#: a candidate's vertices: enough for its median height to decide the level test, the
+#: median's sampling error (1.2533 s_b / sqrt(n) for a normal scatter) at most the tolerance's
+#: width at the least height kept, (PLATEAU_TOL - 1) PLATEAU_K: n >= 26. (The ratio test
+#: compares the medians of the same vertices at each scale, whose sampling error the scales
+#: share.) It was half that width (n >= 101) until branch relief-plateau3: the closed
+#: stela_wide's face then lost a band piece of 95 vertices that its open scan tests with 103
+#: (closed vs open 0.978); deer_stone's 3-13-vertex candidates stay out
+PLATEAU_MIN_COUNT = int(np.ceil((1.2533 / ((PLATEAU_TOL - 1.0) * PLATEAU_K)) ** 2))
 
 
 def _plateau_normals(s: _Surface, b: _Base, excl, k: float, pool: dict, prog, rows=None,
@@ -877,6 +881,9 @@ def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: d
     if not pool:
         _pool_from(pool, b.ncache, b.ladder)
     cache: dict = {}
+    if "metric" in b.ncache:
+        # pass 2's edge moments (the same edges): not computed again per base
+        cache["metric"] = b.ncache["metric"]
     for i, sc in enumerate(ladder):
         got = pool.get(round(sc, 9))
         if got is not None:
@@ -981,8 +988,36 @@ def _plateau_first(M, ks, scale_med, sigma_b) -> np.ndarray:
             run &= (M[j - 1] > 0) & (np.abs(np.log(np.maximum(M[j], 1e-300)
                                                    / np.maximum(M[j - 1], 1e-300)))
                                      <= np.log(PLATEAU_TOL))
+        for j in range(max(i, 2), len(ks)) if PLATEAU_ACCEL else ():
+            # (the step into the plateau scale counts: a basin does not start holding there)
+            run &= ~_plateau_accelerates(M[j - 2], M[j - 1], M[j])
         first = np.where(run, i, first)
     return first
+
+
+#: a height that deepens at two successive scales, at the larger one faster (by more than
+#: :data:`PLATEAU_ACCEL_MARGIN` in log), is the base's own undulation, not a plateau
+#: (:func:`_plateau_accelerates`); False: the ratio test alone
+PLATEAU_ACCEL = True
+#: ... a quarter of the tolerance's log-width: measured on stela_wide (branch relief-plateau3)
+#: the natural dip's second octave deepens faster by 0.040 / 0.047 (open / closed), the carved
+#: candidates' by at most 0.0004
+PLATEAU_ACCEL_MARGIN = float(np.log(PLATEAU_TOL)) / 4.0
+
+
+def _plateau_accelerates(a, b, c) -> np.ndarray:
+    """Whether heights ``a, b, c`` at three successive scales deepen, the second step faster.
+
+    ``log(b / a) > 0`` and ``log(c / b) > log(b / a) +`` :data:`PLATEAU_ACCEL_MARGIN`. A
+    carving left out of the base approaches its depth as the scale grows (each octave adds
+    less), while a basin of the base's own undulation keeps deepening as the larger scales
+    leave more of the undulation's long wavelengths to the heights (stela_wide's roughness:
+    61 % of its variance at a 50 mm wavelength). NaN (a height not computed) never counts.
+    """
+    with np.errstate(invalid="ignore", divide="ignore"):
+        g1 = np.log(np.maximum(b, 1e-300) / np.maximum(a, 1e-300))
+        g2 = np.log(np.maximum(c, 1e-300) / np.maximum(b, 1e-300))
+        return (g1 > 0) & (g2 > g1 + PLATEAU_ACCEL_MARGIN)
 
 
 def _group_median(group, values, n) -> np.ndarray:
@@ -1050,10 +1085,11 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
         return None, None, rec
     cand = sgn * h > PLATEAU_CAND_K * sb
     pool: dict = {}
+    ex2 = b.pass2["exclude"]
     for k in PLATEAU_SEARCH:
         # the candidates as a larger base sees them too (next to a hole the adaptive scale
         # falls to d/2 and pass 2's base follows a wide carving's floor)
-        hk = _plateau_heights(s, b, o, b.pass2["exclude"], k, pool, h, prog)
+        hk = _plateau_heights(s, b, o, ex2, k, pool, h, prog)
         cand |= sgn * hk > PLATEAU_CAND_K * base_scatter(hk[face], (base & face)[face])
     cand &= base & face
     idx = np.flatnonzero(cand)
