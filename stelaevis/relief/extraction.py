@@ -49,6 +49,7 @@ from scipy.sparse import csgraph
 from stelaevis._core import meshutil, names, provenance
 from stelaevis._core.errors import InvalidMeshError, InvalidParameterError
 from stelaevis._core.progress import Progress
+from stelaevis.relief._memory import small_pages
 from stelaevis.relief._mesh import adjacency, edge_list
 from stelaevis.relief._mesh import edge_list as _edge_list  # noqa: F401 (the old name)
 from stelaevis.relief._mesh import normalise as _normalise  # noqa: F401 (the old name)
@@ -1691,31 +1692,34 @@ def extract_relief(
     if method not in METHODS:
         raise InvalidParameterError(f"method must be one of {', '.join(METHODS)}, not "
                                     f"{method!r}")
-    s, base_scale, min_area, chosen = _surface(mesh, base_scale, min_area, seed, crease_angle)
-    o = _Options(base_scale=base_scale, mode=mode, min_area=min_area, two_pass=two_pass,
-                 adaptive=adaptive, covariance=covariance, local_reference=local_reference,
-                 crease_angle=crease_angle, solver=solver, seed=seed, method=method,
-                 third_pass=bool(third_pass), plateaus=bool(plateaus))
-    ss = chosen.get("scale_space") or {}
-    cap = ss.get("curvature_cap_mm")
-    retry = cap is not None and cap < base_scale and cap >= 2 * s.ell
-    steps = 10 if two_pass else 5
-    with Progress(2 * steps if retry else steps, "relief extraction", progress_bar=progress_bar,
-                  progress=progress) as prog:
-        # a lower noise-seed level is a last resort: the strict one is tried at every scale
-        # first (the ladder only in the last pipeline, :func:`_noise_seeds`)
-        b, fit, h, mask, region, tau, table = _pipeline(s, replace(o, seed_ladder=not retry),
-                                                        prog)
-        block = b.patches is not None and not bool((s.ecount == 1).any())
-        if retry and not _scale_face(mask, b, block).any():
-            # nothing at the chosen scale on the surface that chose it (an open scan; a closed
-            # block's largest face, as if scanned alone): the base's curvature may swamp the
-            # relief there (a bumpy natural panel, a rounded stone); try the scale where it does
-            # not yet. A block keeps the faces found at the chosen scale (a rounded corner is
-            # cut there, where the open scan of the face ends)
-            o = replace(o, base_scale=float(cap),
-                        crease_scale=o.base_scale if block else None)
-            chosen["fallback"] = "curvature_cap"
-            b, fit, h, mask, region, tau, table = _pipeline(s, o, prog)
-        prog.advance(prog.total - prog.done)
-    return _annotated(mesh, o, s, b, fit, h, mask, region, tau, table, chosen)
+    # 4 KiB pages for the big arrays (the voxel grids are written near the surface only:
+    # stelaevis.relief._memory)
+    with small_pages():
+        s, base_scale, min_area, chosen = _surface(mesh, base_scale, min_area, seed, crease_angle)
+        o = _Options(base_scale=base_scale, mode=mode, min_area=min_area, two_pass=two_pass,
+                     adaptive=adaptive, covariance=covariance, local_reference=local_reference,
+                     crease_angle=crease_angle, solver=solver, seed=seed, method=method,
+                     third_pass=bool(third_pass), plateaus=bool(plateaus))
+        ss = chosen.get("scale_space") or {}
+        cap = ss.get("curvature_cap_mm")
+        retry = cap is not None and cap < base_scale and cap >= 2 * s.ell
+        steps = 10 if two_pass else 5
+        with Progress(2 * steps if retry else steps, "relief extraction", progress_bar=progress_bar,
+                      progress=progress) as prog:
+            # a lower noise-seed level is a last resort: the strict one is tried at every scale
+            # first (the ladder only in the last pipeline, :func:`_noise_seeds`)
+            b, fit, h, mask, region, tau, table = _pipeline(s, replace(o, seed_ladder=not retry),
+                                                            prog)
+            block = b.patches is not None and not bool((s.ecount == 1).any())
+            if retry and not _scale_face(mask, b, block).any():
+                # nothing at the chosen scale on the surface that chose it (an open scan; a closed
+                # block's largest face, as if scanned alone): the base's curvature may swamp the
+                # relief there (a bumpy natural panel, a rounded stone); try the scale where it does
+                # not yet. A block keeps the faces found at the chosen scale (a rounded corner is
+                # cut there, where the open scan of the face ends)
+                o = replace(o, base_scale=float(cap),
+                            crease_scale=o.base_scale if block else None)
+                chosen["fallback"] = "curvature_cap"
+                b, fit, h, mask, region, tau, table = _pipeline(s, o, prog)
+            prog.advance(prog.total - prog.done)
+        return _annotated(mesh, o, s, b, fit, h, mask, region, tau, table, chosen)
