@@ -208,7 +208,8 @@ def _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allo
         else:
             metric = _edge_metric(V[idx], El)
     out = np.zeros((len(idx), 3))
-    prev_k = None
+    shift = None if recentre is None else np.zeros((len(idx), 3))
+    prev_k = on_k = None
     for k in range(len(L)):
         wk = np.clip(1.0 - np.abs(t - k), 0.0, 1.0)
         if not (wk > 0).any():
@@ -216,33 +217,76 @@ def _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allo
         grid, Sf, S0 = cache.get(("grid", k)), cache.get(("full", k)), cache.get(("excluded", k))
         if grid is None or Sf is None or S0 is None:
             return None
-        Se = S0[idx] - smooth_normals(V, vec * delta[:, None], L[k], normals=normals, grid=grid,
-                                      rows=idx, **kw)
+        # the sums of this scale at the vertices that blend it and one ring of edges around
+        # them (the support's shift at a vertex uses its edges) only (:data:`ROWS_BY_SCALE`):
+        # elsewhere in ``idx`` they enter with weight 0
+        on = _blending(wk, El) if ROWS_BY_SCALE else np.ones(len(idx), dtype=bool)
+        sub = idx[on]
+        Se = S0[sub] - smooth_normals(V, vec * delta[:, None], L[k], normals=normals,
+                                      grid=grid, rows=sub, **kw)
         if allow is None:
             # the full call subtracts the far side where opposite buckets are present (the
-            # buckets of its own sums: the earlier call's away from the rows)
-            out_rows = ~ext
+            # buckets of its own sums: the earlier call's away from the rows, and at the
+            # rows that do not blend this scale)
+            out_rows = np.ones(n, dtype=bool)
+            out_rows[sub] = False
             So = S0[out_rows]
             present = (np.bincount(facing_bucket(np.where(
                 row_norms(So)[:, None] > 0, So, normals[out_rows])),
                 minlength=6) > 0) | (np.bincount(facing_bucket(np.where(
-                    row_norms(Se)[:, None] > 0, Se, normals[idx])),
+                    row_norms(Se)[:, None] > 0, Se, normals[sub])),
                     minlength=6) > 0)
             if (present[0::2] & present[1::2]).any():
                 return None
         if check is not None:
             check()
-        Sfk = Sf[idx]
+        Sfk = Sf[sub]
         if recentre is not None:
-            shift = (0.0 if shift is None else shift) + wk[:, None] * _support_shift(
-                El, metric, Se, Sfk, L[k])
+            Es, ms = El, metric
+            if not on.all():
+                # the edges within ``on``, numbered there (each vertex of weight > 0 keeps
+                # all its edges of ``El``, in their order: the same sums)
+                pos_on = np.cumsum(on) - 1
+                keep = on[El[:, 0]] & on[El[:, 1]]
+                Es, ms = pos_on[El[keep]], (metric[0][on], metric[1][keep])
+            shift[on] += wk[on, None] * _support_shift(Es, ms, Se, Sfk, L[k])
         nk = normalise(Se + 1e-3 * Sfk)
-        out += wk[:, None] * nk
-        prev_k = nk
-    out = _blended(out, shift, El, metric, normals[idx] if prev_k is None else prev_k)
+        out[on] += wk[on, None] * nk
+        prev_k, on_k = nk, on
+    # the blend as :func:`_blended` makes it; its fallback (the last scale's normal) only
+    # where that scale was computed
+    out = normalise(out)
+    if shift is not None:
+        out = _recentre(El, metric, out, shift)
+    bad = row_norms(out) == 0
+    if bad.any():
+        if prev_k is None:
+            out[bad] = normals[idx][bad]
+        elif not on_k[bad].all():
+            return None
+        else:
+            last = np.zeros((len(idx), 3))
+            last[on_k] = prev_k
+            out[bad] = last[bad]
     res = prev.copy()
     res[rows] = out[rows[idx]]
     return res
+
+
+#: :func:`_normals_at` computes each ladder scale's sums only at the rows that blend it (and
+#: one ring of edges around them; the same normals: elsewhere that scale's weight is 0); on
+#: the 1 M vertex stela 10 % and 7 % of the rows blend the two smaller scales. False: each
+#: scale at all rows
+ROWS_BY_SCALE = True
+
+
+def _blending(wk, E):
+    """The rows of weight ``wk > 0`` and one ring of the edges ``E`` (None: no ring) around them."""
+    on = wk > 0
+    if E is not None and len(E):
+        ring = on[E[:, 0]] | on[E[:, 1]]
+        on[E[ring].ravel()] = True
+    return on
 
 
 def _edge_metric(V, E):

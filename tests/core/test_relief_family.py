@@ -1129,6 +1129,56 @@ def test_third_base_normals_local_equal_full():
     assert (rim & rows).sum() > 20
 
 
+def test_third_base_normals_by_scale_equal_all_rows(monkeypatch):
+    """Each ladder scale's sums only at the rows that blend it: the same local normals.
+
+    :func:`~stelaevis.relief.base._normals_at` with :data:`~stelaevis.relief.base.
+    ROWS_BY_SCALE` (a scale's sums at the rows of weight > 0 and one ring of edges) and
+    without it (every scale at all rows): the other rows enter with weight 0, so the normals
+    are the same to the last bit. The holed sheet's small scales (near the hole's rim) are
+    blended by a part of the rows only, which the test checks.
+    """
+    from stelaevis.relief import base as bm
+    from stelaevis.relief import extraction as ex
+    from stelaevis.relief.base import base_normals, normals_reach
+
+    V, F = _holed_sheet()
+    import pyvista as pv
+
+    mesh = pv.PolyData(V, np.c_[np.full(len(F), 3), F].ravel())
+    s, sigma, amin, _ = ex._surface(mesh, 8.0, None)
+    o = ex._Options(base_scale=sigma, mode="auto", min_area=amin, two_pass=True, adaptive=True,
+                    covariance="auto", local_reference=True, crease_angle=30.0, solver="auto",
+                    seed=0)
+    b = ex._set_up_base(s, o)
+    ex._pass1_normals(s, b, o, None)
+    d1 = np.hypot(s.V[:, 0] + 40.0, s.V[:, 1])
+    d2 = np.hypot(s.V[:, 0] - 30.0, s.V[:, 1] + 4.0)
+    excl2 = d1 < 12.0
+    excl3 = excl2 | (d2 < 8.0)
+    kw = dict(cache=b.ncache, recentre=b.Ei, keep=True, **b.bkw)
+    n2 = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl2, **kw)
+    rows = normals_reach(excl3 & ~excl2, b.ladder, b.scales, b.ncache, b.Ei)
+    seen = []
+    blending = bm._blending
+
+    def spy(wk, E):
+        on = blending(wk, E)
+        seen.append(float(on.mean()))
+        return on
+
+    monkeypatch.setattr(bm, "_blending", spy)
+    out = {}
+    for flag in (False, True):
+        monkeypatch.setattr(bm, "ROWS_BY_SCALE", flag)
+        out[flag] = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl3,
+                                 rows=rows, prev=n2, **kw)
+    # a scale blended by some of the rows only, and the normals the same
+    assert min(seen) < 0.5, seen
+    np.testing.assert_array_equal(out[True], out[False])
+    assert np.abs(out[True] - n2)[rows].max() > 1e-3
+
+
 @pytest.mark.slow
 def test_third_base_consults_the_progress_and_cancels(monkeypatch):
     """The third base asks the progress callback (each smoothing, each solver iteration), and a
