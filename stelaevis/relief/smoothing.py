@@ -65,7 +65,8 @@ def _gaussian_weights(sd: float) -> np.ndarray:
     return phi / phi.sum()
 
 
-def _gaussian(g: np.ndarray, sd: float, need=None, out: np.ndarray | None = None) -> np.ndarray:
+def _gaussian(g: np.ndarray, sd: float, need=None, out: np.ndarray | None = None,
+              work: tuple | None = None) -> np.ndarray:
     """``ndimage.gaussian_filter(g.astype(float32), sd, truncate=4, mode="constant")``, 3-D.
 
     The same kernel and sums per pass (compiled kernel
@@ -77,7 +78,8 @@ def _gaussian(g: np.ndarray, sd: float, need=None, out: np.ndarray | None = None
     dilated masks of the first two passes stay thin); without ``need`` along 0, 1, 2 as scipy
     does. Another order rounds the float32 passes differently (relative 6e-8 per pass), the
     sums are the same. ``g`` float64 or float32; the result (float32) in ``out`` (zero on
-    entry; a new grid if None).
+    entry; a new grid if None). ``work``: two float32 grids of ``g``'s shape, zero on entry,
+    for the first two passes' results (else fresh grids); they are left written.
     """
     from stelaevis.relief import _kernels
 
@@ -93,7 +95,12 @@ def _gaussian(g: np.ndarray, sd: float, need=None, out: np.ndarray | None = None
     src = g
     for i in range(3):
         # fresh zero grids (calloc): the passes write only what they compute
-        dst = out if i == 2 and out is not None else np.zeros(g.shape, dtype=np.float32)
+        if i == 2 and out is not None:
+            dst = out
+        elif work is not None:
+            dst = work[i]
+        else:
+            dst = np.zeros(g.shape, dtype=np.float32)
         if rng is not None and rng[i] is not None:
             mrun(src, dst, w, masks[i], rng[i])
         else:
@@ -127,6 +134,13 @@ NEED_RANGES = True
 
 _NO_MASK = np.zeros((1, 1, 1), dtype=np.bool_)
 
+#: a whole grid of at least :data:`PARALLEL_VOXELS` voxels keeps its splat's and first two
+#: Gaussian passes' grids between its columns and calls, zeroed before each column
+#: (``fill(0)``), instead of fresh ``np.zeros`` grids each time, whose first writes map and
+#: zero their pages anew (on the 1 M vertex stela's 6.4 mm grid, 8.6 M voxels, one column
+#: 0.14-0.19 s against 0.18-0.22 s). The same sums. False: fresh grids
+REUSE_GRIDS = True
+
 
 class Grid:
     """Voxel grid of one Gaussian scale: each vertex's lower corner voxel and position in it.
@@ -154,6 +168,10 @@ class Grid:
         self._need = None
         # the passes' axes on the whole grid (:meth:`needs`), set by its first read
         self._order = None
+        # the splat's and the first two passes' grids of a big whole grid, kept between its
+        # columns and calls (:data:`REUSE_GRIDS`), and whether they are zero now
+        self._work = None
+        self._work_clean = False
 
     def made_for(self, V: np.ndarray, sigma: float, max_voxels: int) -> bool:
         """Whether this grid is ``Grid(V, sigma, max_voxels)`` (the same array ``V``)."""
@@ -230,20 +248,40 @@ class Grid:
         nc = X.shape[1]
         grids = np.zeros((nc, *shape), dtype=np.float32)
         used = np.zeros(nc, dtype=np.bool_)
+        whole = tuple(shape) == tuple(self.shape) and not np.any(lo)
+        reuse = REUSE_GRIDS and whole and self.nvox >= PARALLEL_VOXELS
         for k in range(nc):
             x = np.ascontiguousarray(X[:, k], dtype=np.float64)
             if not (x.any() if rows is self._all else x[rows].any()):
                 continue
-            acc = np.zeros(shape, dtype=np.float64)    # calloc: only touched pages are used
+            work = None
+            if reuse:
+                work = self._workspace()
+                acc = work[0]
+            else:
+                acc = np.zeros(shape, dtype=np.float64)    # calloc: only touched pages are used
             nt = _kernels.threads() if len(rows) >= PARALLEL_ROWS else 1
             if nt > 1 and acc.size >= PARALLEL_VOXELS:
                 # one slab of the grid per thread (the same sums, :func:`splat_slabs`)
                 _kernels.splat_slabs(self.i0, self.f, x, rows, lo, acc, nt)
             else:
                 _kernels.splat(self.i0, self.f, x, rows, lo, acc)
-            _gaussian(acc, self.sg, need, out=grids[k])
+            _gaussian(acc, self.sg, need, out=grids[k], work=None if work is None else work[1:])
+            self._work_clean = False
             used[k] = True
         return grids, used
+
+    def _workspace(self) -> tuple:
+        """The whole grid's splat (float64) and two pass grids (float32), all zero."""
+        if self._work is None:
+            self._work = (np.zeros(self.shape, dtype=np.float64),
+                          np.zeros(self.shape, dtype=np.float32),
+                          np.zeros(self.shape, dtype=np.float32))
+        elif not self._work_clean:
+            for a in self._work:
+                a.fill(0)
+        self._work_clean = True
+        return self._work
 
     def _gather(self, grids, used, rows: np.ndarray, lo: np.ndarray) -> np.ndarray:
         from stelaevis.relief import _kernels

@@ -212,6 +212,30 @@ def test_splat_by_slabs_equals_the_serial_splat(nslab):
     assert abs(tot.sum() - x.sum()) <= 1e-9 * np.abs(x).sum()
 
 
+def test_reused_grids_equal_fresh_grids(monkeypatch):
+    """:data:`~stelaevis.relief.smoothing.REUSE_GRIDS`: the kept, re-zeroed grids give the sums
+    of fresh ones, exactly, over columns and calls of different inputs (a zero column, rows
+    read, a cropped call); and both the plain definition (:func:`_reference_sums`)."""
+    monkeypatch.setattr(smoothing, "PARALLEL_VOXELS", 1_000)
+    V, X = _shell(seed=4)
+    X2 = X[::-1].copy() * [1.0, 0.0, -2.0]
+    rows = np.flatnonzero(V[:, 1] > 3.0)
+    got = {}
+    for flag in (False, True):
+        monkeypatch.setattr(smoothing, "REUSE_GRIDS", flag)
+        G = Grid(V, 4.0, 12_000_000)
+        assert G.nvox >= smoothing.PARALLEL_VOXELS
+        got[flag] = [G.gather(G.convolve(X)), G.gather(G.convolve(X2)),
+                     smooth_normals(V, X, 4.0, grid=G, rows=rows),
+                     G.convolve_gather_cropped(X2, rows, np.arange(len(V))),
+                     G.gather(G.convolve(X))]
+        assert (G._work is not None) is flag
+    for a, b in zip(got[False], got[True], strict=True):
+        assert np.array_equal(a, b)
+    ref = _reference_sums(V, X, 4.0, int(np.ceil(TRUNCATE * 2.0)) + 2)
+    assert np.abs(got[True][0] - ref).max() <= RTOL * np.abs(ref).max()
+
+
 def test_cropped_sums_and_thin_slab_equal_the_plain_definition():
     """The crease-aware path (sums of some rows read at others) and the far-side subtraction."""
     V, X = _shell(8_000, seed=3)
