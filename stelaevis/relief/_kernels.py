@@ -779,3 +779,38 @@ def edge_divergence(E, d, nB, Minv, n):
                 s += (nB[j, a] - nB[i, a]) * t
             out[v] += s
     return out
+
+
+@njit(cache=True)
+def gauss_seidel_from_zero(Ap, Aj, Ax, x, b):
+    """One symmetric Gauss-Seidel sweep (forward, then backward) of CSR ``A`` from ``x = 0``.
+
+    pyamg's ``amg_core.gauss_seidel`` row by row (``x_i = (b_i - sum_{j != i} A_ij x_j) /
+    A_ii``, the sum in stored order, rows without a diagonal left as they are): in the forward
+    sweep the columns ``j > i`` still hold the zeros ``x`` starts from, and their terms
+    ``A_ij * 0`` (signed zeros, which change no sum that starts at +0) are left out. ``x``
+    (zero on entry) is overwritten.
+    """
+    n = x.shape[0]
+    for i in range(n):
+        rsum = 0.0
+        diag = 0.0
+        for jj in range(Ap[i], Ap[i + 1]):
+            j = Aj[jj]
+            if j == i:
+                diag = Ax[jj]
+            elif j < i:
+                rsum += Ax[jj] * x[j]
+        if diag != 0.0:
+            x[i] = (b[i] - rsum) / diag
+    for i in range(n - 1, -1, -1):
+        rsum = 0.0
+        diag = 0.0
+        for jj in range(Ap[i], Ap[i + 1]):
+            j = Aj[jj]
+            if j == i:
+                diag = Ax[jj]
+            else:
+                rsum += Ax[jj] * x[j]
+        if diag != 0.0:
+            x[i] = (b[i] - rsum) / diag

@@ -76,8 +76,7 @@ def _amg_hierarchy(A):
             Ac.symmetry = "symmetric"
             levels[-1].A = Ac
         ml = agg.MultilevelSolver(levels, coarse_solver="splu")
-        agg.change_smoothers(ml, ("block_gauss_seidel", {"sweep": "symmetric"}),
-                             ("block_gauss_seidel", {"sweep": "symmetric"}))
+        _symmetric_gs(ml)
     except (AttributeError, ImportError, TypeError, ValueError):
         ml = pyamg.smoothed_aggregation_solver(A, coarse_solver="splu", **_AMG)
     for lvl in ml.levels:
@@ -147,6 +146,8 @@ def _rebased(ml, A):
     out = MultilevelSolver(levels, coarse_solver="splu")
     change_smoothers(out, ("block_gauss_seidel", {"sweep": "symmetric"}),
                      ("block_gauss_seidel", {"sweep": "symmetric"}))
+    for lvl in out.levels:
+        lvl.stelaevis_symmetric_gs = True
     return out
 
 
@@ -156,8 +157,9 @@ def _vcycle(ml):
     pyamg's preconditioner runs ``ml.solve(b, maxiter=1, tol=1e-12)``, which computes the
     residual ``b - A x`` and its norm before and after the cycle (two fine-level products and
     three norms per cycle, about a quarter of a V-cycle on the 1 M vertex stela) only to
-    return the same ``x`` after one cycle. Here the cycle itself (pyamg's own recursion): the
-    same operator, value for value. None when pyamg's internals differ (another version).
+    return the same ``x`` after one cycle. Here the cycle itself (pyamg's own recursion, or
+    with :data:`ZERO_START` :func:`_cycle_from_zero`): the same operator, value for value.
+    None when pyamg's internals differ (another version).
     """
     from scipy.sparse.linalg import LinearOperator
 
@@ -165,14 +167,70 @@ def _vcycle(ml):
     if cycle is None or len(ml.levels) < 2:
         return None
     A = ml.levels[0].A
+    fast = ZERO_START and _zero_start_ok(ml)
 
     def matvec(b):
         b = np.ravel(np.asarray(b, dtype=np.float64))
+        if fast:
+            return _cycle_from_zero(ml, 0, b)
         x = np.zeros_like(b)
         cycle(0, x, b, "V")
         return x
 
     return LinearOperator(A.shape, matvec, dtype=A.dtype)
+
+
+#: :func:`_vcycle` runs each level's first Gauss-Seidel sweep knowing that it starts from zero
+#: (:func:`_cycle_from_zero`; the same values); False: pyamg's recursion as it is
+ZERO_START = True
+
+
+def _zero_start_ok(ml) -> bool:
+    """Whether ``ml``'s levels are those :func:`_cycle_from_zero` knows (CSR, symmetric GS)."""
+    for lvl in ml.levels[:-1]:
+        if not (sparse.issparse(lvl.A) and lvl.A.format == "csr" and lvl.A.dtype == np.float64
+                and getattr(lvl, "R", None) is not None and getattr(lvl, "P", None) is not None
+                and getattr(lvl, "stelaevis_symmetric_gs", False)):
+            return False
+    return getattr(ml, "coarse_solver", None) is not None
+
+
+def _cycle_from_zero(ml, lvl, b):
+    """The V-cycle of pyamg (``MultilevelSolver.__solve``) from ``x = 0`` at level ``lvl``.
+
+    The same steps: presmoothing (one symmetric Gauss-Seidel sweep), residual, restriction,
+    the coarser level (from zero, as pyamg starts it), prolongation, postsmoothing. The
+    presmoothing's forward sweep starts from zero, so the terms ``A_ij x_j`` of the columns
+    ``j > i`` not yet reached are ``A_ij * 0``: :func:`~stelaevis.relief._kernels.
+    gauss_seidel_from_zero` leaves them out (adding a signed zero to a sum that never is
+    ``-0`` changes nothing: the same values as pyamg's sweep), and runs the backward sweep.
+    """
+    from stelaevis.relief import _kernels
+
+    level = ml.levels[lvl]
+    A = level.A
+    x = np.zeros_like(b)
+    _kernels.gauss_seidel_from_zero(A.indptr, A.indices, A.data, x, b)
+    residual = b - A @ x
+    coarse_b = level.R @ residual
+    if lvl == len(ml.levels) - 2:
+        coarse_x = np.zeros_like(coarse_b)
+        coarse_x[:] = ml.coarse_solver(ml.levels[-1].A, coarse_b)
+    else:
+        coarse_x = _cycle_from_zero(ml, lvl + 1, coarse_b)
+    x += level.P @ coarse_x
+    level.postsmoother(A, x, b)
+    return x
+
+
+def _symmetric_gs(ml):
+    """Set every level's smoothers to one symmetric Gauss-Seidel sweep, and mark them so."""
+    from pyamg.relaxation.smoothing import change_smoothers
+
+    change_smoothers(ml, ("block_gauss_seidel", {"sweep": "symmetric"}),
+                     ("block_gauss_seidel", {"sweep": "symmetric"}))
+    for lvl in ml.levels:
+        lvl.stelaevis_symmetric_gs = True
 
 
 def _amg_cg(ml, b, *, x0, tol, maxiter=500, callback=None, residuals=None):

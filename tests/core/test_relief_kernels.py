@@ -437,6 +437,63 @@ def test_vcycle_preconditioner_equals_pyamgs():
     np.testing.assert_allclose(xa, u, rtol=0, atol=1e-4)
 
 
+def test_vcycle_from_zero_equals_pyamgs_recursion(monkeypatch):
+    """``heights._cycle_from_zero`` (:data:`~stelaevis.relief.heights.ZERO_START`): pyamg's
+    V-cycle from zero, the forward sweeps' zero terms left out: the same values, exactly.
+
+    On a screened Laplacian with uneven weights (its hierarchy and the membrane's rebased
+    one), against pyamg's own recursion, one cycle and the preconditioned conjugate
+    gradients' whole solve; and the kernel's sweep alone against pyamg's symmetric
+    Gauss-Seidel from zero, on a matrix with a row without a diagonal and unsorted columns.
+    """
+    from pyamg.relaxation.relaxation import gauss_seidel
+    from scipy import sparse
+
+    from stelaevis.relief import _kernels, heights
+
+    m = 90
+    ids = np.arange(m * m).reshape(m, m)
+    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
+                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
+    n = m * m
+    rng = np.random.default_rng(5)
+    w = rng.uniform(0.5, 2.0, len(E))
+    W = sparse.csr_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
+                          shape=(n, n))
+    deg = np.asarray(W.sum(axis=1)).ravel()
+    A = (sparse.diags(deg + 1e-3) - W).tocsr()
+    ml = heights._amg_hierarchy(A)
+    lam = (rng.random(n) < 0.7) * 0.3 + 1e-9
+    mb = heights._rebased(ml, (sparse.diags(deg + lam) - W).tocsr())
+    b = rng.normal(size=n)
+    for h in (ml, mb):
+        assert len(h.levels) > 2 and heights._zero_start_ok(h)
+        ref = np.zeros(n)
+        h._MultilevelSolver__solve(0, ref, b, "V")
+        assert np.array_equal(heights._cycle_from_zero(h, 0, b), ref)
+        x = {}
+        for flag in (False, True):
+            monkeypatch.setattr(heights, "ZERO_START", flag)
+            x[flag] = heights._amg_cg(h, b, x0=np.zeros(n), tol=1e-10)
+        assert np.array_equal(x[True], x[False])
+        assert np.linalg.norm(h.levels[0].A @ x[True] - b) <= 1e-9 * np.linalg.norm(b)
+    # the sweep alone: a row without a diagonal, columns not sorted
+    B = sparse.random(300, 300, density=0.05, random_state=3, format="csr")
+    B = (B + B.T + sparse.diags(np.r_[np.zeros(1), np.full(299, 4.0)])).tocsr()
+    perm = rng.permutation(B.indptr[-1])
+    for i in range(300):
+        sl = slice(B.indptr[i], B.indptr[i + 1])
+        o = np.argsort(perm[sl])
+        B.indices[sl], B.data[sl] = B.indices[sl][o], B.data[sl][o]
+    assert not B.has_sorted_indices
+    bb = rng.normal(size=300)
+    ref = np.zeros(300)
+    gauss_seidel(B, ref, bb, iterations=1, sweep="symmetric")
+    got = np.zeros(300)
+    _kernels.gauss_seidel_from_zero(B.indptr, B.indices, B.data, got, bb)
+    assert np.array_equal(got, ref)
+
+
 def test_strength_in_place_equals_pyamgs(monkeypatch):
     """``heights._strength``: pyamg's symmetric strength of connection (theta 0), exactly.
 
