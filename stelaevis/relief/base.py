@@ -76,8 +76,10 @@ def base_normals(
     around them (the support's shift and the normals' derivative at a vertex use its edges):
     the earlier call's sums minus the sums of the vertices whose exclusion changed (the sums
     are linear in the vectors; the grid's passes run only near those vertices), i.e. the
-    full call's terms, to float32 round-off. Without creases (``allow``) the far side of a
-    thin object is subtracted by the full call only where two opposite buckets are present:
+    full call's terms, to float32 round-off; each ladder scale's sums only at those of them
+    that blend it and one ring of edges (:data:`ROWS_BY_SCALE`). Without creases (``allow``)
+    the far side of a thin object is subtracted by the full call only where two opposite
+    buckets are present:
     then the full call is made. ``keep``: a full call keeps its sums in ``cache`` for such a
     later call (N x 3 per ladder scale).
     """
