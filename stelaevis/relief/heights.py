@@ -527,6 +527,14 @@ def rereference(h, comp, ncomp, base):
     return h
 
 
+#: :func:`base_residual` on the integration's hierarchy starts its first solve from zero, not
+#: from the heights: ``(L + lam B) h`` is far from ``lam B h`` where the heights have relief
+#: (the first residual 19.7 and 1.9 times the right-hand side's norm on the 1 M vertex stela,
+#: 1 from zero), 8 -> 7 and 8 -> 6 iterations there, the mask the same, the heights within
+#: 2.3e-5 mm (both solves to the same tolerance). False: from the heights
+MEMBRANE_FROM_ZERO = True
+
+
 def base_residual(h, base, E, length, ell, *, solver="auto", check=None, cache=None, W=None,
                   amg=None):
     """The base's own undulation left in the heights, smoothed at ``length`` (mm).
@@ -564,7 +572,8 @@ def base_residual(h, base, E, length, ell, *, solver="auto", check=None, cache=N
     key = (len(E), float(length))
     ml = _rebased(amg, A) if amg is not None and solver == "amg" else None
     if ml is not None:
-        x0 = cache["r"] if cache is not None and cache.get("key") == key else h
+        x0 = (cache["r"] if cache is not None and cache.get("key") == key
+              else np.zeros(n) if MEMBRANE_FROM_ZERO else h)
         with one_thread():
             r = _amg_cg(ml, rhs, x0=np.array(x0, dtype=np.float64), tol=1e-6, maxiter=500,
                         callback=None if check is None else (lambda _x: check()))

@@ -1211,17 +1211,23 @@ def test_third_base_consults_the_progress_and_cancels(monkeypatch):
     assert len(seen) == k + 1 and len(span) == 3   # stopped inside the third base
 
 
-def test_base_residual_on_the_integrations_hierarchy():
+@pytest.mark.parametrize("from_zero", [True, False])
+def test_base_residual_on_the_integrations_hierarchy(monkeypatch, from_zero):
     """The membrane solved on the integration's AMG transfers (``amg=``) meets its tolerance.
 
     Both solves stop at ``|A r - b| <= 1e-6 |b|``; so the two solutions differ by at most
-    ``2e-6 |b| / lambda_min(A)`` (checked, with lambda_min from the matrix).
+    ``2e-6 |b| / lambda_min(A)`` (checked, with lambda_min from the matrix), whether the
+    rebased solve starts from zero (:data:`~stelaevis.relief.heights.MEMBRANE_FROM_ZERO`) or
+    from the heights.
     """
     from scipy import sparse
     from scipy.sparse.linalg import eigsh
 
+    from stelaevis.relief import heights
     from stelaevis.relief._mesh import adjacency
     from stelaevis.relief.heights import base_residual, integrate_heights
+
+    monkeypatch.setattr(heights, "MEMBRANE_FROM_ZERO", from_zero)
 
     nx, ny, a = 240, 60, 0.5
     E = _grid_edges(nx, ny)
