@@ -212,6 +212,30 @@ def test_splat_by_slabs_equals_the_serial_splat(nslab):
     assert abs(tot.sum() - x.sum()) <= 1e-9 * np.abs(x).sum()
 
 
+def test_reused_grids_equal_fresh_grids(monkeypatch):
+    """:data:`~stelaevis.relief.smoothing.REUSE_GRIDS`: the kept, re-zeroed grids give the sums
+    of fresh ones, exactly, over columns and calls of different inputs (a zero column, rows
+    read, a cropped call); and both the plain definition (:func:`_reference_sums`)."""
+    monkeypatch.setattr(smoothing, "PARALLEL_VOXELS", 1_000)
+    V, X = _shell(seed=4)
+    X2 = X[::-1].copy() * [1.0, 0.0, -2.0]
+    rows = np.flatnonzero(V[:, 1] > 3.0)
+    got = {}
+    for flag in (False, True):
+        monkeypatch.setattr(smoothing, "REUSE_GRIDS", flag)
+        G = Grid(V, 4.0, 12_000_000)
+        assert G.nvox >= smoothing.PARALLEL_VOXELS
+        got[flag] = [G.gather(G.convolve(X)), G.gather(G.convolve(X2)),
+                     smooth_normals(V, X, 4.0, grid=G, rows=rows),
+                     G.convolve_gather_cropped(X2, rows, np.arange(len(V))),
+                     G.gather(G.convolve(X))]
+        assert (G._work is not None) is flag
+    for a, b in zip(got[False], got[True], strict=True):
+        assert np.array_equal(a, b)
+    ref = _reference_sums(V, X, 4.0, int(np.ceil(TRUNCATE * 2.0)) + 2)
+    assert np.abs(got[True][0] - ref).max() <= RTOL * np.abs(ref).max()
+
+
 def test_cropped_sums_and_thin_slab_equal_the_plain_definition():
     """The crease-aware path (sums of some rows read at others) and the far-side subtraction."""
     V, X = _shell(8_000, seed=3)
@@ -411,6 +435,63 @@ def test_vcycle_preconditioner_equals_pyamgs():
     assert len(res_a) == len(res_b)
     np.testing.assert_allclose(xa, xb, rtol=0, atol=1e-12)
     np.testing.assert_allclose(xa, u, rtol=0, atol=1e-4)
+
+
+def test_vcycle_from_zero_equals_pyamgs_recursion(monkeypatch):
+    """``heights._cycle_from_zero`` (:data:`~stelaevis.relief.heights.ZERO_START`): pyamg's
+    V-cycle from zero, the forward sweeps' zero terms left out: the same values, exactly.
+
+    On a screened Laplacian with uneven weights (its hierarchy and the membrane's rebased
+    one), against pyamg's own recursion, one cycle and the preconditioned conjugate
+    gradients' whole solve; and the kernel's sweep alone against pyamg's symmetric
+    Gauss-Seidel from zero, on a matrix with a row without a diagonal and unsorted columns.
+    """
+    from pyamg.relaxation.relaxation import gauss_seidel
+    from scipy import sparse
+
+    from stelaevis.relief import _kernels, heights
+
+    m = 90
+    ids = np.arange(m * m).reshape(m, m)
+    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
+                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
+    n = m * m
+    rng = np.random.default_rng(5)
+    w = rng.uniform(0.5, 2.0, len(E))
+    W = sparse.csr_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
+                          shape=(n, n))
+    deg = np.asarray(W.sum(axis=1)).ravel()
+    A = (sparse.diags(deg + 1e-3) - W).tocsr()
+    ml = heights._amg_hierarchy(A)
+    lam = (rng.random(n) < 0.7) * 0.3 + 1e-9
+    mb = heights._rebased(ml, (sparse.diags(deg + lam) - W).tocsr())
+    b = rng.normal(size=n)
+    for h in (ml, mb):
+        assert len(h.levels) > 2 and heights._zero_start_ok(h)
+        ref = np.zeros(n)
+        h._MultilevelSolver__solve(0, ref, b, "V")
+        assert np.array_equal(heights._cycle_from_zero(h, 0, b), ref)
+        x = {}
+        for flag in (False, True):
+            monkeypatch.setattr(heights, "ZERO_START", flag)
+            x[flag] = heights._amg_cg(h, b, x0=np.zeros(n), tol=1e-10)
+        assert np.array_equal(x[True], x[False])
+        assert np.linalg.norm(h.levels[0].A @ x[True] - b) <= 1e-9 * np.linalg.norm(b)
+    # the sweep alone: a row without a diagonal, columns not sorted
+    B = sparse.random(300, 300, density=0.05, random_state=3, format="csr")
+    B = (B + B.T + sparse.diags(np.r_[np.zeros(1), np.full(299, 4.0)])).tocsr()
+    perm = rng.permutation(B.indptr[-1])
+    for i in range(300):
+        sl = slice(B.indptr[i], B.indptr[i + 1])
+        o = np.argsort(perm[sl])
+        B.indices[sl], B.data[sl] = B.indices[sl][o], B.data[sl][o]
+    assert not B.has_sorted_indices
+    bb = rng.normal(size=300)
+    ref = np.zeros(300)
+    gauss_seidel(B, ref, bb, iterations=1, sweep="symmetric")
+    got = np.zeros(300)
+    _kernels.gauss_seidel_from_zero(B.indptr, B.indices, B.data, got, bb)
+    assert np.array_equal(got, ref)
 
 
 def test_strength_in_place_equals_pyamgs(monkeypatch):
