@@ -108,6 +108,29 @@ def signed_volume(V, F, c):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True)
+def corner_angle(V, F, f, k):  # pragma: no cover
+    """The angle (rad) at corner ``k`` of face ``f``, between its edges to corners k ± 1.
+
+    The arithmetic of numpy's angle-weighted normals (the previous edge, corner k − 1 → k, as
+    its ``e[:, k + 2]``): the one corner angle of the compiled kernels, so their normals agree
+    to the bit.
+    """
+    p = F[f, k]
+    q = F[f, (k + 1) % 3]
+    s = F[f, (k + 2) % 3]
+    e0 = V[q, 0] - V[p, 0]
+    e1 = V[q, 1] - V[p, 1]
+    e2 = V[q, 2] - V[p, 2]
+    g0 = V[p, 0] - V[s, 0]
+    g1 = V[p, 1] - V[s, 1]
+    g2 = V[p, 2] - V[s, 2]
+    la = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    lb = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+    c = -(e0 * g0 + e1 * g1 + e2 * g2) / max(la * lb, 1e-300)
+    return np.arccos(min(max(c, -1.0), 1.0))
+
+
+@njit(cache=True, nogil=True)
 def angle_weighted_normals(V, F, fn):  # pragma: no cover
     """Σ angle · face normal at each vertex, normalised (the corners summed in face order).
 
@@ -119,19 +142,7 @@ def angle_weighted_normals(V, F, fn):  # pragma: no cover
     for f in range(F.shape[0]):
         for k in range(3):
             p = F[f, k]
-            q = F[f, (k + 1) % 3]
-            s = F[f, (k + 2) % 3]
-            e0 = V[q, 0] - V[p, 0]
-            e1 = V[q, 1] - V[p, 1]
-            e2 = V[q, 2] - V[p, 2]
-            # the previous edge, corner k - 1 -> corner k, as numpy's e[:, k + 2]
-            g0 = V[p, 0] - V[s, 0]
-            g1 = V[p, 1] - V[s, 1]
-            g2 = V[p, 2] - V[s, 2]
-            la = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-            lb = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
-            c = -(e0 * g0 + e1 * g1 + e2 * g2) / max(la * lb, 1e-300)
-            w = np.arccos(min(max(c, -1.0), 1.0))
+            w = corner_angle(V, F, f, k)
             vn[p, 0] += w * fn[f, 0]
             vn[p, 1] += w * fn[f, 1]
             vn[p, 2] += w * fn[f, 2]

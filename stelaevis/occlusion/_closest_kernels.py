@@ -35,6 +35,8 @@ import threading
 import numpy as np
 from numba import njit
 
+from stelaevis._core._mesh_kernels import corner_angle
+
 LEAF = 8            # triangles per leaf of the tree (at most)
 BITS = 11           # Morton bits per axis (2048 cells along the mesh's longest side)
 _THREAD_MIN = 16_384  # queries per thread, at least
@@ -444,19 +446,7 @@ def angle_normals_at(V, F, fn, start, corner, vids):  # pragma: no cover
         s2 = 0.0
         for j in range(start[p], start[p + 1]):
             f = corner[j] // 3
-            k = corner[j] % 3
-            q = F[f, (k + 1) % 3]
-            s = F[f, (k + 2) % 3]
-            e0 = V[q, 0] - V[p, 0]
-            e1 = V[q, 1] - V[p, 1]
-            e2 = V[q, 2] - V[p, 2]
-            g0 = V[p, 0] - V[s, 0]
-            g1 = V[p, 1] - V[s, 1]
-            g2 = V[p, 2] - V[s, 2]
-            la = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-            lb = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
-            c = -(e0 * g0 + e1 * g1 + e2 * g2) / max(la * lb, 1e-300)
-            w = np.arccos(min(max(c, -1.0), 1.0))
+            w = corner_angle(V, F, f, corner[j] % 3)
             s0 += w * fn[f, 0]
             s1 += w * fn[f, 1]
             s2 += w * fn[f, 2]
