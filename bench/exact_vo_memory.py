@@ -43,20 +43,14 @@ def main(argv=None) -> None:
     now = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     print(f"machine: {platform.machine()} {platform.system()}, {os.cpu_count()} CPUs "
           f"(shared), load {os.getloadavg()[0]:.1f}; {now}")
-    sp = 0.5
-    nx = int(np.sqrt(args.vertices / 0.75))
     t0 = time.perf_counter()
-    mesh = synthetic.carved_block((nx * sp, 0.75 * nx * sp), sp, 60.0, groove_width=3.0, seed=3)
-    if args.open:
-        P = np.asarray(mesh.points)
-        lo, hi = P[:, :2].min(axis=0), P[:, :2].max(axis=0)
-        rng = np.random.default_rng(4)
-        holes = lo + (hi - lo) * rng.uniform(0.15, 0.85, size=(5, 2))
-        mesh = synthetic.open_scan(mesh, holes=holes, hole_radius=rng.uniform(8, 15, 5),
-                                   cut=30.0)
+    closed, op = synthetic.carved_block_pair(args.vertices)
+    mesh = op if args.open else closed
+    lo, hi = np.asarray(closed.points).min(axis=0), np.asarray(closed.points).max(axis=0)
     kind = "open scan" if args.open else "closed block"
     print(f"{kind}: {mesh.n_points:,} vertices, {mesh.n_cells:,} triangles, "
-          f"{nx * sp:.0f} x {0.75 * nx * sp:.0f} mm, built in {time.perf_counter() - t0:.1f} s")
+          f"{hi[0] - lo[0]:.0f} x {hi[1] - lo[1]:.0f} mm, "
+          f"built in {time.perf_counter() - t0:.1f} s")
     base = _hwm_mb()
     t0 = time.perf_counter()
     out = stelaevis.ambient_occlusion(mesh, method="vo", radius=args.radius, grey=False)

@@ -282,16 +282,7 @@ def objects_pair(vertices: int):
     """The closed carved block of about ``vertices`` vertices and its open scan with holes."""
     from stelaevis import synthetic
 
-    sp = 0.5
-    nx = int(np.sqrt(vertices / 0.75))
-    closed = synthetic.carved_block((nx * sp, 0.75 * nx * sp), sp, 60.0, groove_width=3.0,
-                                    seed=3)
-    P = np.asarray(closed.points)
-    lo, hi = P[:, :2].min(axis=0), P[:, :2].max(axis=0)
-    rng = np.random.default_rng(4)
-    holes = lo + (hi - lo) * rng.uniform(0.15, 0.85, size=(5, 2))
-    op = synthetic.open_scan(closed, holes=holes, hole_radius=rng.uniform(8, 15, 5), cut=30.0)
-    return closed, op
+    return synthetic.carved_block_pair(vertices)
 
 
 def first_call(which: str, vertices: int, r: float, ns: int, exact_only: bool = False) -> None:

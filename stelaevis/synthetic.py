@@ -40,6 +40,7 @@ __all__ = [
     "SOURCE_INDEX",
     "box",
     "carved_block",
+    "carved_block_pair",
     "cylinder",
     "dimple",
     "gaussian_groove",
@@ -1171,6 +1172,36 @@ def open_scan(mesh: pv.PolyData, *, holes: ArrayLike = (), hole_radius: float | 
         out = punch_holes(out, C3, hole_radius)
         out.point_data[SOURCE_INDEX] = src[np.asarray(out.point_data[SOURCE_INDEX])]
     return out
+
+
+def carved_block_pair(vertices: int):
+    """The benchmarks' closed carved block of about ``vertices`` vertices and its open scan.
+
+    :func:`carved_block` on a 0.5 mm grid, 60 mm thick, 4 : 3 in plan (grooves 3 mm wide, seed
+    3), and its :func:`open_scan` with five holes of radius 8-15 mm at fixed random places in
+    the middle 70 % of the face, the sides cut 30 mm below the top (seed 4): the objects of
+    ``bench/occlusion.py`` and ``bench/exact_vo_memory.py`` and of the tests that check the
+    kernels on them.
+
+    Parameters
+    ----------
+    vertices : int
+        About how many vertices the closed block has (the open scan has a few % fewer).
+
+    Returns
+    -------
+    tuple of pyvista.PolyData
+        ``(closed, open)``.
+    """
+    sp = 0.5
+    nx = int(np.sqrt(int(vertices) / 0.75))
+    closed = carved_block((nx * sp, 0.75 * nx * sp), sp, 60.0, groove_width=3.0, seed=3)
+    P = np.asarray(closed.points)
+    lo, hi = P[:, :2].min(axis=0), P[:, :2].max(axis=0)
+    rng = np.random.default_rng(4)
+    holes = lo + (hi - lo) * rng.uniform(0.15, 0.85, size=(5, 2))
+    op = open_scan(closed, holes=holes, hole_radius=rng.uniform(8, 15, 5), cut=30.0)
+    return closed, op
 
 
 def rounded_rectangle(W: float = 80.0, D: float = 40.0, rc: float = 6.0

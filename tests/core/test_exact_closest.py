@@ -201,18 +201,9 @@ def test_degenerate_and_tiny_meshes():
 
 
 def _bench_open(vertices):
-    """The open object of ``bench/occlusion.py`` (``objects_pair``: the carved block's open
-    scan, five holes, cut sides, no back), at ``vertices``."""
-    sp = 0.5
-    nx = int(np.sqrt(vertices / 0.75))
-    closed = synthetic.carved_block((nx * sp, 0.75 * nx * sp), sp, 60.0, groove_width=3.0,
-                                    seed=3)
-    P = np.asarray(closed.points)
-    lo, hi = P[:, :2].min(axis=0), P[:, :2].max(axis=0)
-    rng = np.random.default_rng(4)
-    holes = lo + (hi - lo) * rng.uniform(0.15, 0.85, size=(5, 2))
-    return triangles(synthetic.open_scan(closed, holes=holes,
-                                         hole_radius=rng.uniform(8, 15, 5), cut=30.0))
+    """The open object of ``bench/occlusion.py`` (the carved block's open scan, five holes,
+    cut sides, no back), at ``vertices``."""
+    return triangles(synthetic.carved_block_pair(vertices)[1])
 
 
 def _open_meshes(name):

@@ -104,10 +104,8 @@ def test_crossings_match_embree(name):
 
 
 def _bench_block(vertices):
-    """The closed object of ``bench/occlusion.py`` (``objects_pair``), at ``vertices``."""
-    nx = int(np.sqrt(vertices / 0.75))
-    return synthetic.carved_block((nx * 0.5, 0.75 * nx * 0.5), 0.5, 60.0, groove_width=3.0,
-                                  seed=3), 10.0
+    """The closed object of ``bench/occlusion.py``, at ``vertices``."""
+    return synthetic.carved_block_pair(vertices)[0], 10.0
 
 
 @pytest.mark.parametrize("name", ["sphere", "box", "carved_block",

@@ -1072,19 +1072,15 @@ def _holed_sheet():
     return V[used], remap[F]
 
 
-def test_third_base_normals_local_equal_full():
-    """The third base's normals at the rows within reach equal the full pass; beyond, pass 2's.
+def _holed_sheet_pass2():
+    """The holed sheet after pass 1, pass 2's normals without a disc and a third exclusion.
 
-    A wavy sheet with a hole (open mesh); pass 2 leaves out a disc, the third pass a second
-    disc that cuts the hole. The normals are Gaussian sums truncated at 4 sigma on a voxel grid
-    (float32 sums): the full third pass must give pass 2's normals outside
-    :func:`~stelaevis.relief.base.normals_reach` (the same terms) and the local computation
-    the full one inside it, both to float32 round-off of unit vectors (1e-6, about 16 ulps),
-    while the change itself is large (> 1e-3) and local (under 70 % of the vertices).
+    Returns ``(s, sigma, b, excl2, excl3, kw, n2)``: the surface, the base scale, the base
+    set-up, pass 2's exclusion (a disc), the third pass's (a second disc that cuts the hole),
+    the keywords of their :func:`~stelaevis.relief.base.base_normals` calls and pass 2's normals.
     """
     from stelaevis.relief import extraction as ex
-    from stelaevis.relief.base import base_normals, normals_reach
-    from stelaevis.relief.regions import dilate
+    from stelaevis.relief.base import base_normals
 
     V, F = _holed_sheet()
     import pyvista as pv
@@ -1102,6 +1098,23 @@ def test_third_base_normals_local_equal_full():
     excl3 = excl2 | (d2 < 8.0)
     kw = dict(cache=b.ncache, recentre=b.Ei, keep=True, **b.bkw)
     n2 = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl2, **kw)
+    return s, sigma, b, excl2, excl3, kw, n2
+
+
+def test_third_base_normals_local_equal_full():
+    """The third base's normals at the rows within reach equal the full pass; beyond, pass 2's.
+
+    A wavy sheet with a hole (open mesh); pass 2 leaves out a disc, the third pass a second
+    disc that cuts the hole. The normals are Gaussian sums truncated at 4 sigma on a voxel grid
+    (float32 sums): the full third pass must give pass 2's normals outside
+    :func:`~stelaevis.relief.base.normals_reach` (the same terms) and the local computation
+    the full one inside it, both to float32 round-off of unit vectors (1e-6, about 16 ulps),
+    while the change itself is large (> 1e-3) and local (under 70 % of the vertices).
+    """
+    from stelaevis.relief.base import base_normals, normals_reach
+    from stelaevis.relief.regions import dilate
+
+    s, sigma, b, excl2, excl3, kw, n2 = _holed_sheet_pass2()
     # (the local call uses the sums pass 2's call left in the cache; the full one replaces them)
     rows = normals_reach(excl3 & ~excl2, b.ladder, b.scales, b.ncache, b.Ei)
     local = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl3, rows=rows,
@@ -1139,25 +1152,9 @@ def test_third_base_normals_by_scale_equal_all_rows(monkeypatch):
     blended by a part of the rows only, which the test checks.
     """
     from stelaevis.relief import base as bm
-    from stelaevis.relief import extraction as ex
     from stelaevis.relief.base import base_normals, normals_reach
 
-    V, F = _holed_sheet()
-    import pyvista as pv
-
-    mesh = pv.PolyData(V, np.c_[np.full(len(F), 3), F].ravel())
-    s, sigma, amin, _ = ex._surface(mesh, 8.0, None)
-    o = ex._Options(base_scale=sigma, mode="auto", min_area=amin, two_pass=True, adaptive=True,
-                    covariance="auto", local_reference=True, crease_angle=30.0, solver="auto",
-                    seed=0)
-    b = ex._set_up_base(s, o)
-    ex._pass1_normals(s, b, o, None)
-    d1 = np.hypot(s.V[:, 0] + 40.0, s.V[:, 1])
-    d2 = np.hypot(s.V[:, 0] - 30.0, s.V[:, 1] + 4.0)
-    excl2 = d1 < 12.0
-    excl3 = excl2 | (d2 < 8.0)
-    kw = dict(cache=b.ncache, recentre=b.Ei, keep=True, **b.bkw)
-    n2 = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl2, **kw)
+    s, sigma, b, excl2, excl3, kw, n2 = _holed_sheet_pass2()
     rows = normals_reach(excl3 & ~excl2, b.ladder, b.scales, b.ncache, b.Ei)
     seen = []
     blending = bm._blending
