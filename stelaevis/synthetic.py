@@ -1174,7 +1174,7 @@ def open_scan(mesh: pv.PolyData, *, holes: ArrayLike = (), hole_radius: float | 
     return out
 
 
-def carved_block_pair(vertices: int):
+def carved_block_pair(vertices: int) -> tuple[pv.PolyData, pv.PolyData]:
     """The benchmarks' closed carved block of about ``vertices`` vertices and its open scan.
 
     :func:`carved_block` on a 0.5 mm grid, 60 mm thick, 4 : 3 in plan (grooves 3 mm wide, seed
