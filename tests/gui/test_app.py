@@ -126,9 +126,13 @@ def _run_from_panel(win, qtbot, op_id, values):
     panel = win.processing
     panel.select(op_id)
     panel.set_values(values)
-    # a run that has just added its layer may still be finishing on the worker (the button
-    # comes back when the worker is idle): wait for it, then the button must be enabled
-    qtbot.waitUntil(lambda: not win.ctrl.runner.busy and not win.ctrl._queue, timeout=60000)
+    # a run that has just added its layer may still be finishing (the button comes back when
+    # the window has handled the worker's "ended"): wait for that, at most 60 s, then it must
+    # be enabled
+    try:
+        qtbot.waitUntil(panel.run_button.isEnabled, timeout=60000)
+    except qtbot.TimeoutError:
+        pass
     assert panel.run_button.isEnabled(), panel.run_button.toolTip()
     n = len(win.ctrl.doc.layers)
     qtbot.mouseClick(panel.run_button, Qt.LeftButton)
