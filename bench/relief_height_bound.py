@@ -28,7 +28,8 @@ against two alternative truths (heights over the roughness low-passed: its octav
 wavelength >= the widest carving, or a Gaussian at the defaults' σ_B), with the kriging bound
 for the first. Run: ``python bench/relief_height_bound.py [--members a,b] [--targets 48]
 [--windows]`` (``--windows``: the conditional variance also from local windows of 1-3
-correlation lengths, a convergence check against the global solve).
+correlation lengths 2σ of the longest octave, radius at most 32 cells, at 12 of the sampled
+vertices: a convergence check against the global solve).
 """
 
 from __future__ import annotations
@@ -433,6 +434,8 @@ def measure(name: str, n_targets: int = 128, n_mc: int = 8, windows: bool = Fals
         rows = []
         for f in (1.0, 2.0, 3.0):
             R = int(round(f * 2 * sg))
+            if R > 32:                     # (2R + 1)² > 4225 observations: too slow here
+                continue
             vw, dm, nobs = [], [], []
             for cell in pick[:12]:
                 mw, vv, no = window_kriging(cov_rec, free, n2, y, cell, R)
