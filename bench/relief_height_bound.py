@@ -213,6 +213,16 @@ class OctaveCovariance:
             t[2] *= c * c / v
         return cls(terms)
 
+    def smoothed(self, sigma):
+        """``(G C, G C G)``: the covariances of the field smoothed by
+        ``gaussian_filter(sigma cells, mode="reflect")`` with the field, and with itself."""
+        nu, nv = len(self.terms[0][0]), len(self.terms[0][1])
+        Gu = gaussian_filter1d(np.eye(nu), sigma, axis=0, mode="reflect")
+        Gv = gaussian_filter1d(np.eye(nv), sigma, axis=0, mode="reflect")
+        return (OctaveCovariance([(Gu @ Mu, Gv @ Mv, a) for Mu, Mv, a in self.terms]),
+                OctaveCovariance([(Gu @ Mu @ Gu.T, Gv @ Mv @ Gv.T, a)
+                                  for Mu, Mv, a in self.terms]))
+
     def subset(self, keep):
         """The covariance of the octaves ``keep`` (indices) alone."""
         return OctaveCovariance([self.terms[k] for k in keep])
@@ -310,18 +320,20 @@ class Kriging:
         a = self.solve(np.asarray(data).ravel()[self.io][None])
         return (cov_target or self.cov).apply(self._scatter(a))[0]
 
-    def variance(self, cells, cov_target=None, batch=16):
-        """The conditional variance at grid cells ``cells`` (m, 2) of the field ``cov_target``
-        (a part of the field whose covariance with the rest is ``cov_target``; default all)."""
+    def variance(self, cells, cov_target=None, batch=16, prior=None):
+        """The conditional variance at grid cells ``cells`` (m, 2) of a target field whose
+        covariance with the field is ``cov_target`` (default: the field itself) and whose own
+        covariance is ``prior`` (default ``cov_target``: a part of independent octaves)."""
         ct = cov_target or self.cov
+        pc = prior or ct
         cells = np.asarray(cells)
         ii, jj = self.io // self.shape[1], self.io % self.shape[1]
         out = []
         for b in range(0, len(cells), batch):
             cb = cells[b:b + batch]
             Ct = ct.block(cb[:, 0], cb[:, 1], ii, jj)           # (m, n_obs)
-            prior = np.diag(ct.block(cb[:, 0], cb[:, 1], cb[:, 0], cb[:, 1]))
-            out.append(prior - np.einsum("ij,ij->i", Ct, self.solve(Ct)))
+            p0 = np.diag(pc.block(cb[:, 0], cb[:, 1], cb[:, 0], cb[:, 1]))
+            out.append(p0 - np.einsum("ij,ij->i", Ct, self.solve(Ct)))
         return np.concatenate(out)
 
 
@@ -475,6 +487,13 @@ def measure(name: str, n_targets: int = 128, n_mc: int = 8, windows: bool = Fals
             out[k] = 0.0
     gb = gaussian_filter(rec.rough, sb / rec.spacing, mode="reflect")
     out["alt_gauss_defaults"] = float(np.median(np.abs((h - rec.th - (rec.rough - gb))[deep])))
+    cross, own = cov_rec.smoothed(sb / rec.spacing)
+    eg = (gb - kr_rec.mean(y, cross))[deep]
+    out["alt_gauss_krig"] = float(np.median(np.abs(eg)))
+    out["alt_gauss_krig_noise"] = float(np.median(np.abs(eg + rec.noise[deep])))
+    v_g = kr_rec.variance(pick, cross, prior=own)
+    out["alt_gauss_exp"] = mixture_median(v_g)
+    out["alt_gauss_exp_noise"] = mixture_median(v_g + n2)
     out["wall_s"] = time.perf_counter() - t0
     out["cpu_s"] = time.process_time() - c0
     return out
@@ -521,13 +540,16 @@ def main(argv=None):
     print("\nalternative truths (heights over the roughness low-passed; defaults' error "
           "against them, and the kriging bound of the low-pass part, measured / expected, +n)")
     print("| member | σ_B (mm) | octaves kept (λ >= widest carving, mm) | defaults vs low-pass "
-          "truth | kriging bound, low-pass part (+n) | defaults vs Gaussian(σ_B) truth |")
-    print("|---|---|---|---|---|---|")
+          "truth | kriging bound, low-pass part (+n) | defaults vs Gaussian(σ_B) truth | "
+          "kriging bound, Gaussian(σ_B) part (+n) |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['name']} | {r['sigma_B']:.1f} | {r['lp_keep']} | "
               f"{r['alt_lp_defaults']:.3f} | {r['alt_lp_krig']:.3f} / {r['alt_lp_exp']:.3f} "
               f"({r['alt_lp_krig_noise']:.3f} / {r['alt_lp_exp_noise']:.3f}) | "
-              f"{r['alt_gauss_defaults']:.3f} |")
+              f"{r['alt_gauss_defaults']:.3f} | {r['alt_gauss_krig']:.3f} / "
+              f"{r['alt_gauss_exp']:.3f} ({r['alt_gauss_krig_noise']:.3f} / "
+              f"{r['alt_gauss_exp_noise']:.3f}) |")
     print("\nper member: CG iterations (mean, variance batches), checks, time")
     for r in rows:
         print(f"  {r['name']}: CG {r['cg_it_recorded']} / {r['cg_it_theory']}; realised median "

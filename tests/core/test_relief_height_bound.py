@@ -102,6 +102,18 @@ def test_kriging_matches_dense_gaussian_conditioning_on_the_generator_covariance
     # a small window sees less: its variance is not below the global one, somewhere above it
     v_small = np.array([B.window_kriging(cov, obs, n2, y, c, 4)[1] for c in cells[::40]])
     assert np.all(v_small >= var_d[::40] - 1e-12) and np.any(v_small > var_d[::40] * 1.05)
+    # a smoothed target (the field low-passed by a Gaussian of 3 cells): covariances G C with
+    # the field and G C G with itself
+    cross, own = cov.smoothed(3.0)
+    Gu = gaussian_filter1d(np.eye(shape[0]), 3.0, axis=0, mode="reflect")
+    Gv = gaussian_filter1d(np.eye(shape[1]), 3.0, axis=0, mode="reflect")
+    G = np.kron(Gu, Gv)
+    GC = G @ C
+    Ag = np.linalg.solve(K, GC[np.ix_(g, o)].T)
+    assert np.allclose(kr.mean(y, cross)[gap], Ag.T @ y.ravel()[o], rtol=1e-6, atol=1e-8)
+    vg = np.diag((GC @ G.T)[np.ix_(g, g)]) - np.einsum("ij,ji->i", GC[np.ix_(g, o)], Ag)
+    assert np.allclose(kr.variance(cells, cross, prior=own), vg, rtol=1e-6, atol=1e-10)
+    assert np.all(vg < var_d)                      # the smoothed field is better known
     # the median of |e| over vertices with errors N(0, v_i)
     assert B.mixture_median([1.0]) == pytest.approx(B.MEDIAN_Z, rel=1e-9)
     e = np.random.default_rng(4).normal(0.0, np.sqrt(np.repeat([0.01, 0.09], 50000)))
