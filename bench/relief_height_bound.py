@@ -14,11 +14,13 @@ mesh's own, recovered exactly):
 * the **Bayes (kriging) bound**: the roughness of ``family._roughness`` is a Gaussian random field
   whose covariance follows exactly from the generator (:class:`OctaveCovariance`), so the best
   predictor of the roughness under a carving from everything outside it is the conditional mean
-  (kriging), and its conditional variance ``v`` gives the expected error: no estimator that uses
-  only the surroundings has a smaller mean square error, and for a Gaussian the median
-  ``|error|`` at a vertex is ``0.6745 sqrt(v)``. Solved globally (all uncarved vertices, the exact
-  ``reflect`` borders) by conjugate gradients with the covariance applied as dense separable 1-D
-  operators; the variance at a random sample of deep vertices, the measured error at all of them.
+  (kriging), and its conditional variance ``v`` gives the expected error: the roughness given
+  the data is N(mean, v), so no estimator that uses only the surroundings has a larger
+  P(|error| < t) for any t, and the median ``|error|`` at a vertex is ``0.6745 sqrt(v)`` (over
+  the deep vertices: the median of the mixture, :func:`mixture_median`). Solved over the whole
+  face (all uncarved vertices, the exact ``reflect`` borders) by conjugate gradients, the
+  covariance applied by DCTs (:class:`OctaveCovariance`); the variance at a random sample of
+  deep vertices, the measured error at all of them, and a Monte Carlo over fresh draws.
 
 The error is taken on carvings deeper than 1 mm, without and with the floor vertex's own scan
 noise (a height at a vertex carries its noise unless the heights are smoothed along the floor,
@@ -26,10 +28,14 @@ which could remove part of the noise but none of the roughness). It prints the s
 (``median |rough + noise|``), both oracles, the defaults' own error, and the defaults' error
 against two alternative truths (heights over the roughness low-passed: its octaves with
 wavelength >= the widest carving, or a Gaussian at the defaults' σ_B), with the kriging bound
-for the first. Run: ``python bench/relief_height_bound.py [--members a,b] [--targets 48]
+of each (the low-passed roughness predicted from the same data). Figures (2026-12-18, load
+2.6-4.0, open variants, with the floor's noise): expected bound 0.173 mm on ``stela_wide``,
+0.191 on ``rock_panel`` against the defaults' 0.290 / 0.322; docs/relief.md has the table.
+Run: ``python bench/relief_height_bound.py [--members a,b] [--targets 128] [--mc 8]
 [--windows]`` (``--windows``: the conditional variance also from local windows of 1-3
 correlation lengths 2σ of the longest octave, radius at most 32 cells, at 12 of the sampled
-vertices: a convergence check against the global solve).
+vertices: a convergence check against the global solve). About 5-10 min per member on the
+shared 2-core machine.
 """
 
 from __future__ import annotations
@@ -166,7 +172,7 @@ class OctaveCovariance:
     ``(C + s² I)^-1`` on the whole grid is exact (the kriging's preconditioner).
     """
 
-    def __init__(self, terms):
+    def __init__(self, terms) -> None:
         self.terms = [(np.asarray(Mu, float), np.asarray(Mv, float), float(a))
                       for Mu, Mv, a in terms]
         nu, nv = len(self.terms[0][0]), len(self.terms[0][1])
@@ -184,7 +190,8 @@ class OctaveCovariance:
         self.spec = spec
 
     @classmethod
-    def of_generator(cls, shape, spacing, wavelengths, rms, s=None, c=None):
+    def of_generator(cls, shape, spacing, wavelengths, rms, s=None,
+                     c=None) -> OctaveCovariance:
         """The covariance of ``family._roughness(shape, spacing, ., rms, wavelengths)``.
 
         With ``s`` and ``c`` (a member's recorded octave stds and scale) the normalisations are
@@ -213,7 +220,7 @@ class OctaveCovariance:
             t[2] *= c * c / v
         return cls(terms)
 
-    def smoothed(self, sigma):
+    def smoothed(self, sigma) -> tuple[OctaveCovariance, OctaveCovariance]:
         """``(G C, G C G)``: the covariances of the field smoothed by
         ``gaussian_filter(sigma cells, mode="reflect")`` with the field, and with itself."""
         nu, nv = len(self.terms[0][0]), len(self.terms[0][1])
@@ -223,11 +230,11 @@ class OctaveCovariance:
                 OctaveCovariance([(Gu @ Mu @ Gu.T, Gv @ Mv @ Gv.T, a)
                                   for Mu, Mv, a in self.terms]))
 
-    def subset(self, keep):
+    def subset(self, keep) -> OctaveCovariance:
         """The covariance of the octaves ``keep`` (indices) alone."""
         return OctaveCovariance([self.terms[k] for k in keep])
 
-    def apply(self, Y):
+    def apply(self, Y) -> np.ndarray:
         """``C y`` for grid vectors ``Y`` (..., nu, nv)."""
         if self.spec is not None:
             return idctn(self.spec * dctn(Y, type=2, norm="ortho", axes=(-2, -1)), type=2,
@@ -237,12 +244,12 @@ class OctaveCovariance:
             out += a * (Mu @ Y @ Mv.T)
         return out
 
-    def solve_full(self, Y, s2):
+    def solve_full(self, Y, s2) -> np.ndarray:
         """``(C + s2 I)^-1 y`` on the whole grid (needs the DCT form)."""
         return idctn(dctn(Y, type=2, norm="ortho", axes=(-2, -1)) / (self.spec + s2), type=2,
                      norm="ortho", axes=(-2, -1))
 
-    def block(self, ia, ja, ib, jb):
+    def block(self, ia, ja, ib, jb) -> np.ndarray:
         """The dense block ``C[(ia, ja), (ib, jb)]``."""
         out = np.zeros((len(ia), len(ib)))
         for Mu, Mv, a in self.terms:
@@ -254,7 +261,7 @@ class OctaveCovariance:
 # kriging
 # --------------------------------------------------------------------------------------------
 
-def batched_cg(op, B, rtol=1e-8, maxiter=5000, precond=None):
+def batched_cg(op, B, rtol=1e-8, maxiter=5000, precond=None) -> tuple[np.ndarray, int]:
     """Preconditioned conjugate gradients for ``op(X) = B``, each row of ``B`` (m, n) its own
     system; returns the solutions and the iterations taken (all rows below ``rtol`` relative
     residual)."""
@@ -287,7 +294,8 @@ class Kriging:
     cells where the covariance has its DCT form.
     """
 
-    def __init__(self, cov: OctaveCovariance, obs: np.ndarray, noise2: float, rtol=1e-8):
+    def __init__(self, cov: OctaveCovariance, obs: np.ndarray, noise2: float,
+                 rtol=1e-8) -> None:
         self.cov, self.obs, self.noise2, self.rtol = cov, np.asarray(obs, bool), noise2, rtol
         self.shape = self.obs.shape
         self.io = np.flatnonzero(self.obs.ravel())
@@ -307,20 +315,20 @@ class Kriging:
     def _pre(self, X):
         return self._gather(self.cov.solve_full(self._scatter(X), self.noise2))
 
-    def solve(self, B):
+    def solve(self, B) -> np.ndarray:
         """``K^-1 b`` for the rows of ``B`` (m, n_obs)."""
         pre = self._pre if self.cov.spec is not None and self.noise2 > 0 else None
         X, it = batched_cg(self._op, np.atleast_2d(B), self.rtol, precond=pre)
         self.iterations.append(it)
         return X
 
-    def mean(self, data, cov_target=None):
+    def mean(self, data, cov_target=None) -> np.ndarray:
         """The conditional mean on the whole grid of the field ``cov_target`` covaries with
         (default the field itself: ``C_to K^-1 y``), from ``data`` (nu, nv) at the observed."""
         a = self.solve(np.asarray(data).ravel()[self.io][None])
         return (cov_target or self.cov).apply(self._scatter(a))[0]
 
-    def variance(self, cells, cov_target=None, batch=16, prior=None):
+    def variance(self, cells, cov_target=None, batch=16, prior=None) -> np.ndarray:
         """The conditional variance at grid cells ``cells`` (m, 2) of a target field whose
         covariance with the field is ``cov_target`` (default: the field itself) and whose own
         covariance is ``prior`` (default ``cov_target``: a part of independent octaves)."""
@@ -337,7 +345,7 @@ class Kriging:
         return np.concatenate(out)
 
 
-def window_kriging(cov, obs, noise2, data, cell, radius):
+def window_kriging(cov, obs, noise2, data, cell, radius) -> tuple[float, float, int]:
     """Dense local kriging at one ``cell`` from the observed cells within ``radius`` cells
     (a square window): ``(mean, variance, n_obs)``. A window sees less than the whole grid, so
     its variance is never below the global one."""
@@ -370,7 +378,7 @@ def mixture_median(variances) -> float:
 # the bench
 # --------------------------------------------------------------------------------------------
 
-def membrane_oracle(rec: Recorded, e, free, deep):
+def membrane_oracle(rec: Recorded, e, free, deep) -> tuple[float, float]:
     """Best median ``|e - membrane|`` on ``deep`` over :data:`LENGTHS` (and that length)."""
     mesh = rec.mesh
     F = meshutil.triangles(mesh)[1]
@@ -384,7 +392,7 @@ def membrane_oracle(rec: Recorded, e, free, deep):
     return best
 
 
-def bootstrap(v, fn, n=400, seed=3):
+def bootstrap(v, fn, n=400, seed=3) -> tuple[float, float]:
     """The 2.5 / 97.5 % bootstrap interval of ``fn(v)`` over the sampled vertices."""
     rng = np.random.default_rng(seed)
     vals = [fn(v[rng.integers(0, len(v), len(v))]) for _ in range(n)]
@@ -499,7 +507,7 @@ def measure(name: str, n_targets: int = 128, n_mc: int = 8, windows: bool = Fals
     return out
 
 
-def main(argv=None):
+def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--members", default="stela_flat,stela_wavy,stela_wide,rock_panel")
     ap.add_argument("--targets", type=int, default=128,

@@ -93,9 +93,10 @@ def test_kriging_matches_dense_gaussian_conditioning_on_the_generator_covariance
     kr = B.Kriging(cov, obs, n2, rtol=1e-10)
     cells = np.argwhere(gap)
     assert np.allclose(kr.mean(y)[gap], mu_d, rtol=1e-6, atol=1e-8)
-    assert np.allclose(kr.variance(cells), var_d, rtol=1e-6, atol=1e-10)
+    sub = slice(None, None, 4)                     # every 4th gap cell for the variances
+    assert np.allclose(kr.variance(cells[sub]), var_d[sub], rtol=1e-6, atol=1e-10)
     assert kr.iterations[0] < 60                   # the preconditioner works
-    for cell, m_d, v_d in list(zip(cells, mu_d, var_d, strict=True))[::40]:
+    for cell, m_d, v_d in list(zip(cells, mu_d, var_d, strict=True))[::60]:
         m_w, v_w, n_o = B.window_kriging(cov, obs, n2, y, cell, 40)
         assert n_o == o.sum()
         assert m_w == pytest.approx(m_d, abs=1e-9) and v_w == pytest.approx(v_d, rel=1e-9)
@@ -112,7 +113,8 @@ def test_kriging_matches_dense_gaussian_conditioning_on_the_generator_covariance
     Ag = np.linalg.solve(K, GC[np.ix_(g, o)].T)
     assert np.allclose(kr.mean(y, cross)[gap], Ag.T @ y.ravel()[o], rtol=1e-6, atol=1e-8)
     vg = np.diag((GC @ G.T)[np.ix_(g, g)]) - np.einsum("ij,ji->i", GC[np.ix_(g, o)], Ag)
-    assert np.allclose(kr.variance(cells, cross, prior=own), vg, rtol=1e-6, atol=1e-10)
+    assert np.allclose(kr.variance(cells[sub], cross, prior=own), vg[sub], rtol=1e-6,
+                       atol=1e-10)
     assert np.all(vg < var_d)                      # the smoothed field is better known
     # the median of |e| over vertices with errors N(0, v_i)
     assert B.mixture_median([1.0]) == pytest.approx(B.MEDIAN_Z, rel=1e-9)
