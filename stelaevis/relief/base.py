@@ -48,6 +48,7 @@ def base_normals(
     rows: np.ndarray | None = None,
     prev: np.ndarray | None = None,
     keep: bool = False,
+    reuse: bool = False,
 ) -> np.ndarray:
     """Adaptive base normals: Gaussian-smoothed normals at per-vertex scales ``scales``.
 
@@ -82,6 +83,13 @@ def base_normals(
     buckets are present:
     then the full call is made. ``keep``: a full call keeps its sums in ``cache`` for such a
     later call (N x 3 per ladder scale).
+
+    ``reuse`` (the whole-mesh call): the sums with ``exclude`` are those of an earlier call
+    that ``cache`` holds (``("excluded", k)``) when its ``"excluded-mask"`` is ``exclude``
+    itself (the same object: the same sums); the plateau test's search base over pass 2's
+    exclusion at scales pass 2 computed. (Those less the sums of the vertices whose exclusion
+    changed, for the test's own bases, cost as much as new sums on the 1 M vertex stela: its
+    candidates' reach is most of the mesh.)
     """
     if rows is not None and prev is not None:
         out = _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allow,
@@ -99,6 +107,8 @@ def base_normals(
     prev = None
     shift = metric = None
     known = None if cache is None else cache.get("metric")
+    # the earlier call's mask (``keep`` below replaces it)
+    mask0 = None if cache is None or not reuse else cache.get("excluded-mask")
     if known is not None and recentre is not None and known[0] is recentre:
         # the edges' moments of an earlier call on the same edges (pass 2's, kept by ``keep``)
         metric = known[1]
@@ -117,8 +127,11 @@ def base_normals(
             if check is not None:
                 check()
         if exclude is not None and exclude.any():
-            Se = smooth_normals(V, vec * (~exclude)[:, None], L[k], normals=normals, grid=grid,
-                                **kw)
+            # (``reuse``: an earlier call's sums with this very mask)
+            Se = cache.get(("excluded", k)) if mask0 is exclude else None
+            if Se is None:
+                Se = smooth_normals(V, vec * (~exclude)[:, None], L[k], normals=normals,
+                                    grid=grid, **kw)
             if keep:
                 # these sums, for a later call on some rows (_normals_at)
                 cache[("excluded", k)] = Se

@@ -876,7 +876,8 @@ def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: d
     pass 2, integrated from ``x0`` and referenced to the base outside ``excl`` and to its local
     level at ``k sigma_B``. ``pool`` (a dict, scale -> grid and full sums) shares the grids and
     the unexcluded sums between the calls: the ladders of 1, 2 and 4 sigma_B have scales in
-    common, and those do not depend on the exclusion.
+    common, and those do not depend on the exclusion. Over pass 2's exclusion itself (the
+    search) the sums of pass 2's scales are pass 2's (:data:`PLATEAU_REUSE`).
     """
     ladder = [sc * k for sc in b.ladder]
     if not pool:
@@ -891,8 +892,18 @@ def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: d
             cache[("grid", i)] = got[0]
             if got[1] is not None:
                 cache[("full", i)] = got[1]
+    reuse = (PLATEAU_REUSE and b.pass2 is not None and excl is b.pass2["exclude"]
+             and b.ncache.get("excluded-mask") is excl)
+    if reuse:
+        # pass 2's sums over this very exclusion, at the scales of its ladder
+        cache["excluded-mask"] = excl
+        for i, sc in enumerate(ladder):
+            for j, sl in enumerate(b.ladder):
+                if abs(sl - sc) <= 1e-9 * sc and ("excluded", j) in b.ncache:
+                    cache[("excluded", i)] = b.ncache[("excluded", j)]
     nB = base_normals(s.Vc, s.vn, b.vw, b.scales * k, ladder, exclude=excl, cache=cache,
-                      check=prog.check, recentre=b.Ei if RECENTRE else None, **b.bkw)
+                      check=prog.check, recentre=b.Ei if RECENTRE else None, reuse=reuse,
+                      **b.bkw)
     _pool_from(pool, cache, ladder)
     # a detection test, as pass 1: a looser tolerance is enough
     h, _ = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=x0, solver=o.solver, cache=b.scache,
@@ -904,6 +915,10 @@ def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: d
     return h
 
 
+#: the plateau test's search base over pass 2's exclusion takes pass 2's sums with it at the
+#: scales of pass 2's ladder (the same sums, not computed again: :func:`_plateau_heights`);
+#: False: computed again
+PLATEAU_REUSE = True
 #: the plateau test's heights at 1, 2 and 4 sigma_B computed near the candidates still tested
 #: only (:func:`_plateau_local`); False: over the whole mesh (:func:`_plateau_heights`)
 PLATEAU_LOCAL = True

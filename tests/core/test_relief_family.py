@@ -1374,6 +1374,47 @@ def test_plateau_test_computed_near_its_candidates_analytic(monkeypatch):
     assert ml[floor].mean() > 0.95
 
 
+def test_plateau_search_takes_pass_2s_sums_analytic(monkeypatch):
+    """The plateau test's search base (2 sigma_B over pass 2's exclusion) takes pass 2's sums
+    over that exclusion at the scales of pass 2's ladder (``PLATEAU_REUSE``) instead of
+    convolving them again: fewer Gaussian sums, the same heights. The square of the tests
+    above (60 x 60 mm, 1 mm deep, sigma_B = 30 mm): the same sums are the same floats (one
+    process, the same calls), so the medians are asked equal to 1e-9 scatters, far below the
+    test's resolution ``(PLATEAU_TOL - 1) PLATEAU_K`` = 0.25; the same candidates kept and the
+    same mask. Measured 2026-12-18 on stela_wide and the 1 M vertex stela (every median equal
+    to the last digit)."""
+    from stelaevis.relief import base as bm
+    from stelaevis.relief import extraction as X
+
+    d, half = 1.0, 30.0
+    m = _rough_plane_with(lambda x, y: -d * np.clip(
+        -np.maximum(np.abs(x - 30) - half, np.abs(y) - half) / 3.0 + 0.5, 0, 1))
+    orig = bm.smooth_normals
+    res = {}
+    for reuse in (False, True):
+        calls = []
+
+        def counted(*a, calls=calls, **k):
+            calls.append(1)
+            return orig(*a, **k)
+
+        monkeypatch.setattr(X, "PLATEAU_REUSE", reuse)
+        monkeypatch.setattr(bm, "smooth_normals", counted)
+        out = relief.extract_relief(m, base_scale=30.0, plateaus=True)
+        monkeypatch.setattr(bm, "smooth_normals", orig)
+        res[reuse] = (np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool),
+                      relief.relief_info(out)["hysteresis"]["plateaus"], len(calls))
+    (m0, p0, n0), (m1, p1, n1) = res[False], res[True]
+    assert n1 < n0                                  # sums not convolved again
+    assert p1["kept"] == p0["kept"] == 1
+    assert p1["kept_candidates"] == p0["kept_candidates"]
+    H0 = np.array(p0["heights_in_scatters"], dtype=float)
+    H1 = np.array(p1["heights_in_scatters"], dtype=float)
+    assert np.array_equal(np.isnan(H0), np.isnan(H1))
+    assert np.nanmax(np.abs(H1 - H0)) <= 1e-9
+    assert np.array_equal(m1, m0)
+
+
 def test_accelerating_deepening_is_not_a_plateau():
     """The rule of ``PLATEAU_ACCEL`` on the heights (in scatters) at 1, 2 and 4 sigma_B, all
     beyond ``PLATEAU_K`` and each step within ``PLATEAU_TOL``: a height that deepens at both
