@@ -49,6 +49,7 @@ def base_normals(
     prev: np.ndarray | None = None,
     keep: bool = False,
     reuse: bool = False,
+    by_scale: bool = False,
 ) -> np.ndarray:
     """Adaptive base normals: Gaussian-smoothed normals at per-vertex scales ``scales``.
 
@@ -126,6 +127,21 @@ def base_normals(
                                                      **kw)
             if check is not None:
                 check()
+        if by_scale and exclude is not None and exclude.any() and not keep:
+            got = _scale_at_blending(V, normals, vec, wk, L[k], grid, Sf,
+                                     cache.get(("excluded", k)) if mask0 is exclude else None,
+                                     exclude, recentre, metric, kw)
+            if got is not None:
+                sub, nk_s, sh_s, metric = got
+                if check is not None:
+                    check()
+                if sh_s is not None:
+                    shift = np.zeros_like(V) if shift is None else shift
+                    shift[sub] += wk[sub, None] * sh_s
+                out[sub] += wk[sub, None] * nk_s
+                prev = (normals if prev is None else prev).copy()
+                prev[sub] = nk_s
+                continue
         if exclude is not None and exclude.any():
             # (``reuse``: an earlier call's sums with this very mask)
             Se = cache.get(("excluded", k)) if mask0 is exclude else None
@@ -154,6 +170,46 @@ def base_normals(
         # the edges' moments, for a later call on some rows (the same at a row: all its edges)
         cache["metric"] = (recentre, metric)
     return _blended(out, shift, recentre, metric, normals if prev is None else prev)
+
+
+#: ``base_normals(by_scale=True)``: a ladder scale blended by at most this share of the
+#: vertices (and one ring of edges) is computed at those only
+BY_SCALE_SHARE = 0.5
+
+
+def _scale_at_blending(V, normals, vec, wk, sigma, grid, Sf, S0, exclude, recentre, metric,
+                       kw):
+    """One ladder scale's normals and support shift at the vertices that blend it only.
+
+    ``(rows, normals, shift or None, metric)``, or None (the whole-mesh step) when more than
+    :data:`BY_SCALE_SHARE` of the vertices blend it or, without creases, two opposite facing
+    buckets are present (the whole call's far-side subtraction, which the rows' sums skip).
+    """
+    if (wk > 0).mean() > BY_SCALE_SHARE:
+        return None             # (its ring only adds to it)
+    on = _blending(wk, recentre)
+    if on.mean() > BY_SCALE_SHARE:
+        return None
+    sub = np.flatnonzero(on)
+    Sf_s = Sf[sub]
+    Se_s = (S0[sub] if S0 is not None else
+            smooth_normals(V, vec * (~exclude)[:, None], sigma, normals=normals, grid=grid,
+                           rows=sub, **kw))
+    if not kw:
+        present = np.zeros(6, dtype=bool)
+        for S, nn in ((Sf, normals), (Se_s, normals[sub])):
+            present |= np.bincount(facing_bucket(np.where(row_norms(S)[:, None] > 0, S, nn)),
+                                   minlength=6) > 0
+        if (present[0::2] & present[1::2]).any():
+            return None
+    sh = None
+    if recentre is not None:
+        metric = _edge_metric(V, recentre) if metric is None else metric
+        keep = on[recentre[:, 0]] & on[recentre[:, 1]]
+        pos = np.cumsum(on) - 1
+        sh = _support_shift(pos[recentre[keep]], (metric[0][sub], metric[1][keep]), Se_s,
+                            Sf_s, sigma)
+    return sub, normalise(Se_s + 1e-3 * Sf_s), sh, metric
 
 
 def normals_reach(changed: np.ndarray, ladder: list[float], scales: np.ndarray, cache: dict,

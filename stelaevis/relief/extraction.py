@@ -903,7 +903,7 @@ def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: d
                     cache[("excluded", i)] = b.ncache[("excluded", j)]
     nB = base_normals(s.Vc, s.vn, b.vw, b.scales * k, ladder, exclude=excl, cache=cache,
                       check=prog.check, recentre=b.Ei if RECENTRE else None, reuse=reuse,
-                      **b.bkw)
+                      by_scale=PLATEAU_BY_SCALE, **b.bkw)
     _pool_from(pool, cache, ladder)
     # a detection test, as pass 1: a looser tolerance is enough
     h, _ = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=x0, solver=o.solver, cache=b.scache,
@@ -919,6 +919,9 @@ def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: d
 #: scales of pass 2's ladder (the same sums, not computed again: :func:`_plateau_heights`);
 #: False: computed again
 PLATEAU_REUSE = True
+#: the test's bases compute each ladder scale at the vertices that blend it only
+#: (``base_normals(by_scale=True)``)
+PLATEAU_BY_SCALE = True
 #: the plateau test's heights at 1, 2 and 4 sigma_B computed near the candidates still tested
 #: only (:func:`_plateau_local`); False: over the whole mesh (:func:`_plateau_heights`)
 PLATEAU_LOCAL = True

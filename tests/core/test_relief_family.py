@@ -1415,6 +1415,48 @@ def test_plateau_search_takes_pass_2s_sums_analytic(monkeypatch):
     assert np.array_equal(m1, m0)
 
 
+def test_plateau_bases_by_scale_analytic(monkeypatch):
+    """The plateau test's bases compute each ladder scale at the vertices that blend it only
+    (``PLATEAU_BY_SCALE``, ``base_normals(by_scale=True)``): the smaller scales of a base's
+    ladder are blended by the vertices whose scale a border or the base's curvature lowered,
+    and their sums and support shifts elsewhere enter with weight 0. The same terms (each
+    vertex of weight > 0 keeps all its edges, in their order): on the square of the tests above
+    the medians are asked equal to 1e-9 scatters (far below the test's resolution
+    ``(PLATEAU_TOL - 1) PLATEAU_K`` = 0.25), the same candidates kept, the same mask, and the
+    path taken for some scale. Measured 2026-12-18: equal to the last digit on stela_wide (4 of
+    its 12 scale steps by rows) and the 1 M vertex stela."""
+    from stelaevis.relief import base as bm
+    from stelaevis.relief import extraction as X
+
+    d, half = 1.0, 30.0
+    m = _rough_plane_with(lambda x, y: -d * np.clip(
+        -np.maximum(np.abs(x - 30) - half, np.abs(y) - half) / 3.0 + 0.5, 0, 1))
+    orig = bm._scale_at_blending
+    res = {}
+    for flag in (False, True):
+        taken = []
+
+        def counted(*a, taken=taken, **k):
+            r = orig(*a, **k)
+            taken.append(r is not None)
+            return r
+
+        monkeypatch.setattr(X, "PLATEAU_BY_SCALE", flag)
+        monkeypatch.setattr(bm, "_scale_at_blending", counted)
+        out = relief.extract_relief(m, base_scale=30.0, plateaus=True)
+        res[flag] = (np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool),
+                     relief.relief_info(out)["hysteresis"]["plateaus"], sum(taken))
+    (m0, p0, n0), (m1, p1, n1) = res[False], res[True]
+    assert n0 == 0 and n1 >= 1
+    assert p1["kept"] == p0["kept"] == 1
+    assert p1["kept_candidates"] == p0["kept_candidates"]
+    H0 = np.array(p0["heights_in_scatters"], dtype=float)
+    H1 = np.array(p1["heights_in_scatters"], dtype=float)
+    assert np.array_equal(np.isnan(H0), np.isnan(H1))
+    assert np.nanmax(np.abs(H1 - H0)) <= 1e-9
+    assert np.array_equal(m1, m0)
+
+
 def test_accelerating_deepening_is_not_a_plateau():
     """The rule of ``PLATEAU_ACCEL`` on the heights (in scatters) at 1, 2 and 4 sigma_B, all
     beyond ``PLATEAU_K`` and each step within ``PLATEAU_TOL``: a height that deepens at both
