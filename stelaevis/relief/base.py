@@ -90,7 +90,11 @@ def base_normals(
     itself (the same object: the same sums); the plateau test's search base over pass 2's
     exclusion at scales pass 2 computed. (Those less the sums of the vertices whose exclusion
     changed, for the test's own bases, cost as much as new sums on the 1 M vertex stela: its
-    candidates' reach is most of the mesh.)
+    candidates' reach is most of the mesh.) ``by_scale`` (the whole-mesh call with an
+    exclusion, not ``keep``): a ladder scale blended by at most :data:`BY_SCALE_SHARE` of the
+    vertices is computed at those and one ring of edges only (:func:`_scale_at_blending`; the
+    same terms: elsewhere its weight is 0); the plateau test's bases, whose smaller scales few
+    vertices blend (on the 1 M vertex stela 1.0-1.2 s CPU of its 13, the same medians).
     """
     if rows is not None and prev is not None:
         out = _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allow,
