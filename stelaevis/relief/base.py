@@ -48,6 +48,8 @@ def base_normals(
     rows: np.ndarray | None = None,
     prev: np.ndarray | None = None,
     keep: bool = False,
+    reuse: bool = False,
+    by_scale: bool = False,
 ) -> np.ndarray:
     """Adaptive base normals: Gaussian-smoothed normals at per-vertex scales ``scales``.
 
@@ -82,6 +84,17 @@ def base_normals(
     buckets are present:
     then the full call is made. ``keep``: a full call keeps its sums in ``cache`` for such a
     later call (N x 3 per ladder scale).
+
+    ``reuse`` (the whole-mesh call): the sums with ``exclude`` are those of an earlier call
+    that ``cache`` holds (``("excluded", k)``) when its ``"excluded-mask"`` is ``exclude``
+    itself (the same object: the same sums); the plateau test's search base over pass 2's
+    exclusion at scales pass 2 computed. (Those less the sums of the vertices whose exclusion
+    changed, for the test's own bases, cost as much as new sums on the 1 M vertex stela: its
+    candidates' reach is most of the mesh.) ``by_scale`` (the whole-mesh call with an
+    exclusion, not ``keep``): a ladder scale blended by at most :data:`BY_SCALE_SHARE` of the
+    vertices is computed at those and one ring of edges only (:func:`_scale_at_blending`; the
+    same terms: elsewhere its weight is 0); the plateau test's bases, whose smaller scales few
+    vertices blend (on the 1 M vertex stela 1.0-1.2 s CPU of its 13, the same medians).
     """
     if rows is not None and prev is not None:
         out = _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allow,
@@ -99,6 +112,8 @@ def base_normals(
     prev = None
     shift = metric = None
     known = None if cache is None else cache.get("metric")
+    # the earlier call's mask (``keep`` below replaces it)
+    mask0 = None if cache is None or not reuse else cache.get("excluded-mask")
     if known is not None and recentre is not None and known[0] is recentre:
         # the edges' moments of an earlier call on the same edges (pass 2's, kept by ``keep``)
         metric = known[1]
@@ -116,9 +131,27 @@ def base_normals(
                                                      **kw)
             if check is not None:
                 check()
+        if by_scale and exclude is not None and exclude.any() and not keep:
+            got = _scale_at_blending(V, normals, vec, wk, L[k], grid, Sf,
+                                     cache.get(("excluded", k)) if mask0 is exclude else None,
+                                     exclude, recentre, metric, kw)
+            if got is not None:
+                sub, nk_s, sh_s, metric = got
+                if check is not None:
+                    check()
+                if sh_s is not None:
+                    shift = np.zeros_like(V) if shift is None else shift
+                    shift[sub] += wk[sub, None] * sh_s
+                out[sub] += wk[sub, None] * nk_s
+                prev = (normals if prev is None else prev).copy()
+                prev[sub] = nk_s
+                continue
         if exclude is not None and exclude.any():
-            Se = smooth_normals(V, vec * (~exclude)[:, None], L[k], normals=normals, grid=grid,
-                                **kw)
+            # (``reuse``: an earlier call's sums with this very mask)
+            Se = cache.get(("excluded", k)) if mask0 is exclude else None
+            if Se is None:
+                Se = smooth_normals(V, vec * (~exclude)[:, None], L[k], normals=normals,
+                                    grid=grid, **kw)
             if keep:
                 # these sums, for a later call on some rows (_normals_at)
                 cache[("excluded", k)] = Se
@@ -141,6 +174,46 @@ def base_normals(
         # the edges' moments, for a later call on some rows (the same at a row: all its edges)
         cache["metric"] = (recentre, metric)
     return _blended(out, shift, recentre, metric, normals if prev is None else prev)
+
+
+#: ``base_normals(by_scale=True)``: a ladder scale blended by at most this share of the
+#: vertices (and one ring of edges) is computed at those only
+BY_SCALE_SHARE = 0.5
+
+
+def _scale_at_blending(V, normals, vec, wk, sigma, grid, Sf, S0, exclude, recentre, metric,
+                       kw):
+    """One ladder scale's normals and support shift at the vertices that blend it only.
+
+    ``(rows, normals, shift or None, metric)``, or None (the whole-mesh step) when more than
+    :data:`BY_SCALE_SHARE` of the vertices blend it or, without creases, two opposite facing
+    buckets are present (the whole call's far-side subtraction, which the rows' sums skip).
+    """
+    if (wk > 0).mean() > BY_SCALE_SHARE:
+        return None             # (its ring only adds to it)
+    on = _blending(wk, recentre)
+    if on.mean() > BY_SCALE_SHARE:
+        return None
+    sub = np.flatnonzero(on)
+    Sf_s = Sf[sub]
+    Se_s = (S0[sub] if S0 is not None else
+            smooth_normals(V, vec * (~exclude)[:, None], sigma, normals=normals, grid=grid,
+                           rows=sub, **kw))
+    if not kw:
+        present = np.zeros(6, dtype=bool)
+        for S, nn in ((Sf, normals), (Se_s, normals[sub])):
+            present |= np.bincount(facing_bucket(np.where(row_norms(S)[:, None] > 0, S, nn)),
+                                   minlength=6) > 0
+        if (present[0::2] & present[1::2]).any():
+            return None
+    sh = None
+    if recentre is not None:
+        metric = _edge_metric(V, recentre) if metric is None else metric
+        keep = on[recentre[:, 0]] & on[recentre[:, 1]]
+        pos = np.cumsum(on) - 1
+        sh = _support_shift(pos[recentre[keep]], (metric[0][sub], metric[1][keep]), Se_s,
+                            Sf_s, sigma)
+    return sub, normalise(Se_s + 1e-3 * Sf_s), sh, metric
 
 
 def normals_reach(changed: np.ndarray, ladder: list[float], scales: np.ndarray, cache: dict,
