@@ -3,8 +3,9 @@
 The trilinear splat of per-vertex values onto a voxel grid, the trilinear read-back, and the
 separable Gaussian of the grid. Imported lazily, inside the :class:`~stelaevis.relief.smoothing.
 Grid` methods that use them, so ``import stelaevis`` never imports numba. Every kernel is
-``@njit(cache=True)`` (compiled once per install, loaded from the cache in later processes); no
-``fastmath``.
+``@njit(cache=True, nogil=True)`` (compiled once per install, loaded from the cache in later
+processes; ``nogil``: two Python threads run them at once, as the scale-space's ladder does,
+:data:`stelaevis.relief.scale.SCALE_THREADS`); no ``fastmath``.
 
 * :func:`splat` adds the vertices' values in vertex order into a float64 grid, with the tent
   weights computed as the numpy code did (``((1 - fx) (1 - fy)) (1 - fz)`` ...): the same sums
@@ -32,7 +33,7 @@ if "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
     numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def locate(V, origin, h, i0, f):
     """Lower corner voxel ``i0 = floor((V - origin) / h)`` and position ``f`` in it, per vertex."""
     for i in range(V.shape[0]):
@@ -43,7 +44,7 @@ def locate(V, origin, h, i0, f):
             f[i, d] = p - k
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def splat(i0, f, x, rows, lo, grid):
     """Add ``x[i] * tent weights`` of the rows ``rows`` into ``grid`` (float64, 3-D).
 
@@ -75,7 +76,7 @@ def threads() -> int:
     return int(numba.get_num_threads())
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def splat_slabs(i0, f, x, rows, lo, grid, nslab):
     """:func:`splat` on ``nslab`` threads, each adding into its own slab of axis 0.
 
@@ -111,7 +112,7 @@ def splat_slabs(i0, f, x, rows, lo, grid, nslab):
                         grid[a + da, b + db, c + dc] += v * w
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _gather_row(i0, f, grids, used, i, lo, out, t):
     a = i0[i, 0] - lo[0]
     b = i0[i, 1] - lo[1]
@@ -133,7 +134,7 @@ def _gather_row(i0, f, grids, used, i, lo, out, t):
         out[t, k] = s
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def gather(i0, f, grids, used, rows, lo, out):
     """``out[t, k]`` = trilinear read of ``grids[k]`` at vertex ``rows[t]`` (``used[k]``).
 
@@ -144,14 +145,14 @@ def gather(i0, f, grids, used, rows, lo, out):
         _gather_row(i0, f, grids, used, rows[t], lo, out, t)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def gather_serial(i0, f, grids, used, rows, lo, out):
     """:func:`gather` on one thread (small work: a parallel region costs more than it saves)."""
     for t in range(rows.shape[0]):
         _gather_row(i0, f, grids, used, rows[t], lo, out, t)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _gauss_line(src, dst, weights, axis, q, line, need, masked):
     n0, n1, n2 = src.shape
     r = (weights.shape[0] - 1) // 2
@@ -206,7 +207,7 @@ def _gauss_line(src, dst, weights, axis, q, line, need, masked):
             dst[a, b, j] = val
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _gauss_plane(src, dst, weights, axis, p, need, masked, first, last):
     """Pass along axis 0 or 1 over the plane ``p`` of the other one, axis 2 innermost.
 
@@ -249,7 +250,7 @@ def _gauss_plane(src, dst, weights, axis, p, need, masked, first, last):
                 dst[p, j, b] = val
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def gauss_axis(src, dst, weights, axis, need, masked):
     """One 1-D Gaussian pass along ``axis`` (0, 1 or 2) of the 3-D ``src`` into ``dst``.
 
@@ -274,7 +275,7 @@ def gauss_axis(src, dst, weights, axis, need, masked):
             _gauss_plane(src, dst, weights, axis, p, need, masked, first, last)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def gauss_axis_serial(src, dst, weights, axis, need, masked):
     """:func:`gauss_axis` on one thread."""
     n0, n1, n2 = src.shape
@@ -289,7 +290,7 @@ def gauss_axis_serial(src, dst, weights, axis, need, masked):
             _gauss_plane(src, dst, weights, axis, p, need, masked, first, last)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def need_ranges(need):
     """Per line along axis 2 of the bool grid ``need``: ``[first, last + 1)`` of its set voxels.
 
@@ -312,7 +313,7 @@ def need_ranges(need):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _gauss_line_masked(src, dst, weights, a, b, line, acc, need, rng):
     """:func:`_gauss_line` along axis 2 at the needed voxels of line ``(a, b)``.
 
@@ -352,7 +353,7 @@ def _gauss_line_masked(src, dst, weights, a, b, line, acc, need, rng):
             dst[a, b, t + nlo] = acc[t]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def gauss_axis_masked(src, dst, weights, need, rng):
     """:func:`gauss_axis` along axis 2 with ``masked``, the needed voxels' ranges ``rng`` given.
 
@@ -371,7 +372,7 @@ def gauss_axis_masked(src, dst, weights, need, rng):
             _gauss_line_masked(src, dst, weights, a, b, line, acc, need, rng)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def gauss_axis_masked_serial(src, dst, weights, need, rng):
     """:func:`gauss_axis_masked` on one thread."""
     n0, n1, n2 = src.shape
@@ -383,7 +384,7 @@ def gauss_axis_masked_serial(src, dst, weights, need, rng):
             _gauss_line_masked(src, dst, weights, a, b, line, acc, need, rng)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def corners(i0, rows, lo, need):
     """Set the 8 corner voxels of every vertex of ``rows`` in the bool grid ``need``."""
     for t in range(rows.shape[0]):
@@ -397,54 +398,65 @@ def corners(i0, rows, lo, need):
                     need[a + da, b + db, c + dc] = True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
+def _dilate_line(src, dst, r, axis, q, nl, nb):
+    a = q // nb
+    b = q - a * nb
+    # distance to the last set voxel on the left, then on the right
+    run = r + 1
+    for j in range(nl):
+        if axis == 0:
+            v = src[j, a, b]
+        elif axis == 1:
+            v = src[a, j, b]
+        else:
+            v = src[a, b, j]
+        run = 0 if v else run + 1
+        val = run <= r
+        if axis == 0:
+            dst[j, a, b] = val
+        elif axis == 1:
+            dst[a, j, b] = val
+        else:
+            dst[a, b, j] = val
+    run = r + 1
+    for j in range(nl - 1, -1, -1):
+        if axis == 0:
+            v = src[j, a, b]
+        elif axis == 1:
+            v = src[a, j, b]
+        else:
+            v = src[a, b, j]
+        run = 0 if v else run + 1
+        if run <= r:
+            if axis == 0:
+                dst[j, a, b] = True
+            elif axis == 1:
+                dst[a, j, b] = True
+            else:
+                dst[a, b, j] = True
+
+
+@njit(cache=True, nogil=True)
 def dilate_axis(src, dst, r, axis):
     """``dst`` = ``src`` (bool, 3-D) dilated by ``r`` voxels along ``axis`` (a 1-D segment)."""
     n0, n1, n2 = src.shape
     nl = (n0, n1, n2)[axis]
-    if axis == 0:
-        nb = n2
-    elif axis == 1:
-        nb = n2
-    else:
-        nb = n1
+    nb = n1 if axis == 2 else n2
     nlines = n0 * n1 * n2 // nl
     for q in range(nlines):
-        a = q // nb
-        b = q - a * nb
-        # distance to the last set voxel on the left, then on the right
-        run = r + 1
-        for j in range(nl):
-            if axis == 0:
-                v = src[j, a, b]
-            elif axis == 1:
-                v = src[a, j, b]
-            else:
-                v = src[a, b, j]
-            run = 0 if v else run + 1
-            val = run <= r
-            if axis == 0:
-                dst[j, a, b] = val
-            elif axis == 1:
-                dst[a, j, b] = val
-            else:
-                dst[a, b, j] = val
-        run = r + 1
-        for j in range(nl - 1, -1, -1):
-            if axis == 0:
-                v = src[j, a, b]
-            elif axis == 1:
-                v = src[a, j, b]
-            else:
-                v = src[a, b, j]
-            run = 0 if v else run + 1
-            if run <= r:
-                if axis == 0:
-                    dst[j, a, b] = True
-                elif axis == 1:
-                    dst[a, j, b] = True
-                else:
-                    dst[a, b, j] = True
+        _dilate_line(src, dst, r, axis, q, nl, nb)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def dilate_axis_parallel(src, dst, r, axis):
+    """:func:`dilate_axis` on numba's threads, one line each (the same voxels)."""
+    n0, n1, n2 = src.shape
+    nl = (n0, n1, n2)[axis]
+    nb = n1 if axis == 2 else n2
+    nlines = n0 * n1 * n2 // nl
+    for q in prange(nlines):
+        _dilate_line(src, dst, r, axis, q, nl, nb)
 
 
 # ------------------------------------------------------------------ per-vertex sums over edges
@@ -454,7 +466,7 @@ def dilate_axis(src, dst, r, axis):
 # over the edges instead of one bincount per component and end.
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def edge_moments(E, d, n):
     """``M[v, a, b]`` = sum over the edges at ``v`` of ``d[e, a] d[e, b]`` (n, 3, 3)."""
     m0 = np.zeros((n, 3, 3))
@@ -476,7 +488,7 @@ def edge_moments(E, d, n):
     return m0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def edge_gradient_sums(E, d, f, n):
     """``r[v, a]`` = sum over the edges at ``v`` of ``d[e, a] (f[E1] - f[E0])`` (n, 3)."""
     r0 = np.zeros((n, 3))
@@ -495,7 +507,7 @@ def edge_gradient_sums(E, d, f, n):
     return r0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def edge_jacobian_sums(E, d, nB, n):
     """``B[v, a, b]`` = sum over the edges at ``v`` of ``(nB[E1] - nB[E0])_a d[e, b]``."""
     b0 = np.zeros((n, 3, 3))
@@ -516,7 +528,7 @@ def edge_jacobian_sums(E, d, nB, n):
     return b0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def apply_metric(Minv, r):
     """``g[v] = Minv[v] @ r[v]`` (``np.einsum("nij,nj->ni")``, the sums in ``j`` order)."""
     n = r.shape[0]
@@ -530,7 +542,7 @@ def apply_metric(Minv, r):
     return g
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def recentred(B, Minv, nB, shift):
     """``nB - (B Minv) shift`` per vertex (``J = B Minv``, both products summed in order)."""
     n = nB.shape[0]
@@ -557,7 +569,7 @@ def recentred(B, Minv, nB, shift):
 # are taken in the order numpy takes them (``(x0 x0 + x1 x1) + x2 x2``, no fused multiply-add).
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def row_norms(S):
     """``np.linalg.norm(S, axis=1)`` of an (N, 3) array."""
     n = S.shape[0]
@@ -567,7 +579,7 @@ def row_norms(S):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def normalised(S):
     """Rows of ``S`` (N, 3) divided by their length; zero rows stay zero (``_mesh.normalise``)."""
     n = S.shape[0]
@@ -581,7 +593,7 @@ def normalised(S):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def facing_bucket(N):
     """Dominant-axis bucket ``2 axis + (N[axis] > 0)`` per row (the first axis on a tie)."""
     n = N.shape[0]
@@ -598,7 +610,7 @@ def facing_bucket(N):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def edge_rhs(E, V, nB, n):
     """The right-hand side ``b`` of :func:`~stelaevis.relief.heights.integrate_heights`.
 
@@ -626,7 +638,7 @@ def edge_rhs(E, V, nB, n):
     return b0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def adjacency_csr(E, n):
     """CSR arrays ``(indptr, indices, ok)`` of the symmetric 0/1 adjacency of the edges ``E``.
 
@@ -668,7 +680,7 @@ def adjacency_csr(E, n):
     return indptr, indices, ok
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def regularised_inverse(M):
     """Per vertex ``inv(M + r I)``, ``r = 1e-3 tr M`` (1 where ``tr M = 0``), in place of ``M``.
 
@@ -713,7 +725,7 @@ def regularised_inverse(M):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def edge_curvature(E, V, nB, n):
     """Per vertex the mean over its edges of ``|nB_j - nB_i| / max(|x_j - x_i|, 1e-12)``.
 
@@ -742,7 +754,7 @@ def edge_curvature(E, V, nB, n):
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def half_edge_keys(F, n):
     """``min(a, b) n + max(a, b)`` of every half-edge ``(F[f, k], F[f, k + 1 mod 3])``.
 
@@ -758,7 +770,7 @@ def half_edge_keys(F, n):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def edge_divergence(E, d, nB, Minv, n):
     """``trace(B[v] Minv[v])`` of :func:`edge_jacobian_sums` without its (n, 3, 3) sums.
 
@@ -781,7 +793,7 @@ def edge_divergence(E, d, nB, Minv, n):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def gauss_seidel_from_zero(Ap, Aj, Ax, x, b):
     """One symmetric Gauss-Seidel sweep (forward, then backward) of CSR ``A`` from ``x = 0``.
 
@@ -814,3 +826,39 @@ def gauss_seidel_from_zero(Ap, Aj, Ax, x, b):
                 rsum += Ax[jj] * x[j]
         if diag != 0.0:
             x[i] = (b[i] - rsum) / diag
+
+
+# ------------------------------------------------------- CSR products on numba's threads (CG)
+# scipy's ``csr_matvec`` row by row (``s = 0; s += A_ij x_j`` in stored order, then ``y_i = s``):
+# the same sums, each row on one thread, so the same values whatever the number of threads
+# (:data:`stelaevis.relief.heights.PARALLEL_CG`).
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def csr_matvec(Ap, Aj, Ax, x, out):
+    """``out = A @ x`` of the CSR ``A`` (``out`` (n,) float64, overwritten)."""
+    for i in prange(out.shape[0]):
+        s = 0.0
+        for jj in range(Ap[i], Ap[i + 1]):
+            s += Ax[jj] * x[Aj[jj]]
+        out[i] = s
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def csr_residual(Ap, Aj, Ax, x, b, out):
+    """``out = b - A @ x`` (the product's row sum, then the difference, as numpy's two steps)."""
+    for i in prange(out.shape[0]):
+        s = 0.0
+        for jj in range(Ap[i], Ap[i + 1]):
+            s += Ax[jj] * x[Aj[jj]]
+        out[i] = b[i] - s
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def csr_matvec_add(Ap, Aj, Ax, c, x):
+    """``x += A @ c`` in place (the product's row sum, then added, as numpy's two steps)."""
+    for i in prange(x.shape[0]):
+        s = 0.0
+        for jj in range(Ap[i], Ap[i + 1]):
+            s += Ax[jj] * c[Aj[jj]]
+        x[i] += s

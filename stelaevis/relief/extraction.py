@@ -66,6 +66,7 @@ from stelaevis.relief.heights import (
     base_residual,
     integrate_heights,
     local_rereference,
+    prepare_solver,
     rereference,
 )
 from stelaevis.relief.regions import clean_regions, dilate, label_regions
@@ -257,6 +258,10 @@ def _auto_scale(V, F, E, ecount, ell, areas, crease_angle, seed, vn=None):
     return sigma, info
 
 
+#: the scale-space's distances to the borders and creases (cKDTree queries of its 100 k
+#: samples) on all cores (``workers=-1``; each point's search on its own, the same distances);
+#: on the 1 M vertex stela 0.5-0.6 s on one core. False: one worker
+PARALLEL_QUERY = True
 #: a closed block's scale-space is taken again (at most this many times) on its largest face as
 #: found at the chosen scale, while that face shrinks by more than FACE_SAME of its vertices
 FACE_ROUNDS = 3
@@ -302,7 +307,9 @@ def _scale_space(Vc, E, ecount, vn, areas, s_p, crease_angle, seed):
         tree = cKDTree(Vc[np.unique(E[edge].ravel())])
 
         def dE(rows, upto):
-            return tree.query(Vc[rows], k=1, distance_upper_bound=upto)[0]
+            # (each point's search on its own: the same distances on any number of workers)
+            workers = -1 if PARALLEL_QUERY and len(rows) >= 50_000 else 1
+            return tree.query(Vc[rows], k=1, distance_upper_bound=upto, workers=workers)[0]
     w = np.where(big, areas, 0.0)
     face_n = None
     if crease.any() and not ((ecount == 1) & big[E[:, 0]]).any():
@@ -482,6 +489,8 @@ def _split(h, s: _Surface, b: _Base, o: _Options):
 
 def _detect(s: _Surface, b: _Base, o: _Options, prog: Progress) -> _Fit:
     """Pass 1 (steps 1-3): base normals, heights, the tied mixture's split."""
+    # the integration's set-up in a thread while the base normals are smoothed (a big mesh)
+    prepare_solver(b.Ei, s.n, s.areas, b.scache, solver=o.solver)
     nB = _pass1_normals(s, b, o, prog.check)
     prog.advance()
     # pass 1 only detects the relief to leave out: a looser tolerance is enough

@@ -211,16 +211,77 @@ def _cycle_from_zero(ml, lvl, b):
     A = level.A
     x = np.zeros_like(b)
     _kernels.gauss_seidel_from_zero(A.indptr, A.indices, A.data, x, b)
-    residual = b - A @ x
-    coarse_b = level.R @ residual
+    par = _parallel_level(level)
+    if par:
+        # the residual and its restriction on numba's threads (the same sums, row by row)
+        residual = np.empty_like(b)
+        _kernels.csr_residual(A.indptr, A.indices, A.data, x, b, residual)
+        R = level.R
+        coarse_b = np.empty(R.shape[0])
+        _kernels.csr_matvec(R.indptr, R.indices, R.data, residual, coarse_b)
+    else:
+        residual = b - A @ x
+        coarse_b = level.R @ residual
     if lvl == len(ml.levels) - 2:
         coarse_x = np.zeros_like(coarse_b)
         coarse_x[:] = ml.coarse_solver(ml.levels[-1].A, coarse_b)
     else:
         coarse_x = _cycle_from_zero(ml, lvl + 1, coarse_b)
-    x += level.P @ coarse_x
+    if par:
+        P = level.P
+        _kernels.csr_matvec_add(P.indptr, P.indices, P.data, coarse_x, x)
+    else:
+        x += level.P @ coarse_x
     level.postsmoother(A, x, b)
     return x
+
+
+#: the conjugate gradients' products with the fine operator and the V-cycle's residual,
+#: restriction and prolongation on levels of at least :data:`PARALLEL_CG_ROWS` rows run on
+#: numba's threads (:func:`~stelaevis.relief._kernels.csr_matvec`, ``csr_residual``,
+#: ``csr_matvec_add``: scipy's row sums in stored order, one row per thread, so the same
+#: values). The Gauss-Seidel sweeps stay sequential (their order is the method). False:
+#: scipy's one-thread products (main before 2026-12-18 13:00)
+PARALLEL_CG = True
+PARALLEL_CG_ROWS = 50_000
+
+
+def _csr64(M) -> bool:
+    return (sparse.issparse(M) and M.format == "csr" and M.dtype == np.float64
+            and M.indptr.dtype == M.indices.dtype)
+
+
+def _parallel_level(level) -> bool:
+    """Whether the level's products run on numba's threads (:data:`PARALLEL_CG`)."""
+    if not PARALLEL_CG or level.A.shape[0] < PARALLEL_CG_ROWS:
+        return False
+    from stelaevis.relief import _kernels
+
+    return (_kernels.threads() > 1 and _csr64(level.A) and _csr64(getattr(level, "R", None))
+            and _csr64(getattr(level, "P", None)))
+
+
+def _threaded_operator(A):
+    """``A`` as a LinearOperator whose products run on numba's threads (:data:`PARALLEL_CG`).
+
+    ``A`` itself where that does not apply (small, not float64 CSR, one thread).
+    """
+    if not (PARALLEL_CG and A.shape[0] >= PARALLEL_CG_ROWS and _csr64(A)):
+        return A
+    from scipy.sparse.linalg import LinearOperator
+
+    from stelaevis.relief import _kernels
+
+    if _kernels.threads() <= 1:
+        return A
+
+    def matvec(v):
+        v = np.ascontiguousarray(np.ravel(v), dtype=np.float64)
+        out = np.empty(A.shape[0])
+        _kernels.csr_matvec(A.indptr, A.indices, A.data, v, out)
+        return out
+
+    return LinearOperator(A.shape, matvec, dtype=A.dtype)
 
 
 def _symmetric_gs(ml):
@@ -245,8 +306,8 @@ def _amg_cg(ml, b, *, x0, tol, maxiter=500, callback=None, residuals=None):
                         callback=callback)
     from pyamg import krylov
 
-    x, _ = krylov.cg(ml.levels[0].A, b, x0=x0, tol=tol, maxiter=maxiter, M=M,
-                     callback=callback, residuals=residuals)
+    x, _ = krylov.cg(_threaded_operator(ml.levels[0].A), b, x0=x0, tol=tol, maxiter=maxiter,
+                     M=M, callback=callback, residuals=residuals)
     return x
 
 
@@ -320,6 +381,53 @@ def _rhs(V, E, nB):
                                                                         minlength=n)
 
 
+def _integration_matrix(E, n, areas, eps):
+    """``L + eps' M`` of :func:`integrate_heights` (CSR)."""
+    W = adjacency(E, n)
+    deg = np.asarray(W.sum(axis=1)).ravel()
+    epsp = eps * deg.mean() / max(areas.mean(), 1e-300)
+    return (sparse.diags(deg + epsp * areas) - W).tocsr()
+
+
+#: :func:`prepare_solver` builds the integration's matrix and AMG hierarchy in a thread of its
+#: own from :data:`PREPARE_VERTICES` vertices on, while the caller computes the base normals
+#: (pass 1's smoothings run numba's ``nogil`` kernels): the same matrix and levels, ready
+#: when :func:`integrate_heights` needs them. On the 1 M vertex stela the set-up took 1.2 s
+#: of one core, pass 1's normals 1.6 s. False: the set-up in the first integration (main
+#: before 2026-12-18 13:00)
+PREPARE_AMG = True
+PREPARE_VERTICES = 200_000
+
+
+def prepare_solver(E: np.ndarray, n: int, areas: np.ndarray, cache: dict, *,
+                   eps: float = 1e-8, solver: str = "auto") -> bool:
+    """Start the set-up of :func:`integrate_heights` (``E``, ``areas``, ``eps``) in a thread.
+
+    With the amg solver, from :data:`PREPARE_VERTICES` vertices on (:data:`PREPARE_AMG`):
+    the matrix ``cache["A"]`` and the hierarchy ``cache["amg"]`` are made in a worker
+    thread (BLAS on one thread there, as in the solve); ``cache["pending"]`` holds its
+    future, which :func:`integrate_heights` waits for (an error of the set-up is raised
+    there). Returns whether it started.
+    """
+    if (not PREPARE_AMG or n < PREPARE_VERTICES or "A" in cache or "amg" in cache
+            or "pending" in cache):
+        return False
+    if (solver if solver != "auto" else _auto_solver(n)) != "amg":
+        return False
+    from concurrent.futures import ThreadPoolExecutor
+
+    def build():
+        with one_thread():
+            A = _integration_matrix(E, n, areas, eps)
+            ml = _amg_hierarchy(A)
+        cache["A"], cache["amg"] = A, ml
+
+    pool = ThreadPoolExecutor(1)
+    cache["pending"] = pool.submit(build)
+    pool.shutdown(wait=False)
+    return True
+
+
 def integrate_heights(
     V: np.ndarray,
     E: np.ndarray,
@@ -356,12 +464,13 @@ def integrate_heights(
     n = len(V)
     b = _rhs(V, E, nB)
     cache = {} if cache is None else cache
+    pending = cache.pop("pending", None)
+    if pending is not None:
+        # the matrix and hierarchy that :func:`prepare_solver` is building (in cache then)
+        pending.result()
     A = cache.get("A")
     if A is None:
-        W = adjacency(E, n)
-        deg = np.asarray(W.sum(axis=1)).ravel()
-        epsp = eps * deg.mean() / max(areas.mean(), 1e-300)
-        A = cache["A"] = (sparse.diags(deg + epsp * areas) - W).tocsr()
+        A = cache["A"] = _integration_matrix(E, n, areas, eps)
     info: dict[str, Any] = {"n": n, "edges": len(E)}
     if solver == "auto":
         solver = _auto_solver(n)

@@ -50,6 +50,75 @@ BASE_TOP = 0.25
 SETTLED = 0.1
 
 
+#: the ladder's scales computed in this many threads side by side (each scale's smoothings on
+#: numba's one-thread kernels, :func:`~stelaevis.relief.smoothing.serial_kernels`) from
+#: :data:`THREAD_SAMPLES` samples on, when numba has that many threads: the scales are
+#: independent and each gives the same heights in any thread (so the same scale). The ladder's
+#: small scales have the big grids, and there only the Gaussian passes ran on both cores; the
+#: splats, masks, read-backs and the numpy steps ran on one. 1: one scale after the other,
+#: each with the parallel kernels where its grid is big (main before 2026-12-18 13:00)
+SCALE_THREADS = 2
+THREAD_SAMPLES = 20_000
+
+
+def _scale_height(X, Nn, w, s, bk, allow) -> np.ndarray:
+    """The one-pass heights ``h_k = <x - mu_k, n_k>`` of the samples at the scale ``s``."""
+    G = Grid(X, s, 12_000_000)
+    kw = {"buckets": bk, "allow": allow} if allow is not None else {}
+    nS = smooth_normals(X, Nn * w[:, None], s, normals=Nn, grid=G, **kw)
+    b = facing_bucket(np.where(row_norms(nS)[:, None] > 0, nS, Nn))
+    kw = kw or {"buckets": b}
+    mu = smooth_normals(X, X * w[:, None], s, grid=G, **kw)
+    den = smooth_normals(X, np.column_stack([w, np.zeros_like(w), np.zeros_like(w)]), s,
+                         grid=G, **kw)[:, 0]
+    ok = den > 1e-12 * max(float(den.max()), 1e-300)
+    mu = np.where(ok[:, None], mu / np.where(ok, den, 1.0)[:, None], X)
+    return np.einsum("ij,ij->i", X - mu, normalise(nS))
+
+
+def _serial_worker():
+    """Initialiser of the ladder's worker threads: one-thread kernels there."""
+    from stelaevis.relief.smoothing import _LOCAL
+
+    _LOCAL.serial = True
+
+
+def _ladder_heights(X, Nn, w, ladder, bk, allow, check) -> list:
+    """:func:`_scale_height` at every scale of ``ladder``, in threads (:data:`SCALE_THREADS`).
+
+    ``check()`` is called before each scale is taken (in this thread: as each result comes
+    in, in ladder order).
+    """
+    nt = SCALE_THREADS
+    if nt > 1 and len(X) >= THREAD_SAMPLES and len(ladder) > 1:
+        from stelaevis.relief import _kernels
+
+        nt = min(nt, _kernels.threads(), len(ladder))
+    if nt <= 1 or len(X) < THREAD_SAMPLES or len(ladder) <= 1:
+        hs = []
+        for s in ladder:
+            if check is not None:
+                check()
+            hs.append(_scale_height(X, Nn, w, s, bk, allow))
+        return hs
+    from concurrent.futures import ThreadPoolExecutor
+
+    if check is not None:
+        check()
+    pool = ThreadPoolExecutor(nt, initializer=_serial_worker)
+    try:
+        # the largest grids (the smallest scales) first: the threads end together
+        futures = [pool.submit(_scale_height, X, Nn, w, s, bk, allow) for s in ladder]
+        hs = []
+        for f in futures:
+            hs.append(f.result())
+            if check is not None and len(hs) < len(ladder):
+                check()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+    return hs
+
+
 def min_area_default(ell: float) -> float:
     """Default ``min_area`` (mm²): a disc of radius 1.5 mean edges, ``pi (1.5 ell)^2``.
 
@@ -131,21 +200,7 @@ def auto_base_scale(V: np.ndarray, normals: np.ndarray, areas: np.ndarray, ell: 
         return chosen, {"ladder_mm": [float(x) for x in ladder], "change_ratio": [],
                         "chosen_mm": chosen, "samples": int(len(idx))}
     keep = w > 0
-    hs = []
-    for s in ladder:
-        if check is not None:
-            check()
-        G = Grid(X, s, 12_000_000)
-        kw = {"buckets": bk, "allow": allow} if allow is not None else {}
-        nS = smooth_normals(X, Nn * w[:, None], s, normals=Nn, grid=G, **kw)
-        b = facing_bucket(np.where(row_norms(nS)[:, None] > 0, nS, Nn))
-        kw = kw or {"buckets": b}
-        mu = smooth_normals(X, X * w[:, None], s, grid=G, **kw)
-        den = smooth_normals(X, np.column_stack([w, np.zeros_like(w), np.zeros_like(w)]), s,
-                             grid=G, **kw)[:, 0]
-        ok = den > 1e-12 * max(float(den.max()), 1e-300)
-        mu = np.where(ok[:, None], mu / np.where(ok, den, 1.0)[:, None], X)
-        hs.append(np.einsum("ij,ij->i", X - mu, normalise(nS)))
+    hs = _ladder_heights(X, Nn, w, ladder, bk, allow, check)
     # a smooth base adds c sigma^2 to the heights (its curvature); since sigma_k^2 = 2
     # sigma_{k-1}^2, r_k = 2 h_{k-1} - h_k removes that term (Richardson extrapolation)
     rs = [2.0 * hs[k - 1] - hs[k] for k in range(1, len(hs))]

@@ -7,6 +7,9 @@ finds the faces of a block joined by sharp edges, which are then never smoothed 
 
 from __future__ import annotations
 
+import contextlib
+import threading
+
 import numpy as np
 from scipy import ndimage
 
@@ -31,6 +34,31 @@ def facing_bucket(N: np.ndarray) -> np.ndarray:
 #: machine a 2-thread region on a small grid took 30x the serial time)
 PARALLEL_VOXELS = 1_000_000
 PARALLEL_ROWS = 200_000
+
+# per thread: whether its smoothings run the one-thread kernels only (:func:`serial_kernels`)
+_LOCAL = threading.local()
+
+
+@contextlib.contextmanager
+def serial_kernels():
+    """Context manager: this thread's smoothings use the one-thread kernels only.
+
+    For smoothings that run in worker threads side by side (the scale-space's ladder,
+    :data:`stelaevis.relief.scale.SCALE_THREADS`): the threads themselves use the cores, and
+    numba's parallel kernels started from each would oversubscribe them. The same values
+    (each parallel kernel gives its serial twin's sums).
+    """
+    old = getattr(_LOCAL, "serial", False)
+    _LOCAL.serial = True
+    try:
+        yield
+    finally:
+        _LOCAL.serial = old
+
+
+def _parallel_here() -> bool:
+    """Whether this thread may start numba's parallel kernels (not in :func:`serial_kernels`)."""
+    return not getattr(_LOCAL, "serial", False)
 
 #: voxels kept around the vertices' bounding box: the convolution's zero boundary
 #: (``mode="constant"``) equals the infinite grid's empty voxels, so no wider margin is needed
@@ -84,7 +112,7 @@ def _gaussian(g: np.ndarray, sd: float, need=None, out: np.ndarray | None = None
     from stelaevis.relief import _kernels
 
     w = _gaussian_weights(sd)
-    big = g.size >= PARALLEL_VOXELS
+    big = g.size >= PARALLEL_VOXELS and _parallel_here()
     masked = need is not None
     masks = need if masked else (_NO_MASK,) * 3
     order = getattr(need, "order", (0, 1, 2))
@@ -107,6 +135,22 @@ def _gaussian(g: np.ndarray, sd: float, need=None, out: np.ndarray | None = None
             run(src, dst, w, order[i], masks[i], masked)
         src = dst
     return src
+
+
+#: the masks' dilations of a grid of at least :data:`PARALLEL_VOXELS` voxels on numba's threads,
+#: one line each (:func:`~stelaevis.relief._kernels.dilate_axis_parallel`: the same voxels);
+#: False: one thread (main before 2026-12-18 13:00)
+PARALLEL_DILATE = True
+
+
+def _dilate(src: np.ndarray, dst: np.ndarray, r: int, axis: int) -> None:
+    """``dst`` = ``src`` dilated by ``r`` voxels along ``axis`` (:data:`PARALLEL_DILATE`)."""
+    from stelaevis.relief import _kernels
+
+    if PARALLEL_DILATE and src.size >= PARALLEL_VOXELS and _parallel_here():
+        _kernels.dilate_axis_parallel(src, dst, r, axis)
+    else:
+        _kernels.dilate_axis(src, dst, r, axis)
 
 
 class _Need(tuple):
@@ -212,12 +256,12 @@ class Grid:
         if PASS_ORDER and whole and self._order is not None:
             a1, a2, a3 = self._order
             n2 = np.empty_like(n3)
-            _kernels.dilate_axis(n3, n2, r, a3)
+            _dilate(n3, n2, r, a3)
         elif PASS_ORDER:
             grown = []
             for ax in range(3):
                 d = np.empty_like(n3)
-                _kernels.dilate_axis(n3, d, r, ax)
+                _dilate(n3, d, r, ax)
                 grown.append((int(np.count_nonzero(d)), ax, d))
             grown.sort(key=lambda t: (t[0], t[1]))
             (_, a3, n2), (_, a2, _), (_, a1, _) = grown
@@ -226,9 +270,9 @@ class Grid:
         else:
             a1, a2, a3 = 0, 1, 2
             n2 = np.empty_like(n3)
-            _kernels.dilate_axis(n3, n2, r, a3)
+            _dilate(n3, n2, r, a3)
         n1 = np.empty_like(n3)
-        _kernels.dilate_axis(n2, n1, r, a2)
+        _dilate(n2, n1, r, a2)
         need = _Need((n1, n2, n3))
         need.order = (a1, a2, a3)
         if NEED_RANGES:
@@ -260,7 +304,7 @@ class Grid:
                 acc = work[0]
             else:
                 acc = np.zeros(shape, dtype=np.float64)    # calloc: only touched pages are used
-            nt = _kernels.threads() if len(rows) >= PARALLEL_ROWS else 1
+            nt = _kernels.threads() if len(rows) >= PARALLEL_ROWS and _parallel_here() else 1
             if nt > 1 and acc.size >= PARALLEL_VOXELS:
                 # one slab of the grid per thread (the same sums, :func:`splat_slabs`)
                 _kernels.splat_slabs(self.i0, self.f, x, rows, lo, acc, nt)
@@ -288,7 +332,8 @@ class Grid:
 
         out = np.zeros((len(rows), grids.shape[0]))
         if len(rows) and used.any():
-            run = _kernels.gather if len(rows) >= PARALLEL_ROWS else _kernels.gather_serial
+            run = (_kernels.gather if len(rows) >= PARALLEL_ROWS and _parallel_here()
+                   else _kernels.gather_serial)
             run(self.i0, self.f, grids, used, rows, lo, out)
         return out
 
@@ -334,8 +379,6 @@ class Grid:
         on every axis. Returns that set (bool, N): beyond it the sums are those without the
         change, term by term.
         """
-        from stelaevis.relief import _kernels
-
         r = int(TRUNCATE * float(self.sg) + 0.5) + 1
         idx = np.flatnonzero(src)
         out = np.zeros(len(self.i0), dtype=bool)
@@ -349,7 +392,7 @@ class Grid:
         a[k[:, 0], k[:, 1], k[:, 2]] = True
         bgrid = np.empty_like(a)
         for ax in range(3):
-            _kernels.dilate_axis(a, bgrid, r, ax)
+            _dilate(a, bgrid, r, ax)
             a, bgrid = bgrid, a
         k = self.i0 - lo
         ins = np.all((k >= 0) & (k < np.array(sub)), axis=1)

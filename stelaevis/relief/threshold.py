@@ -406,7 +406,7 @@ def extend_walls(h, mask, kind, W, points, scatter, *, gate=WALL_GATE, k_ring=WA
     C = C.tocoo()
     u, v = C.row, C.col
     info["regions_noise_limited"] = int(limited.sum())
-    rv = np.unique(np.column_stack([region[bi[u]], v]), axis=0)   # each region's outside ring
+    rv = _unique_pairs(region[bi[u]], v, len(h))                  # each region's outside ring
     ring = _group_quantile(rv[:, 0], a[rv[:, 1]] / sb[rv[:, 1]], nl, 0.5)
     limited &= ring > k_ring
     info["regions_wall_going_on"] = int(limited.sum())
@@ -431,6 +431,23 @@ def extend_walls(h, mask, kind, W, points, scatter, *, gate=WALL_GATE, k_ring=WA
     info["vertices"] = int(add.sum())
     info["regions"] = int(len(np.unique(region[bi[u[join]]])))
     return mask | add, info
+
+
+#: :func:`_unique_pairs` by one int64 key per pair (``np.unique`` of a 1-D array) instead of
+#: ``np.unique(..., axis=0)`` (a sort of the rows viewed as structured records): the same rows
+#: in the same (lexicographic) order; on the 1 M vertex stela 0.2 s of the final mask's
+#: 1.8 s. False: ``np.unique(axis=0)``
+PAIR_KEYS = True
+
+
+def _unique_pairs(a, b, n):
+    """``np.unique(np.column_stack([a, b]), axis=0)`` of non-negative ints, ``b < n``."""
+    a = np.asarray(a, dtype=np.int64)
+    b = np.asarray(b, dtype=np.int64)
+    if not PAIR_KEYS or not len(a) or a.min() < 0 or b.min() < 0 or b.max() >= n:
+        return np.unique(np.column_stack([a, b]), axis=0)
+    key = np.unique(a * np.int64(n) + b)
+    return np.column_stack([key // n, key % n])
 
 
 def _group_quantile(group, values, n, q):

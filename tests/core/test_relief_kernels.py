@@ -655,3 +655,185 @@ def test_compiled_edge_list_equals_numpys(monkeypatch):
     np.testing.assert_array_equal(cnt, cnt0)
     assert len(E) == 3 * (m - 1) ** 2 + 2 * (m - 1)
     assert int((cnt == 1).sum()) == 4 * (m - 1)
+
+
+def test_threaded_csr_products_equal_scipys(monkeypatch):
+    """The CG's products on numba's threads (``heights.PARALLEL_CG``): scipy's, exactly.
+
+    The kernels alone against scipy's ``A @ x``, ``b - A @ x`` and ``x + P @ c`` on a random
+    matrix with unsorted columns, an empty row and signed zeros; then the whole preconditioned
+    solve (the integration's hierarchy and the membrane's rebased one) with every level
+    threaded against scipy's products: the same iterates, to the last bit.
+    """
+    from scipy import sparse
+
+    from stelaevis.relief import _kernels, heights
+
+    rng = np.random.default_rng(7)
+    B = sparse.random(400, 300, density=0.03, random_state=4, format="csr")
+    B = (sparse.diags((np.arange(400) % 50 != 5).astype(float)) @ B).tocsr()
+    B.eliminate_zeros()                      # rows 5, 55, ... empty
+    B.data[::7] = -0.0
+    for i in range(0, 400, 3):
+        sl = slice(B.indptr[i], B.indptr[i + 1])
+        o = rng.permutation(B.indptr[i + 1] - B.indptr[i])
+        B.indices[sl], B.data[sl] = B.indices[sl][o], B.data[sl][o]
+    assert (np.diff(B.indptr) == 0).any()
+    x, b, y = rng.normal(size=300), rng.normal(size=400), rng.normal(size=400)
+    out = np.empty(400)
+    _kernels.csr_matvec(B.indptr, B.indices, B.data, x, out)
+    assert np.array_equal(out, B @ x)
+    _kernels.csr_residual(B.indptr, B.indices, B.data, x, b, out)
+    assert np.array_equal(out, b - B @ x)
+    ref = y + B @ x
+    _kernels.csr_matvec_add(B.indptr, B.indices, B.data, x, y)
+    assert np.array_equal(y, ref)
+    # the whole solve, every level threaded (the row limit lowered; two threads asked for)
+    m = 90
+    ids = np.arange(m * m).reshape(m, m)
+    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
+                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
+    n = m * m
+    w = rng.uniform(0.5, 2.0, len(E))
+    W = sparse.csr_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
+                          shape=(n, n))
+    deg = np.asarray(W.sum(axis=1)).ravel()
+    A = (sparse.diags(deg + 1e-3) - W).tocsr()
+    ml = heights._amg_hierarchy(A)
+    lam = (rng.random(n) < 0.7) * 0.3 + 1e-9
+    mb = heights._rebased(ml, (sparse.diags(deg + lam) - W).tocsr())
+    rhs = rng.normal(size=n)
+    monkeypatch.setattr(heights, "PARALLEL_CG_ROWS", 1)
+    monkeypatch.setattr(_kernels, "threads", lambda: 2)
+    for h in (ml, mb):
+        assert all(heights._parallel_level(lvl) for lvl in h.levels[:-1])
+        got = {}
+        for flag in (False, True):
+            monkeypatch.setattr(heights, "PARALLEL_CG", flag)
+            res: list = []
+            got[flag] = (heights._amg_cg(h, rhs, x0=np.zeros(n), tol=1e-10, residuals=res),
+                         res)
+        assert np.array_equal(got[True][0], got[False][0])
+        assert got[True][1] == got[False][1] and len(got[True][1]) > 3
+
+
+def test_scale_space_in_threads_equals_one_after_the_other(monkeypatch):
+    """The scale-space's ladder in two threads (``scale.SCALE_THREADS``): the same heights.
+
+    Each scale's one-pass heights computed side by side in worker threads (one-thread
+    kernels there) against the scales one after the other with the parallel kernels: equal
+    to the last bit at every scale, and so the same chosen scale and record; cancellation
+    (``check`` raising) still stops the ladder.
+    """
+    from stelaevis.relief import _kernels, scale
+
+    m = 160
+    u, v = np.meshgrid(np.linspace(-80, 80, m), np.linspace(-80, 80, m), indexing="ij")
+    z = 0.6 * np.sin(u / 11.0) + 2.0 * (u ** 2 + v ** 2 < 25.0 ** 2)
+    V = np.column_stack([u.ravel(), v.ravel(), z.ravel()])
+    N = np.tile([0.0, 0.0, 1.0], (len(V), 1))
+    w = np.full(len(V), 1.0)
+    ladder = [2.0 * 2.0 ** (k / 2.0) for k in range(6)]
+    monkeypatch.setattr(scale, "THREAD_SAMPLES", 1000)
+    monkeypatch.setattr(_kernels, "threads", lambda: 2)
+    got = {}
+    for nt in (1, 2):
+        monkeypatch.setattr(scale, "SCALE_THREADS", nt)
+        got[nt] = (scale._ladder_heights(V, N, w, ladder, None, None, None),
+                   scale.auto_base_scale(V, N, w, 1.0))
+    assert all(np.array_equal(a, b) for a, b in zip(got[1][0], got[2][0], strict=True))
+    assert got[1][1] == got[2][1]
+    assert any(np.abs(h).max() > 0.1 for h in got[2][0])
+    calls = []
+
+    def check():
+        calls.append(1)
+        if len(calls) == 3:
+            raise RuntimeError("cancelled")
+
+    with pytest.raises(RuntimeError):
+        scale._ladder_heights(V, N, w, ladder, None, None, check)
+
+
+def test_parallel_dilation_equals_the_serial_one_and_ndimage():
+    """``_kernels.dilate_axis_parallel`` (``smoothing.PARALLEL_DILATE``): the same voxels.
+
+    Along each axis of a random sparse bool grid, against the one-thread kernel and
+    ``ndimage.binary_dilation`` with a segment of ``2 r + 1`` voxels (set voxels at the
+    grid's faces included).
+    """
+    from stelaevis.relief import _kernels
+
+    rng = np.random.default_rng(3)
+    src = rng.random((23, 31, 17)) < 0.01
+    src[0, 0, 0] = src[-1, -1, -1] = True
+    for r in (1, 4):
+        for ax in range(3):
+            a, b = np.empty_like(src), np.empty_like(src)
+            _kernels.dilate_axis(src, a, r, ax)
+            _kernels.dilate_axis_parallel(src, b, r, ax)
+            shape = [1, 1, 1]
+            shape[ax] = 2 * r + 1
+            ref = ndimage.binary_dilation(src, structure=np.ones(shape, dtype=bool))
+            assert np.array_equal(a, ref) and np.array_equal(b, ref)
+
+
+def test_unique_pairs_by_keys_equal_numpys_rows(monkeypatch):
+    """``threshold._unique_pairs`` (``PAIR_KEYS``): ``np.unique(axis=0)``'s rows, in its order."""
+    from stelaevis.relief import threshold
+
+    rng = np.random.default_rng(11)
+    a = rng.integers(0, 40, 5000)
+    b = rng.integers(0, 900, 5000).astype(np.int32)
+    ref = np.unique(np.column_stack([a, b]), axis=0)
+    got = threshold._unique_pairs(a, b, 900)
+    assert got.dtype == ref.dtype and np.array_equal(got, ref) and len(ref) < 5000
+    monkeypatch.setattr(threshold, "PAIR_KEYS", False)
+    assert np.array_equal(threshold._unique_pairs(a, b, 900), ref)
+
+
+def test_prepared_solver_equals_the_integrations_own_set_up(monkeypatch):
+    """``heights.prepare_solver`` (``PREPARE_AMG``): the set-up in a thread, the same heights.
+
+    The integration's matrix and AMG hierarchy built in a worker thread while this thread
+    works, then the heights integrated with them: equal to the last bit (and the same
+    iterations) to those of the set-up made by the integration itself; small meshes and other
+    solvers are not prepared; an error of the set-up is raised by the integration.
+    """
+    from stelaevis.relief import heights
+
+    m = 120
+    u, v = np.meshgrid(np.linspace(0, 100, m), np.linspace(0, 80, m), indexing="ij")
+    ids = np.arange(m * m).reshape(m, m)
+    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
+                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
+    z = 1.5 * ((u - 50) ** 2 + (v - 40) ** 2 < 15 ** 2)
+    V = np.column_stack([u.ravel(), v.ravel(), z.ravel()])
+    rng = np.random.default_rng(2)
+    nB = np.tile([0.0, 0.0, 1.0], (m * m, 1)) + 0.01 * rng.normal(size=(m * m, 3))
+    areas = np.full(m * m, (100 / (m - 1)) * (80 / (m - 1)))
+    own: dict = {}
+    h0, i0 = heights.integrate_heights(V, E, nB, areas, solver="amg", cache=own)
+    assert not heights.prepare_solver(E, m * m, areas, {}, solver="amg")   # too small
+    monkeypatch.setattr(heights, "PREPARE_VERTICES", 1000)
+    assert not heights.prepare_solver(E, m * m, areas, {}, solver="direct")
+    cache: dict = {}
+    assert heights.prepare_solver(E, m * m, areas, cache, solver="amg")
+    assert "pending" in cache
+    h1, i1 = heights.integrate_heights(V, E, nB, areas, solver="amg", cache=cache)
+    assert "pending" not in cache and cache["amg"] is not None
+    assert np.array_equal(h1, h0) and i1["iterations"] == i0["iterations"] > 0
+    assert np.array_equal(cache["A"].data, own["A"].data)
+    # a second integration with the prepared hierarchy, as with the own one
+    h2, _ = heights.integrate_heights(V, E, nB, areas, solver="amg", cache=cache, x0=h1)
+    h3, _ = heights.integrate_heights(V, E, nB, areas, solver="amg", cache=own, x0=h0)
+    assert np.array_equal(h2, h3)
+
+    def broken(A):
+        raise RuntimeError("set-up failed")
+
+    monkeypatch.setattr(heights, "_amg_hierarchy", broken)
+    bad: dict = {}
+    assert heights.prepare_solver(E, m * m, areas, bad, solver="amg")
+    with pytest.raises(RuntimeError, match="set-up failed"):
+        heights.integrate_heights(V, E, nB, areas, solver="amg", cache=bad)
