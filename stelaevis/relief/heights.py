@@ -210,15 +210,17 @@ def _cycle_from_zero(ml, lvl, b):
     level = ml.levels[lvl]
     A = level.A
     x = np.zeros_like(b)
-    _kernels.gauss_seidel_from_zero(A.indptr, A.indices, A.data, x, b)
+    Ap, Aj = _unsigned(A.indptr), _unsigned(A.indices)
+    _kernels.gauss_seidel_from_zero(Ap, Aj, A.data, x, b)
     par = _parallel_level(level)
     if par:
         # the residual and its restriction on numba's threads (the same sums, row by row)
         residual = np.empty_like(b)
-        _kernels.csr_residual(A.indptr, A.indices, A.data, x, b, residual)
+        _kernels.csr_residual(Ap, Aj, A.data, x, b, residual)
         R = level.R
         coarse_b = np.empty(R.shape[0])
-        _kernels.csr_matvec(R.indptr, R.indices, R.data, residual, coarse_b)
+        _kernels.csr_matvec(_unsigned(R.indptr), _unsigned(R.indices), R.data, residual,
+                            coarse_b)
     else:
         residual = b - A @ x
         coarse_b = level.R @ residual
@@ -229,7 +231,7 @@ def _cycle_from_zero(ml, lvl, b):
         coarse_x = _cycle_from_zero(ml, lvl + 1, coarse_b)
     if par:
         P = level.P
-        _kernels.csr_matvec_add(P.indptr, P.indices, P.data, coarse_x, x)
+        _kernels.csr_matvec_add(_unsigned(P.indptr), _unsigned(P.indices), P.data, coarse_x, x)
     else:
         x += level.P @ coarse_x
     level.postsmoother(A, x, b)
@@ -244,6 +246,26 @@ def _cycle_from_zero(ml, lvl, b):
 #: scipy's one-thread products (main before 2026-12-18 13:00)
 PARALLEL_CG = True
 PARALLEL_CG_ROWS = 50_000
+
+
+#: the compiled CSR kernels read the index arrays as unsigned views (int32 -> uint32, int64 ->
+#: uint64; CSR indices are never negative): numba then drops the negative-index wraparound
+#: test of every ``x[Aj[jj]]``. On the 1 M vertex stela's integration matrix, one thread: a
+#: product 9.7-10.0 ms CPU against 18.6-23.9 ms with the signed arrays (scipy's 9.9-12.5 ms),
+#: the Gauss-Seidel sweep from zero 31.2-31.5 ms against 39.7-42.5 ms (13:00 UTC, load 3.4).
+#: The same values. False: the signed arrays
+UNSIGNED_INDICES = True
+
+
+def _unsigned(a: np.ndarray) -> np.ndarray:
+    """``a`` (an index array, >= 0) viewed as unsigned (:data:`UNSIGNED_INDICES`)."""
+    if not UNSIGNED_INDICES:
+        return a
+    if a.dtype == np.int32:
+        return a.view(np.uint32)
+    if a.dtype == np.int64:
+        return a.view(np.uint64)
+    return a
 
 
 def _csr64(M) -> bool:
@@ -278,8 +300,10 @@ def _threaded_operator(A):
     def matvec(v):
         v = np.ascontiguousarray(np.ravel(v), dtype=np.float64)
         out = np.empty(A.shape[0])
-        _kernels.csr_matvec(A.indptr, A.indices, A.data, v, out)
+        _kernels.csr_matvec(Ap, Aj, A.data, v, out)
         return out
+
+    Ap, Aj = _unsigned(A.indptr), _unsigned(A.indices)
 
     return LinearOperator(A.shape, matvec, dtype=A.dtype)
 

@@ -837,3 +837,54 @@ def test_prepared_solver_equals_the_integrations_own_set_up(monkeypatch):
     assert heights.prepare_solver(E, m * m, areas, bad, solver="amg")
     with pytest.raises(RuntimeError, match="set-up failed"):
         heights.integrate_heights(V, E, nB, areas, solver="amg", cache=bad)
+
+
+def test_unsigned_index_views_give_the_same_sweeps_and_products(monkeypatch):
+    """``heights.UNSIGNED_INDICES``: the kernels on unsigned views of the CSR indices, exactly.
+
+    The Gauss-Seidel sweep from zero and the three products on a screened Laplacian with
+    int32 and with int64 indices, against the signed arrays; the V-cycle's whole solve with
+    and without the views.
+    """
+    from scipy import sparse
+
+    from stelaevis.relief import _kernels, heights
+
+    m = 70
+    ids = np.arange(m * m).reshape(m, m)
+    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
+                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
+    n = m * m
+    rng = np.random.default_rng(9)
+    w = rng.uniform(0.5, 2.0, len(E))
+    W = sparse.csr_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
+                          shape=(n, n))
+    A = (sparse.diags(np.asarray(W.sum(axis=1)).ravel() + 1e-3) - W).tocsr()
+    b, c = rng.normal(size=n), rng.normal(size=n)
+    for dt in (np.int32, np.int64):
+        Ap, Aj = A.indptr.astype(dt), A.indices.astype(dt)
+        Up, Uj = heights._unsigned(Ap), heights._unsigned(Aj)
+        assert Up.dtype.kind == "u" and np.array_equal(Uj.astype(np.int64), Aj)
+        x0, x1 = np.zeros(n), np.zeros(n)
+        _kernels.gauss_seidel_from_zero(Ap, Aj, A.data, x0, b)
+        _kernels.gauss_seidel_from_zero(Up, Uj, A.data, x1, b)
+        assert np.array_equal(x0, x1)
+        for kern in (_kernels.csr_matvec, ):
+            o0, o1 = np.empty(n), np.empty(n)
+            kern(Ap, Aj, A.data, c, o0)
+            kern(Up, Uj, A.data, c, o1)
+            assert np.array_equal(o0, o1) and np.array_equal(o0, A @ c)
+        o0, o1 = np.empty(n), np.empty(n)
+        _kernels.csr_residual(Ap, Aj, A.data, c, b, o0)
+        _kernels.csr_residual(Up, Uj, A.data, c, b, o1)
+        assert np.array_equal(o0, o1)
+        y0, y1 = b.copy(), b.copy()
+        _kernels.csr_matvec_add(Ap, Aj, A.data, c, y0)
+        _kernels.csr_matvec_add(Up, Uj, A.data, c, y1)
+        assert np.array_equal(y0, y1)
+    ml = heights._amg_hierarchy(A)
+    got = []
+    for flag in (False, True):
+        monkeypatch.setattr(heights, "UNSIGNED_INDICES", flag)
+        got.append(heights._amg_cg(ml, b, x0=np.zeros(n), tol=1e-10))
+    assert np.array_equal(got[0], got[1])
