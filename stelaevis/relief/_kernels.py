@@ -33,6 +33,19 @@ if "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
     numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _u(i):
+    """``i`` (>= 0) as an unsigned index: numba then leaves out the negative-index wraparound.
+
+    Every voxel and row index the kernels below form is >= 0 (the grids' margins and the
+    guards see to it); indexing with the unsigned value reads and writes the same element,
+    without the test and select that a signed index costs per access (the splat of the 1 M
+    vertex stela at 12.7 mm, one thread: 13.6-17.3 ms CPU against 21.9-22.4 ms, 13:00 UTC,
+    load 4.0). The same values.
+    """
+    return np.uint64(i)
+
+
 @njit(cache=True, nogil=True)
 def locate(V, origin, h, i0, f):
     """Lower corner voxel ``i0 = floor((V - origin) / h)`` and position ``f`` in it, per vertex."""
@@ -52,7 +65,7 @@ def splat(i0, f, x, rows, lo, grid):
     offset in the voxel indices of ``i0``. Zero values are skipped (adding 0 changes no sum).
     """
     for t in range(rows.shape[0]):
-        i = rows[t]
+        i = _u(rows[t])
         v = x[i]
         if v == 0.0:
             continue
@@ -68,7 +81,7 @@ def splat(i0, f, x, rows, lo, grid):
                 wb = wa * (fy if db else 1.0 - fy)
                 for dc in range(2):
                     w = wb * (fz if dc else 1.0 - fz)
-                    grid[a + da, b + db, c + dc] += v * w
+                    grid[_u(a + da), _u(b + db), _u(c + dc)] += v * w
 
 
 def threads() -> int:
@@ -89,7 +102,7 @@ def splat_slabs(i0, f, x, rows, lo, grid, nslab):
         s0 = (s * n0) // nslab
         s1 = ((s + 1) * n0) // nslab
         for t in range(rows.shape[0]):
-            i = rows[t]
+            i = _u(rows[t])
             a = i0[i, 0] - lo[0]
             if a + 1 < s0 or a >= s1:
                 continue
@@ -109,7 +122,7 @@ def splat_slabs(i0, f, x, rows, lo, grid, nslab):
                     wb = wa * (fy if db else 1.0 - fy)
                     for dc in range(2):
                         w = wb * (fz if dc else 1.0 - fz)
-                        grid[a + da, b + db, c + dc] += v * w
+                        grid[_u(a + da), _u(b + db), _u(c + dc)] += v * w
 
 
 @njit(cache=True, nogil=True)
@@ -130,8 +143,8 @@ def _gather_row(i0, f, grids, used, i, lo, out, t):
                 wb = wa * (fy if db else 1.0 - fy)
                 for dc in range(2):
                     w = wb * (fz if dc else 1.0 - fz)
-                    s += np.float64(grids[k, a + da, b + db, c + dc]) * w
-        out[t, k] = s
+                    s += np.float64(grids[_u(k), _u(a + da), _u(b + db), _u(c + dc)]) * w
+        out[_u(t), _u(k)] = s
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -142,14 +155,14 @@ def gather(i0, f, grids, used, rows, lo, out):
     (zero grids). Parallel over the rows (:func:`gather_serial`: the same, one thread).
     """
     for t in prange(rows.shape[0]):
-        _gather_row(i0, f, grids, used, rows[t], lo, out, t)
+        _gather_row(i0, f, grids, used, _u(rows[t]), lo, out, t)
 
 
 @njit(cache=True, nogil=True)
 def gather_serial(i0, f, grids, used, rows, lo, out):
     """:func:`gather` on one thread (small work: a parallel region costs more than it saves)."""
     for t in range(rows.shape[0]):
-        _gather_row(i0, f, grids, used, rows[t], lo, out, t)
+        _gather_row(i0, f, grids, used, _u(rows[t]), lo, out, t)
 
 
 @njit(cache=True, nogil=True)
@@ -168,12 +181,12 @@ def _gauss_line(src, dst, weights, axis, q, line, need, masked):
     last = -1
     for j in range(nl):
         if axis == 0:
-            v = np.float32(src[j, a, b])
+            v = np.float32(src[_u(j), _u(a), _u(b)])
         elif axis == 1:
-            v = np.float32(src[a, j, b])
+            v = np.float32(src[_u(a), _u(j), _u(b)])
         else:
-            v = np.float32(src[a, b, j])
-        line[j] = v
+            v = np.float32(src[_u(a), _u(b), _u(j)])
+        line[_u(j)] = v
         if v != 0.0:
             if first < 0:
                 first = j
@@ -187,24 +200,24 @@ def _gauss_line(src, dst, weights, axis, q, line, need, masked):
     for j in range(lo, hi):
         if masked:
             if axis == 0:
-                ok = need[j, a, b]
+                ok = need[_u(j), _u(a), _u(b)]
             elif axis == 1:
-                ok = need[a, j, b]
+                ok = need[_u(a), _u(j), _u(b)]
             else:
-                ok = need[a, b, j]
+                ok = need[_u(a), _u(b), _u(j)]
             if not ok:
                 continue
-        val = line[j] * weights[r]
+        val = line[_u(j)] * weights[_u(r)]
         for m in range(r, 0, -1):
-            left = line[j - m] if j - m >= 0 else 0.0
-            right = line[j + m] if j + m < nl else 0.0
-            val += (left + right) * weights[r - m]
+            left = line[_u(j - m)] if j - m >= 0 else 0.0
+            right = line[_u(j + m)] if j + m < nl else 0.0
+            val += (left + right) * weights[_u(r - m)]
         if axis == 0:
-            dst[j, a, b] = val
+            dst[_u(j), _u(a), _u(b)] = val
         elif axis == 1:
-            dst[a, j, b] = val
+            dst[_u(a), _u(j), _u(b)] = val
         else:
-            dst[a, b, j] = val
+            dst[_u(a), _u(b), _u(j)] = val
 
 
 @njit(cache=True, nogil=True)
@@ -218,36 +231,41 @@ def _gauss_plane(src, dst, weights, axis, p, need, masked, first, last):
     r = (weights.shape[0] - 1) // 2
     nl = n0 if axis == 0 else n1
     for b in range(n2):
-        first[b] = nl
-        last[b] = -1
+        first[_u(b)] = nl
+        last[_u(b)] = -1
     for j in range(nl):
         for b in range(n2):
-            v = src[j, p, b] if axis == 0 else src[p, j, b]
+            v = src[_u(j), _u(p), _u(b)] if axis == 0 else src[_u(p), _u(j), _u(b)]
             if v != 0:
-                if j < first[b]:
-                    first[b] = j
-                last[b] = j
+                if j < first[_u(b)]:
+                    first[_u(b)] = j
+                last[_u(b)] = j
     for j in range(nl):
         for b in range(n2):
-            if not (first[b] - r <= j <= last[b] + r):
+            if not (first[_u(b)] - r <= j <= last[_u(b)] + r):
                 continue
             if masked:
-                if not (need[j, p, b] if axis == 0 else need[p, j, b]):
+                if not (need[_u(j), _u(p), _u(b)] if axis == 0
+                        else need[_u(p), _u(j), _u(b)]):
                     continue
             if axis == 0:
-                val = np.float64(np.float32(src[j, p, b])) * weights[r]
+                val = np.float64(np.float32(src[_u(j), _u(p), _u(b)])) * weights[_u(r)]
                 for m in range(r, 0, -1):
-                    left = np.float64(np.float32(src[j - m, p, b])) if j - m >= 0 else 0.0
-                    right = np.float64(np.float32(src[j + m, p, b])) if j + m < nl else 0.0
-                    val += (left + right) * weights[r - m]
-                dst[j, p, b] = val
+                    left = (np.float64(np.float32(src[_u(j - m), _u(p), _u(b)]))
+                            if j - m >= 0 else 0.0)
+                    right = (np.float64(np.float32(src[_u(j + m), _u(p), _u(b)]))
+                             if j + m < nl else 0.0)
+                    val += (left + right) * weights[_u(r - m)]
+                dst[_u(j), _u(p), _u(b)] = val
             else:
-                val = np.float64(np.float32(src[p, j, b])) * weights[r]
+                val = np.float64(np.float32(src[_u(p), _u(j), _u(b)])) * weights[_u(r)]
                 for m in range(r, 0, -1):
-                    left = np.float64(np.float32(src[p, j - m, b])) if j - m >= 0 else 0.0
-                    right = np.float64(np.float32(src[p, j + m, b])) if j + m < nl else 0.0
-                    val += (left + right) * weights[r - m]
-                dst[p, j, b] = val
+                    left = (np.float64(np.float32(src[_u(p), _u(j - m), _u(b)]))
+                            if j - m >= 0 else 0.0)
+                    right = (np.float64(np.float32(src[_u(p), _u(j + m), _u(b)]))
+                             if j + m < nl else 0.0)
+                    val += (left + right) * weights[_u(r - m)]
+                dst[_u(p), _u(j), _u(b)] = val
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -326,31 +344,31 @@ def _gauss_line_masked(src, dst, weights, a, b, line, acc, need, rng):
     """
     n2 = src.shape[2]
     r = (weights.shape[0] - 1) // 2
-    nlo = rng[a, b, 0]
-    nhi = rng[a, b, 1]
+    nlo = rng[_u(a), _u(b), _u(0)]
+    nhi = rng[_u(a), _u(b), _u(1)]
     if nlo >= nhi:
         return
     nz = False
     # line[k] holds voxel k + nlo - r (zero beyond the grid)
     for k in range(nhi - nlo + 2 * r):
         j = k + nlo - r
-        v = np.float32(src[a, b, j]) if 0 <= j < n2 else np.float32(0.0)
-        line[k] = v
+        v = np.float32(src[_u(a), _u(b), _u(j)]) if 0 <= j < n2 else np.float32(0.0)
+        line[_u(k)] = v
         if v != 0.0:
             nz = True
     if not nz:
         return
     n = nhi - nlo
-    wc = weights[r]
+    wc = weights[_u(r)]
     for t in range(n):
-        acc[t] = line[t + r] * wc
+        acc[_u(t)] = line[_u(t + r)] * wc
     for m in range(r, 0, -1):
-        wm = weights[r - m]
+        wm = weights[_u(r - m)]
         for t in range(n):
-            acc[t] += (line[t + r - m] + line[t + r + m]) * wm
+            acc[_u(t)] += (line[_u(t + r - m)] + line[_u(t + r + m)]) * wm
     for t in range(n):
-        if need[a, b, t + nlo]:
-            dst[a, b, t + nlo] = acc[t]
+        if need[_u(a), _u(b), _u(t + nlo)]:
+            dst[_u(a), _u(b), _u(t + nlo)] = acc[_u(t)]
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -395,7 +413,7 @@ def corners(i0, rows, lo, need):
         for da in range(2):
             for db in range(2):
                 for dc in range(2):
-                    need[a + da, b + db, c + dc] = True
+                    need[_u(a + da), _u(b + db), _u(c + dc)] = True
 
 
 @njit(cache=True, nogil=True)
@@ -406,35 +424,35 @@ def _dilate_line(src, dst, r, axis, q, nl, nb):
     run = r + 1
     for j in range(nl):
         if axis == 0:
-            v = src[j, a, b]
+            v = src[_u(j), _u(a), _u(b)]
         elif axis == 1:
-            v = src[a, j, b]
+            v = src[_u(a), _u(j), _u(b)]
         else:
-            v = src[a, b, j]
+            v = src[_u(a), _u(b), _u(j)]
         run = 0 if v else run + 1
         val = run <= r
         if axis == 0:
-            dst[j, a, b] = val
+            dst[_u(j), _u(a), _u(b)] = val
         elif axis == 1:
-            dst[a, j, b] = val
+            dst[_u(a), _u(j), _u(b)] = val
         else:
-            dst[a, b, j] = val
+            dst[_u(a), _u(b), _u(j)] = val
     run = r + 1
     for j in range(nl - 1, -1, -1):
         if axis == 0:
-            v = src[j, a, b]
+            v = src[_u(j), _u(a), _u(b)]
         elif axis == 1:
-            v = src[a, j, b]
+            v = src[_u(a), _u(j), _u(b)]
         else:
-            v = src[a, b, j]
+            v = src[_u(a), _u(b), _u(j)]
         run = 0 if v else run + 1
         if run <= r:
             if axis == 0:
-                dst[j, a, b] = True
+                dst[_u(j), _u(a), _u(b)] = True
             elif axis == 1:
-                dst[a, j, b] = True
+                dst[_u(a), _u(j), _u(b)] = True
             else:
-                dst[a, b, j] = True
+                dst[_u(a), _u(b), _u(j)] = True
 
 
 @njit(cache=True, nogil=True)

@@ -243,9 +243,11 @@ def _cycle_from_zero(ml, lvl, b):
 #: numba's threads (:func:`~stelaevis.relief._kernels.csr_matvec`, ``csr_residual``,
 #: ``csr_matvec_add``: scipy's row sums in stored order, one row per thread, so the same
 #: values). The Gauss-Seidel sweeps stay sequential (their order is the method). False:
-#: scipy's one-thread products (main before 2026-12-18 13:00)
+#: scipy's one-thread products (main before 2026-12-18 13:00). :data:`PARALLEL_CG_ROWS` as
+#: :data:`~stelaevis.relief.smoothing.PARALLEL_ROWS`: a product of 50 k rows takes about
+#: 0.5 ms, less than a parallel region costs on a loaded machine
 PARALLEL_CG = True
-PARALLEL_CG_ROWS = 50_000
+PARALLEL_CG_ROWS = 200_000
 
 
 #: the compiled CSR kernels read the index arrays as unsigned views (int32 -> uint32, int64 ->

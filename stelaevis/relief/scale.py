@@ -56,9 +56,13 @@ SETTLED = 0.1
 #: independent and each gives the same heights in any thread (so the same scale). The ladder's
 #: small scales have the big grids, and there only the Gaussian passes ran on both cores; the
 #: splats, masks, read-backs and the numpy steps ran on one. 1: one scale after the other,
-#: each with the parallel kernels where its grid is big (main before 2026-12-18 13:00)
+#: each with the parallel kernels where its grid is big (main before 2026-12-18 13:00).
+#: :data:`THREAD_SAMPLES` is :data:`MAX_SAMPLES`: on smaller meshes (the family's 25-90 k
+#: vertex members) the smoothings are small and the two threads mostly passed the GIL to and
+#: fro; on the loaded machine (load 3.3) the closed coin took 22.0 s wall (16.2 s CPU) with
+#: 20 k against main's 13.5 s (13.4 s)
 SCALE_THREADS = 2
-THREAD_SAMPLES = 20_000
+THREAD_SAMPLES = 100_000
 
 
 def _scale_height(X, Nn, w, s, bk, allow) -> np.ndarray:
