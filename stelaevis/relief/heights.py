@@ -254,7 +254,7 @@ PARALLEL_CG_ROWS = 200_000
 #: uint64; CSR indices are never negative): numba then drops the negative-index wraparound
 #: test of every ``x[Aj[jj]]``. On the 1 M vertex stela's integration matrix, one thread: a
 #: product 9.7-10.0 ms CPU against 18.6-23.9 ms with the signed arrays (scipy's 9.9-12.5 ms),
-#: the Gauss-Seidel sweep from zero 31.2-31.5 ms against 39.7-42.5 ms (13:00 UTC, load 3.4).
+#: the Gauss-Seidel sweep from zero 31.2-31.5 ms against 39.7-42.5 ms (12:55 UTC, load 3.4).
 #: The same values. False: the signed arrays
 UNSIGNED_INDICES = True
 

@@ -55,7 +55,8 @@ SETTLED = 0.1
 #: :data:`THREAD_SAMPLES` samples on, when numba has that many threads: the scales are
 #: independent and each gives the same heights in any thread (so the same scale). The ladder's
 #: small scales have the big grids, and there only the Gaussian passes ran on both cores; the
-#: splats, masks, read-backs and the numpy steps ran on one. 1: one scale after the other,
+#: splats, masks, read-backs and the numpy steps ran on one (on the 1 M vertex stela the
+#: two threads 2.5 s CPU each, 12:48 UTC, load 3.5). 1: one scale after the other,
 #: each with the parallel kernels where its grid is big (main before 2026-12-18 13:00).
 #: :data:`THREAD_SAMPLES` is :data:`MAX_SAMPLES`: on smaller meshes (the family's 25-90 k
 #: vertex members) the smoothings are small and the two threads mostly passed the GIL to and

@@ -138,7 +138,8 @@ def _gaussian(g: np.ndarray, sd: float, need=None, out: np.ndarray | None = None
 
 
 #: the masks' dilations of a grid of at least :data:`PARALLEL_VOXELS` voxels on numba's threads,
-#: one line each (:func:`~stelaevis.relief._kernels.dilate_axis_parallel`: the same voxels);
+#: one line each (:func:`~stelaevis.relief._kernels.dilate_axis_parallel`: the same voxels;
+#: on the 1 M vertex stela 1.0 s of one core in all, cProfile of main at 12:25 UTC);
 #: False: one thread (main before 2026-12-18 13:00)
 PARALLEL_DILATE = True
 

@@ -435,8 +435,9 @@ def extend_walls(h, mask, kind, W, points, scatter, *, gate=WALL_GATE, k_ring=WA
 
 #: :func:`_unique_pairs` by one int64 key per pair (``np.unique`` of a 1-D array) instead of
 #: ``np.unique(..., axis=0)`` (a sort of the rows viewed as structured records): the same rows
-#: in the same (lexicographic) order; on the 1 M vertex stela 0.2 s of the final mask's
-#: 1.8 s. False: ``np.unique(axis=0)``
+#: in the same (lexicographic) order. On the 1 M vertex stela (cProfile, load 3, 12:30 and
+#: 12:50 UTC) the two calls of :func:`extend_walls` 1.67 s -> 0.63 s, the pairs' unique
+#: 0.10 s. False: ``np.unique(axis=0)``
 PAIR_KEYS = True
 
 
