@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import threading
+from collections.abc import Iterator
 
 import numpy as np
 from scipy import ndimage
@@ -40,7 +41,7 @@ _LOCAL = threading.local()
 
 
 @contextlib.contextmanager
-def serial_kernels():
+def serial_kernels() -> Iterator[None]:
     """Context manager: this thread's smoothings use the one-thread kernels only.
 
     For smoothings that run in worker threads side by side (the scale-space's ladder,

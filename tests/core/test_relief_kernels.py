@@ -753,6 +753,13 @@ def test_scale_space_in_threads_equals_one_after_the_other(monkeypatch):
 
     with pytest.raises(RuntimeError):
         scale._ladder_heights(V, N, w, ladder, None, None, check)
+    # the one-thread switch of a thread's smoothings, nested and restored
+    assert smoothing._parallel_here()
+    with smoothing.serial_kernels():
+        with smoothing.serial_kernels():
+            assert not smoothing._parallel_here()
+        assert not smoothing._parallel_here()
+    assert smoothing._parallel_here()
 
 
 def test_parallel_dilation_equals_the_serial_one_and_ndimage():
