@@ -3,8 +3,9 @@
 The trilinear splat of per-vertex values onto a voxel grid, the trilinear read-back, and the
 separable Gaussian of the grid. Imported lazily, inside the :class:`~stelaevis.relief.smoothing.
 Grid` methods that use them, so ``import stelaevis`` never imports numba. Every kernel is
-``@njit(cache=True)`` (compiled once per install, loaded from the cache in later processes); no
-``fastmath``.
+``@njit(cache=True, nogil=True)`` (compiled once per install, loaded from the cache in later
+processes; ``nogil``: two Python threads run them at once, as the scale-space's ladder does,
+:data:`stelaevis.relief.scale.SCALE_THREADS`); no ``fastmath``.
 
 * :func:`splat` adds the vertices' values in vertex order into a float64 grid, with the tent
   weights computed as the numpy code did (``((1 - fx) (1 - fy)) (1 - fz)`` ...): the same sums
@@ -32,7 +33,20 @@ if "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
     numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True, inline="always")
+def _u(i):
+    """``i`` (>= 0) as an unsigned index: numba then leaves out the negative-index wraparound.
+
+    Every voxel and row index the kernels below form is >= 0 (the grids' margins and the
+    guards see to it); indexing with the unsigned value reads and writes the same element,
+    without the test and select that a signed index costs per access (the splat of the 1 M
+    vertex stela at 12.7 mm, one thread: 13.6-17.3 ms CPU against 21.9-22.4 ms, 13:00 UTC,
+    load 4.0). The same values.
+    """
+    return np.uint64(i)
+
+
+@njit(cache=True, nogil=True)
 def locate(V, origin, h, i0, f):
     """Lower corner voxel ``i0 = floor((V - origin) / h)`` and position ``f`` in it, per vertex."""
     for i in range(V.shape[0]):
@@ -43,7 +57,7 @@ def locate(V, origin, h, i0, f):
             f[i, d] = p - k
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def splat(i0, f, x, rows, lo, grid):
     """Add ``x[i] * tent weights`` of the rows ``rows`` into ``grid`` (float64, 3-D).
 
@@ -51,7 +65,7 @@ def splat(i0, f, x, rows, lo, grid):
     offset in the voxel indices of ``i0``. Zero values are skipped (adding 0 changes no sum).
     """
     for t in range(rows.shape[0]):
-        i = rows[t]
+        i = _u(rows[t])
         v = x[i]
         if v == 0.0:
             continue
@@ -67,7 +81,7 @@ def splat(i0, f, x, rows, lo, grid):
                 wb = wa * (fy if db else 1.0 - fy)
                 for dc in range(2):
                     w = wb * (fz if dc else 1.0 - fz)
-                    grid[a + da, b + db, c + dc] += v * w
+                    grid[_u(a + da), _u(b + db), _u(c + dc)] += v * w
 
 
 def threads() -> int:
@@ -75,7 +89,7 @@ def threads() -> int:
     return int(numba.get_num_threads())
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def splat_slabs(i0, f, x, rows, lo, grid, nslab):
     """:func:`splat` on ``nslab`` threads, each adding into its own slab of axis 0.
 
@@ -88,7 +102,7 @@ def splat_slabs(i0, f, x, rows, lo, grid, nslab):
         s0 = (s * n0) // nslab
         s1 = ((s + 1) * n0) // nslab
         for t in range(rows.shape[0]):
-            i = rows[t]
+            i = _u(rows[t])
             a = i0[i, 0] - lo[0]
             if a + 1 < s0 or a >= s1:
                 continue
@@ -108,10 +122,10 @@ def splat_slabs(i0, f, x, rows, lo, grid, nslab):
                     wb = wa * (fy if db else 1.0 - fy)
                     for dc in range(2):
                         w = wb * (fz if dc else 1.0 - fz)
-                        grid[a + da, b + db, c + dc] += v * w
+                        grid[_u(a + da), _u(b + db), _u(c + dc)] += v * w
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _gather_row(i0, f, grids, used, i, lo, out, t):
     a = i0[i, 0] - lo[0]
     b = i0[i, 1] - lo[1]
@@ -129,11 +143,11 @@ def _gather_row(i0, f, grids, used, i, lo, out, t):
                 wb = wa * (fy if db else 1.0 - fy)
                 for dc in range(2):
                     w = wb * (fz if dc else 1.0 - fz)
-                    s += np.float64(grids[k, a + da, b + db, c + dc]) * w
-        out[t, k] = s
+                    s += np.float64(grids[_u(k), _u(a + da), _u(b + db), _u(c + dc)]) * w
+        out[_u(t), _u(k)] = s
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def gather(i0, f, grids, used, rows, lo, out):
     """``out[t, k]`` = trilinear read of ``grids[k]`` at vertex ``rows[t]`` (``used[k]``).
 
@@ -141,17 +155,17 @@ def gather(i0, f, grids, used, rows, lo, out):
     (zero grids). Parallel over the rows (:func:`gather_serial`: the same, one thread).
     """
     for t in prange(rows.shape[0]):
-        _gather_row(i0, f, grids, used, rows[t], lo, out, t)
+        _gather_row(i0, f, grids, used, _u(rows[t]), lo, out, t)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def gather_serial(i0, f, grids, used, rows, lo, out):
     """:func:`gather` on one thread (small work: a parallel region costs more than it saves)."""
     for t in range(rows.shape[0]):
-        _gather_row(i0, f, grids, used, rows[t], lo, out, t)
+        _gather_row(i0, f, grids, used, _u(rows[t]), lo, out, t)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _gauss_line(src, dst, weights, axis, q, line, need, masked):
     n0, n1, n2 = src.shape
     r = (weights.shape[0] - 1) // 2
@@ -167,12 +181,12 @@ def _gauss_line(src, dst, weights, axis, q, line, need, masked):
     last = -1
     for j in range(nl):
         if axis == 0:
-            v = np.float32(src[j, a, b])
+            v = np.float32(src[_u(j), _u(a), _u(b)])
         elif axis == 1:
-            v = np.float32(src[a, j, b])
+            v = np.float32(src[_u(a), _u(j), _u(b)])
         else:
-            v = np.float32(src[a, b, j])
-        line[j] = v
+            v = np.float32(src[_u(a), _u(b), _u(j)])
+        line[_u(j)] = v
         if v != 0.0:
             if first < 0:
                 first = j
@@ -186,27 +200,27 @@ def _gauss_line(src, dst, weights, axis, q, line, need, masked):
     for j in range(lo, hi):
         if masked:
             if axis == 0:
-                ok = need[j, a, b]
+                ok = need[_u(j), _u(a), _u(b)]
             elif axis == 1:
-                ok = need[a, j, b]
+                ok = need[_u(a), _u(j), _u(b)]
             else:
-                ok = need[a, b, j]
+                ok = need[_u(a), _u(b), _u(j)]
             if not ok:
                 continue
-        val = line[j] * weights[r]
+        val = line[_u(j)] * weights[_u(r)]
         for m in range(r, 0, -1):
-            left = line[j - m] if j - m >= 0 else 0.0
-            right = line[j + m] if j + m < nl else 0.0
-            val += (left + right) * weights[r - m]
+            left = line[_u(j - m)] if j - m >= 0 else 0.0
+            right = line[_u(j + m)] if j + m < nl else 0.0
+            val += (left + right) * weights[_u(r - m)]
         if axis == 0:
-            dst[j, a, b] = val
+            dst[_u(j), _u(a), _u(b)] = val
         elif axis == 1:
-            dst[a, j, b] = val
+            dst[_u(a), _u(j), _u(b)] = val
         else:
-            dst[a, b, j] = val
+            dst[_u(a), _u(b), _u(j)] = val
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _gauss_plane(src, dst, weights, axis, p, need, masked, first, last):
     """Pass along axis 0 or 1 over the plane ``p`` of the other one, axis 2 innermost.
 
@@ -217,39 +231,44 @@ def _gauss_plane(src, dst, weights, axis, p, need, masked, first, last):
     r = (weights.shape[0] - 1) // 2
     nl = n0 if axis == 0 else n1
     for b in range(n2):
-        first[b] = nl
-        last[b] = -1
+        first[_u(b)] = nl
+        last[_u(b)] = -1
     for j in range(nl):
         for b in range(n2):
-            v = src[j, p, b] if axis == 0 else src[p, j, b]
+            v = src[_u(j), _u(p), _u(b)] if axis == 0 else src[_u(p), _u(j), _u(b)]
             if v != 0:
-                if j < first[b]:
-                    first[b] = j
-                last[b] = j
+                if j < first[_u(b)]:
+                    first[_u(b)] = j
+                last[_u(b)] = j
     for j in range(nl):
         for b in range(n2):
-            if not (first[b] - r <= j <= last[b] + r):
+            if not (first[_u(b)] - r <= j <= last[_u(b)] + r):
                 continue
             if masked:
-                if not (need[j, p, b] if axis == 0 else need[p, j, b]):
+                if not (need[_u(j), _u(p), _u(b)] if axis == 0
+                        else need[_u(p), _u(j), _u(b)]):
                     continue
             if axis == 0:
-                val = np.float64(np.float32(src[j, p, b])) * weights[r]
+                val = np.float64(np.float32(src[_u(j), _u(p), _u(b)])) * weights[_u(r)]
                 for m in range(r, 0, -1):
-                    left = np.float64(np.float32(src[j - m, p, b])) if j - m >= 0 else 0.0
-                    right = np.float64(np.float32(src[j + m, p, b])) if j + m < nl else 0.0
-                    val += (left + right) * weights[r - m]
-                dst[j, p, b] = val
+                    left = (np.float64(np.float32(src[_u(j - m), _u(p), _u(b)]))
+                            if j - m >= 0 else 0.0)
+                    right = (np.float64(np.float32(src[_u(j + m), _u(p), _u(b)]))
+                             if j + m < nl else 0.0)
+                    val += (left + right) * weights[_u(r - m)]
+                dst[_u(j), _u(p), _u(b)] = val
             else:
-                val = np.float64(np.float32(src[p, j, b])) * weights[r]
+                val = np.float64(np.float32(src[_u(p), _u(j), _u(b)])) * weights[_u(r)]
                 for m in range(r, 0, -1):
-                    left = np.float64(np.float32(src[p, j - m, b])) if j - m >= 0 else 0.0
-                    right = np.float64(np.float32(src[p, j + m, b])) if j + m < nl else 0.0
-                    val += (left + right) * weights[r - m]
-                dst[p, j, b] = val
+                    left = (np.float64(np.float32(src[_u(p), _u(j - m), _u(b)]))
+                            if j - m >= 0 else 0.0)
+                    right = (np.float64(np.float32(src[_u(p), _u(j + m), _u(b)]))
+                             if j + m < nl else 0.0)
+                    val += (left + right) * weights[_u(r - m)]
+                dst[_u(p), _u(j), _u(b)] = val
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def gauss_axis(src, dst, weights, axis, need, masked):
     """One 1-D Gaussian pass along ``axis`` (0, 1 or 2) of the 3-D ``src`` into ``dst``.
 
@@ -274,7 +293,7 @@ def gauss_axis(src, dst, weights, axis, need, masked):
             _gauss_plane(src, dst, weights, axis, p, need, masked, first, last)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def gauss_axis_serial(src, dst, weights, axis, need, masked):
     """:func:`gauss_axis` on one thread."""
     n0, n1, n2 = src.shape
@@ -289,7 +308,7 @@ def gauss_axis_serial(src, dst, weights, axis, need, masked):
             _gauss_plane(src, dst, weights, axis, p, need, masked, first, last)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def need_ranges(need):
     """Per line along axis 2 of the bool grid ``need``: ``[first, last + 1)`` of its set voxels.
 
@@ -312,7 +331,7 @@ def need_ranges(need):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _gauss_line_masked(src, dst, weights, a, b, line, acc, need, rng):
     """:func:`_gauss_line` along axis 2 at the needed voxels of line ``(a, b)``.
 
@@ -325,34 +344,34 @@ def _gauss_line_masked(src, dst, weights, a, b, line, acc, need, rng):
     """
     n2 = src.shape[2]
     r = (weights.shape[0] - 1) // 2
-    nlo = rng[a, b, 0]
-    nhi = rng[a, b, 1]
+    nlo = rng[_u(a), _u(b), _u(0)]
+    nhi = rng[_u(a), _u(b), _u(1)]
     if nlo >= nhi:
         return
     nz = False
     # line[k] holds voxel k + nlo - r (zero beyond the grid)
     for k in range(nhi - nlo + 2 * r):
         j = k + nlo - r
-        v = np.float32(src[a, b, j]) if 0 <= j < n2 else np.float32(0.0)
-        line[k] = v
+        v = np.float32(src[_u(a), _u(b), _u(j)]) if 0 <= j < n2 else np.float32(0.0)
+        line[_u(k)] = v
         if v != 0.0:
             nz = True
     if not nz:
         return
     n = nhi - nlo
-    wc = weights[r]
+    wc = weights[_u(r)]
     for t in range(n):
-        acc[t] = line[t + r] * wc
+        acc[_u(t)] = line[_u(t + r)] * wc
     for m in range(r, 0, -1):
-        wm = weights[r - m]
+        wm = weights[_u(r - m)]
         for t in range(n):
-            acc[t] += (line[t + r - m] + line[t + r + m]) * wm
+            acc[_u(t)] += (line[_u(t + r - m)] + line[_u(t + r + m)]) * wm
     for t in range(n):
-        if need[a, b, t + nlo]:
-            dst[a, b, t + nlo] = acc[t]
+        if need[_u(a), _u(b), _u(t + nlo)]:
+            dst[_u(a), _u(b), _u(t + nlo)] = acc[_u(t)]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def gauss_axis_masked(src, dst, weights, need, rng):
     """:func:`gauss_axis` along axis 2 with ``masked``, the needed voxels' ranges ``rng`` given.
 
@@ -371,7 +390,7 @@ def gauss_axis_masked(src, dst, weights, need, rng):
             _gauss_line_masked(src, dst, weights, a, b, line, acc, need, rng)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def gauss_axis_masked_serial(src, dst, weights, need, rng):
     """:func:`gauss_axis_masked` on one thread."""
     n0, n1, n2 = src.shape
@@ -383,7 +402,7 @@ def gauss_axis_masked_serial(src, dst, weights, need, rng):
             _gauss_line_masked(src, dst, weights, a, b, line, acc, need, rng)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def corners(i0, rows, lo, need):
     """Set the 8 corner voxels of every vertex of ``rows`` in the bool grid ``need``."""
     for t in range(rows.shape[0]):
@@ -394,57 +413,68 @@ def corners(i0, rows, lo, need):
         for da in range(2):
             for db in range(2):
                 for dc in range(2):
-                    need[a + da, b + db, c + dc] = True
+                    need[_u(a + da), _u(b + db), _u(c + dc)] = True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
+def _dilate_line(src, dst, r, axis, q, nl, nb):
+    a = q // nb
+    b = q - a * nb
+    # distance to the last set voxel on the left, then on the right
+    run = r + 1
+    for j in range(nl):
+        if axis == 0:
+            v = src[_u(j), _u(a), _u(b)]
+        elif axis == 1:
+            v = src[_u(a), _u(j), _u(b)]
+        else:
+            v = src[_u(a), _u(b), _u(j)]
+        run = 0 if v else run + 1
+        val = run <= r
+        if axis == 0:
+            dst[_u(j), _u(a), _u(b)] = val
+        elif axis == 1:
+            dst[_u(a), _u(j), _u(b)] = val
+        else:
+            dst[_u(a), _u(b), _u(j)] = val
+    run = r + 1
+    for j in range(nl - 1, -1, -1):
+        if axis == 0:
+            v = src[_u(j), _u(a), _u(b)]
+        elif axis == 1:
+            v = src[_u(a), _u(j), _u(b)]
+        else:
+            v = src[_u(a), _u(b), _u(j)]
+        run = 0 if v else run + 1
+        if run <= r:
+            if axis == 0:
+                dst[_u(j), _u(a), _u(b)] = True
+            elif axis == 1:
+                dst[_u(a), _u(j), _u(b)] = True
+            else:
+                dst[_u(a), _u(b), _u(j)] = True
+
+
+@njit(cache=True, nogil=True)
 def dilate_axis(src, dst, r, axis):
     """``dst`` = ``src`` (bool, 3-D) dilated by ``r`` voxels along ``axis`` (a 1-D segment)."""
     n0, n1, n2 = src.shape
     nl = (n0, n1, n2)[axis]
-    if axis == 0:
-        nb = n2
-    elif axis == 1:
-        nb = n2
-    else:
-        nb = n1
+    nb = n1 if axis == 2 else n2
     nlines = n0 * n1 * n2 // nl
     for q in range(nlines):
-        a = q // nb
-        b = q - a * nb
-        # distance to the last set voxel on the left, then on the right
-        run = r + 1
-        for j in range(nl):
-            if axis == 0:
-                v = src[j, a, b]
-            elif axis == 1:
-                v = src[a, j, b]
-            else:
-                v = src[a, b, j]
-            run = 0 if v else run + 1
-            val = run <= r
-            if axis == 0:
-                dst[j, a, b] = val
-            elif axis == 1:
-                dst[a, j, b] = val
-            else:
-                dst[a, b, j] = val
-        run = r + 1
-        for j in range(nl - 1, -1, -1):
-            if axis == 0:
-                v = src[j, a, b]
-            elif axis == 1:
-                v = src[a, j, b]
-            else:
-                v = src[a, b, j]
-            run = 0 if v else run + 1
-            if run <= r:
-                if axis == 0:
-                    dst[j, a, b] = True
-                elif axis == 1:
-                    dst[a, j, b] = True
-                else:
-                    dst[a, b, j] = True
+        _dilate_line(src, dst, r, axis, q, nl, nb)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def dilate_axis_parallel(src, dst, r, axis):
+    """:func:`dilate_axis` on numba's threads, one line each (the same voxels)."""
+    n0, n1, n2 = src.shape
+    nl = (n0, n1, n2)[axis]
+    nb = n1 if axis == 2 else n2
+    nlines = n0 * n1 * n2 // nl
+    for q in prange(nlines):
+        _dilate_line(src, dst, r, axis, q, nl, nb)
 
 
 # ------------------------------------------------------------------ per-vertex sums over edges
@@ -454,7 +484,7 @@ def dilate_axis(src, dst, r, axis):
 # over the edges instead of one bincount per component and end.
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def edge_moments(E, d, n):
     """``M[v, a, b]`` = sum over the edges at ``v`` of ``d[e, a] d[e, b]`` (n, 3, 3)."""
     m0 = np.zeros((n, 3, 3))
@@ -476,7 +506,7 @@ def edge_moments(E, d, n):
     return m0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def edge_gradient_sums(E, d, f, n):
     """``r[v, a]`` = sum over the edges at ``v`` of ``d[e, a] (f[E1] - f[E0])`` (n, 3)."""
     r0 = np.zeros((n, 3))
@@ -495,7 +525,7 @@ def edge_gradient_sums(E, d, f, n):
     return r0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def edge_jacobian_sums(E, d, nB, n):
     """``B[v, a, b]`` = sum over the edges at ``v`` of ``(nB[E1] - nB[E0])_a d[e, b]``."""
     b0 = np.zeros((n, 3, 3))
@@ -516,7 +546,7 @@ def edge_jacobian_sums(E, d, nB, n):
     return b0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def apply_metric(Minv, r):
     """``g[v] = Minv[v] @ r[v]`` (``np.einsum("nij,nj->ni")``, the sums in ``j`` order)."""
     n = r.shape[0]
@@ -530,7 +560,7 @@ def apply_metric(Minv, r):
     return g
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def recentred(B, Minv, nB, shift):
     """``nB - (B Minv) shift`` per vertex (``J = B Minv``, both products summed in order)."""
     n = nB.shape[0]
@@ -557,7 +587,7 @@ def recentred(B, Minv, nB, shift):
 # are taken in the order numpy takes them (``(x0 x0 + x1 x1) + x2 x2``, no fused multiply-add).
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def row_norms(S):
     """``np.linalg.norm(S, axis=1)`` of an (N, 3) array."""
     n = S.shape[0]
@@ -567,7 +597,7 @@ def row_norms(S):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def normalised(S):
     """Rows of ``S`` (N, 3) divided by their length; zero rows stay zero (``_mesh.normalise``)."""
     n = S.shape[0]
@@ -581,7 +611,7 @@ def normalised(S):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def facing_bucket(N):
     """Dominant-axis bucket ``2 axis + (N[axis] > 0)`` per row (the first axis on a tie)."""
     n = N.shape[0]
@@ -598,7 +628,7 @@ def facing_bucket(N):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def edge_rhs(E, V, nB, n):
     """The right-hand side ``b`` of :func:`~stelaevis.relief.heights.integrate_heights`.
 
@@ -626,7 +656,7 @@ def edge_rhs(E, V, nB, n):
     return b0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def adjacency_csr(E, n):
     """CSR arrays ``(indptr, indices, ok)`` of the symmetric 0/1 adjacency of the edges ``E``.
 
@@ -668,7 +698,7 @@ def adjacency_csr(E, n):
     return indptr, indices, ok
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def regularised_inverse(M):
     """Per vertex ``inv(M + r I)``, ``r = 1e-3 tr M`` (1 where ``tr M = 0``), in place of ``M``.
 
@@ -713,7 +743,7 @@ def regularised_inverse(M):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def edge_curvature(E, V, nB, n):
     """Per vertex the mean over its edges of ``|nB_j - nB_i| / max(|x_j - x_i|, 1e-12)``.
 
@@ -742,7 +772,7 @@ def edge_curvature(E, V, nB, n):
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def half_edge_keys(F, n):
     """``min(a, b) n + max(a, b)`` of every half-edge ``(F[f, k], F[f, k + 1 mod 3])``.
 
@@ -758,7 +788,7 @@ def half_edge_keys(F, n):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def edge_divergence(E, d, nB, Minv, n):
     """``trace(B[v] Minv[v])`` of :func:`edge_jacobian_sums` without its (n, 3, 3) sums.
 
@@ -781,7 +811,7 @@ def edge_divergence(E, d, nB, Minv, n):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def gauss_seidel_from_zero(Ap, Aj, Ax, x, b):
     """One symmetric Gauss-Seidel sweep (forward, then backward) of CSR ``A`` from ``x = 0``.
 
@@ -814,3 +844,39 @@ def gauss_seidel_from_zero(Ap, Aj, Ax, x, b):
                 rsum += Ax[jj] * x[j]
         if diag != 0.0:
             x[i] = (b[i] - rsum) / diag
+
+
+# ------------------------------------------------------- CSR products on numba's threads (CG)
+# scipy's ``csr_matvec`` row by row (``s = 0; s += A_ij x_j`` in stored order, then ``y_i = s``):
+# the same sums, each row on one thread, so the same values whatever the number of threads
+# (:data:`stelaevis.relief.heights.PARALLEL_CG`).
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def csr_matvec(Ap, Aj, Ax, x, out):
+    """``out = A @ x`` of the CSR ``A`` (``out`` (n,) float64, overwritten)."""
+    for i in prange(out.shape[0]):
+        s = 0.0
+        for jj in range(Ap[i], Ap[i + 1]):
+            s += Ax[jj] * x[Aj[jj]]
+        out[i] = s
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def csr_residual(Ap, Aj, Ax, x, b, out):
+    """``out = b - A @ x`` (the product's row sum, then the difference, as numpy's two steps)."""
+    for i in prange(out.shape[0]):
+        s = 0.0
+        for jj in range(Ap[i], Ap[i + 1]):
+            s += Ax[jj] * x[Aj[jj]]
+        out[i] = b[i] - s
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def csr_matvec_add(Ap, Aj, Ax, c, x):
+    """``x += A @ c`` in place (the product's row sum, then added, as numpy's two steps)."""
+    for i in prange(x.shape[0]):
+        s = 0.0
+        for jj in range(Ap[i], Ap[i + 1]):
+            s += Ax[jj] * c[Aj[jj]]
+        x[i] += s
