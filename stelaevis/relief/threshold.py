@@ -181,8 +181,9 @@ REGION_FRACTION = 0.125
 #: the growth's membrane (2 rings, 2 edges: it must not take in a wall the mask has not
 #: reached yet), as the mask is final; on the family's rough members it brings the median
 #: height error on carvings > 1 mm from 0.192 / 0.339 / 0.386 to 0.157 / 0.292 / 0.339 mm
-#: (stela_wavy / stela_wide / rock_panel; the oracle bound with the true roughness and mask:
-#: 0.122 / 0.194 / 0.228, bench/relief_height_bound.py)
+#: (stela_wavy / stela_wide / rock_panel; the membrane fitted with the true roughness and mask:
+#: 0.120 / 0.189 / 0.226, and the Bayes bound of any base from the surroundings: 0.115 / 0.173 /
+#: 0.191, bench/relief_height_bound.py)
 FINAL_RESIDUAL_RINGS = 1
 FINAL_RESIDUAL_EDGES = 0.5
 
