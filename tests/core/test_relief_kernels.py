@@ -437,6 +437,27 @@ def test_vcycle_preconditioner_equals_pyamgs():
     np.testing.assert_allclose(xa, u, rtol=0, atol=1e-4)
 
 
+def _screened_grid_hierarchies(m, rng):
+    """The integration's AMG hierarchy of a screened Laplacian on an m x m grid with uneven
+    edge weights (drawn from ``rng``), and the membrane's hierarchy rebased on it (a screening
+    of 0.3 at 70 % of the vertices)."""
+    from scipy import sparse
+
+    from stelaevis.relief import heights
+
+    ids = np.arange(m * m).reshape(m, m)
+    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
+                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
+    n = m * m
+    w = rng.uniform(0.5, 2.0, len(E))
+    W = sparse.csr_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
+                          shape=(n, n))
+    deg = np.asarray(W.sum(axis=1)).ravel()
+    ml = heights._amg_hierarchy((sparse.diags(deg + 1e-3) - W).tocsr())
+    lam = (rng.random(n) < 0.7) * 0.3 + 1e-9
+    return ml, heights._rebased(ml, (sparse.diags(deg + lam) - W).tocsr())
+
+
 def test_vcycle_from_zero_equals_pyamgs_recursion(monkeypatch):
     """``heights._cycle_from_zero`` (:data:`~stelaevis.relief.heights.ZERO_START`): pyamg's
     V-cycle from zero, the forward sweeps' zero terms left out: the same values, exactly.
@@ -451,20 +472,9 @@ def test_vcycle_from_zero_equals_pyamgs_recursion(monkeypatch):
 
     from stelaevis.relief import _kernels, heights
 
-    m = 90
-    ids = np.arange(m * m).reshape(m, m)
-    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
-                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
-    n = m * m
+    n = 90 * 90
     rng = np.random.default_rng(5)
-    w = rng.uniform(0.5, 2.0, len(E))
-    W = sparse.csr_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
-                          shape=(n, n))
-    deg = np.asarray(W.sum(axis=1)).ravel()
-    A = (sparse.diags(deg + 1e-3) - W).tocsr()
-    ml = heights._amg_hierarchy(A)
-    lam = (rng.random(n) < 0.7) * 0.3 + 1e-9
-    mb = heights._rebased(ml, (sparse.diags(deg + lam) - W).tocsr())
+    ml, mb = _screened_grid_hierarchies(90, rng)
     b = rng.normal(size=n)
     for h in (ml, mb):
         assert len(h.levels) > 2 and heights._zero_start_ok(h)
@@ -689,19 +699,8 @@ def test_threaded_csr_products_equal_scipys(monkeypatch):
     _kernels.csr_matvec_add(B.indptr, B.indices, B.data, x, y)
     assert np.array_equal(y, ref)
     # the whole solve, every level threaded (the row limit lowered; two threads asked for)
-    m = 90
-    ids = np.arange(m * m).reshape(m, m)
-    E = np.concatenate([np.stack([ids[:-1].ravel(), ids[1:].ravel()], 1),
-                        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1)])
-    n = m * m
-    w = rng.uniform(0.5, 2.0, len(E))
-    W = sparse.csr_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
-                          shape=(n, n))
-    deg = np.asarray(W.sum(axis=1)).ravel()
-    A = (sparse.diags(deg + 1e-3) - W).tocsr()
-    ml = heights._amg_hierarchy(A)
-    lam = (rng.random(n) < 0.7) * 0.3 + 1e-9
-    mb = heights._rebased(ml, (sparse.diags(deg + lam) - W).tocsr())
+    n = 90 * 90
+    ml, mb = _screened_grid_hierarchies(90, rng)
     rhs = rng.normal(size=n)
     monkeypatch.setattr(heights, "PARALLEL_CG_ROWS", 1)
     monkeypatch.setattr(_kernels, "threads", lambda: 2)
