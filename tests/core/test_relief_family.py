@@ -1374,6 +1374,27 @@ def test_plateau_test_computed_near_its_candidates_analytic(monkeypatch):
     assert ml[floor].mean() > 0.95
 
 
+def _square_plateau():
+    """The square of the plateau tests above (60 x 60 mm, 1 mm deep, 3 mm walls) on a rough
+    plane."""
+    d, half = 1.0, 30.0
+    return _rough_plane_with(lambda x, y: -d * np.clip(
+        -np.maximum(np.abs(x - 30) - half, np.abs(y) - half) / 3.0 + 0.5, 0, 1))
+
+
+def _same_plateau_decisions(m0, p0, m1, p1):
+    """Two runs of the plateau test, old path (``m0``, record ``p0``) and new: one candidate
+    kept by both, the same kept flags, every median height equal to 1e-9 scatters (the same
+    computed ones) and the same mask."""
+    assert p1["kept"] == p0["kept"] == 1
+    assert p1["kept_candidates"] == p0["kept_candidates"]
+    H0 = np.array(p0["heights_in_scatters"], dtype=float)
+    H1 = np.array(p1["heights_in_scatters"], dtype=float)
+    assert np.array_equal(np.isnan(H0), np.isnan(H1))
+    assert np.nanmax(np.abs(H1 - H0)) <= 1e-9
+    assert np.array_equal(m1, m0)
+
+
 def test_plateau_search_takes_pass_2s_sums_analytic(monkeypatch):
     """The plateau test's search base (2 sigma_B over pass 2's exclusion) takes pass 2's sums
     over that exclusion at the scales of pass 2's ladder (``PLATEAU_REUSE``) instead of
@@ -1386,9 +1407,7 @@ def test_plateau_search_takes_pass_2s_sums_analytic(monkeypatch):
     from stelaevis.relief import base as bm
     from stelaevis.relief import extraction as X
 
-    d, half = 1.0, 30.0
-    m = _rough_plane_with(lambda x, y: -d * np.clip(
-        -np.maximum(np.abs(x - 30) - half, np.abs(y) - half) / 3.0 + 0.5, 0, 1))
+    m = _square_plateau()
     orig = bm.smooth_normals
     res = {}
     for reuse in (False, True):
@@ -1406,13 +1425,7 @@ def test_plateau_search_takes_pass_2s_sums_analytic(monkeypatch):
                       relief.relief_info(out)["hysteresis"]["plateaus"], len(calls))
     (m0, p0, n0), (m1, p1, n1) = res[False], res[True]
     assert n1 < n0                                  # sums not convolved again
-    assert p1["kept"] == p0["kept"] == 1
-    assert p1["kept_candidates"] == p0["kept_candidates"]
-    H0 = np.array(p0["heights_in_scatters"], dtype=float)
-    H1 = np.array(p1["heights_in_scatters"], dtype=float)
-    assert np.array_equal(np.isnan(H0), np.isnan(H1))
-    assert np.nanmax(np.abs(H1 - H0)) <= 1e-9
-    assert np.array_equal(m1, m0)
+    _same_plateau_decisions(m0, p0, m1, p1)
 
 
 def test_plateau_bases_by_scale_analytic(monkeypatch):
@@ -1428,9 +1441,7 @@ def test_plateau_bases_by_scale_analytic(monkeypatch):
     from stelaevis.relief import base as bm
     from stelaevis.relief import extraction as X
 
-    d, half = 1.0, 30.0
-    m = _rough_plane_with(lambda x, y: -d * np.clip(
-        -np.maximum(np.abs(x - 30) - half, np.abs(y) - half) / 3.0 + 0.5, 0, 1))
+    m = _square_plateau()
     orig = bm._scale_at_blending
     res = {}
     for flag in (False, True):
@@ -1448,13 +1459,7 @@ def test_plateau_bases_by_scale_analytic(monkeypatch):
                      relief.relief_info(out)["hysteresis"]["plateaus"], sum(taken))
     (m0, p0, n0), (m1, p1, n1) = res[False], res[True]
     assert n0 == 0 and n1 >= 1
-    assert p1["kept"] == p0["kept"] == 1
-    assert p1["kept_candidates"] == p0["kept_candidates"]
-    H0 = np.array(p0["heights_in_scatters"], dtype=float)
-    H1 = np.array(p1["heights_in_scatters"], dtype=float)
-    assert np.array_equal(np.isnan(H0), np.isnan(H1))
-    assert np.nanmax(np.abs(H1 - H0)) <= 1e-9
-    assert np.array_equal(m1, m0)
+    _same_plateau_decisions(m0, p0, m1, p1)
 
 
 def test_accelerating_deepening_is_not_a_plateau():
