@@ -12,9 +12,10 @@ os.environ["QT_API"] = "pyside6"  # before pyvistaqt is imported (also in __init
 
 import argparse  # noqa: E402
 import sys  # noqa: E402
+import time  # noqa: E402
 import traceback  # noqa: E402
 
-from PySide6.QtCore import QSettings, Qt  # noqa: E402
+from PySide6.QtCore import QSettings, Qt, QTimer  # noqa: E402
 from PySide6.QtGui import QAction, QKeySequence  # noqa: E402
 from PySide6.QtWidgets import (  # noqa: E402
     QApplication,
@@ -287,6 +288,11 @@ class StelaevisWindow(MainWindow):
         self.status_cancel.setToolTip("Stop the running computation or measurement")
         self.status_cancel.setVisible(False)
         self.status_cancel.clicked.connect(self.ctrl.cancel)
+        self._progress_timer = QTimer(self)
+        self._progress_timer.setSingleShot(True)
+        self._progress_timer.timeout.connect(self._show_pending_progress)
+        self._progress_pending: tuple[float, str] | None = None
+        self._progress_shown_at = float("-inf")
         sb.addWidget(self.status_label, 1)
         sb.addPermanentWidget(self.status_progress)
         sb.addPermanentWidget(self.status_cancel)
@@ -324,12 +330,46 @@ class StelaevisWindow(MainWindow):
 
     # --- reactions -------------------------------------------------------------------------
     def _task_started(self, label: str) -> None:
+        self._progress_timer.stop()
+        self._progress_pending = None
+        self._progress_shown_at = float("-inf")
         self.processing.set_busy(True, label)
         self.status_progress.setVisible(True)
         self.status_progress.setValue(0)
         self.status_cancel.setVisible(True)
 
+    #: the progress bars are redrawn at most this often (ms). The viewer is a QOpenGLWidget:
+    #: every repaint of any widget of the window composes the whole window through OpenGL,
+    #: which on a software renderer (Mesa llvmpipe under Xvfb, a remote desktop) costs CPU
+    #: beside the computation. Measured 2026-12-18 on the AMD EPYC 2-core machine, 1100 x 750
+    #: window, 500 k vertex plane shown: the task's 20 Hz progress drawn as it came took the
+    #: GUI process 0.39-0.45 s CPU per 2 s (llvmpipe's threads most of it), 0.15 s at 5 Hz;
+    #: during a VO in the worker process a 20 ms timer kept 87 % of its idle ticks with its
+    #: longest gap 95 ms (no VTK render in that time: the composition alone)
+    PROGRESS_INTERVAL_MS = 250
+
     def _task_progress(self, fraction: float, message: str) -> None:
+        """Show the task's progress, at most every :attr:`PROGRESS_INTERVAL_MS`.
+
+        The latest value wins; one that comes sooner than that after the last shown is shown
+        by a single-shot timer when the interval is over (the end, 1.0, at once).
+        """
+        self._progress_pending = (fraction, message)
+        now = time.monotonic()
+        wait = self.PROGRESS_INTERVAL_MS / 1000.0 - (now - self._progress_shown_at)
+        if wait <= 0.0 or fraction >= 1.0:
+            self._show_pending_progress()
+        elif not self._progress_timer.isActive():
+            self._progress_timer.start(max(1, int(1000.0 * wait)))
+
+    def _show_pending_progress(self) -> None:
+        self._progress_timer.stop()
+        if self._progress_pending is None or not self.ctrl.runner.busy:
+            self._progress_pending = None
+            return
+        fraction, message = self._progress_pending
+        self._progress_pending = None
+        self._progress_shown_at = time.monotonic()
         task = self.ctrl.runner.current
         eta = task.eta() if task is not None else None
         self.processing.show_progress(fraction, message, eta)
@@ -342,6 +382,8 @@ class StelaevisWindow(MainWindow):
         self.status_progress.setValue(int(1000 * min(max(fraction, 0.0), 1.0)))
 
     def _task_ended(self, status: str) -> None:
+        self._progress_timer.stop()
+        self._progress_pending = None
         last = self.ctrl.runner.last
         self.processing.show_ended(status, last.label if last is not None else "")
         self.status_progress.setVisible(self.ctrl.runner.busy)

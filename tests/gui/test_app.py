@@ -283,6 +283,57 @@ def test_event_loop_turns_during_a_computation_on_1m_triangles(window, qtbot, id
     assert task.status in ("cancelled", "ok")
 
 
+def test_progress_bars_are_redrawn_at_most_four_times_a_second(window, qtbot, idle):
+    """A task that reports progress 200 times a second (the task forwards it at ~20 Hz) has its
+    two progress bars redrawn at most every ``PROGRESS_INTERVAL_MS`` (250 ms), and a value that
+    comes sooner is shown when the interval is over, not dropped.
+
+    Every repaint of a widget composes the whole window through OpenGL (the viewer is a
+    QOpenGLWidget): on a software renderer a 20 Hz bar took the GUI process 0.39-0.45 s CPU per
+    2 s, 0.15 s at 5 Hz (2026-12-18, AMD EPYC 2-core machine, Xvfb). Bound: t seconds of
+    reports (1.2 s asked, longer on a loaded machine: measured) give at most t / 0.25 + 1
+    redraws, plus one for the held value (the start's 0 and the end's 1000 not counted); 3 at
+    least. Without the throttle a run gave 55.
+    """
+    import time
+
+    interval = window.PROGRESS_INTERVAL_MS
+    assert interval == 250
+    seen = {"forwarded": 0, "status": [], "panel": []}
+    window.ctrl.runner.progressed.connect(
+        lambda f, m: seen.__setitem__("forwarded", seen["forwarded"] + 1))
+    window.status_progress.valueChanged.connect(seen["status"].append)
+    window.processing.progress.valueChanged.connect(seen["panel"].append)
+    held = {}
+
+    def work(progress):
+        held["t0"] = time.monotonic()
+        for i in range(240):                    # 1.2 s of reports at 200 Hz
+            progress(0.5 * i / 240, "counting")
+            time.sleep(0.005)
+        held["reports_s"] = time.monotonic() - held["t0"]
+        time.sleep(0.06)                        # past the task's own 50 ms (it drops)
+        progress(0.7, "held")                   # within 250 ms of the window's last redraw
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 0.8:
+            held.setdefault("shown", None)
+            if window.status_progress.value() == 700:   # read from this thread: a plain int
+                held["shown"] = time.monotonic() - t0
+                break
+            time.sleep(0.01)
+        return True
+
+    window.ctrl.runner.start(work, "counting")
+    idle(window, 30000)
+    assert seen["forwarded"] >= 15, seen["forwarded"]      # the task forwarded ~20 Hz
+    for name in ("status", "panel"):
+        changes = [v for v in seen[name] if v not in (0, 1000)]
+        most = held["reports_s"] / (interval / 1000.0) + 2
+        assert 3 <= len(changes) <= most, (name, held["reports_s"], seen[name])
+    assert held.get("shown") is not None, "the held value 0.7 was never shown"
+    assert held["shown"] <= interval / 1000.0 + 0.3, held
+
+
 # ------------------------------------------------------------------------------ measurements
 def test_distance_from_programmatic_picks(window, qtbot, idle, no_errors):
     window.ctrl.open_mesh(synthetic.plane(size=60, spacing=1.0), path=None)
