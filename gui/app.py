@@ -56,9 +56,16 @@ MAX_RECENT = 8
 
 
 class StelaevisWindow(MainWindow):
-    """Viewer in the centre; processing, layers, light, measurements, report and section docks."""
+    """Viewer in the centre; processing, layers, light, measurements, report and section docks.
 
-    def __init__(self, settings: QSettings | None = None, *, auto_update: bool = True,
+    ``auto_update``: pyvistaqt's timer that renders the scene every second whether anything
+    changed or not (False: the default since 0.3.9). The viewer renders on every change it
+    makes, and the GUI tests run without the timer. Measured 2026-12-18 (AMD EPYC 2-core
+    machine, Xvfb and Mesa llvmpipe, 1100 x 750 window, a 1 M triangle plane shown, idle for
+    5 s): with the timer 5 renders and 2.79 s of the GUI process's CPU, without it 0 and 0.00 s.
+    """
+
+    def __init__(self, settings: QSettings | None = None, *, auto_update: bool = False,
                  parent=None):
         super().__init__(parent)
         self.setWindowTitle("stelaevis")

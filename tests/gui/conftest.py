@@ -42,7 +42,7 @@ def make_window(qtbot, tmp_path, monkeypatch):
 
     def make(name: str = "settings.ini"):
         settings = QSettings(str(tmp_path / name), QSettings.IniFormat)
-        win = StelaevisWindow(settings=settings, auto_update=False)
+        win = StelaevisWindow(settings=settings)      # the product default: no render timer
         win.reporter.quiet = True       # errors are recorded in reporter.history
         win.resize(1100, 750)
         qtbot.addWidget(win)

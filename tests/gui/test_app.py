@@ -1,8 +1,8 @@
 """The desktop app driven through its real widgets under Xvfb (pytest-qt, no mocks).
 
-Each test opens a real window (``auto_update=False`` plotter), does what a user does — open a
-file, run a method from the panel, pick points, draw a section, export — through the same
-controller calls the mouse and menus make, and reads the result back.
+Each test opens a real window (the product's plotter: no render timer), does what a user
+does — open a file, run a method from the panel, pick points, draw a section, export — through
+the same controller calls the mouse and menus make, and reads the result back.
 """
 
 from __future__ import annotations
@@ -281,6 +281,24 @@ def test_event_loop_turns_during_a_computation_on_1m_triangles(window, qtbot, id
     assert rate >= 20.0, f"{rate:.1f} timer ticks per second during the computation"
     assert gap <= 0.250, f"the event loop stalled {1000 * gap:.0f} ms"
     assert task.status in ("cancelled", "ok")
+
+
+def test_an_idle_window_does_not_render_but_a_change_does(window, qtbot, idle, dimple_mesh):
+    """The window has no render timer (pyvistaqt's ``auto_update``, which rendered the scene
+    every second: 2.79 s of the GUI's CPU per 5 idle seconds with 1 M triangles on llvmpipe,
+    measured 2026-12-18): idle it renders nothing, and what changes the view renders it."""
+    renders = []
+    window.plotter.render_window.AddObserver("StartEvent", lambda *_: renders.append(1))
+    assert not window.plotter.render_timer.isActive()
+    window.ctrl.open_mesh(dimple_mesh, path=None)
+    idle(window)
+    qtbot.waitUntil(lambda: len(renders) > 0, timeout=5000)   # opening renders the mesh
+    qtbot.wait(300)
+    before = len(renders)
+    qtbot.wait(2500)                                           # 2.5 s idle: no render
+    assert len(renders) == before, len(renders) - before
+    window.light.azimuth.setValue(window.light.azimuth.value() + 30)   # the light slider
+    qtbot.waitUntil(lambda: len(renders) > before, timeout=5000)
 
 
 def test_progress_bars_are_redrawn_at_most_four_times_a_second(window, qtbot, idle):

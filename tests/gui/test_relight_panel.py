@@ -1,7 +1,8 @@
 """The "Best raking light" button and the light control, driven through the real window.
 
-A real main window under Xvfb (``auto_update=False`` plotter), the committed sample stela, the
-real worker thread; the light is read back from the pyvista ``Light`` in the pyvistaqt view.
+A real main window under Xvfb (the product's plotter, no render timer), the committed sample
+stela, the real worker thread; the light is read back from the pyvista ``Light`` in the
+pyvistaqt view.
 """
 
 from __future__ import annotations
