@@ -632,9 +632,12 @@ def test_timer_keeps_its_ticks_while_vo_runs_in_the_worker_process(window, qtbot
     50.1-50.4 ticks/s (80-86 %, longest gaps 65-80 ms) with 0.3.7's code as with 0.3.8's.
     There `top -H` showed the window's own software-OpenGL threads (llvmpipe-0/1) at about 45 %
     of a core each during the VO, beside the worker process (niced, SCHED_IDLE, one thread);
-    a busy SCHED_IDLE process alone cost a sleeping loop no ticks. What makes the window render
-    during the VO is not found yet (the progress bar's text resizing the dock is not it). The
-    stall bound (what a user sees) stays 100 ms.
+    a busy SCHED_IDLE process alone cost a sleeping loop no ticks. What made the window draw
+    during the VO (found 2026-12-18 afternoon): not VTK (no render event in that time) but Qt
+    composing the whole window through OpenGL at each of the progress bars' repaints (the
+    viewer is a QOpenGLWidget), 20 a second; since 0.3.9 they are redrawn at most every
+    250 ms (``test_progress_bars_are_redrawn_at_most_four_times_a_second``). The stall bound
+    (what a user sees) stays 100 ms.
 
     The rate is ticks per second of the *measured* time between the first and the last tick:
     ``qtbot.wait(2000)`` itself lasts 1.9-2.1 s here, so counting ticks in it gave +-5 % of
