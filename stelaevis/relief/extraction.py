@@ -877,7 +877,7 @@ def _plateau_normals(s: _Surface, b: _Base, excl, k: float, pool: dict, prog, ro
 
 
 def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: dict, x0,
-                     prog, tol: float | None = None):
+                     prog, tol: float = 1e-4):
     """The heights with ``excl`` left out of a base of ``k`` times the scales (pass 2's steps).
 
     The ladder and every vertex's scale times ``k`` (its limits by borders and curvature too:
@@ -915,26 +915,13 @@ def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: d
                       by_scale=PLATEAU_BY_SCALE, **b.bkw)
     _pool_from(pool, cache, ladder)
     # a detection test, as pass 1: a looser tolerance is enough
-    h, _ = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=_plateau_x0(b, x0), solver=o.solver,
-                             cache=b.scache, tol=PLATEAU_SOLVER_TOL if tol is None else tol,
-                             check=prog.check)
+    h, _ = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=x0, solver=o.solver, cache=b.scache,
+                             tol=tol, check=prog.check)
     h = rereference(h, b.comp, b.ncomp, ~excl)
     if o.local_reference:
         # (keyed by its scale: pass 2's reference grid at k = 1)
         h = local_rereference(s.Vc, nB, h, s.areas, ~excl, k * o.base_scale, b.ncache, **b.bkw)
     return h
-
-
-#: the plateau test's integrations start from pass 2's integrated heights (True) or from its
-#: referenced ones (False)
-PLATEAU_WARM = False
-#: the plateau test's integrations' relative residual
-PLATEAU_SOLVER_TOL = 1e-4
-
-
-def _plateau_x0(b: _Base, x0):
-    """Where the plateau test's integrations start (:data:`PLATEAU_WARM`)."""
-    return b.pass2["h"] if PLATEAU_WARM and b.pass2 is not None else x0
 
 
 #: the plateau test's search base over pass 2's exclusion takes pass 2's sums with it at the
@@ -998,123 +985,6 @@ def _plateau_local(s: _Surface, b: _Base, o: _Options, excl, k: float, on, pool:
     out = np.full(s.n, np.nan)
     out[on] = h[on]
     return out, len(vidx)
-
-
-#: the plateau test's bases on clusters of vertices (:func:`_plateau_clusters`): the change of
-#: the base normals from pass 2's on the clusters, carried to their vertices, heights on the
-#: mesh (:func:`_plateau_coarse`); a cluster is at most this share of its vertices' ladder
-#: scale wide; 0: the mesh's bases (:func:`_plateau_heights`, :func:`_plateau_local`)
-PLATEAU_COARSE = 0.25
-#: ... taken on meshes of at least this many vertices (smaller ones: the mesh's bases)
-PLATEAU_COARSE_MIN = 0
-
-
-def _plateau_clusters(s: _Surface, b: _Base, labels) -> dict:
-    """Clusters of vertices for the plateau test's bases: one per voxel, bucket, part and label.
-
-    Each vertex's voxel is :data:`PLATEAU_COARSE` times the ladder scale nearest its own (in
-    log, within the ladder: what its base blends), so near a hole or a border, where the scale
-    falls, the clusters are smaller; a cluster holds one facing (or crease) bucket, one
-    integration part and one value of ``labels`` (int, N: the exclusions to be taken, so that
-    they are exact on the clusters). A cluster carries its vertices' summed smoothing vectors
-    (``vw`` times the normal: the sums of its vertices, splatted at one point), their
-    weighted centroid and mean log scale; its edges join the clusters that mesh edges join.
-    """
-    L = np.asarray(b.ladder, dtype=np.float64)
-    sc = np.clip(b.scales, L.min(), L.max())
-    lev = np.rint(np.interp(-np.log(sc), -np.log(L), np.arange(len(L)))).astype(np.int64)
-    width = PLATEAU_COARSE * L[lev]
-    ijk = np.floor(s.Vc / width[:, None]).astype(np.int64)
-    ijk -= ijk.min(axis=0)
-    cols = [lev, ijk[:, 0], ijk[:, 1], ijk[:, 2], np.asarray(labels, dtype=np.int64),
-            b.comp.astype(np.int64)]
-    if b.buckets is not None:
-        cols.append(np.asarray(b.buckets, dtype=np.int64))
-    dims = [int(c.max()) + 1 for c in cols]
-    if np.prod(np.asarray(dims, dtype=np.float64)) < 2.0 ** 62:
-        key = np.ravel_multi_index(cols, dims)
-        _, cl = np.unique(key, return_inverse=True)
-    else:
-        _, cl = np.unique(np.stack(cols, axis=1), axis=0, return_inverse=True)
-    cl = cl.ravel()
-    nc = int(cl.max()) + 1
-    w = b.vw
-    ww = np.bincount(cl, weights=w, minlength=nc)
-    cnt = np.bincount(cl, minlength=nc).astype(np.float64)
-    wpos = np.where(ww > 0, ww, cnt)
-    wv = np.where((ww > 0)[cl], w, 1.0)
-    V = np.stack([np.bincount(cl, weights=wv * s.Vc[:, i], minlength=nc) for i in range(3)],
-                 axis=1) / wpos[:, None]
-    vec = np.stack([np.bincount(cl, weights=w * s.vn[:, i], minlength=nc) for i in range(3)],
-                   axis=1)
-    nv = np.stack([np.bincount(cl, weights=s.vn[:, i], minlength=nc) for i in range(3)],
-                  axis=1)
-    area = np.sqrt((vec ** 2).sum(axis=1))
-    normals = np.where(area[:, None] > 0, vec / np.maximum(area, 1e-300)[:, None],
-                       nv / np.maximum(np.sqrt((nv ** 2).sum(axis=1)), 1e-300)[:, None])
-    scales = np.exp(np.bincount(cl, weights=np.log(sc), minlength=nc) / cnt)
-    first = np.zeros(nc, dtype=np.int64)
-    first[cl[::-1]] = np.arange(s.n)[::-1]
-    E = cl[b.Ei]
-    E = E[E[:, 0] != E[:, 1]]
-    E = np.sort(E, axis=1)
-    E = np.unique(E[:, 0] * np.int64(nc) + E[:, 1])
-    E = np.stack([E // nc, E % nc], axis=1)
-    lab = np.asarray(labels)[first]
-    return {"cl": cl, "n": nc, "V": np.ascontiguousarray(V), "normals": normals,
-            "area": area, "scales": scales, "E": np.ascontiguousarray(E), "labels": lab,
-            "buckets": None if b.buckets is None else np.asarray(b.buckets)[first],
-            "metric": None, "pool": {}}
-
-
-def _coarse_normals(b: _Base, c: dict, excl_c, k: float, prog) -> np.ndarray:
-    """The base normals of :func:`_plateau_heights` at ``k`` times every scale, on clusters."""
-    ladder = [sc * k for sc in b.ladder]
-    cache: dict = {}
-    if c["metric"] is None:
-        from stelaevis.relief.base import _edge_metric
-
-        c["metric"] = (c["E"], _edge_metric(c["V"], c["E"]))
-    cache["metric"] = c["metric"]
-    pool = c["pool"]
-    for i, sc in enumerate(ladder):
-        got = pool.get(round(sc, 9))
-        if got is not None:
-            cache[("grid", i)], cache[("full", i)] = got
-    kw = {"buckets": c["buckets"], "allow": b.allow} if b.allow is not None else {}
-    nB = base_normals(c["V"], c["normals"], c["area"], c["scales"] * k, ladder, exclude=excl_c,
-                      cache=cache, check=prog.check, recentre=c["E"] if RECENTRE else None,
-                      by_scale=PLATEAU_BY_SCALE, **kw)
-    for i, sc in enumerate(ladder):
-        if ("grid", i) in cache and ("full", i) in cache:
-            pool[round(sc, 9)] = (cache[("grid", i)], cache[("full", i)])
-    return nB
-
-
-def _plateau_coarse(s: _Surface, b: _Base, o: _Options, fit: _Fit, c: dict, excl, excl_c,
-                    k: float, prog, tol: float = 1e-4):
-    """The heights of :func:`_plateau_heights` with the base normals' change taken on clusters.
-
-    The base normals at ``k`` times every scale with ``excl`` left out are pass 2's (``fit.nB``)
-    plus the change from pass 2's base to this one computed on the clusters ``c``
-    (:func:`_plateau_clusters`; both with :func:`~stelaevis.relief.base.base_normals`, the
-    clusters' exclusion ``excl_c`` exact), each vertex taking its cluster's change. The change
-    is smooth at the base's scale; what the clusters miss of it is at most the change across
-    a cluster, and it averages out over the cluster in the integration. The heights are then
-    integrated on the mesh (from pass 2's integrated heights), referenced and levelled as in
-    :func:`_plateau_heights`.
-    """
-    if "ref" not in c:
-        # pass 2's base on these clusters: the reference of every change
-        c["ref"] = _coarse_normals(b, c, c["labels"] == 1, 1.0, prog)
-    dn = _coarse_normals(b, c, excl_c, k, prog) - c["ref"]
-    nB = _normalise(fit.nB + dn[c["cl"]])
-    h, _ = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=b.pass2["h"], solver=o.solver,
-                             cache=b.scache, tol=tol, check=prog.check)
-    h = rereference(h, b.comp, b.ncomp, ~excl)
-    if o.local_reference:
-        h = local_rereference(s.Vc, nB, h, s.areas, ~excl, k * o.base_scale, b.ncache, **b.bkw)
-    return h
 
 
 def _plateau_open(M, ks, j, scale_med, sigma_b) -> np.ndarray:
@@ -1244,15 +1114,10 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
     cand = sgn * h > PLATEAU_CAND_K * sb
     pool: dict = {}
     ex2 = b.pass2["exclude"]
-    coarse = bool(PLATEAU_COARSE) and s.n >= PLATEAU_COARSE_MIN
-    if coarse and PLATEAU_SEARCH:
-        c1 = _plateau_clusters(s, b, ex2.astype(np.int64))
-        rec["clusters"] = [c1["n"]]
     for k in PLATEAU_SEARCH:
         # the candidates as a larger base sees them too (next to a hole the adaptive scale
         # falls to d/2 and pass 2's base follows a wide carving's floor)
-        hk = (_plateau_coarse(s, b, o, fit, c1, ex2, c1["labels"] == 1, k, prog) if coarse
-              else _plateau_heights(s, b, o, ex2, k, pool, h, prog))
+        hk = _plateau_heights(s, b, o, ex2, k, pool, h, prog)
         cand |= sgn * hk > PLATEAU_CAND_K * base_scatter(hk[face], (base & face)[face])
     cand &= base & face
     idx = np.flatnonzero(cand)
@@ -1278,9 +1143,6 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
     keep_lab[big] = True
     on[idx[keep_lab[lab]]] = True
     excl = b.pass2["exclude"] | dilate(on, s.W, _exclusion_rings(s, o))
-    if coarse:
-        c2 = _plateau_clusters(s, b, ex2.astype(np.int64) + 2 * (excl & ~ex2))
-        rec.setdefault("clusters", []).append(c2["n"])
     ks = np.array((1.0,) + tuple(PLATEAU_SCALES))
     M = np.full((len(ks), len(big)), np.nan)
     local = []
@@ -1294,11 +1156,8 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
         on_j = np.zeros(s.n, dtype=bool)
         on_j[idx[keep_lab[lab]]] = True
         got = (_plateau_local(s, b, o, excl, float(k), on_j, pool, h, fit.nB, prog)
-               if PLATEAU_LOCAL and not coarse else None)
-        if coarse:
-            hk = _plateau_coarse(s, b, o, fit, c2, excl, c2["labels"] >= 1, float(k), prog)
-            local.append(None)
-        elif got is None:
+               if PLATEAU_LOCAL else None)
+        if got is None:
             hk = _plateau_heights(s, b, o, excl, float(k), pool, h, prog)
             local.append(None)
         else:
