@@ -880,3 +880,75 @@ def csr_matvec_add(Ap, Aj, Ax, c, x):
         for jj in range(Ap[i], Ap[i + 1]):
             s += Ax[jj] * c[Aj[jj]]
         x[i] += s
+
+
+# ------------------------------------------- block Gauss-Seidel on numba's threads (V-cycle)
+# The rows cut into a fixed number of contiguous blocks; each block swept by Gauss-Seidel in
+# row order with its own new values, the other blocks' columns read at their values before the
+# sweep (``xold``, kept only at the ``halo`` columns that another block's rows read): one block
+# per thread, and the same values whatever the number of threads (the blocks, not the threads,
+# set the arithmetic). :data:`stelaevis.relief.heights.BLOCK_GS`.
+
+
+@njit(cache=True, nogil=True)
+def block_halo(Ap, Aj, starts):
+    """The columns that a row of another block reads (sorted, int64): the sweeps' snapshot."""
+    n = Ap.shape[0] - 1
+    mark = np.zeros(n, dtype=np.bool_)
+    nb = starts.shape[0] - 1
+    for k in range(nb):
+        lo = starts[k]
+        hi = starts[k + 1]
+        for i in range(lo, hi):
+            for jj in range(Ap[i], Ap[i + 1]):
+                j = Aj[jj]
+                if j < lo or j >= hi:
+                    mark[j] = True
+    return np.flatnonzero(mark).astype(np.int64)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _block_row(Ap, Aj, Ax, x, xold, b, i, lo, hi, lower_only):
+    rsum = 0.0
+    diag = 0.0
+    for jj in range(Ap[i], Ap[i + 1]):
+        j = Aj[jj]
+        if j == i:
+            diag = Ax[jj]
+        elif j >= lo and j < hi:
+            if not lower_only or j < i:
+                rsum += Ax[jj] * x[j]
+        elif not lower_only:
+            rsum += Ax[jj] * xold[j]
+    if diag != 0.0:
+        x[i] = (b[i] - rsum) / diag
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def gauss_seidel_blocks(Ap, Aj, Ax, x, b, starts, halo, xold, from_zero):
+    """One symmetric block Gauss-Seidel sweep (forward, then backward) of CSR ``A``, in place.
+
+    ``starts`` (nb + 1,) the blocks' first rows (``starts[-1] = n``); ``halo`` from
+    :func:`block_halo`; ``xold`` (n,) float64 work array (read only at ``halo``). Row ``i`` of
+    block ``[lo, hi)``: ``x_i = (b_i - sum_{j != i} A_ij y_j) / A_ii``, ``y_j`` the block's
+    current value for ``lo <= j < hi``, else ``xold_j``, the value before this half-sweep; rows
+    without a diagonal left as they are. ``from_zero`` (``x = 0`` on entry): the forward half's
+    terms of the zeros not yet reached are left out (``A_ij * 0``, as
+    :func:`gauss_seidel_from_zero`: the same values).
+    """
+    nb = starts.shape[0] - 1
+    if not from_zero:
+        for q in range(halo.shape[0]):
+            xold[halo[q]] = x[halo[q]]
+    for k in prange(nb):
+        lo = starts[k]
+        hi = starts[k + 1]
+        for i in range(lo, hi):
+            _block_row(Ap, Aj, Ax, x, xold, b, i, lo, hi, from_zero)
+    for q in range(halo.shape[0]):
+        xold[halo[q]] = x[halo[q]]
+    for k in prange(nb):
+        lo = starts[k]
+        hi = starts[k + 1]
+        for i in range(hi - 1, lo - 1, -1):
+            _block_row(Ap, Aj, Ax, x, xold, b, i, lo, hi, False)

@@ -211,7 +211,12 @@ def _cycle_from_zero(ml, lvl, b):
     A = level.A
     x = np.zeros_like(b)
     Ap, Aj = _unsigned(A.indptr), _unsigned(A.indices)
-    _kernels.gauss_seidel_from_zero(Ap, Aj, A.data, x, b)
+    blocks = _gs_blocks(level)
+    if blocks is not None:
+        _kernels.gauss_seidel_blocks(Ap, Aj, A.data, x, b, blocks[0], blocks[1], blocks[2],
+                                     True)
+    else:
+        _kernels.gauss_seidel_from_zero(Ap, Aj, A.data, x, b)
     par = _parallel_level(level)
     if par:
         # the residual and its restriction on numba's threads (the same sums, row by row)
@@ -234,8 +239,45 @@ def _cycle_from_zero(ml, lvl, b):
         _kernels.csr_matvec_add(_unsigned(P.indptr), _unsigned(P.indices), P.data, coarse_x, x)
     else:
         x += level.P @ coarse_x
-    level.postsmoother(A, x, b)
+    if blocks is not None:
+        _kernels.gauss_seidel_blocks(Ap, Aj, A.data, x, b, blocks[0], blocks[1], blocks[2],
+                                     False)
+    else:
+        level.postsmoother(A, x, b)
     return x
+
+
+#: the V-cycle's smoother on levels of at least :data:`BLOCK_GS_ROWS` rows is a block
+#: Gauss-Seidel sweep on numba's threads (:func:`~stelaevis.relief._kernels.
+#: gauss_seidel_blocks`): the rows cut into :data:`GS_BLOCKS` contiguous blocks, each swept in
+#: row order (forward, then backward, as pyamg's symmetric sweep), the other blocks' columns at
+#: their values before the half-sweep. The values depend on the blocks only (not on the number
+#: of threads); they differ from the sequential sweep's at the rows next to a block's border,
+#: so the preconditioner differs (still symmetric: each half-sweep is the other's transpose)
+#: and the heights change within the solver's tolerance. False: pyamg's sequential sweep (main
+#: before 2026-12-18 16:00)
+BLOCK_GS = True
+GS_BLOCKS = 4
+BLOCK_GS_ROWS = 100_000
+
+
+def _gs_blocks(level):
+    """``(starts, halo, work)`` of the level's block sweep (:data:`BLOCK_GS`), or None."""
+    A = level.A
+    n = A.shape[0]
+    if not BLOCK_GS or n < BLOCK_GS_ROWS or not _csr64(A):
+        return None
+    from stelaevis.relief import _kernels
+
+    # (on one thread too: the same values whatever the number of threads)
+    known = getattr(level, "stelaevis_gs_blocks", None)
+    if known is not None and known[0] is A.indices and known[1] is A.indptr:
+        return known[2]
+    starts = (np.arange(GS_BLOCKS + 1, dtype=np.int64) * n) // GS_BLOCKS
+    halo = _kernels.block_halo(_unsigned(A.indptr), _unsigned(A.indices), starts)
+    blocks = (starts, halo, np.zeros(n))
+    level.stelaevis_gs_blocks = (A.indices, A.indptr, blocks)
+    return blocks
 
 
 #: the conjugate gradients' products with the fine operator and the V-cycle's residual,

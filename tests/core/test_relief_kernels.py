@@ -894,3 +894,127 @@ def test_unsigned_index_views_give_the_same_sweeps_and_products(monkeypatch):
         monkeypatch.setattr(heights, "UNSIGNED_INDICES", flag)
         got.append(heights._amg_cg(ml, b, x0=np.zeros(n), tol=1e-10))
     assert np.array_equal(got[0], got[1])
+
+
+def _block_sweep_reference(A, x, b, starts, from_zero):
+    """The block Gauss-Seidel sweep by its definition, row by row in Python (stored order)."""
+    n = A.shape[0]
+    for backward in (False, True):
+        old = x.copy()
+        for k in range(len(starts) - 1):
+            lo, hi = int(starts[k]), int(starts[k + 1])
+            rows = range(hi - 1, lo - 1, -1) if backward else range(lo, hi)
+            for i in rows:
+                s, diag = 0.0, 0.0
+                for jj in range(A.indptr[i], A.indptr[i + 1]):
+                    j, a = A.indices[jj], A.data[jj]
+                    if j == i:
+                        diag = a
+                    elif lo <= j < hi:
+                        if backward or not from_zero or j < i:
+                            s += a * x[j]
+                    elif backward or not from_zero:
+                        s += a * old[j]
+                if diag != 0.0:
+                    x[i] = (b[i] - s) / diag
+    assert n == len(x)
+    return x
+
+
+def test_block_gauss_seidel_equals_its_definition_and_one_block_pyamgs(monkeypatch):
+    """``_kernels.gauss_seidel_blocks`` (:data:`~stelaevis.relief.heights.BLOCK_GS`): exactly
+    the block sweep's definition (each block in row order with its own new values, the other
+    blocks' columns at their values before the half-sweep), from zero and from any ``x``;
+    one block is pyamg's symmetric Gauss-Seidel sweep (and the sweep from zero of
+    ``gauss_seidel_from_zero``), to the last bit; the same values on one and on two threads.
+
+    On a matrix with a row without a diagonal and unsorted columns.
+    """
+    import numba
+    from pyamg.relaxation.relaxation import gauss_seidel
+    from scipy import sparse
+
+    from stelaevis.relief import _kernels
+
+    rng = np.random.default_rng(11)
+    n = 300
+    B = sparse.random(n, n, density=0.05, random_state=4, format="csr")
+    B = (B + B.T + sparse.diags(np.r_[np.zeros(1), np.full(n - 1, 4.0)])).tocsr()
+    perm = rng.permutation(B.indptr[-1])
+    for i in range(n):
+        sl = slice(B.indptr[i], B.indptr[i + 1])
+        o = np.argsort(perm[sl])
+        B.indices[sl], B.data[sl] = B.indices[sl][o], B.data[sl][o]
+    assert not B.has_sorted_indices
+    b = rng.normal(size=n)
+    x0 = rng.normal(size=n)
+    for nb in (1, 2, 3, 7):
+        starts = (np.arange(nb + 1, dtype=np.int64) * n) // nb
+        halo = _kernels.block_halo(B.indptr, B.indices, starts)
+        assert (nb == 1) == (len(halo) == 0)
+        for from_zero in (True, False):
+            start = np.zeros(n) if from_zero else x0
+            ref = _block_sweep_reference(B, start.copy(), b, starts, from_zero)
+            got = []
+            for nt in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+                numba.set_num_threads(nt)
+                try:
+                    x = start.copy()
+                    # the work array's values elsewhere than the halo are never read
+                    _kernels.gauss_seidel_blocks(B.indptr, B.indices, B.data, x, b, starts,
+                                                 halo, np.full(n, np.nan), from_zero)
+                finally:
+                    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+                got.append(x)
+            assert np.array_equal(got[0], ref) and np.array_equal(got[1], ref)
+            if nb == 1:
+                pya = start.copy()
+                gauss_seidel(B, pya, b, iterations=1, sweep="symmetric")
+                assert np.array_equal(got[0], pya)
+                if from_zero:
+                    z = np.zeros(n)
+                    _kernels.gauss_seidel_from_zero(B.indptr, B.indices, B.data, z, b)
+                    assert np.array_equal(got[0], z)
+        if nb > 1:
+            # the sweep from zero is the general sweep started at zero
+            x, y = np.zeros(n), np.zeros(n)
+            _kernels.gauss_seidel_blocks(B.indptr, B.indices, B.data, x, b, starts, halo,
+                                         np.zeros(n), True)
+            _kernels.gauss_seidel_blocks(B.indptr, B.indices, B.data, y, b, starts, halo,
+                                         np.zeros(n), False)
+            assert np.array_equal(x, y)
+
+
+def test_block_gauss_seidel_vcycle_is_symmetric_and_solves_within_tolerance(monkeypatch):
+    """The V-cycle with the block sweeps (:data:`~stelaevis.relief.heights.BLOCK_GS`, every
+    level of the test's grids blocked): a symmetric preconditioner (``<M u, v> = <u, M v>``
+    to rounding: the conjugate gradients need it), and the preconditioned solve's heights
+    within ``2 tol |b| / lambda_min(A)`` of those with pyamg's sequential sweeps (both
+    residuals below ``tol |b|``), on the integration's and the membrane's hierarchies of a
+    screened grid Laplacian.
+    """
+    from scipy.sparse.linalg import eigsh
+
+    from stelaevis.relief import heights
+
+    n = 90 * 90
+    rng = np.random.default_rng(7)
+    ml, mb = _screened_grid_hierarchies(90, rng)
+    b = rng.normal(size=n)
+    u, v = rng.normal(size=n), rng.normal(size=n)
+    tol = 1e-8
+    monkeypatch.setattr(heights, "BLOCK_GS_ROWS", 1)
+    for h in (ml, mb):
+        A = h.levels[0].A
+        monkeypatch.setattr(heights, "BLOCK_GS", True)
+        assert heights._gs_blocks(h.levels[0]) is not None
+        Mu, Mv = heights._cycle_from_zero(h, 0, u), heights._cycle_from_zero(h, 0, v)
+        assert abs(Mu @ v - u @ Mv) <= 1e-12 * np.linalg.norm(Mu) * np.linalg.norm(v)
+        x = {}
+        for flag in (False, True):
+            monkeypatch.setattr(heights, "BLOCK_GS", flag)
+            x[flag] = heights._amg_cg(h, b, x0=np.zeros(n), tol=tol)
+            assert np.linalg.norm(A @ x[flag] - b) <= tol * np.linalg.norm(b)
+        assert not np.array_equal(x[True], x[False])   # another smoother
+        lmin = float(eigsh(A, k=1, sigma=0, which="LM", return_eigenvectors=False)[0])
+        assert np.abs(x[True] - x[False]).max() <= 2 * tol * np.linalg.norm(b) / lmin
