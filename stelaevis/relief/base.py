@@ -271,7 +271,8 @@ def _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allo
     delta = exclude.astype(np.float64) - cache["excluded-mask"]
     s = np.clip(scales[idx], L.min(), L.max())
     t = np.interp(-np.log(s), -np.log(L), np.arange(len(L)))
-    vec = normals * areas[:, None]
+    # the changed vertices' vectors (the same product at every scale)
+    dvec = (normals * areas[:, None]) * delta[:, None]
     kw = {"buckets": buckets, "allow": allow} if allow is not None else {}
     El = metric = shift = None
     if recentre is not None:
@@ -301,7 +302,7 @@ def _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allo
         # elsewhere in ``idx`` they enter with weight 0
         on = _blending(wk, El) if ROWS_BY_SCALE else np.ones(len(idx), dtype=bool)
         sub = idx[on]
-        Se = S0[sub] - smooth_normals(V, vec * delta[:, None], L[k], normals=normals,
+        Se = S0[sub] - smooth_normals(V, dvec, L[k], normals=normals,
                                       grid=grid, rows=sub, **kw)
         if allow is None:
             # the full call subtracts the far side where opposite buckets are present (the

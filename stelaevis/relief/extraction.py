@@ -491,6 +491,7 @@ def _detect(s: _Surface, b: _Base, o: _Options, prog: Progress) -> _Fit:
     """Pass 1 (steps 1-3): base normals, heights, the tied mixture's split."""
     # the integration's set-up in a thread while the base normals are smoothed (a big mesh)
     prepare_solver(b.Ei, s.n, s.areas, b.scache, solver=o.solver)
+    _prepare_metric(s, b, o)
     nB = _pass1_normals(s, b, o, prog.check)
     prog.advance()
     # pass 1 only detects the relief to leave out: a looser tolerance is enough
@@ -513,6 +514,41 @@ def _detect(s: _Surface, b: _Base, o: _Options, prog: Progress) -> _Fit:
 #: :func:`~stelaevis.relief.base.base_normals`, ``recentre``)
 RECENTRE = True
 
+#: pass 2's edge metric (:func:`~stelaevis.relief.base._edge_metric` of the integration's
+#: edges, which its recentring needs) made in a thread of its own while pass 1 runs, from
+#: :data:`~stelaevis.relief.heights.PREPARE_VERTICES` vertices on: the same arrays, put in
+#: the normals' cache (``ncache["metric"]``, keyed by the edges) before pass 2 reads them. On
+#: the 1 M vertex stela 0.7 s of the main thread (cProfile, 2026-12-18 15:31 UTC, load 1.7).
+#: False: made in pass 2 (main before 2026-12-18 16:00)
+PREPARE_METRIC = True
+
+
+def _prepare_metric(s: _Surface, b: _Base, o: _Options) -> None:
+    """Start pass 2's edge metric in a thread (:data:`PREPARE_METRIC`)."""
+    from stelaevis.relief.heights import PREPARE_VERTICES
+
+    if (not PREPARE_METRIC or not RECENTRE or not o.two_pass or s.n < PREPARE_VERTICES
+            or "metric" in b.ncache or "pending-metric" in b.ncache):
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    from stelaevis.relief.base import _edge_metric
+
+    V, E = s.Vc, b.Ei
+    pool = ThreadPoolExecutor(1)
+    b.ncache["pending-metric"] = (E, pool.submit(_edge_metric, V, E))
+    pool.shutdown(wait=False)
+
+
+def _take_metric(b: _Base) -> None:
+    """Wait for :func:`_prepare_metric`'s thread; its metric into ``ncache["metric"]``."""
+    pending = b.ncache.pop("pending-metric", None)
+    if pending is not None:
+        E, future = pending
+        metric = future.result()
+        if "metric" not in b.ncache:
+            b.ncache["metric"] = (E, metric)
+
 
 def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _Fit:
     """Pass 2 (step 4).
@@ -523,6 +559,7 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
     """
     W = s.W
     excl = dilate(fit.mask, W, _exclusion_rings(s, o))
+    _take_metric(b)
     nB = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl, cache=b.ncache,
                       check=prog.check, recentre=b.Ei if RECENTRE else None,
                       keep=o.third_pass and THIRD_LOCAL, **b.bkw)

@@ -1018,3 +1018,39 @@ def test_block_gauss_seidel_vcycle_is_symmetric_and_solves_within_tolerance(monk
         assert not np.array_equal(x[True], x[False])   # another smoother
         lmin = float(eigsh(A, k=1, sigma=0, which="LM", return_eigenvectors=False)[0])
         assert np.abs(x[True] - x[False]).max() <= 2 * tol * np.linalg.norm(b) / lmin
+
+
+def test_prepared_edge_metric_gives_the_same_relief(monkeypatch):
+    """``extraction.PREPARE_METRIC``: pass 2's edge metric made in a thread while pass 1 runs,
+    the same relief to the last bit (mask and heights) as when pass 2 makes it; the thread
+    made it (not the main thread), once, and pass 2 did not make it again.
+
+    ``stela_wavy`` (open), every mesh prepared (``PREPARE_VERTICES`` lowered).
+    """
+    import threading
+
+    from stelaevis import family
+    from stelaevis._core import names
+    from stelaevis.relief import base, extraction, heights
+
+    mesh = family.build("stela_wavy", "open")
+    monkeypatch.setattr(heights, "PREPARE_VERTICES", 1000)
+    made = []
+    edge_metric = base._edge_metric
+
+    def spy(V, E):
+        made.append((threading.current_thread() is threading.main_thread(), len(V), len(E)))
+        return edge_metric(V, E)
+
+    monkeypatch.setattr(base, "_edge_metric", spy)
+    out = {}
+    for flag in (False, True):
+        monkeypatch.setattr(extraction, "PREPARE_METRIC", flag)
+        made.clear()
+        r = extraction.extract_relief(mesh)
+        out[flag] = (np.asarray(r.point_data[names.RELIEF_MASK]),
+                     np.asarray(r.point_data[names.RELIEF_HEIGHT]))
+        whole = [m for m in made if m[1] == mesh.n_points]
+        assert len(whole) == 1 and whole[0][0] is (not flag), made
+    assert np.array_equal(out[True][0], out[False][0]) and out[True][0].any()
+    assert np.array_equal(out[True][1], out[False][1])
