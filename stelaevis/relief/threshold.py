@@ -63,7 +63,7 @@ def gmm_threshold(
         w = np.clip(np.asarray(weights, dtype=np.float64), 0, None)
         p = w / w.sum()
     m = min(max_samples, len(h))
-    sample = h[rng.choice(len(h), size=m, replace=len(h) < m or p is not None, p=p)]
+    sample = h[_draw(rng, len(h), m, p)]
     if trim in ("raised", "sunken"):
         # a chosen kind: leave the other side's outliers (e.g. the rounded edges of a block when
         # looking for carvings) out of the fit, so the lighter component is the wanted relief
@@ -108,6 +108,40 @@ def gmm_threshold(
         "bic_gain": float(bic1 - g2.bic(x)),
         "samples": int(m),
     }
+
+
+#: :func:`_draw`: a weighted draw of many samples from a big population by one search of the
+#: sorted uniforms (``Generator.choice``'s own steps otherwise: the same indices); False:
+#: ``rng.choice`` itself. On the 1 M vertex stela 72 ms -> about 25 ms per mixture, five
+#: mixtures (2026-12-18 15:40 UTC, load 2.8)
+SORTED_DRAW = True
+#: :func:`_draw` from this many samples on
+SORTED_DRAW_SAMPLES = 20_000
+
+
+def _draw(rng, n: int, m: int, p) -> np.ndarray:
+    """``rng.choice(n, size=m, replace=n < m or p is not None, p=p)``, the same indices.
+
+    With weights ``p`` numpy's ``Generator.choice`` takes the normalised cumulative sum of
+    ``p`` and searches it for ``m`` uniforms drawn by ``rng.random(m)``, in their order:
+    random look-ups in an array of ``n`` (the 1 M vertex stela: 57 of its 72 ms). Here the
+    same uniforms are searched in sorted order (each one's index is its own search: the same
+    values), after the same checks of ``p``.
+    """
+    if not SORTED_DRAW or p is None or m < SORTED_DRAW_SAMPLES:
+        return rng.choice(n, size=m, replace=n < m or p is not None, p=p)
+    p = np.asarray(p, dtype=np.float64)
+    if (p.ndim != 1 or p.size != n or not np.isfinite(p).all() or (p < 0).any()
+            or abs(float(np.sum(p)) - 1.0) > np.sqrt(np.finfo(np.float64).eps)):
+        # (the cases numpy rejects or treats otherwise: its own call and its own error)
+        return rng.choice(n, size=m, replace=True, p=p)
+    cdf = p.cumsum()
+    cdf /= cdf[-1]
+    u = rng.random(m)
+    order = np.argsort(u, kind="stable")
+    idx = np.empty(m, dtype=np.int64)
+    idx[order] = cdf.searchsorted(u[order], side="right")
+    return idx
 
 
 def split_at_threshold(h, gm, mode):

@@ -1054,3 +1054,28 @@ def test_prepared_edge_metric_gives_the_same_relief(monkeypatch):
         assert len(whole) == 1 and whole[0][0] is (not flag), made
     assert np.array_equal(out[True][0], out[False][0]) and out[True][0].any()
     assert np.array_equal(out[True][1], out[False][1])
+
+
+def test_sorted_draw_equals_generator_choice(monkeypatch):
+    """``threshold._draw`` (:data:`~stelaevis.relief.threshold.SORTED_DRAW`): the indices of
+    ``Generator.choice`` with weights, to the last one (weights with zeros, fewer and more
+    samples than the population), and the mixture of ``gmm_threshold`` the same either way.
+    """
+    from stelaevis.relief import threshold
+
+    for n, m, seed in ((200_000, 100_000, 0), (30_000, 100_000, 3), (25_000, 25_000, 1)):
+        w = np.random.default_rng(seed + 10).uniform(0.0, 2.0, n)
+        w[::7] = 0.0
+        p = w / w.sum()
+        ref = np.random.default_rng(seed).choice(n, size=m, replace=True, p=p)
+        got = threshold._draw(np.random.default_rng(seed), n, m, p)
+        assert np.array_equal(got, ref) and got.dtype == ref.dtype
+        assert (w[got] > 0).all()
+    rng = np.random.default_rng(4)
+    h = np.r_[rng.normal(0.0, 0.1, 150_000), rng.normal(1.0, 0.1, 30_000)]
+    areas = rng.uniform(0.5, 1.5, len(h))
+    out = {}
+    for flag in (False, True):
+        monkeypatch.setattr(threshold, "SORTED_DRAW", flag)
+        out[flag] = threshold.gmm_threshold(h, areas)
+    assert out[True] == out[False] and 0.3 < out[True]["tau"] < 0.7
