@@ -162,6 +162,8 @@ class _Surface:
     W: sparse.csr_matrix | None = None
     #: the vertex normals, once computed (the scale-space's, reused by step 0)
     normals: np.ndarray | None = None
+    #: the face areas (mm²) the vertex areas were made of (:data:`KEEP_FACE_AREAS`), or None
+    face_areas: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -344,7 +346,13 @@ def _surface(mesh, base_scale, min_area, seed=0, crease_angle=30.0
         raise InvalidMeshError(f"mesh has only {n} vertices: relief extraction needs a surface")
     E, ecount = edge_list(F, n, counts=True)
     ell = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean()) if len(E) else 0.0
-    areas = meshutil.vertex_areas(V, F)
+    fa = None
+    if KEEP_FACE_AREAS:
+        # meshutil.vertex_areas' steps, the face areas kept for the region table
+        fa = meshutil.face_areas(V, F)
+        areas = np.bincount(F.ravel(), weights=np.repeat(fa / 3.0, 3), minlength=n)
+    else:
+        areas = meshutil.vertex_areas(V, F)
     chosen: dict = {"base_scale": "user" if base_scale is not None else "auto",
                     "min_area": "user" if min_area is not None else "auto"}
     vn = None
@@ -370,7 +378,14 @@ def _surface(mesh, base_scale, min_area, seed=0, crease_angle=30.0
     min_area = float(min_area)
     if min_area < 0:
         raise InvalidParameterError(f"min_area must be >= 0 mm², got {min_area}")
-    return _Surface(V, F, E, ecount, ell, areas, normals=vn), base_scale, min_area, chosen
+    return (_Surface(V, F, E, ecount, ell, areas, normals=vn, face_areas=fa), base_scale,
+            min_area, chosen)
+
+
+#: :func:`_surface` keeps the face areas of the vertex areas (``meshutil.vertex_areas``' own
+#: steps, the same values) for the region table's areas, which made them again (on the 1 M
+#: vertex stela 0.3 s, cProfile 2026-12-18 15:31 UTC, load 1.7). False: made twice
+KEEP_FACE_AREAS = True
 
 
 def _set_up_base(s: _Surface, o: _Options) -> _Base:
@@ -1638,7 +1653,8 @@ def _pipeline(s: _Surface, o: _Options, prog: Progress):
     else:
         fit = _choose_covariance(s, b, o, fit)                  # tied or full mixture
     h, mask, region, tau = _final_mask(s, b, o, fit)            # step 5: regions
-    table = region_table(s.V, s.F, h, s.areas, region, fit.kind, tau)
+    table = region_table(s.V, s.F, h, s.areas, region, fit.kind, tau,
+                         face_areas=s.face_areas)
     return b, fit, h, mask, region, tau, table
 
 

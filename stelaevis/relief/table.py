@@ -41,15 +41,15 @@ def contour_fraction(s: np.ndarray) -> np.ndarray:
     return np.clip(np.nan_to_num(frac, nan=0.5), 0.0, 1.0)
 
 
-def region_areas(V, F, h, region, tau, kind, k):
+def region_areas(V, F, h, region, tau, kind, k, face_areas=None):
     """Area of each region up to the threshold contour of the piecewise-linear height.
 
     Faces inside a region count whole; a face that straddles the region's border counts the part
     where the linear height is beyond ``tau`` (when its vertices' labels agree with the
     threshold), else the share of its vertices in the region. This removes the half-ring bias of
-    summing vertex areas.
+    summing vertex areas. ``face_areas``: ``meshutil.face_areas(V, F)`` if already made.
     """
-    fa = meshutil.face_areas(V, F)
+    fa = meshutil.face_areas(V, F) if face_areas is None else face_areas
     rf = region[F]
     inr = rf >= 0
     cnt = inr.sum(axis=1)
@@ -67,8 +67,11 @@ def region_areas(V, F, h, region, tau, kind, k):
     return A
 
 
-def region_table(V, F, h, areas, region, kind, tau):
-    """One row of figures per region (vectorised over regions)."""
+def region_table(V, F, h, areas, region, kind, tau, face_areas=None):
+    """One row of figures per region (vectorised over regions).
+
+    ``face_areas``: ``meshutil.face_areas(V, F)``, when the caller has them.
+    """
     k = int(region.max()) + 1
     if k <= 0:
         return []
@@ -77,7 +80,7 @@ def region_table(V, F, h, areas, region, kind, tau):
     a = areas[sel]
     sign = -1.0 if kind == "sunken" else 1.0
     mag = sign * h[sel]                     # height (raised) or depth (sunken), mm
-    A = region_areas(V, F, h, region, tau, kind, k)
+    A = region_areas(V, F, h, region, tau, kind, k, face_areas)
     va = np.bincount(r, weights=a, minlength=k)
     vol = np.bincount(r, weights=a * mag, minlength=k)
     cnt = np.bincount(r, minlength=k)

@@ -1079,3 +1079,31 @@ def test_sorted_draw_equals_generator_choice(monkeypatch):
         monkeypatch.setattr(threshold, "SORTED_DRAW", flag)
         out[flag] = threshold.gmm_threshold(h, areas)
     assert out[True] == out[False] and 0.3 < out[True]["tau"] < 0.7
+
+
+def test_kept_face_areas_give_the_same_areas_and_table(monkeypatch):
+    """``extraction.KEEP_FACE_AREAS``: the vertex areas made from kept face areas equal
+    ``meshutil.vertex_areas`` to the last bit, and the relief (mask, heights) and its region
+    table (the regions' areas from the kept face areas) are the same as without them.
+    """
+    from stelaevis import family
+    from stelaevis._core import meshutil, names
+    from stelaevis.relief import extraction
+
+    mesh = family.build("seal", "open")
+    V, F = meshutil.triangles(mesh)
+    s, *_ = extraction._surface(mesh, 6.5, None)
+    assert s.face_areas is not None
+    assert np.array_equal(s.areas, meshutil.vertex_areas(V, F))
+    assert np.array_equal(s.face_areas, meshutil.face_areas(V, F))
+    out = {}
+    for flag in (False, True):
+        monkeypatch.setattr(extraction, "KEEP_FACE_AREAS", flag)
+        r = extraction.extract_relief(mesh)
+        out[flag] = (np.asarray(r.point_data[names.RELIEF_MASK]),
+                     np.asarray(r.point_data[names.RELIEF_HEIGHT]),
+                     names.read_json(r, extraction.TABLE_KEY))
+    assert np.array_equal(out[True][0], out[False][0]) and out[True][0].any()
+    assert np.array_equal(out[True][1], out[False][1])
+    assert out[True][2] == out[False][2] and len(out[True][2]) > 0
+    assert all(row["area_mm2"] > 0 for row in out[True][2])
