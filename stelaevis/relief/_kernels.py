@@ -952,3 +952,81 @@ def gauss_seidel_blocks(Ap, Aj, Ax, x, b, starts, halo, xold, from_zero):
         hi = starts[k + 1]
         for i in range(hi - 1, lo - 1, -1):
             _block_row(Ap, Aj, Ax, x, xold, b, i, lo, hi, False)
+
+
+# ------------------------------------------- the third base's row steps (base._normals_at)
+# Boolean and index steps of numpy in one pass each, the same results
+# (:data:`stelaevis.relief.base.COMPILED_ROWS`).
+
+
+@njit(cache=True, nogil=True)
+def edge_ring(on, E):
+    """``on`` and the ends of every edge of ``E`` that has an end in ``on`` (a copy).
+
+    numpy's ``ring = on[E[:, 0]] | on[E[:, 1]]; out[E[ring].ravel()] = True``.
+    """
+    out = on.copy()
+    for e in range(E.shape[0]):
+        a = E[e, 0]
+        b = E[e, 1]
+        if on[a] or on[b]:
+            out[a] = True
+            out[b] = True
+    return out
+
+
+@njit(cache=True, nogil=True)
+def kept_edges(on, E):
+    """The edges of ``E`` with both ends in ``on``, numbered among ``on``'s rows, and their rows.
+
+    numpy's ``keep = on[E[:, 0]] & on[E[:, 1]]``, ``(np.cumsum(on) - 1)[E[keep]]`` and
+    ``np.flatnonzero(keep)`` (int64).
+    """
+    n = on.shape[0]
+    pos = np.empty(n, dtype=np.int64)
+    c = 0
+    for i in range(n):
+        pos[i] = c
+        if on[i]:
+            c += 1
+    m = 0
+    for e in range(E.shape[0]):
+        if on[E[e, 0]] and on[E[e, 1]]:
+            m += 1
+    out = np.empty((m, 2), dtype=np.int64)
+    rows = np.empty(m, dtype=np.int64)
+    k = 0
+    for e in range(E.shape[0]):
+        a = E[e, 0]
+        b = E[e, 1]
+        if on[a] and on[b]:
+            out[k, 0] = pos[a]
+            out[k, 1] = pos[b]
+            rows[k] = e
+            k += 1
+    return out, rows
+
+
+@njit(cache=True, nogil=True)
+def buckets_present(S, N, skip):
+    """Which facing buckets the rows of ``S`` not in ``skip`` fall in (bool (6,)).
+
+    numpy's ``np.bincount(facing_bucket(np.where(row_norms(S)[:, None] > 0, S, N)),
+    minlength=6) > 0`` over the rows ``~skip``: the same norms (:func:`row_norms`) and
+    buckets (:func:`facing_bucket`).
+    """
+    present = np.zeros(6, dtype=np.bool_)
+    for i in range(S.shape[0]):
+        if skip[i]:
+            continue
+        ln = np.sqrt(S[i, 0] * S[i, 0] + S[i, 1] * S[i, 1] + S[i, 2] * S[i, 2])
+        src = S if ln > 0.0 else N
+        ax = 0
+        best = abs(src[i, 0])
+        for a in range(1, 3):
+            v = abs(src[i, a])
+            if v > best:
+                best = v
+                ax = a
+        present[2 * ax + (1 if src[i, ax] > 0 else 0)] = True
+    return present

@@ -200,19 +200,14 @@ def _scale_at_blending(V, normals, vec, wk, sigma, grid, Sf, S0, exclude, recent
             smooth_normals(V, vec * (~exclude)[:, None], sigma, normals=normals, grid=grid,
                            rows=sub, **kw))
     if not kw:
-        present = np.zeros(6, dtype=bool)
-        for S, nn in ((Sf, normals), (Se_s, normals[sub])):
-            present |= np.bincount(facing_bucket(np.where(row_norms(S)[:, None] > 0, S, nn)),
-                                   minlength=6) > 0
+        present = _present(Sf, normals, None) | _present(Se_s, normals[sub], None)
         if (present[0::2] & present[1::2]).any():
             return None
     sh = None
     if recentre is not None:
         metric = _edge_metric(V, recentre) if metric is None else metric
-        keep = on[recentre[:, 0]] & on[recentre[:, 1]]
-        pos = np.cumsum(on) - 1
-        sh = _support_shift(pos[recentre[keep]], (metric[0][sub], metric[1][keep]), Se_s,
-                            Sf_s, sigma)
+        Es, keep = _kept_edges(on, recentre)
+        sh = _support_shift(Es, (metric[0][sub], metric[1][keep]), Se_s, Sf_s, sigma)
     return sub, normalise(Se_s + 1e-3 * Sf_s), sh, metric
 
 
@@ -263,8 +258,7 @@ def _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allo
     n = len(V)
     ext = rows.copy()
     if recentre is not None:
-        ring = ext[recentre[:, 0]] | ext[recentre[:, 1]]
-        ext[recentre[ring].ravel()] = True
+        ext = _blending(ext, recentre)
     idx = np.flatnonzero(ext)
     if exclude is None or not exclude.any() or cache is None or "excluded-mask" not in cache:
         return None
@@ -276,10 +270,7 @@ def _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allo
     kw = {"buckets": buckets, "allow": allow} if allow is not None else {}
     El = metric = shift = None
     if recentre is not None:
-        pos = np.full(n, -1, dtype=np.int64)
-        pos[idx] = np.arange(len(idx))
-        inner = ext[recentre[:, 0]] & ext[recentre[:, 1]]
-        El = pos[recentre[inner]]
+        El, inner = _kept_edges(ext, recentre)
         known = cache.get("metric")
         if known is not None and known[0] is recentre:
             # the earlier call's moments: at a row (all its edges in El) the same sums; the
@@ -310,12 +301,7 @@ def _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allo
             # rows that do not blend this scale)
             out_rows = np.ones(n, dtype=bool)
             out_rows[sub] = False
-            So = S0[out_rows]
-            present = (np.bincount(facing_bucket(np.where(
-                row_norms(So)[:, None] > 0, So, normals[out_rows])),
-                minlength=6) > 0) | (np.bincount(facing_bucket(np.where(
-                    row_norms(Se)[:, None] > 0, Se, normals[sub])),
-                    minlength=6) > 0)
+            present = _present(S0, normals, out_rows) | _present(Se, normals[sub], None)
             if (present[0::2] & present[1::2]).any():
                 return None
         if check is not None:
@@ -326,9 +312,8 @@ def _normals_at(V, normals, areas, scales, ladder, exclude, cache, buckets, allo
             if not on.all():
                 # the edges within ``on``, numbered there (each vertex of weight > 0 keeps
                 # all its edges of ``El``, in their order: the same sums)
-                pos_on = np.cumsum(on) - 1
-                keep = on[El[:, 0]] & on[El[:, 1]]
-                Es, ms = pos_on[El[keep]], (metric[0][on], metric[1][keep])
+                Es, keep = _kept_edges(on, El)
+                ms = (metric[0][on], metric[1][keep])
             shift[on] += wk[on, None] * _support_shift(Es, ms, Se, Sfk, L[k])
         nk = normalise(Se + 1e-3 * Sfk)
         out[on] += wk[on, None] * nk
@@ -361,12 +346,59 @@ ROWS_BY_SCALE = True
 
 
 def _blending(wk, E):
-    """The rows of weight ``wk > 0`` and one ring of the edges ``E`` (None: no ring) around them."""
-    on = wk > 0
+    """The rows of weight ``wk > 0`` and one ring of the edges ``E`` (None: no ring) around them.
+
+    ``wk`` may also be a bool array (its True rows).
+    """
+    on = wk.copy() if wk.dtype == np.bool_ else wk > 0
     if E is not None and len(E):
+        if COMPILED_ROWS and len(E) >= COMPILED_ROWS_EDGES:
+            from stelaevis.relief import _kernels
+
+            return _kernels.edge_ring(on, np.ascontiguousarray(E))
         ring = on[E[:, 0]] | on[E[:, 1]]
         on[E[ring].ravel()] = True
     return on
+
+
+#: :func:`_normals_at`'s boolean and index steps over the mesh's edges and rows in compiled
+#: passes from :data:`COMPILED_ROWS_EDGES` edges on (:func:`~stelaevis.relief._kernels.
+#: edge_ring`, ``kept_edges``, ``buckets_present``: the same masks, edges, rows and buckets).
+#: On the 1 M vertex stela these steps took about 1 s of the third base's 2.4 s (15:32 UTC,
+#: load 1.6). False: numpy's steps
+COMPILED_ROWS = True
+COMPILED_ROWS_EDGES = 100_000
+
+
+def _kept_edges(on, E):
+    """The edges of ``E`` with both ends in ``on``, numbered among ``on``'s rows, and their rows.
+
+    ``(E', rows)``: ``rows`` an int64 index array into ``E`` (the bool mask with numpy's steps).
+    """
+    if COMPILED_ROWS and len(E) >= COMPILED_ROWS_EDGES:
+        from stelaevis.relief import _kernels
+
+        return _kernels.kept_edges(on, np.ascontiguousarray(E))
+    pos = np.cumsum(on) - 1
+    keep = on[E[:, 0]] & on[E[:, 1]]
+    return pos[E[keep]], keep
+
+
+def _present(S, normals, rows):
+    """Which facing buckets the sums ``S`` fall in (their normals where they vanish): bool (6,).
+
+    ``rows`` (bool, None: all): the rows that count.
+    """
+    if COMPILED_ROWS and len(S) >= COMPILED_ROWS_EDGES // 3:
+        from stelaevis.relief import _kernels
+
+        skip = np.zeros(len(S), dtype=bool) if rows is None else ~rows
+        return _kernels.buckets_present(np.ascontiguousarray(S, dtype=np.float64),
+                                        np.ascontiguousarray(normals, dtype=np.float64), skip)
+    if rows is not None:
+        S, normals = S[rows], normals[rows]
+    return np.bincount(facing_bucket(np.where(row_norms(S)[:, None] > 0, S, normals)),
+                       minlength=6) > 0
 
 
 def _edge_metric(V, E):

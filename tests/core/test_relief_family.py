@@ -1176,6 +1176,62 @@ def test_third_base_normals_by_scale_equal_all_rows(monkeypatch):
     assert np.abs(out[True] - n2)[rows].max() > 1e-3
 
 
+def test_third_base_compiled_row_steps_equal_numpys(monkeypatch):
+    """:data:`~stelaevis.relief.base.COMPILED_ROWS`: the third base's ring, kept edges and
+    facing buckets in compiled passes, the same local normals to the last bit (the holed
+    sheet, every size compiled); and each kernel equal to numpy's steps on random edges.
+    """
+    from stelaevis.relief import _kernels
+    from stelaevis.relief import base as bm
+    from stelaevis.relief.base import base_normals, normals_reach
+    from stelaevis.relief.smoothing import facing_bucket
+
+    rng = np.random.default_rng(3)
+    n = 5000
+    E = rng.integers(0, n, size=(20_000, 2))
+    on = rng.random(n) < 0.3
+    ring = on[E[:, 0]] | on[E[:, 1]]
+    ref = on.copy()
+    ref[E[ring].ravel()] = True
+    assert np.array_equal(_kernels.edge_ring(on, E), ref) and not np.array_equal(ref, on)
+    Es, rows = _kernels.kept_edges(on, E)
+    keep = on[E[:, 0]] & on[E[:, 1]]
+    assert np.array_equal(rows, np.flatnonzero(keep))
+    assert np.array_equal(Es, (np.cumsum(on) - 1)[E[keep]])
+    S = rng.normal(size=(n, 3))
+    S[:50] = 0.0
+    N = rng.normal(size=(n, 3))
+    skip = rng.random(n) < 0.5
+    for sk in (skip, np.zeros(n, dtype=bool)):
+        k = ~sk
+        want = np.bincount(facing_bucket(np.where(
+            np.linalg.norm(S[k], axis=1)[:, None] > 0, S[k], N[k])), minlength=6) > 0
+        assert np.array_equal(_kernels.buckets_present(S, N, sk), want)
+    s, sigma, b, excl2, excl3, kw, n2 = _holed_sheet_pass2()
+    rows = normals_reach(excl3 & ~excl2, b.ladder, b.scales, b.ncache, b.Ei)
+    out = {}
+    monkeypatch.setattr(bm, "COMPILED_ROWS_EDGES", 0)
+    called = []
+
+    def spying(name, f):
+        def spy(*a):
+            called.append(name)
+            return f(*a)
+        return spy
+
+    for name in ("edge_ring", "kept_edges", "buckets_present"):
+        monkeypatch.setattr(_kernels, name, spying(name, getattr(_kernels, name)))
+    for flag in (False, True):
+        monkeypatch.setattr(bm, "COMPILED_ROWS", flag)
+        out[flag] = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl3,
+                                 rows=rows, prev=n2, **kw)
+        # the compiled steps ran (with the switch only)
+        assert (set(called) == {"edge_ring", "kept_edges", "buckets_present"}) is flag, called
+        called.clear()
+    np.testing.assert_array_equal(out[True], out[False])
+    assert np.abs(out[True] - n2)[rows].max() > 1e-3
+
+
 @pytest.mark.slow
 def test_third_base_consults_the_progress_and_cancels(monkeypatch):
     """The third base asks the progress callback (each smoothing, each solver iteration), and a
