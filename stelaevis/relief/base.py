@@ -364,8 +364,9 @@ def _blending(wk, E):
 #: :func:`_normals_at`'s boolean and index steps over the mesh's edges and rows in compiled
 #: passes from :data:`COMPILED_ROWS_EDGES` edges on (:func:`~stelaevis.relief._kernels.
 #: edge_ring`, ``kept_edges``, ``buckets_present``: the same masks, edges, rows and buckets).
-#: On the 1 M vertex stela these steps took about 1 s of the third base's 2.4 s (15:32 UTC,
-#: load 1.6). False: numpy's steps
+#: On the 1 M vertex stela these steps took about 1.1 s of the call's 2.7 s (2026-12-18 15:32
+#: UTC, load 1.6); the captured call 2.40 s -> 1.66-1.70 s CPU (16:00 UTC, load 2.2), the same
+#: normals. False: numpy's steps
 COMPILED_ROWS = True
 COMPILED_ROWS_EDGES = 100_000
 

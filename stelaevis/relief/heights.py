@@ -254,8 +254,14 @@ def _cycle_from_zero(ml, lvl, b):
 #: their values before the half-sweep. The values depend on the blocks only (not on the number
 #: of threads); they differ from the sequential sweep's at the rows next to a block's border,
 #: so the preconditioner differs (still symmetric: each half-sweep is the other's transpose)
-#: and the heights change within the solver's tolerance. False: pyamg's sequential sweep (main
-#: before 2026-12-18 16:00)
+#: and the heights change within the solver's tolerance. One sweep of the 1 M vertex stela's
+#: integration matrix: from zero 15.2 ms wall (31.2 ms CPU) against 29.1 ms sequential, the
+#: postsmoothing 16.0 ms against pyamg's 31.7 ms (2026-12-18 15:29 UTC, load 2.4); the CG
+#: iterations of its three integrations 6 / 9 / 7 -> 6 / 9 / 8. It needs the second core: in
+#: cProfiles of the whole run at load 3.7-4 the sweeps took 7.3 s of the main thread's wall,
+#: main's sequential ones 6.6 s (2.2 s at load 1.7). Levels below
+#: :data:`BLOCK_GS_ROWS` (the family's 25-90 k vertex members) keep pyamg's sweep. False:
+#: pyamg's sequential sweep (main before 2026-12-18 16:00)
 BLOCK_GS = True
 GS_BLOCKS = 4
 BLOCK_GS_ROWS = 100_000

@@ -112,8 +112,8 @@ def gmm_threshold(
 
 #: :func:`_draw`: a weighted draw of many samples from a big population by one search of the
 #: sorted uniforms (``Generator.choice``'s own steps otherwise: the same indices); False:
-#: ``rng.choice`` itself. On the 1 M vertex stela 72 ms -> about 25 ms per mixture, five
-#: mixtures (2026-12-18 15:40 UTC, load 2.8)
+#: ``rng.choice`` itself. On 1 M weights 79-138 ms -> 30-35 ms per draw, five mixtures per
+#: run of the 1 M vertex stela (2026-12-18 15:40 UTC, load 2.0)
 SORTED_DRAW = True
 #: :func:`_draw` from this many samples on
 SORTED_DRAW_SAMPLES = 20_000
