@@ -162,6 +162,8 @@ class _Surface:
     W: sparse.csr_matrix | None = None
     #: the vertex normals, once computed (the scale-space's, reused by step 0)
     normals: np.ndarray | None = None
+    #: the face areas (mm²) the vertex areas were made of (:data:`KEEP_FACE_AREAS`), or None
+    face_areas: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -344,7 +346,13 @@ def _surface(mesh, base_scale, min_area, seed=0, crease_angle=30.0
         raise InvalidMeshError(f"mesh has only {n} vertices: relief extraction needs a surface")
     E, ecount = edge_list(F, n, counts=True)
     ell = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean()) if len(E) else 0.0
-    areas = meshutil.vertex_areas(V, F)
+    fa = None
+    if KEEP_FACE_AREAS:
+        # meshutil.vertex_areas' steps, the face areas kept for the region table
+        fa = meshutil.face_areas(V, F)
+        areas = np.bincount(F.ravel(), weights=np.repeat(fa / 3.0, 3), minlength=n)
+    else:
+        areas = meshutil.vertex_areas(V, F)
     chosen: dict = {"base_scale": "user" if base_scale is not None else "auto",
                     "min_area": "user" if min_area is not None else "auto"}
     vn = None
@@ -370,7 +378,14 @@ def _surface(mesh, base_scale, min_area, seed=0, crease_angle=30.0
     min_area = float(min_area)
     if min_area < 0:
         raise InvalidParameterError(f"min_area must be >= 0 mm², got {min_area}")
-    return _Surface(V, F, E, ecount, ell, areas, normals=vn), base_scale, min_area, chosen
+    return (_Surface(V, F, E, ecount, ell, areas, normals=vn, face_areas=fa), base_scale,
+            min_area, chosen)
+
+
+#: :func:`_surface` keeps the face areas of the vertex areas (``meshutil.vertex_areas``' own
+#: steps, the same values) for the region table's areas, which made them again (on the 1 M
+#: vertex stela 0.3 s, cProfile 2026-12-18 15:31 UTC, load 1.7). False: made twice
+KEEP_FACE_AREAS = True
 
 
 def _set_up_base(s: _Surface, o: _Options) -> _Base:
@@ -491,6 +506,7 @@ def _detect(s: _Surface, b: _Base, o: _Options, prog: Progress) -> _Fit:
     """Pass 1 (steps 1-3): base normals, heights, the tied mixture's split."""
     # the integration's set-up in a thread while the base normals are smoothed (a big mesh)
     prepare_solver(b.Ei, s.n, s.areas, b.scache, solver=o.solver)
+    _prepare_metric(s, b, o)
     nB = _pass1_normals(s, b, o, prog.check)
     prog.advance()
     # pass 1 only detects the relief to leave out: a looser tolerance is enough
@@ -513,6 +529,41 @@ def _detect(s: _Surface, b: _Base, o: _Options, prog: Progress) -> _Fit:
 #: :func:`~stelaevis.relief.base.base_normals`, ``recentre``)
 RECENTRE = True
 
+#: pass 2's edge metric (:func:`~stelaevis.relief.base._edge_metric` of the integration's
+#: edges, which its recentring needs) made in a thread of its own while pass 1 runs, from
+#: :data:`~stelaevis.relief.heights.PREPARE_VERTICES` vertices on: the same arrays, put in
+#: the normals' cache (``ncache["metric"]``, keyed by the edges) before pass 2 reads them. On
+#: the 1 M vertex stela 0.7 s of the main thread (cProfile, 2026-12-18 15:31 UTC, load 1.7).
+#: False: made in pass 2 (main before 2026-12-18 16:00)
+PREPARE_METRIC = True
+
+
+def _prepare_metric(s: _Surface, b: _Base, o: _Options) -> None:
+    """Start pass 2's edge metric in a thread (:data:`PREPARE_METRIC`)."""
+    from stelaevis.relief.heights import PREPARE_VERTICES
+
+    if (not PREPARE_METRIC or not RECENTRE or not o.two_pass or s.n < PREPARE_VERTICES
+            or "metric" in b.ncache or "pending-metric" in b.ncache):
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    from stelaevis.relief.base import _edge_metric
+
+    V, E = s.Vc, b.Ei
+    pool = ThreadPoolExecutor(1)
+    b.ncache["pending-metric"] = (E, pool.submit(_edge_metric, V, E))
+    pool.shutdown(wait=False)
+
+
+def _take_metric(b: _Base) -> None:
+    """Wait for :func:`_prepare_metric`'s thread; its metric into ``ncache["metric"]``."""
+    pending = b.ncache.pop("pending-metric", None)
+    if pending is not None:
+        E, future = pending
+        metric = future.result()
+        if "metric" not in b.ncache:
+            b.ncache["metric"] = (E, metric)
+
 
 def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _Fit:
     """Pass 2 (step 4).
@@ -523,6 +574,7 @@ def _refine(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress) -> _F
     """
     W = s.W
     excl = dilate(fit.mask, W, _exclusion_rings(s, o))
+    _take_metric(b)
     nB = base_normals(s.Vc, s.vn, b.vw, b.scales, b.ladder, exclude=excl, cache=b.ncache,
                       check=prog.check, recentre=b.Ei if RECENTRE else None,
                       keep=o.third_pass and THIRD_LOCAL, **b.bkw)
@@ -1601,7 +1653,8 @@ def _pipeline(s: _Surface, o: _Options, prog: Progress):
     else:
         fit = _choose_covariance(s, b, o, fit)                  # tied or full mixture
     h, mask, region, tau = _final_mask(s, b, o, fit)            # step 5: regions
-    table = region_table(s.V, s.F, h, s.areas, region, fit.kind, tau)
+    table = region_table(s.V, s.F, h, s.areas, region, fit.kind, tau,
+                         face_areas=s.face_areas)
     return b, fit, h, mask, region, tau, table
 
 
