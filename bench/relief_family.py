@@ -10,8 +10,8 @@ IoU, precision, recall by true-depth band, the median height error on carvings d
 Run: ``python bench/relief_family.py [--members a,b|none] [--variants open,closed] [--big]``
 (``--jobs 2`` runs two members at once; ``--big`` adds a 1 M vertex member: ``stela_wavy``
 at scale 4, spacing 1.4 mm: 1.2 x 1.6 m, run with the defaults, the baseline and
-``third_pass=False``; ``--plateaus`` runs every member and the 1 M one with
-``plateaus=True`` instead of the defaults).
+``third_pass=False``; ``--no-plateaus`` runs every member and the 1 M one with
+``plateaus=False``, the defaults before 0.3.9, instead of the defaults).
 """
 
 from __future__ import annotations
@@ -136,8 +136,9 @@ def main(argv=None):
     ap.add_argument("--variants", default="open,holes,closed")
     ap.add_argument("--big", action="store_true")
     ap.add_argument("--no-baseline", action="store_true")
-    ap.add_argument("--plateaus", action="store_true",
-                    help="plateaus=True (the wide shallow plateaus' test) instead of the defaults")
+    ap.add_argument("--no-plateaus", action="store_true",
+                    help="plateaus=False (without the wide shallow plateaus' test, the "
+                         "defaults before 0.3.9) instead of the defaults")
     ap.add_argument("--jobs", type=int, default=1,
                     help="members run in this many processes at once (times then share the "
                          "CPUs: compare the CPU column)")
@@ -153,9 +154,9 @@ def main(argv=None):
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     members = [] if args.members == "none" else args.members.split(",")
     variants = args.variants.split(",")
-    kw = {"plateaus": True} if args.plateaus else {}
+    kw = {"plateaus": False} if args.no_plateaus else {}
     if kw:
-        print("extract_relief with plateaus=True")
+        print("extract_relief with plateaus=False")
     if args.jobs > 1:
         from concurrent.futures import ProcessPoolExecutor
 

@@ -478,11 +478,12 @@ EXTRACT_RELIEF = Capability(
               help="Leave the grown relief out of a third base where pass 2 left it in: truer "
                    "depths of wide carvings and of carvings next to holes; about 1.4x "
                    "the time on a large scan whose carvings cover the face"),
-        Param("plateaus", "bool", False, gui=False, label="Wide shallow plateaus",
-              help="With the third pass: test wide shallow relief that no seed reached at "
-                   "larger base scales and keep the flat-bottomed areas whose depth holds "
+        Param("plateaus", "bool", True, cli="--no-plateaus", gui=False,
+              label="Wide shallow plateaus",
+              help="Test wide shallow relief that no seed reached at larger base scales "
+                   "(with the third pass) and keep the flat-bottomed areas whose depth holds "
                    "(weathered stones); each tested scale is a further base over the whole "
-                   "mesh (about 1.7x the time on 1 M vertices)"),
+                   "mesh (about 1.3x the time on 1 M vertices)"),
     ),
     presets=(Preset("extract_relief", short="Relief", colormap="coolwarm"),),
 )

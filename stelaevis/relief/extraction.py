@@ -130,7 +130,7 @@ class _Options:
     #: the grown relief left out of a third base (:func:`_hysteresis`)
     third_pass: bool = True
     #: wide shallow plateaus tested at larger base scales (:func:`_plateau_regions`)
-    plateaus: bool = False
+    plateaus: bool = True
     #: the scale (mm) at which a block's faces are found (step 0); None: ``base_scale``
     crease_scale: float | None = None
     #: the noise seeds may descend the ladder below ``SEED_K`` (:func:`_noise_seeds`); off in
@@ -1675,7 +1675,7 @@ def extract_relief(
     seed: int = 0,
     method: str = "hysteresis",
     third_pass: bool = True,
-    plateaus: bool = False,
+    plateaus: bool = True,
     progress_bar: bool = False,
     progress: Callable[[float, str], bool | None] | None = None,
 ) -> pv.PolyData:
@@ -1759,13 +1759,14 @@ def extract_relief(
         base, holds from some scale (at most sigma_B) on as the scale doubles (a
         flat-bottomed carving, not the stone's own undulation) are left out of the third base
         at that scale and seed the final growth (stela_wide's 1.0-1.1 mm flat areas: IoU
-        0.793 -> 0.896 open, 0.870 holes, 0.895 closed); recorded in
-        ``relief_info["hysteresis"]["plateaus"]``. Off by default: every tested scale is a
-        further base, computed near the candidates only where they and their local level's
-        reach hold at most :data:`PLATEAU_LOCAL_SHARE` of the mesh, else over the whole mesh
-        (on a 1 M vertex stela with 29 candidates spread over its face, 1 kept, the CPU time
-        went from 36-45 to 60-64 s), so turn it on for weathered stones with wide, shallow,
-        flat-bottomed carvings.
+        0.793 / 0.792 / 0.794 -> 0.909 / 0.870 / 0.906 open / holes / closed); recorded in
+        ``relief_info["hysteresis"]["plateaus"]``. On by default since 0.3.9: every tested
+        scale is a further base, computed near the candidates only where they and their local
+        level's reach hold at most :data:`PLATEAU_LOCAL_SHARE` of the mesh, else over the
+        whole mesh; on the 1 M vertex bench stela (119 candidates spread over its face, 1
+        kept) it adds about 6-7 s (0.3.9, AMD EPYC 2 cores, quiet: 29.4-29.6 s wall against
+        22.0-23.7 s without). False saves that where no wide, shallow, flat-bottomed carving
+        is expected.
     progress_bar, progress
         tqdm bar / callback ``(fraction, message) -> bool | None`` (False cancels).
 

@@ -1552,17 +1552,16 @@ def test_accelerating_deepening_is_not_a_plateau():
 
 @pytest.mark.slow
 def test_wide_weathered_stela_closed_equals_open_with_the_plateau_test():
-    """stela_wide with ``plateaus=True``: its closed slab's face gets the open scan's mask (IoU
-    >= 0.98, issue 14), and no relief off the face. Before branch relief-plateau3 0.963: the
-    open scan kept a natural dip 1.47 mm deep (now not kept: its heights deepen faster at
-    the second octave, ``PLATEAU_ACCEL``) and the closed face lacked a band piece of 95
-    vertices (under the former 101-vertex rule, ``PLATEAU_MIN_COUNT``); measured 0.993."""
+    """stela_wide with the defaults (the plateau test on since 0.3.9): its closed slab's face
+    gets the open scan's mask (IoU >= 0.98, issue 14), and no relief off the face. Before
+    branch relief-plateau3 0.963: the open scan kept a natural dip 1.47 mm deep (now not kept:
+    its heights deepen faster at the second octave, ``PLATEAU_ACCEL``) and the closed face
+    lacked a band piece of 95 vertices (under the former 101-vertex rule,
+    ``PLATEAU_MIN_COUNT``); measured 0.993."""
     o = family.build("stela_wide", "open")
     c = family.build("stela_wide", "closed")
-    mo = np.asarray(relief.extract_relief(o, plateaus=True).point_data[N.RELIEF_MASK]).astype(
-        bool)
-    mc = np.asarray(relief.extract_relief(c, plateaus=True).point_data[N.RELIEF_MASK]).astype(
-        bool)
+    mo = np.asarray(relief.extract_relief(o).point_data[N.RELIEF_MASK]).astype(bool)
+    mc = np.asarray(relief.extract_relief(c).point_data[N.RELIEF_MASK]).astype(bool)
     front = np.asarray(c.point_data["front_index"])
     on = front >= 0
     face = np.zeros(o.n_points, dtype=bool)
@@ -1573,15 +1572,15 @@ def test_wide_weathered_stela_closed_equals_open_with_the_plateau_test():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("variant", ["open", "holes"])
+@pytest.mark.parametrize("variant", ["open", "holes", "closed"])
 def test_wide_weathered_stela_with_the_plateau_test(variant):
     """stela_wide (0.4 mm roughness correlated up to 50 mm, flat areas and bands 20-40 mm wide,
-    1-5 mm deep) with ``plateaus=True`` (off by default, for its cost on large scans): IoU >=
-    0.85 (issue 14). Two of its elements, flat areas 1.0 and 1.1 mm deep, were never found
-    (0.795 / 0.795 on open / holes, the defaults) until the plateau test kept them; measured
-    2026-12-18: 0.908 / 0.865, on branch relief-plateau3 0.909 / 0.870."""
+    1-5 mm deep) with the defaults (the plateau test on since 0.3.9): IoU >= 0.85 (issue 14).
+    Two of its elements, flat areas 1.0 and 1.1 mm deep, were never found (0.793 / 0.792 /
+    0.794 on open / holes / closed with ``plateaus=False``, the defaults before) until the
+    plateau test kept them; measured 2026-12-18: 0.909 / 0.870 / 0.906."""
     m = family.build("stela_wide", variant)
-    out = relief.extract_relief(m, plateaus=True)
+    out = relief.extract_relief(m)
     truth = np.asarray(m.point_data[N.RELIEF_MASK_TRUE]).astype(bool)
     mask = np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool)
     assert relief.relief_info(out)["hysteresis"]["plateaus"]["kept"] >= 1
