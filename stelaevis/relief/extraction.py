@@ -75,6 +75,7 @@ from stelaevis.relief.smoothing import (  # noqa: F401 (public here)
     Grid,
     crease_buckets,
     facing_bucket,
+    serial_kernels,
     smooth_normals,
 )
 from stelaevis.relief.table import (  # noqa: F401 (public here)
@@ -732,6 +733,12 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
     if side not in ("raised", "sunken"):
         return fit
     rcache: dict = {}
+    ahead = None
+    if o.plateaus and o.third_pass and o.two_pass and fit.passes == 2 and not by_noise:
+        # the plateau test's search bases depend on pass 2 alone: begun beside the growth
+        pool: dict = {}
+        got = _plateau_ahead(s, b, pool)
+        ahead = None if got is None else (pool, got)
     h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side, rcache)
     regrown, third = False, {"ran": False}
     if by_noise and o.two_pass and fit.passes == 1:
@@ -739,7 +746,8 @@ def _hysteresis(s: _Surface, b: _Base, o: _Options, fit: _Fit, prog: Progress | 
         h, mask, hinfo, seeds = _grow(s, b, o, fit, seeds, side)
     elif o.third_pass and o.two_pass and fit.passes == 2:
         wide = _grown_beyond(s, b, o, mask)
-        flat, up, plateau = (_plateau_regions(s, b, o, fit, mask, side, _CheckOnly(prog))
+        flat, up, plateau = (_plateau_regions(s, b, o, fit, mask, side, _CheckOnly(prog),
+                                              ahead)
                              if o.plateaus else (None, None, {"ran": False}))
         rescaled = None
         if flat is not None:
@@ -929,7 +937,7 @@ def _plateau_normals(s: _Surface, b: _Base, excl, k: float, pool: dict, prog, ro
 
 
 def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: dict, x0,
-                     prog, tol: float = 1e-4):
+                     prog, tol: float = 1e-4, ahead: dict | None = None):
     """The heights with ``excl`` left out of a base of ``k`` times the scales (pass 2's steps).
 
     The ladder and every vertex's scale times ``k`` (its limits by borders and curvature too:
@@ -939,6 +947,32 @@ def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: d
     the unexcluded sums between the calls: the ladders of 1, 2 and 4 sigma_B have scales in
     common, and those do not depend on the exclusion. Over pass 2's exclusion itself (the
     search) the sums of pass 2's scales are pass 2's (:data:`PLATEAU_REUSE`).
+    """
+    got = None if ahead is None else ahead.pop(float(k), None)
+    if got is not None and excl is b.pass2["exclude"]:
+        # the base normals computed in a thread beside the first growth (the same call)
+        nB, cache, ladder = got.result()
+        prog.check()
+    else:
+        nB, cache, ladder = _plateau_base(s, b, excl, k, pool, prog.check)
+    _pool_from(pool, cache, ladder)
+    # a detection test, as pass 1: a looser tolerance is enough
+    h, _ = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=x0, solver=o.solver, cache=b.scache,
+                             tol=tol, check=prog.check)
+    h = rereference(h, b.comp, b.ncomp, ~excl)
+    if o.local_reference:
+        # (keyed by its scale: pass 2's reference grid at k = 1)
+        h = local_rereference(s.Vc, nB, h, s.areas, ~excl, k * o.base_scale, b.ncache, **b.bkw)
+    return h
+
+
+def _plateau_base(s: _Surface, b: _Base, excl, k: float, pool: dict, check):
+    """The base normals of :func:`_plateau_heights`: ``(normals, cache, ladder)``.
+
+    ``cache`` holds the grids and unexcluded sums it used or made (for ``pool``, which it
+    reads; :func:`_pool_from`). It reads ``b.ncache`` and the grids only (none is smoothed on
+    here that pass 2 made, over pass 2's exclusion: :data:`PLATEAU_REUSE`), so that it can run
+    in a thread beside the first growth (:func:`_plateau_ahead`).
     """
     ladder = [sc * k for sc in b.ladder]
     if not pool:
@@ -963,17 +997,57 @@ def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: d
                 if abs(sl - sc) <= 1e-9 * sc and ("excluded", j) in b.ncache:
                     cache[("excluded", i)] = b.ncache[("excluded", j)]
     nB = base_normals(s.Vc, s.vn, b.vw, b.scales * k, ladder, exclude=excl, cache=cache,
-                      check=prog.check, recentre=b.Ei if RECENTRE else None, reuse=reuse,
+                      check=check, recentre=b.Ei if RECENTRE else None, reuse=reuse,
                       by_scale=PLATEAU_BY_SCALE, **b.bkw)
-    _pool_from(pool, cache, ladder)
-    # a detection test, as pass 1: a looser tolerance is enough
-    h, _ = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=x0, solver=o.solver, cache=b.scache,
-                             tol=tol, check=prog.check)
-    h = rereference(h, b.comp, b.ncomp, ~excl)
-    if o.local_reference:
-        # (keyed by its scale: pass 2's reference grid at k = 1)
-        h = local_rereference(s.Vc, nB, h, s.areas, ~excl, k * o.base_scale, b.ncache, **b.bkw)
-    return h
+    return nB, cache, ladder
+
+
+#: the plateau test's search bases (:data:`PLATEAU_SEARCH`, over pass 2's exclusion: they
+#: depend on pass 2 alone) computed in a thread while the first growth runs
+#: (:func:`_plateau_ahead`, from :data:`PLATEAU_AHEAD_VERTICES` vertices; the thread's
+#: smoothings on numba's one-thread kernels, the same sums); False: on the main thread
+PLATEAU_AHEAD = True
+PLATEAU_AHEAD_VERTICES = 200_000
+
+
+def _plateau_ahead(s: _Surface, b: _Base, pool: dict):
+    """Start the search bases' normals in a thread: ``{k: future}`` (None when not taken).
+
+    Each future gives :func:`_plateau_base` over pass 2's exclusion at ``k`` in
+    :data:`PLATEAU_SEARCH`, one after the other, filling ``pool`` (main touches it only
+    after taking the futures' results, :func:`_plateau_heights`). The thread reads pass 2's
+    sums, grids and edge moments, which the first growth does not change, and makes the grids
+    of the larger scales itself.
+    """
+    if (not PLATEAU_AHEAD or b.pass2 is None or s.n < PLATEAU_AHEAD_VERTICES
+            or not PLATEAU_SEARCH):
+        return None
+    from concurrent.futures import ThreadPoolExecutor
+
+    ex2 = b.pass2["exclude"]
+    if not (PLATEAU_REUSE and b.ncache.get("excluded-mask") is ex2):
+        return None
+    for k in PLATEAU_SEARCH:
+        # every scale it blends either new (its grid made by the thread) or pass 2's, whose
+        # sums it reads: the thread smooths on no grid the main thread uses
+        L = np.asarray([sc * k for sc in b.ladder], dtype=np.float64)
+        tk = np.interp(-np.log(np.clip(b.scales * k, L.min(), L.max())), -np.log(L),
+                       np.arange(len(L)))
+        for i, sc in enumerate(L):
+            if not (np.abs(tk - i) < 1.0).any():
+                continue
+            j = [j for j, sl in enumerate(b.ladder) if abs(sl - sc) <= 1e-9 * sc]
+            if j and not (("excluded", j[0]) in b.ncache and ("full", j[0]) in b.ncache):
+                return None
+
+    def run(k):
+        with serial_kernels():
+            return _plateau_base(s, b, ex2, k, pool, None)
+
+    ex = ThreadPoolExecutor(1)
+    out = {float(k): ex.submit(run, float(k)) for k in PLATEAU_SEARCH}
+    ex.shutdown(wait=False)
+    return out
 
 
 #: the plateau test's search base over pass 2's exclusion takes pass 2's sums with it at the
@@ -1121,7 +1195,8 @@ def _pool_from(pool: dict, cache: dict, ladder) -> None:
             pool[round(float(sc), 9)] = (cache[("grid", i)], cache.get(("full", i)))
 
 
-def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side, prog):
+def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side, prog,
+                     ahead=None):
     """Wide shallow relief that no seed reached: the candidates whose height is the base's choice.
 
     A flat-bottomed carving as wide as the base scale (1.0-1.1 mm deep, 40 mm wide at
@@ -1153,6 +1228,13 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
     vertices integrated per scale).
     """
     sgn = 1.0 if side == "raised" else -1.0
+    pool: dict = {}
+    if ahead is not None:
+        # the search bases begun beside the first growth (:func:`_plateau_ahead`): their
+        # thread is done before anything else here reads the grids
+        pool, ahead = ahead
+        for f in ahead.values():
+            f.result()
     h = fit.h
     base = ~dilate(grown, s.W, 2)
     face = np.ones(s.n, dtype=bool)
@@ -1164,12 +1246,11 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
     if sb <= 0 or b.pass2 is None:
         return None, None, rec
     cand = sgn * h > PLATEAU_CAND_K * sb
-    pool: dict = {}
     ex2 = b.pass2["exclude"]
     for k in PLATEAU_SEARCH:
         # the candidates as a larger base sees them too (next to a hole the adaptive scale
         # falls to d/2 and pass 2's base follows a wide carving's floor)
-        hk = _plateau_heights(s, b, o, ex2, k, pool, h, prog)
+        hk = _plateau_heights(s, b, o, ex2, k, pool, h, prog, ahead=ahead)
         cand |= sgn * hk > PLATEAU_CAND_K * base_scatter(hk[face], (base & face)[face])
     cand &= base & face
     idx = np.flatnonzero(cand)
