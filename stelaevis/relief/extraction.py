@@ -937,7 +937,7 @@ def _plateau_normals(s: _Surface, b: _Base, excl, k: float, pool: dict, prog, ro
 
 
 def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: dict, x0,
-                     prog, tol: float = 1e-4, ahead: dict | None = None):
+                     prog, tol: float = 1e-4, ahead: dict | None = None, then=None):
     """The heights with ``excl`` left out of a base of ``k`` times the scales (pass 2's steps).
 
     The ladder and every vertex's scale times ``k`` (its limits by borders and curvature too:
@@ -949,13 +949,16 @@ def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: d
     search) the sums of pass 2's scales are pass 2's (:data:`PLATEAU_REUSE`).
     """
     got = None if ahead is None else ahead.pop(float(k), None)
-    if got is not None and excl is b.pass2["exclude"]:
-        # the base normals computed in a thread beside the first growth (the same call)
-        nB, cache, ladder = got.result()
+    if got is not None and got[0] is excl:
+        # the base normals computed in a thread (:func:`_plateau_ahead`, :func:`_test_ahead`:
+        # the same call)
+        nB, cache, ladder = got[1].result()
         prog.check()
     else:
         nB, cache, ladder = _plateau_base(s, b, excl, k, pool, prog.check)
     _pool_from(pool, cache, ladder)
+    if then is not None:
+        then()
     # a detection test, as pass 1: a looser tolerance is enough
     h, _ = integrate_heights(s.Vc, b.Ei, nB, s.areas, x0=x0, solver=o.solver, cache=b.scache,
                              tol=tol, check=prog.check)
@@ -966,7 +969,7 @@ def _plateau_heights(s: _Surface, b: _Base, o: _Options, excl, k: float, pool: d
     return h
 
 
-def _plateau_base(s: _Surface, b: _Base, excl, k: float, pool: dict, check):
+def _plateau_base(s: _Surface, b: _Base, excl, k: float, pool: dict, check, scales=None):
     """The base normals of :func:`_plateau_heights`: ``(normals, cache, ladder)``.
 
     ``cache`` holds the grids and unexcluded sums it used or made (for ``pool``, which it
@@ -996,7 +999,8 @@ def _plateau_base(s: _Surface, b: _Base, excl, k: float, pool: dict, check):
             for j, sl in enumerate(b.ladder):
                 if abs(sl - sc) <= 1e-9 * sc and ("excluded", j) in b.ncache:
                     cache[("excluded", i)] = b.ncache[("excluded", j)]
-    nB = base_normals(s.Vc, s.vn, b.vw, b.scales * k, ladder, exclude=excl, cache=cache,
+    scales = b.scales if scales is None else scales
+    nB = base_normals(s.Vc, s.vn, b.vw, scales * k, ladder, exclude=excl, cache=cache,
                       check=check, recentre=b.Ei if RECENTRE else None, reuse=reuse,
                       by_scale=PLATEAU_BY_SCALE, **b.bkw)
     return nB, cache, ladder
@@ -1045,9 +1049,54 @@ def _plateau_ahead(s: _Surface, b: _Base, pool: dict):
             return _plateau_base(s, b, ex2, k, pool, None)
 
     ex = ThreadPoolExecutor(1)
-    out = {float(k): ex.submit(run, float(k)) for k in PLATEAU_SEARCH}
+    out = {float(k): (ex2, ex.submit(run, float(k))) for k in PLATEAU_SEARCH}
     ex.shutdown(wait=False)
     return out
+
+
+#: the plateau test's whole-mesh bases at the larger scales (:data:`PLATEAU_SCALES`) begun in a
+#: thread once the first one's normals are done, while it is integrated (:func:`_test_ahead`;
+#: the thread's smoothings on numba's one-thread kernels, each grid a view of its own
+#: workspace: the same sums); False: each on the main thread in turn
+PLATEAU_TEST_AHEAD = True
+
+
+def _grid_view(G: Grid) -> Grid:
+    """``G`` with work grids of its own (its vertices' voxels shared): for another thread."""
+    import copy
+
+    v = copy.copy(G)
+    v._work, v._work_clean = None, False
+    return v
+
+
+def _test_ahead(s: _Surface, b: _Base, excl, ks, pool: dict) -> dict:
+    """Start the test's base normals over ``excl`` at ``ks`` in a thread: ``{k: (excl, future)}``.
+
+    The thread reads views of ``pool``'s grids (:func:`_grid_view`) and its unexcluded sums;
+    it makes the grids of new scales itself. Unused results (a candidate closed, a local
+    step) are dropped: the futures not begun are cancelled by :func:`_drop_ahead`.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    view = {sc: (_grid_view(G), Sf) for sc, (G, Sf) in pool.items()}
+    scales = b.scales.copy()
+
+    def run(k):
+        with serial_kernels():
+            return _plateau_base(s, b, excl, k, view, None, scales=scales)
+
+    ex = ThreadPoolExecutor(1)
+    out = {float(k): (excl, ex.submit(run, float(k))) for k in ks}
+    ex.shutdown(wait=False)
+    return out
+
+
+def _drop_ahead(ahead: dict) -> None:
+    """Cancel the futures of :func:`_test_ahead` not begun (a running one ends by itself)."""
+    for _, f in ahead.values():
+        f.cancel()
+    ahead.clear()
 
 
 #: the plateau test's search base over pass 2's exclusion takes pass 2's sums with it at the
@@ -1233,7 +1282,7 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
         # the search bases begun beside the first growth (:func:`_plateau_ahead`): their
         # thread is done before anything else here reads the grids
         pool, ahead = ahead
-        for f in ahead.values():
+        for _, f in ahead.values():
             f.result()
     h = fit.h
     base = ~dilate(grown, s.W, 2)
@@ -1279,6 +1328,7 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
     ks = np.array((1.0,) + tuple(PLATEAU_SCALES))
     M = np.full((len(ks), len(big)), np.nan)
     local = []
+    test_ahead: dict = {}
     for j, k in enumerate(ks):
         # only the candidates that can still be kept (the others' heights are spared)
         todo = _plateau_open(M, ks, j, scale_med[big], b.ladder[0])
@@ -1291,7 +1341,13 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
         got = (_plateau_local(s, b, o, excl, float(k), on_j, pool, h, fit.nB, prog)
                if PLATEAU_LOCAL else None)
         if got is None:
-            hk = _plateau_heights(s, b, o, excl, float(k), pool, h, prog)
+            start = None
+            if (PLATEAU_TEST_AHEAD and j == 0 and len(ks) > 1
+                    and s.n >= PLATEAU_AHEAD_VERTICES):
+                def start():
+                    test_ahead.update(_test_ahead(s, b, excl, ks[1:], pool))
+            hk = _plateau_heights(s, b, o, excl, float(k), pool, h, prog, ahead=test_ahead,
+                                  then=start)
             local.append(None)
         else:
             hk, nv = got
@@ -1299,6 +1355,7 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
         sel = keep_lab[lab]
         med = _group_median(lab[sel], sgn * hk[idx[sel]], nl)
         M[j, todo] = med[big[todo]] / sb
+    _drop_ahead(test_ahead)
     first = _plateau_first(M, ks, scale_med[big], b.ladder[0])
     ok = first >= 0
     factor = np.where(ok, ks[np.maximum(first, 0)], 1.0)
