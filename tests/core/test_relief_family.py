@@ -1518,6 +1518,48 @@ def test_plateau_bases_by_scale_analytic(monkeypatch):
     _same_plateau_decisions(m0, p0, m1, p1)
 
 
+def test_plateau_bases_in_threads_equal_the_main_threads_analytic(monkeypatch):
+    """The plateau test's base normals begun in a thread (``PLATEAU_AHEAD``: the search base
+    beside the first growth; ``PLATEAU_TEST_AHEAD``: the bases at 2 and 4 sigma_B while the one
+    at sigma_B is integrated), on numba's one-thread kernels and views of the grids with work
+    grids of their own: the same calls, so the same floats. On the square of the tests above
+    (every size threaded, the test's bases over the whole mesh): the mask and the heights
+    equal to the last bit (one process, the same machine), the same plateau record, and the
+    threads' results taken (the main thread computes fewer bases). Measured 2026-12-18 on the
+    1 M vertex stela: mask and heights equal, 0 of 981,552 vertices differ."""
+    import threading
+
+    from stelaevis.relief import extraction as X
+
+    m = _square_plateau()
+    orig = X._plateau_base
+    monkeypatch.setattr(X, "PLATEAU_AHEAD_VERTICES", 0)
+    monkeypatch.setattr(X, "PLATEAU_LOCAL", False)
+    res = {}
+    for flag in (False, True):
+        where = []
+
+        def counted(*a, where=where, **k):
+            where.append(threading.current_thread() is threading.main_thread())
+            return orig(*a, **k)
+
+        monkeypatch.setattr(X, "PLATEAU_AHEAD", flag)
+        monkeypatch.setattr(X, "PLATEAU_TEST_AHEAD", flag)
+        monkeypatch.setattr(X, "_plateau_base", counted)
+        out = relief.extract_relief(m, base_scale=30.0, plateaus=True)
+        res[flag] = (np.asarray(out.point_data[N.RELIEF_MASK]).astype(bool),
+                     np.asarray(out.point_data[N.RELIEF_HEIGHT]),
+                     relief.relief_info(out)["hysteresis"]["plateaus"], where)
+    (m0, h0, p0, w0), (m1, h1, p1, w1) = res[False], res[True]
+    assert all(w0) and len(w0) >= 3
+    # the search and at least one test base in the threads, the main thread spared them
+    assert w1.count(False) >= 2
+    assert w1.count(True) <= len(w0) - 2
+    _same_plateau_decisions(m0, p0, m1, p1)
+    assert p1["heights_in_scatters"] == p0["heights_in_scatters"]
+    assert np.array_equal(h1, h0)
+
+
 def test_accelerating_deepening_is_not_a_plateau():
     """The rule of ``PLATEAU_ACCEL`` on the heights (in scatters) at 1, 2 and 4 sigma_B, all
     beyond ``PLATEAU_K`` and each step within ``PLATEAU_TOL``: a height that deepens at both
