@@ -1009,7 +1009,10 @@ def _plateau_base(s: _Surface, b: _Base, excl, k: float, pool: dict, check, scal
 #: the plateau test's search bases (:data:`PLATEAU_SEARCH`, over pass 2's exclusion: they
 #: depend on pass 2 alone) computed in a thread while the first growth runs
 #: (:func:`_plateau_ahead`, from :data:`PLATEAU_AHEAD_VERTICES` vertices; the thread's
-#: smoothings on numba's one-thread kernels, the same sums); False: on the main thread
+#: smoothings on numba's one-thread kernels, the same sums); False: on the main thread.
+#: With :data:`PLATEAU_TEST_AHEAD`, on the 1 M vertex stela (2026-12-18, load 2.4-3.3): the
+#: main thread 26.7-29.1 s against main's 30.3-32.5 s in alternating processes, the mask and
+#: heights equal to the last bit (docs/relief.md, branch relief-speed9)
 PLATEAU_AHEAD = True
 PLATEAU_AHEAD_VERTICES = 200_000
 
