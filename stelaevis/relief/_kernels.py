@@ -612,19 +612,25 @@ def normalised(S):
 
 
 @njit(cache=True, nogil=True)
+def _bucket_of(N, i):
+    """Dominant-axis bucket ``2 axis + (N[i, axis] > 0)`` of row ``i`` (first axis on a tie)."""
+    ax = 0
+    best = abs(N[i, 0])
+    for a in range(1, 3):
+        v = abs(N[i, a])
+        if v > best:
+            best = v
+            ax = a
+    return 2 * ax + (1 if N[i, ax] > 0 else 0)
+
+
+@njit(cache=True, nogil=True)
 def facing_bucket(N):
     """Dominant-axis bucket ``2 axis + (N[axis] > 0)`` per row (the first axis on a tie)."""
     n = N.shape[0]
     out = np.empty(n, dtype=np.int64)
     for i in range(n):
-        ax = 0
-        best = abs(N[i, 0])
-        for a in range(1, 3):
-            v = abs(N[i, a])
-            if v > best:
-                best = v
-                ax = a
-        out[i] = 2 * ax + (1 if N[i, ax] > 0 else 0)
+        out[i] = _bucket_of(N, i)
     return out
 
 
@@ -1020,13 +1026,5 @@ def buckets_present(S, N, skip):
         if skip[i]:
             continue
         ln = np.sqrt(S[i, 0] * S[i, 0] + S[i, 1] * S[i, 1] + S[i, 2] * S[i, 2])
-        src = S if ln > 0.0 else N
-        ax = 0
-        best = abs(src[i, 0])
-        for a in range(1, 3):
-            v = abs(src[i, a])
-            if v > best:
-                best = v
-                ax = a
-        present[2 * ax + (1 if src[i, ax] > 0 else 0)] = True
+        present[_bucket_of(S if ln > 0.0 else N, i)] = True
     return present
