@@ -17,6 +17,32 @@ from stelaevis.gui import services
 from stelaevis.gui.models import Document, Measurements, Sections
 
 SURFACE = "surface"
+#: the colour bar's place (left edge) and width, fractions of the view's width; moved left
+#: where its title or labels would pass the right edge (:meth:`Viewer._place_colour_bar`)
+COLOUR_BAR_X = 0.88
+COLOUR_BAR_WIDTH = 0.05
+#: pixels kept free between the colour bar's widest text and the view's right edge
+COLOUR_BAR_MARGIN_PX = 6.0
+
+
+def _text_box(prop, text: str, dpi: int) -> tuple[float, float]:
+    """Width and height in pixels of ``text`` drawn with the text property ``prop``."""
+    import vtk
+
+    box = [0, 0, 0, 0]
+    if not text or not vtk.vtkTextRenderer.GetInstance().GetBoundingBox(prop, text, box, dpi):
+        return 0.0, 0.0
+    return float(box[1] - box[0] + 1), float(box[3] - box[2] + 1)
+
+
+def _text_width(prop, text: str, dpi: int) -> float:
+    """The width in pixels of ``text`` drawn with ``prop``."""
+    return _text_box(prop, text, dpi)[0]
+
+
+def _text_height(prop, text: str, dpi: int) -> float:
+    """The height in pixels of ``text`` drawn with ``prop``."""
+    return _text_box(prop, text, dpi)[1]
 
 
 def nice_length(limit: float) -> float:
@@ -65,6 +91,8 @@ class Viewer:
         plotter.set_background("white", top="lightsteelblue")
         self.set_light(self.azimuth, self.elevation)
         self.colour_bar_title: str | None = None   # the legend of the shown layer (tests)
+        self._colour_bar_fit: tuple | None = None   # (view width, x) of its last placement
+        plotter.renderer.AddObserver("StartEvent", lambda *_: self._place_colour_bar())
         self._show_hint()
         try:
             plotter.add_axes(interactive=False, color="black")   # orientation axes
@@ -162,10 +190,50 @@ class Viewer:
         mapper.lookup_table = lut
         mapper.scalar_range = lims
         p.add_scalar_bar(title=title, mapper=mapper, n_labels=3, fmt="%.3g", color="black",
-                         vertical=True, position_x=0.88, position_y=0.3, height=0.45,
-                         width=0.05, title_font_size=11, label_font_size=10, render=False,
-                         unconstrained_font_size=True)
+                         vertical=True, position_x=COLOUR_BAR_X, position_y=0.3, height=0.45,
+                         width=COLOUR_BAR_WIDTH, title_font_size=11, label_font_size=10,
+                         render=False, unconstrained_font_size=True)
         self.colour_bar_title = title
+        self._colour_bar_fit = None
+        self._place_colour_bar()
+
+    def _place_colour_bar(self) -> None:
+        """Keep the colour bar's title and labels inside the view (called before every render).
+
+        The title is centred over the bar and the labels are right of it, in fixed font sizes:
+        in a narrow view (the docks open beside it) a bar at a fixed fraction of the width put
+        the end of a title such as "obscurance (VO)" past the view's right edge. The bar is
+        moved left, in pixels, until its widest text ends :data:`COLOUR_BAR_MARGIN_PX` inside.
+        """
+        title = self.colour_bar_title
+        if title is None:
+            return
+        bars = self.plotter.scalar_bars
+        if title not in bars.keys():
+            return
+        bar = bars[title]
+        ren = self.plotter.renderer
+        w, _ = ren.GetSize()
+        if w <= 0 or self._colour_bar_fit is not None and self._colour_bar_fit[0] == w:
+            return
+        win = ren.GetRenderWindow()
+        dpi = win.GetDPI() if win is not None else 72
+        bar_w = COLOUR_BAR_WIDTH * w
+        title_w = _text_width(bar.GetTitleTextProperty(), bar.GetTitle(), dpi)
+        lut = bar.GetLookupTable()
+        lo, hi = lut.GetRange() if lut is not None else (0.0, 1.0)
+        fmt = bar.GetLabelFormat()
+        labels = [fmt % v for v in (lo, 0.5 * (lo + hi), hi)]
+        label_w = max(_text_width(bar.GetLabelTextProperty(), t, dpi) for t in labels)
+        # the top label is centred on the bar's end: half its height above it, under the title
+        label_h = _text_height(bar.GetLabelTextProperty(), labels[-1], dpi)
+        bar.SetVerticalTitleSeparation(int(math.ceil(label_h / 2.0)) + 2)
+        # the title's half-width right of the bar's centre, the labels right of the bar
+        right = max(title_w / 2.0, bar_w / 2.0 + label_w + 4.0)
+        x = min(COLOUR_BAR_X * w, w - COLOUR_BAR_MARGIN_PX - right - bar_w / 2.0)
+        x = max(x, 0.0)
+        bar.GetPositionCoordinate().SetValue(x / w, bar.GetPositionCoordinate().GetValue()[1])
+        self._colour_bar_fit = (w, x)
 
     def _show_hint(self) -> None:
         self.plotter.add_text("Open a mesh: File > Open, drop a file here,\n"

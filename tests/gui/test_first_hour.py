@@ -318,6 +318,53 @@ def _run_vo(win, qtbot, idle, radius):
     return win.ctrl.doc.layers[-1]
 
 
+def _overlay_image(win) -> np.ndarray:
+    """The view rendered with the surface hidden: only the 2-D overlays (RGB, rows from top)."""
+    surface = win.plotter.actors["surface"]
+    surface.SetVisibility(False)
+    try:
+        win.plotter.render()
+        return np.asarray(win.plotter.screenshot(return_img=True))[..., :3]
+    finally:
+        surface.SetVisibility(True)
+        win.plotter.render()
+
+
+def test_the_colour_bar_title_stays_inside_a_narrow_view(window, qtbot, idle, no_errors,
+                                                         tmp_path, carved_slab):
+    """The VO layer's legend "obscurance (VO)" in full at every view width.
+
+    The bar was at 88 % of the view's width: with both docks open on a 1100 px window the
+    view is about 330 px wide and the title ran past its right edge ("obscurance (VC").
+    Drawn over the background (white to light steel blue, every channel >= 176) the text is
+    dark: no pixel darker than 120 may lie in the view's last 3 columns, and the title's
+    dark pixels must be there at all (top right, above the bar), else the check is empty.
+    """
+    import stelaevis
+
+    path = tmp_path / "slab.ply"
+    stelaevis.write(carved_slab, str(path))
+    window.open_file(str(path), "mm")
+    idle(window)
+    _run_vo(window, qtbot, idle, 2.0)
+    no_errors(window)
+    assert window.viewer.colour_bar_title == "obscurance (VO)\n[free/solid]"
+    widths = []
+    for size in (1100, 1700):
+        window.resize(size, 750)
+        qtbot.waitUntil(lambda s=size: window.width() == s, timeout=5000)
+        QApplication.processEvents()
+        img = _overlay_image(window)
+        h, w = img.shape[:2]
+        widths.append(w)
+        dark = img.min(axis=2) < 120
+        assert not dark[:, -3:].any(), (w, np.flatnonzero(dark[:, -3:].any(axis=1)))
+        # the title: above the bar's top (75 % of the height from the bottom), right half
+        title = dark[: int(0.27 * h), w // 2:]
+        assert title.sum() > 50, (w, int(title.sum()))
+    assert widths[0] < 450 < widths[1]          # a narrow view, then a wide one
+
+
 def test_exports_follow_the_layer_not_its_array_name(window, qtbot, idle, no_errors, tmp_path,
                                                      carved_slab):
     import json
