@@ -5,7 +5,9 @@ For every member of :mod:`stelaevis.family` and every variant (open, holes, clos
 in the same run, the former defaults (base scale 8 mm or 1/20 of the diagonal, the D.o.R. mixture
 cut, ``method="mixture"``), and prints
 IoU, precision, recall by true-depth band, the median height error on carvings deeper than
-1 mm, the closed-vs-open figures on the carved face, the chosen scale and the time per member.
+1 mm (with, in brackets, the median over the same vertices of their regions' reported
+``height_uncertainty_mm``), the closed-vs-open figures on the carved face, the chosen scale
+and the time per member.
 
 Run: ``python bench/relief_family.py [--members a,b|none] [--variants open,closed] [--big]``
 (``--jobs 2`` runs two members at once; ``--big`` adds a 1 M vertex member: ``stela_wavy``
@@ -27,7 +29,7 @@ import numpy as np
 
 from stelaevis import family
 from stelaevis._core import names as N
-from stelaevis.relief import extract_relief, relief_info
+from stelaevis.relief import extract_relief, relief_info, relief_table
 
 BANDS = ((0.0, 0.5), (0.5, 1.5), (1.5, 2.5), (2.5, np.inf))
 
@@ -47,7 +49,17 @@ def score(mesh, out, sel=None):
         b = t & (a > lo) & (a <= hi)
         bands.append(float((p & b).sum() / b.sum()) if b.any() else float("nan"))
     deep = a > 1.0
+    # the reported uncertainty (each region's height_uncertainty_mm) at the same vertices
+    reg = np.asarray(out.point_data[N.RELIEF_REGION])
+    reg = reg if sel is None else reg[sel]
+    unc = np.full(len(reg), np.nan)
+    for r, row in enumerate(relief_table(out)):
+        if row.get("height_uncertainty_mm") is not None:
+            unc[reg == r] = row["height_uncertainty_mm"]
+    du = unc[deep & (reg >= 0)]
+    du = du[np.isfinite(du)]
     return {"iou": inter / union if union else 1.0,
+            "height_unc": float(np.median(du)) if len(du) else float("nan"),
             "precision": inter / p.sum() if p.any() else float("nan"),
             "recall": inter / t.sum() if t.any() else float("nan"),
             "bands": bands,
@@ -103,7 +115,8 @@ def member_rows(name, variants, baseline=True, kw=None):
         row = (f"| {name} | {var} | {mesh.n_points} | {info['base_scale_mm']:.1f} | "
                f"{sc['iou']:.3f} | {sc['precision']:.3f} | {sc['recall']:.3f} | "
                + "/".join("-" if np.isnan(b) else f"{b:.2f}" for b in sc["bands"])
-               + f" | {sc['height_err']:.3f} | {dt:.1f} ({cpu:.1f} CPU) |")
+               + f" | {sc['height_err']:.3f} ({sc['height_unc']:.3f}) | {dt:.1f} "
+               f"({cpu:.1f} CPU) |")
         if baseline:
             s_old = _old_scale(mesh)
             out_b, dt_b = _run(mesh, base_scale=s_old, method="mixture")
@@ -149,8 +162,8 @@ def main(argv=None):
     print(f"date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
           f"uptime: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
     print("| member | variant | vertices | σ_B auto (mm) | IoU | P | R | R 0-0.5/0.5-1.5/"
-          "1.5-2.5/>2.5 | height err >1 mm | time (s, wall (CPU)) | baseline σ_B | baseline IoU | "
-          "baseline time (s) |")
+          "1.5-2.5/>2.5 | height err >1 mm (reported uncertainty) | time (s, wall (CPU)) | "
+          "baseline σ_B | baseline IoU | baseline time (s) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     members = [] if args.members == "none" else args.members.split(",")
     variants = args.variants.split(",")

@@ -30,7 +30,7 @@ def run(args) -> int:
     """Run ``stelaevis relief`` with the parsed ``args``; returns the exit status."""
     from stelaevis._core.fileutil import refuse_existing
     from stelaevis.cli._common import call, load, save
-    from stelaevis.relief.extraction import relief_info, write_relief_table
+    from stelaevis.relief.extraction import relief_info, relief_table, write_relief_table
 
     if args.tiles:                 # out of core: heights and mask, no region table
         from stelaevis._core.errors import InvalidParameterError
@@ -55,6 +55,13 @@ def run(args) -> int:
     print(f"relief: {info['kind']}, {info['regions']} region(s), "
           f"{info['relief_area_mm2']:.1f} mm², threshold "
           f"{'none' if tau is None else f'{tau:.3f} mm'}, base scale {info['base_scale_mm']:g} mm")
+    unc = [r["height_uncertainty_mm"] for r in relief_table(out)
+           if r.get("height_uncertainty_mm") is not None]
+    if unc:
+        # what filling the base under the regions from their surroundings costs (the roughness
+        # under a wide carving is not known: its depth cannot be better than this)
+        print(f"height uncertainty of the regions (median |error| of their base, from the "
+              f"uncarved surface): {min(unc):.3f}-{max(unc):.3f} mm")
     save(out, args)
     for path in args.table:
         write_relief_table(out, path, overwrite=args.overwrite)

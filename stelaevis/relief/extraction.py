@@ -105,6 +105,7 @@ from stelaevis.relief.threshold import (  # noqa: F401 (public here)
     mixture_split,
     trim_to_fraction,
 )
+from stelaevis.relief.uncertainty import height_uncertainty
 
 if TYPE_CHECKING:
     import pyvista as pv
@@ -201,6 +202,11 @@ class _Base:
     #: base computed near what it adds only (:func:`_third_base`); None once a block's
     #: creases moved (:func:`_claim_across_creases`)
     pass2: dict | None = None
+    #: the last growth's heights before its membrane and the graph it was solved on
+    #: (:func:`_height_uncertainty`)
+    grow_inputs: tuple | None = None
+    #: the future of the regions' height uncertainty (:func:`_start_uncertainty`)
+    uncertainty: object | None = None
 
     @property
     def bkw(self) -> dict:
@@ -1393,6 +1399,8 @@ def _plateau_regions(s: _Surface, b: _Base, o: _Options, fit: _Fit, grown, side,
 #: adds around every carving tilt the normals less than the base's noise, and leaving them
 #: out would make the third base's reach the whole surface, :func:`_third_base`)
 THIRD_ALL_GROWN = False
+#: each region's height uncertainty measured on the scan (:func:`_height_uncertainty`)
+HEIGHT_UNCERTAINTY = True
 #: the third base computed near what it adds to the exclusion only (:func:`_third_base`);
 #: False: a full pass (:func:`_refine`)
 THIRD_LOCAL = True
@@ -1503,6 +1511,9 @@ def _grow(s: _Surface, b: _Base, o: _Options, fit: _Fit, seeds, side, rcache=Non
                                        base=~dilate(mask, s.W, 2))
     if RESIDUAL_EDGES > 0 and mask.any():
         sgn = 1.0 if side == "raised" else -1.0
+        # the membrane's heights and graph, for the regions' height uncertainty (the last
+        # growth's are the final ones: :func:`_height_uncertainty`)
+        b.grow_inputs = (h, Wg)
         base = ~dilate(mask, s.W, 2)
         hr = h - base_residual(h, base, b.Ei, RESIDUAL_EDGES * s.ell, s.ell, solver=o.solver,
                                cache=rcache, W=Wg, amg=b.scache.get("amg"))
@@ -1705,6 +1716,10 @@ def _final_mask(s: _Surface, b: _Base, o: _Options, fit: _Fit):
     """
     mask = fit.mask if fit.mask is not None else np.zeros(s.n, dtype=bool)
     mask = clean_regions(mask, s.W, s.areas, o.min_area)
+    region = label_regions(mask, s.W)
+    # the regions' height uncertainty needs the final regions only: begun beside the final
+    # membrane (:func:`_height_uncertainty` collects it)
+    b.uncertainty = _start_uncertainty(s, b, o, mask, region)
     h = fit.h
     if (o.method == "hysteresis" and FINAL_RESIDUAL_EDGES > 0 and mask.any()
             and (~mask).any()):
@@ -1720,7 +1735,6 @@ def _final_mask(s: _Surface, b: _Base, o: _Options, fit: _Fit):
         h_before = h
         h = rereference(h, b.comp, b.ncomp, ~mask)
         shift = float(np.median(h_before - h))
-    region = label_regions(mask, s.W)
     tau = fit.gm["tau"] if mask.any() else None
     if tau is not None and mask.any() and (~mask).any():
         tau = tau - shift
@@ -1796,7 +1810,50 @@ def _pipeline(s: _Surface, o: _Options, prog: Progress):
     h, mask, region, tau = _final_mask(s, b, o, fit)            # step 5: regions
     table = region_table(s.V, s.F, h, s.areas, region, fit.kind, tau,
                          face_areas=s.face_areas)
+    rec = _height_uncertainty(s, b, o, mask, region, table)
+    if fit.hysteresis is not None:
+        fit.hysteresis["height_uncertainty"] = rec
     return b, fit, h, mask, region, tau, table
+
+
+def _start_uncertainty(s: _Surface, b: _Base, o: _Options, mask, region):
+    """The future of :func:`~stelaevis.relief.uncertainty.height_uncertainty`, or None.
+
+    It runs in a thread of its own (local direct solves, k-d trees, a Dijkstra over the
+    relief) while the main thread fits the final membrane; the same figures as in line.
+    """
+    got = b.grow_inputs
+    if (not HEIGHT_UNCERTAINTY or got is None or o.method != "hysteresis" or not mask.any()
+            or mask.all()):
+        return None
+    from concurrent.futures import ThreadPoolExecutor
+
+    h_grow, Wg = got
+    border = np.zeros(s.n, dtype=bool)
+    border[s.E[s.ecount == 1].ravel()] = True
+    ex = ThreadPoolExecutor(1)
+    fut = ex.submit(height_uncertainty, s.V, Wg, b.Ei, h_grow, mask, region, s.ell,
+                    grow_rings=2, grow_length=RESIDUAL_EDGES * s.ell,
+                    final_rings=FINAL_RESIDUAL_RINGS,
+                    final_length=FINAL_RESIDUAL_EDGES * s.ell, border=border,
+                    patches=b.patches, seed=o.seed)
+    ex.shutdown(wait=False)
+    return fut
+
+
+def _height_uncertainty(s: _Surface, b: _Base, o: _Options, mask, region, table) -> dict | None:
+    """Each region's ``height_uncertainty_mm`` in ``table`` (:mod:`stelaevis.relief.uncertainty`).
+
+    The median absolute height that filling a disc of the region's half-width from its
+    surroundings leaves on the uncarved surface, by the growth's and the final membranes;
+    None where the base has no room for such a disc (or no growth membrane ran). Returns
+    the record, or None.
+    """
+    fut, b.uncertainty = b.uncertainty, None
+    per, rec = fut.result() if fut is not None else ([None] * len(table), None)
+    for row, u in zip(table, per, strict=True):
+        row["height_uncertainty_mm"] = u
+    return rec
 
 
 # ----------------------------------------------------------------------------- public API
@@ -1916,8 +1973,11 @@ def extract_relief(
     pyvista.PolyData
         Copy of the mesh with point arrays ``relief_height`` (mm, base = 0, sunken < 0),
         ``relief_mask`` (uint8) and ``relief_region`` (int32, -1 = base), and field data
-        ``relief_table`` (JSON, one row per region; read it with :func:`relief_table`) and
-        ``relief_info`` (JSON: threshold, kind, mixture, scales, solver).
+        ``relief_table`` (JSON, one row per region; read it with :func:`relief_table`; with
+        the hysteresis cut each row's ``height_uncertainty_mm`` is the median |error| that
+        filling the region's base from its surroundings costs on this scan,
+        :mod:`stelaevis.relief.uncertainty`) and ``relief_info`` (JSON: threshold, kind,
+        mixture, scales, solver; ``["hysteresis"]["height_uncertainty"]`` the discs' record).
 
     Raises
     ------

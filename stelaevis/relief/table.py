@@ -110,9 +110,12 @@ def region_table(V, F, h, areas, region, kind, tau, face_areas=None):
     return rows
 
 
-TABLE_COLUMNS = ["region", "kind", "n_vertices", "area_mm2", "mean_mm", "max_mm", "volume_mm3",
-                 "centroid_x", "centroid_y", "centroid_z", "xmin", "xmax", "ymin", "ymax",
-                 "zmin", "zmax"]
+#: the CSV's columns; ``height_uncertainty_mm``: the median |error| that filling the region's
+#: base from its surroundings costs, measured on the scan (:mod:`stelaevis.relief.uncertainty`;
+#: empty for the mixture cut)
+TABLE_COLUMNS = ["region", "kind", "n_vertices", "area_mm2", "mean_mm", "max_mm",
+                 "height_uncertainty_mm", "volume_mm3", "centroid_x", "centroid_y", "centroid_z",
+                 "xmin", "xmax", "ymin", "ymax", "zmin", "zmax"]
 
 
 def relief_table(mesh: pv.PolyData) -> list[dict]:

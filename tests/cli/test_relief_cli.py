@@ -44,6 +44,26 @@ def test_relief_cli_writes_mesh_and_tables(square_ply, tmp_path, capsys):
     assert "relief: raised, 1 region" in capsys.readouterr().out
 
 
+def test_relief_cli_reports_the_height_uncertainty(tmp_path, capsys):
+    """Defaults: the regions' height uncertainty is printed and in the table (0.02 mm noise:
+    median |noise| 0.0135 mm, the figure within 0.95-1.3 of it, tests/core/
+    test_relief_uncertainty.py)."""
+    from stelaevis.io import files as io
+    src = tmp_path / "square.ply"
+    io.write(synthetic.raised_square(side=20.0, size=100.0, spacing=0.5, noise=0.02, seed=4),
+             src)
+    rc = main(["relief", str(src), "-o", str(tmp_path / "out.ply"), "--units", "mm",
+               "--table", str(tmp_path / "r.csv"), "--no-progress"])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "height uncertainty of the regions" in text, text
+    rows = list(csv.DictReader(open(tmp_path / "r.csv", newline="")))
+    assert len(rows) == 1
+    u = float(rows[0]["height_uncertainty_mm"])
+    assert 0.95 * 0.6745 * 0.02 <= u <= 1.3 * 0.6745 * 0.02, u
+    assert f"{u:.3f}-{u:.3f} mm" in text
+
+
 @pytest.mark.slow
 def test_relief_cli_bad_table_extension(square_ply, tmp_path, capsys):
     rc = main(["relief", str(square_ply), "-o", str(tmp_path / "o.ply"), "--units", "mm",
