@@ -61,7 +61,7 @@ def run(args) -> int:
         # what filling the base under the regions from their surroundings costs (the roughness
         # under a wide carving is not known: its depth cannot be better than this)
         print(f"height uncertainty of the regions (median |error| of their base, from the "
-              f"uncarved surface): {min(unc):.3f}-{max(unc):.3f} mm")
+              f"uncarved surface): {min(unc):.3g}-{max(unc):.3g} mm")
     save(out, args)
     for path in args.table:
         write_relief_table(out, path, overwrite=args.overwrite)

@@ -61,7 +61,7 @@ def test_relief_cli_reports_the_height_uncertainty(tmp_path, capsys):
     assert len(rows) == 1
     u = float(rows[0]["height_uncertainty_mm"])
     assert 0.95 * 0.6745 * 0.02 <= u <= 1.3 * 0.6745 * 0.02, u
-    assert f"{u:.3f}-{u:.3f} mm" in text
+    assert f"{u:.3g}-{u:.3g} mm" in text
 
 
 @pytest.mark.slow
