@@ -35,15 +35,6 @@ def _text_box(prop, text: str, dpi: int) -> tuple[float, float]:
     return float(box[1] - box[0] + 1), float(box[3] - box[2] + 1)
 
 
-def _text_width(prop, text: str, dpi: int) -> float:
-    """The width in pixels of ``text`` drawn with ``prop``."""
-    return _text_box(prop, text, dpi)[0]
-
-
-def _text_height(prop, text: str, dpi: int) -> float:
-    """The height in pixels of ``text`` drawn with ``prop``."""
-    return _text_box(prop, text, dpi)[1]
-
 
 def nice_length(limit: float) -> float:
     """The largest 1, 2 or 5 x 10^k not above ``limit`` (> 0): a scale bar's length."""
@@ -91,7 +82,7 @@ class Viewer:
         plotter.set_background("white", top="lightsteelblue")
         self.set_light(self.azimuth, self.elevation)
         self.colour_bar_title: str | None = None   # the legend of the shown layer (tests)
-        self._colour_bar_fit: tuple | None = None   # (view width, x) of its last placement
+        self._colour_bar_fit: int | None = None   # the view width it was last placed for
         plotter.renderer.AddObserver("StartEvent", lambda *_: self._place_colour_bar())
         self._show_hint()
         try:
@@ -214,26 +205,26 @@ class Viewer:
         bar = bars[title]
         ren = self.plotter.renderer
         w, _ = ren.GetSize()
-        if w <= 0 or self._colour_bar_fit is not None and self._colour_bar_fit[0] == w:
+        if w <= 0 or self._colour_bar_fit == w:
             return
         win = ren.GetRenderWindow()
         dpi = win.GetDPI() if win is not None else 72
         bar_w = COLOUR_BAR_WIDTH * w
-        title_w = _text_width(bar.GetTitleTextProperty(), bar.GetTitle(), dpi)
+        title_w = _text_box(bar.GetTitleTextProperty(), bar.GetTitle(), dpi)[0]
         lut = bar.GetLookupTable()
         lo, hi = lut.GetRange() if lut is not None else (0.0, 1.0)
         fmt = bar.GetLabelFormat()
         labels = [fmt % v for v in (lo, 0.5 * (lo + hi), hi)]
-        label_w = max(_text_width(bar.GetLabelTextProperty(), t, dpi) for t in labels)
+        label_w = max(_text_box(bar.GetLabelTextProperty(), t, dpi)[0] for t in labels)
         # the top label is centred on the bar's end: half its height above it, under the title
-        label_h = _text_height(bar.GetLabelTextProperty(), labels[-1], dpi)
+        label_h = _text_box(bar.GetLabelTextProperty(), labels[-1], dpi)[1]
         bar.SetVerticalTitleSeparation(int(math.ceil(label_h / 2.0)) + 2)
         # the title's half-width right of the bar's centre, the labels right of the bar
         right = max(title_w / 2.0, bar_w / 2.0 + label_w + 4.0)
         x = min(COLOUR_BAR_X * w, w - COLOUR_BAR_MARGIN_PX - right - bar_w / 2.0)
         x = max(x, 0.0)
         bar.GetPositionCoordinate().SetValue(x / w, bar.GetPositionCoordinate().GetValue()[1])
-        self._colour_bar_fit = (w, x)
+        self._colour_bar_fit = w
 
     def _show_hint(self) -> None:
         self.plotter.add_text("Open a mesh: File > Open, drop a file here,\n"

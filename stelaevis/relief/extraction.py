@@ -1810,7 +1810,7 @@ def _pipeline(s: _Surface, o: _Options, prog: Progress):
     h, mask, region, tau = _final_mask(s, b, o, fit)            # step 5: regions
     table = region_table(s.V, s.F, h, s.areas, region, fit.kind, tau,
                          face_areas=s.face_areas)
-    rec = _height_uncertainty(s, b, o, mask, region, table)
+    rec = _height_uncertainty(b, table)
     if fit.hysteresis is not None:
         fit.hysteresis["height_uncertainty"] = rec
     return b, fit, h, mask, region, tau, table
@@ -1841,7 +1841,7 @@ def _start_uncertainty(s: _Surface, b: _Base, o: _Options, mask, region):
     return fut
 
 
-def _height_uncertainty(s: _Surface, b: _Base, o: _Options, mask, region, table) -> dict | None:
+def _height_uncertainty(b: _Base, table) -> dict | None:
     """Each region's ``height_uncertainty_mm`` in ``table`` (:mod:`stelaevis.relief.uncertainty`).
 
     The median absolute height that filling a disc of the region's half-width from its

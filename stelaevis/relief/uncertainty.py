@@ -79,7 +79,13 @@ def half_widths(V: np.ndarray, E: np.ndarray, mask: np.ndarray, region: np.ndarr
 
 def _membrane(W: sparse.csr_matrix, deg_mean: float, h: np.ndarray, base: np.ndarray,
               length: float, ell: float) -> np.ndarray:
-    """:func:`~stelaevis.relief.heights.base_residual` on a small graph, solved directly."""
+    """:func:`~stelaevis.relief.heights.base_residual`'s membrane on a small graph, solved directly.
+
+    Not that function itself: its ``lam`` comes from the mean degree of the graph it is given
+    (here a disc's neighbourhood, whose rim has fewer neighbours: the whole mesh's
+    ``deg_mean`` keeps the pipeline's length), and it limits BLAS to one thread for the
+    process (threadpoolctl), which this worker thread must not do beside the main thread.
+    """
     deg = np.asarray(W.sum(axis=1)).ravel()
     lam = deg_mean * ell ** 2 / (4.0 * length ** 2)
     wb = lam * base.astype(np.float64) + 1e-9 * lam
